@@ -637,3 +637,143 @@ def test_metrics_shortcuts_are_bitwise_the_masked_formulas():
         np.testing.assert_array_equal(m["max_error"], ev.max(axis=0)[:k])
         np.testing.assert_array_equal(m["growth"],
                                       (late / np.maximum(early, 1e-15))[:k])
+
+
+def _metrics_whole_arrays(task, geom, raw, e0, n_rev):
+    """models.simulate._metrics before it visited the records in chunks
+    (whole-array formulas), copied verbatim as the reference of the chunked
+    version."""
+    from models.simulate import _arc_increments, _simpson_panels
+    # Arrays are (n records, B members).  Sums run along axis 0, which numpy
+    # accumulates record by record (in order) for every column when B >= 2;
+    # a single member is padded to two columns so that it is summed the same
+    # way, and a member's metrics do not depend on its batch (bitwise).
+    t = raw["time"]
+    err = np.abs(raw["errors"])
+    n, B = err.shape
+    pad = B == 1
+
+    def cols(x):
+        return np.concatenate([x, x], axis=1) if pad else x
+
+    def unpad(x):
+        return x[:1] if pad else x
+
+    err2 = cols(err)
+    stop = np.where(raw["diverged"], raw["divergence_time"], np.inf)
+    if task == "path" or n_rev is not None:
+        stop = np.where(raw["done"], np.minimum(stop, raw["end_time"]), stop)
+    # records up to the stop time, plus the first record at/after it
+    t_last = t[-1] if n else 0.0
+    stop_eff = np.minimum(stop, t_last)
+    idx_last = np.searchsorted(t, stop_eff - 1e-12, side="left")
+    idx_last = np.clip(idx_last, 0, n - 1)
+    il2 = cols(idx_last[None, :])[0]
+    rows = np.arange(n)[:, None]
+    # every member valid to the last record (no stop): the masks below are
+    # all True and the masked arrays are the arrays themselves (the same
+    # values in the same layout, so the same reductions)
+    full = bool(np.all(idx_last == n - 1))
+    valid = True if full else rows <= il2[None, :]   # (n, B)
+    cnt = np.full(B + pad, n) if full else valid.sum(axis=0)
+    e_valid = err2 if full else np.where(valid, err2, 0.0)
+    mean = unpad(e_valid.sum(axis=0) / cnt)
+    rms = unpad(np.sqrt((e_valid * e_valid).sum(axis=0) / cnt))
+    mx = unpad(e_valid.max(axis=0))
+    final = err[idx_last, np.arange(B)]
+    # growth over the last quarter of the valid window
+    if full:  # (|e| >= 0: the zeros of the masked maxima never win)
+        late = unpad(err2[math.floor(0.75 * (n - 1)):].max(axis=0))
+        early = unpad(err2[:max(math.ceil(0.25 * (n - 1)), 0) + 1].max(axis=0))
+    else:
+        q_start = np.floor(0.75 * il2).astype(int)
+        late = unpad(np.where((rows >= q_start[None, :]) & valid, err2,
+                              0.0).max(axis=0))
+        early_end = np.maximum(np.ceil(0.25 * il2).astype(int), 0)
+        early = unpad(np.where(rows <= early_end[None, :], err2, 0.0).max(axis=0))
+    ref = np.where(np.abs(e0) > 0, np.abs(e0), early)
+    ref = np.maximum(ref, 1e-15)
+    growth = late / ref
+    exec_time = np.where(np.isfinite(stop), np.minimum(stop, t_last), t_last)
+    if task == "path":
+        exec_time = np.where(raw["done"], raw["end_time"], exec_time)
+    out = dict(mean_error=mean, rms_error=rms, max_error=mx, final_error=final,
+               execution_time=exec_time, growth=growth,
+               completed=raw["done"].copy())
+    if task == "path":
+        s = np.clip(raw["s"], geom.start, geom.end)
+        if n > 1:
+            # Simpson panels chosen per member (independent of the batch)
+            ds = np.empty((n - 1, B))
+            panels = _simpson_panels(geom, s)
+            for pn in np.unique(panels):
+                sel = panels == pn
+                if sel.all():
+                    _arc_increments(geom, s, int(pn), ds)
+                else:
+                    ds[:, sel] = _arc_increments(geom, s[:, sel], int(pn))
+            ds = cols(ds)
+            pair_valid = True if full else valid[1:] & valid[:-1]
+            seg = (0.5 * (err2[1:] + err2[:-1])) * ds
+        else:
+            ds = seg = np.zeros((0, B + pad))
+            pair_valid = np.zeros((0, B + pad), bool)
+        if pair_valid is True:
+            area, covered = unpad(seg.sum(axis=0)), unpad(ds.sum(axis=0))
+        else:
+            area = unpad(np.where(pair_valid, seg, 0.0).sum(axis=0))
+            covered = unpad(np.where(pair_valid, ds, 0.0).sum(axis=0))
+        out["area"] = area
+        out["area_px"] = area / PIXEL_AREA
+        out["mean_distance"] = np.divide(area, covered, out=np.zeros(B),
+                                         where=covered > 0)
+    else:
+        az = raw["azimuth"]
+        out["revolutions"] = np.abs(az[idx_last, np.arange(B)]) / (2 * math.pi)
+    return out
+
+
+def _fake_raw(task, rng, n, B, stops):
+    """A raw simulator record of n records and B members (random errors and
+    arc parameters); ``stops`` sets diverged / done members."""
+    t = np.arange(n) / 30.0
+    raw = dict(time=t, errors=rng.normal(0, 1e-3, (n, B)),
+               diverged=np.zeros(B, bool), divergence_time=np.full(B, np.inf),
+               done=np.zeros(B, bool), end_time=np.full(B, np.nan))
+    if task == "path":
+        raw["s"] = np.cumsum(rng.uniform(0, 3e-4, (n, B)), axis=0)
+        raw["s"][:, 0] *= 60.0  # a member whose intervals need 2+ panels
+    else:
+        raw["azimuth"] = np.cumsum(rng.uniform(0, 0.1, (n, B)), axis=0)
+    if stops and B > 1:
+        raw["diverged"][0] = True
+        raw["divergence_time"][0] = t[n // 3] + 0.01
+        raw["done"][-1] = True
+        raw["end_time"][-1] = t[n // 2]
+    return raw
+
+
+@pytest.mark.parametrize("task", ["path", "rcm"])
+@pytest.mark.parametrize("n, B, stops", [(1, 3, False), (2, 1, False),
+                                         (130, 1, False), (130, 5, False),
+                                         (130, 5, True), (64, 4, True),
+                                         (65, 4, True)])
+def test_chunked_metrics_are_bitwise_the_whole_array_formulas(task, n, B, stops):
+    # reference: the whole-array metrics copied above (_metrics_whole_arrays)
+    import importlib
+
+    sim = importlib.import_module("models.simulate")
+    rng = np.random.default_rng(n * 10 + B)
+    raw = _fake_raw(task, rng, n, B, stops)
+    e0 = np.where(np.arange(B) % 2, 0.0, 2e-4)
+    n_rev = None if task == "path" else 3.0
+    geom = SinePath() if task == "path" else None
+    ref = _metrics_whole_arrays(task, geom, raw, e0, n_rev)
+    for rows in (1, 7, 64, 1000):
+        got = sim._metrics(task, geom, raw, e0, n_rev, rows=rows)
+        assert got.keys() == ref.keys()
+        for key in ref:
+            np.testing.assert_array_equal(got[key], ref[key],
+                                          err_msg=f"{key}, rows={rows}")
+    if stops and B > 1:  # the masks matter: a stopped member's window is short
+        assert ref["mean_error"][0] != np.abs(raw["errors"][:, 0]).mean()
