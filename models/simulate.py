@@ -1154,12 +1154,15 @@ class _FrameTerms:
     ``_frame_terms`` itself."""
 
     def __init__(self, B, k_d, du=None, uK=None, kb=None):
+        # B: the batch shape, an int or a tuple ((frames, B) for the terms
+        # of several frames at once; the gains broadcast over the last axis)
+        shape = (B,) if isinstance(B, numbers.Integral) else tuple(B)
         self.kd, self.k1 = k_d, 1.0 - k_d
-        self.p = np.empty((2, B))
-        self.du = np.empty((2, B)) if du is None else du
-        self.uK = np.empty((2, B)) if uK is None else uK
-        self.kb = np.empty(B) if kb is None else kb
-        self.amax, self.nrm, self.dot = (np.empty(B) for _ in range(3))
+        self.p = np.empty((2,) + shape)
+        self.du = np.empty((2,) + shape) if du is None else du
+        self.uK = np.empty((2,) + shape) if uK is None else uK
+        self.kb = np.empty(shape) if kb is None else kb
+        self.amax, self.nrm, self.dot = (np.empty(shape) for _ in range(3))
 
     def __call__(self, D, u):
         p, du = self.p, self.du
@@ -1215,6 +1218,97 @@ class _PushSignal:
         return np.multiply(self.force, out, out)
 
 
+class _PairInputs:
+    """The inputs of a two-frame law block of :func:`_run_path_frames`
+    (the displayed operator's forces and the fixture terms of both frames),
+    built with the per-frame operations of its one-frame loop on arrays
+    that stack the two frames (``(2, 2, B)``: component, frame, member), so
+    with half the numpy calls and bitwise the same numbers.
+
+    Within a full frame the displayed error changes once, ``dh mod N``
+    ticks in (``_display_force``), so each frame splits into the same two
+    sub-blocks ``[0, r)`` and ``[r, N)`` (one when ``r = 0``).
+    """
+
+    def __init__(self, B, N, dh, kd, Kh, s_err, trem, ta, tb):
+        self.N, self.dh, self.Kh, self.s_err, self.trem = N, dh, Kh, s_err, trem
+        self.ta, self.tb = ta[:N], tb[:N]
+        self.taN, self.tbN, self.taN1, self.tbN1 = ta[N], tb[N], ta[N + 1], tb[N + 1]
+        r = dh % N
+        self.subs = ((0, r), (r, N)) if r else ((0, N),)
+        self.Dt, self.u, self.pD, self.fb = (np.empty((2, 2, B)) for _ in range(4))
+        self.ef, self.w, self.eh, self.mh = (np.empty((2, B)) for _ in range(4))
+        self.C2, self.S2 = np.empty((2, 2, B)), np.empty((2, 2, B))
+        self.DU, self.UK, self.KB = np.empty((2, 2, B)), np.empty((2, 2, B)), \
+            np.empty((2, B))
+        self.terms = _FrameTerms((2, B), kd, self.DU, self.UK, self.KB)
+
+    @staticmethod
+    def _frames(x, N):
+        """``x[:, :2 N]`` (2, 2 N, B) as a (2, 2, N, B) view (never a copy)."""
+        v = x[:, :2 * N].reshape(x.shape[0], 2, N, x.shape[2])
+        if not np.shares_memory(v, x):
+            raise RuntimeError("two-frame view of a block is a copy")
+        return v
+
+    def __call__(self, k, j, L, ring_t, ring_e, R, pre_t, next_push, S, C,
+                 tblk, tb2, fblk):
+        """Fill ``fblk[:, :2 N]`` with the forces of frames ``j``, ``j + 1``
+        (ticks ``k .. k + 2 N - 1``) and the terms with their fixture
+        inputs; returns the tremor state after the block."""
+        N, dh, Dt, ef = self.N, self.dh, self.Dt, self.ef
+        for i in range(2):
+            jf = j + i - L
+            if jf >= 0:
+                Dt[:, i] = ring_t[jf % R]
+                ef[i] = ring_e[jf % R]
+            else:
+                Dt[:, i] = pre_t
+                ef[i] = 0.0
+        # u = s (closest - tool) = -s e n, n = (-ty, tx)
+        w, u = self.w, self.u
+        np.multiply(self.s_err, ef, w)
+        np.multiply(w, Dt[1], u[0])
+        np.multiply(w, Dt[0], u[1])
+        np.negative(u[1], u[1])
+        self.terms(Dt, u)
+        pD = self.pD
+        np.multiply(next_push(), Dt[:, 0], pD[:, 0])
+        np.multiply(next_push(), Dt[:, 1], pD[:, 1])
+        f4 = self._frames(fblk, N)
+        if self.trem:
+            t4, t24 = self._frames(tblk, N), self._frames(tb2, N)
+            C2, S2 = self.C2, self.S2
+            C2[:, 0], S2[:, 0] = C, S
+            S, C = (self.taN * C - self.tbN * S, self.taN1 * C - self.tbN1 * S)
+            C2[:, 1], S2[:, 1] = C, S
+            np.multiply(self.ta, C2[:, :, None], t4)
+            np.multiply(self.tb, S2[:, :, None], t24)
+            np.subtract(t4, t24, t4)
+            S, C = (self.taN * C - self.tbN * S, self.taN1 * C - self.tbN1 * S)
+        eh, mh, fb = self.eh, self.mh, self.fb
+        for q0, q1 in self.subs:
+            # as _display_force: push along the displayed tangent, -K_h e
+            # along its normal, e displayed d_h ticks earlier
+            for i in range(2):
+                kk = k + i * N + q0
+                jh = (kk - dh) // N - L
+                if kk >= dh and jh >= 0:
+                    eh[i] = ring_e[jh % R]
+                else:
+                    eh[i] = 0.0
+            np.multiply(self.Kh, eh, mh)
+            np.multiply(mh, Dt[1], fb[0])
+            fb[0] += pD[0]
+            np.multiply(mh, Dt[0], fb[1])
+            np.subtract(pD[1], fb[1], fb[1])
+            if self.trem:
+                np.add(fb[:, :, None], t4[:, :, q0:q1], f4[:, :, q0:q1])
+            else:
+                f4[:, :, q0:q1] = fb[:, :, None]
+        return S, C
+
+
 def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
                      bound, rngs, member_rng, bar):
     """:func:`_run_path` one camera frame at a time (see ``_FAST_PATH``).
@@ -1256,8 +1350,7 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
         def closest(px, py, guess):
             return _path_closest(geom, px, py, guess, tol)
     M = 2 if is_human and L >= 1 else 1  # frames per law block
-    DU, UK, KB = np.empty((2, M, B)), np.empty((2, M, B)), np.empty((M, B))
-    frame_terms = [_FrameTerms(B, kd, DU[:, i], UK[:, i], KB[i]) for i in range(M)]
+    frame_terms = _FrameTerms(B, kd)  # of a one-frame block
     if is_human:
         sig = _HumanSignals(human, F, 2, T, rngs, member_rng)
         sig.start_push(N * T)
@@ -1270,6 +1363,8 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
         f_base = np.empty((2, B))
         m_h = np.empty(B)
         tblk, tb2 = law.g, law.p  # free until the law runs
+    if M == 2:  # the inputs of a two-frame block, built for both at once
+        pair = _PairInputs(B, N, dh, kd, Kh, s_err, trem, ta, tb)
     chunk = N * max(1, 2048 // N)
     noise = cam_noise = None
     # applied velocities: V[:, :d] the last d commands before the block,
@@ -1350,8 +1445,11 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
             frames = 2 if (M == 2 and n_ticks - k >= 2 * N
                            and (k + N) % chunk) else 1
             n_blk = frames * N if frames == 2 else n
-            for i in range(frames):
-                jf = j + i - L
+            if frames == 2:
+                S, C = pair(k, j, L, ring_t, ring_e, R, pre_t, next_push,
+                            S, C, tblk, tb2, fblk)
+            else:  # one frame (its first n ticks)
+                jf = j - L
                 if jf >= 0:
                     Dt = ring_t[jf % R]
                     ef = ring_e[jf % R]
@@ -1362,26 +1460,20 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
                 np.multiply(w, Dt[1], u[0])
                 np.multiply(w, Dt[0], u[1])
                 np.negative(u[1], u[1])
-                terms = frame_terms[i](Dt, u)
-                if not is_human:
-                    f = F * Dt
-                    v_frame = _velocity_single(f, Dt, c, ct, kd, terms)
-                    continue
-                # the operator's forces over frame i of the block
+                terms = frame_terms(Dt, u)
+            if not is_human:
+                f = F * Dt
+                v_frame = _velocity_single(f, Dt, c, ct, kd, terms)
+            elif frames == 1:  # the operator's forces over the frame
                 np.multiply(next_push(), Dt, pD)
-                b0 = i * N
-                ni = N if frames == 2 else n
                 if trem:
-                    np.multiply(ta[:ni], C[:, None], tblk[:, b0:b0 + ni])
-                    np.multiply(tb[:ni], S[:, None], tb2[:, b0:b0 + ni])
-                    np.subtract(tblk[:, b0:b0 + ni], tb2[:, b0:b0 + ni],
-                                tblk[:, b0:b0 + ni])
-                    S, C = (ta[ni] * C - tb[ni] * S,
-                            ta[ni + 1] * C - tb[ni + 1] * S)
+                    np.multiply(ta[:n], C[:, None], tblk[:, :n])
+                    np.multiply(tb[:n], S[:, None], tb2[:, :n])
+                    np.subtract(tblk[:, :n], tb2[:, :n], tblk[:, :n])
+                    S, C = (ta[n] * C - tb[n] * S, ta[n + 1] * C - tb[n + 1] * S)
                 q = 0
-                kf = k + b0
-                while q < ni:  # the displayed error changes where k - d_h = 0 mod N
-                    kk = kf + q
+                while q < n:  # the displayed error changes where k - d_h = 0 mod N
+                    kk = k + q
                     # as _display_force: push along the displayed tangent,
                     # -K_h e along its normal, e displayed d_h ticks earlier
                     jh = (kk - dh) // N - L
@@ -1391,12 +1483,11 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
                     f_base[0] += pD[0]
                     np.multiply(m_h, Dt[0], f_base[1])
                     np.subtract(pD[1], f_base[1], f_base[1])
-                    q_end = min(ni, q + ((dh - kk - 1) % N) + 1)
-                    t = slice(b0 + q, b0 + q_end)
+                    q_end = min(n, q + ((dh - kk - 1) % N) + 1)
                     if trem:
-                        np.add(f_base[:, None], tblk[:, t], fblk[:, t])
+                        np.add(f_base[:, None], tblk[:, q:q_end], fblk[:, q:q_end])
                     else:
-                        fblk[:, t] = f_base[:, None]
+                        fblk[:, q:q_end] = f_base[:, None]
                     q = q_end
             if is_human:
                 fb = fblk[:, :n_blk]
@@ -1406,9 +1497,10 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
                 frec = fb[:, ::N].copy()
                 flast = fb[:, n_blk - 1 - (frames - 1) * N::N].copy()
                 if frames == 2:
-                    law(fb, (DU, UK, frame_terms[0].k1, KB), fb, frames=2)
+                    law(fb, (pair.DU, pair.UK, pair.terms.k1, pair.KB), fb,
+                        frames=2)
                 else:
-                    law(fb, (DU[:, 0], UK[:, 0], frame_terms[0].k1, KB[0]), fb)
+                    law(fb, terms, fb)
             else:
                 V[:, d:d + n_blk] = v_frame[:, None]
         recording = k % stride == 0
