@@ -110,6 +110,18 @@ When :mod:`symbolic.plants` itself includes the rotating frame (a probe,
 ``c F s`` and different speeds ``c F``), the validated linear boundary
 already accounts for it and the diagnosis is skipped (nan).
 
+The full simulator (``model="full"``)
+-------------------------------------
+The same search runs on the full default models (sine path, joint-space
+Euler on the cone, the documented operator with tremor and push variation)
+through *twin runs*: every member is simulated twice with the same seed,
+once on the reference and once ``e0`` off it, and the growth criterion is
+applied to the difference of their errors.  The difference follows the
+linearisation of the full simulator about its own forced trajectory (the
+operator's tremor and push, the path's curvature), so the criterion and the
+search are unchanged.  What the full simulator adds to the linear model is
+attributed in :mod:`analysis.full_model`.
+
 Excluded cases
 --------------
 Cases whose linear set has no piece containing ``0+``, whose first piece
@@ -571,6 +583,9 @@ class ValidationResult:
     linear_model_rotates : bool
         :func:`linear_model_rotates`: the validated linear model includes
         the cone's rotating error frame (then the diagnosis is skipped).
+    model : str
+        ``"canonical"`` or ``"full"`` (the simulator validated, see
+        :func:`validate_boundaries`).
     max_horizon_s : float
         Longest simulated time of a case (s).
     method : str
@@ -597,6 +612,7 @@ class ValidationResult:
     method: str
     criterion: str
     linear_model_rotates: bool = False
+    model: str = "canonical"
     settings: dict = field(default_factory=dict)
     n_simulate_calls: int = 0
     n_member_ticks: int = 0
@@ -626,7 +642,22 @@ class ValidationResult:
                                                         c.rel_disagreement_rotated)
             d["kd_linear_range"] = [min(d["kd_linear_range"][0], c.linear_boundary),
                                     max(d["kd_linear_range"][1], c.linear_boundary)]
+        lin = [c for c in self.cases if math.isfinite(c.simulated_boundary)]
         return {
+            "model": self.model,
+            # one-sided: the simulator unstable below the linear boundary
+            # (the linear bound not conservative), and the cases whose
+            # search found the simulator stable (or unstable) over the
+            # whole bracket
+            "max_nonconservative": max(
+                (max(0.0, (c.linear_boundary - c.simulated_boundary) / c.linear_boundary)
+                 for c in lin), default=math.nan),
+            "n_simulated_above_linear": sum(c.simulated_boundary > c.linear_boundary
+                                            for c in lin),
+            "n_stable_over_bracket": sum("stable at every gain" in c.note
+                                         for c in self.cases),
+            "n_unstable_over_bracket": sum("unstable at the lowest gain" in c.note
+                                           for c in self.cases),
             "max_rel_disagreement": self.max_rel_disagreement,
             "max_rel_disagreement_g": self.max_rel_disagreement_g,
             "max_rel_disagreement_rotated": self.max_rel_disagreement_rotated,
@@ -794,7 +825,7 @@ def _target_boundary(pieces, gamma_wide):
     lo, hi = pieces[0]
     if lo > 1e-9:
         return math.nan, len(pieces), (
-            f"no stable piece contains k_d = 0+ (pieces "
+            "no stable piece contains k_d = 0+ (pieces "
             + ", ".join(f"({a:.6g}, {b:.6g})" for a, b in pieces) + ")")
     if hi >= 1.0 - 1e-12:
         return math.nan, len(pieces), "stable up to k_d = 1: no boundary below 1"
@@ -808,31 +839,59 @@ def _target_boundary(pieces, gamma_wide):
 
 
 def _simulate_round(task, user, scalars, arrays, g_grid, e0, n_samples, dt,
-                    stats):
-    """One batched simulate call: cases x gains; returns errors, diverged."""
+                    stats, model="canonical", human=None):
+    """One batched simulate call: cases x gains; returns errors, diverged.
+
+    ``model="full"``: twin runs of the full simulator (see the module
+    docstring), the errors returned are the twins' difference.
+    """
     from models.simulate import simulate
 
-    from models.tasks import LinePath
+    from models.tasks import LinePath, SinePath
 
     kd = _kd_from_g(g_grid)
     kw = {k: np.asarray(v, dtype=float)[:, None] for k, v in arrays.items()}
     duration = n_samples * dt
     extra = {}
+    full = model == "full"
     if task == "path":
-        # a straight path long enough that no member reaches its end point
-        # (a member that reaches it stops, which would flatten its envelope)
+        # a path long enough that no member reaches its end point (a member
+        # that reaches it stops, which would flatten its envelope); the
+        # tool's x advances no faster than its arc length
         speed = float(np.max(kw["c"] * kw["force"]))
-        extra["path"] = LinePath(length=max(1.0, 2.0 * speed * duration + 0.1))
-    r = simulate(task, user, canonical=True, k_d=kd, initial_error=e0[:, None],
+        length = max(1.0, 2.0 * speed * duration + 0.1)
+        extra["path"] = SinePath(end=SinePath().start + length) if full \
+            else LinePath(length=length)
+    if full:
+        # twins: on the reference and e0 off it, same seed (the same
+        # operator tremor and push), along a last batch axis
+        kw = {k: v[..., None] for k, v in kw.items()}
+        e_init = e0[:, None, None] * np.array([0.0, 1.0])
+        kd_b = kd[..., None]
+        if human is not None and user == "human":
+            extra["human"] = human
+    else:
+        e_init = e0[:, None]
+        kd_b = kd
+    r = simulate(task, user, canonical=not full, k_d=kd_b, initial_error=e_init,
                  duration=duration, progress=False, **extra, **kw, **scalars)
     stats["calls"] += 1
-    stats["ticks"] += int(r.options["n_ticks"]) * kd.size
+    stats["ticks"] += int(r.options["n_ticks"]) * kd_b.size * (2 if full else 1)
     n_rec = r.errors.shape[0]
-    if n_rec < n_samples + 1 or np.any(r.metrics["completed"]):
+    errors = r.errors
+    if n_rec < n_samples + 1 and bool(np.all(r.diverged)) \
+            and not np.any(r.metrics["completed"]):
+        # every member diverged, so the run stopped early: the missing
+        # samples are nan (classify_growth: diverged, unstable)
+        pad = np.full((n_samples + 1 - n_rec,) + errors.shape[1:], np.nan)
+        errors = np.concatenate([errors, pad])
+    elif n_rec < n_samples + 1 or np.any(r.metrics["completed"]):
         raise RuntimeError(
             f"simulate recorded {n_rec} samples ({n_samples + 1} expected) or a "
             f"member stopped at the end point")
-    return r.errors, r.diverged
+    if full:
+        return errors[..., 1] - errors[..., 0], r.diverged.any(axis=-1)
+    return errors, r.diverged
 
 
 def _transition(unstable):
@@ -851,7 +910,7 @@ def _transition(unstable):
 
 def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
                         gamma=1.3, floor=1e-4, ceiling=1e2, max_samples=40000,
-                        progress=None):
+                        progress=None, model="canonical", human=None):
     """Simulated against exact linear ``k_d`` boundaries, batched.
 
     Parameters
@@ -874,6 +933,15 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         Upper limit of the horizon in samples (>= 100).
     progress : callable, optional
         Called with a one-line message after each simulate call.
+    model : {"canonical", "full"}
+        The simulator validated: its canonical configuration (the linear
+        model's assumptions: straight path, exact-rotation cone, canonical
+        operator), or the full default models (sine path, joint-space Euler
+        on the cone, the operator with tremor and push variation) through
+        twin runs (module docstring).
+    human : models.users.HumanModel, optional
+        ``model="full"``: the operator's extras (default
+        :class:`~models.users.HumanModel`, the documented operator).
 
     Returns
     -------
@@ -905,6 +973,16 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
     if isinstance(max_samples, bool) or int(max_samples) != max_samples or max_samples < 100:
         raise ValueError(f"max_samples={max_samples!r} must be an integer >= 100")
     points, max_samples = int(points), int(max_samples)
+    if model not in ("canonical", "full"):
+        raise ValueError(f"model={model!r} is not one of ('canonical', 'full')")
+    if human is not None:
+        from models.users import HumanModel
+
+        if model != "full":
+            raise ValueError("human= is only used with model='full' (the canonical "
+                             "configuration has the canonical operator)")
+        if not isinstance(human, HumanModel):
+            raise ValueError(f"human={human!r} is not a HumanModel")
     for c in cases:
         if not isinstance(c, ValidationCase):
             raise ValueError(f"cases contains {c!r}, not a ValidationCase")
@@ -950,7 +1028,8 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         def run(g_grid, rows, _arr=arr, _e0=e0, _settle=settle, _W=W):
             err, div = _simulate_round(task, user, scalars,
                                        {k: v[rows] for k, v in _arr.items()},
-                                       g_grid, _e0[rows], n_samples, dt, stats)
+                                       g_grid, _e0[rows], n_samples, dt, stats,
+                                       model, human)
             rate = np.full(g_grid.shape, np.nan)
             uns = np.zeros(g_grid.shape, bool)
             for r_i, row in enumerate(rows):
@@ -1035,9 +1114,11 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
             failed = est[m] == "failed"
             note = ""
             if failed:
+                side = ("stable at every gain" if tr[m] == -2 else
+                        "unstable at the lowest gain")
                 note = ("no simulated transition between k_d = "
                         f"{float(_kd_from_g(g_star[m] / gamma_wide)):.6g} and "
-                        f"{float(_kd_from_g(g_star[m] * gamma_wide)):.6g}")
+                        f"{float(_kd_from_g(g_star[m] * gamma_wide)):.6g} ({side})")
             elif npieces[m] > 1:
                 note = f"{npieces[m]} stable pieces; the first one's upper end"
             n_meas = int(plan["meas"][m])
@@ -1074,9 +1155,13 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         method=(f"batched grid bisection in ln g: {points} gains in "
                 f"[g*/{gamma:g}, {gamma:g} g*] (retry x{gamma:g}^2), {points} gains "
                 f"across the bracket, zero of the growth rate interpolated"),
-        criterion=("least-squares slope of ln RMS(e/e0) over windows of >= 4 "
+        criterion=(("twin runs of the full simulator (on the reference and e0 "
+                    "off it, same seed), e = their error difference; "
+                    if model == "full" else "")
+                   + "least-squares slope of ln RMS(e/e0) over windows of >= 4 "
                    f"periods after settling; unstable if diverged, |e| > {ceiling:g} e0 "
                    f"or slope > 0; stable if RMS < {floor:g} e0 or slope <= 0"),
+        model=model,
         settings=dict(resolution=resolution, kappa=kappa, points=points, gamma=gamma,
                       floor=floor, ceiling=ceiling, settle_decay=_SETTLE_DECAY,
                       e0_gse=_E0_GSE, max_samples=max_samples),
@@ -1206,8 +1291,12 @@ def plot_validation(result, axes=None):
     ax.set_aspect("equal")
     ax.set_xlabel(r"linear boundary $k_d^*$ (exact)")
     ax.set_ylabel(r"simulated boundary $k_d$")
-    ax.set_title(f"{len(result.cases)} cases, max rel. disagreement "
-                 f"{result.max_rel_disagreement:.2e}")
+    finite = [c.rel_disagreement for c in result.cases if math.isfinite(c.rel_disagreement)]
+    n_none = len(result.cases) - len(finite)
+    ax.set_title(f"{result.model} simulator: {len(result.cases)} cases"
+                 + (f" ({n_none} without a transition)" if n_none else "")
+                 + f", max rel. disagreement {max(finite, default=math.nan):.2e}",
+                 fontsize=10)
     ax.legend(fontsize=8, loc="upper left")
     arts += bx.plot([0, 1], [VALIDATION_TARGET] * 2, "k--", lw=0.8, label="2 % target")
     bx.set_yscale("log")

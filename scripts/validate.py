@@ -2,9 +2,14 @@
 
 Runs analysis.validate.validate_boundaries on the full grid (or the coarse
 one of the tests) and writes OUT/validation.csv and OUT/validation.png
-(simulated against linear boundary, identity line, +/-2 % band).  Example::
+(simulated against linear boundary, identity line, +/-2 % band).  With
+``--model full`` the full simulator (sine path, joint-space cone, the
+documented operator) is validated by twin runs instead, into
+OUT/validation_full.csv and .png; ``--extras`` adds the operator's extras
+one at a time (OUT/validation_extras.csv).  Examples::
 
     python scripts/validate.py --out paper_figs --json
+    python scripts/validate.py --model full --extras --out paper_figs
 """
 
 from __future__ import annotations
@@ -47,6 +52,13 @@ def _parser():
                         "(default 1.3)")
     p.add_argument("--max-samples", type=int, default=40000,
                    help="upper limit of a horizon in samples, >= 100 (default 40000)")
+    p.add_argument("--model", choices=("canonical", "full"), default="canonical",
+                   help="simulator configuration validated: canonical (the linear "
+                        "model's assumptions, default) or full (sine path, "
+                        "joint-space cone, documented operator; twin runs)")
+    p.add_argument("--extras", action="store_true",
+                   help="with --model full: also the cooperative defaults with the "
+                        "operator's extras one at a time (validation_extras.csv)")
     p.add_argument("--no-plot", action="store_true", help="skip validation.png")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with the summary on stdout "
@@ -59,6 +71,9 @@ def main(argv=None):
     args = parser.parse_args(argv)
     opts = dict(resolution=args.resolution, points=args.points, gamma=args.gamma,
                 max_samples=args.max_samples)
+    if args.extras and args.model != "full":
+        parser.error("--extras: needs --model full")
+    stem = "validation" if args.model == "canonical" else "validation_full"
     # validate the options before any work (exit 2 naming the option)
     try:
         validate_boundaries((), **opts)
@@ -69,9 +84,17 @@ def main(argv=None):
     t0 = time.perf_counter()
     progress = None if args.json else (
         lambda m: print(f"  [{time.perf_counter() - t0:6.1f} s] {m}", file=sys.stderr))
-    res = validate_boundaries(validation_cases(args.grid), progress=progress, **opts)
+    res = validate_boundaries(validation_cases(args.grid), progress=progress,
+                              model=args.model, **opts)
+    extras = None
+    if args.extras:
+        from analysis.full_model import operator_extras_effect, write_extras_csv
+
+        extras = operator_extras_effect(**opts)
     wall = time.perf_counter() - t0
-    csv_path = write_validation_csv(res, os.path.join(args.out, "validation.csv"))
+    csv_path = write_validation_csv(res, os.path.join(args.out, f"{stem}.csv"))
+    extras_path = None if extras is None else write_extras_csv(
+        extras, os.path.join(args.out, "validation_extras.csv"))
     png_path = None
     if not args.no_plot:
         import matplotlib
@@ -82,14 +105,21 @@ def main(argv=None):
         fig, axes = plt.subplots(1, 3, figsize=(16, 4.8))
         plot_validation(res, axes)
         fig.tight_layout()
-        png_path = atomic_savefig(fig, os.path.join(args.out, "validation.png"), dpi=120)
+        png_path = atomic_savefig(fig, os.path.join(args.out, f"{stem}.png"), dpi=120)
         plt.close(fig)
     summary = res.summary()
     summary.update(grid=args.grid, runtime_s=wall, csv=csv_path, png=png_path)
+    if extras is not None:
+        summary["extras"] = [dict(variant=r.variant, task=r.task, kd_linear=r.kd_linear,
+                                  kd_simulated=r.kd_simulated, shift_ln_g=r.shift_g,
+                                  frozen_push_prediction_ln_g=r.frozen_push_prediction,
+                                  note=r.note) for r in extras]
+        summary["extras_csv"] = extras_path
     if args.json:
         print(dumps(summary))
         return 0
-    print(f"{summary['n_cases']} cases validated ({summary['n_excluded']} excluded), "
+    print(f"{args.model} simulator: "
+          f"{summary['n_cases']} cases validated ({summary['n_excluded']} excluded), "
           f"{res.n_simulate_calls} batched simulate calls, {wall:.1f} s")
     print(f"max relative disagreement in k_d: {res.max_rel_disagreement:.3e} "
           f"(target {VALIDATION_TARGET:g}); in g = k_d/(1-k_d): "
@@ -110,7 +140,19 @@ def main(argv=None):
               f"max {res.max_rel_disagreement_rotated:.3e}")
     for x in summary["excluded"]:
         print(f"  excluded {x['task']}/{x['user']} {x['label']}: {x['reason']}")
-    print(f"wrote {csv_path}" + (f" and {png_path}" if png_path else ""))
+    if args.model == "full":
+        print(f"one-sided: largest k_d by which the simulator goes unstable below the "
+              f"linear boundary {summary['max_nonconservative']:.3e}; simulated "
+              f"boundary above the linear one in {summary['n_simulated_above_linear']} "
+              f"cases; stable over the whole bracket in "
+              f"{summary['n_stable_over_bracket']}, unstable over it in "
+              f"{summary['n_unstable_over_bracket']}")
+    for r in extras or ():
+        print(f"  {r.variant:36s} {r.task:4s} k_d* {r.kd_linear:.6f} simulated "
+              f"{r.kd_simulated:.6f}  ln(g_sim/g*) {r.shift_g:+.2e}  frozen-push "
+              f"prediction {r.frozen_push_prediction:+.2e}  {r.note}")
+    print(f"wrote {csv_path}" + (f" and {png_path}" if png_path else "")
+          + (f" and {extras_path}" if extras_path else ""))
     return 0
 
 

@@ -1,0 +1,152 @@
+"""The full simulator against the linear model (analysis/full_model.py and
+validate_boundaries(model="full")).
+
+References: the exact linear boundary (analysis.stability); the frozen-gain
+prediction of the push variation (a quadrature of the push signal, no
+simulation); the closed-form roots of the arm's own loop, checked against a
+direct iteration of its recursion; and the full simulator itself run
+directly (divergence flags).
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from analysis.full_model import (
+    OPERATOR_VARIANTS,
+    arm_admittance_radius,
+    extras_csv_text,
+    frozen_push_shift,
+    operator_extras_effect,
+)
+from analysis.validate import ValidationCase, validate_boundaries
+from models.params import paper_design
+from models.simulate import simulate
+from models.users import HumanModel
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MK = ValidationCase.make
+
+
+def _ln_g_shift(c):
+    g = lambda k: k / (1.0 - k)  # noqa: E731
+    return math.log(g(c.simulated_boundary) / g(c.linear_boundary))
+
+
+@pytest.fixture(scope="module")
+def extras():
+    return {(r.variant, r.task): r for r in operator_extras_effect(resolution=0.005)}
+
+
+def test_full_simulator_at_the_paper_designs():
+    res = validate_boundaries([MK("path", "perfect"), MK("path", "human"),
+                               MK("rcm", "perfect"), MK("rcm", "human")],
+                              resolution=0.005, model="full")
+    assert res.model == "full" and "twin runs" in res.criterion
+    by = {(c.case.task, c.case.user): c for c in res.cases}
+    assert len(by) == 4
+    for key, c in by.items():
+        assert c.estimate == "interpolated", key
+    # the perfect user on the sine path and on the joint-space cone: the
+    # straight-path / exact-rotation linear model holds to 0.5 % in g
+    assert abs(_ln_g_shift(by["path", "perfect"])) < 5e-3
+    assert abs(_ln_g_shift(by["rcm", "perfect"])) < 5e-3
+    # the operator: the shift is the push variation's frozen-gain prediction
+    for task in ("path", "rcm"):
+        c = by[task, "human"]
+        pred = frozen_push_shift(task, HumanModel(), settle_s=c.settle_s,
+                                 horizon_s=c.horizon_s)
+        assert abs(_ln_g_shift(c) - pred) < 4e-3, (task, _ln_g_shift(c), pred)
+    # on the cone it is large enough to matter: the simulator goes unstable
+    # below the linear boundary (measured -2.3 % in g)
+    assert _ln_g_shift(by["rcm", "human"]) < -0.01
+    s = res.summary()
+    assert s["model"] == "full" and s["max_nonconservative"] > 0
+
+
+def test_operator_extras_one_at_a_time(extras):
+    assert {v for v, _ in extras} == set(OPERATOR_VARIANTS)
+    for task in ("path", "rcm"):
+        # without push variation (tremor, display, or neither) the full
+        # simulator's boundary is the linear one to 0.1 % in g
+        for v in ("no extras (sees the display)", "tremor only",
+                  "canonical (sees the true error)"):
+            r = extras[v, task]
+            assert abs(r.shift_g) < 1e-3, (v, task, r.shift_g)
+            assert r.frozen_push_prediction == 0.0
+        # the push variation alone carries the documented operator's shift
+        doc, push = extras["documented operator", task], extras["push variation only", task]
+        assert abs(doc.shift_g - push.shift_g) < 1e-3
+        assert abs(push.shift_g - push.frozen_push_prediction) < 4e-3
+    # the van Beek arm: the path keeps a boundary; the cone is unstable at
+    # every searched gain (the arm's own loop, below)
+    assert math.isfinite(extras["documented operator + van Beek arm", "path"].kd_simulated)
+    cone = extras["documented operator + van Beek arm", "rcm"]
+    assert math.isnan(cone.kd_simulated) and "unstable at the lowest gain" in cone.note
+    text = extras_csv_text(list(extras.values()))
+    assert text.splitlines()[0].startswith("variant,task,label,kd_linear")
+    assert len(text.splitlines()) == 1 + len(extras)
+
+
+def test_arm_loop_roots_against_its_recursion_and_the_simulator():
+    # reference 1: iterate the recursion of the module docstring directly
+    T, d = 1.0 / 300.0, 1
+    arm = HumanModel().with_arm()
+    M, B, K = arm.arm_mass, arm.arm_damping, arm.arm_stiffness
+    for task, c, ct, r2 in (("rcm", 5.0, 0.3, arm.lever_arm ** 2),
+                            ("rcm", 5.0, 0.05, arm.lever_arm ** 2),
+                            ("path", 0.004, 0.3, 1.0)):
+        a = T * c * ct * r2
+        rho = arm_admittance_radius(task, arm, c=c, c_tau=ct)
+        e = [0.0] * (d + 3) + [1e-6]
+        for _ in range(400 if rho > 1.01 else 3000):
+            k = len(e) - 1
+            e.append(e[k] - a * (M / T**2 * (e[k - d] - 2 * e[k - d - 1] + e[k - d - 2])
+                                 + B / T * (e[k - d] - e[k - d - 1]) + K * e[k - d]))
+        tail = np.abs(np.array(e[-200:]))
+        if rho > 1.01:  # growth per tick from the last 200 ticks' envelope
+            rate = math.log(tail[100:].max() / tail[:100].max()) / 100
+            assert rate == pytest.approx(math.log(rho), rel=0.05)
+        else:
+            assert rho < 1.0 + 1e-9 and tail.max() < 1e-3
+    # reference 2: the full simulator with the arm at k_d = 0
+    cone = simulate("rcm", "human", k_d=0.0, duration=1.0, human=arm, progress=False)
+    assert bool(cone.diverged) and arm_admittance_radius("rcm") > 1.5
+    path = simulate("path", "human", k_d=0.0, duration=3.0, human=arm, progress=False)
+    assert not bool(path.diverged) and arm_admittance_radius("path") < 1.0
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="model='x'"):
+        validate_boundaries((), model="x")
+    with pytest.raises(ValueError, match="human= is only used with model='full'"):
+        validate_boundaries((), human=HumanModel())
+    with pytest.raises(ValueError, match="is not a HumanModel"):
+        validate_boundaries((), model="full", human="arm")
+    with pytest.raises(ValueError, match="cooperative"):
+        operator_extras_effect([MK("path", "perfect")])
+    with pytest.raises(ValueError, match="settle_s"):
+        frozen_push_shift("rcm", HumanModel(), settle_s=2.0, horizon_s=1.0)
+    with pytest.raises(ValueError, match="unknown design keywords"):
+        arm_admittance_radius("rcm", force=2.0)
+    assert paper_design("rcm", "human")["c"] == 5.0  # the docstring's c
+
+
+def test_script_full_model(tmp_path):
+    script = os.path.join(ROOT, "scripts", "validate.py")
+    bad = subprocess.run([sys.executable, script, "--extras"], capture_output=True,
+                         text=True)
+    assert bad.returncode == 2 and "--extras" in bad.stderr
+    ok = subprocess.run([sys.executable, script, "--model", "full", "--grid", "coarse",
+                         "--resolution", "0.05", "--points", "4", "--no-plot", "--json",
+                         "--out", str(tmp_path)], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    out = json.loads(ok.stdout)
+    assert out["model"] == "full" and out["n_cases"] == 10
+    assert os.path.exists(tmp_path / "validation_full.csv")
+    assert not os.path.exists(tmp_path / "validation.csv")
