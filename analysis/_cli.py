@@ -29,7 +29,7 @@ import tempfile
 
 import numpy as np
 
-from models.params import TASKS, USERS, paper_design
+from models.params import ARM_KEYWORDS, TASKS, USERS, paper_design
 
 __all__ = [
     "MODEL_OPTIONS",
@@ -64,19 +64,30 @@ _HELP = {
     "human_gain": "human corrective gain K_h >= 0 (N/m; N m/rad for the cone; human user)",
     "human_delay": "human visuomotor delay (s, whole ticks; human user)",
     "error_scale": "measured-error unit per m (path) or per rad (cone), > 0",
+    "arm_mass": "operator's arm mass M >= 0 along the error (kg; human user; default 0: "
+                "no arm; van Beek et al. 2015: 0.554)",
+    "arm_damping": "operator's arm damping B >= 0 (N s/m; human user; van Beek: 6.45)",
+    "arm_stiffness": "operator's arm stiffness K >= 0 (N/m; human user; van Beek: 135)",
+    "lever_arm": "cone: remote centre to hand r > 0 (m, default 0.1)",
 }
+
+#: Options of the operator's arm impedance (``add_model_options(arm=True)``).
+ARM_OPTIONS = ARM_KEYWORDS
 
 
 def option_for(key):
     """``"--servo-delay"`` for ``"servo_delay"``; None for other names."""
-    return "--" + key.replace("_", "-") if key in MODEL_OPTIONS + ("task", "user") else None
+    return "--" + key.replace("_", "-") if key in MODEL_OPTIONS + ARM_OPTIONS + (
+        "task", "user") else None
 
 
-def add_model_options(parser, k_d=True):
-    """Add ``--c``, ``--c-tau``, ... (``--k-d`` if ``k_d``), default None."""
+def add_model_options(parser, k_d=True, arm=False):
+    """Add ``--c``, ``--c-tau``, ... (``--k-d`` if ``k_d``; ``--arm-mass``,
+    ``--arm-damping``, ``--arm-stiffness``, ``--lever-arm`` if ``arm``),
+    default None."""
     group = parser.add_argument_group(
         "model (SI units; default: models.params.paper_design(task, user))")
-    for key in MODEL_OPTIONS:
+    for key in MODEL_OPTIONS + (ARM_OPTIONS if arm else ()):
         if key == "k_d" and not k_d:
             continue
         group.add_argument(option_for(key), dest=key, type=float, default=None,
@@ -90,7 +101,7 @@ def add_design_arguments(parser, *, k_d=False, json_help=None):
                         help="rcm (cone, section IV) or path (section V)")
     parser.add_argument("--user", required=True, choices=USERS,
                         help="perfect (autonomous) or human (operator model)")
-    add_model_options(parser, k_d=k_d)
+    add_model_options(parser, k_d=k_d, arm=True)
     parser.add_argument("--json", action="store_true",
                         help=json_help or "print one JSON object on stdout "
                         "(infinite or undefined numbers are null)")
@@ -105,7 +116,7 @@ def build_parser(prog, description, *, k_d=False, json_help=None, epilog=None):
 
 def model_keywords(args):
     """The model keywords given on the command line (None dropped)."""
-    return {k: getattr(args, k) for k in MODEL_OPTIONS
+    return {k: getattr(args, k) for k in MODEL_OPTIONS + ARM_OPTIONS
             if getattr(args, k, None) is not None}
 
 
@@ -119,7 +130,7 @@ def name_option(msg):
     key = msg.split("=", 1)[0].strip()
     opt = option_for(key)
     if opt is None:  # messages like "param arrays ..." or "bounds=..."
-        for k in sorted(MODEL_OPTIONS, key=len, reverse=True):
+        for k in sorted(MODEL_OPTIONS + ARM_OPTIONS, key=len, reverse=True):
             if f"{k}=" in msg:
                 opt = option_for(k)
                 break

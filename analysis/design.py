@@ -105,10 +105,10 @@ def _t99(rho, dt):
 def _design_keywords(task, user, params, func):
     from models.params import paper_design
 
-    from .stability import DESIGN_KEYWORDS
+    from .stability import MODEL_KEYWORDS
 
     for key in params:
-        if key not in DESIGN_KEYWORDS or key in ("k_d", "force"):
+        if key not in MODEL_KEYWORDS or key in ("k_d", "force"):
             why = (" (it is designed here)" if key == "k_d" else
                    " (give force_range / forces)" if key == "force" else "")
             raise TypeError(
@@ -655,10 +655,10 @@ def kd_schedule(task, user, *, forces, target=None, **params):
     """
     from models.params import paper_design
 
-    from .stability import DESIGN_KEYWORDS
+    from .stability import MODEL_KEYWORDS
 
     for key in params:
-        if key not in DESIGN_KEYWORDS:
+        if key not in MODEL_KEYWORDS:
             raise TypeError(
                 f"kd_schedule() got an unexpected keyword argument {key!r}")
     kw = paper_design(task, user)

@@ -52,7 +52,10 @@ the error obeys, with ``d`` ticks of servo delay and ``a = T c c_tau r^2``,
 a loop of its own that the fixture's linear model does not contain.
 :func:`arm_admittance_radius` returns its spectral radius: on the cone
 (``c = 5`` rad/(N m s), ``r = 0.1`` m) the inertial term alone,
-``c c_tau M r^2 / T = 2.5``, makes it unstable at every ``k_d``.
+``c c_tau M r^2 / T = 2.5``, makes it unstable at every ``k_d``.  The
+linear model has the same loop inside it when given the arm keywords
+(:func:`symbolic.plant_arrays`), so its stable set is then empty on the
+cone.
 
 Examples
 --------
@@ -84,6 +87,8 @@ def _variants():
         ("push variation only", H(tremor=0.0)),
         ("tremor only", H(push_variation=0.0)),
         ("canonical (sees the true error)", H.canonical()),
+        ("van Beek arm only (sees the display)",
+         H(push_variation=0.0, tremor=0.0).with_arm()),
         ("documented operator + van Beek arm", H().with_arm()),
     )
 
@@ -225,8 +230,10 @@ def operator_extras_effect(cases=None, *, variants=None, resolution=0.005, **kw)
         Cooperative cases (default: both tasks at the paper's design).
     variants : sequence of (str, HumanModel), optional
         Default: the documented operator, no extras, push variation only,
-        tremor only, the canonical operator (sees the true error), and the
-        documented operator with the van Beek arm (:data:`OPERATOR_VARIANTS`).
+        tremor only, the canonical operator (sees the true error), the van
+        Beek arm alone and with the documented operator
+        (:data:`OPERATOR_VARIANTS`).  With an arm, the linear boundary
+        includes it (``symbolic.plant_arrays(arm_mass=...)``).
     resolution : float
         As :func:`analysis.validate.validate_boundaries`.
     **kw

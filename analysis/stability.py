@@ -58,7 +58,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models.params import paper_design
+from models.params import ARM_KEYWORDS, paper_design
 
 from ._common import (
     _affine_rank_one,
@@ -79,6 +79,7 @@ __all__ = [
     "stable_intervals",
     "stable_kd_intervals_batch",
     "DESIGN_KEYWORDS",
+    "MODEL_KEYWORDS",
     "SCAN_PARAMETERS",
 ]
 
@@ -88,6 +89,10 @@ DESIGN_KEYWORDS = (
     "sensor_period", "sensor_latency", "human_gain", "human_delay",
     "error_scale",
 )
+
+#: Every keyword of the linear model: :data:`DESIGN_KEYWORDS` and the
+#: operator's optional arm impedance (:data:`models.params.ARM_KEYWORDS`).
+MODEL_KEYWORDS = DESIGN_KEYWORDS + ARM_KEYWORDS
 
 #: Keywords that may be arrays in :func:`symbolic.plant_arrays`.
 _ARRAY_KEYWORDS = ("c", "c_tau", "k_d", "force", "human_gain", "error_scale")
@@ -237,7 +242,7 @@ class StableSet:
 def _design(task, user, params, *, func, exclude=()):
     """Fill the model keywords from :func:`paper_design`; reject unknowns."""
     for key in params:
-        if key not in DESIGN_KEYWORDS or key in exclude:
+        if key not in MODEL_KEYWORDS or key in exclude:
             extra = f" ({func}() scans it)" if key in exclude else ""
             raise TypeError(
                 f"{func}() got an unexpected keyword argument {key!r}{extra}")

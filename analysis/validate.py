@@ -941,7 +941,9 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         twin runs (module docstring).
     human : models.users.HumanModel, optional
         ``model="full"``: the operator's extras (default
-        :class:`~models.users.HumanModel`, the documented operator).
+        :class:`~models.users.HumanModel`, the documented operator).  With
+        an arm impedance, the linear boundary includes it too (the
+        ``arm_*`` keywords of :func:`symbolic.plant_arrays`).
 
     Returns
     -------
@@ -997,9 +999,15 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
     results = [None] * len(cases)
     for (task, user, struct), idx in groups.items():
         scalars = dict(struct)
+        # the linear model's keywords: the simulator's, and the operator's
+        # arm impedance when the full simulator's operator has one
+        lin_sc = dict(scalars)
+        if model == "full" and user == "human" and human is not None and human.has_arm:
+            lin_sc.update(arm_mass=human.arm_mass, arm_damping=human.arm_damping,
+                          arm_stiffness=human.arm_stiffness, lever_arm=human.lever_arm)
         designs = [cases[i].design() for i in idx]
         arrays = {k: np.array([d[k] for d in designs]) for k in _BATCH_KEYWORDS}
-        lin = stable_kd_intervals_batch(task, user, **scalars, **arrays)
+        lin = stable_kd_intervals_batch(task, user, **lin_sc, **arrays)
         keep, kd_star, npieces = [], [], []
         for j, i in enumerate(idx):
             pieces = tuple(lin.intervals[j])
@@ -1015,7 +1023,7 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         keep = np.array(keep)
         kd_star = np.array(kd_star)
         arr = {k: v[keep] for k, v in arrays.items()}
-        plan = _plan(task, user, scalars, arr, kd_star, resolution=resolution,
+        plan = _plan(task, user, lin_sc, arr, kd_star, resolution=resolution,
                      kappa=kappa, max_samples=max_samples)
         dt = plan["dt"]
         W = plan["window"]
@@ -1090,7 +1098,7 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         if task == "rcm" and not model_rotates:
             cosd = np.cos(delta)
             rot = stable_kd_intervals_batch(
-                task, user, **{k: v for k, v in scalars.items() if k != "error_scale"},
+                task, user, **{k: v for k, v in lin_sc.items() if k != "error_scale"},
                 **{k: v for k, v in arr.items() if k != "human_gain"},
                 error_scale=scalars["error_scale"] * cosd,
                 human_gain=arr["human_gain"] * cosd)
@@ -1103,9 +1111,9 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         if ok.size:
             arr_ok = {k: v[ok] for k, v in arr.items()}
             rl_lo[ok] = np.log(_spectral_radius(
-                _plant_A(task, user, scalars, arr_ok, _kd_from_g(lo_g[ok])).A)) / dt
+                _plant_A(task, user, lin_sc, arr_ok, _kd_from_g(lo_g[ok])).A)) / dt
             rl_hi[ok] = np.log(_spectral_radius(
-                _plant_A(task, user, scalars, arr_ok, _kd_from_g(hi_g[ok])).A)) / dt
+                _plant_A(task, user, lin_sc, arr_ok, _kd_from_g(hi_g[ok])).A)) / dt
         for m, j in enumerate(keep):
             i = idx[j]
             kl = float(kd_star[m])

@@ -70,6 +70,11 @@ PIXELS_PER_METRE = 1.0 / PIXEL_PITCH
 #: The paper's closed-loop gains (section IV.B): trial and error.
 PAPER_KD = {"perfect": 0.5, "human": 0.08}
 
+#: Keywords of the operator's passive arm impedance in the linear model
+#: (:func:`symbolic.plant_arrays`; off unless given, human user only).  The
+#: simulator's are :class:`models.users.HumanModel` fields of the same names.
+ARM_KEYWORDS = ("arm_mass", "arm_damping", "arm_stiffness", "lever_arm")
+
 TASKS = ("rcm", "path")
 USERS = ("perfect", "human")
 

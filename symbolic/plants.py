@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models._checks import check_range
+from models._checks import check_range, check_time
 
 from .timing import structure_of
 
@@ -138,9 +138,50 @@ def _check_param(value, name, lo, hi, *, lo_open, hi_open, unit=""):
                        unit=unit)
 
 
+def _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness, lever_arm, T):
+    """Validated arm impedance as the coefficients ``(c0, c1, c2)`` of
+    ``f_a = -(c0 e[k] + c1 e[k-1] + c2 e[k-2])``, or None when it is off.
+
+    ``f_a = -r^2 (M e'' + B e' + K e)`` with the backward differences of the
+    simulator (``models.simulate``): ``c0 = r^2 (M/T^2 + B/T + K)``, ``c1 =
+    -r^2 (2 M/T^2 + B/T)``, ``c2 = r^2 M/T^2``; ``r`` the lever arm on the
+    cone (m), 1 on the path.
+    """
+    vals = {}
+    for name, v, unit in (("arm_mass", arm_mass, "kg"),
+                          ("arm_damping", arm_damping, "N s/m"),
+                          ("arm_stiffness", arm_stiffness, "N/m"),
+                          ("lever_arm", lever_arm, "m")):
+        a = _check_param(v, name, 0.0, None, lo_open=(name == "lever_arm"),
+                         hi_open=True, unit=unit)
+        if a.ndim:
+            raise ValueError(f"{name} must be a scalar (got shape {a.shape})")
+        vals[name] = float(a)
+    M, B, K = vals["arm_mass"], vals["arm_damping"], vals["arm_stiffness"]
+    if not (M or B or K):
+        return None
+    if user != "human":
+        raise ValueError(
+            f"arm_mass={M:g}, arm_damping={B:g}, arm_stiffness={K:g} are not "
+            f"allowed with user={user!r} (allowed: 0; the arm is the operator's, "
+            f"use user='human')")
+    r2 = vals["lever_arm"] ** 2 if task == "rcm" else 1.0
+    return (r2 * (M / T**2 + B / T + K), -r2 * (2.0 * M / T**2 + B / T),
+            r2 * M / T**2)
+
+
+def _arm_checked(task, user, arm_mass, arm_damping, arm_stiffness, lever_arm,
+                 servo_period):
+    """:func:`_arm_terms` after the task, user and servo period checks."""
+    _check_task_user(task, user)
+    T = check_time(servo_period, "servo_period", positive=True)
+    return _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness,
+                      lever_arm, T)
+
+
 def _validate(task, user, c, c_tau, k_d, force, human_gain, error_scale,
               servo_period, servo_delay, sensor_period, sensor_latency,
-              human_delay):
+              human_delay, arm=False):
     _check_task_user(task, user)
     unit_c = "m/(N s)" if task == "path" else "rad/(N m s)"
     p = dict(
@@ -166,7 +207,8 @@ def _validate(task, user, c, c_tau, k_d, force, human_gain, error_scale,
         raise ValueError(f"parameter arrays do not broadcast: {shapes}") from exc
     st = structure_of(servo_period=servo_period, servo_delay=servo_delay,
                       sensor_period=sensor_period,
-                      sensor_latency=sensor_latency, human_delay=human_delay)
+                      sensor_latency=sensor_latency, human_delay=human_delay,
+                      arm=arm)
     if user == "perfect":
         if np.any(p["human_gain"] != 0):
             raise ValueError(
@@ -223,11 +265,16 @@ def _coefficients(task, user, p, shape):
 # --------------------------------------------------------------------------
 # assembly
 # --------------------------------------------------------------------------
-def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None):
+def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None,
+              arm=None):
     """Shift-register matrices (numpy) for coefficient arrays of one shape.
 
     ``km`` (``shape + (N,)``) and ``kh`` (``shape``) are the per-tick
     rotation factors of the fixture and human terms, or None (all 1).
+    ``arm``: the ``(c0, c1, c2)`` of :func:`_arm_terms` (the arm's force,
+    like the human's, enters through ``beta_h`` with the factor ``kh``:
+    it acts along the current error direction, ``d`` ticks before it is
+    applied), or None.
     """
     shape = bm.shape
     d, N = st.servo_delay_ticks, st.sensor_ticks
@@ -237,6 +284,10 @@ def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None):
     vrow[..., 0] = be
     if human:
         vrow[..., st.human_index] -= bh * Kh if kh is None else bh * Kh * kh
+    if arm is not None:  # v += beta_h f_a, f_a = -(c0 e + c1 e[k-1] + c2 e[k-2])
+        ba = bh if kh is None else bh * kh
+        for col, coef in zip((0, d + 1, d + 2), arm):
+            vrow[..., col] -= ba * coef
     M = np.zeros(shape + (nt, nt))
     b = np.zeros(shape + (nt,))
     if d == 0:
@@ -294,7 +345,8 @@ def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None):
 def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
                  servo_period, servo_delay=0.0, sensor_period=None,
                  sensor_latency=0.0, human_gain=0.0, human_delay=0.0,
-                 error_scale=1.0):
+                 error_scale=1.0, arm_mass=0.0, arm_damping=0.0,
+                 arm_stiffness=0.0, lever_arm=0.1):
     """Stacked matrices of the linearised loop for arrays of parameters.
 
     Pure numpy on stacked arrays (no loop over parameter points); the
@@ -330,6 +382,17 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
         Human visuomotor delay (s), whole ticks; 0 for ``user="perfect"``.
     error_scale : float or array_like, optional
         Measured-error unit per metre (per radian for the cone), > 0.
+    arm_mass, arm_damping, arm_stiffness : float, optional
+        The operator's passive arm impedance along the error direction (kg,
+        N s/m, N/m; scalars >= 0, default 0: off; ``user="human"`` only), as
+        :class:`models.users.HumanModel`: the force ``-r^2 (M e'' + B e' +
+        K e)`` from backward differences of the true error at the servo
+        rate, through the same admittance as the operator's corrective
+        force.  Ranges 0.5-3 kg, 2-50 N s/m, 0.1-1 kN/m; one fit is
+        ``models.users.ARM_VAN_BEEK_2015``.
+    lever_arm : float, optional
+        Cone: distance from the remote centre to the hand (m, > 0, default
+        0.1), the ``r`` above; unused on the path (``r = 1``).
 
     Returns
     -------
@@ -361,15 +424,18 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
     """
     if kind not in _KINDS:
         raise ValueError(f"kind={kind!r} is not one of {_KINDS}")
+    arm = _arm_checked(task, user, arm_mass, arm_damping, arm_stiffness,
+                       lever_arm, servo_period)
     p, shape, st, T, dt = _validate(
         task, user, c, c_tau, k_d, force, human_gain, error_scale,
-        servo_period, servo_delay, sensor_period, sensor_latency, human_delay)
+        servo_period, servo_delay, sensor_period, sensor_latency, human_delay,
+        arm=arm is not None)
     be, bm, bh = _coefficients(task, user, p, shape)
     km, kh = _rotation(task, user, p, shape, st, T)
     Kh = np.broadcast_to(p["human_gain"], shape)
     s = np.broadcast_to(p["error_scale"], shape)
     A, B, C, D = _assemble(st, T, be, bm, bh, Kh, s, user == "human", kind,
-                           km, kh)
+                           km, kh, arm)
     return PlantArrays(A, B, C, D, dt, st.state_names(), st.as_dict(), kind)
 
 
@@ -480,7 +546,9 @@ def _statespace(pa, task, user):
 
 def closed_loop(task, user, *, c, c_tau, k_d, force, servo_period,
                 servo_delay=0.0, sensor_period=None, sensor_latency=0.0,
-                human_gain=0.0, human_delay=0.0, error_scale=1.0):
+                human_gain=0.0, human_delay=0.0, error_scale=1.0,
+                arm_mass=0.0, arm_damping=0.0, arm_stiffness=0.0,
+                lever_arm=0.1):
     """Linearised closed loop of the fixture as a python-control system.
 
     Input ``r`` (error units): a reference offset, the fixture's error input
@@ -493,7 +561,8 @@ def closed_loop(task, user, *, c, c_tau, k_d, force, servo_period,
     Parameters
     ----------
     task, user, c, c_tau, k_d, force, servo_period, servo_delay,
-    sensor_period, sensor_latency, human_gain, human_delay, error_scale
+    sensor_period, sensor_latency, human_gain, human_delay, error_scale,
+    arm_mass, arm_damping, arm_stiffness, lever_arm
         As for :func:`plant_arrays`, scalars only.
 
     Returns
@@ -517,13 +586,17 @@ def closed_loop(task, user, *, c, c_tau, k_d, force, servo_period,
                       force=force, servo_period=servo_period,
                       servo_delay=servo_delay, sensor_period=sensor_period,
                       sensor_latency=sensor_latency, human_gain=human_gain,
-                      human_delay=human_delay, error_scale=error_scale)
+                      human_delay=human_delay, error_scale=error_scale,
+                      arm_mass=arm_mass, arm_damping=arm_damping,
+                      arm_stiffness=arm_stiffness, lever_arm=lever_arm)
     return _statespace(pa, task, user)
 
 
 def fixture_loop(task, user, *, c, c_tau, k_d, force, servo_period,
                  servo_delay=0.0, sensor_period=None, sensor_latency=0.0,
-                 human_gain=0.0, human_delay=0.0, error_scale=1.0):
+                 human_gain=0.0, human_delay=0.0, error_scale=1.0,
+                 arm_mass=0.0, arm_damping=0.0, arm_stiffness=0.0,
+                 lever_arm=0.1):
     """Fixture loop broken at the fixture's error input, ``L(z)``.
 
     Input ``x``: the fixture's error input (error units).  Output:
@@ -535,7 +608,8 @@ def fixture_loop(task, user, *, c, c_tau, k_d, force, servo_period,
     Parameters
     ----------
     task, user, c, c_tau, k_d, force, servo_period, servo_delay,
-    sensor_period, sensor_latency, human_gain, human_delay, error_scale
+    sensor_period, sensor_latency, human_gain, human_delay, error_scale,
+    arm_mass, arm_damping, arm_stiffness, lever_arm
         As for :func:`plant_arrays`, scalars only.
 
     Returns
@@ -554,7 +628,9 @@ def fixture_loop(task, user, *, c, c_tau, k_d, force, servo_period,
                       force=force, servo_period=servo_period,
                       servo_delay=servo_delay, sensor_period=sensor_period,
                       sensor_latency=sensor_latency, human_gain=human_gain,
-                      human_delay=human_delay, error_scale=error_scale)
+                      human_delay=human_delay, error_scale=error_scale,
+                      arm_mass=arm_mass, arm_damping=arm_damping,
+                      arm_stiffness=arm_stiffness, lever_arm=lever_arm)
     return _statespace(pa, task, user)
 
 
@@ -596,17 +672,24 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
                                 servo_period, servo_delay=0.0,
                                 sensor_period=None, sensor_latency=0.0,
                                 human_gain=0.0, human_delay=0.0,
-                                error_scale=1.0, method="auto"):
+                                error_scale=1.0, arm_mass=0.0,
+                                arm_damping=0.0, arm_stiffness=0.0,
+                                lever_arm=0.1, method="auto"):
     r"""Coefficients of ``det(z I - A)`` of the closed loop, vectorised.
 
     From the structure (exact closed forms, ``method="structure"``), with
     the rotation factors ``kappa`` of :func:`rotation_factors` (all 1 for
     the path):
 
-    * ``N = 1``: with ``m = max(L, d_h)`` (``d_h = 0`` for the perfect user)
+    * ``N = 1``: with ``m = max(L, d_h)`` (``d_h = 0`` for the perfect user;
+      at least 2 with the arm)
 
       .. math:: p(z) = z^{d+m}(z - 1) + T a \kappa(d+L)\, z^{m-L}
-                + T h \kappa(d)\, z^{m-d_h};
+                + T h \kappa(d)\, z^{m-d_h}
+                + T \beta_h \kappa(d) (c_0 z^m + c_1 z^{m-1} + c_2 z^{m-2}),
+
+      the last term the arm's (``c_i`` of its backward differences, see
+      :func:`plant_arrays`);
 
     * ``N > 1``, perfect user, ``d = qN + \rho`` (``0 <= \rho < N``): the
       frame-rate polynomial ``z^{q+L+1}(z-1) + T a(K_1 z + K_2)`` with
@@ -628,7 +711,8 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
     Parameters
     ----------
     task, user, c, c_tau, k_d, force, servo_period, servo_delay,
-    sensor_period, sensor_latency, human_gain, human_delay, error_scale
+    sensor_period, sensor_latency, human_gain, human_delay, error_scale,
+    arm_mass, arm_damping, arm_stiffness, lever_arm
         As for :func:`plant_arrays` (arrays broadcast).
     method : {"auto", "structure", "det", "eig"}
         ``"auto"`` uses the closed form where it exists, else ``"eig"``.
@@ -654,10 +738,15 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
               servo_period=servo_period, servo_delay=servo_delay,
               sensor_period=sensor_period, sensor_latency=sensor_latency,
               human_gain=human_gain, human_delay=human_delay,
-              error_scale=error_scale)
+              error_scale=error_scale, arm_mass=arm_mass,
+              arm_damping=arm_damping, arm_stiffness=arm_stiffness,
+              lever_arm=lever_arm)
+    arm = _arm_checked(task, user, arm_mass, arm_damping, arm_stiffness,
+                       lever_arm, servo_period)
     p, shape, st, T, _ = _validate(
         task, user, c, c_tau, k_d, force, human_gain, error_scale,
-        servo_period, servo_delay, sensor_period, sensor_latency, human_delay)
+        servo_period, servo_delay, sensor_period, sensor_latency, human_delay,
+        arm=arm is not None)
     from .derive import linearise
 
     closed_form = linearise(task, user).beta_e == 0 and (
@@ -692,6 +781,10 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
         coef[..., n - (m - L)] += Ta * km[..., 0]
         if user == "human":
             coef[..., n - (m - dh)] += Th * kh
+        if arm is not None:
+            Tb = T * bh * kh
+            for j, ci in enumerate(arm):  # c_j z^(m-j)
+                coef[..., n - (m - j)] += Tb * ci
         return coef
     q, rho = divmod(d, N)
     # core polynomial placed at the top; the rest are zero roots

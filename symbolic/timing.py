@@ -66,12 +66,17 @@ class Structure:
         ``L``, sensor latency (frames).
     human_delay_ticks : int
         ``d_h``, human visuomotor delay (ticks).
+    arm : bool
+        The operator's passive arm impedance is on: its backward
+        differences need ``e[k-1]`` and ``e[k-2]``, so the error line has at
+        least two states.
     """
 
     servo_delay_ticks: int
     sensor_ticks: int
     latency_frames: int
     human_delay_ticks: int
+    arm: bool = False
 
     @property
     def merged(self):
@@ -83,7 +88,8 @@ class Structure:
     def error_line(self):
         """Length ``m`` of the delay line of past true errors (ticks)."""
         N, L, dh = self.sensor_ticks, self.latency_frames, self.human_delay_ticks
-        return max(dh, L * N) if self.merged else dh
+        m = max(dh, L * N) if self.merged else dh
+        return max(m, 2) if self.arm else m
 
     @property
     def frame_line(self):
@@ -152,7 +158,7 @@ def _whole(ratio, name, value, unit_name, unit):
 
 
 def structure_of(*, servo_period, servo_delay=0.0, sensor_period=None,
-                 sensor_latency=0.0, human_delay=0.0):
+                 sensor_latency=0.0, human_delay=0.0, arm=False):
     """Validated integer timing structure of the canonical loop.
 
     Parameters
@@ -168,6 +174,8 @@ def structure_of(*, servo_period, servo_delay=0.0, sensor_period=None,
         Sensor latency (s), a whole number ``L >= 0`` of frames.
     human_delay : float, optional
         Human visuomotor delay (s), a whole number ``d_h >= 0`` of ticks.
+    arm : bool, optional
+        The operator's arm impedance is modelled (``Structure.arm``).
 
     Returns
     -------
@@ -206,4 +214,4 @@ def structure_of(*, servo_period, servo_delay=0.0, sensor_period=None,
         )
     L = _whole(lat / Ts, "sensor_latency", lat, "sensor_period", Ts)
     dh = _whole(hd / T, "human_delay", hd, "servo_period", T)
-    return Structure(d, N, L, dh)
+    return Structure(d, N, L, dh, bool(arm))

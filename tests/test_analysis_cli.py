@@ -102,6 +102,12 @@ def test_root_locus_png_subprocess(tmp_path):
     ("root_locus.py", ["--task", "rcm", "--user", "human", "--sensor-latency", "0.001"],
      "--sensor-latency"),
     ("root_locus.py", ["--task", "rcm", "--user", "human", "--force", "abc"], "--force"),
+    ("stable_kd.py", ["--task", "rcm", "--user", "perfect", "--arm-mass", "0.5"],
+     "--arm-mass"),
+    ("margins.py", ["--task", "rcm", "--user", "human", "--arm-stiffness", "-1"],
+     "--arm-stiffness"),
+    ("stable_kd.py", ["--task", "rcm", "--user", "human", "--arm-mass", "0.5",
+                      "--lever-arm", "0"], "--lever-arm"),
 ])
 def test_invalid_values_exit_2_naming_the_option(script, argv, option, capsys):
     mod = _load(script)
@@ -126,3 +132,22 @@ def test_cli_helpers():
     assert _cli.json_safe({"a": math.inf, "b": [1.5, math.nan], "c": (1, True)}) == \
         {"a": None, "b": [1.5, None], "c": [1, True]}
     json.loads(_cli.dumps({"x": float("inf")}))
+
+
+def test_arm_options_in_process(capsys):
+    # reference: the library call with the same keywords
+    mod = _load("stable_kd.py")
+    arm = dict(arm_mass=0.554, arm_damping=6.45, arm_stiffness=135.0)
+    argv = ["--task", "path", "--user", "human", "--arm-mass", "0.554",
+            "--arm-damping", "6.45", "--arm-stiffness", "135", "--json"]
+    assert mod.main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    ref = stable_kd_intervals("path", "human", **arm).intervals
+    assert out["intervals"] == [[pytest.approx(a, abs=1e-12), pytest.approx(b, abs=1e-12)]
+                                for a, b in ref]
+    assert ref[0][1] != stable_kd_intervals("path", "human").intervals[0][1]
+    assert out["parameters"]["arm_mass"] == 0.554
+    # on the cone the arm leaves no stable k_d
+    assert mod.main(["--task", "rcm", "--user", "human", "--arm-mass", "0.554",
+                     "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["intervals"] == []

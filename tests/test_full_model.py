@@ -83,11 +83,19 @@ def test_operator_extras_one_at_a_time(extras):
         doc, push = extras["documented operator", task], extras["push variation only", task]
         assert abs(doc.shift_g - push.shift_g) < 1e-3
         assert abs(push.shift_g - push.frozen_push_prediction) < 4e-3
-    # the van Beek arm: the path keeps a boundary; the cone is unstable at
-    # every searched gain (the arm's own loop, below)
-    assert math.isfinite(extras["documented operator + van Beek arm", "path"].kd_simulated)
-    cone = extras["documented operator + van Beek arm", "rcm"]
-    assert math.isnan(cone.kd_simulated) and "unstable at the lowest gain" in cone.note
+    # the van Beek arm, now in the linear model too (symbolic arm_*
+    # keywords): on the path the two boundaries agree to 0.2 % in g, and
+    # the push variation adds its frozen-gain shift on top
+    arm = extras["van Beek arm only (sees the display)", "path"]
+    assert arm.kd_linear != extras["no extras (sees the display)", "path"].kd_linear
+    assert abs(arm.shift_g) < 2e-3
+    both = extras["documented operator + van Beek arm", "path"]
+    assert abs(both.shift_g - both.frozen_push_prediction) < 4e-3
+    # on the cone the linear model with the arm has no stable k_d at all
+    # (the arm's own loop, below): the case is excluded, with the reason
+    for v in ("van Beek arm only (sees the display)", "documented operator + van Beek arm"):
+        cone = extras[v, "rcm"]
+        assert math.isnan(cone.kd_linear) and "no stable k_d" in cone.note
     text = extras_csv_text(list(extras.values()))
     assert text.splitlines()[0].startswith("variant,task,label,kd_linear")
     assert len(text.splitlines()) == 1 + len(extras)

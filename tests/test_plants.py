@@ -249,3 +249,79 @@ def test_plant_arrays_is_frozen_and_cached_derivation():
     with pytest.raises(dataclasses.FrozenInstanceError):
         pa.dt = 1.0
     assert linearise("rcm", "perfect") is linearise("rcm", "perfect")
+
+
+# --------------------------------------------------------------------------
+# the operator's passive arm impedance (arm_* keywords)
+# --------------------------------------------------------------------------
+_ARM = dict(arm_mass=0.554, arm_damping=6.45, arm_stiffness=135.0)  # van Beek 2015
+
+
+def test_arm_closed_form_polynomial_is_the_determinant_of_A():
+    # reference: det(w I - A) of the assembled A interpolated at the roots of
+    # unity ("det"); the closed form's arm term is written out separately
+    from models.params import paper_design
+    from symbolic import characteristic_coefficients
+
+    for hd, lat in ((0.15, 0.0), (0.0, 0.0), (1 / 300, 1 / 300)):
+        p = dict(paper_design("rcm", "human"), human_delay=hd, sensor_latency=lat)
+        cs = characteristic_coefficients("rcm", "human", **p, **_ARM, method="structure")
+        cd = characteristic_coefficients("rcm", "human", **p, **_ARM, method="det")
+        assert cs.shape == cd.shape and cs.size >= 4  # e[k-1], e[k-2] states
+        np.testing.assert_allclose(cs, cd, rtol=0, atol=1e-12)
+        plain = characteristic_coefficients("rcm", "human", **p, method="det")
+        assert plain.size < cs.size or np.abs(plain - cs).max() > 1.0
+
+
+def test_arm_loop_at_kd_zero_is_the_one_dimensional_recursion():
+    # reference: analysis.full_model.arm_admittance_radius, the roots of the
+    # arm's own recursion (independent code; at k_d = 0 and K_h = 0 the
+    # fixture and operator terms vanish and only that loop is left)
+    from analysis.full_model import arm_admittance_radius
+    from models.params import paper_design
+    from models.users import HumanModel
+    from symbolic import closed_loop
+
+    # (on the cone the linear model scales the arm's force by the rotating
+    # frame's kappa(d) = 1 - 1.25e-5, which the 1-D recursion leaves out; the
+    # path's model is lifted to the camera frame of N ticks: rho^N)
+    for task, rel in (("rcm", 1e-4), ("path", 1e-9)):
+        p = dict(paper_design(task, "human"), k_d=0.0, human_gain=0.0)
+        N = round(p["sensor_period"] / p["servo_period"])
+        rho = max(abs(closed_loop(task, "human", **p, **_ARM).poles()))
+        ref = arm_admittance_radius(task, HumanModel().with_arm())
+        assert rho == pytest.approx(ref ** N, rel=rel), task
+    # without the arm the same loop is marginal (the integrator at z = 1)
+    p = dict(paper_design("rcm", "human"), k_d=0.0, human_gain=0.0)
+    assert max(abs(closed_loop("rcm", "human", **p).poles())) == pytest.approx(1.0)
+
+
+def test_arm_keywords_in_the_analysis():
+    from analysis import margins, stable_kd_intervals
+
+    # the cone: no stable k_d with the arm (the arm's own loop); the path
+    # keeps a boundary, moved by the arm
+    assert stable_kd_intervals("rcm", "human", **_ARM).intervals == ()
+    plain = stable_kd_intervals("path", "human").intervals[0][1]
+    arm = stable_kd_intervals("path", "human", **_ARM).intervals[0][1]
+    assert arm != plain and abs(arm / plain - 1) < 0.05
+    m = margins("path", "human", **_ARM)
+    assert m.stable and m.kd_max == pytest.approx(arm, abs=1e-9)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(user="perfect", arm_mass=0.5), "not allowed with user='perfect'"),
+    (dict(arm_mass=-1.0), "arm_mass"),
+    (dict(arm_stiffness=float("nan")), "arm_stiffness"),
+    (dict(arm_mass=0.5, lever_arm=0.0), "lever_arm"),
+    (dict(arm_damping=np.array([1.0, 2.0])), "arm_damping must be a scalar"),
+])
+def test_arm_bad_input(kw, match):
+    from models.params import paper_design
+    from symbolic import plant_arrays
+
+    kw = dict(kw)
+    user = kw.pop("user", "human")
+    p = paper_design("rcm", user)
+    with pytest.raises(ValueError, match=match):
+        plant_arrays("rcm", user, **p, **kw)
