@@ -87,6 +87,8 @@ DESIGN_KEYS = (
     "task", "user", "c", "c_tau", "k_d", "force", "servo_period",
     "servo_delay", "sensor_period", "sensor_latency", "human_gain",
     "human_delay", "error_scale",
+    # the operator's arm impedance (optional, human user; off when absent)
+    "arm_mass", "arm_damping", "arm_stiffness", "lever_arm",
 )
 
 #: Keys of a ``[requirements]`` table.
@@ -105,6 +107,10 @@ _RANGES = {
     "human_gain": (0.0, True, math.inf, False, "N/m or N m/rad"),
     "human_delay": (0.0, True, math.inf, False, "s"),
     "error_scale": (0.0, False, math.inf, False, "error unit per m or rad"),
+    "arm_mass": (0.0, True, math.inf, False, "kg"),
+    "arm_damping": (0.0, True, math.inf, False, "N s/m"),
+    "arm_stiffness": (0.0, True, math.inf, False, "N/m"),
+    "lever_arm": (0.0, False, math.inf, False, "m"),
 }
 
 _REQ_RANGES = {

@@ -245,6 +245,25 @@ def test_assert_margins_bad_input():
 
 
 def test_design_keys_are_the_canonical_keywords():
-    from analysis.stability import DESIGN_KEYWORDS
+    from analysis.stability import MODEL_KEYWORDS
 
-    assert set(DESIGN_KEYS) == {"task", "user"} | set(DESIGN_KEYWORDS)
+    assert set(DESIGN_KEYS) == {"task", "user"} | set(MODEL_KEYWORDS)
+
+
+def test_designs_with_the_operator_arm(tmp_path):
+    # reference: analysis.margins with the same keywords; the cone with the
+    # van Beek arm has no stable k_d (test_plants), so its gate fails
+    from analysis import margins
+
+    arm = {"arm_mass": 0.554, "arm_damping": 6.45, "arm_stiffness": 135.0}
+    check = assert_margins({"task": "path", "user": "human", "k_d": 0.08, **arm},
+                           min_gain_margin=2.0)
+    ref = margins("path", "human", k_d=0.08, **arm)
+    assert check.passed and check.gain_margin == pytest.approx(ref.gain_margin, rel=1e-12)
+    assert check.gain_margin != pytest.approx(margins("path", "human", k_d=0.08).gain_margin,
+                                              rel=1e-6)
+    with pytest.raises(AssertionError, match="unstable"):
+        assert_margins({"task": "rcm", "user": "human", "k_d": 0.08, **arm},
+                       min_gain_margin=2.0)
+    with pytest.raises(ValueError, match="arm_mass"):
+        make_design({"task": "path", "user": "human", "arm_mass": -1.0})
