@@ -2163,20 +2163,68 @@ def _scalar_velocity(f0, f1, d0, d1, u0, u1, c, ct, kd):
     return c * (fd0 + ct * (f0 - fd0)), c * (fd1 + ct * (f1 - fd1))
 
 
-def _scalar_path_reference(params, human, n_ticks, seed):
+def _scalar_path_metrics(geom, time, errors, s, e0=0.0):
+    """The path metrics of :func:`_metrics` for one run that neither stops
+    nor reaches its end, in Python floats (record-order sums, Simpson's rule
+    on each interval as :meth:`SinePath.arc_increments`)."""
+    n = len(errors)
+    err = [abs(e) for e in errors]
+    tot = tot2 = 0.0
+    for e in err:
+        tot += e
+        tot2 += e * e
+    late = max(err[math.floor(0.75 * (n - 1)):])
+    early = max(err[:max(math.ceil(0.25 * (n - 1)), 0) + 1])
+    ref = max(abs(e0) if abs(e0) > 0 else early, 1e-15)
+    out = dict(mean_error=tot / n, rms_error=math.sqrt(tot2 / n), max_error=max(err),
+               final_error=err[-1], execution_time=time[-1], growth=late / ref)
+    ak, k = geom.amplitude * geom.wavenumber, geom.wavenumber
+    sc = [min(max(x, geom.start), geom.end) for x in s]
+    width = max((abs(b - a) for a, b in zip(sc, sc[1:])), default=0.0)
+    panels = max(1, math.ceil(width * k / 0.05))
+
+    def speed(x):
+        c = ak * math.cos(k * x)
+        return math.sqrt(1.0 + c * c)
+
+    fs = [speed(x) for x in sc]
+    area = covered = 0.0
+    for i in range(n - 1):
+        a, b = sc[i], sc[i + 1]
+        h = (b - a) / (2 * panels)
+        total = fs[i] + fs[i + 1]
+        for j in range(1, 2 * panels):
+            total = total + (4.0 if j % 2 else 2.0) * speed(a + j * h)
+        ds = abs(h / 3.0 * total)
+        area += (0.5 * (err[i + 1] + err[i])) * ds
+        covered += ds
+    out.update(area=area, area_px=area / PIXEL_AREA,
+               mean_distance=area / covered if covered > 0 else 0.0)
+    return out
+
+
+def _scalar_path_reference(params, human, n_ticks, seed, path=None):
     """Per-step scalar Python loop of the default cooperative path run.
 
     The same model as :func:`simulate` for ``task="path"``, ``user="human"``
     on the sine path with the default sensor (no noise), robot (no lag) and
     an operator that sees the display, without arm impedance - one member,
-    one tick at a time, in Python floats.  Used by the benchmark as the
-    baseline and by the tests as an independent check of the vectorised
-    loop.  Returns the final tool position and the recorded frame errors.
+    one tick at a time, in Python floats, with the same records (every
+    camera frame and the last tick) and path metrics
+    (:func:`_scalar_path_metrics`).  Used by the benchmark as the baseline
+    and by the tests as an independent check of the vectorised loop.
+
+    Returns
+    -------
+    dict
+        ``final`` (x, y) of the tool (m), ``time``, ``states`` ((x, y) per
+        record), ``forces`` ((fx, fy) per record), ``errors``, ``s`` (lists
+        of the records) and ``metrics`` (dict of floats).
     """
     if human.has_arm or human.sees != "display":
         raise ValueError("the scalar reference models an operator who sees the "
                          "display, without arm impedance")
-    geom = SinePath()
+    geom = SinePath() if path is None else path
     T = params["servo_period"]
     d = round(params["servo_delay"] / T)
     N = round(params["sensor_period"] / T)
@@ -2205,6 +2253,8 @@ def _scalar_path_reference(params, human, n_ticks, seed):
     ring = [(tx0, ty0, 0.0)] * R
     vbuf = [(0.0, 0.0)] * (d + 1)
     errs = []
+    rec_t, rec_xy, rec_f, rec_s = [], [], [], []
+    fx = fy = 0.0
     noise = None
     Dt = (tx0, ty0)
     u = (0.0, 0.0)
@@ -2223,6 +2273,9 @@ def _scalar_path_reference(params, human, n_ticks, seed):
             cam = _scalar_closest(geom, x, y, g, tol)
             ring[j % R] = (cam[3], cam[4], cam[5])
             errs.append(cam[5])
+            rec_t.append(k * T)
+            rec_xy.append((x, y))
+            rec_s.append(cam[0])
             jf = j - L
             tx, ty, ef = ring[jf % R] if jf >= 0 else (tx0, ty0, 0.0)
             Dt = (tx, ty)
@@ -2239,6 +2292,8 @@ def _scalar_path_reference(params, human, n_ticks, seed):
                 Sy, Cy = ta[nb] * Cy - tb[nb] * Sy, ta[nb + 1] * Cy - tb[nb + 1] * Sy
                 kf = k
         if k == n_ticks:
+            if frame:  # this record's force: the last tick's
+                rec_f.append((fx, fy))
             break
         if frame or (k - dh) % N == 0:
             jh = (k - dh) // N - L
@@ -2250,6 +2305,8 @@ def _scalar_path_reference(params, human, n_ticks, seed):
             fx, fy = fx + tblk[k - kf][0], fy + tblk[k - kf][1]
         if noise is not None:
             fx, fy = fx + noise[0][k - k0], fy + noise[1][k - k0]
+        if frame:
+            rec_f.append((fx, fy))
         v = _scalar_velocity(fx, fy, Dt[0], Dt[1], u[0], u[1], c, ct, kd)
         if d:
             vbuf[k % (d + 1)] = v
@@ -2258,7 +2315,17 @@ def _scalar_path_reference(params, human, n_ticks, seed):
             va = v
         x += T * va[0]
         y += T * va[1]
-    return (x, y), errs
+    if n_ticks % N:  # the run ends between frames: the last record (with
+        # the error of the last frame, as simulate)
+        rec_t.append(n_ticks * T)
+        rec_xy.append((x, y))
+        rec_s.append(cam[0])
+        errs.append(cam[5])
+        rec_f.append((fx, fy))
+    metrics = _scalar_path_metrics(geom, rec_t, errs, rec_s,
+                                   params.get("initial_error", 0.0))
+    return dict(final=(x, y), time=rec_t, states=rec_xy, forces=rec_f,
+                errors=errs, s=rec_s, metrics=metrics)
 
 
 # --------------------------------------------------------------------------
@@ -2339,8 +2406,9 @@ def benchmark_simulation(n_batch=1000, *, n_baseline=4, duration=12.0, seed=0,
     the whole batch, and checked to equal the single-process one bitwise),
     and the first ``n_baseline`` of the same runs through
     :func:`_scalar_path_reference` - a per-step scalar Python loop of the
-    same model in Python floats - side by side in this process, checking
-    that it gives the same final tool positions.  Each measurement is the
+    same model in Python floats, with the same records and path metrics -
+    side by side in this process, checking that it gives the same final
+    tool positions and metrics.  Each measurement is the
     best of ``repeat`` (wall clock), the configurations alternating so that
     they see the same machine load; the single process and the scalar loop
     are also timed in process CPU time, which other processes' load does
@@ -2434,7 +2502,7 @@ def benchmark_simulation(n_batch=1000, *, n_baseline=4, duration=12.0, seed=0,
                 rs = _simulate_split(pool, workers, "path", "human", seeds, **kw)
                 t_split = min(t_split, _time.perf_counter() - t0)
             t0, c0 = _time.perf_counter(), _time.process_time()
-            ref = [_scalar_path_reference(p, human, n_ticks, int(s))
+            ref = [_scalar_path_reference(p, human, n_ticks, int(s), path=geom)
                    for s in seeds[:nb]]
             t_base = min(t_base, _time.perf_counter() - t0)
             c_base = min(c_base, _time.process_time() - c0)
@@ -2444,8 +2512,13 @@ def benchmark_simulation(n_batch=1000, *, n_baseline=4, duration=12.0, seed=0,
     if int(r.options["n_ticks"]) != n_ticks:
         raise RuntimeError("batch and scalar loop ran different tick counts")
     final = r.states[-1]
-    diff = max(max(abs(final[i, 0] - ref[i][0][0]), abs(final[i, 1] - ref[i][0][1]))
-               for i in range(nb))
+    diff = max(max(abs(final[i, 0] - ref[i]["final"][0]),
+                   abs(final[i, 1] - ref[i]["final"][1])) for i in range(nb))
+    # the scalar runs' metrics against the batch's (the same formulas in
+    # Python floats; numpy's and libm's cos may differ in the last bit)
+    mdiff = max(abs(ref[i]["metrics"][key] - float(r.metrics[key][i]))
+                / max(abs(float(r.metrics[key][i])), 1e-300)
+                for i in range(nb) for key in ref[i]["metrics"])
     steps = n_batch * n_ticks
     base_rate = nb * n_ticks / t_base
     out = dict(sim_steps_per_s_1proc=steps / t_one,
@@ -2457,7 +2530,8 @@ def benchmark_simulation(n_batch=1000, *, n_baseline=4, duration=12.0, seed=0,
                n_batch=int(n_batch), n_baseline=int(nb), n_ticks=n_ticks,
                workers=workers, batch_seconds_1proc=t_one,
                baseline_seconds=t_base,
-               max_position_difference_m=float(diff))
+               max_position_difference_m=float(diff),
+               max_metric_rel_difference=float(mdiff))
     best, config = t_one, "1 process"
     if pool is not None:
         out[f"sim_steps_per_s_{workers}proc"] = steps / t_split

@@ -172,9 +172,25 @@ def test_vectorised_loop_equals_scalar_reference_loop():
                  progress=False)
     n = r.options["n_ticks"]
     for i, s in enumerate((4, 9)):
-        (x, y), errs = _scalar_path_reference(p, HumanModel(), n, s)
-        assert (x, y) == (r.states[-1, i, 0], r.states[-1, i, 1])
-        np.testing.assert_array_equal(errs, r.errors[:, i])
+        ref = _scalar_path_reference(p, HumanModel(), n, s, path=geom)
+        assert ref["final"] == (r.states[-1, i, 0], r.states[-1, i, 1])
+        np.testing.assert_array_equal(ref["errors"], r.errors[:, i])
+        np.testing.assert_array_equal(ref["time"], r.time)
+        np.testing.assert_array_equal(ref["states"], r.states[:, i])
+        np.testing.assert_array_equal(ref["forces"], r.forces[:, i])
+        # the metrics: the same formulas in Python floats (record-order
+        # sums; math.cos and numpy's cos may differ in the last bit)
+        assert ref["metrics"].keys() <= r.metrics.keys()
+        for key, v in ref["metrics"].items():
+            assert v == pytest.approx(float(r.metrics[key][i]), rel=1e-13, abs=0), key
+    # a run that ends between frames keeps one record per frame and the last
+    n2 = n - 3
+    r2 = simulate("path", "human", seed=4, duration=n2 / 300, path=geom,
+                  progress=False)
+    ref = _scalar_path_reference(p, HumanModel(), n2, 4, path=geom)
+    assert len(ref["time"]) == len(ref["forces"]) == r2.time.size
+    np.testing.assert_array_equal(ref["states"], r2.states)
+    np.testing.assert_array_equal(ref["forces"], r2.forces)
 
 
 def _einsum_velocity(f, D, u, c, c_tau, k_d):
