@@ -622,8 +622,13 @@ def _path_closest(geom, px, py, guess, tol):
 
 
 def _guess(cp, px, py):
-    """Start for the next closest-point search: the previous closest point
-    advanced along its tangent by the tool's tangential offset."""
+    """Start for a closest-point search: the closest point ``cp`` of an
+    earlier frame advanced along its tangent by the tool's tangential
+    offset.  The camera's search of frame ``j`` starts from the closest
+    point of frame ``j - 2`` (the path's start for ``j < 2``), so that the
+    frame loop can solve two frames at once (:func:`_run_path_frames`):
+    two frames back the guess is as good as one back (two safeguarded
+    Halley steps on the paper's path either way)."""
     s, cx, cy, tx, ty = cp[:5]
     return s + ((px - cx) * tx + (py - cy) * ty) * tx
 
@@ -670,6 +675,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
     pre_t[0], pre_t[1] = tx0, ty0
     zeroB = np.zeros(B)
     cam_cp = start_cp
+    cam_back = (start_cp, start_cp)  # the closest points of frames j - 2, j - 1
     # human signals
     sig = _HumanSignals(human, F, 2, T, rngs, member_rng) if is_human else None
     if is_human:
@@ -725,7 +731,8 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                 mx, my = sensor.quantise(mx), sensor.quantise(my)
             else:
                 mx, my = pos[0], pos[1]
-            cam_cp = _path_closest(geom, mx, my, _guess(cam_cp, mx, my), tol)
+            cam_cp = _path_closest(geom, mx, my, _guess(cam_back[0], mx, my), tol)
+            cam_back = (cam_back[1], cam_cp)  # frames j - 1, j
             slot = j % R
             ring_t[slot, 0], ring_t[slot, 1] = cam_cp[3], cam_cp[4]
             ring_e[slot] = cam_cp[5]
@@ -1341,6 +1348,7 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
     pre_t[0], pre_t[1] = tx0, ty0
     zeroB = np.zeros(B)
     cam_cp = true_cp = start_cp
+    cam_back = (start_cp, start_cp)  # the closest points of frames j - 2, j - 1
     if isinstance(geom, SinePath):
         sine = _SineClosest(geom, tol)
 
@@ -1413,7 +1421,8 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
             mx, my = sensor.quantise(mx), sensor.quantise(my)
         else:
             mx, my = pos[0], pos[1]
-        cam_cp = closest(mx, my, _guess(cam_cp, mx, my))
+        cam_cp = closest(mx, my, _guess(cam_back[0], mx, my))
+        cam_back = (cam_back[1], cam_cp)
         slot = j % R
         ring_t[slot, 0], ring_t[slot, 1] = cam_cp[3], cam_cp[4]
         ring_e[slot] = cam_cp[5]
@@ -2249,6 +2258,7 @@ def _scalar_path_reference(params, human, n_ticks, seed, path=None):
     x, y = 0.0 - ty0 * params.get("initial_error", 0.0), 0.0 + tx0 * params.get(
         "initial_error", 0.0)
     cam = (geom.start, 0.0, 0.0, tx0, ty0, 0.0)
+    back = (cam, cam)
     R = L + dh // N + 3
     ring = [(tx0, ty0, 0.0)] * R
     vbuf = [(0.0, 0.0)] * (d + 1)
@@ -2269,8 +2279,10 @@ def _scalar_path_reference(params, human, n_ticks, seed, path=None):
         frame = k % N == 0
         if frame:
             j = k // N
-            g = cam[0] + ((x - cam[1]) * cam[3] + (y - cam[2]) * cam[4]) * cam[3]
+            c2 = back[0]  # the closest point two frames back (as _guess)
+            g = c2[0] + ((x - c2[1]) * c2[3] + (y - c2[2]) * c2[4]) * c2[3]
             cam = _scalar_closest(geom, x, y, g, tol)
+            back = (back[1], cam)
             ring[j % R] = (cam[3], cam[4], cam[5])
             errs.append(cam[5])
             rec_t.append(k * T)
