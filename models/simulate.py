@@ -1397,6 +1397,12 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
     k = 0
     o = 0         # offset of this frame in its law block (ticks)
     n_blk = 0     # ticks of the current law block
+    # measurements of two frames in one search (the second frame of a
+    # two-frame block and the next); not with a noisy camera, whose
+    # measurement and recorded true error are separate searches
+    pair_ok = M == 2 and not noisy
+    pending = None  # the next frame's closest point, if already solved
+    pos_next = None
     while True:
         if k % chunk == 0 and k < n_ticks:
             K = min(chunk, n_ticks - k)
@@ -1413,15 +1419,38 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
             k_stop = k
             break
         j = k // N
-        if noisy:
-            mx, my = pos[0], pos[1]
-            if sensor.noise > 0:
-                nz = cam_noise[(k - k0) // N]
-                mx, my = mx + nz[0], my + nz[1]
-            mx, my = sensor.quantise(mx), sensor.quantise(my)
+        paired = False
+        if pending is not None:  # measured with the previous frame
+            cam_cp, pending = pending, None
+        elif pair_ok and o == N and n_blk == 2 * N:
+            # the second frame of a two-frame block: its motion is known
+            # (the block's velocities), so this frame's and the next
+            # frame's measurements are one search (the guesses of the two
+            # frames back, as _guess; the same numbers, half the calls)
+            paired = True
+            va = V[:, o:o + N]
+            if not all_active:
+                va = va * active
+            acc[0] = pos
+            np.multiply(T, va.transpose(1, 0, 2), acc[1:N + 1])
+            pos_next = np.add.reduce(acc[:N + 1], axis=0)
+            g1 = _guess(cam_back[0], pos[0], pos[1])
+            g2 = _guess(cam_back[1], pos_next[0], pos_next[1])
+            both = closest(np.concatenate([pos[0], pos_next[0]]),
+                           np.concatenate([pos[1], pos_next[1]]),
+                           np.concatenate([g1, g2]))
+            cam_cp = tuple(x[:B] for x in both)
+            pending = tuple(x[B:] for x in both)
         else:
-            mx, my = pos[0], pos[1]
-        cam_cp = closest(mx, my, _guess(cam_back[0], mx, my))
+            if noisy:
+                mx, my = pos[0], pos[1]
+                if sensor.noise > 0:
+                    nz = cam_noise[(k - k0) // N]
+                    mx, my = mx + nz[0], my + nz[1]
+                mx, my = sensor.quantise(mx), sensor.quantise(my)
+            else:
+                mx, my = pos[0], pos[1]
+            cam_cp = closest(mx, my, _guess(cam_back[0], mx, my))
         cam_back = (cam_back[1], cam_cp)
         slot = j % R
         ring_t[slot, 0], ring_t[slot, 1] = cam_cp[3], cam_cp[4]
@@ -1446,6 +1475,14 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
             if newly_div.any() or newly_end.any():
                 active = ~(diverged | done)
                 all_active = bool(active.all())
+                if paired:  # members stopped here do not move in this
+                    # frame: the next frame's position and measurement again
+                    va = V[:, o:o + N] * active
+                    acc[0] = pos
+                    np.multiply(T, va.transpose(1, 0, 2), acc[1:N + 1])
+                    pos_next = np.add.reduce(acc[:N + 1], axis=0)
+                    pending = closest(pos_next[0], pos_next[1],
+                                      _guess(cam_back[0], pos_next[0], pos_next[1]))
         prev_s = s_now
         if o == 0 and k == n_ticks and not is_human:  # the last record's force
             f = F * (ring_t[(j - L) % R] if j >= L else pre_t)
@@ -1522,15 +1559,16 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
             k_stop = k
             break
         n = min(N, n_blk - o)
-        va = V[:, o:o + n]
-        if not all_active:
-            va = va * active
-        acc[0] = pos
-        np.multiply(T, va.transpose(1, 0, 2), acc[1:n + 1])
+        if not paired:
+            va = V[:, o:o + n]
+            if not all_active:
+                va = va * active
+            acc[0] = pos
+            np.multiply(T, va.transpose(1, 0, 2), acc[1:n + 1])
         if recording:
             rec.add(k * T, pos, frec[:, o // N] if is_human else f,
                     true_cp[5], true_cp[0])
-        pos = np.add.reduce(acc[:n + 1], axis=0)
+        pos = pos_next if paired else np.add.reduce(acc[:n + 1], axis=0)
         if is_human:
             f = flast[:, o // N]
         o += n
