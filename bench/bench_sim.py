@@ -21,7 +21,8 @@ def main(argv=None):
     p.add_argument("--n-batch", type=int, default=1000, dest="n_batch")
     p.add_argument("--n-baseline", type=int, default=4, dest="n_baseline")
     p.add_argument("--duration", type=float, default=12.0)
-    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--repeat", type=int, default=7,
+                   help="best of N, the configurations alternating (default 7)")
     p.add_argument("--workers", type=int, default=None,
                    help="processes of the split configuration (default min(2, CPUs))")
     a = p.parse_args(argv)

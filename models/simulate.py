@@ -2442,7 +2442,7 @@ def _simulate_split(executor, workers, task, user, seed, **kwargs):
 
 
 def benchmark_simulation(n_batch=1000, *, n_baseline=4, duration=12.0, seed=0,
-                         k_d=None, c_tau=None, human=None, repeat=3,
+                         k_d=None, c_tau=None, human=None, repeat=7,
                          workers=None):
     """Robot steps per second: a batch of path runs against a scalar loop.
 
@@ -2480,7 +2480,9 @@ def benchmark_simulation(n_batch=1000, *, n_baseline=4, duration=12.0, seed=0,
     human : HumanModel, optional
         Operator extras (default ``HumanModel()``).
     repeat : int
-        Repetitions of each measurement (the best counts).
+        Repetitions of each measurement (the best counts; default 7: the
+        batch runs about five times longer than the baseline, and on a
+        shared machine a longer run needs more tries to be undisturbed).
     workers : int, optional
         Processes of the split configuration (default ``min(2, CPUs)``;
         1 measures the single process only).

@@ -198,9 +198,13 @@ def main(argv=None):
     p.add_argument("--memory-n", type=int, default=1000,
                    help="side of the memory map (default 1000)")
     p.add_argument("--repeat", type=int, default=3, help="best of N (default 3)")
+    p.add_argument("--sim-repeat", type=int, default=7,
+                   help="best of N for the simulation (default 7: its batch runs "
+                        "five times longer than its baseline, and on a shared "
+                        "machine needs more tries to see an undisturbed run)")
     args = p.parse_args(argv)
     for opt in ("map_n", "baseline_cells", "kd_points", "kd_baseline_points",
-                "sim_batch", "sim_baseline", "memory_n", "repeat"):
+                "sim_batch", "sim_baseline", "memory_n", "repeat", "sim_repeat"):
         lo = 2 if opt in ("map_n", "memory_n") else 1
         if getattr(args, opt) < lo:
             p.error(f"--{opt.replace('_', '-')}={getattr(args, opt)} is outside [{lo}, inf)")
@@ -213,7 +217,8 @@ def main(argv=None):
         out.update(bench_kd(args.kd_points, args.kd_baseline_points, args.repeat))
         out.update(benchmark_simulation(n_batch=args.sim_batch,
                                         n_baseline=args.sim_baseline,
-                                        duration=args.sim_duration))
+                                        duration=args.sim_duration,
+                                        repeat=args.sim_repeat))
         out.update(bench_memory(args.memory_n))
     out["blas_threads"] = _blas_threads()
     out["machine"] = {"cpu_count": os.cpu_count(), "python": platform.python_version(),

@@ -32,7 +32,7 @@ def test_bench_json_smoke():
         rc = mod.main(["--json", "--map-n", "12", "--baseline-cells", "4",
                        "--kd-points", "6", "--kd-baseline-points", "1",
                        "--sim-batch", "3", "--sim-baseline", "1", "--sim-duration", "0.2",
-                       "--memory-n", "16", "--repeat", "1"])
+                       "--memory-n", "16", "--repeat", "1", "--sim-repeat", "1"])
     assert rc == 0
     out = json.loads(buf.getvalue())  # exactly one JSON object
     for key in KEYS:
