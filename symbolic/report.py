@@ -361,6 +361,23 @@ def derivation_markdown():
                         "Cone, human user, tick rate"))
     w(_statespace_block("rcm", "perfect", Structure(1, 3, 1, 0),
                         "Cone, perfect user, lifted over N = 3 ticks"))
+    w("**Operator arm impedance (optional keywords `arm_mass`, "
+      "`arm_damping`, `arm_stiffness`, `lever_arm`).** The passive arm "
+      "pushes back along the error direction with the simulator's backward "
+      "differences of the true error, through the same admittance "
+      "coefficient $\\beta_h$ as the operator's corrective force (and, on "
+      "the cone, the same factor $\\kappa(d)$):\n")
+    w(_eq(r"f_a[k] = -r^2\Big(\frac{M}{T^2}(e[k] - 2e[k-1] + e[k-2]) "
+          r"+ \frac{B}{T}(e[k] - e[k-1]) + K e[k]\Big) "
+          r"= -(c_0 e[k] + c_1 e[k-1] + c_2 e[k-2])"))
+    w("with $r$ the lever arm on the cone (1 on the path). It adds "
+      "$-\\beta_h \\kappa(d)\\, c_i$ to the velocity row at `e`, `e[k-1]`, "
+      "`e[k-2]` (the error line keeps at least two states), and, at "
+      "$N = 1$, $T \\beta_h \\kappa(d)(c_0 z^m + c_1 z^{m-1} + c_2 z^{m-2})$ "
+      "to the characteristic polynomial of section 9. It does not depend on "
+      "$k_d$, so the loop stays affine in $g$. At $k_d = 0$ it is a loop of "
+      "its own, with radius 1.789 on the cone's defaults "
+      "(`analysis.full_model.arm_admittance_radius`).\n")
 
     # 8. lifting
     w("## 8. Lifting to the frame rate\n")
@@ -480,8 +497,13 @@ def derivation_markdown():
       "(forward Euler in joint space); the model follows the exact rotation "
       "$\\exp(T[\\omega]_\\times)$ of the canonical simulator (section 6).\n"
       "- The displayed error and azimuth of the non-canonical human "
-      "(`HumanModel.sees = \"display\"`), arm impedance, velocity-loop lag, "
-      "noise and quantisation (simulator options).\n")
+      "(`HumanModel.sees = \"display\"`), the operator's push variation, "
+      "velocity-loop lag, noise and quantisation (simulator options); the "
+      "arm impedance is in the model only when its keywords are given "
+      "(section 7).\n"
+      "- How much each of these moves the stability boundary of the full "
+      "simulator is measured by twin runs in `paper_figs/README.md` "
+      "(`analysis.validate.validate_boundaries(model=\"full\")`).\n")
     return "".join(out)
 
 
