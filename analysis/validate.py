@@ -642,9 +642,13 @@ class ValidationResult:
                                                         c.rel_disagreement_rotated)
             d["kd_linear_range"] = [min(d["kd_linear_range"][0], c.linear_boundary),
                                     max(d["kd_linear_range"][1], c.linear_boundary)]
-        lin = [c for c in self.cases if math.isfinite(c.simulated_boundary)]
+        lin = [c for c in self.cases if math.isfinite(c.simulated_boundary)
+               and "unresolved" not in c.note]
         return {
             "model": self.model,
+            "n_unresolved": sum("unresolved" in c.note for c in self.cases),
+            "max_rel_disagreement_resolved": max(
+                (c.rel_disagreement for c in lin), default=math.nan),
             # one-sided: the simulator unstable below the linear boundary
             # (the linear bound not conservative), and the cases whose
             # search found the simulator stable (or unstable) over the
@@ -733,6 +737,45 @@ def _plan(task, user, scalars, arrays, kd_star, *, resolution, kappa, max_sample
     n_meas = np.minimum(n_meas, max_samples - n_settle).astype(int)
     return dict(dt=dt, window=window, settle=n_settle, meas=n_meas, sigma=sigma,
                 rho2=rho2, theta=theta)
+
+
+#: A full-simulator case whose growth rates at both bracket ends are below
+#: this fraction of the linear model's there is *unresolved*: its twin
+#: difference has settled on a neutral mode (the phase along the curved
+#: path) and the envelope is flat, so the crossing is not measured.
+_FLAT = 0.01
+_UNRESOLVED = ("unresolved: flat envelope at both bracket ends (below 1 % of "
+               "the linear rates; the neutral phase mode along the path)")
+
+
+def _curvature_windows(plan, arrays, max_samples):
+    """The plan of a full-simulator case on the sine path, with windows of
+    whole curvature periods.
+
+    Along the sine the loop is periodically time-varying (the curvature
+    ``|kappa|`` repeats every half wavelength), and the twin difference's
+    envelope is modulated at that period.  An RMS window of a whole number
+    ``q`` of periods ``P = arc(lambda / 2) / (c F)`` (the tool moves at
+    ``c F`` along the path; ``P`` in samples, rounded up) averages the
+    modulation out, so the least-squares slope measures the growth per
+    period (the Floquet exponent) rather than where the horizon cuts the
+    cycle.  Settling and measuring keep at least 2 and 8 such windows,
+    within ``max_samples``.
+    """
+    from models.tasks import SinePath
+
+    geom = SinePath()
+    arc = float(geom.arc_length(0.0, geom.wavelength / 2.0))
+    dt = plan["dt"]
+    speed = np.asarray(arrays["c"], dtype=float) * np.asarray(arrays["force"], dtype=float)
+    P = np.ceil(arc / (speed * dt)).astype(int)
+    W = P * np.maximum(1, np.ceil(plan["window"] / P)).astype(int)
+    settle = np.minimum(np.maximum(plan["settle"], 2 * W), max_samples // 4)
+    meas = np.minimum(np.maximum(plan["meas"], 8 * W), max_samples - settle)
+    meas = np.maximum(meas, np.minimum(2 * W, max_samples - settle))
+    W = np.minimum(W, meas // 2)
+    return dict(plan, window=W.astype(int), settle=settle.astype(int),
+                meas=meas.astype(int), curvature_period=P)
 
 
 # --------------------------------------------------------------------------
@@ -890,8 +933,41 @@ def _simulate_round(task, user, scalars, arrays, g_grid, e0, n_samples, dt,
             f"simulate recorded {n_rec} samples ({n_samples + 1} expected) or a "
             f"member stopped at the end point")
     if full:
-        return errors[..., 1] - errors[..., 0], r.diverged.any(axis=-1)
+        # the path: the difference at the same position along the curve;
+        # the cone's error does not depend on the azimuth (a symmetric
+        # reference), where the correction would only add the tremor's
+        # derivative
+        diff = _twin_difference(errors, r.along, n_samples + 1) if task == "path" \
+            else errors[:n_samples + 1, ..., 1] - errors[:n_samples + 1, ..., 0]
+        return diff, r.diverged.any(axis=-1)
     return errors, r.diverged
+
+
+def _twin_difference(errors, along, n):
+    """The twins' error difference at the same position along the
+    reference (first ``n`` records; the twins on the last axis).
+
+    The twin started off the reference also drifts along it (on a curve the
+    normal correction changes the speed of the closest point), and a shift
+    ``da`` along a reference whose forced error varies along it adds
+    ``da de/da`` to the difference: a neutral mode (the phase of the forced
+    periodic motion) that neither grows nor decays and would flatten the
+    envelope far below the boundary.  Subtracting it with ``de/da`` from
+    central differences of the reference twin's record leaves the normal
+    dynamics (first order in ``da``, which is of the size of ``e0``).
+    """
+    e = errors[:n]
+    a = np.asarray(along, dtype=float)[:n]
+    if e.shape[0] < 3 or a.shape != e.shape:
+        return e[..., 1] - e[..., 0]
+    eA, aA = e[..., 0], a[..., 0]
+    dA = np.empty_like(eA)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dA[1:-1] = (eA[2:] - eA[:-2]) / (aA[2:] - aA[:-2])
+        dA[0] = (eA[1] - eA[0]) / (aA[1] - aA[0])
+        dA[-1] = (eA[-1] - eA[-2]) / (aA[-1] - aA[-2])
+    dA = np.where(np.isfinite(dA), dA, 0.0)
+    return (e[..., 1] - eA) - (a[..., 1] - aA) * dA
 
 
 def _transition(unstable):
@@ -1025,6 +1101,8 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         arr = {k: v[keep] for k, v in arrays.items()}
         plan = _plan(task, user, lin_sc, arr, kd_star, resolution=resolution,
                      kappa=kappa, max_samples=max_samples)
+        if model == "full" and task == "path":
+            plan = _curvature_windows(plan, arr, max_samples)
         dt = plan["dt"]
         W = plan["window"]
         n_samples = int(np.max(plan["settle"] + plan["meas"]))
@@ -1129,6 +1207,11 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
                         f"{float(_kd_from_g(g_star[m] * gamma_wide)):.6g} ({side})")
             elif npieces[m] > 1:
                 note = f"{npieces[m]} stable pieces; the first one's upper end"
+            if not failed and model == "full":
+                rs = np.abs(np.array([r_lo[m], r_hi[m]], dtype=float)) / dt
+                rl = np.abs(np.array([rl_lo[m], rl_hi[m]], dtype=float))
+                if np.all(np.isfinite(rl)) and not np.any(rs >= _FLAT * np.min(rl)):
+                    note = ((note + "; ") if note else "") + _UNRESOLVED
             n_meas = int(plan["meas"][m])
             results[i] = CaseValidation(
                 case=cases[i], linear_boundary=kl, simulated_boundary=ks,

@@ -161,6 +161,10 @@ class SimulationResult:
         Time of divergence (s), ``inf`` where the member did not diverge.
     error_unit : str
         ``"m"`` (path) or ``"rad"`` (RCM).
+    along : ndarray, shape (n, ...), optional
+        Position along the reference at each record: path, the ``x`` of the
+        closest point of the true error (m); RCM, the tool's azimuth about
+        the cone axis (rad, unwrapped).
     params : dict
         The canonical keywords used (batched ones broadcast to the batch
         shape), ``seed`` and ``initial_error``.
@@ -181,6 +185,7 @@ class SimulationResult:
     error_unit: str
     params: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
+    along: np.ndarray = None
 
     @property
     def batch_shape(self):
@@ -207,7 +212,7 @@ class SimulationResult:
             self.error_unit,
             {k: (np.broadcast_to(v, self.batch_shape)[index]
                  if np.ndim(v) else v) for k, v in self.params.items()},
-            self.options)
+            self.options, None if self.along is None else self.along[sl])
 
     def summary(self, index=None):
         """A JSON-friendly dict of the metrics of one member (floats)."""
@@ -557,7 +562,8 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
         diverged=raw["diverged"].reshape(bshape),
         divergence_time=raw["divergence_time"].reshape(bshape),
         error_unit="m" if task == "path" else "rad",
-        params=params, options=options)
+        params=params, options=options,
+        along=shaped(raw["s"] if task == "path" else raw["azimuth"]))
 
 
 def _progress(progress, total):
@@ -2427,7 +2433,8 @@ def _merge_batches(parts):
         metrics={k: cat(lambda r: r.metrics[k], 0) for k in first.metrics},
         diverged=cat(lambda r: r.diverged, 0),
         divergence_time=cat(lambda r: r.divergence_time, 0),
-        error_unit=first.error_unit, params=params, options=first.options)
+        error_unit=first.error_unit, params=params, options=first.options,
+        along=cat(lambda r: r.along, 1))
 
 
 def _simulate_split(executor, workers, task, user, seed, **kwargs):
@@ -2601,7 +2608,7 @@ def benchmark_simulation(n_batch=1000, *, n_baseline=4, duration=12.0, seed=0,
 def _results_equal(a, b):
     """True when two results hold bitwise equal arrays and metrics."""
     arrays = ("time", "states", "tool", "forces", "errors", "diverged",
-              "divergence_time")
+              "divergence_time", "along")
     return (all(np.array_equal(getattr(a, k), getattr(b, k)) for k in arrays)
             and a.metrics.keys() == b.metrics.keys()
             and all(np.array_equal(a.metrics[k], b.metrics[k]) for k in a.metrics)

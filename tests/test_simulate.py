@@ -177,6 +177,7 @@ def test_vectorised_loop_equals_scalar_reference_loop():
         np.testing.assert_array_equal(ref["errors"], r.errors[:, i])
         np.testing.assert_array_equal(ref["time"], r.time)
         np.testing.assert_array_equal(ref["states"], r.states[:, i])
+        np.testing.assert_array_equal(ref["s"], r.along[:, i])
         np.testing.assert_array_equal(ref["forces"], r.forces[:, i])
         # the metrics: the same formulas in Python floats (record-order
         # sums; math.cos and numpy's cos may differ in the last bit)
@@ -446,7 +447,7 @@ def test_frame_loop_is_bitwise_the_generic_loop(monkeypatch, name):
     ref = simulate("path", user, progress=False, **kw)
     assert calls == [1]  # ... and the reference did not use it
     for attr in ("time", "states", "tool", "forces", "errors", "diverged",
-                 "divergence_time"):
+                 "divergence_time", "along"):
         np.testing.assert_array_equal(getattr(fast, attr), getattr(ref, attr),
                                       err_msg=attr)
     assert fast.metrics.keys() == ref.metrics.keys()
