@@ -627,6 +627,19 @@ def _path_closest(geom, px, py, guess, tol):
     return geom._solve(px, py, guess, tol)
 
 
+def _camera_reading(sensor, pos, cam_noise, frame):
+    """The camera's tool position ``(x, y)`` of one frame: the true position
+    plus the frame's row of ``cam_noise`` (when the sensor has noise), then
+    quantised (when it has a resolution)."""
+    mx, my = pos[0], pos[1]
+    if sensor.noise > 0:
+        nz = cam_noise[frame]
+        mx, my = mx + nz[0], my + nz[1]
+    if sensor.noise > 0 or sensor.resolution > 0:
+        mx, my = sensor.quantise(mx), sensor.quantise(my)
+    return mx, my
+
+
 def _guess(cp, px, py):
     """Start for a closest-point search: the closest point ``cp`` of an
     earlier frame advanced along its tangent by the tool's tangential
@@ -729,14 +742,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         frame = k % N == 0
         if frame:
             j = k // N
-            if noisy:
-                mx, my = pos[0], pos[1]
-                if sensor.noise > 0:
-                    nz = cam_noise[(k - k0) // N]
-                    mx, my = mx + nz[0], my + nz[1]
-                mx, my = sensor.quantise(mx), sensor.quantise(my)
-            else:
-                mx, my = pos[0], pos[1]
+            mx, my = _camera_reading(sensor, pos, cam_noise, (k - k0) // N)
             cam_cp = _path_closest(geom, mx, my, _guess(cam_back[0], mx, my), tol)
             cam_back = (cam_back[1], cam_cp)  # frames j - 1, j
             slot = j % R
@@ -1448,14 +1454,7 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
             cam_cp = tuple(x[:B] for x in both)
             pending = tuple(x[B:] for x in both)
         else:
-            if noisy:
-                mx, my = pos[0], pos[1]
-                if sensor.noise > 0:
-                    nz = cam_noise[(k - k0) // N]
-                    mx, my = mx + nz[0], my + nz[1]
-                mx, my = sensor.quantise(mx), sensor.quantise(my)
-            else:
-                mx, my = pos[0], pos[1]
+            mx, my = _camera_reading(sensor, pos, cam_noise, (k - k0) // N)
             cam_cp = closest(mx, my, _guess(cam_back[0], mx, my))
         cam_back = (cam_back[1], cam_cp)
         slot = j % R
