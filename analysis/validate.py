@@ -1328,6 +1328,15 @@ _STYLE = {("path", "perfect"): ("o", "C0"), ("path", "human"): ("s", "C1"),
           ("rcm", "perfect"): ("^", "C2"), ("rcm", "human"): ("D", "C3")}
 
 
+def _shown_disagreement(c):
+    """The disagreement to plot: a bracket-midpoint estimate is only known to
+    half its bracket (it can coincide with the linear value)."""
+    rel = c.rel_disagreement
+    if c.estimate == "midpoint" and all(math.isfinite(b) for b in c.bracket):
+        rel = max(rel, 0.5 * (c.bracket[1] - c.bracket[0]) / c.linear_boundary)
+    return rel
+
+
 def plot_validation(result, axes=None):
     """Simulated against linear boundaries, identity line and the 2 % band.
 
@@ -1358,15 +1367,27 @@ def plot_validation(result, axes=None):
                                 color="0.85", label=r"$\pm$2 % band"))
     arts += ax.plot(x, x, "k-", lw=0.7, label="identity")
     for (task, user), (mk, col) in _STYLE.items():
-        sel = [c for c in result.cases if (c.case.task, c.case.user) == (task, user)]
-        if not sel:
+        every = [c for c in result.cases if (c.case.task, c.case.user) == (task, user)]
+        if not every:
             continue
+        # unresolved cases (full simulator, flat envelope): hollow markers,
+        # and left out of the rotating-frame panel
+        unres = [c for c in every if "unresolved" in c.note]
+        sel = [c for c in every if "unresolved" not in c.note]
         kl = np.array([c.linear_boundary for c in sel])
         ks = np.array([c.simulated_boundary for c in sel])
-        rel = np.array([c.rel_disagreement for c in sel])
+        rel = np.array([_shown_disagreement(c) for c in sel])
         arts.append(ax.scatter(kl, ks, marker=mk, s=16, color=col, label=f"{task}/{user}"))
         arts.append(bx.scatter(kl, np.maximum(rel, 1e-12), marker=mk, s=16, color=col,
                                label=f"{task}/{user}"))
+        if unres:
+            ku = np.array([c.linear_boundary for c in unres])
+            arts.append(ax.scatter(ku, [c.simulated_boundary for c in unres], marker=mk,
+                                   s=16, facecolors="none", edgecolors=col,
+                                   label=f"{task}/{user} unresolved"))
+            arts.append(bx.scatter(ku, np.maximum([_shown_disagreement(c) for c in unres],
+                                                  1e-12), marker=mk, s=16,
+                                   facecolors="none", edgecolors=col))
         if task == "rcm":
             dl = np.array([c.rotation_angle for c in sel])
             rg = np.array([c.rel_disagreement_g for c in sel])
@@ -1382,19 +1403,23 @@ def plot_validation(result, axes=None):
     ax.set_aspect("equal")
     ax.set_xlabel(r"linear boundary $k_d^*$ (exact)")
     ax.set_ylabel(r"simulated boundary $k_d$")
-    finite = [c.rel_disagreement for c in result.cases if math.isfinite(c.rel_disagreement)]
-    n_none = len(result.cases) - len(finite)
+    finite = [c.rel_disagreement for c in result.cases
+              if math.isfinite(c.rel_disagreement) and "unresolved" not in c.note]
+    n_unres = sum("unresolved" in c.note for c in result.cases)
+    n_none = sum(not math.isfinite(c.rel_disagreement) for c in result.cases)
     ax.set_title(f"{result.model} simulator: {len(result.cases)} cases"
-                 + (f" ({n_none} without a transition)" if n_none else "")
-                 + f", max rel. disagreement {max(finite, default=math.nan):.2e}",
-                 fontsize=10)
+                 + (f", {n_none} without a transition" if n_none else "")
+                 + (f", {n_unres} unresolved (hollow)" if n_unres else "")
+                 + f"\nmax rel. disagreement {max(finite, default=math.nan):.2e}",
+                 fontsize=9)
     ax.legend(fontsize=8, loc="upper left")
     arts += bx.plot([0, 1], [VALIDATION_TARGET] * 2, "k--", lw=0.8, label="2 % target")
     bx.set_yscale("log")
     bx.set_xlim(0, 1)
     bx.set_xlabel(r"linear boundary $k_d^*$")
     bx.set_ylabel(r"$|k_{sim} - k_{lin}| / k_{lin}$")
-    bx.set_title("relative disagreement per case")
+    bx.set_title("relative disagreement per case (bracket-midpoint estimates: "
+                 "their half bracket)", fontsize=9)
     bx.legend(fontsize=8, loc="lower left")
     d = np.geomspace(1e-3, 0.5, 100)
     arts += cx.plot(d, 1.0 / np.cos(d) - 1.0, "k-", lw=0.8,
