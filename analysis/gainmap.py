@@ -124,12 +124,12 @@ import numbers
 import os
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
 
-from models.params import TASKS, USERS, paper_design
+from models.params import ARM_KEYWORDS, TASKS, USERS, paper_design
 
 __all__ = [
     "AXES",
@@ -150,7 +150,7 @@ AXES = ("k_d", "force", "c_tau", "servo_period", "servo_delay",
 #: Every keyword of the canonical model besides task and user.
 _KEYWORDS = ("c", "c_tau", "k_d", "force", "servo_period", "servo_delay",
              "sensor_period", "sensor_latency", "human_gain", "human_delay",
-             "error_scale")
+             "error_scale") + ARM_KEYWORDS
 
 #: Keywords that fix the structure of the linear model (scalars).
 _TIMING = ("servo_period", "servo_delay", "sensor_period", "sensor_latency",
@@ -653,7 +653,6 @@ def _certify_intervals(bl, bh, dl, dh, fam):
     lo_b, hi_b, rho2)``: ``[lo_b, hi_b]`` the ``b`` range a cell must lie in to
     use it, ``rho2`` the larger next radius of the ends.
     """
-    nd = fam["nd"]
     kl, kh = dl[1], dh[1]
     lo1 = np.minimum(dl[2], dh[2])
     hi2 = np.maximum(dl[3], dh[3])
@@ -1195,8 +1194,10 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
         raise ValueError(f"method={method!r} is not one of {_METHODS}")
     p = _resolve(task, user, params)
     chunk_cells = _check_count(chunk_cells, "chunk_cells")
-    cont = {k: np.asarray(v, dtype=float) for k, v in p.items() if k not in _TIMING}
-    timing = {k: p[k] for k in _TIMING}
+    # scalars of one plant structure: the timing, and the operator's arm
+    scal = _TIMING + ARM_KEYWORDS
+    cont = {k: np.asarray(v, dtype=float) for k, v in p.items() if k not in scal}
+    timing = {k: p[k] for k in scal if k in p}
     try:
         shape = np.broadcast_shapes(*(v.shape for v in cont.values()))
     except ValueError:

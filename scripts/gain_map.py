@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 from concurrent.futures import ProcessPoolExecutor
 
 # Small dense eigenvalue problems: one BLAS thread per process (the maps run
@@ -83,7 +82,7 @@ def build_parser():
                         "default force over 0.25-3 x the paper force, N=200")
     p.add_argument("--y", nargs=4, metavar=("NAME", "LO", "HI", "N"),
                    help="y axis; default k_d over [0, 0.9995] (rcm) or [0, 0.4] (path)")
-    add_model_options(p, k_d=True)
+    add_model_options(p, k_d=True, arm=True)
     p.add_argument("--method", choices=("auto", "eigvals", "polynomial"), default="auto",
                    help="spectral-radius method (default auto)")
     p.add_argument("--out", default="out", help="output directory (default out/)")

@@ -699,3 +699,28 @@ def test_gain_map_script_workers_give_the_same_maps(tmp_path, capsys):
         script.main(argv + ["--workers", "0", "--out", str(tmp_path / "c")])
     assert exc.value.code == 2
     assert "--workers=0" in capsys.readouterr().err
+
+
+def test_gain_map_with_the_operator_arm():
+    # reference: analysis.stability.stable_kd_intervals with the same arm
+    # keywords, and the eigenvalues of symbolic.closed_loop at one cell
+    import symbolic
+    from analysis import stable_kd_intervals
+    from analysis.gainmap import gain_map
+    from models.params import paper_design
+
+    arm = dict(arm_mass=0.554, arm_damping=6.45, arm_stiffness=135.0)
+    m = gain_map("path", "human", x=("force", 1.0, 4.0, 4), y=("k_d", 0.01, 0.4, 6), **arm)
+    for xv, pieces in m.boundary:
+        ref = stable_kd_intervals("path", "human", force=xv, **arm).intervals
+        assert len(pieces) == len(ref) == 1
+        np.testing.assert_allclose(pieces, ref, rtol=0, atol=1e-9)
+    p = dict(paper_design("path", "human"), force=float(m.x[1]), k_d=float(m.y[2]), **arm)
+    rho = max(abs(symbolic.closed_loop("path", "human", **p).poles()))
+    assert m.spectral_radius[2, 1] == pytest.approx(rho, abs=1e-9)
+    plain = gain_map("path", "human", x=("force", 1.0, 4.0, 4), y=("k_d", 0.01, 0.4, 6))
+    assert np.abs(plain.spectral_radius - m.spectral_radius).max() > 1e-3
+    assert m.fixed["arm_mass"] == 0.554
+    # the cone with the arm: no stable cell, no stable piece
+    cone = gain_map("rcm", "human", x=("force", 0.1, 0.4, 3), y=("k_d", 0.0, 0.99, 4), **arm)
+    assert not cone.stable.any() and all(b == () for _, b in cone.boundary)
