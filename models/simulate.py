@@ -1335,8 +1335,13 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
     With a sensor latency of ``L >= 1`` frames, the fixture inputs of frame
     ``j + 1`` (the measurement of frame ``j + 1 - L``) and the displayed
     error are known at the start of frame ``j``, so the operator's law runs
-    over two frames at once (fewer, larger numpy calls); the measurements
-    and positions still advance frame by frame.
+    over two frames at once (fewer, larger numpy calls; :class:`_PairInputs`
+    builds its inputs).  Then the motion of the block's second frame is
+    known before that frame is measured, so its measurement and the next
+    frame's are one closest-point search of ``2 B`` points (the guesses of
+    two frames back, :func:`_guess`); a member that stops at the first of
+    the two has its next position and measurement done again.  Everything
+    is bitwise the one-frame-at-a-time loop (tests: the generic tick loop).
     """
     T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
     B = P["c"].size
