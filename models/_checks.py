@@ -11,7 +11,11 @@ import numbers
 
 import numpy as np
 
-__all__ = ["check_range", "check_time"]
+__all__ = ["check_range", "check_time", "whole_multiple", "WHOLE_RTOL"]
+
+#: Relative tolerance of the whole-tick / whole-frame checks
+#: (``(1/30) / (1/300)`` is ``10.000000000000002`` in floating point).
+WHOLE_RTOL = 1e-9
 
 
 def check_range(value, name, lo, hi, *, lo_open, hi_open, unit="", hint=""):
@@ -112,3 +116,44 @@ def check_time(value, name, *, positive):
     if not positive and v < 0:
         raise ValueError(f"{name}={v:g} is outside [0, inf) s")
     return v
+
+
+def whole_multiple(value, unit, *, name, unit_name, minimum=0):
+    """Number of whole ``unit`` periods in ``value`` (relative tol 1e-9).
+
+    Parameters
+    ----------
+    value, unit : float
+        Durations (s), ``unit > 0``.
+    name, unit_name : str
+        Argument names for the error message.
+    minimum : int
+        Smallest allowed count.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        If ``value / unit`` is not within ``1e-9`` (relative) of an integer
+        ``>= minimum``; the message names both arguments, their values, the
+        ratio and the allowed counts.
+
+    Examples
+    --------
+    >>> whole_multiple(1 / 30, 1 / 300, name="sensor_period",
+    ...                unit_name="servo_period")
+    10
+    """
+    ratio = value / unit
+    k = round(ratio)
+    if abs(ratio - k) > WHOLE_RTOL * max(1.0, abs(ratio)) or k < minimum:
+        allowed = ", ".join(str(minimum + i) for i in range(3))
+        raise ValueError(
+            f"{name}={value:g} s is not a whole multiple of {unit_name}={unit:g} s "
+            f"(ratio {ratio:.12g}; allowed: {allowed}, ... times {unit_name}, "
+            f"relative tolerance {WHOLE_RTOL:g})"
+        )
+    return int(k)

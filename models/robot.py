@@ -24,14 +24,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ._checks import check_time
+from ._checks import WHOLE_RTOL, check_time, whole_multiple
 from .params import SERVO_PERIOD
 
 __all__ = ["Robot", "whole_multiple", "WHOLE_RTOL", "JOINT_HOLDS"]
-
-#: Relative tolerance of whole-tick / whole-frame checks (the brief's;
-#: ``(1/30) / (1/300)`` is ``10.000000000000002`` in floating point).
-WHOLE_RTOL = 1e-9
 
 #: How the RCM angular velocity is held over a tick (see the module doc).
 JOINT_HOLDS = ("joint", "twist")
@@ -39,45 +35,6 @@ JOINT_HOLDS = ("joint", "twist")
 
 def _time(value, name, *, positive):
     return check_time(value, name, positive=positive)
-
-
-def whole_multiple(value, unit, *, name, unit_name, minimum=0):
-    """Number of whole ``unit`` periods in ``value`` (relative tol 1e-9).
-
-    Parameters
-    ----------
-    value, unit : float
-        Durations (s), ``unit > 0``.
-    name, unit_name : str
-        Argument names for the error message.
-    minimum : int
-        Smallest allowed count.
-
-    Returns
-    -------
-    int
-
-    Raises
-    ------
-    ValueError
-        If ``value / unit`` is not within ``1e-9`` (relative) of an integer
-        ``>= minimum``.
-
-    Examples
-    --------
-    >>> whole_multiple(1 / 30, 1 / 300, name="sensor_period",
-    ...                unit_name="servo_period")
-    10
-    """
-    ratio = value / unit
-    k = round(ratio)
-    if abs(ratio - k) > WHOLE_RTOL * max(1.0, abs(ratio)) or k < minimum:
-        raise ValueError(
-            f"{name}={value:g} s is not a whole multiple >= {minimum} of "
-            f"{unit_name}={unit:g} s (ratio {ratio:.12g}; relative tolerance "
-            f"{WHOLE_RTOL:g})"
-        )
-    return int(k)
 
 
 @dataclass(frozen=True)

@@ -44,12 +44,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from models._checks import check_time
+from models._checks import WHOLE_RTOL, check_time, whole_multiple
 
 __all__ = ["Structure", "structure_of", "WHOLE_RTOL"]
 
-#: Relative tolerance of the whole-tick / whole-frame checks.
-WHOLE_RTOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -147,14 +145,8 @@ def _scalar_time(value, name, *, positive):
 
 
 def _whole(ratio, name, value, unit_name, unit):
-    k = round(ratio)
-    if abs(ratio - k) > WHOLE_RTOL * max(1.0, abs(ratio)):
-        raise ValueError(
-            f"{name}={value:g} s is not a whole multiple of "
-            f"{unit_name}={unit:g} s (ratio {ratio:.12g}; allowed: "
-            f"0, 1, 2, ... times {unit_name}, relative tolerance {WHOLE_RTOL:g})"
-        )
-    return int(k)
+    """``value / unit`` as a whole count (:func:`models._checks.whole_multiple`)."""
+    return whole_multiple(value, unit, name=name, unit_name=unit_name)
 
 
 def structure_of(*, servo_period, servo_delay=0.0, sensor_period=None,
