@@ -291,15 +291,20 @@ def make_design(keywords, *, name=None, requirements=None):
     return Design(name, MappingProxyType(params), requirements or Requirements())
 
 
+def _reject_unknown(keys, allowed, where, *, within="", listed=None):
+    """A :class:`DesignFileError` naming the first key not in ``allowed``."""
+    unknown = sorted(set(keys) - set(allowed))
+    if unknown:
+        raise DesignFileError(
+            f"{where}: unknown key {unknown[0]!r}{within}; allowed: "
+            f"{', '.join(allowed if listed is None else listed)}"
+        )
+
+
 def _parse_requirements(table, where):
     if not isinstance(table, dict):
         raise DesignFileError(f"{where}: requirements must be a table, got {table!r}")
-    unknown = sorted(set(table) - set(REQUIREMENT_KEYS))
-    if unknown:
-        raise DesignFileError(
-            f"{where}: unknown key {unknown[0]!r} in requirements; allowed: "
-            f"{', '.join(REQUIREMENT_KEYS)}"
-        )
+    _reject_unknown(table, REQUIREMENT_KEYS, where, within=" in requirements")
     try:
         return Requirements(**table)
     except ValueError as exc:
@@ -365,12 +370,8 @@ def parse_designs(data, *, path=None):
             reqs = base.updated(_parse_requirements(table["requirements"],
                                                     f"{dwhere}: [design.requirements]"))
         keywords = {k: v for k, v in table.items() if k not in ("name", "requirements")}
-        unknown = sorted(set(keywords) - set(DESIGN_KEYS))
-        if unknown:
-            raise DesignFileError(
-                f"{dwhere}: unknown key {unknown[0]!r}; allowed: name, requirements, "
-                f"{', '.join(DESIGN_KEYS)}"
-            )
+        _reject_unknown(keywords, DESIGN_KEYS, dwhere,
+                        listed=("name", "requirements") + DESIGN_KEYS)
         try:
             designs.append(make_design(keywords, name=label, requirements=reqs))
         except ValueError as exc:
