@@ -180,8 +180,15 @@ def arm_admittance_radius(task, human=None, **design):
         raise ValueError(f"unknown design keywords {sorted(unknown)} (allowed: c, "
                          "c_tau, servo_period, servo_delay)")
     p.update(design)
-    T = float(p["servo_period"])
-    d = int(round(float(p["servo_delay"]) / T))
+    from models._checks import check_range, check_time, whole_multiple
+
+    if task not in ("rcm", "path"):
+        raise ValueError(f"task={task!r} is not one of ('rcm', 'path')")
+    check_range(p["c"], "c", 0.0, None, lo_open=True, hi_open=True)
+    check_range(p["c_tau"], "c_tau", 0.0, 1.0, lo_open=False, hi_open=False)
+    T = check_time(p["servo_period"], "servo_period", positive=True)
+    d = whole_multiple(check_time(p["servo_delay"], "servo_delay", positive=False), T,
+                       name="servo_delay", unit_name="servo_period")
     r2 = human.lever_arm ** 2 if task == "rcm" else 1.0
     a = T * float(p["c"]) * float(p["c_tau"]) * r2
     M, B, K = human.arm_mass, human.arm_damping, human.arm_stiffness

@@ -142,6 +142,12 @@ def test_bad_arguments():
         frozen_push_shift("rcm", HumanModel(), settle_s=2.0, horizon_s=1.0)
     with pytest.raises(ValueError, match="unknown design keywords"):
         arm_admittance_radius("rcm", force=2.0)
+    with pytest.raises(ValueError, match="c_tau=1.5"):
+        arm_admittance_radius("rcm", c_tau=1.5)
+    with pytest.raises(ValueError, match="servo_delay=0.005 s is not a whole multiple"):
+        arm_admittance_radius("path", servo_delay=0.005)
+    with pytest.raises(ValueError, match="task='knee'"):
+        arm_admittance_radius("knee")
     assert paper_design("rcm", "human")["c"] == 5.0  # the docstring's c
 
 
