@@ -26,8 +26,10 @@ memory
     (default 1000 x 1000) map of the same task, boundary included.
 
 ``--json`` prints one JSON object; every timing (batched and baseline) is
-the best of ``--repeat`` runs (default 3), which damps the noise of a
-shared machine the same way on both sides.  The ``*_cpu_*`` figures are the
+the best of ``--repeat`` runs (default 3; the simulation's of
+``--sim-repeat``, default 7, its batch being five times longer than its
+baseline), which damps the noise of a shared machine the same way on both
+sides.  The ``*_cpu_*`` figures are the
 same ratios from the best process CPU times (``time.process_time``), which
 other processes on a shared machine disturb less than wall time.  Both sides run with one BLAS
 thread: ``OPENBLAS_NUM_THREADS`` and ``OMP_NUM_THREADS`` default to 1 (set
