@@ -583,7 +583,6 @@ class _Recorder:
     def __init__(self, n_ticks, stride, B, n_state, m, pad=0):
         n = n_ticks // stride + 2  # every stride-th tick and the last
         self.i = 0
-        self.n_state = n_state
         self.time = np.empty(n)
         # ``pad`` zero rows after the state's (the path's tool z = 0): the
         # states are a view of the padded buffer (np.zeros: the zero rows
@@ -1420,6 +1419,17 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
     pair_ok = M == 2 and not noisy
     pending = None  # the next frame's closest point, if already solved
     pos_next = None
+
+    def advance(pos, o, n, mask):
+        """The position after ticks ``o .. o + n - 1`` of the block's applied
+        velocities (times ``mask``, the active members, if given)."""
+        va = V[:, o:o + n]
+        if mask is not None:
+            va = va * mask
+        acc[0] = pos
+        np.multiply(T, va.transpose(1, 0, 2), acc[1:n + 1])
+        return np.add.reduce(acc[:n + 1], axis=0)
+
     while True:
         if k % chunk == 0 and k < n_ticks:
             K = min(chunk, n_ticks - k)
@@ -1445,12 +1455,7 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
             # frame's measurements are one search (the guesses of the two
             # frames back, as _guess; the same numbers, half the calls)
             paired = True
-            va = V[:, o:o + N]
-            if not all_active:
-                va = va * active
-            acc[0] = pos
-            np.multiply(T, va.transpose(1, 0, 2), acc[1:N + 1])
-            pos_next = np.add.reduce(acc[:N + 1], axis=0)
+            pos_next = advance(pos, o, N, None if all_active else active)
             g1 = _guess(cam_back[0], pos[0], pos[1])
             g2 = _guess(cam_back[1], pos_next[0], pos_next[1])
             both = closest(np.concatenate([pos[0], pos_next[0]]),
@@ -1487,10 +1492,7 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
                 all_active = bool(active.all())
                 if paired:  # members stopped here do not move in this
                     # frame: the next frame's position and measurement again
-                    va = V[:, o:o + N] * active
-                    acc[0] = pos
-                    np.multiply(T, va.transpose(1, 0, 2), acc[1:N + 1])
-                    pos_next = np.add.reduce(acc[:N + 1], axis=0)
+                    pos_next = advance(pos, o, N, active)
                     pending = closest(pos_next[0], pos_next[1],
                                       _guess(cam_back[0], pos_next[0], pos_next[1]))
         prev_s = s_now
@@ -1569,16 +1571,11 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
             k_stop = k
             break
         n = min(N, n_blk - o)
-        if not paired:
-            va = V[:, o:o + n]
-            if not all_active:
-                va = va * active
-            acc[0] = pos
-            np.multiply(T, va.transpose(1, 0, 2), acc[1:n + 1])
         if recording:
             rec.add(k * T, pos, frec[:, o // N] if is_human else f,
                     true_cp[5], true_cp[0])
-        pos = pos_next if paired else np.add.reduce(acc[:n + 1], axis=0)
+        pos = pos_next if paired else advance(pos, o, n,
+                                               None if all_active else active)
         if is_human:
             f = flast[:, o // N]
         o += n
@@ -1841,41 +1838,15 @@ def _simpson_panels(geom, s, rows=64):
     return out
 
 
-class _OrderedSum:
-    """Column sums of row chunks in record order: ``total`` after every
-    chunk equals ``x.sum(axis=0)`` of the rows seen so far, bitwise (numpy
-    reduces a C-contiguous ``(n, B >= 2)`` array along axis 0 row by row,
-    and each chunk is reduced below the running total)."""
-
-    def __init__(self, rows, B):
-        self.buf = np.empty((rows + 1, B))
-        self.total = None
-
-    def add(self, x):
-        """Add the rows of ``x`` (r, B); returns the running total."""
-        r = x.shape[0]
-        if self.total is None:
-            self.total = np.add.reduce(x, axis=0)
-            return self.total
-        buf = self.buf[:r + 1]
-        buf[0] = self.total
-        buf[1:] = x
-        self.total = np.add.reduce(buf, axis=0)
-        return self.total
-
-
-def _metrics(task, geom, raw, e0, n_rev, rows=64):
-    # Arrays are (n records, B members), visited ``rows`` records at a time
-    # (the temporaries stay in cache and no record-sized array is
-    # allocated).  Sums run along axis 0 in record order (_OrderedSum: the
-    # numbers of whole-array sums); a single member is padded to two columns
-    # so that it is summed the same way, and a member's metrics do not
-    # depend on its batch (bitwise).
+def _metrics(task, geom, raw, e0, n_rev):
+    # Arrays are (n records, B members).  Sums run along axis 0, which numpy
+    # accumulates record by record (in order) for every column when B >= 2;
+    # a single member is padded to two columns so that it is summed the same
+    # way, and a member's metrics do not depend on its batch (bitwise).
     t = raw["time"]
-    errors = raw["errors"]
-    n, B = errors.shape
+    err = np.abs(raw["errors"])
+    n, B = err.shape
     pad = B == 1
-    Bp = B + pad
 
     def cols(x):
         return np.concatenate([x, x], axis=1) if pad else x
@@ -1883,6 +1854,7 @@ def _metrics(task, geom, raw, e0, n_rev, rows=64):
     def unpad(x):
         return x[:1] if pad else x
 
+    err2 = cols(err)
     stop = np.where(raw["diverged"], raw["divergence_time"], np.inf)
     if task == "path" or n_rev is not None:
         stop = np.where(raw["done"], np.minimum(stop, raw["end_time"]), stop)
@@ -1892,77 +1864,28 @@ def _metrics(task, geom, raw, e0, n_rev, rows=64):
     idx_last = np.searchsorted(t, stop_eff - 1e-12, side="left")
     idx_last = np.clip(idx_last, 0, n - 1)
     il2 = cols(idx_last[None, :])[0]
-    # every member valid to the last record (no stop): no masks (the masked
-    # arrays would be the arrays themselves: the same values in the same
-    # layout, so the same reductions)
+    rows = np.arange(n)[:, None]
+    # every member valid to the last record (no stop): the masks below are
+    # all True and the masked arrays are the arrays themselves (the same
+    # values in the same layout, so the same reductions)
     full = bool(np.all(idx_last == n - 1))
-    q_late = math.floor(0.75 * (n - 1)) if full else \
-        np.floor(0.75 * il2).astype(int)
-    e_end = max(math.ceil(0.25 * (n - 1)), 0) if full else \
-        np.maximum(np.ceil(0.25 * il2).astype(int), 0)
-    is_path = task == "path" and n > 1
-    if is_path:
-        s_all = raw["s"]
-        # Simpson panels chosen per member (independent of the batch)
-        panels = _simpson_panels(geom, np.clip(s_all, geom.start, geom.end))
-        groups = [(int(pn), panels == pn) for pn in np.unique(panels)]
-        area_sum, cov_sum = _OrderedSum(rows, Bp), _OrderedSum(rows, Bp)
-    e_sum, e2_sum = _OrderedSum(rows, Bp), _OrderedSum(rows, Bp)
-    mx = late = early = None
-    prev = None  # |e| of the last record of the previous chunk
-    for r0 in range(0, n, rows):
-        r1 = min(r0 + rows, n)
-        e = cols(np.abs(errors[r0:r1]))
-        rr = np.arange(r0, r1)[:, None]
-        if full:
-            ev = e
-        else:
-            valid = rr <= il2[None, :]
-            ev = np.where(valid, e, 0.0)
-        e_sum.add(ev)
-        e2_sum.add(ev * ev)
-        m = ev.max(axis=0)
-        mx = m if mx is None else np.maximum(mx, m)
-        # growth: maxima over the last quarter and the first quarter (+1)
-        if full:
-            lt = e[max(q_late - r0, 0):] if r1 > q_late else None
-            er = e[:e_end + 1 - r0] if r0 <= e_end else None
-        else:
-            lt = np.where((rr >= q_late[None, :]) & valid, e, 0.0)
-            er = np.where(rr <= e_end[None, :], e, 0.0)
-        if lt is not None:
-            m = lt.max(axis=0)
-            late = m if late is None else np.maximum(late, m)
-        if er is not None:
-            m = er.max(axis=0)
-            early = m if early is None else np.maximum(early, m)
-        if is_path:
-            # the intervals ending in this chunk's records
-            a0 = max(r0 - 1, 0)
-            if r1 - 1 > a0:
-                s = np.clip(s_all[a0:r1], geom.start, geom.end)
-                ds = np.empty((r1 - 1 - a0, B))
-                for pn, sel in groups:
-                    if sel.all():
-                        _arc_increments(geom, s, pn, ds)
-                    else:
-                        ds[:, sel] = _arc_increments(geom, s[:, sel], pn)
-                ds = cols(ds)
-                ep = e if r0 == 0 else np.concatenate([prev, e])
-                seg = (0.5 * (ep[1:] + ep[:-1])) * ds
-                if not full:
-                    vp = np.arange(a0, r1)[:, None] <= il2[None, :]
-                    pair_valid = vp[1:] & vp[:-1]
-                    seg = np.where(pair_valid, seg, 0.0)
-                    ds = np.where(pair_valid, ds, 0.0)
-                area_sum.add(seg)
-                cov_sum.add(ds)
-        prev = e[-1:]
-    cnt = np.full(Bp, n) if full else np.minimum(il2, n - 1) + 1
-    mean = unpad(e_sum.total / cnt)
-    rms = unpad(np.sqrt(e2_sum.total / cnt))
-    mx, late, early = unpad(mx), unpad(late), unpad(early)
-    final = np.abs(errors[idx_last, np.arange(B)])
+    valid = True if full else rows <= il2[None, :]   # (n, B)
+    cnt = np.full(B + pad, n) if full else valid.sum(axis=0)
+    e_valid = err2 if full else np.where(valid, err2, 0.0)
+    mean = unpad(e_valid.sum(axis=0) / cnt)
+    rms = unpad(np.sqrt((e_valid * e_valid).sum(axis=0) / cnt))
+    mx = unpad(e_valid.max(axis=0))
+    final = err[idx_last, np.arange(B)]
+    # growth over the last quarter of the valid window
+    if full:  # (|e| >= 0: the zeros of the masked maxima never win)
+        late = unpad(err2[math.floor(0.75 * (n - 1)):].max(axis=0))
+        early = unpad(err2[:max(math.ceil(0.25 * (n - 1)), 0) + 1].max(axis=0))
+    else:
+        q_start = np.floor(0.75 * il2).astype(int)
+        late = unpad(np.where((rows >= q_start[None, :]) & valid, err2,
+                              0.0).max(axis=0))
+        early_end = np.maximum(np.ceil(0.25 * il2).astype(int), 0)
+        early = unpad(np.where(rows <= early_end[None, :], err2, 0.0).max(axis=0))
     ref = np.where(np.abs(e0) > 0, np.abs(e0), early)
     ref = np.maximum(ref, 1e-15)
     growth = late / ref
@@ -1973,10 +1896,28 @@ def _metrics(task, geom, raw, e0, n_rev, rows=64):
                execution_time=exec_time, growth=growth,
                completed=raw["done"].copy())
     if task == "path":
-        if is_path:
-            area, covered = unpad(area_sum.total), unpad(cov_sum.total)
+        s = np.clip(raw["s"], geom.start, geom.end)
+        if n > 1:
+            # Simpson panels chosen per member (independent of the batch)
+            ds = np.empty((n - 1, B))
+            panels = _simpson_panels(geom, s)
+            for pn in np.unique(panels):
+                sel = panels == pn
+                if sel.all():
+                    _arc_increments(geom, s, int(pn), ds)
+                else:
+                    ds[:, sel] = _arc_increments(geom, s[:, sel], int(pn))
+            ds = cols(ds)
+            pair_valid = True if full else valid[1:] & valid[:-1]
+            seg = (0.5 * (err2[1:] + err2[:-1])) * ds
         else:
-            area = covered = np.zeros(B)
+            ds = seg = np.zeros((0, B + pad))
+            pair_valid = np.zeros((0, B + pad), bool)
+        if pair_valid is True:
+            area, covered = unpad(seg.sum(axis=0)), unpad(ds.sum(axis=0))
+        else:
+            area = unpad(np.where(pair_valid, seg, 0.0).sum(axis=0))
+            covered = unpad(np.where(pair_valid, ds, 0.0).sum(axis=0))
         out["area"] = area
         out["area_px"] = area / PIXEL_AREA
         out["mean_distance"] = np.divide(area, covered, out=np.zeros(B),
