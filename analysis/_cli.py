@@ -71,13 +71,10 @@ _HELP = {
     "lever_arm": "cone: remote centre to hand r > 0 (m, default 0.1)",
 }
 
-#: Options of the operator's arm impedance (``add_model_options(arm=True)``).
-ARM_OPTIONS = ARM_KEYWORDS
-
 
 def option_for(key):
     """``"--servo-delay"`` for ``"servo_delay"``; None for other names."""
-    return "--" + key.replace("_", "-") if key in MODEL_OPTIONS + ARM_OPTIONS + (
+    return "--" + key.replace("_", "-") if key in MODEL_OPTIONS + ARM_KEYWORDS + (
         "task", "user") else None
 
 
@@ -87,7 +84,7 @@ def add_model_options(parser, k_d=True, arm=False):
     default None."""
     group = parser.add_argument_group(
         "model (SI units; default: models.params.paper_design(task, user))")
-    for key in MODEL_OPTIONS + (ARM_OPTIONS if arm else ()):
+    for key in MODEL_OPTIONS + (ARM_KEYWORDS if arm else ()):
         if key == "k_d" and not k_d:
             continue
         group.add_argument(option_for(key), dest=key, type=float, default=None,
@@ -116,7 +113,7 @@ def build_parser(prog, description, *, k_d=False, json_help=None, epilog=None):
 
 def model_keywords(args):
     """The model keywords given on the command line (None dropped)."""
-    return {k: getattr(args, k) for k in MODEL_OPTIONS + ARM_OPTIONS
+    return {k: getattr(args, k) for k in MODEL_OPTIONS + ARM_KEYWORDS
             if getattr(args, k, None) is not None}
 
 
@@ -130,7 +127,7 @@ def name_option(msg):
     key = msg.split("=", 1)[0].strip()
     opt = option_for(key)
     if opt is None:  # messages like "param arrays ..." or "bounds=..."
-        for k in sorted(MODEL_OPTIONS + ARM_OPTIONS, key=len, reverse=True):
+        for k in sorted(MODEL_OPTIONS + ARM_KEYWORDS, key=len, reverse=True):
             if f"{k}=" in msg:
                 opt = option_for(k)
                 break

@@ -182,8 +182,6 @@ def arm_admittance_radius(task, human=None, **design):
     p.update(design)
     from models._checks import check_range, check_time, whole_multiple
 
-    if task not in ("rcm", "path"):
-        raise ValueError(f"task={task!r} is not one of ('rcm', 'path')")
     check_range(p["c"], "c", 0.0, None, lo_open=True, hi_open=True)
     check_range(p["c_tau"], "c_tau", 0.0, 1.0, lo_open=False, hi_open=False)
     T = check_time(p["servo_period"], "servo_period", positive=True)
@@ -227,6 +225,12 @@ class ExtrasRow:
     frozen_push_prediction: float
     note: str = ""
 
+    def as_dict(self):
+        """The row under the column names of ``validation_extras.csv``."""
+        return dict(zip(_EXTRAS_COLUMNS, (
+            self.variant, self.task, self.label, self.kd_linear, self.kd_simulated,
+            self.shift_g, self.frozen_push_prediction, self.note)))
+
 
 def operator_extras_effect(cases=None, *, variants=None, resolution=0.005, **kw):
     """Full-simulator boundaries with the operator's extras one at a time.
@@ -250,6 +254,7 @@ def operator_extras_effect(cases=None, *, variants=None, resolution=0.005, **kw)
     -------
     list of ExtrasRow
     """
+    from ._common import _g_from_kd
     from .validate import ValidationCase, validate_boundaries
 
     if cases is None:
@@ -264,8 +269,8 @@ def operator_extras_effect(cases=None, *, variants=None, resolution=0.005, **kw)
                                   human=human, **kw)
         for c in res.cases:
             ks, kl = c.simulated_boundary, c.linear_boundary
-            shift = (math.log(ks / (1 - ks)) - math.log(kl / (1 - kl))
-                     if math.isfinite(ks) else math.nan)
+            shift = math.log(_g_from_kd(ks) / _g_from_kd(kl)) if math.isfinite(ks) \
+                else math.nan
             pred = frozen_push_shift(c.case.task, human, settle_s=c.settle_s,
                                      horizon_s=c.horizon_s,
                                      force=c.case.design()["force"])
@@ -293,9 +298,7 @@ def extras_csv_text(rows):
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(_EXTRAS_COLUMNS)
     for r in rows:
-        w.writerow([r.variant, r.task, r.label, _num(r.kd_linear),
-                    _num(r.kd_simulated), _num(r.shift_g),
-                    _num(r.frozen_push_prediction), r.note])
+        w.writerow([v if isinstance(v, str) else _num(v) for v in r.as_dict().values()])
     return buf.getvalue()
 
 

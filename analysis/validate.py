@@ -527,6 +527,14 @@ class CaseValidation:
     rel_disagreement_rotated : float
         ``|k_sim - k_rot| / k_rot``.
     note : str
+    resolved : bool
+        False for a full-simulator case whose growth rates at both bracket
+        ends are below 1 % of the linear model's there (a flat envelope:
+        the crossing is not measured, see ``_UNRESOLVED``).
+    no_transition : str
+        When the search found no transition: ``"stable"`` (stable at every
+        gain of the widest bracket) or ``"unstable"`` (unstable at its
+        lowest gain); ``""`` otherwise.
     """
 
     case: ValidationCase
@@ -552,6 +560,8 @@ class CaseValidation:
     linear_boundary_rotated: float = math.nan
     rel_disagreement_rotated: float = math.nan
     note: str = ""
+    resolved: bool = True
+    no_transition: str = ""
 
 
 @dataclass(frozen=True)
@@ -643,10 +653,10 @@ class ValidationResult:
             d["kd_linear_range"] = [min(d["kd_linear_range"][0], c.linear_boundary),
                                     max(d["kd_linear_range"][1], c.linear_boundary)]
         lin = [c for c in self.cases if math.isfinite(c.simulated_boundary)
-               and "unresolved" not in c.note]
+               and c.resolved]
         return {
             "model": self.model,
-            "n_unresolved": sum("unresolved" in c.note for c in self.cases),
+            "n_unresolved": sum(not c.resolved for c in self.cases),
             "max_rel_disagreement_resolved": max(
                 (c.rel_disagreement for c in lin), default=math.nan),
             # one-sided: the simulator unstable below the linear boundary
@@ -658,9 +668,9 @@ class ValidationResult:
                  for c in lin), default=math.nan),
             "n_simulated_above_linear": sum(c.simulated_boundary > c.linear_boundary
                                             for c in lin),
-            "n_stable_over_bracket": sum("stable at every gain" in c.note
+            "n_stable_over_bracket": sum(c.no_transition == "stable"
                                          for c in self.cases),
-            "n_unstable_over_bracket": sum("unstable at the lowest gain" in c.note
+            "n_unstable_over_bracket": sum(c.no_transition == "unstable"
                                            for c in self.cases),
             "max_rel_disagreement": self.max_rel_disagreement,
             "max_rel_disagreement_g": self.max_rel_disagreement_g,
@@ -937,15 +947,15 @@ def _simulate_round(task, user, scalars, arrays, g_grid, e0, n_samples, dt,
         # the cone's error does not depend on the azimuth (a symmetric
         # reference), where the correction would only add the tremor's
         # derivative
-        diff = _twin_difference(errors, r.along, n_samples + 1) if task == "path" \
-            else errors[:n_samples + 1, ..., 1] - errors[:n_samples + 1, ..., 0]
-        return diff, r.diverged.any(axis=-1)
+        along = r.along if task == "path" else None
+        return _twin_difference(errors, along, n_samples + 1), r.diverged.any(axis=-1)
     return errors, r.diverged
 
 
 def _twin_difference(errors, along, n):
     """The twins' error difference at the same position along the
-    reference (first ``n`` records; the twins on the last axis).
+    reference (first ``n`` records; the twins on the last axis; the plain
+    difference when ``along`` is None or too short).
 
     The twin started off the reference also drifts along it (on a curve the
     normal correction changes the speed of the closest point), and a shift
@@ -957,9 +967,9 @@ def _twin_difference(errors, along, n):
     dynamics (first order in ``da``, which is of the size of ``e0``).
     """
     e = errors[:n]
-    a = np.asarray(along, dtype=float)[:n]
-    if e.shape[0] < 3 or a.shape != e.shape:
+    if along is None or e.shape[0] < 3:
         return e[..., 1] - e[..., 0]
+    a = np.asarray(along, dtype=float)[:n]
     eA, aA = e[..., 0], a[..., 0]
     dA = np.empty_like(eA)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -1198,19 +1208,21 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
             gs = float(g_sim[m])
             ks = float(_kd_from_g(gs)) if math.isfinite(gs) else math.nan
             failed = est[m] == "failed"
-            note = ""
+            note, side, resolved = "", "", True
             if failed:
-                side = ("stable at every gain" if tr[m] == -2 else
-                        "unstable at the lowest gain")
+                side = "stable" if tr[m] == -2 else "unstable"
                 note = ("no simulated transition between k_d = "
                         f"{float(_kd_from_g(g_star[m] / gamma_wide)):.6g} and "
-                        f"{float(_kd_from_g(g_star[m] * gamma_wide)):.6g} ({side})")
+                        f"{float(_kd_from_g(g_star[m] * gamma_wide)):.6g} ("
+                        + ("stable at every gain)" if side == "stable" else
+                           "unstable at the lowest gain)"))
             elif npieces[m] > 1:
                 note = f"{npieces[m]} stable pieces; the first one's upper end"
             if not failed and model == "full":
                 rs = np.abs(np.array([r_lo[m], r_hi[m]], dtype=float)) / dt
                 rl = np.abs(np.array([rl_lo[m], rl_hi[m]], dtype=float))
                 if np.all(np.isfinite(rl)) and not np.any(rs >= _FLAT * np.min(rl)):
+                    resolved = False
                     note = ((note + "; ") if note else "") + _UNRESOLVED
             n_meas = int(plan["meas"][m])
             results[i] = CaseValidation(
@@ -1231,7 +1243,7 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
                 linear_boundary_rotated=float(kd_rot[m]),
                 rel_disagreement_rotated=math.inf if failed else
                 abs(ks - float(kd_rot[m])) / float(kd_rot[m]),  # nan if skipped
-                note=note)
+                note=note, resolved=resolved, no_transition=side)
     for r in results:
         (done if isinstance(r, CaseValidation) else excluded).append(r)
     mx = max((c.rel_disagreement for c in done), default=math.nan)
@@ -1372,8 +1384,8 @@ def plot_validation(result, axes=None):
             continue
         # unresolved cases (full simulator, flat envelope): hollow markers,
         # and left out of the rotating-frame panel
-        unres = [c for c in every if "unresolved" in c.note]
-        sel = [c for c in every if "unresolved" not in c.note]
+        unres = [c for c in every if not c.resolved]
+        sel = [c for c in every if c.resolved]
         kl = np.array([c.linear_boundary for c in sel])
         ks = np.array([c.simulated_boundary for c in sel])
         rel = np.array([_shown_disagreement(c) for c in sel])
@@ -1404,8 +1416,8 @@ def plot_validation(result, axes=None):
     ax.set_xlabel(r"linear boundary $k_d^*$ (exact)")
     ax.set_ylabel(r"simulated boundary $k_d$")
     finite = [c.rel_disagreement for c in result.cases
-              if math.isfinite(c.rel_disagreement) and "unresolved" not in c.note]
-    n_unres = sum("unresolved" in c.note for c in result.cases)
+              if math.isfinite(c.rel_disagreement) and c.resolved]
+    n_unres = sum(not c.resolved for c in result.cases)
     n_none = sum(not math.isfinite(c.rel_disagreement) for c in result.cases)
     ax.set_title(f"{result.model} simulator: {len(result.cases)} cases"
                  + (f", {n_none} without a transition" if n_none else "")

@@ -110,10 +110,7 @@ def main(argv=None):
     summary = res.summary()
     summary.update(grid=args.grid, runtime_s=wall, csv=csv_path, png=png_path)
     if extras is not None:
-        summary["extras"] = [dict(variant=r.variant, task=r.task, kd_linear=r.kd_linear,
-                                  kd_simulated=r.kd_simulated, shift_ln_g=r.shift_g,
-                                  frozen_push_prediction_ln_g=r.frozen_push_prediction,
-                                  note=r.note) for r in extras]
+        summary["extras"] = [r.as_dict() for r in extras]
         summary["extras_csv"] = extras_path
     if args.json:
         print(dumps(summary))

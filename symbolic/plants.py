@@ -138,7 +138,8 @@ def _check_param(value, name, lo, hi, *, lo_open, hi_open, unit=""):
                        unit=unit)
 
 
-def _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness, lever_arm, T):
+def _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness, lever_arm,
+               servo_period):
     """Validated arm impedance as the coefficients ``(c0, c1, c2)`` of
     ``f_a = -(c0 e[k] + c1 e[k-1] + c2 e[k-2])``, or None when it is off.
 
@@ -147,6 +148,8 @@ def _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness, lever_arm, T):
     -r^2 (2 M/T^2 + B/T)``, ``c2 = r^2 M/T^2``; ``r`` the lever arm on the
     cone (m), 1 on the path.
     """
+    _check_task_user(task, user)
+    T = check_time(servo_period, "servo_period", positive=True)
     vals = {}
     for name, v, unit in (("arm_mass", arm_mass, "kg"),
                           ("arm_damping", arm_damping, "N s/m"),
@@ -168,15 +171,6 @@ def _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness, lever_arm, T):
     r2 = vals["lever_arm"] ** 2 if task == "rcm" else 1.0
     return (r2 * (M / T**2 + B / T + K), -r2 * (2.0 * M / T**2 + B / T),
             r2 * M / T**2)
-
-
-def _arm_checked(task, user, arm_mass, arm_damping, arm_stiffness, lever_arm,
-                 servo_period):
-    """:func:`_arm_terms` after the task, user and servo period checks."""
-    _check_task_user(task, user)
-    T = check_time(servo_period, "servo_period", positive=True)
-    return _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness,
-                      lever_arm, T)
 
 
 def _validate(task, user, c, c_tau, k_d, force, human_gain, error_scale,
@@ -424,8 +418,8 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
     """
     if kind not in _KINDS:
         raise ValueError(f"kind={kind!r} is not one of {_KINDS}")
-    arm = _arm_checked(task, user, arm_mass, arm_damping, arm_stiffness,
-                       lever_arm, servo_period)
+    arm = _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness,
+                     lever_arm, servo_period)
     p, shape, st, T, dt = _validate(
         task, user, c, c_tau, k_d, force, human_gain, error_scale,
         servo_period, servo_delay, sensor_period, sensor_latency, human_delay,
@@ -741,8 +735,8 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
               error_scale=error_scale, arm_mass=arm_mass,
               arm_damping=arm_damping, arm_stiffness=arm_stiffness,
               lever_arm=lever_arm)
-    arm = _arm_checked(task, user, arm_mass, arm_damping, arm_stiffness,
-                       lever_arm, servo_period)
+    arm = _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness,
+                     lever_arm, servo_period)
     p, shape, st, T, _ = _validate(
         task, user, c, c_tau, k_d, force, human_gain, error_scale,
         servo_period, servo_delay, sensor_period, sensor_latency, human_delay,
