@@ -100,8 +100,6 @@ def _runs(out, duration):
         kw = dict(duration=duration) if task == "rcm" else {}
         r = simulate(task, user, k_d=np.array(kds), initial_error=e0, progress=False, **kw)
         d = paper_design(task, user)
-        n = r.errors.shape[0]
-        tail = np.abs(r.errors[n // 2:])
         scale = 1e3 if task == "path" else 1.0
         unit = "mm" if task == "path" else "rad"
         rows = []

@@ -536,7 +536,6 @@ def rotating_frame(task, user):
     _check_task_user(task, user)
     lin = linearise(task, user)
     rate = rotating_rate(task, user)
-    fh = f_h if user == "human" else sp.Integer(0)
     zero3 = sp.zeros(3, 1)
     # the law's output at the reference
     if task == "path":
@@ -713,7 +712,7 @@ def _tick_model(task, user, structure, kind, display):
     """:func:`tick_model` with the rotation factors left as ``KAPPA(age)``."""
     lin = linearise(task, user)
     st = structure
-    d, N, dh = st.servo_delay_ticks, st.sensor_ticks, st.human_delay_ticks
+    d, N = st.servo_delay_ticks, st.sensor_ticks
     X = _state_symbols(st)
     nt = st.n_tick
     inp = r if kind == "closed" else x

@@ -29,7 +29,6 @@ from analysis.gate import (
     format_report,
     load_designs,
     make_design,
-    parse_designs,
 )
 from models.params import PIXELS_PER_METRE, SERVO_PERIOD
 
