@@ -108,3 +108,15 @@ __all__ += [
     "CaseValidation", "ValidationCase", "ValidationResult", "classify_growth",
     "validate_boundaries", "validation_cases", "write_validation_csv",
 ]
+
+# a user's own python-control loop (analysis/loops.py)
+from .loops import (  # noqa: E402
+    LoopMargins,
+    LoopRootLocus,
+    loop_gain_intervals,
+    loop_margins,
+    loop_root_locus,
+)
+
+__all__ += ["LoopMargins", "LoopRootLocus", "loop_gain_intervals", "loop_margins",
+            "loop_root_locus"]

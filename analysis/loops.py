@@ -1,0 +1,582 @@
+r"""Your own loop: exact stable gain sets, checked margins and root loci of a
+discrete-time python-control system.
+
+vfstab's analyses of the paper's two tasks rest on three numerical tools that
+do not depend on the fixture at all: the D-decomposition of a loop that is
+affine and of rank one in a scalar gain, the gain-crossover pencil and an
+eigenvalue cross-check of every figure.  This module hands them to a user's
+own loop ``L`` (a SISO :class:`control.StateSpace` or
+:class:`control.TransferFunction` with ``dt > 0``), closed by the unit
+negative feedback of ``k L``:
+
+.. math::
+
+    x^+ = A x + B e, \quad y = C x + D e, \quad e = r - k y
+    \;\Rightarrow\;
+    A_{cl}(k) = A - \frac{k}{1 + k D} B C = A + \gamma\, u v',
+    \quad \gamma = \frac{-k}{1 + kD},\; u = B,\; v = C .
+
+The closed-loop matrix is rank one in ``gamma``, a linear-fractional (Moebius)
+function of ``k`` that is monotone on each side of the pole ``k = -1/D``
+(where ``1 + kD = 0`` and the loop is not well posed: a boundary of every
+stable set that contains no such ``k``).  A closed-loop root is on the unit
+circle at ``z = e^{jw}`` only where ``Q(z) = v'(zI - A)^{-1} u`` is real, and
+then at ``gamma = 1/Q(z)`` (the pencil of :mod:`analysis._common`, ``w = 0``
+and ``w = pi`` included, which python-control 0.10.2's
+:func:`control.stability_margins` misses at ``z = -1``).  The number of
+unstable roots is constant between two consecutive crossing gains, so each
+candidate piece is confirmed by the eigenvalues at an interior point, and
+every finite boundary is located a second time by
+:func:`scipy.optimize.brentq` on ``spectral radius - 1``.
+
+The state-space route keeps hidden modes: an uncontrollable or unobservable
+unstable mode of a :class:`~control.StateSpace` makes every gain unstable
+(internal stability), as it should.  A transfer function has none.
+
+Examples
+--------
+The loop ``L = 0.5 / (z^2 - z)`` closes to ``z^2 - z + 0.5 k``: stable for
+``0 < k < 2`` (a root pair crosses ``|z| = 1`` at ``k = 2``), so its gain
+margin is 2 (python-control 0.10.2 reports it as infinite):
+
+>>> import control
+>>> L = control.tf([0.5], [1.0, -1.0, 0.0], 1.0)
+>>> s = loop_gain_intervals(L)
+>>> [(round(lo, 12), round(hi, 12)) for lo, hi in s.intervals]
+[(0.0, 2.0)]
+>>> round(loop_margins(L).gain_margin, 12)
+2.0
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._common import (
+    _circle_crossings,
+    _gain_crossovers,
+    _pieces_from_breaks,
+    _q_on_circle,
+    _spectral_radius,
+)
+from .stability import Crossing, StableSet, _brentq_boundary
+
+__all__ = ["LoopMargins", "LoopRootLocus", "loop_gain_intervals", "loop_margins",
+           "loop_root_locus"]
+
+#: Boundary tolerance of :func:`loop_gain_intervals` (relative, ``max(1, |k|)``).
+_TOL = 1e-9
+
+#: Largest loop order accepted (the crossing pencil is of size ``2n + 1`` and
+#: dense: order 2000 takes about a minute and 200 MB on one core).
+_MAX_ORDER = 2000
+
+
+# --------------------------------------------------------------------------
+# the loop
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Loop:
+    A: np.ndarray
+    B: np.ndarray  # (n,)
+    C: np.ndarray  # (n,)
+    D: float
+    dt: float
+
+    def closed(self, k):
+        """Closed-loop matrices ``A - k/(1 + kD) B C`` for an array of gains."""
+        k = np.atleast_1d(np.asarray(k, dtype=float))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gam = -k / (1.0 + k * self.D)
+        return self.A[None] + gam[:, None, None] * np.outer(self.B, self.C)[None]
+
+    def rho(self, k):
+        """Spectral radii at an array of gains (inf where ``1 + kD = 0``)."""
+        k = np.atleast_1d(np.asarray(k, dtype=float))
+        out = np.full(k.shape, math.inf)
+        ok = 1.0 + k * self.D != 0.0
+        if np.any(ok):
+            if self.A.shape[0] == 0:
+                out[ok] = 0.0
+            else:
+                out[ok] = _spectral_radius(self.closed(k[ok]))
+        return out
+
+
+def _as_loop(L, name="L"):
+    """``_Loop`` of a discrete-time SISO python-control system."""
+    import control
+
+    if not isinstance(L, (control.StateSpace, control.TransferFunction)):
+        raise TypeError(
+            f"{name} must be a python-control StateSpace or TransferFunction, "
+            f"got {type(L).__name__}")
+    if L.ninputs != 1 or L.noutputs != 1:
+        raise ValueError(
+            f"{name} must be SISO (1 input, 1 output), got {L.ninputs} inputs and "
+            f"{L.noutputs} outputs")
+    if not L.isdtime(strict=True):
+        raise ValueError(f"{name} must be discrete-time (dt > 0 or True), got dt={L.dt!r}")
+    dt = 1.0 if L.dt is True else float(L.dt)
+    if isinstance(L, control.TransferFunction):
+        num = np.atleast_1d(np.squeeze(np.asarray(L.num[0][0], dtype=float)))
+        den = np.atleast_1d(np.squeeze(np.asarray(L.den[0][0], dtype=float)))
+        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+            raise ValueError(f"{name} has non-finite coefficients")
+        num = np.trim_zeros(num, "f")
+        den = np.trim_zeros(den, "f")
+        if den.size == 0:
+            raise ValueError(f"{name} has a zero denominator")
+        if num.size > den.size:
+            raise ValueError(
+                f"{name} is improper (numerator degree {num.size - 1} > denominator "
+                f"degree {den.size - 1}): a discrete loop must be causal")
+        A, B, C, D = _controllable_form(num, den)
+    else:
+        A, B, C, D = (np.asarray(x, dtype=float) for x in (L.A, L.B, L.C, L.D))
+        if not all(np.all(np.isfinite(x)) for x in (A, B, C, D)):
+            raise ValueError(f"{name} has non-finite matrices")
+    n = A.shape[0]
+    if n > _MAX_ORDER:
+        raise ValueError(f"{name} has order {n}; at most {_MAX_ORDER} states are accepted")
+    return _Loop(A=A.reshape(n, n), B=B.reshape(n), C=C.reshape(n), D=float(D.reshape(())),
+                 dt=dt)
+
+
+def _controllable_form(num, den):
+    """Controllable canonical realisation of ``num/den`` (proper)."""
+    den = den / den[0]
+    num = num / (den[0] if den[0] else 1.0)
+    n = den.size - 1
+    num = np.concatenate([np.zeros(n + 1 - num.size), num]) / 1.0
+    d = num[0]
+    b = num[1:] - d * den[1:]  # strictly proper remainder
+    A = np.zeros((n, n))
+    if n:
+        A[0, :] = -den[1:]
+        A[1:, :-1] = np.eye(n - 1)
+    B = np.zeros(n)
+    if n:
+        B[0] = 1.0
+    return A, B, b.copy(), np.array(d)
+
+
+def _merge_close(cross):
+    """One crossing per gain: candidates within ``_TOL max(1, |k|)`` of each
+    other are one root pair meeting the circle (e.g. a double root at
+    ``z = -1``, found at ``w = pi`` exactly and once more by the pencil near
+    it).  The exact ``w = 0`` / ``w = pi`` candidate is kept where present."""
+    cross = sorted(cross)
+    out = []
+    for c in cross:
+        if out and abs(c[0] - out[-1][0]) <= _TOL * max(1.0, abs(c[0])):
+            if c[1] in (0.0, math.pi) and out[-1][1] not in (0.0, math.pi):
+                out[-1] = c
+            continue
+        out.append(c)
+    return out
+
+
+def _check_bounds(bounds):
+    try:
+        lo, hi = (float(x) for x in bounds)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be a pair (lo, hi) of numbers, got {bounds!r}") from None
+    if math.isnan(lo) or math.isnan(hi) or not lo < hi or math.isinf(lo):
+        raise ValueError(
+            f"bounds must satisfy -inf < lo < hi <= inf, got ({lo!r}, {hi!r})")
+    return lo, hi
+
+
+# --------------------------------------------------------------------------
+# stable gain set
+# --------------------------------------------------------------------------
+def loop_gain_intervals(L, bounds=(0.0, math.inf)):
+    r"""Every interval of the gain ``k`` on which ``k L`` closes stably.
+
+    Unit negative feedback of ``k L``; the closed loop is the state-space
+    matrix ``A - k/(1 + kD) B C`` of the module docstring, asymptotically
+    stable when its spectral radius is < 1.
+
+    Parameters
+    ----------
+    L : control.StateSpace or control.TransferFunction
+        Discrete-time SISO loop (``dt > 0``, or True for one unit).
+    bounds : (float, float), optional
+        Range of ``k`` searched, ``-inf < lo < hi <= inf`` (default
+        ``(0, inf)``).  An unbounded end is exact: no crossing lies beyond
+        the last one found, so the stability of the last sub-interval is
+        constant and is decided at one interior point.
+
+    Returns
+    -------
+    StableSet
+        ``parameter = "k"``, ``method = "d-decomposition"``; the pieces are
+        maximal open intervals of ``(lo, hi)`` with spectral radius < 1,
+        boundaries exact to ``1e-9 max(1, |k|)`` (``confirm_max_diff``: the
+        largest relative difference to an independent brentq root of
+        ``rho - 1``).  ``crossings`` lists every unit-circle crossing in
+        range, with ``z`` and its frequency (rad/s).
+
+    Raises
+    ------
+    TypeError
+        If ``L`` is not a python-control system.
+    ValueError
+        If it is not SISO, not discrete-time, improper, non-finite, larger
+        than 2000 states, or ``bounds`` is not an interval.
+
+    Examples
+    --------
+    A first-order lag ``L = 0.5/(z - 0.5)`` closes to ``z = 0.5 - 0.5 k``:
+    stable for ``-1 < k < 3``.
+
+    >>> import control
+    >>> s = loop_gain_intervals(control.tf([0.5], [1.0, -0.5], 0.1), bounds=(-10, 10))
+    >>> [(round(lo, 12), round(hi, 12)) for lo, hi in s.intervals]
+    [(-1.0, 3.0)]
+    """
+    loop = _as_loop(L)
+    lo, hi = _check_bounds(bounds)
+    scale = max(1.0, abs(lo), abs(hi) if math.isfinite(hi) else 1.0)
+    cross = []
+    breaks = []
+    if loop.D != 0.0:
+        pole = -1.0 / loop.D
+        if lo < pole < hi:
+            breaks.append(pole)
+    if loop.A.shape[0] and np.any(loop.B) and np.any(loop.C):
+        _, w, gam, z = _circle_crossings(loop.A[None], loop.B[None], loop.C[None])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k = np.where(np.isinf(gam), np.nan, -gam / (1.0 + gam * loop.D))
+        for x, wi, zi in zip(k, w, z):
+            if np.isfinite(x) and lo < x and (x < hi if math.isfinite(hi) else True):
+                cross.append((float(x), float(wi), complex(zi)))
+        cross = _merge_close(cross)
+        breaks += [c[0] for c in cross]
+    pieces = _pieces_from_breaks(breaks, lo, hi, loop.rho, scale=scale)
+    pts = np.unique(np.array([lo, hi] + breaks, dtype=float))
+    diffs = []
+    for piece in pieces:
+        for b in piece:
+            if b in (lo, hi) or (loop.D != 0.0 and b == -1.0 / loop.D):
+                continue
+            j = int(np.searchsorted(pts, b))
+            gap_lo = b - pts[j - 1] if j > 0 else math.inf
+            gap_hi = pts[j + 1] - b if j + 1 < pts.size else math.inf
+            r = _brentq_boundary(loop.rho, b, gap_lo, gap_hi, max(1.0, abs(b)))
+            if math.isfinite(r):
+                diffs.append(abs(r - b) / max(1.0, abs(b)))
+    ends = {b for p in pieces for b in p}
+    crossings = tuple(Crossing(value=x, frequency=wi / loop.dt, z=zi, boundary=x in ends)
+                      for x, wi, zi in sorted(cross))
+    return StableSet(parameter="k", intervals=tuple(pieces), method="d-decomposition",
+                     tolerance=_TOL, crossings=crossings, bounds=(lo, hi), dt=loop.dt,
+                     design={"loop": repr(L)},
+                     confirm_max_diff=max(diffs) if diffs else math.nan)
+
+
+# --------------------------------------------------------------------------
+# margins
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LoopMargins:
+    """Checked stability margins of a user's loop at ``k = 1``.
+
+    Attributes
+    ----------
+    stable : bool
+        Closed loop (unit negative feedback of ``L``) asymptotically stable.
+    spectral_radius : float
+        Of the closed-loop matrix.
+    gain_margin : float or None
+        Upper gain factor to instability (``hi`` of the stable piece of
+        :func:`loop_gain_intervals` containing 1; inf if none).  Every phase
+        crossover counts, ``z = -1`` included.
+    lower_gain_margin : float or None
+        Lower factor (< 1) at which decreasing the gain destabilises the loop,
+        None if no positive one.
+    phase_crossover_frequency : float
+        Frequency of the ``gain_margin`` crossing (rad/s; nan if none).
+    phase_margin_deg : float or None
+        Smallest ``|180 + angle L|`` over every gain crossover (deg); inf
+        without a crossover.
+    crossover_frequency : float
+        Its gain-crossover frequency (rad/s).
+    crossover_frequencies : tuple of float
+        Every gain crossover ``|L(e^{jw T})| = 1`` in ``[0, pi/T]`` (rad/s).
+    delay_margin_s : float or None
+        Smallest extra continuous loop delay that puts a root on the unit
+        circle (s); inf without a crossover.
+    dt : float
+        Sampling time (s).
+    checks : dict
+        Independent residuals: ``gain_margin_rho_minus_1`` (spectral radius
+        - 1 at the gain margin, eigenvalues), ``phase_margin_eig_distance``
+        (distance of the nearest closed-loop eigenvalue of the loop rotated
+        by the phase margin from ``e^{jw_c T}``), ``crossover_magnitude_error``.
+    control : dict
+        python-control's :func:`control.stability_margins` figures ``gm``,
+        ``pm``, ``wpc``, ``wgc`` and, for each, whether it agrees with the
+        checked figure to 1e-6 relative (``gm_agrees``, ``pm_agrees``).  A
+        figure that disagrees is python-control's, not vfstab's.
+    """
+
+    stable: bool
+    spectral_radius: float
+    gain_margin: float | None
+    lower_gain_margin: float | None
+    phase_crossover_frequency: float
+    phase_margin_deg: float | None
+    crossover_frequency: float
+    crossover_frequencies: tuple
+    delay_margin_s: float | None
+    dt: float
+    checks: dict = field(default_factory=dict, compare=False)
+    control: dict = field(default_factory=dict, compare=False)
+
+    def to_dict(self):
+        """JSON-ready dict; inf and nan become None."""
+        def clean(x):
+            if isinstance(x, dict):
+                return {k: clean(v) for k, v in x.items()}
+            if isinstance(x, (list, tuple)):
+                return [clean(v) for v in x]
+            if isinstance(x, (bool, np.bool_)):
+                return bool(x)
+            if isinstance(x, (float, np.floating)):
+                return float(x) if math.isfinite(x) else None
+            return x
+        return clean({k: getattr(self, k) for k in self.__dataclass_fields__})
+
+
+def _strictly_proper_shift(loop):
+    """``(A2, u2, v2)`` with ``v2'(zI - A2)^{-1} u2 = z^{-1} L(z)``.
+
+    The extra state holds the delayed input: ``x+ = A x + B w``, ``w+ = e``,
+    ``y = C x + D w``.  On the unit circle ``|z^{-1} L| = |L|``.
+    """
+    n = loop.A.shape[0]
+    A2 = np.zeros((n + 1, n + 1))
+    A2[:n, :n] = loop.A
+    A2[:n, n] = loop.B
+    u2 = np.zeros(n + 1)
+    u2[n] = 1.0
+    v2 = np.concatenate([loop.C, [loop.D]])
+    return A2, u2, v2
+
+
+def _response(loop, w):
+    """``L(e^{jw})`` at normalised frequencies ``w`` (rad/sample)."""
+    A2, u2, v2 = _strictly_proper_shift(loop)
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    K = w.size
+    q, _ = _q_on_circle(np.broadcast_to(A2, (K,) + A2.shape),
+                        np.broadcast_to(u2, (K, u2.size)),
+                        np.broadcast_to(v2, (K, v2.size)), w)
+    return q * np.exp(1j * w)
+
+
+def _control_check(L, gm, pm):
+    """python-control's figures beside the checked ones, flagged."""
+    import control
+
+    out = {}
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        with np.errstate(all="ignore"):
+            try:
+                cgm, cpm, _, cwpc, cwgc, _ = control.stability_margins(L)
+            except Exception as exc:  # a cross-check only
+                out["error"] = f"{type(exc).__name__}: {exc}"
+                return out
+
+    def agrees(a, b):
+        if a is None or b is None:
+            return False
+        if math.isinf(a) or math.isinf(b):
+            return a == b
+        return abs(a - b) <= 1e-6 * max(1.0, abs(b))
+
+    out.update(gm=float(cgm), pm=float(cpm), wpc=float(cwpc), wgc=float(cwgc),
+               gm_agrees=agrees(float(cgm), gm), pm_agrees=agrees(float(cpm), pm),
+               warnings=sorted({f"{w.category.__name__}: {w.message}" for w in rec}))
+    return out
+
+
+def loop_margins(L):
+    """Gain, phase and delay margins of a user's loop, eigenvalue-checked.
+
+    The gain margins come from the exact stable set
+    (:func:`loop_gain_intervals`, every phase crossover including
+    ``z = -1``), the phase margin from every gain crossover of the
+    magnitude pencil (polished by Newton's method), and each figure is
+    checked by eigenvalues; python-control's own figures are reported beside
+    them with a flag where they disagree (:attr:`LoopMargins.control`).
+
+    Parameters
+    ----------
+    L : control.StateSpace or control.TransferFunction
+        Discrete-time SISO loop (``dt > 0``), closed by unit negative
+        feedback.
+
+    Returns
+    -------
+    LoopMargins
+        Margin fields are None when the closed loop is unstable (margins are a
+        distance to instability).
+
+    Raises
+    ------
+    TypeError, ValueError
+        As for :func:`loop_gain_intervals`.
+
+    Examples
+    --------
+    ``L = a/(z - 1)`` (an integrator, ``a = 0.5``) closes to ``z = 1 - a``: gain
+    margin ``2/a = 4`` (through ``z = -1``), phase margin
+    ``90 - asin(a/2)`` deg = 75.5225 deg.
+
+    >>> import control
+    >>> m = loop_margins(control.tf([0.5], [1.0, -1.0], 0.01))
+    >>> round(m.gain_margin, 9), round(m.phase_margin_deg, 4)
+    (4.0, 75.5225)
+    >>> m.control["gm_agrees"]          # python-control 0.10.2: gm = inf
+    False
+    """
+    loop = _as_loop(L)
+    sset = loop_gain_intervals(L)
+    rho = float(loop.rho(1.0)[0])
+    stable = rho < 1.0
+    piece = next(((a, b) for a, b in sset.intervals if a < 1.0 < b), None)
+    dt = loop.dt
+    if not stable or piece is None:
+        return LoopMargins(stable=False, spectral_radius=rho, gain_margin=None,
+                           lower_gain_margin=None, phase_crossover_frequency=math.nan,
+                           phase_margin_deg=None, crossover_frequency=math.nan,
+                           crossover_frequencies=(), delay_margin_s=None, dt=dt,
+                           control=_control_check(L, None, None))
+    lo, hi = piece
+    gm = hi
+    lgm = lo if lo > 0 else None
+    checks = {}
+    wpc = next((c.frequency for c in sset.crossings if c.value == hi), math.nan)
+    if math.isfinite(gm):
+        checks["gain_margin_rho_minus_1"] = float(loop.rho(gm)[0]) - 1.0
+    if lgm is not None:
+        checks["lower_gain_margin_rho_minus_1"] = float(loop.rho(lgm)[0]) - 1.0
+    # gain crossovers |L| = 1 (magnitude pencil of z^{-1} L, same modulus)
+    A2, u2, v2 = _strictly_proper_shift(loop)
+    wc = _gain_crossovers(A2, u2, v2, 1.0) if np.any(v2) else np.zeros(0)
+    if wc.size:
+        Lc = _response(loop, wc)
+        checks["crossover_magnitude_error"] = float(np.max(np.abs(np.abs(Lc) - 1.0)))
+        pm_all = np.degrees(np.angle(-Lc))
+        i = int(np.argmin(np.abs(pm_all)))
+        pm, w_c = float(pm_all[i]), float(wc[i])
+        with np.errstate(divide="ignore"):
+            lag = np.mod(np.radians(pm_all), 2 * np.pi)
+            dm = float(np.min(np.where(wc > 0, lag / (wc / dt), math.inf)))
+        # check: the loop rotated by -PM has a closed-loop root at e^{jw_c}
+        rot = np.exp(-1j * np.radians(pm))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gam = -rot / (1.0 + rot * loop.D)
+        lam = np.linalg.eigvals(loop.A + gam * np.outer(loop.B, loop.C))
+        checks["phase_margin_eig_distance"] = float(np.min(np.abs(lam - np.exp(1j * w_c))))
+        w_c = w_c / dt
+    else:
+        pm, w_c, dm = math.inf, math.nan, math.inf
+    return LoopMargins(stable=True, spectral_radius=rho, gain_margin=gm,
+                       lower_gain_margin=lgm, phase_crossover_frequency=wpc,
+                       phase_margin_deg=pm, crossover_frequency=w_c,
+                       crossover_frequencies=tuple(float(x) / dt for x in wc),
+                       delay_margin_s=dm, dt=dt, checks=checks,
+                       control=_control_check(L, gm, pm))
+
+
+# --------------------------------------------------------------------------
+# root locus
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LoopRootLocus:
+    """Closed-loop poles of ``k L`` along a gain grid.
+
+    Attributes
+    ----------
+    gains : ndarray (m,)
+        The grid of ``k``, sorted.
+    poles : ndarray (m, n) complex
+        Closed-loop poles (z-plane), columns continuous along the grid.
+    stable : ndarray (m,) bool
+        Spectral radius < 1 at each gain.
+    crossings : tuple of Crossing
+        The exact unit-circle crossings in the grid's range
+        (:func:`loop_gain_intervals`).
+    dt : float
+        Sampling time (s).
+    """
+
+    gains: np.ndarray
+    poles: np.ndarray
+    stable: np.ndarray
+    crossings: tuple
+    dt: float
+
+
+def loop_root_locus(L, gains=None, *, n=400):
+    """Closed-loop poles of the unit negative feedback of ``k L``.
+
+    Parameters
+    ----------
+    L : control.StateSpace or control.TransferFunction
+        Discrete-time SISO loop.
+    gains : array_like, optional
+        Gains ``k``; default ``n`` points on ``[0, 2 k_max]`` with ``k_max``
+        the largest finite crossing (or ``[0, 10]``), plus every crossing.
+    n : int, optional
+        Grid size of the default grid, 2 to 100 000.
+
+    Returns
+    -------
+    LoopRootLocus
+
+    Examples
+    --------
+    >>> import control
+    >>> rl = loop_root_locus(control.tf([0.5], [1.0, -1.0, 0.0], 1.0), n=50)
+    >>> round(rl.crossings[-1].value, 12), bool(rl.stable[1]), bool(rl.stable[-1])
+    (2.0, True, False)
+    """
+    loop = _as_loop(L)
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 2 <= n <= 100_000:
+        raise ValueError(f"n must be an integer in [2, 100000], got {n!r}")
+    if gains is None:
+        sset = loop_gain_intervals(L)
+        finite = [c.value for c in sset.crossings if math.isfinite(c.value)]
+        top = 2.0 * max(finite) if finite else 10.0
+        k = np.unique(np.concatenate([np.linspace(0.0, top, n), finite]))
+    else:
+        k = np.sort(np.asarray(gains, dtype=float).ravel())
+        if k.size == 0 or not np.all(np.isfinite(k)) or k.size > 100_000:
+            raise ValueError(
+                f"gains must be 1 to 100000 finite numbers, got {k.size} values")
+        lo, hi = float(k[0]), float(k[-1])
+        sset = loop_gain_intervals(L, bounds=(lo - 1e-12 * max(1.0, abs(lo)),
+                                              hi + 1e-12 * max(1.0, abs(hi))))
+    ok = 1.0 + k * loop.D != 0.0
+    k = k[ok]
+    P = np.linalg.eigvals(loop.closed(k)) if loop.A.shape[0] else np.zeros((k.size, 0))
+    # continuous columns: match each row to the previous by nearest neighbour
+    from scipy.optimize import linear_sum_assignment
+
+    for i in range(1, P.shape[0]):
+        cost = np.abs(P[i][None, :] - P[i - 1][:, None])
+        _, col = linear_sum_assignment(cost)
+        P[i] = P[i][col]
+    stable = np.max(np.abs(P), axis=1) < 1.0 if P.shape[1] else np.ones(k.size, bool)
+    return LoopRootLocus(gains=k, poles=P, stable=stable, crossings=sset.crossings,
+                         dt=loop.dt)

@@ -1,0 +1,284 @@
+"""A user's own python-control loop: exact gain sets, margins, root locus.
+
+References: the Jury conditions of first- and second-order characteristic
+polynomials (closed forms, whose boundaries are the roots of linear functions
+of the gain), the task analysis of :mod:`analysis.stability` (an independent
+route through the plant arrays), and eigenvalues.
+"""
+
+import math
+
+import control
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from analysis.loops import loop_gain_intervals, loop_margins, loop_root_locus
+from analysis.stability import stable_kd_intervals
+from models.params import paper_design
+from symbolic import fixture_loop
+
+
+# --------------------------------------------------------------------------
+# closed-form references
+# --------------------------------------------------------------------------
+def _jury2(p2, p1, p0):
+    """Schur stability of p2 z^2 + p1 z + p0 (Jury, p2 != 0)."""
+    if p2 < 0:
+        p2, p1, p0 = -p2, -p1, -p0
+    return abs(p0) < p2 and p2 + p1 + p0 > 0 and p2 - p1 + p0 > 0
+
+
+def _jury2_intervals(num, den, lo, hi):
+    """Exact stable k-set of den + k num (degree 2) from the Jury conditions.
+
+    Every condition changes sign only at a root of a linear function of k
+    (p2, p0 - p2, p0 + p2, p2 + p1 + p0, p2 - p1 + p0), so the candidate
+    boundaries are those roots; each sub-interval is decided at its midpoint.
+    """
+    num = np.concatenate([np.zeros(3 - len(num)), num])
+    den = np.asarray(den, dtype=float)
+
+    def p(k):
+        return den + k * num
+
+    lin = []
+    for a, b in [(den[0], num[0]), (den[2] - den[0], num[2] - num[0]),
+                 (den[2] + den[0], num[2] + num[0]),
+                 (den.sum(), num.sum()),
+                 (den[0] - den[1] + den[2], num[0] - num[1] + num[2])]:
+        if b != 0:
+            lin.append(-a / b)
+    cand = sorted(x for x in set(lin) if lo < x < hi)
+    edges = [lo] + cand + [hi]
+    out = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        m = 0.5 * (a + b) if math.isfinite(b) else 2 * a + 1.0
+        c = p(m)
+        if c[0] != 0 and _jury2(*c):
+            if out and out[-1][1] == a and _jury2(*p(a)) and p(a)[0] != 0:
+                out[-1] = (out[-1][0], b)
+            else:
+                out.append((a, b))
+    return out
+
+
+def test_second_order_closed_form():
+    """0.5/(z^2 - z): z^2 - z + 0.5 k, stable for 0 < k < 2 (Jury)."""
+    s = loop_gain_intervals(control.tf([0.5], [1.0, -1.0, 0.0], 1.0))
+    assert s.parameter == "k" and s.method == "d-decomposition"
+    assert len(s.intervals) == 1
+    lo, hi = s.intervals[0]
+    assert lo == 0.0 and hi == pytest.approx(2.0, abs=1e-12)
+    # the boundary root pair is on the unit circle at 60 deg (z^2 - z + 1)
+    c = [c for c in s.crossings if c.boundary and c.value > 1][0]
+    assert abs(c.z - np.exp(1j * np.pi / 3)) < 1e-9
+
+
+def test_first_order_both_signs():
+    """0.5/(z - 0.5): z = 0.5 - 0.5 k, stable for -1 < k < 3."""
+    s = loop_gain_intervals(control.tf([0.5], [1.0, -0.5], 0.1), bounds=(-10.0, 10.0))
+    assert len(s.intervals) == 1
+    lo, hi = s.intervals[0]
+    assert lo == pytest.approx(-1.0, abs=1e-12) and hi == pytest.approx(3.0, abs=1e-12)
+    assert s.dt == 0.1
+
+
+@settings(max_examples=60, deadline=None)
+@given(a1=st.floats(-2.5, 2.5), a0=st.floats(-1.5, 1.5),
+       b2=st.sampled_from([0.0, 0.0, 0.3, -0.4, 1.0]),
+       b1=st.floats(-2.0, 2.0), b0=st.floats(-2.0, 2.0))
+def test_second_order_against_jury(a1, a0, b2, b1, b0):
+    """Random second-order loops, strictly proper or not, against Jury."""
+    num = [b2, b1, b0] if b2 else [b1, b0]
+    if np.allclose(num, 0):
+        return
+    den = [1.0, a1, a0]
+    lo, hi = -20.0, 20.0
+    ref = _jury2_intervals(np.array(num, float), den, lo, hi)
+    got = loop_gain_intervals(control.tf(num, den, 0.01), bounds=(lo, hi)).intervals
+    # drop reference slivers narrower than the tolerance (touching roots)
+    ref = [p for p in ref if p[1] - p[0] > 1e-7]
+    got = [p for p in got if p[1] - p[0] > 1e-7]
+    assert len(got) == len(ref), (num, den, got, ref)
+    for (a, b), (c, d) in zip(got, ref):
+        assert a == pytest.approx(c, abs=1e-8 * max(1, abs(c)))
+        assert b == pytest.approx(d, abs=1e-8 * max(1, abs(d)))
+
+
+def test_unbounded_end_is_decided():
+    """(z + 0.5)/(z^2) closes to z^2 + k z + 0.5 k: the roots tend to the
+    zero -0.5 and to infinity, so large k is unstable; Jury: 0 < k < 2."""
+    s = loop_gain_intervals(control.tf([1.0, 0.5], [1.0, 0.0, 0.0], 1.0))
+    ref = _jury2_intervals(np.array([1.0, 0.5]), [1.0, 0.0, 0.0], 0.0, math.inf)
+    assert len(s.intervals) == len(ref) == 1
+    assert s.intervals[0][1] == pytest.approx(ref[0][1], abs=1e-12)
+
+
+def test_biproper_stable_to_infinity():
+    """L = (z - 0.2)/(z - 2): (1 + k) z - 2 - 0.2 k, root (2 + 0.2 k)/(1 + k):
+    stable for k > 1.5 up to infinity (the root tends to the zero 0.2)."""
+    s = loop_gain_intervals(control.tf([1.0, -0.2], [1.0, -2.0], 1.0))
+    assert len(s.intervals) == 1
+    lo, hi = s.intervals[0]
+    # |2 + 0.2k| < |1 + k|, k > 0: 2 + 0.2 k < 1 + k  <=>  k > 1.25
+    assert lo == pytest.approx(1.25, abs=1e-12) and hi == math.inf
+
+
+def test_ill_posed_gain_is_a_boundary():
+    """L = -0.5 z/(z - 0.1) has D = -0.5: 1 + kD = 0 at k = 2 (not well posed).
+    Root: (1 - 0.5 k) z = 0.1, z = 0.1 / (1 - 0.5 k): stable for |1 - 0.5k| > 0.1,
+    i.e. k < 1.8 or k > 2.2; k = 2 itself is excluded."""
+    s = loop_gain_intervals(control.tf([-0.5, 0.0], [1.0, -0.1], 1.0), bounds=(0.0, 10.0))
+    assert len(s.intervals) == 2
+    (a, b), (c, d) = s.intervals
+    assert a == 0.0 and b == pytest.approx(1.8, abs=1e-12)
+    assert c == pytest.approx(2.2, abs=1e-12) and d == 10.0
+
+
+def test_hidden_unstable_mode_makes_every_gain_unstable():
+    """A StateSpace with an uncontrollable mode at z = 1.5: internally unstable."""
+    A = np.diag([0.5, 1.5])
+    B = np.array([[1.0], [0.0]])
+    C = np.array([[1.0, 1.0]])
+    s = loop_gain_intervals(control.ss(A, B, C, 0.0, 1.0))
+    assert s.intervals == ()
+    # its transfer function has no such mode: stable for |0.5 - k| < 1
+    t = loop_gain_intervals(control.tf([1.0], [1.0, -0.5], 1.0))
+    assert t.intervals[0][1] == pytest.approx(1.5, abs=1e-12)
+
+
+def test_pieces_are_stable_and_gaps_unstable_by_eigenvalues():
+    """Random fourth-order loops: every piece stable at random interior points,
+    every gap unstable (eigenvalues of the closed-loop matrix)."""
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        den = np.poly(rng.uniform(-0.9, 0.9, 4) * np.exp(1j * rng.uniform(0, 0, 4))).real
+        num = rng.normal(size=3)
+        L = control.tf(num, den, 1.0)
+        s = loop_gain_intervals(L, bounds=(-50.0, 50.0))
+        ss = control.tf2ss(L)
+        A, B, C = ss.A, ss.B, ss.C
+
+        def rho(k):
+            return np.max(np.abs(np.linalg.eigvals(A - k * B @ C)))
+
+        edges = [-50.0] + [e for p in s.intervals for e in p] + [50.0]
+        for lo, hi in s.intervals:
+            for t in rng.uniform(0.01, 0.99, 3):
+                assert rho(lo + t * (hi - lo)) < 1.0
+        pts = sorted(set(edges))
+        for a, b in zip(pts[:-1], pts[1:]):
+            m = 0.5 * (a + b)
+            if not any(lo < m < hi for lo, hi in s.intervals) and b - a > 1e-6:
+                assert rho(m) >= 1.0 - 1e-12
+
+
+@pytest.mark.parametrize("task,user", [("path", "perfect"), ("rcm", "perfect"),
+                                       ("path", "human")])
+def test_fixture_loop_agrees_with_task_analysis(task, user):
+    """The fixture loop handed in as a user's loop: its gain set in k is the
+    task analysis' stable g-set scaled by the design's g (independent routes:
+    the D-decomposition of the plant arrays in g against the pencil of the
+    python-control state space in k)."""
+    d = paper_design(task, user)
+    d = dict(d, k_d=0.05)
+    g0 = d["k_d"] / (1 - d["k_d"])
+    L = fixture_loop(task, user, **d)
+    s = loop_gain_intervals(L)
+    rest = {k: v for k, v in d.items() if k != "k_d"}
+    ref = stable_kd_intervals(task, user, **rest)
+    g_ref = [(lo / (1 - lo) if lo < 1 else math.inf, hi / (1 - hi) if hi < 1 else math.inf)
+             for lo, hi in ref.intervals]
+    assert len(s.intervals) == len(g_ref)
+    for (a, b), (c, e) in zip(s.intervals, g_ref):
+        assert a * g0 == pytest.approx(c, rel=1e-8, abs=1e-12)
+        if math.isfinite(e):
+            assert b * g0 == pytest.approx(e, rel=1e-8)
+        else:
+            assert b == math.inf
+
+
+# --------------------------------------------------------------------------
+# margins
+# --------------------------------------------------------------------------
+def test_margins_integrator_closed_form():
+    """a/(z - 1): GM 2/a through z = -1, PM 90 - asin(a/2) deg at
+    w_c = 2 asin(a/2)/T, delay margin PM/w_c."""
+    a, T = 0.5, 0.01
+    m = loop_margins(control.tf([a], [1.0, -1.0], T))
+    assert m.stable
+    assert m.gain_margin == pytest.approx(2 / a, rel=1e-12)
+    assert m.phase_crossover_frequency == pytest.approx(math.pi / T, rel=1e-12)
+    pm = 90 - math.degrees(math.asin(a / 2))
+    wc = 2 * math.asin(a / 2) / T
+    assert m.phase_margin_deg == pytest.approx(pm, abs=1e-9)
+    assert m.crossover_frequency == pytest.approx(wc, rel=1e-9)
+    assert m.delay_margin_s == pytest.approx(math.radians(pm) / wc, rel=1e-9)
+    assert m.checks["phase_margin_eig_distance"] < 1e-8
+    assert abs(m.checks["gain_margin_rho_minus_1"]) < 1e-9
+    # python-control 0.10.2 misses the z = -1 crossover: flagged, not trusted
+    assert not m.control["gm_agrees"]
+    assert m.control["pm_agrees"]
+
+
+def test_margins_of_the_issue_example():
+    """0.5/(z^2 - z): gain margin 2 (roots e^{+-j pi/3} at k = 2)."""
+    m = loop_margins(control.tf([0.5], [1.0, -1.0, 0.0], 1.0))
+    assert m.gain_margin == pytest.approx(2.0, rel=1e-12)
+    assert m.phase_crossover_frequency == pytest.approx(math.pi / 3, rel=1e-9)
+    # |L| = 1 at |e^{jw} - 1| = 0.5: w = 2 asin(1/4)
+    assert m.crossover_frequency == pytest.approx(2 * math.asin(0.25), rel=1e-9)
+    assert m.checks["phase_margin_eig_distance"] < 1e-8
+
+
+def test_margins_with_feedthrough():
+    """L = 0.4 (z + 0.5)/(z (z - 0.5)) + 0.1 (biproper): the phase margin's
+    eigenvalue check holds and |L(e^{jw_c})| = 1."""
+    L = control.tf([0.4, 0.2], [1.0, -0.5, 0.0], 1.0) + control.tf([0.1], [1.0], 1.0)
+    m = loop_margins(L)
+    assert m.stable
+    if math.isfinite(m.phase_margin_deg):
+        wc = m.crossover_frequency
+        val = complex(np.squeeze(L(np.exp(1j * wc))))
+        assert abs(abs(val) - 1.0) < 1e-9
+        assert m.checks["phase_margin_eig_distance"] < 1e-8
+
+
+def test_unstable_loop_has_no_margins():
+    m = loop_margins(control.tf([3.0], [1.0, -1.0], 1.0))   # z = 1 - 3
+    assert not m.stable and m.gain_margin is None and m.phase_margin_deg is None
+    assert m.to_dict()["gain_margin"] is None
+
+
+# --------------------------------------------------------------------------
+# root locus
+# --------------------------------------------------------------------------
+def test_root_locus_matches_closed_form():
+    """z^2 - z + 0.5 k: poles (1 +- sqrt(1 - 2k))/2."""
+    L = control.tf([0.5], [1.0, -1.0, 0.0], 1.0)
+    k = np.linspace(0.0, 3.0, 31)
+    rl = loop_root_locus(L, k)
+    ref = np.array([np.roots([1.0, -1.0, 0.5 * x]) for x in k])
+    for row, r in zip(rl.poles, ref):
+        assert np.allclose(np.sort_complex(row), np.sort_complex(r), atol=1e-7)
+    assert np.array_equal(rl.stable, (k > 0) & (k < 2))   # k = 0: pole at z = 1
+    assert any(abs(c.value - 2.0) < 1e-12 for c in rl.crossings)
+
+
+# --------------------------------------------------------------------------
+# bad input
+# --------------------------------------------------------------------------
+def test_bad_inputs_name_the_argument():
+    with pytest.raises(TypeError, match="L must be a python-control"):
+        loop_gain_intervals([1, 2])
+    with pytest.raises(ValueError, match="discrete-time"):
+        loop_gain_intervals(control.tf([1.0], [1.0, 1.0]))
+    with pytest.raises(ValueError, match="SISO"):
+        loop_gain_intervals(control.ss(np.eye(2), np.eye(2), np.eye(2), 0, 1.0))
+    with pytest.raises(ValueError, match="bounds"):
+        loop_gain_intervals(control.tf([1.0], [1.0, 0.0], 1.0), bounds=(1.0, 0.0))
+    with pytest.raises(ValueError, match="bounds"):
+        loop_gain_intervals(control.tf([1.0], [1.0, 0.0], 1.0), bounds="x")
+    with pytest.raises(ValueError, match="n must be an integer"):
+        loop_root_locus(control.tf([1.0], [1.0, 0.0], 1.0), n=2.5)
