@@ -427,7 +427,7 @@ def _mc_linear_chunk(args):
     Grouped by delay (it fixes the model structure), each group batched;
     eigenvalues point by point, so the result does not depend on the chunk.
     """
-    from analysis.gainmap import loop_spectral_radius
+    from analysis.spectral import loop_spectral_radius
 
     task, fixed, gain, delay, force = args
     rho = np.empty(gain.size)
@@ -508,7 +508,8 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
     TypeError
         Unknown keywords, or a sampled keyword given as fixed.
     """
-    from analysis.gainmap import _KEYWORDS, convergence_time
+    from analysis.gainmap import convergence_time
+    from analysis.spectral import _KEYWORDS
 
     if task not in TASKS:
         raise ValueError(f"task={task!r} is not one of {TASKS}")

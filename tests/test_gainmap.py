@@ -26,7 +26,7 @@ from analysis.gainmap import (
     plot_gain_map,
     save_gain_map,
 )
-from analysis.gainmap import _atomic_write
+from analysis.io import _atomic_write
 from analysis.stability import stable_kd_intervals
 from models.params import PIXELS_PER_METRE, SERVO_PERIOD, paper_design
 from symbolic import plant_arrays
@@ -137,13 +137,15 @@ def test_polynomial_engine_with_human_gain_and_c_tau_axes():
 # References: polynomials built from known roots (closed forms), mpmath
 # roots at 40 digits, and batched numpy.linalg.eigvals of companion
 # matrices built here (independent of the engine's own fallback).
-from analysis import gainmap as _gm  # noqa: E402
+from analysis import polyradius as _pr  # noqa: E402
+from analysis import polystab as _ps  # noqa: E402
+from analysis import spectral as _sp  # noqa: E402
 
 
 def _engine(co, chunk=4096):
     """The engine on a coefficient array (m, n + 1), highest power first."""
     co = np.ascontiguousarray(co, dtype=float)
-    return _gm._radius_of_coefficients(lambda ix: co[ix], (co.shape[0],), chunk)
+    return _pr._radius_of_coefficients(lambda ix: co[ix], (co.shape[0],), chunk)
 
 
 def _eig_radius(co):
@@ -175,7 +177,7 @@ def test_sparse_horner_matches_dense_polyval():
     exps = np.array([9, 7, 4, 1, 0])
     cs = [1.0, -0.7, rng.normal(size=50), 2.5, rng.normal(size=50)]
     z = rng.normal(size=50) + 1j * rng.normal(size=50)
-    p, dp = _gm._sparse_horner(z, cs, exps)
+    p, dp = _ps._sparse_horner(z, cs, exps)
     dense = np.zeros((50, 10))
     for c, e in zip(cs, exps):
         dense[:, 9 - e] = c
@@ -210,8 +212,8 @@ def test_schur_cohn_counts_the_roots_inside_the_unit_circle(nd):
     X0 = co[:, ::-1].T.copy()  # ascending, (nd + 1, m)
     R = 8 * np.finfo(float).eps * np.abs(X0)
     inside = np.array([(np.abs(r) < 1).sum() for r in roots])
-    for count, ok in (_gm._schur_cohn_point(X0, R, nd),
-                      _gm._schur_cohn_count(X0, np.zeros_like(X0), R, nd)):
+    for count, ok in (_ps._schur_cohn_point(X0, R, nd),
+                      _ps._schur_cohn_count(X0, np.zeros_like(X0), R, nd)):
         assert np.array_equal(count[ok], inside[ok])
         assert ok.mean() > 0.9  # not vacuous: most cases certify
 
@@ -231,7 +233,7 @@ def test_schur_cohn_box_certificate_holds_for_every_member():
     X0[6], X0[5], X0[0] = pw[6], -pw[5], bm  # ascending: b - R^5 w^5 + R^6 w^6
     X1[0] = hw
     Rad = 8 * np.finfo(float).eps * (np.abs(X0) + np.abs(X1))
-    count, ok = _gm._schur_cohn_count(X0, X1, Rad, nd)
+    count, ok = _ps._schur_cohn_count(X0, X1, Rad, nd)
     assert 0.2 < ok.mean() < 1.0  # some certify, some straddle a crossing
     for i in np.flatnonzero(ok):
         for b in np.linspace(bm[i] - hw[i], bm[i] + hw[i], 9):
@@ -246,7 +248,7 @@ def test_schur_cohn_box_certificate_holds_for_every_member():
     X1 = np.zeros((nd + 1, 1))
     X0[6], X0[5], X0[0] = pw[6], -pw[5], bc
     X1[0] = 1e-6 * bc
-    _, ok = _gm._schur_cohn_count(X0, X1, np.zeros_like(X0), nd)
+    _, ok = _ps._schur_cohn_count(X0, X1, np.zeros_like(X0), nd)
     assert not ok[0]
 
 
@@ -371,8 +373,8 @@ def test_failed_certificates_fall_back_and_are_counted(monkeypatch):
 
     # every Schur-Cohn certificate (interval and per cell) refuses
     for name in ("_schur_cohn_count", "_schur_cohn_point"):
-        real = getattr(_gm, name)
-        monkeypatch.setattr(_gm, name, lambda *a, real=real: (real(*a)[0],
+        real = getattr(_pr, name)  # as polyradius calls them
+        monkeypatch.setattr(_pr, name, lambda *a, real=real: (real(*a)[0],
                                                              np.zeros(a[0].shape[1], bool)))
     m = gain_map("path", "perfect", method="polynomial", **axes, **kw)
     assert "63 of 63 cells fell back" in m.method
@@ -385,8 +387,8 @@ def test_dominant_route_independent_of_chunking_and_cache(monkeypatch):
     kw = dict(x=("force", 0.5, 4.0, 23), y=("k_d", 0.0, 0.6, 19), method="polynomial",
               boundary=False, servo_delay=2 * T, sensor_period=T, sensor_latency=3 * T)
     a = gain_map("path", "perfect", chunk_cells=10**6, **kw)
-    monkeypatch.setattr(_gm, "_CACHE_BYTES", 0)  # recompute coefficients in pass 2
-    monkeypatch.setattr(_gm, "_DOM_CHUNK", 16)
+    monkeypatch.setattr(_pr, "_CACHE_BYTES", 0)  # recompute coefficients in pass 2
+    monkeypatch.setattr(_pr, "_DOM_CHUNK", 16)
     b = gain_map("path", "perfect", chunk_cells=37, **kw)
     assert "certified dominant root" in a.method and "certified dominant root" in b.method
     np.testing.assert_array_equal(a.spectral_radius, b.spectral_radius)
@@ -398,10 +400,10 @@ def test_routes_by_family():
     F = np.linspace(0.5, 4.0, 30)[None, :]
     K = np.linspace(0.0, 0.5, 20)[:, None]
     timing = dict(servo_delay=2 * T, sensor_period=T, sensor_latency=3 * T)
-    *_, note, _ = _gm._spectral_radius("path", "perfect", method="auto", force=F, k_d=K,
+    *_, note, _ = _sp._spectral_radius("path", "perfect", method="auto", force=F, k_d=K,
                                         **timing)
     assert note.startswith("certified dominant root")
-    *_, note, _ = _gm._spectral_radius("rcm", "human", method="auto",
+    *_, note, _ = _sp._spectral_radius("rcm", "human", method="auto",
                                         c_tau=np.linspace(0.05, 0.95, 9)[None, :],
                                         human_gain=np.linspace(0.0, 2.0, 8)[:, None],
                                         human_delay=0.05)

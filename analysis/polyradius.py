@@ -1,0 +1,580 @@
+r"""Certified spectral radius of a batch of polynomials.
+
+The two routes of :func:`analysis.spectral.loop_spectral_radius`'s
+``"polynomial"`` method, on any batch of monic characteristic polynomials
+(:func:`_radius_of_coefficients`), built on the kernels of
+:mod:`analysis.polystab`:
+
+* one-parameter families (``c(b) = c0 + b r``, checked) of core degree
+  ``<= _DOM_MAX_DEGREE``: the **dominant-root route** (a warm-start table
+  with Schur-Cohn interval certificates, Newton on the dominant root only);
+* any other batch: the **all-roots route** (certified Newton on every root
+  from exact roots on a coarse sub-grid).
+
+Cells that do not certify fall back to companion eigenvalues and are
+counted.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .polystab import (
+    _NEWTON_MAX_ITER,
+    _RHO_TOL,
+    _U,
+    _certified_radius,
+    _companion_roots,
+    _disc_bound,
+    _dominant_of_roots,
+    _min_separation,
+    _schur_cohn_count,
+    _schur_cohn_point,
+    _sparse_horner,
+)
+
+__all__ = []
+
+#: Largest stacked-matrix chunk (bytes) before ``chunk_cells`` is capped.
+_CHUNK_BYTES = 64 * 2**20
+
+#: Coarse-grid stride of the warm start (every s-th point along each axis).
+_COARSE_STRIDE = 8
+
+#: Largest complex root array per chunk (bytes) in the polynomial path.
+_ROOT_BYTES = 8 * 2**20
+
+#: Largest core degree of the dominant-root route; above it the rounding
+#: bound of the Schur-Cohn recursion grows too fast to certify (measured:
+#: the 47-state human delay line certifies no interval) and groups keep the
+#: all-roots Newton route.
+_DOM_MAX_DEGREE = 16
+
+#: Base intervals of the warm-start table (uniform in asinh(b / b_scale)).
+_TABLE_BASE = 64
+
+#: Refinement levels of a base interval whose certificate fails somewhere:
+#: it is split into 2**level sub-intervals, level by level in this sequence.
+_TABLE_LEVELS = (0, 2, 5)
+
+#: Cells per chunk of the dominant-root route (the working set of one chunk,
+#: ~20 complex arrays, stays in cache).
+_DOM_CHUNK = 8192
+
+#: Newton steps every cell takes before the first check; cells not yet
+#: certified take up to ``_NEWTON_MAX_ITER`` in all.
+_DOM_NEWTON = 2
+
+#: Candidate separating radii, as fractions of the way from the largest
+#: non-dominant root modulus to the dominant one (see _certify_intervals).
+_SEP_FRACTIONS = (0.5, 0.3, 0.7, 0.15, 0.85, 0.4, 0.6)
+
+#: Relative slack of a certified box in ``b`` beyond its interval.
+_BOX_SLACK = 1e-12
+
+#: Coefficients cached between the two passes below this size (bytes).
+_CACHE_BYTES = 64 * 2**20
+
+
+def _slices(n, chunk):
+    return [slice(i, min(i + chunk, n)) for i in range(0, n, chunk)]
+
+
+def _certify_intervals(bl, bh, dl, dh, fam):
+    """Certificates of ``b``-intervals of a one-parameter family.
+
+    Interval ``[bl, bh]`` (arrays), with the dominant data ``(z, k, rho1,
+    rho2)`` of :func:`_dominant_of_roots` at both ends (``dl``, ``dh``).  A
+    separating radius ``R`` between ``hi = max rho2`` and ``lo = min rho1``
+    of the ends is certified (:func:`_schur_cohn_count` on ``p_b(R w)`` over
+    the box of ``b`` in the interval widened by ``_BOX_SLACK``) when every
+    polynomial of the family on the interval has exactly ``nd - k`` zeros
+    in ``|z| < R`` and none on the circle.  The recursion has nonessential
+    singularities (some ``delta_j = 0`` with no zero on the circle, e.g.
+    ``delta_1 = a_0^2 - a_n^2 = 0`` when ``|p(0)| = R^n`` for a monic
+    ``p``); they lie on curves in the ``(R, b)`` plane, so the radii
+    ``hi + f (lo - hi)``, ``f`` in ``_SEP_FRACTIONS``, are all tried and the
+    first that holds over the whole interval is kept.  Returns ``(good, k, R,
+    lo_b, hi_b, rho2)``: ``[lo_b, hi_b]`` the ``b`` range a cell must lie in to
+    use it, ``rho2`` the larger next radius of the ends.
+    """
+    kl, kh = dl[1], dh[1]
+    lo1 = np.minimum(dl[2], dh[2])
+    hi2 = np.maximum(dl[3], dh[3])
+    sep = (kl == kh) & (lo1 > hi2 * (1.0 + 1e-9)) & (lo1 > 0)
+    eta = _BOX_SLACK * np.maximum(np.abs(bl), np.abs(bh)) + 1e-300
+    bm = 0.5 * (bl + bh)
+    hw = (0.5 * (bh - bl) + eta) * (1.0 + 4.0 * _U) + _U * np.abs(bm)
+    # every candidate radius in one batched recursion; the first that holds
+    todo = np.flatnonzero(sep)
+    fr = np.asarray(_SEP_FRACTIONS)
+    Rc = hi2[todo, None] + fr[None, :] * (lo1 - hi2)[todo, None]  # (t, c)
+    nc = fr.size
+    ok = _box_count_ok(np.repeat(bm[todo], nc), np.repeat(hw[todo], nc), Rc.ravel(),
+                       np.repeat(kl[todo], nc), fam).reshape(todo.size, nc)
+    first = np.argmax(ok, axis=1)
+    good = np.zeros(bl.size, dtype=bool)
+    good[todo] = ok.any(axis=1)
+    Rs = np.ones(bl.size)
+    Rs[todo] = Rc[np.arange(todo.size), first]
+    return good, kl, Rs, bl - 0.5 * eta, bh + 0.5 * eta, hi2
+
+
+def _box_count_ok(bm, hw, R, k, fam):
+    """True where ``p_b(R w)``, ``|b - bm| <= hw``, has ``nd - k`` zeros inside."""
+    c0, r, exps, allow, nd = fam["c0"], fam["r"], fam["exps"], fam["allow"], fam["nd"]
+    m = bm.size
+    X0 = np.zeros((nd + 1, m))
+    X1 = np.zeros((nd + 1, m))
+    Rad = np.zeros((nd + 1, m))
+    for j, e in enumerate(exps):
+        e = int(e)
+        pw = R ** e
+        mid = c0[j] + bm * r[j]
+        dev = hw * r[j]
+        X0[e] = mid * pw
+        X1[e] = dev * pw
+        rad = (allow[j] + 4.0 * _U * (abs(c0[j]) + np.abs(bm * r[j]) + np.abs(dev))) * pw
+        Rad[e] = (rad + (e + 4) * _U * (np.abs(X0[e]) + np.abs(X1[e]))) * (1.0 + 8.0 * _U)
+    count, ok = _schur_cohn_count(X0, X1, Rad, nd)
+    return ok & (count == nd - k)
+
+
+def _family_roots(fam, b):
+    """Companion roots of the family's core polynomial at parameters ``b``."""
+    cvals = fam["c0"][None, :] + b[:, None] * fam["r"][None, :]
+    return _companion_roots(cvals, fam["cols"], fam["nd"])
+
+
+def _dominant_table(fam):
+    """Warm-start table and interval certificates of a one-parameter family.
+
+    Nodes are uniform in ``u = asinh(b / b_scale)`` over the family's range
+    of ``b`` (``_TABLE_BASE`` base intervals); a base interval whose
+    certificate fails anywhere is split into ``2**level`` sub-intervals (new
+    nodes only), ``level`` in ``_TABLE_LEVELS``.  Exact companion eigenvalues at the nodes give
+    the dominant root for the warm start; the certificates come from
+    :func:`_certify_intervals`.
+    """
+    bs, blo, bhi = fam["b_scale"], fam["b_lo"], fam["b_hi"]
+    u_lo, u_hi = math.asinh(blo / bs), math.asinh(bhi / bs)
+    nb = _TABLE_BASE if u_hi > u_lo else 1
+    h = (u_hi - u_lo) / nb if u_hi > u_lo else 1.0
+
+    def nodes(un):
+        bn = bs * np.sinh(un)
+        bn[un <= u_lo] = blo
+        bn[un >= u_hi] = bhi
+        dom = _dominant_of_roots(_family_roots(fam, bn.ravel()))
+        return bn, [a.reshape(bn.shape) for a in dom]
+
+    un = u_lo + h * np.arange(nb + 1)
+    bn, dom = nodes(un)
+    # per base interval (rows): node values, (rows, 2**level + 1)
+    nb_arr = np.stack([bn[:-1], bn[1:]], axis=1)
+    nd_arr = [np.stack([a[:-1], a[1:]], axis=1) for a in dom]
+    levels = np.zeros(nb, dtype=np.int64)
+    rounds = []  # (rows, q, fields) of every refinement round
+    todo = np.arange(nb)
+    for step, level in enumerate(_TABLE_LEVELS):
+        q = 2 ** level
+        good, k, Rs, clo, chi, r2 = _certify_intervals(
+            nb_arr[:, :-1].ravel(), nb_arr[:, 1:].ravel(),
+            [a[:, :-1].ravel() for a in nd_arr], [a[:, 1:].ravel() for a in nd_arr], fam)
+        zl, zh = nd_arr[0][:, :-1].ravel(), nd_arr[0][:, 1:].ravel()
+        rounds.append((todo, q, (good, k, Rs, clo, chi, zl, zh - zl, r2)))
+        bad = ~good.reshape(todo.size, q).all(axis=1)
+        if step == len(_TABLE_LEVELS) - 1 or not bad.any():
+            break
+        todo = todo[bad]
+        new_level = _TABLE_LEVELS[step + 1]
+        levels[todo] = new_level
+        # refine: the new nodes between the old ones of the refined rows
+        Q, rr = 2 ** new_level, 2 ** (new_level - level)
+        kk = np.arange(Q + 1)
+        fresh = kk % rr != 0
+        bnew, dnew = nodes(u_lo + h * (todo[:, None] + kk[fresh][None, :] / Q))
+        old_b, old_d = nb_arr[bad], [a[bad] for a in nd_arr]
+        nb_arr = np.empty((todo.size, Q + 1))
+        nb_arr[:, ::rr], nb_arr[:, fresh] = old_b, bnew
+        nd_new = []
+        for a_old, a_new in zip(old_d, dnew):
+            a = np.empty((todo.size, Q + 1), dtype=a_old.dtype)
+            a[:, ::rr], a[:, fresh] = a_old, a_new
+            nd_new.append(a)
+        nd_arr = nd_new
+    # flatten: base interval i owns sub-intervals off[i] .. off[i] + 2**levels[i]
+    sizes = 2 ** levels
+    off = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    total = int(sizes.sum())
+    out = None
+    for rows, q, fields in rounds:
+        final = np.flatnonzero(sizes[rows] == q)
+        if out is None:
+            out = [np.empty(total, dtype=f.dtype) for f in fields]
+        ar = np.arange(q)
+        dest = (off[rows[final]][:, None] + ar).ravel()
+        src = (final[:, None] * q + ar).ravel()
+        for o, f in zip(out, fields):
+            o[dest] = f[src]
+    good, k, Rs, clo, chi, zl, dz, r2 = out
+    return dict(u_lo=u_lo, h=h, nb=nb, levels=levels, scale=sizes.astype(float),
+                off=off, good=good, k=k, R=Rs, lo=clo, hi=chi, zl=zl, dz=dz, rho2=r2,
+                n_nodes=total + 1)
+
+
+def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
+    r"""Certified spectral radius of a chunk of a one-parameter family.
+
+    ``cs`` the coefficient columns of the chunk (floats where constant over
+    the family), ``b`` (m,) the cells' parameter.  Each cell: warm start
+    from the table (linear in ``u``), ``_DOM_NEWTON`` Newton steps on the
+    dominant root only, then
+
+    * the disc ``|w - z| <= e``, ``e = nd (|p| + gamma S) / (|p'| - gamma
+      S')`` (``S``, ``S'`` the sums ``sum |c_j| |z|^{e_j}`` of ``p`` and
+      ``p'``, ``gamma = 10 (nd + 1) eps`` the Horner rounding bound) holds a
+      root (``p'/p = sum 1/(z - r_i)``); so does its mirror image;
+    * the cell's interval certificate says that exactly ``k`` roots lie
+      outside ``|z| = R``.  With the disc(s) outside the circle (and
+      disjoint from the mirror disc when ``k = 2``), they hold exactly those
+      ``k`` roots, so ``|rho - |z|| <= e``.
+
+    Accepted when ``2 e <= tol max(1, rho)``.  Returns ``(rho, ok, z, e,
+    j)`` (``j`` the table interval); the cells not accepted go to
+    :func:`_dominant_rescue`.
+    """
+    m = b.size
+    with np.errstate(all="ignore"):
+        if tab["nb"] > 1:
+            t = (np.arcsinh(b * (1.0 / fam["b_scale"])) - tab["u_lo"]) * (1.0 / tab["h"])
+            i0 = np.clip(t.astype(np.int64), 0, tab["nb"] - 1)
+            sc = tab["scale"].take(i0)
+            t = (t - i0) * sc
+            s = np.minimum(np.maximum(t, 0.0).astype(np.int64), sc.astype(np.int64) - 1)
+            j = tab["off"].take(i0) + s
+            w = t - s
+        else:
+            j = np.zeros(m, dtype=np.int64)
+            w = np.zeros(m)
+        z = tab["zl"].take(j) + w * tab["dz"].take(j)
+        z, rho, e = _newton_dominant(z, cs, fam, _DOM_NEWTON)
+        ok = _interval_ok(cs, b, z, rho, e, j, fam, tab, tol)
+    return rho, ok, z, e, j
+
+
+def _newton_dominant(z, cs, fam, steps):
+    """``steps`` Newton steps from ``z``; returns ``(z, |z|, e)`` (the disc
+    radius of :func:`_disc_bound` at the final ``z``)."""
+    exps = fam["exps"]
+    # complex copies of the varying columns: complex-complex arithmetic is
+    # ~2x faster in numpy than mixed complex-real
+    csc = [c if isinstance(c, float) else c.astype(complex) for c in cs]
+    for _ in range(steps):
+        p, dp = _sparse_horner(z, csc, exps)
+        z = z - p / dp
+    p, dp = _sparse_horner(z, csc, exps)
+    rho, e = _disc_bound(z, p, dp, cs, fam)
+    return z, rho, e
+
+
+def _interval_ok(cs, b, z, rho, e, j, fam, tab, tol):
+    """The conditions of :func:`_dominant_chunk` with interval ``j``."""
+    k = np.where(np.abs(z.imag) > e, 2, 1)
+    ok = ((2.0 * e <= tol * np.maximum(1.0, rho)) & tab["good"].take(j)
+          & (k == tab["k"].take(j)) & (rho - e > tab["R"].take(j))
+          & (b >= tab["lo"].take(j)) & (b <= tab["hi"].take(j)))
+    for col in fam["check"]:  # affine fit of the other varying columns
+        ok &= np.abs(cs[col] - (fam["c0"][col] + b * fam["r"][col])) <= fam["allow"][col]
+    return ok
+
+
+def _dominant_rescue(cs, b, z, e, j, fam, tab, tol=_RHO_TOL):
+    """Second chance for the cells :func:`_dominant_chunk` did not accept.
+
+    Batched over the whole group: the cells whose disc is still too wide
+    take more Newton steps (``_NEWTON_MAX_ITER`` in all; slow near a double
+    root) and the interval conditions again; every converged cell still not
+    accepted gets a certificate of its own (:func:`_cell_certificates`).
+    Returns ``(rho, ok)``.
+    """
+    with np.errstate(all="ignore"):
+        rho = np.abs(z)
+        ok = np.zeros(z.size, dtype=bool)
+        slow = np.flatnonzero(~(2.0 * e <= tol * np.maximum(1.0, rho)))
+        if slow.size:
+            e = e.copy()
+            csl = [c if isinstance(c, float) else c[slow] for c in cs]
+            zs, rho[slow], e[slow] = _newton_dominant(z[slow], csl, fam,
+                                                      _NEWTON_MAX_ITER - _DOM_NEWTON)
+            z = z.copy()
+            z[slow] = zs
+            ok[slow] = _interval_ok(csl, b[slow], zs, rho[slow], e[slow], j[slow], fam,
+                                    tab, tol)
+        conv = 2.0 * e <= tol * np.maximum(1.0, rho)
+        idx = np.flatnonzero(conv & ~ok)
+        if idx.size:
+            k = np.where(np.abs(z.imag) > e, 2, 1)
+            ok[idx] = _cell_certificates([c if isinstance(c, float) else c[idx] for c in cs],
+                                         rho[idx], e[idx], k[idx],
+                                         tab["rho2"].take(j[idx]), fam)
+    return rho, ok
+
+
+def _cell_certificates(cs, rho, e, k, rho2, fam):
+    """Per-cell certificate: exactly ``k`` roots outside ``|z| = R``.
+
+    ``R`` between the next radius of the table (``rho2``) and the disc's
+    inner edge ``rho - e``; :func:`_schur_cohn_point` on the cell's own
+    polynomial, two radii tried.  True where it holds (see
+    :func:`_dominant_chunk` for the conclusion).
+    """
+    nd, exps = fam["nd"], fam["exps"]
+    ok = np.zeros(rho.size, dtype=bool)
+    inner = rho - e
+    for frac in (0.5, 0.25):
+        todo = np.flatnonzero(~ok)
+        if not todo.size:
+            break
+        R = rho2[todo] + frac * (inner[todo] - rho2[todo])
+        X0 = np.zeros((nd + 1, todo.size))
+        Rad = np.zeros((nd + 1, todo.size))
+        for c, ex in zip(cs, exps):
+            ex = int(ex)
+            cv = c if isinstance(c, float) else c[todo]
+            X0[ex] = cv * R ** ex
+            Rad[ex] = (ex + 4) * _U * np.abs(X0[ex])
+        count, okc = _schur_cohn_point(X0, Rad, nd)
+        ok[todo] = okc & (count == nd - k[todo]) & (inner[todo] > R) & (R > 0)
+    return ok
+
+
+def _one_parameter_family(stats, cols, nd, chunk):
+    """Fit ``c(b) = c0 + b r`` to the group's core coefficients.
+
+    ``b`` is the varying coefficient column of largest magnitude (for the
+    closed forms: ``T a`` times a whole number); ``r`` and ``c0`` come from
+    the cells where it is smallest and largest (``chunk(i)``: coefficients
+    of chunk ``i``, see :func:`_pivot_stats`); the other varying columns
+    must follow the fit to ``allow`` (64 ulp of the column's scale), which is
+    checked cell by cell (``check``).  Returns the family as a dict.
+    """
+    cmin, cmax = stats["min"][cols], stats["max"][cols]
+    var = np.flatnonzero(cmin != cmax)
+    scale = np.maximum(np.abs(cmin), np.abs(cmax))
+    t = cols.size
+    if var.size == 0:
+        piv = None
+        c0 = cmin.copy()
+        r = np.zeros(t)
+        b_lo = b_hi = 0.0
+        b_scale = 1.0
+    else:
+        piv = int(var[np.argmax(scale[var])])
+        rlo, rhi, minpos = _pivot_stats(stats, int(cols[piv]), chunk)
+        rlo, rhi = rlo[cols], rhi[cols]
+        b_lo, b_hi = float(cmin[piv]), float(cmax[piv])
+        r = (rhi - rlo) / (b_hi - b_lo)
+        r[piv] = 1.0
+        const = cmin == cmax
+        r[const] = 0.0
+        c0 = rlo - r * b_lo
+        c0[piv] = 0.0
+        c0[const] = cmin[const]
+        b_scale = 0.5 * minpos
+    allow = 64.0 * _U * scale
+    allow[[j for j in range(t) if j == piv or cmin[j] == cmax[j]]] = 0.0
+    check = [int(j) for j in var if j != piv]
+    exps = nd - cols
+    return dict(piv=piv, c0=c0, r=r, b_lo=b_lo, b_hi=b_hi, b_scale=b_scale,
+                allow=allow, check=check, cols=cols, exps=exps, nd=nd)
+
+
+def _columns(cvals, fam):
+    """Coefficient columns of a chunk: floats where constant in the family."""
+    out = []
+    for j in range(cvals.shape[1]):
+        if fam["r"][j] == 0.0 and fam["allow"][j] == 0.0 and j != fam["piv"]:
+            out.append(float(fam["c0"][j]))
+        else:
+            out.append(np.ascontiguousarray(cvals[:, j]))
+    return out
+
+
+def _fits_family(cvals, fam, max_fraction=0.01):
+    """True when at most ``max_fraction`` of the cells violate the fit."""
+    if not fam["check"]:
+        return True
+    b = cvals[:, fam["piv"]]
+    bad = np.zeros(b.size, dtype=bool)
+    for j in fam["check"]:
+        bad |= np.abs(cvals[:, j] - (fam["c0"][j] + b * fam["r"][j])) > fam["allow"][j]
+    return bool(bad.mean() <= max_fraction)
+
+
+def _column_stats(stats, co):
+    """Update the group's per-column minima and maxima with a chunk."""
+    cmin = np.array([co[:, j].min() for j in range(co.shape[1])])
+    cmax = np.array([co[:, j].max() for j in range(co.shape[1])])
+    if stats is None:
+        return dict(min=cmin, max=cmax, chunk_min=[cmin], chunk_max=[cmax])
+    stats["min"] = np.minimum(stats["min"], cmin)
+    stats["max"] = np.maximum(stats["max"], cmax)
+    stats["chunk_min"].append(cmin)
+    stats["chunk_max"].append(cmax)
+    return stats
+
+
+def _pivot_stats(stats, col, chunk):
+    """Rows at the smallest and largest value of column ``col`` and its
+    smallest nonzero magnitude; ``chunk(i)`` returns the coefficients of
+    chunk ``i``."""
+    imin = int(np.argmin([c[col] for c in stats["chunk_min"]]))
+    imax = int(np.argmax([c[col] for c in stats["chunk_max"]]))
+    co = chunk(imin)
+    row_min = co[np.argmin(co[:, col])].copy()
+    co = chunk(imax)
+    row_max = co[np.argmax(co[:, col])].copy()
+    minpos = math.inf
+    for i in range(len(stats["chunk_min"])):
+        if stats["chunk_min"][i][col] <= 0 <= stats["chunk_max"][i][col]:
+            a = np.abs(chunk(i)[:, col])  # one contiguous copy
+            a[a == 0] = np.inf
+            minpos = min(minpos, float(a.min()))
+        else:
+            minpos = min(minpos, float(np.abs(stats["chunk_min"][i][col])),
+                         float(np.abs(stats["chunk_max"][i][col])))
+    return row_min, row_max, minpos
+
+
+def _radius_of_coefficients(compute, shape, chunk_cells, progress=None):
+    """Worker of :func:`_radius_polynomial` on any batch of polynomials.
+
+    ``compute(ix)`` returns the monic coefficients (highest power first,
+    shape ``(m, n + 1)``) of the cells ``ix`` (a slice or an integer array
+    into the flattened ``shape``); it is called chunk by chunk.
+    """
+    size = int(np.prod(shape))
+    slices = _slices(size, chunk_cells)
+    stats, cache, first, nbytes = None, [], None, 0
+    for sl in slices:
+        co = compute(sl)
+        stats = _column_stats(stats, co)
+        if first is None:
+            first = co
+        nbytes += co.nbytes
+        if cache is not None:
+            cache.append(co)
+            if nbytes > _CACHE_BYTES:
+                cache = None
+    nz = (stats["min"] != 0) | (stats["max"] != 0)
+    nd = int(np.flatnonzero(nz).max())
+    cols = np.flatnonzero(nz[: nd + 1])
+    exps = nd - cols
+    if nd == 0:
+        if progress is not None:
+            progress(size)
+        return np.zeros(shape), 0, "zero"
+
+    def chunk(i):
+        if cache is not None:
+            return cache[i]
+        if i == 0:
+            return first
+        return compute(slices[i])
+
+    def chunks():
+        for i, sl in enumerate(slices):
+            yield sl, chunk(i)
+
+    fam = _one_parameter_family(stats, cols, nd, chunk) if nd <= _DOM_MAX_DEGREE else None
+    # the fit is checked cell by cell anyway; here it picks the route (on the
+    # cached chunks, or the first one)
+    if fam is None or not all(_fits_family(c[:, cols], fam)
+                              for c in (cache if cache is not None else [first])):
+        rho, nfb = _radius_allroots(compute, shape, chunks(), nd, cols, exps,
+                                    chunk_cells, progress)
+        return rho, nfb, "all roots"
+    tab = _dominant_table(fam)
+    rho = np.empty(size)
+    pending = []  # (positions, coefficient rows, z, j) of cells not yet accepted
+    for sl, co in chunks():
+        cvals = co[:, cols]
+        for sub in _slices(cvals.shape[0], _DOM_CHUNK):
+            cv = cvals[sub]
+            cs = _columns(cv, fam)
+            b = cs[fam["piv"]] if fam["piv"] is not None else np.zeros(cv.shape[0])
+            r, ok, z, e, j = _dominant_chunk(cs, b, fam, tab)
+            rho[sl.start + sub.start: sl.start + sub.stop] = r
+            bad = np.flatnonzero(~ok)
+            if bad.size:
+                pending.append((sl.start + sub.start + bad, cv[bad], z[bad], e[bad],
+                                j[bad]))
+        if progress is not None:
+            progress(sl.stop - sl.start)
+    n_fallback = 0
+    if pending:
+        pos, cv_all, z_all, e_all, j_all = (np.concatenate(a) for a in zip(*pending))
+        for sub in _slices(pos.size, _DOM_CHUNK):
+            cv = cv_all[sub]
+            cs = _columns(cv, fam)
+            b = cs[fam["piv"]] if fam["piv"] is not None else np.zeros(cv.shape[0])
+            r, ok = _dominant_rescue(cs, b, z_all[sub], e_all[sub], j_all[sub], fam, tab)
+            bad = ~ok
+            if bad.any():
+                n_fallback += int(bad.sum())
+                r[bad] = np.max(np.abs(_companion_roots(cv[bad], cols, nd)), axis=1)
+            rho[pos[sub]] = r
+    return rho.reshape(shape), n_fallback, "dominant"
+
+
+def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progress):
+    """Certified Newton on all roots (:func:`_certified_radius`).
+
+    Warm start: exact roots (companion eigenvalues) on a coarse sub-grid,
+    every ``_COARSE_STRIDE``-th point along each axis of ``shape``; every
+    point starts from its nearest coarse point.  Points that do not certify
+    fall back to companion eigenvalues.  Returns ``(rho, n_fallback)``.
+    """
+    size = int(np.prod(shape))
+    rho = np.empty(size)
+    s = _COARSE_STRIDE
+    cpos = [np.arange(0, L, s) for L in shape]
+    cshape = tuple(c.size for c in cpos)
+    if shape:
+        cflat = np.ravel_multi_index(np.meshgrid(*cpos, indexing="ij"), shape).reshape(-1)
+    else:
+        cflat = np.zeros(1, dtype=np.int64)
+    ncoarse = int(np.prod(cshape))
+    croots = np.empty((ncoarse, nd), dtype=complex)
+    csep = np.empty(ncoarse)
+    cchunk = max(1, min(chunk_cells, _CHUNK_BYTES // (8 * 3 * nd * nd)))
+    for sl in _slices(ncoarse, cchunk):
+        co = compute(cflat[sl])
+        croots[sl] = _companion_roots(co[:, cols], cols, nd)
+        csep[sl] = _min_separation(croots[sl])
+    chunk = max(1, min(chunk_cells, _ROOT_BYTES // (16 * nd)))
+    n_fallback = 0
+    for osl, co_all in chunks:
+        for isl in _slices(osl.stop - osl.start, chunk):
+            sl = slice(osl.start + isl.start, osl.start + isl.stop)
+            cvals = co_all[isl][:, cols]
+            m = sl.stop - sl.start
+            if shape:
+                idx = np.unravel_index(np.arange(sl.start, sl.stop), shape)
+                cidx = tuple(np.minimum((i + s // 2) // s, c - 1)
+                             for i, c in zip(idx, cshape))
+                ci = np.ravel_multi_index(cidx, cshape)
+            else:
+                ci = np.zeros(m, dtype=int)
+            r, ok = _certified_radius(cvals, exps, nd, croots[ci], csep[ci])
+            bad = ~ok
+            if np.any(bad):
+                n_fallback += int(bad.sum())
+                r[bad] = np.max(np.abs(_companion_roots(cvals[bad], cols, nd)), axis=1)
+            rho[sl] = r
+        if progress is not None:
+            progress(osl.stop - osl.start)
+    return rho.reshape(shape), n_fallback

@@ -1,0 +1,348 @@
+r"""Polynomial-stability kernels shared by the analyses.
+
+Point-level, batched (numpy, many polynomials side by side) kernels on
+real polynomials given by their nonzero coefficients (sparse: a few delay
+taps):
+
+* sparse Horner evaluation of ``p`` and ``p'`` (:func:`_p_and_dp`,
+  :func:`_sparse_horner`) and of the rounding sums ``sum |c_k| x^k``;
+* Schur-Cohn (Marden) counts of the zeros inside the unit circle, for
+  single polynomials and certified over a box of polynomials in affine
+  arithmetic with rounding bounds (:func:`_schur_cohn_point`,
+  :func:`_schur_cohn_count`);
+* certified Newton polishing of every root with disjoint inclusion discs
+  (:func:`_certified_radius`), and the Newton inclusion disc of one root
+  (:func:`_disc_bound`);
+* exact roots by companion eigenvalues (:func:`_companion_roots`), the
+  dominant root of a root set (:func:`_dominant_of_roots`).
+
+The batched certified spectral radius of a family of polynomials (the
+routes that use these kernels) is :mod:`analysis.polyradius`; the closed
+loop's spectral radius over parameter arrays :mod:`analysis.spectral`.
+References: M. Marden, Geometry of Polynomials, 2nd ed., 1966 (the
+Schur-Cohn algorithm); the inclusion disc ``|w - z| <= n |p(z)/p'(z)|``
+from ``p'/p = sum_i 1/(z - r_i)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = []
+
+#: Newton iterations before a cell falls back to eigenvalues.
+_NEWTON_MAX_ITER = 10
+
+#: Absolute tolerance of the certified spectral radius (per unit of rho).
+_RHO_TOL = 1e-9
+
+#: Unit roundoff.
+_U = np.finfo(float).eps / 2
+
+
+def _companion_roots(cvals, cols, nd):
+    """Roots of monic core polynomials by batched companion eigenvalues."""
+    m = cvals.shape[0]
+    C = np.zeros((m, nd, nd))
+    C[:, 0, cols[1:] - 1] = -cvals[:, 1:]
+    if nd > 1:
+        i = np.arange(1, nd)
+        C[:, i, i - 1] = 1.0
+    return np.linalg.eigvals(C)
+
+
+def _ipow(z, k, cache):
+    """``z**k`` for an integer ``k >= 1`` by squaring (cached per call)."""
+    if k in cache:
+        return cache[k]
+    if k == 1:
+        out = z
+    elif k % 2 == 0:
+        h = _ipow(z, k // 2, cache)
+        out = h * h
+    else:
+        out = _ipow(z, k - 1, cache) * z
+    cache[k] = out
+    return out
+
+
+def _p_and_dp(z, cvals, exps):
+    """Sparse Horner evaluation of ``p(z)`` and ``p'(z)``.
+
+    ``cvals`` (m, t) the nonzero coefficients (first = 1, monic) at
+    descending exponents ``exps`` (last 0); ``z`` (m, k).
+    """
+    cache = {}
+    acc = accd = None  # 1 and 0: the leading (monic) term
+    for j in range(1, len(exps)):
+        g = int(exps[j - 1] - exps[j])
+        c = cvals[:, j, None]
+        if acc is None:  # first step: acc = z^g + c, accd = g z^(g-1)
+            if g == 1:
+                accd = np.ones_like(z)
+                acc = z + c
+            else:
+                zg1 = _ipow(z, g - 1, cache)
+                accd = g * zg1
+                acc = zg1 * z + c
+        elif g == 1:
+            accd = accd * z + acc
+            acc = acc * z + c
+        else:
+            zg1 = _ipow(z, g - 1, cache)
+            zg = zg1 * z
+            accd = accd * zg + g * (acc * zg1)
+            acc = acc * zg + c
+    return acc, accd
+
+
+def _abs_sum(x, acoef, exps):
+    """``sum_k |c_k| x^k`` for ``x >= 0`` (real sparse Horner)."""
+    cache = {}
+    acc = None
+    for j in range(1, len(exps)):
+        g = int(exps[j - 1] - exps[j])
+        xg = x if g == 1 else _ipow(x, g, cache)
+        acc = (xg if acc is None else acc * xg) + acoef[:, j, None]
+    return acc
+
+
+def _certified_radius(cvals, exps, nd, z0, sep0, tol=_RHO_TOL):
+    """Spectral radius of monic polynomials by certified Newton polishing.
+
+    Every root is polished from its warm start ``z0`` (m, nd) by Newton's
+    method.  For any ``z``, the disc ``|w - z| <= nd |p(z)/p'(z)|`` holds at
+    least one root (``p'/p = sum 1/(z - r_i)``); when the ``nd`` discs are
+    pairwise disjoint they hold exactly one root each, i.e. every root.
+    Disjointness is checked against the warm start: with
+    ``eta = max_i(|z_i - z0_i| + r_i)`` the discs lie in balls of radius
+    ``eta`` about the distinct points ``z0_i``, disjoint when
+    ``2 eta < min_{i != j} |z0_i - z0_j|``.
+
+    ``sep0`` (m,) is that minimum separation of the warm start.  The disc
+    radii include a rounding bound of the evaluation,
+    ``nd * gamma * sum_k |c_k| |z|^k / |p'(z)|`` with
+    ``gamma = 10 (nd + 1) eps`` (the Horner error bound, with slack for
+    complex arithmetic and the rounding of the coefficients).
+
+    Returns
+    -------
+    rho : ndarray (m,)
+        ``max |z|`` after polishing.
+    ok : ndarray of bool (m,)
+        Certified: discs disjoint and ``|rho - rho_true| <= tol max(1, rho)``.
+    """
+    m = z0.shape[0]
+    zout = np.array(z0, dtype=complex)
+    cen = zout.copy()
+    rad = np.full(zout.shape, np.inf)
+    adp = np.zeros(zout.shape)
+    # tolerance scale from the warm start (the final check uses the result)
+    with np.errstate(all="ignore"):
+        thr = tol * np.maximum(1.0, np.max(np.abs(zout), axis=1))
+    idx = np.arange(m)
+    za, ca = zout, cvals
+    for _ in range(_NEWTON_MAX_ITER):
+        if idx.size == 0:
+            break
+        with np.errstate(all="ignore"):  # diverging points are caught below
+            p, dp = _p_and_dp(za, ca, exps)
+            step = p / dp
+            astep = np.abs(step)
+            e = np.max(astep, axis=1)  # nan or inf where not finite
+            finite = np.isfinite(e)
+            done = ~finite | (2.0 * nd * e <= thr[idx])
+            znew = za - step
+        if np.any(done):
+            di = idx[done]
+            cen[di] = za[done]
+            rad[di] = np.where(finite[done, None], nd * astep[done], np.inf)
+            adp[di] = np.abs(dp[done])
+            zout[di] = znew[done]
+            keep = ~done
+            idx = idx[keep]
+            za, ca = znew[keep], ca[keep]
+        else:
+            za = znew
+    if idx.size:  # not converged: fall back
+        zout[idx] = za
+        rad[idx] = np.inf
+    # rounding bound of the evaluation at the final centres
+    gamma = 10.0 * (nd + 1) * np.finfo(float).eps
+    with np.errstate(all="ignore"):
+        bound = _abs_sum(np.abs(cen), np.abs(cvals), exps)
+        rad = rad + nd * gamma * bound / adp
+    rad[~np.isfinite(rad)] = np.inf
+    with np.errstate(all="ignore"):
+        rho = np.max(np.abs(zout), axis=1)
+    err = 2.0 * np.max(rad, axis=1)
+    ok = np.isfinite(err) & (err <= tol * np.maximum(1.0, rho))
+    if nd > 1:
+        eta = np.max(np.abs(cen - z0) + rad, axis=1)
+        ok &= 2.0 * eta < sep0
+    return rho, ok
+
+
+def _min_separation(roots):
+    """Smallest distance between two roots of each row (m, k) -> (m,)."""
+    k = roots.shape[-1]
+    if k < 2:
+        return np.full(roots.shape[0], np.inf)
+    d = np.abs(roots[:, :, None] - roots[:, None, :])
+    d[:, np.arange(k), np.arange(k)] = np.inf
+    return d.min(axis=(1, 2))
+
+
+def _sparse_horner(z, cs, exps):
+    """``p(z)`` and ``p'(z)`` of a monic sparse polynomial, elementwise.
+
+    ``p(z) = sum_j cs[j] z**exps[j]`` with ``cs[0] = 1`` and ``exps``
+    descending (last 0); each ``cs[j]`` is a float (the same in every cell)
+    or an array shaped like ``z``.  Works for real ``z`` as well (the
+    rounding bound evaluates ``sum |c_j| x**e_j`` with it).
+    """
+    cache = {}
+    acc = accd = None  # accd = None: still the scalar 1 of the leading term
+    for j in range(1, len(exps)):
+        g = int(exps[j - 1] - exps[j])
+        c = cs[j]
+        if acc is None:  # acc = z^g + c, accd = g z^(g-1)
+            if g == 1:
+                acc = z + c
+            else:
+                zg1 = _ipow(z, g - 1, cache)
+                accd = g * zg1
+                acc = zg1 * z + c
+            continue
+        if g == 1:
+            accd = (z if accd is None else accd * z) + acc
+            acc = acc * z + c
+        else:
+            zg1 = _ipow(z, g - 1, cache)
+            zg = _ipow(z, g, cache)
+            accd = (zg if accd is None else accd * zg) + g * (acc * zg1)
+            acc = acc * zg + c
+    if accd is None:
+        accd = np.ones_like(acc)
+    return acc, accd
+
+
+def _schur_cohn_count(X0, X1, R, nd):
+    r"""Zeros inside the unit circle, certified over a box of polynomials.
+
+    The box holds the real polynomials ``sum_j (X0[j] + X1[j] t + r_j) w^j``
+    for every ``|t| <= 1`` (one parameter shared by all coefficients: affine
+    arithmetic) and ``|r_j| <= R[j]``; arrays ``(nd + 1, m)``, ascending
+    powers, ``m`` boxes side by side.  The Schur-Cohn recursion
+    ``T p = p(0) p - a_n p^*`` (real coefficients, formal degree ``n``,
+    then ``n - 1``, ...) is run on the centre and its deviation, the
+    nonlinear and rounding terms going into the radius.  The Schur-Cohn
+    count (M. Marden, Geometry of Polynomials, 2nd ed. 1966, on the
+    Schur-Cohn algorithm; checked in the tests against polynomials built
+    from known roots): when every ``delta_j = T^j p(0)`` is nonzero,
+    ``p`` has no zero on ``|w| = 1`` and the number of zeros inside is the
+    number of negative products ``delta_1 ... delta_j``.  A box is certified
+    when the sign of every ``delta_j`` is the same over the whole box; then
+    every polynomial of the box has that count.  Each stage is scaled by
+    ``1 / max(|p(0)|, |a_n|)`` (positive scalings keep every sign).
+
+    Returns ``(count, ok)``, arrays ``(m,)``.
+    """
+    m = X0.shape[1]
+    neg = np.zeros(m, dtype=bool)
+    count = np.zeros(m, dtype=np.int64)
+    ok = np.ones(m, dtype=bool)
+    u4 = 4.0 * _U
+    with np.errstate(all="ignore"):  # failures end as nan/inf: not certified
+        for n in range(nd, 0, -1):
+            AX0, AX1 = np.abs(X0), np.abs(X1)
+            P = AX0 + AX1
+            ends = [0, n]
+            s = np.maximum(AX0[0], AX0[n])
+            ok &= s > 0
+            f = 1.0 / s
+            e0, e1 = X0[ends] * f, X1[ends] * f  # (2, m): p(0) and a_n
+            E1, Ea = AX1[ends] * f, P[ends] * f
+            er = R[ends] * f * (1.0 + u4) + _U * Ea
+            (a0, c0), (a1, c1), (A1, C1) = e0, e1, E1
+            (Aa, Ac), (ar, cr) = Ea, er
+            x0, x1, xr, ax1, px = X0[:n], X1[:n], R[:n], AX1[:n], P[:n]
+            y0, y1, yr, ay1, py = X0[n:0:-1], X1[n:0:-1], R[n:0:-1], AX1[n:0:-1], P[n:0:-1]
+            n0 = a0 * x0 - c0 * y0
+            n1 = (a0 * x1 + a1 * x0) - (c0 * y1 + c1 * y0)
+            ga, gc = ar + u4 * Aa, cr + u4 * Ac
+            nr = (A1 * ax1 + (Aa + ar) * xr + ga * px
+                  + C1 * ay1 + (Ac + cr) * yr + gc * py) * (1.0 + 32.0 * _U)
+            X0, X1, R = n0, n1, nr
+            d = X0[0]
+            ok &= np.abs(d) > np.abs(X1[0]) + R[0]
+            neg ^= d < 0
+            count += neg
+    return count, ok
+
+
+def _schur_cohn_point(X0, R, nd):
+    """:func:`_schur_cohn_count` for single polynomials (no ``t`` term).
+
+    ``X0`` (nd + 1, m) ascending coefficients, ``R`` their error radii
+    (rounding); the same recursion and error bound without the affine
+    part, about half the work.  Returns ``(count, ok)``.
+    """
+    m = X0.shape[1]
+    neg = np.zeros(m, dtype=bool)
+    count = np.zeros(m, dtype=np.int64)
+    ok = np.ones(m, dtype=bool)
+    u4 = 4.0 * _U
+    with np.errstate(all="ignore"):
+        for n in range(nd, 0, -1):
+            AX = np.abs(X0)
+            s = np.maximum(AX[0], AX[n])
+            ok &= s > 0
+            f = 1.0 / s
+            a0, c0 = X0[0] * f, X0[n] * f
+            Aa, Ac = AX[0] * f, AX[n] * f
+            ar = R[0] * f * (1.0 + u4) + _U * Aa
+            cr = R[n] * f * (1.0 + u4) + _U * Ac
+            n0 = a0 * X0[:n] - c0 * X0[n:0:-1]
+            nr = ((Aa + ar) * R[:n] + (ar + u4 * Aa) * AX[:n]
+                  + (Ac + cr) * R[n:0:-1] + (cr + u4 * Ac) * AX[n:0:-1]) * (1.0 + 16.0 * _U)
+            X0, R = n0, nr
+            d = X0[0]
+            ok &= np.abs(d) > R[0]
+            neg ^= d < 0
+            count += neg
+    return count, ok
+
+
+def _dominant_of_roots(roots):
+    """Dominant root (``Im >= 0``), its multiplicity class and the next radius.
+
+    Returns ``(z, k, rho1, rho2)``: ``k = 1`` for a real dominant root,
+    2 for a complex pair (``|Im z| > 1e-10 |z|``); ``rho2`` the largest
+    modulus of the other ``nd - k`` roots (0 if none).
+    """
+    m, nd = roots.shape
+    mod = np.abs(roots)
+    order = np.argsort(-mod, axis=1)
+    ms = np.take_along_axis(mod, order, axis=1)
+    z = roots[np.arange(m), order[:, 0]]
+    z = np.where(z.imag < 0, z.conj(), z)
+    real = np.abs(z.imag) <= 1e-10 * ms[:, 0]
+    z = np.where(real, z.real + 0j, z)
+    k = np.where(real, 1, 2)
+    pad = np.concatenate([ms, np.zeros((m, 2))], axis=1)
+    rho2 = np.where(real, pad[:, 1], pad[:, 2])
+    return z, k, ms[:, 0], rho2
+
+
+def _disc_bound(z, p, dp, cs, fam):
+    """``|z|`` and the radius ``e`` of the Newton inclusion disc about ``z``."""
+    nd = fam["nd"]
+    az = np.abs(z)
+    S, dS = _sparse_horner(az, [abs(c) for c in cs], fam["exps"])
+    gamma = 10.0 * (nd + 1) * np.finfo(float).eps
+    den = np.abs(dp) - gamma * dS
+    # (1 + 16 u): the rounding of these few operations, so e is an upper bound
+    e = nd * (np.abs(p) + gamma * S) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
+    e[~np.isfinite(e)] = np.inf
+    return az, e

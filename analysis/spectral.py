@@ -1,0 +1,307 @@
+r"""Spectral radius of the closed loop, batched over parameter arrays.
+
+:func:`loop_spectral_radius` evaluates the linearised closed loop of
+:func:`symbolic.closed_loop` at many parameter points at once.
+
+Evaluation
+----------
+Cells are evaluated in batches (chunks of ``chunk_cells``), never one
+python-control object per cell, by one of two methods
+(:func:`loop_spectral_radius`):
+
+``"eigvals"``
+    :func:`symbolic.plant_arrays` builds the stacked closed-loop matrices
+    ``A`` (chunk, n, n) from the continuous keywords as broadcasting arrays;
+    :func:`numpy.linalg.eigvals` of the stack gives ``rho`` point by point.
+``"polynomial"``
+    :func:`symbolic.characteristic_coefficients` gives the exact
+    (closed-form, structural) characteristic polynomial of every cell, and
+    ``rho`` is *certified* to ``1e-9 max(1, rho)``:
+
+    * one-parameter groups (``c(b) = c0 + b r`` for the core coefficients,
+      checked; e.g. force and ``k_d`` enter only through ``b = T a``):
+      **dominant-root route**.  A small table of exact companion eigenvalues
+      over ``asinh(b)`` (refined where needed) gives each cell a warm start
+      for its dominant root only; 3 Newton steps (complex Horner); the
+      Newton inclusion disc bounds that root; a Schur-Cohn (Marden) root
+      count, certified over a whole ``b``-interval of the table in affine
+      arithmetic with rounding bounds (or, failing that, for the cell
+      alone), proves that no other root lies outside a circle between it
+      and the next root;
+    * other groups (two parameters moving two coefficients, or a core
+      degree above 16, such as the 47-state human delay line): **all-roots
+      route**, every root polished by Newton's method from exact roots on a
+      coarse sub-grid (every 8th cell along each axis) and certified by
+      disjoint inclusion discs.
+
+    Cells that do not certify (at a double dominant root, or exactly at a
+    switch between two roots of equal modulus) fall back to companion
+    eigenvalues, counted in ``GainMap.method``.  Tested against
+    ``"eigvals"`` and 40-digit roots.
+
+``"auto"`` takes the polynomial route where the closed form exists (sensor
+at the servo rate, or the perfect user), else eigvals: the human user with
+the sensor slower than the servo (the paper's path task, 47 lifted states)
+has no closed form and stays on eigvals.  The exact stable set comes from
+:mod:`analysis.stability`, not from the grid.
+
+Memory: the per-chunk stacks are capped (~64 MB of matrices, ~8 MB per
+root array, coefficients kept between the two passes of the polynomial
+route up to 64 MB), the outputs of a 1000 x 1000 map are 25 MB; the peak
+traced memory of a 1000 x 1000 map is ~95 MB (``scripts/bench.py``).  The timing
+keywords fix the model structure (its state dimension) and are scalars of
+:func:`symbolic.plant_arrays`; a map with a timing axis is evaluated as one
+batched group per value of that axis.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+from models.params import ARM_KEYWORDS, TASKS, USERS, paper_design
+
+from .polyradius import _CHUNK_BYTES, _radius_of_coefficients, _slices
+from .polystab import _RHO_TOL
+
+__all__ = ["loop_spectral_radius"]
+
+#: Every keyword of the canonical model besides task and user.
+_KEYWORDS = ("c", "c_tau", "k_d", "force", "servo_period", "servo_delay",
+             "sensor_period", "sensor_latency", "human_gain", "human_delay",
+             "error_scale") + ARM_KEYWORDS
+
+#: Keywords that fix the structure of the linear model (scalars).
+_TIMING = ("servo_period", "servo_delay", "sensor_period", "sensor_latency",
+           "human_delay")
+
+#: Smallest state dimension for which ``method="auto"`` takes the polynomial
+#: route.  Measured on the 2-core machine (200 x 200 maps, warm caches, CPU
+#: time): the dominant-root route against eigvals is 1.5x faster at 1 state,
+#: 3x at 2 (13 against 41 ms), 24x at 6 (11 against 260 ms), 20x at 11;
+#: the all-roots route as fast as eigvals at 3 states, 2x faster at 5 and
+#: 11x at 47 (1.7 against 18.6 s).
+_POLY_MIN_STATES = 1
+
+
+def _plant_arrays(task, user, **kw):
+    from symbolic.plants import plant_arrays
+
+    return plant_arrays(task, user, kind="closed", **kw)
+
+
+def _radius_of_stack(A):
+    """Spectral radius of a stack ``(m, n, n)`` by batched eigenvalues."""
+    if A.shape[-1] == 0:
+        return np.zeros(A.shape[:-2])
+    return np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
+
+
+def _chunk_for(n_states, chunk_cells):
+    cap = max(1, _CHUNK_BYTES // (8 * max(1, n_states) ** 2 * 3))
+    return int(max(1, min(chunk_cells, cap)))
+
+
+def _resolve(task, user, fixed):
+    """Defaults from the paper with ``fixed`` applied; unknown -> TypeError."""
+    if task not in TASKS:
+        raise ValueError(f"task={task!r} is not one of {TASKS}")
+    if user not in USERS:
+        raise ValueError(f"user={user!r} is not one of {USERS}")
+    unknown = sorted(set(fixed) - set(_KEYWORDS))
+    if unknown:
+        raise TypeError(
+            f"unexpected keyword argument {unknown[0]!r}; allowed: {', '.join(_KEYWORDS)}"
+        )
+    params = paper_design(task, user)
+    params.update(fixed)
+    return params
+
+
+def _coefficients(task, user, timing, params):
+    from symbolic.plants import characteristic_coefficients
+
+    return characteristic_coefficients(task, user, method="structure", **timing, **params)
+
+
+def _has_closed_form(task, user, timing, cont):
+    """True when symbolic gives exact structural characteristic coefficients."""
+    try:
+        _coefficients(task, user, timing,
+                      {k: v.ravel()[:1] if v.ndim else v for k, v in cont.items()})
+    except ValueError as exc:
+        if "method='structure'" in str(exc):
+            return False
+        raise
+    return True
+
+
+def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
+    """Certified spectral radius on the closed-form characteristic polynomial.
+
+    Pass 1 computes the coefficients chunk by chunk (kept for pass 2 when
+    they fit in ``_CACHE_BYTES``): the group's sparsity pattern and column
+    ranges.  A one-parameter family (``c(b) = c0 + b r``, checked) of core
+    degree ``<= _DOM_MAX_DEGREE`` takes the dominant-root route
+    (:func:`_dominant_table`, :func:`_dominant_chunk`); any other group
+    the all-roots route (:func:`_radius_allroots`).  Cells that do not
+    certify fall back to companion eigenvalues.
+
+    Returns ``(rho, n_fallback, route)``, ``route`` one of ``"dominant"``,
+    ``"all roots"``, ``"zero"``.
+    """
+    # scalars stay scalars (the closed forms then do less array work)
+    flat = {k: (v if v.ndim == 0 else np.broadcast_to(v, shape).reshape(-1))
+            for k, v in cont.items()}
+
+    def compute(ix):
+        return _coefficients(task, user, timing,
+                             {k: (v if v.ndim == 0 else v[ix]) for k, v in flat.items()})
+
+    return _radius_of_coefficients(compute, shape, chunk_cells, progress)
+
+
+def _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress):
+    """Spectral radius by batched eigenvalues of the stacked ``A``."""
+    size = int(np.prod(shape))
+    flat = {k: np.broadcast_to(v, shape).reshape(-1) for k, v in cont.items()}
+    rho = np.empty(size)
+    for sl in _slices(size, _chunk_for(n, chunk_cells)):
+        pa = _plant_arrays(task, user, **timing, **{k: v[sl] for k, v in flat.items()})
+        rho[sl] = _radius_of_stack(np.asarray(pa.A).reshape(-1, n, n))
+        if progress is not None:
+            progress(sl.stop - sl.start)
+    return rho.reshape(shape)
+
+
+_METHODS = ("auto", "eigvals", "polynomial")
+
+
+def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=None,
+                     **params):
+    """Worker of :func:`loop_spectral_radius`; also returns the method note."""
+    if method not in _METHODS:
+        raise ValueError(f"method={method!r} is not one of {_METHODS}")
+    p = _resolve(task, user, params)
+    chunk_cells = _check_count(chunk_cells, "chunk_cells")
+    # scalars of one plant structure: the timing, and the operator's arm
+    scal = _TIMING + ARM_KEYWORDS
+    cont = {k: np.asarray(v, dtype=float) for k, v in p.items() if k not in scal}
+    timing = {k: p[k] for k in scal if k in p}
+    try:
+        shape = np.broadcast_shapes(*(v.shape for v in cont.values()))
+    except ValueError:
+        shapes = ", ".join(f"{k} {v.shape}" for k, v in cont.items())
+        raise ValueError(f"parameter arrays do not broadcast: {shapes}") from None
+    probe = _plant_arrays(task, user, **timing, **{k: v.ravel()[:1] if v.ndim else v
+                                                   for k, v in cont.items()})
+    n = probe.A.shape[-1]
+    step = float(probe.dt)
+    if int(np.prod(shape)) == 0:
+        return np.zeros(shape), step, "empty", 0
+    use_poly = method == "polynomial" or (
+        method == "auto" and n >= _POLY_MIN_STATES
+        and _has_closed_form(task, user, timing, cont))
+    if use_poly:
+        rho, nfb, route = _radius_polynomial(task, user, timing, cont, shape,
+                                             chunk_cells, progress)
+        how = {"dominant": "certified dominant root (Newton + Schur-Cohn interval "
+                           "certificates)",
+               "all roots": "certified Newton on all roots",
+               "zero": "all roots at z = 0"}[route]
+        note = (f"{how} of the closed-form characteristic polynomial "
+                f"(tolerance {_RHO_TOL:g} max(1, rho)); {nfb} points fell back to "
+                f"companion eigenvalues")
+        return rho, step, note, nfb
+    rho = _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress)
+    return rho, step, "batched numpy.linalg.eigvals of the stacked closed-loop A", 0
+
+
+def loop_spectral_radius(task, user, *, method="auto", chunk_cells=65536,
+                         progress=None, **params):
+    """Spectral radius of the closed loop, batched over parameter arrays.
+
+    Parameters
+    ----------
+    task : {"rcm", "path"}
+    user : {"perfect", "human"}
+    method : {"auto", "eigvals", "polynomial"}
+        ``"eigvals"``: :func:`numpy.linalg.eigvals` of the stacked
+        closed-loop matrices of :func:`symbolic.plant_arrays`, point by
+        point.  ``"polynomial"``: the exact characteristic polynomial
+        (:func:`symbolic.characteristic_coefficients`, closed form) and a
+        *certified* spectral radius (see Notes and the module docstring);
+        points that do not certify fall back to eigenvalues of the companion
+        matrix.  ``"auto"`` (default): ``"polynomial"`` where the closed form
+        exists (sensor at the servo rate, or the perfect user), else
+        ``"eigvals"``.
+    chunk_cells : int, optional
+        Largest number of points per batched evaluation (further capped so
+        the stacked arrays stay under ~64 MB).
+    progress : callable, optional
+        Called with the number of points finished after each chunk.
+    **params
+        Keywords of :func:`symbolic.closed_loop`; missing ones from
+        :func:`models.params.paper_design`.  The continuous ones (``c``,
+        ``c_tau``, ``k_d``, ``force``, ``human_gain``, ``error_scale``) may be
+        arrays that broadcast together; the timing ones are scalars.
+
+    Returns
+    -------
+    rho : ndarray
+        Spectral radius per model step, shape of the broadcast parameters.
+    step : float
+        Model step (s): the sensor period (the servo period when ``N = 1``).
+
+    Raises
+    ------
+    ValueError
+        For bad values (as :func:`symbolic.plant_arrays`) or arrays that do
+        not broadcast.
+    TypeError
+        For an unknown keyword.
+
+    Notes
+    -----
+    Certification (``"polynomial"``): for any ``z`` the disc
+    ``|w - z| <= n |p(z)/p'(z)|`` holds a root of the degree-``n``
+    polynomial ``p`` (``p'/p = sum_i 1/(z - r_i)``), with the rounding
+    error of the evaluation added.  Dominant-root route: the disc about the
+    polished dominant root (and its mirror image, disjoint from it for a
+    complex pair) lies outside a circle ``|z| = R`` outside which exactly
+    ``k`` roots lie (``k`` = 1 or 2, a Schur-Cohn count certified with
+    rounding bounds; Marden, Geometry of Polynomials), so those
+    discs hold the ``k`` outermost roots.  All-roots route: ``n`` pairwise
+    disjoint discs hold every root.  Either way the spectral radius is known
+    to within the disc radius; a point is accepted when twice that is below
+    ``1e-9 max(1, rho)``.  The result agrees with eigenvalues to about that
+    tolerance, not bit for bit (and is more accurate than eigenvalues near
+    a double root), and depends (within the tolerance) on the rest of the
+    batch through the warm start (the table or the coarse grid), not on the
+    chunking; ``method="eigvals"`` gives point-by-point results independent
+    of the batch.  ``stable = rho < 1`` is certain wherever ``|rho - 1|``
+    exceeds the tolerance.
+
+    Examples
+    --------
+    No delays, ``N = 1``: ``rho = |1 - T a|`` (``T a = 0.4173994 g`` here).
+
+    >>> rho, step = loop_spectral_radius("path", "perfect",
+    ...                                  k_d=[0.5, 0.9], servo_delay=0.0,
+    ...                                  sensor_period=1/300, sensor_latency=0.0)
+    >>> [round(float(r), 6) for r in rho], round(step, 6)
+    ([0.582601, 2.756594], 0.003333)
+    """
+    rho, step, _, _ = _spectral_radius(task, user, method=method,
+                                       chunk_cells=chunk_cells, progress=progress,
+                                       **params)
+    return rho, step
+
+
+def _check_count(value, name, minimum=1):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name}={value!r} must be an integer >= {minimum}")
+    if value < minimum:
+        raise ValueError(f"{name}={value!r} is outside [{minimum}, inf)")
+    return int(value)
