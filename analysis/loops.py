@@ -71,6 +71,12 @@ __all__ = ["LoopMargins", "LoopRootLocus", "loop_gain_intervals", "loop_margins"
 #: Boundary tolerance of :func:`loop_gain_intervals` (relative, ``max(1, |k|)``).
 _TOL = 1e-9
 
+#: A piece is reported stable only when its test point has spectral radius
+#: below ``1 - _RHO_MARGIN``: eigenvalues carry rounding errors of order
+#: ``eps ||A||``, and a loop with roots on the circle for a whole range of
+#: gains (e.g. ``z^2 + (1 + k) z + 1``) must not read as stable.
+_RHO_MARGIN = 1e-10
+
 #: Largest loop order accepted (the crossing pencil is of size ``2n + 1`` and
 #: dense: order 2000 takes about a minute and 200 MB on one core).
 _MAX_ORDER = 2000
@@ -216,7 +222,9 @@ def loop_gain_intervals(L, bounds=(0.0, math.inf)):
     -------
     StableSet
         ``parameter = "k"``, ``method = "d-decomposition"``; the pieces are
-        maximal open intervals of ``(lo, hi)`` with spectral radius < 1,
+        maximal open intervals of ``(lo, hi)`` with spectral radius < 1
+        (decided at an interior point with a margin of 1e-10, so a range of
+        gains with roots on the circle is not reported stable),
         boundaries exact to ``1e-9 max(1, |k|)`` (``confirm_max_diff``: the
         largest relative difference to an independent brentq root of
         ``rho - 1``).  ``crossings`` lists every unit-circle crossing in
@@ -249,6 +257,10 @@ def loop_gain_intervals(L, bounds=(0.0, math.inf)):
         pole = -1.0 / loop.D
         if lo < pole < hi:
             breaks.append(pole)
+    if lo < 0.0 < hi:
+        # k = 0 (gamma = 0) is a crossing wherever the open loop has a pole on
+        # the circle, which the pencil's polishing cannot resolve (Q infinite)
+        breaks.append(0.0)
     if loop.A.shape[0] and np.any(loop.B) and np.any(loop.C):
         _, w, gam, z = _circle_crossings(loop.A[None], loop.B[None], loop.C[None])
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -258,7 +270,8 @@ def loop_gain_intervals(L, bounds=(0.0, math.inf)):
                 cross.append((float(x), float(wi), complex(zi)))
         cross = _merge_close(cross)
         breaks += [c[0] for c in cross]
-    pieces = _pieces_from_breaks(breaks, lo, hi, loop.rho, scale=scale)
+    pieces = _pieces_from_breaks(breaks, lo, hi,
+                                 lambda k: loop.rho(k) + _RHO_MARGIN, scale=scale)
     pts = np.unique(np.array([lo, hi] + breaks, dtype=float))
     diffs = []
     for piece in pieces:

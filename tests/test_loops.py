@@ -282,3 +282,19 @@ def test_bad_inputs_name_the_argument():
         loop_gain_intervals(control.tf([1.0], [1.0, 0.0], 1.0), bounds="x")
     with pytest.raises(ValueError, match="n must be an integer"):
         loop_root_locus(control.tf([1.0], [1.0, 0.0], 1.0), n=2.5)
+
+
+def test_roots_on_the_circle_for_a_range_of_gains_are_not_stable():
+    """z/(z^2 + z + 1): z^2 + (1 + k) z + 1 has |z| = 1 for -3 < k < 1
+    (product of the roots 1): never asymptotically stable (Jury: |p0| < p2 fails)."""
+    s = loop_gain_intervals(control.tf([1.0, 0.0], [1.0, 1.0, 1.0], 1.0), bounds=(-20, 20))
+    assert s.intervals == ()
+
+
+def test_open_loop_poles_on_the_circle():
+    """1/(z^2 + 1): z^2 + 1 + k, stable for -2 < k < 0; the crossing at k = 0
+    (poles at +-j) is where Q is infinite."""
+    s = loop_gain_intervals(control.tf([1.0], [1.0, 0.0, 1.0], 1.0), bounds=(-20, 20))
+    assert len(s.intervals) == 1
+    assert s.intervals[0][0] == pytest.approx(-2.0, abs=1e-12)
+    assert s.intervals[0][1] == 0.0
