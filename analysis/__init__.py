@@ -113,10 +113,11 @@ __all__ += [
 from .loops import (  # noqa: E402
     LoopMargins,
     LoopRootLocus,
+    family_gain_intervals,
     loop_gain_intervals,
     loop_margins,
     loop_root_locus,
 )
 
-__all__ += ["LoopMargins", "LoopRootLocus", "loop_gain_intervals", "loop_margins",
-            "loop_root_locus"]
+__all__ += ["LoopMargins", "LoopRootLocus", "family_gain_intervals", "loop_gain_intervals",
+            "loop_margins", "loop_root_locus"]

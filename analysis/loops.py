@@ -65,8 +65,8 @@ from ._common import (
 )
 from .stability import Crossing, StableSet, _brentq_boundary
 
-__all__ = ["LoopMargins", "LoopRootLocus", "loop_gain_intervals", "loop_margins",
-           "loop_root_locus"]
+__all__ = ["LoopMargins", "LoopRootLocus", "family_gain_intervals", "loop_gain_intervals",
+           "loop_margins", "loop_root_locus"]
 
 #: Boundary tolerance of :func:`loop_gain_intervals` (relative, ``max(1, |k|)``).
 _TOL = 1e-9
@@ -76,6 +76,10 @@ _TOL = 1e-9
 #: ``eps ||A||``, and a loop with roots on the circle for a whole range of
 #: gains (e.g. ``z^2 + (1 + k) z + 1``) must not read as stable.
 _RHO_MARGIN = 1e-10
+
+#: Largest order of :func:`family_gain_intervals` (its quadratic eigenvalue
+#: problem has size ``2 n^2``: order 24 is a 1152-dimensional QZ, ~10 s).
+_MAX_FAMILY_ORDER = 24
 
 #: Largest loop order accepted (the crossing pencil is of size ``2n + 1`` and
 #: dense: order 2000 takes about a minute and 200 MB on one core).
@@ -593,3 +597,164 @@ def loop_root_locus(L, gains=None, *, n=400):
     stable = np.max(np.abs(P), axis=1) < 1.0 if P.shape[1] else np.ones(k.size, bool)
     return LoopRootLocus(gains=k, poles=P, stable=stable, crossings=sset.crossings,
                          dt=loop.dt)
+
+
+# --------------------------------------------------------------------------
+# a gain entering a state-space family affinely (any rank)
+# --------------------------------------------------------------------------
+def _family_matrices(family, dt):
+    """``(A0, A1, dt)`` of ``A(k) = A0 + k A1``, checked at extra gains."""
+    import control
+
+    def A_of(k):
+        sys = family(k)
+        if isinstance(sys, control.LTI):
+            if not sys.isdtime(strict=True):
+                raise ValueError(
+                    f"family({k!r}) must be discrete-time (dt > 0), got dt={sys.dt!r}")
+            return np.asarray(control.ss(sys).A, dtype=float), (
+                1.0 if sys.dt is True else float(sys.dt))
+        A = np.asarray(sys, dtype=float)
+        if A.ndim != 2 or A.shape[0] != A.shape[1]:
+            raise ValueError(
+                f"family({k!r}) must return a square matrix or a python-control "
+                f"system, got shape {A.shape}")
+        return A, dt
+
+    if isinstance(family, tuple) and len(family) == 2:
+        A0, A1 = (np.asarray(x, dtype=float) for x in family)
+        if A0.shape != A1.shape or A0.ndim != 2 or A0.shape[0] != A0.shape[1]:
+            raise ValueError(
+                f"family=(A0, A1) must be two square matrices of one shape, got "
+                f"{A0.shape} and {A1.shape}")
+        fdt = dt
+    elif callable(family):
+        (A0, fdt), (Ak, _) = A_of(0.0), A_of(1.0)
+        A1 = Ak - A0
+        for k in (-0.7, 2.3):
+            Ak, _ = A_of(k)
+            scale = max(1.0, float(np.max(np.abs(A0))), float(np.max(np.abs(A1))) * abs(k))
+            if Ak.shape != A0.shape or np.max(np.abs(Ak - A0 - k * A1)) > 1e-9 * scale:
+                raise ValueError(
+                    "family(k) is not affine in k (checked at k = -0.7, 0, 1, 2.3); "
+                    "write the gain as feedback of a loop and use loop_gain_intervals")
+    else:
+        raise TypeError(
+            f"family must be a callable k -> system/matrix or a pair (A0, A1), got "
+            f"{type(family).__name__}")
+    if not (np.all(np.isfinite(A0)) and np.all(np.isfinite(A1))):
+        raise ValueError("family has non-finite matrices")
+    if A0.shape[0] > _MAX_FAMILY_ORDER:
+        raise ValueError(
+            f"family has order {A0.shape[0]}; at most {_MAX_FAMILY_ORDER} states are "
+            f"accepted (the crossing problem has size 2 n^2)")
+    if not (isinstance(fdt, (int, float)) and fdt > 0 and math.isfinite(fdt)):
+        raise ValueError(f"dt must be a positive sampling time (s), got {fdt!r}")
+    return A0, A1, float(fdt)
+
+
+def family_gain_intervals(family, bounds=(0.0, math.inf), *, dt=1.0):
+    r"""Exact stable set of a gain entering a state-space family affinely.
+
+    For ``A(k) = A0 + k A1`` of any rank, a root on the unit circle at
+    ``e^{jw}`` comes with its conjugate ``e^{-jw} = 1/e^{jw}`` (a real
+    matrix), so ``A(k) \otimes A(k)`` has the eigenvalue 1:
+
+    .. math::
+
+        \det\big((A_0 \otimes A_0 - I) + k (A_0 \otimes A_1 + A_1 \otimes A_0)
+        + k^2 (A_1 \otimes A_1)\big) = 0,
+
+    a quadratic eigenvalue problem in ``k`` (Stephanos' theorem) solved by QZ
+    on its companion linearisation.  Its real eigenvalues contain every
+    crossing gain (and spurious ones, where two eigenvalues off the circle
+    have product 1: harmless extra candidates).  Each sub-interval between
+    candidates is decided at an interior point by eigenvalues (spectral
+    radius below ``1 - 1e-10``) and each boundary is located again by brentq
+    on ``rho - 1``.
+
+    Parameters
+    ----------
+    family : callable or (A0, A1)
+        ``family(k)`` returning a discrete-time python-control system (its
+        ``A`` is used) or a square matrix, affine in ``k`` (checked at four
+        gains); or the pair ``(A0, A1)``.
+    bounds : (float, float), optional
+        Range of ``k``, ``-inf < lo < hi <= inf``.
+    dt : float, optional
+        Sampling time (s) when the family gives matrices (default 1).
+
+    Returns
+    -------
+    StableSet
+        ``parameter = "k"``, ``method = "kronecker"``; frequencies of the
+        crossings in rad/s.
+
+    Raises
+    ------
+    TypeError, ValueError
+        For a family that is not affine, not square, larger than 24 states,
+        or bounds that are not an interval.
+
+    Examples
+    --------
+    ``A(k) = [[0, 1], [-k, 1]]`` has ``z^2 - z + k``: stable for ``0 < k < 1``
+    (Jury; the pair crosses at ``e^{+-j pi/3}`` at ``k = 1``).
+
+    >>> s = family_gain_intervals((np.array([[0.0, 1.0], [0.0, 1.0]]),
+    ...                            np.array([[0.0, 0.0], [-1.0, 0.0]])))
+    >>> [(round(lo, 12), round(hi, 12)) for lo, hi in s.intervals]
+    [(0.0, 1.0)]
+    """
+    from scipy.linalg import eigvals
+
+    A0, A1, dt = _family_matrices(family, dt)
+    lo, hi = _check_bounds(bounds)
+    n = A0.shape[0]
+    eye = np.eye(n * n)
+    K0 = np.kron(A0, A0) - eye
+    K1 = np.kron(A0, A1) + np.kron(A1, A0)
+    K2 = np.kron(A1, A1)
+    m = n * n
+    # companion linearisation of K0 + k K1 + k^2 K2: [[0, I], [-K0, -K1]] - k [[I, 0], [0, K2]]
+    Mbig = np.block([[np.zeros((m, m)), np.eye(m)], [-K0, -K1]])
+    Ebig = np.block([[np.eye(m), np.zeros((m, m))], [np.zeros((m, m)), K2]])
+    with np.errstate(all="ignore"):
+        lam = eigvals(Mbig, Ebig) if m else np.zeros(0)
+    lam = lam[np.isfinite(lam)]
+    real = lam[np.abs(lam.imag) <= 1e-6 * np.maximum(1.0, np.abs(lam))].real
+    # the K0 = 0 direction (k = 0 where A0 has a root on the circle) is covered:
+    # 0 is always a candidate when it lies inside the range
+    cand = sorted({float(x) for x in real if lo < x and (x < hi if math.isfinite(hi) else True)}
+                  | ({0.0} if lo < 0.0 < hi else set()))
+
+    def rho(k):
+        k = np.atleast_1d(np.asarray(k, dtype=float))
+        if n == 0:
+            return np.zeros(k.shape)
+        return _spectral_radius(A0[None] + k[:, None, None] * A1[None])
+
+    scale = max(1.0, abs(lo), abs(hi) if math.isfinite(hi) else 1.0)
+    pieces = _pieces_from_breaks(cand, lo, hi, lambda k: rho(k) + _RHO_MARGIN, scale=scale)
+    pts = np.unique(np.array([lo, hi] + cand, dtype=float))
+    diffs = []
+    crossings = []
+    for piece in pieces:
+        for b in piece:
+            if b in (lo, hi):
+                continue
+            j = int(np.searchsorted(pts, b))
+            gap_lo = b - pts[j - 1] if j > 0 else math.inf
+            gap_hi = pts[j + 1] - b if j + 1 < pts.size else math.inf
+            r = _brentq_boundary(rho, b, gap_lo, gap_hi, max(1.0, abs(b)))
+            if math.isfinite(r):
+                diffs.append(abs(r - b) / max(1.0, abs(b)))
+            lam_b = np.linalg.eigvals(A0 + b * A1)
+            zc = lam_b[np.argmax(np.abs(lam_b))]
+            zc = complex(zc.real, abs(zc.imag)) / abs(zc)
+            crossings.append(Crossing(value=b, frequency=abs(np.angle(zc)) / dt, z=zc,
+                                      boundary=True))
+    return StableSet(parameter="k", intervals=tuple(pieces), method="kronecker",
+                     tolerance=_TOL, crossings=tuple(sorted(crossings, key=lambda c: c.value)),
+                     bounds=(lo, hi), dt=dt, design={"family": repr(family)},
+                     confirm_max_diff=max(diffs) if diffs else math.nan)

@@ -298,3 +298,67 @@ def test_open_loop_poles_on_the_circle():
     assert len(s.intervals) == 1
     assert s.intervals[0][0] == pytest.approx(-2.0, abs=1e-12)
     assert s.intervals[0][1] == 0.0
+
+
+# --------------------------------------------------------------------------
+# affine families of any rank
+# --------------------------------------------------------------------------
+from analysis.loops import family_gain_intervals  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(a1=st.floats(-2.5, 2.5), a0=st.floats(-1.5, 1.5),
+       b1=st.floats(-2.0, 2.0), b0=st.floats(-2.0, 2.0))
+def test_companion_family_against_jury(a1, a0, b1, b0):
+    """A(k) = companion of z^2 + (a1 + k b1) z + (a0 + k b0): rank-two slope
+    when both b's are non-zero; reference: the Jury conditions."""
+    if b1 == 0 and b0 == 0:
+        return
+    A0 = np.array([[0.0, 1.0], [-a0, -a1]])
+    A1 = np.array([[0.0, 0.0], [-b0, -b1]])
+    lo, hi = -20.0, 20.0
+    ref = [p for p in _jury2_intervals(np.array([b1, b0]), [1.0, a1, a0], lo, hi)
+           if p[1] - p[0] > 1e-7]
+    got = [p for p in family_gain_intervals((A0, A1), bounds=(lo, hi)).intervals
+           if p[1] - p[0] > 1e-7]
+    assert len(got) == len(ref), (got, ref)
+    for (a, b), (c, d) in zip(got, ref):
+        assert a == pytest.approx(c, abs=1e-8 * max(1, abs(c)))
+        assert b == pytest.approx(d, abs=1e-8 * max(1, abs(d)))
+
+
+def test_full_rank_family_against_eigenvalues():
+    """A(k) = A0 + k A1 with dense random A1 (full rank): every piece stable
+    at random interior points, every gap unstable (eigenvalues)."""
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        A0 = rng.normal(size=(4, 4)) * 0.3
+        A1 = rng.normal(size=(4, 4)) * 0.3
+        s = family_gain_intervals((A0, A1), bounds=(-5.0, 5.0))
+        rho = lambda k: np.max(np.abs(np.linalg.eigvals(A0 + k * A1)))  # noqa: E731
+        for lo, hi in s.intervals:
+            for t in rng.uniform(0.01, 0.99, 4):
+                assert rho(lo + t * (hi - lo)) < 1.0
+            for b in (lo, hi):
+                if -5.0 < b < 5.0:
+                    assert abs(rho(b) - 1.0) < 1e-8
+        pts = sorted({-5.0, 5.0} | {e for p in s.intervals for e in p})
+        for a, b in zip(pts[:-1], pts[1:]):
+            m = 0.5 * (a + b)
+            if not any(lo < m < hi for lo, hi in s.intervals):
+                assert rho(m) >= 1.0 - 1e-12
+
+
+def test_family_from_python_control_and_not_affine():
+    """family(k) -> StateSpace; a family quadratic in k is refused."""
+    def fam(k):
+        return control.ss([[0.5, k], [0.0, 0.2]], [[1.0], [0.0]], [[1.0, 0.0]], 0.0, 0.1)
+    s = family_gain_intervals(fam, bounds=(-10, 10))
+    assert s.intervals == ((-10.0, 10.0),) and s.dt == 0.1   # triangular: poles 0.5, 0.2
+
+    def quad(k):
+        return np.array([[0.5 * k * k]])
+    with pytest.raises(ValueError, match="not affine"):
+        family_gain_intervals(quad)
+    with pytest.raises(TypeError, match="family must be"):
+        family_gain_intervals(3.0)
