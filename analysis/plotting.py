@@ -1,6 +1,8 @@
 r"""Figures of the analyses (compute functions return data; plots take ``ax=``).
 
-:func:`plot_gain_map` draws a :class:`analysis.gainmap.GainMap`.
+:func:`plot_gain_map` draws a :class:`analysis.gainmap.GainMap`;
+:func:`plot_rcm_views` (Figs. 2-5) and :func:`plot_path` draw a
+:class:`models.simulate.SimulationResult` (nothing in :mod:`models` draws).
 matplotlib is imported inside the functions, never at module import.
 """
 
@@ -8,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_gain_map"]
+__all__ = ["plot_gain_map", "plot_rcm_views", "plot_path"]
 
 _LABELS = {
     "k_d": r"$k_d$", "force": "force $F$", "c_tau": r"$c_\tau$",
@@ -95,3 +97,87 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s"):
     if lines or paper is not None:
         ax.legend(loc="best", fontsize="small", framealpha=0.7)
     return dict(ax=ax, mesh=mesh, colorbar=cbar, boundary=lines, paper=paper)
+
+
+# --------------------------------------------------------------------------
+# simulation results
+# --------------------------------------------------------------------------
+def plot_rcm_views(result, axes=None, *, member=None, label=None, reference=True):
+    """Top (x-y) and side (x-z) views of the RCM tool tip (Figs. 2-5).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        An RCM result.
+    axes : pair of matplotlib Axes, optional
+        Created (one figure, two panels) when omitted.
+    member : index, optional
+        The batch member to draw (required for a batch).
+    label : str, optional
+        Legend label of the trajectory.
+    reference : bool
+        Draw the reference cone's circle.
+
+    Returns
+    -------
+    list of matplotlib artists
+    """
+    if result.task != "rcm":
+        raise ValueError(f"result.task={result.task!r}: plot_rcm_views needs 'rcm'")
+    r = result if member is None else result.member(member)
+    if r.batch_shape:
+        raise ValueError("pass member= to plot one member of a batch")
+    if axes is None:
+        import matplotlib.pyplot as plt
+
+        _, axes = plt.subplots(1, 2, figsize=(9, 4.2))
+    top, side = axes
+    p = r.tool
+    arts = []
+    arts += top.plot(p[:, 0], p[:, 1], lw=0.8, label=label)
+    arts += side.plot(p[:, 0], p[:, 2], lw=0.8, label=label)
+    if reference:
+        g = r.options["geometry"].half_angle
+        a = np.linspace(0, 2 * np.pi, 361)
+        arts += top.plot(np.sin(g) * np.cos(a), np.sin(g) * np.sin(a), "k--",
+                         lw=0.7, label="reference cone")
+        arts += side.plot([-np.sin(g), np.sin(g)], [np.cos(g)] * 2, "k--", lw=0.7)
+    top.set_aspect("equal")
+    top.set_xlabel("x (tool lengths)")
+    top.set_ylabel("y (tool lengths)")
+    top.set_title("top view")
+    side.set_xlabel("x (tool lengths)")
+    side.set_ylabel("z (tool lengths)")
+    side.set_title("side view")
+    return arts
+
+
+def plot_path(result, ax=None, *, member=None, label=None, reference=True):
+    """Tool trajectory over the path (x-y, mm).
+
+    Returns
+    -------
+    list of matplotlib artists
+    """
+    if result.task != "path":
+        raise ValueError(f"result.task={result.task!r}: plot_path needs 'path'")
+    r = result if member is None else result.member(member)
+    if r.batch_shape:
+        raise ValueError("pass member= to plot one member of a batch")
+    if ax is None:
+        import matplotlib.pyplot as plt
+
+        _, ax = plt.subplots(figsize=(7, 4))
+    arts = []
+    if reference:
+        geom = r.options["geometry"]
+        s = np.linspace(geom.start, geom.end, 1000)
+        x, y = geom.point(s)
+        arts += ax.plot(1e3 * x, 1e3 * y, "k--", lw=0.7, label="path")
+    arts += ax.plot(1e3 * r.states[:, 0], 1e3 * r.states[:, 1], lw=0.8, label=label)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_aspect("equal")
+    return arts
+
+

@@ -2,7 +2,7 @@
 """Simulator benchmark: a batch of 1000 path-task runs, in one process and
 split over worker processes, against the per-step scalar Python loop of the
 same model, side by side; prints one JSON object (see
-models.simulate.benchmark_simulation)."""
+bench.simulation.benchmark_simulation)."""
 
 import argparse
 import json
@@ -13,7 +13,7 @@ import sys
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from models.simulate import benchmark_simulation  # noqa: E402
+from bench.simulation import benchmark_simulation  # noqa: E402
 
 
 def main(argv=None):

@@ -25,7 +25,7 @@ __all__ = [
 # task geometry, robot, sensors, users and the simulator (issue 3)
 from .robot import Robot
 from .sensors import Sensor
-from .simulate import SimulationResult, benchmark_simulation, simulate
+from .simulate import SimulationResult, simulate
 from .tasks import LinePath, RcmCone, SinePath
 from .users import HumanModel
 
@@ -40,3 +40,12 @@ __all__ += [
     "Sensor",
     "HumanModel",
 ]
+
+
+def __getattr__(name):
+    # the simulator's benchmark lives in bench/ (loaded on first use)
+    if name == "benchmark_simulation":
+        from bench.simulation import benchmark_simulation
+
+        return benchmark_simulation
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

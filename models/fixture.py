@@ -276,7 +276,7 @@ def _direction_g(f, D, u, k_d):
 # --------------------------------------------------------------------------
 # single-direction fast path, on components
 # --------------------------------------------------------------------------
-# The simulator (models/simulate.py) evaluates eq. (8) once per servo tick
+# The simulator (models/simulate/) evaluates eq. (8) once per servo tick
 # for a whole batch; fixture_velocity's validation and einsum calls cost far
 # more than the arithmetic there.  These private helpers perform exactly the
 # operations of the single-direction branch of fixture_velocity (the same

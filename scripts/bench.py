@@ -20,7 +20,7 @@ k_d intervals
     to the same 1e-9 tolerance (``analysis.stability._kd_bisection_baseline``)
     on the first ``--kd-baseline-points`` (default 30) of them.
 simulation
-    :func:`models.simulate.benchmark_simulation`.
+    :func:`bench.simulation.benchmark_simulation`.
 memory
     Peak traced memory (:mod:`tracemalloc`) of a ``--memory-n`` squared
     (default 1000 x 1000) map of the same task, boundary included.
@@ -61,7 +61,7 @@ from analysis._cli import dumps  # noqa: E402
 from analysis.gainmap import gain_map  # noqa: E402
 from analysis.stability import _kd_bisection_baseline, stable_kd_intervals_batch  # noqa: E402
 from models.params import SERVO_PERIOD, paper_design  # noqa: E402
-from models.simulate import benchmark_simulation  # noqa: E402
+from bench.simulation import benchmark_simulation  # noqa: E402
 from symbolic import closed_loop, plant_arrays  # noqa: E402
 
 TASK, USER = "path", "perfect"

@@ -31,8 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.plotting import plot_rcm_views
 from models.params import PAPER_KD, PIXEL_AREA, paper_design
-from models.simulate import paper_path_trials, paper_rcm_runs, plot_rcm_views
+from models.simulate import paper_path_trials, paper_rcm_runs
 from models.tasks import SinePath
 from models.users import HumanModel
 

@@ -148,7 +148,7 @@ def _rotating_section(w, table):
     w("so the turn counts to the middle of the application tick; "
       "$\\cos(\\alpha A_m)$ alone misses the half tick (0.6 % at "
       "$\\Delta = 0.35$ rad, $\\alpha = 1/30$).\n")
-    w("**Ages** (from the timing of `models/simulate.py`). The fixture's "
+    w("**Ages** (from the timing of `models/simulate/`). The fixture's "
       "command formed at tick $i$ of frame $j$ from the sample "
       "$e[(j-L)N]$ is applied at tick $jN + i + d$: "
       "$A_m = d + LN + i$, $i = 0 .. N-1$; the lifted model of section 8 "

@@ -1,4 +1,4 @@
-"""Tests of the simulator, models/simulate.py (with robot, sensors, users).
+"""Tests of the simulator, models/simulate/ (with robot, sensors, users).
 
 References:
 * the canonical linear model of the brief, implemented here independently as
@@ -11,7 +11,7 @@ References:
 * the einsum formulation of eq. (8) in models/fixture.py before its
   component fast path (copied below), bitwise equal;
 * for the performance paths, the code each replaces, bitwise: the generic
-  tick loop (_FAST_PATH = False) for the frame loop, _velocity_single for
+  tick loop (models.simulate.run._FAST_PATH = False) for the frame loop, _velocity_single for
   the law block, SinePath._solve / _halley for the closest point, the masked
   metric formulas (written out) for their shortcuts, and the single-process
   batch for the batch split over worker processes.
@@ -25,13 +25,9 @@ import pytest
 from models import fixture_velocity
 from models.fixture import _frame_terms, _velocity_single
 from models.params import PIXEL_AREA, paper_design
-from models.simulate import (
-    SimulationResult,
-    _scalar_path_reference,
-    plot_path,
-    plot_rcm_views,
-    simulate,
-)
+from analysis.plotting import plot_path, plot_rcm_views
+from bench.simulation import _scalar_path_reference
+from models.simulate import SimulationResult, simulate
 from models.tasks import LinePath, SinePath
 from models.users import HumanModel
 
@@ -384,7 +380,7 @@ def test_paper_path_trials_table():
 
 # --------------------------------------------------------------------------
 # Performance paths of the simulator, each against the generic code it
-# replaces, bitwise (reference: the generic tick loop of models/simulate.py,
+# replaces, bitwise (reference: the generic tick loop of models/simulate/core.py,
 # selected with _FAST_PATH = False; the law's fast block against
 # models.fixture._velocity_single).
 # --------------------------------------------------------------------------
@@ -430,7 +426,7 @@ _FRAME_LOOP_CASES = {
 def test_frame_loop_is_bitwise_the_generic_loop(monkeypatch, name):
     import importlib
 
-    sim = importlib.import_module("models.simulate")
+    sim = importlib.import_module("models.simulate.run")
     kw = dict(_FRAME_LOOP_CASES[name])
     user = kw.pop("user")
     calls = []
@@ -460,7 +456,7 @@ def test_frame_loop_is_bitwise_the_generic_loop(monkeypatch, name):
 def test_law_block_is_bitwise_the_law_including_degenerate_members(monkeypatch):
     import importlib
 
-    sim = importlib.import_module("models.simulate")
+    sim = importlib.import_module("models.simulate.fast")
     fallbacks = []
 
     def spy(*a, **k):
@@ -511,7 +507,8 @@ def test_batch_split_over_processes_is_bitwise_the_single_batch():
     # padded metrics path)
     from concurrent.futures import ProcessPoolExecutor
 
-    from models.simulate import _results_equal, _simulate_split
+    from bench.simulation import _simulate_split
+    from models.simulate.results import _results_equal
 
     kw = dict(duration=0.5, progress=False, k_d=0.08)
     for seeds in (np.arange(5), np.arange(10, 13)):
@@ -534,7 +531,7 @@ def test_batch_split_over_processes_is_bitwise_the_single_batch():
 
 def test_benchmark_simulation_contract():
     # contract only (keys, agreement); timings belong to the benchmark run
-    from models.simulate import benchmark_simulation
+    from bench.simulation import benchmark_simulation
 
     out = benchmark_simulation(3, n_baseline=1, duration=0.2, repeat=1,
                                workers=2)
@@ -565,7 +562,7 @@ def test_sine_closest_is_bitwise_sinepath_solve():
     # force in tests/test_tasks.py); cases that take its rarer branches
     import importlib
 
-    sim = importlib.import_module("models.simulate")
+    sim = importlib.import_module("models.simulate.fast")
     g = SinePath()
     tol = sim._TOL_FACTOR * g.wavelength
     sc = sim._SineClosest(g, tol)
@@ -595,7 +592,7 @@ def test_sine_closest_iteration_is_bitwise_sinepath_halley():
     # cosine recomputed, not extrapolated)
     import importlib
 
-    sim = importlib.import_module("models.simulate")
+    sim = importlib.import_module("models.simulate.fast")
     g = SinePath()
     tol = sim._TOL_FACTOR * g.wavelength
     rng = np.random.default_rng(5)
@@ -618,12 +615,12 @@ def test_sine_closest_iteration_is_bitwise_sinepath_halley():
 
 
 def test_metrics_shortcuts_are_bitwise_the_masked_formulas():
-    # reference: the masked formulas of models.simulate._metrics (every
-    # record valid when no member stops), written out here, and the
+    # reference: the masked formulas of models.simulate.results._metrics
+    # (every record valid when no member stops), written out here, and the
     # unchunked geometry calls of models.tasks
     import importlib
 
-    sim = importlib.import_module("models.simulate")
+    sim = importlib.import_module("models.simulate.results")
     g = SinePath()
     rng = np.random.default_rng(3)
     s = np.cumsum(rng.uniform(0, 3e-4, (101, 4)), axis=0)
@@ -654,3 +651,25 @@ def test_metrics_shortcuts_are_bitwise_the_masked_formulas():
         np.testing.assert_array_equal(m["max_error"], ev.max(axis=0)[:k])
         np.testing.assert_array_equal(m["growth"],
                                       (late / np.maximum(early, 1e-15))[:k])
+
+
+def test_public_names_stay_importable_from_models_simulate():
+    # the layout moved the figures to analysis.plotting and the benchmark to
+    # bench.simulation; the names of the public API stay where they were
+    import importlib
+
+    import analysis.plotting
+    import bench.simulation
+    import models
+    from models.simulate import paper
+
+    sim = importlib.import_module("models.simulate")
+    assert sim.plot_path is analysis.plotting.plot_path
+    assert sim.plot_rcm_views is analysis.plotting.plot_rcm_views
+    assert sim.benchmark_simulation is bench.simulation.benchmark_simulation
+    assert models.benchmark_simulation is bench.simulation.benchmark_simulation
+    assert sim.paper_path_trials is paper.paper_path_trials
+    for name in sim.__all__:
+        assert getattr(sim, name) is not None, name
+    with pytest.raises(AttributeError, match="no_such_name"):
+        sim.no_such_name

@@ -1,0 +1,1 @@
+"""Benchmarks and their baselines (scripts/bench.py drives them)."""

@@ -1,0 +1,531 @@
+"""The simulator's generic tick loops (the reference): the path task one
+servo tick at a time (:func:`_run_path`) and the RCM cone
+(:func:`_run_rcm`), with the camera and closest-point helpers the frame
+loop (:mod:`models.simulate.fast`) shares."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..fixture import _frame_terms, _velocity_single
+from ..tasks import (
+    LinePath,
+    euler_xyz_from_matrix,
+    euler_xyz_matrix,
+    euler_xyz_rates,
+    tool_axis,
+)
+from ..users import _HumanSignals
+from .results import _Recorder
+
+__all__ = []
+
+_TOL_FACTOR = 1e-13  # closest-point tolerance, in wavelengths
+
+
+# --------------------------------------------------------------------------
+# path task
+# --------------------------------------------------------------------------
+def _path_closest(geom, px, py, guess, tol):
+    """Closest point on flat arrays: (s, cx, cy, tx, ty, e)."""
+    if isinstance(geom, LinePath):
+        z = np.zeros_like(px)
+        return px.copy(), px.copy(), z, z + 1.0, z.copy(), py.copy()
+    return geom._solve(px, py, guess, tol)
+
+
+def _camera_reading(sensor, pos, cam_noise, frame):
+    """The camera's tool position ``(x, y)`` of one frame: the true position
+    plus the frame's row of ``cam_noise`` (when the sensor has noise), then
+    quantised (when it has a resolution)."""
+    mx, my = pos[0], pos[1]
+    if sensor.noise > 0:
+        nz = cam_noise[frame]
+        mx, my = mx + nz[0], my + nz[1]
+    if sensor.noise > 0 or sensor.resolution > 0:
+        mx, my = sensor.quantise(mx), sensor.quantise(my)
+    return mx, my
+
+
+def _guess(cp, px, py):
+    """Start for a closest-point search: the closest point ``cp`` of an
+    earlier frame advanced along its tangent by the tool's tangential
+    offset.  The camera's search of frame ``j`` starts from the closest
+    point of frame ``j - 2`` (the path's start for ``j < 2``), so that the
+    frame loop can solve two frames at once (:func:`_run_path_frames`):
+    two frames back the guess is as good as one back (two safeguarded
+    Halley steps on the paper's path either way)."""
+    s, cx, cy, tx, ty = cp[:5]
+    return s + ((px - cx) * tx + (py - cy) * ty) * tx
+
+
+def _display_force(push, Dt, Kh, ring_e, k, dh, N, L, R, zeroB):
+    """The displayed operator's force at tick ``k`` before tremor and noise:
+    push along the displayed tangent, ``-K_h e`` along its normal with ``e``
+    the error displayed ``d_h`` ticks earlier (zero before the first)."""
+    jh = (k - dh) // N - L
+    eh = ring_e[jh % R] if (k >= dh and jh >= 0) else zeroB
+    return push * Dt + np.stack([(Kh * eh) * Dt[1], -(Kh * eh) * Dt[0]])
+
+
+def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
+              bound, rngs, member_rng, bar):
+    T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
+    B = P["c"].size
+    c, ct, kd, F, Kh = P["c"], P["c_tau"], P["k_d"], P["force"], P["human_gain"]
+    s_err = sensor.error_scale
+    tol = _TOL_FACTOR * getattr(geom, "wavelength", 1.0)
+    is_human = user == "human"
+    sees_true = is_human and human.sees == "true"
+    arm = is_human and human.has_arm
+    need_true = sees_true or arm
+    noisy = sensor.noise > 0 or sensor.resolution > 0
+    # start on the path, initial error along the left normal
+    sx0, sy0 = (float(v) for v in geom.point(geom.start))
+    tx0, ty0 = (float(v) for v in geom.tangent(geom.start))
+    e0 = P["initial_error"]
+    pos = np.empty((2, B))
+    pos[0] = sx0 - ty0 * e0
+    pos[1] = sy0 + tx0 * e0
+    start_cp = tuple(np.full(B, v) for v in (geom.start, sx0, sy0, tx0, ty0)) \
+        + (np.zeros(B),)
+    # frame ring: tangent (2, B) and measured signed error (m)
+    R = L + dh // N + 3
+    ring_t = np.empty((R, 2, B))
+    ring_e = np.empty((R, B))
+    pre_t = np.empty((2, B))
+    pre_t[0], pre_t[1] = tx0, ty0
+    zeroB = np.zeros(B)
+    cam_cp = start_cp
+    cam_back = (start_cp, start_cp)  # the closest points of frames j - 2, j - 1
+    # human signals
+    sig = _HumanSignals(human, F, 2, T, rngs, member_rng) if is_human else None
+    if is_human:
+        sig.start_push(N * T)  # the push magnitude changes at the frame rate
+    if is_human:
+        trem = human.tremor > 0
+        S, C = sig.trem_x0.copy(), sig.trem_x1.copy()  # tremor x[k], x[k+1]
+        ta, tb = sig.tremor_tables(N)
+        true_ring_e = np.zeros((dh + 1, B))
+        e_hist = None
+    chunk = N * max(1, 2048 // N)
+    noise = None
+    cam_noise = None
+    # servo delay line (the last d commands) and velocity lag
+    vhist = np.zeros((2, d, B))
+    alpha = robot.lag_alpha
+    vlag = np.zeros((2, B)) if alpha < 1.0 else None
+    active = np.ones(B, dtype=bool)
+    all_active = True
+    diverged = np.zeros(B, dtype=bool)
+    div_time = np.full(B, np.inf)
+    done = np.zeros(B, dtype=bool)
+    end_time = np.full(B, np.nan)
+    prev_s = np.full(B, geom.start)
+    end = geom.end
+    rec = _Recorder(n_ticks, stride, B, 2, 2, pad=1)
+    f = np.zeros((2, B))
+    v_frame = None
+    f_base = np.zeros((2, B))
+    true_cp = start_cp
+    Dt = pre_t
+    terms = None
+    k_stop = n_ticks
+    k = 0
+    while True:
+        if k % chunk == 0 and k < n_ticks:
+            K = min(chunk, n_ticks - k)
+            k0 = k
+            if is_human:
+                noise = sig.noise_chunk(K)
+            if sensor.noise > 0:
+                nf = K // N + 1  # frames in the chunk, and the last tick
+                cam_noise = np.stack([g.standard_normal((nf, 2)) for g in rngs],
+                                     axis=-1)[..., member_rng] * sensor.noise
+        frame = k % N == 0
+        if frame:
+            j = k // N
+            mx, my = _camera_reading(sensor, pos, cam_noise, (k - k0) // N)
+            cam_cp = _path_closest(geom, mx, my, _guess(cam_back[0], mx, my), tol)
+            cam_back = (cam_back[1], cam_cp)  # frames j - 1, j
+            slot = j % R
+            ring_t[slot, 0], ring_t[slot, 1] = cam_cp[3], cam_cp[4]
+            ring_e[slot] = cam_cp[5]
+            # divergence and end point (on the measurement)
+            err_abs = np.abs(cam_cp[5])
+            newly_div = active & ~(err_abs <= bound)
+            if newly_div.any():
+                diverged |= newly_div
+                div_time[newly_div] = k * T
+            s_now = cam_cp[0]
+            newly_end = active & ~newly_div & (s_now >= end)
+            if newly_end.any():
+                ds = s_now - prev_s
+                frac = np.divide(end - prev_s, ds, out=np.ones(B), where=ds > 0)
+                frac = np.clip(frac, 0.0, 1.0)
+                t_cross = (k - N) * T + frac * N * T if k > 0 else 0.0
+                end_time[newly_end] = np.broadcast_to(t_cross, B)[newly_end]
+                done |= newly_end
+            prev_s = s_now
+            if newly_div.any() or newly_end.any():
+                active = ~(diverged | done)
+                all_active = bool(active.all())
+            # fixture inputs: the frame L frames old (eq. 17 and u)
+            jf = j - L
+            if jf >= 0:
+                Dt = ring_t[jf % R]
+                ef = ring_e[jf % R]
+            else:
+                Dt, ef = pre_t, zeroB
+            # u = s (closest - tool) = -s e n, n = (-ty, tx)
+            u = np.empty((2, B))
+            u[0] = (s_err * ef) * Dt[1]
+            u[1] = -(s_err * ef) * Dt[0]
+            terms = _frame_terms(Dt, u, kd)
+            # the same terms with a tick axis, for blocks of ticks (2, n, B)
+            terms_blk = (terms[0][:, None], terms[1][:, None], terms[2],
+                         terms[3])
+            if is_human:
+                push = sig.next_push()
+            else:
+                f = F * Dt  # perfect user: F along the preferred direction
+                v_frame = _velocity_single(f, Dt, c, ct, kd, terms)
+        # ---- true error when needed this tick ----------------------------
+        recording = k % stride == 0
+        if need_true or (recording and (noisy or not frame)):
+            true_cp = _path_closest(geom, pos[0], pos[1],
+                                    _guess(true_cp, pos[0], pos[1]), tol)
+        elif frame:
+            true_cp = cam_cp
+        if k == n_ticks or not active.any():
+            rec.add(k * T, pos, f, true_cp[5], true_cp[0])
+            k_stop = k
+            break
+        # ---- a block of ticks k .. k + n - 1 (to the next frame) that share
+        # D and u: their forces and fixture velocities are evaluated
+        # together, with the same elementwise operations as tick by tick
+        # (so the same numbers); positions accumulate tick by tick
+        n = 1 if need_true else min(N - k % N, n_ticks - k)
+        if is_human:
+            if need_true:
+                # push along the direction seen now; corrective force -K_h e
+                # along the normal seen now, e the error seen d_h ticks before
+                th = np.stack([true_cp[3], true_cp[4]])
+                if sees_true:
+                    slot = k % (dh + 1)
+                    true_ring_e[slot] = true_cp[5]
+                    eh = true_ring_e[(k - dh) % (dh + 1)] if k >= dh else zeroB
+                    f_base = push * th + np.stack([(Kh * eh) * th[1],
+                                                   -(Kh * eh) * th[0]])
+                elif frame or (k - dh) % N == 0:
+                    f_base = _display_force(push, Dt, Kh, ring_e, k, dh, N, L,
+                                            R, zeroB)
+                f = f_base
+                if trem:
+                    f = f + S
+                    S, C = C, sig.trem_c2 * C - S
+                if noise is not None:
+                    f = f + noise[k - k0]
+                if arm:
+                    e_now = true_cp[5]
+                    if e_hist is None:
+                        e_hist = (e_now.copy(), e_now.copy())
+                    e1, e2 = e_hist
+                    fa = -(human.arm_mass * (e_now - 2.0 * e1 + e2) / (T * T)
+                           + human.arm_damping * (e_now - e1) / T
+                           + human.arm_stiffness * e_now)
+                    e_hist = (e_now.copy(), e1)
+                    f = f + fa * np.stack([-th[1], th[0]])
+                fblk = f[:, None]
+                vblk = _velocity_single(f, Dt, c, ct, kd, terms)[:, None]
+            else:
+                # the displayed operator: push along the displayed direction,
+                # corrective force -K_h e along its normal, e the error
+                # displayed d_h ticks earlier (it changes within the block
+                # where (k - d_h) is a multiple of N)
+                fblk = np.empty((2, n, B))
+                if trem:  # the block's tremor from the state (x[k], x[k+1])
+                    tblk = ta[:n] * C[:, None] - tb[:n] * S[:, None]
+                    S, C = ta[n] * C - tb[n] * S, ta[n + 1] * C - tb[n + 1] * S
+                i = 0
+                while i < n:
+                    kk = k + i
+                    if i == 0 or (kk - dh) % N == 0:
+                        f_base = _display_force(push, Dt, Kh, ring_e, kk, dh,
+                                                N, L, R, zeroB)
+                    i_end = min(n, i + ((dh - kk - 1) % N) + 1)
+                    if trem:
+                        np.add(f_base[:, None], tblk[:, i:i_end],
+                               out=fblk[:, i:i_end])
+                    else:
+                        fblk[:, i:i_end] = f_base[:, None]
+                    i = i_end
+                if noise is not None:
+                    fblk += noise[k - k0:k - k0 + n].transpose(1, 0, 2)
+                vblk = _velocity_single(fblk, Dt[:, None], c, ct, kd, terms_blk)
+        else:
+            fblk = np.broadcast_to(f[:, None], (2, n, B))
+            vblk = np.broadcast_to(v_frame[:, None], (2, n, B))
+        # servo delay: the applied velocities are the commands d ticks old
+        if d:
+            cat = np.concatenate([vhist, vblk], axis=1)
+            va = cat[:, :n]
+            vhist = cat[:, n:]
+        else:
+            va = vblk
+        if vlag is not None:  # first-order velocity loop, tick by tick
+            va = va.copy()
+            for i in range(n):
+                vlag += alpha * (va[:, i] - vlag)
+                va[:, i] = vlag
+        if not all_active:
+            va = va * active
+        # positions at the ticks of the block, accumulated in order
+        acc = np.empty((n + 1, 2, B))
+        acc[0] = pos
+        np.multiply(T, va.transpose(1, 0, 2), out=acc[1:])
+        if recording:
+            rec.add(k * T, pos, fblk[:, 0], true_cp[5], true_cp[0])
+        inner = [i for i in range(1, n) if (k + i) % stride == 0]
+        if inner:
+            for i in range(n):
+                np.add(acc[i], acc[i + 1], out=acc[i + 1])
+            for i in inner:
+                p = acc[i]
+                true_cp = _path_closest(geom, p[0], p[1],
+                                        _guess(true_cp, p[0], p[1]), tol)
+                rec.add((k + i) * T, p, fblk[:, i], true_cp[5], true_cp[0])
+            pos = acc[n].copy()
+        else:  # reduce along axis 0 adds in order: the same sums
+            pos = np.add.reduce(acc, axis=0)
+        f = fblk[:, n - 1]
+        if bar is not None:
+            bar.update(n)
+        k += n
+    time_, states, forces, errors, s_rec = rec.arrays()
+    tool = rec.padded()  # (x, y, 0); states is a view of it
+    return dict(time=time_, states=states, tool=tool, forces=forces,
+                errors=errors, s=s_rec, diverged=diverged,
+                divergence_time=div_time, end_time=end_time, done=done,
+                n_ticks=k_stop, T=T)
+
+
+# --------------------------------------------------------------------------
+# RCM task
+# --------------------------------------------------------------------------
+def _rotation_step(t1, t2, t3, w, T):
+    """Euler angles after the exact rotation ``exp(T [w]x)`` (base frame)."""
+    R = euler_xyz_matrix(t1, t2, t3)                      # (B, 3, 3)
+    wn = np.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
+    th = wn * T
+    safe = wn > 0
+    ax = np.where(safe, w / np.where(safe, wn, 1.0), 0.0)  # (3, B)
+    K = np.zeros((wn.size, 3, 3))
+    K[:, 0, 1], K[:, 0, 2] = -ax[2], ax[1]
+    K[:, 1, 0], K[:, 1, 2] = ax[2], -ax[0]
+    K[:, 2, 0], K[:, 2, 1] = -ax[1], ax[0]
+    Rs = np.eye(3) + np.sin(th)[:, None, None] * K \
+        + (1.0 - np.cos(th))[:, None, None] * (K @ K)      # Rodrigues
+    n1, n2, n3 = euler_xyz_from_matrix(Rs @ R)
+
+    def unwrap(new, old):
+        return old + (new - old + math.pi) % (2 * math.pi) - math.pi
+
+    return unwrap(n1, t1), n2, unwrap(n3, t3)
+
+
+def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
+             bound, rngs, member_rng, bar, n_rev):
+    T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
+    B = P["c"].size
+    c, ct, kd, F, Kh = P["c"], P["c_tau"], P["k_d"], P["force"], P["human_gain"]
+    s_err = sensor.error_scale
+    is_human = user == "human"
+    sees_true = is_human and human.sees == "true"
+    arm = is_human and human.has_arm
+    q0 = cone.initial_joints(P["initial_error"])
+    t1, t2, t3 = q0[:, 3].copy(), q0[:, 4].copy(), q0[:, 5].copy()
+    noisy = sensor.noise > 0 or sensor.resolution > 0
+    Dt = np.zeros((3, B))
+    Dt[2] = 1.0  # eq. (12), base z (the tool-frame form eq. (13) rotates
+    # D, u and f alike, which leaves the law's output unchanged up to R_xyz)
+    R = L + dh // N + 3
+    ring_u = np.zeros((R, 3, B))
+    ring_e = np.zeros((R, B))
+    ring_phi = np.zeros((R, 3, B))
+    zero3 = np.zeros((3, B))
+    zeroB = np.zeros(B)
+    sig = _HumanSignals(human, F, 3, T, rngs, member_rng) if is_human else None
+    if is_human:
+        sig.start_push(N * T)  # the push magnitude changes at the frame rate
+    if is_human:
+        trem = human.tremor > 0
+        S, C = sig.trem_x0.copy(), sig.trem_x1.copy()  # tremor x[k], x[k+1]
+        true_ring_e = np.zeros((dh + 1, B))
+        e_hist = None
+        lever2 = human.lever_arm ** 2
+    chunk = N * max(1, 2048 // N)
+    noise = None
+    enc_noise = None
+    vbuf = np.zeros((d + 1, 3, B))
+    alpha = robot.lag_alpha
+    vlag = np.zeros((3, B)) if alpha < 1.0 else None
+    joint_hold = robot.joint_hold == "joint"
+    active = np.ones(B, dtype=bool)
+    all_active = True
+    diverged = np.zeros(B, dtype=bool)
+    div_time = np.full(B, np.inf)
+    done = np.zeros(B, dtype=bool)
+    end_time = np.full(B, np.nan)
+    az_total = np.zeros(B)
+    z = tool_axis(t1, t2)
+    az_prev = np.arctan2(z[1], z[0])
+    rho0 = np.hypot(z[0], z[1])
+    ephi0 = np.zeros((3, B))  # azimuthal direction at the start
+    ephi0[0] = np.where(rho0 > 0, -z[1] / np.where(rho0 > 0, rho0, 1.0), 0.0)
+    ephi0[1] = np.where(rho0 > 0, z[0] / np.where(rho0 > 0, rho0, 1.0), 1.0)
+    target = None if n_rev is None else 2.0 * math.pi * n_rev
+    rec = _Recorder(n_ticks, stride, B, 6, 3)
+    state6 = np.zeros((6, B))
+    f = np.zeros((3, B))
+    fb = np.zeros((3, B))
+    v_frame = None
+    terms = None
+    k_stop = n_ticks
+    for k in range(n_ticks + 1):
+        zx, zy, zz = tool_axis(t1, t2)
+        e_true = cone.cone_error(zx, zy, zz)
+        rho = np.hypot(zx, zy)
+        okr = rho > 0
+        ephi = np.zeros((3, B))  # azimuthal unit vector e_z x e_r
+        ephi[0] = np.where(okr, -zy / np.where(okr, rho, 1.0), 0.0)
+        ephi[1] = np.where(okr, zx / np.where(okr, rho, 1.0), 1.0)
+        # revolutions, divergence
+        az = np.arctan2(zy, zx)
+        az_total += (az - az_prev + math.pi) % (2 * math.pi) - math.pi
+        az_prev = az
+        bad = active & ~((np.abs(e_true) <= bound) & (np.abs(np.cos(t2)) >= 1e-3))
+        changed = False
+        if bad.any():
+            diverged |= bad
+            div_time[bad] = k * T
+            changed = True
+        if target is not None:
+            fin = active & ~bad & (np.abs(az_total) >= target)
+            if fin.any():
+                done |= fin
+                end_time[fin] = k * T
+                changed = True
+        if changed:
+            active = ~(diverged | done)
+            all_active = bool(active.all())
+        if k % chunk == 0 and k < n_ticks:
+            K = min(chunk, n_ticks - k)
+            k0 = k
+            if is_human:
+                noise = sig.noise_chunk(K)
+            if sensor.noise > 0:
+                nf = K // N + 1  # frames in the chunk, and the last tick
+                enc_noise = np.stack([g.standard_normal((nf, 2)) for g in rngs],
+                                     axis=-1)[..., member_rng] * sensor.noise
+        frame = k % N == 0
+        if frame:
+            j = k // N
+            if noisy:
+                m1, m2 = t1, t2
+                if sensor.noise > 0:
+                    nz = enc_noise[(k - k0) // N]
+                    m1, m2 = m1 + nz[0], m2 + nz[1]
+                m1, m2 = sensor.quantise(m1), sensor.quantise(m2)
+                mz = tool_axis(m1, m2)
+                em = cone.cone_error(*mz)
+                mrho = np.hypot(mz[0], mz[1])
+                ok = mrho > 0
+                mphi = np.zeros((3, B))
+                mphi[0] = np.where(ok, -mz[1] / np.where(ok, mrho, 1.0), 0.0)
+                mphi[1] = np.where(ok, mz[0] / np.where(ok, mrho, 1.0), 1.0)
+            else:
+                mz, em, mphi = (zx, zy, zz), e_true, ephi
+            slot = j % R
+            ring_u[slot] = cone.error_vector(*mz)  # eq. (16): z x n
+            ring_u[slot] *= s_err
+            ring_e[slot] = em
+            ring_phi[slot] = mphi
+            jf = j - L
+            u = ring_u[jf % R] if jf >= 0 else zero3
+            terms = _frame_terms(Dt, u, kd)
+            if is_human:
+                push = sig.next_push()
+            else:
+                f = F * Dt  # perfect user: F about the cone axis
+                v_frame = _velocity_single(f, Dt, c, ct, kd, terms)
+        if k == n_ticks or not active.any():
+            state6[3], state6[4], state6[5] = t1, t2, t3
+            rec.add(k * T, state6, f, e_true, az_total)
+            k_stop = k
+            break
+        if is_human:
+            # push about the cone axis; corrective torque -K_h e about the
+            # azimuthal direction seen now, e the error seen d_h ticks earlier
+            if sees_true:
+                slot = k % (dh + 1)
+                true_ring_e[slot] = e_true
+                eh = true_ring_e[(k - dh) % (dh + 1)] if k >= dh else zeroB
+                fb = (-Kh * eh) * ephi
+            elif frame or (k - dh) % N == 0:
+                jh = (k - dh) // N - L
+                eh = ring_e[jh % R] if (k >= dh and jh >= 0) else zeroB
+                jf = k // N - L
+                fb = (-Kh * eh) * (ring_phi[jf % R] if jf >= 0 else ephi0)
+            f = push * Dt + fb
+            if trem:
+                f = f + S
+                S, C = C, sig.trem_c2 * C - S
+            if noise is not None:
+                f = f + noise[k - k0]
+            if arm:
+                if e_hist is None:
+                    e_hist = (e_true.copy(), e_true.copy())
+                e1, e2 = e_hist
+                fa = -lever2 * (human.arm_mass * (e_true - 2.0 * e1 + e2) / (T * T)
+                                + human.arm_damping * (e_true - e1) / T
+                                + human.arm_stiffness * e_true)
+                e_hist = (e_true.copy(), e1)
+                f = f + fa * ephi
+            v = _velocity_single(f, Dt, c, ct, kd, terms)
+        else:
+            v = v_frame
+        if k % stride == 0:
+            state6[3], state6[4], state6[5] = t1, t2, t3
+            rec.add(k * T, state6, f, e_true, az_total)
+        if d:
+            vbuf[k % (d + 1)] = v
+            va = vbuf[(k + 1) % (d + 1)]
+        else:
+            va = v
+        if vlag is not None:
+            vlag += alpha * (va - vlag)
+            va = vlag
+        if not all_active:
+            va = va * active
+        if joint_hold:
+            r1, r2, r3 = euler_xyz_rates(t1, t2, va[0], va[1], va[2])
+            t1 = t1 + T * r1
+            t2 = t2 + T * r2
+            t3 = t3 + T * r3
+        else:
+            t1, t2, t3 = _rotation_step(t1, t2, t3, va, T)
+        if bar is not None and k % 256 == 255:
+            bar.update(256)
+    if bar is not None:
+        bar.update(k_stop - bar.n)
+    time_, states, forces, errors, az_rec = rec.arrays()
+    tool = np.stack(tool_axis(states[..., 3], states[..., 4]), axis=-1)
+    return dict(time=time_, states=states, tool=tool, forces=forces,
+                errors=errors, azimuth=az_rec, diverged=diverged,
+                divergence_time=div_time, end_time=end_time, done=done,
+                n_ticks=k_stop, T=T)
+
+
