@@ -111,13 +111,16 @@ __all__ += [
 
 # a user's own python-control loop (analysis/loops.py)
 from .loops import (  # noqa: E402
+    FamilyCertificate,
     LoopMargins,
     LoopRootLocus,
+    certify_family,
     family_gain_intervals,
     loop_gain_intervals,
     loop_margins,
     loop_root_locus,
 )
 
-__all__ += ["LoopMargins", "LoopRootLocus", "family_gain_intervals", "loop_gain_intervals",
+__all__ += ["FamilyCertificate", "LoopMargins", "LoopRootLocus", "certify_family",
+            "family_gain_intervals", "loop_gain_intervals",
             "loop_margins", "loop_root_locus"]

@@ -65,8 +65,8 @@ from ._common import (
 )
 from .stability import Crossing, StableSet, _brentq_boundary
 
-__all__ = ["LoopMargins", "LoopRootLocus", "family_gain_intervals", "loop_gain_intervals",
-           "loop_margins", "loop_root_locus"]
+__all__ = ["FamilyCertificate", "LoopMargins", "LoopRootLocus", "certify_family",
+           "family_gain_intervals", "loop_gain_intervals", "loop_margins", "loop_root_locus"]
 
 #: Boundary tolerance of :func:`loop_gain_intervals` (relative, ``max(1, |k|)``).
 _TOL = 1e-9
@@ -758,3 +758,149 @@ def family_gain_intervals(family, bounds=(0.0, math.inf), *, dt=1.0):
                      tolerance=_TOL, crossings=tuple(sorted(crossings, key=lambda c: c.value)),
                      bounds=(lo, hi), dt=dt, design={"family": repr(family)},
                      confirm_max_diff=max(diffs) if diffs else math.nan)
+
+
+# --------------------------------------------------------------------------
+# LMI certificate of a user's parameter-dependent family
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FamilyCertificate:
+    """Robust stability certificate of a user's family ``A(theta)`` over a box.
+
+    Attributes
+    ----------
+    status : {"certified", "infeasible", "unverified"}
+        Only ``"certified"`` means stable (the numpy check of the solver's
+        point passed, see :class:`analysis.lmi.LyapunovCertificate`).
+    certificate : analysis.lmi.LyapunovCertificate
+        The SDP result on the polytope's vertices.
+    polytope : analysis.lmi.BernsteinPolytope
+        Vertices (Bernstein control points), box, degrees, fit error and the
+        remainder bound carried as a norm-bounded perturbation.
+    dt : float
+        Sampling time (s).
+    """
+
+    status: str
+    certificate: object
+    polytope: object
+    dt: float
+
+    @property
+    def certified(self):
+        """True only for a verified certificate."""
+        return self.status == "certified"
+
+    @property
+    def proof(self):
+        """``"lmi"`` when the claim is proved (a polynomial family, whose
+        Bernstein hull contains it exactly), ``"numerical enclosure"`` when
+        the family is not polynomial in the parameters (the hull plus a
+        remainder estimated from samples), None when not certified."""
+        if not self.certified:
+            return None
+        return "lmi" if self.polytope.polynomial else "numerical enclosure"
+
+    @property
+    def claim(self):
+        """One sentence: what a ``"certified"`` status states, and under which
+        assumption on the time variation."""
+        box = ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, lo, hi in zip(
+            self.polytope.names, self.polytope.lower, self.polytope.upper))
+        hull = ("" if self.polytope.polynomial else
+                f" (Bernstein approximation plus a sampled remainder bound "
+                f"{self.polytope.remainder:.2g}: a numerical enclosure, not a proof)")
+        return (f"x[k+1] = A(theta[k]) x[k] is exponentially stable for every "
+                f"sequence theta[k] with {box or 'fixed parameters'}, changing "
+                f"arbitrarily at every sample{hull}")
+
+    def to_dict(self):
+        """JSON-ready summary."""
+        return {"status": self.status, "certified": self.certified, "proof": self.proof,
+                "claim": self.claim, "formulation": self.certificate.formulation,
+                "dt": self.dt, "vertices": int(self.certificate.n_vertices),
+                "contraction": (None if not math.isfinite(self.certificate.contraction)
+                                else float(self.certificate.contraction))}
+
+
+def certify_family(family, box, *, formulation="common", dt=1.0, max_degree=3,
+                   solver="CLARABEL", margin=1e-7):
+    """LMI certificate of a user's parameter-dependent family over a box.
+
+    The family is enclosed in the convex hull of its Bernstein control points
+    (:func:`analysis.lmi.bernstein_polytope`; exact for a polynomial family,
+    else plus a sampled remainder) and a common quadratic or poly-quadratic
+    (Daafouz-Bernussou) Lyapunov function is sought for that hull
+    (:func:`analysis.lmi.common_lyapunov`, :func:`analysis.lmi.poly_lyapunov`),
+    then checked with numpy.  Either certifies stability for parameters that
+    change *arbitrarily at every sample* inside the box
+    (:attr:`FamilyCertificate.claim`).
+
+    Parameters
+    ----------
+    family : callable
+        ``family(**theta)`` with one keyword per box entry, returning a square
+        matrix or a discrete-time python-control system (its ``A``).
+    box : dict
+        ``name -> (lo, hi)``, at least one entry, ``lo <= hi`` finite.
+    formulation : {"common", "poly"}, optional
+    dt : float, optional
+        Sampling time (s) when the family gives matrices.
+    max_degree : int, optional
+        Largest polynomial degree tried per parameter (1 to 6).
+    solver, margin
+        As for :func:`analysis.lmi.common_lyapunov`.
+
+    Returns
+    -------
+    FamilyCertificate
+
+    Examples
+    --------
+    ``x+ = [[0.5, theta], [0, 0.5]] x`` with ``|theta| <= 0.3``: certified
+    (``P = diag(1, p)`` works for large ``p``).
+
+    >>> r = certify_family(lambda theta: [[0.5, theta], [0.0, 0.5]],
+    ...                    {"theta": (-0.3, 0.3)})
+    >>> r.status, r.proof
+    ('certified', 'lmi')
+    """
+    import control
+
+    from .lmi import bernstein_polytope, common_lyapunov, poly_lyapunov
+
+    if not isinstance(box, dict) or not box:
+        raise ValueError(f"box must be a non-empty dict name -> (lo, hi), got {box!r}")
+    names = tuple(box)
+    try:
+        lower = [float(box[k][0]) for k in names]
+        upper = [float(box[k][1]) for k in names]
+    except (TypeError, ValueError, IndexError):
+        raise ValueError(f"box values must be pairs (lo, hi) of numbers, got {box!r}") from None
+    for k, a, b in zip(names, lower, upper):
+        if not (math.isfinite(a) and math.isfinite(b) and a <= b):
+            raise ValueError(f"box[{k!r}] must satisfy finite lo <= hi, got ({a!r}, {b!r})")
+    if formulation not in ("common", "poly"):
+        raise ValueError(f"formulation must be 'common' or 'poly', got {formulation!r}")
+    if isinstance(max_degree, bool) or not isinstance(max_degree, int) or not 1 <= max_degree <= 6:
+        raise ValueError(f"max_degree must be an integer in [1, 6], got {max_degree!r}")
+    if not callable(family):
+        raise TypeError(f"family must be callable, got {type(family).__name__}")
+    fdt = [dt]
+
+    def one(theta_row):
+        sys = family(**dict(zip(names, (float(x) for x in theta_row))))
+        if isinstance(sys, control.LTI):
+            if not sys.isdtime(strict=True):
+                raise ValueError(f"family(...) must be discrete-time, got dt={sys.dt!r}")
+            fdt[0] = 1.0 if sys.dt is True else float(sys.dt)
+            return np.asarray(control.ss(sys).A, dtype=float)
+        return np.asarray(sys, dtype=float)
+
+    def fun(theta):
+        return np.stack([one(row) for row in np.atleast_2d(theta)])
+
+    poly = bernstein_polytope(fun, names, lower, upper, max_degree=max_degree)
+    solve = common_lyapunov if formulation == "common" else poly_lyapunov
+    cert = solve(poly.vertices, solver=solver, margin=margin, perturbation=poly.remainder)
+    return FamilyCertificate(status=cert.status, certificate=cert, polytope=poly, dt=fdt[0])

@@ -362,3 +362,41 @@ def test_family_from_python_control_and_not_affine():
         family_gain_intervals(quad)
     with pytest.raises(TypeError, match="family must be"):
         family_gain_intervals(3.0)
+
+
+# --------------------------------------------------------------------------
+# LMI certificate of a user's family
+# --------------------------------------------------------------------------
+from analysis.loops import certify_family  # noqa: E402
+
+
+def test_certify_family_known_switching_counterexample():
+    """Two Schur-stable matrices whose switching is unstable: A1 = [[0, 1.8],
+    [0, 0]] and its transpose are nilpotent (spectral radius 0), but A1 A2 =
+    diag(3.24, 0): alternating them grows, so no certificate may exist for
+    theta switching between them (the reference is this product)."""
+    A1 = np.array([[0.0, 2.0], [0.0, 0.0]]) * 0.9
+    A2 = np.array([[0.0, 0.0], [2.0, 0.0]]) * 0.9
+    r = certify_family(lambda t: (1 - t) * A1 + t * A2, {"t": (0.0, 1.0)})
+    assert np.max(np.abs(np.linalg.eigvals(A1 @ A2))) > 1   # the counterexample
+    assert not r.certified and r.proof is None
+
+
+def test_certify_family_certified_bound_is_sound():
+    """x+ = [[0.5, theta], [0, 0.5]] x: certified for |theta| <= 0.3 (a
+    common P exists for every bounded off-diagonal: diag(1, p), p large);
+    the certificate's contraction bounds the growth of random switching."""
+    r = certify_family(lambda theta: [[0.5, theta], [0.0, 0.5]], {"theta": (-0.3, 0.3)})
+    assert r.certified and r.proof == "lmi" and "every sample" in r.claim
+    rng = np.random.default_rng(0)
+    x = np.array([1.0, 1.0])
+    for _ in range(200):
+        x = np.array([[0.5, rng.uniform(-0.3, 0.3)], [0.0, 0.5]]) @ x
+    assert np.linalg.norm(x) < 1e-20
+
+
+def test_certify_family_bad_box():
+    with pytest.raises(ValueError, match="box must be"):
+        certify_family(lambda t: [[0.0]], {})
+    with pytest.raises(ValueError, match=r"box\['t'\]"):
+        certify_family(lambda t: [[0.0]], {"t": (1.0, 0.0)})
