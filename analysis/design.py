@@ -82,7 +82,7 @@ __all__ = [
 #: exact stable-set boundaries, 1e-9).
 _REQ_RTOL = 1e-9
 
-#: Relative bisection tolerance on ``g`` for phase / delay margin limits.
+#: Relative tolerance on ``g`` of the phase / delay margin limits (brentq).
 _G_RTOL = 1e-8
 
 #: Number of forces on which the spectral radius is evaluated.
@@ -267,37 +267,28 @@ def _slack(m, req):
 def _bracket_limit(slack, g_ok, g_bad):
     """Largest ``g`` with ``slack >= 0`` between ``g_ok`` (met) and ``g_bad``.
 
-    Bracketing secant (Illinois) on ``log g``; returns the met side of the
-    final bracket, within the relative tolerance ``_G_RTOL``.
+    :func:`scipy.optimize.brentq` on ``log g`` (absolute tolerance
+    ``_G_RTOL`` on ``log g``, i.e. relative on ``g``); the root is then
+    stepped down by multiples of the tolerance until the requirement is met,
+    so the returned ``g`` is on the met side, within about ``2 _G_RTOL`` of
+    the limit (``g_ok`` if no step meets it).
     """
+    from scipy.optimize import brentq
+
     x0, x1 = math.log(g_ok), math.log(g_bad)
     f0, f1 = slack(g_ok), slack(g_bad)
-    side, width, stalls = 0, x1 - x0, 0
-    for _ in range(200):
-        if x1 - x0 <= _G_RTOL:
+    if f0 < 0.0 or f1 >= 0.0:
+        raise ValueError(f"slack({g_ok:g}) = {f0:g} must be >= 0 and "
+                         f"slack({g_bad:g}) = {f1:g} < 0")
+    x = brentq(lambda t: slack(math.exp(t)), x0, x1, xtol=0.5 * _G_RTOL,
+               rtol=4 * np.finfo(float).eps)
+    for step in (0.0, 0.5, 1.0, 2.0, 4.0, 8.0):
+        xs = x - step * _G_RTOL
+        if xs <= x0:
             break
-        if stalls >= 2 or f1 == f0:  # keep the bracket shrinking
-            x, stalls, width = 0.5 * (x0 + x1), 0, 0.5 * (x1 - x0)
-        else:
-            x = x1 - f1 * (x1 - x0) / (f1 - f0)
-            if not (x0 < x < x1):
-                x = 0.5 * (x0 + x1)
-        fx = slack(math.exp(x))
-        if fx >= 0.0:
-            x0, f0 = x, fx
-            if side == 1:
-                f1 *= 0.5
-            side = 1
-        else:
-            x1, f1 = x, fx
-            if side == -1:
-                f0 *= 0.5
-            side = -1
-        if x1 - x0 > 0.5 * width:
-            stalls += 1
-        else:
-            stalls, width = 0, x1 - x0
-    return math.exp(x0)
+        if slack(math.exp(xs)) >= 0.0:
+            return math.exp(xs)
+    return g_ok
 
 
 def _margins_at(task, user, kw, force, g):
@@ -413,7 +404,8 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     (log grid, then a bounded scalar search).  (3) Phase and delay margins
     at the candidate are checked with :func:`analysis.margins` at every grid
     force; if one fails, the largest ``g`` below the candidate where the
-    failing forces meet it is found by bisection (relative 1e-8), assuming
+    failing forces meet it is found by :func:`scipy.optimize.brentq` on
+    ``log g`` (relative 1e-8, returned on the met side), assuming
     the margins decrease as the loop gain grows; the minimisation is redone
     below that limit and the final design is re-checked at every grid
     force (``feasible`` reports the re-check).

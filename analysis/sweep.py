@@ -411,14 +411,19 @@ class MonteCarloResult:
     simulation: dict | None = None
 
 
-def _wilson(k, n, z=1.959963984540054):
+def _wilson(k, n):
+    """Wilson score interval (95 %) of ``k`` successes in ``n`` trials.
+
+    :func:`scipy.stats.binomtest` ``(k, n).proportion_ci(0.95, "wilson")``
+    (no continuity correction); ``(0, 1)`` for ``n = 0``.
+    """
     if n == 0:
         return (0.0, 1.0)
-    p = k / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=0.95,
+                                                 method="wilson")
+    return (float(ci.low), float(ci.high))
 
 
 def _mc_linear_chunk(args):

@@ -9,7 +9,7 @@ from .fixture import (
     kernel,
     span,
 )
-from .params import PAPER_KD, paper_design
+from .params import DEFAULT_KD, PAPER_KD, paper_design
 
 __all__ = [
     "span",
@@ -20,6 +20,7 @@ __all__ = [
     "is_consistent",
     "paper_design",
     "PAPER_KD",
+    "DEFAULT_KD",
 ]
 
 # task geometry, robot, sensors, users and the simulator (issue 3)

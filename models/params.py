@@ -7,6 +7,23 @@ autonomous, 0.08 cooperative), the camera rate (30 Hz), the image size and
 pixel scale, and the path geometry; everything else below is an assumption,
 stated with its reasoning, since the paper does not report it.
 
+Default ``k_d`` per design (:data:`DEFAULT_KD`)
+-----------------------------------------------
+The paper ran the cone autonomously with ``k_d = 0.5`` and both tasks
+cooperatively with 0.08 (section IV.B): these are the defaults of those three
+designs.  It never ran the sine path autonomously, and its 0.5 is unstable
+there (spectral radius 1.97 at the defaults below; the stable set is
+``0 < k_d < 0.1917``).  The autonomous path's default is the analysis's
+recommendation instead: :func:`analysis.recommend_kd` ``("path", "perfect",
+min_delay_margin_s=0.05)`` with the requirements of ``designs/paper.toml``
+(gain margin 2, phase margin 45 deg, delay margin 50 ms) over its default
+force range 1-4 N (half to twice the nominal 2 N) returns
+``k_d = 0.05567`` (phase margin binding at 4 N), rounded down to
+``k_d = 0.055``.  At 4 N it has gain margin 2.04, phase margin 45.6 deg and
+delay margin 54.6 ms; at the nominal 2 N gain margin 4.08 (the Jury bound
+``T a < sqrt(26) - 5`` of the frame polynomial ``z^3 - z^2 + 9 T a z + T a``),
+phase margin 67.7 deg and spectral radius 0.552 per frame.
+
 Keywords (the canonical model of :func:`symbolic.closed_loop`)
 -------------------------------------------------------------
 ``c``
@@ -41,6 +58,7 @@ __all__ = [
     "PIXEL_PITCH",
     "PIXELS_PER_METRE",
     "PAPER_KD",
+    "DEFAULT_KD",
     "TASKS",
     "USERS",
     "paper_design",
@@ -67,8 +85,23 @@ PIXEL_PITCH = math.sqrt(PIXEL_AREA)
 #: (px/m), 22 360.7 px/m.  The paper measures the path error in camera pixels.
 PIXELS_PER_METRE = 1.0 / PIXEL_PITCH
 
-#: The paper's closed-loop gains (section IV.B): trial and error.
+#: The paper's closed-loop gains (section IV.B): trial and error.  The
+#: paper's 0.5 (autonomous) is the cone's; on the path it is unstable (see
+#: :data:`DEFAULT_KD`).
 PAPER_KD = {"perfect": 0.5, "human": 0.08}
+
+#: Default ``k_d`` of each ``(task, user)`` design: the paper's gains where
+#: the paper ran the design (cone autonomous 0.5; both tasks cooperative
+#: 0.08); for the autonomous path, which the paper never ran (its 0.5 is
+#: unstable there: spectral radius 1.97), :func:`analysis.recommend_kd`'s
+#: design for gain margin 2, phase margin 45 deg and delay margin 50 ms over
+#: 1-4 N (0.05567), rounded down (module docstring).
+DEFAULT_KD = {
+    ("rcm", "perfect"): PAPER_KD["perfect"],
+    ("rcm", "human"): PAPER_KD["human"],
+    ("path", "perfect"): 0.055,
+    ("path", "human"): PAPER_KD["human"],
+}
 
 #: Keywords of the operator's passive arm impedance in the linear model
 #: (:func:`symbolic.plant_arrays`; off unless given, human user only).  The
@@ -133,8 +166,10 @@ def paper_design(task, user, *, k_d=None):
     user : {"perfect", "human"}
         Autonomous mode or cooperative mode with the operator model.
     k_d : float, optional
-        Closed-loop gain; default the paper's (0.5 autonomous, 0.08
-        cooperative).
+        Closed-loop gain; default :data:`DEFAULT_KD` ``[(task, user)]``: the
+        paper's where the paper ran the design (cone autonomous 0.5, both
+        tasks cooperative 0.08), and 0.055 for the autonomous path, which the
+        paper did not run (its 0.5 is unstable there; module docstring).
 
     Returns
     -------
@@ -146,6 +181,8 @@ def paper_design(task, user, *, k_d=None):
     >>> d = paper_design("path", "human")
     >>> d["k_d"], d["sensor_period"] == CAMERA_PERIOD
     (0.08, True)
+    >>> paper_design("path", "perfect")["k_d"], paper_design("rcm", "perfect")["k_d"]
+    (0.055, 0.5)
     """
     if task not in TASKS:
         raise ValueError(f"task={task!r} is not one of {TASKS}")
@@ -153,5 +190,5 @@ def paper_design(task, user, *, k_d=None):
         raise ValueError(f"user={user!r} is not one of {USERS}")
     d = dict(_TASK_DEFAULTS[task])
     d.update(_USER_DEFAULTS[(task, user)])
-    d["k_d"] = PAPER_KD[user] if k_d is None else float(k_d)
+    d["k_d"] = DEFAULT_KD[(task, user)] if k_d is None else float(k_d)
     return d

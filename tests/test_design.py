@@ -190,3 +190,83 @@ def test_schedule_bad_input():
         kd_schedule("rcm", "perfect", forces=[0.1], c_tau=1.0)
     with pytest.raises(TypeError, match="unexpected"):
         kd_schedule("rcm", "perfect", forces=[0.1], gain=1.0)
+
+
+# ------------------------------------------- the autonomous path's default
+def _frame_loop(k_d, F):
+    """``T a`` and the frame-rate loop ``L(z) = T a (9 z + 1) / (z^2 (z - 1))``.
+
+    The autonomous path at the defaults (30 Hz camera, one frame of latency,
+    one servo tick) closes ``z^3 - z^2 + 9 T a z + T a`` (the lifted model;
+    tests/test_gate.py), ``a = c (1 - c_tau) F s g``: an independent closed
+    form, evaluated here with numpy only.
+    """
+    g = k_d / (1.0 - k_d)
+    Ta = T * A_PER_F * F * g
+    dt = 1.0 / 30.0
+
+    def L(w):
+        z = np.exp(1j * w * dt)
+        return Ta * (9 * z + 1) / (z ** 2 * (z - 1))
+
+    return Ta, L, dt
+
+
+def test_path_perfect_default_is_the_recommended_stable_design():
+    """Regression (issue 10): the autonomous path defaulted to the paper's
+    cone gain 0.5, unstable there (spectral radius 1.97)."""
+    from scipy.optimize import brentq
+
+    from models.params import DEFAULT_KD, PAPER_KD
+
+    kd = paper_design("path", "perfect")["k_d"]
+    assert kd == DEFAULT_KD[("path", "perfect")] == 0.055
+    # the other three designs keep the paper's gains
+    assert paper_design("rcm", "perfect")["k_d"] == PAPER_KD["perfect"] == 0.5
+    assert paper_design("rcm", "human")["k_d"] == 0.08
+    assert paper_design("path", "human")["k_d"] == 0.08
+    # the old default, by the frame polynomial's roots: 1.968726
+    Ta, _, _ = _frame_loop(0.5, 2.0)
+    assert max(abs(np.roots([1, -1, 9 * Ta, Ta]))) == pytest.approx(1.968726, abs=1e-6)
+    # the new one meets designs/paper.toml's requirements (GM 2, PM 45 deg,
+    # DM 50 ms) at the ends and the middle of recommend_kd's 1-4 N range
+    for F in (1.0, 2.0, 4.0):
+        Ta, L, dt = _frame_loop(kd, F)
+        assert max(abs(np.roots([1, -1, 9 * Ta, Ta]))) < 1
+        assert (math.sqrt(26) - 5) / Ta >= 2.0          # Jury gain margin
+        # |L| falls monotonically on (0, pi/dt): one gain crossover
+        wc = brentq(lambda w: abs(L(w)) - 1.0, 1e-9, math.pi / dt * (1 - 1e-9))
+        pm = math.pi + np.angle(L(wc))
+        assert math.degrees(pm) >= 45.0 and pm / wc >= 0.05
+    # 4 N binds: GM 2.038, PM 45.57 deg, DM 54.6 ms
+    Ta, L, dt = _frame_loop(kd, 4.0)
+    assert (math.sqrt(26) - 5) / Ta == pytest.approx(2.038, abs=1e-3)
+    # where the number comes from: recommend_kd with those requirements
+    # gives 0.05567 (phase margin at 4 N); the default is it rounded down
+    d = recommend_kd("path", "perfect", min_delay_margin_s=0.05)
+    assert d.feasible and d.binding == "phase margin"
+    assert math.floor(d.k_d * 1000) / 1000 == kd
+
+
+def test_bracket_limit_returns_the_met_side_of_a_known_limit():
+    """brentq on log g (issue 10: it replaced a hand-written secant)."""
+    from analysis.design import _G_RTOL, _bracket_limit
+
+    g_star = 3.7
+    calls = []
+
+    def smooth(g):  # a margin falling through its requirement at g_star
+        calls.append(g)
+        return math.log(g_star / g)
+
+    g = _bracket_limit(smooth, 0.5, 40.0)
+    assert smooth(g) >= 0.0 and g_star * (1 - 3 * _G_RTOL) <= g <= g_star
+    assert len(calls) < 40
+
+    def step(g):  # a jump (a crossover appearing): no secant to follow
+        return 1.0 if g <= g_star else -1.0
+
+    g = _bracket_limit(step, 0.5, 40.0)
+    assert step(g) >= 0.0 and g_star * (1 - 3 * _G_RTOL) <= g <= g_star
+    with pytest.raises(ValueError, match="slack"):
+        _bracket_limit(smooth, 5.0, 40.0)

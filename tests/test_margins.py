@@ -177,7 +177,7 @@ def test_lower_gain_margin():
 
 def test_unstable_design_has_no_margins():
     # the autonomous gain 0.5 on the path (the paper used it on the cone only)
-    m = margins("path", "perfect")
+    m = margins("path", "perfect", k_d=0.5)
     assert not m.stable and m.spectral_radius > 1
     assert m.gain_margin is None and m.phase_margin_deg is None and m.kd_max is None
     d = m.to_dict()

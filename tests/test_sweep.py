@@ -220,3 +220,21 @@ def test_monte_carlo_sim_options_validated():
     with pytest.raises(TypeError, match="'seed'"):
         monte_carlo_human("path", 4, seed=0, executor=SerialExecutor(), simulate=True,
                           sim_options={"seed": 3})
+
+
+@pytest.mark.parametrize("k, n, lo, hi", [
+    # Newcombe (1998), Stat. Med. 17:857-872, Table I, method 3 (Wilson
+    # score without continuity correction), to the table's 4 decimals
+    (81, 263, 0.2553, 0.3662),
+    (15, 148, 0.0624, 0.1605),
+    (0, 20, 0.0, 0.1611),
+    (1, 29, 0.0061, 0.1718),
+])
+def test_stable_fraction_interval_is_wilson(k, n, lo, hi):
+    """The interval comes from scipy.stats.binomtest (issue 10: it replaced
+    a hand-written formula); the reference is the published table."""
+    from analysis.sweep import _wilson
+
+    got = _wilson(k, n)
+    assert got == pytest.approx((lo, hi), abs=5e-5)
+    assert _wilson(0, 0) == (0.0, 1.0)

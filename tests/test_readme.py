@@ -1,0 +1,92 @@
+"""README.md against the package: its examples run and say what they print,
+its layout lists the folders, its licence is the package's.
+
+References: the fixture law's closed form (eq. 11 and the admittance
+``v = c([D_g] + c_tau <D_g>) f`` with ``[D_g]`` the projection onto
+``D_g``), written out with numpy here; the files themselves.
+"""
+
+import os
+import re
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir)
+
+
+def _readme():
+    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as fh:
+        return fh.read()
+
+
+def _section(title):
+    text = _readme()
+    start = text.index(title)
+    end = text.find("\n## ", start + 1)
+    return text[start:] if end < 0 else text[start:end]
+
+
+def test_fixture_law_example_prints_the_closed_form(capsys):
+    """Regression (issue 10): the example used k_d = 0.5 with the path's
+    numbers, a gain unstable on the path."""
+    block = re.search(r"```python\n(.*?)```", _section("## The fixture law in five lines"),
+                      re.S).group(1)
+    assert len(block.strip().splitlines()) == 5
+    exec(compile(block, "README.md", "exec"), {})
+    printed = np.array([float(v) for v in re.findall(r"[-+0-9.e]+",
+                                                      capsys.readouterr().out)])
+    # closed form: D_g = (1 - k_d) [D] f + k_d |f| <D> u, then the projection
+    f, u, c, c_tau, k_d = np.array([2.0, 0.0]), np.array([0.0, -2.236]), 0.004, 0.3, 0.055
+    Dg = (1 - k_d) * f + k_d * np.linalg.norm(f) * u
+    P = np.outer(Dg, Dg) / Dg.dot(Dg)
+    v = c * (P + c_tau * (np.eye(2) - P)) @ f
+    assert printed == pytest.approx(v, abs=5e-9)  # numpy prints 8 decimals
+    # the comment's numbers: 7.9 mm/s along, 0.72 mm/s back
+    assert round(v[0] * 1e3, 1) == 7.9 and round(-v[1] * 1e3, 2) == 0.72
+    # and the gains are the autonomous path's defaults
+    from models.params import paper_design
+
+    p = paper_design("path", "perfect")
+    assert (p["c"], p["c_tau"], p["k_d"]) == (c, c_tau, k_d)
+    assert 0.1e-3 * p["error_scale"] == pytest.approx(2.236, abs=1e-3)
+
+
+def test_layout_lists_every_top_level_folder():
+    rows = re.findall(r"^\| `([^`]+)/` \|", _section("## Layout"), re.M)
+    tracked = {d for d in os.listdir(ROOT)
+               if os.path.isdir(os.path.join(ROOT, d))
+               and d not in (".git", ".hypothesis", "out", "build", "dist",
+                             ".pytest_cache", ".venv", "__pycache__")
+               and not d.endswith(".egg-info")}
+    assert {"bench", "designs", ".ci"} <= set(rows)
+    assert set(rows) == tracked
+
+
+def test_set_up_says_virtual_environment_and_keeps_two_commands():
+    setup = _section("## Set-up on a fresh machine")
+    assert "python3 -m venv" in setup and setup.index("venv") < setup.index("main-command")
+    for marker in ("main-command", "test-command"):
+        block = re.search(rf"<!-- {marker} -->\n```\n(.*?)```", setup, re.S).group(1)
+        assert len(block.strip().splitlines()) == 1
+
+
+def test_licence_file_matches_pyproject():
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:
+        tomllib = pytest.importorskip("tomli")
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as fh:
+        meta = tomllib.load(fh)
+    # SPDX string form (PEP 639); setuptools reads it from version 77.0
+    assert meta["project"]["license"] == "BSD-3-Clause"
+    assert meta["project"]["license-files"] == ["LICENSE"]
+    req = [r for r in meta["build-system"]["requires"] if r.startswith("setuptools")]
+    version = tuple(int(x) for x in re.search(r">=([0-9.]+)", req[0]).group(1).split("."))
+    assert version >= (77, 0)
+    with open(os.path.join(ROOT, "LICENSE"), encoding="utf-8") as fh:
+        text = fh.read()
+    assert text.startswith("BSD 3-Clause License")
+    # the three clauses of the SPDX BSD-3-Clause text
+    assert "Neither the name of the copyright holder nor the names of its" in text
