@@ -2,7 +2,8 @@ r"""Linearised fixture plants: vectorised matrices and python-control systems.
 
 The matrices are assembled in numpy from the coefficients of the sympy
 linearisation (:func:`symbolic.derive.linearise`, lambdified with
-``cse=True``), with the shift-register structure of
+``cse=True``; kept on disk by :mod:`symbolic.cache`), with the
+shift-register structure of
 :func:`symbolic.derive.tick_model` (tested equal to it for small delays).
 
 The canonical model (see :mod:`symbolic.timing` for the state layout)
@@ -228,9 +229,9 @@ def _rotation(task, user, p, shape, st, T):
     ``d + L N + i``), and ``kh`` of shape ``shape``, the human's (age
     ``d``); ``(None, None)`` when the factors are identically 1 (path).
     """
-    from .derive import numeric_rotation_factor
+    from .cache import numeric_derivation
 
-    fn = numeric_rotation_factor(task, user)
+    fn = numeric_derivation(task, user).rotation
     if fn is None:
         return None, None
     d, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
@@ -248,9 +249,9 @@ def _rotation(task, user, p, shape, st, T):
 
 def _coefficients(task, user, p, shape):
     """Broadcast ``(beta_e, beta_m, beta_h)`` from the lambdified derivation."""
-    from .derive import numeric_coefficients
+    from .cache import numeric_derivation
 
-    fn = numeric_coefficients(task, user)
+    fn = numeric_derivation(task, user).coefficients
     out = fn(p["c"], p["c_tau"], p["k_d"], p["force"], p["error_scale"],
              p["human_gain"])
     return [np.broadcast_to(np.asarray(b, dtype=float), shape) for b in out]
@@ -741,9 +742,9 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
         task, user, c, c_tau, k_d, force, human_gain, error_scale,
         servo_period, servo_delay, sensor_period, sensor_latency, human_delay,
         arm=arm is not None)
-    from .derive import linearise
+    from .cache import numeric_derivation
 
-    closed_form = linearise(task, user).beta_e == 0 and (
+    closed_form = numeric_derivation(task, user).beta_e_zero and (
         st.sensor_ticks == 1 or user == "perfect")
     if method == "structure" and not closed_form:
         raise ValueError(

@@ -1,0 +1,352 @@
+r"""Persistent on-disk cache of the numeric derivation.
+
+The sympy derivation of :mod:`symbolic.derive` (linearisation, rotating
+error frame, ``lambdify``) takes seconds per task and user, and every new
+process repeated it.  :func:`numeric_derivation` keeps what the numeric code
+needs - the source that ``sympy.lambdify`` generated for the coefficients
+``(beta_e, beta_m, beta_h)`` (:func:`symbolic.derive.numeric_coefficients`)
+and for the rotation factor ``kappa`` (:func:`symbolic.derive.
+numeric_rotation_factor`), and whether ``beta_e`` vanishes identically - in
+one file per ``(task, user)``, and a later process compiles that source
+instead of importing sympy.  The compiled functions are the lambdified
+ones: the same Python source, run against the same numpy functions (checked
+when the entry is written and when it is read), so their results are
+bitwise those of the uncached derivation (tested).
+
+Key and trust
+-------------
+An entry stores its key: the format number, the task and user, the sha256
+of the derivation's source (``symbolic/derive.py``, the model structure),
+the package version (``importlib.metadata``; ``None`` when vfstab runs from
+a source tree) and sympy's version (its metadata, without importing it).
+It is used only when the stored key equals the current one and the sha256
+of its content matches the checksum stored beside it; a corrupt, truncated,
+stale or unreadable entry is derived again and rewritten, never trusted.
+Writes go to a temporary file in the cache folder, then ``os.replace``
+(atomic on POSIX and Windows), so concurrent processes read a whole entry or
+none, and concurrent writers of one key write the same content.  The
+checksum guards against damage, not against an attacker: the stored source
+is compiled and run, so, as Python's own bytecode cache, the folder must be
+writable by its user only (entries are created with mode 0600).
+
+Location
+--------
+``$VFSTAB_CACHE_DIR`` when set; otherwise the platform's user cache folder:
+``$XDG_CACHE_HOME/vfstab`` or ``~/.cache/vfstab`` (Linux and other POSIX),
+``~/Library/Caches/vfstab`` (macOS), ``%LOCALAPPDATA%\vfstab\Cache``
+(Windows).  ``VFSTAB_NO_CACHE=1`` disables the cache (every process derives
+again); an unwritable folder only disables writing.
+"""
+
+from __future__ import annotations
+
+import builtins
+import functools
+import hashlib
+import json
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["NumericDerivation", "numeric_derivation", "cache_dir",
+           "clear_cache", "ENV_DIR", "ENV_DISABLE"]
+
+#: Environment variable that overrides the cache folder.
+ENV_DIR = "VFSTAB_CACHE_DIR"
+#: Environment variable that disables the cache when set to a value other
+#: than ``""`` or ``"0"``.
+ENV_DISABLE = "VFSTAB_NO_CACHE"
+#: Entry layout version (part of the key).
+_FORMAT = 1
+_PREFIX = "derivation-"
+
+
+@dataclass(frozen=True)
+class NumericDerivation:
+    """The numeric part of the derivation of one task and user.
+
+    Attributes
+    ----------
+    task, user : str
+    coefficients : callable
+        ``f(c, c_tau, k_d, force, error_scale, human_gain) -> (beta_e,
+        beta_m, beta_h)`` (:func:`symbolic.derive.numeric_coefficients`).
+    rotation : callable or None
+        ``f(c, c_tau, k_d, force, error_scale, human_gain, T, age) ->
+        kappa`` or ``None`` when the factors are identically 1
+        (:func:`symbolic.derive.numeric_rotation_factor`).
+    beta_e_zero : bool
+        ``linearise(task, user).beta_e == 0``.
+    source : {"memory", "disk", "derived"}
+        Where this process got it: derived in sympy (``"derived"``) or
+        compiled from a cache entry (``"disk"``).
+    """
+
+    task: str
+    user: str
+    coefficients: object
+    rotation: object
+    beta_e_zero: bool
+    source: str
+
+
+def cache_dir():
+    """The cache folder, or ``None`` when the cache is disabled.
+
+    Returns
+    -------
+    pathlib.Path or None
+        ``$VFSTAB_CACHE_DIR``, else the platform's user cache folder (see
+        the module docstring); ``None`` when ``VFSTAB_NO_CACHE`` is set.
+    """
+    if os.environ.get(ENV_DISABLE, "") not in ("", "0"):
+        return None
+    override = os.environ.get(ENV_DIR, "")
+    if override:
+        return Path(override).expanduser()
+    home = Path.home()
+    if sys.platform == "win32":
+        base = os.environ.get("LOCALAPPDATA") or str(home / "AppData" / "Local")
+        return Path(base) / "vfstab" / "Cache"
+    if sys.platform == "darwin":
+        return home / "Library" / "Caches" / "vfstab"
+    base = os.environ.get("XDG_CACHE_HOME", "")
+    # XDG: a relative value is invalid and ignored
+    base = Path(base) if base and os.path.isabs(base) else home / ".cache"
+    return base / "vfstab"
+
+
+def clear_cache():
+    """Remove this module's entries from the cache folder (other files are
+    left alone) and forget the derivations held in memory.
+
+    Returns
+    -------
+    int
+        The number of files removed.
+    """
+    numeric_derivation.cache_clear()
+    folder = cache_dir()
+    n = 0
+    if folder is None or not folder.is_dir():
+        return n
+    for p in folder.glob(f"{_PREFIX}*"):
+        try:
+            p.unlink()
+            n += 1
+        except OSError:
+            pass
+    return n
+
+
+# --------------------------------------------------------------------------
+# key
+# --------------------------------------------------------------------------
+def _version(dist):
+    from importlib import metadata
+
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+@functools.lru_cache(maxsize=None)
+def _static_key():
+    src = Path(__file__).with_name("derive.py").read_bytes()
+    return dict(format=_FORMAT, derive_sha256=hashlib.sha256(src).hexdigest(),
+                vfstab=_version("vfstab"), sympy=_version("sympy"))
+
+
+def _key(task, user):
+    return dict(_static_key(), task=task, user=user)
+
+
+def _checksum(key, payload):
+    blob = json.dumps([key, payload], sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+# --------------------------------------------------------------------------
+# generated code: the lambdified source and its numpy namespace
+# --------------------------------------------------------------------------
+@functools.lru_cache(maxsize=None)
+def _namespace():
+    """The globals a lambdified function of ``modules="numpy"`` sees
+    (``from numpy import *``, and ``I``); each name a stored function uses
+    is checked against the lambdified function's own globals when stored."""
+    import numpy
+
+    ns = {k: getattr(numpy, k) for k in numpy.__all__ if hasattr(numpy, k)}
+    ns.update(numpy=numpy, I=1j)
+    return ns
+
+
+def _global_names(code):
+    names = set(code.co_names)
+    for c in code.co_consts:
+        if hasattr(c, "co_names"):
+            names |= _global_names(c)
+    return names
+
+
+def _compile(source, name):
+    """Compile one stored function; ``None`` when its source does not
+    define ``name`` or uses a global the namespace lacks."""
+    code = compile(source, f"<vfstab cache: {name}>", "exec")
+    ns = dict(_namespace())
+    exec(code, ns)
+    fn = ns.get(name)
+    if not callable(fn):
+        return None
+    if not _global_names(fn.__code__) <= set(ns) | set(dir(builtins)):
+        return None
+    return fn
+
+
+def _portable(fn):
+    """``(source, name)`` of a lambdified function when recompiling that
+    source in :func:`_namespace` gives the same globals; else ``None``."""
+    import inspect
+
+    try:
+        source = inspect.getsource(fn)
+    except (OSError, TypeError):
+        return None
+    ns = _namespace()
+    for g in _global_names(fn.__code__):
+        if g in fn.__globals__:
+            if fn.__globals__[g] is not ns.get(g, object()):
+                return None
+        elif g in ns or not hasattr(builtins, g):
+            return None  # resolved differently (or not at all) once stored
+    return source, fn.__name__
+
+
+# --------------------------------------------------------------------------
+# entries
+# --------------------------------------------------------------------------
+def _path(folder, task, user):
+    return folder / f"{_PREFIX}{task}-{user}.json"
+
+
+def _read(path, key):
+    """The compiled :class:`NumericDerivation` parts of a valid entry, or
+    ``None`` (missing, unreadable, corrupt, stale or not compilable)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, ValueError):
+        return None
+    return _parse(text, key)
+
+
+def _parse(text, key):
+    """:func:`_read` of an entry's text."""
+    try:
+        entry = json.loads(text)
+        if entry.get("key") != key or \
+                entry.get("sha256") != _checksum(entry["key"], entry["payload"]):
+            return None
+        p = entry["payload"]
+        coeff = _compile(p["coefficients"], p["coefficients_name"])
+        rot = None
+        if p["rotation"] is not None:
+            rot = _compile(p["rotation"], p["rotation_name"])
+            if rot is None:
+                return None
+        if coeff is None or not isinstance(p["beta_e_zero"], bool):
+            return None
+        return coeff, rot, p["beta_e_zero"]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError,
+            SyntaxError):
+        return None
+
+
+def _write(path, key, payload):
+    """Write an entry atomically (temporary file, then ``os.replace``);
+    failures (read-only folder, full disk) leave the cache as it was."""
+    entry = dict(key=key, payload=payload, sha256=_checksum(key, payload))
+    text = json.dumps(entry, sort_keys=True, indent=1)
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
+                                   dir=path.parent)
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        tmp = None
+    except OSError:
+        pass
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+
+
+def _derive(task, user):
+    """The derivation in sympy; returns the functions, ``beta_e == 0`` and
+    the payload to store (``None`` when the generated code is not
+    portable)."""
+    from .derive import linearise, numeric_coefficients, numeric_rotation_factor
+
+    coeff = numeric_coefficients(task, user)
+    rot = numeric_rotation_factor(task, user)
+    zero = bool(linearise(task, user).beta_e == 0)
+    pc = _portable(coeff)
+    pr = None if rot is None else _portable(rot)
+    if pc is None or (rot is not None and pr is None):
+        return coeff, rot, zero, None
+    payload = dict(coefficients=pc[0], coefficients_name=pc[1],
+                   rotation=None if pr is None else pr[0],
+                   rotation_name=None if pr is None else pr[1],
+                   beta_e_zero=zero)
+    return coeff, rot, zero, payload
+
+
+@functools.lru_cache(maxsize=None)
+def numeric_derivation(task, user):
+    """The numeric derivation of ``(task, user)``, from the on-disk cache
+    when it holds a valid entry, else derived in sympy (and stored).
+
+    Cached in memory per process as well.
+
+    Parameters
+    ----------
+    task : {"path", "rcm"}
+    user : {"perfect", "human"}
+
+    Returns
+    -------
+    NumericDerivation
+
+    Examples
+    --------
+    >>> nd = numeric_derivation("path", "perfect")
+    >>> [float(b) for b in nd.coefficients(0.004, 0.3, 0.5, 2.0, 1.0, 0.0)]
+    [0.0, -0.0056, 0.0]
+    >>> nd.rotation is None, nd.beta_e_zero
+    (True, True)
+    """
+    # checked before a file name is formed from them (the messages of
+    # symbolic.derive, without importing sympy)
+    if task not in ("path", "rcm"):
+        raise ValueError(f"task={task!r} is not one of ('rcm', 'path')")
+    if user not in ("perfect", "human"):
+        raise ValueError(f"user={user!r} is not one of ('perfect', 'human')")
+    folder = cache_dir()
+    key = _key(task, user)
+    if folder is not None:
+        got = _read(_path(folder, task, user), key)
+        if got is not None:
+            return NumericDerivation(task, user, *got, source="disk")
+    coeff, rot, zero, payload = _derive(task, user)
+    if folder is not None and payload is not None:
+        _write(_path(folder, task, user), key, payload)
+    return NumericDerivation(task, user, coeff, rot, zero, source="derived")
