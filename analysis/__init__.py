@@ -124,3 +124,8 @@ from .loops import (  # noqa: E402
 __all__ += ["FamilyCertificate", "LoopMargins", "LoopRootLocus", "certify_family",
             "family_gain_intervals", "loop_gain_intervals",
             "loop_margins", "loop_root_locus"]
+
+# a simulation run beside its linear analysis (analysis/runcheck.py)
+from .runcheck import RunCheck, check_run  # noqa: E402
+
+__all__ += ["RunCheck", "check_run"]

@@ -5,12 +5,20 @@ Examples
 --------
 python scripts/simulate.py --task rcm --user perfect --k-d 0.5 --c-tau 0 \
     --revolutions 2 --json
-python scripts/simulate.py --task path --user human --k-d 0.08 --c-tau 0.3
+python scripts/simulate.py --task path --user human
+python scripts/simulate.py --task path --user perfect --k-d 0.3 --json
 
-Every model keyword not given takes the documented default of
-``models.params.paper_design(task, user)``.  With ``--json`` exactly one JSON
-object is printed on stdout (a progress bar, if any, goes to stderr).  Bad
-arguments exit with status 2 and a one-line message naming the option.
+Every model keyword not given (``--k-d`` and ``--c-tau`` included) takes the
+documented default of ``models.params.paper_design(task, user)``.  Beside the
+run, the linear spectral radius of its design and a verdict
+(:func:`analysis.check_run`): an unstable linearised design that does not
+diverge is reported as a limit cycle (amplitude, frequency) or a bounded
+unstable run, never as a plain "not diverged" (with ``--json``, a warning
+on stderr says so too).
+With ``--json`` exactly one JSON object is printed on stdout (a progress
+bar, if any, goes to stderr).  Exit status 0 when the run was computed
+(whatever the verdict); bad arguments exit with status 2 and a one-line
+message naming the option.
 """
 
 from __future__ import annotations
@@ -49,10 +57,12 @@ def _parser():
     p = _Parser(prog="simulate.py", description=__doc__.split("\n")[0])
     p.add_argument("--task", required=True, choices=("rcm", "path"))
     p.add_argument("--user", required=True, choices=("perfect", "human"))
-    p.add_argument("--k-d", required=True, type=float, dest="k_d",
-                   help="closed-loop gain k_d of eq. (11), in [0, 1)")
-    p.add_argument("--c-tau", required=True, type=float, dest="c_tau",
-                   help="non-preferred compliance c_tau, in [0, 1]")
+    p.add_argument("--k-d", type=float, dest="k_d",
+                   help="closed-loop gain k_d of eq. (11), in [0, 1) "
+                        "(default: paper_design)")
+    p.add_argument("--c-tau", type=float, dest="c_tau",
+                   help="non-preferred compliance c_tau, in [0, 1] "
+                        "(default: paper_design)")
     p.add_argument("--c", type=float, help="admittance c (m/(N s); rad/(N m s))")
     p.add_argument("--force", type=float,
                    help="nominal push (N; torque N m for rcm)")
@@ -130,6 +140,10 @@ def main(argv=None):
         msg = str(exc).splitlines()[0]
         opt = _option_of(msg)
         parser.error(f"argument {opt}: {msg}" if opt else msg)
+    from analysis._cli import dumps
+    from analysis.runcheck import check_run
+
+    check = check_run(r)
     s = r.summary()
     out = dict(
         task=a.task, user=a.user,
@@ -145,14 +159,20 @@ def main(argv=None):
                    mean_distance_m=s["mean_distance"])
     else:
         out.update(revolutions=s["revolutions"])
+    out.update(check.as_dict())
     out["parameters"] = {k: (float(v) if k != "seed" else int(v))
                          for k, v in r.params.items()}
     if a.json:
-        print(json.dumps(out, allow_nan=False))
+        if not check.linear_stable:  # stdout is the JSON: say it on stderr
+            print(f"simulate.py: warning: {check.verdict}: {check.note}",
+                  file=sys.stderr)
+        print(dumps(out))
         return 0
     unit = s["error_unit"]
-    print(f"{a.task} task, {a.user} user, k_d={a.k_d:g}, c_tau={a.c_tau:g}: "
+    k_d, c_tau = float(r.params["k_d"]), float(r.params["c_tau"])
+    print(f"{a.task} task, {a.user} user, k_d={k_d:g}, c_tau={c_tau:g}: "
           f"{s['duration_s']:.3f} s simulated")
+    print(f"  {check.verdict.upper().replace('_', ' ')}: {check.note}")
     print(f"  error ({unit}): mean {s['mean_error']:.4g}  rms {s['rms_error']:.4g}"
           f"  max {s['max_error']:.4g}  final {s['final_error']:.4g}")
     print(f"  execution time {s['execution_time']:.3f} s, growth "

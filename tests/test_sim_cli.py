@@ -138,3 +138,51 @@ def test_reproduce_paper_replaces_only_its_readme_section(tmp_path):
     lines = (tmp_path / "t.csv").read_text().splitlines()
     assert lines[0] == "c_tau,time_mean_s,time_std_s,error_mean_px,error_std_px"
     assert lines[2] == "0.3,2.000,0.200,4.0,0.6"
+
+
+def test_k_d_and_c_tau_default_to_the_paper_design(capsys):
+    """Regression (issue 10): --k-d and --c-tau were required, against the
+    README's "options left out take the documented defaults"."""
+    from models.params import paper_design
+
+    d = _run_json(capsys, "--task", "path", "--user", "perfect", "--duration", "0.5")
+    p = paper_design("path", "perfect")
+    assert d["parameters"]["k_d"] == p["k_d"] == 0.055
+    assert d["parameters"]["c_tau"] == p["c_tau"]
+    r = simulate("path", "perfect", duration=0.5, progress=False)
+    assert d["mean_error"] == float(r.metrics["mean_error"])
+
+
+def test_unstable_design_reports_its_limit_cycle(capsys):
+    """Regression (issue 10): k_d 0.3 on the path printed 'diverged false'
+    and nothing else; the linear loop's spectral radius there is 1.3132 (the
+    roots of the frame polynomial z^3 - z^2 + 9 T a z + T a, test_runcheck)."""
+    import numpy as np
+
+    assert CLI.main(["--task", "path", "--user", "perfect", "--k-d", "0.3",
+                     "--path", "line", "--initial-error", "2e-5",
+                     "--duration", "12", "--json", "--no-progress"]) == 0
+    cap = capsys.readouterr()
+    d = json.loads(cap.out)
+    g = 0.3 / 0.7
+    Ta = 0.004 * 0.7 * 2.0 * 22360.679774997898 * g / 300
+    rho = max(abs(np.roots([1, -1, 9 * Ta, Ta])))
+    assert d["diverged"] is False and d["verdict"] == "limit_cycle"
+    assert d["linear_stable"] is False
+    assert d["linear_spectral_radius"] == pytest.approx(rho, rel=1e-9)
+    assert d["limit_cycle"]["frequency_hz"] == pytest.approx(4.72, rel=0.01)
+    assert d["limit_cycle"]["amplitude"] > 0
+    assert "warning" in cap.err and "UNSTABLE" in cap.err
+    # the text output says it on stdout
+    assert CLI.main(["--task", "path", "--user", "perfect", "--k-d", "0.3",
+                     "--path", "line", "--initial-error", "2e-5",
+                     "--duration", "12", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "LIMIT CYCLE" in out and "UNSTABLE" in out
+
+
+def test_stable_design_says_settled(capsys):
+    d = _run_json(capsys, "--task", "path", "--user", "perfect", "--path", "line",
+                  "--initial-error", "2e-5", "--duration", "12")
+    assert d["verdict"] == "settled" and d["linear_stable"] is True
+    assert d["limit_cycle"] is None

@@ -77,6 +77,10 @@ Modules
     The path task's frame loop, bitwise the generic one.
 ``results``
     :class:`SimulationResult`, recording buffers, metrics, batch merges.
+``oscillation``
+    :func:`detect_oscillation`: a sustained oscillation (a limit cycle of an
+    unstable design, or a forced one) in a recorded error
+    (:meth:`SimulationResult.oscillation`).
 ``paper``
     The paper's trial runs (Tables I-II, Figs. 2-5).
 
@@ -86,6 +90,7 @@ stay importable from here (loaded on first use, so that importing the
 simulator imports neither matplotlib nor the benchmark).
 """
 
+from .oscillation import Oscillation, detect_oscillation
 from .paper import paper_path_trials, paper_rcm_runs
 from .results import SimulationResult
 from .run import CANONICAL_KEYWORDS, DIVERGENCE_BOUND, simulate
@@ -93,6 +98,8 @@ from .run import CANONICAL_KEYWORDS, DIVERGENCE_BOUND, simulate
 __all__ = [
     "simulate",
     "SimulationResult",
+    "Oscillation",
+    "detect_oscillation",
     "benchmark_simulation",
     "paper_path_trials",
     "paper_rcm_runs",

@@ -110,6 +110,26 @@ class SimulationResult:
                  if np.ndim(v) else v) for k, v in self.params.items()},
             self.options, None if self.along is None else self.along[sl])
 
+    def oscillation(self, index=None, **options):
+        """Sustained oscillation in the recorded error of one member.
+
+        :func:`models.simulate.oscillation.detect_oscillation` over the last
+        half of the valid run (to the end point, the last revolution or the
+        divergence); ``options`` are its keywords.
+
+        Returns
+        -------
+        Oscillation
+        """
+        from .oscillation import detect_oscillation
+
+        r = self if index is None else self.member(index)
+        if r.batch_shape:
+            raise ValueError("oscillation() needs a single member: pass index=")
+        stop = float(r.divergence_time) if bool(r.diverged) else \
+            float(r.metrics["execution_time"])
+        return detect_oscillation(r.time, r.errors, stop_time=stop, **options)
+
     def summary(self, index=None):
         """A JSON-friendly dict of the metrics of one member (floats)."""
         r = self if index is None else self.member(index)
