@@ -435,7 +435,10 @@ class MarginCheck:
         Extra loop delay tolerated (s; inf without a gain crossover).
     requirements : Requirements
     failures : tuple of str
-        Why it failed (empty when it passed).
+        Why it failed (empty when it passed); an unstable design's first
+        failure gives its spectral radius and ``k_d``.
+    spectral_radius : float
+        Of the closed loop, per model step (>= 1: unstable).
     """
 
     name: str
@@ -446,6 +449,7 @@ class MarginCheck:
     delay_margin_s: float
     requirements: Requirements
     failures: tuple
+    spectral_radius: float = math.nan
 
     @property
     def passed(self):
@@ -494,7 +498,8 @@ def check_design(design, requirements=None):
     dm = _as_float(m.delay_margin_s)
     failures = []
     if not stable:
-        failures.append("unstable")
+        failures.append(f"unstable: spectral radius {m.spectral_radius:.4g} "
+                        f"at k_d = {m.k_d:g}")
     checks = (
         ("gain margin", gm, reqs.min_gain_margin, "{:.3g}"),
         ("phase margin", pm, reqs.min_phase_margin_deg, "{:.3g} deg"),
@@ -514,7 +519,8 @@ def check_design(design, requirements=None):
                 f"lower gain margin 1/{factor:.3g} (unstable at {gm_low:.3g} x gain) "
                 f"< {reqs.min_gain_margin:.3g}"
             )
-    return MarginCheck(design.name, stable, gm, gm_low, pm, dm, reqs, tuple(failures))
+    return MarginCheck(design.name, stable, gm, gm_low, pm, dm, reqs, tuple(failures),
+                       float(m.spectral_radius))
 
 
 def check_designs(designs):
@@ -558,7 +564,7 @@ def format_report(checks):
         r = c.requirements
         rows.append((
             c.name,
-            "yes" if c.stable else "NO",
+            "yes" if c.stable else f"NO (rho {c.spectral_radius:.4g})",
             f"{gm} [{_fmt_req(r.min_gain_margin)}]",
             f"{_fmt(c.phase_margin_deg, ' deg')} [{_fmt_req(r.min_phase_margin_deg, ' deg')}]",
             f"{_fmt(c.delay_margin_s, ' s')} [{_fmt_req(r.min_delay_margin_s, ' s')}]",

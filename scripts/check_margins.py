@@ -10,9 +10,9 @@ Reads the ``[[design]]`` tables and the ``[requirements]`` of a TOML file
 margins against requirements, verdict).  Exit status: 0 when every design
 passes, 1 when any fails, 2 when the file is missing or invalid (the
 message names the design and the key).  ``--json`` prints one JSON object
-instead: ``{"passed": bool, "designs": [{"name", "stable", "gain_margin",
-"lower_gain_margin", "phase_margin_deg", "delay_margin_s",
-"requirements", "failures", "passed"}, ...]}``.  As in every script of
+instead: ``{"passed": bool, "designs": [{"name", "stable",
+"spectral_radius", "gain_margin", "lower_gain_margin", "phase_margin_deg",
+"delay_margin_s", "requirements", "failures", "passed"}, ...]}``.  As in every script of
 the project, infinite or undefined numbers are ``null``: an infinite
 margin (no crossover) of a stable design, or any margin of an unstable one;
 ``failures`` says which requirement failed and why.
@@ -59,7 +59,8 @@ def main(argv=None):
     passed = all(c.passed for c in checks)
     if args.json:
         obj = {"passed": passed, "designs": [
-            {"name": c.name, "stable": c.stable, "gain_margin": c.gain_margin,
+            {"name": c.name, "stable": c.stable, "spectral_radius": c.spectral_radius,
+             "gain_margin": c.gain_margin,
              "lower_gain_margin": c.lower_gain_margin,
              "phase_margin_deg": c.phase_margin_deg,
              "delay_margin_s": c.delay_margin_s,

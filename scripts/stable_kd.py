@@ -1,7 +1,11 @@
 """Exact stable k_d intervals of a fixture design (D-decomposition).
 
 Every option not given takes models.params.paper_design(task, user), so
-``--task`` and ``--user`` alone give the paper's design.  Example::
+``--task`` and ``--user`` alone give the paper's design.  The design's own
+``k_d`` (``--k-d``, default paper_design's) is placed in the set: a ``k_d``
+outside every stable piece is reported UNSTABLE with its spectral radius
+(stdout; with ``--json`` also a warning on stderr), and so is an empty set.
+Exit status 0 when the set was computed, 2 for bad options.  Example::
 
     python scripts/stable_kd.py --task path --user human --json
 """
@@ -17,27 +21,61 @@ from analysis._cli import build_parser, call_or_exit, design_from_args, dumps  #
 from analysis.stability import stable_kd_intervals  # noqa: E402
 
 
+def _design_status(task, user, kw, res, k_d, *, given):
+    """Where the design's ``k_d`` lies in the stable set (and its radius)."""
+    import numpy as np
+
+    from analysis.spectral import loop_spectral_radius
+
+    rho = float(loop_spectral_radius(task, user, k_d=np.atleast_1d(k_d), **kw)[0][0])
+    piece = res.piece(k_d)
+    source = "given" if given else "paper_design default"
+    warning = None
+    if not res.intervals:
+        warning = (f"no k_d in [0, 1) is stable for this design; k_d = {k_d:g} "
+                   f"({source}) is UNSTABLE (spectral radius {rho:.6f})")
+    elif piece is None:
+        warning = (f"the design's k_d = {k_d:g} ({source}) is outside every "
+                   f"stable piece: UNSTABLE (spectral radius {rho:.6f})")
+    return {"k_d": k_d, "source": source, "stable": piece is not None,
+            "piece": list(piece) if piece else None, "spectral_radius": rho,
+            "warning": warning}
+
+
 def main(argv=None):
     parser = build_parser(
         "stable_kd.py",
         "Every sub-interval of k_d in [0, 1) where the linearised fixture loop "
         "is asymptotically stable, exact to 1e-9 (D-decomposition confirmed by "
         "eigenvalues).",
+        k_d=True,
         json_help="print one JSON object on stdout: intervals (list of [lo, hi]), "
-                  "method, tolerance, crossings, parameters")
+                  "method, tolerance, crossings, parameters, design (the design "
+                  "k_d: stable, piece, spectral_radius)")
     args = parser.parse_args(argv)
-    task, user, kw = design_from_args(parser, args, k_d=False)
+    task, user, kw = design_from_args(parser, args, k_d=True)
+    k_d = kw.pop("k_d")
     res = call_or_exit(parser, stable_kd_intervals, task, user, **kw)
+    design = _design_status(task, user, kw, res, k_d, given=args.k_d is not None)
+    if design["warning"] and args.json:  # stdout is the JSON: say it on stderr
+        print(f"stable_kd.py: warning: {design['warning']}", file=sys.stderr)
     if args.json:
         d = res.to_dict()
         out = {"task": task, "user": user, "parameters": kw,
                "intervals": d["intervals"], "method": d["method"],
                "tolerance": d["tolerance"], "confirm_max_diff": d["confirm_max_diff"],
-               "dt": d["dt"], "crossings": d["crossings"]}
+               "dt": d["dt"], "crossings": d["crossings"], "design": design}
         print(dumps(out))
         return 0
-    pieces = ", ".join(f"({lo:.9f}, {hi:.9f})" for lo, hi in res.intervals) or "none"
+    pieces = ", ".join(f"({lo:.9f}, {hi:.9f})" for lo, hi in res.intervals) or \
+        "none: NO STABLE k_d"
     print(f"{task}/{user}: stable k_d pieces {pieces}")
+    if design["warning"]:
+        print(f"WARNING: {design['warning']}")
+    else:
+        lo, hi = design["piece"]
+        print(f"design k_d = {k_d:g} ({design['source']}): stable, in ({lo:.9f}, "
+              f"{hi:.9f}), spectral radius {design['spectral_radius']:.6f}")
     print(f"method {res.method}, tolerance {res.tolerance:g}, brentq confirmation "
           f"{res.confirm_max_diff:.2g}")
     for c in res.crossings:

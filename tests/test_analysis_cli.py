@@ -151,3 +151,45 @@ def test_arm_options_in_process(capsys):
     assert mod.main(["--task", "rcm", "--user", "human", "--arm-mass", "0.554",
                      "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["intervals"] == []
+
+
+def _path_frame_radius(k_d, F=2.0):
+    """Spectral radius of the autonomous path's frame polynomial
+    z^3 - z^2 + 9 T a z + T a (tests/test_gate.py), T a = T c (1 - c_tau) F s g."""
+    import numpy as np
+
+    Ta = T * 0.004 * 0.7 * F * 22360.679774997898 * k_d / (1 - k_d)
+    return float(max(abs(np.roots([1, -1, 9 * Ta, Ta]))))
+
+
+def test_stable_kd_places_the_design_k_d(capsys):
+    """Regression (issue 10): stable_kd.py said nothing about the design's
+    own k_d, so an unstable default went unnoticed."""
+    mod = _load("stable_kd.py")
+    assert mod.main(["--task", "path", "--user", "perfect", "--k-d", "0.5", "--json"]) == 0
+    cap = capsys.readouterr()
+    d = json.loads(cap.out)["design"]
+    assert d["stable"] is False and d["piece"] is None and d["source"] == "given"
+    assert d["spectral_radius"] == pytest.approx(_path_frame_radius(0.5), rel=1e-9)
+    assert "UNSTABLE" in d["warning"] and "warning" in cap.err
+    assert mod.main(["--task", "path", "--user", "perfect", "--k-d", "0.5"]) == 0
+    assert "WARNING" in capsys.readouterr().out
+    # the default (0.055) lies in the one piece (0, 0.19174)
+    assert mod.main(["--task", "path", "--user", "perfect", "--json"]) == 0
+    cap = capsys.readouterr()
+    d = json.loads(cap.out)["design"]
+    assert d["stable"] is True and d["k_d"] == 0.055 and d["warning"] is None
+    assert d["spectral_radius"] == pytest.approx(_path_frame_radius(0.055), rel=1e-9)
+    assert cap.err == ""
+
+
+def test_stable_kd_says_when_no_k_d_is_stable(capsys):
+    # the cone with the documented arm has no stable k_d (issue 10); the
+    # radius at the default is checked by eigenvalues of the closed loop
+    mod = _load("stable_kd.py")
+    arm = ["--arm-mass", "0.554", "--arm-damping", "6.45", "--arm-stiffness", "135"]
+    assert mod.main(["--task", "rcm", "--user", "human", *arm]) == 0
+    out = capsys.readouterr().out
+    assert "NO STABLE k_d" in out and "UNSTABLE" in out
+    m = margins("rcm", "human", arm_mass=0.554, arm_damping=6.45, arm_stiffness=135.0)
+    assert not m.stable and f"{m.spectral_radius:.6f}" in out

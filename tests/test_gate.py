@@ -266,3 +266,32 @@ def test_designs_with_the_operator_arm(tmp_path):
                        min_gain_margin=2.0)
     with pytest.raises(ValueError, match="arm_mass"):
         make_design({"task": "path", "user": "human", "arm_mass": -1.0})
+
+
+def test_unstable_design_reports_its_spectral_radius(tmp_path, capsys):
+    """Regression (issue 10): an unstable design said only 'unstable'; the
+    autonomous path at the paper's cone gain 0.5 has spectral radius 1.9687
+    (roots of z^3 - z^2 + 9 T a z + T a, closed form above)."""
+    import numpy as np
+
+    g = 1.0  # k_d = 0.5
+    Ta = SERVO_PERIOD * 0.004 * 0.7 * 2.0 * PIXELS_PER_METRE * g
+    rho = max(abs(np.roots([1, -1, 9 * Ta, Ta])))
+    c = check_design({"task": "path", "user": "perfect", "k_d": 0.5})
+    assert not c.passed and c.spectral_radius == pytest.approx(rho, rel=1e-9)
+    assert c.failures[0] == f"unstable: spectral radius {rho:.4g} at k_d = 0.5"
+    path = _write(tmp_path, """
+        [[design]]
+        name = "bad"
+        task = "path"
+        user = "perfect"
+        k_d = 0.5
+        """)
+    assert _script().main([path]) == 1
+    out = capsys.readouterr().out
+    assert f"NO (rho {rho:.4g})" in out and "FAIL: unstable: spectral radius" in out
+    assert _script().main([path, "--json"]) == 1
+    d = json.loads(capsys.readouterr().out)["designs"][0]
+    assert d["stable"] is False and d["spectral_radius"] == pytest.approx(rho, rel=1e-9)
+    # the default design of the file's task/user (k_d 0.055) passes
+    assert check_design({"task": "path", "user": "perfect"}).passed
