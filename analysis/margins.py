@@ -35,15 +35,35 @@ delay margin
 disk margin (balanced, skew 0)
     ``alpha = 1 / max_w |S(e^{jw}) - 1/2|``, ``S = 1 / (1 + L)``, on a
     grid of 4096 frequencies refined by a bounded scalar search; with the
-    disk-based gain and phase margins.  Compared with
-    :func:`control.disk_margins` on the same grid; checked: the loop times
-    the critical disk point has a closed-loop eigenvalue at the peak
-    frequency.
+    disk-based gain and phase margins.  ``Q`` is evaluated on the grid from
+    one complex Schur form ``A0 = Z R Z^H`` (:func:`_q_on_grid`): a
+    triangular back substitution vectorised over the frequencies, ``O(K n^2)``
+    time and ``O(K n)`` memory for ``K`` frequencies and ``n`` states
+    (solving ``(zI - A0) x = u`` batched over the grid needs ``K n^2``
+    complex numbers: 6 GB for the 302 states of a 1 ms servo with a 0.3 s
+    human delay).  Checked: the loop times the critical disk point has a
+    closed-loop eigenvalue at the peak frequency.
+
+python-control's own figures
+----------------------------
+With ``python_control=True`` (or ``"auto"`` for loops of at most
+``_CONTROL_MAX_ORDER`` states) :func:`control.stability_margins` and
+:func:`control.disk_margins` run on the same loop as a cross-check, and
+:attr:`Margins.control` holds their raw output.  They are *not* vfstab's
+figures: python-control 0.10.2 misses the phase crossover at ``z = -1``
+(``gm = inf`` where the loop goes unstable through ``z = -1``), reports
+spurious crossovers on high-order loops from its polynomial method (PM
+-18.5 deg at 46.5 rad/s on path/human, whose only crossover is at
+11.24 rad/s) and ``gm = 1e-15`` for the path without latency.
+:attr:`Margins.control_agreement` compares each of its figures with the
+checked one (``agrees`` False flags a disagreement), and
+:meth:`Margins.to_dict` leaves the raw figures out unless asked.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from dataclasses import dataclass, field
 
@@ -62,6 +82,18 @@ from .stability import StabilityWarning, _design, _plant, stable_kd_intervals
 __all__ = ["Margins", "margins", "nyquist_gain_margin"]
 
 _DISK_GRID = 4096
+
+#: Largest loop order on which ``python_control="auto"`` runs python-control's
+#: cross-check (its frequency response solves one dense ``n x n`` system per
+#: frequency, and its margins go through a transfer function of degree ``n``).
+_CONTROL_MAX_ORDER = 100
+
+#: Relative tolerance of :attr:`Margins.control_agreement` (python-control's
+#: figures come from polynomial roots and a frequency grid; 1e-4 relative,
+#: 1e-3 deg for angles, separates their accuracy from their failures, which
+#: are off by factors or by whole crossovers).
+_AGREE_RTOL = 1e-4
+_AGREE_DEG = 1e-3
 
 #: Largest loop order (states plus extra delay samples) whose eigenvalues
 #: confirm the whole-sample delay margin.  Above it the margin is the
@@ -121,9 +153,11 @@ class Margins:
     dt : float
         Sampling time of the loop (s).
     control : dict
-        python-control's raw figures: ``gm``, ``pm``, ``wpc``, ``wgc``
-        from :func:`control.stability_margins`, ``dm`` from
-        :func:`control.disk_margins`, ``warnings`` it raised.
+        python-control's *raw, unchecked* figures: ``gm``, ``pm``, ``wpc``,
+        ``wgc`` from :func:`control.stability_margins`, ``dm`` from
+        :func:`control.disk_margins`, ``warnings`` it raised; ``skipped``
+        (a reason) when the cross-check did not run.  Known to be wrong on
+        some loops (module docstring): read :attr:`control_agreement`.
     checks : dict
         Residuals of the eigenvalue cross-checks (see module docstring).
     """
@@ -147,8 +181,55 @@ class Margins:
     control: dict = field(default_factory=dict, compare=False)
     checks: dict = field(default_factory=dict, compare=False)
 
-    def to_dict(self):
-        """JSON-ready dict; infinite and nan figures become None."""
+    @property
+    def verified(self):
+        """True when the design is stable *and* inside a piece of the exact
+        stable ``k_d`` set (:attr:`kd_min`, :attr:`kd_max` set): the margins
+        are then the checked distances to that set's boundary.  A design
+        that is stable by its spectral radius but in no piece is not
+        verified (the two methods disagree)."""
+        return bool(self.stable and self.kd_min is not None
+                    and self.kd_max is not None)
+
+    @property
+    def control_agreement(self):
+        """python-control's figures against vfstab's checked ones.
+
+        Returns
+        -------
+        dict
+            ``name -> {"python_control": x, "vfstab": y, "agrees": bool}``
+            for ``gm`` (upper gain margin), ``wpc`` (its frequency, rad/s),
+            ``pm`` (deg), ``wgc`` (rad/s), ``dm`` (disk margin); ``agrees``
+            is True when both are infinite (or both undefined) or they match
+            to ``_AGREE_RTOL`` relative (``_AGREE_DEG`` for ``pm``).  Empty
+            when python-control did not run.  ``sm`` (python-control's
+            stability margin) has no vfstab counterpart and is not listed.
+        """
+        if not self.control or "skipped" in self.control or "error" in self.control:
+            return {}
+        ours = {"gm": self.gain_margin, "wpc": self.phase_crossover_frequency,
+                "pm": self.phase_margin_deg, "wgc": self.crossover_frequency,
+                "dm": self.disk_margin}
+        out = {}
+        for key, mine in ours.items():
+            theirs = self.control.get(key, math.nan)
+            out[key] = {"python_control": theirs, "vfstab": mine,
+                        "agrees": _agrees(theirs, mine, key)}
+        return out
+
+    def to_dict(self, *, control=False):
+        """JSON-ready dict; infinite and nan figures become None.
+
+        Parameters
+        ----------
+        control : bool, optional
+            Include python-control's cross-check as ``"control"``: each
+            figure of :attr:`control_agreement` (``python_control``,
+            ``vfstab``, ``agrees``) and its ``warnings``.  Default False:
+            python-control's raw figures are not vfstab's results and some
+            are known to be wrong (module docstring).
+        """
         def clean(x):
             if isinstance(x, dict):
                 return {k: clean(v) for k, v in x.items()}
@@ -167,9 +248,30 @@ class Margins:
                 "delay_margin_s", "delay_margin_samples", "disk_margin",
                 "disk_gain_margin", "disk_phase_margin_deg", "kd_min", "kd_max", "dt")
         out = {k: clean(getattr(self, k)) for k in keys}
-        out["control"] = clean({k: v for k, v in self.control.items()})
+        out["verified"] = self.verified
+        if control:
+            agree = self.control_agreement
+            out["control"] = clean(dict(
+                agree, warnings=list(self.control.get("warnings", [])),
+                **{k: self.control[k] for k in ("skipped", "error")
+                   if k in self.control}))
+            out["control_disagrees"] = sorted(
+                k for k, v in agree.items() if not v["agrees"])
         out["checks"] = clean(dict(self.checks))
         return out
+
+
+def _agrees(theirs, mine, key):
+    """python-control's figure ``theirs`` against vfstab's ``mine``."""
+    theirs = math.nan if theirs is None else float(theirs)
+    mine = math.nan if mine is None else float(mine)
+    if math.isnan(theirs) or math.isnan(mine):
+        return math.isnan(theirs) and math.isnan(mine)
+    if math.isinf(theirs) or math.isinf(mine):
+        return theirs == mine
+    if key == "pm":
+        return abs(theirs - mine) <= _AGREE_DEG
+    return abs(theirs - mine) <= _AGREE_RTOL * max(abs(mine), abs(theirs))
 
 
 # --------------------------------------------------------------------------
@@ -197,6 +299,35 @@ def _loop_response(A0, u, v, g, w):
     vk = np.broadcast_to(v, (K,) + v.shape)
     q, _ = _q_on_circle(A0k, uk, vk, w)
     return -g * q
+
+
+def _q_on_grid(A0, u, v):
+    """``w -> Q(e^{jw})`` from one complex Schur form of ``A0``.
+
+    ``A0 = Z R Z^H`` (:func:`scipy.linalg.schur`, backward stable, also for
+    the nilpotent Jordan blocks of delay lines) turns every
+    ``(zI - A0) x = u`` into the triangular ``(zI - R) y = Z^H u``, solved by
+    back substitution for all frequencies at once: ``O(K n^2)`` time and
+    ``O(K n)`` memory for ``K`` frequencies (``Q = (v' Z) y``).  Exactly
+    singular points give inf or nan.
+    """
+    from scipy.linalg import schur
+
+    R, Z = schur(np.asarray(A0, dtype=complex), output="complex")
+    b = Z.conj().T @ np.asarray(u, dtype=complex)
+    c = np.asarray(v, dtype=complex) @ Z
+    diag = np.diag(R).copy()
+
+    def q(w):
+        z = np.exp(1j * np.atleast_1d(np.asarray(w, dtype=float)))
+        n = b.size
+        y = np.zeros((z.size, n), dtype=complex)
+        with np.errstate(all="ignore"):
+            for i in range(n - 1, -1, -1):
+                y[:, i] = (b[i] + y[:, i + 1:] @ R[i, i + 1:]) / (z - diag[i])
+        return y @ c
+
+    return q
 
 
 def _nearest_eig_distance(A0, u, v, kappa, z):
@@ -277,16 +408,46 @@ def _control_figures(loop, omega, tight):
 # --------------------------------------------------------------------------
 # public
 # --------------------------------------------------------------------------
-def margins(task, user, **params):
+def _check_scalars(params):
+    """Every model keyword given must be one real number (no str, bool,
+    array or None): the message names the argument, its value and what is
+    allowed."""
+    for key, value in params.items():
+        ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+        if not ok and isinstance(value, np.ndarray) and value.ndim == 0 \
+                and np.issubdtype(value.dtype, np.number) \
+                and not np.issubdtype(value.dtype, np.bool_) \
+                and not np.iscomplexobj(value):
+            ok = True
+        if not ok:
+            what = (f"an array of shape {value.shape}" if isinstance(value, np.ndarray)
+                    else type(value).__name__)
+            hint = " (use analysis.stable_kd_intervals_batch or a loop for many designs)" \
+                if isinstance(value, np.ndarray) else ""
+            raise TypeError(
+                f"{key}={value!r} must be one real number (got {what}); allowed: "
+                f"{'[0, 1)' if key == 'k_d' else 'a finite real in its documented range'}"
+                f"{hint}")
+
+
+def margins(task, user, *, python_control="auto", **params):
     """Gain, phase, delay and disk margins of a design, eigenvalue-checked.
 
     Parameters
     ----------
     task : {"rcm", "path"}
     user : {"perfect", "human"}
+    python_control : {"auto", True, False}, optional
+        Run python-control's :func:`control.stability_margins` and
+        :func:`control.disk_margins` as a cross-check (:attr:`Margins.control`,
+        compared in :attr:`Margins.control_agreement`).  ``"auto"``
+        (default): only for loops of at most ``_CONTROL_MAX_ORDER`` (100)
+        states, where it takes well under a second.  None of vfstab's
+        figures depends on it.
     **params
         The keywords of :func:`symbolic.closed_loop`, ``k_d`` included;
-        defaults from :func:`models.params.paper_design`.
+        defaults from :func:`models.params.paper_design`.  Each a real
+        number (``k_d`` in [0, 1)).
 
     Returns
     -------
@@ -295,9 +456,10 @@ def margins(task, user, **params):
     Raises
     ------
     ValueError
-        Invalid values.
+        Invalid values (the message names the argument and its range).
     TypeError
-        Unknown keywords.
+        Unknown keywords; a value that is not one real number (a string,
+        an array, None, a bool).
 
     Examples
     --------
@@ -310,11 +472,21 @@ def margins(task, user, **params):
 
     >>> g = 0.5 / (5.0 * 0.2 / 300)
     >>> m = margins("rcm", "perfect", servo_delay=0.0, k_d=g / (1 + g))
-    >>> m.stable, round(m.gain_margin, 4), round(m.phase_margin_deg, 4), m.control["gm"]
-    (True, 4.0, 75.5225, inf)
+    >>> m.stable, round(m.gain_margin, 4), round(m.phase_margin_deg, 4)
+    (True, 4.0, 75.5225)
+
+    python-control's own gain margin of this loop disagrees (it misses the
+    crossing at ``z = -1``), and the result says so:
+
+    >>> m.control_agreement["gm"]["agrees"], m.control_agreement["pm"]["agrees"]
+    (False, True)
     """
     import symbolic
 
+    if python_control not in ("auto", True, False):
+        raise ValueError(f"python_control={python_control!r} is not one of "
+                         f"('auto', True, False)")
+    _check_scalars(params)
     design = _design(task, user, params, func="margins")
     k_d = float(design.pop("k_d"))
     rest = dict(design)
@@ -409,8 +581,10 @@ def margins(task, user, **params):
         np.geomspace(1e-6, np.pi, _DISK_GRID // 2),
         np.linspace(np.pi / _DISK_GRID, np.pi, _DISK_GRID // 2), wc]))
 
+    q_grid = _q_on_grid(A0, u, v)
+
     def s_dev(w):
-        L = _loop_response(A0, u, v, g, np.atleast_1d(w))
+        L = -g * q_grid(w)
         with np.errstate(all="ignore"):
             return np.abs((1.0 - L) / (2.0 * (1.0 + L)))
 
@@ -441,18 +615,27 @@ def margins(task, user, **params):
     with np.errstate(all="ignore"):
         Lc_ = np.array([complex(np.squeeze(loop(np.exp(1j * w)))) for w in (0.37, 2.1)])
     checks["fixture_loop_vs_rank_one"] = float(np.max(np.abs(Lc_ - Lq) / np.abs(Lq)))
-    try:
-        ctrl = _control_figures(loop, wgrid[wgrid > 1e-6] / dt, tight=True)
-    except Exception as exc:  # python-control's figures are a cross-check only
-        ctrl = dict(gm=math.nan, pm=math.nan, sm=math.nan, wpc=math.nan, wgc=math.nan,
-                    gm_all=[], dm=math.nan, dgm_db=math.nan, dpm_deg=math.nan,
-                    warnings=[], error=f"{type(exc).__name__}: {exc}")
-    gm_pi = nyquist_gain_margin(loop)
-    ctrl["gm_nyquist"] = gm_pi
-    uppers = [x for x in ctrl["gm_all"] + [gm_pi] if x > 1.0]
-    ctrl["gm_upper_min"] = min(uppers) if uppers else math.inf
-    if math.isfinite(gm):
-        checks["gain_margin_vs_control"] = abs(ctrl["gm_upper_min"] - gm) / gm
+    order = A0.shape[0]
+    run = python_control is True or (python_control == "auto"
+                                     and order <= _CONTROL_MAX_ORDER)
+    if not run:
+        ctrl = dict(skipped=(
+            "python_control=False" if python_control is False else
+            f"loop order {order} > {_CONTROL_MAX_ORDER} (python_control='auto')"))
+    else:
+        try:
+            ctrl = _control_figures(loop, wgrid[wgrid > 1e-6] / dt, tight=True)
+        except Exception as exc:  # python-control's figures are a cross-check only
+            ctrl = dict(gm=math.nan, pm=math.nan, sm=math.nan, wpc=math.nan,
+                        wgc=math.nan, gm_all=[], dm=math.nan, dgm_db=math.nan,
+                        dpm_deg=math.nan, warnings=[],
+                        error=f"{type(exc).__name__}: {exc}")
+        gm_pi = nyquist_gain_margin(loop)
+        ctrl["gm_nyquist"] = gm_pi
+        uppers = [x for x in ctrl["gm_all"] + [gm_pi] if x > 1.0]
+        ctrl["gm_upper_min"] = min(uppers) if uppers else math.inf
+        if math.isfinite(gm):
+            checks["gain_margin_vs_control"] = abs(ctrl["gm_upper_min"] - gm) / gm
     return Margins(stable=True, spectral_radius=rho, k_d=k_d, gain_margin=gm,
                    lower_gain_margin=lgm, phase_crossover_frequency=wpc,
                    phase_margin_deg=pm, crossover_frequency=w_c_rad_s,

@@ -1,9 +1,18 @@
 """Gain, phase, delay and disk margins of a fixture design.
 
 Every option not given takes models.params.paper_design(task, user) (k_d
-included: 0.5 autonomous, 0.08 cooperative).  Example::
+included).  Example::
 
     python scripts/margins.py --task path --user human --k-d 0.08 --json
+
+Exit status
+-----------
+0  the margins were computed (whatever the design's stability: an unstable
+   design prints UNSTABLE as its first line and on stderr, and exits 0);
+1  only with --require-stable: the design is not verified stable (unstable,
+   or stable by its spectral radius but in no piece of the exact stable
+   k_d set, so its margins are not certified);
+2  invalid options (one line on stderr naming the option).
 """
 
 from __future__ import annotations
@@ -16,6 +25,11 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.p
 from analysis._cli import build_parser, call_or_exit, design_from_args, dumps  # noqa: E402
 from analysis.margins import margins  # noqa: E402
 
+_EPILOG = """exit status: 0 the margins were computed (also for an unstable design,
+which is reported as UNSTABLE on the first line and on stderr); 1 with
+--require-stable when the design is not verified stable (unstable, or not
+inside a piece of the exact stable k_d set); 2 invalid options."""
+
 
 def _fmt(x, spec=".6g"):
     if x is None or x != x:  # None or nan
@@ -23,26 +37,59 @@ def _fmt(x, spec=".6g"):
     return format(x, spec)
 
 
+def _verdict(m):
+    """``(word, detail)``: "stable", "UNSTABLE" or "NOT VERIFIED" (the last
+    two also go to stderr)."""
+    if not m.stable:
+        return "UNSTABLE", (f"spectral radius {m.spectral_radius:.6f} >= 1; "
+                            f"no margins")
+    if not m.verified:
+        return "NOT VERIFIED", (
+            f"spectral radius {m.spectral_radius:.6f} < 1 but k_d = {m.k_d:g} "
+            f"is in no piece of the exact stable set; margins not certified")
+    return "stable", f"spectral radius {m.spectral_radius:.6f}"
+
+
 def main(argv=None):
     parser = build_parser(
         "margins.py",
-        "Stability margins of the linearised fixture loop (python-control, "
-        "cross-checked by closed-loop eigenvalues).",
-        k_d=True,
-        json_help="print one JSON object on stdout: stable, gain_margin, "
-                  "lower_gain_margin, phase_margin_deg, crossover_frequency, "
-                  "delay_margin_s, delay_margin_samples, disk_margin, kd_max, ...; "
-                  "null means infinite (no crossing) or undefined (unstable design)")
+        "Stability margins of the linearised fixture loop, each checked by "
+        "closed-loop eigenvalues (python-control's own figures only with "
+        "--control, flagged where they disagree).",
+        k_d=True, epilog=_EPILOG,
+        json_help="print one JSON object on stdout: stable, verified, "
+                  "gain_margin, lower_gain_margin, phase_margin_deg, "
+                  "crossover_frequency, delay_margin_s, delay_margin_samples, "
+                  "disk_margin, kd_max, ...; null means infinite (no crossing) "
+                  "or undefined (unstable design)")
+    parser.add_argument(
+        "--require-stable", action="store_true",
+        help="exit 1 when the design is not verified stable (unstable, or "
+             "not inside a piece of the exact stable k_d set)")
+    parser.add_argument(
+        "--control", action="store_true",
+        help="also run python-control's stability_margins and disk_margins "
+             "as a cross-check and report each figure beside vfstab's with "
+             "an 'agrees' flag (python-control 0.10.2 gets some wrong)")
     args = parser.parse_args(argv)
     task, user, kw = design_from_args(parser, args, k_d=True)
-    m = call_or_exit(parser, margins, task, user, **kw)
+    m = call_or_exit(parser, margins, task, user,
+                     python_control=bool(args.control), **kw)
+    word, detail = _verdict(m)
+    alarm = word != "stable"
+    if alarm:
+        print(f"margins.py: {word}: {task}/{user}, k_d = {m.k_d:g}: {detail}",
+              file=sys.stderr)
+    status = 1 if (args.require_stable and not m.verified) else 0
     if args.json:
-        out = {"task": task, "user": user, "parameters": kw}
-        out.update(m.to_dict())
+        out = {"task": task, "user": user, "verdict": word, "parameters": kw}
+        out.update(m.to_dict(control=bool(args.control)))
         print(dumps(out))
-        return 0
-    print(f"{task}/{user}, k_d = {m.k_d:g}: {'stable' if m.stable else 'UNSTABLE'} "
-          f"(spectral radius {m.spectral_radius:.6f})")
+        return status
+    if alarm:
+        print(f"{word}: {task}/{user}, k_d = {m.k_d:g}: {detail}")
+    else:
+        print(f"{task}/{user}, k_d = {m.k_d:g}: stable ({detail})")
     print(f"  gain margin      {_fmt(m.gain_margin)} (lower {_fmt(m.lower_gain_margin)}), "
           f"k_d piece ({_fmt(m.kd_min)}, {_fmt(m.kd_max)})")
     print(f"  phase margin     {_fmt(m.phase_margin_deg, '.4g')} deg at "
@@ -51,7 +98,15 @@ def main(argv=None):
           f"({_fmt(m.delay_margin_samples, 'd')} whole samples of {m.dt:.4g} s)")
     print(f"  disk margin      {_fmt(m.disk_margin, '.4g')} (gain x{_fmt(m.disk_gain_margin, '.4g')}, "
           f"phase {_fmt(m.disk_phase_margin_deg, '.4g')} deg)")
-    return 0
+    if args.control:
+        agree = m.control_agreement
+        if not agree:
+            print(f"  python-control   not run ({m.control.get('skipped') or m.control.get('error') or 'no margins'})")
+        for key, item in agree.items():
+            flag = "agrees" if item["agrees"] else "DISAGREES (vfstab's figure is the checked one)"
+            print(f"  python-control {key:<4} {_fmt(item['python_control'])} "
+                  f"(vfstab {_fmt(item['vfstab'])}): {flag}")
+    return status
 
 
 if __name__ == "__main__":

@@ -76,6 +76,47 @@ def test_margins_json_subprocess():
     assert out["lower_gain_margin"] is None  # None/null: no lower crossing
 
 
+def test_margins_unstable_first_line_stderr_and_require_stable(capsys):
+    # the cone's autonomous gain on the path: spectral radius 1.97 (the
+    # exact stable set of path/perfect ends at k_d = 0.1917, issue 10)
+    mod = _load("margins.py")
+    argv = ["--task", "path", "--user", "perfect", "--k-d", "0.5"]
+    assert mod.main(argv) == 0  # computed: exit 0 (documented)
+    out, err = capsys.readouterr()
+    assert out.splitlines()[0].startswith("UNSTABLE: path/perfect, k_d = 0.5")
+    assert "UNSTABLE" in err
+    assert mod.main(argv + ["--require-stable"]) == 1
+    capsys.readouterr()
+    assert mod.main(argv + ["--json"]) == 0
+    out, err = capsys.readouterr()
+    d = json.loads(out)
+    assert d["verdict"] == "UNSTABLE" and d["stable"] is False and d["verified"] is False
+    assert "UNSTABLE" in err
+    # a stable design: exit 0 with or without --require-stable, nothing on stderr
+    ok = ["--task", "rcm", "--user", "perfect", "--require-stable", "--json"]
+    assert mod.main(ok) == 0
+    out, err = capsys.readouterr()
+    d = json.loads(out)
+    assert d["verdict"] == "stable" and d["verified"] is True and err == ""
+    assert "control" not in d  # python-control's raw figures only with --control
+    assert "Exit status" in mod.__doc__ and "--require-stable" in mod.__doc__
+
+
+def test_margins_control_flags_subprocess():
+    # the z = -1 crossing python-control 0.10.2 misses: its gm is flagged
+    g = 0.5 / (T * 5.0 * 0.2 * _kappa(0))
+    r = _run("margins.py", "--task", "rcm", "--user", "perfect", "--servo-delay", "0",
+             "--k-d", repr(g / (1 + g)), "--json", "--control")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    gm = out["control"]["gm"]
+    assert gm["vfstab"] == pytest.approx(4.0, rel=1e-12)
+    if gm["agrees"]:
+        pytest.skip("python-control finds the z = -1 crossing in this version")
+    assert gm["python_control"] is None and "gm" in out["control_disagrees"]
+    assert out["control"]["pm"]["agrees"] is True
+
+
 def test_root_locus_png_subprocess(tmp_path):
     png = tmp_path / "sub" / "rl.png"
     r = _run("root_locus.py", "--task", "rcm", "--user", "perfect", "--n", "50",

@@ -213,3 +213,114 @@ def test_delay_margin_of_a_long_delay_loop_returns_without_huge_eigvals():
     # the paper's cone design stays under the cap and is confirmed by eigvals
     m5 = margins("rcm", "perfect", k_d=0.5)
     assert m5.checks["delay_samples_method"] == "eigenvalues"
+
+
+# --------------------------------------------------------------------------
+# python-control's figures are flagged, never passed through as vfstab's
+# --------------------------------------------------------------------------
+def test_control_figures_flagged_path_human_spurious_crossover():
+    # python-control 0.10.2 reports PM -18.5 deg at 46.5 rad/s on path/human;
+    # the only gain crossover is at 11.24 rad/s (dense grid on python-control's
+    # own frequency response: test_phase_margin_spurious_crossover_...)
+    m = margins("path", "human")
+    agree = m.control_agreement
+    assert agree["gm"]["agrees"] and agree["dm"]["agrees"]
+    if agree["pm"]["agrees"]:
+        pytest.skip(f"python-control {control.__version__} gets this PM right")
+    assert not agree["pm"]["agrees"] and not agree["wgc"]["agrees"]
+    d = m.to_dict(control=True)
+    assert set(d["control_disagrees"]) >= {"pm", "wgc"}
+    assert d["control"]["pm"]["vfstab"] == pytest.approx(m.phase_margin_deg)
+    # the default JSON carries no python-control figure at all
+    assert "control" not in m.to_dict() and "control_disagrees" not in m.to_dict()
+
+
+def test_control_gain_margin_flagged_path_without_latency():
+    # python-control reports gm ~ 1e-15 on the path without latency; the exact
+    # stable set gives the upper factor, checked by the spectral radius 1 there
+    m = margins("path", "perfect", sensor_latency=0.0, k_d=0.05)
+    assert m.verified and abs(m.checks["gain_margin_rho_minus_1"]) < 1e-9
+    if m.control_agreement["gm"]["agrees"]:
+        pytest.skip(f"python-control {control.__version__} gets this GM right")
+    assert m.control["gm"] < 1e-6 < 1.0 < m.gain_margin
+    assert "gm" in m.to_dict(control=True)["control_disagrees"]
+
+
+def test_control_cross_check_optional():
+    off = margins("path", "human", python_control=False)
+    assert off.control == {"skipped": "python_control=False"}
+    assert off.control_agreement == {}
+    on = margins("path", "human")
+    for key in ("gain_margin", "phase_margin_deg", "disk_margin", "delay_margin_s"):
+        assert getattr(off, key) == getattr(on, key)
+    with pytest.raises(ValueError, match="python_control='yes'"):
+        margins("path", "human", python_control="yes")
+
+
+# --------------------------------------------------------------------------
+# the disk-margin grid in O(K n) memory: Schur back substitution
+# --------------------------------------------------------------------------
+def test_q_on_grid_against_dense_solves_and_python_control():
+    # independent references: batched dense solves of (zI - A0) x = u
+    # (analysis._common._q_on_circle) and python-control's frequency response
+    # of the fixture loop (L = -g Q)
+    from analysis._common import _q_on_circle
+    from analysis.margins import _q_on_grid, _rank_one
+    from analysis.stability import _design
+
+    design = _design("path", "human", {}, func="test")
+    k_d = design.pop("k_d")
+    A0, u, v, dt = _rank_one("path", "human", design)
+    w = np.linspace(1e-3, math.pi, 257)
+    K = w.size
+    dense, _ = _q_on_circle(np.broadcast_to(A0, (K,) + A0.shape),
+                            np.broadcast_to(u, (K,) + u.shape),
+                            np.broadcast_to(v, (K,) + v.shape), w)
+    fast = _q_on_grid(A0, u, v)(w)
+    assert np.max(np.abs(fast - dense) / np.abs(dense)) < 1e-10
+    g = k_d / (1 - k_d)
+    L = symbolic.fixture_loop("path", "human", **paper_design("path", "human"))
+    ref = np.squeeze(L.frequency_response(w[::32] / dt).complex)
+    assert np.max(np.abs(-g * fast[::32] - ref) / np.abs(ref)) < 1e-9
+
+
+def test_disk_margin_memory_is_linear_in_states():
+    # Regression (issue 11): the disk grid held 4096 x n^2 complex numbers
+    # (5.9 GB at n = 302).  A 1 ms servo with a 0.15 s human delay (n = 152)
+    # now peaks far below the 4096 n^2 * 16 bytes = 1.5 GB of that layout.
+    import tracemalloc
+
+    kw = dict(servo_period=0.001, servo_delay=0.001, sensor_period=0.03,
+              sensor_latency=0.03, human_delay=0.15)
+    tracemalloc.start()
+    try:
+        m = margins("path", "human", python_control=False, **kw)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    n = 1 + 1 + 150
+    assert m.verified and m.checks["disk_margin_eig_distance"] < 1e-8
+    assert peak < 0.1 * 4096 * n * n * 16, peak
+
+
+# --------------------------------------------------------------------------
+# bad input names the argument, its value and the allowed range
+# --------------------------------------------------------------------------
+@pytest.mark.parametrize("value, what", [
+    ("0.08", "str"), (np.array([0.05, 0.08]), "shape"), (None, "NoneType"),
+    (True, "bool"), (0.05 + 0j, "complex"),
+])
+def test_margins_rejects_non_numbers(value, what):
+    with pytest.raises(TypeError) as info:
+        margins("path", "human", k_d=value)
+    msg = str(info.value)
+    assert msg.startswith("k_d=") and "[0, 1)" in msg and what in msg
+
+
+def test_margins_numbers_accepted_and_other_keywords_checked():
+    with pytest.raises(TypeError, match="force='2'"):
+        margins("path", "human", force="2")
+    # numpy scalars and 0-d arrays are numbers
+    a = margins("rcm", "perfect", k_d=np.float64(0.5))
+    b = margins("rcm", "perfect", k_d=np.array(0.5))
+    assert a.verified and b.verified and a.gain_margin == b.gain_margin
