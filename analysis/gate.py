@@ -50,6 +50,7 @@ import math
 import numbers
 import os
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from types import MappingProxyType
 
@@ -266,6 +267,11 @@ def make_design(keywords, *, name=None, requirements=None):
     >>> d.name, d.params["k_d"], d.params["sensor_period"]
     ('path/human', 0.1, 0.03333333333333333)
     """
+    if not isinstance(keywords, Mapping):
+        raise TypeError(
+            f"design={keywords!r} must be a Design or a mapping of design keywords "
+            f"(task, user and any of {', '.join(DESIGN_KEYS)}); got "
+            f"{type(keywords).__name__}")
     keywords = dict(keywords)
     unknown = sorted(set(keywords) - set(DESIGN_KEYS))
     if unknown:

@@ -241,6 +241,10 @@ def test_assert_margins_bad_input():
         assert_margins({"task": "path", "user": "perfect"}, min_gain_margin=0.5)
     with pytest.raises(ValueError, match="task is required"):
         make_design({"user": "perfect"})
+    # issue 11: assert_margins(3) said "'int' object is not iterable"
+    for bad in (3, "path", None, [("task", "path")]):
+        with pytest.raises(TypeError, match=r"design=.* must be a Design or a mapping"):
+            assert_margins(bad)
 
 
 def test_design_keys_are_the_canonical_keywords():
