@@ -8,8 +8,19 @@ the keywords of :func:`symbolic.closed_loop` in kebab case (``--c-tau``,
 :func:`models.params.paper_design` ``(task, user)``.  Library ``ValueError``
 messages are turned into ``parser.error`` calls naming the option (exit code
 2, one error line).  JSON output uses ``null`` for infinite or undefined
-numbers.  Files are written atomically (temporary file, then
-:func:`os.replace`).
+numbers.  Files go through :mod:`analysis.io` (checked paths, atomic
+writes, complete output sets).
+
+Every script parses with :class:`Parser` (one-line errors; ``-1e-3`` is a
+value, not an option) and runs its ``main`` under :func:`run_main`
+(Ctrl-C: one line, exit 130; SIGTERM: one line, exit 143; temporary files
+and staging folders removed).  Long programs take ``--no-progress``
+(:func:`add_progress_option`): a tqdm bar on stderr, shown only when
+stderr is a terminal, with the summary lines printed through :func:`say`
+so they never land on the bar's line.  Worker processes come from
+:func:`worker_pool`: they ignore Ctrl-C, die with the parent
+(``PR_SET_PDEATHSIG`` on Linux) and are killed when the parent leaves the
+pool on an exception.
 
 Typical use in a script::
 
@@ -22,14 +33,24 @@ Typical use in a script::
 from __future__ import annotations
 
 import argparse
-import json
-import math
+import contextlib
 import os
-import tempfile
-
-import numpy as np
+import re
+import signal
+import sys
+import time
 
 from models.params import ARM_KEYWORDS, TASKS, USERS, paper_design
+
+from .io import (  # noqa: F401  (re-exported: the scripts' one import place)
+    OutputPathError,
+    Terminated,
+    atomic_savefig,
+    atomic_write_text,
+    dumps,
+    handle_signals,
+    json_safe,
+)
 
 __all__ = [
     "MODEL_OPTIONS",
@@ -45,6 +66,16 @@ __all__ = [
     "dumps",
     "atomic_write_text",
     "atomic_savefig",
+    "Parser",
+    "run_main",
+    "add_progress_option",
+    "progress_wanted",
+    "progress_bar",
+    "say",
+    "worker_pool",
+    "shared_counter",
+    "counted_call",
+    "out_or_exit",
 ]
 
 #: The model keywords, in the order of :func:`symbolic.closed_loop`.
@@ -106,7 +137,7 @@ def add_design_arguments(parser, *, k_d=False, json_help=None):
 
 def build_parser(prog, description, *, k_d=False, json_help=None, epilog=None):
     """An :class:`argparse.ArgumentParser` with :func:`add_design_arguments`."""
-    parser = argparse.ArgumentParser(prog=prog, description=description, epilog=epilog)
+    parser = Parser(prog=prog, description=description, epilog=epilog)
     add_design_arguments(parser, k_d=k_d, json_help=json_help)
     return parser
 
@@ -163,58 +194,217 @@ def call_or_exit(parser, func, *args, **kwargs):
         parser.error(name_option(exc))
 
 
-def json_safe(obj):
-    """Recursively convert to JSON types; inf and nan become None."""
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_safe(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, complex):
-        return [json_safe(obj.real), json_safe(obj.imag)]
-    return obj
+# ------------------------------------------------------------------ parsing
+#: A negative number as argparse should read it: a value, not an option
+#: (argparse's own pattern misses exponents and inf: ``-1e-3``, ``-inf``).
+_NEGATIVE_NUMBER = re.compile(
+    r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
 
 
-def dumps(obj):
-    """One-line strict JSON of :func:`json_safe` ``(obj)``."""
-    return json.dumps(json_safe(obj), allow_nan=False)
+class Parser(argparse.ArgumentParser):
+    """:class:`argparse.ArgumentParser` for the scripts.
+
+    * errors are one line, ``prog: error: <message> (see --help)``, exit 2
+      (argparse prints the whole usage block first);
+    * ``--k-d -1e-3`` gives ``-1e-3`` to ``--k-d`` (argparse reads a
+      negative number with an exponent as an unknown option and reports a
+      missing argument).
+
+    >>> p = Parser(prog="x")
+    >>> _ = p.add_argument("--k-d", type=float)
+    >>> p.parse_args(["--k-d", "-1e-3"]).k_d
+    -0.001
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
+    def error(self, message):
+        msg = " ".join(str(message).split())
+        self.exit(2, f"{self.prog}: error: {msg} (see --help)\n")
 
 
-def _atomic(path, write):
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    suffix = os.path.splitext(path)[1]
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=suffix)
-    os.close(fd)
+def out_or_exit(parser, check, *args, **kwargs):
+    """``check(*args, **kwargs)`` (an :mod:`analysis.io` path check or
+    :class:`analysis.io.OutputSet`); an :class:`~analysis.io.OutputPathError`
+    exits 2 with its one-line message."""
     try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    return path
+        return check(*args, **kwargs)
+    except OutputPathError as exc:
+        parser.error(str(exc))
 
 
-def atomic_write_text(path, text):
-    """Write ``text`` to ``path`` atomically; returns the path."""
-    def write(tmp):
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
+# ------------------------------------------------------------ running main
+def _end_bars():
+    """Close every tqdm bar of this process (the cursor back at column 0)."""
+    tq = sys.modules.get("tqdm")
+    if tq is None:
+        return
+    for bar in list(getattr(tq.tqdm, "_instances", ())):
+        with contextlib.suppress(Exception):
+            bar.close()
 
-    return _atomic(path, write)
+
+def run_main(main, prog=None):
+    """Run ``main()`` for ``sys.exit``: signals become one line and an exit code.
+
+    Under :func:`analysis.io.handle_signals`: Ctrl-C (SIGINT) prints
+    ``prog: interrupted`` and returns 130, SIGTERM ``prog: terminated``
+    and 143; in both cases the ``finally`` blocks have run (temporary
+    files and uncommitted output sets removed, worker processes killed).
+    A closed stdout (``| head``) returns 141 without a traceback.
+    """
+    prog = prog or os.path.basename(sys.argv[0])
+    try:
+        with handle_signals():
+            return main()
+    except KeyboardInterrupt:
+        _end_bars()
+        sys.stderr.write(f"{prog}: interrupted (SIGINT); exit 130\n")
+        return 130
+    except Terminated as exc:
+        _end_bars()
+        sys.stderr.write(f"{prog}: terminated (signal {exc.signum}); "
+                         f"exit {128 + exc.signum}\n")
+        return 128 + exc.signum
+    except BrokenPipeError:
+        with contextlib.suppress(OSError):
+            fd = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(fd, sys.stdout.fileno())
+        return 141
 
 
-def atomic_savefig(fig, path, **kwargs):
-    """``fig.savefig`` to ``path`` atomically (format from the suffix)."""
-    fmt = os.path.splitext(os.fspath(path))[1].lstrip(".") or "png"
-    return _atomic(path, lambda tmp: fig.savefig(tmp, format=fmt, **kwargs))
+# ----------------------------------------------------------------- progress
+def add_progress_option(parser):
+    """``--no-progress`` (the one progress convention of the scripts)."""
+    parser.add_argument("--no-progress", action="store_true", dest="no_progress",
+                        help="no progress bar (there is none either when stderr "
+                             "is not a terminal)")
+
+
+def progress_wanted(args):
+    """A bar on stderr: not ``--no-progress`` and stderr is a terminal."""
+    if getattr(args, "no_progress", False):
+        return False
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def progress_bar(enabled, **kwargs):
+    """A tqdm bar on stderr (disabled unless ``enabled``), cleared when closed."""
+    from tqdm import tqdm
+
+    kwargs.setdefault("leave", False)
+    kwargs.setdefault("dynamic_ncols", True)
+    return tqdm(file=sys.stderr, disable=not enabled, **kwargs)
+
+
+def say(line="", file=None):
+    """Print one line, above any progress bar of this process."""
+    tq = sys.modules.get("tqdm")
+    file = sys.stdout if file is None else file
+    if tq is not None and getattr(tq.tqdm, "_instances", None):
+        tq.tqdm.write(line, file=file)
+        file.flush()
+    else:
+        print(line, file=file, flush=True)
+
+
+# ----------------------------------------------------------------- workers
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent):
+    """Ask Linux to SIGKILL this process when its parent dies."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl
+            pass
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _mp_context():
+    import multiprocessing as mp
+
+    return mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+
+
+_COUNTER = None  # in a worker: the pool's shared progress counter
+
+
+def shared_counter():
+    """A process-shared integer for :func:`worker_pool` ``(counter=...)``."""
+    return _mp_context().Value("q", 0)
+
+
+def _add_to_counter(n):
+    with _COUNTER.get_lock():
+        _COUNTER.value += int(n)
+
+
+def counted_call(func, *args, **kwargs):
+    """``(func(*args, progress=..., **kwargs), seconds)`` in a worker.
+
+    ``progress`` adds to the pool's shared counter (``worker_pool(counter=
+    ...)``; the parent draws one bar from it); without a counter it is None.
+    """
+    t0 = time.perf_counter()
+    progress = _add_to_counter if _COUNTER is not None else None
+    out = func(*args, progress=progress, **kwargs)
+    return out, time.perf_counter() - t0
+
+
+def _worker_start(parent, counter, initializer, initargs):
+    global _COUNTER
+    _COUNTER = counter
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # die at once when told
+    _die_with_parent(parent)
+    if initializer is not None:
+        initializer(*initargs)
+
+
+@contextlib.contextmanager
+def worker_pool(workers, initializer=None, initargs=(), *, counter=None):
+    """A :class:`~concurrent.futures.ProcessPoolExecutor` whose workers die with us.
+
+    Workers (forked on Linux) ignore SIGINT, take SIGTERM's default action
+    and get ``PR_SET_PDEATHSIG = SIGKILL``; when the ``with`` block exits
+    on an exception (Ctrl-C, :class:`~analysis.io.Terminated`, an error)
+    they are killed and joined before the exception goes on.  Workers
+    should compute and return results; the parent writes the files.
+    ``counter`` (:func:`shared_counter`) is what :func:`counted_call` adds
+    the workers' progress to.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    before = {p.pid for p in mp.active_children()}
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
+                               initializer=_worker_start,
+                               initargs=(os.getpid(), counter, initializer,
+                                         tuple(initargs)))
+    ok = False
+    try:
+        yield pool
+        ok = True
+    finally:
+        if ok:
+            pool.shutdown(wait=True)
+        else:
+            mine = [p for p in mp.active_children() if p.pid not in before]
+            for p in mine:
+                with contextlib.suppress(Exception):
+                    p.kill()
+            pool.shutdown(wait=False, cancel_futures=True)
+            for p in mine:
+                with contextlib.suppress(Exception):
+                    p.join(timeout=5)

@@ -304,6 +304,6 @@ def extras_csv_text(rows):
 
 def write_extras_csv(rows, path):
     """Write :func:`extras_csv_text` to ``path`` atomically; returns the path."""
-    from ._cli import atomic_write_text
+    from .io import atomic_write_text
 
     return atomic_write_text(path, extras_csv_text(rows))

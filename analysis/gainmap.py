@@ -76,7 +76,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import numbers
 import os
@@ -88,7 +87,7 @@ import numpy as np
 
 from models.params import paper_design
 
-from .io import _atomic_write, _json_safe
+from .io import atomic_savefig, atomic_write_text, dumps
 from .plotting import plot_gain_map
 from .spectral import (
     _TIMING,
@@ -319,6 +318,13 @@ class GainMap:
     paper_point: tuple
     method: str
 
+    def __reduce__(self):
+        # picklable (a worker process returns it; scripts/gain_map.py): the
+        # mapping proxy travels as a dict, the arrays come back read-only
+        state = {k: (dict(v) if isinstance(v, MappingProxyType) else v)
+                 for k, v in self.__dict__.items()}
+        return (_unpickle_gain_map, (state,))
+
     @property
     def shape(self):
         """``(ny, nx)``."""
@@ -357,6 +363,13 @@ class GainMap:
             w.writerow([repr(float(xv)), repr(float(yv)), int(s), repr(float(r)),
                         "inf" if math.isinf(t) else repr(float(t))])
         return buf.getvalue()
+
+
+def _unpickle_gain_map(state):
+    state = {k: (_readonly(v) if isinstance(v, np.ndarray) else v)
+             for k, v in state.items()}
+    state["fixed"] = MappingProxyType(state["fixed"])
+    return GainMap(**state)
 
 
 def _kd_to_g(k):
@@ -609,9 +622,12 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
 def save_gain_map(result, directory, stem=None, *, dpi=120):
     """Write ``<stem>.png``, ``<stem>.csv`` and ``<stem>_boundary.json``.
 
-    Each file is written to a temporary file in ``directory`` and renamed
-    into place (:func:`os.replace`), so a reader never sees a partial file.
-    Infinite piece ends are written as JSON ``null``.
+    Each file is written atomically (:func:`analysis.io.atomic_write`:
+    a temporary file in ``directory`` renamed into place, mode
+    ``0o666 & ~umask``), so a reader never sees a partial file; the three
+    files as one set are :class:`analysis.io.OutputSet`'s job
+    (``scripts/gain_map.py``).  Infinite piece ends are written as JSON
+    ``null``.
 
     Parameters
     ----------
@@ -641,12 +657,11 @@ def save_gain_map(result, directory, stem=None, *, dpi=120):
     try:
         plot_gain_map(result, ax=ax)
         fig.tight_layout()
-        _atomic_write(paths["png"], lambda fh: fig.savefig(fh, format="png", dpi=dpi))
+        atomic_savefig(fig, paths["png"], dpi=dpi)
     finally:
         plt.close(fig)
-    _atomic_write(paths["csv"], lambda fh: fh.write(result.csv_text().encode()))
-    text = json.dumps(_json_safe(result.boundary_dict()), indent=1, allow_nan=False)
-    _atomic_write(paths["json"], lambda fh: fh.write((text + "\n").encode()))
+    atomic_write_text(paths["csv"], result.csv_text())
+    atomic_write_text(paths["json"], dumps(result.boundary_dict(), indent=1) + "\n")
     return paths
 
 

@@ -1331,7 +1331,7 @@ def write_validation_csv(result, path):
     A temporary file in the same folder, then :func:`os.replace`.  Returns
     the path.
     """
-    from ._cli import atomic_write_text
+    from .io import atomic_write_text
 
     return atomic_write_text(path, validation_csv_text(result))
 

@@ -76,7 +76,15 @@ def check_range(value, name, lo, hi, *, lo_open, hi_open, unit="", hint=""):
     return arr
 
 
-def check_time(value, name, *, positive):
+def _sp(unit):
+    return f" {unit}" if unit else ""
+
+
+def _paren(unit):
+    return f" ({unit})" if unit else ""
+
+
+def check_time(value, name, *, positive, unit="s"):
     """Validate a scalar duration in seconds and return it as a float.
 
     Parameters
@@ -88,6 +96,9 @@ def check_time(value, name, *, positive):
         Argument name used in the message.
     positive : bool
         ``(0, inf)`` if true, else ``[0, inf)``.
+    unit : str, optional
+        Unit named in messages (default ``"s"``; other non-negative scalars
+        such as a noise level in m or rad use the same check).
 
     Examples
     --------
@@ -99,22 +110,23 @@ def check_time(value, name, *, positive):
     ValueError: servo_period=0 is outside (0, inf) s
     """
     if isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{name}={value!r} must be a real number of seconds")
+        raise ValueError(f"{name}={value!r} must be a real number"
+                         + (" of seconds" if unit == "s" else _paren(unit)))
     if not isinstance(value, numbers.Real):
         arr = np.asarray(value) if not isinstance(value, str) else None
         if arr is None or arr.ndim != 0 or not np.issubdtype(arr.dtype, np.number):
             raise ValueError(
-                f"{name}={value!r} must be a real scalar (s): the timing "
+                f"{name}={value!r} must be a real scalar{_paren(unit)}: the timing "
                 f"keywords fix the model structure and cannot be arrays"
             )
         value = arr[()]
     v = float(value)
     if not math.isfinite(v):
-        raise ValueError(f"{name}={v!r} must be finite (s)")
+        raise ValueError(f"{name}={v!r} must be finite{_paren(unit)}")
     if positive and v <= 0:
-        raise ValueError(f"{name}={v:g} is outside (0, inf) s")
+        raise ValueError(f"{name}={v:g} is outside (0, inf){_sp(unit)}")
     if not positive and v < 0:
-        raise ValueError(f"{name}={v:g} is outside [0, inf) s")
+        raise ValueError(f"{name}={v:g} is outside [0, inf){_sp(unit)}")
     return v
 
 

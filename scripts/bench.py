@@ -39,7 +39,6 @@ before numpy is imported; a value in the environment wins), reported as
 
 from __future__ import annotations
 
-import argparse
 import os
 import platform
 import sys
@@ -57,7 +56,9 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
-from analysis._cli import dumps  # noqa: E402
+from analysis._cli import (  # noqa: E402
+    Parser, add_progress_option, dumps, progress_bar, progress_wanted, run_main,
+    say)
 from analysis.gainmap import gain_map  # noqa: E402
 from analysis.stability import _kd_bisection_baseline, stable_kd_intervals_batch  # noqa: E402
 from models.params import SERVO_PERIOD, paper_design  # noqa: E402
@@ -185,7 +186,7 @@ def bench_memory(n):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="bench.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="bench.py", description=__doc__.splitlines()[0])
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--map-n", type=int, default=200, help="gain-map side (default 200)")
     p.add_argument("--baseline-cells", type=int, default=500,
@@ -204,6 +205,7 @@ def main(argv=None):
                    help="best of N for the simulation (default 7: its batch runs "
                         "five times longer than its baseline, and on a shared "
                         "machine needs more tries to see an undisturbed run)")
+    add_progress_option(p)
     args = p.parse_args(argv)
     for opt in ("map_n", "baseline_cells", "kd_points", "kd_baseline_points",
                 "sim_batch", "sim_baseline", "memory_n", "repeat", "sim_repeat"):
@@ -213,15 +215,24 @@ def main(argv=None):
     if not args.sim_duration > 0:
         p.error(f"--sim-duration={args.sim_duration} is outside (0, inf) s")
     out = {}
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), progress_bar(progress_wanted(args), total=4,
+                                                 desc="bench", unit="benchmark") as bar:
         warnings.simplefilter("ignore", UserWarning)
+        bar.set_postfix_str("gain map")
         out.update(bench_gain_map(args.map_n, args.baseline_cells, args.repeat))
+        bar.update(1)
+        bar.set_postfix_str("k_d sets")
         out.update(bench_kd(args.kd_points, args.kd_baseline_points, args.repeat))
+        bar.update(1)
+        bar.set_postfix_str("simulation")
         out.update(benchmark_simulation(n_batch=args.sim_batch,
                                         n_baseline=args.sim_baseline,
                                         duration=args.sim_duration,
                                         repeat=args.sim_repeat))
+        bar.update(1)
+        bar.set_postfix_str("memory")
         out.update(bench_memory(args.memory_n))
+        bar.update(1)
     out["blas_threads"] = _blas_threads()
     out["machine"] = {"cpu_count": os.cpu_count(), "python": platform.python_version(),
                       "numpy": np.__version__,
@@ -230,9 +241,9 @@ def main(argv=None):
         print(dumps(out))
     else:
         for k, v in out.items():
-            print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
+            say(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main(main, "bench.py"))

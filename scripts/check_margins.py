@@ -20,19 +20,19 @@ margin (no crossover) of a stable design, or any margin of an unstable one;
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import warnings
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
-from analysis._cli import dumps  # noqa: E402
-from analysis.gate import DesignFileError, check_designs, format_report, load_designs  # noqa: E402
+from analysis._cli import (  # noqa: E402
+    Parser, add_progress_option, dumps, progress_bar, progress_wanted, run_main)
+from analysis.gate import DesignFileError, check_design, format_report, load_designs  # noqa: E402
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="check_margins.py",
         description="Check the stability margins of fixture designs in a TOML file.")
     parser.add_argument("designs", help="TOML file with [[design]] tables")
@@ -40,6 +40,7 @@ def main(argv=None):
     parser.add_argument("--design", action="append", metavar="NAME",
                         help="check only this design (repeatable; the whole file is "
                              "still validated)")
+    add_progress_option(parser)
     args = parser.parse_args(argv)
     try:
         dfile = load_designs(args.designs)
@@ -55,7 +56,13 @@ def main(argv=None):
         designs = [d for d in designs if d.name in args.design]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # method notes, not verdicts
-        checks = check_designs(designs)
+        with progress_bar(progress_wanted(args), total=len(designs), desc="designs",
+                          unit="design") as bar:
+            checks = []
+            for d in designs:  # analysis.gate.check_designs, one design at a time
+                bar.set_postfix_str(d.name[:40], refresh=False)
+                checks.append(check_design(d))
+                bar.update(1)
     passed = all(c.passed for c in checks)
     if args.json:
         obj = {"passed": passed, "designs": [
@@ -73,4 +80,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main(main, "check_margins.py"))

@@ -18,7 +18,6 @@ All on the documented defaults (models.params).  Example::
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 import os
@@ -29,7 +28,17 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.p
 
 import numpy as np  # noqa: E402
 
-from analysis._cli import atomic_savefig, dumps  # noqa: E402
+from analysis._cli import (  # noqa: E402
+    Parser,
+    add_progress_option,
+    dumps,
+    out_or_exit,
+    progress_bar,
+    progress_wanted,
+    run_main,
+    say,
+)
+from analysis.io import OutputSet  # noqa: E402
 from analysis.rootlocus import kd_root_locus, plot_root_locus  # noqa: E402
 from analysis.stability import StabilityWarning, stable_intervals, stable_kd_intervals  # noqa: E402
 from analysis.validate import (  # noqa: E402
@@ -59,7 +68,7 @@ def _crossings(task, user, **params):
                 freq_hz=c.frequency / (2 * math.pi), freq_rad_s=c.frequency, dt=s.dt)
 
 
-def _root_locus(out, n, rows):
+def _root_locus(outputs, n, rows):
     import matplotlib.pyplot as plt
 
     cases = [("rcm", "perfect", {}, PAPER_KD["perfect"], 1.3, (0.9, 0.98, 0.99)),
@@ -82,12 +91,12 @@ def _root_locus(out, n, rows):
         if extra:
             ax.set_title(ax.get_title() + "\nwithout camera latency", fontsize=10)
     fig.tight_layout()
-    path = atomic_savefig(fig, os.path.join(out, "analysis_root_locus.png"), dpi=110)
+    path = outputs.savefig("analysis_root_locus.png", fig, dpi=110)
     plt.close(fig)
     return path
 
 
-def _runs(out, duration):
+def _runs(outputs, duration):
     """The full simulator below and above the linear boundary."""
     import matplotlib.pyplot as plt
 
@@ -131,7 +140,7 @@ def _runs(out, duration):
         ax.legend(fontsize=8)
         res[f"{task}/{user}"] = dict(kd_star=kd_star, initial_error=e0, runs=rows)
     fig.tight_layout()
-    path = atomic_savefig(fig, os.path.join(out, "analysis_kd_runs.png"), dpi=110)
+    path = outputs.savefig("analysis_kd_runs.png", fig, dpi=110)
     plt.close(fig)
     return path, res
 
@@ -158,7 +167,7 @@ def _validation_summary(path):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="explain_paper.py", description=__doc__.splitlines()[0])
+    p = Parser(prog="explain_paper.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="paper_figs", help="output folder (default paper_figs)")
     p.add_argument("--locus-points", type=int, default=300,
                    help="uniform k_d points of each root locus, >= 10 (default 300)")
@@ -166,11 +175,38 @@ def main(argv=None):
                    help="simulated time of the cone runs, > 0 s (default 8)")
     p.add_argument("--no-figures", action="store_true", help="print the numbers only")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_progress_option(p)
     args = p.parse_args(argv)
     if args.locus_points < 10:
         p.error(f"--locus-points: locus_points={args.locus_points} is outside [10, inf)")
     if not (args.duration > 0 and math.isfinite(args.duration)):
         p.error(f"--duration: duration={args.duration} is outside (0, inf) s")
+    # the output folder is checked (and created) before any work; the figures
+    # are committed together at the end (manifest explain_paper.manifest.json)
+    outputs = None if args.no_figures else out_or_exit(p, OutputSet, args.out,
+                                                       "explain_paper", files=FIGURES)
+    with progress_bar(progress_wanted(args), total=5 if args.no_figures else 8,
+                      desc="explain_paper", unit="step") as bar:
+        if outputs is None:
+            out, figs, lines = _explain(args, bar, None)
+        else:
+            with outputs:
+                out, figs, lines = _explain(args, bar, outputs)
+    if args.json:
+        print(dumps(out))
+    else:
+        say("\n".join(lines))
+        for f in figs:
+            say(f"wrote {f}")
+    return 0
+
+
+#: The figures of one run (``--no-figures``: none).
+FIGURES = ("analysis_root_locus.png", "analysis_kd_factors.png", "analysis_kd_runs.png")
+
+
+def _explain(args, bar, outputs):
+    """The tables (``lines``), the JSON object and the figures."""
     out = {}
     lines = []
     say = lines.append
@@ -184,6 +220,7 @@ def main(argv=None):
           "path/perfect, no latency, no servo delay": _crossings(
               "path", "perfect", sensor_latency=0.0, servo_delay=0.0)}
     out["crossings"] = cr
+    bar.update(1)
     say("### Root locus: where the closed-loop root leaves the unit circle\n")
     say("| design | k_d* | z at the crossing | angle (rad) | frequency (Hz) | sample dt (ms) |")
     say("| --- | --- | --- | --- | --- | --- |")
@@ -204,6 +241,7 @@ def main(argv=None):
             f"a* exact = {a_star:.4g} 1/s, pi/(2 tau) = {math.pi / (2 * tau):.4g} 1/s; "
             f"crossing {cr[k]['freq_rad_s']:.4g} rad/s")
 
+    bar.update(1)
     # 2. the factors -------------------------------------------------------
     for base in (("path", "human"), ("path", "perfect")):
         x = explain_kd_gap(base, ("rcm", "perfect"))
@@ -242,6 +280,7 @@ def main(argv=None):
             f"(ratio {x.tau[0] / x.tau[1]:.3g}); speed c F s = {x.speed[0]:.4g} px/s vs "
             f"{x.speed[1]:.4g} rad/s (ratio {x.speed[0] / x.speed[1]:.4g})")
 
+    bar.update(1)
     # 3. the paper's choices ----------------------------------------------
     say("\n### Margins of the paper's choices (and 0.5 on the path)\n")
     say("| design | k_d | a (1/s) | h (1/s) | spectral radius | time constant (s) | "
@@ -267,6 +306,7 @@ def main(argv=None):
                 f"| {f.time_constant_s:.4g} | {_f(m.gain_margin)} | {_f(m.phase_margin_deg)} | "
                 f"{_f(m.delay_margin_s)} | {_f(m.delay_margin_samples, 'd')} | "
                 f"{_f(m.disk_margin)} | {f.kd_max:.6f} |")
+    bar.update(1)
     # force limits: the loop gain is proportional to the user's force
     say("\n### Largest stable force at the paper's k_d (the loop gain grows with ||f||)\n")
     say("| design | k_d | nominal force | stable force range |")
@@ -286,23 +326,26 @@ def main(argv=None):
         say(f"| {task}/{user} | {kd:g} | {F0:g} {unit} | "
             + ", ".join(f"({lo:.4g}, {hi:.4g}) {unit}" for lo, hi in iv) + " |")
 
+    bar.update(1)
     # 4. the full simulator and the validation ---------------------------------
     figs = []
-    if not args.no_figures:
+    if outputs is not None:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        figs.append(_root_locus(args.out, args.locus_points, None))
+        figs.append(_root_locus(outputs, args.locus_points, None))
+        bar.update(1)
         x = explain_kd_gap(("path", "human"), ("rcm", "perfect"))
         fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
         plot_kd_gap(x, axes)
         fig.tight_layout()
-        figs.append(atomic_savefig(fig, os.path.join(args.out, "analysis_kd_factors.png"),
-                                   dpi=110))
+        figs.append(outputs.savefig("analysis_kd_factors.png", fig, dpi=110))
         plt.close(fig)
-        path, runs = _runs(args.out, args.duration)
+        bar.update(1)
+        path, runs = _runs(outputs, args.duration)
+        bar.update(1)
         figs.append(path)
         out["full_simulator_runs"] = runs
         say("\n### Full simulator (sine path with the default operator; cone with "
@@ -329,14 +372,8 @@ def main(argv=None):
             + ("the linear model includes the rotating frame" if val["max_rel_rotated"] is None
                else f"against the cos-scaled linear boundary: max {val['max_rel_rotated']:.3e}"))
     out["figures"] = figs
-    if args.json:
-        print(dumps(out))
-    else:
-        print("\n".join(lines))
-        for f in figs:
-            print(f"wrote {f}")
-    return 0
+    return out, figs, lines
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main(main, "explain_paper.py"))

@@ -27,10 +27,10 @@ Examples::
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
+import time
+from concurrent.futures import FIRST_COMPLETED, wait
 
 # Small dense eigenvalue problems: one BLAS thread per process (the maps run
 # in up to two processes on the two cores instead).  A user's setting wins.
@@ -40,13 +40,24 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
+    Parser,
     add_model_options,
+    add_progress_option,
+    counted_call,
     dumps,
     model_keywords,
     name_option,
     option_for,
+    out_or_exit,
+    progress_bar,
+    progress_wanted,
+    run_main,
+    say,
+    shared_counter,
+    worker_pool,
 )
-from analysis.gainmap import AXES, gain_map, make_gain_map_files  # noqa: E402
+from analysis.gainmap import AXES, gain_map, save_gain_map  # noqa: E402
+from analysis.io import OutputSet  # noqa: E402
 from models.params import TASKS, USERS, paper_design  # noqa: E402
 
 DEFAULT_N = 200
@@ -71,7 +82,7 @@ def _axis(text_values, option, parser):
 
 
 def build_parser():
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="gain_map.py",
         description="Gain maps (stable, spectral radius, convergence time) of the "
                     "paper's fixtures, with the exact stability boundary.")
@@ -88,7 +99,7 @@ def build_parser():
     p.add_argument("--out", default="out", help="output directory (default out/)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with the boundary on stdout")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress_option(p)
     p.add_argument("--workers", type=int, default=None,
                    help="processes for several maps (default: up to 2, one map "
                         "per process; 1 runs them in this process)")
@@ -129,41 +140,51 @@ def main(argv=None):
     elif workers < 1:
         parser.error(f"--workers={workers} is outside [1, inf)")
     workers = min(workers, len(plans))
-    jobs = [(task, user, x, y, fixed, args.method, args.out,
-             workers == 1 and not args.no_progress)
-            for task, user, x, y, fixed in plans]
-    results = {}
-
-    def report(task, user, summary, paths, dt):
-        results[f"{task}_{user}"] = (summary, paths, dt)
-        if not args.json:
-            ny, nx = summary["shape"]
-            print(f"{task}/{user}: {nx} x {ny} cells, "
-                  f"{summary['stable_fraction']:.0%} stable, "
-                  f"{dt:.1f} s -> {', '.join(paths.values())}", flush=True)
-
-    if workers == 1:
-        for job in jobs:
-            report(*job[:2], *_run_map(job))
-    else:
-        # the slowest map (path/human: 47 lifted states on eigvals) first; it
-        # alone draws its progress bar (several bars from several processes
-        # would overwrite each other on one terminal line)
-        order = sorted(range(len(jobs)),
-                       key=lambda i: (jobs[i][1] != "human", jobs[i][0] != "path"))
-        if not args.no_progress:
-            jobs[order[0]] = jobs[order[0]][:-1] + (True,)
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {i: pool.submit(make_gain_map_files, *jobs[i][:2], x=jobs[i][2],
-                                      y=jobs[i][3], out=jobs[i][6],
-                                      method=jobs[i][5], progress=jobs[i][7],
-                                      **jobs[i][4])
-                       for i in order}
-            for i in range(len(jobs)):  # report in plan order
-                report(*jobs[i][:2], *futures[i].result())
+    stems = [f"gain_map_{task}_{user}" for task, user, *_ in plans]
+    files = [f"{st}{ext}" for st in stems for ext in (".png", ".csv", "_boundary.json")]
+    # checked (and created) before any work; the maps' files are committed
+    # together at the end, the manifest gain_map.manifest.json last
+    outputs = out_or_exit(parser, OutputSet, args.out, "gain_map", files=files)
+    total = sum(x[3] * y[3] for _, _, x, y, _ in plans)
+    maps = {}
+    with outputs, progress_bar(progress_wanted(args), total=total, unit="cell",
+                               unit_scale=True, desc="gain maps") as bar:
+        if workers == 1:
+            for i, (task, user, x, y, fixed) in enumerate(plans):
+                bar.set_postfix_str(f"{task}/{user}", refresh=False)
+                t0 = time.perf_counter()
+                m = gain_map(task, user, x=x, y=y, method=args.method,
+                             progress=bar.update, **fixed)
+                maps[i] = (m, time.perf_counter() - t0)
+        else:
+            # the workers only compute; this process draws the one bar (from
+            # a shared cell counter) and writes every file.  The slowest map
+            # (path/human: 47 lifted states on eigvals) first.
+            order = sorted(range(len(plans)),
+                           key=lambda i: (plans[i][1] != "human", plans[i][0] != "path"))
+            counter = shared_counter()
+            with worker_pool(workers, counter=counter) as pool:
+                pending = {pool.submit(counted_call, gain_map, *plans[i][:2],
+                                       x=plans[i][2], y=plans[i][3], method=args.method,
+                                       **plans[i][4]): i for i in order}
+                while pending:
+                    done, _ = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                    bar.update(counter.value - bar.n)
+                    for f in done:
+                        maps[pending.pop(f)] = f.result()
+        bar.set_postfix_str("writing", refresh=True)
+        results = {}
+        for i, (task, user, *_rest) in enumerate(plans):
+            m, dt = maps[i]
+            for st in (".png", ".csv", "_boundary.json"):
+                outputs.path(f"{stems[i]}{st}")
+            staged = save_gain_map(m, outputs.staging, stems[i])
+            paths = {k: outputs.final(os.path.basename(v)) for k, v in staged.items()}
+            results[f"{task}_{user}"] = (m, paths, dt)
+    # committed: report
     if args.json:
-        def entry(summary, paths, dt):
-            d = dict(summary["boundary"])
+        def entry(m, paths, dt):
+            d = dict(m.boundary_dict())
             d["files"] = paths
             d["seconds"] = round(dt, 3)
             return d
@@ -173,14 +194,13 @@ def main(argv=None):
         else:
             obj = {"maps": {k: entry(*v) for k, v in results.items()}}
         print(dumps(obj))
+        return 0
+    for key, (m, paths, dt) in results.items():
+        ny, nx = m.shape
+        say(f"{key.replace('_', '/', 1)}: {nx} x {ny} cells, "
+            f"{float(m.stable.mean()):.0%} stable, {dt:.1f} s -> "
+            f"{', '.join(paths.values())}")
     return 0
-
-
-def _run_map(job):
-    """One map of the plan, in this process or a worker (pickled by name)."""
-    task, user, x, y, fixed, method, out, progress = job
-    return make_gain_map_files(task, user, x=x, y=y, out=out, method=method,
-                               progress=progress, **fixed)
 
 
 def _name_option(msg):
@@ -192,4 +212,4 @@ def _name_option(msg):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main(main, "gain_map.py"))

@@ -22,7 +22,8 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
-from analysis._cli import build_parser, call_or_exit, design_from_args, dumps  # noqa: E402
+from analysis._cli import (  # noqa: E402
+    build_parser, call_or_exit, design_from_args, dumps, run_main)
 from analysis.margins import margins  # noqa: E402
 
 _EPILOG = """exit status: 0 the margins were computed (also for an unstable design,
@@ -110,4 +111,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main(main, "margins.py"))

@@ -19,23 +19,26 @@ Usage: python scripts/reproduce_paper.py [--out DIR] [--no-progress]
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import math
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
-from analysis.plotting import plot_rcm_views
-from models.params import PAPER_KD, PIXEL_AREA, paper_design
-from models.simulate import paper_path_trials, paper_rcm_runs
-from models.tasks import SinePath
-from models.users import HumanModel
+import numpy as np  # noqa: E402
+
+from analysis._cli import (  # noqa: E402
+    Parser, add_progress_option, out_or_exit, progress_wanted, run_main)
+from analysis.io import OutputSet, atomic_write_bytes, atomic_write_text  # noqa: E402
+from analysis.plotting import plot_rcm_views  # noqa: E402
+from models.params import PAPER_KD, PIXEL_AREA, paper_design  # noqa: E402
+from models.simulate import paper_path_trials, paper_rcm_runs  # noqa: E402
+from models.tasks import SinePath  # noqa: E402
+from models.users import HumanModel  # noqa: E402
 
 SECTION = "## Reproduction of the paper's figures and tables"
 
@@ -52,23 +55,10 @@ PAPER_TABLE = {
 COLUMNS = ("c_tau", "time_mean_s", "time_std_s", "error_mean_px", "error_std_px")
 
 
-def _atomic_bytes(path, data):
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _save_fig(fig, path):
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
-    _atomic_bytes(path, buf.getvalue())
+#: The files of one run, committed together (manifest
+#: ``reproduce_paper.manifest.json`` last; see analysis.io.OutputSet).
+FILES = ("fig2.png", "fig3.png", "fig4.png", "fig5.png", "rcm_error.png",
+         "path_error.png", "table1.csv", "table2.csv", "README.md")
 
 
 def _write_table(path, table):
@@ -80,10 +70,10 @@ def _write_table(path, table):
                     f"{table['time_std_s'][i]:.3f}",
                     f"{table['error_mean_px'][i]:.1f}",
                     f"{table['error_std_px'][i]:.1f}"])
-    _atomic_bytes(path, buf.getvalue().encode())
+    atomic_write_bytes(path, buf.getvalue().encode())
 
 
-def _rcm_figures(out, runs, plt):
+def _rcm_figures(outputs, runs, plt):
     titles = {
         "fig2": "Fig. 2: open loop (k_d = 0), autonomous",
         "fig3": "Fig. 3: open loop (k_d = 0), cooperative",
@@ -101,11 +91,11 @@ def _rcm_figures(out, runs, plt):
                      f" final cone-angle error "
                      f"{math.degrees(float(m['final_error'])):.3f} deg")
         fig.tight_layout()
-        _save_fig(fig, out / f"{name}.png")
+        outputs.savefig(f"{name}.png", fig, dpi=120)
         plt.close(fig)
 
 
-def _rcm_error_figure(out, runs, offset_runs, plt):
+def _rcm_error_figure(outputs, runs, offset_runs, plt):
     fig, ax = plt.subplots(figsize=(8, 4.5))
     labels = {"fig2": "open loop, autonomous", "fig3": "open loop, cooperative",
               "fig4": "closed loop, autonomous", "fig5": "closed loop, cooperative"}
@@ -120,11 +110,11 @@ def _rcm_error_figure(out, runs, offset_runs, plt):
     ax.set_title("RCM task: from the cone (solid) and from a 2 deg offset (dashed)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    _save_fig(fig, out / "rcm_error.png")
+    outputs.savefig("rcm_error.png", fig, dpi=120)
     plt.close(fig)
 
 
-def _path_error_figure(out, batches, plt):
+def _path_error_figure(outputs, batches, plt):
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
     for ax, (kd, r) in zip(axes, batches.items()):
         for i, ct in enumerate(r.params["c_tau"][:, 0]):
@@ -137,7 +127,7 @@ def _path_error_figure(out, batches, plt):
     axes[0].set_ylabel("|distance to the path| (mm)")
     fig.suptitle("Path task, cooperative: tool distance from the sine path")
     fig.tight_layout()
-    _save_fig(fig, out / "path_error.png")
+    outputs.savefig("path_error.png", fig, dpi=120)
     plt.close(fig)
 
 
@@ -362,63 +352,67 @@ def _section(t1, t2, s1, s2, runs, offset_runs):
     return "\n".join(lines)
 
 
-def _replace_section(readme, text):
-    """Replace (or append) our section, keeping every other section."""
-    if readme.exists():
-        old = readme.read_text()
-    else:
+def _with_section(old, text):
+    """``old`` (README text or None) with our section replaced or appended."""
+    if old is None:
         old = "# paper_figs: the paper's figures and tables, and our analysis\n\n"
     start = old.find(SECTION)
     if start < 0:
-        new = old.rstrip("\n") + "\n\n" + text
-    else:
-        nxt = old.find("\n## ", start + len(SECTION))
-        tail = "" if nxt < 0 else old[nxt + 1:]
-        new = old[:start] + text + ("\n" + tail if tail else "")
-    _atomic_bytes(readme, new.encode())
+        return old.rstrip("\n") + "\n\n" + text
+    nxt = old.find("\n## ", start + len(SECTION))
+    tail = "" if nxt < 0 else old[nxt + 1:]
+    return old[:start] + text + ("\n" + tail if tail else "")
+
+
+def _replace_section(readme, text):
+    """Replace (or append) our section of ``readme``, keeping every other section."""
+    readme = Path(readme)
+    old = readme.read_text(encoding="utf-8") if readme.exists() else None
+    atomic_write_text(readme, _with_section(old, text))
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = Parser(prog="reproduce_paper.py", description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1]
                                          / "paper_figs"),
                     help="output folder (default paper_figs/)")
-    ap.add_argument("--no-progress", action="store_true", dest="no_progress")
+    add_progress_option(ap)
     a = ap.parse_args(argv)
+    # checked (and created) before any work; the files are committed together
+    outputs = out_or_exit(ap, OutputSet, a.out, "reproduce_paper", files=FILES)
     out = Path(a.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        ap.error(f"argument --out: cannot create {out}: {exc}")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    progress = False if a.no_progress else None
+    progress = None if progress_wanted(a) else False
     t0 = time.perf_counter()
-    runs = paper_rcm_runs(revolutions=5.0, progress=progress)
-    offset = paper_rcm_runs(revolutions=2.0, initial_error=math.radians(2.0),
-                            progress=progress)
-    r1, t1 = paper_path_trials(0.0, progress=progress)
-    r2, t2 = paper_path_trials(PAPER_KD["human"], progress=progress)
-    T = paper_design("path", "human")["servo_period"]
-    _, s1 = paper_path_trials(0.0, sensor_period=T, sensor_latency=0.0,
-                              progress=progress)
-    _, s2 = paper_path_trials(PAPER_KD["human"], sensor_period=T,
-                              sensor_latency=0.0, progress=progress)
-    _rcm_figures(out, runs, plt)
-    _rcm_error_figure(out, runs, offset, plt)
-    _path_error_figure(out, {0.0: r1, PAPER_KD["human"]: r2}, plt)
-    _write_table(out / "table1.csv", t1)
-    _write_table(out / "table2.csv", t2)
-    elapsed = time.perf_counter() - t0
-    _replace_section(out / "README.md",
-                     _section(t1, t2, s1, s2, runs, offset))
+    with outputs:
+        runs = paper_rcm_runs(revolutions=5.0, progress=progress)
+        offset = paper_rcm_runs(revolutions=2.0, initial_error=math.radians(2.0),
+                                progress=progress)
+        r1, t1 = paper_path_trials(0.0, progress=progress)
+        r2, t2 = paper_path_trials(PAPER_KD["human"], progress=progress)
+        T = paper_design("path", "human")["servo_period"]
+        _, s1 = paper_path_trials(0.0, sensor_period=T, sensor_latency=0.0,
+                                  progress=progress)
+        _, s2 = paper_path_trials(PAPER_KD["human"], sensor_period=T,
+                                  sensor_latency=0.0, progress=progress)
+        _rcm_figures(outputs, runs, plt)
+        _rcm_error_figure(outputs, runs, offset, plt)
+        _path_error_figure(outputs, {0.0: r1, PAPER_KD["human"]: r2}, plt)
+        _write_table(outputs.path("table1.csv"), t1)
+        _write_table(outputs.path("table2.csv"), t2)
+        elapsed = time.perf_counter() - t0
+        section = _section(t1, t2, s1, s2, runs, offset)
+        # the README's other sections belong to other programs: the section is
+        # replaced at commit time, under the folder's lock
+        outputs.update_text("README.md", lambda old: _with_section(old, section))
     print(f"wrote {out}/fig2.png..fig5.png, rcm_error.png, path_error.png, "
           f"table1.csv, table2.csv, README.md ({elapsed:.0f} s)")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main(main, "reproduce_paper.py"))

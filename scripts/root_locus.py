@@ -14,7 +14,8 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    atomic_savefig, build_parser, call_or_exit, design_from_args, dumps)
+    build_parser, call_or_exit, design_from_args, dumps, out_or_exit, run_main)
+from analysis.io import FIGURE_FORMATS, atomic_savefig, check_output_file  # noqa: E402
 from analysis.rootlocus import kd_root_locus, plot_root_locus  # noqa: E402
 
 
@@ -26,14 +27,17 @@ def main(argv=None):
         json_help="print one JSON object on stdout: out (the PNG), crossings "
                   "([k_d, [re, im]] pairs), method, n_points")
     parser.add_argument("--out", default=None,
-                        help="PNG path (default root_locus_<task>_<user>.png)")
+                        help="figure path, format from the suffix "
+                             f"({', '.join(FIGURE_FORMATS)}; default "
+                             "root_locus_<task>_<user>.png)")
     parser.add_argument("--n", type=int, default=400,
                         help="points of the uniform part of the k_d grid (default 400)")
     args = parser.parse_args(argv)
     if args.n < 2:
         parser.error(f"--n: n={args.n} is outside [2, inf)")
     task, user, kw = design_from_args(parser, args, k_d=False)
-    out = args.out or f"root_locus_{task}_{user}.png"
+    out = f"root_locus_{task}_{user}.png" if args.out is None else args.out
+    out_or_exit(parser, check_output_file, out, "--out", formats=FIGURE_FORMATS)
     rl = call_or_exit(parser, kd_root_locus, task, user, n=args.n, **kw)
     from matplotlib.figure import Figure
 
@@ -52,4 +56,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main(main, "root_locus.py"))

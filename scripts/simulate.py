@@ -23,13 +23,16 @@ message naming the option.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
+import os
 import re
 import sys
 
-from models.simulate import simulate
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
+
+from analysis._cli import Parser, add_progress_option, progress_wanted, run_main  # noqa: E402
+from models.simulate import simulate  # noqa: E402
 
 # simulate() keyword -> command-line option
 _OPTIONS = {
@@ -46,15 +49,8 @@ _OPTIONS = {
 }
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error message (exit status 2)."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
 def _parser():
-    p = _Parser(prog="simulate.py", description=__doc__.split("\n")[0])
+    p = Parser(prog="simulate.py", description=__doc__.split("\n")[0])
     p.add_argument("--task", required=True, choices=("rcm", "path"))
     p.add_argument("--user", required=True, choices=("perfect", "human"))
     p.add_argument("--k-d", type=float, dest="k_d",
@@ -105,8 +101,7 @@ def _parser():
                    help="canonical linear-model configuration")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object on stdout")
-    p.add_argument("--no-progress", action="store_true", dest="no_progress",
-                   help="never show a progress bar")
+    add_progress_option(p)
     return p
 
 
@@ -131,11 +126,15 @@ def main(argv=None):
         "divergence_bound", "max_duration") if getattr(a, k) is not None}
     if a.seed < 0:
         parser.error(f"argument --seed: seed={a.seed} is outside [0, inf)")
+    if a.joint_hold is not None and a.task != "rcm":
+        parser.error(f"argument --joint-hold: joint_hold={a.joint_hold!r} is only "
+                     f"used with --task rcm (the path task has no joint-space "
+                     f"integration)")
     try:
         r = simulate(a.task, a.user, seed=a.seed, initial_error=a.initial_error,
                      velocity_lag=a.velocity_lag, sensor_noise=a.sensor_noise,
                      canonical=a.canonical,
-                     progress=False if a.no_progress else None, **kw)
+                     progress=None if progress_wanted(a) else False, **kw)
     except ValueError as exc:
         msg = str(exc).splitlines()[0]
         opt = _option_of(msg)
@@ -191,4 +190,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main(main, "simulate.py"))

@@ -17,7 +17,8 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
-from analysis._cli import build_parser, call_or_exit, design_from_args, dumps  # noqa: E402
+from analysis._cli import (  # noqa: E402
+    build_parser, call_or_exit, design_from_args, dumps, run_main)
 from analysis.stability import stable_kd_intervals  # noqa: E402
 
 
@@ -85,4 +86,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main(main, "stable_kd.py"))

@@ -14,14 +14,24 @@ one at a time (OUT/validation_extras.csv).  Examples::
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
-from analysis._cli import atomic_savefig, dumps, name_option  # noqa: E402
+from analysis._cli import (  # noqa: E402
+    Parser,
+    add_progress_option,
+    dumps,
+    name_option,
+    out_or_exit,
+    progress_bar,
+    progress_wanted,
+    run_main,
+    say,
+)
+from analysis.io import OutputSet  # noqa: E402
 from analysis.validate import (  # noqa: E402
     VALIDATION_TARGET,
     plot_validation,
@@ -32,7 +42,7 @@ from analysis.validate import (  # noqa: E402
 
 
 def _parser():
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="validate.py",
         description="Stability boundary in k_d of the nonlinear simulator "
                     "(batched bisection, growth criterion) against the exact "
@@ -63,6 +73,7 @@ def _parser():
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with the summary on stdout "
                         "(max_rel_disagreement, n_cases, excluded, runtime, ...)")
+    add_progress_option(p)
     return p
 
 
@@ -81,32 +92,45 @@ def main(argv=None):
         msg = str(exc)
         key = msg.split("=", 1)[0].strip().replace("_", "-")
         parser.error(f"--{key}: {' '.join(msg.split())}" if key else name_option(msg))
+    files = [f"{stem}.csv"] + ([] if args.no_plot else [f"{stem}.png"]) + (
+        ["validation_extras.csv"] if args.extras else [])
+    # the output folder is checked (and created) before any work; the files
+    # are committed together at the end, the set's manifest last
+    outputs = out_or_exit(parser, OutputSet, args.out, stem, files=files)
     t0 = time.perf_counter()
-    progress = None if args.json else (
-        lambda m: print(f"  [{time.perf_counter() - t0:6.1f} s] {m}", file=sys.stderr))
-    res = validate_boundaries(validation_cases(args.grid), progress=progress,
-                              model=args.model, **opts)
-    extras = None
-    if args.extras:
-        from analysis.full_model import operator_extras_effect, write_extras_csv
+    with outputs, progress_bar(progress_wanted(args), desc=f"validate ({args.model})",
+                               unit="round") as bar:
+        def progress(message):
+            bar.set_postfix_str(message, refresh=False)
+            bar.update(1)
 
-        extras = operator_extras_effect(**opts)
-    wall = time.perf_counter() - t0
-    csv_path = write_validation_csv(res, os.path.join(args.out, f"{stem}.csv"))
-    extras_path = None if extras is None else write_extras_csv(
-        extras, os.path.join(args.out, "validation_extras.csv"))
-    png_path = None
-    if not args.no_plot:
-        import matplotlib
+        res = validate_boundaries(validation_cases(args.grid), progress=progress,
+                                  model=args.model, **opts)
+        extras = None
+        if args.extras:
+            from analysis.full_model import operator_extras_effect, write_extras_csv
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+            bar.set_postfix_str("operator extras")
+            extras = operator_extras_effect(**opts)
+        wall = time.perf_counter() - t0
+        write_validation_csv(res, outputs.path(f"{stem}.csv"))
+        csv_path = outputs.final(f"{stem}.csv")
+        extras_path = None
+        if extras is not None:
+            write_extras_csv(extras, outputs.path("validation_extras.csv"))
+            extras_path = outputs.final("validation_extras.csv")
+        png_path = None
+        if not args.no_plot:
+            import matplotlib
 
-        fig, axes = plt.subplots(1, 3, figsize=(16, 4.8))
-        plot_validation(res, axes)
-        fig.tight_layout()
-        png_path = atomic_savefig(fig, os.path.join(args.out, f"{stem}.png"), dpi=120)
-        plt.close(fig)
+            matplotlib.use("Agg")
+            import matplotlib.pyplot as plt
+
+            fig, axes = plt.subplots(1, 3, figsize=(16, 4.8))
+            plot_validation(res, axes)
+            fig.tight_layout()
+            png_path = outputs.savefig(f"{stem}.png", fig, dpi=120)
+            plt.close(fig)
     summary = res.summary()
     summary.update(grid=args.grid, runtime_s=wall, csv=csv_path, png=png_path)
     if extras is not None:
@@ -115,43 +139,43 @@ def main(argv=None):
     if args.json:
         print(dumps(summary))
         return 0
-    print(f"{args.model} simulator: "
+    say(f"{args.model} simulator: "
           f"{summary['n_cases']} cases validated ({summary['n_excluded']} excluded), "
           f"{res.n_simulate_calls} batched simulate calls, {wall:.1f} s")
-    print(f"max relative disagreement in k_d: {res.max_rel_disagreement:.3e} "
+    say(f"max relative disagreement in k_d: {res.max_rel_disagreement:.3e} "
           f"(target {VALIDATION_TARGET:g}); in g = k_d/(1-k_d): "
           f"{res.max_rel_disagreement_g:.3e}")
     for key, d in summary["by_task_user"].items():
         lo, hi = d["kd_linear_range"]
-        print(f"  {key:13s} {d['n_cases']:3d} cases, k_d* in [{lo:.4f}, {hi:.4f}], "
+        say(f"  {key:13s} {d['n_cases']:3d} cases, k_d* in [{lo:.4f}, {hi:.4f}], "
               f"max rel. {d['max_rel_disagreement']:.2e} (g: {d['max_rel_disagreement_g']:.2e})")
     for x in summary["over_target"]:
-        print(f"  over the target: {x['task']}/{x['user']} {x['label']}: "
+        say(f"  over the target: {x['task']}/{x['user']} {x['label']}: "
               f"{x['rel_disagreement']:.2e} (error frame turns {x['rotation_angle_rad']:.3g} rad; "
               f"{x['rel_disagreement_rotated']:.1e} against the cos-scaled linear boundary)")
     if res.linear_model_rotates:
-        print("the linear model includes the cone's rotating error frame "
+        say("the linear model includes the cone's rotating error frame "
               "(symbolic.plants); the cos(Delta) diagnosis is skipped")
     else:
-        print(f"against the linear boundary with the cone's loop gains scaled by cos(Delta): "
+        say(f"against the linear boundary with the cone's loop gains scaled by cos(Delta): "
               f"max {res.max_rel_disagreement_rotated:.3e}")
     for x in summary["excluded"]:
-        print(f"  excluded {x['task']}/{x['user']} {x['label']}: {x['reason']}")
+        say(f"  excluded {x['task']}/{x['user']} {x['label']}: {x['reason']}")
     if args.model == "full":
-        print(f"one-sided: largest k_d by which the simulator goes unstable below the "
+        say(f"one-sided: largest k_d by which the simulator goes unstable below the "
               f"linear boundary {summary['max_nonconservative']:.3e}; simulated "
               f"boundary above the linear one in {summary['n_simulated_above_linear']} "
               f"cases; stable over the whole bracket in "
               f"{summary['n_stable_over_bracket']}, unstable over it in "
               f"{summary['n_unstable_over_bracket']}")
     for r in extras or ():
-        print(f"  {r.variant:36s} {r.task:4s} k_d* {r.kd_linear:.6f} simulated "
+        say(f"  {r.variant:36s} {r.task:4s} k_d* {r.kd_linear:.6f} simulated "
               f"{r.kd_simulated:.6f}  ln(g_sim/g*) {r.shift_g:+.2e}  frozen-push "
               f"prediction {r.frozen_push_prediction:+.2e}  {r.note}")
-    print(f"wrote {csv_path}" + (f" and {png_path}" if png_path else "")
+    say(f"wrote {csv_path}" + (f" and {png_path}" if png_path else "")
           + (f" and {extras_path}" if extras_path else ""))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main(main, "validate.py"))

@@ -26,7 +26,7 @@ from analysis.gainmap import (
     plot_gain_map,
     save_gain_map,
 )
-from analysis.io import _atomic_write
+from analysis.io import atomic_write
 from analysis.stability import stable_kd_intervals
 from models.params import PIXELS_PER_METRE, SERVO_PERIOD, paper_design
 from symbolic import plant_arrays
@@ -605,7 +605,7 @@ def test_atomic_write_leaves_old_file_on_failure(tmp_path):
         raise RuntimeError("disk full")
 
     with pytest.raises(RuntimeError):
-        _atomic_write(target, boom)
+        atomic_write(target, boom)
     assert target.read_text() == "old"
     assert os.listdir(tmp_path) == ["f.txt"]
 
@@ -634,8 +634,8 @@ def test_gain_map_script_json_and_files(tmp_path, capsys):
     for b in obj["boundary"]:
         assert all(len(p) == 2 for p in b["pieces"])
     assert sorted(os.listdir(tmp_path)) == [
-        "gain_map_path_perfect.csv", "gain_map_path_perfect.png",
-        "gain_map_path_perfect_boundary.json"]
+        "gain_map.manifest.json", "gain_map_path_perfect.csv", "gain_map_path_perfect.png",
+        "gain_map_path_perfect_boundary.json"]  # the set's manifest (analysis.io)
 
 
 def test_gain_map_script_several_maps_keyed(tmp_path, capsys):

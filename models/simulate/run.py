@@ -88,8 +88,12 @@ def _check_seed(seed):
     return a
 
 
-def _scalar_time(value, name, *, positive):
-    return check_time(value, name, positive=positive)
+#: Unit of the error-like scalars (noise, resolution, divergence bound).
+_UNIT = {"path": "m", "rcm": "rad"}
+
+
+def _scalar_time(value, name, *, positive, unit="s"):
+    return check_time(value, name, positive=positive, unit=unit)
 
 
 def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
@@ -232,9 +236,10 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
     whole_multiple(sper, T, name="sensor_period", unit_name="servo_period",
                    minimum=1)
     sensor = Sensor(sper, slat, scale,
-                    _scalar_time(sensor_noise, "sensor_noise", positive=False),
+                    _scalar_time(sensor_noise, "sensor_noise", positive=False,
+                                 unit=_UNIT[task]),
                     _scalar_time(sensor_resolution, "sensor_resolution",
-                                 positive=False))
+                                 positive=False, unit=_UNIT[task]))
     N = sensor.frame_ticks(T)
     L = sensor.latency_frames
     dh = whole_multiple(hdel, T, name="human_delay", unit_name="servo_period")
@@ -303,7 +308,8 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
     # ---- bounds and duration ----------------------------------------------
     if divergence_bound is None:
         divergence_bound = DIVERGENCE_BOUND[task]
-    bound = _scalar_time(divergence_bound, "divergence_bound", positive=True)
+    bound = _scalar_time(divergence_bound, "divergence_bound", positive=True,
+                         unit=_UNIT[task])
     if np.any(np.abs(flat["initial_error"]) >= bound):
         raise ValueError(
             f"initial_error={float(np.max(np.abs(flat['initial_error']))):g} "
@@ -329,7 +335,7 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
             n_rev = None
         else:
             n_rev = _REVOLUTIONS_DEFAULT if revolutions is None else \
-                _scalar_time(revolutions, "revolutions", positive=True)
+                _scalar_time(revolutions, "revolutions", positive=True, unit="")
             run_time = 1.5 * n_rev * 2.0 * math.pi / float(np.min(speed)) + 1.0
     n_ticks = max(1, int(math.ceil(run_time / T - 1e-9)))
     if record_stride is None:
