@@ -64,7 +64,7 @@ __all__ += [
     "monte_carlo_human", "simulate_sweep",
 ]
 
-# robust LMI certificates and gain design (analysis/lmi.py, design.py)
+# robust LMI certificates and gain design (analysis/lmi.py, tickwise.py, design.py)
 from .lmi import (  # noqa: E402
     BernsteinPolytope,
     CertifiedKdMax,
@@ -79,6 +79,12 @@ from .lmi import (  # noqa: E402
     plant_polytope,
     poly_lyapunov,
 )
+from .tickwise import (  # noqa: E402
+    TickFamily,
+    check_periodic,
+    periodic_lyapunov,
+    tick_family,
+)
 from .design import (  # noqa: E402
     ForceSchedule,
     KdDesign,
@@ -90,6 +96,7 @@ __all__ += [
     "BernsteinPolytope", "CertifiedKdMax", "LyapunovCertificate", "LyapunovCheck",
     "RobustCertificate", "bernstein_polytope", "certified_kd_max", "certify_box",
     "check_lyapunov", "common_lyapunov", "plant_polytope", "poly_lyapunov",
+    "TickFamily", "check_periodic", "periodic_lyapunov", "tick_family",
     "ForceSchedule", "KdDesign", "kd_schedule", "recommend_kd",
 ]
 

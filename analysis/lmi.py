@@ -152,15 +152,34 @@ cone, where ``||A||`` reaches ~200 unbalanced and the remainder's margin
 
 What is certified
 -----------------
-``N = 1``: asymptotic stability of the linearised loop for parameters that
-vary arbitrarily from tick to tick inside the box (the gains are those in
-force when the command is computed).  ``N > 1``: the same for parameters
-that are constant within each sensor frame and vary arbitrarily from frame
-to frame (the lifted map is only defined for frame-wise constant
-parameters; a tick-wise variation inside a frame is not covered).  The
-vertex matrices are floating-point evaluations of the plant; the
+:func:`certify_box` and :func:`certified_kd_max` take ``time_variation``:
+
+``"tick"`` (default)
+    the parameters may change arbitrarily at *every servo tick* (the force
+    is sampled every tick), and on the cone the rotation factor of every
+    command is covered for *every force history* in the box (the turn from
+    a sample to the application of its command depends on the forces of
+    all ticks in between).  Certified on the periodic tick model of
+    :mod:`analysis.tickwise` (one Lyapunov matrix per tick of the sensor
+    frame).  This is what the force of a real user does.
+``"frame"``
+    the lifted frame model above: parameters constant within each sensor
+    frame (``N`` ticks), arbitrary from frame to frame; on the cone the
+    rotation factor is evaluated at the *current* force, i.e. the force is
+    assumed constant from each sample to the application of its command.
+    Neither assumption holds for a real user's force: the path's
+    certificate then covers less than the tick-wise variation (a switching
+    sequence of 1 and 4 N inside frames destabilises path/perfect from
+    ``k_d = 0.1030``, below the frame-wise switching bound 0.10415), and on
+    the cone with ``d = 10`` a pattern of 8 ticks at 0.5 and 17 at 2 N m
+    grows 0.99042 per tick where the worst frozen vertex grows 0.98703
+    (``k_d = 0.7974``).  Kept for comparison; :attr:`RobustCertificate.assumption`
+    states it.
+
+The vertex matrices are floating-point evaluations of the plant; the
 certificate is exact for those matrices (and, for a non-polynomial family,
-for the sampled remainder around them).
+for the sampled remainder around them).  Every claim is about the
+*linearised* loop.
 
 Examples
 --------
@@ -197,6 +216,7 @@ __all__ = [
     "certified_kd_max",
     "BOX_PARAMETERS",
     "FORMULATIONS",
+    "TIME_VARIATIONS",
 ]
 
 _EPS = np.finfo(float).eps
@@ -1001,14 +1021,19 @@ class RobustCertificate:
         The SDP result on the polytope's vertices, in the balanced
         coordinates of :attr:`polytope` (``x_b = D^-1 x``); :attr:`P` is the
         certificate in the plant's own coordinates.
-    polytope : BernsteinPolytope
-        Vertices of the balanced family, box, degrees, scaling ``D``.
+    polytope : BernsteinPolytope or analysis.tickwise.TickFamily
+        Vertices of the balanced family (lifted, or per tick phase), box,
+        scaling.
     time_variation : {"tick-wise", "frame-wise"}
-        ``"tick-wise"`` (``N = 1``): parameters may change every servo tick;
-        ``"frame-wise"`` (``N > 1``, lifted model): constant within a sensor
+        ``"tick-wise"``: the parameters may change at every servo tick;
+        ``"frame-wise"`` (lifted model, ``N > 1``): constant within a sensor
         frame, arbitrary from frame to frame.
     dt : float
         Sampling time of the certified model (s).
+    assumption : str
+        What the claim assumes beyond the box and the linearisation
+        (``"none"`` when nothing): the frame-wise constancy, and on the cone
+        how the force's history enters the rotation factor.
     """
 
     status: str
@@ -1016,9 +1041,10 @@ class RobustCertificate:
     user: str
     k_d: float
     certificate: LyapunovCertificate
-    polytope: BernsteinPolytope
+    polytope: object
     time_variation: str
     dt: float
+    assumption: str = "none"
 
     @property
     def certified(self):
@@ -1030,11 +1056,22 @@ class RobustCertificate:
         """Lyapunov matrix (or matrices) in the plant's coordinates.
 
         ``P = D^-1 Pb D^-1`` from the balanced certificate ``Pb``; None
-        without a point.
+        without a point.  For a tick-wise certificate a dict: phase (or
+        ``(phase, vertex)``) to the matrix of that phase's state.
         """
         Pb = self.certificate.P
+        if Pb is None:
+            return None
+        if isinstance(Pb, dict):
+            scs = getattr(self.polytope, "scalings", ())
+            out = {}
+            for key, M in Pb.items():
+                i = key if isinstance(key, (int, np.integer)) else key[0]
+                sc = scs[i] if scs else np.ones(M.shape[0])
+                out[key] = M / (sc[:, None] * sc[None, :])
+            return out
         sc = self.polytope.scaling
-        if Pb is None or sc is None:
+        if sc is None:
             return Pb
         return Pb / (sc[:, None] * sc[None, :])
 
@@ -1048,14 +1085,18 @@ class RobustCertificate:
                 "constant within each sensor frame and changing arbitrarily "
                 "from frame to frame")
         hull = "" if self.polytope.exact else (
-            " (over-bounded by the Bernstein hull: conservative)"
+            " (over-bounded: conservative)"
             if self.polytope.polynomial else
             f" (Bernstein approximation plus a sampled remainder bound "
             f"{self.polytope.remainder:.2g}: numerical enclosure)")
+        history = getattr(self.polytope, "history", "")
+        extra = f"; {history}" if history else ""
+        assume = "" if self.assumption == "none" else \
+            f"; ASSUMES {self.assumption}"
         return (f"linearised {self.task}/{self.user} loop with k_d = "
                 f"{self.k_d:g} asymptotically stable for "
                 f"{box or 'fixed parameters'} "
-                f"{when}{hull}")
+                f"{when}{hull}{extra}{assume}")
 
 
 def _design_keywords(task, user, params):
@@ -1192,6 +1233,34 @@ def plant_polytope(task, user, *, k_d, box, rtol=1e-8, balance=False,
         **{**poly.__dict__, "scaling": sc})
 
 
+#: ``time_variation`` values of :func:`certify_box` and :func:`certified_kd_max`.
+TIME_VARIATIONS = ("tick", "frame")
+
+
+def _check_time_variation(time_variation):
+    if time_variation not in TIME_VARIATIONS:
+        raise ValueError(f"time_variation={time_variation!r} is not one of "
+                         f"{TIME_VARIATIONS}")
+    return time_variation
+
+
+def _frame_assumption(task, user, kw):
+    """The assumptions of the lifted (frame-wise) model, as one phrase."""
+    from symbolic.derive import rotating_frame
+
+    variation, dt = _time_variation_dt(task, user, kw)
+    parts = []
+    if variation == "frame-wise":
+        parts.append("the parameters constant within each sensor frame (the "
+                     "force is sampled every servo tick: tick-wise variation "
+                     "is not covered)")
+    if rotating_frame(task, user).rotates:
+        parts.append("the force constant from each sample to the application "
+                     "of its command (the rotation factor uses the current "
+                     "force; a varying force's history is not covered)")
+    return " and ".join(parts) if parts else "none"
+
+
 def _time_variation_dt(task, user, kw):
     from symbolic import structure_of
 
@@ -1214,7 +1283,7 @@ def _solver_for(formulation):
 
 
 def certify_box(task, user, *, k_d, box, formulation="common",
-                solver="CLARABEL", margin=1e-7, **params):
+                solver="CLARABEL", margin=1e-7, time_variation="tick", **params):
     """Certify the fixture loop over a box of time-varying parameters.
 
     Parameters
@@ -1227,39 +1296,66 @@ def certify_box(task, user, *, k_d, box, formulation="common",
         ``name -> (lo, hi)``, see :func:`plant_polytope`.
     formulation : {"common", "poly"}, optional
         Common quadratic (:func:`common_lyapunov`) or poly-quadratic
-        (:func:`poly_lyapunov`) Lyapunov function.
+        (:func:`poly_lyapunov`) Lyapunov function (periodic ones for
+        ``time_variation="tick"``, :func:`analysis.tickwise.periodic_lyapunov`).
     solver, margin
         As for :func:`common_lyapunov`.
+    time_variation : {"tick", "frame"}, optional
+        ``"tick"`` (default): the parameters may change at every servo tick,
+        the cone's rotation factor over every force history
+        (:mod:`analysis.tickwise`).  ``"frame"``: the lifted model, which
+        assumes them constant within each sensor frame and (cone) the force
+        constant from sample to application; the result's ``assumption``
+        says so.
     **params
         Other plant keywords (default :func:`models.params.paper_design`).
 
     Returns
     -------
     RobustCertificate
-        ``.claim`` states what a ``"certified"`` status means.
+        ``.claim`` states what a ``"certified"`` status means,
+        ``.assumption`` what it assumes.
 
     Raises
     ------
     ValueError, TypeError
         As for :func:`plant_polytope`; ValueError for an unknown
-        formulation.
+        formulation or time variation.
 
     Examples
     --------
     >>> r = certify_box("path", "perfect", k_d=0.05, box={"force": (1.0, 4.0)})
-    >>> r.status, r.time_variation
-    ('certified', 'frame-wise')
+    >>> r.status, r.time_variation, r.assumption
+    ('certified', 'tick-wise', 'none')
+    >>> f = certify_box("path", "perfect", k_d=0.05, box={"force": (1.0, 4.0)},
+    ...                 time_variation="frame")
+    >>> f.time_variation, f.assumption.startswith("the parameters constant")
+    ('frame-wise', True)
     """
     solve = _solver_for(formulation)
+    _check_time_variation(time_variation)
+    kw = _design_keywords(task, user, params)
+    if time_variation == "tick":
+        from .tickwise import periodic_lyapunov, tick_family
+
+        fam = tick_family(task, user, k_d=k_d, box=box, **params)
+        cert = periodic_lyapunov(fam.phases, formulation=formulation,
+                                 solver=solver, margin=margin)
+        return RobustCertificate(
+            status=cert.status, task=task, user=user, k_d=float(k_d),
+            certificate=cert, polytope=fam, time_variation="tick-wise",
+            dt=fam.dt, assumption="none")
     poly = plant_polytope(task, user, k_d=k_d, box=box, balance=True,
                           **params)
     cert = solve(poly.vertices, solver=solver, margin=margin,
                  perturbation=poly.remainder)
-    kw = _design_keywords(task, user, params)
+    for name in box:
+        kw.pop(name, None)
     variation, dt = _time_variation_dt(task, user, kw)
     return RobustCertificate(
         status=cert.status, task=task, user=user, k_d=float(k_d),
         certificate=cert, polytope=poly, time_variation=variation, dt=dt,
+        assumption=_frame_assumption(task, user, kw),
     )
 
 
@@ -1289,7 +1385,13 @@ class CertifiedKdMax:
     steps : tuple of (float, str)
         Every ``(k_d, status)`` evaluated, in order.
     certificate : RobustCertificate or None
-        The certificate at ``k_d_max``.
+        The certificate at ``k_d_max`` (its ``claim`` and ``assumption``
+        say what is proved).
+    time_variation : {"tick-wise", "frame-wise"}
+        Of the certified model (see :func:`certify_box`).
+    variation_assumption : str
+        What the certificates assume about the time variation (``"none"``
+        for ``time_variation="tick"``).
     assumption : str
         The monotonicity assumption of the search.
     """
@@ -1303,6 +1405,8 @@ class CertifiedKdMax:
     formulation: str
     steps: tuple
     certificate: RobustCertificate | None
+    time_variation: str = "tick-wise"
+    variation_assumption: str = "none"
     assumption: str = (
         "the certified set of k_d is an interval starting at the frozen "
         "lower bound; if not, k_d_max is still certified but may not be the "
@@ -1363,7 +1467,7 @@ def _frozen_bound(task, user, box, kw):
 
 def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
                      solver="CLARABEL", margin=1e-7, k_d_range=None,
-                     n_scan=8, **params):
+                     n_scan=8, time_variation="tick", **params):
     """Largest ``k_d`` certified stable over a box of time-varying parameters.
 
     Scan and bisection on ``k_d`` with :func:`certify_box` at each step.
@@ -1389,6 +1493,9 @@ def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
         assumed not certifiable and never evaluated).
     n_scan : int, optional
         Number of scan intervals (>= 2) before the bisection.
+    time_variation : {"tick", "frame"}, optional
+        As for :func:`certify_box` (default ``"tick"``: every servo tick,
+        every force history).
     **params
         Other plant keywords (default :func:`models.params.paper_design`).
 
@@ -1436,6 +1543,7 @@ def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
             or n_scan < 2:
         raise ValueError(f"n_scan={n_scan!r} must be an integer >= 2")
     _solver_for(formulation)
+    _check_time_variation(time_variation)
     box = _check_box(box, params)
     kw = _design_keywords(task, user, params)
     for name in box:
@@ -1456,23 +1564,36 @@ def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
     def certify(k_d):
         return certify_box(task, user, k_d=k_d, box=box,
                            formulation=formulation, solver=solver,
-                           margin=margin, **kw)
+                           margin=margin, time_variation=time_variation, **kw)
 
+    if time_variation == "tick":
+        variation, assumed = "tick-wise", "none"
+    else:
+        variation = _time_variation_dt(task, user, kw)[0]
+        assumed = _frame_assumption(task, user, kw)
     if hi <= lo:
         return CertifiedKdMax(task, user, None, hi, float(k_d_tol), bound,
-                              formulation, (), None)
+                              formulation, (), None, variation, assumed)
     best, upper, best_res, steps = _bisect_certified(
         certify, lo, hi, tol=float(k_d_tol), n_scan=int(n_scan))
     if best is not None:
         # re-verify the final certificate on freshly evaluated vertices
-        poly = plant_polytope(task, user, k_d=best, box=box, balance=True,
-                              **kw)
-        if not check_lyapunov(poly.vertices, best_res.certificate.P,
-                              perturbation=poly.remainder).ok:
+        if time_variation == "tick":
+            from .tickwise import check_periodic, tick_family
+
+            fam = tick_family(task, user, k_d=best, box=box, **kw)
+            ok = check_periodic(fam.phases, best_res.certificate.P).ok
+        else:
+            poly = plant_polytope(task, user, k_d=best, box=box, balance=True,
+                                  **kw)
+            ok = check_lyapunov(poly.vertices, best_res.certificate.P,
+                                perturbation=poly.remainder).ok
+        if not ok:
             raise RuntimeError(  # pragma: no cover - would be a bug
                 f"the certificate at k_d={best:g} fails its re-check")
     return CertifiedKdMax(
         task=task, user=user, k_d_max=best, k_d_upper=upper,
         k_d_tol=float(k_d_tol), frozen_bound=bound, formulation=formulation,
-        steps=tuple(steps), certificate=best_res,
+        steps=tuple(steps), certificate=best_res, time_variation=variation,
+        variation_assumption=assumed,
     )

@@ -407,19 +407,38 @@ def test_balanced_polytope_is_an_exact_similarity():
     Ab = A * sc[None, None, :] / sc[None, :, None]
     assert np.linalg.norm(Ab, 2, axis=(1, 2)).max() < 0.1 * np.linalg.norm(
         A, 2, axis=(1, 2)).max()
-    r = certify_box("rcm", "perfect", k_d=0.99, box=box)
+    r = certify_box("rcm", "perfect", k_d=0.99, box=box, time_variation="frame")
     assert r.certified
     _independent_check(A, r.P, _pairs(2, False))  # plant coordinates
 
 
 def test_certify_box_claim_and_semantics():
+    # default: every servo tick (the force is sampled every tick), no assumption
     r = certify_box("path", "perfect", k_d=0.05, box={"force": (1.0, 4.0)})
+    assert r.certified and r.time_variation == "tick-wise" and r.assumption == "none"
+    assert r.dt == pytest.approx(1 / 300)
+    assert "every servo tick" in r.claim and "ASSUMES" not in r.claim
+    # the lifted model states what it assumes, in the object and the claim
+    r = certify_box("path", "perfect", k_d=0.05, box={"force": (1.0, 4.0)},
+                    time_variation="frame")
     assert r.certified and r.time_variation == "frame-wise"
     assert r.dt == pytest.approx(1 / 30)
+    assert "constant within each sensor frame" in r.assumption
     assert "frame" in r.claim and "force in [1, 4]" in r.claim
+    assert "ASSUMES the parameters constant within each sensor frame" in r.claim
     r = certify_box("path", "perfect", k_d=0.05, box={"force": (1.0, 4.0)},
-                    sensor_period=1 / 300, sensor_latency=0.0)
+                    sensor_period=1 / 300, sensor_latency=0.0, time_variation="frame")
     assert r.time_variation == "tick-wise" and "every servo tick" in r.claim
+    assert r.assumption == "none"  # the path at the servo rate: the lifted model is the tick model
+    # the cone's lifted model uses the current force in its rotation factor
+    r = certify_box("rcm", "perfect", k_d=0.5, box={"force": (0.1, 0.4)},
+                    time_variation="frame")
+    assert "force constant from each sample to the application" in r.assumption
+    assert "ASSUMES" in r.claim
+    r = certify_box("rcm", "perfect", k_d=0.5, box={"force": (0.1, 0.4)})
+    assert r.assumption == "none" and "every force history" in r.claim
+    with pytest.raises(ValueError, match="time_variation='frames'"):
+        certify_box("rcm", "perfect", k_d=0.5, box={}, time_variation="frames")
 
 
 # --------------------------------------------------------------------------
@@ -462,25 +481,33 @@ def test_certified_kd_closed_form_scalar_loop(formulation):
     ("rcm", {"force": (0.1, 0.4)}),
     ("path", {"force": (1.0, 4.0)}),
 ])
-def test_certified_bound_never_exceeds_frozen_bound(task, box):
+@pytest.mark.parametrize("variation", ["tick", "frame"])
+def test_certified_bound_never_exceeds_frozen_bound(task, box, variation):
     import symbolic
 
     from models.params import paper_design
 
     frozen = _frozen_upper(task, "perfect", box)
-    common = certified_kd_max(task, "perfect", box=box, formulation="common")
-    poly = certified_kd_max(task, "perfect", box=box, formulation="poly")
+    common = certified_kd_max(task, "perfect", box=box, formulation="common",
+                              time_variation=variation)
+    poly = certified_kd_max(task, "perfect", box=box, formulation="poly",
+                            time_variation=variation)
     for r in (common, poly):
         assert r.k_d_max is not None
         assert r.k_d_max < frozen  # certified <= exact frozen, every vertex
         assert r.frozen_bound[1] == pytest.approx(frozen, abs=1e-12)
+        assert r.variation_assumption == r.certificate.assumption
     # re-check the common certificate on plant matrices built here at many
-    # forces of the box (any member of the family must satisfy it)
+    # forces of the box (any member of the family must satisfy it; for the
+    # tick-wise certificate its frame-start matrix P_0 on the lifted frame
+    # map, which the chain of per-tick inequalities implies)
     kw = paper_design(task, "perfect", k_d=common.k_d_max)
     del kw["force"]
     A = symbolic.plant_arrays(task, "perfect",
                               force=np.linspace(*box["force"], 21), **kw).A
-    _independent_check(A, common.certificate.P, _pairs(len(A), False))
+    P = common.certificate.P
+    P = P[0] if isinstance(P, dict) else P
+    _independent_check(A, P, _pairs(len(A), False))
     # the poly-quadratic function contains the common one
     assert poly.k_d_max >= common.k_d_max - 1e-12
 
