@@ -24,6 +24,15 @@ simulation
 memory
     Peak traced memory (:mod:`tracemalloc`) of a ``--memory-n`` squared
     (default 1000 x 1000) map of the same task, boundary included.
+start-up
+    :mod:`bench.startup`, each a fresh process with a private derivation
+    cache, best of ``--startup-repeat`` (default 3): ``main_job_s``, the
+    README's main job ``gain_map.py --out DIR`` (``--n`` from
+    ``--main-job-n``, default 200) with a warm cache, and
+    ``main_job_uncached_s`` with an empty one (one run); ``cli_cold_s``,
+    program name -> seconds of ``stable_kd.py`` and ``margins.py`` (path,
+    human, ``--json``) with a warm cache, and ``cli_uncached_s`` with an
+    empty one.
 
 ``--json`` prints one JSON object; every timing (batched and baseline) is
 the best of ``--repeat`` runs (default 3; the simulation's of
@@ -185,6 +194,16 @@ def bench_memory(n):
             "memory_map_seconds": dt}
 
 
+def bench_startup(main_job_n, repeat):
+    """Fresh-process timings (:mod:`bench.startup`): the README's main job
+    and the command-line programs, warm and with an empty derivation cache."""
+    from bench.startup import cli_times, main_job_times
+
+    out = main_job_times(n=main_job_n, repeat=repeat)
+    out.update(cli_times(repeat=repeat))
+    return out
+
+
 def main(argv=None):
     p = Parser(prog="bench.py", description=__doc__.splitlines()[0])
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -205,17 +224,23 @@ def main(argv=None):
                    help="best of N for the simulation (default 7: its batch runs "
                         "five times longer than its baseline, and on a shared "
                         "machine needs more tries to see an undisturbed run)")
+    p.add_argument("--main-job-n", type=int, default=200,
+                   help="map side of the timed main job, gain_map.py --n (default 200, "
+                        "the README's)")
+    p.add_argument("--startup-repeat", type=int, default=3,
+                   help="best of N for the fresh-process timings (default 3)")
     add_progress_option(p)
     args = p.parse_args(argv)
     for opt in ("map_n", "baseline_cells", "kd_points", "kd_baseline_points",
-                "sim_batch", "sim_baseline", "memory_n", "repeat", "sim_repeat"):
-        lo = 2 if opt in ("map_n", "memory_n") else 1
+                "sim_batch", "sim_baseline", "memory_n", "repeat", "sim_repeat",
+                "main_job_n", "startup_repeat"):
+        lo = 2 if opt in ("map_n", "memory_n", "main_job_n") else 1
         if getattr(args, opt) < lo:
             p.error(f"--{opt.replace('_', '-')}={getattr(args, opt)} is outside [{lo}, inf)")
     if not args.sim_duration > 0:
         p.error(f"--sim-duration={args.sim_duration} is outside (0, inf) s")
     out = {}
-    with warnings.catch_warnings(), progress_bar(progress_wanted(args), total=4,
+    with warnings.catch_warnings(), progress_bar(progress_wanted(args), total=5,
                                                  desc="bench", unit="benchmark") as bar:
         warnings.simplefilter("ignore", UserWarning)
         bar.set_postfix_str("gain map")
@@ -232,6 +257,9 @@ def main(argv=None):
         bar.update(1)
         bar.set_postfix_str("memory")
         out.update(bench_memory(args.memory_n))
+        bar.update(1)
+        bar.set_postfix_str("start-up")
+        out.update(bench_startup(args.main_job_n, args.startup_repeat))
         bar.update(1)
     out["blas_threads"] = _blas_threads()
     out["machine"] = {"cpu_count": os.cpu_count(), "python": platform.python_version(),

@@ -59,15 +59,17 @@ from analysis._cli import (  # noqa: E402
 from analysis.gainmap import AXES, gain_map, save_gain_map  # noqa: E402
 from analysis.io import OutputSet  # noqa: E402
 from models.params import TASKS, USERS, paper_design  # noqa: E402
+from symbolic.cache import prepare  # noqa: E402
 
 DEFAULT_N = 200
 
 
-def default_axes(task, user):
-    """Default (x, y) axes of a map: force and k_d around the paper design."""
+def default_axes(task, user, n=DEFAULT_N):
+    """Default (x, y) axes of a map: force and k_d around the paper design,
+    ``n`` cells each."""
     F0 = paper_design(task, user)["force"]
     kd_hi = 0.9995 if task == "rcm" else 0.4
-    return ("force", 0.25 * F0, 3.0 * F0, DEFAULT_N), ("k_d", 0.0, kd_hi, DEFAULT_N)
+    return ("force", 0.25 * F0, 3.0 * F0, n), ("k_d", 0.0, kd_hi, n)
 
 
 def _axis(text_values, option, parser):
@@ -93,6 +95,9 @@ def build_parser():
                         "default force over 0.25-3 x the paper force, N=200")
     p.add_argument("--y", nargs=4, metavar=("NAME", "LO", "HI", "N"),
                    help="y axis; default k_d over [0, 0.9995] (rcm) or [0, 0.4] (path)")
+    p.add_argument("--n", type=int, default=DEFAULT_N,
+                   help=f"cells per side of the default axes (default {DEFAULT_N}; "
+                        "--x and --y give their own N)")
     add_model_options(p, k_d=True, arm=True)
     p.add_argument("--method", choices=("auto", "eigvals", "polynomial"), default="auto",
                    help="spectral-radius method (default auto)")
@@ -112,10 +117,12 @@ def main(argv=None):
     tasks = [args.task] if args.task else list(TASKS)
     users = [args.user] if args.user else list(USERS)
     fixed_all = model_keywords(args)
+    if args.n < 2:
+        parser.error(f"--n={args.n} is outside [2, inf)")
     plans = []
     for task in tasks:
         for user in users:
-            dx, dy = default_axes(task, user)
+            dx, dy = default_axes(task, user, args.n)
             x = _axis(args.x, "--x", parser) if args.x else dx
             y = _axis(args.y, "--y", parser) if args.y else dy
             fixed = {k: v for k, v in fixed_all.items() if k not in (x[0], y[0])}
@@ -123,23 +130,28 @@ def main(argv=None):
             if clash:
                 parser.error(f"{option_for(clash[0])} is a map axis; drop it or "
                              f"choose another axis")
-            # validate everything before any work: a 2 x 2 map is cheap
-            try:
-                gain_map(task, user, x=x[:3] + (2,), y=y[:3] + (2,), boundary=False,
-                         method="eigvals", **fixed)
-                for name, ax, opt in ((x[0], x, "--x"), (y[0], y, "--y")):
-                    if ax[3] < 2:
-                        raise ValueError(f"{opt}: N={ax[3]} is outside [2, inf)")
-            except (ValueError, TypeError) as exc:
-                parser.error(_name_option(str(exc)))
             plans.append((task, user, x, y, fixed))
-
     workers = args.workers
     if workers is None:
         workers = min(2, os.cpu_count() or 1, len(plans))
     elif workers < 1:
         parser.error(f"--workers={workers} is outside [1, inf)")
     workers = min(workers, len(plans))
+    if workers > 1:
+        # the derivations missing from the disk cache, one per worker in
+        # parallel, before the checks below need them in this process
+        with worker_pool(workers) as pool:
+            prepare([p[:2] for p in plans], pool)
+    for task, user, x, y, fixed in plans:
+        # validate everything before any work: a 2 x 2 map is cheap
+        try:
+            gain_map(task, user, x=x[:3] + (2,), y=y[:3] + (2,), boundary=False,
+                     method="eigvals", **fixed)
+            for name, ax, opt in ((x[0], x, "--x"), (y[0], y, "--y")):
+                if ax[3] < 2:
+                    raise ValueError(f"{opt}: N={ax[3]} is outside [2, inf)")
+        except (ValueError, TypeError) as exc:
+            parser.error(_name_option(str(exc)))
     stems = [f"gain_map_{task}_{user}" for task, user, *_ in plans]
     files = [f"{st}{ext}" for st in stems for ext in (".png", ".csv", "_boundary.json")]
     # checked (and created) before any work; the maps' files are committed

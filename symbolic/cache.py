@@ -50,7 +50,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["NumericDerivation", "numeric_derivation", "cache_dir",
+__all__ = ["NumericDerivation", "numeric_derivation", "prepare", "cache_dir",
            "clear_cache", "ENV_DIR", "ENV_DISABLE"]
 
 #: Environment variable that overrides the cache folder.
@@ -79,7 +79,7 @@ class NumericDerivation:
         (:func:`symbolic.derive.numeric_rotation_factor`).
     beta_e_zero : bool
         ``linearise(task, user).beta_e == 0``.
-    source : {"memory", "disk", "derived"}
+    source : {"disk", "derived"}
         Where this process got it: derived in sympy (``"derived"``) or
         compiled from a cache entry (``"disk"``).
     """
@@ -310,6 +310,14 @@ def _derive(task, user):
     return coeff, rot, zero, payload
 
 
+def _check_names(task, user):
+    """symbolic.derive's checks and messages, without importing sympy."""
+    if task not in ("path", "rcm"):
+        raise ValueError(f"task={task!r} is not one of ('rcm', 'path')")
+    if user not in ("perfect", "human"):
+        raise ValueError(f"user={user!r} is not one of ('perfect', 'human')")
+
+
 @functools.lru_cache(maxsize=None)
 def numeric_derivation(task, user):
     """The numeric derivation of ``(task, user)``, from the on-disk cache
@@ -334,12 +342,7 @@ def numeric_derivation(task, user):
     >>> nd.rotation is None, nd.beta_e_zero
     (True, True)
     """
-    # checked before a file name is formed from them (the messages of
-    # symbolic.derive, without importing sympy)
-    if task not in ("path", "rcm"):
-        raise ValueError(f"task={task!r} is not one of ('rcm', 'path')")
-    if user not in ("perfect", "human"):
-        raise ValueError(f"user={user!r} is not one of ('perfect', 'human')")
+    _check_names(task, user)  # before a file name is formed from them
     folder = cache_dir()
     key = _key(task, user)
     if folder is not None:
@@ -350,3 +353,44 @@ def numeric_derivation(task, user):
     if folder is not None and payload is not None:
         _write(_path(folder, task, user), key, payload)
     return NumericDerivation(task, user, coeff, rot, zero, source="derived")
+
+
+def _prepare_one(task, user):
+    """Worker of :func:`prepare` (module level, so it pickles)."""
+    return numeric_derivation(task, user).source
+
+
+def prepare(pairs, executor=None):
+    """Make sure the cache holds the entries of ``pairs``, deriving the
+    missing ones in parallel on ``executor``.
+
+    A program about to use several derivations in several processes (the
+    gain maps of every task and user) calls this first: each missing pair
+    is derived once, in one worker, instead of one after the other in the
+    parent (and again in any worker that does not share its memory).
+
+    Parameters
+    ----------
+    pairs : iterable of (task, user)
+    executor : concurrent.futures.Executor, optional
+        Process pool to derive on; without one, or with the cache disabled
+        (a worker could not hand its functions back), the pairs are derived
+        in this process.
+
+    Returns
+    -------
+    dict
+        ``(task, user) ->`` ``"disk"`` (a valid entry was there, or this
+        process holds the derivation) or ``"derived"`` (derived now).
+    """
+    pairs = list(dict.fromkeys(tuple(p) for p in pairs))
+    folder = cache_dir()
+    if folder is None or executor is None:
+        return {p: numeric_derivation(*p).source for p in pairs}
+    for p in pairs:  # checked before a file name is formed from them
+        _check_names(*p)
+    missing = [p for p in pairs if _read(_path(folder, *p), _key(*p)) is None]
+    futures = [executor.submit(_prepare_one, *p) for p in missing]
+    for f in futures:
+        f.result()
+    return {p: ("derived" if p in missing else "disk") for p in pairs}

@@ -12,6 +12,8 @@ import json
 import math
 import os
 
+import pytest
+
 KEYS = (
     "gain_map_cells_per_s", "baseline_cells_per_s", "gain_map_speedup",
     "kd_interval_points_per_s", "kd_interval_baseline_points_per_s",
@@ -22,6 +24,7 @@ KEYS = (
 )
 
 
+@pytest.mark.slow  # fresh processes with empty derivation caches: ~20 s
 def test_bench_json_smoke():
     path = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", "bench.py")
     spec = importlib.util.spec_from_file_location("_script_bench", path)
@@ -32,7 +35,8 @@ def test_bench_json_smoke():
         rc = mod.main(["--json", "--map-n", "12", "--baseline-cells", "4",
                        "--kd-points", "6", "--kd-baseline-points", "1",
                        "--sim-batch", "3", "--sim-baseline", "1", "--sim-duration", "0.2",
-                       "--memory-n", "16", "--repeat", "1", "--sim-repeat", "1"])
+                       "--memory-n", "16", "--repeat", "1", "--sim-repeat", "1",
+                       "--main-job-n", "4", "--startup-repeat", "1"])
     assert rc == 0
     out = json.loads(buf.getvalue())  # exactly one JSON object
     for key in KEYS:
@@ -43,3 +47,11 @@ def test_bench_json_smoke():
     assert out["kd_interval_vs_baseline_max_abs_diff"] < 2e-9  # two 1e-9 tolerances
     assert out["gain_map_cells"] == 144 and out["memory_map_cells"] == 256
     assert out["blas_threads"] == int(os.environ["OPENBLAS_NUM_THREADS"])
+    # fresh-process timings: the main job and the programs, warm and uncached
+    for key in ("main_job_s", "main_job_uncached_s"):
+        assert isinstance(out[key], float) and math.isfinite(out[key]) and out[key] > 0, key
+    assert out["main_job_n"] == 4
+    for key in ("cli_cold_s", "cli_uncached_s"):
+        assert set(out[key]) == {"stable_kd.py", "margins.py"}, key
+        assert all(isinstance(v, float) and math.isfinite(v) and v > 0
+                   for v in out[key].values()), key

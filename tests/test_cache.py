@@ -249,6 +249,7 @@ def test_concurrent_writers_and_readers_never_see_a_partial_entry(tmp_path):
     assert [p.name for p in folder.iterdir()] == ["derivation-path-perfect.json"]
 
 
+@pytest.mark.slow  # three processes run the sympy derivation
 def test_concurrent_processes_derive_into_one_valid_entry(tmp_path):
     # two processes that find no entry both derive and write; each uses its
     # own derivation, and the entry left is whole and valid for a third
@@ -270,22 +271,41 @@ def test_concurrent_processes_derive_into_one_valid_entry(tmp_path):
     assert [p.name for p in folder.iterdir()] == ["derivation-path-perfect.json"]
 
 
-def test_warm_analysis_imports_neither_sympy_nor_control_nor_cvxpy(tmp_path):
+def test_warm_analysis_imports_neither_sympy_nor_control_nor_cvxpy(fresh):
     # a stable-set computation with a warm cache needs none of the heavy
     # imports (python-control ~1-2 s, cvxpy ~0.7 s, sympy ~0.4 s plus the
     # derivation); they load where their objects are built
-    env = dict(os.environ, PYTHONPATH=str(ROOT), **{cache.ENV_DIR: str(tmp_path / "c")})
+    cache.numeric_derivation("rcm", "human")  # fills the entry
+    env = dict(os.environ, PYTHONPATH=str(ROOT), **{cache.ENV_DIR: str(fresh)})
     env.pop(cache.ENV_DISABLE, None)
     code = ("import sys, analysis, analysis._cli, symbolic, models\n"
             "from analysis.stability import stable_kd_intervals\n"
             "r = stable_kd_intervals('rcm', 'human')\n"
             "print(sorted(m for m in ('sympy', 'control', 'cvxpy', 'matplotlib')"
             " if m in sys.modules), r.intervals[0][1] > 0)\n")
-    first = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                           env=env, timeout=300)
-    assert first.returncode == 0, first.stderr
-    assert "sympy" in first.stdout  # cold: derived (and stored)
     warm = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           env=env, timeout=300)
     assert warm.returncode == 0, warm.stderr
     assert warm.stdout.split() == ["[]", "True"]
+
+
+def test_prepare_derives_the_missing_entries_on_a_pool(fresh):
+    from concurrent.futures import ProcessPoolExecutor
+
+    pairs = [("path", "perfect"), ("path", "human"), ("path", "perfect")]
+    cache.numeric_derivation("path", "human")  # one entry already there
+    with ProcessPoolExecutor(2) as pool:
+        got = cache.prepare(pairs, pool)
+    assert got == {("path", "perfect"): "derived", ("path", "human"): "disk"}
+    assert _entry(fresh).is_file()
+    assert _reload().source == "disk"  # written by a worker, valid here
+    with ProcessPoolExecutor(2) as pool:
+        assert set(cache.prepare(pairs, pool).values()) == {"disk"}
+    with pytest.raises(ValueError, match="user='robot'"):
+        cache.prepare([("path", "robot")], None)
+
+
+def test_prepare_without_a_pool_or_cache_derives_here(fresh, monkeypatch):
+    monkeypatch.setenv(cache.ENV_DISABLE, "1")
+    assert cache.prepare([("path", "perfect")]) == {("path", "perfect"): "derived"}
+    assert not fresh.exists()

@@ -43,6 +43,7 @@ def extras():
     return {(r.variant, r.task): r for r in operator_extras_effect(resolution=0.005)}
 
 
+@pytest.mark.slow
 def test_full_simulator_at_the_paper_designs():
     res = validate_boundaries([MK("path", "perfect"), MK("path", "human"),
                                MK("rcm", "perfect"), MK("rcm", "human")],
@@ -69,6 +70,7 @@ def test_full_simulator_at_the_paper_designs():
     assert s["model"] == "full" and s["max_nonconservative"] > 0
 
 
+@pytest.mark.slow
 def test_operator_extras_one_at_a_time(extras):
     assert {v for v, _ in extras} == set(OPERATOR_VARIANTS)
     for task in ("path", "rcm"):
@@ -151,6 +153,7 @@ def test_bad_arguments():
     assert paper_design("rcm", "human")["c"] == 5.0  # the docstring's c
 
 
+@pytest.mark.slow
 def test_script_full_model(tmp_path):
     script = os.path.join(ROOT, "scripts", "validate.py")
     bad = subprocess.run([sys.executable, script, "--extras"], capture_output=True,

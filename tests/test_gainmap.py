@@ -638,6 +638,22 @@ def test_gain_map_script_json_and_files(tmp_path, capsys):
         "gain_map_path_perfect_boundary.json"]  # the set's manifest (analysis.io)
 
 
+def test_gain_map_script_n_sets_the_default_axes(tmp_path, capsys):
+    # reference: the documented default axes, force over 0.25-3 x the
+    # paper's force and k_d over [0, 0.4] on the path
+    from models.params import paper_design
+
+    script = _load_script("gain_map")
+    rc = script.main(["--task", "path", "--user", "perfect", "--n", "3", "--out",
+                      str(tmp_path), "--json", "--no-progress"])
+    assert rc == 0
+    obj = json.loads(capsys.readouterr().out)
+    F0 = paper_design("path", "perfect")["force"]
+    assert [b["x"] for b in obj["boundary"]] == pytest.approx([0.25 * F0, 1.625 * F0, 3 * F0])
+    with open(tmp_path / "gain_map_path_perfect.csv") as f:
+        assert len(f.read().strip().splitlines()) == 1 + 9  # header, 3 x 3 cells
+
+
 def test_gain_map_script_several_maps_keyed(tmp_path, capsys):
     script = _load_script("gain_map")
     rc = script.main(["--task", "rcm", "--x", "force", "0.1", "0.3", "3",
@@ -657,6 +673,7 @@ def test_gain_map_script_several_maps_keyed(tmp_path, capsys):
     (["--servo-delay", "0.001"], "--servo-delay"),
     (["--k-d", "0.1"], "--k-d"),  # k_d is the default y axis
     (["--task", "cone"], "--task"),
+    (["--n", "1"], "--n"),
 ])
 def test_gain_map_script_bad_options_exit_2(argv, option, capsys, tmp_path):
     script = _load_script("gain_map")

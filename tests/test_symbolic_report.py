@@ -8,6 +8,7 @@ import pytest
 from symbolic.report import DERIVATION_PATH, derivation_markdown, write_derivation
 
 
+@pytest.mark.slow  # the whole sympy derivation and report: ~9 s
 def test_committed_derivation_equals_regenerated(tmp_path):
     text = derivation_markdown()
     committed = Path(DERIVATION_PATH).read_text(encoding="utf-8")

@@ -238,12 +238,17 @@ def test_plot_returns_artists(coarse):
     assert axes[0].get_xlim() == (0.0, 1.0)
 
 
-def test_script_json_and_bad_option(tmp_path):
+def test_script_bad_option():
     script = os.path.join(ROOT, "scripts", "validate.py")
     bad = subprocess.run([sys.executable, script, "--points", "2"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--points" in bad.stderr
     assert len(bad.stderr.strip().splitlines()[-1]) > 0
+
+
+@pytest.mark.slow  # the ten coarse-grid cases in a new process
+def test_script_json(tmp_path):
+    script = os.path.join(ROOT, "scripts", "validate.py")
     ok = subprocess.run([sys.executable, script, "--grid", "coarse", "--resolution", "0.05",
                          "--points", "4", "--no-plot", "--json", "--out", str(tmp_path)],
                         capture_output=True, text=True)
