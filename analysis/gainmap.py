@@ -9,14 +9,22 @@ keyword                 meaning                     unit
 ``k_d``                 closed-loop gain, eq. (11)  1
 ``force``               user force (torque)         N (path), N m (rcm)
 ``c_tau``               non-preferred compliance    1
+``c``                   admittance gain             m/(N s), rad/(N m s)
 ``servo_period``        servo period ``T``          s
 ``servo_delay``         servo delay                 s (whole ticks)
+``sensor_period``       sensor frame period         s (whole ticks)
 ``sensor_latency``      sensor latency              s (whole frames)
 ``human_gain``          operator gain ``K_h``       N/m (path), N m/rad
 ``human_delay``         operator delay              s (whole ticks)
+``error_scale``         measured-error unit         1/m (path), 1/rad
+``arm_mass``            operator's arm mass         kg (human user)
+``arm_damping``         operator's arm damping      N s/m (human user)
+``arm_stiffness``       operator's arm stiffness    N/m (human user)
+``lever_arm``           cone: centre to hand        m
 ======================  ==========================  =====================
 
-with every other keyword fixed (default: :func:`models.params.paper_design`).
+(every keyword of :func:`symbolic.closed_loop` and the operator's arm), with
+every other keyword fixed (default: :func:`models.params.paper_design`).
 Each cell gets the spectral radius ``rho`` of the (lifted) closed-loop
 matrix, whether it is asymptotically stable (``rho < 1``), and the
 convergence time
@@ -52,6 +60,25 @@ Timing axes
   would make them fractional numbers of ticks at almost every ``T``, which
   the tick model does not represent.  It cannot be combined with a delay
   axis.
+* ``sensor_period`` as an axis is snapped to whole servo ticks and keeps the
+  sensor latency as a fixed number of frames; it cannot be combined with
+  ``servo_period`` or ``sensor_latency``.
+* The timing and arm keywords fix the model's structure or enter it as
+  scalars: a map is evaluated as one batched group per value of such an
+  axis.  The exact boundary is computed for every ``y`` that
+  :func:`analysis.stability.stable_intervals` scans (``k_d``, ``force``,
+  ``c_tau``, ``c``, ``human_gain``, ``error_scale``, the delays); for
+  ``y`` one of ``servo_period``, ``sensor_period`` or an arm keyword it is
+  not available (``GainMap.boundary_method`` says so).
+
+Design point
+------------
+``GainMap.paper_point`` is the design of the map's keywords (the paper's
+values of the two axis parameters, :func:`models.params.paper_design`; no
+operator arm: 0, lever arm 0.1 m; the fixed keywords elsewhere);
+``paper_point_spectral_radius`` and ``paper_point_in_map`` say whether that
+design is stable and whether it lies inside the map, so that a figure or a
+script never drops an unstable or off-map design silently.
 
 Examples
 --------
@@ -85,7 +112,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from models.params import paper_design
+from models.params import ARM_KEYWORDS, paper_design
 
 from .io import atomic_savefig, atomic_write_text, dumps
 from .plotting import plot_gain_map
@@ -111,21 +138,36 @@ __all__ = [
 ]
 
 
-#: Parameters that can be a map axis.
-AXES = ("k_d", "force", "c_tau", "servo_period", "servo_delay",
-        "sensor_latency", "human_gain", "human_delay")
+#: Parameters that can be a map axis: every keyword of the linear model.
+AXES = ("k_d", "force", "c_tau", "c", "servo_period", "servo_delay",
+        "sensor_period", "sensor_latency", "human_gain", "human_delay",
+        "error_scale") + ARM_KEYWORDS
 
 # Domain of each axis: (lo, lo_closed, hi, hi_closed).
 _DOMAIN = {
     "k_d": (0.0, True, 1.0, False),
     "force": (0.0, False, math.inf, False),
     "c_tau": (0.0, True, 1.0, True),
+    "c": (0.0, False, math.inf, False),
     "servo_period": (0.0, False, math.inf, False),
     "servo_delay": (0.0, True, math.inf, False),
+    "sensor_period": (0.0, False, math.inf, False),
     "sensor_latency": (0.0, True, math.inf, False),
     "human_gain": (0.0, True, math.inf, False),
     "human_delay": (0.0, True, math.inf, False),
+    "error_scale": (0.0, False, math.inf, False),
+    "arm_mass": (0.0, True, math.inf, False),
+    "arm_damping": (0.0, True, math.inf, False),
+    "arm_stiffness": (0.0, True, math.inf, False),
+    "lever_arm": (0.0, False, math.inf, False),
 }
+
+#: Axes evaluated as one group per value (scalars of symbolic.plant_arrays).
+_SCALAR_AXES = _TIMING + ARM_KEYWORDS
+
+#: ``y`` axes with an exact boundary (scanned by analysis.stability).
+_BOUNDARY_AXES = ("k_d", "force", "c_tau", "c", "human_gain", "error_scale",
+                  "servo_delay", "sensor_latency", "human_delay")
 
 
 _LN100 = math.log(100.0)
@@ -146,6 +188,8 @@ def parameter_unit(name, task):
         "human_gain": "N m/rad" if task == "rcm" else "N/m",
         "c": "rad/(N m s)" if task == "rcm" else "m/(N s)",
         "error_scale": "1/rad" if task == "rcm" else "1/m",
+        "arm_mass": "kg", "arm_damping": "N s/m", "arm_stiffness": "N/m",
+        "lever_arm": "m",
     }
     if name not in units:
         raise ValueError(f"name={name!r} is not one of {', '.join(units)}")
@@ -233,7 +277,30 @@ def _axis_values(name, lo, hi, n, params):
     if name == "sensor_latency":
         ticks = _whole_ticks(name, lo, hi, n, params["sensor_period"])
         return ticks * params["sensor_period"]
+    if name == "sensor_period":
+        ticks = _whole_ticks(name, lo, hi, n, params["servo_period"])
+        ticks = ticks[ticks >= 1]
+        if ticks.size == 0:
+            raise ValueError(f"sensor_period range [{lo:g}, {hi:g}] s holds no "
+                             f"whole multiple >= 1 of {params['servo_period']:g} s")
+        return ticks * params["servo_period"]
     return np.linspace(lo, hi, n)
+
+
+def _at_axis_value(p, name, value, st0):
+    """Set one scalar axis value in the keywords ``p`` (in place).
+
+    ``servo_period`` keeps every delay in ticks, ``sensor_period`` keeps the
+    latency in frames (``st0``: the tick counts of the fixed timing).
+    """
+    if name == "servo_period":
+        p.update(_timing_at_period(float(value), st0))
+    elif name == "sensor_period":
+        p["sensor_period"] = float(value)
+        p["sensor_latency"] = st0.latency_frames * float(value)
+    else:
+        p[name] = float(value)
+    return p
 
 
 def _timing_counts(params):
@@ -298,6 +365,11 @@ class GainMap:
         (:func:`models.params.paper_design`).
     method : str
         How the cells were evaluated.
+    paper_point_spectral_radius : float
+        Spectral radius of the design at ``paper_point`` with the map's fixed
+        keywords (>= 1: the design is unstable).
+    paper_point_in_map : bool
+        True when ``paper_point`` lies inside the map's axis ranges.
     """
 
     task: str
@@ -317,6 +389,8 @@ class GainMap:
     fixed: MappingProxyType
     paper_point: tuple
     method: str
+    paper_point_spectral_radius: float = math.nan
+    paper_point_in_map: bool = True
 
     def __reduce__(self):
         # picklable (a worker process returns it; scripts/gain_map.py): the
@@ -329,6 +403,28 @@ class GainMap:
     def shape(self):
         """``(ny, nx)``."""
         return self.stable.shape
+
+    @property
+    def paper_point_stable(self):
+        """True when the design at ``paper_point`` is stable."""
+        return bool(self.paper_point_spectral_radius < 1.0)
+
+    def paper_point_warning(self):
+        """One line on an unstable or off-map design point, else None."""
+        px, py = self.paper_point
+
+        def unit(u):
+            return "" if u == "1" else f" {u}"
+
+        where = (f"({self.x_name} = {px:g}{unit(self.x_unit)}, "
+                 f"{self.y_name} = {py:g}{unit(self.y_unit)})")
+        parts = []
+        if not self.paper_point_stable:
+            parts.append(f"the design point {where} is UNSTABLE (spectral radius "
+                         f"{self.paper_point_spectral_radius:.4g})")
+        if not self.paper_point_in_map:
+            parts.append(f"the design point {where} lies outside the map")
+        return "; ".join(parts) or None
 
     def boundary_dict(self):
         """JSON-ready boundary: x_name, y_name, units, method, boundary list.
@@ -348,6 +444,9 @@ class GainMap:
             "fixed": {k: (v if isinstance(v, str) else float(v))
                       for k, v in self.fixed.items()},
             "paper_point": [float(v) for v in self.paper_point],
+            "paper_point_stable": self.paper_point_stable,
+            "paper_point_spectral_radius": float(self.paper_point_spectral_radius),
+            "paper_point_in_map": bool(self.paper_point_in_map),
         }
 
     def csv_text(self):
@@ -453,9 +552,10 @@ def _boundary(task, user, x_name, y_name, xs, ys, params):
     """Exact stable pieces in ``y`` at every ``x``; (tuple, method str)."""
     from analysis import stability
 
-    if y_name == "servo_period":
-        return (), ("not available: analysis.stability does not scan servo_period "
-                    "(delays held in whole ticks)")
+    if y_name not in _BOUNDARY_AXES:
+        return (), (f"not available: analysis.stability does not scan {y_name}"
+                    + (" (delays held in whole ticks)" if y_name == "servo_period"
+                       else ""))
     if {x_name, y_name} == {"force", "k_d"} and _through_loop_gain(task, user, params):
         return _boundary_fast(task, user, x_name, y_name, xs, params)
     st0 = _timing_counts(params)
@@ -463,10 +563,7 @@ def _boundary(task, user, x_name, y_name, xs, ys, params):
     for xv in xs:
         p = dict(params)
         p.pop(y_name, None)
-        if x_name == "servo_period":
-            p.update(_timing_at_period(float(xv), st0))
-        else:
-            p[x_name] = float(xv)
+        _at_axis_value(p, x_name, xv, st0)
         if y_name == "k_d":
             res = stability.stable_kd_intervals(task, user, **p)
         elif y_name in ("servo_delay", "sensor_latency", "human_delay"):
@@ -542,25 +639,41 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     chunk_cells = _check_count(chunk_cells, "chunk_cells")
     params = _resolve(task, user, fixed)
     names = (x[0], y[0])
-    if "servo_period" in names and ({"servo_delay", "human_delay", "sensor_latency"}
-                                    & set(names)):
+    if "servo_period" in names and ({"servo_delay", "human_delay", "sensor_latency",
+                                     "sensor_period"} & set(names)):
         raise ValueError(
-            "servo_period cannot be combined with a delay axis: with servo_period as "
-            "an axis the delays are held in whole ticks"
+            "servo_period cannot be combined with a delay or sensor_period axis: with "
+            "servo_period as an axis the delays are held in whole ticks"
+        )
+    if {"sensor_period", "sensor_latency"} <= set(names):
+        raise ValueError(
+            "sensor_period cannot be combined with a sensor_latency axis: with "
+            "sensor_period as an axis the latency is held in whole frames"
         )
     st0 = _timing_counts(params)  # validates the fixed timing
     xs = _axis_values(*x, params)
     ys = _axis_values(*y, params)
     nx, ny = xs.size, ys.size
-    paper = paper_design(task, user)
+    # the paper's values; it has no operator arm (0, lever arm 0.1 m: the
+    # linear model's defaults)
+    paper = dict(paper_design(task, user), arm_mass=0.0, arm_damping=0.0,
+                 arm_stiffness=0.0, lever_arm=0.1)
     paper_point = (float(paper[x[0]]), float(paper[y[0]]))
+    in_map = bool(xs[0] <= paper_point[0] <= xs[-1] and ys[0] <= paper_point[1] <= ys[-1])
+    pp = _at_axis_value(_at_axis_value(dict(params), x[0], paper_point[0], st0),
+                        y[0], paper_point[1], st0)
+    try:
+        paper_rho = float(_spectral_radius(task, user, method="eigvals",
+                                           **pp)[0])
+    except ValueError:  # e.g. a paper value off the whole-tick grid
+        paper_rho = math.nan
 
     rho = np.empty((ny, nx))
     step = np.empty((ny, nx))
     notes, n_fallback = set(), 0
     update, bar = _make_progress(progress, nx * ny, f"{task}/{user} map")
     try:
-        timing_axes = [i for i, nm in enumerate(names) if nm in _TIMING]
+        timing_axes = [i for i, nm in enumerate(names) if nm in _SCALAR_AXES]
         # groups: one per value of each timing axis (cells batched inside)
         if not timing_axes:
             groups = [(slice(None), slice(None), {})]
@@ -574,10 +687,7 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         for rows, cols, tvals in groups:
             p = dict(params)
             for name, val in tvals.items():
-                if name == "servo_period":
-                    p.update(_timing_at_period(float(val), st0))
-                else:
-                    p[name] = float(val)
+                _at_axis_value(p, name, val, st0)
             gx = xs[cols][None, :]
             gy = ys[rows][:, None]
             if x[0] not in tvals:
@@ -607,6 +717,9 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     if "servo_period" in names:
         method_note += "; servo_period axis: delays held at " + ", ".join(
             f"{k}={v}" for k, v in st0.as_dict().items())
+    if "sensor_period" in names:
+        method_note += (f"; sensor_period axis: latency held at "
+                        f"{st0.latency_frames} frames")
     return GainMap(
         task=task, user=user, x_name=x[0], y_name=y[0],
         x=_readonly(xs), y=_readonly(ys),
@@ -615,6 +728,7 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         convergence_time_s=_readonly(convergence_time(rho, step)),
         step_s=_readonly(step), boundary=bnd, boundary_method=bmethod,
         fixed=MappingProxyType(fixed_out), paper_point=paper_point, method=method_note,
+        paper_point_spectral_radius=paper_rho, paper_point_in_map=in_map,
     )
 
 
@@ -678,7 +792,9 @@ def make_gain_map_files(task, user, *, x, y, out, method="auto", progress=None,
     -------
     summary : dict
         ``shape`` (ny, nx), ``stable_fraction``, ``boundary``
-        (:meth:`GainMap.boundary_dict`).
+        (:meth:`GainMap.boundary_dict`), ``paper_point_warning``
+        (:meth:`GainMap.paper_point_warning`: None, or a line on an unstable
+        or off-map design point).
     paths : dict
         The files written (see :func:`save_gain_map`).
     seconds : float
@@ -688,5 +804,6 @@ def make_gain_map_files(task, user, *, x, y, out, method="auto", progress=None,
     m = gain_map(task, user, x=x, y=y, method=method, progress=progress, **fixed)
     paths = save_gain_map(m, out)
     summary = dict(shape=m.shape, stable_fraction=float(m.stable.mean()),
-                   boundary=m.boundary_dict())
+                   boundary=m.boundary_dict(),
+                   paper_point_warning=m.paper_point_warning())
     return summary, paths, time.perf_counter() - t0

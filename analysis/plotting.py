@@ -16,7 +16,10 @@ _LABELS = {
     "k_d": r"$k_d$", "force": "force $F$", "c_tau": r"$c_\tau$",
     "servo_period": "servo period $T$", "servo_delay": "servo delay",
     "sensor_latency": "sensor latency", "human_gain": "human gain $K_h$",
-    "human_delay": "human delay",
+    "human_delay": "human delay", "c": "admittance $c$",
+    "sensor_period": "sensor period", "error_scale": "error scale $s$",
+    "arm_mass": "arm mass $M$", "arm_damping": "arm damping $B$",
+    "arm_stiffness": "arm stiffness $K$", "lever_arm": "lever arm $r$",
 }
 
 
@@ -88,9 +91,20 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s"):
                 lines.append(ln)
     px, py = result.paper_point
     paper = None
+    rho_p = getattr(result, "paper_point_spectral_radius", float("nan"))
+    unstable_p = bool(rho_p >= 1.0)
+    star_label = "paper design" + (f" (UNSTABLE, $\\rho$ = {rho_p:.3g})"
+                                   if unstable_p else "")
     if result.x[0] <= px <= result.x[-1] and result.y[0] <= py <= result.y[-1]:
-        (paper,) = ax.plot([px], [py], marker="*", ms=14, color="white", mec="black",
-                           ls="none", label="paper design")
+        (paper,) = ax.plot([px], [py], marker="*", ms=14,
+                           color="crimson" if unstable_p else "white", mec="black",
+                           ls="none", label=star_label)
+    else:  # never dropped silently: say where it is
+        ax.annotate(f"{star_label} outside the map: "
+                    f"{result.x_name} = {px:.4g}, {result.y_name} = {py:.4g}",
+                    xy=(0.02, 0.02), xycoords="axes fraction", fontsize="small",
+                    color="crimson" if unstable_p else "black",
+                    bbox=dict(boxstyle="round", fc="white", alpha=0.8))
     ax.set_xlabel(f"{_LABELS[result.x_name]} ({result.x_unit})")
     ax.set_ylabel(f"{_LABELS[result.y_name]} ({result.y_unit})")
     ax.set_title(f"{result.task} task, {result.user} user")

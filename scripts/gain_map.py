@@ -14,9 +14,15 @@ paper's design point.  Files, written atomically into ``--out`` (default
 
 ``--json`` prints one JSON object on stdout: for a single map (``--task``
 and ``--user`` given) ``{"x_name", "y_name", "boundary": [{"x": value,
-"pieces": [[lo, hi], ...]}, ...], ...}``; for several maps
-``{"maps": {"<task>_<user>": {...the same...}, ...}}``.  Infinite piece
-ends (an unbounded force) are ``null``.
+"pieces": [[lo, hi], ...]}, ...], "paper_point", "paper_point_stable",
+"paper_point_spectral_radius", "paper_point_in_map", ...}``; for several
+maps ``{"maps": {"<task>_<user>": {...the same...}, ...}}``.  Infinite
+piece ends (an unbounded force) are ``null``.  The axes are any two
+keywords of the model (``--x NAME LO HI N``, NAME one of
+:data:`analysis.gainmap.AXES`).  A design point (the star) that is
+unstable or outside the map is reported: a WARNING line per map (stderr
+with ``--json``), its legend label, or a note on the figure.  Exit status 0
+when the maps were computed, 2 for bad options.
 
 Examples::
 
@@ -194,7 +200,13 @@ def main(argv=None):
             paths = {k: outputs.final(os.path.basename(v)) for k, v in staged.items()}
             results[f"{task}_{user}"] = (m, paths, dt)
     # committed: report
+    warnings = {key: m.paper_point_warning() for key, (m, _, _) in results.items()}
     if args.json:
+        for key, warning in warnings.items():
+            if warning:  # stdout is the JSON: say it on stderr
+                print(f"gain_map.py: warning: {key.replace('_', '/', 1)}: {warning}",
+                      file=sys.stderr)
+
         def entry(m, paths, dt):
             d = dict(m.boundary_dict())
             d["files"] = paths
@@ -212,6 +224,8 @@ def main(argv=None):
         say(f"{key.replace('_', '/', 1)}: {nx} x {ny} cells, "
             f"{float(m.stable.mean()):.0%} stable, {dt:.1f} s -> "
             f"{', '.join(paths.values())}")
+        if warnings[key]:
+            say(f"  WARNING: {key.replace('_', '/', 1)}: {warnings[key]}")
     return 0
 
 

@@ -541,10 +541,99 @@ def test_progress_callback_counts_every_cell():
 
 
 def test_axes_and_units():
-    assert set(AXES) == {"k_d", "force", "c_tau", "servo_period", "servo_delay",
-                         "sensor_latency", "human_gain", "human_delay"}
+    # every keyword of the linear model (issue 10: c, sensor_period,
+    # error_scale and the arm keywords were refused)
+    from analysis.stability import MODEL_KEYWORDS
+
+    assert set(AXES) == set(MODEL_KEYWORDS)
     assert parameter_unit("force", "path") == "N"
     assert parameter_unit("human_gain", "rcm") == "N m/rad"
+    assert parameter_unit("arm_damping", "path") == "N s/m"
+
+
+def _frame_poly_rho(Ta):
+    """Autonomous path, 30 Hz camera, one frame of latency, one servo tick:
+    z^3 - z^2 + 9 T a z + T a (tests/test_gate.py); Jury: T a < sqrt(26) - 5."""
+    return float(max(abs(np.roots([1, -1, 9 * Ta, Ta]))))
+
+
+@pytest.mark.parametrize("x_name, lo, hi, a_of", [
+    ("c", 0.001, 0.01, lambda v, g: _loop_gain_path(2.0, g / (1 + g), c=v)),
+    ("error_scale", 5e3, 5e4, lambda v, g: _loop_gain_path(2.0, g / (1 + g), s=v)),
+])
+def test_c_and_error_scale_axes_against_the_frame_polynomial(x_name, lo, hi, a_of):
+    m = gain_map("path", "perfect", x=(x_name, lo, hi, 5), y=("k_d", 0.0, 0.6, 7))
+    for j, v in enumerate(m.x):
+        for i, k in enumerate(m.y):
+            Ta = T * a_of(v, k / (1 - k))
+            assert m.spectral_radius[i, j] == pytest.approx(_frame_poly_rho(Ta), abs=1e-9)
+        # boundary: T a = sqrt(26) - 5 -> g* and k_d* = g*/(1 + g*)
+        g1 = (math.sqrt(26) - 5) / (T * a_of(v, 1.0))
+        (b_lo, b_hi), = m.boundary[j][1]
+        assert b_lo == 0.0 and b_hi == pytest.approx(g1 / (1 + g1), abs=1e-9)
+
+
+def test_sensor_period_axis_keeps_the_latency_in_frames():
+    # columns N = 1 and N = 10 ticks per frame, one frame of latency, one
+    # servo tick: z^3 - z^2 + T a (e[k+1] = e[k] - T a e[k-2]) and the
+    # frame polynomial
+    m = gain_map("path", "perfect", x=("sensor_period", T, 10 * T, 10),
+                 y=("k_d", 0.01, 0.3, 4))
+    assert m.x == pytest.approx(T * np.arange(1, 11), rel=1e-12)
+    for i, k in enumerate(m.y):
+        Ta = T * _loop_gain_path(2.0, k)
+        assert m.spectral_radius[i, 0] == pytest.approx(
+            float(max(abs(np.roots([1, -1, 0, Ta])))), abs=1e-9)
+        assert m.spectral_radius[i, -1] == pytest.approx(_frame_poly_rho(Ta), abs=1e-9)
+    assert "latency held at 1 frames" in m.method
+    with pytest.raises(ValueError, match="sensor_latency axis"):
+        gain_map("path", "perfect", x=("sensor_period", T, 10 * T, 3),
+                 y=("sensor_latency", 0, 0.1, 3))
+
+
+def test_arm_axes_against_per_point_eigenvalues():
+    kw = dict(arm_damping=6.45, arm_stiffness=135.0)
+    m = gain_map("path", "human", x=("arm_mass", 0.0, 1.0, 3), y=("k_d", 0.02, 0.2, 3),
+                 **kw)
+    for j, M in enumerate(m.x):
+        ref = _eig_rho("path", "human", **dict(paper_design("path", "human"),
+                                               k_d=m.y, arm_mass=float(M), **kw))
+        np.testing.assert_allclose(m.spectral_radius[:, j], ref, rtol=0, atol=1e-9)
+        s = stable_kd_intervals("path", "human", arm_mass=float(M), **kw)
+        assert m.boundary[j][1] == s.intervals
+    # two arm axes: no exact boundary (analysis.stability does not scan them)
+    m2 = gain_map("path", "human", x=("arm_mass", 0.0, 1.0, 2),
+                  y=("arm_stiffness", 0.0, 300.0, 2), arm_damping=6.45)
+    assert m2.boundary == () and "not available" in m2.boundary_method
+    # the lever arm matters only with an arm: without one the map is flat
+    m3 = gain_map("rcm", "human", x=("lever_arm", 0.05, 0.3, 3), y=("k_d", 0.0, 0.9, 3))
+    np.testing.assert_array_equal(m3.spectral_radius,
+                                  np.repeat(m3.spectral_radius[:, :1], 3, axis=1))
+
+
+def test_unstable_design_point_is_reported_not_dropped():
+    """Regression (issue 10): the star of an unstable (or off-map) design
+    was silently dropped."""
+    m = gain_map("path", "perfect", x=("force", 0.5, 6.0, 4), y=("c_tau", 0.0, 1.0, 4),
+                 k_d=0.5)
+    assert m.paper_point == (2.0, 0.3) and m.paper_point_in_map
+    Ta = T * _loop_gain_path(2.0, 0.5)
+    assert m.paper_point_spectral_radius == pytest.approx(_frame_poly_rho(Ta), rel=1e-9)
+    assert not m.paper_point_stable and "UNSTABLE" in m.paper_point_warning()
+    art = plot_gain_map(m)
+    assert "UNSTABLE" in art["paper"].get_label()
+    d = m.boundary_dict()
+    assert d["paper_point_stable"] is False and d["paper_point_in_map"] is True
+    # off the map: said on the figure
+    m = gain_map("path", "perfect", x=("force", 0.5, 6.0, 4), y=("k_d", 0.0, 0.04, 4))
+    assert not m.paper_point_in_map and m.paper_point_stable
+    assert "outside the map" in m.paper_point_warning()
+    art = plot_gain_map(m)
+    assert art["paper"] is None
+    assert any("outside the map" in t.get_text() for t in art["ax"].texts)
+    # the defaults: the path's k_d 0.055 is on the default map and stable
+    m = gain_map("path", "perfect", x=("force", 0.5, 6.0, 3), y=("k_d", 0.0, 0.4, 3))
+    assert m.paper_point_in_map and m.paper_point_stable and m.paper_point_warning() is None
 
 
 # ------------------------------------------------------------ plot, files
@@ -652,6 +741,26 @@ def test_gain_map_script_n_sets_the_default_axes(tmp_path, capsys):
     assert [b["x"] for b in obj["boundary"]] == pytest.approx([0.25 * F0, 1.625 * F0, 3 * F0])
     with open(tmp_path / "gain_map_path_perfect.csv") as f:
         assert len(f.read().strip().splitlines()) == 1 + 9  # header, 3 x 3 cells
+
+
+def test_gain_map_script_reports_an_unstable_design_point(tmp_path, capsys):
+    # the paper's cone gain 0.5 on the path: spectral radius 1.9687 (frame
+    # polynomial); axes c and error_scale, refused before issue 10
+    script = _load_script("gain_map")
+    argv = ["--task", "path", "--user", "perfect", "--x", "c", "0.001", "0.01", "4",
+            "--y", "error_scale", "5000", "50000", "4", "--k-d", "0.5",
+            "--out", str(tmp_path), "--no-progress"]
+    assert script.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "WARNING: path/perfect: the design point (c = 0.004 m/(N s), " \
+        "error_scale = 22360.7 1/m) is UNSTABLE (spectral radius 1.969)" in out
+    assert script.main(argv + ["--json"]) == 0
+    cap = capsys.readouterr()
+    obj = json.loads(cap.out)
+    assert obj["paper_point_stable"] is False and obj["paper_point_in_map"] is True
+    assert obj["paper_point_spectral_radius"] == pytest.approx(
+        _frame_poly_rho(T * _loop_gain_path(2.0, 0.5)), rel=1e-9)
+    assert "warning" in cap.err and "UNSTABLE" in cap.err
 
 
 def test_gain_map_script_several_maps_keyed(tmp_path, capsys):

@@ -90,3 +90,12 @@ def test_licence_file_matches_pyproject():
     assert text.startswith("BSD 3-Clause License")
     # the three clauses of the SPDX BSD-3-Clause text
     assert "Neither the name of the copyright holder nor the names of its" in text
+
+
+def test_gain_map_row_lists_every_axis():
+    from analysis.gainmap import AXES
+
+    row = [ln for ln in _readme().splitlines() if ln.startswith("| `python scripts/gain_map.py`")]
+    assert len(row) == 1
+    named = re.findall(r"`([a-z_]+)`", row[0].split("NAME one of", 1)[1])
+    assert set(named) == set(AXES)
