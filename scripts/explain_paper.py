@@ -11,7 +11,9 @@ of the paper's choices" of paper_figs/README.md, and writes its figures:
   operator with tremor and noise; cone with joint-space integration) below
   and above the linear boundary.
 
-All on the documented defaults (models.params).  Example::
+All on the documented defaults (models.params).  The default folder
+``out/paper_figs`` is outside the tracked tree; ``--out paper_figs``
+regenerates the tracked copy.  Example::
 
     python scripts/explain_paper.py --out paper_figs
 """
@@ -168,7 +170,9 @@ def _validation_summary(path):
 
 def main(argv=None):
     p = Parser(prog="explain_paper.py", description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="paper_figs", help="output folder (default paper_figs)")
+    p.add_argument("--out", default=os.path.join("out", "paper_figs"),
+                   help="output folder (default out/paper_figs, outside the tracked "
+                        "tree; --out paper_figs regenerates the tracked copy)")
     p.add_argument("--locus-points", type=int, default=300,
                    help="uniform k_d points of each root locus, >= 10 (default 300)")
     p.add_argument("--duration", type=float, default=8.0,

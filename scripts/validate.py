@@ -6,7 +6,9 @@ one of the tests) and writes OUT/validation.csv and OUT/validation.png
 ``--model full`` the full simulator (sine path, joint-space cone, the
 documented operator) is validated by twin runs instead, into
 OUT/validation_full.csv and .png; ``--extras`` adds the operator's extras
-one at a time (OUT/validation_extras.csv).  Examples::
+one at a time (OUT/validation_extras.csv).  OUT defaults to
+``out/paper_figs``, outside the tracked tree; ``--out paper_figs``
+regenerates the tracked copy.  Examples::
 
     python scripts/validate.py --out paper_figs --json
     python scripts/validate.py --model full --extras --out paper_figs
@@ -49,9 +51,10 @@ def _parser():
                     "linear boundary, over a grid of cases of both tasks and users.")
     p.add_argument("--grid", choices=("full", "coarse"), default="full",
                    help="case grid (default full; coarse is the tests' grid)")
-    p.add_argument("--out", default="paper_figs",
+    p.add_argument("--out", default=os.path.join("out", "paper_figs"),
                    help="output folder for validation.csv and validation.png "
-                        "(default paper_figs)")
+                        "(default out/paper_figs, outside the tracked tree; --out "
+                        "paper_figs regenerates the tracked copy)")
     p.add_argument("--resolution", type=float, default=0.002,
                    help="relative loop-gain offset the horizon resolves, in (0, 0.1] "
                         "(default 0.002)")
