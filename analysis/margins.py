@@ -321,11 +321,12 @@ def _q_on_grid(A0, u, v):
     def q(w):
         z = np.exp(1j * np.atleast_1d(np.asarray(w, dtype=float)))
         n = b.size
-        y = np.zeros((z.size, n), dtype=complex)
+        # one row per state: each step reads whole contiguous rows
+        y = np.zeros((n, z.size), dtype=complex)
         with np.errstate(all="ignore"):
             for i in range(n - 1, -1, -1):
-                y[:, i] = (b[i] + y[:, i + 1:] @ R[i, i + 1:]) / (z - diag[i])
-        return y @ c
+                y[i] = (b[i] + R[i, i + 1:] @ y[i + 1:]) / (z - diag[i])
+        return c @ y
 
     return q
 
@@ -610,14 +611,27 @@ def margins(task, user, *, python_control="auto", **params):
     checks["disk_margin_eig_distance"] = _nearest_eig_distance(
         A0, u, v, g * (-1.0 / Lpk), np.exp(1j * w_pk))
     # ---- python-control, and the z = -1 crossing it misses
-    loop = symbolic.fixture_loop(task, user, **kw)
-    Lq = _loop_response(A0, u, v, g, np.array([0.37, 2.1]))
-    with np.errstate(all="ignore"):
-        Lc_ = np.array([complex(np.squeeze(loop(np.exp(1j * w)))) for w in (0.37, 2.1)])
-    checks["fixture_loop_vs_rank_one"] = float(np.max(np.abs(Lc_ - Lq) / np.abs(Lq)))
     order = A0.shape[0]
     run = python_control is True or (python_control == "auto"
                                      and order <= _CONTROL_MAX_ORDER)
+    # the loop's state space against its rank-one form: python-control's
+    # evaluation when it runs anyway, else C (zI - A)^-1 B + D of the same
+    # matrices (python-control, ~1-2 s to import, only where it is used)
+    if run:
+        loop = symbolic.fixture_loop(task, user, **kw)
+
+        def response(zz):
+            return complex(np.squeeze(loop(zz)))
+    else:
+        pa = symbolic.plant_arrays(task, user, kind="loop", **kw)
+
+        def response(zz):
+            M = zz * np.eye(pa.A.shape[-1]) - pa.A
+            return complex((pa.C @ np.linalg.solve(M, pa.B) + pa.D)[0, 0])
+    Lq = _loop_response(A0, u, v, g, np.array([0.37, 2.1]))
+    with np.errstate(all="ignore"):
+        Lc_ = np.array([response(np.exp(1j * w)) for w in (0.37, 2.1)])
+    checks["fixture_loop_vs_rank_one"] = float(np.max(np.abs(Lc_ - Lq) / np.abs(Lq)))
     if not run:
         ctrl = dict(skipped=(
             "python_control=False" if python_control is False else

@@ -272,21 +272,25 @@ def test_concurrent_processes_derive_into_one_valid_entry(tmp_path):
 
 
 def test_warm_analysis_imports_neither_sympy_nor_control_nor_cvxpy(fresh):
-    # a stable-set computation with a warm cache needs none of the heavy
-    # imports (python-control ~1-2 s, cvxpy ~0.7 s, sympy ~0.4 s plus the
-    # derivation); they load where their objects are built
+    # a stable set and the margins without python-control's cross-check,
+    # with a warm cache, need none of the heavy imports (python-control
+    # ~1-2 s, cvxpy ~0.7 s, sympy ~0.4 s plus the derivation); they load
+    # where their objects are built
     cache.numeric_derivation("rcm", "human")  # fills the entry
     env = dict(os.environ, PYTHONPATH=str(ROOT), **{cache.ENV_DIR: str(fresh)})
     env.pop(cache.ENV_DISABLE, None)
     code = ("import sys, analysis, analysis._cli, symbolic, models\n"
             "from analysis.stability import stable_kd_intervals\n"
+            "from analysis.margins import margins\n"
             "r = stable_kd_intervals('rcm', 'human')\n"
+            "m = margins('rcm', 'human', python_control=False)\n"
             "print(sorted(m for m in ('sympy', 'control', 'cvxpy', 'matplotlib')"
-            " if m in sys.modules), r.intervals[0][1] > 0)\n")
+            " if m in sys.modules), r.intervals[0][1] > 0,"
+            " m.checks['fixture_loop_vs_rank_one'] < 1e-9)\n")
     warm = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           env=env, timeout=300)
     assert warm.returncode == 0, warm.stderr
-    assert warm.stdout.split() == ["[]", "True"]
+    assert warm.stdout.split() == ["[]", "True", "True"]
 
 
 def test_prepare_derives_the_missing_entries_on_a_pool(fresh):
