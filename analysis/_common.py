@@ -253,7 +253,8 @@ def _magnitude_pencil_eigvals(A0, u, v, g, shift=_SHIFT):
     Ms[:, n:2 * n, n:2 * n] = eye - shift * A0
     Ms[:, n:2 * n, 2 * n] = -shift * u
     Ms[:, 2 * n, :n] = v
-    Ms[:, 2 * n, 2 * n] = -1.0 / np.asarray(g, dtype=float) ** 2
+    with np.errstate(divide="ignore", over="ignore"):  # g ~ 1e-300: -inf, no crossover
+        Ms[:, 2 * n, 2 * n] = -1.0 / np.asarray(g, dtype=float) ** 2
     E = np.zeros((B, m, m))
     E[:, :n, :n] = eye
     E[:, n:2 * n, n:2 * n] = -A0

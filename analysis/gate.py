@@ -32,7 +32,9 @@ is the factor on the fixture's loop gain ``a`` (eq. 11 through
 ``g = k_d / (1 - k_d)``) to the nearest instability above; where the loop
 also goes unstable when the gain is *reduced* by a factor ``1/gm_low``,
 that factor must meet ``min_gain_margin`` too.  An unstable design fails
-whatever the requirements; a margin that could not be computed fails a
+whatever the requirements, and so does one whose stability is not
+certified (``Margins.verified`` False: the eigenvalues call it stable but no
+exact stable ``k_d`` piece contains its ``k_d``); a margin that could not be computed fails a
 requirement on it ("unverified"), never passes it.
 
 Examples
@@ -506,6 +508,10 @@ def check_design(design, requirements=None):
     if not stable:
         failures.append(f"unstable: spectral radius {m.spectral_radius:.4g} "
                         f"at k_d = {m.k_d:g}")
+    elif not m.verified:
+        # stable by eigenvalues only: no exact stable k_d piece contains k_d
+        failures.append("stability not certified (no exact stable k_d piece "
+                        "contains k_d)")
     checks = (
         ("gain margin", gm, reqs.min_gain_margin, "{:.3g}"),
         ("phase margin", pm, reqs.min_phase_margin_deg, "{:.3g} deg"),

@@ -502,6 +502,11 @@ def margins(task, user, *, python_control="auto", **params):
     piece = sset.piece(k_d)
     checks = {}
     ctrl = {}
+    if piece is not None and not stable and rho <= 1.0 + 1e-12:
+        # inside an exact piece, within rounding of an exact end (radius
+        # 1 - O(k_d), k_d = 1e-300): stable by the exact set (verified)
+        checks["spectral_radius_rounds_to_1"] = True
+        stable = True
     none = dict(gain_margin=None, lower_gain_margin=None, phase_margin_deg=None,
                 delay_margin_s=None, delay_margin_samples=None, disk_margin=None,
                 disk_gain_margin=None, disk_phase_margin_deg=None)

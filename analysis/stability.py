@@ -40,11 +40,32 @@ for every call (on the path: ``force`` and ``error_scale`` always, ``c``,
 ``c_tau`` and ``human_gain`` when the loop is not lifted, ``N = 1``; on the
 RCM cone ``force`` and ``c`` also set the turn ``alpha = c F T`` of the
 rotating error frame, :func:`symbolic.derive.rotating_frame`, so they are not
-affine there).  Otherwise a documented fallback runs: a dense eigenvalue grid, brentq on each
-sign change, eigenvalue confirmation (method ``"grid+brentq"``; a warning
-says that pieces narrower than the grid spacing can be missed).  Delays
+affine there).
+
+Where the parameter is not affine, the cone's closed form of the rotation
+factor ``kappa(A) = cos((A + 1/2) alpha) sin(alpha/2) / (alpha/2)`` gives the
+characteristic polynomial as an explicit function of ``force`` or ``c``
+(``N = 1``, any user; the perfect user at any ``N``), and a *certified* scan
+runs (method ``"rouche"``, :mod:`analysis._paramscan`): cells on which
+Rouche's theorem proves that no root reaches the unit circle, bisected down
+to the tolerance at the boundaries, each run of cells classified by the
+plant's eigenvalues.  When the loop is periodic in the parameter (the
+perfect user, or ``c`` with the operator: period ``2 pi / (c T)`` in force)
+the result gives the pieces of one period and the period; otherwise the
+searched range is finite (four rotation periods when the request is
+unbounded) and the result says that nothing is claimed above it.  Only
+without a closed form (the lifted loop with the operator in ``c``,
+``c_tau``, ``human_gain``) does an uncertified eigenvalue grid run (method
+``"grid+brentq"``, ``certified=False``, its spacing in ``resolution``, a
+finite searched range, a :class:`StabilityWarning`).  Delays
 (``servo_delay``, ``sensor_latency``, ``human_delay``) take whole ticks or
 frames: they are enumerated exactly (method ``"enumeration"``).
+
+Ends of the pieces: an interior end is a unit-circle crossing (spectral
+radius 1) and is open; an end of the range belongs to its piece when the
+parameter is admissible there and the loop is stable there
+(:attr:`StableSet.closed`; ``k_d = 0`` on the path with the operator:
+``[0, 0.1934)``).
 
 Keywords not given take the paper's documented defaults,
 :func:`models.params.paper_design` ``(task, user)``.
@@ -159,21 +180,26 @@ class StableSet:
     parameter : str
         The scanned keyword (``"k_d"``, ``"force"``, ``"servo_delay"``, ...).
     intervals : tuple of (float, float)
-        The stable pieces, sorted.  Continuous parameters: maximal open
-        intervals ``(lo, hi)`` on which the spectral radius is < 1.  Delays:
-        closed runs ``[first, last]`` (s) of stable whole-step values.
-        Empty when nothing is stable.
+        The stable pieces, sorted.  Continuous parameters: maximal intervals
+        ``(lo, hi)`` on which the spectral radius is < 1, open unless
+        :attr:`closed` says otherwise.  Delays: closed runs ``[first,
+        last]`` (s) of stable whole-step values.  Empty when nothing is
+        stable.  With a :attr:`period`, the pieces of one period (the
+        :attr:`searched` range); the set repeats with that period.
     method : str
-        ``"d-decomposition"``, ``"grid+brentq"`` or ``"enumeration"``.
+        ``"d-decomposition"``, ``"rouche"`` (the certified scan of the
+        cone's closed form, :mod:`analysis._paramscan`), ``"grid+brentq"``
+        (not certified) or ``"enumeration"``.
     tolerance : float
         Accuracy of the boundaries: absolute for ``k_d``, relative
         (``tolerance * max(1, |boundary|)``) for other parameters, 0 for
-        the exact enumeration.
+        the exact enumeration.  For ``"grid+brentq"`` the located ends; a
+        piece or gap narrower than :attr:`resolution` can be missed there.
     crossings : tuple of Crossing
         Every unit-circle crossing found inside ``bounds`` (D-decomposition)
-        or the located boundaries (grid).
+        or the located boundaries (other methods).
     bounds : (float, float)
-        The scanned range.
+        The requested range.
     dt : float
         Sampling time of the (lifted) loop (s).
     design : dict
@@ -181,10 +207,34 @@ class StableSet:
     grid_size : int or None
         Grid points of the fallback method.
     confirm_max_diff : float
-        Largest difference between a D-decomposition boundary and the
-        independent brentq root of ``spectral radius - 1`` (nan if none).
+        Largest difference between a boundary and the independent brentq
+        root of ``spectral radius - 1`` (nan if none).
     values, stable : tuple or None
         Enumerated delay values (s) and whether each is stable.
+    closed : tuple of (bool, bool)
+        Per piece, whether its ends belong to it.  An interior end is a
+        unit-circle crossing (spectral radius exactly 1) and is open; an
+        end is closed only where it is an end of :attr:`searched` at which
+        the parameter is admissible and the loop is stable (eigenvalues),
+        e.g. ``k_d = 0`` on the path with the operator: ``[0, hi)``.
+        Empty means every end open (delays: every end closed).
+    certified : bool
+        True when every point of every piece farther than ``tolerance``
+        from its ends is proved stable and every other point of
+        :attr:`searched` farther than ``tolerance`` from a piece is proved
+        unstable (D-decomposition, the certified scan, the enumeration).
+        False for the grid fallback: see :attr:`resolution`.
+    searched : (float, float) or None
+        The range the method examined; None means all of ``bounds``.  Above
+        ``searched[1]`` nothing is claimed (unless :attr:`period` is set).
+    period : float or None
+        When set, the loop is exactly periodic in the parameter with this
+        period (the cone's rotation per tick, ``2 pi / (c T)`` in force):
+        a value is stable iff its image in :attr:`searched` is.
+    resolution : float or None
+        Grid spacing of the uncertified grid fallback.
+    note : str
+        What the method claims and what it does not, in words.
     """
 
     parameter: str
@@ -199,14 +249,43 @@ class StableSet:
     confirm_max_diff: float = math.nan
     values: tuple | None = None
     stable: tuple | None = None
+    closed: tuple = ()
+    certified: bool = True
+    searched: tuple | None = None
+    period: float | None = None
+    resolution: float | None = None
+    note: str = ""
+
+    def _ends_closed(self, i):
+        if self.method == "enumeration":
+            return (True, True)
+        if i < len(self.closed):
+            return tuple(bool(x) for x in self.closed[i])
+        return (False, False)
 
     def piece(self, value):
-        """The stable piece containing ``value``, or None."""
-        for lo, hi in self.intervals:
+        """The stable piece containing ``value``, or None.
+
+        Honours closed ends (:attr:`closed`), the :attr:`period` and the
+        :attr:`searched` range (outside it: None, nothing is claimed).
+        """
+        value = float(value)
+        if not math.isfinite(value):
+            return None
+        if not self.bounds[0] <= value <= self.bounds[1]:
+            return None
+        lo_s, hi_s = self.searched if self.searched is not None else self.bounds
+        if self.period is not None and value > hi_s:
+            value = lo_s + math.fmod(value - lo_s, self.period)
+        elif not lo_s <= value <= hi_s:
+            return None
+        for i, (lo, hi) in enumerate(self.intervals):
             if self.method == "enumeration":
                 if lo - 1e-12 <= value <= hi + 1e-12:
                     return (lo, hi)
-            elif lo < value < hi:
+                continue
+            c_lo, c_hi = self._ends_closed(i)
+            if (lo < value or (c_lo and value == lo)) and (value < hi or (c_hi and value == hi)):
                 return (lo, hi)
         return None
 
@@ -214,17 +293,45 @@ class StableSet:
         """True if ``value`` lies in a stable piece."""
         return self.piece(value) is not None
 
+    def describe(self, unit=""):
+        """One line: the pieces with their ends, the method and its claim."""
+        def end(x):
+            return "inf" if math.isinf(x) else f"{x:.10g}"
+
+        u = f" {unit}" if unit else ""
+        parts = []
+        for i, (lo, hi) in enumerate(self.intervals):
+            c_lo, c_hi = self._ends_closed(i)
+            parts.append(f"{'[' if c_lo else '('}{end(lo)}, {end(hi)}{']' if c_hi else ')'}")
+        text = (", ".join(parts) or "none") + u
+        if self.period is not None:
+            text += f", repeating every {self.period:.10g}{u}"
+        elif self.searched is not None:
+            text += f" (searched {end(self.searched[0])} to {end(self.searched[1])}{u}" \
+                    f"; nothing is claimed above)"
+        text += f"; {self.method}, " + ("certified" if self.certified else "NOT certified")
+        if self.resolution is not None:
+            text += f", resolution {self.resolution:.3g}{u}"
+        return text
+
     def to_dict(self):
         """JSON-ready dict (infinities as None)."""
         def num(x):
-            return None if not math.isfinite(x) else float(x)
+            return None if x is None or not math.isfinite(x) else float(x)
 
         return {
             "parameter": self.parameter,
             "intervals": [[num(lo), num(hi)] for lo, hi in self.intervals],
+            "closed": [list(self._ends_closed(i)) for i in range(len(self.intervals))],
             "method": self.method,
+            "certified": bool(self.certified),
             "tolerance": self.tolerance,
             "bounds": [num(self.bounds[0]), num(self.bounds[1])],
+            "searched": (None if self.searched is None
+                         else [num(self.searched[0]), num(self.searched[1])]),
+            "period": num(self.period),
+            "resolution": num(self.resolution),
+            "note": self.note,
             "dt": num(self.dt),
             "grid_size": self.grid_size,
             "confirm_max_diff": num(self.confirm_max_diff),
@@ -290,11 +397,16 @@ def _gain_map(param, nominal):
         return _g_from_kd, _kd_from_g, np.array([0.0, 0.5, 0.2, 0.75])
     if param == "c_tau":
         return _identity, _identity, np.array([0.0, 1.0, 0.25, 0.75])
+    # the structure is checked far from the nominal value too: a weak
+    # nonlinearity at the nominal value (the cone's kappa(0) = sin(a)/a at
+    # a = c F T = 0.003) passes a check on nearby samples only
     if param == "human_gain":
         s = nominal if nominal > 0 else 1.0
-        return _identity, _identity, np.array([0.0, s, 0.25 * s, 3.0 * s])
+        return _identity, _identity, np.array([0.0, s, 0.25 * s, 3.0 * s, 41.0 * s,
+                                               997.0 * s])
     s = nominal  # force, error_scale, c: open at 0
-    return _identity, _identity, np.array([s, 2.0 * s, 0.5 * s, 3.0 * s])
+    return _identity, _identity, np.array([s, 2.0 * s, 0.5 * s, 3.0 * s, 37.0 * s,
+                                           1013.0 * s])
 
 
 def _rel(param, b):
@@ -322,6 +434,10 @@ def _brentq_boundary(rho_at, b, gap_lo, gap_hi, scale):
 
 def _d_decomposition(task, user, design, param, nominal, bounds, rho_at):
     """D-decomposition in ``param``; None if not affine and rank one."""
+    if task == "rcm" and param in ("force", "c"):
+        # alpha = c F T sets the rotation factors kappa (DERIVATION.md
+        # section 6): never affine, however weakly curved at the nominal
+        return None
     to_gain, from_gain, samples = _gain_map(param, nominal)
     pa = _plant(task, user, design, **{param: samples})
     gains = to_gain(samples)
@@ -334,11 +450,14 @@ def _d_decomposition(task, user, design, param, nominal, bounds, rho_at):
     if np.any(u):  # else the parameter does not enter the loop
         _, w, gam, z = _circle_crossings(A0, u, v)
         vals = from_gain(gains[0] + gam)
-        snap = 1e-12 * scale
+        # a crossing at the range end is the end itself; only the rounding of
+        # gains[0] + gam (0 for k_d, whose reference gain is 0) is snapped,
+        # never a small crossing of a large loop gain (k_d* ~ 5e-13 at 1e12 N)
+        snap = 64 * np.finfo(float).eps * abs(float(gains[0]))
         cross = [(float(x), float(wi), complex(zi))
                  for x, wi, zi in zip(vals, w, z)
                  if np.isfinite(x) and lo + snap < x
-                 and (x < hi - snap if math.isfinite(hi) else True)]
+                 and (x < hi - snap * max(1.0, abs(hi)) if math.isfinite(hi) else True)]
     breaks = [c[0] for c in cross]
     pieces = _pieces_from_breaks(breaks, lo, hi, rho_at, scale=scale)
     # locate every finite boundary independently (brentq on rho - 1)
@@ -362,21 +481,46 @@ def _d_decomposition(task, user, design, param, nominal, bounds, rho_at):
     return pieces, crossings, confirm, pa.dt
 
 
-def _grid_points(lo, hi, size, scale):
-    """Cell midpoints of ``(lo, hi)``; compactified when ``hi`` is inf."""
-    t = (np.arange(size) + 0.5) / size
-    if math.isinf(hi):
-        return lo + scale * t / (1.0 - t)
-    return lo + (hi - lo) * t
+def _admissible(param, x):
+    """True when the model accepts ``param = x`` (a range end may be open)."""
+    if not math.isfinite(x):
+        return False
+    if x == 0.0 and param in ("force", "c", "error_scale"):
+        return False
+    return not (param == "k_d" and x >= 1.0)
 
 
-def _grid_brentq(task, user, design, param, nominal, bounds, rho_at, grid_size):
-    """Fallback: eigenvalue grid, brentq at sign changes, confirmation."""
+def _closed_ends(param, pieces, searched, rho_at):
+    """Per piece ``(lo closed, hi closed)``: only an admissible, stable end
+    of the searched range belongs to its piece (an interior end is a
+    unit-circle crossing, spectral radius 1)."""
+    lo_s, hi_s = searched
+    out = []
+    for a, b in pieces:
+        ends = []
+        for x, at in ((a, lo_s), (b, hi_s)):
+            ends.append(bool(x == at and _admissible(param, x)
+                             and float(rho_at(np.array([x]))[0]) < 1.0))
+        out.append(tuple(ends))
+    return tuple(out)
+
+
+def _default_search_hi(lo, nominal):
+    """Upper end of the searched range of the grid fallback on ``(lo, inf)``."""
+    return lo + 100.0 * max(abs(nominal), 1e-300)
+
+
+def _grid_brentq(task, user, design, param, nominal, searched, rho_at, grid_size):
+    """Fallback: uniform eigenvalue grid on the finite ``searched`` range,
+    brentq at sign changes, eigenvalue confirmation (not certified)."""
     from scipy.optimize import brentq
 
-    lo, hi = bounds
-    scale = nominal if nominal > 0 else 1.0
-    x = _grid_points(lo, hi, grid_size, scale)
+    lo, hi = searched
+    x = np.linspace(lo, hi, grid_size)
+    if not _admissible(param, x[0]):
+        x[0] = lo + 0.5 * (x[1] - x[0])
+    if not _admissible(param, x[-1]):
+        x[-1] = hi - 0.5 * (x[-1] - x[-2])
     rho = np.concatenate([rho_at(x[i:i + 256]) for i in range(0, x.size, 256)])
     stable = rho < 1.0
 
@@ -400,10 +544,6 @@ def _grid_brentq(task, user, design, param, nominal, bounds, rho_at, grid_size):
         b = hi if j == x.size - 1 else root(x[j], x[j + 1])
         pieces.append((float(a), float(b)))
         i = j + 1
-    mids = [0.5 * (a + b) if math.isfinite(b) else 2.0 * a + scale for a, b in pieces]
-    if mids and not np.all(rho_at(np.array(mids)) < 1.0):
-        raise RuntimeError(
-            f"grid+brentq in {param}: a located piece failed its eigenvalue check")
     crossings = []
     dt = _plant(task, user, design, **{param: x[:1]}).dt
     for e in sorted({e for p in pieces for e in p if e not in (lo, hi)}):
@@ -412,7 +552,61 @@ def _grid_brentq(task, user, design, param, nominal, bounds, rho_at, grid_size):
         zc = complex(zc.real, abs(zc.imag)) / abs(zc)
         crossings.append(Crossing(value=e, frequency=abs(np.angle(zc)) / dt, z=zc,
                                   boundary=True))
-    return pieces, tuple(crossings), dt
+    resolution = float(x[1] - x[0]) if x.size > 1 else math.nan
+    return pieces, tuple(crossings), dt, resolution
+
+
+def _certified(task, user, design, param, bounds, rho_at, fam):
+    """The certified scan of :mod:`analysis._paramscan` on ``bounds``.
+
+    Returns ``(pieces, crossings, searched, period, tolerance, confirm,
+    dt)``.  With a period and an unbounded (or more than 64 periods long)
+    range, the pieces of one period ``(lo, lo + period)``.
+    """
+    from . import _paramscan
+
+    lo, hi = bounds
+    period = fam.period
+    if period is not None and (math.isinf(hi) or hi - lo > 64 * period):
+        searched = (lo, lo + period)
+    elif math.isinf(hi):
+        # not periodic (the operator's term decays like 1/x): four periods
+        # of the rotation, and nothing is claimed above
+        searched = (lo, lo + 4 * 2 * np.pi / fam.terms[0][3])
+    else:
+        searched = (lo, hi)
+    pieces, width, clusters = _paramscan._certified_scan(fam, searched[0], searched[1],
+                                                         rho_at, _TOL)
+    # ends within one boundary cluster of the range ends are the range ends
+    out = []
+    for a, b in pieces:
+        for c0, c1 in clusters:
+            if c0 == searched[0] and a == c1:
+                a = searched[0]
+            if c1 == searched[1] and b == c0:
+                b = searched[1]
+        out.append((a, b))
+    # independent check: brentq on rho - 1 next to every interior end
+    diffs = []
+    for a, b in out:
+        for e in (a, b):
+            if e in searched:
+                continue
+            sc = max(1.0, abs(e))
+            r = _brentq_boundary(rho_at, e, 4 * _TOL * sc, 4 * _TOL * sc, sc)
+            if math.isfinite(r):
+                diffs.append(abs(r - e) / sc)
+    dt = _plant(task, user, design, **{param: np.array([0.5 * (searched[0] + searched[1])])}).dt
+    crossings = []
+    for e in sorted({e for p in out for e in p if e not in searched}):
+        lam = np.linalg.eigvals(_plant(task, user, design, **{param: np.array([e])}).A[0])
+        zc = lam[np.argmin(np.abs(np.abs(lam) - 1.0))]
+        zc = complex(zc.real, abs(zc.imag)) / abs(zc)
+        crossings.append(Crossing(value=e, frequency=abs(np.angle(zc)) / dt, z=zc,
+                                  boundary=True))
+    tolerance = max(_TOL, width)
+    confirm = max(diffs) if diffs else math.nan
+    return out, tuple(crossings), searched, period, tolerance, confirm, dt
 
 
 def _check_bounds(param, bounds):
@@ -443,17 +637,70 @@ def _continuous(param, task, user, design, nominal, bounds, grid_size, stackleve
         return StableSet(parameter=param, intervals=tuple(pieces),
                          method="d-decomposition", tolerance=_TOL,
                          crossings=crossings, bounds=bounds, dt=dt, design=meta,
-                         confirm_max_diff=confirm)
+                         confirm_max_diff=confirm,
+                         closed=_closed_ends(param, pieces, bounds, rho_at),
+                         note="exact: every unit-circle crossing in the range "
+                              "(D-decomposition), each piece confirmed by eigenvalues")
+    from . import _paramscan
+
+    fam = _paramscan._closed_form(task, user, design, param)
+    if fam is not None:
+        lo, hi = bounds
+        x_chk = np.array([0.37, 0.71, 1.13]) * (nominal if nominal > 0 else 1.0)
+        misfit = _paramscan._check_family(fam, task, user, design, param, x_chk)
+        if not misfit < 1e-9:
+            fam = None
+            warnings.warn(
+                f"{param}: the closed form of the rotation factor disagrees with the "
+                f"plant (relative {misfit:.3g}); using the uncertified grid",
+                StabilityWarning, stacklevel=stacklevel + 1)
+    if fam is not None:
+        try:
+            cert = _certified(task, user, design, param, bounds, rho_at, fam)
+        except _paramscan._ScanTooLong as exc:
+            cert = None
+            warnings.warn(f"{param}: {exc}; using the uncertified grid",
+                          StabilityWarning, stacklevel=stacklevel + 1)
+    if fam is not None and cert is not None:
+        pieces, crossings, searched, period, tol, confirm, dt = cert
+        if period is not None:
+            note = (f"certified (Rouche on the closed-form characteristic polynomial); "
+                    f"the loop is periodic in {param} with period {period:.10g}: "
+                    f"pieces of one period")
+        elif searched != tuple(bounds):
+            note = (f"certified on the searched range {searched[0]:g} to "
+                    f"{searched[1]:.10g}; nothing is claimed above it")
+        else:
+            note = "certified (Rouche on the closed-form characteristic polynomial)"
+        return StableSet(parameter=param, intervals=tuple(pieces), method="rouche",
+                         tolerance=tol, crossings=crossings, bounds=bounds, dt=dt,
+                         design=meta, confirm_max_diff=confirm,
+                         closed=_closed_ends(param, pieces, searched, rho_at),
+                         certified=True,
+                         searched=None if searched == tuple(bounds) else searched,
+                         period=period, note=note)
+    lo, hi = bounds
+    searched = (lo, hi if math.isfinite(hi) else _default_search_hi(lo, nominal))
     warnings.warn(
-        f"the closed loop is not affine and rank one in {param} ({task}/{user}, "
-        f"lifted loop): falling back to an eigenvalue grid of {grid_size} "
-        f"points with brentq refinement; stable pieces narrower than the grid "
-        f"spacing can be missed", StabilityWarning, stacklevel=stacklevel + 1)
-    pieces, crossings, dt = _grid_brentq(task, user, design, param, nominal,
-                                         bounds, rho_at, grid_size)
+        f"the closed loop is not affine and rank one in {param} ({task}/{user}) and "
+        f"has no closed form here: falling back to an uncertified eigenvalue grid "
+        f"of {grid_size} points on {searched[0]:g} to {searched[1]:.6g}; stable "
+        f"pieces narrower than the grid spacing, and unstable gaps as narrow, "
+        f"can be missed",
+        StabilityWarning, stacklevel=stacklevel + 1)
+    pieces, crossings, dt, resolution = _grid_brentq(task, user, design, param, nominal,
+                                                     searched, rho_at, grid_size)
+    note = (f"NOT certified: eigenvalue grid of {grid_size} points, spacing "
+            f"{resolution:.3g}; pieces and gaps narrower than that can be missed")
+    if searched != tuple(bounds):
+        note += f"; searched {searched[0]:g} to {searched[1]:.6g}, nothing is claimed above"
     return StableSet(parameter=param, intervals=tuple(pieces), method="grid+brentq",
                      tolerance=_TOL, crossings=crossings, bounds=bounds, dt=dt,
-                     design=meta, grid_size=grid_size)
+                     design=meta, grid_size=grid_size,
+                     closed=_closed_ends(param, pieces, searched, rho_at),
+                     certified=False,
+                     searched=None if searched == tuple(bounds) else searched,
+                     resolution=resolution, note=note)
 
 
 # --------------------------------------------------------------------------
@@ -571,8 +818,9 @@ def stable_intervals(param, task, user, *, bounds=None, grid_size=_GRID_SIZE,
         (``[0, 1)`` for ``k_d``, ``[0, 1]`` for ``c_tau``, ``(0, inf)`` for
         the gains); for delays ``[0, max(2 x paper value, 20 steps)]`` (s).
     grid_size : int, optional
-        Points of the grid fallback (default 2001; on ``(lo, inf)`` the grid
-        is uniform in ``p / (p + p_paper)``).
+        Points of the uncertified grid fallback (default 2001), uniform on
+        the searched range (``bounds``, or ``[lo, lo + 100 x paper value]``
+        when ``bounds`` is unbounded).
     **params
         The other keywords of :func:`symbolic.closed_loop` (``k_d``
         included unless scanned); defaults from
@@ -586,9 +834,10 @@ def stable_intervals(param, task, user, *, bounds=None, grid_size=_GRID_SIZE,
     Warns
     -----
     StabilityWarning
-        When the closed loop is not affine and rank one in ``param`` (the
-        lifted loop, ``sensor_period > servo_period``, with ``c``, ``c_tau``
-        or ``human_gain`` and a human) and the grid fallback runs.
+        When the closed loop is neither affine and rank one in ``param``
+        nor covered by the cone's closed form (the lifted loop,
+        ``sensor_period > servo_period``, with ``c``, ``c_tau`` or
+        ``human_gain`` and a human) and the uncertified grid runs.
 
     Raises
     ------
@@ -605,6 +854,15 @@ def stable_intervals(param, task, user, *, bounds=None, grid_size=_GRID_SIZE,
     >>> s = stable_intervals("force", "path", "perfect", k_d=0.08)
     >>> s.method, [(round(lo, 4), round(hi, 4)) for lo, hi in s.intervals]
     ('d-decomposition', [(0.0, 5.4563)])
+
+    The cone at ``k_d = 0.5``: ``z^2 - z + x``, ``x = sin 2a - sin a``,
+    ``a = c F T``, stable for ``0 < x < 1``, repeating every ``2 pi/(c T)``:
+
+    >>> s = stable_intervals("force", "rcm", "perfect", k_d=0.5)
+    >>> s.method, s.certified, round(s.period, 4)
+    ('rouche', True, 376.9911)
+    >>> [(round(lo, 3), round(hi, 3)) for lo, hi in s.intervals]
+    [(0.0, 62.832), (188.496, 209.81), (282.743, 314.159)]
     """
     if param not in SCAN_PARAMETERS:
         raise ValueError(f"param={param!r} is not one of {SCAN_PARAMETERS}")

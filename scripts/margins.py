@@ -91,6 +91,9 @@ def main(argv=None):
         print(f"{word}: {task}/{user}, k_d = {m.k_d:g}: {detail}")
     else:
         print(f"{task}/{user}, k_d = {m.k_d:g}: stable ({detail})")
+    if m.checks.get("spectral_radius_rounds_to_1"):
+        print("  the spectral radius rounds to 1: k_d is within rounding of an exact end "
+              "of its stable piece")
     print(f"  gain margin      {_fmt(m.gain_margin)} (lower {_fmt(m.lower_gain_margin)}), "
           f"k_d piece ({_fmt(m.kd_min)}, {_fmt(m.kd_max)})")
     print(f"  phase margin     {_fmt(m.phase_margin_deg, '.4g')} deg at "

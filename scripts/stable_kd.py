@@ -43,6 +43,11 @@ def _design_status(task, user, kw, res, k_d, *, given):
             "warning": warning}
 
 
+def _num(x):
+    """Nine decimals; ten significant digits below 1e-4 (k_d* ~ 5e-13 at 1e12 N)."""
+    return f"{x:.9f}" if x == 0 or abs(x) >= 1e-4 else f"{x:.10g}"
+
+
 def main(argv=None):
     parser = build_parser(
         "stable_kd.py",
@@ -51,8 +56,9 @@ def main(argv=None):
         "eigenvalues).",
         k_d=True,
         json_help="print one JSON object on stdout: intervals (list of [lo, hi]), "
-                  "method, tolerance, crossings, parameters, design (the design "
-                  "k_d: stable, piece, spectral_radius)")
+                  "closed (per piece, whether [lo, hi] include their ends), "
+                  "certified, method, tolerance, crossings, parameters, design (the "
+                  "design k_d: stable, piece, spectral_radius)")
     args = parser.parse_args(argv)
     task, user, kw = design_from_args(parser, args, k_d=True)
     k_d = kw.pop("k_d")
@@ -63,25 +69,28 @@ def main(argv=None):
     if args.json:
         d = res.to_dict()
         out = {"task": task, "user": user, "parameters": kw,
-               "intervals": d["intervals"], "method": d["method"],
+               "intervals": d["intervals"], "closed": d["closed"],
+               "certified": d["certified"], "method": d["method"],
                "tolerance": d["tolerance"], "confirm_max_diff": d["confirm_max_diff"],
                "dt": d["dt"], "crossings": d["crossings"], "design": design}
         print(dumps(out))
         return 0
-    pieces = ", ".join(f"({lo:.9f}, {hi:.9f})" for lo, hi in res.intervals) or \
-        "none: NO STABLE k_d"
-    print(f"{task}/{user}: stable k_d pieces {pieces}")
+    pieces = []
+    for (lo, hi), (c_lo, c_hi) in zip(res.intervals, res.to_dict()["closed"]):
+        pieces.append(f"{'[' if c_lo else '('}{_num(lo)}, {_num(hi)}{']' if c_hi else ')'}")
+    print(f"{task}/{user}: stable k_d pieces {', '.join(pieces) or 'none: NO STABLE k_d'}"
+          + ("" if res.certified else " (NOT certified)"))
     if design["warning"]:
         print(f"WARNING: {design['warning']}")
     else:
         lo, hi = design["piece"]
-        print(f"design k_d = {k_d:g} ({design['source']}): stable, in ({lo:.9f}, "
-              f"{hi:.9f}), spectral radius {design['spectral_radius']:.6f}")
+        print(f"design k_d = {k_d:g} ({design['source']}): stable, in ({_num(lo)}, "
+              f"{_num(hi)}), spectral radius {design['spectral_radius']:.6f}")
     print(f"method {res.method}, tolerance {res.tolerance:g}, brentq confirmation "
           f"{res.confirm_max_diff:.2g}")
     for c in res.crossings:
         mark = " (boundary)" if c.boundary else ""
-        print(f"  crossing k_d = {c.value:.9f} at {c.frequency:.6g} rad/s{mark}")
+        print(f"  crossing k_d = {_num(c.value)} at {c.frequency:.6g} rad/s{mark}")
     return 0
 
 
