@@ -370,6 +370,11 @@ class GainMap:
         keywords (>= 1: the design is unstable).
     paper_point_in_map : bool
         True when ``paper_point`` lies inside the map's axis ranges.
+    boundary_closed : tuple of tuple of (bool, bool)
+        For each ``x`` value, whether each piece of :attr:`boundary`
+        includes its ends (:attr:`analysis.stability.StableSet.closed`: only
+        an admissible, stable end of the range, e.g. ``k_d = 0`` on the path
+        with the operator, ``[0, hi)``); empty when not computed.
     """
 
     task: str
@@ -391,6 +396,7 @@ class GainMap:
     method: str
     paper_point_spectral_radius: float = math.nan
     paper_point_in_map: bool = True
+    boundary_closed: tuple = ()
 
     def __reduce__(self):
         # picklable (a worker process returns it; scripts/gain_map.py): the
@@ -438,8 +444,11 @@ class GainMap:
             "task": self.task, "user": self.user,
             "x_name": self.x_name, "y_name": self.y_name,
             "x_unit": self.x_unit, "y_unit": self.y_unit,
-            "boundary": [{"x": float(xv), "pieces": [[float(a), float(b)] for a, b in pcs]}
-                         for xv, pcs in self.boundary],
+            "boundary": [dict({"x": float(xv),
+                               "pieces": [[float(a), float(b)] for a, b in pcs]},
+                              **({"closed": [list(c) for c in self.boundary_closed[i]]}
+                                 if i < len(self.boundary_closed) else {}))
+                         for i, (xv, pcs) in enumerate(self.boundary)],
             "boundary_method": self.boundary_method,
             "fixed": {k: (v if isinstance(v, str) else float(v))
                       for k, v in self.fixed.items()},
@@ -529,6 +538,8 @@ def _boundary_fast(task, user, x_name, y_name, xs, params):
         ref = stability.stable_kd_intervals(task, user, force=F0, **base)
         cols = [(float(xv), _scaled_pieces(ref.intervals, F0 / float(xv), "k_d"))
                 for xv in xs]
+        # k_d = 0 does not depend on the force (a = 0): its closedness carries over
+        closed = tuple(tuple(ref.to_dict()["closed"]) for _ in xs)
         how = f"stable k_d set at force {F0:g}"
     else:
         k0 = float(params["k_d"]) if 0.0 < float(params["k_d"]) < 1.0 else 0.5
@@ -540,12 +551,13 @@ def _boundary_fast(task, user, x_name, y_name, xs, params):
         cols = [(float(xv), at_zero if xv == 0.0 else
                  _scaled_pieces(ref.intervals, g0 / _kd_to_g(float(xv)), "force"))
                 for xv in xs]
+        closed = tuple(tuple((False, False) for _ in pcs) for _, pcs in cols)
         how = f"stable force set at k_d {k0:g}"
     method = (f"{ref.method} (tolerance {ref.tolerance:g}) of the {how} "
               f"(analysis.stability), mapped exactly to every column: the plant "
               f"depends on force and k_d only through a = c (1 - c_tau) F s "
               f"k_d/(1 - k_d) (checked)")
-    return tuple(cols), method
+    return tuple(cols), method, closed
 
 
 def _boundary(task, user, x_name, y_name, xs, ys, params):
@@ -555,11 +567,11 @@ def _boundary(task, user, x_name, y_name, xs, ys, params):
     if y_name not in _BOUNDARY_AXES:
         return (), (f"not available: analysis.stability does not scan {y_name}"
                     + (" (delays held in whole ticks)" if y_name == "servo_period"
-                       else ""))
+                       else "")), ()
     if {x_name, y_name} == {"force", "k_d"} and _through_loop_gain(task, user, params):
         return _boundary_fast(task, user, x_name, y_name, xs, params)
     st0 = _timing_counts(params)
-    out, method = [], ""
+    out, method, closed = [], "", []
     for xv in xs:
         p = dict(params)
         p.pop(y_name, None)
@@ -571,11 +583,38 @@ def _boundary(task, user, x_name, y_name, xs, ys, params):
                                              bounds=(float(ys[0]), float(ys[-1])), **p)
         else:
             res = stability.stable_intervals(y_name, task, user, **p)
-        out.append((float(xv), tuple((float(a), float(b)) for a, b in res.intervals)))
-        method = f"{res.method} (tolerance {res.tolerance:g}), analysis.stability"
+            if res.searched is not None and res.period is None and ys[-1] > res.searched[1]:
+                # a finite searched range below the map's top: search the map's range
+                res = stability.stable_intervals(
+                    y_name, task, user, bounds=(res.searched[0], float(ys[-1])), **p)
+        pieces, ends = _pieces_over(res, float(ys[-1]))
+        out.append((float(xv), pieces))
+        closed.append(ends)
+        method = (f"{res.method} (tolerance {res.tolerance:g}"
+                  + ("" if res.certified else ", NOT certified") + "), analysis.stability")
     if y_name in ("servo_delay", "sensor_latency", "human_delay"):
         method += "; pieces are closed runs [first, last] of stable whole-step values"
-    return tuple(out), method
+    return tuple(out), method, tuple(closed)
+
+
+def _pieces_over(res, top):
+    """Pieces of a :class:`analysis.stability.StableSet` with their closed ends;
+    a periodic set is repeated up to ``top`` (at least one period)."""
+    pieces = [(float(a), float(b)) for a, b in res.intervals]
+    ends = [tuple(c) for c in res.to_dict()["closed"]]
+    if res.period is not None and pieces:
+        lo0, hi0 = res.searched
+        k = 1
+        while lo0 + k * res.period < top:
+            for (a, b), c in zip(res.intervals, res.to_dict()["closed"]):
+                a2, b2 = a + k * res.period, b + k * res.period
+                if pieces[-1][1] == a2 and a2 != lo0 + k * res.period:
+                    pieces[-1] = (pieces[-1][0], b2)
+                else:
+                    pieces.append((a2, b2))
+                    ends.append((False, False))
+            k += 1
+    return tuple(pieces), tuple(ends)
 
 
 def _make_progress(progress, total, desc):
@@ -705,9 +744,9 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         if bar is not None:
             bar.close()
     if boundary:
-        bnd, bmethod = _boundary(task, user, x[0], y[0], xs, ys, params)
+        bnd, bmethod, bclosed = _boundary(task, user, x[0], y[0], xs, ys, params)
     else:
-        bnd, bmethod = (), "not computed"
+        bnd, bmethod, bclosed = (), "not computed", ()
     fixed_out = {k: v for k, v in params.items() if k not in names}
     method_note = (
         "spectral radius: " + " + ".join(sorted(notes))
@@ -727,6 +766,7 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         stable=_readonly(rho < 1.0), spectral_radius=_readonly(rho),
         convergence_time_s=_readonly(convergence_time(rho, step)),
         step_s=_readonly(step), boundary=bnd, boundary_method=bmethod,
+        boundary_closed=bclosed,
         fixed=MappingProxyType(fixed_out), paper_point=paper_point, method=method_note,
         paper_point_spectral_radius=paper_rho, paper_point_in_map=in_map,
     )

@@ -313,8 +313,8 @@ def _explain(args, bar, outputs):
     bar.update(1)
     # force limits: the loop gain is proportional to the user's force
     say("\n### Largest stable force at the paper's k_d (the loop gain grows with ||f||)\n")
-    say("| design | k_d | nominal force | stable force range |")
-    say("| --- | --- | --- | --- |")
+    say("| design | k_d | nominal force | stable force range | method |")
+    say("| --- | --- | --- | --- | --- |")
     out["force_limits"] = []
     for task, user, kd in (("rcm", "perfect", 0.5), ("rcm", "human", 0.08),
                            ("rcm", "human", 0.5), ("path", "human", 0.08),
@@ -326,9 +326,16 @@ def _explain(args, bar, outputs):
         unit = "N m" if task == "rcm" else "N"
         iv = [(lo, hi) for lo, hi in s.intervals]
         out["force_limits"].append(dict(task=task, user=user, k_d=kd, nominal=F0,
-                                        intervals=iv, method=s.method))
-        say(f"| {task}/{user} | {kd:g} | {F0:g} {unit} | "
-            + ", ".join(f"({lo:.4g}, {hi:.4g}) {unit}" for lo, hi in iv) + " |")
+                                        intervals=iv, method=s.method,
+                                        certified=s.certified, period=s.period,
+                                        searched=s.searched))
+        rng = ", ".join(f"({lo:.4g}, {hi:.4g})" for lo, hi in iv) + f" {unit}"
+        if s.period is not None:
+            rng += f", repeating every {s.period:.4g} {unit}"
+        elif s.searched is not None:
+            rng += f" (searched up to {s.searched[1]:.4g} {unit})"
+        how = s.method + ("" if s.certified else ", NOT certified")
+        say(f"| {task}/{user} | {kd:g} | {F0:g} {unit} | {rng} | {how} |")
 
     bar.update(1)
     # 4. the full simulator and the validation ---------------------------------

@@ -289,3 +289,36 @@ def test_cone_force_without_servo_delay_is_not_taken_as_affine():
     assert res.intervals[0][1] == pytest.approx(math.pi / (c * T), rel=1e-8)
     assert res.period == pytest.approx(2 * math.pi / (c * T), rel=1e-12)
     assert not res.contains(1400.0)   # a = 23.3 rad = 3 pi + 2.4 (mod 2 pi): X < 0
+
+
+def test_gain_map_cells_agree_with_pieces_including_kd_zero():
+    # issue 11: cells at k_d = 0 were stable outside every (open) piece; the
+    # boundary now carries closed ends, and cells (eigenvalues) agree with it
+    from analysis.gainmap import gain_map
+
+    m = gain_map("path", "human", x=("force", 1.0, 4.0, 3), y=("k_d", 0.0, 0.4, 9),
+                 method="eigvals")
+    for j, (xv, pieces) in enumerate(m.boundary):
+        inside = np.zeros(m.y.size, dtype=bool)
+        for (lo, hi), (c_lo, c_hi) in zip(pieces, m.boundary_closed[j]):
+            inside |= ((m.y > lo) | (c_lo & (m.y == lo))) & ((m.y < hi) | (c_hi & (m.y == hi)))
+        np.testing.assert_array_equal(inside, m.stable[:, j])
+        assert m.stable[0, j]                       # k_d = 0: radius 0.987
+    d = m.boundary_dict()
+    assert d["boundary"][0]["closed"][0] == [True, False]
+
+
+def test_gain_map_cone_force_axis_repeats_the_period():
+    # the cone's force boundary from the certified scan, repeated over the
+    # map's range; cells (eigenvalues) agree
+    from analysis.gainmap import gain_map
+
+    m = gain_map("rcm", "perfect", x=("k_d", 0.3, 0.5, 2), y=("force", 10.0, 800.0, 41),
+                 method="eigvals")
+    assert "rouche" in m.boundary_method
+    for j, (xv, pieces) in enumerate(m.boundary):
+        inside = np.zeros(m.y.size, dtype=bool)
+        for lo, hi in pieces:
+            inside |= (m.y > lo) & (m.y < hi)
+        np.testing.assert_array_equal(inside, m.stable[:, j])
+        assert max(hi for _, hi in pieces) > 700.0
