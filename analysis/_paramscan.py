@@ -100,10 +100,11 @@ def _kfun(alpha, a0, b):
 class _Family:
     """``p(z; x) = P0 + sum_k theta_k(x) P_k`` (ascending coefficients)."""
 
-    def __init__(self, P0, terms, period):
+    def __init__(self, P0, terms, period, gamma):
         self.P0 = np.asarray(P0, dtype=float)
         self.terms = terms  # list of (P_k ascending, C, e, gamma, a0, b)
         self.period = period
+        self.gamma = gamma  # turn per tick per unit of the parameter (rad)
         self.n = self.P0.size - 1
 
     def theta(self, x):
@@ -230,7 +231,7 @@ def _closed_form(task, user, design, param):
             if Ca != 0.0:
                 terms.append((Pu, Ca, ea, gamma, a0, a0 + N))
     periodic = all(t[2] == 1 for t in terms)
-    return _Family(P0, terms, 2 * np.pi / gamma if periodic else None)
+    return _Family(P0, terms, 2 * np.pi / gamma if periodic else None, gamma)
 
 
 def _check_family(fam, task, user, design, param, xs):

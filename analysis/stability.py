@@ -572,7 +572,7 @@ def _certified(task, user, design, param, bounds, rho_at, fam):
     elif math.isinf(hi):
         # not periodic (the operator's term decays like 1/x): four periods
         # of the rotation, and nothing is claimed above
-        searched = (lo, lo + 4 * 2 * np.pi / fam.terms[0][3])
+        searched = (lo, lo + 4 * 2 * np.pi / fam.gamma)
     else:
         searched = (lo, hi)
     pieces, width, clusters = _paramscan._certified_scan(fam, searched[0], searched[1],
