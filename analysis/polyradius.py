@@ -26,6 +26,7 @@ from .polystab import (
     _RHO_TOL,
     _U,
     _certified_radius,
+    _circle_count,
     _companion_roots,
     _disc_bound,
     _dominant_of_roots,
@@ -46,11 +47,15 @@ _COARSE_STRIDE = 8
 #: Largest complex root array per chunk (bytes) in the polynomial path.
 _ROOT_BYTES = 8 * 2**20
 
-#: Largest core degree of the dominant-root route; above it the rounding
-#: bound of the Schur-Cohn recursion grows too fast to certify (measured:
-#: the 47-state human delay line certifies no interval) and groups keep the
-#: all-roots Newton route.
+#: Largest core degree of the Schur-Cohn root counts; above it their rounding
+#: bound grows too fast to certify (measured: the 47-state human delay line
+#: certifies no interval) and the counts come from the argument principle
+#: on the circle (:func:`analysis.polystab._circle_count`).
 _DOM_MAX_DEGREE = 16
+
+#: Samples on the circle of the argument-principle certificates (at least
+#: ``4 (nd + 1)``, a power of 2; 8 times as many where they fail).
+_WINDING_K = 256
 
 #: Base intervals of the warm-start table (uniform in asinh(b / b_scale)).
 _TABLE_BASE = 64
@@ -123,8 +128,15 @@ def _certify_intervals(bl, bh, dl, dh, fam):
 
 
 def _box_count_ok(bm, hw, R, k, fam):
-    """True where ``p_b(R w)``, ``|b - bm| <= hw``, has ``nd - k`` zeros inside."""
+    """True where ``p_b(R w)``, ``|b - bm| <= hw``, has ``nd - k`` zeros inside.
+
+    Schur-Cohn (:func:`_schur_cohn_count`) up to degree ``_DOM_MAX_DEGREE``;
+    above it, where that recursion's rounding bound grows too fast, the
+    argument principle on the circle (:func:`_winding_box_ok`).
+    """
     c0, r, exps, allow, nd = fam["c0"], fam["r"], fam["exps"], fam["allow"], fam["nd"]
+    if nd > _DOM_MAX_DEGREE:
+        return _winding_box_ok(bm, hw, R, k, fam)
     m = bm.size
     X0 = np.zeros((nd + 1, m))
     X1 = np.zeros((nd + 1, m))
@@ -136,10 +148,49 @@ def _box_count_ok(bm, hw, R, k, fam):
         dev = hw * r[j]
         X0[e] = mid * pw
         X1[e] = dev * pw
-        rad = (allow[j] + 4.0 * _U * (abs(c0[j]) + np.abs(bm * r[j]) + np.abs(dev))) * pw
+        rad = (allow[j] + (4.0 * _U + fam.get("crel", 0.0))
+               * (abs(c0[j]) + np.abs(bm * r[j]) + np.abs(dev))) * pw
         Rad[e] = (rad + (e + 4) * _U * (np.abs(X0[e]) + np.abs(X1[e]))) * (1.0 + 8.0 * _U)
     count, ok = _schur_cohn_count(X0, X1, Rad, nd)
     return ok & (count == nd - k)
+
+
+def _winding_box_ok(bm, hw, R, k, fam):
+    """:func:`_box_count_ok` by :func:`_circle_count` (any degree).
+
+    The box of ``p_b(R w)``: centre ``c0 + bm r``, half-widths ``hw |r|``
+    plus the family's fit allowance and the rounding allowance ``gamma =
+    10 (nd + 1) eps`` of every coefficient (as :func:`_disc_bound`).  Tried
+    with ``_WINDING_K`` samples, then 8 times as many where that fails.
+    """
+    c0, r, exps, allow, nd = fam["c0"], fam["r"], fam["exps"], fam["allow"], fam["nd"]
+    m = bm.size
+    a = np.zeros((m, nd + 1))
+    dev = np.zeros((m, nd + 1))
+    g = 10.0 * (nd + 1) * np.finfo(float).eps + fam.get("crel", 0.0)
+    with np.errstate(all="ignore"):
+        for j, e in enumerate(exps):
+            e = int(e)
+            pw = R ** e
+            mid = c0[j] + bm * r[j]
+            a[:, e] = mid * pw
+            wid = hw * abs(r[j])
+            dev[:, e] = ((wid + allow[j] + g * (abs(c0[j]) + np.abs(bm * r[j]) + wid)) * pw
+                         * (1.0 + 8.0 * _U) + (e + 4) * _U * np.abs(a[:, e]))
+    return _winding_ok(a, dev, nd - k)
+
+
+def _winding_ok(a, dev, want):
+    """``_circle_count(a, dev) == want``, with more samples where unproved."""
+    nd = a.shape[1] - 1
+    K = max(_WINDING_K, 1 << int(math.ceil(math.log2(4 * (nd + 1)))))
+    count, ok = _circle_count(a, dev, K)
+    good = ok & (count == want)
+    retry = np.flatnonzero(~ok)
+    if retry.size:
+        c2, ok2 = _circle_count(a[retry], dev[retry], 8 * K)
+        good[retry] = ok2 & (c2 == np.asarray(want)[retry] if np.ndim(want) else c2 == want)
+    return good
 
 
 def _family_roots(fam, b):
@@ -339,13 +390,26 @@ def _cell_certificates(cs, rho, e, k, rho2, fam):
         if not todo.size:
             break
         R = rho2[todo] + frac * (inner[todo] - rho2[todo])
+        if nd > _DOM_MAX_DEGREE:  # the argument principle (Schur-Cohn's bound too wide)
+            a = np.zeros((todo.size, nd + 1))
+            dev = np.zeros((todo.size, nd + 1))
+            g = 10.0 * (nd + 1) * np.finfo(float).eps + fam.get("crel", 0.0)
+            with np.errstate(all="ignore"):
+                for c, ex in zip(cs, exps):
+                    ex = int(ex)
+                    cv = c if isinstance(c, float) else c[todo]
+                    a[:, ex] = cv * R ** ex
+                    dev[:, ex] = (g + (ex + 4) * _U) * np.abs(a[:, ex]) * (1.0 + 8.0 * _U)
+            okc = _winding_ok(a, dev, nd - k[todo])
+            ok[todo] = okc & (inner[todo] > R) & (R > 0)
+            continue
         X0 = np.zeros((nd + 1, todo.size))
         Rad = np.zeros((nd + 1, todo.size))
         for c, ex in zip(cs, exps):
             ex = int(ex)
             cv = c if isinstance(c, float) else c[todo]
             X0[ex] = cv * R ** ex
-            Rad[ex] = (ex + 4) * _U * np.abs(X0[ex])
+            Rad[ex] = ((ex + 4) * _U + fam.get("crel", 0.0)) * np.abs(X0[ex])
         count, okc = _schur_cohn_point(X0, Rad, nd)
         ok[todo] = okc & (count == nd - k[todo]) & (inner[todo] > R) & (R > 0)
     return ok
@@ -449,12 +513,15 @@ def _pivot_stats(stats, col, chunk):
     return row_min, row_max, minpos
 
 
-def _radius_of_coefficients(compute, shape, chunk_cells, progress=None):
+def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel=None):
     """Worker of :func:`_radius_polynomial` on any batch of polynomials.
 
     ``compute(ix)`` returns the monic coefficients (highest power first,
     shape ``(m, n + 1)``) of the cells ``ix`` (a slice or an integer array
     into the flattened ``shape``); it is called chunk by chunk.
+    ``coef_rel()``, if given, returns a bound on the relative error of every
+    coefficient computed so far (called after the first pass); it widens
+    every certificate's rounding allowance.
     """
     size = int(np.prod(shape))
     slices = _slices(size, chunk_cells)
@@ -489,13 +556,15 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None):
         for i, sl in enumerate(slices):
             yield sl, chunk(i)
 
-    fam = _one_parameter_family(stats, cols, nd, chunk) if nd <= _DOM_MAX_DEGREE else None
+    crel = float(coef_rel()) if coef_rel is not None else 0.0
+    fam = _one_parameter_family(stats, cols, nd, chunk)
+    fam["crel"] = crel
     # the fit is checked cell by cell anyway; here it picks the route (on the
     # cached chunks, or the first one)
     if fam is None or not all(_fits_family(c[:, cols], fam)
                               for c in (cache if cache is not None else [first])):
         rho, nfb = _radius_allroots(compute, shape, chunks(), nd, cols, exps,
-                                    chunk_cells, progress)
+                                    chunk_cells, progress, crel)
         return rho, nfb, "all roots"
     tab = _dominant_table(fam)
     rho = np.empty(size)
@@ -530,7 +599,8 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None):
     return rho.reshape(shape), n_fallback, "dominant"
 
 
-def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progress):
+def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
+                     crel=0.0):
     """Certified Newton on all roots (:func:`_certified_radius`).
 
     Warm start: exact roots (companion eigenvalues) on a coarse sub-grid,
@@ -569,7 +639,7 @@ def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progre
                 ci = np.ravel_multi_index(cidx, cshape)
             else:
                 ci = np.zeros(m, dtype=int)
-            r, ok = _certified_radius(cvals, exps, nd, croots[ci], csep[ci])
+            r, ok = _certified_radius(cvals, exps, nd, croots[ci], csep[ci], crel=crel)
             bad = ~ok
             if np.any(bad):
                 n_fallback += int(bad.sum())

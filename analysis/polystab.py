@@ -26,6 +26,8 @@ from ``p'/p = sum_i 1/(z - r_i)``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = []
@@ -107,7 +109,7 @@ def _abs_sum(x, acoef, exps):
     return acc
 
 
-def _certified_radius(cvals, exps, nd, z0, sep0, tol=_RHO_TOL):
+def _certified_radius(cvals, exps, nd, z0, sep0, tol=_RHO_TOL, crel=0.0):
     """Spectral radius of monic polynomials by certified Newton polishing.
 
     Every root is polished from its warm start ``z0`` (m, nd) by Newton's
@@ -123,7 +125,8 @@ def _certified_radius(cvals, exps, nd, z0, sep0, tol=_RHO_TOL):
     radii include a rounding bound of the evaluation,
     ``nd * gamma * sum_k |c_k| |z|^k / |p'(z)|`` with
     ``gamma = 10 (nd + 1) eps`` (the Horner error bound, with slack for
-    complex arithmetic and the rounding of the coefficients).
+    complex arithmetic and the rounding of the coefficients) plus ``crel``,
+    a bound on the coefficients' own relative error.
 
     Returns
     -------
@@ -168,7 +171,7 @@ def _certified_radius(cvals, exps, nd, z0, sep0, tol=_RHO_TOL):
         zout[idx] = za
         rad[idx] = np.inf
     # rounding bound of the evaluation at the final centres
-    gamma = 10.0 * (nd + 1) * np.finfo(float).eps
+    gamma = 10.0 * (nd + 1) * np.finfo(float).eps + crel
     with np.errstate(all="ignore"):
         bound = _abs_sum(np.abs(cen), np.abs(cvals), exps)
         rad = rad + nd * gamma * bound / adp
@@ -340,9 +343,66 @@ def _disc_bound(z, p, dp, cs, fam):
     nd = fam["nd"]
     az = np.abs(z)
     S, dS = _sparse_horner(az, [abs(c) for c in cs], fam["exps"])
-    gamma = 10.0 * (nd + 1) * np.finfo(float).eps
+    gamma = 10.0 * (nd + 1) * np.finfo(float).eps + fam.get("crel", 0.0)
     den = np.abs(dp) - gamma * dS
     # (1 + 16 u): the rounding of these few operations, so e is an upper bound
     e = nd * (np.abs(p) + gamma * S) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
     e[~np.isfinite(e)] = np.inf
     return az, e
+
+
+def _circle_count(a, dev, K):
+    r"""Zeros inside the unit circle of a box of polynomials, by the argument principle.
+
+    ``a`` (m, nd + 1) ascending real coefficients of the centre polynomial
+    ``p``, ``dev`` (m, nd + 1) >= 0 half-widths: the box holds every
+    polynomial with ``|c_j - a_j| <= dev_j``.  ``p`` is sampled at the ``K``
+    roots of unity (one FFT, ``K > 4 nd``).  On the arc from one sample
+    ``w_l`` to the next, every polynomial ``q`` of the box satisfies
+    ``|q(w) - p(w_l)| <= delta`` with
+
+    .. math:: \delta = \frac{2\pi}{K} \sum_j j (|a_j| + dev_j) + \sum_j dev_j
+              + \epsilon_{\rm FFT},
+              \qquad \epsilon_{\rm FFT} = 10 \log_2 K \sqrt{K}\, u \sum_j |a_j|
+
+    (the ``theta``-derivative of ``q(e^{i theta})`` is at most
+    ``sum_j j |c_j|``; the FFT error bound is Higham's, Accuracy and
+    Stability of Numerical Algorithms, 2nd ed., sec. 24.1, with slack).  When
+    every computed sample has modulus ``> delta``, no polynomial of the box
+    vanishes on the circle and the image of each arc lies in a disc that
+    excludes 0, so the winding number of every polynomial of the box is the
+    sum of the principal arguments of consecutive sample ratios over
+    ``2 pi``: its number of zeros inside the circle.  The same holds for the
+    reversed polynomials ``w^nd q(1/w)`` (whose zeros inside are the zeros
+    of ``q`` outside; their samples are ``w_l^nd`` times the conjugates), with
+    ``sum_j (nd - j)(|a_j| + dev_j)`` in ``delta``: much smaller when the top
+    coefficients dominate on the circle, as for a long delay line.  A box is
+    decided when either orientation holds.
+
+    Returns ``(count, ok)``, arrays ``(m,)``: the zeros inside.
+    """
+    nd = a.shape[1] - 1
+    if K <= 4 * nd:
+        raise ValueError(f"K={K} must exceed 4 times the degree {nd}")
+    j = np.arange(nd + 1)
+    A = np.abs(a)
+    with np.errstate(all="ignore"):
+        common = (dev.sum(axis=1) + 10.0 * math.log2(K) * math.sqrt(K) * _U * A.sum(axis=1))
+        Ad = A + dev
+        d_fwd = ((2.0 * np.pi / K) * (Ad @ j) + common) * (1.0 + 1e-12)
+        d_rev = ((2.0 * np.pi / K) * (Ad @ (nd - j)) + common) * (1.0 + 1e-12)
+        v = np.fft.fft(a, n=K, axis=1)  # p(conj(w_l)): the circle clockwise
+        av = np.abs(v)
+        vmin = av.min(axis=1)
+        ok_f = (vmin > d_fwd) & np.isfinite(d_fwd)
+        # reversed samples: w_l^nd conj(p(conj w_l)) (a unit factor: 4 u relative)
+        ok_r = (vmin * (1.0 - 8.0 * _U) > d_rev) & np.isfinite(d_rev) & ~ok_f
+        turn = np.angle(np.roll(v, -1, axis=1) / v).sum(axis=1)
+        count = -np.rint(turn / (2.0 * np.pi)).astype(np.int64)
+        if ok_r.any():
+            r = np.flatnonzero(ok_r)
+            ph = np.exp(2j * np.pi * ((nd * np.arange(K)) % K) / K)
+            vr = np.conj(v[r] * ph)  # reversed polynomial at conj(w_l), clockwise
+            tr = np.angle(np.roll(vr, -1, axis=1) / vr).sum(axis=1)
+            count[r] = nd + np.rint(tr / (2.0 * np.pi)).astype(np.int64)
+    return count, ok_f | ok_r

@@ -22,14 +22,16 @@ python-control object per cell, by one of two methods
       checked; e.g. force and ``k_d`` enter only through ``b = T a``):
       **dominant-root route**.  A small table of exact companion eigenvalues
       over ``asinh(b)`` (refined where needed) gives each cell a warm start
-      for its dominant root only; 3 Newton steps (complex Horner); the
-      Newton inclusion disc bounds that root; a Schur-Cohn (Marden) root
-      count, certified over a whole ``b``-interval of the table in affine
-      arithmetic with rounding bounds (or, failing that, for the cell
-      alone), proves that no other root lies outside a circle between it
-      and the next root;
-    * other groups (two parameters moving two coefficients, or a core
-      degree above 16, such as the 47-state human delay line): **all-roots
+      for its dominant root only; Newton steps (sparse complex Horner); the
+      Newton inclusion disc bounds that root; a root count outside a circle
+      between it and the next root, certified over a whole ``b``-interval of
+      the table (or, failing that, for the cell alone), proves that no
+      other root lies there: a Schur-Cohn (Marden) count in affine
+      arithmetic with rounding bounds up to core degree 16, above it (the
+      47-state human delay lines) the argument principle on the circle
+      (FFT samples with a Lipschitz bound between them,
+      :func:`analysis.polystab._circle_count`);
+    * other groups (two parameters moving two coefficients): **all-roots
       route**, every root polished by Newton's method from exact roots on a
       coarse sub-grid (every 8th cell along each axis) and certified by
       disjoint inclusion discs.
@@ -37,13 +39,14 @@ python-control object per cell, by one of two methods
     Cells that do not certify (at a double dominant root, or exactly at a
     switch between two roots of equal modulus) fall back to companion
     eigenvalues, counted in ``GainMap.method``.  Tested against
-    ``"eigvals"`` and 40-digit roots.
+    ``"eigvals"`` and 40-digit roots.  The certificates take the closed
+    form's own rounding bound into their allowance; a group whose
+    coefficients cancel to near zero (bound above ``1e-12``) takes eigvals.
 
-``"auto"`` takes the polynomial route where the closed form exists (sensor
-at the servo rate, or the perfect user), else eigvals: the human user with
-the sensor slower than the servo (the paper's path task, 47 lifted states)
-has no closed form and stays on eigvals.  The exact stable set comes from
-:mod:`analysis.stability`, not from the grid.
+``"auto"`` takes the polynomial route where the closed form exists (every
+paper model, including the human user with the sensor slower than the
+servo: :func:`symbolic.plants._lifted_coefficients`), else eigvals.  The
+exact stable set comes from :mod:`analysis.stability`, not from the grid.
 
 Memory: the per-chunk stacks are capped (~64 MB of matrices, ~8 MB per
 root array, coefficients kept between the two passes of the polynomial
@@ -120,9 +123,20 @@ def _resolve(task, user, fixed):
 
 
 def _coefficients(task, user, timing, params):
-    from symbolic.plants import characteristic_coefficients
+    """Closed-form coefficients and their relative rounding bound (or None)."""
+    from symbolic.plants import _structure_coefficients
 
-    return characteristic_coefficients(task, user, method="structure", **timing, **params)
+    return _structure_coefficients(task, user, **timing, **params)
+
+
+#: Largest relative error of closed-form coefficients the certificates take
+#: on (widening their rounding allowance); a group above it (a coefficient
+#: that cancels to near zero) takes the eigenvalue route.
+_COEF_REL_MAX = 1e-12
+
+
+class _CoefficientsTooInexact(Exception):
+    """A closed-form coefficient's rounding bound exceeds ``_COEF_REL_MAX``."""
 
 
 def _has_closed_form(task, user, timing, cont):
@@ -155,11 +169,19 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
     flat = {k: (v if v.ndim == 0 else np.broadcast_to(v, shape).reshape(-1))
             for k, v in cont.items()}
 
-    def compute(ix):
-        return _coefficients(task, user, timing,
-                             {k: (v if v.ndim == 0 else v[ix]) for k, v in flat.items()})
+    worst = [0.0]
 
-    return _radius_of_coefficients(compute, shape, chunk_cells, progress)
+    def compute(ix):
+        co, rel = _coefficients(task, user, timing,
+                                {k: (v if v.ndim == 0 else v[ix]) for k, v in flat.items()})
+        if rel is not None:
+            worst[0] = max(worst[0], float(rel.max(initial=0.0)))
+            if not worst[0] <= _COEF_REL_MAX:
+                raise _CoefficientsTooInexact(worst[0])
+        return co
+
+    return _radius_of_coefficients(compute, shape, chunk_cells, progress,
+                                   coef_rel=lambda: worst[0])
 
 
 def _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress):
@@ -203,9 +225,14 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
     use_poly = method == "polynomial" or (
         method == "auto" and n >= _POLY_MIN_STATES
         and _has_closed_form(task, user, timing, cont))
+    inexact = None
     if use_poly:
-        rho, nfb, route = _radius_polynomial(task, user, timing, cont, shape,
-                                             chunk_cells, progress)
+        try:
+            rho, nfb, route = _radius_polynomial(task, user, timing, cont, shape,
+                                                 chunk_cells, progress)
+        except _CoefficientsTooInexact as exc:
+            use_poly, inexact = False, float(exc.args[0])
+    if use_poly:
         how = {"dominant": "certified dominant root (Newton + Schur-Cohn interval "
                            "certificates)",
                "all roots": "certified Newton on all roots",
@@ -215,7 +242,11 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
                 f"companion eigenvalues")
         return rho, step, note, nfb
     rho = _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress)
-    return rho, step, "batched numpy.linalg.eigvals of the stacked closed-loop A", 0
+    note = "batched numpy.linalg.eigvals of the stacked closed-loop A"
+    if inexact is not None:
+        note += (f" (closed-form coefficients rounded to a relative {inexact:.2g} > "
+                 f"{_COEF_REL_MAX:g}: not certified)")
+    return rho, step, note, 0
 
 
 def loop_spectral_radius(task, user, *, method="auto", chunk_cells=65536,

@@ -52,6 +52,7 @@ Inputs, outputs and signs
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -663,6 +664,265 @@ def _poly_by_interpolation(A):
     return c
 
 
+# --------------------------------------------------------------------------
+# the lifted human loop (N > 1): closed form of the frame-rate polynomial
+# --------------------------------------------------------------------------
+@functools.lru_cache(maxsize=64)
+def _merged_tables(chi_exps, N, nt, r, unit_kappa):
+    """:func:`_lifted_tables` with the terms that evaluate to the same
+    monomial merged (exact integer sums): the constant terms ``w^nt`` and
+    ``-w^(nt-1)`` of ``chi`` folded into the weight, and, when every
+    ``kappa_m(i) = 1`` (the path), the tick ``i`` too.  Returns ``(p0, q)``
+    lists of ``(z_exponent, n_var, i, int)`` (``n_var`` the powers of the
+    varying terms, ``i`` None when merged), zero weights dropped.
+    """
+    p0, q = _lifted_tables(chi_exps, N, nt, r)
+
+    def merge(rows, drop_i):
+        acc = {}
+        for zexp, n, i, v in rows:
+            key = (zexp, n[2:], None if drop_i else i)
+            acc[key] = acc.get(key, 0) + (-v if n[1] % 2 else v)
+        return tuple((z, nv, i, v) for (z, nv, i), v in sorted(
+            acc.items(), key=lambda kv: (kv[0][0], kv[0][1], -1 if kv[0][2] is None
+                                         else kv[0][2])) if v)
+
+    return merge(p0, True), merge(q, unit_kappa)
+
+
+@functools.lru_cache(maxsize=64)
+def _lifted_tables(chi_exps, N, nt, r):
+    r"""Integer tables of the lifted polynomial (see :func:`_lifted_coefficients`).
+
+    ``chi_exps`` the exponents ``e_t`` of the formal terms ``gamma_t w^{e_t}``
+    of the tick-rate polynomial ``chi``; ``E(w) = prod_{k=1}^{N-1} chi(omega^k
+    w) = sum_n C_n gamma^n w^{e(n)}`` over multi-indices ``n`` (``sum n_t =
+    N - 1``), ``omega = exp(2 pi i / N)``, by dynamic programming over ``k``.
+    Every ``C_n`` is a rational integer (``E`` is invariant under the Galois
+    automorphisms ``omega -> omega^g``, which permute the factors), so the
+    floating-point sums are rounded to integers and checked.
+
+    Returns ``(p0, q)``: lists of ``(z_exponent, n, i, int)``, ``i`` the tick
+    of the frame (``None`` for ``p0``), with the sign ``(-1)^{(N-1) nt}``
+    included.
+    """
+    T = len(chi_exps)
+    w = np.exp(2j * np.pi * np.arange(N) / N)
+    states = {(0,) * T: 1.0 + 0j}
+    for k in range(1, N):
+        new = {}
+        for n, C in states.items():
+            for t, e in enumerate(chi_exps):
+                m = n[:t] + (n[t] + 1,) + n[t + 1:]
+                new[m] = new.get(m, 0j) + C * w[(k * e) % N]
+        states = new
+    sign = -1 if ((N - 1) * nt) % 2 else 1
+
+    def integer(C):
+        v = round(C.real)
+        if abs(C - v) > 1e-6 * max(1.0, abs(C)):  # pragma: no cover (a bug)
+            raise AssertionError(f"lifted table entry {C} is not an integer")
+        return int(v)
+
+    E = {n: integer(C) for n, C in states.items()}
+    E = {n: v for n, v in E.items() if v}
+    expo = {n: sum(c * e for c, e in zip(n, chi_exps)) for n in E}
+    p0 = {}
+    for n, v in E.items():
+        for t, e in enumerate(chi_exps):
+            m = n[:t] + (n[t] + 1,) + n[t + 1:]
+            p0[m] = p0.get(m, 0) + v
+    p0_rows = []
+    for n, v in p0.items():
+        e = sum(c * x for c, x in zip(n, chi_exps))
+        if v == 0:
+            continue
+        if e % N:  # pragma: no cover (a bug: p0 is a polynomial in w^N)
+            raise AssertionError("lifted p0 has a term off the lattice w^N")
+        p0_rows.append((e // N, n, None, sign * v))
+    q_rows = []
+    for n, v in E.items():
+        for i in range(N):  # K(w) = sum_i kappa_i w^(N-1-i)
+            e = r + 1 + (N - 1 - i) + expo[n]
+            if e % N == 0:
+                q_rows.append((e // N - 1, n, i, sign * v))
+    return tuple(p0_rows), tuple(q_rows)
+
+
+def _lifted_coefficients(st, Ta, Th, km, arm_T, shape):
+    r"""Characteristic coefficients of the lifted (``N > 1``) human loop.
+
+    The tick-rate loop without the fixture, ``x[k+1] = M x[k] + b u[k]``, has
+    ``chi(w) = det(w I - M) = w^{d+m}(w - 1) + T h kappa_h w^{m-d_h}
+    (+ T beta_h kappa_h (c_0 w^m + c_1 w^{m-1} + c_2 w^{m-2})`` with the arm),
+    and the fixture's input reaches the held sample ``e[k - l]`` through
+    ``c^T (w I - M)^{-1} b = -T a w^{m-l} / chi(w)`` (``l = L N`` when the
+    sample is read from the error line, else 0 and a frame register of ``L``
+    states follows).  Lifting to the frame (``z = w^N``, ``A = M^N + G c^T``,
+    ``G = sum_i kappa_m(i) M^{N-1-i} b``), with ``s_k = omega^k w``:
+
+    .. math::
+
+        \det(zI - M^N) = p_0(z) = (-1)^{(N-1) n_t} \prod_{k=0}^{N-1} \chi(s_k),
+
+        c^T (zI - M^N)^{-1} G = \frac{1}{N z} \sum_k s_k\,
+            \frac{-T a\, s_k^{m-l}}{\chi(s_k)} K(s_k),
+        \qquad K(w) = \sum_i \kappa_m(i)\, w^{N-1-i}
+
+    (from ``(zI - M^N)^{-1} = (N z)^{-1} sum_k s_k (s_k I - M)^{-1}`` and
+    ``c^T (sI - M)^{-1} M^j b = s^j c^T (sI - M)^{-1} b`` minus a polynomial
+    of degree ``< j`` that the sum over ``k`` removes), so by the matrix
+    determinant lemma
+
+    .. math::
+
+        P(z) = z^{L'} p_0(z) + T a\, Q(z), \qquad
+        Q(z) = (-1)^{(N-1) n_t} \sum_{N | e} F_e\, z^{e/N - 1},
+        \quad F(w) = w^{m-l+1} K(w) \prod_{k=1}^{N-1} \chi(s_k)
+
+    (``L'`` the frame register).  The products are expanded over formal
+    monomials with exact integer weights (:func:`_lifted_tables`), so every
+    coefficient is a short sum of products of the parameters: no
+    cancellation of large terms, exact zeros where the structure has them.
+    Tested against ``det(zI - A)`` of :func:`plant_arrays`.
+
+    Returns ``(coef, relerr)``: coefficients (``shape + (n + 1,)``, highest
+    power first) and a bound on the relative rounding error of each (the
+    sum of the terms' magnitudes times ``(terms + N + 6) eps``, over the
+    coefficient; 0 where the coefficient is 0).
+    """
+    N, L = st.sensor_ticks, st.latency_frames
+    dh, m, nt, n = st.human_delay_ticks, st.error_line, st.n_tick, st.n_states
+    fl = st.frame_line
+    ell = L * N if st.merged else 0
+    # formal terms of chi: w^nt, -w^(nt-1), Th w^(m-dh), arm terms
+    exps = [nt, nt - 1, m - dh]
+    gam = [1.0, -1.0, Th]
+    if arm_T is not None:
+        for j, g in enumerate(arm_T):
+            exps.append(m - j)
+            gam.append(g)
+    unit = bool(np.all(np.asarray(km) == 1.0))
+    p0_rows, q_rows = _merged_tables(tuple(exps), N, nt, m - ell, unit)
+    # p0 and Q depend on the human (and arm) terms only: evaluated at their
+    # own broadcast shape, then P = z^L' p0 + T a Q over the full shape
+    gam = [np.asarray(g, dtype=float) for g in gam]
+    km = np.asarray(km, dtype=float)
+    sub = np.broadcast_shapes(*(g.shape for g in gam[2:]), km.shape[:-1])
+    gam = [np.broadcast_to(g, sub) for g in gam]
+    pw = {}
+
+    def power(t, k):
+        if (t, k) not in pw:
+            pw[t, k] = np.ones(sub) if k == 0 else power(t, k - 1) * gam[t]
+        return pw[t, k]
+
+    def mono(nv):  # powers of the varying terms (t >= 2)
+        out = np.ones(sub)
+        for t, k in enumerate(nv, start=2):
+            if k:
+                out = out * power(t, k)
+        return out
+
+    p0 = np.zeros(sub + (n + 1,))
+    p0mag = np.zeros(sub + (n + 1,))
+    Q = np.zeros(sub + (n + 1,))
+    Qmag = np.zeros(sub + (n + 1,))
+    count = np.zeros(n + 1, dtype=np.int64)
+    for zexp, nn, _, v in p0_rows:
+        term = v * mono(nn)
+        col = n - (zexp + fl)
+        p0[..., col] += term
+        p0mag[..., col] += np.abs(term)
+        count[col] += 1
+    kmb = np.broadcast_to(km, sub + km.shape[-1:])
+    for zexp, nn, i, v in q_rows:
+        term = v * mono(nn) if i is None else v * (mono(nn) * kmb[..., i])
+        col = n - zexp
+        Q[..., col] += term
+        Qmag[..., col] += np.abs(term)
+        count[col] += 1
+    Ta = np.asarray(Ta, dtype=float)[..., None]
+    coef = np.broadcast_to(p0 + Ta * Q, shape + (n + 1,)).copy()
+    mag = p0mag + np.abs(Ta) * Qmag
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = (count + N + 6) * np.finfo(float).eps * mag / np.abs(coef)
+    rel[(coef == 0) & (mag == 0)] = 0.0  # exact zeros; a cancelled sum stays inf
+    coef[..., 0] = 1.0  # monic (exact: the single term w^(N nt))
+    return coef, rel
+
+
+def _structure_from(task, user, p, shape, st, T, arm):
+    """The ``method="structure"`` closed forms of :func:`characteristic_coefficients`.
+
+    Returns ``(coef, relerr)``: ``relerr`` the per-coefficient bound on the
+    relative rounding error of the lifted human loop
+    (:func:`_lifted_coefficients`), None for the other closed forms (at most
+    two terms per coefficient).
+    """
+    _, bm, bh = _coefficients(task, user, p, shape)
+    Ta = -T * p["error_scale"] * bm
+    Th = T * np.broadcast_to(p["human_gain"], shape) * bh
+    d, N, L, dh = (st.servo_delay_ticks, st.sensor_ticks,
+                   st.latency_frames, st.human_delay_ticks)
+    km, kh = _rotation(task, user, p, shape, st, T)
+    if km is None:
+        km = np.ones(shape + (N,))
+    if kh is None:
+        kh = np.ones(shape)
+    n = st.n_states
+    coef = np.zeros(shape + (n + 1,))
+    coef[..., 0] = 1.0
+    if N == 1:
+        m = st.error_line  # max(L, d_h)
+        coef[..., 1] -= 1.0
+        coef[..., n - (m - L)] += Ta * km[..., 0]
+        if user == "human":
+            coef[..., n - (m - dh)] += Th * kh
+        if arm is not None:
+            Tb = T * bh * kh
+            for j, ci in enumerate(arm):  # c_j z^(m-j)
+                coef[..., n - (m - j)] += Tb * ci
+        return coef, None
+    if user == "human":
+        arm_T = None if arm is None else tuple(T * bh * kh * ci for ci in arm)
+        return _lifted_coefficients(st, Ta, Th * kh, km, arm_T, shape)
+    q, rho = divmod(d, N)
+    # core polynomial placed at the top; the rest are zero roots
+    coef[..., 1] -= 1.0
+    K1 = km[..., :N - rho].sum(axis=-1)  # commands of frame j - q
+    if rho:
+        deg = q + L + 2
+        coef[..., deg - 1] += Ta * K1
+        coef[..., deg] += Ta * km[..., N - rho:].sum(axis=-1)
+    else:
+        deg = q + L + 1
+        coef[..., deg] += Ta * K1
+    return coef, None
+
+
+def _structure_coefficients(task, user, *, c, c_tau, k_d, force, servo_period,
+                            servo_delay=0.0, sensor_period=None, sensor_latency=0.0,
+                            human_gain=0.0, human_delay=0.0, error_scale=1.0,
+                            arm_mass=0.0, arm_damping=0.0, arm_stiffness=0.0,
+                            lever_arm=0.1):
+    """``characteristic_coefficients(..., method="structure")`` with the
+    rounding bound: ``(coef, relerr)`` (see :func:`_structure_from`)."""
+    from .cache import numeric_derivation
+
+    arm = _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness,
+                     lever_arm, servo_period)
+    p, shape, st, T, _ = _validate(
+        task, user, c, c_tau, k_d, force, human_gain, error_scale,
+        servo_period, servo_delay, sensor_period, sensor_latency, human_delay,
+        arm=arm is not None)
+    if not numeric_derivation(task, user).beta_e_zero:
+        raise ValueError(
+            "method='structure' has no closed form when the fixture's "
+            "velocity command depends on the true error (beta_e != 0)")
+    return _structure_from(task, user, p, shape, st, T, arm)
+
+
 def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
                                 servo_period, servo_delay=0.0,
                                 sensor_period=None, sensor_latency=0.0,
@@ -693,12 +953,15 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
       divided by ``z`` when ``\rho = 0``, times ``z`` to the remaining
       states (deadbeat servo-delay states).
 
-    The human user with ``N > 1`` has no closed form here: its
-    coefficients are formed from the batched eigenvalues of the lifted ``A``
-    (``method="eig"``, the default there: their roots reproduce the poles).
-    ``method="det"`` interpolates ``det(w I - A)`` at the ``n + 1`` roots of
-    unity instead (batched LU and an inverse DFT, independent of the
-    eigenvalue solver); the two agree to about ``1e-14`` absolute.  Note
+    * ``N > 1``, human user: the lifted closed form of
+      :func:`_lifted_coefficients` (products of the tick-rate polynomial at
+      the ``N``-th roots of unity, expanded with exact integer weights).
+
+    ``method="eig"`` forms the coefficients from the batched eigenvalues of
+    the lifted ``A`` (their roots reproduce the poles); ``method="det"``
+    interpolates ``det(w I - A)`` at the ``n + 1`` roots of unity (batched LU
+    and an inverse DFT, independent of the eigenvalue solver); the two agree
+    with the closed forms to about ``1e-14`` absolute.  Note
     that for the long human delay line (``n`` ~ 50) the small roots sit in
     coefficients of order ``1e-16``: use the eigenvalues (``closed_loop(...)
     .poles()``), not ``numpy.roots`` of these coefficients, for the poles.
@@ -710,7 +973,8 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
     arm_mass, arm_damping, arm_stiffness, lever_arm
         As for :func:`plant_arrays` (arrays broadcast).
     method : {"auto", "structure", "det", "eig"}
-        ``"auto"`` uses the closed form where it exists, else ``"eig"``.
+        ``"auto"`` uses the closed form where it exists (every model whose
+        fixture command does not depend on the true error), else ``"eig"``.
 
     Returns
     -------
@@ -744,52 +1008,16 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
         arm=arm is not None)
     from .cache import numeric_derivation
 
-    closed_form = numeric_derivation(task, user).beta_e_zero and (
-        st.sensor_ticks == 1 or user == "perfect")
+    closed_form = numeric_derivation(task, user).beta_e_zero
     if method == "structure" and not closed_form:
         raise ValueError(
-            "method='structure' has no closed form for user='human' with "
-            "sensor_period > servo_period (allowed: method='det', 'eig' or "
-            "'auto')")
+            "method='structure' has no closed form when the fixture's "
+            "velocity command depends on the true error (beta_e != 0; "
+            "allowed: method='det', 'eig' or 'auto')")
     if method == "eig" or (method == "auto" and not closed_form):
         A = plant_arrays(task, user, kind="closed", **kw).A
         return _poly_from_roots(np.linalg.eigvals(A))
     if method == "det":
         A = plant_arrays(task, user, kind="closed", **kw).A
         return _poly_by_interpolation(A)
-    _, bm, bh = _coefficients(task, user, p, shape)
-    Ta = -T * p["error_scale"] * bm
-    Th = T * np.broadcast_to(p["human_gain"], shape) * bh
-    d, N, L, dh = (st.servo_delay_ticks, st.sensor_ticks,
-                   st.latency_frames, st.human_delay_ticks)
-    km, kh = _rotation(task, user, p, shape, st, T)
-    if km is None:
-        km = np.ones(shape + (N,))
-    if kh is None:
-        kh = np.ones(shape)
-    n = st.n_states
-    coef = np.zeros(shape + (n + 1,))
-    coef[..., 0] = 1.0
-    if N == 1:
-        m = st.error_line  # max(L, d_h)
-        coef[..., 1] -= 1.0
-        coef[..., n - (m - L)] += Ta * km[..., 0]
-        if user == "human":
-            coef[..., n - (m - dh)] += Th * kh
-        if arm is not None:
-            Tb = T * bh * kh
-            for j, ci in enumerate(arm):  # c_j z^(m-j)
-                coef[..., n - (m - j)] += Tb * ci
-        return coef
-    q, rho = divmod(d, N)
-    # core polynomial placed at the top; the rest are zero roots
-    coef[..., 1] -= 1.0
-    K1 = km[..., :N - rho].sum(axis=-1)  # commands of frame j - q
-    if rho:
-        deg = q + L + 2
-        coef[..., deg - 1] += Ta * K1
-        coef[..., deg] += Ta * km[..., N - rho:].sum(axis=-1)
-    else:
-        deg = q + L + 1
-        coef[..., deg] += Ta * K1
-    return coef
+    return _structure_from(task, user, p, shape, st, T, arm)[0]

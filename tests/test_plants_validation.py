@@ -126,9 +126,11 @@ def test_bad_kind_and_method():
         plant_arrays("path", "human", kind="open", **_base())
     with pytest.raises(ValueError, match="method='qr'"):
         characteristic_coefficients("path", "human", method="qr", **_base())
-    with pytest.raises(ValueError, match="no closed form"):
-        characteristic_coefficients("path", "human", method="structure",
-                                    **_base())
+    # the lifted human loop (N = 10) has a closed form: equal to det(zI - A)
+    # interpolated at the roots of unity (independent of the closed form)
+    cs = characteristic_coefficients("path", "human", method="structure", **_base())
+    cd = characteristic_coefficients("path", "human", method="det", **_base())
+    np.testing.assert_allclose(cs, cd, rtol=0, atol=1e-13)
 
 
 def test_array_shapes_that_do_not_broadcast():

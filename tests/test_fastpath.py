@@ -1,0 +1,200 @@
+"""The fast path of the gain maps against the eigenvalue route.
+
+* the lifted closed form of the human loop (``N > 1``,
+  :func:`symbolic.plants._lifted_coefficients`) against ``det(zI - A)`` of
+  :func:`symbolic.plant_arrays` interpolated at the roots of unity (an
+  independent route: batched LU and an inverse DFT) and against the
+  eigenvalues of ``A``;
+* the argument-principle root count (:func:`analysis.polystab._circle_count`)
+  against polynomials built from known roots;
+* maps by the certified polynomial route (``method="auto"``) against
+  batched ``numpy.linalg.eigvals`` of the stacked closed-loop matrices
+  (``method="eigvals"``), on seeded random designs of every task and user,
+  including cells within 1e-7 of the stability boundary;
+* a degree-47 one-parameter family with a double dominant root, whose
+  spectral radius is known in closed form.
+"""
+
+import numpy as np
+import pytest
+
+from analysis import polyradius, polystab
+from analysis.gainmap import gain_map
+from analysis.stability import stable_kd_intervals
+from models.params import SERVO_PERIOD, paper_design
+from symbolic.plants import (
+    _poly_by_interpolation,
+    _structure_coefficients,
+    characteristic_coefficients,
+    plant_arrays,
+)
+
+T = SERVO_PERIOD
+
+
+def _random_timing(rng, lifted):
+    """Whole-tick timing; ``lifted``: sensor slower than the servo."""
+    N = int(rng.integers(2, 11)) if lifted else 1
+    return dict(servo_delay=int(rng.integers(0, 4)) * T, sensor_period=N * T,
+                sensor_latency=int(rng.integers(0, 3)) * N * T,
+                human_delay=int(rng.integers(0, 50)) * T)
+
+
+def _random_human(rng, task, lifted, arm=False):
+    p = paper_design(task, "human")
+    p.update(_random_timing(rng, lifted))
+    p.update(k_d=float(rng.uniform(0.0, 0.6)),
+             human_gain=p["human_gain"] * float(rng.uniform(0.0, 4.0)),
+             force=p["force"] * float(rng.uniform(0.25, 3.0)),
+             c_tau=float(rng.uniform(0.0, 0.9)))
+    if arm:
+        p.update(arm_mass=float(rng.uniform(0.5, 3.0)),
+                 arm_damping=float(rng.uniform(2.0, 50.0)),
+                 arm_stiffness=float(rng.uniform(100.0, 1000.0)))
+    return p
+
+
+@pytest.mark.parametrize("task", ["path", "rcm"])
+@pytest.mark.parametrize("arm", [False, True])
+def test_lifted_closed_form_equals_det_of_the_lifted_matrix(task, arm):
+    rng = np.random.default_rng(12 + arm + 2 * (task == "rcm"))
+    for _ in range(6):
+        p = _random_human(rng, task, lifted=True, arm=arm)
+        cs = characteristic_coefficients(task, "human", method="structure", **p)
+        A = plant_arrays(task, "human", **p).A
+        assert cs.shape == (A.shape[-1] + 1,)
+        lam = np.linalg.eigvals(A)
+        rho_eig = np.abs(lam).max()
+        # every eigenvalue of A (backward stable) is a root of the closed
+        # form to a relative residual of rounding size (the eigenvalues near
+        # 0, where the long delay lines put ill-conditioned clusters, aside)
+        big = lam[np.abs(lam) > 1e-2]
+        res = np.abs(np.polyval(cs, big)) / np.polyval(np.abs(cs), np.abs(big))
+        assert res.max() < 1e-10, res.max()
+        if rho_eig < 2.0:
+            # det interpolation is accurate to ~1e-15 times the size of p
+            # on the unit circle, which the absolute coefficient sum bounds
+            # (it degrades for roots far outside the circle)
+            cd = _poly_by_interpolation(A[None])[0]
+            np.testing.assert_allclose(cs, cd, rtol=0, atol=1e-13 * np.abs(cs).sum())
+            # the dominant pole: roots of the closed form vs eigenvalues of A
+            rho_poly = np.abs(np.roots(cs)).max()
+            assert abs(rho_eig - rho_poly) <= 1e-9 * max(1.0, rho_eig)
+
+
+def test_lifted_closed_form_rounding_bound_is_small_on_the_paper_path():
+    p = paper_design("path", "human")
+    p.update(k_d=np.linspace(0.0, 0.9, 50), force=np.linspace(0.5, 6.0, 40)[:, None])
+    coef, rel = _structure_coefficients("path", "human", **p)
+    assert coef.shape == (40, 50, 48)
+    assert np.all(coef[..., 0] == 1.0)
+    # exact zeros where the structure has them (47 - 15 of 48 columns)
+    assert np.count_nonzero(coef[5, 5]) < 30
+    assert rel.max() < 64 * np.finfo(float).eps
+
+
+def test_circle_count_matches_known_roots():
+    rng = np.random.default_rng(3)
+    decided = 0
+    for nd in (2, 5, 16, 47):
+        for _ in range(60):
+            h = nd // 2
+            z = rng.uniform(0.05, 1.6, h) * np.exp(1j * rng.uniform(0, np.pi, h))
+            roots = np.concatenate([z, z.conj()] + ([rng.uniform(-1.6, 1.6, 1)] if nd % 2
+                                                    else []))
+            a = np.real(np.poly(roots))[::-1]  # ascending
+            count, ok = polystab._circle_count(a[None], np.zeros((1, nd + 1)), 4096)
+            if ok[0]:
+                decided += 1
+                assert count[0] == np.sum(np.abs(roots) < 1.0)
+    assert decided > 100  # of 240: the test is not vacuous
+
+
+def test_circle_count_refuses_a_root_on_the_circle():
+    # z^2 + 1 has its roots on |z| = 1: never decided, whatever the samples
+    for K in (16, 256, 4096):
+        _, ok = polystab._circle_count(np.array([[1.0, 0.0, 1.0]]), np.zeros((1, 3)), K)
+        assert not ok[0]
+    # a box that contains a polynomial with a root on the circle: refused
+    a = np.array([[1.0, 0.0, 1.02]])  # roots at |z| = 1/sqrt(1.02)
+    _, ok = polystab._circle_count(a, np.array([[0.0, 0.0, 0.03]]), 4096)
+    assert not ok[0]
+    _, ok = polystab._circle_count(a, np.array([[0.0, 0.0, 0.01]]), 4096)
+    assert ok[0]
+
+
+def _compare(task, user, x, y, **fixed):
+    fast = gain_map(task, user, x=x, y=y, boundary=False, **fixed)
+    ref = gain_map(task, user, x=x, y=y, boundary=False, method="eigvals", **fixed)
+    np.testing.assert_array_equal(fast.stable, ref.stable)
+    tol = 1e-9 * np.maximum(1.0, ref.spectral_radius)
+    assert np.all(np.abs(fast.spectral_radius - ref.spectral_radius) <= tol)
+    return fast
+
+
+@pytest.mark.parametrize("task", ["path", "rcm"])
+@pytest.mark.parametrize("user", ["perfect", "human"])
+def test_fast_map_equals_eigvals_on_random_designs(task, user):
+    rng = np.random.default_rng(hash((task, user)) % 2**32)
+    F0 = paper_design(task, user)["force"]
+    kd_hi = 0.99 if task == "rcm" else 0.5
+    for trial in range(4):
+        fixed = dict(c_tau=float(rng.uniform(0.0, 0.8)))
+        lifted = trial % 2 == 0
+        t = _random_timing(rng, lifted)
+        if user == "perfect":
+            t["human_delay"] = 0.0
+        else:
+            fixed["human_gain"] = paper_design(task, user)["human_gain"] * float(
+                rng.uniform(0.2, 3.0))
+        fixed.update(t)
+        m = _compare(task, user, ("force", 0.25 * F0, 3.0 * F0, 9), ("k_d", 0.0, kd_hi, 11),
+                     **fixed)
+        if not (task == "rcm" and user == "human" and lifted):
+            assert "certified" in m.method, m.method
+
+
+@pytest.mark.parametrize("task,user", [("path", "human"), ("rcm", "human"),
+                                       ("path", "perfect")])
+def test_fast_map_equals_eigvals_next_to_the_boundary(task, user):
+    # k_d values 1e-7 .. 1e-4 (relative) on both sides of the first exact
+    # upper boundary at the paper force
+    p = paper_design(task, user)
+    res = stable_kd_intervals(task, user, **{k: v for k, v in p.items() if k != "k_d"})
+    hi = res.intervals[0][1]
+    off = np.array([-1e-4, -1e-5, -1e-6, -1e-7, 1e-7, 1e-6, 1e-5, 1e-4]) * hi
+    kd = hi + off
+    F = p["force"]
+    fast = gain_map(task, user, x=("force", 0.999999 * F, F, 2),
+                    y=("k_d", float(kd[0]), float(kd[-1]), 2), boundary=False)
+    del fast  # only the axes' validation; the cells below are the test
+    from analysis.spectral import _spectral_radius
+
+    base = {k: v for k, v in p.items() if k not in ("k_d", "force")}
+    r_fast, _, note, _ = _spectral_radius(task, user, method="auto", k_d=kd, force=F, **base)
+    r_ref, _, _, _ = _spectral_radius(task, user, method="eigvals", k_d=kd, force=F, **base)
+    assert note.startswith("certified")
+    np.testing.assert_array_equal(r_fast < 1.0, r_ref < 1.0)
+    np.testing.assert_array_equal(r_fast < 1.0, off < 0)
+    assert np.all(np.abs(r_fast - r_ref) <= 1e-9)
+
+
+def test_double_dominant_root_of_a_degree_47_family():
+    # p_b(z) = ((z - 0.8)^2 - b) (z^45 - 0.3^45): affine in b, roots
+    # 0.8 +- sqrt(b) and 45 roots of modulus 0.3, so rho = 0.8 + sqrt(b) for
+    # b >= 0 and sqrt(0.64 - b) for b < 0 (closed form); a double root at b = 0
+    S = np.zeros(46)
+    S[0], S[-1] = 1.0, -0.3 ** 45
+    quad = np.array([1.0, -1.6, 0.64])
+    b = np.concatenate([np.linspace(-0.05, 0.05, 101), [1e-12, -1e-12, 1e-8, -1e-8]])
+    co = np.array([np.polymul(quad - np.array([0.0, 0.0, bb]), S) for bb in b])
+    ref = np.where(b >= 0, 0.8 + np.sqrt(np.abs(b)), np.sqrt(0.64 - b))
+    rho, nfb, route = polyradius._radius_of_coefficients(lambda ix: co[ix], (b.size,), 4096)
+    assert route == "dominant"
+    far = np.abs(b) >= 1e-4
+    np.testing.assert_allclose(rho[far], ref[far], rtol=0, atol=1e-9)
+    # at and next to the double root the cells cannot be certified to 1e-9:
+    # they fall back to eigenvalues (counted), accurate to ~sqrt(eps)
+    assert nfb >= 1
+    near = ~far
+    np.testing.assert_allclose(rho[near], ref[near], rtol=0, atol=2e-6)
