@@ -563,6 +563,11 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
     # cached chunks, or the first one)
     if fam is None or not all(_fits_family(c[:, cols], fam)
                               for c in (cache if cache is not None else [first])):
+        if nd > _DOM_MAX_DEGREE:
+            const = stats["min"][cols] == stats["max"][cols]
+            rho, nfb = _radius_nodes(compute, shape, chunks(), nd, cols, exps,
+                                     chunk_cells, progress, crel, const)
+            return rho, nfb, "nodes"
         rho, nfb = _radius_allroots(compute, shape, chunks(), nd, cols, exps,
                                     chunk_cells, progress, crel)
         return rho, nfb, "all roots"
@@ -644,6 +649,171 @@ def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progre
             if np.any(bad):
                 n_fallback += int(bad.sum())
                 r[bad] = np.max(np.abs(_companion_roots(cvals[bad], cols, nd)), axis=1)
+            rho[sl] = r
+        if progress is not None:
+            progress(osl.stop - osl.start)
+    return rho.reshape(shape), n_fallback
+
+
+def _coarse_nodes(shape, s):
+    """Flat indices of the coarse sub-grid (every ``s``-th point per axis),
+    its shape, and a function mapping flat cell positions to the nearest node."""
+    cpos = [np.arange(0, L, s) for L in shape]
+    cshape = tuple(c.size for c in cpos)
+    if shape:
+        cflat = np.ravel_multi_index(np.meshgrid(*cpos, indexing="ij"), shape).reshape(-1)
+    else:
+        cflat = np.zeros(1, dtype=np.int64)
+
+    def nearest(start, stop):
+        if not shape:
+            return np.zeros(stop - start, dtype=np.int64)
+        idx = np.unravel_index(np.arange(start, stop), shape)
+        cidx = tuple(np.minimum((i + s // 2) // s, c - 1) for i, c in zip(idx, cshape))
+        return np.ravel_multi_index(cidx, cshape)
+
+    return cflat, cshape, nearest
+
+
+def _node_certificates(cv, exps, nd, k, rho1, rho2, crel):
+    r"""Separating circles of the nodes of :func:`_radius_nodes`.
+
+    For each node polynomial (``cv`` its nonzero coefficients at descending
+    ``exps``) with dominant data ``(k, rho1, rho2)``, the radius ``R = rho2
+    + f (rho1 - rho2)``, ``f`` in ``(0.5, 0.3, 0.7)``, is kept when the
+    argument principle (:func:`analysis.polystab._circle_count`, with the
+    rounding allowance of the coefficients) proves exactly ``nd - k`` zeros
+    inside; ``L`` is then a lower bound of ``|p|`` on the circle (the
+    smallest sample modulus less the same ``delta``).  Returns ``(R, L,
+    ok)``.
+    """
+    m = cv.shape[0]
+    K = max(_WINDING_K, 1 << int(math.ceil(math.log2(4 * (nd + 1)))))
+    Rs, Ls = np.ones(m), np.zeros(m)
+    ok = np.zeros(m, dtype=bool)
+    g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
+    sep = (rho1 > rho2 * (1.0 + 1e-9)) & (rho1 > 0) & np.isfinite(rho1)
+    j = np.arange(nd + 1)
+    for f in (0.5, 0.3, 0.7):
+        todo = np.flatnonzero(sep & ~ok)
+        if not todo.size:
+            break
+        R = rho2[todo] + f * (rho1[todo] - rho2[todo])
+        a = np.zeros((todo.size, nd + 1))
+        with np.errstate(all="ignore"):
+            for col, e in enumerate(exps):
+                e = int(e)
+                a[:, e] = cv[todo, col] * R ** e
+            dev = (g + (j + 4) * _U) * np.abs(a) * (1.0 + 8.0 * _U)
+            count, okc = _circle_count(a, dev, K)
+            A = np.abs(a)
+            delta = ((2.0 * np.pi / K) * ((A + dev) @ np.minimum(j, nd - j))
+                     + dev.sum(axis=1)
+                     + 10.0 * math.log2(K) * math.sqrt(K) * _U * A.sum(axis=1))
+            vmin = np.abs(np.fft.fft(a, n=K, axis=1)).min(axis=1)
+        # L: |p| on the circle >= the nearest sample's modulus less the
+        # change over half a sample spacing (delta uses a whole one) and the
+        # rounding; in units of the unscaled polynomial at radius R
+        L = vmin - delta
+        good = okc & (count == nd - k[todo]) & (L > 0)
+        again = np.flatnonzero(~okc)
+        if again.size:  # 8 times the samples where the circle was too coarse
+            K8 = 8 * K
+            with np.errstate(all="ignore"):
+                c8, ok8 = _circle_count(a[again], dev[again], K8)
+                d8 = ((2.0 * np.pi / K8) * ((A[again] + dev[again]) @ np.minimum(j, nd - j))
+                      + dev[again].sum(axis=1)
+                      + 10.0 * math.log2(K8) * math.sqrt(K8) * _U * A[again].sum(axis=1))
+                v8 = np.abs(np.fft.fft(a[again], n=K8, axis=1)).min(axis=1)
+            L[again] = v8 - d8
+            good[again] = ok8 & (c8 == nd - k[todo][again]) & (L[again] > 0)
+        sel = todo[good]
+        Rs[sel], Ls[sel], ok[sel] = R[good], L[good], True
+    return Rs, Ls, ok
+
+
+def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
+                  crel, const):
+    r"""Certified dominant root of any group: Newton from nodes, Rouche to them.
+
+    Nodes: the coarse sub-grid of ``shape`` (every ``_COARSE_STRIDE``-th
+    point per axis) with exact companion roots, each with a separating
+    circle ``|z| = R`` outside which exactly ``k`` roots lie and a lower
+    bound ``L`` of ``|p_node|`` on it (:func:`_node_certificates`).  A cell
+    takes its nearest node's dominant root as warm start and Newton steps on
+    that root only (:func:`_newton_dominant`); its polynomial differs from
+    the node's by ``Delta``, with ``|Delta(z)| <= sum_j (|c_j - c_j^node| +
+    gamma |c_j|) R^{e_j}`` on the circle.  When that is below ``L``,
+    Rouche's theorem gives the cell exactly ``k`` roots outside the circle;
+    with its Newton inclusion disc(s) outside it (and the mirror disc
+    disjoint for ``k = 2``), those discs hold them, so ``|rho - |z|| <= e``
+    (accepted when ``2 e <= 1e-9 max(1, rho)``).  Other cells fall back to
+    companion eigenvalues.  ``const[j]``: column ``j`` is the same in every
+    cell.  Returns ``(rho, n_fallback)``.
+    """
+    size = int(np.prod(shape))
+    rho = np.empty(size)
+    cflat, cshape, nearest = _coarse_nodes(shape, _COARSE_STRIDE)
+    nn = cflat.size
+    cvn = np.empty((nn, cols.size))
+    zn = np.empty(nn, dtype=complex)
+    kn = np.empty(nn, dtype=np.int64)
+    r1 = np.empty(nn)
+    r2 = np.empty(nn)
+    cchunk = max(1, min(chunk_cells, _CHUNK_BYTES // (8 * 3 * nd * nd)))
+    croots = np.empty((nn, nd), dtype=complex)
+    for sl in _slices(nn, cchunk):
+        cvn[sl] = compute(cflat[sl])[:, cols]
+        croots[sl] = _companion_roots(cvn[sl], cols, nd)
+        zn[sl], kn[sl], r1[sl], r2[sl] = _dominant_of_roots(croots[sl])
+    csep = None  # the all-roots certificates' separations, when first needed
+    Rn, Ln, okn = _node_certificates(cvn, exps, nd, kn, r1, r2, crel)
+    fam = dict(exps=exps, nd=nd, crel=crel)
+    g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
+    tol = _RHO_TOL
+    n_fallback = 0
+
+    def accept(cs, ci, z, r, e):
+        R = Rn[ci]
+        S = np.zeros(ci.size)
+        for col, ex in enumerate(exps):
+            c = cs[col]
+            d = np.abs(c - cvn[ci, col]) + g * np.abs(c)
+            S += d * R ** int(ex)
+        kk = np.where(np.abs(z.imag) > e, 2, 1)
+        return ((2.0 * e <= tol * np.maximum(1.0, r)) & okn[ci] & (kk == kn[ci])
+                & (S * (1.0 + 64.0 * _U) < Ln[ci]) & (r - e > R))
+
+    for osl, co_all in chunks:
+        cv_all = co_all[:, cols]
+        for isl in _slices(osl.stop - osl.start, _DOM_CHUNK):
+            sl = slice(osl.start + isl.start, osl.start + isl.stop)
+            cv = cv_all[isl]
+            cs = [float(cv[0, c]) if const[c] else np.ascontiguousarray(cv[:, c])
+                  for c in range(cols.size)]
+            ci = nearest(sl.start, sl.stop)
+            with np.errstate(all="ignore"):
+                z, r, e = _newton_dominant(zn[ci], cs, fam, _DOM_NEWTON)
+                ok = accept(cs, ci, z, r, e)
+                bad = np.flatnonzero(~ok)
+                if bad.size:  # more Newton steps, then the check again
+                    csb = [c if isinstance(c, float) else c[bad] for c in cs]
+                    zb, rb, eb = _newton_dominant(z[bad], csb, fam,
+                                                  _NEWTON_MAX_ITER - _DOM_NEWTON)
+                    okb = accept(csb, ci[bad], zb, rb, eb)
+                    r[bad] = rb
+                    ok[bad] = okb
+            bad = np.flatnonzero(~ok)
+            if bad.size:  # second chance: every root, from the node's roots
+                if csep is None:
+                    csep = _min_separation(croots)
+                rb, okb = _certified_radius(cv[bad], exps, nd, croots[ci[bad]],
+                                            csep[ci[bad]], crel=crel)
+                r[bad] = rb
+                bad = bad[~okb]
+            if bad.size:
+                n_fallback += int(bad.size)
+                r[bad] = np.max(np.abs(_companion_roots(cv[bad], cols, nd)), axis=1)
             rho[sl] = r
         if progress is not None:
             progress(osl.stop - osl.start)

@@ -236,6 +236,8 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
         how = {"dominant": "certified dominant root (Newton + Schur-Cohn interval "
                            "certificates)",
                "all roots": "certified Newton on all roots",
+               "nodes": "certified dominant root (Newton from coarse nodes, Rouche "
+                        "certificates against them)",
                "zero": "all roots at z = 0"}[route]
         note = (f"{how} of the closed-form characteristic polynomial "
                 f"(tolerance {_RHO_TOL:g} max(1, rho)); {nfb} points fell back to "

@@ -34,6 +34,14 @@ start-up
     human, ``--json``) with a warm cache, and ``cli_uncached_s`` with an
     empty one.
 
+paper maps, Monte Carlo, gate (:mod:`bench.bench_maps`)
+    ``maps``: one object per README main-job map (rcm/path x perfect/human,
+    ``--maps-n`` squared) with ``cells_per_s``, ``speedup_vs_control``,
+    ``speedup_vs_eigvals``, ``limit_cells_per_s`` and the agreement with the
+    eigenvalue route; ``monte_carlo_samples_per_s``; ``gate_paper_s``; with
+    ``--human-memory-n``, the peak memory of a path/human map.  ``uptime``
+    (and ``uptime_start``) record the machine's load beside the numbers.
+
 ``--json`` prints one JSON object; every timing (batched and baseline) is
 the best of ``--repeat`` runs (default 3; the simulation's of
 ``--sim-repeat``, default 7, its batch being five times longer than its
@@ -68,6 +76,12 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.p
 from analysis._cli import (  # noqa: E402
     Parser, add_progress_option, dumps, progress_bar, progress_wanted, run_main,
     say)
+from bench.bench_maps import (  # noqa: E402
+    bench_gate,
+    bench_human_memory,
+    bench_maps,
+    bench_monte_carlo,
+)
 from analysis.gainmap import gain_map  # noqa: E402
 from analysis.stability import _kd_bisection_baseline, stable_kd_intervals_batch  # noqa: E402
 from models.params import SERVO_PERIOD, paper_design  # noqa: E402
@@ -90,6 +104,17 @@ def _blas_threads():
         return int(os.environ["OPENBLAS_NUM_THREADS"])
     counts = [d["num_threads"] for d in threadpool_info() if d.get("user_api") == "blas"]
     return int(max(counts)) if counts else int(os.environ["OPENBLAS_NUM_THREADS"])
+
+
+def _uptime():
+    """``uptime``'s line (load averages beside the numbers), or the load averages."""
+    import subprocess
+
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True, timeout=5,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "load average: " + ", ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
 def _best(fn, repeat, cpu=None):
@@ -219,6 +244,19 @@ def main(argv=None):
     p.add_argument("--sim-duration", type=float, default=12.0, help="simulated s per run")
     p.add_argument("--memory-n", type=int, default=1000,
                    help="side of the memory map (default 1000)")
+    p.add_argument("--maps-n", type=int, default=200,
+                   help="side of the four paper maps (default 200, as the README job)")
+    p.add_argument("--control-cells", type=int, default=100,
+                   help="cells of the per-cell python-control baseline of the paper "
+                        "maps (default 100)")
+    p.add_argument("--eig-cells", type=int, default=1500,
+                   help="random cells of the batched-eigvals comparison of the paper "
+                        "maps (default 1500, plus up to 500 next to |rho| = 1)")
+    p.add_argument("--mc-samples", type=int, default=2000,
+                   help="Monte Carlo samples (path, human; default 2000)")
+    p.add_argument("--human-memory-n", type=int, default=0,
+                   help="side of a path/human map whose peak memory is traced "
+                        "(default 0: skipped; issue 12 asks 2000)")
     p.add_argument("--repeat", type=int, default=3, help="best of N (default 3)")
     p.add_argument("--sim-repeat", type=int, default=7,
                    help="best of N for the simulation (default 7: its batch runs "
@@ -233,14 +271,16 @@ def main(argv=None):
     args = p.parse_args(argv)
     for opt in ("map_n", "baseline_cells", "kd_points", "kd_baseline_points",
                 "sim_batch", "sim_baseline", "memory_n", "repeat", "sim_repeat",
-                "main_job_n", "startup_repeat"):
-        lo = 2 if opt in ("map_n", "memory_n", "main_job_n") else 1
+                "main_job_n", "startup_repeat",
+                "maps_n", "control_cells", "eig_cells", "mc_samples", "human_memory_n"):
+        lo = 2 if opt in ("map_n", "memory_n", "main_job_n", "maps_n") else \
+            0 if opt == "human_memory_n" else 1
         if getattr(args, opt) < lo:
             p.error(f"--{opt.replace('_', '-')}={getattr(args, opt)} is outside [{lo}, inf)")
     if not args.sim_duration > 0:
         p.error(f"--sim-duration={args.sim_duration} is outside (0, inf) s")
-    out = {}
-    with warnings.catch_warnings(), progress_bar(progress_wanted(args), total=5,
+    out = {"uptime_start": _uptime()}
+    with warnings.catch_warnings(), progress_bar(progress_wanted(args), total=8,
                                                  desc="bench", unit="benchmark") as bar:
         warnings.simplefilter("ignore", UserWarning)
         bar.set_postfix_str("gain map")
@@ -261,6 +301,19 @@ def main(argv=None):
         bar.set_postfix_str("start-up")
         out.update(bench_startup(args.main_job_n, args.startup_repeat))
         bar.update(1)
+        bar.set_postfix_str("paper maps")
+        out["maps"] = bench_maps(args.maps_n, args.repeat, args.control_cells,
+                                 args.eig_cells)
+        bar.update(1)
+        bar.set_postfix_str("monte carlo")
+        out.update(bench_monte_carlo(args.mc_samples))
+        bar.update(1)
+        bar.set_postfix_str("gate")
+        out.update(bench_gate(args.repeat))
+        bar.update(1)
+        if args.human_memory_n:
+            out.update(bench_human_memory(args.human_memory_n))
+    out["uptime"] = _uptime()
     out["blas_threads"] = _blas_threads()
     out["machine"] = {"cpu_count": os.cpu_count(), "python": platform.python_version(),
                       "numpy": np.__version__,

@@ -198,3 +198,13 @@ def test_double_dominant_root_of_a_degree_47_family():
     assert nfb >= 1
     near = ~far
     np.testing.assert_allclose(rho[near], ref[near], rtol=0, atol=2e-6)
+
+
+@pytest.mark.parametrize("task", ["path", "rcm"])
+def test_two_parameter_human_map_equals_eigvals(task):
+    # human_gain x k_d moves two coefficient groups independently: the
+    # dominant root from coarse nodes with Rouche certificates against them
+    K0 = paper_design(task, "human")["human_gain"]
+    m = _compare(task, "human", ("human_gain", 0.1 * K0, 3.0 * K0, 17),
+                 ("k_d", 0.0, 0.3 if task == "path" else 0.9, 19))
+    assert "coarse nodes" in m.method, m.method

@@ -407,6 +407,12 @@ def test_routes_by_family():
                                         c_tau=np.linspace(0.05, 0.95, 9)[None, :],
                                         human_gain=np.linspace(0.0, 2.0, 8)[:, None],
                                         human_delay=0.05)
+    # core degree 17 > 16: the dominant root from coarse nodes (Rouche)
+    assert note.startswith("certified dominant root (Newton from coarse nodes")
+    *_, note, _ = _sp._spectral_radius("rcm", "human", method="auto",
+                                        c_tau=np.linspace(0.05, 0.95, 9)[None, :],
+                                        human_gain=np.linspace(0.0, 2.0, 8)[:, None],
+                                        human_delay=0.01)
     assert note.startswith("certified Newton on all roots")
 
 

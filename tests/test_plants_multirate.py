@@ -176,9 +176,10 @@ def test_poles_are_roots_of_characteristic_polynomial(task, user, d, N, L, dh):
     closed-form characteristic polynomial.  Its exact zero coefficients
     (deadbeat delay states) are counted against the smallest poles (the
     eigenvalue solver scatters a nilpotent Jordan block to ~eps^(1/size)),
-    the other roots matched one to one.  Without a closed form (human user,
-    N > 1) the det-interpolated and eigenvalue coefficients are compared
-    (two independent numerical methods; sympy check below)."""
+    the other roots matched one to one (the human user with N > 1 through the
+    lifted closed form, symbolic.plants._lifted_coefficients).  The
+    det-interpolated and eigenvalue coefficients are compared as well (two
+    independent numerical methods; sympy check below)."""
     if user == "perfect":
         dh = 0
     rng = np.random.default_rng(7 + d + N + L + dh)
@@ -190,9 +191,6 @@ def test_poles_are_roots_of_characteristic_polynomial(task, user, d, N, L, dh):
     det = characteristic_coefficients(task, user, method="det", **kw)
     eig = characteristic_coefficients(task, user, method="eig", **kw)
     np.testing.assert_allclose(det, eig, rtol=0, atol=1e-12)
-    if user == "human" and N > 1:
-        np.testing.assert_array_equal(coef, eig)  # auto -> eig
-        return
     np.testing.assert_allclose(coef, det, rtol=0, atol=1e-12)
     poles = sys.poles()
     k = 0
@@ -201,6 +199,16 @@ def test_poles_are_roots_of_characteristic_polynomial(task, user, d, N, L, dh):
     order = np.argsort(np.abs(poles))
     if k:
         assert np.abs(poles[order[:k]]).max() < 1e-4
+    if user == "human" and N > 1 and sys.nstates > 20:
+        # the long delay line's small roots sit in coefficients ~1e-16 and
+        # below (a cluster that neither eigenvalues nor numpy.roots resolve):
+        # the poles away from 0 are roots of the closed form to a relative
+        # residual of rounding size, and the dominant ones agree
+        big = poles[np.abs(poles) > 0.05]
+        res = np.abs(np.polyval(coef, big)) / np.polyval(np.abs(coef), np.abs(big))
+        assert res.max() < 1e-10
+        assert abs(np.abs(np.roots(coef)).max() - np.abs(poles).max()) < 1e-9
+        return
     roots = np.roots(coef[:len(coef) - k])
     assert _match(poles[order[k:]], roots) < 1e-8
 

@@ -1,0 +1,187 @@
+"""Benchmarks of the four paper gain maps, the Monte Carlo and the margin gate.
+
+Driven by ``scripts/bench.py`` (keys ``maps``, ``monte_carlo_samples_per_s``,
+``gate_paper_s``, ``human_map_peak_memory_mb``); every ratio is measured side
+by side in one process, on the same cells, with one BLAS thread.
+
+maps
+    The README main job's maps (``scripts/gain_map.py`` with no options:
+    rcm/path x perfect/human, force x k_d, ``n`` x ``n``, paper defaults)
+    through :func:`analysis.gainmap.gain_map` (``method="auto"``, no
+    boundary), best of ``repeat``.  Against, on random subsamples of the same
+    cells: per-cell python-control (``symbolic.closed_loop(...).poles()``, a
+    ``control.StateSpace`` per cell) and batched ``numpy.linalg.eigvals`` of
+    the stacked closed-loop matrices of :func:`symbolic.plant_arrays` (the
+    ``method="eigvals"`` route, matrices included; ``eigvals_only`` the
+    eigenvalues of prebuilt stacks alone).  The subsample compared with the
+    eigenvalue route holds random cells and every cell with ``|rho - 1| <
+    0.02`` (up to 500): stable/unstable and the spectral radius are compared
+    there.
+
+    ``limit_cells_per_s`` is the flop-count limit of issue 12's model: a
+    stability decision by a Schur-Cohn/Jury recursion of ``n^2`` flops plus
+    three Newton steps of ``8 n`` flops each on the degree-``n``
+    characteristic polynomial, at the machine's measured single-thread
+    ``dgemm`` rate (``machine_flops_per_s``, the best rate numpy reaches
+    here); a bound that ignores memory traffic and numpy's per-call cost.
+monte_carlo_samples_per_s
+    :func:`analysis.sweep.monte_carlo_human` on ``path`` (serial executor).
+gate_paper_s
+    :func:`analysis.gate.check_designs` on ``designs/paper.toml`` in this
+    process (derivations warm: the cold start is ``cli_cold_s``'s).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import time
+import tracemalloc
+
+import numpy as np
+
+_ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir)
+
+__all__ = ["bench_maps", "bench_monte_carlo", "bench_gate", "bench_human_memory",
+           "paper_map_axes", "machine_flops_per_s"]
+
+
+def paper_map_axes(task, user, n):
+    """Axes of the README main job's map (``scripts/gain_map.py`` defaults)."""
+    spec = importlib.util.spec_from_file_location(
+        "_vfstab_gain_map_script", os.path.join(_ROOT, "scripts", "gain_map.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    x, y = mod.default_axes(task, user)
+    return x[:3] + (n,), y[:3] + (n,)
+
+
+def _best(fn, repeat):
+    best, out = float("inf"), None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def machine_flops_per_s(n=256, repeat=5):
+    """Best single-process ``dgemm`` rate (flop/s) on ``n`` x ``n`` matrices."""
+    rng = np.random.default_rng(0)
+    a, b = rng.random((n, n)), rng.random((n, n))
+    t, _ = _best(lambda: a @ b, repeat)
+    return 2.0 * n**3 / t
+
+
+def _limit_flops_per_cell(n):
+    return n * n + 3 * 8 * n
+
+
+def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, seed=0,
+              flops=None):
+    """One paper map: rates, ratios, agreement with the eigenvalue route."""
+    from analysis.gainmap import gain_map
+    from analysis.spectral import _spectral_radius
+    from models.params import paper_design
+    from symbolic import closed_loop, plant_arrays
+
+    x, y = paper_map_axes(task, user, n)
+    gain_map(task, user, x=x[:3] + (4,), y=y[:3] + (4,), boundary=False)  # warm
+    t_map, m = _best(lambda: gain_map(task, user, x=x, y=y, boundary=False), repeat)
+    size = m.stable.size
+    F, K = (a.ravel() for a in np.meshgrid(m.x, m.y))
+    p = paper_design(task, user)
+    p.pop("force")
+    p.pop("k_d")
+    rng = np.random.default_rng(seed)
+    rho = m.spectral_radius.ravel()
+    near = np.flatnonzero(np.abs(rho - 1.0) < 0.02)
+    if near.size > 500:
+        near = rng.choice(near, 500, replace=False)
+    cells = np.union1d(rng.choice(size, min(eig_cells, size), replace=False), near)
+    t_eig, (r_eig, *_) = _best(lambda: _spectral_radius(
+        task, user, method="eigvals", force=F[cells], k_d=K[cells], **p), repeat)
+    A = plant_arrays(task, user, force=F[cells], k_d=K[cells], **p).A
+    t_eig_only, _ = _best(lambda: np.linalg.eigvals(A), repeat)
+    ctrl = rng.choice(size, min(control_cells, size), replace=False)
+    closed_loop(task, user, force=float(F[0]), k_d=float(K[0]), **p).poles()  # warm
+    t_ctrl, r_ctrl = _best(lambda: np.array([
+        np.abs(closed_loop(task, user, force=float(F[i]), k_d=float(K[i]),
+                           **p).poles()).max() for i in ctrl]), max(1, repeat - 1))
+    rate = size / t_map
+    eig_rate = cells.size / t_eig
+    ctrl_rate = ctrl.size / t_ctrl
+    states = int(A.shape[-1])
+    flops = machine_flops_per_s() if flops is None else flops
+    found = re.search(r"\((\d+) of \d+ cells fell back", m.method)
+    nfb = int(found.group(1)) if found else 0
+    return {
+        "task": task, "user": user, "cells": int(size), "states": states,
+        "cells_per_s": rate,
+        "speedup_vs_control": rate / ctrl_rate,
+        "speedup_vs_eigvals": rate / eig_rate,
+        "limit_cells_per_s": flops / _limit_flops_per_cell(states),
+        "control_cells_per_s": ctrl_rate,
+        "eigvals_cells_per_s": eig_rate,
+        "eigvals_only_cells_per_s": cells.size / t_eig_only,
+        "map_s": t_map,
+        "compared_cells": int(cells.size),
+        "compared_near_boundary_cells": int(near.size),
+        "max_abs_diff_vs_eigvals": float(np.abs(rho[cells] - r_eig).max()),
+        "stable_mismatches_vs_eigvals": int(np.sum((rho[cells] < 1.0) != (r_eig < 1.0))),
+        "max_abs_diff_vs_control": float(np.abs(rho[ctrl] - r_ctrl).max()),
+        "fallback_cells": nfb,
+        "method": m.method,
+    }
+
+
+def bench_maps(n=200, repeat=3, control_cells=100, eig_cells=1500):
+    """:func:`bench_map` for the four paper maps (a list)."""
+    flops = machine_flops_per_s()
+    return [bench_map(task, user, n, repeat, control_cells, eig_cells, flops=flops)
+            for task in ("rcm", "path") for user in ("perfect", "human")]
+
+
+def bench_monte_carlo(n=2000, repeat=1):
+    """Samples per second of ``monte_carlo_human("path", n)`` (serial)."""
+    from analysis.sweep import SerialExecutor, monte_carlo_human
+
+    monte_carlo_human("path", 50, seed=1, executor=SerialExecutor())  # warm
+    t, res = _best(lambda: monte_carlo_human("path", n, seed=0,
+                                             executor=SerialExecutor()), repeat)
+    return {"monte_carlo_samples_per_s": n / t, "monte_carlo_samples": int(n),
+            "monte_carlo_method": res.method}
+
+
+def bench_gate(repeat=3):
+    """Seconds of the margin gate on ``designs/paper.toml`` (in process)."""
+    import warnings
+
+    from analysis.gate import check_designs, load_designs
+
+    path = os.path.join(_ROOT, "designs", "paper.toml")
+    designs = load_designs(path).designs
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        t_first, _ = _best(lambda: check_designs(designs), 1)
+        t, checks = _best(lambda: check_designs(designs), repeat)
+    return {"gate_paper_s": t, "gate_paper_first_s": t_first,
+            "gate_paper_designs": len(checks)}
+
+
+def bench_human_memory(n):
+    """Peak traced memory (MB) and time of an ``n`` x ``n`` path/human map."""
+    from analysis.gainmap import gain_map
+
+    x, y = paper_map_axes("path", "human", n)
+    tracemalloc.start()
+    try:
+        t0 = time.perf_counter()
+        m = gain_map("path", "human", x=x, y=y, boundary=False)
+        dt = time.perf_counter() - t0
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return {"human_map_peak_memory_mb": peak / 2**20, "human_map_cells": int(m.stable.size),
+            "human_map_seconds": dt}
