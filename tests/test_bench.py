@@ -36,7 +36,9 @@ def test_bench_json_smoke():
                        "--kd-points", "6", "--kd-baseline-points", "1",
                        "--sim-batch", "3", "--sim-baseline", "1", "--sim-duration", "0.2",
                        "--memory-n", "16", "--repeat", "1", "--sim-repeat", "1",
-                       "--main-job-n", "4", "--startup-repeat", "1"])
+                       "--main-job-n", "4", "--startup-repeat", "1",
+                       "--maps-n", "6", "--control-cells", "2", "--eig-cells", "10",
+                       "--mc-samples", "20", "--human-memory-n", "5"])
     assert rc == 0
     out = json.loads(buf.getvalue())  # exactly one JSON object
     for key in KEYS:
@@ -55,3 +57,16 @@ def test_bench_json_smoke():
         assert set(out[key]) == {"stable_kd.py", "margins.py"}, key
         assert all(isinstance(v, float) and math.isfinite(v) and v > 0
                    for v in out[key].values()), key
+    # the four paper maps: rates, ratios, and the same answers as eigvals
+    assert [(m["task"], m["user"]) for m in out["maps"]] == [
+        ("rcm", "perfect"), ("rcm", "human"), ("path", "perfect"), ("path", "human")]
+    for m in out["maps"]:
+        for key in ("cells_per_s", "speedup_vs_control", "speedup_vs_eigvals",
+                    "limit_cells_per_s"):
+            assert isinstance(m[key], float) and math.isfinite(m[key]) and m[key] > 0
+        assert m["cells"] == 36 and m["stable_mismatches_vs_eigvals"] == 0
+        assert m["max_abs_diff_vs_eigvals"] < 1e-9
+        assert m["max_abs_diff_vs_control"] < 1e-9
+    for key in ("monte_carlo_samples_per_s", "gate_paper_s", "human_map_peak_memory_mb"):
+        assert isinstance(out[key], float) and out[key] > 0, key
+    assert "load average" in out["uptime"]
