@@ -496,7 +496,9 @@ def check_design(design, requirements=None):
         reqs = reqs.updated(requirements)
     params = dict(design.params)
     task, user = params.pop("task"), params.pop("user")
-    m = margins(task, user, **params)
+    # the verdict uses vfstab's checked figures only: python-control's
+    # cross-check (6 of the 9 s of designs/paper.toml) is not run here
+    m = margins(task, user, python_control=False, **params)
     stable = bool(m.stable)
     gm = _as_float(m.gain_margin)
     gm_low = m.lower_gain_margin
