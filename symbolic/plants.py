@@ -806,8 +806,8 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape):
     p0_rows, q_rows = _merged_tables(tuple(exps), N, nt, m - ell, unit)
     # p0 and Q depend on the human (and arm) terms only: evaluated at their
     # own broadcast shape, then P = z^L' p0 + T a Q over the full shape
-    gam = [np.asarray(g, dtype=float) for g in gam]
-    km = np.asarray(km, dtype=float)
+    gam = [_compact(np.asarray(g, dtype=float)) for g in gam]
+    km = _compact(np.asarray(km, dtype=float))
     sub = np.broadcast_shapes(*(g.shape for g in gam[2:]), km.shape[:-1])
     gam = [np.broadcast_to(g, sub) for g in gam]
     pw = {}
@@ -852,6 +852,14 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape):
     return coef, rel
 
 
+def _compact(a):
+    """``a`` without its broadcast (zero-stride) extent: size 1 on those axes,
+    so that products stay small and broadcast later."""
+    a = np.asarray(a)
+    return a[tuple(slice(0, 1) if (st == 0 and n > 1) else slice(None)
+                   for st, n in zip(a.strides, a.shape))]
+
+
 def _structure_from(task, user, p, shape, st, T, arm):
     """The ``method="structure"`` closed forms of :func:`characteristic_coefficients`.
 
@@ -862,14 +870,14 @@ def _structure_from(task, user, p, shape, st, T, arm):
     """
     _, bm, bh = _coefficients(task, user, p, shape)
     Ta = -T * p["error_scale"] * bm
-    Th = T * np.broadcast_to(p["human_gain"], shape) * bh
+    Th = T * _compact(np.broadcast_to(p["human_gain"], shape)) * _compact(bh)
     d, N, L, dh = (st.servo_delay_ticks, st.sensor_ticks,
                    st.latency_frames, st.human_delay_ticks)
     km, kh = _rotation(task, user, p, shape, st, T)
-    if km is None:
-        km = np.ones(shape + (N,))
+    if km is None:  # the path: all factors 1 (broadcast, not per cell)
+        km = np.ones(N)
     if kh is None:
-        kh = np.ones(shape)
+        kh = np.ones(())
     n = st.n_states
     coef = np.zeros(shape + (n + 1,))
     coef[..., 0] = 1.0
