@@ -168,6 +168,7 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
     # scalars stay scalars (the closed forms then do less array work)
     flat = {k: (v if v.ndim == 0 else np.broadcast_to(v, shape).reshape(-1))
             for k, v in cont.items()}
+    size = int(np.prod(shape))
 
     worst = [0.0]
 
@@ -178,7 +179,8 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
             worst[0] = max(worst[0], float(rel.max(initial=0.0)))
             if not worst[0] <= _COEF_REL_MAX:
                 raise _CoefficientsTooInexact(worst[0])
-        return co
+        m = len(range(*ix.indices(size))) if isinstance(ix, slice) else np.size(ix)
+        return np.broadcast_to(co, (m, co.shape[-1]))  # all-scalar groups: one row
 
     return _radius_of_coefficients(compute, shape, chunk_cells, progress,
                                    coef_rel=lambda: worst[0])
