@@ -54,13 +54,16 @@ def test_fixture_law_example_prints_the_closed_form(capsys):
 
 
 def test_layout_lists_every_top_level_folder():
+    import subprocess
+
     rows = re.findall(r"^\| `([^`]+)/` \|", _section("## Layout"), re.M)
-    tracked = {d for d in os.listdir(ROOT)
-               if os.path.isdir(os.path.join(ROOT, d))
-               and d not in (".git", ".hypothesis", "out", "build", "dist",
-                             ".pytest_cache", ".venv", "__pycache__")
-               and not d.endswith(".egg-info")}
     assert {"bench", "designs", ".ci"} <= set(rows)
+    try:  # the tracked folders (untracked ones such as out/ or .venv/ aside)
+        files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True,
+                               text=True, check=True, timeout=60).stdout.split()
+    except (OSError, subprocess.SubprocessError):
+        pytest.skip("not a git checkout")
+    tracked = {f.split("/", 1)[0] for f in files if "/" in f}
     assert set(rows) == tracked
 
 
