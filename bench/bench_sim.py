@@ -4,7 +4,6 @@ split over worker processes, against the per-step scalar Python loop of the
 same model, side by side; prints one JSON object (see
 bench.simulation.benchmark_simulation)."""
 
-import argparse
 import json
 import os
 import sys
@@ -13,11 +12,14 @@ import sys
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
+
+from analysis._cli import Parser, run_main  # noqa: E402
 from bench.simulation import benchmark_simulation  # noqa: E402
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = Parser(prog="bench_sim.py", description=__doc__.split("\n")[0])
     p.add_argument("--n-batch", type=int, default=1000, dest="n_batch")
     p.add_argument("--n-baseline", type=int, default=4, dest="n_baseline")
     p.add_argument("--duration", type=float, default=12.0)
@@ -37,4 +39,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main(main, "bench_sim.py"))
