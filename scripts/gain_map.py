@@ -158,6 +158,16 @@ def main(argv=None):
                     raise ValueError(f"{opt}: N={ax[3]} is outside [2, inf)")
         except (ValueError, TypeError) as exc:
             parser.error(_name_option(str(exc)))
+        if args.method != "eigvals":
+            # the chosen method must apply to this map (polynomial has no
+            # closed form for every design): refused here, not mid-run
+            try:
+                gain_map(task, user, x=x[:3] + (2,), y=y[:3] + (2,), boundary=False,
+                         method=args.method, **fixed)
+            except ValueError as exc:
+                parser.error(f"--method={args.method!r} does not apply to "
+                             f"{task}/{user} ({' '.join(str(exc).split())}); use "
+                             f"--method auto or eigvals")
     stems = [f"gain_map_{task}_{user}" for task, user, *_ in plans]
     files = [f"{st}{ext}" for st in stems for ext in (".png", ".csv", "_boundary.json")]
     # checked (and created) before any work; the maps' files are committed

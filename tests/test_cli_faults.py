@@ -110,11 +110,11 @@ def test_gain_map_signal_takes_the_workers_down_and_writes_nothing(tmp_path, sig
     assert p.returncode == code, stderr
     assert stderr.splitlines() == [f"gain_map.py: {word} (signal {int(sig)}); exit {code}"
                                    if sig == signal.SIGTERM else
-                                   f"gain_map.py: {word} (SIGINT); exit {code}"]
+                                   f"gain_map.py: {word} (SIGINT); exit {code}"], stderr
     assert stdout == ""
     _wait_for(lambda: not any(_running(k) for k in kids), 10, "the workers to die")
     time.sleep(1.0)  # nothing may appear after the parent's end
-    assert _listing(out) is None  # the folder it had created is gone again
+    assert _listing(out) is None, _listing(out)  # the folder it created is gone again
 
 
 def test_gain_map_sigkill_workers_die_with_the_parent_and_a_rerun_cleans_up(tmp_path):
@@ -325,3 +325,17 @@ def test_negative_values_joint_hold_and_units(name, argv, needle, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and needle in err, err
+
+
+def test_gain_map_method_that_does_not_apply_is_refused_up_front(tmp_path, capsys,
+                                                                 monkeypatch):
+    # issue 11: --method polynomial on path/human crashed after writing the
+    # other maps; the polynomial route has no closed form for the human user
+    mod = _load("gain_map")
+    monkeypatch.setattr(mod, "progress_bar", _never)
+    with pytest.raises(SystemExit) as exc:
+        mod.main(["--task", "path", "--method", "polynomial", "--out", str(tmp_path / "o")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--method='polynomial' does not apply to path/human" in err
+    assert not (tmp_path / "o").exists()
