@@ -277,7 +277,7 @@ def main(argv=None):
             0 if opt == "human_memory_n" else 1
         if getattr(args, opt) < lo:
             p.error(f"--{opt.replace('_', '-')}={getattr(args, opt)} is outside [{lo}, inf)")
-    if not args.sim_duration > 0:
+    if not 0 < args.sim_duration < float("inf"):
         p.error(f"--sim-duration={args.sim_duration} is outside (0, inf) s")
     out = {"uptime_start": _uptime()}
     with warnings.catch_warnings(), progress_bar(progress_wanted(args), total=8,
