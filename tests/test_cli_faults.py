@@ -330,11 +330,22 @@ def test_negative_values_joint_hold_and_units(name, argv, needle, capsys):
 def test_gain_map_method_that_does_not_apply_is_refused_up_front(tmp_path, capsys,
                                                                  monkeypatch):
     # issue 11: --method polynomial on path/human crashed after writing the
-    # other maps; the polynomial route has no closed form for the human user
+    # other maps.  The library now has the closed form there; a method the
+    # library refuses for a map (stood in for by a wrapper that refuses
+    # polynomial on path/human) is still refused before any work, naming --method
     mod = _load("gain_map")
+    real = mod.gain_map
+
+    def refusing(task, user, **kw):
+        if kw.get("method") == "polynomial" and user == "human":
+            raise ValueError("method='structure' has no closed form for user='human'")
+        return real(task, user, **kw)
+
+    monkeypatch.setattr(mod, "gain_map", refusing)
     monkeypatch.setattr(mod, "progress_bar", _never)
     with pytest.raises(SystemExit) as exc:
-        mod.main(["--task", "path", "--method", "polynomial", "--out", str(tmp_path / "o")])
+        mod.main(["--task", "path", "--method", "polynomial", "--out", str(tmp_path / "o"),
+                  "--workers", "1"])
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--method='polynomial' does not apply to path/human" in err
