@@ -1,8 +1,14 @@
-"""Stability analysis and gain design of guidance virtual fixtures."""
+"""Stability analysis and gain design of guidance virtual fixtures.
 
-__all__ = []
+Most names load on first use (PEP 562): importing :mod:`analysis` (every
+command-line program does) imports the exact stable sets and the margins
+now, and the gain maps, sweeps, certificates, validation and the rest when
+one of their names is first used, so that a program pays the start-up time
+of what it uses only.  ``analysis.margins`` stays the function.
+"""
 
-# exact stable sets, margins and root locus (issue 5)
+# exact stable sets and margins, used by most programs: loaded now (this
+# also keeps ``analysis.margins`` the function, not the module)
 from .stability import (  # noqa: E402
     Crossing,
     StabilityWarning,
@@ -12,127 +18,78 @@ from .stability import (  # noqa: E402
     stable_kd_intervals,
     stable_kd_intervals_batch,
 )
-from .margins import Margins, margins, nyquist_gain_margin  # noqa: E402
-from .rootlocus import RootLocus, kd_root_locus, plot_root_locus  # noqa: E402
+from .margins import (  # noqa: E402
+    Margins,
+    margins,
+    nyquist_gain_margin,
+)
 
-__all__ += [
-    "Crossing",
-    "StabilityWarning",
-    "StableKdBatch",
-    "StableSet",
-    "stable_intervals",
-    "stable_kd_intervals",
-    "stable_kd_intervals_batch",
-    "Margins",
-    "margins",
-    "nyquist_gain_margin",
-    "RootLocus",
-    "kd_root_locus",
-    "plot_root_locus",
+#: The other public names, loaded on first use: module -> names.
+_LAZY = {
+    "rootlocus": (
+        "RootLocus", "kd_root_locus", "plot_root_locus",
+    ),
+    # gain maps, margin gate, sweeps (analysis/gainmap.py, gate.py, sweep.py)
+    "gainmap": (
+        "GainMap", "gain_map", "loop_spectral_radius", "plot_gain_map", "save_gain_map",
+    ),
+    "gate": (
+        "DesignFileError", "MarginCheck", "Requirements", "assert_margins", "check_design",
+        "load_designs",
+    ),
+    "sweep": (
+        "HumanPopulation", "MonteCarloResult", "SerialExecutor", "map_chunks",
+        "monte_carlo_human", "simulate_sweep",
+    ),
+    # robust LMI certificates and gain design (analysis/lmi.py, tickwise.py, design.py)
+    "lmi": (
+        "BernsteinPolytope", "CertifiedKdMax", "LyapunovCertificate", "LyapunovCheck",
+        "RobustCertificate", "bernstein_polytope", "certified_kd_max", "certify_box",
+        "check_lyapunov", "common_lyapunov", "plant_polytope", "poly_lyapunov",
+    ),
+    "tickwise": (
+        "TickFamily", "check_periodic", "periodic_lyapunov", "tick_family",
+    ),
+    "design": (
+        "ForceSchedule", "KdDesign", "kd_schedule", "recommend_kd",
+    ),
+    # validation against the simulator (analysis/validate.py)
+    "validate": (
+        "CaseValidation", "ValidationCase", "ValidationResult", "classify_growth",
+        "validate_boundaries", "validation_cases", "write_validation_csv",
+    ),
+    # a user's own python-control loop (analysis/loops.py)
+    "loops": (
+        "FamilyCertificate", "LoopMargins", "LoopRootLocus", "certify_family",
+        "family_gain_intervals", "loop_gain_intervals", "loop_margins", "loop_root_locus",
+    ),
+    # a simulation run beside its linear analysis (analysis/runcheck.py)
+    "runcheck": (
+        "RunCheck", "check_run",
+    ),
+}
+
+__all__ = [
+    "Crossing", "StabilityWarning", "StableKdBatch", "StableSet", "stable_intervals",
+    "stable_kd_intervals", "stable_kd_intervals_batch",
+    "Margins", "margins", "nyquist_gain_margin",
 ]
+__all__ += [name for names in _LAZY.values() for name in names]
 
-# gain maps, margin gate, sweeps (analysis/gainmap.py, gate.py, sweep.py)
-from .gainmap import (  # noqa: E402
-    GainMap,
-    gain_map,
-    loop_spectral_radius,
-    plot_gain_map,
-    save_gain_map,
-)
-from .gate import (  # noqa: E402
-    DesignFileError,
-    MarginCheck,
-    Requirements,
-    assert_margins,
-    check_design,
-    load_designs,
-)
-from .sweep import (  # noqa: E402
-    HumanPopulation,
-    MonteCarloResult,
-    SerialExecutor,
-    map_chunks,
-    monte_carlo_human,
-    simulate_sweep,
-)
+_MODULE_OF = {name: mod for mod, names in _LAZY.items() for name in names}
 
-__all__ += [
-    "GainMap", "gain_map", "loop_spectral_radius", "plot_gain_map", "save_gain_map",
-    "DesignFileError", "MarginCheck", "Requirements", "assert_margins", "check_design",
-    "load_designs",
-    "HumanPopulation", "MonteCarloResult", "SerialExecutor", "map_chunks",
-    "monte_carlo_human", "simulate_sweep",
-]
 
-# robust LMI certificates and gain design (analysis/lmi.py, tickwise.py, design.py)
-from .lmi import (  # noqa: E402
-    BernsteinPolytope,
-    CertifiedKdMax,
-    LyapunovCertificate,
-    LyapunovCheck,
-    RobustCertificate,
-    bernstein_polytope,
-    certified_kd_max,
-    certify_box,
-    check_lyapunov,
-    common_lyapunov,
-    plant_polytope,
-    poly_lyapunov,
-)
-from .tickwise import (  # noqa: E402
-    TickFamily,
-    check_periodic,
-    periodic_lyapunov,
-    tick_family,
-)
-from .design import (  # noqa: E402
-    ForceSchedule,
-    KdDesign,
-    kd_schedule,
-    recommend_kd,
-)
+def __getattr__(name):
+    """Load a lazy public name on first access (PEP 562)."""
+    mod = _MODULE_OF.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
 
-__all__ += [
-    "BernsteinPolytope", "CertifiedKdMax", "LyapunovCertificate", "LyapunovCheck",
-    "RobustCertificate", "bernstein_polytope", "certified_kd_max", "certify_box",
-    "check_lyapunov", "common_lyapunov", "plant_polytope", "poly_lyapunov",
-    "TickFamily", "check_periodic", "periodic_lyapunov", "tick_family",
-    "ForceSchedule", "KdDesign", "kd_schedule", "recommend_kd",
-]
+    value = getattr(importlib.import_module(f".{mod}", __name__), name)
+    globals()[name] = value
+    return value
 
-# validation against the simulator (analysis/validate.py)
-from .validate import (  # noqa: E402
-    CaseValidation,
-    ValidationCase,
-    ValidationResult,
-    classify_growth,
-    validate_boundaries,
-    validation_cases,
-    write_validation_csv,
-)
 
-__all__ += [
-    "CaseValidation", "ValidationCase", "ValidationResult", "classify_growth",
-    "validate_boundaries", "validation_cases", "write_validation_csv",
-]
-
-# a user's own python-control loop (analysis/loops.py)
-from .loops import (  # noqa: E402
-    FamilyCertificate,
-    LoopMargins,
-    LoopRootLocus,
-    certify_family,
-    family_gain_intervals,
-    loop_gain_intervals,
-    loop_margins,
-    loop_root_locus,
-)
-
-__all__ += ["FamilyCertificate", "LoopMargins", "LoopRootLocus", "certify_family",
-            "family_gain_intervals", "loop_gain_intervals",
-            "loop_margins", "loop_root_locus"]
-
-# a simulation run beside its linear analysis (analysis/runcheck.py)
-from .runcheck import RunCheck, check_run  # noqa: E402
-
-__all__ += ["RunCheck", "check_run"]
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -25,14 +25,14 @@ memory
     Peak traced memory (:mod:`tracemalloc`) of a ``--memory-n`` squared
     (default 1000 x 1000) map of the same task, boundary included.
 start-up
-    :mod:`bench.startup`, each a fresh process with a private derivation
-    cache, best of ``--startup-repeat`` (default 3): ``main_job_s``, the
-    README's main job ``gain_map.py --out DIR`` (``--n`` from
-    ``--main-job-n``, default 200) with a warm cache, and
-    ``main_job_uncached_s`` with an empty one (one run); ``cli_cold_s``,
-    program name -> seconds of ``stable_kd.py`` and ``margins.py`` (path,
-    human, ``--json``) with a warm cache, and ``cli_uncached_s`` with an
-    empty one.
+    :mod:`bench.startup`, each a fresh process, best of
+    ``--startup-repeat`` (default 3): ``main_job_s``, the README's main job
+    ``gain_map.py --out DIR`` (``--n`` from ``--main-job-n``, default 200)
+    with a warm derivation cache (after one untimed run), and
+    ``main_job_uncached_s`` with an empty one (``--uncached-repeat`` runs,
+    default 1; 0: null); ``cli_cold_s``, program name -> seconds of
+    ``stable_kd.py`` and ``margins.py`` (path, human, ``--json``) with a
+    warm cache, and ``cli_uncached_s`` with an empty one.
 
 paper maps, Monte Carlo, gate (:mod:`bench.bench_maps`)
     ``maps``: one object per README main-job map (rcm/path x perfect/human,
@@ -219,14 +219,13 @@ def bench_memory(n):
             "memory_map_seconds": dt}
 
 
-def bench_startup(main_job_n, repeat):
+def bench_startup(main_job_n, repeat, uncached_repeat):
     """Fresh-process timings (:mod:`bench.startup`): the README's main job
     and the command-line programs, warm and with an empty derivation cache."""
-    from bench.startup import cli_times, main_job_times
+    from bench.startup import startup_times
 
-    out = main_job_times(n=main_job_n, repeat=repeat)
-    out.update(cli_times(repeat=repeat))
-    return out
+    return startup_times(main_job_n=main_job_n, repeat=repeat,
+                         uncached_repeat=uncached_repeat)
 
 
 def main(argv=None):
@@ -267,6 +266,9 @@ def main(argv=None):
                         "the README's)")
     p.add_argument("--startup-repeat", type=int, default=3,
                    help="best of N for the fresh-process timings (default 3)")
+    p.add_argument("--uncached-repeat", type=int, default=1,
+                   help="runs with an empty derivation cache per start-up figure "
+                        "(default 1; 0 leaves them out)")
     add_progress_option(p)
     args = p.parse_args(argv)
     for opt in ("map_n", "baseline_cells", "kd_points", "kd_baseline_points",
@@ -277,6 +279,8 @@ def main(argv=None):
             0 if opt == "human_memory_n" else 1
         if getattr(args, opt) < lo:
             p.error(f"--{opt.replace('_', '-')}={getattr(args, opt)} is outside [{lo}, inf)")
+    if args.uncached_repeat < 0:
+        p.error(f"--uncached-repeat={args.uncached_repeat} is outside [0, inf)")
     if not 0 < args.sim_duration < float("inf"):
         p.error(f"--sim-duration={args.sim_duration} is outside (0, inf) s")
     out = {"uptime_start": _uptime()}
@@ -299,7 +303,8 @@ def main(argv=None):
         out.update(bench_memory(args.memory_n))
         bar.update(1)
         bar.set_postfix_str("start-up")
-        out.update(bench_startup(args.main_job_n, args.startup_repeat))
+        out.update(bench_startup(args.main_job_n, args.startup_repeat,
+                                 args.uncached_repeat))
         bar.update(1)
         bar.set_postfix_str("paper maps")
         out["maps"] = bench_maps(args.maps_n, args.repeat, args.control_cells,

@@ -24,7 +24,7 @@ KEYS = (
 )
 
 
-@pytest.mark.slow  # fresh processes with empty derivation caches: ~20 s
+@pytest.mark.slow  # a dozen fresh processes
 def test_bench_json_smoke():
     path = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", "bench.py")
     spec = importlib.util.spec_from_file_location("_script_bench", path)
@@ -38,7 +38,8 @@ def test_bench_json_smoke():
                        "--memory-n", "16", "--repeat", "1", "--sim-repeat", "1",
                        "--main-job-n", "4", "--startup-repeat", "1",
                        "--maps-n", "6", "--control-cells", "2", "--eig-cells", "10",
-                       "--mc-samples", "20", "--human-memory-n", "5"])
+                       "--mc-samples", "20", "--human-memory-n", "5",
+                       "--uncached-repeat", "0"])
     assert rc == 0
     out = json.loads(buf.getvalue())  # exactly one JSON object
     for key in KEYS:
@@ -49,14 +50,14 @@ def test_bench_json_smoke():
     assert out["kd_interval_vs_baseline_max_abs_diff"] < 2e-9  # two 1e-9 tolerances
     assert out["gain_map_cells"] == 144 and out["memory_map_cells"] == 256
     assert out["blas_threads"] == int(os.environ["OPENBLAS_NUM_THREADS"])
-    # fresh-process timings: the main job and the programs, warm and uncached
-    for key in ("main_job_s", "main_job_uncached_s"):
-        assert isinstance(out[key], float) and math.isfinite(out[key]) and out[key] > 0, key
-    assert out["main_job_n"] == 4
-    for key in ("cli_cold_s", "cli_uncached_s"):
-        assert set(out[key]) == {"stable_kd.py", "margins.py"}, key
-        assert all(isinstance(v, float) and math.isfinite(v) and v > 0
-                   for v in out[key].values()), key
+    # fresh-process timings of the main job and the programs (warm cache;
+    # the empty-cache runs, each a full derivation, left out here)
+    assert isinstance(out["main_job_s"], float) and math.isfinite(out["main_job_s"])
+    assert out["main_job_s"] > 0 and out["main_job_n"] == 4
+    assert set(out["cli_cold_s"]) == {"stable_kd.py", "margins.py"}
+    assert all(isinstance(v, float) and math.isfinite(v) and v > 0
+               for v in out["cli_cold_s"].values())
+    assert out["main_job_uncached_s"] is None and out["cli_uncached_s"] is None
     # the four paper maps: rates, ratios, and the same answers as eigvals
     assert [(m["task"], m["user"]) for m in out["maps"]] == [
         ("rcm", "perfect"), ("rcm", "human"), ("path", "perfect"), ("path", "human")]
@@ -70,3 +71,16 @@ def test_bench_json_smoke():
     for key in ("monte_carlo_samples_per_s", "gate_paper_s", "human_map_peak_memory_mb"):
         assert isinstance(out[key], float) and out[key] > 0, key
     assert "load average" in out["uptime"]
+
+
+def test_startup_uncached_runs_get_new_empty_cache_folders(monkeypatch):
+    # reference: the folders handed to the program runs (no process started)
+    from bench import startup
+
+    seen = []
+    monkeypatch.setattr(startup, "_run", lambda args, cache=None: seen.append(cache) or 1.0)
+    assert startup._best(["stable_kd.py"], 3, uncached=True) == 1.0
+    assert len(set(seen)) == 3 and all(c is not None and not os.path.exists(c) for c in seen)
+    seen.clear()
+    assert startup._best(["stable_kd.py"], 2, uncached=False) == 1.0
+    assert seen == [None, None]  # this environment's cache

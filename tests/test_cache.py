@@ -203,9 +203,12 @@ def test_location_follows_platform_conventions(monkeypatch, tmp_path):
 
 
 _HAMMER = r"""
-import json, sys, time
+import importlib.util, json, sys, time
 from pathlib import Path
-from symbolic import cache
+# the module alone (stdlib only here), without the package's imports
+spec = importlib.util.spec_from_file_location("cache", sys.argv[4])
+cache = sys.modules["cache"] = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(cache)
 role, folder, n = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3])
 path = folder / "derivation-path-perfect.json"
 key = cache._key("path", "perfect")
@@ -236,7 +239,8 @@ def test_concurrent_writers_and_readers_never_see_a_partial_entry(tmp_path):
     # while two others read it: a reader gets a whole entry or none
     folder = tmp_path / "c"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    procs = [subprocess.Popen([sys.executable, "-c", _HAMMER, role, str(folder), "150"],
+    procs = [subprocess.Popen([sys.executable, "-c", _HAMMER, role, str(folder), "150",
+                               cache.__file__],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
                               text=True)
              for role in ("writer", "reader", "writer", "reader")]
