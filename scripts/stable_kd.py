@@ -24,11 +24,9 @@ from analysis.stability import stable_kd_intervals  # noqa: E402
 
 def _design_status(task, user, kw, res, k_d, *, given):
     """Where the design's ``k_d`` lies in the stable set (and its radius)."""
-    import numpy as np
-
     from analysis.spectral import loop_spectral_radius
 
-    rho = float(loop_spectral_radius(task, user, k_d=np.atleast_1d(k_d), **kw)[0][0])
+    rho = float(loop_spectral_radius(task, user, k_d=k_d, **kw)[0])
     piece = res.piece(k_d)
     source = "given" if given else "paper_design default"
     warning = None
