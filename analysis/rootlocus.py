@@ -76,12 +76,17 @@ class RootLocus:
     design: dict = field(default_factory=dict, compare=False)
 
 
+#: Gains that :func:`plot_root_locus` labels by default or the scripts ask for;
+#: the default grid contains them, so their labels sit on computed poles.
+_LABEL_GRID = (0.05, 0.1, 0.15, 0.2, 0.3, 0.5, 0.9, 0.98, 0.99)
+
+
 def _default_grid(crossings, n):
     top = 0.999
     if crossings:
         top = max(top, max(crossings) + 0.5 * (1.0 - max(crossings)))
     top = min(top, 1.0 - 1e-6)
-    grid = [np.linspace(0.0, top, n)]
+    grid = [np.linspace(0.0, top, n), [v for v in _LABEL_GRID if v < top]]
     for c in crossings:
         d = np.geomspace(1e-9, 1e-2, 15)
         grid += [c - d, c + d, [c]]
@@ -183,8 +188,12 @@ def plot_root_locus(locus, ax=None, *, labels=(0.05, 0.1, 0.2, 0.5, 0.9, 0.99),
     ax : matplotlib.axes.Axes, optional
         Default: a new figure's axes (``matplotlib.pyplot.subplots``).
     labels : sequence of float, optional
-        ``k_d`` values to label on the locus (the nearest grid point, on the
-        pole of largest modulus; skipped when that pole is off the view).
+        ``k_d`` values to label on the locus (on the pole of largest modulus;
+        a value off the grid is interpolated between the two grid points
+        around it, the default grid of :func:`kd_root_locus` contains these
+        and 0.15, 0.3, 0.98; skipped when that pole is off the view or on a
+        crossing).  Labels are offset to avoid each
+        other and the loci.
     lim : float, optional
         Half-width of the square view (poles run off to infinity as
         ``k_d -> 1``).
@@ -215,21 +224,29 @@ def plot_root_locus(locus, ax=None, *, labels=(0.05, 0.1, 0.2, 0.5, 0.9, 0.99),
     cz = np.concatenate([cz, np.conj(cz)])
     crossings = ax.scatter(cz.real, cz.imag, marker="o", facecolor="none",
                            edgecolor="C3", s=60, zorder=4, label="unit-circle crossing")
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
     texts = []
+    placer = _LabelPlacer(ax, P, marks=cz)
     for k_c, z in locus.crossings:
-        texts.append(ax.annotate(f"k_d={k_c:.6g}", (z.real, z.imag), xytext=(6, 6),
-                                 textcoords="offset points", color="C3", fontsize=8))
-    for val in labels:
-        i = int(np.argmin(np.abs(locus.k_d - val)))
-        if abs(locus.k_d[i] - val) > 0.02:
+        texts.append(placer.annotate(f"k_d={k_c:.6g}", z, color="C3"))
+    # values whose poles fall within a few points of each other share one label
+    groups = []
+    for val in sorted(labels):
+        z = _pole_at(locus, val)
+        if z is None or abs(z) > lim:  # outside the grid, or off the view
             continue
-        z = P[i][int(np.argmax(np.abs(P[i])))]
-        if abs(z) > lim:  # the dominant pole is off the view
+        if any(placer.distance(z, c) < 8.0 for c in cz):  # on a crossing: its label
             continue
+        if groups and placer.distance(groups[-1][1], z) < 8.0:
+            groups[-1][0].append(val)
+        else:
+            groups.append(([val], z))
+    for vals, z in groups:
         ax.plot([z.real], [z.imag], ".", color="C1")
-        texts.append(ax.annotate(f"{locus.k_d[i]:.3g}", (z.real, z.imag),
-                                 xytext=(-4, -10), textcoords="offset points",
-                                 color="C1", fontsize=8))
+        text = f"{vals[0]:g}" if len(vals) == 1 else f"{vals[0]:g}-{vals[-1]:g}"
+        texts.append(placer.annotate(text, z, color="C1"))
     d = locus.design
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
@@ -241,3 +258,76 @@ def plot_root_locus(locus, ax=None, *, labels=(0.05, 0.1, 0.2, 0.5, 0.9, 0.99),
     ax.legend(loc="lower left", fontsize=8)
     return {"circle": circle, "loci": loci, "open_loop": open_loop,
             "crossings": crossings, "labels": texts}
+
+
+def _pole_at(locus, val):
+    """The dominant pole at ``k_d = val``: a grid point's when ``val`` is on
+    the grid (the default grid holds the usual label values), else
+    interpolated linearly between the two grid points around it (the loci
+    are continuously ordered); None outside the grid."""
+    k = locus.k_d
+    if not (k[0] <= val <= k[-1]):
+        return None
+    on = np.nonzero(np.abs(k - val) <= 1e-12)[0]
+    if on.size:
+        P = locus.poles[int(on[0])]
+        return complex(P[int(np.argmax(np.abs(P)))])
+    i = int(np.clip(np.searchsorted(k, val) - 1, 0, k.size - 2))
+    j = int(np.argmax(np.abs(locus.poles[i])))
+    w = 0.0 if k[i + 1] == k[i] else (val - k[i]) / (k[i + 1] - k[i])
+    return complex((1 - w) * locus.poles[i][j] + w * locus.poles[i + 1][j])
+
+
+class _LabelPlacer:
+    """Put each annotation at the candidate offset that overlaps the fewest
+    earlier labels and locus points (boxes estimated in points from the
+    font size, without drawing)."""
+
+    _OFFSETS = ((6, 6), (6, -14), (-8, 8), (-8, -14), (10, -4), (-10, -4),
+                (6, 16), (6, -24), (-8, 18), (-8, -26))
+
+    def __init__(self, ax, poles, fontsize=8, marks=()):
+        self.ax, self.fs = ax, fontsize
+        fig = ax.figure
+        ax.apply_aspect()                # the box the equal aspect will draw
+        self.scale = 72.0 / fig.dpi      # display pixels -> points
+        pts = np.asarray(poles).ravel()
+        pts = pts[np.isfinite(pts)]
+        self.curve = self._pt(pts)
+        self.marks = self._pt(np.asarray(marks, dtype=complex).ravel())
+        self.boxes = []
+
+    def _pt(self, z):
+        z = np.atleast_1d(np.asarray(z, dtype=complex))
+        return self.ax.transData.transform(np.c_[z.real, z.imag]) * self.scale
+
+    def distance(self, z1, z2):
+        """Distance of two points of the plane on the figure (points)."""
+        a, b = self._pt([z1, z2])
+        return float(np.hypot(*(a - b)))
+
+    def _box(self, xy, off, text):
+        w, h = 0.6 * self.fs * len(text), self.fs
+        x0 = xy[0] + off[0] - (w if off[0] < 0 else 0.0)
+        y0 = xy[1] + off[1]
+        return (x0, y0, x0 + w, y0 + h)
+
+    def annotate(self, text, z, color):
+        xy = self._pt(z)[0]
+
+        def inside(c, b, pad=0.0):
+            return np.count_nonzero((c[:, 0] > b[0] - pad) & (c[:, 0] < b[2] + pad)
+                                    & (c[:, 1] > b[1] - pad) & (c[:, 1] < b[3] + pad))
+
+        def cost(b):
+            n = sum(not (b[2] < o[0] or o[2] < b[0] or b[3] < o[1] or o[3] < b[1])
+                    for o in self.boxes)
+            return 100 * n + 50 * inside(self.marks, b, pad=5.0) + inside(self.curve, b)
+
+        best = min(self._OFFSETS, key=lambda o: cost(self._box(xy, o, text)))
+        self.boxes.append(self._box(xy, best, text))
+        self.marks = np.vstack([self.marks, xy[None, :]])
+        return self.ax.annotate(text, (z.real, z.imag), xytext=best,
+                                textcoords="offset points", color=color,
+                                fontsize=self.fs,
+                                ha="right" if best[0] < 0 else "left")

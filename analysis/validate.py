@@ -1357,12 +1357,16 @@ def plot_validation(result, axes=None):
     result : ValidationResult
     axes : sequence of three matplotlib Axes, optional
         (1) ``k_d`` simulated against linear, with the identity line and the
-        +/- 2 % band; (2) the relative disagreement per case against the
-        linear boundary (log scale), the 2 % target dashed; (3) cone cases:
-        the disagreement in ``g`` against the rotation angle ``Delta`` of
-        the error frame, with the closed form ``1/cos(Delta) - 1`` and the
-        disagreement left once the linear gains are scaled by ``cos Delta``.
-        Created (one figure) when omitted.
+        +/- 2 % band; (2) canonical simulator: the relative disagreement per
+        case against the linear boundary (log scale), the 2 % target dashed;
+        full simulator: the signed shift ``ln(g_sim / g*)`` (symmetric log
+        scale; positive: the simulator is more stable, the linear bound
+        conservative), the +/- 2 % lines dashed; (3) cone cases: the
+        residual in ``g`` against the linear model (which has the rotating
+        error frame when :func:`linear_model_rotates`) against the rotation
+        angle ``Delta`` of the error frame, with ``1/cos(Delta) - 1``, the
+        shift a one-dimensional (non-rotating) model would miss.  Created
+        (one figure) when omitted.
 
     Returns
     -------
@@ -1374,6 +1378,7 @@ def plot_validation(result, axes=None):
         _, axes = plt.subplots(1, 3, figsize=(16, 4.8))
     ax, bx, cx = axes
     arts = []
+    signed = result.model == "full"
     x = np.linspace(0.0, 1.0, 201)
     arts.append(ax.fill_between(x, x * (1 - VALIDATION_TARGET), x * (1 + VALIDATION_TARGET),
                                 color="0.85", label=r"$\pm$2 % band"))
@@ -1390,15 +1395,22 @@ def plot_validation(result, axes=None):
         ks = np.array([c.simulated_boundary for c in sel])
         rel = np.array([_shown_disagreement(c) for c in sel])
         arts.append(ax.scatter(kl, ks, marker=mk, s=16, color=col, label=f"{task}/{user}"))
-        arts.append(bx.scatter(kl, np.maximum(rel, 1e-12), marker=mk, s=16, color=col,
-                               label=f"{task}/{user}"))
+        if signed:
+            yb, hb = _signed_shift(sel)
+            if np.any(hb > 0):
+                arts.append(bx.errorbar(kl[hb > 0], yb[hb > 0], yerr=hb[hb > 0], fmt="none",
+                                        ecolor=col, elinewidth=0.5, alpha=0.35))
+        else:
+            yb = np.maximum(rel, 1e-12)
+        arts.append(bx.scatter(kl, yb, marker=mk, s=16, color=col, label=f"{task}/{user}"))
         if unres:
             ku = np.array([c.linear_boundary for c in unres])
             arts.append(ax.scatter(ku, [c.simulated_boundary for c in unres], marker=mk,
                                    s=16, facecolors="none", edgecolors=col,
                                    label=f"{task}/{user} unresolved"))
-            arts.append(bx.scatter(ku, np.maximum([_shown_disagreement(c) for c in unres],
-                                                  1e-12), marker=mk, s=16,
+            yu = (_signed_shift(unres)[0] if signed else
+                  np.maximum([_shown_disagreement(c) for c in unres], 1e-12))
+            arts.append(bx.scatter(ku, yu, marker=mk, s=16,
                                    facecolors="none", edgecolors=col))
         if task == "rcm":
             dl = np.array([c.rotation_angle for c in sel])
@@ -1415,36 +1427,71 @@ def plot_validation(result, axes=None):
     ax.set_aspect("equal")
     ax.set_xlabel(r"linear boundary $k_d^*$ (exact)")
     ax.set_ylabel(r"simulated boundary $k_d$")
-    finite = [c.rel_disagreement for c in result.cases
-              if math.isfinite(c.rel_disagreement) and c.resolved]
+    fin = [c for c in result.cases if math.isfinite(c.rel_disagreement) and c.resolved]
     n_unres = sum(not c.resolved for c in result.cases)
     n_none = sum(not math.isfinite(c.rel_disagreement) for c in result.cases)
+    worst = max(fin, key=lambda c: c.rel_disagreement, default=None)
+    where = ""
+    if worst is not None and signed:
+        side = ("simulator more stable" if worst.simulated_boundary > worst.linear_boundary
+                else "simulator less stable")
+        where = f" ({worst.case.task}/{worst.case.user}, {side})"
     ax.set_title(f"{result.model} simulator: {len(result.cases)} cases"
                  + (f", {n_none} without a transition" if n_none else "")
                  + (f", {n_unres} unresolved (hollow)" if n_unres else "")
-                 + f"\nmax rel. disagreement {max(finite, default=math.nan):.2e}",
+                 + "\nmax rel. disagreement (resolved) "
+                 + (f"{worst.rel_disagreement:.2e}" if worst is not None else "nan")
+                 + ("\n" if where else "") + where.strip(" ()"),
                  fontsize=9)
     ax.legend(fontsize=8, loc="upper left")
-    arts += bx.plot([0, 1], [VALIDATION_TARGET] * 2, "k--", lw=0.8, label="2 % target")
-    bx.set_yscale("log")
     bx.set_xlim(0, 1)
     bx.set_xlabel(r"linear boundary $k_d^*$")
-    bx.set_ylabel(r"$|k_{sim} - k_{lin}| / k_{lin}$")
-    bx.set_title("relative disagreement per case (bracket-midpoint estimates: "
-                 "their half bracket)", fontsize=9)
-    bx.legend(fontsize=8, loc="lower left")
+    if signed:
+        for sgn in (1, -1):
+            arts += bx.plot([0, 1], [sgn * VALIDATION_TARGET] * 2, "k--", lw=0.8)
+            arts.append(bx.text(0.52, sgn * VALIDATION_TARGET * 1.15, f"{sgn * 2:+d} % (the "
+                                "canonical validation's target)", fontsize=7,
+                                va="bottom" if sgn > 0 else "top"))
+        arts += bx.plot([0, 1], [0, 0], "k-", lw=0.5)
+        bx.set_yscale("symlog", linthresh=1e-3)
+        bx.set_ylabel(r"$\ln(g_{sim} / g^*)$  (> 0: linear bound conservative)")
+        bx.set_title("signed shift per case (markers as on the left;\nbars: the half "
+                     "bracket of a bracket-midpoint estimate)", fontsize=9)
+    else:
+        arts += bx.plot([0, 1], [VALIDATION_TARGET] * 2, "k--", lw=0.8, label="2 % target")
+        bx.set_yscale("log")
+        bx.set_ylabel(r"$|k_{sim} - k_{lin}| / k_{lin}$")
+        bx.set_title("relative disagreement per case (bracket-midpoint estimates: "
+                     "their half bracket)", fontsize=9)
+        bx.legend(fontsize=8, loc="lower left")
     d = np.geomspace(1e-3, 0.5, 100)
     arts += cx.plot(d, 1.0 / np.cos(d) - 1.0, "k-", lw=0.8,
-                    label=r"$1/\cos\Delta - 1$: what a 1-D model misses")
-    arts += cx.plot(d, np.full_like(d, VALIDATION_TARGET), "k--", lw=0.8)
+                    label=r"$1/\cos\Delta - 1$: the shift a non-rotating model misses")
+    arts += cx.plot(d, np.full_like(d, VALIDATION_TARGET), "k--", lw=0.8, label="2 % target")
     cx.set_xscale("log")
     cx.set_yscale("log")
     cx.set_xlabel(r"cone: error-frame turn $\Delta = cFT(d + LN + N/2)$ (rad)")
-    cx.set_ylabel("relative disagreement")
-    cx.set_title("cone: the rotating error frame" + (
-        " (in the linear model)" if result.linear_model_rotates else " (not modelled)"))
-    cx.legend(fontsize=7, loc="upper left")
+    cx.set_ylabel(r"$|g_{sim} - g^*| / g^*$")
+    cx.set_title("cone: residual against the linear model" + (
+        "\n(which has the rotating error frame)" if result.linear_model_rotates
+        else "\n(without the rotating error frame)"), fontsize=10)
+    cx.legend(fontsize=7, loc="lower right")
     return arts
+
+
+def _signed_shift(cases):
+    """``ln(g_sim / g*)`` per case and the half bracket of a bracket-midpoint
+    estimate (0 for an interpolated one)."""
+    v, hb = [], []
+    for c in cases:
+        v.append(math.log(float(_g_from_kd(c.simulated_boundary))
+                          / float(_g_from_kd(c.linear_boundary))))
+        h = 0.0
+        if c.estimate == "midpoint" and all(math.isfinite(b) for b in c.bracket):
+            h = 0.5 * math.log(float(_g_from_kd(c.bracket[1]))
+                               / float(_g_from_kd(c.bracket[0])))
+        hb.append(h)
+    return np.array(v), np.array(hb)
 
 
 # --------------------------------------------------------------------------

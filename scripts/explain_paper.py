@@ -40,7 +40,9 @@ from analysis._cli import (  # noqa: E402
     run_main,
     say,
 )
+from analysis.curvature import frozen_curvature_boundary, sine_curvature_shift  # noqa: E402
 from analysis.io import OutputSet  # noqa: E402
+from analysis.paper_readings import cone_gain_ranges, kd_gap_split  # noqa: E402
 from analysis.rootlocus import kd_root_locus, plot_root_locus  # noqa: E402
 from analysis.stability import StabilityWarning, stable_intervals, stable_kd_intervals  # noqa: E402
 from analysis.validate import (  # noqa: E402
@@ -156,7 +158,13 @@ def _validation_summary(path):
     rot = np.array([float(r["rotation_angle_rad"]) for r in rows])
     relr = np.array([float(r["rel_disagreement_rotated"] or "nan") for r in rows])
     small = rot <= 0.1
+    cone = np.array([r["task"] == "rcm" for r in rows])
+    relg = np.array([float(r["rel_disagreement_g"]) for r in rows])
+    big = cone & ~small
     return dict(n_cases=len(rows), max_rel=float(rel.max()),
+                cone_rel_g_range=[float(relg[cone].min()), float(relg[cone].max())],
+                cone_max_rel_g_turn_over_0p1=float(relg[big].max()) if big.any() else None,
+                one_d_shift_at_max_turn=float(1 / np.cos(rot[cone].max()) - 1),
                 n_over_target=int(np.sum(rel > VALIDATION_TARGET)),
                 max_rel_rotation_le_0p1=float(rel[small].max()),
                 n_rotation_le_0p1=int(small.sum()),
@@ -166,6 +174,42 @@ def _validation_summary(path):
                 horizon_s=[min(float(r["horizon_s"]) for r in rows),
                            max(float(r["horizon_s"]) for r in rows)],
                 median_rel=float(np.median(rel)))
+
+
+def _curvature_against_full(path):
+    """The sine's quasi-static curvature prediction against the full simulator."""
+    if not os.path.exists(path):
+        return None
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh)
+                if r["task"] == "path" and r["user"] == "perfect" and r["status"] == "validated"
+                and r["kd_simulated"] and not r["note"].startswith("unresolved")]
+    g = lambda k: k / (1.0 - k)  # noqa: E731
+    keys = ("c", "c_tau", "force", "servo_period", "servo_delay", "sensor_period",
+            "sensor_latency", "error_scale")
+    res = []
+    for r in rows:
+        kl, ks = float(r["kd_linear"]), float(r["kd_simulated"])
+        if not (math.isfinite(ks) and 0 < ks < 1):
+            continue
+        d = {k: float(r[k]) for k in keys}
+        sc = sine_curvature_shift("perfect", n_points=48, **d)
+        lo, hi = float(r["kd_bracket_lo"]), float(r["kd_bracket_hi"])
+        res.append(dict(label=r["label"], estimate=r["estimate"],
+                        sim=math.log(g(ks) / g(kl)), pred=sc.log_shift,
+                        crest=sc.crest.log_shift,
+                        half_bracket=0.5 * math.log(g(hi) / g(lo))))
+    if not res:
+        return None
+    inter = [x for x in res if x["estimate"] == "interpolated"]
+    mid = [x for x in res if x["estimate"] != "interpolated"]
+    dif = np.array([abs(x["pred"] - x["sim"]) for x in inter]) if inter else np.array([np.nan])
+    top = max(res, key=lambda x: x["sim"])
+    return dict(n=len(res), n_interp=len(inter), max_diff_interp=float(np.max(dif)),
+                median_diff_interp=float(np.median(dif)), n_mid=len(mid),
+                n_mid_within=sum(abs(x["pred"] - x["sim"]) <= x["half_bracket"] for x in mid),
+                max_sim=top["sim"], max_sim_label=top["label"], max_sim_pred=top["pred"],
+                rows=res)
 
 
 def main(argv=None):
@@ -285,6 +329,83 @@ def _explain(args, bar, outputs):
             f"{x.speed[1]:.4g} rad/s (ratio {x.speed[0] / x.speed[1]:.4g})")
 
     bar.update(1)
+    # 2b. the unit-invariant split and the unit of u ----------------------
+    sp = kd_gap_split(("path", "human"), ("rcm", "perfect"))
+    out["gap_split"] = dict(
+        kd_star=sp.kd_star, a_star=sp.a_star, b=sp.b, log_ratio=sp.log_ratio,
+        log_a_ratio=sp.log_a_ratio, log_b_ratio=sp.log_b_ratio,
+        a_star_no_operator=sp.a_star_no_operator, speed_ratio=sp.speed_ratio,
+        compliance_ratio=sp.compliance_ratio,
+        units=[dict(unit=u.unit, error_scale=u.error_scale, kd_star=u.kd_star_base,
+                    g_star=u.g_star_base, a_star=u.a_star_base, log_ratio=u.log_ratio)
+               for u in sp.units])
+    say("\n### Unit-invariant split: path/human -> rcm/perfect\n")
+    say("| part | path/human | rcm/perfect | ln ratio | share |")
+    say("| --- | --- | --- | --- | --- |")
+    say(f"| critical loop gain a* (1/s): timing, operator, rotating frame | "
+        f"{sp.a_star[0]:.4g} | {sp.a_star[1]:.4g} | {sp.log_a_ratio:+.3f} | "
+        f"{100 * sp.share_timing:.0f} % |")
+    say(f"| gain per unit g, b = c (1 - c_tau) F s (1/s) | {sp.b[0]:.4g} | {sp.b[1]:.4g} | "
+        f"{-sp.log_b_ratio:+.3f} | {100 * sp.share_gain:.0f} % |")
+    say(f"| g* = a*/b | {sp.kd_star[0] / (1 - sp.kd_star[0]):.5g} | "
+        f"{sp.kd_star[1] / (1 - sp.kd_star[1]):.5g} | {sp.log_ratio:+.3f} | 100 % |")
+    say(f"\na* without the operator (path): {sp.a_star_no_operator:.4g} 1/s "
+        f"(ln {math.log(sp.a_star[0] / sp.a_star_no_operator):+.3f}); b ratio = c F s ratio "
+        f"{sp.speed_ratio:.4g} x (1 - c_tau) ratio {sp.compliance_ratio:.4g}\n")
+    say("| path error counted in | path k_d* | path g* | path a* (1/s) | "
+        "ln(g*_rcm / g*_path) |")
+    say("| --- | --- | --- | --- | --- |")
+    for u in sp.units:
+        say(f"| {u.unit} | {u.kd_star_base:.6f} | {u.g_star_base:.5g} | "
+            f"{u.a_star_base:.6g} | {u.log_ratio:+.3f} |")
+    cr_ = cone_gain_ranges()
+    out["cone_ranges"] = dict(kd_star=cr_.kd_star, g_star=cr_.g_star, arm=cr_.arm)
+    say("\ncone stable limits: " + "; ".join(
+        f"{k}: k_d* {_f(v, '.6f')}, g* {_f(cr_.g_star[k], '.4g')}"
+        for k, v in cr_.kd_star.items())
+        + f" (arm {cr_.arm[0]:g} kg, {cr_.arm[1]:g} N s/m, {cr_.arm[2]:g} N/m, "
+        f"lever {cr_.arm[3]:g} m; nan/-: no stable k_d)")
+
+    # 2c. the path's curvature ---------------------------------------------
+    say("\n### Path curvature: frozen at the crest, averaged over the sine\n")
+    say("| design | crest turn (rad) | forced offset g s e_0 | k_d* straight | "
+        "k_d* at the crest | ln(g*/g*_0) crest | offset only | turn only | speed only | "
+        "sine (quasi-static) |")
+    say("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    out["curvature"] = {}
+    for user in ("perfect", "human"):
+        d = paper_design("path", user)
+        d.pop("k_d")
+        sc = sine_curvature_shift(user, **d)
+        b = sc.crest
+        parts = [frozen_curvature_boundary(b.curvature, user, terms=(t,), **d).log_shift
+                 for t in ("offset", "turn", "speed")]
+        out["curvature"][f"path/{user}"] = dict(
+            curvature=b.curvature, mean_turn_rad=b.mean_turn_rad,
+            steady_epsilon=b.steady_epsilon, kd_star_crest=b.kd_star,
+            kd_star_straight=b.g_star_straight / (1 + b.g_star_straight),
+            log_shift_crest=b.log_shift, log_shift_parts=parts,
+            log_shift_sine=sc.log_shift, turn_feedback_per_s=b.turn_feedback_per_s)
+        say(f"| path/{user} | {b.mean_turn_rad:.3f} | {b.steady_epsilon:.3f} | "
+            f"{b.g_star_straight / (1 + b.g_star_straight):.6f} | {b.kd_star:.6f} | "
+            f"{b.log_shift:+.4f} | {parts[0]:+.4f} | {parts[1]:+.4f} | {parts[2]:+.4f} | "
+            f"{sc.log_shift:+.4f} |")
+    cmp_ = _curvature_against_full(os.path.join(args.out, "validation_full.csv"))
+    out["curvature_against_full"] = cmp_
+    if cmp_:
+        say(f"\nagainst validation_full.csv (sine path, perfect user, resolved cases; "
+            f"ln(g_sim/g*) against the quasi-static prediction): {cmp_['n']} cases; "
+            f"interpolated estimates: {cmp_['n_interp']}, largest |difference| "
+            f"{cmp_['max_diff_interp']:.4f} (median {cmp_['median_diff_interp']:.4f}); "
+            f"bracket-midpoint estimates: {cmp_['n_mid_within']} of {cmp_['n_mid']} within "
+            f"their half bracket; largest simulated shift {cmp_['max_sim']:+.4f} "
+            f"({cmp_['max_sim_label']}) against a prediction of {cmp_['max_sim_pred']:+.4f}")
+        say("\n| case | estimate | simulated ln(g/g*) | predicted | crest frozen |")
+        say("| --- | --- | --- | --- | --- |")
+        for r in cmp_["rows"]:
+            say(f"| {r['label']} | {r['estimate']} | {r['sim']:+.4f} | {r['pred']:+.4f} | "
+                f"{r['crest']:+.4f} |")
+
     # 3. the paper's choices ----------------------------------------------
     say("\n### Margins of the paper's choices (and 0.5 on the path)\n")
     say("| design | k_d | a (1/s) | h (1/s) | spectral radius | time constant (s) | "
@@ -381,7 +502,11 @@ def _explain(args, bar, outputs):
             f"{val['max_rotation_angle']:.3g} rad; simulated horizons "
             f"{val['horizon_s'][0]:.3g}-{val['horizon_s'][1]:.3g} s; "
             + ("the linear model includes the rotating frame" if val["max_rel_rotated"] is None
-               else f"against the cos-scaled linear boundary: max {val['max_rel_rotated']:.3e}"))
+               else f"against the cos-scaled linear boundary: max {val['max_rel_rotated']:.3e}")
+            + f"; cone residuals in g {val['cone_rel_g_range'][0]:.2g}-"
+            f"{val['cone_rel_g_range'][1]:.2g}, at Delta > 0.1 rad at most "
+            f"{_f(val['cone_max_rel_g_turn_over_0p1'], '.2g')}, against 1/cos(Delta) - 1 = "
+            f"{val['one_d_shift_at_max_turn']:.3g} at the largest turn (a non-rotating model)")
     out["figures"] = figs
     return out, figs, lines
 

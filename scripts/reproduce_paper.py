@@ -41,6 +41,7 @@ import numpy as np  # noqa: E402
 from analysis._cli import (  # noqa: E402
     Parser, add_progress_option, out_or_exit, progress_wanted, run_main)
 from analysis.io import OutputSet, atomic_write_bytes, atomic_write_text  # noqa: E402
+from analysis.paper_readings import PAPER_TABLES, error_readings  # noqa: E402
 from analysis.plotting import plot_rcm_views  # noqa: E402
 from models.params import PAPER_KD, PIXEL_AREA, paper_design  # noqa: E402
 from models.simulate import paper_path_trials, paper_rcm_runs  # noqa: E402
@@ -51,14 +52,7 @@ SECTION = "## Reproduction of the paper's figures and tables"
 
 # The paper's Tables I and II (section V): c_tau, time mean, time std,
 # error mean, error std ("pixels"; 1 pixel = 0.002 mm^2).
-PAPER_TABLE = {
-    1: [(0.0, 12.771, 0.344, 1508.7, 211.977),
-        (0.3, 12.221, 0.106, 288.090, 66.945),
-        (0.6, 14.091, 0.809, 288.840, 43.267)],
-    2: [(0.0, 12.023, 0.069, 59.069, 4.320),
-        (0.3, 12.025, 0.069, 89.774, 13.668),
-        (0.6, 13.035, 1.124, 176.550, 29.669)],
-}
+PAPER_TABLE = PAPER_TABLES
 COLUMNS = ("c_tau", "time_mean_s", "time_std_s", "error_mean_px", "error_std_px")
 
 
@@ -91,7 +85,18 @@ def _rcm_figures(outputs, runs, plt):
         fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
         plot_rcm_views(r, axes, label="tool tip")
         g = r.options["geometry"].half_angle
-        axes[1].set_ylim(math.cos(g) - 0.04, math.cos(g) + 0.01)
+        # each figure's own side-view range (a shared one leaves Figs. 3-5's
+        # 0.05-0.17 deg errors in a hairline), with the cone-angle error in
+        # degrees on the right: z = cos(gamma + e) ~ cos(gamma) - sin(gamma) e
+        z = np.append(r.tool[:, 2], math.cos(g))
+        pad = 0.15 * max(float(z.max() - z.min()), 1e-6)
+        axes[1].set_ylim(float(z.min()) - pad, float(z.max()) + pad)
+        sg, cg = math.sin(g), math.cos(g)
+        sec = axes[1].secondary_yaxis(
+            "right", functions=(lambda zz: np.degrees((cg - zz) / sg),
+                                lambda ee: cg - sg * np.radians(ee)))
+        sec.set_ylabel("cone-angle error (deg, + outwards)")
+        axes[1].set_title("side view (z range fitted to this run)")
         axes[0].legend(loc="lower left", fontsize=8)
         m = r.metrics
         fig.suptitle(f"{titles[name]}: {float(m['revolutions']):.0f} revolutions,"
@@ -139,15 +144,18 @@ def _path_error_figure(outputs, batches, plt):
 
 
 def _fmt_table(num, ours):
+    rd = error_readings(num, ours["distance_mean_m"])
     rows = ["| c_tau | paper time (s) | ours time (s) | paper error (px) | "
-            "ours area (px) | ours mean distance (mm) |",
-            "| --- | --- | --- | --- | --- | --- |"]
+            "ours area (px) | paper mean distance (mm), area reading | "
+            "paper mean distance (mm), per-frame reading | ours mean distance (mm) |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for i, p in enumerate(PAPER_TABLE[num]):
         rows.append(
             f"| {p[0]:g} | {p[1]:.3f} +- {p[2]:.3f} | "
             f"{ours['time_mean_s'][i]:.3f} +- {ours['time_std_s'][i]:.3f} | "
             f"{p[3]:.1f} +- {p[4]:.1f} | "
             f"{ours['error_mean_px'][i]:.1f} +- {ours['error_std_px'][i]:.1f} | "
+            f"{rd.area_distance_m[i] * 1e3:.5f} | {rd.frame_sum_distance_m[i] * 1e3:.4f} | "
             f"{ours['distance_mean_m'][i] * 1e3:.4f} |")
     return "\n".join(rows)
 
@@ -179,6 +187,26 @@ def _section(t1, t2, s1, s2, runs, offset_runs):
     p2 = np.array([row[3] for row in PAPER_TABLE[2]])
     all_done = bool(t1["completed"].all() and t2["completed"].all()
                     and not t1["diverged"].any() and not t2["diverged"].any())
+    # the cooperative cone's two loops (eq. 11 linearised) and the arm's own
+    from analysis.full_model import arm_admittance_radius
+
+    g5 = PAPER_KD["human"] / (1 - PAPER_KD["human"])
+    a5 = pd_rcm["c"] * (1 - pd_rcm["c_tau"]) * pd_rcm["force"] * g5
+    h5 = pd_rcm["c"] * pd_rcm["c_tau"] * pd_rcm["human_gain"]
+    arm_rho = arm_admittance_radius("rcm")
+    m3, m4, m5 = (deg(float(rm[k]["mean_error"])) for k in ("fig3", "fig4", "fig5"))
+    m2 = deg(float(rm["fig2"]["mean_error"]))
+    f_fig5 = m5 < 0.5 * m3   # "much more accurate" read as at least a halving
+    arm_note = (
+        "The cooperative cone runs have no arm impedance: with the documented "
+        "arm (van Beek et al. 2015: 0.554 kg, 6.45 N s/m, 135 N/m, lever arm "
+        f"0.1 m) the arm's own loop through c c_tau has spectral radius "
+        f"{arm_rho:.3f} at c = {pd_rcm['c']:g} rad/(N m s), so no k_d is "
+        "stable (linear model and simulator alike, see the stability section); "
+        "the cooperative cone results hold for an operator whose arm does not "
+        "load the handle, or with a filtered force or a lower c.")
+    rd1 = error_readings(1, t1["distance_mean_m"])
+    rd2 = error_readings(2, t2["distance_mean_m"])
     lines = [
         SECTION,
         "",
@@ -220,13 +248,17 @@ def _section(t1, t2, s1, s2, runs, offset_runs):
         f"tremor of {h.tremor:.0%} of the push at 8-12 Hz; no arm impedance, "
         "no force-sensor noise (both available in `HumanModel`).  Trials "
         "differ by their seed (tremor frequency and phases, push variation).",
-        "* Error \"in pixels\" (Tables I-II, \"1 pixel = 0.002 mm^2\"): we read "
-        "it as an area - the area between the tool trajectory and the path "
-        "from the start to the end point, int |e| ds, in units of the pixel "
-        "area 0.002 mm^2 - and also give the mean distance (area over the "
-        "arc length) in mm.  Times are from the start to the end point (the "
-        "camera-measured closest point passing x = 70 mm).  Standard "
-        "deviations are over the three trials (ddof = 1).  "
+        "* Error \"in pixels\" (Tables I-II, \"1 pixel = 0.002 mm^2\"): the paper "
+        "does not define it, and two readings fit its words.  (A) an area: the "
+        "area between the tool trajectory and the path from the start to the end "
+        "point, int |e| ds, in units of the pixel area 0.002 mm^2 (mean distance "
+        "= area / arc length); (B) a per-frame sum: the tool's pixel distance "
+        "from the path summed over the 30 Hz frames (mean distance = px x "
+        f"{math.sqrt(PIXEL_AREA) * 1e3:.4f} mm / (30 /s x the paper's time)).  "
+        "Our \"area (px)\" columns are reading A; the tables give the paper's "
+        "mean distance under both readings beside ours.  Times are from the start "
+        "to the end point (the camera-measured closest point passing x = 70 mm).  "
+        "Standard deviations are over the three trials (ddof = 1).  "
         + ("Every trial reached the end point and none diverged."
            if all_done else "NOTE: some trials did not reach the end point "
            "or diverged (see the tables' `completed`/`diverged`)."),
@@ -273,22 +305,32 @@ def _section(t1, t2, s1, s2, runs, offset_runs):
         "about 0.3 deg per revolution at 1 rad/s and 300 Hz.  With the exact "
         "rotation held instead (`joint_hold=\"twist\"`) the drift vanishes "
         "(tested).",
-        f"2. Closed loop converges (Figs. 4-5): {_yes(f_conv)}.  From the cone "
-        "the closed loop holds the error at the small offset where its "
-        "correction balances the drift "
+        f"2. Closed loop converges (Figs. 4-5): {_yes(f_conv)} in the sense that "
+        "from the cone the closed loop holds the error at the small offset where "
+        "its correction balances the drift "
         f"({deg(float(rm['fig4']['final_error'])):.3f} deg autonomous, "
-        f"{deg(float(rm['fig5']['final_error'])):.3f} deg cooperative); from a "
+        f"{deg(float(rm['fig5']['final_error'])):.3f} deg cooperative), and from a "
         "2 deg offset (dashed lines of `rcm_error.png`) both closed loops "
         "return to it, the autonomous one in about a second "
-        "(loop gain c (1 - c_tau) F k_d / (1 - k_d) = 1 /s), the cooperative "
-        "one more slowly (0.06 /s from the fixture at k_d = 0.08 plus "
-        "0.3 /s from the operator).",
+        "(loop gain c (1 - c_tau) F k_d / (1 - k_d) = 1 /s).  The paper's "
+        "\"much more accurate guidance\" is reproduced for Fig. 4 "
+        f"(mean error {m4:.3f} deg against {m2:.3f} deg in open loop, "
+        f"{m2 / m4:.0f} times smaller) and "
+        + ("also" if f_fig5 else "only weakly") + " for Fig. 5: "
+        f"{m5:.3f} deg against {m3:.3f} deg for the cooperative open loop "
+        f"(Fig. 3), {100 * (1 - m5 / m3):.0f} % smaller.  The reason is in "
+        "the model: at k_d = 0.08 the fixture's loop gain c (1 - c_tau) F g "
+        f"is {a5:.3f} /s, a fifth of the operator's c c_tau K_h = {h5:.2f} /s "
+        "(our assumed operator gain), so the operator, not the fixture, sets "
+        "the cooperative error.  A stronger cooperative fixture needs a larger "
+        "k_d (stable up to 0.9977 in the linear model) or a weaker operator "
+        "loop than we assume.  " + arm_note,
         f"3. Cooperative open loop beats autonomous open loop (Fig. 3 vs 2): "
-        f"{_yes(f_coop)}.  Mean error {deg(float(rm['fig3']['mean_error'])):.3f}"
-        f" deg against {deg(float(rm['fig2']['mean_error'])):.3f} deg: the "
+        f"{_yes(f_coop)}.  Mean error {m3:.3f}"
+        f" deg against {m2:.3f} deg: the "
         "operator's corrective torque, admitted through c_tau = 0.3, is an "
-        "error servo (loop gain c c_tau K_h = 0.3 /s) that stops the spiral "
-        "at a bounded offset.",
+        f"error servo (loop gain c c_tau K_h = {h5:.2f} /s) that stops the spiral "
+        "at a bounded offset (without arm impedance, as in item 2).",
         f"4. Table I has its largest error at c_tau = 0: {_yes(f_t1)}.  "
         f"{e1[0]:.0f} px against {e1[1]:.0f} and {e1[2]:.0f} px.  The linear "
         "model says why: the operator's corrective force enters the motion "
@@ -312,18 +354,38 @@ def _section(t1, t2, s1, s2, runs, offset_runs):
         "",
         "### Where our numbers differ, and why",
         "",
-        f"* **Absolute error.**  Our areas are {np.min(e2 / p2):.0f}-"
-        f"{np.max(e2 / p2):.0f} times the paper's in closed loop and "
-        f"{np.min(e1 / p1):.0f}-{np.max(e1 / p1):.0f} times in open loop.  "
-        "In the model the error is "
-        "dominated by the camera: the sample-and-hold at 30 Hz plus one frame "
-        "of latency.  As a sensitivity check (not the reproduction, and not "
-        "used anywhere else) the same runs with the error sensed at the servo "
-        "rate without latency give the table below - the closed-loop areas "
-        "then come close to the paper's, which suggests that the real "
-        "tracker's effective delay was shorter than the frame we assume, "
-        "or that the experienced operator anticipated the bends (our "
-        "operator follows the displayed tangent).",
+        "* **Absolute error, under the two readings of the paper's pixels.**  "
+        "Reading A (area): our mean distances are "
+        f"{rd2.ratio_area.min():.0f}-{rd2.ratio_area.max():.0f} times the paper's "
+        f"in closed loop and {rd1.ratio_area.min():.0f}-{rd1.ratio_area.max():.0f} "
+        "times in open loop.  Reading B (per-frame sum): the paper's closed-loop "
+        "mean distances are "
+        + " / ".join(f"{x * 1e3:.4f}" for x in rd2.frame_sum_distance_m)
+        + " mm against our "
+        + " / ".join(f"{x * 1e3:.4f}" for x in t2["distance_mean_m"])
+        + f" mm (ours {rd2.ratio_frame_sum.min():.2f}-{rd2.ratio_frame_sum.max():.2f}"
+        " times the paper's), and the open-loop ones "
+        + " / ".join(f"{x * 1e3:.4f}" for x in rd1.frame_sum_distance_m)
+        + " mm against our "
+        + " / ".join(f"{x * 1e3:.4f}" for x in t1["distance_mean_m"])
+        + f" mm ({rd1.ratio_frame_sum.min():.1f}-{rd1.ratio_frame_sum.max():.1f}"
+        " times).  So under reading B the closed loop agrees within "
+        f"{100 * np.max(np.abs(1 - rd2.ratio_frame_sum)):.0f} % with "
+        "the model's camera timing (30 Hz hold, one frame of latency) and the gap "
+        "that remains is the open loop's; under reading A both are far off.  "
+        "In the model the error is dominated by the camera.  As a sensitivity "
+        "check (not the reproduction, and not used anywhere else) the same runs "
+        "with the error sensed at the servo rate without latency give the table "
+        "below.  Under reading A their closed-loop areas come close to the "
+        "paper's, which would suggest that the real tracker's effective delay "
+        "was shorter than the frame we assume, or that the experienced operator "
+        "anticipated the bends (our operator follows the displayed tangent); "
+        "under reading B they are "
+        f"{np.min(rd2.frame_sum_distance_m / s2['distance_mean_m']):.1f}-"
+        f"{np.max(rd2.frame_sum_distance_m / s2['distance_mean_m']):.1f}"
+        " times below the paper's, and the frame of latency is the consistent "
+        "assumption.  Which reading is right decides whether the paper's tracker "
+        "was faster than one frame; the paper does not say.",
         "",
         "| c_tau | open loop, area (px) | closed loop, area (px) |",
         "| --- | --- | --- |",

@@ -270,6 +270,17 @@ def derivation_markdown():
       "(`symbolic.derive._fixture_velocity`).\n")
 
     # 3. geometry
+    from models.params import paper_design
+    from models.tasks import SinePath
+
+    _pd = paper_design("path", "perfect")
+    _sp = SinePath()
+    crest_kappa = _sp.amplitude * _sp.wavenumber ** 2
+    _N = round(_pd["sensor_period"] / _pd["servo_period"])
+    _age = (_pd["servo_delay"] / _pd["servo_period"]
+            + _pd["sensor_latency"] / _pd["servo_period"] + _N / 2)
+    crest_turn = crest_kappa * _pd["c"] * _pd["force"] * _pd["servo_period"] * _age
+    # 3. geometry
     w("## 3. Task geometry and users\n")
     w("**Path** (section V): a straight reference line with generic tangent "
       "angle $\\psi$, $t = (\\cos\\psi, \\sin\\psi, 0)$, "
@@ -277,8 +288,19 @@ def derivation_markdown():
       "is $e$ along $n$ from its closest point; $u = s(\\text{closest} - "
       "\\text{tool}) = -e_m n$ from the held sample; the error rate is "
       "$\\dot e = n \\cdot v$ (exact also for a curved path: the gradient of "
-      "the distance to a curve is the normal at the closest point; curvature "
-      "enters the discrete step only at order $T^2$).\n")
+      "the distance to a curve is the normal at the closest point).  On a "
+      "curved path the delays matter at first order, not at order $T^2$: "
+      "between the camera sample (which gives $D$, $n$ and $e_m$) and the "
+      "tick in which its command is applied, the closest point moves on by "
+      "the speed $V = cF$ times the age, so the normal turns by "
+      "$\\Delta = V T (A + 1/2) / R$, $A = d + LN + i$, $R$ the radius of "
+      "curvature (curvature x speed x loop delay; "
+      f"{crest_turn:.3f} rad on the mean age at the sine's crests, "
+      f"$R$ = {1e3 / crest_kappa:.2f} mm, at the path defaults).  "
+      "It is the mechanism of the cone's rotation factor (section 6).  The "
+      "straight reference of this derivation leaves it out; "
+      "`analysis.curvature` linearises the law on a circle (frozen curvature) "
+      "and `paper_figs/README.md` gives its effect on the path's boundary.\n")
     w("**RCM cone** (section IV): tool axis $z$ at cone angle $\\gamma + e$, "
       "azimuth $\\varphi$; $n$ the closest cone direction (same azimuth, "
       "angle $\\gamma$, see section 11); $D = [0\\,0\\,0\\,0\\,0\\,1]'$ "
@@ -490,9 +512,10 @@ def derivation_markdown():
 
     # 12. modelling notes
     w("## 12. What the linear model leaves out\n")
-    w("- Path curvature (order $T^2$ in the step; on a curved path the "
-      "normal turns too, which the straight reference of the canonical model "
-      "does not have), and the saturation of section 4.\n"
+    w("- Path curvature: the normal's turn between sample and application "
+      "(section 3; first order in the delays), the offset it forces and the "
+      "saturation of section 4 at that offset (`analysis.curvature`, the "
+      "frozen-curvature model, quantifies the effect on the boundary).\n"
       "- The joint-rate hold of the simulator's default RCM integration "
       "(forward Euler in joint space); the model follows the exact rotation "
       "$\\exp(T[\\omega]_\\times)$ of the canonical simulator (section 6).\n"

@@ -76,10 +76,34 @@ def test_plot_root_locus_artists():
     np.testing.assert_allclose(sorted(off[:, 1]), sorted([z.imag, -z.imag]), atol=1e-12)
     texts = [t.get_text() for t in art["labels"]]
     assert any(t.startswith("k_d=0.99667") for t in texts)
-    # k_d labels: the grid value nearest each requested one (0.5 -> 0.508 here)
-    values = [float(t) for t in texts if not t.startswith("k_d=")]
-    assert any(abs(v - 0.5) < 0.02 for v in values) and len(values) >= 5
+    # k_d labels: the requested values; those whose poles nearly coincide
+    # (0.05 .. 0.9 all sit next to z = 1 on the cone) share one label
+    values = [t for t in texts if not t.startswith("k_d=")]
+    assert values == ["0.05-0.9", "0.99"]
+    # the label sits on the pole at exactly 0.99 (interpolated between grid
+    # points; against the eigenvalues at k_d = 0.99 itself)
+    lab = [t for t in art["labels"] if t.get_text() == "0.99"][0]
+    exact = kd_root_locus("rcm", "perfect", k_d=[0.99]).poles[0]
+    zl = complex(*lab.xy)
+    assert np.min(np.abs(exact - zl)) < 1e-9
     np.testing.assert_allclose(art["open_loop"].get_offsets()[:, 0], rl.poles[0].real)
+
+
+def test_root_locus_labels_do_not_overlap():
+    """Regression: analysis_root_locus.png had its k_d labels on each other."""
+    for task, user, kw, labels in (("rcm", "perfect", {}, (0.9, 0.98, 0.99)),
+                                   ("path", "perfect", {"sensor_latency": 0.0},
+                                    (0.1, 0.2, 0.3)),
+                                   ("path", "human", {}, (0.05, 0.1, 0.15, 0.2))):
+        rl = kd_root_locus(task, user, n=120, **kw)
+        fig, ax = plt.subplots(figsize=(6, 6))
+        art = plot_root_locus(rl, ax=ax, labels=labels)
+        fig.canvas.draw()
+        boxes = [t.get_window_extent() for t in art["labels"]]
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                assert not boxes[i].overlaps(boxes[j]), (task, user, i, j)
+        plt.close(fig)
 
 
 def test_bad_input():
