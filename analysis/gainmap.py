@@ -134,6 +134,7 @@ __all__ = [
     "parameter_unit",
     "plot_gain_map",
     "save_gain_map",
+    "shared_time_range",
     "make_gain_map_files",
 ]
 
@@ -375,6 +376,10 @@ class GainMap:
         includes its ends (:attr:`analysis.stability.StableSet.closed`: only
         an admissible, stable end of the range, e.g. ``k_d = 0`` on the path
         with the operator, ``[0, hi)``); empty when not computed.
+    y_spacing : {"linear", "logit"}
+        How the ``y`` values are spaced (``"logit"``: uniform in
+        ``ln(k_d / (1 - k_d)) = ln g``, for a ``k_d`` axis whose boundary is
+        near 1).
     """
 
     task: str
@@ -397,6 +402,7 @@ class GainMap:
     paper_point_spectral_radius: float = math.nan
     paper_point_in_map: bool = True
     boundary_closed: tuple = ()
+    y_spacing: str = "linear"
 
     def __reduce__(self):
         # picklable (a worker process returns it; scripts/gain_map.py): the
@@ -409,6 +415,23 @@ class GainMap:
     def shape(self):
         """``(ny, nx)``."""
         return self.stable.shape
+
+    @property
+    def off_design(self):
+        """The fixed keywords whose values differ from the paper's design
+        (``{name: value}``; no arm, lever arm 0.1 m): when not empty, the
+        paper's point on the map is not the paper's design."""
+        paper = dict(paper_design(self.task, self.user), arm_mass=0.0, arm_damping=0.0,
+                     arm_stiffness=0.0, lever_arm=0.1)
+        out = {}
+        for k, v in self.fixed.items():
+            p = paper.get(k, 0.0)
+            if isinstance(v, str) or isinstance(p, str):
+                if v != p:
+                    out[k] = v
+            elif not math.isclose(float(v), float(p), rel_tol=1e-12, abs_tol=1e-15):
+                out[k] = v
+        return out
 
     @property
     def paper_point_stable(self):
@@ -632,7 +655,7 @@ def _make_progress(progress, total, desc):
 
 
 def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=None,
-             boundary=True, **fixed):
+             boundary=True, y_spacing="linear", **fixed):
     """Stability, spectral radius and convergence time on a 2-D grid.
 
     Parameters
@@ -652,6 +675,11 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         a callable receives the number of cells finished after each chunk.
     boundary : bool, optional
         Compute the exact stable pieces in ``y`` at each ``x`` (default).
+    y_spacing : {"linear", "logit"}, optional
+        ``"logit"`` spaces a ``k_d`` axis uniformly in ``ln(k_d/(1 - k_d))``
+        (needs ``0 < lo``; the plot then uses a logit scale), so that a
+        boundary near ``k_d = 1`` (the cone's 0.9967) gets as many rows as
+        the rest of the map.
     **fixed
         Any other keyword of :func:`symbolic.closed_loop` (SI units);
         default :func:`models.params.paper_design`.
@@ -691,7 +719,17 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         )
     st0 = _timing_counts(params)  # validates the fixed timing
     xs = _axis_values(*x, params)
-    ys = _axis_values(*y, params)
+    if y_spacing == "logit":
+        if y[0] != "k_d" or not y[1] > 0.0:
+            raise ValueError(f"y_spacing='logit' needs a k_d axis with lo > 0, got "
+                             f"y={y!r}")
+        lg = np.linspace(math.log(y[1] / (1 - y[1])), math.log(y[2] / (1 - y[2])), y[3])
+        ys = 1.0 / (1.0 + np.exp(-lg))
+        ys[0], ys[-1] = y[1], y[2]
+    elif y_spacing == "linear":
+        ys = _axis_values(*y, params)
+    else:
+        raise ValueError(f"y_spacing={y_spacing!r} is not one of 'linear', 'logit'")
     nx, ny = xs.size, ys.size
     # the paper's values; it has no operator arm (0, lever arm 0.1 m: the
     # linear model's defaults)
@@ -769,11 +807,26 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         boundary_closed=bclosed,
         fixed=MappingProxyType(fixed_out), paper_point=paper_point, method=method_note,
         paper_point_spectral_radius=paper_rho, paper_point_in_map=in_map,
+        y_spacing=y_spacing,
     )
 
 
 # ----------------------------------------------------------------- writing
-def save_gain_map(result, directory, stem=None, *, dpi=120):
+def shared_time_range(maps):
+    """One colour range ``(lo, hi)`` (s) of the convergence time for several maps.
+
+    The smallest and largest finite convergence time of the stable cells of
+    all ``maps`` (:class:`GainMap`); ``None`` when there is none.
+    """
+    vals = [m.convergence_time_s[m.stable & np.isfinite(m.convergence_time_s)
+                                 & (m.convergence_time_s > 0)] for m in maps]
+    vals = np.concatenate([v.ravel() for v in vals]) if vals else np.array([])
+    if vals.size == 0 or not vals.min() < vals.max():
+        return None
+    return float(vals.min()), float(vals.max())
+
+
+def save_gain_map(result, directory, stem=None, *, dpi=120, t_range=None):
     """Write ``<stem>.png``, ``<stem>.csv`` and ``<stem>_boundary.json``.
 
     Each file is written atomically (:func:`analysis.io.atomic_write`:
@@ -791,6 +844,9 @@ def save_gain_map(result, directory, stem=None, *, dpi=120):
     stem : str, optional
         Default ``gain_map_<task>_<user>``.
     dpi : int, optional
+    t_range : (float, float), optional
+        Colour range of the convergence time (s), to share one scale
+        between maps (:func:`shared_time_range`); default the map's own.
 
     Returns
     -------
@@ -807,9 +863,9 @@ def save_gain_map(result, directory, stem=None, *, dpi=120):
         "csv": os.path.join(directory, f"{stem}.csv"),
         "json": os.path.join(directory, f"{stem}_boundary.json"),
     }
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    fig, ax = plt.subplots(figsize=(6.4, 5.4))
     try:
-        plot_gain_map(result, ax=ax)
+        plot_gain_map(result, ax=ax, t_range=t_range)
         fig.tight_layout()
         atomic_savefig(fig, paths["png"], dpi=dpi)
     finally:

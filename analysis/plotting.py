@@ -23,7 +23,7 @@ _LABELS = {
 }
 
 
-def plot_gain_map(result, ax=None, quantity="convergence_time_s"):
+def plot_gain_map(result, ax=None, quantity="convergence_time_s", *, t_range=None):
     """Draw a gain map: colour mesh, colour bar, boundary and paper point.
 
     Parameters
@@ -32,17 +32,30 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s"):
     ax : matplotlib.axes.Axes, optional
         Default: a new figure.
     quantity : {"convergence_time_s", "spectral_radius"}
-        Colour of the stable cells (log scale for the convergence time);
-        unstable cells are grey.
+        Colour of the stable cells (log scale for the convergence time
+        ``t_100``, the time for the error to fall 100-fold); unstable cells
+        are grey (in the legend).
+    t_range : (float, float), optional
+        Colour range of ``t_100`` (s), to share one scale between maps
+        (:func:`analysis.gainmap.shared_time_range`); default this map's
+        own range.  The spectral radius always spans ``[0, 1]``.
 
     Returns
     -------
     dict
         ``mesh``, ``colorbar``, ``boundary`` (list of Line2D), ``paper``
         (Line2D or None) and ``ax``.
+
+    Notes
+    -----
+    A map whose ``y_spacing`` is ``"logit"`` is drawn on a logit ``k_d``
+    axis.  The star is labelled "paper design" only when every fixed
+    keyword is the paper's (:attr:`GainMap.off_design` empty); otherwise
+    it marks the paper's values of the two axes and names what differs.
     """
     import matplotlib.pyplot as plt
-    from matplotlib.colors import LogNorm
+    from matplotlib.colors import LogNorm, Normalize
+    from matplotlib.patches import Patch
 
     from .gainmap import _DOMAIN
 
@@ -50,24 +63,47 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s"):
         raise ValueError(
             f"quantity={quantity!r} is not one of 'convergence_time_s', 'spectral_radius'"
         )
+    if t_range is not None:
+        lo, hi = (float(v) for v in t_range)
+        if not (0 < lo < hi and np.isfinite(hi)):
+            raise ValueError(f"t_range={t_range!r} must be (lo, hi) with 0 < lo < hi (s)")
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 4.8))
     vals = np.array(getattr(result, quantity), dtype=float)
     unstable = ~result.stable
+    extend = "neither"
     if quantity == "convergence_time_s":
         vals = np.ma.masked_where(unstable | (vals <= 0), vals)
         finite = vals.compressed()
-        norm = LogNorm(vmin=finite.min(), vmax=finite.max()) if finite.size and \
-            finite.min() < finite.max() else None
-        label = "convergence time $t_{100}$ (s)"
+        if t_range is not None:
+            norm = LogNorm(vmin=t_range[0], vmax=t_range[1])
+            below = bool(finite.size and finite.min() < t_range[0] * (1 - 1e-12))
+            above = bool(finite.size and finite.max() > t_range[1] * (1 + 1e-12))
+            extend = {(True, True): "both", (True, False): "min",
+                      (False, True): "max"}.get((below, above), "neither")
+        else:
+            norm = LogNorm(vmin=finite.min(), vmax=finite.max()) if finite.size and \
+                finite.min() < finite.max() else None
+        label = "$t_{100}$: time for the error to fall 100-fold (s)"
     else:
         vals = np.ma.masked_where(unstable, vals)
-        norm = None
+        norm = Normalize(vmin=0.0, vmax=1.0)
         label = r"spectral radius $\rho$ (per step)"
     ax.set_facecolor("0.8")
     cmap = plt.get_cmap("viridis").with_extremes(bad="0.8")
     mesh = ax.pcolormesh(result.x, result.y, vals, shading="nearest", cmap=cmap, norm=norm)
-    cbar = ax.figure.colorbar(mesh, ax=ax, label=label)
+    cbar = ax.figure.colorbar(mesh, ax=ax, label=label, extend=extend)
+    logit = getattr(result, "y_spacing", "linear") == "logit"
+    if logit:
+        from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
+
+        ax.set_yscale("logit")
+        ax.set_ylim(float(result.y[0]), float(result.y[-1]))
+        ticks = [v for v in (0.001, 0.01, 0.1, 0.5, 0.9, 0.99, 0.999, 0.9999, 0.99999)
+                 if result.y[0] <= v <= result.y[-1]]
+        ax.yaxis.set_major_locator(FixedLocator(ticks))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.6g}"))
+        ax.yaxis.set_minor_formatter(NullFormatter())
     lines = []
     if result.boundary:
         ylo, yhi = float(result.y[0]), float(result.y[-1])
@@ -93,8 +129,23 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s"):
     paper = None
     rho_p = getattr(result, "paper_point_spectral_radius", float("nan"))
     unstable_p = bool(rho_p >= 1.0)
-    star_label = "paper design" + (f" (UNSTABLE, $\\rho$ = {rho_p:.3g})"
-                                   if unstable_p else "")
+    off = getattr(result, "off_design", {})
+    if off:
+        from .gainmap import parameter_unit
+
+        def _unit(k):
+            try:
+                u = parameter_unit(k, result.task)
+            except (KeyError, ValueError):
+                return ""
+            return "" if u in ("", "1") else f" {u}"
+
+        what = ", ".join(f"{k}={v:g}{_unit(k)}" if not isinstance(v, str) else f"{k}={v}"
+                         for k, v in off.items())
+        star_label = f"paper's {result.x_name}, {result.y_name} (not its design: {what})"
+    else:
+        star_label = "paper design"
+    star_label += f" (UNSTABLE, $\\rho$ = {rho_p:.3g})" if unstable_p else ""
     if result.x[0] <= px <= result.x[-1] and result.y[0] <= py <= result.y[-1]:
         (paper,) = ax.plot([px], [py], marker="*", ms=14,
                            color="crimson" if unstable_p else "white", mec="black",
@@ -106,10 +157,17 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s"):
                     color="crimson" if unstable_p else "black",
                     bbox=dict(boxstyle="round", fc="white", alpha=0.8))
     ax.set_xlabel(f"{_LABELS[result.x_name]} ({result.x_unit})")
-    ax.set_ylabel(f"{_LABELS[result.y_name]} ({result.y_unit})")
+    ax.set_ylabel(f"{_LABELS[result.y_name]} ({result.y_unit})"
+                  + (", logit scale" if logit else ""))
     ax.set_title(f"{result.task} task, {result.user} user")
-    if lines or paper is not None:
-        ax.legend(loc="best", fontsize="small", framealpha=0.7)
+    handles = list(lines[:1]) + ([paper] if paper is not None else [])
+    if np.any(unstable):
+        handles.append(Patch(facecolor="0.8", edgecolor="0.5",
+                             label=r"unstable (spectral radius $\geq$ 1)"))
+    if handles:
+        # below the axes: inside, it hides the paper's point or the boundary
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13),
+                  ncol=2, fontsize="small", frameon=False)
     return dict(ax=ax, mesh=mesh, colorbar=cbar, boundary=lines, paper=paper)
 
 

@@ -3,9 +3,10 @@
 Run with no options, it makes the maps of both paper tasks in both modes
 (rcm/path x perfect/human) on the documented defaults
 (:func:`models.params.paper_design`): force on x (a quarter to three times
-the paper's force), k_d on y ([0, 0.9995] for the cone, [0, 0.4] for the
-path), 200 x 200 cells each, with the exact stability boundary and the
-paper's design point.  Files, written atomically into ``--out`` (default
+the paper's force), k_d on y ([0.01, 0.9999] logit-spaced on a logit scale
+for the cone, whose boundary is near 1; [0, 0.4] for the path), 200 x 200
+cells each, with the exact stability boundary, the paper's design point and
+one colour scale of t100 shared by the maps of the run.  Files, written atomically into ``--out`` (default
 ``out/``), per map ``gain_map_<task>_<user>``:
 
 ``.png``             the convergence-time map with the boundary;
@@ -62,7 +63,7 @@ from analysis._cli import (  # noqa: E402
     shared_counter,
     worker_pool,
 )
-from analysis.gainmap import AXES, gain_map, save_gain_map  # noqa: E402
+from analysis.gainmap import AXES, gain_map, save_gain_map, shared_time_range  # noqa: E402
 from analysis.io import OutputSet  # noqa: E402
 from models.params import TASKS, USERS, paper_design  # noqa: E402
 from symbolic.cache import prepare  # noqa: E402
@@ -72,10 +73,21 @@ DEFAULT_N = 200
 
 def default_axes(task, user, n=DEFAULT_N):
     """Default (x, y) axes of a map: force and k_d around the paper design,
-    ``n`` cells each."""
+    ``n`` cells each.
+
+    The cone's k_d axis is [0.01, 0.9999], logit-spaced (:func:`default_spacing`):
+    its boundary 0.9967 is then in the upper fifth, not a hairline at the
+    top edge; the path's is uniform over [0, 0.4].
+    """
     F0 = paper_design(task, user)["force"]
-    kd_hi = 0.9995 if task == "rcm" else 0.4
-    return ("force", 0.25 * F0, 3.0 * F0, n), ("k_d", 0.0, kd_hi, n)
+    if task == "rcm":
+        return ("force", 0.25 * F0, 3.0 * F0, n), ("k_d", 0.01, 0.9999, n)
+    return ("force", 0.25 * F0, 3.0 * F0, n), ("k_d", 0.0, 0.4, n)
+
+
+def default_spacing(task, y):
+    """``y_spacing`` of a default map: logit for the cone's k_d axis."""
+    return "logit" if task == "rcm" and y[0] == "k_d" and y[1] > 0 else "linear"
 
 
 def _axis(text_values, option, parser):
@@ -100,7 +112,13 @@ def build_parser():
                    help=f"x axis (NAME one of {', '.join(AXES)}; SI units); "
                         "default force over 0.25-3 x the paper force, N=200")
     p.add_argument("--y", nargs=4, metavar=("NAME", "LO", "HI", "N"),
-                   help="y axis; default k_d over [0, 0.9995] (rcm) or [0, 0.4] (path)")
+                   help="y axis; default k_d over [0.01, 0.9999] logit-spaced (rcm) or "
+                        "[0, 0.4] (path)")
+    p.add_argument("--y-spacing", choices=("auto", "linear", "logit"), default="auto",
+                   dest="y_spacing",
+                   help="spacing of the y values: logit (a k_d axis with LO > 0, uniform "
+                        "in ln(k_d/(1-k_d)), drawn on a logit scale), linear, or auto "
+                        "(default: logit for the cone's default k_d axis, else linear)")
     p.add_argument("--n", type=int, default=DEFAULT_N,
                    help=f"cells per side of the default axes (default {DEFAULT_N}; "
                         "--x and --y give their own N)")
@@ -132,6 +150,8 @@ def main(argv=None):
             x = _axis(args.x, "--x", parser) if args.x else dx
             y = _axis(args.y, "--y", parser) if args.y else dy
             fixed = {k: v for k, v in fixed_all.items() if k not in (x[0], y[0])}
+            fixed["y_spacing"] = (args.y_spacing if args.y_spacing != "auto"
+                                  else "linear" if args.y else default_spacing(task, y))
             clash = [k for k in fixed_all if k in (x[0], y[0])]
             if clash:
                 parser.error(f"{option_for(clash[0])} is a map axis; drop it or "
@@ -201,12 +221,14 @@ def main(argv=None):
                     for f in done:
                         maps[pending.pop(f)] = f.result()
         bar.set_postfix_str("writing", refresh=True)
+        # one colour scale of t_100 for all the maps of a run
+        t_range = shared_time_range([m for m, _ in maps.values()]) if len(maps) > 1 else None
         results = {}
         for i, (task, user, *_rest) in enumerate(plans):
             m, dt = maps[i]
             for st in (".png", ".csv", "_boundary.json"):
                 outputs.path(f"{stems[i]}{st}")
-            staged = save_gain_map(m, outputs.staging, stems[i])
+            staged = save_gain_map(m, outputs.staging, stems[i], t_range=t_range)
             paths = {k: outputs.final(os.path.basename(v)) for k, v in staged.items()}
             results[f"{task}_{user}"] = (m, paths, dt)
     # committed: report

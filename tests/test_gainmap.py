@@ -13,6 +13,7 @@ import math
 import os
 import tracemalloc
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
@@ -25,6 +26,7 @@ from analysis.gainmap import (
     parameter_unit,
     plot_gain_map,
     save_gain_map,
+    shared_time_range,
 )
 from analysis.io import atomic_write
 from analysis.stability import stable_kd_intervals
@@ -858,3 +860,60 @@ def test_gain_map_with_the_operator_arm():
     # the cone with the arm: no stable cell, no stable piece
     cone = gain_map("rcm", "human", x=("force", 0.1, 0.4, 3), y=("k_d", 0.0, 0.99, 4), **arm)
     assert not cone.stable.any() and all(b == () for _, b in cone.boundary)
+
+
+# ------------------------------------------------- figure honesty (issue 10)
+def test_legend_names_the_grey_unstable_region_and_t100(small_map):
+    art = plot_gain_map(small_map)
+    texts = [t.get_text() for t in art["ax"].get_legend().get_texts()]
+    assert any(t.startswith("unstable") for t in texts)
+    assert "100-fold" in art["colorbar"].ax.get_ylabel()
+    plt.close("all")
+
+
+def test_logit_axis_puts_the_cone_boundary_inside_the_map():
+    """Regression: the cone's boundary 0.9967 was a hairline at the top edge."""
+    m = gain_map("rcm", "perfect", x=("force", 0.1, 0.3, 3), y=("k_d", 0.01, 0.9999, 20),
+                 y_spacing="logit")
+    lg = np.log(m.y / (1 - m.y))
+    np.testing.assert_allclose(np.diff(lg), np.diff(lg)[0], rtol=1e-9)
+    assert m.y[0] == 0.01 and m.y[-1] == 0.9999
+    # z^2 - z + T a = 0: the boundary at 0.2 N m is k_d = 300/301 (T a = 1)
+    assert m.x[1] == pytest.approx(0.2)
+    assert m.boundary[1][1][0][1] == pytest.approx(300 / 301, abs=1e-5)
+    # several rows on each side of it (a linear grid of 20 over [0, 0.9995]
+    # has none between 0.95 and 0.9995)
+    assert np.sum((m.y > 0.99) & (m.y < 300 / 301)) >= 2
+    assert np.sum(m.y > 300 / 301) >= 2
+    art = plot_gain_map(m)
+    assert art["ax"].get_yscale() == "logit"
+    plt.close("all")
+    with pytest.raises(ValueError, match="y_spacing='logit'"):
+        gain_map("rcm", "perfect", x=("force", 0.1, 0.4, 3), y=("k_d", 0.0, 0.9, 4),
+                 y_spacing="logit")
+    with pytest.raises(ValueError, match="y_spacing"):
+        gain_map("rcm", "perfect", x=("force", 0.1, 0.4, 3), y=("k_d", 0.1, 0.9, 4),
+                 y_spacing="log")
+
+
+def test_custom_map_does_not_call_its_star_the_paper_design():
+    m = gain_map("path", "human", x=("human_gain", 100.0, 500.0, 3),
+                 y=("k_d", 0.02, 0.12, 3), force=3.0)
+    assert m.off_design == {"force": 3.0}
+    art = plot_gain_map(m)
+    label = art["paper"].get_label()
+    assert "paper design" not in label and "force=3 N" in label
+    plt.close("all")
+
+
+def test_shared_time_range_spans_every_map(small_map):
+    other = gain_map("rcm", "perfect", x=("force", 0.1, 0.4, 3), y=("k_d", 0.1, 0.9, 3))
+    lo, hi = shared_time_range([small_map, other])
+    for m in (small_map, other):
+        t = m.convergence_time_s[m.stable]
+        assert lo <= t.min() and t.max() <= hi
+    art = plot_gain_map(other, t_range=(lo, hi))
+    assert (art["mesh"].norm.vmin, art["mesh"].norm.vmax) == (lo, hi)
+    plt.close("all")
+    with pytest.raises(ValueError, match="t_range"):
+        plot_gain_map(other, t_range=(1.0, 0.5))
