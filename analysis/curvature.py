@@ -69,9 +69,12 @@ which the average vanishes: a quasi-static prediction of the sine's
 boundary, to compare with the full simulator's twin runs
 (``paper_figs/validation_full.csv``).  It neglects the loop's memory against
 the time the curvature takes to change (the crest region, curvature above
-half its peak, lasts ``~2.4 mm / V``: 0.3 s at 8 mm/s, against time
+half its peak, spans 5.8 mm of arc: 0.73 s at 8 mm/s, against time
 constants of 0.05-0.1 s), and the second-order terms (the product of the
-per-tick normal rate and the turn perturbation).
+per-tick normal rate and the turn perturbation, and the law's curvature in
+``epsilon`` beyond its slope), which grow with the forced offset: at
+``epsilon_0`` = 0.6 (``c_tau`` = 0.6, 2 N, two frames of latency) the
+prediction is a third of the simulated shift.
 
 Scope: the perfect user and the canonical operator (corrective force
 ``-K_h e`` on the true error, ``d_h`` ticks old, along the current normal:

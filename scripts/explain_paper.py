@@ -141,7 +141,9 @@ def _runs(outputs, duration):
         ax.set_ylabel(f"|error| ({unit})")
         ax.set_title(f"{task}/{user}, full simulator (linear boundary k_d* = {kd_star:.4g})",
                      fontsize=10)
-        ax.legend(fontsize=8)
+        # the cone's legend in the empty band between the limit cycle and the
+        # settled runs (upper right it hides the k_d = 0.5 decay)
+        ax.legend(fontsize=8, loc="lower right" if task == "path" else "center right")
         res[f"{task}/{user}"] = dict(kd_star=kd_star, initial_error=e0, runs=rows)
     fig.tight_layout()
     path = outputs.savefig("analysis_kd_runs.png", fig, dpi=110)
