@@ -84,10 +84,16 @@ def test_first_order_both_signs():
     assert s.dt == 0.1
 
 
+def _coef(lo, hi):
+    """Coefficients on a 1e-6 lattice: no subnormal or near-zero values whose
+    ratios overflow the Jury reference's linear roots."""
+    return st.integers(int(lo * 1e6), int(hi * 1e6)).map(lambda i: i / 1e6)
+
+
 @settings(max_examples=60, deadline=None)
-@given(a1=st.floats(-2.5, 2.5), a0=st.floats(-1.5, 1.5),
+@given(a1=_coef(-2.5, 2.5), a0=_coef(-1.5, 1.5),
        b2=st.sampled_from([0.0, 0.0, 0.3, -0.4, 1.0]),
-       b1=st.floats(-2.0, 2.0), b0=st.floats(-2.0, 2.0))
+       b1=_coef(-2.0, 2.0), b0=_coef(-2.0, 2.0))
 def test_second_order_against_jury(a1, a0, b2, b1, b0):
     """Random second-order loops, strictly proper or not, against Jury."""
     num = [b2, b1, b0] if b2 else [b1, b0]
@@ -307,8 +313,8 @@ from analysis.loops import family_gain_intervals  # noqa: E402
 
 
 @settings(max_examples=40, deadline=None)
-@given(a1=st.floats(-2.5, 2.5), a0=st.floats(-1.5, 1.5),
-       b1=st.floats(-2.0, 2.0), b0=st.floats(-2.0, 2.0))
+@given(a1=_coef(-2.5, 2.5), a0=_coef(-1.5, 1.5),
+       b1=_coef(-2.0, 2.0), b0=_coef(-2.0, 2.0))
 def test_companion_family_against_jury(a1, a0, b1, b0):
     """A(k) = companion of z^2 + (a1 + k b1) z + (a0 + k b0): rank-two slope
     when both b's are non-zero; reference: the Jury conditions."""
