@@ -37,6 +37,32 @@ certified (``Margins.verified`` False: the eigenvalues call it stable but no
 exact stable ``k_d`` piece contains its ``k_d``); a margin that could not be computed fails a
 requirement on it ("unverified"), never passes it.
 
+Limits and exit codes
+---------------------
+:func:`load_designs` reads regular files only (a FIFO, a device or a socket
+is refused before anything is read, so the gate never blocks on one) of at
+most :data:`MAX_FILE_BYTES` (1 MiB), UTF-8 TOML, with at most
+:data:`MAX_DESIGNS` (256) designs.  The bounds come from the work: one
+design's margins take 0.1-3 s on one core (the paper's four designs: about
+2 s each, the cooperative cone the slowest), so 256 designs are at most
+about 15 min of CI time; a design table is 100-300 bytes, so 1 MiB holds
+many times 256 tables and parses in well under a second.  Split larger sets
+into several files.  Each design's loop model is bounded too
+(:data:`symbolic.timing.MAX_LOOP_ORDER`, :data:`symbolic.plants.ENTRY_MAX`):
+``human_delay = 10.0`` or ``arm_stiffness = 1e300`` is an invalid design,
+named in the message.
+
+``scripts/check_margins.py`` exits with :data:`EXIT_PASS` (0) when every
+design passes, :data:`EXIT_FAIL` (1) only when a design was evaluated and
+failed, :data:`EXIT_INVALID` (2) for invalid input (usage, a missing,
+unreadable, non-regular, oversized, non-UTF-8 or invalid TOML file, an
+invalid design or requirement, a design the analysis refuses with a
+``ValueError``) and :data:`EXIT_INTERNAL` (3) for an internal error (any
+other exception: a bug to report, never a verdict); 130 on Ctrl-C.  In the
+report, characters of design names that are not printable (newline, NUL,
+...) and backslashes are escaped (:func:`display_name`), so a name cannot
+forge a line of the report.
+
 Examples
 --------
 >>> from analysis.gate import assert_margins
@@ -51,6 +77,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import stat
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
@@ -69,6 +96,13 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 __all__ = [
+    "EXIT_PASS",
+    "EXIT_FAIL",
+    "EXIT_INVALID",
+    "EXIT_INTERNAL",
+    "MAX_FILE_BYTES",
+    "MAX_DESIGNS",
+    "display_name",
     "DESIGN_KEYS",
     "REQUIREMENT_KEYS",
     "DesignFileError",
@@ -84,6 +118,20 @@ __all__ = [
     "format_report",
     "assert_margins",
 ]
+
+#: Exit status of ``scripts/check_margins.py``: every design passed.
+EXIT_PASS = 0
+#: A design was evaluated and failed its requirements (never anything else).
+EXIT_FAIL = 1
+#: Invalid input: usage, file, design or requirement (the message names it).
+EXIT_INVALID = 2
+#: Internal error (an exception that is not an input error): not a verdict.
+EXIT_INTERNAL = 3
+
+#: Largest design file read (bytes); see "Limits and exit codes".
+MAX_FILE_BYTES = 1 << 20
+#: Largest number of ``[[design]]`` tables in one file.
+MAX_DESIGNS = 256
 
 #: Keys of a ``[[design]]`` table besides ``name`` and ``requirements``.
 DESIGN_KEYS = (
@@ -361,6 +409,12 @@ def parse_designs(data, *, path=None):
         raise DesignFileError(f"{where}: 'design' must be an array of tables ([[design]])")
     if not tables:
         raise DesignFileError(f"{where}: no [[design]] table")
+    if len(tables) > MAX_DESIGNS:
+        raise DesignFileError(
+            f"{where}: {len(tables)} designs (allowed: at most {MAX_DESIGNS}, "
+            f"analysis.gate.MAX_DESIGNS, about 15 min of margins on one core; "
+            f"split the designs into several files)"
+        )
     designs, names = [], set()
     for i, table in enumerate(tables, 1):
         label = table.get("name")
@@ -390,12 +444,62 @@ def parse_designs(data, *, path=None):
     return DesignFile(path, tuple(designs), base)
 
 
+def _read_regular(path):
+    """The bytes of a regular file of at most :data:`MAX_FILE_BYTES`.
+
+    The file is opened non-blocking and checked with ``fstat`` before any
+    read: a FIFO, a device or a socket is refused instead of blocking.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0)
+                     | getattr(os, "O_NOCTTY", 0))
+    except FileNotFoundError:
+        raise DesignFileError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise DesignFileError(f"{path}: is a directory, not a TOML file") from None
+    except OSError as exc:
+        raise DesignFileError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        info = os.fstat(fd)
+        if stat.S_ISDIR(info.st_mode):
+            raise DesignFileError(f"{path}: is a directory, not a TOML file")
+        if not stat.S_ISREG(info.st_mode):
+            kind = ("a FIFO" if stat.S_ISFIFO(info.st_mode) else
+                    "a socket" if stat.S_ISSOCK(info.st_mode) else
+                    "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode)
+                    else "not a regular file")
+            raise DesignFileError(
+                f"{path}: is {kind}, not a regular file (the gate reads regular "
+                f"files only, so that it cannot block)")
+        too_big = DesignFileError(
+            f"{path}: larger than {MAX_FILE_BYTES} bytes (allowed: at most "
+            f"{MAX_FILE_BYTES}, analysis.gate.MAX_FILE_BYTES; split the "
+            f"designs into several files)")
+        if info.st_size > MAX_FILE_BYTES:
+            raise too_big
+        chunks, size = [], 0
+        while size <= MAX_FILE_BYTES:
+            chunk = os.read(fd, MAX_FILE_BYTES + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > MAX_FILE_BYTES:  # grew while being read
+            raise too_big
+        return b"".join(chunks)
+    except OSError as exc:
+        raise DesignFileError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+
+
 def load_designs(path):
     """Read and validate a TOML design file.
 
     Parameters
     ----------
     path : str or os.PathLike
+        A regular file of at most :data:`MAX_FILE_BYTES`, UTF-8 TOML.
 
     Returns
     -------
@@ -404,20 +508,26 @@ def load_designs(path):
     Raises
     ------
     DesignFileError
-        Missing or unreadable file, invalid TOML, or invalid content.
+        Missing, unreadable, non-regular (FIFO, device, socket) or oversized
+        file, text that is not UTF-8, invalid or too deeply nested TOML, more
+        than :data:`MAX_DESIGNS` designs, or invalid content.
     """
     path = os.fspath(path)
+    raw = _read_regular(path)
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise DesignFileError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise DesignFileError(f"{path}: is a directory, not a TOML file") from None
-    except OSError as exc:
-        raise DesignFileError(f"{path}: cannot read: {exc.strerror or exc}") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DesignFileError(
+            f"{path}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+            f"{exc.start}; a design file is UTF-8 TOML)") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise DesignFileError(f"{path}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise DesignFileError(
+            f"{path}: invalid TOML: arrays or tables nested too deeply for the "
+            f"parser (a design file needs two levels)") from None
     return parse_designs(data, path=path)
 
 
@@ -544,6 +654,31 @@ def check_designs(designs):
     return [check_design(d) for d in designs]
 
 
+def display_name(name):
+    """``name`` with backslashes and non-printable characters escaped.
+
+    A design name comes from the user's file; escaping newlines, NUL and
+    other control or separator characters keeps every design on one line
+    of the report (a name cannot forge a ``PASS`` line).
+
+    Examples
+    --------
+    >>> print(display_name("a\\nb: PASS\\x00"))
+    a\\nb: PASS\\x00
+    >>> display_name("path, cooperative")
+    'path, cooperative'
+    """
+    out = []
+    for ch in str(name):
+        if ch == "\\":
+            out.append("\\\\")
+        elif ch.isprintable():
+            out.append(ch)
+        else:
+            out.append(ch.encode("unicode_escape").decode("ascii"))
+    return "".join(out)
+
+
 def _fmt(value, unit=""):
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "n/a"
@@ -577,7 +712,7 @@ def format_report(checks):
             gm += f" (low {_fmt(c.lower_gain_margin)})"
         r = c.requirements
         rows.append((
-            c.name,
+            display_name(c.name),
             "yes" if c.stable else f"NO (rho {c.spectral_radius:.4g})",
             f"{gm} [{_fmt_req(r.min_gain_margin)}]",
             f"{_fmt(c.phase_margin_deg, ' deg')} [{_fmt_req(r.min_phase_margin_deg, ' deg')}]",
@@ -590,7 +725,7 @@ def format_report(checks):
     lines += ["  ".join(v.ljust(w) for v, w in zip(row, widths)).rstrip() for row in rows]
     for c in checks:
         for failure in c.failures:
-            lines.append(f"{c.name}: FAIL: {failure}")
+            lines.append(f"{display_name(c.name)}: FAIL: {failure}")
     n_fail = sum(not c.passed for c in checks)
     lines.append(f"{len(checks) - n_fail} of {len(checks)} designs pass")
     return "\n".join(lines)

@@ -17,6 +17,11 @@ eigenvalues of the plant; when the difference exceeds 1e-6 the eigenvalues,
 ordered for continuity along the grid, replace python-control's loci, and
 ``method`` says so.
 
+python-control's polynomials overflow at extreme loop gains (``c`` or
+``human_gain`` many orders above the paper's): the eigenvalues are used
+then, and ``method`` says so.  The grid has at most :data:`MAX_POINTS`
+uniform points.
+
 Plotting is separate (:func:`plot_root_locus`).
 """
 
@@ -31,7 +36,15 @@ import numpy as np
 from ._common import _g_from_kd, _spectral_radius
 from .stability import StabilityWarning, _design, _plant, stable_kd_intervals
 
-__all__ = ["RootLocus", "kd_root_locus", "plot_root_locus"]
+__all__ = ["RootLocus", "kd_root_locus", "plot_root_locus", "MAX_POINTS"]
+
+#: Largest ``n`` (uniform grid points) of :func:`kd_root_locus`: a ``k_d``
+#: step of 1e-4, ten points per pixel of the 720-pixel figure of
+#: ``scripts/root_locus.py``.  The work is ``n`` eigenvalue problems of the
+#: loop's order (``O(n_states^3)`` each, up to 600 states) plus as many
+#: assignment problems; 10 000 points of the paper's 12-state designs take a
+#: few seconds, ``n = 10**7`` would take hours and gigabytes.
+MAX_POINTS = 10_000
 
 #: Largest accepted distance between python-control's loci and eigenvalues.
 _POLE_TOL = 1e-6
@@ -118,7 +131,8 @@ def kd_root_locus(task, user, *, k_d=None, n=400, **params):
         last crossing) refined around each crossing.  Crossings are added
         to a given grid too.
     n : int, optional
-        Points of the uniform part of the default grid.
+        Points of the uniform part of the default grid, in ``[2,``
+        :data:`MAX_POINTS` ``]``.
     **params
         The other keywords of :func:`symbolic.closed_loop`; defaults from
         :func:`models.params.paper_design`.
@@ -138,10 +152,10 @@ def kd_root_locus(task, user, *, k_d=None, n=400, **params):
     import control
     import symbolic
 
+    from models._checks import check_int, real_array
+
     design = _design(task, user, params, func="kd_root_locus", exclude=("k_d",))
-    n = int(n)
-    if n < 2:
-        raise ValueError(f"n={n} is outside [2, inf)")
+    n = check_int(n, "n", 2, MAX_POINTS)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", StabilityWarning)
         sset = stable_kd_intervals(task, user, **design)
@@ -149,7 +163,10 @@ def kd_root_locus(task, user, *, k_d=None, n=400, **params):
     if k_d is None:
         grid = _default_grid(cross_kd, n)
     else:
-        grid = np.asarray(k_d, dtype=float).ravel()
+        grid = real_array(k_d, "k_d").ravel()
+        if grid.size > MAX_POINTS:
+            raise ValueError(f"k_d has {grid.size} values (allowed: at most "
+                             f"{MAX_POINTS}, analysis.rootlocus.MAX_POINTS)")
         if grid.size == 0 or np.any(~np.isfinite(grid)) or np.any((grid < 0) | (grid >= 1)):
             raise ValueError(f"k_d={k_d!r} must be values in [0, 1)")
         grid = np.unique(np.concatenate([grid, cross_kd]))
@@ -158,10 +175,12 @@ def kd_root_locus(task, user, *, k_d=None, n=400, **params):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         with np.errstate(all="ignore"):
-            rl = control.root_locus_map(loop1, gains=gains)
-    P = np.asarray(rl.loci)
+            try:
+                P = np.asarray(control.root_locus_map(loop1, gains=gains).loci)
+            except (np.linalg.LinAlgError, ValueError, OverflowError):
+                P = None  # its transfer-function polynomials overflowed
     lam = np.linalg.eigvals(_plant(task, user, design, k_d=grid).A)
-    if P.shape == lam.shape:
+    if P is not None and P.shape == lam.shape:
         err = float(np.max(np.min(np.abs(P[:, :, None] - lam[:, None, :]), axis=2)))
         err = max(err, float(np.max(np.min(np.abs(lam[:, :, None] - P[:, None, :]), axis=2))))
     else:

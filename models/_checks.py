@@ -1,7 +1,10 @@
 """Input validation shared by the numeric law, the plants and the simulator.
 
-One place for the range check, so that every boundary of the package words
-its errors the same way: ``ValueError: c_tau=1.3 is outside [0, 1]``.
+One place for the range, integer, flag and array checks, so that every
+boundary of the package words its errors the same way: ``ValueError:
+c_tau=1.3 is outside [0, 1]``.  Strings, bytes, ``None``, booleans and
+complex numbers are never read as real numbers (``c="0.004"`` is an error,
+not 0.004), and every message names the argument.
 """
 
 from __future__ import annotations
@@ -11,11 +14,160 @@ import numbers
 
 import numpy as np
 
-__all__ = ["check_range", "check_time", "whole_multiple", "WHOLE_RTOL"]
+__all__ = ["check_range", "check_time", "check_int", "check_flag",
+           "check_callback", "real_array", "broadcast_shapes_named",
+           "whole_multiple", "WHOLE_RTOL"]
 
-#: Relative tolerance of the whole-tick / whole-frame checks
-#: (``(1/30) / (1/300)`` is ``10.000000000000002`` in floating point).
+#: Tolerance of the whole-tick / whole-frame checks, in ticks (frames):
+#: ``value / unit`` must lie within ``WHOLE_RTOL`` of an integer, plus the
+#: rounding error of the division (4 ulp of the ratio).  ``(1/30) / (1/300)``
+#: is ``10.000000000000002`` in floating point.  The tolerance is absolute in
+#: ticks: a relative one would accept any huge delay (``1e6 s / (1/300 s)``
+#: is within ``1e-9 * 3e8 = 0.3`` tick of anything).
 WHOLE_RTOL = 1e-9
+
+_EPS = float(np.finfo(float).eps)
+
+
+def _not_real(value):
+    """True for inputs that numpy would coerce but that are not real numbers:
+    str, bytes, None, booleans, complex, and arrays of those (object dtype)."""
+    if value is None or isinstance(value, (str, bytes, bool, np.bool_, complex,
+                                           np.complexfloating)):
+        return True
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind not in "iuf"
+    return False
+
+
+def real_array(value, name, *, unit=""):
+    """``value`` as a float array; refuse what is not an array of reals.
+
+    Parameters
+    ----------
+    value : array_like
+        Real numbers (any shape).  Strings, bytes, ``None``, booleans,
+        complex numbers, and sequences holding any of them are refused.
+    name : str
+        Argument name used in the message.
+    unit : str, optional
+        Unit named in the message.
+
+    Returns
+    -------
+    ndarray of float
+
+    Raises
+    ------
+    ValueError
+        Naming the argument and what it got.
+
+    Examples
+    --------
+    >>> real_array([1, 2.5], "f")
+    array([1. , 2.5])
+    >>> real_array("0.004", "c")
+    Traceback (most recent call last):
+    ...
+    ValueError: c='0.004' must be a real number or array of real numbers, got str
+    """
+    unit_s = f" ({unit})" if unit else ""
+    what = f"{name}={value!r}" if not isinstance(value, np.ndarray) or value.size <= 6 \
+        else f"{name} (array of shape {value.shape})"
+    msg = f"{what} must be a real number or array of real numbers{unit_s}, got "
+    if _not_real(value):
+        kind = type(value).__name__ if not isinstance(value, np.ndarray) \
+            else f"an array of dtype {value.dtype}"
+        raise ValueError(msg + kind)
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged sequences
+        raise ValueError(msg + f"{type(value).__name__} ({exc})") from None
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(msg + f"{type(value).__name__} of {raw.dtype.kind!r}-kind "
+                               f"entries (dtype {raw.dtype})")
+    return raw.astype(float, copy=False)
+
+
+def broadcast_shapes_named(**shapes):
+    """The broadcast shape of named shapes; the error names them all.
+
+    Parameters
+    ----------
+    **shapes : tuple of int
+        Argument name -> its (batch) shape.
+
+    Examples
+    --------
+    >>> broadcast_shapes_named(f=(3,), c=(1,))
+    (3,)
+    >>> broadcast_shapes_named(f=(3,), c=(4,))
+    Traceback (most recent call last):
+    ...
+    ValueError: batch shapes do not broadcast: f (3,), c (4,)
+    """
+    try:
+        return np.broadcast_shapes(*shapes.values())
+    except ValueError:
+        listed = ", ".join(f"{k} {tuple(s)}" for k, s in shapes.items())
+        raise ValueError(f"batch shapes do not broadcast: {listed}") from None
+
+
+def check_int(value, name, lo, hi=None, *, hint=""):
+    """``value`` as an ``int`` after checking it is an integer in ``[lo, hi]``.
+
+    Integral floats (``400.0``, as a TOML or JSON reader gives them) are
+    accepted; ``2.5``, booleans, strings and arrays are not.
+
+    Examples
+    --------
+    >>> check_int(400, "n", 2, 10**6)
+    400
+    >>> check_int(2.5, "n", 2, 10**6)
+    Traceback (most recent call last):
+    ...
+    ValueError: n=2.5 must be an integer in [2, 1000000]
+    """
+    rng = f"[{lo}, {'inf' if hi is None else hi}]"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name}={value!r} must be an integer in {rng}{hint}")
+    if isinstance(value, numbers.Integral):
+        v = int(value)
+    else:
+        f = float(value)
+        if not (math.isfinite(f) and f.is_integer()):
+            raise ValueError(f"{name}={value!r} must be an integer in {rng}{hint}")
+        v = int(f)
+    if v < lo or (hi is not None and v > hi):
+        raise ValueError(f"{name}={v} is outside {rng}{hint}")
+    return v
+
+
+def check_flag(value, name):
+    """``value`` if it is a bool (``True``/``False``), else a ValueError.
+
+    >>> check_flag("yes", "progress")
+    Traceback (most recent call last):
+    ...
+    ValueError: progress='yes' must be True or False
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name}={value!r} must be True or False")
+    return bool(value)
+
+
+def check_callback(value, name, *, flag=True):
+    """``None``, a bool (if ``flag``) or a callable; anything else is refused.
+
+    >>> check_callback("yes", "progress")
+    Traceback (most recent call last):
+    ...
+    ValueError: progress='yes' must be None, True, False or a callable
+    """
+    if value is None or callable(value) or (flag and isinstance(value, (bool, np.bool_))):
+        return value
+    allowed = "None, True, False or a callable" if flag else "None or a callable"
+    raise ValueError(f"{name}={value!r} must be {allowed}")
 
 
 def check_range(value, name, lo, hi, *, lo_open, hi_open, unit="", hint=""):
@@ -40,7 +192,8 @@ def check_range(value, name, lo, hi, *, lo_open, hi_open, unit="", hint=""):
     ------
     ValueError
         Naming the argument, its first offending value and the allowed
-        interval; booleans, non-numbers and non-finite values are rejected.
+        interval; booleans, strings, bytes, ``None``, complex and non-finite
+        values are rejected.
 
     Examples
     --------
@@ -51,10 +204,13 @@ def check_range(value, name, lo, hi, *, lo_open, hi_open, unit="", hint=""):
     ...
     ValueError: c_tau=1.3 is outside [0, 1]
     """
-    if isinstance(value, (bool, np.bool_)):
+    if _not_real(value):
         raise ValueError(f"{name}={value!r} must be a real number")
     try:
-        arr = np.asarray(value, dtype=float)
+        raw = np.asarray(value)
+        if raw.dtype.kind not in "iuf":
+            raise TypeError(raw.dtype)
+        arr = raw.astype(float, copy=False)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name}={value!r} must be a real number") from exc
     bad = ~np.isfinite(arr)
@@ -109,7 +265,7 @@ def check_time(value, name, *, positive, unit="s"):
     ...
     ValueError: servo_period=0 is outside (0, inf) s
     """
-    if isinstance(value, (bool, np.bool_)):
+    if _not_real(value) and not isinstance(value, np.ndarray):
         raise ValueError(f"{name}={value!r} must be a real number"
                          + (" of seconds" if unit == "s" else _paren(unit)))
     if not isinstance(value, numbers.Real):
@@ -130,8 +286,9 @@ def check_time(value, name, *, positive, unit="s"):
     return v
 
 
-def whole_multiple(value, unit, *, name, unit_name, minimum=0):
-    """Number of whole ``unit`` periods in ``value`` (relative tol 1e-9).
+def whole_multiple(value, unit, *, name, unit_name, minimum=0, maximum=None,
+                   why=""):
+    """Number of whole ``unit`` periods in ``value`` (tolerance 1e-9 unit).
 
     Parameters
     ----------
@@ -141,6 +298,10 @@ def whole_multiple(value, unit, *, name, unit_name, minimum=0):
         Argument names for the error message.
     minimum : int
         Smallest allowed count.
+    maximum : int, optional
+        Largest allowed count (None: no bound).
+    why : str, optional
+        Why there is a maximum (appended to its message).
 
     Returns
     -------
@@ -149,8 +310,9 @@ def whole_multiple(value, unit, *, name, unit_name, minimum=0):
     Raises
     ------
     ValueError
-        If ``value / unit`` is not within ``1e-9`` (relative) of an integer
-        ``>= minimum``; the message names both arguments, their values, the
+        If ``value / unit`` is not within :data:`WHOLE_RTOL` (in units of
+        ``unit``, plus 4 ulp of the ratio) of an integer in ``[minimum,
+        maximum]``; the message names both arguments, their values, the
         ratio and the allowed counts.
 
     Examples
@@ -158,14 +320,28 @@ def whole_multiple(value, unit, *, name, unit_name, minimum=0):
     >>> whole_multiple(1 / 30, 1 / 300, name="sensor_period",
     ...                unit_name="servo_period")
     10
+    >>> whole_multiple(1e6 + 1e-3, 1 / 300, name="human_delay",
+    ...                unit_name="servo_period")
+    Traceback (most recent call last):
+    ...
+    ValueError: human_delay=1e+06 s is not a whole multiple of servo_period=0.00333333 s (ratio 300000000.3; allowed: 0, 1, 2, ... times servo_period, tolerance 1e-09 of servo_period)
     """
     ratio = value / unit
+    if not math.isfinite(ratio):
+        raise ValueError(
+            f"{name}={value:g} s / {unit_name}={unit:g} s is not finite"
+        )
     k = round(ratio)
-    if abs(ratio - k) > WHOLE_RTOL * max(1.0, abs(ratio)) or k < minimum:
+    if abs(ratio - k) > WHOLE_RTOL + 4 * _EPS * abs(ratio) or k < minimum:
         allowed = ", ".join(str(minimum + i) for i in range(3))
         raise ValueError(
             f"{name}={value:g} s is not a whole multiple of {unit_name}={unit:g} s "
             f"(ratio {ratio:.12g}; allowed: {allowed}, ... times {unit_name}, "
-            f"relative tolerance {WHOLE_RTOL:g})"
+            f"tolerance {WHOLE_RTOL:g} of {unit_name})"
+        )
+    if maximum is not None and k > maximum:
+        raise ValueError(
+            f"{name}={value:g} s is {k} times {unit_name}={unit:g} s (allowed: "
+            f"at most {maximum}{why})"
         )
     return int(k)

@@ -57,7 +57,7 @@ import numbers
 
 import numpy as np
 
-from ._checks import check_range
+from ._checks import broadcast_shapes_named, check_range, real_array
 
 __all__ = [
     "span",
@@ -75,11 +75,9 @@ _EPS = np.finfo(float).eps
 # input validation
 # --------------------------------------------------------------------------
 def _as_finite_array(x, name):
-    """Return ``x`` as a float array, raising if it holds NaN or inf."""
-    try:
-        arr = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real array; got {x!r}") from exc
+    """Return ``x`` as a float array, raising if it holds NaN or inf (or is
+    not an array of reals: strings, booleans, None, complex)."""
+    arr = real_array(x, name)
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
         idx = tuple(int(i) for i in bad)
@@ -121,8 +119,14 @@ def _as_direction_matrix(D, m=None, name="D"):
         raise ValueError(
             f"{name} must have shape (m,) or (..., m, n); got a scalar {D!r}"
         )
+    shape0 = D.shape
     if D.ndim == 1:
         D = D[:, None]
+    if D.shape[-2] == 0:
+        raise ValueError(
+            f"{name} has shape {shape0}: it needs at least one row (the "
+            f"task-space dimension m >= 1)"
+        )
     if m is not None and D.shape[-2] != m:
         raise ValueError(
             f"{name} has shape {D.shape} but f has {m} components: the rows "
@@ -177,8 +181,9 @@ def span(D, *, rtol=None):
     m, n = D.shape[-2:]
     if rtol is None:
         rtol = _default_rtol(m, n)
-    elif not (np.isfinite(rtol) and rtol >= 0):
-        raise ValueError(f"rtol={rtol!r} is outside [0, inf)")
+    else:
+        rtol = float(check_range(rtol, "rtol", 0.0, None, lo_open=False,
+                                 hi_open=True))
     if n == 1:
         d = _unit(D[..., 0])
         return np.einsum("...i,...j->...ij", d, d)
@@ -236,7 +241,11 @@ def _project_vector(g, x, zero):
     return d * np.einsum("...i,...i->...", d, x)[..., None]
 
 
-def _prepare(f, D, u, need_u):
+def _prepare(f, D, u, need_u, **gains):
+    """Validated ``f, D, u``; the batch shapes of ``f``, ``D``, ``u`` and the
+    ``gains`` arrays must broadcast (the message names each with its batch
+    shape: the last axis of ``f`` and ``u``, the last two of ``D``, are the
+    vector axes)."""
     f = _as_finite_array(f, "f")
     if f.ndim == 0:
         raise ValueError(f"f must have shape (..., m); got a scalar {f!r}")
@@ -249,14 +258,11 @@ def _prepare(f, D, u, need_u):
                 f"u has shape {u.shape} but f has {m} components: u must have "
                 f"shape (..., {m})"
             )
-    try:
-        np.broadcast_shapes(f.shape[:-1], D.shape[:-2],
-                            u.shape[:-1] if need_u else ())
-    except ValueError as exc:
-        raise ValueError(
-            f"batch shapes do not broadcast: f {f.shape}, D {D.shape}"
-            + (f", u {u.shape}" if need_u else "")
-        ) from exc
+    shapes = {"f": f.shape[:-1], "D": D.shape[:-2]}
+    if need_u:
+        shapes["u"] = u.shape[:-1]
+    shapes.update({k: v.shape for k, v in gains.items()})
+    broadcast_shapes_named(**shapes)
     return f, D, u
 
 
@@ -412,7 +418,7 @@ def closed_loop_direction(f, D, u, *, k_d):
     array([ 1. , -0.5])
     """
     k_d = _check_k_d(k_d)
-    f, D, u = _prepare(f, D, u, need_u=True)
+    f, D, u = _prepare(f, D, u, need_u=True, k_d=k_d)
     g, _ = _direction_g(f, D, u, k_d)
     return g
 
@@ -465,7 +471,7 @@ def fixture_velocity(f, D, u=None, *, c, c_tau, k_d=0.0):
     c_tau = _check_c_tau(c_tau)
     k_d = _check_k_d(k_d)
     closed = u is not None
-    f, D, u = _prepare(f, D, u, need_u=closed)
+    f, D, u = _prepare(f, D, u, need_u=closed, c=c, c_tau=c_tau, k_d=k_d)
     if D.shape[-1] == 1:
         # one direction: component form (same operations, see _velocity_single)
         m = f.shape[-1]

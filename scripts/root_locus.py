@@ -16,7 +16,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.p
 from analysis._cli import (  # noqa: E402
     build_parser, call_or_exit, design_from_args, dumps, out_or_exit, run_main)
 from analysis.io import FIGURE_FORMATS, atomic_savefig, check_output_file  # noqa: E402
-from analysis.rootlocus import kd_root_locus, plot_root_locus  # noqa: E402
+from analysis.rootlocus import MAX_POINTS, kd_root_locus, plot_root_locus  # noqa: E402
 
 
 def main(argv=None):
@@ -31,10 +31,12 @@ def main(argv=None):
                              f"({', '.join(FIGURE_FORMATS)}; default "
                              "root_locus_<task>_<user>.png)")
     parser.add_argument("--n", type=int, default=400,
-                        help="points of the uniform part of the k_d grid (default 400)")
+                        help="points of the uniform part of the k_d grid, in "
+                             f"[2, {MAX_POINTS}] (default 400)")
     args = parser.parse_args(argv)
-    if args.n < 2:
-        parser.error(f"--n: n={args.n} is outside [2, inf)")
+    if not 2 <= args.n <= MAX_POINTS:
+        parser.error(f"--n: n={args.n} is outside [2, {MAX_POINTS}] "
+                     f"(analysis.rootlocus.MAX_POINTS)")
     task, user, kw = design_from_args(parser, args, k_d=False)
     out = f"root_locus_{task}_{user}.png" if args.out is None else args.out
     out_or_exit(parser, check_output_file, out, "--out", formats=FIGURE_FORMATS)

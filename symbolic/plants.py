@@ -53,6 +53,7 @@ Inputs, outputs and signs
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,7 +71,18 @@ __all__ = [
     "rotation_factors",
     "characteristic_coefficients",
     "structure_of",
+    "ENTRY_MAX",
 ]
+
+#: Largest magnitude of an entry of the assembled matrices: the square root
+#: of the float range (1.8e308).  Eigenvalue, SVD and norm computations
+#: square the entries (LAPACK's scaling does not rescue an infinite one), so
+#: a loop whose per-tick gains lift past it cannot be analysed in floating
+#: point.  On the path with the camera's 10 ticks per frame the lifted
+#: matrix holds the 10th power of the per-tick gain: the bound refuses, e.g.,
+#: ``arm_stiffness`` above about 1e20 N/m (10 orders above a human arm's
+#: 0.1-1 kN/m) and ``force`` above about 1e19 N.
+ENTRY_MAX = 1e150
 
 _TASKS = ("rcm", "path")
 _USERS = ("perfect", "human")
@@ -338,6 +350,56 @@ def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None,
     return A, B[..., :, None], C[..., None, :], np.zeros(shape + (1, 1))
 
 
+def _largest(arrays):
+    """Largest magnitude in the arrays (inf if any entry is not finite)."""
+    big = 0.0
+    for a in arrays:
+        if a.size:
+            hi, lo = float(np.max(a)), float(np.min(a))
+            if not (np.isfinite(hi) and np.isfinite(lo)):
+                return math.inf
+            big = max(big, hi, -lo)
+    return big
+
+
+def _check_magnitude(task, user, arrays, p, arm):
+    """ValueError naming the keyword that lifts the matrices past
+    :data:`ENTRY_MAX` (the one farthest above its paper value)."""
+    big = _largest(arrays)
+    if big <= ENTRY_MAX:
+        return
+    from models.params import paper_design
+    from models.users import ARM_VAN_BEEK_2015
+
+    ref = paper_design(task, user)
+    ref.update(zip(("arm_mass", "arm_damping", "arm_stiffness"), ARM_VAN_BEEK_2015))
+    units = {"c": "m/(N s)" if task == "path" else "rad/(N m s)",
+             "force": "N" if task == "path" else "N m",
+             "error_scale": "per m" if task == "path" else "per rad",
+             "human_gain": "N/m" if task == "path" else "N m/rad",
+             "k_d": "", "arm_mass": "kg", "arm_damping": "N s/m",
+             "arm_stiffness": "N/m"}
+    values = {k: float(np.max(p[k])) for k in ("c", "force", "error_scale",
+                                                "human_gain", "k_d")}
+    values.update({k: float(v) for k, v in arm.items()})
+
+    def excess(k):
+        v, r = values[k], ref[k]
+        if k == "k_d":  # through g = k_d / (1 - k_d)
+            v, r = v / (1.0 - v), r / (1.0 - r)
+        return math.log10(v / r) if v > 0 and r > 0 else -math.inf
+
+    name = max(values, key=excess)
+    unit = f" {units[name]}" if units[name] else ""
+    raise ValueError(
+        f"{name}={values[name]:g}{unit} makes the loop matrices overflow (an "
+        f"entry of {big:.3g}; allowed: at most {ENTRY_MAX:g}, the square root "
+        f"of the float range, symbolic.plants.ENTRY_MAX): the per-tick loop "
+        f"gains T c (1 - c_tau) F s g, T c c_tau K_h and T c c_tau (M/T^2 + "
+        f"B/T + K), raised to the ticks per frame, must stay below it"
+    )
+
+
 def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
                  servo_period, servo_delay=0.0, sensor_period=None,
                  sensor_latency=0.0, human_gain=0.0, human_delay=0.0,
@@ -430,8 +492,11 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
     km, kh = _rotation(task, user, p, shape, st, T)
     Kh = np.broadcast_to(p["human_gain"], shape)
     s = np.broadcast_to(p["error_scale"], shape)
-    A, B, C, D = _assemble(st, T, be, bm, bh, Kh, s, user == "human", kind,
-                           km, kh, arm)
+    with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+        A, B, C, D = _assemble(st, T, be, bm, bh, Kh, s, user == "human", kind,
+                               km, kh, arm)
+    _check_magnitude(task, user, (A, B, C), p, dict(
+        arm_mass=arm_mass, arm_damping=arm_damping, arm_stiffness=arm_stiffness))
     return PlantArrays(A, B, C, D, dt, st.state_names(), st.as_dict(), kind)
 
 

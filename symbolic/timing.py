@@ -15,8 +15,24 @@ integer counts
 ``d_h``
     human visuomotor delay in ticks, ``human_delay / servo_period``.
 
-Whole multiples are checked with a relative tolerance of 1e-9
-(``(1/30) / (1/300)`` is ``10.000000000000002`` in floating point).
+Whole multiples are checked with a tolerance of 1e-9 tick (frame) plus the
+rounding error of the division (``(1/30) / (1/300)`` is
+``10.000000000000002`` in floating point).
+
+Size limit
+----------
+The number of states ``n`` of the model and the ticks per frame ``N`` are at
+most :data:`MAX_LOOP_ORDER` (600).  The bound is physical: a human's
+visuomotor delay is 0.1-0.3 s (the paper's model: 0.15 s), a cooperative
+robot's servo runs at 100 Hz-1 kHz (the paper's: 300 Hz) and a camera's
+latency is a few frames, so 0.5 s of delay at 1 kHz (500 ticks) plus 0.1 s
+of camera latency is beyond every real design.  It is also a bound on work:
+each analysis point computes the eigenvalues of an ``n x n`` matrix
+(``O(n^3)``), and :func:`analysis.stable_kd_intervals` on the path with the
+human at a 1 ms servo measured 8 s / 134 MB at 302 states, 7.7 s / 213 MB at
+602 and 224 s / 411 MB at 1002 (2 cores, load 6).  A 10 s delay at 300 Hz
+(3000 ticks) or ``human_delay = 1e6`` is refused with a message naming the
+keyword, instead of allocating gigabytes to petabytes.
 
 State layout
 ------------
@@ -46,8 +62,11 @@ from dataclasses import dataclass
 
 from models._checks import WHOLE_RTOL, check_time, whole_multiple
 
-__all__ = ["Structure", "structure_of", "WHOLE_RTOL"]
+__all__ = ["Structure", "structure_of", "WHOLE_RTOL", "MAX_LOOP_ORDER"]
 
+#: Largest number of states of the linear loop model, and of servo ticks per
+#: sensor frame (see "Size limit" in the module docstring).
+MAX_LOOP_ORDER = 600
 
 
 @dataclass(frozen=True)
@@ -206,4 +225,24 @@ def structure_of(*, servo_period, servo_delay=0.0, sensor_period=None,
         )
     L = _whole(lat / Ts, "sensor_latency", lat, "sensor_period", Ts)
     dh = _whole(hd / T, "human_delay", hd, "servo_period", T)
-    return Structure(d, N, L, dh, bool(arm))
+    st = Structure(d, N, L, dh, bool(arm))
+    if st.n_states > MAX_LOOP_ORDER or N > MAX_LOOP_ORDER:
+        _too_large(st, T, sd, Ts, lat, hd)
+    return st
+
+
+def _too_large(st, T, sd, Ts, lat, hd):
+    """Raise the ValueError of the size limit, naming the largest count."""
+    d, N, L, dh = (st.servo_delay_ticks, st.sensor_ticks, st.latency_frames,
+                   st.human_delay_ticks)
+    ticks = {"human_delay": (dh, hd), "sensor_latency": (L * N, lat),
+             "servo_delay": (d, sd), "sensor_period": (N, Ts)}
+    name = max(ticks, key=lambda k: ticks[k][0])
+    count, value = ticks[name]
+    raise ValueError(
+        f"{name}={value:g} s is {count} ticks of servo_period={T:g} s: the loop "
+        f"model would have {st.n_states} states and {N} ticks per sensor frame "
+        f"(allowed: at most {MAX_LOOP_ORDER} of each, symbolic.timing."
+        f"MAX_LOOP_ORDER: 0.5 s of delay at a 1 kHz servo; longer delays or "
+        f"finer servo periods are outside the model's physical range)"
+    )

@@ -1,0 +1,200 @@
+"""Bounded work and library inputs (issue 11).
+
+Every valid but enormous input is refused up front with a ValueError naming
+the argument and its allowed range (or the CLI exits 2 naming the option),
+and the shared checkers of ``models._checks`` refuse what is not a number.
+The reference values are the definitions themselves: a whole tick count is
+an integer, a string is not a number, ``10 s / (1/300 s)`` is 3000 ticks.
+"""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import symbolic
+from models import fixture_velocity, kernel, span
+from models._checks import (
+    broadcast_shapes_named,
+    check_callback,
+    check_flag,
+    check_int,
+    check_range,
+    real_array,
+    whole_multiple,
+)
+from models.params import paper_design
+from symbolic.plants import ENTRY_MAX
+from symbolic.timing import MAX_LOOP_ORDER, structure_of
+
+ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
+
+
+def _cli(script, *args, timeout=120):
+    return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", script), *args],
+                          capture_output=True, text=True, timeout=timeout,
+                          env=dict(os.environ, PYTHONPATH=os.path.abspath(ROOT),
+                                   MPLBACKEND="Agg"))
+
+
+def _plant(task="path", user="human", **kw):
+    p = paper_design(task, user)
+    p.update(kw)
+    return symbolic.plant_arrays(task, user, **p)
+
+
+# ------------------------------------------------------------ shared checkers
+@pytest.mark.parametrize("value", ["0.004", b"1", None, True, np.bool_(False), 1 + 1j,
+                                   np.array(["1"]), np.array([True, False])])
+def test_check_range_refuses_what_is_not_a_real_number(value):
+    with pytest.raises(ValueError, match=r"^c=.* must be a real number"):
+        check_range(value, "c", 0.0, None, lo_open=True, hi_open=True)
+
+
+def test_real_array_refuses_strings_booleans_and_ragged_input():
+    for bad in ("ab", [True, False], [1.0, "2"], None, [[1.0], [1.0, 2.0]]):
+        with pytest.raises(ValueError, match=r"^f.* must be a real number or array"):
+            real_array(bad, "f")
+    assert real_array([1, 2], "f").dtype == float
+
+
+def test_check_int_flag_and_callback():
+    assert check_int(4.0, "n", 2, 10) == 4 and check_int(np.int64(7), "n", 2, 10) == 7
+    for bad, text in ((2.5, "n=2.5 must be an integer in [2, 10]"),
+                      (True, "n=True must be an integer"), ("3", "n='3' must be an integer"),
+                      (11, "n=11 is outside [2, 10]"), (float("nan"), "n=nan")):
+        with pytest.raises(ValueError, match=text.replace("[", r"\[").replace("]", r"\]")):
+            check_int(bad, "n", 2, 10)
+    with pytest.raises(ValueError, match="progress='yes' must be True or False"):
+        check_flag("yes", "progress")
+    with pytest.raises(ValueError, match="progress='yes' must be None, True, False or a"):
+        check_callback("yes", "progress")
+    assert check_callback(print, "progress") is print
+
+
+def test_broadcast_error_names_every_argument():
+    with pytest.raises(ValueError, match=r"batch shapes do not broadcast: f \(3,\), c \(4,\)"):
+        broadcast_shapes_named(f=(3,), c=(4,))
+
+
+# ------------------------------------------------------------- the fixture law
+@pytest.mark.parametrize("kw, text", [
+    (dict(c="0.004"), "c='0.004' must be a real number"),
+    (dict(c=None), "c=None must be a real number"),
+    (dict(c_tau="0.3"), "c_tau='0.3' must be a real number"),
+])
+def test_fixture_velocity_refuses_strings_and_none(kw, text):
+    args = dict(c=0.004, c_tau=0.3)
+    args.update(kw)
+    with pytest.raises(ValueError, match=text):
+        fixture_velocity([2.0, 0.0], [1.0, 0.0], **args)
+
+
+def test_fixture_batch_shape_mismatch_names_the_arguments():
+    # numpy's message was "Mismatch is between arg 0 ... and arg 3"
+    with pytest.raises(ValueError, match=r"f \(3,\), D \(\), c \(4,\)"):
+        fixture_velocity(np.ones((3, 2)), [1.0, 0.0], c=np.full(4, 0.004), c_tau=0.3)
+    with pytest.raises(ValueError, match=r"u \(3,\), c \(\), c_tau \(\), k_d \(4,\)"):
+        fixture_velocity(np.ones((3, 2)), [1.0, 0.0], np.ones((3, 2)), c=0.004,
+                         c_tau=0.3, k_d=np.full(4, 0.5))
+
+
+def test_projections_refuse_booleans_and_empty_directions():
+    with pytest.raises(ValueError, match="D=array.*dtype bool"):
+        kernel(np.array([True, False]))
+    with pytest.raises(ValueError, match=r"D has shape \(0,\): it needs at least one row"):
+        span([])
+    with pytest.raises(ValueError, match="rtol='a' must be a real number"):
+        span([1.0, 0.0], rtol="a")
+    # zero directions (n = 0) stay the zero projection, as before
+    assert np.array_equal(span(np.zeros((3, 0))), np.zeros((3, 3)))
+
+
+# ------------------------------------------------------------- timing bounds
+def test_whole_tick_check_is_absolute_in_ticks():
+    # 1e6 s + 1 ms is 3e8 + 0.3 ticks of 1/300 s: a relative tolerance of 1e-9
+    # let it through as "whole"; 0.3 tick is not whole.
+    with pytest.raises(ValueError, match="not a whole multiple"):
+        whole_multiple(1e6 + 1e-3, 1 / 300, name="human_delay", unit_name="servo_period")
+    assert whole_multiple(1 / 30, 1 / 300, name="s", unit_name="T") == 10
+    assert whole_multiple(3000 / 300, 1 / 300, name="s", unit_name="T") == 3000
+    with pytest.raises(ValueError, match="is 11 times T=1 s .allowed: at most 10"):
+        whole_multiple(11.0, 1.0, name="s", unit_name="T", maximum=10)
+
+
+@pytest.mark.parametrize("kw, name, ticks", [
+    (dict(human_delay=10.0), "human_delay", 3000),            # issue 11: 1.5 GB
+    (dict(human_delay=1e6), "human_delay", 300_000_000),      # issue 11: 639 PiB
+    (dict(servo_period=1e-3, servo_delay=1e-3, sensor_period=0.033,
+          sensor_latency=0.033, human_delay=3.0), "human_delay", 3000),  # 2.3 GB
+    (dict(sensor_latency=30.0), "sensor_latency", 9000),
+    (dict(sensor_period=10.0, sensor_latency=0.0), "sensor_period", 3000),
+])
+def test_loop_order_above_the_cap_is_refused_naming_the_keyword(kw, name, ticks):
+    with pytest.raises(ValueError, match=rf"^{name}=.* is {ticks} ticks .*at most "
+                                         rf"{MAX_LOOP_ORDER}"):
+        _plant(**kw)
+
+
+def test_loop_order_at_the_cap_is_accepted():
+    # d = 1, m = 598 error-line states: 1 + 1 + 598 = 600 states
+    st = structure_of(servo_period=1e-3, servo_delay=1e-3, human_delay=0.598)
+    assert st.n_states == MAX_LOOP_ORDER
+    with pytest.raises(ValueError, match="601 states"):
+        structure_of(servo_period=1e-3, servo_delay=1e-3, human_delay=0.599)
+
+
+# ---------------------------------------------------------- magnitude bounds
+@pytest.mark.parametrize("kw, name", [
+    (dict(arm_stiffness=1e300), "arm_stiffness"),
+    (dict(arm_stiffness=1e40), "arm_stiffness"),
+    (dict(force=1e300), "force"),
+    (dict(c=1e200), "c"),
+    (dict(human_gain=1e300), "human_gain"),
+])
+def test_overflowing_loop_is_refused_naming_the_keyword(kw, name):
+    with pytest.raises(ValueError, match=rf"^{name}=.* makes the loop matrices overflow"):
+        _plant(**kw)
+
+
+def test_large_but_representable_loop_is_accepted():
+    # 1e12 N: the issue's extreme-gain case must still be analysable
+    pa = _plant("path", "perfect", force=1e12, k_d=1e-13)
+    assert np.all(np.isfinite(pa.A)) and np.max(np.abs(pa.A)) <= ENTRY_MAX
+
+
+def test_cli_names_the_option_of_an_overflowing_loop():
+    r = _cli("margins.py", "--task", "path", "--user", "human", "--arm-stiffness", "1e300")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "error: --arm-stiffness: arm_stiffness=1e+300 N/m" in r.stderr  # was "SVD ..."
+
+
+# ------------------------------------------------------------------ root locus
+def test_root_locus_n_is_an_integer_in_range():
+    from analysis import kd_root_locus
+    from analysis.rootlocus import MAX_POINTS
+
+    for bad in (2.5, 10**7, True, "400"):
+        with pytest.raises(ValueError, match=r"^n="):
+            kd_root_locus("path", "perfect", n=bad)
+    assert MAX_POINTS == 10_000
+
+
+def test_root_locus_cli_bounds_n_and_survives_huge_gain(tmp_path):
+    r = _cli("root_locus.py", "--task", "path", "--user", "human", "--n", "10000000",
+             "--out", str(tmp_path / "a.png"))
+    assert r.returncode == 2 and "--n: n=10000000 is outside [2, 10000]" in r.stderr
+    r = _cli("root_locus.py", "--task", "path", "--user", "human", "--force", "1e300",
+             "--out", str(tmp_path / "b.png"))
+    assert r.returncode == 2 and "error: --force: force=1e+300 N" in r.stderr
+
+
+def test_root_locus_falls_back_to_eigenvalues_when_control_overflows():
+    # c = 1e40 m/(N s): python-control's transfer-function polynomials
+    # overflow ("Array must not contain infs or NaNs"); the eigenvalues do not
+    from analysis import kd_root_locus
+
+    rl = kd_root_locus("path", "human", n=8, c=1e40)
+    assert rl.method == "eigvals" and np.all(np.isfinite(rl.poles))
