@@ -76,7 +76,15 @@ __all__ = [
     "recommend_kd",
     "ForceSchedule",
     "kd_schedule",
+    "MAX_FORCES",
 ]
+
+#: Largest ``n_forces`` of :func:`recommend_kd`: every grid force costs one exact stable set and one
+#: margin computation (0.1-3 s on one core for the paper's designs), so 200
+#: forces are at most about 10 minutes; the loop gain is linear in the
+#: force, and 200 points resolve a force range to 0.5 % of its width.
+#: ``n_forces=10**6`` (days of work) is refused.
+MAX_FORCES = 200
 
 #: Relative tolerance of the requirement comparisons (the accuracy of the
 #: exact stable-set boundaries, 1e-9).
@@ -377,8 +385,9 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     min_delay_margin_s : float or None, optional
         Required delay margin (s), None for no requirement.
     n_forces : int, optional
-        Grid forces (>= 2, linearly spaced, ends included) on which the
-        margins are checked with :func:`analysis.margins`.
+        Grid forces (in ``[2,`` :data:`MAX_FORCES` ``]``, linearly spaced,
+        ends included) on which the margins are checked with
+        :func:`analysis.margins`.
     **params
         Other keywords of :func:`symbolic.closed_loop` (not ``k_d`` nor
         ``force``); defaults from :func:`models.params.paper_design`.
@@ -446,10 +455,9 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
         raise ValueError(
             f"min_delay_margin_s={min_delay_margin_s!r} is outside "
             f"[0, inf) s (or None)")
-    if isinstance(n_forces, bool) or not isinstance(n_forces,
-                                                    numbers.Integral) \
-            or n_forces < 2:
-        raise ValueError(f"n_forces={n_forces!r} must be an integer >= 2")
+    from models._checks import check_int
+
+    n_forces = check_int(n_forces, "n_forces", 2, MAX_FORCES)
     req = dict(
         min_gain_margin=float(min_gain_margin),
         min_phase_margin_deg=None if min_phase_margin_deg is None
@@ -655,7 +663,9 @@ def kd_schedule(task, user, *, forces, target=None, **params):
                 f"kd_schedule() got an unexpected keyword argument {key!r}")
     kw = paper_design(task, user)
     kw.update(params)
-    F = np.atleast_1d(np.asarray(forces, dtype=float))
+    from models._checks import real_array
+
+    F = np.atleast_1d(real_array(forces, "forces", unit="N or N m"))
     if F.ndim != 1 or F.size == 0 or not np.all(np.isfinite(F)) \
             or np.any(F <= 0):
         raise ValueError(f"forces={forces!r} must be finite values > 0")

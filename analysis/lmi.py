@@ -1121,8 +1121,16 @@ def _design_keywords(task, user, params):
 
 def _check_box(box, params):
     """Validated box: dict name -> (lo, hi) of floats."""
+    from models._checks import check_range
+
     if not isinstance(box, dict):
         raise ValueError(f"box={box!r} must be a dict name -> (lo, hi)")
+    if not box:
+        raise ValueError(
+            f"box={{}} is empty: give at least one parameter range, name -> "
+            f"(lo, hi), name one of {BOX_PARAMETERS} (for a fixed plant use "
+            f"common_lyapunov on its matrix, or analysis.stable_kd_intervals)"
+        )
     out = {}
     for name, rng in box.items():
         if name not in BOX_PARAMETERS:
@@ -1133,12 +1141,14 @@ def _check_box(box, params):
             raise TypeError(
                 f"{name} is given both as a keyword and in box; give one"
             )
+        bad_pair = ValueError(f"box[{name!r}]={rng!r} must be a pair (lo, hi) of reals")
+        if isinstance(rng, (str, bytes)) or not hasattr(rng, "__len__") or len(rng) != 2:
+            raise bad_pair
         try:
-            lo, hi = (float(v) for v in rng)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"box[{name!r}]={rng!r} must be a pair (lo, hi) of reals"
-            ) from exc
+            lo, hi = (float(check_range(v, f"box[{name!r}]", None, None, lo_open=True,
+                                        hi_open=True)) for v in rng)
+        except ValueError as exc:
+            raise bad_pair from exc
         if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
             raise ValueError(
                 f"box[{name!r}]=({lo:g}, {hi:g}) must be finite with lo <= hi"

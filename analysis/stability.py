@@ -1035,7 +1035,7 @@ def stable_kd_intervals_batch(task, user, *, chunk=512, **params):
     task, user : str
         As for :func:`stable_kd_intervals`.
     chunk : int, optional
-        Points per batched numpy call (bounds the memory).
+        Points per batched numpy call (an integer >= 1; bounds the memory).
     **params
         Keywords of :func:`symbolic.closed_loop` except ``k_d``; ``c``,
         ``c_tau``, ``force``, ``human_gain``, ``error_scale`` may be arrays
@@ -1053,9 +1053,9 @@ def stable_kd_intervals_batch(task, user, *, chunk=512, **params):
     >>> [[round(hi, 6) for lo, hi in p] for p in b.intervals]
     [[0.321785], [0.191743]]
     """
-    chunk = int(chunk)
-    if chunk < 1:
-        raise ValueError(f"chunk={chunk} is outside [1, inf)")
+    from models._checks import check_int
+
+    chunk = check_int(chunk, "chunk", 1)
     shape, flat, scalars = _batch_arrays(task, user, params)
     B = int(np.prod(shape)) if shape else 1
     out = [None] * B

@@ -181,7 +181,26 @@ __all__ = [
     "design_figures",
     "PAPER_CHOICES",
     "plot_kd_gap",
+    "MIN_RESOLUTION",
+    "MAX_SAMPLES",
 ]
+
+#: Longest horizon (samples) of :func:`validate_boundaries`: five times the
+#: default 40 000.  Every simulate call records the error of every case and
+#: gain over the horizon (8 bytes a sample, twice for the full model's
+#: twins): 12 gains x 16 cases x 200 000 samples is 300-600 MB, and at the
+#: paper's 300 Hz the horizon is 11 minutes of simulated motion, longer
+#: than any trial.  ``max_samples=1e9`` (terabytes) is refused.
+MAX_SAMPLES = 200_000
+
+#: Finest ``resolution`` of :func:`validate_boundaries`.  The horizon that
+#: resolves a relative loop-gain offset ``r`` is ``kappa / (sigma r)``
+#: samples, ``sigma`` the growth-rate sensitivity (per sample); at
+#: ``r = 1e-6`` and ``kappa = 1`` it is ``1e6 / sigma``, past
+#: :data:`MAX_SAMPLES` for every ``sigma < 5`` (the paper's designs: 0.01 to
+#: 1), so a finer resolution only runs every case at the cap: the result
+#: cannot resolve it (``resolution_g`` reports what was resolved).
+MIN_RESOLUTION = 1e-6
 
 #: The issue's agreement target: relative disagreement in ``k_d`` <= 2 %.
 VALIDATION_TARGET = 0.02
@@ -1004,8 +1023,9 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
     cases : sequence of ValidationCase, optional
         Default :func:`validation_cases` ``("full")``.
     resolution : float
-        Relative loop-gain offset the horizon must resolve, in (0, 0.1]
-        (default 0.002, a tenth of the 2 % target).
+        Relative loop-gain offset the horizon must resolve, in
+        [:data:`MIN_RESOLUTION`, 0.1] (default 0.002, a tenth of the 2 %
+        target).
     kappa : float
         Envelope change (natural log) at that offset over the measured part,
         in (0, 10].
@@ -1016,7 +1036,8 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
     floor, ceiling : float
         Envelope range of :func:`classify_growth`.
     max_samples : int
-        Upper limit of the horizon in samples (>= 100).
+        Upper limit of the horizon in samples, in [100,
+        :data:`MAX_SAMPLES`].
     progress : callable, optional
         Called with a one-line message after each simulate call.
     model : {"canonical", "full"}
@@ -1049,18 +1070,23 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
     (0.1917, True)
     """
     t_start = _time.perf_counter()
-    cases = validation_cases("full") if cases is None else tuple(cases)
-    for name, v, lo, hi, lo_open in (("resolution", resolution, 0.0, 0.1, True),
+    from models._checks import check_callback, check_int, check_range
+
+    if cases is None:
+        cases = validation_cases("full")
+    elif isinstance(cases, (str, bytes, ValidationCase)) or not hasattr(cases, "__iter__"):
+        raise ValueError(f"cases={cases!r} must be a sequence of ValidationCase "
+                         f"(or None: validation_cases('full'))")
+    cases = tuple(cases)
+    for name, v, lo, hi, lo_open in (("resolution", resolution, MIN_RESOLUTION, 0.1, False),
                                      ("kappa", kappa, 0.0, 10.0, True),
                                      ("gamma", gamma, 1.0, 4.0, True)):
-        if not (isinstance(v, (int, float)) and not isinstance(v, bool)
-                and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi):
-            raise ValueError(f"{name}={v!r} is outside ({lo:g}, {hi:g}]")
-    if isinstance(points, bool) or int(points) != points or not 4 <= points <= 64:
-        raise ValueError(f"points={points!r} is outside [4, 64] (an integer)")
-    if isinstance(max_samples, bool) or int(max_samples) != max_samples or max_samples < 100:
-        raise ValueError(f"max_samples={max_samples!r} must be an integer >= 100")
-    points, max_samples = int(points), int(max_samples)
+        check_range(v, name, lo, hi, lo_open=lo_open, hi_open=False)
+        if np.ndim(v):
+            raise ValueError(f"{name} must be a scalar (got shape {np.shape(v)})")
+    points = check_int(points, "points", 4, 64)
+    max_samples = check_int(max_samples, "max_samples", 100, MAX_SAMPLES)
+    check_callback(progress, "progress", flag=False)
     if model not in ("canonical", "full"):
         raise ValueError(f"model={model!r} is not one of ('canonical', 'full')")
     if human is not None:

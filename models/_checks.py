@@ -128,7 +128,7 @@ def check_int(value, name, lo, hi=None, *, hint=""):
     ...
     ValueError: n=2.5 must be an integer in [2, 1000000]
     """
-    rng = f"[{lo}, {'inf' if hi is None else hi}]"
+    rng = f"[{lo}, inf)" if hi is None else f"[{lo}, {hi}]"
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name}={value!r} must be an integer in {rng}{hint}")
     if isinstance(value, numbers.Integral):

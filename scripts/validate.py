@@ -56,15 +56,16 @@ def _parser():
                         "(default out/paper_figs, outside the tracked tree; --out "
                         "paper_figs regenerates the tracked copy)")
     p.add_argument("--resolution", type=float, default=0.002,
-                   help="relative loop-gain offset the horizon resolves, in (0, 0.1] "
-                        "(default 0.002)")
+                   help="relative loop-gain offset the horizon resolves, in "
+                        "[1e-06, 0.1] (default 0.002)")
     p.add_argument("--points", type=int, default=12,
                    help="gains per case and search round, in [4, 64] (default 12)")
     p.add_argument("--gamma", type=float, default=1.3,
                    help="initial search bracket [g*/gamma, g* gamma], gamma in (1, 4] "
                         "(default 1.3)")
     p.add_argument("--max-samples", type=int, default=40000,
-                   help="upper limit of a horizon in samples, >= 100 (default 40000)")
+                   help="upper limit of a horizon in samples, in [100, 200000] "
+                        "(default 40000)")
     p.add_argument("--model", choices=("canonical", "full"), default="canonical",
                    help="simulator configuration validated: canonical (the linear "
                         "model's assumptions, default) or full (sine path, "
