@@ -198,3 +198,65 @@ def test_root_locus_falls_back_to_eigenvalues_when_control_overflows():
 
     rl = kd_root_locus("path", "human", n=8, c=1e40)
     assert rl.method == "eigvals" and np.all(np.isfinite(rl.poles))
+
+
+# -------------------------------------------------- analysis entry points
+def test_batch_chunk_must_be_an_integer():
+    from analysis import stable_kd_intervals_batch
+
+    with pytest.raises(ValueError, match=r"chunk=1.5 must be an integer in \[1, inf\)"):
+        stable_kd_intervals_batch("path", "perfect", chunk=1.5, force=np.array([1.0, 2.0]))
+
+
+def test_recommend_kd_bounds_the_force_grid():
+    from analysis import recommend_kd
+    from analysis.design import MAX_FORCES
+
+    with pytest.raises(ValueError, match=rf"n_forces=1000000 is outside \[2, {MAX_FORCES}\]"):
+        recommend_kd("path", "perfect", n_forces=10**6)
+    with pytest.raises(ValueError, match="n_forces=2.5 must be an integer"):
+        recommend_kd("path", "perfect", n_forces=2.5)
+
+
+def test_kd_schedule_refuses_string_forces():
+    from analysis import kd_schedule
+
+    with pytest.raises(ValueError, match="forces='2' must be a real number"):
+        kd_schedule("path", "human", forces="2")
+
+
+@pytest.mark.parametrize("kw, text", [
+    (dict(max_samples=1e9), r"max_samples=1000000000 is outside \[100, 200000\]"),
+    (dict(max_samples=2.5e3 + 0.5), "max_samples=2500.5 must be an integer"),
+    (dict(resolution=1e-300), r"resolution=1e-300 is outside \[1e-06, 0.1\]"),
+    (dict(resolution="0.01"), "resolution='0.01' must be a real number"),
+    (dict(points=True), "points=True must be an integer"),
+    (dict(progress="yes"), "progress='yes' must be None or a callable"),
+])
+def test_validate_boundaries_refuses_bad_options_up_front(kw, text):
+    from analysis import validate_boundaries
+
+    with pytest.raises(ValueError, match=text):
+        validate_boundaries((), **kw)
+
+
+def test_validate_boundaries_cases_must_be_a_sequence():
+    from analysis import validate_boundaries
+
+    with pytest.raises(ValueError, match="cases=3 must be a sequence of ValidationCase"):
+        validate_boundaries(3)
+
+
+def test_validate_cli_resolution_bound():
+    r = _cli("validate.py", "--resolution", "1e-300", "--out", os.devnull + "_x")
+    assert r.returncode == 2
+    assert "--resolution: resolution=1e-300 is outside [1e-06, 0.1]" in r.stderr
+
+
+def test_certify_box_names_an_empty_box():
+    from analysis import certify_box
+
+    with pytest.raises(ValueError, match=r"box=\{\} is empty: give at least one"):
+        certify_box("path", "human", k_d=0.08, box={})
+    with pytest.raises(ValueError, match=r"box\['force'\]=\('1', '2'\) must be a pair"):
+        certify_box("path", "perfect", k_d=0.05, box={"force": ("1", "2")})
