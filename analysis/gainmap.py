@@ -71,6 +71,18 @@ Timing axes
   ``y`` one of ``servo_period``, ``sensor_period`` or an arm keyword it is
   not available (``GainMap.boundary_method`` says so).
 
+Size limits
+-----------
+An axis has at most :data:`MAX_AXIS_CELLS` (4000) values and a map at most
+:data:`MAX_CELLS` (4 000 000, the 2000 x 2000 map of issue 12) cells.  The
+bounds come from memory and work: the outputs are ~25 bytes a cell in
+memory (100 MB at 2000 x 2000) and ~60 bytes a cell of CSV (240 MB); the
+47-state path/human map cost ~0.45 ms a cell on eigenvalues (2000 x 2000:
+~30 min before issue 12's work on it); the exact boundary is one stable set
+per ``x`` value, and 4000 values (a 4000 x 1000 strip has the cells of the
+largest square map) are several per pixel of the 120-dpi figure.
+``x=("force", 1, 10, 100000)`` (7 GB before) is refused naming the axis.
+
 Design point
 ------------
 ``GainMap.paper_point`` is the design of the map's keywords (the paper's
@@ -127,6 +139,8 @@ from .spectral import (
 
 __all__ = [
     "AXES",
+    "MAX_AXIS_CELLS",
+    "MAX_CELLS",
     "GainMap",
     "gain_map",
     "loop_spectral_radius",
@@ -138,6 +152,11 @@ __all__ = [
     "make_gain_map_files",
 ]
 
+
+#: Largest number of values of a map axis (see "Size limits").
+MAX_AXIS_CELLS = 4000
+#: Largest number of cells of a map (see "Size limits").
+MAX_CELLS = 4_000_000
 
 #: Parameters that can be a map axis: every keyword of the linear model.
 AXES = ("k_d", "force", "c_tau", "c", "servo_period", "servo_delay",
@@ -254,7 +273,7 @@ def _parse_axis(spec, argname):
             raise ValueError(f"{argname}: {label}={v:g} is outside {rng} for {name}")
     if not lo < hi:
         raise ValueError(f"{argname}: lo={lo:g} must be below hi={hi:g}")
-    n = _check_count(n, f"{argname}: n", minimum=2)
+    n = _check_count(n, f"{argname}: n", minimum=2, maximum=MAX_AXIS_CELLS)
     return name, lo, hi, n
 
 
@@ -651,7 +670,9 @@ def _make_progress(progress, total, desc):
         return bar.update, bar
     if callable(progress):
         return progress, None
-    raise ValueError(f"progress={progress!r} must be None, a bool or a callable")
+    from models._checks import check_callback
+
+    check_callback(progress, "progress")
 
 
 def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=None,
@@ -664,8 +685,9 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     user : {"perfect", "human"}
     x, y : tuple (name, lo, hi, n)
         Axis keyword (one of :data:`AXES`), range in SI units and number of
-        values (>= 2).  Timing axes are snapped to whole ticks (see the
-        module docstring).
+        values (in ``[2,`` :data:`MAX_AXIS_CELLS` ``]``, at most
+        :data:`MAX_CELLS` cells in all).  Timing axes are snapped to whole
+        ticks (see the module docstring).
     method : {"auto", "eigvals", "polynomial"}
         Spectral-radius method, see :func:`loop_spectral_radius`.
     chunk_cells : int, optional
@@ -698,6 +720,10 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     """
     x = _parse_axis(x, "x")
     y = _parse_axis(y, "y")
+    if x[3] * y[3] > MAX_CELLS:
+        raise ValueError(
+            f"x: n={x[3]} times y: n={y[3]} is {x[3] * y[3]} cells (allowed: at most "
+            f"{MAX_CELLS}, analysis.gainmap.MAX_CELLS: 2000 x 2000)")
     if x[0] == y[0]:
         raise ValueError(f"x and y are both {x[0]!r}; choose two different parameters")
     for name in (x[0], y[0]):

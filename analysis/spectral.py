@@ -59,7 +59,6 @@ batched group per value of that axis.
 
 from __future__ import annotations
 
-import numbers
 
 import numpy as np
 
@@ -211,13 +210,11 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
     chunk_cells = _check_count(chunk_cells, "chunk_cells")
     # scalars of one plant structure: the timing, and the operator's arm
     scal = _TIMING + ARM_KEYWORDS
-    cont = {k: np.asarray(v, dtype=float) for k, v in p.items() if k not in scal}
+    from models._checks import broadcast_shapes_named, real_array
+
+    cont = {k: real_array(v, k) for k, v in p.items() if k not in scal}
     timing = {k: p[k] for k in scal if k in p}
-    try:
-        shape = np.broadcast_shapes(*(v.shape for v in cont.values()))
-    except ValueError:
-        shapes = ", ".join(f"{k} {v.shape}" for k, v in cont.items())
-        raise ValueError(f"parameter arrays do not broadcast: {shapes}") from None
+    shape = broadcast_shapes_named(**{k: v.shape for k, v in cont.items()})
     probe = _plant_arrays(task, user, **timing, **{k: v.ravel()[:1] if v.ndim else v
                                                    for k, v in cont.items()})
     n = probe.A.shape[-1]
@@ -328,15 +325,17 @@ def loop_spectral_radius(task, user, *, method="auto", chunk_cells=65536,
     >>> [round(float(r), 6) for r in rho], round(step, 6)
     ([0.582601, 2.756594], 0.003333)
     """
+    from models._checks import check_callback
+
+    check_callback(progress, "progress", flag=False)
     rho, step, _, _ = _spectral_radius(task, user, method=method,
                                        chunk_cells=chunk_cells, progress=progress,
                                        **params)
     return rho, step
 
 
-def _check_count(value, name, minimum=1):
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name}={value!r} must be an integer >= {minimum}")
-    if value < minimum:
-        raise ValueError(f"{name}={value!r} is outside [{minimum}, inf)")
-    return int(value)
+def _check_count(value, name, minimum=1, maximum=None):
+    """:func:`models._checks.check_int` (kept for the callers' names)."""
+    from models._checks import check_int
+
+    return check_int(value, name, minimum, maximum)

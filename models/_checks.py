@@ -16,7 +16,17 @@ import numpy as np
 
 __all__ = ["check_range", "check_time", "check_int", "check_flag",
            "check_callback", "real_array", "broadcast_shapes_named",
-           "whole_multiple", "WHOLE_RTOL"]
+           "whole_multiple", "WHOLE_RTOL", "MAX_DELAY_TICKS"]
+
+#: Longest delay line of a model, in servo ticks (and the most servo ticks
+#: per sensor frame).  A human's visuomotor delay is 0.1-0.3 s (the paper's
+#: model: 0.15 s), a cooperative robot's servo runs at 100 Hz-1 kHz (the
+#: paper's: 300 Hz) and a camera's latency is a few frames: 0.5 s of delay at
+#: 1 kHz (500 ticks) plus 0.1 s of latency is beyond every real design.  The
+#: linear model's order is bounded by it (:data:`symbolic.timing.MAX_LOOP_ORDER`,
+#: where the work grows as the cube of the order) and so is the simulator's
+#: delay line (``human_delay=1e6`` would be 3e8 ticks, 2.4 GB a member).
+MAX_DELAY_TICKS = 600
 
 #: Tolerance of the whole-tick / whole-frame checks, in ticks (frames):
 #: ``value / unit`` must lie within ``WHOLE_RTOL`` of an integer, plus the

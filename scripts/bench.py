@@ -56,6 +56,7 @@ before numpy is imported; a value in the environment wins), reported as
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import sys
@@ -82,7 +83,7 @@ from bench.bench_maps import (  # noqa: E402
     bench_maps,
     bench_monte_carlo,
 )
-from analysis.gainmap import gain_map  # noqa: E402
+from analysis.gainmap import MAX_CELLS, gain_map  # noqa: E402
 from analysis.stability import _kd_bisection_baseline, stable_kd_intervals_batch  # noqa: E402
 from models.params import SERVO_PERIOD, paper_design  # noqa: E402
 from bench.simulation import benchmark_simulation  # noqa: E402
@@ -93,6 +94,12 @@ TIMING = dict(servo_delay=2 * SERVO_PERIOD, sensor_period=SERVO_PERIOD,
               sensor_latency=3 * SERVO_PERIOD)
 FORCE = (0.5, 4.0)
 KD = (0.0, 0.6)
+
+#: Longest --sim-duration (s): ten times the default 12 s.  The simulation
+#: benchmark runs a batch of --sim-batch members (1000) and --sim-baseline
+#: scalar runs for that long, --sim-repeat (7) times: at 120 s that is
+#: 36 000 ticks a member, minutes of CPU; inf or 1e300 was a crash.
+MAX_SIM_DURATION = 120.0
 
 
 def _blas_threads():
@@ -240,7 +247,8 @@ def main(argv=None):
                    help="points of the bisection baseline (default 30)")
     p.add_argument("--sim-batch", type=int, default=1000, help="simulation batch")
     p.add_argument("--sim-baseline", type=int, default=4, help="scalar simulation runs")
-    p.add_argument("--sim-duration", type=float, default=12.0, help="simulated s per run")
+    p.add_argument("--sim-duration", type=float, default=12.0,
+                   help=f"simulated s per run, in (0, {MAX_SIM_DURATION:g}] (default 12)")
     p.add_argument("--memory-n", type=int, default=1000,
                    help="side of the memory map (default 1000)")
     p.add_argument("--maps-n", type=int, default=200,
@@ -281,8 +289,16 @@ def main(argv=None):
             p.error(f"--{opt.replace('_', '-')}={getattr(args, opt)} is outside [{lo}, inf)")
     if args.uncached_repeat < 0:
         p.error(f"--uncached-repeat={args.uncached_repeat} is outside [0, inf)")
-    if not 0 < args.sim_duration < float("inf"):
-        p.error(f"--sim-duration={args.sim_duration} is outside (0, inf) s")
+    if not 0 < args.sim_duration <= MAX_SIM_DURATION:  # also refuses nan and inf
+        p.error(f"--sim-duration: sim_duration={args.sim_duration:g} is outside "
+                f"(0, {MAX_SIM_DURATION:g}] s (ten times the default: the batch "
+                f"simulates --sim-batch members for that long, --sim-repeat times)")
+    side_max = math.isqrt(MAX_CELLS)  # a square map of at most MAX_CELLS cells
+    for opt in ("map_n", "memory_n", "main_job_n", "maps_n", "human_memory_n"):
+        if getattr(args, opt) > side_max:
+            p.error(f"--{opt.replace('_', '-')}: {opt}={getattr(args, opt)} is outside "
+                    f"[2, {side_max}] (a square map of at most analysis.gainmap."
+                    f"MAX_CELLS = {MAX_CELLS} cells)")
     out = {"uptime_start": _uptime()}
     with warnings.catch_warnings(), progress_bar(progress_wanted(args), total=8,
                                                  desc="bench", unit="benchmark") as bar:

@@ -43,7 +43,7 @@ from analysis._cli import (  # noqa: E402
 from analysis.curvature import frozen_curvature_boundary, sine_curvature_shift  # noqa: E402
 from analysis.io import OutputSet  # noqa: E402
 from analysis.paper_readings import cone_gain_ranges, kd_gap_split  # noqa: E402
-from analysis.rootlocus import kd_root_locus, plot_root_locus  # noqa: E402
+from analysis.rootlocus import MAX_POINTS, kd_root_locus, plot_root_locus  # noqa: E402
 from analysis.stability import StabilityWarning, stable_intervals, stable_kd_intervals  # noqa: E402
 from analysis.validate import (  # noqa: E402
     PAPER_CHOICES,
@@ -220,17 +220,21 @@ def main(argv=None):
                    help="output folder (default out/paper_figs, outside the tracked "
                         "tree; --out paper_figs regenerates the tracked copy)")
     p.add_argument("--locus-points", type=int, default=300,
-                   help="uniform k_d points of each root locus, >= 10 (default 300)")
+                   help=f"uniform k_d points of each root locus, in [10, {MAX_POINTS}] "
+                        f"(default 300)")
     p.add_argument("--duration", type=float, default=8.0,
-                   help="simulated time of the cone runs, > 0 s (default 8)")
+                   help=f"simulated time of the cone runs, in (0, {MAX_DURATION:g}] s "
+                        f"(default 8)")
     p.add_argument("--no-figures", action="store_true", help="print the numbers only")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_progress_option(p)
     args = p.parse_args(argv)
-    if args.locus_points < 10:
-        p.error(f"--locus-points: locus_points={args.locus_points} is outside [10, inf)")
-    if not (args.duration > 0 and math.isfinite(args.duration)):
-        p.error(f"--duration: duration={args.duration} is outside (0, inf) s")
+    if not 10 <= args.locus_points <= MAX_POINTS:
+        p.error(f"--locus-points: locus_points={args.locus_points} is outside "
+                f"[10, {MAX_POINTS}] (analysis.rootlocus.MAX_POINTS)")
+    if not 0 < args.duration <= MAX_DURATION:  # also refuses nan and inf
+        p.error(f"--duration: duration={args.duration:g} is outside "
+                f"(0, {MAX_DURATION:g}] s (the four cone runs record every tick)")
     # the output folder is checked (and created) before any work; the figures
     # are committed together at the end (manifest explain_paper.manifest.json)
     outputs = None if args.no_figures else out_or_exit(p, OutputSet, args.out,
@@ -252,6 +256,12 @@ def main(argv=None):
 
 
 #: The figures of one run (``--no-figures``: none).
+#: Longest --duration (s) of the cone runs: ten minutes of motion, 75 times
+#: the default 8 s (the runs pass the cone's oscillation many times over);
+#: the four runs record every tick (180 000 ticks each at 300 Hz).  1e300
+#: was a MemoryError after 38 s of other work.
+MAX_DURATION = 600.0
+
 FIGURES = ("analysis_root_locus.png", "analysis_kd_factors.png", "analysis_kd_runs.png")
 
 

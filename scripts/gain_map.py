@@ -63,7 +63,8 @@ from analysis._cli import (  # noqa: E402
     shared_counter,
     worker_pool,
 )
-from analysis.gainmap import AXES, gain_map, save_gain_map, shared_time_range  # noqa: E402
+from analysis.gainmap import (  # noqa: E402
+    AXES, MAX_AXIS_CELLS, MAX_CELLS, gain_map, save_gain_map, shared_time_range)
 from analysis.io import OutputSet  # noqa: E402
 from models.params import TASKS, USERS, paper_design  # noqa: E402
 from symbolic.cache import prepare  # noqa: E402
@@ -120,8 +121,9 @@ def build_parser():
                         "in ln(k_d/(1-k_d)), drawn on a logit scale), linear, or auto "
                         "(default: logit for the cone's default k_d axis, else linear)")
     p.add_argument("--n", type=int, default=DEFAULT_N,
-                   help=f"cells per side of the default axes (default {DEFAULT_N}; "
-                        "--x and --y give their own N)")
+                   help=f"cells per side of the default axes, in [2, {MAX_AXIS_CELLS}] "
+                        f"(default {DEFAULT_N}; --x and --y give their own N; at most "
+                        f"{MAX_CELLS} cells a map)")
     add_model_options(p, k_d=True, arm=True)
     p.add_argument("--method", choices=("auto", "eigvals", "polynomial"), default="auto",
                    help="spectral-radius method (default auto)")
@@ -141,8 +143,9 @@ def main(argv=None):
     tasks = [args.task] if args.task else list(TASKS)
     users = [args.user] if args.user else list(USERS)
     fixed_all = model_keywords(args)
-    if args.n < 2:
-        parser.error(f"--n={args.n} is outside [2, inf)")
+    if not 2 <= args.n <= MAX_AXIS_CELLS:
+        parser.error(f"--n: n={args.n} is outside [2, {MAX_AXIS_CELLS}] "
+                     f"(analysis.gainmap.MAX_AXIS_CELLS)")
     plans = []
     for task in tasks:
         for user in users:
@@ -171,13 +174,19 @@ def main(argv=None):
     for task, user, x, y, fixed in plans:
         # validate everything before any work: a 2 x 2 map is cheap
         try:
+            for name, ax, opt in ((x[0], x, "--x"), (y[0], y, "--y")):
+                if not 2 <= ax[3] <= MAX_AXIS_CELLS:
+                    raise ValueError(f"{opt[2:]}: n={ax[3]} is outside "
+                                     f"[2, {MAX_AXIS_CELLS}] (analysis.gainmap."
+                                     f"MAX_AXIS_CELLS)")
+            if x[3] * y[3] > MAX_CELLS:
+                raise ValueError(f"x: n={x[3]} times y: n={y[3]} is {x[3] * y[3]} cells "
+                                 f"(allowed: at most {MAX_CELLS}, analysis.gainmap."
+                                 f"MAX_CELLS)")
             gain_map(task, user, x=x[:3] + (2,), y=y[:3] + (2,), boundary=False,
                      method="eigvals", **fixed)
-            for name, ax, opt in ((x[0], x, "--x"), (y[0], y, "--y")):
-                if ax[3] < 2:
-                    raise ValueError(f"{opt}: N={ax[3]} is outside [2, inf)")
         except (ValueError, TypeError) as exc:
-            parser.error(_name_option(str(exc)))
+            parser.error(_axis_option(str(exc), task, user, x, y, args))
         if args.method != "eigvals":
             # the chosen method must apply to this map (polynomial has no
             # closed form for every design): refused here, not mid-run
@@ -261,11 +270,22 @@ def main(argv=None):
     return 0
 
 
-def _name_option(msg):
-    """Prefix a library message with the command-line option it is about."""
+def _axis_option(msg, task, user, x, y, args):
+    """Prefix a library message with the command-line option it is about:
+    ``--x``/``--y`` for an axis given, ``--n`` for a default axis' cell
+    count, the default axis named otherwise."""
     msg = " ".join(str(msg).split())
-    if msg.startswith(("x:", "y:")):
-        return f"--{msg}"
+    key = msg.split("=", 1)[0].strip()
+    for ax, opt, given in ((x, "--x", args.x), (y, "--y", args.y)):
+        if msg.startswith(opt[2:] + ":") or key == ax[0]:
+            if msg.startswith(opt[2:] + ":"):
+                msg = msg[len(opt) - 1:].strip()
+            if given:
+                return f"{opt} {ax[0]}: {msg}"
+            if msg.startswith("n=") or " n=" in msg:
+                return f"--n: {msg} (the default axes of {task}/{user})"
+            return (f"the default {opt[2:]} axis of {task}/{user} ({ax[0]} "
+                    f"{ax[1]:g} {ax[2]:g} {ax[3]}; choose another with {opt}): {msg}")
     return name_option(msg)
 
 

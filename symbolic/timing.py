@@ -60,13 +60,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from models._checks import WHOLE_RTOL, check_time, whole_multiple
+from models._checks import MAX_DELAY_TICKS, WHOLE_RTOL, check_time, whole_multiple
 
 __all__ = ["Structure", "structure_of", "WHOLE_RTOL", "MAX_LOOP_ORDER"]
 
 #: Largest number of states of the linear loop model, and of servo ticks per
 #: sensor frame (see "Size limit" in the module docstring).
-MAX_LOOP_ORDER = 600
+MAX_LOOP_ORDER = MAX_DELAY_TICKS
 
 
 @dataclass(frozen=True)

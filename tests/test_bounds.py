@@ -260,3 +260,106 @@ def test_certify_box_names_an_empty_box():
         certify_box("path", "human", k_d=0.08, box={})
     with pytest.raises(ValueError, match=r"box\['force'\]=\('1', '2'\) must be a pair"):
         certify_box("path", "perfect", k_d=0.05, box={"force": ("1", "2")})
+
+
+# ------------------------------------------------------------------ gain maps
+def test_gain_map_bounds_axes_and_cells():
+    from analysis.gainmap import MAX_AXIS_CELLS, MAX_CELLS, gain_map
+
+    with pytest.raises(ValueError, match=rf"x: n=100000 is outside \[2, {MAX_AXIS_CELLS}\]"):
+        gain_map("path", "perfect", x=("force", 1.0, 10.0, 100_000), y=("k_d", 0, 0.4, 2))
+    with pytest.raises(ValueError, match=rf"4002000 cells \(allowed: at most {MAX_CELLS}"):
+        gain_map("path", "perfect", x=("force", 1.0, 10.0, 2001), y=("k_d", 0, 0.4, 2000))
+    with pytest.raises(ValueError, match="x: n=2.5 must be an integer"):
+        gain_map("path", "perfect", x=("force", 1.0, 10.0, 2.5), y=("k_d", 0, 0.4, 2))
+
+
+def test_loop_spectral_radius_refuses_a_string_progress_and_string_numbers():
+    from analysis import loop_spectral_radius
+
+    with pytest.raises(ValueError, match="progress='yes' must be None or a callable"):
+        loop_spectral_radius("path", "perfect", k_d=[0.1, 0.2], progress="yes")
+    with pytest.raises(ValueError, match="k_d='0.1' must be a real number"):
+        loop_spectral_radius("path", "perfect", k_d="0.1")
+    with pytest.raises(ValueError, match=r"batch shapes do not broadcast: .*k_d \(3,\)"):
+        loop_spectral_radius("path", "perfect", k_d=[0.1, 0.2, 0.3], force=[1.0, 2.0])
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--x", "force", "1", "10", "100000"], "--x force: n=100000 is outside [2, 4000]"),
+    (["--n", "100000"], "--n: n=100000 is outside [2, 4000]"),
+    (["--x", "force", "1", "10", "4000", "--y", "k_d", "0", "0.4", "2000"],
+     "8000000 cells (allowed: at most 4000000"),
+    # an axis value refused by the model names the axis, not --human-delay
+    (["--task", "path", "--user", "human", "--x", "human_delay", "0", "10", "5"],
+     "--x human_delay: human_delay=10 s is 3000 ticks"),
+    # refused before any map is written (it crashed after the other maps)
+    (["--method", "polynomial"], "--method polynomial: path/human: method="),
+])
+def test_gain_map_cli_refuses_up_front(tmp_path, args, text):
+    out = tmp_path / "maps"
+    r = _cli("gain_map.py", *args, "--out", str(out), "--workers", "1")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-400:]
+    assert text in r.stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
+# ----------------------------------------------------------------- simulator
+@pytest.mark.parametrize("kw, text", [
+    (dict(task="path", user="human", force=1e300), r"^force=1e\+300 N with c=0.004 moves"),
+    (dict(task="rcm", user="perfect", force=1e300), r"^force=1e\+300 N m with c=5 moves"),
+    (dict(task="path", user="human", force=1e-300), r"^force=1e-300: at c F = "),
+    (dict(task="path", user="perfect", c=1e-300), r"^c=1e-300: at c F = "),
+    (dict(task="path", user="human", duration=1e300), r"^duration=1e\+300 s is 3e\+302 ticks"),
+    (dict(task="path", user="human", duration=float("inf")), r"^duration=inf"),
+    (dict(task="rcm", user="perfect", revolutions=1e9), r"^revolutions=1e\+09 take"),
+    (dict(task="path", user="perfect", servo_period=1e-9, servo_delay=0.0,
+          sensor_period=1e-9, sensor_latency=0.0), r"^servo_period=1e-09 s: the path"),
+    (dict(task="path", user="human", human_delay=1e6), r"^human_delay=1e\+06 s is 300000000"),
+    (dict(task="path", user="human", record_stride=2.5), r"^record_stride=2.5 must be an int"),
+])
+def test_simulate_refuses_unbounded_runs_naming_the_keyword(kw, text):
+    from models.simulate import simulate
+
+    with pytest.raises(ValueError, match=text):
+        simulate(progress=False, **kw)
+
+
+def test_simulate_limits_are_far_from_the_paper():
+    from models.simulate import MAX_STEP, MAX_TICKS
+
+    for task in ("path", "rcm"):
+        p = paper_design(task, "perfect")
+        assert p["c"] * p["force"] * p["servo_period"] < 1e-2 * MAX_STEP
+    # validate.py's longest horizon (MAX_SAMPLES frames of 10 ticks) fits
+    from analysis.validate import MAX_SAMPLES
+
+    assert 10 * MAX_SAMPLES <= MAX_TICKS
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--task", "path", "--user", "human", "--force", "1e300"], "argument --force: force=1e+300"),
+    (["--task", "path", "--user", "human", "--force", "1e-300"], "argument --force: force=1e-300"),
+    (["--task", "path", "--user", "human", "--duration", "1e300"], "argument --duration:"),
+    (["--task", "rcm", "--user", "perfect", "--revolutions", "1e9"], "argument --revolutions:"),
+])
+def test_simulate_cli_names_the_option(args, text):
+    r = _cli("simulate.py", *args)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert text in r.stderr
+
+
+# -------------------------------------------------------- bench, explain_paper
+@pytest.mark.parametrize("script, args, text", [
+    ("bench.py", ["--sim-duration", "inf"], "--sim-duration: sim_duration=inf is outside (0, 120]"),
+    ("bench.py", ["--sim-duration", "1e300"], "sim_duration=1e+300 is outside (0, 120]"),
+    ("bench.py", ["--map-n", "100000"], "--map-n: map_n=100000 is outside [2, 2000]"),
+    ("explain_paper.py", ["--duration", "1e300", "--no-figures"],
+     "--duration: duration=1e+300 is outside (0, 600]"),
+    ("explain_paper.py", ["--locus-points", "10000000", "--no-figures"],
+     "--locus-points: locus_points=10000000 is outside [10, 10000]"),
+])
+def test_script_durations_and_sizes_are_bounded_up_front(script, args, text):
+    r = _cli(script, *args)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert text in r.stderr

@@ -93,7 +93,7 @@ simulator imports neither matplotlib nor the benchmark).
 from .oscillation import Oscillation, detect_oscillation
 from .paper import paper_path_trials, paper_rcm_runs
 from .results import SimulationResult
-from .run import CANONICAL_KEYWORDS, DIVERGENCE_BOUND, simulate
+from .run import CANONICAL_KEYWORDS, DIVERGENCE_BOUND, MAX_STEP, MAX_TICKS, simulate
 
 __all__ = [
     "simulate",
@@ -107,6 +107,8 @@ __all__ = [
     "plot_path",
     "CANONICAL_KEYWORDS",
     "DIVERGENCE_BOUND",
+    "MAX_TICKS",
+    "MAX_STEP",
 ]
 
 # public names defined outside models/ (kept importable from here), loaded on

@@ -9,7 +9,7 @@ import numbers
 
 import numpy as np
 
-from .._checks import check_range, check_time
+from .._checks import MAX_DELAY_TICKS, check_int, check_range, check_time
 from ..params import TASKS, USERS, paper_design
 from ..robot import Robot, whole_multiple
 from ..sensors import Sensor
@@ -19,7 +19,27 @@ from .core import _run_path, _run_rcm
 from .fast import _run_path_frames
 from .results import SimulationResult, _metrics
 
-__all__ = ["simulate", "CANONICAL_KEYWORDS", "DIVERGENCE_BOUND"]
+__all__ = ["simulate", "CANONICAL_KEYWORDS", "DIVERGENCE_BOUND", "MAX_TICKS", "MAX_STEP"]
+
+#: Longest run, in servo ticks: 4.6 h of motion at the paper's 300 Hz,
+#: longer than any session of a cooperative task (the paper's trials take
+#: seconds to a minute).  One member costs 0.2-0.7 ms a tick (measured on 2
+#: cores at load 13: path/human 0.23 ms, the cone 0.66-0.73 ms), so a run at
+#: the limit is at most about an hour; the recorded arrays are ~80 bytes a
+#: record and member.  ``servo_period=1e-9`` (2e10 ticks, 338 GiB),
+#: ``revolutions=1e9`` (20.6 TiB), ``duration=1e300`` and a push so weak
+#: that the path takes 1e300 s (``force=1e-300``) are refused up front,
+#: naming the keyword.
+MAX_TICKS = 5_000_000
+
+#: Largest motion along the reference in one servo tick, ``c F T`` (m on the
+#: path, rad on the cone): a metre a tick leaves the paper's sine path
+#: (tens of millimetres long) in one tick, a radian a tick is a sixth of a
+#: revolution between two encoder readings, so nothing of the fixture is
+#: simulated beyond it; near ``force=1e300`` the closest-point search
+#: overflows (``OverflowError``).  The paper's designs move 27 um (path) and
+#: 3.3 mrad (cone) a tick.
+MAX_STEP = 1.0
 
 #: The canonical keywords shared by every model and command line.
 CANONICAL_KEYWORDS = ("c", "c_tau", "k_d", "force", "servo_period",
@@ -242,7 +262,11 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
                                  positive=False, unit=_UNIT[task]))
     N = sensor.frame_ticks(T)
     L = sensor.latency_frames
-    dh = whole_multiple(hdel, T, name="human_delay", unit_name="servo_period")
+    dh = whole_multiple(hdel, T, name="human_delay", unit_name="servo_period",
+                        maximum=MAX_DELAY_TICKS,
+                        why=", models._checks.MAX_DELAY_TICKS: 0.5 s of delay at a "
+                            "1 kHz servo; longer delays are outside the model's "
+                            "physical range")
     if user == "perfect":
         if np.any(arr["human_gain"] != 0):
             raise ValueError(
@@ -317,6 +341,15 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
     if duration is not None and revolutions is not None:
         raise ValueError("give duration= or revolutions=, not both")
     speed = flat["c"] * flat["force"]  # m/s or rad/s along the reference
+    step = float(np.max(speed)) * T
+    if not step <= MAX_STEP:
+        i = int(np.argmax(speed))
+        raise ValueError(
+            f"force={flat['force'][i]:g} {'N' if task == 'path' else 'N m'} with "
+            f"c={flat['c'][i]:g} moves the tool c F T = {step:.3g} "
+            f"{_UNIT[task]} a servo tick (allowed: at most {MAX_STEP:g} "
+            f"{_UNIT[task]}, models.simulate.MAX_STEP)")
+    max_given = max_duration
     if task == "path":
         nominal = float(np.max(np.abs(geom.arc_length(geom.start, geom.end))
                                / speed))
@@ -337,13 +370,14 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
             n_rev = _REVOLUTIONS_DEFAULT if revolutions is None else \
                 _scalar_time(revolutions, "revolutions", positive=True, unit="")
             run_time = 1.5 * n_rev * 2.0 * math.pi / float(np.min(speed)) + 1.0
-    n_ticks = max(1, int(math.ceil(run_time / T - 1e-9)))
+    ticks = run_time / T
+    if not (math.isfinite(ticks) and ticks <= MAX_TICKS):
+        raise ValueError(_too_long(task, run_time, T, ticks, duration, revolutions,
+                                   max_given, n_rev, speed, arr, base))
+    n_ticks = max(1, int(math.ceil(ticks - 1e-9)))
     if record_stride is None:
         record_stride = N
-    if isinstance(record_stride, (bool, np.bool_)) or \
-            not isinstance(record_stride, (numbers.Integral,)) or record_stride < 1:
-        raise ValueError(f"record_stride={record_stride!r} must be an integer >= 1")
-    record_stride = int(record_stride)
+    record_stride = check_int(record_stride, "record_stride", 1, MAX_TICKS)
 
     # ---- random streams ----------------------------------------------------
     uniq, member_rng = np.unique(flat["seed"], return_inverse=True)
@@ -400,6 +434,38 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
         error_unit="m" if task == "path" else "rad",
         params=params, options=options,
         along=shaped(raw["s"] if task == "path" else raw["azimuth"]))
+
+
+def _too_long(task, run_time, T, ticks, duration, revolutions, max_duration,
+              n_rev, speed, arr, base):
+    """The message of a run longer than :data:`MAX_TICKS`, naming what set it."""
+    limit = (f"(allowed: at most {MAX_TICKS} ticks, models.simulate.MAX_TICKS: "
+             f"{MAX_TICKS * T:.3g} s at servo_period={T:g} s)")
+    n = f"{ticks:.3g}" if math.isfinite(ticks) else "infinitely many"
+    if duration is not None:
+        return f"duration={float(duration):g} s is {n} ticks {limit}"
+    if max_duration is not None:
+        return f"max_duration={float(max_duration):g} s is {n} ticks {limit}"
+    if revolutions is not None:
+        return (f"revolutions={float(revolutions):g} take {run_time:.3g} s at c F = "
+                f"{float(np.min(speed)):.3g} rad/s: {n} ticks {limit}")
+    # the default run time: the path to its end (twice plus 5 s) or the
+    # default revolutions; too long because of a tiny speed or servo period
+    what = "the path to its end point (twice, plus 5 s)" if task == "path" \
+        else f"{n_rev:g} revolutions"
+    slow = float(np.min(speed))
+    if math.isfinite(run_time) and run_time / base["servo_period"] <= MAX_TICKS:
+        return f"servo_period={T:g} s: {what} takes {run_time:.3g} s, {n} ticks {limit}"
+    # at the paper's servo period too: the speed c F is too low
+
+    def below(k):
+        return math.log(float(np.min(arr[k])) / float(base[k]))
+
+    key = min(("force", "c"), key=below)
+    unit = "m/s" if task == "path" else "rad/s"
+    return (f"{key}={float(np.min(arr[key])):g}: at c F = {slow:.3g} {unit} {what} "
+            f"takes {run_time:.3g} s, {n} ticks {limit}; give duration= or a "
+            f"larger {key}")
 
 
 def _progress(progress, total):
