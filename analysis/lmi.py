@@ -1119,18 +1119,23 @@ def _design_keywords(task, user, params):
     return kw
 
 
-def _check_box(box, params):
-    """Validated box: dict name -> (lo, hi) of floats."""
-    from models._checks import check_range
-
-    if not isinstance(box, dict):
-        raise ValueError(f"box={box!r} must be a dict name -> (lo, hi)")
+def _require_box(box):
+    """A ValueError for an empty box (nothing varies: nothing to certify)."""
     if not box:
         raise ValueError(
             f"box={{}} is empty: give at least one parameter range, name -> "
             f"(lo, hi), name one of {BOX_PARAMETERS} (for a fixed plant use "
             f"common_lyapunov on its matrix, or analysis.stable_kd_intervals)"
         )
+
+
+def _check_box(box, params):
+    """Validated box: dict name -> (lo, hi) of floats (may be empty: the
+    public entry points call :func:`_require_box`)."""
+    from models._checks import check_range
+
+    if not isinstance(box, dict):
+        raise ValueError(f"box={box!r} must be a dict name -> (lo, hi)")
     out = {}
     for name, rng in box.items():
         if name not in BOX_PARAMETERS:
@@ -1212,6 +1217,7 @@ def plant_polytope(task, user, *, k_d, box, rtol=1e-8, balance=False,
     """
     box = _check_box(box, params)
     kw = _design_keywords(task, user, params)
+    _require_box(box)
     for name in box:
         kw.pop(name, None)
     from symbolic import plant_arrays
@@ -1345,6 +1351,8 @@ def certify_box(task, user, *, k_d, box, formulation="common",
     solve = _solver_for(formulation)
     _check_time_variation(time_variation)
     kw = _design_keywords(task, user, params)
+    _check_box(box, params)
+    _require_box(box)
     if time_variation == "tick":
         from .tickwise import periodic_lyapunov, tick_family
 
@@ -1559,6 +1567,7 @@ def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
     for name in box:
         kw.pop(name, None)
     if k_d_range is None:
+        _require_box(box)
         bound = _frozen_bound(task, user, box, kw)
     else:
         try:
@@ -1569,6 +1578,7 @@ def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
         if len(bound) != 2 or not (0.0 <= bound[0] < bound[1] <= 1.0):
             raise ValueError(
                 f"k_d_range={k_d_range!r} must satisfy 0 <= lo < hi <= 1")
+    _require_box(box)
     lo, hi = bound
 
     def certify(k_d):
