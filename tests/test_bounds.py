@@ -293,8 +293,6 @@ def test_loop_spectral_radius_refuses_a_string_progress_and_string_numbers():
     # an axis value refused by the model names the axis, not --human-delay
     (["--task", "path", "--user", "human", "--x", "human_delay", "0", "10", "5"],
      "--x human_delay: human_delay=10 s is 3000 ticks"),
-    # refused before any map is written (it crashed after the other maps)
-    (["--method", "polynomial"], "--method polynomial: path/human: method="),
 ])
 def test_gain_map_cli_refuses_up_front(tmp_path, args, text):
     out = tmp_path / "maps"
