@@ -499,7 +499,8 @@ def margins(task, user, *, python_control="auto", **params):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", StabilityWarning)
         sset = stable_kd_intervals(task, user, **rest)
-    piece = sset.piece(k_d)
+    # a set the spot check could not certify verifies nothing (verified False)
+    piece = sset.piece(k_d) if sset.certified else None
     checks = {}
     ctrl = {}
     if piece is not None and not stable and rho <= 1.0 + 1e-12:

@@ -505,6 +505,30 @@ def _closed_ends(param, pieces, searched, rho_at):
     return tuple(out)
 
 
+def _spot_check(param, pieces, rho_at):
+    """Defence in depth for the D-decomposition: the spectral radius at seven
+    interior points of every piece (a crossing the pencil missed would leave
+    an unstable stretch inside a piece).  Returns ``(value, rho)`` of the
+    first failure, or None."""
+    t = np.array([0.02, 0.1, 0.25, 0.5, 0.75, 0.9, 0.98])
+    pts = []
+    for a, b in pieces:
+        if math.isinf(b):
+            base = max(abs(a), 1.0)
+            pts.append(a + base * np.array([0.1, 1.0, 10.0, 1e3, 1e6]))
+        elif b > a:
+            pts.append(a + (b - a) * t)
+    if not pts:
+        return None
+    x = np.concatenate(pts)
+    x = x[[_admissible(param, v) for v in x]]
+    if x.size == 0:
+        return None
+    rho = np.asarray(rho_at(x))
+    bad = np.nonzero(rho > 1.0 + 1e-12)[0]  # clearly unstable, not rounding
+    return None if bad.size == 0 else (float(x[bad[0]]), float(rho[bad[0]]))
+
+
 def _default_search_hi(lo, nominal):
     """Upper end of the searched range of the grid fallback on ``(lo, inf)``."""
     return lo + 100.0 * max(abs(nominal), 1e-300)
@@ -634,13 +658,20 @@ def _continuous(param, task, user, design, nominal, bounds, grid_size, stackleve
                 f"{param}: a D-decomposition boundary and the brentq root of "
                 f"spectral radius - 1 differ by {confirm:.3g} (tolerance "
                 f"{_TOL:g})", StabilityWarning, stacklevel=stacklevel + 1)
+        missed = _spot_check(param, pieces, rho_at)
+        note = ("exact: every unit-circle crossing in the range (D-decomposition), "
+                "each piece confirmed by eigenvalues")
+        if missed is not None:
+            note = (f"NOT certified: the spectral radius is {missed[1]:.6g} at "
+                    f"{param} = {missed[0]:.10g} inside a piece (a crossing the "
+                    f"pencil missed)")
+            warnings.warn(f"{param}: {note}", StabilityWarning, stacklevel=stacklevel + 1)
         return StableSet(parameter=param, intervals=tuple(pieces),
                          method="d-decomposition", tolerance=_TOL,
                          crossings=crossings, bounds=bounds, dt=dt, design=meta,
                          confirm_max_diff=confirm,
                          closed=_closed_ends(param, pieces, bounds, rho_at),
-                         note="exact: every unit-circle crossing in the range "
-                              "(D-decomposition), each piece confirmed by eigenvalues")
+                         certified=missed is None, note=note)
     from . import _paramscan
 
     fam = _paramscan._closed_form(task, user, design, param)

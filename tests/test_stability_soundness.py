@@ -322,3 +322,16 @@ def test_gain_map_cone_force_axis_repeats_the_period():
             inside |= (m.y > lo) & (m.y < hi)
         np.testing.assert_array_equal(inside, m.stable[:, j])
         assert max(hi for _, hi in pieces) > 700.0
+
+
+def test_d_decomposition_spot_check_flags_a_missed_crossing(monkeypatch):
+    # defence in depth: if the pencil missed a crossing, a piece would hold an
+    # unstable stretch; the spot check (eigenvalues at interior points) must
+    # then mark the set NOT certified.  Simulated by a piece that runs past
+    # path/human's boundary 0.1934 (radius 1.97 at k_d = 0.5).
+    import analysis.stability as st
+
+    monkeypatch.setattr(st, "_pieces_from_breaks", lambda *a, **k: [(0.0, 0.6)])
+    with pytest.warns(StabilityWarning, match="NOT certified"):
+        res = st.stable_intervals("k_d", "path", "human")
+    assert not res.certified and "missed" in res.note
