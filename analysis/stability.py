@@ -453,11 +453,13 @@ def _d_decomposition(task, user, design, param, nominal, bounds, rho_at):
         # a crossing at the range end is the end itself; only the rounding of
         # gains[0] + gam (0 for k_d, whose reference gain is 0) is snapped,
         # never a small crossing of a large loop gain (k_d* ~ 5e-13 at 1e12 N)
-        snap = 64 * np.finfo(float).eps * abs(float(gains[0]))
+        eps64 = 64 * np.finfo(float).eps
+        snap_lo = eps64 * max(abs(float(gains[0])), abs(lo))
+        snap_hi = eps64 * max(abs(float(gains[0])), abs(hi)) if math.isfinite(hi) else 0.0
         cross = [(float(x), float(wi), complex(zi))
                  for x, wi, zi in zip(vals, w, z)
-                 if np.isfinite(x) and lo + snap < x
-                 and (x < hi - snap * max(1.0, abs(hi)) if math.isfinite(hi) else True)]
+                 if np.isfinite(x) and lo + snap_lo < x
+                 and (x < hi - snap_hi if math.isfinite(hi) else True)]
     breaks = [c[0] for c in cross]
     pieces = _pieces_from_breaks(breaks, lo, hi, rho_at, scale=scale)
     # locate every finite boundary independently (brentq on rho - 1)

@@ -335,3 +335,18 @@ def test_d_decomposition_spot_check_flags_a_missed_crossing(monkeypatch):
     with pytest.warns(StabilityWarning, match="NOT certified"):
         res = st.stable_intervals("k_d", "path", "human")
     assert not res.certified and "missed" in res.note
+
+
+def test_c_tau_scan_has_no_degenerate_piece_at_its_end():
+    # the crossing at c_tau = 1 - 1e-16 (a = 0, the open-loop integrator) is
+    # the range end, not a break: one piece (c_tau*, 1), no (1, 1); reference:
+    # T a (1 - c_tau)/(1 - 0.3) at the cubic's T a* (lifted path, perfect user)
+    d = paper_design("path", "perfect")
+    res = stable_intervals("c_tau", "path", "perfect", k_d=0.3)
+    g = 0.3 / 0.7
+    kd_star = _path_perfect_kd_star(2.0)
+    Ta_star = (kd_star / (1 - kd_star)) * d["servo_period"] * d["c"] * 0.7 * 2.0 * d["error_scale"]
+    c_tau_star = 1.0 - Ta_star / (d["servo_period"] * d["c"] * 2.0 * d["error_scale"] * g)
+    assert len(res.intervals) == 1
+    lo, hi = res.intervals[0]
+    assert hi == 1.0 and lo == pytest.approx(c_tau_star, rel=1e-9)
