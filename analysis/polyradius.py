@@ -11,8 +11,8 @@ The two routes of :func:`analysis.spectral.loop_spectral_radius`'s
 * any other batch: the **all-roots route** (certified Newton on every root
   from exact roots on a coarse sub-grid).
 
-Cells that do not certify fall back to companion eigenvalues and are
-counted.
+Cells that do not certify fall back to eigenvalues (the caller's
+``fallback``, by default companion eigenvalues) and are counted.
 """
 
 from __future__ import annotations
@@ -71,6 +71,16 @@ _DOM_CHUNK = 8192
 #: Newton steps every cell takes before the first check; cells not yet
 #: certified take up to ``_NEWTON_MAX_ITER`` in all.
 _DOM_NEWTON = 2
+
+#: The same above core degree ``_DOM_MAX_DEGREE``: the inclusion radius
+#: ``nd |p/p'|`` asks for a smaller Newton step (measured on the 47-state
+#: path/human map: after 2 steps 85% of the cells were not yet accepted,
+#: after 4 under 1%).
+_DOM_NEWTON_HIGH = 4
+
+
+def _first_steps(nd):
+    return _DOM_NEWTON if nd <= _DOM_MAX_DEGREE else _DOM_NEWTON_HIGH
 
 #: Candidate separating radii, as fractions of the way from the largest
 #: non-dominant root modulus to the dominant one (see _certify_intervals).
@@ -311,7 +321,7 @@ def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
             j = np.zeros(m, dtype=np.int64)
             w = np.zeros(m)
         z = tab["zl"].take(j) + w * tab["dz"].take(j)
-        z, rho, e = _newton_dominant(z, cs, fam, _DOM_NEWTON)
+        z, rho, e = _newton_dominant(z, cs, fam, _first_steps(fam["nd"]))
         ok = _interval_ok(cs, b, z, rho, e, j, fam, tab, tol)
     return rho, ok, z, e, j
 
@@ -358,8 +368,8 @@ def _dominant_rescue(cs, b, z, e, j, fam, tab, tol=_RHO_TOL):
         if slow.size:
             e = e.copy()
             csl = [c if isinstance(c, float) else c[slow] for c in cs]
-            zs, rho[slow], e[slow] = _newton_dominant(z[slow], csl, fam,
-                                                      _NEWTON_MAX_ITER - _DOM_NEWTON)
+            zs, rho[slow], e[slow] = _newton_dominant(
+                z[slow], csl, fam, _NEWTON_MAX_ITER - _first_steps(fam["nd"]))
             z = z.copy()
             z[slow] = zs
             ok[slow] = _interval_ok(csl, b[slow], zs, rho[slow], e[slow], j[slow], fam,
@@ -513,7 +523,20 @@ def _pivot_stats(stats, col, chunk):
     return row_min, row_max, minpos
 
 
-def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel=None):
+def _finish(rho, shape, fb, fallback):
+    """``(rho, n_fallback)``: the cells in ``fb`` (lists of flat positions,
+    companion eigenvalues so far) recomputed by ``fallback(positions)`` when
+    given (the eigenvalues of the model's own matrices: companion matrices of
+    badly scaled coefficients, such as the long human delay lines' 1e-30,
+    lose digits)."""
+    pos = np.concatenate(fb) if fb else np.zeros(0, dtype=np.int64)
+    if pos.size and fallback is not None:
+        rho[pos] = fallback(pos)
+    return rho.reshape(shape), int(pos.size)
+
+
+def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel=None,
+                            fallback=None):
     """Worker of :func:`_radius_polynomial` on any batch of polynomials.
 
     ``compute(ix)`` returns the monic coefficients (highest power first,
@@ -521,7 +544,9 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
     into the flattened ``shape``); it is called chunk by chunk.
     ``coef_rel()``, if given, returns a bound on the relative error of every
     coefficient computed so far (called after the first pass); it widens
-    every certificate's rounding allowance.
+    every certificate's rounding allowance.  ``fallback(positions)``, if
+    given, returns the spectral radius of the cells at those flat positions
+    that no certificate decided (default: companion eigenvalues).
     """
     size = int(np.prod(shape))
     slices = _slices(size, chunk_cells)
@@ -565,12 +590,12 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
                               for c in (cache if cache is not None else [first])):
         if nd > _DOM_MAX_DEGREE:
             const = stats["min"][cols] == stats["max"][cols]
-            rho, nfb = _radius_nodes(compute, shape, chunks(), nd, cols, exps,
-                                     chunk_cells, progress, crel, const)
-            return rho, nfb, "nodes"
-        rho, nfb = _radius_allroots(compute, shape, chunks(), nd, cols, exps,
-                                    chunk_cells, progress, crel)
-        return rho, nfb, "all roots"
+            rho, fb = _radius_nodes(compute, shape, chunks(), nd, cols, exps,
+                                    chunk_cells, progress, crel, const)
+            return (*_finish(rho, shape, fb, fallback), "nodes")
+        rho, fb = _radius_allroots(compute, shape, chunks(), nd, cols, exps,
+                                   chunk_cells, progress, crel)
+        return (*_finish(rho, shape, fb, fallback), "all roots")
     tab = _dominant_table(fam)
     rho = np.empty(size)
     pending = []  # (positions, coefficient rows, z, j) of cells not yet accepted
@@ -588,7 +613,7 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
                                 j[bad]))
         if progress is not None:
             progress(sl.stop - sl.start)
-    n_fallback = 0
+    fb = []
     if pending:
         pos, cv_all, z_all, e_all, j_all = (np.concatenate(a) for a in zip(*pending))
         for sub in _slices(pos.size, _DOM_CHUNK):
@@ -598,10 +623,10 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
             r, ok = _dominant_rescue(cs, b, z_all[sub], e_all[sub], j_all[sub], fam, tab)
             bad = ~ok
             if bad.any():
-                n_fallback += int(bad.sum())
+                fb.append(pos[sub][bad])
                 r[bad] = np.max(np.abs(_companion_roots(cv[bad], cols, nd)), axis=1)
             rho[pos[sub]] = r
-    return rho.reshape(shape), n_fallback, "dominant"
+    return (*_finish(rho, shape, fb, fallback), "dominant")
 
 
 def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
@@ -631,7 +656,7 @@ def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progre
         croots[sl] = _companion_roots(co[:, cols], cols, nd)
         csep[sl] = _min_separation(croots[sl])
     chunk = max(1, min(chunk_cells, _ROOT_BYTES // (16 * nd)))
-    n_fallback = 0
+    fb = []
     for osl, co_all in chunks:
         for isl in _slices(osl.stop - osl.start, chunk):
             sl = slice(osl.start + isl.start, osl.start + isl.stop)
@@ -647,12 +672,12 @@ def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progre
             r, ok = _certified_radius(cvals, exps, nd, croots[ci], csep[ci], crel=crel)
             bad = ~ok
             if np.any(bad):
-                n_fallback += int(bad.sum())
+                fb.append(sl.start + np.flatnonzero(bad))
                 r[bad] = np.max(np.abs(_companion_roots(cvals[bad], cols, nd)), axis=1)
             rho[sl] = r
         if progress is not None:
             progress(osl.stop - osl.start)
-    return rho.reshape(shape), n_fallback
+    return rho, fb
 
 
 def _coarse_nodes(shape, s):
@@ -771,7 +796,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     fam = dict(exps=exps, nd=nd, crel=crel)
     g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
     tol = _RHO_TOL
-    n_fallback = 0
+    fb = []
 
     def accept(cs, ci, z, r, e):
         R = Rn[ci]
@@ -793,13 +818,13 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                   for c in range(cols.size)]
             ci = nearest(sl.start, sl.stop)
             with np.errstate(all="ignore"):
-                z, r, e = _newton_dominant(zn[ci], cs, fam, _DOM_NEWTON)
+                z, r, e = _newton_dominant(zn[ci], cs, fam, _first_steps(nd))
                 ok = accept(cs, ci, z, r, e)
                 bad = np.flatnonzero(~ok)
                 if bad.size:  # more Newton steps, then the check again
                     csb = [c if isinstance(c, float) else c[bad] for c in cs]
                     zb, rb, eb = _newton_dominant(z[bad], csb, fam,
-                                                  _NEWTON_MAX_ITER - _DOM_NEWTON)
+                                                  _NEWTON_MAX_ITER - _first_steps(nd))
                     okb = accept(csb, ci[bad], zb, rb, eb)
                     r[bad] = rb
                     ok[bad] = okb
@@ -812,9 +837,9 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                 r[bad] = rb
                 bad = bad[~okb]
             if bad.size:
-                n_fallback += int(bad.size)
+                fb.append(sl.start + bad)
                 r[bad] = np.max(np.abs(_companion_roots(cv[bad], cols, nd)), axis=1)
             rho[sl] = r
         if progress is not None:
             progress(osl.stop - osl.start)
-    return rho.reshape(shape), n_fallback
+    return rho, fb

@@ -31,14 +31,19 @@ python-control object per cell, by one of two methods
       47-state human delay lines) the argument principle on the circle
       (FFT samples with a Lipschitz bound between them,
       :func:`analysis.polystab._circle_count`);
-    * other groups (two parameters moving two coefficients): **all-roots
-      route**, every root polished by Newton's method from exact roots on a
-      coarse sub-grid (every 8th cell along each axis) and certified by
-      disjoint inclusion discs.
+    * other groups (two parameters moving two coefficients): up to core
+      degree 16 the **all-roots route**, every root polished by Newton's
+      method from exact roots on a coarse sub-grid (every 8th cell along each
+      axis) and certified by disjoint inclusion discs; above it the
+      **nodes route**: Newton on the dominant root from the nearest coarse
+      node, certified by Rouche's theorem against the node's polynomial on a
+      separating circle (then the all-roots certificate).
 
     Cells that do not certify (at a double dominant root, or exactly at a
-    switch between two roots of equal modulus) fall back to companion
-    eigenvalues, counted in ``GainMap.method``.  Tested against
+    switch between two roots of equal modulus) fall back to the eigenvalues
+    of their closed-loop matrices (:func:`symbolic.plant_arrays`, as
+    ``"eigvals"``; companion matrices of the long delay lines' badly scaled
+    coefficients lose digits), counted in ``GainMap.method``.  Tested against
     ``"eigvals"`` and 40-digit roots.  The certificates take the closed
     form's own rounding bound into their allowance; a group whose
     coefficients cancel to near zero (bound above ``1e-12``) takes eigvals.
@@ -181,8 +186,17 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
         m = len(range(*ix.indices(size))) if isinstance(ix, slice) else np.size(ix)
         return np.broadcast_to(co, (m, co.shape[-1]))  # all-scalar groups: one row
 
+    def fallback(pos):  # eigenvalues of the stacked closed-loop matrices
+        out = np.empty(pos.size)
+        for sl in _slices(pos.size, 4096):
+            sub = {k: (v if v.ndim == 0 else v[pos[sl]]) for k, v in flat.items()}
+            A = np.asarray(_plant_arrays(task, user, **timing, **sub).A)
+            out[sl] = np.broadcast_to(_radius_of_stack(A.reshape(-1, *A.shape[-2:])),
+                                      (sl.stop - sl.start,))
+        return out
+
     return _radius_of_coefficients(compute, shape, chunk_cells, progress,
-                                   coef_rel=lambda: worst[0])
+                                   coef_rel=lambda: worst[0], fallback=fallback)
 
 
 def _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress):
@@ -240,7 +254,7 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
                "zero": "all roots at z = 0"}[route]
         note = (f"{how} of the closed-form characteristic polynomial "
                 f"(tolerance {_RHO_TOL:g} max(1, rho)); {nfb} points fell back to "
-                f"companion eigenvalues")
+                f"eigenvalues of the closed-loop matrices")
         return rho, step, note, nfb
     rho = _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress)
     note = "batched numpy.linalg.eigvals of the stacked closed-loop A"

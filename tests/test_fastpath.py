@@ -208,3 +208,29 @@ def test_two_parameter_human_map_equals_eigvals(task):
     m = _compare(task, "human", ("human_gain", 0.1 * K0, 3.0 * K0, 17),
                  ("k_d", 0.0, 0.3 if task == "path" else 0.9, 19))
     assert "coarse nodes" in m.method, m.method
+
+
+def test_undecided_cells_take_the_closed_loop_eigenvalues(monkeypatch):
+    # a path/human operator (a Monte Carlo sample) whose companion-matrix
+    # eigenvalues are off by 1.2e-6 (coefficients down to 1e-30; reference:
+    # mpmath roots at 50 digits, 0.645576292269804): with every certificate
+    # refused, the cell falls back to the eigenvalues of plant_arrays' A
+    from analysis.spectral import _spectral_radius
+
+    g, d, f = 194.8554276418973, 0.23, 2.6316077403201987
+    ref = 0.64557629226980444619
+    G, F = np.full((2, 2), g), np.full((2, 2), f)
+    r, *_ = _spectral_radius("path", "human", method="auto", human_gain=G, force=F,
+                             human_delay=d)
+    assert np.all(np.abs(r - ref) < 1e-12)  # certified
+    monkeypatch.setattr(polystab, "_circle_count",
+                        lambda a, dev, K: (np.zeros(a.shape[0], int),
+                                           np.zeros(a.shape[0], bool)))
+    monkeypatch.setattr(polyradius, "_circle_count", polystab._circle_count)
+    monkeypatch.setattr(polyradius, "_certified_radius",
+                        lambda cv, *a, **k: (np.zeros(cv.shape[0]),
+                                             np.zeros(cv.shape[0], bool)))
+    r, _, note, nfb = _spectral_radius("path", "human", method="auto", human_gain=G,
+                                       force=F, human_delay=d)
+    assert nfb == 4 and "fell back to eigenvalues of the closed-loop matrices" in note
+    assert np.all(np.abs(r - ref) < 1e-12)
