@@ -778,7 +778,10 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     """
     size = int(np.prod(shape))
     rho = np.empty(size)
-    cflat, cshape, nearest = _coarse_nodes(shape, _COARSE_STRIDE)
+    # small batches (a Monte Carlo delay group): denser nodes, since an
+    # undecided cell costs more than a node
+    stride = max(2, min(_COARSE_STRIDE, int(math.sqrt(max(size, 1)) / 6)))
+    cflat, cshape, nearest = _coarse_nodes(shape, stride)
     nn = cflat.size
     cvn = np.empty((nn, cols.size))
     zn = np.empty(nn, dtype=complex)

@@ -426,25 +426,37 @@ def _wilson(k, n):
     return (float(ci.low), float(ci.high))
 
 
-def _mc_linear_chunk(args):
-    """Worker: spectral radius of one chunk of sampled operators.
+#: Operators per canonical batch of the linear Monte Carlo part.
+_MC_LINEAR_BATCH = 8192
 
-    Grouped by delay (it fixes the model structure), each group batched;
-    eigenvalues point by point, so the result does not depend on the chunk.
+
+def _mc_linear_batch(args):
+    """Worker: spectral radius of one canonical batch of operators (one delay).
+
+    The operators are laid out as a pseudo-grid (sorted by gain into
+    ``~sqrt(m)`` rows, each row sorted by force) so that neighbours are
+    close in parameter space, and evaluated by
+    :func:`analysis.spectral.loop_spectral_radius` (``method="auto"``: the
+    certified dominant root of the closed-form polynomial, Newton from the
+    pseudo-grid's coarse nodes; undecided operators take the eigenvalues of
+    their closed-loop matrices).  The warm starts couple the members of a
+    batch at the 1e-9 level, so the batches are formed canonically.
     """
     from analysis.spectral import loop_spectral_radius
 
-    task, fixed, gain, delay, force = args
-    rho = np.empty(gain.size)
-    step = np.empty(gain.size)
-    for d in np.unique(delay):
-        sel = delay == d
-        r, dt = loop_spectral_radius(task, "human", method="eigvals",
-                                     human_gain=gain[sel], force=force[sel],
-                                     human_delay=float(d), **fixed)
-        rho[sel] = r
-        step[sel] = dt
-    return rho, step
+    task, fixed, d, gain, force = args
+    m = gain.size
+    rows = max(1, int(round(math.sqrt(m))))
+    width = -(-m // rows)
+    order = np.argsort(gain, kind="stable")
+    pad = np.concatenate([order, np.repeat(order[-1:], rows * width - m)])
+    pad = pad.reshape(rows, width)
+    grid = np.take_along_axis(pad, np.argsort(force[pad], axis=1, kind="stable"), axis=1)
+    r, dt = loop_spectral_radius(task, "human", method="auto", human_gain=gain[grid],
+                                 force=force[grid], human_delay=float(d), **fixed)
+    rho = np.empty(m)
+    rho[grid.ravel()] = np.asarray(r).ravel()
+    return rho, dt
 
 
 def _mc_sim_batch(args):
@@ -460,10 +472,14 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
     """Stable fraction of a Monte Carlo population of human operators.
 
     Samples ``n`` operators (gain, delay, force) from ``population`` with
-    ``numpy.random.default_rng(seed)`` in this process, cuts them into chunks
-    of ``chunk``, and evaluates the linearised closed loop of each (batched
-    eigenvalues of :func:`symbolic.plant_arrays`, grouped by delay) on
-    ``executor``.  The result is identical for any executor and chunk size.
+    ``numpy.random.default_rng(seed)`` in this process, groups them by delay
+    (it fixes the model structure) into canonical batches (index order, at
+    most ``_MC_LINEAR_BATCH`` = 8192 each) and evaluates the linearised closed
+    loop of each on ``executor``: the spectral radius certified to ``1e-9
+    max(1, rho)`` on the closed-form characteristic polynomial
+    (:func:`analysis.spectral.loop_spectral_radius`, ``method="auto"``;
+    operators it cannot decide by the eigenvalues of their closed-loop
+    matrices).  The result is identical for any executor and chunk size.
 
     Parameters
     ----------
@@ -476,7 +492,9 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
         ``concurrent.futures``-style executor (see :func:`map_chunks`);
         default a local process pool.
     chunk : int, optional
-        Operators per task submitted to the executor.
+        Validated (>= 1) and otherwise unused: the linear batches are
+        canonical (by delay, see above), the simulations' are ``sim_batch``;
+        kept so that existing calls run unchanged.
     k_d : float, optional
         Fixture gain; default the paper's cooperative 0.08.
     population : HumanPopulation, optional
@@ -547,10 +565,18 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
     for key in ("human_gain", "human_delay", "force", "seed", "progress"):
         if key in sim_options:
             raise TypeError(f"sim_options may not set {key!r}")
-    chunks = [(task, design, samples["human_gain"][sl], samples["human_delay"][sl],
-               samples["force"][sl]) for sl in chunk_slices(n, chunk)]
-    results = map_chunks(_mc_linear_chunk, chunks, executor=executor,
-                         max_workers=max_workers)
+    # the linear part in canonical batches: by delay, then in index order
+    # (at most _MC_LINEAR_BATCH each), independent of chunk and executor
+    lin_jobs, lin_where = [], []
+    for d in np.unique(samples["human_delay"]):
+        idx = np.flatnonzero(samples["human_delay"] == d)
+        for sl in chunk_slices(idx.size, _MC_LINEAR_BATCH):
+            sel = idx[sl]
+            lin_jobs.append((task, design, float(d), samples["human_gain"][sel],
+                             samples["force"][sel]))
+            lin_where.append(sel)
+    lin = map_chunks(_mc_linear_batch, lin_jobs, executor=executor,
+                     max_workers=max_workers)
     simulation = None
     if simulate:
         sim_batch = _positive_int(sim_batch, "sim_batch")
@@ -569,8 +595,11 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
         for sel, res in zip(where, sims):
             for k, v in res.items():
                 simulation[k][sel] = v
-    rho = np.concatenate([r for r, _ in results])
-    step = np.concatenate([s for _, s in results])
+    rho = np.empty(n)
+    step = np.empty(n)
+    for sel, (r, dt) in zip(lin_where, lin):
+        rho[sel] = r
+        step[sel] = dt
     stable = rho < 1.0
     k = int(stable.sum())
     return MonteCarloResult(
@@ -578,8 +607,11 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
         samples=samples, spectral_radius=rho, stable=stable,
         convergence_time_s=convergence_time(rho, step), stable_fraction=k / n,
         stable_fraction_ci95=_wilson(k, n), fixed=design,
-        method="spectral radius of the linearised (lifted) closed loop by batched "
-               "numpy.linalg.eigvals of symbolic.plant_arrays, grouped by delay"
+        method="spectral radius of the linearised (lifted) closed loop: certified "
+               "dominant root of the closed-form characteristic polynomial "
+               "(analysis.spectral, tolerance 1e-9 max(1, rho); undecided operators "
+               "by eigenvalues of their closed-loop matrices), canonical batches by "
+               "delay"
                + ("; simulations by models.simulate.simulate, batched per chunk and "
                   "delay, one seed per operator" if simulate else ""),
         simulation=simulation,
