@@ -1319,10 +1319,12 @@ def certify_box(task, user, *, k_d, box, formulation="common",
     time_variation : {"tick", "frame"}, optional
         ``"tick"`` (default): the parameters may change at every servo tick,
         the cone's rotation factor over every force history
-        (:mod:`analysis.tickwise`).  ``"frame"``: the lifted model, which
+        (:mod:`analysis.tickwise`; ``N`` times the SDP variables of the
+        lifted model, see its "Cost" section: too slow for the 47-state
+        operator delay line).  ``"frame"``: the lifted model, which
         assumes them constant within each sensor frame and (cone) the force
         constant from sample to application; the result's ``assumption``
-        says so.
+        and ``claim`` say so.
     **params
         Other plant keywords (default :func:`models.params.paper_design`).
 

@@ -70,6 +70,17 @@ same order, and a point is only accepted after the numpy check of
 negative definite beyond the rounding allowance of
 :func:`analysis.lmi.check_lyapunov`.
 
+Cost
+----
+The SDP has one ``P`` per tick of the frame (``N`` times the variables of
+the lifted model) and ``N`` times its LMIs.  Small models solve in well
+under a second (the path with the perfect user, ``N = 10``, 3 and 5
+states; the cone, ``N = 1``).  For the operator's 47-state delay line
+(path/human, ``N = 10``) one solve did not finish in 17 minutes on the
+2-core development machine under load 7-13, against 40 s for the lifted
+model: ``time_variation="frame"`` in :func:`analysis.lmi.certify_box` is the
+quick answer there, and its result states the assumption it adds.
+
 Examples
 --------
 >>> fam = tick_family("path", "perfect", k_d=0.05, box={"force": (1.0, 4.0)})

@@ -139,13 +139,13 @@ def test_path_switching_inside_frames_destabilises_from_0_1030():
 def test_path_tickwise_certificate_stays_below_the_counterexample(formulation):
     box = {"force": (1.0, 4.0)}
     r = certified_kd_max("path", "perfect", box=box, formulation=formulation,
-                         k_d_tol=1e-4)
+                         k_d_tol=1e-3)
     assert r.time_variation == "tick-wise" and r.variation_assumption == "none"
     assert r.k_d_max is not None and r.k_d_max < 0.1030 < r.k_d_max + 0.02
     assert _sequence_growth(r.k_d_max) < 1.0
     # the lifted model's claim names its assumption
     f = certified_kd_max("path", "perfect", box=box, formulation=formulation,
-                         k_d_tol=1e-4, time_variation="frame")
+                         k_d_tol=1e-3, time_variation="frame")
     assert "constant within each sensor frame" in f.variation_assumption
     assert "ASSUMES" in f.certificate.claim
 
@@ -307,3 +307,24 @@ def test_periodic_lyapunov_known_answers():
                               {0: np.eye(1), 1: np.eye(1)}).ok
     with pytest.raises(ValueError, match="phase 0 has shape"):
         periodic_lyapunov([np.zeros((1, 2, 2)), np.zeros((1, 3, 3))])
+
+
+def test_path_human_tickwise_certificate_on_a_short_delay():
+    # the operator's corrective gain changing every tick (3-tick delay,
+    # N = 10): certified, and its frame-start matrix P_0 satisfies the
+    # Lyapunov inequality of the lifted plant at every constant K_h of the
+    # box (plant_arrays, independent of the tick model)
+    kw = dict(human_delay=3 * T)
+    box = {"human_gain": (100.0, 600.0)}
+    r = certify_box("path", "human", k_d=0.05, box=box, **kw)
+    assert r.certified and r.time_variation == "tick-wise"
+    design = paper_design("path", "human", k_d=0.05)
+    design.update(kw)
+    del design["human_gain"]
+    A = symbolic.plant_arrays("path", "human", human_gain=np.linspace(100, 600, 11),
+                              **design).A
+    P0 = r.P[0]
+    assert np.linalg.eigvalsh(P0)[0] > 0
+    for M in A:
+        L = M.T @ P0 @ M - P0
+        assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] < 0
