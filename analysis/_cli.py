@@ -246,6 +246,18 @@ def _end_bars():
             bar.close()
 
 
+def _signal_in_chain(exc):
+    """The KeyboardInterrupt or Terminated that ``exc`` is or was raised
+    during (its ``__cause__`` / ``__context__`` chain), or None."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, (KeyboardInterrupt, Terminated)):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def run_main(main, prog=None):
     """Run ``main()`` for ``sys.exit``: signals become one line and an exit code.
 
@@ -259,20 +271,25 @@ def run_main(main, prog=None):
     try:
         with handle_signals():
             return main()
-    except KeyboardInterrupt:
-        _end_bars()
-        sys.stderr.write(f"{prog}: interrupted (SIGINT); exit 130\n")
-        return 130
-    except Terminated as exc:
-        _end_bars()
-        sys.stderr.write(f"{prog}: terminated (signal {exc.signum}); "
-                         f"exit {128 + exc.signum}\n")
-        return 128 + exc.signum
     except BrokenPipeError:
         with contextlib.suppress(OSError):
             fd = os.open(os.devnull, os.O_WRONLY)
             os.dup2(fd, sys.stdout.fileno())
         return 141
+    except BaseException as exc:
+        # a signal can also arrive inside an import done on first use (a
+        # C extension's initialisation then fails with an ImportError whose
+        # context is the KeyboardInterrupt): the signal is what happened
+        sig = None if isinstance(exc, SystemExit) else _signal_in_chain(exc)
+        if sig is None:
+            raise
+        _end_bars()
+        if isinstance(sig, KeyboardInterrupt):
+            sys.stderr.write(f"{prog}: interrupted (SIGINT); exit 130\n")
+            return 130
+        sys.stderr.write(f"{prog}: terminated (signal {sig.signum}); "
+                         f"exit {128 + sig.signum}\n")
+        return 128 + sig.signum
 
 
 # ----------------------------------------------------------------- progress

@@ -234,3 +234,42 @@ def test_stable_kd_says_when_no_k_d_is_stable(capsys):
     assert "NO STABLE k_d" in out and "UNSTABLE" in out
     m = margins("rcm", "human", arm_mass=0.554, arm_damping=6.45, arm_stiffness=135.0)
     assert not m.stable and f"{m.spectral_radius:.6f}" in out
+
+
+def test_run_main_reads_a_signal_inside_a_failed_import(capsys):
+    # Ctrl-C inside an import done on first use: CPython reports the C
+    # extension's failed initialisation as an ImportError whose context is
+    # the KeyboardInterrupt (seen with scipy.optimize's highspy); it is an
+    # interrupt, not a traceback
+    from analysis._cli import run_main
+    from analysis.io import Terminated
+
+    def interrupted_import():
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise ImportError("initialization failed")
+
+    assert run_main(interrupted_import, "x.py") == 130
+    assert capsys.readouterr().err == "x.py: interrupted (SIGINT); exit 130\n"
+
+    def terminated_import():
+        try:
+            raise Terminated(15)
+        except Terminated as exc:
+            raise ImportError("initialization failed") from exc
+
+    assert run_main(terminated_import, "x.py") == 143
+    assert "terminated (signal 15); exit 143" in capsys.readouterr().err
+
+    def plain_error():
+        raise ValueError("a bug stays a traceback")
+
+    with pytest.raises(ValueError, match="a bug"):
+        run_main(plain_error, "x.py")
+
+    def usage():
+        raise SystemExit(2)
+
+    with pytest.raises(SystemExit):
+        run_main(usage, "x.py")
