@@ -1832,16 +1832,20 @@ def design_figures(task, user, k_d, *, with_margins=True):
                          margins=m, kd_max=_kd_star(task, user, design), dt=pa.dt)
 
 
-def plot_kd_gap(expl, axes=None):
+def plot_kd_gap(expl, axes=None, *, split=None):
     """Bar chart of a :class:`KdGapExplanation` and its cumulative chain.
 
     Parameters
     ----------
     expl : KdGapExplanation
     axes : pair of matplotlib Axes, optional
-        Left: ``ln(g*/g*_base)`` of each replacement made one at a time
-        (dark) and of the groups (light), the total dashed.  Right: the
-        stable limit ``k_d*`` along the cumulative chain (logit scale).
+        Left: the unit-invariant split when ``split`` is given (green, on
+        top: ``ln a*`` against ``-ln b``), then ``ln(g*/g*_base)`` of the
+        groups (orange) and of each keyword replaced one at a time (grey:
+        not unit-invariant), the total dashed.  Right: the stable limit
+        ``k_d*`` along the cumulative chain (logit scale).
+    split : analysis.paper_readings.GapSplit, optional
+        :func:`analysis.paper_readings.kd_gap_split` of the same designs.
 
     Returns
     -------
@@ -1851,37 +1855,52 @@ def plot_kd_gap(expl, axes=None):
         import matplotlib.pyplot as plt
 
         _, axes = plt.subplots(1, 2, figsize=(12, 4.6))
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
+
     ax, bx = axes
     arts = []
-    steps = list(expl.one_at_a_time) + list(expl.grouped)
-    names = [f"{s.name}" for s in expl.one_at_a_time] + \
-        [f"[{s.name}]" for s in expl.grouped]
-    y = np.arange(len(steps))[::-1]
-    col = ["C0"] * len(expl.one_at_a_time) + ["C1"] * len(expl.grouped)
-    vals = [s.log_ratio if math.isfinite(s.log_ratio) else 0.0 for s in steps]
-    arts.append(ax.barh(y, vals, color=col))
-    for yi, s, v in zip(y, steps, vals):
-        arts.append(ax.annotate(f"k_d* = {s.kd_star:.4g}", (max(v, 0.0), yi), xytext=(3, 0),
+    rows = []   # (label, value, colour, note)
+    if split is not None:
+        rows += [("a*: timing, operator", split.log_a_ratio, "C2",
+                  f"a* {split.a_star[0]:.4g} -> {split.a_star[1]:.4g} /s"),
+                 ("1/b: gain per unit g", -split.log_b_ratio, "C2",
+                  f"b {split.b[0]:.4g} -> {split.b[1]:.4g} /s (u in px: assumed)")]
+    rows += [(f"[{st.name}]", st.log_ratio, "C1", f"k_d* = {st.kd_star:.4g}")
+             for st in expl.grouped]
+    rows += [(st.name, st.log_ratio, "0.6", f"k_d* = {st.kd_star:.4g}")
+             for st in expl.one_at_a_time]
+    y = np.arange(len(rows))[::-1]
+    vals = [v if math.isfinite(v) else 0.0 for _, v, _, _ in rows]
+    arts.append(ax.barh(y, vals, color=[c for _, _, c, _ in rows]))
+    for yi, (_, _, _, note), v in zip(y, rows, vals):
+        arts.append(ax.annotate(note, (max(v, 0.0), yi), xytext=(3, 0),
                                 textcoords="offset points", va="center", ha="left",
                                 fontsize=7))
     arts.append(ax.axvline(expl.total_log_ratio, color="k", ls="--", lw=0.8,
                            label=f"total ln(g*_target/g*_base) = {expl.total_log_ratio:.2f}"))
     arts.append(ax.axvline(0.0, color="k", lw=0.5))
+    lo, hi = min(vals + [0.0]), max(vals + [expl.total_log_ratio])
+    ax.set_xlim(lo - 0.05 * (hi - lo), hi + 0.45 * (hi - lo))  # room for the notes
     ax.set_yticks(y)
-    ax.set_yticklabels(names, fontsize=8)
+    ax.set_yticklabels([r[0] for r in rows], fontsize=8)
     ax.set_xlabel(r"$\ln(g^*/g^*_{base})$, $g = k_d/(1-k_d)$")
     (bt, bu), (tt, tu) = expl.base, expl.target
-    ax.set_title(f"{bt}/{bu} -> {tt}/{tu}: one factor at a time\n"
-                 "(blue: keyword, orange: [group])", fontsize=9)
-    ax.legend(fontsize=7, loc="lower right")
-    kd = [expl.base_step.kd_star] + [s.kd_star for s in expl.chain]
-    lab = [f"{bt}/{bu}"] + ["+ " + s.name for s in expl.chain]
+    ax.set_title(f"{bt}/{bu} -> {tt}/{tu}\n" + (
+        "green: unit-invariant split; orange: [groups]; grey: one keyword at a time "
+        "(not unit-invariant)" if split is not None else
+        "orange: [groups]; grey: one keyword at a time (not unit-invariant)"), fontsize=8)
+    ax.legend(fontsize=7, loc="center right")
+    kd = [expl.base_step.kd_star] + [st.kd_star for st in expl.chain]
+    lab = [f"{bt}/{bu}"] + ["+ " + st.name for st in expl.chain]
     x = np.arange(len(kd))
     arts += bx.plot(x, kd, "o-", color="C2")
     for xi, k in zip(x, kd):
         arts.append(bx.annotate(f"{k:.4g}", (xi, k), xytext=(4, -10),
                                 textcoords="offset points", fontsize=8))
     bx.set_yscale("logit")
+    bx.yaxis.set_major_locator(FixedLocator([0.1, 0.2, 0.5, 0.8, 0.9, 0.99, 0.999]))
+    bx.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    bx.yaxis.set_minor_formatter(NullFormatter())
     bx.set_xticks(x)
     bx.set_xticklabels(lab, fontsize=8, rotation=20)
     bx.set_ylabel(r"stable limit $k_d^*$ (logit scale)")

@@ -483,7 +483,7 @@ def _explain(args, bar, outputs):
         bar.update(1)
         x = explain_kd_gap(("path", "human"), ("rcm", "perfect"))
         fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
-        plot_kd_gap(x, axes)
+        plot_kd_gap(x, axes, split=kd_gap_split(("path", "human"), ("rcm", "perfect")))
         fig.tight_layout()
         figs.append(outputs.savefig("analysis_kd_factors.png", fig, dpi=110))
         plt.close(fig)

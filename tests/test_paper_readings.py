@@ -73,3 +73,23 @@ def test_cone_ranges_and_the_arm():
     # no k_d is stable
     assert arm_admittance_radius("rcm") > 1.0
     assert math.isnan(r.kd_star["human + arm"])
+
+
+def test_gap_figure_puts_the_unit_invariant_split_first():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from analysis.validate import explain_kd_gap, plot_kd_gap
+
+    x = explain_kd_gap(("path", "human"), ("rcm", "perfect"))
+    sp = kd_gap_split()
+    fig, axes = plt.subplots(1, 2)
+    plot_kd_gap(x, axes, split=sp)
+    labels = [t.get_text() for t in axes[0].get_yticklabels()]
+    # the split rows are the top two (the ticks are set top-down)
+    assert labels[:2] == ["a*: timing, operator", "1/b: gain per unit g"]
+    bars = sorted(axes[0].patches, key=lambda r: -r.get_y())[:2]
+    assert sum(b.get_width() for b in bars) == pytest.approx(x.total_log_ratio, abs=1e-9)
+    plt.close(fig)
