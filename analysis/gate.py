@@ -411,7 +411,7 @@ def parse_designs(data, *, path=None):
     if len(tables) > MAX_DESIGNS:
         raise DesignFileError(
             f"{where}: {len(tables)} designs (allowed: at most {MAX_DESIGNS}, "
-            f"analysis.gate.MAX_DESIGNS, about 15 min of margins on one core; "
+            f"analysis.gate.MAX_DESIGNS, at most about 13 min of margins on one core; "
             f"split the designs into several files)"
         )
     designs, names = [], set()
