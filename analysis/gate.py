@@ -44,8 +44,9 @@ is refused before anything is read, so the gate never blocks on one) of at
 most :data:`MAX_FILE_BYTES` (1 MiB), UTF-8 TOML, with at most
 :data:`MAX_DESIGNS` (256) designs.  The bounds come from the work: one
 design's margins take 0.1-3 s on one core (the paper's four designs: 2.7 s
-in all, in process), so 256 designs are at most about 13 min of CI time; a design table is 100-300 bytes, so 1 MiB holds
-many times 256 tables and parses in well under a second.  Split larger sets
+in all, in process), so 256 designs are at most about 13 min of CI time;
+a design table is 100-300 bytes, so 1 MiB holds many times 256 tables and
+parses in well under a second.  Split larger sets
 into several files.  Each design's loop model is bounded too
 (:data:`symbolic.timing.MAX_LOOP_ORDER`, :data:`symbolic.plants.ENTRY_MAX`):
 ``human_delay = 10.0`` or ``arm_stiffness = 1e300`` is an invalid design,
