@@ -16,7 +16,7 @@ import numpy as np
 
 __all__ = ["check_range", "check_time", "check_int", "check_flag",
            "check_callback", "real_array", "broadcast_shapes_named",
-           "whole_multiple", "WHOLE_RTOL", "MAX_DELAY_TICKS"]
+           "whole_multiple", "WHOLE_RTOL", "WHOLE_ATOL_MAX", "MAX_DELAY_TICKS"]
 
 #: Longest delay line of a model, in servo ticks (and the most servo ticks
 #: per sensor frame).  A human's visuomotor delay is 0.1-0.3 s (the paper's
@@ -28,13 +28,17 @@ __all__ = ["check_range", "check_time", "check_int", "check_flag",
 #: delay line (``human_delay=1e6`` would be 3e8 ticks, 2.4 GB a member).
 MAX_DELAY_TICKS = 600
 
-#: Tolerance of the whole-tick / whole-frame checks, in ticks (frames):
-#: ``value / unit`` must lie within ``WHOLE_RTOL`` of an integer, plus the
-#: rounding error of the division (4 ulp of the ratio).  ``(1/30) / (1/300)``
-#: is ``10.000000000000002`` in floating point.  The tolerance is absolute in
-#: ticks: a relative one would accept any huge delay (``1e6 s / (1/300 s)``
-#: is within ``1e-9 * 3e8 = 0.3`` tick of anything).
+#: Relative tolerance of the whole-tick / whole-frame checks (``(1/30) /
+#: (1/300)`` is ``10.000000000000002`` in floating point), capped at
+#: :data:`WHOLE_ATOL_MAX` ticks: uncapped, a relative tolerance accepts any
+#: huge delay (``1e6 s / (1/300 s)`` would be within ``1e-9 * 3e8 = 0.3``
+#: tick of anything).
 WHOLE_RTOL = 1e-9
+
+#: Largest tolerance of the whole-tick checks, in ticks (frames): the
+#: relative tolerance reaches it at 1000 ticks.  4 ulp of the ratio are
+#: added for the rounding of the division.
+WHOLE_ATOL_MAX = 1e-6
 
 _EPS = float(np.finfo(float).eps)
 
@@ -298,7 +302,7 @@ def check_time(value, name, *, positive, unit="s"):
 
 def whole_multiple(value, unit, *, name, unit_name, minimum=0, maximum=None,
                    why=""):
-    """Number of whole ``unit`` periods in ``value`` (tolerance 1e-9 unit).
+    """Number of whole ``unit`` periods in ``value`` (relative tol 1e-9).
 
     Parameters
     ----------
@@ -320,10 +324,10 @@ def whole_multiple(value, unit, *, name, unit_name, minimum=0, maximum=None,
     Raises
     ------
     ValueError
-        If ``value / unit`` is not within :data:`WHOLE_RTOL` (in units of
-        ``unit``, plus 4 ulp of the ratio) of an integer in ``[minimum,
-        maximum]``; the message names both arguments, their values, the
-        ratio and the allowed counts.
+        If ``value / unit`` is not within :data:`WHOLE_RTOL` (relative, at
+        most :data:`WHOLE_ATOL_MAX` ticks, plus 4 ulp of the ratio) of an
+        integer in ``[minimum, maximum]``; the message names both
+        arguments, their values, the ratio and the allowed counts.
 
     Examples
     --------
@@ -334,7 +338,7 @@ def whole_multiple(value, unit, *, name, unit_name, minimum=0, maximum=None,
     ...                unit_name="servo_period")
     Traceback (most recent call last):
     ...
-    ValueError: human_delay=1e+06 s is not a whole multiple of servo_period=0.00333333 s (ratio 300000000.3; allowed: 0, 1, 2, ... times servo_period, tolerance 1e-09 of servo_period)
+    ValueError: human_delay=1e+06 s is not a whole multiple of servo_period=0.00333333 s (ratio 300000000.3; allowed: 0, 1, 2, ... times servo_period, relative tolerance 1e-09, at most 1e-06 tick)
     """
     ratio = value / unit
     if not math.isfinite(ratio):
@@ -342,12 +346,13 @@ def whole_multiple(value, unit, *, name, unit_name, minimum=0, maximum=None,
             f"{name}={value:g} s / {unit_name}={unit:g} s is not finite"
         )
     k = round(ratio)
-    if abs(ratio - k) > WHOLE_RTOL + 4 * _EPS * abs(ratio) or k < minimum:
+    tol = min(WHOLE_RTOL * max(1.0, abs(ratio)), WHOLE_ATOL_MAX) + 4 * _EPS * abs(ratio)
+    if abs(ratio - k) > tol or k < minimum:
         allowed = ", ".join(str(minimum + i) for i in range(3))
         raise ValueError(
             f"{name}={value:g} s is not a whole multiple of {unit_name}={unit:g} s "
             f"(ratio {ratio:.12g}; allowed: {allowed}, ... times {unit_name}, "
-            f"tolerance {WHOLE_RTOL:g} of {unit_name})"
+            f"relative tolerance {WHOLE_RTOL:g}, at most {WHOLE_ATOL_MAX:g} tick)"
         )
     if maximum is not None and k > maximum:
         raise ValueError(

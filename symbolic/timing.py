@@ -15,9 +15,10 @@ integer counts
 ``d_h``
     human visuomotor delay in ticks, ``human_delay / servo_period``.
 
-Whole multiples are checked with a tolerance of 1e-9 tick (frame) plus the
-rounding error of the division (``(1/30) / (1/300)`` is
-``10.000000000000002`` in floating point).
+Whole multiples are checked with a relative tolerance of 1e-9, at most
+1e-6 tick (frame; :data:`models._checks.WHOLE_ATOL_MAX`), plus the rounding
+error of the division (``(1/30) / (1/300)`` is ``10.000000000000002`` in
+floating point).
 
 Size limit
 ----------

@@ -113,13 +113,16 @@ def test_projections_refuse_booleans_and_empty_directions():
 
 
 # ------------------------------------------------------------- timing bounds
-def test_whole_tick_check_is_absolute_in_ticks():
-    # 1e6 s + 1 ms is 3e8 + 0.3 ticks of 1/300 s: a relative tolerance of 1e-9
-    # let it through as "whole"; 0.3 tick is not whole.
+def test_whole_tick_check_tolerance_is_capped_in_ticks():
+    # 1e6 s + 1 ms is 3e8 + 0.3 ticks of 1/300 s: an uncapped relative
+    # tolerance of 1e-9 let it through as "whole"; 0.3 tick is not whole.
     with pytest.raises(ValueError, match="not a whole multiple"):
         whole_multiple(1e6 + 1e-3, 1 / 300, name="human_delay", unit_name="servo_period")
     assert whole_multiple(1 / 30, 1 / 300, name="s", unit_name="T") == 10
     assert whole_multiple(3000 / 300, 1 / 300, name="s", unit_name="T") == 3000
+    # the cap: 2e6 + 1e-5 ticks is off by 1e-5 > 1e-6 tick (relative 5e-12)
+    with pytest.raises(ValueError, match="at most 1e-06 tick"):
+        whole_multiple(2e6 + 1e-5, 1.0, name="s", unit_name="T")
     with pytest.raises(ValueError, match="is 11 times T=1 s .allowed: at most 10"):
         whole_multiple(11.0, 1.0, name="s", unit_name="T", maximum=10)
 
