@@ -935,6 +935,9 @@ class StableKdBatch:
     n_fallback : int
         Points that failed a batched check and were redone one by one with
         :func:`stable_kd_intervals`.
+    closed_at_zero : ndarray of bool, shape ``shape``, or None
+        Where the first piece is ``[0, hi)``: the loop is stable at
+        ``k_d = 0`` (eigenvalues), as :attr:`StableSet.closed`.
     """
 
     shape: tuple
@@ -942,13 +945,19 @@ class StableKdBatch:
     method: str
     tolerance: float
     n_fallback: int = 0
+    closed_at_zero: np.ndarray | None = None
 
     def upper_limit(self, k_d):
-        """Upper end of the piece containing ``k_d`` at each point (nan if unstable)."""
+        """Upper end of the piece containing ``k_d`` at each point (nan if unstable).
+
+        ``k_d = 0`` belongs to a piece ``[0, hi)`` where :attr:`closed_at_zero`.
+        """
         out = np.full(self.shape, np.nan)
         for i in np.ndindex(*self.shape):
             for lo, hi in self.intervals[i]:
-                if lo < k_d < hi:
+                at0 = (k_d == 0.0 == lo and self.closed_at_zero is not None
+                       and bool(self.closed_at_zero[i]))
+                if lo < k_d < hi or at0:
                     out[i] = hi
         return out
 
@@ -1156,9 +1165,19 @@ def stable_kd_intervals_batch(task, user, *, chunk=512, **params):
     res = np.empty(B, dtype=object)
     for i in range(B):
         res[i] = out[i]
+    # k_d = 0 belongs to the first piece where the loop is stable there
+    closed0 = np.zeros(B, dtype=bool)
+    starts0 = np.array([bool(out[i]) and out[i][0][0] == 0.0 for i in range(B)])
+    for start in range(0, B, chunk):
+        sel = np.nonzero(starts0[start:start + chunk])[0] + start
+        if sel.size:
+            pts = sel - start
+            arr = {k: a[start:start + chunk] for k, a in flat.items()}
+            closed0[sel] = _batch_rho(task, user, scalars, arr, pts,
+                                      np.zeros(sel.size)) < 1.0
     return StableKdBatch(shape=tuple(shape), intervals=res.reshape(shape),
                          method="d-decomposition", tolerance=_TOL,
-                         n_fallback=n_fallback)
+                         n_fallback=n_fallback, closed_at_zero=closed0.reshape(shape))
 
 
 def _kd_bisection_baseline(task, user, *, tolerance=_TOL, k_start=1e-3, **params):

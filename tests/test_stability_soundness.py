@@ -350,3 +350,19 @@ def test_c_tau_scan_has_no_degenerate_piece_at_its_end():
     assert len(res.intervals) == 1
     lo, hi = res.intervals[0]
     assert hi == 1.0 and lo == pytest.approx(c_tau_star, rel=1e-9)
+
+
+def test_batch_closed_at_zero_agrees_with_eigenvalues_and_the_single_set():
+    # the batch's pieces carry the same closed end at k_d = 0 as
+    # stable_kd_intervals; reference: eigenvalues at k_d = 0 (path/human
+    # radius 0.987 at any force: a = 0 there; path/perfect radius 1)
+    from analysis import stable_kd_intervals_batch
+
+    F = np.array([1.0, 2.0, 4.0])
+    b = stable_kd_intervals_batch("path", "human", force=F)
+    for i, f in enumerate(F):
+        one = stable_kd_intervals("path", "human", force=float(f))
+        assert bool(b.closed_at_zero[i]) == one.closed[0][0] is True
+    np.testing.assert_allclose(b.upper_limit(0.0), [p[0][1] for p in b.intervals])
+    bp = stable_kd_intervals_batch("path", "perfect", force=F)
+    assert not bp.closed_at_zero.any() and np.all(np.isnan(bp.upper_limit(0.0)))
