@@ -104,6 +104,7 @@ __all__ = [
     "PeriodicCheck",
     "check_periodic",
     "periodic_lyapunov",
+    "MAX_SDP_VARIABLES",
 ]
 
 _EPS = np.finfo(float).eps
@@ -627,8 +628,17 @@ def check_periodic(phases, P):
                          float(worst), float(contraction), float(allowance))
 
 
+#: Largest number of scalar SDP variables :func:`periodic_lyapunov` accepts by
+#: default.  Measured with Clarabel (path/human, N = 10, one box parameter,
+#: load 8-10 on 2 cores): 897 variables 7.5 s, 2 737 22 s, 4 032 67 s,
+#: 5 577 107 s; the 47-state operator delay line needs 11 712 and did not
+#: finish in 17 min.
+MAX_SDP_VARIABLES = 6000
+
+
 def periodic_lyapunov(phases, *, formulation="common", solver="CLARABEL",
-                      margin=1e-7, solver_options=None):
+                      margin=1e-7, solver_options=None,
+                      max_variables=MAX_SDP_VARIABLES):
     """Periodic (poly-)quadratic Lyapunov function of a tick family (SDP).
 
     Parameters
@@ -639,6 +649,10 @@ def periodic_lyapunov(phases, *, formulation="common", solver="CLARABEL",
         One ``P`` per phase, or one per phase and vertex (module docstring).
     solver, margin, solver_options
         As for :func:`analysis.lmi.common_lyapunov`.
+    max_variables : int or None, optional
+        Refuse (ValueError) an SDP with more scalar variables than this
+        (default :data:`MAX_SDP_VARIABLES`; None: no limit).  The solve time
+        grows about as the cube of the variable count.
 
     Returns
     -------
@@ -676,6 +690,17 @@ def periodic_lyapunov(phases, *, formulation="common", solver="CLARABEL",
     if formulation not in ("common", "poly"):
         raise ValueError(f"formulation={formulation!r} is not one of ('common', 'poly')")
     margin = _check_margin(margin)
+    n_var = sum(n * (n + 1) // 2 for _, n in _p_keys(phases, formulation))
+    if max_variables is not None and n_var > max_variables:
+        sizes = sorted({p.shape[2] for p in phases})
+        raise ValueError(
+            f"time_variation='tick' needs {n_var} SDP variables ({len(phases)} "
+            f"phases of {'/'.join(map(str, sizes))} states, formulation "
+            f"{formulation!r}), above max_variables={max_variables} (allowed: "
+            f"<= {max_variables}; the solve time grows as its cube). Use "
+            f"time_variation='frame' (its result states the frame-wise "
+            f"assumption), a shorter delay, or periodic_lyapunov(..., "
+            f"max_variables=None)")
     V = sum(p.shape[0] for p in phases)
     # constant parameters: the same vertex at every phase (corner images of
     # one box share their index across phases)

@@ -328,3 +328,12 @@ def test_path_human_tickwise_certificate_on_a_short_delay():
     for M in A:
         L = M.T @ P0 @ M - P0
         assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] < 0
+
+
+def test_tickwise_sdp_too_large_is_refused_up_front():
+    # the operator's 0.15 s delay line (47 states, N = 10): 11 712 variables
+    # (phase 0: 1 128, nine of 1 176), refused before cvxpy is called
+    with pytest.raises(ValueError, match=r"needs 11712 SDP variables.*max_variables=6000"):
+        certify_box("path", "human", k_d=0.05, box={"human_gain": (100.0, 600.0)})
+    with pytest.raises(ValueError, match="time_variation='frame'"):
+        certified_kd_max("path", "human", box={"human_gain": (100.0, 600.0)})
