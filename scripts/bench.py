@@ -56,6 +56,9 @@ before numpy is imported; a value in the environment wins), reported as
 
 from __future__ import annotations
 
+if __name__ == "__main__":
+    import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
+
 import math
 import os
 import platform

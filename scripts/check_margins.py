@@ -34,6 +34,9 @@ requirement failed and why.
 
 from __future__ import annotations
 
+if __name__ == "__main__":
+    import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
+
 import argparse
 import os
 import sys

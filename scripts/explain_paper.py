@@ -20,6 +20,9 @@ regenerates the tracked copy.  Example::
 
 from __future__ import annotations
 
+if __name__ == "__main__":
+    import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
+
 import csv
 import math
 import os

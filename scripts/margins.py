@@ -17,6 +17,9 @@ Exit status
 
 from __future__ import annotations
 
+if __name__ == "__main__":
+    import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
+
 import os
 import sys
 

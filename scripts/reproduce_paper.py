@@ -26,6 +26,9 @@ Usage: python scripts/reproduce_paper.py [--out DIR] [--json] [--no-progress]
 
 from __future__ import annotations
 
+if __name__ == "__main__":
+    import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
+
 import csv
 import io
 import math

@@ -23,6 +23,9 @@ message naming the option.
 
 from __future__ import annotations
 
+if __name__ == "__main__":
+    import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
+
 import json
 import math
 import os

@@ -12,6 +12,9 @@ Exit status 0 when the set was computed, 2 for bad options.  Example::
 
 from __future__ import annotations
 
+if __name__ == "__main__":
+    import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
+
 import os
 import sys
 

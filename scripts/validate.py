@@ -16,6 +16,9 @@ regenerates the tracked copy.  Examples::
 
 from __future__ import annotations
 
+if __name__ == "__main__":
+    import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
+
 import os
 import sys
 import time

@@ -350,3 +350,23 @@ def test_gain_map_method_that_does_not_apply_is_refused_up_front(tmp_path, capsy
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--method='polynomial' does not apply to path/human" in err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("name", ["gain_map", "margins", "validate"])
+def test_ctrl_c_while_importing_prints_one_line_and_exits_130(tmp_path, name):
+    # before main: scripts/_interrupt.py's handler (numpy and the package take
+    # 1-2 s to import)
+    p = subprocess.Popen([PY, _script(name), "--help"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=ENV, cwd=tmp_path)
+    try:
+        time.sleep(0.25)
+        if p.poll() is not None or _catches_sigterm(p.pid):
+            pytest.skip("imports finished before the signal")
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130, stderr
+    assert stderr == f"{name}.py: interrupted (SIGINT); exit 130\n"
