@@ -515,7 +515,8 @@ def tick_family(task, user, *, k_d, box, **params):
         phases=tuple(phases), names=tuple(box), scalings=tuple(scal),
         lower=tuple(box[n][0] for n in box), upper=tuple(box[n][1] for n in box),
         tick_parameters=tuple(tick_params), history=history,
-        exact=not rotates, structure=st, dt=T,
+        # the cone is over-bounded only when the turns vary (c or F in the box)
+        exact=not rotates or a_lo == a_hi, structure=st, dt=T,
     )
 
 

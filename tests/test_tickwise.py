@@ -337,3 +337,30 @@ def test_tickwise_sdp_too_large_is_refused_up_front():
         certify_box("path", "human", k_d=0.05, box={"human_gain": (100.0, 600.0)})
     with pytest.raises(ValueError, match="time_variation='frame'"):
         certified_kd_max("path", "human", box={"human_gain": (100.0, 600.0)})
+
+
+def test_cone_camera_rotation_terms_inside_their_certified_ranges():
+    # cone with a camera (N = 10 ticks per frame, L = 1 frame, d = 1): the
+    # command formed at tick k = j N + i uses the sample of tick (j - L) N
+    # and acts in tick k + d; its turn is the sum of c F_t T over the
+    # commands applied in between (formed at ticks (j - L) N - d .. k - 1).
+    # For random force sequences every true q = sin(Delta + alpha_k) -
+    # sin(Delta) must lie in the range the family certifies for phase i.
+    N, L, d = 10, 1, 1
+    fam = tick_family("rcm", "perfect", k_d=0.5, box={"force": (0.1, 0.4)},
+                      sensor_period=N * T, sensor_latency=L * T * N)
+    ranges = [dict((n, (lo, hi)) for n, lo, hi in p)["q_m"] for p in fam.tick_parameters]
+    rng = np.random.default_rng(11)
+    F = np.where(rng.random(3000) < 0.5, rng.choice([0.1, 0.4], 3000),
+                 rng.uniform(0.1, 0.4, 3000))
+    alpha = 5.0 * F * T
+    for k in range(3 * N, 3000):
+        j, i = divmod(k, N)
+        delta = alpha[(j - L) * N - d:k].sum()
+        q = math.sin(delta + alpha[k]) - math.sin(delta)
+        lo, hi = ranges[i]
+        assert lo - 1e-15 <= q <= hi + 1e-15
+    # and at constant force the turn is the lifted model's age d + L N + i
+    qs = [math.sin((d + L * N + i + 1) * 5 * 0.4 * T) - math.sin((d + L * N + i) * 5 * 0.4 * T)
+          for i in range(N)]
+    assert all(lo <= q <= hi for q, (lo, hi) in zip(qs, ranges))
