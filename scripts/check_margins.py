@@ -42,6 +42,13 @@ import os
 import sys
 import warnings
 
+# Dense eigenvalue problems of a few hundred states (the delay-margin walk):
+# one BLAS thread, as scripts/gain_map.py; a second one on a loaded 2-core
+# machine made designs/paper.toml take 32-50 s instead of 5.5 s (measured,
+# load 9).  A user's setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
