@@ -382,3 +382,18 @@ def test_huge_human_delay_is_refused_by_every_analysis_cli(tmp_path):
         assert p.returncode == 2, (script, err[-300:])
         assert "Traceback" not in err
         assert "--human-delay: human_delay=1e+06 s is 300000000 ticks" in err, script
+
+
+@pytest.mark.parametrize("func", ["stable_kd_intervals", "margins", "kd_root_locus"])
+def test_no_linalg_or_memory_error_escapes_at_extreme_keywords(func):
+    # issue 11: "SVD did not converge" (LinAlgError) and 639 PiB
+    # (MemoryError) escaped; each is now a ValueError naming the keyword
+    import analysis
+
+    f = getattr(analysis, func)
+    extra = {"k_d": 0.08} if func == "margins" else {"n": 4} if func == "kd_root_locus" else {}
+    for kw, name in ((dict(arm_stiffness=1e300), "arm_stiffness"),
+                     (dict(human_delay=1e6), "human_delay"),
+                     (dict(force=1e300), "force")):
+        with pytest.raises(ValueError, match=rf"^{name}="):
+            f("path", "human", **kw, **extra)
