@@ -76,9 +76,15 @@ per-tick normal rate and the turn perturbation, and the law's curvature in
 ``epsilon_0`` = 0.6 (``c_tau`` = 0.6, 2 N, two frames of latency) the
 prediction is a third of the simulated shift.
 
-Scope: the perfect user and the canonical operator (corrective force
-``-K_h e`` on the true error, ``d_h`` ticks old, along the current normal:
-his force does not turn with the camera's sample).
+Scope: the perfect user (pushes along the held ``D``, as in the paper's
+autonomous mode) and the canonical operator of the simulator
+(``HumanModel.canonical()``: pushes along the *true* tangent, corrective
+force ``-K_h e`` on the true error, ``d_h`` ticks old, along the current
+normal).  The canonical operator's push is not along ``D``, so the law is
+written out numerically for him (:func:`_law_true_push`) and differentiated
+by central differences; the forced offset is then about ``sin(Delta)``
+instead of ``tan(Delta) / (1 - c_tau)``.  The operator who reacts to the
+displayed (held) error is not modelled.
 
 Examples
 --------
@@ -164,6 +170,37 @@ def _rates(eps, delta, ct):
     return n, dn_de, dn_dd, w
 
 
+def _law_true_push(eps, delta, ct):
+    """``(e'/V, sigma'/V)`` when the push is along the *current* tangent.
+
+    The canonical operator of the simulator (``HumanModel.canonical()``)
+    pushes along the true tangent at the tool, which has turned by
+    ``delta`` from the held ``D``: eqs. (8), (11) written out in the held
+    sample's frame ``(t_m, n_m)`` (``n_m`` away from the centre; the true
+    tangent ``cos(delta) t_m - sin(delta) n_m``).
+    """
+    c, s_ = np.cos(delta), np.sin(delta)
+    fx, fy = c, -s_                       # the push, in units of F
+    dx, dy = fx, -eps * np.ones_like(delta)   # D_g / ((1 - k_d) F): [D] f - eps n_m
+    nrm = np.hypot(dx, dy)
+    wx, wy = dx / nrm, dy / nrm
+    wf = wx * fx + wy * fy
+    vx = wf * wx + ct * (fx - wf * wx)    # v / (c F)
+    vy = wf * wy + ct * (fy - wf * wy)
+    return s_ * vx + c * vy, c * vx - s_ * vy
+
+
+def _rates_true_push(eps, delta, ct, h=1e-6):
+    """As :func:`_rates` for the push along the current tangent (central
+    differences of :func:`_law_true_push`; the law is smooth, h = 1e-6)."""
+    n, _ = _law_true_push(eps, delta, ct)
+    n_p, s_p = _law_true_push(eps + h, delta, ct)
+    n_m, s_m = _law_true_push(eps - h, delta, ct)
+    n_dp, _ = _law_true_push(eps, delta + h, ct)
+    n_dm, _ = _law_true_push(eps, delta - h, ct)
+    return n, (n_p - n_m) / (2 * h), (n_dp - n_dm) / (2 * h), (s_p - s_m) / (2 * h)
+
+
 def _tick_mean(fun, alpha, ages):
     """Mean of ``fun(delta)`` over each application tick, ``delta = alpha (A + u)``."""
     u = 0.5 * (_GAUSS[0] + 1.0)
@@ -172,7 +209,7 @@ def _tick_mean(fun, alpha, ages):
     return [np.sum(wts * f, axis=-1) for f in fun(delta)]
 
 
-def _steady_eps(alpha, ages, ct, h_over_a):
+def _steady_eps(alpha, ages, ct, h_over_a, rates=None):
     """Forced offset ``epsilon_0``: the frame-mean error rate vanishes.
 
     ``h_over_a`` adds the operator's correction ``-h e = -(h/a) V (1-c_tau)
@@ -180,8 +217,10 @@ def _steady_eps(alpha, ages, ct, h_over_a):
     """
     from scipy.optimize import brentq
 
+    rates = _rates if rates is None else rates
+
     def mean_rate(eps):
-        n = _tick_mean(lambda dl: _rates(eps, dl, ct)[:1], alpha, ages)[0]
+        n = _tick_mean(lambda dl: rates(eps, dl, ct)[:1], alpha, ages)[0]
         return float(np.mean(n)) - h_over_a * (1.0 - ct) * eps
 
     if alpha == 0.0:
@@ -269,7 +308,7 @@ def _parse(user, design):
 class _Model:
     """Tick maps of the perturbation on the error history (one curvature)."""
 
-    def __init__(self, curvature, p, ct, T, N, d, L, Kh, dh, terms=_TERMS):
+    def __init__(self, curvature, p, ct, T, N, d, L, Kh, dh, terms=_TERMS, true_push=False):
         self.N, self.d, self.L, self.dh, self.T = N, d, L, dh, T
         self.ct = ct
         self.V = p["c"] * p["force"]
@@ -282,6 +321,9 @@ class _Model:
         # history e[k] .. e[k-H+1]: a turn reaches back to the sample of the oldest
         # command inside the age (two ages) and the operator to d + d_h
         self.H = max(2 * int(self.ages[-1]) + 1, d + dh) + 1
+        # the perfect user pushes along the held D; the canonical operator
+        # along the true tangent
+        self.rates = _rates_true_push if true_push else _rates
 
     def factors(self, g):
         """Per-tick coefficients at the offset for the gain ``g``."""
@@ -289,9 +331,9 @@ class _Model:
             return self._cache  # without the operator the offset is free of g
         a_unit = self.V * (1.0 - self.ct) * self.s  # a per unit g (1/s)
         h_over_a = self.h / (a_unit * g)
-        eps0 = _steady_eps(self.alpha, self.ages, self.ct, h_over_a)
+        eps0 = _steady_eps(self.alpha, self.ages, self.ct, h_over_a, self.rates)
         dn_de, dn_dd, w = _tick_mean(
-            lambda dl: _rates(eps0, dl, self.ct)[1:], self.alpha, self.ages)
+            lambda dl: self.rates(eps0, dl, self.ct)[1:], self.alpha, self.ages)
         if self.h == 0.0:
             self._cache = (eps0, dn_de, dn_dd, w)
         return eps0, dn_de, dn_dd, w
@@ -406,7 +448,7 @@ def frozen_curvature_boundary(curvature, user="perfect", *, terms=_TERMS, **desi
     if bad:
         raise ValueError(f"terms={tuple(terms)!r}: unknown {bad}; allowed {_TERMS}")
     g0 = _g_straight(user, {**p})
-    m = _Model(kappa, p, ct, T, N, d, L, Kh, dh, terms)
+    m = _Model(kappa, p, ct, T, N, d, L, Kh, dh, terms, true_push=user == "human")
     g = _first_crossing(m.log_rho, g0 / 4.0, g0 * 4.0)
     kd = g / (1.0 + g) if math.isfinite(g) else math.nan
     eps0, dn_de = (m.factors(g)[:2] if math.isfinite(g) else (math.nan, np.full(N, np.nan)))
@@ -480,7 +522,7 @@ def sine_curvature_shift(user="perfect", *, path=None, n_points=64, **design):
     x = np.interp(targets, sig, xs)
     slope = A * kw * np.cos(kw * x)
     kap = A * kw ** 2 * np.abs(np.sin(kw * x)) / (1.0 + slope ** 2) ** 1.5
-    models = [_Model(k, p, ct, T, N, d, L, Kh, dh) for k in kap]
+    models = [_Model(k, p, ct, T, N, d, L, Kh, dh, true_push=user == "human") for k in kap]
     g0 = _g_straight(user, {**p})
 
     def mean_log_rho(g):

@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 
 from analysis.curvature import (
+    _law_true_push,
     _rates,
+    _rates_true_push,
     frozen_curvature_boundary,
     sine_curvature_shift,
     tick_ages,
@@ -77,6 +79,15 @@ def test_rates_are_the_fixture_law_on_a_circle(ct):
                                   c=c, c_tau=ct, k_d=g / (1 + g))
             w_fd += sg * (vv @ t) / (c * F) / (2 * h)
         assert _rates(eps, delta, ct)[3] == pytest.approx(w_fd, abs=1e-7)
+        # the canonical operator pushes along the current tangent t instead
+        vt = fixture_velocity(F * t, t_m, u, c=c, c_tau=ct, k_d=g / (1 + g))
+        nt, st = _law_true_push(eps, np.array(delta), ct)
+        assert vt @ n / (c * F) == pytest.approx(float(nt), abs=1e-12)
+        assert vt @ t / (c * F) == pytest.approx(float(st), abs=1e-12)
+        # at delta = 0 the two pushes coincide: the rate, its slope in eps and
+        # the speed's slope agree (the turn's slope does not: that push turns)
+        tp, an = _rates_true_push(eps, np.array(0.0), ct), _rates(eps, 0.0, ct)
+        np.testing.assert_allclose([tp[0], tp[1], tp[3]], [an[0], an[1], an[3]], atol=1e-8)
 
 
 def test_small_turn_offset_and_even_in_curvature():
@@ -113,6 +124,15 @@ def test_bad_input():
         sine_curvature_shift("perfect", n_points=3, **d)
     with pytest.raises(ValueError):
         tick_ages(1, 0, 1)
+
+
+def test_operator_prediction_against_the_full_simulator_record():
+    """The canonical operator on the sine: paper_figs/validation_extras.csv
+    records +4.0e-4 in ln g at the paper's design (resolution 2e-3); the
+    frozen model must stay within that resolution."""
+    d = _design("human")
+    pred = sine_curvature_shift("human", **d).log_shift
+    assert abs(pred - 4.0e-4) < 2e-3
 
 
 @pytest.mark.slow
