@@ -69,6 +69,15 @@ def _catches_sigterm(pid):
     return False
 
 
+def _loaded(pid, name):
+    """A shared object whose path contains ``name`` is mapped into ``pid``."""
+    try:
+        with open(f"/proc/{pid}/maps") as fh:
+            return name in fh.read()
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+
+
 def _wait_for(cond, timeout, what):
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
@@ -359,7 +368,9 @@ def test_ctrl_c_while_importing_prints_one_line_and_exits_130(tmp_path, name):
     p = subprocess.Popen([PY, _script(name), "--help"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, env=ENV, cwd=tmp_path)
     try:
-        time.sleep(0.25)
+        # numpy's core loaded: the script's first line (the handler) has run
+        _wait_for(lambda: p.poll() is not None or _loaded(p.pid, "_multiarray_umath"),
+                  60, "numpy to load")
         if p.poll() is not None or _catches_sigterm(p.pid):
             pytest.skip("imports finished before the signal")
         p.send_signal(signal.SIGINT)
