@@ -661,7 +661,8 @@ def periodic_lyapunov(phases, *, formulation="common", solver="CLARABEL",
         ``P`` a dict (see :func:`check_periodic`), ``check`` a
         :class:`PeriodicCheck`; ``vertex_spectral_radius`` the largest
         spectral radius of the frame products that take the same vertex at
-        every phase (constant parameters).
+        every phase (constant parameters; nan when the phases have different
+        numbers of vertices, e.g. a parameter that enters one phase only).
 
     Examples
     --------
@@ -705,8 +706,9 @@ def periodic_lyapunov(phases, *, formulation="common", solver="CLARABEL",
     V = sum(p.shape[0] for p in phases)
     # constant parameters: the same vertex at every phase (corner images of
     # one box share their index across phases)
-    rho = 0.0
+    rho = math.nan  # not defined when the phases have different vertex counts
     if all(p.shape[0] == phases[0].shape[0] for p in phases):
+        rho = 0.0
         for v in range(phases[0].shape[0]):
             M = phases[0][v]
             for i in range(1, N):
