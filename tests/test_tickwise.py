@@ -135,6 +135,7 @@ def test_path_switching_inside_frames_destabilises_from_0_1030():
     assert _sequence_growth(0.1029) < 1.0 < _sequence_growth(0.1031)
 
 
+@pytest.mark.slow  # two tick-wise SDP certificates: ~4.4 s CPU
 @pytest.mark.parametrize("formulation", ["common", "poly"])
 def test_path_tickwise_certificate_stays_below_the_counterexample(formulation):
     box = {"force": (1.0, 4.0)}
