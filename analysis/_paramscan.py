@@ -166,6 +166,10 @@ def _closed_form(task, user, design, param):
 
     if task != "rcm" or param not in ("force", "c"):
         return None
+    if design.get("force_filter_hz") is not None or \
+            design.get("velocity_bandwidth_hz") is not None or \
+            np.any(np.asarray(design.get("virtual_mass") or 0.0) != 0):
+        return None  # the controller's own dynamics: no closed form here
     T = float(design["servo_period"])
     arm = _arm_terms(task, user, design.get("arm_mass", 0.0), design.get("arm_damping", 0.0),
                      design.get("arm_stiffness", 0.0), design.get("lever_arm", 0.1), T)

@@ -67,7 +67,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.params import ARM_KEYWORDS, TASKS, USERS, paper_design
+from models.params import ARM_KEYWORDS, CONTROLLER_KEYWORDS, TASKS, USERS, paper_design
 
 from .polyradius import _CHUNK_BYTES, _radius_of_coefficients, _slices
 from .polystab import _RHO_TOL
@@ -77,7 +77,7 @@ __all__ = ["loop_spectral_radius"]
 #: Every keyword of the canonical model besides task and user.
 _KEYWORDS = ("c", "c_tau", "k_d", "force", "servo_period", "servo_delay",
              "sensor_period", "sensor_latency", "human_gain", "human_delay",
-             "error_scale") + ARM_KEYWORDS
+             "error_scale") + ARM_KEYWORDS + CONTROLLER_KEYWORDS
 
 #: Keywords that fix the structure of the linear model (scalars).
 _TIMING = ("servo_period", "servo_delay", "sensor_period", "sensor_latency",
@@ -223,7 +223,7 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
     p = _resolve(task, user, params)
     chunk_cells = _check_count(chunk_cells, "chunk_cells")
     # scalars of one plant structure: the timing, and the operator's arm
-    scal = _TIMING + ARM_KEYWORDS
+    scal = _TIMING + ARM_KEYWORDS + CONTROLLER_KEYWORDS
     from models._checks import broadcast_shapes_named, real_array
 
     cont = {k: real_array(v, k) for k, v in p.items() if k not in scal}

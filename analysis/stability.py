@@ -79,7 +79,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models.params import ARM_KEYWORDS, paper_design
+from models.params import ARM_KEYWORDS, CONTROLLER_KEYWORDS, paper_design
 
 from ._common import (
     _affine_rank_one,
@@ -112,8 +112,10 @@ DESIGN_KEYWORDS = (
 )
 
 #: Every keyword of the linear model: :data:`DESIGN_KEYWORDS` and the
-#: operator's optional arm impedance (:data:`models.params.ARM_KEYWORDS`).
-MODEL_KEYWORDS = DESIGN_KEYWORDS + ARM_KEYWORDS
+#: operator's optional arm impedance (:data:`models.params.ARM_KEYWORDS`)
+#: and the controller's own dynamics
+#: (:data:`models.params.CONTROLLER_KEYWORDS`).
+MODEL_KEYWORDS = DESIGN_KEYWORDS + ARM_KEYWORDS + CONTROLLER_KEYWORDS
 
 #: Keywords that may be arrays in :func:`symbolic.plant_arrays`.
 _ARRAY_KEYWORDS = ("c", "c_tau", "k_d", "force", "human_gain", "error_scale")

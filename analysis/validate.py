@@ -153,7 +153,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models.params import TASKS, USERS, paper_design
+from models.params import CONTROLLER_KEYWORDS, TASKS, USERS, paper_design
 
 from ._common import _g_from_kd, _kd_from_g, _spectral_radius
 from .stability import DESIGN_KEYWORDS, stable_kd_intervals_batch
@@ -253,9 +253,10 @@ class ValidationCase:
             raise ValueError(f"task={self.task!r} is not one of {TASKS}")
         if self.user not in USERS:
             raise ValueError(f"user={self.user!r} is not one of {USERS}")
-        params = tuple(sorted((str(k), float(v)) for k, v in dict(self.params).items()))
+        params = tuple(sorted((str(k), float(v)) for k, v in dict(self.params).items()
+                              if v is not None))
         for key, _ in params:
-            if key not in _CASE_KEYWORDS:
+            if key not in _CASE_KEYWORDS + CONTROLLER_KEYWORDS:
                 raise TypeError(
                     f"ValidationCase got an unexpected keyword argument {key!r} "
                     f"(allowed: {', '.join(_CASE_KEYWORDS)}; k_d is searched)")
@@ -279,7 +280,8 @@ class ValidationCase:
     def structure(self):
         """The keywords that are scalars in one simulate call."""
         d = self.design()
-        return tuple((k, d[k]) for k in _CASE_KEYWORDS if k not in _BATCH_KEYWORDS)
+        return tuple((k, d[k]) for k in _CASE_KEYWORDS + CONTROLLER_KEYWORDS
+                     if k not in _BATCH_KEYWORDS and k in d)
 
 
 def validation_cases(grid="full"):
@@ -910,6 +912,14 @@ def _target_boundary(pieces, gamma_wide):
     return hi, len(pieces), None
 
 
+def _canonical_with_arm(human):
+    """True for :meth:`HumanModel.canonical` with (or without) an arm."""
+    from dataclasses import replace
+
+    return replace(human, arm_mass=0.0, arm_damping=0.0,
+                   arm_stiffness=0.0).is_canonical
+
+
 def _simulate_round(task, user, scalars, arrays, g_grid, e0, n_samples, dt,
                     stats, model="canonical", human=None):
     """One batched simulate call: cases x gains; returns errors, diverged.
@@ -945,6 +955,8 @@ def _simulate_round(task, user, scalars, arrays, g_grid, e0, n_samples, dt,
     else:
         e_init = e0[:, None]
         kd_b = kd
+        if human is not None and user == "human":
+            extra["human"] = human  # the canonical operator with an arm
     r = simulate(task, user, canonical=not full, k_d=kd_b, initial_error=e_init,
                  duration=duration, progress=False, **extra, **kw, **scalars)
     stats["calls"] += 1
@@ -1051,6 +1063,11 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         :class:`~models.users.HumanModel`, the documented operator).  With
         an arm impedance, the linear boundary includes it too (the
         ``arm_*`` keywords of :func:`symbolic.plant_arrays`).
+        ``model="canonical"`` takes the canonical operator with an arm
+        (``HumanModel.canonical().with_arm()``) and nothing else.
+        Cases may carry the controller keywords
+        (:data:`models.params.CONTROLLER_KEYWORDS`), passed to the linear
+        model and the simulator alike.
 
     Returns
     -------
@@ -1092,11 +1109,12 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
     if human is not None:
         from models.users import HumanModel
 
-        if model != "full":
-            raise ValueError("human= is only used with model='full' (the canonical "
-                             "configuration has the canonical operator)")
         if not isinstance(human, HumanModel):
             raise ValueError(f"human={human!r} is not a HumanModel")
+        if model != "full" and not _canonical_with_arm(human):
+            raise ValueError("human= with model='canonical' must be the canonical "
+                             "operator with an arm (HumanModel.canonical()"
+                             ".with_arm(...)); other extras need model='full'")
     for c in cases:
         if not isinstance(c, ValidationCase):
             raise ValueError(f"cases contains {c!r}, not a ValidationCase")
@@ -1114,7 +1132,7 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         # the linear model's keywords: the simulator's, and the operator's
         # arm impedance when the full simulator's operator has one
         lin_sc = dict(scalars)
-        if model == "full" and user == "human" and human is not None and human.has_arm:
+        if user == "human" and human is not None and human.has_arm:
             lin_sc.update(arm_mass=human.arm_mass, arm_damping=human.arm_damping,
                           arm_stiffness=human.arm_stiffness, lever_arm=human.lever_arm)
         designs = [cases[i].design() for i in idx]

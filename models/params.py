@@ -108,6 +108,15 @@ DEFAULT_KD = {
 #: simulator's are :class:`models.users.HumanModel` fields of the same names.
 ARM_KEYWORDS = ("arm_mass", "arm_damping", "arm_stiffness", "lever_arm")
 
+#: Keywords of the admittance controller's own dynamics (issue 13; off unless
+#: given): force filter cut-off (Hz, None = off), rendered mass (kg, kg m^2
+#: on the cone, 0 = off), velocity-loop bandwidth (Hz, None = ideal).  The
+#: same keywords in :func:`symbolic.plant_arrays` and
+#: :func:`models.simulate.simulate` (:mod:`symbolic.controller`,
+#: :mod:`models.controller`).
+CONTROLLER_KEYWORDS = ("force_filter_hz", "virtual_mass",
+                       "velocity_bandwidth_hz")
+
 TASKS = ("rcm", "path")
 USERS = ("perfect", "human")
 

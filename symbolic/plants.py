@@ -404,7 +404,8 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
                  servo_period, servo_delay=0.0, sensor_period=None,
                  sensor_latency=0.0, human_gain=0.0, human_delay=0.0,
                  error_scale=1.0, arm_mass=0.0, arm_damping=0.0,
-                 arm_stiffness=0.0, lever_arm=0.1):
+                 arm_stiffness=0.0, lever_arm=0.1, force_filter_hz=None,
+                 virtual_mass=0.0, velocity_bandwidth_hz=None):
     """Stacked matrices of the linearised loop for arrays of parameters.
 
     Pure numpy on stacked arrays (no loop over parameter points); the
@@ -492,12 +493,26 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
     km, kh = _rotation(task, user, p, shape, st, T)
     Kh = np.broadcast_to(p["human_gain"], shape)
     s = np.broadcast_to(p["error_scale"], shape)
+    from .controller import assemble_dynamic, controller_dynamics
+
+    cd = controller_dynamics(force_filter_hz, virtual_mass,
+                             velocity_bandwidth_hz, task=task)
+    alpha = None
+    if task == "rcm" and cd.active:  # the turn per tick of the reference
+        alpha = np.broadcast_to(p["c"] * p["force"] * T, shape)
+    names = st.state_names()
     with np.errstate(over="ignore", invalid="ignore"):  # checked just below
-        A, B, C, D = _assemble(st, T, be, bm, bh, Kh, s, user == "human", kind,
-                               km, kh, arm)
+        if not cd.active:  # today's model, bitwise
+            A, B, C, D = _assemble(st, T, be, bm, bh, Kh, s, user == "human",
+                                   kind, km, kh, arm)
+        else:
+            A, B, C, D, names = assemble_dynamic(
+                st, T, be, bm, bh, Kh, s, user == "human", kind, km, kh, arm,
+                cd, np.broadcast_to(p["c"], shape),
+                np.broadcast_to(p["c_tau"], shape), alpha)
     _check_magnitude(task, user, (A, B, C), p, dict(
         arm_mass=arm_mass, arm_damping=arm_damping, arm_stiffness=arm_stiffness))
-    return PlantArrays(A, B, C, D, dt, st.state_names(), st.as_dict(), kind)
+    return PlantArrays(A, B, C, D, dt, names, st.as_dict(), kind)
 
 
 def loop_gains(task, user, *, c, c_tau, k_d, force, human_gain=0.0,
@@ -609,7 +624,8 @@ def closed_loop(task, user, *, c, c_tau, k_d, force, servo_period,
                 servo_delay=0.0, sensor_period=None, sensor_latency=0.0,
                 human_gain=0.0, human_delay=0.0, error_scale=1.0,
                 arm_mass=0.0, arm_damping=0.0, arm_stiffness=0.0,
-                lever_arm=0.1):
+                lever_arm=0.1, force_filter_hz=None, virtual_mass=0.0,
+                velocity_bandwidth_hz=None):
     """Linearised closed loop of the fixture as a python-control system.
 
     Input ``r`` (error units): a reference offset, the fixture's error input
@@ -649,7 +665,10 @@ def closed_loop(task, user, *, c, c_tau, k_d, force, servo_period,
                       sensor_latency=sensor_latency, human_gain=human_gain,
                       human_delay=human_delay, error_scale=error_scale,
                       arm_mass=arm_mass, arm_damping=arm_damping,
-                      arm_stiffness=arm_stiffness, lever_arm=lever_arm)
+                      arm_stiffness=arm_stiffness, lever_arm=lever_arm,
+                      force_filter_hz=force_filter_hz,
+                      virtual_mass=virtual_mass,
+                      velocity_bandwidth_hz=velocity_bandwidth_hz)
     return _statespace(pa, task, user)
 
 
@@ -657,7 +676,8 @@ def fixture_loop(task, user, *, c, c_tau, k_d, force, servo_period,
                  servo_delay=0.0, sensor_period=None, sensor_latency=0.0,
                  human_gain=0.0, human_delay=0.0, error_scale=1.0,
                  arm_mass=0.0, arm_damping=0.0, arm_stiffness=0.0,
-                 lever_arm=0.1):
+                 lever_arm=0.1, force_filter_hz=None, virtual_mass=0.0,
+                 velocity_bandwidth_hz=None):
     """Fixture loop broken at the fixture's error input, ``L(z)``.
 
     Input ``x``: the fixture's error input (error units).  Output:
@@ -691,7 +711,10 @@ def fixture_loop(task, user, *, c, c_tau, k_d, force, servo_period,
                       sensor_latency=sensor_latency, human_gain=human_gain,
                       human_delay=human_delay, error_scale=error_scale,
                       arm_mass=arm_mass, arm_damping=arm_damping,
-                      arm_stiffness=arm_stiffness, lever_arm=lever_arm)
+                      arm_stiffness=arm_stiffness, lever_arm=lever_arm,
+                      force_filter_hz=force_filter_hz,
+                      virtual_mass=virtual_mass,
+                      velocity_bandwidth_hz=velocity_bandwidth_hz)
     return _statespace(pa, task, user)
 
 
@@ -978,10 +1001,18 @@ def _structure_coefficients(task, user, *, c, c_tau, k_d, force, servo_period,
                             servo_delay=0.0, sensor_period=None, sensor_latency=0.0,
                             human_gain=0.0, human_delay=0.0, error_scale=1.0,
                             arm_mass=0.0, arm_damping=0.0, arm_stiffness=0.0,
-                            lever_arm=0.1):
+                            lever_arm=0.1, force_filter_hz=None,
+                            virtual_mass=0.0, velocity_bandwidth_hz=None):
     """``characteristic_coefficients(..., method="structure")`` with the
     rounding bound: ``(coef, relerr)`` (see :func:`_structure_from`)."""
     from .cache import numeric_derivation
+    from .controller import controller_dynamics
+
+    if controller_dynamics(force_filter_hz, virtual_mass,
+                           velocity_bandwidth_hz, task=task).active:
+        raise ValueError(
+            "method='structure' has no closed form with the controller "
+            "elements (force_filter_hz, virtual_mass, velocity_bandwidth_hz)")
 
     arm = _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness,
                      lever_arm, servo_period)
@@ -1002,7 +1033,9 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
                                 human_gain=0.0, human_delay=0.0,
                                 error_scale=1.0, arm_mass=0.0,
                                 arm_damping=0.0, arm_stiffness=0.0,
-                                lever_arm=0.1, method="auto"):
+                                lever_arm=0.1, force_filter_hz=None,
+                                virtual_mass=0.0, velocity_bandwidth_hz=None,
+                                method="auto"):
     r"""Coefficients of ``det(z I - A)`` of the closed loop, vectorised.
 
     From the structure (exact closed forms, ``method="structure"``), with
@@ -1072,7 +1105,9 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
               human_gain=human_gain, human_delay=human_delay,
               error_scale=error_scale, arm_mass=arm_mass,
               arm_damping=arm_damping, arm_stiffness=arm_stiffness,
-              lever_arm=lever_arm)
+              lever_arm=lever_arm, force_filter_hz=force_filter_hz,
+              virtual_mass=virtual_mass,
+              velocity_bandwidth_hz=velocity_bandwidth_hz)
     arm = _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness,
                      lever_arm, servo_period)
     p, shape, st, T, _ = _validate(
@@ -1080,8 +1115,16 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
         servo_period, servo_delay, sensor_period, sensor_latency, human_delay,
         arm=arm is not None)
     from .cache import numeric_derivation
+    from .controller import controller_dynamics
 
-    closed_form = numeric_derivation(task, user).beta_e_zero
+    dynamic = controller_dynamics(force_filter_hz, virtual_mass,
+                                  velocity_bandwidth_hz, task=task).active
+    if dynamic and method == "structure":
+        raise ValueError(
+            "method='structure' has no closed form with the controller "
+            "elements (force_filter_hz, virtual_mass, velocity_bandwidth_hz; "
+            "allowed: method='det', 'eig' or 'auto')")
+    closed_form = numeric_derivation(task, user).beta_e_zero and not dynamic
     if method == "structure" and not closed_form:
         raise ValueError(
             "method='structure' has no closed form when the fixture's "

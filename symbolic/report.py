@@ -205,6 +205,113 @@ def _rotating_section(w, table):
       "relative 1e-6.\n")
 
 
+def _controller_section(w):
+    """Section 13: the controller's own dynamics (issue 13)."""
+    import sympy as sp
+
+    from .derive import SYMBOLS as S
+    from .derive_controller import controller_dynamics, delay_free_polynomials
+
+    cd = controller_dynamics("path")
+    cr = controller_dynamics("rcm")
+    w("## 13. The controller's own dynamics\n")
+    w("Three elements, each off by default (the model of sections 7-9, "
+      "bitwise): `force_filter_hz` $f_c$, `virtual_mass` $m_v$, "
+      "`velocity_bandwidth_hz` $f_v$ (keywords of `symbolic.plant_arrays`, "
+      "`closed_loop`, `fixture_loop`, `characteristic_coefficients`, every "
+      "analysis and `models.simulate.simulate`; derived in "
+      "`symbolic/derive_controller.py`, assembled in `symbolic/controller.py`, "
+      "simulated in `models/controller.py`).\n")
+    w("**Discretisation.** A first-order lag $\\tau \\dot y + y = u$ with "
+      "$u$ held over a tick, solved by `sympy.dsolve`: "
+      "$y[k] = y[k-1] + \\beta (u[k] - y[k-1])$ with\n")
+    w(_eq(rf"\beta = {_tex(cd.lag_gain)}, \qquad \beta_f = "
+          rf"{_tex(cd.force_filter_gain)}, \qquad \alpha_v = "
+          rf"{_tex(cd.velocity_loop_gain)}"))
+    w("for the force filter ($\\tau = 1/(2\\pi f_c)$) and the velocity loop "
+      "($\\tau = 1/(2\\pi f_v)$, the convention of "
+      "`models.robot.Robot.velocity_lag`).\n")
+    w("**Virtual mass.** $m_v \\dot v + v/c_{dir} = f$ along each direction "
+      "of eq. (8): $\\dot v = (m_v Y)^{-1}(Y f - v)$, $Y = c([D_g] + c_\\tau "
+      "\\langle D_g \\rangle)$. $[D_g]$ and $\\langle D_g \\rangle$ are "
+      "complementary projectors (checked in sympy: $(m_v Y)^{-1} = "
+      "[D_g]/(m_v c) + \\langle D_g\\rangle/(m_v c c_\\tau)$), so with $f$ "
+      "and $D_g$ held $v[k] = \\Phi v[k-1] + (I - \\Phi) Y f[k]$, "
+      "$\\Phi = e^{-T/(m_v c)} [D_g] + e^{-T/(m_v c c_\\tau)} \\langle D_g "
+      "\\rangle$. Linearised about the reference in the 6-D coordinates "
+      "(the $D_g(e_m)$ of eq. (11), previous velocity $v_0 + v_n n$):\n")
+    w(_eq(rf"\frac{{\partial v_n[k]}}{{\partial v_n[k-1]}} = "
+          rf"{_tex(cd.mass_previous)}, \qquad "
+          rf"\frac{{\partial v_n[k]/\partial e_m}}{{\beta_m}} = "
+          rf"\frac{{\partial v_n[k]/\partial f_h}}{{\beta_h}} = "
+          rf"{_tex(cd.mass_input['e_m'])}"))
+    same = all(sp.simplify(cr.mass_input[k] - cd.mass_input[k]) == 0
+               for k in ("e_m", "f_h"))
+    w("on the path and the same on the cone "
+      f"(`{same}`): the normal velocity relaxes to the massless law's "
+      f"$v^*_n$ with time constant ${_tex(cd.mass_time_constant)}$ "
+      "($\\beta_m' = 1 - e^{-T/(m_v c c_\\tau)}$; instantaneous for "
+      "$c_\\tau = 0$, where the normal is locked).\n")
+    w("**Frames.** The force filter runs on the sensor's readings, which turn "
+      "with the tool: on the cone in the frame turned by the tool's azimuth "
+      "about the cone axis (there the push about the axis is a constant and "
+      "the corrective torque about $e_\\varphi$ a scalar); the rendered "
+      "velocity of the virtual mass is kept in the same frame. The velocity "
+      "loop acts on base-frame twists (as the simulator's lag). In the frame "
+      "turning with the reference (a complex number per horizontal vector, "
+      "age $A$ giving $e^{jA\\alpha}$) the rate a twist $\\xi$ adds to the "
+      "cone angle over a tick is $\\mathrm{Re}(K_0 \\xi)$, "
+      "$K_0 = (e^{j\\alpha} - 1)/(j\\alpha)$, and $\\kappa(A) = "
+      "\\mathrm{Re}(K_0 e^{jA\\alpha})$ (sympy: "
+      f"`{cd.kappa_projection}`). Lags in the turning frame have real "
+      "coefficients and commute with $\\mathrm{Re}$: scalar lags on the "
+      "$\\kappa$-weighted terms. A base-frame lag turns by $e^{j\\alpha}$ per "
+      "tick in that frame, $\\xi[k] = (1-\\alpha_v) e^{j\\alpha} \\xi[k-1] + "
+      "\\alpha_v e^{jd\\alpha} \\mu[k-d]$: with the velocity loop on the cone "
+      "the commands carry the phases $e^{j(LN+i)\\alpha}$ (fixture) and 1 "
+      "(operator) instead of $\\kappa$, the virtual-mass state, the servo "
+      "delay line and the lag are 2-D (real and imaginary parts), and "
+      "$e[k+1] = e[k] + T\\,\\mathrm{Re}(K_0 \\xi[k])$. The path has "
+      "$\\alpha = 0$ (scalar states).\n")
+    w("**Tick model** (each element the identity when off):\n")
+    w(_eq(r"y[k] = y[k-1] + \beta_f (f_h[k] - y[k-1]),\quad "
+          r"v^*[k] = \kappa_m(i) \beta_m x_j + \kappa_h \beta_h y[k],\quad "
+          r"\mu[k] = \mu[k-1] + \beta_m' (v^*[k] - \mu[k-1]),\quad "
+          r"w[k] = w[k-1] + \alpha_v (\mu[k-d] - w[k-1]),\quad "
+          r"e[k+1] = e[k] + T w[k]"))
+    w("with $f_h = -K_h e[k-d_h] - (c_0 e[k] + c_1 e[k-1] + c_2 e[k-2])$ (the "
+      "operator's force and the arm's, both filtered; the nominal push is a "
+      "constant). New states after the tick states: `f_filt`, `v_m`, `w` "
+      "(cone with the velocity loop: `v_m.re`, `v_m.im`, `w.re`, `w.im`, "
+      "`v.im[k-1..k-d]`). The fixture still enters only through $x$: the loop "
+      "stays affine and of rank one in $g$. For $N = 1$ each lag multiplies "
+      "the characteristic polynomial by its factor and its input terms by "
+      "$\\beta z$: $(z-1) z^{d+m} \\prod (z - 1 + \\beta_i)$ plus "
+      "$T a\\kappa z^{m-L}$ times the factors of the lags on the fixture's "
+      "path ($\\mu$, $w$) and $T h \\kappa_h z^{m-d_h}$ (and the arm's "
+      "terms) times those on the operator's (also $y$). Delay-free "
+      "($d = L = d_h = 0$, $N = 1$), $\\beta$ the element's gain, from "
+      "$\\det(zI - A)$ of the sympy tick matrices:\n")
+    polys = delay_free_polynomials()
+    z = S["z"]
+    for key, label in (("force_filter", "force filter, operator"),
+                       ("virtual_mass", "virtual mass (or velocity loop), "
+                        "perfect user"),
+                       ("velocity_loop_cone", "velocity loop on the cone, "
+                        "perfect user")):
+        e = polys[key].as_expr()
+        if key == "velocity_loop_cone":
+            e = sp.collect(sp.expand(e), z, sp.factor)
+        else:
+            e = sp.collect(sp.expand(e), z, sp.factor)
+        w(f"- {label}:\n")
+        w(_eq(rf"p(z) = {_tex(e)}"))
+    w("Tested in `tests/test_controller_dynamics.py` against these closed "
+      "forms, and against the simulator with the same dynamics (canonical "
+      "straight path and exact-rotation cone with the arm of van Beek et al. "
+      "2015: stability boundaries within 1 % in $g$).\n")
+
+
 def derivation_markdown():
     """The text of ``DERIVATION.md``, generated from the sympy derivation.
 
@@ -521,12 +628,16 @@ def derivation_markdown():
       "$\\exp(T[\\omega]_\\times)$ of the canonical simulator (section 6).\n"
       "- The displayed error and azimuth of the non-canonical human "
       "(`HumanModel.sees = \"display\"`), the operator's push variation, "
-      "velocity-loop lag, noise and quantisation (simulator options); the "
+      "noise and quantisation (simulator options); the "
       "arm impedance is in the model only when its keywords are given "
-      "(section 7).\n"
+      "(section 7), the force filter, virtual mass and velocity loop when "
+      "theirs are (section 13).\n"
       "- How much each of these moves the stability boundary of the full "
       "simulator is measured by twin runs in `paper_figs/README.md` "
       "(`analysis.validate.validate_boundaries(model=\"full\")`).\n")
+
+    # 13. controller dynamics
+    _controller_section(w)
     return "".join(out)
 
 

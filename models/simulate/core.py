@@ -17,6 +17,7 @@ from ..tasks import (
     euler_xyz_rates,
     tool_axis,
 )
+from ..controller import _dg_unit, _mass_step, _rotate_z
 from ..users import _HumanSignals
 from .results import _Recorder
 
@@ -71,7 +72,7 @@ def _display_force(push, Dt, Kh, ring_e, k, dh, N, L, R, zeroB):
 
 
 def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
-              bound, rngs, member_rng, bar):
+              bound, rngs, member_rng, bar, ctl=None):
     T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
     B = P["c"].size
     c, ct, kd, F, Kh = P["c"], P["c_tau"], P["k_d"], P["force"], P["human_gain"]
@@ -113,6 +114,16 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
     chunk = N * max(1, 2048 // N)
     noise = None
     cam_noise = None
+    # controller elements (models.controller): force filter, virtual mass
+    filt = ctl is not None and ctl.filters and is_human
+    mass = ctl is not None and ctl.has_mass
+    per_tick = filt or mass
+    if filt:
+        beta_f = ctl.filter_gain(T)
+        y_f = None  # filter state, started at the first reading
+    if mass:
+        m_e1, m_e2 = ctl.mass_factors(T, c, ct)
+        v_m = None  # rendered velocity, started at the first command
     # servo delay line (the last d commands) and velocity lag
     vhist = np.zeros((2, d, B))
     alpha = robot.lag_alpha
@@ -207,7 +218,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         # D and u: their forces and fixture velocities are evaluated
         # together, with the same elementwise operations as tick by tick
         # (so the same numbers); positions accumulate tick by tick
-        n = 1 if need_true else min(N - k % N, n_ticks - k)
+        n = 1 if (need_true or per_tick) else min(N - k % N, n_ticks - k)
         if is_human:
             if need_true:
                 # push along the direction seen now; corrective force -K_h e
@@ -268,6 +279,20 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         else:
             fblk = np.broadcast_to(f[:, None], (2, n, B))
             vblk = np.broadcast_to(v_frame[:, None], (2, n, B))
+        if per_tick:  # n == 1: the sensed force and the law, tick by tick
+            fs = fblk[:, 0]
+            if filt:
+                y_f = fs.copy() if y_f is None else y_f + beta_f * (fs - y_f)
+                fs = y_f
+                vblk = _velocity_single(fs, Dt, c, ct, kd, terms)[:, None]
+            if mass:
+                vs = vblk[:, 0]
+                if v_m is None:
+                    v_m = vs.copy()
+                else:
+                    v_m = _mass_step(v_m, vs, _dg_unit(fs, Dt, kd, terms),
+                                     m_e1, m_e2)
+                vblk = v_m[:, None]
         # servo delay: the applied velocities are the commands d ticks old
         if d:
             cat = np.concatenate([vhist, vblk], axis=1)
@@ -337,7 +362,7 @@ def _rotation_step(t1, t2, t3, w, T):
 
 
 def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
-             bound, rngs, member_rng, bar, n_rev):
+             bound, rngs, member_rng, bar, n_rev, ctl=None):
     T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
     B = P["c"].size
     c, ct, kd, F, Kh = P["c"], P["c_tau"], P["k_d"], P["force"], P["human_gain"]
@@ -369,6 +394,16 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
     chunk = N * max(1, 2048 // N)
     noise = None
     enc_noise = None
+    # controller elements (models.controller), in the frame turned by the
+    # tool's azimuth about the cone axis
+    filt = ctl is not None and ctl.filters and is_human
+    mass = ctl is not None and ctl.has_mass
+    if filt:
+        beta_f = ctl.filter_gain(T)
+        y_f = None
+    if mass:
+        m_e1, m_e2 = ctl.mass_factors(T, c, ct)
+        v_m = None
     vbuf = np.zeros((d + 1, 3, B))
     alpha = robot.lag_alpha
     vlag = np.zeros((3, B)) if alpha < 1.0 else None
@@ -494,9 +529,22 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
                                 + human.arm_stiffness * e_true)
                 e_hist = (e_true.copy(), e1)
                 f = f + fa * ephi
-            v = _velocity_single(f, Dt, c, ct, kd, terms)
+            fs = f
+            if filt:  # the reading in the azimuthal frame
+                fz = _rotate_z(f, -az)
+                y_f = fz if y_f is None else y_f + beta_f * (fz - y_f)
+                fs = _rotate_z(y_f, az)
+            v = _velocity_single(fs, Dt, c, ct, kd, terms)
         else:
+            fs = f
             v = v_frame
+        if mass:  # rendered velocity kept in the azimuthal frame
+            if v_m is None:
+                v_m = _rotate_z(v, -az)
+            else:
+                v = _mass_step(_rotate_z(v_m, az), v,
+                               _dg_unit(fs, Dt, kd, terms), m_e1, m_e2)
+                v_m = _rotate_z(v, -az)
         if k % stride == 0:
             state6[3], state6[4], state6[5] = t1, t2, t3
             rec.add(k * T, state6, f, e_true, az_total)

@@ -11,6 +11,7 @@ import numpy as np
 
 from .._checks import MAX_DELAY_TICKS, check_int, check_range, check_time
 from ..params import TASKS, USERS, paper_design
+from ..controller import Controller
 from ..robot import Robot, whole_multiple
 from ..sensors import Sensor
 from ..tasks import LinePath, RcmCone, SinePath
@@ -123,7 +124,9 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
              duration=None, revolutions=None, seed=0, human=None,
              velocity_lag=0.0, joint_hold=None, sensor_noise=0.0,
              sensor_resolution=0.0, canonical=False, divergence_bound=None,
-             record_stride=None, max_duration=None, progress=None):
+             record_stride=None, max_duration=None, progress=None,
+             force_filter_hz=None, virtual_mass=0.0,
+             velocity_bandwidth_hz=None):
     """Simulate the RCM cone or path task with the guidance fixture.
 
     Parameters
@@ -164,6 +167,12 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
         with ``canonical=True``).
     velocity_lag : float
         Velocity-loop time constant (s), default 0.
+    force_filter_hz, virtual_mass, velocity_bandwidth_hz : optional
+        The controller's own dynamics (:class:`models.controller.Controller`:
+        force low-pass cut-off in Hz, None = off; rendered mass in kg, kg m^2
+        on the cone, 0 = off; velocity-loop bandwidth in Hz, None = ideal,
+        i.e. ``velocity_lag = 1/(2 pi f_v)``, not both).  The filter and the
+        mass run in the generic tick loops.
     joint_hold : {"joint", "twist"}, optional
         RCM tick integration (default ``"joint"``; ``"twist"`` with
         ``canonical``).
@@ -250,6 +259,16 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
     scale = float(_check_range(p["error_scale"], "error_scale", 0.0, None,
                                lo_open=True, hi_open=True))
     vlag = _scalar_time(velocity_lag, "velocity_lag", positive=False)
+    ctl = Controller(force_filter_hz, virtual_mass, velocity_bandwidth_hz,
+                     task=task)
+    if ctl.velocity_bandwidth_hz is not None:
+        if vlag != 0:
+            raise ValueError(
+                f"velocity_lag={vlag:g} s and velocity_bandwidth_hz="
+                f"{ctl.velocity_bandwidth_hz:g} Hz are the same element "
+                f"(allowed: one of them; bandwidth f_v is velocity_lag = "
+                f"1/(2 pi f_v))")
+        vlag = ctl.velocity_lag
     if joint_hold is None:
         joint_hold = "twist" if canonical else "joint"
     robot = Robot(T, sdel, vlag, joint_hold)
@@ -391,19 +410,19 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
     timing = dict(T=T, d=robot.delay_ticks, N=N, L=L, dh=dh)
     bar = _progress(progress, n_ticks)
     try:
-        if task == "path" and _frame_loop_applies(user, human, robot,
-                                                  record_stride, N):
+        if task == "path" and not (ctl.filters or ctl.has_mass) and \
+                _frame_loop_applies(user, human, robot, record_stride, N):
             raw = _run_path_frames(geom, sensor, user, human, flat, timing,
                                    n_ticks, record_stride, bound, rngs,
                                    member_rng, bar)
         elif task == "path":
             raw = _run_path(geom, robot, sensor, user, human, flat, timing,
                             n_ticks, record_stride, bound, rngs, member_rng,
-                            bar)
+                            bar, ctl)
         else:
             raw = _run_rcm(geom, robot, sensor, user, human, flat, timing,
                            n_ticks, record_stride, bound, rngs, member_rng,
-                           bar, n_rev)
+                           bar, n_rev, ctl)
     finally:
         if bar is not None:
             bar.close()
@@ -419,7 +438,8 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
                   seed=np.broadcast_to(seeds, bshape).copy(),
                   initial_error=np.broadcast_to(e0, bshape).copy())
     options = dict(geometry=geom, human=human if user == "human" else None,
-                   robot=robot, sensor=sensor, divergence_bound=bound,
+                   robot=robot, sensor=sensor, controller=ctl,
+                   divergence_bound=bound,
                    record_stride=record_stride, canonical=bool(canonical),
                    revolutions=n_rev, n_ticks=raw["n_ticks"])
     return SimulationResult(

@@ -1,0 +1,248 @@
+"""The admittance controller's own dynamics (issue 13): force filter,
+virtual mass, velocity loop, in the sympy derivation, the plants and the
+simulator.
+
+Reference values: closed forms written by hand in this file (the delay-free
+first-order loops and the rotating velocity lag), sympy's ``dsolve`` against
+the hand solution of the lag ODE, and the simulator with the same dynamics
+(stability boundaries in ``k_d``, :func:`analysis.validate.validate_boundaries`).
+"""
+
+import math
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from models.simulate import simulate
+from models.users import HumanModel
+from symbolic.plants import characteristic_coefficients, plant_arrays
+
+T = 1 / 300
+PATH = dict(c=0.004, c_tau=0.3, force=2.0, error_scale=22360.68,
+            servo_period=T)
+CONE = dict(c=5.0, c_tau=0.3, force=2.0, error_scale=1.0, servo_period=T)
+ELEMENTS = (dict(force_filter_hz=5.0), dict(virtual_mass=2.0),
+            dict(velocity_bandwidth_hz=10.0))
+
+
+# --------------------------------------------------------------------------
+# sympy derivation
+# --------------------------------------------------------------------------
+def test_lag_discretisation_is_the_hand_solution():
+    from symbolic.derive_controller import controller_dynamics, first_order_zoh
+
+    tau, Ts = sp.Symbol("tau", positive=True), sp.Symbol("T", positive=True)
+    # hand: y(t) = u + (y0 - u) exp(-t/tau) -> beta = 1 - exp(-T/tau)
+    assert sp.simplify(first_order_zoh() - (1 - sp.exp(-Ts / tau))) == 0
+    cd = controller_dynamics("path")
+    fc = sp.Symbol("f_c", positive=True)
+    assert sp.simplify(cd.force_filter_gain - (1 - sp.exp(-2 * sp.pi * fc * Ts))) == 0
+
+
+@pytest.mark.parametrize("task", ["path", "rcm"])
+def test_virtual_mass_linearisation(task):
+    """The normal velocity relaxes to the massless law's with time constant
+    m_v c c_tau (the brief's claim, derived from the 6-D update)."""
+    from symbolic.derive_controller import controller_dynamics
+
+    cd = controller_dynamics(task)
+    c, ct, mv = (sp.Symbol(n, positive=True) for n in ("c", "c_tau", "m_v"))
+    assert sp.simplify(cd.mass_time_constant.subs(
+        {sp.Symbol("c_tau", nonnegative=True): ct}) - mv * c * ct) == 0
+    for key in ("e_m", "f_h"):  # every input scaled by the same 1 - e2
+        assert sp.simplify(cd.mass_input[key] - cd.mass_gain) == 0
+    assert cd.kappa_projection
+
+
+# --------------------------------------------------------------------------
+# plants: defaults, closed forms
+# --------------------------------------------------------------------------
+@pytest.mark.parametrize("task,kw", [("path", PATH), ("rcm", CONE)])
+def test_defaults_are_todays_model_bitwise(task, kw):
+    base = dict(k_d=np.array([0.05, 0.3]), servo_delay=T, sensor_period=3 * T,
+                sensor_latency=3 * T, human_gain=1.0, human_delay=6 * T,
+                arm_mass=0.5, arm_damping=6.0, arm_stiffness=100.0, **kw)
+    a = plant_arrays(task, "human", **base)
+    b = plant_arrays(task, "human", force_filter_hz=None, virtual_mass=0.0,
+                     velocity_bandwidth_hz=None, **base)
+    assert np.array_equal(a.A, b.A) and np.array_equal(a.B, b.B)
+    assert a.state_names == b.state_names
+
+
+def _lag(f):
+    return -math.expm1(-2 * math.pi * f * T)
+
+
+def test_velocity_loop_closed_form_path():
+    """Perfect user, no delay: w' = (1-al) w - al a e, e' = e + T w', so
+    z^2 - (2 - al - T al a) z + (1 - al) (hand)."""
+    kd = 0.2
+    a = 0.004 * 0.7 * 2.0 * 22360.68 * kd / (1 - kd)
+    al = _lag(10.0)
+    p = characteristic_coefficients("path", "perfect", k_d=kd, servo_delay=0.0,
+                                    velocity_bandwidth_hz=10.0, **PATH)
+    ref = [1.0, -(2 - al - T * al * a), 1 - al]
+    assert np.allclose(p, ref, rtol=0, atol=1e-13)
+
+
+def test_virtual_mass_closed_form_path():
+    """The same loop with the mass's lag beta_m = 1 - exp(-T/(m c c_tau))."""
+    kd, mv = 0.2, 2.0
+    a = 0.004 * 0.7 * 2.0 * 22360.68 * kd / (1 - kd)
+    bm = -math.expm1(-T / (mv * 0.004 * 0.3))
+    p = characteristic_coefficients("path", "perfect", k_d=kd, servo_delay=0.0,
+                                    virtual_mass=mv, **PATH)
+    assert np.allclose(p, [1.0, -(2 - bm - T * bm * a), 1 - bm], atol=1e-13)
+
+
+def test_force_filter_closed_form_path():
+    """Operator, no delays: y' = (1-b) y - b K e, e' = e - T a e + T c c_tau
+    y', so z^2 - (2 - b - T a - T b h) z + (1 - b)(1 - T a), h = c c_tau K
+    (hand)."""
+    kd, K = 0.1, 300.0
+    a = 0.004 * 0.7 * 2.0 * 22360.68 * kd / (1 - kd)
+    h = 0.004 * 0.3 * K
+    b = _lag(5.0)
+    p = characteristic_coefficients("path", "human", k_d=kd, servo_delay=0.0,
+                                    human_gain=K, force_filter_hz=5.0, **PATH)
+    ref = [1.0, -(2 - b - T * a - T * b * h), (1 - b) * (1 - T * a)]
+    assert np.allclose(p, ref, atol=1e-13)
+
+
+def test_rotating_velocity_lag_closed_form_cone():
+    """Cone, perfect user, no delay, base-frame lag: the rate is
+    al (sin alpha/alpha) z (z - rho) / (z^2 - 2 rho cos alpha z + rho^2) of
+    the command (rho = 1 - al; hand, from Re(K_0 xi) with xi turning by
+    e^{j alpha} per tick), so the polynomial is (z - 1)(z^2 - 2 rho cos
+    alpha z + rho^2) + T a al (sin alpha/alpha) z (z - rho)."""
+    kd = 0.5
+    c, F = CONE["c"], CONE["force"]
+    a = c * 0.7 * F * 1.0 * kd / (1 - kd)
+    al, alpha = _lag(3.0), c * F * T
+    rho = 1 - al
+    den = np.polymul([1, -1], [1, -2 * rho * math.cos(alpha), rho ** 2])
+    num = T * a * al * math.sin(alpha) / alpha * np.array([0, 1, -rho, 0])
+    p = characteristic_coefficients("rcm", "perfect", k_d=kd, servo_delay=0.0,
+                                    velocity_bandwidth_hz=3.0, **CONE)
+    assert np.allclose(p, den + num, atol=1e-13)
+    # the scalar lag would miss the turn: its polynomial differs
+    scalar = np.polymul([1, -1], [1, -rho]) + T * a * al * math.sin(alpha) \
+        / alpha * np.array([0, 1, 0])
+    assert np.max(np.abs(p - scalar)) > 1e-4
+
+
+@pytest.mark.parametrize("task,kw", [("path", PATH), ("rcm", CONE)])
+@pytest.mark.parametrize("N", [1, 3])
+def test_instant_elements_give_todays_poles(task, kw, N):
+    """Cut-offs far above the tick rate (beta = 1 exactly) leave the poles
+    of today's model and add poles at 0 only (a check of the assembly, the
+    2-D rotating states included)."""
+    base = dict(k_d=0.08, servo_delay=3 * T, sensor_period=N * T,
+                sensor_latency=N * T, human_gain=1.0, human_delay=6 * T,
+                arm_mass=0.5, arm_damping=6.45, arm_stiffness=135.0, **kw)
+    p0 = np.sort(np.abs(np.linalg.eigvals(plant_arrays(task, "human", **base).A)))
+    p1 = np.sort(np.abs(np.linalg.eigvals(plant_arrays(
+        task, "human", force_filter_hz=1e9, virtual_mass=1e-30,
+        velocity_bandwidth_hz=1e9, **base).A)))
+    assert np.allclose(p1[p1.size - p0.size:], p0, atol=1e-9)
+    assert np.all(p1[:p1.size - p0.size] < 1e-6)
+
+
+def test_loop_stays_affine_rank_one():
+    from analysis._common import _g_from_kd  # noqa: F401  (the machinery's g)
+    from analysis.stability import _affine_rank_one
+
+    kd = np.array([0.0, 0.5, 0.2, 0.75])
+    g = kd / (1 - kd)
+    pa = plant_arrays("rcm", "human", k_d=kd, servo_delay=10 * T,
+                      human_gain=0.2, human_delay=45 * T, force_filter_hz=5.0,
+                      virtual_mass=0.01, velocity_bandwidth_hz=3.0, **CONE)
+    A0, u, v, aerr, rerr = _affine_rank_one(pa.A[None], g)
+    assert aerr[0] < 1e-10 and rerr[0] < 1e-10
+
+
+@pytest.mark.parametrize("kw,msg", [
+    (dict(force_filter_hz=0.0), "force_filter_hz"),
+    (dict(force_filter_hz=-1.0), "force_filter_hz"),
+    (dict(virtual_mass=-0.1), "virtual_mass"),
+    (dict(velocity_bandwidth_hz=math.inf), "velocity_bandwidth_hz"),
+])
+def test_bad_values_name_the_keyword(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        plant_arrays("path", "perfect", k_d=0.1, **PATH, **kw)
+    with pytest.raises(ValueError, match=msg):
+        simulate("path", "perfect", duration=0.1, progress=False, **kw)
+
+
+def test_structure_method_refused():
+    with pytest.raises(ValueError, match="controller"):
+        characteristic_coefficients("path", "perfect", k_d=0.1,
+                                    force_filter_hz=5.0, method="structure",
+                                    **PATH)
+
+
+# --------------------------------------------------------------------------
+# simulator
+# --------------------------------------------------------------------------
+def test_simulator_defaults_bitwise():
+    kw = dict(k_d=0.1, duration=0.5, progress=False, initial_error=1e-4)
+    a = simulate("path", "human", **kw)
+    b = simulate("path", "human", force_filter_hz=None, virtual_mass=0.0,
+                 velocity_bandwidth_hz=None, **kw)
+    assert np.array_equal(a.errors, b.errors)
+
+
+def test_bandwidth_is_the_velocity_lag():
+    kw = dict(k_d=0.1, duration=0.5, progress=False, initial_error=1e-4,
+              canonical=True)
+    a = simulate("rcm", "perfect", velocity_lag=1 / (2 * math.pi * 7.0), **kw)
+    b = simulate("rcm", "perfect", velocity_bandwidth_hz=7.0, **kw)
+    assert np.array_equal(a.errors, b.errors)
+    with pytest.raises(ValueError, match="velocity_lag"):
+        simulate("rcm", "perfect", velocity_lag=0.01, velocity_bandwidth_hz=7.0,
+                 **kw)
+
+
+_ARM = HumanModel.canonical().with_arm()  # van Beek et al. 2015
+
+
+def _validate(task, res, **params):
+    from analysis.validate import ValidationCase, validate_boundaries
+
+    out = validate_boundaries([ValidationCase.make(task, "human", **params)],
+                              resolution=res, points=6, human=_ARM)
+    assert not out.excluded
+    return out.cases[0]
+
+
+@pytest.mark.parametrize("params", [
+    dict(force_filter_hz=5.0), dict(virtual_mass=2.0),
+    dict(velocity_bandwidth_hz=10.0)])
+def test_boundary_against_simulator_path(params):
+    """Canonical straight path with the arm: the simulated boundary within
+    1 % in g of the linear model's (the simulator with the same dynamics)."""
+    c = _validate("path", 0.01, **params)
+    assert c.rel_disagreement_g < 0.01, c
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("params", [
+    dict(force_filter_hz=5.0), dict(virtual_mass=0.01),
+    dict(velocity_bandwidth_hz=3.0)])
+def test_boundary_against_simulator_cone(params):
+    """Exact-rotation cone with the arm, 2 N m and 10 ticks of delay (the
+    turn during a command's wait is 0.35 rad): within 1 % in g.  Without
+    the elements the cone with this arm has no stable k_d at all."""
+    c = _validate("rcm", 0.01, force=2.0, servo_delay=10 * T, **params)
+    assert c.rel_disagreement_g < 0.01, c
+
+
+def test_cone_with_arm_has_no_stable_kd_without_elements():
+    from analysis.stability import stable_kd_intervals
+
+    arm = dict(arm_mass=_ARM.arm_mass, arm_damping=_ARM.arm_damping,
+               arm_stiffness=_ARM.arm_stiffness, lever_arm=_ARM.lever_arm)
+    assert stable_kd_intervals("rcm", "human", **arm).intervals == ()
+    s = stable_kd_intervals("rcm", "human", force_filter_hz=5.0, **arm)
+    assert len(s.intervals) == 1 and s.intervals[0][1] > 0.99
