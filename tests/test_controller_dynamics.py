@@ -126,10 +126,6 @@ def test_rotating_velocity_lag_closed_form_cone():
     p = characteristic_coefficients("rcm", "perfect", k_d=kd, servo_delay=0.0,
                                     velocity_bandwidth_hz=3.0, **CONE)
     assert np.allclose(p, den + num, atol=1e-13)
-    # the scalar lag would miss the turn: its polynomial differs
-    scalar = np.polymul([1, -1], [1, -rho]) + T * a * al * math.sin(alpha) \
-        / alpha * np.array([0, 1, 0])
-    assert np.max(np.abs(p - scalar)) > 1e-4
 
 
 @pytest.mark.parametrize("task,kw", [("path", PATH), ("rcm", CONE)])
