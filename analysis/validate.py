@@ -1112,9 +1112,9 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         if not isinstance(human, HumanModel):
             raise ValueError(f"human={human!r} is not a HumanModel")
         if model != "full" and not _canonical_with_arm(human):
-            raise ValueError("human= with model='canonical' must be the canonical "
-                             "operator with an arm (HumanModel.canonical()"
-                             ".with_arm(...)); other extras need model='full'")
+            raise ValueError("human= is only used with model='full', or with "
+                             "model='canonical' as the canonical operator with "
+                             "an arm (HumanModel.canonical().with_arm(...))")
     for c in cases:
         if not isinstance(c, ValidationCase):
             raise ValueError(f"cases contains {c!r}, not a ValidationCase")
