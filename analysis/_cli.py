@@ -40,7 +40,11 @@ import signal
 import sys
 import time
 
-from models.params import ARM_KEYWORDS, TASKS, USERS, paper_design
+from models.params import ARM_KEYWORDS, CONTROLLER_KEYWORDS, TASKS, USERS, paper_design
+
+#: The operator's arm and the controller's own dynamics: options of every
+#: design command (``--arm-mass`` .., ``--force-filter-hz`` ..).
+_EXTRA_KEYWORDS = ARM_KEYWORDS + CONTROLLER_KEYWORDS
 
 from .io import (  # noqa: F401  (re-exported: the scripts' one import place)
     OutputPathError,
@@ -100,22 +104,29 @@ _HELP = {
     "arm_damping": "operator's arm damping B >= 0 (N s/m; human user; van Beek: 6.45)",
     "arm_stiffness": "operator's arm stiffness K >= 0 (N/m; human user; van Beek: 135)",
     "lever_arm": "cone: remote centre to hand r > 0 (m, default 0.1)",
+    "force_filter_hz": "force low-pass cut-off f_c > 0 (Hz, first order, exact "
+                       "zero-order hold; default: no filter)",
+    "virtual_mass": "rendered mass m_v >= 0 of the admittance (kg; kg m^2 on the "
+                    "cone; default 0: pure admittance)",
+    "velocity_bandwidth_hz": "robot velocity-loop bandwidth f_v > 0 (Hz, first-order "
+                             "lag 1/(2 pi f_v); default: ideal)",
 }
 
 
 def option_for(key):
     """``"--servo-delay"`` for ``"servo_delay"``; None for other names."""
-    return "--" + key.replace("_", "-") if key in MODEL_OPTIONS + ARM_KEYWORDS + (
+    return "--" + key.replace("_", "-") if key in MODEL_OPTIONS + _EXTRA_KEYWORDS + (
         "task", "user") else None
 
 
 def add_model_options(parser, k_d=True, arm=False):
     """Add ``--c``, ``--c-tau``, ... (``--k-d`` if ``k_d``; ``--arm-mass``,
-    ``--arm-damping``, ``--arm-stiffness``, ``--lever-arm`` if ``arm``),
-    default None."""
+    ``--arm-damping``, ``--arm-stiffness``, ``--lever-arm`` and the
+    controller's ``--force-filter-hz``, ``--virtual-mass``,
+    ``--velocity-bandwidth-hz`` if ``arm``), default None."""
     group = parser.add_argument_group(
         "model (SI units; default: models.params.paper_design(task, user))")
-    for key in MODEL_OPTIONS + (ARM_KEYWORDS if arm else ()):
+    for key in MODEL_OPTIONS + (_EXTRA_KEYWORDS if arm else ()):
         if key == "k_d" and not k_d:
             continue
         group.add_argument(option_for(key), dest=key, type=float, default=None,
@@ -144,7 +155,7 @@ def build_parser(prog, description, *, k_d=False, json_help=None, epilog=None):
 
 def model_keywords(args):
     """The model keywords given on the command line (None dropped)."""
-    return {k: getattr(args, k) for k in MODEL_OPTIONS + ARM_KEYWORDS
+    return {k: getattr(args, k) for k in MODEL_OPTIONS + _EXTRA_KEYWORDS
             if getattr(args, k, None) is not None}
 
 
@@ -158,7 +169,7 @@ def name_option(msg):
     key = msg.split("=", 1)[0].strip()
     opt = option_for(key)
     if opt is None:  # messages like "param arrays ..." or "bounds=..."
-        for k in sorted(MODEL_OPTIONS + ARM_KEYWORDS, key=len, reverse=True):
+        for k in sorted(MODEL_OPTIONS + _EXTRA_KEYWORDS, key=len, reverse=True):
             if f"{k}=" in msg:
                 opt = option_for(k)
                 break

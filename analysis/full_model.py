@@ -155,7 +155,10 @@ def arm_admittance_radius(task, human=None, **design):
         Default: the documented operator with the van Beek arm.
     **design
         Keywords of :func:`models.params.paper_design` to override (``c``,
-        ``c_tau``, ``servo_period``, ``servo_delay``).
+        ``c_tau``, ``servo_period``, ``servo_delay``), and the controller's
+        ``force_filter_hz``, ``virtual_mass``, ``velocity_bandwidth_hz``
+        (then the radius of :func:`symbolic.plant_arrays` at ``k_d = 0``
+        with ``K_h = 0``, the closed form below without them).
 
     Returns
     -------
@@ -174,12 +177,32 @@ def arm_admittance_radius(task, human=None, **design):
 
     if human is None:
         human = HumanModel().with_arm()
+    from models.params import CONTROLLER_KEYWORDS
+
     p = paper_design(task, "human")
-    unknown = set(design) - {"c", "c_tau", "servo_period", "servo_delay"}
+    unknown = set(design) - {"c", "c_tau", "servo_period", "servo_delay"} \
+        - set(CONTROLLER_KEYWORDS)
     if unknown:
         raise ValueError(f"unknown design keywords {sorted(unknown)} (allowed: c, "
-                         "c_tau, servo_period, servo_delay)")
+                         "c_tau, servo_period, servo_delay, "
+                         + ", ".join(CONTROLLER_KEYWORDS) + ")")
     p.update(design)
+    ctl = {k: p.pop(k) for k in CONTROLLER_KEYWORDS if k in p}
+    if any(v is not None and v != 0 for v in ctl.values()):
+        # the controller's own dynamics: the tick model's radius at k_d = 0
+        # without the operator's corrective gain (symbolic.controller)
+        from symbolic import plant_arrays
+
+        T = float(p["servo_period"])
+        pa = plant_arrays(task, "human", c=p["c"], c_tau=p["c_tau"], k_d=0.0,
+                          force=p["force"], servo_period=T,
+                          servo_delay=p["servo_delay"], sensor_period=T,
+                          sensor_latency=0.0, human_gain=0.0, human_delay=0.0,
+                          error_scale=p["error_scale"], arm_mass=human.arm_mass,
+                          arm_damping=human.arm_damping,
+                          arm_stiffness=human.arm_stiffness,
+                          lever_arm=human.lever_arm, **ctl)
+        return float(np.max(np.abs(np.linalg.eigvals(pa.A))))
     from models._checks import check_range, check_time, whole_multiple
 
     check_range(p["c"], "c", 0.0, None, lo_open=True, hi_open=True)

@@ -124,7 +124,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from models.params import ARM_KEYWORDS, paper_design
+from models.params import ARM_KEYWORDS, CONTROLLER_KEYWORDS, paper_design
 
 from .io import atomic_savefig, atomic_write_text, dumps
 from .plotting import plot_gain_map
@@ -161,7 +161,7 @@ MAX_CELLS = 4_000_000
 #: Parameters that can be a map axis: every keyword of the linear model.
 AXES = ("k_d", "force", "c_tau", "c", "servo_period", "servo_delay",
         "sensor_period", "sensor_latency", "human_gain", "human_delay",
-        "error_scale") + ARM_KEYWORDS
+        "error_scale") + ARM_KEYWORDS + CONTROLLER_KEYWORDS
 
 # Domain of each axis: (lo, lo_closed, hi, hi_closed).
 _DOMAIN = {
@@ -180,10 +180,13 @@ _DOMAIN = {
     "arm_damping": (0.0, True, math.inf, False),
     "arm_stiffness": (0.0, True, math.inf, False),
     "lever_arm": (0.0, False, math.inf, False),
+    "force_filter_hz": (0.0, False, math.inf, False),
+    "virtual_mass": (0.0, True, math.inf, False),
+    "velocity_bandwidth_hz": (0.0, False, math.inf, False),
 }
 
 #: Axes evaluated as one group per value (scalars of symbolic.plant_arrays).
-_SCALAR_AXES = _TIMING + ARM_KEYWORDS
+_SCALAR_AXES = _TIMING + ARM_KEYWORDS + CONTROLLER_KEYWORDS
 
 #: ``y`` axes with an exact boundary (scanned by analysis.stability).
 _BOUNDARY_AXES = ("k_d", "force", "c_tau", "c", "human_gain", "error_scale",
@@ -209,7 +212,8 @@ def parameter_unit(name, task):
         "c": "rad/(N m s)" if task == "rcm" else "m/(N s)",
         "error_scale": "1/rad" if task == "rcm" else "1/m",
         "arm_mass": "kg", "arm_damping": "N s/m", "arm_stiffness": "N/m",
-        "lever_arm": "m",
+        "lever_arm": "m", "force_filter_hz": "Hz", "velocity_bandwidth_hz": "Hz",
+        "virtual_mass": "kg m^2" if task == "rcm" else "kg",
     }
     if name not in units:
         raise ValueError(f"name={name!r} is not one of {', '.join(units)}")
@@ -318,6 +322,9 @@ def _at_axis_value(p, name, value, st0):
     elif name == "sensor_period":
         p["sensor_period"] = float(value)
         p["sensor_latency"] = st0.latency_frames * float(value)
+    elif name in ("force_filter_hz", "velocity_bandwidth_hz") and \
+            math.isinf(value):
+        p.pop(name, None)  # an infinite cut-off: the element is off
     else:
         p[name] = float(value)
     return p
@@ -760,7 +767,8 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     # the paper's values; it has no operator arm (0, lever arm 0.1 m: the
     # linear model's defaults)
     paper = dict(paper_design(task, user), arm_mass=0.0, arm_damping=0.0,
-                 arm_stiffness=0.0, lever_arm=0.1)
+                 arm_stiffness=0.0, lever_arm=0.1, virtual_mass=0.0,
+                 force_filter_hz=math.inf, velocity_bandwidth_hz=math.inf)
     paper_point = (float(paper[x[0]]), float(paper[y[0]]))
     in_map = bool(xs[0] <= paper_point[0] <= xs[-1] and ys[0] <= paper_point[1] <= ys[-1])
     pp = _at_axis_value(_at_axis_value(dict(params), x[0], paper_point[0], st0),

@@ -140,6 +140,8 @@ DESIGN_KEYS = (
     "human_delay", "error_scale",
     # the operator's arm impedance (optional, human user; off when absent)
     "arm_mass", "arm_damping", "arm_stiffness", "lever_arm",
+    # the controller's own dynamics (optional; off when absent)
+    "force_filter_hz", "virtual_mass", "velocity_bandwidth_hz",
 )
 
 #: Keys of a ``[requirements]`` table.
@@ -162,6 +164,9 @@ _RANGES = {
     "arm_damping": (0.0, True, math.inf, False, "N s/m"),
     "arm_stiffness": (0.0, True, math.inf, False, "N/m"),
     "lever_arm": (0.0, False, math.inf, False, "m"),
+    "force_filter_hz": (0.0, False, math.inf, False, "Hz"),
+    "virtual_mass": (0.0, True, math.inf, False, "kg or kg m^2"),
+    "velocity_bandwidth_hz": (0.0, False, math.inf, False, "Hz"),
 }
 
 _REQ_RANGES = {

@@ -1108,12 +1108,16 @@ def _design_keywords(task, user, params):
                         "the bisected variable)")
     if "kind" in params:
         raise TypeError("kind is not a keyword here (the closed loop is used)")
+    from models.params import CONTROLLER_KEYWORDS
+
     kw = paper_design(task, user)
     del kw["k_d"]
-    unknown = sorted(set(params) - set(kw) - {"sensor_period"})
+    unknown = sorted(set(params) - set(kw) - {"sensor_period"}
+                     - set(CONTROLLER_KEYWORDS))
     if unknown:
         raise TypeError(
-            f"unexpected keyword argument(s) {unknown}; allowed: {sorted(kw)}"
+            f"unexpected keyword argument(s) {unknown}; allowed: "
+            f"{sorted(kw) + list(CONTROLLER_KEYWORDS)}"
         )
     kw.update(params)
     return kw

@@ -20,6 +20,9 @@ _LABELS = {
     "sensor_period": "sensor period", "error_scale": "error scale $s$",
     "arm_mass": "arm mass $M$", "arm_damping": "arm damping $B$",
     "arm_stiffness": "arm stiffness $K$", "lever_arm": "lever arm $r$",
+    "force_filter_hz": "force filter cut-off $f_c$",
+    "virtual_mass": "virtual mass $m_v$",
+    "velocity_bandwidth_hz": "velocity bandwidth $f_v$",
 }
 
 

@@ -48,7 +48,9 @@ _OPTIONS = {
     "path": "--path", "initial_error": "--initial-error",
     "velocity_lag": "--velocity-lag", "joint_hold": "--joint-hold",
     "sensor_noise": "--sensor-noise", "divergence_bound": "--divergence-bound",
-    "max_duration": "--max-duration",
+    "max_duration": "--max-duration", "force_filter_hz": "--force-filter-hz",
+    "virtual_mass": "--virtual-mass",
+    "velocity_bandwidth_hz": "--velocity-bandwidth-hz",
 }
 
 
@@ -92,6 +94,15 @@ def _parser():
                    help="initial signed error (m for path, rad for rcm)")
     p.add_argument("--velocity-lag", type=float, default=0.0, dest="velocity_lag",
                    help="first-order velocity-loop time constant (s)")
+    p.add_argument("--force-filter-hz", type=float, dest="force_filter_hz",
+                   help="force low-pass cut-off (Hz, first order; default none)")
+    p.add_argument("--virtual-mass", type=float, dest="virtual_mass",
+                   help="rendered mass of the admittance (kg; kg m^2 for rcm; "
+                        "default 0)")
+    p.add_argument("--velocity-bandwidth-hz", type=float,
+                   dest="velocity_bandwidth_hz",
+                   help="velocity-loop bandwidth (Hz; the lag 1/(2 pi f); not "
+                        "with --velocity-lag)")
     p.add_argument("--joint-hold", choices=("joint", "twist"), dest="joint_hold",
                    help="rcm tick integration (default joint)")
     p.add_argument("--sensor-noise", type=float, default=0.0, dest="sensor_noise",
@@ -126,7 +137,8 @@ def main(argv=None):
         "k_d", "c_tau", "c", "force", "servo_period", "servo_delay",
         "sensor_period", "sensor_latency", "human_gain", "human_delay",
         "error_scale", "duration", "revolutions", "path", "joint_hold",
-        "divergence_bound", "max_duration") if getattr(a, k) is not None}
+        "divergence_bound", "max_duration", "force_filter_hz", "virtual_mass",
+        "velocity_bandwidth_hz") if getattr(a, k) is not None}
     if a.seed < 0:
         parser.error(f"argument --seed: seed={a.seed} is outside [0, inf)")
     if a.joint_hold is not None and a.task != "rcm":

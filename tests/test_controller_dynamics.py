@@ -242,3 +242,64 @@ def test_cone_with_arm_has_no_stable_kd_without_elements():
     assert stable_kd_intervals("rcm", "human", **arm).intervals == ()
     s = stable_kd_intervals("rcm", "human", force_filter_hz=5.0, **arm)
     assert len(s.intervals) == 1 and s.intervals[0][1] > 0.99
+
+
+# --------------------------------------------------------------------------
+# plumbing: analyses, CLIs, TOML
+# --------------------------------------------------------------------------
+def test_arm_radius_with_elements():
+    """With an instant filter the tick model's radius is the closed form's
+    (path: no rotation factor); a 5 Hz filter makes the cone's arm loop
+    stable (radius 1.789 without)."""
+    from analysis.full_model import arm_admittance_radius
+
+    assert arm_admittance_radius("path", force_filter_hz=1e9) == pytest.approx(
+        arm_admittance_radius("path"), rel=1e-9)
+    assert arm_admittance_radius("rcm") > 1.78
+    assert arm_admittance_radius("rcm", force_filter_hz=5.0) < 1.0
+
+
+def test_gain_map_controller_axis():
+    """k_d against the filter cut-off on the cone with the arm: eigvals per
+    cell against the map."""
+    from analysis.gainmap import AXES, gain_map, parameter_unit
+
+    assert {"force_filter_hz", "virtual_mass", "velocity_bandwidth_hz"} <= set(AXES)
+    assert parameter_unit("virtual_mass", "rcm") == "kg m^2"
+    arm = dict(arm_mass=0.554, arm_damping=6.45, arm_stiffness=135.0)
+    m = gain_map("rcm", "human", x=("force_filter_hz", 2.0, 40.0, 3),
+                 y=("k_d", 0.05, 0.9, 3), boundary=False, **arm)
+    for i, kd in enumerate(m.y):
+        for j, fc in enumerate(m.x):
+            A = plant_arrays("rcm", "human", k_d=kd, c=5.0, c_tau=0.3, force=0.2,
+                             servo_period=T, servo_delay=T, human_gain=0.2,
+                             human_delay=0.15, force_filter_hz=fc, **arm).A
+            assert m.spectral_radius[i, j] == pytest.approx(
+                np.abs(np.linalg.eigvals(A)).max(), rel=1e-9)
+    assert not m.paper_point_in_map  # the paper has no filter (infinite f_c)
+
+
+def test_cli_options(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    arm = ["--arm-mass", "0.554", "--arm-damping", "6.45", "--arm-stiffness", "135"]
+    out = subprocess.run([sys.executable, "scripts/stable_kd.py", "--task", "rcm",
+                          "--user", "human", *arm, "--force-filter-hz", "5",
+                          "--json"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    res = json.loads(out.stdout)
+    assert "0.9975" in json.dumps(res)
+    bad = subprocess.run([sys.executable, "scripts/stable_kd.py", "--task", "path",
+                          "--user", "human", "--virtual-mass", "-1"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "--virtual-mass" in bad.stderr
+    toml = tmp_path / "d.toml"
+    toml.write_text('[[design]]\nname = "x"\ntask = "rcm"\nuser = "human"\n'
+                    'arm_mass = 0.554\n'
+                    'arm_damping = 6.45\narm_stiffness = 135.0\n'
+                    'velocity_bandwidth_hz = 0.0\n')
+    bad = subprocess.run([sys.executable, "scripts/check_margins.py", str(toml)],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "velocity_bandwidth_hz=0" in bad.stderr
