@@ -41,6 +41,10 @@ _LAZY = {
         "HumanPopulation", "MonteCarloResult", "SerialExecutor", "map_chunks",
         "monte_carlo_human", "simulate_sweep",
     ),
+    # stable k_d sets over operator boxes (analysis/robust.py)
+    "robust": (
+        "robust_stable_kd",
+    ),
     # robust LMI certificates and gain design (analysis/lmi.py, tickwise.py, design.py)
     "lmi": (
         "BernsteinPolytope", "CertifiedKdMax", "LyapunovCertificate", "LyapunovCheck",

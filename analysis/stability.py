@@ -237,6 +237,13 @@ class StableSet:
         Grid spacing of the uncertified grid fallback.
     note : str
         What the method claims and what it does not, in words.
+    worst : tuple of dict
+        For an operator box (:mod:`analysis.robust`): per interior piece end
+        ``{"k_d", "end" ("lo"/"hi"), "operator"}``, the operator of the box
+        that sets it (a root on the unit circle there).  Empty for a point.
+    box : dict or None
+        The ranges ``{keyword: (lo, hi)}`` the set holds for (every operator
+        in them); None for a point design.
     """
 
     parameter: str
@@ -257,6 +264,8 @@ class StableSet:
     period: float | None = None
     resolution: float | None = None
     note: str = ""
+    worst: tuple = ()
+    box: dict | None = None
 
     def _ends_closed(self, i):
         if self.method == "enumeration":
@@ -314,6 +323,12 @@ class StableSet:
         text += f"; {self.method}, " + ("certified" if self.certified else "NOT certified")
         if self.resolution is not None:
             text += f", resolution {self.resolution:.3g}{u}"
+        if self.box:
+            rng = ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in self.box.items())
+            text += f"; for every operator in {rng}"
+            for w in self.worst:
+                op = ", ".join(f"{k}={v:.6g}" for k, v in w["operator"].items())
+                text += f"; {w['k_d']:.10g} set by {op}"
         return text
 
     def to_dict(self):
@@ -337,6 +352,10 @@ class StableSet:
             "dt": num(self.dt),
             "grid_size": self.grid_size,
             "confirm_max_diff": num(self.confirm_max_diff),
+            "box": (None if self.box is None
+                    else {k: [float(lo), float(hi)] for k, (lo, hi) in self.box.items()}),
+            "worst": [{"k_d": float(w["k_d"]), "end": w["end"],
+                       "operator": dict(w["operator"])} for w in self.worst],
             "crossings": [
                 {self.parameter: num(c.value), "frequency_rad_s": c.frequency,
                  "z": [c.z.real, c.z.imag], "boundary": c.boundary}
@@ -829,6 +848,10 @@ def stable_kd_intervals(task, user, **params):
     >>> round(g / (1 + g), 9)
     0.996677784
     """
+    from . import robust
+
+    if robust.is_box(params):
+        return robust.robust_stable_kd(task, user, **params)
     design = _design(task, user, params, func="stable_kd_intervals",
                      exclude=("k_d",))
     return _continuous("k_d", task, user, design, 0.0, (0.0, 1.0), _GRID_SIZE,

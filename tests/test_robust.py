@@ -1,0 +1,135 @@
+"""Robust k_d sets over operator boxes (analysis.robust).
+
+References are independent of the box machinery: the exact point
+D-decomposition (analysis.stable_kd_intervals at single operators) and dense
+eigenvalue sampling, used as NECESSARY conditions (every operator of the box
+must be stable on the robust set), and the worst operator's own boundary
+(the robust boundary must be one of its crossings).
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from analysis import stable_kd_intervals
+from analysis.robust import split_box
+
+#: Tick-rate path loop (N = 1): the Edge Theorem applies.
+TICK = dict(sensor_period=1 / 300, sensor_latency=1 / 300)
+
+
+def _point(**kw):
+    return stable_kd_intervals("path", "human", **TICK, **kw)
+
+
+def test_mass_box_worst_is_the_vertex_the_point_sets_give():
+    # the point sets at the two vertices (exact D-decomposition): the robust
+    # upper end is the smaller one, set by that vertex, and every interior
+    # operator's set contains the robust set (dense sampling, necessary side)
+    fixed = dict(arm_damping=6.45, arm_stiffness=135.0)
+    s = _point(arm_mass=(0.5, 1.0), **fixed)
+    assert s.method == "edge theorem" and s.certified
+    assert s.box == {"arm_mass": (0.5, 1.0)}
+    ends = [_point(arm_mass=m, **fixed).intervals[0][1] for m in (0.5, 1.0)]
+    assert len(s.intervals) == 1 and s.intervals[0][0] == 0.0
+    assert s.intervals[0][1] == pytest.approx(min(ends), abs=1e-8)
+    (w,) = s.worst
+    assert w["operator"]["arm_mass"] == 0.5 and w["end"] == "hi"
+    for m in np.linspace(0.5, 1.0, 6):
+        (lo, hi), = _point(arm_mass=float(m), **fixed).intervals
+        assert lo <= s.intervals[0][0] and hi >= s.intervals[0][1] - 1e-8
+
+
+def test_degenerate_range_is_the_point_result():
+    a = _point(arm_mass=(0.8, 0.8), arm_damping=6.45, arm_stiffness=135.0)
+    b = _point(arm_mass=0.8, arm_damping=6.45, arm_stiffness=135.0)
+    assert a.method == b.method == "d-decomposition"
+    assert a.intervals == b.intervals
+
+
+def test_three_axis_box_against_sampled_operators():
+    # necessary side: 40 random operators, each vertex, each stable on the
+    # robust set (eigenvalues at points of it); tight side: the worst
+    # operator has a crossing within the tolerance of the boundary
+    box = dict(arm_mass=(0.5, 1.5), arm_damping=(2.0, 50.0), arm_stiffness=(100.0, 1000.0))
+    s = _point(**box)
+    assert s.certified and s.method == "edge theorem"
+    assert len(s.intervals) == 1
+    lo, hi = s.intervals[0]
+    assert lo == 0.0 and 0.5 < hi < 0.7
+    rng = np.random.default_rng(13)
+    ops = [dict(arm_mass=m, arm_damping=b, arm_stiffness=k)
+           for m in box["arm_mass"] for b in box["arm_damping"] for k in box["arm_stiffness"]]
+    ops += [{k: float(rng.uniform(*r)) for k, r in box.items()} for _ in range(40)]
+    import symbolic
+    from models.params import paper_design
+
+    d = paper_design("path", "human")
+    d.pop("k_d")
+    d.update(TICK)
+    kds = np.linspace(lo, hi - 1e-6, 25)
+    for op in ops:
+        A = symbolic.plant_arrays("path", "human", kind="closed", k_d=kds, **d, **op).A
+        assert np.max(np.abs(np.linalg.eigvals(A))) < 1.0, op
+    (w,) = s.worst
+    wb = _point(**w["operator"])
+    assert any(abs(c.value - hi) < 1e-7 for c in wb.crossings)
+
+
+def test_box_with_an_unstable_vertex_is_empty():
+    # arm_mass 3 kg: no stable k_d at all at (3, 2, 100) (point D-decomposition)
+    assert _point(arm_mass=3.0, arm_damping=2.0, arm_stiffness=100.0).intervals == ()
+    s = _point(arm_mass=(0.5, 3.0), arm_damping=(2.0, 50.0), arm_stiffness=(100.0, 1000.0))
+    assert s.intervals == ()
+
+
+def test_human_delay_range_enumerates_ticks():
+    T = 1 / 300
+    s = _point(arm_mass=(0.5, 1.0), human_delay=(44 * T, 46 * T))
+    assert "enumeration" in s.method
+    ends = [_point(arm_mass=m, human_delay=k * T).intervals for m in (0.5, 1.0)
+            for k in (44, 45, 46)]
+    his = [iv[0][1] for iv in ends]
+    assert s.intervals[0][1] == pytest.approx(min(his), abs=1e-8)
+    assert "human_delay" in s.worst[0]["operator"]
+
+
+def test_lifted_loop_is_sampled_and_not_certified():
+    s = stable_kd_intervals("path", "human", arm_mass=(0.5, 1.0), arm_damping=6.45,
+                            arm_stiffness=135.0)
+    assert s.method == "sampled operators" and not s.certified
+    assert "NOT certified" in s.note and "NOT certified" in s.describe()
+    d = s.to_dict()
+    assert d["certified"] is False and d["box"] == {"arm_mass": [0.5, 1.0]}
+    json.dumps(d)
+    # necessary side: the sampled set is inside each vertex's point set
+    for m in (0.5, 1.0):
+        p = stable_kd_intervals("path", "human", arm_mass=m, arm_damping=6.45,
+                                arm_stiffness=135.0)
+        for lo, hi in s.intervals:
+            assert any(a <= lo and hi <= b for a, b in p.intervals)
+
+
+def test_json_and_printout_carry_the_worst_operator():
+    s = _point(arm_mass=(0.5, 1.0))
+    d = json.loads(json.dumps(s.to_dict()))
+    assert d["method"] == "edge theorem" and d["worst"][0]["operator"]["arm_mass"] == 0.5
+    assert "for every operator in arm_mass 0.5:1" in s.describe()
+
+
+@pytest.mark.parametrize("bad, err, word", [
+    (dict(arm_mass=(3.0, 1.0)), ValueError, "arm_mass"),
+    (dict(arm_mass=(0.5, math.inf)), ValueError, "arm_mass"),
+    (dict(arm_mass=(0.5, 1.0, 2.0)), ValueError, "arm_mass"),
+    (dict(c=(0.001, 0.004)), TypeError, "c="),
+])
+def test_bad_ranges_name_the_argument(bad, err, word):
+    with pytest.raises(err, match=word):
+        split_box(bad)
+
+
+def test_box_needs_the_human():
+    with pytest.raises(ValueError, match="user='human'"):
+        stable_kd_intervals("path", "perfect", arm_mass=(0.5, 1.0))
