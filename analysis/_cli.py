@@ -58,6 +58,8 @@ from .io import (  # noqa: F401  (re-exported: the scripts' one import place)
 
 __all__ = [
     "MODEL_OPTIONS",
+    "RANGE_KEYWORDS",
+    "range_or_float",
     "add_model_options",
     "add_design_arguments",
     "build_parser",
@@ -119,37 +121,72 @@ def option_for(key):
         "task", "user") else None
 
 
-def add_model_options(parser, k_d=True, arm=False):
+#: Keywords that take a range ``LO:HI`` where a command accepts operator boxes.
+RANGE_KEYWORDS = ("arm_mass", "arm_damping", "arm_stiffness", "human_gain", "human_delay")
+
+
+def range_or_float(text):
+    """``"0.5:3.0"`` -> ``(0.5, 3.0)``; a plain number -> float.
+
+    >>> range_or_float("0.5:3"), range_or_float("2")
+    ((0.5, 3.0), 2.0)
+    """
+    import argparse
+
+    if ":" in text:
+        parts = text.split(":")
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            return (float(parts[0]), float(parts[1]))
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a number or a range LO:HI") from None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number or a range LO:HI") \
+            from None
+
+
+def add_model_options(parser, k_d=True, arm=False, ranges=False):
     """Add ``--c``, ``--c-tau``, ... (``--k-d`` if ``k_d``; ``--arm-mass``,
     ``--arm-damping``, ``--arm-stiffness``, ``--lever-arm`` and the
     controller's ``--force-filter-hz``, ``--virtual-mass``,
-    ``--velocity-bandwidth-hz`` if ``arm``), default None."""
+    ``--velocity-bandwidth-hz`` if ``arm``), default None.  With ``ranges``
+    the options of :data:`RANGE_KEYWORDS` also take ``LO:HI`` (an operator
+    box, :mod:`analysis.robust`)."""
     group = parser.add_argument_group(
         "model (SI units; default: models.params.paper_design(task, user))")
     for key in MODEL_OPTIONS + (_EXTRA_KEYWORDS if arm else ()):
         if key == "k_d" and not k_d:
             continue
-        group.add_argument(option_for(key), dest=key, type=float, default=None,
-                           metavar=key.upper(), help=_HELP[key])
+        rng = ranges and key in RANGE_KEYWORDS
+        group.add_argument(option_for(key), dest=key,
+                           type=range_or_float if rng else float, default=None,
+                           metavar=key.upper(),
+                           help=_HELP[key] + ("; or a range LO:HI (every operator in it)"
+                                              if rng else ""))
     return group
 
 
-def add_design_arguments(parser, *, k_d=False, json_help=None):
+def add_design_arguments(parser, *, k_d=False, json_help=None, ranges=False):
     """``--task``, ``--user`` (required), the model options and ``--json``."""
     parser.add_argument("--task", required=True, choices=TASKS,
                         help="rcm (cone, section IV) or path (section V)")
     parser.add_argument("--user", required=True, choices=USERS,
                         help="perfect (autonomous) or human (operator model)")
-    add_model_options(parser, k_d=k_d, arm=True)
+    add_model_options(parser, k_d=k_d, arm=True, ranges=ranges)
     parser.add_argument("--json", action="store_true",
                         help=json_help or "print one JSON object on stdout "
                         "(infinite or undefined numbers are null)")
 
 
-def build_parser(prog, description, *, k_d=False, json_help=None, epilog=None):
+def build_parser(prog, description, *, k_d=False, json_help=None, epilog=None,
+                 ranges=False):
     """An :class:`argparse.ArgumentParser` with :func:`add_design_arguments`."""
     parser = Parser(prog=prog, description=description, epilog=epilog)
-    add_design_arguments(parser, k_d=k_d, json_help=json_help)
+    add_design_arguments(parser, k_d=k_d, json_help=json_help, ranges=ranges)
     return parser
 
 
@@ -189,7 +226,16 @@ def design_from_args(parser, args, *, k_d=False):
     kw = paper_design(task, user)
     kw.update(model_keywords(args))
     try:
-        symbolic.plant_arrays(task, user, **kw)
+        ranges = {k: v for k, v in kw.items() if isinstance(v, tuple)}
+        if ranges:  # an operator box: check the ranges, then both corners
+            from .robust import split_box
+
+            split_box(ranges)
+            for end in (0, 1):
+                symbolic.plant_arrays(task, user, **{**kw, **{k: v[end] for k, v in
+                                                             ranges.items()}})
+        else:
+            symbolic.plant_arrays(task, user, **kw)
     except ValueError as exc:
         parser.error(name_option(exc))
     if not k_d:

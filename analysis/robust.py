@@ -491,7 +491,7 @@ def _sampled_method(task, user, design, axes, box, n_grid=3):
     d = len(axes)
     levels = [np.linspace(box[a][0], box[a][1], n_grid) for a in axes]
     ops = [dict(zip(axes, vals)) for vals in itertools.product(*levels)] or [{}]
-    A, _ = _plants(task, user, design, ops, np.array([0.0, 0.5]))
+    A, dt = _plants(task, user, design, ops, np.array([0.0, 0.5]))
     out = None
     n = A.shape[-1]
     U, V = np.empty((len(ops), n)), np.empty((len(ops), n))
@@ -512,7 +512,7 @@ def _sampled_method(task, user, design, axes, box, n_grid=3):
                     worst_hi=dict(op) if hi < 1 else None)
                for lo, hi in _pieces_from_breaks([x for x in kd if 0 < x < 1], 0.0, 1.0, rho)]
         out = pcs if out is None else _intersect(out, pcs)
-    return out, len(ops)
+    return out, len(ops), dt
 
 
 def _intersect(P, R):
@@ -600,7 +600,7 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
             methods.add("edge theorem")
             dt = st["dt"]
         else:
-            pcs, nops = _sampled_method(task, user, dsg, axes, box)
+            pcs, nops, dt = _sampled_method(task, user, dsg, axes, box)
             certified = False
             methods.add("sampled operators")
             notes.append(f"{nops} operators")

@@ -27,9 +27,16 @@ from analysis.stability import stable_kd_intervals  # noqa: E402
 
 def _design_status(task, user, kw, res, k_d, *, given):
     """Where the design's ``k_d`` lies in the stable set (and its radius)."""
+    import itertools
+
     from analysis.spectral import loop_spectral_radius
 
-    rho = float(loop_spectral_radius(task, user, k_d=k_d, **kw)[0])
+    ranges = {k: v for k, v in kw.items() if isinstance(v, tuple)}
+    if ranges:  # an operator box: the largest radius over its corners
+        rho = max(float(loop_spectral_radius(task, user, k_d=k_d, **{**kw, **dict(
+            zip(ranges, corner))})[0]) for corner in itertools.product(*ranges.values()))
+    else:
+        rho = float(loop_spectral_radius(task, user, k_d=k_d, **kw)[0])
     piece = res.piece(k_d)
     source = "given" if given else "paper_design default"
     warning = None
@@ -55,11 +62,13 @@ def main(argv=None):
         "Every sub-interval of k_d in [0, 1) where the linearised fixture loop "
         "is asymptotically stable, exact to 1e-9 (D-decomposition confirmed by "
         "eigenvalues).",
-        k_d=True,
+        k_d=True, ranges=True,
         json_help="print one JSON object on stdout: intervals (list of [lo, hi]), "
                   "closed (per piece, whether [lo, hi] include their ends), "
                   "certified, method, tolerance, crossings, parameters, design (the "
-                  "design k_d: stable, piece, spectral_radius)")
+                  "design k_d: stable, piece, spectral_radius); with ranges (--arm-mass "
+                  "0.5:3.0 ...: every operator in the box) also box, worst (the operator "
+                  "setting each boundary) and note")
     args = parser.parse_args(argv)
     task, user, kw = design_from_args(parser, args, k_d=True)
     k_d = kw.pop("k_d")
@@ -74,6 +83,8 @@ def main(argv=None):
                "certified": d["certified"], "method": d["method"],
                "tolerance": d["tolerance"], "confirm_max_diff": d["confirm_max_diff"],
                "dt": d["dt"], "crossings": d["crossings"], "design": design}
+        if res.box:
+            out.update(box=d["box"], worst=d["worst"], note=d["note"])
         print(dumps(out))
         return 0
     pieces = []
@@ -85,10 +96,18 @@ def main(argv=None):
         print(f"WARNING: {design['warning']}")
     else:
         lo, hi = design["piece"]
-        print(f"design k_d = {k_d:g} ({design['source']}): stable, in ({_num(lo)}, "
-              f"{_num(hi)}), spectral radius {design['spectral_radius']:.6f}")
+        verdict = "stable" if res.certified else "inside the set, NOT proved stable"
+        print(f"design k_d = {k_d:g} ({design['source']}): {verdict}, in ({_num(lo)}, "
+              f"{_num(hi)}), spectral radius {design['spectral_radius']:.6f}"
+              + (" (largest over the box's corners)" if res.box else ""))
     print(f"method {res.method}, tolerance {res.tolerance:g}, brentq confirmation "
           f"{res.confirm_max_diff:.2g}")
+    if res.box:
+        print("for every operator in " + ", ".join(
+            f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in res.box.items()) + f": {res.note}")
+        for w in res.worst:
+            op = ", ".join(f"{k}={v:.6g}" for k, v in w["operator"].items())
+            print(f"  boundary k_d = {_num(w['k_d'])} set by {op}")
     for c in res.crossings:
         mark = " (boundary)" if c.boundary else ""
         print(f"  crossing k_d = {_num(c.value)} at {c.frequency:.6g} rad/s{mark}")

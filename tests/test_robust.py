@@ -133,3 +133,37 @@ def test_bad_ranges_name_the_argument(bad, err, word):
 def test_box_needs_the_human():
     with pytest.raises(ValueError, match="user='human'"):
         stable_kd_intervals("path", "perfect", arm_mass=(0.5, 1.0))
+
+
+def _stable_kd_main():
+    import importlib.util
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location(
+        "_script_stable_kd_robust", os.path.join(root, "scripts", "stable_kd.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.main
+
+
+def test_cli_range_matches_the_library(capsys):
+    main = _stable_kd_main()
+    assert main(["--task", "path", "--user", "human", "--sensor-period", str(1 / 300),
+                 "--sensor-latency", str(1 / 300), "--arm-mass", "0.5:1.0", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    lib = _point(arm_mass=(0.5, 1.0))
+    assert out["intervals"] == [list(iv) for iv in lib.intervals]
+    assert out["box"] == {"arm_mass": [0.5, 1.0]} and out["certified"] is True
+    assert out["worst"][0]["operator"]["arm_mass"] == 0.5
+
+
+@pytest.mark.parametrize("value, word", [("3:1", "lo <= hi"), ("1:x", "LO:HI"),
+                                         ("1:2:3", "LO:HI")])
+def test_cli_bad_range_exits_2_naming_the_option(capsys, value, word):
+    main = _stable_kd_main()
+    with pytest.raises(SystemExit) as exc:
+        main(["--task", "path", "--user", "human", "--arm-mass", value])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--arm-mass" in err and word in err
