@@ -23,6 +23,15 @@ from .margins import (  # noqa: E402
     margins,
     nyquist_gain_margin,
 )
+# passivity of the hand port (numpy only at import): loaded now so that
+# ``analysis.passivity`` stays the function, not the module
+from .passivity import (  # noqa: E402
+    HandPort,
+    Passivity,
+    hand_port,
+    passivity,
+    port_response,
+)
 
 #: The other public names, loaded on first use: module -> names.
 _LAZY = {
@@ -77,6 +86,7 @@ __all__ = [
     "Crossing", "StabilityWarning", "StableKdBatch", "StableSet", "stable_intervals",
     "stable_kd_intervals", "stable_kd_intervals_batch",
     "Margins", "margins", "nyquist_gain_margin",
+    "HandPort", "Passivity", "hand_port", "passivity", "port_response",
 ]
 __all__ += [name for names in _LAZY.values() for name in names]
 

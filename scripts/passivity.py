@@ -1,0 +1,92 @@
+"""Passivity of the fixture as felt at the operator's hand (issue 13).
+
+Is the design coupled-stable with every passive operator (positive
+realness of the hand port, Colgate-Hogan), or with every operator of at
+least a given damping?  Every option not given takes
+models.params.paper_design(task, user).  Example::
+
+    python scripts/passivity.py --task path --user human --json
+
+Exit status
+-----------
+0  the result was computed (passive or not: a port that is not certified
+   prints NOT CERTIFIED on its first line and on stderr);
+2  invalid options (one line on stderr naming the option).
+"""
+
+from __future__ import annotations
+
+if __name__ == "__main__":
+    import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
+
+import os
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
+
+from analysis._cli import (  # noqa: E402
+    build_parser, call_or_exit, design_from_args, dumps, run_main)
+from analysis.passivity import passivity  # noqa: E402
+
+
+def _fmt(x, spec=".6g"):
+    return "-" if x is None or x != x else format(x, spec)
+
+
+def main(argv=None):
+    parser = build_parser(
+        "passivity.py",
+        "Passivity of the hand port (hand force to hand velocity, fixture "
+        "active) and coupled stability with every passive operator.",
+        k_d=True,
+        epilog="exit status: 0 computed (NOT CERTIFIED on the first line and on "
+               "stderr when the port is not certified); 2 invalid options.",
+        json_help="print one JSON object: passive, certified, damping_margin, "
+                  "certified_damping, kd_max, criterion, frequency_response, ...; "
+                  "null means infinite or undefined")
+    parser.add_argument("--direction", choices=("normal", "preferred"),
+                        default="normal",
+                        help="normal: along the fixture's error direction (default); "
+                             "preferred: along D")
+    parser.add_argument("--operator-damping", type=float, default=0.0,
+                        metavar="B",
+                        help="certify operators with at least this damping (N s/m; "
+                             "N m s/rad on the cone; default 0: every passive operator)")
+    parser.add_argument("--n-freq", type=int, default=1025, metavar="N",
+                        help="frequencies of the circle check (16-100000, default 1025)")
+    args = parser.parse_args(argv)
+    if not (args.operator_damping >= 0.0 and args.operator_damping < float("inf")):
+        parser.error(f"--operator-damping: operator_damping={args.operator_damping!r} "
+                     f"must be finite and >= 0")
+    if not 16 <= args.n_freq <= 100_000:
+        parser.error(f"--n-freq: n_freq={args.n_freq} must be in [16, 100000]")
+    task, user, kw = design_from_args(parser, args, k_d=True)
+    r = call_or_exit(parser, passivity, task, user, direction=args.direction,
+                     operator_damping=args.operator_damping, n_freq=args.n_freq, **kw)
+    word = "certified" if r.certified else "NOT CERTIFIED"
+    if not r.certified:
+        print(f"passivity.py: NOT CERTIFIED: {task}/{user} {r.direction}: {r.reason}",
+              file=sys.stderr)
+    if args.json:
+        print(dumps(dict(verdict=word, **r.to_dict())))
+        return 0
+    u = r.units
+    if not r.certified:
+        print(f"NOT CERTIFIED: {task}/{user} {r.direction}: {r.reason}")
+    else:
+        print(f"{task}/{user} {r.direction}, k_d = {kw['k_d']:g}: certified ({r.reason})")
+    print(f"  passive (every passive operator)  {r.passive}")
+    print(f"  damping margin                    {_fmt(r.damping_margin)} {u['damping']} "
+          f"(circle condition; <= 0 when passive)")
+    print(f"  certified operator damping        {_fmt(r.certified_damping)} {u['damping']}")
+    print(f"  kd_max                            {_fmt(r.kd_max)}")
+    print(f"  rendered damping, stiffness       {_fmt(r.rendered_damping)} {u['damping']}, "
+          f"{_fmt(r.rendered_stiffness)} {u['stiffness']} (at {r.fit_frequency:.3g} rad/s)")
+    print(f"  port spectral radius (hand free)  {r.spectral_radius:.6f}")
+    print(f"  criterion: {r.criterion['name']}")
+    print(f"  proof: {r.proof}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main, "passivity.py"))
