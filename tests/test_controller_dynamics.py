@@ -303,3 +303,44 @@ def test_cli_options(tmp_path):
     bad = subprocess.run([sys.executable, "scripts/check_margins.py", str(toml)],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "velocity_bandwidth_hz=0" in bad.stderr
+
+
+def test_numeric_gains_are_the_sympy_derivation():
+    """symbolic.controller's numpy gains against the lambdified sympy
+    derivation at random values (the link between the two)."""
+    from symbolic.controller import _lag_coefficients, controller_dynamics
+    from symbolic.derive_controller import controller_dynamics as derived
+
+    cd = derived("path")
+    Ts, fc, fv = sp.Symbol("T", positive=True), sp.Symbol("f_c", positive=True), \
+        sp.Symbol("f_v", positive=True)
+    c, ct, mv = sp.Symbol("c", positive=True), sp.Symbol("c_tau", nonnegative=True), \
+        sp.Symbol("m_v", positive=True)
+    bf = sp.lambdify((Ts, fc), cd.force_filter_gain)
+    bv = sp.lambdify((Ts, fv), cd.velocity_loop_gain)
+    bm = sp.lambdify((Ts, c, ct, mv), cd.mass_gain)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        Tv, f1, f2 = rng.uniform(1e-4, 1e-2), rng.uniform(0.1, 100), rng.uniform(0.1, 100)
+        cv, ctv, m = rng.uniform(1e-3, 10), rng.uniform(0.05, 1), rng.uniform(1e-3, 5)
+        el = controller_dynamics(f1, m, f2)
+        g = _lag_coefficients(el, Tv, np.asarray(cv), np.asarray(ctv))
+        assert float(g[0]) == pytest.approx(bf(Tv, f1), rel=1e-12)
+        assert float(g[1]) == pytest.approx(bm(Tv, cv, ctv, m), rel=1e-12)
+        assert float(g[2]) == pytest.approx(bv(Tv, f2), rel=1e-12)
+
+
+def test_closed_loop_and_fixture_loop_take_the_keywords():
+    import control
+
+    from symbolic.plants import closed_loop, fixture_loop
+
+    kw = dict(k_d=0.3, servo_delay=2 * T, human_gain=0.2, human_delay=3 * T,
+              force_filter_hz=5.0, virtual_mass=0.01, velocity_bandwidth_hz=3.0,
+              **CONE)
+    cl = closed_loop("rcm", "human", **kw)
+    pa = plant_arrays("rcm", "human", **kw)
+    assert np.array_equal(cl.A, pa.A) and "w.re" in pa.state_names
+    fb = control.feedback(fixture_loop("rcm", "human", **kw), 1)
+    assert np.allclose(np.sort_complex(fb.poles()), np.sort_complex(cl.poles()),
+                       atol=1e-9)
