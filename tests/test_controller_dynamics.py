@@ -344,3 +344,16 @@ def test_closed_loop_and_fixture_loop_take_the_keywords():
     fb = control.feedback(fixture_loop("rcm", "human", **kw), 1)
     assert np.allclose(np.sort_complex(fb.poles()), np.sort_complex(cl.poles()),
                        atol=1e-9)
+
+
+@pytest.mark.slow
+def test_boundary_against_simulator_cone_multirate_all_elements():
+    """The cone at N = 4, L = 1, d = 3 with the mass and the base-frame
+    velocity loop (the 2-D rotating states inside the frame lifting), and
+    all three elements at d = 10: within 1 % in g of the simulator."""
+    c = _validate("rcm", 0.01, force=2.0, servo_delay=3 * T, sensor_period=4 * T,
+                  sensor_latency=4 * T, velocity_bandwidth_hz=3.0, virtual_mass=0.01)
+    assert c.rel_disagreement_g < 0.01, c
+    c = _validate("rcm", 0.01, force=2.0, servo_delay=10 * T, force_filter_hz=5.0,
+                  virtual_mass=0.01, velocity_bandwidth_hz=3.0)
+    assert c.rel_disagreement_g < 0.01, c
