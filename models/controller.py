@@ -65,7 +65,7 @@ class Controller:
     --------
     >>> ctl = Controller(force_filter_hz=5.0)
     >>> round(ctl.filter_gain(1/300), 6)
-    0.099465
+    0.099423
     """
 
     force_filter_hz: float = None

@@ -452,6 +452,24 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
     lever_arm : float, optional
         Cone: distance from the remote centre to the hand (m, > 0, default
         0.1), the ``r`` above; unused on the path (``r = 1``).
+    force_filter_hz : None or float or array_like, optional
+        First-order low-pass on the sensed force, cut-off ``f_c > 0`` (Hz),
+        exact zero-order hold ``y[k] = y[k-1] + (1 - exp(-2 pi f_c T))
+        (f[k] - y[k-1])`` on the operator's and the arm's force, in the
+        frame that turns with the tool (cone).  None (default): no filter.
+    virtual_mass : float or array_like, optional
+        Rendered mass ``m_v >= 0`` of the admittance (kg; kg m^2 on the
+        cone): ``m_v dv/dt + v/c_dir = f`` along each direction of eq. (8);
+        the normal velocity then lags the massless law's with time constant
+        ``m_v c c_tau``.  0 (default): the paper's pure admittance.
+    velocity_bandwidth_hz : None or float or array_like, optional
+        The robot's velocity loop, a first-order lag of bandwidth ``f_v > 0``
+        (Hz; time constant ``1/(2 pi f_v)``) from the delayed command to the
+        motion, on base-frame twists (a 2-D state turning with the reference
+        on the cone).  None (default): ideal.  The three elements are
+        documented in :mod:`symbolic.controller` and DERIVATION.md section
+        13; with any of them the model has extra states after the tick
+        states (``state_names``).
 
     Returns
     -------
@@ -639,7 +657,8 @@ def closed_loop(task, user, *, c, c_tau, k_d, force, servo_period,
     ----------
     task, user, c, c_tau, k_d, force, servo_period, servo_delay,
     sensor_period, sensor_latency, human_gain, human_delay, error_scale,
-    arm_mass, arm_damping, arm_stiffness, lever_arm
+    arm_mass, arm_damping, arm_stiffness, lever_arm, force_filter_hz,
+    virtual_mass, velocity_bandwidth_hz
         As for :func:`plant_arrays`, scalars only.
 
     Returns
@@ -690,7 +709,8 @@ def fixture_loop(task, user, *, c, c_tau, k_d, force, servo_period,
     ----------
     task, user, c, c_tau, k_d, force, servo_period, servo_delay,
     sensor_period, sensor_latency, human_gain, human_delay, error_scale,
-    arm_mass, arm_damping, arm_stiffness, lever_arm
+    arm_mass, arm_damping, arm_stiffness, lever_arm, force_filter_hz,
+    virtual_mass, velocity_bandwidth_hz
         As for :func:`plant_arrays`, scalars only.
 
     Returns
@@ -1076,7 +1096,8 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
     ----------
     task, user, c, c_tau, k_d, force, servo_period, servo_delay,
     sensor_period, sensor_latency, human_gain, human_delay, error_scale,
-    arm_mass, arm_damping, arm_stiffness, lever_arm
+    arm_mass, arm_damping, arm_stiffness, lever_arm, force_filter_hz,
+    virtual_mass, velocity_bandwidth_hz
         As for :func:`plant_arrays` (arrays broadcast).
     method : {"auto", "structure", "det", "eig"}
         ``"auto"`` uses the closed form where it exists (every model whose
