@@ -254,13 +254,8 @@ def _curve_sets(st, edges, w=_W_GRID):
     at which the edge has a unit-circle root for some ``lambda`` in [0, 1],
     with the ``lambda`` of the two ends (the worst operators).
     """
-    A0, u, vg, V, bits = st["A0"], st["u"], st["vg"], st["V"], st["bits"]
-    n = u.size
-    z = np.exp(1j * w)
-    X = z[:, None, None] * np.eye(n)[None] - A0[0][None]
-    x = np.linalg.solve(X, np.broadcast_to(u.astype(complex), (w.size, n))[..., None])[..., 0]
-    Qg = x @ vg
-    Qi = x @ V.T  # (W, d)
+    bits = st["bits"]
+    Qg, Qi = _q_values(st, w)
     out = []
     for j, (a, _, i) in enumerate(edges):
         c = Qi @ bits[a]  # offset of the start vertex from the reference
@@ -291,18 +286,57 @@ def _curve_sets(st, edges, w=_W_GRID):
     return out
 
 
+def _modal(st):
+    """Modal form of ``(zI - A_r)^{-1} u`` (cached in ``st``), or None when
+    it reproduces the direct solve to worse than 1e-8 relative (a defective
+    or ill-conditioned ``A_r``): the curves are the candidates only, the
+    exact test decides, so a failure here costs time, never soundness."""
+    if "modal" not in st:
+        A, u = st["A0"][0], st["u"]
+        try:
+            lam, W = np.linalg.eig(A)
+            cu = np.linalg.solve(W, u.astype(complex))
+            rows = np.vstack([st["vg"], st["V"]]) @ W  # (1 + d, n)
+            z = np.exp(1j * np.array([0.3, 1.1, 2.9]))
+            mod = (rows[None] * (cu / (z[:, None] - lam))[:, None, :]).sum(-1)
+            x = np.linalg.solve(z[:, None, None] * np.eye(u.size) - A,
+                                np.broadcast_to(u.astype(complex), (3, u.size))[..., None])
+            ref = x[..., 0] @ np.vstack([st["vg"], st["V"]]).T
+            ok = np.abs(mod - ref).max() <= 1e-8 * (np.abs(ref).max() + 1e-300)
+            st["modal"] = (lam, cu, rows) if ok else None
+        except np.linalg.LinAlgError:
+            st["modal"] = None
+    return st["modal"]
+
+
+def _q_values(st, w):
+    """``Q_g(e^{jw})`` (W,) and ``Q_i(e^{jw})`` (W, d) on the reference vertex."""
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    z = np.exp(1j * w)
+    m = _modal(st)
+    if m is not None:
+        lam, cu, rows = m
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = (cu[None] / (z[:, None] - lam[None])) @ rows.T  # (W, 1 + d)
+    else:
+        A0, u = st["A0"][0], st["u"]
+        x = np.linalg.solve(z[:, None, None] * np.eye(u.size) - A0,
+                            np.broadcast_to(u.astype(complex), (w.size, u.size))[..., None])
+        q = x[..., 0] @ np.vstack([st["vg"], st["V"]]).T
+    return q[:, 0], q[:, 1:]
+
+
 def _curve_point(st, edge, wv):
-    A0, u, vg, V, bits = st["A0"], st["u"], st["vg"], st["V"], st["bits"]
     a, _, i = edge
-    z = np.exp(1j * wv)
-    x = np.linalg.solve(z * np.eye(u.size) - A0[0], u.astype(complex))
-    Qg, Qi = x @ vg, x @ V.T
-    r = 1.0 - Qi @ bits[a]
+    Qg, Qi = _q_values(st, wv)
+    Qg, Qi = Qg[0], Qi[0]
+    r = 1.0 - Qi @ st["bits"][a]
     q = Qi[i]
     det = Qg.real * q.imag - Qg.imag * q.real
-    g = (r.real * q.imag - r.imag * q.real) / det
-    lam = (Qg.real * r.imag - Qg.imag * r.real) / det
-    return g, lam
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = (r.real * q.imag - r.imag * q.real) / det
+        lam = (Qg.real * r.imag - Qg.imag * r.real) / det
+    return float(g), float(lam)
 
 
 def _refine(st, j, edges, w, k, g, lam, sign):

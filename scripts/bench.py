@@ -34,6 +34,13 @@ start-up
     ``stable_kd.py`` and ``margins.py`` (path, human, ``--json``) with a
     warm cache, and ``cli_uncached_s`` with an empty one.
 
+robust k_d set (:mod:`bench.bench_robust`)
+    ``robust_kd_s``: the k_d set stable for every operator of a three-axis
+    arm box on the 47-state path/human loop (tick rate, Edge Theorem),
+    beside ``robust_kd_dense_s``, the intersection of the exact point sets
+    of a ``--robust-dense-n`` cubed grid of the box (default 5: 125
+    operators), their ratio and the difference of the two upper ends.
+
 paper maps, Monte Carlo, gate (:mod:`bench.bench_maps`)
     ``maps``: one object per README main-job map (rcm/path x perfect/human,
     ``--maps-n`` squared) with ``cells_per_s``, ``speedup_vs_control``,
@@ -90,6 +97,7 @@ from analysis.gainmap import MAX_CELLS, gain_map  # noqa: E402
 from analysis.stability import _kd_bisection_baseline, stable_kd_intervals_batch  # noqa: E402
 from models.params import SERVO_PERIOD, paper_design  # noqa: E402
 from bench.simulation import benchmark_simulation  # noqa: E402
+from bench.bench_robust import bench_robust  # noqa: E402
 from symbolic import closed_loop, plant_arrays  # noqa: E402
 
 TASK, USER = "path", "perfect"
@@ -267,6 +275,9 @@ def main(argv=None):
     p.add_argument("--human-memory-n", type=int, default=0,
                    help="side of a path/human map whose peak memory is traced "
                         "(default 0: skipped; issue 12 asks 2000)")
+    p.add_argument("--robust-dense-n", type=int, default=5,
+                   help="grid side of the dense-sampling baseline of the robust k_d "
+                        "set (default 5: 125 operators)")
     p.add_argument("--repeat", type=int, default=3, help="best of N (default 3)")
     p.add_argument("--sim-repeat", type=int, default=7,
                    help="best of N for the simulation (default 7: its batch runs "
@@ -285,8 +296,10 @@ def main(argv=None):
     for opt in ("map_n", "baseline_cells", "kd_points", "kd_baseline_points",
                 "sim_batch", "sim_baseline", "memory_n", "repeat", "sim_repeat",
                 "main_job_n", "startup_repeat",
-                "maps_n", "control_cells", "eig_cells", "mc_samples", "human_memory_n"):
-        lo = 2 if opt in ("map_n", "memory_n", "main_job_n", "maps_n") else \
+                "maps_n", "control_cells", "eig_cells", "mc_samples", "human_memory_n",
+                "robust_dense_n"):
+        lo = 2 if opt in ("map_n", "memory_n", "main_job_n", "maps_n",
+                          "robust_dense_n") else \
             0 if opt == "human_memory_n" else 1
         if getattr(args, opt) < lo:
             p.error(f"--{opt.replace('_', '-')}={getattr(args, opt)} is outside [{lo}, inf)")
@@ -303,7 +316,7 @@ def main(argv=None):
                     f"[2, {side_max}] (a square map of at most analysis.gainmap."
                     f"MAX_CELLS = {MAX_CELLS} cells)")
     out = {"uptime_start": _uptime()}
-    with warnings.catch_warnings(), progress_bar(progress_wanted(args), total=8,
+    with warnings.catch_warnings(), progress_bar(progress_wanted(args), total=9,
                                                  desc="bench", unit="benchmark") as bar:
         warnings.simplefilter("ignore", UserWarning)
         bar.set_postfix_str("gain map")
@@ -334,6 +347,9 @@ def main(argv=None):
         bar.update(1)
         bar.set_postfix_str("gate")
         out.update(bench_gate(args.repeat))
+        bar.update(1)
+        bar.set_postfix_str("robust k_d")
+        out.update(bench_robust(args.repeat, args.robust_dense_n))
         bar.update(1)
         if args.human_memory_n:
             out.update(bench_human_memory(args.human_memory_n))

@@ -18,6 +18,14 @@ if __name__ == "__main__":
 import os
 import sys
 
+# The crossing pencils (2n + 1 = 95 for the 47-state operator loop, dozens
+# of them for an operator box): one BLAS thread, as scripts/gain_map.py and
+# check_margins.py; two threads on the loaded 2-core machine made one
+# 95 x 95 eigenvalue problem 0.40 s instead of 0.012 s (measured, load 7).
+# A user's setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402

@@ -20,7 +20,7 @@ KEYS = (
     "kd_interval_speedup", "sim_steps_per_s", "sim_baseline_steps_per_s",
     "sim_speedup", "peak_memory_mb", "eigvals_matrices_per_s",
     "gain_map_cpu_cells_per_s", "baseline_cpu_cells_per_s", "gain_map_cpu_speedup",
-    "kd_interval_cpu_speedup",
+    "kd_interval_cpu_speedup", "robust_kd_s", "robust_kd_dense_s", "robust_kd_dense_ratio",
 )
 
 
@@ -39,7 +39,7 @@ def test_bench_json_smoke():
                        "--main-job-n", "4", "--startup-repeat", "1",
                        "--maps-n", "6", "--control-cells", "2", "--eig-cells", "10",
                        "--mc-samples", "20", "--human-memory-n", "5",
-                       "--uncached-repeat", "0"])
+                       "--uncached-repeat", "0", "--robust-dense-n", "2"])
     assert rc == 0
     out = json.loads(buf.getvalue())  # exactly one JSON object
     for key in KEYS:
@@ -58,6 +58,10 @@ def test_bench_json_smoke():
     assert all(isinstance(v, float) and math.isfinite(v) and v > 0
                for v in out["cli_cold_s"].values())
     assert out["main_job_uncached_s"] is None and out["cli_uncached_s"] is None
+    # the robust set (Edge Theorem, certified) lies inside the dense grid's
+    # necessary set; the box's worst operator is a vertex, a grid point
+    assert out["robust_kd_certified"] is True and out["robust_kd_method"] == "edge theorem"
+    assert out["robust_kd_dense_upper_diff"] < 1e-8
     # the four paper maps: rates, ratios, and the same answers as eigvals
     assert [(m["task"], m["user"]) for m in out["maps"]] == [
         ("rcm", "perfect"), ("rcm", "human"), ("path", "perfect"), ("path", "human")]
