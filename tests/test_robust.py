@@ -167,3 +167,39 @@ def test_cli_bad_range_exits_2_naming_the_option(capsys, value, word):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "--arm-mass" in err and word in err
+
+
+@pytest.mark.slow
+def test_simulator_box_operators_never_destabilise_a_certified_design():
+    # the nonlinear simulator (canonical straight path, tick-rate camera),
+    # one run per operator: the 8 vertices and 3 random interior operators
+    # of the box, at a k_d 0.03 inside the certified set, all decay by more
+    # than 1e3 within 10 s; the worst operator 0.03 outside does not decay
+    # (the law's |f| term holds it in a limit cycle near 1e-5 instead of
+    # diverging).  Masses above ~0.6 kg are left out: there the simulator
+    # already diverges well inside the exact POINT set (M = 1 kg, B = 50,
+    # K = 100: simulator unstable from k_d ~ 0.45, linear model stable to
+    # 0.657), a model mismatch the box result inherits from the point model.
+    from models.simulate import simulate
+    from models.users import HumanModel
+
+    box = dict(arm_mass=(0.5, 0.6), arm_damping=(2.0, 50.0), arm_stiffness=(100.0, 1000.0))
+    s = _point(**box)
+    assert s.certified
+    hi = s.intervals[0][1]
+    rng = np.random.default_rng(7)
+    ops = [(m, b, k) for m in box["arm_mass"] for b in box["arm_damping"]
+           for k in box["arm_stiffness"]]
+    ops += [tuple(float(rng.uniform(*box[a])) for a in box) for _ in range(3)]
+
+    def decay(op, k_d):
+        r = simulate("path", "human", canonical=True, human=HumanModel.canonical().with_arm(*op),
+                     k_d=k_d, initial_error=1e-4, duration=10.0, divergence_bound=1.0,
+                     progress=False, **TICK)
+        e = np.abs(np.asarray(r.errors))
+        return float(e[-300:].max() / 1e-4)
+
+    for op in ops:
+        assert decay(op, hi - 0.03) < 1e-3, op
+    w = s.worst[0]["operator"]
+    assert decay((w["arm_mass"], w["arm_damping"], w["arm_stiffness"]), hi + 0.03) > 1e-2
