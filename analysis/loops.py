@@ -59,11 +59,10 @@ import numpy as np
 from ._common import (
     _circle_crossings,
     _gain_crossovers,
-    _pieces_from_breaks,
     _q_on_circle,
     _spectral_radius,
 )
-from .stability import Crossing, StableSet, _brentq_boundary
+from .stability import Crossing, StableSet
 
 __all__ = ["FamilyCertificate", "LoopMargins", "LoopRootLocus", "certify_family",
            "family_gain_intervals", "loop_gain_intervals", "loop_margins", "loop_root_locus"]
@@ -76,6 +75,10 @@ _TOL = 1e-9
 #: ``eps ||A||``, and a loop with roots on the circle for a whole range of
 #: gains (e.g. ``z^2 + (1 + k) z + 1``) must not read as stable.
 _RHO_MARGIN = 1e-10
+
+#: A candidate gain with spectral radius below ``1 - _CROSSING_TOL`` is no
+#: unit-circle crossing (:func:`_crossing_candidates`).
+_CROSSING_TOL = 1e-8
 
 #: Largest order of :func:`family_gain_intervals` (its quadratic eigenvalue
 #: problem has size ``2 n^2``: order 24 is a 1152-dimensional QZ, ~10 s).
@@ -191,6 +194,101 @@ def _merge_close(cross):
     return out
 
 
+def _crossing_candidates(breaks, rho):
+    """The candidates that can be unit-circle crossings.
+
+    A gain at which the spectral radius is below ``1 - _CROSSING_TOL`` has
+    every root strictly inside the circle, so it is no crossing and cannot
+    bound a stable piece: dropping it is exact.  (Without this, a spurious
+    candidate inside a stable range of a loop whose radius is within 1e-6 of
+    one would split the range.)  The tolerance covers the rounding of a double
+    root on the circle (order ``sqrt(eps)``); a pole at ``1 + kD = 0`` (radius
+    inf) is kept.
+    """
+    b = np.asarray(sorted(set(float(x) for x in breaks)), dtype=float)
+    if b.size == 0:
+        return []
+    r = rho(b)
+    return [float(x) for x, ri in zip(b, r) if not ri < 1.0 - _CROSSING_TOL]
+
+
+def _assemble(cands, lo, hi, rho, scale):
+    """Stable pieces of ``(lo, hi)`` from candidate crossings.
+
+    Each sub-interval between consecutive candidates is decided at an
+    interior point (spectral radius below ``1 - _RHO_MARGIN``); a candidate
+    that is no crossing (:func:`_crossing_candidates`) joins its neighbours;
+    every piece end between a stable and an unstable sub-interval is located
+    by brentq on ``rho - 1`` between the two test points (so an approximate
+    candidate still gives an exact end).  Ends of the range are closed when
+    the loop is stable there.
+
+    Returns ``(pieces, closed, diffs)``: diffs are the relative moves of the
+    candidates to their located crossings.
+    """
+    from scipy.optimize import brentq
+
+    b = _crossing_candidates(cands, rho)
+    edges = [lo] + [x for x in b if lo < x < hi] + [hi]
+    left, right = np.array(edges[:-1]), np.array(edges[1:])
+    with np.errstate(invalid="ignore"):
+        mids = np.where(np.isinf(right), 2.0 * np.abs(left) + left + scale,
+                        0.5 * (left + right))
+    stable = np.asarray(rho(mids)) + _RHO_MARGIN < 1.0
+    # a candidate where the loop is not defined (1 + kD = 0: radius inf)
+    # always splits two stable neighbours
+    hard = ~np.isfinite(np.asarray(rho(right[:-1]))) if right.size > 1 else np.zeros(0, bool)
+    runs = []
+    i = 0
+    while i < stable.size:
+        if not stable[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < stable.size and stable[j + 1] and not hard[j]:
+            j += 1
+        runs.append((i, j))
+        i = j + 1
+
+    def f(x):
+        return float(rho(np.array([x]))[0]) - 1.0
+
+    def locate(a, c, cand):
+        """Crossing between test points a (one side) and c (other side)."""
+        fa, fc = f(a), f(c)
+        if not (math.isfinite(fa) and math.isfinite(fc)) or fa * fc > 0:
+            return cand, None
+        r = brentq(f, min(a, c), max(a, c), xtol=1e-15 * max(1.0, abs(cand)),
+                   rtol=4 * np.finfo(float).eps, maxiter=400)
+        d = abs(r - cand) / max(1.0, abs(cand))
+        # an algebraically exact candidate (k = 0, z = +-1) within rounding stays
+        return (cand if d < 1e-12 else float(r)), d
+
+    pieces, closed, diffs = [], [], []
+    for i, j in runs:
+        a, c = float(left[i]), float(right[j])
+        if i > 0 and math.isfinite(rho(np.array([a]))[0]):
+            a, d = locate(float(mids[i - 1]), float(mids[i]), a)
+            if d is not None:
+                diffs.append(d)
+        if j + 1 < stable.size and math.isfinite(rho(np.array([c]))[0]):
+            c, d = locate(float(mids[j]), float(mids[j + 1]), c)
+            if d is not None:
+                diffs.append(d)
+        lo_closed = i == 0 and math.isfinite(lo) and bool(rho(np.array([lo]))[0] + _RHO_MARGIN < 1.0)
+        hi_closed = (j == stable.size - 1 and math.isfinite(hi)
+                     and bool(rho(np.array([hi]))[0] + _RHO_MARGIN < 1.0))
+        pieces.append((a, c))
+        closed.append((lo_closed, hi_closed))
+    return pieces, closed, diffs
+
+
+#: What the gain sets of this module claim (:attr:`StableSet.note`).
+_NOTE = ("every unit-circle crossing in range from a structured eigenvalue problem; each "
+         "sub-interval decided by eigenvalues at an interior point (spectral radius below "
+         "1 - 1e-10); every boundary located by brentq on rho - 1")
+
+
 def _check_bounds(bounds):
     try:
         lo, hi = (float(x) for x in bounds)
@@ -274,27 +372,24 @@ def loop_gain_intervals(L, bounds=(0.0, math.inf)):
                 cross.append((float(x), float(wi), complex(zi)))
         cross = _merge_close(cross)
         breaks += [c[0] for c in cross]
-    pieces = _pieces_from_breaks(breaks, lo, hi,
-                                 lambda k: loop.rho(k) + _RHO_MARGIN, scale=scale)
-    pts = np.unique(np.array([lo, hi] + breaks, dtype=float))
-    diffs = []
-    for piece in pieces:
-        for b in piece:
-            if b in (lo, hi) or (loop.D != 0.0 and b == -1.0 / loop.D):
-                continue
-            j = int(np.searchsorted(pts, b))
-            gap_lo = b - pts[j - 1] if j > 0 else math.inf
-            gap_hi = pts[j + 1] - b if j + 1 < pts.size else math.inf
-            r = _brentq_boundary(loop.rho, b, gap_lo, gap_hi, max(1.0, abs(b)))
-            if math.isfinite(r):
-                diffs.append(abs(r - b) / max(1.0, abs(b)))
-    ends = {b for p in pieces for b in p}
-    crossings = tuple(Crossing(value=x, frequency=wi / loop.dt, z=zi, boundary=x in ends)
-                      for x, wi, zi in sorted(cross))
+    pieces, closed, diffs = _assemble(breaks, lo, hi, loop.rho, scale)
+    ends = np.array(sorted({b for p in pieces for b in p if math.isfinite(b)}))
+
+    def located(x):
+        # the piece end this crossing became (brentq moves it by < 1e-6)
+        if ends.size:
+            e = ends[np.argmin(np.abs(ends - x))]
+            if abs(e - x) <= 1e-6 * max(1.0, abs(x)):
+                return float(e), True
+        return x, False
+
+    crossings = tuple(Crossing(value=v, frequency=wi / loop.dt, z=zi, boundary=bnd)
+                      for (v, bnd), wi, zi in
+                      ((located(x), wi, zi) for x, wi, zi in sorted(cross)))
     return StableSet(parameter="k", intervals=tuple(pieces), method="d-decomposition",
                      tolerance=_TOL, crossings=crossings, bounds=(lo, hi), dt=loop.dt,
-                     design={"loop": repr(L)},
-                     confirm_max_diff=max(diffs) if diffs else math.nan)
+                     design={"loop": repr(L)}, closed=tuple(closed),
+                     confirm_max_diff=max(diffs) if diffs else math.nan, note=_NOTE)
 
 
 # --------------------------------------------------------------------------
@@ -722,7 +817,11 @@ def family_gain_intervals(family, bounds=(0.0, math.inf), *, dt=1.0):
     with np.errstate(all="ignore"):
         lam = eigvals(Mbig, Ebig) if m else np.zeros(0)
     lam = lam[np.isfinite(lam)]
-    real = lam[np.abs(lam.imag) <= 1e-6 * np.maximum(1.0, np.abs(lam))].real
+    # near-multiple crossings make the QZ eigenvalues ill-conditioned (a near
+    # double root of A(k) on the circle is a near quadruple eigenvalue of the
+    # Kronecker product: errors ~ eps^(1/4)); extra candidates are harmless,
+    # every boundary is located again by brentq
+    real = lam[np.abs(lam.imag) <= 1e-3 * np.maximum(1.0, np.abs(lam))].real
     # the K0 = 0 direction (k = 0 where A0 has a root on the circle) is covered:
     # 0 is always a candidate when it lies inside the range
     cand = sorted({float(x) for x in real if lo < x and (x < hi if math.isfinite(hi) else True)}
@@ -735,28 +834,18 @@ def family_gain_intervals(family, bounds=(0.0, math.inf), *, dt=1.0):
         return _spectral_radius(A0[None] + k[:, None, None] * A1[None])
 
     scale = max(1.0, abs(lo), abs(hi) if math.isfinite(hi) else 1.0)
-    pieces = _pieces_from_breaks(cand, lo, hi, lambda k: rho(k) + _RHO_MARGIN, scale=scale)
-    pts = np.unique(np.array([lo, hi] + cand, dtype=float))
-    diffs = []
+    pieces, closed, diffs = _assemble(cand, lo, hi, rho, scale)
     crossings = []
-    for piece in pieces:
-        for b in piece:
-            if b in (lo, hi):
-                continue
-            j = int(np.searchsorted(pts, b))
-            gap_lo = b - pts[j - 1] if j > 0 else math.inf
-            gap_hi = pts[j + 1] - b if j + 1 < pts.size else math.inf
-            r = _brentq_boundary(rho, b, gap_lo, gap_hi, max(1.0, abs(b)))
-            if math.isfinite(r):
-                diffs.append(abs(r - b) / max(1.0, abs(b)))
-            lam_b = np.linalg.eigvals(A0 + b * A1)
-            zc = lam_b[np.argmax(np.abs(lam_b))]
-            zc = complex(zc.real, abs(zc.imag)) / abs(zc)
-            crossings.append(Crossing(value=b, frequency=abs(np.angle(zc)) / dt, z=zc,
-                                      boundary=True))
+    for b in sorted({e for p in pieces for e in p if e not in (lo, hi)}):
+        lam_b = np.linalg.eigvals(A0 + b * A1)
+        zc = lam_b[np.argmax(np.abs(lam_b))]
+        zc = complex(zc.real, abs(zc.imag)) / abs(zc)
+        crossings.append(Crossing(value=b, frequency=abs(np.angle(zc)) / dt, z=zc,
+                                  boundary=True))
     return StableSet(parameter="k", intervals=tuple(pieces), method="kronecker",
                      tolerance=_TOL, crossings=tuple(sorted(crossings, key=lambda c: c.value)),
                      bounds=(lo, hi), dt=dt, design={"family": repr(family)},
+                     closed=tuple(closed), note=_NOTE,
                      confirm_max_diff=max(diffs) if diffs else math.nan)
 
 

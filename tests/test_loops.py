@@ -406,3 +406,16 @@ def test_certify_family_bad_box():
         certify_family(lambda t: [[0.0]], {})
     with pytest.raises(ValueError, match=r"box\['t'\]"):
         certify_family(lambda t: [[0.0]], {"t": (1.0, 0.0)})
+
+
+def test_near_marginal_stable_range_is_one_piece():
+    """z^2 + 0.999998 + 1e-6 k (hypothesis found it): rho = sqrt(c0) within
+    1e-6 of one over the whole range; Jury: one piece (-20, 2)."""
+    A0 = np.array([[0.0, 1.0], [-0.999998, 0.0]])
+    A1 = np.array([[0.0, 0.0], [-1e-6, 0.0]])
+    s = family_gain_intervals((A0, A1), bounds=(-20.0, 20.0))
+    assert len(s.intervals) == 1
+    assert s.intervals[0][0] == -20.0
+    assert s.intervals[0][1] == pytest.approx(2.0, abs=1e-8)
+    t = loop_gain_intervals(control.tf([1e-6], [1.0, 0.0, 0.999998], 1.0), bounds=(-20.0, 20.0))
+    assert len(t.intervals) == 1 and t.intervals[0][1] == pytest.approx(2.0, abs=1e-8)
