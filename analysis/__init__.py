@@ -52,7 +52,7 @@ _LAZY = {
     ),
     # stable k_d sets over operator boxes (analysis/robust.py)
     "robust": (
-        "robust_stable_kd",
+        "RobustMargins", "robust_margins", "robust_stable_kd",
     ),
     # robust LMI certificates and gain design (analysis/lmi.py, tickwise.py, design.py)
     "lmi": (

@@ -484,6 +484,10 @@ def margins(task, user, *, python_control="auto", **params):
     """
     import symbolic
 
+    from . import robust
+
+    if robust.is_box(params):  # an operator box: worst over it
+        return robust.robust_margins(task, user, **params)
     if python_control not in ("auto", True, False):
         raise ValueError(f"python_control={python_control!r} is not one of "
                          f"('auto', True, False)")

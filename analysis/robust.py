@@ -71,6 +71,7 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -81,7 +82,8 @@ from ._common import (
     _spectral_radius,
 )
 
-__all__ = ["BOX_KEYWORDS", "is_box", "split_box", "robust_stable_kd"]
+__all__ = ["BOX_KEYWORDS", "RobustMargins", "is_box", "split_box", "robust_margins",
+           "robust_stable_kd"]
 
 #: Keywords that may be ranges ``(lo, hi)``.
 BOX_KEYWORDS = ("arm_mass", "arm_damping", "arm_stiffness", "human_gain",
@@ -673,3 +675,145 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
                      closed=tuple((bool(p["lo_closed"]), False) for p in total),
                      certified=certified, note=note, worst=tuple(worst),
                      box={k: tuple(v) for k, v in box.items()})
+
+
+# --------------------------------------------------------------------------
+# margins over a box
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RobustMargins:
+    """Margins of a design over an operator box (worst over the box).
+
+    Attributes
+    ----------
+    k_d : float
+        The design's gain.
+    stable : bool
+        ``k_d`` lies in the robust set (:attr:`stable_set`; proved when
+        ``stable_set.certified``).
+    certified : bool
+        ``stable_set.certified``: the set, ``kd_min``/``kd_max`` and the gain
+        margins hold for every operator in the box.
+    gain_margin, lower_gain_margin : float or None
+        Factors on ``g = k_d / (1 - k_d)`` to the ends of the robust piece
+        holding ``k_d`` (inf / None where there is none): the worst over the
+        box, from the robust set.
+    kd_min, kd_max : float or None
+        Ends of that piece.
+    gain_margin_operator : dict or None
+        The operator setting ``kd_max`` (:attr:`StableSet.worst`).
+    phase_margin_deg, delay_margin_s, disk_margin : float or None
+        The smallest over the sampled operators (vertices and centre of the
+        box, every enumerated delay): an UPPER bound of the worst case, not
+        proved (``sampled`` says how many operators).
+    worst_operator : dict
+        Per sampled margin, the operator giving it.
+    sampled : int
+        Operators sampled for the phase, delay and disk margins.
+    stable_set : StableSet
+        The robust ``k_d`` set.
+    note : str
+        What is proved and what is sampled.
+    """
+
+    k_d: float
+    stable: bool
+    certified: bool
+    gain_margin: float | None
+    lower_gain_margin: float | None
+    kd_min: float | None
+    kd_max: float | None
+    gain_margin_operator: dict | None
+    phase_margin_deg: float | None
+    delay_margin_s: float | None
+    disk_margin: float | None
+    worst_operator: dict = field(default_factory=dict)
+    sampled: int = 0
+    stable_set: object = None
+    note: str = ""
+
+    def to_dict(self):
+        """JSON-ready dict (infinities as None)."""
+        def num(x):
+            return None if x is None or not math.isfinite(x) else float(x)
+
+        return {"k_d": self.k_d, "stable": self.stable, "certified": self.certified,
+                "gain_margin": num(self.gain_margin),
+                "gain_margin_infinite": self.gain_margin == math.inf,
+                "lower_gain_margin": num(self.lower_gain_margin),
+                "kd_min": num(self.kd_min), "kd_max": num(self.kd_max),
+                "gain_margin_operator": self.gain_margin_operator,
+                "phase_margin_deg": num(self.phase_margin_deg),
+                "delay_margin_s": num(self.delay_margin_s),
+                "disk_margin": num(self.disk_margin),
+                "worst_operator": self.worst_operator, "sampled": self.sampled,
+                "box": self.stable_set.to_dict()["box"], "note": self.note}
+
+
+def robust_margins(task, user, **params):
+    """Margins of a design for every operator in a box.
+
+    Parameters
+    ----------
+    task, user : str
+        As for :func:`analysis.margins`.
+    **params
+        Its keywords (``k_d`` included); those of :data:`BOX_KEYWORDS` may
+        be ranges ``(lo, hi)``.
+
+    Returns
+    -------
+    RobustMargins
+        Gain margins from the robust set (:func:`robust_stable_kd`, proved
+        where it is certified); phase, delay and disk margins the smallest
+        over the box's vertices and centre (an upper bound, sampled).
+    """
+    from .margins import margins
+    from .stability import _design
+
+    fixed, box = split_box(params)
+    if "k_d" not in fixed:
+        from models.params import paper_design
+
+        fixed["k_d"] = paper_design(task, user)["k_d"]
+    k_d = float(fixed.pop("k_d"))
+    s = robust_stable_kd(task, user, **fixed, **box)
+    piece = s.piece(k_d)
+    g = k_d / (1.0 - k_d)
+    gm = lgm = lo = hi = op_hi = None
+    if piece is not None:
+        lo, hi = piece
+        gm = math.inf if hi >= 1.0 else (hi / (1.0 - hi)) / g if g > 0 else math.inf
+        lgm = (lo / (1.0 - lo)) / g if lo > 0 and g > 0 else None
+        op_hi = next((w["operator"] for w in s.worst if w["end"] == "hi"
+                      and w["k_d"] == hi), None)
+    # sampled: vertices and centre of the box (each delay value)
+    design = _design(task, user, fixed, func="margins", exclude=("k_d",))
+    axes = [a for a in _AXES if a in box]
+    corners = [dict(zip(axes, c)) for c in itertools.product(*(box[a] for a in axes))]
+    corners.append({a: 0.5 * (box[a][0] + box[a][1]) for a in axes})
+    delays = _delay_values(design, box)
+    ops = [dict(c, **({} if d is None else {"human_delay": d})) for c in corners
+           for d in delays]
+    worst, vals = {}, {"phase_margin_deg": None, "delay_margin_s": None, "disk_margin": None}
+    if piece is not None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            for op in ops:
+                m = margins(task, user, python_control=False, k_d=k_d, **{**fixed, **op})
+                for key in vals:
+                    v = getattr(m, key)
+                    v = -math.inf if v is None else v  # unstable operator: no margin
+                    if vals[key] is None or v < vals[key]:
+                        vals[key], worst[key] = v, {k: float(x) for k, x in op.items()}
+        for key in vals:
+            if vals[key] == -math.inf:
+                vals[key] = None
+    note = ("gain margins and kd_min/kd_max from the robust k_d set ("
+            + ("certified" if s.certified else "NOT certified") + f", {s.method}); "
+            f"phase, delay and disk margins: the smallest over {len(ops)} sampled "
+            f"operators (vertices and centre), an upper bound of the worst case, not proved")
+    return RobustMargins(k_d=k_d, stable=piece is not None, certified=bool(s.certified),
+                         gain_margin=gm, lower_gain_margin=lgm, kd_min=lo, kd_max=hi,
+                         gain_margin_operator=op_hi, worst_operator=worst,
+                         sampled=len(ops), stable_set=s, note=note, **vals)

@@ -203,3 +203,22 @@ def test_simulator_box_operators_never_destabilise_a_certified_design():
         assert decay(op, hi - 0.03) < 1e-3, op
     w = s.worst[0]["operator"]
     assert decay((w["arm_mass"], w["arm_damping"], w["arm_stiffness"]), hi + 0.03) > 1e-2
+
+
+def test_box_margins_are_the_worst_vertex_margins():
+    # reference: the point margins (analysis.margins, eigenvalue-checked) at
+    # the four vertices; the worst case of this box is at a vertex for the
+    # gain margin (the robust set's boundary is set by the vertex 0.5, 2)
+    from analysis import margins
+
+    box = dict(arm_mass=(0.5, 1.0), arm_damping=(2.0, 50.0))
+    m = margins("path", "human", k_d=0.3, **TICK, **box)
+    assert m.certified and m.stable and m.sampled == 5
+    pts = [margins("path", "human", k_d=0.3, **TICK, arm_mass=a, arm_damping=b)
+           for a in box["arm_mass"] for b in box["arm_damping"]]
+    assert m.gain_margin == pytest.approx(min(p.gain_margin for p in pts), rel=1e-6)
+    assert m.kd_max == pytest.approx(min(p.kd_max for p in pts), abs=1e-8)
+    assert m.gain_margin_operator == {"arm_mass": 0.5, "arm_damping": 2.0}
+    assert m.phase_margin_deg <= min(p.phase_margin_deg for p in pts) + 1e-9
+    assert "not proved" in m.note
+    json.dumps(m.to_dict())
