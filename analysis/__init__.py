@@ -21,6 +21,7 @@ from .stability import (  # noqa: E402
 from .margins import (  # noqa: E402
     Margins,
     margins,
+    nyquist_frequency_gain_margin,
     nyquist_gain_margin,
 )
 # passivity of the hand port (numpy only at import): loaded now so that
@@ -85,7 +86,7 @@ _LAZY = {
 __all__ = [
     "Crossing", "StabilityWarning", "StableKdBatch", "StableSet", "stable_intervals",
     "stable_kd_intervals", "stable_kd_intervals_batch",
-    "Margins", "margins", "nyquist_gain_margin",
+    "Margins", "margins", "nyquist_frequency_gain_margin", "nyquist_gain_margin",
     "HandPort", "Passivity", "hand_port", "passivity", "port_response",
 ]
 __all__ += [name for names in _LAZY.values() for name in names]

@@ -79,7 +79,7 @@ from ._common import (
 )
 from .stability import StabilityWarning, _design, _plant, stable_kd_intervals
 
-__all__ = ["Margins", "margins", "nyquist_gain_margin"]
+__all__ = ["Margins", "margins", "nyquist_frequency_gain_margin", "nyquist_gain_margin"]
 
 _DISK_GRID = 4096
 
@@ -351,13 +351,19 @@ def _delayed_rho(A0, u, v, g, k):
     return float(_spectral_radius(A))
 
 
-def nyquist_gain_margin(loop):
-    """Gain margin of a discrete SISO loop at ``z = -1`` (Nyquist frequency).
+def nyquist_frequency_gain_margin(loop):
+    """Gain factor that puts a closed-loop root at ``z = -1`` (Nyquist frequency).
+
+    Only the crossing at ``z = -1`` is considered: this is the one that
+    python-control 0.10.2 :func:`control.stability_margins` misses, and
+    :func:`margins` adds it to python-control's figures for their
+    comparison.  It is *not* the gain margin of a loop whose phase crosses
+    -180 deg elsewhere (``0.5/(z^2 - z)``: inf here, gain margin 2 at
+    ``z = e^{j pi/3}``); :func:`analysis.loops.loop_margins` gives that, over
+    every phase crossover.
 
     ``L(-1)`` is real for a real system; where it is negative the factor
-    ``1 / |L(-1)|`` puts a closed-loop root at ``z = -1``.  This is the
-    crossing that python-control 0.10.2 :func:`control.stability_margins`
-    does not consider.
+    ``1 / |L(-1)|`` puts a closed-loop root at ``z = -1``.
 
     Parameters
     ----------
@@ -373,8 +379,10 @@ def nyquist_gain_margin(loop):
     --------
     >>> import control
     >>> L = control.tf([1.0], [1.0, -1.0], 0.01)      # T a / (z - 1), T a = 1
-    >>> nyquist_gain_margin(L)                          # unstable at T a = 2
+    >>> nyquist_frequency_gain_margin(L)                # unstable at T a = 2
     2.0
+    >>> nyquist_frequency_gain_margin(control.tf([0.5], [1.0, -1.0, 0.0], 1.0))
+    inf
     """
     if not loop.isdtime(strict=True):
         raise ValueError("loop must be a discrete-time system (dt > 0)")
@@ -383,6 +391,21 @@ def nyquist_gain_margin(loop):
     if not np.isfinite(val) or val.real >= 0:
         return math.inf
     return float(1.0 / abs(val.real))
+
+
+def nyquist_gain_margin(loop):
+    """Deprecated name of :func:`nyquist_frequency_gain_margin`.
+
+    It checks ``z = -1`` only, which the old name did not say; for the gain
+    margin over every phase crossover use
+    :func:`analysis.loops.loop_margins`.
+    """
+    warnings.warn(
+        "nyquist_gain_margin checks z = -1 only and is renamed "
+        "nyquist_frequency_gain_margin; analysis.loop_margins(loop).gain_margin "
+        "is the gain margin over every phase crossover", DeprecationWarning,
+        stacklevel=2)
+    return nyquist_frequency_gain_margin(loop)
 
 
 def _control_figures(loop, omega, tight):
@@ -654,7 +677,7 @@ def margins(task, user, *, python_control="auto", **params):
                         wgc=math.nan, gm_all=[], dm=math.nan, dgm_db=math.nan,
                         dpm_deg=math.nan, warnings=[],
                         error=f"{type(exc).__name__}: {exc}")
-        gm_pi = nyquist_gain_margin(loop)
+        gm_pi = nyquist_frequency_gain_margin(loop)
         ctrl["gm_nyquist"] = gm_pi
         uppers = [x for x in ctrl["gm_all"] + [gm_pi] if x > 1.0]
         ctrl["gm_upper_min"] = min(uppers) if uppers else math.inf

@@ -20,7 +20,7 @@ import pytest
 
 import symbolic
 from analysis._common import _spectral_radius
-from analysis.margins import margins, nyquist_gain_margin
+from analysis.margins import margins, nyquist_frequency_gain_margin, nyquist_gain_margin
 from models.params import paper_design
 
 T = 1.0 / 300.0
@@ -49,7 +49,7 @@ def test_gain_margin_nyquist_frequency_crossing_control_0_10_2():
     if math.isfinite(gm_control):  # fixed upstream: the bug is gone
         pytest.skip(f"python-control {control.__version__} finds the z = -1 crossing")
     assert gm_control == math.inf  # python-control 0.10.2: phase crossovers exclude z = -1
-    assert nyquist_gain_margin(L) == pytest.approx(2.0 / Ta, rel=1e-14)
+    assert nyquist_frequency_gain_margin(L) == pytest.approx(2.0 / Ta, rel=1e-14)
     # the same loop as the cone with no servo delay
     m = margins("rcm", "perfect", servo_delay=0.0, k_d=_kd_for_Ta(Ta, 0))
     assert m.control["gm"] == math.inf
@@ -196,7 +196,7 @@ def test_zero_gain_and_bad_input():
     with pytest.raises(ValueError, match="k_d=1"):
         margins("path", "human", k_d=1.0)
     with pytest.raises(ValueError, match="discrete"):
-        nyquist_gain_margin(control.tf([1.0], [1.0, 1.0]))
+        nyquist_frequency_gain_margin(control.tf([1.0], [1.0, 1.0]))
 
 
 def test_delay_margin_of_a_long_delay_loop_returns_without_huge_eigvals():
@@ -324,3 +324,16 @@ def test_margins_numbers_accepted_and_other_keywords_checked():
     a = margins("rcm", "perfect", k_d=np.float64(0.5))
     b = margins("rcm", "perfect", k_d=np.array(0.5))
     assert a.verified and b.verified and a.gain_margin == b.gain_margin
+
+
+def test_nyquist_frequency_gain_margin_is_named_for_what_it_does():
+    """0.5/(z^2 - z): its gain margin is 2 (z^2 - z + 0.5 k has |z| = 1 at
+    k = 2, Jury), at z = e^{j pi/3}, not at z = -1; the z = -1 check says inf,
+    loop_margins says 2, and the old name warns that it checks z = -1 only."""
+    from analysis.loops import loop_margins
+
+    L = control.tf([0.5], [1.0, -1.0, 0.0], 1.0)
+    assert nyquist_frequency_gain_margin(L) == math.inf
+    assert loop_margins(L).gain_margin == pytest.approx(2.0, rel=1e-12)
+    with pytest.warns(DeprecationWarning, match="z = -1 only"):
+        assert nyquist_gain_margin(L) == math.inf

@@ -102,3 +102,17 @@ def test_gain_map_row_lists_every_axis():
     assert len(row) == 1
     named = re.findall(r"`([a-z_]+)`", row[0].split("NAME one of", 1)[1])
     assert set(named) == set(AXES)
+
+
+def test_your_own_loop_example_prints_the_closed_form(capsys):
+    """The README's user-loop example: z - 1 + 0.5 k is stable iff
+    |1 - 0.5 k| < 1, i.e. 0 < k < 4, so the gain margin is 4 (through z = -1,
+    which python-control 0.10.2 misses: it reports inf, flagged)."""
+    block = re.search(r"```python\n(.*?)```", _section("## Your own loop"), re.S).group(1)
+    exec(compile(block, "README.md", "exec"), {})
+    lines = capsys.readouterr().out.splitlines()
+    lo, hi = (float(x) for x in re.findall(r"[-+0-9.e]+", lines[0]))
+    assert lo == 0.0 and hi == pytest.approx(4.0, abs=1e-12)
+    gm, cgm, agrees = lines[1].split()
+    assert float(gm) == pytest.approx(4.0, abs=1e-12)
+    assert cgm == "inf" and agrees == "False"
