@@ -288,9 +288,18 @@ class DesignFile:
 
 def _validate_plant(params):
     """The plant's own checks: whole ticks, human keywords with the perfect
-    user, ... (raises ValueError naming the keyword)."""
+    user, ... (raises ValueError naming the keyword); an operator box at
+    both of its corners."""
     p = dict(params)
-    plant_arrays(p.pop("task"), p.pop("user"), **p)
+    task, user = p.pop("task"), p.pop("user")
+    ranges = {k: v for k, v in p.items() if isinstance(v, tuple)}
+    for end in ((0, 1) if ranges else (None,)):
+        plant_arrays(task, user, **{**p, **({} if end is None else
+                                            {k: v[end] for k, v in ranges.items()})})
+
+
+#: Keys that may be a range ``[lo, hi]`` (an operator box, analysis.robust).
+_RANGE_KEYS = ("arm_mass", "arm_damping", "arm_stiffness", "human_gain", "human_delay")
 
 
 def make_design(keywords, *, name=None, requirements=None):
@@ -342,6 +351,14 @@ def make_design(keywords, *, name=None, requirements=None):
     for key, value in keywords.items():
         if key in ("task", "user"):
             params[key] = value
+        elif key in _RANGE_KEYS and isinstance(value, (list, tuple)):
+            if len(value) != 2:
+                raise ValueError(f"{key}={value!r} must be a number or a range "
+                                 f"[lo, hi] of two numbers")
+            lo, hi = (_check_real(v, key, _RANGES[key]) for v in value)
+            if not lo <= hi:
+                raise ValueError(f"{key}={value!r}: a range needs lo <= hi")
+            params[key] = (lo, hi)
         else:
             params[key] = _check_real(value, key, _RANGES[key])
     _validate_plant(params)
@@ -622,7 +639,12 @@ def check_design(design, requirements=None):
     pm = _as_float(m.phase_margin_deg)
     dm = _as_float(m.delay_margin_s)
     failures = []
-    if not stable:
+    if not stable and getattr(m, "stable_set", None) is not None:
+        failures.append(f"not stable for every operator in the box: k_d = {m.k_d:g} is "
+                        f"outside the robust set {m.stable_set.describe()} (largest "
+                        f"spectral radius over {m.sampled} sampled operators "
+                        f"{m.spectral_radius:.4g})")
+    elif not stable:
         failures.append(f"unstable: spectral radius {m.spectral_radius:.4g} "
                         f"at k_d = {m.k_d:g}")
     elif not m.verified:
@@ -634,8 +656,16 @@ def check_design(design, requirements=None):
         ("phase margin", pm, reqs.min_phase_margin_deg, "{:.3g} deg"),
         ("delay margin", dm, reqs.min_delay_margin_s, "{:.3g} s"),
     )
+    box = getattr(m, "stable_set", None) is not None  # an operator box
     for label, value, need, fmt in checks:
         if need is None or not stable:
+            continue
+        if box and label != "gain margin" and not (value < need):
+            # over a box these are the smallest over sampled operators: an
+            # upper bound of the worst case, so only a failure is proved
+            failures.append(f"{label} over the operator box not proved (smallest "
+                            f"over {m.sampled} sampled operators {fmt.format(value)}, "
+                            f"required >= {fmt.format(need)})")
             continue
         if math.isnan(value):
             failures.append(f"{label} unverified (required >= {fmt.format(need)})")

@@ -714,6 +714,8 @@ class RobustMargins:
         The robust ``k_d`` set.
     note : str
         What is proved and what is sampled.
+    spectral_radius : float
+        The largest over the sampled operators at ``k_d``.
     """
 
     k_d: float
@@ -731,6 +733,12 @@ class RobustMargins:
     sampled: int = 0
     stable_set: object = None
     note: str = ""
+    spectral_radius: float = math.nan
+
+    @property
+    def verified(self):
+        """True when ``k_d`` is in the robust set and the set is certified."""
+        return bool(self.stable and self.certified)
 
     def to_dict(self):
         """JSON-ready dict (infinities as None)."""
@@ -796,11 +804,18 @@ def robust_margins(task, user, **params):
     ops = [dict(c, **({} if d is None else {"human_delay": d})) for c in corners
            for d in delays]
     worst, vals = {}, {"phase_margin_deg": None, "delay_margin_s": None, "disk_margin": None}
+    rho = -math.inf
+    if piece is None:
+        from .spectral import loop_spectral_radius
+
+        rho = max(float(loop_spectral_radius(task, user, k_d=k_d, **{**fixed, **op})[0])
+                  for op in ops)
     if piece is not None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
             for op in ops:
                 m = margins(task, user, python_control=False, k_d=k_d, **{**fixed, **op})
+                rho = max(rho, float(m.spectral_radius))
                 for key in vals:
                     v = getattr(m, key)
                     v = -math.inf if v is None else v  # unstable operator: no margin
@@ -816,4 +831,5 @@ def robust_margins(task, user, **params):
     return RobustMargins(k_d=k_d, stable=piece is not None, certified=bool(s.certified),
                          gain_margin=gm, lower_gain_margin=lgm, kd_min=lo, kd_max=hi,
                          gain_margin_operator=op_hi, worst_operator=worst,
-                         sampled=len(ops), stable_set=s, note=note, **vals)
+                         sampled=len(ops), stable_set=s, note=note, spectral_radius=rho,
+                         **vals)

@@ -222,3 +222,36 @@ def test_box_margins_are_the_worst_vertex_margins():
     assert m.phase_margin_deg <= min(p.phase_margin_deg for p in pts) + 1e-9
     assert "not proved" in m.note
     json.dumps(m.to_dict())
+
+
+def test_gate_takes_toml_ranges(tmp_path):
+    # a 2-element TOML array is a range; the gain-margin requirement is
+    # decided by the robust set (certified), a phase-margin requirement over
+    # a box is only ever failed (sampled upper bound), never passed
+    from analysis.gate import check_design, load_designs
+
+    f = tmp_path / "box.toml"
+    f.write_text(
+        "[[design]]\nname = 'box'\ntask = 'path'\nuser = 'human'\nk_d = 0.3\n"
+        f"sensor_period = {1 / 300!r}\nsensor_latency = {1 / 300!r}\n"
+        "arm_mass = [0.5, 1.0]\narm_damping = [2.0, 50.0]\n"
+        "[design.requirements]\nmin_gain_margin = 3.5\n"
+        "[[design]]\nname = 'box-pm'\ntask = 'path'\nuser = 'human'\nk_d = 0.3\n"
+        f"sensor_period = {1 / 300!r}\nsensor_latency = {1 / 300!r}\n"
+        "arm_mass = [0.5, 1.0]\n"
+        "[design.requirements]\nmin_phase_margin_deg = 30.0\n"
+        "[[design]]\nname = 'box-out'\ntask = 'path'\nuser = 'human'\nk_d = 0.63\n"
+        f"sensor_period = {1 / 300!r}\nsensor_latency = {1 / 300!r}\n"
+        "arm_mass = [0.5, 1.0]\n")
+    d_ok, d_pm, d_out = load_designs(str(f)).designs
+    assert d_ok.params["arm_mass"] == (0.5, 1.0)
+    c = check_design(d_ok)
+    assert c.passed and c.gain_margin == pytest.approx(3.8503857573, rel=1e-6)
+    c = check_design(d_pm)
+    assert not c.passed and "not proved" in c.failures[0]
+    c = check_design(d_out)  # 0.63 > 0.6238 (the 0.5 kg vertex's own boundary)
+    assert not c.passed and "not stable for every operator" in c.failures[0]
+    with pytest.raises(ValueError, match="arm_mass"):
+        from analysis.gate import make_design
+
+        make_design({"task": "path", "user": "human", "arm_mass": [1.0, 0.5]})
