@@ -142,7 +142,8 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
               servo_period, servo_delay=0.0, sensor_period=None,
               sensor_latency=0.0, error_scale=1.0, human_gain=0.0,
               human_delay=0.0, arm_mass=0.0, arm_damping=0.0,
-              arm_stiffness=0.0, lever_arm=0.1):
+              arm_stiffness=0.0, lever_arm=0.1, force_filter_hz=None,
+              virtual_mass=0.0, velocity_bandwidth_hz=None):
     """The robot as felt at the hand: the port from hand force to velocity.
 
     Parameters
@@ -155,16 +156,26 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
         validated and not used).
     direction : {"normal", "preferred"}
         Along the fixture's error direction (the fixture loop closed inside)
-        or along ``D`` (``y = c f`` delayed ``d`` ticks).
+        or along ``D`` (``y = c f`` delayed ``d`` ticks, through the same
+        controller elements).
     c, c_tau, k_d, force, servo_period, servo_delay, sensor_period,
     sensor_latency, error_scale
         As for :func:`symbolic.plant_arrays` (scalars).
+    force_filter_hz, virtual_mass, velocity_bandwidth_hz
+        The controller elements of :mod:`symbolic.controller`, entering as
+        there (the hand force through the filter; the mass as the lag
+        ``mu[k] = mu[k-1] + beta_m (v*[k] - mu[k-1])`` with ``beta_m = 1 -
+        exp(-T/(m_v c_dir))``, ``c_dir = c c_tau`` along the error and ``c``
+        along ``D``; the velocity loop on the delayed command, its output
+        the hand velocity).  ``velocity_bandwidth_hz`` on the cone (a 2-D
+        base-frame lag in the turning frame) is not supported here.
 
     Returns
     -------
     HandPort
     """
     from symbolic import plants
+    from symbolic.controller import _lag_coefficients, controller_dynamics
 
     if direction not in _DIRECTIONS:
         raise ValueError(f"direction={direction!r} is not one of {_DIRECTIONS}")
@@ -175,7 +186,21 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
                         error_scale=error_scale, human_gain=human_gain,
                         human_delay=human_delay, arm_mass=arm_mass,
                         arm_damping=arm_damping, arm_stiffness=arm_stiffness,
-                        lever_arm=lever_arm)
+                        lever_arm=lever_arm, force_filter_hz=force_filter_hz,
+                        virtual_mass=virtual_mass,
+                        velocity_bandwidth_hz=velocity_bandwidth_hz)
+    cd = controller_dynamics(force_filter_hz, virtual_mass, velocity_bandwidth_hz,
+                             task=task)
+    if task == "rcm" and cd.velocity_bandwidth_hz is not None:
+        raise ValueError(
+            f"velocity_bandwidth_hz={velocity_bandwidth_hz!r} is not supported by the "
+            f"hand port on the cone (allowed: None; the base-frame lag turns with "
+            f"the tool); use task='path'")
+    for name, v in (("force_filter_hz", force_filter_hz), ("virtual_mass", virtual_mass),
+                    ("velocity_bandwidth_hz", velocity_bandwidth_hz)):
+        if v is not None and np.ndim(v):
+            raise ValueError(f"{name} must be a scalar for hand_port (got shape "
+                             f"{np.shape(v)})")
     p, shape, st, T, dt = plants._validate(
         task, "human", c, c_tau, k_d, force, 0.0, error_scale, servo_period,
         servo_delay, sensor_period, sensor_latency, 0.0)
@@ -183,33 +208,72 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
         raise ValueError(f"hand_port needs scalar parameters (got shape {shape})")
     d, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
     units = _units(task)
+    cdir = float(p["c"]) if direction == "preferred" else float(p["c"] * p["c_tau"])
+    bff, bmv, av = _lag_coefficients(cd, T, np.asarray(float(p["c"])),
+                                     np.asarray(cdir / float(p["c"])))
     if direction == "preferred":
-        cD = float(p["c"])
-        return _delay_port(cD, d, T, units)
-    be, bm, bh = (float(x) for x in plants._coefficients(task, "human", p, shape))
-    km, kh = plants._rotation(task, "human", p, shape, st, T)
-    km = np.ones(N) if km is None else np.asarray(km, dtype=float).reshape(N)
-    kh = 1.0 if kh is None else float(kh)
-    s = float(p["error_scale"])
-    bf = bh * kh
-    # tick state xi = [e, v[k-1] .. v[k-d]]; frame registers e[(j-1)N]..e[(j-L)N]
-    nt = 1 + d
-    n = nt + L
-    M = np.zeros((nt, nt))
-    g = np.zeros(nt)   # per unit of kappa_m(i) * e_held
-    h = np.zeros(nt)   # per unit force
-    c_row = np.zeros(nt)
-    if d == 0:
-        M[0, 0] = 1.0 + T * be
-        g[0], h[0] = T * bm * s, T * bf
-        c_row[0], dx, df = be, bm * s, bf
+        be = bm = 0.0
+        bf = cdir
+        km = np.zeros(N)
     else:
-        M[0, 0], M[0, d] = 1.0, T
-        M[1, 0] = be
+        be, bm, bh = (float(x) for x in plants._coefficients(task, "human", p, shape))
+        km, kh = plants._rotation(task, "human", p, shape, st, T)
+        km = np.ones(N) if km is None else np.asarray(km, dtype=float).reshape(N)
+        kh = 1.0 if kh is None else float(kh)
+        bf = bh * kh
+    s = float(p["error_scale"]) if direction == "normal" else 0.0
+    # tick state xi = [e, v[k-1] .. v[k-d], f_filt?, mu?, w?]; an expression
+    # is (coefficients on xi, coefficient on kappa_i-weighted e_held per tick,
+    # coefficient on f)
+    names = ["f_filt"] * (bff is not None) + ["mu"] * (bmv is not None) + ["w"] * (
+        av is not None)
+    nt = 1 + d + len(names)
+    ix = {nm: 1 + d + i for i, nm in enumerate(names)}
+    M = np.zeros((nt, nt))
+    G = np.zeros((nt, N))
+    H = np.zeros(nt)
+
+    def expr():
+        return [np.zeros(nt), np.zeros(N), 0.0]
+
+    def put(row, ex):
+        M[row], G[row], H[row] = ex
+
+    y = expr()
+    if bff is not None:
+        bff = float(bff)
+        y[0][ix["f_filt"]] = 1.0 - bff
+        y[2] = bff
+        put(ix["f_filt"], y)
+    else:
+        y[2] = 1.0
+    vs = [bf * y[0], bm * s * km, bf * y[2]]
+    vs[0][0] += be
+    if bmv is not None:
+        bmv = float(bmv)
+        mu = [bmv * vs[0], bmv * vs[1], bmv * vs[2]]
+        mu[0][ix["mu"]] += 1.0 - bmv
+        put(ix["mu"], mu)
+    else:
+        mu = vs
+    if d == 0:
+        u = mu
+    else:
+        put(1, mu)
         for i in range(2, d + 1):
             M[i, i - 1] = 1.0
-        g[1], h[1] = bm * s, bf
-        c_row[d], dx, df = 1.0, 0.0, 0.0
+        u = expr()
+        u[0][d] = 1.0
+    if av is not None:
+        av = float(av)
+        w = [av * u[0], av * u[1], av * u[2]]
+        w[0][ix["w"]] += 1.0 - av
+        put(ix["w"], w)
+    else:
+        w = u
+    put(0, [T * w[0], T * w[1], T * w[2]])
+    M[0, 0] += 1.0
+    n = nt + L
     S = np.zeros(n)  # picks the held sample from the frame-start state
     S[0 if L == 0 else nt + L - 1] = 1.0
     P = np.zeros((nt, n))
@@ -218,34 +282,30 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
     C = np.zeros((N, n))
     Dm = np.zeros((N, N))
     for i in range(N):
-        C[i] = c_row @ P + dx * km[i] * S
-        Dm[i] = c_row @ Q
-        Dm[i, i] += df
-        P = M @ P + km[i] * np.outer(g, S)
+        C[i] = w[0] @ P + w[1][i] * S
+        Dm[i] = w[0] @ Q
+        Dm[i, i] += w[2]
+        P = M @ P + np.outer(G[:, i], S)
         Q = M @ Q
-        Q[:, i] += h
+        Q[:, i] += H
     A = np.zeros((n, n))
     A[:nt] = P
     B = np.zeros((n, N))
     B[:nt] = Q
-    for ell in range(L):  # e[(j)N] -> register 1, register l -> l + 1
+    for ell in range(L):  # e[jN] -> register 1, register l -> l + 1
         A[nt + ell, 0 if ell == 0 else nt + ell - 1] = 1.0
+    if direction == "preferred":  # no fixture: the tick port, unlifted
+        return _tick_port(M, H, w, T, units)
     return HandPort(A, B, C, Dm, float(dt), T, N, units)
 
 
-def _delay_port(c, d, T, units):
-    """``y[k] = c f[k - d]`` at the servo rate."""
-    if d == 0:
-        return HandPort(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
-                        np.array([[c]]), T, T, 1, units)
-    A = np.zeros((d, d))
-    for i in range(1, d):
-        A[i, i - 1] = 1.0
-    B = np.zeros((d, 1))
-    B[0, 0] = c
-    C = np.zeros((1, d))
-    C[0, d - 1] = 1.0
-    return HandPort(A, B, C, np.zeros((1, 1)), T, T, 1, units)
+def _tick_port(M, H, w, T, units):
+    """The servo-rate port of a tick model without the fixture's input
+    (the position ``e`` is dropped: it does not feed back)."""
+    keep = np.arange(1, M.shape[0])
+    A = M[np.ix_(keep, keep)]
+    return HandPort(A, H[keep][:, None], w[0][keep][None, :], np.array([[w[2]]]),
+                    T, T, 1, units)
 
 
 # --------------------------------------------------------------------------
@@ -263,16 +323,26 @@ def port_response(port, omega):
     return np.einsum("ki,kij,kj->k", w.conj(), Y, w) / N
 
 
+def _lam(port, theta, b=0.0):
+    """``lambda_min(He Y + b Y^H Y)`` per theta."""
+    Y = port.response(theta)
+    Yh = np.conj(np.swapaxes(Y, -1, -2))
+    return np.linalg.eigvalsh(0.5 * (Y + Yh) + b * (Yh @ Y))[:, 0]
+
+
 def _margin_curve(port, theta, b=0.0):
     """``lambda_min(He Y + b Y^H Y)`` and the damping needed,
-    ``-lambda_min(He Y^{-1})`` (inf where ``Y`` is singular), per theta."""
+    ``-lambda_min(He Y^{-1})`` (inf where ``cond Y >= 1e8``), per theta."""
     Y = port.response(theta)
-    He = 0.5 * (Y + np.conj(np.swapaxes(Y, -1, -2)))
-    G = He + b * np.conj(np.swapaxes(Y, -1, -2)) @ Y
-    lam = np.linalg.eigvalsh(G)[:, 0]
+    lam = _lam(port, theta, b)
     need = np.full(theta.shape, math.inf)
+    if port.ticks == 1:
+        y = Y[:, 0, 0]
+        nz = np.abs(y) > 0
+        need[nz] = -(1.0 / y[nz]).real
+        return lam, need
     cond = np.linalg.cond(Y)
-    ok = cond < 1e12
+    ok = cond < 1e8
     if np.any(ok):
         Yi = np.linalg.inv(Y[ok])
         Hi = 0.5 * (Yi + np.conj(np.swapaxes(Yi, -1, -2)))
@@ -342,9 +412,11 @@ class Passivity:
     operator_damping : float
         The damping every operator is assumed to have (``b``).
     damping_margin : float or None
-        ``max -lambda_min(He Y^{-1})`` over the circle: the operator damping
-        the circle condition needs beyond the port's (<= 0 when ``He Y >=
-        0``); None when the port does not move (``Y = 0``).
+        The smallest ``b`` with ``He Y + b Y^H Y >= 0`` on the frequency
+        grid (bisection; ``max -lambda_min(He Y^{-1})`` = ``max -Re(1/Y)``
+        for one input): the operator damping the circle condition needs
+        beyond what the port has (<= 0 when ``He Y >= 0``); None when the
+        port does not move (``Y = 0``).
     certified_damping : float or None
         Smallest damping found (circle condition and the stability of
         ``Y_b``) that certifies every operator with at least that damping;
@@ -355,6 +427,13 @@ class Passivity:
         Of the port's own ``A`` (the fixture loop with the hand free),
         without hidden modes on the unit circle (the hand position when
         ``k_d = 0``).
+    controller_scan : dict or None
+        With ``scan_controller``: ``force_filter_hz`` and ``virtual_mass``,
+        each ``{"grid": [...], "certified": [...], "min"/"max": ...}`` (the
+        other elements at the design's values); ``force_filter_hz.min`` is
+        the smallest certified cut-off on the grid, ``virtual_mass.max`` the
+        largest certified mass (sampled grids: the set need not be an
+        interval, the lists show it).
     kd_max : float or None
         Largest ``k_d`` for which ``certified`` holds (grid and bisection),
         None if none.
@@ -397,6 +476,7 @@ class Passivity:
     proof: str
     reason: str
     parameters: dict
+    controller_scan: dict | None = None
 
     def to_dict(self):
         """JSON-ready dict (arrays as lists; complex as ``[re, im]``)."""
@@ -404,7 +484,7 @@ class Passivity:
             "task", "user", "direction", "passive", "certified",
             "operator_damping", "damping_margin", "certified_damping",
             "damper_stable", "spectral_radius", "kd_max", "rendered_damping",
-            "rendered_stiffness", "fit_frequency", "ticks", "units",
+            "rendered_stiffness", "fit_frequency", "ticks", "units", "controller_scan",
             "criterion", "proof", "reason", "parameters")}
         out["frequency_response"] = {
             "frequency": self.frequency.tolist(),
@@ -416,22 +496,89 @@ class Passivity:
         return out
 
 
-def _check_port(port, b, theta):
-    """``(certified, damping_margin, damper_stable, lam)`` at damping ``b``."""
+#: Tolerance of the circle condition: ``lambda_min(He Y + b Y^H Y) >=
+#: -LAMBDA_TOL * max ||Y||`` (the lossless directions, e.g. the fixture's
+#: spring at DC, sit at 0 up to rounding).
+LAMBDA_TOL = 1e-10
+
+
+def _circle_ok(port, b, theta):
+    """``(holds, lam)``: the circle condition at damping ``b`` on the grid
+    and at refined minima of ``lambda_min``."""
+    lam = _lam(port, theta, b)
+    scale = float(np.max(np.linalg.norm(port.response(theta[::max(1, theta.size // 64)]),
+                                        ord=2, axis=(1, 2))))
+
+    def neg_lam(t):
+        return -float(_lam(port, np.array([t]), b)[0])
+
+    worst = -_refined_max(neg_lam, theta, -lam)
+    return bool(worst >= -LAMBDA_TOL * scale), lam
+
+
+def _damping_margin(port, theta, Y=None):
+    """Smallest ``b`` (any sign) with ``He Y + b Y^H Y >= -tol`` at every
+    grid frequency, by bisection (the left side grows with ``b``: ``Y^H Y
+    >= 0``); the inverse-based ``max -lambda_min(He Y^{-1})`` is its value
+    where ``Y`` is well conditioned, and is the starting guess."""
+    if Y is None:
+        Y = port.response(theta)
+    Yh = np.conj(np.swapaxes(Y, -1, -2))
+    He, YY = 0.5 * (Y + Yh), Yh @ Y
+    norm = float(np.max(np.linalg.norm(Y, ord=2, axis=(1, 2))))
+    tol = LAMBDA_TOL * norm
+
+    def holds(b):
+        return bool(np.min(np.linalg.eigvalsh(He + b * YY)[:, 0]) >= -tol)
+
+    s0 = 1.0 / norm
+    _, need = _margin_curve(port, theta)
+    fin = np.isfinite(need)
+    guess = float(np.max(need[fin])) if np.any(fin) else 0.0
+    if port.ticks == 1 and np.all(fin):  # one input: max -Re(1/Y), refined
+        def need_at(t):
+            return float(_margin_curve(port, np.array([t]))[1][0])
+        return _refined_max(need_at, theta, need)
+    hi = guess + 1e-6 * s0
+    k = 0
+    while not holds(hi):
+        hi = hi + s0 * 2.0 ** k
+        k += 1
+        if k > 80:
+            return math.inf
+    lo = guess - 1e-6 * s0
+    k = 0
+    while holds(lo):
+        lo = lo - s0 * 2.0 ** k
+        k += 1
+        if k > 80:
+            return -math.inf
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if holds(mid) else (mid, hi)
+        if hi - lo <= 1e-12 * max(1.0, abs(hi)):
+            break
+    return float(hi)
+
+
+def _check_port(port, b, theta, margin=True):
+    """``(certified, damping_margin, damper_stable, lam)`` at damping ``b``.
+
+    ``certified``: ``Y_b`` stable and the circle condition (evaluated
+    directly at ``b``, well conditioned).  ``damping_margin``: see
+    :func:`_damping_margin` (None for ``margin=False``)."""
     zero = not (np.any(port.D) or (np.any(port.B) and np.any(port.C)))
     rho = _io_radius(port.A, port.B, port.C)
     if zero:  # no motion: no power exchanged, stable whatever the operator
         return rho < 1.0, None, True, np.zeros(theta.shape)
-    lam, need = _margin_curve(port, theta, b)
-
-    def need_at(t):
-        return float(_margin_curve(port, np.array([t]))[1][0])
-
-    margin = _refined_max(need_at, theta, need)
-    bb = max(b, margin) if np.isfinite(margin) else b
+    holds, lam = _circle_ok(port, b, theta)
+    ok = holds and _io_radius(*port.with_damper(b)[:3]) < 1.0
+    if not margin:
+        return bool(ok), None, None, lam
+    m = _damping_margin(port, theta)
+    bb = max(b, m) if np.isfinite(m) else b
     damper_stable = _io_radius(*port.with_damper(bb)[:3]) < 1.0
-    ok = margin <= b and _io_radius(*port.with_damper(b)[:3]) < 1.0
-    return bool(ok), float(margin), bool(damper_stable), lam
+    return bool(ok), float(m), bool(damper_stable), lam
 
 
 def _strictly_causal(port):
@@ -439,23 +586,22 @@ def _strictly_causal(port):
 
 
 def _certified_damping(port, margin, theta):
-    """Smallest damping on a geometric scan at and above ``margin`` whose
-    ``Y_b`` is stable (then positive real: ``b >= margin``), or None."""
+    """Smallest damping found, at ``max(margin, 0)`` or on a geometric scan
+    above it, with ``Y_b`` stable and the circle condition holding (checked
+    directly at that damping), or None."""
     if margin is None:
         return 0.0
     if not np.isfinite(margin) or _strictly_causal(port):
         return None
     b0 = max(margin, 0.0)
-    if _io_radius(*port.with_damper(b0)[:3]) < 1.0:
-        return float(b0)
-    for b in (b0 * (1 + 1e-9) + 1e-12) * np.geomspace(1.0, 1e4, 41):
-        if _io_radius(*port.with_damper(b)[:3]) < 1.0:
+    for b in np.concatenate([[b0], (b0 * (1 + 1e-9) + 1e-12) * np.geomspace(1.0, 1e4, 41)]):
+        if _io_radius(*port.with_damper(b)[:3]) < 1.0 and _circle_ok(port, b, theta)[0]:
             return float(b)
     return None
 
 
 def passivity(task, user, *, direction="normal", operator_damping=0.0,
-              n_freq=1025, kd_grid=40, **design):
+              n_freq=1025, kd_grid=40, scan_controller=False, **design):
     """Is the fixture coupled-stable with every passive operator?
 
     Parameters
@@ -471,6 +617,10 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
     kd_grid : int, optional
         ``k_d`` grid of the ``kd_max`` search on ``[0, 0.999]`` (2 to 1000;
         bisection refines the last certified point).
+    scan_controller : bool, optional
+        Also scan ``force_filter_hz`` (0.1-1000 Hz, 25 values, log) and
+        ``virtual_mass`` (0.01-100 kg or kg m^2, 25 values, log) for the
+        criterion (see ``controller_scan``).
     **design
         The model keywords (:func:`hand_port`); missing ones take
         :func:`models.params.paper_design`.
@@ -496,7 +646,7 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
     theta = math.pi * (np.arange(n_freq) + 0.5) / n_freq  # open (0, pi)
     ok, margin, damper_stable, lam = _check_port(port, b, theta)
     rho = _io_radius(port.A, port.B, port.C)
-    passive = _check_port(port, 0.0, theta)[0] if b > 0 else ok
+    passive = _check_port(port, 0.0, theta, margin=False)[0] if b > 0 else ok
     cert_b = _certified_damping(port, margin, theta)
     if margin is None:
         reason = "the port does not move (Y = 0: c_tau = 0): no power is exchanged"
@@ -510,15 +660,16 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
     elif ok:
         reason = "positive real" + (f" with the operator damping {b:g}" if b else "")
     else:
-        reason = (f"He Y + b Y^H Y < 0 at some frequency (needs b >= {margin:.6g})"
-                  if margin > b else "the port with the damper is unstable")
+        reason = ("the port with the damper is unstable"
+                  if _circle_ok(port, b, theta)[0] else
+                  f"He Y + b Y^H Y < 0 at some frequency (damping margin {margin:.6g})")
     # kd_max
     kd_max = None
     if not (direction == "preferred" or margin is None or _strictly_causal(port)):
         def holds(kd):
             kk = dict(kw, k_d=float(kd))
             return _check_port(hand_port(task, user, direction=direction, **kk),
-                               b, theta)[0]
+                               b, theta, margin=False)[0]
         grid = np.linspace(0.0, 0.999, kd_grid)
         flags = [holds(x) for x in grid]
         if any(flags):
@@ -526,7 +677,7 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
             lo = grid[i]
             if i + 1 < len(grid):
                 hi = grid[i + 1]
-                for _ in range(30):
+                for _ in range(22):
                     mid = 0.5 * (lo + hi)
                     lo, hi = (mid, hi) if holds(mid) else (lo, mid)
             kd_max = float(lo)
@@ -568,5 +719,26 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
         spectral_radius=rho, kd_max=kd_max, rendered_damping=Br,
         rendered_stiffness=Kr, fit_frequency=float(w_fit), frequency=freq,
         response=resp, passivity_index=lam[idx], lifted_theta=lifted,
+        controller_scan=(_controller_scan(task, user, direction, b, theta, kw)
+                         if scan_controller else None),
         ticks=port.ticks, units=port.units, criterion=criterion, proof=proof,
         reason=reason, parameters=params)
+
+
+def _controller_scan(task, user, direction, b, theta, kw):
+    """Criterion over log grids of the force filter and the virtual mass."""
+    out = {}
+    for name, grid, pick in (("force_filter_hz", np.geomspace(0.1, 1000.0, 25), "min"),
+                             ("virtual_mass", np.geomspace(0.01, 100.0, 25), "max")):
+        flags = []
+        for v in grid:
+            try:
+                port = hand_port(task, user, direction=direction, **dict(kw, **{name: float(v)}))
+            except ValueError:  # e.g. the cone's velocity loop
+                flags.append(False)
+                continue
+            flags.append(_check_port(port, b, theta, margin=False)[0])
+        ok = [float(v) for v, f in zip(grid, flags) if f]
+        out[name] = {"grid": grid.tolist(), "certified": [bool(f) for f in flags],
+                     pick: (min(ok) if pick == "min" else max(ok)) if ok else None}
+    return out

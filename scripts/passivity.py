@@ -54,6 +54,9 @@ def main(argv=None):
                              "N m s/rad on the cone; default 0: every passive operator)")
     parser.add_argument("--n-freq", type=int, default=1025, metavar="N",
                         help="frequencies of the circle check (16-100000, default 1025)")
+    parser.add_argument("--scan-controller", action="store_true",
+                        help="also scan the force filter cut-off (0.1-1000 Hz) and the "
+                             "virtual mass (0.01-100) for the criterion (sampled grids)")
     args = parser.parse_args(argv)
     if not (args.operator_damping >= 0.0 and args.operator_damping < float("inf")):
         parser.error(f"--operator-damping: operator_damping={args.operator_damping!r} "
@@ -62,7 +65,8 @@ def main(argv=None):
         parser.error(f"--n-freq: n_freq={args.n_freq} must be in [16, 100000]")
     task, user, kw = design_from_args(parser, args, k_d=True)
     r = call_or_exit(parser, passivity, task, user, direction=args.direction,
-                     operator_damping=args.operator_damping, n_freq=args.n_freq, **kw)
+                     operator_damping=args.operator_damping, n_freq=args.n_freq,
+                     scan_controller=args.scan_controller, **kw)
     word = "certified" if r.certified else "NOT CERTIFIED"
     if not r.certified:
         print(f"passivity.py: NOT CERTIFIED: {task}/{user} {r.direction}: {r.reason}",
@@ -83,6 +87,12 @@ def main(argv=None):
     print(f"  rendered damping, stiffness       {_fmt(r.rendered_damping)} {u['damping']}, "
           f"{_fmt(r.rendered_stiffness)} {u['stiffness']} (at {r.fit_frequency:.3g} rad/s)")
     print(f"  port spectral radius (hand free)  {r.spectral_radius:.6f}")
+    if r.controller_scan:
+        fs, vs = r.controller_scan["force_filter_hz"], r.controller_scan["virtual_mass"]
+        print(f"  smallest certified force filter   {_fmt(fs['min'])} Hz "
+              f"({sum(fs['certified'])} of {len(fs['grid'])} grid values certified)")
+        print(f"  largest certified virtual mass    {_fmt(vs['max'])} "
+              f"({sum(vs['certified'])} of {len(vs['grid'])} grid values certified)")
     print(f"  criterion: {r.criterion['name']}")
     print(f"  proof: {r.proof}")
     return 0

@@ -245,3 +245,45 @@ def test_bad_arguments():
         passivity("path", "human", operator_damping=-1.0)
     with pytest.raises(ValueError, match="n_freq"):
         passivity("path", "human", n_freq=3)
+
+
+@pytest.mark.parametrize("task,ck", [
+    ("path", dict(force_filter_hz=5.0)),
+    ("path", dict(virtual_mass=2.0)),
+    ("path", dict(velocity_bandwidth_hz=20.0)),
+    ("path", dict(force_filter_hz=3.0, virtual_mass=1.0, velocity_bandwidth_hz=30.0)),
+    ("rcm", dict(force_filter_hz=5.0, virtual_mass=0.01)),
+])
+def test_port_poles_with_controller_elements(task, ck):
+    """With the controller elements of symbolic.controller the port's A has
+    the spectrum of plant_arrays' closed loop (K_h = 0), zeros aside."""
+    from models.params import paper_design
+
+    kw = paper_design(task, "human")
+    kw.update(human_gain=0.0, human_delay=0.0, k_d=0.2, **ck)
+    e1 = np.linalg.eigvals(symbolic.plant_arrays(task, "human", **kw).A)
+    e2 = np.linalg.eigvals(hand_port(task, "human", **kw).A)
+    e1, e2 = e1[np.abs(e1) > 1e-9], e2[np.abs(e2) > 1e-9]
+    np.testing.assert_allclose(np.sort(np.abs(e1)), np.sort(np.abs(e2)), rtol=1e-9)
+
+
+def test_controller_elements_closed_forms():
+    """Tick port, no fixture (k_d = 0), d = 0: the filter alone gives
+    Y = beta_h beta_f z / (z - (1 - beta_f)) (by hand), the virtual mass
+    the same with beta_m = 1 - exp(-T/(m_v c c_tau)); both positive real
+    (Re = beta_h beta (1 - (1 - beta) cos)/|.|^2 >= 0)."""
+    th = np.array([0.1, 1.0, 3.0])
+    z = np.exp(1j * th)
+    bh = C * CT
+    bf = 1 - math.exp(-2 * math.pi * 5.0 * T)
+    port = hand_port("path", "human", k_d=0.0, force_filter_hz=5.0, **TICK)
+    np.testing.assert_allclose(port.response(th)[:, 0, 0], bh * bf * z / (z - 1 + bf),
+                               rtol=1e-12)
+    bm = 1 - math.exp(-T / (2.0 * C * CT))
+    port = hand_port("path", "human", k_d=0.0, virtual_mass=2.0, **TICK)
+    np.testing.assert_allclose(port.response(th)[:, 0, 0], bh * bm * z / (z - 1 + bm),
+                               rtol=1e-12)
+    assert passivity("path", "human", k_d=0.0, virtual_mass=2.0, kd_grid=2, **TICK).passive
+    with pytest.raises(ValueError, match="velocity_bandwidth_hz"):
+        hand_port("rcm", "human", c=5.0, c_tau=0.3, k_d=0.1, force=0.2,
+                  servo_period=T, velocity_bandwidth_hz=20.0)
