@@ -119,6 +119,7 @@ import math
 import numbers
 import os
 import time
+import warnings
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -609,9 +610,74 @@ def _boundary_fast(task, user, x_name, y_name, xs, params):
     return tuple(cols), method, closed
 
 
-def _boundary(task, user, x_name, y_name, xs, ys, params):
-    """Exact stable pieces in ``y`` at every ``x``; (tuple, method str)."""
+#: x axes whose k_d boundary :func:`analysis.stability.stable_kd_intervals_batch`
+#: computes for all columns at once (its array keywords).
+_BATCH_X = ("c", "c_tau", "force", "human_gain", "error_scale")
+
+
+def _cells_disagree(pieces, closed, ys, rho_col, tol):
+    """True when a cell of one column, farther than ``2 tol`` from every
+    piece end, is stable (``rho < 1``) outside the pieces or unstable inside."""
+    inside = np.zeros(ys.size, dtype=bool)
+    near = np.zeros(ys.size, dtype=bool)
+    for (lo, hi), (c_lo, c_hi) in zip(pieces, closed):
+        inside |= (((ys > lo) | (c_lo & (ys == lo)))
+                   & ((ys < hi) | (c_hi & (ys == hi))))
+        near |= (np.abs(ys - lo) <= 2 * tol) | (np.abs(ys - hi) <= 2 * tol)
+    stable = rho_col < 1.0
+    return bool(np.any((inside != stable) & ~near & np.isfinite(rho_col)))
+
+
+def _boundary_batch(task, user, x_name, xs, ys, params, rho):
+    """Stable k_d pieces of every column by one batched D-decomposition.
+
+    :func:`analysis.stability.stable_kd_intervals_batch` over the x values
+    (its per-point checks; a point failing one is redone by
+    :func:`analysis.stability.stable_kd_intervals`).  Defence in depth, in
+    place of the one-by-one route's seven-point spot check: every column's
+    pieces are compared with the map's own cells (``rho``, shape ``(ny,
+    nx)``), and a column where a cell farther than 2e-9 from every end
+    disagrees is redone one by one, so a column is either batched and
+    consistent with its 200 cells or the one-by-one result.
+    """
     from analysis import stability
+
+    p = {k: v for k, v in params.items() if k not in (x_name, "k_d")}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", stability.StabilityWarning)
+        b = stability.stable_kd_intervals_batch(task, user,
+                                                **{x_name: np.asarray(xs, float)}, **p)
+    out, closed = [], []
+    n_redo, n_uncert = 0, 0
+    for j, xv in enumerate(xs):
+        pieces = tuple((float(lo), float(hi)) for lo, hi in b.intervals[j])
+        ends = tuple((bool(lo == 0.0 and b.closed_at_zero[j]), False) for lo, _ in pieces)
+        ok = bool(b.certified[j])
+        if _cells_disagree(pieces, ends, ys, rho[:, j], b.tolerance):
+            n_redo += 1
+            q = dict(p)
+            q[x_name] = float(xv)
+            res = stability.stable_kd_intervals(task, user, **q)
+            pieces, ends = _pieces_over(res, float(ys[-1]))
+            ok = bool(res.certified)
+        n_uncert += not ok
+        out.append((float(xv), pieces))
+        closed.append(ends)
+    method = (f"{b.method} (tolerance {b.tolerance:g}"
+              + (f", NOT certified at {n_uncert} of {len(xs)} columns" if n_uncert else "")
+              + f"), analysis.stability, batched over the {len(xs)} columns "
+              f"(stable_kd_intervals_batch; {b.n_fallback} redone one by one by its "
+              f"checks, {n_redo} because a cell disagreed)")
+    return tuple(out), method, tuple(closed)
+
+
+def _boundary(task, user, x_name, y_name, xs, ys, params, rho=None):
+    """Exact stable pieces in ``y`` at every ``x``; (tuple, method str).
+
+    ``rho`` (the map's cells, shape ``(ny, nx)``) enables the batched k_d
+    route (:func:`_boundary_batch`) for the x axes in :data:`_BATCH_X`.
+    """
+    from analysis import robust, stability
 
     if y_name not in _BOUNDARY_AXES:
         return (), (f"not available: analysis.stability does not scan {y_name}"
@@ -619,6 +685,9 @@ def _boundary(task, user, x_name, y_name, xs, ys, params):
                        else "")), ()
     if {x_name, y_name} == {"force", "k_d"} and _through_loop_gain(task, user, params):
         return _boundary_fast(task, user, x_name, y_name, xs, params)
+    if (y_name == "k_d" and x_name in _BATCH_X and rho is not None
+            and not robust.is_box(params)):
+        return _boundary_batch(task, user, x_name, xs, ys, params, rho)
     st0 = _timing_counts(params)
     out, method, closed = [], "", []
     for xv in xs:
@@ -816,7 +885,7 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         if bar is not None:
             bar.close()
     if boundary:
-        bnd, bmethod, bclosed = _boundary(task, user, x[0], y[0], xs, ys, params)
+        bnd, bmethod, bclosed = _boundary(task, user, x[0], y[0], xs, ys, params, rho)
     else:
         bnd, bmethod, bclosed = (), "not computed", ()
     fixed_out = {k: v for k, v in params.items() if k not in names}

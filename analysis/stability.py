@@ -963,6 +963,13 @@ class StableKdBatch:
     closed_at_zero : ndarray of bool, shape ``shape``, or None
         Where the first piece is ``[0, hi)``: the loop is stable at
         ``k_d = 0`` (eigenvalues), as :attr:`StableSet.closed`.
+    certified : ndarray of bool, shape ``shape``, or None
+        True where every batched check passed; at a point redone by
+        :func:`stable_kd_intervals`, that result's
+        :attr:`StableSet.certified` (False: its spot check found an unstable
+        point inside a piece).
+    fallback : ndarray of bool, shape ``shape``, or None
+        The points redone one by one (``n_fallback`` of them).
     """
 
     shape: tuple
@@ -971,6 +978,8 @@ class StableKdBatch:
     tolerance: float
     n_fallback: int = 0
     closed_at_zero: np.ndarray | None = None
+    certified: np.ndarray | None = None
+    fallback: np.ndarray | None = None
 
     def upper_limit(self, k_d):
         """Upper end of the piece containing ``k_d`` at each point (nan if unstable).
@@ -1126,6 +1135,8 @@ def stable_kd_intervals_batch(task, user, *, chunk=512, **params):
     shape, flat, scalars = _batch_arrays(task, user, params)
     B = int(np.prod(shape)) if shape else 1
     out = [None] * B
+    cert = np.ones(B, dtype=bool)
+    redone = np.zeros(B, dtype=bool)
     kd_s = np.array([0.0, 0.5, 0.2, 0.75])
     g_s = _g_from_kd(kd_s)
     n_fallback = 0
@@ -1184,7 +1195,10 @@ def stable_kd_intervals_batch(task, user, *, chunk=512, **params):
                 kw.update({k: float(a[p]) for k, a in arr.items()})
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", StabilityWarning)
-                    out[start + p] = stable_kd_intervals(task, user, **kw).intervals
+                    one = stable_kd_intervals(task, user, **kw)
+                out[start + p] = one.intervals
+                cert[start + p] = bool(one.certified)
+                redone[start + p] = True
             else:
                 out[start + p] = tuple(groups[p])
     res = np.empty(B, dtype=object)
@@ -1202,7 +1216,8 @@ def stable_kd_intervals_batch(task, user, *, chunk=512, **params):
                                       np.zeros(sel.size)) < 1.0
     return StableKdBatch(shape=tuple(shape), intervals=res.reshape(shape),
                          method="d-decomposition", tolerance=_TOL,
-                         n_fallback=n_fallback, closed_at_zero=closed0.reshape(shape))
+                         n_fallback=n_fallback, closed_at_zero=closed0.reshape(shape),
+                         certified=cert.reshape(shape), fallback=redone.reshape(shape))
 
 
 def _kd_bisection_baseline(task, user, *, tolerance=_TOL, k_start=1e-3, **params):
