@@ -33,9 +33,10 @@ design beside the run and names what the run shows:
 
 The linear model is :func:`symbolic.plant_arrays` at the run's canonical
 keywords (``result.params``; the operator's arm impedance when the
-simulated operator has one): it leaves out the path's curvature, tremor,
-noise and a velocity lag, so a marginal design (spectral radius within a
-few 1e-3 of 1) may read differently in the two.
+simulated operator has one; the run's force filter, virtual mass and velocity
+lag, as ``velocity_bandwidth_hz = 1/(2 pi velocity_lag)``): it leaves out the
+path's curvature, tremor and noise, so a marginal design (spectral radius
+within a few 1e-3 of 1) may read differently in the two.
 """
 
 from __future__ import annotations
@@ -116,6 +117,17 @@ def _linear_radius(result):
                 kw[k] = float(getattr(human, k))
         if any(k in kw for k in ("arm_mass", "arm_damping", "arm_stiffness")):
             kw["lever_arm"] = float(human.lever_arm)
+    # the controller's own dynamics (models.controller.Controller) and the
+    # robot's velocity lag (bandwidth 1/(2 pi tau)) are in the linear model
+    ctl = result.options.get("controller")
+    if ctl is not None:
+        if ctl.force_filter_hz is not None:
+            kw["force_filter_hz"] = ctl.force_filter_hz
+        if ctl.virtual_mass:
+            kw["virtual_mass"] = ctl.virtual_mass
+    robot = result.options.get("robot")
+    if robot is not None and robot.velocity_lag > 0:
+        kw["velocity_bandwidth_hz"] = 1.0 / (2.0 * math.pi * robot.velocity_lag)
     pa = symbolic.plant_arrays(result.task, result.user, kind="closed", **kw)
     return float(np.max(np.abs(np.linalg.eigvals(pa.A)))), float(pa.dt)
 

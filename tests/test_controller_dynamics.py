@@ -357,3 +357,19 @@ def test_boundary_against_simulator_cone_multirate_all_elements():
     c = _validate("rcm", 0.01, force=2.0, servo_delay=10 * T, force_filter_hz=5.0,
                   virtual_mass=0.01, velocity_bandwidth_hz=3.0)
     assert c.rel_disagreement_g < 0.01, c
+
+
+def test_run_check_uses_the_controller_elements():
+    """check_run's linear radius includes the run's filter, mass and
+    velocity lag: the cone with the van Beek arm is unstable without (1.789)
+    and stable with a 5 Hz filter."""
+    from analysis.runcheck import _linear_radius
+
+    arm = HumanModel.canonical().with_arm()
+    kw = dict(k_d=0.08, duration=0.05, progress=False, canonical=True, human=arm)
+    r0 = simulate("rcm", "human", **kw)
+    r1 = simulate("rcm", "human", force_filter_hz=5.0, **kw)
+    r2 = simulate("rcm", "human", velocity_lag=1 / (2 * math.pi * 10.0), **kw)
+    assert _linear_radius(r0)[0] > 1.78
+    assert _linear_radius(r1)[0] == pytest.approx(0.99152, abs=1e-5)
+    assert _linear_radius(r2)[0] == pytest.approx(0.99188, abs=1e-5)
