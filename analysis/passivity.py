@@ -651,8 +651,8 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
     if margin is None:
         reason = "the port does not move (Y = 0: c_tau = 0): no power is exchanged"
     elif _strictly_causal(port):
-        reason = ("the port has no feedthrough (servo delay of "
-                  f"{round(float(kw.get('servo_delay', 0.0)) / port.servo_period)} ticks): "
+        reason = ("the port has no feedthrough (servo delay: "
+                  f"{round(float(kw.get('servo_delay', 0.0)) / port.servo_period)} tick(s)): "
                   "not positive real for any operator damping (the mean of tr He Y_b "
                   "over the unit circle is tr He Y_b(inf) = 0)")
     elif rho >= 1.0:

@@ -57,6 +57,10 @@ def main(argv=None):
     parser.add_argument("--scan-controller", action="store_true",
                         help="also scan the force filter cut-off (0.1-1000 Hz) and the "
                              "virtual mass (0.01-100) for the criterion (sampled grids)")
+    parser.add_argument("--z-width", metavar="PNG", default=None,
+                        help="also write the Z-width figure (arm mass 0.05-5 kg against "
+                             "arm stiffness 10-2000 N/m, 21 x 21, at this k_d and "
+                             "--arm-damping, default 6.45 N s/m; human user)")
     args = parser.parse_args(argv)
     if not (args.operator_damping >= 0.0 and args.operator_damping < float("inf")):
         parser.error(f"--operator-damping: operator_damping={args.operator_damping!r} "
@@ -68,6 +72,24 @@ def main(argv=None):
                      operator_damping=args.operator_damping, n_freq=args.n_freq,
                      scan_controller=args.scan_controller, **kw)
     word = "certified" if r.certified else "NOT CERTIFIED"
+    if args.z_width:
+        from analysis._cli import atomic_savefig
+        from analysis.zwidth import plot_z_width, z_width_map
+
+        zkw = {k: v for k, v in kw.items() if k not in ("arm_mass", "arm_stiffness",
+                                                          "arm_damping")}
+        damping = kw.get("arm_damping") or 6.45
+        z = call_or_exit(parser, z_width_map, task, user, arm_damping=damping,
+                         arm_stiffness=(10.0, 2000.0, 21), arm_mass=(0.05, 5.0, 21), **zkw)
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        axes = plot_z_width(z)
+        try:
+            atomic_savefig(axes[0].figure, args.z_width, dpi=110)
+        except (OSError, ValueError) as exc:
+            parser.error(f"--z-width: cannot write {args.z_width!r}: {exc}")
+        plt.close(axes[0].figure)
     if not r.certified:
         print(f"passivity.py: NOT CERTIFIED: {task}/{user} {r.direction}: {r.reason}",
               file=sys.stderr)
