@@ -523,6 +523,15 @@ def _pivot_stats(stats, col, chunk):
     return row_min, row_max, minpos
 
 
+def _undecided(cv, cols, nd, defer):
+    """Radius of cells no certificate decided: companion eigenvalues, or nan
+    when ``defer`` (the caller's ``fallback`` overwrites them in
+    :func:`_finish`, so the companion solve would be thrown away)."""
+    if defer:
+        return np.full(cv.shape[0], np.nan)
+    return np.max(np.abs(_companion_roots(cv, cols, nd)), axis=1)
+
+
 def _finish(rho, shape, fb, fallback):
     """``(rho, n_fallback)``: the cells in ``fb`` (lists of flat positions,
     companion eigenvalues so far) recomputed by ``fallback(positions)`` when
@@ -591,10 +600,12 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
         if nd > _DOM_MAX_DEGREE:
             const = stats["min"][cols] == stats["max"][cols]
             rho, fb = _radius_nodes(compute, shape, chunks(), nd, cols, exps,
-                                    chunk_cells, progress, crel, const)
+                                    chunk_cells, progress, crel, const,
+                                    defer=fallback is not None)
             return (*_finish(rho, shape, fb, fallback), "nodes")
         rho, fb = _radius_allroots(compute, shape, chunks(), nd, cols, exps,
-                                   chunk_cells, progress, crel)
+                                   chunk_cells, progress, crel,
+                                   defer=fallback is not None)
         return (*_finish(rho, shape, fb, fallback), "all roots")
     tab = _dominant_table(fam)
     rho = np.empty(size)
@@ -624,13 +635,13 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
             bad = ~ok
             if bad.any():
                 fb.append(pos[sub][bad])
-                r[bad] = np.max(np.abs(_companion_roots(cv[bad], cols, nd)), axis=1)
+                r[bad] = _undecided(cv[bad], cols, nd, fallback is not None)
             rho[pos[sub]] = r
     return (*_finish(rho, shape, fb, fallback), "dominant")
 
 
 def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
-                     crel=0.0):
+                     crel=0.0, defer=False):
     """Certified Newton on all roots (:func:`_certified_radius`).
 
     Warm start: exact roots (companion eigenvalues) on a coarse sub-grid,
@@ -673,7 +684,7 @@ def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progre
             bad = ~ok
             if np.any(bad):
                 fb.append(sl.start + np.flatnonzero(bad))
-                r[bad] = np.max(np.abs(_companion_roots(cvals[bad], cols, nd)), axis=1)
+                r[bad] = _undecided(cvals[bad], cols, nd, defer)
             rho[sl] = r
         if progress is not None:
             progress(osl.stop - osl.start)
@@ -758,7 +769,7 @@ def _node_certificates(cv, exps, nd, k, rho1, rho2, crel):
 
 
 def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
-                  crel, const):
+                  crel, const, defer=False):
     r"""Certified dominant root of any group: Newton from nodes, Rouche to them.
 
     Nodes: the coarse sub-grid of ``shape`` (every ``_COARSE_STRIDE``-th
@@ -841,7 +852,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                 bad = bad[~okb]
             if bad.size:
                 fb.append(sl.start + bad)
-                r[bad] = np.max(np.abs(_companion_roots(cv[bad], cols, nd)), axis=1)
+                r[bad] = _undecided(cv[bad], cols, nd, defer)
             rho[sl] = r
         if progress is not None:
             progress(osl.stop - osl.start)
