@@ -1,0 +1,302 @@
+r"""The derivation written once for the fixture interface (issue 14).
+
+For any :class:`models.fixtures.Fixture` the error rate is built in sympy
+from the law, eqs. (8) and (11), in the 6-D twist/wrench coordinates, as
+:mod:`symbolic.derive` does for the paper's two tasks, but from the
+fixture's own expressions ``D(x)``, ``u(x)``, ``push(x)`` and error frame
+``N(x)``:
+
+* the tool is at the pose ``x(sigma + V tau, e)`` (:meth:`Fixture.pose`:
+  the reference at parameter ``sigma`` displaced by the error coordinates
+  ``e``; ``V = c F sigma_rate`` the reference's parameter rate under the
+  nominal force, ``tau`` the time into the application tick);
+* the fixture's held sample was taken ``A_m`` ticks earlier, at
+  ``x(sigma - V T A_m, e_m / s)``; ``D``, ``push`` and
+  ``u = s u(x_m)`` (error units) are evaluated there;
+* the user's force is ``F push(x_m) + N(x_h) f_h`` with ``f_h`` the human's
+  corrective force (``m`` components along the error frame of the tick it is
+  computed in, ``A_h`` ticks before application);
+* the error rate is ``grad E . xdot`` for a fixture with error coordinates
+  ``E(p, z)`` in closed form (:attr:`Fixture.error_expr`; ``xdot = (v_lin,
+  omega x z)``), and for a curve ``r(sigma)`` the transport of its error
+  frame, ``de/dt = N' v_lin + (dN/dsigma' N e) sigma_dot`` with
+  ``sigma_dot = r' . v_lin / |r'|^2`` (first order in ``e``: the coupling of
+  the error components by the turning frame, e.g. a tube's torsion).
+
+Linearised about the reference, ``de/dt = B_e e + B_m e_m + B_h f_h``
+(``m x m`` matrices, :func:`fixture_linearise`); the per-tick factors of the
+moving reference (:func:`fixture_rotation_factor`) are the mean of
+``B_m(tau)`` over the application tick divided by its static value, by
+Gauss-Legendre quadrature of the lambdified derivative: for the paper's cone
+it is ``kappa(A)`` of :func:`symbolic.derive.rotating_frame` (tested to
+1e-12), for a circle of radius ``R`` the same with ``alpha = c F T / R``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from .derive import F, K_h, T, c, c_tau, k_d, s
+
+__all__ = [
+    "FixtureLinearisation",
+    "fixture_rate",
+    "fixture_linearise",
+    "fixture_rotation_factor",
+    "decoupled_coefficients",
+]
+
+_tau = sp.Symbol("tau", nonnegative=True)
+_A_m = sp.Symbol("A_m", nonnegative=True)
+_A_h = sp.Symbol("A_h", nonnegative=True)
+_sigma = sp.Symbol("sigma", real=True)
+_ARGS = (c, c_tau, k_d, F, s, K_h)
+
+
+def _span_apply(D, w):
+    """``[D] w = D (D'D)^-1 D' w`` (eq. 4) for ``D`` of full column rank."""
+    if D.shape[1] == 1:
+        return D * ((D.T * w)[0, 0] / (D.T * D)[0, 0])
+    G = D.T * D
+    return D * (G.inv() * (D.T * w))
+
+
+def _law(f, D, u):
+    """Eq. (8) with ``D_g`` of eq. (11); ``f, u`` 6x1, ``D`` 6xq."""
+    fnorm = sp.sqrt((f.T * f)[0, 0])
+    Dg = (1 - k_d) * _span_apply(D, f) + k_d * fnorm * (u - _span_apply(D, u))
+    fg = _span_apply(Dg, f)
+    return c * (fg + c_tau * (f - fg))
+
+
+def _subs_pose(expr, fx, pose):
+    from models.fixtures.base import P, Z
+
+    p, z, prm = pose
+    rep = {P[i]: p[i] for i in range(3)}
+    rep.update({Z[i]: z[i] for i in range(3)})
+    rep.update(dict(zip(fx.params, prm)))
+    return sp.Matrix(expr).xreplace(rep)
+
+
+def fixture_rate(fixture, user, *, moving=False):
+    """The nonlinear error rate of ``fixture`` (module docstring).
+
+    Parameters
+    ----------
+    fixture : models.fixtures.Fixture
+    user : {"perfect", "human"}
+    moving : bool
+        About the moving reference (``tau``, ages ``A_m``, ``A_h``) or with
+        sample, command and tool at one place (static).
+
+    Returns
+    -------
+    rate : sympy.Matrix, shape (m, 1)
+        ``de/dt`` (m/s or rad/s).
+    variables : dict
+        ``{"e": [...], "e_m": [...], "f_h": [...]}`` (sympy symbols, ``m``
+        each; ``f_h`` empty for the perfect user), and ``tau, A_m, A_h``.
+    """
+    if user not in ("perfect", "human"):
+        raise ValueError(f"user={user!r} is not one of ('perfect', 'human')")
+    m = fixture.m
+    ev = sp.Matrix(sp.symbols(f"e0:{m}", real=True))
+    emv = sp.Matrix(sp.symbols(f"e_m0:{m}", real=True))
+    fhv = sp.Matrix(sp.symbols(f"f_h0:{m}", real=True)) if user == "human" else sp.zeros(m, 1)
+    rate_sigma = fixture.sigma_rate if moving else None
+    if moving and rate_sigma is None:
+        raise ValueError(f"fixture {fixture.name!r}: its reference is not a uniform "
+                         "motion (sigma_rate is None); only the static linearisation "
+                         "applies")
+    V = c * F * rate_sigma if moving else 0
+    sig_t = _sigma + V * _tau
+    sig_m = _sigma - V * T * _A_m
+    sig_h = _sigma - V * T * _A_h
+    tool = fixture.pose(sig_t, ev)
+    smp = fixture.pose(sig_m, emv / s)
+    hum = fixture.pose(sig_h, sp.zeros(m, 1))
+    D = _subs_pose(fixture.D_expr, fixture, smp)
+    u = s * _subs_pose(fixture.u_expr, fixture, smp)
+    push = _subs_pose(fixture.push_expr, fixture, smp)
+    Nh = _subs_pose(fixture.N_expr, fixture, hum)
+    f = F * push + Nh * fhv
+    v = _law(f, D, u)
+    p, z, prm = tool
+    zt = sp.Matrix(z)
+    if getattr(fixture, "error_expr", None) is not None:
+        from models.fixtures.base import P, Z
+
+        E = sp.Matrix(fixture.error_expr)
+        xdot = {**{P[i]: v[i] for i in range(3)}}
+        zdot = sp.Matrix(v[3:, 0]).cross(zt)
+        rate = E.jacobian(P) * sp.Matrix(v[:3, 0]) + E.jacobian(Z) * zdot
+        rate = _subs_pose(rate, fixture, tool)
+        del xdot
+    else:  # a curve r(sigma): transport of the error frame
+        if len(fixture.params) != 1:
+            raise ValueError(f"fixture {fixture.name!r} has {len(fixture.params)} "
+                             "parameters and no error_expr")
+        prm0 = fixture.params[0]
+        r = sp.Matrix(fixture.reference)
+        k = r.shape[0]
+        N = sp.Matrix(fixture.N_expr)[:k, :]
+        r_s = r.diff(prm0)
+        vl = sp.Matrix(v[:k, 0])
+        sdot = (r_s.T * vl)[0, 0] / (r_s.T * r_s)[0, 0]
+        rate = N.T * vl + (N.diff(prm0).T * N) * ev * sdot
+        rate = _subs_pose(rate, fixture, tool)
+    variables = {"e": list(ev), "e_m": list(emv), "f_h": list(fhv) if user == "human" else [],
+                 "tau": _tau, "A_m": _A_m, "A_h": _A_h, "sigma": _sigma}
+    return rate, variables
+
+
+@dataclass(frozen=True)
+class FixtureLinearisation:
+    """``de/dt = B_e e + B_m e_m + B_h f_h`` about a fixture's reference.
+
+    Attributes
+    ----------
+    fixture, user
+    B_e, B_m, B_h : sympy.Matrix, shape (m, m)
+        In the symbols ``c, c_tau, k_d, F, s, K_h`` of
+        :mod:`symbolic.derive` (``B_h`` zero for the perfect user).
+    sigma : float
+        The reference parameter it was taken at.
+    """
+
+    fixture: object
+    user: str
+    B_e: sp.Matrix
+    B_m: sp.Matrix
+    B_h: sp.Matrix
+    sigma: float
+
+
+def fixture_linearise(fixture, user, *, sigma=None):
+    """The static linearisation of :func:`fixture_rate` at ``sigma``.
+
+    Parameters
+    ----------
+    fixture : models.fixtures.Fixture
+    user : {"perfect", "human"}
+    sigma : float, optional
+        Reference parameter (default the fixture's ``sigma0``).
+
+    Returns
+    -------
+    FixtureLinearisation
+    """
+    rate, var = fixture_rate(fixture, user)
+    sig = fixture.sigma0 if sigma is None else float(sigma)
+    rate = rate.xreplace({_sigma: sig})
+    zero = {x: 0 for x in var["e"] + var["e_m"] + var["f_h"]}
+    m = fixture.m
+
+    def jac(vs):
+        if not vs:
+            return sp.zeros(m, m)
+        return rate.jacobian(sp.Matrix(vs)).xreplace(zero)
+    return FixtureLinearisation(fixture, user, jac(var["e"]), jac(var["e_m"]),
+                                jac(var["f_h"]), sig)
+
+
+def decoupled_coefficients(fixture, user, *, sigma=None, rtol=1e-12, samples=4, seed=0):
+    """The scalar ``(beta_e, beta_m, beta_h)`` of a fixture whose loop is
+    ``m`` decoupled copies (``B = beta I``), as lambdified functions of
+    ``(c, c_tau, k_d, force, error_scale, human_gain)``.
+
+    The decoupling is checked at ``samples`` random parameter points
+    (off-diagonal entries and diagonal spread below ``rtol`` of the largest
+    entry); a coupled fixture raises.
+
+    Raises
+    ------
+    ValueError
+        The linearisation couples the error components (not ``beta I``).
+    """
+    lin = fixture_linearise(fixture, user, sigma=sigma)
+    m = fixture.m
+    fns = [sp.lambdify(_ARGS, M, "numpy") for M in (lin.B_e, lin.B_m, lin.B_h)]
+    rng = np.random.default_rng(seed)
+    for _ in range(samples):
+        pt = (rng.uniform(1e-3, 1), rng.uniform(0, 1), rng.uniform(0, 0.95),
+              rng.uniform(0.1, 3), rng.uniform(1, 100), rng.uniform(0, 10))
+        for name, fn in zip(("B_e", "B_m", "B_h"), fns):
+            M = np.asarray(fn(*pt), dtype=float).reshape(m, m)
+            scale = max(float(np.max(np.abs(M))), 1e-300)
+            if np.max(np.abs(M - M[0, 0] * np.eye(m))) > rtol * scale:
+                raise ValueError(f"fixture {fixture.name!r}: {name} couples the error "
+                                 f"components ({M.tolist()} at c, c_tau, k_d, F, s, K_h = "
+                                 f"{[round(v, 4) for v in pt]}); the scalar loop does not "
+                                 "apply")
+    scal = [M[0, 0] for M in (lin.B_e, lin.B_m, lin.B_h)]
+    return sp.lambdify(_ARGS, scal, "numpy"), scal
+
+
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(24)
+
+
+def fixture_rotation_factor(fixture, user, term="m"):
+    """Per-tick factor of the moving reference on the fixture's (``"m"``)
+    or the human's (``"h"``) term, for a fixture with one error coordinate.
+
+    ``kappa(A) = (1 / (T beta^0)) int_0^T beta(tau; A) dtau`` with
+    ``beta(tau; A)`` the derivative of :func:`fixture_rate` (moving) in
+    ``e_m`` (``f_h``) along the reference, by 24-node Gauss-Legendre
+    quadrature (exact to rounding for the smooth integrands of a tick).
+
+    Returns
+    -------
+    callable or None
+        ``f(c, c_tau, k_d, force, error_scale, human_gain, T, age)``
+        (arrays broadcast), the call signature of
+        :func:`symbolic.cache.numeric_derivation`'s ``rotation``; ``None``
+        when the factor is identically one (a reference at rest or
+        straight: the derivative does not depend on ``tau`` or the age).
+    """
+    if fixture.m != 1:
+        raise ValueError(f"fixture {fixture.name!r} has m={fixture.m} error "
+                         "coordinates (the rotation factor is for m = 1)")
+    if fixture.sigma_rate is None:
+        return None
+    rate, var = fixture_rate(fixture, user, moving=True)
+    which = var["e_m"] if term == "m" else var["f_h"]
+    if not which:
+        return None
+    zero = {x: 0 for x in var["e"] + var["e_m"] + var["f_h"]}
+    age = var["A_m"] if term == "m" else var["A_h"]
+    other = var["A_h"] if term == "m" else var["A_m"]
+    b = sp.diff(rate[0, 0], which[0]).xreplace(zero).xreplace(
+        {_sigma: fixture.sigma0, other: 0})
+    b0 = b.xreplace({_tau: 0, age: 0})
+    fb = sp.lambdify(_ARGS + (T, _tau, age), b, "numpy")
+    f0 = sp.lambdify(_ARGS, b0, "numpy")
+    # identically one?  b(tau, A) = b0 at random points (a moving frame turns
+    # by c F sigma_rate T per tick: O(1e-3) changes, far above rounding)
+    rng = np.random.default_rng(0)
+    pts = [(rng.uniform(0.01, 1), rng.uniform(0, 0.9), rng.uniform(0.05, 0.9),
+            rng.uniform(0.1, 3), rng.uniform(1, 100), rng.uniform(0.1, 5),
+            rng.uniform(1e-3, 1e-2), rng.uniform(1e-3, 1e-2), rng.uniform(1, 20))
+           for _ in range(4)]
+    if all(abs(float(fb(*q[:8], q[8])) - float(f0(*q[:6]))) <= 1e-13 * abs(float(f0(*q[:6])))
+           for q in pts):
+        return None
+
+    def kappa(c_, ct, kd, F_, s_, Kh, T_, A):
+        args = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in
+                                     (c_, ct, kd, F_, s_, Kh, T_, A)))
+        tot = 0.0
+        for xg, wg in zip(_GL_NODES, _GL_WEIGHTS):
+            tt = 0.5 * args[6] * (xg + 1.0)
+            tot = tot + 0.5 * wg * np.asarray(fb(*args[:7], tt, args[7]), dtype=float)
+        b0v = np.asarray(f0(*args[:6]), dtype=float) + np.zeros_like(tot)
+        # a term that vanishes (the human's at c_tau = 0: scale c c_tau) has
+        # no factor; 1 keeps the product beta kappa at its value, zero
+        live = np.abs(b0v) > 1e-12 * np.abs(args[0])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(live, tot / np.where(live, b0v, 1.0), 1.0)
+    return kappa

@@ -1,0 +1,169 @@
+"""Tests of the generic derivation (symbolic/fixture_derive.py, issue 14
+stage 2).
+
+References: the paper's two tasks' derivation in symbolic/derive.py (written
+per task, independently of the fixture interface): beta_m, beta_h, beta_e
+and the cone's kappa(A) to 1e-12; the circle's factor against the closed
+form kappa(A) = (sin((A+1) alpha) - sin(A alpha)) / alpha with
+alpha = c F T / R (the cone's form with the circle's turn per tick); the
+plane's, point's and sphere's B matrices against the line's scalar (m
+decoupled copies); a helix tube's frame coupling B_e against a central
+finite difference of the numeric closest-point error along the reference
+motion (Newton on the lambdified geometry, an independent path).
+"""
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from models.fixtures import Circle, Cone, Line, Plane, Point, SinePath, Sphere, Tube
+from symbolic import derive
+from symbolic.fixture_derive import (
+    decoupled_coefficients,
+    fixture_linearise,
+    fixture_rate,
+    fixture_rotation_factor,
+)
+
+_PTS = [(0.004, 0.3, 0.055, 2.0, 22360.68, 0.0), (5.0, 0.0, 0.5, 0.2, 1.0, 0.0),
+        (0.01, 0.7, 0.3, 1.3, 57.0, 40.0)]
+
+
+def _ref(task, user):
+    lin = derive.linearise(task, user)
+    geo = {derive.gamma: Cone().half_angle, derive.phi: 0.4, derive.psi: 0.7}
+    args = (derive.c, derive.c_tau, derive.k_d, derive.F, derive.s, derive.K_h)
+    return sp.lambdify(args, [b.subs(geo) for b in (lin.beta_e, lin.beta_m, lin.beta_h)])
+
+
+@pytest.mark.parametrize("fixture, task", [(SinePath(), "path"), (Line(), "path"),
+                                           (Cone(), "rcm")])
+@pytest.mark.parametrize("user", ["perfect", "human"])
+def test_paper_tasks_static_coefficients(fixture, task, user):
+    gen, _ = decoupled_coefficients(fixture, user)
+    ref = _ref(task, user)
+    for pt in _PTS:
+        want = [float(v) for v in ref(*pt)]
+        got = [float(v) for v in gen(*pt)]
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-300)
+
+
+@pytest.mark.parametrize("user", ["perfect", "human"])
+def test_cone_rotation_factor_is_kappa(user):
+    ref = derive.numeric_rotation_factor("rcm", user)
+    ages = np.arange(0, 40.0)
+    for term in ("m", "h") if user == "human" else ("m",):
+        k = fixture_rotation_factor(Cone(), user, term)
+        for pt in _PTS[1:]:
+            if term == "h" and pt[1] == 0:   # no human term at c_tau = 0: factor 1
+                assert np.all(k(*pt, 1 / 300, ages) == 1.0)
+                continue
+            got = k(*pt, 1 / 300, ages)
+            want = ref(*pt, 1 / 300, ages)
+            assert np.allclose(got, want, rtol=1e-12, atol=0)
+            assert np.ptp(got) > 1e-7          # it does turn
+
+
+def test_circle_rotation_factor_closed_form():
+    R = 0.02
+    k = fixture_rotation_factor(Circle(radius=R), "perfect")
+    A = np.arange(0, 30.0)
+    c, F, T = 0.004, 2.0, 1 / 300
+    alpha = c * F * T / R
+    want = (np.sin((A + 1) * alpha) - np.sin(A * alpha)) / alpha
+    assert np.allclose(k(c, 0.3, 0.055, F, 22360.68, 0.0, T, A), want, rtol=1e-12, atol=0)
+    assert fixture_rotation_factor(Line(), "human") is None   # straight: identically 1
+
+
+@pytest.mark.parametrize("fixture", [Plane(normal=(0.0, 0.6, 0.8)), Point((0.0, 0.01, 0.0)),
+                                     Sphere(radius=0.05)])
+def test_decoupled_copies_of_the_line(fixture):
+    lin = fixture_linearise(fixture, "human")
+    line = _ref("path", "human")
+    args = (derive.c, derive.c_tau, derive.k_d, derive.F, derive.s, derive.K_h)
+    for pt in _PTS:
+        be, bm, bh = (np.asarray(sp.lambdify(args, M)(*pt), dtype=float).reshape(fixture.m,
+                                                                                   fixture.m)
+                      for M in (lin.B_e, lin.B_m, lin.B_h))
+        _, rbm, rbh = (float(v) for v in line(*pt))
+        eye = np.eye(fixture.m)
+        assert np.allclose(be, 0, atol=1e-15)
+        assert np.allclose(bm, rbm * eye, rtol=1e-12, atol=1e-15 * abs(rbm))
+        assert np.allclose(bh, rbh * eye, rtol=1e-12, atol=1e-15 * abs(rbh))
+
+
+def test_helix_tube_frame_coupling_against_finite_differences():
+    s = sp.Symbol("s")
+    tube = Tube([0.02 * sp.cos(s), 0.02 * sp.sin(s), 0.01 * s], s, (0.0, 6.0))
+    sig = 0.3
+    lin = fixture_linearise(tube, "perfect", sigma=sig)
+    c, ct, kd, F, sc = 0.004, 0.3, 0.055, 2.0, 1.0
+    args = (derive.c, derive.c_tau, derive.k_d, derive.F, derive.s, derive.K_h)
+    Be = np.asarray(sp.lambdify(args, lin.B_e)(c, ct, kd, F, sc, 0.0), dtype=float)
+    assert abs(Be[1, 0]) > 1e-3 and abs(Be[1, 0] + Be[0, 1]) < 1e-12  # a turning frame
+    # numeric: the tool at r(sig) + N e moving with the reference velocity
+    # v = c F t(sig) (the law's output at e_m = 0); de/dt by central differences
+    base = tube.closest(np.asarray(tube.numeric()["point"]([0] * 3, [0, 0, 1], [sig]),
+                                   dtype=float).ravel(), guess=[sig])
+    v = c * F * base.push[:3]
+    h = 1e-4
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = 1e-6
+        p0 = base.point + base.N[:3] @ e
+        ep = tube.closest(p0 + h * v, guess=[sig]).error
+        em = tube.closest(p0 - h * v, guess=[sig]).error
+        rate = (ep - em) / (2 * h)
+        assert np.allclose(rate, Be[:, j] * 1e-6, rtol=1e-4, atol=1e-12)  # O(e kappa)
+
+
+def test_rate_rejects_non_uniform_motion():
+    with pytest.raises(ValueError, match="not a uniform"):
+        fixture_rate(SinePath(), "perfect", moving=True)
+    with pytest.raises(ValueError, match="user="):
+        fixture_rate(Line(), "robot")
+
+
+# ------------------------------------------------------------------ plants
+_TIMINGS = [dict(servo_period=1 / 300),
+            dict(servo_period=1 / 300, servo_delay=1 / 300, sensor_period=1 / 30,
+                 sensor_latency=1 / 30)]
+
+
+@pytest.mark.parametrize("timing", _TIMINGS)
+@pytest.mark.parametrize("user", ["perfect", "human"])
+@pytest.mark.parametrize("fixture, task", [(SinePath(), "path"), (Cone(), "rcm"),
+                                           (Point((0.0, 0.0, 0.01)), "path"),
+                                           (Plane(normal=(0.0, 0.6, 0.8)), "path")])
+def test_plants_through_the_generic_path(fixture, task, user, timing):
+    """The paper's two through the generic derivation reproduce
+    plant_arrays(task) (the per-task derivation) to 1e-12; the point and the
+    plane give the line's plant (decoupled copies)."""
+    from models.params import paper_design
+    from symbolic.fixture_plants import fixture_plant_arrays
+    from symbolic.plants import plant_arrays
+
+    kw = {k: v for k, v in paper_design(task, user).items()
+          if k in ("c", "c_tau", "force", "error_scale", "human_gain")}
+    kw["k_d"] = np.array([0.02, 0.08, 0.3])
+    extra = dict(human_delay=timing["servo_period"] * 3) if user == "human" else {}
+    if user != "human":
+        kw["human_gain"] = 0.0
+    for kind in ("closed", "loop"):
+        ref = plant_arrays(task, user, kind=kind, **kw, **timing, **extra)
+        got = fixture_plant_arrays(fixture, user, kind=kind, **kw, **timing, **extra)
+        for name in ("A", "B", "C", "D"):
+            a, b = getattr(got, name), getattr(ref, name)
+            assert a.shape == b.shape
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(b).max()))
+        assert got.state_names == ref.state_names and got.dt == ref.dt
+
+
+def test_coupled_fixture_is_refused():
+    from symbolic.fixture_plants import fixture_plant_arrays
+
+    s = sp.Symbol("s")
+    tube = Tube([0.02 * sp.cos(s), 0.02 * sp.sin(s), 0.01 * s], s, (0.3, 6.0))
+    with pytest.raises(ValueError, match="couples the error components"):
+        fixture_plant_arrays(tube, "perfect", c=0.004, c_tau=0.3, k_d=0.1, force=2.0,
+                             servo_period=1 / 300)
