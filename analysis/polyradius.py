@@ -812,16 +812,17 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     tol = _RHO_TOL
     fb = []
 
-    def accept(cs, ci, z, r, e):
-        R = Rn[ci]
+    def accept(cs, ci, z, r, e, nodes=None):
+        cvn_, kn_, Rn_, Ln_, okn_ = nodes if nodes is not None else (cvn, kn, Rn, Ln, okn)
+        R = Rn_[ci]
         S = np.zeros(ci.size)
         for col, ex in enumerate(exps):
             c = cs[col]
-            d = np.abs(c - cvn[ci, col]) + g * np.abs(c)
+            d = np.abs(c - cvn_[ci, col]) + g * np.abs(c)
             S += d * R ** int(ex)
         kk = np.where(np.abs(z.imag) > e, 2, 1)
-        return ((2.0 * e <= tol * np.maximum(1.0, r)) & okn[ci] & (kk == kn[ci])
-                & (S * (1.0 + 64.0 * _U) < Ln[ci]) & (r - e > R))
+        return ((2.0 * e <= tol * np.maximum(1.0, r)) & okn_[ci] & (kk == kn_[ci])
+                & (S * (1.0 + 64.0 * _U) < Ln_[ci]) & (r - e > R))
 
     for osl, co_all in chunks:
         cv_all = co_all[:, cols]
@@ -856,4 +857,52 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
             rho[sl] = r
         if progress is not None:
             progress(osl.stop - osl.start)
+    if fb and len(shape) >= 2:  # a grid (a Monte Carlo batch has no neighbours)
+        fb = _refine_nodes(compute, shape, np.concatenate(fb), nd, cols, exps, crel,
+                           fam, accept, rho, defer)
     return rho, fb
+
+
+def _refine_nodes(compute, shape, pos, nd, cols, exps, crel, fam, accept, rho, defer):
+    """Second level of nodes for the cells :func:`_radius_nodes` left undecided.
+
+    Where the coarse nodes are too far (the cone's logit k_d axis near 1,
+    where a row changes the loop gain by ~7 %), each undecided cell at flat
+    position ``pos`` takes as node the cell of the stride-2 sub-grid at or
+    just below it (at most one step per axis away): exact companion roots,
+    the same separating-circle certificates (:func:`_node_certificates`),
+    Newton from the node's dominant root and Rouche against it, then the
+    all-roots certificate from the node's roots.  Done only when it needs at
+    most half as many nodes as cells.  Writes the decided radii into ``rho``
+    and returns the still undecided positions (a list of arrays).
+    """
+    idx = np.unravel_index(pos, shape)
+    parent = np.ravel_multi_index(tuple(i - i % 2 for i in idx), shape)
+    up, inv = np.unique(parent, return_inverse=True)
+    if 2 * up.size > pos.size:
+        return [pos]
+    cvn = np.ascontiguousarray(compute(up)[:, cols])
+    roots = _companion_roots(cvn, cols, nd)
+    zn, kn, r1, r2 = _dominant_of_roots(roots)
+    Rn, Ln, okn = _node_certificates(cvn, exps, nd, kn, r1, r2, crel)
+    nodes = (cvn, kn, Rn, Ln, okn)
+    left = []
+    for sl in _slices(pos.size, _DOM_CHUNK):
+        p, ci = pos[sl], inv[sl]
+        cv = np.ascontiguousarray(compute(p)[:, cols])
+        cs = [np.ascontiguousarray(cv[:, c]) for c in range(cols.size)]
+        with np.errstate(all="ignore"):
+            z, r, e = _newton_dominant(zn[ci], cs, fam, _NEWTON_MAX_ITER)
+            ok = accept(cs, ci, z, r, e, nodes)
+        bad = np.flatnonzero(~ok)
+        if bad.size:
+            rb, okb = _certified_radius(cv[bad], exps, nd, roots[ci[bad]],
+                                        _min_separation(roots[ci[bad]]), crel=crel)
+            r[bad] = rb
+            ok[bad] = okb
+            bad = bad[~okb]
+        if bad.size:
+            left.append(p[bad])
+            r[bad] = _undecided(cv[bad], cols, nd, defer)
+        rho[p] = r
+    return left

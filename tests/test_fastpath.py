@@ -234,3 +234,31 @@ def test_undecided_cells_take_the_closed_loop_eigenvalues(monkeypatch):
                                        force=F, human_delay=d)
     assert nfb == 4 and "fell back to eigenvalues of the closed-loop matrices" in note
     assert np.all(np.abs(r - ref) < 1e-12)
+
+
+def test_refined_nodes_agree_with_eigenvalues(monkeypatch):
+    # the cone's logit k_d axis near 1: cells the coarse nodes leave undecided
+    # take stride-2 nodes (polyradius._refine_nodes); reference: batched
+    # eigenvalues of the closed-loop matrices (method="eigvals")
+    from analysis import polyradius
+    from analysis.gainmap import gain_map
+    from models.params import paper_design
+
+    calls = []
+    real = polyradius._refine_nodes
+
+    def spy(compute, shape, pos, *a, **k):
+        left = real(compute, shape, pos, *a, **k)
+        calls.append((pos.size, sum(x.size for x in left)))
+        return left
+
+    monkeypatch.setattr(polyradius, "_refine_nodes", spy)
+    F0 = paper_design("rcm", "human")["force"]
+    kw = dict(x=("force", 0.25 * F0, 3 * F0, 24), y=("k_d", 0.9, 0.9999, 40),
+              y_spacing="logit", boundary=False)
+    fast = gain_map("rcm", "human", **kw)
+    assert calls and calls[0][1] < calls[0][0]       # some cells decided by the new nodes
+    ref = gain_map("rcm", "human", method="eigvals", **kw)
+    np.testing.assert_array_equal(fast.stable, ref.stable)
+    r, r0 = np.asarray(fast.spectral_radius), np.asarray(ref.spectral_radius)
+    assert np.all(np.abs(r - r0) <= 1e-9 * np.maximum(1.0, r0))
