@@ -122,6 +122,19 @@ operator's tremor and push, the path's curvature), so the criterion and the
 search are unchanged.  What the full simulator adds to the linear model is
 attributed in :mod:`analysis.full_model`.
 
+On the sine path the loop is periodically time-varying, and each case is
+also compared with the Floquet analysis of its periodic linearisation
+(:mod:`analysis.floquet`: spectral radius of the monodromy over one
+curvature period, the along-path shift mode projected out): its boundary
+``kd_floquet`` and the largest Floquet exponents ``ln rho / period`` at the
+simulator's two bracket ends.  A sine-path case is *resolved* when those
+exponents agree in sign with the simulator there (< 0 at the stable end,
+> 0 at the unstable end: :data:`FLOQUET_CRITERION`); this replaces the
+flat-envelope test below for the path (the simulator's growth at a bracket
+end is often outside the measured range, i.e. decayed below ``floor`` or
+grown above ``ceiling``: decisive, not flat).  The cone keeps the
+flat-envelope test.
+
 Excluded cases
 --------------
 Cases whose linear set has no piece containing ``0+``, whose first piece
@@ -549,9 +562,18 @@ class CaseValidation:
         ``|k_sim - k_rot| / k_rot``.
     note : str
     resolved : bool
-        False for a full-simulator case whose growth rates at both bracket
-        ends are below 1 % of the linear model's there (a flat envelope:
-        the crossing is not measured, see ``_UNRESOLVED``).
+        Full simulator, sine path: True when the Floquet exponents at the
+        bracket ends agree in sign with the simulator there
+        (:data:`FLOQUET_CRITERION`).  Full simulator, cone: False when the
+        growth rates at both bracket ends are below 1 % of the linear
+        model's there (a flat envelope, see ``_UNRESOLVED``).
+    floquet_boundary : float
+        Sine path, full simulator: the Floquet boundary (upper end of the
+        first stable piece of :mod:`analysis.floquet`; nan otherwise).
+    rel_disagreement_floquet : float
+        ``|k_sim - k_floquet| / k_floquet``.
+    rate_floquet : (float, float)
+        Largest Floquet exponents (1/s) at the bracket ends.
     no_transition : str
         When the search found no transition: ``"stable"`` (stable at every
         gain of the widest bracket) or ``"unstable"`` (unstable at its
@@ -583,6 +605,9 @@ class CaseValidation:
     note: str = ""
     resolved: bool = True
     no_transition: str = ""
+    floquet_boundary: float = math.nan
+    rel_disagreement_floquet: float = math.nan
+    rate_floquet: tuple = (math.nan, math.nan)
 
 
 @dataclass(frozen=True)
@@ -678,6 +703,16 @@ class ValidationResult:
         return {
             "model": self.model,
             "n_unresolved": sum(not c.resolved for c in self.cases),
+            "n_floquet": sum(math.isfinite(c.rate_floquet[0]) for c in self.cases),
+            "n_resolved_by_floquet": sum(c.resolved and math.isfinite(c.rate_floquet[0])
+                                         for c in self.cases),
+            "max_rel_disagreement_floquet": max(
+                (c.rel_disagreement_floquet for c in self.cases
+                 if math.isfinite(c.rel_disagreement_floquet)), default=math.nan),
+            "n_floquet_within_1pct": sum(c.rel_disagreement_floquet <= 0.01
+                                         for c in self.cases
+                                         if math.isfinite(c.rel_disagreement_floquet)),
+            "floquet_criterion": FLOQUET_CRITERION,
             "max_rel_disagreement_resolved": max(
                 (c.rel_disagreement for c in lin), default=math.nan),
             # one-sided: the simulator unstable below the linear boundary
@@ -1025,6 +1060,32 @@ def _transition(unstable):
     return out
 
 
+#: How a full-simulator case on the sine path is resolved (module notes).
+FLOQUET_CRITERION = (
+    "resolved by the Floquet analysis (analysis.floquet) when the largest Floquet "
+    "exponent of the periodic linearisation is < 0 at the simulator's stable bracket "
+    "end and > 0 at its unstable end (the simulated growth and the predicted "
+    "multipliers agree in sign at both ends)")
+
+
+def _floquet_resolve(user, design, g_lo, g_hi):
+    """Floquet reference of one sine-path case: ``(kd_floquet, (exp_lo,
+    exp_hi), resolved, note)``; the exponents ``ln rho / period`` (1/s) at
+    the simulator's bracket ends ``g_lo`` (stable there) and ``g_hi``."""
+    from analysis.floquet import sine_floquet_check
+
+    try:
+        kf, ex = sine_floquet_check(user, (g_lo, g_hi), **design)
+    except ValueError as exc:
+        return math.nan, (math.nan, math.nan), False, f"unresolved: no Floquet model ({exc})"
+    ex = (float(ex[0]), float(ex[1]))
+    if ex[0] < 0.0 < ex[1]:
+        return kf, ex, True, "resolved by the Floquet multipliers at both bracket ends"
+    return kf, ex, False, (
+        f"unresolved: the Floquet exponents at the bracket ends ({ex[0]:+.3g}, "
+        f"{ex[1]:+.3g} /s) do not match the simulator (stable, unstable)")
+
+
 def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
                         gamma=1.3, floor=1e-4, ceiling=1e2, max_samples=40000,
                         progress=None, model="canonical", human=None):
@@ -1262,7 +1323,12 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
                            "unstable at the lowest gain)"))
             elif npieces[m] > 1:
                 note = f"{npieces[m]} stable pieces; the first one's upper end"
-            if not failed and model == "full":
+            kf, rf = math.nan, (math.nan, math.nan)
+            if not failed and model == "full" and task == "path":
+                kf, rf, resolved, fnote = _floquet_resolve(
+                    user, designs[j], float(lo_g[m]), float(hi_g[m]))
+                note = ((note + "; ") if note else "") + fnote
+            elif not failed and model == "full":
                 rs = np.abs(np.array([r_lo[m], r_hi[m]], dtype=float)) / dt
                 rl = np.abs(np.array([rl_lo[m], rl_hi[m]], dtype=float))
                 if np.all(np.isfinite(rl)) and not np.any(rs >= _FLAT * np.min(rl)):
@@ -1287,7 +1353,11 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
                 linear_boundary_rotated=float(kd_rot[m]),
                 rel_disagreement_rotated=math.inf if failed else
                 abs(ks - float(kd_rot[m])) / float(kd_rot[m]),  # nan if skipped
-                note=note, resolved=resolved, no_transition=side)
+                note=note, resolved=resolved, no_transition=side,
+                floquet_boundary=kf,
+                rel_disagreement_floquet=abs(ks - kf) / kf if math.isfinite(kf)
+                and not failed else math.nan,
+                rate_floquet=rf)
     for r in results:
         (done if isinstance(r, CaseValidation) else excluded).append(r)
     mx = max((c.rel_disagreement for c in done), default=math.nan)
@@ -1328,7 +1398,8 @@ _CSV_COLUMNS = (
        "crossing_angle_rad", "resolution_g", "rate_sim_lo_per_s",
        "rate_sim_hi_per_s", "rate_lin_lo_per_s", "rate_lin_hi_per_s",
        "n_pieces", "rotation_angle_rad", "kd_linear_rotated",
-       "rel_disagreement_rotated", "note")
+       "rel_disagreement_rotated", "kd_floquet", "rel_disagreement_floquet",
+       "rate_floquet_lo_per_s", "rate_floquet_hi_per_s", "note")
 )
 
 
@@ -1359,13 +1430,15 @@ def validation_csv_text(result):
                       _num(c.rate_sim[0]), _num(c.rate_sim[1]),
                       _num(c.rate_lin[0]), _num(c.rate_lin[1]), c.n_pieces,
                       _num(c.rotation_angle), _num(c.linear_boundary_rotated),
-                      _num(c.rel_disagreement_rotated), c.note])
+                      _num(c.rel_disagreement_rotated), _num(c.floquet_boundary),
+                      _num(c.rel_disagreement_floquet), _num(c.rate_floquet[0]),
+                      _num(c.rate_floquet[1]), c.note])
     for x in result.excluded:
         d = x.case.design()
         w.writerow([x.case.task, x.case.user, x.case.label, "excluded"]
                    + [_num(d[k]) for k in _CASE_KEYWORDS]
-                   + [""] * (len(_CSV_COLUMNS) - 4 - len(_CASE_KEYWORDS) - 5)
-                   + [len(x.intervals), "", "", "", x.reason])
+                   + [""] * (len(_CSV_COLUMNS) - 4 - len(_CASE_KEYWORDS) - 9)
+                   + [len(x.intervals), "", "", "", "", "", "", "", x.reason])
     return buf.getvalue()
 
 

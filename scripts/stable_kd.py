@@ -8,6 +8,12 @@ outside every stable piece is reported UNSTABLE with its spectral radius
 Exit status 0 when the set was computed, 2 for bad options.  Example::
 
     python scripts/stable_kd.py --task path --user human --json
+
+``--reference sine`` (path only): the Floquet stable pieces along the paper's
+sine path (:func:`analysis.floquet.periodic_stable_kd_intervals`: spectral
+radius of the monodromy over one curvature period, grid in ``ln g`` and
+brentq; NOT certified, and only over the scanned range ``[g0/100, 4 g0]``
+around the straight path's boundary ``g0``).
 """
 
 from __future__ import annotations
@@ -64,6 +70,44 @@ def _num(x):
     return f"{x:.9f}" if x == 0 or abs(x) >= 1e-4 else f"{x:.10g}"
 
 
+def _sine(parser, args, task, user, kw, k_d):
+    """``--reference sine``: the Floquet pieces (analysis.floquet)."""
+    from analysis.floquet import ASSUMPTIONS, floquet_exponent, periodic_stable_kd_intervals
+    from analysis.floquet import sine_curve
+
+    if task != "path":
+        parser.error(f"--reference sine: needs --task path (got {task!r})")
+    ranged = sorted(k for k, v in kw.items() if isinstance(v, (tuple, list)))
+    if ranged:
+        parser.error(f"--reference sine: takes single values, not ranges ({ranged})")
+    curve = sine_curve()
+    res = call_or_exit(parser, periodic_stable_kd_intervals, curve, user, **kw)
+    g = k_d / (1.0 - k_d)
+    expo = call_or_exit(parser, floquet_exponent, curve, g, user, **kw)
+    lo, hi = res.searched
+    inside = lo < k_d < hi
+    if args.json:
+        print(dumps({"task": task, "user": user, "reference": "sine", "parameters": kw,
+                     "intervals": [list(p) for p in res.intervals],
+                     "searched": list(res.searched), "certified": False,
+                     "method": res.method, "note": res.note,
+                     "ticks_per_period": res.design["ticks_per_period"],
+                     "speed_ratio": res.design["speed_ratio"],
+                     "design": {"k_d": k_d, "floquet_exponent_per_s": expo,
+                                "stable": bool(expo < 0), "in_searched_range": inside}}))
+        return 0
+    pieces = ", ".join(f"({_num(a)}, {_num(b)})" for a, b in res.intervals)
+    print(f"{task}/{user} on the sine path: stable k_d pieces {pieces or 'none'} within "
+          f"the scanned [{_num(lo)}, {_num(hi)}] (NOT certified: Floquet grid + brentq)")
+    verdict = "stable" if expo < 0 else "UNSTABLE"
+    print(f"design k_d = {k_d:g}: largest Floquet exponent {expo:+.6g} /s: {verdict}"
+          + ("" if inside else " (outside the scanned range)"))
+    print(f"method {res.method}; {res.design['ticks_per_period']} ticks per period, "
+          f"speed ratio {res.design['speed_ratio']:.6f}")
+    print(f"assumptions: {ASSUMPTIONS}")
+    return 0
+
+
 def main(argv=None):
     parser = build_parser(
         "stable_kd.py",
@@ -77,9 +121,15 @@ def main(argv=None):
                   "design k_d: stable, piece, spectral_radius); with ranges (--arm-mass "
                   "0.5:3.0 ...: every operator in the box) also box, worst (the operator "
                   "setting each boundary) and note")
+    parser.add_argument("--reference", choices=("straight", "sine"), default="straight",
+                        help="the path's reference: straight (the canonical model, "
+                             "default) or sine (the paper's sine path: Floquet "
+                             "monodromy of the periodic linearisation, not certified)")
     args = parser.parse_args(argv)
     task, user, kw = design_from_args(parser, args, k_d=True)
     k_d = kw.pop("k_d")
+    if args.reference == "sine":
+        return _sine(parser, args, task, user, kw, k_d)
     res = call_or_exit(parser, stable_kd_intervals, task, user, **kw)
     design = _design_status(task, user, kw, res, k_d, given=args.k_d is not None)
     if design["warning"] and args.json:  # stdout is the JSON: say it on stderr

@@ -175,6 +175,12 @@ def main(argv=None):
               f"cases; stable over the whole bracket in "
               f"{summary['n_stable_over_bracket']}, unstable over it in "
               f"{summary['n_unstable_over_bracket']}")
+    if args.model == "full" and summary["n_floquet"]:
+        say(f"sine path against the Floquet analysis (analysis.floquet): "
+            f"{summary['n_resolved_by_floquet']} of {summary['n_floquet']} cases resolved "
+            f"(Floquet exponents at the bracket ends agree in sign with the simulator); "
+            f"|k_sim - k_floquet| / k_floquet max {summary['max_rel_disagreement_floquet']:.3e}, "
+            f"{summary['n_floquet_within_1pct']} within 1 %")
     for r in extras or ():
         say(f"  {r.variant:36s} {r.task:4s} k_d* {r.kd_linear:.6f} simulated "
               f"{r.kd_simulated:.6f}  ln(g_sim/g*) {r.shift_g:+.2e}  frozen-push "
