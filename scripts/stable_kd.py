@@ -77,6 +77,13 @@ def _sine(parser, args, task, user, kw, k_d):
 
     if task != "path":
         parser.error(f"--reference sine: needs --task path (got {task!r})")
+    from analysis.curvature import _KEYS
+
+    extra = sorted(k for k, v in kw.items() if k not in _KEYS and v)
+    if extra:
+        parser.error(f"--reference sine: the Floquet model has no {extra} (allowed: "
+                     f"{sorted(_KEYS)})")
+    kw = {k: v for k, v in kw.items() if k in _KEYS}
     ranged = sorted(k for k, v in kw.items() if isinstance(v, (tuple, list)))
     if ranged:
         parser.error(f"--reference sine: takes single values, not ranges ({ranged})")

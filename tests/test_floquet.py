@@ -136,3 +136,21 @@ def test_sine_floquet_against_full_simulator():
         assert c.resolved, c.note
         assert c.rel_disagreement_floquet < 0.01, (c.case.label, c.floquet_boundary,
                                                    c.simulated_boundary)
+
+
+def test_stable_kd_cli_reference_sine():
+    import json
+    import os
+    import subprocess
+    import sys
+
+    script = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", "stable_kd.py")
+    out = subprocess.run([sys.executable, script, "--task", "path", "--user", "perfect",
+                          "--reference", "sine", "--json"], capture_output=True, text=True,
+                         check=True).stdout
+    d = json.loads(out)
+    assert d["certified"] is False and d["method"] == "floquet grid+brentq"
+    assert d["design"]["stable"] is True and d["design"]["floquet_exponent_per_s"] < 0
+    bad = subprocess.run([sys.executable, script, "--task", "rcm", "--user", "perfect",
+                          "--reference", "sine"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--reference sine" in bad.stderr
