@@ -167,3 +167,28 @@ def test_coupled_fixture_is_refused():
     with pytest.raises(ValueError, match="couples the error components"):
         fixture_plant_arrays(tube, "perfect", c=0.004, c_tau=0.3, k_d=0.1, force=2.0,
                              servo_period=1 / 300)
+
+
+@pytest.mark.parametrize("fixture, task, user", [
+    (Point((0.0, 0.0, 0.01)), "path", "perfect"),
+    (SinePath(), "path", "human"),
+    (Cone(), "rcm", "perfect"),
+])
+def test_fixture_stable_sets_match_the_paper_analysis(fixture, task, user):
+    """The exact k_d set through the generic path and loop_gain_intervals
+    against analysis.stable_kd_intervals (the per-task polynomial route)."""
+    from analysis import stable_kd_intervals
+    from analysis.fixture_stability import fixture_stable_kd_intervals
+    from models.params import paper_design
+
+    kw = paper_design(task, user)
+    kw.pop("k_d")
+    if user == "perfect":
+        kw.pop("human_gain")
+        kw.pop("human_delay")
+    ref = stable_kd_intervals(task, user, **kw)
+    got = fixture_stable_kd_intervals(fixture, user, **kw)
+    assert len(got.intervals) == len(ref.intervals) >= 1
+    for (a, b), (c, d) in zip(got.intervals, ref.intervals):
+        assert a == pytest.approx(c, rel=1e-9, abs=1e-12)
+        assert b == pytest.approx(d, rel=1e-9, abs=1e-12)

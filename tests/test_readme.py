@@ -116,3 +116,22 @@ def test_your_own_loop_example_prints_the_closed_form(capsys):
     gm, cgm, agrees = lines[1].split()
     assert float(gm) == pytest.approx(4.0, abs=1e-12)
     assert cgm == "inf" and agrees == "False"
+
+
+def test_own_fixture_example_runs_and_prints(capsys):
+    """The 'Your own fixture' example runs and prints what the text says;
+    its boundary is analysis.stable_kd_intervals('path') of the straight
+    line (the per-task polynomial route), to the 6 digits printed."""
+    sec = _section("## Your own fixture")
+    block = re.search(r"```python\n(.*?)```", sec, re.S).group(1)
+    exec(compile(block, "README.md", "exec"), {})
+    out = capsys.readouterr().out
+    for line in out.strip().splitlines():
+        assert f"`{line}`" in sec
+    from analysis import stable_kd_intervals
+
+    ref = stable_kd_intervals("path", "perfect", c=0.004, c_tau=0.3, force=2.0,
+                              servo_period=1 / 300, servo_delay=1 / 300,
+                              sensor_period=1 / 30, sensor_latency=1 / 30,
+                              error_scale=22360.68)
+    assert f"to {ref.intervals[0][1]:.6f}" in out
