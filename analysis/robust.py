@@ -48,11 +48,15 @@ the sides ``g = g_1, g_2`` are checked exactly by a one-parameter
 D-decomposition in ``lambda`` at that fixed gain.  So every reported piece
 is *proved*: its ends (moved in by the tolerance) pass the exact test on
 every edge, no vertex crosses inside it, and the reference vertex is
-stable there.  Boundaries set by a fold of an edge curve (not at a vertex)
-are also proved tight: the exact test finds a crossing on that edge one
-tolerance outside.  The gaps between pieces come from the frequency grid:
-a stable window inside an unstable gap narrower than the grid's detail can
-be missed (only ever a loss, never a false "stable").
+stable there.  A boundary at a vertex crossing is exact (the vertex's
+D-decomposition); a boundary at a fold of an edge curve (not at a vertex)
+is the curve's extremum (golden section in the frequency on the closed
+form) with its operator on the edge, or, where the exact end test rejected
+the candidate piece, the result of bisection with the exact test (within
+the tolerance; the operator is the exact test's crossing).  The gaps
+between pieces come from the frequency grid: a stable window inside an
+unstable gap narrower than the grid's detail can be missed (only ever a
+loss, never a false "stable").
 
 Where it does not apply: the lifted loop
 -----------------------------------------
