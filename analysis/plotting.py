@@ -154,7 +154,11 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s", *, t_range=Non
                            color="crimson" if unstable_p else "white", mec="black",
                            ls="none", label=star_label)
     else:  # never dropped silently: say where it is
-        ax.annotate(f"{star_label} outside the map: "
+        import textwrap
+
+        # wrapped: a long off-design list must stay inside the axes (a
+        # one-line note squeezed the map to a sliver under bbox_inches="tight")
+        ax.annotate(textwrap.fill(star_label, width=60) + "\noutside the map: "
                     f"{result.x_name} = {px:.4g}, {result.y_name} = {py:.4g}",
                     xy=(0.02, 0.02), xycoords="axes fraction", fontsize="small",
                     color="crimson" if unstable_p else "black",
