@@ -329,9 +329,15 @@ def test_simulate_refuses_unbounded_runs_naming_the_keyword(kw, text):
 def test_simulate_limits_are_far_from_the_paper():
     from models.simulate import MAX_STEP, MAX_TICKS
 
+    from models.simulate import DIVERGENCE_BOUND, MAX_MAGNITUDE
+
     for task in ("path", "rcm"):
         p = paper_design(task, "perfect")
         assert p["c"] * p["force"] * p["servo_period"] < 1e-2 * MAX_STEP
+        h = paper_design(task, "human")
+        bound = DIVERGENCE_BOUND[task]
+        assert h["c"] * h["c_tau"] * h["human_gain"] * h["servo_period"] * bound < 1e-2 * MAX_STEP
+        assert h["error_scale"] * bound < 1e-100 * MAX_MAGNITUDE
     # validate.py's longest horizon (MAX_SAMPLES frames of 10 ticks) fits
     from analysis.validate import MAX_SAMPLES
 
@@ -343,6 +349,11 @@ def test_simulate_limits_are_far_from_the_paper():
     (["--task", "path", "--user", "human", "--force", "1e-300"], "argument --force: force=1e-300"),
     (["--task", "path", "--user", "human", "--duration", "1e300"], "argument --duration:"),
     (["--task", "rcm", "--user", "perfect", "--revolutions", "1e9"], "argument --revolutions:"),
+    # found by the session's CLI fuzzing: overflow tracebacks in the law
+    (["--task", "path", "--user", "human", "--human-gain", "1e300"],
+     "argument --human-gain: human_gain=1e+300"),
+    (["--task", "path", "--user", "human", "--error-scale", "1e300"],
+     "argument --error-scale: error_scale=1e+300"),
 ])
 def test_simulate_cli_names_the_option(args, text):
     r = _cli("simulate.py", *args)

@@ -93,7 +93,8 @@ simulator imports neither matplotlib nor the benchmark).
 from .oscillation import Oscillation, detect_oscillation
 from .paper import paper_path_trials, paper_rcm_runs
 from .results import SimulationResult
-from .run import CANONICAL_KEYWORDS, DIVERGENCE_BOUND, MAX_STEP, MAX_TICKS, simulate
+from .run import (CANONICAL_KEYWORDS, DIVERGENCE_BOUND, MAX_MAGNITUDE, MAX_STEP, MAX_TICKS,
+                  simulate)
 
 __all__ = [
     "simulate",
@@ -108,6 +109,7 @@ __all__ = [
     "CANONICAL_KEYWORDS",
     "DIVERGENCE_BOUND",
     "MAX_TICKS",
+    "MAX_MAGNITUDE",
     "MAX_STEP",
 ]
 

@@ -20,7 +20,8 @@ from .core import _run_path, _run_rcm
 from .fast import _run_path_frames
 from .results import SimulationResult, _metrics
 
-__all__ = ["simulate", "CANONICAL_KEYWORDS", "DIVERGENCE_BOUND", "MAX_TICKS", "MAX_STEP"]
+__all__ = ["simulate", "CANONICAL_KEYWORDS", "DIVERGENCE_BOUND", "MAX_TICKS", "MAX_STEP",
+           "MAX_MAGNITUDE"]
 
 #: Longest run, in servo ticks: 4.6 h of motion at the paper's 300 Hz,
 #: longer than any session of a cooperative task (the paper's trials take
@@ -41,6 +42,11 @@ MAX_TICKS = 5_000_000
 #: overflows (``OverflowError``).  The paper's designs move 27 um (path) and
 #: 3.3 mrad (cone) a tick.
 MAX_STEP = 1.0
+
+#: Largest measured error (error units) at the divergence bound: the law of
+#: eq. (11) squares it in ``||u||`` and the projection, and ``1e150**2`` is
+#: still far from the float range (1.8e308).
+MAX_MAGNITUDE = 1e150
 
 #: The canonical keywords shared by every model and command line.
 CANONICAL_KEYWORDS = ("c", "c_tau", "k_d", "force", "servo_period",
@@ -368,6 +374,24 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
             f"c={flat['c'][i]:g} moves the tool c F T = {step:.3g} "
             f"{_UNIT[task]} a servo tick (allowed: at most {MAX_STEP:g} "
             f"{_UNIT[task]}, models.simulate.MAX_STEP)")
+    # the operator's correction at the divergence bound moves the tool at
+    # most MAX_STEP a tick, and the measured error at the bound stays far
+    # below overflow in the law's norms (its squares: MAX_MAGNITUDE^2 < 1e308)
+    hstep = float(np.max(flat["c"] * flat["c_tau"] * flat["human_gain"])) * T * bound
+    if not hstep <= MAX_STEP:
+        i = int(np.argmax(flat["c"] * flat["c_tau"] * flat["human_gain"]))
+        raise ValueError(
+            f"human_gain={flat['human_gain'][i]:g} "
+            f"{'N/m' if task == 'path' else 'N m/rad'} with c={flat['c'][i]:g} and "
+            f"c_tau={flat['c_tau'][i]:g} moves the tool c c_tau K_h T e = {hstep:.3g} "
+            f"{_UNIT[task]} a servo tick at the divergence bound e = {bound:g} "
+            f"(allowed: at most {MAX_STEP:g} {_UNIT[task]}, models.simulate.MAX_STEP)")
+    if not scale * bound <= MAX_MAGNITUDE:
+        raise ValueError(
+            f"error_scale={scale:g} makes the measured error at the divergence "
+            f"bound {bound:g} {_UNIT[task]} {scale * bound:.3g} error units (allowed: "
+            f"at most {MAX_MAGNITUDE:g}, models.simulate.MAX_MAGNITUDE: the law "
+            f"squares it)")
     max_given = max_duration
     if task == "path":
         nominal = float(np.max(np.abs(geom.arc_length(geom.start, geom.end))
