@@ -1,0 +1,57 @@
+"""scripts/fixture_kd.py: a built-in with parameters and a fixture defined
+in a test module (tests/test_fixtures.py: Parabola) through the CLI.
+
+References: the straight line's exact boundary from
+analysis.stable_kd_intervals('path', 'perfect') (the per-task route; a
+parabola's static loop is the line's); the circle's boundary differs from
+it only through the moving frame's kappa (the circle's turn per tick
+c F T / R), so it lies within 1e-3 of it."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir)
+SCRIPT = os.path.join(ROOT, "scripts", "fixture_kd.py")
+
+
+def _run(*args):
+    env = dict(os.environ, PYTHONPATH=os.path.abspath(ROOT), MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, SCRIPT, *args], capture_output=True, text=True,
+                          env=env, timeout=600, cwd=os.path.abspath(ROOT))
+
+
+@pytest.fixture(scope="module")
+def line_boundary():
+    from analysis import stable_kd_intervals
+    from models.params import paper_design
+
+    kw = paper_design("path", "perfect")
+    for k in ("k_d", "human_gain", "human_delay"):
+        kw.pop(k)
+    return stable_kd_intervals("path", "perfect", **kw).intervals[0][1]
+
+
+def test_user_module_fixture_through_the_cli(line_boundary):
+    out = _run("--task", "tests.test_fixtures:Parabola", "--fixture-param", "a=3",
+               "--simulate", "0.05", "--duration", "0.5", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    hi = data["stable_set"]["intervals"][0][1]
+    assert hi == pytest.approx(line_boundary, rel=1e-9)
+    sim = data["simulation"]
+    assert not sim["diverged"] and abs(sim["error_end"][0]) < 0.5 * abs(sim["error_start"][0])
+
+
+def test_builtin_with_params_and_bad_names(line_boundary):
+    out = _run("--task", "circle", "--fixture-param", "radius=0.02")
+    assert out.returncode == 0, out.stderr
+    hi = float(out.stdout.split("[0, ")[1].split(")")[0])
+    assert hi != line_boundary and hi == pytest.approx(line_boundary, rel=1e-3)
+    bad = _run("--task", "banana")
+    assert bad.returncode == 2 and "task='banana'" in bad.stderr
+    bad = _run("--task", "circle", "--fixture-param", "radius=-1")
+    assert bad.returncode == 2 and "radius=-1" in bad.stderr
