@@ -121,6 +121,11 @@ class ControllerDesign:
         :func:`analysis.design.recommend_kd` at ``recommended`` (None when
         not run or nothing is feasible).
     requirements : dict
+    certified : bool
+        True when every stable ``k_d`` set behind ``feasible`` is certified
+        (:attr:`analysis.StableSet.certified`); False otherwise (e.g. an
+        operator box sampled by :mod:`analysis.robust`): the feasibility
+        is then NOT a guarantee, and the table and note say so.
     note : str
         What the result rests on (read it: the feasibility of the table is
         the gain-margin requirement only).
@@ -142,6 +147,7 @@ class ControllerDesign:
     design: object = field(default=None, repr=False)
     requirements: dict = field(default_factory=dict)
     note: str = ""
+    certified: bool = True
 
     def table(self):
         """The trade-off as text, one row per grid value."""
@@ -150,7 +156,9 @@ class ControllerDesign:
                 f"|Y|/|Y0| at {self.operator_frequency_hz:g} Hz | force x")
         if self.inertial_force is not None:
             head += f" | m_v a at a = {self.acceleration:g}"
-        rows = [head]
+        rows = [head] if self.certified else [
+            "NOT proved: some stable k_d set is sampled, not certified "
+            "(see .note)", head]
         for i, v in enumerate(self.values):
             pcs = ", ".join(f"({lo:.4g}, {hi:.4g})" for lo, hi in
                             self.kd_pieces[i]) or "none"
@@ -168,15 +176,37 @@ def _unit(variable, task):
     return "kg m^2" if task == "rcm" else "kg"
 
 
-def _pieces(task, user, kw, forces, gm):
-    """``k_d`` intervals meeting the gain margin at every force."""
-    from .design import _gm_feasible_pieces
+def _pieces(task, user, kw, forces, gm, proof):
+    """``k_d`` intervals meeting the two-sided gain margin at every force.
 
-    g_pieces = _gm_feasible_pieces(task, user, kw, forces, gm)
-    out = []
-    for a, b in g_pieces:
-        out.append((a / (1.0 + a), 1.0 if math.isinf(b) else b / (1.0 + b)))
-    return tuple(out)
+    As :func:`analysis.design._gm_feasible_pieces` (a gain margin is a
+    factor on ``g = k_d / (1 - k_d)``); ``proof`` (a list) collects the
+    ``certified`` flag of every stable set used (an operator box may be a
+    sampled, uncertified set).
+    """
+    from .stability import StabilityWarning, stable_kd_intervals
+
+    fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
+    pieces = None
+    for F in forces:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", StabilityWarning)
+            sset = stable_kd_intervals(task, user, force=float(F), **fixed)
+        proof.append(bool(getattr(sset, "certified", False)))
+        here = []
+        for lo, hi in sset.intervals:
+            g_lo = lo / (1.0 - lo)
+            g_hi = math.inf if hi >= 1.0 else hi / (1.0 - hi)
+            a, b = gm * g_lo, g_hi / gm
+            if b > a:
+                here.append((a, b))
+        pieces = here if pieces is None else [
+            (max(a, c), min(b, d)) for a, b in pieces for c, d in here
+            if min(b, d) > max(a, c)]
+        if not pieces:
+            return ()
+    return tuple((a / (1.0 + a), 1.0 if math.isinf(b) else b / (1.0 + b))
+                 for a, b in sorted(pieces))
 
 
 def _ok(pieces, k_d):
@@ -220,7 +250,10 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     **params
         Keywords of :func:`symbolic.closed_loop` (the arm keywords among
         them); ``k_d`` makes feasibility "this ``k_d`` meets the gain
-        margin".
+        margin".  An arm keyword given as a range ``(lo, hi)`` (an operator
+        box, :mod:`analysis.robust`) makes feasibility "for every operator
+        in the box"; ``design`` is then None, and ``certified`` says whether
+        the box's sets are proved.
 
     Returns
     -------
@@ -277,8 +310,14 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     gm = float(min_gain_margin)
     values = np.geomspace(lo, hi, int(n_values))
 
+    from .robust import is_box
+
+    box = is_box(kw)
+    proof = []
+
     def pieces_at(v):
-        return _pieces(task, user, dict(kw, **{var: float(v)}), forces, gm)
+        return _pieces(task, user, dict(kw, **{var: float(v)}), forces, gm,
+                       proof)
 
     pcs = [pieces_at(v) for v in values]
     ok = [_ok(p, k_d) for p in pcs]
@@ -299,7 +338,10 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     from .passivity import hand_port, port_response
 
     w = 2.0 * math.pi * float(operator_frequency_hz)
-    port_kw = {k: v for k, v in kw.items()}
+    # the port does not depend on the operator (hand_port: the arm is the
+    # termination), so a box's ranges are left out of it
+    port_kw = {k: v for k, v in kw.items()
+               if not isinstance(v, (tuple, list))}
     port_kw["k_d"] = kw["k_d"] if k_d is None else float(k_d)
     y0 = abs(complex(np.ravel(port_response(
         hand_port(task, user, direction="preferred", **port_kw), w))[0]))
@@ -316,7 +358,8 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     if feas_idx:
         rec = float(values[min(feas_idx, key=lambda i: factor[i])])
     design = None
-    if full_design and rec is not None:
+    certified = bool(proof) and all(proof)
+    if full_design and rec is not None and not box:
         dkw = dict(params, **{var: rec})
         if k_d is None:
             with warnings.catch_warnings():
@@ -331,9 +374,15 @@ def recommend_controller(task, user, *, force_filter_hz=None,
                min_delay_margin_s=min_delay_margin_s)
     note = (f"feasible = some k_d (or the given k_d) is stable with gain "
             f"margin >= {gm:g} at the {forces.size} grid forces in "
-            f"[{F1:g}, {F2:g}] (exact stable k_d sets); phase/delay margins "
-            f"only in .design (recommend_kd at the recommended value); the "
-            f"arm is one operator (a point), not a box; the cost is the "
+            f"[{F1:g}, {F2:g}] (analysis.stable_kd_intervals); phase/delay margins "
+            f"only in .design (recommend_kd at the recommended value)"
+            + ("" if certified else "; some stable set is NOT proved "
+               "(sampled): feasibility is not a guarantee")
+            + (f"; operator box {', '.join(f'{k}={v}' for k, v in kw.items() if isinstance(v, (tuple, list)))}"
+               f": k_d sets stable for every operator in the box"
+               "; no recommend_kd over a box (design=None)"
+               if box else "; the arm is one operator (a point)")
+            + f"; the cost is the "
             f"preferred-direction hand port at {float(operator_frequency_hz):g} Hz")
     return ControllerDesign(
         task=task, user=user, variable=var, values=tuple(map(float, values)),
@@ -342,4 +391,5 @@ def recommend_controller(task, user, *, force_filter_hz=None,
         admittance_ratio=tuple(ratio), force_factor=tuple(factor),
         inertial_force=inertial,
         acceleration=float(acceleration) if inertial is not None else None,
-        recommended=rec, design=design, requirements=req, note=note)
+        recommended=rec, design=design, requirements=req, note=note,
+        certified=certified)

@@ -89,3 +89,27 @@ def test_bad_input():
                              operator_frequency_hz=0.0)
     with pytest.raises(TypeError, match="bogus"):
         recommend_controller("path", "human", virtual_mass=(1, 2), bogus=1)
+
+
+def test_operator_box_is_flagged_and_agrees_with_eigenvalues():
+    box = dict(ARM, arm_mass=(0.5, 3.0))
+    r = recommend_controller("rcm", "human", force_filter_hz=(2.0, 5.0),
+                             n_values=2, force_range=(0.2, 0.2), n_forces=1,
+                             min_gain_margin=1.0, **box)
+    assert r.design is None and r.feasible == (True, False)
+    assert len(r.boundaries) == 1 and 2.0 < r.boundaries[0] < 5.0
+    if not r.certified:  # the cone's box sets are sampled: said so
+        assert "NOT proved" in r.table() and "NOT proved" in r.note
+    else:
+        assert "NOT proved" not in r.table()
+    from models.params import paper_design
+
+    kw = dict(paper_design("rcm", "human"), force=0.2, **ARM)
+    lo, hi = r.kd_pieces[0][0]
+    k_mid = 0.5 * (lo + hi)
+    # eigenvalues at the box's mass ends: stable inside the found set at 2 Hz
+    for m in (0.5, 3.0):
+        assert _rho(**dict(kw, arm_mass=m, k_d=k_mid, force_filter_hz=2.0)) < 1
+    # at 5 Hz the heavy end is unstable at every k_d of a grid
+    assert min(_rho(**dict(kw, arm_mass=3.0, k_d=k, force_filter_hz=5.0))
+               for k in np.linspace(0.01, 0.99, 25)) > 1.0
