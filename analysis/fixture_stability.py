@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-__all__ = ["fixture_stable_kd_intervals"]
+__all__ = ["fixture_stable_kd_intervals", "validate_fixture_boundary"]
 
 
 def _to_kd(g):
@@ -88,3 +88,71 @@ def fixture_stable_kd_intervals(fixture, user="perfect", **keywords):
         st, parameter="k_d", intervals=intervals, crossings=crossings, bounds=(0.0, 1.0),
         design=design,
         note=st.note + "; mapped from g = k_d / (1 - k_d) (the loop is g L_1, checked)")
+
+
+def validate_fixture_boundary(fixture, boundary=None, *, factor=0.1, duration=3.0,
+                              initial_error=1e-7, **keywords):
+    """Check a fixture's linear ``k_d`` boundary with the nonlinear simulator.
+
+    Runs :func:`models.fixtures.simulate_fixture` (perfect user) at
+    ``k_d = (1 - factor) k*`` and ``(1 + factor) k*`` with ``k*`` the upper
+    end of the first stable piece (:func:`fixture_stable_kd_intervals`), from
+    a small ``initial_error`` on every error coordinate, and compares the
+    error's peak-to-peak range over the last fifth of the run with that over
+    the first fifth (a curved reference's steady offset is not a transient:
+    the ranges see the oscillation about it).  Scope: references at rest,
+    straight or in uniform motion (a circle); along a reference whose
+    curvature changes the offset drifts, and the time-varying analysis
+    applies instead.
+
+    Parameters
+    ----------
+    fixture : models.fixtures.Fixture
+    boundary : float, optional
+        ``k*`` (default: computed).
+    factor : float
+        Relative offset of the two runs, in (0, 1).
+    duration : float
+        Simulated time of each run (s).
+    initial_error : float
+        Initial error (m, or rad): small, so that the runs are linear.
+    **keywords
+        Plant and simulator keywords (perfect user), as
+        :func:`fixture_stable_kd_intervals`; default
+        :func:`models.params.paper_design` of the fixture's family.
+
+    Returns
+    -------
+    dict
+        ``boundary``, ``inside`` and ``outside`` (the two ``k_d``),
+        ``ratio_inside``, ``ratio_outside`` (late over early range) and
+        ``agrees`` (True when the inside run decays and the outside run
+        grows).
+    """
+    if not 0 < factor < 1:
+        raise ValueError(f"factor={factor!r} is outside (0, 1)")
+    from models.fixtures import simulate_fixture
+    from models.params import paper_design
+    from symbolic.fixture_plants import unit_family
+
+    keys = ("c", "c_tau", "force", "servo_period", "servo_delay", "sensor_period",
+            "sensor_latency", "error_scale")
+    base = {k: v for k, v in paper_design(unit_family(fixture), "perfect").items() if k in keys}
+    keywords = {**base, **keywords}
+    if boundary is None:
+        st = fixture_stable_kd_intervals(fixture, "perfect", **keywords)
+        if not st.intervals:
+            raise ValueError(f"fixture {fixture.name!r}: no stable k_d to validate")
+        boundary = st.intervals[0][1]
+    out = dict(boundary=float(boundary))
+    for side, kd in (("inside", (1 - factor) * boundary), ("outside", (1 + factor) * boundary)):
+        run = simulate_fixture(fixture, duration=duration, k_d=min(kd, 0.999),
+                               initial_error=[initial_error] * fixture.m,
+                               divergence_bound=1e6 * initial_error, **keywords)
+        n5 = max(2, len(run.error) // 5)
+        early = np.ptp(run.error[:n5], axis=0).max()
+        late = np.ptp(run.error[-n5:], axis=0).max()
+        out[side] = float(kd)
+        out["ratio_" + side] = float(late / early)
+    out["agrees"] = out["ratio_inside"] < 1.0 < out["ratio_outside"]
+    return out

@@ -55,3 +55,19 @@ def test_builtin_with_params_and_bad_names(line_boundary):
     assert bad.returncode == 2 and "task='banana'" in bad.stderr
     bad = _run("--task", "circle", "--fixture-param", "radius=-1")
     assert bad.returncode == 2 and "radius=-1" in bad.stderr
+
+
+@pytest.mark.parametrize("name", ["parabola", "point", "circle"])
+def test_simulator_validates_the_linear_boundary(name):
+    """The nonlinear simulator (independent of the linearisation: Newton on
+    the geometry, the law of models/fixture.py) decays 10 % inside the
+    linear boundary and grows 10 % outside; the parabola is the user's own
+    fixture of tests/test_fixtures.py."""
+    from analysis.fixture_stability import validate_fixture_boundary
+    from models.fixtures import Circle, Point
+    from tests.test_fixtures import Parabola
+
+    fx = {"parabola": Parabola(3.0), "point": Point(), "circle": Circle(0.02)}[name]
+    res = validate_fixture_boundary(fx, factor=0.1, duration=3.0)
+    assert res["ratio_inside"] < 0.1 and res["ratio_outside"] > 3.0
+    assert res["agrees"]
