@@ -77,6 +77,11 @@ _LAZY = {
         "FamilyCertificate", "LoopMargins", "LoopRootLocus", "certify_family",
         "family_gain_intervals", "loop_gain_intervals", "loop_margins", "loop_root_locus",
     ),
+    # Floquet stability along periodic curves (analysis/floquet.py)
+    "floquet": (
+        "PeriodicCurve", "circle_curve", "floquet_exponent", "periodic_stable_kd_intervals",
+        "sine_curve", "sine_floquet_boundary",
+    ),
     # a simulation run beside its linear analysis (analysis/runcheck.py)
     "runcheck": (
         "RunCheck", "check_run",
