@@ -1324,7 +1324,8 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
             elif npieces[m] > 1:
                 note = f"{npieces[m]} stable pieces; the first one's upper end"
             kf, rf = math.nan, (math.nan, math.nan)
-            if not failed and model == "full" and task == "path":
+            arm = "arm_mass" in lin_sc    # the Floquet model has no arm impedance
+            if not failed and model == "full" and task == "path" and not arm:
                 kf, rf, resolved, fnote = _floquet_resolve(
                     user, designs[j], float(lo_g[m]), float(hi_g[m]))
                 note = ((note + "; ") if note else "") + fnote
