@@ -131,11 +131,9 @@ def fixture_rate(fixture, user, *, moving=False):
         from models.fixtures.base import P, Z
 
         E = sp.Matrix(fixture.error_expr)
-        xdot = {**{P[i]: v[i] for i in range(3)}}
         zdot = sp.Matrix(v[3:, 0]).cross(zt)
         rate = E.jacobian(P) * sp.Matrix(v[:3, 0]) + E.jacobian(Z) * zdot
         rate = _subs_pose(rate, fixture, tool)
-        del xdot
     else:  # a curve r(sigma): transport of the error frame
         if len(fixture.params) != 1:
             raise ValueError(f"fixture {fixture.name!r} has {len(fixture.params)} "

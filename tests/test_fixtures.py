@@ -20,7 +20,6 @@ References (none produced by the code under test):
 """
 
 import math
-import sys
 
 import numpy as np
 import pytest
