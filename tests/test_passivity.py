@@ -287,3 +287,23 @@ def test_controller_elements_closed_forms():
     with pytest.raises(ValueError, match="velocity_bandwidth_hz"):
         hand_port("rcm", "human", c=5.0, c_tau=0.3, k_d=0.1, force=0.2,
                   servo_period=T, velocity_bandwidth_hz=20.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task,kw", [
+    ("path", dict(BASE, servo_delay=0.0, sensor_period=10 * T, sensor_latency=10 * T,
+                  k_d=0.13)),
+    ("path", dict(BASE, servo_delay=0.0, sensor_period=10 * T, sensor_latency=10 * T,
+                  k_d=0.13, force_filter_hz=10.0)),
+    ("path", dict(TICK, k_d=0.8)),
+])
+def test_many_random_passive_operators_never_destabilise_certified(task, kw):
+    """The long run: 400 random positive-real operators per certified
+    design (lifted camera port with and without a force filter, and the
+    tick port near its kd_max 0.827), every closed loop radius <= 1 + 1e-7."""
+    r = passivity(task, "human", kd_grid=2, **kw)
+    assert r.certified
+    port = hand_port(task, "human", **kw)
+    rng = np.random.default_rng(2026)
+    worst = max(_coupled_radius(port, _random_terms(rng)) for _ in range(400))
+    assert worst <= 1 + 1e-7
