@@ -448,7 +448,21 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
         K e)`` from backward differences of the true error at the servo
         rate, through the same admittance as the operator's corrective
         force.  Ranges 0.5-3 kg, 2-50 N s/m, 0.1-1 kN/m; one fit is
-        ``models.users.ARM_VAN_BEEK_2015``.
+        ``models.users.ARM_VAN_BEEK_2015``.  Small-signal only: the
+        simulator obeys this model tick by tick at small errors (one-step
+        residual < 1e-9 relative, growth per tick = ln of the spectral
+        radius; ``tests/test_arm_amplitude.py``), but the mass term
+        ``M/T^2`` (9e4 N/m at 1 kg, ``T`` = 1/300 s) makes the normal
+        force of the first correction ~0.5 N per 1e-5 m of initial error
+        (measured at 1e-5 m, k_d 0.55) against the 2 N push, where eq. (11)
+        (its ``||f||`` and the projection on ``D_g``) is not linear.
+        Measured (canonical path, camera every tick, one tick latency, 3 s
+        runs): at 1 kg, 50 N s/m, 100 N/m the linear set is ``[0, 0.657)``
+        yet initial errors from 1.0e-4 m (k_d 0.45-0.61) or 1.8e-4 m (k_d
+        0.3) diverge while 1e-5 m decays; at 0.5 kg from 3-6e-4 m; without
+        an arm none diverges up to 1e-3 m.  A stable result with an arm is
+        local (small-signal) asymptotic stability; the basin shrinks with
+        the mass.
     lever_arm : float, optional
         Cone: distance from the remote centre to the hand (m, > 0, default
         0.1), the ``r`` above; unused on the path (``r = 1``).

@@ -176,10 +176,11 @@ def test_simulator_box_operators_never_destabilise_a_certified_design():
     # of the box, at a k_d 0.03 inside the certified set, all decay by more
     # than 1e3 within 10 s; the worst operator 0.03 outside does not decay
     # (the law's |f| term holds it in a limit cycle near 1e-5 instead of
-    # diverging).  Masses above ~0.6 kg are left out: there the simulator
-    # already diverges well inside the exact POINT set (M = 1 kg, B = 50,
-    # K = 100: simulator unstable from k_d ~ 0.45, linear model stable to
-    # 0.657), a model mismatch the box result inherits from the point model.
+    # diverging).  Masses above ~0.6 kg are left out: there 1e-4 m is
+    # outside the basin of the nonlinear law (M = 1 kg, B = 50, K = 100:
+    # diverges from 1e-4 m at k_d 0.45-0.61, decays from 1e-5 m; the linear
+    # model, stable to 0.657, holds at small amplitude:
+    # tests/test_arm_amplitude.py).
     from models.simulate import simulate
     from models.users import HumanModel
 
