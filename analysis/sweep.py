@@ -143,7 +143,36 @@ def chunk_slices(n, chunk):
     return [slice(i, min(i + chunk, n)) for i in range(0, int(n), chunk)]
 
 
-def map_chunks(func, chunks, *, executor=None, max_workers=None):
+def _collect(futures, progress, desc):
+    """Results of ``futures`` in order, with a tqdm bar on stderr if asked."""
+    if not progress:
+        return [f.result() for f in futures]
+    import sys
+
+    from tqdm import tqdm
+
+    out = []
+    with tqdm(total=len(futures), desc=desc, unit="chunk", file=sys.stderr,
+              leave=False) as bar:
+        for f in futures:
+            out.append(f.result())
+            bar.update(1)
+    return out
+
+
+def _progress_flag(progress):
+    """``progress`` as a bool: None means "stderr is a terminal"."""
+    import sys
+
+    if progress is None:
+        return bool(getattr(sys.stderr, "isatty", lambda: False)())
+    if not isinstance(progress, (bool, np.bool_)):
+        raise ValueError(f"progress={progress!r} must be True, False or None (auto)")
+    return bool(progress)
+
+
+def map_chunks(func, chunks, *, executor=None, max_workers=None, progress=False,
+               desc=None):
     """Evaluate ``func(chunk)`` for every chunk on an executor, in order.
 
     Parameters
@@ -160,6 +189,11 @@ def map_chunks(func, chunks, *, executor=None, max_workers=None):
     max_workers : int, optional
         Workers of the default pool (default ``os.cpu_count()``); only with
         ``executor=None``.
+    progress : bool or None, optional
+        A tqdm bar on stderr over the finished chunks (None: only when stderr
+        is a terminal); default off.
+    desc : str, optional
+        The bar's label.
 
     Returns
     -------
@@ -178,6 +212,7 @@ def map_chunks(func, chunks, *, executor=None, max_workers=None):
     [2, 1]
     """
     chunks = list(chunks)
+    progress = _progress_flag(progress)
     if executor is None:
         if max_workers is None:
             workers = os.cpu_count() or 1
@@ -188,7 +223,7 @@ def map_chunks(func, chunks, *, executor=None, max_workers=None):
             return []
         with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = [pool.submit(func, c) for c in chunks]
-            return [f.result() for f in futures]
+            return _collect(futures, progress, desc)
     if max_workers is not None:
         raise TypeError("max_workers is only accepted with executor=None")
     if not callable(getattr(executor, "submit", None)):
@@ -198,7 +233,7 @@ def map_chunks(func, chunks, *, executor=None, max_workers=None):
             f"dask.distributed.Client.get_executor()"
         )
     futures = [executor.submit(func, c) for c in chunks]
-    return [f.result() for f in futures]
+    return _collect(futures, progress, desc)
 
 
 # ------------------------------------------------------------ simulations
@@ -468,7 +503,7 @@ def _mc_sim_batch(args):
 
 def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
                       population=None, max_workers=None, simulate=False,
-                      sim_options=None, sim_batch=64, **fixed):
+                      sim_options=None, sim_batch=64, progress=None, **fixed):
     """Stable fraction of a Monte Carlo population of human operators.
 
     Samples ``n`` operators (gain, delay, force) from ``population`` with
@@ -515,6 +550,9 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
         the executor: the simulator's vectorised iterations couple the
         members of a batch at the rounding level (~1e-15 relative), so a
         fixed batching is what makes the metrics reproducible bit for bit.
+    progress : bool or None, optional
+        A tqdm bar on stderr over the finished batches; None (default) shows
+        it only when stderr is a terminal.  It does not change the result.
     **fixed
         Other keywords of :func:`symbolic.closed_loop` (not ``human_gain``,
         ``human_delay`` or ``force``, which are sampled); defaults from
@@ -575,8 +613,10 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
             lin_jobs.append((task, design, float(d), samples["human_gain"][sel],
                              samples["force"][sel]))
             lin_where.append(sel)
+    progress = _progress_flag(progress)
     lin = map_chunks(_mc_linear_batch, lin_jobs, executor=executor,
-                     max_workers=max_workers)
+                     max_workers=max_workers, progress=progress,
+                     desc="Monte Carlo (linear)")
     simulation = None
     if simulate:
         sim_batch = _positive_int(sim_batch, "sim_batch")
@@ -590,7 +630,8 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
                              samples["force"][sel], sim_seeds[sel], sim_options))
                 where.append(sel)
         sims = map_chunks(_mc_sim_batch, jobs, executor=executor,
-                          max_workers=max_workers)
+                          max_workers=max_workers, progress=progress,
+                          desc="Monte Carlo (simulations)")
         simulation = {k: np.empty(n, dtype=v.dtype) for k, v in sims[0].items()}
         for sel, res in zip(where, sims):
             for k, v in res.items():

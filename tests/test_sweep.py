@@ -238,3 +238,17 @@ def test_stable_fraction_interval_is_wilson(k, n, lo, hi):
     got = _wilson(k, n)
     assert got == pytest.approx((lo, hi), abs=5e-5)
     assert _wilson(0, 0) == (0.0, 1.0)
+
+
+def test_monte_carlo_progress_bar_on_stderr_does_not_change_the_result(capsys):
+    """Issue 10 (silent long runs): progress=True draws a tqdm bar over the
+    batches on stderr; the numbers equal those of a run without it."""
+    a = monte_carlo_human("path", 64, seed=3, executor=SerialExecutor(), progress=False)
+    capsys.readouterr()
+    b = monte_carlo_human("path", 64, seed=3, executor=SerialExecutor(), progress=True)
+    err = capsys.readouterr().err
+    assert "Monte Carlo (linear)" in err
+    assert np.array_equal(a.spectral_radius, b.spectral_radius)
+    assert a.stable_fraction == b.stable_fraction
+    with pytest.raises(ValueError, match="progress='yes' must be True, False or None"):
+        monte_carlo_human("path", 4, seed=3, executor=SerialExecutor(), progress="yes")
