@@ -92,6 +92,7 @@ from ._common import (
 )
 
 __all__ = [
+    "ARM_CAVEAT",
     "Crossing",
     "StableSet",
     "StableKdBatch",
@@ -851,11 +852,34 @@ def stable_kd_intervals(task, user, **params):
     from . import robust
 
     if robust.is_box(params):
-        return robust.robust_stable_kd(task, user, **params)
+        return _with_arm_caveat(robust.robust_stable_kd(task, user, **params), params)
     design = _design(task, user, params, func="stable_kd_intervals",
                      exclude=("k_d",))
-    return _continuous("k_d", task, user, design, 0.0, (0.0, 1.0), _GRID_SIZE,
-                       stacklevel=2)
+    return _with_arm_caveat(
+        _continuous("k_d", task, user, design, 0.0, (0.0, 1.0), _GRID_SIZE, stacklevel=2),
+        params)
+
+
+#: What "stable" means with the operator's arm (tests/test_arm_amplitude.py):
+#: the linear model is exact for small errors, but the arm's inertial term
+#: ``M r^2 / T^2`` drives the nonlinear law (eq. 11) into saturation early.
+ARM_CAVEAT = (
+    "with the operator's arm, stable means locally (linearised) stable: the "
+    "region of errors that returns to the reference shrinks with the arm's mass "
+    "(measured on the path with a tick-rate camera: about 1e-4 m at 1 kg, "
+    "3e-4 to 1e-3 m at 0.5 kg)")
+
+
+def _with_arm_caveat(result, params):
+    """``result`` with :data:`ARM_CAVEAT` in its note when an arm is given."""
+    import dataclasses
+
+    arm = any(np.any(np.asarray(params.get(k, 0.0), dtype=object) != 0)
+              for k in ("arm_mass", "arm_damping", "arm_stiffness"))
+    if not arm:
+        return result
+    note = f"{result.note}; {ARM_CAVEAT}" if result.note else ARM_CAVEAT
+    return dataclasses.replace(result, note=note)
 
 
 def stable_intervals(param, task, user, *, bounds=None, grid_size=_GRID_SIZE,

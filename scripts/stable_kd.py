@@ -36,7 +36,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.p
 
 from analysis._cli import (  # noqa: E402
     build_parser, call_or_exit, design_from_args, dumps, run_main)
-from analysis.stability import stable_kd_intervals  # noqa: E402
+from analysis.stability import ARM_CAVEAT, stable_kd_intervals  # noqa: E402
 
 
 def _design_status(task, user, kw, res, k_d, *, given):
@@ -167,6 +167,8 @@ def main(argv=None):
               + (" (largest over the box's corners)" if res.box else ""))
     print(f"method {res.method}, tolerance {res.tolerance:g}, brentq confirmation "
           f"{res.confirm_max_diff:.2g}")
+    if ARM_CAVEAT in res.note:
+        print(f"NOTE: {ARM_CAVEAT}")
     if res.box:
         print("for every operator in " + ", ".join(
             f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in res.box.items()) + f": {res.note}")
