@@ -453,17 +453,9 @@ class LoopMargins:
 
     def to_dict(self):
         """JSON-ready dict; inf and nan become None."""
-        def clean(x):
-            if isinstance(x, dict):
-                return {k: clean(v) for k, v in x.items()}
-            if isinstance(x, (list, tuple)):
-                return [clean(v) for v in x]
-            if isinstance(x, (bool, np.bool_)):
-                return bool(x)
-            if isinstance(x, (float, np.floating)):
-                return float(x) if math.isfinite(x) else None
-            return x
-        return clean({k: getattr(self, k) for k in self.__dataclass_fields__})
+        from .margins import _json_ready
+
+        return _json_ready({k: getattr(self, k) for k in self.__dataclass_fields__})
 
 
 def _strictly_proper_shift(loop):

@@ -104,6 +104,21 @@ _AGREE_DEG = 1e-3
 _MAX_DELAY_CHECK_ORDER = 800
 
 
+def _json_ready(x):
+    """``x`` with numpy scalars as Python numbers and inf/nan as None (nested)."""
+    if isinstance(x, dict):
+        return {k: _json_ready(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_ready(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    return x
+
+
 @dataclass(frozen=True)
 class Margins:
     """Stability margins of one design.
@@ -230,19 +245,7 @@ class Margins:
             python-control's raw figures are not vfstab's results and some
             are known to be wrong (module docstring).
         """
-        def clean(x):
-            if isinstance(x, dict):
-                return {k: clean(v) for k, v in x.items()}
-            if isinstance(x, (list, tuple)):
-                return [clean(v) for v in x]
-            if isinstance(x, (bool, np.bool_)):
-                return bool(x)
-            if isinstance(x, (int, np.integer)):
-                return int(x)
-            if isinstance(x, (float, np.floating)):
-                return float(x) if math.isfinite(x) else None
-            return x
-
+        clean = _json_ready
         keys = ("stable", "spectral_radius", "k_d", "gain_margin", "lower_gain_margin",
                 "phase_crossover_frequency", "phase_margin_deg", "crossover_frequency",
                 "delay_margin_s", "delay_margin_samples", "disk_margin",
