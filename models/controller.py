@@ -33,13 +33,20 @@ import numpy as np
 
 from ._checks import check_range
 
-__all__ = ["Controller"]
+__all__ = ["Controller", "MIN_LAG_HZ"]
+
+#: Smallest force-filter cut-off and velocity-loop bandwidth (Hz): a lag
+#: slower than this (a time constant of 1.8 days) passes nothing within any
+#: run or analysis horizon, and its per-tick gain ``2 pi f T`` (6e-9 at the
+#: paper's 300 Hz) stays far above the subnormal range in which the
+#: eigenvalue solvers stop converging (``force_filter_hz=1e-300``).
+MIN_LAG_HZ = 1e-6
 
 
 def _positive_or_none(value, name, unit):
     if value is None:
         return None
-    a = check_range(value, name, 0.0, None, lo_open=True, hi_open=True,
+    a = check_range(value, name, MIN_LAG_HZ, None, lo_open=False, hi_open=True,
                     unit=unit)
     if a.ndim:
         raise ValueError(f"{name} must be a scalar (got shape {a.shape})")

@@ -53,6 +53,7 @@ import math
 import numpy as np
 
 from models._checks import check_range
+from models.controller import MIN_LAG_HZ
 
 __all__ = ["ControllerDynamics", "controller_dynamics", "assemble_dynamic"]
 
@@ -85,11 +86,12 @@ def controller_dynamics(force_filter_hz=None, virtual_mass=0.0,
     Parameters
     ----------
     force_filter_hz : None or float or array_like
-        Force filter cut-off (Hz, > 0), None = no filter.
+        Force filter cut-off (Hz, >= :data:`models.controller.MIN_LAG_HZ`
+        = 1e-6), None = no filter.
     virtual_mass : float or array_like
         Rendered mass (kg; kg m^2 on the cone), >= 0; a scalar 0 = off.
     velocity_bandwidth_hz : None or float or array_like
-        Velocity-loop bandwidth (Hz, > 0), None = ideal.
+        Velocity-loop bandwidth (Hz, >= 1e-6), None = ideal.
 
     Returns
     -------
@@ -103,8 +105,8 @@ def controller_dynamics(force_filter_hz=None, virtual_mass=0.0,
     unit_m = "kg" if task == "path" else "kg m^2"
     ff = None
     if force_filter_hz is not None:
-        ff = check_range(force_filter_hz, "force_filter_hz", 0.0, None,
-                         lo_open=True, hi_open=True, unit="Hz")
+        ff = check_range(force_filter_hz, "force_filter_hz", MIN_LAG_HZ, None,
+                         lo_open=False, hi_open=True, unit="Hz")
     vm = check_range(virtual_mass if virtual_mass is not None else 0.0,
                      "virtual_mass", 0.0, None, lo_open=False, hi_open=True,
                      unit=unit_m)
@@ -112,8 +114,8 @@ def controller_dynamics(force_filter_hz=None, virtual_mass=0.0,
         vm = None
     vb = None
     if velocity_bandwidth_hz is not None:
-        vb = check_range(velocity_bandwidth_hz, "velocity_bandwidth_hz", 0.0,
-                         None, lo_open=True, hi_open=True, unit="Hz")
+        vb = check_range(velocity_bandwidth_hz, "velocity_bandwidth_hz", MIN_LAG_HZ,
+                         None, lo_open=False, hi_open=True, unit="Hz")
     return ControllerDynamics(ff, vm, vb)
 
 

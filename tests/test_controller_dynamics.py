@@ -163,6 +163,10 @@ def test_loop_stays_affine_rank_one():
     (dict(force_filter_hz=-1.0), "force_filter_hz"),
     (dict(virtual_mass=-0.1), "virtual_mass"),
     (dict(velocity_bandwidth_hz=math.inf), "velocity_bandwidth_hz"),
+    # found by the session's CLI fuzzing: a subnormal per-tick gain stopped the
+    # eigenvalue solver ("Eigenvalues did not converge", naming nothing)
+    (dict(force_filter_hz=1e-300), r"force_filter_hz=1e-300 is outside \[1e-06, inf\)"),
+    (dict(velocity_bandwidth_hz=1e-9), r"velocity_bandwidth_hz=1e-09 is outside \[1e-06"),
 ])
 def test_bad_values_name_the_keyword(kw, msg):
     with pytest.raises(ValueError, match=msg):
