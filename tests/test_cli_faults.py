@@ -97,8 +97,15 @@ def _start_gain_map(out):
     p = subprocess.Popen([PY, _script("gain_map"), "--task", "path", "--out", str(out),
                           "--workers", "2"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, env=ENV, cwd=ROOT)
+    def computing():
+        # the map workers run once the output set's staging folder exists
+        # (before it, a pool may still be filling the derivation cache)
+        names = _listing(out) or []
+        return (any(n.startswith(".gain_map.staging-") for n in names)
+                and len(_children(p.pid)) >= 2)
+
     try:
-        _wait_for(lambda: len(_children(p.pid)) >= 2, 120, "two workers")
+        _wait_for(computing, 120, "two map workers")
     except BaseException:
         p.kill()
         p.wait()
