@@ -102,6 +102,7 @@ def test_margins_unstable_first_line_stderr_and_require_stable(capsys):
     assert "Exit status" in mod.__doc__ and "--require-stable" in mod.__doc__
 
 
+@pytest.mark.slow
 def test_margins_control_flags_subprocess():
     # the z = -1 crossing python-control 0.10.2 misses: its gm is flagged
     g = 0.5 / (T * 5.0 * 0.2 * _kappa(0))
@@ -117,6 +118,7 @@ def test_margins_control_flags_subprocess():
     assert out["control"]["pm"]["agrees"] is True
 
 
+@pytest.mark.slow
 def test_root_locus_png_subprocess(tmp_path):
     png = tmp_path / "sub" / "rl.png"
     r = _run("root_locus.py", "--task", "rcm", "--user", "perfect", "--n", "50",

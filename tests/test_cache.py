@@ -49,6 +49,7 @@ def _reload(task="path", user="perfect"):
     return cache.numeric_derivation(task, user)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task,user", PAIRS)
 def test_cached_functions_are_bitwise_the_uncached_derivation(fresh, task, user):
     first = cache.numeric_derivation(task, user)
@@ -72,6 +73,7 @@ def test_cached_functions_are_bitwise_the_uncached_derivation(fresh, task, user)
     assert stored["payload"]["coefficients"] == inspect.getsource(coeff)
 
 
+@pytest.mark.slow
 def test_entry_key_names_structure_and_versions(fresh):
     cache.numeric_derivation("rcm", "human")
     key = json.loads(_entry(fresh, "rcm", "human").read_text())["key"]
@@ -234,6 +236,7 @@ print(json.dumps(sorted(map(str, seen))))
 """
 
 
+@pytest.mark.slow
 def test_concurrent_writers_and_readers_never_see_a_partial_entry(tmp_path):
     # two processes rewrite one entry (two valid contents, 200 kB each)
     # while two others read it: a reader gets a whole entry or none

@@ -117,6 +117,7 @@ def _start_gain_map(out):
 
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "terminated"),
                                              (signal.SIGINT, 130, "interrupted")])
+@pytest.mark.slow
 def test_gain_map_signal_takes_the_workers_down_and_writes_nothing(tmp_path, sig, code,
                                                                    word):
     out = tmp_path / "out"
@@ -133,6 +134,7 @@ def test_gain_map_signal_takes_the_workers_down_and_writes_nothing(tmp_path, sig
     assert _listing(out) is None, _listing(out)  # the folder it created is gone again
 
 
+@pytest.mark.slow
 def test_gain_map_sigkill_workers_die_with_the_parent_and_a_rerun_cleans_up(tmp_path):
     out = tmp_path / "out"
     p, kids = _start_gain_map(out)
@@ -153,6 +155,7 @@ def test_gain_map_sigkill_workers_die_with_the_parent_and_a_rerun_cleans_up(tmp_
                              "gain_map_rcm_perfect_boundary.json"]
 
 
+@pytest.mark.slow
 def test_two_gain_map_runs_into_one_out_do_not_mix(tmp_path):
     out = tmp_path / "out"
     runs = []
@@ -194,6 +197,7 @@ LONG = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(LONG))
 def test_ctrl_c_prints_one_line_and_exits_130(tmp_path, name):
     argv = [PY, _script(name)] + LONG[name]

@@ -29,6 +29,7 @@ ELEMENTS = (dict(force_filter_hz=5.0), dict(virtual_mass=2.0),
 # --------------------------------------------------------------------------
 # sympy derivation
 # --------------------------------------------------------------------------
+@pytest.mark.slow
 def test_lag_discretisation_is_the_hand_solution():
     from symbolic.derive_controller import controller_dynamics, first_order_zoh
 
@@ -283,6 +284,7 @@ def test_gain_map_controller_axis():
     assert not m.paper_point_in_map  # the paper has no filter (infinite f_c)
 
 
+@pytest.mark.slow
 def test_cli_options(tmp_path):
     import json
     import subprocess
@@ -309,6 +311,7 @@ def test_cli_options(tmp_path):
     assert bad.returncode == 2 and "velocity_bandwidth_hz=0" in bad.stderr
 
 
+@pytest.mark.slow
 def test_numeric_gains_are_the_sympy_derivation():
     """symbolic.controller's numpy gains against the lambdified sympy
     derivation at random values (the link between the two)."""

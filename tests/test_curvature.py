@@ -126,6 +126,7 @@ def test_bad_input():
         tick_ages(1, 0, 1)
 
 
+@pytest.mark.slow
 def test_operator_prediction_against_the_full_simulator_record():
     """The canonical operator on the sine: paper_figs/validation_extras.csv
     records +4.0e-4 in ln g at the paper's design (resolution 2e-3); the

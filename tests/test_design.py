@@ -52,6 +52,7 @@ CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("req, frange, Ta2, rho, binding", CASES)
 def test_recommend_closed_forms(req, frange, Ta2, rho, binding):
     d = recommend_kd("path", "perfect", force_range=frange, n_forces=5,
@@ -85,6 +86,7 @@ def test_recommend_single_force_is_deadbeat():
     assert d.gain_margin == pytest.approx(2.0, rel=1e-7)
 
 
+@pytest.mark.slow
 def test_gain_margin_scales_inversely_with_force():
     # L_F = (F / F_max) L_{F_max}: GM(F) F is the same at every grid force
     d = recommend_kd("path", "perfect", force_range=(1.0, 4.0), n_forces=4)
@@ -212,6 +214,7 @@ def _frame_loop(k_d, F):
     return Ta, L, dt
 
 
+@pytest.mark.slow
 def test_path_perfect_default_is_the_recommended_stable_design():
     """Regression (issue 10): the autonomous path defaulted to the paper's
     cone gain 0.5, unstable there (spectral radius 1.97)."""

@@ -132,6 +132,7 @@ def _compare(task, user, x, y, **fixed):
     return fast
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task", ["path", "rcm"])
 @pytest.mark.parametrize("user", ["perfect", "human"])
 def test_fast_map_equals_eigvals_on_random_designs(task, user):

@@ -35,6 +35,7 @@ def line_boundary():
     return stable_kd_intervals("path", "perfect", **kw).intervals[0][1]
 
 
+@pytest.mark.slow
 def test_user_module_fixture_through_the_cli(line_boundary):
     out = _run("--task", "tests.test_fixtures:Parabola", "--fixture-param", "a=3",
                "--simulate", "0.05", "--duration", "0.5", "--json")
@@ -46,6 +47,7 @@ def test_user_module_fixture_through_the_cli(line_boundary):
     assert not sim["diverged"] and abs(sim["error_end"][0]) < 0.5 * abs(sim["error_start"][0])
 
 
+@pytest.mark.slow
 def test_builtin_with_params_and_bad_names(line_boundary):
     out = _run("--task", "circle", "--fixture-param", "radius=0.02")
     assert out.returncode == 0, out.stderr

@@ -38,6 +38,7 @@ def _ref(task, user):
 
 @pytest.mark.parametrize("fixture, task", [(SinePath(), "path"), (Line(), "path"),
                                            (Cone(), "rcm")])
+@pytest.mark.slow
 @pytest.mark.parametrize("user", ["perfect", "human"])
 def test_paper_tasks_static_coefficients(fixture, task, user):
     gen, _ = decoupled_coefficients(fixture, user)
@@ -48,6 +49,7 @@ def test_paper_tasks_static_coefficients(fixture, task, user):
         assert got == pytest.approx(want, rel=1e-12, abs=1e-300)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("user", ["perfect", "human"])
 def test_cone_rotation_factor_is_kappa(user):
     ref = derive.numeric_rotation_factor("rcm", user)
@@ -92,6 +94,7 @@ def test_decoupled_copies_of_the_line(fixture):
         assert np.allclose(bh, rbh * eye, rtol=1e-12, atol=1e-15 * abs(rbh))
 
 
+@pytest.mark.slow
 def test_helix_tube_frame_coupling_against_finite_differences():
     s = sp.Symbol("s")
     tube = Tube([0.02 * sp.cos(s), 0.02 * sp.sin(s), 0.01 * s], s, (0.0, 6.0))
@@ -159,6 +162,7 @@ def test_plants_through_the_generic_path(fixture, task, user, timing):
         assert got.state_names == ref.state_names and got.dt == ref.dt
 
 
+@pytest.mark.slow
 def test_coupled_fixture_is_refused():
     from symbolic.fixture_plants import fixture_plant_arrays
 

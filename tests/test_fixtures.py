@@ -117,6 +117,7 @@ def test_sine_path_generic_newton_matches_paper_search():
         assert np.allclose(st.push[:2], [ref.tx, ref.ty], atol=1e-15)
 
 
+@pytest.mark.slow
 def test_spline_through_circle_waypoints():
     ang = np.linspace(0.0, math.pi, 41)
     pts = 0.02 * np.stack([np.cos(ang), np.sin(ang)], axis=1)

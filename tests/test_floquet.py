@@ -138,6 +138,7 @@ def test_sine_floquet_against_full_simulator():
                                                    c.simulated_boundary)
 
 
+@pytest.mark.slow
 def test_stable_kd_cli_reference_sine():
     import json
     import os

@@ -802,6 +802,7 @@ def test_gain_map_script_bad_options_exit_2(argv, option, capsys, tmp_path):
     assert os.listdir(tmp_path) == []  # nothing written
 
 
+@pytest.mark.slow
 def test_gain_map_script_runs_from_the_command_line(tmp_path):
     import subprocess
     import sys
@@ -815,6 +816,7 @@ def test_gain_map_script_runs_from_the_command_line(tmp_path):
     assert json.loads(res.stdout)["x_name"] == "force"
 
 
+@pytest.mark.slow
 def test_gain_map_script_workers_give_the_same_maps(tmp_path, capsys):
     # Several maps run on a process pool by default; one worker runs them in
     # this process.  The files and the boundary must not depend on it.

@@ -279,6 +279,7 @@ def test_concurrent_sets_into_one_folder_never_mix(tmp_path):
     assert sorted(os.listdir(folder)) == ["a.txt", "b.txt", "c.txt", "race.manifest.json"]
 
 
+@pytest.mark.slow
 def test_a_commit_waits_for_the_folder_lock(tmp_path):
     import fcntl
 

@@ -481,6 +481,7 @@ def test_certified_kd_closed_form_scalar_loop(formulation):
     ("rcm", {"force": (0.1, 0.4)}),
     ("path", {"force": (1.0, 4.0)}),
 ])
+@pytest.mark.slow
 @pytest.mark.parametrize("variation", ["tick", "frame"])
 def test_certified_bound_never_exceeds_frozen_bound(task, box, variation):
     import symbolic

@@ -199,6 +199,7 @@ def test_zero_gain_and_bad_input():
         nyquist_frequency_gain_margin(control.tf([1.0], [1.0, 1.0]))
 
 
+@pytest.mark.slow
 def test_delay_margin_of_a_long_delay_loop_returns_without_huge_eigvals():
     # Regression: the cone at k_d = 0.08 tolerates ~5400 extra servo ticks;
     # the whole-sample search used to build and eig dense matrices of that
@@ -317,6 +318,7 @@ def test_margins_rejects_non_numbers(value, what):
     assert msg.startswith("k_d=") and "[0, 1)" in msg and what in msg
 
 
+@pytest.mark.slow
 def test_margins_numbers_accepted_and_other_keywords_checked():
     with pytest.raises(TypeError, match="force='2'"):
         margins("path", "human", force="2")

@@ -221,6 +221,7 @@ def test_just_past_kd_max_a_passive_operator_destabilises():
 
 
 # ------------------------------------------------------------ CLI
+@pytest.mark.slow
 def test_cli_json_and_errors():
     env = dict(os.environ, PYTHONPATH=ROOT)
     out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "passivity.py"),

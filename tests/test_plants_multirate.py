@@ -316,6 +316,7 @@ SMALL = [(0, 1, 0, 0), (2, 1, 1, 3), (1, 3, 1, 0), (2, 2, 1, 1),
          (0, 2, 2, 1), (3, 2, 1, 4)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task,user", TASK_USERS)
 @pytest.mark.parametrize("d,N,L,dh", SMALL)
 @pytest.mark.parametrize("kind", ["closed", "loop"])

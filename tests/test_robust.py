@@ -206,6 +206,7 @@ def test_simulator_box_operators_never_destabilise_a_certified_design():
     assert decay((w["arm_mass"], w["arm_damping"], w["arm_stiffness"]), hi + 0.03) > 1e-2
 
 
+@pytest.mark.slow
 def test_box_margins_are_the_worst_vertex_margins():
     # reference: the point margins (analysis.margins, eigenvalue-checked) at
     # the four vertices; the worst case of this box is at a vertex for the

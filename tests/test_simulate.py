@@ -94,6 +94,7 @@ def test_stability_boundary_closed_form(factor, grows):
         assert growth < 10 * expected ** 0.75 + 1e-12
 
 
+@pytest.mark.slow
 def test_open_loop_rcm_drifts_outwards_and_twist_hold_does_not():
     # joint rates held over a tick (forward Euler in joint space) spiral out
     r = simulate("rcm", "perfect", k_d=0.0, revolutions=2, record_stride=30,

@@ -104,6 +104,7 @@ def serial_path():
                              k_d=0.3)
 
 
+@pytest.mark.slow
 def test_monte_carlo_identical_on_process_pool(serial_path):
     with ProcessPoolExecutor(2) as ex:
         pooled = monte_carlo_human("path", 120, seed=11, executor=ex, chunk=17, k_d=0.3)
@@ -113,6 +114,7 @@ def test_monte_carlo_identical_on_process_pool(serial_path):
     np.testing.assert_array_equal(pooled.stable, serial_path.stable)
 
 
+@pytest.mark.slow
 def test_monte_carlo_on_dask_local_cluster(serial_path):
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(n_workers=1, processes=False, threads_per_worker=1,
@@ -198,6 +200,7 @@ def test_simulate_sweep_broadcasts_to_a_grid():
         simulate_sweep("rcm", "perfect", k_d=np.ones(2) * 0.5, force=np.ones(3) * 0.2)
 
 
+@pytest.mark.slow
 def test_monte_carlo_simulation_metrics_reproducible_on_pool():
     opts = dict(duration=2.0, initial_error=1e-5, canonical=True)
     a = monte_carlo_human("path", 20, seed=5, k_d=0.3, executor=SerialExecutor(),
@@ -240,6 +243,7 @@ def test_stable_fraction_interval_is_wilson(k, n, lo, hi):
     assert _wilson(0, 0) == (0.0, 1.0)
 
 
+@pytest.mark.slow
 def test_monte_carlo_progress_bar_on_stderr_does_not_change_the_result(capsys):
     """Issue 10 (silent long runs): progress=True draws a tqdm bar over the
     batches on stderr; the numbers equal those of a run without it."""

@@ -94,6 +94,7 @@ def test_path_has_no_rotating_frame(user):
     assert np.all(km == 1.0) and km.shape == (10,) and float(kh) == 1.0
 
 
+@pytest.mark.slow
 def test_telescoping_frame_sum():
     """The per-frame gain sum_i kappa(A0 + i), i < N, telescopes to
     (sin((A0 + N) alpha) - sin(A0 alpha)) / alpha = N cos((A0 + N/2) alpha)

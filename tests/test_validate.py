@@ -48,6 +48,7 @@ def coarse():
 # --------------------------------------------------------------------------
 # the agreement (issue 5: <= 2 % on a coarse grid)
 # --------------------------------------------------------------------------
+@pytest.mark.slow
 def test_coarse_grid_agreement_within_two_percent(coarse):
     assert len(coarse.cases) == 10 and not coarse.excluded
     assert {(c.case.task, c.case.user) for c in coarse.cases} == {
@@ -62,6 +63,7 @@ def test_coarse_grid_agreement_within_two_percent(coarse):
     assert min(c.linear_boundary for c in coarse.cases if c.case.task == "rcm") < 0.75
 
 
+@pytest.mark.slow
 def test_simulated_growth_rates_match_linear_rates(coarse):
     # independent check of the criterion's slope: ln(rho)/dt of the linear
     # model at the bracket ends (same gains).  Only where the cone's error
@@ -140,6 +142,7 @@ def test_criterion_bad_arguments(kw, name):
 # --------------------------------------------------------------------------
 # a known limit of the linear model: the validation detects it
 # --------------------------------------------------------------------------
+@pytest.mark.slow
 def test_rotating_error_frame_of_the_cone():
     # Two cone designs with the same c F s (the same loop gain per unit g)
     # and speeds c F of 10 and 1 rad/s, 3 ticks of servo delay.  A 1-D
@@ -215,6 +218,7 @@ def test_validate_bad_arguments(kw, name):
         validate_boundaries((), **kw)
 
 
+@pytest.mark.slow
 def test_csv_round_trip(coarse, tmp_path):
     path = write_validation_csv(coarse, tmp_path / "v.csv")
     with open(path, newline="") as fh:

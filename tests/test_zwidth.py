@@ -29,6 +29,7 @@ def test_model_arm_as_operator_on_the_port(task, servo_ticks):
     assert got == pytest.approx(rho, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_z_width_passive_port_keeps_every_servo_rate_arm_stable():
     """Path, d = 0, k_d = 0.1: the hand port is positive real, so every
     backward-Euler arm (positive real) is stable, while the model's arm
