@@ -162,6 +162,8 @@ def _check_replaceable(path, option):
         raise OutputPathError(f"{option}: {path!r} exists and is {_kind(st)}; only "
                               f"regular files are replaced")
     if not os.access(path, os.W_OK, follow_symlinks=False):
+        if not os.path.lexists(path):
+            return  # replaced or removed meanwhile by a concurrent run's commit
         raise OutputPathError(f"{option}: {path!r} is not writable by this user")
 
 
