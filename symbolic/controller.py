@@ -154,29 +154,16 @@ def extra_state_names(cd, st, human, rotating):
     return names
 
 
-def assemble_dynamic(st, T, be, bm, bh, Kh, s, human, kind, km, kh, arm, cd,
-                     c, c_tau, alpha):
-    r"""Matrices of the tick model with the controller elements.
+def tick_dynamic(st, T, be, bm, bh, Kh, human, km, kh, arm, cd, c, c_tau,
+                 alpha, *, integrator=True):
+    """The per-tick matrices of :func:`assemble_dynamic` before the lifting.
 
-    Parameters as :func:`symbolic.plants._assemble`, plus ``cd``
-    (:class:`ControllerDynamics`), ``c`` and ``c_tau`` (arrays of the
-    broadcast shape) and ``alpha`` (the per-tick turn ``c F T`` of the cone,
-    array, or None for the path).
-
-    Per tick (state at tick ``k`` before the update; ``x`` the input):
-
-    .. math::
-
-        f_h &= -K_h e[k-d_h] - (c_0 e[k] + c_1 e[k-1] + c_2 e[k-2]),\\
-        y[k] &= y[k-1] + \beta_f (f_h - y[k-1]),\\
-        v^* &= \beta_e e + \kappa_m(i) \beta_m x + \kappa_h \beta_h y[k],\\
-        \mu[k] &= \mu[k-1] + \beta_m' (v^* - \mu[k-1]),\\
-        w[k] &= w[k-1] + \alpha_v (\mu[k-d] - w[k-1]),\qquad
-        e[k+1] = e[k] + T w[k],
-
-    each element replaced by the identity when off.  With the velocity loop
-    on the cone the terms carry phases instead of ``kappa`` (module
-    docstring).  Returns ``(A, B, C, D, names)``.
+    Returns ``(M, bvec, extra)``: ``M`` (``shape + (nt, nt)``), ``bvec``
+    (``shape + (N, nt)``, the input vector of tick ``i`` of a frame) and the
+    names of the element states (after the tick states).
+    ``integrator=False`` leaves out the 1 of ``e[k+1] = e[k] + ...`` at
+    ``M[..., 0, 0]``: ``M`` is then linear in ``(be, bh)`` and ``bvec`` in
+    ``bm`` (the m x m assembly of :mod:`symbolic.fixture_mimo`).
     """
     shape = bm.shape
     d, N = st.servo_delay_ticks, st.sensor_ticks
@@ -292,13 +279,47 @@ def assemble_dynamic(st, T, be, bm, bh, Kh, s, human, kind, km, kh, arm, cd,
         else:
             rate_s, rate_x = u_s, u_x
     M[..., 0, :] = T * rate_s
-    M[..., 0, 0] += 1.0
+    if integrator:
+        M[..., 0, 0] += 1.0
     bvec[..., 0] = T * rate_x
     m = st.error_line
     if m:
         M[..., d + 1, 0] = 1.0
         for i in range(2, m + 1):
             M[..., d + i, d + i - 1] = 1.0
+    return M, bvec, extra
+
+
+def assemble_dynamic(st, T, be, bm, bh, Kh, s, human, kind, km, kh, arm, cd,
+                     c, c_tau, alpha):
+    r"""Matrices of the tick model with the controller elements.
+
+    Parameters as :func:`symbolic.plants._assemble`, plus ``cd``
+    (:class:`ControllerDynamics`), ``c`` and ``c_tau`` (arrays of the
+    broadcast shape) and ``alpha`` (the per-tick turn ``c F T`` of the cone,
+    array, or None for the path).
+
+    Per tick (state at tick ``k`` before the update; ``x`` the input):
+
+    .. math::
+
+        f_h &= -K_h e[k-d_h] - (c_0 e[k] + c_1 e[k-1] + c_2 e[k-2]),\\
+        y[k] &= y[k-1] + \beta_f (f_h - y[k-1]),\\
+        v^* &= \beta_e e + \kappa_m(i) \beta_m x + \kappa_h \beta_h y[k],\\
+        \mu[k] &= \mu[k-1] + \beta_m' (v^* - \mu[k-1]),\\
+        w[k] &= w[k-1] + \alpha_v (\mu[k-d] - w[k-1]),\qquad
+        e[k+1] = e[k] + T w[k],
+
+    each element replaced by the identity when off.  With the velocity loop
+    on the cone the terms carry phases instead of ``kappa`` (module
+    docstring).  Returns ``(A, B, C, D, names)``.
+    """
+    shape = bm.shape
+    d, N = st.servo_delay_ticks, st.sensor_ticks
+    nt0 = st.n_tick
+    M, bvec, extra = tick_dynamic(st, T, be, bm, bh, Kh, human, km, kh, arm, cd,
+                                  c, c_tau, alpha)
+    nt = nt0 + len(extra)
     # lifting over the frame: Gam = sum_i M^(N-1-i) b_i
     bvec = np.moveaxis(bvec, -2, 0)  # (N, ..., nt)
     Phi = M if N == 1 else np.linalg.matrix_power(M, N)

@@ -47,6 +47,8 @@ __all__ = [
     "fixture_linearise",
     "fixture_rotation_factor",
     "decoupled_coefficients",
+    "fixture_tick_matrices",
+    "local_sigma_rate",
 ]
 
 _tau = sp.Symbol("tau", nonnegative=True)
@@ -82,7 +84,7 @@ def _subs_pose(expr, fx, pose):
     return sp.Matrix(expr).xreplace(rep)
 
 
-def fixture_rate(fixture, user, *, moving=False):
+def fixture_rate(fixture, user, *, moving=False, sigma_rate=None):
     """The nonlinear error rate of ``fixture`` (module docstring).
 
     Parameters
@@ -92,6 +94,10 @@ def fixture_rate(fixture, user, *, moving=False):
     moving : bool
         About the moving reference (``tau``, ages ``A_m``, ``A_h``) or with
         sample, command and tool at one place (static).
+    sigma_rate : float, optional
+        ``d sigma / dt`` per unit speed ``c F`` for ``moving`` (default the
+        fixture's :attr:`sigma_rate`; :func:`fixture_tick_matrices` gives a
+        curve's local ``1 / |r'(sigma0)|``).
 
     Returns
     -------
@@ -107,7 +113,8 @@ def fixture_rate(fixture, user, *, moving=False):
     ev = sp.Matrix(sp.symbols(f"e0:{m}", real=True))
     emv = sp.Matrix(sp.symbols(f"e_m0:{m}", real=True))
     fhv = sp.Matrix(sp.symbols(f"f_h0:{m}", real=True)) if user == "human" else sp.zeros(m, 1)
-    rate_sigma = fixture.sigma_rate if moving else None
+    rate_sigma = (fixture.sigma_rate if sigma_rate is None else sigma_rate) \
+        if moving else None
     if moving and rate_sigma is None:
         raise ValueError(f"fixture {fixture.name!r}: its reference is not a uniform "
                          "motion (sigma_rate is None); only the static linearisation "
@@ -298,3 +305,115 @@ def fixture_rotation_factor(fixture, user, term="m"):
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(live, tot / np.where(live, b0v, 1.0), 1.0)
     return kappa
+
+
+def local_sigma_rate(fixture):
+    """``1 / |r'(sigma0)|``: the parameter rate per unit speed of a curve at
+    its ``sigma0`` (exact for a curve of constant ``|r'|``, a helix), or the
+    fixture's own :attr:`sigma_rate` when it has one; None for a fixture
+    without a one-parameter reference."""
+    if fixture.sigma_rate is not None:
+        return fixture.sigma_rate
+    if fixture.reference is None or len(fixture.params) != 1:
+        return None
+    r_s = sp.Matrix(fixture.reference).diff(fixture.params[0])
+    speed = sp.sqrt((r_s.T * r_s)[0, 0]).xreplace({fixture.params[0]: fixture.sigma0})
+    return sp.Float(1) / sp.Float(float(speed))
+
+
+def fixture_tick_matrices(fixture, user, *, sigma_rate=None):
+    r"""The ``m x m`` per-tick matrices of a moving reference.
+
+    The mean over the application tick of the rate's derivatives along the
+    reference moving at the nominal speed (:func:`fixture_rate` with
+    ``moving=True``):
+
+    .. math::
+
+        \bar B_m(A) = \frac1T \int_0^T \frac{\partial \dot e}{\partial e_m}
+        (\tau; A_m = A)\, d\tau, \qquad
+        \bar B_h(A) = \frac1T \int_0^T \frac{\partial \dot e}{\partial f_h}
+        (\tau; A_h = A)\, d\tau,
+
+    and ``bar B_e`` the mean of ``d edot / d e`` over the tick (ages 0), by
+    24-node Gauss-Legendre quadrature: the frame transport between the
+    sample (``A`` ticks old) and the application that :func:`fixture_rotation_factor`
+    gives as the scalar ``kappa(A)`` for ``m = 1`` (``bar B_m(A) = kappa(A)
+    B_m`` there).  In the frame of a curve that turns about its tangent at the
+    rate ``w`` (a helix tube) ``bar B_m(A)`` is ``B_m`` turned by about
+    ``w T (A + 1/2)``: the sample's correction is applied in the frame it
+    was measured in.
+
+    Parameters
+    ----------
+    fixture : models.fixtures.Fixture
+    user : {"perfect", "human"}
+    sigma_rate : float, optional
+        Default :func:`local_sigma_rate`.
+
+    Returns
+    -------
+    callable or None
+        ``f(c, c_tau, k_d, force, error_scale, human_gain, T, age, term)``
+        with ``term`` one of ``"e"``, ``"m"``, ``"h"``, returning
+        ``(..., m, m)`` arrays (``age`` broadcast with the parameters);
+        None without a moving reference or when the derivatives do not
+        depend on the time into the tick or the age (checked at 4 random
+        points to 1e-13 relative: a reference at rest or straight).
+    """
+    rate_s = local_sigma_rate(fixture) if sigma_rate is None else sigma_rate
+    if rate_s is None:
+        return None
+    rate, var = fixture_rate(fixture, user, moving=True, sigma_rate=rate_s)
+    zero = {x: 0 for x in var["e"] + var["e_m"] + var["f_h"]}
+    m = fixture.m
+    rate = rate.xreplace({_sigma: fixture.sigma0})
+    funs = {}
+    for term, vs, age, other in (("e", var["e"], None, None),
+                                 ("m", var["e_m"], var["A_m"], var["A_h"]),
+                                 ("h", var["f_h"], var["A_h"], var["A_m"])):
+        if not vs:
+            continue
+        J = rate.jacobian(sp.Matrix(vs)).xreplace(zero)
+        if age is None:
+            J = J.xreplace({var["A_m"]: 0, var["A_h"]: 0})
+            agesym = sp.Symbol("unused_age")
+        else:
+            J = J.xreplace({other: 0})
+            agesym = age
+        funs[term] = [[sp.lambdify(_ARGS + (T, _tau, agesym), J[i, j], "numpy")
+                       for j in range(m)] for i in range(m)]
+
+    # identically static?  (a reference at rest or straight: the derivatives
+    # do not depend on tau or the age; a moving frame turns by c F
+    # sigma_rate T per tick, O(1e-3) changes, far above rounding)
+    rng = np.random.default_rng(0)
+    static = True
+    for _ in range(4):
+        q = (rng.uniform(0.01, 1), rng.uniform(0, 0.9), rng.uniform(0.05, 0.9),
+             rng.uniform(0.1, 3), rng.uniform(1, 100), rng.uniform(0.1, 5),
+             rng.uniform(1e-3, 1e-2))
+        tq, aq = rng.uniform(1e-3, 1e-2), rng.uniform(1, 20)
+        for F in funs.values():
+            for row in F:
+                for f in row:
+                    v1, v0 = float(f(*q, tq, aq)), float(f(*q, 0.0, 0.0))
+                    if abs(v1 - v0) > 1e-13 * max(abs(v0), abs(v1), 1e-300):
+                        static = False
+    if static:
+        return None
+
+    def tick_matrix(c_, ct, kd, F_, s_, Kh, T_, A, term):
+        if term not in funs:
+            raise ValueError(f"term={term!r} is not one of {tuple(funs)}")
+        args = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in
+                                     (c_, ct, kd, F_, s_, Kh, T_, A)))
+        out = np.zeros(args[0].shape + (m, m))
+        for xg, wg in zip(_GL_NODES, _GL_WEIGHTS):
+            tt = 0.5 * args[6] * (xg + 1.0)
+            for i in range(m):
+                for j in range(m):
+                    out[..., i, j] += 0.5 * wg * np.asarray(
+                        funs[term][i][j](*args[:7], tt, args[7]), dtype=float)
+        return out
+    return tick_matrix

@@ -16,7 +16,11 @@ Scope (stated, not hidden):
 * a curved reference whose motion is not uniform (the sine path, a general
   curve) is linearised at its start with the frozen (straight) model, as
   today's ``"path"``; the time-varying analysis is not here;
-* no controller dynamics (force filter, virtual mass, velocity loop).
+* the controller elements (force filter, virtual mass, velocity loop) of
+  :mod:`symbolic.controller`; the velocity loop not with rotation factors.
+
+The coupled (``m x m``) loop of any fixture is
+:func:`symbolic.fixture_mimo.fixture_mimo_arrays`.
 """
 
 from __future__ import annotations
@@ -56,7 +60,8 @@ def fixture_plant_arrays(fixture, user, *, kind="closed", c, c_tau, k_d, force,
                          servo_period, servo_delay=0.0, sensor_period=None,
                          sensor_latency=0.0, human_gain=0.0, human_delay=0.0,
                          error_scale=1.0, arm_mass=0.0, arm_damping=0.0,
-                         arm_stiffness=0.0, lever_arm=0.1):
+                         arm_stiffness=0.0, lever_arm=0.1, force_filter_hz=None,
+                         virtual_mass=0.0, velocity_bandwidth_hz=None):
     """:func:`symbolic.plants.plant_arrays` for a fixture (module docstring).
 
     Parameters
@@ -68,6 +73,9 @@ def fixture_plant_arrays(fixture, user, *, kind="closed", c, c_tau, k_d, force,
     human_gain, human_delay, error_scale, arm_mass, arm_damping, arm_stiffness, lever_arm
         As :func:`symbolic.plants.plant_arrays` (units of the fixture's
         family: m and N, or rad and N m).
+    force_filter_hz, virtual_mass, velocity_bandwidth_hz
+        As :func:`symbolic.plants.plant_arrays` (``velocity_bandwidth_hz``
+        is refused for a fixture with rotation factors).
 
     Returns
     -------
@@ -78,7 +86,8 @@ def fixture_plant_arrays(fixture, user, *, kind="closed", c, c_tau, k_d, force,
     ------
     ValueError
         As :func:`symbolic.plants.plant_arrays`, and for a fixture whose
-        error components are coupled.
+        error components are coupled (its loop is
+        :func:`symbolic.fixture_mimo.fixture_mimo_arrays`).
     """
     if kind not in _plants._KINDS:
         raise ValueError(f"kind={kind!r} is not one of {_plants._KINDS}")
@@ -88,7 +97,15 @@ def fixture_plant_arrays(fixture, user, *, kind="closed", c, c_tau, k_d, force,
     p, shape, st, T, dt = _plants._validate(
         fam, user, c, c_tau, k_d, force, human_gain, error_scale, servo_period,
         servo_delay, sensor_period, sensor_latency, human_delay, arm=arm is not None)
-    coeff, rot_m, rot_h = _derived(fixture, user)
+    from .controller import assemble_dynamic, controller_dynamics
+
+    cd = controller_dynamics(force_filter_hz, virtual_mass, velocity_bandwidth_hz,
+                             task=fam)
+    try:
+        coeff, rot_m, rot_h = _derived(fixture, user)
+    except ValueError as exc:
+        raise ValueError(f"{exc}: its m x m loop is "
+                         "symbolic.fixture_mimo.fixture_mimo_arrays") from None
     args = (p["c"], p["c_tau"], p["k_d"], p["force"], p["error_scale"], p["human_gain"])
     be, bm, bh = (np.broadcast_to(np.asarray(b, dtype=float), shape) for b in coeff(*args))
     km = kh = None
@@ -103,9 +120,20 @@ def fixture_plant_arrays(fixture, user, *, kind="closed", c, c_tau, k_d, force,
             kh = np.ones(shape)
     Kh = np.broadcast_to(p["human_gain"], shape)
     s = np.broadcast_to(p["error_scale"], shape)
+    names = st.state_names()
     with np.errstate(over="ignore", invalid="ignore"):
-        A, B, C, D = _plants._assemble(st, T, be, bm, bh, Kh, s, user == "human", kind,
-                                       km, kh, arm)
+        if not cd.active:
+            A, B, C, D = _plants._assemble(st, T, be, bm, bh, Kh, s, user == "human",
+                                           kind, km, kh, arm)
+        else:
+            if km is not None:
+                from .fixture_mimo import _refuse_turning_velocity_loop
+
+                _refuse_turning_velocity_loop(fixture, cd)
+            A, B, C, D, names = assemble_dynamic(
+                st, T, be, bm, bh, Kh, s, user == "human", kind, km, kh, arm, cd,
+                np.broadcast_to(p["c"], shape), np.broadcast_to(p["c_tau"], shape),
+                None)
     _plants._check_magnitude(fam, user, (A, B, C), p, dict(
         arm_mass=arm_mass, arm_damping=arm_damping, arm_stiffness=arm_stiffness))
-    return _plants.PlantArrays(A, B, C, D, dt, st.state_names(), st.as_dict(), kind)
+    return _plants.PlantArrays(A, B, C, D, dt, names, st.as_dict(), kind)

@@ -273,20 +273,19 @@ def _coefficients(task, user, p, shape):
 # --------------------------------------------------------------------------
 # assembly
 # --------------------------------------------------------------------------
-def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None,
-              arm=None):
-    """Shift-register matrices (numpy) for coefficient arrays of one shape.
+def _tick_model(st, T, be, bm, bh, Kh, human, kh=None, arm=None, *,
+                integrator=True):
+    """The per-tick matrices ``(M, b)`` of :func:`_assemble` before the
+    frame lifting: ``z[k+1] = M z[k] + b x`` over the tick states.
 
-    ``km`` (``shape + (N,)``) and ``kh`` (``shape``) are the per-tick
-    rotation factors of the fixture and human terms, or None (all 1).
-    ``arm``: the ``(c0, c1, c2)`` of :func:`_arm_terms` (the arm's force,
-    like the human's, enters through ``beta_h`` with the factor ``kh``:
-    it acts along the current error direction, ``d`` ticks before it is
-    applied), or None.
+    ``integrator=False`` leaves out the 1 of ``e[k+1] = e[k] + ...`` at
+    ``M[..., 0, 0]``, so that ``M`` is linear in ``(be, bh)`` and ``b`` in
+    ``bm`` (the m x m assembly of :mod:`symbolic.fixture_mimo` builds its
+    Kronecker blocks from these parts).
     """
     shape = bm.shape
-    d, N = st.servo_delay_ticks, st.sensor_ticks
-    nt, n = st.n_tick, st.n_states
+    d = st.servo_delay_ticks
+    nt = st.n_tick
     # velocity command row: v = be e + kappa_i bm x - kappa_h bh Kh e[k - d_h]
     vrow = np.zeros(shape + (nt,))
     vrow[..., 0] = be
@@ -300,10 +299,12 @@ def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None,
     b = np.zeros(shape + (nt,))
     if d == 0:
         M[..., 0, :] = T * vrow
-        M[..., 0, 0] += 1.0
+        if integrator:
+            M[..., 0, 0] += 1.0
         b[..., 0] = T * bm
     else:
-        M[..., 0, 0] = 1.0
+        if integrator:
+            M[..., 0, 0] = 1.0
         M[..., 0, d] = T  # e[k+1] = e[k] + T v[k-d]
         M[..., 1, :] = vrow
         b[..., 1] = bm
@@ -314,6 +315,23 @@ def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None,
         M[..., d + 1, 0] = 1.0
         for i in range(2, m + 1):
             M[..., d + i, d + i - 1] = 1.0
+    return M, b
+
+
+def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None,
+              arm=None):
+    """Shift-register matrices (numpy) for coefficient arrays of one shape.
+
+    ``km`` (``shape + (N,)``) and ``kh`` (``shape``) are the per-tick
+    rotation factors of the fixture and human terms, or None (all 1).
+    ``arm``: the ``(c0, c1, c2)`` of :func:`_arm_terms` (the arm's force,
+    like the human's, enters through ``beta_h`` with the factor ``kh``:
+    it acts along the current error direction, ``d`` ticks before it is
+    applied), or None.
+    """
+    shape = bm.shape
+    N, nt, n = st.sensor_ticks, st.n_tick, st.n_states
+    M, b = _tick_model(st, T, be, bm, bh, Kh, human, kh, arm)
     if N == 1:
         Phi, Gam = M, (b if km is None else b * km[..., 0:1])
     elif km is None:

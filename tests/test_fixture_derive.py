@@ -168,7 +168,7 @@ def test_coupled_fixture_is_refused():
 
     s = sp.Symbol("s")
     tube = Tube([0.02 * sp.cos(s), 0.02 * sp.sin(s), 0.01 * s], s, (0.3, 6.0))
-    with pytest.raises(ValueError, match="couples the error components"):
+    with pytest.raises(ValueError, match="couples the error components.*fixture_mimo_arrays"):
         fixture_plant_arrays(tube, "perfect", c=0.004, c_tau=0.3, k_d=0.1, force=2.0,
                              servo_period=1 / 300)
 

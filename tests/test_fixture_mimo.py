@@ -1,0 +1,153 @@
+"""The m x m loop of any fixture (symbolic.fixture_mimo, issue 14).
+
+References:
+* decoupled fixtures (point, plane, sphere): ``I_m (x) A`` with ``A`` the
+  paper's straight-path plant of ``symbolic.plants.plant_arrays`` (the
+  per-task derivation of ``symbolic/derive.py``, an independent code path),
+  and the closed form ``A = (1 - T a) I`` without delays;
+* m = 1 fixtures: ``fixture_plant_arrays`` (the scalar assembly);
+* a helix tube (coupled, a frame turning at 4 rad/s about the tangent): the
+  growth rate of small perturbations in the generic nonlinear simulator
+  (``models/fixtures/simulate.py``), an independent computation.
+"""
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from models.fixtures import Circle, Line, Plane, Point, SinePath, Sphere, Tube
+from models.params import paper_design
+from symbolic.fixture_mimo import fixture_mimo_arrays
+from symbolic.fixture_plants import fixture_plant_arrays
+from symbolic.plants import plant_arrays
+
+_CTRL = dict(force_filter_hz=5.0, virtual_mass=1.0, velocity_bandwidth_hz=10.0)
+
+
+def _kw(user):
+    kw = paper_design("path", user)
+    kw.pop("k_d")
+    return kw
+
+
+def _helix_tube():
+    # radius 0.05 mm, pitch 2 mm/rad: curvature 12.5 /m (a small steady
+    # offset), torsion 500 /m (the frame turns at 4 rad/s at c F = 8 mm/s)
+    s = sp.Symbol("s")
+    return Tube([5e-5 * sp.cos(s), 5e-5 * sp.sin(s), 0.002 * s], s, (0.0, 20.0),
+                axis=(0.0, 0.0, 1.0))
+
+
+def test_closed_form_without_delays():
+    # perfect user, no delay, camera every tick: e[k+1] = (1 - T a) e[k] per
+    # component, a = c (1 - c_tau) F s k_d / (1 - k_d)
+    c, ct, F, s, T, kd = 0.004, 0.3, 2.0, 22360.68, 1 / 300, 0.3
+    pa = fixture_mimo_arrays(Point((0.0, 0.01, 0.0)), "perfect", c=c, c_tau=ct, k_d=kd,
+                             force=F, servo_period=T, error_scale=s)
+    a = c * (1 - ct) * F * s * kd / (1 - kd)
+    np.testing.assert_allclose(pa.A, (1 - T * a) * np.eye(3), rtol=1e-12, atol=1e-15)
+    assert pa.B.shape == (3, 3) and pa.C.shape == (3, 3) and pa.D.shape == (3, 3)
+
+
+@pytest.mark.parametrize("user, extra", [("perfect", {}), ("human", {}),
+                                         ("human", _CTRL),
+                                         ("human", dict(arm_mass=0.554, arm_damping=6.45,
+                                                        arm_stiffness=135.0))])
+@pytest.mark.parametrize("fixture", [Point((0.0, 0.01, 0.0)), Plane(normal=(0.0, 0.6, 0.8))])
+def test_decoupled_fixtures_are_copies_of_the_line(fixture, user, extra):
+    kw = _kw(user)
+    kd = np.array([0.05, 0.15])
+    pm = fixture_mimo_arrays(fixture, user, k_d=kd, **kw, **extra)
+    ref = plant_arrays("path", user, k_d=kd, **kw, **extra)
+    m = fixture.m
+    eye = np.eye(m)
+    for i in range(2):
+        for got, want in ((pm.A, ref.A), (pm.B, ref.B), (pm.C, ref.C)):
+            np.testing.assert_allclose(got[i], np.kron(eye, want[i]), rtol=0,
+                                       atol=1e-12 * max(1.0, np.abs(want[i]).max()))
+    assert len(pm.state_names) == m * ref.n_states
+    assert pm.state_names[0] == "e:0" and pm.state_names[-1] == f"{ref.state_names[-1]}:{m - 1}"
+
+
+@pytest.mark.slow
+def test_sphere_is_copies_of_its_scalar_loop():
+    kw = _kw("human")
+    sph = Sphere(radius=0.05)
+    pm = fixture_mimo_arrays(sph, "human", k_d=0.1, **kw, force_filter_hz=5.0)
+    ps = fixture_plant_arrays(sph, "human", k_d=0.1, **kw, force_filter_hz=5.0)
+    np.testing.assert_allclose(pm.A, ps.A, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("fixture", [Circle(radius=0.02), SinePath(), Line()])
+@pytest.mark.parametrize("user", ["perfect", "human"])
+def test_one_component_equals_the_scalar_assembly(fixture, user):
+    kw = _kw(user)
+    extra = {} if user == "perfect" else dict(arm_mass=0.554, arm_damping=6.45,
+                                              arm_stiffness=135.0, force_filter_hz=5.0)
+    pm = fixture_mimo_arrays(fixture, user, k_d=0.1, **kw, **extra)
+    ps = fixture_plant_arrays(fixture, user, k_d=0.1, **kw, **extra)
+    for got, want in ((pm.A, ps.A), (pm.B, ps.B), (pm.C, ps.C)):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1, np.abs(want).max()))
+
+
+def test_loop_and_closed_kinds_agree():
+    import control
+
+    kw = _kw("human")
+    loop = fixture_mimo_arrays(Point(), "human", kind="loop", k_d=0.1, **kw)
+    closed = fixture_mimo_arrays(Point(), "human", kind="closed", k_d=0.1, **kw)
+    sys = control.ss(loop.A, loop.B, loop.C, loop.D, loop.dt)
+    fb = control.feedback(sys, np.eye(3))  # negative: closed == feedback(loop, I)
+    np.testing.assert_allclose(fb.A, closed.A, atol=1e-12)
+
+
+def test_bad_input_names_the_argument():
+    kw = _kw("perfect")
+    with pytest.raises(ValueError, match="kind='open'"):
+        fixture_mimo_arrays(Point(), "perfect", kind="open", k_d=0.1, **kw)
+    with pytest.raises(ValueError, match="k_d"):
+        fixture_mimo_arrays(Point(), "perfect", k_d=1.5, **kw)
+    with pytest.raises(ValueError, match="velocity_bandwidth_hz"):
+        fixture_mimo_arrays(Circle(), "perfect", k_d=0.1, velocity_bandwidth_hz=5.0, **kw)
+    with pytest.raises(TypeError):
+        fixture_mimo_arrays(Point(), "perfect", k_d=0.1, banana=1, **kw)
+
+
+def _growth(fixture, kd, duration=3.0, e0=1e-6):
+    """Growth rate (1/s) of a small perturbation in the nonlinear simulator:
+    the difference of two runs (error e0 on component 0 and none), its
+    envelope over 10-frame windows, least squares on its logarithm."""
+    from models.fixtures import simulate_fixture
+
+    r0 = simulate_fixture(fixture, duration=duration, initial_error=[0.0, 0.0], k_d=kd)
+    r1 = simulate_fixture(fixture, duration=duration, initial_error=[e0, 0.0], k_d=kd)
+    amp = np.linalg.norm(r1.error - r0.error, axis=1)
+    K = len(amp) // 10 * 10
+    env = amp[:K].reshape(-1, 10).max(axis=1)
+    t = r0.time[:K].reshape(-1, 10)[:, 0]
+    return float(np.polyfit(t[2:], np.log(env[2:]), 1)[0])
+
+
+@pytest.mark.slow
+def test_helix_tube_coupled_loop_against_the_simulator():
+    # measured (load 6): simulator -1.554 / -0.593 / +0.278 1/s at k_d 0.175 /
+    # 0.185 / 0.195; the transported model -1.440 / -0.530 / +0.347, the
+    # static one +0.423 / +1.259 / +2.070 (it is wrong by first order in the
+    # frame's turn over the delays)
+    tube = _helix_tube()
+    kw = _kw("perfect")
+    rate = {}
+    for kd in (0.185, 0.195):
+        pm = fixture_mimo_arrays(tube, "perfect", k_d=kd, **kw)
+        ps = fixture_mimo_arrays(tube, "perfect", k_d=kd, transport=False, **kw)
+        assert np.max(np.abs(pm.A[:3, 3:])) > 1e-3  # coupled
+        lr = [np.log(np.max(np.abs(np.linalg.eigvals(p.A)))) / p.dt for p in (pm, ps)]
+        rate[kd] = (_growth(tube, kd), *lr)
+    for kd, (sim, moving, static) in rate.items():
+        assert abs(sim - moving) < 0.15, (kd, sim, moving)
+        assert abs(sim - static) > 1.5, (kd, sim, static)
+    # boundaries by linear interpolation of the growth rate: within 1 %
+    (s1, m1, _), (s2, m2, _) = rate[0.185], rate[0.195]
+    kb_sim = 0.185 + 0.01 * s1 / (s1 - s2)
+    kb_mod = 0.185 + 0.01 * m1 / (m1 - m2)
+    assert abs(kb_sim / kb_mod - 1) < 0.01, (kb_sim, kb_mod)
