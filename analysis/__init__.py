@@ -67,6 +67,10 @@ _LAZY = {
     "design": (
         "ForceSchedule", "KdDesign", "kd_schedule", "recommend_kd",
     ),
+    # recommend_kd over an operator box (analysis/boxdesign.py)
+    "boxdesign": (
+        "RobustKdDesign", "robust_recommend_kd",
+    ),
     # validation against the simulator (analysis/validate.py)
     "validate": (
         "CaseValidation", "ValidationCase", "ValidationResult", "classify_growth",

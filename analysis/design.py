@@ -337,19 +337,22 @@ def _gm_feasible_pieces(task, user, kw, forces, gm):
     return sorted(pieces)
 
 
-def _minimise_rho(task, user, kw, rho_forces, lo, hi):
-    """``g`` in ``[lo, hi]`` minimising the worst-case spectral radius."""
+def _minimise_rho(task, user, kw, rho_forces, lo, hi, rho=None):
+    """``g`` in ``[lo, hi]`` minimising the worst-case spectral radius
+    (``rho(task, user, kw, forces, g)``, default :func:`_rho`, array (G, F))."""
     from scipy.optimize import minimize_scalar
+
+    rho_fn = rho or _rho
 
     lo_eff = lo if lo > 0 else hi * 1e-6
     grid = np.geomspace(lo_eff, hi, _G_GRID)
-    worst = np.max(_rho(task, user, kw, rho_forces, grid), axis=1)
+    worst = np.max(rho_fn(task, user, kw, rho_forces, grid), axis=1)
     i = int(np.argmin(worst))
     best_g, best_r = float(grid[i]), float(worst[i])
     a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
     if b > a:
         def f(x):
-            return float(np.max(_rho(task, user, kw, rho_forces,
+            return float(np.max(rho_fn(task, user, kw, rho_forces,
                                      np.array([math.exp(x)]))))
 
         res = minimize_scalar(f, bounds=(math.log(a), math.log(b)),
@@ -357,73 +360,16 @@ def _minimise_rho(task, user, kw, rho_forces, lo, hi):
         if float(res.fun) < best_r:
             best_g, best_r = math.exp(float(res.x)), float(res.fun)
     # the ends are candidates too (the minimum may sit on a constraint)
-    r_hi = float(np.max(_rho(task, user, kw, rho_forces, np.array([hi]))))
+    r_hi = float(np.max(rho_fn(task, user, kw, rho_forces, np.array([hi]))))
     if r_hi <= best_r:
         best_g, best_r = hi, r_hi
     return best_g, best_r
 
 
-def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
-                 min_phase_margin_deg=45.0, min_delay_margin_s=None,
-                 n_forces=9, **params):
-    """Fastest ``k_d`` meeting margin requirements over a force range.
-
-    Parameters
-    ----------
-    task : {"rcm", "path"}
-    user : {"perfect", "human"}
-    force_range : (float, float), optional
-        ``(F_min, F_max)``, ``0 < F_min <= F_max`` (N; N m for the cone).
-        Default: 0.5 and 2 times the nominal force of
-        :func:`models.params.paper_design`.
-    min_gain_margin : float, optional
-        Required factor (>= 1) on the fixture loop gain to instability,
-        upward, and downward (``lower_gain_margin <= 1/min_gain_margin``)
-        where a lower instability exists.
-    min_phase_margin_deg : float or None, optional
-        Required phase margin (deg), None for no requirement.
-    min_delay_margin_s : float or None, optional
-        Required delay margin (s), None for no requirement.
-    n_forces : int, optional
-        Grid forces (in ``[2,`` :data:`MAX_FORCES` ``]``, linearly spaced,
-        ends included) on which the margins are checked with
-        :func:`analysis.margins`.
-    **params
-        Other keywords of :func:`symbolic.closed_loop` (not ``k_d`` nor
-        ``force``); defaults from :func:`models.params.paper_design`.
-
-    Returns
-    -------
-    KdDesign
-        The design, its worst-case margins and convergence.
-
-    Raises
-    ------
-    ValueError
-        For bad requirement or range values (named).
-    TypeError
-        For unknown keywords, ``k_d`` or ``force``.
-
-    Notes
-    -----
-    Method.  (1) The two-sided gain-margin requirement at every grid force
-    gives exact intervals of ``g`` from :func:`analysis.stable_kd_intervals`
-    (a gain margin is a factor on ``g``).  (2) In each interval the
-    worst-case spectral radius over ``_RHO_FORCES`` forces is minimised
-    (log grid, then a bounded scalar search).  (3) Phase and delay margins
-    at the candidate are checked with :func:`analysis.margins` at every grid
-    force; if one fails, the largest ``g`` below the candidate where the
-    failing forces meet it is found by :func:`scipy.optimize.brentq` on
-    ``log g`` (relative 1e-8, returned on the met side), assuming
-    the margins decrease as the loop gain grows; the minimisation is redone
-    below that limit and the final design is re-checked at every grid
-    force (``feasible`` reports the re-check).
-
-    Examples
-    --------
-    See the module docstring.
-    """
-    kw = _design_keywords(task, user, params, "recommend_kd")
+def _requirements(kw, force_range, min_gain_margin, min_phase_margin_deg,
+                  min_delay_margin_s, n_forces):
+    """Checked ``(F_min, F_max, requirements, n_forces)`` of :func:`recommend_kd`
+    (``ValueError`` naming a bad argument)."""
     if force_range is None:
         F0 = float(kw["force"])
         force_range = (0.5 * F0, 2.0 * F0)
@@ -465,6 +411,89 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
         min_delay_margin_s=None if min_delay_margin_s is None
         else float(min_delay_margin_s),
     )
+    return F1, F2, req, n_forces
+
+
+def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
+                 min_phase_margin_deg=45.0, min_delay_margin_s=None,
+                 n_forces=9, **params):
+    """Fastest ``k_d`` meeting margin requirements over a force range.
+
+    Parameters
+    ----------
+    task : {"rcm", "path"}
+    user : {"perfect", "human"}
+    force_range : (float, float), optional
+        ``(F_min, F_max)``, ``0 < F_min <= F_max`` (N; N m for the cone).
+        Default: 0.5 and 2 times the nominal force of
+        :func:`models.params.paper_design`.
+    min_gain_margin : float, optional
+        Required factor (>= 1) on the fixture loop gain to instability,
+        upward, and downward (``lower_gain_margin <= 1/min_gain_margin``)
+        where a lower instability exists.
+    min_phase_margin_deg : float or None, optional
+        Required phase margin (deg), None for no requirement.
+    min_delay_margin_s : float or None, optional
+        Required delay margin (s), None for no requirement.
+    n_forces : int, optional
+        Grid forces (in ``[2,`` :data:`MAX_FORCES` ``]``, linearly spaced,
+        ends included) on which the margins are checked with
+        :func:`analysis.margins`.
+    **params
+        Other keywords of :func:`symbolic.closed_loop` (not ``k_d`` nor
+        ``force``); defaults from :func:`models.params.paper_design`.  The
+        operator's keywords of :data:`analysis.robust.BOX_KEYWORDS` may be
+        ranges ``(lo, hi)``: the design then meets the requirements for
+        every operator in the box (:func:`analysis.boxdesign.robust_recommend_kd`;
+        gain margins from the robust sets, certified on the tick-rate loop;
+        phase and delay margins sampled, NOT proved).
+
+    Returns
+    -------
+    KdDesign
+        The design, its worst-case margins and convergence
+        (:class:`analysis.boxdesign.RobustKdDesign` over a box).
+
+    Raises
+    ------
+    ValueError
+        For bad requirement or range values (named).
+    TypeError
+        For unknown keywords, ``k_d`` or ``force``.
+
+    Notes
+    -----
+    Method.  (1) The two-sided gain-margin requirement at every grid force
+    gives exact intervals of ``g`` from :func:`analysis.stable_kd_intervals`
+    (a gain margin is a factor on ``g``).  (2) In each interval the
+    worst-case spectral radius over ``_RHO_FORCES`` forces is minimised
+    (log grid, then a bounded scalar search).  (3) Phase and delay margins
+    at the candidate are checked with :func:`analysis.margins` at every grid
+    force; if one fails, the largest ``g`` below the candidate where the
+    failing forces meet it is found by :func:`scipy.optimize.brentq` on
+    ``log g`` (relative 1e-8, returned on the met side), assuming
+    the margins decrease as the loop gain grows; the minimisation is redone
+    below that limit and the final design is re-checked at every grid
+    force (``feasible`` reports the re-check).
+
+    Examples
+    --------
+    See the module docstring.
+    """
+    if any(isinstance(v, (tuple, list)) for v in params.values()):
+        # an operator box: the worst case over it (a range on a keyword that
+        # takes none is refused there, naming it)
+        from .boxdesign import robust_recommend_kd
+
+        return robust_recommend_kd(task, user, force_range=force_range,
+                                   min_gain_margin=min_gain_margin,
+                                   min_phase_margin_deg=min_phase_margin_deg,
+                                   min_delay_margin_s=min_delay_margin_s,
+                                   n_forces=n_forces, **params)
+    kw = _design_keywords(task, user, params, "recommend_kd")
+    F1, F2, req, n_forces = _requirements(kw, force_range, min_gain_margin,
+                                          min_phase_margin_deg, min_delay_margin_s,
+                                          n_forces)
     forces = np.unique(np.linspace(F1, F2, int(n_forces)))
     rho_forces = np.unique(np.concatenate(
         [forces, np.linspace(F1, F2, _RHO_FORCES)]))

@@ -1,0 +1,439 @@
+r"""Gain design for every operator in an impedance box (issue 13).
+
+:func:`analysis.recommend_kd` with a keyword of
+:data:`analysis.robust.BOX_KEYWORDS` given as a range ``(lo, hi)``
+(``arm_mass=(0.5, 1.5)``, ...) comes here: the recommended ``k_d`` must meet
+its gain, phase and delay margin requirements at every grid force for
+every operator in the box, and the result says, per requirement, which
+operator (and force) sets the worst case and whether that worst case is
+certified or sampled.
+
+Method
+------
+1. *Stability and gain margins, from the robust sets.*  At every grid force
+   :func:`analysis.robust.robust_stable_kd` gives the ``k_d`` set stable for
+   every operator in the box.  A gain margin is a factor on
+   ``g = k_d / (1 - k_d)`` to the first instability, and the piece of the
+   robust set holding ``g`` is the intersection of every operator's piece
+   holding it, so the worst gain margin over the box is the robust piece's
+   upper end over ``g`` (and the worst lower gain margin its lower end):
+   the two-sided gain-margin requirement at force ``F`` is
+   ``g in [GM g_lo(F), g_hi(F) / GM]``, intersected over the forces, with
+   the operator of :attr:`analysis.stability.StableSet.worst` that sets each
+   end.  This part is *certified* exactly when every robust set is (the
+   Edge Theorem on the tick-rate loop); on the lifted camera loop it is the
+   intersection of sampled operators' exact sets, NOT certified
+   (``certified=False``).
+2. *Convergence.*  The worst spectral radius over the grid forces and the
+   sampled operators (the box's vertices and centre, every enumerated
+   human delay) is minimised as in :func:`analysis.recommend_kd` (which
+   minimises over 33 forces; here the grid forces, a cost of one
+   eigenvalue problem per operator, force and gain); the reported
+   ``spectral_radius`` is the worst over the sampled operators and 33
+   forces at the design, a lower bound of the worst over the box.
+3. *Phase and delay margins*, with :func:`analysis.margins` at every
+   sampled operator and grid force; a failing pair is watched and the
+   largest ``g`` meeting it located by :func:`scipy.optimize.brentq` on
+   ``log g``, as in :func:`analysis.recommend_kd`.  These are the smallest
+   over the sampled operators: an UPPER bound of the worst case over the
+   box, so a requirement on them is met at every sampled operator and
+   NOT proved for the box (:attr:`RobustKdDesign.proved` is False whenever
+   one is required).
+
+A box whose ranges are all degenerate (``lo == hi``) is the point design
+(:func:`analysis.recommend_kd`, tested equal).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .design import (
+    KdDesign,
+    _bracket_limit,
+    _design_keywords,
+    _meets,
+    _minimise_rho,
+    _requirements,
+    _rho,
+    _RHO_FORCES,
+    _slack,
+    _t99,
+)
+
+__all__ = ["RobustKdDesign", "robust_recommend_kd", "sampled_operators"]
+
+
+def sampled_operators(design, box):
+    """Vertices and centre of the continuous axes of ``box``, times every
+    enumerated ``human_delay`` (whole servo ticks), as a list of dicts.
+
+    Parameters
+    ----------
+    design : dict
+        The model keywords (``servo_period`` for the delay ticks).
+    box : dict
+        ``{name: (lo, hi)}`` (:func:`analysis.robust.split_box`).
+    """
+    from .robust import _AXES, _delay_values
+
+    axes = [a for a in _AXES if a in box]
+    corners = [dict(zip(axes, c)) for c in itertools.product(*(box[a] for a in axes))]
+    if axes:
+        corners.append({a: 0.5 * (box[a][0] + box[a][1]) for a in axes})
+    delays = _delay_values(design, box)
+    return [dict(c, **({} if d is None else {"human_delay": d}))
+            for c in corners for d in delays]
+
+
+@dataclass(frozen=True)
+class RobustKdDesign(KdDesign):
+    """:class:`analysis.design.KdDesign` over an operator box.
+
+    The inherited fields are the worst case over the box: ``gain_margin``
+    and ``lower_gain_margin`` from the robust ``k_d`` sets (worst over every
+    operator; proved when :attr:`certified`), ``phase_margin_deg``,
+    ``delay_margin_s`` and ``spectral_radius`` the worst over the sampled
+    operators (``margins`` holds their :class:`analysis.margins.Margins`,
+    operator by operator, force by force).
+
+    Attributes
+    ----------
+    box : dict
+        ``{name: (lo, hi)}``.
+    certified : bool
+        Every robust set behind the stability and gain-margin part is
+        certified (Edge Theorem).  False on the lifted camera loop.
+    proved : bool
+        The design is proved to meet every requirement for every operator
+        in the box: ``certified``, feasible, and no phase or delay margin
+        requirement (those are sampled).
+    operators : tuple of dict
+        The sampled operators (vertices and centre, every delay tick).
+    worst_operator : dict
+        Per margin (``"gain_margin"``, ``"lower_gain_margin"``,
+        ``"phase_margin_deg"``, ``"delay_margin_s"``, ``"spectral_radius"``)
+        ``{"operator", "force", "value", "how"}``; ``how`` is
+        ``"certified"`` (robust set, Edge Theorem), ``"NOT certified"``
+        (robust set of sampled operators) or ``"sampled"`` (smallest over
+        :attr:`operators`, an upper bound of the worst case).
+    stable_sets : tuple of analysis.stability.StableSet
+        The robust ``k_d`` set at each grid force.
+    note : str
+        What is proved and what is sampled.
+    """
+
+    box: dict = field(default_factory=dict)
+    certified: bool = False
+    proved: bool = False
+    operators: tuple = ()
+    worst_operator: dict = field(default_factory=dict)
+    stable_sets: tuple = field(default=(), repr=False)
+    note: str = ""
+
+    def describe(self):
+        """Multi-line printout: verdict, k_d, each margin with its operator."""
+        rng = ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in self.box.items())
+        if self.k_d is None:
+            head = f"no design for every operator in the box ({rng}): {self.reason}"
+        else:
+            state = ("PROVED for every operator in the box" if self.proved else
+                     "NOT proved for every operator in the box")
+            head = (f"k_d = {self.k_d:.10g} over {rng}, forces {self.force_range[0]:g}-"
+                    f"{self.force_range[1]:g}: {state}; limited by {self.binding}")
+        lines = [head]
+        for key, label in (("gain_margin", "gain margin"),
+                           ("lower_gain_margin", "lower gain margin"),
+                           ("phase_margin_deg", "phase margin (deg)"),
+                           ("delay_margin_s", "delay margin (s)"),
+                           ("spectral_radius", "spectral radius")):
+            w = self.worst_operator.get(key)
+            if not w:
+                continue
+            op = ", ".join(f"{k}={v:g}" for k, v in w["operator"].items())
+            lines.append(f"  {label:<20} {w['value']:.6g} at force {w['force']:g}, "
+                         f"operator {op} ({w['how']})")
+        lines.append(f"  {self.note}")
+        return "\n".join(lines)
+
+    def to_dict(self):
+        """JSON-ready dict (infinite or undefined numbers as None)."""
+        def num(x):
+            return None if x is None or not math.isfinite(x) else float(x)
+
+        return {"task": self.task, "user": self.user, "k_d": self.k_d,
+                "feasible": self.feasible, "proved": self.proved,
+                "certified": self.certified, "reason": self.reason,
+                "binding": self.binding, "force_range": list(self.force_range),
+                "forces": list(self.forces), "requirements": dict(self.requirements),
+                "box": {k: [float(lo), float(hi)] for k, (lo, hi) in self.box.items()},
+                "gain_margin": num(self.gain_margin),
+                "lower_gain_margin": num(self.lower_gain_margin),
+                "phase_margin_deg": num(self.phase_margin_deg),
+                "delay_margin_s": num(self.delay_margin_s),
+                "spectral_radius": num(self.spectral_radius),
+                "convergence_time_s": num(self.convergence_time_s),
+                "worst_operator": {k: dict(v, value=num(v["value"]))
+                                   for k, v in self.worst_operator.items()},
+                "operators_sampled": len(self.operators), "note": self.note}
+
+
+def _kd_to_g(k):
+    return math.inf if k >= 1.0 else k / (1.0 - k)
+
+
+def _robust_sets(task, user, fixed, box, forces):
+    """The robust stable set at every grid force (StabilityWarning muted:
+    a NOT-certified set says so in its own flags, carried to the result)."""
+    from .robust import robust_stable_kd
+    from .stability import StabilityWarning
+
+    out = []
+    for F in forces:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", StabilityWarning)
+            out.append(robust_stable_kd(task, user, **dict(fixed, force=float(F)), **box))
+    return out
+
+
+def _end_operator(s, kd, end):
+    """The operator of ``s.worst`` at piece end ``kd`` (or None)."""
+    return next((w["operator"] for w in s.worst if w["end"] == end and w["k_d"] == kd), None)
+
+
+def _gm_pieces(sets, forces, gm):
+    """Intervals of ``g`` meeting the two-sided gain margin for every operator
+    at every force, each end with ``(force, operator)`` of the set that sets it."""
+    pieces = None
+    for s, F in zip(sets, forces):
+        here = []
+        for lo, hi in s.intervals:
+            a, b = gm * _kd_to_g(lo), _kd_to_g(hi) / gm
+            if b > a:
+                here.append((a, b, (float(F), _end_operator(s, lo, "lo")),
+                             (float(F), _end_operator(s, hi, "hi"))))
+        if pieces is None:
+            pieces = here
+        else:
+            pieces = [(max(p[0], q[0]), min(p[1], q[1]),
+                       p[2] if p[0] >= q[0] else q[2], p[3] if p[1] <= q[1] else q[3])
+                      for p in pieces for q in here if min(p[1], q[1]) > max(p[0], q[0])]
+        if not pieces:
+            return []
+    return sorted(pieces, key=lambda p: p[0])
+
+
+def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
+                        min_phase_margin_deg=45.0, min_delay_margin_s=None,
+                        n_forces=9, **params):
+    """Fastest ``k_d`` meeting margin requirements for every operator in a box.
+
+    Parameters
+    ----------
+    task, user : str
+        As for :func:`analysis.recommend_kd` (``user="human"``: the box is
+        the operator's).
+    force_range, min_gain_margin, min_phase_margin_deg, min_delay_margin_s, n_forces
+        As for :func:`analysis.recommend_kd`.
+    **params
+        Its keywords; those of :data:`analysis.robust.BOX_KEYWORDS` may be
+        ranges ``(lo, hi)`` (``arm_mass`` kg, ``arm_damping`` N s/m,
+        ``arm_stiffness`` N/m, ``human_gain`` N/m or N m/rad,
+        ``human_delay`` s in whole servo ticks).
+
+    Returns
+    -------
+    RobustKdDesign
+        Or the point :class:`analysis.design.KdDesign` when every range is
+        degenerate.
+
+    Examples
+    --------
+    The path with its error read every servo tick (the Edge Theorem
+    applies), a mass range, gain margin 2 only:
+
+    >>> d = robust_recommend_kd("path", "human", sensor_period=1/300,
+    ...                         sensor_latency=1/300, human_delay=2/300,
+    ...                         arm_mass=(0.5, 1.0), min_phase_margin_deg=None,
+    ...                         n_forces=2)
+    >>> d.certified, d.proved, d.worst_operator["gain_margin"]["how"]
+    (True, True, 'certified')
+    """
+    from .robust import split_box
+
+    kw = _design_keywords(task, user, params, "recommend_kd")
+    fixed, box = split_box(kw)
+    if not box:
+        from .design import recommend_kd
+
+        return recommend_kd(task, user, force_range=force_range,
+                            min_gain_margin=min_gain_margin,
+                            min_phase_margin_deg=min_phase_margin_deg,
+                            min_delay_margin_s=min_delay_margin_s, n_forces=n_forces,
+                            **{k: v for k, v in fixed.items()
+                               if k in params and k not in ("k_d", "force")})
+    if user != "human":
+        raise ValueError(f"a range of {tuple(box)} needs user='human' (got {user!r})")
+    F1, F2, req, n_forces = _requirements(fixed, force_range, min_gain_margin,
+                                          min_phase_margin_deg, min_delay_margin_s,
+                                          n_forces)
+    fixed.pop("k_d", None)
+    forces = np.unique(np.linspace(F1, F2, int(n_forces)))
+    rho_forces = np.unique(np.concatenate([forces, np.linspace(F1, F2, _RHO_FORCES)]))
+    ops = sampled_operators(fixed, box)
+    import symbolic
+
+    dt = symbolic.plant_arrays(task, user, kind="closed",
+                               **dict(fixed, **ops[0], k_d=0.0, force=F2)).dt
+    sets = _robust_sets(task, user, fixed, box, forces)
+    certified = all(s.certified for s in sets)
+    how_gm = "certified" if certified else "NOT certified"
+    methods = sorted({s.method for s in sets})
+    common = dict(task=task, user=user, force_range=(F1, F2),
+                  forces=tuple(map(float, forces)), requirements=req, dt=dt,
+                  box={k: tuple(v) for k, v in box.items()}, certified=certified,
+                  operators=tuple(ops), stable_sets=tuple(sets))
+    sampled = (f"phase and delay margins and the spectral radius: the worst over "
+               f"{len(ops)} sampled operators (vertices and centre"
+               + (", every delay tick" if "human_delay" in box else "")
+               + "), an upper bound of the worst margin over the box, NOT proved")
+    gm_note = (f"stability and gain margins for every operator in the box from the "
+               f"robust k_d sets at the {forces.size} grid forces ("
+               + ", ".join(methods) + ("; certified" if certified else
+                                       "; NOT certified: sampled operators' exact sets, a "
+                                       "necessary condition only") + ")")
+
+    def infeasible(reason):
+        return RobustKdDesign(k_d=None, feasible=False, reason=reason, binding=None,
+                              spectral_radius=math.nan, worst_rho_force=math.nan,
+                              convergence_time_s=math.inf, gain_margin=math.nan,
+                              phase_margin_deg=math.nan, delay_margin_s=math.nan,
+                              lower_gain_margin=None, proved=False,
+                              note=f"{gm_note}; {sampled}", **common)
+
+    pieces = _gm_pieces(sets, forces, req["min_gain_margin"])
+    if not pieces:
+        return infeasible(
+            f"no k_d is stable with gain margin >= {req['min_gain_margin']:g} for every "
+            f"operator in the box at every force in [{F1:g}, {F2:g}] ({how_gm})")
+
+    def rho_box(task_, user_, kw_, forces_, g):
+        return np.max([_rho(task_, user_, dict(kw_, **op), forces_, g) for op in ops],
+                      axis=0)
+
+    best = None
+    for lo, hi, *_ in pieces:
+        hi_eff = hi if math.isfinite(hi) else (lo if lo > 0 else 1.0) * 1e6
+        g, r = _minimise_rho(task, user, fixed, forces, lo, hi_eff, rho=rho_box)
+        if best is None or r < best[1]:
+            best = (g, r, lo, hi_eff)
+    g, r, lo, hi = best
+    binding = "gain margin" if abs(g - hi) <= 1e-9 * hi else "convergence"
+    if binding == "gain margin" and lo > 0 and abs(g - lo) <= 1e-9 * lo:
+        binding = "lower gain margin"
+    pairs = [(op, float(F)) for op in ops for F in forces]
+
+    def margins_at(pair, gv):
+        from .design import _margins_at
+
+        op, F = pair
+        return _margins_at(task, user, dict(fixed, **op), F, gv)
+
+    ms = [margins_at(p, g) for p in pairs]
+    watch, names = [], set()
+    for _ in range(len(pairs)):
+        slacks = [_slack(m, req) for m in ms]
+        if min(slacks) >= 0.0:
+            break
+        worst_i = int(np.argmin(slacks))
+        names |= set(_meets(ms[worst_i], req))
+        if worst_i not in watch:
+            watch.append(worst_i)
+
+        def slack(gv):
+            return min(_slack(margins_at(pairs[i], gv), req) for i in watch)
+
+        g_bad, g_ok = g, g
+        for _ in range(60):  # halve until the watched pairs are met
+            g_ok = 0.5 * g_ok
+            if (lo > 0 and g_ok < lo) or slack(g_ok) >= 0.0:
+                break
+            g_bad = g_ok
+        if (lo > 0 and g_ok < lo) or slack(g_ok) < 0.0:
+            return infeasible(f"{', '.join(sorted(names))} not met at any tested k_d "
+                              f"below the gain-margin limit (sampled operators)")
+        g_lim = _bracket_limit(slack, g_ok, g_bad)
+        g, r = _minimise_rho(task, user, fixed, forces, lo, g_lim, rho=rho_box)
+        binding = sorted(names)[0] if abs(g - g_lim) <= 1e-6 * g_lim else "convergence"
+        ms = [margins_at(p, g) for p in pairs]
+    fails = {n for m in ms for n in _meets(m, req)}
+    k_d = float(g / (1.0 + g))
+    # worst cases: gain margins from the robust sets, the rest over the samples
+    worst = {}
+    gm_v, lgm_v = math.inf, None
+    for s, F in zip(sets, forces):
+        piece = s.piece(k_d)
+        if piece is None:  # cannot happen inside the gm pieces; kept sound
+            fails.add("stability")
+            continue
+        plo, phi = piece
+        if phi < 1.0 and _kd_to_g(phi) / g < gm_v:
+            gm_v = _kd_to_g(phi) / g
+            worst["gain_margin"] = dict(operator=_end_operator(s, phi, "hi"),
+                                        force=float(F), value=gm_v, how=how_gm)
+        if plo > 0.0:
+            lv = _kd_to_g(plo) / g
+            if lgm_v is None or lv > lgm_v:
+                lgm_v = lv
+                worst["lower_gain_margin"] = dict(operator=_end_operator(s, plo, "lo"),
+                                                  force=float(F), value=lv, how=how_gm)
+    for key in ("phase_margin_deg", "delay_margin_s"):
+        vals = [(getattr(m, key), p) for m, p in zip(ms, pairs) if getattr(m, key) is not None]
+        if vals:
+            v, (op, F) = min(vals, key=lambda t: t[0])
+            worst[key] = dict(operator={k: float(x) for k, x in op.items()},
+                              force=F, value=float(v), how="sampled")
+    rho_all = np.array([_rho(task, user, dict(fixed, **op), rho_forces, np.array([g]))[0]
+                        for op in ops])  # (ops, forces)
+    io, jf = np.unravel_index(int(np.argmax(rho_all)), rho_all.shape)
+    r = float(rho_all[io, jf])
+    worst["spectral_radius"] = dict(operator={k: float(x) for k, x in ops[io].items()},
+                                    force=float(rho_forces[jf]), value=r, how="sampled")
+    feasible = not fails
+    sampled_req = (req["min_phase_margin_deg"] is not None
+                   or req["min_delay_margin_s"] is not None)
+    proved = bool(feasible and certified and not sampled_req)
+    reason = (f"meets every requirement at the {forces.size} grid forces for "
+              + ("every operator in the box (proved)" if proved else
+                 "every operator in the box by the robust sets' gain margins ("
+                 + how_gm + ")" + ("; phase/delay margins at the sampled operators only"
+                                   if sampled_req else ""))
+              + f"; limited by {binding}") if feasible else (
+        f"re-check failed: {', '.join(sorted(fails))}")
+    binding_op = worst.get({"gain margin": "gain_margin",
+                            "lower gain margin": "lower_gain_margin",
+                            "phase margin": "phase_margin_deg",
+                            "delay margin": "delay_margin_s",
+                            "convergence": "spectral_radius"}.get(binding, ""))
+    note = f"{gm_note}; {sampled}"
+    if binding_op:
+        note += (f"; the binding {binding} is set by "
+                 + ", ".join(f"{k}={v:g}" for k, v in (binding_op["operator"] or {}).items())
+                 + f" at force {binding_op['force']:g} ({binding_op['how']})")
+    pm = worst.get("phase_margin_deg", {}).get("value", math.nan)
+    dm = worst.get("delay_margin_s", {}).get("value", math.nan)
+    worst_force = {k: v["force"] for k, v in worst.items()}
+    at_max = all(worst_force.get(k, float(forces[-1])) == float(forces[-1])
+                 for k in ("gain_margin", "phase_margin_deg", "delay_margin_s"))
+    return RobustKdDesign(
+        k_d=k_d, feasible=feasible, reason=reason, binding=binding,
+        spectral_radius=r, worst_rho_force=float(rho_forces[jf]),
+        convergence_time_s=_t99(r, dt), gain_margin=gm_v, phase_margin_deg=pm,
+        delay_margin_s=dm, lower_gain_margin=lgm_v, worst_force=worst_force,
+        margins=tuple(ms), worst_case_at_max_force=bool(at_max), proved=proved,
+        worst_operator=worst, note=note, **common)
