@@ -90,6 +90,11 @@ _LAZY = {
     "runcheck": (
         "RunCheck", "check_run",
     ),
+    # certified designs against operators of their class in the simulator
+    # (analysis/operator_validation.py)
+    "operator_validation": (
+        "OperatorValidation", "validate_box", "validate_passive",
+    ),
 }
 
 __all__ = [

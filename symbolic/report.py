@@ -507,6 +507,28 @@ def derivation_markdown():
       "$k_d$, so the loop stays affine in $g$. At $k_d = 0$ it is a loop of "
       "its own, with radius 1.789 on the cone's defaults "
       "(`analysis.full_model.arm_admittance_radius`).\n")
+    w("**Which operator the certificates cover.** With the hand velocity over "
+      "tick $k$, $y[k] = (e[k+1] - e[k])/T$, the arm above is "
+      r"$f_a[k] = -\big(\frac{M}{T}(y[k-1] - y[k-2]) + B\, y[k-1] + K e[k]\big)$: "
+      "the backward-Euler impedance one tick late (timing `\"tick\"`, the "
+      "default of the simulator and the only arm of `symbolic.plant_arrays`). "
+      "The simulator also has the operator acting on the current tick's motion "
+      "(`models.operators`, timing `\"servo\"`):\n")
+    w(_eq(r"f_a[k] = -\Big(\frac{M}{T}(y[k] - y[k-1]) + B\, y[k] + K e[k+1]\Big), "
+          r"\qquad Z(z) = \frac{M (1 - z^{-1})}{T} + B + \frac{K T}{1 - z^{-1}}"))
+    w("positive real for $M, B, K \\ge 0$ ($s = (1 - z^{-1})/T$ maps "
+      "$|z| \\ge 1$ into $\\mathrm{Re}\\, s \\ge 0$), and any linear impedance "
+      "$Z(z)$ from $y$ to the force (`models.operators.Impedance`); with no servo "
+      "delay $y[k]$ depends on $f[k]$ and the simulator solves for it each tick. "
+      "The box results (`analysis.stable_kd_intervals` with ranges, the Edge "
+      "Theorem) cover the tick-timing arm with constant parameters anywhere in "
+      "the box (not parameters that vary in time: measured, not proved, in "
+      "`analysis.operator_validation`). The passivity results (`analysis.passivity`) "
+      "cover every linear time-invariant servo-timing operator that is positive "
+      "real at the servo rate; the tick-timing arm is strictly proper (not "
+      "positive real) and is not covered by them. The linear counterpart of a "
+      "servo-timing operator is the hand port closed with it "
+      "(`analysis.operator_validation.coupled_radius`), not `plant_arrays`.\n")
 
     # 8. lifting
     w("## 8. Lifting to the frame rate\n")

@@ -71,8 +71,55 @@ def _display_force(push, Dt, Kh, ring_e, k, dh, N, L, R, zeroB):
     return push * Dt + np.stack([(Kh * eh) * Dt[1], -(Kh * eh) * Dt[0]])
 
 
+def _solve_hand_velocity(applied, f0, nrm, z0, s, bh):
+    """The hand velocity ``y`` of a tick whose operator force depends on it
+    (servo delay 0, :mod:`models.operators`): the root of ``g(y) = y -
+    n . applied(f0 - (z0 y + s) n)``, ``applied`` the robot's velocity for a
+    sensed force (the law, controller elements, velocity lag).  ``g`` is
+    increasing when the normal velocity grows with the normal force (the
+    law at ``z0 >= 0``): its root lies between 0 and ``h0 = n . applied(f0 -
+    s n)``.  Newton steps from the linearised root ``h0 / (1 + z0 bh)``
+    (``bh`` the law's normal admittance ``c c_tau``), kept inside that
+    bracket by bisection; converged to ``1e-13`` of ``|h0|`` plus the
+    applied speed (each member; the normal velocity is rounded at that
+    speed's scale).
+
+    Raises RuntimeError when a member does not converge in 60 steps."""
+    def h(y):
+        fv = applied(f0 - (z0 * y + s) * nrm)
+        return fv[0] * nrm[0] + fv[1] * nrm[1]
+
+    v0 = applied(f0 - s * nrm)
+    h0 = v0[0] * nrm[0] + v0[1] * nrm[1]
+    lo, hi = np.minimum(0.0, h0), np.maximum(0.0, h0)
+    y = h0 / (1.0 + z0 * bh)
+    # the normal velocity is rounded at the scale of the whole velocity
+    tol = 1e-13 * (np.abs(h0) + np.hypot(v0[0], v0[1])) + 1e-300
+    for _ in range(60):
+        g = y - h(y)
+        done = np.abs(g) <= tol
+        if done.all():
+            return y
+        # bracket update: g increasing, g(lo) <= 0 <= g(hi)
+        lo = np.where(g < 0, y, lo)
+        hi = np.where(g > 0, y, hi)
+        dy = 1e-7 * (np.abs(y) + np.abs(h0)) + 1e-300
+        slope = 1.0 - (h(y + dy) - h(y)) / dy
+        with np.errstate(divide="ignore", invalid="ignore"):
+            yn = y - g / slope
+        bad = ~np.isfinite(yn) | (yn <= lo) | (yn >= hi)
+        yn = np.where(bad, 0.5 * (lo + hi), yn)
+        y = np.where(done, y, yn)
+    g = y - h(y)
+    if not np.all(np.abs(g) <= 1e3 * tol):
+        i = int(np.argmax(np.abs(g) / tol))
+        raise RuntimeError(f"the hand velocity of the operator's tick did not converge "
+                           f"(member {i}: residual {g[i]:.3g} m/s)")
+    return y
+
+
 def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
-              bound, rngs, member_rng, bar, ctl=None):
+              bound, rngs, member_rng, bar, ctl=None, op=None):
     T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
     B = P["c"].size
     c, ct, kd, F, Kh = P["c"], P["c_tau"], P["k_d"], P["force"], P["human_gain"]
@@ -80,7 +127,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
     tol = _TOL_FACTOR * getattr(geom, "wavelength", 1.0)
     is_human = user == "human"
     sees_true = is_human and human.sees == "true"
-    arm = is_human and human.has_arm
+    arm = is_human and (human.has_arm or op is not None)
     need_true = sees_true or arm
     noisy = sensor.noise > 0 or sensor.resolution > 0
     # start on the path, initial error along the left normal
@@ -145,6 +192,21 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
     terms = None
     k_stop = n_ticks
     k = 0
+
+    def _applied_now(fx):
+        # the velocity applied over this tick for a sensed force fx with no
+        # servo delay: filter, law, virtual mass, velocity lag (the state
+        # updates below, without committing them)
+        fs = fx
+        if filt:
+            fs = fx.copy() if y_f is None else y_f + beta_f * (fx - y_f)
+        v = _velocity_single(fs, Dt, c, ct, kd, terms)
+        if mass and v_m is not None:
+            v = _mass_step(v_m, v, _dg_unit(fs, Dt, kd, terms), m_e1, m_e2)
+        if vlag is not None:
+            v = vlag + alpha * (v - vlag)
+        return v
+
     while True:
         if k % chunk == 0 and k < n_ticks:
             K = min(chunk, n_ticks - k)
@@ -239,7 +301,24 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                     S, C = C, sig.trem_c2 * C - S
                 if noise is not None:
                     f = f + noise[k - k0]
-                if arm:
+                if op is not None:  # models.operators: f_op = -(z0 y + s) n
+                    e_now = true_cp[5]
+                    nrm = np.stack([-th[1], th[0]])
+                    z0, s_op = op.free(k, e_now)
+                    if z0 is None:  # the arm of the error before the tick
+                        f = f - s_op * nrm
+                    else:
+                        if d:  # y[k]: the command d ticks old, through the lag
+                            va0 = vhist[:, 0]
+                            if vlag is not None:
+                                va0 = vlag + alpha * (va0 - vlag)
+                            y_op = va0[0] * nrm[0] + va0[1] * nrm[1]
+                        else:
+                            y_op = _solve_hand_velocity(
+                                lambda fx: _applied_now(fx), f, nrm, z0, s_op,
+                                c * ct)
+                        f = f - (z0 * y_op + s_op) * nrm
+                elif arm:
                     e_now = true_cp[5]
                     if e_hist is None:
                         e_hist = (e_now.copy(), e_now.copy())
@@ -307,6 +386,8 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                 va[:, i] = vlag
         if not all_active:
             va = va * active
+        if op is not None and is_human:  # the hand velocity of this tick
+            op.commit(k, va[0, 0] * nrm[0] + va[1, 0] * nrm[1], e_now)
         # positions at the ticks of the block, accumulated in order
         acc = np.empty((n + 1, 2, B))
         acc[0] = pos

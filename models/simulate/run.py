@@ -132,7 +132,7 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
              sensor_resolution=0.0, canonical=False, divergence_bound=None,
              record_stride=None, max_duration=None, progress=None,
              force_filter_hz=None, virtual_mass=0.0,
-             velocity_bandwidth_hz=None):
+             velocity_bandwidth_hz=None, operator=None):
     """Simulate the RCM cone or path task with the guidance fixture.
 
     Parameters
@@ -179,6 +179,15 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
         on the cone, 0 = off; velocity-loop bandwidth in Hz, None = ideal,
         i.e. ``velocity_lag = 1/(2 pi f_v)``, not both).  The filter and the
         mass run in the generic tick loops.
+    operator : models.operators.ArmSchedule or models.operators.Impedance, optional
+        The operator's arm as a per-tick schedule (time-varying mass,
+        damping, stiffness; ``timing="tick"`` is the arm of
+        :class:`HumanModel`, ``"servo"`` acts on the current tick's motion)
+        or a linear impedance at the servo rate (positive-real classes),
+        along the error direction; one operator or one per batch member.
+        Path task and ``user="human"`` only, not with an arm in ``human``;
+        with no servo delay the hand velocity of each tick is solved for
+        (:mod:`models.operators`).
     joint_hold : {"joint", "twist"}, optional
         RCM tick integration (default ``"joint"``; ``"twist"`` with
         ``canonical``).
@@ -306,6 +315,19 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
         human = HumanModel.canonical() if canonical else HumanModel()
     elif not isinstance(human, HumanModel):
         raise ValueError(f"human={human!r} must be a models.users.HumanModel")
+    if operator is not None:
+        from ..operators import ArmSchedule, Impedance
+
+        if not isinstance(operator, (ArmSchedule, Impedance)):
+            raise ValueError(f"operator={operator!r} must be a models.operators."
+                             f"ArmSchedule or Impedance")
+        if task != "path" or user != "human":
+            raise ValueError(f"operator= is only used with task='path' and "
+                             f"user='human' (got task={task!r}, user={user!r})")
+        if human.has_arm:
+            raise ValueError("give the arm in human= or operator=, not both "
+                             f"(human has arm_mass={human.arm_mass:g}, arm_damping="
+                             f"{human.arm_damping:g}, arm_stiffness={human.arm_stiffness:g})")
 
     # ---- geometry ---------------------------------------------------------
     if task == "path":
@@ -339,14 +361,16 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
         geom = cone
 
     # ---- batch ------------------------------------------------------------
+    op_shape = (operator.members,) if operator is not None and operator.members > 1 else ()
     try:
         bshape = np.broadcast_shapes(*(a.shape for a in arr.values()),
-                                     seeds.shape, e0.shape)
+                                     seeds.shape, e0.shape, op_shape)
     except ValueError as exc:
         raise ValueError(
             "batched arguments do not broadcast: " + ", ".join(
                 f"{k} {np.shape(v)}" for k, v in
-                list(arr.items()) + [("seed", seeds), ("initial_error", e0)])
+                list(arr.items()) + [("seed", seeds), ("initial_error", e0),
+                                     ("operator members", op_shape)])
         ) from exc
     B = int(np.prod(bshape)) if bshape else 1
     flat = {k: np.broadcast_to(v, bshape).reshape(B).astype(float)
@@ -432,9 +456,10 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
     else:
         rngs = []
     timing = dict(T=T, d=robot.delay_ticks, N=N, L=L, dh=dh)
+    op_rt = None if operator is None else operator._runtime(B, T, flat["initial_error"])
     bar = _progress(progress, n_ticks)
     try:
-        if task == "path" and not (ctl.filters or ctl.has_mass) and \
+        if task == "path" and not (ctl.filters or ctl.has_mass) and op_rt is None and \
                 _frame_loop_applies(user, human, robot, record_stride, N):
             raw = _run_path_frames(geom, sensor, user, human, flat, timing,
                                    n_ticks, record_stride, bound, rngs,
@@ -442,7 +467,7 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
         elif task == "path":
             raw = _run_path(geom, robot, sensor, user, human, flat, timing,
                             n_ticks, record_stride, bound, rngs, member_rng,
-                            bar, ctl)
+                            bar, ctl, op_rt)
         else:
             raw = _run_rcm(geom, robot, sensor, user, human, flat, timing,
                            n_ticks, record_stride, bound, rngs, member_rng,
@@ -462,6 +487,7 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
                   seed=np.broadcast_to(seeds, bshape).copy(),
                   initial_error=np.broadcast_to(e0, bshape).copy())
     options = dict(geometry=geom, human=human if user == "human" else None,
+                   operator=operator,
                    robot=robot, sensor=sensor, controller=ctl,
                    divergence_bound=bound,
                    record_stride=record_stride, canonical=bool(canonical),
