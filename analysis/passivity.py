@@ -57,10 +57,13 @@ circle is ``tr He Y_b(infinity) = 0``, so ``He Y_b >= 0`` would force
 ``He Y_b = 0``.  The result says so (``certified_damping = None``, with this
 reason), and ``kd_max`` is None.
 
-Numerics: the circle condition is evaluated on ``n_freq`` frequencies with
-a bounded scalar refinement around each sampled minimum; it is a sampled
-check, not a certificate between samples (``proof`` in the result says
-which parts are proved).
+Numerics: the circle condition is decided by the exact unit-circle
+crossings of the Popov function (the symplectic pencil of
+:mod:`analysis.kyp`, with the port's DC zero deflated), the damping margin
+bracketed by the same test (proved at the upper end), and ``kd_max`` by
+bisection on it; the ``n_freq`` frequency grid is a cross-check (a grid
+point that fails is itself a counterexample).  Where the pencil is singular
+the grid decides and ``method`` and ``proof`` say so.
 """
 
 from __future__ import annotations
@@ -450,6 +453,27 @@ class Passivity:
     criterion : dict
         ``name``, ``reference``, ``assumptions``.
     proof, reason : str
+    method : str
+        What decided the criterion: ``"symplectic pencil"`` (exact
+        unit-circle crossings of the Popov function, :mod:`analysis.kyp`,
+        for the design, its damping margin and every ``k_d`` of the
+        ``kd_max`` search), the no-feedthrough identity, or a sampled grid
+        where the pencil was singular (then nothing sampled is claimed
+        proved; ``proof`` says which part).
+    damping_margin_bounds : (float, float) or None
+        ``(lo, hi)``: the circle condition is proved at ``hi`` (=
+        ``damping_margin``) and fails at a computed frequency for every
+        ``b < lo``; None when the margin is sampled.
+    kd_max_bounds : (float, float or None) or None
+        ``(kd_max, hi)``: the criterion is proved at ``kd_max`` and fails at
+        ``hi`` (None: ``kd_max`` is the top of the grid).
+    witness_frequency : float or None
+        A frequency (rad/s; 0 = the limit at DC) at which ``He Y_b`` has a
+        negative eigenvalue at the design (None when the circle condition
+        holds).
+    kyp : dict or None
+        With ``lmi=True``: the KYP LMI's damping margin
+        (:func:`analysis.kyp.kyp_damping_margin`), a cross-check.
     """
 
     task: str
@@ -477,6 +501,11 @@ class Passivity:
     reason: str
     parameters: dict
     controller_scan: dict | None = None
+    method: str = ""
+    damping_margin_bounds: tuple | None = None
+    kd_max_bounds: tuple | None = None
+    witness_frequency: float | None = None
+    kyp: dict | None = None
 
     def to_dict(self):
         """JSON-ready dict (arrays as lists; complex as ``[re, im]``)."""
@@ -485,7 +514,8 @@ class Passivity:
             "operator_damping", "damping_margin", "certified_damping",
             "damper_stable", "spectral_radius", "kd_max", "rendered_damping",
             "rendered_stiffness", "fit_frequency", "ticks", "units", "controller_scan",
-            "criterion", "proof", "reason", "parameters")}
+            "criterion", "proof", "reason", "parameters", "method",
+            "damping_margin_bounds", "kd_max_bounds", "witness_frequency", "kyp")}
         out["frequency_response"] = {
             "frequency": self.frequency.tolist(),
             "real": self.response.real.tolist(),
@@ -561,24 +591,62 @@ def _damping_margin(port, theta, Y=None):
     return float(hi)
 
 
-def _check_port(port, b, theta, margin=True):
-    """``(certified, damping_margin, damper_stable, lam)`` at damping ``b``.
+def _circle_proved(port, b, theta, grid=True):
+    """The circle condition at ``b``: ``(holds, proved, witness, lam)``.
 
-    ``certified``: ``Y_b`` stable and the circle condition (evaluated
-    directly at ``b``, well conditioned).  ``damping_margin``: see
-    :func:`_damping_margin` (None for ``margin=False``)."""
+    Decided by the exact crossings of :func:`analysis.kyp.circle_test`
+    (``proved``); with ``grid`` also on the sampled grid (a cross-check: a
+    grid point below the tolerance is itself a witness).  ``witness`` is a
+    lifted angle where the condition fails (None when it holds).  When the
+    pencil is singular the grid decides and ``proved`` is False."""
+    from . import kyp
+
+    ct = kyp.circle_test(port.A, port.B, port.C, port.D, b)
+    lam = None
+    if grid or ct is None:
+        g_holds, lam = _circle_ok(port, b, theta)
+    if ct is None:
+        wit = None if g_holds else float(theta[int(np.argmin(lam))])
+        return g_holds, False, wit, lam, True
+    agrees = (not grid) or ct.holds == g_holds or not ct.holds  # a grid may miss a dip
+    if grid and ct.holds and not g_holds:  # the grid found what the pencil missed
+        return False, True, float(theta[int(np.argmin(lam))]), lam, False
+    return ct.holds, True, ct.witness, lam, agrees
+
+
+def _check_port(port, b, theta, margin=True, grid=True):
+    """The criterion at damping ``b``: a dict with ``certified`` (``Y_b``
+    stable and the circle condition), ``proved`` (decided by the pencil),
+    ``witness`` (lifted angle where the circle condition fails), ``lam``
+    (the grid's ``lambda_min``, or zeros), and with ``margin``:
+    ``damping_margin``, ``bounds`` (``lo, hi``: proved at ``hi``, failing
+    at every ``b < lo``), ``margin_proved``, ``damper_stable``."""
     zero = not (np.any(port.D) or (np.any(port.B) and np.any(port.C)))
     rho = _io_radius(port.A, port.B, port.C)
     if zero:  # no motion: no power exchanged, stable whatever the operator
-        return rho < 1.0, None, True, np.zeros(theta.shape)
-    holds, lam = _circle_ok(port, b, theta)
+        return dict(certified=rho < 1.0, proved=True, witness=None,
+                    lam=np.zeros(theta.shape), grid_agrees=True,
+                    damping_margin=None, bounds=None,
+                    margin_proved=True, damper_stable=True)
+    holds, proved, wit, lam, agrees = _circle_proved(port, b, theta, grid=grid)
+    if lam is None:
+        lam = np.zeros(theta.shape)
     ok = holds and _io_radius(*port.with_damper(b)[:3]) < 1.0
+    out = dict(certified=bool(ok), proved=proved, witness=wit, lam=lam,
+               grid_agrees=agrees)
     if not margin:
-        return bool(ok), None, None, lam
-    m = _damping_margin(port, theta)
+        return out
+    from . import kyp
+
+    dm = kyp.damping_margin(port.A, port.B, port.C, port.D)
+    if dm is not None:
+        m, bounds, mp = float(dm[1]), (float(dm[0]), float(dm[1])), True
+    else:  # undecided (a singular pencil): sampled
+        m, bounds, mp = float(_damping_margin(port, theta)), None, False
     bb = max(b, m) if np.isfinite(m) else b
-    damper_stable = _io_radius(*port.with_damper(bb)[:3]) < 1.0
-    return bool(ok), float(m), bool(damper_stable), lam
+    out.update(damping_margin=m, bounds=bounds, margin_proved=mp,
+               damper_stable=bool(_io_radius(*port.with_damper(bb)[:3]) < 1.0))
+    return out
 
 
 def _strictly_causal(port):
@@ -595,13 +663,14 @@ def _certified_damping(port, margin, theta):
         return None
     b0 = max(margin, 0.0)
     for b in np.concatenate([[b0], (b0 * (1 + 1e-9) + 1e-12) * np.geomspace(1.0, 1e4, 41)]):
-        if _io_radius(*port.with_damper(b)[:3]) < 1.0 and _circle_ok(port, b, theta)[0]:
+        if _io_radius(*port.with_damper(b)[:3]) < 1.0 and \
+                _circle_proved(port, b, theta)[0]:
             return float(b)
     return None
 
 
 def passivity(task, user, *, direction="normal", operator_damping=0.0,
-              n_freq=1025, kd_grid=40, scan_controller=False, **design):
+              n_freq=1025, kd_grid=40, scan_controller=False, lmi=False, **design):
     """Is the fixture coupled-stable with every passive operator?
 
     Parameters
@@ -621,6 +690,10 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
         Also scan ``force_filter_hz`` (0.1-1000 Hz, 25 values, log) and
         ``virtual_mass`` (0.01-100 kg or kg m^2, 25 values, log) for the
         criterion (see ``controller_scan``).
+    lmi : bool, optional
+        Also solve the KYP LMI for the damping margin
+        (:func:`analysis.kyp.kyp_damping_margin`, cvxpy; a cross-check of
+        the pencil's number, in ``kyp``).
     **design
         The model keywords (:func:`hand_port`); missing ones take
         :func:`models.params.paper_design`.
@@ -644,9 +717,11 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
     kw.update(design)
     port = hand_port(task, user, direction=direction, **kw)
     theta = math.pi * (np.arange(n_freq) + 0.5) / n_freq  # open (0, pi)
-    ok, margin, damper_stable, lam = _check_port(port, b, theta)
+    chk = _check_port(port, b, theta)
+    ok, margin, damper_stable, lam = (chk["certified"], chk["damping_margin"],
+                                      chk["damper_stable"], chk["lam"])
     rho = _io_radius(port.A, port.B, port.C)
-    passive = _check_port(port, 0.0, theta, margin=False)[0] if b > 0 else ok
+    passive = _check_port(port, 0.0, theta, margin=False)["certified"] if b > 0 else ok
     cert_b = _certified_damping(port, margin, theta)
     if margin is None:
         reason = "the port does not move (Y = 0: c_tau = 0): no power is exchanged"
@@ -661,28 +736,46 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
         reason = "positive real" + (f" with the operator damping {b:g}" if b else "")
     else:
         reason = ("the port with the damper is unstable"
-                  if _circle_ok(port, b, theta)[0] else
-                  f"He Y + b Y^H Y < 0 at some frequency (damping margin {margin:.6g})")
-    # kd_max
-    kd_max = None
+                  if chk["witness"] is None else
+                  f"He Y + b Y^H Y < 0 at {chk['witness'] / port.dt:.6g} rad/s "
+                  f"(damping margin {margin:.6g})")
+    # kd_max: the criterion decided by the pencil at every k_d tried
+    kd_max = kd_bounds = None
+    kd_proved = True
     if not (direction == "preferred" or margin is None or _strictly_causal(port)):
         def holds(kd):
             kk = dict(kw, k_d=float(kd))
-            return _check_port(hand_port(task, user, direction=direction, **kk),
-                               b, theta, margin=False)[0]
+            r = _check_port(hand_port(task, user, direction=direction, **kk),
+                            b, theta, margin=False, grid=False)
+            return r["certified"], r["proved"]
         grid = np.linspace(0.0, 0.999, kd_grid)
-        flags = [holds(x) for x in grid]
+        res = [holds(x) for x in grid]
+        flags = [f for f, _ in res]
+        kd_proved = all(p for _, p in res)
         if any(flags):
             i = max(j for j, f in enumerate(flags) if f)
             lo = grid[i]
+            hi = None
             if i + 1 < len(grid):
                 hi = grid[i + 1]
-                for _ in range(22):
+                for _ in range(30):
                     mid = 0.5 * (lo + hi)
-                    lo, hi = (mid, hi) if holds(mid) else (lo, mid)
-            kd_max = float(lo)
+                    f, p = holds(mid)
+                    kd_proved = kd_proved and p
+                    lo, hi = (mid, hi) if f else (lo, mid)
+                    if hi - lo <= 1e-9:
+                        break
+            # the grid cross-check at the reported value
+            kk = dict(kw, k_d=float(lo))
+            last = _check_port(hand_port(task, user, direction=direction, **kk),
+                               b, theta, margin=False)
+            if last["certified"]:
+                kd_max = float(lo)
+                kd_bounds = (float(lo), None if hi is None else float(hi))
+            kd_proved = kd_proved and last["proved"]
     elif direction == "preferred" and ok:
         kd_max = 0.999  # k_d does not enter the preferred port
+        kd_bounds = (0.999, None)
     # rendered impedance at a low frequency
     T = port.servo_period
     w_fit = 1e-3 / (T * port.ticks)
@@ -707,10 +800,39 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
             "discretised continuous impedance); robot: the linearised model at "
             "zero error and nominal force; lifted port (camera frame of N "
             "ticks) with the lifted operator"))
-    proof = ("stability: eigenvalues; circle condition: sampled at "
-             f"{n_freq} frequencies on [0, pi] with bounded refinement (not a "
-             "certificate between samples); no-feedthrough ports: proved "
-             "non-certifiable (mean-value identity)")
+    if margin is not None and _strictly_causal(port):
+        method = ("no feedthrough: proved not positive real for any damping "
+                  "(mean-value identity); damping margin: "
+                  + ("symplectic pencil" if chk["margin_proved"] else "sampled"))
+    elif chk["proved"] and chk["margin_proved"] and kd_proved:
+        method = "symplectic pencil"
+    else:
+        method = "sampled grid where the pencil was singular (see proof)"
+    dmb = chk["bounds"]
+    proof = (
+        "stability: eigenvalues; circle condition: exact unit-circle crossings "
+        "of the Popov function (eigenvalues of the symplectic pencil, "
+        "analysis.kyp; DC zero of the port deflated), sign checked between "
+        "crossings, tolerance lambda_min >= -1e-10 scale"
+        + ("" if chk["proved"] else " -- the pencil was singular at this design: "
+           f"the circle condition is SAMPLED at {n_freq} frequencies")
+        + (f"; damping margin in [{dmb[0]:.10g}, {dmb[1]:.10g}] (proved at the "
+           "upper end, a failing frequency below the lower)" if dmb else
+           "; damping margin: sampled (singular pencil)")
+        + ("; kd_max: the criterion proved at kd_max and failing at the upper "
+           f"end of kd_max_bounds, decided at the {kd_grid} grid k_d values and "
+           "the bisection points only (not proved between grid points below)"
+           if kd_max is not None and direction == "normal" else "")
+        + (f"; cross-check: the grid of {n_freq} frequencies agrees" if chk["grid_agrees"]
+           else f"; the grid of {n_freq} frequencies found a failing frequency "
+           "that the pencil did not: NOT certified")
+        + "; no-feedthrough ports: proved non-certifiable (mean-value identity)")
+    kyp_out = None
+    if lmi and margin is not None:
+        from .kyp import kyp_damping_margin
+
+        kyp_out = kyp_damping_margin(port.A, port.B, port.C, port.D)
+    witness = chk["witness"]
     params = dict(kw)
     return Passivity(
         task=task, user=user, direction=direction, passive=bool(passive),
@@ -722,7 +844,10 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
         controller_scan=(_controller_scan(task, user, direction, b, theta, kw)
                          if scan_controller else None),
         ticks=port.ticks, units=port.units, criterion=criterion, proof=proof,
-        reason=reason, parameters=params)
+        reason=reason, parameters=params, method=method,
+        damping_margin_bounds=dmb, kd_max_bounds=kd_bounds,
+        witness_frequency=None if witness is None else float(witness / port.dt),
+        kyp=kyp_out)
 
 
 def _controller_scan(task, user, direction, b, theta, kw):
@@ -737,7 +862,7 @@ def _controller_scan(task, user, direction, b, theta, kw):
             except ValueError:  # e.g. the cone's velocity loop
                 flags.append(False)
                 continue
-            flags.append(_check_port(port, b, theta, margin=False)[0])
+            flags.append(_check_port(port, b, theta, margin=False)["certified"])
         ok = [float(v) for v, f in zip(grid, flags) if f]
         out[name] = {"grid": grid.tolist(), "certified": [bool(f) for f in flags],
                      pick: (min(ok) if pick == "min" else max(ok)) if ok else None}

@@ -54,6 +54,9 @@ def main(argv=None):
                              "N m s/rad on the cone; default 0: every passive operator)")
     parser.add_argument("--n-freq", type=int, default=1025, metavar="N",
                         help="frequencies of the circle check (16-100000, default 1025)")
+    parser.add_argument("--lmi", action="store_true",
+                        help="also solve the KYP LMI for the damping margin (cvxpy, "
+                             "Clarabel): a cross-check of the pencil's number")
     parser.add_argument("--scan-controller", action="store_true",
                         help="also scan the force filter cut-off (0.1-1000 Hz) and the "
                              "virtual mass (0.01-100) for the criterion (sampled grids)")
@@ -70,7 +73,7 @@ def main(argv=None):
     task, user, kw = design_from_args(parser, args, k_d=True)
     r = call_or_exit(parser, passivity, task, user, direction=args.direction,
                      operator_damping=args.operator_damping, n_freq=args.n_freq,
-                     scan_controller=args.scan_controller, **kw)
+                     scan_controller=args.scan_controller, lmi=args.lmi, **kw)
     word = "certified" if r.certified else "NOT CERTIFIED"
     if args.z_width:
         from analysis._cli import atomic_savefig
@@ -104,8 +107,19 @@ def main(argv=None):
     print(f"  passive (every passive operator)  {r.passive}")
     print(f"  damping margin                    {_fmt(r.damping_margin)} {u['damping']} "
           f"(circle condition; <= 0 when passive)")
+    if r.damping_margin_bounds:
+        lo, hi = r.damping_margin_bounds
+        print(f"  damping margin bracket            [{lo:.10g}, {hi:.10g}] {u['damping']} "
+              f"(proved at the upper end)")
+    if r.kyp:
+        print(f"  KYP LMI damping margin            {_fmt(r.kyp['b'], '.10g')} "
+              f"({r.kyp['status']}, cross-check)")
     print(f"  certified operator damping        {_fmt(r.certified_damping)} {u['damping']}")
-    print(f"  kd_max                            {_fmt(r.kd_max)}")
+    kdb = "" if not r.kd_max_bounds or r.kd_max_bounds[1] is None else \
+        f" (fails at {r.kd_max_bounds[1]:.10g})"
+    print(f"  kd_max                            {_fmt(r.kd_max, '.10g') if r.kd_max else '-'}{kdb}")
+    if r.witness_frequency is not None:
+        print(f"  fails at                          {r.witness_frequency:.6g} rad/s")
     print(f"  rendered damping, stiffness       {_fmt(r.rendered_damping)} {u['damping']}, "
           f"{_fmt(r.rendered_stiffness)} {u['stiffness']} (at {r.fit_frequency:.3g} rad/s)")
     print(f"  port spectral radius (hand free)  {r.spectral_radius:.6f}")
@@ -115,6 +129,7 @@ def main(argv=None):
               f"({sum(fs['certified'])} of {len(fs['grid'])} grid values certified)")
         print(f"  largest certified virtual mass    {_fmt(vs['max'])} "
               f"({sum(vs['certified'])} of {len(vs['grid'])} grid values certified)")
+    print(f"  method: {r.method}")
     print(f"  criterion: {r.criterion['name']}")
     print(f"  proof: {r.proof}")
     return 0

@@ -106,7 +106,11 @@ def test_tick_port_closed_form():
                                rtol=1e-12)
     r = passivity("path", "human", k_d=kd, kd_grid=2, **TICK)
     assert r.passive and r.certified
-    np.testing.assert_allclose(r.damping_margin, -(1 - a * T / 2) / bh, rtol=1e-9)
+    # the margin is proved at the upper end of a bracket (analysis.kyp); in
+    # this degenerate case (Phi_b = (b - b*) |W|^2) the bracket is 1e-9 wide
+    np.testing.assert_allclose(r.damping_margin, -(1 - a * T / 2) / bh, rtol=2e-9)
+    lo, hi = r.damping_margin_bounds
+    assert lo <= -(1 - a * T / 2) / bh * (1 - 1e-12) and hi >= -(1 - a * T / 2) / bh * (1 + 1e-12)
     np.testing.assert_allclose(r.rendered_damping, (1 - a * T / 2) / bh, rtol=1e-9)
     np.testing.assert_allclose(r.rendered_stiffness, a / bh, rtol=1e-6)
 
