@@ -51,6 +51,10 @@ _LAZY = {
         "HumanPopulation", "MonteCarloResult", "SerialExecutor", "map_chunks",
         "monte_carlo_human", "simulate_sweep",
     ),
+    # certified stability decisions over sampled points (analysis/popstab.py)
+    "popstab": (
+        "StabilityDecision", "decide_stability",
+    ),
     # stable k_d sets over operator boxes (analysis/robust.py)
     "robust": (
         "RobustMargins", "robust_margins", "robust_stable_kd",

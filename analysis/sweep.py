@@ -415,11 +415,15 @@ class MonteCarloResult:
     samples : dict of ndarray
         ``human_gain``, ``human_delay`` (s), ``force``; shape ``(n,)``.
     spectral_radius : ndarray (n,)
-        Of the (lifted) closed loop, per model step.
+        Of the (lifted) closed loop, per model step; NaN unless asked for
+        (``radius=True``).
     stable : ndarray of bool (n,)
-        ``spectral_radius < 1``.
+        Every closed-loop pole strictly inside the unit circle: the
+        certified decision (:func:`analysis.popstab.decide_stability`),
+        by eigenvalues where ``certified`` is False.
     convergence_time_s : ndarray (n,)
-        Time for the error to fall by 100 (s); inf where unstable.
+        Time for the error to fall by 100 (s); inf where unstable; NaN
+        unless ``radius=True``.
     stable_fraction : float
     stable_fraction_ci95 : (float, float)
         Wilson score interval of the stable fraction (95 %).
@@ -428,6 +432,11 @@ class MonteCarloResult:
     method : str
     simulation : dict or None
         Per-sample simulation metrics when requested.
+    certified : ndarray of bool (n,) or None
+        ``stable`` proved by the certified count; False where the samples
+        took eigenvalues (NOT certified).
+    n_undecided : int
+        Samples the certified count did not decide (decided by eigenvalues).
     """
 
     task: str
@@ -444,6 +453,8 @@ class MonteCarloResult:
     fixed: dict
     method: str
     simulation: dict | None = None
+    certified: np.ndarray | None = None
+    n_undecided: int = 0
 
 
 def _wilson(k, n):
@@ -459,6 +470,12 @@ def _wilson(k, n):
     ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=0.95,
                                                  method="wilson")
     return (float(ci.low), float(ci.high))
+
+
+def _mc_job(job):
+    """Worker: ``fn(args)`` for a ``(fn, args)`` pair (one executor call)."""
+    fn, args = job
+    return fn(args)
 
 
 #: Operators per canonical batch of the linear Monte Carlo part.
@@ -494,6 +511,20 @@ def _mc_linear_batch(args):
     return rho, dt
 
 
+def _mc_decide_batch(args):
+    """Worker: certified stability of one canonical batch (one delay).
+
+    Returns ``(stable, certified)``, see
+    :func:`analysis.popstab.decide_stability`.
+    """
+    from analysis.popstab import decide_stability
+
+    task, fixed, d, gain, force = args
+    dec = decide_stability(task, "human", human_gain=gain, force=force,
+                           human_delay=float(d), **fixed)
+    return dec.stable, dec.certified
+
+
 def _mc_sim_batch(args):
     """Worker: one batch of operators sharing a delay through the simulator."""
     task, fixed, d, gain, force, seeds, options = args
@@ -503,18 +534,23 @@ def _mc_sim_batch(args):
 
 def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
                       population=None, max_workers=None, simulate=False,
-                      sim_options=None, sim_batch=64, progress=None, **fixed):
+                      sim_options=None, sim_batch=64, progress=None, radius=False,
+                      **fixed):
     """Stable fraction of a Monte Carlo population of human operators.
 
     Samples ``n`` operators (gain, delay, force) from ``population`` with
     ``numpy.random.default_rng(seed)`` in this process, groups them by delay
     (it fixes the model structure) into canonical batches (index order, at
-    most ``_MC_LINEAR_BATCH`` = 8192 each) and evaluates the linearised closed
-    loop of each on ``executor``: the spectral radius certified to ``1e-9
-    max(1, rho)`` on the closed-form characteristic polynomial
-    (:func:`analysis.spectral.loop_spectral_radius`, ``method="auto"``;
-    operators it cannot decide by the eigenvalues of their closed-loop
-    matrices).  The result is identical for any executor and chunk size.
+    most ``_MC_LINEAR_BATCH`` = 8192 each) and decides the stability of the
+    linearised closed loop of each on ``executor``: a certified count of the
+    zeros of the closed-form characteristic polynomial inside the unit
+    circle (:func:`analysis.popstab.decide_stability`; operators it cannot
+    decide by the eigenvalues of their closed-loop matrices, counted in
+    ``n_undecided``).  With ``radius=True`` also the spectral radius,
+    certified to ``1e-9 max(1, rho)``
+    (:func:`analysis.spectral.loop_spectral_radius`, ``method="auto"``),
+    and the convergence times.  The result is identical for any executor
+    and chunk size.
 
     Parameters
     ----------
@@ -553,6 +589,9 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
     progress : bool or None, optional
         A tqdm bar on stderr over the finished batches; None (default) shows
         it only when stderr is a terminal.  It does not change the result.
+    radius : bool, optional
+        Also compute ``spectral_radius`` and ``convergence_time_s`` (NaN
+        otherwise); about 300 times slower than the decision alone.
     **fixed
         Other keywords of :func:`symbolic.closed_loop` (not ``human_gain``,
         ``human_delay`` or ``force``, which are sampled); defaults from
@@ -613,10 +652,14 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
             lin_jobs.append((task, design, float(d), samples["human_gain"][sel],
                              samples["force"][sel]))
             lin_where.append(sel)
+    if not isinstance(radius, (bool, np.bool_)):
+        raise ValueError(f"radius={radius!r} must be True or False")
     progress = _progress_flag(progress)
-    lin = map_chunks(_mc_linear_batch, lin_jobs, executor=executor,
-                     max_workers=max_workers, progress=progress,
-                     desc="Monte Carlo (linear)")
+    jobs = [(_mc_decide_batch, job) for job in lin_jobs]
+    if radius:
+        jobs += [(_mc_linear_batch, job) for job in lin_jobs]
+    lin = map_chunks(_mc_job, jobs, executor=executor, max_workers=max_workers,
+                     progress=progress, desc="Monte Carlo (linear)")
     simulation = None
     if simulate:
         sim_batch = _positive_int(sim_batch, "sim_batch")
@@ -636,24 +679,40 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
         for sel, res in zip(where, sims):
             for k, v in res.items():
                 simulation[k][sel] = v
-    rho = np.empty(n)
-    step = np.empty(n)
-    for sel, (r, dt) in zip(lin_where, lin):
-        rho[sel] = r
-        step[sel] = dt
-    stable = rho < 1.0
+    stable = np.empty(n, dtype=bool)
+    certified = np.empty(n, dtype=bool)
+    for sel, (st, ok) in zip(lin_where, lin[:len(lin_jobs)]):
+        stable[sel] = st
+        certified[sel] = ok
+    rho = np.full(n, np.nan)
+    conv = np.full(n, np.nan)
+    if radius:
+        step = np.empty(n)
+        for sel, (r, dt) in zip(lin_where, lin[len(lin_jobs):]):
+            rho[sel] = r
+            step[sel] = dt
+        conv = convergence_time(rho, step)
+        # the decision is the certified one; the radius (to 1e-9) agrees
+        # with it except within that tolerance of 1
+        conv[~stable] = np.inf
     k = int(stable.sum())
+    n_und = int(n - np.count_nonzero(certified))
     return MonteCarloResult(
         task=task, n=n, seed=int(seed), k_d=float(design["k_d"]), population=population,
         samples=samples, spectral_radius=rho, stable=stable,
-        convergence_time_s=convergence_time(rho, step), stable_fraction=k / n,
+        convergence_time_s=conv, stable_fraction=k / n,
         stable_fraction_ci95=_wilson(k, n), fixed=design,
-        method="spectral radius of the linearised (lifted) closed loop: certified "
-               "dominant root of the closed-form characteristic polynomial "
-               "(analysis.spectral, tolerance 1e-9 max(1, rho); undecided operators "
-               "by eigenvalues of their closed-loop matrices), canonical batches by "
-               "delay"
+        method="stability of the linearised (lifted) closed loop: certified count of "
+               "the zeros of the closed-form characteristic polynomial inside the "
+               "unit circle (analysis.popstab)"
+               + (f"; {n_und} of {n} operators undecided by it, by eigenvalues of "
+                  f"their closed-loop matrices (NOT certified)" if n_und else
+                  "; every operator certified")
+               + ("; spectral radius: certified dominant root (analysis.spectral, "
+                  "tolerance 1e-9 max(1, rho); undecided operators by eigenvalues)"
+                  if radius else "; spectral radius not computed (radius=False)")
+               + "; canonical batches by delay"
                + ("; simulations by models.simulate.simulate, batched per chunk and "
                   "delay, one seed per operator" if simulate else ""),
-        simulation=simulation,
+        simulation=simulation, certified=certified, n_undecided=n_und,
     )

@@ -25,7 +25,9 @@ maps
     ``dgemm`` rate (``machine_flops_per_s``, the best rate numpy reaches
     here); a bound that ignores memory traffic and numpy's per-call cost.
 monte_carlo_samples_per_s
-    :func:`analysis.sweep.monte_carlo_human` on ``path`` (serial executor).
+    :func:`analysis.sweep.monte_carlo_human` on ``path`` (serial executor),
+    the certified decision; ``monte_carlo_radius_samples_per_s`` with the
+    spectral radius, ``monte_carlo_check`` the decision against eigenvalues.
 gate_paper_s
     :func:`analysis.gate.check_designs` on ``designs/paper.toml`` in this
     process (derivations warm: the cold start is ``cli_cold_s``'s).
@@ -143,15 +145,51 @@ def bench_maps(n=200, repeat=3, control_cells=100, eig_cells=1500):
             for task in ("rcm", "path") for user in ("perfect", "human")]
 
 
-def bench_monte_carlo(n=2000, repeat=1):
-    """Samples per second of ``monte_carlo_human("path", n)`` (serial)."""
-    from analysis.sweep import SerialExecutor, monte_carlo_human
+def bench_monte_carlo(n=100_000, repeat=1, radius_n=2000, check_n=2000):
+    """Samples per second of ``monte_carlo_human("path", n)`` (serial).
 
-    monte_carlo_human("path", 50, seed=1, executor=SerialExecutor())  # warm
-    t, res = _best(lambda: monte_carlo_human("path", n, seed=0,
-                                             executor=SerialExecutor()), repeat)
-    return {"monte_carlo_samples_per_s": n / t, "monte_carlo_samples": int(n),
-            "monte_carlo_method": res.method}
+    The certified decision alone (the default, ``radius=False``): wall and
+    CPU (``time.process_time``) rates over ``n`` samples; beside it, in the
+    same process, the rate with the spectral radius (``radius=True``, the
+    former default) on ``radius_n`` samples, and on ``check_n`` samples of
+    the paper population at ``k_d = 0.3`` (which splits it) the decision
+    against ``numpy.linalg.eigvals`` of every sample's closed-loop matrix.
+    """
+    from analysis.sweep import SerialExecutor, monte_carlo_human
+    from symbolic.plants import plant_arrays
+
+    ex = SerialExecutor()
+    monte_carlo_human("path", 50, seed=1, executor=ex)  # warm
+    best = None
+    for _ in range(repeat):
+        c0, t0 = time.process_time(), time.perf_counter()
+        res = monte_carlo_human("path", n, seed=0, executor=ex)
+        w, c = time.perf_counter() - t0, time.process_time() - c0
+        if best is None or w < best[0]:
+            best = (w, c)
+    out = {"monte_carlo_samples_per_s": n / best[0],
+           "monte_carlo_cpu_samples_per_s": n / best[1],
+           "monte_carlo_samples": int(n), "monte_carlo_method": res.method,
+           "monte_carlo_undecided": int(res.n_undecided)}
+    if radius_n:
+        t, _ = _best(lambda: monte_carlo_human("path", radius_n, seed=0, executor=ex,
+                                               radius=True), 1)
+        out["monte_carlo_radius_samples_per_s"] = radius_n / t
+        out["monte_carlo_radius_samples"] = int(radius_n)
+    if check_n:
+        mc = monte_carlo_human("path", check_n, seed=2, k_d=0.3, executor=ex)
+        ref = np.empty(check_n, dtype=bool)
+        for d in np.unique(mc.samples["human_delay"]):
+            s = mc.samples["human_delay"] == d
+            A = plant_arrays("path", "human", human_gain=mc.samples["human_gain"][s],
+                             force=mc.samples["force"][s], human_delay=float(d),
+                             **mc.fixed).A
+            ref[s] = np.abs(np.linalg.eigvals(A)).max(axis=-1) < 1.0
+        out["monte_carlo_check"] = {
+            "samples": int(check_n), "k_d": 0.3, "stable": int(mc.stable.sum()),
+            "mismatches_vs_eigvals": int(np.count_nonzero(ref != mc.stable)),
+            "undecided": int(mc.n_undecided)}
+    return out
 
 
 def bench_gate(repeat=3):

@@ -270,8 +270,9 @@ def main(argv=None):
     p.add_argument("--eig-cells", type=int, default=1500,
                    help="random cells of the batched-eigvals comparison of the paper "
                         "maps (default 1500, plus up to 500 next to |rho| = 1)")
-    p.add_argument("--mc-samples", type=int, default=2000,
-                   help="Monte Carlo samples (path, human; default 2000)")
+    p.add_argument("--mc-samples", type=int, default=100_000,
+                   help="Monte Carlo samples (path, human; default 100000; the "
+                        "radius and eigenvalue checks take at most 2000)")
     p.add_argument("--human-memory-n", type=int, default=0,
                    help="side of a path/human map whose peak memory is traced "
                         "(default 0: skipped; issue 12 asks 2000)")
@@ -343,7 +344,9 @@ def main(argv=None):
                                  args.eig_cells)
         bar.update(1)
         bar.set_postfix_str("monte carlo")
-        out.update(bench_monte_carlo(args.mc_samples))
+        out.update(bench_monte_carlo(args.mc_samples,
+                                     radius_n=min(2000, args.mc_samples),
+                                     check_n=min(2000, args.mc_samples)))
         bar.update(1)
         bar.set_postfix_str("gate")
         out.update(bench_gate(args.repeat))

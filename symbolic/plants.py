@@ -1000,13 +1000,15 @@ def _compact(a):
                    for st, n in zip(a.strides, a.shape))]
 
 
-def _structure_from(task, user, p, shape, st, T, arm):
+def _structure_from(task, user, p, shape, st, T, arm, bound=False):
     """The ``method="structure"`` closed forms of :func:`characteristic_coefficients`.
 
     Returns ``(coef, relerr)``: ``relerr`` the per-coefficient bound on the
     relative rounding error of the lifted human loop
     (:func:`_lifted_coefficients`), None for the other closed forms (at most
-    two terms per coefficient).
+    two terms per coefficient) unless ``bound``: then their bound too,
+    ``(terms + 4) eps`` times the sum of the terms' magnitudes over the
+    coefficient (the products ``T a kappa``, ``T h kappa`` as computed).
     """
     _, bm, bh = _coefficients(task, user, p, shape)
     Ta = -T * p["error_scale"] * bm
@@ -1021,32 +1023,51 @@ def _structure_from(task, user, p, shape, st, T, arm):
     n = st.n_states
     coef = np.zeros(shape + (n + 1,))
     coef[..., 0] = 1.0
+    mag = np.zeros(shape + (n + 1,)) if bound else None
+    count = np.zeros(n + 1)
+
+    def add(col, term):  # coef[..., col] += term (and its magnitude)
+        coef[..., col] += term
+        if bound:
+            mag[..., col] += np.abs(term)
+            count[col] += 1
+
+    def result():
+        if not bound:
+            return coef, None
+        mag[..., 0] = 1.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = (count + 4) * np.finfo(float).eps * mag / np.abs(coef)
+        rel[(coef == 0) & (mag == 0)] = 0.0  # exact zeros; a cancelled sum stays inf
+        return coef, rel
+
     if N == 1:
         m = st.error_line  # max(L, d_h)
-        coef[..., 1] -= 1.0
-        coef[..., n - (m - L)] += Ta * km[..., 0]
+        add(1, -1.0)
+        add(n - (m - L), Ta * km[..., 0])
         if user == "human":
-            coef[..., n - (m - dh)] += Th * kh
+            add(n - (m - dh), Th * kh)
         if arm is not None:
             Tb = T * bh * kh
             for j, ci in enumerate(arm):  # c_j z^(m-j)
-                coef[..., n - (m - j)] += Tb * ci
-        return coef, None
+                add(n - (m - j), Tb * ci)
+        return result()
     if user == "human":
         arm_T = None if arm is None else tuple(T * bh * kh * ci for ci in arm)
         return _lifted_coefficients(st, Ta, Th * kh, km, arm_T, shape)
     q, rho = divmod(d, N)
     # core polynomial placed at the top; the rest are zero roots
-    coef[..., 1] -= 1.0
+    add(1, -1.0)
     K1 = km[..., :N - rho].sum(axis=-1)  # commands of frame j - q
     if rho:
         deg = q + L + 2
-        coef[..., deg - 1] += Ta * K1
-        coef[..., deg] += Ta * km[..., N - rho:].sum(axis=-1)
+        add(deg - 1, Ta * K1)
+        add(deg, Ta * km[..., N - rho:].sum(axis=-1))
     else:
         deg = q + L + 1
-        coef[..., deg] += Ta * K1
-    return coef, None
+        add(deg, Ta * K1)
+    count += N  # the sums of N rotation factors
+    return result()
 
 
 def _structure_coefficients(task, user, *, c, c_tau, k_d, force, servo_period,
@@ -1054,9 +1075,11 @@ def _structure_coefficients(task, user, *, c, c_tau, k_d, force, servo_period,
                             human_gain=0.0, human_delay=0.0, error_scale=1.0,
                             arm_mass=0.0, arm_damping=0.0, arm_stiffness=0.0,
                             lever_arm=0.1, force_filter_hz=None,
-                            virtual_mass=0.0, velocity_bandwidth_hz=None):
+                            virtual_mass=0.0, velocity_bandwidth_hz=None,
+                            bound=False):
     """``characteristic_coefficients(..., method="structure")`` with the
-    rounding bound: ``(coef, relerr)`` (see :func:`_structure_from`)."""
+    rounding bound: ``(coef, relerr)`` (see :func:`_structure_from`;
+    ``bound=True``: a bound for every closed form)."""
     from .cache import numeric_derivation
     from .controller import controller_dynamics
 
@@ -1076,7 +1099,7 @@ def _structure_coefficients(task, user, *, c, c_tau, k_d, force, servo_period,
         raise ValueError(
             "method='structure' has no closed form when the fixture's "
             "velocity command depends on the true error (beta_e != 0)")
-    return _structure_from(task, user, p, shape, st, T, arm)
+    return _structure_from(task, user, p, shape, st, T, arm, bound=bound)
 
 
 def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,

@@ -101,13 +101,14 @@ def test_population_validation(kwargs, match):
 @pytest.fixture(scope="module")
 def serial_path():
     return monte_carlo_human("path", 120, seed=11, executor=SerialExecutor(), chunk=120,
-                             k_d=0.3)
+                             k_d=0.3, radius=True)
 
 
 @pytest.mark.slow
 def test_monte_carlo_identical_on_process_pool(serial_path):
     with ProcessPoolExecutor(2) as ex:
-        pooled = monte_carlo_human("path", 120, seed=11, executor=ex, chunk=17, k_d=0.3)
+        pooled = monte_carlo_human("path", 120, seed=11, executor=ex, chunk=17, k_d=0.3,
+                                   radius=True)
     for key in serial_path.samples:
         np.testing.assert_array_equal(pooled.samples[key], serial_path.samples[key])
     np.testing.assert_array_equal(pooled.spectral_radius, serial_path.spectral_radius)
@@ -121,8 +122,9 @@ def test_monte_carlo_on_dask_local_cluster(serial_path):
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         res = monte_carlo_human("path", 120, seed=11, executor=client.get_executor(),
-                                chunk=40, k_d=0.3)
+                                chunk=40, k_d=0.3, radius=True)
     np.testing.assert_array_equal(res.spectral_radius, serial_path.spectral_radius)
+    np.testing.assert_array_equal(res.stable, serial_path.stable)
 
 
 def test_monte_carlo_matches_python_control_poles(serial_path):
@@ -149,10 +151,12 @@ def test_monte_carlo_fraction_and_interval(serial_path):
 
 
 def test_monte_carlo_seed_controls_the_samples():
-    a = monte_carlo_human("rcm", 8, seed=1, executor=SerialExecutor())
-    b = monte_carlo_human("rcm", 8, seed=1, executor=SerialExecutor(), chunk=3)
+    a = monte_carlo_human("rcm", 8, seed=1, executor=SerialExecutor(), radius=True)
+    b = monte_carlo_human("rcm", 8, seed=1, executor=SerialExecutor(), chunk=3,
+                          radius=True)
     c = monte_carlo_human("rcm", 8, seed=2, executor=SerialExecutor())
     np.testing.assert_array_equal(a.spectral_radius, b.spectral_radius)
+    np.testing.assert_array_equal(a.stable, b.stable)
     assert not np.array_equal(a.samples["human_gain"], c.samples["human_gain"])
 
 
@@ -163,6 +167,7 @@ def test_monte_carlo_seed_controls_the_samples():
     (dict(n=5, force=2.0), TypeError, "'force' is sampled"),
     (dict(n=5, kd=0.1), TypeError, "'kd'"),
     (dict(n=5, population=(1, 2)), TypeError, "HumanPopulation"),
+    (dict(n=5, radius="yes"), ValueError, "radius='yes' must be True or False"),
 ])
 def test_monte_carlo_bad_arguments(kwargs, exc, match):
     kwargs.setdefault("seed", 0)
@@ -204,14 +209,15 @@ def test_simulate_sweep_broadcasts_to_a_grid():
 def test_monte_carlo_simulation_metrics_reproducible_on_pool():
     opts = dict(duration=2.0, initial_error=1e-5, canonical=True)
     a = monte_carlo_human("path", 20, seed=5, k_d=0.3, executor=SerialExecutor(),
-                          simulate=True, sim_batch=6, sim_options=opts)
+                          simulate=True, sim_batch=6, sim_options=opts, radius=True)
     with ProcessPoolExecutor(2) as ex:
         b = monte_carlo_human("path", 20, seed=5, k_d=0.3, executor=ex, chunk=7,
                               simulate=True, sim_batch=6, sim_options=opts)
     for key in a.simulation:
         np.testing.assert_array_equal(a.simulation[key], b.simulation[key])
     # the samples are the same with or without simulation
-    c = monte_carlo_human("path", 20, seed=5, k_d=0.3, executor=SerialExecutor())
+    c = monte_carlo_human("path", 20, seed=5, k_d=0.3, executor=SerialExecutor(),
+                          radius=True)
     np.testing.assert_array_equal(c.spectral_radius, a.spectral_radius)
     # simulated growth follows the linear verdict where it is clear-cut
     clear = np.abs(a.spectral_radius - 1) > 0.05
@@ -247,12 +253,15 @@ def test_stable_fraction_interval_is_wilson(k, n, lo, hi):
 def test_monte_carlo_progress_bar_on_stderr_does_not_change_the_result(capsys):
     """Issue 10 (silent long runs): progress=True draws a tqdm bar over the
     batches on stderr; the numbers equal those of a run without it."""
-    a = monte_carlo_human("path", 64, seed=3, executor=SerialExecutor(), progress=False)
+    a = monte_carlo_human("path", 64, seed=3, executor=SerialExecutor(), progress=False,
+                          radius=True)
     capsys.readouterr()
-    b = monte_carlo_human("path", 64, seed=3, executor=SerialExecutor(), progress=True)
+    b = monte_carlo_human("path", 64, seed=3, executor=SerialExecutor(), progress=True,
+                          radius=True)
     err = capsys.readouterr().err
     assert "Monte Carlo (linear)" in err
     assert np.array_equal(a.spectral_radius, b.spectral_radius)
+    assert np.array_equal(a.stable, b.stable)
     assert a.stable_fraction == b.stable_fraction
     with pytest.raises(ValueError, match="progress='yes' must be True, False or None"):
         monte_carlo_human("path", 4, seed=3, executor=SerialExecutor(), progress="yes")
