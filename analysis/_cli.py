@@ -253,9 +253,11 @@ def call_or_exit(parser, func, *args, **kwargs):
 
 # ------------------------------------------------------------------ parsing
 #: A negative number as argparse should read it: a value, not an option
-#: (argparse's own pattern misses exponents and inf: ``-1e-3``, ``-inf``).
-_NEGATIVE_NUMBER = re.compile(
-    r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+#: (argparse's own pattern misses exponents and inf: ``-1e-3``, ``-inf``),
+#: also as the low end of a range ``-1:5`` (then refused by the range check,
+#: naming the option and the allowed range, not "expected one argument").
+_NUM = r"(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|inf|infinity|nan"
+_NEGATIVE_NUMBER = re.compile(rf"^-({_NUM})(:-?({_NUM}))?$", re.IGNORECASE)
 
 
 class Parser(argparse.ArgumentParser):

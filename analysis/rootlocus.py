@@ -36,7 +36,8 @@ import numpy as np
 from ._common import _g_from_kd, _spectral_radius
 from .stability import StabilityWarning, _design, _plant, stable_kd_intervals
 
-__all__ = ["RootLocus", "kd_root_locus", "plot_root_locus", "MAX_POINTS"]
+__all__ = ["RootLocus", "kd_root_locus", "plot_root_locus", "MAX_POINTS", "BoxRootLocus",
+           "box_root_locus", "plot_box_root_locus", "MAX_BOX_LOCI"]
 
 #: Largest ``n`` (uniform grid points) of :func:`kd_root_locus`: a ``k_d``
 #: step of 1e-4, ten points per pixel of the 720-pixel figure of
@@ -350,3 +351,171 @@ class _LabelPlacer:
                                 textcoords="offset points", color=color,
                                 fontsize=self.fs,
                                 ha="right" if best[0] < 0 else "left")
+
+
+# --------------------------------------------------------------------------
+# an operator box: the loci of its vertices and worst operators
+# --------------------------------------------------------------------------
+#: Most loci :func:`box_root_locus` draws (vertices, delay ends and worst operators).
+MAX_BOX_LOCI = 16
+
+
+@dataclass(frozen=True)
+class BoxRootLocus:
+    """Root loci of the operators that bound an impedance box.
+
+    A root locus is a curve of one system; over a box of operators the poles
+    fill a region that no finite family of loci bounds (a vertex's locus is
+    not the edge of the region).  What is drawn is the loci of the box's
+    vertices (the two ends of a ``human_delay`` range) and of the operators
+    that set the ends of the robust ``k_d`` set, beside that set: where the
+    first pole of the worst operator leaves the unit disc is the robust
+    boundary.
+
+    Attributes
+    ----------
+    loci : tuple of (str, dict, RootLocus)
+        ``(role, operator, locus)``; ``role`` is ``"vertex"``, ``"sets k_d =
+        ..."`` (a vertex that sets an end of the robust set) or ``"worst,
+        sets k_d = ..."`` (an operator inside the box that does); those come
+        last.
+    stable_set : analysis.stability.StableSet
+        The ``k_d`` set stable for every operator in the box
+        (:func:`analysis.robust.robust_stable_kd`).
+    certified : bool
+        ``stable_set.certified`` (Edge Theorem at the tick rate; False on
+        the lifted camera loop, a set of sampled operators).
+    note : str
+    design : dict
+        The fixed keywords and the box.
+    """
+
+    loci: tuple
+    stable_set: object
+    certified: bool
+    note: str
+    design: dict = field(default_factory=dict, compare=False)
+
+    def to_dict(self):
+        """JSON-ready summary (crossings of every locus, the robust set)."""
+        s = self.stable_set.to_dict()
+        return {"certified": self.certified, "note": self.note,
+                "stable_set": {k: s[k] for k in ("intervals", "method", "certified", "box",
+                                                 "worst", "note") if k in s},
+                "loci": [{"role": role, "operator": op, "method": rl.method,
+                          "n_points": int(rl.k_d.size),
+                          "crossings": [[k, [z.real, z.imag]] for k, z in rl.crossings]}
+                         for role, op, rl in self.loci]}
+
+
+def box_root_locus(task, user, *, n=400, **params):
+    """Root loci of the vertices and worst operators of an operator box.
+
+    Parameters
+    ----------
+    task, user : str
+        As for :func:`kd_root_locus` (``user="human"``).
+    n : int, optional
+        Uniform points of each locus' grid (:func:`kd_root_locus`).
+    **params
+        Its keywords; those of :data:`analysis.robust.BOX_KEYWORDS` may be
+        ranges ``(lo, hi)``, at least one must be.
+
+    Returns
+    -------
+    BoxRootLocus
+
+    Raises
+    ------
+    ValueError
+        For no range, or a box with more than :data:`MAX_BOX_LOCI` loci to
+        draw (fix some ranges).
+    """
+    import itertools
+
+    from .robust import _AXES, _delay_values, robust_stable_kd, split_box
+
+    fixed, box = split_box(params)
+    if not box:
+        raise ValueError(f"box_root_locus needs a range (lo, hi) of one of "
+                         f"{_AXES + ('human_delay',)}; got none (use kd_root_locus)")
+    design = _design(task, user, fixed, func="box_root_locus", exclude=("k_d",))
+    axes = [a for a in _AXES if a in box]
+    delays = _delay_values(design, box)
+    delays = [delays[0], delays[-1]] if len(delays) > 1 else delays
+    ops = [dict(zip(axes, c), **({} if d is None else {"human_delay": d}))
+           for c in itertools.product(*(box[a] for a in axes)) for d in delays]
+    if len(ops) > MAX_BOX_LOCI:
+        raise ValueError(f"the box {box} has {len(ops)} vertices (allowed: at most "
+                         f"{MAX_BOX_LOCI} loci, analysis.rootlocus.MAX_BOX_LOCI); give "
+                         f"single values for some of {tuple(box)}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", StabilityWarning)
+        s = robust_stable_kd(task, user, **fixed, **box)
+    roles = [("vertex", op) for op in ops]
+    for w in s.worst:  # the operators that set the robust set's ends: drawn last
+        op = {k: float(v) for k, v in w["operator"].items()}
+        tag = f"sets k_d = {w['k_d']:.6g}"
+        same = [i for i, (_, o) in enumerate(roles) if o == op]
+        if same:
+            role = roles.pop(same[0])[0]
+            roles.append((tag if role == "vertex" else f"{role}, {tag}", op))
+        else:
+            roles.append((f"worst, {tag}", op))
+    loci = tuple((role, op, kd_root_locus(task, user, n=n, **{**fixed, **op}))
+                 for role, op in roles[:MAX_BOX_LOCI + len(s.worst)])
+    note = (f"loci of {len(ops)} vertices and {len(loci) - len(ops)} other operators that "
+            f"set an end of the robust set; the "
+            f"poles of the whole box fill a region these curves do not bound; the k_d set "
+            f"stable for every operator: {s.describe()}")
+    return BoxRootLocus(loci=loci, stable_set=s, certified=bool(s.certified), note=note,
+                        design=dict(task=task, user=user, **design, **box))
+
+
+def plot_box_root_locus(result, ax=None, *, lim=1.6):
+    """Draw a :class:`BoxRootLocus`: one colour per operator, the unit
+    circle, each locus' crossings, and the robust set in the title.
+
+    Returns
+    -------
+    dict
+        ``"loci"`` (one list of lines per operator), ``"crossings"``, ``"ax"``.
+    """
+    if ax is None:
+        import matplotlib.pyplot as plt
+
+        _, ax = plt.subplots(figsize=(7, 7.5))
+    t = np.linspace(0, 2 * np.pi, 721)
+    ax.plot(np.cos(t), np.sin(t), color="0.5", lw=1, ls="--", label="unit circle")
+    lines, marks = [], []
+    for i, (role, op, rl) in enumerate(result.loci):
+        color = f"C{i % 10}"
+        worst = role != "vertex"
+        label = ", ".join(f"{k}={v:g}" for k, v in op.items()) + (
+            f" ({role})" if worst else "")
+        ls = [ax.plot(rl.poles[:, j].real, rl.poles[:, j].imag, lw=2.0 if worst else 0.9,
+                      ls="-" if worst else (0, (4, 1.5)) if i >= 10 else "-", color=color,
+                      label=label if j == 0 else None)[0]
+              for j in range(rl.poles.shape[1])]
+        lines.append(ls)
+        cz = np.array([z for _, z in rl.crossings], dtype=complex)
+        cz = np.concatenate([cz, np.conj(cz)])
+        marks.append(ax.scatter(cz.real, cz.imag, marker="o", facecolor="none",
+                                edgecolor=color, s=70 if worst else 40, zorder=4))
+        ax.scatter(rl.poles[0].real, rl.poles[0].imag, marker="x", color=color, s=18,
+                   zorder=3)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re z")
+    ax.set_ylabel("Im z")
+    s = result.stable_set
+    ivs = ", ".join(f"[{lo:.6g}, {hi:.6g})" for lo, hi in s.intervals) or "none"
+    d = result.design
+    ax.set_title(f"root loci in k_d of the box's vertices and worst operators: "
+                 f"{d.get('task', '')}/{d.get('user', '')}\nstable for every operator: "
+                 f"{ivs} ({'certified' if result.certified else 'NOT certified'}, "
+                 f"{s.method}); x: k_d = 0, o: unit-circle crossing", fontsize=9)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, fontsize=7,
+              frameon=False)
+    return {"loci": lines, "crossings": marks, "ax": ax}

@@ -5,6 +5,14 @@ included).  Example::
 
     python scripts/margins.py --task path --user human --k-d 0.08 --json
 
+A range LO:HI of the operator (``--arm-mass 0.5:1.5``, ``--arm-damping``,
+``--arm-stiffness``, ``--human-gain``, ``--human-delay``) gives the worst
+margins over every operator in the box (analysis.robust.robust_margins):
+the gain margins from the robust k_d set (certified by the Edge Theorem on
+the tick-rate loop, NOT certified on the lifted camera loop), the phase,
+delay and disk margins the smallest over the box's vertices and centre
+(sampled: an upper bound, NOT proved); each with the operator that gives it.
+
 Exit status
 -----------
 0  the margins were computed (whatever the design's stability: an unstable
@@ -26,7 +34,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    build_parser, call_or_exit, design_from_args, dumps, run_main)
+    build_parser, call_or_exit, design_from_args, dumps, option_for, run_main)
 from analysis.margins import margins  # noqa: E402
 
 _EPILOG = """exit status: 0 the margins were computed (also for an unstable design,
@@ -44,6 +52,22 @@ def _fmt(x, spec=".6g"):
 def _verdict(m):
     """``(word, detail)``: "stable", "UNSTABLE" or "NOT VERIFIED" (the last
     two also go to stderr)."""
+    if getattr(m, "stable_set", None) is not None:  # an operator box
+        s = m.stable_set
+        if not m.stable:
+            return "UNSTABLE", (
+                f"k_d = {m.k_d:g} is outside the k_d set stable for every operator in "
+                f"the box, {s.describe()}; largest spectral radius over the "
+                f"{m.sampled} sampled operators {m.spectral_radius:.6f}; no margins")
+        if not m.verified:
+            return "NOT VERIFIED", (
+                f"k_d = {m.k_d:g} is inside the set of the sampled operators, NOT "
+                f"certified for every operator in the box ({s.method}); largest "
+                f"spectral radius over the {m.sampled} sampled operators "
+                f"{m.spectral_radius:.6f}")
+        return "stable", (f"for every operator in the box, certified ({s.method}); "
+                          f"largest spectral radius over the {m.sampled} sampled "
+                          f"operators {m.spectral_radius:.6f}")
     if not m.stable:
         return "UNSTABLE", (f"spectral radius {m.spectral_radius:.6f} >= 1; "
                             f"no margins")
@@ -54,13 +78,35 @@ def _verdict(m):
     return "stable", f"spectral radius {m.spectral_radius:.6f}"
 
 
+def _operator(op):
+    return ", ".join(f"{k}={v:g}" for k, v in op.items()) if op else "-"
+
+
+def _print_box(task, user, m, word, detail):
+    """The printout of :class:`analysis.robust.RobustMargins`."""
+    rng = ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in m.stable_set.box.items())
+    print(f"{word}: {task}/{user}, k_d = {m.k_d:g}, operator box {rng}: {detail}")
+    how = "certified" if m.certified else "NOT certified"
+    print(f"  gain margin      {_fmt(m.gain_margin)} (lower {_fmt(m.lower_gain_margin)}), "
+          f"k_d piece ({_fmt(m.kd_min)}, {_fmt(m.kd_max)}), worst over the box ({how}), "
+          f"set by {_operator(m.gain_margin_operator)}")
+    w = m.worst_operator
+    for key, label, spec, unit in (("phase_margin_deg", "phase margin ", ".4g", " deg"),
+                                   ("delay_margin_s", "delay margin ", ".4g", " s"),
+                                   ("disk_margin", "disk margin  ", ".4g", "")):
+        print(f"  {label}    {_fmt(getattr(m, key), spec)}{unit} at "
+              f"{_operator(w.get(key))} (smallest over {m.sampled} sampled operators: "
+              f"NOT proved)")
+    print(f"  {m.note}")
+
+
 def main(argv=None):
     parser = build_parser(
         "margins.py",
         "Stability margins of the linearised fixture loop, each checked by "
         "closed-loop eigenvalues (python-control's own figures only with "
         "--control, flagged where they disagree).",
-        k_d=True, epilog=_EPILOG,
+        k_d=True, epilog=_EPILOG, ranges=True,
         json_help="print one JSON object on stdout: stable, verified, "
                   "gain_margin, lower_gain_margin, phase_margin_deg, "
                   "crossover_frequency, delay_margin_s, delay_margin_samples, "
@@ -77,8 +123,16 @@ def main(argv=None):
              "an 'agrees' flag (python-control 0.10.2 gets some wrong)")
     args = parser.parse_args(argv)
     task, user, kw = design_from_args(parser, args, k_d=True)
-    m = call_or_exit(parser, margins, task, user,
-                     python_control=bool(args.control), **kw)
+    box = {k: v for k, v in kw.items() if isinstance(v, tuple)}
+    if box and args.control:
+        parser.error(f"--control: python-control's margins are for one operator; "
+                     f"drop --control or give single values, not ranges "
+                     f"({', '.join(option_for(k) for k in box)})")
+    if box:
+        m = call_or_exit(parser, margins, task, user, **kw)
+    else:
+        m = call_or_exit(parser, margins, task, user,
+                         python_control=bool(args.control), **kw)
     word, detail = _verdict(m)
     alarm = word != "stable"
     if alarm:
@@ -86,9 +140,14 @@ def main(argv=None):
               file=sys.stderr)
     status = 1 if (args.require_stable and not m.verified) else 0
     if args.json:
-        out = {"task": task, "user": user, "verdict": word, "parameters": kw}
-        out.update(m.to_dict(control=bool(args.control)))
+        out = {"task": task, "user": user, "verdict": word,
+               "parameters": {k: list(v) if isinstance(v, tuple) else v
+                              for k, v in kw.items()}}
+        out.update(m.to_dict() if box else m.to_dict(control=bool(args.control)))
         print(dumps(out))
+        return status
+    if box:
+        _print_box(task, user, m, word, detail)
         return status
     if alarm:
         print(f"{word}: {task}/{user}, k_d = {m.k_d:g}: {detail}")
