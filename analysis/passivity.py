@@ -170,8 +170,12 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
         ``mu[k] = mu[k-1] + beta_m (v*[k] - mu[k-1])`` with ``beta_m = 1 -
         exp(-T/(m_v c_dir))``, ``c_dir = c c_tau`` along the error and ``c``
         along ``D``; the velocity loop on the delayed command, its output
-        the hand velocity).  ``velocity_bandwidth_hz`` on the cone (a 2-D
-        base-frame lag in the turning frame) is not supported here.
+        the hand velocity).  On the cone the velocity loop is the 2-D
+        base-frame lag of :mod:`symbolic.controller` in the turning frame
+        (``xi[k] = (1 - alpha_v) e^{j alpha} xi[k-1] + alpha_v e^{j d alpha}
+        mu[k-d]``, hand velocity ``Re(K_0 xi)``), along the error direction
+        only (``direction="preferred"`` with it is refused: the linear model
+        has no derived D-component of the turning lag).
 
     Returns
     -------
@@ -194,11 +198,13 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
                         velocity_bandwidth_hz=velocity_bandwidth_hz)
     cd = controller_dynamics(force_filter_hz, virtual_mass, velocity_bandwidth_hz,
                              task=task)
-    if task == "rcm" and cd.velocity_bandwidth_hz is not None:
+    if task == "rcm" and cd.velocity_bandwidth_hz is not None and direction == "preferred":
         raise ValueError(
             f"velocity_bandwidth_hz={velocity_bandwidth_hz!r} is not supported by the "
-            f"hand port on the cone (allowed: None; the base-frame lag turns with "
-            f"the tool); use task='path'")
+            f"hand port along D on the cone (allowed: None): the base-frame lag "
+            f"turns with the tool and couples D with the error direction, and the "
+            f"linear model (symbolic.controller) derives only the error direction's "
+            f"rate Re(K_0 xi); use direction='normal' or task='path'")
     for name, v in (("force_filter_hz", force_filter_hz), ("virtual_mass", virtual_mass),
                     ("velocity_bandwidth_hz", velocity_bandwidth_hz)):
         if v is not None and np.ndim(v):
@@ -228,8 +234,15 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
     # tick state xi = [e, v[k-1] .. v[k-d], f_filt?, mu?, w?]; an expression
     # is (coefficients on xi, coefficient on kappa_i-weighted e_held per tick,
     # coefficient on f)
-    names = ["f_filt"] * (bff is not None) + ["mu"] * (bmv is not None) + ["w"] * (
-        av is not None)
+    # the cone's velocity loop turns with the tool: 2-D (real and imaginary
+    # parts in the turning frame, symbolic.controller "Frames on the cone")
+    rot = task == "rcm" and av is not None
+    names = ["f_filt"] * (bff is not None)
+    if rot:
+        names += ["mu.re", "mu.im"] * (bmv is not None) + ["w.re", "w.im"] + [
+            f"v.im[k-{i}]" for i in range(1, d + 1)]
+    else:
+        names += ["mu"] * (bmv is not None) + ["w"] * (av is not None)
     nt = 1 + d + len(names)
     ix = {nm: 1 + d + i for i, nm in enumerate(names)}
     M = np.zeros((nt, nt))
@@ -242,6 +255,10 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
     def put(row, ex):
         M[row], G[row], H[row] = ex
 
+    def lin(a, X, b=0.0, Y=None):  # a X + b Y of expressions
+        Y = expr() if Y is None else Y
+        return [a * X[0] + b * Y[0], a * X[1] + b * Y[1], a * X[2] + b * Y[2]]
+
     y = expr()
     if bff is not None:
         bff = float(bff)
@@ -250,30 +267,61 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
         put(ix["f_filt"], y)
     else:
         y[2] = 1.0
-    vs = [bf * y[0], bm * s * km, bf * y[2]]
-    vs[0][0] += be
+    if rot:  # phases instead of kappa; K_0 applied to the lagged twist
+        alpha = float(p["c"] * p["force"]) * T
+        ph = alpha * (L * N + np.arange(N))
+        vr = [bh * y[0], bm * s * np.cos(ph), bh * y[2]]
+        vr[0][0] += be
+        vi = [np.zeros(nt), bm * s * np.sin(ph), 0.0]
+        parts, keys = [vr, vi], ["mu.re", "mu.im"]
+        lines = [list(range(1, d + 1)), [ix[f"v.im[k-{i}]"] for i in range(1, d + 1)]]
+    else:
+        vs = [bf * y[0], bm * s * km, bf * y[2]]
+        vs[0][0] += be
+        parts, keys, lines = [vs], ["mu"], [list(range(1, d + 1))]
     if bmv is not None:
         bmv = float(bmv)
-        mu = [bmv * vs[0], bmv * vs[1], bmv * vs[2]]
-        mu[0][ix["mu"]] += 1.0 - bmv
-        put(ix["mu"], mu)
-    else:
-        mu = vs
-    if d == 0:
-        u = mu
-    else:
-        put(1, mu)
-        for i in range(2, d + 1):
-            M[i, i - 1] = 1.0
+        new = []
+        for key, part in zip(keys, parts):
+            mu = lin(bmv, part)
+            mu[0][ix[key]] += 1.0 - bmv
+            put(ix[key], mu)
+            new.append(mu)
+        parts = new
+    outs = []
+    for part, line in zip(parts, lines):
+        if d == 0:
+            outs.append(part)
+            continue
+        put(line[0], part)
+        for i in range(1, d):
+            M[line[i], line[i - 1]] = 1.0
         u = expr()
-        u[0][d] = 1.0
-    if av is not None:
+        u[0][line[-1]] = 1.0
+        outs.append(u)
+    if rot:
         av = float(av)
-        w = [av * u[0], av * u[1], av * u[2]]
+        ur, ui = outs
+        wr = lin(math.cos(d * alpha), ur, -math.sin(d * alpha), ui)
+        wi = lin(math.sin(d * alpha), ur, math.cos(d * alpha), ui)
+        g = 1.0 - av
+        xr, xi = lin(av, wr), lin(av, wi)
+        xr[0][ix["w.re"]] += g * math.cos(alpha)
+        xr[0][ix["w.im"]] -= g * math.sin(alpha)
+        xi[0][ix["w.re"]] += g * math.sin(alpha)
+        xi[0][ix["w.im"]] += g * math.cos(alpha)
+        put(ix["w.re"], xr)
+        put(ix["w.im"], xi)
+        k0r = math.sin(alpha) / alpha if alpha else 1.0
+        k0i = (1.0 - math.cos(alpha)) / alpha if alpha else 0.0
+        w = lin(k0r, xr, -k0i, xi)  # the rate of the cone angle, Re(K_0 xi)
+    elif av is not None:
+        av = float(av)
+        w = lin(av, outs[0])
         w[0][ix["w"]] += 1.0 - av
         put(ix["w"], w)
     else:
-        w = u
+        w = outs[0]
     put(0, [T * w[0], T * w[1], T * w[2]])
     M[0, 0] += 1.0
     n = nt + L

@@ -258,6 +258,8 @@ def test_bad_arguments():
     ("path", dict(velocity_bandwidth_hz=20.0)),
     ("path", dict(force_filter_hz=3.0, virtual_mass=1.0, velocity_bandwidth_hz=30.0)),
     ("rcm", dict(force_filter_hz=5.0, virtual_mass=0.01)),
+    ("rcm", dict(velocity_bandwidth_hz=20.0)),
+    ("rcm", dict(force_filter_hz=5.0, virtual_mass=0.01, velocity_bandwidth_hz=10.0)),
 ])
 def test_port_poles_with_controller_elements(task, ck):
     """With the controller elements of symbolic.controller the port's A has
@@ -289,9 +291,69 @@ def test_controller_elements_closed_forms():
     np.testing.assert_allclose(port.response(th)[:, 0, 0], bh * bm * z / (z - 1 + bm),
                                rtol=1e-12)
     assert passivity("path", "human", k_d=0.0, virtual_mass=2.0, kd_grid=2, **TICK).passive
+    # along D on the cone the turning lag is not derived: refused, named
     with pytest.raises(ValueError, match="velocity_bandwidth_hz"):
-        hand_port("rcm", "human", c=5.0, c_tau=0.3, k_d=0.1, force=0.2,
-                  servo_period=T, velocity_bandwidth_hz=20.0)
+        hand_port("rcm", "human", direction="preferred", c=5.0, c_tau=0.3, k_d=0.1,
+                  force=0.2, servo_period=T, velocity_bandwidth_hz=20.0)
+
+
+@pytest.mark.parametrize("d", [0, 1, 2])
+def test_cone_velocity_loop_closed_form(d):
+    """Cone, k_d = 0, velocity loop only: the twist lags in the base frame,
+    which turns by alpha = c F T per tick in the tool's frame, xi[k] = (1 -
+    a_v) e^{j alpha} xi[k-1] + a_v e^{j d alpha} beta_h f[k - d], and the
+    hand velocity is Re(K_0 xi), K_0 = (e^{j alpha} - 1)/(j alpha) (by hand,
+    from symbolic.controller's frames): Y = z^-d (a_v beta_h / 2) [K_0
+    e^{j d alpha}/(1 - g e^{j alpha}/z) + conj], g = 1 - a_v."""
+    c, ct, fo = 5.0, 0.3, 0.2
+    port = hand_port("rcm", "human", c=c, c_tau=ct, k_d=0.0, force=fo, servo_period=T,
+                     servo_delay=d * T, velocity_bandwidth_hz=20.0)
+    th = np.array([0.01, 0.5, 2.0, 3.1])
+    z = np.exp(1j * th)
+    al, av, bh = c * fo * T, 1 - math.exp(-2 * math.pi * 20.0 * T), c * ct
+    k0 = (np.exp(1j * al) - 1) / (1j * al)
+    ref = z ** (-d) * (av * bh / 2) * (
+        k0 * np.exp(1j * d * al) / (1 - (1 - av) * np.exp(1j * al) / z)
+        + np.conj(k0) * np.exp(-1j * d * al) / (1 - (1 - av) * np.exp(-1j * al) / z))
+    np.testing.assert_allclose(port.response(th)[:, 0, 0], ref, rtol=1e-12)
+
+
+@pytest.mark.parametrize("servo_ticks", [0, 1, 3])
+@pytest.mark.parametrize("ck", [dict(velocity_bandwidth_hz=20.0),
+                                dict(velocity_bandwidth_hz=3.0, virtual_mass=0.01,
+                                     force_filter_hz=5.0)])
+def test_cone_velocity_loop_port_closed_by_the_model_arm(servo_ticks, ck):
+    """The cone's port with the velocity loop, closed by the linear model's
+    arm as an operator on its velocity (analysis.zwidth), has the spectrum
+    of symbolic.plant_arrays with that arm (an independent assembly, the
+    2-D turning lag of symbolic.controller), to 1e-9, after removing the
+    one hidden mode at z = 1 (the operator's copy of the hand position) and
+    the zero eigenvalues."""
+    from scipy.signal import tf2ss
+
+    from analysis.zwidth import _lift, _model_arm
+    from models.params import paper_design
+
+    kw = paper_design("rcm", "human")
+    kw.update(human_gain=0.0, human_delay=0.0, k_d=0.1,
+              servo_delay=servo_ticks * kw["servo_period"], **ck)
+    M, B, K = 2.0, 6.45, 300.0
+    e1 = np.linalg.eigvals(symbolic.plant_arrays(
+        "rcm", "human", arm_mass=M, arm_damping=B, arm_stiffness=K, **kw).A)
+    port = hand_port("rcm", "human", **kw)
+    a, b, c, d = _lift(*tf2ss(*_model_arm(M, B, K, kw["servo_period"], 0.1 ** 2)), 1)
+    Sm = np.linalg.inv(np.eye(1) + port.D @ d)
+    Cy = Sm @ np.hstack([port.C, -port.D @ c])
+    Fm = -(np.hstack([np.zeros((c.shape[0], port.A.shape[0])), c]) + d @ Cy)
+    top = np.hstack([port.A, np.zeros((port.A.shape[0], a.shape[0]))]) + port.B @ Fm
+    bot = np.hstack([np.zeros((a.shape[0], port.A.shape[0])), a]) + b @ Cy
+    e2 = np.linalg.eigvals(np.vstack([top, bot]))
+    i = int(np.argmin(np.abs(e2 - 1.0)))
+    assert abs(e2[i] - 1.0) < 1e-9
+    e2 = np.delete(e2, i)
+    # zero eigenvalues are defective (delay lines): rounding spreads them to 1e-8
+    e1, e2 = e1[np.abs(e1) > 1e-6], e2[np.abs(e2) > 1e-6]
+    np.testing.assert_allclose(np.sort(np.abs(e1)), np.sort(np.abs(e2)), rtol=1e-9)
 
 
 @pytest.mark.slow
