@@ -1,12 +1,15 @@
-r"""Controller settings as design variables: force filter or virtual mass.
+r"""Controller settings as design variables: filter, virtual mass, velocity loop.
 
 The operator's arm can destabilise the admittance loop on its own (issue 13:
 the paper's cooperative cone with the van Beek 2015 arm has spectral radius
 1.789 at every ``k_d``).  A force-sensor low-pass (``force_filter_hz``) or a
-rendered inertia (``virtual_mass``) stabilise it, at a cost in transparency:
-the tool answers the operator's force more slowly.  :func:`recommend_controller`
-scans one of the two over a range, finds where the margin requirements of
-:func:`analysis.design.recommend_kd` can be met, and tabulates the cost.
+rendered inertia (``virtual_mass``) or a slower velocity loop
+(``velocity_bandwidth_hz``) stabilise it, at a cost in transparency: the
+tool answers the operator's force more slowly.  :func:`recommend_controller`
+scans one of the three over a range, finds where the margin requirements of
+:func:`analysis.design.recommend_kd` can be met, and tabulates the cost
+(:func:`analysis.design.recommend_kd` delegates here when one of the three
+is given as a range).
 
 Feasibility at a setting
 ------------------------
@@ -25,21 +28,29 @@ Transparency cost
 -----------------
 Along the preferred direction ``D`` the robot's velocity answers the hand
 force through the element (:func:`analysis.passivity.hand_port`,
-``direction="preferred"``).  Both elements are first-order lags there, in
-exact zero-order-hold form
+``direction="preferred"``).  The three elements are first-order lags there,
+in exact zero-order-hold form
 
 .. math::  \frac{y}{u}(z) = \frac{\beta}{1 - (1 - \beta) z^{-1}},\qquad
            \beta_f = 1 - e^{-2\pi f_c T},\quad
-           \beta_m = 1 - e^{-T/(m_v c)}
+           \beta_m = 1 - e^{-T/(m_v c)},\quad
+           \alpha_v = 1 - e^{-2\pi f_v T}
 
 (DERIVATION.md section 13).  The cost at an operator frequency ``f_op`` is
 the port's magnitude with the element over the one without,
 ``|Y(f_op)| / |Y_0(f_op)|`` (from :func:`analysis.passivity.port_response`;
 equal to ``|beta / (1 - (1 - beta) e^{-j w T})|``, tested), and the force
 factor ``|Y_0| / |Y|``: how much more force moves the tool at the same
-velocity amplitude.  For a virtual mass also the force ``m_v a`` (N, or N m
-on the cone) to reach the acceleration ``a`` (m/s^2, rad/s^2), beyond the
-damper's.
+velocity amplitude.  Over an operator band (``operator_band_hz``) the cost
+is the worst (smallest) ratio on a log grid of the band.  For a virtual
+mass also the force ``m_v a`` (N, or N m on the cone) to reach the
+acceleration ``a`` (m/s^2, rad/s^2), beyond the damper's.
+
+On the cone the velocity loop is a base-frame lag that turns with the tool;
+its component along ``D`` is not derived (:func:`analysis.passivity.hand_port`
+refuses it), so there the cost is taken on the error-direction port at
+``k_d = 0`` (the pure admittance ``c c_tau`` through the 2-D turning lag),
+and ``cost_direction`` says so.
 """
 
 from __future__ import annotations
@@ -57,7 +68,10 @@ __all__ = ["ControllerDesign", "recommend_controller", "lag_magnitude"]
 _VAR_RTOL = 1e-4
 
 #: The design variables.
-_VARIABLES = ("force_filter_hz", "virtual_mass")
+_VARIABLES = ("force_filter_hz", "virtual_mass", "velocity_bandwidth_hz")
+
+#: Frequencies of an operator band (log grid, ends included).
+_BAND_POINTS = 21
 
 #: Largest number of grid values.
 MAX_VALUES = 41
@@ -96,7 +110,8 @@ class ControllerDesign:
     ----------
     task, user : str
     variable : str
-        ``"force_filter_hz"`` (Hz) or ``"virtual_mass"`` (kg; kg m^2 cone).
+        ``"force_filter_hz"`` (Hz), ``"virtual_mass"`` (kg; kg m^2 cone) or
+        ``"velocity_bandwidth_hz"`` (Hz).
     values : tuple of float
         Grid of the variable.
     feasible : tuple of bool
@@ -107,9 +122,10 @@ class ControllerDesign:
     boundaries : tuple of float
         Located feasibility boundaries of the variable (rel. ``_VAR_RTOL``).
     operator_frequency_hz : float
-        Frequency of the transparency cost (Hz).
+        Frequency of the transparency cost (Hz); with a band, its lower end.
     admittance_ratio : tuple of float
-        ``|Y(f_op)| / |Y_0(f_op)|`` along ``D`` at each value.
+        ``|Y(f_op)| / |Y_0(f_op)|`` along ``D`` at each value (over a band:
+        its smallest value on the band's grid).
     force_factor : tuple of float
         ``1 / admittance_ratio``: force needed for the same velocity.
     inertial_force : tuple of float or None
@@ -129,6 +145,13 @@ class ControllerDesign:
     note : str
         What the result rests on (read it: the feasibility of the table is
         the gain-margin requirement only).
+    operator_band_hz : (float, float) or None
+        The band of the cost, or None (one frequency).
+    cost_frequency_hz : tuple of float
+        Frequency (Hz) of the worst ratio at each value.
+    cost_direction : str
+        ``"preferred"`` (along ``D``) or ``"normal, k_d = 0"`` (cone with
+        the velocity loop; module docstring).
     """
 
     task: str
@@ -148,12 +171,46 @@ class ControllerDesign:
     requirements: dict = field(default_factory=dict)
     note: str = ""
     certified: bool = True
+    operator_band_hz: tuple | None = None
+    cost_frequency_hz: tuple = ()
+    cost_direction: str = "preferred"
+
+    def to_dict(self):
+        """JSON-ready dict: the table's columns, the requirements, the
+        recommended value and its ``recommend_kd`` design (``k_d``, margins)."""
+        d = self.design
+        design = None
+        if d is not None:
+            design = {k: getattr(d, k) for k in (
+                "k_d", "feasible", "binding", "spectral_radius",
+                "convergence_time_s", "gain_margin", "lower_gain_margin",
+                "phase_margin_deg", "delay_margin_s") if hasattr(d, k)}
+        return dict(
+            task=self.task, user=self.user, variable=self.variable,
+            unit=_unit(self.variable, self.task), values=list(self.values),
+            feasible=list(self.feasible),
+            kd_pieces=[[list(p) for p in pcs] for pcs in self.kd_pieces],
+            boundaries=list(self.boundaries),
+            operator_frequency_hz=self.operator_frequency_hz,
+            operator_band_hz=None if self.operator_band_hz is None else list(
+                self.operator_band_hz),
+            cost_frequency_hz=list(self.cost_frequency_hz),
+            cost_direction=self.cost_direction,
+            admittance_ratio=list(self.admittance_ratio),
+            force_factor=list(self.force_factor),
+            inertial_force=None if self.inertial_force is None else list(
+                self.inertial_force),
+            acceleration=self.acceleration, recommended=self.recommended,
+            design=design, requirements=dict(self.requirements),
+            certified=self.certified, note=self.note)
 
     def table(self):
         """The trade-off as text, one row per grid value."""
         unit = _unit(self.variable, self.task)
+        at = (f"{self.operator_band_hz[0]:g}-{self.operator_band_hz[1]:g} Hz (worst)"
+              if self.operator_band_hz else f"{self.operator_frequency_hz:g} Hz")
         head = (f"{self.variable} ({unit}) | feasible | k_d meeting GM | "
-                f"|Y|/|Y0| at {self.operator_frequency_hz:g} Hz | force x")
+                f"|Y|/|Y0| at {at} | force x")
         if self.inertial_force is not None:
             head += f" | m_v a at a = {self.acceleration:g}"
         rows = [head] if self.certified else [
@@ -171,7 +228,7 @@ class ControllerDesign:
 
 
 def _unit(variable, task):
-    if variable == "force_filter_hz":
+    if variable in ("force_filter_hz", "velocity_bandwidth_hz"):
         return "Hz"
     return "kg m^2" if task == "rcm" else "kg"
 
@@ -216,20 +273,22 @@ def _ok(pieces, k_d):
 
 
 def recommend_controller(task, user, *, force_filter_hz=None,
-                         virtual_mass=None, n_values=9, force_range=None,
+                         virtual_mass=None, velocity_bandwidth_hz=None,
+                         n_values=9, force_range=None,
                          n_forces=3, min_gain_margin=2.0,
                          min_phase_margin_deg=45.0, min_delay_margin_s=None,
-                         operator_frequency_hz=2.0, acceleration=1.0,
-                         full_design=True, **params):
-    """Controller setting (filter cut-off or virtual mass) and ``k_d``.
+                         operator_frequency_hz=2.0, operator_band_hz=None,
+                         acceleration=1.0, full_design=True, **params):
+    """Controller setting (filter, virtual mass or velocity loop) and ``k_d``.
 
     Parameters
     ----------
     task : {"rcm", "path"}
     user : {"perfect", "human"}
-    force_filter_hz, virtual_mass : (float, float)
+    force_filter_hz, virtual_mass, velocity_bandwidth_hz : (float, float)
         Exactly one: the range ``(lo, hi)``, ``0 < lo < hi``, of the design
-        variable (Hz; kg, kg m^2 on the cone), scanned on a log grid.
+        variable (Hz; kg, kg m^2 on the cone; Hz), scanned on a log grid.
+        The other two may be given as fixed values in ``params``.
     n_values : int, optional
         Grid values, in [2, MAX_VALUES].
     force_range : (float, float), optional
@@ -242,6 +301,9 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     operator_frequency_hz : float, optional
         Frequency of the transparency cost (Hz, > 0; default 2 Hz, a
         voluntary hand motion).
+    operator_band_hz : (float, float), optional
+        A band ``0 < lo <= hi`` (Hz) instead: the cost is the worst ratio
+        over it (``_BAND_POINTS`` log-spaced frequencies).
     acceleration : float, optional
         Acceleration of the inertial force ``m_v a`` (m/s^2, rad/s^2 cone).
     full_design : bool, optional
@@ -271,10 +333,13 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     from .design import _design_keywords, recommend_kd
 
     given = {k: v for k, v in (("force_filter_hz", force_filter_hz),
-                               ("virtual_mass", virtual_mass)) if v is not None}
+                               ("virtual_mass", virtual_mass),
+                               ("velocity_bandwidth_hz", velocity_bandwidth_hz))
+             if v is not None}
     if len(given) != 1:
         raise TypeError("recommend_controller() needs exactly one of "
-                        f"force_filter_hz=(lo, hi) or virtual_mass=(lo, hi); "
+                        f"force_filter_hz=(lo, hi), virtual_mass=(lo, hi) or "
+                        f"velocity_bandwidth_hz=(lo, hi); "
                         f"got {sorted(given) or 'none'}")
     (var, rng), = given.items()
     try:
@@ -288,6 +353,16 @@ def recommend_controller(task, user, *, force_filter_hz=None,
         if isinstance(val, bool) or not isinstance(val, numbers.Real) or \
                 not (0.0 < float(val) < math.inf):
             raise ValueError(f"{name}={val!r} is outside (0, inf)")
+    band = None
+    if operator_band_hz is not None:
+        try:
+            band = tuple(float(v) for v in operator_band_hz)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"operator_band_hz={operator_band_hz!r} must be a pair "
+                             f"(lo, hi) of frequencies (Hz)") from exc
+        if len(band) != 2 or not (0.0 < band[0] <= band[1] < math.inf):
+            raise ValueError(f"operator_band_hz={operator_band_hz!r} must satisfy "
+                             f"0 < lo <= hi (Hz)")
     n_values = check_int(n_values, "n_values", 2, MAX_VALUES)
     n_forces = check_int(n_forces, "n_forces", 1, 200)
     if isinstance(min_gain_margin, bool) or \
@@ -337,19 +412,35 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     # transparency cost along D (the hand port, preferred direction)
     from .passivity import hand_port, port_response
 
-    w = 2.0 * math.pi * float(operator_frequency_hz)
+    if band is None:
+        freqs = np.array([float(operator_frequency_hz)])
+    else:
+        freqs = np.geomspace(band[0], band[1], _BAND_POINTS if band[1] > band[0] else 1)
+    w = 2.0 * math.pi * freqs
     # the port does not depend on the operator (hand_port: the arm is the
     # termination), so a box's ranges are left out of it
     port_kw = {k: v for k, v in kw.items()
                if not isinstance(v, (tuple, list))}
     port_kw["k_d"] = kw["k_d"] if k_d is None else float(k_d)
-    y0 = abs(complex(np.ravel(port_response(
-        hand_port(task, user, direction="preferred", **port_kw), w))[0]))
-    ratio = []
+    direction = "preferred"
+    if task == "rcm" and (var == "velocity_bandwidth_hz"
+                          or port_kw.get("velocity_bandwidth_hz") is not None):
+        # the turning lag's D-component is not derived: the error direction
+        # at k_d = 0 (the pure admittance through the 2-D lag)
+        direction = "normal"
+        port_kw["k_d"] = 0.0
+
+    def mag(**extra):
+        p = hand_port(task, user, direction=direction, **dict(port_kw, **extra))
+        return np.abs(np.ravel(port_response(p, w)))
+
+    y0 = mag()  # without the element (kw holds its default)
+    ratio, at = [], []
     for v in values:
-        p = hand_port(task, user, direction="preferred",
-                      **dict(port_kw, **{var: float(v)}))
-        ratio.append(abs(complex(np.ravel(port_response(p, w))[0])) / y0)
+        rr = mag(**{var: float(v)}) / y0
+        i = int(np.argmin(rr))
+        ratio.append(float(rr[i]))
+        at.append(float(freqs[i]))
     factor = [1.0 / r for r in ratio]
     inertial = (tuple(float(v) * float(acceleration) for v in values)
                 if var == "virtual_mass" else None)
@@ -382,8 +473,12 @@ def recommend_controller(task, user, *, force_filter_hz=None,
                f": k_d sets stable for every operator in the box"
                "; no recommend_kd over a box (design=None)"
                if box else "; the arm is one operator (a point)")
-            + f"; the cost is the "
-            f"preferred-direction hand port at {float(operator_frequency_hz):g} Hz")
+            + "; the cost is the "
+            + ("preferred-direction hand port" if direction == "preferred" else
+               "error-direction hand port at k_d = 0 (cone, velocity loop: the "
+               "turning lag's D-component is not derived)")
+            + (f" at {float(operator_frequency_hz):g} Hz" if band is None else
+               f", worst over {band[0]:g}-{band[1]:g} Hz"))
     return ControllerDesign(
         task=task, user=user, variable=var, values=tuple(map(float, values)),
         feasible=tuple(ok), kd_pieces=tuple(pcs), boundaries=tuple(bounds),
@@ -392,4 +487,6 @@ def recommend_controller(task, user, *, force_filter_hz=None,
         inertial_force=inertial,
         acceleration=float(acceleration) if inertial is not None else None,
         recommended=rec, design=design, requirements=req, note=note,
-        certified=certified)
+        certified=certified, operator_band_hz=band, cost_frequency_hz=tuple(at),
+        cost_direction=("preferred" if direction == "preferred" else
+                        "normal, k_d = 0"))

@@ -414,6 +414,11 @@ def _requirements(kw, force_range, min_gain_margin, min_phase_margin_deg,
     return F1, F2, req, n_forces
 
 
+#: Controller keywords that a range makes a design variable (delegated to
+#: :func:`analysis.controller_design.recommend_controller`).
+_CONTROLLER_VARIABLES = ("force_filter_hz", "virtual_mass", "velocity_bandwidth_hz")
+
+
 def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
                  min_phase_margin_deg=45.0, min_delay_margin_s=None,
                  n_forces=9, **params):
@@ -446,7 +451,15 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
         ranges ``(lo, hi)``: the design then meets the requirements for
         every operator in the box (:func:`analysis.boxdesign.robust_recommend_kd`;
         gain margins from the robust sets, certified on the tick-rate loop;
-        phase and delay margins sampled, NOT proved).
+        phase and delay margins sampled, NOT proved).  One of
+        ``force_filter_hz``, ``virtual_mass``, ``velocity_bandwidth_hz`` as
+        a range ``(lo, hi)`` makes it a design variable beside ``k_d``: the
+        call is delegated to
+        :func:`analysis.controller_design.recommend_controller` (same
+        requirements and forces; its other keywords in ``params``), which
+        returns a :class:`analysis.controller_design.ControllerDesign`
+        (the setting, the transparency cost, and ``.design``, this
+        function's result at the recommended setting).
 
     Returns
     -------
@@ -480,6 +493,19 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     --------
     See the module docstring.
     """
+    ctrl = [k for k in _CONTROLLER_VARIABLES if isinstance(params.get(k), (tuple, list))]
+    if ctrl:
+        # a controller element as a design variable (issue 13): delegated
+        from .controller_design import recommend_controller
+
+        if len(ctrl) > 1:
+            raise TypeError(f"recommend_kd() takes one controller range at a time "
+                            f"(got {ctrl})")
+        return recommend_controller(task, user, force_range=force_range,
+                                    min_gain_margin=min_gain_margin,
+                                    min_phase_margin_deg=min_phase_margin_deg,
+                                    min_delay_margin_s=min_delay_margin_s,
+                                    n_forces=n_forces, **params)
     if any(isinstance(v, (tuple, list)) for v in params.values()):
         # an operator box: the worst case over it (a range on a keyword that
         # takes none is refused there, naming it)

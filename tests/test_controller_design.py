@@ -25,7 +25,8 @@ def _rho(**kw):
 
 
 @pytest.mark.parametrize("var,rng", [("force_filter_hz", (10.0, 30.0)),
-                                     ("virtual_mass", (2e-3, 2e-2))])
+                                     ("virtual_mass", (2e-3, 2e-2)),
+                                     ("velocity_bandwidth_hz", (10.0, 30.0))])
 def test_boundary_is_a_crossing_of_the_spectral_radius(var, rng):
     r = recommend_controller("rcm", "human", **{var: rng}, n_values=3,
                              k_d=0.08, force_range=(0.2, 0.2), n_forces=1,
@@ -35,14 +36,15 @@ def test_boundary_is_a_crossing_of_the_spectral_radius(var, rng):
     from models.params import paper_design
 
     kw = dict(paper_design("rcm", "human"), k_d=0.08, force=0.2, **ARM)
-    inside = b * (1 - 1e-3) if var == "force_filter_hz" else b * (1 + 1e-3)
-    outside = b * (1 + 1e-3) if var == "force_filter_hz" else b * (1 - 1e-3)
+    low_side = var != "virtual_mass"  # a slower lag is the stable side
+    inside = b * (1 - 1e-3) if low_side else b * (1 + 1e-3)
+    outside = b * (1 + 1e-3) if low_side else b * (1 - 1e-3)
     assert _rho(**dict(kw, **{var: inside})) < 1.0
     assert _rho(**dict(kw, **{var: outside})) > 1.0
     # the feasible side of the table agrees
     vals = np.array(r.values)
     ok = np.array(r.feasible)
-    if var == "force_filter_hz":
+    if low_side:
         assert np.all(ok == (vals < b))
     else:
         assert np.all(ok == (vals > b))
@@ -89,6 +91,9 @@ def test_bad_input():
                              operator_frequency_hz=0.0)
     with pytest.raises(TypeError, match="bogus"):
         recommend_controller("path", "human", virtual_mass=(1, 2), bogus=1)
+    with pytest.raises(ValueError, match="operator_band_hz"):
+        recommend_controller("path", "human", virtual_mass=(1, 2),
+                             operator_band_hz=(3.0, 1.0))
 
 
 def test_operator_box_is_flagged_and_agrees_with_eigenvalues():
@@ -113,3 +118,63 @@ def test_operator_box_is_flagged_and_agrees_with_eigenvalues():
     # at 5 Hz the heavy end is unstable at every k_d of a grid
     assert min(_rho(**dict(kw, arm_mass=3.0, k_d=k, force_filter_hz=5.0))
                for k in np.linspace(0.01, 0.99, 25)) > 1.0
+
+
+def test_velocity_loop_cost_closed_forms():
+    """Path: the velocity loop is the ZOH lag along D, |a_v / (1 - (1 - a_v)
+    e^{-j w T})|, a_v = 1 - exp(-2 pi f_v T); over a band the worst ratio is
+    at its top (the lag's magnitude falls with frequency).  Cone: the
+    turning 2-D lag on the error-direction port at k_d = 0, whose closed
+    form (test_passivity.test_cone_velocity_loop_closed_form) with a_v = 1
+    is the port without the loop: ratio |Y(a_v)| / |Y(1)|."""
+    from models.params import paper_design
+
+    kw = paper_design("path", "human")
+    T = kw["servo_period"]
+    r = recommend_controller("path", "human", velocity_bandwidth_hz=(5.0, 40.0),
+                             n_values=3, full_design=False, operator_band_hz=(0.5, 4.0))
+    w = 2 * math.pi * 4.0
+    for f, ratio, at in zip(r.values, r.admittance_ratio, r.cost_frequency_hz):
+        assert ratio == pytest.approx(lag_magnitude(1 - math.exp(-2 * math.pi * f * T),
+                                                    w, T), rel=1e-9)
+        assert at == pytest.approx(4.0)
+    assert r.cost_direction == "preferred" and "0.5-4 Hz" in r.table()
+    kc = paper_design("rcm", "human")
+    T, c, ct, fo, d = kc["servo_period"], kc["c"], kc["c_tau"], kc["force"], 1
+    assert kc["servo_delay"] == pytest.approx(d * T)
+    rc = recommend_controller("rcm", "human", velocity_bandwidth_hz=(5.0, 40.0),
+                              n_values=2, full_design=False, k_d=0.08,
+                              force_range=(fo, fo), n_forces=1, min_gain_margin=1.0,
+                              operator_frequency_hz=2.0)
+    assert rc.cost_direction == "normal, k_d = 0" and "not derived" in rc.note
+    z = np.exp(1j * 2 * math.pi * 2.0 * T)
+    al = c * fo * T
+    k0 = (np.exp(1j * al) - 1) / (1j * al)
+
+    def y(av):
+        return abs(z ** (-d) * (av * c * ct / 2) * (
+            k0 * np.exp(1j * d * al) / (1 - (1 - av) * np.exp(1j * al) / z)
+            + np.conj(k0) * np.exp(-1j * d * al) / (1 - (1 - av) * np.exp(-1j * al) / z)))
+    for f, ratio in zip(rc.values, rc.admittance_ratio):
+        assert ratio == pytest.approx(y(1 - math.exp(-2 * math.pi * f * T)) / y(1.0),
+                                      rel=1e-9)
+
+
+def test_json_and_recommend_kd_delegation():
+    """to_dict is JSON (the table's columns); recommend_kd with a controller
+    range returns recommend_controller's result for the same call."""
+    import json
+
+    from analysis.design import recommend_kd
+
+    kw = dict(n_values=2, full_design=False, force_range=(1.0, 4.0), n_forces=2)
+    r = recommend_kd("path", "human", velocity_bandwidth_hz=(5.0, 40.0), **kw)
+    ref = recommend_controller("path", "human", velocity_bandwidth_hz=(5.0, 40.0), **kw)
+    assert r.variable == "velocity_bandwidth_hz"
+    assert r.values == ref.values and r.feasible == ref.feasible
+    assert r.admittance_ratio == ref.admittance_ratio
+    d = json.loads(json.dumps(r.to_dict()))
+    assert d["values"] == list(r.values) and d["unit"] == "Hz"
+    assert d["force_factor"] == pytest.approx([1 / x for x in r.admittance_ratio])
+    with pytest.raises(TypeError, match="one controller range"):
+        recommend_kd("path", "human", virtual_mass=(1, 2), force_filter_hz=(1, 2))
