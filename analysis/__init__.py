@@ -75,6 +75,14 @@ _LAZY = {
     "boxdesign": (
         "RobustKdDesign", "robust_recommend_kd",
     ),
+    # controller settings as design variables (analysis/controller_design.py)
+    "controller_design": (
+        "ControllerDesign", "lag_magnitude", "recommend_controller",
+    ),
+    # exact positive-real test of a port, KYP LMI (analysis/kyp.py)
+    "kyp": (
+        "CircleTest", "circle_test", "kyp_damping_margin",
+    ),
     # validation against the simulator (analysis/validate.py)
     "validate": (
         "CaseValidation", "ValidationCase", "ValidationResult", "classify_growth",
