@@ -13,7 +13,10 @@ law's basin is about 1e-4 m at 1 kg, ``analysis.stability.ARM_CAVEAT``):
     every vertex, random interior points, and operators that vary in time
     within the box (:class:`models.operators.ArmSchedule`): piecewise
     constant switching between random points, slow sinusoidal drift, and
-    random jumps between vertices every few ticks.  The arm has the
+    random jumps between vertices every few ticks, and the periodic
+    switching between two vertices that grows fastest in the linear tick
+    model (:func:`worst_switching`, a lower bound on the joint spectral
+    radius; 28 pairs x 36 dwell patterns of 1-60 ticks).  The arm has the
     paper-compatible timing (``timing="tick"``), the one the linear model
     and the certificate cover.  Outside the set (``k_d`` above its upper
     end) the worst operator of the result (``.worst``) is run.  The
@@ -49,6 +52,7 @@ import numpy as np
 
 __all__ = ["OperatorValidation", "validate_box", "validate_passive", "box_schedules",
            "random_passive_impedances", "coupled_radius", "worst_passive_operator",
+           "worst_switching",
            "late_early_ratio", "DEFAULT_BOX", "PASSIVE_DESIGNS"]
 
 _T = 1 / 300
@@ -255,6 +259,41 @@ def box_schedules(box, n_ticks, rng, n_each=4, dwell=(0.05, 0.5), drift_period=(
     return out
 
 
+def worst_switching(vertices, dwell=(1, 2, 5, 12, 30, 60)):
+    """The periodic switching between two vertices that grows fastest.
+
+    Over every pair of vertex matrices ``A_i, A_j`` and dwell times
+    ``n_i, n_j`` (ticks), the growth per tick ``rho(A_j^{n_j}
+    A_i^{n_i})^{1/(n_i + n_j)}``: a lower bound on the joint spectral radius
+    of the vertex set (a switching law that grows shows the frozen-operator
+    certificate does not extend to time variation; none growing proves
+    nothing).
+
+    Returns
+    -------
+    (float, tuple)
+        The growth per tick and ``(i, n_i, j, n_j)``.
+    """
+    V = [np.asarray(a, dtype=float) for a in vertices]
+    nmax = max(dwell)
+    pw = []
+    for A in V:
+        P = [np.eye(A.shape[0])]
+        for _ in range(nmax):
+            P.append(A @ P[-1])
+        pw.append(P)
+    best = (0.0, None)
+    for i in range(len(V)):
+        for j in range(i + 1, len(V)):
+            for ni in dwell:
+                for nj in dwell:
+                    r = float(np.max(np.abs(np.linalg.eigvals(pw[j][nj] @ pw[i][ni])))) \
+                        ** (1.0 / (ni + nj))
+                    if r > best[0]:
+                        best = (r, (i, ni, j, nj))
+    return best
+
+
 def _canonical_run(design, k_d, operator, e0, duration, stride):
     from models.simulate import simulate
     from models.users import HumanModel
@@ -326,13 +365,25 @@ def validate_box(box=None, *, design=None, margin=0.02, n_random=8, n_each=4,
     interior = [tuple(float(rng.uniform(*box[a])) for a in _AXES) for _ in range(n_random)]
     const = np.array(verts + interior)  # (M, 3)
     sched = box_schedules(box, n_ticks + 1, rng, n_each=n_each, servo_period=T)
+    # the fastest-growing periodic switching between two vertices (linear
+    # tick model), run in the simulator as one more time-varying operator
+    import symbolic
+
+    def plant(kd, m, b, k):
+        return np.asarray(symbolic.plant_arrays("path", "human", k_d=kd, arm_mass=m,
+                                                arm_damping=b, arm_stiffness=k, **dsg).A)
+    sw_rate, (vi, ni, vj, nj) = worst_switching([plant(k_in, *v) for v in verts])
+    pattern = np.array([vi] * ni + [vj] * nj)
+    idx = np.resize(pattern, n_ticks + 1)
+    sched["worst switching"] = {a: np.array([verts[w][i] for w in idx])[:, None]
+                                for i, a in enumerate(_AXES)}
     cols = [const[None, :, i] for i in range(3)]
     kinds = {"vertex": len(verts), "interior": len(interior)}
     for kind, ax in sched.items():
         for i, a in enumerate(_AXES):
             cols[i] = np.concatenate([np.broadcast_to(cols[i], (n_ticks + 1, cols[i].shape[1])),
                                       ax[a]], axis=1)
-        kinds[kind] = n_each
+        kinds[kind] = ax[_AXES[0]].shape[1]
     op = ArmSchedule(*cols)
     ratio, growth, ticks = _canonical_run(dsg, k_in, op, e0, duration, 1)
     groups, i = {}, 0
@@ -351,15 +402,8 @@ def validate_box(box=None, *, design=None, margin=0.02, n_random=8, n_each=4,
                                                             range(3)]), e0, duration, 1)
     # linear radii of the constant operators (symbolic.plant_arrays) at k_in
     # and of the worst at k_out
-    import symbolic
-
-    lin_keys = {k: v for k, v in dsg.items()}
-
     def rho(kd, m, b, k):
-        A = np.asarray(symbolic.plant_arrays("path", "human", k_d=kd, arm_mass=m,
-                                             arm_damping=b, arm_stiffness=k,
-                                             **lin_keys).A)
-        return float(np.max(np.abs(np.linalg.eigvals(A))))
+        return float(np.max(np.abs(np.linalg.eigvals(plant(kd, m, b, k)))))
     rho_in = max(rho(k_in, *op3) for op3 in const)
     rho_out = rho(k_out, *(wop[a] for a in _AXES))
     const_ok = max(groups["vertex"]["late_initial"], groups["interior"]["late_initial"]) \
@@ -379,6 +423,10 @@ def validate_box(box=None, *, design=None, margin=0.02, n_random=8, n_each=4,
                                                 late_initial=float(g_out[0])),
         worst_operator=wop,
         linear=dict(max_radius_inside_constant=rho_in, radius_outside_worst=rho_out,
+                    worst_switching_growth_per_tick=sw_rate,
+                    worst_switching=dict(first=dict(zip(_AXES, verts[vi])), ticks_first=ni,
+                                         second=dict(zip(_AXES, verts[vj])),
+                                         ticks_second=nj),
                     constant_growing_outside=int(np.sum(g_const > 1.0)),
                     constant_outside=int(g_const.size)),
         stable_inside=bool(const_ok and tv_ok), unstable_outside=bool(g_out[0] > 1.0),

@@ -480,7 +480,14 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
         0.3) diverge while 1e-5 m decays; at 0.5 kg from 3-6e-4 m; without
         an arm none diverges up to 1e-3 m.  A stable result with an arm is
         local (small-signal) asymptotic stability; the basin shrinks with
-        the mass.
+        the mass.  Mechanism: at an error ``e`` eq. (11)'s ``D_g`` turns
+        towards the normal by ``phi``, ``tan phi = g s e`` (45 deg at 3.7e-5
+        m for k_d 0.55), so the arm's normal force is rendered with the
+        compliance ``c (c_tau + (1 - c_tau) sin^2 phi)``, not ``c c_tau``;
+        the arm's own loop (``k_d = 0``) is unstable above ``c_tau`` 0.48 at
+        1 kg, 50 N s/m, 100 N/m (0.90 at 0.5 kg).  With the normal force
+        rendered at ``c c_tau`` the 1 kg arm decays from 1e-3 m (same test
+        file).
     lever_arm : float, optional
         Cone: distance from the remote centre to the hand (m, > 0, default
         0.1), the ``r`` above; unused on the path (``r = 1``).

@@ -114,3 +114,49 @@ def test_stable_sets_with_an_arm_say_the_stability_is_local():
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "NOTE: with the operator's arm, stable means locally" in r.stdout
+
+
+def test_the_basin_is_set_by_the_rotated_direction_rendering_the_arm_force():
+    """Why the basin shrinks with the mass.  At an error e the closed-loop
+    direction D_g of eq. (11) turns towards the error normal by phi, tan phi
+    = g s e (45 deg at 1/(g s) = 3.7e-5 m at k_d 0.55), so the normal force
+    (the arm's) is rendered with the compliance c (c_tau + (1 - c_tau)
+    sin^2 phi) instead of the linear model's c c_tau.  The arm's own loop
+    (k_d = 0, symbolic.plant_arrays) is unstable above c_tau = 0.48 at 1 kg,
+    50 N s/m, 100 N/m (0.90 at 0.5 kg): the rotation pushes it there.  With
+    the normal force rendered at c c_tau (the push still through the full
+    law, its direction saturation included) the 1 kg arm decays from 1e-3 m
+    where the law diverges from 1e-4 m."""
+    import importlib
+
+    import models.fixture as fx
+
+    def arm_loop_radius(c_tau, arm):
+        p = paper_design("path", "human")
+        p.update(TICK, c_tau=c_tau)
+        A = symbolic.plant_arrays("path", "human", k_d=0.0, arm_mass=arm[0],
+                                  arm_damping=arm[1], arm_stiffness=arm[2],
+                                  **{k: p[k] for k in _KEYS}).A
+        return np.abs(np.linalg.eigvals(np.asarray(A))).max()
+
+    assert arm_loop_radius(0.3, ARM) < 1 < arm_loop_radius(1.0, ARM)
+    assert arm_loop_radius(0.47, ARM) < 1 < arm_loop_radius(0.49, ARM)
+    assert arm_loop_radius(0.89, (0.5, 50.0, 100.0)) < 1 < arm_loop_radius(
+        0.91, (0.5, 50.0, 100.0))
+    core = importlib.import_module("models.simulate.core")
+    law = core._velocity_single
+
+    def normal_at_c_ctau(f, d, c, c_tau, k_d, terms=None):
+        if terms is None:
+            return law(f, d, c, c_tau, k_d, terms)
+        ft = terms[0] * fx._dot_c(terms[0], f)  # the push (along D)
+        return law(ft, d, c, c_tau, k_d, terms) + (c * c_tau) * (f - ft)
+
+    r, e = _run(0.55, np.array([1e-4, 1e-3]), 3.0, stride=10)
+    assert r.diverged.all()
+    core._velocity_single = normal_at_c_ctau
+    try:
+        r, e = _run(0.55, np.array([1e-4, 1e-3]), 3.0, stride=10)
+    finally:
+        core._velocity_single = law
+    assert not r.diverged.any() and (np.abs(e[-1]) < 1e-12).all()
