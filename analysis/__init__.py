@@ -98,6 +98,10 @@ _LAZY = {
         "PeriodicCurve", "circle_curve", "floquet_exponent", "periodic_stable_kd_intervals",
         "sine_curve", "sine_floquet_boundary",
     ),
+    # the simulator's own periodic orbit (analysis/orbit_floquet.py)
+    "orbit_floquet": (
+        "circle_orbit_boundary", "orbit_boundary", "orbit_floquet", "sine_orbit_boundary",
+    ),
     # a simulation run beside its linear analysis (analysis/runcheck.py)
     "runcheck": (
         "RunCheck", "check_run",

@@ -106,7 +106,9 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["FrozenCurvatureBoundary", "SineCurvatureShift", "frozen_curvature_boundary",
-           "sine_curvature_shift", "tick_ages"]
+           "sine_curvature_shift", "tick_ages", "FrozenCurvatureBounds",
+           "frozen_curvature_bounds", "curve_curvature", "FROZEN_BOUNDS_METHOD",
+           "FROZEN_BOUNDS_ASSUMPTIONS"]
 
 _GAUSS = np.polynomial.legendre.leggauss(8)
 #: The three first-order effects of the module notes.
@@ -535,3 +537,143 @@ def sine_curvature_shift(user="perfect", *, path=None, n_points=64, **design):
         g_star_straight=g0, n_points=int(n_points),
         method="mean over arc length of the frozen frame growth ln rho(g, kappa); "
                "brentq in ln g")
+
+
+#: How :func:`frozen_curvature_bounds` bounds a curve that is not periodic.
+FROZEN_BOUNDS_METHOD = (
+    "frozen curvature: the path loop at each sampled arc position is the loop on the "
+    "circle of that curvature (frozen_curvature_boundary); the bound is the smallest "
+    "frozen boundary over the samples (the curve's parameter grid and, for a "
+    "waypoint spline, both sides of every knot: its second derivative is piecewise linear, so "
+    "its curvature peaks at or near the knots)")
+#: Its assumptions (stated in every result).
+FROZEN_BOUNDS_ASSUMPTIONS = (
+    "the curvature varies slowly over the loop's memory (the delay and the settling "
+    "time): frozen-time reasoning, not a proof for the time-varying loop (every frozen "
+    "loop stable does not imply the time-varying loop stable); curvature sampled, "
+    "not certified between samples; the first-order linearisation of this module "
+    "(second-order terms dropped: 8.6e-4 relative on a 3.55 mm circle, "
+    "analysis.orbit_floquet); the perfect user or the canonical operator")
+
+
+@dataclass(frozen=True)
+class FrozenCurvatureBounds:
+    """Frozen-curvature bounds of a curve that is not periodic.
+
+    Attributes
+    ----------
+    kd_bound : float
+        Smallest frozen boundary over the samples (the frozen-curvature
+        bound on ``k_d``).
+    kd_largest : float
+        Largest frozen boundary over the samples.
+    curvature_at_bound : float
+        ``|kappa|`` (1/m) of the sample that sets ``kd_bound``.
+    curvature_range : (float, float)
+        Smallest and largest ``|kappa|`` sampled (1/m).
+    samples : int
+        Arc positions sampled.
+    kd_straight : float
+        The straight path's boundary (``kappa = 0``).
+    method, assumptions : str
+    """
+
+    kd_bound: float
+    kd_largest: float
+    curvature_at_bound: float
+    curvature_range: tuple
+    samples: int
+    kd_straight: float
+    method: str = FROZEN_BOUNDS_METHOD
+    assumptions: str = FROZEN_BOUNDS_ASSUMPTIONS
+
+
+def curve_curvature(curve, samples=201):
+    """Parameters and signed curvature of a planar curve fixture.
+
+    Parameters
+    ----------
+    curve : models.fixtures.Curve (or any planar one-parameter fixture)
+    samples : int
+        Grid points over the parameter's bounds (the knots of a
+        :meth:`~models.fixtures.Curve.from_waypoints` spline are added).
+
+    Returns
+    -------
+    s, kappa : ndarray
+        ``kappa = (x' y'' - y' x'') / |r'|^3`` (1/m).
+    """
+    import sympy as sp
+
+    ref = getattr(curve, "reference", None)
+    params = getattr(curve, "params", ())
+    if ref is None or len(params) != 1 or ref.shape[0] != 2 or curve.bounds is None:
+        raise ValueError(f"curve={curve!r} must be a planar one-parameter fixture with "
+                         "bounds (models.fixtures.Curve)")
+    if int(samples) != samples or samples < 3:
+        raise ValueError(f"samples={samples!r} is outside [3, inf) (whole)")
+    (s,) = params
+    x, y = ref[0], ref[1]
+    xs, ys = sp.diff(x, s), sp.diff(y, s)
+    xss, yss = sp.diff(xs, s), sp.diff(ys, s)
+    f = sp.lambdify(s, [xs, ys, xss, yss], "numpy")
+    lo, hi = curve.bounds
+    grid = np.linspace(lo, hi, int(samples))
+    wp = getattr(curve, "waypoints", None)
+    if wp is not None:
+        knots = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(wp, axis=0).T))])
+        eps = 1e-12 * max(1.0, hi - lo)
+        # both sides of each interior knot (the Piecewise switches there)
+        grid = np.concatenate([grid, knots, np.clip(knots - eps, lo, hi)])
+    grid = np.unique(np.clip(grid, lo, hi))
+    vals = [np.broadcast_to(np.asarray(v, float), grid.shape) for v in f(grid)]
+    a, b, c, d = vals
+    kappa = (a * d - b * c) / np.hypot(a, b) ** 3
+    return grid, kappa
+
+
+def frozen_curvature_bounds(curve, user="perfect", *, samples=201, max_boundaries=33,
+                            **design):
+    """Frozen-curvature bounds on ``k_d`` along a curve that is not periodic.
+
+    Parameters
+    ----------
+    curve : models.fixtures.Curve
+        E.g. :meth:`~models.fixtures.Curve.from_waypoints`.
+    user : {"perfect", "human"}
+    samples : int
+        Parameter grid for the curvature (:func:`curve_curvature`).
+    max_boundaries : int
+        Frozen boundaries evaluated: the sampled ``|kappa|`` values are
+        thinned to at most this many, keeping the smallest and the largest
+        (the frozen boundary is a smooth function of ``|kappa|``).
+    **design
+        The path keywords of :func:`models.params.paper_design`.
+
+    Returns
+    -------
+    FrozenCurvatureBounds
+
+    Raises
+    ------
+    ValueError
+        For a curve the law cannot hold at some sampled curvature (no steady
+        offset: the bound does not exist), or bad arguments.
+    """
+    if int(max_boundaries) != max_boundaries or max_boundaries < 2:
+        raise ValueError(f"max_boundaries={max_boundaries!r} is outside [2, inf) (whole)")
+    _s, kappa = curve_curvature(curve, samples)
+    ak = np.unique(np.abs(kappa))
+    if ak.size > max_boundaries:
+        keep = np.unique(np.round(np.linspace(0, ak.size - 1, int(max_boundaries))).astype(int))
+        ak = ak[keep]
+    kds = np.array([frozen_curvature_boundary(float(k), user, **design).kd_star for k in ak])
+    if not np.all(np.isfinite(kds)):
+        bad = ak[~np.isfinite(kds)]
+        raise ValueError(f"no frozen boundary in (0, 1) at |kappa| = {bad[0]:.6g} 1/m")
+    i = int(np.argmin(kds))
+    k0 = frozen_curvature_boundary(0.0, user, **design).kd_star
+    return FrozenCurvatureBounds(kd_bound=float(kds[i]), kd_largest=float(np.max(kds)),
+                                 curvature_at_bound=float(ak[i]),
+                                 curvature_range=(float(ak[0]), float(ak[-1])),
+                                 samples=int(_s.size), kd_straight=float(k0))

@@ -123,9 +123,11 @@ search are unchanged.  What the full simulator adds to the linear model is
 attributed in :mod:`analysis.full_model`.
 
 On the sine path the loop is periodically time-varying, and each case is
-also compared with the Floquet analysis of its periodic linearisation
-(:mod:`analysis.floquet`: spectral radius of the monodromy over one
-curvature period, the along-path shift mode projected out): its boundary
+also compared with the Floquet analysis of the simulator's own periodic
+orbit (:mod:`analysis.orbit_floquet`: the orbit of the simulator's frame
+map by Newton, its monodromy over half a wavelength, the orbit tangent's
+multiplier deflated; for the operator at constant push with the push
+variation's frozen shift over the measured window, tremor left out): its boundary
 ``kd_floquet`` and the largest Floquet exponents ``ln rho / period`` at the
 simulator's two bracket ends.  A sine-path case is *resolved* when those
 exponents agree in sign with the simulator there (< 0 at the stable end,
@@ -161,6 +163,7 @@ import csv
 import functools
 import io
 import math
+import os
 import time as _time
 from dataclasses import dataclass, field
 
@@ -1028,22 +1031,40 @@ def _twin_difference(errors, along, n):
     ``da`` along a reference whose forced error varies along it adds
     ``da de/da`` to the difference: a neutral mode (the phase of the forced
     periodic motion) that neither grows nor decays and would flatten the
-    envelope far below the boundary.  Subtracting it with ``de/da`` from
-    central differences of the reference twin's record leaves the normal
-    dynamics (first order in ``da``, which is of the size of ``e0``).
+    envelope far below the boundary.  Subtracting it with ``de/da = (de/dk)
+    / (da/dk)`` of the reference twin's record leaves the normal dynamics
+    (first order in ``da``, which is of the size of ``e0``).  The record
+    derivatives ``d/dk`` are central differences of order 6 in the sample
+    index (7 points; order 4 and 2 towards the ends): with 3 points the
+    neglected term left a periodic residual of about 2e-3 of ``e0`` on the
+    sine's crests (c_tau 0.3, 4 N, two frames of latency, k_d 0.066), which
+    flattened decaying envelopes there; with 7 points it is about 1e-5.
     """
     e = errors[:n]
     if along is None or e.shape[0] < 3:
         return e[..., 1] - e[..., 0]
     a = np.asarray(along, dtype=float)[:n]
     eA, aA = e[..., 0], a[..., 0]
-    dA = np.empty_like(eA)
     with np.errstate(divide="ignore", invalid="ignore"):
-        dA[1:-1] = (eA[2:] - eA[:-2]) / (aA[2:] - aA[:-2])
-        dA[0] = (eA[1] - eA[0]) / (aA[1] - aA[0])
-        dA[-1] = (eA[-1] - eA[-2]) / (aA[-1] - aA[-2])
+        dA = _record_derivative(eA) / _record_derivative(aA)
     dA = np.where(np.isfinite(dA), dA, 0.0)
     return (e[..., 1] - eA) - (a[..., 1] - aA) * dA
+
+
+def _record_derivative(f):
+    """``df/dk`` of a record along axis 0: central differences of order 6
+    inside, 4 and 2 towards the ends, one-sided at the two end samples."""
+    n = f.shape[0]
+    out = np.empty_like(f)
+    out[1:-1] = 0.5 * (f[2:] - f[:-2])
+    out[0] = f[1] - f[0]
+    out[-1] = f[-1] - f[-2]
+    if n >= 5:
+        out[2:-2] = (8.0 * (f[3:-1] - f[1:-3]) - (f[4:] - f[:-4])) / 12.0
+    if n >= 7:
+        out[3:-3] = (45.0 * (f[4:-2] - f[2:-4]) - 9.0 * (f[5:-1] - f[1:-5])
+                     + (f[6:] - f[:-6])) / 60.0
+    return out
 
 
 def _transition(unstable):
@@ -1062,22 +1083,44 @@ def _transition(unstable):
 
 #: How a full-simulator case on the sine path is resolved (module notes).
 FLOQUET_CRITERION = (
-    "resolved by the Floquet analysis (analysis.floquet) when the largest Floquet "
-    "exponent of the periodic linearisation is < 0 at the simulator's stable bracket "
+    "resolved by the Floquet analysis (analysis.orbit_floquet) when the largest Floquet "
+    "exponent of the simulator's periodic orbit is < 0 at the simulator's stable bracket "
     "end and > 0 at its unstable end (the simulated growth and the predicted "
     "multipliers agree in sign at both ends)")
 
 
-def _floquet_resolve(user, design, g_lo, g_hi):
+def _floquet_resolve(user, design, g_lo, g_hi, settle_s=0.0, horizon_s=1.0, human=None):
     """Floquet reference of one sine-path case: ``(kd_floquet, (exp_lo,
     exp_hi), resolved, note)``; the exponents ``ln rho / period`` (1/s) at
-    the simulator's bracket ends ``g_lo`` (stable there) and ``g_hi``."""
-    from analysis.floquet import sine_floquet_check
+    the simulator's bracket ends ``g_lo`` (stable there) and ``g_hi``.
 
+    The reference is the Floquet analysis of the simulator's own periodic
+    orbit (:func:`analysis.orbit_floquet.sine_orbit_check`); for the
+    operator, at constant push with the push variation's frozen shift over
+    the measured window ``[settle_s, horizon_s]``
+    (:func:`analysis.full_model.frozen_push_shift`), tremor left out."""
+    from analysis.orbit_floquet import sine_orbit_check
+
+    shift = 0.0
+    if user == "human":
+        from models.users import HumanModel
+
+        from .full_model import frozen_push_shift
+
+        human = HumanModel() if human is None else human
+        if human.sees != "display" or human.has_arm or human.force_noise:
+            return math.nan, (math.nan, math.nan), True, (
+                "no Floquet reference (the orbit model has the display operator "
+                "without arm or force noise)")
+        shift = frozen_push_shift("path", human, settle_s=settle_s, horizon_s=horizon_s,
+                                  force=design["force"])
+    kw = {k: v for k, v in design.items() if k in _CASE_KEYWORDS}
+    if user == "perfect":
+        kw = {k: v for k, v in kw.items() if k not in ("human_gain", "human_delay")}
     try:
-        kf, ex = sine_floquet_check(user, (g_lo, g_hi), **design)
-    except ValueError as exc:
-        return math.nan, (math.nan, math.nan), False, f"unresolved: no Floquet model ({exc})"
+        kf, ex, _b = sine_orbit_check(user, (g_lo, g_hi), push_shift=shift, **kw)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        return math.nan, (math.nan, math.nan), False, f"unresolved: no Floquet orbit ({exc})"
     ex = (float(ex[0]), float(ex[1]))
     if ex[0] < 0.0 < ex[1]:
         return kf, ex, True, "resolved by the Floquet multipliers at both bracket ends"
@@ -1086,9 +1129,25 @@ def _floquet_resolve(user, design, g_lo, g_hi):
         f"{ex[1]:+.3g} /s) do not match the simulator (stable, unstable)")
 
 
+def _floquet_resolve_args(args):
+    return _floquet_resolve(*args)
+
+
+def _floquet_many(jobs, workers):
+    """:func:`_floquet_resolve` over ``jobs`` (argument tuples), in a process
+    pool of ``workers`` when there are several."""
+    if workers <= 1 or len(jobs) < 2:
+        return [_floquet_resolve(*a) for a in jobs]
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        return list(ex.map(_floquet_resolve_args, jobs))
+
+
 def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
                         gamma=1.3, floor=1e-4, ceiling=1e2, max_samples=40000,
-                        progress=None, model="canonical", human=None):
+                        progress=None, model="canonical", human=None,
+                        floquet_workers=None):
     """Simulated against exact linear ``k_d`` boundaries, batched.
 
     Parameters
@@ -1129,6 +1188,10 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         Cases may carry the controller keywords
         (:data:`models.params.CONTROLLER_KEYWORDS`), passed to the linear
         model and the simulator alike.
+    floquet_workers : int, optional
+        ``model="full"``: processes for the sine path's Floquet references
+        (:func:`analysis.orbit_floquet.sine_orbit_check`, a few seconds a
+        case); default ``min(2, os.cpu_count())``.
 
     Returns
     -------
@@ -1165,6 +1228,8 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
     points = check_int(points, "points", 4, 64)
     max_samples = check_int(max_samples, "max_samples", 100, MAX_SAMPLES)
     check_callback(progress, "progress", flag=False)
+    if floquet_workers is not None:
+        floquet_workers = check_int(floquet_workers, "floquet_workers", 1, 64)
     if model not in ("canonical", "full"):
         raise ValueError(f"model={model!r} is not one of ('canonical', 'full')")
     if human is not None:
@@ -1307,6 +1372,18 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
                 _plant_A(task, user, lin_sc, arr_ok, _kd_from_g(lo_g[ok])).A)) / dt
             rl_hi[ok] = np.log(_spectral_radius(
                 _plant_A(task, user, lin_sc, arr_ok, _kd_from_g(hi_g[ok])).A)) / dt
+        # the Floquet references of the sine-path cases (the simulator's own
+        # periodic orbit; no arm impedance in that model), in parallel
+        arm = "arm_mass" in lin_sc
+        floq = {}
+        if model == "full" and task == "path" and not arm:
+            rows_f = [m for m in range(keep.size) if est[m] != "failed"]
+            jobs = [(user, designs[keep[m]], float(lo_g[m]), float(hi_g[m]),
+                     float(n_samples - plan["meas"][m]) * dt, n_samples * dt, human)
+                    for m in rows_f]
+            workers = floquet_workers if floquet_workers is not None else min(
+                2, os.cpu_count() or 1)
+            floq = dict(zip(rows_f, _floquet_many(jobs, workers)))
         for m, j in enumerate(keep):
             i = idx[j]
             kl = float(kd_star[m])
@@ -1324,10 +1401,8 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
             elif npieces[m] > 1:
                 note = f"{npieces[m]} stable pieces; the first one's upper end"
             kf, rf = math.nan, (math.nan, math.nan)
-            arm = "arm_mass" in lin_sc    # the Floquet model has no arm impedance
-            if not failed and model == "full" and task == "path" and not arm:
-                kf, rf, resolved, fnote = _floquet_resolve(
-                    user, designs[j], float(lo_g[m]), float(hi_g[m]))
+            if m in floq:
+                kf, rf, resolved, fnote = floq[m]
                 note = ((note + "; ") if note else "") + fnote
             elif not failed and model == "full":
                 rs = np.abs(np.array([r_lo[m], r_hi[m]], dtype=float)) / dt

@@ -1,0 +1,816 @@
+r"""Floquet stability of the simulator's own periodic orbit (path task).
+
+:mod:`analysis.floquet` linearises a model of the path loop; this module
+linearises the simulator itself.  The frame map ``X[j+1] = G(X[j])`` below
+is the tick loop of :func:`models.simulate.simulate` for the path task
+(``_run_path``: camera reading and closest point at the frame's first tick,
+the fixture inputs of the frame ``L`` frames old, the law of eqs. (8), (11)
+per tick, the command applied ``d`` ticks late, ``p += T v``) written on a
+state vector, for the perfect user and for the operator who sees the
+display (push along the displayed tangent, correction ``-K_h e`` along its
+normal with ``e`` the error displayed ``d_h`` ticks earlier), without
+tremor, push variation or noise (those make the loop aperiodic).  The test
+suite checks ``G`` against :func:`models.simulate.simulate` runs (positions
+to rounding).
+
+State ``X`` at the start of frame ``j`` (before its camera reading): tool
+position ``p`` (2), the camera's closest-point data ``(t_x, t_y, e)`` of
+frames ``j - 1 ... j - Q`` (``Q``: the deepest lag the law or the operator
+uses) and the last ``d`` tick commands (2 each).
+
+The periodic orbit
+------------------
+The sine ``y = A sin(2 pi x / lambda)`` is invariant under ``S: (x, y) ->
+(x + lambda/2, -y)`` (tangents ``(t_x, -t_y)``, errors ``-e``, velocities
+``(v_x, -v_y)``), and the steady motion along it is the orbit ``G^M(X_0) =
+S(X_0)`` of ``M`` frames a half wavelength.  The tool's mean arc speed is
+set by the dynamics and is not a whole number of frames a half wavelength,
+so the curve is scaled (a similar curve, ``r A`` and ``r lambda``) by the
+unknown ``r`` that makes it so (``M`` the nearest whole number:
+``|r - 1| <= 1 / (2 M)``); the result reports ``r`` and
+:func:`sine_orbit_boundary` measures the effect by the boundary at ``M +/-
+1``.  On a circle (radius ``R``, centre 0, counter-clockwise) the orbit is a
+relative equilibrium: ``G(X_0) = Rot_psi(X_0)``, one frame, the turn ``psi``
+per frame unknown.
+
+Unknowns ``(X_0 without p_x, r or psi)``, equations ``G^M(X_0) - S(X_0) =
+0``, phase condition ``p_x`` fixed (sine; ``p_y = 0`` on the circle):
+Newton, with the Jacobian by complex-step differentiation (``Im G(X + i h
+e_k) / h``, ``h = 1e-30``: exact to rounding, no difference error) of the
+same map, every direction at once (a batch).  Converged when every
+residual is below ``1e-12`` of its scale (or below ``1e-8`` and no longer
+decreasing: the rounding floor of the ``M``-frame product).
+
+Monodromy and the neutral multiplier
+------------------------------------
+``Phi = S^{-1} D G^M(X_0)`` (complex-step, the same pass).  The orbit's
+tangent ``v = dX_0 / dp_x`` (implicit differentiation of the solution along
+the family of phase conditions) is the shift along the path: ``Phi v = v``
+(a multiplier exactly 1 when the family is exact; the result reports
+``|Phi v - v| / |v|`` and ``dr/dp_x``).  It is deflated explicitly: on the
+quotient by ``span(v)``, in the coordinates other than ``p_x``,
+``Phi_q = Phi[o, o] - v[o] Phi[p_x, o]``, whose eigenvalues are those of
+``Phi`` without the one of ``v``.  Stability: ``rho_q = max |eig Phi_q| < 1``
+(the redundant closest-point data add zero multipliers).
+
+The boundary
+------------
+``ln rho_q`` against ``ln g`` (``g = k_d / (1 - k_d)``): a bracket with a
+sign change is found from a start (default the straight path's exact
+boundary) and refined by :func:`scipy.optimize.brentq` to ``xtol`` in
+``ln g``.  What is proved: in the model's arithmetic, ``ln rho_q`` is
+continuous in ``g`` (the orbit and the deflated monodromy vary smoothly
+while Newton converges), so a crossing lies in the returned bracket
+(intermediate values; both end values are reported).  Not proved: that it
+is the only crossing, or stability between the search start and the
+bracket; floating-point error is not bounded rigorously (the residuals are
+reported).
+
+Assumptions (stated in every result): the simulator's model of the camera
+(no noise, no quantisation), the perfect user or the display operator with
+constant push, no tremor, no arm, no controller dynamics; the sine scaled by
+``r`` (above).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["OrbitFloquet", "OrbitBoundary", "orbit_floquet", "orbit_boundary",
+           "sine_orbit_boundary", "circle_orbit_boundary", "SineGeometry",
+           "CircleGeometry", "frame_map_run", "sine_orbit_check", "ORBIT_METHOD",
+           "ORBIT_ASSUMPTIONS"]
+
+ORBIT_METHOD = ("Floquet of the simulator's own frame map: periodic orbit by Newton "
+                "(phase condition, complex-step Jacobian), monodromy by complex step, "
+                "the orbit tangent's multiplier deflated, brentq on ln rho in ln g "
+                "inside a bracketing sign change")
+ORBIT_ASSUMPTIONS = ("simulator path tick loop (camera without noise, perfect user or "
+                     "the display operator with constant push, no tremor, no arm, no "
+                     "controller dynamics); the sine scaled by r to a whole number of "
+                     "frames a half wavelength")
+
+_H = 1e-30          # complex step
+_NEWTON_ITERS = 6   # closest-point Newton steps from the tool's own x
+
+
+# --------------------------------------------------------------------------
+# geometries (complex-safe: analytic functions only)
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SineGeometry:
+    """``y = r A sin(2 pi x / (r lambda))``; the symmetry parameter is ``r``."""
+
+    amplitude: float = 0.035
+    wavelength: float = 0.070
+
+    def closest(self, px, py, q):
+        A = self.amplitude * q
+        k = 2.0 * math.pi / (self.wavelength * q)
+        x = px
+        for _ in range(_NEWTON_ITERS):
+            s, c = np.sin(k * x), np.cos(k * x)
+            dy = A * s - py
+            akc = A * k * c
+            phi = (x - px) + akc * dy
+            dphi = 1.0 + akc * akc - A * k * k * s * dy
+            x = x - phi / dphi
+        s, c = np.sin(k * x), np.cos(k * x)
+        akc = A * k * c
+        nrm = np.sqrt(1.0 + akc * akc)
+        tx, ty = 1.0 / nrm, akc / nrm
+        # e = (p - closest) . left normal (-t_y, t_x)
+        e = -(px - x) * ty + (py - A * s) * tx
+        return tx, ty, e
+
+    def symmetry(self, X, q, lay, inverse=False):
+        """``S`` (or ``S^-1``) on state rows ``X`` (n, B)."""
+        Y = X.copy()
+        sh = 0.5 * self.wavelength * q
+        Y[lay.px] = X[lay.px] - sh if inverse else X[lay.px] + sh
+        Y[lay.mirror] = -X[lay.mirror]
+        return Y
+
+    def start(self, x):
+        """Point and tangent of the curve at ``x`` (scale 1)."""
+        A, k = self.amplitude, 2.0 * math.pi / self.wavelength
+        akc = A * k * math.cos(k * x)
+        n = math.sqrt(1 + akc * akc)
+        return (x, A * math.sin(k * x)), (1 / n, akc / n)
+
+    def half_arc(self):
+        from models.tasks import SinePath
+
+        g = SinePath(amplitude=self.amplitude, wavelength=self.wavelength)
+        return float(g.arc_length(0.0, self.wavelength / 2))
+
+
+@dataclass(frozen=True)
+class CircleGeometry:
+    """Circle of radius ``R`` about the origin, counter-clockwise, ``e > 0``
+    inside; the symmetry parameter is the turn ``psi`` a period (rad)."""
+
+    radius: float = 0.02
+
+    def closest(self, px, py, q):
+        rr = np.sqrt(px * px + py * py)
+        nx, ny = px / rr, py / rr
+        return -ny, nx, self.radius - rr
+
+    def symmetry(self, X, q, lay, inverse=False):
+        a = -q if inverse else q
+        c, s = np.cos(a), np.sin(a)
+        Y = X.copy()
+        for ix, iy in lay.vectors:
+            Y[ix] = c * X[ix] - s * X[iy]
+            Y[iy] = s * X[ix] + c * X[iy]
+        return Y
+
+    def start(self, angle):
+        R = self.radius
+        return (R * math.cos(angle), R * math.sin(angle)), (-math.sin(angle), math.cos(angle))
+
+
+# --------------------------------------------------------------------------
+# the simulator's frame map
+# --------------------------------------------------------------------------
+class _Layout:
+    def __init__(self, Q, d):
+        self.Q, self.d = Q, d
+        self.n = 2 + 3 * Q + 2 * d
+        self.px, self.py = 0, 1
+        ring = [(2 + 3 * i, 3 + 3 * i, 4 + 3 * i) for i in range(Q)]
+        vel = [(2 + 3 * Q + 2 * i, 3 + 3 * Q + 2 * i) for i in range(d)]
+        self.ring, self.vel = ring, vel
+        self.mirror = np.array([1] + [r[1] for r in ring] + [r[2] for r in ring]
+                               + [v[1] for v in vel], dtype=int)
+        self.vectors = [(0, 1)] + [(r[0], r[1]) for r in ring] + list(vel)
+        self.scales = None
+
+
+def _timing(user, design):
+    from models.params import paper_design
+
+    p = paper_design("path", user)
+    for k, v in design.items():
+        if k not in p:
+            raise TypeError(f"unknown keyword {k!r}")
+        p[k] = float(v)
+    T = p["servo_period"]
+
+    def ticks(x, name, unit=T):
+        n = x / unit
+        r = round(n)
+        if r < 0 or abs(n - r) > 1e-9 * max(1.0, n):
+            raise ValueError(f"{name}={x!r} is not a whole number >= 0 of {unit:g} s")
+        return int(r)
+
+    N = ticks(p["sensor_period"], "sensor_period")
+    if N < 1:
+        raise ValueError(f"sensor_period={p['sensor_period']!r} is below servo_period")
+    d = ticks(p["servo_delay"], "servo_delay")
+    L = ticks(p["sensor_latency"], "sensor_latency", p["sensor_period"])
+    dh = ticks(p["human_delay"], "human_delay") if user == "human" else 0
+    return p, T, N, d, L, dh
+
+
+class _FrameMap:
+    """``G`` on state columns (n, B), complex-safe."""
+
+    def __init__(self, geom, user, design):
+        if user not in ("perfect", "human"):
+            raise ValueError(f"user={user!r} is not one of ('perfect', 'human')")
+        p, T, N, d, L, dh = _timing(user, design)
+        self.geom, self.user, self.p = geom, user, p
+        self.T, self.N, self.d, self.L, self.dh = T, N, d, L, dh
+        self.human = user == "human"
+        # deepest frame lag used: the law's L, the operator's displayed frame
+        # (k - d_h) // N - L for the ticks k of the frame
+        Q = L
+        if self.human:
+            Q = max(Q, L + (dh + N - 1) // N)
+        self.lay = _Layout(Q, d)
+        self.c, self.ct, self.F = p["c"], p["c_tau"], p["force"]
+        self.Kh = p["human_gain"] if self.human else 0.0
+        self.s = p["error_scale"]
+
+    def step(self, X, q, kd):
+        """One frame from state columns ``X`` (n, B); ``kd`` scalar or (B,)."""
+        lay, N, d, T = self.lay, self.N, self.d, self.T
+        px, py = X[0], X[1]
+        tx, ty, e = self.geom.closest(px, py, q)
+        frames = [(tx, ty, e)] + [(X[a], X[b], X[c]) for a, b, c in lay.ring]
+        Dx, Dy, ef = frames[self.L]
+        dn = np.sqrt(Dx * Dx + Dy * Dy)
+        dux, duy = Dx / dn, Dy / dn
+        ux, uy = (self.s * ef) * Dy, -(self.s * ef) * Dx
+        du_u = dux * ux + duy * uy
+        uKx, uKy = ux - dux * du_u, uy - duy * du_u
+        k1 = 1.0 - kd
+        c, ct = self.c, self.ct
+
+        def vel(fx, fy):
+            fn = np.sqrt(fx * fx + fy * fy)
+            dfd = dux * fx + duy * fy
+            gx = k1 * (dux * dfd) + (kd * fn) * uKx
+            gy = k1 * (duy * dfd) + (kd * fn) * uKy
+            gn = np.sqrt(gx * gx + gy * gy)
+            gux, guy = gx / gn, gy / gn
+            gf = gux * fx + guy * fy
+            return (c * (ct * (fx - gux * gf) + gux * gf),
+                    c * (ct * (fy - guy * gf) + guy * gf))
+
+        cmds = []
+        if not self.human:
+            v = vel(self.F * Dx, self.F * Dy)
+            cmds = [v] * N
+        else:
+            # tick i of the frame: the error displayed d_h ticks earlier is
+            # that of frame (i - d_h) // N - L relative to this one
+            cache = {}
+            for i in range(N):
+                lag = -((i - self.dh) // N) + self.L
+                if lag not in cache:
+                    eh = frames[lag][2]
+                    fx = self.F * Dx + (self.Kh * eh) * Dy
+                    fy = self.F * Dy - (self.Kh * eh) * Dx
+                    cache[lag] = vel(fx, fy)
+                cmds.append(cache[lag])
+        queue = [(X[a], X[b]) for a, b in lay.vel] + cmds
+        applied, hist = queue[:N], queue[N:]
+        sx = sum(v[0] for v in applied)
+        sy = sum(v[1] for v in applied)
+        Y = np.empty_like(X)
+        Y[0] = px + T * sx
+        Y[1] = py + T * sy
+        for (a, b, cc), fr in zip(lay.ring, frames[:lay.Q]):
+            Y[a], Y[b], Y[cc] = fr
+        for (a, b), v in zip(lay.vel, hist):
+            Y[a], Y[b] = v
+        return Y
+
+    def initial(self, where):
+        """A state on the curve at ``where`` (zero error, the push's velocity)."""
+        (x0, y0), (tx, ty) = self.geom.start(where)
+        X = np.zeros(self.lay.n)
+        X[0], X[1] = x0, y0
+        for a, b, c in self.lay.ring:
+            X[a], X[b] = tx, ty
+        for a, b in self.lay.vel:
+            X[a], X[b] = self.c * self.F * tx, self.c * self.F * ty
+        return X
+
+    def scales(self):
+        sc = np.ones(self.lay.n)
+        L0 = getattr(self.geom, "wavelength", None) or self.geom.radius
+        sc[0] = sc[1] = L0
+        for a, b, c in self.lay.ring:
+            sc[c] = L0
+        for a, b in self.lay.vel:
+            sc[a] = sc[b] = self.c * self.F
+        return sc
+
+
+def frame_map_run(geom, user, k_d, frames, *, start=0.0, initial_error=0.0, **design):
+    """Positions of the frame map from the simulator's start (for tests).
+
+    Starts like :func:`models.simulate.simulate` on the curve at ``start``
+    with ``initial_error`` along the left normal, zero commands in the delay
+    line, and the frames before the first one taken as the start's tangent
+    with zero error; returns ``(frames + 1, 2)`` positions at frame starts.
+    """
+    m = _FrameMap(geom, user, design)
+    (x0, y0), (tx, ty) = geom.start(start)
+    X = np.zeros((m.lay.n, 1))
+    X[0], X[1] = x0 - ty * initial_error, y0 + tx * initial_error
+    for a, b, c in m.lay.ring:
+        X[a], X[b] = tx, ty
+    out = [X[:2, 0].copy()]
+    q = 1.0 if isinstance(geom, SineGeometry) else 0.0
+    for _ in range(int(frames)):
+        X = m.step(X, q, float(k_d))
+        out.append(X[:2, 0].real.copy())
+    return np.array(out)
+
+
+# --------------------------------------------------------------------------
+# periodic orbit, monodromy, deflation
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class OrbitFloquet:
+    """Floquet data of the periodic orbit at one gain.
+
+    Attributes
+    ----------
+    k_d : float
+    rho : float
+        Largest multiplier modulus with the orbit tangent's deflated.
+    log_rho : float
+        ``ln rho`` (per period).
+    exponent : float
+        ``ln rho / (M N T)`` (1/s).
+    neutral : float
+        The tangent's multiplier ``(Phi v)_{p_x} / v_{p_x}``.
+    neutral_residual : float
+        ``|Phi v - neutral v| / |v|`` (scaled state norm).
+    multipliers : ndarray
+        Eigenvalues of the deflated monodromy, by decreasing modulus.
+    full_multipliers : ndarray
+        Eigenvalues of ``Phi`` itself.
+    q : float
+        The scale ``r`` (sine) or the turn ``psi`` a frame (circle, rad).
+    dq_dphase : float
+        ``dr/dp_x`` (1/m) or ``dpsi/dp_x``: 0 for an exact family.
+    frames : int
+        Frames a period ``M``.
+    newton_iterations : int
+    residual : float
+        Largest scaled residual of the orbit equations.
+    state : ndarray
+        ``X_0``.
+    offset : ndarray
+        The camera's error ``e`` along the orbit's frames (m).
+    """
+
+    k_d: float
+    rho: float
+    log_rho: float
+    exponent: float
+    neutral: float
+    neutral_residual: float
+    multipliers: np.ndarray
+    full_multipliers: np.ndarray
+    q: float
+    dq_dphase: float
+    frames: int
+    newton_iterations: int
+    residual: float
+    state: np.ndarray = field(repr=False)
+    offset: np.ndarray = field(repr=False)
+
+
+class _Orbit:
+    def __init__(self, geom, user, design, frames=None):
+        self.m = _FrameMap(geom, user, design)
+        m = self.m
+        V = m.c * m.F
+        if isinstance(geom, SineGeometry):
+            P = geom.half_arc() / (V * m.N * m.T)
+            self.M = max(1, int(round(P))) if frames is None else int(frames)
+            self.fixed_frames = frames is not None
+            # the forward run measures the count on the curve scaled by q0
+            self.q0 = 1.0 if frames is None else self.M / P
+            self.where = 0.25 * geom.wavelength
+        else:
+            self.M = 1 if frames is None else int(frames)
+            self.fixed_frames = True
+            self.q0 = V * m.N * m.T / geom.radius * self.M
+            self.where = 0.0
+        self.sc = m.scales()
+        self.qscale = 1.0
+        self.guess = None
+
+    def _propagate(self, X0, q, kd, dirs, qdir):
+        """``G^M`` from ``X0 + i h dirs`` (n, B) with ``q + i h qdir``."""
+        X = X0[:, None] + 1j * _H * dirs
+        qq = q + 1j * _H * qdir
+        offs = []
+        with np.errstate(all="ignore"):
+            for _ in range(self.M):
+                X = self.m.step(X, qq, kd)
+                offs.append(X[2 + 2, 0].real if self.m.lay.Q else np.nan)
+        return X, np.array(offs)
+
+    def _jac(self, X0, q, kd):
+        n = X0.size
+        dirs = np.zeros((n, n + 1))
+        dirs[:, :n] = np.eye(n)
+        qdir = np.zeros(n + 1)
+        qdir[n] = 1.0
+        X, offs = self._propagate(X0, q, kd, dirs, qdir)
+        G = X[:, 0].real
+        J = X.imag / _H                       # (n, n+1): d G^M / d(X0, q)
+        return G, J[:, :n], J[:, n], offs
+
+    def _S(self, X, q, inverse=False):
+        return self.m.geom.symmetry(X[:, None], q, self.m.lay, inverse)[:, 0]
+
+    def _S_lin(self, q):
+        n = self.m.lay.n
+        E = np.eye(n)
+        return self.m.geom.symmetry(E, q, self.m.lay, False) - (
+            self.m.geom.symmetry(np.zeros((n, n)), q, self.m.lay, False))
+
+    def _dS_dq(self, X, q):
+        h = 1e-7
+        return (self._S(X, q + h) - self._S(X, q - h)) / (2 * h)
+
+    def _warm(self, kd, q):
+        """Forward frames from the curve at a damped gain; the symmetry
+        parameter re-estimated from the measured advance (the mean speed
+        along the curve is not exactly ``c F``)."""
+        X = self.m.initial(self.where)[:, None].astype(float)
+        geom = self.m.geom
+        if not isinstance(geom, SineGeometry):
+            for rnd in range(3):
+                turn = 0.0
+                for _ in range(200):
+                    a = X[:2, 0].copy()
+                    X = self.m.step(X, q, kd)
+                    b = X[:2, 0]
+                    turn += math.atan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1])
+                q = self.M * turn / 200
+            return X[:, 0].real, q
+        # frames for the tool's x to advance half a wavelength, interpolated;
+        # scaling the curve by r scales that count by r
+        P = None
+        for rnd in range(3):
+            x0 = X[0, 0]
+            goal = x0 + 0.5 * geom.wavelength * q
+            P = None
+            prev = x0
+            for j in range(1, 4 * self.M + 1):
+                X = self.m.step(X, q, kd)
+                x = X[0, 0]
+                if x >= goal:
+                    P = j - 1 + (goal - prev) / (x - prev)
+                    break
+                prev = x
+            if P is None or not np.all(np.isfinite(X)):
+                raise ArithmeticError("the forward run does not follow the curve")
+        # back by whole wavelengths, then the similar state on the curve
+        # scaled to the measured count (positions and errors scale with it)
+        X = X.copy()
+        X[0] -= math.floor(X[0, 0] / (geom.wavelength * q)) * geom.wavelength * q
+        if not self.fixed_frames:      # the nearest whole count at this speed
+            self.M = max(1, int(round(P / q)))
+        qn = q * self.M / P
+        X[:2] *= qn / q
+        for a, b, c in self.m.lay.ring:
+            X[c] *= qn / q
+        return X[:, 0].real, qn
+
+    def _newton(self, kd, X0, q, max_iter=30):
+        n = self.m.lay.n
+        free = np.array([i for i in range(n) if i != self._fixed()])
+        X0 = X0.copy()
+        res = math.inf
+        for it in range(1, max_iter + 1):
+            G, DX, Dq, offs = self._jac(X0, q, kd)
+            R = G - self._S(X0, q)
+            prev, res = res, float(np.max(np.abs(R) / self.sc))
+            # converged, or at the rounding floor of the M-frame product
+            if res < 1e-12 or (res < 1e-8 and res > 0.2 * prev):
+                return X0, q, it, (G, DX, Dq, offs)
+            if it > 4 and res > 0.5 * prev:     # not converging: give up early
+                break
+            Sl = self._S_lin(q)
+            A = np.empty((n, n))
+            A[:, :-1] = (DX - Sl)[:, free]
+            A[:, -1] = Dq - self._dS_dq(X0, q)
+            if not np.all(np.isfinite(A)) or not math.isfinite(res) or res > 1e3:
+                break
+            step = np.linalg.solve(A, -R)
+            X0[free] += step[:-1]
+            q += step[-1]
+        raise ArithmeticError(f"no periodic orbit found: residual {res:.3g} after "
+                              f"{it} Newton iterations at k_d = {kd:.6g}")
+
+    def _continue(self, kd, depth=0):
+        """Newton at ``kd`` from the last orbit, halving the step in ``ln g``
+        (continuation) when it fails."""
+        X0, q, kprev = self.guess
+        try:
+            X0, q, it, jac = self._newton(kd, X0, q)
+        except (ArithmeticError, np.linalg.LinAlgError):
+            if depth >= 8:
+                raise
+            lg = 0.5 * (math.log(kd / (1 - kd)) + math.log(kprev / (1 - kprev)))
+            self._continue(math.exp(lg) / (1 + math.exp(lg)), depth + 1)
+            return self._continue(kd, depth + 1)
+        self.guess = (X0, q, kd)
+        return X0, q, it, jac
+
+    def solve(self, kd):
+        m, n = self.m, self.m.lay.n
+        if self.guess is None:
+            # start where the loop is damped (forward runs settle there) but
+            # the gain holds the curve: the first of these that converges
+            err = None
+            for fac in (0.8, 0.9, 0.6, 0.97):
+                gw = fac * kd / (1 - kd)
+                kw = gw / (1 + gw)
+                try:
+                    with np.errstate(all="ignore"):
+                        Xw, qw = self._warm(kw, self.q0)
+                    X0, q = self._newton(kw, Xw, qw)[:2]
+                except (ArithmeticError, np.linalg.LinAlgError) as exc:
+                    err = exc
+                    continue
+                self.guess = (X0, q, kw)
+                break
+            else:
+                raise ArithmeticError(f"no periodic orbit found below k_d = {kd:.6g} "
+                                      f"(the law may not hold the curve): {err}")
+        X0, q, it, (G, DX, Dq, offs) = self._continue(kd)
+        free = np.array([i for i in range(n) if i != self._fixed()])
+        R = G - self._S(X0, q)
+        res = float(np.max(np.abs(R) / self.sc))
+        Sl = self._S_lin(q)
+        A = np.empty((n, n))
+        A[:, :-1] = (DX - Sl)[:, free]
+        A[:, -1] = Dq - self._dS_dq(X0, q)
+        # monodromy S^-1 DG^M and the orbit tangent dX0/dphase
+        Phi = np.linalg.solve(Sl, DX)
+        fx = self._fixed()
+        dz = np.linalg.solve(A, -(DX - Sl)[:, fx])
+        v = np.zeros(n)
+        v[fx] = 1.0
+        v[free] = dz[:-1]
+        dq = float(dz[-1])
+        Pv = Phi @ v
+        mu = Pv[fx] / v[fx]
+        vs = v / self.sc
+        nres = float(np.linalg.norm((Pv - mu * v) / self.sc) / np.linalg.norm(vs))
+        # quotient by span(v): the coordinates other than the fixed one
+        o = free
+        Phq = Phi[np.ix_(o, o)] - np.outer(v[o], Phi[fx, o])
+        ev = np.linalg.eigvals(Phq)
+        ev = ev[np.argsort(-np.abs(ev))]
+        rho = float(np.abs(ev[0]))
+        full = np.linalg.eigvals(Phi)
+        full = full[np.argsort(-np.abs(full))]
+        per = self.M * m.N * m.T
+        lr = math.log(rho) if rho > 0 else -math.inf
+        return OrbitFloquet(k_d=float(kd), rho=rho, log_rho=lr, exponent=lr / per,
+                            neutral=float(mu), neutral_residual=nres, multipliers=ev,
+                            full_multipliers=full, q=float(q), dq_dphase=dq,
+                            frames=self.M, newton_iterations=it, residual=res,
+                            state=X0.copy(), offset=offs)
+
+    def _fixed(self):
+        # the phase condition: p_x on the sine, p_y on the circle (start at
+        # angle 0 on the positive x axis)
+        return 0 if isinstance(self.m.geom, SineGeometry) else 1
+
+
+def orbit_floquet(geom, k_d, user="perfect", *, frames=None, **design):
+    """Floquet data of the simulator's periodic orbit at one gain.
+
+    Parameters
+    ----------
+    geom : SineGeometry or CircleGeometry
+    k_d : float
+        In ``(0, 1)``.
+    user : {"perfect", "human"}
+        The perfect user or the operator who sees the display (constant
+        push, no tremor).
+    frames : int, optional
+        Frames a period (sine: default the nearest whole number to a half
+        wavelength at the speed ``c F``; circle: 1).
+    **design
+        Path keywords of :func:`models.params.paper_design`.
+
+    Returns
+    -------
+    OrbitFloquet
+    """
+    if not (0.0 < float(k_d) < 1.0):
+        raise ValueError(f"k_d={k_d!r} is outside (0, 1)")
+    return _Orbit(geom, user, {k: v for k, v in design.items() if k != "k_d"},
+                  frames).solve(float(k_d))
+
+
+@dataclass(frozen=True)
+class OrbitBoundary:
+    """The first ``k_d`` boundary of the orbit's Floquet stability near a start.
+
+    Attributes
+    ----------
+    kd_star, g_star : float
+        The crossing (brentq in ``ln g``).
+    bracket : (float, float)
+        ``k_d`` values with ``ln rho < 0`` and ``> 0`` (the sign change that
+        proves a crossing between them, module docstring).
+    log_rho_bracket : (float, float)
+        ``ln rho`` at the bracket ends.
+    at_star : OrbitFloquet
+        The Floquet data at the crossing.
+    evaluations : int
+    proved : str
+        What the bracket proves.
+    method, assumptions : str
+    """
+
+    kd_star: float
+    g_star: float
+    bracket: tuple
+    log_rho_bracket: tuple
+    at_star: OrbitFloquet
+    evaluations: int
+    proved: str
+    method: str = ORBIT_METHOD
+    assumptions: str = ORBIT_ASSUMPTIONS
+
+
+def orbit_boundary(geom, user="perfect", *, start_kd=None, frames=None, xtol=1e-7,
+                   step=0.03, max_expand=12, _orbit=None, **design):
+    """``k_d`` at which the orbit's deflated Floquet radius crosses 1.
+
+    Parameters
+    ----------
+    geom : SineGeometry or CircleGeometry
+    user : {"perfect", "human"}
+    start_kd : float, optional
+        Where the search starts (default: the straight path's exact
+        boundary, :func:`analysis.stability.stable_kd_intervals`).
+    frames : int, optional
+        As :func:`orbit_floquet`.
+    xtol : float
+        brentq's tolerance in ``ln g``.
+    step : float
+        Longest secant step in ``ln g`` (the first two points are
+        ``step / 3`` either side of the start).
+    max_expand : int
+        Largest number of secant steps before a sign change is bracketed.
+    **design
+        Path keywords.
+
+    Returns
+    -------
+    OrbitBoundary
+
+    Raises
+    ------
+    ArithmeticError
+        If no sign change is found, or the orbit cannot be solved.
+    """
+    from scipy.optimize import brentq
+
+    design = {k: v for k, v in design.items() if k != "k_d"}
+    if start_kd is None:
+        from analysis.stability import stable_kd_intervals
+
+        s = stable_kd_intervals("path", user, **design)
+        start_kd = s.intervals[0][1]
+    orb = _Orbit(geom, user, design, frames) if _orbit is None else _orbit
+    cache = {}
+
+    def f(x):
+        if x not in cache:
+            g = math.exp(x)
+            cache[x] = orb.solve(g / (1 + g))
+        return cache[x].log_rho
+
+    x0 = math.log(start_kd / (1 - start_kd))
+    # two points around the start, then secant steps (at most `step` long,
+    # in ln g) until two evaluated points bracket a sign change; the orbit
+    # is continued from the last solution, so the points stay close
+    pts = [(x0 - step / 3, f(x0 - step / 3)), (x0 + step / 3, f(x0 + step / 3))]
+    for _ in range(max_expand):
+        neg = [p for p in pts if p[1] < 0]
+        pos = [p for p in pts if p[1] > 0]
+        if neg and pos:
+            lo = max(neg, key=lambda p: p[0])
+            hi = min((p for p in pos if p[0] > lo[0]), key=lambda p: p[0], default=None)
+            if hi is not None:
+                break
+        (xa, fa), (xb, fb) = sorted(pts[-2:])
+        if fb != fa:
+            xn = xb - fb * (xb - xa) / (fb - fa)
+        else:
+            xn = xb + step
+        xn = min(max(xn, min(xa, xb) - step), max(xa, xb) + step)
+        # land just beyond the predicted crossing, so the next pair brackets it
+        xn += math.copysign(step / 20, xn - xb if xn != xb else 1.0)
+        pts.append((xn, f(xn)))
+    else:
+        raise ArithmeticError(f"no sign change of ln rho found around k_d = {start_kd:.6g}")
+    (a, fa), (b, fb) = lo, hi
+    xs = brentq(f, a, b, xtol=xtol)
+    gs = math.exp(xs)
+    at = orb.solve(gs / (1 + gs))
+    ka, kb = math.exp(a) / (1 + math.exp(a)), math.exp(b) / (1 + math.exp(b))
+    proved = (f"ln rho = {fa:+.3e} at k_d = {ka:.9g} and {fb:+.3e} at {kb:.9g} (Newton "
+              f"residuals <= 1e-13): a crossing lies between (intermediate values, "
+              f"rho continuous in k_d); not proved: uniqueness, stability below "
+              f"{ka:.9g} away from the evaluated points")
+    return OrbitBoundary(kd_star=gs / (1 + gs), g_star=gs, bracket=(ka, kb),
+                         log_rho_bracket=(fa, fb), at_star=at,
+                         evaluations=len(cache), proved=proved)
+
+
+def sine_orbit_boundary(user="perfect", *, path=None, check_frames=False, **design):
+    """The sine path's boundary from the simulator's periodic orbit.
+
+    Parameters
+    ----------
+    user : {"perfect", "human"}
+    path : models.tasks.SinePath, optional
+        Its amplitude and wavelength (default the paper's).
+    check_frames : bool
+        Also solve at ``M - 1`` and ``M + 1`` frames (curve scaled to
+        ``r`` about ``1 -/+ 1/M``): returns them as ``(kd(M-1), kd(M+1))``
+        in a tuple with the result.
+    **design
+        Path keywords.
+
+    Returns
+    -------
+    OrbitBoundary, or (OrbitBoundary, (float, float)) with ``check_frames``
+    """
+    geom = SineGeometry() if path is None else SineGeometry(path.amplitude, path.wavelength)
+    b = orbit_boundary(geom, user, **design)
+    if not check_frames:
+        return b
+    M = b.at_star.frames
+    side = tuple(orbit_boundary(geom, user, start_kd=b.kd_star, frames=M + dm,
+                                **design).kd_star for dm in (-1, 1))
+    return b, side
+
+
+def circle_orbit_boundary(radius, user="perfect", **design):
+    """The boundary on a circle (relative equilibrium, one frame a period)."""
+    return orbit_boundary(CircleGeometry(float(radius)), user, **design)
+
+
+def sine_orbit_check(user, g_ends, *, push_shift=0.0, path=None, **design):
+    """The validation's check of one sine-path case (the simulator's orbit).
+
+    Parameters
+    ----------
+    user : {"perfect", "human"}
+    g_ends : sequence of float
+        Gains ``g = k_d / (1 - k_d)`` at which to return the largest
+        Floquet exponent (the simulator's bracket ends).
+    push_shift : float
+        ``ln`` shift of the boundary in ``g`` by the operator's push
+        variation over the simulator's measured window
+        (:func:`analysis.full_model.frozen_push_shift`; 0 for the perfect
+        user): the orbit is solved at constant push, the boundary returned
+        is ``g* exp(push_shift)`` and the exponents are those at ``g
+        exp(-push_shift)``.
+    path : models.tasks.SinePath, optional
+    **design
+        Path keywords.
+
+    Returns
+    -------
+    kd_star : float
+    exponents : ndarray
+        1/s, at ``g_ends``.
+    boundary : OrbitBoundary
+    """
+    geom = SineGeometry() if path is None else SineGeometry(path.amplitude, path.wavelength)
+    design = {k: v for k, v in design.items() if k != "k_d"}
+    orb = _Orbit(geom, user, design)
+    b = orbit_boundary(geom, user, _orbit=orb, **design)
+    exps = []
+    for g in g_ends:
+        ge = float(g) * math.exp(-push_shift)
+        exps.append(orb.solve(ge / (1 + ge)).exponent)
+    gs = b.g_star * math.exp(push_shift)
+    return gs / (1 + gs), np.array(exps), b

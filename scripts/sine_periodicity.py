@@ -1,0 +1,175 @@
+"""Does the simulator settle on its periodic orbit just below the Floquet boundary?
+
+For every sine-path case of a full-simulator validation table
+(validation_full.csv, written by ``scripts/validate.py --model full``), runs
+the simulator at ``k_d* (1 -/+ rel)`` around the case's Floquet boundary of
+the simulator's own orbit (analysis.orbit_floquet; for the operator the
+boundary at constant push, i.e. the table's with the push variation's shift
+taken out) and decides from the run alone whether it converges to its
+periodic orbit (analysis.periodicity).  A case agrees when the lower run
+converges and the upper one does not: the simulator's boundary is then
+within ``rel`` of the Floquet boundary.  Writes OUT/sine_periodicity.csv.
+Example::
+
+    python scripts/sine_periodicity.py --csv paper_figs/validation_full.csv --out paper_figs
+"""
+
+from __future__ import annotations
+
+if __name__ == "__main__":
+    import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
+
+import csv
+import io
+import math
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
+
+from analysis._cli import (  # noqa: E402
+    Parser,
+    add_progress_option,
+    dumps,
+    out_or_exit,
+    run_main,
+    say,
+)
+from analysis.io import OutputSet  # noqa: E402
+
+_COLUMNS = ("task", "user", "label", "kd_simulated_twins", "kd_floquet",
+            "kd_floquet_constant_push", "kd_run_lo", "kd_run_hi", "converges_lo",
+            "converges_hi", "rate_lo_per_s", "rate_hi_per_s", "rms_first_lo_m",
+            "rms_last_lo_m", "rms_first_hi_m", "rms_last_hi_m", "half_period_frames",
+            "frames", "agrees")
+
+
+def _parser():
+    p = Parser(prog="sine_periodicity.py",
+               description="The simulator at k_d* (1 -/+ rel) around the sine path's "
+                           "Floquet boundaries of a full-simulator validation table: "
+                           "does each run settle on its periodic orbit?")
+    p.add_argument("--csv", default=os.path.join("paper_figs", "validation_full.csv"),
+                   help="validation table with kd_floquet (default "
+                        "paper_figs/validation_full.csv)")
+    p.add_argument("--out", default=os.path.join("out", "paper_figs"),
+                   help="output folder for sine_periodicity.csv (default out/paper_figs)")
+    p.add_argument("--rel", type=float, default=0.005,
+                   help="relative half-width in k_d, in (0, 0.1] (default 0.005)")
+    p.add_argument("--max-frames", type=int, default=12000,
+                   help="longest run in camera frames, in [100, 200000] (default 12000)")
+    p.add_argument("--json", action="store_true", help="print one JSON summary")
+    add_progress_option(p)
+    return p
+
+
+def _num(x):
+    return "" if not (isinstance(x, float) and math.isfinite(x)) else repr(x)
+
+
+def _rows(path):
+    with open(path, newline="", encoding="utf-8") as fh:
+        return [r for r in csv.DictReader(fh)
+                if r.get("task") == "path" and r.get("status") == "validated"
+                and r.get("kd_floquet")]
+
+
+def main(argv=None):
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not (0 < args.rel <= 0.1):
+        parser.error(f"--rel: {args.rel!r} is outside (0, 0.1]")
+    if not (100 <= args.max_frames <= 200000):
+        parser.error(f"--max-frames: {args.max_frames!r} is outside [100, 200000]")
+    try:
+        rows = _rows(args.csv)
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        parser.error(f"--csv: cannot read {args.csv!r} ({exc})")
+    if not rows:
+        parser.error(f"--csv: {args.csv!r} has no validated sine-path rows with kd_floquet")
+    outputs = out_or_exit(parser, OutputSet, args.out, "sine_periodicity",
+                          files=["sine_periodicity.csv"])
+    import warnings
+
+    from analysis.full_model import frozen_push_shift
+    from analysis.periodicity import periodicity_bracket
+    from analysis.validate import ValidationCase
+    from models.users import HumanModel
+
+    warnings.simplefilter("ignore", RuntimeWarning)
+    t0 = time.perf_counter()
+    keys = ("c", "c_tau", "force", "servo_period", "servo_delay", "sensor_period",
+            "sensor_latency", "human_gain", "human_delay", "error_scale")
+    cases, kd_const, rates = [], [], []
+    for r in rows:
+        kw = {k: float(r[k]) for k in keys}
+        user = r["user"]
+        if user == "perfect":
+            kw.pop("human_gain")
+            kw.pop("human_delay")
+        cases.append(ValidationCase.make("path", user, label=r["label"], **kw))
+        kf = float(r["kd_floquet"])
+        shift = 0.0
+        if user == "human":
+            shift = frozen_push_shift("path", HumanModel(), settle_s=float(r["settle_s"]),
+                                      horizon_s=float(r["horizon_s"]), force=kw["force"])
+        g = kf / (1 - kf) * math.exp(-shift)
+        kc = g / (1 + g)
+        kd_const.append(kc)
+        # the horizon: the Floquet exponent at the lower run, interpolated in
+        # ln g from the table's exponents at the twin search's bracket ends
+        try:
+            a, b = float(r["kd_bracket_lo"]), float(r["kd_bracket_hi"])
+            ra, rb = float(r["rate_floquet_lo_per_s"]), float(r["rate_floquet_hi_per_s"])
+            la = math.log(a / (1 - a)) - shift
+            lb = math.log(b / (1 - b)) - shift
+            x = math.log(kc * (1 - args.rel) / (1 - kc * (1 - args.rel)))
+            rates.append(ra + (x - la) * (rb - ra) / (lb - la) if lb != la else None)
+        except (ValueError, ZeroDivisionError):
+            rates.append(None)
+    rates = [None if (x is None or not math.isfinite(x) or x >= 0) else x for x in rates]
+    with outputs:
+        res = periodicity_bracket(cases, kd_const, rel=args.rel, rate_ref=rates,
+                                  max_frames=args.max_frames)
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(_COLUMNS)
+        n_agree, bad = 0, []
+        for r, c, kc, pair in zip(rows, cases, kd_const, res):
+            if pair is None:
+                w.writerow([c.task, c.user, c.label, r["kd_simulated"], r["kd_floquet"],
+                            _num(kc)] + [""] * (len(_COLUMNS) - 7) + ["False"])
+                bad.append(c.label)
+                continue
+            lo, hi = pair
+            ok = lo.converges and not hi.converges
+            n_agree += ok
+            if not ok:
+                bad.append(f"{c.user} {c.label}")
+            w.writerow([c.task, c.user, c.label, r["kd_simulated"], r["kd_floquet"], _num(kc),
+                        _num(lo.k_d), _num(hi.k_d), lo.converges, hi.converges,
+                        _num(lo.rate), _num(hi.rate), _num(lo.rms_first), _num(lo.rms_last),
+                        _num(hi.rms_first), _num(hi.rms_last), _num(lo.half_period_frames),
+                        lo.frames, ok])
+        outputs.write_text("sine_periodicity.csv", buf.getvalue())
+        path = outputs.final("sine_periodicity.csv")
+    wall = time.perf_counter() - t0
+    summary = {"n_cases": len(rows), "n_agree": n_agree, "rel": args.rel,
+               "disagree": bad, "csv": path, "runtime_s": wall,
+               "criterion": ("agrees: the simulator converges to its periodic orbit at "
+                             "k_d* (1 - rel) and does not at k_d* (1 + rel) "
+                             "(analysis.periodicity)")}
+    if args.json:
+        print(dumps(summary))
+        return 0
+    say(f"{n_agree} of {len(rows)} sine cases: the simulator settles on its orbit "
+        f"{args.rel:.2%} below the Floquet boundary and not {args.rel:.2%} above "
+        f"({wall:.0f} s); {path}")
+    for b in bad:
+        say(f"  not agreeing: {b}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))
