@@ -100,7 +100,7 @@ _LAZY = {
     ),
     # the simulator's own periodic orbit (analysis/orbit_floquet.py)
     "orbit_floquet": (
-        "circle_orbit_boundary", "orbit_boundary", "orbit_floquet", "sine_orbit_boundary",
+        "circle_orbit_boundary", "orbit_boundary", "sine_orbit_boundary",
     ),
     # a simulation run beside its linear analysis (analysis/runcheck.py)
     "runcheck": (
