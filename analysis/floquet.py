@@ -8,6 +8,14 @@ repeat, and stability is decided by the spectral radius of their product
 over one period, the monodromy matrix (Floquet's theorem for the discrete
 periodic system).
 
+This module linearises a *model* of the loop (first order in the turn,
+quasi-static offset); :mod:`analysis.orbit_floquet` linearises the
+simulator's own frame map about its own periodic orbit (exact for the
+simulator, no quasi-static offset, no dropped terms) and is the reference
+of the full-simulator validation.  At the paper's design the two boundaries
+are 0.191959 and 0.1919634 (perfect user); at the largest turns this
+model misses by up to 8.6 % (``paper_figs/README.md``).
+
 The linearisation
 -----------------
 The tick map of tick ``k`` is the one of :mod:`analysis.curvature` (the law
