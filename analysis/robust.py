@@ -63,11 +63,17 @@ Where it does not apply: the lifted loop
 With the camera (``N > 1`` ticks per frame, the paper's path) the lifted
 characteristic polynomial is a product over the frame's ticks
 (:func:`symbolic.plants._lifted_coefficients`): polynomial of degree up to
-``N`` in the arm parameters, so no edge result holds.  Then the result is the
-intersection of the exact stable sets of sampled operators (vertices and a
-grid of the box): the NECESSARY side only, ``certified=False``, method
-``"sampled operators"``; the worst operator found is a true counterexample
-to every ``k_d`` outside the reported set, and nothing inside is proved.
+``N`` in the arm parameters, so no edge result holds.  Then the pieces are
+proved by branch and bound (:mod:`analysis.robust_bnb`, method ``"branch
+and bound"``): zero exclusion on the unit circle over sub-boxes of the
+operator, with the characteristic polynomial enclosed exactly in the
+operator (Chebyshev interpolation of degree ``N``, checked against the
+closed form) and counterexamples (the worst operators, interior ones
+included) cutting the candidate pieces; ``certified=False`` only when a
+sub-box stays undecided at the work bound (its sub-boxes in the note).
+Without a checked closed form (the controller's own dynamics) the result is
+the intersection of the exact stable sets of sampled operators: the
+NECESSARY side only, ``certified=False``, method ``"sampled operators"``.
 """
 
 from __future__ import annotations
@@ -605,8 +611,10 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
     StableSet
         ``.intervals`` the pieces stable for every operator; ``.worst`` per
         piece end a dict ``{"k_d", "end", "operator"}``; ``.box`` the ranges;
-        ``.method`` ``"edge theorem"`` (certified, ``N = 1``) or
-        ``"sampled operators"`` (``certified=False``, the lifted loop).
+        ``.method`` ``"edge theorem"`` (certified, ``N = 1``), ``"branch and
+        bound"`` (the lifted loop; certified unless a sub-box stays
+        undecided) or ``"sampled operators"`` (``certified=False``, the
+        lifted loop with the controller's own dynamics).
 
     Examples
     --------
@@ -628,7 +636,7 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
         raise ValueError(f"a range of {tuple(box)} needs user='human' (got {user!r})")
     design = _design(task, user, fixed, func="stable_kd_intervals", exclude=("k_d",))
     axes = tuple(a for a in _AXES if a in box)
-    total, certified, methods, dt, notes = None, True, set(), math.nan, []
+    total, certified, methods, dt, notes, bnb_notes = None, True, set(), math.nan, [], []
     for delay in _delay_values(design, box):
         dsg = dict(design)
         if delay is not None:
@@ -640,10 +648,18 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
             methods.add("edge theorem")
             dt = st["dt"]
         else:
-            pcs, nops, dt = _sampled_method(task, user, dsg, axes, box)
-            certified = False
-            methods.add("sampled operators")
-            notes.append(f"{nops} operators")
+            from . import robust_bnb
+
+            try:  # the lifted loop: certified by branch and bound
+                pcs, ok, info, dt = robust_bnb.lifted_method(task, user, dsg, axes, box, tol)
+                certified &= ok
+                methods.add("branch and bound")
+                bnb_notes.append(robust_bnb.describe(ok, info, tol))
+            except robust_bnb.NoFamily:
+                pcs, nops, dt = _sampled_method(task, user, dsg, axes, box)
+                certified = False
+                methods.add("sampled operators")
+                notes.append(f"{nops} operators")
         if delay is not None:
             for p in pcs:
                 for key in ("worst_lo", "worst_hi"):
@@ -653,7 +669,13 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
     method = " + ".join(sorted(methods))
     if "human_delay" in box:
         method += " + enumeration"
-    if certified:
+    if methods == {"branch and bound"}:
+        note = bnb_notes[0] if len(set(bnb_notes)) == 1 else " | ".join(
+            f"delay {i + 1}: {t}" for i, t in enumerate(bnb_notes))
+    elif certified and "branch and bound" in methods:
+        note = ("certified for every operator in the box: Edge Theorem on the tick-rate "
+                "delays, branch and bound on the lifted ones")
+    elif certified:
         note = (f"certified for every operator in the box: Edge Theorem (Bartlett, Hollot "
                 f"and Huang 1988) on the jointly affine tick-rate loop, every piece proved "
                 f"by exact one-parameter D-decompositions on every box edge at its ends "

@@ -8,6 +8,17 @@ intersection of the exact point sets of an ``n x n x n`` grid of operators
 (``analysis.robust._sampled_method``), which only gives the necessary side.
 The difference of the two upper boundaries is reported beside the times
 (0 when the worst operator is a grid point, as a vertex is).
+
+The same box on the paper's lifted loop (camera every 10 ticks, 47 states):
+``robust_kd_lifted_s``, the certified set by branch and bound
+(:mod:`analysis.robust_bnb`), beside the dense grid's time and the
+difference of the upper ends (the grid misses the interior worst operator).
+Dense sampling at equal accuracy is extrapolated, not run: the grid's excess
+over the certified end falls with the square of its spacing (an interior
+minimum), so a grid side ``n_eq = 1 + (n - 1) sqrt(excess / tol)`` reaches
+the tolerance, at ``(n_eq / n)^3`` times the measured grid's time
+(``robust_kd_lifted_dense_equal_accuracy_s_est``; an estimate, and such a
+grid would still certify nothing).
 """
 
 from __future__ import annotations
@@ -51,7 +62,8 @@ def bench_robust(repeat=3, n_dense=5):
                                            n_grid=n_dense), repeat)
     hi_rob = res.intervals[0][1] if res.intervals else math.nan
     hi_dense = dense[0]["hi"] if dense else math.nan
-    return {
+    lifted = _bench_lifted(max(1, min(repeat, 2)), n_dense)
+    return {**lifted,
         "robust_kd_s": t_rob,
         "robust_kd_dense_s": t_dense,
         "robust_kd_dense_ratio": t_dense / t_rob,
@@ -60,4 +72,39 @@ def bench_robust(repeat=3, n_dense=5):
         "robust_kd_certified": bool(res.certified),
         "robust_kd_upper": hi_rob,
         "robust_kd_dense_upper_diff": abs(hi_dense - hi_rob),
+    }
+
+
+def _bench_lifted(repeat, n_dense):
+    """The lifted loop's keys (see the module docstring)."""
+    from analysis import robust, stable_kd_intervals
+    from analysis.stability import _design
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        t_bnb, res = _best(lambda: stable_kd_intervals("path", "human", **ROBUST_BOX), repeat)
+        design = _design("path", "human", {}, func="bench", exclude=("k_d",))
+        t_dense, (dense, n_ops, _) = _best(
+            lambda: robust._sampled_method("path", "human", design, tuple(ROBUST_BOX),
+                                           ROBUST_BOX, n_grid=n_dense), 1)
+    hi = res.intervals[0][1] if res.intervals else math.nan
+    hi_dense = dense[0]["hi"] if dense else math.nan
+    excess = hi_dense - hi
+    tol = res.tolerance
+    n_eq = 1.0 + (n_dense - 1) * math.sqrt(max(excess, 0.0) / tol)
+    t_eq = t_dense * (n_eq / n_dense) ** 3
+    worst = res.worst[0]["operator"] if res.worst else None
+    return {
+        "robust_kd_lifted_s": t_bnb,
+        "robust_kd_lifted_method": res.method,
+        "robust_kd_lifted_certified": bool(res.certified),
+        "robust_kd_lifted_upper": hi,
+        "robust_kd_lifted_tolerance": tol,
+        "robust_kd_lifted_worst": worst,
+        "robust_kd_lifted_dense_s": t_dense,
+        "robust_kd_lifted_dense_operators": n_ops,
+        "robust_kd_lifted_dense_upper_excess": excess,
+        "robust_kd_lifted_dense_equal_accuracy_n_est": n_eq,
+        "robust_kd_lifted_dense_equal_accuracy_s_est": t_eq,
+        "robust_kd_lifted_dense_ratio_est": t_eq / t_bnb,
     }

@@ -39,7 +39,10 @@ robust k_d set (:mod:`bench.bench_robust`)
     arm box on the 47-state path/human loop (tick rate, Edge Theorem),
     beside ``robust_kd_dense_s``, the intersection of the exact point sets
     of a ``--robust-dense-n`` cubed grid of the box (default 5: 125
-    operators), their ratio and the difference of the two upper ends.
+    operators), their ratio and the difference of the two upper ends;
+    ``robust_kd_lifted_*`` the same box on the paper's lifted loop (branch
+    and bound, certified) beside the dense grid and its extrapolated time at
+    equal accuracy.
 
 paper maps, Monte Carlo, gate (:mod:`bench.bench_maps`)
     ``maps``: one object per README main-job map (rcm/path x perfect/human,

@@ -62,6 +62,12 @@ def test_bench_json_smoke():
     # necessary set; the box's worst operator is a vertex, a grid point
     assert out["robust_kd_certified"] is True and out["robust_kd_method"] == "edge theorem"
     assert out["robust_kd_dense_upper_diff"] < 1e-8
+    # the lifted loop: certified by branch and bound, the grid's end at or
+    # above it (necessary side)
+    assert out["robust_kd_lifted_certified"] is True
+    assert out["robust_kd_lifted_method"] == "branch and bound"
+    assert out["robust_kd_lifted_dense_upper_excess"] >= -1e-9
+    assert out["robust_kd_lifted_s"] > 0 and out["robust_kd_lifted_dense_ratio_est"] > 0
     # the four paper maps: rates, ratios, and the same answers as eigvals
     assert [(m["task"], m["user"]) for m in out["maps"]] == [
         ("rcm", "perfect"), ("rcm", "human"), ("path", "perfect"), ("path", "human")]

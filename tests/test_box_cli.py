@@ -59,9 +59,10 @@ def test_margins_cli_box_printout_says_what_is_certified_and_sampled(capsys):
 
 
 def test_margins_cli_lifted_box_is_not_verified(capsys):
-    # the paper's lifted camera loop: the robust set is of sampled operators
+    # the lifted camera loop with the controller's force filter (no closed
+    # form, so no branch and bound): the robust set is of sampled operators
     args = ["--task", "path", "--user", "human", "--arm-mass", "0.5:1.0",
-            "--require-stable"]
+            "--force-filter-hz", "10", "--require-stable"]
     assert _main("margins")(args) == 1
     cap = capsys.readouterr()
     assert cap.out.startswith("NOT VERIFIED") and "NOT certified" in cap.out

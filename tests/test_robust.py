@@ -96,15 +96,16 @@ def test_human_delay_range_enumerates_ticks():
     assert "human_delay" in s.worst[0]["operator"]
 
 
-def test_lifted_loop_is_sampled_and_not_certified():
+def test_lifted_loop_is_certified_by_branch_and_bound():
+    # (tests/test_robust_bnb.py has the references; here the result's form)
     s = stable_kd_intervals("path", "human", arm_mass=(0.5, 1.0), arm_damping=6.45,
                             arm_stiffness=135.0)
-    assert s.method == "sampled operators" and not s.certified
-    assert "NOT certified" in s.note and "NOT certified" in s.describe()
+    assert s.method == "branch and bound" and s.certified
+    assert "NOT certified" not in s.note and "certified" in s.describe()
     d = s.to_dict()
-    assert d["certified"] is False and d["box"] == {"arm_mass": [0.5, 1.0]}
+    assert d["certified"] is True and d["box"] == {"arm_mass": [0.5, 1.0]}
     json.dumps(d)
-    # necessary side: the sampled set is inside each vertex's point set
+    # necessary side: the set is inside each vertex's point set
     for m in (0.5, 1.0):
         p = stable_kd_intervals("path", "human", arm_mass=m, arm_damping=6.45,
                                 arm_stiffness=135.0)

@@ -1,0 +1,748 @@
+r"""Certified robust ``k_d`` sets of the lifted loop by branch and bound.
+
+With the camera read every ``N > 1`` servo ticks (the paper's path) the
+lifted characteristic polynomial is polynomial, not affine, in the
+operator's parameters, so the Edge Theorem of :mod:`analysis.robust` does not
+apply.  This module proves zero exclusion instead.
+
+The family
+----------
+With ``g = k_d / (1 - k_d)`` and the operator ``q`` (any of ``arm_mass``,
+``arm_damping``, ``arm_stiffness``, ``human_gain`` over a box),
+
+.. math::
+
+    p(z; g, q) = a(z; q) + g\, b(z; q),
+
+affine in ``g`` (the fixture gain multiplies one column) and, coefficient by
+coefficient, a polynomial of degree at most ``N`` in each parameter: the
+tick-rate polynomial ``chi(w)`` of :func:`symbolic.plants._lifted_coefficients`
+is affine in ``q`` (the human gain and the arm's backward differences
+``c_0, c_1, c_2`` enter one term each), and the lifted ``p`` is a sum of
+products of ``N`` values of ``chi``.  Both facts are checked at run time:
+the family is interpolated exactly on a tensor grid of ``N + 1`` Chebyshev
+points per axis (``scipy.fft.dctn``) and compared with
+:func:`symbolic.plants.characteristic_coefficients` at random operators and
+gains (relative 1e-9); a misfit means no certificate (the caller falls back).
+
+Zero exclusion (the certificate)
+--------------------------------
+The set of ``(g, q)`` in ``[g_1, g_2] x box`` is connected and ``p`` is monic
+of one degree, so if one member is Schur stable and no member has a root on
+the unit circle, every member is stable.  The second condition is proved by
+branch and bound over cells ``Omega x G x Q`` (frequency, gain, operator
+sub-box).  On a cell, with the scaled operator ``u in [-1, 1]^d``, each
+coefficient is a Chebyshev series ``c_k(u) = c_k^0 + sum_i c_k^i u_i +
+N_k(u)``, ``|N_k| <= sum_{|alpha| >= 2} |c_{k,alpha}|`` (plus the
+interpolation's rounding bound), and ``e^{jk w} = e^{jk w_c}(1 + jk(w - w_c)
++ E_k)``, ``|E_k| <= k^2 (w - w_c)^2 / 2``.  So on the cell
+
+.. math::
+
+    p \in Z + D(0, R), \qquad
+    Z = C + \textstyle\sum_j [-1, 1]\, \gamma_j,
+
+a zonotope in the complex plane (centre ``C = p(e^{jw_c}; g_c, q_c)``,
+generators along frequency, gain and each operator axis) plus a disc whose
+radius ``R`` collects the second-order terms.  The cell is free of
+unit-circle roots when ``max_v [Re(v* C) - sum_j |Re(v* gamma_j)|] > R``
+over unit directions ``v`` (tried: ``C/|C|``, the normals of the
+generators, the directions of the nearest vertices).  The linear part keeps
+the cancellation that a fold of the crossing surface needs (the generators
+are tangent to ``|p| = |C|`` there), so cells near an interior worst
+operator need a size of order ``sqrt(tol)``, not ``tol``.  Cells that do not
+pass are split (frequency or gain inside an operator cell; the operator cell
+along the axis with the most Chebyshev mass).
+
+Counterexamples and the tolerance
+---------------------------------
+The candidate pieces come from the exact point sets of the box's vertices
+(:func:`analysis.robust._sampled_method`).  When an operator cell does not
+pass, the unit-circle crossings of its centre operator are computed from its
+polynomial (sign changes of ``Im(a conj(b))`` on a frequency grid, refined
+by bisection, each checked ``|a + g b| <= 1e-9 (|a| + |g b|)``); a crossing
+inside the candidate piece is a counterexample: the piece is cut there (the
+longer side kept, the other dropped: a loss only) and the operator becomes
+the piece end's ``worst``.  A piece is returned as ``(lo, hi)`` when
+``[lo + tol, hi - tol]`` (``[0, hi - tol]`` at a closed ``k_d = 0``) is proved
+for the whole box and ``hi`` is a crossing of the worst operator: the true
+robust boundary lies within ``tol`` of ``hi``.  An operator cell that is
+still undecided at the smallest size or when the work bound is reached makes
+the result NOT certified (its sub-box is reported); it is never called
+stable.  Delay ranges are enumerated by the caller.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = []
+
+#: Operator cells processed per batch.
+_BATCH = 32
+
+#: Initial frequency cells on [0, pi].
+_W0 = 128
+
+#: Most inner (frequency x gain) refinement levels per operator cell.
+_INNER_LEVELS = 24
+
+#: Most inner cells per operator cell before the operator cell is split.
+_INNER_MAX = 4096
+
+#: Most operator cells of one certification (bounded work).
+_MAX_CELLS = 4000
+
+#: Smallest operator cell (relative to the box) before it is undecided.
+_MIN_CELL = 1e-7
+
+#: Largest tensor grid (points) of the interpolation.
+_MAX_NODES = 40000
+
+#: Unit roundoff.
+_EPS = np.finfo(float).eps
+
+
+_DEBUG = False
+
+
+class NoFamily(ValueError):
+    """The loop has no checked polynomial family (the caller falls back)."""
+
+
+# --------------------------------------------------------------------------
+# the family: coefficients of a(q), b(q) as Chebyshev tensors on the box
+# --------------------------------------------------------------------------
+def _coefficients(task, user, design, ops, k_d):
+    """Lifted coefficients (descending) and absolute rounding bounds at
+    operator arrays ``ops`` (dict of equal-shape arrays) and scalar ``k_d``.
+
+    Uses the closed form of :func:`symbolic.plants._lifted_coefficients`
+    with array-valued arm terms (the public function takes scalar arms)."""
+    from symbolic import plants as P
+
+    d = dict(design)
+    shape = np.broadcast_shapes(*(np.shape(v) for v in ops.values())) if ops else ()
+    T = float(d["servo_period"])
+    get = {k: np.broadcast_to(np.asarray(ops.get(k, d.get(k, 0.0)), dtype=float), shape)
+           for k in ("arm_mass", "arm_damping", "arm_stiffness", "human_gain")}
+    r2 = float(d.get("lever_arm", 0.1)) ** 2 if task == "rcm" else 1.0
+    M, B, K = get["arm_mass"], get["arm_damping"], get["arm_stiffness"]
+    arm_on = bool(np.any(M) or np.any(B) or np.any(K))
+    p, shp, st, T, _ = P._validate(
+        task, user, d["c"], d["c_tau"], k_d, d["force"], get["human_gain"],
+        d["error_scale"], T, d["servo_delay"], d.get("sensor_period"),
+        d["sensor_latency"], d.get("human_delay", 0.0), arm=arm_on)
+    if user != "human":
+        raise NoFamily("no operator")
+    _, bm, bh = P._coefficients(task, user, p, shp)
+    Ta = -T * p["error_scale"] * bm
+    km, kh = P._rotation(task, user, p, shp, st, T)
+    if km is None:
+        km = np.ones(st.sensor_ticks)
+    if kh is None:
+        kh = np.ones(())
+    Th = T * p["human_gain"] * bh * kh
+    arm_T = None
+    if arm_on:
+        cs = (r2 * (M / T**2 + B / T + K), -r2 * (2.0 * M / T**2 + B / T), r2 * M / T**2)
+        arm_T = tuple(T * bh * kh * ci for ci in cs)
+    if st.sensor_ticks == 1:  # the tick-rate closed form (symbolic.plants._structure_from)
+        n, m, L, dh = st.n_states, st.error_line, st.latency_frames, st.human_delay_ticks
+        coef = np.zeros(shp + (n + 1,))
+        coef[..., 0], coef[..., 1] = 1.0, -1.0
+        coef[..., n - (m - L)] += Ta * km[..., 0]
+        coef[..., n - (m - dh)] += Th
+        for j, ci in enumerate(arm_T or ()):
+            coef[..., n - (m - j)] += ci
+        return coef, 8 * _EPS * (np.abs(coef) + np.abs(Ta * km[..., 0])[..., None]
+                                 + np.abs(Th)[..., None]), st
+    coef, rel = P._lifted_coefficients(st, Ta, Th, km, arm_T, shp)
+    with np.errstate(invalid="ignore"):
+        err = rel * np.abs(coef)
+    bad = ~np.isfinite(err)
+    if np.any(bad):  # a cancelled sum: bound it by the largest term of that power
+        err = np.where(bad, 64 * _EPS * np.max(np.abs(coef), axis=tuple(range(coef.ndim - 1)),
+                                               keepdims=True) + 1e-300, err)
+    return coef, err, st
+
+
+def _cheb_nodes(n1):
+    return np.cos(np.pi * (np.arange(n1) + 0.5) / n1)
+
+
+def _dct_coefficients(vals, d):
+    """Chebyshev coefficients over the first ``d`` axes (first-kind nodes)."""
+    from scipy.fft import dctn
+
+    n1 = vals.shape[0]
+    c = dctn(vals, type=2, axes=tuple(range(d))) / n1 ** d
+    for ax in range(d):
+        sl = [slice(None)] * c.ndim
+        sl[ax] = 0
+        c[tuple(sl)] *= 0.5
+    return c
+
+
+def _cheb_vander(x, n1):
+    """``T_m(x)`` for m < n1, shape ``x.shape + (n1,)``."""
+    x = np.asarray(x, dtype=float)
+    out = np.empty(x.shape + (n1,))
+    out[..., 0] = 1.0
+    if n1 > 1:
+        out[..., 1] = x
+    for m in range(2, n1):
+        out[..., m] = 2 * x * out[..., m - 1] - out[..., m - 2]
+    return out
+
+
+def _sub_matrix(a, b, n1):
+    """``M[n, m]`` with ``T_n(a + b u) = sum_m M[n, m] T_m(u)`` (exact for
+    polynomials of degree < n1)."""
+    x = _cheb_nodes(n1)
+    V = _cheb_vander(a + b * x, n1)  # (node, n)
+    c = _dct_coefficients(V, 1)        # (m, n)
+    return c.T
+
+
+class _Family:
+    """``p(z; g, u) = a(u) + g b(u)`` on the box ``u in [-1, 1]^d``."""
+
+    def __init__(self, task, user, design, axes, box):
+        from symbolic.controller import controller_dynamics
+
+        if controller_dynamics(design.get("force_filter_hz"), design.get("virtual_mass", 0.0),
+                               design.get("velocity_bandwidth_hz"), task=task).active:
+            raise NoFamily("no closed form with the controller's own dynamics")
+        self.task, self.user, self.design = task, user, dict(design)
+        self.axes, self.box = tuple(axes), {a: tuple(map(float, box[a])) for a in axes}
+        d = len(axes)
+        _, _, st = _coefficients(task, user, design, {a: np.asarray(box[a][0]) for a in axes},
+                                 0.0)
+        N = st.sensor_ticks
+        n1 = N + 1
+        if n1 ** d > _MAX_NODES:
+            raise NoFamily(f"{n1}^{d} interpolation nodes (over {_MAX_NODES})")
+        self.d, self.n1, self.N = d, n1, N
+        x = _cheb_nodes(n1)
+        grids = np.meshgrid(*[self._phys(i, x) for i in range(d)], indexing="ij")
+        ops = dict(zip(axes, grids))
+        a, ea, _ = _coefficients(task, user, design, ops, 0.0)
+        c1, e1, _ = _coefficients(task, user, design, ops, 0.5)   # g = 1
+        b = c1 - a
+        self.K = a.shape[-1]
+        self.k = np.arange(self.K, dtype=float)      # descending index: z^(n - k)
+        lam = (2.0 / math.pi * math.log(n1) + 1.0) ** d  # Lebesgue constant bound
+        rnd = 4 * n1 ** d * _EPS
+        self.Ca = _dct_coefficients(a, d)
+        self.Cb = _dct_coefficients(b, d)
+        red = tuple(range(d))
+        self.ea = lam * (ea.max(axis=red) + rnd * np.abs(a).max(axis=red))
+        self.eb = lam * ((ea + e1).max(axis=red) + rnd * np.abs(b).max(axis=red)
+                         + 2 * _EPS * np.abs(c1).max(axis=red))
+        self.st = st
+        self._check()
+
+    # scaled u in [-1, 1] -> physical value on axis i
+    def _phys(self, i, u):
+        lo, hi = self.box[self.axes[i]]
+        return 0.5 * (lo + hi) + 0.5 * (hi - lo) * np.asarray(u)
+
+    def operator(self, u):
+        return {a: float(self._phys(i, u[i])) for i, a in enumerate(self.axes)}
+
+    def at(self, u):
+        """``a``, ``b`` (descending) at scaled points ``u`` (P, d)."""
+        u = np.atleast_2d(np.asarray(u, dtype=float))
+        Va = self.Ca
+        Vb = self.Cb
+        out_a, out_b = [], []
+        for row in u:
+            A, B = Va, Vb
+            for i in range(self.d):
+                t = _cheb_vander(row[i], self.n1)
+                A = np.tensordot(t, A, axes=([0], [0]))
+                B = np.tensordot(t, B, axes=([0], [0]))
+            out_a.append(A)
+            out_b.append(B)
+        return np.array(out_a), np.array(out_b)
+
+    def _check(self):
+        """The interpolant against the closed form at random operators (a
+        misfit: not a polynomial of degree N per axis, no certificate)."""
+        from symbolic.plants import characteristic_coefficients
+
+        rng = np.random.default_rng(20261217)
+        u = rng.uniform(-1, 1, size=(3, self.d))
+        a, b = self.at(u)
+        for row, ai, bi in zip(u, a, b):
+            op = self.operator(row)
+            kw = {**self.design, **op}
+            for kd in (0.0, 0.3):
+                g = kd / (1.0 - kd)
+                ref = characteristic_coefficients(self.task, self.user, k_d=kd,
+                                                  method="structure", **kw)
+                mine = ai + g * bi
+                if ref.shape != mine.shape:
+                    raise NoFamily("state count differs across the box")
+                scale = np.abs(ref) + np.abs(ai) + g * np.abs(bi) + 1e-300
+                tolk = 1e-9 * np.max(scale) + 1e3 * (self.ea + g * self.eb)
+                if np.any(np.abs(ref - mine) > np.maximum(tolk, 1e-9 * scale)):
+                    raise NoFamily("the interpolated family misses the closed form")
+
+    def sub(self, lo, hi):
+        """Chebyshev tensors of cells ``[lo, hi]`` (scaled, (C, d)):
+        ``(Ca, Cb, ea, eb)`` with the rounding of the change of variables."""
+        C = lo.shape[0]
+        Ta = np.broadcast_to(self.Ca, (C,) + self.Ca.shape).copy()
+        Tb = np.broadcast_to(self.Cb, (C,) + self.Cb.shape).copy()
+        grow = np.ones(C)
+        for i in range(self.d):
+            ctr, rad = 0.5 * (lo[:, i] + hi[:, i]), 0.5 * (hi[:, i] - lo[:, i])
+            Ms = np.stack([_sub_matrix(c, r, self.n1) for c, r in zip(ctr, rad)])  # (C, n, m)
+            Mt = np.ascontiguousarray(np.swapaxes(Ms, 1, 2))
+            Ta, Tb = (np.moveaxis((Mt @ np.moveaxis(X, 1 + i, 1).reshape(C, self.n1, -1))
+                                  .reshape((C, self.n1) + tuple(np.delete(X.shape[1:], i))),
+                                  1, 1 + i) for X in (Ta, Tb))
+            grow *= 1.0 + np.abs(Ms).sum(axis=2).max(axis=1)
+        red = tuple(range(1, 1 + self.d))
+        rnd = (4 * self.n1 * self.d * _EPS * grow)[:, None]
+        ea = self.ea[None] + rnd * np.abs(self.Ca).sum(axis=tuple(range(self.d)))[None]
+        eb = self.eb[None] + rnd * np.abs(self.Cb).sum(axis=tuple(range(self.d)))[None]
+        del red
+        return Ta, Tb, ea, eb
+
+
+#: Nonlinear Chebyshev terms per operator cell kept frequency-coherent (the
+#: rest enter the remainder by their absolute sums).
+_COHERENT = 16
+
+
+def _cell_parts(Ta, Tb, ea, eb, d, k):
+    """Per operator cell: the Chebyshev terms as rows ``(alpha, K)``.
+
+    Returns a list of dicts: ``a0, b0`` (K,) the constant terms, ``al, bl``
+    (d, K) the linear ones, ``an, bn`` (S, K) the largest nonlinear ones
+    (kept coherent in frequency), ``axis`` (S, d) their degrees per axis,
+    and the absolute sums of the rest, ``ra, rb`` (plus the rounding
+    bounds), ``ka, kb`` = ``sum_{alpha != 0} sum_k k |c|`` (the frequency
+    Lipschitz sums), ``k2a, k2b`` = ``sum_k k^2 |c_0|``, ``mass`` (d,) the
+    nonlinear mass per axis."""
+    C = Ta.shape[0]
+    n1 = Ta.shape[1]
+    deg = np.indices((n1,) * d).reshape(d, -1).T          # (nalpha, d)
+    tot = deg.sum(axis=1)
+    i0 = int(np.nonzero(tot == 0)[0][0])
+    il = [int(np.nonzero((tot == 1) & (deg[:, i] == 1))[0][0]) for i in range(d)]
+    inl = np.nonzero(tot >= 2)[0]
+    A = Ta.reshape(C, -1, Ta.shape[-1])
+    B = Tb.reshape(C, -1, Tb.shape[-1])
+    out = []
+    for c in range(C):
+        An, Bn = A[c, inl], B[c, inl]
+        m = np.abs(An).sum(1) + np.abs(Bn).sum(1)
+        order = np.argsort(m)[::-1]
+        keep, rest = order[:_COHERENT], order[_COHERENT:]
+        ra = np.abs(An[rest]).sum() + ea[c].sum()
+        rb = np.abs(Bn[rest]).sum() + eb[c].sum()
+        tot_abs = np.abs(A[c]).sum() + np.abs(B[c]).sum()
+        nz = np.ones(A.shape[1], dtype=bool)
+        nz[i0] = False
+        mass = np.array([(m * (deg[inl, i] >= 1)).sum() for i in range(d)])
+        out.append(dict(
+            a0=A[c, i0], b0=B[c, i0], al=A[c, il], bl=B[c, il],
+            an=An[keep], bn=Bn[keep], ra=ra, rb=rb,
+            ka=(np.abs(A[c, nz]) * k).sum(), kb=(np.abs(B[c, nz]) * k).sum(),
+            k2a=(np.abs(A[c, i0]) * k * k).sum(), k2b=(np.abs(B[c, i0]) * k * k).sum(),
+            k1b0=(np.abs(B[c, i0]) * k).sum(),
+            rnd=64 * A.shape[1] * _EPS * tot_abs * (1.0 + k.max()), mass=mass))
+    return out
+
+
+# --------------------------------------------------------------------------
+# the inner test (frequency x gain) for one operator cell
+# --------------------------------------------------------------------------
+def _directions(C, gens):
+    """Trial unit directions (R, J) for a zonotope ``C + sum [-1, 1] gens``:
+    ``C``, the normals of the generators, the nearest-vertex iterates."""
+    dirs = [C]
+    for j in range(gens.shape[1]):
+        dirs += [1j * gens[:, j], -1j * gens[:, j]]
+    v = C
+    for _ in range(3):
+        s = np.sign(np.real(np.conj(v)[:, None] * gens))
+        v = C - (s * gens).sum(axis=1)
+        dirs.append(v)
+    return dirs
+
+
+def _support_gap(D, C, gens, R):
+    """``Re(v* C) - sum_j |Re(v* gens_j)| - R`` for directions ``D`` (R, J)."""
+    return (np.real(np.conj(D) * C[:, None])
+            - np.abs(np.real(np.conj(D)[:, :, None] * gens[:, None, :])).sum(axis=2)
+            - R[:, None])
+
+
+def _inner(cp, g_lo, g_hi, k):
+    r"""Zero exclusion on ``[0, pi] x [g_lo, g_hi]`` for one operator cell.
+
+    Rows are frequency x gain cells ``(w_c +- r_w) x [g_1, g_2]``.  For a
+    fixed gain ``g`` the polynomial is ``sum_alpha T_alpha(u) c_alpha(w)``
+    with ``c_alpha(w) = sum_k (a_{alpha,k} + g b_{alpha,k}) e^{jkw}``, so on
+    the row it lies in the zonotope ``c_0 + r_w c_0' s + sum_i c_{e_i} u_i``
+    (``s, u_i`` in [-1, 1]) plus a disc of radius
+
+    .. math::
+
+        R = \sum_{|\alpha| \ge 2} |c_\alpha(w_c)|
+          + r_w \sum_{\alpha \ne 0} \sum_k k |a + g b|
+          + \tfrac{r_w^2}{2} \sum_k k^2 |a_0 + g b_0|
+          + \text{rest} + \text{rounding}
+
+    (``|T_alpha| <= 1``, ``|e^{jx} - 1 - jx| <= x^2/2``; the largest
+    nonlinear terms at the row's ``w_c``, the others by absolute sums).
+    Being affine in ``g``, the polynomial on the row lies in the convex hull
+    of the sets at ``g_1`` and ``g_2``: one direction ``v`` with
+    ``Re(v* x) > 0`` on both excludes zero from the whole row.  Rows that
+    do not pass are split in frequency (a set at one gain fails but finer
+    frequencies could close its deficit), in gain (each set passes alone),
+    or the operator cell is reported for splitting.  Returns ``(ok,
+    score)``: the proof, and the split score per operator axis."""
+    d = cp["al"].shape[0]
+    W = _W0
+    rw0 = 0.5 * math.pi / W
+    w = (np.arange(W) + 0.5) * 2 * rw0
+    rw = np.full(W, rw0)
+    g1 = np.full(W, float(g_lo))
+    g2 = np.full(W, float(g_hi))
+    Ad = np.vstack([cp["a0"][None], cp["al"], cp["an"]])   # (1 + d + S, K)
+    Bd = np.vstack([cp["b0"][None], cp["bl"], cp["bn"]])
+    jk = 1j * k
+    nrows = 0
+    harm_q = np.zeros((0, d))
+    for level in range(_INNER_LEVELS + 1):
+        nrows += w.size
+        E0 = np.exp(1j * np.outer(w, k))                   # (R, K)
+        FA = E0 @ Ad.T if False else np.einsum("rk,sk->rs", E0, Ad)
+        FB = np.einsum("rk,sk->rs", E0, Bd)
+        dA = np.einsum("rk,k->r", E0, jk * cp["a0"])
+        dB = np.einsum("rk,k->r", E0, jk * cp["b0"])
+        sets = []
+        for g in (g1, g2):
+            F = FA + g[:, None] * FB
+            ag = np.abs(g)
+            gens = np.concatenate([(rw * (dA + g * dB))[:, None], F[:, 1:1 + d]], axis=1)
+            R_w = (rw * (cp["ka"] + ag * cp["kb"])
+                   + 0.5 * rw * rw * (cp["k2a"] + ag * cp["k2b"]))
+            R = (np.abs(F[:, 1 + d:]).sum(axis=1) + cp["ra"] + ag * cp["rb"] + R_w
+                 + cp["rnd"] * (1.0 + ag))
+            sets.append((F[:, 0], gens, R, R_w))
+        D = np.stack(_directions(sets[0][0], sets[0][1]) + _directions(sets[1][0], sets[1][1])
+                     + [sets[0][0] + sets[1][0]], axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            D = D / np.abs(D)
+        D = np.where(np.isfinite(D), D, 0.0)
+        gaps = [_support_gap(D, C, gens, R) for C, gens, R, _ in sets]
+        both = np.minimum(gaps[0], gaps[1]).max(axis=1)
+        fail = ~(both > 0)
+        if not np.any(fail):
+            return True, np.zeros(d)
+        # per set: its own best direction, its deficit and what frequency
+        # refinement could recover (the frequency generator and R_w)
+        split_w = np.zeros(w.size, dtype=bool)
+        qrow = np.zeros(w.size, dtype=bool)
+        hq = np.zeros((w.size, d))
+        own_ok = np.ones(w.size, dtype=bool)
+        for (C, gens, R, R_w), gp in zip(sets, gaps):
+            jb = np.argmax(gp, axis=1)
+            r = np.arange(w.size)
+            best = gp[r, jb]
+            v = D[r, jb]
+            harm = np.abs(np.real(np.conj(v)[:, None] * gens))
+            bad = fail & ~(best > 0)
+            own_ok &= best > 0
+            # the same set without the frequency generator and R_w: what
+            # perfect frequency resolution at w_c would leave
+            no_w = _support_gap(D, C, gens[:, 1:], R - R_w).max(axis=1)
+            split_w |= bad & (no_w > 0)
+            qrow |= bad & ~(no_w > 0)
+            hq = np.maximum(hq, np.where(bad[:, None], harm[:, 1:], 0.0))
+        if np.any(qrow) or level == _INNER_LEVELS or nrows > _INNER_MAX:
+            if _DEBUG:
+                f = np.nonzero(fail)[0][:4]
+                print("stop level", level, "rows", w.size, "nrows", nrows, "q", qrow.sum(),
+                      "fail", fail.sum())
+                for i in f:
+                    print("  w %.6f rw %.2e g %.6f..%.6f" % (w[i], rw[i], g1[i], g2[i]),
+                          "gaps", [float(gp[i].max()) for gp in gaps], "both", both[i],
+                          "|C|", [abs(st[0][i]) for st in sets], "R", [st[2][i] for st in sets],
+                          "Rw", [st[3][i] for st in sets])
+            harm_q = hq[fail]
+            break
+        split_g = fail & ~split_w
+        h = 0.5 * rw[split_w]
+        gm = 0.5 * (g1[split_g] + g2[split_g])
+        w = np.concatenate([w[split_w] - h, w[split_w] + h, w[split_g], w[split_g]])
+        rw = np.concatenate([h, h, rw[split_g], rw[split_g]])
+        g1, g2 = (np.concatenate([g1[split_w], g1[split_w], g1[split_g], gm]),
+                  np.concatenate([g2[split_w], g2[split_w], gm, g2[split_g]]))
+    score = (harm_q.max(axis=0) if harm_q.size else np.zeros(d)) + cp["mass"]
+    return False, score
+
+
+# --------------------------------------------------------------------------
+# point crossings (counterexamples)
+# --------------------------------------------------------------------------
+def _point_crossings(a, b, g_lo, g_hi, M=1024):
+    """Unit-circle crossings of ``a + g b`` with ``g`` in ``[g_lo, g_hi]``.
+
+    ``a``, ``b`` (P, K) descending coefficients of P operators.  Sign
+    changes of ``Im(a conj b)`` on a frequency grid, refined by bisection
+    (vectorised), and ``z = +-1``; each kept crossing is checked to
+    ``|a + g b| <= 1e-9 (|a| + |g b|)``.  Returns a list of ``(g, w, p)``
+    sorted by ``g`` (``p`` the operator's row).  A crossing where
+    ``Im(a conj b)`` touches zero without a sign change can be missed (this
+    is the counterexample search: a miss costs work, never soundness)."""
+    a = np.atleast_2d(a)
+    b = np.atleast_2d(b)
+    P, K = a.shape
+    k = np.arange(K)
+    w = np.linspace(0.0, math.pi, M + 1)
+    E = np.exp(1j * np.outer(w, k))
+    A, B = a @ E.T, b @ E.T                                   # (P, M+1)
+    h = np.imag(A * np.conj(B))
+    pi_, ii = np.nonzero(np.sign(h[:, :-1]) * np.sign(h[:, 1:]) < 0)
+    lo, hi = w[ii], w[ii + 1]
+    hlo = h[pi_, ii]
+    for _ in range(52):
+        mid = 0.5 * (lo + hi)
+        Em = np.exp(1j * np.outer(mid, k))
+        hm = np.imag((a[pi_] * Em).sum(1) * np.conj((b[pi_] * Em).sum(1)))
+        same = (hm > 0) == (hlo > 0)
+        lo = np.where(same, mid, lo)
+        hlo = np.where(same, hm, hlo)
+        hi = np.where(same, hi, mid)
+    wm = np.concatenate([0.5 * (lo + hi), np.zeros(P), np.full(P, math.pi)])
+    pm = np.concatenate([pi_, np.arange(P), np.arange(P)])
+    Em = np.exp(1j * np.outer(wm, k))
+    Am, Bm = (a[pm] * Em).sum(1), (b[pm] * Em).sum(1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = -np.real(Am * np.conj(Bm)) / np.abs(Bm) ** 2
+    res = np.abs(Am + g * Bm)
+    keep = (np.isfinite(g) & (g >= g_lo) & (g <= g_hi)
+            & (res <= 1e-9 * (np.abs(Am) + np.abs(g * Bm)) + 1e-300))
+    out = sorted(zip(g[keep].tolist(), wm[keep].tolist(), pm[keep].tolist()))
+    return out
+
+
+def _newton_crossing(a, b, g, w, iters=30):
+    """The crossing ``a + g b = 0`` near ``(g, w)`` by Newton's method in
+    ``(w, g)``; None when it does not converge."""
+    K = a.size
+    k = np.arange(K)
+    for _ in range(iters):
+        E = np.exp(1j * k * w)
+        A, B = a @ E, b @ E
+        F = A + g * B
+        dF = (1j * k * (a + g * b)) @ E
+        J = np.array([[dF.real, B.real], [dF.imag, B.imag]])
+        try:
+            step = np.linalg.solve(J, [-F.real, -F.imag])
+        except np.linalg.LinAlgError:
+            return None
+        w, g = w + step[0], g + step[1]
+        if abs(step[0]) < 1e-15 and abs(step[1]) < 1e-15 * max(1.0, abs(g)):
+            break
+    E = np.exp(1j * k * w)
+    A, B = a @ E, b @ E
+    if not (np.isfinite(g) and abs(A + g * B) <= 1e-10 * (abs(A) + abs(g * B)) + 1e-300):
+        return None
+    return float(g), float(w)
+
+
+def _descend(fam, u, g, w, iters=12):
+    """Local descent of the crossing gain from the operator ``u`` (scaled):
+    projected finite-difference gradient steps on ``[-1, 1]^d``, the
+    crossing tracked by Newton's method.  Returns ``(u, g, w)`` of the
+    lowest crossing found (a real crossing of that operator)."""
+    d = fam.d
+    step = 0.05
+
+    def gc(x, g0, w0):
+        a, b = fam.at(x[None])
+        r = _newton_crossing(a[0], b[0], g0, w0)
+        return r
+
+    for _ in range(iters):
+        grad = np.zeros(d)
+        h = 1e-4
+        for i in range(d):
+            x = u.copy()
+            x[i] = min(1.0, x[i] + h) if x[i] + h <= 1.0 else x[i] - h
+            r = gc(x, g, w)
+            if r is None:
+                return u, g, w
+            grad[i] = (r[0] - g) / (x[i] - u[i])
+        moved = False
+        s = step
+        while s > 1e-6:
+            x = np.clip(u - s * np.sign(grad) * (np.abs(grad) > 0), -1.0, 1.0)
+            if np.array_equal(x, u):
+                break
+            r = gc(x, g, w)
+            if r is not None and r[0] < g:
+                u, g, w = x, r[0], r[1]
+                moved = True
+                break
+            s *= 0.5
+        if not moved:
+            step *= 0.5
+            if step < 1e-6:
+                break
+    return u, g, w
+
+
+# --------------------------------------------------------------------------
+# the certification of one candidate piece
+# --------------------------------------------------------------------------
+def _g(kd):
+    return kd / (1.0 - kd)
+
+
+def _kd(g):
+    return g / (1.0 + g)
+
+
+def _corners(lo, hi):
+    d = lo.size
+    bits = np.array(np.meshgrid(*[[0, 1]] * d, indexing="ij")).reshape(d, -1).T
+    return np.where(bits == 1, hi, lo)
+
+
+def certify_piece(fam, lo, hi, lo_closed, worst_lo, worst_hi, tol):
+    """Certify the candidate piece ``(lo, hi)`` (in ``k_d``) for the box.
+
+    Returns ``dict(lo, hi, lo_closed, worst_lo, worst_hi, certified,
+    undecided, cells)`` or None when the piece vanished (narrower than
+    ``2 tol`` after the counterexamples)."""
+    d = fam.d
+    k = fam.k
+    proved_cells = 0
+    undecided = []
+    lo_q = [np.full(d, -1.0)]
+    hi_q = [np.full(d, 1.0)]
+    todo_lo, todo_hi = np.array(lo_q), np.array(hi_q)
+    n_cells = 0
+    while todo_lo.shape[0]:
+        a_kd = 0.0 if (lo == 0.0 and lo_closed) else lo + tol
+        b_kd = hi - tol
+        if b_kd <= a_kd:
+            return None
+        g_lo, g_hi = _g(a_kd), _g(b_kd)
+        take = min(_BATCH, todo_lo.shape[0])
+        clo, chi = todo_lo[:take], todo_hi[:take]
+        todo_lo, todo_hi = todo_lo[take:], todo_hi[take:]
+        n_cells += take
+        Ta, Tb, ea, eb = fam.sub(clo, chi)
+        parts = _cell_parts(Ta, Tb, ea, eb, d, k)
+        res = [_inner(cp, g_lo, g_hi, k) for cp in parts]
+        ok = np.array([r[0] for r in res])
+        score = np.array([r[1] for r in res])
+        proved_cells += int(ok.sum())
+        bad = np.nonzero(~ok)[0]
+        new_lo, new_hi = [], []
+        for i in bad:
+            ctr = 0.5 * (clo[i] + chi[i])
+            pts = np.vstack([ctr[None], _corners(clo[i], chi[i])])
+            a_c, b_c = fam.at(pts)
+            xs = _point_crossings(a_c, b_c, g_lo, g_hi)
+            if xs:
+                gx, wx, px = xs[0]
+                u0, gx, wx = _descend(fam, pts[px].copy(), gx, wx)
+                op = fam.operator(u0)
+                # cut the piece at the crossing: keep the longer side
+                if _kd(gx) - a_kd >= b_kd - _kd(gx):
+                    hi, worst_hi = _kd(gx), op
+                else:
+                    lo, worst_lo, lo_closed = _kd(gx), op, False
+                a_kd = 0.0 if (lo == 0.0 and lo_closed) else lo + tol
+                b_kd = hi - tol
+                g_lo, g_hi = _g(a_kd), _g(max(b_kd, a_kd))
+            width = chi[i] - clo[i]
+            if np.max(width) <= _MIN_CELL or n_cells + todo_lo.shape[0] > _MAX_CELLS:
+                undecided.append((clo[i].copy(), chi[i].copy()))
+                continue
+            ax = int(np.argmax(score[i]))
+            mid = 0.5 * (clo[i, ax] + chi[i, ax])
+            l1, h1 = clo[i].copy(), chi[i].copy()
+            h1[ax] = mid
+            l2, h2 = clo[i].copy(), chi[i].copy()
+            l2[ax] = mid
+            new_lo += [l1, l2]
+            new_hi += [h1, h2]
+        if new_lo:
+            todo_lo = np.concatenate([todo_lo, np.array(new_lo)])
+            todo_hi = np.concatenate([todo_hi, np.array(new_hi)])
+    if hi - lo <= 2 * tol:
+        return None
+    boxes = [{a: (float(fam._phys(i, l[i])), float(fam._phys(i, h[i])))
+              for i, a in enumerate(fam.axes)} for l, h in undecided]
+    return dict(lo=lo, hi=hi, lo_closed=bool(lo_closed and lo == 0.0), worst_lo=worst_lo,
+                worst_hi=worst_hi, certified=not undecided, undecided=boxes,
+                cells=n_cells)
+
+
+def lifted_method(task, user, design, axes, box, tol):
+    """Robust pieces of the lifted loop over one box (one delay value).
+
+    The candidates are the exact point sets of the box's vertices
+    (:func:`analysis.robust._sampled_method`), each certified by
+    :func:`certify_piece`.  Returns ``(pieces, certified, info, dt)``:
+    piece dicts as :mod:`analysis.robust` uses them, whether every piece is
+    proved, ``info`` (``cells``, ``undecided`` sub-boxes, ``operators``) and
+    the frame period.  Raises :class:`NoFamily` when the loop has no
+    checked polynomial family (the caller falls back to sampling)."""
+    from .robust import _sampled_method
+
+    try:
+        fam = _Family(task, user, design, axes, box)
+    except NoFamily:
+        raise
+    except ValueError as exc:  # no closed form of this model
+        raise NoFamily(str(exc)) from exc
+    cand, nops, dt = _sampled_method(task, user, design, axes, box, n_grid=2)
+    out, ok, undecided, cells = [], True, [], 0
+    for p in cand:
+        r = certify_piece(fam, p["lo"], p["hi"], bool(p["lo_closed"]), p["worst_lo"],
+                          p["worst_hi"], tol)
+        if r is None:
+            continue
+        cells += r["cells"]
+        ok &= r["certified"]
+        undecided += r["undecided"]
+        wl = None if r["worst_lo"] is None else {a: float(v) for a, v in r["worst_lo"].items()}
+        wh = None if r["worst_hi"] is None else {a: float(v) for a, v in r["worst_hi"].items()}
+        out.append(dict(lo=r["lo"], hi=r["hi"], lo_closed=r["lo_closed"], worst_lo=wl,
+                        worst_hi=wh))
+    return out, bool(ok), dict(cells=cells, undecided=undecided, operators=nops), dt
+
+
+def describe(certified, info, tol):
+    """The note of a branch-and-bound result (what is proved, what is not)."""
+    if certified:
+        return (f"certified for every operator in the box: zero exclusion by branch and "
+                f"bound ({info['cells']} operator cells; Chebyshev enclosures of the lifted "
+                f"polynomial, exact in the operator, zonotopes on the unit circle); each piece "
+                f"is proved from its ends moved in by {tol:g}, and its interior ends are "
+                f"unit-circle crossings of the worst operator found (the robust boundary lies "
+                f"within {tol:g} of them); a stable window above a counterexample inside a "
+                f"candidate piece is dropped (a loss only)")
+    und = info["undecided"]
+    show = "; ".join(", ".join(f"{a} {lo:.6g}:{hi:.6g}" for a, (lo, hi) in b.items())
+                     for b in und[:3])
+    return (f"NOT certified: branch and bound left {len(und)} operator sub-box(es) "
+            f"undecided at its work bound ({show}{'; ...' if len(und) > 3 else ''}); "
+            f"the pieces are an upper bound of the robust set (the worst operators found "
+            f"are real counterexamples), nothing inside is proved for those sub-boxes")
