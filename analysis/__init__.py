@@ -93,6 +93,12 @@ _LAZY = {
         "FamilyCertificate", "LoopMargins", "LoopRootLocus", "certify_family",
         "family_gain_intervals", "loop_gain_intervals", "loop_margins", "loop_root_locus",
     ),
+    # m x m loops: coupled fixtures, MIMO margins (analysis/mimo.py)
+    "mimo": (
+        "DiskMargin", "MimoMargins", "disk_margin", "fixture_mimo_margins",
+        "fixture_mimo_stable_kd_intervals", "loop_at_a_time", "mimo_gain_intervals",
+        "mimo_margins",
+    ),
     # Floquet stability along periodic curves (analysis/floquet.py)
     "floquet": (
         "PeriodicCurve", "circle_curve", "floquet_exponent", "periodic_stable_kd_intervals",

@@ -43,7 +43,10 @@ def fixture_stable_kd_intervals(fixture, user="perfect", **keywords):
     -------
     analysis.stability.StableSet
         ``parameter = "k_d"``, the D-decomposition's intervals and crossings
-        mapped from ``g``; ``design`` names the fixture.
+        mapped from ``g``; ``design`` names the fixture.  A fixture whose
+        error components are coupled goes to
+        :func:`analysis.mimo.fixture_mimo_stable_kd_intervals` (its ``m x m``
+        loop; certified up to 24 states, else a sampled search that says so).
 
     Raises
     ------
@@ -71,7 +74,14 @@ def fixture_stable_kd_intervals(fixture, user="perfect", **keywords):
         if bad in keywords:
             raise ValueError(f"{bad}= is not a keyword of fixture_stable_kd_intervals "
                              "(the set is over every k_d in [0, 1), the loop kind is fixed)")
-    pa1 = fixture_plant_arrays(fixture, user, kind="loop", k_d=0.5, **keywords)
+    try:
+        pa1 = fixture_plant_arrays(fixture, user, kind="loop", k_d=0.5, **keywords)
+    except ValueError as exc:
+        if "couples the error components" not in str(exc):
+            raise
+        from .mimo import fixture_mimo_stable_kd_intervals  # the m x m loop
+
+        return fixture_mimo_stable_kd_intervals(fixture, user, **keywords)
     pa2 = fixture_plant_arrays(fixture, user, kind="loop", k_d=0.2, **keywords)
     g2 = 0.2 / 0.8
     for name in ("A", "C", "D"):

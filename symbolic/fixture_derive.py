@@ -336,7 +336,9 @@ def fixture_tick_matrices(fixture, user, *, sigma_rate=None):
         (\tau; A_h = A)\, d\tau,
 
     and ``bar B_e`` the mean of ``d edot / d e`` over the tick (ages 0), by
-    24-node Gauss-Legendre quadrature: the frame transport between the
+    24-node Gauss-Legendre quadrature of the complex-step derivatives of the
+    lambdified rate (exact to rounding; tested against the sympy derivative
+    of :func:`fixture_rotation_factor` for ``m = 1``): the frame transport between the
     sample (``A`` ticks old) and the application that :func:`fixture_rotation_factor`
     gives as the scalar ``kappa(A)`` for ``m = 1`` (``bar B_m(A) = kappa(A)
     B_m`` there).  In the frame of a curve that turns about its tangent at the
@@ -365,25 +367,36 @@ def fixture_tick_matrices(fixture, user, *, sigma_rate=None):
     if rate_s is None:
         return None
     rate, var = fixture_rate(fixture, user, moving=True, sigma_rate=rate_s)
-    zero = {x: 0 for x in var["e"] + var["e_m"] + var["f_h"]}
     m = fixture.m
     rate = rate.xreplace({_sigma: fixture.sigma0})
-    funs = {}
-    for term, vs, age, other in (("e", var["e"], None, None),
-                                 ("m", var["e_m"], var["A_m"], var["A_h"]),
-                                 ("h", var["f_h"], var["A_h"], var["A_m"])):
-        if not vs:
-            continue
-        J = rate.jacobian(sp.Matrix(vs)).xreplace(zero)
-        if age is None:
-            J = J.xreplace({var["A_m"]: 0, var["A_h"]: 0})
-            agesym = sp.Symbol("unused_age")
-        else:
-            J = J.xreplace({other: 0})
-            agesym = age
-        funs[term] = [[sp.lambdify(_ARGS + (T, _tau, agesym), J[i, j], "numpy")
-                       for j in range(m)] for i in range(m)]
+    inputs = {"e": var["e"], "m": var["e_m"], "h": var["f_h"]}
+    allv = var["e"] + var["e_m"] + var["f_h"]
+    # one lambdified rate (common subexpressions shared), differentiated by
+    # the complex step: d f/d x_j = Im f(x + i h e_j) / h, exact to rounding
+    # for an analytic rate (no cancellation; h = 1e-100)
+    fr = sp.lambdify(_ARGS + (T, _tau, var["A_m"], var["A_h"]) + tuple(allv), rate,
+                     "numpy", cse=True)
+    offset = {"e": 0, "m": m, "h": 2 * m}
+    nv = len(allv)
+    h = 1e-100
 
+    def jac(term, args, tt, am, ah):
+        cols = []
+        for j in range(m):
+            x = [0.0] * nv
+            x[offset[term] + j] = 1j * h
+            val = fr(*args, tt, am, ah, *x)
+            cols.append([np.asarray(val[i][0] if isinstance(val, list) else val[i, 0]).imag / h
+                         + np.zeros(np.shape(tt)) for i in range(m)])
+        return np.moveaxis(np.asarray(cols, dtype=float), (0, 1), (-1, -2))
+
+    def at(term, args, tt, A):
+        if term == "e":
+            return jac(term, args, tt, 0.0, 0.0)
+        if term == "m":
+            return jac(term, args, tt, A, 0.0)
+        return jac(term, args, tt, 0.0, A)
+    terms = [t for t in ("e", "m", "h") if inputs[t]]
     # identically static?  (a reference at rest or straight: the derivatives
     # do not depend on tau or the age; a moving frame turns by c F
     # sigma_rate T per tick, O(1e-3) changes, far above rounding)
@@ -394,26 +407,21 @@ def fixture_tick_matrices(fixture, user, *, sigma_rate=None):
              rng.uniform(0.1, 3), rng.uniform(1, 100), rng.uniform(0.1, 5),
              rng.uniform(1e-3, 1e-2))
         tq, aq = rng.uniform(1e-3, 1e-2), rng.uniform(1, 20)
-        for F in funs.values():
-            for row in F:
-                for f in row:
-                    v1, v0 = float(f(*q, tq, aq)), float(f(*q, 0.0, 0.0))
-                    if abs(v1 - v0) > 1e-13 * max(abs(v0), abs(v1), 1e-300):
-                        static = False
+        for term in terms:
+            v1, v0 = at(term, q, tq, aq), at(term, q, 0.0, 0.0)
+            if np.any(np.abs(v1 - v0) > 1e-13 * np.maximum(np.abs(v0).max(), 1e-300)):
+                static = False
     if static:
         return None
 
     def tick_matrix(c_, ct, kd, F_, s_, Kh, T_, A, term):
-        if term not in funs:
-            raise ValueError(f"term={term!r} is not one of {tuple(funs)}")
+        if term not in terms:
+            raise ValueError(f"term={term!r} is not one of {tuple(terms)}")
         args = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in
                                      (c_, ct, kd, F_, s_, Kh, T_, A)))
         out = np.zeros(args[0].shape + (m, m))
         for xg, wg in zip(_GL_NODES, _GL_WEIGHTS):
             tt = 0.5 * args[6] * (xg + 1.0)
-            for i in range(m):
-                for j in range(m):
-                    out[..., i, j] += 0.5 * wg * np.asarray(
-                        funs[term][i][j](*args[:7], tt, args[7]), dtype=float)
+            out += 0.5 * wg * at(term, args[:7], tt, args[7])
         return out
     return tick_matrix

@@ -22,14 +22,15 @@ split into its parts, ``M = M_0 + beta_h M_h`` and ``b = beta_m b_u``
 
 .. math::
 
-    M^{(m)} = I_m \otimes (M_0 + E_{00}) + B_h \otimes M_h
-              + T B_e \otimes E_{00}, \qquad
+    M^{(m)} = I_m \otimes M_0 + B_h \otimes M_h
+              + e^{T B_e} \otimes E_{00}, \qquad
     b^{(m)}_i = B_{m,i} \otimes b_u ,
 
 with ``E_00`` the unit matrix at the true error's slot: ``B_e`` is the
 kinematic term (the frame transported along the reference at the nominal
-speed, applied to the *current* error, ``e[k+1] = (I + T B_e) e[k] + T
-v[k-d]``), not a command that waits in the servo delay line.  The lifting
+speed, applied to the *current* error, ``e[k+1] = exp(T B_e) e[k] + T
+v[k-d]``, the exact flow of ``de/dt = B_e e`` over the tick), not a command
+that waits in the servo delay line.  The lifting
 over a sensor frame of ``N`` ticks is the scalar one's (``Phi = M^N``,
 ``Gam = sum_i M^(N-1-i) b_i``); the state is ordered component-major (all
 states of component 0, then component 1, ...), so a decoupled fixture
@@ -184,8 +185,13 @@ def loop_matrices(st, T, Be, Bm, Bh, Kh, s, human, kind, arm=None, cd=None,
     E00 = np.zeros((nt, nt))
     E00[0, 0] = 1.0
     eye = np.broadcast_to(np.eye(m), shape + (m, m))
-    Mbig = (_kron_blocks(eye, M0 + E00) + _kron_blocks(Bh, Mh)
-            + _kron_blocks(T * Be, np.broadcast_to(E00, shape + (nt, nt))))
+    # the kinematic term over the tick, exactly: e -> expm(T B_e) e (a turning
+    # frame's pure rotation keeps |e|; I + T B_e would grow it by (w T)^2 / 2)
+    from scipy.linalg import expm
+
+    Pe = np.broadcast_to(expm(T * np.asarray(Be)) if np.any(Be) else eye, shape + (m, m))
+    Mbig = (_kron_blocks(eye, M0) + _kron_blocks(Bh, Mh)
+            + _kron_blocks(Pe, np.broadcast_to(E00, shape + (nt, nt))))
     bcol = bu[..., :, None]  # (..., nt, 1)
     bticks = [_kron_blocks(Bm[..., i, :, :], bcol) for i in range(N)]
     Phi = Mbig if N == 1 else np.linalg.matrix_power(Mbig, N)

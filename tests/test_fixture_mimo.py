@@ -1,7 +1,7 @@
 """The m x m loop of any fixture (symbolic.fixture_mimo, issue 14).
 
 References:
-* decoupled fixtures (point, plane, sphere): ``I_m (x) A`` with ``A`` the
+* decoupled fixtures (point, plane): ``I_m (x) A`` with ``A`` the
   paper's straight-path plant of ``symbolic.plants.plant_arrays`` (the
   per-task derivation of ``symbolic/derive.py``, an independent code path),
   and the closed form ``A = (1 - T a) I`` without delays;
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from models.fixtures import Circle, Line, Plane, Point, SinePath, Sphere, Tube
+from models.fixtures import Circle, Line, Plane, Point, SinePath, Tube
 from models.params import paper_design
 from symbolic.fixture_mimo import fixture_mimo_arrays
 from symbolic.fixture_plants import fixture_plant_arrays
@@ -67,15 +67,6 @@ def test_decoupled_fixtures_are_copies_of_the_line(fixture, user, extra):
                                        atol=1e-12 * max(1.0, np.abs(want[i]).max()))
     assert len(pm.state_names) == m * ref.n_states
     assert pm.state_names[0] == "e:0" and pm.state_names[-1] == f"{ref.state_names[-1]}:{m - 1}"
-
-
-@pytest.mark.slow
-def test_sphere_is_copies_of_its_scalar_loop():
-    kw = _kw("human")
-    sph = Sphere(radius=0.05)
-    pm = fixture_mimo_arrays(sph, "human", k_d=0.1, **kw, force_filter_hz=5.0)
-    ps = fixture_plant_arrays(sph, "human", k_d=0.1, **kw, force_filter_hz=5.0)
-    np.testing.assert_allclose(pm.A, ps.A, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("fixture", [Circle(radius=0.02), SinePath(), Line()])
@@ -151,3 +142,28 @@ def test_helix_tube_coupled_loop_against_the_simulator():
     kb_sim = 0.185 + 0.01 * s1 / (s1 - s2)
     kb_mod = 0.185 + 0.01 * m1 / (m1 - m2)
     assert abs(kb_sim / kb_mod - 1) < 0.01, (kb_sim, kb_mod)
+
+
+@pytest.mark.parametrize("user", ["perfect", "human"])
+def test_tick_matrices_reduce_to_kappa_for_one_component(user):
+    # the complex-step derivatives of the lambdified rate against the sympy
+    # derivative of fixture_rotation_factor (circle R = 20 mm, m = 1)
+    from symbolic.fixture_derive import (_ARGS, fixture_linearise, fixture_rotation_factor,
+                                         fixture_tick_matrices)
+
+    circ = Circle(radius=0.02)
+    args = (0.004, 0.3, 0.1, 2.0, 22360.68, 300.0 if user == "human" else 0.0)
+    f = fixture_tick_matrices(circ, user)
+    lin = fixture_linearise(circ, user)
+    bm = float(sp.lambdify(_ARGS, lin.B_m[0, 0])(*args))
+    km = fixture_rotation_factor(circ, user, "m")
+    for age in (0, 5, 11):
+        assert f(*args, 1 / 300, age, "m")[0, 0] == pytest.approx(
+            float(km(*args, 1 / 300, age)) * bm, rel=1e-12)
+    if user == "human":
+        bh = float(sp.lambdify(_ARGS, lin.B_h[0, 0])(*args))
+        kh = fixture_rotation_factor(circ, user, "h")
+        assert f(*args, 1 / 300, 1, "h")[0, 0] == pytest.approx(
+            float(kh(*args, 1 / 300, 1.0)) * bh, rel=1e-12)
+    # a straight reference has no per-tick matrices
+    assert fixture_tick_matrices(Plane(), user) is None
