@@ -407,6 +407,15 @@ class GainMap:
         How the ``y`` values are spaced (``"logit"``: uniform in
         ``ln(k_d / (1 - k_d)) = ln g``, for a ``k_d`` axis whose boundary is
         near 1).
+    box : dict or None
+        An operator box ``{name: (lo, hi)}`` (:mod:`analysis.boxmap`): the
+        cells and the boundary are then for every operator in it.
+    certified : bool or None
+        Over a box: the boundary is certified at every column (the Edge
+        Theorem) and so every stable cell is proved stable for the whole
+        box; False otherwise (sampled operators).  None for a point map.
+    box_note : str
+        Over a box: what the cells and the boundary are and what is proved.
     """
 
     task: str
@@ -430,6 +439,9 @@ class GainMap:
     paper_point_in_map: bool = True
     boundary_closed: tuple = ()
     y_spacing: str = "linear"
+    box: dict | None = None
+    certified: bool | None = None
+    box_note: str = ""
 
     def __reduce__(self):
         # picklable (a worker process returns it; scripts/gain_map.py): the
@@ -458,6 +470,8 @@ class GainMap:
                     out[k] = v
             elif not math.isclose(float(v), float(p), rel_tol=1e-12, abs_tol=1e-15):
                 out[k] = v
+        for k, (lo, hi) in (self.box or {}).items():  # an operator box
+            out[k] = f"{lo:g}:{hi:g}"
         return out
 
     @property
@@ -506,6 +520,9 @@ class GainMap:
             "paper_point_stable": self.paper_point_stable,
             "paper_point_spectral_radius": float(self.paper_point_spectral_radius),
             "paper_point_in_map": bool(self.paper_point_in_map),
+            **({} if self.box is None else {
+                "box": {k: [float(lo), float(hi)] for k, (lo, hi) in self.box.items()},
+                "certified": bool(self.certified), "box_note": self.box_note}),
         }
 
     def csv_text(self):
@@ -793,7 +810,20 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         ``n < 2``), equal axis names, or a bad fixed value.
     TypeError
         For an unknown keyword or a fixed keyword that is also an axis.
+
+    Notes
+    -----
+    An operator keyword of :data:`analysis.robust.BOX_KEYWORDS` given as a
+    range ``(lo, hi)`` makes the map one for every operator in the box
+    (:func:`analysis.boxmap.box_gain_map`: the robust ``k_d`` boundary,
+    certified or not, and the worst sampled spectral radius).
     """
+    if any(isinstance(v, (tuple, list)) for v in fixed.values()):
+        from .boxmap import box_gain_map
+
+        return box_gain_map(task, user, x=x, y=y, method=method, chunk_cells=chunk_cells,
+                            progress=progress, boundary=boundary, y_spacing=y_spacing,
+                            **fixed)
     x = _parse_axis(x, "x")
     y = _parse_axis(y, "y")
     if x[3] * y[3] > MAX_CELLS:

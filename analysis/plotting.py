@@ -108,6 +108,11 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s", *, t_range=Non
         ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.6g}"))
         ax.yaxis.set_minor_formatter(NullFormatter())
     lines = []
+    box = getattr(result, "box", None)
+    boundary_label = "exact stability boundary"
+    if box:  # an operator box (analysis.boxmap)
+        boundary_label = ("boundary for every operator in the box ("
+                          + ("certified" if result.certified else "NOT certified") + ")")
     if result.boundary:
         ylo, yhi = float(result.y[0]), float(result.y[-1])
         # ends of the scanned range are not stability boundaries
@@ -126,7 +131,7 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s", *, t_range=Non
                 if np.all(np.isnan(yv)):
                     continue
                 (ln,) = ax.plot(xs, yv, color="crimson", lw=1.5,
-                                label="exact stability boundary" if not lines else None)
+                                label=boundary_label if not lines else None)
                 lines.append(ln)
     px, py = result.paper_point
     paper = None
@@ -166,11 +171,21 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s", *, t_range=Non
     ax.set_xlabel(f"{_LABELS[result.x_name]} ({result.x_unit})")
     ax.set_ylabel(f"{_LABELS[result.y_name]} ({result.y_unit})"
                   + (", logit scale" if logit else ""))
-    ax.set_title(f"{result.task} task, {result.user} user")
+    title = f"{result.task} task, {result.user} user"
+    if box:
+        rng = ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in box.items())
+        title += (f"\nevery operator in {rng}: "
+                  + ("certified" if result.certified else "NOT certified (sampled)"))
+    ax.set_title(title, fontsize="medium")
+    if paper is not None:  # a long off-design list: wrapped, inside the figure
+        import textwrap
+
+        paper.set_label(textwrap.fill(paper.get_label(), width=50))
     handles = list(lines[:1]) + ([paper] if paper is not None else [])
     if np.any(unstable):
         handles.append(Patch(facecolor="0.8", edgecolor="0.5",
-                             label=r"unstable (spectral radius $\geq$ 1)"))
+                             label=(r"unstable (spectral radius $\geq$ 1)" if not box else
+                                    "unstable for some operator of the box")))
     if handles:
         # below the axes: inside, it hides the paper's point or the boundary
         ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13),

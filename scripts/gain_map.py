@@ -25,6 +25,15 @@ unstable or outside the map is reported: a WARNING line per map (stderr
 with ``--json``), its legend label, or a note on the figure.  Exit status 0
 when the maps were computed, 2 for bad options.
 
+A range LO:HI of the operator (``--arm-mass 0.5:1.5``, ``--arm-damping``,
+``--arm-stiffness``, ``--human-gain``, ``--human-delay``) makes each map one
+for every operator in the box (analysis.boxmap): the boundary (a k_d axis
+as y) is the robust k_d set at each column, certified by the Edge Theorem
+on the tick-rate loop or NOT certified (sampled operators) on the lifted
+camera loop; a cell is the worst spectral radius over the box's vertices and
+centre and is stable only inside that set.  The JSON then has ``box``,
+``certified`` and ``box_note``, the figure's title says certified or not.
+
 Examples::
 
     python scripts/gain_map.py --out out
@@ -127,7 +136,7 @@ def build_parser():
                    help=f"cells per side of the default axes, in [2, {MAX_AXIS_CELLS}] "
                         f"(default {DEFAULT_N}; --x and --y give their own N; at most "
                         f"{MAX_CELLS} cells a map)")
-    add_model_options(p, k_d=True, arm=True)
+    add_model_options(p, k_d=True, arm=True, ranges=True)
     p.add_argument("--method", choices=("auto", "eigvals", "polynomial"), default="auto",
                    help="spectral-radius method (default auto)")
     p.add_argument("--out", default="out", help="output directory (default out/)")
@@ -205,7 +214,8 @@ def main(argv=None):
     # checked (and created) before any work; the maps' files are committed
     # together at the end, the manifest gain_map.manifest.json last
     outputs = out_or_exit(parser, OutputSet, args.out, "gain_map", files=files)
-    total = sum(x[3] * y[3] for _, _, x, y, _ in plans)
+    total = sum(x[3] * y[3] * _operators(task, user, fixed)
+                for task, user, x, y, fixed in plans)
     maps = {}
     with outputs, progress_bar(progress_wanted(args), total=total, unit="cell",
                                unit_scale=True, desc="gain maps") as bar:
@@ -270,7 +280,20 @@ def main(argv=None):
             f"{', '.join(paths.values())}")
         if warnings[key]:
             say(f"  WARNING: {key.replace('_', '/', 1)}: {warnings[key]}")
+        if m.box:
+            rng = ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in m.box.items())
+            say(f"  every operator in {rng}: "
+                + ("certified" if m.certified else "NOT certified") + f"; {m.box_note}")
     return 0
+
+
+def _operators(task, user, fixed):
+    """Sampled operators of a box map (1 for a point map): the cells it costs."""
+    from analysis.boxdesign import sampled_operators
+    from analysis.robust import split_box
+
+    kw, box = split_box({k: v for k, v in fixed.items() if k != "y_spacing"})
+    return len(sampled_operators(dict(paper_design(task, user), **kw), box)) if box else 1
 
 
 def _axis_option(msg, task, user, x, y, args):

@@ -1,0 +1,166 @@
+r"""Gain maps for every operator in an impedance box (issue 13).
+
+:func:`analysis.gainmap.gain_map` with a keyword of
+:data:`analysis.robust.BOX_KEYWORDS` given as a range ``(lo, hi)`` comes
+here.  A cell of such a map is "stable" only when it is stable for the
+whole box, as far as the methods below can tell, and the map says which
+parts are proved:
+
+* the exact boundary (a ``k_d`` axis as ``y``): at every ``x`` value the
+  ``k_d`` set stable for EVERY operator in the box,
+  :func:`analysis.robust.robust_stable_kd` -- certified by the Edge Theorem
+  on the tick-rate loop, the intersection of sampled operators' exact sets
+  (NOT certified) on the lifted camera loop; its ``certified`` flag is
+  passed through (:attr:`GainMap.certified`);
+* the cells: the largest spectral radius over the sampled operators (the
+  box's vertices and centre, every enumerated human delay;
+  :func:`analysis.boxdesign.sampled_operators`), a LOWER bound of the
+  worst radius over the box; a cell is stable when that radius is below 1
+  and, where the boundary is computed, its ``k_d`` lies in the robust set
+  (a cell stable at every sample but outside the robust set is shown
+  unstable: some operator of the box destabilises it).  Without a
+  ``k_d`` axis there is no robust set, the cells are sampled only, and the
+  map is NOT certified.
+
+The convergence time of a cell is that of the worst sampled radius (the
+slowest sampled operator), infinite where the cell is unstable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from types import MappingProxyType
+
+import numpy as np
+
+__all__ = ["box_gain_map"]
+
+
+def box_gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=None,
+                 boundary=True, y_spacing="linear", **params):
+    """A gain map over an operator box (see the module docstring).
+
+    Parameters
+    ----------
+    task, user : str
+        As for :func:`analysis.gainmap.gain_map` (``user="human"``).
+    x, y, method, chunk_cells, progress, boundary, y_spacing
+        As for :func:`analysis.gainmap.gain_map`; ``progress`` (a callable
+        or True) counts the cells of every sampled operator's map.
+    **params
+        Its fixed keywords; those of :data:`analysis.robust.BOX_KEYWORDS`
+        may be ranges ``(lo, hi)`` (not an axis at the same time).
+
+    Returns
+    -------
+    GainMap
+        With ``box`` (the ranges), ``certified`` and ``box_note`` set;
+        ``spectral_radius`` the worst over the sampled operators.
+    """
+    from .boxdesign import sampled_operators
+    from .gainmap import _at_axis_value, _pieces_over, _timing_counts, convergence_time, \
+        gain_map
+    from .robust import robust_stable_kd, split_box
+    from .spectral import _resolve
+    from .stability import StabilityWarning
+
+    fixed, box = split_box(params)
+    names = []
+    for ax in (x, y):
+        try:
+            names.append(ax[0])
+        except (TypeError, IndexError):
+            names.append(None)
+    for name in names:
+        if name in box:
+            raise TypeError(f"{name!r} is a map axis and cannot also be a range")
+    if not box:
+        return gain_map(task, user, x=x, y=y, method=method, chunk_cells=chunk_cells,
+                        progress=progress, boundary=boundary, y_spacing=y_spacing, **fixed)
+    if user != "human":
+        raise ValueError(f"a range of {tuple(box)} needs user='human' (got {user!r})")
+    design = _resolve(task, user, fixed)
+    ops = sampled_operators(design, box)
+    bar = None
+    if progress is True:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(desc=f"{task}/{user} box map", unit="cell", unit_scale=True, delay=1.5,
+                   leave=False)
+        progress = bar.update
+    try:
+        maps = [gain_map(task, user, x=x, y=y, method=method, chunk_cells=chunk_cells,
+                         progress=progress if callable(progress) else None, boundary=False,
+                         y_spacing=y_spacing, **fixed, **op) for op in ops]
+    finally:
+        if bar is not None:
+            bar.close()
+    m0 = maps[0]
+    stack = np.stack([np.asarray(m.spectral_radius) for m in maps])
+    k_worst = np.argmax(stack, axis=0)
+    rho = np.take_along_axis(stack, k_worst[None], axis=0)[0]
+    step = np.take_along_axis(np.stack([np.asarray(m.step_s) for m in maps]),
+                              k_worst[None], axis=0)[0]
+    paper_rho = max(float(m.paper_point_spectral_radius) for m in maps)
+    stable = rho < 1.0
+    xs, ys = np.asarray(m0.x), np.asarray(m0.y)
+    bnd, closed = (), ()
+    ops_txt = (f"{len(ops)} sampled operators (vertices and centre"
+               + (", every delay tick" if "human_delay" in box else "") + ")")
+    if boundary and m0.y_name == "k_d":
+        st0 = _timing_counts(design)
+        out, ends, n_cert, methods = [], [], 0, set()
+        for xv in xs:
+            p = dict(fixed)
+            _at_axis_value(p, m0.x_name, float(xv), st0)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", StabilityWarning)
+                res = robust_stable_kd(task, user, **p, **box)
+            pieces, cl = _pieces_over(res, float(ys[-1]))
+            out.append((float(xv), pieces))
+            ends.append(cl)
+            n_cert += bool(res.certified)
+            methods.add(res.method)
+        bnd, closed = tuple(out), tuple(ends)
+        certified = n_cert == len(xs)
+        inside = np.zeros(stable.shape, dtype=bool)
+        for j, (_, pieces) in enumerate(bnd):
+            for (lo, hi), (c_lo, _) in zip(pieces, closed[j]):
+                inside[:, j] |= ((ys > lo) | (c_lo & (ys == lo))) & (ys < hi)
+        n_cut = int(np.count_nonzero(stable & ~inside))
+        stable &= inside
+        bmethod = (f"{' + '.join(sorted(methods))}: the k_d set stable for every operator "
+                   f"in the box (analysis.robust.robust_stable_kd) at each of the {len(xs)} "
+                   f"columns, " + ("certified at every column" if certified else
+                                   f"NOT certified at {len(xs) - n_cert} of {len(xs)} "
+                                   f"columns (sampled operators)"))
+        note = (f"cells: the largest spectral radius over {ops_txt} (a lower bound of the "
+                f"box's worst), stable only inside the robust k_d set ({n_cut} cells stable "
+                f"at every sample but outside it shown unstable); "
+                + ("certified: every stable cell is proved stable for every operator in the "
+                   "box" if certified else "NOT certified: the robust sets are of sampled "
+                   "operators, a necessary condition only"))
+    else:
+        certified = False
+        why = ("not computed" if not boundary else
+               f"not available over an operator box: analysis.robust gives k_d sets, "
+               f"y is {m0.y_name}")
+        bmethod = why
+        note = (f"NOT certified: cells are the largest spectral radius over {ops_txt}, a "
+                f"necessary condition only (no robust set without a k_d axis as y)")
+    t100 = np.where(stable, convergence_time(rho, step), np.inf)
+    return dataclasses.replace(
+        m0, stable=_ro(stable), spectral_radius=_ro(rho), convergence_time_s=_ro(t100),
+        step_s=_ro(step), boundary=bnd, boundary_method=bmethod, boundary_closed=closed,
+        fixed=MappingProxyType({k: v for k, v in m0.fixed.items() if k not in box}),
+        paper_point_spectral_radius=paper_rho,
+        method=m0.method + f"; worst over {ops_txt}",
+        box={k: (float(lo), float(hi)) for k, (lo, hi) in box.items()},
+        certified=bool(certified), box_note=note)
+
+
+def _ro(a):
+    a = np.array(a)
+    a.flags.writeable = False
+    return a
