@@ -26,6 +26,20 @@ _LABELS = {
 }
 
 
+def _wrap_items(text, width):
+    """Break ``text`` into lines of about ``width`` characters at ``", "``
+    (a ``name=value unit`` item is never split; the first two items, the
+    two axis names, stay on one line)."""
+    lines, cur = [], ""
+    for i, part in enumerate(text.split(", ")):
+        if cur and i > 1 and len(cur) + 2 + len(part) > width:
+            lines.append(cur + ",")
+            cur = part
+        else:
+            cur = f"{cur}, {part}" if cur else part
+    return "\n".join(lines + [cur])
+
+
 def plot_gain_map(result, ax=None, quantity="convergence_time_s", *, t_range=None):
     """Draw a gain map: colour mesh, colour bar, boundary and paper point.
 
@@ -178,9 +192,7 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s", *, t_range=Non
                   + ("certified" if result.certified else "NOT certified (sampled)"))
     ax.set_title(title, fontsize="medium")
     if paper is not None:  # a long off-design list: wrapped, inside the figure
-        import textwrap
-
-        paper.set_label(textwrap.fill(paper.get_label(), width=50))
+        paper.set_label(_wrap_items(paper.get_label(), 50))
     handles = list(lines[:1]) + ([paper] if paper is not None else [])
     if np.any(unstable):
         handles.append(Patch(facecolor="0.8", edgecolor="0.5",
