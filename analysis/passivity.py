@@ -479,12 +479,14 @@ class Passivity:
         without hidden modes on the unit circle (the hand position when
         ``k_d = 0``).
     controller_scan : dict or None
-        With ``scan_controller``: ``force_filter_hz`` and ``virtual_mass``,
-        each ``{"grid": [...], "certified": [...], "min"/"max": ...}`` (the
-        other elements at the design's values); ``force_filter_hz.min`` is
-        the smallest certified cut-off on the grid, ``virtual_mass.max`` the
-        largest certified mass (sampled grids: the set need not be an
-        interval, the lists show it).
+        With ``scan_controller``: ``force_filter_hz``, ``virtual_mass`` and
+        ``velocity_bandwidth_hz``, each ``{"grid": [...], "certified": [...],
+        "min"/"max": ...}`` (the other elements at the design's values);
+        ``force_filter_hz.min`` is the smallest certified cut-off on the
+        grid, ``virtual_mass.max`` the largest certified mass,
+        ``velocity_bandwidth_hz.min`` the smallest certified bandwidth (each
+        grid value decided exactly; the set between grid values is not, and
+        need not be an interval: the lists show it).
     kd_max : float or None
         Largest ``k_d`` for which ``certified`` holds (grid and bisection),
         None if none.
@@ -735,9 +737,10 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
         ``k_d`` grid of the ``kd_max`` search on ``[0, 0.999]`` (2 to 1000;
         bisection refines the last certified point).
     scan_controller : bool, optional
-        Also scan ``force_filter_hz`` (0.1-1000 Hz, 25 values, log) and
-        ``virtual_mass`` (0.01-100 kg or kg m^2, 25 values, log) for the
-        criterion (see ``controller_scan``).
+        Also scan ``force_filter_hz`` (0.1-1000 Hz, 25 values, log),
+        ``virtual_mass`` (0.01-100 kg or kg m^2, 25 values, log) and
+        ``velocity_bandwidth_hz`` (0.1-1000 Hz) for the criterion (see
+        ``controller_scan``).
     lmi : bool, optional
         Also solve the KYP LMI for the damping margin
         (:func:`analysis.kyp.kyp_damping_margin`, cvxpy; a cross-check of
@@ -899,15 +902,17 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
 
 
 def _controller_scan(task, user, direction, b, theta, kw):
-    """Criterion over log grids of the force filter and the virtual mass."""
+    """Criterion over log grids of the force filter, the virtual mass and
+    the velocity-loop bandwidth."""
     out = {}
     for name, grid, pick in (("force_filter_hz", np.geomspace(0.1, 1000.0, 25), "min"),
-                             ("virtual_mass", np.geomspace(0.01, 100.0, 25), "max")):
+                             ("virtual_mass", np.geomspace(0.01, 100.0, 25), "max"),
+                             ("velocity_bandwidth_hz", np.geomspace(0.1, 1000.0, 25), "min")):
         flags = []
         for v in grid:
             try:
                 port = hand_port(task, user, direction=direction, **dict(kw, **{name: float(v)}))
-            except ValueError:  # e.g. the cone's velocity loop
+            except ValueError:  # e.g. the cone's velocity loop along D: refused
                 flags.append(False)
                 continue
             flags.append(_check_port(port, b, theta, margin=False)["certified"])

@@ -58,8 +58,9 @@ def main(argv=None):
                         help="also solve the KYP LMI for the damping margin (cvxpy, "
                              "Clarabel): a cross-check of the pencil's number")
     parser.add_argument("--scan-controller", action="store_true",
-                        help="also scan the force filter cut-off (0.1-1000 Hz) and the "
-                             "virtual mass (0.01-100) for the criterion (sampled grids)")
+                        help="also scan the force filter cut-off (0.1-1000 Hz), the "
+                             "virtual mass (0.01-100) and the velocity-loop bandwidth "
+                             "(0.1-1000 Hz) for the criterion (grids of 25 values)")
     parser.add_argument("--z-width", metavar="PNG", default=None,
                         help="also write the Z-width figure (arm mass 0.05-5 kg against "
                              "arm stiffness 10-2000 N/m, 21 x 21, at this k_d and "
@@ -129,6 +130,9 @@ def main(argv=None):
               f"({sum(fs['certified'])} of {len(fs['grid'])} grid values certified)")
         print(f"  largest certified virtual mass    {_fmt(vs['max'])} "
               f"({sum(vs['certified'])} of {len(vs['grid'])} grid values certified)")
+        ws = r.controller_scan["velocity_bandwidth_hz"]
+        print(f"  smallest certified velocity loop  {_fmt(ws['min'])} Hz "
+              f"({sum(ws['certified'])} of {len(ws['grid'])} grid values certified)")
     print(f"  method: {r.method}")
     print(f"  criterion: {r.criterion['name']}")
     print(f"  proof: {r.proof}")

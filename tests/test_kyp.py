@@ -221,3 +221,58 @@ def test_handport_objects_are_accepted():
     ref = hand_port("path", "human", k_d=kd, **TICK)
     np.testing.assert_allclose(p.response([0.3, 2.0]), ref.response([0.3, 2.0]), rtol=1e-12)
     assert kyp.circle_test(*_abcd(p)).holds
+
+
+def _random_port(rng, n, m):
+    A = rng.normal(size=(n, n))
+    A *= rng.uniform(0.3, 0.9) / max(np.max(np.abs(np.linalg.eigvals(A))), 1e-12)
+    return A, rng.normal(size=(n, m)), rng.normal(size=(m, n)), rng.normal(size=(m, m))
+
+
+def test_random_ports_agree_with_a_dense_grid():
+    """Random stable ports (1-4 states, 1-3 inputs, poles within 0.9): the
+    constant part is shifted so that min_theta lambda_min He Y, measured on
+    an 8001-point grid, becomes +-delta (delta 1e-3 of the response's
+    size); the pencil's decision must be the sign of delta, and the damping
+    margin's bracket must hold the grid's largest pointwise need (a lower
+    bound) to within the bracket."""
+    rng = np.random.default_rng(13)
+    th = np.linspace(0.0, math.pi, 8001)
+    wrong = 0
+    for _ in range(40):
+        n, m = int(rng.integers(1, 5)), int(rng.integers(1, 4))
+        A, B, Cm, D = _random_port(rng, n, m)
+        lam = np.linalg.eigvalsh(kyp.popov_matrix(A, B, Cm, D, 0.0, th))[:, 0]
+        scale = float(np.max(np.abs(lam))) + 1.0
+        sign = 1.0 if rng.uniform() < 0.5 else -1.0
+        D2 = D - (lam.min() - sign * 1e-3 * scale) * np.eye(m)
+        r = kyp.circle_test(A, B, Cm, D2)
+        wrong += r.holds != (sign > 0)
+        if r.holds:
+            continue
+        # the witness fails when evaluated directly
+        assert np.linalg.eigvalsh(kyp.popov_matrix(A, B, Cm, D2, 0.0, [r.witness]))[0, 0] < 0
+    assert wrong == 0
+    # margins of positive-real random ports against the grid's pointwise need
+    for _ in range(15):
+        m = int(rng.integers(1, 3))
+        A, B, Cm, D = _random_port(rng, int(rng.integers(1, 4)), m)
+        D = D + (5.0 + np.abs(D).sum()) * np.eye(m)  # Y nonsingular on the circle
+        out = kyp.damping_margin(A, B, Cm, D)
+        assert out is not None
+        lo, hi, _ = out
+        Y = kyp._response(A, B, Cm, D, th)
+        Yi = np.linalg.inv(Y)
+        need = -np.linalg.eigvalsh(0.5 * (Yi + np.conj(np.swapaxes(Yi, 1, 2))))[:, 0]
+        assert need.max() <= hi + 1e-9 * abs(hi)
+        assert need.max() >= lo - 1e-5 * max(abs(lo), 1.0)  # 8001 points: near the max
+
+
+def test_controller_scan_of_a_lag_port_is_all_certified():
+    """k_d = 0, d = 0: with one element the port is the first-order lag
+    beta_h beta z/(z - 1 + beta) (test_passivity), Re = beta_h beta (1 -
+    (1 - beta) cos)/|.|^2 > 0: every grid value of each scan is certified."""
+    r = passivity("path", "human", k_d=0.0, kd_grid=2, scan_controller=True, **TICK)
+    for name in ("force_filter_hz", "virtual_mass", "velocity_bandwidth_hz"):
+        assert all(r.controller_scan[name]["certified"]), name
+    assert r.controller_scan["velocity_bandwidth_hz"]["min"] == pytest.approx(0.1)

@@ -230,11 +230,15 @@ def test_cli_json_and_errors():
     env = dict(os.environ, PYTHONPATH=ROOT)
     out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "passivity.py"),
                           "--task", "path", "--user", "human", "--servo-delay", "0",
-                          "--k-d", "0.05", "--json"], capture_output=True, text=True,
-                         env=env, timeout=120)
+                          "--k-d", "0.05", "--json", "--lmi"], capture_output=True,
+                         text=True, env=env, timeout=120)
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
     assert d["passive"] is True and d["damping_margin"] < 0
+    assert d["method"] == "symplectic pencil"
+    lo, hi = d["damping_margin_bounds"]
+    assert lo <= d["damping_margin"] == hi
+    assert d["kyp"]["b"] == pytest.approx(hi, rel=1e-6)  # the LMI's cross-check
     assert 0.05 < d["kd_max"] < 0.2 and "Colgate" in d["criterion"]["reference"]
     bad = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "passivity.py"),
                           "--task", "path", "--user", "human", "--c-tau", "2"],
