@@ -18,7 +18,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["DERIVATION_PATH", "derivation_markdown", "write_derivation"]
+__all__ = ["DERIVATION_PATH", "derivation", "derivation_markdown", "write_derivation"]
 
 #: Where the generated derivation lives (package data).
 DERIVATION_PATH = Path(__file__).with_name("DERIVATION.md")
@@ -310,6 +310,17 @@ def _controller_section(w):
       "forms, and against the simulator with the same dynamics (canonical "
       "straight path and exact-rotation cone with the arm of van Beek et al. "
       "2015: stability boundaries within 1 % in $g$).\n")
+
+
+def derivation(fixture, user="perfect", *, numbers=True, **design):
+    """The readable derivation of any fixture (markdown).
+
+    :func:`symbolic.fixture_report.derivation` (its docstring); this
+    module's :func:`derivation_markdown` stays the paper's two tasks.
+    """
+    from .fixture_report import derivation as _derivation
+
+    return _derivation(fixture, user, numbers=numbers, **design)
 
 
 def derivation_markdown():
