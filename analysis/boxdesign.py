@@ -21,9 +21,9 @@ Method
    ``g in [GM g_lo(F), g_hi(F) / GM]``, intersected over the forces, with
    the operator of :attr:`analysis.stability.StableSet.worst` that sets each
    end.  This part is *certified* exactly when every robust set is (the
-   Edge Theorem on the tick-rate loop); on the lifted camera loop it is the
-   intersection of sampled operators' exact sets, NOT certified
-   (``certified=False``).
+   Edge Theorem on the tick-rate loop, branch and bound on the lifted
+   camera loop); where a set falls back to sampled operators it is NOT
+   certified (``certified=False``).
 2. *Convergence.*  The worst spectral radius over the grid forces and the
    sampled operators (the box's vertices and centre, every enumerated
    human delay) is minimised as in :func:`analysis.recommend_kd` (which
@@ -108,7 +108,8 @@ class RobustKdDesign(KdDesign):
         ``{name: (lo, hi)}``.
     certified : bool
         Every robust set behind the stability and gain-margin part is
-        certified (Edge Theorem).  False on the lifted camera loop.
+        certified (Edge Theorem, branch and bound); False where one is of
+        sampled operators.
     proved : bool
         The design is proved to meet every requirement for every operator
         in the box: ``certified``, feasible, and no phase or delay margin
@@ -119,8 +120,8 @@ class RobustKdDesign(KdDesign):
         Per margin (``"gain_margin"``, ``"lower_gain_margin"``,
         ``"phase_margin_deg"``, ``"delay_margin_s"``, ``"spectral_radius"``)
         ``{"operator", "force", "value", "how"}``; ``how`` is
-        ``"certified"`` (robust set, Edge Theorem), ``"NOT certified"``
-        (robust set of sampled operators) or ``"sampled"`` (smallest over
+        ``"certified"`` (a proved robust set), ``"NOT certified"`` (a robust
+        set not proved) or ``"sampled"`` (smallest over
         :attr:`operators`, an upper bound of the worst case).
     stable_sets : tuple of analysis.stability.StableSet
         The robust ``k_d`` set at each grid force.
@@ -305,8 +306,9 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     gm_note = (f"stability and gain margins for every operator in the box from the "
                f"robust k_d sets at the {forces.size} grid forces ("
                + ", ".join(methods) + ("; certified" if certified else
-                                       "; NOT certified: sampled operators' exact sets, a "
-                                       "necessary condition only") + ")")
+                                       "; NOT certified: some set is not proved (sampled "
+                                       "operators or undecided sub-boxes, its note says "
+                                       "which)") + ")")
 
     def infeasible(reason):
         return RobustKdDesign(k_d=None, feasible=False, reason=reason, binding=None,

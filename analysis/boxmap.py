@@ -9,9 +9,9 @@ parts are proved:
 * the exact boundary (a ``k_d`` axis as ``y``): at every ``x`` value the
   ``k_d`` set stable for EVERY operator in the box,
   :func:`analysis.robust.robust_stable_kd` -- certified by the Edge Theorem
-  on the tick-rate loop, the intersection of sampled operators' exact sets
-  (NOT certified) on the lifted camera loop; its ``certified`` flag is
-  passed through (:attr:`GainMap.certified`);
+  on the tick-rate loop or by branch and bound on the lifted camera loop,
+  NOT certified where it falls back to sampled operators; its
+  ``certified`` flag is passed through (:attr:`GainMap.certified`);
 * the cells: the largest spectral radius over the sampled operators (the
   box's vertices and centre, every enumerated human delay;
   :func:`analysis.boxdesign.sampled_operators`), a LOWER bound of the
@@ -134,13 +134,14 @@ def box_gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress
                    f"in the box (analysis.robust.robust_stable_kd) at each of the {len(xs)} "
                    f"columns, " + ("certified at every column" if certified else
                                    f"NOT certified at {len(xs) - n_cert} of {len(xs)} "
-                                   f"columns (sampled operators)"))
+                                   f"columns (sampled operators, or sub-boxes left "
+                                   f"undecided: the sets' notes say which)"))
         note = (f"cells: the largest spectral radius over {ops_txt} (a lower bound of the "
                 f"box's worst), stable only inside the robust k_d set ({n_cut} cells stable "
                 f"at every sample but outside it shown unstable); "
                 + ("certified: every stable cell is proved stable for every operator in the "
-                   "box" if certified else "NOT certified: the robust sets are of sampled "
-                   "operators, a necessary condition only"))
+                   "box" if certified else "NOT certified: a robust set is not proved "
+                   "at some column (boundary_method)"))
     else:
         certified = False
         why = ("not computed" if not boundary else

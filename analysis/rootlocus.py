@@ -383,8 +383,9 @@ class BoxRootLocus:
         The ``k_d`` set stable for every operator in the box
         (:func:`analysis.robust.robust_stable_kd`).
     certified : bool
-        ``stable_set.certified`` (Edge Theorem at the tick rate; False on
-        the lifted camera loop, a set of sampled operators).
+        ``stable_set.certified`` (Edge Theorem at the tick rate, branch and
+        bound on the lifted loop; False for a set of sampled operators or
+        with sub-boxes left undecided).
     note : str
     design : dict
         The fixed keywords and the box.

@@ -9,7 +9,8 @@ A range LO:HI of the operator (``--arm-mass 0.5:1.5``, ``--arm-damping``,
 ``--arm-stiffness``, ``--human-gain``, ``--human-delay``) gives the worst
 margins over every operator in the box (analysis.robust.robust_margins):
 the gain margins from the robust k_d set (certified by the Edge Theorem on
-the tick-rate loop, NOT certified on the lifted camera loop), the phase,
+the tick-rate loop or branch and bound on the lifted camera loop, NOT
+certified where it falls back to sampled operators), the phase,
 delay and disk margins the smallest over the box's vertices and centre
 (sampled: an upper bound, NOT proved); each with the operator that gives it.
 
@@ -61,7 +62,7 @@ def _verdict(m):
                 f"{m.sampled} sampled operators {m.spectral_radius:.6f}; no margins")
         if not m.verified:
             return "NOT VERIFIED", (
-                f"k_d = {m.k_d:g} is inside the set of the sampled operators, NOT "
+                f"k_d = {m.k_d:g} is inside the robust k_d set, which is NOT "
                 f"certified for every operator in the box ({s.method}); largest "
                 f"spectral radius over the {m.sampled} sampled operators "
                 f"{m.spectral_radius:.6f}")
