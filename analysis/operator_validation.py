@@ -65,7 +65,10 @@ DEFAULT_BOX = dict(arm_mass=(0.5, 1.5), arm_damping=(2.0, 50.0),
 #: below their ``kd_max``: the tick port (camera every tick, no latency;
 #: kd_max 0.8273 = g/(1+g) at a T = 2), the tick port with one tick of
 #: latency (kd_max 0.6150) and the paper's camera (10 ticks, one frame of
-#: latency; kd_max 0.1377), the latter also with a 10 Hz force filter.
+#: latency; kd_max 0.1377), the latter also with a 10 Hz force filter; and
+#: the damped-port class: the tick port with latency at k_d 0.65 (not
+#: positive real: damping margin 135.6 N s/m) for operators with at least
+#: 145 N s/m of damping (``operator_damping``; kd_max 0.6516 there).
 PASSIVE_DESIGNS = {
     "tick": dict(k_d=0.8, servo_delay=0.0, sensor_period=_T, sensor_latency=0.0),
     "tick-latency": dict(k_d=0.6, servo_delay=0.0, sensor_period=_T,
@@ -74,6 +77,8 @@ PASSIVE_DESIGNS = {
                    sensor_latency=10 * _T),
     "camera-filter": dict(k_d=0.13, servo_delay=0.0, sensor_period=10 * _T,
                           sensor_latency=10 * _T, force_filter_hz=10.0),
+    "tick-latency-damped": dict(k_d=0.65, servo_delay=0.0, sensor_period=_T,
+                                sensor_latency=_T, operator_damping=145.0),
 }
 
 
@@ -577,14 +582,16 @@ def _tustin_like(kind, value, damping, servo_period, r=0.999):
                      value, T)
 
 
-def worst_passive_operator(port, servo_period=_T, n_grid=12):
+def worst_passive_operator(port, servo_period=_T, n_grid=12, damping=0.0):
     """The positive-real operator found to destabilise ``port`` most
     (largest :func:`coupled_radius`): nearly lossless masses and springs
     (:func:`_tustin_like`) and backward-Euler ones, each with a damper, over
     mass 1e-3-1e6 kg or stiffness 1-1e8 N/m and damping 1e-3-1e3 N s/m (log
     grid, then Nelder-Mead).  At ``N = 1`` the grid is seeded with
     Colgate-Hogan's construction: the lossless reactance ``-Im(1/Y)`` at the
-    frequency of the most negative ``Re(1/Y)``.
+    frequency of the most negative ``Re(1/Y)``.  ``damping`` (N s/m) is
+    added to every candidate (the class of operators with at least that
+    damping).
 
     Returns
     -------
@@ -607,7 +614,8 @@ def worst_passive_operator(port, servo_period=_T, n_grid=12):
             imp = _tustin_like(kind, v, b, T)
         else:
             imp = Impedance.from_branches([(kind, v), ("damper", b)], T)
-        return imp, {"family": f"{kind} ({style})", kind: float(v), "damper": float(b)}
+        return imp.with_damping(damping), {"family": f"{kind} ({style})", kind: float(v),
+                                           "damper": float(b) + damping}
 
     def rho(fam, x):
         try:
@@ -620,6 +628,7 @@ def worst_passive_operator(port, servo_period=_T, n_grid=12):
     if port.ticks == 1:  # Colgate-Hogan: cancel the reactance where Re(1/Y) < 0
         th = np.pi * (np.arange(4096) + 0.5) / 4096
         Y = port.response(th)[:, 0, 0]
+        Y = Y / (1.0 + damping * Y)  # the port with the class's damper
         i = int(np.argmin((1.0 / Y).real))
         X = -(1.0 / Y[i]).imag
         if X > 0:
@@ -656,7 +665,11 @@ def validate_passive(name="tick", *, design=None, n_operators=40, margin=None,
     name : str
         A key of :data:`PASSIVE_DESIGNS` (ignored when ``design`` is given).
     design : dict, optional
-        Model keywords with ``k_d`` (servo delay 0 for a certificate).
+        Model keywords with ``k_d`` (servo delay 0 for a certificate) and
+        optionally ``operator_damping`` (N s/m): the class of operators
+        with at least that damping (:func:`analysis.passivity`'s damped
+        port); every random operator then has it added, and the worst
+        operator without it is also run inside (``linear["undamped_worst"]``).
     n_operators : int
         Random operators (:func:`random_passive_impedances`).
     margin : float, optional
@@ -677,13 +690,15 @@ def validate_passive(name="tick", *, design=None, n_operators=40, margin=None,
     dsg.update(human_gain=0.0, human_delay=0.0)
     dsg.update(PASSIVE_DESIGNS[name] if design is None else design)
     k_in = float(dsg.pop("k_d"))
-    p = passivity("path", "human", k_d=k_in, kd_grid=20, **dsg)
+    b = float(dsg.pop("operator_damping", 0.0))
+    p = passivity("path", "human", k_d=k_in, kd_grid=20, operator_damping=b, **dsg)
     if not p.certified or p.kd_max is None:
         raise ValueError(f"the design {name!r} is not certified by analysis.passivity "
                          f"({p.reason})")
     k_out = p.kd_max + (0.02 * p.kd_max if margin is None else margin)
     rng = np.random.default_rng(seed)
     imp, labels = random_passive_impedances(rng, n_operators, float(dsg["servo_period"]))
+    imp = imp.with_damping(b)
     port_in = hand_port("path", "human", k_d=k_in, **dsg)
     lin = [coupled_radius(port_in, imp, i) for i in range(imp.members)]
     ratio, growth, ticks = _canonical_run(dsg, k_in, imp, e0, duration, 1)
@@ -693,7 +708,13 @@ def validate_passive(name="tick", *, design=None, n_operators=40, margin=None,
         groups[kind] = dict(late_early=float(np.max(ratio[sel])),
                             late_initial=float(np.max(growth[sel])))
     port_out = hand_port("path", "human", k_d=k_out, **dsg)
-    wimp, wbr, wrho = worst_passive_operator(port_out, float(dsg["servo_period"]))
+    wimp, wbr, wrho = worst_passive_operator(port_out, float(dsg["servo_period"]),
+                                             damping=b)
+    undamped = None
+    if b > 0:  # the class's damper matters: the worst operator without it
+        uimp, ubr, urho = worst_passive_operator(port_in, float(dsg["servo_period"]))
+        _, g_u, _ = _canonical_run(dsg, k_in, uimp, e0, duration, 1)
+        undamped = dict(operator=ubr, radius_inside=urho, late_initial_inside=float(g_u[0]))
     r_out, g_out, _ = _canonical_run(dsg, k_out, wimp, e0, duration, 1)
     r_in_w, g_in_w, _ = _canonical_run(dsg, k_in, wimp, e0, duration, 1)
     # growth per tick of the worst operator outside: the simulator's
@@ -713,7 +734,8 @@ def validate_passive(name="tick", *, design=None, n_operators=40, margin=None,
         prev = k_out
         for kd in np.linspace(k_out, 0.999, 41)[1:]:
             r = worst_passive_operator(hand_port("path", "human", k_d=float(kd), **dsg),
-                                       float(dsg["servo_period"]), n_grid=8)[2]
+                                       float(dsg["servo_period"]), n_grid=8,
+                                       damping=b)[2]
             if r > 1.0:
                 gap = dict(k_d_stable=float(prev), k_d_destabilised=float(kd),
                            radius=float(r))
@@ -730,6 +752,7 @@ def validate_passive(name="tick", *, design=None, n_operators=40, margin=None,
     return OperatorValidation(
         kind="passive", design=dict(dsg, name=name),
         certificate=dict(passive=bool(p.passive), certified=bool(p.certified),
+                         operator_damping=b, damping_margin=p.damping_margin,
                          kd_max=p.kd_max, criterion=p.criterion["name"]),
         k_d_inside=k_in, k_d_outside=k_out,
         operators={k: sum(lab.startswith(k) for lab in labels) for k in groups},
@@ -741,6 +764,6 @@ def validate_passive(name="tick", *, design=None, n_operators=40, margin=None,
                     growth_per_tick_outside_linear=rate_lin,
                     growth_per_tick_outside_simulated=rate_sim,
                     worst_at_inside_late_initial=float(g_in_w[0]),
-                    lti_destabilised_from=gap),
+                    lti_destabilised_from=gap, undamped_worst=undamped),
         stable_inside=bool(ok), unstable_outside=bool(g_out[0] > 1.0), decay=decay,
         seconds=time.perf_counter() - t0, notes=notes)

@@ -867,7 +867,9 @@ ARM_CAVEAT = (
     "with the operator's arm, stable means locally (linearised) stable: the "
     "region of errors that returns to the reference shrinks with the arm's mass "
     "(measured on the path with a tick-rate camera: about 1e-4 m at 1 kg, "
-    "3e-4 to 1e-3 m at 0.5 kg)")
+    "3e-4 to 1e-3 m at 0.5 kg; at larger errors eq. (11)'s direction turns "
+    "towards the normal and renders the arm's force with up to the compliance "
+    "c instead of c c_tau, where the arm's own loop is unstable)")
 
 
 def _with_arm_caveat(result, params):

@@ -302,6 +302,14 @@ class Impedance:
             out = out + np.einsum("mi,mti->mt", self.C, X)
         return out
 
+    def with_damping(self, b):
+        """The operators with a damper ``b >= 0`` (N s/m) in parallel
+        (``Z + b``)."""
+        b = float(b)
+        if not (b >= 0 and math.isfinite(b)):
+            raise ValueError(f"b={b!r} must be finite and >= 0 (N s/m)")
+        return Impedance(self.A, self.B, self.C, self.D + b, self.K, self.servo_period)
+
     def select(self, idx):
         """The operators at ``idx`` (an :class:`Impedance`)."""
         idx = np.atleast_1d(idx)

@@ -222,3 +222,20 @@ def test_cli_json_and_bad_options():
     r = subprocess.run(cmd + ["--operators", "0"], capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 2 and "--operators" in r.stderr
+
+
+@pytest.mark.slow
+def test_passive_campaign_damped_class():
+    # not positive real at k_d 0.65 (damping margin 135.6 N s/m): certified for
+    # operators with at least 145 N s/m (analysis.passivity's damped port);
+    # random PR operators plus that damper decay, the worst lossless mass
+    # without it destabilises (linear and simulated), and past kd_max(145)
+    # the worst operator with the damper grows
+    from analysis.operator_validation import validate_passive
+
+    v = validate_passive("tick-latency-damped", n_operators=6, duration=2.0)
+    assert v.certificate["operator_damping"] == 145.0
+    assert v.certificate["damping_margin"] > 130.0
+    assert v.stable_inside and v.unstable_outside
+    u = v.linear["undamped_worst"]
+    assert u["radius_inside"] > 1.0 and u["late_initial_inside"] > 1.0
