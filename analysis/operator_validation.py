@@ -268,8 +268,9 @@ def worst_switching(vertices, dwell=(1, 2, 5, 12, 30, 60)):
     """The periodic switching between two vertices that grows fastest.
 
     Over every pair of vertex matrices ``A_i, A_j`` and dwell times
-    ``n_i, n_j`` (ticks), the growth per tick ``rho(A_j^{n_j}
-    A_i^{n_i})^{1/(n_i + n_j)}``: a lower bound on the joint spectral radius
+    ``n_i, n_j`` (samples: ticks, or frames of a lifted loop), the growth
+    per sample ``rho(A_j^{n_j} A_i^{n_i})^{1/(n_i + n_j)}``: a lower bound
+    on the joint spectral radius
     of the vertex set (a switching law that grows shows the frozen-operator
     certificate does not extend to time variation; none growing proves
     nothing).
@@ -277,7 +278,7 @@ def worst_switching(vertices, dwell=(1, 2, 5, 12, 30, 60)):
     Returns
     -------
     (float, tuple)
-        The growth per tick and ``(i, n_i, j, n_j)``.
+        The growth per sample and ``(i, n_i, j, n_j)``.
     """
     V = [np.asarray(a, dtype=float) for a in vertices]
     nmax = max(dwell)
@@ -316,7 +317,7 @@ def _canonical_run(design, k_d, operator, e0, duration, stride):
 
 
 def validate_box(box=None, *, design=None, margin=0.02, n_random=8, n_each=4,
-                 duration=6.0, e0=1e-6, seed=0, decay=1e-2):
+                 duration=6.0, e0=1e-6, seed=0, decay=1.0):
     """Operators from an arm box, constant and time-varying, in the simulator.
 
     Parameters
@@ -339,7 +340,9 @@ def validate_box(box=None, *, design=None, margin=0.02, n_random=8, n_each=4,
         Initial error (m); inside the law's basin for the box's masses.
     seed : int
     decay : float
-        A run inside "decays" when its late/early ratio is below this.
+        A run inside "decays" when its late/early and late/initial ratios
+        are below this (default 1: smaller at the end than at the start;
+        the linear radii beside say how fast).
 
     Returns
     -------
@@ -377,8 +380,12 @@ def validate_box(box=None, *, design=None, margin=0.02, n_random=8, n_each=4,
     def plant(kd, m, b, k):
         return np.asarray(symbolic.plant_arrays("path", "human", k_d=kd, arm_mass=m,
                                                 arm_damping=b, arm_stiffness=k, **dsg).A)
+    # (lifted loop: the matrices are per camera frame of N ticks, the
+    # switching at frame starts)
+    N = int(round(float(dsg["sensor_period"]) / T))
     sw_rate, (vi, ni, vj, nj) = worst_switching([plant(k_in, *v) for v in verts])
-    pattern = np.array([vi] * ni + [vj] * nj)
+    sw_rate = sw_rate ** (1.0 / N)
+    pattern = np.repeat(np.array([vi] * ni + [vj] * nj), N)
     idx = np.resize(pattern, n_ticks + 1)
     sched["worst switching"] = {a: np.array([verts[w][i] for w in idx])[:, None]
                                 for i, a in enumerate(_AXES)}
@@ -409,13 +416,17 @@ def validate_box(box=None, *, design=None, margin=0.02, n_random=8, n_each=4,
     # and of the worst at k_out
     def rho(kd, m, b, k):
         return float(np.max(np.abs(np.linalg.eigvals(plant(kd, m, b, k)))))
-    rho_in = max(rho(k_in, *op3) for op3 in const)
-    rho_out = rho(k_out, *(wop[a] for a in _AXES))
-    const_ok = max(groups["vertex"]["late_initial"], groups["interior"]["late_initial"]) \
-        < decay
-    tv_ok = all(groups[k]["late_initial"] < decay for k in sched)
+    rho_in = max(rho(k_in, *op3) for op3 in const) ** (1.0 / N)
+    rho_out = rho(k_out, *(wop[a] for a in _AXES)) ** (1.0 / N)
+    def ok(g):
+        return g["late_initial"] < decay and g["late_early"] < decay
+    const_ok = ok(groups["vertex"]) and ok(groups["interior"])
+    tv_ok = all(ok(groups[k]) for k in sched)
     notes = [f"initial error {e0:g} m, duration {duration:g} s, arm timing 'tick' "
-             f"(the linear model's)"]
+             f"(the linear model's); linear radii per servo tick"]
+    if not s.certified:
+        notes.append("the robust set is NOT certified (sampled operators): the campaign "
+                     "tests a necessary condition")
     if not tv_ok:
         notes.append("a time-varying operator within the box does not decay: the "
                      "certificate covers frozen (LTI) operators only")
@@ -429,9 +440,10 @@ def validate_box(box=None, *, design=None, margin=0.02, n_random=8, n_each=4,
         worst_operator=wop,
         linear=dict(max_radius_inside_constant=rho_in, radius_outside_worst=rho_out,
                     worst_switching_growth_per_tick=sw_rate,
-                    worst_switching=dict(first=dict(zip(_AXES, verts[vi])), ticks_first=ni,
+                    worst_switching=dict(first=dict(zip(_AXES, verts[vi])),
+                                         ticks_first=ni * N,
                                          second=dict(zip(_AXES, verts[vj])),
-                                         ticks_second=nj),
+                                         ticks_second=nj * N),
                     constant_growing_outside=int(np.sum(g_const > 1.0)),
                     constant_outside=int(g_const.size)),
         stable_inside=bool(const_ok and tv_ok), unstable_outside=bool(g_out[0] > 1.0),

@@ -49,6 +49,11 @@ def main(argv=None):
                     epilog="exit status: 0 every check holds; 1 a check failed; "
                            "2 invalid options.")
     parser.add_argument("--campaign", choices=("box", "passive", "both"), default="both")
+    parser.add_argument("--box-camera", choices=("tick", "paper"), default="tick",
+                        help="box campaign's camera: tick (every servo tick, one tick of "
+                             "latency: the robust set is certified; default) or paper (10 "
+                             "ticks a frame, one frame of latency: the set is sampled, NOT "
+                             "certified)")
     parser.add_argument("--designs", nargs="+", choices=sorted(PASSIVE_DESIGNS),
                         default=sorted(PASSIVE_DESIGNS), metavar="NAME",
                         help="passive designs (default all: " + ", ".join(
@@ -88,9 +93,12 @@ def main(argv=None):
 
     results = []
     if args.campaign in ("box", "both"):
-        results.append(call_or_exit(parser, validate_box, n_random=args.random,
-                                    n_each=args.varying, duration=args.duration,
-                                    seed=args.seed))
+        cam = None if args.box_camera == "tick" else dict(sensor_period=10 / 300,
+                                                          sensor_latency=10 / 300)
+        results.append(call_or_exit(parser, validate_box, design=cam,
+                                    margin=0.02 if cam is None else 0.005,
+                                    n_random=args.random, n_each=args.varying,
+                                    duration=args.duration, seed=args.seed))
     if args.campaign in ("passive", "both"):
         for name in args.designs:
             results.append(call_or_exit(parser, validate_passive, name,
