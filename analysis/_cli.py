@@ -40,7 +40,7 @@ import signal
 import sys
 import time
 
-from models.params import ARM_KEYWORDS, CONTROLLER_KEYWORDS, TASKS, USERS, paper_design
+from models.params import ARM_KEYWORDS, CONTROLLER_KEYWORDS, USERS, paper_design
 
 #: The operator's arm and the controller's own dynamics: options of every
 #: design command (``--arm-mass`` .., ``--force-filter-hz`` ..).
@@ -58,6 +58,9 @@ from .io import (  # noqa: F401  (re-exported: the scripts' one import place)
 
 __all__ = [
     "MODEL_OPTIONS",
+    "TASK_HELP",
+    "FIXTURE_PARAM_HELP",
+    "add_task_arguments",
     "RANGE_KEYWORDS",
     "range_or_float",
     "add_model_options",
@@ -67,6 +70,10 @@ __all__ = [
     "option_for",
     "name_option",
     "design_from_args",
+    "task_from_args",
+    "task_text",
+    "task_json",
+    "task_units_line",
     "call_or_exit",
     "json_safe",
     "dumps",
@@ -170,10 +177,26 @@ def add_model_options(parser, k_d=True, arm=False, ranges=False):
     return group
 
 
+#: Help of ``--task`` (and of ``--fixture-param``) in every design command.
+TASK_HELP = ("rcm (the paper's cone, section IV) or path (section V); or a "
+             "fixture: a built-in name (line, plane, circle, sphere, point, cone, "
+             "sine; parameters with --fixture-param) or module:attribute for your "
+             "own (a dotted module on the Python path, or a file my_fixture.py:Name)")
+FIXTURE_PARAM_HELP = ("a parameter of the fixture named by --task, KEY=VALUE "
+                      "(repeatable; a comma makes a vector: center=0,0.01)")
+
+
+def add_task_arguments(parser, *, required=True):
+    """``--task`` (a paper task or a fixture) and ``--fixture-param``."""
+    parser.add_argument("--task", required=required, metavar="TASK", help=TASK_HELP)
+    parser.add_argument("--fixture-param", action="append", default=[],
+                        dest="fixture_param", metavar="KEY=VALUE",
+                        help=FIXTURE_PARAM_HELP)
+
+
 def add_design_arguments(parser, *, k_d=False, json_help=None, ranges=False):
     """``--task``, ``--user`` (required), the model options and ``--json``."""
-    parser.add_argument("--task", required=True, choices=TASKS,
-                        help="rcm (cone, section IV) or path (section V)")
+    add_task_arguments(parser)
     parser.add_argument("--user", required=True, choices=USERS,
                         help="perfect (autonomous) or human (operator model)")
     add_model_options(parser, k_d=k_d, arm=True, ranges=ranges)
@@ -213,16 +236,77 @@ def name_option(msg):
     return f"{opt}: {msg}" if opt else msg
 
 
+def task_from_args(parser, args):
+    """The task of ``--task`` and ``--fixture-param``: ``"rcm"``, ``"path"``
+    or a :class:`models.fixtures.Fixture`; a bad name or parameter exits 2
+    naming the option."""
+    from models.fixtures.registry import PAPER_TASKS, parse_fixture_params, resolve_fixture
+
+    items = getattr(args, "fixture_param", None) or []
+    try:
+        params = parse_fixture_params(items)
+    except ValueError as exc:
+        parser.error(str(exc))
+    if args.task in PAPER_TASKS:
+        if params:
+            parser.error(f"--fixture-param {items[0]!r}: --task {args.task} is the "
+                         "paper's design and takes no parameters (use --task "
+                         f"{'cone' if args.task == 'rcm' else 'sine'} for the fixture "
+                         "with parameters)")
+        return args.task
+    try:
+        return resolve_fixture(args.task, params)
+    except ValueError as exc:
+        parser.error(f"--task: {' '.join(str(exc).split())}")
+
+
+def task_text(task):
+    """``"rcm"``, ``"path"`` or ``"fixture NAME"`` for printouts."""
+    return task if isinstance(task, str) else f"fixture {task.name}"
+
+
+def _units(task):
+    from models.fixtures.registry import task_family
+
+    if task_family(task) == "rcm":
+        return dict(error="rad", force="N m", human_gain="N m/rad", c="rad/(N m s)",
+                    error_scale="per rad", motion="rotation")
+    return dict(error="m", force="N", human_gain="N/m", c="m/(N s)",
+                error_scale="per m", motion="translation")
+
+
+def task_json(task):
+    """JSON of a task: the name, and for a fixture its description and units."""
+    if isinstance(task, str):
+        return task
+    return {"fixture": task.name, "repr": repr(task), "n": task.n, "m": task.m,
+            "units": _units(task)}
+
+
+def task_units_line(task):
+    """One printout line for a fixture (its units and copies), or None."""
+    if isinstance(task, str):
+        return None
+    u = _units(task)
+    copies = "one scalar loop" if task.m == 1 else \
+        f"{task.m} decoupled copies of one scalar loop (each has these results)"
+    return (f"fixture {task.name} ({task!r}): {u['motion']}, error in {u['error']}, "
+            f"force in {u['force']}, human_gain in {u['human_gain']}, c in {u['c']}; "
+            f"{copies}")
+
+
 def design_from_args(parser, args, *, k_d=False):
     """``(task, user, keywords)``: defaults filled and values validated.
 
-    Every keyword not given takes :func:`models.params.paper_design`; the
+    ``task`` is ``"rcm"``, ``"path"`` or the fixture of ``--task`` and
+    ``--fixture-param`` (:func:`task_from_args`).  Every keyword not given
+    takes :func:`models.params.paper_design` (of the fixture's family); the
     full set is validated by building the plant once, and a ``ValueError``
     becomes ``parser.error`` naming the option.
     """
     import symbolic
 
-    task, user = args.task, args.user
+    task, user = task_from_args(parser, args), args.user
     kw = paper_design(task, user)
     kw.update(model_keywords(args))
     try:

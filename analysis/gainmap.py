@@ -204,17 +204,22 @@ def parameter_unit(name, task):
     --------
     >>> parameter_unit("force", "rcm"), parameter_unit("human_gain", "path")
     ('N m', 'N/m')
+
+    A fixture takes its family's (rotation: the cone's; translation: the path's).
     """
+    from models.fixtures.registry import task_family
+
+    rot = task_family(task) == "rcm"
     units = {
         "k_d": "1", "c_tau": "1", "servo_period": "s", "servo_delay": "s",
         "sensor_period": "s", "sensor_latency": "s", "human_delay": "s",
-        "force": "N m" if task == "rcm" else "N",
-        "human_gain": "N m/rad" if task == "rcm" else "N/m",
-        "c": "rad/(N m s)" if task == "rcm" else "m/(N s)",
-        "error_scale": "1/rad" if task == "rcm" else "1/m",
+        "force": "N m" if rot else "N",
+        "human_gain": "N m/rad" if rot else "N/m",
+        "c": "rad/(N m s)" if rot else "m/(N s)",
+        "error_scale": "1/rad" if rot else "1/m",
         "arm_mass": "kg", "arm_damping": "N s/m", "arm_stiffness": "N/m",
         "lever_arm": "m", "force_filter_hz": "Hz", "velocity_bandwidth_hz": "Hz",
-        "virtual_mass": "kg m^2" if task == "rcm" else "kg",
+        "virtual_mass": "kg m^2" if rot else "kg",
     }
     if name not in units:
         raise ValueError(f"name={name!r} is not one of {', '.join(units)}")
@@ -881,7 +886,8 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     rho = np.empty((ny, nx))
     step = np.empty((ny, nx))
     notes, n_fallback = set(), 0
-    update, bar = _make_progress(progress, nx * ny, f"{task}/{user} map")
+    label = task if isinstance(task, str) else f"fixture {task.name}"
+    update, bar = _make_progress(progress, nx * ny, f"{label}/{user} map")
     try:
         timing_axes = [i for i, nm in enumerate(names) if nm in _SCALAR_AXES]
         # groups: one per value of each timing axis (cells batched inside)
@@ -990,7 +996,9 @@ def save_gain_map(result, directory, stem=None, *, dpi=120, t_range=None):
 
     directory = os.fspath(directory)
     os.makedirs(directory, exist_ok=True)
-    stem = stem or f"gain_map_{result.task}_{result.user}"
+    task = result.task
+    stem = stem or (f"gain_map_{task}_{result.user}" if isinstance(task, str)
+                    else f"gain_map_fixture_{task.name}_{result.user}")
     paths = {
         "png": os.path.join(directory, f"{stem}.png"),
         "csv": os.path.join(directory, f"{stem}.csv"),

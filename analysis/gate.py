@@ -19,11 +19,21 @@ A design file is TOML (read with :mod:`tomllib`, or ``tomli`` on Python
     [design.requirements]       # per-design override of [requirements]
     min_gain_margin = 1.5
 
+    [[design]]                  # a fixture instead of a task (issue 14)
+    name = "circle, 20 mm"
+    fixture = "circle"          # a built-in name, or "module:attribute" /
+                                # "my_fixture.py:Name" (relative to this file)
+    user = "perfect"            # keywords left out: paper_design of the
+    k_d = 0.05                  # fixture's family (cone: rotation, path:
+    fixture_params = { radius = 0.02 }   # translation)
+
 Design keys are the snake_case keywords of the command lines: ``task``,
 ``user``, ``c``, ``c_tau``, ``k_d``, ``force``, ``servo_period``,
 ``servo_delay``, ``sensor_period``, ``sensor_latency``, ``human_gain``,
 ``human_delay`` and ``error_scale`` (SI units, see
-:mod:`models.params`).  Anything else is an error, as are wrong types,
+:mod:`models.params`), or ``fixture`` (with ``fixture_params``, a table of
+numbers or arrays of numbers: the constructor's keywords) in place of
+``task``; a fixture module is found relative to the design file's folder.  Anything else is an error, as are wrong types,
 out-of-range values and delays that are not whole ticks; every message
 names the file, the design and the key.
 
@@ -135,7 +145,7 @@ MAX_DESIGNS = 256
 
 #: Keys of a ``[[design]]`` table besides ``name`` and ``requirements``.
 DESIGN_KEYS = (
-    "task", "user", "c", "c_tau", "k_d", "force", "servo_period",
+    "task", "fixture", "fixture_params", "user", "c", "c_tau", "k_d", "force", "servo_period",
     "servo_delay", "sensor_period", "sensor_latency", "human_gain",
     "human_delay", "error_scale",
     # the operator's arm impedance (optional, human user; off when absent)
@@ -302,16 +312,62 @@ def _validate_plant(params):
 _RANGE_KEYS = ("arm_mass", "arm_damping", "arm_stiffness", "human_gain", "human_delay")
 
 
-def make_design(keywords, *, name=None, requirements=None):
+def _fixture_task(keywords, base_dir):
+    """The fixture of ``fixture`` / ``fixture_params`` (ValueError naming the key)."""
+    from models.fixtures.registry import PAPER_TASKS, resolve_fixture
+
+    if "task" in keywords:
+        raise ValueError(f"fixture={keywords['fixture']!r} and task="
+                         f"{keywords['task']!r} both given (allowed: one of them)")
+    spec = keywords["fixture"]
+    if not isinstance(spec, str) or not spec.strip():
+        raise ValueError(f"fixture={spec!r} must be a built-in fixture name or "
+                         "'module:attribute' (a string)")
+    raw = keywords.get("fixture_params", {})
+    if not isinstance(raw, Mapping):
+        raise ValueError(f"fixture_params={raw!r} must be a table of numbers")
+    params = {}
+    for k, v in raw.items():
+        vals = v if isinstance(v, (list, tuple)) else [v]
+        if not vals or any(isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real)
+                           for x in vals):
+            raise ValueError(f"fixture_params={dict(raw)!r}: {k} = {v!r} must be a number "
+                             "or an array of numbers")
+        params[str(k)] = tuple(float(x) for x in vals) if isinstance(v, (list, tuple)) \
+            else float(v)
+    if spec in PAPER_TASKS:
+        if params:
+            raise ValueError(f"fixture={spec!r} is the paper's design and takes no "
+                             f"fixture_params (got {sorted(params)}; use fixture = "
+                             f"{'cone' if spec == 'rcm' else 'sine'!r})")
+        return spec
+    try:
+        return resolve_fixture(spec, params, base_dir=base_dir)
+    except ValueError as exc:
+        msg = str(exc).replace("task=", "fixture=", 1)
+        raise ValueError(msg if msg.startswith("fixture=") else f"fixture={spec!r}: {msg}") \
+            from None
+
+
+def _task_name(task):
+    return task if isinstance(task, str) else f"fixture {task.name}"
+
+
+def make_design(keywords, *, name=None, requirements=None, base_dir=None):
     """Validate design keywords and fill the missing ones from the paper.
 
     Parameters
     ----------
     keywords : Mapping
-        ``task`` and ``user`` (required) and any of :data:`DESIGN_KEYS`.
+        ``task`` (``"rcm"``, ``"path"`` or a :class:`models.fixtures.Fixture`)
+        or ``fixture`` (a built-in name or ``"module:attribute"``, with
+        ``fixture_params``), ``user`` (required) and any of
+        :data:`DESIGN_KEYS`.
     name : str, optional
         Default ``"<task>/<user>"``.
     requirements : Requirements, optional
+    base_dir : str, optional
+        Folder a fixture module is found in (the design file's).
 
     Returns
     -------
@@ -342,11 +398,24 @@ def make_design(keywords, *, name=None, requirements=None):
         raise TypeError(
             f"unknown design key {unknown[0]!r}; allowed: {', '.join(DESIGN_KEYS)}"
         )
+    if "fixture" in keywords:
+        keywords["task"] = _fixture_task(keywords, base_dir)
+        del keywords["fixture"]
+    elif "fixture_params" in keywords:
+        raise ValueError("fixture_params given without fixture (allowed: with "
+                         "fixture = a built-in name or 'module:attribute')")
+    keywords.pop("fixture_params", None)
+    from models.fixtures import Fixture
+
     for key, allowed in (("task", TASKS), ("user", USERS)):
         if key not in keywords:
-            raise ValueError(f"{key} is required (one of {', '.join(allowed)})")
+            raise ValueError(f"{key} is required (one of {', '.join(allowed)}"
+                             + (", or fixture = ..." if key == "task" else "") + ")")
+        if key == "task" and isinstance(keywords[key], Fixture):
+            continue
         if keywords[key] not in allowed:
-            raise ValueError(f"{key}={keywords[key]!r} is not one of {', '.join(allowed)}")
+            raise ValueError(f"{key}={keywords[key]!r} is not one of {', '.join(allowed)}"
+                             + (" (a fixture: key fixture)" if key == "task" else ""))
     params = paper_design(keywords["task"], keywords["user"])
     for key, value in keywords.items():
         if key in ("task", "user"):
@@ -363,7 +432,7 @@ def make_design(keywords, *, name=None, requirements=None):
             params[key] = _check_real(value, key, _RANGES[key])
     _validate_plant(params)
     if name is None:
-        name = f"{params['task']}/{params['user']}"
+        name = f"{_task_name(params['task'])}/{params['user']}"
     if not isinstance(name, str) or not name.strip():
         raise ValueError(f"name={name!r} must be a non-empty string")
     return Design(name, MappingProxyType(params), requirements or Requirements())
@@ -437,6 +506,7 @@ def parse_designs(data, *, path=None):
             f"analysis.gate.MAX_DESIGNS, at most about 13 min of margins on one core; "
             f"split the designs into several files)"
         )
+    base_dir = os.path.dirname(os.path.abspath(path)) if path else None
     designs, names = [], set()
     for i, table in enumerate(tables, 1):
         label = table.get("name")
@@ -457,7 +527,8 @@ def parse_designs(data, *, path=None):
         _reject_unknown(keywords, DESIGN_KEYS, dwhere,
                         listed=("name", "requirements") + DESIGN_KEYS)
         try:
-            designs.append(make_design(keywords, name=label, requirements=reqs))
+            designs.append(make_design(keywords, name=label, requirements=reqs,
+                                       base_dir=base_dir))
         except ValueError as exc:
             msg = str(exc)
             key = msg.split("=", 1)[0].split(" ", 1)[0]

@@ -52,6 +52,7 @@ import math
 import os
 import shutil
 import signal
+import sys
 import stat
 import tempfile
 import threading
@@ -675,6 +676,9 @@ def json_safe(obj):
         return float(obj) if math.isfinite(obj) else None
     if isinstance(obj, complex):
         return [json_safe(obj.real), json_safe(obj.imag)]
+    fx = sys.modules.get("models.fixtures.base")
+    if fx is not None and isinstance(obj, fx.Fixture):  # a task that is a fixture
+        return f"fixture {obj.name}"
     return obj
 
 

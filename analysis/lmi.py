@@ -1266,7 +1266,7 @@ def _check_time_variation(time_variation):
 
 def _frame_assumption(task, user, kw):
     """The assumptions of the lifted (frame-wise) model, as one phrase."""
-    from symbolic.derive import rotating_frame
+    from symbolic.plants import _moving_frame
 
     variation, dt = _time_variation_dt(task, user, kw)
     parts = []
@@ -1274,7 +1274,7 @@ def _frame_assumption(task, user, kw):
         parts.append("the parameters constant within each sensor frame (the "
                      "force is sampled every servo tick: tick-wise variation "
                      "is not covered)")
-    if rotating_frame(task, user).rotates:
+    if _moving_frame(task, user):
         parts.append("the force constant from each sample to the application "
                      "of its command (the rotation factor uses the current "
                      "force; a varying force's history is not covered)")

@@ -184,6 +184,12 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
     from symbolic import plants
     from symbolic.controller import _lag_coefficients, controller_dynamics
 
+    if not (isinstance(task, str) and task in ("rcm", "path")):
+        from models.fixtures.registry import as_task, task_label
+
+        fx = as_task(task)
+        raise ValueError(f"task={task_label(fx)!r} ({fx!r}): the hand port is derived "
+                         "for the paper's two tasks only (allowed: 'rcm', 'path')")
     if direction not in _DIRECTIONS:
         raise ValueError(f"direction={direction!r} is not one of {_DIRECTIONS}")
     # validate everything as the linear model does (human keywords included)

@@ -167,6 +167,12 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s", *, t_range=Non
         star_label = f"paper's {result.x_name}, {result.y_name} (not its design: {what})"
     else:
         star_label = "paper design"
+    if not isinstance(result.task, str):  # a fixture: the paper's keywords, not its design
+        from .gainmap import parameter_unit
+
+        fam = "cone" if parameter_unit("force", result.task) == "N m" else "path"
+        star_label = (f"paper's {fam} keywords" if star_label == "paper design" else
+                      star_label.replace("paper's", f"paper's {fam}", 1))
     star_label += f" (UNSTABLE, $\\rho$ = {rho_p:.3g})" if unstable_p else ""
     if result.x[0] <= px <= result.x[-1] and result.y[0] <= py <= result.y[-1]:
         (paper,) = ax.plot([px], [py], marker="*", ms=14,
@@ -185,7 +191,8 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s", *, t_range=Non
     ax.set_xlabel(f"{_LABELS[result.x_name]} ({result.x_unit})")
     ax.set_ylabel(f"{_LABELS[result.y_name]} ({result.y_unit})"
                   + (", logit scale" if logit else ""))
-    title = f"{result.task} task, {result.user} user"
+    task = result.task if isinstance(result.task, str) else f"fixture {result.task.name}"
+    title = f"{task} task, {result.user} user"
     if box:
         rng = ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in box.items())
         title += (f"\nevery operator in {rng}: "

@@ -273,7 +273,9 @@ def plot_root_locus(locus, ax=None, *, labels=(0.05, 0.1, 0.2, 0.5, 0.9, 0.99),
     ax.set_aspect("equal")
     ax.set_xlabel("Re z")
     ax.set_ylabel("Im z")
-    ax.set_title(f"root locus in k_d: {d.get('task', '')}/{d.get('user', '')} "
+    task = d.get("task", "")
+    task = task if isinstance(task, str) else f"fixture {task.name}"
+    ax.set_title(f"root locus in k_d: {task}/{d.get('user', '')} "
                  f"(dt = {locus.dt * 1e3:.3g} ms)")
     ax.legend(loc="lower left", fontsize=8)
     return {"circle": circle, "loci": loci, "open_loop": open_loop,

@@ -112,8 +112,10 @@ def _chunk_for(n_states, chunk_cells):
 
 def _resolve(task, user, fixed):
     """Defaults from the paper with ``fixed`` applied; unknown -> TypeError."""
-    if task not in TASKS:
-        raise ValueError(f"task={task!r} is not one of {TASKS}")
+    if not (isinstance(task, str) and task in TASKS):
+        from models.fixtures.registry import as_task
+
+        task = as_task(task)  # a fixture (or its name), else ValueError
     if user not in USERS:
         raise ValueError(f"user={user!r} is not one of {USERS}")
     unknown = sorted(set(fixed) - set(_KEYWORDS))

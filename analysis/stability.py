@@ -454,11 +454,22 @@ def _brentq_boundary(rho_at, b, gap_lo, gap_hi, scale):
                   rtol=4 * np.finfo(float).eps, maxiter=200)
 
 
+def _moving_frame(task, user):
+    """True when the loop has the per-tick factors of a moving error frame
+    (the cone; a fixture whose reference moves, e.g. a circle)."""
+    if isinstance(task, str) and task in ("rcm", "path"):
+        return task == "rcm"
+    from symbolic.plants import _moving_frame as moving
+
+    return moving(task, user)
+
+
 def _d_decomposition(task, user, design, param, nominal, bounds, rho_at):
     """D-decomposition in ``param``; None if not affine and rank one."""
-    if task == "rcm" and param in ("force", "c"):
+    if param in ("force", "c") and _moving_frame(task, user):
         # alpha = c F T sets the rotation factors kappa (DERIVATION.md
-        # section 6): never affine, however weakly curved at the nominal
+        # section 6; a fixture's moving reference, e.g. a circle's c F T / R):
+        # never affine, however weakly curved at the nominal
         return None
     to_gain, from_gain, samples = _gain_map(param, nominal)
     pa = _plant(task, user, design, **{param: samples})
@@ -808,8 +819,10 @@ def stable_kd_intervals(task, user, **params):
 
     Parameters
     ----------
-    task : {"rcm", "path"}
-        Task of the paper (section IV cone, section V path).
+    task : {"rcm", "path"} or models.fixtures.Fixture
+        Task of the paper (section IV cone, section V path), or a fixture
+        (instance, built-in name or ``"module:attribute"``;
+        :func:`symbolic.plant_arrays`), whose defaults are its family's.
     user : {"perfect", "human"}
         Autonomous mode or the operator model.
     **params

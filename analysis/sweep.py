@@ -305,6 +305,14 @@ def simulate_sweep(task, user, *, executor=None, chunk=256, max_workers=None, **
     >>> (out["growth"] > 1).tolist()   # the path's stable k_d ends at 0.19
     [False, True]
     """
+    if not (isinstance(task, str) and task in TASKS):
+        from models.fixtures.registry import as_task, task_label
+
+        fx = as_task(task)  # a fixture (or its name), else ValueError
+        raise ValueError(
+            f"task={task_label(fx)!r} ({fx!r}): simulate_sweep runs models.simulate, "
+            "the paper's two tasks (allowed: 'rcm', 'path'); a fixture's simulator is "
+            "models.fixtures.simulate_fixture (one member a run)")
     chunk = _positive_int(chunk, "chunk")
     if "progress" in kwargs:
         raise TypeError("progress is not accepted by simulate_sweep (chunks run remotely)")
@@ -372,8 +380,10 @@ class HumanPopulation:
         >>> HumanPopulation.for_task("path")
         HumanPopulation(human_gain=(150.0, 600.0), human_delay=(0.1, 0.25), force=(1.0, 4.0))
         """
-        if task not in TASKS:
-            raise ValueError(f"task={task!r} is not one of {TASKS}")
+        if not (isinstance(task, str) and task in TASKS):
+            from models.fixtures.registry import as_task
+
+            as_task(task)  # a fixture: the population of its family
         d = paper_design(task, "human")
         return cls(human_gain=(0.5 * d["human_gain"], 2.0 * d["human_gain"]),
                    human_delay=(0.10, 0.25),
@@ -532,6 +542,22 @@ def _mc_sim_batch(args):
                        {"human_gain": gain, "force": force, "seed": seeds}))
 
 
+def _fixture_executor(fixture, executor, max_workers):
+    """The executor for a fixture's sweep: as given, except that a fixture
+    that does not pickle (a lambda in it, a class defined in ``__main__``)
+    runs on :class:`SerialExecutor` when no executor was given (the
+    results do not depend on the executor)."""
+    if executor is not None:
+        return executor
+    import pickle
+
+    try:
+        pickle.loads(pickle.dumps(fixture))
+    except Exception:  # noqa: BLE001 - any failure to pickle means: in this process
+        return SerialExecutor()
+    return None
+
+
 def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
                       population=None, max_workers=None, simulate=False,
                       sim_options=None, sim_batch=64, progress=None, radius=False,
@@ -611,8 +637,18 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
     from analysis.gainmap import convergence_time
     from analysis.spectral import _KEYWORDS
 
-    if task not in TASKS:
-        raise ValueError(f"task={task!r} is not one of {TASKS}")
+    if not (isinstance(task, str) and task in TASKS):
+        from models.fixtures.registry import as_task, task_label
+
+        task = as_task(task)  # a fixture (or its name), else ValueError
+        if simulate:
+            raise ValueError(
+                f"simulate=True runs models.simulate (the paper's two tasks); for "
+                f"task={task_label(task)!r} ({task!r}) the simulator is "
+                "models.fixtures.simulate_fixture (allowed: simulate=False)")
+        executor = _fixture_executor(task, executor, max_workers)
+        if isinstance(executor, SerialExecutor):
+            max_workers = None
     n = _positive_int(n, "n")
     chunk = _positive_int(chunk, "chunk")
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral) \

@@ -355,9 +355,9 @@ class TickFamily:
 
 
 def _rotation_ok(task, user):
-    from symbolic.derive import rotating_frame
+    from symbolic.plants import _moving_frame
 
-    return rotating_frame(task, user).rotates
+    return _moving_frame(task, user)
 
 
 def tick_family(task, user, *, k_d, box, **params):
@@ -401,9 +401,22 @@ def tick_family(task, user, *, k_d, box, **params):
                       sensor_period=kw.get("sensor_period"),
                       sensor_latency=kw.get("sensor_latency", 0.0),
                       human_delay=kw.get("human_delay", 0.0))
-    coef = numeric_coefficients(task, user)
     human = user == "human"
     rotates = _rotation_ok(task, user)
+    if isinstance(task, str) and task in ("rcm", "path"):
+        coef = numeric_coefficients(task, user)
+    else:  # a fixture: its generic derivation
+        from symbolic.plants import _as_task, _derivation
+
+        task = _as_task(task)
+        if rotates:
+            raise ValueError(
+                f"task='fixture {task.name}' ({task!r}): time_variation='tick' bounds "
+                "the rotation factor over every force history in closed form for the "
+                "paper's cone only, and this fixture's reference moves (its error frame "
+                "turns); allowed: time_variation='frame' (its assumption is stated), or a "
+                "fixture at rest or straight")
+        coef = _derivation(task, user).coefficients
     d, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
 
     def rng(name):

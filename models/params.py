@@ -170,8 +170,11 @@ def paper_design(task, user, *, k_d=None):
 
     Parameters
     ----------
-    task : {"rcm", "path"}
-        RCM cone (section IV) or vision-guided sine path (section V).
+    task : {"rcm", "path"} or models.fixtures.Fixture
+        RCM cone (section IV) or vision-guided sine path (section V); a
+        fixture (or a built-in fixture name, ``"module:attribute"``) takes
+        the design of its family: the cone's for an orientation fixture,
+        the path's otherwise (:func:`models.fixtures.registry.task_family`).
     user : {"perfect", "human"}
         Autonomous mode or cooperative mode with the operator model.
     k_d : float, optional
@@ -193,8 +196,12 @@ def paper_design(task, user, *, k_d=None):
     >>> paper_design("path", "perfect")["k_d"], paper_design("rcm", "perfect")["k_d"]
     (0.055, 0.5)
     """
-    if task not in TASKS:
-        raise ValueError(f"task={task!r} is not one of {TASKS}")
+    if not (isinstance(task, str) and task in TASKS):
+        # a fixture (or its name): the defaults of its family, the cone's
+        # for rotation (rad, N m), the path's for translation (m, N)
+        from .fixtures.registry import task_family
+
+        task = task_family(task)
     if user not in USERS:
         raise ValueError(f"user={user!r} is not one of {USERS}")
     d = dict(_TASK_DEFAULTS[task])

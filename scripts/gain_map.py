@@ -59,6 +59,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
+    FIXTURE_PARAM_HELP,
+    TASK_HELP,
     Parser,
     add_model_options,
     add_progress_option,
@@ -73,11 +75,14 @@ from analysis._cli import (  # noqa: E402
     run_main,
     say,
     shared_counter,
+    task_from_args,
+    task_text,
     worker_pool,
 )
 from analysis.gainmap import (  # noqa: E402
     AXES, MAX_AXIS_CELLS, MAX_CELLS, gain_map, save_gain_map, shared_time_range)
 from analysis.io import OutputSet  # noqa: E402
+from models.fixtures.registry import task_family  # noqa: E402
 from models.params import TASKS, USERS, paper_design  # noqa: E402
 from symbolic.cache import prepare  # noqa: E402
 
@@ -93,14 +98,15 @@ def default_axes(task, user, n=DEFAULT_N):
     top edge; the path's is uniform over [0, 0.4].
     """
     F0 = paper_design(task, user)["force"]
-    if task == "rcm":
+    if task_family(task) == "rcm":
         return ("force", 0.25 * F0, 3.0 * F0, n), ("k_d", 0.01, 0.9999, n)
     return ("force", 0.25 * F0, 3.0 * F0, n), ("k_d", 0.0, 0.4, n)
 
 
 def default_spacing(task, y):
     """``y_spacing`` of a default map: logit for the cone's k_d axis."""
-    return "logit" if task == "rcm" and y[0] == "k_d" and y[1] > 0 else "linear"
+    return "logit" if task_family(task) == "rcm" and y[0] == "k_d" and y[1] > 0 \
+        else "linear"
 
 
 def _axis(text_values, option, parser):
@@ -119,7 +125,10 @@ def build_parser():
         prog="gain_map.py",
         description="Gain maps (stable, spectral radius, convergence time) of the "
                     "paper's fixtures, with the exact stability boundary.")
-    p.add_argument("--task", choices=TASKS, help="one task (default: both)")
+    p.add_argument("--task", metavar="TASK",
+                   help="one task (default: both paper tasks): " + TASK_HELP)
+    p.add_argument("--fixture-param", action="append", default=[], dest="fixture_param",
+                   metavar="KEY=VALUE", help=FIXTURE_PARAM_HELP)
     p.add_argument("--user", choices=USERS, help="one user (default: both)")
     p.add_argument("--x", nargs=4, metavar=("NAME", "LO", "HI", "N"),
                    help=f"x axis (NAME one of {', '.join(AXES)}; SI units); "
@@ -152,7 +161,9 @@ def build_parser():
 def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
-    tasks = [args.task] if args.task else list(TASKS)
+    if args.task is None and args.fixture_param:
+        parser.error(f"--fixture-param {args.fixture_param[0]!r}: needs --task (a fixture)")
+    tasks = [task_from_args(parser, args)] if args.task else list(TASKS)
     users = [args.user] if args.user else list(USERS)
     fixed_all = model_keywords(args)
     if not 2 <= args.n <= MAX_AXIS_CELLS:
@@ -178,11 +189,13 @@ def main(argv=None):
     elif workers < 1:
         parser.error(f"--workers={workers} is outside [1, inf)")
     workers = min(workers, len(plans))
+    if workers > 1 and not isinstance(tasks[0], str) and not _pickles(tasks[0]):
+        workers = 1  # a fixture that does not pickle (a lambda in it): this process
     if workers > 1:
         # the derivations missing from the disk cache, one per worker in
         # parallel, before the checks below need them in this process
         with worker_pool(workers) as pool:
-            prepare([p[:2] for p in plans], pool)
+            prepare([p[:2] for p in plans if isinstance(p[0], str)], pool)
     for task, user, x, y, fixed in plans:
         # validate everything before any work: a 2 x 2 map is cheap
         try:
@@ -207,9 +220,9 @@ def main(argv=None):
                          method=args.method, **fixed)
             except ValueError as exc:
                 parser.error(f"--method={args.method!r} does not apply to "
-                             f"{task}/{user} ({' '.join(str(exc).split())}); use "
+                             f"{task_text(task)}/{user} ({' '.join(str(exc).split())}); use "
                              f"--method auto or eigvals")
-    stems = [f"gain_map_{task}_{user}" for task, user, *_ in plans]
+    stems = [f"gain_map_{_slug(task)}_{user}" for task, user, *_ in plans]
     files = [f"{st}{ext}" for st in stems for ext in (".png", ".csv", "_boundary.json")]
     # checked (and created) before any work; the maps' files are committed
     # together at the end, the manifest gain_map.manifest.json last
@@ -221,7 +234,7 @@ def main(argv=None):
                                unit_scale=True, desc="gain maps") as bar:
         if workers == 1:
             for i, (task, user, x, y, fixed) in enumerate(plans):
-                bar.set_postfix_str(f"{task}/{user}", refresh=False)
+                bar.set_postfix_str(f"{task_text(task)}/{user}", refresh=False)
                 t0 = time.perf_counter()
                 m = gain_map(task, user, x=x, y=y, method=args.method,
                              progress=bar.update, **fixed)
@@ -252,13 +265,13 @@ def main(argv=None):
                 outputs.path(f"{stems[i]}{st}")
             staged = save_gain_map(m, outputs.staging, stems[i], t_range=t_range)
             paths = {k: outputs.final(os.path.basename(v)) for k, v in staged.items()}
-            results[f"{task}_{user}"] = (m, paths, dt)
+            results[f"{_slug(task)}_{user}"] = (m, paths, dt)
     # committed: report
     warnings = {key: m.paper_point_warning() for key, (m, _, _) in results.items()}
     if args.json:
         for key, warning in warnings.items():
             if warning:  # stdout is the JSON: say it on stderr
-                print(f"gain_map.py: warning: {key.replace('_', '/', 1)}: {warning}",
+                print(f"gain_map.py: warning: {_show(key)}: {warning}",
                       file=sys.stderr)
 
         def entry(m, paths, dt):
@@ -275,11 +288,11 @@ def main(argv=None):
         return 0
     for key, (m, paths, dt) in results.items():
         ny, nx = m.shape
-        say(f"{key.replace('_', '/', 1)}: {nx} x {ny} cells, "
+        say(f"{_show(key)}: {nx} x {ny} cells, "
             f"{float(m.stable.mean()):.0%} stable, {dt:.1f} s -> "
             f"{', '.join(paths.values())}")
         if warnings[key]:
-            say(f"  WARNING: {key.replace('_', '/', 1)}: {warnings[key]}")
+            say(f"  WARNING: {_show(key)}: {warnings[key]}")
         if m.box:
             rng = ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in m.box.items())
             say(f"  every operator in {rng}: "
@@ -296,6 +309,30 @@ def _operators(task, user, fixed):
     return len(sampled_operators(dict(paper_design(task, user), **kw), box)) if box else 1
 
 
+def _pickles(obj):
+    import pickle
+
+    try:
+        pickle.dumps(obj)
+    except Exception:  # noqa: BLE001 - any failure: not for worker processes
+        return False
+    return True
+
+
+def _show(key):
+    """``path/human``, ``fixture circle/human`` from a result key."""
+    stem, user = key.rsplit("_", 1)
+    return stem.replace("fixture_", "fixture ", 1) + "/" + user
+
+
+def _slug(task):
+    """``rcm``, ``path``, or ``fixture_NAME`` (file names)."""
+    import re
+
+    return task if isinstance(task, str) else \
+        "fixture_" + re.sub(r"[^A-Za-z0-9_.-]+", "_", task.name)
+
+
 def _axis_option(msg, task, user, x, y, args):
     """Prefix a library message with the command-line option it is about:
     ``--x``/``--y`` for an axis given, ``--n`` for a default axis' cell
@@ -309,8 +346,8 @@ def _axis_option(msg, task, user, x, y, args):
             if given:
                 return f"{opt} {ax[0]}: {msg}"
             if msg.startswith("n=") or " n=" in msg:
-                return f"--n: {msg} (the default axes of {task}/{user})"
-            return (f"the default {opt[2:]} axis of {task}/{user} ({ax[0]} "
+                return f"--n: {msg} (the default axes of {task_text(task)}/{user})"
+            return (f"the default {opt[2:]} axis of {task_text(task)}/{user} ({ax[0]} "
                     f"{ax[1]:g} {ax[2]:g} {ax[3]}; choose another with {opt}): {msg}")
     return name_option(msg)
 

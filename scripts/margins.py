@@ -35,7 +35,8 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    build_parser, call_or_exit, design_from_args, dumps, option_for, run_main)
+    build_parser, call_or_exit, design_from_args, dumps, option_for, run_main, task_json,
+    task_text, task_units_line)
 from analysis.margins import margins  # noqa: E402
 
 _EPILOG = """exit status: 0 the margins were computed (also for an unstable design,
@@ -86,7 +87,7 @@ def _operator(op):
 def _print_box(task, user, m, word, detail):
     """The printout of :class:`analysis.robust.RobustMargins`."""
     rng = ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in m.stable_set.box.items())
-    print(f"{word}: {task}/{user}, k_d = {m.k_d:g}, operator box {rng}: {detail}")
+    print(f"{word}: {task_text(task)}/{user}, k_d = {m.k_d:g}, operator box {rng}: {detail}")
     how = "certified" if m.certified else "NOT certified"
     print(f"  gain margin      {_fmt(m.gain_margin)} (lower {_fmt(m.lower_gain_margin)}), "
           f"k_d piece ({_fmt(m.kd_min)}, {_fmt(m.kd_max)}), worst over the box ({how}), "
@@ -137,11 +138,11 @@ def main(argv=None):
     word, detail = _verdict(m)
     alarm = word != "stable"
     if alarm:
-        print(f"margins.py: {word}: {task}/{user}, k_d = {m.k_d:g}: {detail}",
+        print(f"margins.py: {word}: {task_text(task)}/{user}, k_d = {m.k_d:g}: {detail}",
               file=sys.stderr)
     status = 1 if (args.require_stable and not m.verified) else 0
     if args.json:
-        out = {"task": task, "user": user, "verdict": word,
+        out = {"task": task_json(task), "user": user, "verdict": word,
                "parameters": {k: list(v) if isinstance(v, tuple) else v
                               for k, v in kw.items()}}
         out.update(m.to_dict() if box else m.to_dict(control=bool(args.control)))
@@ -151,9 +152,11 @@ def main(argv=None):
         _print_box(task, user, m, word, detail)
         return status
     if alarm:
-        print(f"{word}: {task}/{user}, k_d = {m.k_d:g}: {detail}")
+        print(f"{word}: {task_text(task)}/{user}, k_d = {m.k_d:g}: {detail}")
     else:
-        print(f"{task}/{user}, k_d = {m.k_d:g}: stable ({detail})")
+        print(f"{task_text(task)}/{user}, k_d = {m.k_d:g}: stable ({detail})")
+    if task_units_line(task):
+        print(f"  {task_units_line(task)}")
     if m.checks.get("spectral_radius_rounds_to_1"):
         print("  the spectral radius rounds to 1: k_d is within rounding of an exact end "
               "of its stable piece")

@@ -26,7 +26,8 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    build_parser, call_or_exit, design_from_args, dumps, out_or_exit, run_main)
+    build_parser, call_or_exit, design_from_args, dumps, out_or_exit, run_main, task_json,
+    task_text, task_units_line)
 from analysis.io import FIGURE_FORMATS, atomic_savefig, check_output_file  # noqa: E402
 from analysis.rootlocus import (  # noqa: E402
     MAX_POINTS, box_root_locus, kd_root_locus, plot_box_root_locus, plot_root_locus)
@@ -54,7 +55,8 @@ def main(argv=None):
         parser.error(f"--n: n={args.n} is outside [2, {MAX_POINTS}] "
                      f"(analysis.rootlocus.MAX_POINTS)")
     task, user, kw = design_from_args(parser, args, k_d=False)
-    out = f"root_locus_{task}_{user}.png" if args.out is None else args.out
+    stem = task_text(task).replace(" ", "_")
+    out = f"root_locus_{stem}_{user}.png" if args.out is None else args.out
     out_or_exit(parser, check_output_file, out, "--out", formats=FIGURE_FORMATS)
     from matplotlib.figure import Figure
 
@@ -85,12 +87,14 @@ def main(argv=None):
     plot_root_locus(rl, ax=ax)
     atomic_savefig(fig, out, dpi=120)
     if args.json:
-        print(dumps({"task": task, "user": user, "parameters": kw, "out": out,
+        print(dumps({"task": task_json(task), "user": user, "parameters": kw, "out": out,
                      "method": rl.method, "n_points": int(rl.k_d.size),
                      "crossings": [[k, [z.real, z.imag]] for k, z in rl.crossings]}))
     else:
-        print(f"{task}/{user}: {rl.k_d.size} k_d values, {len(rl.crossings)} "
+        print(f"{task_text(task)}/{user}: {rl.k_d.size} k_d values, {len(rl.crossings)} "
               f"crossing(s) -> {out}")
+        if task_units_line(task):
+            print(task_units_line(task))
     return 0
 
 

@@ -7,6 +7,8 @@ python scripts/simulate.py --task rcm --user perfect --k-d 0.5 --c-tau 0 \
     --revolutions 2 --json
 python scripts/simulate.py --task path --user human
 python scripts/simulate.py --task path --user perfect --k-d 0.3 --json
+python scripts/simulate.py --task circle --fixture-param radius=0.02 --user perfect \
+    --initial-error 1e-4 --duration 2
 
 Every model keyword not given (``--k-d`` and ``--c-tau`` included) takes the
 documented default of ``models.params.paper_design(task, user)``.  Beside the
@@ -15,6 +17,15 @@ run, the linear spectral radius of its design and a verdict
 diverge is reported as a limit cycle (amplitude, frequency) or a bounded
 unstable run, never as a plain "not diverged" (with ``--json``, a warning
 on stderr says so too).
+
+``--task`` may also name a fixture (a built-in with ``--fixture-param
+KEY=VALUE``, or ``module:attribute``): the run is then the generic nonlinear
+simulator driven by the fixture's geometry (``models.fixtures.simulate_fixture``:
+the perfect user only, ``--initial-error`` on every error coordinate,
+``--duration`` default 2 s), beside the linear spectral radius of the
+design (``analysis.loop_spectral_radius`` of the fixture) and a verdict from
+the error's peak-to-peak range over the last fifth of the run against the
+first fifth; the paper simulator's other options are refused.
 With ``--json`` exactly one JSON object is printed on stdout (a progress
 bar, if any, goes to stderr).  Exit status 0 when the run was computed
 (whatever the verdict); bad arguments exit with status 2 and a one-line
@@ -34,7 +45,8 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
-from analysis._cli import Parser, add_progress_option, progress_wanted, run_main  # noqa: E402
+from analysis._cli import (  # noqa: E402
+    Parser, add_progress_option, add_task_arguments, progress_wanted, run_main, task_from_args)
 from models.simulate import simulate  # noqa: E402
 
 # simulate() keyword -> command-line option
@@ -56,7 +68,7 @@ _OPTIONS = {
 
 def _parser():
     p = Parser(prog="simulate.py", description=__doc__.split("\n")[0])
-    p.add_argument("--task", required=True, choices=("rcm", "path"))
+    add_task_arguments(p)
     p.add_argument("--user", required=True, choices=("perfect", "human"))
     p.add_argument("--k-d", type=float, dest="k_d",
                    help="closed-loop gain k_d of eq. (11), in [0, 1) "
@@ -141,6 +153,9 @@ def main(argv=None):
         "velocity_bandwidth_hz") if getattr(a, k) is not None}
     if a.seed < 0:
         parser.error(f"argument --seed: seed={a.seed} is outside [0, inf)")
+    task = task_from_args(parser, a)
+    if not isinstance(task, str):
+        return _fixture_run(parser, a, task, kw)
     if a.joint_hold is not None and a.task != "rcm":
         parser.error(f"argument --joint-hold: joint_hold={a.joint_hold!r} is only "
                      f"used with --task rcm (the path task has no joint-space "
@@ -201,6 +216,97 @@ def main(argv=None):
         t = s["divergence_time_s"]
         print(f"  DIVERGED at t = {t:.3f} s" if t is not None and math.isfinite(t)
               else "  DIVERGED")
+    return 0
+
+
+#: Options of the paper simulator that the generic fixture simulator does not have.
+_NOT_FOR_FIXTURES = ("revolutions", "path", "joint_hold", "max_duration", "force_filter_hz",
+                     "virtual_mass", "velocity_bandwidth_hz", "human_gain", "human_delay")
+
+
+def _fixture_run(parser, a, fixture, kw):
+    """``--task`` a fixture: models.fixtures.simulate_fixture (perfect user)."""
+    import numpy as np
+
+    from analysis._cli import dumps, task_json, task_text, task_units_line
+    from analysis.spectral import loop_spectral_radius
+    from models.fixtures import simulate_fixture
+    from models.fixtures.registry import task_family
+
+    name = task_text(fixture)
+    if a.user != "perfect":
+        parser.error(f"argument --user: user={a.user!r} with --task {a.task} ({name}): the "
+                     "generic fixture simulator has the perfect user only (allowed: perfect)")
+    for key in _NOT_FOR_FIXTURES:
+        if key in kw:
+            parser.error(f"argument {_OPTIONS[key]}: not used by the generic fixture "
+                         f"simulator (--task {a.task}, {name})")
+    for key, off, val in (("seed", 0, a.seed), ("velocity_lag", 0.0, a.velocity_lag),
+                          ("sensor_noise", 0.0, a.sensor_noise),
+                          ("canonical", False, a.canonical)):
+        if val != off:
+            parser.error(f"argument {_OPTIONS.get(key, '--' + key.replace('_', '-'))}: "
+                         f"not used by the generic fixture simulator (--task {a.task}, "
+                         f"{name})")
+    duration = kw.pop("duration", 2.0)
+    bound = kw.pop("divergence_bound", None)
+    model = {k: v for k, v in kw.items() if k in (
+        "k_d", "c_tau", "c", "force", "servo_period", "servo_delay", "sensor_period",
+        "sensor_latency", "error_scale")}
+    try:
+        run = simulate_fixture(fixture, duration=duration,
+                               initial_error=[a.initial_error] * fixture.m,
+                               divergence_bound=bound, **model)
+        design = {k: v for k, v in run.keywords.items() if k in (
+            "k_d", "c_tau", "c", "force", "servo_period", "servo_delay", "sensor_period",
+            "sensor_latency", "error_scale")}
+        rho = float(np.max(loop_spectral_radius(fixture, "perfect", **design)[0]))
+    except ValueError as exc:
+        msg = " ".join(str(exc).split())
+        opt = _option_of(msg)
+        parser.error(f"argument {opt}: {msg}" if opt else msg)
+    err = np.abs(run.error).max(axis=1)
+    n5 = max(2, len(run.error) // 5)
+    early = float(np.ptp(run.error[:n5], axis=0).max())
+    late = float(np.ptp(run.error[-n5:], axis=0).max())
+    ratio = late / early if early > 0 else (0.0 if late == 0 else math.inf)
+    linear_stable = rho < 1.0
+    if run.diverged:
+        verdict = "diverged"
+    elif not linear_stable:
+        # never "settled": a limit cycle of the law's nonlinearity, or growth
+        # too slow for the run, keeps an unstable design bounded
+        verdict = "growing" if ratio > 1.0 else "bounded_unstable"
+    elif early == 0 and late == 0:
+        verdict = "at_rest"
+    else:
+        verdict = "settled" if ratio < 1.0 else "not_settled"
+    note = (f"linear spectral radius {rho:.6f} ({'stable' if linear_stable else 'UNSTABLE'});"
+            f" error range over the last fifth / the first fifth {ratio:.3g}")
+    if verdict == "bounded_unstable":
+        note += (" (the linearised design is UNSTABLE; the run stays bounded: a limit "
+                 "cycle of the law's nonlinearity, or growth too slow for this duration)")
+    unit = "rad" if task_family(fixture) == "rcm" else "m"
+    out = dict(task=task_json(fixture), user="perfect", simulator="models.fixtures."
+               "simulate_fixture", verdict=verdict, note=note, linear_spectral_radius=rho,
+               linear_stable=linear_stable, range_ratio_late_early=ratio,
+               diverged=bool(run.diverged), divergence_time_s=run.divergence_time,
+               duration_s=float(run.time[-1]), error_unit=unit,
+               error_start=run.error[0].tolist(), error_end=run.error[-1].tolist(),
+               max_error=float(err.max()), final_error=float(err[-1]),
+               parameters={k: float(v) for k, v in design.items()})
+    if a.json:
+        if not linear_stable or run.diverged:
+            print(f"simulate.py: warning: {verdict}: {note}", file=sys.stderr)
+        print(dumps(out))
+        return 0
+    print(f"{name}, perfect user, k_d={design['k_d']:g}, c_tau={design['c_tau']:g}: "
+          f"{run.time[-1]:.3f} s simulated (generic fixture simulator)")
+    print(f"  {task_units_line(fixture)}")
+    print(f"  {verdict.upper().replace('_', ' ')}: {note}")
+    print(f"  |error| ({unit}): start {err[0]:.4g}  max {err.max():.4g}  final {err[-1]:.4g}")
+    if run.diverged:
+        print(f"  DIVERGED at t = {run.divergence_time:.3f} s")
     return 0
 
 

@@ -35,7 +35,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    build_parser, call_or_exit, design_from_args, dumps, run_main)
+    build_parser, call_or_exit, design_from_args, dumps, run_main, task_json, task_text,
+    task_units_line)
 from analysis.stability import ARM_CAVEAT, stable_kd_intervals  # noqa: E402
 
 
@@ -76,7 +77,7 @@ def _sine(parser, args, task, user, kw, k_d):
     from analysis.floquet import sine_curve
 
     if task != "path":
-        parser.error(f"--reference sine: needs --task path (got {task!r})")
+        parser.error(f"--reference sine: needs --task path (got {task_text(task)!r})")
     from analysis.curvature import _KEYS
 
     extra = sorted(k for k, v in kw.items() if k not in _KEYS and v)
@@ -94,7 +95,7 @@ def _sine(parser, args, task, user, kw, k_d):
     lo, hi = res.searched
     inside = lo < k_d < hi
     if args.json:
-        print(dumps({"task": task, "user": user, "reference": "sine", "parameters": kw,
+        print(dumps({"task": task_json(task), "user": user, "reference": "sine", "parameters": kw,
                      "intervals": [list(p) for p in res.intervals],
                      "searched": list(res.searched), "certified": False,
                      "method": res.method, "note": res.note,
@@ -104,7 +105,8 @@ def _sine(parser, args, task, user, kw, k_d):
                                 "stable": bool(expo < 0), "in_searched_range": inside}}))
         return 0
     pieces = ", ".join(f"({_num(a)}, {_num(b)})" for a, b in res.intervals)
-    print(f"{task}/{user} on the sine path: stable k_d pieces {pieces or 'none'} within "
+    print(f"{task_text(task)}/{user} on the sine path: stable k_d pieces {pieces or 'none'} "
+          f"within "
           f"the scanned [{_num(lo)}, {_num(hi)}] (NOT certified: Floquet grid + brentq)")
     verdict = "stable" if expo < 0 else "UNSTABLE"
     print(f"design k_d = {k_d:g}: largest Floquet exponent {expo:+.6g} /s: {verdict}"
@@ -143,7 +145,7 @@ def main(argv=None):
         print(f"stable_kd.py: warning: {design['warning']}", file=sys.stderr)
     if args.json:
         d = res.to_dict()
-        out = {"task": task, "user": user, "parameters": kw,
+        out = {"task": task_json(task), "user": user, "parameters": kw,
                "intervals": d["intervals"], "closed": d["closed"],
                "certified": d["certified"], "method": d["method"],
                "tolerance": d["tolerance"], "confirm_max_diff": d["confirm_max_diff"],
@@ -155,8 +157,11 @@ def main(argv=None):
     pieces = []
     for (lo, hi), (c_lo, c_hi) in zip(res.intervals, res.to_dict()["closed"]):
         pieces.append(f"{'[' if c_lo else '('}{_num(lo)}, {_num(hi)}{']' if c_hi else ')'}")
-    print(f"{task}/{user}: stable k_d pieces {', '.join(pieces) or 'none: NO STABLE k_d'}"
+    print(f"{task_text(task)}/{user}: stable k_d pieces "
+          f"{', '.join(pieces) or 'none: NO STABLE k_d'}"
           + ("" if res.certified else " (NOT certified)"))
+    if task_units_line(task):
+        print(task_units_line(task))
     if design["warning"]:
         print(f"WARNING: {design['warning']}")
     else:

@@ -278,7 +278,7 @@ def fixture_rotation_factor(fixture, user, term="m"):
     b = sp.diff(rate[0, 0], which[0]).xreplace(zero).xreplace(
         {_sigma: fixture.sigma0, other: 0})
     b0 = b.xreplace({_tau: 0, age: 0})
-    fb = sp.lambdify(_ARGS + (T, _tau, age), b, "numpy")
+    fb = sp.lambdify(_ARGS + (T, _tau, age), b, "numpy", cse=True)
     f0 = sp.lambdify(_ARGS, b0, "numpy")
     # identically one?  b(tau, A) = b0 at random points (a moving frame turns
     # by c F sigma_rate T per tick: O(1e-3) changes, far above rounding)

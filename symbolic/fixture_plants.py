@@ -1,23 +1,26 @@
 """Plant matrices of any fixture through the generic derivation (issue 14).
 
-:func:`fixture_plant_arrays` is :func:`symbolic.plants.plant_arrays` for a
-:class:`models.fixtures.Fixture`: the coefficients come from
-:func:`symbolic.fixture_derive.decoupled_coefficients` and the per-tick
-factors of a uniformly moving reference from
-:func:`symbolic.fixture_derive.fixture_rotation_factor`, assembled by the same
-shift-register code (``symbolic.plants._assemble``) with the same checks.
+:func:`symbolic.plants.plant_arrays` (and with it every function of
+:mod:`symbolic.plants` and the whole of :mod:`analysis`) takes a
+:class:`models.fixtures.Fixture` as its ``task``: the coefficients come from
+:func:`fixture_derivation` (:func:`symbolic.fixture_derive.decoupled_coefficients`
+and the per-tick factors of a uniformly moving reference,
+:func:`symbolic.fixture_derive.fixture_rotation_factor`), assembled by the
+same shift-register code (``symbolic.plants._assemble``) with the same
+checks.  :func:`fixture_plant_arrays` is that call under its earlier name.
 
 Scope (stated, not hidden):
 
 * fixtures whose linearised loop is ``m`` decoupled copies of one scalar
   loop (``B = beta I``: line, plane, point, sphere, a straight tube, the
   paper's two); the matrices are those of one copy, and a coupled fixture
-  (a turning tube frame) raises;
+  (a turning tube frame) is refused by the scalar route with a ValueError
+  naming it;
 * a curved reference whose motion is not uniform (the sine path, a general
   curve) is linearised at its start with the frozen (straight) model, as
   today's ``"path"``; the time-varying analysis is not here;
 * the controller elements (force filter, virtual mass, velocity loop) of
-  :mod:`symbolic.controller`; the velocity loop not with rotation factors.
+  :mod:`symbolic.controller`; the velocity loop not with rotation factors (refused).
 
 The coupled (``m x m``) loop of any fixture is
 :func:`symbolic.fixture_mimo.fixture_mimo_arrays`.
@@ -25,52 +28,95 @@ The coupled (``m x m``) loop of any fixture is
 
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import dataclass
 
-from . import plants as _plants
+import sympy as sp
+
 from .fixture_derive import decoupled_coefficients, fixture_rotation_factor
 
-__all__ = ["fixture_plant_arrays", "unit_family"]
-
-_CACHE = {}
+__all__ = ["FixtureDerivation", "fixture_derivation", "fixture_plant_arrays", "unit_family"]
 
 
 def unit_family(fixture):
-    """``"rcm"`` for an orientation fixture (rad, N m), else ``"path"``."""
-    from models.fixtures import Cone
+    """``"rcm"`` for an orientation fixture (rad, N m), else ``"path"``
+    (:func:`models.fixtures.registry.unit_family`)."""
+    from models.fixtures.registry import unit_family as _uf
 
-    return "rcm" if isinstance(fixture, Cone) or getattr(fixture, "orientation", False) \
-        else "path"
+    return _uf(fixture)
 
 
-def _derived(fixture, user):
-    key = (id(fixture), user)
-    got = _CACHE.get(key)
-    if got is None or got[0] is not fixture:
-        coeff, _ = decoupled_coefficients(fixture, user)
-        rot_m = fixture_rotation_factor(fixture, user, "m") if fixture.m == 1 else None
+@dataclass(frozen=True)
+class FixtureDerivation:
+    """The numeric derivation of a fixture and user, in the form
+    :func:`symbolic.cache.numeric_derivation` gives the paper's two.
+
+    Attributes
+    ----------
+    coefficients : callable
+        ``(c, c_tau, k_d, force, error_scale, human_gain) -> (beta_e,
+        beta_m, beta_h)`` of one decoupled copy.
+    rotation, rotation_h : callable or None
+        Per-tick factors of the fixture's and the human's terms,
+        ``f(c, c_tau, k_d, force, error_scale, human_gain, T, age)``; None
+        when identically 1 (a reference at rest or straight).
+    beta_e_zero : bool
+        ``beta_e`` vanishes identically (sympy).
+    """
+
+    fixture: object
+    user: str
+    coefficients: object
+    rotation: object
+    rotation_h: object
+    beta_e_zero: bool
+
+
+def fixture_derivation(fixture, user):
+    """The :class:`FixtureDerivation` of ``fixture`` (cached on the instance).
+
+    Raises
+    ------
+    ValueError
+        A fixture whose error components couple (named: the ``m x m``
+        plants are not here), or a bad ``user``.
+    """
+    if user not in ("perfect", "human"):
+        raise ValueError(f"user={user!r} is not one of ('perfect', 'human')")
+    cache = fixture.__dict__.setdefault("_vfstab_derivations", {})
+    got = cache.get(user)
+    if isinstance(got, str):  # refused before: the same message, not derived again
+        raise ValueError(got)
+    if got is None:
+        try:
+            coeff, scal = decoupled_coefficients(fixture, user)
+        except ValueError as exc:
+            if "couples the error" not in str(exc):
+                raise
+            from models.fixtures.registry import refuse_coupled
+
+            try:
+                refuse_coupled(fixture, "the linear model (symbolic.plant_arrays)")
+            except ValueError as refusal:
+                cache[user] = str(refusal)
+                raise refusal from exc
+        one = fixture.m == 1
+        rot_m = fixture_rotation_factor(fixture, user, "m") if one else None
         rot_h = fixture_rotation_factor(fixture, user, "h") \
-            if (fixture.m == 1 and user == "human") else None
-        got = (fixture, coeff, rot_m, rot_h)
-        _CACHE[key] = got
-    return got[1:]
+            if (one and user == "human") else None
+        zero = bool(sp.simplify(scal[0]) == 0)
+        got = FixtureDerivation(fixture, user, coeff, rot_m, rot_h, zero)
+        cache[user] = got
+    return got
 
 
-def fixture_plant_arrays(fixture, user, *, kind="closed", c, c_tau, k_d, force,
-                         servo_period, servo_delay=0.0, sensor_period=None,
-                         sensor_latency=0.0, human_gain=0.0, human_delay=0.0,
-                         error_scale=1.0, arm_mass=0.0, arm_damping=0.0,
-                         arm_stiffness=0.0, lever_arm=0.1, force_filter_hz=None,
-                         virtual_mass=0.0, velocity_bandwidth_hz=None):
-    """:func:`symbolic.plants.plant_arrays` for a fixture (module docstring).
+def fixture_plant_arrays(fixture, user, **keywords):
+    """:func:`symbolic.plants.plant_arrays` with a fixture as the task.
 
     Parameters
     ----------
     fixture : models.fixtures.Fixture
     user : {"perfect", "human"}
-    kind, c, c_tau, k_d, force, servo_period, servo_delay, sensor_period, sensor_latency
-        As :func:`symbolic.plants.plant_arrays`.
-    human_gain, human_delay, error_scale, arm_mass, arm_damping, arm_stiffness, lever_arm
+    **keywords
         As :func:`symbolic.plants.plant_arrays` (units of the fixture's
         family: m and N, or rad and N m).
     force_filter_hz, virtual_mass, velocity_bandwidth_hz
@@ -89,51 +135,6 @@ def fixture_plant_arrays(fixture, user, *, kind="closed", c, c_tau, k_d, force,
         error components are coupled (its loop is
         :func:`symbolic.fixture_mimo.fixture_mimo_arrays`).
     """
-    if kind not in _plants._KINDS:
-        raise ValueError(f"kind={kind!r} is not one of {_plants._KINDS}")
-    fam = unit_family(fixture)
-    arm = _plants._arm_terms(fam, user, arm_mass, arm_damping, arm_stiffness,
-                             lever_arm, servo_period)
-    p, shape, st, T, dt = _plants._validate(
-        fam, user, c, c_tau, k_d, force, human_gain, error_scale, servo_period,
-        servo_delay, sensor_period, sensor_latency, human_delay, arm=arm is not None)
-    from .controller import assemble_dynamic, controller_dynamics
+    from .plants import plant_arrays
 
-    cd = controller_dynamics(force_filter_hz, virtual_mass, velocity_bandwidth_hz,
-                             task=fam)
-    try:
-        coeff, rot_m, rot_h = _derived(fixture, user)
-    except ValueError as exc:
-        raise ValueError(f"{exc}: its m x m loop is "
-                         "symbolic.fixture_mimo.fixture_mimo_arrays") from None
-    args = (p["c"], p["c_tau"], p["k_d"], p["force"], p["error_scale"], p["human_gain"])
-    be, bm, bh = (np.broadcast_to(np.asarray(b, dtype=float), shape) for b in coeff(*args))
-    km = kh = None
-    if rot_m is not None:
-        d, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
-        age = d + L * N + np.arange(N)
-        km = np.broadcast_to(np.asarray(rot_m(*(a[..., None] for a in args), T, age),
-                                        dtype=float), shape + (N,))
-        if rot_h is not None:
-            kh = np.broadcast_to(np.asarray(rot_h(*args, T, float(d)), dtype=float), shape)
-        elif user == "human":
-            kh = np.ones(shape)
-    Kh = np.broadcast_to(p["human_gain"], shape)
-    s = np.broadcast_to(p["error_scale"], shape)
-    names = st.state_names()
-    with np.errstate(over="ignore", invalid="ignore"):
-        if not cd.active:
-            A, B, C, D = _plants._assemble(st, T, be, bm, bh, Kh, s, user == "human",
-                                           kind, km, kh, arm)
-        else:
-            if km is not None:
-                from .fixture_mimo import _refuse_turning_velocity_loop
-
-                _refuse_turning_velocity_loop(fixture, cd)
-            A, B, C, D, names = assemble_dynamic(
-                st, T, be, bm, bh, Kh, s, user == "human", kind, km, kh, arm, cd,
-                np.broadcast_to(p["c"], shape), np.broadcast_to(p["c_tau"], shape),
-                None)
-    _plants._check_magnitude(fam, user, (A, B, C), p, dict(
-        arm_mass=arm_mass, arm_damping=arm_damping, arm_stiffness=arm_stiffness))
-    return _plants.PlantArrays(A, B, C, D, dt, names, st.as_dict(), kind)
+    return plant_arrays(fixture, user, **keywords)

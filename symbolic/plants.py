@@ -139,8 +139,63 @@ class PlantArrays:
 # --------------------------------------------------------------------------
 # validation
 # --------------------------------------------------------------------------
+def _as_task(task):
+    """``"rcm"``/``"path"`` as they are, else the :class:`models.fixtures.Fixture`
+    that ``task`` is or names (:func:`models.fixtures.registry.as_task`)."""
+    if isinstance(task, str) and task in _TASKS:
+        return task
+    from models.fixtures.registry import as_task
+
+    return as_task(task)
+
+
+def _family(task):
+    """The paper task whose units ``task`` takes (``"rcm"`` rotation,
+    ``"path"`` translation)."""
+    if isinstance(task, str):
+        return task
+    from models.fixtures.registry import unit_family
+
+    return unit_family(task)
+
+
+def _label(task):
+    return task if isinstance(task, str) else f"fixture {task.name}"
+
+
+def _derivation(task, user):
+    """The numeric derivation of ``task``: the paper's two from
+    :func:`symbolic.cache.numeric_derivation`, a fixture's from the generic
+    derivation (:func:`symbolic.fixture_plants.fixture_derivation`)."""
+    if isinstance(task, str):
+        from .cache import numeric_derivation
+
+        return numeric_derivation(task, user)
+    from .fixture_plants import fixture_derivation
+
+    return fixture_derivation(task, user)
+
+
+def _moving_frame(task, user):
+    """True when the loop carries the per-tick factors of a moving error
+    frame: the cone (``rotating_frame``), or a fixture whose reference moves
+    (a circle: turn ``c F T / R`` a tick)."""
+    task = _as_task(task)
+    if isinstance(task, str):
+        from .derive import rotating_frame
+
+        return bool(rotating_frame(task, user).rotates)
+    der = _derivation(task, user)
+    return der.rotation is not None or der.rotation_h is not None
+
+
 def _check_task_user(task, user):
-    if task not in _TASKS:
+    if not isinstance(task, str):
+        from models.fixtures import Fixture
+
+        if not isinstance(task, Fixture):
+            raise ValueError(f"task={task!r} is not one of {_TASKS} or a fixture")
+    elif task not in _TASKS:
         raise ValueError(f"task={task!r} is not one of {_TASKS}")
     if user not in _USERS:
         raise ValueError(f"user={user!r} is not one of {_USERS}")
@@ -182,7 +237,7 @@ def _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness, lever_arm,
             f"arm_mass={M:g}, arm_damping={B:g}, arm_stiffness={K:g} are not "
             f"allowed with user={user!r} (allowed: 0; the arm is the operator's, "
             f"use user='human')")
-    r2 = vals["lever_arm"] ** 2 if task == "rcm" else 1.0
+    r2 = vals["lever_arm"] ** 2 if _family(task) == "rcm" else 1.0
     return (r2 * (M / T**2 + B / T + K), -r2 * (2.0 * M / T**2 + B / T),
             r2 * M / T**2)
 
@@ -191,7 +246,8 @@ def _validate(task, user, c, c_tau, k_d, force, human_gain, error_scale,
               servo_period, servo_delay, sensor_period, sensor_latency,
               human_delay, arm=False):
     _check_task_user(task, user)
-    unit_c = "m/(N s)" if task == "path" else "rad/(N m s)"
+    fam = _family(task)
+    unit_c = "m/(N s)" if fam == "path" else "rad/(N m s)"
     p = dict(
         c=_check_param(c, "c", 0.0, None, lo_open=True, hi_open=True,
                        unit=unit_c),
@@ -200,13 +256,13 @@ def _validate(task, user, c, c_tau, k_d, force, human_gain, error_scale,
         k_d=_check_param(k_d, "k_d", 0.0, 1.0, lo_open=False, hi_open=True),
         force=_check_param(force, "force", 0.0, None, lo_open=True,
                            hi_open=True,
-                           unit="N" if task == "path" else "N m"),
+                           unit="N" if fam == "path" else "N m"),
         human_gain=_check_param(human_gain, "human_gain", 0.0, None,
                                 lo_open=False, hi_open=True,
-                                unit="N/m" if task == "path" else "N m/rad"),
+                                unit="N/m" if fam == "path" else "N m/rad"),
         error_scale=_check_param(error_scale, "error_scale", 0.0, None,
                                  lo_open=True, hi_open=True,
-                                 unit="per m" if task == "path" else "per rad"),
+                                 unit="per m" if fam == "path" else "per rad"),
     )
     try:
         shape = np.broadcast_shapes(*(v.shape for v in p.values()))
@@ -242,15 +298,25 @@ def _rotation(task, user, p, shape, st, T):
     ``d + L N + i``), and ``kh`` of shape ``shape``, the human's (age
     ``d``); ``(None, None)`` when the factors are identically 1 (path).
     """
-    from .cache import numeric_derivation
-
-    fn = numeric_derivation(task, user).rotation
-    if fn is None:
-        return None, None
+    der = _derivation(task, user)
+    fn = der.rotation
     d, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
     args = [p[k][..., None] for k in ("c", "c_tau", "k_d", "force",
                                       "error_scale", "human_gain")]
     age = d + L * N + np.arange(N)
+    if not isinstance(task, str):  # a fixture: its own factor for each term
+        fh = der.rotation_h
+        if fn is None and fh is None:
+            return None, None
+        km = np.ones(shape + (N,)) if fn is None else np.broadcast_to(
+            np.asarray(fn(*args, T, age), dtype=float), shape + (N,))
+        if user != "human":
+            return km, None
+        kh = np.ones(shape) if fh is None else np.broadcast_to(np.asarray(
+            fh(*(a[..., 0] for a in args), T, float(d)), dtype=float), shape)
+        return km, kh
+    if fn is None:
+        return None, None
     km = np.broadcast_to(np.asarray(fn(*args, T, age), dtype=float),
                          shape + (N,))
     if user != "human":
@@ -262,9 +328,7 @@ def _rotation(task, user, p, shape, st, T):
 
 def _coefficients(task, user, p, shape):
     """Broadcast ``(beta_e, beta_m, beta_h)`` from the lambdified derivation."""
-    from .cache import numeric_derivation
-
-    fn = numeric_derivation(task, user).coefficients
+    fn = _derivation(task, user).coefficients
     out = fn(p["c"], p["c_tau"], p["k_d"], p["force"], p["error_scale"],
              p["human_gain"])
     return [np.broadcast_to(np.asarray(b, dtype=float), shape) for b in out]
@@ -389,12 +453,13 @@ def _check_magnitude(task, user, arrays, p, arm):
     from models.params import paper_design
     from models.users import ARM_VAN_BEEK_2015
 
-    ref = paper_design(task, user)
+    fam = _family(task)
+    ref = paper_design(fam, user)
     ref.update(zip(("arm_mass", "arm_damping", "arm_stiffness"), ARM_VAN_BEEK_2015))
-    units = {"c": "m/(N s)" if task == "path" else "rad/(N m s)",
-             "force": "N" if task == "path" else "N m",
-             "error_scale": "per m" if task == "path" else "per rad",
-             "human_gain": "N/m" if task == "path" else "N m/rad",
+    units = {"c": "m/(N s)" if fam == "path" else "rad/(N m s)",
+             "force": "N" if fam == "path" else "N m",
+             "error_scale": "per m" if fam == "path" else "per rad",
+             "human_gain": "N/m" if fam == "path" else "N m/rad",
              "k_d": "", "arm_mass": "kg", "arm_damping": "N s/m",
              "arm_stiffness": "N/m"}
     values = {k: float(np.max(p[k])) for k in ("c", "force", "error_scale",
@@ -431,7 +496,15 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
 
     Parameters
     ----------
-    task : {"rcm", "path"}
+    task : {"rcm", "path"} or models.fixtures.Fixture
+        The paper's cone or path (their own derivation, ``symbolic.derive``),
+        or a fixture: an instance, a built-in name (``"circle"``) or
+        ``"module:attribute"`` (the generic derivation,
+        :mod:`symbolic.fixture_plants`: one of its ``m`` decoupled copies; a
+        coupled fixture is refused, its ``m x m`` loop is
+        :func:`symbolic.fixture_mimo.fixture_mimo_arrays`; the velocity loop
+        is refused on a fixture whose error frame turns).  Units follow the
+        fixture's family (rotation as the cone, translation as the path).
     user : {"perfect", "human"}
     kind : {"closed", "loop"}
         Closed loop (input ``r``, output ``e_m``) or the fixture loop broken
@@ -540,6 +613,7 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
     """
     if kind not in _KINDS:
         raise ValueError(f"kind={kind!r} is not one of {_KINDS}")
+    task = _as_task(task)
     arm = _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness,
                      lever_arm, servo_period)
     p, shape, st, T, dt = _validate(
@@ -553,7 +627,15 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
     from .controller import assemble_dynamic, controller_dynamics
 
     cd = controller_dynamics(force_filter_hz, virtual_mass,
-                             velocity_bandwidth_hz, task=task)
+                             velocity_bandwidth_hz, task=_family(task))
+    if cd.velocity_bandwidth_hz is not None and not isinstance(task, str) \
+            and km is not None:
+        raise ValueError(
+            f"velocity_bandwidth_hz={velocity_bandwidth_hz!r} is not available for "
+            f"task={_label(task)!r} ({task!r}): its error frame turns per tick (the "
+            f"velocity loop's base-frame state would turn with it, which is derived for "
+            f"the paper's cone only); allowed: None (force_filter_hz and virtual_mass "
+            f"act in the turning frame and are available)")
     alpha = None
     if task == "rcm" and cd.active:  # the turn per tick of the reference
         alpha = np.broadcast_to(p["c"] * p["force"] * T, shape)
@@ -599,6 +681,7 @@ def loop_gains(task, user, *, c, c_tau, k_d, force, human_gain=0.0,
     >>> round(float(a), 4), round(float(h), 4)
     (10.8887, 0.36)
     """
+    task = _as_task(task)
     p, shape, _, _, _ = _validate(task, user, c, c_tau, k_d, force,
                                   human_gain, error_scale, 1.0, 0.0, None,
                                   0.0, 0.0)
@@ -651,6 +734,7 @@ def rotation_factors(task, user, *, c, c_tau, k_d, force, servo_period,
     >>> print(np.round(km, 6), round(float(kh), 6))
     [0.939329] 0.939329
     """
+    task = _as_task(task)
     p, shape, st, T, _ = _validate(
         task, user, c, c_tau, k_d, force, human_gain, error_scale,
         servo_period, servo_delay, sensor_period, sensor_latency, human_delay)
@@ -672,7 +756,9 @@ def _statespace(pa, task, user):
             f"human_gain and error_scale (got arrays of broadcast shape "
             f"{pa.shape}); use plant_arrays for arrays")
     inp, out = ("r", "e_m") if pa.kind == "closed" else ("x", "-e_m")
-    name = f"{task}_{user}_{pa.kind}"
+    task = _as_task(task)
+    label = task if isinstance(task, str) else f"fixture_{task.name}"
+    name = f"{label}_{user}_{pa.kind}"
     return control.ss(pa.A, pa.B, pa.C, pa.D, pa.dt, inputs=[inp],
                       outputs=[out], states=list(pa.state_names), name=name)
 
@@ -1087,11 +1173,11 @@ def _structure_coefficients(task, user, *, c, c_tau, k_d, force, servo_period,
     """``characteristic_coefficients(..., method="structure")`` with the
     rounding bound: ``(coef, relerr)`` (see :func:`_structure_from`;
     ``bound=True``: a bound for every closed form)."""
-    from .cache import numeric_derivation
     from .controller import controller_dynamics
 
+    task = _as_task(task)
     if controller_dynamics(force_filter_hz, virtual_mass,
-                           velocity_bandwidth_hz, task=task).active:
+                           velocity_bandwidth_hz, task=_family(task)).active:
         raise ValueError(
             "method='structure' has no closed form with the controller "
             "elements (force_filter_hz, virtual_mass, velocity_bandwidth_hz)")
@@ -1102,7 +1188,7 @@ def _structure_coefficients(task, user, *, c, c_tau, k_d, force, servo_period,
         task, user, c, c_tau, k_d, force, human_gain, error_scale,
         servo_period, servo_delay, sensor_period, sensor_latency, human_delay,
         arm=arm is not None)
-    if not numeric_derivation(task, user).beta_e_zero:
+    if not _derivation(task, user).beta_e_zero:
         raise ValueError(
             "method='structure' has no closed form when the fixture's "
             "velocity command depends on the true error (beta_e != 0)")
@@ -1191,23 +1277,23 @@ def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,
               lever_arm=lever_arm, force_filter_hz=force_filter_hz,
               virtual_mass=virtual_mass,
               velocity_bandwidth_hz=velocity_bandwidth_hz)
+    task = _as_task(task)
     arm = _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness,
                      lever_arm, servo_period)
     p, shape, st, T, _ = _validate(
         task, user, c, c_tau, k_d, force, human_gain, error_scale,
         servo_period, servo_delay, sensor_period, sensor_latency, human_delay,
         arm=arm is not None)
-    from .cache import numeric_derivation
     from .controller import controller_dynamics
 
     dynamic = controller_dynamics(force_filter_hz, virtual_mass,
-                                  velocity_bandwidth_hz, task=task).active
+                                  velocity_bandwidth_hz, task=_family(task)).active
     if dynamic and method == "structure":
         raise ValueError(
             "method='structure' has no closed form with the controller "
             "elements (force_filter_hz, virtual_mass, velocity_bandwidth_hz; "
             "allowed: method='det', 'eig' or 'auto')")
-    closed_form = numeric_derivation(task, user).beta_e_zero and not dynamic
+    closed_form = _derivation(task, user).beta_e_zero and not dynamic
     if method == "structure" and not closed_form:
         raise ValueError(
             "method='structure' has no closed form when the fixture's "

@@ -789,7 +789,7 @@ def test_gain_map_script_several_maps_keyed(tmp_path, capsys):
     (["--c-tau", "2"], "--c-tau"),
     (["--servo-delay", "0.001"], "--servo-delay"),
     (["--k-d", "0.1"], "--k-d"),  # k_d is the default y axis
-    (["--task", "cone"], "--task"),
+    (["--task", "banana"], "--task"),
     (["--n", "1"], "--n"),
 ])
 def test_gain_map_script_bad_options_exit_2(argv, option, capsys, tmp_path):

@@ -250,7 +250,9 @@ def test_assert_margins_bad_input():
 def test_design_keys_are_the_canonical_keywords():
     from analysis.stability import MODEL_KEYWORDS
 
-    assert set(DESIGN_KEYS) == {"task", "user"} | set(MODEL_KEYWORDS)
+    # task or a fixture (with its parameters), user, and the model keywords
+    assert set(DESIGN_KEYS) == {"task", "fixture", "fixture_params", "user"} | \
+        set(MODEL_KEYWORDS)
 
 
 def test_designs_with_the_operator_arm(tmp_path):

@@ -84,7 +84,7 @@ def test_missing_keyword_is_type_error(func):
 
 
 @pytest.mark.parametrize("func", FUNCS, ids=lambda f: f.__name__)
-@pytest.mark.parametrize("task,user,msg", [("cone", "human", "task='cone'"),
+@pytest.mark.parametrize("task,user,msg", [("banana", "human", "task='banana'"),
                                            ("path", "robot", "user='robot'")])
 def test_unknown_task_or_user(func, task, user, msg):
     with pytest.raises(ValueError, match=msg):

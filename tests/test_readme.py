@@ -135,3 +135,36 @@ def test_own_fixture_example_runs_and_prints(capsys):
                               sensor_period=1 / 30, sensor_latency=1 / 30,
                               error_scale=22360.68)
     assert f"to {ref.intervals[0][1]:.6f}" in out
+    # the gain margin of a loop g L_1 at k_d: g*/g, with g* from the line's set
+    g_star = ref.intervals[0][1] / (1 - ref.intervals[0][1])
+    assert f"k_d = 0.055: {g_star / (0.055 / 0.945):.4f}" in out
+
+
+def _block(sec, marker):
+    return re.search(rf"<!-- {marker} -->\n```[a-z]*\n(.*?)```", sec, re.S).group(1)
+
+
+@pytest.mark.slow
+def test_own_fixture_command_lines_and_gate(tmp_path):
+    """The section's user module, commands and design file, run from a
+    folder of the user's own (subprocesses): each command's first line is the
+    one the text quotes; the gate passes both designs and exits 0."""
+    import subprocess
+
+    sec = _section("## Your own fixture")
+    (tmp_path / "my_fixture.py").write_text(_block(sec, "my-fixture"))
+    (tmp_path / "my_designs.toml").write_text(_block(sec, "my-designs"))
+    env = dict(os.environ, PYTHONPATH=os.path.abspath(ROOT), MPLBACKEND="Agg",
+               VFSTAB=os.path.abspath(ROOT))
+    commands = [c for c in _block(sec, "fixture-commands").splitlines() if c.strip()]
+    assert len(commands) == 4
+    for cmd in commands:
+        argv = [sys.executable] + cmd.replace("$VFSTAB", env["VFSTAB"]).split()[1:]
+        r = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path, env=env,
+                           timeout=600)
+        assert r.returncode == 0, (cmd, r.stderr)
+        lines = r.stdout.strip().splitlines()
+        if "check_margins" in cmd:
+            assert lines[-1] == "2 of 2 designs pass" and f"`{lines[-1]}`" in sec
+        else:
+            assert f"`{lines[0]}`" in " ".join(sec.split()), (cmd, lines[0])
