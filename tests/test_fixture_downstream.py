@@ -188,10 +188,15 @@ def test_gain_map_and_monte_carlo_of_a_plane_equal_the_path():
             assert lo2 == pytest.approx(lo1, abs=1e-9) and hi2 == pytest.approx(hi1, abs=1e-9)
     assert gb.x_unit == "N" and analysis.gainmap.parameter_unit("force", Cone()) == "N m"
     ser = analysis.SerialExecutor()
-    ma = analysis.monte_carlo_human("path", 40, seed=3, k_d=0.08, executor=ser)
-    mb = analysis.monte_carlo_human(Plane(), 40, seed=3, k_d=0.08, executor=ser)
-    assert np.allclose(mb.spectral_radius, ma.spectral_radius, rtol=1e-9)
-    assert mb.stable_fraction == ma.stable_fraction
+    for k_d in (0.08, 0.19):  # all stable; near the boundary, a mixed population
+        ma = analysis.monte_carlo_human("path", 40, seed=3, k_d=k_d, executor=ser,
+                                        radius=True)
+        mb = analysis.monte_carlo_human(Plane(), 40, seed=3, k_d=k_d, executor=ser,
+                                        radius=True)
+        assert np.allclose(mb.spectral_radius, ma.spectral_radius, rtol=1e-9)
+        assert np.array_equal(mb.stable, ma.stable)
+        assert np.array_equal(mb.certified, ma.certified)
+    assert 0 < mb.stable_fraction < 1
 
 
 @pytest.mark.slow
@@ -222,8 +227,8 @@ def test_coupled_fixture_is_refused_by_name_everywhere():
                  lambda: analysis.margins(helix, "perfect"),
                  lambda: plant_arrays(helix, "perfect", **{
                      k: v for k, v in PATH.items() if k not in ("human_gain", "human_delay")})):
-        with pytest.raises(ValueError, match=r"task='fixture tube'.*couples the 2 error "
-                                             r"components.*its m x m loop is symbolic."
+        with pytest.raises(ValueError, match=r"task='fixture tube'.*couples the error "
+                                             r"components \(m = 2.*its m x m loop is symbolic."
                                              r"fixture_mimo.fixture_mimo_arrays"):
             call()
 
