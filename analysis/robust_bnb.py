@@ -30,29 +30,32 @@ Zero exclusion (the certificate)
 The set of ``(g, q)`` in ``[g_1, g_2] x box`` is connected and ``p`` is monic
 of one degree, so if one member is Schur stable and no member has a root on
 the unit circle, every member is stable.  The second condition is proved by
-branch and bound over cells ``Omega x G x Q`` (frequency, gain, operator
-sub-box).  On a cell, with the scaled operator ``u in [-1, 1]^d``, each
-coefficient is a Chebyshev series ``c_k(u) = c_k^0 + sum_i c_k^i u_i +
-N_k(u)``, ``|N_k| <= sum_{|alpha| >= 2} |c_{k,alpha}|`` (plus the
-interpolation's rounding bound), and ``e^{jk w} = e^{jk w_c}(1 + jk(w - w_c)
-+ E_k)``, ``|E_k| <= k^2 (w - w_c)^2 / 2``.  So on the cell
+branch and bound over operator sub-boxes ``Q`` and, inside each, rows
+``Omega x [g_a, g_b]`` of frequency and gain.  On ``Q``, with the scaled
+operator ``u in [-1, 1]^d``, the polynomial is a Chebyshev series
+``sum_alpha T_alpha(u) c_alpha(w)``, ``c_alpha(w) = sum_k (a_{alpha,k} + g
+b_{alpha,k}) e^{jkw}`` (the cell's coefficients by an exact change of
+variables from the box's), and ``e^{jkw} = e^{jkw_c}(1 + jk(w - w_c) + E_k)``,
+``|E_k| <= k^2 (w - w_c)^2 / 2``.  So at one gain, on a row,
 
 .. math::
 
     p \in Z + D(0, R), \qquad
-    Z = C + \textstyle\sum_j [-1, 1]\, \gamma_j,
+    Z = c_0(w_c) + r_w c_0'(w_c)\,[-1, 1] + \textstyle\sum_i c_{e_i}(w_c)\,[-1, 1],
 
-a zonotope in the complex plane (centre ``C = p(e^{jw_c}; g_c, q_c)``,
-generators along frequency, gain and each operator axis) plus a disc whose
-radius ``R`` collects the second-order terms.  The cell is free of
-unit-circle roots when ``max_v [Re(v* C) - sum_j |Re(v* gamma_j)|] > R``
-over unit directions ``v`` (tried: ``C/|C|``, the normals of the
-generators, the directions of the nearest vertices).  The linear part keeps
-the cancellation that a fold of the crossing surface needs (the generators
-are tangent to ``|p| = |C|`` there), so cells near an interior worst
-operator need a size of order ``sqrt(tol)``, not ``tol``.  Cells that do not
-pass are split (frequency or gain inside an operator cell; the operator cell
-along the axis with the most Chebyshev mass).
+a zonotope in the complex plane plus a disc: ``R`` holds the nonlinear
+terms (the 16 largest evaluated at ``w_c``, the rest by their absolute
+sums), the frequency remainders, the tail of tiny coefficients (the delay
+line's, below 1e-13 over the whole box) and the rounding bounds.  ``p`` is
+affine in ``g``, so on the row it lies in the convex hull of the sets at
+``g_a`` and ``g_b``; one direction ``v`` with ``Re(v* x) > 0`` on both (tried:
+the centres, the normals of the generators, the nearest vertices) excludes
+zero from the row.  The linear part keeps the cancellation that a fold of
+the crossing surface needs (the generators are tangent to ``|p| = |C|``
+there), so cells near an interior worst operator need a size of order
+``sqrt(tol)``, not ``tol``.  Rows that do not pass are split in frequency or
+gain; an operator cell whose rows cannot pass at any frequency resolution
+is split along the axis that kept them from passing.
 
 Counterexamples and the tolerance
 ---------------------------------
@@ -104,8 +107,9 @@ _MAX_NODES = 40000
 #: Unit roundoff.
 _EPS = np.finfo(float).eps
 
-
-_DEBUG = False
+#: Coefficients (descending) whose absolute sums over the box from here on
+#: stay below this are bounded as one remainder, not carried in the cells.
+_TAIL = 1e-13
 
 
 class NoFamily(ValueError):
@@ -198,13 +202,16 @@ def _cheb_vander(x, n1):
     return out
 
 
-def _sub_matrix(a, b, n1):
-    """``M[n, m]`` with ``T_n(a + b u) = sum_m M[n, m] T_m(u)`` (exact for
-    polynomials of degree < n1)."""
+def _sub_matrices(a, b, n1):
+    """``M[c, n, m]`` with ``T_n(a_c + b_c u) = sum_m M[c, n, m] T_m(u)``
+    (exact for polynomials of degree < n1), for arrays ``a``, ``b`` (C,)."""
+    from scipy.fft import dct
+
     x = _cheb_nodes(n1)
-    V = _cheb_vander(a + b * x, n1)  # (node, n)
-    c = _dct_coefficients(V, 1)        # (m, n)
-    return c.T
+    V = _cheb_vander(a[:, None] + b[:, None] * x[None], n1)   # (C, node, n)
+    c = dct(V, type=2, axis=1) / n1                            # (C, m, n)
+    c[:, 0] *= 0.5
+    return np.swapaxes(c, 1, 2)
 
 
 class _Family:
@@ -236,12 +243,25 @@ class _Family:
         self.k = np.arange(self.K, dtype=float)      # descending index: z^(n - k)
         lam = (2.0 / math.pi * math.log(n1) + 1.0) ** d  # Lebesgue constant bound
         rnd = 4 * n1 ** d * _EPS
-        self.Ca = _dct_coefficients(a, d)
-        self.Cb = _dct_coefficients(b, d)
+        Ca = _dct_coefficients(a, d)
+        Cb = _dct_coefficients(b, d)
         red = tuple(range(d))
-        self.ea = lam * (ea.max(axis=red) + rnd * np.abs(a).max(axis=red))
-        self.eb = lam * ((ea + e1).max(axis=red) + rnd * np.abs(b).max(axis=red)
-                         + 2 * _EPS * np.abs(c1).max(axis=red))
+        ea = lam * (ea.max(axis=red) + rnd * np.abs(a).max(axis=red))
+        eb = lam * ((ea + e1).max(axis=red) + rnd * np.abs(b).max(axis=red)
+                    + 2 * _EPS * np.abs(c1).max(axis=red))
+        # the tail of tiny coefficients (the long delay line's): bounded over
+        # the whole box by its absolute Chebyshev sums, kept out of the cells
+        bound_a = np.abs(Ca).sum(axis=red) + ea
+        bound_b = np.abs(Cb).sum(axis=red) + eb
+        tail = np.cumsum((bound_a + bound_b)[::-1])[::-1]   # sum over k' >= k
+        keep = int(np.argmax(tail <= _TAIL)) if np.any(tail <= _TAIL) else self.K
+        keep = max(keep, 2)
+        self.tail_a = float(bound_a[keep:].sum())
+        self.tail_b = float(bound_b[keep:].sum())
+        self.Ca, self.Cb = Ca[..., :keep], Cb[..., :keep]
+        self.ea, self.eb = ea[:keep], eb[:keep]
+        self.k = self.k[:keep]
+        self.K_full = self.K
         self.st = st
         self._check()
 
@@ -256,18 +276,27 @@ class _Family:
     def at(self, u):
         """``a``, ``b`` (descending) at scaled points ``u`` (P, d)."""
         u = np.atleast_2d(np.asarray(u, dtype=float))
-        Va = self.Ca
-        Vb = self.Cb
-        out_a, out_b = [], []
-        for row in u:
-            A, B = Va, Vb
-            for i in range(self.d):
-                t = _cheb_vander(row[i], self.n1)
-                A = np.tensordot(t, A, axes=([0], [0]))
-                B = np.tensordot(t, B, axes=([0], [0]))
-            out_a.append(A)
-            out_b.append(B)
-        return np.array(out_a), np.array(out_b)
+        A, B = self.Ca, self.Cb
+        for i in range(self.d):
+            t = _cheb_vander(u[:, i], self.n1)           # (P, n1)
+            if i == 0:
+                A = np.einsum("pn,n...->p...", t, A)
+                B = np.einsum("pn,n...->p...", t, B)
+            else:
+                A = np.einsum("pn,pn...->p...", t, A)
+                B = np.einsum("pn,pn...->p...", t, B)
+        return A, B
+
+    def at_full(self, u):
+        """:meth:`at` with the tail's coefficients from the closed form."""
+        u = np.atleast_2d(np.asarray(u, dtype=float))
+        A, B = self.at(u)
+        if A.shape[-1] == self.K_full:
+            return A, B
+        ops = {a: self._phys(i, u[:, i]) for i, a in enumerate(self.axes)}
+        a, _, _ = _coefficients(self.task, self.user, self.design, ops, 0.0)
+        c1, _, _ = _coefficients(self.task, self.user, self.design, ops, 0.5)
+        return a, c1 - a
 
     def _check(self):
         """The interpolant against the closed form at random operators (a
@@ -277,6 +306,7 @@ class _Family:
         rng = np.random.default_rng(20261217)
         u = rng.uniform(-1, 1, size=(3, self.d))
         a, b = self.at(u)
+        K = a.shape[-1]
         for row, ai, bi in zip(u, a, b):
             op = self.operator(row)
             kw = {**self.design, **op}
@@ -285,12 +315,14 @@ class _Family:
                 ref = characteristic_coefficients(self.task, self.user, k_d=kd,
                                                   method="structure", **kw)
                 mine = ai + g * bi
-                if ref.shape != mine.shape:
+                if ref.shape[-1] != self.K_full:
                     raise NoFamily("state count differs across the box")
-                scale = np.abs(ref) + np.abs(ai) + g * np.abs(bi) + 1e-300
+                scale = np.abs(ref[:K]) + np.abs(ai) + g * np.abs(bi) + 1e-300
                 tolk = 1e-9 * np.max(scale) + 1e3 * (self.ea + g * self.eb)
-                if np.any(np.abs(ref - mine) > np.maximum(tolk, 1e-9 * scale)):
+                if np.any(np.abs(ref[:K] - mine) > np.maximum(tolk, 1e-9 * scale)):
                     raise NoFamily("the interpolated family misses the closed form")
+                if np.abs(ref[K:]).sum() > self.tail_a + g * self.tail_b + 1e-300:
+                    raise NoFamily("the tail bound misses the closed form")
 
     def sub(self, lo, hi):
         """Chebyshev tensors of cells ``[lo, hi]`` (scaled, (C, d)):
@@ -301,17 +333,18 @@ class _Family:
         grow = np.ones(C)
         for i in range(self.d):
             ctr, rad = 0.5 * (lo[:, i] + hi[:, i]), 0.5 * (hi[:, i] - lo[:, i])
-            Ms = np.stack([_sub_matrix(c, r, self.n1) for c, r in zip(ctr, rad)])  # (C, n, m)
+            Ms = _sub_matrices(ctr, rad, self.n1)        # (C, n, m)
             Mt = np.ascontiguousarray(np.swapaxes(Ms, 1, 2))
             Ta, Tb = (np.moveaxis((Mt @ np.moveaxis(X, 1 + i, 1).reshape(C, self.n1, -1))
                                   .reshape((C, self.n1) + tuple(np.delete(X.shape[1:], i))),
                                   1, 1 + i) for X in (Ta, Tb))
             grow *= 1.0 + np.abs(Ms).sum(axis=2).max(axis=1)
-        red = tuple(range(1, 1 + self.d))
         rnd = (4 * self.n1 * self.d * _EPS * grow)[:, None]
         ea = self.ea[None] + rnd * np.abs(self.Ca).sum(axis=tuple(range(self.d)))[None]
         eb = self.eb[None] + rnd * np.abs(self.Cb).sum(axis=tuple(range(self.d)))[None]
-        del red
+        # the tail's bound rides on the first rounding term (only their sum is used)
+        ea[:, 0] += self.tail_a
+        eb[:, 0] += self.tail_b
         return Ta, Tb, ea, eb
 
 
@@ -321,44 +354,44 @@ _COHERENT = 16
 
 
 def _cell_parts(Ta, Tb, ea, eb, d, k):
-    """Per operator cell: the Chebyshev terms as rows ``(alpha, K)``.
+    """The Chebyshev terms of a batch of operator cells, stacked.
 
-    Returns a list of dicts: ``a0, b0`` (K,) the constant terms, ``al, bl``
-    (d, K) the linear ones, ``an, bn`` (S, K) the largest nonlinear ones
-    (kept coherent in frequency), ``axis`` (S, d) their degrees per axis,
-    and the absolute sums of the rest, ``ra, rb`` (plus the rounding
-    bounds), ``ka, kb`` = ``sum_{alpha != 0} sum_k k |c|`` (the frequency
-    Lipschitz sums), ``k2a, k2b`` = ``sum_k k^2 |c_0|``, ``mass`` (d,) the
-    nonlinear mass per axis."""
-    C = Ta.shape[0]
-    n1 = Ta.shape[1]
+    Returns a dict of arrays over the cells (first axis): ``a0, b0`` (C, K)
+    the constant terms, ``al, bl`` (C, d, K) the linear ones, ``an, bn``
+    (C, S, K) the largest nonlinear ones (kept coherent in frequency), the
+    absolute sums of the rest ``ra, rb`` (plus the rounding bounds), ``ka,
+    kb`` = ``sum_{alpha != 0} sum_k k |c|`` (the frequency Lipschitz sums),
+    ``k2a, k2b`` = ``sum_k k^2 |c_0|``, ``k1b0`` = ``sum_k k |b_0|``,
+    ``rnd`` a rounding allowance of the evaluation and ``mass`` (C, d) the
+    nonlinear mass per axis (the split rule)."""
+    C, n1, K = Ta.shape[0], Ta.shape[1], Ta.shape[-1]
     deg = np.indices((n1,) * d).reshape(d, -1).T          # (nalpha, d)
     tot = deg.sum(axis=1)
     i0 = int(np.nonzero(tot == 0)[0][0])
     il = [int(np.nonzero((tot == 1) & (deg[:, i] == 1))[0][0]) for i in range(d)]
     inl = np.nonzero(tot >= 2)[0]
-    A = Ta.reshape(C, -1, Ta.shape[-1])
-    B = Tb.reshape(C, -1, Tb.shape[-1])
-    out = []
-    for c in range(C):
-        An, Bn = A[c, inl], B[c, inl]
-        m = np.abs(An).sum(1) + np.abs(Bn).sum(1)
-        order = np.argsort(m)[::-1]
-        keep, rest = order[:_COHERENT], order[_COHERENT:]
-        ra = np.abs(An[rest]).sum() + ea[c].sum()
-        rb = np.abs(Bn[rest]).sum() + eb[c].sum()
-        tot_abs = np.abs(A[c]).sum() + np.abs(B[c]).sum()
-        nz = np.ones(A.shape[1], dtype=bool)
-        nz[i0] = False
-        mass = np.array([(m * (deg[inl, i] >= 1)).sum() for i in range(d)])
-        out.append(dict(
-            a0=A[c, i0], b0=B[c, i0], al=A[c, il], bl=B[c, il],
-            an=An[keep], bn=Bn[keep], ra=ra, rb=rb,
-            ka=(np.abs(A[c, nz]) * k).sum(), kb=(np.abs(B[c, nz]) * k).sum(),
-            k2a=(np.abs(A[c, i0]) * k * k).sum(), k2b=(np.abs(B[c, i0]) * k * k).sum(),
-            k1b0=(np.abs(B[c, i0]) * k).sum(),
-            rnd=64 * A.shape[1] * _EPS * tot_abs * (1.0 + k.max()), mass=mass))
-    return out
+    A = Ta.reshape(C, -1, K)
+    B = Tb.reshape(C, -1, K)
+    An, Bn = A[:, inl], B[:, inl]
+    absA, absB = np.abs(An).sum(2), np.abs(Bn).sum(2)      # (C, nnl)
+    m = absA + absB
+    S = min(_COHERENT, inl.size)
+    order = np.argsort(-m, axis=1)
+    keep, rest = order[:, :S], order[:, S:]
+    r = np.arange(C)[:, None]
+    ra = np.take_along_axis(absA, rest, 1).sum(1) + ea.sum(1)
+    rb = np.take_along_axis(absB, rest, 1).sum(1) + eb.sum(1)
+    aA, aB = np.abs(A), np.abs(B)
+    tot_abs = aA.sum((1, 2)) + aB.sum((1, 2))
+    mass = np.stack([(m * (deg[inl, i] >= 1)).sum(1) for i in range(d)], axis=1)
+    return dict(
+        a0=A[:, i0], b0=B[:, i0], al=A[:, il], bl=B[:, il],
+        an=An[r, keep], bn=Bn[r, keep], ra=ra, rb=rb,
+        ka=(aA * k).sum((1, 2)) - (aA[:, i0] * k).sum(1),
+        kb=(aB * k).sum((1, 2)) - (aB[:, i0] * k).sum(1),
+        k2a=(aA[:, i0] * k * k).sum(1), k2b=(aB[:, i0] * k * k).sum(1),
+        k1b0=(aB[:, i0] * k).sum(1),
+        rnd=32 * K * _EPS * tot_abs * (1.0 + k.max()), mass=mass)
 
 
 # --------------------------------------------------------------------------
@@ -385,14 +418,24 @@ def _support_gap(D, C, gens, R):
             - R[:, None])
 
 
-def _inner(cp, g_lo, g_hi, k):
-    r"""Zero exclusion on ``[0, pi] x [g_lo, g_hi]`` for one operator cell.
+def _grid_mid(W, K):
+    """``e^{jkw}`` at the centres of W equal cells of [0, pi], cached."""
+    key = ("mid", W, K)
+    if key not in _GRIDS:
+        w = (np.arange(W) + 0.5) * math.pi / W
+        _GRIDS[key] = np.exp(1j * np.outer(w, np.arange(K)))
+    return _GRIDS[key]
 
-    Rows are frequency x gain cells ``(w_c +- r_w) x [g_1, g_2]``.  For a
-    fixed gain ``g`` the polynomial is ``sum_alpha T_alpha(u) c_alpha(w)``
-    with ``c_alpha(w) = sum_k (a_{alpha,k} + g b_{alpha,k}) e^{jkw}``, so on
-    the row it lies in the zonotope ``c_0 + r_w c_0' s + sum_i c_{e_i} u_i``
-    (``s, u_i`` in [-1, 1]) plus a disc of radius
+
+def _inner(cp, g_lo, g_hi, k):
+    r"""Zero exclusion on ``[0, pi] x [g_lo, g_hi]`` for a batch of operator cells.
+
+    Rows are frequency x gain cells ``(w_c +- r_w) x [g_1, g_2]`` of one
+    operator cell.  For a fixed gain ``g`` the polynomial is
+    ``sum_alpha T_alpha(u) c_alpha(w)`` with ``c_alpha(w) = sum_k (a_{alpha,k}
+    + g b_{alpha,k}) e^{jkw}``, so on the row it lies in the zonotope ``c_0 +
+    r_w c_0' s + sum_i c_{e_i} u_i`` (``s, u_i`` in [-1, 1]) plus a disc of
+    radius
 
     .. math::
 
@@ -406,96 +449,113 @@ def _inner(cp, g_lo, g_hi, k):
     Being affine in ``g``, the polynomial on the row lies in the convex hull
     of the sets at ``g_1`` and ``g_2``: one direction ``v`` with
     ``Re(v* x) > 0`` on both excludes zero from the whole row.  Rows that
-    do not pass are split in frequency (a set at one gain fails but finer
-    frequencies could close its deficit), in gain (each set passes alone),
-    or the operator cell is reported for splitting.  Returns ``(ok,
-    score)``: the proof, and the split score per operator axis."""
-    d = cp["al"].shape[0]
+    do not pass are split in frequency (a set at one gain fails but perfect
+    frequency resolution would close its deficit), in gain (each set passes
+    alone), or their operator cell is given up for splitting.  Returns
+    ``(ok, score)`` per cell: the proof, and the split score per axis."""
+    C, d = cp["al"].shape[0], cp["al"].shape[1]
     W = _W0
     rw0 = 0.5 * math.pi / W
-    w = (np.arange(W) + 0.5) * 2 * rw0
-    rw = np.full(W, rw0)
-    g1 = np.full(W, float(g_lo))
-    g2 = np.full(W, float(g_hi))
-    Ad = np.vstack([cp["a0"][None], cp["al"], cp["an"]])   # (1 + d + S, K)
-    Bd = np.vstack([cp["b0"][None], cp["bl"], cp["bn"]])
+    wg = (np.arange(W) + 0.5) * 2 * rw0
+    cell = np.repeat(np.arange(C), W)
+    w = np.tile(wg, C)
+    rw = np.full(cell.size, rw0)
+    g1 = np.full(cell.size, float(g_lo))
+    g2 = np.full(cell.size, float(g_hi))
+    Ad = np.concatenate([cp["a0"][:, None], cp["al"], cp["an"]], axis=1)   # (C, s, K)
+    Bd = np.concatenate([cp["b0"][:, None], cp["bl"], cp["bn"]], axis=1)
     jk = 1j * k
-    nrows = 0
-    harm_q = np.zeros((0, d))
+    ja0, jb0 = jk * cp["a0"], jk * cp["b0"]
+    ok = np.ones(C, dtype=bool)
+    score = np.zeros((C, d))
+    count = np.zeros(C, dtype=np.int64)
     for level in range(_INNER_LEVELS + 1):
-        nrows += w.size
-        E0 = np.exp(1j * np.outer(w, k))                   # (R, K)
-        FA = E0 @ Ad.T if False else np.einsum("rk,sk->rs", E0, Ad)
-        FB = np.einsum("rk,sk->rs", E0, Bd)
-        dA = np.einsum("rk,k->r", E0, jk * cp["a0"])
-        dB = np.einsum("rk,k->r", E0, jk * cp["b0"])
+        if cell.size == 0:
+            break
+        np.add.at(count, cell, 1)
+        if level == 0:
+            E0 = _grid_mid(W, k.size)
+            FA = np.einsum("wk,csk->cws", E0, Ad).reshape(C * W, -1)
+            FB = np.einsum("wk,csk->cws", E0, Bd).reshape(C * W, -1)
+            dA = np.einsum("wk,ck->cw", E0, ja0).reshape(-1)
+            dB = np.einsum("wk,ck->cw", E0, jb0).reshape(-1)
+        else:
+            E0 = np.exp(1j * np.outer(w, k))                        # (R, K)
+            FA = np.einsum("rk,rsk->rs", E0, Ad[cell])
+            FB = np.einsum("rk,rsk->rs", E0, Bd[cell])
+            dA = np.einsum("rk,rk->r", E0, ja0[cell])
+            dB = np.einsum("rk,rk->r", E0, jb0[cell])
         sets = []
         for g in (g1, g2):
             F = FA + g[:, None] * FB
             ag = np.abs(g)
             gens = np.concatenate([(rw * (dA + g * dB))[:, None], F[:, 1:1 + d]], axis=1)
-            R_w = (rw * (cp["ka"] + ag * cp["kb"])
-                   + 0.5 * rw * rw * (cp["k2a"] + ag * cp["k2b"]))
-            R = (np.abs(F[:, 1 + d:]).sum(axis=1) + cp["ra"] + ag * cp["rb"] + R_w
-                 + cp["rnd"] * (1.0 + ag))
+            R_w = (rw * (cp["ka"][cell] + ag * cp["kb"][cell])
+                   + 0.5 * rw * rw * (cp["k2a"][cell] + ag * cp["k2b"][cell]))
+            R = (np.abs(F[:, 1 + d:]).sum(axis=1) + cp["ra"][cell] + ag * cp["rb"][cell]
+                 + R_w + cp["rnd"][cell] * (1.0 + ag))
             sets.append((F[:, 0], gens, R, R_w))
         D = np.stack(_directions(sets[0][0], sets[0][1]) + _directions(sets[1][0], sets[1][1])
                      + [sets[0][0] + sets[1][0]], axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):
             D = D / np.abs(D)
         D = np.where(np.isfinite(D), D, 0.0)
-        gaps = [_support_gap(D, C, gens, R) for C, gens, R, _ in sets]
+        gaps = [_support_gap(D, Cv, gens, R) for Cv, gens, R, _ in sets]
         both = np.minimum(gaps[0], gaps[1]).max(axis=1)
         fail = ~(both > 0)
         if not np.any(fail):
-            return True, np.zeros(d)
-        # per set: its own best direction, its deficit and what frequency
-        # refinement could recover (the frequency generator and R_w)
-        split_w = np.zeros(w.size, dtype=bool)
-        qrow = np.zeros(w.size, dtype=bool)
-        hq = np.zeros((w.size, d))
-        own_ok = np.ones(w.size, dtype=bool)
-        for (C, gens, R, R_w), gp in zip(sets, gaps):
+            break
+        split_w = np.zeros(cell.size, dtype=bool)
+        qrow = np.zeros(cell.size, dtype=bool)
+        hq = np.zeros((cell.size, d))
+        r = np.arange(cell.size)
+        for (Cv, gens, R, R_w), gp in zip(sets, gaps):
             jb = np.argmax(gp, axis=1)
-            r = np.arange(w.size)
             best = gp[r, jb]
             v = D[r, jb]
             harm = np.abs(np.real(np.conj(v)[:, None] * gens))
             bad = fail & ~(best > 0)
-            own_ok &= best > 0
             # the same set without the frequency generator and R_w: what
             # perfect frequency resolution at w_c would leave
-            no_w = _support_gap(D, C, gens[:, 1:], R - R_w).max(axis=1)
+            no_w = _support_gap(D, Cv, gens[:, 1:], R - R_w).max(axis=1)
             split_w |= bad & (no_w > 0)
             qrow |= bad & ~(no_w > 0)
             hq = np.maximum(hq, np.where(bad[:, None], harm[:, 1:], 0.0))
-        if np.any(qrow) or level == _INNER_LEVELS or nrows > _INNER_MAX:
-            if _DEBUG:
-                f = np.nonzero(fail)[0][:4]
-                print("stop level", level, "rows", w.size, "nrows", nrows, "q", qrow.sum(),
-                      "fail", fail.sum())
-                for i in f:
-                    print("  w %.6f rw %.2e g %.6f..%.6f" % (w[i], rw[i], g1[i], g2[i]),
-                          "gaps", [float(gp[i].max()) for gp in gaps], "both", both[i],
-                          "|C|", [abs(st[0][i]) for st in sets], "R", [st[2][i] for st in sets],
-                          "Rw", [st[3][i] for st in sets])
-            harm_q = hq[fail]
-            break
-        split_g = fail & ~split_w
+        give_up = qrow | (fail & (count[cell] > _INNER_MAX)) | \
+            (fail & (level == _INNER_LEVELS))
+        if np.any(give_up):
+            cg = cell[give_up]
+            ok[cg] = False
+            np.maximum.at(score, cg, hq[give_up] + cp["mass"][cg])
+        live = fail & ok[cell]
+        split_w &= live
+        split_g = live & ~split_w
         h = 0.5 * rw[split_w]
         gm = 0.5 * (g1[split_g] + g2[split_g])
+        cell = np.concatenate([cell[split_w], cell[split_w], cell[split_g], cell[split_g]])
         w = np.concatenate([w[split_w] - h, w[split_w] + h, w[split_g], w[split_g]])
         rw = np.concatenate([h, h, rw[split_g], rw[split_g]])
         g1, g2 = (np.concatenate([g1[split_w], g1[split_w], g1[split_g], gm]),
                   np.concatenate([g2[split_w], g2[split_w], gm, g2[split_g]]))
-    score = (harm_q.max(axis=0) if harm_q.size else np.zeros(d)) + cp["mass"]
-    return False, score
+    score[~ok & (score.sum(axis=1) == 0)] = 1.0
+    return ok, score
 
 
 # --------------------------------------------------------------------------
 # point crossings (counterexamples)
 # --------------------------------------------------------------------------
-def _point_crossings(a, b, g_lo, g_hi, M=1024):
+_GRIDS = {}
+
+
+def _grid(M, K):
+    """Frequencies ``[0, pi]`` (M + 1) and ``e^{jkw}`` (M + 1, K), cached."""
+    if (M, K) not in _GRIDS:
+        w = np.linspace(0.0, math.pi, M + 1)
+        _GRIDS[M, K] = (w, np.exp(1j * np.outer(w, np.arange(K))))
+    return _GRIDS[M, K]
+
+
+def _point_crossings(a, b, g_lo, g_hi, M=256):
     """Unit-circle crossings of ``a + g b`` with ``g`` in ``[g_lo, g_hi]``.
 
     ``a``, ``b`` (P, K) descending coefficients of P operators.  Sign
@@ -509,14 +569,13 @@ def _point_crossings(a, b, g_lo, g_hi, M=1024):
     b = np.atleast_2d(b)
     P, K = a.shape
     k = np.arange(K)
-    w = np.linspace(0.0, math.pi, M + 1)
-    E = np.exp(1j * np.outer(w, k))
-    A, B = a @ E.T, b @ E.T                                   # (P, M+1)
+    w, E = _grid(M, K)
+    A, B = np.einsum("pk,wk->pw", a, E), np.einsum("pk,wk->pw", b, E)   # (P, M+1)
     h = np.imag(A * np.conj(B))
     pi_, ii = np.nonzero(np.sign(h[:, :-1]) * np.sign(h[:, 1:]) < 0)
     lo, hi = w[ii], w[ii + 1]
     hlo = h[pi_, ii]
-    for _ in range(52):
+    for _ in range(44):
         mid = 0.5 * (lo + hi)
         Em = np.exp(1j * np.outer(mid, k))
         hm = np.imag((a[pi_] * Em).sum(1) * np.conj((b[pi_] * Em).sum(1)))
@@ -560,6 +619,13 @@ def _newton_crossing(a, b, g, w, iters=30):
     if not (np.isfinite(g) and abs(A + g * B) <= 1e-10 * (abs(A) + abs(g * B)) + 1e-300):
         return None
     return float(g), float(w)
+
+
+def _confirm(fam, u, g, w):
+    """The crossing near ``(g, w)`` of the operator ``u`` on the full closed
+    form (the cells carry the tail as a bound): ``(g, w)`` or None."""
+    a, b = fam.at_full(u[None])
+    return _newton_crossing(a[0], b[0], g, w)
 
 
 def _descend(fam, u, g, w, iters=12):
@@ -629,12 +695,40 @@ def certify_piece(fam, lo, hi, lo_closed, worst_lo, worst_hi, tol):
     ``2 tol`` after the counterexamples)."""
     d = fam.d
     k = fam.k
-    proved_cells = 0
     undecided = []
-    lo_q = [np.full(d, -1.0)]
-    hi_q = [np.full(d, 1.0)]
-    todo_lo, todo_hi = np.array(lo_q), np.array(hi_q)
+    todo_lo, todo_hi = np.full((1, d), -1.0), np.full((1, d), 1.0)
     n_cells = 0
+    # counterexample search first: a grid of the box (polynomial crossings),
+    # the lowest crossings refined by local descent
+    levels = np.linspace(-1.0, 1.0, 5 if d <= 2 else 3)
+    pts = np.array(np.meshgrid(*[levels] * d, indexing="ij")).reshape(d, -1).T
+    a_kd = 0.0 if (lo == 0.0 and lo_closed) else lo + tol
+    b_kd = hi - tol
+    if b_kd <= a_kd:
+        return None
+    a_c, b_c = fam.at(pts)
+    xs = _point_crossings(a_c, b_c, _g(a_kd), _g(b_kd))
+    seen = set()
+    for gx, wx, px in xs:
+        if px in seen or len(seen) >= 3:
+            continue
+        seen.add(px)
+        u0, gx, wx = _descend(fam, pts[px].copy(), gx, wx)
+        r = _confirm(fam, u0, gx, wx)
+        if r is None:
+            continue
+        gx, wx = r
+        if not (_g(a_kd) <= gx <= _g(b_kd)):
+            continue
+        if _kd(gx) - a_kd >= b_kd - _kd(gx):
+            if _kd(gx) < hi:
+                hi, worst_hi = _kd(gx), fam.operator(u0)
+        elif _kd(gx) > lo:
+            lo, worst_lo, lo_closed = _kd(gx), fam.operator(u0), False
+        a_kd = 0.0 if (lo == 0.0 and lo_closed) else lo + tol
+        b_kd = hi - tol
+        if b_kd <= a_kd:
+            return None
     while todo_lo.shape[0]:
         a_kd = 0.0 if (lo == 0.0 and lo_closed) else lo + tol
         b_kd = hi - tol
@@ -646,30 +740,38 @@ def certify_piece(fam, lo, hi, lo_closed, worst_lo, worst_hi, tol):
         todo_lo, todo_hi = todo_lo[take:], todo_hi[take:]
         n_cells += take
         Ta, Tb, ea, eb = fam.sub(clo, chi)
-        parts = _cell_parts(Ta, Tb, ea, eb, d, k)
-        res = [_inner(cp, g_lo, g_hi, k) for cp in parts]
-        ok = np.array([r[0] for r in res])
-        score = np.array([r[1] for r in res])
-        proved_cells += int(ok.sum())
+        ok, score = _inner(_cell_parts(Ta, Tb, ea, eb, d, k), g_lo, g_hi, k)
         bad = np.nonzero(~ok)[0]
         new_lo, new_hi = [], []
-        for i in bad:
-            ctr = 0.5 * (clo[i] + chi[i])
-            pts = np.vstack([ctr[None], _corners(clo[i], chi[i])])
+        # counterexamples: the crossings of the failing cells' centres (and
+        # of the large ones' corners), one vectorised search per batch
+        if bad.size:
+            pts = []
+            for i in bad:
+                ctr = 0.5 * (clo[i] + chi[i])
+                p = ctr[None]
+                if np.max(chi[i] - clo[i]) >= 0.5:  # large cells: their corners too
+                    p = np.vstack([p, _corners(clo[i], chi[i])])
+                pts.append(p)
+            pts = np.vstack(pts)
             a_c, b_c = fam.at(pts)
             xs = _point_crossings(a_c, b_c, g_lo, g_hi)
             if xs:
                 gx, wx, px = xs[0]
                 u0, gx, wx = _descend(fam, pts[px].copy(), gx, wx)
-                op = fam.operator(u0)
-                # cut the piece at the crossing: keep the longer side
-                if _kd(gx) - a_kd >= b_kd - _kd(gx):
-                    hi, worst_hi = _kd(gx), op
-                else:
-                    lo, worst_lo, lo_closed = _kd(gx), op, False
-                a_kd = 0.0 if (lo == 0.0 and lo_closed) else lo + tol
-                b_kd = hi - tol
-                g_lo, g_hi = _g(a_kd), _g(max(b_kd, a_kd))
+                r = _confirm(fam, u0, gx, wx)
+                if r is not None and g_lo <= r[0] <= g_hi:
+                    gx, wx = r
+                    op = fam.operator(u0)
+                    # cut the piece at the crossing: keep the longer side
+                    if _kd(gx) - a_kd >= b_kd - _kd(gx):
+                        hi, worst_hi = _kd(gx), op
+                    else:
+                        lo, worst_lo, lo_closed = _kd(gx), op, False
+                    a_kd = 0.0 if (lo == 0.0 and lo_closed) else lo + tol
+                    b_kd = hi - tol
+                    g_lo, g_hi = _g(a_kd), _g(max(b_kd, a_kd))
+        for i in bad:
             width = chi[i] - clo[i]
             if np.max(width) <= _MIN_CELL or n_cells + todo_lo.shape[0] > _MAX_CELLS:
                 undecided.append((clo[i].copy(), chi[i].copy()))

@@ -82,7 +82,9 @@ def _bench_lifted(repeat, n_dense):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
+        c0 = time.process_time()
         t_bnb, res = _best(lambda: stable_kd_intervals("path", "human", **ROBUST_BOX), repeat)
+        cpu_bnb = (time.process_time() - c0) / repeat
         design = _design("path", "human", {}, func="bench", exclude=("k_d",))
         t_dense, (dense, n_ops, _) = _best(
             lambda: robust._sampled_method("path", "human", design, tuple(ROBUST_BOX),
@@ -96,6 +98,7 @@ def _bench_lifted(repeat, n_dense):
     worst = res.worst[0]["operator"] if res.worst else None
     return {
         "robust_kd_lifted_s": t_bnb,
+        "robust_kd_lifted_cpu_s": cpu_bnb,
         "robust_kd_lifted_method": res.method,
         "robust_kd_lifted_certified": bool(res.certified),
         "robust_kd_lifted_upper": hi,

@@ -99,9 +99,9 @@ def test_zero_exclusion_fails_where_a_crossing_lies():
     xs = robust_bnb._point_crossings(a, b, 0.0, 1.0)
     g_x = xs[0][0]
     Ta, Tb, ea, eb = fam.sub(np.array([[-0.01]]), np.array([[0.01]]))
-    (cp,) = robust_bnb._cell_parts(Ta, Tb, ea, eb, 1, fam.k)
-    assert robust_bnb._inner(cp, 0.0, 0.99 * g_x, fam.k)[0]
-    assert not robust_bnb._inner(cp, 0.0, 1.001 * g_x, fam.k)[0]
+    cp = robust_bnb._cell_parts(Ta, Tb, ea, eb, 1, fam.k)
+    assert robust_bnb._inner(cp, 0.0, 0.99 * g_x, fam.k)[0].all()
+    assert not robust_bnb._inner(cp, 0.0, 1.001 * g_x, fam.k)[0].any()
 
 
 def test_the_family_is_the_closed_form():
@@ -110,7 +110,10 @@ def test_the_family_is_the_closed_form():
     box = {"arm_mass": (0.5, 3.0), "arm_damping": (2.0, 50.0), "human_gain": (100.0, 500.0)}
     d = _design("path", "human", {"arm_stiffness": 300.0}, func="test", exclude=("k_d",))
     fam = robust_bnb._Family("path", "human", d, tuple(box), box)
-    assert fam.N == 10 and fam.Ca.shape == (11, 11, 11, 48)
+    # the tail of tiny coefficients (the delay line's) is carried as a bound
+    K = fam.Ca.shape[-1]
+    assert fam.N == 10 and fam.Ca.shape[:3] == (11, 11, 11) and fam.K_full == 48
+    assert fam.tail_a + fam.tail_b < 1e-12
     rng = np.random.default_rng(3)
     for u in rng.uniform(-1, 1, size=(4, 3)):
         op = fam.operator(u)
@@ -118,7 +121,8 @@ def test_the_family_is_the_closed_form():
         for kd in (0.05, 0.2):
             g = kd / (1 - kd)
             ref = symbolic.characteristic_coefficients("path", "human", k_d=kd, **{**d, **op})
-            assert np.max(np.abs(a[0] + g * b[0] - ref)) < 1e-10
+            assert np.max(np.abs(a[0] + g * b[0] - ref[:K])) < 1e-10
+            assert np.abs(ref[K:]).sum() <= fam.tail_a + g * fam.tail_b
 
 
 def test_undecided_sub_boxes_are_not_certified(monkeypatch):
