@@ -5,11 +5,21 @@ Imported first by every script run as a program (``if __name__ ==
 in which nothing has been written yet).  Standard library only.  Once
 ``main`` runs, :func:`analysis._cli.run_main` takes over SIGINT and SIGTERM
 (clean-up of temporary files, output sets and worker processes).
+
+Being first, it also sets one BLAS thread (``OPENBLAS_NUM_THREADS`` and
+``OMP_NUM_THREADS``; a value set by the user wins) before numpy loads: the
+programs' linear algebra is on many small matrices, where a second OpenBLAS
+thread on a busy 2-core machine only adds contention (``validate.py``:
+the crossing-pencil ``eigvals`` and ``svd`` of its boundaries took 50 s wall
+of 167 s at load 15 with the default threads).
 """
 
 import os
 import signal
 import sys
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def _interrupted(signum, frame):
