@@ -537,12 +537,18 @@ class GainMap:
         w.writerow([f"{self.x_name} [{self.x_unit}]", f"{self.y_name} [{self.y_unit}]",
                     "stable", "spectral_radius", "convergence_time_s"])
         X, Y = np.meshgrid(self.x, self.y)
-        for xv, yv, s, r, t in zip(X.ravel(), Y.ravel(), self.stable.ravel(),
-                                   self.spectral_radius.ravel(),
-                                   self.convergence_time_s.ravel()):
-            w.writerow([repr(float(xv)), repr(float(yv)), int(s), repr(float(r)),
-                        "inf" if math.isinf(t) else repr(float(t))])
-        return buf.getvalue()
+        t = np.asarray(self.convergence_time_s, dtype=float).ravel()
+        t = np.where(np.isinf(t), np.inf, t)  # written "inf"
+
+        def column(a):  # repr of every float, formatted in C by the list's repr
+            text = repr(np.asarray(a, dtype=float).ravel().tolist())[1:-1]
+            return text.split(", ") if text else []
+
+        cols = [column(X), column(Y),
+                ["1" if s else "0" for s in self.stable.ravel().tolist()],
+                column(self.spectral_radius), column(t)]
+        body = "\n".join(",".join(row) for row in zip(*cols))
+        return buf.getvalue() + (body + "\n" if body else "")
 
 
 def _unpickle_gain_map(state):
