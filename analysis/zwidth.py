@@ -29,7 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ZWidth", "z_width_map", "plot_z_width", "couple_operator"]
+__all__ = ["ZWidth", "z_width_map", "plot_z_width", "couple_operator", "z_width_box",
+           "LITERATURE_BOX"]
 
 
 def _lift(a, b, c, d, N):
@@ -79,6 +80,11 @@ def _model_arm(M, B, K, T, r2):
     return T * np.array([c0, c1, c2]), np.array([1.0, -1.0, 0.0, 0.0])
 
 
+#: The operator arm ranges of the literature drawn on the maps: 0.5-3 kg and
+#: 100-1000 N/m (issue 13).
+LITERATURE_BOX = dict(arm_mass=(0.5, 3.0), arm_stiffness=(100.0, 1000.0))
+
+
 @dataclass(frozen=True)
 class ZWidth:
     """Arm mass x arm stiffness stability maps (see the module docstring).
@@ -106,6 +112,48 @@ class ZWidth:
     servo_rate_radius: np.ndarray
     passivity: object
     parameters: dict
+
+    def csv_text(self):
+        """CSV of every cell: stiffness, mass, each map's stable flag and radius."""
+        import csv
+        import io
+
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        unit = "N/m" if self.task == "path" else "N/m at the hand"
+        w.writerow([f"arm_stiffness [{unit}]", "arm_mass [kg]", "model_stable",
+                    "model_spectral_radius", "servo_rate_stable",
+                    "servo_rate_spectral_radius"])
+        for i, M in enumerate(self.arm_mass):
+            for j, K in enumerate(self.arm_stiffness):
+                w.writerow([repr(float(K)), repr(float(M)), int(self.model_stable[i, j]),
+                            repr(float(self.model_radius[i, j])),
+                            int(self.servo_rate_stable[i, j]),
+                            repr(float(self.servo_rate_radius[i, j]))])
+        return buf.getvalue()
+
+    def to_dict(self):
+        """JSON-ready summary: design, axes, stable fractions, the largest
+        stable arm mass per stiffness (None: none stable), the passivity verdict."""
+        def limit(st):
+            out = []
+            for j in range(self.arm_stiffness.size):
+                ok = np.nonzero(st[:, j])[0]
+                out.append(None if ok.size == 0 else float(self.arm_mass[ok.max()]))
+            return out
+
+        p = self.passivity
+        return {"task": self.task, "user": self.user, "k_d": self.k_d,
+                "arm_damping": self.arm_damping,
+                "arm_stiffness": [float(v) for v in self.arm_stiffness],
+                "arm_mass": [float(v) for v in self.arm_mass],
+                "model_stable_fraction": float(self.model_stable.mean()),
+                "servo_rate_stable_fraction": float(self.servo_rate_stable.mean()),
+                "model_largest_stable_mass": limit(self.model_stable),
+                "servo_rate_largest_stable_mass": limit(self.servo_rate_stable),
+                "passive": bool(p.passive), "passivity_reason": p.reason,
+                "parameters": {k: (v if isinstance(v, str) or v is None else float(v))
+                               for k, v in self.parameters.items()}}
 
 
 def z_width_map(task, user, *, k_d=None, arm_stiffness=(10.0, 2000.0, 25),
@@ -173,22 +221,73 @@ def z_width_map(task, user, *, k_d=None, arm_stiffness=(10.0, 2000.0, 25),
                   servo_rate_radius=sr, passivity=pas, parameters=dict(kw, k_d=kd))
 
 
-def plot_z_width(result, axes=None):
+def _first_clause(text):
+    """``text`` up to its first ``": "`` outside parentheses."""
+    depth = 0
+    for i, ch in enumerate(text):
+        depth += (ch == "(") - (ch == ")")
+        if ch == ":" and depth == 0 and text[i + 1:i + 2] == " ":
+            return text[:i]
+    return text
+
+
+def z_width_box(result, box=None):
+    """Is the map's ``k_d`` stable for every arm in a box (the model's arm)?
+
+    :func:`analysis.robust.robust_stable_kd` over ``box`` (default
+    :data:`LITERATURE_BOX`) at the map's design and arm damping: the
+    ``k_d`` set stable for every operator of the box, certified (Edge
+    Theorem, branch and bound) or not (sampled operators).
+
+    Returns
+    -------
+    dict
+        ``box``, ``stable_set`` (:class:`analysis.stability.StableSet`),
+        ``stable`` (the map's ``k_d`` lies in it), ``certified``, ``label``
+        (one line for a figure or a printout).
+    """
+    import warnings
+
+    from .robust import robust_stable_kd
+    from .stability import StabilityWarning
+
+    box = dict(LITERATURE_BOX if box is None else box)
+    kw = {k: v for k, v in result.parameters.items() if k not in ("k_d",) and k not in box}
+    kw["arm_damping"] = result.arm_damping
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", StabilityWarning)
+        s = robust_stable_kd(result.task, result.user, **kw, **box)
+    inside = s.piece(result.k_d) is not None
+    how = "certified" if s.certified else "NOT certified"
+    rng = ", ".join(f"{lo:g}-{hi:g} {'kg' if k == 'arm_mass' else 'N/m'}"
+                    for k, (lo, hi) in box.items())
+    ivs = ", ".join(f"[{lo:.4g}, {hi:.4g})" for lo, hi in s.intervals) or "none"
+    label = (f"model's arm: k_d = {result.k_d:g} "
+             + ("stable for every arm in " if inside else "NOT stable for every arm in ")
+             + f"{rng}\n(k_d set stable for all of them: {ivs}; {how})")
+    return dict(box=box, stable_set=s, stable=bool(inside), certified=bool(s.certified),
+                label=label)
+
+
+def plot_z_width(result, axes=None, *, box=None):
     """Two panels: the model's arm and the servo-rate passive arm (stable
-    cells light, unstable dark), with the arm ranges of the literature
-    (0.5-3 kg, 100-1000 N/m) and the van Beek et al. 2015 arm."""
+    cells light, unstable dark, both in the legend), with the arm ranges of
+    the literature (0.5-3 kg, 100-1000 N/m) and the van Beek et al. 2015 arm.
+
+    ``box`` (a :func:`z_width_box` result) labels the dashed rectangle with
+    the robust verdict for every arm in it (the model's arm)."""
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Rectangle
 
     if axes is None:
-        fig, axes = plt.subplots(1, 2, figsize=(11, 5.4), sharey=True)
-        fig.subplots_adjust(top=0.80, wspace=0.08)
+        fig, axes = plt.subplots(1, 2, figsize=(11, 6.0), sharey=True)
+        fig.subplots_adjust(top=0.80, bottom=0.24, wspace=0.08)
     cmap = ListedColormap(["#b2182b", "#d1e5f0"])
     x, y = result.arm_stiffness, result.arm_mass
     p = result.passivity
     verdict = ("hand port positive real: every passive servo-rate operator stable"
-               if p.passive else f"hand port NOT positive real ({p.reason.split(':')[0]})")
+               if p.passive else "hand port NOT positive real: " + _first_clause(p.reason))
     for ax, st, title in ((axes[0], result.model_stable,
                            "model's arm (position samples one tick old)"),
                           (axes[1], result.servo_rate_stable,
@@ -196,15 +295,33 @@ def plot_z_width(result, axes=None):
         ax.pcolormesh(x, y, st.astype(float), cmap=cmap, vmin=0, vmax=1, shading="nearest")
         if not st.all() and st.any():
             ax.contour(x, y, st.astype(float), levels=[0.5], colors="k", linewidths=1.2)
-        ax.add_patch(Rectangle((100, 0.5), 900, 2.5, fill=False, ls="--", ec="k"))
-        ax.plot([135.0], [0.554], "k*", ms=10, label="van Beek et al. 2015")
+        (m_lo, m_hi), (k_lo, k_hi) = LITERATURE_BOX["arm_mass"], LITERATURE_BOX["arm_stiffness"]
+        ax.add_patch(Rectangle((k_lo, m_lo), k_hi - k_lo, m_hi - m_lo, fill=False, ls="--",
+                               ec="k", lw=1.4))
+        ax.plot([135.0], [0.554], "k*", ms=10)
         ax.set_xlabel(f"arm stiffness ({'N/m' if result.task == 'path' else 'N/m at the hand'})")
         ax.set_title(f"{title}\nstable {100 * st.mean():.0f} % (light), unstable dark",
                      fontsize=9)
     axes[0].set_ylabel("arm mass (kg)")
-    axes[0].legend(loc="upper right", fontsize=8)
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles = [Patch(fc="#d1e5f0", ec="0.5", label="stable"),
+               Patch(fc="#b2182b", ec="0.5", label="unstable"),
+               Line2D([], [], color="k", lw=1.2, label="stability boundary"),
+               Line2D([], [], color="k", ls="none", marker="*", ms=10,
+                      label="van Beek et al. 2015 arm (0.554 kg, 135 N/m)"),
+               Patch(fill=False, ls="--", ec="k",
+                     label="literature arm range" + (f";\n{box['label']}" if box else ""))]
+    axes[0].figure.legend(handles=handles, loc="lower center", ncol=2, fontsize=8,
+                          frameon=False, bbox_to_anchor=(0.5, 0.0))
+    par = result.parameters
+    ctrl = "".join(f", {label} {par[k]:g} {unit}" for k, label, unit in (
+        ("force_filter_hz", "force filter", "Hz"), ("virtual_mass", "virtual mass",
+                                                    "kg m^2" if result.task == "rcm" else "kg"),
+        ("velocity_bandwidth_hz", "velocity loop", "Hz")) if par.get(k))
     axes[0].figure.suptitle(
         f"{result.task}/{result.user} Z-width, k_d = {result.k_d:g}, arm damping "
         f"{result.arm_damping:g} N s/m, servo delay "
-        f"{result.parameters['servo_delay'] * 1e3:.3g} ms\n{verdict}", fontsize=9, y=0.99)
+        f"{par['servo_delay'] * 1e3:.3g} ms{ctrl}\n{verdict}", fontsize=9, y=0.99)
     return axes

@@ -87,6 +87,9 @@ from models.params import TASKS, USERS, paper_design  # noqa: E402
 from symbolic.cache import prepare  # noqa: E402
 
 DEFAULT_N = 200
+#: Cells per axis of the default --z-width axes (the passive servo-rate map
+#: is one coupled eigenvalue problem per cell).
+ZW_N = 25
 
 
 def default_axes(task, user, n=DEFAULT_N):
@@ -151,6 +154,14 @@ def build_parser():
     p.add_argument("--out", default="out", help="output directory (default out/)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with the boundary on stdout")
+    p.add_argument("--z-width", action="store_true", dest="z_width",
+                   help="the operator's Z-width picture instead (needs --task and "
+                        "--user human): arm mass (y) against arm stiffness (x) at the "
+                        "design's k_d (--k-d), for the model's arm and a passive arm at the "
+                        "servo rate (analysis.zwidth), with the verdict for every arm in "
+                        "0.5-3 kg x 100-1000 N/m (analysis.robust); default axes "
+                        f"arm_stiffness 10 2000 {ZW_N}, arm_mass 0.05 5 {ZW_N} (at most "
+                        "400 each); files z_width_<task>_<user>.png/.csv/.json")
     add_progress_option(p)
     p.add_argument("--workers", type=int, default=None,
                    help="processes for several maps (default: up to 2, one map "
@@ -158,9 +169,88 @@ def build_parser():
     return p
 
 
+def _z_width(parser, args):
+    """``--z-width``: analysis.zwidth's two maps, its figure, CSV and JSON."""
+    from analysis.zwidth import plot_z_width, z_width_box, z_width_map
+
+    if args.task not in ("rcm", "path") or args.user != "human":
+        parser.error(f"--z-width needs --task rcm or path (got {args.task!r}) and --user "
+                     f"human (got {args.user!r}; the arm is the operator's)")
+    if getattr(args, "fixture_param", None):
+        parser.error("--fixture-param: --z-width takes the paper's tasks rcm and path")
+    kw = model_keywords(args)
+    ranged = [k for k, v in kw.items() if isinstance(v, tuple)]
+    if ranged:
+        parser.error(f"{option_for(ranged[0])}: --z-width takes single values (its axes "
+                     f"are the arm's mass and stiffness)")
+    axes = {}
+    for opt, given, name, default in (("--x", args.x, "arm_stiffness", (10.0, 2000.0)),
+                                      ("--y", args.y, "arm_mass", (0.05, 5.0))):
+        if given is None:
+            axes[name] = (*default, ZW_N)
+            continue
+        ax = _axis(given, opt, parser)
+        if ax[0] != name:
+            parser.error(f"{opt}: NAME={ax[0]!r}; --z-width has {name} on "
+                         f"{opt[2:]} (--x arm_stiffness LO HI N --y arm_mass LO HI N)")
+        axes[name] = ax[1:]
+    for k in ("arm_mass", "arm_stiffness"):
+        if k in kw:
+            parser.error(f"{option_for(k)} is a --z-width axis; drop it")
+    damping = kw.pop("arm_damping", 6.45)
+    k_d = kw.pop("k_d", None)
+    stem = f"z_width_{args.task}_{args.user}"
+    files = [f"{stem}.png", f"{stem}.csv", f"{stem}.json"]
+    try:  # every check before any work: a 2 x 2 map is cheap
+        z_width_map(args.task, "human", k_d=k_d, arm_damping=damping,
+                    arm_stiffness=(*axes["arm_stiffness"][:2], 2),
+                    arm_mass=(*axes["arm_mass"][:2], 2), **kw)
+    except (ValueError, TypeError) as exc:
+        parser.error(name_option(exc))
+    outputs = out_or_exit(parser, OutputSet, args.out, "z_width", files=files)
+    with outputs:
+        t0 = time.perf_counter()
+        z = z_width_map(args.task, "human", k_d=k_d, arm_damping=damping,
+                        arm_stiffness=tuple(axes["arm_stiffness"]),
+                        arm_mass=tuple(axes["arm_mass"]), **kw)
+        box = z_width_box(z)
+        seconds = time.perf_counter() - t0
+        axs = plot_z_width(z, box=box)
+        import matplotlib.pyplot as plt
+
+        try:
+            outputs.savefig(files[0], axs[0].figure, dpi=110)
+        finally:
+            plt.close(axs[0].figure)
+        outputs.write_text(files[1], z.csv_text())
+        js = z.to_dict()
+        s = box["stable_set"].to_dict()
+        js["literature_box"] = {"box": {k: list(v) for k, v in box["box"].items()},
+                                "stable": box["stable"], "certified": box["certified"],
+                                "intervals": s["intervals"], "method": s["method"],
+                                "worst": s.get("worst"), "label": box["label"]}
+        js["seconds"] = round(seconds, 3)
+        js["files"] = {ext: outputs.final(f) for ext, f in zip(("png", "csv", "json"), files)}
+        outputs.write_text(files[2], dumps(js, indent=1) + "\n")
+    if args.json:
+        print(dumps(js))
+        return 0
+    say(f"{args.task}/human Z-width at k_d = {z.k_d:g}, arm damping {damping:g} N s/m: "
+        f"{z.arm_stiffness.size} x {z.arm_mass.size} cells, model's arm "
+        f"{z.model_stable.mean():.0%} stable, passive servo-rate arm "
+        f"{z.servo_rate_stable.mean():.0%} stable, {seconds:.1f} s -> "
+        f"{', '.join(js['files'].values())}")
+    say(f"  {box['label']}")
+    if not z.passivity.passive:
+        say(f"  hand port NOT positive real: {z.passivity.reason}")
+    return 0
+
+
 def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.z_width:
+        return _z_width(parser, args)
     if args.task is None and args.fixture_param:
         parser.error(f"--fixture-param {args.fixture_param[0]!r}: needs --task (a fixture)")
     tasks = [task_from_args(parser, args)] if args.task else list(TASKS)

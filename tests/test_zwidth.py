@@ -55,3 +55,83 @@ def test_z_width_bad_axes():
         z_width_map("path", "human", arm_mass=(3.0, 1.0, 5))
     with pytest.raises(ValueError, match="user"):
         z_width_map("path", "perfect")
+
+
+# --- the Z-width picture from scripts/gain_map.py --z-width, with the robust
+# verdict for every arm of a box (analysis.zwidth.z_width_box)
+def _gain_map_main():
+    import importlib.util
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location(
+        "_script_gain_map_zw", os.path.join(root, "scripts", "gain_map.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.main
+
+
+def _model_rho(task, k_d, M, K, B, **kw):
+    import symbolic
+    from models.params import paper_design
+
+    d = dict(paper_design(task, "human"), human_gain=0.0, human_delay=0.0, **kw)
+    d.update(k_d=k_d, arm_mass=M, arm_stiffness=K, arm_damping=B)
+    A = symbolic.plant_arrays(task, "human", kind="closed", **d).A
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+def test_z_width_cli_files_and_cells_against_eigenvalues(tmp_path, capsys):
+    import json
+
+    tick = ["--sensor-period", repr(1 / 300), "--sensor-latency", repr(1 / 300)]
+    assert _gain_map_main()(["--task", "path", "--user", "human", "--z-width", *tick,
+                             "--k-d", "0.3", "--x", "arm_stiffness", "100", "1000", "3",
+                             "--y", "arm_mass", "0.3", "3", "4", "--out", str(tmp_path),
+                             "--json"]) == 0
+    js = json.loads(capsys.readouterr().out)
+    for ext in ("png", "csv", "json"):
+        assert (tmp_path / f"z_width_path_human.{ext}").stat().st_size > 100
+    assert (tmp_path / "z_width.manifest.json").exists()
+    rows = (tmp_path / "z_width_path_human.csv").read_text().splitlines()[1:]
+    assert len(rows) == 12
+    tk = dict(sensor_period=1 / 300, sensor_latency=1 / 300)
+    for row in rows:
+        K, M, st, r = (float(v) for v in row.split(",")[:4])
+        rho = _model_rho("path", 0.3, M, K, 6.45, **tk)
+        assert r == pytest.approx(rho, rel=1e-8) and bool(st) == (rho < 1.0)
+    lit = js["literature_box"]
+    # the box's vertices by eigenvalues: one is unstable (3 kg), so "stable for
+    # every arm" must not be claimed
+    vert = max(_model_rho("path", 0.3, M, K, 6.45, **tk) for M in (0.5, 3.0)
+               for K in (100.0, 1000.0))
+    assert vert >= 1.0 and lit["stable"] is False
+    assert lit["certified"] is True and lit["box"] == {"arm_mass": [0.5, 3.0],
+                                                        "arm_stiffness": [100.0, 1000.0]}
+
+
+def test_z_width_box_verdict_against_vertex_eigenvalues():
+    from analysis.zwidth import z_width_box
+
+    tk = dict(sensor_period=1 / 300, sensor_latency=1 / 300, servo_delay=0.0)
+    z = z_width_map("path", "human", k_d=0.1, arm_stiffness=(100.0, 1000.0, 2),
+                    arm_mass=(0.2, 0.6, 2), **tk)
+    v = z_width_box(z, dict(arm_mass=(0.2, 0.6), arm_stiffness=(100.0, 1000.0)))
+    assert v["certified"] and v["stable"] and "stable for every arm" in v["label"]
+    assert z.model_stable.all()  # the four vertices, independently by the map
+    big = z_width_box(z, dict(arm_mass=(0.2, 30.0), arm_stiffness=(100.0, 1000.0)))
+    rho = _model_rho("path", 0.1, 30.0, 100.0, z.arm_damping, **tk)
+    assert rho >= 1.0 and big["stable"] is False and "NOT stable" in big["label"]
+
+
+@pytest.mark.parametrize("args, word", [
+    (["--user", "perfect"], "--user human"),
+    (["--user", "human", "--x", "force", "1", "2", "3"], "--x"),
+    (["--user", "human", "--arm-mass", "1"], "--arm-mass"),
+    (["--user", "human", "--arm-damping", "1:2"], "--arm-damping"),
+])
+def test_z_width_cli_bad_options_exit_2(tmp_path, capsys, args, word):
+    with pytest.raises(SystemExit) as exc:
+        _gain_map_main()(["--task", "path", "--z-width", *args, "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert word in capsys.readouterr().err
