@@ -185,12 +185,14 @@ class _Popov:
         self.Bt, self.Cx, self.Dx, self.Cw, self.Dw = B, C, D, C, D
         self.k = 0
         self.V = np.eye(self.N)
+        #: a pole at z = 1 (e.g. a pure mass): Phi is not defined at theta = 0
+        self.dc_pole = bool(A.size and np.min(np.abs(np.linalg.eigvals(A) - 1.0)) <= 1e-9)
         self._deflate(B, C, D)
 
     def _deflate(self, B, C, D):
         A, N = self.A, self.N
         n = A.shape[0]
-        if n and np.min(np.abs(np.linalg.eigvals(A) - 1.0)) <= 1e-9:
+        if self.dc_pole:
             return  # a pole at DC: nothing to deflate (Y(1) undefined)
         K = np.linalg.inv(np.eye(n) - A) if n else np.zeros((0, 0))
         Y1 = D + C @ K @ B
@@ -301,9 +303,8 @@ def _test(popov, b, extra_scale=0.0):
     pts = np.unique(np.concatenate([[0.0, math.pi], cr]))
     mids = 0.5 * (pts[1:] + pts[:-1])
     theta = np.concatenate([[0.0, math.pi], mids])
-    if popov.k == 0 and popov.A.size and \
-            np.min(np.abs(np.linalg.eigvals(popov.A) - 1.0)) <= 1e-9:
-        theta = theta[theta > 0]  # a pole at DC: Phi undefined at 0
+    if popov.dc_pole:
+        theta = theta[theta > 0]  # Phi undefined at 0
     lam, sc = _lam_min(popov, b, theta)
     scale = max(float(np.max(sc)), extra_scale, 1e-300)
     i = int(np.argmin(lam))
@@ -394,6 +395,8 @@ def damping_margin(A, B, C, D, *, rtol=1e-10, n_start=257):
 
     popov = _Popov(A, B, C, D)
     theta = math.pi * np.arange(n_start) / (n_start - 1)
+    if popov.dc_pole:
+        theta = theta[1:]
     need = _need(popov, theta)
     fin = need[np.isfinite(need)]
     if np.any(need == math.inf) or not fin.size:
@@ -403,6 +406,8 @@ def damping_margin(A, B, C, D, *, rtol=1e-10, n_start=257):
     s0 = 1.0 / max(float(np.max(np.linalg.norm(G, 2, axis=(1, 2)))) ** 0.5, 1e-300)
 
     def need_at(t):
+        if popov.dc_pole and t <= 0.0:
+            return -math.inf
         v = _need(popov, np.array([t]))[0]
         return v if np.isfinite(v) else -math.inf
 

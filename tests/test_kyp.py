@@ -67,6 +67,24 @@ def test_pure_damper_ports():
                            np.array([[-1.0]])).holds is False
 
 
+def test_pure_mass_port():
+    """Backward-Euler mass, v[k] = v[k-1] + (T/m) f[k]: Y = (T/m) z/(z - 1),
+    a pole at DC.  Re Y = T/(2m) and |Y|^2 = (T/m)^2/(4 sin^2(theta/2)) (by
+    hand), so Re Y + b |Y|^2 = 0 at sin^2(theta/2) = -b T/(2m) for b < 0
+    (the condition fails below it), and the damping margin is 0 (a mass has
+    no damping of its own; -Re(1/Y) = -(m/T)(1 - cos) -> 0 at DC)."""
+    m = 2.0
+    A, B, Cm, D = np.eye(1), np.array([[T / m]]), np.eye(1), np.array([[T / m]])
+    assert kyp.circle_test(A, B, Cm, D, 0.0).holds
+    r = kyp.circle_test(A, B, Cm, D, -1.0)
+    assert not r.holds
+    th_c = 2 * math.asin(math.sqrt(1.0 * T / (2 * m)))
+    assert r.crossings.max() == pytest.approx(th_c, rel=1e-9)
+    assert 0 < r.witness < th_c
+    lo, hi, _ = kyp.damping_margin(A, B, Cm, D)
+    assert lo <= 0.0 <= hi and hi - lo < 1e-9
+
+
 def test_mass_damper_port_margin_is_the_dc_limit():
     """k_d = 0 with a virtual mass: Y = beta_h beta_m z/(z - 1 + beta_m) (a
     mass-damper, test_passivity); -Re(1/Y) = -(1 - (1 - beta_m) cos)/(beta_h
