@@ -492,7 +492,9 @@ class Passivity:
         grid, ``virtual_mass.max`` the largest certified mass,
         ``velocity_bandwidth_hz.min`` the smallest certified bandwidth (each
         grid value decided exactly; the set between grid values is not, and
-        need not be an interval: the lists show it).
+        need not be an interval: the lists show it); ``bounds``: the
+        boundary next to that value, bisected with the exact test,
+        ``(certified, failing)`` to 1e-6 relative (None at a grid end).
     kd_max : float or None
         Largest ``k_d`` for which ``certified`` holds (grid and bisection),
         None if none.
@@ -923,6 +925,34 @@ def _controller_scan(task, user, direction, b, theta, kw):
                 continue
             flags.append(_check_port(port, b, theta, margin=False)["certified"])
         ok = [float(v) for v, f in zip(grid, flags) if f]
+        best = (min(ok) if pick == "min" else max(ok)) if ok else None
         out[name] = {"grid": grid.tolist(), "certified": [bool(f) for f in flags],
-                     pick: (min(ok) if pick == "min" else max(ok)) if ok else None}
+                     pick: best, "bounds": _scan_bounds(
+                         task, user, direction, b, theta, kw, name, grid, flags, pick)}
     return out
+
+
+def _scan_bounds(task, user, direction, b, theta, kw, name, grid, flags, pick):
+    """Bisect (on log) between the extreme certified grid value and its
+    failing neighbour: ``(certified end, failing end)`` to 1e-6 relative,
+    each decided by the exact test; None when there is no such neighbour."""
+    idx = [i for i, f in enumerate(flags) if f]
+    if not idx:
+        return None
+    i = min(idx) if pick == "min" else max(idx)
+    j = i - 1 if pick == "min" else i + 1
+    if not 0 <= j < len(grid):
+        return None
+    good, bad = math.log(grid[i]), math.log(grid[j])
+
+    def holds(v):
+        try:
+            port = hand_port(task, user, direction=direction, **dict(kw, **{name: v}))
+        except ValueError:
+            return False
+        return _check_port(port, b, theta, margin=False, grid=False)["certified"]
+
+    while abs(good - bad) > 1e-6:
+        mid = 0.5 * (good + bad)
+        good, bad = (mid, bad) if holds(math.exp(mid)) else (good, mid)
+    return (math.exp(good), math.exp(bad))

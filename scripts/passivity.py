@@ -126,13 +126,16 @@ def main(argv=None):
     print(f"  port spectral radius (hand free)  {r.spectral_radius:.6f}")
     if r.controller_scan:
         fs, vs = r.controller_scan["force_filter_hz"], r.controller_scan["virtual_mass"]
+        def _b(sc):
+            bb = sc.get("bounds")
+            return "" if not bb else f", boundary in [{min(bb):.6g}, {max(bb):.6g}]"
         print(f"  smallest certified force filter   {_fmt(fs['min'])} Hz "
-              f"({sum(fs['certified'])} of {len(fs['grid'])} grid values certified)")
+              f"({sum(fs['certified'])} of {len(fs['grid'])} grid values certified{_b(fs)})")
         print(f"  largest certified virtual mass    {_fmt(vs['max'])} "
-              f"({sum(vs['certified'])} of {len(vs['grid'])} grid values certified)")
+              f"({sum(vs['certified'])} of {len(vs['grid'])} grid values certified{_b(vs)})")
         ws = r.controller_scan["velocity_bandwidth_hz"]
         print(f"  smallest certified velocity loop  {_fmt(ws['min'])} Hz "
-              f"({sum(ws['certified'])} of {len(ws['grid'])} grid values certified)")
+              f"({sum(ws['certified'])} of {len(ws['grid'])} grid values certified{_b(ws)})")
     print(f"  method: {r.method}")
     print(f"  criterion: {r.criterion['name']}")
     print(f"  proof: {r.proof}")

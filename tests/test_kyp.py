@@ -294,3 +294,25 @@ def test_controller_scan_of_a_lag_port_is_all_certified():
     for name in ("force_filter_hz", "virtual_mass", "velocity_bandwidth_hz"):
         assert all(r.controller_scan[name]["certified"]), name
     assert r.controller_scan["velocity_bandwidth_hz"]["min"] == pytest.approx(0.1)
+
+
+@pytest.mark.slow
+def test_scan_boundary_of_the_force_filter():
+    """Lifted camera port (d = 0, k_d = 0.13): the smallest certified
+    cut-off's boundary is bracketed; at the failing end the damped-port
+    criterion fails at a named frequency (checked by evaluating He Y
+    there), at the certified end a 20001-point grid of He Y is >= 0."""
+    kw = dict(LIFT, k_d=0.13)
+    r = passivity("path", "human", kd_grid=2, scan_controller=True, **kw)
+    good, bad = r.controller_scan["force_filter_hz"]["bounds"]
+    assert bad < good < r.controller_scan["force_filter_hz"]["min"]
+    assert good - bad <= 1e-5 * good
+    port = hand_port("path", "human", force_filter_hz=bad, **kw)
+    rb = passivity("path", "human", kd_grid=2, force_filter_hz=bad, **kw)
+    assert not rb.certified and rb.witness_frequency is not None
+    th = max(rb.witness_frequency * port.dt, 1e-4)
+    assert np.linalg.eigvalsh(kyp.popov_matrix(*_abcd(port), 0.0, [th]))[0, 0] < 0
+    pg = hand_port("path", "human", force_filter_hz=good, **kw)
+    lam = np.linalg.eigvalsh(kyp.popov_matrix(*_abcd(pg), 0.0,
+                                              np.linspace(1e-4, math.pi, 20001)))[:, 0]
+    assert lam.min() >= -1e-10 * np.abs(pg.response([0.5])).max()
