@@ -167,3 +167,74 @@ def test_tick_matrices_reduce_to_kappa_for_one_component(user):
             float(kh(*args, 1 / 300, 1.0)) * bh, rel=1e-12)
     # a straight reference has no per-tick matrices
     assert fixture_tick_matrices(Plane(), user) is None
+
+
+def _growth_user(fixture, kd, duration=3.0, e0=1e-6, **kw):
+    from models.fixtures import simulate_fixture
+
+    z = [0.0] * fixture.m
+    z1 = list(z)
+    z1[0] = e0
+    r0 = simulate_fixture(fixture, duration=duration, initial_error=z, k_d=kd, **kw)
+    r1 = simulate_fixture(fixture, duration=duration, initial_error=z1, k_d=kd, **kw)
+    amp = np.linalg.norm(r1.error - r0.error, axis=1)
+    K = len(amp) // 10 * 10
+    env = amp[:K].reshape(-1, 10).max(axis=1)
+    t = r0.time[:K].reshape(-1, 10)[:, 0]
+    return float(np.polyfit(t[3:], np.log(env[3:]), 1)[0])
+
+
+@pytest.mark.slow
+def test_helix_tube_operator_with_arm_and_filter_against_the_simulator():
+    # the generic simulator with the canonical operator (K_h 300 N/m, 0.15 s),
+    # the van Beek arm and a 5 Hz force filter, against the m x m linear model.
+    # Measured (load ~18): simulator -0.851 / +0.448 1/s at k_d 0.185 / 0.20,
+    # linear -0.832 / +0.503; without arm and filter -0.693 / +0.602 against
+    # -0.703 / +0.601
+    from analysis.mimo import fixture_mimo_stable_kd_intervals
+
+    tube = _helix_tube()
+    kw = _kw("human")
+    extra = dict(force_filter_hz=5.0, arm_mass=0.554, arm_damping=6.45, arm_stiffness=135.0)
+    rates = {}
+    for kd in (0.185, 0.20):
+        sim = _growth_user(tube, kd, user="human", duration=2.5, **extra)
+        pm = fixture_mimo_arrays(tube, "human", k_d=kd, **kw, **extra)
+        lin = float(np.log(np.max(np.abs(np.linalg.eigvals(pm.A)))) / pm.dt)
+        assert abs(sim - lin) < 0.15, (kd, sim, lin)
+        rates[kd] = sim
+    kb_sim = 0.185 + 0.015 * rates[0.185] / (rates[0.185] - rates[0.20])
+    st = fixture_mimo_stable_kd_intervals(tube, "human", **kw, **extra)
+    assert not st.certified  # 100 states: the loci search, said so
+    kb = st.intervals[0][1]
+    assert abs(kb_sim / kb - 1) < 0.01, (kb_sim, kb)
+
+
+def test_generic_simulator_operator_keywords():
+    from models.fixtures import simulate_fixture
+
+    with pytest.raises(ValueError, match="user='human'"):
+        simulate_fixture(Line(), duration=0.1, human_gain=100.0)
+    with pytest.raises(ValueError, match="user='robot'"):
+        simulate_fixture(Line(), duration=0.1, user="robot")
+    with pytest.raises(ValueError, match="force_filter_hz"):
+        simulate_fixture(Line(), duration=0.1, force_filter_hz=-1.0)
+    with pytest.raises(ValueError, match="human_delay"):
+        simulate_fixture(Line(), duration=0.1, user="human", human_delay=0.001)
+    run = simulate_fixture(Line(), duration=0.2, user="human", initial_error=[1e-5],
+                           virtual_mass=1.0, velocity_bandwidth_hz=10.0)
+    assert run.keywords["user"] == "human" and np.all(np.isfinite(run.error))
+
+
+@pytest.mark.slow
+def test_generic_simulator_operator_on_the_line_matches_the_linear_model():
+    # the straight line: the linear model is plant_arrays('path', 'human')
+    # (the paper's derivation); growth rates of a small perturbation near the
+    # boundary (far inside, the fast decay reaches the subdominant modes).
+    # Measured: -1.254 / +0.976 1/s against -1.223 / +1.024 at k_d 0.18 / 0.205
+    kw = _kw("human")
+    for kd in (0.18, 0.205):
+        sim = _growth_user(Line(), kd, user="human", force_filter_hz=5.0, duration=3.0)
+        pa = plant_arrays("path", "human", k_d=kd, force_filter_hz=5.0, **kw)
+        lin = float(np.log(np.max(np.abs(np.linalg.eigvals(pa.A)))) / pa.dt)
+        assert abs(sim - lin) < 0.15, (kd, sim, lin)
