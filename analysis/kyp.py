@@ -93,8 +93,10 @@ __all__ = ["CircleTest", "circle_test", "damping_margin", "kyp_damping_margin",
 LAMBDA_TOL = 1e-10
 
 #: A pencil eigenvalue ``z`` with ``||z| - 1| <= UNIT_TOL max(1, |z|)``
-#: counts as a crossing of the unit circle.
-UNIT_TOL = 1e-6
+#: counts as a crossing of the unit circle (generous: an extra boundary only
+#: adds a segment, while a crossing that rounding pushes off the circle and
+#: is missed could hide a narrow failing band between two midpoints).
+UNIT_TOL = 1e-4
 
 #: Rank tolerance of the hidden-mode and DC-zero tests (relative).
 RANK_TOL = 1e-9
