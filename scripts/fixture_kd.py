@@ -11,7 +11,11 @@ analysis.fixture_stability.fixture_stable_kd_intervals (exact for the linear
 model; scope in symbolic/fixture_plants.py); ``--simulate K_D`` also runs the
 nonlinear simulator (models.fixtures.simulate_fixture, perfect user) for
 ``--duration`` s from ``--initial-error`` and prints the error at the start
-and the end.  Exit 0 when computed, 2 for bad options.  Example::
+and the end; ``--validate`` checks the linear boundary with the nonlinear
+simulator (analysis.fixture_stability.validate_fixture_boundary: runs at
+``(1 -/+ 0.1) k*``, the error's late/early range below 1 inside and above 1
+outside).  Exit 0 when computed (1 with ``--validate`` when the simulator
+disagrees), 2 for bad options.  Example::
 
     python scripts/fixture_kd.py --task circle --fixture-param radius=0.02 --json
 """
@@ -22,6 +26,7 @@ if __name__ == "__main__":
     import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
 
 import argparse
+import math
 import os
 import sys
 
@@ -47,6 +52,10 @@ def _parser():
     p.add_argument("--duration", type=float, default=1.0, help="simulated time, s")
     p.add_argument("--initial-error", type=float, default=1e-4,
                    help="initial error along every error coordinate (m, or rad)")
+    p.add_argument("--validate", action="store_true",
+                   help="check the first stable piece's upper end with the nonlinear "
+                        "simulator at (1 -/+ 0.1) k* (perfect user, 3 s runs from 1e-7); "
+                        "exit 1 when it disagrees")
     p.add_argument("--json", action="store_true", help="print JSON")
     return p
 
@@ -80,6 +89,17 @@ def main(argv=None):
             run = simulate_fixture(fixture, duration=args.duration, k_d=args.simulate,
                                    initial_error=[args.initial_error] * fixture.m,
                                    **{k: v for k, v in kw.items()})
+        check = None
+        if args.validate:
+            from analysis.fixture_stability import validate_fixture_boundary
+
+            if args.user != "perfect":
+                raise ValueError("--validate runs the perfect user only (use --user perfect)")
+            if not st.intervals or not math.isfinite(st.intervals[0][1]) \
+                    or st.intervals[0][1] >= 1:
+                raise ValueError(f"--validate: no finite stable boundary below 1 to check "
+                                 f"({st.intervals})")
+            check = validate_fixture_boundary(fixture, st.intervals[0][1], **kw)
     except (ValueError, NotImplementedError) as exc:
         parser.error(str(exc))
     if args.json:
@@ -89,8 +109,10 @@ def main(argv=None):
             out["simulation"] = {"k_d": args.simulate, "diverged": run.diverged,
                                  "error_start": run.error[0].tolist(),
                                  "error_end": run.error[-1].tolist()}
+        if check is not None:
+            out["validation"] = check
         print(dumps(out))
-        return 0
+        return 0 if check is None or check["agrees"] else 1
     pieces = ", ".join(f"[{lo:.6g}, {hi:.6g})" for lo, hi in st.intervals)
     print(f"{fixture.name}/{args.user}: stable k_d pieces {pieces or 'none: NO STABLE k_d'} "
           f"({st.method}; m = {fixture.m} decoupled copies)")
@@ -98,6 +120,13 @@ def main(argv=None):
         print(f"simulated k_d = {args.simulate:g}: |e| {abs(run.error[0]).max():.3g} -> "
               f"{abs(run.error[-1]).max():.3g} in {run.time[-1]:.3g} s"
               f"{' (DIVERGED)' if run.diverged else ''}")
+    if check is not None:
+        print(f"simulator at k_d = {check['inside']:.6g} (inside): error range late/early "
+              f"{check['ratio_inside']:.3g}; at {check['outside']:.6g} (outside): "
+              f"{check['ratio_outside']:.3g}: "
+              + ("agrees with the linear boundary" if check["agrees"] else
+                 "DISAGREES with the linear boundary"))
+        return 0 if check["agrees"] else 1
     return 0
 
 

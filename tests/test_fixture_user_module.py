@@ -102,6 +102,12 @@ def test_user_module_fixture_through_the_command_lines(user_dir):
     s_out = json.loads(outside.stdout)
     assert s_out["verdict"] in ("growing", "diverged") and not s_out["linear_stable"]
     assert "UNSTABLE" in outside.stderr
+    # the simulator validation of the exact boundary: decays at 0.9 k*, grows at 1.1 k*
+    r = _run("fixture_kd.py", *task, "--validate", "--json", cwd=user_dir)
+    assert r.returncode == 0, r.stderr
+    v = json.loads(r.stdout)["validation"]
+    assert v["boundary"] == pytest.approx(KD_LINE, abs=1e-9)
+    assert v["ratio_inside"] < 1.0 < v["ratio_outside"] and v["agrees"]
 
 
 @pytest.mark.slow

@@ -157,14 +157,18 @@ def test_own_fixture_command_lines_and_gate(tmp_path):
     env = dict(os.environ, PYTHONPATH=os.path.abspath(ROOT), MPLBACKEND="Agg",
                VFSTAB=os.path.abspath(ROOT))
     commands = [c for c in _block(sec, "fixture-commands").splitlines() if c.strip()]
-    assert len(commands) == 4
+    assert len(commands) == 5
     for cmd in commands:
         argv = [sys.executable] + cmd.replace("$VFSTAB", env["VFSTAB"]).split()[1:]
         r = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path, env=env,
                            timeout=600)
         assert r.returncode == 0, (cmd, r.stderr)
         lines = r.stdout.strip().splitlines()
+        flat = " ".join(sec.split())
         if "check_margins" in cmd:
             assert lines[-1] == "2 of 2 designs pass" and f"`{lines[-1]}`" in sec
+        elif "--validate" in cmd:  # both lines: the set and the simulator's verdict
+            assert all(f"`{line}`" in flat for line in lines), lines
+            assert lines[-1].endswith("agrees with the linear boundary")
         else:
             assert f"`{lines[0]}`" in " ".join(sec.split()), (cmd, lines[0])
