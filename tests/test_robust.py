@@ -258,3 +258,27 @@ def test_gate_takes_toml_ranges(tmp_path):
         from analysis.gate import make_design
 
         make_design({"task": "path", "user": "human", "arm_mass": [1.0, 0.5]})
+
+
+def test_fold_end_is_rechecked_one_tolerance_outside(monkeypatch):
+    # a fold boundary of an edge curve found too low (here: every edge
+    # curve's gain interval moved down by 3 %) is refuted by the exact test
+    # one tolerance outside and moved out by bisection with the exact test,
+    # back to the true end (the unpatched result, itself tight)
+    from analysis import robust_edge
+
+    box = dict(arm_mass=(0.5, 1.5), arm_damping=(2.0, 50.0))
+    ref = _point(**box)
+    ((_, hi_ref),) = ref.intervals
+    orig = robust_edge._curve_sets
+
+    def low(st, edges, *a, **k):
+        return [(0.97 * glo, ghi, j, llo, lhi) for glo, ghi, j, llo, lhi in orig(st, edges, *a, **k)]
+
+    monkeypatch.setattr(robust_edge, "_curve_sets", low)
+    s = _point(**box)
+    assert s.certified and len(s.intervals) == 1
+    assert s.intervals[0][1] == pytest.approx(hi_ref, abs=2e-8)
+    (w,) = s.worst
+    own = _point(**w["operator"])
+    assert any(abs(c.value - s.intervals[0][1]) < 1e-7 for c in own.crossings)
