@@ -27,9 +27,11 @@ S(X_0)`` of ``M`` frames a half wavelength.  The tool's mean arc speed is
 set by the dynamics and is not a whole number of frames a half wavelength,
 so the curve is scaled (a similar curve, ``r A`` and ``r lambda``) by the
 unknown ``r`` that makes it so (``M`` the nearest whole number:
-``|r - 1| <= 1 / (2 M)``); the result reports ``r`` and
-:func:`sine_orbit_boundary` measures the effect by the boundary at ``M +/-
-1``.  On a circle (radius ``R``, centre 0, counter-clockwise) the orbit is a
+``|r - 1| <= 1 / (2 M)``); the result reports ``r``,
+:func:`sine_orbit_boundary` (``check_frames``) measures the effect by the
+boundary at ``M +/- 1``, and :func:`sine_orbit_boundary_unscaled`
+interpolates the boundary to ``r = 1`` (9e-6 at the paper's design, +0.16 %
+at c_tau 0.3, 4 N, two frames of latency).  On a circle (radius ``R``, centre 0, counter-clockwise) the orbit is a
 relative equilibrium: ``G(X_0) = Rot_psi(X_0)``, one frame, the turn ``psi``
 per frame unknown.
 
@@ -81,7 +83,8 @@ import numpy as np
 
 __all__ = ["OrbitFloquet", "OrbitBoundary", "orbit_floquet", "orbit_boundary",
            "sine_orbit_boundary", "circle_orbit_boundary", "SineGeometry",
-           "CircleGeometry", "frame_map_run", "sine_orbit_check", "ORBIT_METHOD",
+           "CircleGeometry", "frame_map_run", "sine_orbit_check",
+           "sine_orbit_boundary_unscaled", "ORBIT_METHOD",
            "ORBIT_ASSUMPTIONS"]
 
 ORBIT_METHOD = ("Floquet of the simulator's own frame map: periodic orbit by Newton "
@@ -814,3 +817,34 @@ def sine_orbit_check(user, g_ends, *, push_shift=0.0, path=None, **design):
         exps.append(orb.solve(ge / (1 + ge)).exponent)
     gs = b.g_star * math.exp(push_shift)
     return gs / (1 + gs), np.array(exps), b
+
+
+def sine_orbit_boundary_unscaled(user="perfect", *, path=None, **design):
+    """The boundary on the unscaled sine, interpolated between whole frames.
+
+    The orbit is periodic only on the curve scaled by ``r`` (``M`` whole
+    frames a half wavelength, module docstring).  The boundary is a smooth
+    function of the scale, so it is solved at the nearest count ``M`` and at
+    the count on the other side of ``r = 1`` (``M - 1`` when ``r > 1``), and
+    ``ln g*`` is interpolated linearly in ``r`` to ``r = 1``.  At the paper's
+    design the two differ by 9e-6 (relative); at c_tau 0.3, 4 N and two frames
+    of latency by 0.8 %, and the interpolation moves the nearest count's
+    boundary by +0.16 %.
+
+    Returns
+    -------
+    kd_star : float
+        At ``r = 1``.
+    nearest, other : OrbitBoundary
+        At ``M`` and at the other count.
+    """
+    geom = SineGeometry() if path is None else SineGeometry(path.amplitude, path.wavelength)
+    design = {k: v for k, v in design.items() if k != "k_d"}
+    b = orbit_boundary(geom, user, **design)
+    M, q = b.at_star.frames, b.at_star.q
+    o = orbit_boundary(geom, user, start_kd=b.kd_star, frames=M - 1 if q > 1 else M + 1,
+                       **design)
+    q2 = o.at_star.q
+    lg = math.log(b.g_star) + (1.0 - q) * (math.log(o.g_star) - math.log(b.g_star)) / (q2 - q)
+    g = math.exp(lg)
+    return g / (1 + g), b, o

@@ -39,10 +39,10 @@ from analysis._cli import (  # noqa: E402
 from analysis.io import OutputSet  # noqa: E402
 
 _COLUMNS = ("task", "user", "label", "kd_simulated_twins", "kd_floquet",
-            "kd_floquet_constant_push", "kd_run_lo", "kd_run_hi", "converges_lo",
-            "converges_hi", "rate_lo_per_s", "rate_hi_per_s", "rms_first_lo_m",
-            "rms_last_lo_m", "rms_first_hi_m", "rms_last_hi_m", "half_period_frames",
-            "frames", "agrees")
+            "kd_floquet_constant_push", "reference", "kd_run_lo", "kd_run_hi",
+            "converges_lo", "converges_hi", "rate_lo_per_s", "rate_hi_per_s",
+            "rms_first_lo_m", "rms_last_lo_m", "rms_first_hi_m", "rms_last_hi_m",
+            "half_period_frames", "frames", "agrees", "agrees_nearest_frames")
 
 
 def _parser():
@@ -132,14 +132,40 @@ def main(argv=None):
     with outputs:
         res = periodicity_bracket(cases, kd_const, rel=args.rel, rate_ref=rates,
                                   max_frames=args.max_frames)
+        first = [p is not None and p[0].converges and not p[1].converges for p in res]
+        # where the nearest whole frame count's boundary is not bracketed: the
+        # boundary interpolated to the unscaled curve (r = 1), bracketed again
+        from analysis.orbit_floquet import sine_orbit_boundary_unscaled
+
+        redo = [i for i, ok in enumerate(first) if not ok]
+        ref = ["nearest whole frames"] * len(rows)
+        kd_ref = list(kd_const)
+        for i in redo:
+            d = cases[i].design()
+            kw = {k: d[k] for k in keys if k in d}
+            if cases[i].user == "perfect":
+                kw.pop("human_gain", None)
+                kw.pop("human_delay", None)
+            try:
+                kd_ref[i] = sine_orbit_boundary_unscaled(cases[i].user, **kw)[0]
+                ref[i] = "interpolated to r = 1"
+            except (ArithmeticError, ValueError) as exc:
+                ref[i] = f"nearest whole frames (interpolation failed: {exc})"
+        if redo:
+            again = periodicity_bracket([cases[i] for i in redo], [kd_ref[i] for i in redo],
+                                        rel=args.rel, rate_ref=[rates[i] for i in redo],
+                                        max_frames=args.max_frames)
+            for i, pair in zip(redo, again):
+                res[i] = pair
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(_COLUMNS)
         n_agree, bad = 0, []
-        for r, c, kc, pair in zip(rows, cases, kd_const, res):
+        for i, (r, c, kc, pair) in enumerate(zip(rows, cases, kd_ref, res)):
             if pair is None:
                 w.writerow([c.task, c.user, c.label, r["kd_simulated"], r["kd_floquet"],
-                            _num(kc)] + [""] * (len(_COLUMNS) - 7) + ["False"])
+                            _num(kc), ref[i]] + [""] * (len(_COLUMNS) - 9)
+                           + ["False", first[i]])
                 bad.append(c.label)
                 continue
             lo, hi = pair
@@ -148,14 +174,15 @@ def main(argv=None):
             if not ok:
                 bad.append(f"{c.user} {c.label}")
             w.writerow([c.task, c.user, c.label, r["kd_simulated"], r["kd_floquet"], _num(kc),
-                        _num(lo.k_d), _num(hi.k_d), lo.converges, hi.converges,
+                        ref[i], _num(lo.k_d), _num(hi.k_d), lo.converges, hi.converges,
                         _num(lo.rate), _num(hi.rate), _num(lo.rms_first), _num(lo.rms_last),
                         _num(hi.rms_first), _num(hi.rms_last), _num(lo.half_period_frames),
-                        lo.frames, ok])
+                        lo.frames, ok, first[i]])
         outputs.write_text("sine_periodicity.csv", buf.getvalue())
         path = outputs.final("sine_periodicity.csv")
     wall = time.perf_counter() - t0
     summary = {"n_cases": len(rows), "n_agree": n_agree, "rel": args.rel,
+               "n_agree_nearest_frames": int(sum(first)), "n_interpolated": len(redo),
                "disagree": bad, "csv": path, "runtime_s": wall,
                "criterion": ("agrees: the simulator converges to its periodic orbit at "
                              "k_d* (1 - rel) and does not at k_d* (1 + rel) "

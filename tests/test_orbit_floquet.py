@@ -223,3 +223,21 @@ def test_frozen_bounds_circle_and_spline():
     assert bs.kd_largest > bs.kd_bound
     with pytest.raises(ValueError, match="samples"):
         curve_curvature(sp_c, 2)
+
+
+@pytest.mark.slow
+def test_sine_periodicity_cli_bad_input(tmp_path):
+    """Bad options exit 2 with one line naming them, before any work."""
+    import os
+    import subprocess
+    import sys
+
+    script = os.path.join(os.path.dirname(__file__), os.pardir, "scripts",
+                          "sine_periodicity.py")
+    for argv, name in ((["--rel", "0.5"], "--rel"),
+                       (["--csv", str(tmp_path / "missing.csv")], "--csv"),
+                       (["--max-frames", "5"], "--max-frames")):
+        p = subprocess.run([sys.executable, script, *argv, "--out", str(tmp_path / "o")],
+                           capture_output=True, text=True, timeout=120)
+        assert p.returncode == 2, (argv, p.stderr)
+        assert name in p.stderr and "Traceback" not in p.stderr
