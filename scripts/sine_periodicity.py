@@ -59,6 +59,13 @@ def _parser():
                    help="relative half-width in k_d, in (0, 0.1] (default 0.005)")
     p.add_argument("--max-frames", type=int, default=12000,
                    help="longest run in camera frames, in [100, 200000] (default 12000)")
+    p.add_argument("--cases", choices=("csv", "full"), default="csv",
+                   help="csv: the sine cases of --csv with its kd_floquet (default); "
+                        "full: every sine case of validation_cases('full'), the Floquet "
+                        "boundary computed here")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes for the Floquet boundaries of --cases full, in "
+                        "[1, 16] (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON summary")
     add_progress_option(p)
     return p
@@ -75,6 +82,55 @@ def _rows(path):
                 and r.get("kd_floquet")]
 
 
+def _orbit_job(job):
+    import warnings
+
+    from analysis.orbit_floquet import SineGeometry, orbit_floquet, sine_orbit_boundary
+
+    user, kw, rel = job
+    warnings.simplefilter("ignore", RuntimeWarning)
+    try:
+        kd = sine_orbit_boundary(user, **kw).kd_star
+        rate = orbit_floquet(SineGeometry(), kd * (1 - rel), user, **kw).exponent
+    except (ArithmeticError, ValueError) as exc:
+        return math.nan, None, str(exc)
+    return kd, rate, ""
+
+
+def _full_rows(rel, workers):
+    """Rows for ``--cases full``: every sine case of the full grid with a
+    boundary in (0, 1), its constant-push orbit boundary and the Floquet
+    exponent at the lower run (the horizon)."""
+    from analysis.validate import validation_cases
+
+    cases = [c for c in validation_cases("full") if c.task == "path"
+             and dict(c.params).get("c_tau", 0.0) < 1.0]
+    jobs = []
+    for c in cases:
+        d = c.design()
+        kw = {k: d[k] for k in ("c", "c_tau", "force", "servo_period", "servo_delay",
+                                "sensor_period", "sensor_latency", "error_scale")}
+        if c.user == "human":
+            kw.update(human_gain=d["human_gain"], human_delay=d["human_delay"])
+        jobs.append((c.user, kw, rel))
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            out = list(ex.map(_orbit_job, jobs))
+    else:
+        out = [_orbit_job(j) for j in jobs]
+    rows = []
+    for c, (user, kw, _r), (kd, rate, err) in zip(cases, jobs, out):
+        r = {k: repr(float(v)) for k, v in kw.items()}
+        r.setdefault("human_gain", "0.0")
+        r.setdefault("human_delay", "0.0")
+        r.update(task="path", user=user, label=c.label or "defaults", kd_simulated="",
+                 kd_floquet="", kd_constant_push=kd, rate_lo=rate, error=err)
+        rows.append(r)
+    return rows
+
+
 def main(argv=None):
     parser = _parser()
     args = parser.parse_args(argv)
@@ -82,12 +138,18 @@ def main(argv=None):
         parser.error(f"--rel: {args.rel!r} is outside (0, 0.1]")
     if not (100 <= args.max_frames <= 200000):
         parser.error(f"--max-frames: {args.max_frames!r} is outside [100, 200000]")
-    try:
-        rows = _rows(args.csv)
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        parser.error(f"--csv: cannot read {args.csv!r} ({exc})")
-    if not rows:
-        parser.error(f"--csv: {args.csv!r} has no validated sine-path rows with kd_floquet")
+    if not (1 <= args.workers <= 16):
+        parser.error(f"--workers: {args.workers!r} is outside [1, 16]")
+    if args.cases == "full":
+        rows = _full_rows(args.rel, args.workers)
+    else:
+        try:
+            rows = _rows(args.csv)
+        except (OSError, UnicodeDecodeError, csv.Error) as exc:
+            parser.error(f"--csv: cannot read {args.csv!r} ({exc})")
+        if not rows:
+            parser.error(f"--csv: {args.csv!r} has no validated sine-path rows with "
+                         "kd_floquet")
     outputs = out_or_exit(parser, OutputSet, args.out, "sine_periodicity",
                           files=["sine_periodicity.csv"])
     import warnings
@@ -109,6 +171,10 @@ def main(argv=None):
             kw.pop("human_gain")
             kw.pop("human_delay")
         cases.append(ValidationCase.make("path", user, label=r["label"], **kw))
+        if "kd_constant_push" in r:       # --cases full: computed here
+            kd_const.append(r["kd_constant_push"])
+            rates.append(r["rate_lo"])
+            continue
         kf = float(r["kd_floquet"])
         shift = 0.0
         if user == "human":
