@@ -40,8 +40,9 @@ Unknowns ``(X_0 without p_x, r or psi)``, equations ``G^M(X_0) - S(X_0) =
 Newton, with the Jacobian by complex-step differentiation (``Im G(X + i h
 e_k) / h``, ``h = 1e-30``: exact to rounding, no difference error) of the
 same map, every direction at once (a batch).  Converged when every
-residual is below ``1e-12`` of its scale (or below ``1e-8`` and no longer
-decreasing: the rounding floor of the ``M``-frame product).
+residual is below ``1e-12`` of its scale (or below ``1e-7`` and no longer
+decreasing: the rounding floor of the ``M``-frame product, about 1e-9 where
+``rho`` is 1e3).
 
 Monodromy and the neutral multiplier
 ------------------------------------
@@ -506,7 +507,7 @@ class _Orbit:
             R = G - self._S(X0, q)
             prev, res = res, float(np.max(np.abs(R) / self.sc))
             # converged, or at the rounding floor of the M-frame product
-            if res < 1e-12 or (res < 1e-8 and res > 0.2 * prev):
+            if res < 1e-12 or (res < 1e-7 and res > 0.2 * prev):
                 return X0, q, it, (G, DX, Dq, offs)
             if it > 4 and res > 0.5 * prev:     # not converging: give up early
                 break
@@ -676,7 +677,7 @@ def orbit_boundary(geom, user="perfect", *, start_kd=None, frames=None, xtol=1e-
         brentq's tolerance in ``ln g``.
     step : float
         Longest secant step in ``ln g`` (the first two points are
-        ``step / 3`` either side of the start).
+        ``step / 30`` either side of the start).
     max_expand : int
         Largest number of secant steps before a sign change is bracketed.
     **design
@@ -712,7 +713,9 @@ def orbit_boundary(geom, user="perfect", *, start_kd=None, frames=None, xtol=1e-
     # two points around the start, then secant steps (at most `step` long,
     # in ln g) until two evaluated points bracket a sign change; the orbit
     # is continued from the last solution, so the points stay close
-    pts = [(x0 - step / 3, f(x0 - step / 3)), (x0 + step / 3, f(x0 + step / 3))]
+    # (close to the start: where ln rho is steep, as at a crossing through
+    # z = -1, 1 % in g past the boundary is already rho ~ 1e3)
+    pts = [(x0 - step / 30, f(x0 - step / 30)), (x0 + step / 30, f(x0 + step / 30))]
     for _ in range(max_expand):
         neg = [p for p in pts if p[1] < 0]
         pos = [p for p in pts if p[1] > 0]

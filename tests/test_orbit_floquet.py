@@ -156,10 +156,10 @@ def test_circle_generic_simulator_agrees_with_orbit():
     kw = {k: PERFECT[k] for k in _PATH_KEYS}
     b = of.circle_orbit_boundary(0.01, "perfect")
     lo = of.orbit_floquet(of.CircleGeometry(0.01), b.kd_star * 0.995, "perfect")
-    ok, rate, e_end = circle_convergence(0.01, b.kd_star * 0.995, duration=80.0, **kw)
+    ok, rate, e_end = circle_convergence(0.01, b.kd_star * 0.995, duration=120.0, **kw)
     assert ok and abs(rate / lo.exponent - 1) < 0.01
     assert abs(e_end / lo.offset[0] - 1) < 1e-3
-    ok_hi, _, _ = circle_convergence(0.01, b.kd_star * 1.005, duration=80.0, **kw)
+    ok_hi, _, _ = circle_convergence(0.01, b.kd_star * 1.005, duration=120.0, **kw)
     assert not ok_hi
 
 
