@@ -560,6 +560,22 @@ class _Orbit:
                 raise ArithmeticError(f"no periodic orbit found below k_d = {kd:.6g} "
                                       f"(the law may not hold the curve): {err}")
         X0, q, it, (G, DX, Dq, offs) = self._continue(kd)
+        # the mean speed along the curve changes with the gain (a large offset
+        # cuts the crests): keep M the nearest whole count, |r - 1| <= 1/(2M)
+        for _ in range(4):
+            if self.fixed_frames or abs(q - 1.0) <= 0.5 / self.M + 1e-9:
+                break
+            Mn = max(1, int(round(self.M / q)))
+            if Mn == self.M:
+                break
+            qn = q * Mn / self.M
+            Xs = X0.copy()
+            Xs[:2] *= qn / q
+            for a, b, c in self.m.lay.ring:
+                Xs[c] *= qn / q
+            self.M = Mn
+            self.guess = (Xs, qn, kd)
+            X0, q, it, (G, DX, Dq, offs) = self._continue(kd)
         free = np.array([i for i in range(n) if i != self._fixed()])
         R = G - self._S(X0, q)
         res = float(np.max(np.abs(R) / self.sc))

@@ -5,7 +5,7 @@ For every sine-path case of a full-simulator validation table
 the simulator at ``k_d* (1 -/+ rel)`` around the case's Floquet boundary of
 the simulator's own orbit (analysis.orbit_floquet; for the operator the
 boundary at constant push, i.e. the table's with the push variation's shift
-taken out) and decides from the run alone whether it converges to its
+taken out; computed here where the table has none) and decides from the run alone whether it converges to its
 periodic orbit (analysis.periodicity).  A case agrees when the lower run
 converges and the upper one does not: the simulator's boundary is then
 within ``rel`` of the Floquet boundary.  Writes OUT/sine_periodicity.csv.
@@ -78,8 +78,7 @@ def _num(x):
 def _rows(path):
     with open(path, newline="", encoding="utf-8") as fh:
         return [r for r in csv.DictReader(fh)
-                if r.get("task") == "path" and r.get("status") == "validated"
-                and r.get("kd_floquet")]
+                if r.get("task") == "path" and r.get("status") == "validated"]
 
 
 def _orbit_job(job):
@@ -148,8 +147,7 @@ def main(argv=None):
         except (OSError, UnicodeDecodeError, csv.Error) as exc:
             parser.error(f"--csv: cannot read {args.csv!r} ({exc})")
         if not rows:
-            parser.error(f"--csv: {args.csv!r} has no validated sine-path rows with "
-                         "kd_floquet")
+            parser.error(f"--csv: {args.csv!r} has no validated sine-path rows")
     outputs = out_or_exit(parser, OutputSet, args.out, "sine_periodicity",
                           files=["sine_periodicity.csv"])
     import warnings
@@ -174,6 +172,11 @@ def main(argv=None):
         if "kd_constant_push" in r:       # --cases full: computed here
             kd_const.append(r["kd_constant_push"])
             rates.append(r["rate_lo"])
+            continue
+        if not r["kd_floquet"]:           # the table has none: computed here
+            kd, rate, _err = _orbit_job((user, kw, args.rel))
+            kd_const.append(kd)
+            rates.append(rate)
             continue
         kf = float(r["kd_floquet"])
         shift = 0.0
