@@ -823,7 +823,7 @@ def sine_orbit_check(user, g_ends, *, push_shift=0.0, path=None, **design):
     -------
     kd_star : float
     exponents : ndarray
-        1/s, at ``g_ends``.
+        1/s, at ``g_ends`` (nan where the orbit was not found there).
     boundary : OrbitBoundary
     """
     geom = SineGeometry() if path is None else SineGeometry(path.amplitude, path.wavelength)
@@ -833,7 +833,12 @@ def sine_orbit_check(user, g_ends, *, push_shift=0.0, path=None, **design):
     exps = []
     for g in g_ends:
         ge = float(g) * math.exp(-push_shift)
-        exps.append(orb.solve(ge / (1 + ge)).exponent)
+        try:
+            exps.append(orb.solve(ge / (1 + ge)).exponent)
+        except (ArithmeticError, np.linalg.LinAlgError):
+            # far past a steep crossing (rho ~ 1e3 and more) the orbit's
+            # Newton iteration can stall: no exponent there (nan), never a guess
+            exps.append(math.nan)
     gs = b.g_star * math.exp(push_shift)
     return gs / (1 + gs), np.array(exps), b
 

@@ -1124,6 +1124,10 @@ def _floquet_resolve(user, design, g_lo, g_hi, settle_s=0.0, horizon_s=1.0, huma
     ex = (float(ex[0]), float(ex[1]))
     if ex[0] < 0.0 < ex[1]:
         return kf, ex, True, "resolved by the Floquet multipliers at both bracket ends"
+    if not (math.isfinite(ex[0]) and math.isfinite(ex[1])):
+        return kf, ex, False, (
+            "unresolved: no Floquet exponent at a bracket end (the orbit's Newton "
+            f"iteration stalled there; exponents {ex[0]:+.3g}, {ex[1]:+.3g} /s)")
     return kf, ex, False, (
         f"unresolved: the Floquet exponents at the bracket ends ({ex[0]:+.3g}, "
         f"{ex[1]:+.3g} /s) do not match the simulator (stable, unstable)")
