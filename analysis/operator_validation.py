@@ -52,7 +52,7 @@ import numpy as np
 
 __all__ = ["OperatorValidation", "validate_box", "validate_passive", "box_schedules",
            "random_passive_impedances", "coupled_radius", "worst_passive_operator",
-           "worst_switching",
+           "worst_switching", "servo_operator_plant",
            "late_early_ratio", "DEFAULT_BOX", "PASSIVE_DESIGNS"]
 
 _T = 1 / 300
@@ -412,6 +412,11 @@ def validate_box(box=None, *, design=None, margin=0.02, n_random=8, n_each=4,
     # destabilises)
     _, g_const, _ = _canonical_run(dsg, k_out, ArmSchedule(*[const[None, :, i] for i in
                                                             range(3)]), e0, duration, 1)
+    # the same constant arms with the servo timing (not what the set
+    # certifies): how many of them do not decay at k_in
+    _, g_servo, _ = _canonical_run(dsg, k_in, ArmSchedule(*[const[None, :, i] for i in
+                                                            range(3)], timing="servo"),
+                                   e0, duration, 1)
     # linear radii of the constant operators (symbolic.plant_arrays) at k_in
     # and of the worst at k_out
     def rho(kd, m, b, k):
@@ -427,6 +432,10 @@ def validate_box(box=None, *, design=None, margin=0.02, n_random=8, n_each=4,
     if not s.certified:
         notes.append("the robust set is NOT certified (sampled operators): the campaign "
                      "tests a necessary condition")
+    if np.any(g_servo >= decay):
+        notes.append(f"{int(np.sum(g_servo >= decay))} of {g_servo.size} constant arms do not "
+                     f"decay at k_d {k_in:.6g} with the servo timing (on the current tick's "
+                     f"motion), which the set does not cover (DERIVATION.md section 7)")
     if not tv_ok:
         notes.append("a time-varying operator within the box does not decay: the "
                      "certificate covers frozen (LTI) operators only")
@@ -445,6 +454,7 @@ def validate_box(box=None, *, design=None, margin=0.02, n_random=8, n_each=4,
                                          second=dict(zip(_AXES, verts[vj])),
                                          ticks_second=nj * N),
                     constant_growing_outside=int(np.sum(g_const > 1.0)),
+                    servo_timing_growing_inside=int(np.sum(g_servo >= decay)),
                     constant_outside=int(g_const.size)),
         stable_inside=bool(const_ok and tv_ok), unstable_outside=bool(g_out[0] > 1.0),
         decay=decay, seconds=time.perf_counter() - t0, notes=notes)
@@ -592,6 +602,75 @@ def _tustin_like(kind, value, damping, servo_period, r=0.999):
                          np.array([-2.0 * M * (1.0 + r) / T]), 2.0 * M / T + damping, 0.0, T)
     return Impedance(np.zeros((0, 0)), np.zeros(0), np.zeros(0), damping - value * T / 2.0,
                      value, T)
+
+
+def servo_operator_plant(imp, *, k_d, index=0, **design):
+    """The tick-rate linear loop (path, ``user="human"``) with a
+    servo-timing operator, for a servo delay of at least one tick.
+
+    With ``d >= 1`` the hand velocity of tick ``k`` is the command ``d``
+    ticks old, a state of :func:`symbolic.plant_arrays`' delay line
+    (``y[k] = v[k-d]``); the operator's force ``-(C x + D y + K (e + T y))``
+    enters the velocity row through ``beta_h = c c_tau`` as the corrective
+    force does (section 7 of DERIVATION.md), and its state follows
+    ``x[k+1] = A x[k] + B y[k]``.  ``K_h`` and the human delay stay in the
+    loop.
+
+    Parameters
+    ----------
+    imp : models.operators.Impedance
+    k_d : float
+    index : int
+        The operator (member) of ``imp``.
+    **design
+        Keywords of :func:`symbolic.plant_arrays` (no arm keywords, no
+        controller elements; ``sensor_period`` one tick).
+
+    Returns
+    -------
+    ndarray
+        The closed loop's matrix (plant states, then the operator's).
+
+    Raises
+    ------
+    ValueError
+        Servo delay 0 (the loop is then implicit in the operator's
+        feedthrough: use :func:`coupled_radius`), a lifted camera, an arm or
+        controller keyword.
+    """
+    import symbolic
+
+    for k in ("arm_mass", "arm_damping", "arm_stiffness", "force_filter_hz",
+              "virtual_mass", "velocity_bandwidth_hz"):
+        if design.get(k) not in (None, 0, 0.0):
+            raise ValueError(f"{k}={design[k]!r} is not allowed here (the operator "
+                             f"is the arm; no controller elements)")
+    pa = symbolic.plant_arrays("path", "human", k_d=k_d, **design)
+    A = np.asarray(pa.A, dtype=float)
+    names = list(pa.state_names)
+    T = float(design["servo_period"])
+    d = int(round(float(design.get("servo_delay", 0.0)) / T))
+    if d < 1:
+        raise ValueError(f"servo_delay={design.get('servo_delay')!r} must be at least one "
+                         f"tick here (with none use coupled_radius on the hand port)")
+    if names[1] != "v[k-1]" or (d > 1 and names[d] != f"v[k-{d}]"):
+        raise ValueError(f"the loop's states {names[:d + 1]} are not the tick model's "
+                         f"(sensor_period must be one servo tick)")
+    bh = float(design["c"]) * float(design["c_tau"])
+    n, q = A.shape[0], imp.order
+    out = np.zeros((n + q, n + q))
+    out[:n, :n] = A
+    yrow = np.zeros(n + q)
+    yrow[d] = 1.0  # y[k] = v[k-d]
+    erow = np.zeros(n + q)
+    erow[0] = 1.0
+    xrow = np.zeros((q, n + q))
+    xrow[:, n:] = np.eye(q)
+    K = float(imp.K[index])
+    force = -(imp.C[index] @ xrow + (float(imp.D[index]) + K * T) * yrow + K * erow)
+    out[1] += bh * force
+    out[n:] += imp.A[index] @ xrow + np.outer(imp.B[index], yrow)
+    return out
 
 
 def worst_passive_operator(port, servo_period=_T, n_grid=12, damping=0.0):

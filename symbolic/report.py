@@ -539,7 +539,17 @@ def derivation_markdown():
       "real at the servo rate; the tick-timing arm is strictly proper (not "
       "positive real) and is not covered by them. The linear counterpart of a "
       "servo-timing operator is the hand port closed with it "
-      "(`analysis.operator_validation.coupled_radius`), not `plant_arrays`.\n")
+      "(`analysis.operator_validation.coupled_radius`: no servo delay, $K_h$ "
+      "removed) or the tick loop with it "
+      "(`analysis.operator_validation.servo_operator_plant`: a servo delay of at "
+      "least one tick, $y[k] = v[k-d]$, $K_h$ kept), not `plant_arrays`. The two "
+      "timings differ: at the paper's one-tick servo delay, camera every tick, "
+      "1 kg, 50 N s/m, 100 N/m is stable for $k_d < 0.657$ with the tick timing "
+      "and for $k_d < 0.5123$ with the servo timing (van Beek's arm: 0.6263 and "
+      "0.6103), and the 1.5 kg vertices of the "
+      "box 0.5-1.5 kg x 2-50 N s/m x 100-1000 N/m, certified for "
+      "$k_d < 0.6222$ with the tick timing, are unstable at every $k_d$ with the "
+      "servo timing (`tests/test_operators.py`).\n")
 
     # 8. lifting
     w("## 8. Lifting to the frame rate\n")

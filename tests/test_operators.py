@@ -239,3 +239,65 @@ def test_passive_campaign_damped_class():
     assert v.stable_inside and v.unstable_outside
     u = v.linear["undamped_worst"]
     assert u["radius_inside"] > 1.0 and u["late_initial_inside"] > 1.0
+
+
+def test_servo_operator_plant_closed_form_and_the_simulator():
+    # servo_operator_plant: at k_d = 0, K_h = 0 and a mass M alone the loop is
+    # v[k] = -beta_h (M/T)(v[k-1] - v[k-2]) (y[k] = v[k-1], d = 1):
+    # z^2 + a z - a, a = beta_h M / T (by hand), unstable above a = 1/2
+    from analysis.operator_validation import servo_operator_plant
+
+    p = paper_design("path", "human")
+    p.update(TICK)
+    p.pop("k_d")
+    bh = p["c"] * p["c_tau"]
+    for M in (1.0, 1.5):
+        z = Impedance.from_branches([("mass", M)], T)
+        lam = np.linalg.eigvals(servo_operator_plant(z, k_d=0.0, **dict(p, human_gain=0.0)))
+        a = bh * M / T
+        for root in np.roots([1.0, a, -a]):
+            assert np.min(np.abs(lam - root)) < 1e-9
+    # with the operator's K_h and delay: the simulator's growth per tick is
+    # ln rho of the linear loop (1 kg, 50 N s/m, 100 N/m; its stable set ends
+    # at 0.5123 with the servo timing against 0.657 with the tick timing)
+    arm = Impedance.from_branches([("mass", 1.0), ("damper", 50.0), ("spring", 100.0)], T)
+
+    def radius(z, k_d):
+        return np.abs(np.linalg.eigvals(servo_operator_plant(z, k_d=k_d, **p))).max()
+    # the ends DERIVATION.md section 7 quotes (servo timing; the tick timing's
+    # are the point sets of analysis.stable_kd_intervals, 0.657 and 0.6263)
+    assert radius(arm, 0.5122) < 1 < radius(arm, 0.5124)
+    vb = Impedance.from_branches([("mass", 0.554), ("damper", 6.45), ("spring", 135.0)], T)
+    assert radius(vb, 0.6102) < 1 < radius(vb, 0.6104)
+    for k_d, e0 in ((0.45, 1e-9), (0.55, 1e-12)):
+        rho = np.abs(np.linalg.eigvals(servo_operator_plant(arm, k_d=k_d, **p))).max()
+        r = _run(ArmSchedule(1.0, 50.0, 100.0, timing="servo"), k_d=k_d, initial_error=e0,
+                 duration=1.5, **TICK)
+        assert not r.diverged.any()
+        e = np.abs(np.asarray(r.errors).ravel())
+        env = np.array([e[i:i + 30].max() for i in range(0, e.size - 30, 30)])
+        h = len(env) // 2
+        got = np.log(env[-1] / env[h]) / ((len(env) - 1 - h) * 30)
+        assert got == pytest.approx(np.log(rho), rel=0.1, abs=1e-3)
+        assert np.sign(got) == np.sign(np.log(rho))
+
+
+def test_box_certificate_is_for_the_tick_timing_arm():
+    # the certified box set [0, 0.6222) (tick timing) at k_d 0.6: the 1.5 kg
+    # vertex with the servo timing is unstable (linear radius 1.055 at k_d = 0,
+    # 1.22 at 0.6) and grows in the simulator, where the tick timing decays
+    from analysis.operator_validation import servo_operator_plant
+
+    p = paper_design("path", "human")
+    p.update(TICK)
+    p.pop("k_d")
+    arm = (1.5, 2.0, 100.0)
+    z = Impedance.from_branches([("mass", arm[0]), ("damper", arm[1]),
+                                 ("spring", arm[2])], T)
+    for k_d in (0.0, 0.3, 0.6):
+        assert np.abs(np.linalg.eigvals(servo_operator_plant(z, k_d=k_d, **p))).max() > 1.05
+    rs = _run(ArmSchedule(*arm, timing="servo"), k_d=0.6, duration=1.0, **TICK)
+    rt = _run(ArmSchedule(*arm), k_d=0.6, duration=1.0, **TICK)
+    es, et = (np.abs(np.asarray(r.errors).ravel()) for r in (rs, rt))
+    assert rs.diverged.any() or es[-30:].max() > 1e-6
+    assert et[-30:].max() < 1e-8
