@@ -301,3 +301,19 @@ def test_box_certificate_is_for_the_tick_timing_arm():
     es, et = (np.abs(np.asarray(r.errors).ravel()) for r in (rs, rt))
     assert rs.diverged.any() or es[-30:].max() > 1e-6
     assert et[-30:].max() < 1e-8
+
+
+def test_implicit_solve_with_an_unstable_member():
+    # no servo delay: one member past kd_max of the tick port (a T = 7.9 > 2,
+    # the damped port's pole 1 - a T/(1 + b c c_tau) = -6.7) grows into the
+    # law's limit cycle (6.8e-6 m) and, with a bound below it, is stopped as
+    # diverged; the solve goes on for the other, which decays
+    z = Impedance.from_branches([("damper", 20.0)], T)
+    kw = dict(k_d=np.array([0.5, 0.95]), servo_delay=0.0, human_gain=0.0, human_delay=0.0,
+              sensor_period=T, sensor_latency=0.0, duration=1.0)
+    r = _run(z, **kw)
+    e = np.abs(np.asarray(r.errors))
+    assert e[-1, 0] < 1e-12 and e[-30:, 1].max() > 1e-6
+    r = _run(z, divergence_bound=3e-6, **kw)
+    assert list(r.diverged) == [False, True]
+    assert abs(np.asarray(r.errors)[-1, 0]) < 1e-12

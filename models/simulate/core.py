@@ -95,9 +95,10 @@ def _solve_hand_velocity(applied, f0, nrm, z0, s, bh):
     y = h0 / (1.0 + z0 * bh)
     # the normal velocity is rounded at the scale of the whole velocity
     tol = 1e-13 * (np.abs(h0) + np.hypot(v0[0], v0[1])) + 1e-300
+    skip = ~np.isfinite(h0)  # a member already past overflow: left to the divergence test
     for _ in range(60):
         g = y - h(y)
-        done = np.abs(g) <= tol
+        done = (np.abs(g) <= tol) | skip
         if done.all():
             return y
         # bracket update: g increasing, g(lo) <= 0 <= g(hi)
@@ -111,7 +112,7 @@ def _solve_hand_velocity(applied, f0, nrm, z0, s, bh):
         yn = np.where(bad, 0.5 * (lo + hi), yn)
         y = np.where(done, y, yn)
     g = y - h(y)
-    if not np.all(np.abs(g) <= 1e3 * tol):
+    if not np.all((np.abs(g) <= 1e3 * tol) | skip):
         i = int(np.argmax(np.abs(g) / tol))
         raise RuntimeError(f"the hand velocity of the operator's tick did not converge "
                            f"(member {i}: residual {g[i]:.3g} m/s)")
