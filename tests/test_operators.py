@@ -317,3 +317,16 @@ def test_implicit_solve_with_an_unstable_member():
     r = _run(z, divergence_bound=3e-6, **kw)
     assert list(r.diverged) == [False, True]
     assert abs(np.asarray(r.errors)[-1, 0]) < 1e-12
+
+
+def test_a_stopped_member_does_not_move_the_operator():
+    # regression: a diverged (stopped) member's operator saw its unmasked
+    # command velocity with the servo timing, which kept growing to overflow
+    # (RuntimeWarnings in the batch); its hand velocity is now 0
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = _run(ArmSchedule(np.array([[1.5, 0.5]]), 2.0, 100.0, timing="servo"),
+                 k_d=0.6, duration=6.0, **TICK)
+    assert list(r.diverged) == [True, False]

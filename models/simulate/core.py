@@ -314,6 +314,8 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                             if vlag is not None:
                                 va0 = vlag + alpha * (va0 - vlag)
                             y_op = va0[0] * nrm[0] + va0[1] * nrm[1]
+                            if not all_active:  # a stopped member does not move
+                                y_op = np.where(active, y_op, 0.0)
                         else:
                             y_op = _solve_hand_velocity(
                                 lambda fx: _applied_now(fx), f, nrm, z0, s_op,
