@@ -882,7 +882,13 @@ ARM_CAVEAT = (
     "(measured on the path with a tick-rate camera: about 1e-4 m at 1 kg, "
     "3e-4 to 1e-3 m at 0.5 kg; at larger errors eq. (11)'s direction turns "
     "towards the normal and renders the arm's force with up to the compliance "
-    "c instead of c c_tau, where the arm's own loop is unstable)")
+    "c instead of c c_tau, where the arm's own loop is unstable); it assumes "
+    "the arm of symbolic/DERIVATION.md section 7, which feels the motion up to "
+    "the force sample (timing 'tick'); an arm that already feels the tick's new "
+    "velocity (models.operators timing 'servo') is not covered and can be "
+    "unstable where this says stable (path/human, camera every tick, 1 kg, "
+    "50 N s/m, 100 N/m: "
+    "k_d < 0.657 with 'tick', k_d < 0.5123 with 'servo')")
 
 
 def _with_arm_caveat(result, params):
