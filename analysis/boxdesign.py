@@ -66,7 +66,14 @@ from .design import (
     _t99,
 )
 
-__all__ = ["RobustKdDesign", "robust_recommend_kd", "sampled_operators"]
+__all__ = ["MAX_PAIRS", "RobustKdDesign", "robust_recommend_kd", "sampled_operators"]
+
+#: Largest number of (operator, force) pairs :func:`robust_recommend_kd`
+#: checks: each is one :func:`analysis.margins` per candidate ``k_d`` (0.03-0.5 s
+#: for the paper's loops), and the phase/delay search evaluates the watched
+#: pairs a few dozen times; 2000 pairs (e.g. 9 forces x a 4-axis box's 17
+#: operators x 13 delay ticks) are some minutes.
+MAX_PAIRS = 2000
 
 
 def sampled_operators(design, box):
@@ -287,6 +294,12 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     forces = np.unique(np.linspace(F1, F2, int(n_forces)))
     rho_forces = np.unique(np.concatenate([forces, np.linspace(F1, F2, _RHO_FORCES)]))
     ops = sampled_operators(fixed, box)
+    if len(ops) * forces.size > MAX_PAIRS:
+        raise ValueError(
+            f"n_forces={n_forces} times the box's {len(ops)} sampled operators is "
+            f"{len(ops) * forces.size} margin evaluations per candidate k_d (allowed: at "
+            f"most {MAX_PAIRS}, analysis.boxdesign.MAX_PAIRS); fewer forces, or a shorter "
+            f"human_delay range ({box.get('human_delay', 'none')})")
     import symbolic
 
     dt = symbolic.plant_arrays(task, user, kind="closed",

@@ -24,6 +24,13 @@ parts are proved:
 
 The convergence time of a cell is that of the worst sampled radius (the
 slowest sampled operator), infinite where the cell is unstable.
+
+Cost: one map per sampled operator (at most
+:data:`analysis.gainmap.MAX_CELLS` cell evaluations in all) and one robust
+set per column, measured at load 19 on 2 cores: 0.05-1 s at the tick rate
+(Edge Theorem), 1-8 s on the lifted loop (branch and bound, 1-3 axes), so a
+lifted box map of 200 columns takes minutes; 20-50 columns draw the
+boundary well.
 """
 
 from __future__ import annotations
@@ -82,6 +89,14 @@ def box_gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress
         raise ValueError(f"a range of {tuple(box)} needs user='human' (got {user!r})")
     design = _resolve(task, user, fixed)
     ops = sampled_operators(design, box)
+    from .gainmap import MAX_CELLS, _parse_axis
+
+    cells = _parse_axis(x, "x")[3] * _parse_axis(y, "y")[3]
+    if cells * len(ops) > MAX_CELLS:
+        raise ValueError(f"x, y: {cells} cells times the box's {len(ops)} sampled operators "
+                         f"is {cells * len(ops)} cell evaluations (allowed: at most "
+                         f"{MAX_CELLS}, analysis.gainmap.MAX_CELLS); fewer cells or a "
+                         f"smaller box ({', '.join(box)})")
     bar = None
     if progress is True:
         from tqdm.auto import tqdm

@@ -171,3 +171,16 @@ def test_lifted_box_design_says_not_certified():
     assert d.worst_operator["gain_margin"]["how"] == "NOT certified"
     assert "NOT certified" in d.note and "NOT proved" in d.describe()
     assert not d.to_dict()["certified"]
+
+
+def test_box_design_and_map_refuse_too_much_work_naming_it():
+    from analysis.boxdesign import MAX_PAIRS
+    from analysis.gainmap import MAX_CELLS, gain_map
+
+    box = dict(arm_mass=(0.5, 1.0), arm_damping=(2.0, 50.0), arm_stiffness=(100.0, 1000.0),
+               human_gain=(100.0, 500.0), human_delay=(0.05, 0.2))  # 17 x 46 operators
+    with pytest.raises(ValueError, match=f"at most {MAX_PAIRS}"):
+        recommend_kd("path", "human", n_forces=9, **box)
+    with pytest.raises(ValueError, match=f"at most {MAX_CELLS}"):
+        gain_map("path", "human", x=("force", 1.0, 4.0, 400), y=("k_d", 0.0, 0.3, 400),
+                 **box)
