@@ -93,11 +93,7 @@ def _affine_rank_one(A_samples, p_samples):
         Scaled so that ``|u| = |v|``.  Zero where ``A`` does not depend on p.
     affine_err, rank_err : ndarray (...)
         Largest relative misfit of the affine model at the extra samples,
-        and an upper bound on ``s2 / s1`` of the slope matrix ``M`` (0 for
-        ``M = 0``): ``||M - u v'||_F / |M_ij|`` for the pivoted rank-one
-        factor ``u = M[:, j]``, ``v = M[i, :] / M_ij`` at the largest entry
-        (``s2 <= ||M - u v'||_2`` and ``s1 >= max |M_ij|``): O(n^2), where
-        an SVD is O(n^3).
+        and ``s2 / s1`` of the slope matrix (0 for an exact rank one).
     """
     A_samples = np.asarray(A_samples, dtype=float)
     p = np.asarray(p_samples, dtype=float)
@@ -107,26 +103,14 @@ def _affine_rank_one(A_samples, p_samples):
     pred = A0[..., None, :, :] + (p[2:] - p[0])[:, None, None] * M[..., None, :, :]
     affine_err = np.max(np.abs(pred - A_samples[..., 2:, :, :]), axis=(-3, -2, -1))
     affine_err = affine_err / scale
-    n = M.shape[-1]
-    flat = M.reshape(M.shape[:-2] + (n * n,))
-    k = np.argmax(np.abs(flat), axis=-1)[..., None]
-    piv = np.take_along_axis(flat, k, axis=-1)[..., 0]
-    i, j = k[..., 0] // n, k[..., 0] % n
-    u = np.take_along_axis(M, np.broadcast_to(j[..., None, None], M.shape[:-1] + (1,)),
-                           axis=-1)[..., 0]
-    row = np.take_along_axis(M, np.broadcast_to(i[..., None, None], M.shape[:-2] + (1, n)),
-                             axis=-2)[..., 0, :]
-    nz = piv != 0
+    U, s, Vt = np.linalg.svd(M)
+    s1 = s[..., 0]
+    s2 = s[..., 1] if s.shape[-1] > 1 else np.zeros_like(s1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        v = np.where(nz[..., None], row / np.where(nz, piv, 1.0)[..., None], 0.0)
-        R = M - u[..., :, None] * v[..., None, :]
-        rank_err = np.where(nz, np.sqrt(np.sum(R * R, axis=(-2, -1)))
-                            / np.where(nz, np.abs(piv), 1.0), 0.0)
-        nu = np.linalg.norm(u, axis=-1)
-        nv = np.linalg.norm(v, axis=-1)
-        f = np.where(nz, np.sqrt(np.where(nz, nu / np.where(nv > 0, nv, 1.0), 1.0)), 1.0)
-    u = u / f[..., None]
-    v = v * f[..., None]
+        rank_err = np.where(s1 > 0, s2 / np.where(s1 > 0, s1, 1.0), 0.0)
+    root = np.sqrt(s1)[..., None]
+    u = U[..., :, 0] * root
+    v = Vt[..., 0, :] * root
     return A0, u, v, affine_err, rank_err
 
 
