@@ -55,14 +55,13 @@ import numpy as np
 
 from .design import (
     KdDesign,
-    _bracket_limit,
     _design_keywords,
     _meets,
     _minimise_rho,
     _requirements,
+    _watched_limit,
     _rho,
     _RHO_FORCES,
-    _slack,
     _t99,
 )
 
@@ -359,33 +358,13 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
         op, F = pair
         return _margins_at(task, user, dict(fixed, **op), F, gv)
 
-    ms = [margins_at(p, g) for p in pairs]
-    watch, names = [], set()
-    for _ in range(len(pairs)):
-        slacks = [_slack(m, req) for m in ms]
-        if min(slacks) >= 0.0:
-            break
-        worst_i = int(np.argmin(slacks))
-        names |= set(_meets(ms[worst_i], req))
-        if worst_i not in watch:
-            watch.append(worst_i)
-
-        def slack(gv):
-            return min(_slack(margins_at(pairs[i], gv), req) for i in watch)
-
-        g_bad, g_ok = g, g
-        for _ in range(60):  # halve until the watched pairs are met
-            g_ok = 0.5 * g_ok
-            if (lo > 0 and g_ok < lo) or slack(g_ok) >= 0.0:
-                break
-            g_bad = g_ok
-        if (lo > 0 and g_ok < lo) or slack(g_ok) < 0.0:
-            return infeasible(f"{', '.join(sorted(names))} not met at any tested k_d "
-                              f"below the gain-margin limit (sampled operators)")
-        g_lim = _bracket_limit(slack, g_ok, g_bad)
-        g, r = _minimise_rho(task, user, fixed, forces, lo, g_lim, rho=rho_box)
-        binding = sorted(names)[0] if abs(g - g_lim) <= 1e-6 * g_lim else "convergence"
-        ms = [margins_at(p, g) for p in pairs]
+    out = _watched_limit(
+        margins_at, pairs, g, r, binding, lo, req,
+        lambda g_lim: _minimise_rho(task, user, fixed, forces, lo, g_lim, rho=rho_box))
+    if isinstance(out, set):
+        return infeasible(f"{', '.join(sorted(out))} not met at any tested k_d "
+                          f"below the gain-margin limit (sampled operators)")
+    g, r, binding, names, ms = out
     fails = {n for m in ms for n in _meets(m, req)}
     k_d = float(g / (1.0 + g))
     # worst cases: gain margins from the robust sets, the rest over the samples

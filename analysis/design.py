@@ -299,6 +299,52 @@ def _bracket_limit(slack, g_ok, g_bad):
     return g_ok
 
 
+def _watched_limit(margins_at, items, g, r, binding, lo, req, settle):
+    """Step (3) of the design: meet ``req`` at every item, lowering ``g``.
+
+    ``margins_at(item, g)`` gives the margins of one item (a grid force, or
+    an operator-force pair of a box).  Where one fails at ``g``, the worst
+    failing item joins the watched set, ``g`` is halved until the watched
+    items are met, the limit between is bracketed by :func:`_bracket_limit`
+    and the design is redone below it by ``settle(g_lim) -> (g, r)``; every
+    item is re-checked and the set grows until none fails.
+
+    Returns
+    -------
+    tuple or None
+        ``(g, r, binding, names, ms)``: the design, the requirements that
+        failed on the way and the margins at ``g``; ``names`` alone (a set)
+        when nothing at or above ``lo`` meets them.
+    """
+    ms = [margins_at(it, g) for it in items]
+    watch, names = [], set()
+    for _ in range(len(items)):
+        slacks = [_slack(m, req) for m in ms]
+        if min(slacks) >= 0.0:
+            break
+        worst_i = int(np.argmin(slacks))
+        names |= set(_meets(ms[worst_i], req))
+        if worst_i not in watch:
+            watch.append(worst_i)
+
+        def slack(gv):
+            return min(_slack(margins_at(items[i], gv), req) for i in watch)
+
+        g_bad, g_ok = g, g
+        for _ in range(60):  # halve until the watched items are met
+            g_ok = 0.5 * g_ok
+            if (lo > 0 and g_ok < lo) or slack(g_ok) >= 0.0:
+                break
+            g_bad = g_ok
+        if (lo > 0 and g_ok < lo) or slack(g_ok) < 0.0:
+            return names
+        g_lim = _bracket_limit(slack, g_ok, g_bad)
+        g, r = settle(g_lim)
+        binding = sorted(names)[0] if abs(g - g_lim) <= 1e-6 * g_lim \
+            else "convergence"
+        ms = [margins_at(it, g) for it in items]
+    return g, r, binding, names, ms
+
 def _margins_at(task, user, kw, force, g):
     from .margins import margins
     from .stability import StabilityWarning
@@ -560,36 +606,14 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     # (3) phase / delay margins at every grid force; where one fails, the
     # limit is located at the worst failing force, the design redone below
     # it, and every force re-checked (the set of watched forces grows).
-    ms = [_margins_at(task, user, kw, F, g) for F in forces]
-    watch, names = [], set()
-    for _ in range(forces.size):
-        slacks = [_slack(m, req) for m in ms]
-        if min(slacks) >= 0.0:
-            break
-        worst_i = int(np.argmin(slacks))
-        names |= set(_meets(ms[worst_i], req))
-        if worst_i not in watch:
-            watch.append(worst_i)
-
-        def slack(gv):
-            return min(_slack(_margins_at(task, user, kw, forces[i], gv), req)
-                       for i in watch)
-
-        g_bad, g_ok = g, g
-        for _ in range(60):  # halve until the watched forces are met
-            g_ok = 0.5 * g_ok
-            if (lo > 0 and g_ok < lo) or slack(g_ok) >= 0.0:
-                break
-            g_bad = g_ok
-        if (lo > 0 and g_ok < lo) or slack(g_ok) < 0.0:
-            return infeasible(
-                f"{', '.join(sorted(names))} not met at any tested k_d "
-                f"below the gain-margin limit")
-        g_lim = _bracket_limit(slack, g_ok, g_bad)
-        g, r = _minimise_rho(task, user, kw, rho_forces, lo, g_lim)
-        binding = sorted(names)[0] if abs(g - g_lim) <= 1e-6 * g_lim \
-            else "convergence"
-        ms = [_margins_at(task, user, kw, F, g) for F in forces]
+    out = _watched_limit(
+        lambda F, gv: _margins_at(task, user, kw, F, gv), list(forces), g, r,
+        binding, lo, req,
+        lambda g_lim: _minimise_rho(task, user, kw, rho_forces, lo, g_lim))
+    if isinstance(out, set):
+        return infeasible(f"{', '.join(sorted(out))} not met at any tested k_d "
+                          f"below the gain-margin limit")
+    g, r, binding, names, ms = out
     # final verification at every grid force
     fails = {n for m in ms for n in _meets(m, req)}
     rho_all = _rho(task, user, kw, rho_forces, np.array([g]))[0]
