@@ -179,3 +179,20 @@ def test_three_parameter_box_of_the_lifted_loop():
     own = stable_kd_intervals("path", "human", **op)
     assert own.intervals[0][1] == pytest.approx(hi, abs=1e-9)
     assert math.isfinite(hi) and 0.19 < hi < 0.1935
+
+
+@pytest.mark.slow
+def test_four_parameter_box_with_the_human_gain():
+    # arm and corrective gain over a box (4 axes): certified, and every
+    # vertex's exact point set reaches the boundary
+    box = dict(arm_mass=(0.5, 1.0), arm_damping=(5.0, 40.0), arm_stiffness=(150.0, 1200.0),
+               human_gain=(280.0, 420.0))
+    s = stable_kd_intervals("path", "human", **box)
+    assert s.method == "branch and bound" and s.certified
+    ((lo, hi),) = s.intervals
+    d = _design("path", "human", {}, func="test", exclude=("k_d",))
+    grid, n, _ = robust._sampled_method("path", "human", d, tuple(box), box, n_grid=2)
+    assert n == 16 and hi <= grid[0]["hi"] + 1e-9
+    (w,) = s.worst
+    own = stable_kd_intervals("path", "human", **w["operator"])
+    assert own.intervals[0][1] == pytest.approx(hi, abs=1e-9)
