@@ -21,7 +21,8 @@ on stderr says so too).
 ``--task`` may also name a fixture (a built-in with ``--fixture-param
 KEY=VALUE``, or ``module:attribute``): the run is then the generic nonlinear
 simulator driven by the fixture's geometry (``models.fixtures.simulate_fixture``:
-the perfect user only, ``--initial-error`` on every error coordinate,
+either user: ``--user human`` is the canonical operator, with ``--human-gain``,
+``--human-delay`` and the controller options; ``--initial-error`` on every error coordinate,
 ``--duration`` default 2 s), beside the linear spectral radius of the
 design (``analysis.loop_spectral_radius`` of the fixture) and a verdict from
 the error's peak-to-peak range over the last fifth of the run against the
@@ -220,12 +221,14 @@ def main(argv=None):
 
 
 #: Options of the paper simulator that the generic fixture simulator does not have.
-_NOT_FOR_FIXTURES = ("revolutions", "path", "joint_hold", "max_duration", "force_filter_hz",
-                     "virtual_mass", "velocity_bandwidth_hz", "human_gain", "human_delay")
+_NOT_FOR_FIXTURES = ("revolutions", "path", "joint_hold", "max_duration")
+#: Operator and controller options the generic fixture simulator takes.
+_FIXTURE_EXTRAS = ("human_gain", "human_delay", "force_filter_hz", "virtual_mass",
+                   "velocity_bandwidth_hz")
 
 
 def _fixture_run(parser, a, fixture, kw):
-    """``--task`` a fixture: models.fixtures.simulate_fixture (perfect user)."""
+    """``--task`` a fixture: models.fixtures.simulate_fixture (either user)."""
     import numpy as np
 
     from analysis._cli import dumps, task_json, task_text, task_units_line
@@ -234,9 +237,11 @@ def _fixture_run(parser, a, fixture, kw):
     from models.fixtures.registry import task_family
 
     name = task_text(fixture)
-    if a.user != "perfect":
-        parser.error(f"argument --user: user={a.user!r} with --task {a.task} ({name}): the "
-                     "generic fixture simulator has the perfect user only (allowed: perfect)")
+    if a.user != "human":
+        for key in ("human_gain", "human_delay"):
+            if key in kw:
+                parser.error(f"argument {_OPTIONS[key]}: for --user human only "
+                             f"(got --user {a.user})")
     for key in _NOT_FOR_FIXTURES:
         if key in kw:
             parser.error(f"argument {_OPTIONS[key]}: not used by the generic fixture "
@@ -253,14 +258,22 @@ def _fixture_run(parser, a, fixture, kw):
     model = {k: v for k, v in kw.items() if k in (
         "k_d", "c_tau", "c", "force", "servo_period", "servo_delay", "sensor_period",
         "sensor_latency", "error_scale")}
+    extras = {k: kw[k] for k in _FIXTURE_EXTRAS if k in kw}
     try:
         run = simulate_fixture(fixture, duration=duration,
                                initial_error=[a.initial_error] * fixture.m,
-                               divergence_bound=bound, **model)
+                               divergence_bound=bound, user=a.user, **model, **extras)
         design = {k: v for k, v in run.keywords.items() if k in (
             "k_d", "c_tau", "c", "force", "servo_period", "servo_delay", "sensor_period",
             "sensor_latency", "error_scale")}
-        rho = float(np.max(loop_spectral_radius(fixture, "perfect", **design)[0]))
+        linear = dict(design, **extras)
+        if a.user == "human":  # the simulator's defaults: the cooperative design's
+            from models.params import paper_design
+
+            hk = paper_design(task_family(fixture), "human")
+            linear.setdefault("human_gain", hk["human_gain"])
+            linear.setdefault("human_delay", hk["human_delay"])
+        rho = float(np.max(loop_spectral_radius(fixture, a.user, **linear)[0]))
     except ValueError as exc:
         msg = " ".join(str(exc).split())
         opt = _option_of(msg)
@@ -287,20 +300,21 @@ def _fixture_run(parser, a, fixture, kw):
         note += (" (the linearised design is UNSTABLE; the run stays bounded: a limit "
                  "cycle of the law's nonlinearity, or growth too slow for this duration)")
     unit = "rad" if task_family(fixture) == "rcm" else "m"
-    out = dict(task=task_json(fixture), user="perfect", simulator="models.fixtures."
+    out = dict(task=task_json(fixture), user=a.user, simulator="models.fixtures."
                "simulate_fixture", verdict=verdict, note=note, linear_spectral_radius=rho,
                linear_stable=linear_stable, range_ratio_late_early=ratio,
                diverged=bool(run.diverged), divergence_time_s=run.divergence_time,
                duration_s=float(run.time[-1]), error_unit=unit,
                error_start=run.error[0].tolist(), error_end=run.error[-1].tolist(),
                max_error=float(err.max()), final_error=float(err[-1]),
-               parameters={k: float(v) for k, v in design.items()})
+               parameters={k: (None if v is None else float(v))
+                           for k, v in linear.items()})
     if a.json:
         if not linear_stable or run.diverged:
             print(f"simulate.py: warning: {verdict}: {note}", file=sys.stderr)
         print(dumps(out))
         return 0
-    print(f"{name}, perfect user, k_d={design['k_d']:g}, c_tau={design['c_tau']:g}: "
+    print(f"{name}, {a.user} user, k_d={design['k_d']:g}, c_tau={design['c_tau']:g}: "
           f"{run.time[-1]:.3f} s simulated (generic fixture simulator)")
     print(f"  {task_units_line(fixture)}")
     print(f"  {verdict.upper().replace('_', ' ')}: {note}")

@@ -107,7 +107,7 @@ def test_script_runs_as_a_program():
     d = json.loads(ok.stdout)
     assert d["error_unit"] == "rad" and d["diverged"] is False
     bad = subprocess.run(
-        [sys.executable, str(SCRIPT), "--task", "plane", "--user", "human",
+        [sys.executable, str(SCRIPT), "--task", "banana", "--user", "human",
          "--k-d", "0.08", "--c-tau", "0.3"],
         capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert bad.returncode == 2
