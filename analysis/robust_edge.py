@@ -366,6 +366,26 @@ def _edge_method(task, user, design, axes, box, st, tol):
     return result, certified
 
 
+def _witness(st, edges, box, axes, r):
+    """The operator of an exact test's failure ``r = (edge, lambda)`` (edge
+    ``-1``: the first vertex)."""
+    j, lam = r
+    return dict(st["ops"][0]) if j < 0 else _op_on_edge(st, edges, box, axes, j, lam)
+
+
+def _bisect_exact(st, edges, good, bad, r_bad, tol):
+    """Bisect between ``good`` (the exact test passes) and ``bad`` (it fails
+    with ``r_bad``) to ``tol``; returns the new ``(good, bad, r_bad)``."""
+    while abs(bad - good) > tol:
+        mid = 0.5 * (good + bad)
+        r = _exact_test(st, edges, [mid])[0]
+        if r is None:
+            good = mid
+        else:
+            bad, r_bad = mid, r
+    return good, bad, r_bad
+
+
 def _tighten(st, edges, box, axes, p, vertex_pieces, tol):
     """Re-check the interior ends of a proved piece one ``tol`` outside by
     the exact test.  An end from a fold of an edge curve found on the
@@ -377,10 +397,6 @@ def _tighten(st, edges, box, axes, p, vertex_pieces, tol):
     p["tight"] = True
     vp = next((v for v in vertex_pieces if v["lo"] <= p["lo"] and p["hi"] <= v["hi"]),
               dict(lo=p["lo"], hi=p["hi"], worst_lo=p["worst_lo"], worst_hi=p["worst_hi"]))
-
-    def witness(r):
-        j, lam = r
-        return dict(st["ops"][0]) if j < 0 else _op_on_edge(st, edges, box, axes, j, lam)
 
     for end, key, sign in (("hi", "worst_hi", 1.0), ("lo", "worst_lo", -1.0)):
         limit = vp[end]
@@ -403,15 +419,9 @@ def _tighten(st, edges, box, axes, p, vertex_pieces, tol):
                 good, step = y, 2 * step
             else:
                 bad, r_bad = y, r
-        while abs(bad - good) > tol:
-            mid = 0.5 * (good + bad)
-            r = _exact_test(st, edges, [mid])[0]
-            if r is None:
-                good = mid
-            else:
-                bad, r_bad = mid, r
+        good, bad, r_bad = _bisect_exact(st, edges, good, bad, r_bad, tol)
         p[end] = bad
-        p[key] = witness(r_bad) if r_bad is not None else vp[key]
+        p[key] = _witness(st, edges, box, axes, r_bad) if r_bad is not None else vp[key]
 
 
 def _bisect_piece(st, edges, box, axes, lo, hi, wlo, whi, tol, n=9):
@@ -420,19 +430,9 @@ def _bisect_piece(st, edges, box, axes, lo, hi, wlo, whi, tol, n=9):
     res = _exact_test(st, edges, pts)
     ok = [r is None for r in res]
 
-    def witness(r):
-        j, lam = r
-        return dict(st["ops"][0]) if j < 0 else _op_on_edge(st, edges, box, axes, j, lam)
-
     def bisect(good, bad, r_bad):
-        while abs(bad - good) > tol:
-            mid = 0.5 * (good + bad)
-            r = _exact_test(st, edges, [mid])[0]
-            if r is None:
-                good = mid
-            else:
-                bad, r_bad = mid, r
-        return good, witness(r_bad)
+        good, _, r_bad = _bisect_exact(st, edges, good, bad, r_bad, tol)
+        return good, _witness(st, edges, box, axes, r_bad)
 
     out, i = [], 0
     while i < n:
