@@ -236,35 +236,16 @@ def _unit(variable, task):
 def _pieces(task, user, kw, forces, gm, proof):
     """``k_d`` intervals meeting the two-sided gain margin at every force.
 
-    As :func:`analysis.design._gm_feasible_pieces` (a gain margin is a
-    factor on ``g = k_d / (1 - k_d)``); ``proof`` (a list) collects the
-    ``certified`` flag of every stable set used (an operator box may be a
-    sampled, uncertified set).
+    :func:`analysis.design._gm_feasible_pieces` (a gain margin is a factor
+    on ``g = k_d / (1 - k_d)``) mapped back to ``k_d``; ``proof`` (a list)
+    collects the ``certified`` flag of every stable set used (an operator
+    box may be a sampled, uncertified set).
     """
-    from .stability import StabilityWarning, stable_kd_intervals
+    from .design import _gm_feasible_pieces
 
-    fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
-    pieces = None
-    for F in forces:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", StabilityWarning)
-            sset = stable_kd_intervals(task, user, force=float(F), **fixed)
-        proof.append(bool(getattr(sset, "certified", False)))
-        here = []
-        for lo, hi in sset.intervals:
-            g_lo = lo / (1.0 - lo)
-            g_hi = math.inf if hi >= 1.0 else hi / (1.0 - hi)
-            a, b = gm * g_lo, g_hi / gm
-            if b > a:
-                here.append((a, b))
-        pieces = here if pieces is None else [
-            (max(a, c), min(b, d)) for a, b in pieces for c, d in here
-            if min(b, d) > max(a, c)]
-        if not pieces:
-            return ()
+    pieces = _gm_feasible_pieces(task, user, kw, forces, gm, proof=proof)
     return tuple((a / (1.0 + a), 1.0 if math.isinf(b) else b / (1.0 + b))
-                 for a, b in sorted(pieces))
-
+                 for a, b in pieces)
 
 def _ok(pieces, k_d):
     if k_d is None:

@@ -356,8 +356,12 @@ def _margins_at(task, user, kw, force, g):
                        force=float(force), **fixed)
 
 
-def _gm_feasible_pieces(task, user, kw, forces, gm):
-    """Intervals of ``g`` meeting the two-sided gain margin at every force."""
+def _gm_feasible_pieces(task, user, kw, forces, gm, proof=None):
+    """Intervals of ``g`` meeting the two-sided gain margin at every force.
+
+    ``proof`` (a list, optional) collects the ``certified`` flag of every
+    stable set used (an operator box may be a sampled, uncertified set).
+    """
     from .stability import StabilityWarning, stable_kd_intervals
 
     fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
@@ -366,6 +370,8 @@ def _gm_feasible_pieces(task, user, kw, forces, gm):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", StabilityWarning)
             sset = stable_kd_intervals(task, user, force=float(F), **fixed)
+        if proof is not None:
+            proof.append(bool(getattr(sset, "certified", False)))
         here = []
         for lo, hi in sset.intervals:
             g_lo = lo / (1.0 - lo)
