@@ -356,7 +356,8 @@ def whole_multiple(value, unit, *, name, unit_name, minimum=0, maximum=None,
         )
     if maximum is not None and k > maximum:
         raise ValueError(
-            f"{name}={value:g} s is {k} times {unit_name}={unit:g} s (allowed: "
+            f"{name}={value:g} s is {k if k < 10**15 else f'{ratio:.6g}'} times "
+            f"{unit_name}={unit:g} s (allowed: "
             f"at most {maximum}{why})"
         )
     return int(k)

@@ -125,6 +125,11 @@ def test_whole_tick_check_tolerance_is_capped_in_ticks():
         whole_multiple(2e6 + 1e-5, 1.0, name="s", unit_name="T")
     with pytest.raises(ValueError, match="is 11 times T=1 s .allowed: at most 10"):
         whole_multiple(11.0, 1.0, name="s", unit_name="T", maximum=10)
+    # a huge whole value is reported by its ratio, not a 300-digit integer
+    with pytest.raises(ValueError, match=r"is 3e\+302 times servo_period") as err:
+        whole_multiple(1e300, 1 / 300, name="human_delay", unit_name="servo_period",
+                       maximum=3000)
+    assert len(str(err.value)) < 120
 
 
 @pytest.mark.parametrize("kw, name, ticks", [
