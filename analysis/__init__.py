@@ -79,6 +79,10 @@ _LAZY = {
     "controller_design": (
         "ControllerDesign", "lag_magnitude", "recommend_controller",
     ),
+    # the transparency trade-off over the elements (analysis/tradeoff.py)
+    "tradeoff": (
+        "ControllerTradeoff", "controller_tradeoff", "plot_controller_tradeoff",
+    ),
     # exact positive-real test of a port, KYP LMI (analysis/kyp.py)
     "kyp": (
         "CircleTest", "circle_test", "kyp_damping_margin",

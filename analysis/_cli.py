@@ -162,17 +162,22 @@ def add_model_options(parser, k_d=True, arm=False, ranges=False):
     controller's ``--force-filter-hz``, ``--virtual-mass``,
     ``--velocity-bandwidth-hz`` if ``arm``), default None.  With ``ranges``
     the options of :data:`RANGE_KEYWORDS` also take ``LO:HI`` (an operator
-    box, :mod:`analysis.robust`)."""
+    box, :mod:`analysis.robust`); ``ranges`` may also be a tuple of the
+    keywords that take ``LO:HI`` (a design command's controller ranges)."""
     group = parser.add_argument_group(
         "model (SI units; default: models.params.paper_design(task, user))")
+    range_keys = ranges if isinstance(ranges, tuple) else RANGE_KEYWORDS
     for key in MODEL_OPTIONS + (_EXTRA_KEYWORDS if arm else ()):
         if key == "k_d" and not k_d:
             continue
-        rng = ranges and key in RANGE_KEYWORDS
+        rng = bool(ranges) and key in range_keys
         group.add_argument(option_for(key), dest=key,
                            type=range_or_float if rng else float, default=None,
                            metavar=key.upper(),
-                           help=_HELP[key] + ("; or a range LO:HI (every operator in it)"
+                           help=_HELP[key] + (("; or a range LO:HI (every operator in it)"
+                                               if key in RANGE_KEYWORDS else
+                                               "; or a range LO:HI (a design "
+                                               "variable searched over it)")
                                               if rng else ""))
     return group
 

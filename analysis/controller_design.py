@@ -132,9 +132,14 @@ class ControllerDesign:
         ``m_v a`` at ``acceleration`` (virtual mass only).
     acceleration : float or None
     recommended : float or None
-        Feasible grid value with the smallest transparency cost.
+        The setting of least transparency cost among the candidates (the
+        feasible grid values and the feasible ends of the located
+        boundaries, refined by bisection) whose full design meets every
+        requirement; without a full design the cheapest gain-margin
+        feasible candidate; None when none is.
     design : analysis.design.KdDesign or None
-        :func:`analysis.design.recommend_kd` at ``recommended`` (None when
+        :func:`analysis.design.recommend_kd` at ``recommended``
+        (:class:`analysis.boxdesign.RobustKdDesign` over a box; None when
         not run or nothing is feasible).
     requirements : dict
     certified : bool
@@ -152,6 +157,33 @@ class ControllerDesign:
     cost_direction : str
         ``"preferred"`` (along ``D``) or ``"normal, k_d = 0"`` (cone with
         the velocity loop; module docstring).
+    box : dict
+        The operator box ``{name: (lo, hi)}`` (empty: one operator).
+    proved : bool
+        A design was found and every requirement of it is proved for every
+        operator in the box (stability and gain margins from certified
+        sets; phase and delay margins are sampled over a box, so a box
+        design with a phase or delay requirement is never ``proved``).
+    proof : dict
+        Per item (``"feasibility (stability, gain margin)"``,
+        ``"stable_kd"``, ``"gain_margin"``, ``"phase_margin_deg"``, ...):
+        ``"certified"``, ``"NOT certified"``, ``"sampled"`` or how it was
+        computed.
+    stable_kd : tuple of (float, float)
+        At :attr:`recommended`, the ``k_d`` intervals stable at every grid
+        force (for every operator in the box).
+    design_kd_pieces : tuple of (float, float)
+        At :attr:`recommended`, the ``k_d`` intervals meeting the gain margin.
+    recommended_cost : float or None
+        Force factor ``|Y_0|/|Y|`` at :attr:`recommended`.
+    candidates : tuple of dict
+        The full designs tried, in order: ``value``, ``feasible``, ``k_d``,
+        ``binding``, ``reason``, ``force_factor``.
+    scan : tuple of dict
+        Every evaluated setting (grid, bisection and refinement values) in
+        increasing order: ``value``, ``feasible``, ``kd_pieces``,
+        ``stable_kd``, ``admittance_ratio``, ``force_factor``: the
+        trade-off curve (:func:`analysis.tradeoff.plot_controller_tradeoff`).
     """
 
     task: str
@@ -174,15 +206,27 @@ class ControllerDesign:
     operator_band_hz: tuple | None = None
     cost_frequency_hz: tuple = ()
     cost_direction: str = "preferred"
+    box: dict = field(default_factory=dict)
+    proved: bool = False
+    proof: dict = field(default_factory=dict)
+    stable_kd: tuple = ()
+    design_kd_pieces: tuple = ()
+    recommended_cost: float | None = None
+    candidates: tuple = ()
+    scan: tuple = field(default=(), repr=False)
 
     def to_dict(self):
         """JSON-ready dict: the table's columns, the requirements, the
-        recommended value and its ``recommend_kd`` design (``k_d``, margins)."""
+        recommended value, its design (``k_d``, margins; over a box the whole
+        :meth:`analysis.boxdesign.RobustKdDesign.to_dict`), the proof labels
+        and the trade-off scan."""
         d = self.design
         design = None
-        if d is not None:
+        if d is not None and hasattr(d, "box") and hasattr(d, "to_dict"):
+            design = d.to_dict()
+        elif d is not None:
             design = {k: getattr(d, k) for k in (
-                "k_d", "feasible", "binding", "spectral_radius",
+                "k_d", "feasible", "binding", "reason", "spectral_radius",
                 "convergence_time_s", "gain_margin", "lower_gain_margin",
                 "phase_margin_deg", "delay_margin_s") if hasattr(d, k)}
         return dict(
@@ -201,8 +245,65 @@ class ControllerDesign:
             inertial_force=None if self.inertial_force is None else list(
                 self.inertial_force),
             acceleration=self.acceleration, recommended=self.recommended,
+            recommended_cost=self.recommended_cost,
             design=design, requirements=dict(self.requirements),
-            certified=self.certified, note=self.note)
+            box={k: list(v) for k, v in self.box.items()},
+            certified=self.certified, proved=self.proved, proof=dict(self.proof),
+            stable_kd=[list(p) for p in self.stable_kd],
+            design_kd_pieces=[list(p) for p in self.design_kd_pieces],
+            candidates=[dict(c) for c in self.candidates],
+            scan=[dict(r) for r in self.scan], note=self.note)
+
+    def verdict(self):
+        """``"PROVED"``, ``"NOT proved"`` or ``"NO DESIGN"`` (first word of
+        :meth:`describe`)."""
+        if self.recommended is None or (self.candidates and self.design is None):
+            return "NO DESIGN"
+        return "PROVED" if self.proved else "NOT proved"
+
+    def describe(self):
+        """Multi-line printout: the verdict and recommended setting, its
+        ``k_d`` sets and design with each margin's label, then the table."""
+        unit = _unit(self.variable, self.task)
+        word = self.verdict()
+        rng = (" over the operator box " + ", ".join(
+            f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in self.box.items())) if self.box else ""
+        if word == "NO DESIGN":
+            tried = "; ".join(f"{t['value']:.6g}: {t['reason']}" for t in self.candidates)
+            lines = [f"NO DESIGN: no {self.variable} in [{self.values[0]:g}, "
+                     f"{self.values[-1]:g}] {unit} meets the requirements{rng}"
+                     + (f" (tried {tried})" if tried else "")]
+        else:
+            lines = [f"{word}: {self.variable} = {self.recommended:.6g} {unit}{rng} "
+                     f"(force x{self.recommended_cost:.4f} for the same velocity)"]
+
+            def pcs(p):
+                return ", ".join(f"({a:.6g}, {b:.6g})" for a, b in p) or "none"
+            lines.append(f"  stable k_d at every grid force: {pcs(self.stable_kd)} "
+                         f"({self.proof.get('stable_kd', '-')})")
+            lines.append(f"  k_d meeting gain margin {self.requirements['min_gain_margin']:g}: "
+                         f"{pcs(self.design_kd_pieces)}")
+            d = self.design
+            if d is not None and getattr(d, "k_d", None) is not None:
+                lines.append(f"  design: k_d = {d.k_d:.10g}, limited by {d.binding}")
+                for key, label, u in (("gain_margin", "gain margin", ""),
+                                      ("phase_margin_deg", "phase margin", " deg"),
+                                      ("delay_margin_s", "delay margin", " s"),
+                                      ("spectral_radius", "spectral radius", "")):
+                    v = getattr(d, key, None)
+                    w = (getattr(d, "worst_operator", None) or {}).get(key)
+                    at = ""
+                    if w and w.get("operator"):
+                        at = " at " + ", ".join(f"{k}={x:g}" for k, x in
+                                                w["operator"].items()) + \
+                            f", force {w['force']:g}"
+                    lab = self.proof.get(key, "sampled" if key == "spectral_radius"
+                                         else "-")
+                    vs = "-" if v is None else f"{v:.6g}"
+                    lines.append(f"    {label:<16} {vs}{u}{at} ({lab})")
+        lines.append(self.table())
+        lines.append(f"  {self.note}")
+        return "\n".join(lines)
 
     def table(self):
         """The trade-off as text, one row per grid value."""
@@ -234,18 +335,38 @@ def _unit(variable, task):
 
 
 def _pieces(task, user, kw, forces, gm, proof):
-    """``k_d`` intervals meeting the two-sided gain margin at every force.
+    """``k_d`` intervals meeting the two-sided gain margin at every force, and
+    the ``k_d`` intervals stable at every force.
 
     :func:`analysis.design._gm_feasible_pieces` (a gain margin is a factor
     on ``g = k_d / (1 - k_d)``) mapped back to ``k_d``; ``proof`` (a list)
     collects the ``certified`` flag of every stable set used (an operator
-    box may be a sampled, uncertified set).
+    box may be a sampled, uncertified set).  The stable intervals are the
+    intersection of the same sets (those of the forces the gain-margin
+    search stopped before are computed too).
+
+    Returns
+    -------
+    (tuple, tuple)
+        ``(gm_pieces, stable_pieces)``, each a tuple of ``(lo, hi)`` in ``k_d``.
     """
     from .design import _gm_feasible_pieces
 
-    pieces = _gm_feasible_pieces(task, user, kw, forces, gm, proof=proof)
-    return tuple((a / (1.0 + a), 1.0 if math.isinf(b) else b / (1.0 + b))
-                 for a, b in pieces)
+    sets = []
+    pieces = _gm_feasible_pieces(task, user, kw, forces, gm, proof=proof, sets=sets)
+    if len(sets) < len(forces):  # stopped early: the rest for the stable set
+        _gm_feasible_pieces(task, user, kw, forces[len(sets):], 1.0, proof=proof,
+                            sets=sets)
+    stable = None
+    for s in sets:
+        here = [(float(lo), float(hi)) for lo, hi in s.intervals]
+        stable = here if stable is None else [
+            (max(a, c), min(b, d)) for a, b in stable for c, d in here
+            if min(b, d) > max(a, c)]
+    gm_pcs = tuple((a / (1.0 + a), 1.0 if math.isinf(b) else b / (1.0 + b))
+                   for a, b in pieces)
+    return gm_pcs, tuple(sorted(stable or ()))
+
 
 def _ok(pieces, k_d):
     if k_d is None:
@@ -259,7 +380,8 @@ def recommend_controller(task, user, *, force_filter_hz=None,
                          n_forces=3, min_gain_margin=2.0,
                          min_phase_margin_deg=45.0, min_delay_margin_s=None,
                          operator_frequency_hz=2.0, operator_band_hz=None,
-                         acceleration=1.0, full_design=True, **params):
+                         acceleration=1.0, full_design=True, max_designs=4,
+                         n_refine=3, **params):
     """Controller setting (filter, virtual mass or velocity loop) and ``k_d``.
 
     Parameters
@@ -288,15 +410,29 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     acceleration : float, optional
         Acceleration of the inertial force ``m_v a`` (m/s^2, rad/s^2 cone).
     full_design : bool, optional
-        Run :func:`analysis.design.recommend_kd` at the recommended setting
-        (phase/delay margins, fastest ``k_d``; 10-70 s on the cone).
+        Run :func:`analysis.design.recommend_kd` (every requirement, fastest
+        ``k_d``; over a box :func:`analysis.boxdesign.robust_recommend_kd`)
+        at the candidate settings, cheapest first (10-70 s each on the cone,
+        about 2 min over the path's 0.5-3 kg arm box at load 6), and
+        recommend the cheapest whose design meets every requirement.
+    max_designs : int, optional
+        Most candidates (feasible grid values and boundary ends, cheapest
+        first) given a full design before giving up (default 4).
+    n_refine : int, optional
+        Bisection steps on ``log`` of the variable between the cheapest
+        failed candidate and the recommended one, each a full design
+        (default 3: the least-cost setting to a factor ``(v_2/v_1)^(1/8)``).
     **params
         Keywords of :func:`symbolic.closed_loop` (the arm keywords among
         them); ``k_d`` makes feasibility "this ``k_d`` meets the gain
-        margin".  An arm keyword given as a range ``(lo, hi)`` (an operator
-        box, :mod:`analysis.robust`) makes feasibility "for every operator
-        in the box"; ``design`` is then None, and ``certified`` says whether
-        the box's sets are proved.
+        margin" (no full design).  A keyword of
+        :data:`analysis.robust.BOX_KEYWORDS` given as a range ``(lo, hi)``
+        (an operator box) makes feasibility and the design "for every
+        operator in the box": stability and gain margins from the robust
+        sets (``certified`` when every one is proved: Edge Theorem, branch
+        and bound, or whatever :func:`analysis.robust.robust_stable_kd`
+        proves them by), phase and delay margins the worst over the box's
+        sampled operators (NOT proved); ``proof`` labels each item.
 
     Returns
     -------
@@ -345,6 +481,8 @@ def recommend_controller(task, user, *, force_filter_hz=None,
             raise ValueError(f"operator_band_hz={operator_band_hz!r} must satisfy "
                              f"0 < lo <= hi (Hz)")
     n_values = check_int(n_values, "n_values", 2, MAX_VALUES)
+    max_designs = check_int(max_designs, "max_designs", 1, MAX_VALUES)
+    n_refine = check_int(n_refine, "n_refine", 0, 20)
     n_forces = check_int(n_forces, "n_forces", 1, 200)
     if isinstance(min_gain_margin, bool) or \
             not isinstance(min_gain_margin, numbers.Real) or \
@@ -366,30 +504,36 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     gm = float(min_gain_margin)
     values = np.geomspace(lo, hi, int(n_values))
 
-    from .robust import is_box
+    from .robust import is_box, split_box
 
     box = is_box(kw)
     proof = []
+    scanned = {}  # value -> (gm pieces, stable pieces), every evaluated value
 
     def pieces_at(v):
-        return _pieces(task, user, dict(kw, **{var: float(v)}), forces, gm,
-                       proof)
+        v = float(v)
+        if v not in scanned:
+            scanned[v] = _pieces(task, user, dict(kw, **{var: v}), forces, gm, proof)
+        return scanned[v][0]
 
     pcs = [pieces_at(v) for v in values]
     ok = [_ok(p, k_d) for p in pcs]
-    bounds = []
+    bounds, bound_ends = [], []
     for i in range(values.size - 1):
         if ok[i] == ok[i + 1]:
             continue
         a, b = math.log(values[i]), math.log(values[i + 1])
         fa = ok[i]
+        va, vb = float(values[i]), float(values[i + 1])
         while b - a > _VAR_RTOL:
             m = 0.5 * (a + b)
-            if _ok(pieces_at(math.exp(m)), k_d) == fa:
-                a = m
+            vm = math.exp(m)
+            if _ok(pieces_at(vm), k_d) == fa:
+                a, va = m, vm
             else:
-                b = m
+                b, vb = m, vm
         bounds.append(math.exp(0.5 * (a + b)))
+        bound_ends.append(va if fa else vb)  # the evaluated feasible end
     # transparency cost along D (the hand port, preferred direction)
     from .passivity import hand_port, port_response
 
@@ -416,43 +560,103 @@ def recommend_controller(task, user, *, force_filter_hz=None,
         return np.abs(np.ravel(port_response(p, w)))
 
     y0 = mag()  # without the element (kw holds its default)
-    ratio, at = [], []
-    for v in values:
-        rr = mag(**{var: float(v)}) / y0
-        i = int(np.argmin(rr))
-        ratio.append(float(rr[i]))
-        at.append(float(freqs[i]))
+    cost_cache = {}
+
+    def cost(v):
+        """(worst ratio |Y|/|Y0|, its frequency) at setting ``v``."""
+        v = float(v)
+        if v not in cost_cache:
+            rr = mag(**{var: v}) / y0
+            j = int(np.argmin(rr))
+            cost_cache[v] = (float(rr[j]), float(freqs[j]))
+        return cost_cache[v]
+
+    ratio = [cost(v)[0] for v in values]
+    at = [cost(v)[1] for v in values]
     factor = [1.0 / r for r in ratio]
     inertial = (tuple(float(v) * float(acceleration) for v in values)
                 if var == "virtual_mass" else None)
-    feas_idx = [i for i in range(values.size) if ok[i]]
-    rec = None
-    if feas_idx:
-        rec = float(values[min(feas_idx, key=lambda i: factor[i])])
-    design = None
-    certified = bool(proof) and all(proof)
-    if full_design and rec is not None and not box:
-        dkw = dict(params, **{var: rec})
-        if k_d is None:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                design = recommend_kd(
-                    task, user, force_range=(F1, F2),
-                    min_gain_margin=gm,
-                    min_phase_margin_deg=min_phase_margin_deg,
-                    min_delay_margin_s=min_delay_margin_s,
-                    n_forces=max(int(n_forces), 2), **dkw)
+    # candidates of least cost: the feasible grid values and the feasible
+    # ends of the located boundaries, cheapest (largest ratio) first
+    cands = sorted({float(values[i]) for i in range(values.size) if ok[i]}
+                   | set(bound_ends), key=lambda v: (-cost(v)[0], v))
+    rec = cands[0] if cands else None
+    design, tried = None, []
     req = dict(min_gain_margin=gm, min_phase_margin_deg=min_phase_margin_deg,
                min_delay_margin_s=min_delay_margin_s)
+    if full_design and cands and k_d is None:
+        dparams = dict(params)
+
+        def full(v):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                d = recommend_kd(task, user, force_range=(F1, F2), min_gain_margin=gm,
+                                 min_phase_margin_deg=min_phase_margin_deg,
+                                 min_delay_margin_s=min_delay_margin_s,
+                                 n_forces=max(int(n_forces), 2),
+                                 **dict(dparams, **{var: float(v)}))
+            tried.append(dict(value=float(v), feasible=bool(d.feasible), k_d=d.k_d,
+                              binding=d.binding, reason=d.reason,
+                              force_factor=1.0 / cost(v)[0]))
+            return d
+
+        rec = None
+        failed = None  # the cheapest candidate whose full design failed
+        for v in cands[:int(max_designs)]:
+            d = full(v)
+            if d.feasible:
+                design, rec = d, float(v)
+                break
+            failed = float(v)
+        if design is not None and failed is not None:
+            # least cost between the failed and the feasible candidate: bisect
+            # on log(variable) with the full design (n_refine steps)
+            a, b = math.log(failed), math.log(rec)
+            for _ in range(int(n_refine)):
+                m = math.exp(0.5 * (a + b))
+                d = full(m)
+                if d.feasible:
+                    design, rec, b = d, m, math.log(m)
+                else:
+                    a = math.log(m)
+    certified = bool(proof) and all(proof)
+    scanned_vals = sorted(scanned)
+    if rec is not None and float(rec) not in scanned:
+        pieces_at(rec)  # a refined value: its sets too
+        scanned_vals = sorted(scanned)
+    rec_pieces = scanned.get(rec, ((), ()))
+    fixed_kw, box_rng = split_box({k: v for k, v in kw.items()
+                                   if k in ("arm_mass", "arm_damping", "arm_stiffness",
+                                            "human_gain", "human_delay")}) \
+        if box else ({}, {})
+    how = "certified" if certified else "NOT certified"
+    labels = {"feasibility (stability, gain margin)": how}
+    proved = False
+    if design is not None:
+        if getattr(design, "worst_operator", None) is not None and box:
+            for key, wv in design.worst_operator.items():
+                labels[key] = wv["how"]
+            proved = bool(design.proved)
+        else:
+            labels.update(gain_margin=how,
+                          phase_margin_deg=f"exact at the {max(int(n_forces), 2)} grid forces",
+                          delay_margin_s=f"exact at the {max(int(n_forces), 2)} grid forces")
+            proved = bool(design.feasible and certified)
+    labels["stable_kd"] = how
     note = (f"feasible = some k_d (or the given k_d) is stable with gain "
             f"margin >= {gm:g} at the {forces.size} grid forces in "
-            f"[{F1:g}, {F2:g}] (analysis.stable_kd_intervals); phase/delay margins "
-            f"only in .design (recommend_kd at the recommended value)"
+            f"[{F1:g}, {F2:g}] (analysis.stable_kd_intervals); the recommended "
+            f"setting is the cheapest candidate (feasible grid values and the "
+            f"feasible ends of the located boundaries) whose recommend_kd design "
+            f"meets every requirement"
+            + (f", refined by {int(n_refine)} bisection steps towards the cheaper failed one"
+               if any(not t["feasible"] for t in tried) and design is not None else "")
             + ("" if certified else "; some stable set is NOT proved "
-               "(sampled): feasibility is not a guarantee")
-            + (f"; operator box {', '.join(f'{k}={v}' for k, v in kw.items() if isinstance(v, (tuple, list)))}"
-               f": k_d sets stable for every operator in the box"
-               "; no recommend_kd over a box (design=None)"
+               "(sampled operators or undecided sub-boxes): feasibility is not a "
+               "guarantee")
+            + (f"; operator box {', '.join(f'{k}={tuple(v)}' for k, v in box_rng.items())}"
+               ": k_d sets and the design for every operator in the box"
+               " (phase and delay margins at its sampled operators)"
                if box else "; the arm is one operator (a point)")
             + "; the cost is the "
             + ("preferred-direction hand port" if direction == "preferred" else
@@ -460,6 +664,11 @@ def recommend_controller(task, user, *, force_filter_hz=None,
                "turning lag's D-component is not derived)")
             + (f" at {float(operator_frequency_hz):g} Hz" if band is None else
                f", worst over {band[0]:g}-{band[1]:g} Hz"))
+    scan = tuple(dict(value=v, feasible=_ok(scanned[v][0], k_d),
+                      kd_pieces=[list(p) for p in scanned[v][0]],
+                      stable_kd=[list(p) for p in scanned[v][1]],
+                      admittance_ratio=cost(v)[0], force_factor=1.0 / cost(v)[0])
+                 for v in scanned_vals)
     return ControllerDesign(
         task=task, user=user, variable=var, values=tuple(map(float, values)),
         feasible=tuple(ok), kd_pieces=tuple(pcs), boundaries=tuple(bounds),
@@ -470,4 +679,8 @@ def recommend_controller(task, user, *, force_filter_hz=None,
         recommended=rec, design=design, requirements=req, note=note,
         certified=certified, operator_band_hz=band, cost_frequency_hz=tuple(at),
         cost_direction=("preferred" if direction == "preferred" else
-                        "normal, k_d = 0"))
+                        "normal, k_d = 0"),
+        box={k: tuple(v) for k, v in box_rng.items()}, proved=proved, proof=labels,
+        stable_kd=tuple(rec_pieces[1]), design_kd_pieces=tuple(rec_pieces[0]),
+        recommended_cost=None if rec is None else 1.0 / cost(rec)[0],
+        candidates=tuple(tried), scan=scan)

@@ -352,15 +352,18 @@ def _margins_at(task, user, kw, force, g):
     fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", StabilityWarning)
+        # vfstab's checked figures only: python-control's cross-check (import
+        # ~2.4 s, disk margins ~0.3 s a call) changes no number of the design
         return margins(task, user, k_d=float(g / (1.0 + g)),
-                       force=float(force), **fixed)
+                       force=float(force), python_control=False, **fixed)
 
 
-def _gm_feasible_pieces(task, user, kw, forces, gm, proof=None):
+def _gm_feasible_pieces(task, user, kw, forces, gm, proof=None, sets=None):
     """Intervals of ``g`` meeting the two-sided gain margin at every force.
 
     ``proof`` (a list, optional) collects the ``certified`` flag of every
-    stable set used (an operator box may be a sampled, uncertified set).
+    stable set used (an operator box may be a sampled, uncertified set);
+    ``sets`` (a list, optional) the stable sets themselves, one per force.
     """
     from .stability import StabilityWarning, stable_kd_intervals
 
@@ -372,6 +375,8 @@ def _gm_feasible_pieces(task, user, kw, forces, gm, proof=None):
             sset = stable_kd_intervals(task, user, force=float(F), **fixed)
         if proof is not None:
             proof.append(bool(getattr(sset, "certified", False)))
+        if sets is not None:
+            sets.append(sset)
         here = []
         for lo, hi in sset.intervals:
             g_lo = lo / (1.0 - lo)

@@ -37,6 +37,17 @@ numbers or arrays of numbers: the constructor's keywords) in place of
 out-of-range values and delays that are not whole ticks; every message
 names the file, the design and the key.
 
+A controller key given as a range, ``force_filter_hz = [2.0, 40.0]`` (or
+``virtual_mass``, ``velocity_bandwidth_hz``; one per design, no ``k_d``:
+it is designed), makes the design a search: the cheapest setting in the
+range whose design meets the requirements
+(:func:`analysis.controller_design.recommend_controller`, :data:`GATE_VALUES`
+grid values, forces 0.5-2 times the design's ``force``, for every operator
+of the design's box when its operator keys are ranges too).  It passes only when a setting is found and every
+requirement is proved; the report names the setting and ``k_d``
+(``designed`` in ``--json``).  ``scripts/recommend.py --design FILE``
+prints the whole search.
+
 The margins are those of :func:`analysis.margins.margins`: the gain margin
 is the factor on the fixture's loop gain ``a`` (eq. 11 through
 ``g = k_d / (1 - k_d)``) to the nearest instability above; where the loop
@@ -311,6 +322,10 @@ def _validate_plant(params):
 #: Keys that may be a range ``[lo, hi]`` (an operator box, analysis.robust).
 _RANGE_KEYS = ("arm_mass", "arm_damping", "arm_stiffness", "human_gain", "human_delay")
 
+#: Controller keys that may be a range ``[lo, hi]``, ``0 < lo < hi``: a design
+#: variable (:func:`analysis.controller_design.recommend_controller`; one per design).
+_DESIGN_RANGE_KEYS = ("force_filter_hz", "virtual_mass", "velocity_bandwidth_hz")
+
 
 def _fixture_task(keywords, base_dir):
     """The fixture of ``fixture`` / ``fixture_params`` (ValueError naming the key)."""
@@ -393,6 +408,13 @@ def make_design(keywords, *, name=None, requirements=None, base_dir=None):
             f"(task, user and any of {', '.join(DESIGN_KEYS)}); got "
             f"{type(keywords).__name__}")
     keywords = dict(keywords)
+    variables = [k for k in _DESIGN_RANGE_KEYS if isinstance(keywords.get(k), (list, tuple))]
+    if len(variables) > 1:
+        raise ValueError(f"{variables[1]}={keywords[variables[1]]!r}: one controller range "
+                         f"per design (got {', '.join(variables)}; one design each)")
+    if variables and "k_d" in keywords:
+        raise ValueError(f"k_d={keywords['k_d']!r}: with {variables[0]} a range the "
+                         f"design's k_d is designed (drop k_d)")
     unknown = sorted(set(keywords) - set(DESIGN_KEYS))
     if unknown:
         raise TypeError(
@@ -420,11 +442,13 @@ def make_design(keywords, *, name=None, requirements=None, base_dir=None):
     for key, value in keywords.items():
         if key in ("task", "user"):
             params[key] = value
-        elif key in _RANGE_KEYS and isinstance(value, (list, tuple)):
+        elif key in _RANGE_KEYS + _DESIGN_RANGE_KEYS and isinstance(value, (list, tuple)):
             if len(value) != 2:
                 raise ValueError(f"{key}={value!r} must be a number or a range "
                                  f"[lo, hi] of two numbers")
             lo, hi = (_check_real(v, key, _RANGES[key]) for v in value)
+            if key in _DESIGN_RANGE_KEYS and not 0.0 < lo < hi:
+                raise ValueError(f"{key}={value!r}: a design range needs 0 < lo < hi")
             if not lo <= hi:
                 raise ValueError(f"{key}={value!r}: a range needs lo <= hi")
             params[key] = (lo, hi)
@@ -650,6 +674,10 @@ class MarginCheck:
         failure gives its spectral radius and ``k_d``.
     spectral_radius : float
         Of the closed loop, per model step (>= 1: unstable).
+    designed : dict or None
+        For a design with a controller range: the setting found
+        (``variable``, ``value``, ``k_d``, ``verdict``, ``proof``), or
+        None.
     """
 
     name: str
@@ -661,6 +689,7 @@ class MarginCheck:
     requirements: Requirements
     failures: tuple
     spectral_radius: float = math.nan
+    designed: dict | None = None
 
     @property
     def passed(self):
@@ -699,6 +728,8 @@ def check_design(design, requirements=None):
         reqs = reqs.updated(requirements)
     params = dict(design.params)
     task, user = params.pop("task"), params.pop("user")
+    if any(isinstance(params.get(k), tuple) for k in _DESIGN_RANGE_KEYS):
+        return _check_controller_design(design.name, task, user, params, reqs)
     # the verdict uses vfstab's checked figures only: python-control's
     # cross-check (6 of the 9 s of designs/paper.toml) is not run here
     m = margins(task, user, python_control=False, **params)
@@ -751,6 +782,60 @@ def check_design(design, requirements=None):
             )
     return MarginCheck(design.name, stable, gm, gm_low, pm, dm, reqs, tuple(failures),
                        float(m.spectral_radius))
+
+
+#: Grid values of a controller range in the gate (each a set of exact stable
+#: sets per grid force; the full designs cost 10 s to minutes each).
+GATE_VALUES = 5
+
+
+def _check_controller_design(name, task, user, params, reqs):
+    """A design with a controller range: the cheapest setting in it meeting the
+    requirements (:func:`analysis.controller_design.recommend_controller`,
+    :data:`GATE_VALUES` grid values); it passes only when one is found and
+    proved (over an operator box, a phase or delay requirement is sampled and
+    so never proved: reported as a failure "not proved", as for margins)."""
+    from .controller_design import recommend_controller
+
+    params.pop("k_d", None)  # designed, not given (make_design refuses a k_d)
+    F = float(params.pop("force"))  # the design's forces: 0.5-2 x its force
+    gm = 1.0 if reqs.min_gain_margin is None else reqs.min_gain_margin
+    r = recommend_controller(task, user, n_values=GATE_VALUES, min_gain_margin=gm,
+                             force_range=(0.5 * F, 2.0 * F),
+                             min_phase_margin_deg=reqs.min_phase_margin_deg,
+                             min_delay_margin_s=reqs.min_delay_margin_s, **params)
+    d = r.design
+    var = r.variable
+    lo, hi = r.values[0], r.values[-1]
+    failures = []
+    found = d is not None and d.k_d is not None and bool(d.feasible)
+    if not found:
+        failures.append(f"no {var} in [{lo:g}, {hi:g}] meets the requirements"
+                        + (" for every operator in the box" if r.box else "")
+                        + ("" if r.certified else " (k_d sets NOT certified)"))
+    else:
+        for key, label in (("feasibility (stability, gain margin)",
+                            "stability and gain margin"),
+                           ("phase_margin_deg", "phase margin"),
+                           ("delay_margin_s", "delay margin")):
+            how = r.proof.get(key)
+            need = {"phase_margin_deg": reqs.min_phase_margin_deg,
+                    "delay_margin_s": reqs.min_delay_margin_s}.get(key, gm)
+            if need is not None and how in ("NOT certified", "sampled"):
+                failures.append(f"{label} at {var} = {r.recommended:.6g} not proved "
+                                f"for every operator in the box ({how})")
+    designed = dict(variable=var, value=r.recommended,
+                    k_d=None if d is None else d.k_d, verdict=r.verdict(),
+                    proof=dict(r.proof), box={k: list(v) for k, v in r.box.items()})
+
+    def num(x):
+        return math.nan if x is None else float(x)
+
+    return MarginCheck(name, found, num(getattr(d, "gain_margin", None)),
+                       getattr(d, "lower_gain_margin", None),
+                       num(getattr(d, "phase_margin_deg", None)),
+                       num(getattr(d, "delay_margin_s", None)), reqs, tuple(failures),
+                       num(getattr(d, "spectral_radius", None)), designed)
 
 
 def check_designs(designs):
@@ -832,6 +917,13 @@ def format_report(checks):
     for c in checks:
         for failure in c.failures:
             lines.append(f"{display_name(c.name)}: FAIL: {failure}")
+    for c in checks:
+        if c.designed is not None and c.designed["value"] is not None:
+            k = c.designed["k_d"]
+            lines.append(f"{display_name(c.name)}: designed {c.designed['variable']} = "
+                         f"{c.designed['value']:.6g}"
+                         + ("" if k is None else f", k_d = {k:.6g}")
+                         + f" ({c.designed['verdict']})")
     n_fail = sum(not c.passed for c in checks)
     lines.append(f"{len(checks) - n_fail} of {len(checks)} designs pass")
     return "\n".join(lines)

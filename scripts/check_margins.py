@@ -26,7 +26,9 @@ escaped (``\\n``, ``\\x00``, ``\\\\``), so a name cannot add lines to the
 report.  ``--json`` prints one JSON object instead: ``{"passed": bool,
 "designs": [{"name", "stable", "spectral_radius", "gain_margin",
 "lower_gain_margin", "phase_margin_deg", "delay_margin_s", "requirements",
-"failures", "passed"}, ...]}``.  As in every script of the project, infinite
+"failures", "passed", "designed"}, ...]}`` (``designed``: for a design
+with a controller range, ``force_filter_hz = [2, 40]``, the setting found
+by :func:`analysis.controller_design.recommend_controller`, else null).  As in every script of the project, infinite
 or undefined numbers are ``null``: an infinite margin (no crossover) of a
 stable design, or any margin of an unstable one; ``failures`` says which
 requirement failed and why.
@@ -118,7 +120,8 @@ def _run(parser, args):
              "phase_margin_deg": c.phase_margin_deg,
              "delay_margin_s": c.delay_margin_s,
              "requirements": c.requirements.as_dict(),
-             "failures": list(c.failures), "passed": c.passed} for c in checks]}
+             "failures": list(c.failures), "passed": c.passed,
+             "designed": c.designed} for c in checks]}
         print(dumps(obj))
     else:
         print(format_report(checks))

@@ -308,7 +308,7 @@ def test_written_files_have_the_umask_mode(tmp_path, capsys):
 
 # ------------------------------------------------------- argument handling
 ALL = ("bench", "check_margins", "explain_paper", "gain_map", "margins",
-       "reproduce_paper", "root_locus", "simulate", "stable_kd", "validate")
+       "recommend", "reproduce_paper", "root_locus", "simulate", "stable_kd", "validate")
 
 
 @pytest.mark.parametrize("name", ALL)

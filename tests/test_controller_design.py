@@ -100,7 +100,7 @@ def test_operator_box_is_flagged_and_agrees_with_eigenvalues():
     box = dict(ARM, arm_mass=(0.5, 3.0))
     r = recommend_controller("rcm", "human", force_filter_hz=(2.0, 5.0),
                              n_values=2, force_range=(0.2, 0.2), n_forces=1,
-                             min_gain_margin=1.0, **box)
+                             min_gain_margin=1.0, full_design=False, **box)
     assert r.design is None and r.feasible == (True, False)
     assert len(r.boundaries) == 1 and 2.0 < r.boundaries[0] < 5.0
     if not r.certified:  # the cone's box sets are sampled: said so
