@@ -74,9 +74,16 @@ operator (Chebyshev interpolation of degree ``N``, checked against the
 closed form) and counterexamples (the worst operators, interior ones
 included) cutting the candidate pieces; ``certified=False`` only when a
 sub-box stays undecided at the work bound (its sub-boxes in the note).
-Without a checked closed form (the controller's own dynamics) the result is
-the intersection of the exact stable sets of sampled operators: the
-NECESSARY side only, ``certified=False``, method ``"sampled operators"``.
+With the controller's own dynamics (force filter, virtual mass, velocity
+loop; at the tick rate too, where the operator and the gain no longer share
+one column) the coefficients come from the tick model's determinants
+instead (:mod:`analysis.robust_ctrl`: the operator enters the tick matrix
+with rank one, checked, so the family has the same degrees; the rounding
+is estimated from two evaluations and the family checked against
+``characteristic_coefficients(method="det")``).  Where no family passes its
+checks (the reason is in the note) the result is the intersection of the
+exact stable sets of sampled operators: the NECESSARY side only,
+``certified=False``, method ``"sampled operators"``.
 """
 
 from __future__ import annotations
@@ -278,11 +285,11 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
                 certified &= ok
                 methods.add("branch and bound")
                 bnb_notes.append(robust_bnb.describe(ok, info, tol))
-            except robust_bnb.NoFamily:
+            except robust_bnb.NoFamily as exc:
                 pcs, nops, dt = _sampled_method(task, user, dsg, axes, box)
                 certified = False
                 methods.add("sampled operators")
-                notes.append(f"{nops} operators")
+                notes.append(f"{nops} operators; no checked polynomial family: {exc}")
         if delay is not None:
             for p in pcs:
                 for key in ("worst_lo", "worst_hi"):
@@ -305,8 +312,8 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
                 f"(moved in by {tol:g}); a stable window inside an unstable gap finer than "
                 f"the frequency grid can be missed (a loss only)")
     else:
-        note = ("NOT certified: the lifted loop is polynomial, not affine, in the arm "
-                "parameters (no edge result); the pieces are the intersection of the exact "
+        note = ("NOT certified: no edge result and no branch and bound for this loop; "
+                "the pieces are the intersection of the exact "
                 f"stable sets of sampled operators ({', '.join(notes) or 'a failed edge test'}): "
                 "a necessary condition; the worst operator found destabilises every k_d "
                 "outside them, nothing inside is proved for the whole box")

@@ -24,6 +24,9 @@ the family is interpolated exactly on a tensor grid of ``N + 1`` Chebyshev
 points per axis (``scipy.fft.dctn``) and compared with
 :func:`symbolic.plants.characteristic_coefficients` at random operators and
 gains (relative 1e-9); a misfit means no certificate (the caller falls back).
+With the controller's own dynamics there is no such closed form: the family
+of :mod:`analysis.robust_ctrl` builds the same coefficients from the tick
+model (a subclass of :class:`_Family`; :func:`lifted_method` picks it).
 
 Zero exclusion (the certificate)
 --------------------------------
@@ -217,17 +220,14 @@ def _sub_matrices(a, b, n1):
 class _Family:
     """``p(z; g, u) = a(u) + g b(u)`` on the box ``u in [-1, 1]^d``."""
 
-    def __init__(self, task, user, design, axes, box):
-        from symbolic.controller import controller_dynamics
+    #: What the coefficients at the nodes come from (the notes say it).
+    source = "the closed form of symbolic.plants._lifted_coefficients"
 
-        if controller_dynamics(design.get("force_filter_hz"), design.get("virtual_mass", 0.0),
-                               design.get("velocity_bandwidth_hz"), task=task).active:
-            raise NoFamily("no closed form with the controller's own dynamics")
+    def __init__(self, task, user, design, axes, box):
         self.task, self.user, self.design = task, user, dict(design)
         self.axes, self.box = tuple(axes), {a: tuple(map(float, box[a])) for a in axes}
         d = len(axes)
-        _, _, st = _coefficients(task, user, design, {a: np.asarray(box[a][0]) for a in axes},
-                                 0.0)
+        st = self._structure()
         N = st.sensor_ticks
         n1 = N + 1
         if n1 ** d > _MAX_NODES:
@@ -236,9 +236,7 @@ class _Family:
         x = _cheb_nodes(n1)
         grids = np.meshgrid(*[self._phys(i, x) for i in range(d)], indexing="ij")
         ops = dict(zip(axes, grids))
-        a, ea, _ = _coefficients(task, user, design, ops, 0.0)
-        c1, e1, _ = _coefficients(task, user, design, ops, 0.5)   # g = 1
-        b = c1 - a
+        a, b, ea, eb = self._node_values(ops)
         self.K = a.shape[-1]
         self.k = np.arange(self.K, dtype=float)      # descending index: z^(n - k)
         lam = (2.0 / math.pi * math.log(n1) + 1.0) ** d  # Lebesgue constant bound
@@ -247,8 +245,7 @@ class _Family:
         Cb = _dct_coefficients(b, d)
         red = tuple(range(d))
         ea = lam * (ea.max(axis=red) + rnd * np.abs(a).max(axis=red))
-        eb = lam * ((ea + e1).max(axis=red) + rnd * np.abs(b).max(axis=red)
-                    + 2 * _EPS * np.abs(c1).max(axis=red))
+        eb = lam * (eb.max(axis=red) + rnd * np.abs(b).max(axis=red))
         # the tail of tiny coefficients (the long delay line's): bounded over
         # the whole box by its absolute Chebyshev sums, kept out of the cells
         bound_a = np.abs(Ca).sum(axis=red) + ea
@@ -264,6 +261,24 @@ class _Family:
         self.K_full = self.K
         self.st = st
         self._check()
+
+    def _structure(self):
+        """The loop's timing structure (refuses what the closed form lacks)."""
+        from symbolic.controller import controller_dynamics
+
+        design = self.design
+        if controller_dynamics(design.get("force_filter_hz"), design.get("virtual_mass", 0.0),
+                               design.get("velocity_bandwidth_hz"), task=self.task).active:
+            raise NoFamily("no closed form with the controller's own dynamics")
+        return _coefficients(self.task, self.user, design,
+                             {a: np.asarray(self.box[a][0]) for a in self.axes}, 0.0)[2]
+
+    def _node_values(self, ops):
+        """``(a, b, ea, eb)``: descending coefficients of ``a`` and ``b`` at
+        the operator arrays ``ops`` and absolute bounds of their rounding."""
+        a, ea, _ = _coefficients(self.task, self.user, self.design, ops, 0.0)
+        c1, e1, _ = _coefficients(self.task, self.user, self.design, ops, 0.5)   # g = 1
+        return a, c1 - a, ea, ea + e1 + 2 * _EPS * np.abs(c1)
 
     # scaled u in [-1, 1] -> physical value on axis i
     def _phys(self, i, u):
@@ -294,15 +309,12 @@ class _Family:
         if A.shape[-1] == self.K_full:
             return A, B
         ops = {a: self._phys(i, u[:, i]) for i, a in enumerate(self.axes)}
-        a, _, _ = _coefficients(self.task, self.user, self.design, ops, 0.0)
-        c1, _, _ = _coefficients(self.task, self.user, self.design, ops, 0.5)
-        return a, c1 - a
+        a, b, _, _ = self._node_values(ops)
+        return a, b
 
     def _check(self):
         """The interpolant against the closed form at random operators (a
         misfit: not a polynomial of degree N per axis, no certificate)."""
-        from symbolic.plants import characteristic_coefficients
-
         rng = np.random.default_rng(20261217)
         u = rng.uniform(-1, 1, size=(3, self.d))
         a, b = self.at(u)
@@ -312,17 +324,27 @@ class _Family:
             kw = {**self.design, **op}
             for kd in (0.0, 0.3):
                 g = kd / (1.0 - kd)
-                ref = characteristic_coefficients(self.task, self.user, k_d=kd,
-                                                  method="structure", **kw)
+                ref, rerr = self._reference(kw, kd)
                 mine = ai + g * bi
                 if ref.shape[-1] != self.K_full:
                     raise NoFamily("state count differs across the box")
                 scale = np.abs(ref[:K]) + np.abs(ai) + g * np.abs(bi) + 1e-300
-                tolk = 1e-9 * np.max(scale) + 1e3 * (self.ea + g * self.eb)
+                tolk = 1e-9 * np.max(scale) + 1e3 * (self.ea + g * self.eb) + rerr
                 if np.any(np.abs(ref[:K] - mine) > np.maximum(tolk, 1e-9 * scale)):
-                    raise NoFamily("the interpolated family misses the closed form")
-                if np.abs(ref[K:]).sum() > self.tail_a + g * self.tail_b + 1e-300:
-                    raise NoFamily("the tail bound misses the closed form")
+                    raise NoFamily(f"the interpolated family misses {self._ref_name}")
+                if np.abs(ref[K:]).sum() > self.tail_a + g * self.tail_b + \
+                        rerr * (self.K_full - K) + 1e-300:
+                    raise NoFamily(f"the tail bound misses {self._ref_name}")
+
+    _ref_name = "the closed form"
+
+    def _reference(self, kw, kd):
+        """Independent coefficients at one operator and ``k_d`` and their
+        absolute error (0: the closed form, whose rounding the check allows)."""
+        from symbolic.plants import characteristic_coefficients
+
+        return characteristic_coefficients(self.task, self.user, k_d=kd, method="structure",
+                                           **kw), 0.0
 
     def sub(self, lo, hi):
         """Chebyshev tensors of cells ``[lo, hi]`` (scaled, (C, d)):
@@ -808,8 +830,14 @@ def lifted_method(task, user, design, axes, box, tol):
     checked polynomial family (the caller falls back to sampling)."""
     from .robust import _sampled_method
 
+    from symbolic.controller import controller_dynamics
+
+    cls = _Family
+    if controller_dynamics(design.get("force_filter_hz"), design.get("virtual_mass", 0.0),
+                           design.get("velocity_bandwidth_hz"), task=task).active:
+        from .robust_ctrl import _TickFamily as cls   # no closed form: the tick model's
     try:
-        fam = _Family(task, user, design, axes, box)
+        fam = cls(task, user, design, axes, box)
     except NoFamily:
         raise
     except ValueError as exc:  # no closed form of this model
@@ -828,15 +856,18 @@ def lifted_method(task, user, design, axes, box, tol):
         wh = None if r["worst_hi"] is None else {a: float(v) for a, v in r["worst_hi"].items()}
         out.append(dict(lo=r["lo"], hi=r["hi"], lo_closed=r["lo_closed"], worst_lo=wl,
                         worst_hi=wh))
-    return out, bool(ok), dict(cells=cells, undecided=undecided, operators=nops), dt
+    return out, bool(ok), dict(cells=cells, undecided=undecided, operators=nops,
+                               source=fam.source), dt
 
 
 def describe(certified, info, tol):
     """The note of a branch-and-bound result (what is proved, what is not)."""
     if certified:
         return (f"certified for every operator in the box: zero exclusion by branch and "
-                f"bound ({info['cells']} operator cells; Chebyshev enclosures of the lifted "
-                f"polynomial, exact in the operator, zonotopes on the unit circle); each piece "
+                f"bound ({info['cells']} operator cells; Chebyshev enclosures of the "
+                f"characteristic polynomial, exact in the operator, from "
+                f"{info.get('source', _Family.source)}; zonotopes on the unit circle); "
+                f"each piece "
                 f"is proved from its ends moved in by {tol:g}, and its interior ends are "
                 f"unit-circle crossings of the worst operator found (the robust boundary lies "
                 f"within {tol:g} of them); a stable window above a counterexample inside a "

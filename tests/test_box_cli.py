@@ -58,9 +58,16 @@ def test_margins_cli_box_printout_says_what_is_certified_and_sampled(capsys):
     assert text.count("NOT proved") == 3  # phase, delay, disk margins: sampled
 
 
-def test_margins_cli_lifted_box_is_not_verified(capsys):
-    # the lifted camera loop with the controller's force filter (no closed
-    # form, so no branch and bound): the robust set is of sampled operators
+def test_margins_cli_lifted_box_is_not_verified(capsys, monkeypatch):
+    # a loop without a checked polynomial family (made so here: every loop
+    # of the model has one, analysis.robust_ctrl): the robust set is of
+    # sampled operators
+    from analysis import robust_bnb
+
+    def no_family(*a, **k):
+        raise robust_bnb.NoFamily("no family (test)")
+
+    monkeypatch.setattr(robust_bnb, "lifted_method", no_family)
     args = ["--task", "path", "--user", "human", "--arm-mass", "0.5:1.0",
             "--force-filter-hz", "10", "--require-stable"]
     assert _main("margins")(args) == 1

@@ -162,9 +162,15 @@ def test_box_phase_margin_is_the_worst_over_the_samples_by_frequency_response():
 
 
 @pytest.mark.slow
-def test_lifted_box_design_says_not_certified():
-    # the lifted loop with a force filter: sampled robust sets (the plain
-    # lifted loop is certified by analysis.robust_bnb)
+def test_lifted_box_design_says_not_certified(monkeypatch):
+    # a loop without a checked polynomial family (made so here; the filtered
+    # lifted loop is certified by analysis.robust_ctrl): sampled robust sets
+    from analysis import robust_bnb
+
+    def no_family(*a, **k):
+        raise robust_bnb.NoFamily("no family (test)")
+
+    monkeypatch.setattr(robust_bnb, "lifted_method", no_family)
     d = recommend_kd("path", "human", arm_mass=(0.5, 1.0), min_phase_margin_deg=None,
                      n_forces=2, force_filter_hz=10.0)
     assert d.feasible and not d.certified and not d.proved

@@ -89,9 +89,15 @@ def test_box_map_boundary_is_the_robust_set_at_each_column(box_map):
     plt.close("all")
 
 
-def test_sampled_box_map_is_not_certified_and_a_non_kd_axis_has_no_robust_set():
-    # the lifted loop with a force filter: no checked closed form, the robust
+def test_sampled_box_map_is_not_certified_and_a_non_kd_axis_has_no_robust_set(monkeypatch):
+    # a loop without a checked polynomial family (made so here): the robust
     # sets are of sampled operators (analysis.robust), and the map says so
+    from analysis import robust_bnb
+
+    def no_family(*a, **k):
+        raise robust_bnb.NoFamily("no family (test)")
+
+    monkeypatch.setattr(robust_bnb, "lifted_method", no_family)
     m = gain_map("path", "human", x=("force", 1.0, 4.0, 2), y=("k_d", 0.0, 0.3, 3),
                  arm_mass=(0.5, 1.0), force_filter_hz=10.0)
     assert m.certified is False and "NOT certified" in m.box_note

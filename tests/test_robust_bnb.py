@@ -136,11 +136,22 @@ def test_undecided_sub_boxes_are_not_certified(monkeypatch):
     assert d["certified"] is False
 
 
-def test_controller_dynamics_fall_back_to_sampling():
+def test_controller_dynamics_use_the_tick_family_and_no_family_falls_back(monkeypatch):
+    # with a force filter there is no closed form: the tick model's family
+    # (analysis.robust_ctrl; references in tests/test_robust_ctrl.py)
+    s = stable_kd_intervals("path", "human", arm_mass=(0.5, 1.0), force_filter_hz=10.0,
+                            **EDGE)
+    assert s.method == "branch and bound" and s.certified
+    assert "tick model's determinants" in s.note
+
+    def no_family(*args, **kwargs):
+        raise robust_bnb.NoFamily("no family (test)")
+
+    monkeypatch.setattr(robust_bnb, "lifted_method", no_family)
     s = stable_kd_intervals("path", "human", arm_mass=(0.5, 1.0), force_filter_hz=10.0,
                             **EDGE)
     assert s.method == "sampled operators" and not s.certified
-    assert "NOT certified" in s.describe()
+    assert "NOT certified" in s.describe() and "no family (test)" in s.note
 
 
 def test_human_delay_range_is_enumerated_on_the_lifted_loop():

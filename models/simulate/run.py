@@ -16,8 +16,10 @@ from ..robot import Robot, whole_multiple
 from ..sensors import Sensor
 from ..tasks import LinePath, RcmCone, SinePath
 from ..users import HumanModel
+from .cone import _run_rcm_canonical, cone_loop_applies
 from .core import _run_path, _run_rcm
 from .fast import _run_path_frames
+from .line import _run_line_true, line_loop_applies
 from .results import SimulationResult, _metrics
 
 __all__ = ["simulate", "CANONICAL_KEYWORDS", "DIVERGENCE_BOUND", "MAX_TICKS", "MAX_STEP",
@@ -69,6 +71,19 @@ _REVOLUTIONS_DEFAULT = 3.0
 # true error, or has arm impedance, needs the true closest point every tick
 # and stays in the generic loop.  Set _FAST_PATH to False to force it.
 _FAST_PATH = True
+
+# The canonical cone (exact rotation hold, encoders every tick, no noise, lag
+# or controller dynamics; the perfect user or the canonical operator) runs
+# through models.simulate.cone._run_rcm_canonical: the generic loop's model
+# with its 3x3 products written out (states equal to rounding, 1e-12 in the
+# tests).  Set _FAST_CONE to False to force the generic loop.
+_FAST_CONE = True
+
+# The straight path with the canonical operator (the true error seen, a human
+# delay of at least a frame) runs through models.simulate.line._run_line_true:
+# a frame of ticks per pass, bitwise the generic loop.  Set _FAST_LINE to
+# False to force the generic loop.
+_FAST_LINE = True
 
 
 def _frame_loop_applies(user, human, robot, stride, N):
@@ -464,10 +479,18 @@ def simulate(task, user, *, c=None, c_tau=None, k_d=None, force=None,
             raw = _run_path_frames(geom, sensor, user, human, flat, timing,
                                    n_ticks, record_stride, bound, rngs,
                                    member_rng, bar)
+        elif task == "path" and _FAST_LINE and line_loop_applies(
+                geom, user, human, robot, sensor, record_stride, timing, ctl, op_rt):
+            raw = _run_line_true(geom, robot, sensor, user, human, flat, timing,
+                                 n_ticks, record_stride, bound, rngs, member_rng, bar)
         elif task == "path":
             raw = _run_path(geom, robot, sensor, user, human, flat, timing,
                             n_ticks, record_stride, bound, rngs, member_rng,
                             bar, ctl, op_rt)
+        elif _FAST_CONE and cone_loop_applies(user, human, robot, sensor, N, ctl,
+                                                 record_stride):
+            raw = _run_rcm_canonical(geom, robot, sensor, user, human, flat, timing,
+                                     n_ticks, record_stride, bound, n_rev, bar)
         else:
             raw = _run_rcm(geom, robot, sensor, user, human, flat, timing,
                            n_ticks, record_stride, bound, rngs, member_rng,

@@ -1,0 +1,257 @@
+r"""Operator boxes with the controller's own dynamics: the polynomial family.
+
+With a force filter, a virtual mass or a velocity loop
+(:mod:`symbolic.controller`) the characteristic polynomial has no closed
+form of the kind :func:`symbolic.plants._lifted_coefficients` gives, so the
+branch and bound of :mod:`analysis.robust_bnb` needs its coefficients
+another way.  This module builds them from the tick model itself, exactly
+in the operator, and checks every structural fact the certificate uses.
+
+Structure (checked on the model at run time, never assumed)
+-----------------------------------------------------------
+The tick matrix ``M(q)`` (:func:`symbolic.controller.tick_dynamic`) takes the
+operator ``q`` (arm mass, damping, stiffness, human gain) only through the
+operator's force ``f_h``, which enters one chain of rows: ``M(q) = M_0 + u
+f(q)'`` with ``f`` affine in ``q`` (checked: the differences of ``M`` along
+each axis are rank one with one common column ``u``, and the centre is the
+affine combination of the corner and the axis ends, relative 1e-9).  The
+fixture's input vectors ``b_i`` (tick ``i`` of a sensor frame) do not depend
+on ``q`` and are proportional to ``g = k_d / (1 - k_d)``, and ``M`` does not
+depend on ``k_d`` (checked at ``k_d`` = 0, 0.3, 0.5).  So, by the matrix
+determinant lemma, ``chi(s; q) = det(sI - M(q))`` and ``n(s; q) = c'
+adj(sI - M(q)) beta(s)`` are affine in ``q`` for every ``s``.
+
+The lifted loop (``N`` ticks a frame, ``z = s^N``, ``Phi = M^N``, ``Gamma =
+sum_i M^{N-1-i} b_i``, ``c`` the row the held sample reads, ``sigma =
+(-1)^{(N-1) n_t}``, ``s_k = s omega^k``) has
+
+.. math::
+
+    \det(zI - \Phi) = \sigma \prod_{k=0}^{N-1} \chi(s_k), \qquad
+    c'\,\mathrm{adj}(zI - \Phi)\,\Gamma = \frac{\sigma}{N z} \sum_k
+        \Bigl[\prod_{l \ne k} \chi(s_l)\Bigr] n(s_k),
+    \quad \beta(s) = \sum_i s^{N-i} b_i
+
+(``(zI - M^N)^{-1} = (N z)^{-1} sum_k s_k (s_k I - M)^{-1}``; the polynomial
+parts of ``(sI - M)^{-1} M^j`` cancel in the sum over the roots of unity),
+and the characteristic polynomial is ``p(z) = z^{L'} det(zI - Phi) - s_e c'
+adj(zI - Phi) Gamma`` (``L'`` the frame register, ``s_e`` the error scale):
+affine in ``g`` and of total degree at most ``N`` in ``q``.  Its values at
+``n + 1`` points of a rotated circle give the coefficients (an inverse DFT),
+at every Chebyshev node of the box (:class:`analysis.robust_bnb._Family`
+interpolates them, exactly in ``q``).
+
+Rounding
+--------
+The tick-level determinants and solves (LU, ``n_t`` ~ 50 states, at
+``N (n + 1)`` points of the unit circle, for ``d + 1`` operators only) are
+floating point.  Their error is estimated, not bounded: everything is
+computed twice, on two rotations of the point set, and each coefficient's
+allowance is 16 times the difference plus 16 times the imaginary residue
+plus ``64 N n eps`` times the largest magnitude of the terms (measured
+against the closed form without the controller elements: the true error is
+below a tenth of the allowance, ``tests/test_robust_ctrl.py``).  The family
+is then checked against ``characteristic_coefficients(method="det")`` (LU of
+the whole lifted matrix, an independent route) at random operators and two
+gains.  A failed check raises :class:`analysis.robust_bnb.NoFamily` with the
+reason: the caller then reports sampled operators, NOT certified.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .robust_bnb import _EPS, NoFamily, _Family
+
+__all__ = []
+
+#: Relative tolerance of the structure checks on the tick matrices.
+_RTOL = 1e-9
+
+#: Safety factor on the measured rounding discrepancy.
+_SAFETY = 16.0
+
+
+def _tick(task, user, design, op, k_d):
+    """Tick matrices of one operator: ``(M, bvec, c, st, extra)``.
+
+    ``M`` (nt, nt), ``bvec`` (N, nt) the input vectors per frame tick, ``c``
+    the held sample's row (nt,) and the structure; the assembly of
+    :func:`symbolic.plants.plant_arrays` before the lifting."""
+    from symbolic import plants as P
+    from symbolic.controller import controller_dynamics, tick_dynamic
+
+    d = {**design, **op}
+    task = P._as_task(task)
+    T = float(d["servo_period"])
+    M_, B_, K_ = (float(d.get(k, 0.0)) for k in ("arm_mass", "arm_damping", "arm_stiffness"))
+    arm_on = bool(M_ or B_ or K_)
+    p, shp, st, T, _ = P._validate(
+        task, user, d["c"], d["c_tau"], k_d, d["force"], d.get("human_gain", 0.0),
+        d.get("error_scale", 1.0), T, d.get("servo_delay", 0.0), d.get("sensor_period"),
+        d.get("sensor_latency", 0.0), d.get("human_delay", 0.0), arm=arm_on)
+    be, bm, bh = P._coefficients(task, user, p, shp)
+    km, kh = P._rotation(task, user, p, shp, st, T)
+    Kh = np.broadcast_to(p["human_gain"], shp)
+    cd = controller_dynamics(d.get("force_filter_hz"), d.get("virtual_mass", 0.0),
+                             d.get("velocity_bandwidth_hz"), task=P._family(task))
+    alpha = None
+    if task == "rcm" and cd.active:
+        alpha = np.broadcast_to(p["c"] * p["force"] * T, shp)
+    arm = None
+    if arm_on:
+        r2 = float(d.get("lever_arm", 0.1)) ** 2 if P._family(task) == "rcm" else 1.0
+        arm = (r2 * (M_ / T**2 + B_ / T + K_), -r2 * (2.0 * M_ / T**2 + B_ / T),
+               r2 * M_ / T**2)
+    M, bvec, extra = tick_dynamic(st, T, be, bm, bh, Kh, user == "human", km, kh, arm, cd,
+                                  np.broadcast_to(p["c"], shp),
+                                  np.broadcast_to(p["c_tau"], shp), alpha)
+    nt = M.shape[-1]
+    c = np.zeros(nt)
+    c[st.sensor_index if st.merged else 0] = 1.0
+    return M, bvec, c, st, float(p["error_scale"]), extra
+
+
+class _TickFamily(_Family):
+    """The family of :class:`analysis.robust_bnb._Family` from the tick model
+    (module docstring): any loop whose tick matrix is affine and rank one in
+    the operator, the controller elements included."""
+
+    source = ("the tick model's determinants (rank one in the operator, lifted through "
+              "the roots of unity; rounding estimated from two evaluations)")
+    _ref_name = "characteristic_coefficients(method='det')"
+
+    def _structure(self):
+        from symbolic.controller import controller_dynamics
+
+        if self.user != "human":
+            raise NoFamily("no operator")
+        ax, box = self.axes, self.box
+        d = len(ax)
+        lo = {a: box[a][0] for a in ax}
+        ops = [lo] + [dict(lo, **{a: box[a][1]}) for a in ax]
+        ops.append({a: 0.5 * (box[a][0] + box[a][1]) for a in ax})
+        g1 = [self._tick_op(op, 0.5) for op in ops]
+        M0, b0, c, st, s_e, extra = g1[0]
+        # M independent of k_d, b_i proportional to g (g = 1 at k_d = 0.5)
+        for kd in (0.0, 0.3):
+            Mk, bk = self._tick_op(ops[0], kd)[:2]
+            g = kd / (1.0 - kd)
+            scale = np.abs(M0).max() + 1e-300
+            if np.abs(Mk - M0).max() > _RTOL * scale:
+                raise NoFamily("the tick matrix depends on k_d (not affine in g)")
+            if np.abs(bk - g * b0).max() > _RTOL * (np.abs(b0).max() + 1e-300):
+                raise NoFamily("the fixture's input is not proportional to g")
+        # M affine and rank one in the operator, one common column; b free of it
+        D = [g1[1 + j][0] - M0 for j in range(d)]
+        scale = max(np.abs(M0).max(), max((np.abs(x).max() for x in D), default=0.0)) + 1e-300
+        for j in range(d):
+            if np.abs(g1[1 + j][1] - b0).max() > _RTOL * (np.abs(b0).max() + 1e-300):
+                raise NoFamily(f"the fixture's input depends on {ax[j]}")
+        centre = M0 + 0.5 * sum(D, np.zeros_like(M0))
+        if np.abs(g1[-1][0] - centre).max() > _RTOL * scale:
+            raise NoFamily("the tick matrix is not affine in the operator")
+        if d:
+            stack = np.hstack(D)
+            sv = np.linalg.svd(stack, compute_uv=False)
+            if sv.size > 1 and sv[1] > _RTOL * max(sv[0], 1e-300):
+                raise NoFamily("the operator enters the tick matrix with rank > 1")
+        self._refs = [x[:2] for x in g1[:1 + d]]
+        self._c, self._s_e, self._st_tick = c, s_e, st
+        if not controller_dynamics(self.design.get("force_filter_hz"),
+                                   self.design.get("virtual_mass", 0.0),
+                                   self.design.get("velocity_bandwidth_hz"),
+                                   task=self.task).active:
+            self.source = ("the tick model's determinants (no controller element; the closed "
+                           "form exists too)")
+        self._tables = {}
+        return st
+
+    def _tick_op(self, op, kd):
+        return _tick(self.task, self.user, self.design, op, kd)
+
+    def _circle_data(self, phi):
+        """Tick-level data at the rotated points ``s_{jk}``: ``chi`` and
+        ``n`` (affine in the operator: values at the corner and the axis
+        ends), for the ``K = n + 1`` frame points ``z_j = e^{i phi} w^j``."""
+        if phi in self._tables:
+            return self._tables[phi]
+        st = self._st_tick
+        N = st.sensor_ticks
+        M0, b0 = self._refs[0]
+        nt = M0.shape[-1]
+        n = nt + st.frame_line
+        K = n + 1
+        j = np.arange(K)
+        k = np.arange(N)
+        # s_{jk} = e^{i (phi + 2 pi j / K) / N} omega^k, omega = e^{2 pi i / N}
+        s = np.exp(1j * ((phi + 2 * math.pi * j / K)[:, None] / N + 2 * math.pi * k[None] / N))
+        sf = s.reshape(-1)
+        beta = np.einsum("pi,it->pt", sf[:, None] ** (N - np.arange(N))[None], b0)  # (P, nt)
+        eye = np.eye(nt)
+        chis, ns = [], []
+        for M, _ in self._refs:
+            X = sf[:, None, None] * eye - M[None]
+            chi = np.linalg.det(X)
+            y = np.linalg.solve(np.swapaxes(X, 1, 2),
+                                np.broadcast_to(self._c, (sf.size, nt))[..., None])[..., 0]
+            nv = chi * np.einsum("pt,pt->p", y, beta)
+            chis.append(chi.reshape(K, N))
+            ns.append(nv.reshape(K, N))
+        out = (s, np.array(chis), np.array(ns), np.exp(1j * phi), K, n)
+        self._tables[phi] = out
+        return out
+
+    def _values_at(self, ops, phi):
+        """``a`` and ``b`` ascending-power values' coefficients at ``ops``."""
+        s, chis, ns, rot, K, n = self._circle_data(phi)
+        st = self._st_tick
+        N, nt = st.sensor_ticks, self._refs[0][0].shape[-1]
+        shape = np.broadcast_shapes(*(np.shape(v) for v in ops.values())) if ops else ()
+        t = [np.broadcast_to((np.asarray(ops[a], dtype=float) - self.box[a][0])
+                             / (self.box[a][1] - self.box[a][0]), shape)
+             for a in self.axes]
+        chi = np.broadcast_to(chis[0], shape + chis.shape[1:]).astype(complex)
+        nv = np.broadcast_to(ns[0], shape + ns.shape[1:]).astype(complex)
+        for i, ti in enumerate(t):
+            chi = chi + ti[..., None, None] * (chis[1 + i] - chis[0])
+            nv = nv + ti[..., None, None] * (ns[1 + i] - ns[0])
+        sigma = -1.0 if ((N - 1) * nt) % 2 else 1.0
+        z = rot * np.exp(2j * math.pi * np.arange(K) / K)           # (K,)
+        # prod over k and prod over l != k (prefix and suffix products)
+        pre = np.cumprod(np.concatenate([np.ones(shape + (K, 1)), chi[..., :-1]], -1), -1)
+        suf = np.cumprod(np.concatenate([np.ones(shape + (K, 1)), chi[..., :0:-1]], -1),
+                         -1)[..., ::-1]
+        Dz = sigma * pre[..., -1] * chi[..., -1]
+        W = sigma / (N * z) * (pre * suf * nv).sum(-1)
+        Lp = st.frame_line
+        av = z ** Lp * Dz
+        bv = -self._s_e * W
+        mag = (np.abs(av) + np.abs(self._s_e) / N * (np.abs(pre * suf * nv)).sum(-1)
+               + np.abs(chi).prod(-1))
+        # ascending coefficients: c_m = e^{-i phi m} (DFT of the values) / K
+        ph = np.exp(-1j * np.angle(rot) * np.arange(K))
+        ca = np.fft.fft(av, axis=-1) / K * ph
+        cb = np.fft.fft(bv, axis=-1) / K * ph
+        return ca, cb, mag.max(-1)
+
+    def _node_values(self, ops):
+        phi1 = 0.5 * math.pi / (1.0 + self._st_tick.n_states) * 0.5
+        phi2 = phi1 * 2.6
+        a1, b1, mag = self._values_at(ops, phi1)
+        a2, b2, _ = self._values_at(ops, phi2)
+        N, n = self._st_tick.sensor_ticks, a1.shape[-1] - 1
+        floor = 8 * (n + 1) * _EPS * mag[..., None]
+        ea = _SAFETY * (np.abs(a1 - a2) + np.abs(a1.imag)) + floor
+        eb = _SAFETY * (np.abs(b1 - b2) + np.abs(b1.imag)) + floor
+        a, b = a1.real[..., ::-1].copy(), b1.real[..., ::-1].copy()   # descending
+        a[..., 0] = 1.0  # monic (exact)
+        return a, b, ea[..., ::-1], eb[..., ::-1]
+
+    def _reference(self, kw, kd):
+        from symbolic.plants import characteristic_coefficients
+
+        ref = characteristic_coefficients(self.task, self.user, k_d=kd, method="det", **kw)
+        return ref, 1e3 * (ref.size) * _EPS * max(1.0, float(np.abs(ref).max()))

@@ -1,0 +1,116 @@
+"""The cone's lean canonical tick loop (models/simulate/cone.py) against the
+generic tick loop it replaces (models/simulate/core.py ``_run_rcm``,
+selected with ``models.simulate.run._FAST_CONE = False``): the same model
+with the 3x3 products written out, so the two agree to rounding.
+
+References: the generic loop (the reference implementation of the model)
+on the paper's cone trials (both users, the paper's designs) to 1e-12 in
+every state, error, force, azimuth and tool axis; on an unstable bracket of
+gains, where rounding grows with the run, to 1e-12 of each member's own
+growth; divergence times, revolution stops and tick counts identical.
+"""
+
+import importlib
+import math
+
+import numpy as np
+import pytest
+
+from models.params import paper_design
+from models.simulate import simulate
+from models.users import HumanModel
+
+_sim = importlib.import_module("models.simulate.run")
+
+
+def _both(monkeypatch, **kw):
+    calls = []
+    lean = _sim._run_rcm_canonical
+
+    def spy(*a, **k):
+        calls.append(1)
+        return lean(*a, **k)
+
+    monkeypatch.setattr(_sim, "_run_rcm_canonical", spy)
+    fast = simulate("rcm", progress=False, **kw)
+    monkeypatch.setattr(_sim, "_FAST_CONE", False)
+    ref = simulate("rcm", progress=False, **kw)
+    monkeypatch.setattr(_sim, "_FAST_CONE", True)
+    return fast, ref, calls
+
+
+_ATTRS = ("states", "tool", "forces", "errors", "along")
+
+
+@pytest.mark.parametrize("user, kw", [
+    ("perfect", dict(initial_error=[0.05, -0.02, 1e-3], revolutions=0.5)),
+    ("human", dict(initial_error=[0.01, -0.01], duration=4.0)),
+    ("human", dict(initial_error=0.01, duration=2.0, human_delay=0.0, servo_delay=0.0,
+                   human_gain=[50.0, 200.0])),
+])
+def test_paper_trials_agree_with_the_generic_loop(monkeypatch, user, kw):
+    fast, ref, calls = _both(monkeypatch, user=user, canonical=True, **kw)
+    assert calls == [1]  # the lean loop ran, the reference did not
+    assert fast.options["n_ticks"] == ref.options["n_ticks"]
+    np.testing.assert_array_equal(fast.time, ref.time)
+    for attr in _ATTRS:
+        a, b = getattr(fast, attr), getattr(ref, attr)
+        assert a.shape == b.shape, attr
+        assert np.max(np.abs(a - b)) <= 1e-12, attr
+    np.testing.assert_array_equal(fast.diverged, ref.diverged)
+    np.testing.assert_array_equal(fast.divergence_time, ref.divergence_time)
+    for key in ref.metrics:
+        np.testing.assert_allclose(fast.metrics[key], ref.metrics[key], rtol=1e-9,
+                                   atol=1e-12, err_msg=key)
+
+
+def test_unstable_bracket_agrees_to_its_growth(monkeypatch):
+    # a validation round: gains across the boundary (k_d* = 0.6997 with three
+    # ticks of servo delay and the error in degrees); rounding differences
+    # grow with each member's own growth factor
+    kd = np.linspace(0.6, 0.8, 12)
+    e0 = 1e-7
+    fast, ref, calls = _both(monkeypatch, user="perfect", canonical=True, k_d=kd,
+                             initial_error=e0, duration=2.0,
+                             servo_delay=3 * paper_design("rcm", "perfect")["servo_period"],
+                             error_scale=180 / math.pi)
+    assert calls == [1]
+    growth = np.max(np.abs(ref.errors), axis=0) / e0
+    assert np.max(growth) > 10 and np.min(growth) < 1  # both sides of the boundary
+    err = np.max(np.abs(fast.errors - ref.errors), axis=0)
+    assert np.all(err <= 1e-12 * np.maximum(growth, 1.0))
+
+
+def test_divergence_and_revolution_stops_are_the_generic_loops(monkeypatch):
+    # one member diverges (k_d past the boundary 0.6997, a small bound), two
+    # finish their half revolution
+    fast, ref, calls = _both(monkeypatch, user="perfect", canonical=True,
+                             k_d=[0.3, 0.9, 0.1], initial_error=[0.002, 1e-3, -0.002],
+                             revolutions=0.5, divergence_bound=0.004,
+                             servo_delay=3 * paper_design("rcm", "perfect")["servo_period"],
+                             error_scale=180 / math.pi)
+    assert calls == [1]
+    assert bool(ref.diverged[1]) and not ref.diverged[0]
+    np.testing.assert_array_equal(fast.diverged, ref.diverged)
+    np.testing.assert_array_equal(fast.divergence_time, ref.divergence_time)
+    np.testing.assert_array_equal(fast.metrics["execution_time"],
+                                  ref.metrics["execution_time"])
+    assert fast.options["n_ticks"] == ref.options["n_ticks"]
+    assert np.max(np.abs(fast.states - ref.states)) <= 1e-12
+
+
+@pytest.mark.parametrize("kw", [
+    dict(user="perfect"),                                      # joint-space hold
+    dict(user="perfect", canonical=True, sensor_noise=1e-6),
+    dict(user="perfect", canonical=True, record_stride=2),
+    dict(user="perfect", canonical=True, velocity_lag=0.01),
+    dict(user="human", canonical=True, human=HumanModel(sees="display", tremor=0.0,
+                                                        push_variation=0.0,
+                                                        force_noise=0.0)),
+    dict(user="human", canonical=True, force_filter_hz=5.0),
+])
+def test_other_configurations_take_the_generic_loop(monkeypatch, kw):
+    calls = []
+    monkeypatch.setattr(_sim, "_run_rcm_canonical", lambda *a, **k: calls.append(1))
+    r = simulate("rcm", progress=False, duration=0.05, **kw)
+    assert calls == [] and r.errors.shape[0] > 1
