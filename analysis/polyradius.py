@@ -89,6 +89,10 @@ _SEP_FRACTIONS = (0.5, 0.3, 0.7, 0.15, 0.85, 0.4, 0.6)
 #: Relative slack of a certified box in ``b`` beyond its interval.
 _BOX_SLACK = 1e-12
 
+#: Passes of the cluster stage (:func:`_cluster_stage`): each spreads the
+#: decisions one cell further along the rows and columns.
+_CLUSTER_PASSES = 64
+
 #: Coefficients cached between the two passes below this size (bytes).
 _CACHE_BYTES = 64 * 2**20
 
@@ -632,8 +636,15 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
             cs = _columns(cv, fam)
             b = cs[fam["piv"]] if fam["piv"] is not None else np.zeros(cv.shape[0])
             r, ok = _dominant_rescue(cs, b, z_all[sub], e_all[sub], j_all[sub], fam, tab)
-            bad = ~ok
-            if bad.any():
+            bad = np.flatnonzero(~ok)
+            if bad.size:  # near a double root: both roots of the pair, one count
+                from .polycluster import _cluster_radius, pair_starts
+
+                rb, _, okb = _cluster_radius(np.ascontiguousarray(cv[bad]), exps, nd, crel,
+                                             pair_starts(z_all[sub][bad]))
+                r[bad[okb]] = rb[okb]
+                bad = bad[~okb]
+            if bad.size:
                 fb.append(pos[sub][bad])
                 r[bad] = _undecided(cv[bad], cols, nd, fallback is not None)
             rho[pos[sub]] = r
@@ -701,14 +712,17 @@ def _coarse_nodes(shape, s):
     else:
         cflat = np.zeros(1, dtype=np.int64)
 
-    def nearest(start, stop):
+    def nearest_of(pos):
         if not shape:
-            return np.zeros(stop - start, dtype=np.int64)
-        idx = np.unravel_index(np.arange(start, stop), shape)
+            return np.zeros(np.size(pos), dtype=np.int64)
+        idx = np.unravel_index(pos, shape)
         cidx = tuple(np.minimum((i + s // 2) // s, c - 1) for i, c in zip(idx, cshape))
         return np.ravel_multi_index(cidx, cshape)
 
-    return cflat, cshape, nearest
+    def nearest(start, stop):
+        return nearest_of(np.arange(start, stop))
+
+    return cflat, cshape, nearest, nearest_of
 
 
 def _node_certificates(cv, exps, nd, k, rho1, rho2, crel):
@@ -783,8 +797,12 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     Rouche's theorem gives the cell exactly ``k`` roots outside the circle;
     with its Newton inclusion disc(s) outside it (and the mirror disc
     disjoint for ``k = 2``), those discs hold them, so ``|rho - |z|| <= e``
-    (accepted when ``2 e <= 1e-9 max(1, rho)``).  Other cells fall back to
-    companion eigenvalues.  ``const[j]``: column ``j`` is the same in every
+    (accepted when ``2 e <= 1e-9 max(1, rho)``).  Cells still undecided:
+    the all-roots certificate from the node's roots, then (grids only) the
+    cluster stage (:func:`_cluster_stage`: warm starts from the grid
+    neighbours and the node's outermost roots, certified by inclusion discs
+    and one circle count); the rest fall back to companion eigenvalues (or
+    the caller's fallback).  ``const[j]``: column ``j`` is the same in every
     cell.  Returns ``(rho, n_fallback)``.
     """
     size = int(np.prod(shape))
@@ -792,7 +810,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     # small batches (a Monte Carlo delay group): denser nodes, since an
     # undecided cell costs more than a node
     stride = max(2, min(_COARSE_STRIDE, int(math.sqrt(max(size, 1)) / 6)))
-    cflat, cshape, nearest = _coarse_nodes(shape, stride)
+    cflat, cshape, nearest, nearest_of = _coarse_nodes(shape, stride)
     nn = cflat.size
     cvn = np.empty((nn, cols.size))
     zn = np.empty(nn, dtype=complex)
@@ -824,6 +842,9 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
         return ((2.0 * e <= tol * np.maximum(1.0, r)) & okn_[ci] & (kk == kn_[ci])
                 & (S * (1.0 + 64.0 * _U) < Ln_[ci]) & (r - e > R))
 
+    grid = len(shape) >= 2  # a grid (a Monte Carlo batch has no neighbours)
+    zdom = np.full(size if grid else 0, np.nan + 0j)  # certified dominant roots
+    pend = []  # (positions, own Newton iterates) left for the cluster stage
     for osl, co_all in chunks:
         cv_all = co_all[:, cols]
         for isl in _slices(osl.stop - osl.start, _DOM_CHUNK):
@@ -842,67 +863,75 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                                                   _NEWTON_MAX_ITER - _first_steps(nd))
                     okb = accept(csb, ci[bad], zb, rb, eb)
                     r[bad] = rb
+                    z[bad] = zb
                     ok[bad] = okb
+            if grid:
+                zdom[sl.start + np.flatnonzero(ok)] = z[ok]
             bad = np.flatnonzero(~ok)
-            if bad.size:  # second chance: every root, from the node's roots
+            if bad.size and not grid:  # second chance: every root, from the node's roots
                 if csep is None:
                     csep = _min_separation(croots)
                 rb, okb = _certified_radius(cv[bad], exps, nd, croots[ci[bad]],
                                             csep[ci[bad]], crel=crel)
                 r[bad] = rb
                 bad = bad[~okb]
-            if bad.size:
+            if bad.size and grid:
+                pend.append((sl.start + bad, z[bad]))
+                r[bad] = np.nan
+            elif bad.size:
                 fb.append(sl.start + bad)
                 r[bad] = _undecided(cv[bad], cols, nd, defer)
             rho[sl] = r
         if progress is not None:
             progress(osl.stop - osl.start)
-    if fb and len(shape) >= 2:  # a grid (a Monte Carlo batch has no neighbours)
-        fb = _refine_nodes(compute, shape, np.concatenate(fb), nd, cols, exps, crel,
-                           fam, accept, rho, defer)
+    if pend:
+        pos = np.concatenate([p for p, _ in pend])
+        zown = np.concatenate([z for _, z in pend])
+        left = _cluster_stage(compute, shape, pos, zown, croots[nearest_of(pos)], nd,
+                              cols, exps, crel, rho, zdom)
+        if left.size:
+            cvl = np.ascontiguousarray(compute(left)[:, cols])
+            rho[left] = _undecided(cvl, cols, nd, defer)
+            fb.append(left)
     return rho, fb
 
 
-def _refine_nodes(compute, shape, pos, nd, cols, exps, crel, fam, accept, rho, defer):
-    """Second level of nodes for the cells :func:`_radius_nodes` left undecided.
+def _cluster_stage(compute, shape, pos, zown, roots, nd, cols, exps, crel, rho, zdom):
+    """The cluster stage (:mod:`analysis.polycluster`) for the grid cells at
+    flat positions ``pos`` that the nodes left undecided.
 
-    Where the coarse nodes are too far (the cone's logit k_d axis near 1,
-    where a row changes the loop gain by ~7 %), each undecided cell at flat
-    position ``pos`` takes as node the cell of the stride-2 sub-grid at or
-    just below it (at most one step per axis away): exact companion roots,
-    the same separating-circle certificates (:func:`_node_certificates`),
-    Newton from the node's dominant root and Rouche against it, then the
-    all-roots certificate from the node's roots.  Done only when it needs at
-    most half as many nodes as cells.  Writes the decided radii into ``rho``
-    and returns the still undecided positions (a list of arrays).
+    Warm starts: the certified dominant roots of the four grid neighbours
+    (``zdom``), the cell's own Newton iterate ``zown``, the roots of the
+    top part of its polynomial (:func:`analysis.polycluster.top_starts`) and the
+    :data:`analysis.polycluster.NODE_STARTS` outermost roots of its nearest
+    node (``roots``).  Cells still undecided are retried while a neighbour
+    of theirs was newly decided (the decisions spread along the rows and
+    columns), at most ``_CLUSTER_PASSES`` times.  Writes ``rho`` and
+    ``zdom``; returns the positions still undecided.
     """
-    idx = np.unravel_index(pos, shape)
-    parent = np.ravel_multi_index(tuple(i - i % 2 for i in idx), shape)
-    up, inv = np.unique(parent, return_inverse=True)
-    if 2 * up.size > pos.size:
-        return [pos]
-    cvn = np.ascontiguousarray(compute(up)[:, cols])
-    roots = _companion_roots(cvn, cols, nd)
-    zn, kn, r1, r2 = _dominant_of_roots(roots)
-    Rn, Ln, okn = _node_certificates(cvn, exps, nd, kn, r1, r2, crel)
-    nodes = (cvn, kn, Rn, Ln, okn)
-    left = []
-    for sl in _slices(pos.size, _DOM_CHUNK):
-        p, ci = pos[sl], inv[sl]
-        cv = np.ascontiguousarray(compute(p)[:, cols])
-        cs = [np.ascontiguousarray(cv[:, c]) for c in range(cols.size)]
-        with np.errstate(all="ignore"):
-            z, r, e = _newton_dominant(zn[ci], cs, fam, _NEWTON_MAX_ITER)
-            ok = accept(cs, ci, z, r, e, nodes)
-        bad = np.flatnonzero(~ok)
-        if bad.size:
-            rb, okb = _certified_radius(cv[bad], exps, nd, roots[ci[bad]],
-                                        _min_separation(roots[ci[bad]]), crel=crel)
-            r[bad] = rb
-            ok[bad] = okb
-            bad = bad[~okb]
-        if bad.size:
-            left.append(p[bad])
-            r[bad] = _undecided(cv[bad], cols, nd, defer)
-        rho[p] = r
-    return left
+    from .polycluster import _cluster_radius, grid_neighbours, node_starts, top_starts
+
+    cv = np.ascontiguousarray(compute(pos)[:, cols])
+    base = np.concatenate([zown[:, None], top_starts(cv, exps, nd), node_starts(roots)],
+                          axis=1)
+    remaining = np.ones(pos.size, dtype=bool)
+    todo = np.arange(pos.size)
+    for it in range(_CLUSTER_PASSES):
+        nb = grid_neighbours(zdom, shape, pos[todo])
+        starts = np.concatenate([nb, base[todo]], axis=1) if it == 0 else nb
+        r, z, ok = _cluster_radius(cv[todo], exps, nd, crel, starts)
+        sel = todo[ok]
+        rho[pos[sel]] = r[ok]
+        zdom[pos[sel]] = z[ok]
+        remaining[sel] = False
+        if not sel.size or not remaining.any():
+            break
+        # next pass: the undecided cells next to a newly decided one
+        fresh = np.full(zdom.size, np.nan + 0j)
+        fresh[pos[sel]] = 1.0
+        todo = np.flatnonzero(remaining)
+        todo = todo[np.isfinite(grid_neighbours(fresh, shape, pos[todo])).any(axis=1)]
+        if not todo.size:
+            break
+    done = np.isfinite(zdom[pos])
+    return pos[~done]

@@ -46,17 +46,28 @@ import numpy as np
 _ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir)
 
 __all__ = ["bench_maps", "bench_monte_carlo", "bench_gate", "bench_human_memory",
-           "paper_map_axes", "machine_flops_per_s"]
+           "paper_map_axes", "paper_map_spacing", "machine_flops_per_s"]
 
 
-def paper_map_axes(task, user, n):
-    """Axes of the README main job's map (``scripts/gain_map.py`` defaults)."""
+def _gain_map_script():
     spec = importlib.util.spec_from_file_location(
         "_vfstab_gain_map_script", os.path.join(_ROOT, "scripts", "gain_map.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    x, y = mod.default_axes(task, user)
+    return mod
+
+
+def paper_map_axes(task, user, n):
+    """Axes of the README main job's map (``scripts/gain_map.py`` defaults)."""
+    x, y = _gain_map_script().default_axes(task, user)
     return x[:3] + (n,), y[:3] + (n,)
+
+
+def paper_map_spacing(task, user):
+    """``y_spacing`` of the README main job's map: ``"logit"`` for the cone's
+    k_d axis (``scripts/gain_map.py``'s ``default_spacing``), else ``"linear"``."""
+    mod = _gain_map_script()
+    return mod.default_spacing(task, mod.default_axes(task, user)[1])
 
 
 def _best(fn, repeat):
@@ -89,8 +100,11 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
     from symbolic import closed_loop, plant_arrays
 
     x, y = paper_map_axes(task, user, n)
-    gain_map(task, user, x=x[:3] + (4,), y=y[:3] + (4,), boundary=False)  # warm
-    t_map, m = _best(lambda: gain_map(task, user, x=x, y=y, boundary=False), repeat)
+    sp = paper_map_spacing(task, user)
+    gain_map(task, user, x=x[:3] + (4,), y=y[:3] + (4,), boundary=False,
+             y_spacing=sp)  # warm
+    t_map, m = _best(lambda: gain_map(task, user, x=x, y=y, boundary=False,
+                                      y_spacing=sp), repeat)
     size = m.stable.size
     F, K = (a.ravel() for a in np.meshgrid(m.x, m.y))
     p = paper_design(task, user)
@@ -120,6 +134,7 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
     nfb = int(found.group(1)) if found else 0
     return {
         "task": task, "user": user, "cells": int(size), "states": states,
+        "y_spacing": sp,
         "cells_per_s": rate,
         "speedup_vs_control": rate / ctrl_rate,
         "speedup_vs_eigvals": rate / eig_rate,

@@ -18,7 +18,7 @@
 import numpy as np
 import pytest
 
-from analysis import polyradius, polystab
+from analysis import polycluster, polyradius, polystab
 from analysis.gainmap import gain_map
 from analysis.stability import stable_kd_intervals
 from models.params import SERVO_PERIOD, paper_design
@@ -231,35 +231,71 @@ def test_undecided_cells_take_the_closed_loop_eigenvalues(monkeypatch):
     monkeypatch.setattr(polyradius, "_certified_radius",
                         lambda cv, *a, **k: (np.zeros(cv.shape[0]),
                                              np.zeros(cv.shape[0], bool)))
+    monkeypatch.setattr(polycluster, "_count_inside",
+                        lambda cv, *a, **k: (np.zeros(cv.shape[0], int),
+                                             np.zeros(cv.shape[0], bool)))
     r, _, note, nfb = _spectral_radius("path", "human", method="auto", human_gain=G,
                                        force=F, human_delay=d)
     assert nfb == 4 and "fell back to eigenvalues of the closed-loop matrices" in note
     assert np.all(np.abs(r - ref) < 1e-12)
 
 
-def test_refined_nodes_agree_with_eigenvalues(monkeypatch):
+def test_cluster_stage_agrees_with_eigenvalues(monkeypatch):
     # the cone's logit k_d axis near 1: cells the coarse nodes leave undecided
-    # take stride-2 nodes (polyradius._refine_nodes); reference: batched
+    # (far nodes, Newton on a non-dominant root of a near-equal-modulus
+    # cluster, unstable cells rho 1.3-4 whose node roots are all in the delay
+    # ring) go to the cluster stage (analysis.polycluster: warm starts from
+    # the grid neighbours, the node's outer roots and the top part of the
+    # polynomial; inclusion discs and one circle count); reference: batched
     # eigenvalues of the closed-loop matrices (method="eigvals")
-    from analysis import polyradius
     from analysis.gainmap import gain_map
     from models.params import paper_design
 
     calls = []
-    real = polyradius._refine_nodes
+    real = polycluster._cluster_radius
 
-    def spy(compute, shape, pos, *a, **k):
-        left = real(compute, shape, pos, *a, **k)
-        calls.append((pos.size, sum(x.size for x in left)))
-        return left
+    def spy(cv, *a, **k):
+        out = real(cv, *a, **k)
+        calls.append((cv.shape[0], int(out[2].sum())))
+        return out
 
-    monkeypatch.setattr(polyradius, "_refine_nodes", spy)
+    monkeypatch.setattr(polycluster, "_cluster_radius", spy)
     F0 = paper_design("rcm", "human")["force"]
     kw = dict(x=("force", 0.25 * F0, 3 * F0, 24), y=("k_d", 0.9, 0.9999, 40),
               y_spacing="logit", boundary=False)
     fast = gain_map("rcm", "human", **kw)
-    assert calls and calls[0][1] < calls[0][0]       # some cells decided by the new nodes
+    assert calls and calls[0][1] > 0.9 * calls[0][0]   # most decided in the first pass
     ref = gain_map("rcm", "human", method="eigvals", **kw)
     np.testing.assert_array_equal(fast.stable, ref.stable)
     r, r0 = np.asarray(fast.spectral_radius), np.asarray(ref.spectral_radius)
     assert np.all(np.abs(r - r0) <= 1e-9 * np.maximum(1.0, r0))
+    assert (r0 > 1.2).sum() > 100          # the unstable cells are in the test
+
+
+def test_near_double_root_cells_take_both_roots(monkeypatch):
+    # path/human at the paper force: two real dominant roots collide into a
+    # complex pair at k_d ~ 0.0394 (the kink of rho along k_d by the
+    # eigenvalue route, 4001 points over [0, 0.4]).  Cells there that the
+    # table's certificates refuse take both roots of the pair from nearby
+    # starts and one circle count (analysis.polycluster); reference: batched
+    # eigenvalues of the closed-loop matrices
+    calls = []
+    real = polycluster.pair_starts
+
+    def spy(z, *a):
+        calls.append(z.size)
+        return real(z, *a)
+
+    monkeypatch.setattr(polycluster, "pair_starts", spy)
+    F0 = paper_design("path", "human")["force"]
+    kw = dict(x=("force", 0.98 * F0, 1.02 * F0, 3), y=("k_d", 0.0392, 0.0396, 41),
+              boundary=False)
+    m = gain_map("path", "human", **kw)
+    ref = gain_map("path", "human", method="eigvals", **kw)
+    assert calls and calls[0] >= 20                  # the stage is exercised
+    np.testing.assert_array_equal(m.stable, ref.stable)
+    r, r0 = np.asarray(m.spectral_radius), np.asarray(ref.spectral_radius)
+    assert np.all(np.abs(r - r0) <= 1e-9 * np.maximum(1.0, r0))
+    import re
+
+    assert int(re.search(r"\((\d+) of 123 cells fell back", m.method).group(1)) <= 4

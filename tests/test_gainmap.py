@@ -378,6 +378,19 @@ def test_failed_certificates_fall_back_and_are_counted(monkeypatch):
         real = getattr(_pr, name)  # as polyradius calls them
         monkeypatch.setattr(_pr, name, lambda *a, real=real: (real(*a)[0],
                                                              np.zeros(a[0].shape[1], bool)))
+    # the cluster stage's one count per cell (analysis.polycluster) decides
+    # them instead: every cell within 1e-9 of the eigenvalues
+    m = gain_map("path", "perfect", method="polynomial", **axes, **kw)
+    assert "0 of 63 cells fell back" in m.method
+    np.testing.assert_array_equal(m.stable, ref.stable)
+    np.testing.assert_allclose(m.spectral_radius, ref.spectral_radius, rtol=0,
+                               atol=1e-9 * max(1.0, ref.spectral_radius.max()))
+    # and that count refused too: every cell takes eigenvalues, counted
+    from analysis import polycluster
+
+    monkeypatch.setattr(polycluster, "_count_inside",
+                        lambda cv, *a, **k: (np.zeros(cv.shape[0], int),
+                                             np.zeros(cv.shape[0], bool)))
     m = gain_map("path", "perfect", method="polynomial", **axes, **kw)
     assert "63 of 63 cells fell back" in m.method
     np.testing.assert_allclose(m.spectral_radius, ref.spectral_radius, rtol=0, atol=1e-12)

@@ -1,0 +1,270 @@
+r"""Certified spectral radius from Newton candidates and one circle count.
+
+The second stage of :func:`analysis.polyradius._radius_nodes` for the grid
+cells its node certificates leave undecided (the cone's logit ``k_d`` axis
+near 1: far nodes, Newton that does not converge, or Newton that lands on a
+non-dominant root of a cluster of nearly equal modulus).  Each cell gets a
+few warm starts (its neighbours' certified dominant roots, the nearest
+node's outermost roots, its own Newton iterate); every start is polished by
+Newton's method, and the result is certified by
+
+* the **Newton inclusion discs**: for any ``z`` the disc ``|w - z| <= nd
+  (|p(z)| + gamma S) / (|p'(z)| - gamma S')`` holds a root of the
+  degree-``nd`` polynomial ``p`` (``p'/p = sum 1/(z - r_i)``; ``S``, ``S'``
+  the sums ``sum |c_j| |z|^{e_j}`` of ``p`` and ``p'``, ``gamma = 10 (nd +
+  1) eps`` plus the coefficients' own relative error the Horner rounding
+  bound).  After removing discs that overlap a larger one, the discs left
+  are pairwise disjoint; with their mirror images (a disc with ``Im z >
+  e`` is disjoint from its mirror, which holds the conjugate root) they
+  hold at least ``q = sum_i k_i`` distinct roots (``k_i = 2`` for such a
+  pair, else 1);
+* **one count** on a circle ``|w| = R`` below the discs kept (all outside
+  it): the argument principle over the box of the cell's polynomial with
+  its rounding allowance (:func:`analysis.popstab._unit_circle_count` on
+  ``p(R w)``, with local refinement of the arcs), which proves exactly
+  ``nd - q`` zeros inside.  Then exactly ``q`` roots lie outside, one in
+  each disc, so ``rho = max_i |r_i|`` lies in ``[max_i (|z_i| - e_i),
+  max_i (|z_i| + e_i)]``.
+
+A cell is accepted when every disc kept has ``2 e <= 1e-9 max(1, rho)``
+(the tolerance of the other routes).  A wrong warm start (a non-dominant
+root) cannot give a wrong answer: a root outside ``R`` that no disc holds
+makes the count disagree, and the next radius (below one more candidate) is
+tried.  ``R`` is the middle of the gap below the ``t``-th largest distinct
+candidate, ``t = 1, 2, 3`` in turn.
+
+References: P. Henrici, Applied and Computational Complex Analysis I
+(1974) (argument principle; inclusion discs); M. Marden, Geometry of
+Polynomials (1966).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .polystab import _NEWTON_MAX_ITER, _RHO_TOL, _U, _p_and_dp
+
+__all__ = []
+
+#: Newton steps from a warm start (a neighbour's root converges in 3-5; a
+#: node 8 rows away on the cone's logit axis needs up to ~15).
+_STEPS = 2 * _NEWTON_MAX_ITER
+
+#: Radii tried per cell: below the 1st, 2nd, 3rd largest distinct candidate.
+_TRIES = 3
+
+#: Rows per call of the circle count.
+_COUNT_BATCH = 512
+
+#: Outermost roots of the nearest node used as warm starts (upper half plane).
+NODE_STARTS = 6
+
+
+def _count_inside(cv, exps, nd, R, crel):
+    """Certified number of zeros in ``|w| < R`` of monic sparse polynomials.
+
+    ``cv`` (m, t) the nonzero coefficients at descending ``exps``; ``R``
+    (m,) > 0.  The box of ``p(R w)``: each coefficient ``c_j R^{e_j}`` with
+    the half-width ``(gamma + (e_j + 4) u) |c_j R^{e_j}|`` (``gamma = 10
+    (nd + 1) eps + crel``: the coefficients' own rounding bound with slack;
+    ``(e_j + 4) u`` the rounding of the power and product).  Returns
+    ``(count, ok)`` of :func:`analysis.popstab._unit_circle_count`, tried
+    again with 16 times the samples where it is not proved.
+    """
+    from .popstab import _unit_circle_count
+
+    m = cv.shape[0]
+    a = np.zeros((m, nd + 1))
+    with np.errstate(all="ignore"):
+        for col, e in enumerate(exps):
+            e = int(e)
+            a[:, e] = cv[:, col] * R ** e
+    g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
+    dev = (g + (np.arange(nd + 1) + 4) * _U) * np.abs(a) * (1.0 + 8.0 * _U)
+    bad = ~np.all(np.isfinite(a), axis=1)
+    a[bad] = 0.0
+    a[bad, nd] = 1.0
+    K0 = 1 << max(3, int(math.ceil(math.log2(2 * (nd + 1)))))
+    # in batches: the count's refinement has a work limit per call
+    # (popstab._MAX_OPEN arcs a round), which a large batch would hit
+    count = np.zeros(m, dtype=np.int64)
+    ok = np.zeros(m, dtype=bool)
+    for i in range(0, m, _COUNT_BATCH):
+        sl = slice(i, min(i + _COUNT_BATCH, m))
+        count[sl], ok[sl] = _unit_circle_count(a[sl], dev[sl], 16 * K0)
+    ok &= ~bad
+    retry = np.flatnonzero(~ok & ~bad)
+    if retry.size:
+        K = 1 << max(3, int(math.ceil(math.log2(2 * (nd + 1)))))
+        for i in range(0, retry.size, _COUNT_BATCH // 16):
+            rt = retry[i:i + _COUNT_BATCH // 16]
+            count[rt], ok[rt] = _unit_circle_count(a[rt], dev[rt], 16 * K)
+    return count, ok
+
+
+def _polish(cv, exps, nd, crel, z):
+    """Newton from the starts ``z`` (m, C); returns ``(z, e)`` folded to
+    ``Im z >= 0``, ``e`` the inclusion-disc radius (inf where not finite)."""
+    with np.errstate(all="ignore"):
+        for _ in range(_STEPS):
+            p, dp = _p_and_dp(z, cv, exps)
+            z = z - p / dp
+        p, dp = _p_and_dp(z, cv, exps)
+        az = np.abs(z)
+        S, dS = _p_and_dp(az, np.abs(cv), exps)
+        gamma = 10.0 * (nd + 1) * np.finfo(float).eps + crel
+        den = np.abs(dp) - gamma * dS
+        e = nd * (np.abs(p) + gamma * S) / np.where(den > 0, den, np.nan) \
+            * (1.0 + 16.0 * _U)
+    e[~np.isfinite(e) | ~np.isfinite(z)] = np.inf
+    z = np.where(z.imag < 0, z.conj(), z)
+    return z, e
+
+
+def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL):
+    """Certified spectral radius of cells from several warm starts each.
+
+    Parameters
+    ----------
+    cv : ndarray (m, t)
+        Nonzero coefficients of the monic polynomials at descending ``exps``.
+    exps : ndarray of int (t,)
+    nd : int
+        Degree.
+    crel : float
+        Bound on the coefficients' relative error.
+    starts : ndarray of complex (m, C)
+        Warm starts (nan where none).
+
+    Returns
+    -------
+    rho : ndarray (m,)
+        ``max |z|`` of the discs kept (nan where not accepted).
+    z : ndarray of complex (m,)
+        The dominant root's approximation (``Im >= 0``).
+    ok : ndarray of bool (m,)
+        Certified (see the module docstring): ``|rho - rho_true| <= tol
+        max(1, rho) / 2``.
+    """
+    m, C = starts.shape
+    rho = np.full(m, np.nan)
+    zt = np.full(m, np.nan + 0j)
+    ok = np.zeros(m, dtype=bool)
+    if m == 0:
+        return rho, zt, ok
+    fin = np.isfinite(starts)
+    st = np.where(fin, starts, 0.0)
+    rows = np.flatnonzero(fin.any(axis=1))
+    z, e = _polish(cv[rows], exps, nd, crel, st[rows])
+    e[~fin[rows]] = np.inf
+    az = np.abs(z)
+    conv = np.isfinite(e) & (2.0 * e <= tol * np.maximum(1.0, az))
+    # sort by modulus, unconverged last; drop discs overlapping a kept one
+    key = np.where(conv, az, -np.inf)
+    order = np.argsort(-key, axis=1)
+    z = np.take_along_axis(z, order, axis=1)
+    e = np.take_along_axis(e, order, axis=1)
+    az = np.take_along_axis(az, order, axis=1)
+    keep = np.take_along_axis(conv, order, axis=1)
+    for i in range(1, C):
+        for j in range(i):
+            over = keep[:, j] & (np.abs(z[:, i] - z[:, j]) <= (e[:, i] + e[:, j])
+                                 * (1.0 + 1e-12))
+            keep[:, i] &= ~over
+    # compact the kept discs to the front
+    order = np.argsort(~keep, axis=1, kind="stable")
+    z = np.take_along_axis(z, order, axis=1)
+    e = np.take_along_axis(e, order, axis=1)
+    az = np.take_along_axis(az, order, axis=1)
+    keep = np.take_along_axis(keep, order, axis=1)
+    nk = keep.sum(axis=1)
+    k = np.where(z.imag > e, 2, 1)
+    inner = az - e  # the discs' nearest approach to 0
+    outer = az + e
+    done = np.zeros(rows.size, dtype=bool)
+    for t in range(1, min(_TRIES, C) + 1):
+        todo = np.flatnonzero(~done & (nk >= t))
+        if not todo.size:
+            break
+        lo_t = inner[todo, :t].min(axis=1)
+        if t < C:
+            nxt = np.where(keep[todo, t], outer[todo, t], -np.inf)
+        else:
+            nxt = np.full(todo.size, -np.inf)
+        R = np.where(np.isfinite(nxt), 0.5 * (lo_t + nxt), 0.98 * lo_t)
+        good = (R > 0) & (R < lo_t) & (R > np.maximum(nxt, 0.0))
+        todo, R = todo[good], R[good]
+        if not todo.size:
+            continue
+        q = k[todo, :t].sum(axis=1)
+        count, okc = _count_inside(cv[rows[todo]], exps, nd, R, crel)
+        acc = okc & (count == nd - q)
+        sel = todo[acc]
+        done[sel] = True
+        rho[rows[sel]] = az[sel, 0]
+        zt[rows[sel]] = z[sel, 0]
+    ok[rows[done]] = True
+    return rho, zt, ok
+
+
+def node_starts(roots, n=NODE_STARTS):
+    """The ``n`` outermost roots (``Im >= 0``) of each row of ``roots``."""
+    r = np.where(roots.imag < 0, np.nan, roots)
+    key = np.where(np.isfinite(r), np.abs(r), -np.inf)
+    idx = np.argsort(-key, axis=1)[:, :n]
+    out = np.take_along_axis(r, idx, axis=1)
+    return out
+
+
+def top_starts(cv, exps, nd, max_degree=8):
+    """Roots (``Im >= 0``, nan elsewhere) of the top part of sparse polynomials.
+
+    With the largest gap of the exponents between ``exps[i]`` and
+    ``exps[i + 1]``, the top part is ``sum_{j <= i} c_j z^{e_j - e_i}``,
+    of degree ``nd - e_i``: for a long delay line (``z^45 (z^2 + c_1 z +
+    c_2) + c_0``) its roots approximate the roots outside the ring of the
+    delay's roots (the upper edge of the Newton polygon).  Warm starts only
+    (nothing is concluded from them); ``(m, 0)`` when the top part's degree
+    is not in ``[1, max_degree]``.
+    """
+    from .polystab import _companion_roots
+
+    exps = np.asarray(exps)
+    if exps.size < 2:
+        return np.zeros((cv.shape[0], 0), dtype=complex)
+    i = int(np.argmax(exps[:-1] - exps[1:]))
+    deg = int(nd - exps[i])
+    if not 1 <= deg <= max_degree:
+        return np.zeros((cv.shape[0], 0), dtype=complex)
+    cols = (nd - exps[: i + 1]).astype(np.int64)
+    with np.errstate(all="ignore"):
+        good = np.all(np.isfinite(cv[:, : i + 1]), axis=1)
+        r = np.full((cv.shape[0], deg), np.nan + 0j)
+        if good.any():
+            r[good] = _companion_roots(cv[good, : i + 1], cols, deg)
+    return np.where(r.imag < 0, np.nan, r)
+
+
+def pair_starts(z, rel=(1e-3, 1e-5)):
+    """Warm starts about ``z`` for both roots of a near-double pair: ``z``,
+    ``z (1 +- r)`` and ``z +- i r |z|`` for ``r`` in ``rel``, shape (m, ...)."""
+    z = np.asarray(z, dtype=complex)
+    out = [z]
+    for r in rel:
+        out += [z * (1.0 + r), z * (1.0 - r), z + 1j * r * np.abs(z)]
+    return np.stack(out, axis=1)
+
+
+def grid_neighbours(zdom, shape, pos):
+    """Certified dominant roots of the 4 grid neighbours of flat ``pos``
+    (nan where the neighbour is off the grid or undecided), shape (m, 4)."""
+    ny, nx = shape[0], int(np.prod(shape[1:]))
+    i, j = np.divmod(pos, nx)
+    out = np.full((pos.size, 4), np.nan + 0j)
+    for c, (di, dj) in enumerate(((-1, 0), (1, 0), (0, -1), (0, 1))):
+        ii, jj = i + di, j + dj
+        inside = (ii >= 0) & (ii < ny) & (jj >= 0) & (jj < nx)
+        out[inside, c] = zdom[ii[inside] * nx + jj[inside]]
+    return out
