@@ -31,8 +31,16 @@ start-up
     with a warm derivation cache (after one untimed run), and
     ``main_job_uncached_s`` with an empty one (``--uncached-repeat`` runs,
     default 1; 0: null); ``cli_cold_s``, program name -> seconds of
-    ``stable_kd.py`` and ``margins.py`` (path, human, ``--json``) with a
-    warm cache, and ``cli_uncached_s`` with an empty one.
+    ``stable_kd.py`` and ``margins.py`` (path, human, ``--json``) and
+    ``check_margins.py designs/paper.toml`` with a warm cache,
+    ``cli_uncached_s`` with an empty one (the shipped derivations of the
+    paper's models), ``cli_derived_s`` with an empty one and
+    ``VFSTAB_SHIPPED=0`` (the sympy derivation).
+validation
+    ``validate_s`` and ``validate_cpu_s``: ``scripts/validate.py`` at its
+    defaults in a fresh process (wall, best of ``--validate-repeat``,
+    default 1, 0: null; and that run's CPU time), with the load before and
+    after (``validate_load_average``).
 
 robust k_d set (:mod:`bench.bench_robust`)
     ``robust_kd_s``: the k_d set stable for every operator of a three-axis
@@ -240,6 +248,17 @@ def bench_memory(n):
             "memory_map_seconds": dt}
 
 
+def bench_validate(repeat):
+    """``scripts/validate.py`` in a fresh process (:func:`bench.startup.
+    validate_time`); ``None`` figures when ``repeat`` is 0."""
+    if not repeat:
+        return {"validate_s": None, "validate_cpu_s": None,
+                "validate_load_average": None}
+    from bench.startup import validate_time
+
+    return validate_time(repeat)
+
+
 def bench_startup(main_job_n, repeat, uncached_repeat):
     """Fresh-process timings (:mod:`bench.startup`): the README's main job
     and the command-line programs, warm and with an empty derivation cache."""
@@ -295,6 +314,8 @@ def main(argv=None):
     p.add_argument("--uncached-repeat", type=int, default=1,
                    help="runs with an empty derivation cache per start-up figure "
                         "(default 1; 0 leaves them out)")
+    p.add_argument("--validate-repeat", type=int, default=1,
+                   help="runs of scripts/validate.py (default 1; 0 leaves it out)")
     add_progress_option(p)
     args = p.parse_args(argv)
     for opt in ("map_n", "baseline_cells", "kd_points", "kd_baseline_points",
@@ -307,8 +328,9 @@ def main(argv=None):
             0 if opt == "human_memory_n" else 1
         if getattr(args, opt) < lo:
             p.error(f"--{opt.replace('_', '-')}={getattr(args, opt)} is outside [{lo}, inf)")
-    if args.uncached_repeat < 0:
-        p.error(f"--uncached-repeat={args.uncached_repeat} is outside [0, inf)")
+    for opt in ("uncached_repeat", "validate_repeat"):
+        if getattr(args, opt) < 0:
+            p.error(f"--{opt.replace('_', '-')}={getattr(args, opt)} is outside [0, inf)")
     if not 0 < args.sim_duration <= MAX_SIM_DURATION:  # also refuses nan and inf
         p.error(f"--sim-duration: sim_duration={args.sim_duration:g} is outside "
                 f"(0, {MAX_SIM_DURATION:g}] s (ten times the default: the batch "
@@ -341,6 +363,8 @@ def main(argv=None):
         bar.set_postfix_str("start-up")
         out.update(bench_startup(args.main_job_n, args.startup_repeat,
                                  args.uncached_repeat))
+        bar.set_postfix_str("validation")
+        out.update(bench_validate(args.validate_repeat))
         bar.update(1)
         bar.set_postfix_str("paper maps")
         out["maps"] = bench_maps(args.maps_n, args.repeat, args.control_cells,

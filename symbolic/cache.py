@@ -29,6 +29,26 @@ checksum guards against damage, not against an attacker: the stored source
 is compiled and run, so, as Python's own bytecode cache, the folder must be
 writable by its user only (entries are created with mode 0600).
 
+Shipped code of the paper's models
+----------------------------------
+The package ships the generated source of the four built-in pairs (the
+paper's two tasks, both users) in ``symbolic/_shipped.py``, written by
+:func:`write_shipped` from the sympy derivation, so that a first run on a
+new machine (an empty cache) needs no sympy at all (``check_margins.py
+designs/paper.toml``: 6.1 s CPU with an empty cache before, the cached
+figure after).  A shipped entry has the key of a cache entry without the
+two versions - the format, the task and user, and the sha256 of
+``symbolic/derive.py`` - and the same checksum; it is used only when that
+key equals the current one (a copy left behind by a change of the
+derivation is never used: the pair is derived, or read from the cache, as
+before) and its code compiles against the same numpy names.  The versions
+are not part of its key because the shipped file is part of the package (it
+travels with its version) and its code is plain numpy arithmetic: which
+sympy wrote it does not change what it computes, and tests/test_shipped.py
+checks it against the installed sympy's derivation (values to 1e-14, the
+key against ``derive.py``).  ``VFSTAB_SHIPPED=0``, or ``VFSTAB_NO_CACHE=1``,
+ignores it.
+
 Location
 --------
 ``$VFSTAB_CACHE_DIR`` when set; otherwise the platform's user cache folder:
@@ -45,19 +65,25 @@ import functools
 import hashlib
 import json
 import os
+import pprint
 import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = ["NumericDerivation", "numeric_derivation", "prepare", "cache_dir",
-           "clear_cache", "ENV_DIR", "ENV_DISABLE"]
+           "clear_cache", "write_shipped", "ENV_DIR", "ENV_DISABLE", "ENV_SHIPPED"]
 
 #: Environment variable that overrides the cache folder.
 ENV_DIR = "VFSTAB_CACHE_DIR"
 #: Environment variable that disables the cache when set to a value other
 #: than ``""`` or ``"0"``.
 ENV_DISABLE = "VFSTAB_NO_CACHE"
+#: Environment variable: ``0`` ignores the shipped code of the built-in pairs.
+ENV_SHIPPED = "VFSTAB_SHIPPED"
+#: The built-in pairs whose generated code ships with the package.
+SHIPPED_PAIRS = (("path", "perfect"), ("path", "human"), ("rcm", "perfect"),
+                 ("rcm", "human"))
 #: Entry layout version (part of the key).
 _FORMAT = 1
 _PREFIX = "derivation-"
@@ -79,9 +105,10 @@ class NumericDerivation:
         (:func:`symbolic.derive.numeric_rotation_factor`).
     beta_e_zero : bool
         ``linearise(task, user).beta_e == 0``.
-    source : {"disk", "derived"}
-        Where this process got it: derived in sympy (``"derived"``) or
-        compiled from a cache entry (``"disk"``).
+    source : {"shipped", "disk", "derived"}
+        Where this process got it: derived in sympy (``"derived"``),
+        compiled from a cache entry (``"disk"``) or from the code shipped
+        with the package (``"shipped"``).
     """
 
     task: str
@@ -245,7 +272,14 @@ def _read(path, key):
 def _parse(text, key):
     """:func:`_read` of an entry's text."""
     try:
-        entry = json.loads(text)
+        return _parse_entry(json.loads(text), key)
+    except ValueError:
+        return None
+
+
+def _parse_entry(entry, key):
+    """:func:`_parse` of a decoded entry (a dict)."""
+    try:
         if entry.get("key") != key or \
                 entry.get("sha256") != _checksum(entry["key"], entry["payload"]):
             return None
@@ -310,6 +344,80 @@ def _derive(task, user):
     return coeff, rot, zero, payload
 
 
+def _shipped_key(task, user):
+    k = _static_key()
+    return dict(format=k["format"], derive_sha256=k["derive_sha256"], task=task,
+                user=user)
+
+
+def _shipped_wanted():
+    return os.environ.get(ENV_SHIPPED, "") != "0" and \
+        os.environ.get(ENV_DISABLE, "") in ("", "0")
+
+
+@functools.lru_cache(maxsize=None)
+def _shipped_entries():
+    try:
+        from . import _shipped
+    except ImportError:  # a source tree without it
+        return {}
+    entries = getattr(_shipped, "ENTRIES", None)
+    return dict(entries) if isinstance(entries, dict) else {}
+
+
+def _from_shipped(task, user):
+    """The compiled parts of the shipped entry of ``(task, user)``, or
+    ``None`` (none, ignored, stale or damaged)."""
+    if not _shipped_wanted():
+        return None
+    entry = _shipped_entries().get(f"{task}-{user}")
+    if not isinstance(entry, dict):
+        return None
+    return _parse_entry(entry, _shipped_key(task, user))
+
+
+def write_shipped(path=None):
+    """Derive the built-in pairs in sympy and write their generated code to
+    ``symbolic/_shipped.py`` (or ``path``), atomically.
+
+    Run after any change of :mod:`symbolic.derive` (tests/test_shipped.py
+    fails on a stale copy, which is never used)::
+
+        python -c "from symbolic.cache import write_shipped; write_shipped()"
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
+    path = Path(__file__).with_name("_shipped.py") if path is None else Path(path)
+    entries = {}
+    for task, user in SHIPPED_PAIRS:
+        payload = _derive(task, user)[3]
+        if payload is None:
+            raise RuntimeError(f"the generated code of {task}/{user} is not portable")
+        key = _shipped_key(task, user)
+        entries[f"{task}-{user}"] = dict(key=key, payload=payload,
+                                         sha256=_checksum(key, payload))
+    text = ('"""The generated numeric code of the built-in tasks and users\n'
+            '(symbolic/cache.py, "Shipped code of the paper\'s models"); written by\n'
+            'symbolic.cache.write_shipped() from the sympy derivation (sympy '
+            f'{_version("sympy")}).\nDo not edit: a change of symbolic/derive.py '
+            'makes it stale (unused) until\nit is written again."""\n\n'
+            f"ENTRIES = {pprint.pformat(entries, width=88, sort_dicts=True)}\n")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    _shipped_entries.cache_clear()
+    return path
+
+
 def _check_names(task, user):
     """symbolic.derive's checks and messages, without importing sympy."""
     if task not in ("path", "rcm"):
@@ -320,8 +428,9 @@ def _check_names(task, user):
 
 @functools.lru_cache(maxsize=None)
 def numeric_derivation(task, user):
-    """The numeric derivation of ``(task, user)``, from the on-disk cache
-    when it holds a valid entry, else derived in sympy (and stored).
+    """The numeric derivation of ``(task, user)``: the code shipped with the
+    package when its key is current, else the on-disk cache's entry when it
+    holds a valid one, else derived in sympy (and stored).
 
     Cached in memory per process as well.
 
@@ -343,6 +452,9 @@ def numeric_derivation(task, user):
     (True, True)
     """
     _check_names(task, user)  # before a file name is formed from them
+    got = _from_shipped(task, user)
+    if got is not None:
+        return NumericDerivation(task, user, *got, source="shipped")
     folder = cache_dir()
     key = _key(task, user)
     if folder is not None:
@@ -380,8 +492,9 @@ def prepare(pairs, executor=None):
     Returns
     -------
     dict
-        ``(task, user) ->`` ``"disk"`` (a valid entry was there, or this
-        process holds the derivation) or ``"derived"`` (derived now).
+        ``(task, user) ->`` ``"shipped"`` (the package's code is valid),
+        ``"disk"`` (a valid entry was there, or this process holds the
+        derivation) or ``"derived"`` (derived now).
     """
     pairs = list(dict.fromkeys(tuple(p) for p in pairs))
     folder = cache_dir()
@@ -389,8 +502,11 @@ def prepare(pairs, executor=None):
         return {p: numeric_derivation(*p).source for p in pairs}
     for p in pairs:  # checked before a file name is formed from them
         _check_names(*p)
-    missing = [p for p in pairs if _read(_path(folder, *p), _key(*p)) is None]
+    shipped = [p for p in pairs if _from_shipped(*p) is not None]
+    missing = [p for p in pairs if p not in shipped
+               and _read(_path(folder, *p), _key(*p)) is None]
     futures = [executor.submit(_prepare_one, *p) for p in missing]
     for f in futures:
         f.result()
-    return {p: ("derived" if p in missing else "disk") for p in pairs}
+    return {p: ("shipped" if p in shipped else "derived" if p in missing else "disk")
+            for p in pairs}

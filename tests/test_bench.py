@@ -39,7 +39,8 @@ def test_bench_json_smoke():
                        "--main-job-n", "4", "--startup-repeat", "1",
                        "--maps-n", "6", "--control-cells", "2", "--eig-cells", "10",
                        "--mc-samples", "20", "--human-memory-n", "5",
-                       "--uncached-repeat", "0", "--robust-dense-n", "2"])
+                       "--uncached-repeat", "0", "--robust-dense-n", "2",
+                       "--validate-repeat", "0"])
     assert rc == 0
     out = json.loads(buf.getvalue())  # exactly one JSON object
     for key in KEYS:
@@ -54,10 +55,11 @@ def test_bench_json_smoke():
     # the empty-cache runs, each a full derivation, left out here)
     assert isinstance(out["main_job_s"], float) and math.isfinite(out["main_job_s"])
     assert out["main_job_s"] > 0 and out["main_job_n"] == 4
-    assert set(out["cli_cold_s"]) == {"stable_kd.py", "margins.py"}
+    assert set(out["cli_cold_s"]) == {"stable_kd.py", "margins.py", "check_margins.py"}
     assert all(isinstance(v, float) and math.isfinite(v) and v > 0
                for v in out["cli_cold_s"].values())
     assert out["main_job_uncached_s"] is None and out["cli_uncached_s"] is None
+    assert out["cli_derived_s"] is None and out["validate_s"] is None
     # the robust set (Edge Theorem, certified) lies inside the dense grid's
     # necessary set; the box's worst operator is a vertex, a grid point
     assert out["robust_kd_certified"] is True and out["robust_kd_method"] == "edge theorem"
@@ -88,9 +90,45 @@ def test_startup_uncached_runs_get_new_empty_cache_folders(monkeypatch):
     from bench import startup
 
     seen = []
-    monkeypatch.setattr(startup, "_run", lambda args, cache=None: seen.append(cache) or 1.0)
+    monkeypatch.setattr(startup, "_run",
+                        lambda args, cache=None, shipped=True: seen.append(cache) or 1.0)
     assert startup._best(["stable_kd.py"], 3, uncached=True) == 1.0
     assert len(set(seen)) == 3 and all(c is not None and not os.path.exists(c) for c in seen)
     seen.clear()
     assert startup._best(["stable_kd.py"], 2, uncached=False) == 1.0
     assert seen == [None, None]  # this environment's cache
+
+
+def test_startup_derived_runs_turn_the_shipped_code_off(monkeypatch):
+    # reference: the environment handed to the program (no process started)
+    from bench import startup
+
+    envs = []
+
+    class _Done:
+        returncode = 0
+        stderr = ""
+
+    def fake(cmd, env, **kw):
+        envs.append(env)
+        return _Done()
+
+    monkeypatch.setattr(startup.subprocess, "run", fake)
+    monkeypatch.setenv("VFSTAB_SHIPPED", "0")  # the user's own setting is not inherited
+    startup._best(["stable_kd.py"], 1, uncached=True)
+    startup._best(["stable_kd.py"], 1, uncached=True, shipped=False)
+    assert "VFSTAB_SHIPPED" not in envs[0] and envs[1]["VFSTAB_SHIPPED"] == "0"
+    assert envs[0]["VFSTAB_CACHE_DIR"] != envs[1]["VFSTAB_CACHE_DIR"]
+
+
+def test_validate_time_reports_wall_cpu_and_load(monkeypatch):
+    from bench import startup
+
+    calls = []
+    monkeypatch.setattr(startup, "_run_timed",
+                        lambda args, cache=None, shipped=True: calls.append(args) or (
+                            [(3.0, 2.5), (2.0, 1.9)][len(calls) - 1]))
+    got = startup.validate_time(2)
+    assert got["validate_s"] == 2.0 and got["validate_cpu_s"] == 1.9  # the best run
+    assert len(got["validate_load_average"]) == 2
+    assert all(a[0] == "validate.py" and "--out" in a for a in calls)

@@ -30,6 +30,7 @@ def fresh(tmp_path, monkeypatch):
     """An empty cache folder of this test, and no derivation in memory."""
     monkeypatch.setenv(cache.ENV_DIR, str(tmp_path / "c"))
     monkeypatch.delenv(cache.ENV_DISABLE, raising=False)
+    monkeypatch.setenv(cache.ENV_SHIPPED, "0")  # the cache itself, not the shipped code
     cache.numeric_derivation.cache_clear()
     yield tmp_path / "c"
     cache.numeric_derivation.cache_clear()
@@ -159,6 +160,7 @@ def test_unwritable_folder_still_derives(tmp_path, monkeypatch):
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     monkeypatch.setenv(cache.ENV_DIR, str(blocker / "sub"))  # cannot be made
+    monkeypatch.setenv(cache.ENV_SHIPPED, "0")
     cache.numeric_derivation.cache_clear()
     try:
         nd = cache.numeric_derivation("path", "perfect")
@@ -261,7 +263,8 @@ def test_concurrent_processes_derive_into_one_valid_entry(tmp_path):
     # two processes that find no entry both derive and write; each uses its
     # own derivation, and the entry left is whole and valid for a third
     folder = tmp_path / "c"
-    env = dict(os.environ, PYTHONPATH=str(ROOT), **{cache.ENV_DIR: str(folder)})
+    env = dict(os.environ, PYTHONPATH=str(ROOT), **{cache.ENV_DIR: str(folder),
+                                                     cache.ENV_SHIPPED: "0"})
     env.pop(cache.ENV_DISABLE, None)
     code = ("from symbolic.cache import numeric_derivation as n; d = n('path', 'perfect'); "
             "print(d.source, [float(b) for b in d.coefficients(0.004, 0.3, 0.5, 2.0, 1.0, 0.0)])")
