@@ -284,8 +284,10 @@ def task_json(task):
     """JSON of a task: the name, and for a fixture its description and units."""
     if isinstance(task, str):
         return task
+    from analysis.coupled import is_coupled
+
     return {"fixture": task.name, "repr": repr(task), "n": task.n, "m": task.m,
-            "units": _units(task)}
+            "coupled": bool(is_coupled(task)), "units": _units(task)}
 
 
 def task_units_line(task):
@@ -293,8 +295,12 @@ def task_units_line(task):
     if isinstance(task, str):
         return None
     u = _units(task)
-    copies = "one scalar loop" if task.m == 1 else \
-        f"{task.m} decoupled copies of one scalar loop (each has these results)"
+    from analysis.coupled import is_coupled
+
+    copies = "one scalar loop" if task.m == 1 else (
+        f"a coupled {task.m} x {task.m} loop (its error components couple: the "
+        "results are of the whole m x m loop)" if is_coupled(task) else
+        f"{task.m} decoupled copies of one scalar loop (each has these results)")
     return (f"fixture {task.name} ({task!r}): {u['motion']}, error in {u['error']}, "
             f"force in {u['force']}, human_gain in {u['human_gain']}, c in {u['c']}; "
             f"{copies}")
@@ -314,9 +320,13 @@ def design_from_args(parser, args, *, k_d=False):
     task, user = task_from_args(parser, args), args.user
     kw = paper_design(task, user)
     kw.update(model_keywords(args))
+    from .coupled import check_plant, is_coupled
+
     try:
         ranges = {k: v for k, v in kw.items() if isinstance(v, tuple)}
-        if ranges:  # an operator box: check the ranges, then both corners
+        if is_coupled(task, user):  # its m x m loop (analysis.coupled)
+            check_plant(task, user, **kw)
+        elif ranges:  # an operator box: check the ranges, then both corners
             from .robust import split_box
 
             split_box(ranges)

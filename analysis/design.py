@@ -133,10 +133,27 @@ def _positive(value, name):
     return float(value)
 
 
+def _closed(task, user, **kw):
+    """The closed loop's plant arrays (a coupled fixture's ``m x m`` loop,
+    :mod:`analysis.coupled`)."""
+    import symbolic
+
+    from .coupled import closed_arrays, is_coupled
+
+    if is_coupled(task, user):
+        return closed_arrays(task, user, **kw)
+    return symbolic.plant_arrays(task, user, kind="closed", **kw)
+
+
 def _unit_gain(task, user, kw, forces):
     """Loop gain per unit ``g`` at each force: ``c (1 - c_tau) F s`` (1/s)."""
     import symbolic
 
+    from .coupled import is_coupled
+
+    if is_coupled(task, user):  # eq. (11) linearised, the same gain per component
+        return (kw["c"] * (1.0 - kw["c_tau"]) * np.asarray(forces, dtype=float)
+                * kw.get("error_scale", 1.0))
     a, _ = symbolic.loop_gains(
         task, user, c=kw["c"], c_tau=kw["c_tau"], k_d=0.5,
         force=np.asarray(forces, dtype=float),
@@ -147,13 +164,11 @@ def _unit_gain(task, user, kw, forces):
 
 def _rho(task, user, kw, forces, g):
     """Spectral radius at forces (F,) and gains (G,): array (G, F)."""
-    import symbolic
-
     g = np.asarray(g, dtype=float)
     k_d = g / (1.0 + g)
     fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
-    A = symbolic.plant_arrays(
-        task, user, kind="closed", k_d=k_d[:, None],
+    A = _closed(
+        task, user, k_d=k_d[:, None],
         force=np.asarray(forces, dtype=float)[None, :], **fixed).A
     return np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
 
@@ -580,10 +595,7 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     forces = np.unique(np.linspace(F1, F2, int(n_forces)))
     rho_forces = np.unique(np.concatenate(
         [forces, np.linspace(F1, F2, _RHO_FORCES)]))
-    import symbolic
-
-    dt = symbolic.plant_arrays(task, user, kind="closed",
-                               **dict(kw, k_d=0.0, force=F2)).dt
+    dt = _closed(task, user, **dict(kw, k_d=0.0, force=F2)).dt
     common = dict(task=task, user=user, force_range=(F1, F2),
                   forces=tuple(map(float, forces)), requirements=req, dt=dt)
 

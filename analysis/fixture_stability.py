@@ -46,7 +46,7 @@ def fixture_stable_kd_intervals(fixture, user="perfect", **keywords):
         mapped from ``g``; ``design`` names the fixture.  A fixture whose
         error components are coupled goes to
         :func:`analysis.mimo.fixture_mimo_stable_kd_intervals` (its ``m x m``
-        loop; certified up to 24 states, else a sampled search that says so).
+        loop; certified at every size: :mod:`analysis.mimo`).
 
     Raises
     ------

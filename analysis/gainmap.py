@@ -713,8 +713,10 @@ def _boundary(task, user, x_name, y_name, xs, ys, params, rho=None):
                        else "")), ()
     if {x_name, y_name} == {"force", "k_d"} and _through_loop_gain(task, user, params):
         return _boundary_fast(task, user, x_name, y_name, xs, params)
+    from .coupled import is_coupled
+
     if (y_name == "k_d" and x_name in _BATCH_X and rho is not None
-            and not robust.is_box(params)):
+            and not robust.is_box(params) and not is_coupled(task, user)):
         return _boundary_batch(task, user, x_name, xs, ys, params, rho)
     st0 = _timing_counts(params)
     out, method, closed = [], "", []

@@ -313,6 +313,11 @@ def _validate_plant(params):
     both of its corners."""
     p = dict(params)
     task, user = p.pop("task"), p.pop("user")
+    from .coupled import check_plant, is_coupled
+
+    if is_coupled(task, user):  # its m x m loop (analysis.coupled)
+        check_plant(task, user, **p)
+        return
     ranges = {k: v for k, v in p.items() if isinstance(v, tuple)}
     for end in ((0, 1) if ranges else (None,)):
         plant_arrays(task, user, **{**p, **({} if end is None else

@@ -175,6 +175,12 @@ class Margins:
         some loops (module docstring): read :attr:`control_agreement`.
     checks : dict
         Residuals of the eigenvalue cross-checks (see module docstring).
+    mimo : analysis.mimo.MimoMargins or None
+        For a coupled ``m x m`` fixture (:mod:`analysis.coupled`): every
+        channel's loop-at-a-time margins and the multiloop disk margin; the
+        fields above are then the smallest over the channels (the gain
+        margin also over the common factor on every channel at once) and
+        the multiloop disk margin.  None for a scalar loop.
     """
 
     stable: bool
@@ -195,6 +201,7 @@ class Margins:
     dt: float
     control: dict = field(default_factory=dict, compare=False)
     checks: dict = field(default_factory=dict, compare=False)
+    mimo: object = field(default=None, compare=False)
 
     @property
     def verified(self):
@@ -261,6 +268,8 @@ class Margins:
             out["control_disagrees"] = sorted(
                 k for k, v in agree.items() if not v["agrees"])
         out["checks"] = clean(dict(self.checks))
+        if self.mimo is not None:
+            out["mimo"] = self.mimo.to_dict()
         return out
 
 
@@ -512,6 +521,11 @@ def margins(task, user, *, python_control="auto", **params):
 
     from . import robust
 
+    from .coupled import is_coupled, refuse_box
+
+    coupled = is_coupled(task, user)
+    if coupled:
+        refuse_box(task, params, "margins")
     if robust.is_box(params):  # an operator box: worst over it
         return robust.robust_margins(task, user, **params)
     if python_control not in ("auto", True, False):
@@ -519,6 +533,10 @@ def margins(task, user, *, python_control="auto", **params):
                          f"('auto', True, False)")
     _check_scalars(params)
     design = _design(task, user, params, func="margins")
+    if coupled:  # the m x m loop: loop-at-a-time and multiloop disk margins
+        from .coupled import coupled_margins
+
+        return coupled_margins(task, user, design, python_control=python_control)
     k_d = float(design.pop("k_d"))
     rest = dict(design)
     kw = dict(design, k_d=k_d)

@@ -18,7 +18,16 @@ characteristic loci; at ``g = 0`` where ``A`` has a root on the circle).
   quadratic eigenvalue problem of ``A(g) \otimes A(g)``
   (:func:`analysis.loops.family_gain_intervals`, Stephanos' theorem):
   certified.
-* ``method="loci"`` (default above): the characteristic loci on a frequency
+* ``method="structured"`` (default above 24 states): every crossing from
+  the same Stephanos condition reduced by the family's rank to a standard
+  eigenvalue problem of size ``2 n m + 2 m^2`` (:mod:`analysis.rankm`:
+  Stein equations with one Schur form, ``O(n^3 (n m + m^2))``): certified
+  like the Kronecker method.  Independent check: the crossings of the
+  characteristic loci (below) on ``n_freq`` frequencies are added to the
+  candidates, and the pieces must come out the same; if they do not (a
+  crossing the structured problem missed), or a Stein residual exceeds
+  1e-8, the result is ``certified=False`` and says why.
+* ``method="loci"``: the characteristic loci on a frequency
   grid (``n_freq`` points in ``(0, pi]``), each locus tracked by assignment
   between neighbouring points, a crossing of the negative real axis refined
   by brentq on the imaginary part: a sampled search, ``certified=False``
@@ -247,18 +256,19 @@ def mimo_gain_intervals(L, bounds=(0.0, math.inf), *, method="auto", n_freq=4096
         Square, strictly proper, discrete-time loop; or ``(A, B, C, D[, dt])``.
     bounds : (float, float), optional
         Range of ``k``.
-    method : {"auto", "kronecker", "loci"}
+    method : {"auto", "kronecker", "structured", "loci"}
         Module docstring; ``"auto"``: Kronecker up to
-        :data:`KRONECKER_MAX_STATES` states, else loci.
+        :data:`KRONECKER_MAX_STATES` states, else structured.
     n_freq : int, optional
-        Grid of the loci method (frequencies in ``(0, pi]`` rad/sample),
-        16 to 200 000.
+        Grid of the loci method and of the structured method's loci check
+        (frequencies in ``(0, pi]`` rad/sample), 16 to 200 000.
 
     Returns
     -------
     analysis.stability.StableSet
         ``parameter = "k"``; ``certified`` False for the loci method, with
-        ``resolution`` its grid spacing (rad/sample).
+        ``resolution`` its grid spacing (rad/sample), and for a structured
+        result its loci check contradicts (said in ``note``).
 
     Raises
     ------
@@ -283,8 +293,9 @@ def mimo_gain_intervals(L, bounds=(0.0, math.inf), *, method="auto", n_freq=4096
 
     A, B, C, _, dt = _as_mimo(L)
     lo, hi = _check_bounds(bounds)
-    if method not in ("auto", "kronecker", "loci"):
-        raise ValueError(f"method={method!r} is not one of ('auto', 'kronecker', 'loci')")
+    if method not in ("auto", "kronecker", "structured", "loci"):
+        raise ValueError(f"method={method!r} is not one of ('auto', 'kronecker', "
+                         "'structured', 'loci')")
     n_freq = int(n_freq)
     if not 16 <= n_freq <= 200_000:
         raise ValueError(f"n_freq={n_freq} is outside [16, 200000]")
@@ -295,10 +306,15 @@ def mimo_gain_intervals(L, bounds=(0.0, math.inf), *, method="auto", n_freq=4096
         return dataclasses.replace(st, design={"loop": f"{C.shape[0]} x {B.shape[1]}, "
                                                f"{n} states"})
     rho = _rho_fn(A, BC)
-    cands, res = _loci_candidates(A, B, C, n_freq)
-    cands = sorted({float(x) for x in cands if lo < x and (x < hi or math.isinf(hi))}
-                   | ({0.0} if lo < 0.0 < hi else set()))
     scale = max(1.0, abs(lo), abs(hi) if math.isfinite(hi) else 1.0)
+
+    def in_range(xs):
+        return {float(x) for x in xs if lo < x and (x < hi or math.isinf(hi))} \
+            | ({0.0} if lo < 0.0 < hi else set())
+    if method in ("auto", "structured"):
+        return _structured(A, B, C, dt, lo, hi, rho, scale, in_range, n_freq)
+    cands, res = _loci_candidates(A, B, C, n_freq)
+    cands = sorted(in_range(cands))
     pieces, closed, diffs = _assemble(cands, lo, hi, rho, scale)
     crossings = []
     for b in sorted({e for p in pieces for e in p if e not in (lo, hi)}):
@@ -315,6 +331,67 @@ def mimo_gain_intervals(L, bounds=(0.0, math.inf), *, method="auto", n_freq=4096
                      design={"loop": f"{C.shape[0]} x {B.shape[1]}, {n} states"},
                      closed=tuple(closed), certified=False, resolution=res, note=note,
                      grid_size=n_freq, confirm_max_diff=max(diffs) if diffs else math.nan)
+
+
+def _boundary_crossings(A, BC, pieces, lo, hi, dt):
+    from .stability import Crossing
+
+    out = []
+    for b in sorted({e for p in pieces for e in p if e not in (lo, hi)}):
+        lam_b = np.linalg.eigvals(A - b * BC)
+        zc = lam_b[np.argmax(np.abs(lam_b))]
+        zc = complex(zc.real, abs(zc.imag)) / abs(zc)
+        out.append(Crossing(value=b, frequency=abs(np.angle(zc)) / dt, z=zc,
+                            boundary=True))
+    return tuple(out)
+
+
+def _same_pieces(p1, p2):
+    return len(p1) == len(p2) and all(
+        abs(a1 - a2) <= 1e-9 * max(1.0, abs(a1)) and
+        (b1 == b2 or abs(b1 - b2) <= 1e-9 * max(1.0, abs(b1)))
+        for (a1, b1), (a2, b2) in zip(p1, p2))
+
+
+def _structured(A, B, C, dt, lo, hi, rho, scale, in_range, n_freq):
+    """The structured method (module docstring) with its loci check."""
+    from .loops import _NOTE, _TOL, _assemble
+    from .rankm import polish, rank_m_crossings
+    from .stability import StableSet
+
+    cands, info = rank_m_crossings(A, B, C, (lo, hi), scale=scale)
+    cands = sorted(in_range(polish(cands, rho)))
+    pieces, closed, diffs = _assemble(cands, lo, hi, rho, scale)
+    loci, res = _loci_candidates(A, B, C, n_freq)
+    extra = sorted(in_range(loci) - set(cands))
+    pieces2, _, _ = _assemble(sorted(set(cands) | set(extra)), lo, hi, rho, scale)
+    agree = _same_pieces(pieces, pieces2)
+    ok = agree and info["stein_residual"] <= 1e-8
+    n = A.shape[0]
+    how = (f"every unit-circle crossing from the rank-{B.shape[1]} Stephanos condition "
+           f"reduced to a {info['size']}-dimensional eigenvalue problem (analysis.rankm; "
+           f"reference gain {info['g0']:.4g}, root separation {info['separation']:.2g}, "
+           f"Stein residual {info['stein_residual']:.1e}); checked against the "
+           f"characteristic loci at {n_freq} frequencies")
+    if ok:
+        note = how + " (same pieces); " + _NOTE.split("; ", 1)[1]
+    elif not agree:
+        note = (f"NOT certified: {how}: the loci give the pieces {pieces2} against "
+                f"{pieces} (a crossing the structured problem missed); the pieces "
+                "with the loci's crossings are reported")
+        pieces, closed, diffs = _assemble(sorted(set(cands) | set(extra)), lo, hi, rho,
+                                          scale)
+    else:
+        note = (f"NOT certified: {how}: a Stein residual above 1e-8 (an ill-conditioned "
+                "reference)")
+    return StableSet(parameter="k", intervals=tuple(pieces), method="structured",
+                     tolerance=_TOL, crossings=_boundary_crossings(A, B @ C, pieces, lo,
+                                                                   hi, dt),
+                     bounds=(lo, hi), dt=dt,
+                     design={"loop": f"{C.shape[0]} x {B.shape[1]}, {n} states"},
+                     closed=tuple(closed), certified=ok, note=note,
+                     resolution=None if ok else res, grid_size=n_freq,
+                     confirm_max_diff=max(diffs) if diffs else math.nan)
 
 
 def _fixture_loop(fixture, user, keywords, k_d):

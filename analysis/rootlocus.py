@@ -172,14 +172,18 @@ def kd_root_locus(task, user, *, k_d=None, n=400, **params):
             raise ValueError(f"k_d={k_d!r} must be values in [0, 1)")
         grid = np.unique(np.concatenate([grid, cross_kd]))
     gains = _g_from_kd(grid)
-    loop1 = symbolic.fixture_loop(task, user, k_d=0.5, **design)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        with np.errstate(all="ignore"):
-            try:
-                P = np.asarray(control.root_locus_map(loop1, gains=gains).loci)
-            except (np.linalg.LinAlgError, ValueError, OverflowError):
-                P = None  # its transfer-function polynomials overflowed
+    from .coupled import is_coupled
+
+    P = None  # a coupled m x m loop: python-control's root locus is SISO, eigvals
+    if not is_coupled(task, user):
+        loop1 = symbolic.fixture_loop(task, user, k_d=0.5, **design)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with np.errstate(all="ignore"):
+                try:
+                    P = np.asarray(control.root_locus_map(loop1, gains=gains).loci)
+                except (np.linalg.LinAlgError, ValueError, OverflowError):
+                    P = None  # its transfer-function polynomials overflowed
     lam = np.linalg.eigvals(_plant(task, user, design, k_d=grid).A)
     if P is not None and P.shape == lam.shape:
         err = float(np.max(np.min(np.abs(P[:, :, None] - lam[:, None, :]), axis=2)))

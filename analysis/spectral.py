@@ -95,6 +95,10 @@ _POLY_MIN_STATES = 1
 def _plant_arrays(task, user, **kw):
     from symbolic.plants import plant_arrays
 
+    from .coupled import closed_arrays, is_coupled
+
+    if is_coupled(task, user):  # the m x m closed loop (analysis.coupled)
+        return closed_arrays(task, user, **kw)
     return plant_arrays(task, user, kind="closed", **kw)
 
 
@@ -147,6 +151,10 @@ class _CoefficientsTooInexact(Exception):
 
 def _has_closed_form(task, user, timing, cont):
     """True when symbolic gives exact structural characteristic coefficients."""
+    from .coupled import is_coupled
+
+    if is_coupled(task, user):  # no scalar characteristic polynomial: eigvals
+        return False
     try:
         _coefficients(task, user, timing,
                       {k: v.ravel()[:1] if v.ndim else v for k, v in cont.items()})

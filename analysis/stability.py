@@ -385,8 +385,12 @@ def _design(task, user, params, *, func, exclude=()):
 def _plant(task, user, design, **override):
     import symbolic
 
+    from .coupled import closed_arrays, is_coupled
+
     kw = dict(design)
     kw.update(override)
+    if is_coupled(task, user):  # the m x m closed loop (analysis.coupled)
+        return closed_arrays(task, user, **kw)
     return symbolic.plant_arrays(task, user, kind="closed", **kw)
 
 
@@ -683,9 +687,15 @@ def _check_bounds(param, bounds):
 
 
 def _continuous(param, task, user, design, nominal, bounds, grid_size, stacklevel):
+    from .coupled import coupled_kd_intervals, is_coupled
+
+    coupled = is_coupled(task, user)
+    if coupled and param == "k_d":  # the m x m loop g L_1 (analysis.coupled)
+        return coupled_kd_intervals(task, user, design, bounds)
     rho_at = _rho_function(task, user, design, param)
     meta = dict(task=task, user=user, **design)
-    res = _d_decomposition(task, user, design, param, nominal, bounds, rho_at)
+    res = None if coupled else _d_decomposition(task, user, design, param, nominal,
+                                                bounds, rho_at)
     if res is not None:
         pieces, crossings, confirm, dt = res
         if math.isfinite(confirm) and confirm > _TOL:
@@ -709,7 +719,7 @@ def _continuous(param, task, user, design, nominal, bounds, grid_size, stackleve
                          certified=missed is None, note=note)
     from . import _paramscan
 
-    fam = _paramscan._closed_form(task, user, design, param)
+    fam = None if coupled else _paramscan._closed_form(task, user, design, param)
     if fam is not None:
         lo, hi = bounds
         x_chk = np.array([0.37, 0.71, 1.13]) * (nominal if nominal > 0 else 1.0)
@@ -863,7 +873,10 @@ def stable_kd_intervals(task, user, **params):
     0.996677784
     """
     from . import robust
+    from .coupled import is_coupled, refuse_box
 
+    if is_coupled(task, user):
+        refuse_box(task, params, "stable_kd_intervals")
     if robust.is_box(params):
         return _with_arm_caveat(robust.robust_stable_kd(task, user, **params), params)
     design = _design(task, user, params, func="stable_kd_intervals",

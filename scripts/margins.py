@@ -102,6 +102,24 @@ def _print_box(task, user, m, word, detail):
     print(f"  {m.note}")
 
 
+def _print_mimo(m):
+    """A coupled m x m loop: where each figure above comes from, per channel."""
+    c = m.checks
+    print(f"  coupled m x m loop: gain margin = the smallest of all channels together "
+          f"{_fmt(c.get('common_gain_margin'))} (exact k_d set) and loop at a time "
+          f"(set by {c.get('gain_margin_from')}); phase and delay margins the smallest "
+          f"loop at a time; disk margin the multiloop one (every channel perturbed at "
+          f"once)")
+    for i, (lm, dm) in enumerate(zip(m.mimo.loop_at_a_time, m.mimo.loop_at_a_time_disk)):
+        print(f"  channel {i} (others closed): gain margin {_fmt(lm.gain_margin)}, "
+              f"phase {_fmt(lm.phase_margin_deg, '.4g')} deg at "
+              f"{_fmt(lm.crossover_frequency, '.4g')} rad/s, delay "
+              f"{_fmt(lm.delay_margin_s, '.4g')} s, disk {_fmt(dm.alpha, '.4g')}")
+    d = m.mimo.disk
+    print(f"  multiloop disk   {_fmt(d.alpha, '.4g')} at {_fmt(d.frequency, '.4g')} rad/s"
+          + ("" if d.exact else " (a lower bound: D-scaled mu bound, m > 3)"))
+
+
 def main(argv=None):
     parser = build_parser(
         "margins.py",
@@ -168,6 +186,8 @@ def main(argv=None):
           f"({_fmt(m.delay_margin_samples, 'd')} whole samples of {m.dt:.4g} s)")
     print(f"  disk margin      {_fmt(m.disk_margin, '.4g')} (gain x{_fmt(m.disk_gain_margin, '.4g')}, "
           f"phase {_fmt(m.disk_phase_margin_deg, '.4g')} deg)")
+    if m.mimo is not None:
+        _print_mimo(m)
     if args.control:
         agree = m.control_agreement
         if not agree:

@@ -194,9 +194,19 @@ def fixture_linearise(fixture, user, *, sigma=None):
     Returns
     -------
     FixtureLinearisation
+        Cached on the instance (the scalar route's decoupling check and the
+        ``m x m`` coefficients of :mod:`symbolic.fixture_mimo` share it).
     """
-    rate, var = fixture_rate(fixture, user)
     sig = fixture.sigma0 if sigma is None else float(sigma)
+    memo = fixture.__dict__.setdefault("_vfstab_linearisations", {})
+    got = memo.get((user, sig))
+    if got is None:
+        got = memo[(user, sig)] = _linearise(fixture, user, sig)
+    return got
+
+
+def _linearise(fixture, user, sig):
+    rate, var = fixture_rate(fixture, user)
     rate = rate.xreplace({_sigma: sig})
     zero = {x: 0 for x in var["e"] + var["e_m"] + var["f_h"]}
     m = fixture.m

@@ -220,13 +220,12 @@ def test_fixture_processes_pickle_to_one_instance_each():
 
 # ------------------------------------------------------------ refusals
 @pytest.mark.slow
-def test_coupled_fixture_is_refused_by_name_everywhere():
+def test_coupled_fixture_is_refused_by_name_by_the_scalar_plant():
+    # the analyses take it through its m x m loop (tests/test_coupled.py)
     s = sp.Symbol("s", real=True)
     helix = Tube([0.02 * sp.cos(s), 0.02 * sp.sin(s), 0.01 * s], s, (0.3, 6.0))
-    for call in (lambda: analysis.stable_kd_intervals(helix, "perfect"),
-                 lambda: analysis.margins(helix, "perfect"),
-                 lambda: plant_arrays(helix, "perfect", **{
-                     k: v for k, v in PATH.items() if k not in ("human_gain", "human_delay")})):
+    for call in (lambda: plant_arrays(helix, "perfect", **{
+                     k: v for k, v in PATH.items() if k not in ("human_gain", "human_delay")}),):
         with pytest.raises(ValueError, match=r"task='fixture tube'.*couples the error "
                                              r"components \(m = 2.*its m x m loop is symbolic."
                                              r"fixture_mimo.fixture_mimo_arrays"):

@@ -205,7 +205,7 @@ def test_helix_tube_operator_with_arm_and_filter_against_the_simulator():
         rates[kd] = sim
     kb_sim = 0.185 + 0.015 * rates[0.185] / (rates[0.185] - rates[0.20])
     st = fixture_mimo_stable_kd_intervals(tube, "human", **kw, **extra)
-    assert not st.certified  # 100 states: the loci search, said so
+    assert st.certified and st.method == "structured"  # 100 states: analysis/rankm.py
     kb = st.intervals[0][1]
     assert abs(kb_sim / kb - 1) < 0.01, (kb_sim, kb)
 

@@ -87,16 +87,18 @@ def test_decoupled_fixture_equals_the_scalar_d_decomposition():
 
 
 @pytest.mark.slow
-def test_decoupled_fixture_human_by_the_loci_search():
+def test_decoupled_fixture_human_by_the_structured_method():
     from analysis.fixture_stability import fixture_stable_kd_intervals
     from models.fixtures import Point
     from models.params import paper_design
 
     kw = paper_design("path", "human")
     kw.pop("k_d")
-    a = fixture_mimo_stable_kd_intervals(Point(), "human", **kw)  # 141 states
+    a = fixture_mimo_stable_kd_intervals(Point(), "human", **kw)  # 141 states, m = 3
     b = fixture_stable_kd_intervals(Point(), "human", **kw)
-    assert a.method == "characteristic-loci" and not a.certified
+    # above 24 states: the rank-m structured problem (analysis/rankm.py), certified
+    # (its loci check agrees), against the scalar D-decomposition of one copy
+    assert a.method == "structured" and a.certified
     assert a.intervals[0][1] == pytest.approx(b.intervals[0][1], rel=1e-9)  # 0.193404
 
 

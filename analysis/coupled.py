@@ -1,0 +1,280 @@
+r"""Coupled ``m x m`` fixtures in the scalar analyses (issue 14).
+
+A fixture whose error components couple (a tube about a helix: its error
+frame turns about the tangent, :mod:`symbolic.fixture_mimo`) has no scalar
+loop: :func:`symbolic.plant_arrays` refuses it, naming it.  The analyses that
+take ``task`` route such a fixture here instead, so that
+:func:`analysis.stable_kd_intervals`, :func:`analysis.stable_intervals`,
+:func:`analysis.margins`, :func:`analysis.kd_root_locus`,
+:func:`analysis.loop_spectral_radius`, :func:`analysis.gain_map`,
+:func:`analysis.recommend_kd`, the gate and the command lines take it with
+the same keywords and result types:
+
+* closed loop: :func:`symbolic.fixture_mimo.fixture_mimo_arrays`
+  (``kind="closed"``; all states of the ``m`` components), whose spectral
+  radius decides stability exactly as for a scalar loop;
+* stable ``k_d`` set: the loop broken at the fixture's ``m`` error inputs is
+  ``g L_1`` with ``g = k_d / (1 - k_d)`` (checked at a second ``k_d``), and
+  :func:`analysis.mimo.mimo_gain_intervals` gives every interval of ``g``
+  (a rank-``m`` family ``A - g B C``: certified crossings from a structured
+  eigenvalue problem at every size, :mod:`analysis.mimo`);
+* margins (:func:`coupled_margins`): the gain margin is the smallest of the
+  *common* factor on ``g`` (all channels at once, from the exact set: the
+  scalar meaning) and each channel's loop-at-a-time gain margin; the phase
+  and delay margins are the smallest loop-at-a-time ones (channel ``i``
+  broken, the others closed; :func:`analysis.mimo.mimo_margins`); the disk
+  margin is the multiloop balanced one (independent simultaneous
+  perturbations of every channel, never larger than a loop-at-a-time disk
+  margin).  Every channel's figures are in :attr:`Margins.mimo`, its JSON
+  and the printouts.
+
+Scalar parameters other than ``k_d`` (``force``, ``c``, ...) are scanned by
+the uncertified eigenvalue grid (said so: ``NOT certified``); delays are
+enumerated in whole ticks (exact).  Operator boxes (ranges) are refused,
+naming the keywords.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["is_coupled", "closed_arrays", "unit_loop", "coupled_kd_intervals",
+           "coupled_margins", "refuse_box", "check_plant"]
+
+_COUPLED = "couples the error components"
+
+
+def is_coupled(task, user="perfect"):
+    """True when ``task`` is a fixture whose linearised loop couples its
+    ``m > 1`` error components (no scalar loop; its loop is ``m x m``).
+
+    The paper's ``"rcm"`` and ``"path"`` and every ``m = 1`` fixture are not
+    coupled.  The answer comes from the fixture's derivation (cached on the
+    instance, so later calls cost a dictionary look-up).
+
+    Examples
+    --------
+    >>> is_coupled("path"), is_coupled("point")
+    (False, False)
+    """
+    if isinstance(task, str) and task in ("rcm", "path"):
+        return False
+    from models.fixtures.registry import as_task
+
+    fx = as_task(task)
+    if isinstance(fx, str) or getattr(fx, "m", 1) == 1:
+        return False
+    user = user if user in ("perfect", "human") else "perfect"
+    memo = fx.__dict__.setdefault("_vfstab_coupled", {})
+    if user not in memo:
+        from symbolic.fixture_plants import fixture_derivation
+
+        try:
+            fixture_derivation(fx, user)
+            memo[user] = False
+        except ValueError as exc:
+            if _COUPLED not in str(exc):
+                raise
+            memo[user] = True
+    return memo[user]
+
+
+def refuse_box(task, params, what):
+    """ValueError for operator ranges on a coupled fixture (named)."""
+    ranged = sorted(k for k, v in params.items() if isinstance(v, (tuple, list)))
+    if ranged:
+        from models.fixtures.registry import task_label
+
+        raise ValueError(
+            f"{what}: task={task_label(task)!r} is a coupled (m x m) fixture; operator "
+            f"ranges {ranged} are not available for it (allowed: single values; the "
+            "robust sets over operator boxes take scalar loops)")
+
+
+def closed_arrays(task, user, **kw):
+    """The closed ``m x m`` loop (``kind="closed"``) of a coupled fixture:
+    :func:`symbolic.fixture_mimo.fixture_mimo_arrays` with the keywords of
+    :func:`symbolic.plant_arrays` (arrays broadcast)."""
+    from models.fixtures.registry import as_task
+    from symbolic.fixture_mimo import fixture_mimo_arrays
+
+    kw.pop("kind", None)
+    return fixture_mimo_arrays(as_task(task), user, kind="closed", **kw)
+
+
+def check_plant(task, user, **kw):
+    """Build the plant once to validate ``kw`` (ValueError naming the
+    keyword): :func:`symbolic.plant_arrays`, or for a coupled fixture its
+    ``m x m`` loop (operator ranges refused, :func:`refuse_box`)."""
+    if is_coupled(task, user):
+        refuse_box(task, kw, "the linear model")
+        return closed_arrays(task, user, **kw)
+    from symbolic.plants import plant_arrays
+
+    return plant_arrays(task, user, **kw)
+
+
+def unit_loop(task, user, design):
+    """``(A, B, C, D, dt)`` of ``L_1``: the loop at ``g = 1`` (``k_d = 1/2``)
+    broken at the ``m`` error inputs, with ``L(k_d) = g L_1`` checked at
+    ``k_d = 0.2`` (the derivation's linearity in ``g``)."""
+    from models.fixtures.registry import as_task
+    from symbolic.fixture_mimo import fixture_mimo_arrays
+
+    fx = as_task(task)
+    kw = {k: v for k, v in design.items() if k not in ("k_d", "kind")}
+    pa1 = fixture_mimo_arrays(fx, user, kind="loop", k_d=0.5, **kw)
+    pa2 = fixture_mimo_arrays(fx, user, kind="loop", k_d=0.2, **kw)
+    if pa1.A.ndim != 2:
+        raise ValueError(f"task={fx.name!r}: a coupled fixture's k_d set needs scalar "
+                         f"parameters (got arrays of shape {pa1.A.shape[:-2]})")
+    for name in ("A", "C"):
+        if not np.allclose(getattr(pa2, name), getattr(pa1, name), rtol=1e-12, atol=0):
+            raise ValueError(f"fixture {fx.name!r}: the loop's {name} depends on k_d")
+    if not np.allclose(pa2.B, 0.25 * pa1.B, rtol=1e-12, atol=1e-300):
+        raise ValueError(f"fixture {fx.name!r}: the loop is not linear in g")
+    return pa1.A, pa1.B, pa1.C, pa1.D, pa1.dt
+
+
+def _to_kd(g):
+    return 1.0 if math.isinf(g) else g / (1.0 + g)
+
+
+def _to_g(kd):
+    return math.inf if kd >= 1.0 else kd / (1.0 - kd)
+
+
+def coupled_kd_intervals(task, user, design, bounds=(0.0, 1.0)):
+    """Every stable interval of ``k_d`` in ``bounds`` of a coupled fixture.
+
+    Parameters
+    ----------
+    task : models.fixtures.Fixture or str
+    user : {"perfect", "human"}
+    design : dict
+        Every plant keyword but ``k_d`` (the filled design).
+    bounds : (float, float)
+        Range of ``k_d`` in ``[0, 1]``.
+
+    Returns
+    -------
+    analysis.stability.StableSet
+        ``parameter = "k_d"``; the method and certification of
+        :func:`analysis.mimo.mimo_gain_intervals` on ``g L_1``.
+    """
+    from .mimo import mimo_gain_intervals
+
+    A, B, C, D, dt = unit_loop(task, user, design)
+    lo, hi = float(bounds[0]), float(bounds[1])
+    st = mimo_gain_intervals((A, B, C, D, dt), bounds=(_to_g(lo), _to_g(hi)))
+    # a candidate of the structured problem within rounding of the range's
+    # low end (k_d = 0: the open loop's neutral error, a root at z = 1) is
+    # that end: the sub-interval below 1e-12 it cuts off is not resolved
+    intervals = tuple((lo if 0.0 < _to_kd(a) - lo < 1e-12 else _to_kd(a), _to_kd(b))
+                      for a, b in st.intervals)
+    crossings = tuple(dataclasses.replace(x, value=_to_kd(x.value)) for x in st.crossings)
+    m = B.shape[1]
+    note = (st.note + f"; coupled fixture: the m x m loop (m = {m}, {A.shape[0]} states) "
+            "g L_1, g = k_d / (1 - k_d) (checked)")
+    return dataclasses.replace(
+        st, parameter="k_d", intervals=intervals, crossings=crossings, bounds=(lo, hi),
+        design=dict(task=task, user=user, **design), note=note)
+
+
+def coupled_margins(task, user, design, *, python_control="auto"):
+    """:class:`analysis.margins.Margins` of a coupled fixture at ``design["k_d"]``.
+
+    Parameters
+    ----------
+    task : models.fixtures.Fixture or str
+    user : {"perfect", "human"}
+    design : dict
+        Every plant keyword, ``k_d`` included (scalars).
+    python_control : {"auto", True, False}
+        Accepted for the signature of :func:`analysis.margins`;
+        python-control's margins are SISO and are not run (said in
+        ``control["skipped"]``).
+
+    Returns
+    -------
+    analysis.margins.Margins
+        Module docstring: ``gain_margin`` the smallest of the common factor
+        (exact set) and the loop-at-a-time ones, ``phase_margin_deg`` and
+        ``delay_margin_s`` the smallest loop-at-a-time ones,
+        ``disk_margin`` the multiloop one; ``mimo`` the
+        :class:`analysis.mimo.MimoMargins` (per channel); ``checks``
+        the common factor, the per-channel figures and the eigenvalue
+        residuals.  ``verified`` (stable and inside a certified piece) as
+        for a scalar loop.
+    """
+    from ._common import _spectral_radius
+    from .margins import Margins
+    from .mimo import mimo_margins
+
+    design = dict(design)
+    k_d = float(design.pop("k_d"))
+    g = _to_g(k_d)
+    pa = closed_arrays(task, user, k_d=np.array([k_d]), **design)
+    rho = float(_spectral_radius(pa.A)[0])
+    stable = rho < 1.0
+    sset = coupled_kd_intervals(task, user, design)
+    piece = sset.piece(k_d) if sset.certified else None
+    ctrl = dict(skipped="coupled m x m loop: python-control's stability_margins is SISO "
+                        "(the loop-at-a-time figures are analysis.loops.loop_margins, "
+                        "eigenvalue-checked)")
+    checks = {"stable_set_certified": bool(sset.certified),
+              "stable_set_method": sset.method}
+    none = dict(gain_margin=None, lower_gain_margin=None, phase_margin_deg=None,
+                delay_margin_s=None, delay_margin_samples=None, disk_margin=None,
+                disk_gain_margin=None, disk_phase_margin_deg=None)
+    base = dict(stable=stable, spectral_radius=rho, k_d=k_d, dt=pa.dt, control=ctrl,
+                kd_min=piece[0] if piece else None, kd_max=piece[1] if piece else None)
+    if not stable or piece is None or g == 0.0:
+        if stable and g == 0.0:  # L = 0: nothing to lose
+            none = dict(gain_margin=math.inf, lower_gain_margin=None,
+                        phase_margin_deg=math.inf, delay_margin_s=math.inf,
+                        delay_margin_samples=None, disk_margin=2.0,
+                        disk_gain_margin=math.inf, disk_phase_margin_deg=90.0)
+        return Margins(phase_crossover_frequency=math.nan, crossover_frequency=math.nan,
+                       checks=checks, **base, **none)
+    A, B, C, D, dt = unit_loop(task, user, design)
+    mm = mimo_margins((A, g * B, C, D, dt))
+    kd_min, kd_max = piece
+    g_hi = _to_g(kd_max)
+    common = g_hi / g
+    lgm = _to_g(kd_min) / g if kd_min > 0 else None
+    lat_gm = [x.gain_margin for x in mm.loop_at_a_time]
+    gm = min([common] + [x for x in lat_gm if x is not None])
+    wpc = math.nan
+    for c in sset.crossings:
+        if c.value == kd_max:
+            wpc = c.frequency
+    if math.isfinite(common):
+        r_hi = float(_spectral_radius(closed_arrays(
+            task, user, k_d=np.array([kd_max]), **design).A)[0])
+        checks["common_gain_margin_rho_minus_1"] = r_hi - 1.0
+    chans = mm.loop_at_a_time
+    i_pm = int(np.argmin([x.phase_margin_deg for x in chans]))
+    i_dm = int(np.argmin([x.delay_margin_s for x in chans]))
+    checks.update(
+        common_gain_margin=common,
+        loop_at_a_time_gain_margins=lat_gm,
+        loop_at_a_time_phase_margins_deg=[x.phase_margin_deg for x in chans],
+        loop_at_a_time_delay_margins_s=[x.delay_margin_s for x in chans],
+        loop_at_a_time_disk_margins=[x.alpha for x in mm.loop_at_a_time_disk],
+        phase_margin_channel=i_pm, delay_margin_channel=i_dm,
+        gain_margin_from="all channels together (exact set)" if gm == common else
+        f"channel {int(np.argmin([x if x is not None else math.inf for x in lat_gm]))} "
+        "loop at a time")
+    disk = mm.disk
+    return Margins(gain_margin=gm, lower_gain_margin=lgm, phase_crossover_frequency=wpc,
+                   phase_margin_deg=mm.phase_margin_deg,
+                   crossover_frequency=chans[i_pm].crossover_frequency,
+                   delay_margin_s=mm.delay_margin_s, delay_margin_samples=None,
+                   disk_margin=disk.alpha,
+                   disk_gain_margin=disk.gain_margin[1] if disk.gain_margin else None,
+                   disk_phase_margin_deg=disk.phase_margin_deg, checks=checks,
+                   mimo=mm, **base)
