@@ -767,11 +767,16 @@ def check_design(design, requirements=None):
     for label, value, need, fmt in checks:
         if need is None or not stable:
             continue
-        if box and label != "gain margin" and not (value < need):
-            # over a box these are the smallest over sampled operators: an
-            # upper bound of the worst case, so only a failure is proved
-            failures.append(f"{label} over the operator box not proved (smallest "
-                            f"over {m.sampled} sampled operators {fmt.format(value)}, "
+        bounds = getattr(m, label.split()[0] + "_margin_bounds", None) if box else None
+        if box and label != "gain margin" and not (value < need) and \
+                not (bounds is not None and bounds[0] >= need):
+            # over a box the value is the smallest found (a real operator's:
+            # an upper bound of the worst case); a pass needs the certified
+            # lower bound (analysis.robust_rotation)
+            how = ("certified worst in [" + fmt.format(bounds[0]) + ", "
+                   + fmt.format(bounds[1]) + "]") if bounds is not None else \
+                f"smallest over {m.sampled} sampled operators {fmt.format(value)}"
+            failures.append(f"{label} over the operator box not proved ({how}, "
                             f"required >= {fmt.format(need)})")
             continue
         if math.isnan(value):

@@ -359,11 +359,19 @@ class RobustMargins:
     gain_margin_operator : dict or None
         The operator setting ``kd_max`` (:attr:`StableSet.worst`).
     phase_margin_deg, delay_margin_s, disk_margin : float or None
-        The smallest over the sampled operators (vertices and centre of the
-        box, every enumerated delay): an UPPER bound of the worst case, not
-        proved (``sampled`` says how many operators).
+        The smallest found (the sampled operators: vertices and centre of
+        the box, every enumerated delay; for the phase and delay margins also
+        the operators the branch and bound finds): an UPPER bound of the
+        worst case, attained by :attr:`worst_operator`.
+    phase_margin_bounds, delay_margin_bounds : tuple or None
+        ``(lower, upper)`` where the worst case over the box is certified
+        (:mod:`analysis.robust_rotation`: ``lower`` proved for every
+        operator, ``upper`` the margin of a real one), None where not.
+    proved : dict
+        ``{"phase_margin_deg": bool, "delay_margin_s": bool, "disk_margin":
+        False}``: which worst-case margins are proved (the lower bound).
     worst_operator : dict
-        Per sampled margin, the operator giving it.
+        Per margin, the operator giving the smallest value found.
     sampled : int
         Operators sampled for the phase, delay and disk margins.
     stable_set : StableSet
@@ -386,6 +394,9 @@ class RobustMargins:
     delay_margin_s: float | None
     disk_margin: float | None
     worst_operator: dict = field(default_factory=dict)
+    phase_margin_bounds: tuple | None = None
+    delay_margin_bounds: tuple | None = None
+    proved: dict = field(default_factory=dict)
     sampled: int = 0
     stable_set: object = None
     note: str = ""
@@ -411,6 +422,11 @@ class RobustMargins:
                 "delay_margin_s": num(self.delay_margin_s),
                 "disk_margin": num(self.disk_margin),
                 "worst_operator": self.worst_operator, "sampled": self.sampled,
+                "phase_margin_bounds": None if self.phase_margin_bounds is None
+                else [num(x) for x in self.phase_margin_bounds],
+                "delay_margin_bounds": None if self.delay_margin_bounds is None
+                else [num(x) for x in self.delay_margin_bounds],
+                "proved": dict(self.proved),
                 "box": self.stable_set.to_dict()["box"], "note": self.note}
 
 
@@ -429,8 +445,11 @@ def robust_margins(task, user, **params):
     -------
     RobustMargins
         Gain margins from the robust set (:func:`robust_stable_kd`, proved
-        where it is certified); phase, delay and disk margins the smallest
-        over the box's vertices and centre (an upper bound, sampled).
+        where it is certified); phase and delay margins bracketed by branch
+        and bound where the set is certified (:mod:`analysis.robust_rotation`:
+        a proved lower bound within 0.1 % of the smallest margin found),
+        else the smallest over the box's vertices and centre (an upper
+        bound, NOT proved); the disk margin sampled (NOT proved).
     """
     from .margins import margins
     from .stability import _design
@@ -480,12 +499,83 @@ def robust_margins(task, user, **params):
         for key in vals:
             if vals[key] == -math.inf:
                 vals[key] = None
-    note = ("gain margins and kd_min/kd_max from the robust k_d set ("
-            + ("certified" if s.certified else "NOT certified") + f", {s.method}); "
-            f"phase, delay and disk margins: the smallest over {len(ops)} sampled "
-            f"operators (vertices and centre), an upper bound of the worst case, not proved")
+    bounds, proved, why = {}, {"phase_margin_deg": False, "delay_margin_s": False,
+                               "disk_margin": False}, ""
+    if piece is not None and s.certified and k_d > 0:
+        bounds, why = _certified_rotations(task, user, design, axes, box, delays, k_d)
+        for key, (lower, upper, op) in bounds.items():
+            v = vals[key]
+            if v is not None and abs(v) < upper:   # a sampled operator below it
+                upper, op = abs(v), worst[key]
+            if lower is not None and lower > upper * (1 + 1e-9):  # pragma: no cover
+                lower, why = None, f"{why}; {key}: proved bound above a real operator's"
+            bounds[key] = (lower, upper, op)
+            vals[key], worst[key] = upper, op
+            proved[key] = lower is not None
+    pm_b = bounds.get("phase_margin_deg")
+    dm_b = bounds.get("delay_margin_s")
+    if proved["phase_margin_deg"] or proved["delay_margin_s"]:
+        parts = [f"{lab} worst over the box in [{b[0]:.6g}, {b[1]:.6g}]{u} (certified: "
+                 f"branch and bound with the loop's rotation as one more axis)"
+                 for lab, b, u, key in (("phase margin", pm_b, " deg", "phase_margin_deg"),
+                                        ("delay margin", dm_b, " s", "delay_margin_s"))
+                 if proved[key]]
+        rest = [lab for lab, key in (("phase", "phase_margin_deg"),
+                                     ("delay", "delay_margin_s")) if not proved[key]]
+        tail = (f"; {' and '.join(rest)} margin: NOT proved ({why or 'undecided'})"
+                if rest else "")
+        note = ("gain margins and kd_min/kd_max from the robust k_d set (certified, "
+                f"{s.method}); " + "; ".join(parts) + tail
+                + f"; disk margin: the smallest over {len(ops)} sampled operators, an "
+                f"upper bound of the worst case, not proved")
+    else:
+        note = ("gain margins and kd_min/kd_max from the robust k_d set ("
+                + ("certified" if s.certified else "NOT certified") + f", {s.method}); "
+                f"phase, delay and disk margins: the smallest over {len(ops)} sampled "
+                f"operators (vertices and centre), an upper bound of the worst case, not "
+                f"proved" + (f" ({why})" if why else ""))
     return RobustMargins(k_d=k_d, stable=piece is not None, certified=bool(s.certified),
                          gain_margin=gm, lower_gain_margin=lgm, kd_min=lo, kd_max=hi,
                          gain_margin_operator=op_hi, worst_operator=worst,
-                         sampled=len(ops), stable_set=s, note=note, spectral_radius=rho,
-                         **vals)
+                         phase_margin_bounds=(pm_b[:2] if proved["phase_margin_deg"]
+                                              else None),
+                         delay_margin_bounds=(dm_b[:2] if proved["delay_margin_s"]
+                                              else None),
+                         proved=proved, sampled=len(ops), stable_set=s, note=note,
+                         spectral_radius=rho, **vals)
+
+
+def _certified_rotations(task, user, design, axes, box, delays, k_d):
+    """Certified brackets of the worst phase and delay margins over the box
+    (every operator stable at ``k_d``, proved by the caller), per enumerated
+    delay, combined: ``({key: (lower or None, upper, operator)}, why)``."""
+    import symbolic
+
+    from . import robust_bnb, robust_rotation
+
+    out, why = {}, ""
+    for delay in delays:
+        dsg = dict(design)
+        if delay is not None:
+            dsg["human_delay"] = delay
+        try:
+            fam = robust_bnb.family(task, user, dsg, axes, box)
+        except robust_bnb.NoFamily as exc:
+            return {}, f"no checked polynomial family: {exc}"
+        dt = symbolic.plant_arrays(task, user, k_d=k_d,
+                                   **{**dsg, **{a: box[a][0] for a in axes}}).dt
+        res = robust_rotation.worst_margins(fam, k_d, dt)
+        for key, name in (("phase_margin_deg", "phase"), ("delay_margin_s", "delay")):
+            r = res[name]
+            op = dict(r["operator"], **({} if delay is None else {"human_delay": delay}))
+            lower = r["lower"] if r["certified"] else None
+            if not r["certified"]:
+                why = (f"{name}: {len(r['undecided'])} operator sub-box(es) undecided "
+                       f"at the work bound")
+            if key not in out:
+                out[key] = (lower, r["upper"], op)
+            else:
+                lo0, up0, op0 = out[key]
+                lower = None if lo0 is None or lower is None else min(lo0, lower)
+                out[key] = (lower, *((r["upper"], op) if r["upper"] < up0 else (up0, op0)))
+    return out, why

@@ -384,6 +384,7 @@ def _cell_parts(Ta, Tb, ea, eb, d, k):
     absolute sums of the rest ``ra, rb`` (plus the rounding bounds), ``ka,
     kb`` = ``sum_{alpha != 0} sum_k k |c|`` (the frequency Lipschitz sums),
     ``k2a, k2b`` = ``sum_k k^2 |c_0|``, ``k1b0`` = ``sum_k k |b_0|``,
+    ``babs`` a bound of ``|b(e^{jw}; u)|`` over the cell and every ``w``,
     ``rnd`` a rounding allowance of the evaluation and ``mass`` (C, d) the
     nonlinear mass per axis (the split rule)."""
     C, n1, K = Ta.shape[0], Ta.shape[1], Ta.shape[-1]
@@ -412,7 +413,7 @@ def _cell_parts(Ta, Tb, ea, eb, d, k):
         ka=(aA * k).sum((1, 2)) - (aA[:, i0] * k).sum(1),
         kb=(aB * k).sum((1, 2)) - (aB[:, i0] * k).sum(1),
         k2a=(aA[:, i0] * k * k).sum(1), k2b=(aB[:, i0] * k * k).sum(1),
-        k1b0=(aB[:, i0] * k).sum(1),
+        k1b0=(aB[:, i0] * k).sum(1), babs=aB.sum((1, 2)) + eb.sum(1),
         rnd=32 * K * _EPS * tot_abs * (1.0 + k.max()), mass=mass)
 
 
@@ -449,7 +450,7 @@ def _grid_mid(W, K):
     return _GRIDS[key]
 
 
-def _inner(cp, g_lo, g_hi, k):
+def _inner(cp, g_lo, g_hi, k, gain=None):
     r"""Zero exclusion on ``[0, pi] x [g_lo, g_hi]`` for a batch of operator cells.
 
     Rows are frequency x gain cells ``(w_c +- r_w) x [g_1, g_2]`` of one
@@ -474,7 +475,18 @@ def _inner(cp, g_lo, g_hi, k):
     do not pass are split in frequency (a set at one gain fails but perfect
     frequency resolution would close its deficit), in gain (each set passes
     alone), or their operator cell is given up for splitting.  Returns
-    ``(ok, score)`` per cell: the proof, and the split score per axis."""
+    ``(ok, score)`` per cell: the proof, and the split score per axis.
+
+    ``gain`` (optional) replaces the real gain interval by a path of complex
+    gains (:mod:`analysis.robust_rotation`): ``gain.init(w, rw)`` the
+    parameter interval of each initial row, ``gain.ends(t1, t2, w, rw)`` the
+    complex gains at its ends and the largest distance ``sag`` of the path
+    from their chord (added as ``sag`` times a bound of ``|b|`` on the row
+    to both sets), and
+    ``gain.clip(w, rw, t1, t2)`` the rows' intervals after a frequency split
+    and which rows remain needed, ``gain.w_first(w, rw, t1, t2)`` the rows
+    whose arc ends where ``w`` sets it (never given up: a split moves that
+    end) and those to split in frequency first."""
     C, d = cp["al"].shape[0], cp["al"].shape[1]
     W = _W0
     rw0 = 0.5 * math.pi / W
@@ -482,8 +494,11 @@ def _inner(cp, g_lo, g_hi, k):
     cell = np.repeat(np.arange(C), W)
     w = np.tile(wg, C)
     rw = np.full(cell.size, rw0)
-    g1 = np.full(cell.size, float(g_lo))
-    g2 = np.full(cell.size, float(g_hi))
+    if gain is None:
+        g1 = np.full(cell.size, float(g_lo))
+        g2 = np.full(cell.size, float(g_hi))
+    else:
+        g1, g2 = gain.init(w, rw)
     Ad = np.concatenate([cp["a0"][:, None], cp["al"], cp["an"]], axis=1)   # (C, s, K)
     Bd = np.concatenate([cp["b0"][:, None], cp["bl"], cp["bn"]], axis=1)
     jk = 1j * k
@@ -508,21 +523,30 @@ def _inner(cp, g_lo, g_hi, k):
             dA = np.einsum("rk,rk->r", E0, ja0[cell])
             dB = np.einsum("rk,rk->r", E0, jb0[cell])
         sets = []
-        for g in (g1, g2):
+        if gain is None:
+            ends, sag = (g1, g2), 0.0
+        else:
+            ga, gb, sag = gain.ends(g1, g2, w, rw)
+            # |b(e^{jw}; u)| on the row: its terms at w_c, the rest, and the
+            # frequency Lipschitz sums
+            b_row = (np.abs(FB).sum(axis=1) + cp["rb"][cell]
+                     + rw * (cp["kb"][cell] + cp["k1b0"][cell]) + cp["rnd"][cell])
+            ends, sag = (ga, gb), sag * np.minimum(b_row, cp["babs"][cell])
+        for g in ends:
             F = FA + g[:, None] * FB
             ag = np.abs(g)
             gens = np.concatenate([(rw * (dA + g * dB))[:, None], F[:, 1:1 + d]], axis=1)
             R_w = (rw * (cp["ka"][cell] + ag * cp["kb"][cell])
                    + 0.5 * rw * rw * (cp["k2a"][cell] + ag * cp["k2b"][cell]))
             R = (np.abs(F[:, 1 + d:]).sum(axis=1) + cp["ra"][cell] + ag * cp["rb"][cell]
-                 + R_w + cp["rnd"][cell] * (1.0 + ag))
-            sets.append((F[:, 0], gens, R, R_w))
+                 + R_w + cp["rnd"][cell] * (1.0 + ag) + sag)
+            sets.append((F[:, 0], gens, R, R_w, sag))
         D = np.stack(_directions(sets[0][0], sets[0][1]) + _directions(sets[1][0], sets[1][1])
                      + [sets[0][0] + sets[1][0]], axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):
             D = D / np.abs(D)
         D = np.where(np.isfinite(D), D, 0.0)
-        gaps = [_support_gap(D, Cv, gens, R) for Cv, gens, R, _ in sets]
+        gaps = [_support_gap(D, Cv, gens, R) for Cv, gens, R, _, _ in sets]
         both = np.minimum(gaps[0], gaps[1]).max(axis=1)
         fail = ~(both > 0)
         if not np.any(fail):
@@ -531,7 +555,7 @@ def _inner(cp, g_lo, g_hi, k):
         qrow = np.zeros(cell.size, dtype=bool)
         hq = np.zeros((cell.size, d))
         r = np.arange(cell.size)
-        for (Cv, gens, R, R_w), gp in zip(sets, gaps):
+        for (Cv, gens, R, R_w, S), gp in zip(sets, gaps):
             jb = np.argmax(gp, axis=1)
             best = gp[r, jb]
             v = D[r, jb]
@@ -540,9 +564,19 @@ def _inner(cp, g_lo, g_hi, k):
             # the same set without the frequency generator and R_w: what
             # perfect frequency resolution at w_c would leave
             no_w = _support_gap(D, Cv, gens[:, 1:], R - R_w).max(axis=1)
-            split_w |= bad & (no_w > 0)
-            qrow |= bad & ~(no_w > 0)
+            if gain is None:
+                split_w |= bad & (no_w > 0)
+                qrow |= bad & ~(no_w > 0)
+            else:  # a gain path: its arc's sag (gone by splitting the arc) first
+                no_s = _support_gap(D, Cv, gens, R - S).max(axis=1)
+                no_ws = _support_gap(D, Cv, gens[:, 1:], R - R_w - S).max(axis=1)
+                split_w |= bad & (no_w > 0) & ~(no_s > 0)
+                qrow |= bad & ~(no_w > 0) & ~(no_s > 0) & ~(no_ws > 0)
             hq = np.maximum(hq, np.where(bad[:, None], harm[:, 1:], 0.0))
+        if gain is not None:  # an arc that ends where the frequency sets it
+            active, first = gain.w_first(w, rw, g1, g2)
+            qrow &= ~active
+            split_w = (split_w & ~active) | first
         give_up = qrow | (fail & (count[cell] > _INNER_MAX)) | \
             (fail & (level == _INNER_LEVELS))
         if np.any(give_up):
@@ -559,6 +593,9 @@ def _inner(cp, g_lo, g_hi, k):
         rw = np.concatenate([h, h, rw[split_g], rw[split_g]])
         g1, g2 = (np.concatenate([g1[split_w], g1[split_w], g1[split_g], gm]),
                   np.concatenate([g2[split_w], g2[split_w], gm, g2[split_g]]))
+        if gain is not None:
+            g1, g2, need = gain.clip(w, rw, g1, g2)
+            cell, w, rw, g1, g2 = cell[need], w[need], rw[need], g1[need], g2[need]
     score[~ok & (score.sum(axis=1) == 0)] = 1.0
     return ok, score
 
@@ -818,6 +855,25 @@ def certify_piece(fam, lo, hi, lo_closed, worst_lo, worst_hi, tol):
                 cells=n_cells)
 
 
+def family(task, user, design, axes, box):
+    """The checked polynomial family of the loop over the box: the closed
+    form's (:class:`_Family`) or, with the controller's own dynamics, the
+    tick model's (:class:`analysis.robust_ctrl._TickFamily`).  Raises
+    :class:`NoFamily` (with the reason) when none passes its checks."""
+    from symbolic.controller import controller_dynamics
+
+    cls = _Family
+    if controller_dynamics(design.get("force_filter_hz"), design.get("virtual_mass", 0.0),
+                           design.get("velocity_bandwidth_hz"), task=task).active:
+        from .robust_ctrl import _TickFamily as cls   # no closed form: the tick model's
+    try:
+        return cls(task, user, design, axes, box)
+    except NoFamily:
+        raise
+    except ValueError as exc:  # no closed form of this model
+        raise NoFamily(str(exc)) from exc
+
+
 def lifted_method(task, user, design, axes, box, tol):
     """Robust pieces of the lifted loop over one box (one delay value).
 
@@ -830,18 +886,7 @@ def lifted_method(task, user, design, axes, box, tol):
     checked polynomial family (the caller falls back to sampling)."""
     from .robust import _sampled_method
 
-    from symbolic.controller import controller_dynamics
-
-    cls = _Family
-    if controller_dynamics(design.get("force_filter_hz"), design.get("virtual_mass", 0.0),
-                           design.get("velocity_bandwidth_hz"), task=task).active:
-        from .robust_ctrl import _TickFamily as cls   # no closed form: the tick model's
-    try:
-        fam = cls(task, user, design, axes, box)
-    except NoFamily:
-        raise
-    except ValueError as exc:  # no closed form of this model
-        raise NoFamily(str(exc)) from exc
+    fam = family(task, user, design, axes, box)
     cand, nops, dt = _sampled_method(task, user, design, axes, box, n_grid=2)
     out, ok, undecided, cells = [], True, [], 0
     for p in cand:

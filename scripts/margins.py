@@ -10,9 +10,12 @@ A range LO:HI of the operator (``--arm-mass 0.5:1.5``, ``--arm-damping``,
 margins over every operator in the box (analysis.robust.robust_margins):
 the gain margins from the robust k_d set (certified by the Edge Theorem on
 the tick-rate loop or branch and bound on the lifted camera loop, NOT
-certified where it falls back to sampled operators), the phase,
-delay and disk margins the smallest over the box's vertices and centre
-(sampled: an upper bound, NOT proved); each with the operator that gives it.
+certified where it falls back to sampled operators), the worst phase and
+delay margins certified in a bracket [lower, upper] where that set is
+certified (analysis.robust_rotation: branch and bound with the loop's
+rotation as one more axis; upper is a real operator's margin), else the
+smallest over the box's vertices and centre (NOT proved); the disk margin
+sampled (NOT proved); each with the operator that gives it.
 
 Exit status
 -----------
@@ -96,9 +99,15 @@ def _print_box(task, user, m, word, detail):
     for key, label, spec, unit in (("phase_margin_deg", "phase margin ", ".4g", " deg"),
                                    ("delay_margin_s", "delay margin ", ".4g", " s"),
                                    ("disk_margin", "disk margin  ", ".4g", "")):
+        b = getattr(m, key.rsplit("_", 1)[0] + "_bounds", None) if key != "disk_margin" \
+            else None
+        if b is not None:
+            how = (f"worst over the box, certified: in [{_fmt(b[0], '.6g')}, "
+                   f"{_fmt(b[1], '.6g')}]{unit}")
+        else:
+            how = f"smallest over {m.sampled} sampled operators: NOT proved"
         print(f"  {label}    {_fmt(getattr(m, key), spec)}{unit} at "
-              f"{_operator(w.get(key))} (smallest over {m.sampled} sampled operators: "
-              f"NOT proved)")
+              f"{_operator(w.get(key))} ({how})")
     print(f"  {m.note}")
 
 

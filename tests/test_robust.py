@@ -223,14 +223,15 @@ def test_box_margins_are_the_worst_vertex_margins():
     assert m.kd_max == pytest.approx(min(p.kd_max for p in pts), abs=1e-8)
     assert m.gain_margin_operator == {"arm_mass": 0.5, "arm_damping": 2.0}
     assert m.phase_margin_deg <= min(p.phase_margin_deg for p in pts) + 1e-9
-    assert "not proved" in m.note
+    assert m.phase_margin_bounds[0] <= m.phase_margin_deg   # certified bracket
+    assert "not proved" in m.note   # the disk margin
     json.dumps(m.to_dict())
 
 
 def test_gate_takes_toml_ranges(tmp_path):
     # a 2-element TOML array is a range; the gain-margin requirement is
     # decided by the robust set (certified), a phase-margin requirement over
-    # a box is only ever failed (sampled upper bound), never passed
+    # a box by the certified bracket of analysis.robust_rotation
     from analysis.gate import check_design, load_designs
 
     f = tmp_path / "box.toml"
@@ -250,8 +251,8 @@ def test_gate_takes_toml_ranges(tmp_path):
     assert d_ok.params["arm_mass"] == (0.5, 1.0)
     c = check_design(d_ok)
     assert c.passed and c.gain_margin == pytest.approx(3.8503857573, rel=1e-6)
-    c = check_design(d_pm)
-    assert not c.passed and "not proved" in c.failures[0]
+    c = check_design(d_pm)   # certified worst phase margin ~61.6 deg >= 30
+    assert c.passed          # (the not-proved case: tests/test_robust_rotation.py)
     c = check_design(d_out)  # 0.63 > 0.6238 (the 0.5 kg vertex's own boundary)
     assert not c.passed and "not stable for every operator" in c.failures[0]
     with pytest.raises(ValueError, match="arm_mass"):
