@@ -19,6 +19,12 @@ minimum), so a grid side ``n_eq = 1 + (n - 1) sqrt(excess / tol)`` reaches
 the tolerance, at ``(n_eq / n)^3`` times the measured grid's time
 (``robust_kd_lifted_dense_equal_accuracy_s_est``; an estimate, and such a
 grid would still certify nothing).
+
+The same lifted box with the controller's 5 Hz force filter
+(``robust_kd_filter_*``): no closed form, the family from the tick model
+(:mod:`analysis.robust_ctrl`), certified by the same branch and bound; its
+time beside the closed-form lifted box's (``robust_kd_filter_ratio``, the
+two measured in one run).
 """
 
 from __future__ import annotations
@@ -63,6 +69,7 @@ def bench_robust(repeat=3, n_dense=5):
     hi_rob = res.intervals[0][1] if res.intervals else math.nan
     hi_dense = dense[0]["hi"] if dense else math.nan
     lifted = _bench_lifted(max(1, min(repeat, 2)), n_dense)
+    lifted.update(_bench_filter(lifted["robust_kd_lifted_s"]))
     return {**lifted,
         "robust_kd_s": t_rob,
         "robust_kd_dense_s": t_dense,
@@ -110,4 +117,24 @@ def _bench_lifted(repeat, n_dense):
         "robust_kd_lifted_dense_equal_accuracy_n_est": n_eq,
         "robust_kd_lifted_dense_equal_accuracy_s_est": t_eq,
         "robust_kd_lifted_dense_ratio_est": t_eq / t_bnb,
+    }
+
+
+def _bench_filter(t_lifted):
+    """The lifted box with a 5 Hz force filter (see the module docstring)."""
+    from analysis import stable_kd_intervals
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        c0 = time.process_time()
+        t, res = _best(lambda: stable_kd_intervals("path", "human", force_filter_hz=5.0,
+                                                   **ROBUST_BOX), 1)
+        cpu = time.process_time() - c0
+    return {
+        "robust_kd_filter_s": t,
+        "robust_kd_filter_cpu_s": cpu,
+        "robust_kd_filter_method": res.method,
+        "robust_kd_filter_certified": bool(res.certified),
+        "robust_kd_filter_upper": res.intervals[0][1] if res.intervals else math.nan,
+        "robust_kd_filter_ratio": t / t_lifted,
     }

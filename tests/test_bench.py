@@ -70,6 +70,10 @@ def test_bench_json_smoke():
     assert out["robust_kd_lifted_method"] == "branch and bound"
     assert out["robust_kd_lifted_dense_upper_excess"] >= -1e-9
     assert out["robust_kd_lifted_s"] > 0 and out["robust_kd_lifted_dense_ratio_est"] > 0
+    # the filtered lifted box: the tick model's family, certified
+    assert out["robust_kd_filter_certified"] is True
+    assert out["robust_kd_filter_method"] == "branch and bound"
+    assert 0.19 < out["robust_kd_filter_upper"] < out["robust_kd_lifted_upper"] + 0.01
     # the four paper maps: rates, ratios, and the same answers as eigvals
     assert [(m["task"], m["user"]) for m in out["maps"]] == [
         ("rcm", "perfect"), ("rcm", "human"), ("path", "perfect"), ("path", "human")]

@@ -193,3 +193,43 @@ def test_certified_propagates_to_margins_gate_and_maps(tmp_path):
     gm = gain_map("path", "human", x=("force", 1.0, 4.0, 2), y=("k_d", 0.0, 0.5, 3),
                   arm_mass=(0.5, 1.0), **kw)
     assert gm.certified is True and "NOT certified" not in gm.box_note
+
+
+def test_cone_rotation_factors_do_not_depend_on_k_d():
+    # why the lifted cone's family is affine in g (the brief of issue 13
+    # supposed otherwise): kappa(A) = cos((A + 1/2) alpha) sin(alpha/2)/(alpha/2),
+    # alpha = c F T, has no k_d (symbolic.derive.rotating_frame)
+    from models.params import paper_design
+
+    d = paper_design("rcm", "human")
+    kw = {k: d[k] for k in ("c", "c_tau", "force", "servo_period", "servo_delay",
+                            "human_gain", "human_delay")}
+    km0, kh0 = symbolic.plants.rotation_factors("rcm", "human", k_d=0.0, sensor_period=10 * T,
+                                                **kw)
+    alpha = d["c"] * d["force"] * d["servo_period"]
+    age = round(d["servo_delay"] / T) + np.arange(10)
+    ref = np.cos((age + 0.5) * alpha) * np.sin(alpha / 2) / (alpha / 2)
+    assert np.allclose(km0, ref, rtol=1e-12, atol=0)
+    for kd in (0.3, 0.9):
+        km, kh = symbolic.plants.rotation_factors("rcm", "human", k_d=kd,
+                                                  sensor_period=10 * T, **kw)
+        assert np.array_equal(km, km0) and np.array_equal(kh, kh0)
+
+
+@pytest.mark.slow  # 6-7 s: ~90 simulator runs of 6 s on the lifted loop
+def test_filtered_lifted_box_in_the_simulator():
+    # the paper's lifted path with a 5 Hz filter over the README's arm box:
+    # every operator class (vertices, interior, switching, drift, jumps, the
+    # worst periodic switching) decays 0.01 inside the certified set; the
+    # worst operator grows 0.01 outside it
+    from analysis.operator_validation import validate_box
+
+    v = validate_box(dict(arm_mass=(0.5, 1.5), arm_damping=(2.0, 50.0),
+                          arm_stiffness=(100.0, 1000.0)),
+                     design=dict(force_filter_hz=5.0, sensor_period=10 * T,
+                                 sensor_latency=10 * T),
+                     margin=0.01, n_random=4, n_each=2, duration=6.0)
+    assert v.certificate["certified"] and v.certificate["method"] == "branch and bound"
+    assert v.stable_inside and v.unstable_outside
+    assert max(g["late_initial"] for g in v.ratio_inside.values()) < 0.05
+    assert v.ratio_outside["late_initial"] > 10
