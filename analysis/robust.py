@@ -515,8 +515,10 @@ def robust_margins(task, user, **params):
     pm_b = bounds.get("phase_margin_deg")
     dm_b = bounds.get("delay_margin_s")
     if proved["phase_margin_deg"] or proved["delay_margin_s"]:
-        parts = [f"{lab} worst over the box in [{b[0]:.6g}, {b[1]:.6g}]{u} (certified: "
-                 f"branch and bound with the loop's rotation as one more axis)"
+        parts = [(f"{lab} worst over the box in [{b[0]:.6g}, {b[1]:.6g}]{u}"
+                  if math.isfinite(b[0]) else f"{lab} infinite: no operator of the box has "
+                  f"a gain crossover") + " (certified: branch and bound with the loop's "
+                 "rotation as one more axis)"
                  for lab, b, u, key in (("phase margin", pm_b, " deg", "phase_margin_deg"),
                                         ("delay margin", dm_b, " s", "delay_margin_s"))
                  if proved[key]]

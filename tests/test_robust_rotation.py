@@ -124,12 +124,11 @@ def test_box_margins_gate_and_cli_say_certified(tmp_path, capsys):
     from analysis.gate import check_design, load_designs
     from scripts.margins import main
 
-    m = margins("path", "human", k_d=0.3, arm_mass=(0.5, 1.0), arm_damping=(2.0, 50.0),
-                **TICK)
+    m = margins("path", "human", k_d=0.3, arm_mass=(0.5, 1.0), arm_damping=2.0, **TICK)
     assert m.proved == {"phase_margin_deg": True, "delay_margin_s": True,
                         "disk_margin": False}
     lo, hi = m.phase_margin_bounds
-    # the corner (1 kg, 2 N s/m) has the smallest sampled margin: a real operator
+    # the end 1 kg (2 N s/m) has the smallest sampled margin: a real operator
     pm_v, dm_v = _point("path", 0.3, arm_mass=1.0, arm_damping=2.0, **TICK)
     assert lo <= pm_v and hi <= pm_v + 1e-9 and hi - lo <= 1.1e-3 * hi
     assert m.delay_margin_bounds[0] <= dm_v
@@ -138,7 +137,7 @@ def test_box_margins_gate_and_cli_say_certified(tmp_path, capsys):
     f = tmp_path / "box.toml"
     text = ("[[design]]\nname = '{n}'\ntask = 'path'\nuser = 'human'\nk_d = 0.3\n"
             f"sensor_period = {T!r}\nsensor_latency = {T!r}\n"
-            "arm_mass = [0.5, 1.0]\narm_damping = [2.0, 50.0]\n"
+            "arm_mass = [0.5, 1.0]\narm_damping = 2.0\n"
             "[design.requirements]\nmin_phase_margin_deg = {p}\n")
     f.write_text(text.format(n="pass", p=0.99 * lo) + text.format(n="open", p=0.5 * (lo + hi))
                  + text.format(n="fail", p=1.01 * hi))
@@ -150,6 +149,24 @@ def test_box_margins_gate_and_cli_say_certified(tmp_path, capsys):
     assert not c.passed and "<" in c.failures[0]
     assert main(["--task", "path", "--user", "human", "--k-d", "0.3",
                  "--sensor-period", repr(T), "--sensor-latency", repr(T),
-                 "--arm-mass", "0.5:1.0", "--arm-damping", "2:50"]) == 0
+                 "--arm-mass", "0.5:1.0", "--arm-damping", "2"]) == 0
     out = capsys.readouterr().out
     assert out.count("NOT proved") == 1 and out.count("certified: in [") == 2
+
+
+def test_no_crossover_anywhere_is_certified_infinite():
+    # the paper's cone with a 2 Hz filter at k_d 0.5 over 0.5-3 kg: |L| < 1 at
+    # every frequency for the vertices (analysis.margins: no gain crossover);
+    # the full circle of rotations is excluded for the whole box
+    kw = dict(force_filter_hz=2.0, arm_damping=2.0, arm_stiffness=100.0)
+    d = _design("rcm", "human", kw, func="test", exclude=("k_d",))
+    box = {"arm_mass": (0.5, 3.0)}
+    fam = robust_bnb.family("rcm", "human", d, ("arm_mass",), box)
+    res = robust_rotation.worst_margins(fam, 0.5, T)
+    for key in ("phase", "delay"):
+        assert res[key]["certified"] and res[key]["lower"] == math.inf
+    for M in box["arm_mass"]:
+        assert _point("rcm", 0.5, arm_mass=M, **kw) == (math.inf, math.inf)
+    # at k_d 0.99 there are crossovers: finite brackets
+    res = robust_rotation.worst_margins(fam, 0.99, T)
+    assert res["phase"]["certified"] and math.isfinite(res["phase"]["upper"])
