@@ -58,10 +58,26 @@ quotient by ``span(v)``, in the coordinates other than ``p_x``,
 
 The boundary
 ------------
-``ln rho_q`` against ``ln g`` (``g = k_d / (1 - k_d)``): a bracket with a
-sign change is found from a start (default the straight path's exact
-boundary) and refined by :func:`scipy.optimize.brentq` to ``xtol`` in
-``ln g``.  What is proved: in the model's arithmetic, ``ln rho_q`` is
+``ln rho_q`` against ``ln g`` (``g = k_d / (1 - k_d)``): from a start
+(default the straight path's exact boundary) the orbit is continued upwards
+while it is stable (secant steps), and the stable window ends either at a
+bracketed sign change, refined by :func:`scipy.optimize.brentq` to ``xtol``
+in ``ln g`` (``kind = "crossing"``, read from the critical multiplier's
+argument: Neimark-Sacker for a complex pair, period doubling at -1, fold or
+pitchfork at +1), or where Newton's continuation finds no orbit any more,
+the gap halved to ``lost_tol`` (``kind = "orbit lost"``: the last orbit
+found is the reading; that no orbit exists past it is not proved).  The
+continuation follows one branch: a solution that leaves the secant
+predictor by more than half the step's change is refused and the step
+halved (near the operator's pitchfork at c_tau 0.6, 0.25 s, no latency, a
+second, stable orbit with a frame-alternating oscillation is born, and
+Newton from a distant guess lands on it).  Measured on the sine's hardest
+cases: the operator at c_tau 0.6, 0.25 s, no latency crosses at +1
+(0.511919, 100 N/m, 2 N); the perfect user at c_tau 0.6, 4 N, 1-2 frames of
+latency keeps a stable orbit 4-22 % above the straight path's boundary (the
+orbit carries a 10-frame oscillation on the straight stretches) until it is
+lost (0.180341 at one frame and one tick, with rho 0.73 and the phase
+multiplier 0.9986 there).  What is proved: in the model's arithmetic, ``ln rho_q`` is
 continuous in ``g`` (the orbit and the deflated monodromy vary smoothly
 while Newton converges), so a crossing lies in the returned bracket
 (intermediate values; both end values are reported).  Not proved: that it
@@ -416,6 +432,7 @@ class _Orbit:
         self.sc = m.scales()
         self.qscale = 1.0
         self.guess = None
+        self.branch = []
 
     def _propagate(self, X0, q, kd, dirs, qdir):
         """``G^M`` from ``X0 + i h dirs`` (n, B) with ``q + i h qdir``."""
@@ -452,10 +469,11 @@ class _Orbit:
         h = 1e-7
         return (self._S(X, q + h) - self._S(X, q - h)) / (2 * h)
 
-    def _warm(self, kd, q):
+    def _warm(self, kd, q, rounds=3):
         """Forward frames from the curve at a damped gain; the symmetry
         parameter re-estimated from the measured advance (the mean speed
-        along the curve is not exactly ``c F``)."""
+        along the curve is not exactly ``c F``); ``rounds`` half
+        wavelengths."""
         X = self.m.initial(self.where)[:, None].astype(float)
         geom = self.m.geom
         if not isinstance(geom, SineGeometry):
@@ -471,7 +489,7 @@ class _Orbit:
         # frames for the tool's x to advance half a wavelength, interpolated;
         # scaling the curve by r scales that count by r
         P = None
-        for rnd in range(3):
+        for rnd in range(rounds):
             x0 = X[0, 0]
             goal = x0 + 0.5 * geom.wavelength * q
             P = None
@@ -523,19 +541,40 @@ class _Orbit:
         raise ArithmeticError(f"no periodic orbit found: residual {res:.3g} after "
                               f"{it} Newton iterations at k_d = {kd:.6g}")
 
+    def _on_branch(self, lg, X0, q):
+        """Is the orbit at ``ln g = lg`` the continuation of the last two?
+        (secant predictor: a smooth branch deviates from it by O(h^2), a jump
+        to another orbit near a bifurcation by O(sqrt h)."""
+        hist = [h for h in self.branch if h[3] == self.M]
+        if len(hist) < 2:
+            return True
+        (la, Xa, qa, _), (lb, Xb, qb, _) = hist[-2:]
+        if lb == la or lg == lb:
+            return True
+        w = (lg - lb) / (lb - la)
+        pred = Xb + (Xb - Xa) * w
+        dev = max(float(np.max(np.abs(X0 - pred) / self.sc)), abs(q - (qb + (qb - qa) * w)))
+        chg = max(float(np.max(np.abs(Xb - Xa) / self.sc)), abs(qb - qa)) * abs(w)
+        return dev <= 0.5 * chg + 1e-9
+
     def _continue(self, kd, depth=0):
         """Newton at ``kd`` from the last orbit, halving the step in ``ln g``
-        (continuation) when it fails."""
+        (continuation) when it fails or lands off the branch (a secant
+        predictor check, :meth:`_on_branch`)."""
         X0, q, kprev = self.guess
+        lg = math.log(kd / (1 - kd))
         try:
             X0, q, it, jac = self._newton(kd, X0, q)
+            if depth < 6 and not self._on_branch(lg, X0, q):
+                raise ArithmeticError("the orbit found is off the continued branch")
         except (ArithmeticError, np.linalg.LinAlgError):
-            if depth >= 8:
+            if depth >= 6:
                 raise
-            lg = 0.5 * (math.log(kd / (1 - kd)) + math.log(kprev / (1 - kprev)))
-            self._continue(math.exp(lg) / (1 + math.exp(lg)), depth + 1)
+            lm = 0.5 * (lg + math.log(kprev / (1 - kprev)))
+            self._continue(math.exp(lm) / (1 + math.exp(lm)), depth + 1)
             return self._continue(kd, depth + 1)
         self.guess = (X0, q, kd)
+        self.branch = (self.branch + [(lg, X0.copy(), q, self.M)])[-2:]
         return X0, q, it, jac
 
     def solve(self, kd):
@@ -555,10 +594,21 @@ class _Orbit:
                     err = exc
                     continue
                 self.guess = (X0, q, kw)
+                self.branch = [(math.log(gw), X0.copy(), q, self.M)]
+                # a second point 1 % up in g seeds the branch check
+                k2 = 1.01 * gw / (1 + 1.01 * gw)
+                try:
+                    self._continue(k2)
+                except (ArithmeticError, np.linalg.LinAlgError):
+                    self.guess = (X0, q, kw)
                 break
             else:
                 raise ArithmeticError(f"no periodic orbit found below k_d = {kd:.6g} "
                                       f"(the law may not hold the curve): {err}")
+        # (no fresh forward start here when the continuation fails: the
+        # simulator's frames can settle on another orbit, e.g. the frame-
+        # alternating one past a period doubling of the operator at c_tau
+        # 0.6, no latency, 0.25 s; the branch is followed, not switched)
         X0, q, it, (G, DX, Dq, offs) = self._continue(kd)
         # the mean speed along the curve changes with the gain (a large offset
         # cuts the crests): keep M the nearest whole count, |r - 1| <= 1/(2M)
@@ -646,22 +696,37 @@ def orbit_floquet(geom, k_d, user="perfect", *, frames=None, **design):
 
 @dataclass(frozen=True)
 class OrbitBoundary:
-    """The first ``k_d`` boundary of the orbit's Floquet stability near a start.
+    """The end of the orbit's Floquet-stable window reached from a start.
 
     Attributes
     ----------
     kd_star, g_star : float
-        The crossing (brentq in ``ln g``).
+        ``kind == "crossing"``: the crossing of ``rho = 1`` (brentq in
+        ``ln g``).  ``kind == "orbit lost"``: the last ``k_d`` at which the
+        continued orbit was found (stable there).
     bracket : (float, float)
-        ``k_d`` values with ``ln rho < 0`` and ``> 0`` (the sign change that
-        proves a crossing between them, module docstring).
+        ``"crossing"``: ``k_d`` values with ``ln rho < 0`` and ``> 0`` (the
+        sign change that proves a crossing between them, module docstring).
+        ``"orbit lost"``: the last ``k_d`` with a converged, stable orbit and
+        the nearest one above it where Newton's continuation found none.
     log_rho_bracket : (float, float)
-        ``ln rho`` at the bracket ends.
+        ``ln rho`` at the bracket ends (nan where no orbit was found).
     at_star : OrbitFloquet
-        The Floquet data at the crossing.
+        The Floquet data at ``kd_star``.
     evaluations : int
     proved : str
         What the bracket proves.
+    kind : {"crossing", "orbit lost"}
+        How the stable window ends (module docstring, "The boundary").
+    multiplier : complex
+        The critical multiplier: the deflated monodromy's largest one at the
+        crossing (``"crossing"``) or at the last stable point.
+    bifurcation : str
+        The reading: ``"Neimark-Sacker (complex pair, angle a rad)"``,
+        ``"period doubling (-1)"``, ``"fold or pitchfork (+1)"`` (the
+        argument of ``multiplier``), or ``"periodic orbit not continued
+        past kd (no S-periodic orbit of the curve scaled within 1/(2M) found;
+        not a proof that none exists)"``.
     method, assumptions : str
     """
 
@@ -672,13 +737,26 @@ class OrbitBoundary:
     at_star: OrbitFloquet
     evaluations: int
     proved: str
+    kind: str = "crossing"
+    multiplier: complex = complex("nan")
+    bifurcation: str = ""
     method: str = ORBIT_METHOD
     assumptions: str = ORBIT_ASSUMPTIONS
 
 
-def orbit_boundary(geom, user="perfect", *, start_kd=None, frames=None, xtol=1e-7,
-                   step=0.03, max_expand=12, _orbit=None, **design):
-    """``k_d`` at which the orbit's deflated Floquet radius crosses 1.
+def _multiplier_kind(mu):
+    """The bifurcation a critical multiplier ``mu`` (|mu| ~ 1) signals."""
+    ang = abs(math.atan2(mu.imag, mu.real))
+    if ang < 0.05:
+        return "fold or pitchfork (+1)"
+    if ang > math.pi - 0.05:
+        return "period doubling (-1)"
+    return f"Neimark-Sacker (complex pair, angle {ang:.3g} rad)"
+
+
+def orbit_boundary(geom, user="perfect", *, start_kd=None, frames=None, xtol=1e-5,
+                   step=0.03, max_expand=40, lost_tol=2e-4, _orbit=None, **design):
+    """Where the orbit's Floquet-stable window ends, searched from a start.
 
     Parameters
     ----------
@@ -696,6 +774,11 @@ def orbit_boundary(geom, user="perfect", *, start_kd=None, frames=None, xtol=1e-
         ``step / 30`` either side of the start).
     max_expand : int
         Largest number of secant steps before a sign change is bracketed.
+    lost_tol : float
+        Where Newton's continuation finds no orbit at a secant point, the
+        step is halved (in ``ln g``) from the last found orbit until an
+        orbit with ``ln rho > 0`` brackets a crossing or the gap is below
+        ``lost_tol``: then the window ends with ``kind = "orbit lost"``.
     **design
         Path keywords.
 
@@ -706,7 +789,23 @@ def orbit_boundary(geom, user="perfect", *, start_kd=None, frames=None, xtol=1e-
     Raises
     ------
     ArithmeticError
-        If no sign change is found, or the orbit cannot be solved.
+        If no orbit is found at the start, the start is unstable with no
+        stable point below it, or no end is found within ``max_expand``
+        steps.
+
+    Notes
+    -----
+    The search goes up in ``k_d`` from the start while the orbit is stable
+    (secant steps on ``ln rho``, at most ``step``); a steep crossing (``rho``
+    from below 0.1 to above 1e3 within 0.25 % in ``k_d``, e.g. the operator
+    at c_tau 0.6 without latency) leaves Newton without an orbit at the
+    secant point, and the halving finds the unstable side close enough to
+    the crossing for Newton.  A window that ends with the orbit itself (no
+    S-periodic orbit found past ``kd_star`` on the curve scaled within
+    ``1/(2M)`` of the unscaled one: c_tau 0.6, 4 N, 1-2 frames of latency,
+    where the offset is 13-17 % of the crest radius and the loop on the
+    straight stretches is above its straight-path boundary) is reported as
+    such, with what was and was not shown.
     """
     from scipy.optimize import brentq
 
@@ -725,44 +824,126 @@ def orbit_boundary(geom, user="perfect", *, start_kd=None, frames=None, xtol=1e-
             cache[x] = orb.solve(g / (1 + g))
         return cache[x].log_rho
 
+    def tryf(x):
+        try:
+            return f(x)
+        except (ArithmeticError, np.linalg.LinAlgError):
+            return None
+
+    def kd_of(x):
+        return math.exp(x) / (1 + math.exp(x))
+
     x0 = math.log(start_kd / (1 - start_kd))
     # two points around the start, then secant steps (at most `step` long,
     # in ln g) until two evaluated points bracket a sign change; the orbit
     # is continued from the last solution, so the points stay close
     # (close to the start: where ln rho is steep, as at a crossing through
     # z = -1, 1 % in g past the boundary is already rho ~ 1e3)
-    pts = [(x0 - step / 30, f(x0 - step / 30)), (x0 + step / 30, f(x0 + step / 30))]
+    pts = []
+    for x in (x0 - step / 30, x0 + step / 30):
+        v = tryf(x)
+        if v is not None:
+            pts.append((x, v))
+    if not pts or all(p[1] > 0 for p in pts):
+        # unstable (or no orbit) at the start: step down to a stable orbit
+        xd = x0 - step / 30
+        for _ in range(max_expand):
+            xd -= step
+            v = tryf(xd)
+            if v is not None:
+                pts.append((xd, v))
+                if v < 0:
+                    break
+        if not any(p[1] < 0 for p in pts):
+            raise ArithmeticError(f"no stable periodic orbit found at or below k_d = "
+                                  f"{start_kd:.6g}")
+    lost = None
     for _ in range(max_expand):
         neg = [p for p in pts if p[1] < 0]
-        pos = [p for p in pts if p[1] > 0]
-        if neg and pos:
-            lo = max(neg, key=lambda p: p[0])
-            hi = min((p for p in pos if p[0] > lo[0]), key=lambda p: p[0], default=None)
-            if hi is not None:
-                break
-        (xa, fa), (xb, fb) = sorted(pts[-2:])
-        if fb != fa:
+        lo = max(neg, key=lambda p: p[0])
+        hi = min((p for p in pts if p[1] > 0 and p[0] > lo[0]), key=lambda p: p[0],
+                 default=None)
+        if hi is not None:
+            break
+        above = sorted(p for p in pts if p[0] >= lo[0])
+        (xa, fa), (xb, fb) = (above[-2:] if len(above) >= 2 else
+                              sorted(pts)[-2:] if len(pts) >= 2 else (lo, lo))
+        if fb != fa and xb != xa:
             xn = xb - fb * (xb - xa) / (fb - fa)
         else:
             xn = xb + step
-        xn = min(max(xn, min(xa, xb) - step), max(xa, xb) + step)
-        # land just beyond the predicted crossing, so the next pair brackets it
-        xn += math.copysign(step / 20, xn - xb if xn != xb else 1.0)
-        pts.append((xn, f(xn)))
+        # upwards from the last stable point, at most `step` beyond it
+        xn = min(max(xn, lo[0] + step / 30), lo[0] + step)
+        xn += step / 20
+        v = tryf(xn)
+        if v is not None:
+            pts.append((xn, v))
+            continue
+        # no orbit at xn: halve from the last stable point
+        xl, xh = lo[0], xn
+        found = None
+        while xh - xl > lost_tol:
+            xm = 0.5 * (xl + xh)
+            v = tryf(xm)
+            if v is None:
+                xh = xm
+            elif v < 0:
+                pts.append((xm, v))
+                xl = xm
+            else:
+                pts.append((xm, v))
+                found = xm
+                break
+        if found is None:
+            lost = (xl, xh)
+            break
     else:
-        raise ArithmeticError(f"no sign change of ln rho found around k_d = {start_kd:.6g}")
+        raise ArithmeticError(f"no end of the stable window found above k_d = "
+                              f"{start_kd:.6g} in {max_expand} steps")
+    if lost is not None:
+        xl, xh = lost
+        at = cache[xl]
+        ka, kb = kd_of(xl), kd_of(xh)
+        mu = complex(at.multipliers[0]) if len(at.multipliers) else complex("nan")
+        reading = (f"periodic orbit not continued past k_d = {ka:.6g} (no S-periodic "
+                   f"orbit of the curve scaled within 1/(2M) found by Newton's "
+                   f"continuation at {kb:.6g}; not a proof that none exists); stable "
+                   f"there: rho = {at.rho:.3g}, neutral multiplier {at.neutral:.6g}")
+        proved = (f"ln rho = {at.log_rho:+.3e} at k_d = {ka:.9g} (orbit found, Newton "
+                  f"residual {at.residual:.1e}); no orbit found at {kb:.9g}: the "
+                  f"stable window of this orbit ends between (not proved: that no "
+                  f"orbit exists above {ka:.9g}, stability between evaluated points)")
+        return OrbitBoundary(kd_star=ka, g_star=math.exp(xl), bracket=(ka, kb),
+                             log_rho_bracket=(at.log_rho, math.nan), at_star=at,
+                             evaluations=len(cache), proved=proved, kind="orbit lost",
+                             multiplier=mu, bifurcation=reading)
     (a, fa), (b, fb) = lo, hi
-    xs = brentq(f, a, b, xtol=xtol)
+    try:
+        xs = brentq(f, a, b, xtol=xtol)
+    except (ArithmeticError, np.linalg.LinAlgError):
+        # Newton failed inside the bracket (continuation from the far end):
+        # the bracket's ends still prove the crossing; its midpoint
+        xs = 0.5 * (a + b)
     gs = math.exp(xs)
-    at = orb.solve(gs / (1 + gs))
-    ka, kb = math.exp(a) / (1 + math.exp(a)), math.exp(b) / (1 + math.exp(b))
+    try:
+        at = orb.solve(gs / (1 + gs))
+    except (ArithmeticError, np.linalg.LinAlgError):
+        at = cache[a]
+    ka, kb = kd_of(a), kd_of(b)
+    mu = complex(at.multipliers[0]) if len(at.multipliers) else complex("nan")
+    Ma, Mb = cache[a].frames, cache[b].frames
     proved = (f"ln rho = {fa:+.3e} at k_d = {ka:.9g} and {fb:+.3e} at {kb:.9g} (Newton "
-              f"residuals <= 1e-13): a crossing lies between (intermediate values, "
-              f"rho continuous in k_d); not proved: uniqueness, stability below "
-              f"{ka:.9g} away from the evaluated points")
+              f"residuals <= 1e-7): a crossing lies between (intermediate values, "
+              f"rho continuous in k_d"
+              + ("" if Ma == Mb else
+                 f"; NOTE the two ends have {Ma} and {Mb} frames a half wavelength, "
+                 f"two scalings of the curve, so continuity is not established")
+              + f"); not proved: uniqueness, stability below {ka:.9g} away from the "
+              f"evaluated points")
     return OrbitBoundary(kd_star=gs / (1 + gs), g_star=gs, bracket=(ka, kb),
                          log_rho_bracket=(fa, fb), at_star=at,
-                         evaluations=len(cache), proved=proved)
+                         evaluations=len(cache), proved=proved, kind="crossing",
+                         multiplier=mu, bifurcation=_multiplier_kind(mu))
 
 
 def sine_orbit_boundary(user="perfect", *, path=None, check_frames=False, **design):

@@ -23,11 +23,14 @@ and not on the unstable side.  Verdict per run: **converges** when the RMS
 of ``D`` over the last window of ``ceil(P)`` frames is below ``decay`` (default
 1e-3) times the RMS of the error itself there (the run is periodic to that
 fraction of its own offset) and either the least-squares slope of ``ln
-RMS D`` over the second half is negative or the ratio is below
-``decay^2`` (the interpolation and rounding floor, about 1e-8 of the
-offset, flattens the slope of a converged run); otherwise **does not
-converge** (a bounded oscillation about an unstable orbit keeps ``D`` of
-the size of the error).
+RMS D`` over the second half is below ``_FLAT_RATE`` = 2e-3 /s (flat or
+decaying: the interpolation and rounding floor, 1e-8 of the offset on the
+paper's design and 1e-6 to 1e-4 at the largest offsets, flattens the slope
+of a converged run to within +-1e-3 /s) or the ratio is below
+``decay^2``; otherwise **does not converge** (a bounded oscillation about
+an unstable orbit keeps ``D`` of the size of the error; an orbit that
+ceases to exist leaves a quasi-periodic motion with ``D`` at 0.1-0.5 of
+the error, c_tau 0.6, 4 N, one frame of latency, 1 % past the last orbit).
 
 :func:`periodicity_bracket` runs every case at ``k_d (1 -/+ rel)`` around a
 given boundary (the orbit's Floquet boundary): the simulator's boundary is
@@ -50,6 +53,14 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["PeriodicityRun", "periodicity_deviation", "periodicity_bracket", "circle_convergence"]
+
+#: Largest slope of ``ln RMS D`` (1/s) read as flat: a converged run's
+#: deviation ends on the interpolation and rounding floor, 1e-6 to 1e-4 of
+#: the error at the large offsets (c_tau 0.6, 4 N, 1-2 frames of latency:
+#: the orbit carries a 10-frame oscillation on the straight stretches), where
+#: the measured slope is within +-1e-3 /s; an unstable orbit grows at its
+#: Floquet exponent, 0.1-1 /s at 0.5 % above the boundary in the measured cases.
+_FLAT_RATE = 2e-3
 
 #: Keywords that fix the structure of a simulate call (scalars there).
 _STRUCTURE = ("servo_period", "servo_delay", "sensor_period", "sensor_latency",
@@ -146,7 +157,7 @@ def periodicity_deviation(errors, along, wavelength, dt, *, decay=1e-3):
     # the run's own error over the last window: the scale of "periodic"
     scale = float(np.sqrt(np.mean(e[js[-W:]] ** 2)))
     ratio = last / scale if scale > 0 else math.inf
-    conv = bool(ratio < decay and (rate < 0 or ratio < decay * decay))
+    conv = bool(ratio < decay and (rate < _FLAT_RATE or ratio < decay * decay))
     return conv, P, first, last, rate
 
 

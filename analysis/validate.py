@@ -1122,8 +1122,14 @@ def _floquet_resolve(user, design, g_lo, g_hi, settle_s=0.0, horizon_s=1.0, huma
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         return math.nan, (math.nan, math.nan), False, f"unresolved: no Floquet orbit ({exc})"
     ex = (float(ex[0]), float(ex[1]))
+    if _b.kind != "crossing":
+        # the stable window ends with the orbit itself: no crossing to compare
+        # the twins' bracket with (the simulator's own verdict on periodicity
+        # is scripts/sine_periodicity.py)
+        return kf, ex, False, f"unresolved by the twins: Floquet reading: {_b.bifurcation}"
     if ex[0] < 0.0 < ex[1]:
-        return kf, ex, True, "resolved by the Floquet multipliers at both bracket ends"
+        return kf, ex, True, ("resolved by the Floquet multipliers at both bracket ends "
+                              f"({_b.bifurcation})")
     if not (math.isfinite(ex[0]) and math.isfinite(ex[1])):
         return kf, ex, False, (
             "unresolved: no Floquet exponent at a bracket end (the orbit's Newton "

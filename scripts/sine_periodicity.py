@@ -39,10 +39,12 @@ from analysis._cli import (  # noqa: E402
 from analysis.io import OutputSet  # noqa: E402
 
 _COLUMNS = ("task", "user", "label", "kd_simulated_twins", "kd_floquet",
-            "kd_floquet_constant_push", "reference", "kd_run_lo", "kd_run_hi",
+            "kd_floquet_constant_push", "reading", "bifurcation", "reference",
+            "kd_run_lo", "kd_run_hi",
             "converges_lo", "converges_hi", "rate_lo_per_s", "rate_hi_per_s",
             "rms_first_lo_m", "rms_last_lo_m", "rms_first_hi_m", "rms_last_hi_m",
-            "half_period_frames", "frames", "agrees", "agrees_nearest_frames")
+            "half_period_frames", "frames", "agrees", "agrees_nearest_frames",
+            "converges_lo_2rel", "converges_hi_2rel", "agrees_2rel")
 
 
 def _parser():
@@ -66,6 +68,9 @@ def _parser():
     p.add_argument("--workers", type=int, default=1,
                    help="processes for the Floquet boundaries of --cases full, in "
                         "[1, 16] (default 1)")
+    p.add_argument("--match", action="append", default=None, metavar="TEXT",
+                   help="only the cases whose 'user label' contains TEXT (repeatable: "
+                        "any of them), e.g. --match 'perfect c_tau=0.6, force=4'")
     p.add_argument("--json", action="store_true", help="print one JSON summary")
     add_progress_option(p)
     return p
@@ -89,21 +94,36 @@ def _orbit_job(job):
     user, kw, rel = job
     warnings.simplefilter("ignore", RuntimeWarning)
     try:
-        kd = sine_orbit_boundary(user, **kw).kd_star
-        rate = orbit_floquet(SineGeometry(), kd * (1 - rel), user, **kw).exponent
+        b = sine_orbit_boundary(user, **kw)
     except (ArithmeticError, ValueError) as exc:
-        return math.nan, None, str(exc)
-    return kd, rate, ""
+        return math.nan, None, str(exc), "none", ""
+    kd = b.kd_star
+    if b.kind != "crossing":
+        # the orbit's window ends with the orbit: its phase multiplier is near
+        # 1 there (0.9986 at c_tau 0.6, 4 N, one frame, one tick), the run
+        # converges slowly (-0.025 /s measured at 0.5 % below): the longest
+        # horizon (a nominal rate that the cap max_frames overrides)
+        return kd, -1e-4, "", b.kind, b.bifurcation
+    try:
+        rate = orbit_floquet(SineGeometry(), kd * (1 - rel), user, **kw).exponent
+    except (ArithmeticError, ValueError):
+        rate = None
+    return kd, rate, "", b.kind, b.bifurcation
 
 
-def _full_rows(rel, workers):
+def _matches(user, label, match):
+    return match is None or any(m in f"{user} {label}" for m in match)
+
+
+def _full_rows(rel, workers, match=None):
     """Rows for ``--cases full``: every sine case of the full grid with a
     boundary in (0, 1), its constant-push orbit boundary and the Floquet
     exponent at the lower run (the horizon)."""
     from analysis.validate import validation_cases
 
     cases = [c for c in validation_cases("full") if c.task == "path"
-             and dict(c.params).get("c_tau", 0.0) < 1.0]
+             and dict(c.params).get("c_tau", 0.0) < 1.0
+             and _matches(c.user, c.label or "defaults", match)]
     jobs = []
     for c in cases:
         d = c.design()
@@ -120,12 +140,13 @@ def _full_rows(rel, workers):
     else:
         out = [_orbit_job(j) for j in jobs]
     rows = []
-    for c, (user, kw, _r), (kd, rate, err) in zip(cases, jobs, out):
+    for c, (user, kw, _r), (kd, rate, err, kind, bif) in zip(cases, jobs, out):
         r = {k: repr(float(v)) for k, v in kw.items()}
         r.setdefault("human_gain", "0.0")
         r.setdefault("human_delay", "0.0")
         r.update(task="path", user=user, label=c.label or "defaults", kd_simulated="",
-                 kd_floquet="", kd_constant_push=kd, rate_lo=rate, error=err)
+                 kd_floquet="", kd_constant_push=kd, rate_lo=rate, error=err,
+                 reading=kind, bifurcation=bif or err)
         rows.append(r)
     return rows
 
@@ -140,14 +161,18 @@ def main(argv=None):
     if not (1 <= args.workers <= 16):
         parser.error(f"--workers: {args.workers!r} is outside [1, 16]")
     if args.cases == "full":
-        rows = _full_rows(args.rel, args.workers)
+        rows = _full_rows(args.rel, args.workers, args.match)
+        if not rows:
+            parser.error(f"--match: no sine case matches {args.match!r}")
     else:
         try:
             rows = _rows(args.csv)
         except (OSError, UnicodeDecodeError, csv.Error) as exc:
             parser.error(f"--csv: cannot read {args.csv!r} ({exc})")
+        rows = [r for r in rows if _matches(r["user"], r["label"], args.match)]
         if not rows:
-            parser.error(f"--csv: {args.csv!r} has no validated sine-path rows")
+            parser.error(f"--csv: {args.csv!r} has no validated sine-path rows"
+                         + (f" matching {args.match!r}" if args.match else ""))
     outputs = out_or_exit(parser, OutputSet, args.out, "sine_periodicity",
                           files=["sine_periodicity.csv"])
     import warnings
@@ -174,9 +199,10 @@ def main(argv=None):
             rates.append(r["rate_lo"])
             continue
         if not r["kd_floquet"]:           # the table has none: computed here
-            kd, rate, _err = _orbit_job((user, kw, args.rel))
+            kd, rate, _err, kind, bif = _orbit_job((user, kw, args.rel))
             kd_const.append(kd)
             rates.append(rate)
+            r["reading"], r["bifurcation"] = kind, bif or _err
             continue
         kf = float(r["kd_floquet"])
         shift = 0.0
@@ -206,7 +232,11 @@ def main(argv=None):
         # boundary interpolated to the unscaled curve (r = 1), bracketed again
         from analysis.orbit_floquet import sine_orbit_boundary_unscaled
 
-        redo = [i for i, ok in enumerate(first) if not ok]
+        # (an orbit-lost reading is the last orbit found, not a smooth
+        # function of the scale: not interpolated)
+        redo = [i for i, ok in enumerate(first)
+                if not ok and rows[i].get("reading", "crossing") == "crossing"
+                and math.isfinite(kd_const[i])]
         ref = ["nearest whole frames"] * len(rows)
         kd_ref = list(kd_const)
         for i in redo:
@@ -226,31 +256,45 @@ def main(argv=None):
                                         max_frames=args.max_frames)
             for i, pair in zip(redo, again):
                 res[i] = pair
+        # the same at twice the half-width: agreement within 2 rel
+        wide = periodicity_bracket(cases, kd_ref, rel=2 * args.rel, rate_ref=rates,
+                                   max_frames=args.max_frames)
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(_COLUMNS)
-        n_agree, bad = 0, []
+        n_agree, n_agree2, bad, bad2, kinds = 0, 0, [], [], {}
         for i, (r, c, kc, pair) in enumerate(zip(rows, cases, kd_ref, res)):
+            reading = r.get("reading", "crossing")
+            bif = r.get("bifurcation", "")
+            kinds[reading] = kinds.get(reading, 0) + 1
             if pair is None:
                 w.writerow([c.task, c.user, c.label, r["kd_simulated"], r["kd_floquet"],
-                            _num(kc), ref[i]] + [""] * (len(_COLUMNS) - 9)
-                           + ["False", first[i]])
+                            _num(kc), reading, bif, ref[i]] + [""] * 12
+                           + ["False", first[i], "", "", "False"])
                 bad.append(c.label)
+                bad2.append(c.label)
                 continue
             lo, hi = pair
             ok = lo.converges and not hi.converges
+            lo2, hi2 = wide[i]
+            ok2 = ok or (lo2.converges and not hi2.converges)
             n_agree += ok
+            n_agree2 += ok2
             if not ok:
                 bad.append(f"{c.user} {c.label}")
+            if not ok2:
+                bad2.append(f"{c.user} {c.label}")
             w.writerow([c.task, c.user, c.label, r["kd_simulated"], r["kd_floquet"], _num(kc),
-                        ref[i], _num(lo.k_d), _num(hi.k_d), lo.converges, hi.converges,
+                        reading, bif, ref[i], _num(lo.k_d), _num(hi.k_d), lo.converges,
+                        hi.converges,
                         _num(lo.rate), _num(hi.rate), _num(lo.rms_first), _num(lo.rms_last),
                         _num(hi.rms_first), _num(hi.rms_last), _num(lo.half_period_frames),
-                        lo.frames, ok, first[i]])
+                        lo.frames, ok, first[i], lo2.converges, hi2.converges, ok2])
         outputs.write_text("sine_periodicity.csv", buf.getvalue())
         path = outputs.final("sine_periodicity.csv")
     wall = time.perf_counter() - t0
     summary = {"n_cases": len(rows), "n_agree": n_agree, "rel": args.rel,
+               "n_agree_2rel": n_agree2, "disagree_2rel": bad2, "readings": kinds,
                "n_agree_nearest_frames": int(sum(first)), "n_interpolated": len(redo),
                "disagree": bad, "csv": path, "runtime_s": wall,
                "criterion": ("agrees: the simulator converges to its periodic orbit at "
@@ -262,8 +306,13 @@ def main(argv=None):
     say(f"{n_agree} of {len(rows)} sine cases: the simulator settles on its orbit "
         f"{args.rel:.2%} below the Floquet boundary and not {args.rel:.2%} above "
         f"({wall:.0f} s); {path}")
+    say(f"{n_agree2} of {len(rows)} within {2 * args.rel:.2%} (the same runs at "
+        f"k_d* (1 -/+ {2 * args.rel:g})); readings: "
+        + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())))
     for b in bad:
-        say(f"  not agreeing: {b}")
+        say(f"  not agreeing at {args.rel:.2%}: {b}")
+    for b in bad2:
+        say(f"  not agreeing at {2 * args.rel:.2%}: {b}")
     return 0
 
 
