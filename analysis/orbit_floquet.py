@@ -63,8 +63,8 @@ The boundary
 while it is stable (secant steps), and the stable window ends either at a
 bracketed sign change, refined by :func:`scipy.optimize.brentq` to ``xtol``
 in ``ln g`` (``kind = "crossing"``, read from the critical multiplier's
-argument: Neimark-Sacker for a complex pair, period doubling at -1, fold or
-pitchfork at +1), or where Newton's continuation finds no orbit any more,
+argument: Neimark-Sacker for a complex pair, a symmetry-breaking pitchfork
+at -1, a fold or a new S-periodic branch at +1), or where Newton's continuation finds no orbit any more,
 the gap halved to ``lost_tol`` (``kind = "orbit lost"``: the last orbit
 found is the reading; that no orbit exists past it is not proved).  The
 continuation follows one branch: a solution that leaves the secant
@@ -544,7 +544,9 @@ class _Orbit:
     def _on_branch(self, lg, X0, q):
         """Is the orbit at ``ln g = lg`` the continuation of the last two?
         (secant predictor: a smooth branch deviates from it by O(h^2), a jump
-        to another orbit near a bifurcation by O(sqrt h)."""
+        to another orbit near a bifurcation by O(sqrt h); accepted within half
+        the predicted change, or half the last step's change for a shorter
+        step)."""
         hist = [h for h in self.branch if h[3] == self.M]
         if len(hist) < 2:
             return True
@@ -554,7 +556,9 @@ class _Orbit:
         w = (lg - lb) / (lb - la)
         pred = Xb + (Xb - Xa) * w
         dev = max(float(np.max(np.abs(X0 - pred) / self.sc)), abs(q - (qb + (qb - qa) * w)))
-        chg = max(float(np.max(np.abs(Xb - Xa) / self.sc)), abs(qb - qa)) * abs(w)
+        # half the change the predictor expects, at least half the last step's
+        # (a short step after a long one is not held to the long one's curvature)
+        chg = max(float(np.max(np.abs(Xb - Xa) / self.sc)), abs(qb - qa)) * max(abs(w), 1.0)
         return dev <= 0.5 * chg + 1e-9
 
     def _continue(self, kd, depth=0):
@@ -722,9 +726,10 @@ class OrbitBoundary:
         The critical multiplier: the deflated monodromy's largest one at the
         crossing (``"crossing"``) or at the last stable point.
     bifurcation : str
-        The reading: ``"Neimark-Sacker (complex pair, angle a rad)"``,
-        ``"period doubling (-1)"``, ``"fold or pitchfork (+1)"`` (the
-        argument of ``multiplier``), or ``"periodic orbit not continued
+        The reading from the argument of ``multiplier`` (of the half-period
+        map, :func:`_multiplier_kind`): a complex pair (Neimark-Sacker),
+        ``-1`` (symmetry-breaking pitchfork), ``+1`` (fold or a new
+        S-periodic branch); or ``"periodic orbit not continued
         past kd (no S-periodic orbit of the curve scaled within 1/(2M) found;
         not a proof that none exists)"``.
     method, assumptions : str
@@ -745,13 +750,19 @@ class OrbitBoundary:
 
 
 def _multiplier_kind(mu):
-    """The bifurcation a critical multiplier ``mu`` (|mu| ~ 1) signals."""
+    """The bifurcation a critical multiplier ``mu`` (|mu| ~ 1) of the
+    half-period map ``S^-1 G^M`` signals (the full period's multiplier is
+    ``mu^2``; a frame-level mode ``lambda`` of the straight stretches shows as
+    ``mu = -lambda^M``, so the angle depends on ``M``)."""
     ang = abs(math.atan2(mu.imag, mu.real))
     if ang < 0.05:
-        return "fold or pitchfork (+1)"
+        return ("+1 of the half-period map: fold, or a new S-periodic branch "
+                "(pitchfork/transcritical)")
     if ang > math.pi - 0.05:
-        return "period doubling (-1)"
-    return f"Neimark-Sacker (complex pair, angle {ang:.3g} rad)"
+        return ("-1 of the half-period map: symmetry-breaking pitchfork (orbit of "
+                "two half periods)")
+    return (f"complex pair of the half-period map (angle {ang:.3g} rad): "
+            f"Neimark-Sacker, a torus")
 
 
 def orbit_boundary(geom, user="perfect", *, start_kd=None, frames=None, xtol=1e-5,

@@ -71,6 +71,9 @@ def _parser():
     p.add_argument("--match", action="append", default=None, metavar="TEXT",
                    help="only the cases whose 'user label' contains TEXT (repeatable: "
                         "any of them), e.g. --match 'perfect c_tau=0.6, force=4'")
+    p.add_argument("--cache", default=None, metavar="FILE",
+                   help="--cases full: JSON-lines file of the orbit readings, reused "
+                        "and appended to as they arrive (a stopped run resumes)")
     p.add_argument("--json", action="store_true", help="print one JSON summary")
     add_progress_option(p)
     return p
@@ -89,12 +92,14 @@ def _rows(path):
 def _orbit_job(job):
     import warnings
 
-    from analysis.orbit_floquet import SineGeometry, orbit_floquet, sine_orbit_boundary
+    from analysis.orbit_floquet import sine_orbit_boundary
 
     user, kw, rel = job
     warnings.simplefilter("ignore", RuntimeWarning)
     try:
-        b = sine_orbit_boundary(user, **kw)
+        # xtol 1e-4 in ln g: 1e-4 (1 - k_d) in k_d, a hundredth of the
+        # bracket's half-width
+        b = sine_orbit_boundary(user, xtol=1e-4, **kw)
     except (ArithmeticError, ValueError) as exc:
         return math.nan, None, str(exc), "none", ""
     kd = b.kd_star
@@ -104,10 +109,14 @@ def _orbit_job(job):
         # converges slowly (-0.025 /s measured at 0.5 % below): the longest
         # horizon (a nominal rate that the cap max_frames overrides)
         return kd, -1e-4, "", b.kind, b.bifurcation
-    try:
-        rate = orbit_floquet(SineGeometry(), kd * (1 - rel), user, **kw).exponent
-    except (ArithmeticError, ValueError):
-        rate = None
+    # the exponent at the lower run (its horizon), linear in ln g from the
+    # crossing's stable bracket end to 0 at the crossing
+    (ka, _kb), (la, _lb) = b.bracket, b.log_rho_bracket
+    x, xa, xs = (math.log(k / (1 - k)) for k in (kd * (1 - rel), ka, kd))
+    half_period = b.at_star.frames * kw.get("sensor_period", 1 / 30)   # M frames (s)
+    rate = None
+    if xs > xa and la < 0:
+        rate = la * (xs - x) / (xs - xa) / half_period
     return kd, rate, "", b.kind, b.bifurcation
 
 
@@ -115,7 +124,53 @@ def _matches(user, label, match):
     return match is None or any(m in f"{user} {label}" for m in match)
 
 
-def _full_rows(rel, workers, match=None):
+def _job_key(job):
+    user, kw, rel = job
+    return dumps({"user": user, "rel": rel, **{k: float(v) for k, v in sorted(kw.items())}})
+
+
+def _cached_jobs(jobs, workers, cache):
+    """:func:`_orbit_job` over ``jobs``; with ``cache`` (a JSON-lines file)
+    the results found there are reused and each new one is appended as it
+    arrives (a run that is stopped resumes)."""
+    import json
+
+    done = {}
+    if cache and os.path.exists(cache):
+        with open(cache, encoding="utf-8") as fh:
+            for line in fh:
+                try:
+                    d = json.loads(line)
+                    done[d["key"]] = tuple(d["result"])
+                except (ValueError, KeyError, TypeError):
+                    continue
+    todo = [j for j in jobs if _job_key(j) not in done]
+
+    def keep(job, res):
+        done[_job_key(job)] = res
+        if cache:
+            with open(cache, "a", encoding="utf-8") as fh:
+                fh.write(json.dumps({"key": _job_key(job), "result": list(res)},
+                                    default=float) + "\n")
+
+    if workers > 1 and len(todo) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            for job, res in zip(todo, ex.map(_orbit_job, todo)):
+                keep(job, res)
+    else:
+        for job in todo:
+            keep(job, _orbit_job(job))
+    out = []
+    for j in jobs:
+        kd, rate, err, kind, bif = done[_job_key(j)]
+        out.append((float(kd) if kd is not None else math.nan,
+                    None if rate is None else float(rate), err, kind, bif))
+    return out
+
+
+def _full_rows(rel, workers, match=None, cache=None):
     """Rows for ``--cases full``: every sine case of the full grid with a
     boundary in (0, 1), its constant-push orbit boundary and the Floquet
     exponent at the lower run (the horizon)."""
@@ -132,13 +187,7 @@ def _full_rows(rel, workers, match=None):
         if c.user == "human":
             kw.update(human_gain=d["human_gain"], human_delay=d["human_delay"])
         jobs.append((c.user, kw, rel))
-    if workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            out = list(ex.map(_orbit_job, jobs))
-    else:
-        out = [_orbit_job(j) for j in jobs]
+    out = _cached_jobs(jobs, workers, cache)
     rows = []
     for c, (user, kw, _r), (kd, rate, err, kind, bif) in zip(cases, jobs, out):
         r = {k: repr(float(v)) for k, v in kw.items()}
@@ -161,7 +210,7 @@ def main(argv=None):
     if not (1 <= args.workers <= 16):
         parser.error(f"--workers: {args.workers!r} is outside [1, 16]")
     if args.cases == "full":
-        rows = _full_rows(args.rel, args.workers, args.match)
+        rows = _full_rows(args.rel, args.workers, args.match, args.cache)
         if not rows:
             parser.error(f"--match: no sine case matches {args.match!r}")
     else:

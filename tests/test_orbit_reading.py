@@ -60,7 +60,7 @@ def test_crossing_found_to_xtol_with_its_kind():
     assert abs(_logit(b.kd_star) - xs) < 1e-8
     assert b.bracket[0] < 0.2 < b.bracket[1]
     assert b.log_rho_bracket[0] < 0 < b.log_rho_bracket[1]
-    assert b.bifurcation.startswith("Neimark-Sacker")
+    assert "Neimark-Sacker" in b.bifurcation
 
 
 def test_steep_crossing_with_no_orbit_far_past_it():
@@ -102,10 +102,12 @@ def test_no_stable_orbit_raises():
 
 
 @pytest.mark.parametrize("mu,start", [
-    (1.0 + 0j, "fold or pitchfork (+1)"), (-1.0 + 0j, "period doubling (-1)"),
-    (complex(math.cos(1.1), math.sin(1.1)), "Neimark-Sacker (complex pair, angle 1.1 rad)")])
+    (1.0 + 0j, "+1 of the half-period map: fold"),
+    (-1.0 + 0j, "-1 of the half-period map: symmetry-breaking pitchfork"),
+    (complex(math.cos(1.1), math.sin(1.1)),
+     "complex pair of the half-period map (angle 1.1 rad): Neimark-Sacker")])
 def test_multiplier_kind(mu, start):
-    assert of._multiplier_kind(mu) == start
+    assert of._multiplier_kind(mu).startswith(start)
 
 
 def test_branch_check_on_a_linear_branch_and_a_jump():
