@@ -74,6 +74,9 @@ def _parser():
     p.add_argument("--cache", default=None, metavar="FILE",
                    help="--cases full: JSON-lines file of the orbit readings, reused "
                         "and appended to as they arrive (a stopped run resumes)")
+    p.add_argument("--cached-only", action="store_true",
+                   help="with --cache: only the cases whose readings are in it (the "
+                        "part of a stopped run that is done)")
     p.add_argument("--json", action="store_true", help="print one JSON summary")
     add_progress_option(p)
     return p
@@ -129,6 +132,20 @@ def _job_key(job):
     return dumps({"user": user, "rel": rel, **{k: float(v) for k, v in sorted(kw.items())}})
 
 
+def _cache_keys(cache):
+    import json
+
+    keys = set()
+    if cache and os.path.exists(cache):
+        with open(cache, encoding="utf-8") as fh:
+            for line in fh:
+                try:
+                    keys.add(json.loads(line)["key"])
+                except (ValueError, KeyError, TypeError):
+                    continue
+    return keys
+
+
 def _cached_jobs(jobs, workers, cache):
     """:func:`_orbit_job` over ``jobs``; with ``cache`` (a JSON-lines file)
     the results found there are reused and each new one is appended as it
@@ -170,7 +187,7 @@ def _cached_jobs(jobs, workers, cache):
     return out
 
 
-def _full_rows(rel, workers, match=None, cache=None):
+def _full_rows(rel, workers, match=None, cache=None, cached_only=False):
     """Rows for ``--cases full``: every sine case of the full grid with a
     boundary in (0, 1), its constant-push orbit boundary and the Floquet
     exponent at the lower run (the horizon)."""
@@ -187,6 +204,10 @@ def _full_rows(rel, workers, match=None, cache=None):
         if c.user == "human":
             kw.update(human_gain=d["human_gain"], human_delay=d["human_delay"])
         jobs.append((c.user, kw, rel))
+    if cached_only:
+        have = _cache_keys(cache)
+        keep = [i for i, j in enumerate(jobs) if _job_key(j) in have]
+        cases, jobs = [cases[i] for i in keep], [jobs[i] for i in keep]
     out = _cached_jobs(jobs, workers, cache)
     rows = []
     for c, (user, kw, _r), (kd, rate, err, kind, bif) in zip(cases, jobs, out):
@@ -210,7 +231,10 @@ def main(argv=None):
     if not (1 <= args.workers <= 16):
         parser.error(f"--workers: {args.workers!r} is outside [1, 16]")
     if args.cases == "full":
-        rows = _full_rows(args.rel, args.workers, args.match, args.cache)
+        if args.cached_only and not args.cache:
+            parser.error("--cached-only needs --cache FILE")
+        rows = _full_rows(args.rel, args.workers, args.match, args.cache,
+                          args.cached_only)
         if not rows:
             parser.error(f"--match: no sine case matches {args.match!r}")
     else:

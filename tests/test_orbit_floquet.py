@@ -236,7 +236,8 @@ def test_sine_periodicity_cli_bad_input(tmp_path):
                           "sine_periodicity.py")
     for argv, name in ((["--rel", "0.5"], "--rel"),
                        (["--csv", str(tmp_path / "missing.csv")], "--csv"),
-                       (["--max-frames", "5"], "--max-frames")):
+                       (["--max-frames", "5"], "--max-frames"),
+                       (["--cases", "full", "--match", "no such case"], "--match")):
         p = subprocess.run([sys.executable, script, *argv, "--out", str(tmp_path / "o")],
                            capture_output=True, text=True, timeout=120)
         assert p.returncode == 2, (argv, p.stderr)

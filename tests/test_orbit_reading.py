@@ -140,3 +140,28 @@ def test_periodicity_flat_floor_converges_growth_does_not():
     grow = 1e-8 * np.exp(0.05 * j * dt - 0.05 * 3000 * dt) * np.cos(0.7 * j)
     ok, _P, _f, last, rate = periodicity_deviation(base + grow, along, lam, dt)
     assert not ok and abs(rate - 0.05) < 0.005
+
+
+@pytest.mark.slow
+def test_hard_case_orbit_lost_and_the_simulator_agrees():
+    """Slow (~1 min: the orbit's continuation over 5 % in k_d and a 400 s
+    simulator run).  Perfect user, c_tau 0.6, 4 N, one frame of latency, one
+    tick of servo delay (a case the previous orbit search left without a
+    boundary): the orbit stays stable above the straight path's boundary
+    (0.17189) until it is lost (0.180341, rho 0.73 there); the simulator
+    itself (analysis.periodicity, nothing of the orbit model in the verdict)
+    settles on a periodic orbit 1 % below and not 1 % above, where its
+    motion is quasi-periodic (deviation 0.1-0.5 of the error)."""
+    from analysis.periodicity import periodicity_bracket
+    from analysis.stability import stable_kd_intervals
+    from analysis.validate import ValidationCase
+
+    kw = dict(c_tau=0.6, force=4.0, sensor_latency=1 / 30)
+    b = of.sine_orbit_boundary("perfect", xtol=1e-4, **kw)
+    straight = stable_kd_intervals("path", "perfect", **kw).intervals[0][1]
+    assert b.kind == "orbit lost" and b.at_star.rho < 1
+    assert b.kd_star > 1.03 * straight
+    case = ValidationCase.make("path", "perfect", **kw)
+    ((lo, hi),) = periodicity_bracket([case], [b.kd_star], rel=0.01, rate_ref=[-1e-4],
+                                      max_frames=12000)
+    assert lo.converges and not hi.converges
