@@ -138,7 +138,9 @@ class HandPort:
 
 
 def _units(task):
-    if task == "path":
+    from models.fixtures.registry import task_family
+
+    if task_family(task) == "path":
         return dict(force="N", velocity="m/s", damping="N s/m", stiffness="N/m")
     return dict(force="N m", velocity="rad/s", damping="N m s/rad",
                 stiffness="N m/rad")
@@ -154,7 +156,10 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
 
     Parameters
     ----------
-    task : {"rcm", "path"}
+    task : {"rcm", "path"} or models.fixtures.Fixture
+        A fixture whose loop is decoupled copies gives one copy's port (its
+        coefficients and turning-frame factors, as
+        :func:`symbolic.plant_arrays`); a coupled fixture is refused.
     user : {"perfect", "human"}
         Names the design; the port is the same for both (the operator,
         corrective force and arm included, is the termination, so
@@ -188,11 +193,20 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
     from symbolic.controller import _lag_coefficients, controller_dynamics
 
     if not (isinstance(task, str) and task in ("rcm", "path")):
+        # a fixture: one decoupled copy's port (its coefficients and turning
+        # factors, as the loop model's); a coupled fixture's hand is an m x m
+        # port (force vector to velocity vector), refused
         from models.fixtures.registry import as_task, task_label
 
-        fx = as_task(task)
-        raise ValueError(f"task={task_label(fx)!r} ({fx!r}): the hand port is derived "
-                         "for the paper's two tasks only (allowed: 'rcm', 'path')")
+        from .coupled import is_coupled
+
+        task = as_task(task)
+        if is_coupled(task, "human"):
+            raise ValueError(
+                f"task={task_label(task)!r} ({task!r}): a coupled fixture's hand port is "
+                f"an {task.m} x {task.m} port (its error components couple); its "
+                "positive-realness needs the m x m Popov test, which is not implemented "
+                "(allowed: 'rcm', 'path' and fixtures whose loop is decoupled copies)")
     if direction not in _DIRECTIONS:
         raise ValueError(f"direction={direction!r} is not one of {_DIRECTIONS}")
     # validate everything as the linear model does (human keywords included)

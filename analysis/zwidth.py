@@ -85,6 +85,21 @@ def _model_arm(M, B, K, T, r2):
 LITERATURE_BOX = dict(arm_mass=(0.5, 3.0), arm_stiffness=(100.0, 1000.0))
 
 
+
+
+def _family(task):
+    """``"rcm"`` (rotation: the lever arm maps the hand) or ``"path"``, for
+    the paper's tasks and any fixture (its unit family)."""
+    from models.fixtures.registry import task_family
+
+    return task_family(task)
+
+
+def _label(task):
+    from models.fixtures.registry import task_label
+
+    return task_label(task)
+
 @dataclass(frozen=True)
 class ZWidth:
     """Arm mass x arm stiffness stability maps (see the module docstring).
@@ -120,7 +135,7 @@ class ZWidth:
 
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        unit = "N/m" if self.task == "path" else "N/m at the hand"
+        unit = "N/m" if _family(self.task) == "path" else "N/m at the hand"
         w.writerow([f"arm_stiffness [{unit}]", "arm_mass [kg]", "model_stable",
                     "model_spectral_radius", "servo_rate_stable",
                     "servo_rate_spectral_radius"])
@@ -208,7 +223,7 @@ def z_width_map(task, user, *, k_d=None, arm_stiffness=(10.0, 2000.0, 25),
     port = hand_port(task, user, k_d=kd, **port_kw)
     pas = passivity(task, user, k_d=kd, kd_grid=2, **port_kw)
     T = float(kw["servo_period"])
-    r2 = float(kw.get("lever_arm", 0.1)) ** 2 if task == "rcm" else 1.0
+    r2 = float(kw.get("lever_arm", 0.1)) ** 2 if _family(task) == "rcm" else 1.0
     sr = np.empty((ys.size, xs.size))
     for i, M in enumerate(ys):
         for j, K in enumerate(xs):
@@ -299,7 +314,8 @@ def plot_z_width(result, axes=None, *, box=None):
         ax.add_patch(Rectangle((k_lo, m_lo), k_hi - k_lo, m_hi - m_lo, fill=False, ls="--",
                                ec="k", lw=1.4))
         ax.plot([135.0], [0.554], "k*", ms=10)
-        ax.set_xlabel(f"arm stiffness ({'N/m' if result.task == 'path' else 'N/m at the hand'})")
+        ax.set_xlabel("arm stiffness ("
+                      f"{'N/m' if _family(result.task) == 'path' else 'N/m at the hand'})")
         ax.set_title(f"{title}\nstable {100 * st.mean():.0f} % (light), unstable dark",
                      fontsize=9)
     axes[0].set_ylabel("arm mass (kg)")
@@ -318,10 +334,10 @@ def plot_z_width(result, axes=None, *, box=None):
     par = result.parameters
     ctrl = "".join(f", {label} {par[k]:g} {unit}" for k, label, unit in (
         ("force_filter_hz", "force filter", "Hz"), ("virtual_mass", "virtual mass",
-                                                    "kg m^2" if result.task == "rcm" else "kg"),
+                                                    "kg m^2" if _family(result.task) == "rcm" else "kg"),
         ("velocity_bandwidth_hz", "velocity loop", "Hz")) if par.get(k))
     axes[0].figure.suptitle(
-        f"{result.task}/{result.user} Z-width, k_d = {result.k_d:g}, arm damping "
+        f"{_label(result.task)}/{result.user} Z-width, k_d = {result.k_d:g}, arm damping "
         f"{result.arm_damping:g} N s/m, servo delay "
         f"{par['servo_delay'] * 1e3:.3g} ms{ctrl}\n{verdict}", fontsize=9, y=0.99)
     return axes

@@ -25,7 +25,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    build_parser, call_or_exit, design_from_args, dumps, run_main)
+    build_parser, call_or_exit, design_from_args, dumps, run_main, task_text)
 from analysis.passivity import passivity  # noqa: E402
 
 
@@ -95,16 +95,17 @@ def main(argv=None):
             parser.error(f"--z-width: cannot write {args.z_width!r}: {exc}")
         plt.close(axes[0].figure)
     if not r.certified:
-        print(f"passivity.py: NOT CERTIFIED: {task}/{user} {r.direction}: {r.reason}",
+        print(f"passivity.py: NOT CERTIFIED: {task_text(task)}/{user} {r.direction}: {r.reason}",
               file=sys.stderr)
     if args.json:
         print(dumps(dict(verdict=word, **r.to_dict())))
         return 0
     u = r.units
     if not r.certified:
-        print(f"NOT CERTIFIED: {task}/{user} {r.direction}: {r.reason}")
+        print(f"NOT CERTIFIED: {task_text(task)}/{user} {r.direction}: {r.reason}")
     else:
-        print(f"{task}/{user} {r.direction}, k_d = {kw['k_d']:g}: certified ({r.reason})")
+        print(f"{task_text(task)}/{user} {r.direction}, k_d = {kw['k_d']:g}: certified "
+              f"({r.reason})")
     print(f"  passive (every passive operator)  {r.passive}")
     print(f"  damping margin                    {_fmt(r.damping_margin)} {u['damping']} "
           f"(circle condition; <= 0 when passive)")

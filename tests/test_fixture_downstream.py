@@ -241,13 +241,9 @@ def test_what_the_generic_route_does_not_have_is_refused():
     a = plant_arrays("path", "perfect", force_filter_hz=5.0, **kw).A
     b = plant_arrays(Line(), "perfect", force_filter_hz=5.0, **kw).A
     assert np.max(np.abs(a - b)) < 1e-12
-    with pytest.raises(ValueError, match="simulate_sweep runs models.simulate"):
-        analysis.simulate_sweep(Circle(), "perfect", k_d=[0.05])
+    # simulate_sweep and the hand port take fixtures now
+    # (tests/test_fixture_passivity_sweep.py)
     with pytest.raises(ValueError, match="time_variation='frame'"):
         analysis.certify_box(Circle(), "perfect", k_d=0.05, box={"force": (1.0, 4.0)})
-    from analysis.passivity import hand_port
-
-    with pytest.raises(ValueError, match="hand port is derived for the paper's two"):
-        hand_port(Circle(), "human", **paper_design("path", "human"))
     with pytest.raises(ValueError, match=r"task='banana'"):
         analysis.stable_kd_intervals("banana", "perfect")
