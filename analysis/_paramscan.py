@@ -155,24 +155,104 @@ class _Family:
         return out
 
 
+def _fixture_gains(task, user, design, param, T, st):
+    """For a fixture with a moving error frame of the cone's form: ``(gamma,
+    Ca, ea, Ch, eh)`` of :func:`_closed_form`, or None.
+
+    The fixture's turn per tick is ``alpha = c F T sigma_rate`` (a circle's
+    ``c F T / R``; the cone fixture's ``c F T``).  Used only when every
+    piece is checked: ``beta_e = 0``; ``beta_m`` and ``beta_h`` of the
+    fixture's derivation linear (``beta_m``) and constant or linear
+    (``beta_h``) in ``param`` at 1 and 2 times the design value; and the
+    fixture's per-tick factors (24-node quadrature,
+    :func:`symbolic.fixture_derive.fixture_rotation_factor`) equal to
+    ``kappa(A) = (sin((A+1) alpha) - sin(A alpha)) / alpha`` to 1e-10 at
+    every age the loop uses (the closed form is then checked once more
+    against the characteristic polynomial and ``det(zI - A)`` by
+    :func:`_check_family`).
+    """
+    from models.fixtures.registry import as_task
+    from symbolic.fixture_plants import fixture_derivation
+
+    fx = as_task(task)
+    if isinstance(fx, str) or fx.m != 1 or fx.sigma_rate is None:
+        return None
+    try:
+        der = fixture_derivation(fx, user)
+    except ValueError:
+        return None
+    if der.rotation is None or not der.beta_e_zero:
+        return None
+    from models.params import paper_design
+
+    sr = float(fx.sigma_rate)
+    # a reference value of the scanned parameter (it is not in the design)
+    x0 = float(design.get(param, paper_design(fx, user)[param]))
+    if not (math.isfinite(sr) and sr > 0 and x0 > 0):
+        return None
+    other = float(design["c"] if param == "force" else design["force"])
+    gamma = other * T * sr
+
+    def args(x):
+        kw = {k: float(design.get(k, x0 if k == param else 0.0))
+              for k in ("c", "c_tau", "k_d", "force", "error_scale", "human_gain")}
+        kw[param] = x
+        return tuple(kw[k] for k in ("c", "c_tau", "k_d", "force", "error_scale",
+                                     "human_gain"))
+    s = float(design["error_scale"])
+    (_, bm1, bh1), (_, bm2, bh2) = ([float(np.asarray(v)) for v in der.coefficients(*args(x))]
+                                    for x in (x0, 2.0 * x0))
+    if not (bm1 != 0.0 and abs(bm2 - 2.0 * bm1) <= 1e-12 * abs(bm1)):
+        return None
+    Ca, ea = -T * s * bm1 / x0, 1
+    if user == "human" and bh1 != 0.0:
+        if abs(bh2 - bh1) <= 1e-12 * abs(bh1):
+            Ch, eh = T * bh1, 0
+        elif abs(bh2 - 2.0 * bh1) <= 1e-12 * abs(bh1):
+            Ch, eh = T * bh1 / x0, 1
+        else:
+            return None
+    else:
+        Ch, eh = 0.0, 0
+    alpha = gamma * x0
+    d, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
+    ages = np.arange(0, d + L * N + N + 1, dtype=float)
+    mine = _kfun(alpha, ages, ages + 1.0)
+    got = np.asarray(der.rotation(*args(x0), T, ages), dtype=float)
+    if not np.all(np.abs(got - mine) <= 1e-10 * np.maximum(1.0, np.abs(mine))):
+        return None
+    if user == "human" and Ch != 0.0:
+        if der.rotation_h is None:
+            return None
+        gh = float(np.asarray(der.rotation_h(*args(x0), T, float(d))))
+        if abs(gh - float(_kfun(alpha, d, d + 1))) > 1e-10:
+            return None
+    return gamma, Ca, ea, Ch, eh
+
+
 def _closed_form(task, user, design, param):
     """The :class:`_Family` of ``param`` or None when there is none.
 
-    Only the cone with ``param`` in ``force``, ``c``, at ``N = 1`` (any
-    user) or for the perfect user (any ``N``).
+    The cone with ``param`` in ``force``, ``c``, at ``N = 1`` (any
+    user) or for the perfect user (any ``N``); and a fixture whose error
+    frame turns in the cone's form (a circle, a sphere, the cone fixture:
+    :func:`_fixture_gains`), under the same conditions.
     """
+    from models.fixtures.registry import task_family
     from symbolic.plants import _arm_terms
     from symbolic.timing import structure_of
 
-    if task != "rcm" or param not in ("force", "c"):
+    fixture = not (isinstance(task, str) and task in ("rcm", "path"))
+    if (task != "rcm" and not fixture) or param not in ("force", "c"):
         return None
     if design.get("force_filter_hz") is not None or \
             design.get("velocity_bandwidth_hz") is not None or \
             np.any(np.asarray(design.get("virtual_mass") or 0.0) != 0):
         return None  # the controller's own dynamics: no closed form here
     T = float(design["servo_period"])
-    arm = _arm_terms(task, user, design.get("arm_mass", 0.0), design.get("arm_damping", 0.0),
-                     design.get("arm_stiffness", 0.0), design.get("lever_arm", 0.1), T)
+    arm = _arm_terms(task_family(task), user, design.get("arm_mass", 0.0),
+                     design.get("arm_damping", 0.0), design.get("arm_stiffness", 0.0),
+                     design.get("lever_arm", 0.1), T)
     st = structure_of(servo_period=T, servo_delay=design["servo_delay"],
                       sensor_period=design.get("sensor_period"),
                       sensor_latency=design["sensor_latency"],
@@ -184,7 +264,12 @@ def _closed_form(task, user, design, param):
     c_tau, s = float(design["c_tau"]), float(design["error_scale"])
     kd = float(design["k_d"])
     g = kd / (1.0 - kd)
-    if param == "force":
+    if fixture:
+        got = _fixture_gains(task, user, design, param, T, st)
+        if got is None:
+            return None
+        gamma, Ca, ea, Ch, eh = got
+    elif param == "force":
         other = float(design["c"])          # a = [c (1 - c_tau) s g] F
         gamma = other * T
         ea, Ca = 1, T * other * (1.0 - c_tau) * s * g
