@@ -1157,7 +1157,7 @@ def _floquet_many(jobs, workers):
 def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
                         gamma=1.3, floor=1e-4, ceiling=1e2, max_samples=40000,
                         progress=None, model="canonical", human=None,
-                        floquet_workers=None):
+                        floquet=True, floquet_workers=None):
     """Simulated against exact linear ``k_d`` boundaries, batched.
 
     Parameters
@@ -1198,6 +1198,11 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         Cases may carry the controller keywords
         (:data:`models.params.CONTROLLER_KEYWORDS`), passed to the linear
         model and the simulator alike.
+    floquet : bool
+        ``model="full"``: compute the sine-path cases' Floquet references
+        (default True).  With False they are skipped: ``floquet_boundary``
+        and ``rate_floquet`` are nan, and such a case is ``resolved`` by the
+        growth-rate check of the cone's cases (its note says when not).
     floquet_workers : int, optional
         ``model="full"``: processes for the sine path's Floquet references
         (:func:`analysis.orbit_floquet.sine_orbit_check`, a few seconds a
@@ -1240,6 +1245,8 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
     check_callback(progress, "progress", flag=False)
     if floquet_workers is not None:
         floquet_workers = check_int(floquet_workers, "floquet_workers", 1, 64)
+    if not isinstance(floquet, bool):
+        raise ValueError(f"floquet={floquet!r} must be True or False")
     if model not in ("canonical", "full"):
         raise ValueError(f"model={model!r} is not one of ('canonical', 'full')")
     if human is not None:
@@ -1386,7 +1393,7 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
         # periodic orbit; no arm impedance in that model), in parallel
         arm = "arm_mass" in lin_sc
         floq = {}
-        if model == "full" and task == "path" and not arm:
+        if model == "full" and task == "path" and not arm and floquet:
             rows_f = [m for m in range(keep.size) if est[m] != "failed"]
             jobs = [(user, designs[keep[m]], float(lo_g[m]), float(hi_g[m]),
                      float(n_samples - plan["meas"][m]) * dt, n_samples * dt, human)

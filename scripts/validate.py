@@ -76,6 +76,10 @@ def _parser():
     p.add_argument("--extras", action="store_true",
                    help="with --model full: also the cooperative defaults with the "
                         "operator's extras one at a time (validation_extras.csv)")
+    p.add_argument("--no-floquet", action="store_true",
+                   help="with --model full: skip the sine path's Floquet references "
+                        "(the simulator's own periodic orbit, a few seconds of CPU a "
+                        "case); their CSV columns are then empty")
     p.add_argument("--no-plot", action="store_true", help="skip validation.png")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with the summary on stdout "
@@ -91,6 +95,8 @@ def main(argv=None):
                 max_samples=args.max_samples)
     if args.extras and args.model != "full":
         parser.error("--extras: needs --model full")
+    if args.no_floquet and args.model != "full":
+        parser.error("--no-floquet: needs --model full")
     stem = "validation" if args.model == "canonical" else "validation_full"
     # validate the options before any work (exit 2 naming the option)
     try:
@@ -111,14 +117,15 @@ def main(argv=None):
             bar.set_postfix_str(message, refresh=False)
             bar.update(1)
 
+        floq = {"floquet": False} if args.no_floquet else {}
         res = validate_boundaries(validation_cases(args.grid), progress=progress,
-                                  model=args.model, **opts)
+                                  model=args.model, **opts, **floq)
         extras = None
         if args.extras:
             from analysis.full_model import operator_extras_effect, write_extras_csv
 
             bar.set_postfix_str("operator extras")
-            extras = operator_extras_effect(**opts)
+            extras = operator_extras_effect(**opts, **floq)
         wall = time.perf_counter() - t0
         write_validation_csv(res, outputs.path(f"{stem}.csv"))
         csv_path = outputs.final(f"{stem}.csv")

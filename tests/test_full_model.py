@@ -8,6 +8,7 @@ direct iteration of its recursion; and the full simulator itself run
 directly (divergence flags).
 """
 
+import functools
 import json
 import math
 import os
@@ -38,17 +39,41 @@ def _ln_g_shift(c):
     return math.log(g(c.simulated_boundary) / g(c.linear_boundary))
 
 
-@pytest.fixture(scope="module")
-def extras():
-    return {(r.variant, r.task): r for r in operator_extras_effect(resolution=0.005)}
+# The operator's extras, one variant at a time: operator_extras_effect
+# computes each variant by its own validate_boundaries call, so the rows of a
+# subset of variants are those of the default run.  The tests below split the
+# variants so that the three long ones (the path's generic tick loop: the
+# operator who sees the true error, and the two with the arm, ~8 s of CPU
+# each) run in different tests, which the two workers take in parallel.
+# floquet=False: the sine path's Floquet references (about half of the CPU
+# of the other variants) are not what these tests check; test_floquet.py does.
+_EXTRAS_SPLIT = {
+    "no push": ("no extras (sees the display)", "tremor only",
+                "canonical (sees the true error)"),
+    "push": ("documented operator", "push variation only"),
+    "arm": ("van Beek arm only (sees the display)", "no extras (sees the display)"),
+    "arm + push": ("documented operator + van Beek arm",),
+}
+
+
+@functools.lru_cache(maxsize=None)
+def _extras(*names):
+    from analysis.full_model import _variants
+
+    chosen = [(n, h) for n, h in _variants() if n in names]
+    assert len(chosen) == len(set(names)), names
+    rows = operator_extras_effect(resolution=0.005, floquet=False, variants=chosen)
+    return {(r.variant, r.task): r for r in rows}
 
 
 @pytest.mark.slow
 def test_full_simulator_at_the_paper_designs():
     res = validate_boundaries([MK("path", "perfect"), MK("path", "human"),
                                MK("rcm", "perfect"), MK("rcm", "human")],
-                              resolution=0.005, model="full")
+                              resolution=0.005, model="full", floquet=False)
     assert res.model == "full" and "twin runs" in res.criterion
+    # the Floquet references skipped (floquet=False; test_floquet.py has them)
+    assert all(math.isnan(c.floquet_boundary) for c in res.cases)
     by = {(c.case.task, c.case.user): c for c in res.cases}
     assert len(by) == 4
     for key, c in by.items():
@@ -70,37 +95,63 @@ def test_full_simulator_at_the_paper_designs():
     assert s["model"] == "full" and s["max_nonconservative"] > 0
 
 
+def test_operator_extras_split_covers_every_variant():
+    # the tests below check every variant of the default run
+    names = {n for group in _EXTRAS_SPLIT.values() for n in group}
+    assert names == set(OPERATOR_VARIANTS) and len(OPERATOR_VARIANTS) == 7
+
+
 @pytest.mark.slow
-def test_operator_extras_one_at_a_time(extras):
-    assert {v for v, _ in extras} == set(OPERATOR_VARIANTS)
+@pytest.mark.parametrize("variant", _EXTRAS_SPLIT["no push"])
+def test_operator_extras_without_push_variation(variant):
+    # without push variation (tremor, display, or neither) the full
+    # simulator's boundary is the linear one to 0.1 % in g
+    extras = _extras(variant)
+    assert {v for v, _ in extras} == {variant}
     for task in ("path", "rcm"):
-        # without push variation (tremor, display, or neither) the full
-        # simulator's boundary is the linear one to 0.1 % in g
-        for v in ("no extras (sees the display)", "tremor only",
-                  "canonical (sees the true error)"):
-            r = extras[v, task]
-            assert abs(r.shift_g) < 1e-3, (v, task, r.shift_g)
-            assert r.frozen_push_prediction == 0.0
+        r = extras[variant, task]
+        assert abs(r.shift_g) < 1e-3, (variant, task, r.shift_g)
+        assert r.frozen_push_prediction == 0.0
+
+
+@pytest.mark.slow
+def test_operator_extras_push_variation():
+    extras = _extras(*_EXTRAS_SPLIT["push"])
+    for task in ("path", "rcm"):
         # the push variation alone carries the documented operator's shift
         doc, push = extras["documented operator", task], extras["push variation only", task]
         assert abs(doc.shift_g - push.shift_g) < 1e-3
         assert abs(push.shift_g - push.frozen_push_prediction) < 4e-3
+    text = extras_csv_text(list(extras.values()))
+    assert text.splitlines()[0].startswith("variant,task,label,kd_linear")
+    assert len(text.splitlines()) == 1 + len(extras) == 1 + 4
+
+
+@pytest.mark.slow
+def test_operator_extras_van_beek_arm():
     # the van Beek arm, now in the linear model too (symbolic arm_*
-    # keywords): on the path the two boundaries agree to 0.2 % in g, and
-    # the push variation adds its frozen-gain shift on top
+    # keywords): on the path the two boundaries agree to 0.2 % in g
+    extras = _extras(*_EXTRAS_SPLIT["arm"])
     arm = extras["van Beek arm only (sees the display)", "path"]
     assert arm.kd_linear != extras["no extras (sees the display)", "path"].kd_linear
     assert abs(arm.shift_g) < 2e-3
-    both = extras["documented operator + van Beek arm", "path"]
-    assert abs(both.shift_g - both.frozen_push_prediction) < 4e-3
     # on the cone the linear model with the arm has no stable k_d at all
     # (the arm's own loop, below): the case is excluded, with the reason
-    for v in ("van Beek arm only (sees the display)", "documented operator + van Beek arm"):
-        cone = extras[v, "rcm"]
-        assert math.isnan(cone.kd_linear) and "no stable k_d" in cone.note
+    cone = extras["van Beek arm only (sees the display)", "rcm"]
+    assert math.isnan(cone.kd_linear) and "no stable k_d" in cone.note
     text = extras_csv_text(list(extras.values()))
-    assert text.splitlines()[0].startswith("variant,task,label,kd_linear")
-    assert len(text.splitlines()) == 1 + len(extras)
+    assert len(text.splitlines()) == 1 + len(extras) == 1 + 4
+
+
+@pytest.mark.slow
+def test_operator_extras_van_beek_arm_with_push_variation():
+    # with the documented operator the push variation adds its frozen-gain
+    # shift on top of the arm's boundary on the path; the cone is excluded
+    extras = _extras(*_EXTRAS_SPLIT["arm + push"])
+    both = extras["documented operator + van Beek arm", "path"]
+    assert abs(both.shift_g - both.frozen_push_prediction) < 4e-3
+    cone = extras["documented operator + van Beek arm", "rcm"]
+    assert math.isnan(cone.kd_linear) and "no stable k_d" in cone.note
 
 
 def test_arm_loop_roots_against_its_recursion_and_the_simulator():
@@ -134,6 +185,8 @@ def test_arm_loop_roots_against_its_recursion_and_the_simulator():
 def test_bad_arguments():
     with pytest.raises(ValueError, match="model='x'"):
         validate_boundaries((), model="x")
+    with pytest.raises(ValueError, match="floquet=1 must be True or False"):
+        validate_boundaries((), model="full", floquet=1)
     with pytest.raises(ValueError, match="human= is only used with model='full'"):
         validate_boundaries((), human=HumanModel())
     with pytest.raises(ValueError, match="is not a HumanModel"):
@@ -154,16 +207,29 @@ def test_bad_arguments():
 
 
 @pytest.mark.slow
-def test_script_full_model(tmp_path):
+def test_script_full_model(tmp_path, capsys):
+    import importlib.util
+
     script = os.path.join(ROOT, "scripts", "validate.py")
     bad = subprocess.run([sys.executable, script, "--extras"], capture_output=True,
                          text=True)
     assert bad.returncode == 2 and "--extras" in bad.stderr
+    spec = importlib.util.spec_from_file_location("_script_validate", script)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    with pytest.raises(SystemExit) as exc:
+        mod.main(["--no-floquet", "--out", str(tmp_path / "x")])
+    assert exc.value.code == 2 and "--no-floquet: needs --model full" in capsys.readouterr().err
+    assert not os.path.exists(tmp_path / "x")
+    # --no-floquet: the sine path's Floquet references (most of the run's
+    # CPU) are checked by test_floquet.py, not through this program
     ok = subprocess.run([sys.executable, script, "--model", "full", "--grid", "coarse",
                          "--resolution", "0.05", "--points", "4", "--no-plot", "--json",
-                         "--out", str(tmp_path)], capture_output=True, text=True)
+                         "--no-floquet", "--out", str(tmp_path)],
+                        capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
     out = json.loads(ok.stdout)
     assert out["model"] == "full" and out["n_cases"] == 10
+    assert out["n_floquet"] == 0
     assert os.path.exists(tmp_path / "validation_full.csv")
     assert not os.path.exists(tmp_path / "validation.csv")
