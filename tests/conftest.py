@@ -23,3 +23,62 @@ import pytest  # noqa: E402
 def _close_figures():
     yield
     plt.close("all")
+
+
+# --------------------------------------------------------------------------
+# scheduling on several workers (pytest-xdist, ``-n 2``: the README's command)
+# --------------------------------------------------------------------------
+# xdist's default ("load") sends each worker runs of consecutive tests, so a
+# module-scoped fixture is built once on each worker that gets one of its
+# tests, and the long validation tests, spread over the collection, can end
+# up one after another on one worker while the other is idle.  With
+# "loadgroup" (chosen below unless --dist is given) xdist hands out one test
+# (or one group) at a time; the tests of a module that use one of its
+# module- or class-scoped fixtures form one group, run on one worker, so the
+# fixture is built once; and the tests marked slow (the long ones) are
+# handed out first, so the short ones fill in at the end (greedy list
+# scheduling: the end of the run is off the optimum by one short test).
+# Without xdist (or with -n 0) none of this applies.
+def _dist_given(config):
+    """The --dist of the command line or addopts ("no" when not given)."""
+    return getattr(config.known_args_namespace, "dist", "no")
+
+
+def pytest_configure(config):
+    # the controller: -n N alone has become --dist load by now
+    if getattr(config.option, "dist", "no") == "load" and _dist_given(config) == "no":
+        config.option.dist = "loadgroup"
+
+
+def _loadgroup_worker(config):
+    """True in a worker of a loadgroup run (chosen above or given)."""
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return False
+    if _dist_given(config) == "no":
+        # the workers parse the command line again, where --dist is absent:
+        # tell xdist to send the group names (read at collection finish)
+        config.option.loadgroup = True
+    return bool(getattr(config.option, "loadgroup", False))
+
+
+_SHARED_SCOPES = ("module", "class", "package")
+
+
+def _shared_fixture(item):
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return False
+    for name in item.fixturenames:
+        defs = info.name2fixturedefs.get(name)
+        if defs and defs[-1].scope in _SHARED_SCOPES:
+            return True
+    return False
+
+
+def pytest_collection_modifyitems(config, items):
+    if not _loadgroup_worker(config):
+        return
+    for item in items:
+        if _shared_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
