@@ -62,7 +62,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ControllerDesign", "recommend_controller", "lag_magnitude"]
+__all__ = ["ControllerDesign", "FixedKdDesign", "recommend_controller", "lag_magnitude"]
 
 #: Relative accuracy of the located feasibility boundary (on the variable).
 _VAR_RTOL = 1e-4
@@ -252,7 +252,7 @@ class ControllerDesign:
             stable_kd=[list(p) for p in self.stable_kd],
             design_kd_pieces=[list(p) for p in self.design_kd_pieces],
             candidates=[dict(c) for c in self.candidates],
-            scan=[dict(r) for r in self.scan], note=self.note)
+            scan=[dict(r) for r in self.scan], verdict=self.verdict(), note=self.note)
 
     def verdict(self):
         """``"PROVED"``, ``"NOT proved"`` or ``"NO DESIGN"`` (first word of
@@ -328,6 +328,148 @@ class ControllerDesign:
         return "\n".join(rows)
 
 
+@dataclass(frozen=True)
+class FixedKdDesign:
+    """The margins of a given ``k_d`` at a controller setting, against the
+    requirements (:func:`recommend_controller` with ``k_d``).
+
+    Attributes mirror :class:`analysis.design.KdDesign` (``k_d``,
+    ``feasible``, ``binding``, ``reason``, worst ``gain_margin``,
+    ``lower_gain_margin``, ``phase_margin_deg``, ``delay_margin_s``,
+    ``spectral_radius`` over the grid forces and, over a box, every
+    operator) and :class:`analysis.boxdesign.RobustKdDesign`
+    (``worst_operator`` with ``how``, ``certified``, ``proved``); ``margins``
+    holds the :func:`analysis.margins` result of each grid force.
+    """
+
+    k_d: float
+    feasible: bool
+    binding: str
+    reason: str
+    gain_margin: float
+    lower_gain_margin: float | None
+    phase_margin_deg: float
+    delay_margin_s: float
+    spectral_radius: float
+    certified: bool
+    proved: bool
+    forces: tuple
+    worst_operator: dict = field(default_factory=dict)
+    margins: tuple = field(default=(), repr=False)
+    box: dict = field(default_factory=dict)
+
+    def to_dict(self):
+        """JSON-ready dict (infinite numbers as None)."""
+        def num(x):
+            return None if x is None or not math.isfinite(x) else float(x)
+
+        return dict(k_d=self.k_d, feasible=self.feasible, binding=self.binding,
+                    reason=self.reason, gain_margin=num(self.gain_margin),
+                    lower_gain_margin=num(self.lower_gain_margin),
+                    phase_margin_deg=num(self.phase_margin_deg),
+                    delay_margin_s=num(self.delay_margin_s),
+                    spectral_radius=num(self.spectral_radius), certified=self.certified,
+                    proved=self.proved, forces=list(self.forces),
+                    box={k: list(v) for k, v in self.box.items()},
+                    worst_operator={k: dict(v, value=num(v["value"]))
+                                    for k, v in self.worst_operator.items()})
+
+
+def _fixed_kd_design(task, user, kw, k_d, forces, req):
+    """:class:`FixedKdDesign` of ``k_d`` at every grid force (over a box: the
+    robust margins, :func:`analysis.robust.robust_margins`)."""
+    from .margins import margins
+    from .stability import StabilityWarning
+
+    fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
+    box = {k: tuple(v) for k, v in fixed.items() if isinstance(v, (tuple, list))}
+    ms, worst, fails = [], {}, []
+    vals = dict(gain_margin=math.inf, phase_margin_deg=math.inf, delay_margin_s=math.inf)
+    lower = dict(phase_margin_deg=math.inf, delay_margin_s=math.inf)  # proved bounds
+    rotation = dict(phase_margin_deg=True, delay_margin_s=True)  # proved at every force
+    lgm, rho, certified = None, -math.inf, True
+    for F in forces:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", StabilityWarning)
+            warnings.simplefilter("ignore", UserWarning)
+            m = margins(task, user, k_d=float(k_d), force=float(F),
+                        **({} if box else {"python_control": False}), **fixed)
+        ms.append(m)
+        rho = max(rho, float(m.spectral_radius))
+        # stable but not verified (a NOT certified box set, or eigenvalues only):
+        # kept, and labelled NOT certified, as the scan's feasibility is
+        cert = bool(m.verified) and bool(getattr(m, "certified", True))
+        certified &= cert
+        if not m.stable:
+            fails.append(f"k_d = {k_d:g} not stable at force {F:g}"
+                         + (" for every operator in the box" if box else ""))
+            continue
+        for key in lower:  # over a box: the certified worst-case brackets
+            if box:
+                b = getattr(m, {"phase_margin_deg": "phase_margin_bounds",
+                                "delay_margin_s": "delay_margin_bounds"}[key], None)
+                ok = bool(getattr(m, "proved", {}).get(key)) and b is not None
+                rotation[key] &= ok
+                v = getattr(m, key)
+                lo = (float(b[0]) if ok else -math.inf) if v is not None else math.inf
+            else:
+                v = getattr(m, key)
+                lo = math.inf if v is None else float(v)
+            lower[key] = min(lower[key], lo)
+        for key in vals:
+            v = getattr(m, key)
+            v = math.inf if v is None else float(v)
+            if v < vals[key]:
+                vals[key] = v
+                if box:
+                    op = (m.gain_margin_operator if key == "gain_margin"
+                          else m.worst_operator.get(key))
+                    how = (("certified" if cert else "NOT certified")
+                           if key == "gain_margin" else "sampled")
+                else:
+                    op, how = {}, ("exact" if cert else "NOT certified")
+                worst[key] = dict(operator=dict(op or {}), force=float(F), value=v,
+                                  how=how)
+        lv = m.lower_gain_margin
+        if lv is not None and math.isfinite(lv) and lv > 0 and (lgm is None or lv > lgm):
+            lgm = float(lv)
+    if not fails:
+        if vals["gain_margin"] < req["min_gain_margin"] * (1 - 1e-9):
+            fails.append(f"gain margin {vals['gain_margin']:.4g} < {req['min_gain_margin']:g}")
+        if lgm is not None and 1.0 / lgm < req["min_gain_margin"] * (1 - 1e-9):
+            fails.append(f"lower gain margin 1/{1 / lgm:.4g} < {req['min_gain_margin']:g}")
+        for key, label in (("phase_margin_deg", "phase margin"),
+                           ("delay_margin_s", "delay margin")):
+            need = req.get(f"min_{key}")
+            if need is not None and vals[key] < need:
+                fails.append(f"{label} {vals[key]:.4g} < {need:g}")
+    if box:  # a margin proved at every force (analysis.robust_rotation) says so
+        for key in lower:
+            if key in worst and rotation[key] and certified:
+                worst[key]["how"] = "certified"
+                worst[key]["lower_bound"] = lower[key]
+    # a requirement is proved when its proved lower bound meets it
+    sampled_req = box and any(
+        req.get(f"min_{key}") is not None and not (
+            rotation[key] and certified and lower[key] >= req[f"min_{key}"])
+        for key in lower)
+    feasible = not fails
+    proved = bool(feasible and certified and not sampled_req)
+    reason = (("meets every requirement at the given k_d at the "
+               f"{len(forces)} grid forces" + (" for every operator in the box" if box
+                                                else "")
+               + ("" if proved else " (NOT proved: "
+                  + ("sets NOT certified" if not certified else
+                     "a phase/delay margin not proved for the box") + ")"))
+              if feasible else "; ".join(fails))
+    return FixedKdDesign(k_d=float(k_d), feasible=feasible, binding="given k_d",
+                         reason=reason, gain_margin=vals["gain_margin"],
+                         lower_gain_margin=lgm, phase_margin_deg=vals["phase_margin_deg"],
+                         delay_margin_s=vals["delay_margin_s"], spectral_radius=rho,
+                         certified=certified, proved=proved, forces=tuple(map(float, forces)),
+                         worst_operator=worst, margins=tuple(ms), box=box)
+
+
 def _unit(variable, task):
     if variable in ("force_filter_hz", "velocity_bandwidth_hz"):
         return "Hz"
@@ -381,7 +523,7 @@ def recommend_controller(task, user, *, force_filter_hz=None,
                          min_phase_margin_deg=45.0, min_delay_margin_s=None,
                          operator_frequency_hz=2.0, operator_band_hz=None,
                          acceleration=1.0, full_design=True, max_designs=4,
-                         n_refine=3, **params):
+                         n_refine=3, boundary_rtol=_VAR_RTOL, **params):
     """Controller setting (filter, virtual mass or velocity loop) and ``k_d``.
 
     Parameters
@@ -418,6 +560,10 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     max_designs : int, optional
         Most candidates (feasible grid values and boundary ends, cheapest
         first) given a full design before giving up (default 4).
+    boundary_rtol : float, optional
+        Relative accuracy of the located boundaries, in [1e-8, 0.1]
+        (default ``_VAR_RTOL`` = 1e-4; each halving is one set of stable
+        sets, seconds over a box).
     n_refine : int, optional
         Bisection steps on ``log`` of the variable between the cheapest
         failed candidate and the recommended one, each a full design
@@ -425,7 +571,8 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     **params
         Keywords of :func:`symbolic.closed_loop` (the arm keywords among
         them); ``k_d`` makes feasibility "this ``k_d`` meets the gain
-        margin" (no full design).  A keyword of
+        margin", and the full design is the margins of that ``k_d``
+        (:class:`FixedKdDesign`; over a box the robust margins).  A keyword of
         :data:`analysis.robust.BOX_KEYWORDS` given as a range ``(lo, hi)``
         (an operator box) makes feasibility and the design "for every
         operator in the box": stability and gain margins from the robust
@@ -483,6 +630,9 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     n_values = check_int(n_values, "n_values", 2, MAX_VALUES)
     max_designs = check_int(max_designs, "max_designs", 1, MAX_VALUES)
     n_refine = check_int(n_refine, "n_refine", 0, 20)
+    if isinstance(boundary_rtol, bool) or not isinstance(boundary_rtol, numbers.Real) or \
+            not (1e-8 <= float(boundary_rtol) <= 0.1):
+        raise ValueError(f"boundary_rtol={boundary_rtol!r} is outside [1e-8, 0.1]")
     n_forces = check_int(n_forces, "n_forces", 1, 200)
     if isinstance(min_gain_margin, bool) or \
             not isinstance(min_gain_margin, numbers.Real) or \
@@ -525,7 +675,7 @@ def recommend_controller(task, user, *, force_filter_hz=None,
         a, b = math.log(values[i]), math.log(values[i + 1])
         fa = ok[i]
         va, vb = float(values[i]), float(values[i + 1])
-        while b - a > _VAR_RTOL:
+        while b - a > float(boundary_rtol):
             m = 0.5 * (a + b)
             vm = math.exp(m)
             if _ok(pieces_at(vm), k_d) == fa:
@@ -584,17 +734,21 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     design, tried = None, []
     req = dict(min_gain_margin=gm, min_phase_margin_deg=min_phase_margin_deg,
                min_delay_margin_s=min_delay_margin_s)
-    if full_design and cands and k_d is None:
+    if full_design and cands:
         dparams = dict(params)
 
         def full(v):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                d = recommend_kd(task, user, force_range=(F1, F2), min_gain_margin=gm,
-                                 min_phase_margin_deg=min_phase_margin_deg,
-                                 min_delay_margin_s=min_delay_margin_s,
-                                 n_forces=max(int(n_forces), 2),
-                                 **dict(dparams, **{var: float(v)}))
+            if k_d is not None:  # the given k_d's margins at this setting
+                d = _fixed_kd_design(task, user, dict(kw, **{var: float(v)}), k_d,
+                                     forces, req)
+            else:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    d = recommend_kd(task, user, force_range=(F1, F2), min_gain_margin=gm,
+                                     min_phase_margin_deg=min_phase_margin_deg,
+                                     min_delay_margin_s=min_delay_margin_s,
+                                     n_forces=max(int(n_forces), 2),
+                                     **dict(dparams, **{var: float(v)}))
             tried.append(dict(value=float(v), feasible=bool(d.feasible), k_d=d.k_d,
                               binding=d.binding, reason=d.reason,
                               force_factor=1.0 / cost(v)[0]))
@@ -633,7 +787,11 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     labels = {"feasibility (stability, gain margin)": how}
     proved = False
     if design is not None:
-        if getattr(design, "worst_operator", None) is not None and box:
+        if isinstance(design, FixedKdDesign):
+            for key, wv in design.worst_operator.items():
+                labels[key] = wv["how"] if box else f"exact at the {forces.size} grid forces"
+            proved = bool(design.proved)
+        elif getattr(design, "worst_operator", None) is not None and box:
             for key, wv in design.worst_operator.items():
                 labels[key] = wv["how"]
             proved = bool(design.proved)

@@ -188,13 +188,24 @@ _STYLE = {"force_filter_hz": ("C0", "o", "force filter"),
           "velocity_bandwidth_hz": ("C2", "^", "velocity loop")}
 
 
+def _verdict_of(d):
+    """The verdict of a ControllerDesign's to_dict() (older files: derived)."""
+    if "verdict" in d:
+        return d["verdict"]
+    if d["recommended"] is None or (d["candidates"] and d["design"] is None):
+        return "NO DESIGN"
+    return "PROVED" if d["proved"] else "NOT proved"
+
+
 def plot_controller_tradeoff(result, axes=None):
     """Draw :class:`ControllerTradeoff`: robust ``k_d`` range and gain margin
     against the transparency cost.
 
     Parameters
     ----------
-    result : ControllerTradeoff
+    result : ControllerTradeoff or dict
+        The result or its :meth:`ControllerTradeoff.to_dict` (a saved JSON
+        redrawn without computing).
     axes : (matplotlib.axes.Axes, matplotlib.axes.Axes), optional
         Two axes (new figure when None).
 
@@ -203,74 +214,77 @@ def plot_controller_tradeoff(result, axes=None):
     matplotlib.figure.Figure
     """
     import matplotlib.pyplot as plt
+    from matplotlib.transforms import blended_transform_factory
 
+    t = result if isinstance(result, dict) else result.to_dict()
     if axes is None:
         fig, axes = plt.subplots(1, 2, figsize=(12, 5.2))
     else:
         fig = axes[0].figure
     ax1, ax2 = axes
-    rows = result.rows()
+    rows = t["rows"]
     unit = {"force_filter_hz": "Hz", "velocity_bandwidth_hz": "Hz",
-            "virtual_mass": "kg m^2" if result.task == "rcm" else "kg"}
+            "virtual_mass": "kg m^2" if t["task"] == "rcm" else "kg"}
     all_k = [r["kd_max_gm"] for r in rows if r["kd_max_gm"]] + \
         [r["kd_max_stable"] for r in rows if r["kd_max_stable"]]
-    for d in result.designs:
-        col, mk, lab = _STYLE[d.variable]
-        rs = sorted((r for r in rows if r["element"] == d.variable),
+    for d in t["designs"]:
+        var = d["variable"]
+        col, mk, lab = _STYLE[var]
+        rs = sorted((r for r in rows if r["element"] == var),
                     key=lambda r: r["force_factor"])
         x = [r["force_factor"] - 1.0 for r in rs]
+        gm_req = d["requirements"]["min_gain_margin"]
         ax1.plot([xi for xi, r in zip(x, rs) if r["kd_max_gm"]],
                  [r["kd_max_gm"] for r in rs if r["kd_max_gm"]], "-", color=col,
-                 marker=mk, ms=4, label=f"{lab}: largest k_d with GM >= "
-                 f"{d.requirements['min_gain_margin']:g}")
+                 marker=mk, ms=4, label=f"{lab}: largest k_d with GM >= {gm_req:g}")
         ax1.plot([xi for xi, r in zip(x, rs) if r["kd_max_stable"]],
                  [r["kd_max_stable"] for r in rs if r["kd_max_stable"]], ":",
                  color=col, lw=1, label=f"{lab}: largest stable k_d")
         bad = [xi for xi, r in zip(x, rs) if not r["kd_max_stable"]]
-        if bad:
-            y0 = min(all_k) if all_k else 0.5
-            ax1.plot(bad, [y0] * len(bad), "x", color=col, ms=7,
-                     label=f"{lab}: no stable k_d")
+        if bad:  # along the bottom of the panel (no k_d to draw)
+            ax1.plot(bad, [0.03] * len(bad), "x", color=col, ms=7, clip_on=False,
+                     transform=blended_transform_factory(ax1.transData, ax1.transAxes),
+                     label=f"{lab}: no stable k_d (drawn at the bottom)")
         gms = [(xi, r["gain_margin_at_ref"]) for xi, r in zip(x, rs)
                if r["gain_margin_at_ref"] is not None and math.isfinite(
                    r["gain_margin_at_ref"])]
         if gms:
             ax2.plot(*zip(*gms), "-", color=col, marker=mk, ms=4, label=lab)
-        if d.recommended is not None and d.design is not None and \
-                getattr(d.design, "k_d", None) is not None:
-            xr = d.recommended_cost - 1.0
-            yr = d.design.k_d
-            if yr:
-                ax1.plot([xr], [yr], "*", color=col, ms=14, mec="k",
-                         label=f"{lab}: design {d.recommended:.4g} {unit[d.variable]}, "
-                         f"k_d {d.design.k_d:.4g} ({d.verdict()})")
+        des = d["design"]
+        if d["recommended"] is not None and des is not None and des.get("k_d"):
+            ax1.plot([d["recommended_cost"] - 1.0], [des["k_d"]], "*", color=col, ms=14,
+                     mec="k", label=f"{lab}: design {d['recommended']:.4g} {unit[var]}, "
+                     f"k_d {des['k_d']:.4g} ({_verdict_of(d)})")
+    from matplotlib.ticker import NullFormatter
+
     for ax in axes:
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())  # narrow ranges: labels overlap
         ax.set_xlabel("extra force for the same hand velocity, |Y0|/|Y| - 1 "
-                      f"({_cost_label(result)})")
+                      f"({_cost_label(t)})")
         ax.grid(True, which="both", alpha=0.3)
     if all_k and max(all_k) > 0.9:
         ax1.set_yscale("logit")
-    ax1.set_ylabel("k_d " + ("for every operator in the box" if result.box else
+    ax1.set_ylabel("k_d " + ("for every operator in the box" if t["box"] else
                              "(one operator)"))
     ax2.set_yscale("log")
-    ax2.set_ylabel(f"gain margin at k_d = {result.k_ref:g}"
-                   + (" (worst over the box)" if result.box else ""))
-    ax2.axhline(result.designs[0].requirements["min_gain_margin"], color="0.5", ls="--",
+    ax2.set_ylabel(f"gain margin at k_d = {t['k_ref']:g}"
+                   + (" (worst over the box)" if t["box"] else ""))
+    ax2.axhline(t["designs"][0]["requirements"]["min_gain_margin"], color="0.5", ls="--",
                 lw=1, label="required gain margin")
     ax1.legend(fontsize=7, loc="best")
     ax2.legend(fontsize=7, loc="best")
-    box = ", ".join(f"{k} {lo:g}-{hi:g}" for k, (lo, hi) in result.box.items())
-    cert = ("k_d sets certified; phase and delay margins sampled" if result.certified
+    box = ", ".join(f"{k} {lo:g}-{hi:g}" for k, (lo, hi) in t["box"].items())
+    cert = ("k_d sets certified; phase and delay margins sampled" if t["certified"]
             else "NOT certified: some k_d sets are of sampled operators")
-    fig.suptitle(f"{result.task}/{result.user}: transparency cost against robust k_d range"
+    fig.suptitle(f"{t['task']}/{t['user']}: transparency cost against robust k_d range"
                  + (f"\nbox {box}" if box else "") + f"\n({cert})", fontsize=10)
     fig.tight_layout()
     return fig
 
 
-def _cost_label(result):
-    d = result.designs[0]
-    if d.operator_band_hz:
-        return f"worst over {d.operator_band_hz[0]:g}-{d.operator_band_hz[1]:g} Hz"
-    return f"at {d.operator_frequency_hz:g} Hz"
+def _cost_label(t):
+    d = t["designs"][0]
+    if d["operator_band_hz"]:
+        return f"worst over {d['operator_band_hz'][0]:g}-{d['operator_band_hz'][1]:g} Hz"
+    return f"at {d['operator_frequency_hz']:g} Hz"

@@ -82,10 +82,14 @@ def _build():
     parser.add_argument("--name", action="append", default=None, metavar="NAME",
                         help="with --design: only this design (repeatable)")
     # the design options, --task/--user optional when --design is given
-    add_design_arguments(parser, k_d=False, ranges=_RANGES)
+    add_design_arguments(parser, k_d=True, ranges=_RANGES)
     for a in parser._actions:
         if a.dest in ("task", "user"):
             a.required = False
+        if a.dest == "k_d":
+            a.help = ("with a controller range: hold k_d at this value (the paper's "
+                      "0.08) and find the cheapest setting whose margins at it meet the "
+                      "requirements; without: not allowed (k_d is designed)")
     g = parser.add_argument_group("requirements and search")
     g.add_argument("--min-gain-margin", type=float, default=2.0,
                    help="required factor >= 1 on the fixture loop gain, both ways "
@@ -104,12 +108,24 @@ def _build():
                    help="frequency of the transparency cost (Hz, default 2)")
     g.add_argument("--operator-band-hz", type=_pair, default=None, metavar="LO:HI",
                    help="a band instead: the worst cost over it (Hz)")
+    g.add_argument("--boundary-rtol", type=float, default=1e-4,
+                   help="relative accuracy of a controller range's located boundary "
+                        "(default 1e-4)")
+    g.add_argument("--n-refine", type=int, default=3,
+                   help="bisection steps with the full design towards the least cost "
+                        "(default 3)")
     g.add_argument("--k-ref", type=float, default=0.08,
                    help="reference k_d of the trade-off's gain-margin curve "
                         "(default 0.08, the paper's)")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="write the trade-off (recommend_<task>_<user>.png, .csv, "
-                             ".json) when a controller range is given")
+                             ".json and the set's manifest recommend_<task>_<user>"
+                             ".manifest.json; with --design, recommend.manifest.json) "
+                             "when a controller range is given")
+    parser.add_argument("--replot", metavar="JSON", default=None,
+                        help="redraw the trade-off figure of a saved --json output of "
+                             "this program, or of the JSON --out wrote, into --out (no "
+                             "computation)")
     parser.add_argument("--require-proved", action="store_true",
                         help="exit 1 when the design is not proved for every operator")
     return parser
@@ -130,6 +146,9 @@ def _design_one(parser, task, user, kw, args, req, search):
         search = dict(search, force_range=req.pop("force_range"))
     ctrl = {k: kw.pop(k) for k in _CONTROLLER if isinstance(kw.get(k), tuple)}
     kw.pop("k_d", None)
+    given = kw.pop("k_d_given", None)
+    if given is not None:
+        kw["k_d"] = given
     kw.pop("force", None)  # the design's forces are --force-range
     if ctrl:
         for k, (lo, hi) in ctrl.items():
@@ -139,7 +158,8 @@ def _design_one(parser, task, user, kw, args, req, search):
         from analysis.tradeoff import controller_tradeoff
 
         t = call_or_exit(parser, controller_tradeoff, task, user, elements=ctrl,
-                         k_ref=args.k_ref, **search, **req, **kw)
+                         k_ref=args.k_ref, boundary_rtol=args.boundary_rtol,
+                         n_refine=args.n_refine, **search, **req, **kw)
         return t, "tradeoff"
     from analysis.design import recommend_kd
 
@@ -202,9 +222,39 @@ def _write_out(outset, items):
             out.write_text(f"{stem}.json", dumps(result.to_dict()) + "\n")
 
 
+def _replot(parser, args):
+    """--replot: the figure of a saved JSON (a tradeoff result) into --out."""
+    import json
+
+    import matplotlib.pyplot as plt
+
+    from analysis._cli import out_or_exit
+    from analysis.tradeoff import plot_controller_tradeoff
+
+    if args.out is None:
+        parser.error("--replot: give --out DIR for the figure")
+    try:
+        with open(args.replot, encoding="utf-8") as fh:
+            obj = json.load(fh)
+        t = obj["result"] if "result" in obj else obj  # the --json output or --out's JSON
+        t["designs"], t["rows"]  # noqa: B018 - a tradeoff result
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        parser.error(f"--replot: {args.replot!r} is not a saved recommend.py --json "
+                     f"output with a controller range ({type(exc).__name__}: {exc})")
+    stem = f"recommend_{t['task']}_{t['user']}"
+    outset = out_or_exit(parser, OutputSet, args.out, f"{stem}_replot")
+    with outset as out:
+        fig = plot_controller_tradeoff(t)
+        out.savefig(f"{stem}.png", fig, dpi=110)
+        plt.close(fig)
+    return 0
+
+
 def main(argv=None):
     parser = _build()
     args = parser.parse_args(argv)
+    if args.replot is not None:
+        return _replot(parser, args)
     req = _requirements(args)
     search = dict(n_forces=args.n_forces, n_values=args.n_values,
                   operator_frequency_hz=args.operator_frequency_hz,
@@ -250,6 +300,11 @@ def main(argv=None):
         if args.force is not None:
             parser.error("--force: a design is for a range of forces: give "
                          "--force-range LO:HI (default 0.5-2 x the paper force)")
+        given_kd = args.k_d
+        if given_kd is not None and not any(isinstance(getattr(args, k), tuple)
+                                            for k in _CONTROLLER):
+            parser.error("--k-d: k_d is designed here; --k-d holds it only with a "
+                         "controller range (scripts/margins.py checks one design)")
         # the controller ranges are design variables: checked at both ends
         ctrl = {k: getattr(args, k) for k in _CONTROLLER
                 if isinstance(getattr(args, k), tuple)}
@@ -270,6 +325,8 @@ def main(argv=None):
                 except ValueError as exc:
                     parser.error(f"{option_for(k)}: {' '.join(str(exc).split())}")
         kw.update(ctrl)
+        if given_kd is not None:
+            kw["k_d_given"] = given_kd
         jobs.append((None, task, user, kw, req))
     if args.out is not None and not any(
             isinstance(kw.get(k), tuple) for _, _, _, kw, _ in jobs for k in _CONTROLLER):
@@ -279,7 +336,10 @@ def main(argv=None):
     if args.out is not None:  # checked before any work
         from analysis._cli import out_or_exit
 
-        outset = out_or_exit(parser, OutputSet, args.out, "recommend")
+        one = jobs[0] if len(jobs) == 1 else None  # one design: its own set name
+        name = "recommend" if one is None else (
+            f"recommend_{one[1] if isinstance(one[1], str) else one[1].name}_{one[2]}")
+        outset = out_or_exit(parser, OutputSet, args.out, name)
     status, outs, files = 0, [], []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the results' own flags say it

@@ -173,8 +173,13 @@ def test_recommend_cli_box_design_json_is_the_library_result(mass_design, capsys
     assert d["recommended"] == pytest.approx(mass_design.recommended, rel=1e-12)
     assert d["design"]["k_d"] == pytest.approx(mass_design.design.k_d, rel=1e-12)
     files = sorted(os.listdir(tmp_path / "o"))
-    assert files == ["recommend.manifest.json", "recommend_path_human.csv",
-                     "recommend_path_human.json", "recommend_path_human.png"]
+    assert files == ["recommend_path_human.csv", "recommend_path_human.json",
+                     "recommend_path_human.manifest.json", "recommend_path_human.png"]
+    # --replot redraws the figure from the saved JSON, the same bytes
+    assert _main("recommend")(["--replot", str(tmp_path / "o" / "recommend_path_human.json"),
+                               "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "recommend_path_human.png").read_bytes() == \
+        (tmp_path / "o" / "recommend_path_human.png").read_bytes()
 
 
 def test_recommend_cli_no_design_and_bad_ranges_exit_codes(capsys):
@@ -297,3 +302,35 @@ def test_simulator_confirms_the_box_design_at_a_corner_and_the_worst_operator(ma
         assert rate(k, m) == pytest.approx(math.log(_rho(k, 4.0, arm_mass=m,
                                                          virtual_mass=m_v)), rel=0.02)
     assert rate(0.98 * hi, worst) < 0.0 < rate(1.02 * hi, worst)
+
+
+def test_given_kd_design_is_the_least_mass_meeting_its_margins_at_that_kd(capsys):
+    """k_d held at 0.25: the recommended virtual mass is the least one at which
+    0.25 has gain margin 2 both ways at both forces for every operator (by
+    eigenvalues at the vertices and the centre); 1 % less mass fails at a
+    vertex.  The command line gives the same setting (--k-d)."""
+    r = recommend_controller("path", "human", virtual_mass=(0.5, 8.0), k_d=0.25,
+                             **SEARCH, **TICK, **BOX)
+    d = r.design
+    assert r.verdict() == "PROVED" and d.k_d == 0.25 and d.binding == "given k_d"
+    g = 0.25 / 0.75
+
+    def ok(m_v, m):
+        return all(_rho(_kd(f * g), F, arm_mass=m, virtual_mass=m_v) < 1.0
+                   for F in FORCES for f in (0.5 * (1 + 1e-6), 1.0, 2.0 * (1 - 1e-6)))
+
+    assert all(ok(r.recommended, m) for m in (2.5, 2.75, 3.0))
+    assert not all(ok(0.99 * r.recommended, m) for m in (2.5, 3.0))
+    assert d.gain_margin == pytest.approx(min(
+        m.gain_margin for m in d.margins), rel=1e-12)
+    args = ["--task", "path", "--user", "human", *TICK_ARGS, "--arm-mass", "2.5:3",
+            "--virtual-mass", "0.5:8", "--k-d", "0.25", "--n-values", "3",
+            "--n-forces", "2", "--force-range", "1:4", "--min-phase-margin-deg", "-1",
+            "--json"]
+    assert _main("recommend")(args) == 0
+    out = json.loads(capsys.readouterr().out)["result"]["designs"][0]
+    assert out["recommended"] == pytest.approx(r.recommended, rel=1e-12)
+    assert out["design"]["k_d"] == 0.25
+    with pytest.raises(SystemExit) as exc:
+        _main("recommend")(["--task", "path", "--user", "human", "--k-d", "0.1"])
+    assert exc.value.code == 2 and "--k-d" in capsys.readouterr().err
