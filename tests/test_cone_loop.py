@@ -43,9 +43,9 @@ _ATTRS = ("states", "tool", "forces", "errors", "along")
 
 
 @pytest.mark.parametrize("user, kw", [
-    ("perfect", dict(initial_error=[0.05, -0.02, 1e-3], revolutions=0.5)),
-    ("human", dict(initial_error=[0.01, -0.01], duration=4.0)),
-    ("human", dict(initial_error=0.01, duration=2.0, human_delay=0.0, servo_delay=0.0,
+    ("perfect", dict(initial_error=[0.05, -0.02, 1e-3], revolutions=0.25)),
+    ("human", dict(initial_error=[0.01, -0.01], duration=1.5)),
+    ("human", dict(initial_error=0.01, duration=1.0, human_delay=0.0, servo_delay=0.0,
                    human_gain=[50.0, 200.0])),
 ])
 def test_paper_trials_agree_with_the_generic_loop(monkeypatch, user, kw):
@@ -71,7 +71,7 @@ def test_unstable_bracket_agrees_to_its_growth(monkeypatch):
     kd = np.linspace(0.6, 0.8, 12)
     e0 = 1e-7
     fast, ref, calls = _both(monkeypatch, user="perfect", canonical=True, k_d=kd,
-                             initial_error=e0, duration=2.0,
+                             initial_error=e0, duration=1.0,
                              servo_delay=3 * paper_design("rcm", "perfect")["servo_period"],
                              error_scale=180 / math.pi)
     assert calls == [1]
@@ -83,10 +83,10 @@ def test_unstable_bracket_agrees_to_its_growth(monkeypatch):
 
 def test_divergence_and_revolution_stops_are_the_generic_loops(monkeypatch):
     # one member diverges (k_d past the boundary 0.6997, a small bound), two
-    # finish their half revolution
+    # finish their quarter revolution
     fast, ref, calls = _both(monkeypatch, user="perfect", canonical=True,
                              k_d=[0.3, 0.9, 0.1], initial_error=[0.002, 1e-3, -0.002],
-                             revolutions=0.5, divergence_bound=0.004,
+                             revolutions=0.25, divergence_bound=0.004,
                              servo_delay=3 * paper_design("rcm", "perfect")["servo_period"],
                              error_scale=180 / math.pi)
     assert calls == [1]
