@@ -76,12 +76,18 @@ def _run(args, cache=None, shipped=True):
 
 
 def _best(args, repeat, *, uncached, shipped=True):
-    """Best of ``repeat`` runs: in this environment's cache, or each in a
-    new empty folder (with or without the shipped derivations)."""
+    """Best wall time of ``repeat`` runs (:func:`_best_timed`)."""
+    return _best_timed(args, repeat, uncached=uncached, shipped=shipped)[0]
+
+
+def _best_timed(args, repeat, *, uncached, shipped=True):
+    """``(wall, cpu)`` of the run with the best wall time of ``repeat``:
+    in this environment's cache, or each in a new empty folder (with or
+    without the shipped derivations)."""
     if not uncached:
-        return min(_run(args) for _ in range(repeat))
+        return min(_run_timed(args) for _ in range(repeat))
     with tempfile.TemporaryDirectory(prefix="vfstab-bench-cache-") as tmp:
-        return min(_run(args, os.path.join(tmp, str(i)), shipped=shipped)
+        return min(_run_timed(args, os.path.join(tmp, str(i)), shipped=shipped)
                    for i in range(repeat))
 
 
@@ -130,8 +136,9 @@ def startup_times(main_job_n=200, repeat=3, uncached_repeat=1, programs=None):
         ``cli_cold_s``: program -> seconds of a new process with a warm
         cache (the issue's "cold CLI call"), ``cli_uncached_s`` the same with
         an empty one, ``cli_derived_s`` with an empty one and without the
-        shipped derivations (sympy); ``startup_load_average`` (1-minute,
-        before the runs).
+        shipped derivations (sympy); each also as ``*_cpu_s``, the CPU time
+        (user + system) of the same runs; ``startup_load_average``
+        (1-minute, before the runs).
     """
     programs = CLI_PROGRAMS if programs is None else programs
     load = os.getloadavg()[0]
@@ -142,14 +149,15 @@ def startup_times(main_job_n=200, repeat=3, uncached_repeat=1, programs=None):
                "main_job_uncached_s": (_best(job, uncached_repeat, uncached=True)
                                        if uncached_repeat else None),
                "main_job_n": int(main_job_n)}
-    res["cli_cold_s"] = {name: _best([name, *a], repeat, uncached=False)
-                         for name, a in programs.items()}
-    res["cli_uncached_s"] = ({name: _best([name, *a], uncached_repeat, uncached=True)
-                              for name, a in programs.items()}
-                             if uncached_repeat else None)
-    res["cli_derived_s"] = ({name: _best([name, *a], uncached_repeat, uncached=True,
-                                         shipped=False)
-                             for name, a in programs.items()}
-                            if uncached_repeat else None)
+    for key, runs, kw in (("cli_cold", repeat, dict(uncached=False)),
+                          ("cli_uncached", uncached_repeat, dict(uncached=True)),
+                          ("cli_derived", uncached_repeat, dict(uncached=True,
+                                                                shipped=False))):
+        if not runs:
+            res[f"{key}_s"] = res[f"{key}_cpu_s"] = None
+            continue
+        got = {name: _best_timed([name, *a], runs, **kw) for name, a in programs.items()}
+        res[f"{key}_s"] = {name: w for name, (w, _) in got.items()}
+        res[f"{key}_cpu_s"] = {name: c for name, (_, c) in got.items()}
     res["startup_load_average"] = float(load)
     return res

@@ -35,7 +35,8 @@ start-up
     ``check_margins.py designs/paper.toml`` with a warm cache,
     ``cli_uncached_s`` with an empty one (the shipped derivations of the
     paper's models), ``cli_derived_s`` with an empty one and
-    ``VFSTAB_SHIPPED=0`` (the sympy derivation).
+    ``VFSTAB_SHIPPED=0`` (the sympy derivation); ``cli_*_cpu_s`` the CPU
+    times of the same runs.
 validation
     ``validate_s`` and ``validate_cpu_s``: ``scripts/validate.py`` at its
     defaults in a fresh process (wall, best of ``--validate-repeat``,

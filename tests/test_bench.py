@@ -60,6 +60,8 @@ def test_bench_json_smoke():
                for v in out["cli_cold_s"].values())
     assert out["main_job_uncached_s"] is None and out["cli_uncached_s"] is None
     assert out["cli_derived_s"] is None and out["validate_s"] is None
+    assert set(out["cli_cold_cpu_s"]) == set(out["cli_cold_s"])
+    assert all(v is None or v > 0 for v in out["cli_cold_cpu_s"].values())
     # the robust set (Edge Theorem, certified) lies inside the dense grid's
     # necessary set; the box's worst operator is a vertex, a grid point
     assert out["robust_kd_certified"] is True and out["robust_kd_method"] == "edge theorem"
@@ -94,8 +96,8 @@ def test_startup_uncached_runs_get_new_empty_cache_folders(monkeypatch):
     from bench import startup
 
     seen = []
-    monkeypatch.setattr(startup, "_run",
-                        lambda args, cache=None, shipped=True: seen.append(cache) or 1.0)
+    monkeypatch.setattr(startup, "_run_timed",
+                        lambda args, cache=None, shipped=True: seen.append(cache) or (1.0, 0.5))
     assert startup._best(["stable_kd.py"], 3, uncached=True) == 1.0
     assert len(set(seen)) == 3 and all(c is not None and not os.path.exists(c) for c in seen)
     seen.clear()
