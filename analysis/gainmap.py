@@ -117,8 +117,6 @@ import csv
 import io
 import math
 import numbers
-import os
-import time
 import warnings
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -127,7 +125,7 @@ import numpy as np
 
 from models.params import ARM_KEYWORDS, CONTROLLER_KEYWORDS, paper_design
 
-from .io import atomic_savefig, atomic_write_text, dumps
+from .mapfiles import make_gain_map_files, save_gain_map, shared_time_range
 from .plotting import plot_gain_map
 from .spectral import (
     _TIMING,
@@ -956,99 +954,3 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         paper_point_spectral_radius=paper_rho, paper_point_in_map=in_map,
         y_spacing=y_spacing,
     )
-
-
-# ----------------------------------------------------------------- writing
-def shared_time_range(maps):
-    """One colour range ``(lo, hi)`` (s) of the convergence time for several maps.
-
-    The smallest and largest finite convergence time of the stable cells of
-    all ``maps`` (:class:`GainMap`); ``None`` when there is none.
-    """
-    vals = [m.convergence_time_s[m.stable & np.isfinite(m.convergence_time_s)
-                                 & (m.convergence_time_s > 0)] for m in maps]
-    vals = np.concatenate([v.ravel() for v in vals]) if vals else np.array([])
-    if vals.size == 0 or not vals.min() < vals.max():
-        return None
-    return float(vals.min()), float(vals.max())
-
-
-def save_gain_map(result, directory, stem=None, *, dpi=120, t_range=None):
-    """Write ``<stem>.png``, ``<stem>.csv`` and ``<stem>_boundary.json``.
-
-    Each file is written atomically (:func:`analysis.io.atomic_write`:
-    a temporary file in ``directory`` renamed into place, mode
-    ``0o666 & ~umask``), so a reader never sees a partial file; the three
-    files as one set are :class:`analysis.io.OutputSet`'s job
-    (``scripts/gain_map.py``).  Infinite piece ends are written as JSON
-    ``null``.
-
-    Parameters
-    ----------
-    result : GainMap
-    directory : str or os.PathLike
-        Created if missing.
-    stem : str, optional
-        Default ``gain_map_<task>_<user>``.
-    dpi : int, optional
-    t_range : (float, float), optional
-        Colour range of the convergence time (s), to share one scale
-        between maps (:func:`shared_time_range`); default the map's own.
-
-    Returns
-    -------
-    dict
-        Paths written, keys ``png``, ``csv``, ``json``.
-    """
-    import matplotlib.pyplot as plt
-
-    directory = os.fspath(directory)
-    os.makedirs(directory, exist_ok=True)
-    task = result.task
-    stem = stem or (f"gain_map_{task}_{result.user}" if isinstance(task, str)
-                    else f"gain_map_fixture_{task.name}_{result.user}")
-    paths = {
-        "png": os.path.join(directory, f"{stem}.png"),
-        "csv": os.path.join(directory, f"{stem}.csv"),
-        "json": os.path.join(directory, f"{stem}_boundary.json"),
-    }
-    fig, ax = plt.subplots(figsize=(6.4, 5.4))
-    try:
-        plot_gain_map(result, ax=ax, t_range=t_range)
-        fig.tight_layout()
-        atomic_savefig(fig, paths["png"], dpi=dpi)
-    finally:
-        plt.close(fig)
-    atomic_write_text(paths["csv"], result.csv_text())
-    atomic_write_text(paths["json"], dumps(result.boundary_dict(), indent=1) + "\n")
-    return paths
-
-
-def make_gain_map_files(task, user, *, x, y, out, method="auto", progress=None,
-                        **fixed):
-    """Compute one map and write its files: the unit of work of a process.
-
-    :func:`gain_map` then :func:`save_gain_map`; what comes back is small
-    and picklable, so that several maps can run on a
-    :class:`concurrent.futures.ProcessPoolExecutor` (``scripts/gain_map.py``
-    with ``--workers``).
-
-    Returns
-    -------
-    summary : dict
-        ``shape`` (ny, nx), ``stable_fraction``, ``boundary``
-        (:meth:`GainMap.boundary_dict`), ``paper_point_warning``
-        (:meth:`GainMap.paper_point_warning`: None, or a line on an unstable
-        or off-map design point).
-    paths : dict
-        The files written (see :func:`save_gain_map`).
-    seconds : float
-        Wall time of the computation and the writing (s).
-    """
-    t0 = time.perf_counter()
-    m = gain_map(task, user, x=x, y=y, method=method, progress=progress, **fixed)
-    paths = save_gain_map(m, out)
-    summary = dict(shape=m.shape, stable_fraction=float(m.stable.mean()),
-                   boundary=m.boundary_dict(),
-                   paper_point_warning=m.paper_point_warning())
-    return summary, paths, time.perf_counter() - t0

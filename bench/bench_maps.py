@@ -39,7 +39,6 @@ import importlib.util
 import os
 import re
 import time
-import tracemalloc
 
 import numpy as np
 
@@ -224,17 +223,37 @@ def bench_gate(repeat=3):
 
 
 def bench_human_memory(n):
-    """Peak traced memory (MB) and time of an ``n`` x ``n`` path/human map."""
-    from analysis.gainmap import gain_map
+    """Peak memory and time of an ``n`` x ``n`` path/human map (default
+    axes), in a fresh process: peak traced memory (:mod:`tracemalloc`,
+    numpy's buffers included), and the process's peak resident set
+    (``ru_maxrss``) with the resident set before the map (interpreter and
+    libraries) beside it."""
+    import json
+    import subprocess
+    import sys
 
-    x, y = paper_map_axes("path", "human", n)
-    tracemalloc.start()
-    try:
-        t0 = time.perf_counter()
-        m = gain_map("path", "human", x=x, y=y, boundary=False)
-        dt = time.perf_counter() - t0
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    return {"human_map_peak_memory_mb": peak / 2**20, "human_map_cells": int(m.stable.size),
-            "human_map_seconds": dt}
+    code = f"""
+import json, resource, time, tracemalloc
+from bench.bench_maps import paper_map_axes
+from analysis.gainmap import gain_map
+x, y = paper_map_axes("path", "human", {int(n)})
+gain_map("path", "human", x=x[:3] + (4,), y=y[:3] + (4,), boundary=False)
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+tracemalloc.start()
+t0 = time.perf_counter()
+m = gain_map("path", "human", x=x, y=y, boundary=False)
+dt = time.perf_counter() - t0
+peak = tracemalloc.get_traced_memory()[1]
+tracemalloc.stop()
+print(json.dumps(dict(peak=peak, rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                      base=base, cells=int(m.stable.size), seconds=dt)))
+"""
+    env = dict(os.environ, PYTHONPATH=os.path.abspath(_ROOT), MPLBACKEND="Agg")
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                       text=True, check=True)
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    return {"human_map_peak_memory_mb": r["peak"] / 2**20,
+            "human_map_peak_rss_mb": r["rss"] / 1024.0,
+            "human_map_rss_before_mb": r["base"] / 1024.0,
+            "human_map_cells": int(r["cells"]), "human_map_seconds": r["seconds"]}

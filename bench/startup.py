@@ -91,6 +91,16 @@ def _best_timed(args, repeat, *, uncached, shipped=True):
                    for i in range(repeat))
 
 
+def _best_timed(args, repeat, *, uncached):
+    """``(wall, cpu)`` of the best (by wall time) of ``repeat`` runs, as
+    :func:`_best`; ``cpu`` the run's user + system seconds, its worker
+    processes included (``RUSAGE_CHILDREN``)."""
+    if not uncached:
+        return min(_run_timed(args) for _ in range(repeat))
+    with tempfile.TemporaryDirectory(prefix="vfstab-bench-cache-") as tmp:
+        return min(_run_timed(args, os.path.join(tmp, str(i))) for i in range(repeat))
+
+
 def validate_time(repeat=1):
     """``python scripts/validate.py`` at its defaults (the issue's
     validation), in a fresh process with this environment's cache: the best
@@ -133,6 +143,8 @@ def startup_times(main_job_n=200, repeat=3, uncached_repeat=1, programs=None):
     -------
     dict
         ``main_job_s`` (warm), ``main_job_uncached_s``, ``main_job_n``;
+        ``main_job_cpu_s``, ``main_job_uncached_cpu_s``: CPU seconds (user +
+        system, the job's worker processes included) of those runs;
         ``cli_cold_s``: program -> seconds of a new process with a warm
         cache (the issue's "cold CLI call"), ``cli_uncached_s`` the same with
         an empty one, ``cli_derived_s`` with an empty one and without the
@@ -145,9 +157,11 @@ def startup_times(main_job_n=200, repeat=3, uncached_repeat=1, programs=None):
     with tempfile.TemporaryDirectory(prefix="vfstab-bench-out-") as out:
         job = ["gain_map.py", "--out", out, "--no-progress", "--n", str(main_job_n)]
         _run(job)  # untimed: fills this environment's cache for every pair
-        res = {"main_job_s": _best(job, repeat, uncached=False),
-               "main_job_uncached_s": (_best(job, uncached_repeat, uncached=True)
-                                       if uncached_repeat else None),
+        warm = _best_timed(job, repeat, uncached=False)
+        cold = _best_timed(job, uncached_repeat, uncached=True) if uncached_repeat \
+            else (None, None)
+        res = {"main_job_s": warm[0], "main_job_cpu_s": warm[1],
+               "main_job_uncached_s": cold[0], "main_job_uncached_cpu_s": cold[1],
                "main_job_n": int(main_job_n)}
     for key, runs, kw in (("cli_cold", repeat, dict(uncached=False)),
                           ("cli_uncached", uncached_repeat, dict(uncached=True)),

@@ -57,8 +57,11 @@ paper maps, Monte Carlo, gate (:mod:`bench.bench_maps`)
     ``maps``: one object per README main-job map (rcm/path x perfect/human,
     ``--maps-n`` squared) with ``cells_per_s``, ``speedup_vs_control``,
     ``speedup_vs_eigvals``, ``limit_cells_per_s`` and the agreement with the
-    eigenvalue route; ``monte_carlo_samples_per_s``; ``gate_paper_s``; with
-    ``--human-memory-n``, the peak memory of a path/human map.  ``uptime``
+    eigenvalue route (the cone's maps on the job's logit ``k_d`` axis);
+    ``monte_carlo_samples_per_s``; ``gate_paper_s``; ``human_map_peak_memory_mb``
+    (traced) and ``human_map_peak_rss_mb`` (resident) of a ``--human-memory-n``
+    squared path/human map (default 2000) in a fresh process.  ``main_job_cpu_s``
+    beside ``main_job_s``: the job's CPU seconds, workers included.  ``uptime``
     (and ``uptime_start``) record the machine's load beside the numbers.
 
 ``--json`` prints one JSON object; every timing (batched and baseline) is
@@ -296,9 +299,9 @@ def main(argv=None):
     p.add_argument("--mc-samples", type=int, default=100_000,
                    help="Monte Carlo samples (path, human; default 100000; the "
                         "radius and eigenvalue checks take at most 2000)")
-    p.add_argument("--human-memory-n", type=int, default=0,
-                   help="side of a path/human map whose peak memory is traced "
-                        "(default 0: skipped; issue 12 asks 2000)")
+    p.add_argument("--human-memory-n", type=int, default=2000,
+                   help="side of a path/human map whose peak memory is measured in a "
+                        "fresh process (default 2000, issue 12's; 0 skips it)")
     p.add_argument("--robust-dense-n", type=int, default=5,
                    help="grid side of the dense-sampling baseline of the robust k_d "
                         "set (default 5: 125 operators)")

@@ -80,7 +80,9 @@ from analysis._cli import (  # noqa: E402
     worker_pool,
 )
 from analysis.gainmap import (  # noqa: E402
-    AXES, MAX_AXIS_CELLS, MAX_CELLS, gain_map, save_gain_map, shared_time_range)
+    AXES, MAX_AXIS_CELLS, MAX_CELLS, gain_map, shared_time_range)
+from analysis.mapfiles import (  # noqa: E402
+    gain_map_paths, map_with_tables, write_gain_map_png, write_gain_map_tables)
 from analysis.io import OutputSet  # noqa: E402
 from models.fixtures.registry import task_family  # noqa: E402
 from models.params import TASKS, USERS, paper_design  # noqa: E402
@@ -322,22 +324,30 @@ def main(argv=None):
     maps = {}
     with outputs, progress_bar(progress_wanted(args), total=total, unit="cell",
                                unit_scale=True, desc="gain maps") as bar:
+        for i in range(len(plans)):  # every file of the set, staged
+            for st in (".png", ".csv", "_boundary.json"):
+                outputs.path(f"{stems[i]}{st}")
         if workers == 1:
             for i, (task, user, x, y, fixed) in enumerate(plans):
                 bar.set_postfix_str(f"{task_text(task)}/{user}", refresh=False)
                 t0 = time.perf_counter()
                 m = gain_map(task, user, x=x, y=y, method=args.method,
                              progress=bar.update, **fixed)
+                write_gain_map_tables(m, outputs.staging, stems[i])
                 maps[i] = (m, time.perf_counter() - t0)
         else:
-            # the workers only compute; this process draws the one bar (from
-            # a shared cell counter) and writes every file.  The slowest map
-            # (path/human: 47 lifted states on eigvals) first.
+            # each worker computes a map and writes its CSV and boundary JSON
+            # into the staging folder at once; this process draws the one bar
+            # (from a shared cell counter).  The slowest map (the cone's human
+            # loop, logit k_d axis) first.
+            import matplotlib.pyplot  # noqa: F401  (once here: the forked workers have it)
+
             order = sorted(range(len(plans)),
-                           key=lambda i: (plans[i][1] != "human", plans[i][0] != "path"))
+                           key=lambda i: (plans[i][1] != "human", plans[i][0] != "rcm"))
             counter = shared_counter()
             with worker_pool(workers, counter=counter) as pool:
-                pending = {pool.submit(counted_call, gain_map, *plans[i][:2],
+                pending = {pool.submit(counted_call, map_with_tables, *plans[i][:2],
+                                       directory=outputs.staging, stem=stems[i],
                                        x=plans[i][2], y=plans[i][3], method=args.method,
                                        **plans[i][4]): i for i in order}
                 while pending:
@@ -345,15 +355,24 @@ def main(argv=None):
                     bar.update(counter.value - bar.n)
                     for f in done:
                         maps[pending.pop(f)] = f.result()
+                bar.set_postfix_str("writing", refresh=True)
+                # the figures need the colour range shared by every map of the run
+                t_range = shared_time_range([m for m, _ in maps.values()])
+                figs = [pool.submit(write_gain_map_png, maps[i][0], outputs.staging,
+                                    stems[i], t_range=t_range) for i in order]
+                for f in figs:
+                    f.result()
         bar.set_postfix_str("writing", refresh=True)
-        # one colour scale of t_100 for all the maps of a run
-        t_range = shared_time_range([m for m, _ in maps.values()]) if len(maps) > 1 else None
+        if workers == 1:
+            # one colour scale of t_100 for all the maps of a run
+            t_range = shared_time_range([m for m, _ in maps.values()]) if len(maps) > 1 \
+                else None
+            for i in range(len(plans)):
+                write_gain_map_png(maps[i][0], outputs.staging, stems[i], t_range=t_range)
         results = {}
         for i, (task, user, *_rest) in enumerate(plans):
             m, dt = maps[i]
-            for st in (".png", ".csv", "_boundary.json"):
-                outputs.path(f"{stems[i]}{st}")
-            staged = save_gain_map(m, outputs.staging, stems[i], t_range=t_range)
+            staged = gain_map_paths(m, outputs.staging, stems[i])
             paths = {k: outputs.final(os.path.basename(v)) for k, v in staged.items()}
             results[f"{_slug(task)}_{user}"] = (m, paths, dt)
     # committed: report

@@ -55,6 +55,7 @@ def test_bench_json_smoke():
     # the empty-cache runs, each a full derivation, left out here)
     assert isinstance(out["main_job_s"], float) and math.isfinite(out["main_job_s"])
     assert out["main_job_s"] > 0 and out["main_job_n"] == 4
+    assert out["main_job_cpu_s"] > 0  # the job's processes, workers included
     assert set(out["cli_cold_s"]) == {"stable_kd.py", "margins.py", "check_margins.py"}
     assert all(isinstance(v, float) and math.isfinite(v) and v > 0
                for v in out["cli_cold_s"].values())
@@ -86,8 +87,13 @@ def test_bench_json_smoke():
         assert m["cells"] == 36 and m["stable_mismatches_vs_eigvals"] == 0
         assert m["max_abs_diff_vs_eigvals"] < 1e-9
         assert m["max_abs_diff_vs_control"] < 1e-9
-    for key in ("monte_carlo_samples_per_s", "gate_paper_s", "human_map_peak_memory_mb"):
+    # the cone's maps on the job's logit k_d axis
+    assert [m["y_spacing"] for m in out["maps"]] == ["logit", "logit", "linear", "linear"]
+    for key in ("monte_carlo_samples_per_s", "gate_paper_s", "human_map_peak_memory_mb",
+                "human_map_peak_rss_mb"):
         assert isinstance(out[key], float) and out[key] > 0, key
+    assert out["human_map_cells"] == 25  # measured in a fresh process
+    assert out["human_map_peak_rss_mb"] >= out["human_map_rss_before_mb"] > 0
     assert "load average" in out["uptime"]
 
 

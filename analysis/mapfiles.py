@@ -1,0 +1,161 @@
+"""Files of a gain map: figure, cells, boundary (:func:`save_gain_map`).
+
+Split from :mod:`analysis.gainmap` (which re-exports every name here): the
+map is computed there, drawn by :func:`analysis.plotting.plot_gain_map`,
+written here.  :func:`write_gain_map_tables` (CSV and boundary JSON) and
+:func:`write_gain_map_png` (the figure) are the two halves of
+:func:`save_gain_map`, so that a worker process can write a map's tables as
+soon as it is computed and its figure once the colour range shared by the
+maps of a run (:func:`shared_time_range`) is known (``scripts/gain_map.py``).
+PNGs are written with zlib level 1 (``pil_kwargs={"compress_level": 1}``):
+about 20 % larger files, cheaper to encode; the pixels are the same.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from .io import atomic_savefig, atomic_write_text, dumps
+
+__all__ = ["shared_time_range", "save_gain_map", "write_gain_map_tables",
+           "write_gain_map_png", "gain_map_paths", "make_gain_map_files", "map_with_tables"]
+
+#: Options of the PNG writer: zlib level 1 (the pixels do not depend on it).
+PNG_OPTIONS = {"pil_kwargs": {"compress_level": 1}}
+
+
+def gain_map_paths(result, directory, stem=None):
+    """Paths ``png``, ``csv``, ``json`` of a map's files in ``directory``
+    (default stem ``gain_map_<task>_<user>``, ``gain_map_fixture_<name>_<user>``)."""
+    directory = os.fspath(directory)
+    task = result.task
+    stem = stem or (f"gain_map_{task}_{result.user}" if isinstance(task, str)
+                    else f"gain_map_fixture_{task.name}_{result.user}")
+    return {
+        "png": os.path.join(directory, f"{stem}.png"),
+        "csv": os.path.join(directory, f"{stem}.csv"),
+        "json": os.path.join(directory, f"{stem}_boundary.json"),
+    }
+
+
+def write_gain_map_tables(result, directory, stem=None):
+    """Write ``<stem>.csv`` and ``<stem>_boundary.json`` atomically (the
+    half of :func:`save_gain_map` that needs no colour range); returns the
+    paths of all three files (see :func:`gain_map_paths`)."""
+    paths = gain_map_paths(result, directory, stem)
+    os.makedirs(os.path.dirname(paths["csv"]) or ".", exist_ok=True)
+    atomic_write_text(paths["csv"], result.csv_text())
+    atomic_write_text(paths["json"], dumps(result.boundary_dict(), indent=1) + "\n")
+    return paths
+
+
+def write_gain_map_png(result, directory, stem=None, *, dpi=120, t_range=None):
+    """Write ``<stem>.png`` atomically (the other half of
+    :func:`save_gain_map`); returns its path."""
+    import matplotlib.pyplot as plt
+
+    from .plotting import plot_gain_map
+
+    path = gain_map_paths(result, directory, stem)["png"]
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    fig, ax = plt.subplots(figsize=(6.4, 5.4))
+    try:
+        plot_gain_map(result, ax=ax, t_range=t_range)
+        fig.tight_layout()
+        atomic_savefig(fig, path, dpi=dpi, **PNG_OPTIONS)
+    finally:
+        plt.close(fig)
+    return path
+
+
+def shared_time_range(maps):
+    """One colour range ``(lo, hi)`` (s) of the convergence time for several maps.
+
+    The smallest and largest finite convergence time of the stable cells of
+    all ``maps`` (:class:`GainMap`); ``None`` when there is none.
+    """
+    vals = [m.convergence_time_s[m.stable & np.isfinite(m.convergence_time_s)
+                                 & (m.convergence_time_s > 0)] for m in maps]
+    vals = np.concatenate([v.ravel() for v in vals]) if vals else np.array([])
+    if vals.size == 0 or not vals.min() < vals.max():
+        return None
+    return float(vals.min()), float(vals.max())
+
+
+def save_gain_map(result, directory, stem=None, *, dpi=120, t_range=None):
+    """Write ``<stem>.png``, ``<stem>.csv`` and ``<stem>_boundary.json``.
+
+    Each file is written atomically (:func:`analysis.io.atomic_write`:
+    a temporary file in ``directory`` renamed into place, mode
+    ``0o666 & ~umask``), so a reader never sees a partial file; the three
+    files as one set are :class:`analysis.io.OutputSet`'s job
+    (``scripts/gain_map.py``).  Infinite piece ends are written as JSON
+    ``null``.
+
+    Parameters
+    ----------
+    result : GainMap
+    directory : str or os.PathLike
+        Created if missing.
+    stem : str, optional
+        Default ``gain_map_<task>_<user>``.
+    dpi : int, optional
+    t_range : (float, float), optional
+        Colour range of the convergence time (s), to share one scale
+        between maps (:func:`shared_time_range`); default the map's own.
+
+    Returns
+    -------
+    dict
+        Paths written, keys ``png``, ``csv``, ``json``.
+    """
+    paths = write_gain_map_tables(result, directory, stem)
+    write_gain_map_png(result, directory, stem, dpi=dpi, t_range=t_range)
+    return paths
+
+
+def make_gain_map_files(task, user, *, x, y, out, method="auto", progress=None,
+                        **fixed):
+    """Compute one map and write its files: the unit of work of a process.
+
+    :func:`gain_map` then :func:`save_gain_map`; what comes back is small
+    and picklable, so that several maps can run on a
+    :class:`concurrent.futures.ProcessPoolExecutor` (``scripts/gain_map.py``
+    with ``--workers``).
+
+    Returns
+    -------
+    summary : dict
+        ``shape`` (ny, nx), ``stable_fraction``, ``boundary``
+        (:meth:`GainMap.boundary_dict`), ``paper_point_warning``
+        (:meth:`GainMap.paper_point_warning`: None, or a line on an unstable
+        or off-map design point).
+    paths : dict
+        The files written (see :func:`save_gain_map`).
+    seconds : float
+        Wall time of the computation and the writing (s).
+    """
+    from .gainmap import gain_map
+
+    t0 = time.perf_counter()
+    m = gain_map(task, user, x=x, y=y, method=method, progress=progress, **fixed)
+    paths = save_gain_map(m, out)
+    summary = dict(shape=m.shape, stable_fraction=float(m.stable.mean()),
+                   boundary=m.boundary_dict(),
+                   paper_point_warning=m.paper_point_warning())
+    return summary, paths, time.perf_counter() - t0
+
+
+def map_with_tables(task, user, *, directory, stem, progress=None, **kwargs):
+    """:func:`analysis.gainmap.gain_map`, then its CSV and boundary JSON
+    (:func:`write_gain_map_tables`): a worker's unit of work in
+    ``scripts/gain_map.py`` (the figure waits for the run's shared colour
+    range).  Returns the :class:`analysis.gainmap.GainMap`."""
+    from .gainmap import gain_map
+
+    m = gain_map(task, user, progress=progress, **kwargs)
+    write_gain_map_tables(m, directory, stem)
+    return m
