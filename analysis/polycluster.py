@@ -70,8 +70,10 @@ def _count_inside(cv, exps, nd, R, crel):
     the half-width ``(gamma + (e_j + 4) u) |c_j R^{e_j}|`` (``gamma = 10
     (nd + 1) eps + crel``: the coefficients' own rounding bound with slack;
     ``(e_j + 4) u`` the rounding of the power and product).  Returns
-    ``(count, ok)`` of :func:`analysis.popstab._unit_circle_count`, tried
-    again with 16 times the samples where it is not proved.
+    ``(count, ok)``: by Rouche against the top part of a long delay line
+    (:func:`_split_count`) where that holds, else by the argument principle
+    (:func:`analysis.popstab._unit_circle_count` on 4 times its base
+    samples, then 32 times where it is not proved).
     """
     from .popstab import _unit_circle_count
 
@@ -86,21 +88,65 @@ def _count_inside(cv, exps, nd, R, crel):
     bad = ~np.all(np.isfinite(a), axis=1)
     a[bad] = 0.0
     a[bad, nd] = 1.0
+    count, ok = _split_count(a, dev, exps, nd)
+    ok &= ~bad
     K0 = 1 << max(3, int(math.ceil(math.log2(2 * (nd + 1)))))
-    # in batches: the count's refinement has a work limit per call
-    # (popstab._MAX_OPEN arcs a round), which a large batch would hit
+    # the rest by the argument principle, in batches: the count's refinement
+    # has a work limit per call (popstab._MAX_OPEN arcs a round), which a
+    # large batch would hit
+    for K, batch in ((4 * K0, _COUNT_BATCH), (32 * K0, _COUNT_BATCH // 8)):
+        todo = np.flatnonzero(~ok & ~bad)
+        for i in range(0, todo.size, batch):
+            rt = todo[i:i + batch]
+            count[rt], ok[rt] = _unit_circle_count(a[rt], dev[rt], K)
+    return count, ok
+
+
+def _split_count(a, dev, exps, nd, K=64):
+    r"""Zero count in the unit circle by Rouche against the top part.
+
+    With the largest gap of the exponents below ``e = exps[i]`` (a long
+    delay line), ``q(w) = w^e T(w) + B(w)``, ``T`` of degree ``nd - e <= 8``
+    from the coefficients ``a[:, e:]``, ``B`` from ``a[:, :e]`` (ascending,
+    box half-widths ``dev``).  On ``|w| = 1`` every ``B`` of the box has
+    ``|B| <= sum_j (|a_j| + dev_j)``; every ``T`` of the box has ``|T| >=
+    L``, ``L`` the smallest of ``K`` samples' moduli (one real FFT; the
+    moduli are symmetric about the real axis) less half a sample spacing
+    times ``sum_j j (|b_j| + dev_j)``, the samples' rounding (Higham's FFT
+    bound with slack) and the box's spread ``sum_j dev_j``.  When the
+    first bound is below ``L``, Rouche's theorem gives every polynomial of
+    the box ``e`` plus the zeros of ``T`` inside, counted (with no zero on
+    the circle) by :func:`analysis.popstab._unit_circle_count` over ``T``'s
+    box.  Returns ``(count, ok)``; rows without such a gap are not ok.
+    """
+    from .popstab import _unit_circle_count
+
+    m = a.shape[0]
     count = np.zeros(m, dtype=np.int64)
     ok = np.zeros(m, dtype=bool)
-    for i in range(0, m, _COUNT_BATCH):
-        sl = slice(i, min(i + _COUNT_BATCH, m))
-        count[sl], ok[sl] = _unit_circle_count(a[sl], dev[sl], 16 * K0)
-    ok &= ~bad
-    retry = np.flatnonzero(~ok & ~bad)
-    if retry.size:
-        K = 1 << max(3, int(math.ceil(math.log2(2 * (nd + 1)))))
-        for i in range(0, retry.size, _COUNT_BATCH // 16):
-            rt = retry[i:i + _COUNT_BATCH // 16]
-            count[rt], ok[rt] = _unit_circle_count(a[rt], dev[rt], 16 * K)
+    exps = np.asarray(exps)
+    if exps.size < 3 or m == 0:
+        return count, ok
+    i = int(np.argmax(exps[:-1] - exps[1:]))
+    e = int(exps[i])
+    dT = nd - e
+    if not 1 <= dT <= 8 or e < 2 * dT:
+        return count, ok
+    b, db = a[:, e:], dev[:, e:]
+    with np.errstate(all="ignore"):
+        bound = (np.abs(a[:, :e]) + dev[:, :e]).sum(axis=1) * (1.0 + 1e-12)
+        j = np.arange(dT + 1)
+        Ab = np.abs(b)
+        v = np.abs(np.fft.rfft(b, n=K, axis=1)).min(axis=1)
+        L = (v - (np.pi / K) * ((Ab + db) @ j)
+             - 10.0 * math.log2(K) * math.sqrt(K) * _U * Ab.sum(axis=1)
+             - db.sum(axis=1)) * (1.0 - 1e-12)
+        good = np.isfinite(bound) & np.isfinite(L) & (bound < L)
+    idx = np.flatnonzero(good)
+    if idx.size:
+        c, okc = _unit_circle_count(b[idx], db[idx])
+        count[idx] = e + c
+        ok[idx] = okc
     return count, ok
 
 

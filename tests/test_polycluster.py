@@ -82,3 +82,28 @@ def test_top_part_roots_start_the_unstable_pair():
     C[np.arange(1, 47), np.arange(46)] = 1.0
     ref = np.abs(np.linalg.eigvals(C)).max()  # independent: companion eigenvalues
     assert ok[0] and abs(rho[0] - ref) <= 1e-9 * ref
+
+
+def test_split_count_against_companion_eigenvalues():
+    # z^45 (z^2 - 2.2 z + 1.6) + 1e-3: Rouche against the top part decides
+    # the circles between the delay ring (|z| ~ 0.86) and the pair (1.265)
+    # and outside the pair; the argument principle the others.  Reference:
+    # companion eigenvalues (an independent route)
+    from analysis.polycluster import _split_count
+
+    cv = np.array([[1.0, -2.2, 1.6, 1e-3]])
+    exps = np.array([47, 46, 45, 0])
+    C = np.zeros((47, 47))
+    C[0, [0, 1, 46]] = [2.2, -1.6, -1e-3]
+    C[np.arange(1, 47), np.arange(46)] = 1.0
+    mods = np.abs(np.linalg.eigvals(C))
+    R = np.array([0.5, 0.8, 0.86, 0.9, 1.0, 1.2, 1.3, 2.0])
+    count, ok = _count_inside(np.repeat(cv, R.size, axis=0), exps, 47, R, 0.0)
+    assert ok.all() and count.tolist() == [int((mods < r).sum()) for r in R]
+    a = np.zeros((R.size, 48))
+    for col, e in enumerate(exps):
+        a[:, e] = cv[0, col] * R ** e
+    dev = 1e-13 * np.abs(a)
+    cs, oks = _split_count(a, dev, exps, 47)
+    assert oks.tolist() == [False, False, False, True, True, False, False, True]
+    assert cs[oks].tolist() == [int((mods < r).sum()) for r in R[oks]]
