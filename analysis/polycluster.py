@@ -151,12 +151,21 @@ def _split_count(a, dev, exps, nd, K=64):
 
 
 def _polish(cv, exps, nd, crel, z):
-    """Newton from the starts ``z`` (m, C); returns ``(z, e)`` folded to
-    ``Im z >= 0``, ``e`` the inclusion-disc radius (inf where not finite)."""
+    """Newton from the starts ``z`` (m, C) (a row stops once every step is
+    below ``1e-15 |z|``; the disc below is what certifies, not the stop);
+    returns ``(z, e)`` folded to ``Im z >= 0``, ``e`` the inclusion-disc
+    radius (inf where not finite)."""
     with np.errstate(all="ignore"):
+        live = np.arange(z.shape[0])  # rows still moving
         for _ in range(_STEPS):
-            p, dp = _p_and_dp(z, cv, exps)
-            z = z - p / dp
+            zl = z[live]
+            p, dp = _p_and_dp(zl, cv[live], exps)
+            step = p / dp
+            z[live] = zl - step
+            moving = ~(np.abs(step) <= 1e-15 * np.abs(zl)).all(axis=1)
+            live = live[moving]
+            if not live.size:
+                break
         p, dp = _p_and_dp(z, cv, exps)
         az = np.abs(z)
         S, dS = _p_and_dp(az, np.abs(cv), exps)
@@ -169,7 +178,7 @@ def _polish(cv, exps, nd, crel, z):
     return z, e
 
 
-def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL):
+def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False):
     """Certified spectral radius of cells from several warm starts each.
 
     Parameters
@@ -193,18 +202,27 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL):
     ok : ndarray of bool (m,)
         Certified (see the module docstring): ``|rho - rho_true| <= tol
         max(1, rho) / 2``.
+    R, q : ndarray (m,)
+        With ``details``: the circle counted and the number of roots proved
+        outside it (nan and 0 where not accepted).
     """
     m, C = starts.shape
     rho = np.full(m, np.nan)
     zt = np.full(m, np.nan + 0j)
     ok = np.zeros(m, dtype=bool)
+    Rout = np.full(m, np.nan)
+    qout = np.zeros(m, dtype=np.int64)
     if m == 0:
-        return rho, zt, ok
+        return (rho, zt, ok, Rout, qout) if details else (rho, zt, ok)
     fin = np.isfinite(starts)
-    st = np.where(fin, starts, 0.0)
     rows = np.flatnonzero(fin.any(axis=1))
-    z, e = _polish(cv[rows], exps, nd, crel, st[rows])
-    e[~fin[rows]] = np.inf
+    fin = fin[rows]
+    # Newton on the finite starts only (one column per start)
+    r_i, c_i = np.nonzero(fin)
+    zf, ef = _polish(cv[rows[r_i]], exps, nd, crel, starts[rows[r_i], c_i][:, None])
+    z = np.zeros(fin.shape, dtype=complex)
+    e = np.full(fin.shape, np.inf)
+    z[r_i, c_i], e[r_i, c_i] = zf[:, 0], ef[:, 0]
     az = np.abs(z)
     conv = np.isfinite(e) & (2.0 * e <= tol * np.maximum(1.0, az))
     # sort by modulus, unconverged last; drop discs overlapping a kept one
@@ -251,8 +269,10 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL):
         done[sel] = True
         rho[rows[sel]] = az[sel, 0]
         zt[rows[sel]] = z[sel, 0]
+        Rout[rows[sel]] = R[acc]
+        qout[rows[sel]] = q[acc]
     ok[rows[done]] = True
-    return rho, zt, ok
+    return (rho, zt, ok, Rout, qout) if details else (rho, zt, ok)
 
 
 def node_starts(roots, n=NODE_STARTS):

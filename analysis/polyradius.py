@@ -787,7 +787,9 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     r"""Certified dominant root of any group: Newton from nodes, Rouche to them.
 
     Nodes: the coarse sub-grid of ``shape`` (every ``_COARSE_STRIDE``-th
-    point per axis) with exact companion roots, each with a separating
+    point per axis) with their dominant root from the cluster certificate
+    (grids whose polynomial is a long delay line, :func:`_nodes_by_cluster`)
+    or from exact companion roots, each with a separating
     circle ``|z| = R`` outside which exactly ``k`` roots lie and a lower
     bound ``L`` of ``|p_node|`` on it (:func:`_node_certificates`).  A cell
     takes its nearest node's dominant root as warm start and Newton steps on
@@ -818,11 +820,17 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     r1 = np.empty(nn)
     r2 = np.empty(nn)
     cchunk = max(1, min(chunk_cells, _CHUNK_BYTES // (8 * 3 * nd * nd)))
-    croots = np.empty((nn, nd), dtype=complex)
+    croots = np.full((nn, nd), np.nan + 0j)
     for sl in _slices(nn, cchunk):
         cvn[sl] = compute(cflat[sl])[:, cols]
-        croots[sl] = _companion_roots(cvn[sl], cols, nd)
-        zn[sl], kn[sl], r1[sl], r2[sl] = _dominant_of_roots(croots[sl])
+    grid = len(shape) >= 2  # a grid (a Monte Carlo batch has no neighbours)
+    need = _nodes_by_cluster(cvn, exps, nd, crel, zn, kn, r1, r2) if grid \
+        else np.arange(nn)
+    croots[:, 0] = zn  # the nodes decided above: their dominant root (a warm start)
+    for sl in _slices(need.size, cchunk):  # the other nodes: companion roots
+        ix = need[sl]
+        croots[ix] = _companion_roots(cvn[ix], cols, nd)
+        zn[ix], kn[ix], r1[ix], r2[ix] = _dominant_of_roots(croots[ix])
     csep = None  # the all-roots certificates' separations, when first needed
     Rn, Ln, okn = _node_certificates(cvn, exps, nd, kn, r1, r2, crel)
     fam = dict(exps=exps, nd=nd, crel=crel)
@@ -842,7 +850,6 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
         return ((2.0 * e <= tol * np.maximum(1.0, r)) & okn_[ci] & (kk == kn_[ci])
                 & (S * (1.0 + 64.0 * _U) < Ln_[ci]) & (r - e > R))
 
-    grid = len(shape) >= 2  # a grid (a Monte Carlo batch has no neighbours)
     zdom = np.full(size if grid else 0, np.nan + 0j)  # certified dominant roots
     pend = []  # (positions, own Newton iterates) left for the cluster stage
     for osl, co_all in chunks:
@@ -889,11 +896,48 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
         zown = np.concatenate([z for _, z in pend])
         left = _cluster_stage(compute, shape, pos, zown, croots[nearest_of(pos)], nd,
                               cols, exps, crel, rho, zdom)
+        ci = np.unique(nearest_of(left))
+        ci = ci[np.isnan(croots[ci, 1])]  # nodes decided without their roots
+        if ci.size:  # their companion roots: more warm starts, once more
+            croots[ci] = _companion_roots(cvn[ci], cols, nd)
+            left = _cluster_stage(compute, shape, left, np.full(left.size, np.nan + 0j),
+                                  croots[nearest_of(left)], nd, cols, exps, crel, rho,
+                                  zdom)
         if left.size:
             cvl = np.ascontiguousarray(compute(left)[:, cols])
             rho[left] = _undecided(cvl, cols, nd, defer)
             fb.append(left)
     return rho, fb
+
+
+def _nodes_by_cluster(cvn, exps, nd, crel, zn, kn, r1, r2):
+    """Dominant data of grid nodes without companion roots, where it certifies.
+
+    A node whose polynomial has a top part (:func:`analysis.polycluster.top_starts`,
+    a long delay line) takes Newton from that part's roots and the cluster
+    certificate (:func:`analysis.polycluster._cluster_radius`); where it
+    proves exactly the dominant root's ``k`` roots outside its circle ``R``,
+    ``zn``, ``kn`` and ``r1`` are set and ``r2 = 2 R - r1`` (so that
+    :func:`_node_certificates`' first separating radius, half way, is ``R``;
+    it counts again there and bounds ``|p|`` on it).  Writes those nodes'
+    entries; returns the indices of the others (companion roots).
+    """
+    from .polycluster import _cluster_radius, top_starts
+
+    st = top_starts(cvn, exps, nd)
+    if not st.shape[1]:
+        return np.arange(cvn.shape[0])
+    _, z, ok, R, q = _cluster_radius(cvn, exps, nd, crel, st, details=True)
+    with np.errstate(invalid="ignore"):
+        real = np.abs(z.imag) <= 1e-10 * np.abs(z)
+    k = np.where(real, 1, 2)
+    ok &= q == k
+    sel = np.flatnonzero(ok)
+    zn[sel] = np.where(real[sel], z[sel].real + 0j, z[sel])
+    kn[sel] = k[sel]
+    r1[sel] = np.abs(z[sel])
+    r2[sel] = 2.0 * R[sel] - r1[sel]
+    return np.flatnonzero(~ok)
 
 
 def _cluster_stage(compute, shape, pos, zown, roots, nd, cols, exps, crel, rho, zdom):

@@ -18,6 +18,10 @@ maps
     0.02`` (up to 500): stable/unstable and the spectral radius are compared
     there.
 
+    ``cpu_cells_per_s`` (``map_cpu_s``) is the same rate on the process's
+    CPU time, the figure that stays meaningful on a loaded machine (the wall
+    time then includes waiting for a core).
+
     ``limit_cells_per_s`` is the flop-count limit of issue 12's model: a
     stability decision by a Schur-Cohn/Jury recursion of ``n^2`` flops plus
     three Newton steps of ``8 n`` flops each on the degree-``n``
@@ -69,12 +73,17 @@ def paper_map_spacing(task, user):
     return mod.default_spacing(task, mod.default_axes(task, user)[1])
 
 
-def _best(fn, repeat):
-    best, out = float("inf"), None
+def _best(fn, repeat, cpu=None):
+    """Best wall time of ``repeat`` calls and the last result; ``cpu``, a
+    list, gets the best CPU time (:func:`time.process_time`) of the calls."""
+    best, best_cpu, out = float("inf"), float("inf"), None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         out = fn()
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    if cpu is not None:
+        cpu.append(best_cpu)
     return best, out
 
 
@@ -102,8 +111,9 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
     sp = paper_map_spacing(task, user)
     gain_map(task, user, x=x[:3] + (4,), y=y[:3] + (4,), boundary=False,
              y_spacing=sp)  # warm
+    cpu = []
     t_map, m = _best(lambda: gain_map(task, user, x=x, y=y, boundary=False,
-                                      y_spacing=sp), repeat)
+                                      y_spacing=sp), repeat, cpu)
     size = m.stable.size
     F, K = (a.ravel() for a in np.meshgrid(m.x, m.y))
     p = paper_design(task, user)
@@ -142,6 +152,8 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
         "eigvals_cells_per_s": eig_rate,
         "eigvals_only_cells_per_s": cells.size / t_eig_only,
         "map_s": t_map,
+        "map_cpu_s": cpu[0],
+        "cpu_cells_per_s": size / cpu[0] if cpu[0] > 0 else float("inf"),
         "compared_cells": int(cells.size),
         "compared_near_boundary_cells": int(near.size),
         "max_abs_diff_vs_eigvals": float(np.abs(rho[cells] - r_eig).max()),

@@ -264,7 +264,10 @@ def test_cluster_stage_agrees_with_eigenvalues(monkeypatch):
     kw = dict(x=("force", 0.25 * F0, 3 * F0, 24), y=("k_d", 0.9, 0.9999, 40),
               y_spacing="logit", boundary=False)
     fast = gain_map("rcm", "human", **kw)
-    assert calls and calls[0][1] > 0.9 * calls[0][0]   # most decided in the first pass
+    # the largest batch is the stage's first pass (the others: the nodes,
+    # and the later passes from newly decided neighbours): most decided there
+    big = max(calls)
+    assert big[0] > 100 and big[1] > 0.9 * big[0]
     ref = gain_map("rcm", "human", method="eigvals", **kw)
     np.testing.assert_array_equal(fast.stable, ref.stable)
     r, r0 = np.asarray(fast.spectral_radius), np.asarray(ref.spectral_radius)
