@@ -91,16 +91,6 @@ def _best_timed(args, repeat, *, uncached, shipped=True):
                    for i in range(repeat))
 
 
-def _best_timed(args, repeat, *, uncached):
-    """``(wall, cpu)`` of the best (by wall time) of ``repeat`` runs, as
-    :func:`_best`; ``cpu`` the run's user + system seconds, its worker
-    processes included (``RUSAGE_CHILDREN``)."""
-    if not uncached:
-        return min(_run_timed(args) for _ in range(repeat))
-    with tempfile.TemporaryDirectory(prefix="vfstab-bench-cache-") as tmp:
-        return min(_run_timed(args, os.path.join(tmp, str(i))) for i in range(repeat))
-
-
 def validate_time(repeat=1):
     """``python scripts/validate.py`` at its defaults (the issue's
     validation), in a fresh process with this environment's cache: the best
