@@ -7,6 +7,10 @@ The reference values are the definitions themselves: a whole tick count is
 an integer, a string is not a number, ``10 s / (1/300 s)`` is 3000 ticks.
 """
 
+import contextlib
+import functools
+import importlib.util
+import io
 import os
 import subprocess
 import sys
@@ -32,11 +36,37 @@ from symbolic.timing import MAX_LOOP_ORDER, structure_of
 ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
 
 
-def _cli(script, *args, timeout=120):
-    return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", script), *args],
-                          capture_output=True, text=True, timeout=timeout,
-                          env=dict(os.environ, PYTHONPATH=os.path.abspath(ROOT),
-                                   MPLBACKEND="Agg"))
+@functools.lru_cache(maxsize=None)
+def _script(script):
+    spec = importlib.util.spec_from_file_location(
+        f"_script_{script[:-3]}", os.path.join(ROOT, "scripts", script))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _cli(script, *args, timeout=120, process=False):
+    """``python scripts/SCRIPT ARGS``: its exit code, stdout and stderr.
+
+    By default the script's ``main(argv)`` runs in this process (what the
+    program runs, without a new interpreter: about 0.7 s of CPU a call
+    saved; an exception that would be a traceback fails the test).  Every
+    program here also has a real subprocess test (``process=True`` below,
+    or in the program's own test file).
+    """
+    if process:
+        return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", script),
+                               *args], capture_output=True, text=True, timeout=timeout,
+                              env=dict(os.environ, PYTHONPATH=os.path.abspath(ROOT),
+                                       MPLBACKEND="Agg"))
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = _script(script).main(list(args))
+        except SystemExit as exc:
+            rc = exc.code
+    return subprocess.CompletedProcess(args, 0 if rc is None else rc, out.getvalue(),
+                                       err.getvalue())
 
 
 def _plant(task="path", user="human", **kw):
@@ -377,7 +407,8 @@ def test_simulate_cli_names_the_option(args, text):
      "--locus-points: locus_points=10000000 is outside [10, 10000]"),
 ])
 def test_script_durations_and_sizes_are_bounded_up_front(script, args, text):
-    r = _cli(script, *args)
+    # bench.py's one real subprocess here (the others have theirs elsewhere)
+    r = _cli(script, *args, process=script == "bench.py" and "inf" in args)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert text in r.stderr
 
