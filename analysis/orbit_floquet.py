@@ -932,8 +932,12 @@ def orbit_boundary(geom, user="perfect", *, start_kd=None, frames=None, xtol=1e-
     try:
         xs = brentq(f, a, b, xtol=xtol)
     except (ArithmeticError, np.linalg.LinAlgError):
-        # Newton failed inside the bracket (continuation from the far end):
-        # the bracket's ends still prove the crossing; its midpoint
+        # Newton failed inside the bracket (near a pitchfork the orbit's
+        # Jacobian is nearly singular): the narrowest bracket among the
+        # points evaluated, and its midpoint
+        ok = sorted((x, v.log_rho) for x, v in cache.items() if a <= x <= b)
+        a, fa = max(((x, v) for x, v in ok if v < 0), key=lambda p: p[0])
+        b, fb = min(((x, v) for x, v in ok if v > 0 and x > a), key=lambda p: p[0])
         xs = 0.5 * (a + b)
     gs = math.exp(xs)
     try:

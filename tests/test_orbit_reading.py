@@ -165,3 +165,23 @@ def test_hard_case_orbit_lost_and_the_simulator_agrees():
     ((lo, hi),) = periodicity_bracket([case], [b.kd_star], rel=0.01, rate_ref=[-1e-4],
                                       max_frames=12000)
     assert lo.converges and not hi.converges
+
+
+def test_newton_failing_inside_the_bracket_narrows_it():
+    """No orbit in a small gap inside the bracket (stub: ArithmeticError for
+    x in (x* - 1e-7, x* + 1e-7), which the secant search does not meet and
+    brentq does) makes brentq fail: the result is the
+    narrowest bracket of evaluated points around x* (ln rho = 3 (x - x*)),
+    its midpoint, never a point outside it."""
+    xs = _logit(0.2)
+
+    class _Gap(_StubOrbit):
+        def solve(self, kd):
+            if abs(_logit(kd) - xs) < 1e-7:
+                raise ArithmeticError("no periodic orbit found (stub gap)")
+            return super().solve(kd)
+
+    b = _search(_Gap(lambda x: 3 * (x - xs)), 0.19, xtol=1e-9)
+    lo, hi = (_logit(k) for k in b.bracket)
+    assert b.kind == "crossing" and lo < xs < hi and b.log_rho_bracket[0] < 0 < b.log_rho_bracket[1]
+    assert abs(_logit(b.kd_star) - 0.5 * (lo + hi)) < 1e-12
