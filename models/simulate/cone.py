@@ -92,7 +92,7 @@ def _run_rcm_canonical(cone, robot, sensor, user, human, P, timing, n_ticks,
     target = None if n_rev is None else 2.0 * math.pi * n_rev
     az_total = np.zeros(B)
     n_rec = n_ticks + 1
-    R_rec = np.empty((n_rec, 3, 3, B))
+    q_rec = np.empty((n_rec, 5, B))   # R00, R01 and the tool axis R[:, 2]
     f_rec = np.empty((n_rec, 3, B))
     e_rec = np.empty((n_rec, B))
     az_rec = np.empty((n_rec, B))     # the azimuth, summed after the run
@@ -157,7 +157,8 @@ def _run_rcm_canonical(cone, robot, sensor, user, human, P, timing, n_ticks,
         ru *= s_err
         u = ring_u[(k - L) % R] if k >= L else zero2
         kb = k1 + kd * np.hypot(u[0], u[1])       # (1 - k_d) + k_d ||u||
-        R_rec[k] = Rm
+        q_rec[k, :2] = Rm[0, :2]
+        q_rec[k, 2:] = z
         e_rec[k] = e_true
         az_rec[k] = az_total if target is not None else az
         if k == n_ticks or not active.any():
@@ -229,7 +230,7 @@ def _run_rcm_canonical(cone, robot, sensor, user, human, P, timing, n_ticks,
         f_rec[:n, 0] = 0.0
         f_rec[:n, 1] = 0.0
         f_rec[:n, 2] = fz
-    return _finish(R_rec[:n], f_rec[:n], e_rec[:n], az_rec[:n], q0, T, target,
+    return _finish(q_rec[:n], f_rec[:n], e_rec[:n], az_rec[:n], q0, T, target,
                    dict(diverged=diverged, divergence_time=div_time,
                         end_time=end_time, done=done, n_ticks=k_stop, T=T))
 
@@ -269,9 +270,10 @@ def _finish(q, f, e, az, q0, T, target, out):
     ``theta1`` and ``theta3`` unwrapped from tick to tick starting at the
     initial joints, the azimuth's revolutions summed tick by tick."""
     n, B = q.shape[0], q.shape[-1]
-    t1 = np.arctan2(-q[:, 1, 2], q[:, 2, 2])
-    t2 = np.arctan2(q[:, 0, 2], np.hypot(q[:, 1, 2], q[:, 2, 2]))
-    t3 = np.arctan2(-q[:, 0, 1], q[:, 0, 0])
+    r00, r01, r02, r12, r22 = (q[:, i] for i in range(5))
+    t1 = np.arctan2(-r12, r22)
+    t2 = np.arctan2(r02, np.hypot(r12, r22))
+    t3 = np.arctan2(-r01, r00)
     t2[0] = q0[:, 4]
     for t, j in ((t1, 3), (t3, 5)):
         start = q0[:, j]
