@@ -75,6 +75,7 @@ __all__ = [
     "task_json",
     "task_units_line",
     "call_or_exit",
+    "exit_main",
     "json_safe",
     "dumps",
     "atomic_write_text",
@@ -416,6 +417,9 @@ def _signal_in_chain(exc):
     return None
 
 
+_SIGNAL_CODES = (130, 143)  # SIGINT, SIGTERM: 128 + signal number
+
+
 def run_main(main, prog=None):
     """Run ``main()`` for ``sys.exit``: signals become one line and an exit code.
 
@@ -449,6 +453,28 @@ def run_main(main, prog=None):
                          f"exit {128 + sig.signum}\n")
         return 128 + sig.signum
 
+
+
+def exit_main(main, prog=None):
+    """``sys.exit(run_main(main, prog))``, without interpreter finalisation
+    after a signal.
+
+    After SIGINT or SIGTERM the clean-up has already run in ``main``'s
+    ``finally`` blocks (temporary files removed, workers killed) and the
+    one-line message is written; the exit then skips the interpreter's
+    finalisation (``os._exit`` after flushing stdout and stderr), in which
+    a pool's leftover daemon thread could abort the process (seen once:
+    ``reproduce_paper.py`` printed its line, then died with "Fatal Python
+    error: PyThreadState_Get", exit -6 instead of 130).  Any other exit is
+    ``sys.exit``'s.
+    """
+    code = run_main(main, prog)
+    if code in _SIGNAL_CODES:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
+    sys.exit(code)
 
 # ----------------------------------------------------------------- progress
 def add_progress_option(parser):

@@ -100,7 +100,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    Parser, add_progress_option, dumps, progress_bar, progress_wanted, run_main,
+    Parser, add_progress_option, dumps, progress_bar, progress_wanted, exit_main,
     say)
 from bench.bench_maps import (  # noqa: E402
     bench_gate,
@@ -401,4 +401,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, "bench.py"))
+    exit_main(main, "bench.py")

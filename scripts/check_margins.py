@@ -54,7 +54,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    Parser, add_progress_option, dumps, progress_bar, progress_wanted, run_main)
+    Parser, add_progress_option, dumps, progress_bar, progress_wanted, exit_main)
 from analysis.gate import (  # noqa: E402
     EXIT_FAIL,
     EXIT_INTERNAL,
@@ -151,4 +151,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, PROG))
+    exit_main(main, PROG)

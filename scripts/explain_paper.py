@@ -40,7 +40,7 @@ from analysis._cli import (  # noqa: E402
     out_or_exit,
     progress_bar,
     progress_wanted,
-    run_main,
+    exit_main,
     say,
 )
 from analysis.curvature import frozen_curvature_boundary, sine_curvature_shift  # noqa: E402
@@ -527,4 +527,4 @@ def _explain(args, bar, outputs):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, "explain_paper.py"))
+    exit_main(main, "explain_paper.py")

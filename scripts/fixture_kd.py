@@ -32,7 +32,7 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
-from analysis._cli import dumps, run_main  # noqa: E402
+from analysis._cli import dumps, exit_main  # noqa: E402
 
 _KEYS = ("c", "c_tau", "force", "servo_period", "servo_delay", "sensor_period",
          "sensor_latency", "error_scale", "human_gain", "human_delay")
@@ -131,4 +131,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main))
+    exit_main(main)

@@ -72,7 +72,7 @@ from analysis._cli import (  # noqa: E402
     out_or_exit,
     progress_bar,
     progress_wanted,
-    run_main,
+    exit_main,
     say,
     shared_counter,
     task_from_args,
@@ -462,4 +462,4 @@ def _axis_option(msg, task, user, x, y, args):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, "gain_map.py"))
+    exit_main(main, "gain_map.py")

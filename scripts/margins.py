@@ -38,7 +38,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    build_parser, call_or_exit, design_from_args, dumps, option_for, run_main, task_json,
+    build_parser, call_or_exit, design_from_args, dumps, option_for, exit_main, task_json,
     task_text, task_units_line)
 from analysis.margins import margins  # noqa: E402
 
@@ -209,4 +209,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, "margins.py"))
+    exit_main(main, "margins.py")

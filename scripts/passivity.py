@@ -25,7 +25,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    build_parser, call_or_exit, design_from_args, dumps, run_main, task_text)
+    build_parser, call_or_exit, design_from_args, dumps, exit_main, task_text)
 from analysis.passivity import passivity  # noqa: E402
 
 
@@ -144,4 +144,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, "passivity.py"))
+    exit_main(main, "passivity.py")

@@ -54,7 +54,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.p
 
 from analysis._cli import (  # noqa: E402
     Parser, add_design_arguments, call_or_exit, design_from_args, dumps, option_for,
-    range_or_float, run_main, task_json)
+    range_or_float, exit_main, task_json)
 from analysis.io import OutputSet  # noqa: E402
 
 PROG = "recommend.py"
@@ -373,4 +373,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, PROG))
+    exit_main(main, PROG)

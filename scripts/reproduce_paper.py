@@ -42,7 +42,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.p
 import numpy as np  # noqa: E402
 
 from analysis._cli import (  # noqa: E402
-    Parser, add_progress_option, out_or_exit, progress_wanted, run_main)
+    Parser, add_progress_option, out_or_exit, progress_wanted, exit_main)
 from analysis.io import OutputSet, atomic_write_bytes, atomic_write_text  # noqa: E402
 from analysis.paper_readings import PAPER_TABLES, error_readings  # noqa: E402
 from analysis.plotting import plot_rcm_views  # noqa: E402
@@ -513,4 +513,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, "reproduce_paper.py"))
+    exit_main(main, "reproduce_paper.py")

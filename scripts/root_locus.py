@@ -26,7 +26,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    build_parser, call_or_exit, design_from_args, dumps, out_or_exit, run_main, task_json,
+    build_parser, call_or_exit, design_from_args, dumps, out_or_exit, exit_main, task_json,
     task_text, task_units_line)
 from analysis.io import FIGURE_FORMATS, atomic_savefig, check_output_file  # noqa: E402
 from analysis.rootlocus import (  # noqa: E402
@@ -99,4 +99,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, "root_locus.py"))
+    exit_main(main, "root_locus.py")

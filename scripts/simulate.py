@@ -47,7 +47,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    Parser, add_progress_option, add_task_arguments, progress_wanted, run_main, task_from_args)
+    Parser, add_progress_option, add_task_arguments, progress_wanted, exit_main, task_from_args)
 from models.simulate import simulate  # noqa: E402
 
 # simulate() keyword -> command-line option
@@ -325,4 +325,4 @@ def _fixture_run(parser, a, fixture, kw):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, "simulate.py"))
+    exit_main(main, "simulate.py")

@@ -33,7 +33,7 @@ from analysis._cli import (  # noqa: E402
     add_progress_option,
     dumps,
     out_or_exit,
-    run_main,
+    exit_main,
     say,
 )
 from analysis.io import OutputSet  # noqa: E402
@@ -390,4 +390,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main))
+    exit_main(main)

@@ -35,7 +35,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    build_parser, call_or_exit, design_from_args, dumps, run_main, task_json, task_text,
+    build_parser, call_or_exit, design_from_args, dumps, exit_main, task_json, task_text,
     task_units_line)
 from analysis.stability import ARM_CAVEAT, stable_kd_intervals  # noqa: E402
 
@@ -187,4 +187,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, "stable_kd.py"))
+    exit_main(main, "stable_kd.py")

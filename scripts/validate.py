@@ -33,7 +33,7 @@ from analysis._cli import (  # noqa: E402
     out_or_exit,
     progress_bar,
     progress_wanted,
-    run_main,
+    exit_main,
     say,
 )
 from analysis.io import OutputSet  # noqa: E402
@@ -198,4 +198,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, "validate.py"))
+    exit_main(main, "validate.py")

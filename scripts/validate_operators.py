@@ -38,7 +38,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    Parser, atomic_write_text, call_or_exit, dumps, run_main)
+    Parser, atomic_write_text, call_or_exit, dumps, exit_main)
 from analysis.io import OutputPathError, check_output_file  # noqa: E402
 
 
@@ -133,4 +133,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(run_main(main, "validate_operators.py"))
+    exit_main(main, "validate_operators.py")

@@ -275,3 +275,31 @@ def test_run_main_reads_a_signal_inside_a_failed_import(capsys):
 
     with pytest.raises(SystemExit):
         run_main(usage, "x.py")
+
+
+def test_exit_main_after_a_signal_flushes_and_skips_finalisation():
+    # exit_main: after SIGINT the code is 130 with the pending stdout text
+    # flushed, and the interpreter's shutdown (atexit, daemon threads) is
+    # skipped - the atexit line below would be printed by a normal exit;
+    # a normal return keeps sys.exit (atexit runs)
+    prog = (
+        "import atexit, sys\n"
+        "from analysis._cli import exit_main\n"
+        "atexit.register(lambda: print('atexit ran', file=sys.stderr))\n"
+        "def main():\n"
+        "    sys.stdout.write('partial result')\n"
+        "    if sys.argv[1] == 'int':\n"
+        "        raise KeyboardInterrupt\n"
+        "    return 0\n"
+        "exit_main(main, 'x.py')\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(__file__)))
+    p = subprocess.run([sys.executable, "-c", prog, "int"], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert p.returncode == 130
+    assert p.stdout == "partial result"
+    assert p.stderr == "x.py: interrupted (SIGINT); exit 130\n"
+    p = subprocess.run([sys.executable, "-c", prog, "ok"], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert p.returncode == 0 and p.stdout == "partial result"
+    assert p.stderr == "atexit ran\n"
