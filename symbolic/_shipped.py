@@ -1,10 +1,10 @@
 """The generated numeric code of the built-in tasks and users
 (symbolic/cache.py, "Shipped code of the paper's models"); written by
 symbolic.cache.write_shipped() from the sympy derivation (sympy 1.14.0).
-Do not edit: a change of symbolic/derive.py makes it stale (unused) until
-it is written again."""
+Do not edit: a change of symbolic/derive.py or symbolic/timing.py makes it
+stale (unused) until it is written again."""
 
-ENTRIES = {'path-human': {'key': {'derive_sha256': '70602c387198687aeccf1ca36a37fabc1e1d8311405cf91669dc18d95d14c6d3',
+ENTRIES = {'path-human': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24dbb28988ef44d5d18741f82bdd10328a8d054',
                         'format': 1,
                         'task': 'path',
                         'user': 'human'},
@@ -16,8 +16,8 @@ ENTRIES = {'path-human': {'key': {'derive_sha256': '70602c387198687aeccf1ca36a37
                             'coefficients_name': '_lambdifygenerated',
                             'rotation': None,
                             'rotation_name': None},
-                'sha256': '233dfdf714cd93fbb4ce4a08feb836bd804bf9088caf34dce5d851ffeda63cf5'},
- 'path-perfect': {'key': {'derive_sha256': '70602c387198687aeccf1ca36a37fabc1e1d8311405cf91669dc18d95d14c6d3',
+                'sha256': '1e324b74695a35fe7aecdfbd9af22d33e2c8e3ba2ad6a43b70edbe3a1754f26b'},
+ 'path-perfect': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24dbb28988ef44d5d18741f82bdd10328a8d054',
                           'format': 1,
                           'task': 'path',
                           'user': 'perfect'},
@@ -29,8 +29,8 @@ ENTRIES = {'path-human': {'key': {'derive_sha256': '70602c387198687aeccf1ca36a37
                               'coefficients_name': '_lambdifygenerated',
                               'rotation': None,
                               'rotation_name': None},
-                  'sha256': '7b7e802d7b28e286a6b9beb217061cfb0b03a73fcff0620eed79ade049e020ee'},
- 'rcm-human': {'key': {'derive_sha256': '70602c387198687aeccf1ca36a37fabc1e1d8311405cf91669dc18d95d14c6d3',
+                  'sha256': '5d4c8c35a026ebe59afa81412de9e6cd1b0f4c98529c624c9b1a5e79bed2d04f'},
+ 'rcm-human': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24dbb28988ef44d5d18741f82bdd10328a8d054',
                        'format': 1,
                        'task': 'rcm',
                        'user': 'human'},
@@ -47,8 +47,8 @@ ENTRIES = {'path-human': {'key': {'derive_sha256': '70602c387198687aeccf1ca36a37
                                        '    return 2*sin(x1)*cos(age*x0 + '
                                        'x1)/(F*T*c)\n',
                            'rotation_name': '_lambdifygenerated'},
-               'sha256': '31e595cec14d35270a9f85d368d0b04d5644d97033609aa4fe6846a0f07703a9'},
- 'rcm-perfect': {'key': {'derive_sha256': '70602c387198687aeccf1ca36a37fabc1e1d8311405cf91669dc18d95d14c6d3',
+               'sha256': '50f042ab6dc4bbe97596dd2cdc35aea369d680143c613bcac337caa759a2076f'},
+ 'rcm-perfect': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24dbb28988ef44d5d18741f82bdd10328a8d054',
                          'format': 1,
                          'task': 'rcm',
                          'user': 'perfect'},
@@ -65,4 +65,4 @@ ENTRIES = {'path-human': {'key': {'derive_sha256': '70602c387198687aeccf1ca36a37
                                          '    return 2*sin(x1)*cos(age*x0 + '
                                          'x1)/(F*T*c)\n',
                              'rotation_name': '_lambdifygenerated'},
-                 'sha256': '3a7d222cbd35750d412636278c8403a5a1bbd68731a8cfbb32469b898da0c5e6'}}
+                 'sha256': '8d5d1dcbde982c603d4c388612dfe553d9f2886ae833faceee83bf003bb8810a'}}

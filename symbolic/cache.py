@@ -16,7 +16,8 @@ bitwise those of the uncached derivation (tested).
 Key and trust
 -------------
 An entry stores its key: the format number, the task and user, the sha256
-of the derivation's source (``symbolic/derive.py``, the model structure),
+of the derivation's source (``symbolic/derive.py`` and ``symbolic/timing.py``,
+the model structure),
 the package version (``importlib.metadata``; ``None`` when vfstab runs from
 a source tree) and sympy's version (its metadata, without importing it).
 It is used only when the stored key equals the current one and the sha256
@@ -38,7 +39,7 @@ new machine (an empty cache) needs no sympy at all (``check_margins.py
 designs/paper.toml``: 6.1 s CPU with an empty cache before, the cached
 figure after).  A shipped entry has the key of a cache entry without the
 two versions - the format, the task and user, and the sha256 of
-``symbolic/derive.py`` - and the same checksum; it is used only when that
+``symbolic/derive.py`` and ``symbolic/timing.py`` - and the same checksum; it is used only when that
 key equals the current one (a copy left behind by a change of the
 derivation is never used: the pair is derived, or read from the cache, as
 before) and its code compiles against the same numpy names.  The versions
@@ -46,7 +47,7 @@ are not part of its key because the shipped file is part of the package (it
 travels with its version) and its code is plain numpy arithmetic: which
 sympy wrote it does not change what it computes, and tests/test_shipped.py
 checks it against the installed sympy's derivation (values to 1e-14, the
-key against ``derive.py``).  ``VFSTAB_SHIPPED=0``, or ``VFSTAB_NO_CACHE=1``,
+key against the two sources).  ``VFSTAB_SHIPPED=0``, or ``VFSTAB_NO_CACHE=1``,
 ignores it.
 
 Location
@@ -180,9 +181,15 @@ def _version(dist):
         return None
 
 
+#: The derivation's source files, hashed into every key: ``derive.py`` and
+#: the timing structure it is built on (``timing.py``, its only import).
+_DERIVATION_SOURCES = ("derive.py", "timing.py")
+
+
 @functools.lru_cache(maxsize=None)
 def _static_key():
-    src = Path(__file__).with_name("derive.py").read_bytes()
+    here = Path(__file__)
+    src = b"".join(here.with_name(name).read_bytes() for name in _DERIVATION_SOURCES)
     return dict(format=_FORMAT, derive_sha256=hashlib.sha256(src).hexdigest(),
                 vfstab=_version("vfstab"), sympy=_version("sympy"))
 
@@ -402,8 +409,8 @@ def write_shipped(path=None):
     text = ('"""The generated numeric code of the built-in tasks and users\n'
             '(symbolic/cache.py, "Shipped code of the paper\'s models"); written by\n'
             'symbolic.cache.write_shipped() from the sympy derivation (sympy '
-            f'{_version("sympy")}).\nDo not edit: a change of symbolic/derive.py '
-            'makes it stale (unused) until\nit is written again."""\n\n'
+            f'{_version("sympy")}).\nDo not edit: a change of symbolic/derive.py or '
+            'symbolic/timing.py makes it\nstale (unused) until it is written again."""\n\n'
             f"ENTRIES = {pprint.pformat(entries, width=88, sort_dicts=True)}\n")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:

@@ -78,7 +78,10 @@ def test_cached_functions_are_bitwise_the_uncached_derivation(fresh, task, user)
 def test_entry_key_names_structure_and_versions(fresh):
     cache.numeric_derivation("rcm", "human")
     key = json.loads(_entry(fresh, "rcm", "human").read_text())["key"]
-    src = (ROOT / "symbolic" / "derive.py").read_bytes()
+    # the derivation's two source files (derive.py builds on timing.py's
+    # Structure: a change of either makes every entry stale)
+    src = b"".join((ROOT / "symbolic" / name).read_bytes()
+                   for name in ("derive.py", "timing.py"))
     assert key["derive_sha256"] == hashlib.sha256(src).hexdigest()
     import sympy
 

@@ -4,7 +4,7 @@ models").
 
 References: the sympy derivation itself (symbolic.derive's lambdified
 functions, derived afresh here) for the values; the sha256 of
-symbolic/derive.py for the key; entries forged here (the checksum is the
+symbolic/derive.py and symbolic/timing.py for the key; entries forged here (the checksum is the
 sha256 of the canonical JSON of key and payload, as in tests/test_cache.py)
 for stale and damaged copies.
 """
@@ -42,7 +42,7 @@ def test_every_built_in_pair_ships_with_a_current_key(shipped_on):
     entries = cache._shipped_entries()
     assert sorted(entries) == sorted(f"{t}-{u}" for t, u in cache.SHIPPED_PAIRS)
     for task, user in cache.SHIPPED_PAIRS:
-        # a failure here: symbolic/derive.py changed; run
+        # a failure here: symbolic/derive.py or timing.py changed; run
         # python -c "from symbolic.cache import write_shipped; write_shipped()"
         assert entries[f"{task}-{user}"]["key"] == cache._shipped_key(task, user)
         nd = cache.numeric_derivation(task, user)
