@@ -75,6 +75,7 @@ __all__ = [
     "task_json",
     "task_units_line",
     "call_or_exit",
+    "designs_or_exit",
     "exit_main",
     "json_safe",
     "dumps",
@@ -382,6 +383,26 @@ class Parser(argparse.ArgumentParser):
     def error(self, message):
         msg = " ".join(str(message).split())
         self.exit(2, f"{self.prog}: error: {msg} (see --help)\n")
+
+
+def designs_or_exit(parser, path, names, option):
+    """The designs of the TOML file ``path`` (:func:`analysis.gate.load_designs`),
+    those named in ``names`` if given; a bad file or an unknown name is a
+    one-line usage error (exit 2) naming ``path`` or ``option``."""
+    from .gate import DesignFileError, load_designs
+
+    try:
+        designs = load_designs(path).designs
+    except DesignFileError as exc:
+        parser.error(" ".join(str(exc).split()) or type(exc).__name__)
+    if names:
+        known = [d.name for d in designs]
+        for name in names:
+            if name not in known:
+                parser.error(f"{option}: {name!r} is not a design of {path} "
+                             f"(designs: {', '.join(map(repr, known))})")
+        designs = [d for d in designs if d.name in names]
+    return designs
 
 
 def out_or_exit(parser, check, *args, **kwargs):

@@ -54,7 +54,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import (  # noqa: E402
-    Parser, add_progress_option, dumps, progress_bar, progress_wanted, exit_main)
+    Parser, add_progress_option, dumps, progress_bar, progress_wanted, designs_or_exit, exit_main)
 from analysis.gate import (  # noqa: E402
     EXIT_FAIL,
     EXIT_INTERNAL,
@@ -62,11 +62,9 @@ from analysis.gate import (  # noqa: E402
     EXIT_PASS,
     MAX_DESIGNS,
     MAX_FILE_BYTES,
-    DesignFileError,
     check_design,
     display_name,
     format_report,
-    load_designs,
 )
 
 PROG = "check_margins.py"
@@ -86,18 +84,7 @@ def _one_line(exc):
 
 
 def _run(parser, args):
-    try:
-        dfile = load_designs(args.designs)
-    except DesignFileError as exc:
-        parser.error(_one_line(exc))
-    designs = dfile.designs
-    if args.design:
-        names = [d.name for d in designs]
-        for name in args.design:
-            if name not in names:
-                parser.error(f"--design: {name!r} is not a design of {args.designs} "
-                             f"(designs: {', '.join(map(repr, names))})")
-        designs = [d for d in designs if d.name in args.design]
+    designs = designs_or_exit(parser, args.designs, args.design, "--design")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # method notes, not verdicts
         with progress_bar(progress_wanted(args), total=len(designs), desc="designs",

@@ -263,26 +263,14 @@ def main(argv=None):
         search["force_range"] = args.force_range
     jobs = []  # (name, task, user, keywords, requirements)
     if args.design is not None:
-        from analysis._cli import model_keywords
-        from analysis.gate import DesignFileError, load_designs
+        from analysis._cli import designs_or_exit, model_keywords
 
         given = [k for k in model_keywords(args)] + [k for k in ("task", "user")
                                                     if getattr(args, k)]
         if given:
             parser.error(f"{option_for(given[0]) or given[0]}: not allowed with --design "
                          f"(the file gives the design)")
-        try:
-            dfile = load_designs(args.design)
-        except DesignFileError as exc:
-            parser.error(" ".join(str(exc).split()))
-        designs = dfile.designs
-        if args.name:
-            names = [d.name for d in designs]
-            for n in args.name:
-                if n not in names:
-                    parser.error(f"--name: {n!r} is not a design of {args.design} "
-                                 f"(designs: {', '.join(map(repr, names))})")
-            designs = [d for d in designs if d.name in args.name]
+        designs = designs_or_exit(parser, args.design, args.name, "--name")
         for d in designs:
             p = dict(d.params)
             r = d.requirements
