@@ -147,8 +147,9 @@ def cache_dir():
 
 
 def clear_cache():
-    """Remove this module's entries from the cache folder (other files are
-    left alone) and forget the derivations held in memory.
+    """Remove this module's entries and those of the fixture derivations
+    (:mod:`symbolic.fixture_cache`) from the cache folder (other files are
+    left alone) and forget the paper's derivations held in memory.
 
     Returns
     -------
@@ -160,7 +161,7 @@ def clear_cache():
     n = 0
     if folder is None or not folder.is_dir():
         return n
-    for p in folder.glob(f"{_PREFIX}*"):
+    for p in [*folder.glob(f"{_PREFIX}*"), *folder.glob("fixture-*.json")]:
         try:
             p.unlink()
             n += 1

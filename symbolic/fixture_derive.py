@@ -47,6 +47,7 @@ __all__ = [
     "fixture_linearise",
     "fixture_rotation_factor",
     "decoupled_coefficients",
+    "decoupled_derivation",
     "fixture_tick_matrices",
     "local_sigma_rate",
 ]
@@ -252,6 +253,43 @@ def decoupled_coefficients(fixture, user, *, sigma=None, rtol=1e-12, samples=4, 
     return sp.lambdify(_ARGS, scal, "numpy"), scal
 
 
+def decoupled_derivation(fixture, user):
+    """:func:`decoupled_coefficients` at ``sigma0`` as the analyses use it,
+    kept in the on-disk cache of fixture derivations
+    (:mod:`symbolic.fixture_cache`).
+
+    Returns
+    -------
+    coefficients : callable or None
+        ``(c, c_tau, k_d, force, error_scale, human_gain) -> (beta_e,
+        beta_m, beta_h)``; None for a coupled fixture.
+    coupled : str or None
+        For a coupled fixture, why (the text after ``"fixture NAME: "`` of
+        :func:`decoupled_coefficients`' ValueError); else None.
+    beta_e_zero : bool or None
+        ``beta_e`` vanishes identically (sympy); None for a coupled fixture.
+    """
+    if user not in ("perfect", "human"):
+        raise ValueError(f"user={user!r} is not one of ('perfect', 'human')")
+    from .fixture_cache import cached_derivation
+
+    def build():
+        try:
+            coeff, scal = decoupled_coefficients(fixture, user)
+        except ValueError as exc:
+            msg = str(exc)
+            if "couples the error" not in msg:
+                raise
+            head = f"fixture {fixture.name!r}: "
+            return {"coefficients": None}, {
+                "coupled": msg[len(head):] if msg.startswith(head) else msg,
+                "beta_e_zero": None}
+        return {"coefficients": coeff}, {"coupled": None,
+                                         "beta_e_zero": bool(sp.simplify(scal[0]) == 0)}
+    fns, vals, _ = cached_derivation(fixture, user, "decoupled", build)
+    return fns["coefficients"], vals["coupled"], vals["beta_e_zero"]
+
+
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(24)
 
 
@@ -263,6 +301,8 @@ def fixture_rotation_factor(fixture, user, term="m"):
     ``beta(tau; A)`` the derivative of :func:`fixture_rate` (moving) in
     ``e_m`` (``f_h``) along the reference, by 24-node Gauss-Legendre
     quadrature (exact to rounding for the smooth integrands of a tick).
+    The lambdified derivative is kept in the on-disk cache of fixture
+    derivations (:mod:`symbolic.fixture_cache`).
 
     Returns
     -------
@@ -278,10 +318,26 @@ def fixture_rotation_factor(fixture, user, term="m"):
                          "coordinates (the rotation factor is for m = 1)")
     if fixture.sigma_rate is None:
         return None
+    if user not in ("perfect", "human"):
+        raise ValueError(f"user={user!r} is not one of ('perfect', 'human')")
+    from .fixture_cache import cached_derivation
+
+    fns, vals, _ = cached_derivation(
+        fixture, user, "rotation_factor",
+        lambda: _rotation_functions(fixture, user, term), term=str(term))
+    if vals["one"]:
+        return None
+    return _kappa(fns["b"], fns["b0"])
+
+
+def _rotation_functions(fixture, user, term):
+    """The sympy part of :func:`fixture_rotation_factor`: ``b(args, T,
+    tau, A)`` and ``b0(args)`` lambdified, and whether the factor is
+    identically one."""
     rate, var = fixture_rate(fixture, user, moving=True)
     which = var["e_m"] if term == "m" else var["f_h"]
     if not which:
-        return None
+        return {}, {"one": True}
     zero = {x: 0 for x in var["e"] + var["e_m"] + var["f_h"]}
     age = var["A_m"] if term == "m" else var["A_h"]
     other = var["A_h"] if term == "m" else var["A_m"]
@@ -297,10 +353,13 @@ def fixture_rotation_factor(fixture, user, term="m"):
             rng.uniform(0.1, 3), rng.uniform(1, 100), rng.uniform(0.1, 5),
             rng.uniform(1e-3, 1e-2), rng.uniform(1e-3, 1e-2), rng.uniform(1, 20))
            for _ in range(4)]
-    if all(abs(float(fb(*q[:8], q[8])) - float(f0(*q[:6]))) <= 1e-13 * abs(float(f0(*q[:6])))
-           for q in pts):
-        return None
+    one = all(abs(float(fb(*q[:8], q[8])) - float(f0(*q[:6])))
+              <= 1e-13 * abs(float(f0(*q[:6]))) for q in pts)
+    return ({} if one else {"b": fb, "b0": f0}), {"one": bool(one)}
 
+
+def _kappa(fb, f0):
+    """The quadrature of :func:`fixture_rotation_factor` over ``fb``."""
     def kappa(c_, ct, kd, F_, s_, Kh, T_, A):
         args = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in
                                      (c_, ct, kd, F_, s_, Kh, T_, A)))
@@ -371,23 +430,44 @@ def fixture_tick_matrices(fixture, user, *, sigma_rate=None):
         ``(..., m, m)`` arrays (``age`` broadcast with the parameters);
         None without a moving reference or when the derivatives do not
         depend on the time into the tick or the age (checked at 4 random
-        points to 1e-13 relative: a reference at rest or straight).
+        points to 1e-13 relative: a reference at rest or straight).  The
+        lambdified rate is kept in the on-disk cache of fixture derivations
+        (:mod:`symbolic.fixture_cache`).
     """
     rate_s = local_sigma_rate(fixture) if sigma_rate is None else sigma_rate
     if rate_s is None:
         return None
-    rate, var = fixture_rate(fixture, user, moving=True, sigma_rate=rate_s)
+    if user not in ("perfect", "human"):
+        raise ValueError(f"user={user!r} is not one of ('perfect', 'human')")
+    from .fixture_cache import cached_derivation
+
     m = fixture.m
-    rate = rate.xreplace({_sigma: fixture.sigma0})
-    inputs = {"e": var["e"], "m": var["e_m"], "h": var["f_h"]}
-    allv = var["e"] + var["e_m"] + var["f_h"]
-    # one lambdified rate (common subexpressions shared), differentiated by
-    # the complex step: d f/d x_j = Im f(x + i h e_j) / h, exact to rounding
-    # for an analytic rate (no cancellation; h = 1e-100)
-    fr = sp.lambdify(_ARGS + (T, _tau, var["A_m"], var["A_h"]) + tuple(allv), rate,
-                     "numpy", cse=True)
+    fns, vals, _ = cached_derivation(
+        fixture, user, "tick_matrices",
+        lambda: _tick_functions(fixture, user, rate_s), sigma_rate=float(rate_s))
+    if vals["static"]:
+        return None
+    at = _tick_jacobians(fns["rate"], m, user)
+    terms = tuple(vals["terms"])
+
+    def tick_matrix(c_, ct, kd, F_, s_, Kh, T_, A, term):
+        if term not in terms:
+            raise ValueError(f"term={term!r} is not one of {terms}")
+        args = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in
+                                     (c_, ct, kd, F_, s_, Kh, T_, A)))
+        out = np.zeros(args[0].shape + (m, m))
+        for xg, wg in zip(_GL_NODES, _GL_WEIGHTS):
+            tt = 0.5 * args[6] * (xg + 1.0)
+            out += 0.5 * wg * at(term, args[:7], tt, args[7])
+        return out
+    return tick_matrix
+
+
+def _tick_jacobians(fr, m, user):
+    """``at(term, args, tau, A)``: the complex-step derivatives of the
+    lambdified rate ``fr`` (:func:`fixture_tick_matrices`)."""
+    nv = 3 * m if user == "human" else 2 * m
     offset = {"e": 0, "m": m, "h": 2 * m}
-    nv = len(allv)
     h = 1e-100
 
     def jac(term, args, tt, am, ah):
@@ -406,7 +486,23 @@ def fixture_tick_matrices(fixture, user, *, sigma_rate=None):
         if term == "m":
             return jac(term, args, tt, A, 0.0)
         return jac(term, args, tt, 0.0, A)
-    terms = [t for t in ("e", "m", "h") if inputs[t]]
+    return at
+
+
+def _tick_functions(fixture, user, rate_s):
+    """The sympy part of :func:`fixture_tick_matrices`: the lambdified rate
+    and whether its derivatives are static."""
+    rate, var = fixture_rate(fixture, user, moving=True, sigma_rate=rate_s)
+    m = fixture.m
+    rate = rate.xreplace({_sigma: fixture.sigma0})
+    allv = var["e"] + var["e_m"] + var["f_h"]
+    # one lambdified rate (common subexpressions shared), differentiated by
+    # the complex step: d f/d x_j = Im f(x + i h e_j) / h, exact to rounding
+    # for an analytic rate (no cancellation; h = 1e-100)
+    fr = sp.lambdify(_ARGS + (T, _tau, var["A_m"], var["A_h"]) + tuple(allv), rate,
+                     "numpy", cse=True)
+    at = _tick_jacobians(fr, m, user)
+    terms = [t for t in ("e", "m", "h") if t != "h" or user == "human"]
     # identically static?  (a reference at rest or straight: the derivatives
     # do not depend on tau or the age; a moving frame turns by c F
     # sigma_rate T per tick, O(1e-3) changes, far above rounding)
@@ -421,17 +517,4 @@ def fixture_tick_matrices(fixture, user, *, sigma_rate=None):
             v1, v0 = at(term, q, tq, aq), at(term, q, 0.0, 0.0)
             if np.any(np.abs(v1 - v0) > 1e-13 * np.maximum(np.abs(v0).max(), 1e-300)):
                 static = False
-    if static:
-        return None
-
-    def tick_matrix(c_, ct, kd, F_, s_, Kh, T_, A, term):
-        if term not in terms:
-            raise ValueError(f"term={term!r} is not one of {tuple(terms)}")
-        args = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in
-                                     (c_, ct, kd, F_, s_, Kh, T_, A)))
-        out = np.zeros(args[0].shape + (m, m))
-        for xg, wg in zip(_GL_NODES, _GL_WEIGHTS):
-            tt = 0.5 * args[6] * (xg + 1.0)
-            out += 0.5 * wg * at(term, args[:7], tt, args[7])
-        return out
-    return tick_matrix
+    return {"rate": fr}, {"static": bool(static), "terms": terms}

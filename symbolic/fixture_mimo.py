@@ -71,9 +71,6 @@ from .fixture_derive import (_ARGS, fixture_linearise, fixture_rotation_factor,
 
 __all__ = ["fixture_mimo_arrays", "matrix_coefficients", "loop_matrices"]
 
-_CACHE = {}
-
-
 def matrix_coefficients(fixture, user, *, sigma=None):
     """``(B_e, B_m, B_h)`` of a fixture as a numpy function.
 
@@ -89,39 +86,44 @@ def matrix_coefficients(fixture, user, *, sigma=None):
     callable
         ``f(c, c_tau, k_d, force, error_scale, human_gain)`` (arrays
         broadcast) returning three arrays of shape ``(..., m, m)`` (1/s;
-        ``B_m`` per error unit, ``B_h`` per force unit).
+        ``B_m`` per error unit, ``B_h`` per force unit).  The lambdified
+        entries are held on the fixture instance (freed with it; an earlier
+        table by ``id(fixture)`` was never emptied) and on disk by the
+        fixture's structure (:mod:`symbolic.fixture_cache`).
     """
-    key = (id(fixture), user, sigma)
-    got = _CACHE.get(key)
-    if got is not None and got[0] is fixture:
-        return got[1]
-    lin = fixture_linearise(fixture, user, sigma=sigma)
+    from .fixture_cache import cached_derivation
+
+    sig = fixture.sigma0 if sigma is None else float(sigma)
     m = fixture.m
-    fns = [[[sp.lambdify(_ARGS, M[i, j], "numpy") for j in range(m)] for i in range(m)]
-           for M in (lin.B_e, lin.B_m, lin.B_h)]
+
+    def build():
+        lin = fixture_linearise(fixture, user, sigma=sigma)
+        return ({f"{k}:{i}:{j}": sp.lambdify(_ARGS, M[i, j], "numpy")
+                 for k, M in (("e", lin.B_e), ("m", lin.B_m), ("h", lin.B_h))
+                 for i in range(m) for j in range(m)}, {})
+    fns, _, _ = cached_derivation(fixture, user, "matrix_coefficients", build,
+                                  sigma=float(sig))
+    table = [[[fns[f"{k}:{i}:{j}"] for j in range(m)] for i in range(m)]
+             for k in ("e", "m", "h")]
 
     def coeff(*args):
         args = [np.asarray(a, dtype=float) for a in args]
         shape = np.broadcast_shapes(*(a.shape for a in args))
         out = []
-        for F in fns:
+        for F in table:
             B = np.empty(shape + (m, m))
             for i in range(m):
                 for j in range(m):
                     B[..., i, j] = F[i][j](*args)
             out.append(B)
         return out
-    _CACHE[key] = (fixture, coeff)
     return coeff
 
 
 def _tick_matrices(fixture, user):
-    key = (id(fixture), user, "tick")
-    got = _CACHE.get(key)
-    if got is None or got[0] is not fixture:
-        got = (fixture, fixture_tick_matrices(fixture, user))
-        _CACHE[key] = got
-    return got[1]
+    """:func:`symbolic.fixture_derive.fixture_tick_matrices` (its sympy part
+    cached on the instance and on disk)."""
+    return fixture_tick_matrices(fixture, user)
 
 
 def _kron_blocks(C, M):

@@ -30,9 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import sympy as sp
-
-from .fixture_derive import decoupled_coefficients, fixture_rotation_factor
+from .fixture_derive import decoupled_derivation, fixture_rotation_factor
 
 __all__ = ["FixtureDerivation", "fixture_derivation", "fixture_plant_arrays", "unit_family"]
 
@@ -72,7 +70,8 @@ class FixtureDerivation:
 
 
 def fixture_derivation(fixture, user):
-    """The :class:`FixtureDerivation` of ``fixture`` (cached on the instance).
+    """The :class:`FixtureDerivation` of ``fixture`` (cached on the instance,
+    and its sympy part on disk: :mod:`symbolic.fixture_cache`).
 
     Raises
     ------
@@ -87,13 +86,11 @@ def fixture_derivation(fixture, user):
     if isinstance(got, str):  # refused before: the same message, not derived again
         raise ValueError(got)
     if got is None:
-        try:
-            coeff, scal = decoupled_coefficients(fixture, user)
-        except ValueError as exc:
-            if "couples the error" not in str(exc):
-                raise
+        coeff, coupled, zero = decoupled_derivation(fixture, user)
+        if coupled is not None:
             from models.fixtures.registry import refuse_coupled
 
+            exc = ValueError(f"fixture {fixture.name!r}: {coupled}")
             try:
                 refuse_coupled(fixture, "the linear model (symbolic.plant_arrays)")
             except ValueError as refusal:
@@ -103,7 +100,6 @@ def fixture_derivation(fixture, user):
         rot_m = fixture_rotation_factor(fixture, user, "m") if one else None
         rot_h = fixture_rotation_factor(fixture, user, "h") \
             if (one and user == "human") else None
-        zero = bool(sp.simplify(scal[0]) == 0)
         got = FixtureDerivation(fixture, user, coeff, rot_m, rot_h, zero)
         cache[user] = got
     return got
