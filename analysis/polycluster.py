@@ -44,6 +44,7 @@ import math
 
 import numpy as np
 
+from .polydelay import _ring_count, _rouche_top_count
 from .polystab import _NEWTON_MAX_ITER, _RHO_TOL, _U, _p_and_dp
 
 __all__ = []
@@ -71,7 +72,9 @@ def _count_inside(cv, exps, nd, R, crel):
     (nd + 1) eps + crel``: the coefficients' own rounding bound with slack;
     ``(e_j + 4) u`` the rounding of the power and product).  Returns
     ``(count, ok)``: by Rouche against the top part of a long delay line
-    (:func:`_split_count`) where that holds, else by the argument principle
+    where that holds (first with the top part's root discs,
+    :func:`analysis.polydelay._rouche_top_count`, then with its sampled
+    modulus, :func:`_split_count`), else by the argument principle
     (:func:`analysis.popstab._unit_circle_count` on 4 times its base
     samples, then 32 times where it is not proved).
     """
@@ -88,8 +91,20 @@ def _count_inside(cv, exps, nd, R, crel):
     bad = ~np.all(np.isfinite(a), axis=1)
     a[bad] = 0.0
     a[bad, nd] = 1.0
-    count, ok = _split_count(a, dev, exps, nd)
+    # Rouche against the top part with its roots' discs (no samples), then
+    # with a sampled lower bound of |T| (_split_count)
+    with np.errstate(all="ignore"):
+        count, ok = _rouche_top_count(cv, exps, nd, R, crel)
     ok &= ~bad
+    rest = np.flatnonzero(~ok & ~bad)
+    if rest.size:  # the crossings of the ray (z^e T + b: one tail coefficient)
+        with np.errstate(all="ignore"):
+            c2, ok2 = _ring_count(cv[rest], exps, nd, R[rest], crel)
+        count[rest], ok[rest] = c2, ok2
+    rest = np.flatnonzero(~ok & ~bad)
+    if rest.size:
+        c2, ok2 = _split_count(a[rest], dev[rest], exps, nd)
+        count[rest], ok[rest] = c2, ok2
     K0 = 1 << max(3, int(math.ceil(math.log2(2 * (nd + 1)))))
     # the rest by the argument principle, in batches: the count's refinement
     # has a work limit per call (popstab._MAX_OPEN arcs a round), which a
@@ -223,8 +238,9 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False):
     z = np.zeros(fin.shape, dtype=complex)
     e = np.full(fin.shape, np.inf)
     z[r_i, c_i], e[r_i, c_i] = zf[:, 0], ef[:, 0]
-    az = np.abs(z)
-    conv = np.isfinite(e) & (2.0 * e <= tol * np.maximum(1.0, az))
+    with np.errstate(invalid="ignore"):
+        az = np.abs(z)
+        conv = np.isfinite(e) & (2.0 * e <= tol * np.maximum(1.0, az))
     # sort by modulus, unconverged last; drop discs overlapping a kept one
     key = np.where(conv, az, -np.inf)
     order = np.argsort(-key, axis=1)
@@ -245,8 +261,9 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False):
     keep = np.take_along_axis(keep, order, axis=1)
     nk = keep.sum(axis=1)
     k = np.where(z.imag > e, 2, 1)
-    inner = az - e  # the discs' nearest approach to 0
-    outer = az + e
+    with np.errstate(invalid="ignore"):
+        inner = az - e  # the discs' nearest approach to 0
+        outer = az + e
     done = np.zeros(rows.size, dtype=bool)
     for t in range(1, min(_TRIES, C) + 1):
         todo = np.flatnonzero(~done & (nk >= t))

@@ -21,8 +21,10 @@ import math
 
 import numpy as np
 
+from .polydelay import _delay_line_radius, ring_starts, top_split
 from .polystab import (
     _NEWTON_MAX_ITER,
+    _p_and_dp,
     _RHO_TOL,
     _U,
     _certified_radius,
@@ -59,6 +61,11 @@ _WINDING_K = 256
 
 #: Base intervals of the warm-start table (uniform in asinh(b / b_scale)).
 _TABLE_BASE = 64
+
+#: Base nodes of the table with companion roots (every ``_ANCHOR``-th; the
+#: others and the refinement nodes by Aberth's iteration from the nearest
+#: node's roots, :func:`_family_roots`).
+_ANCHOR = 4
 
 #: Refinement levels of a base interval whose certificate fails somewhere:
 #: it is split into 2**level sub-intervals, level by level in this sequence.
@@ -207,10 +214,71 @@ def _winding_ok(a, dev, want):
     return good
 
 
-def _family_roots(fam, b):
-    """Companion roots of the family's core polynomial at parameters ``b``."""
+def _family_roots(fam, b, start=None):
+    """Roots of the family's core polynomial at parameters ``b``: companion
+    eigenvalues, or (``start``: the roots at a neighbouring parameter)
+    :func:`_aberth` from them, with companion eigenvalues where it does not
+    converge.  Warm starts and separating radii of the table only; nothing
+    is concluded from them (the certificates are the counts)."""
     cvals = fam["c0"][None, :] + b[:, None] * fam["r"][None, :]
-    return _companion_roots(cvals, fam["cols"], fam["nd"])
+    if start is None or fam["nd"] < _ABERTH_MIN_DEGREE:
+        return _companion_roots(cvals, fam["cols"], fam["nd"])
+    z, conv = _aberth(cvals, fam["exps"], start)
+    bad = np.flatnonzero(~conv)
+    if bad.size:
+        z[bad] = _companion_roots(cvals[bad], fam["cols"], fam["nd"])
+    return z
+
+
+#: Iterations of :func:`_aberth`, and its convergence test (relative step).
+_ABERTH_ITER = 8
+_ABERTH_TOL = 1e-13
+_ABERTH_TOP = 3
+
+#: Smallest degree that takes Aberth's iteration (below it the companion
+#: eigenvalues of the small matrices are cheaper).
+_ABERTH_MIN_DEGREE = 12
+
+
+def _aberth(cvals, exps, z):
+    """Aberth-Ehrlich iteration on all roots of monic sparse polynomials
+    (``cvals`` (m, t) at descending ``exps``) from the starts ``z`` (m, nd);
+    returns ``(z, converged)``: converged rows took a last step below
+    ``_ABERTH_TOL`` times the root's modulus for the ``_ABERTH_TOP``
+    outermost roots (the others finite)."""
+    z = np.array(z, dtype=complex)
+    m, nd = z.shape
+    conv = np.zeros(m, dtype=bool)
+    live = np.arange(m)
+    eye = np.eye(nd, dtype=bool)
+    with np.errstate(all="ignore"):
+        for _ in range(_ABERTH_ITER):
+            zl = z[live]
+            p, dp = _p_and_dp(zl, cvals[live], exps)
+            w = p / dp
+            diff = zl[:, :, None] - zl[:, None, :]
+            diff[:, eye] = np.inf
+            s = (1.0 / diff).sum(axis=2)
+            corr = w / (1.0 - w * s)
+            z[live] = zl - corr
+            # the outer roots (the table's dominant data) to _ABERTH_TOL of
+            # their own modulus (clusters of small roots of these delay lines
+            # wander at the rounding level of their tiny coefficients)
+            az = np.abs(zl)
+            top = az >= np.sort(az, axis=1)[:, -min(_ABERTH_TOP, nd), None]
+            ac = np.maximum(np.abs(corr), np.abs(w))  # the Newton step too
+            # and no other root may reach the outer ones with its step (its
+            # Newton step: an inner start of an outer root moves by about
+            # its distance to it)
+            thr = np.where(top, az, np.inf).min(axis=1, keepdims=True)
+            done = (np.all(np.where(top, ac <= _ABERTH_TOL * az,
+                                    az + ac < thr * (1.0 - 1e-9)), axis=1)
+                    & np.all(np.isfinite(z[live]), axis=1))
+            conv[live[done]] = True
+            live = live[~done]
+            if not live.size:
+                break
+    return z, conv
 
 
 def _dominant_table(fam):
@@ -228,11 +296,32 @@ def _dominant_table(fam):
     nb = _TABLE_BASE if u_hi > u_lo else 1
     h = (u_hi - u_lo) / nb if u_hi > u_lo else 1.0
 
+    known_u, known_z = [], []  # every node's roots: starts for the next ones
+
     def nodes(un):
         bn = bs * np.sinh(un)
         bn[un <= u_lo] = blo
         bn[un >= u_hi] = bhi
-        dom = _dominant_of_roots(_family_roots(fam, bn.ravel()))
+        uf, bf = un.ravel(), bn.ravel()
+        if not known_u:  # companion roots every _ANCHOR-th node, Aberth between
+            anchor = np.zeros(uf.size, dtype=bool)
+            anchor[::_ANCHOR] = True
+            anchor[-1] = True
+            roots = np.empty((uf.size, fam["nd"]), dtype=complex)
+            roots[anchor] = _family_roots(fam, bf[anchor])
+            ia = np.flatnonzero(anchor)
+            near = ia[np.abs(uf[:, None] - uf[ia][None, :]).argmin(axis=1)]
+            rest = np.flatnonzero(~anchor)
+            if rest.size:
+                roots[rest] = _family_roots(fam, bf[rest], roots[near[rest]])
+        else:
+            ku = np.concatenate(known_u)
+            kz = np.concatenate(known_z)
+            near = np.abs(uf[:, None] - ku[None, :]).argmin(axis=1)
+            roots = _family_roots(fam, bf, kz[near])
+        known_u.append(uf)
+        known_z.append(roots)
+        dom = _dominant_of_roots(roots)
         return bn, [a.reshape(bn.shape) for a in dom]
 
     un = u_lo + h * np.arange(nb + 1)
@@ -809,30 +898,72 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     """
     size = int(np.prod(shape))
     rho = np.empty(size)
+    grid = len(shape) >= 2  # a grid (a Monte Carlo batch has no neighbours)
+    zdom = np.full(size if grid else 0, np.nan + 0j)  # certified dominant roots
+    # grids of long delay lines: every cell first by Rouche against its own
+    # top part (analysis.polydelay); the nodes below serve the cells left
+    left_pos, left_cv = None, None
+    if grid and top_split(exps, nd) is not None:
+        lp, lc = [], []
+        for osl, co_all in chunks:
+            cv_all = co_all[:, cols]
+            for isl in _slices(osl.stop - osl.start, _DOM_CHUNK):
+                cv = np.ascontiguousarray(cv_all[isl])
+                r, z, ok = _delay_line_radius(cv, exps, nd, crel)[:3]
+                p0 = osl.start + isl.start
+                rho[p0: p0 + cv.shape[0]] = r
+                zdom[p0 + np.flatnonzero(ok)] = z[ok]
+                bad = np.flatnonzero(~ok)
+                lp.append(p0 + bad)
+                lc.append(cv[bad])
+            if progress is not None:
+                progress(osl.stop - osl.start)
+        left_pos = np.concatenate(lp)
+        left_cv = np.concatenate(lc) if lc else np.zeros((0, cols.size))
+        progress = None  # every cell reported
+        if left_pos.size and len(exps) == top_split(exps, nd)[0] + 2 and exps[-1] == 0:
+            # z^e T + b: the cluster stage with the delay ring's branches as
+            # warm starts (no nodes); the nodes below for what it leaves
+            rho[left_pos] = np.nan
+            left = _cluster_stage(compute, shape, left_pos,
+                                  np.full(left_pos.size, np.nan + 0j),
+                                  ring_starts(left_cv, exps, nd), nd, cols, exps, crel,
+                                  rho, zdom)
+            keep = np.isin(left_pos, left)
+            left_pos, left_cv = left_pos[keep], left_cv[keep]
+        if not left_pos.size:
+            return rho, []
     # small batches (a Monte Carlo delay group): denser nodes, since an
     # undecided cell costs more than a node
     stride = max(2, min(_COARSE_STRIDE, int(math.sqrt(max(size, 1)) / 6)))
     cflat, cshape, nearest, nearest_of = _coarse_nodes(shape, stride)
     nn = cflat.size
-    cvn = np.empty((nn, cols.size))
-    zn = np.empty(nn, dtype=complex)
-    kn = np.empty(nn, dtype=np.int64)
-    r1 = np.empty(nn)
-    r2 = np.empty(nn)
+    # the nodes needed: all, or the nearest of the cells the first pass left
+    used = np.arange(nn) if left_pos is None else np.unique(nearest_of(left_pos))
+    cvn = np.full((nn, cols.size), np.nan)
+    zn = np.full(nn, np.nan + 0j)
+    kn = np.zeros(nn, dtype=np.int64)
+    r1 = np.full(nn, np.nan)
+    r2 = np.full(nn, np.nan)
     cchunk = max(1, min(chunk_cells, _CHUNK_BYTES // (8 * 3 * nd * nd)))
     croots = np.full((nn, nd), np.nan + 0j)
-    for sl in _slices(nn, cchunk):
-        cvn[sl] = compute(cflat[sl])[:, cols]
-    grid = len(shape) >= 2  # a grid (a Monte Carlo batch has no neighbours)
-    need = _nodes_by_cluster(cvn, exps, nd, crel, zn, kn, r1, r2) if grid \
-        else np.arange(nn)
+    for sl in _slices(used.size, cchunk):
+        cvn[used[sl]] = compute(cflat[used[sl]])[:, cols]
+    if grid:
+        sub = [a[used] for a in (zn, kn, r1, r2)]
+        need = used[_nodes_by_cluster(cvn[used], exps, nd, crel, *sub)]
+        zn[used], kn[used], r1[used], r2[used] = sub
+    else:
+        need = used
     croots[:, 0] = zn  # the nodes decided above: their dominant root (a warm start)
     for sl in _slices(need.size, cchunk):  # the other nodes: companion roots
         ix = need[sl]
         croots[ix] = _companion_roots(cvn[ix], cols, nd)
         zn[ix], kn[ix], r1[ix], r2[ix] = _dominant_of_roots(croots[ix])
     csep = None  # the all-roots certificates' separations, when first needed
-    Rn, Ln, okn = _node_certificates(cvn, exps, nd, kn, r1, r2, crel)
+    Rn, Ln, okn = np.ones(nn), np.zeros(nn), np.zeros(nn, dtype=bool)
+    Rn[used], Ln[used], okn[used] = _node_certificates(cvn[used], exps, nd, kn[used],
+                                                       r1[used], r2[used], crel)
     fam = dict(exps=exps, nd=nd, crel=crel)
     g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
     tol = _RHO_TOL
@@ -850,47 +981,56 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
         return ((2.0 * e <= tol * np.maximum(1.0, r)) & okn_[ci] & (kk == kn_[ci])
                 & (S * (1.0 + 64.0 * _U) < Ln_[ci]) & (r - e > R))
 
-    zdom = np.full(size if grid else 0, np.nan + 0j)  # certified dominant roots
+    def blocks():  # (flat positions, coefficient rows) of the cells to do
+        if left_pos is not None:
+            for sub in _slices(left_pos.size, _DOM_CHUNK):
+                yield left_pos[sub], left_cv[sub], None
+            return
+        for osl, co_all in chunks:
+            cv_all = co_all[:, cols]
+            for isl in _slices(osl.stop - osl.start, _DOM_CHUNK):
+                yield (np.arange(osl.start + isl.start, osl.start + isl.stop),
+                       cv_all[isl], None)
+            yield None, None, osl.stop - osl.start
+
     pend = []  # (positions, own Newton iterates) left for the cluster stage
-    for osl, co_all in chunks:
-        cv_all = co_all[:, cols]
-        for isl in _slices(osl.stop - osl.start, _DOM_CHUNK):
-            sl = slice(osl.start + isl.start, osl.start + isl.stop)
-            cv = cv_all[isl]
-            cs = [float(cv[0, c]) if const[c] else np.ascontiguousarray(cv[:, c])
-                  for c in range(cols.size)]
-            ci = nearest(sl.start, sl.stop)
-            with np.errstate(all="ignore"):
-                z, r, e = _newton_dominant(zn[ci], cs, fam, _first_steps(nd))
-                ok = accept(cs, ci, z, r, e)
-                bad = np.flatnonzero(~ok)
-                if bad.size:  # more Newton steps, then the check again
-                    csb = [c if isinstance(c, float) else c[bad] for c in cs]
-                    zb, rb, eb = _newton_dominant(z[bad], csb, fam,
-                                                  _NEWTON_MAX_ITER - _first_steps(nd))
-                    okb = accept(csb, ci[bad], zb, rb, eb)
-                    r[bad] = rb
-                    z[bad] = zb
-                    ok[bad] = okb
-            if grid:
-                zdom[sl.start + np.flatnonzero(ok)] = z[ok]
+    for pos_b, cv, done in blocks():
+        if pos_b is None:
+            if progress is not None:
+                progress(done)
+            continue
+        cs = [float(cv[0, c]) if const[c] else np.ascontiguousarray(cv[:, c])
+              for c in range(cols.size)]
+        ci = nearest_of(pos_b)
+        with np.errstate(all="ignore"):
+            z, r, e = _newton_dominant(zn[ci], cs, fam, _first_steps(nd))
+            ok = accept(cs, ci, z, r, e)
             bad = np.flatnonzero(~ok)
-            if bad.size and not grid:  # second chance: every root, from the node's roots
-                if csep is None:
-                    csep = _min_separation(croots)
-                rb, okb = _certified_radius(cv[bad], exps, nd, croots[ci[bad]],
-                                            csep[ci[bad]], crel=crel)
+            if bad.size:  # more Newton steps, then the check again
+                csb = [c if isinstance(c, float) else c[bad] for c in cs]
+                zb, rb, eb = _newton_dominant(z[bad], csb, fam,
+                                              _NEWTON_MAX_ITER - _first_steps(nd))
+                okb = accept(csb, ci[bad], zb, rb, eb)
                 r[bad] = rb
-                bad = bad[~okb]
-            if bad.size and grid:
-                pend.append((sl.start + bad, z[bad]))
-                r[bad] = np.nan
-            elif bad.size:
-                fb.append(sl.start + bad)
-                r[bad] = _undecided(cv[bad], cols, nd, defer)
-            rho[sl] = r
-        if progress is not None:
-            progress(osl.stop - osl.start)
+                z[bad] = zb
+                ok[bad] = okb
+        if grid:
+            zdom[pos_b[ok]] = z[ok]
+        bad = np.flatnonzero(~ok)
+        if bad.size and not grid:  # second chance: every root, from the node's roots
+            if csep is None:
+                csep = _min_separation(croots)
+            rb, okb = _certified_radius(cv[bad], exps, nd, croots[ci[bad]],
+                                        csep[ci[bad]], crel=crel)
+            r[bad] = rb
+            bad = bad[~okb]
+        if bad.size and grid:
+            pend.append((pos_b[bad], z[bad]))
+            r[bad] = np.nan
+        elif bad.size:
+            fb.append(pos_b[bad])
+            r[bad] = _undecided(cv[bad], cols, nd, defer)
+        rho[pos_b] = r
     if pend:
         pos = np.concatenate([p for p, _ in pend])
         zown = np.concatenate([z for _, z in pend])

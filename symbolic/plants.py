@@ -1075,12 +1075,24 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape):
         Q[..., col] += term
         Qmag[..., col] += np.abs(term)
         count[col] += 1
-    Ta = np.asarray(Ta, dtype=float)[..., None]
-    coef = np.broadcast_to(p0 + Ta * Q, shape + (n + 1,)).copy()
-    mag = p0mag + np.abs(Ta) * Qmag
+    Ta = np.asarray(Ta, dtype=float)
+    # only the columns with a term (the rest are exact zeros): p0 + Ta Q
+    # there, in one (columns, cells) block, scattered into the dense result
+    nzc = np.flatnonzero(count)
+    p0c = np.moveaxis(p0[..., nzc], -1, 0)
+    Qc = np.moveaxis(Q[..., nzc], -1, 0)
+    cnz = p0c + Ta[None] * Qc  # (columns,) + shape
+    mnz = np.moveaxis(p0mag[..., nzc], -1, 0) + np.abs(Ta)[None] * np.moveaxis(
+        Qmag[..., nzc], -1, 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        rel = (count + N + 6) * np.finfo(float).eps * mag / np.abs(coef)
-    rel[(coef == 0) & (mag == 0)] = 0.0  # exact zeros; a cancelled sum stays inf
+        rnz = ((count[nzc] + N + 6) * np.finfo(float).eps).reshape(
+            (-1,) + (1,) * (cnz.ndim - 1)) * mnz / np.abs(cnz)
+    rnz[(cnz == 0) & (mnz == 0)] = 0.0  # exact zeros; a cancelled sum stays inf
+    full = np.broadcast_shapes(shape, cnz.shape[1:])
+    coef = np.zeros(full + (n + 1,))
+    rel = np.zeros(full + (n + 1,))
+    coef[..., nzc] = np.moveaxis(np.broadcast_to(cnz, (nzc.size,) + full), 0, -1)
+    rel[..., nzc] = np.moveaxis(np.broadcast_to(rnz, (nzc.size,) + full), 0, -1)
     coef[..., 0] = 1.0  # monic (exact: the single term w^(N nt))
     return coef, rel
 

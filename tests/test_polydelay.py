@@ -1,0 +1,152 @@
+"""The delay-line kernels (analysis.polydelay) against polynomials of known roots.
+
+Reference values: the zero counts and spectral radii of ``z^e T(z) + b`` from
+``numpy.linalg.eigvals`` of its companion matrix (an independent route; at the
+degrees used here, 20-48 with coefficients of order 1, its roots are accurate
+to ~1e-12, far inside the margins the cases are drawn with), and the roots the
+top parts are built from.  A count or a radius that a kernel accepts must
+equal the reference; refusals are allowed (and counted, so that a kernel that
+refuses everything fails).
+"""
+
+import numpy as np
+import pytest
+
+from analysis.polydelay import (
+    _delay_line_radius,
+    _ring_count,
+    _rouche_top_count,
+    ring_starts,
+    top_split,
+)
+from analysis.polystab import _companion_roots
+
+
+def _delay_lines(rng, m, e, dT=2):
+    """``m`` random monic ``z^e T(z) + b`` (T monic of degree dT, random
+    real/complex roots of modulus 0.2-2, b of either sign, |b| 1e-6..1e-1):
+    nonzero coefficients (m, dT + 2), exponents, degree, all roots."""
+    nd = e + dT
+    tc = np.zeros((m, dT + 1))
+    for i in range(m):
+        if dT == 2 and rng.random() < 0.5:
+            z = rng.uniform(0.2, 2.0) * np.exp(1j * rng.uniform(0.05, np.pi - 0.05))
+            r = [z, np.conj(z)]
+        else:
+            r = rng.uniform(0.2, 2.0, dT) * rng.choice([-1.0, 1.0], dT)
+        tc[i] = np.real(np.poly(r))
+    b = rng.choice([-1.0, 1.0], m) * 10.0 ** rng.uniform(-6, -1, m)
+    cv = np.concatenate([tc, b[:, None]], axis=1)
+    exps = np.concatenate([np.arange(nd, e - 1, -1), [0]])
+    cols = nd - exps
+    roots = _companion_roots(cv, cols, nd)
+    return cv, exps, nd, roots
+
+
+def test_top_split_finds_the_delay_line():
+    assert top_split(np.array([47, 46, 45, 0]), 47) == (2, 45, 2)
+    assert top_split(np.array([47, 46, 45, 44, 0]), 47) == (3, 44, 3)
+    assert top_split(np.array([3, 2, 1, 0]), 3) is None          # no gap
+    assert top_split(np.array([12, 0]), 12) is None             # T of degree 12 > 8
+
+
+@pytest.mark.parametrize("e", [20, 45])
+def test_counts_equal_the_companion_counts(e):
+    rng = np.random.default_rng(e)
+    cv, exps, nd, roots = _delay_lines(rng, 400, e)
+    mods = np.sort(np.abs(roots), axis=1)
+    # circles between two consecutive root moduli (gaps > 1e-6 relative) and
+    # at random radii
+    j = rng.integers(nd - 6, nd, cv.shape[0])
+    lo, hi = mods[np.arange(cv.shape[0]), j - 1], mods[np.arange(cv.shape[0]), j]
+    R = np.where(rng.random(cv.shape[0]) < 0.5, 0.5 * (lo + hi),
+                 rng.uniform(0.3, 2.5, cv.shape[0]))
+    gap = np.min(np.abs(mods - R[:, None]), axis=1) / R
+    use = gap > 1e-6
+    cv, roots, R = cv[use], roots[use], R[use]
+    ref = np.sum(np.abs(roots) < R[:, None], axis=1)
+    c1, ok1 = _rouche_top_count(cv, exps, nd, R, 0.0)
+    c2, ok2 = _ring_count(cv, exps, nd, R, 0.0)
+    np.testing.assert_array_equal(c1[ok1], ref[ok1])
+    np.testing.assert_array_equal(c2[ok2], ref[ok2])
+    assert ok1.mean() > 0.2 and ok2.mean() > 0.6 and (ok1 | ok2).mean() > 0.7
+
+
+def test_ring_count_between_near_equal_moduli():
+    # T's roots inside a ring of e roots of nearly equal modulus (the cone's
+    # loop near k_d = 1): circles half way between the two largest distinct
+    # moduli, gaps 1e-5..1e-2 relative
+    rng = np.random.default_rng(3)
+    cv, exps, nd, roots = _delay_lines(rng, 600, 45)
+    up = np.where(roots.imag < -1e-12, np.nan, roots)
+    mods = -np.sort(-np.nan_to_num(np.abs(up), nan=-1.0), axis=1)
+    R = 0.5 * (mods[:, 0] + mods[:, 1])
+    gap = (mods[:, 0] - mods[:, 1]) / mods[:, 0]
+    sel = (gap > 1e-5) & (gap < 1e-2)
+    cv, roots, R = cv[sel], roots[sel], R[sel]
+    assert sel.sum() > 50
+    ref = np.sum(np.abs(roots) < R[:, None], axis=1)
+    c, ok = _ring_count(cv, exps, nd, R, 0.0)
+    np.testing.assert_array_equal(c[ok], ref[ok])
+    assert ok.mean() > 0.8
+
+
+def test_counts_refuse_a_root_on_the_circle():
+    # z^2 (z - 0.5)... a ring root exactly on |z| = R: z^e T(z) + b with b
+    # chosen so that z = R is a root; neither count may claim a number
+    e, R = 30, 0.9
+    T = np.array([1.0, -0.3, 0.02])
+    b = -(R ** e) * np.polyval(T, R)
+    cv = np.array([[1.0, -0.3, 0.02, b]])
+    exps = np.array([e + 2, e + 1, e, 0])
+    for f in (_rouche_top_count, _ring_count):
+        _, ok = f(cv, exps, e + 2, np.array([R]), 0.0)
+        assert not ok[0]
+
+
+def test_delay_line_radius_equals_the_companion_radius():
+    rng = np.random.default_rng(7)
+    cv, exps, nd, roots = _delay_lines(rng, 800, 45)
+    ref = np.abs(roots).max(axis=1)
+    rho, z, ok, R, q = _delay_line_radius(cv, exps, nd, 0.0)
+    assert ok.mean() > 0.3
+    np.testing.assert_array_less(np.abs(rho[ok] - ref[ok]), 1e-9 * np.maximum(1.0, ref[ok]))
+    # exactly q roots outside R, where accepted
+    np.testing.assert_array_equal(np.sum(np.abs(roots[ok]) > R[ok, None], axis=1), q[ok])
+
+
+def test_ring_starts_reach_the_dominant_ring_root():
+    # T's roots well inside the ring: the dominant root is a ring root, and
+    # Newton from one of the starts reaches it
+    from analysis.polycluster import _polish
+
+    rng = np.random.default_rng(11)
+    cv, exps, nd, roots = _delay_lines(rng, 300, 45)
+    ring = np.abs(roots).max(axis=1) > 1.05 * np.abs(
+        np.stack([np.roots(c[:3]) for c in cv])).max(axis=1)
+    assert ring.sum() > 30
+    st = ring_starts(cv[ring], exps, nd)
+    z, e = _polish(cv[ring], exps, nd, 0.0, st.copy())
+    dom = np.abs(roots[ring]).max(axis=1)
+    hit = np.min(np.abs(np.abs(z) - dom[:, None]), axis=1) < 1e-9 * dom
+    assert hit.mean() > 0.95
+
+
+def test_aberth_outer_roots_or_not_converged():
+    # the table's node roots (analysis.polyradius._aberth) from the roots of a
+    # neighbouring polynomial: where it reports convergence, the 3 outermost
+    # moduli equal the companion eigenvalues' (a false convergence, a wandering
+    # inner root stepping into the outer ones, must be reported as not
+    # converged); near and far starts
+    from analysis.polyradius import _aberth
+
+    rng = np.random.default_rng(5)
+    cv, exps, nd, roots = _delay_lines(rng, 200, 40)
+    cv2 = cv.copy()
+    cv2[:, 1:] *= 1.0 + rng.choice([1e-3, 3e-2, 0.3], (cv.shape[0], 1))
+    ref = _companion_roots(cv2, nd - exps, nd)
+    z, conv = _aberth(cv2, exps, roots)
+    top = np.sort(np.abs(z), axis=1)[:, -3:]
+    top_ref = np.sort(np.abs(ref), axis=1)[:, -3:]
+    assert conv.mean() > 0.5
+    np.testing.assert_allclose(top[conv], top_ref[conv], rtol=1e-9)
