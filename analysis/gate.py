@@ -432,13 +432,13 @@ def make_design(keywords, *, name=None, requirements=None, base_dir=None):
         raise ValueError("fixture_params given without fixture (allowed: with "
                          "fixture = a built-in name or 'module:attribute')")
     keywords.pop("fixture_params", None)
-    from models.fixtures import Fixture
+    from models.fixtures.registry import is_fixture
 
     for key, allowed in (("task", TASKS), ("user", USERS)):
         if key not in keywords:
             raise ValueError(f"{key} is required (one of {', '.join(allowed)}"
                              + (", or fixture = ..." if key == "task" else "") + ")")
-        if key == "task" and isinstance(keywords[key], Fixture):
+        if key == "task" and is_fixture(keywords[key]):
             continue
         if keywords[key] not in allowed:
             raise ValueError(f"{key}={keywords[key]!r} is not one of {', '.join(allowed)}"

@@ -8,8 +8,31 @@ variable must be set before numpy loads, and a value set by the user wins.
 """
 
 import os
+import sys
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+def _keep_bytecode():
+    """With ``PYTHONDONTWRITEBYTECODE`` set (container images often set it)
+    no process of the run keeps the bytecode of the package, the tests and
+    the scripts: each of the two workers compiles them again while
+    collecting (9.2 s of CPU against 4.1 s with bytecode, measured) and each
+    of the ~150 programs the tests start compiles what it imports (0.2-0.3 s
+    of a 0.5-0.8 s start).  The run (the workers and the programs they
+    start inherit the environment) writes bytecode as Python does by
+    default, in the ``__pycache__`` folders git ignores.  (A
+    ``PYTHONPYCACHEPREFIX`` folder would also recompile the installed
+    packages, whose bytecode is in their own ``__pycache__``: 5 s more per
+    worker on a first run.)  ``VFSTAB_TEST_PYCACHE=0`` turns this off."""
+    if not os.environ.get("PYTHONDONTWRITEBYTECODE") or \
+            os.environ.get("VFSTAB_TEST_PYCACHE") == "0":
+        return
+    del os.environ["PYTHONDONTWRITEBYTECODE"]
+    sys.dont_write_bytecode = False
+
+
+_keep_bytecode()
 
 import matplotlib  # noqa: E402
 

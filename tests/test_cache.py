@@ -297,6 +297,11 @@ def test_warm_analysis_imports_neither_sympy_nor_control_nor_cvxpy(fresh):
             "from analysis.margins import margins\n"
             "r = stable_kd_intervals('rcm', 'human')\n"
             "m = margins('rcm', 'human', python_control=False)\n"
+            # the programs' task resolution (models.fixtures' interface
+            # needs sympy; the paper's tasks do not)
+            "from models.fixtures.registry import as_task, is_fixture, task_family\n"
+            "assert as_task('path') == 'path' and task_family('rcm') == 'rcm'\n"
+            "assert not is_fixture('rcm')\n"
             "print(sorted(m for m in ('sympy', 'control', 'cvxpy', 'matplotlib')"
             " if m in sys.modules), r.intervals[0][1] > 0,"
             " m.checks['fixture_loop_vs_rank_one'] < 1e-9)\n")

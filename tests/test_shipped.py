@@ -100,7 +100,11 @@ def test_empty_cache_process_needs_no_sympy(tmp_path):
             "from analysis.margins import margins\n"
             "r = stable_kd_intervals('path', 'perfect')\n"
             "m = margins('rcm', 'perfect', python_control=False)\n"
-            "print('sympy' in sys.modules, repr(r.intervals[0][1]), repr(m.gain_margin))\n")
+            # the gate's loading of the paper's designs (check_margins.py)
+            "from analysis.gate import load_designs\n"
+            "assert len(load_designs(%r).designs) > 0\n"
+            "print('sympy' in sys.modules, repr(r.intervals[0][1]), repr(m.gain_margin))\n"
+            % str(ROOT / "designs" / "paper.toml"))
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=env, timeout=300)
     assert run.returncode == 0, run.stderr
