@@ -267,6 +267,7 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
     design = _design(task, user, fixed, func="stable_kd_intervals", exclude=("k_d",))
     axes = tuple(a for a in _AXES if a in box)
     total, certified, methods, dt, notes, bnb_notes = None, True, set(), math.nan, [], []
+    used = tol  # the tolerance achieved (branch and bound may need more: rounding)
     for delay in _delay_values(design, box):
         dsg = dict(design)
         if delay is not None:
@@ -283,6 +284,7 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
             try:  # the lifted loop: certified by branch and bound
                 pcs, ok, info, dt = robust_bnb.lifted_method(task, user, dsg, axes, box, tol)
                 certified &= ok
+                used = max(used, info.get("tol", tol))
                 methods.add("branch and bound")
                 bnb_notes.append(robust_bnb.describe(ok, info, tol))
             except robust_bnb.NoFamily as exc:
@@ -326,7 +328,7 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
     if not certified and "sampled" not in method:
         warnings.warn(note, _warning_class(), stacklevel=2)
     return StableSet(parameter="k_d", intervals=tuple((p["lo"], p["hi"]) for p in total),
-                     method=method, tolerance=tol, bounds=(0.0, 1.0), dt=dt,
+                     method=method, tolerance=used, bounds=(0.0, 1.0), dt=dt,
                      design={**dict(task=task, user=user), **design, **box},
                      closed=tuple((bool(p["lo_closed"]), False) for p in total),
                      certified=certified, note=note, worst=tuple(worst),

@@ -72,7 +72,18 @@ longer side kept, the other dropped: a loss only) and the operator becomes
 the piece end's ``worst``.  A piece is returned as ``(lo, hi)`` when
 ``[lo + tol, hi - tol]`` (``[0, hi - tol]`` at a closed ``k_d = 0``) is proved
 for the whole box and ``hi`` is a crossing of the worst operator: the true
-robust boundary lies within ``tol`` of ``hi``.  An operator cell that is
+robust boundary lies within ``tol`` of ``hi``.
+
+The tolerance is widened only where floating point forces it: next to a
+piece end, ``|p|`` on the circle at the end's worst operator is about ``tol
+|b|``, and the cell holding that operator cannot pass while this is below
+the cell's rounding allowance, however small the cell (the cone with a
+3.44 Hz force filter, end tolerance 1e-8: ``|p| = 7.1e-11`` against an
+allowance of ``8.2e-10``; every cell at the worst corner stayed undecided,
+4000 cells, NOT certified).  Each end is therefore moved in by the
+smallest ``tol 2^j`` at which ``|p|`` there is four times the allowance
+(:func:`_end_tolerance`, at most ``1e-5``), and the tolerance achieved is
+the result's (``StableSet.tolerance`` and the note).  An operator cell that is
 still undecided at the smallest size or when the work bound is reached makes
 the result NOT certified (its sub-box is reported); it is never called
 stable.  Delay ranges are enumerated by the caller.
@@ -103,6 +114,14 @@ _MAX_CELLS = 4000
 
 #: Smallest operator cell (relative to the box) before it is undecided.
 _MIN_CELL = 1e-7
+
+#: Largest end tolerance in ``k_d`` that the rounding may force
+#: (:func:`_end_tolerance`; beyond it the end stays undecided).
+_TOL_MAX = 1e-5
+
+#: ``|p|`` at the moved-in end over the cell's rounding allowance
+#: (:func:`_end_tolerance`): the rest is left for the cell's own spread.
+_ROUND_FACTOR = 4.0
 
 #: Largest tensor grid (points) of the interpolation.
 _MAX_NODES = 40000
@@ -746,17 +765,106 @@ def _corners(lo, hi):
     return np.where(bits == 1, hi, lo)
 
 
+def _scaled(fam, op):
+    """Scaled point ``u`` (d,) of the operator dict ``op`` (None: None)."""
+    if op is None or any(a not in op for a in fam.axes):
+        return None
+    u = np.array([(float(op[a]) - 0.5 * (fam.box[a][0] + fam.box[a][1]))
+                  / (0.5 * (fam.box[a][1] - fam.box[a][0])) for a in fam.axes])
+    return np.clip(u, -1.0, 1.0)
+
+
+def _min_modulus(c, k, w0):
+    """``min |sum_k c_k e^{jkw}|`` near each of the frequencies ``w0`` (a few
+    Gauss-Newton steps on ``|p|^2``; a local minimum, used only to choose the
+    end tolerance, never as a proof)."""
+    w = np.clip(np.asarray(w0, dtype=float), 0.0, math.pi)
+    jk = 1j * k
+    for _ in range(4):
+        E = np.exp(1j * np.outer(w, k))
+        p, dp = E @ c, E @ (jk * c)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.where(np.abs(dp) > 0, np.real(np.conj(dp) * p) / np.abs(dp) ** 2, 0.0)
+        w = np.clip(w - step, 0.0, math.pi)
+    return float(np.abs(np.exp(1j * np.outer(w, k)) @ c).min())
+
+
+def _end_tolerance(fam, op, kd_end, side, tol):
+    r"""The tolerance the family's rounding allows at one piece end.
+
+    The end ``kd_end`` is a unit-circle crossing of the operator ``op`` (its
+    ``worst``).  The piece is proved from the end moved in by ``t``: there
+    ``|p| = |a + g(kd_end -/+ t) b|`` on the circle near the crossing grows
+    like ``t |b|``, and the cell of the branch and bound that holds ``op``
+    can only pass where ``|p|`` exceeds the cell's rounding allowance ``R_0 =
+    r_a + |g| r_b + rnd (1 + |g|)`` (the bounds :func:`_cell_parts` carries:
+    the family's coefficient rounding and the evaluation's), however small
+    the cell.  So the smallest ``t = tol 2^j`` with ``min |p| >= _ROUND_FACTOR
+    R_0`` at that operator is used (at most :data:`_TOL_MAX`): below it the
+    end's neighbourhood cannot be decided in floating point (the cause of the
+    NOT-certified corners, measured: the cone with a 3.44 Hz filter,
+    ``|p| = 7.1e-11`` against ``R_0 = 8.2e-10`` at ``t = 1e-8``).  The choice
+    is no proof: the branch and bound proves the piece moved in by ``t``, and
+    ``t`` is reported with the result.  Returns ``(t, capped)``."""
+    u = _scaled(fam, op)
+    if u is None or not (0.0 < kd_end < 1.0):
+        return tol, False
+    g_end = _g(kd_end)
+    a, b = fam.at(u[None])
+    h = 1e-9
+    Ta, Tb, ea, eb = fam.sub(np.clip(u - h, -1, 1)[None], np.clip(u + h, -1, 1)[None])
+    cp = _cell_parts(Ta, Tb, ea, eb, fam.d, fam.k)
+    xs = _point_crossings(a, b, g_end * (1 - 1e-6) - 1e-12, g_end * (1 + 1e-6) + 1e-12, M=1024)
+    ws = [x[1] for x in xs]
+    if not ws:  # the crossing not resolved on the grid: every grid frequency
+        ws = list(np.linspace(0.0, math.pi, 1025))
+    k = fam.k
+    t = tol
+    while True:
+        kd = kd_end - t if side == "hi" else kd_end + t
+        if not (0.0 < kd < 1.0):
+            return t, True
+        g = _g(kd)
+        R0 = float(cp["ra"][0] + abs(g) * cp["rb"][0] + cp["rnd"][0] * (1.0 + abs(g)))
+        if _min_modulus(a[0] + g * b[0], k, ws) >= _ROUND_FACTOR * R0:
+            return t, False
+        if 2 * t > _TOL_MAX:
+            return t, True
+        t *= 2.0
+
+
 def certify_piece(fam, lo, hi, lo_closed, worst_lo, worst_hi, tol):
     """Certify the candidate piece ``(lo, hi)`` (in ``k_d``) for the box.
 
-    Returns ``dict(lo, hi, lo_closed, worst_lo, worst_hi, certified,
-    undecided, cells)`` or None when the piece vanished (narrower than
-    ``2 tol`` after the counterexamples)."""
+    Each interior end is moved in by ``tol`` or, where the family's rounding
+    at the end's worst operator does not allow it, by the larger tolerance
+    of :func:`_end_tolerance`.  Returns ``dict(lo, hi, lo_closed, worst_lo,
+    worst_hi, certified, undecided, cells, tol_lo, tol_hi, capped)`` or None
+    when the piece vanished (narrower than ``2 tol`` after the
+    counterexamples)."""
     d = fam.d
     k = fam.k
     undecided = []
     todo_lo, todo_hi = np.full((1, d), -1.0), np.full((1, d), 1.0)
     n_cells = 0
+    cache = {}
+
+    def ends():
+        # the proved range [a_kd, b_kd]: each interior end moved in by its tolerance
+        keys = (("hi", hi, None if worst_hi is None else tuple(sorted(worst_hi.items()))),
+                ("lo", lo, None if worst_lo is None else tuple(sorted(worst_lo.items()))))
+        out = {}
+        for side, end, opk in keys:
+            if side == "lo" and lo == 0.0 and lo_closed:
+                out[side] = (0.0, False)
+                continue
+            if (side, end, opk) not in cache:
+                cache[side, end, opk] = _end_tolerance(
+                    fam, worst_hi if side == "hi" else worst_lo, end, side, tol)
+            out[side] = cache[side, end, opk]
+        a_kd = 0.0 if (lo == 0.0 and lo_closed) else lo + out["lo"][0]
+        return a_kd, hi - out["hi"][0], out
+
     # counterexample search first: a grid of the box (polynomial crossings),
     # the lowest crossings refined by local descent
     levels = np.linspace(-1.0, 1.0, 5 if d <= 2 else 3)
@@ -789,8 +897,7 @@ def certify_piece(fam, lo, hi, lo_closed, worst_lo, worst_hi, tol):
         if b_kd <= a_kd:
             return None
     while todo_lo.shape[0]:
-        a_kd = 0.0 if (lo == 0.0 and lo_closed) else lo + tol
-        b_kd = hi - tol
+        a_kd, b_kd, _ = ends()
         if b_kd <= a_kd:
             return None
         g_lo, g_hi = _g(a_kd), _g(b_kd)
@@ -827,9 +934,6 @@ def certify_piece(fam, lo, hi, lo_closed, worst_lo, worst_hi, tol):
                         hi, worst_hi = _kd(gx), op
                     else:
                         lo, worst_lo, lo_closed = _kd(gx), op, False
-                    a_kd = 0.0 if (lo == 0.0 and lo_closed) else lo + tol
-                    b_kd = hi - tol
-                    g_lo, g_hi = _g(a_kd), _g(max(b_kd, a_kd))
         for i in bad:
             width = chi[i] - clo[i]
             if np.max(width) <= _MIN_CELL or n_cells + todo_lo.shape[0] > _MAX_CELLS:
@@ -848,11 +952,12 @@ def certify_piece(fam, lo, hi, lo_closed, worst_lo, worst_hi, tol):
             todo_hi = np.concatenate([todo_hi, np.array(new_hi)])
     if hi - lo <= 2 * tol:
         return None
+    _, _, used = ends()
     boxes = [{a: (float(fam._phys(i, l[i])), float(fam._phys(i, h[i])))
               for i, a in enumerate(fam.axes)} for l, h in undecided]
     return dict(lo=lo, hi=hi, lo_closed=bool(lo_closed and lo == 0.0), worst_lo=worst_lo,
                 worst_hi=worst_hi, certified=not undecided, undecided=boxes,
-                cells=n_cells)
+                cells=n_cells, tol_lo=used["lo"][0], tol_hi=used["hi"][0], capped=bool(used["lo"][1] or used["hi"][1]))
 
 
 def family(task, user, design, axes, box):
@@ -888,7 +993,7 @@ def lifted_method(task, user, design, axes, box, tol):
 
     fam = family(task, user, design, axes, box)
     cand, nops, dt = _sampled_method(task, user, design, axes, box, n_grid=2)
-    out, ok, undecided, cells = [], True, [], 0
+    out, ok, undecided, cells, used, capped = [], True, [], 0, tol, False
     for p in cand:
         r = certify_piece(fam, p["lo"], p["hi"], bool(p["lo_closed"]), p["worst_lo"],
                           p["worst_hi"], tol)
@@ -897,30 +1002,39 @@ def lifted_method(task, user, design, axes, box, tol):
         cells += r["cells"]
         ok &= r["certified"]
         undecided += r["undecided"]
+        used = max(used, r["tol_lo"], r["tol_hi"])
+        capped |= r["capped"] and not r["certified"]
         wl = None if r["worst_lo"] is None else {a: float(v) for a, v in r["worst_lo"].items()}
         wh = None if r["worst_hi"] is None else {a: float(v) for a, v in r["worst_hi"].items()}
         out.append(dict(lo=r["lo"], hi=r["hi"], lo_closed=r["lo_closed"], worst_lo=wl,
                         worst_hi=wh))
     return out, bool(ok), dict(cells=cells, undecided=undecided, operators=nops,
-                               source=fam.source), dt
+                               source=fam.source, tol=used, capped=capped), dt
 
 
 def describe(certified, info, tol):
     """The note of a branch-and-bound result (what is proved, what is not)."""
+    used = max(tol, info.get("tol", tol))
+    moved = (f"{used:g}" if used <= tol else
+             f"{used:g} (asked {tol:g}: the family's rounding allowance at the worst "
+             f"operator exceeds |p| there within {tol:g} of the crossing, so the end is "
+             f"proved as close as the rounding allows)")
     if certified:
         return (f"certified for every operator in the box: zero exclusion by branch and "
                 f"bound ({info['cells']} operator cells; Chebyshev enclosures of the "
                 f"characteristic polynomial, exact in the operator, from "
                 f"{info.get('source', _Family.source)}; zonotopes on the unit circle); "
                 f"each piece "
-                f"is proved from its ends moved in by {tol:g}, and its interior ends are "
+                f"is proved from its ends moved in by {moved}, and its interior ends are "
                 f"unit-circle crossings of the worst operator found (the robust boundary lies "
-                f"within {tol:g} of them); a stable window above a counterexample inside a "
+                f"within {used:g} of them); a stable window above a counterexample inside a "
                 f"candidate piece is dropped (a loss only)")
     und = info["undecided"]
     show = "; ".join(", ".join(f"{a} {lo:.6g}:{hi:.6g}" for a, (lo, hi) in b.items())
                      for b in und[:3])
     return (f"NOT certified: branch and bound left {len(und)} operator sub-box(es) "
-            f"undecided at its work bound ({show}{'; ...' if len(und) > 3 else ''}); "
+            f"undecided at its work bound ({show}{'; ...' if len(und) > 3 else ''})"
+            + ("; the family's rounding at a worst operator exceeds |p| even with the end "
+               f"moved in by {_TOL_MAX:g}" if info.get("capped") else "") + "; "
             f"the pieces are an upper bound of the robust set (the worst operators found "
             f"are real counterexamples), nothing inside is proved for those sub-boxes")

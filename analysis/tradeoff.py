@@ -275,8 +275,13 @@ def plot_controller_tradeoff(result, axes=None):
     ax1.legend(fontsize=7, loc="best")
     ax2.legend(fontsize=7, loc="best")
     box = ", ".join(f"{k} {lo:g}-{hi:g}" for k, (lo, hi) in t["box"].items())
-    cert = ("k_d sets certified; phase and delay margins sampled" if t["certified"]
-            else "NOT certified: some k_d sets are of sampled operators")
+    how = {d["proof"].get(k) for d in t["designs"] if d.get("proof")
+           for k in ("phase_margin_deg", "delay_margin_s")} - {None}
+    cert = ("NOT certified: some k_d sets are not proved" if not t["certified"] else
+            "k_d sets certified" + ("" if not how else
+                                    "; the designs' phase and delay margins certified"
+                                    if how == {"certified"} else
+                                    "; phase and delay margins sampled"))
     fig.suptitle(f"{t['task']}/{t['user']}: transparency cost against robust k_d range"
                  + (f"\nbox {box}" if box else "") + f"\n({cert})", fontsize=10)
     fig.tight_layout()
