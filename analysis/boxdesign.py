@@ -24,13 +24,18 @@ Method
    Edge Theorem on the tick-rate loop, branch and bound on the lifted
    camera loop); where a set falls back to sampled operators it is NOT
    certified (``certified=False``).
-2. *Convergence.*  The worst spectral radius over the grid forces and the
-   sampled operators (the box's vertices and centre, every enumerated
-   human delay) is minimised as in :func:`analysis.recommend_kd` (which
-   minimises over 33 forces; here the grid forces, a cost of one
-   eigenvalue problem per operator, force and gain); the reported
-   ``spectral_radius`` is the worst over the sampled operators and 33
-   forces at the design, a lower bound of the worst over the box.
+2. *Convergence.*  The worst settling time of the fixture's error over
+   the grid forces and the sampled operators (the box's vertices and
+   centre, every enumerated human delay) is minimised as in
+   :func:`analysis.recommend_kd` (which minimises over 33 forces; here the
+   grid forces, a cost of one eigen-decomposition per operator, force and
+   gain): each closed-loop root weighted by its residue in the fixture's
+   step response (:func:`analysis.design._settle_radius`), so the cone's
+   slow arm oscillation with a virtual mass (``|lambda|`` 0.99975-0.99986,
+   residue below 1e-3 of the step) does not drive ``k_d`` to 0 as the
+   worst spectral radius did; the reported ``spectral_radius`` (every
+   root) and ``settling_time_s`` are the worst over the sampled operators
+   and 33 forces at the design, lower bounds of the worst over the box.
 3. *Phase and delay margins*, with :func:`analysis.margins` at every
    sampled operator and grid force; a failing pair is watched and the
    largest ``g`` meeting it located by :func:`scipy.optimize.brentq` on
@@ -62,7 +67,9 @@ from .design import (
     _watched_limit,
     _rho,
     _RHO_FORCES,
+    _settle_radius,
     _t99,
+    OBJECTIVE,
 )
 
 __all__ = ["MAX_PAIRS", "RobustKdDesign", "robust_recommend_kd", "sampled_operators"]
@@ -165,6 +172,10 @@ class RobustKdDesign(KdDesign):
             op = ", ".join(f"{k}={v:g}" for k, v in w["operator"].items())
             lines.append(f"  {label:<20} {w['value']:.6g} at force {w['force']:g}, "
                          f"operator {op} ({w['how']})")
+        if self.k_d is not None and math.isfinite(self.settling_time_s):
+            lines.append(f"  {'error settling (1 %)':<20} {self.settling_time_s:.6g} s, worst "
+                         f"over the sampled operators (the objective: roots weighted by "
+                         f"their residue in the fixture's step response)")
         lines.append(f"  {self.note}")
         return "\n".join(lines)
 
@@ -185,6 +196,7 @@ class RobustKdDesign(KdDesign):
                 "delay_margin_s": num(self.delay_margin_s),
                 "spectral_radius": num(self.spectral_radius),
                 "convergence_time_s": num(self.convergence_time_s),
+                "settling_time_s": num(self.settling_time_s), "objective": self.objective,
                 "worst_operator": {k: dict(v, value=num(v["value"]))
                                    for k, v in self.worst_operator.items()},
                 "operators_sampled": len(self.operators), "note": self.note}
@@ -337,8 +349,8 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
             f"operator in the box at every force in [{F1:g}, {F2:g}] ({how_gm})")
 
     def rho_box(task_, user_, kw_, forces_, g):
-        return np.max([_rho(task_, user_, dict(kw_, **op), forces_, g) for op in ops],
-                      axis=0)
+        return np.max([_settle_radius(task_, user_, dict(kw_, **op), forces_, g)
+                       for op in ops], axis=0)
 
     best = None
     for lo, hi, *_ in pieces:
@@ -396,6 +408,8 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
                         for op in ops])  # (ops, forces)
     io, jf = np.unravel_index(int(np.argmax(rho_all)), rho_all.shape)
     r = float(rho_all[io, jf])
+    r_settle = float(np.max([_settle_radius(task, user, dict(fixed, **op), rho_forces,
+                                            np.array([g]))[0] for op in ops]))
     worst["spectral_radius"] = dict(operator={k: float(x) for k, x in ops[io].items()},
                                     force=float(rho_forces[jf]), value=r, how="sampled")
     feasible = not fails
@@ -430,4 +444,5 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
         convergence_time_s=_t99(r, dt), gain_margin=gm_v, phase_margin_deg=pm,
         delay_margin_s=dm, lower_gain_margin=lgm_v, worst_force=worst_force,
         margins=tuple(ms), worst_case_at_max_force=bool(at_max), proved=proved,
-        worst_operator=worst, note=note, **common)
+        worst_operator=worst, note=note, settling_time_s=_t99(r_settle, dt),
+        objective=OBJECTIVE, **common)

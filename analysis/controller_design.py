@@ -227,8 +227,8 @@ class ControllerDesign:
         elif d is not None:
             design = {k: getattr(d, k) for k in (
                 "k_d", "feasible", "binding", "reason", "spectral_radius",
-                "convergence_time_s", "gain_margin", "lower_gain_margin",
-                "phase_margin_deg", "delay_margin_s") if hasattr(d, k)}
+                "convergence_time_s", "settling_time_s", "objective", "gain_margin",
+                "lower_gain_margin", "phase_margin_deg", "delay_margin_s") if hasattr(d, k)}
         return dict(
             task=self.task, user=self.user, variable=self.variable,
             unit=_unit(self.variable, self.task), values=list(self.values),

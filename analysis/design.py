@@ -28,8 +28,11 @@ on.  The fixture loop is ``L_F(z) = a P(z)`` with ``P`` independent of
   worst force is reported.
 
 :func:`recommend_kd` keeps every requirement at every grid force and, among
-those designs, minimises the worst-case spectral radius over the force range
-(the fastest guaranteed convergence of the frozen-force loop).
+those designs, minimises the worst-case settling time of the fixture's error
+over the force range (the frozen-force loop's 1 % settling after a step of the
+fixture's reference offset, each closed-loop root weighted by its residue, so
+a root that ``k_d`` does not move and the loop does not see drops out;
+:func:`_settle_radius`).
 
 :func:`kd_schedule` keeps ``a`` constant as the force changes,
 ``g(F) = a / (c (1 - c_tau) F s)`` and ``k_d(F) = g / (1 + g)``: the
@@ -173,6 +176,96 @@ def _rho(task, user, kw, forces, g):
     return np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
 
 
+#: Settling band of the design objective (:func:`_settle_radius`): 1 %.
+_SETTLE = 0.01
+
+
+def _settle_radius(task, user, kw, forces, g):
+    r"""Settling radius of the fixture's error at forces (F,) and gains (G,).
+
+    The objective a designer means by "fastest convergence": how fast the
+    measured error settles after a step of the fixture's reference offset
+    ``r`` (the closed loop of :func:`symbolic.plant_arrays`, ``kind="closed"``:
+    input ``r``, output ``e_m``).  With the eigen-decomposition ``A = V
+    diag(lambda) V^{-1}`` the step response is ``e_m[k] = e_ss + sum_i c_i
+    lambda_i^k``, ``c_i = -(C v_i) (V^{-1} (I - A)^{-1} B)_i``, ``e_ss = C (I
+    - A)^{-1} B``, and the transient stays below its modal envelope
+    ``sum_i |c_i| |lambda_i|^k``.  The settling time ``k_s`` (samples) is
+    where the envelope reaches 1 % of ``|e_ss|`` (bisection; 0 when it starts
+    below), and the returned radius is ``100^(-1/k_s)``: the spectral radius
+    of a one-mode loop that settles as fast (equal to ``|lambda|`` for one
+    mode with ``|c| = |e_ss|``), so that :func:`_t99` of it is ``k_s``
+    samples.
+
+    Each root counts by its residue ``c_i``.  A root that the fixture loop
+    neither excites nor sees (uncontrollable from ``r`` or unobservable in
+    ``e_m``: a factor of the characteristic polynomial that ``k_d`` does not
+    move, e.g. a force filter's pole when no operator force reaches it)
+    has ``c_i = 0`` and drops out exactly; the spectral radius of
+    :func:`_rho` keeps it.  For the fixture's loop the residue is the root's
+    sensitivity: ``A(g) = A_0 + g b c'`` with ``B`` along ``b`` and ``C``
+    along ``c'``, so the impulse residue ``(C v_i)(w_i B)`` is
+    ``g d lambda_i / d g`` (:math:`w_i` the left eigenvector, ``w_i v_i =
+    1``) and ``c_i`` is that over ``(1 - lambda_i)``.  A root weakly coupled
+    to the error (the cone's arm oscillation with a virtual mass, ``|lambda|
+    = 0.99973``, ``|c_i| = 6.5e-4 |e_ss|`` at 3 kg, 50 N s/m, 1000 N/m, 0.4 N
+    m) does move with ``k_d``, slowly (0.9997291 at ``k_d = 0``, 0.9997523 at
+    0.9), but never reaches the 1 % band: it does not set the settling time.
+    Unstable loops (``rho >= 1``) and loops without a single-input
+    single-output closed loop (coupled fixtures) return :func:`_rho`; so do
+    loops whose step has no steady change (``e_ss = 0``).  Array (G, F)."""
+    from .coupled import is_coupled
+
+    if is_coupled(task, user):
+        return _rho(task, user, kw, forces, g)
+    g = np.asarray(g, dtype=float)
+    k_d = g / (1.0 + g)
+    fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
+    pa = _closed(task, user, k_d=k_d[:, None],
+                 force=np.asarray(forces, dtype=float)[None, :], **fixed)
+    A, B, C = pa.A, pa.B, pa.C
+    if B.shape[-1] != 1 or C.shape[-2] != 1:
+        return _rho(task, user, kw, forces, g)
+    n = A.shape[-1]
+    lam_all, V_all = np.linalg.eig(A)
+    rho = np.max(np.abs(lam_all), axis=-1)        # = _rho (the same eigenvalues)
+    stable = rho < 1.0
+    out = rho.copy()
+    if not np.any(stable):
+        return out
+    A, B, C = A[stable], B[stable], C[stable]
+    lam, V = lam_all[stable], V_all[stable]
+    xss = np.linalg.solve(np.eye(n) - A, B)                      # (P, n, 1)
+    ess = (C @ xss)[:, 0, 0]
+    with np.errstate(all="ignore"):
+        coef = np.linalg.solve(V, -xss.astype(complex))[..., 0]  # (P, n)
+        w = np.abs((C @ V)[:, 0, :] * coef) / np.abs(ess)[:, None]
+    mag = np.abs(lam)
+    ok = np.isfinite(w).all(axis=1) & (np.abs(ess) > 0)
+    w = np.where(ok[:, None], w, 0.0)
+    lg = np.log(np.maximum(mag, 1e-300))
+    total = w.sum(axis=1)
+
+    def env(k):  # log of the envelope over the band, decreasing in k
+        return np.log(np.maximum((w * np.exp(k[:, None] * lg)).sum(axis=1), 1e-300)) \
+            - math.log(_SETTLE)
+
+    top = np.max(np.where(w > 0, mag, 0.0), axis=1)
+    hi = np.where((total > _SETTLE) & (top > 0),
+                  np.log(_SETTLE / np.maximum(total, 1e-300)) / np.log(np.maximum(top, 1e-300)),
+                  0.0)
+    lo = np.zeros_like(hi)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        above = env(mid) > 0
+        lo, hi = np.where(above, mid, lo), np.where(above, hi, mid)
+    ks = hi
+    with np.errstate(divide="ignore"):
+        r = np.where(ks > 0, np.exp(-math.log(1.0 / _SETTLE) / np.where(ks > 0, ks, 1.0)), 0.0)
+    out[stable] = np.where(ok, r, rho[stable])
+    return out
+
+
 # --------------------------------------------------------------------------
 # recommend_kd
 # --------------------------------------------------------------------------
@@ -193,7 +286,7 @@ class KdDesign:
     binding : str or None
         The active limit: ``"gain margin"``, ``"lower gain margin"``,
         ``"phase margin"``, ``"delay margin"``, or ``"convergence"`` (the
-        unconstrained minimum of the worst-case spectral radius).
+        unconstrained minimum of the worst-case settling time, below).
     force_range : (float, float)
         ``(F_min, F_max)`` (N, or N m for the cone).
     forces : tuple of float
@@ -202,12 +295,13 @@ class KdDesign:
         ``min_gain_margin``, ``min_phase_margin_deg``,
         ``min_delay_margin_s``.
     spectral_radius : float
-        Worst-case (largest) spectral radius over the force range.
+        Worst-case (largest) spectral radius over the force range, every
+        closed-loop root included (also those ``k_d`` does not move).
     worst_rho_force : float
         Force where it occurs.
     convergence_time_s : float
-        ``dt ln(100) / (-ln rho)``: time to 1/100 of an initial error at the
-        worst force (s).
+        ``dt ln(100) / (-ln rho)`` of that radius: time to 1/100 of the
+        slowest root's mode at the worst force (s).
     dt : float
         Sample time of the (lifted) loop (s).
     gain_margin, phase_margin_deg, delay_margin_s : float
@@ -221,6 +315,15 @@ class KdDesign:
     worst_case_at_max_force : bool
         True when the smallest gain, phase and delay margins are all at
         ``F_max`` (the argument of the module docstring, verified).
+    settling_time_s : float
+        The design objective at the design: the worst over the force range
+        of the time (s) in which the fixture's error settles to 1 % after a
+        step of its reference offset (the modal envelope of the step
+        transient, each root weighted by its residue, :func:`_settle_radius`):
+        roots that the fixture loop does not excite or see (a factor ``k_d``
+        does not move) do not count, unlike in ``convergence_time_s``.
+    objective : str
+        What ``k_d`` minimises (the objective's statement).
     """
 
     task: str
@@ -243,6 +346,17 @@ class KdDesign:
     worst_force: dict = field(default_factory=dict)
     margins: tuple = field(default=(), repr=False)
     worst_case_at_max_force: bool = False
+    settling_time_s: float = math.nan
+    objective: str = ""
+
+
+#: The fastest-convergence objective of :func:`recommend_kd`, as stated in
+#: its results.
+OBJECTIVE = ("fastest settling of the fixture's error: the worst over the forces (and "
+             "the sampled operators of a box) of the 1 % settling time of the measured "
+             "error's step response to the fixture's reference offset (modal envelope, "
+             "each closed-loop root weighted by its residue), so roots the fixture loop "
+             "neither excites nor sees (factors k_d does not move) do not count")
 
 
 def _meets(m, req):
@@ -551,8 +665,15 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     Method.  (1) The two-sided gain-margin requirement at every grid force
     gives exact intervals of ``g`` from :func:`analysis.stable_kd_intervals`
     (a gain margin is a factor on ``g``).  (2) In each interval the
-    worst-case spectral radius over ``_RHO_FORCES`` forces is minimised
-    (log grid, then a bounded scalar search).  (3) Phase and delay margins
+    worst-case settling time of the fixture's error over ``_RHO_FORCES``
+    forces is minimised (log grid, then a bounded scalar search): the 1 %
+    settling time of the measured error's step response to the fixture's
+    reference offset, from the modal envelope with each closed-loop root
+    weighted by its residue (:func:`_settle_radius`; a root the fixture loop
+    neither excites nor sees, such as a factor of the characteristic
+    polynomial that ``k_d`` does not move, has residue 0 and does not
+    count; the worst spectral radius over every root is reported beside it,
+    ``spectral_radius``).  (3) Phase and delay margins
     at the candidate are checked with :func:`analysis.margins` at every grid
     force; if one fails, the largest ``g`` below the candidate where the
     failing forces meet it is found by :func:`scipy.optimize.brentq` on
@@ -619,7 +740,7 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     best = None
     for lo, hi in pieces:
         hi_eff = hi if math.isfinite(hi) else (lo if lo > 0 else 1.0) * 1e6
-        g, r = _minimise_rho(task, user, kw, rho_forces, lo, hi_eff)
+        g, r = _minimise_rho(task, user, kw, rho_forces, lo, hi_eff, rho=_settle_radius)
         if best is None or r < best[1]:
             best = (g, r, lo, hi_eff)
     g, r, lo, hi = best
@@ -632,7 +753,8 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     out = _watched_limit(
         lambda F, gv: _margins_at(task, user, kw, F, gv), list(forces), g, r,
         binding, lo, req,
-        lambda g_lim: _minimise_rho(task, user, kw, rho_forces, lo, g_lim))
+        lambda g_lim: _minimise_rho(task, user, kw, rho_forces, lo, g_lim,
+                                    rho=_settle_radius))
     if isinstance(out, set):
         return infeasible(f"{', '.join(sorted(out))} not met at any tested k_d "
                           f"below the gain-margin limit")
@@ -642,6 +764,7 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     rho_all = _rho(task, user, kw, rho_forces, np.array([g]))[0]
     j = int(np.argmax(rho_all))
     r = float(rho_all[j])
+    r_settle = float(np.max(_settle_radius(task, user, kw, rho_forces, np.array([g]))[0]))
 
     def worst(attr, fn):
         vals = [(getattr(m, attr), F) for m, F in zip(ms, forces)
@@ -671,7 +794,8 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
         convergence_time_s=_t99(r, dt),
         gain_margin=gm_v, phase_margin_deg=pm_v, delay_margin_s=dm_v,
         lower_gain_margin=lg_v, worst_force=worst_force, margins=tuple(ms),
-        worst_case_at_max_force=bool(at_max), **common)
+        worst_case_at_max_force=bool(at_max), settling_time_s=_t99(r_settle, dt),
+        objective=OBJECTIVE, **common)
 
 
 # --------------------------------------------------------------------------

@@ -195,14 +195,15 @@ def _printout(result, kind):
             f"the {len(result.forces)} grid forces), limited by {result.binding}\n"
             f"  gain margin {result.gain_margin:.6g}, phase margin "
             f"{result.phase_margin_deg:.4g} deg, delay margin {result.delay_margin_s:.4g} s, "
-            f"spectral radius {result.spectral_radius:.6g}")
+            f"spectral radius {result.spectral_radius:.6g}, error settling (1 %) "
+            f"{result.settling_time_s:.4g} s")
 
 
 def _to_dict(result, kind):
     if kind == "tradeoff" or hasattr(result, "box"):
         return result.to_dict()
     keys = ("k_d", "feasible", "reason", "binding", "spectral_radius",
-            "convergence_time_s", "gain_margin", "lower_gain_margin", "phase_margin_deg",
+            "convergence_time_s", "settling_time_s", "objective", "gain_margin", "lower_gain_margin", "phase_margin_deg",
             "delay_margin_s", "force_range", "forces", "requirements")
     return {k: getattr(result, k) for k in keys}
 

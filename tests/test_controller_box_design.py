@@ -81,13 +81,25 @@ def test_box_design_is_stable_with_its_gain_margin_at_every_operator(mass_design
 
 
 def test_box_design_equals_the_point_design_at_the_binding_operator(mass_design):
+    # the box design sits on the binding operator's gain-margin limit: half the
+    # upper end (in g) of that operator's exact point set at the worst force
+    # (stable_kd_intervals at a point: D-decomposition); the point design at that
+    # operator has the same limit (its settling objective, set by that operator
+    # alone, may choose less: at 2.5 kg the error settles fastest inside the piece)
+    from analysis import stable_kd_intervals
+
     r = mass_design
-    w = r.design.worst_operator["gain_margin"]["operator"]
+    w = r.design.worst_operator["gain_margin"]
+    assert r.design.binding == "gain margin"
+    hi = min(stable_kd_intervals("path", "human", force=F, virtual_mass=r.recommended,
+                                 **dict(TICK, **w["operator"])).intervals[0][1]
+             for F in FORCES)
+    assert r.design.k_d == pytest.approx(_kd(hi / (1 - hi) / 2.0), rel=1e-9)
     point = recommend_kd("path", "human", force_range=FORCES, n_forces=2,
                          min_phase_margin_deg=None, virtual_mass=r.recommended,
-                         **dict(TICK, **w))
-    assert point.feasible and point.binding == r.design.binding
-    assert point.k_d == pytest.approx(r.design.k_d, rel=1e-9)
+                         **dict(TICK, **w["operator"]))
+    assert point.feasible and point.k_d <= r.design.k_d * (1 + 1e-9)
+    assert point.gain_margin >= 2.0 * (1 - 1e-9)
 
 
 def test_recommended_mass_is_the_least_cost_one(mass_design):
