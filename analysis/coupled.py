@@ -28,10 +28,15 @@ the same keywords and result types:
   margin).  Every channel's figures are in :attr:`Margins.mimo`, its JSON
   and the printouts.
 
-Scalar parameters other than ``k_d`` (``force``, ``c``, ...) are scanned by
-the uncertified eigenvalue grid (said so: ``NOT certified``); delays are
-enumerated in whole ticks (exact).  Operator boxes (ranges) are refused,
-naming the keywords.
+Scalar parameters other than ``k_d`` are certified where the ``m x m``
+closed loop is affine in them (:func:`coupled_param_intervals`:
+``error_scale``, ``human_gain`` at the tick rate); the others (``force``,
+``c``: they set the frame's turn rate) are scanned by the uncertified
+eigenvalue grid, whose note says why (``NOT certified``); delays are
+enumerated in whole ticks (exact).  Operator boxes (ranges) give the
+intersection of the exact sets of sampled operators, NOT certified
+(:mod:`analysis.coupled_box` says why: the operator and the gain enter the
+``m x m`` loop with rank ``m``).
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ import math
 import numpy as np
 
 __all__ = ["is_coupled", "closed_arrays", "unit_loop", "coupled_kd_intervals",
-           "coupled_margins", "refuse_box", "check_plant"]
+           "coupled_margins", "coupled_param_intervals", "refuse_box", "check_plant"]
 
 _COUPLED = "couples the error components"
 
@@ -108,9 +113,17 @@ def closed_arrays(task, user, **kw):
 def check_plant(task, user, **kw):
     """Build the plant once to validate ``kw`` (ValueError naming the
     keyword): :func:`symbolic.plant_arrays`, or for a coupled fixture its
-    ``m x m`` loop (operator ranges refused, :func:`refuse_box`)."""
+    ``m x m`` loop (with operator ranges: at both corners of the box; returns
+    None then)."""
     if is_coupled(task, user):
-        refuse_box(task, kw, "the linear model")
+        ranges = {k: v for k, v in kw.items() if isinstance(v, (tuple, list))}
+        if ranges:  # an operator box: the ranges, then both corners
+            from .robust import split_box
+
+            fixed, box = split_box(kw)
+            for end in (0, 1):
+                closed_arrays(task, user, **fixed, **{k: v[end] for k, v in box.items()})
+            return None
         return closed_arrays(task, user, **kw)
     from symbolic.plants import plant_arrays
 
@@ -126,6 +139,12 @@ def unit_loop(task, user, design):
 
     fx = as_task(task)
     kw = {k: v for k, v in design.items() if k not in ("k_d", "kind")}
+    ranged = sorted(k for k, v in kw.items() if v is not None and np.ndim(v) > 0)
+    if ranged:
+        raise ValueError(f"task={fx.name!r}: a coupled fixture's k_d set needs scalar "
+                         f"parameters ({', '.join(f'{k}={kw[k]!r}' for k in ranged)} "
+                         "given; ranges are taken by arm_mass, arm_damping, "
+                         "arm_stiffness, human_gain and human_delay only)")
     pa1 = fixture_mimo_arrays(fx, user, kind="loop", k_d=0.5, **kw)
     pa2 = fixture_mimo_arrays(fx, user, kind="loop", k_d=0.2, **kw)
     if pa1.A.ndim != 2:
@@ -278,3 +297,100 @@ def coupled_margins(task, user, design, *, python_control="auto"):
                    disk_gain_margin=disk.gain_margin[1] if disk.gain_margin else None,
                    disk_phase_margin_deg=disk.phase_margin_deg, checks=checks,
                    mimo=mm, **base)
+
+
+#: Largest structured eigenvalue problem (size ``2 n r + 2 r^2``) of a
+#: non-``k_d`` scan (:func:`coupled_param_intervals`): the helix tube with
+#: the operator, ``human_gain`` lifted (rank 20, 94 states, size 4560) took
+#: 101 s against 31 s for the 2001-point grid.
+_PARAM_WORK = 1200
+
+
+def coupled_param_intervals(task, user, design, param, bounds, nominal):
+    """The stable set of a coupled fixture in a parameter other than
+    ``k_d``, certified where the ``m x m`` closed loop is affine in it.
+
+    The closed loop ``A(x)`` (:func:`closed_arrays`) is checked to be
+    affine in ``x = param`` (four values, relative 1e-10) and its slope
+    ``D`` of rank ``r`` (singular values, relative 1e-10; ``m`` for the error
+    scale, which scales the fixture's ``m`` error readings) within the work
+    bound :data:`_PARAM_WORK`;
+    then ``A(x) = A_0 + x U V'`` and :func:`analysis.mimo.mimo_gain_intervals`
+    gives every interval of ``x`` (the rank-``r`` family: Kronecker or
+    structured, certified), each piece and each end confirmed on the closed
+    loop itself (eigenvalues at the midpoints and one tolerance either side
+    of every end).  ``error_scale`` always passes (it scales the output
+    row) and ``human_gain`` at the tick rate (rank ``m``); lifted, ``human_gain``
+    is affine too with the paper's 0.15 s delay but of rank 20 (over the work
+    bound: the grid); ``force`` and ``c`` are not affine (they set the
+    frame's turn rate, which enters the per-tick matrices nonlinearly).
+
+    Returns
+    -------
+    StableSet or None, str
+        The certified set, or None and the reason (the caller's uncertified
+        grid carries it).
+    """
+    from ._common import _spectral_radius
+    from .mimo import mimo_gain_intervals
+
+    scale = nominal if nominal > 0 else 1.0
+    xs = np.array([0.5, 1.0, 1.7, 0.2]) * scale
+    try:
+        pa = closed_arrays(task, user, **{**design, param: xs})
+    except ValueError as exc:
+        return None, f"the closed loop cannot be formed at {param} = {xs.tolist()} ({exc})"
+    A = pa.A
+    if A.ndim != 3:
+        return None, f"{param} does not vary the closed loop"
+    D = (A[1] - A[0]) / (xs[1] - xs[0])
+    big = max(float(np.abs(A).max()), 1e-300)
+    for i in (2, 3):
+        mis = float(np.abs(A[i] - A[0] - (xs[i] - xs[0]) * D).max()) / big
+        if not mis <= 1e-10:
+            return None, (f"the m x m closed loop is not affine in {param} (relative "
+                          f"misfit {mis:.2g} at {param} = {xs[i]:.6g})")
+    U, S, Vt = np.linalg.svd(D)
+    r = int(np.sum(S > 1e-10 * max(S[0], 1e-300))) if S.size else 0
+    if r == 0:
+        return None, f"the closed loop does not depend on {param}"
+    n = A.shape[-1]
+    if n > 24 and 2 * n * r + 2 * r * r > _PARAM_WORK:
+        return None, (f"the slope in {param} has rank {r}: the structured eigenvalue "
+                      f"problem of the rank-{r} family ({n} states) has size "
+                      f"{2 * n * r + 2 * r * r}, over the work bound {_PARAM_WORK} (about "
+                      "100 s at size 4560)")
+    U, S, Vt = U[:, :r], S[:r], Vt[:r]
+    A0 = A[0] - xs[0] * D
+    lo, hi = float(bounds[0]), float(bounds[1])
+    st = mimo_gain_intervals((A0, -U * S, Vt, np.zeros((r, r)), pa.dt), bounds=(lo, hi))
+    if not st.certified:
+        return None, f"the rank-{r} family's set is not certified ({st.note})"
+    # the pieces on the closed loop itself (the factorisation's rounding)
+    tol = 1e-9 * max(1.0, scale)
+    pts, want = [], []
+    for a, b in st.intervals:
+        mid = 0.5 * (a + b) if math.isfinite(b) else 2.0 * a + scale
+        pts.append(mid)
+        want.append(True)
+        for end, inside in ((a, a + tol), (b, b - tol)):
+            if lo < end < hi and math.isfinite(end):
+                pts += [inside, 2 * end - inside]
+                want += [True, False]
+    pts = np.asarray(pts)
+    ok = pts > 0
+    rho = np.full(pts.size, np.nan)
+    if np.any(ok):
+        rho[ok] = _spectral_radius(closed_arrays(task, user, **{**design,
+                                                                 param: pts[ok]}).A)
+    bad = [(float(x), float(r_)) for x, r_, w, o in zip(pts, rho, want, ok)
+           if o and ((r_ >= 1.0) if w else (r_ <= 1.0))]
+    if bad:
+        return None, (f"the rank-{r} family's pieces disagree with the closed loop's "
+                      f"eigenvalues at {param} = {bad[0][0]:.10g} (radius {bad[0][1]:.10g})")
+    note = (f"certified: the m x m closed loop is affine in {param} with a slope of rank "
+            f"{r} (checked at 4 values to 1e-10), A(x) = A_0 + x U V'; " + st.note
+            + "; every piece and end confirmed on the closed loop's eigenvalues")
+    return dataclasses.replace(st, parameter=param, design=dict(task=task, user=user,
+                                                                 **design),
+                               note=note), ""

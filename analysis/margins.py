@@ -521,12 +521,10 @@ def margins(task, user, *, python_control="auto", **params):
 
     from . import robust
 
-    from .coupled import is_coupled, refuse_box
+    from .coupled import is_coupled
 
     coupled = is_coupled(task, user)
-    if coupled:
-        refuse_box(task, params, "margins")
-    if robust.is_box(params):  # an operator box: worst over it
+    if robust.is_box(params):  # (a coupled fixture's robust set: analysis.coupled_box)  # an operator box: worst over it
         return robust.robust_margins(task, user, **params)
     if python_control not in ("auto", True, False):
         raise ValueError(f"python_control={python_control!r} is not one of "

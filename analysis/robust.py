@@ -262,6 +262,12 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
         from .stability import stable_kd_intervals
 
         return stable_kd_intervals(task, user, **fixed)
+    from .coupled import is_coupled
+
+    if is_coupled(task, user):  # an m x m loop: sampled operators (analysis.coupled_box)
+        from .coupled_box import coupled_box_kd
+
+        return coupled_box_kd(task, user, params, tol=tol)
     if user != "human":
         raise ValueError(f"a range of {tuple(box)} needs user='human' (got {user!r})")
     design = _design(task, user, fixed, func="stable_kd_intervals", exclude=("k_d",))

@@ -717,6 +717,13 @@ def _continuous(param, task, user, design, nominal, bounds, grid_size, stackleve
                          confirm_max_diff=confirm,
                          closed=_closed_ends(param, pieces, bounds, rho_at),
                          certified=missed is None, note=note)
+    why_grid = ""
+    if coupled:  # certified where the m x m loop is affine in param (analysis.coupled)
+        from .coupled import coupled_param_intervals
+
+        got, why_grid = coupled_param_intervals(task, user, design, param, bounds, nominal)
+        if got is not None:
+            return got
     from . import _paramscan
 
     fam = None if coupled else _paramscan._closed_form(task, user, design, param)
@@ -768,6 +775,8 @@ def _continuous(param, task, user, design, nominal, bounds, grid_size, stackleve
                                                      searched, rho_at, grid_size)
     note = (f"NOT certified: eigenvalue grid of {grid_size} points, spacing "
             f"{resolution:.3g}; pieces and gaps narrower than that can be missed")
+    if why_grid:
+        note += f"; no certified route for this coupled fixture: {why_grid}"
     if searched != tuple(bounds):
         note += f"; searched {searched[0]:g} to {searched[1]:.6g}, nothing is claimed above"
     return StableSet(parameter=param, intervals=tuple(pieces), method="grid+brentq",
@@ -873,11 +882,8 @@ def stable_kd_intervals(task, user, **params):
     0.996677784
     """
     from . import robust
-    from .coupled import is_coupled, refuse_box
 
-    if is_coupled(task, user):
-        refuse_box(task, params, "stable_kd_intervals")
-    if robust.is_box(params):
+    if robust.is_box(params):  # a coupled fixture's box: analysis.coupled_box
         return _with_arm_caveat(robust.robust_stable_kd(task, user, **params), params)
     design = _design(task, user, params, func="stable_kd_intervals",
                      exclude=("k_d",))
@@ -1010,7 +1016,9 @@ class StableKdBatch:
     intervals : ndarray of object, shape ``shape``
         Each entry a tuple of open pieces ``(lo, hi)`` of ``[0, 1)``.
     method : str
-        ``"d-decomposition"`` (batched).
+        ``"d-decomposition"`` (batched); for a coupled fixture ``"per point,
+        m x m loop (analysis.coupled): ..."`` with the per-point methods (its
+        loop has no rank-one pencil: every point is redone, ``fallback``).
     tolerance : float
         1e-9 in ``k_d``: every finite boundary ``b`` is checked by
         eigenvalues, spectral radius < 1 at ``b -/+ tolerance/2`` inside and
@@ -1192,6 +1200,10 @@ def stable_kd_intervals_batch(task, user, *, chunk=512, **params):
     chunk = check_int(chunk, "chunk", 1)
     shape, flat, scalars = _batch_arrays(task, user, params)
     B = int(np.prod(shape)) if shape else 1
+    from .coupled import is_coupled
+
+    if is_coupled(task, user):  # no rank-one pencil: each point's m x m set
+        return _coupled_batch(task, user, shape, flat, scalars, B)
     out = [None] * B
     cert = np.ones(B, dtype=bool)
     redone = np.zeros(B, dtype=bool)
@@ -1276,6 +1288,33 @@ def stable_kd_intervals_batch(task, user, *, chunk=512, **params):
                          method="d-decomposition", tolerance=_TOL,
                          n_fallback=n_fallback, closed_at_zero=closed0.reshape(shape),
                          certified=cert.reshape(shape), fallback=redone.reshape(shape))
+
+
+def _coupled_batch(task, user, shape, flat, scalars, B):
+    """:func:`stable_kd_intervals_batch` of a coupled fixture: every point by
+    :func:`analysis.coupled.coupled_kd_intervals` (the ``m x m`` loop has no
+    rank-one pencil to batch); ``method`` names the per-point methods."""
+    out = np.empty(B, dtype=object)
+    cert = np.zeros(B, dtype=bool)
+    closed0 = np.zeros(B, dtype=bool)
+    methods = set()
+    for p in range(B):
+        kw = dict(scalars)
+        kw.update({k: float(a[p]) for k, a in flat.items()})
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", StabilityWarning)
+            one = stable_kd_intervals(task, user, **kw)
+        out[p] = one.intervals
+        cert[p] = bool(one.certified)
+        closed0[p] = bool(one.intervals and one.intervals[0][0] == 0.0 and one.closed
+                          and one.closed[0][0])
+        methods.add(one.method)
+    return StableKdBatch(shape=tuple(shape), intervals=out.reshape(shape),
+                         method="per point, m x m loop (analysis.coupled): "
+                         + ", ".join(sorted(methods)),
+                         tolerance=_TOL, n_fallback=B, closed_at_zero=closed0.reshape(shape),
+                         certified=cert.reshape(shape),
+                         fallback=np.ones(B, dtype=bool).reshape(shape))
 
 
 def _kd_bisection_baseline(task, user, *, tolerance=_TOL, k_start=1e-3, **params):

@@ -69,7 +69,8 @@ from . import plants as _plants
 from .fixture_derive import (_ARGS, fixture_linearise, fixture_rotation_factor,
                              fixture_tick_matrices)
 
-__all__ = ["fixture_mimo_arrays", "matrix_coefficients", "loop_matrices"]
+__all__ = ["fixture_mimo_arrays", "matrix_coefficients", "loop_matrices", "tick_parts",
+           "coefficient_model"]
 
 def matrix_coefficients(fixture, user, *, sigma=None):
     """``(B_e, B_m, B_h)`` of a fixture as a numpy function.
@@ -133,6 +134,43 @@ def _kron_blocks(C, M):
     return out.reshape(s[:-4] + (s[-4] * s[-3], s[-2] * s[-1]))
 
 
+def tick_parts(st, T, Kh, human, arm=None, cd=None, c=None, c_tau=None):
+    """The scalar tick model split into its linear parts (module docstring):
+    ``M = M0 + beta_h Mh`` and ``b = beta_m bu`` without the integrator's 1.
+
+    Parameters
+    ----------
+    st, T, Kh, human, arm, cd, c, c_tau
+        As :func:`loop_matrices`.
+
+    Returns
+    -------
+    M0, Mh : ndarray, shape (..., nt, nt)
+    bu : ndarray, shape (..., nt)
+    extra : list of str
+        Names of the controller elements' states.
+    """
+    from .controller import tick_dynamic
+
+    shape = np.shape(Kh)
+    z = np.zeros(shape)
+    one = np.ones(shape)
+    if cd is not None and cd.active:
+        def tick(bm_, bh_):
+            M, bv, extra = tick_dynamic(st, T, z, bm_, bh_, Kh, human, None, None, arm,
+                                        cd, c, c_tau, None, integrator=False)
+            return M, bv[..., 0, :], extra
+    else:
+        def tick(bm_, bh_):
+            M, b = _plants._tick_model(st, T, z, bm_, bh_, Kh, human, None, arm,
+                                       integrator=False)
+            return M, b, []
+    M0, _, extra = tick(z, z)
+    Mh = tick(z, one)[0] - M0 if (human or arm is not None) else np.zeros_like(M0)
+    bu = tick(one, z)[1]
+    return M0, Mh, bu, extra
+
+
 def loop_matrices(st, T, Be, Bm, Bh, Kh, s, human, kind, arm=None, cd=None,
                   c=None, c_tau=None):
     """The ``m x m`` matrices from coefficient matrices (module docstring).
@@ -163,26 +201,10 @@ def loop_matrices(st, T, Be, Bm, Bh, Kh, s, human, kind, arm=None, cd=None,
     names : tuple of str
         ``"NAME:j"`` for state ``NAME`` of component ``j`` (component-major).
     """
-    from .controller import tick_dynamic
-
     shape = Kh.shape
     m = Be.shape[-1]
     N = st.sensor_ticks
-    z = np.zeros(shape)
-    one = np.ones(shape)
-    if cd is not None and cd.active:
-        def tick(bm_, bh_):
-            M, bv, extra = tick_dynamic(st, T, z, bm_, bh_, Kh, human, None, None, arm,
-                                        cd, c, c_tau, None, integrator=False)
-            return M, bv[..., 0, :], extra
-    else:
-        def tick(bm_, bh_):
-            M, b = _plants._tick_model(st, T, z, bm_, bh_, Kh, human, None, arm,
-                                       integrator=False)
-            return M, b, []
-    M0, _, extra = tick(z, z)
-    Mh = tick(z, one)[0] - M0 if (human or arm is not None) else np.zeros_like(M0)
-    bu = tick(one, z)[1]
+    M0, Mh, bu, extra = tick_parts(st, T, Kh, human, arm, cd, c, c_tau)
     nt = M0.shape[-1]
     E00 = np.zeros((nt, nt))
     E00[0, 0] = 1.0
@@ -236,6 +258,77 @@ def _refuse_turning_velocity_loop(fixture, cd):
             f"fixture {fixture.name!r} has an error frame that turns per tick "
             "(rotation factors): velocity_bandwidth_hz is not available with it "
             "(allowed: None; the paper's cone has it in symbolic.plants.plant_arrays)")
+
+
+def coefficient_model(fixture, user, *, c, c_tau, k_d, force, servo_period,
+                      servo_delay=0.0, sensor_period=None, sensor_latency=0.0,
+                      human_gain=0.0, human_delay=0.0, error_scale=1.0, arm_mass=0.0,
+                      arm_damping=0.0, arm_stiffness=0.0, lever_arm=0.1,
+                      force_filter_hz=None, virtual_mass=0.0, velocity_bandwidth_hz=None,
+                      sigma=None, transport=True):
+    """The parts :func:`fixture_mimo_arrays` assembles: the validated
+    keywords, the timing structure and the coefficient matrices.
+
+    Parameters
+    ----------
+    As :func:`fixture_mimo_arrays` (without ``kind``).
+
+    Returns
+    -------
+    dict
+        ``p`` (validated keywords), ``shape``, ``st``
+        (:class:`symbolic.timing.Structure`), ``T`` (s), ``dt`` (frame
+        period, s), ``Be`` ``(..., m, m)`` (the kinematic term, 1/s),
+        ``Bm`` ``(..., N, m, m)`` (the fixture's term at each tick of a
+        frame, with the frame's turn), ``Bh`` ``(..., m, m)`` (the human's),
+        ``Kh``, ``s`` (arrays of ``shape``), ``arm`` (the arm's backward
+        difference terms or None), ``cd`` (the controller elements) and
+        ``family`` (``"rcm"`` or ``"path"``).
+    """
+    from .controller import controller_dynamics
+    from .fixture_plants import unit_family
+
+    fam = unit_family(fixture)
+    arm = _plants._arm_terms(fam, user, arm_mass, arm_damping, arm_stiffness,
+                             lever_arm, servo_period)
+    p, shape, st, T, dt = _plants._validate(
+        fam, user, c, c_tau, k_d, force, human_gain, error_scale, servo_period,
+        servo_delay, sensor_period, sensor_latency, human_delay, arm=arm is not None)
+    cd = controller_dynamics(force_filter_hz, virtual_mass, velocity_bandwidth_hz,
+                             task=fam)
+    args = tuple(p[k] for k in ("c", "c_tau", "k_d", "force", "error_scale", "human_gain"))
+    Be, Bm, Bh = (np.broadcast_to(B, shape + B.shape[-2:])
+                  for B in matrix_coefficients(fixture, user, sigma=sigma)(*args))
+    N = st.sensor_ticks
+    Bm_t = np.broadcast_to(Bm[..., None, :, :], shape + (N,) + Bm.shape[-2:])
+    if fixture.m == 1 and sigma is None:
+        rot_m = fixture_rotation_factor(fixture, user, "m")
+        if rot_m is not None:
+            _refuse_turning_velocity_loop(fixture, cd)
+            d, L = st.servo_delay_ticks, st.latency_frames
+            age = d + L * N + np.arange(N)
+            km = np.asarray(rot_m(*(a[..., None] for a in args), T, age), dtype=float)
+            Bm_t = Bm_t * np.broadcast_to(km, shape + (N,))[..., None, None]
+            if user == "human":
+                rot_h = fixture_rotation_factor(fixture, user, "h")
+                if rot_h is not None:
+                    kh = np.asarray(rot_h(*args, T, float(d)), dtype=float)
+                    Bh = Bh * np.broadcast_to(kh, shape)[..., None, None]
+    elif fixture.m > 1 and transport and sigma is None:
+        tm = _tick_matrices(fixture, user)
+        if tm is not None:
+            if cd.velocity_bandwidth_hz is not None:
+                _refuse_turning_velocity_loop(fixture, cd)
+            d, L = st.servo_delay_ticks, st.latency_frames
+            age = d + L * N + np.arange(N)
+            Bm_t = tm(*(a[..., None] for a in args), T, age, "m")
+            Be = tm(*args, T, 0.0, "e")
+            if user == "human":
+                Bh = tm(*args, T, float(d), "h")
+    Kh = np.broadcast_to(p["human_gain"], shape)
+    s = np.broadcast_to(p["error_scale"], shape)
+    return dict(p=p, shape=shape, st=st, T=T, dt=dt, Be=Be, Bm=Bm_t, Bh=Bh, Kh=Kh, s=s,
+                arm=arm, cd=cd, family=fam)
 
 
 def fixture_mimo_arrays(fixture, user, *, kind="closed", c, c_tau, k_d, force,
@@ -296,50 +389,18 @@ def fixture_mimo_arrays(fixture, user, *, kind="closed", c, c_tau, k_d, force,
     >>> pa.A.round(6).tolist()
     [[0.582601, 0.0, 0.0], [0.0, 0.582601, 0.0], [0.0, 0.0, 0.582601]]
     """
-    from .controller import controller_dynamics
-    from .fixture_plants import unit_family
-
     if kind not in _plants._KINDS:
         raise ValueError(f"kind={kind!r} is not one of {_plants._KINDS}")
-    fam = unit_family(fixture)
-    arm = _plants._arm_terms(fam, user, arm_mass, arm_damping, arm_stiffness,
-                             lever_arm, servo_period)
-    p, shape, st, T, dt = _plants._validate(
-        fam, user, c, c_tau, k_d, force, human_gain, error_scale, servo_period,
-        servo_delay, sensor_period, sensor_latency, human_delay, arm=arm is not None)
-    cd = controller_dynamics(force_filter_hz, virtual_mass, velocity_bandwidth_hz,
-                             task=fam)
-    args = tuple(p[k] for k in ("c", "c_tau", "k_d", "force", "error_scale", "human_gain"))
-    Be, Bm, Bh = (np.broadcast_to(B, shape + B.shape[-2:])
-                  for B in matrix_coefficients(fixture, user, sigma=sigma)(*args))
-    N = st.sensor_ticks
-    Bm_t = np.broadcast_to(Bm[..., None, :, :], shape + (N,) + Bm.shape[-2:])
-    if fixture.m == 1 and sigma is None:
-        rot_m = fixture_rotation_factor(fixture, user, "m")
-        if rot_m is not None:
-            _refuse_turning_velocity_loop(fixture, cd)
-            d, L = st.servo_delay_ticks, st.latency_frames
-            age = d + L * N + np.arange(N)
-            km = np.asarray(rot_m(*(a[..., None] for a in args), T, age), dtype=float)
-            Bm_t = Bm_t * np.broadcast_to(km, shape + (N,))[..., None, None]
-            if user == "human":
-                rot_h = fixture_rotation_factor(fixture, user, "h")
-                if rot_h is not None:
-                    kh = np.asarray(rot_h(*args, T, float(d)), dtype=float)
-                    Bh = Bh * np.broadcast_to(kh, shape)[..., None, None]
-    elif fixture.m > 1 and transport and sigma is None:
-        tm = _tick_matrices(fixture, user)
-        if tm is not None:
-            if cd.velocity_bandwidth_hz is not None:
-                _refuse_turning_velocity_loop(fixture, cd)
-            d, L = st.servo_delay_ticks, st.latency_frames
-            age = d + L * N + np.arange(N)
-            Bm_t = tm(*(a[..., None] for a in args), T, age, "m")
-            Be = tm(*args, T, 0.0, "e")
-            if user == "human":
-                Bh = tm(*args, T, float(d), "h")
-    Kh = np.broadcast_to(p["human_gain"], shape)
-    s = np.broadcast_to(p["error_scale"], shape)
+    md = coefficient_model(
+        fixture, user, c=c, c_tau=c_tau, k_d=k_d, force=force, servo_period=servo_period,
+        servo_delay=servo_delay, sensor_period=sensor_period, sensor_latency=sensor_latency,
+        human_gain=human_gain, human_delay=human_delay, error_scale=error_scale,
+        arm_mass=arm_mass, arm_damping=arm_damping, arm_stiffness=arm_stiffness,
+        lever_arm=lever_arm, force_filter_hz=force_filter_hz, virtual_mass=virtual_mass,
+        velocity_bandwidth_hz=velocity_bandwidth_hz, sigma=sigma, transport=transport)
+    p, shape, st, T, dt = md["p"], md["shape"], md["st"], md["T"], md["dt"]
+    Be, Bm_t, Bh, Kh, s = md["Be"], md["Bm"], md["Bh"], md["Kh"], md["s"]
+    arm, cd, fam = md["arm"], md["cd"], md["family"]
     with np.errstate(over="ignore", invalid="ignore"):
         A, B, C, D, names = loop_matrices(
             st, T, Be, Bm_t, Bh, Kh, s, user == "human", kind, arm, cd,

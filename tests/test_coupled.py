@@ -155,12 +155,13 @@ def test_root_locus_poles_are_the_closed_loop_eigenvalues(tube):
     assert np.array_equal(rl.stable[off], ((rl.k_d > 0) & (rl.k_d < kd_star))[off])
 
 
-def test_operator_ranges_on_a_coupled_fixture_are_refused(tube):
-    for call in (lambda: stable_kd_intervals(tube, "perfect", force=(1.0, 2.0)),
-                 lambda: margins(tube, "perfect", c_tau=(0.2, 0.4))):
-        with pytest.raises(ValueError, match=r"coupled \(m x m\) fixture; operator ranges "
-                                             r"\['(force|c_tau)'\]"):
-            call()
+def test_ranges_of_other_keywords_on_a_coupled_fixture_are_refused(tube):
+    # operator ranges are taken (tests/test_coupled_box.py); a range of a
+    # keyword that takes none is refused, naming it
+    with pytest.raises(ValueError, match=r"needs scalar parameters \(force=\(1.0, 2.0\)"):
+        stable_kd_intervals(tube, "perfect", force=(1.0, 2.0))
+    with pytest.raises(TypeError, match=r"c_tau=\(0.2, 0.4\)"):
+        margins(tube, "perfect", c_tau=(0.2, 0.4))
 
 
 def _load(script):
