@@ -27,7 +27,7 @@ def _margin_curve(port, theta, b=0.0):
     Y = port.response(theta)
     lam = _lam(port, theta, b)
     need = np.full(theta.shape, math.inf)
-    if port.ticks == 1:
+    if port.D.shape[0] == 1:
         y = Y[:, 0, 0]
         nz = np.abs(y) > 0
         need[nz] = -(1.0 / y[nz]).real
@@ -101,7 +101,7 @@ def _damping_margin(port, theta, Y=None):
     _, need = _margin_curve(port, theta)
     fin = np.isfinite(need)
     guess = float(np.max(need[fin])) if np.any(fin) else 0.0
-    if port.ticks == 1 and np.all(fin):  # one input: max -Re(1/Y), refined
+    if port.D.shape[0] == 1 and np.all(fin):  # one input: max -Re(1/Y), refined
         def need_at(t):
             return float(_margin_curve(port, np.array([t]))[1][0])
         return _refined_max(need_at, theta, need)

@@ -57,6 +57,17 @@ circle is ``tr He Y_b(infinity) = 0``, so ``He Y_b >= 0`` would force
 ``He Y_b = 0``.  The result says so (``certified_damping = None``, with this
 reason), and ``kd_max`` is None.
 
+A coupled fixture (a turning error frame: the ``m`` components couple)
+has an ``m x m`` port, force vector to velocity vector along its error
+frame (:func:`hand_port`); the criterion is the same with matrices: stable,
+and ``He Y(e^{j theta}) = (Y + Y^H)/2`` positive semidefinite on the unit
+circle (its least eigenvalue ``>= 0``; the multiport form of the
+Colgate-Hogan theorem, the passivity theorem for ``m``-ports), and with an
+operator damping ``b`` on every component (``b I``) the least eigenvalue of
+``He Y + b Y^H Y`` (the damping margin: the smallest such ``b``, the
+deficit of the least eigenvalue in damping units).  The exact test of
+:mod:`analysis.kyp` is written for ``N x N`` ports and applies unchanged.
+
 Numerics: the circle condition is decided by the exact unit-circle
 crossings of the Popov function (the symplectic pencil of
 :mod:`analysis.kyp`, with the port's DC zero deflated), the damping margin
@@ -104,6 +115,11 @@ class HandPort:
         ``N``.
     units : dict
         ``force``, ``velocity``, ``damping``, ``stiffness`` unit strings.
+    channels : int
+        ``m``: the force and velocity components per tick (1 but for a
+        coupled fixture's ``m x m`` port, whose inputs and outputs are
+        ordered tick-major: index ``i m + j`` is component ``j`` of tick
+        ``i``).
     """
 
     A: np.ndarray
@@ -114,6 +130,7 @@ class HandPort:
     servo_period: float
     ticks: int
     units: dict = field(default_factory=dict)
+    channels: int = 1
 
     def response(self, theta):
         """Lifted ``Y(e^{j theta})``, shape ``(len(theta), N, N)``."""
@@ -128,7 +145,7 @@ class HandPort:
     def with_damper(self, b):
         """``(A_b, B_b, C_b, D_b)`` of ``Y_b = Y (I + b Y)^{-1}`` (the port
         with a damper ``b`` on the hand: ``f = f_ext - b y``)."""
-        N = self.ticks
+        N = self.D.shape[0]
         S = np.linalg.inv(np.eye(N) + b * self.D)
         A = self.A - b * self.B @ S @ self.C
         B = self.B @ S
@@ -159,7 +176,11 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
     task : {"rcm", "path"} or models.fixtures.Fixture
         A fixture whose loop is decoupled copies gives one copy's port (its
         coefficients and turning-frame factors, as
-        :func:`symbolic.plant_arrays`); a coupled fixture is refused.
+        :func:`symbolic.plant_arrays`); a coupled fixture (a tube about a
+        helix) gives its ``m x m`` port along the error frame
+        (:func:`_coupled_port`: the force and velocity vectors of the ``m``
+        error components, with the coefficient matrices of its loop model;
+        ``HandPort.channels = m``); along ``D`` its port is the scalar one.
     user : {"perfect", "human"}
         Names the design; the port is the same for both (the operator,
         corrective force and arm included, is the termination, so
@@ -192,25 +213,21 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
     from symbolic import plants
     from symbolic.controller import _lag_coefficients, controller_dynamics
 
+    coupled = False
     if not (isinstance(task, str) and task in ("rcm", "path")):
         # a fixture: one decoupled copy's port (its coefficients and turning
         # factors, as the loop model's); a coupled fixture's hand is an m x m
-        # port (force vector to velocity vector), refused
-        from models.fixtures.registry import as_task, task_label
+        # port (force vector to velocity vector, _coupled_port)
+        from models.fixtures.registry import as_task
 
         from .coupled import is_coupled
 
         task = as_task(task)
-        if is_coupled(task, "human"):
-            raise ValueError(
-                f"task={task_label(task)!r} ({task!r}): a coupled fixture's hand port is "
-                f"an {task.m} x {task.m} port (its error components couple); its "
-                "positive-realness needs the m x m Popov test, which is not implemented "
-                "(allowed: 'rcm', 'path' and fixtures whose loop is decoupled copies)")
+        coupled = is_coupled(task, "human")
     if direction not in _DIRECTIONS:
         raise ValueError(f"direction={direction!r} is not one of {_DIRECTIONS}")
     # validate everything as the linear model does (human keywords included)
-    plants.plant_arrays(task, user, c=c, c_tau=c_tau, k_d=k_d, force=force,
+    (_check_coupled if coupled else plants.plant_arrays)(task, user, c=c, c_tau=c_tau, k_d=k_d, force=force,
                         servo_period=servo_period, servo_delay=servo_delay,
                         sensor_period=sensor_period, sensor_latency=sensor_latency,
                         error_scale=error_scale, human_gain=human_gain,
@@ -247,6 +264,8 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
         be = bm = 0.0
         bf = cdir
         km = np.zeros(N)
+    elif coupled:  # unit coefficients: the m x m port is assembled by linearity below
+        be, bm, bh, bf, km = 0.0, 1.0, 1.0, 1.0, np.ones(N)
     else:
         be, bm, bh = (float(x) for x in plants._coefficients(task, "human", p, shape))
         km, kh = plants._rotation(task, "human", p, shape, st, T)
@@ -268,85 +287,100 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
         names += ["mu"] * (bmv is not None) + ["w"] * (av is not None)
     nt = 1 + d + len(names)
     ix = {nm: 1 + d + i for i, nm in enumerate(names)}
-    M = np.zeros((nt, nt))
-    G = np.zeros((nt, N))
-    H = np.zeros(nt)
 
     def expr():
         return [np.zeros(nt), np.zeros(N), 0.0]
-
-    def put(row, ex):
-        M[row], G[row], H[row] = ex
 
     def lin(a, X, b=0.0, Y=None):  # a X + b Y of expressions
         Y = expr() if Y is None else Y
         return [a * X[0] + b * Y[0], a * X[1] + b * Y[1], a * X[2] + b * Y[2]]
 
-    y = expr()
-    if bff is not None:
-        bff = float(bff)
-        y[0][ix["f_filt"]] = 1.0 - bff
-        y[2] = bff
-        put(ix["f_filt"], y)
-    else:
-        y[2] = 1.0
-    if rot:  # phases instead of kappa; K_0 applied to the lagged twist
-        alpha = float(p["c"] * p["force"]) * T
-        ph = alpha * (L * N + np.arange(N))
-        vr = [bh * y[0], bm * s * np.cos(ph), bh * y[2]]
-        vr[0][0] += be
-        vi = [np.zeros(nt), bm * s * np.sin(ph), 0.0]
-        parts, keys = [vr, vi], ["mu.re", "mu.im"]
-        lines = [list(range(1, d + 1)), [ix[f"v.im[k-{i}]"] for i in range(1, d + 1)]]
-    else:
-        vs = [bf * y[0], bm * s * km, bf * y[2]]
-        vs[0][0] += be
-        parts, keys, lines = [vs], ["mu"], [list(range(1, d + 1))]
-    if bmv is not None:
-        bmv = float(bmv)
-        new = []
-        for key, part in zip(keys, parts):
-            mu = lin(bmv, part)
-            mu[0][ix[key]] += 1.0 - bmv
-            put(ix[key], mu)
-            new.append(mu)
-        parts = new
-    outs = []
-    for part, line in zip(parts, lines):
-        if d == 0:
-            outs.append(part)
-            continue
-        put(line[0], part)
-        for i in range(1, d):
-            M[line[i], line[i - 1]] = 1.0
-        u = expr()
-        u[0][line[-1]] = 1.0
-        outs.append(u)
-    if rot:
-        av = float(av)
-        ur, ui = outs
-        wr = lin(math.cos(d * alpha), ur, -math.sin(d * alpha), ui)
-        wi = lin(math.sin(d * alpha), ur, math.cos(d * alpha), ui)
-        g = 1.0 - av
-        xr, xi = lin(av, wr), lin(av, wi)
-        xr[0][ix["w.re"]] += g * math.cos(alpha)
-        xr[0][ix["w.im"]] -= g * math.sin(alpha)
-        xi[0][ix["w.re"]] += g * math.sin(alpha)
-        xi[0][ix["w.im"]] += g * math.cos(alpha)
-        put(ix["w.re"], xr)
-        put(ix["w.im"], xi)
-        k0r = math.sin(alpha) / alpha if alpha else 1.0
-        k0i = (1.0 - math.cos(alpha)) / alpha if alpha else 0.0
-        w = lin(k0r, xr, -k0i, xi)  # the rate of the cone angle, Re(K_0 xi)
-    elif av is not None:
-        av = float(av)
-        w = lin(av, outs[0])
-        w[0][ix["w"]] += 1.0 - av
-        put(ix["w"], w)
-    else:
-        w = outs[0]
-    put(0, [T * w[0], T * w[1], T * w[2]])
-    M[0, 0] += 1.0
+    bff = None if bff is None else float(bff)
+    bmv = None if bmv is None else float(bmv)
+    av = None if av is None else float(av)
+
+    def tick(be, hold, bf):
+        """The tick model ``(M, G, H, w)`` with the held-sample coefficients
+        ``hold`` (N,) (``beta_m s kappa_m``), ``beta_e`` and the force
+        coefficient ``bf`` (linear in the three: the m x m port)."""
+        M = np.zeros((nt, nt))
+        G = np.zeros((nt, N))
+        H = np.zeros(nt)
+
+        def put(row, ex):
+            M[row], G[row], H[row] = ex
+
+        y = expr()
+        if bff is not None:
+            y[0][ix["f_filt"]] = 1.0 - bff
+            y[2] = bff
+            put(ix["f_filt"], y)
+        else:
+            y[2] = 1.0
+        if rot:  # phases instead of kappa; K_0 applied to the lagged twist
+            alpha = float(p["c"] * p["force"]) * T
+            ph = alpha * (L * N + np.arange(N))
+            vr = [bh * y[0], bm * s * np.cos(ph), bh * y[2]]
+            vr[0][0] += be
+            vi = [np.zeros(nt), bm * s * np.sin(ph), 0.0]
+            parts, keys = [vr, vi], ["mu.re", "mu.im"]
+            lines = [list(range(1, d + 1)), [ix[f"v.im[k-{i}]"] for i in range(1, d + 1)]]
+        else:
+            vs = [bf * y[0], np.asarray(hold, dtype=float), bf * y[2]]
+            vs[0][0] += be
+            parts, keys, lines = [vs], ["mu"], [list(range(1, d + 1))]
+        if bmv is not None:
+            new = []
+            for key, part in zip(keys, parts):
+                mu = lin(bmv, part)
+                mu[0][ix[key]] += 1.0 - bmv
+                put(ix[key], mu)
+                new.append(mu)
+            parts = new
+        outs = []
+        for part, line in zip(parts, lines):
+            if d == 0:
+                outs.append(part)
+                continue
+            put(line[0], part)
+            for i in range(1, d):
+                M[line[i], line[i - 1]] = 1.0
+            u = expr()
+            u[0][line[-1]] = 1.0
+            outs.append(u)
+        if rot:
+            ur, ui = outs
+            wr = lin(math.cos(d * alpha), ur, -math.sin(d * alpha), ui)
+            wi = lin(math.sin(d * alpha), ur, math.cos(d * alpha), ui)
+            g = 1.0 - av
+            xr, xi = lin(av, wr), lin(av, wi)
+            xr[0][ix["w.re"]] += g * math.cos(alpha)
+            xr[0][ix["w.im"]] -= g * math.sin(alpha)
+            xi[0][ix["w.re"]] += g * math.sin(alpha)
+            xi[0][ix["w.im"]] += g * math.cos(alpha)
+            put(ix["w.re"], xr)
+            put(ix["w.im"], xi)
+            k0r = math.sin(alpha) / alpha if alpha else 1.0
+            k0i = (1.0 - math.cos(alpha)) / alpha if alpha else 0.0
+            w = lin(k0r, xr, -k0i, xi)  # the rate of the cone angle, Re(K_0 xi)
+        elif av is not None:
+            w = lin(av, outs[0])
+            w[0][ix["w"]] += 1.0 - av
+            put(ix["w"], w)
+        else:
+            w = outs[0]
+        put(0, [T * w[0], T * w[1], T * w[2]])
+        M[0, 0] += 1.0
+        return M, G, H, w
+
+    M, G, H, w = tick(be, bm * s * km, bf)
+    if coupled and direction == "normal":
+        return _coupled_port(task, dict(
+            c=c, c_tau=c_tau, k_d=k_d, force=force, servo_period=servo_period,
+            servo_delay=servo_delay, sensor_period=sensor_period,
+            sensor_latency=sensor_latency, error_scale=error_scale, lever_arm=lever_arm,
+            force_filter_hz=force_filter_hz, virtual_mass=virtual_mass,
+            velocity_bandwidth_hz=velocity_bandwidth_hz), st, T, dt, units, tick, nt, N, L)
     n = nt + L
     S = np.zeros(n)  # picks the held sample from the frame-start state
     S[0 if L == 0 else nt + L - 1] = 1.0
@@ -373,6 +407,94 @@ def hand_port(task, user, *, direction="normal", c, c_tau, k_d, force,
     return HandPort(A, B, C, Dm, float(dt), T, N, units)
 
 
+def _check_coupled(task, user, **kw):
+    """Validate the keywords on a coupled fixture's m x m loop
+    (:func:`analysis.coupled.check_plant`)."""
+    from .coupled import check_plant
+
+    check_plant(task, user, **kw)
+
+
+def _coupled_port(task, design, st, T, dt, units, tick, nt, N, L):
+    r"""The ``m x m`` hand port of a coupled fixture (issues 13 and 14).
+
+    The scalar port's tick model is linear in its three coefficients (the
+    held sample's ``beta_m s kappa_m(i)`` per tick, the force coefficient
+    ``beta_h kappa_h``, ``beta_e``), so ``tick`` evaluated at unit
+    coefficients gives its parts, and the ``m``-component port is their
+    Kronecker assembly with the fixture's coefficient matrices of the loop
+    model (:func:`symbolic.fixture_mimo.coefficient_model`, the operator's
+    gain and arm removed: the operator is the termination):
+
+    .. math::
+
+        M^{(m)} = I \otimes (M_0 - E_{00}) + e^{T B_e} \otimes E_{00}
+                  + \bar B_h \otimes M_f, \quad
+        G^{(m)}_i = s \bar B_m(i) \otimes g_i, \quad
+        H^{(m)} = I \otimes h_0 + \bar B_h \otimes h_f,
+
+    the output (the hand velocity along the error frame, ``v[k - d]``, an
+    ``m``-vector) the same way; ``B_e`` is the kinematic term of the loop
+    model (the frame's turn applied to the current error, not a velocity
+    the hand feels).  Lifted over the camera frame as the scalar port,
+    component by component (inputs and outputs tick-major).
+    """
+    from scipy.linalg import expm
+
+    from symbolic.fixture_mimo import coefficient_model
+
+    md = coefficient_model(task, "human", **dict(design, human_gain=0.0, human_delay=0.0,
+                                                 arm_mass=0.0, arm_damping=0.0,
+                                                 arm_stiffness=0.0))
+    Be, Bm, Bh = (np.asarray(md[k], dtype=float) for k in ("Be", "Bm", "Bh"))
+    s_e = float(md["s"])
+    m = Be.shape[-1]
+    Pe = expm(T * Be) if np.any(Be) else np.eye(m)
+    M0, G0, H0, w0 = tick(0.0, np.zeros(N), 0.0)
+    Mf, _, Hf, wf = tick(0.0, np.zeros(N), 1.0)
+    Mf, Hf = Mf - M0, Hf - H0
+    wf = [wf[0] - w0[0], wf[1] - w0[1], wf[2] - w0[2]]
+    E00 = np.zeros((nt, nt))
+    E00[0, 0] = 1.0
+    eye = np.eye(m)
+    Mm = np.kron(eye, M0 - E00) + np.kron(Pe, E00) + np.kron(Bh, Mf)
+    Hm = np.kron(eye, H0[:, None]) + np.kron(Bh, Hf[:, None])
+    Wx = np.kron(eye, w0[0][None, :]) + np.kron(Bh, wf[0][None, :])
+    Wf = w0[2] * eye + wf[2] * Bh
+    Gm, Wh = [], []
+    for i in range(N):
+        unit = np.zeros(N)
+        unit[i] = 1.0
+        _, Gi, _, wi = tick(0.0, unit, 0.0)
+        Gm.append(np.kron(s_e * Bm[i], (Gi[:, i] - G0[:, i])[:, None]))
+        Wh.append((wi[1][i] - w0[1][i]) * s_e * Bm[i])
+    n = nt + L
+    S = np.zeros((m, m * n))
+    P = np.zeros((m * nt, m * n))
+    for j in range(m):
+        S[j, j * n + (0 if L == 0 else nt + L - 1)] = 1.0
+        P[j * nt:(j + 1) * nt, j * n:j * n + nt] = np.eye(nt)
+    Q = np.zeros((m * nt, m * N))
+    C = np.zeros((m * N, m * n))
+    Dm = np.zeros((m * N, m * N))
+    for i in range(N):
+        r = slice(i * m, (i + 1) * m)
+        C[r] = Wx @ P + Wh[i] @ S
+        Dm[r] = Wx @ Q
+        Dm[r, r] += Wf
+        P = Mm @ P + Gm[i] @ S
+        Q = Mm @ Q
+        Q[:, r] += Hm
+    A = np.zeros((m * n, m * n))
+    B = np.zeros((m * n, m * N))
+    for j in range(m):
+        A[j * n:j * n + nt] = P[j * nt:(j + 1) * nt]
+        B[j * n:j * n + nt] = Q[j * nt:(j + 1) * nt]
+        for ell in range(L):
+            A[j * n + nt + ell, j * n + (0 if ell == 0 else nt + ell - 1)] = 1.0
+    return HandPort(A, B, C, Dm, float(dt), T, N, units, channels=m)
+
+
 def _tick_port(M, H, w, T, units):
     """The servo-rate port of a tick model without the fixture's input
     (the position ``e`` is dropped: it does not feed back)."""
@@ -389,11 +511,16 @@ def port_response(port, omega):
     """Time-invariant component ``H_0(e^{j omega T})`` of the (periodic)
     port: the response at the input's own frequency ``omega`` (rad/s),
     ``H_0 = (1/N) w^H Y(e^{j omega N T}) w`` with ``w_i = e^{j omega T i}``;
-    ``Y`` itself when ``N = 1``."""
+    ``Y`` itself when ``N = 1``.  Shape ``(len(omega),)``, or ``(len(omega),
+    m, m)`` for an ``m x m`` port (``w`` acting on each tick's block)."""
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
     T, N = port.servo_period, port.ticks
     Y = port.response(omega * T * N)
     w = np.exp(1j * np.outer(omega * T, np.arange(N)))
+    m = port.channels
+    if m > 1:  # the m x m component: (1/N) sum_il conj(w_i) Y_il w_l
+        Yb = Y.reshape(Y.shape[0], N, m, N, m)
+        return np.einsum("ki,kialb,kl->kab", w.conj(), Yb, w) / N
     return np.einsum("ki,kij,kj->k", w.conj(), Y, w) / N
 
 
@@ -744,7 +871,15 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
     T = port.servo_period
     w_fit = 1e-3 / (T * port.ticks)
     H = port_response(port, np.array([w_fit]))[0]
-    if H == 0:
+    if port.channels > 1:  # the least over the channels: lambda_min of He Z, He(j w Z)
+        if not np.any(H):
+            Br = Kr = math.inf
+        else:
+            Z = np.linalg.inv(H)
+            Br = float(np.linalg.eigvalsh(0.5 * (Z + Z.conj().T))[0])
+            jZ = 1j * w_fit * Z
+            Kr = float(np.linalg.eigvalsh(0.5 * (jZ + jZ.conj().T))[0])
+    elif H == 0:
         Br = Kr = math.inf
     else:
         Z = 1.0 / H
@@ -763,7 +898,13 @@ def passivity(task, user, *, direction="normal", operator_damping=0.0,
             "velocity over each tick to the sampled force (a passively "
             "discretised continuous impedance); robot: the linearised model at "
             "zero error and nominal force; lifted port (camera frame of N "
-            "ticks) with the lifted operator"))
+            "ticks) with the lifted operator"
+            + ("" if port.channels == 1 else
+               f"; a coupled fixture's {port.channels} x {port.channels} port along its "
+               "error frame (the hand force and velocity vectors): He Y >= 0 as a "
+               "matrix (least eigenvalue), the operator an m-port, damping b on every "
+               "component; rendered damping and stiffness the least eigenvalues of "
+               "He Z and He(j w Z), Z = H_0^-1")))
     if margin is not None and _strictly_causal(port):
         method = ("no feedthrough: proved not positive real for any damping "
                   "(mean-value identity); damping margin: "

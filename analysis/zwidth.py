@@ -49,17 +49,36 @@ def _lift(a, b, c, d, N):
 def couple_operator(port, num, den):
     """Spectral radius of the hand port with the operator ``f = -Z(q) y``
     (``Z = num/den`` in ``z``, highest power first, proper; run at the servo
-    rate and lifted to the port's frame)."""
+    rate and lifted to the port's frame; on every component of an ``m x m``
+    port)."""
     from scipy.signal import tf2ss
 
     a, b, c, d = _lift(*tf2ss(num, den), port.ticks)
-    N = port.ticks
+    m = getattr(port, "channels", 1)
+    if m > 1:  # the same operator on every component (inputs tick-major)
+        a, b, c, d = _copies(a, b, c, d, port.ticks, m)
+    N = port.D.shape[0]
     S = np.linalg.inv(np.eye(N) + port.D @ d)
     Cy = S @ np.hstack([port.C, -port.D @ c])
     F = -(np.hstack([np.zeros((c.shape[0], port.A.shape[0])), c]) + d @ Cy)
     top = np.hstack([port.A, np.zeros((port.A.shape[0], a.shape[0]))]) + port.B @ F
     bot = np.hstack([np.zeros((a.shape[0], port.A.shape[0])), a]) + b @ Cy
     return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bot])))))
+
+
+def _copies(a, b, c, d, N, m):
+    """``m`` copies of a lifted operator (``N`` inputs), one per component of
+    an ``m x m`` port whose inputs and outputs are tick-major (``i m + j``)."""
+    na = a.shape[0]
+    A = np.kron(np.eye(m), a)
+    B = np.zeros((m * na, m * N))
+    C = np.zeros((m * N, m * na))
+    D = np.zeros((m * N, m * N))
+    for j in range(m):
+        B[j * na:(j + 1) * na, j::m] = b
+        C[j::m, j * na:(j + 1) * na] = c
+        D[j::m, j::m] = d
+    return A, B, C, D
 
 
 def _servo_rate_arm(M, B, K, T, r2):

@@ -49,10 +49,11 @@ def test_circle_port_poles_are_its_linear_model():
 
 
 @pytest.mark.slow
-def test_coupled_fixture_hand_port_is_refused_naming_it():
-    # ~10 s: the tube's human derivation
-    with pytest.raises(ValueError, match=r"task='fixture tube'.*2 x 2 port.*not implemented"):
-        hand_port("tube", "human", **dict(paper_design("path", "human"), k_d=0.05))
+def test_coupled_fixture_hand_port_is_its_m_x_m_port():
+    # ~10 s with an empty derivation cache: the tube's human derivation; the
+    # m x m port itself is checked in tests/test_coupled_port.py
+    port = hand_port("tube", "human", **dict(paper_design("path", "human"), k_d=0.05))
+    assert port.channels == 2 and port.D.shape == (2 * port.ticks, 2 * port.ticks)
 
 
 def test_simulate_sweep_of_a_fixture():
