@@ -39,11 +39,22 @@ Method
 3. *Phase and delay margins*, with :func:`analysis.margins` at every
    sampled operator and grid force; a failing pair is watched and the
    largest ``g`` meeting it located by :func:`scipy.optimize.brentq` on
-   ``log g``, as in :func:`analysis.recommend_kd`.  These are the smallest
-   over the sampled operators: an UPPER bound of the worst case over the
-   box, so a requirement on them is met at every sampled operator and
-   NOT proved for the box (:attr:`RobustKdDesign.proved` is False whenever
-   one is required).
+   ``log g``, as in :func:`analysis.recommend_kd`.  Then, where the robust
+   sets are certified, the worst margins over the WHOLE box at the
+   design's ``k_d`` are bracketed at every grid force
+   (:func:`analysis.robust_rotation.worst_margins`, every enumerated human
+   delay: :func:`analysis.robust_rotation.worst_margins_common`): a proved
+   lower end within ``_CERT_RTOL`` (0.1 %) of a real operator's margin.  A
+   requirement is proved when the lower end meets it.  Because the sampled
+   design sits on the requirement at its binding operator, the design is
+   redone aiming ``1 + 2 _CERT_RTOL`` times the requirement at the sampled
+   operators (0.09 deg on 45 deg), and an operator whose margin misses the
+   requirement (the bracket's upper end, a real operator, possibly inside
+   the box) joins the sampled ones and the design is redone (at most
+   ``_CERT_ROUNDS`` times).  The cost is the brackets at the final ``k_d``
+   (and at each redone one): the note gives the operator cells used.
+   Where a set is not certified or a bracket is undecided, the margin is
+   the smallest over the sampled operators, an UPPER bound, and NOT proved.
 
 A box whose ranges are all degenerate (``lo == hi``) is the point design
 (:func:`analysis.recommend_kd`, tested equal).
@@ -59,6 +70,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .design import (
+    _REQ_RTOL,
     KdDesign,
     _design_keywords,
     _meets,
@@ -110,8 +122,10 @@ class RobustKdDesign(KdDesign):
 
     The inherited fields are the worst case over the box: ``gain_margin``
     and ``lower_gain_margin`` from the robust ``k_d`` sets (worst over every
-    operator; proved when :attr:`certified`), ``phase_margin_deg``,
-    ``delay_margin_s`` and ``spectral_radius`` the worst over the sampled
+    operator; proved when :attr:`certified`), ``phase_margin_deg`` and
+    ``delay_margin_s`` the smallest found (a real operator's; the certified
+    bracket's upper end where it was computed, its lower end in
+    :attr:`worst_operator`), ``spectral_radius`` the worst over the sampled
     operators (``margins`` holds their :class:`analysis.margins.Margins`,
     operator by operator, force by force).
 
@@ -125,15 +139,17 @@ class RobustKdDesign(KdDesign):
         sampled operators.
     proved : bool
         The design is proved to meet every requirement for every operator
-        in the box: ``certified``, feasible, and no phase or delay margin
-        requirement (those are sampled).
+        in the box: ``certified``, feasible, and every phase or delay margin
+        requirement met by the proved lower end of its certified bracket.
     operators : tuple of dict
         The sampled operators (vertices and centre, every delay tick).
     worst_operator : dict
         Per margin (``"gain_margin"``, ``"lower_gain_margin"``,
         ``"phase_margin_deg"``, ``"delay_margin_s"``, ``"spectral_radius"``)
         ``{"operator", "force", "value", "how"}``; ``how`` is
-        ``"certified"`` (a proved robust set), ``"NOT certified"`` (a robust
+        ``"certified"`` (a proved robust set; for the phase and delay
+        margins a certified bracket: ``value`` a real operator's margin,
+        ``"lower_bound"`` the proved bound), ``"NOT certified"`` (a robust
         set not proved) or ``"sampled"`` (smallest over
         :attr:`operators`, an upper bound of the worst case).
     stable_sets : tuple of analysis.stability.StableSet
@@ -200,6 +216,48 @@ class RobustKdDesign(KdDesign):
                 "worst_operator": {k: dict(v, value=num(v["value"]))
                                    for k, v in self.worst_operator.items()},
                 "operators_sampled": len(self.operators), "note": self.note}
+
+
+#: Relative width of the certified phase/delay brackets of the design
+#: (:func:`analysis.robust_rotation.worst_margins`).
+_CERT_RTOL = 1e-3
+
+#: Rounds of re-design with the operators the certified brackets find.
+_CERT_ROUNDS = 3
+
+
+def _rotation_brackets(task, user, fixed, box, forces, k_d, keys):
+    """Certified brackets of the worst phase/delay margins over the box at
+    ``k_d``, the worst over the grid forces: ``{key: {"lower", "upper",
+    "operator", "force", "k_d", "cells"}}`` (``lower`` None where not
+    proved; :func:`analysis.robust._certified_rotations`)."""
+    from .robust import _AXES, _certified_rotations, _delay_values
+    from .stability import _design
+
+    axes = [a for a in _AXES if a in box]
+    which = tuple({"phase_margin_deg": "phase", "delay_margin_s": "delay"}[k] for k in keys)
+    out = {key: dict(lower=math.inf, upper=math.inf, operator={}, force=math.nan, k_d=k_d)
+           for key in keys}
+    cells = 0
+    for F in forces:
+        design = _design(task, user, dict(fixed, force=float(F)), func="recommend_kd",
+                         exclude=("k_d",))
+        res, why, n = _certified_rotations(task, user, design, axes, box,
+                                           _delay_values(design, box), k_d, which=which)
+        cells += n
+        for key in keys:
+            cur = out[key]
+            if key not in res:   # no checked family: nothing proved at this force
+                cur["lower"] = None
+                continue
+            lower, upper, op = res[key]
+            if upper < cur["upper"] or not math.isfinite(cur["force"]):
+                cur.update(upper=upper, operator=op, force=float(F))
+            cur["lower"] = None if lower is None or cur["lower"] is None \
+                else min(lower, cur["lower"])
+    for key in keys:
+        out[key]["cells"] = cells if key == keys[0] else 0
+    return out
 
 
 def _kd_to_g(k):
@@ -370,15 +428,39 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
         op, F = pair
         return _margins_at(task, user, dict(fixed, **op), F, gv)
 
-    out = _watched_limit(
-        margins_at, pairs, g, r, binding, lo, req,
-        lambda g_lim: _minimise_rho(task, user, fixed, forces, lo, g_lim, rho=rho_box))
-    if isinstance(out, set):
-        return infeasible(f"{', '.join(sorted(out))} not met at any tested k_d "
-                          f"below the gain-margin limit (sampled operators)")
-    g, r, binding, names, ms = out
-    fails = {n for m in ms for n in _meets(m, req)}
-    k_d = float(g / (1.0 + g))
+    g0, r0, binding0 = g, r, binding
+    keys = [k for k in ("phase_margin_deg", "delay_margin_s")
+            if req[f"min_{k}"] is not None]
+    req_s, cert, cert_cells, extra = dict(req), {}, 0, []
+    for attempt in range(_CERT_ROUNDS + 1):
+        out = _watched_limit(
+            margins_at, pairs, g0, r0, binding0, lo, req_s,
+            lambda g_lim: _minimise_rho(task, user, fixed, forces, lo, g_lim, rho=rho_box))
+        if isinstance(out, set):
+            return infeasible(f"{', '.join(sorted(out))} not met at any tested k_d "
+                              f"below the gain-margin limit (sampled operators"
+                              + (f" and {len(extra)} found by the certified brackets"
+                                 if extra else "") + ")")
+        g, r, binding, names, ms = out
+        fails = {n for m in ms for n in _meets(m, req)}
+        k_d = float(g / (1.0 + g))
+        if not (keys and certified and not fails):
+            break
+        # the certified brackets at this k_d (analysis.robust_rotation), every force
+        cert, again = _rotation_brackets(task, user, fixed, box, forces, k_d, keys), False
+        cert_cells += sum(c["cells"] for c in cert.values())
+        for key in keys:
+            c, need = cert[key], req[f"min_{key}"]
+            if c["upper"] < need * (1 - _REQ_RTOL):   # a real operator misses it
+                extra.append(c["operator"])
+                pairs.append((c["operator"], c["force"]))
+                again = True
+            elif c["lower"] is not None and c["lower"] < need and \
+                    req_s[f"min_{key}"] == need:       # within the bracket: aim above it
+                req_s[f"min_{key}"] = need * (1 + 2 * _CERT_RTOL)
+                again = True
+        if not again or attempt == _CERT_ROUNDS:
+            break
     # worst cases: gain margins from the robust sets, the rest over the samples
     worst = {}
     gm_v, lgm_v = math.inf, None
@@ -398,12 +480,25 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
                 lgm_v = lv
                 worst["lower_gain_margin"] = dict(operator=_end_operator(s, plo, "lo"),
                                                   force=float(F), value=lv, how=how_gm)
+    proved_keys = set()
     for key in ("phase_margin_deg", "delay_margin_s"):
         vals = [(getattr(m, key), p) for m, p in zip(ms, pairs) if getattr(m, key) is not None]
         if vals:
             v, (op, F) = min(vals, key=lambda t: t[0])
             worst[key] = dict(operator={k: float(x) for k, x in op.items()},
                               force=F, value=float(v), how="sampled")
+        c = cert.get(key)
+        if c is not None and c["k_d"] == k_d:   # certified at this very k_d
+            if key not in worst or c["upper"] <= worst[key]["value"]:
+                worst[key] = dict(operator={k: float(x) for k, x in c["operator"].items()},
+                                  force=c["force"], value=float(c["upper"]), how="sampled")
+            if c["lower"] is not None:
+                worst[key].update(how="certified", lower_bound=float(c["lower"]))
+                if c["lower"] >= req[f"min_{key}"]:
+                    proved_keys.add(key)
+            if c["upper"] < req[f"min_{key}"] * (1 - _REQ_RTOL):
+                fails.add({"phase_margin_deg": "phase margin",
+                           "delay_margin_s": "delay margin"}[key])
     rho_all = np.array([_rho(task, user, dict(fixed, **op), rho_forces, np.array([g]))[0]
                         for op in ops])  # (ops, forces)
     io, jf = np.unravel_index(int(np.argmax(rho_all)), rho_all.shape)
@@ -413,8 +508,7 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     worst["spectral_radius"] = dict(operator={k: float(x) for k, x in ops[io].items()},
                                     force=float(rho_forces[jf]), value=r, how="sampled")
     feasible = not fails
-    sampled_req = (req["min_phase_margin_deg"] is not None
-                   or req["min_delay_margin_s"] is not None)
+    sampled_req = any(k not in proved_keys for k in keys)
     proved = bool(feasible and certified and not sampled_req)
     reason = (f"meets every requirement at the {forces.size} grid forces for "
               + ("every operator in the box (proved)" if proved else
@@ -423,6 +517,21 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
                                    if sampled_req else ""))
               + f"; limited by {binding}") if feasible else (
         f"re-check failed: {', '.join(sorted(fails))}")
+    if keys and cert:
+        sampled = (f"phase and delay margins: certified brackets at the design's k_d at "
+                   f"every grid force (analysis.robust_rotation, {cert_cells} operator "
+                   f"cells"
+                   + (f"; {len(extra)} operator(s) found by them joined the design"
+                      if extra else "")
+                   + (f"; the design aims at {1 + 2 * _CERT_RTOL:g} x the requirement at "
+                      f"the sampled operators so that the {_CERT_RTOL:g} bracket proves it"
+                      if req_s != req else "")
+                   + "): " + ", ".join(
+                       f"{key} " + ("proved" if key in proved_keys else "NOT proved")
+                       + (f" (>= {worst[key]['lower_bound']:.6g})"
+                          if "lower_bound" in worst.get(key, {}) else "")
+                       for key in keys)
+                   + f"; the spectral radius: the worst over {len(ops)} sampled operators")
     binding_op = worst.get({"gain margin": "gain_margin",
                             "lower gain margin": "lower_gain_margin",
                             "phase margin": "phase_margin_deg",

@@ -162,8 +162,10 @@ class ControllerDesign:
     proved : bool
         A design was found and every requirement of it is proved for every
         operator in the box (stability and gain margins from certified
-        sets; phase and delay margins are sampled over a box, so a box
-        design with a phase or delay requirement is never ``proved``).
+        sets; phase and delay margins over a box from the certified
+        brackets of :mod:`analysis.robust_rotation` at the design's
+        ``k_d``: a requirement is proved when the bracket's proved lower
+        end meets it).
     proof : dict
         Per item (``"feasibility (stability, gain margin)"``,
         ``"stable_kd"``, ``"gain_margin"``, ``"phase_margin_deg"``, ...):
@@ -393,7 +395,8 @@ def _fixed_kd_design(task, user, kw, k_d, forces, req):
             warnings.simplefilter("ignore", StabilityWarning)
             warnings.simplefilter("ignore", UserWarning)
             m = margins(task, user, k_d=float(k_d), force=float(F),
-                        **({} if box else {"python_control": False}), **fixed)
+                        **({"certify_disk": False} if box else {"python_control": False}),
+                        **fixed)
         ms.append(m)
         rho = max(rho, float(m.spectral_radius))
         # stable but not verified (a NOT certified box set, or eigenvalues only):
@@ -814,7 +817,10 @@ def recommend_controller(task, user, *, force_filter_hz=None,
                "guarantee")
             + (f"; operator box {', '.join(f'{k}={tuple(v)}' for k, v in box_rng.items())}"
                ": k_d sets and the design for every operator in the box"
-               " (phase and delay margins at its sampled operators)"
+               + (" (phase and delay margins: " + ", ".join(
+                   f"{k} {v}" for k, v in labels.items()
+                   if k in ("phase_margin_deg", "delay_margin_s")) + ")"
+                  if design is not None else "")
                if box else "; the arm is one operator (a point)")
             + "; the cost is the "
             + ("preferred-direction hand port" if direction == "preferred" else

@@ -274,7 +274,22 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
     axes = tuple(a for a in _AXES if a in box)
     total, certified, methods, dt, notes, bnb_notes = None, True, set(), math.nan, [], []
     used = tol  # the tolerance achieved (branch and bound may need more: rounding)
-    for delay in _delay_values(design, box):
+    delays = _delay_values(design, box)
+    if len(delays) > 1 and _edge_structure(task, user, dict(design, human_delay=delays[0]),
+                                           axes, box) is None:
+        from . import robust_bnb
+
+        try:  # the lifted loop: every delay's family certifies the common pieces
+            total, certified, info, dt = robust_bnb.lifted_delays(task, user, design, axes,
+                                                                  box, delays, tol)
+            used = max(used, info.get("tol", tol))
+            methods.add("branch and bound")
+            bnb_notes.append(robust_bnb.describe(certified, info, tol)
+                             + f"; {info['delays']} delays enumerated, each its own family")
+            delays = []
+        except robust_bnb.NoFamily:
+            total, certified = None, True   # per delay below (sampled where no family)
+    for delay in delays:
         dsg = dict(design)
         if delay is not None:
             dsg["human_delay"] = delay
@@ -371,13 +386,13 @@ class RobustMargins:
         the box, every enumerated delay; for the phase and delay margins also
         the operators the branch and bound finds): an UPPER bound of the
         worst case, attained by :attr:`worst_operator`.
-    phase_margin_bounds, delay_margin_bounds : tuple or None
+    phase_margin_bounds, delay_margin_bounds, disk_margin_bounds : tuple or None
         ``(lower, upper)`` where the worst case over the box is certified
         (:mod:`analysis.robust_rotation`: ``lower`` proved for every
         operator, ``upper`` the margin of a real one), None where not.
     proved : dict
         ``{"phase_margin_deg": bool, "delay_margin_s": bool, "disk_margin":
-        False}``: which worst-case margins are proved (the lower bound).
+        bool}``: which worst-case margins are proved (the lower bound).
     worst_operator : dict
         Per margin, the operator giving the smallest value found.
     sampled : int
@@ -404,6 +419,7 @@ class RobustMargins:
     worst_operator: dict = field(default_factory=dict)
     phase_margin_bounds: tuple | None = None
     delay_margin_bounds: tuple | None = None
+    disk_margin_bounds: tuple | None = None
     proved: dict = field(default_factory=dict)
     sampled: int = 0
     stable_set: object = None
@@ -434,11 +450,13 @@ class RobustMargins:
                 else [num(x) for x in self.phase_margin_bounds],
                 "delay_margin_bounds": None if self.delay_margin_bounds is None
                 else [num(x) for x in self.delay_margin_bounds],
+                "disk_margin_bounds": None if self.disk_margin_bounds is None
+                else [num(x) for x in self.disk_margin_bounds],
                 "proved": dict(self.proved),
                 "box": self.stable_set.to_dict()["box"], "note": self.note}
 
 
-def robust_margins(task, user, **params):
+def robust_margins(task, user, *, certify_disk=True, **params):
     """Margins of a design for every operator in a box.
 
     Parameters
@@ -448,16 +466,20 @@ def robust_margins(task, user, **params):
     **params
         Its keywords (``k_d`` included); those of :data:`BOX_KEYWORDS` may
         be ranges ``(lo, hi)``.
+    certify_disk : bool, optional
+        Bracket the worst disk margin too (default; a design search that
+        requires none passes False: it costs a branch and bound).
 
     Returns
     -------
     RobustMargins
         Gain margins from the robust set (:func:`robust_stable_kd`, proved
-        where it is certified); phase and delay margins bracketed by branch
-        and bound where the set is certified (:mod:`analysis.robust_rotation`:
-        a proved lower bound within 0.1 % of the smallest margin found),
-        else the smallest over the box's vertices and centre (an upper
-        bound, NOT proved); the disk margin sampled (NOT proved).
+        where it is certified); phase, delay and disk margins bracketed by
+        branch and bound where the set is certified
+        (:mod:`analysis.robust_rotation`: a proved lower bound within 0.1 %
+        of the smallest margin found; the disk margin with the disc of
+        gains of the balanced disk as the extra axis), else the smallest
+        over the box's vertices and centre (an upper bound, NOT proved).
     """
     from .margins import margins
     from .stability import _design
@@ -510,7 +532,9 @@ def robust_margins(task, user, **params):
     bounds, proved, why = {}, {"phase_margin_deg": False, "delay_margin_s": False,
                                "disk_margin": False}, ""
     if piece is not None and s.certified and k_d > 0:
-        bounds, why = _certified_rotations(task, user, design, axes, box, delays, k_d)
+        bounds, why, _ = _certified_rotations(
+            task, user, design, axes, box, delays, k_d,
+            which=("phase", "delay") + (("disk",) if certify_disk else ()))
         for key, (lower, upper, op) in bounds.items():
             v = vals[key]
             if v is not None and abs(v) < upper:   # a sampled operator below it
@@ -522,22 +546,23 @@ def robust_margins(task, user, **params):
             proved[key] = lower is not None
     pm_b = bounds.get("phase_margin_deg")
     dm_b = bounds.get("delay_margin_s")
-    if proved["phase_margin_deg"] or proved["delay_margin_s"]:
+    dk_b = bounds.get("disk_margin")
+    items = (("phase margin", pm_b, " deg", "phase_margin_deg"),
+             ("delay margin", dm_b, " s", "delay_margin_s"),
+             ("disk margin", dk_b, "", "disk_margin"))
+    if any(proved.values()):
         parts = [(f"{lab} worst over the box in [{b[0]:.6g}, {b[1]:.6g}]{u}"
                   if math.isfinite(b[0]) else f"{lab} infinite: no operator of the box has "
                   f"a gain crossover") + " (certified: branch and bound with the loop's "
-                 "rotation as one more axis)"
-                 for lab, b, u, key in (("phase margin", pm_b, " deg", "phase_margin_deg"),
-                                        ("delay margin", dm_b, " s", "delay_margin_s"))
-                 if proved[key]]
-        rest = [lab for lab, key in (("phase", "phase_margin_deg"),
-                                     ("delay", "delay_margin_s")) if not proved[key]]
-        tail = (f"; {' and '.join(rest)} margin: NOT proved ({why or 'undecided'})"
+                 + ("disc of gains" if key == "disk_margin" else "rotation")
+                 + " as one more axis)"
+                 for lab, b, u, key in items if proved[key]]
+        rest = [lab for lab, _, _, key in items if not proved[key]]
+        tail = (f"; {', '.join(rest)}: the smallest over {len(ops)} sampled operators, an "
+                f"upper bound of the worst case, NOT proved ({why or 'not computed'})"
                 if rest else "")
         note = ("gain margins and kd_min/kd_max from the robust k_d set (certified, "
-                f"{s.method}); " + "; ".join(parts) + tail
-                + f"; disk margin: the smallest over {len(ops)} sampled operators, an "
-                f"upper bound of the worst case, not proved")
+                f"{s.method}); " + "; ".join(parts) + tail)
     else:
         note = ("gain margins and kd_min/kd_max from the robust k_d set ("
                 + ("certified" if s.certified else "NOT certified") + f", {s.method}); "
@@ -551,41 +576,46 @@ def robust_margins(task, user, **params):
                                               else None),
                          delay_margin_bounds=(dm_b[:2] if proved["delay_margin_s"]
                                               else None),
+                         disk_margin_bounds=dk_b[:2] if proved["disk_margin"] else None,
                          proved=proved, sampled=len(ops), stable_set=s, note=note,
                          spectral_radius=rho, **vals)
 
 
-def _certified_rotations(task, user, design, axes, box, delays, k_d):
+def _certified_rotations(task, user, design, axes, box, delays, k_d,
+                         which=("phase", "delay")):
     """Certified brackets of the worst phase and delay margins over the box
-    (every operator stable at ``k_d``, proved by the caller), per enumerated
-    delay, combined: ``({key: (lower or None, upper, operator)}, why)``."""
+    (every operator stable at ``k_d``, proved by the caller), over every
+    enumerated delay (one bracket for all of them,
+    :func:`analysis.robust_rotation.worst_margins_common`):
+    ``({key: (lower or None, upper, operator)}, why, cells)``; ``why`` says
+    what is not proved, ``cells`` the operator cells used."""
     import symbolic
 
     from . import robust_bnb, robust_rotation
 
-    out, why = {}, ""
+    fams, dts = [], []
     for delay in delays:
         dsg = dict(design)
         if delay is not None:
             dsg["human_delay"] = delay
         try:
-            fam = robust_bnb.family(task, user, dsg, axes, box)
+            fams.append(robust_bnb.family(task, user, dsg, axes, box))
         except robust_bnb.NoFamily as exc:
-            return {}, f"no checked polynomial family: {exc}"
-        dt = symbolic.plant_arrays(task, user, k_d=k_d,
-                                   **{**dsg, **{a: box[a][0] for a in axes}}).dt
-        res = robust_rotation.worst_margins(fam, k_d, dt)
-        for key, name in (("phase_margin_deg", "phase"), ("delay_margin_s", "delay")):
-            r = res[name]
-            op = dict(r["operator"], **({} if delay is None else {"human_delay": delay}))
-            lower = r["lower"] if r["certified"] else None
-            if not r["certified"]:
-                why = (f"{name}: {len(r['undecided'])} operator sub-box(es) undecided "
-                       f"at the work bound")
-            if key not in out:
-                out[key] = (lower, r["upper"], op)
-            else:
-                lo0, up0, op0 = out[key]
-                lower = None if lo0 is None or lower is None else min(lo0, lower)
-                out[key] = (lower, *((r["upper"], op) if r["upper"] < up0 else (up0, op0)))
-    return out, why
+            return {}, f"no checked polynomial family: {exc}", 0
+        dts.append(symbolic.plant_arrays(task, user, k_d=k_d,
+                                         **{**dsg, **{a: box[a][0] for a in axes}}).dt)
+    res = robust_rotation.worst_margins_common(fams, k_d, dts[0], which=which)
+    out, why, cells = {}, "", 0
+    for key, name in (("phase_margin_deg", "phase"), ("delay_margin_s", "delay"),
+                      ("disk_margin", "disk")):
+        if name not in res:
+            continue
+        r = res[name]
+        cells += r["cells"]
+        delay = delays[r["family"]]
+        op = dict(r["operator"], **({} if delay is None else {"human_delay": delay}))
+        if not r["certified"]:
+            why = (f"{name}: {len(r['undecided'])} operator sub-box(es) undecided "
+                   f"at the work bound")
+        out[key] = (r["lower"] if r["certified"] else None, r["upper"], op)
+    return out, why, cells

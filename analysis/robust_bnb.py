@@ -236,6 +236,82 @@ def _sub_matrices(a, b, n1):
     return np.swapaxes(c, 1, 2)
 
 
+_SIMPLICES = {}
+
+
+def _simplex(n1, d):
+    """The multi-indices of total degree at most ``N = n1 - 1`` in ``d``
+    variables, and the index maps the packed tensors use (cached).
+
+    Returns a dict: ``deg`` (S, d) ordered by total degree (the constant
+    first, then the linear terms), ``flat`` their indices in the dense
+    ``(n1,) * d`` tensor, ``sub[i] = (src, n, m, starts)`` the change of
+    variables along axis ``i`` (``new[q] = sum M[n, m] old[src]`` over the
+    run of pairs starting at ``starts[q]``, ``m = deg[q, i] <= n``) and
+    ``up[i] = (src1, dst1, w1, src2, dst2)`` the product by ``u_i``
+    (``u T_0 = T_1``, ``u T_n = (T_{n+1} + T_{n-1}) / 2``) for the terms
+    below the top degree."""
+    key = (n1, d)
+    if key in _SIMPLICES:
+        return _SIMPLICES[key]
+    N = n1 - 1
+    full = np.indices((n1,) * d).reshape(d, -1).T
+    deg = full[full.sum(axis=1) <= N]
+    deg = deg[np.lexsort(tuple(deg[:, ::-1].T) + (deg.sum(axis=1),))]
+    shape = (n1,) * d
+    flat = np.ravel_multi_index(tuple(deg.T), shape)
+    pos = np.full(n1 ** d, -1, dtype=np.int64)
+    pos[flat] = np.arange(deg.shape[0])
+    tot = deg.sum(axis=1)
+    sub, up = [], []
+    for i in range(d):
+        src, nn, mm, starts = [], [], [], []
+        for q, al in enumerate(deg):
+            starts.append(len(src))
+            b = al.copy()
+            for n in range(al[i], al[i] + N - int(tot[q]) + 1):
+                b[i] = n
+                src.append(pos[np.ravel_multi_index(tuple(b), shape)])
+                nn.append(n)
+                mm.append(al[i])
+        sub.append(tuple(np.array(x, dtype=np.int64) for x in (src, nn, mm, starts)))
+        low = np.nonzero(tot < N)[0]
+        e = np.zeros(d, dtype=np.int64)
+        e[i] = 1
+        dst1 = pos[np.ravel_multi_index(tuple((deg[low] + e).T), shape)]
+        w1 = np.where(deg[low, i] == 0, 1.0, 0.5)
+        hasi = np.nonzero(deg[:, i] >= 1)[0]
+        dst2 = pos[np.ravel_multi_index(tuple((deg[hasi] - e).T), shape)]
+        up.append((low, dst1, w1, hasi, dst2))
+    out = dict(deg=deg, flat=flat, sub=sub, up=up)
+    _SIMPLICES[key] = out
+    _SIMPLICES["S", deg.shape[0], d] = out
+    return out
+
+
+def _simplex_of(S, d):
+    """The :func:`_simplex` with ``S`` terms in ``d`` variables."""
+    key = ("S", S, d)
+    if key not in _SIMPLICES:
+        n1 = 1
+        while math.comb(n1 - 1 + d, d) < S:
+            n1 += 1
+        if math.comb(n1 - 1 + d, d) != S:
+            raise ValueError(f"{S} terms is no total-degree simplex in {d} variables")
+        _simplex(n1, d)
+    return _SIMPLICES[key]
+
+
+def _times_u(F, sx, i):
+    """The packed Chebyshev tensor ``F`` (S, ...) times ``u_i`` (``F`` of total
+    degree below the top)."""
+    src1, dst1, w1, src2, dst2 = sx["up"][i]
+    G = np.zeros_like(F)
+    G[dst1] = w1.reshape((-1,) + (1,) * (F.ndim - 1)) * F[src1]
+    G[dst2] += 0.5 * F[src2]
+    return G
+
+
 class _Family:
     """``p(z; g, u) = a(u) + g b(u)`` on the box ``u in [-1, 1]^d``."""
 
@@ -249,26 +325,14 @@ class _Family:
         st = self._structure()
         N = st.sensor_ticks
         n1 = N + 1
-        if n1 ** d > _MAX_NODES:
-            raise NoFamily(f"{n1}^{d} interpolation nodes (over {_MAX_NODES})")
         self.d, self.n1, self.N = d, n1, N
-        x = _cheb_nodes(n1)
-        grids = np.meshgrid(*[self._phys(i, x) for i in range(d)], indexing="ij")
-        ops = dict(zip(axes, grids))
-        a, b, ea, eb = self._node_values(ops)
-        self.K = a.shape[-1]
+        Ca, Cb, ea, eb = self._chebyshev()
+        self.K = Ca.shape[-1]
         self.k = np.arange(self.K, dtype=float)      # descending index: z^(n - k)
-        lam = (2.0 / math.pi * math.log(n1) + 1.0) ** d  # Lebesgue constant bound
-        rnd = 4 * n1 ** d * _EPS
-        Ca = _dct_coefficients(a, d)
-        Cb = _dct_coefficients(b, d)
-        red = tuple(range(d))
-        ea = lam * (ea.max(axis=red) + rnd * np.abs(a).max(axis=red))
-        eb = lam * (eb.max(axis=red) + rnd * np.abs(b).max(axis=red))
         # the tail of tiny coefficients (the long delay line's): bounded over
         # the whole box by its absolute Chebyshev sums, kept out of the cells
-        bound_a = np.abs(Ca).sum(axis=red) + ea
-        bound_b = np.abs(Cb).sum(axis=red) + eb
+        bound_a = np.abs(Ca).sum(axis=0) + ea
+        bound_b = np.abs(Cb).sum(axis=0) + eb
         tail = np.cumsum((bound_a + bound_b)[::-1])[::-1]   # sum over k' >= k
         keep = int(np.argmax(tail <= _TAIL)) if np.any(tail <= _TAIL) else self.K
         keep = max(keep, 2)
@@ -280,6 +344,41 @@ class _Family:
         self.K_full = self.K
         self.st = st
         self._check()
+
+    def _chebyshev(self):
+        """Chebyshev coefficients of ``a`` and ``b`` on the box, packed on the
+        total-degree simplex (:func:`_simplex`): ``(Ca, Cb, ea, eb)``, ``Ca``
+        (S, K) descending powers, ``ea`` (K,) a bound of the error at any
+        operator of the box.
+
+        Interpolation on the ``(N + 1)^d`` tensor grid of Chebyshev nodes
+        (exact for degree ``N`` per axis), its error bounded by the Lebesgue
+        constant times the nodes' rounding; the coefficients of total degree
+        above ``N`` vanish for the lifted family (a sum of products of ``N``
+        values of the tick polynomial, affine in the operator), so their
+        computed values are rounding and their absolute sums join the bound
+        (never dropped unbounded)."""
+        n1, d = self.n1, self.d
+        if n1 ** d > _MAX_NODES:
+            raise NoFamily(f"{n1}^{d} interpolation nodes (over {_MAX_NODES})")
+        x = _cheb_nodes(n1)
+        grids = np.meshgrid(*[self._phys(i, x) for i in range(d)], indexing="ij")
+        ops = dict(zip(self.axes, grids))
+        a, b, ea, eb = self._node_values(ops)
+        K = a.shape[-1]
+        lam = (2.0 / math.pi * math.log(n1) + 1.0) ** d  # Lebesgue constant bound
+        rnd = 4 * n1 ** d * _EPS
+        Ca = _dct_coefficients(a, d).reshape(-1, K)
+        Cb = _dct_coefficients(b, d).reshape(-1, K)
+        red = tuple(range(d))
+        ea = lam * (ea.max(axis=red) + rnd * np.abs(a).max(axis=red))
+        eb = lam * (eb.max(axis=red) + rnd * np.abs(b).max(axis=red))
+        flat = _simplex(n1, d)["flat"]
+        out = np.ones(n1 ** d, dtype=bool)
+        out[flat] = False
+        ea = ea + np.abs(Ca[out]).sum(axis=0)
+        eb = eb + np.abs(Cb[out]).sum(axis=0)
+        return Ca[flat], Cb[flat], ea, eb
 
     def _structure(self):
         """The loop's timing structure (refuses what the closed form lacks)."""
@@ -310,16 +409,11 @@ class _Family:
     def at(self, u):
         """``a``, ``b`` (descending) at scaled points ``u`` (P, d)."""
         u = np.atleast_2d(np.asarray(u, dtype=float))
-        A, B = self.Ca, self.Cb
+        deg = _simplex(self.n1, self.d)["deg"]
+        W = np.ones((u.shape[0], deg.shape[0]))
         for i in range(self.d):
-            t = _cheb_vander(u[:, i], self.n1)           # (P, n1)
-            if i == 0:
-                A = np.einsum("pn,n...->p...", t, A)
-                B = np.einsum("pn,n...->p...", t, B)
-            else:
-                A = np.einsum("pn,pn...->p...", t, A)
-                B = np.einsum("pn,pn...->p...", t, B)
-        return A, B
+            W *= _cheb_vander(u[:, i], self.n1)[:, deg[:, i]]
+        return W @ self.Ca, W @ self.Cb
 
     def at_full(self, u):
         """:meth:`at` with the tail's coefficients from the closed form."""
@@ -367,22 +461,25 @@ class _Family:
 
     def sub(self, lo, hi):
         """Chebyshev tensors of cells ``[lo, hi]`` (scaled, (C, d)):
-        ``(Ca, Cb, ea, eb)`` with the rounding of the change of variables."""
+        ``(Ca, Cb, ea, eb)`` with the rounding of the change of variables
+        (packed on the total-degree simplex, (C, S, K): an affine change of
+        each variable keeps the total degree)."""
         C = lo.shape[0]
-        Ta = np.broadcast_to(self.Ca, (C,) + self.Ca.shape).copy()
-        Tb = np.broadcast_to(self.Cb, (C,) + self.Cb.shape).copy()
+        sx = _simplex(self.n1, self.d)
+        Ta = np.broadcast_to(self.Ca, (C,) + self.Ca.shape)
+        Tb = np.broadcast_to(self.Cb, (C,) + self.Cb.shape)
         grow = np.ones(C)
         for i in range(self.d):
             ctr, rad = 0.5 * (lo[:, i] + hi[:, i]), 0.5 * (hi[:, i] - lo[:, i])
             Ms = _sub_matrices(ctr, rad, self.n1)        # (C, n, m)
-            Mt = np.ascontiguousarray(np.swapaxes(Ms, 1, 2))
-            Ta, Tb = (np.moveaxis((Mt @ np.moveaxis(X, 1 + i, 1).reshape(C, self.n1, -1))
-                                  .reshape((C, self.n1) + tuple(np.delete(X.shape[1:], i))),
-                                  1, 1 + i) for X in (Ta, Tb))
+            src, nn, mm, starts = sx["sub"][i]
+            W = Ms[:, nn, mm][:, :, None]                # (C, pairs, 1)
+            Ta = np.add.reduceat(W * Ta[:, src], starts, axis=1)
+            Tb = np.add.reduceat(W * Tb[:, src], starts, axis=1)
             grow *= 1.0 + np.abs(Ms).sum(axis=2).max(axis=1)
         rnd = (4 * self.n1 * self.d * _EPS * grow)[:, None]
-        ea = self.ea[None] + rnd * np.abs(self.Ca).sum(axis=tuple(range(self.d)))[None]
-        eb = self.eb[None] + rnd * np.abs(self.Cb).sum(axis=tuple(range(self.d)))[None]
+        ea = self.ea[None] + rnd * np.abs(self.Ca).sum(axis=0)[None]
+        eb = self.eb[None] + rnd * np.abs(self.Cb).sum(axis=0)[None]
         # the tail's bound rides on the first rounding term (only their sum is used)
         ea[:, 0] += self.tail_a
         eb[:, 0] += self.tail_b
@@ -406,8 +503,8 @@ def _cell_parts(Ta, Tb, ea, eb, d, k):
     ``babs`` a bound of ``|b(e^{jw}; u)|`` over the cell and every ``w``,
     ``rnd`` a rounding allowance of the evaluation and ``mass`` (C, d) the
     nonlinear mass per axis (the split rule)."""
-    C, n1, K = Ta.shape[0], Ta.shape[1], Ta.shape[-1]
-    deg = np.indices((n1,) * d).reshape(d, -1).T          # (nalpha, d)
+    C, K = Ta.shape[0], Ta.shape[-1]
+    deg = _simplex_of(Ta.shape[1], d)["deg"]               # (nalpha, d)
     tot = deg.sum(axis=1)
     i0 = int(np.nonzero(tot == 0)[0][0])
     il = [int(np.nonzero((tot == 1) & (deg[:, i] == 1))[0][0]) for i in range(d)]
@@ -545,12 +642,12 @@ def _inner(cp, g_lo, g_hi, k, gain=None):
         if gain is None:
             ends, sag = (g1, g2), 0.0
         else:
-            ga, gb, sag = gain.ends(g1, g2, w, rw)
+            *ends, sag = gain.ends(g1, g2, w, rw)   # 2 gains (an arc) or 3 (a sector)
             # |b(e^{jw}; u)| on the row: its terms at w_c, the rest, and the
             # frequency Lipschitz sums
             b_row = (np.abs(FB).sum(axis=1) + cp["rb"][cell]
                      + rw * (cp["kb"][cell] + cp["k1b0"][cell]) + cp["rnd"][cell])
-            ends, sag = (ga, gb), sag * np.minimum(b_row, cp["babs"][cell])
+            sag = sag * np.minimum(b_row, cp["babs"][cell])
         for g in ends:
             F = FA + g[:, None] * FB
             ag = np.abs(g)
@@ -560,13 +657,13 @@ def _inner(cp, g_lo, g_hi, k, gain=None):
             R = (np.abs(F[:, 1 + d:]).sum(axis=1) + cp["ra"][cell] + ag * cp["rb"][cell]
                  + R_w + cp["rnd"][cell] * (1.0 + ag) + sag)
             sets.append((F[:, 0], gens, R, R_w, sag))
-        D = np.stack(_directions(sets[0][0], sets[0][1]) + _directions(sets[1][0], sets[1][1])
-                     + [sets[0][0] + sets[1][0]], axis=1)
+        D = np.stack(sum((_directions(x[0], x[1]) for x in sets), [])
+                     + [sum(x[0] for x in sets)], axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):
             D = D / np.abs(D)
         D = np.where(np.isfinite(D), D, 0.0)
         gaps = [_support_gap(D, Cv, gens, R) for Cv, gens, R, _, _ in sets]
-        both = np.minimum(gaps[0], gaps[1]).max(axis=1)
+        both = np.min(gaps, axis=0).max(axis=1)
         fail = ~(both > 0)
         if not np.any(fail):
             break
@@ -1010,6 +1107,72 @@ def lifted_method(task, user, design, axes, box, tol):
                         worst_hi=wh))
     return out, bool(ok), dict(cells=cells, undecided=undecided, operators=nops,
                                source=fam.source, tol=used, capped=capped), dt
+
+
+def lifted_delays(task, user, design, axes, box, delays, tol):
+    """Robust pieces of the lifted loop over the box for EVERY enumerated
+    human delay (whole servo ticks: a delay range of a discrete-time loop is
+    a finite set, each value its own polynomial family).
+
+    The candidates are the intersection, over the delays, of the exact
+    point sets of each delay's box vertices; each piece of it is then
+    certified by :func:`certify_piece` with every delay's family in turn,
+    the delay whose vertices set the piece's end first (a counterexample
+    of any delay cuts the piece for all; a piece proved for a delay stays
+    proved for the smaller piece after a later cut).  A delay whose own
+    boundary lies far from the common piece's ends is decided with few
+    cells: only the delays near the binding end need fine cells (measured:
+    :mod:`paper_figs` README).  Returns ``(pieces, certified, info, dt)``
+    as :func:`lifted_method` (``info["delays"]`` the number enumerated;
+    each ``worst`` operator carries its ``human_delay``).  Raises
+    :class:`NoFamily` when a delay's loop has no checked family."""
+    from .robust import _intersect, _sampled_method
+
+    fams, cand, nops, dt, source = [], None, 0, math.nan, None
+    for delay in delays:
+        dsg = dict(design, human_delay=delay)
+        fam = family(task, user, dsg, axes, box)
+        pcs, n, dt = _sampled_method(task, user, dsg, axes, box, n_grid=2)
+        nops += n
+        for p in pcs:
+            for key in ("worst_lo", "worst_hi"):
+                if p[key] is not None:
+                    p[key] = dict(p[key], human_delay=delay)
+        cand = pcs if cand is None else _intersect(cand, pcs)
+        fams.append((delay, fam))
+        source = fam.source
+    ok, undecided, cells, per_delay = True, [], 0, []
+    out = []
+    for p in cand:
+        lo, hi, lc, wl, wh = p["lo"], p["hi"], bool(p["lo_closed"]), p["worst_lo"], p["worst_hi"]
+        # the delay that sets the piece's upper end first (its counterexamples cut early)
+        first = [i for i, (dl, _) in enumerate(fams) if wh is not None
+                 and wh.get("human_delay") == dl]
+        order = first + [i for i in range(len(fams)) if i not in first]
+        alive = True
+        for i in order:
+            delay, fam = fams[i]
+            r = certify_piece(fam, lo, hi, lc, wl, wh, tol)
+            if r is None:
+                alive = False
+                break
+            cells += r["cells"]
+            per_delay.append(r["cells"])
+            ok &= r["certified"]
+            undecided += [dict(b, human_delay=(delay, delay)) for b in r["undecided"]]
+            for end, key in (("lo", "worst_lo"), ("hi", "worst_hi")):
+                w = r[key]
+                if w is not None and "human_delay" not in w:   # found with this delay
+                    r[key] = dict(w, human_delay=delay)
+            lo, hi, lc, wl, wh = r["lo"], r["hi"], r["lo_closed"], r["worst_lo"], r["worst_hi"]
+        if not alive:
+            continue
+        wl = None if wl is None else {a: float(v) for a, v in wl.items()}
+        wh = None if wh is None else {a: float(v) for a, v in wh.items()}
+        out.append(dict(lo=lo, hi=hi, lo_closed=lc, worst_lo=wl, worst_hi=wh))
+    return out, bool(ok), dict(cells=cells, undecided=undecided, operators=nops,
+                               source=source, delays=len(fams),
+                               max_cells_per_delay=max(per_delay, default=0)), dt
 
 
 def describe(certified, info, tol):

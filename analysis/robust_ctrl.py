@@ -63,7 +63,7 @@ import math
 
 import numpy as np
 
-from .robust_bnb import _EPS, NoFamily, _Family
+from .robust_bnb import _EPS, NoFamily, _Family, _simplex, _times_u
 
 __all__ = []
 
@@ -236,6 +236,72 @@ class _TickFamily(_Family):
         ca = np.fft.fft(av, axis=-1) / K * ph
         cb = np.fft.fft(bv, axis=-1) / K * ph
         return ca, cb, mag.max(-1)
+
+    def _product(self, phi):
+        """Packed Chebyshev tensors (S, K) of the values of ``a`` and ``b`` at
+        the frame points ``z_j`` of the rotation ``phi`` (ascending powers
+        after the DFT), and a bound (S,) of the magnitude of their terms.
+
+        ``chi(s_k; u)`` and ``n(s_k; u)`` are affine in the scaled operator
+        ``u``, so ``prod_k chi(s_k)`` and ``sum_k n(s_k) prod_{l != k}
+        chi(s_l)`` (the first-order part of ``prod_k (chi(s_k) + eps
+        n(s_k))``) are products of ``N`` affine forms, multiplied out term by
+        term in the Chebyshev basis (``u T_0 = T_1``, ``u T_n = (T_{n+1} +
+        T_{n-1}) / 2``): the coefficients exactly in the operator, no
+        interpolation grid (``C(N + d, d)`` terms of total degree ``<= N``)."""
+        s, chis, ns, rot, K, n = self._circle_data(phi)
+        st = self._st_tick
+        N, d = st.sensor_ticks, self.d
+        sx = _simplex(self.n1, d)
+        S = sx["deg"].shape[0]
+        Dc, Dn = chis[1:] - chis[0], ns[1:] - ns[0]          # (d, K, N)
+        e0, e1 = chis[0] + 0.5 * Dc.sum(axis=0), 0.5 * Dc      # u in [-1, 1]
+        f0, f1 = ns[0] + 0.5 * Dn.sum(axis=0), 0.5 * Dn
+
+        def mul(F, c0, c1):
+            G = F * c0[None]
+            for i in range(d):
+                G = G + c1[i][None] * _times_u(F, sx, i)
+            return G
+
+        P = np.zeros((S, K), dtype=complex)
+        P[0] = 1.0
+        Q = np.zeros_like(P)
+        Pa, Qa = np.abs(P), np.zeros((S, K))
+        for k in range(N):
+            Q = mul(Q, e0[:, k], e1[:, :, k]) + mul(P, f0[:, k], f1[:, :, k])
+            P = mul(P, e0[:, k], e1[:, :, k])
+            Qa = (mul(Qa, np.abs(e0[:, k]), np.abs(e1[:, :, k]))
+                  + mul(Pa, np.abs(f0[:, k]), np.abs(f1[:, :, k])))
+            Pa = mul(Pa, np.abs(e0[:, k]), np.abs(e1[:, :, k]))
+        sigma = -1.0 if ((N - 1) * self._refs[0][0].shape[-1]) % 2 else 1.0
+        z = rot * np.exp(2j * math.pi * np.arange(K) / K)
+        Lp = st.frame_line
+        av = sigma * z ** Lp * P
+        bv = -self._s_e * sigma / (N * z) * Q
+        mag = (Pa + abs(self._s_e) / N * Qa).max(axis=-1)
+        ph = np.exp(-1j * np.angle(rot) * np.arange(K))
+        return np.fft.fft(av, axis=-1) / K * ph, np.fft.fft(bv, axis=-1) / K * ph, mag
+
+    def _chebyshev(self):
+        """:meth:`analysis.robust_bnb._Family._chebyshev` from the products of
+        :meth:`_product` (no interpolation: no Lebesgue constant, no grid),
+        the rounding estimated per term from two rotations of the point set
+        (the allowance of :meth:`_node_values`) plus ``8 (n + 1 + N (d + 2))
+        eps`` times the terms' magnitude, summed over the terms (``|T_alpha|
+        <= 1``)."""
+        phi1 = 0.5 * math.pi / (1.0 + self._st_tick.n_states) * 0.5
+        phi2 = phi1 * 2.6
+        a1, b1, mag = self._product(phi1)
+        a2, b2, _ = self._product(phi2)
+        N, n = self._st_tick.sensor_ticks, a1.shape[-1] - 1
+        floor = 8 * (n + 1 + N * (self.d + 2)) * _EPS * mag[:, None]
+        ea = _SAFETY * (np.abs(a1 - a2) + np.abs(a1.imag)) + floor
+        eb = _SAFETY * (np.abs(b1 - b2) + np.abs(b1.imag)) + floor
+        Ca, Cb = a1.real[:, ::-1].copy(), b1.real[:, ::-1].copy()   # descending
+        Ca[:, 0] = 0.0
+        Ca[0, 0] = 1.0   # monic (exact): the leading coefficient is free of the operator
+        return Ca, Cb, ea[:, ::-1].sum(axis=0), eb[:, ::-1].sum(axis=0)
 
     def _node_values(self, ops):
         phi1 = 0.5 * math.pi / (1.0 + self._st_tick.n_states) * 0.5

@@ -62,6 +62,10 @@ _ROUNDS = 6
 #: Frequencies of the point-margin search on [0, pi].
 _W_POINTS = 2048
 
+#: Largest disk margin bracketed (the disc of gains of ``alpha -> 2`` is a
+#: half-plane; :func:`analysis.margins` caps the margin at 2).
+_DISK_MAX = 1.9
+
 
 class _Arc:
     """A path of complex gains ``g e^{j t}`` over a parameter ``t`` per row:
@@ -94,6 +98,78 @@ class _Arc:
         end = self.hi_of_w(w + rw)
         active = (t2 >= end * (1 - 1e-12)) & (end < 2 * math.pi)
         return active, active & (t2 - t1 <= 2 * rw * self.slope)
+
+
+class _Sector:
+    """The disc of gains ``g f``, ``f`` in the balanced disk of radius
+    ``alpha`` (``f = (1 + d/2)/(1 - d/2)``, ``|d| <= alpha < 2``: the disc
+    with diameter ``[(2 - alpha)/(2 + alpha), (2 + alpha)/(2 - alpha)]``,
+    centre ``c``, radius ``r``), cut into angular sectors ``t`` in ``[t1,
+    t2]`` (the rows' gain parameter): a sector lies in the triangle of the
+    gains ``g c``, ``g (c + r e^{j t1})``, ``g (c + r e^{j t2})`` plus a disc
+    of radius ``g r (1 - cos((t2 - t1)/2))`` (``g r`` when ``t2 - t1 >=
+    pi``: every point of the disc is within ``r`` of its centre).  Splitting
+    a sector halves its angle, so the sag falls as the square of the angle
+    (the fixed disc ``g r |b|`` of the first attempt did not fall at all).
+    The disc is symmetric about the real axis, so the cells' conjugate
+    frame does not matter."""
+
+    def __init__(self, g, alpha):
+        lo, hi = (2 - alpha) / (2 + alpha), (2 + alpha) / (2 - alpha)
+        self.c, self.r, self.g = 0.5 * (lo + hi), 0.5 * (hi - lo), float(g)
+
+    def init(self, w, rw):
+        return np.zeros(w.shape), np.full(w.shape, 2 * math.pi)
+
+    def ends(self, t1, t2, w, rw):
+        g, c, r = self.g, self.c, self.r
+        dth = t2 - t1
+        sag = np.where(dth < math.pi, g * r * (1.0 - np.cos(0.5 * dth)), g * r)
+        return (g * (c + r * np.exp(1j * t1)), g * (c + r * np.exp(1j * t2)),
+                np.full(w.shape, g * c, dtype=complex), sag)
+
+    def clip(self, w, rw, t1, t2):
+        return t1, t2, np.ones(w.shape, dtype=bool)
+
+    def w_first(self, w, rw, t1, t2):
+        none = np.zeros(w.shape, dtype=bool)
+        return none, none
+
+
+def _point_disk(fam, u, g):
+    """Balanced disk margin of the operators ``u`` (P, d) at gain ``g`` (the
+    definition of :func:`analysis.margins`: ``alpha = 1 / max_w |(1 - L) /
+    (2 (1 + L))|``, ``L = g b / a``, capped at 2), on a grid of
+    :data:`_W_POINTS` frequencies with the peak refined by golden-section
+    steps.  A grid peak is at most the true one, so the value is at least
+    the operator's margin: the counterexample search only (never a proof)."""
+    a, b = fam.at_full(np.atleast_2d(u))
+    P, K = a.shape
+    k = np.arange(K)
+    w = np.linspace(0.0, math.pi, _W_POINTS + 1)
+    E = np.exp(1j * np.outer(w, k))
+    A, B = a @ E.T, b @ E.T
+    with np.errstate(all="ignore"):
+        dev = np.abs((A - g * B) / (2 * (A + g * B)))
+    dev = np.where(np.isfinite(dev), dev, np.inf)
+    j = np.argmax(dev, axis=1)
+    lo = w[np.maximum(j - 1, 0)]
+    hi = w[np.minimum(j + 1, w.size - 1)]
+
+    def dev_at(x):
+        Ex = np.exp(1j * np.outer(x, k))
+        Ax, Bx = (a * Ex).sum(1), (b * Ex).sum(1)
+        with np.errstate(all="ignore"):
+            return np.abs((Ax - g * Bx) / (2 * (Ax + g * Bx)))
+
+    r = (math.sqrt(5) - 1) / 2
+    for _ in range(40):
+        x1, x2 = hi - r * (hi - lo), lo + r * (hi - lo)
+        left = dev_at(x1) > dev_at(x2)
+        hi, lo = np.where(left, x2, hi), np.where(left, lo, x1)
+    peak = np.maximum(dev[np.arange(P), j], dev_at(0.5 * (lo + hi)))
+    with np.errstate(divide="ignore"):
+        return np.minimum(1.0 / peak, 2.0)
 
 
 def _phase_arc(g, phi):
@@ -231,7 +307,7 @@ def worst_margins(fam, k_d, dt, *, which=("phase", "delay"), rtol=_RTOL):
         (the caller holds that proof: the certified robust set).
     dt : float
         The loop's sample period (s; the frame period of a lifted loop).
-    which : tuple of {"phase", "delay"}
+    which : tuple of {"phase", "delay", "disk"}
     rtol : float
         Relative width of a certified bracket.
 
@@ -252,7 +328,9 @@ def worst_margins(fam, k_d, dt, *, which=("phase", "delay"), rtol=_RTOL):
     for key in which:
         col = 0 if key == "phase" else 1
 
-        def margin_of(u, col=col):
+        def margin_of(u, col=col, key=key):
+            if key == "disk":
+                return _point_disk(fam, u, g)
             return _point_margins(fam, u, g, dt)[col]
 
         vals = margin_of(grid)
@@ -262,7 +340,10 @@ def worst_margins(fam, k_d, dt, *, which=("phase", "delay"), rtol=_RTOL):
             u, upper = _descend(margin_of, u, upper)
         cells, res = 0, None
         for _ in range(_ROUNDS):
-            if math.isfinite(upper):
+            if key == "disk":   # the disc of gains of the balanced disk margin
+                lower = min(upper, _DISK_MAX) * (1.0 - rtol)
+                arc = _Sector(g, lower)
+            elif math.isfinite(upper):
                 lower = upper * (1.0 - rtol)
                 arc = (_phase_arc(g, math.radians(lower)) if key == "phase"
                        else _delay_arc(g, lower / dt))
@@ -278,4 +359,73 @@ def worst_margins(fam, k_d, dt, *, which=("phase", "delay"), rtol=_RTOL):
         out[key] = dict(lower=lower if proved else None, upper=upper,
                         operator=fam.operator(u), certified=proved, cells=cells,
                         undecided=[] if res is None else res["undecided"])
+    return out
+
+
+def worst_margins_common(fams, k_d, dt, *, which=("phase", "delay"), rtol=_RTOL):
+    """:func:`worst_margins` over several families (one per enumerated human
+    delay) at once: one bracket for the worst over all of them.
+
+    The smallest point margin of every family's grid (and its descent) is
+    the upper end; the family that has it gets the full bracket of
+    :func:`worst_margins`; every other family is then only asked to exclude
+    the arc of that bracket's lower bound (few cells where its own margins
+    are larger).  A counterexample of another family (a margin below the
+    bound) makes that family the binding one and the bracket is redone
+    (at most :data:`_ROUNDS` times).  Returns the dict of
+    :func:`worst_margins` with ``"family"``, the index of the family that
+    attains ``upper``, per margin."""
+    g = k_d / (1.0 - k_d)
+    out = {}
+    for key in which:
+        col = 0 if key == "phase" else 1
+        ups = []
+        for fam in fams:
+            n = 5 if fam.d <= 2 else 3
+            grid = np.array(list(itertools.product(*[np.linspace(-1, 1, n)] * fam.d)))
+            vals = (_point_disk(fam, grid, g) if key == "disk"
+                    else _point_margins(fam, grid, g, dt)[col])
+            ups.append(float(np.min(vals)))
+        order = list(np.argsort(ups))
+        best = order[0]
+        cells, res, done = 0, None, False
+        for _ in range(_ROUNDS):
+            r = worst_margins(fams[best], k_d, dt, which=(key,), rtol=rtol)[key]
+            cells += r["cells"]
+            res = dict(r, family=int(best))
+            if not r["certified"]:
+                break
+            lower = r["lower"]
+            counter = None
+            for j in order:
+                if j == best:
+                    continue
+                fam = fams[j]
+
+                def margin_of(u, fam=fam):
+                    if key == "disk":
+                        return _point_disk(fam, u, g)
+                    return _point_margins(fam, u, g, dt)[col]
+
+                if key == "disk":
+                    arc = _Sector(g, lower)
+                elif math.isfinite(lower):
+                    arc = (_phase_arc(g, math.radians(lower)) if key == "phase"
+                           else _delay_arc(g, lower / dt))
+                else:
+                    arc = _phase_arc(g, math.pi)
+                c = certify_arc(fam, arc, margin_of, lower)
+                cells += c["cells"]
+                if c["counter"] is not None:
+                    counter = j
+                    break
+                if not c["certified"]:
+                    res = dict(res, lower=None, certified=False, undecided=c["undecided"])
+                    done = True
+                    break
+            if done or counter is None:
+                break
+            best = counter
+        res["cells"] = cells
+        out[key] = res
     return out

@@ -13,9 +13,10 @@ the tick-rate loop or branch and bound on the lifted camera loop, NOT
 certified where it falls back to sampled operators), the worst phase and
 delay margins certified in a bracket [lower, upper] where that set is
 certified (analysis.robust_rotation: branch and bound with the loop's
-rotation as one more axis; upper is a real operator's margin), else the
-smallest over the box's vertices and centre (NOT proved); the disk margin
-sampled (NOT proved); each with the operator that gives it.
+rotation as one more axis; upper is a real operator's margin), and the
+disk margin the same way (the disc of gains of the balanced disk as the
+extra axis), else the smallest over the box's vertices and centre (NOT
+proved); each with the operator that gives it.
 
 Exit status
 -----------
@@ -99,8 +100,8 @@ def _print_box(task, user, m, word, detail):
     for key, label, spec, unit in (("phase_margin_deg", "phase margin ", ".4g", " deg"),
                                    ("delay_margin_s", "delay margin ", ".4g", " s"),
                                    ("disk_margin", "disk margin  ", ".4g", "")):
-        b = getattr(m, key.rsplit("_", 1)[0] + "_bounds", None) if key != "disk_margin" \
-            else None
+        b = getattr(m, "disk_margin_bounds" if key == "disk_margin"
+                    else key.rsplit("_", 1)[0] + "_bounds", None)
         if b is not None:
             how = (f"worst over the box, certified: in [{_fmt(b[0], '.6g')}, "
                    f"{_fmt(b[1], '.6g')}]{unit}")

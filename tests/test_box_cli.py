@@ -45,8 +45,9 @@ def test_margins_cli_box_json_is_the_library_result(capsys):
     assert out["phase_margin_deg"] == pytest.approx(lib.phase_margin_deg, rel=1e-12)
     assert out["box"] == {"arm_mass": [0.5, 1.0], "arm_damping": [2.0, 50.0]}
     assert out["parameters"]["arm_mass"] == [0.5, 1.0]
-    assert "not proved" in out["note"]   # the disk margin
+    assert "not proved" not in out["note"].lower()   # phase, delay and disk: certified
     assert out["phase_margin_bounds"] == pytest.approx(list(lib.phase_margin_bounds))
+    assert out["disk_margin_bounds"] == pytest.approx(list(lib.disk_margin_bounds))
     assert out["proved"] == lib.proved
 
 
@@ -57,8 +58,8 @@ def test_margins_cli_box_printout_says_what_is_certified_and_sampled(capsys):
     text = capsys.readouterr().out
     assert text.startswith("stable: path/human, k_d = 0.3, operator box arm_mass 0.5:1")
     assert "worst over the box (certified), set by arm_mass=" in text
-    assert text.count("NOT proved") == 1  # the disk margin: sampled
-    assert text.count("worst over the box, certified: in [") == 2   # phase, delay
+    assert text.count("NOT proved") == 0
+    assert text.count("worst over the box, certified: in [") == 3   # phase, delay, disk
 
 
 def test_margins_cli_lifted_box_is_not_verified(capsys, monkeypatch):

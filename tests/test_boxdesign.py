@@ -135,30 +135,35 @@ def test_certified_box_gain_margin_holds_at_vertices_and_interior_by_eigenvalues
 
 
 @pytest.mark.slow
-def test_box_phase_margin_is_the_worst_over_the_samples_by_frequency_response():
-    # the phase margin requirement over a box is sampled: the design meets it
-    # at every sampled operator (each checked here by the loop's own
-    # frequency response), the reported worst is the smallest of them, and
-    # the result says NOT proved
+def test_box_phase_margin_is_certified_by_the_brackets_and_the_frequency_response():
+    # the phase margin requirement over a box is proved by the certified
+    # bracket (analysis.robust_rotation) at the design's k_d: the design
+    # aims 0.2 % above the requirement at the sampled operators so that the
+    # 0.1 % bracket proves it; checked here by the loop's own frequency
+    # response at every sampled operator and at interior ones
     box = dict(arm_mass=(0.5, 1.0))
     d = recommend_kd("path", "human", min_phase_margin_deg=45.0, n_forces=2,
                      arm_damping=2.0, **TICK, **box)
-    assert d.feasible and d.certified and not d.proved
+    assert d.feasible and d.certified and d.proved
     assert d.binding == "phase margin"
     w = d.worst_operator["phase_margin_deg"]
-    assert w["how"] == "sampled" and w["value"] == pytest.approx(45.0, abs=1e-5)
+    assert w["how"] == "certified" and 45.0 <= w["lower_bound"] <= w["value"]
+    assert w["value"] == pytest.approx(45.0 * 1.002, abs=1e-4)
     pms = {}
     for op in d.operators:
         for F in d.forces:
             pms[(op["arm_mass"], F)] = _phase_margin_by_response(d.k_d, F, arm_damping=2.0,
                                                                  **op)
     assert min(pms.values()) == pytest.approx(d.phase_margin_deg, abs=1e-4)
-    assert min(pms.values()) >= 45.0 - 1e-4
     assert min(pms, key=pms.get) == (w["operator"]["arm_mass"], w["force"])
-    # the 1 kg vertex sets it: the point design there is the same k_d
+    for M in (0.61, 0.87):   # interior operators: above the proved bound
+        assert _phase_margin_by_response(d.k_d, w["force"], arm_damping=2.0,
+                                         arm_mass=M) >= w["lower_bound"]
+    # the 1 kg vertex sets it: the point design there is 0.2 % of PM above
     p = recommend_kd("path", "human", arm_mass=1.0, arm_damping=2.0, n_forces=2, **TICK)
-    assert p.binding == "phase margin" and d.k_d == pytest.approx(p.k_d, rel=1e-6)
-    assert "NOT proved" in d.describe() and "sampled" in d.note
+    assert p.binding == "phase margin" and p.k_d * (1 - 5e-3) < d.k_d < p.k_d
+    assert "PROVED" in d.describe() and "certified brackets" in d.note
+    assert d.to_dict()["proved"]
 
 
 @pytest.mark.slow

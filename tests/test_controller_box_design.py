@@ -258,15 +258,17 @@ virtual_mass = [0.5, 8.0]
 
 
 @pytest.mark.slow
-def test_box_design_with_phase_margin_refines_and_is_not_proved():
-    """With a phase margin (sampled over the box) the least-cost mass is
-    refined between the failed boundary end and the next feasible value, each
-    a full design; the result is NOT proved, and the point design at the phase
-    margin's operator has the same k_d."""
+def test_box_design_with_phase_margin_refines_and_is_proved():
+    """With a phase margin the least-cost mass is refined between the failed
+    boundary end and the next feasible value, each a full design; the phase
+    margin is proved by the certified bracket at the design's k_d
+    (analysis.robust_rotation: the design aims 0.2 % above the requirement at
+    the sampled operators), so the result is PROVED; the point design at the
+    phase margin's operator has a k_d within that 0.2 % of PM above it."""
     r = recommend_controller("path", "human", virtual_mass=(0.5, 8.0), n_values=3,
                              n_forces=2, force_range=FORCES, min_phase_margin_deg=45.0,
                              **TICK, **BOX)
-    assert r.verdict() == "NOT proved" and r.proof["phase_margin_deg"] == "sampled"
+    assert r.verdict() == "PROVED" and r.proof["phase_margin_deg"] == "certified"
     tried = r.candidates
     assert not tried[0]["feasible"] and tried[0]["value"] < r.recommended
     assert all(t["feasible"] == (t["value"] >= r.recommended) for t in tried)
@@ -276,8 +278,9 @@ def test_box_design_with_phase_margin_refines_and_is_not_proved():
     point = recommend_kd("path", "human", force_range=FORCES, n_forces=2,
                          min_phase_margin_deg=45.0, virtual_mass=r.recommended,
                          **dict(TICK, **w["operator"]))
-    assert point.k_d == pytest.approx(d.k_d, rel=1e-6)
-    assert math.isclose(w["value"], 45.0, rel_tol=1e-6)
+    assert point.k_d * (1 - 5e-3) < d.k_d < point.k_d
+    assert math.isclose(w["value"], 45.0 * 1.002, rel_tol=1e-6)
+    assert 45.0 <= w["lower_bound"] <= w["value"]
 
 
 @pytest.mark.slow

@@ -224,7 +224,10 @@ def test_box_margins_are_the_worst_vertex_margins():
     assert m.gain_margin_operator == {"arm_mass": 0.5, "arm_damping": 2.0}
     assert m.phase_margin_deg <= min(p.phase_margin_deg for p in pts) + 1e-9
     assert m.phase_margin_bounds[0] <= m.phase_margin_deg   # certified bracket
-    assert "not proved" in m.note   # the disk margin
+    # the disk margin: certified too (disc of gains), against the vertices'
+    assert m.disk_margin <= min(p.disk_margin for p in pts) + 1e-9
+    assert m.disk_margin_bounds[0] <= m.disk_margin and m.proved["disk_margin"]
+    assert "not proved" not in m.note.lower()
     json.dumps(m.to_dict())
 
 

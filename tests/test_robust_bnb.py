@@ -112,7 +112,8 @@ def test_the_family_is_the_closed_form():
     fam = robust_bnb._Family("path", "human", d, tuple(box), box)
     # the tail of tiny coefficients (the delay line's) is carried as a bound
     K = fam.Ca.shape[-1]
-    assert fam.N == 10 and fam.Ca.shape[:3] == (11, 11, 11) and fam.K_full == 48
+    # packed on the total-degree simplex: C(10 + 3, 3) = 286 terms of degree <= 10
+    assert fam.N == 10 and fam.Ca.shape[0] == 286 and fam.K_full == 48
     assert fam.tail_a + fam.tail_b < 1e-12
     rng = np.random.default_rng(3)
     for u in rng.uniform(-1, 1, size=(4, 3)):
@@ -123,6 +124,34 @@ def test_the_family_is_the_closed_form():
             ref = symbolic.characteristic_coefficients("path", "human", k_d=kd, **{**d, **op})
             assert np.max(np.abs(a[0] + g * b[0] - ref[:K])) < 1e-10
             assert np.abs(ref[K:]).sum() <= fam.tail_a + g * fam.tail_b
+
+
+def test_packed_cell_tensors_are_the_change_of_variables():
+    # a cell's packed Chebyshev tensor (total degree <= N, change of
+    # variables along each axis) evaluated at scaled points v equals the
+    # box's tensor at u = centre + radius v, and the box's at the operator
+    # equals the closed form (the family's own evaluation)
+    box = {"arm_mass": (0.5, 3.0), "arm_damping": (2.0, 50.0), "arm_stiffness": (100.0, 1000.0)}
+    d = _design("path", "human", {}, func="test", exclude=("k_d",))
+    fam = robust_bnb._Family("path", "human", d, tuple(box), box)
+    lo, hi = np.array([[-0.3, 0.2, -1.0]]), np.array([[0.1, 0.9, -0.5]])
+    Ta, Tb, ea, eb = fam.sub(lo, hi)
+    rng = np.random.default_rng(11)
+    v = rng.uniform(-1, 1, size=(5, 3))
+    u = 0.5 * (lo + hi) + 0.5 * (hi - lo) * v
+    deg = robust_bnb._simplex(fam.n1, 3)["deg"]
+    W = np.ones((5, deg.shape[0]))
+    for i in range(3):
+        W *= robust_bnb._cheb_vander(v[:, i], fam.n1)[:, deg[:, i]]
+    a_cell, b_cell = W @ Ta[0], W @ Tb[0]
+    a_box, b_box = fam.at(u)
+    assert np.max(np.abs(a_cell - a_box)) <= ea[0].sum() + 1e-13
+    assert np.max(np.abs(b_cell - b_box)) <= eb[0].sum() + 1e-13
+    for ui, ai, bi in zip(u, a_box, b_box):
+        ref = symbolic.characteristic_coefficients("path", "human", k_d=0.2,
+                                                   **{**d, **fam.operator(ui)})
+        K = ai.size
+        assert np.max(np.abs(ai + 0.25 * bi - ref[:K])) < 1e-10
 
 
 def test_undecided_sub_boxes_are_not_certified(monkeypatch):

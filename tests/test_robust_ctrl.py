@@ -103,6 +103,25 @@ def test_tick_family_equals_the_closed_form_without_controller():
     assert r[1]["hi"] == pytest.approx(r[0]["hi"], abs=1e-10)
 
 
+def test_tick_family_products_equal_the_interpolated_family():
+    # the Chebyshev coefficients multiplied out from the N affine tick
+    # factors (no grid) against the independent route: the tick model's
+    # values at the (N + 1)^d Chebyshev nodes, transformed by the DCT
+    # (analysis.robust_bnb._Family._chebyshev); both within their bounds,
+    # and the product route's bound is the smaller (no Lebesgue constant)
+    d = _design("path", "human", dict(force_filter_hz=20.0, arm_damping=10.0,
+                                      arm_stiffness=300.0), func="test", exclude=("k_d",))
+    box = {"arm_mass": (0.5, 3.0), "human_gain": (150.0, 600.0)}
+    f = robust_ctrl._TickFamily("path", "human", d, tuple(box), box)
+    Ca, Cb, ea, eb = robust_ctrl._TickFamily._chebyshev(f)
+    Ia, Ib, ia, ib = robust_bnb._Family._chebyshev(f)
+    assert Ca.shape == Ia.shape == (66, f.K_full)        # C(10 + 2, 2) terms
+    assert np.all(np.abs(Ca - Ia).sum(axis=0) <= ea + ia)
+    assert np.all(np.abs(Cb - Ib).sum(axis=0) <= eb + ib)
+    assert ea.sum() < ia.sum() and eb.sum() < ib.sum()
+    assert np.abs(Ca).sum() > 1.0 and ea.max() < 1e-10
+
+
 def test_interior_worst_operator_with_virtual_mass_on_the_lifted_loop():
     # the paper's lifted path, 0.5 kg of virtual mass, arm 0.5-1.5 kg at
     # 2 N s/m, 100 N/m: the boundary is set inside the mass range

@@ -8,6 +8,7 @@ response, its own crossover search); the certificate refused when asked
 for more than a real operator has.
 """
 
+import itertools
 import math
 import warnings
 
@@ -126,7 +127,7 @@ def test_box_margins_gate_and_cli_say_certified(tmp_path, capsys):
 
     m = margins("path", "human", k_d=0.3, arm_mass=(0.5, 1.0), arm_damping=2.0, **TICK)
     assert m.proved == {"phase_margin_deg": True, "delay_margin_s": True,
-                        "disk_margin": False}
+                        "disk_margin": True}
     lo, hi = m.phase_margin_bounds
     # the end 1 kg (2 N s/m) has the smallest sampled margin: a real operator
     pm_v, dm_v = _point("path", 0.3, arm_mass=1.0, arm_damping=2.0, **TICK)
@@ -151,7 +152,7 @@ def test_box_margins_gate_and_cli_say_certified(tmp_path, capsys):
                  "--sensor-period", repr(T), "--sensor-latency", repr(T),
                  "--arm-mass", "0.5:1.0", "--arm-damping", "2"]) == 0
     out = capsys.readouterr().out
-    assert out.count("NOT proved") == 1 and out.count("certified: in [") == 2
+    assert out.count("NOT proved") == 0 and out.count("certified: in [") == 3
 
 
 def test_no_crossover_anywhere_is_certified_infinite():
@@ -170,3 +171,48 @@ def test_no_crossover_anywhere_is_certified_infinite():
     # at k_d 0.99 there are crossovers: finite brackets
     res = robust_rotation.worst_margins(fam, 0.99, T)
     assert res["phase"]["certified"] and math.isfinite(res["phase"]["upper"])
+
+
+def test_disk_margin_over_a_tick_rate_box_against_point_disk_margins():
+    # the worst balanced disk margin over a tick-rate box, bracketed with the
+    # disc of gains cut into angular sectors: the upper end is
+    # analysis.margins' disk margin at the returned operator (an independent
+    # route: Schur form, 4096 frequencies, scalar refinement), and no vertex
+    # or interior operator is below the proved lower end
+    d = _design("path", "human", TICK, func="test", exclude=("k_d",))
+    box = {"arm_mass": (0.5, 1.0), "arm_damping": (2.0, 50.0)}
+    fam = robust_bnb.family("path", "human", d, tuple(box), box)
+    r = robust_rotation.worst_margins(fam, 0.3, T, which=("disk",))["disk"]
+    assert r["certified"] and r["upper"] - r["lower"] <= 1.001e-3 * r["upper"]
+    at = margins("path", "human", k_d=0.3, python_control=False, **TICK, **r["operator"])
+    assert at.disk_margin == pytest.approx(r["upper"], rel=1e-6)
+    ops = [dict(zip(box, v)) for v in itertools.product(*box.values())]
+    ops += [dict(arm_mass=0.71, arm_damping=9.0), dict(arm_mass=0.93, arm_damping=31.0)]
+    vals = [margins("path", "human", k_d=0.3, python_control=False, **TICK, **op).disk_margin
+            for op in ops]
+    assert min(vals) >= r["lower"] and min(vals) >= r["upper"] - 1e-9
+
+
+@pytest.mark.slow  # ~5 s: a 3-axis lifted branch and bound (~200 cells) and 6 lifted margins
+def test_disk_margin_over_the_lifted_box_against_point_disk_margins():
+    # the lifted 3-axis box the fixed-disc attempt left undecided at 4000
+    # cells: certified, its worst operator interior (about 1.32 kg); the
+    # point disk margins (analysis.margins) at the returned operator, at
+    # vertices and at interior operators against the bracket
+    import symbolic
+
+    box = {"arm_mass": (0.5, 1.5), "arm_damping": (2.0, 50.0), "arm_stiffness": (100.0, 1000.0)}
+    d = _design("path", "human", {}, func="test", exclude=("k_d",))
+    fam = robust_bnb.family("path", "human", d, tuple(box), box)
+    dt = symbolic.plant_arrays("path", "human", k_d=0.1, **{**d, **{a: box[a][0] for a in box}}).dt
+    r = robust_rotation.worst_margins(fam, 0.1, dt, which=("disk",))["disk"]
+    assert r["certified"] and r["upper"] - r["lower"] <= 1.001e-3 * r["upper"]
+    assert 0.6 < r["operator"]["arm_mass"] < 1.4
+    at = margins("path", "human", k_d=0.1, python_control=False, **r["operator"])
+    assert at.disk_margin == pytest.approx(r["upper"], rel=1e-6)
+    ops = [dict(arm_mass=M, arm_damping=2.0, arm_stiffness=100.0) for M in (0.5, 1.0, 1.5)]
+    ops += [dict(arm_mass=1.2, arm_damping=20.0, arm_stiffness=500.0),
+            dict(arm_mass=1.45, arm_damping=2.0, arm_stiffness=1000.0)]
+    vals = [margins("path", "human", k_d=0.1, python_control=False, **op).disk_margin
+            for op in ops]
+    assert min(vals) >= r["lower"]
