@@ -21,7 +21,10 @@ is affine in ``q`` (the human gain and the arm's backward differences
 ``c_0, c_1, c_2`` enter one term each), and the lifted ``p`` is a sum of
 products of ``N`` values of ``chi``.  Both facts are checked at run time:
 the family is interpolated exactly on a tensor grid of ``N + 1`` Chebyshev
-points per axis (``scipy.fft.dctn``) and compared with
+points per axis (``scipy.fft.dctn``), kept on the total-degree simplex (the
+``C(N + d, d)`` terms of degree ``<= N``: 1001 of the 14641 of a 4-axis
+grid; the others vanish, their computed values join the rounding bound),
+and compared with
 :func:`symbolic.plants.characteristic_coefficients` at random operators and
 gains (relative 1e-9); a misfit means no certificate (the caller falls back).
 With the controller's own dynamics there is no such closed form: the family
@@ -1141,7 +1144,7 @@ def lifted_delays(task, user, design, axes, box, delays, tol):
         cand = pcs if cand is None else _intersect(cand, pcs)
         fams.append((delay, fam))
         source = fam.source
-    ok, undecided, cells, per_delay = True, [], 0, []
+    ok, undecided, cells, per_delay, used = True, [], 0, [], tol
     out = []
     for p in cand:
         lo, hi, lc, wl, wh = p["lo"], p["hi"], bool(p["lo_closed"]), p["worst_lo"], p["worst_hi"]
@@ -1158,6 +1161,7 @@ def lifted_delays(task, user, design, axes, box, delays, tol):
                 break
             cells += r["cells"]
             per_delay.append(r["cells"])
+            used = max([used] + [r.get(k, tol) for k in ("tol_lo", "tol_hi")])
             ok &= r["certified"]
             undecided += [dict(b, human_delay=(delay, delay)) for b in r["undecided"]]
             for end, key in (("lo", "worst_lo"), ("hi", "worst_hi")):
@@ -1171,7 +1175,7 @@ def lifted_delays(task, user, design, axes, box, delays, tol):
         wh = None if wh is None else {a: float(v) for a, v in wh.items()}
         out.append(dict(lo=lo, hi=hi, lo_closed=lc, worst_lo=wl, worst_hi=wh))
     return out, bool(ok), dict(cells=cells, undecided=undecided, operators=nops,
-                               source=source, delays=len(fams),
+                               source=source, delays=len(fams), tol=used,
                                max_cells_per_delay=max(per_delay, default=0)), dt
 
 

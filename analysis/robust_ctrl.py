@@ -37,9 +37,14 @@ parts of ``(sI - M)^{-1} M^j`` cancel in the sum over the roots of unity),
 and the characteristic polynomial is ``p(z) = z^{L'} det(zI - Phi) - s_e c'
 adj(zI - Phi) Gamma`` (``L'`` the frame register, ``s_e`` the error scale):
 affine in ``g`` and of total degree at most ``N`` in ``q``.  Its values at
-``n + 1`` points of a rotated circle give the coefficients (an inverse DFT),
-at every Chebyshev node of the box (:class:`analysis.robust_bnb._Family`
-interpolates them, exactly in ``q``).
+``n + 1`` points of a rotated circle give the coefficients (an inverse DFT).
+In the operator the two products are multiplied out factor by factor in
+the Chebyshev basis of the scaled box (``chi(s_k; u)`` and ``n(s_k; u)``
+are affine in ``u``; ``prod_k (chi_k + eps n_k)`` to first order in
+``eps`` gives both), so the ``C(N + d, d)`` coefficients of total degree
+``<= N`` come out exactly in ``q``, with no interpolation grid
+(:meth:`_TickFamily._chebyshev`; the grid route of
+:class:`analysis.robust_bnb._Family` is the test's independent reference).
 
 Rounding
 --------
@@ -48,7 +53,8 @@ The tick-level determinants and solves (LU, ``n_t`` ~ 50 states, at
 floating point.  Their error is estimated, not bounded: everything is
 computed twice, on two rotations of the point set, and each coefficient's
 allowance is 16 times the difference plus 16 times the imaginary residue
-plus ``64 N n eps`` times the largest magnitude of the terms (measured
+plus ``8 (n + 1 + N (d + 2)) eps`` times the magnitude of the terms (per
+Chebyshev term, summed over the terms: ``|T_alpha| <= 1``; measured
 against the closed form without the controller elements: the true error is
 below a tenth of the allowance, ``tests/test_robust_ctrl.py``).  The family
 is then checked against ``characteristic_coefficients(method="det")`` (LU of
