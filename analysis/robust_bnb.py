@@ -1144,7 +1144,7 @@ def lifted_delays(task, user, design, axes, box, delays, tol):
         cand = pcs if cand is None else _intersect(cand, pcs)
         fams.append((delay, fam))
         source = fam.source
-    ok, undecided, cells, per_delay, used = True, [], 0, [], tol
+    ok, undecided, cells, per_delay, used, capped = True, [], 0, [], tol, False
     out = []
     for p in cand:
         lo, hi, lc, wl, wh = p["lo"], p["hi"], bool(p["lo_closed"]), p["worst_lo"], p["worst_hi"]
@@ -1161,7 +1161,8 @@ def lifted_delays(task, user, design, axes, box, delays, tol):
                 break
             cells += r["cells"]
             per_delay.append(r["cells"])
-            used = max([used] + [r.get(k, tol) for k in ("tol_lo", "tol_hi")])
+            used = max(used, r["tol_lo"], r["tol_hi"])
+            capped |= r["capped"] and not r["certified"]
             ok &= r["certified"]
             undecided += [dict(b, human_delay=(delay, delay)) for b in r["undecided"]]
             for end, key in (("lo", "worst_lo"), ("hi", "worst_hi")):
@@ -1175,7 +1176,7 @@ def lifted_delays(task, user, design, axes, box, delays, tol):
         wh = None if wh is None else {a: float(v) for a, v in wh.items()}
         out.append(dict(lo=lo, hi=hi, lo_closed=lc, worst_lo=wl, worst_hi=wh))
     return out, bool(ok), dict(cells=cells, undecided=undecided, operators=nops,
-                               source=source, delays=len(fams), tol=used,
+                               source=source, delays=len(fams), tol=used, capped=capped,
                                max_cells_per_delay=max(per_delay, default=0)), dt
 
 
