@@ -128,18 +128,26 @@ class SineGeometry:
     wavelength: float = 0.070
 
     def closest(self, px, py, q):
+        # Newton on phi = (x - px) + A k cos(kx) (A sin(kx) - py) from px;
+        # the products A k and A k k (arrays for a complex q) and each k x
+        # formed once: the operations of ``akc = A * k * c`` and ``1 + akc^2
+        # - A * k * k * s * dy`` in their order, so the same numbers
         A = self.amplitude * q
         k = 2.0 * math.pi / (self.wavelength * q)
+        Ak = A * k
+        Akk = Ak * k
         x = px
         for _ in range(_NEWTON_ITERS):
-            s, c = np.sin(k * x), np.cos(k * x)
+            kx = k * x
+            s, c = np.sin(kx), np.cos(kx)
             dy = A * s - py
-            akc = A * k * c
+            akc = Ak * c
             phi = (x - px) + akc * dy
-            dphi = 1.0 + akc * akc - A * k * k * s * dy
+            dphi = 1.0 + akc * akc - Akk * s * dy
             x = x - phi / dphi
-        s, c = np.sin(k * x), np.cos(k * x)
-        akc = A * k * c
+        kx = k * x
+        s, c = np.sin(kx), np.cos(kx)
+        akc = Ak * c
         nrm = np.sqrt(1.0 + akc * akc)
         tx, ty = 1.0 / nrm, akc / nrm
         # e = (p - closest) . left normal (-t_y, t_x)
@@ -275,13 +283,14 @@ class _FrameMap:
         def vel(fx, fy):
             fn = np.sqrt(fx * fx + fy * fy)
             dfd = dux * fx + duy * fy
-            gx = k1 * (dux * dfd) + (kd * fn) * uKx
-            gy = k1 * (duy * dfd) + (kd * fn) * uKy
+            kfn = kd * fn
+            gx = k1 * (dux * dfd) + kfn * uKx
+            gy = k1 * (duy * dfd) + kfn * uKy
             gn = np.sqrt(gx * gx + gy * gy)
             gux, guy = gx / gn, gy / gn
             gf = gux * fx + guy * fy
-            return (c * (ct * (fx - gux * gf) + gux * gf),
-                    c * (ct * (fy - guy * gf) + guy * gf))
+            ax, ay = gux * gf, guy * gf      # [D_g] f
+            return c * (ct * (fx - ax) + ax), c * (ct * (fy - ay) + ay)
 
         cmds = []
         if not self.human:

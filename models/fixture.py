@@ -297,8 +297,7 @@ def _dot_c(a, b):
     summation order then differs from left to right)."""
     m = len(a)
     if m > 2:
-        return np.einsum("...i,...i->...", np.stack(list(a), -1),
-                         np.stack(list(b), -1))
+        return np.einsum("...i,...i->...", _last(a), _last(b))
     p = a * b
     if m == 1:
         return p[0]
@@ -307,13 +306,24 @@ def _dot_c(a, b):
     return np.add(p[0], p[1], out=p[0])
 
 
+def _last(a):
+    """The component-last C-ordered copy of a component-first array: the
+    array ``np.stack(list(a), -1)`` builds (same shape, values and layout,
+    so einsum sums it in the same order), at a quarter of its cost for
+    ``(m, B)`` (the simulator's 3-vectors)."""
+    a = np.asarray(a)
+    if a.ndim == 2:
+        return a.T.copy()
+    return np.ascontiguousarray(np.moveaxis(a, 0, -1))
+
+
 def _norm_c(a):
     """Euclidean norm over axis 0, bitwise as ``np.linalg.norm(., axis=-1)``
     of the component-last array (squares summed left to right below 8
     components)."""
     m = len(a)
     if m >= 8:
-        return np.linalg.norm(np.stack(list(a), -1), axis=-1)
+        return np.linalg.norm(_last(a), axis=-1)
     p = a * a
     if p.ndim == 1:
         s = p[0]

@@ -91,14 +91,21 @@ def test_deflation_removes_exactly_the_tangent_multiplier():
     assert o.residual < 1e-8
 
 
+@pytest.fixture(scope="module")
+def paper_sine_boundary():
+    """The paper design's orbit boundary, computed once for the tests that
+    read it (a few seconds of CPU each time)."""
+    return of.sine_orbit_boundary("perfect")
+
+
 @pytest.mark.slow
-def test_sine_boundary_bracketed_and_near_straight():
+def test_sine_boundary_bracketed_and_near_straight(paper_sine_boundary):
     """Paper design: a sign change of ln rho brackets the boundary; it lies
     above the straight path's exact boundary (0.1917426) by less than the
     crest's frozen shift (0.195684, analysis.curvature)."""
     from analysis.stability import stable_kd_intervals
 
-    b = of.sine_orbit_boundary("perfect")
+    b = paper_sine_boundary
     straight = stable_kd_intervals("path", "perfect").intervals[0][1]
     assert b.log_rho_bracket[0] < 0 < b.log_rho_bracket[1]
     assert straight < b.kd_star < 0.195684
@@ -164,7 +171,7 @@ def test_circle_generic_simulator_agrees_with_orbit():
 
 
 @pytest.mark.slow
-def test_sine_simulator_settles_on_orbit_below_not_above():
+def test_sine_simulator_settles_on_orbit_below_not_above(paper_sine_boundary):
     """The simulator itself (nothing of the orbit model in the verdict) on
     two sine cases: it settles on its periodic orbit at 0.995 k_d* and not at
     1.005 k_d* (paper design; c_tau 0.3, 4 N, two frames of latency, where a
@@ -176,10 +183,14 @@ def test_sine_simulator_settles_on_orbit_below_not_above():
              ValidationCase.make("path", "perfect", force=4.0, sensor_latency=2 / 30,
                                  c_tau=0.3)]
     kf, rates = [], []
-    for c in cases:
+    for i, c in enumerate(cases):
         d = c.design()
         kw = {k: d[k] for k in _PATH_KEYS}
-        b = of.sine_orbit_boundary("perfect", **kw)
+        if i == 0:  # the paper design: the shared boundary (the same call)
+            assert kw == {k: PERFECT[k] for k in _PATH_KEYS}
+            b = paper_sine_boundary
+        else:
+            b = of.sine_orbit_boundary("perfect", **kw)
         kf.append(b.kd_star)
         rates.append(of.orbit_floquet(of.SineGeometry(), b.kd_star * 0.995, "perfect",
                                       **kw).exponent)

@@ -37,6 +37,20 @@ def _path_closest(geom, px, py, guess, tol):
     return geom._solve(px, py, guess, tol)
 
 
+def _closest_solver(geom, tol):
+    """``closest(px, py, guess)`` = :func:`_path_closest` of ``geom``: on the
+    sine path :class:`models.simulate.fast._SineClosest` (bitwise
+    ``SinePath._solve`` with fewer numpy calls, tested against it in
+    tests/test_simulate.py), as the frame loop uses."""
+    from ..tasks import SinePath
+
+    if isinstance(geom, SinePath):
+        from .fast import _SineClosest
+
+        return _SineClosest(geom, tol)
+    return lambda px, py, guess: _path_closest(geom, px, py, guess, tol)
+
+
 def _camera_reading(sensor, pos, cam_noise, frame):
     """The camera's tool position ``(x, y)`` of one frame: the true position
     plus the frame's row of ``cam_noise`` (when the sensor has noise), then
@@ -126,6 +140,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
     c, ct, kd, F, Kh = P["c"], P["c_tau"], P["k_d"], P["force"], P["human_gain"]
     s_err = sensor.error_scale
     tol = _TOL_FACTOR * getattr(geom, "wavelength", 1.0)
+    closest = _closest_solver(geom, tol)
     is_human = user == "human"
     sees_true = is_human and human.sees == "true"
     arm = is_human and (human.has_arm or op is not None)
@@ -222,7 +237,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         if frame:
             j = k // N
             mx, my = _camera_reading(sensor, pos, cam_noise, (k - k0) // N)
-            cam_cp = _path_closest(geom, mx, my, _guess(cam_back[0], mx, my), tol)
+            cam_cp = closest(mx, my, _guess(cam_back[0], mx, my))
             cam_back = (cam_back[1], cam_cp)  # frames j - 1, j
             slot = j % R
             ring_t[slot, 0], ring_t[slot, 1] = cam_cp[3], cam_cp[4]
@@ -269,8 +284,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         # ---- true error when needed this tick ----------------------------
         recording = k % stride == 0
         if need_true or (recording and (noisy or not frame)):
-            true_cp = _path_closest(geom, pos[0], pos[1],
-                                    _guess(true_cp, pos[0], pos[1]), tol)
+            true_cp = closest(pos[0], pos[1], _guess(true_cp, pos[0], pos[1]))
         elif frame:
             true_cp = cam_cp
         if k == n_ticks or not active.any():
@@ -403,8 +417,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                 np.add(acc[i], acc[i + 1], out=acc[i + 1])
             for i in inner:
                 p = acc[i]
-                true_cp = _path_closest(geom, p[0], p[1],
-                                        _guess(true_cp, p[0], p[1]), tol)
+                true_cp = closest(p[0], p[1], _guess(true_cp, p[0], p[1]))
                 rec.add((k + i) * T, p, fblk[:, i], true_cp[5], true_cp[0])
             pos = acc[n].copy()
         else:  # reduce along axis 0 adds in order: the same sums
