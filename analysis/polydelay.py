@@ -63,6 +63,11 @@ _SLACK = 1e-12
 #: ``R^e prod |R - |r_i||`` below them, :func:`_rouche_radii`).
 _FRACTIONS = (0.05, 0.15, 0.35, 0.6)
 
+#: Newton steps of the first pass on every cell (from ``T``'s root the
+#: dominant root's error falls as ``d^(2^k)``, ``d`` ~ the tail's
+#: perturbation); the cells whose disc is still wide take more.
+_FIRST_STEPS = 3
+
 
 def top_split(exps, nd, max_degree=_MAX_TOP):
     """``(i, e, dT)`` of the largest exponent gap below ``exps[i] = e`` (the
@@ -237,8 +242,24 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             nxt_i = np.minimum(q, dT - 1)
             nxt = np.where(q < dT, ar[rows, nxt_i] + d[rows, nxt_i], 0.0)
         z0 = np.where(r[:, 0].imag < 0, r[:, 0].conj(), r[:, 0])
-        z, ez = _polish(cv, exps, nd, crel, z0[:, None].copy())
+        # Newton from T's root: a few steps on every row, then _polish (to
+        # convergence) on the rows whose disc is not yet tight
+        z = z0[:, None].copy()
+        for _ in range(_FIRST_STEPS):
+            p, dp = _p_and_dp(z, cv, exps)
+            z = z - p / dp
+        p, dp = _p_and_dp(z, cv, exps)
+        S, dS = _p_and_dp(np.abs(z), np.abs(cv), exps)
+        gam = 10.0 * (nd + 1) * np.finfo(float).eps + crel
+        den = np.abs(dp) - gam * dS
+        ez = nd * (np.abs(p) + gam * S) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
+        ez[~np.isfinite(ez) | ~np.isfinite(z)] = np.inf
         z, ez = z[:, 0], ez[:, 0]
+        z = np.where(z.imag < 0, z.conj(), z)
+        slow = np.flatnonzero(~(2.0 * ez <= tol * np.maximum(1.0, np.abs(z))))
+        if slow.size:
+            zs, es = _polish(cv[slow], exps, nd, crel, z[slow, None].copy())
+            z[slow], ez[slow] = zs[:, 0], es[:, 0]
         az = np.abs(z)
         inner = np.minimum(az - ez, ar[:, 0] - d[:, 0])
         lower = np.maximum(nxt, 0.0)
@@ -302,6 +323,11 @@ def _box_top_discs(tc, tdev, dT, r):
 #: not decide (:func:`_ring_count`).
 _RING_K = 64
 _RING_SPLIT = 16
+
+#: Rows per batch of the ring count, and Newton steps locating a crossing
+#: (from the linear interpolant of ``chi``; the residual bounds the error).
+_RING_CHUNK = 1024
+_LOCATE_STEPS = 2
 
 #: Largest change of ``arg T`` over a sub-arc (< pi: the principal value of
 #: ``T(z_{k+1}) / T(z_k)`` is then the continuous change).
@@ -379,8 +405,13 @@ def _ring_count(cv, exps, nd, R, crel):
     P = dict(tc=tc[rows], r=r[rows], d=d[rows], R=R[rows], elr=elr[rows], lb=lb[rows],
              argb=argb[rows], mchi=mchi[rows], eta_lam=eta_lam[rows], n_T=n_T[rows],
              eta_chi=eta_chi[rows], e=e, dT=dT)
+    lost = np.zeros(rows.size, dtype=np.int64)
+    okr = np.zeros(rows.size, dtype=bool)
     with np.errstate(all="ignore"):
-        lost, okr = _ring_arcs(P)
+        for i in range(0, rows.size, _RING_CHUNK):  # chunks that stay in cache
+            sub = slice(i, i + _RING_CHUNK)
+            lost[sub], okr[sub] = _ring_arcs({k: (v[sub] if isinstance(v, np.ndarray)
+                                                  else v) for k, v in P.items()})
     count[rows] = e + n_T[rows] - lost
     ok[rows] = okr
     return count, ok
@@ -400,17 +431,37 @@ def _ring_eval(P, ci, th):
 
 
 def _arc_lipschitz(P, ci, dist0, dist1, h):
-    """``Lambda`` of arcs of length ``h`` from their end points' distances."""
+    """``Lambda`` (bound of ``|lambda'|``) and ``M`` (of ``|lambda''|``) of arcs
+    of length ``h`` from their end points' distances to ``T``'s roots: with
+    ``n`` the nearest approach of a root's disc to the arc, ``|d/dtheta log
+    |z - rho|| <= R / n`` and ``|d^2/dtheta^2 log |z - rho|| <= R / n + R^2 /
+    n^2``."""
     R = P["R"][ci]
     lip = 0.0
+    m2 = 0.0
     for i in range(P["dT"]):
         near = 0.5 * (dist0[i] + dist1[i] - R * h) - P["d"][ci][..., i]
-        lip = lip + np.where(near > 0, R / near, np.inf)
-    return lip
+        q = np.where(near > 0, R / near, np.inf)
+        lip = lip + q
+        m2 = m2 + q + q * q
+    return lip, m2
 
 
 def _arc_slack(P, ci, lip, h):
-    return 0.5 * lip * h + P["eta_lam"][ci] + lip * P["eta_chi"][ci] / P["mchi"][ci]
+    """The allowances of an arc's bounds: rounding and the box, and the
+    location of a crossing near its ends (``Lambda eta_chi / m``)."""
+    return P["eta_lam"][ci] + lip * P["eta_chi"][ci] / P["mchi"][ci]
+
+
+def _arc_bounds(lam0, lam1, lip, m2, h):
+    """Lower and upper bounds of ``lambda`` over arcs from its end values:
+    the better of the Lipschitz bound (``mean -+ Lambda h / 2``) and the
+    linear interpolant's error (``M h^2 / 8``)."""
+    mid = 0.5 * (lam0 + lam1)
+    c = 0.125 * m2 * h * h
+    lo = np.maximum(mid - 0.5 * lip * h, np.minimum(lam0, lam1) - c)
+    hi = np.minimum(mid + 0.5 * lip * h, np.maximum(lam0, lam1) + c)
+    return lo, hi
 
 
 def _arc_crossings(P, ci, t0, c0, c1, T0, width, unk, n_s, jlo):
@@ -434,7 +485,7 @@ def _arc_crossings(P, ci, t0, c0, c1, T0, width, unk, n_s, jlo):
     tq = s0 + w * np.clip((tau - q0) / (q1 - q0), 0.0, 1.0)
     R = P["R"][row]
     tc = P["tc"][row]
-    for _ in range(4):  # Newton on chi(theta) = tau
+    for _ in range(_LOCATE_STEPS):  # Newton on chi(theta) = tau
         zq = R * np.exp(1j * tq)
         Tq = np.ones_like(zq)
         dTq = np.zeros_like(zq)
@@ -508,13 +559,14 @@ def _ring_arcs(P):
     e = P["e"]
     rows = np.arange(m)[:, None]
     lam, allow, dist = _ring_level1(P, K)
-    lip = _arc_lipschitz(P, rows, [x[:, :-1] for x in dist], [x[:, 1:] for x in dist], h)
-    mid = 0.5 * (lam[:, :-1] + lam[:, 1:])
+    lip, m2 = _arc_lipschitz(P, rows, [x[:, :-1] for x in dist], [x[:, 1:] for x in dist],
+                             h)
+    lo, hi = _arc_bounds(lam[:, :-1], lam[:, 1:], lip, m2, h)
     slack = _arc_slack(P, rows, lip, h) + np.maximum(allow[:, :-1], allow[:, 1:])
     lost = np.zeros(m, dtype=np.int64)
     ok = np.all(np.isfinite(lam), axis=1)
     # T itself at the ends of the arcs not certified positive
-    cand = ~(mid - slack > 0) & ok[:, None]
+    cand = ~(lo - slack > 0) & ok[:, None]
     ends = np.flatnonzero(cand.any(axis=1))
     T = np.full((m, K + 1), np.nan + 0j)
     if ends.size:
@@ -526,7 +578,7 @@ def _ring_arcs(P):
         ri_, si_ = np.nonzero(need)
         T[ri_, si_] = _ring_eval(P, ri_, h * si_)[0]
         T[:, K] = T[:, 0]
-    ci, si = np.nonzero(~(mid - slack > 0) & ok[:, None])
+    ci, si = np.nonzero(~(lo - slack > 0) & ok[:, None])
     if not ci.size:
         return lost, ok
     argb = P["argb"][ci]
@@ -549,7 +601,7 @@ def _ring_arcs(P):
         ca, sa = ci[a], si[a]
         step = np.angle(T[ca, sa + 1] / T[ca, sa])
         c1, jlo, n_s = _arc_counts(c_start[a], c_end[a], step, e, h, j_end[a])
-        neg = mid[ca, sa] + slack[ca, sa] < 0
+        neg = hi[ca, sa] + slack[ca, sa] < 0
         l2, g2 = _arc_crossings(P, ca, h * sa, c_start[a], c1, T[ca, sa], h, ~neg, n_s, jlo)
         np.logical_and.at(ok, ca, g2 & (n_s >= 0) & (n_s <= 8))
         np.add.at(lost, ca, np.where(neg, n_s, l2))
@@ -562,7 +614,8 @@ def _ring_arcs(P):
     ths = h * si[:, None] + hs * np.arange(L + 1)[None, :]
     cc = ci[:, None]
     Ts, lams, dists = _ring_eval(P, cc, ths)
-    lips = _arc_lipschitz(P, cc, [x[:, :-1] for x in dists], [x[:, 1:] for x in dists], hs)
+    lips, m2s = _arc_lipschitz(P, cc, [x[:, :-1] for x in dists], [x[:, 1:] for x in dists],
+                               hs)
     steps = np.angle(Ts[:, 1:] / Ts[:, :-1])
     chi = c_start[:, None] + np.concatenate(
         [np.zeros((ci.size, 1)), np.cumsum(e * hs + steps, axis=1)], axis=1)
@@ -572,10 +625,10 @@ def _ring_arcs(P):
                            j_end + np.round((chi[:, -1] - c_end) / (2.0 * np.pi)))
     jlo = jall[:, :-1]
     n_k = (jall[:, 1:] - jlo).astype(np.int64)
-    mids = 0.5 * (lams[:, :-1] + lams[:, 1:])
+    slo, shi = _arc_bounds(lams[:, :-1], lams[:, 1:], lips, m2s, hs)
     sl = _arc_slack(P, cc, lips, hs)
-    splus = mids - sl > 0
-    sminus = mids + sl < 0
+    splus = slo - sl > 0
+    sminus = shi + sl < 0
     good = (np.all(lips * hs <= _ARC_TURN, axis=1) & np.all(np.isfinite(chi), axis=1)
             & np.all((n_k >= 0) & (n_k <= 3), axis=1))
     sub_lost = np.sum(np.where(sminus, n_k, 0), axis=1)
@@ -594,7 +647,7 @@ def _ring_arcs(P):
 
 
 #: Directions sampled on the upper half circle by :func:`ring_starts`.
-_RING_DIRS = 32
+_RING_DIRS = 16
 
 
 def ring_starts(cv, exps, nd, n=5):
@@ -620,7 +673,7 @@ def ring_starts(cv, exps, nd, n=5):
     with np.errstate(all="ignore"):
         lb = np.log(np.abs(b))[:, None]
         rho = np.ones((m, th.size))
-        for _ in range(3):
+        for _ in range(2):
             z = rho * w
             T = np.ones_like(z)
             for j in range(1, dT + 1):

@@ -65,7 +65,7 @@ _TABLE_BASE = 64
 #: Base nodes of the table with companion roots (every ``_ANCHOR``-th; the
 #: others and the refinement nodes by Aberth's iteration from the nearest
 #: node's roots, :func:`_family_roots`).
-_ANCHOR = 4
+_ANCHOR = 8
 
 #: Refinement levels of a base interval whose certificate fails somewhere:
 #: it is split into 2**level sub-intervals, level by level in this sequence.

@@ -302,3 +302,39 @@ def test_near_double_root_cells_take_both_roots(monkeypatch):
     import re
 
     assert int(re.search(r"\((\d+) of 123 cells fell back", m.method).group(1)) <= 4
+
+
+def test_delay_line_routes_agree_with_eigenvalues(monkeypatch):
+    # the cone's human loop z^45 (z^2 - z + T a) + T h kappa over the README
+    # map's logit k_d axis (coarse): the first pass (Rouche against each
+    # cell's own top part, analysis.polydelay._delay_line_radius) and the
+    # crossings count of the cluster stage (analysis.polydelay._ring_count,
+    # the delay ring's branches as starts) must both decide cells; reference:
+    # batched eigenvalues of the closed-loop matrices (method="eigvals")
+    from analysis import polydelay
+
+    seen = {"first": 0, "ring": 0}
+    first, ring = polydelay._delay_line_radius, polydelay._ring_count
+
+    def spy_first(*a, **k):
+        out = first(*a, **k)
+        seen["first"] += int(out[2].sum())
+        return out
+
+    def spy_ring(*a, **k):
+        out = ring(*a, **k)
+        seen["ring"] += int(out[1].sum())
+        return out
+
+    monkeypatch.setattr(polyradius, "_delay_line_radius", spy_first)
+    monkeypatch.setattr(polycluster, "_ring_count", spy_ring)
+    F0 = paper_design("rcm", "human")["force"]
+    kw = dict(x=("force", 0.25 * F0, 3 * F0, 20), y=("k_d", 0.01, 0.9999, 40),
+              y_spacing="logit", boundary=False)
+    fast = gain_map("rcm", "human", **kw)
+    assert seen["first"] > 300 and seen["ring"] > 50
+    ref = gain_map("rcm", "human", method="eigvals", **kw)
+    np.testing.assert_array_equal(fast.stable, ref.stable)
+    r, r0 = np.asarray(fast.spectral_radius), np.asarray(ref.spectral_radius)
+    assert np.all(np.abs(r - r0) <= 1e-9 * np.maximum(1.0, r0))
+    assert 50 < (r0 > 1).sum() < 750      # both sides of the boundary
