@@ -108,8 +108,9 @@ _LAZY = {
         "PeriodicCurve", "circle_curve", "floquet_exponent", "periodic_stable_kd_intervals",
         "sine_curve", "sine_floquet_boundary",
     ),
-    # the simulator's own periodic orbit (analysis/orbit_floquet.py)
-    "orbit_floquet": (
+    # the simulator's own periodic orbit (analysis/orbit_floquet.py; the
+    # boundary search in analysis/orbit_search.py)
+    "orbit_search": (
         "circle_orbit_boundary", "orbit_boundary", "sine_orbit_boundary",
     ),
     # a simulation run beside its linear analysis (analysis/runcheck.py)

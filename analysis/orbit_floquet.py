@@ -83,7 +83,26 @@ while Newton converges), so a crossing lies in the returned bracket
 (intermediate values; both end values are reported).  Not proved: that it
 is the only crossing, or stability between the search start and the
 bracket; floating-point error is not bounded rigorously (the residuals are
-reported).
+reported).  The search itself is in :mod:`analysis.orbit_search` (its names
+are importable from here).
+
+The unscaled curve (r = 1)
+--------------------------
+Where the offset is large the count ``M`` moves with the scale itself, and
+no count has ``|r - 1| <= 1/(2M)``: c_tau 0.6, 4 N, two frames of latency,
+one tick, k_d 0.1403: ``M = 164`` at ``r = 0.99293``, ``M = 165`` at ``r =
+1.00820``; the nearest-count continuation toggles between them and loses
+the orbit (0.140406).  On the sine, where that continuation loses the orbit,
+:mod:`analysis.orbit_search` continues again from its last stable point
+with the orbits of the two counts whose scales bracket 1 (each at its fixed
+count), ``ln rho`` interpolated linearly in ``r`` to ``r = 1``
+(``UnscaledFloquet``; one count between them may have lost its orbit).
+That case then crosses at -1 at 0.168558; the simulator's half period there
+equals the interpolated one to 1e-5 (171.070 against 171.071 frames at
+0.16687).  Not proved: that ``ln rho`` is linear in ``r`` between the counts
+(it is not, near a resonance of the straight stretches' oscillation with
+the count: c_tau 0.3, 4 N, two frames, k_d 0.07096: ``ln rho`` +0.13 at 153
+frames, -0.52 at 154).
 
 Assumptions (stated in every result): the simulator's model of the camera
 (no noise, no quantisation), the perfect user or the display operator with
@@ -707,373 +726,17 @@ def orbit_floquet(geom, k_d, user="perfect", *, frames=None, **design):
                   frames).solve(float(k_d))
 
 
-@dataclass(frozen=True)
-class OrbitBoundary:
-    """The end of the orbit's Floquet-stable window reached from a start.
-
-    Attributes
-    ----------
-    kd_star, g_star : float
-        ``kind == "crossing"``: the crossing of ``rho = 1`` (brentq in
-        ``ln g``).  ``kind == "orbit lost"``: the last ``k_d`` at which the
-        continued orbit was found (stable there).
-    bracket : (float, float)
-        ``"crossing"``: ``k_d`` values with ``ln rho < 0`` and ``> 0`` (the
-        sign change that proves a crossing between them, module docstring).
-        ``"orbit lost"``: the last ``k_d`` with a converged, stable orbit and
-        the nearest one above it where Newton's continuation found none.
-    log_rho_bracket : (float, float)
-        ``ln rho`` at the bracket ends (nan where no orbit was found).
-    at_star : OrbitFloquet
-        The Floquet data at ``kd_star``.
-    evaluations : int
-    proved : str
-        What the bracket proves.
-    kind : {"crossing", "orbit lost"}
-        How the stable window ends (module docstring, "The boundary").
-    multiplier : complex
-        The critical multiplier: the deflated monodromy's largest one at the
-        crossing (``"crossing"``) or at the last stable point.
-    bifurcation : str
-        The reading from the argument of ``multiplier`` (of the half-period
-        map, :func:`_multiplier_kind`): a complex pair (Neimark-Sacker),
-        ``-1`` (symmetry-breaking pitchfork), ``+1`` (fold or a new
-        S-periodic branch); or ``"periodic orbit not continued
-        past kd (no S-periodic orbit of the curve scaled within 1/(2M) found;
-        not a proof that none exists)"``.
-    method, assumptions : str
-    """
-
-    kd_star: float
-    g_star: float
-    bracket: tuple
-    log_rho_bracket: tuple
-    at_star: OrbitFloquet
-    evaluations: int
-    proved: str
-    kind: str = "crossing"
-    multiplier: complex = complex("nan")
-    bifurcation: str = ""
-    method: str = ORBIT_METHOD
-    assumptions: str = ORBIT_ASSUMPTIONS
+# the boundary search (continuation, readings) lives in analysis.orbit_search;
+# its names stay importable from here (loaded on first use: orbit_search
+# imports this module)
+_SEARCH_NAMES = ("OrbitBoundary", "orbit_boundary", "sine_orbit_boundary",
+                 "circle_orbit_boundary", "sine_orbit_check",
+                 "sine_orbit_boundary_unscaled", "_multiplier_kind")
 
 
-def _multiplier_kind(mu):
-    """The bifurcation a critical multiplier ``mu`` (|mu| ~ 1) of the
-    half-period map ``S^-1 G^M`` signals (the full period's multiplier is
-    ``mu^2``; a frame-level mode ``lambda`` of the straight stretches shows as
-    ``mu = -lambda^M``, so the angle depends on ``M``)."""
-    ang = abs(math.atan2(mu.imag, mu.real))
-    if ang < 0.05:
-        return ("+1 of the half-period map: fold, or a new S-periodic branch "
-                "(pitchfork/transcritical)")
-    if ang > math.pi - 0.05:
-        return ("-1 of the half-period map: symmetry-breaking pitchfork (orbit of "
-                "two half periods)")
-    return (f"complex pair of the half-period map (angle {ang:.3g} rad): "
-            f"Neimark-Sacker, a torus")
+def __getattr__(name):
+    if name in _SEARCH_NAMES:
+        from analysis import orbit_search
 
-
-def orbit_boundary(geom, user="perfect", *, start_kd=None, frames=None, xtol=1e-5,
-                   step=0.03, max_expand=40, lost_tol=2e-4, _orbit=None, **design):
-    """Where the orbit's Floquet-stable window ends, searched from a start.
-
-    Parameters
-    ----------
-    geom : SineGeometry or CircleGeometry
-    user : {"perfect", "human"}
-    start_kd : float, optional
-        Where the search starts (default: the straight path's exact
-        boundary, :func:`analysis.stability.stable_kd_intervals`).
-    frames : int, optional
-        As :func:`orbit_floquet`.
-    xtol : float
-        brentq's tolerance in ``ln g``.
-    step : float
-        Longest secant step in ``ln g`` (the first two points are
-        ``step / 30`` either side of the start).
-    max_expand : int
-        Largest number of secant steps before a sign change is bracketed.
-    lost_tol : float
-        Where Newton's continuation finds no orbit at a secant point, the
-        step is halved (in ``ln g``) from the last found orbit until an
-        orbit with ``ln rho > 0`` brackets a crossing or the gap is below
-        ``lost_tol``: then the window ends with ``kind = "orbit lost"``.
-    **design
-        Path keywords.
-
-    Returns
-    -------
-    OrbitBoundary
-
-    Raises
-    ------
-    ArithmeticError
-        If no orbit is found at the start, the start is unstable with no
-        stable point below it, or no end is found within ``max_expand``
-        steps.
-
-    Notes
-    -----
-    The search goes up in ``k_d`` from the start while the orbit is stable
-    (secant steps on ``ln rho``, at most ``step``); a steep crossing (``rho``
-    from below 0.1 to above 1e3 within 0.25 % in ``k_d``, e.g. the operator
-    at c_tau 0.6 without latency) leaves Newton without an orbit at the
-    secant point, and the halving finds the unstable side close enough to
-    the crossing for Newton.  A window that ends with the orbit itself (no
-    S-periodic orbit found past ``kd_star`` on the curve scaled within
-    ``1/(2M)`` of the unscaled one: c_tau 0.6, 4 N, 1-2 frames of latency,
-    where the offset is 13-17 % of the crest radius and the loop on the
-    straight stretches is above its straight-path boundary) is reported as
-    such, with what was and was not shown.
-    """
-    from scipy.optimize import brentq
-
-    design = {k: v for k, v in design.items() if k != "k_d"}
-    if start_kd is None:
-        from analysis.stability import stable_kd_intervals
-
-        s = stable_kd_intervals("path", user, **design)
-        start_kd = s.intervals[0][1]
-    orb = _Orbit(geom, user, design, frames) if _orbit is None else _orbit
-    cache = {}
-
-    def f(x):
-        if x not in cache:
-            g = math.exp(x)
-            cache[x] = orb.solve(g / (1 + g))
-        return cache[x].log_rho
-
-    def tryf(x):
-        try:
-            return f(x)
-        except (ArithmeticError, np.linalg.LinAlgError):
-            return None
-
-    def kd_of(x):
-        return math.exp(x) / (1 + math.exp(x))
-
-    x0 = math.log(start_kd / (1 - start_kd))
-    # two points around the start, then secant steps (at most `step` long,
-    # in ln g) until two evaluated points bracket a sign change; the orbit
-    # is continued from the last solution, so the points stay close
-    # (close to the start: where ln rho is steep, as at a crossing through
-    # z = -1, 1 % in g past the boundary is already rho ~ 1e3)
-    pts = []
-    for x in (x0 - step / 30, x0 + step / 30):
-        v = tryf(x)
-        if v is not None:
-            pts.append((x, v))
-    if not pts or all(p[1] > 0 for p in pts):
-        # unstable (or no orbit) at the start: step down to a stable orbit
-        xd = x0 - step / 30
-        for _ in range(max_expand):
-            xd -= step
-            v = tryf(xd)
-            if v is not None:
-                pts.append((xd, v))
-                if v < 0:
-                    break
-        if not any(p[1] < 0 for p in pts):
-            raise ArithmeticError(f"no stable periodic orbit found at or below k_d = "
-                                  f"{start_kd:.6g}")
-    lost = None
-    for _ in range(max_expand):
-        neg = [p for p in pts if p[1] < 0]
-        lo = max(neg, key=lambda p: p[0])
-        hi = min((p for p in pts if p[1] > 0 and p[0] > lo[0]), key=lambda p: p[0],
-                 default=None)
-        if hi is not None:
-            break
-        above = sorted(p for p in pts if p[0] >= lo[0])
-        (xa, fa), (xb, fb) = (above[-2:] if len(above) >= 2 else
-                              sorted(pts)[-2:] if len(pts) >= 2 else (lo, lo))
-        if fb != fa and xb != xa:
-            xn = xb - fb * (xb - xa) / (fb - fa)
-        else:
-            xn = xb + step
-        # upwards from the last stable point, at most `step` beyond it
-        xn = min(max(xn, lo[0] + step / 30), lo[0] + step)
-        xn += step / 20
-        v = tryf(xn)
-        if v is not None:
-            pts.append((xn, v))
-            continue
-        # no orbit at xn: halve from the last stable point
-        xl, xh = lo[0], xn
-        found = None
-        while xh - xl > lost_tol:
-            xm = 0.5 * (xl + xh)
-            v = tryf(xm)
-            if v is None:
-                xh = xm
-            elif v < 0:
-                pts.append((xm, v))
-                xl = xm
-            else:
-                pts.append((xm, v))
-                found = xm
-                break
-        if found is None:
-            lost = (xl, xh)
-            break
-    else:
-        raise ArithmeticError(f"no end of the stable window found above k_d = "
-                              f"{start_kd:.6g} in {max_expand} steps")
-    if lost is not None:
-        xl, xh = lost
-        at = cache[xl]
-        ka, kb = kd_of(xl), kd_of(xh)
-        mu = complex(at.multipliers[0]) if len(at.multipliers) else complex("nan")
-        reading = (f"periodic orbit not continued past k_d = {ka:.6g} (no S-periodic "
-                   f"orbit of the curve scaled within 1/(2M) found by Newton's "
-                   f"continuation at {kb:.6g}; not a proof that none exists); stable "
-                   f"there: rho = {at.rho:.3g}, neutral multiplier {at.neutral:.6g}")
-        proved = (f"ln rho = {at.log_rho:+.3e} at k_d = {ka:.9g} (orbit found, Newton "
-                  f"residual {at.residual:.1e}); no orbit found at {kb:.9g}: the "
-                  f"stable window of this orbit ends between (not proved: that no "
-                  f"orbit exists above {ka:.9g}, stability between evaluated points)")
-        return OrbitBoundary(kd_star=ka, g_star=math.exp(xl), bracket=(ka, kb),
-                             log_rho_bracket=(at.log_rho, math.nan), at_star=at,
-                             evaluations=len(cache), proved=proved, kind="orbit lost",
-                             multiplier=mu, bifurcation=reading)
-    (a, fa), (b, fb) = lo, hi
-    try:
-        xs = brentq(f, a, b, xtol=xtol)
-    except (ArithmeticError, np.linalg.LinAlgError):
-        # Newton failed inside the bracket (near a pitchfork the orbit's
-        # Jacobian is nearly singular): the narrowest bracket among the
-        # points evaluated, and its midpoint
-        ok = sorted((x, v.log_rho) for x, v in cache.items() if a <= x <= b)
-        a, fa = max(((x, v) for x, v in ok if v < 0), key=lambda p: p[0])
-        b, fb = min(((x, v) for x, v in ok if v > 0 and x > a), key=lambda p: p[0])
-        xs = 0.5 * (a + b)
-    gs = math.exp(xs)
-    try:
-        at = orb.solve(gs / (1 + gs))
-    except (ArithmeticError, np.linalg.LinAlgError):
-        at = cache[a]
-    ka, kb = kd_of(a), kd_of(b)
-    mu = complex(at.multipliers[0]) if len(at.multipliers) else complex("nan")
-    Ma, Mb = cache[a].frames, cache[b].frames
-    proved = (f"ln rho = {fa:+.3e} at k_d = {ka:.9g} and {fb:+.3e} at {kb:.9g} (Newton "
-              f"residuals <= 1e-7): a crossing lies between (intermediate values, "
-              f"rho continuous in k_d"
-              + ("" if Ma == Mb else
-                 f"; NOTE the two ends have {Ma} and {Mb} frames a half wavelength, "
-                 f"two scalings of the curve, so continuity is not established")
-              + f"); not proved: uniqueness, stability below {ka:.9g} away from the "
-              f"evaluated points")
-    return OrbitBoundary(kd_star=gs / (1 + gs), g_star=gs, bracket=(ka, kb),
-                         log_rho_bracket=(fa, fb), at_star=at,
-                         evaluations=len(cache), proved=proved, kind="crossing",
-                         multiplier=mu, bifurcation=_multiplier_kind(mu))
-
-
-def sine_orbit_boundary(user="perfect", *, path=None, check_frames=False, **design):
-    """The sine path's boundary from the simulator's periodic orbit.
-
-    Parameters
-    ----------
-    user : {"perfect", "human"}
-    path : models.tasks.SinePath, optional
-        Its amplitude and wavelength (default the paper's).
-    check_frames : bool
-        Also solve at ``M - 1`` and ``M + 1`` frames (curve scaled to
-        ``r`` about ``1 -/+ 1/M``): returns them as ``(kd(M-1), kd(M+1))``
-        in a tuple with the result.
-    **design
-        Path keywords.
-
-    Returns
-    -------
-    OrbitBoundary, or (OrbitBoundary, (float, float)) with ``check_frames``
-    """
-    geom = SineGeometry() if path is None else SineGeometry(path.amplitude, path.wavelength)
-    b = orbit_boundary(geom, user, **design)
-    if not check_frames:
-        return b
-    M = b.at_star.frames
-    side = tuple(orbit_boundary(geom, user, start_kd=b.kd_star, frames=M + dm,
-                                **design).kd_star for dm in (-1, 1))
-    return b, side
-
-
-def circle_orbit_boundary(radius, user="perfect", **design):
-    """The boundary on a circle (relative equilibrium, one frame a period)."""
-    return orbit_boundary(CircleGeometry(float(radius)), user, **design)
-
-
-def sine_orbit_check(user, g_ends, *, push_shift=0.0, path=None, **design):
-    """The validation's check of one sine-path case (the simulator's orbit).
-
-    Parameters
-    ----------
-    user : {"perfect", "human"}
-    g_ends : sequence of float
-        Gains ``g = k_d / (1 - k_d)`` at which to return the largest
-        Floquet exponent (the simulator's bracket ends).
-    push_shift : float
-        ``ln`` shift of the boundary in ``g`` by the operator's push
-        variation over the simulator's measured window
-        (:func:`analysis.full_model.frozen_push_shift`; 0 for the perfect
-        user): the orbit is solved at constant push, the boundary returned
-        is ``g* exp(push_shift)`` and the exponents are those at ``g
-        exp(-push_shift)``.
-    path : models.tasks.SinePath, optional
-    **design
-        Path keywords.
-
-    Returns
-    -------
-    kd_star : float
-    exponents : ndarray
-        1/s, at ``g_ends`` (nan where the orbit was not found there).
-    boundary : OrbitBoundary
-    """
-    geom = SineGeometry() if path is None else SineGeometry(path.amplitude, path.wavelength)
-    design = {k: v for k, v in design.items() if k != "k_d"}
-    orb = _Orbit(geom, user, design)
-    b = orbit_boundary(geom, user, _orbit=orb, **design)
-    exps = []
-    for g in g_ends:
-        ge = float(g) * math.exp(-push_shift)
-        try:
-            exps.append(orb.solve(ge / (1 + ge)).exponent)
-        except (ArithmeticError, np.linalg.LinAlgError):
-            # far past a steep crossing (rho ~ 1e3 and more) the orbit's
-            # Newton iteration can stall: no exponent there (nan), never a guess
-            exps.append(math.nan)
-    gs = b.g_star * math.exp(push_shift)
-    return gs / (1 + gs), np.array(exps), b
-
-
-def sine_orbit_boundary_unscaled(user="perfect", *, path=None, **design):
-    """The boundary on the unscaled sine, interpolated between whole frames.
-
-    The orbit is periodic only on the curve scaled by ``r`` (``M`` whole
-    frames a half wavelength, module docstring).  The boundary is a smooth
-    function of the scale, so it is solved at the nearest count ``M`` and at
-    the count on the other side of ``r = 1`` (``M - 1`` when ``r > 1``), and
-    ``ln g*`` is interpolated linearly in ``r`` to ``r = 1``.  At the paper's
-    design the two differ by 9e-6 (relative); at c_tau 0.3, 4 N and two frames
-    of latency by 0.8 %, and the interpolation moves the nearest count's
-    boundary by +0.16 %.
-
-    Returns
-    -------
-    kd_star : float
-        At ``r = 1``.
-    nearest, other : OrbitBoundary
-        At ``M`` and at the other count.
-    """
-    geom = SineGeometry() if path is None else SineGeometry(path.amplitude, path.wavelength)
-    design = {k: v for k, v in design.items() if k != "k_d"}
-    b = orbit_boundary(geom, user, **design)
-    M, q = b.at_star.frames, b.at_star.q
-    o = orbit_boundary(geom, user, start_kd=b.kd_star, frames=M - 1 if q > 1 else M + 1,
-                       **design)
-    q2 = o.at_star.q
-    lg = math.log(b.g_star) + (1.0 - q) * (math.log(o.g_star) - math.log(b.g_star)) / (q2 - q)
-    g = math.exp(lg)
-    return g / (1 + g), b, o
+        return getattr(orbit_search, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -16,21 +16,26 @@ crossing).  The *deviation from periodicity*
     D_j = e_{j + P} + e_j
 
 (frame samples ``e_j``; ``P`` in frames, measured from the run's own
-position along the path, not a whole number: ``e_{j + P}`` by Lagrange
-interpolation of order 7 at the fixed fractional offset, exact to about
-``(omega h)^8`` of the offset) therefore decays to zero on the stable side
+position along the path, not a whole number: ``e_{j + P}`` by a
+band-limited fractional shift, a Kaiser-windowed sinc of 192 taps, ``beta =
+28``, at the fixed fractional offset: below 1e-13 of the amplitude from 0 to
+0.45 cycles a frame) therefore decays to zero on the stable side
 and not on the unstable side.  Verdict per run: **converges** when the RMS
 of ``D`` over the last window of ``ceil(P)`` frames is below ``decay`` (default
 1e-3) times the RMS of the error itself there (the run is periodic to that
 fraction of its own offset) and either the least-squares slope of ``ln
 RMS D`` over the second half is below ``_FLAT_RATE`` = 2e-3 /s (flat or
-decaying: the interpolation and rounding floor, 1e-8 of the offset on the
-paper's design and 1e-6 to 1e-4 at the largest offsets, flattens the slope
-of a converged run to within +-1e-3 /s) or the ratio is below
+decaying: the floor a converged run ends on, rounding on the paper's design
+and 1e-4 to 8e-3 of the offset where the loop on the straight stretches is
+above its straight-path boundary (below), flattens the slope to within
++-1e-3 /s) or the ratio is below
 ``decay^2``; otherwise **does not converge** (a bounded oscillation about
 an unstable orbit keeps ``D`` of the size of the error; an orbit that
 ceases to exist leaves a quasi-periodic motion with ``D`` at 0.1-0.5 of
 the error, c_tau 0.6, 4 N, one frame of latency, 1 % past the last orbit).
+Where the runs stay on a floor above ``decay`` below a sharp jump,
+:func:`transition_verdict` brackets the jump instead (near periodic, below
+1e-2 of the error, under it; left the orbit, at least 0.1, above it).
 
 :func:`periodicity_bracket` runs every case at ``k_d (1 -/+ rel)`` around a
 given boundary (the orbit's Floquet boundary): the simulator's boundary is
@@ -52,15 +57,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PeriodicityRun", "periodicity_deviation", "periodicity_bracket", "circle_convergence"]
+__all__ = ["PeriodicityRun", "periodicity_deviation", "periodicity_bracket",
+           "transition_verdict", "circle_convergence"]
 
 #: Largest slope of ``ln RMS D`` (1/s) read as flat: a converged run's
-#: deviation ends on the interpolation and rounding floor, 1e-6 to 1e-4 of
-#: the error at the large offsets (c_tau 0.6, 4 N, 1-2 frames of latency:
-#: the orbit carries a 10-frame oscillation on the straight stretches), where
-#: the measured slope is within +-1e-3 /s; an unstable orbit grows at its
+#: deviation ends on a floor, 1e-4 to 8e-3 of the error at the large offsets
+#: (c_tau 0.6, 4 N, 1-2 frames of latency: the orbit carries a 4-10 frame
+#: oscillation on the straight stretches, and the motion is modulated by the
+#: frame grid's phase against the curve; not the shift's error, which is
+#: below 1e-13), where the measured slope is within +-1e-3 /s; an unstable orbit grows at its
 #: Floquet exponent, 0.1-1 /s at 0.5 % above the boundary in the measured cases.
 _FLAT_RATE = 2e-3
+
+#: The transition reading (:func:`transition_verdict`): a run is *near
+#: periodic* when its deviation is below ``_NEAR`` of its own error and flat
+#: or decaying, and has *left* the orbit when the deviation is at least
+#: ``_LEFT`` of its error (or it diverged).
+_NEAR, _LEFT = 1e-2, 0.1
 
 #: Keywords that fix the structure of a simulate call (scalars there).
 _STRUCTURE = ("servo_period", "servo_delay", "sensor_period", "sensor_latency",
@@ -84,6 +97,9 @@ class PeriodicityRun:
     frames : int
         Frames simulated.
     diverged : bool
+    ratio : float
+        ``rms_last`` over the RMS of the error in the last window (the
+        deviation from periodicity relative to the run's own offset).
     """
 
     k_d: float
@@ -94,22 +110,36 @@ class PeriodicityRun:
     rate: float
     frames: int
     diverged: bool
+    ratio: float = math.nan
 
 
-def _lagrange_weights(frac, order=8):
-    """Weights of ``f(m + frac)`` from ``f(m - order/2 + 1 ... m + order/2)``."""
-    nodes = np.arange(order) - (order // 2 - 1)
-    w = np.ones(order)
-    for i in range(order):
-        for k in range(order):
-            if k != i:
-                w[i] *= (frac - nodes[k]) / (nodes[i] - nodes[k])
-    return nodes, w
+#: Half-width (taps a side) and Kaiser ``beta`` of the fractional shift.
+_SHIFT_HALF, _SHIFT_BETA = 96, 28.0
 
 
-def periodicity_deviation(errors, along, wavelength, dt, *, decay=1e-3):
+def _shift_weights(frac, half=_SHIFT_HALF, beta=_SHIFT_BETA):
+    """Weights of ``f(m + frac)`` from ``f(m - half + 1 ... m + half)``: a
+    Kaiser-windowed sinc (band-limited interpolation).
+
+    An order-8 Lagrange interpolant (the rule before) is exact on
+    polynomials but its error grows like ``(omega h)^8 / 8!`` with the
+    frequency: 6e-4 of the amplitude at 4.2 frames a cycle, the oscillation
+    the orbit carries on the straight stretches at c_tau 0.6, 4 N, 1-2 frames
+    of latency, which set the verdict's floor at 1e-4 to 6e-4 of the error
+    there (measured); this shift's error is below 1e-13 of the amplitude
+    for every frequency from 0.003 to 0.45 cycles a frame (sines of 0.003 ... 0.45
+    cycles shifted by 0.1 ... 0.77 frames, against the closed form).
+    """
+    nodes = np.arange(-half + 1, half + 1)
+    x = nodes - frac
+    win = np.i0(beta * np.sqrt(np.clip(1.0 - (x / half) ** 2, 0.0, None))) / np.i0(beta)
+    return nodes, np.sinc(x) * win
+
+
+def periodicity_deviation(errors, along, wavelength, dt, *, decay=1e-3, with_ratio=False):
     """Verdict of one recorded run: ``(converges, P, rms_first, rms_last,
-    rate)`` (module docstring).
+    rate)`` (module docstring), and ``ratio`` (``rms_last`` over the error's
+    RMS in the last window) after them with ``with_ratio``.
 
     Parameters
     ----------
@@ -121,26 +151,28 @@ def periodicity_deviation(errors, along, wavelength, dt, *, decay=1e-3):
         Frame period (s).
     decay : float
         Required decay of the deviation.
+    with_ratio : bool
     """
+    nan = (False, math.nan, math.nan, math.nan, math.nan) + ((math.nan,) if with_ratio else ())
     e = np.asarray(errors, float)
     a = np.asarray(along, float)
     K = e.size
     if not np.all(np.isfinite(e)):
-        return False, math.nan, math.nan, math.nan, math.nan
+        return nan
     # P from the crossings of a = a_0 + w lambda/2 over the second half
     half = 0.5 * wavelength
     j0 = K // 2
     levels = np.arange(math.ceil(a[j0] / half), math.floor(a[-1] / half) + 1) * half
     idx = np.interp(levels, a, np.arange(K))
     if idx.size < 3:
-        return False, math.nan, math.nan, math.nan, math.nan
+        return nan
     P = float((idx[-1] - idx[0]) / (idx.size - 1))
     m = int(math.floor(P))
-    nodes, w = _lagrange_weights(P - m)
+    nodes, w = _shift_weights(P - m)
     lo = -int(nodes[0])
     hi = K - m - int(nodes[-1])
     if hi - lo < 4 * P:
-        return False, P, math.nan, math.nan, math.nan
+        return (False, P) + nan[2:]
     js = np.arange(lo, hi)
     shifted = sum(wk * e[js + m + int(nk)] for nk, wk in zip(nodes, w))
     D = shifted + e[js]
@@ -158,7 +190,7 @@ def periodicity_deviation(errors, along, wavelength, dt, *, decay=1e-3):
     scale = float(np.sqrt(np.mean(e[js[-W:]] ** 2)))
     ratio = last / scale if scale > 0 else math.inf
     conv = bool(ratio < decay and (rate < _FLAT_RATE or ratio < decay * decay))
-    return conv, P, first, last, rate
+    return (conv, P, first, last, rate) + ((ratio,) if with_ratio else ())
 
 
 def periodicity_bracket(cases, kd_ref, *, rel=0.005, rate_ref=None, decay=1e-3,
@@ -193,6 +225,15 @@ def periodicity_bracket(cases, kd_ref, *, rel=0.005, rate_ref=None, decay=1e-3,
     kd_ref = [float(k) for k in kd_ref]
     geom = SinePath()
     half_arc = float(geom.arc_length(0.0, geom.wavelength / 2))
+    def horizon(i):
+        d = cases[i].design()
+        dt = d["sensor_period"]
+        P = half_arc / (d["c"] * d["force"]) / dt
+        f = min_periods * P
+        if rate_ref is not None and rate_ref[i] is not None and rate_ref[i] < 0:
+            f = max(f, 1.5 * math.log(1 / decay) / -rate_ref[i] / dt + 4 * P)
+        return int(min(max_frames, math.ceil(f)))
+
     groups = {}
     for i, case in enumerate(cases):
         if case.task != "path":
@@ -200,23 +241,19 @@ def periodicity_bracket(cases, kd_ref, *, rel=0.005, rate_ref=None, decay=1e-3,
         if not (0 < kd_ref[i] < 1):
             continue
         d = case.design()
+        # one simulate call a timing structure and horizon octave (a slow
+        # case does not make the whole structure's batch long)
         key = (case.user,) + tuple(d[k] for k in _STRUCTURE) + (
-            (d["human_delay"],) if case.user == "human" else ())
+            (d["human_delay"],) if case.user == "human" else ()) + (
+            math.ceil(math.log2(max(horizon(i), 1))),)
         groups.setdefault(key, []).append(i)
     out = [None] * len(cases)
     for key, idx in groups.items():
         user = key[0]
         d0 = cases[idx[0]].design()
         dt = d0["sensor_period"]
-        frames, length = 0, 0.0
-        for i in idx:
-            d = cases[i].design()
-            V = d["c"] * d["force"]
-            P = half_arc / V / dt
-            f = min_periods * P
-            if rate_ref is not None and rate_ref[i] is not None and rate_ref[i] < 0:
-                f = max(f, 1.5 * math.log(1 / decay) / -rate_ref[i] / dt + 4 * P)
-            frames = max(frames, int(min(max_frames, math.ceil(f))))
+        frames = max(horizon(i) for i in idx)
+        length = 0.0
         dur = frames * dt
         arrays = {k: [] for k in ("c", "c_tau", "force", "human_gain", "k_d")}
         for i in idx:
@@ -238,13 +275,52 @@ def periodicity_bracket(cases, kd_ref, *, rel=0.005, rate_ref=None, decay=1e-3,
         for n, i in enumerate(idx):
             pair = []
             for b in (2 * n, 2 * n + 1):
-                conv, Pm, f, la, rt = periodicity_deviation(
-                    r.errors[:, b], r.along[:, b], geom.wavelength, dt, decay=decay)
+                conv, Pm, f, la, rt, ratio = periodicity_deviation(
+                    r.errors[:, b], r.along[:, b], geom.wavelength, dt, decay=decay,
+                    with_ratio=True)
                 pair.append(PeriodicityRun(float(arrays["k_d"][b]),
                                            conv and not bool(r.diverged[b]), Pm, f, la, rt,
-                                           frames, bool(r.diverged[b])))
+                                           frames, bool(r.diverged[b]),
+                                           math.inf if r.diverged[b] else ratio))
             out[i] = tuple(pair)
     return out
+
+
+def transition_verdict(lo, hi):
+    """Is the simulator's sharp transition between two runs?
+
+    Where the loop on the straight stretches is above its straight-path
+    boundary (c_tau 0.6, 4 N, 1-2 frames of latency) the runs do not settle
+    to 1e-3 of their error anywhere: below the transition the deviation stays
+    on a flat floor of 1e-4 to 8e-3 of the error that moves irregularly with
+    ``k_d`` (measured over 1300 s runs; the half period is not a whole number
+    of frames, and the frame grid's phase against the curve modulates the
+    motion), and at the transition it jumps to 0.4-1.6 of the error within
+    1-3 % in ``k_d`` (c_tau 0.6, 4 N, one frame, no servo delay: 8.3e-3 at
+    k_d 0.1842, 0.62 at 0.189; two frames: 2.5e-3 at 0.1787, 0.92 at 0.1805).
+    This reading brackets that jump: ``lo`` near periodic (``ratio <
+    _NEAR`` = 1e-2 and slope below ``_FLAT_RATE``, or converged) and ``hi``
+    left (``ratio >= _LEFT`` = 0.1, or diverged).  Between the two levels
+    neither holds: undecided, never agreeing.
+
+    Parameters
+    ----------
+    lo, hi : PeriodicityRun
+
+    Returns
+    -------
+    bool
+    """
+    return bool(_near_periodic(lo) and _left_orbit(hi))
+
+
+def _near_periodic(run):
+    return bool(run.converges or (not run.diverged and run.ratio < _NEAR
+                                  and run.rate < _FLAT_RATE))
+
+
+def _left_orbit(run):
+    return bool(run.diverged or (not math.isnan(run.ratio) and run.ratio >= _LEFT))
 
 
 def circle_convergence(radius, k_d, *, duration, decay=1e-3, **design):

@@ -8,7 +8,15 @@ boundary at constant push, i.e. the table's with the push variation's shift
 taken out; computed here where the table has none) and decides from the run alone whether it converges to its
 periodic orbit (analysis.periodicity).  A case agrees when the lower run
 converges and the upper one does not: the simulator's boundary is then
-within ``rel`` of the Floquet boundary.  Writes OUT/sine_periodicity.csv.
+within ``rel`` of the Floquet boundary.  At a ``+1`` crossing a second
+S-periodic orbit can take over past the boundary, which a periodicity
+verdict cannot tell from the primary one: there a run counts as settling on
+the orbit only when, besides converging, its measured half period (frames)
+is within ``_P_TOL`` of the primary orbit's own at the same ``k_d``
+(analysis.orbit_search.sine_primary_frames, the orbit continued past the
+crossing at r = 1); columns ``primary_frames_*`` and ``on_primary_*``.  The
+orbit readings are cached under a key that includes a hash of the orbit
+modules' source (``_code_version``).  Writes OUT/sine_periodicity.csv.
 Example::
 
     python scripts/sine_periodicity.py --csv paper_figs/validation_full.csv --out paper_figs
@@ -20,6 +28,7 @@ if __name__ == "__main__":
     import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
 
 import csv
+import functools
 import io
 import math
 import os
@@ -44,7 +53,20 @@ _COLUMNS = ("task", "user", "label", "kd_simulated_twins", "kd_floquet",
             "converges_lo", "converges_hi", "rate_lo_per_s", "rate_hi_per_s",
             "rms_first_lo_m", "rms_last_lo_m", "rms_first_hi_m", "rms_last_hi_m",
             "half_period_frames", "frames", "agrees", "agrees_nearest_frames",
-            "converges_lo_2rel", "converges_hi_2rel", "agrees_2rel")
+            "converges_lo_2rel", "converges_hi_2rel", "agrees_2rel",
+            "half_period_frames_hi", "primary_frames_lo", "primary_frames_hi",
+            "on_primary_lo", "on_primary_hi", "on_primary_lo_2rel", "on_primary_hi_2rel",
+            "ratio_lo", "ratio_hi", "ratio_lo_2rel", "ratio_hi_2rel", "agrees_transition",
+            "agrees_transition_2rel")
+
+#: Largest relative difference of the simulator's measured half period (in
+#: frames) from the primary orbit's (at r = 1, analysis.orbit_search.
+#: sine_primary_frames) read as "settled on the primary orbit": measured
+#: 1e-6 to 1e-4 where the simulator converges below a crossing (c_tau 0.6,
+#: 4 N, two frames, one tick, k_d 0.16687: 171.070 against 171.071); the
+#: orbit that takes over past a +1 crossing differs by 3e-3 to 6e-3
+#: (c_tau 0.3, 4 N, two frames: 154.69 against 154.1 at k_d 0.0710).
+_P_TOL = 5e-4
 
 
 def _parser():
@@ -59,8 +81,10 @@ def _parser():
                    help="output folder for sine_periodicity.csv (default out/paper_figs)")
     p.add_argument("--rel", type=float, default=0.005,
                    help="relative half-width in k_d, in (0, 0.1] (default 0.005)")
-    p.add_argument("--max-frames", type=int, default=12000,
-                   help="longest run in camera frames, in [100, 200000] (default 12000)")
+    p.add_argument("--max-frames", type=int, default=48000,
+                   help="longest run in camera frames, in [100, 200000] (default 48000: "
+                        "1600 s at 30 Hz; near a boundary the orbit's multiplier is near "
+                        "1 and the run converges at 1e-3 /s)")
     p.add_argument("--cases", choices=("csv", "full"), default="csv",
                    help="csv: the sine cases of --csv with its kd_floquet (default); "
                         "full: every sine case of validation_cases('full'), the Floquet "
@@ -104,23 +128,94 @@ def _orbit_job(job):
         # bracket's half-width
         b = sine_orbit_boundary(user, xtol=1e-4, **kw)
     except (ArithmeticError, ValueError) as exc:
-        return math.nan, None, str(exc), "none", ""
+        return math.nan, None, str(exc), "none", "", ""
     kd = b.kd_star
+    ref = "" if b.reference == "nearest whole frame count" else b.reference
     if b.kind != "crossing":
         # the orbit's window ends with the orbit: its phase multiplier is near
         # 1 there (0.9986 at c_tau 0.6, 4 N, one frame, one tick), the run
         # converges slowly (-0.025 /s measured at 0.5 % below): the longest
         # horizon (a nominal rate that the cap max_frames overrides)
-        return kd, -1e-4, "", b.kind, b.bifurcation
+        return kd, -1e-4, "", b.kind, b.bifurcation, ref
     # the exponent at the lower run (its horizon), linear in ln g from the
     # crossing's stable bracket end to 0 at the crossing
     (ka, _kb), (la, _lb) = b.bracket, b.log_rho_bracket
     x, xa, xs = (math.log(k / (1 - k)) for k in (kd * (1 - rel), ka, kd))
-    half_period = b.at_star.frames * kw.get("sensor_period", 1 / 30)   # M frames (s)
+    half_period = float(b.at_star.frames) * kw.get("sensor_period", 1 / 30)   # M frames (s)
     rate = None
     if xs > xa and la < 0:
         rate = la * (xs - x) / (xs - xa) / half_period
-    return kd, rate, "", b.kind, b.bifurcation
+    return kd, rate, "", b.kind, b.bifurcation, ref
+
+
+def _code_hash(texts):
+    """Hash of Python sources' syntax trees with the docstrings dropped (so
+    comments and docstrings do not count)."""
+    import ast
+    import hashlib
+
+    h = hashlib.sha256()
+    for text in texts:
+        tree = ast.parse(text)
+        for node in ast.walk(tree):
+            body = getattr(node, "body", None)
+            if (isinstance(body, list) and body and isinstance(body[0], ast.Expr)
+                    and isinstance(body[0].value, ast.Constant)
+                    and isinstance(body[0].value.value, str)):
+                node.body = body[1:] or [ast.Pass()]
+        h.update(ast.dump(tree).encode())
+    return h.hexdigest()[:16]
+
+
+@functools.lru_cache(maxsize=1)
+def _code_version():
+    """:func:`_code_hash` of the orbit modules: a cached reading is reused
+    only with the code that made it (the cache lines of the 66 rows of
+    bb67bd9 predate 5bee180 and have no such key)."""
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "analysis")
+    texts = []
+    for name in ("orbit_floquet.py", "orbit_search.py"):
+        with open(os.path.join(root, name), encoding="utf-8") as fh:
+            texts.append(fh.read())
+    return _code_hash(texts)
+
+
+def _on_primary(run, frames_p):
+    """Is the run's half period within ``_P_TOL`` of the primary orbit's
+    ``frames_p``?  None where the primary orbit was not continued (nan)."""
+    if not math.isfinite(frames_p):
+        return None
+    return bool(math.isfinite(run.half_period_frames) and abs(
+        run.half_period_frames - frames_p) <= _P_TOL * frames_p)
+
+
+def _verdict(lo, hi, plo, phi, transition=False):
+    """The lower run settles on the primary orbit and the upper one does not
+    (``plo``, ``phi`` from :func:`_on_primary`: False means on another orbit,
+    None unknown, where the plain verdict stands).  ``transition``: the
+    reading of :func:`analysis.periodicity.transition_verdict` (near periodic
+    below, left the orbit above) instead of convergence to 1e-3."""
+    from analysis.periodicity import _left_orbit, _near_periodic
+
+    if transition:
+        below, above_left = _near_periodic(lo), _left_orbit(hi)
+    else:
+        below, above_left = lo.converges, not hi.converges
+    return bool(below and plo is not False and (above_left or phi is False))
+
+
+def _primary_job(job):
+    import warnings
+
+    from analysis.orbit_search import sine_primary_frames
+
+    user, kw, kds = job
+    warnings.simplefilter("ignore", RuntimeWarning)
+    try:
+        res = sine_primary_frames(user, kds, **kw)
+    except (ArithmeticError, ValueError):
+        return [math.nan] * len(kds)
+    return [math.nan if u is None else float(u.frames) for u in res]
 
 
 def _matches(user, label, match):
@@ -129,7 +224,8 @@ def _matches(user, label, match):
 
 def _job_key(job):
     user, kw, rel = job
-    return dumps({"user": user, "rel": rel, **{k: float(v) for k, v in sorted(kw.items())}})
+    return dumps({"user": user, "rel": rel, "code": _code_version(),
+                  **{k: float(v) for k, v in sorted(kw.items())}})
 
 
 def _cache_keys(cache):
@@ -181,9 +277,9 @@ def _cached_jobs(jobs, workers, cache):
             keep(job, _orbit_job(job))
     out = []
     for j in jobs:
-        kd, rate, err, kind, bif = done[_job_key(j)]
+        kd, rate, err, kind, bif, ref = done[_job_key(j)]
         out.append((float(kd) if kd is not None else math.nan,
-                    None if rate is None else float(rate), err, kind, bif))
+                    None if rate is None else float(rate), err, kind, bif, ref))
     return out
 
 
@@ -210,13 +306,13 @@ def _full_rows(rel, workers, match=None, cache=None, cached_only=False):
         cases, jobs = [cases[i] for i in keep], [jobs[i] for i in keep]
     out = _cached_jobs(jobs, workers, cache)
     rows = []
-    for c, (user, kw, _r), (kd, rate, err, kind, bif) in zip(cases, jobs, out):
+    for c, (user, kw, _r), (kd, rate, err, kind, bif, ref) in zip(cases, jobs, out):
         r = {k: repr(float(v)) for k, v in kw.items()}
         r.setdefault("human_gain", "0.0")
         r.setdefault("human_delay", "0.0")
         r.update(task="path", user=user, label=c.label or "defaults", kd_simulated="",
                  kd_floquet="", kd_constant_push=kd, rate_lo=rate, error=err,
-                 reading=kind, bifurcation=bif or err)
+                 reading=kind, bifurcation=bif or err, orbit_reference=ref)
         rows.append(r)
     return rows
 
@@ -272,10 +368,10 @@ def main(argv=None):
             rates.append(r["rate_lo"])
             continue
         if not r["kd_floquet"]:           # the table has none: computed here
-            kd, rate, _err, kind, bif = _orbit_job((user, kw, args.rel))
+            kd, rate, _err, kind, bif, oref = _orbit_job((user, kw, args.rel))
             kd_const.append(kd)
             rates.append(rate)
-            r["reading"], r["bifurcation"] = kind, bif or _err
+            r["reading"], r["bifurcation"], r["orbit_reference"] = kind, bif or _err, oref
             continue
         kf = float(r["kd_floquet"])
         shift = 0.0
@@ -307,10 +403,12 @@ def main(argv=None):
 
         # (an orbit-lost reading is the last orbit found, not a smooth
         # function of the scale: not interpolated)
+        # (a reading continued at r = 1 already is: not interpolated again)
         redo = [i for i, ok in enumerate(first)
                 if not ok and rows[i].get("reading", "crossing") == "crossing"
-                and math.isfinite(kd_const[i])]
-        ref = ["nearest whole frames"] * len(rows)
+                and not rows[i].get("orbit_reference") and math.isfinite(kd_const[i])]
+        ref = [rows[i].get("orbit_reference") or "nearest whole frames"
+               for i in range(len(rows))]
         kd_ref = list(kd_const)
         for i in redo:
             d = cases[i].design()
@@ -332,10 +430,36 @@ def main(argv=None):
         # the same at twice the half-width: agreement within 2 rel
         wide = periodicity_bracket(cases, kd_ref, rel=2 * args.rel, rate_ref=rates,
                                    max_frames=args.max_frames)
+        # +1 crossings: past one a second S-periodic orbit can take over, and
+        # a periodicity verdict alone cannot tell it from the primary; the
+        # simulator's half period against the primary orbit's own (r = 1),
+        # at the same k_d values
+        plus = [i for i, r in enumerate(rows)
+                if r.get("reading", "crossing") == "crossing"
+                and r.get("bifurcation", "").startswith("+1") and res[i] is not None]
+        pjobs = []
+        for i in plus:
+            d = cases[i].design()
+            kw = {k: d[k] for k in keys if k in d}
+            if cases[i].user == "perfect":
+                kw.pop("human_gain", None)
+                kw.pop("human_delay", None)
+            kds = [res[i][0].k_d, res[i][1].k_d, wide[i][0].k_d, wide[i][1].k_d]
+            pjobs.append((cases[i].user, kw, kds))
+        if args.workers > 1 and len(pjobs) > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(max_workers=args.workers) as ex:
+                pres = list(ex.map(_primary_job, pjobs))
+        else:
+            pres = [_primary_job(j) for j in pjobs]
+        primary = dict(zip(plus, pres))
+
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(_COLUMNS)
         n_agree, n_agree2, bad, bad2, kinds = 0, 0, [], [], {}
+        n_trans, n_trans2, bad_t = 0, 0, []
         for i, (r, c, kc, pair) in enumerate(zip(rows, cases, kd_ref, res)):
             reading = r.get("reading", "crossing")
             bif = r.get("bifurcation", "")
@@ -343,14 +467,24 @@ def main(argv=None):
             if pair is None:
                 w.writerow([c.task, c.user, c.label, r["kd_simulated"], r["kd_floquet"],
                             _num(kc), reading, bif, ref[i]] + [""] * 12
-                           + ["False", first[i], "", "", "False"])
+                           + ["False", first[i], "", "", "False"] + [""] * 11
+                           + ["False", "False"])
+                bad_t.append(f"{c.user} {c.label}")
                 bad.append(c.label)
                 bad2.append(c.label)
                 continue
             lo, hi = pair
-            ok = lo.converges and not hi.converges
             lo2, hi2 = wide[i]
-            ok2 = ok or (lo2.converges and not hi2.converges)
+            pf = primary.get(i, [math.nan] * 4)
+            on = [_on_primary(run, f) for run, f in zip((lo, hi, lo2, hi2), pf)]
+            ok = _verdict(lo, hi, on[0], on[1])
+            ok2 = ok or _verdict(lo2, hi2, on[2], on[3])
+            okt = _verdict(lo, hi, on[0], on[1], transition=True)
+            okt2 = okt or _verdict(lo2, hi2, on[2], on[3], transition=True)
+            n_trans += okt
+            n_trans2 += okt2
+            if not okt2:
+                bad_t.append(f"{c.user} {c.label}")
             n_agree += ok
             n_agree2 += ok2
             if not ok:
@@ -362,17 +496,25 @@ def main(argv=None):
                         hi.converges,
                         _num(lo.rate), _num(hi.rate), _num(lo.rms_first), _num(lo.rms_last),
                         _num(hi.rms_first), _num(hi.rms_last), _num(lo.half_period_frames),
-                        lo.frames, ok, first[i], lo2.converges, hi2.converges, ok2])
+                        lo.frames, ok, first[i], lo2.converges, hi2.converges, ok2,
+                        _num(hi.half_period_frames), _num(pf[0]), _num(pf[1])]
+                       + ["" if x is None else x for x in on]
+                       + [_num(x.ratio) for x in (lo, hi, lo2, hi2)] + [okt, okt2])
         outputs.write_text("sine_periodicity.csv", buf.getvalue())
         path = outputs.final("sine_periodicity.csv")
     wall = time.perf_counter() - t0
     summary = {"n_cases": len(rows), "n_agree": n_agree, "rel": args.rel,
                "n_agree_2rel": n_agree2, "disagree_2rel": bad2, "readings": kinds,
+               "n_agree_transition": n_trans, "n_agree_transition_2rel": n_trans2,
+               "disagree_transition_2rel": bad_t,
                "n_agree_nearest_frames": int(sum(first)), "n_interpolated": len(redo),
                "disagree": bad, "csv": path, "runtime_s": wall,
                "criterion": ("agrees: the simulator converges to its periodic orbit at "
                              "k_d* (1 - rel) and does not at k_d* (1 + rel) "
-                             "(analysis.periodicity)")}
+                             "(analysis.periodicity); at a +1 crossing 'converges' "
+                             "also needs the run's half period within _P_TOL = "
+                             f"{_P_TOL:g} of the primary orbit's at the same k_d "
+                             "(settles on that orbit, not on one that takes over)")}
     if args.json:
         print(dumps(summary))
         return 0
