@@ -325,7 +325,13 @@ def top_starts(cv, exps, nd, max_degree=8):
     with np.errstate(all="ignore"):
         good = np.all(np.isfinite(cv[:, : i + 1]), axis=1)
         r = np.full((cv.shape[0], deg), np.nan + 0j)
-        if good.any():
+        if good.any() and deg <= 2:  # closed form (analysis.polydelay)
+            from .polydelay import _top_roots
+
+            tc = np.zeros((int(good.sum()), deg + 1))
+            tc[:, cols] = cv[good, : i + 1]
+            r[good] = _top_roots(tc, deg)
+        elif good.any():
             r[good] = _companion_roots(cv[good, : i + 1], cols, deg)
     return np.where(r.imag < 0, np.nan, r)
 

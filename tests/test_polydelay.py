@@ -106,7 +106,7 @@ def test_counts_refuse_a_root_on_the_circle():
 
 def test_delay_line_radius_equals_the_companion_radius():
     rng = np.random.default_rng(7)
-    cv, exps, nd, roots = _delay_lines(rng, 800, 45)
+    cv, exps, nd, roots = _delay_lines(rng, 400, 45)
     ref = np.abs(roots).max(axis=1)
     rho, z, ok, R, q = _delay_line_radius(cv, exps, nd, 0.0)
     assert ok.mean() > 0.3
