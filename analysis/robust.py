@@ -61,6 +61,17 @@ between pieces come from the frequency grid: a stable window inside an
 unstable gap narrower than the grid's detail can be missed (only ever a
 loss, never a false "stable").
 
+A human-delay range
+-------------------
+``human_delay`` as a range is a finite set of whole servo ticks, each value
+its own loop (its own polynomial, of its own degree), enumerated exactly.
+With more than one delay the pieces are those of the intersection of every
+delay's vertex point sets, each certified by the branch and bound below
+with every delay's family in turn (:func:`analysis.robust_bnb.lifted_delays`;
+on the tick-rate loop too: the branch and bound's family is then affine in
+the operator and most delays need one cell), so only the delays near the
+binding end need fine cells.
+
 Where it does not apply: the lifted loop
 -----------------------------------------
 With the camera (``N > 1`` ticks per frame, the paper's path) the lifted
@@ -275,11 +286,14 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
     total, certified, methods, dt, notes, bnb_notes = None, True, set(), math.nan, [], []
     used = tol  # the tolerance achieved (branch and bound may need more: rounding)
     delays = _delay_values(design, box)
-    if len(delays) > 1 and _edge_structure(task, user, dict(design, human_delay=delays[0]),
-                                           axes, box) is None:
+    if len(delays) > 1:
         from . import robust_bnb
 
-        try:  # the lifted loop: every delay's family certifies the common pieces
+        # a delay range: every delay's family certifies the common pieces (on
+        # the tick-rate loop too, where the Edge Theorem would run per delay:
+        # the cone's literature box x 0.1-0.4 N m/rad x 46 delays, 9.9 s CPU
+        # against 81 s, the same end to 4e-15)
+        try:
             total, certified, info, dt = robust_bnb.lifted_delays(task, user, design, axes,
                                                                   box, delays, tol)
             used = max(used, info.get("tol", tol))

@@ -120,6 +120,26 @@ def _tick(task, user, design, op, k_d):
     return M, bvec, c, st, float(p["error_scale"]), extra
 
 
+def _rank_one_factors(D):
+    """``(u, [f_j])`` with ``D_j = u f_j'`` for the operator's axis differences
+    ``D_j`` of the tick matrix, read off the matrices themselves (``f_j`` the
+    row of the largest entries, ``u`` that column over its entry), or None
+    when the reconstruction misses any entry by more than ``8 eps`` of the
+    largest (the LU per operator is used then).  Within that, the factored
+    matrices equal the model's to its own rounding."""
+    stack = np.hstack(D)
+    big = np.abs(stack).max()
+    if not big > 0.0:
+        return None
+    r, c = np.unravel_index(int(np.argmax(np.abs(stack))), stack.shape)
+    u = stack[:, c] / stack[r, c]
+    fs = [Dj[r].copy() for Dj in D]
+    for Dj, f in zip(D, fs):
+        if np.abs(Dj - np.outer(u, f)).max() > 8 * _EPS * big:
+            return None
+    return u, fs
+
+
 class _TickFamily(_Family):
     """The family of :class:`analysis.robust_bnb._Family` from the tick model
     (module docstring): any loop whose tick matrix is affine and rank one in
@@ -165,6 +185,7 @@ class _TickFamily(_Family):
             if sv.size > 1 and sv[1] > _RTOL * max(sv[0], 1e-300):
                 raise NoFamily("the operator enters the tick matrix with rank > 1")
         self._refs = [x[:2] for x in g1[:1 + d]]
+        self._rank1 = _rank_one_factors(D) if d else None
         self._c, self._s_e, self._st_tick = c, s_e, st
         if not controller_dynamics(self.design.get("force_filter_hz"),
                                    self.design.get("virtual_mass", 0.0),
@@ -198,6 +219,20 @@ class _TickFamily(_Family):
         beta = np.einsum("pi,it->pt", sf[:, None] ** (N - np.arange(N))[None], b0)  # (P, nt)
         eye = np.eye(nt)
         chis, ns = [], []
+        if self._rank1 is not None:   # one LU per point: the matrix determinant lemma
+            u, fs = self._rank1
+            X = sf[:, None, None] * eye - M0[None]
+            chi0 = np.linalg.det(X)
+            Y = np.linalg.solve(X, np.stack([np.broadcast_to(u, (sf.size, nt)), beta], -1))
+            yu, yb = Y[..., 0], Y[..., 1]
+            cu, cb = yu @ self._c, yb @ self._c
+            for f in [np.zeros(nt)] + fs:
+                fu, fb = yu @ f, yb @ f
+                chis.append((chi0 * (1.0 - fu)).reshape(K, N))
+                ns.append((chi0 * ((1.0 - fu) * cb + cu * fb)).reshape(K, N))
+            out = (s, np.array(chis), np.array(ns), np.exp(1j * phi), K, n)
+            self._tables[phi] = out
+            return out
         for M, _ in self._refs:
             X = sf[:, None, None] * eye - M[None]
             chi = np.linalg.det(X)

@@ -236,3 +236,65 @@ def test_four_parameter_box_with_the_human_gain():
     (w,) = s.worst
     own = stable_kd_intervals("path", "human", **w["operator"])
     assert own.intervals[0][1] == pytest.approx(hi, abs=1e-9)
+
+
+@pytest.mark.slow  # ~2 s idle: three Edge Theorem runs beside the branch and bound
+def test_delay_range_common_pieces_equal_the_edge_theorem_per_delay():
+    # a human-delay range on the tick-rate loop (the Edge Theorem applies to
+    # each delay alone): the branch and bound over the common candidate with
+    # every delay's family against the intersection of the per-delay Edge
+    # Theorem sets (an independent certified method, robust_edge) and the
+    # vertices' exact point sets
+    from analysis.robust_edge import _edge_method, _edge_structure
+
+    T = 1 / 300
+    kw = dict(sensor_period=T, sensor_latency=T, arm_damping=2.0)
+    box = {"arm_mass": (0.5, 1.0), "human_gain": (150.0, 600.0)}
+    s = stable_kd_intervals("path", "human", human_delay=(44 * T, 46 * T), **kw, **box)
+    assert s.certified and s.method == "branch and bound + enumeration"
+    assert "3 delays enumerated" in s.note
+    d = _design("path", "human", kw, func="test", exclude=("k_d",))
+    his = []
+    for k in range(44, 47):
+        dk = dict(d, human_delay=k * T)
+        st = _edge_structure("path", "human", dk, tuple(box), box)
+        pcs, ok = _edge_method("path", "human", dk, tuple(box), box, st, 1e-8)
+        assert ok
+        his.append(pcs[0]["hi"])
+    ((lo, hi),) = s.intervals
+    assert hi == pytest.approx(min(his), abs=2 * s.tolerance)
+    (w,) = s.worst
+    k_w = round(w["operator"]["human_delay"] / T)
+    assert his[k_w - 44] == min(his)
+    own = stable_kd_intervals("path", "human", **{**kw, **w["operator"]})
+    assert own.intervals[0][1] == pytest.approx(hi, abs=1e-9)
+
+
+@pytest.mark.slow  # ~3 s idle: a 4-axis lifted branch and bound (~100 cells) and 16 vertices
+def test_filtered_four_axis_box_with_the_human_gain_is_certified():
+    # the arm box and the corrective gain (150-600 N/m) with a force filter
+    # (the tick-model family, 4 axes): the product route's rounding floor lets
+    # the end be proved to 2e-8 (the interpolated route at 1e-8: 4000 cells,
+    # NOT certified, 149 s CPU); against the vertices' exact point sets and the worst
+    # operator's eigenvalues either side of the end
+    box = dict(arm_mass=(0.5, 3.0), arm_damping=(2.0, 50.0), arm_stiffness=(100.0, 1000.0),
+               human_gain=(150.0, 600.0))
+    kw = dict(force=2.0, force_filter_hz=50.3728)
+    s = stable_kd_intervals("path", "human", **kw, **box)
+    assert s.certified and s.method == "branch and bound" and s.tolerance <= 2e-8
+    ((lo, hi),) = s.intervals
+    (w,) = s.worst
+    assert w["operator"] == {"arm_mass": 3.0, "arm_damping": 50.0, "arm_stiffness": 1000.0,
+                             "human_gain": 600.0}
+    own = stable_kd_intervals("path", "human", **kw, **w["operator"])
+    assert own.intervals[0][1] == pytest.approx(hi, abs=1e-9)
+    d = _design("path", "human", kw, func="test", exclude=("k_d",))
+    grid, n, _ = robust._sampled_method("path", "human", d, tuple(box), box, n_grid=2)
+    assert n == 16 and hi <= grid[0]["hi"] + 1e-9
+
+    def rho(kd):
+        A = symbolic.plant_arrays("path", "human", kind="closed", k_d=kd,
+                                  **{**d, **w["operator"]}).A
+        return np.max(np.abs(np.linalg.eigvals(A)))
+
+    assert rho(hi - 1e-6) < 1.0 < rho(hi + 1e-6)

@@ -252,3 +252,18 @@ def test_filtered_lifted_box_in_the_simulator():
     assert v.stable_inside and v.unstable_outside
     assert max(g["late_initial"] for g in v.ratio_inside.values()) < 0.05
     assert v.ratio_outside["late_initial"] > 10
+
+
+def test_rank_one_route_equals_one_lu_per_operator():
+    # the tick data from one LU per point and the matrix determinant lemma
+    # (the operator's rank-one factors read off the tick matrices) against
+    # one determinant and solve per reference operator
+    d = _design("path", "human", dict(force_filter_hz=20.0), func="test", exclude=("k_d",))
+    box = {"arm_mass": (0.5, 3.0), "arm_stiffness": (100.0, 1000.0), "human_gain": (150.0, 600.0)}
+    f = robust_ctrl._TickFamily("path", "human", d, tuple(box), box)
+    assert f._rank1 is not None
+    fast = f._circle_data(0.1)
+    f._rank1, f._tables = None, {}
+    slow = f._circle_data(0.1)
+    for x, y in ((fast[1], slow[1]), (fast[2], slow[2])):
+        assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y))
