@@ -218,7 +218,7 @@ def plot_controller_tradeoff(result, axes=None):
 
     t = result if isinstance(result, dict) else result.to_dict()
     if axes is None:
-        fig, axes = plt.subplots(1, 2, figsize=(12, 5.2))
+        fig, axes = plt.subplots(1, 2, figsize=(12, 5.2 + 0.45 * len(t["designs"])))
     else:
         fig = axes[0].figure
     ax1, ax2 = axes
@@ -272,7 +272,16 @@ def plot_controller_tradeoff(result, axes=None):
                    + (" (worst over the box)" if t["box"] else ""))
     ax2.axhline(t["designs"][0]["requirements"]["min_gain_margin"], color="0.5", ls="--",
                 lw=1, label="required gain margin")
-    ax1.legend(fontsize=7, loc="best")
+    # the left panel's legend along the figure's foot: inside, with three
+    # elements, it covered the curves
+    handles, labels = ax1.get_legend_handles_labels()
+    foot = 0.0
+    if handles:
+        ncol = min(3, len(t["designs"]))
+        rows_l = -(-len(labels) // ncol)
+        foot = (0.16 * rows_l + 0.1) / fig.get_figheight()
+        fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=ncol,
+                   bbox_to_anchor=(0.5, 0.0))
     ax2.legend(fontsize=7, loc="best")
     box = ", ".join(f"{k} {lo:g}-{hi:g}" for k, (lo, hi) in t["box"].items())
     how = {d["proof"].get(k) for d in t["designs"] if d.get("proof")
@@ -284,7 +293,7 @@ def plot_controller_tradeoff(result, axes=None):
                                     "; phase and delay margins sampled"))
     fig.suptitle(f"{t['task']}/{t['user']}: transparency cost against robust k_d range"
                  + (f"\nbox {box}" if box else "") + f"\n({cert})", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, foot, 1.0, 1.0))
     return fig
 
 
