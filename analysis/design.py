@@ -211,7 +211,11 @@ def _settle_radius(task, user, kw, forces, g):
     = 0.99973``, ``|c_i| = 6.5e-4 |e_ss|`` at 3 kg, 50 N s/m, 1000 N/m, 0.4 N
     m) does move with ``k_d``, slowly (0.9997291 at ``k_d = 0``, 0.9997523 at
     0.9), but never reaches the 1 % band: it does not set the settling time.
-    Unstable loops (``rho >= 1``) and loops without a single-input
+    The envelope bounds the true transient from above, so ``k_s`` is an
+    upper bound of the settling time; it is loose where roots nearly
+    coincide (their residues grow and cancel), which makes the objective
+    conservative there (the cone test checks it against simulated steps:
+    within a factor 2).  Unstable loops (``rho >= 1``) and loops without a single-input
     single-output closed loop (coupled fixtures) return :func:`_rho`; so do
     loops whose step has no steady change (``e_ss = 0``).  Array (G, F)."""
     from .coupled import is_coupled
