@@ -6,8 +6,8 @@ fixture whose error components couple (a tube about a helix,
 of ``arm_mass``, ``arm_damping``, ``arm_stiffness``, ``human_gain`` (ranges)
 and ``human_delay`` (whole ticks, enumerated).
 
-What holds for the ``m x m`` loop, and why the result is not certified
-----------------------------------------------------------------------
+What holds for the ``m x m`` loop
+--------------------------------
 The certificates of the scalar loops use two facts (:mod:`analysis.robust`,
 :mod:`analysis.robust_bnb`): the operator enters the tick matrix with rank
 one, so the characteristic polynomial is affine in the operator at the tick
@@ -21,8 +21,8 @@ force enters as ``B_h (x) M_h(q)`` with ``M_h`` affine and rank one in ``q``,
 which is rank ``m`` in the tick matrix, and the fixture's ``m`` error
 inputs give ``g`` rank ``m`` too.  So the characteristic polynomial is of
 degree ``m`` in ``g`` and in the operator at the tick rate (``m N`` per axis
-lifted), and neither certificate applies as it stands (checked on the
-model: :func:`structure` measures the rank).
+lifted), and neither scalar certificate applies as it stands (checked on
+the model: :func:`structure` measures the rank).
 
 Where the coefficient matrices commute (``B_e``'s flow ``e^{T B_e}``,
 ``B_h`` and every tick's ``B_m``, all of the form ``a I + b J`` for a frame
@@ -30,16 +30,30 @@ that only turns), one constant change of basis would split the loop into
 ``m`` scalar channels (complex conjugate pairs), each with the scalar
 structure.  The built-in helix tube does not: its curvature adds a
 symmetric part that differs from tick to tick (:func:`structure` reports
-the largest relative commutator; 1e-7 to 1e-5 at the paper's path design),
-so the loop is coupled exactly and the channels do not exist.
+the largest relative commutator; 3e-9 to 1e-5 at the designs measured), so
+the loop is coupled exactly and the channels do not exist.
 
-The result is therefore the intersection of the exact stable sets of
-sampled operators (the box's vertices and centre, every enumerated delay;
-each set certified by :func:`analysis.coupled.coupled_kd_intervals`, the
-rank-``m`` method): the NECESSARY side only.  ``certified=False``, method
-``"sampled operators (m x m loop)"``; every ``k_d`` outside it is unstable
-for the operator named in :attr:`StableSet.worst` (a real
-counterexample), and nothing inside is proved for the rest of the box.
+What is proved
+--------------
+The candidates are the intersection of the exact stable sets of sampled
+operators (the box's vertices and centre, every enumerated delay; each set
+certified by :func:`analysis.coupled.coupled_kd_intervals`, the rank-``m``
+method).  At the tick rate (``N = 1``: degree ``m`` per axis, ``2 m`` in total) each candidate
+is then proved for the whole box by the branch and bound of
+:mod:`analysis.coupled_bnb`, which takes ``g`` as one more axis of the
+family (method ``"branch and bound (m x m loop, gain axis)"``; certified
+unless a sub-box stays undecided).  Lifted (the paper's camera, ``N = 10``)
+the family has degree ``m N = 20`` per axis (``2 m N = 40`` in total), so
+``21^(d + 1)`` or more interpolation nodes of the 94-state loop (441 for
+one arm axis, 194 481 for three), and the worst operator is interior (the
+arm's mass, as on the scalar path), so the cells at the fold must be small
+in the gain and the operator together: a first attempt with one arm axis
+(0.5-1.5 kg, degree 20 per axis) left 7520 of 20 011 cells undecided after
+594 s (load 10).  It is not attempted: the result is the sampled operators'
+intersection, ``certified=False``, method ``"sampled operators (m x m
+loop)"``: the NECESSARY side only; every ``k_d`` outside it is unstable for
+the operator named in :attr:`StableSet.worst` (a real counterexample), and
+nothing inside is proved for the rest of the box.
 """
 
 from __future__ import annotations
@@ -100,6 +114,88 @@ def structure(task, user, design):
     return dict(m=m, operator_rank=rank, commutator=worst, decouples=worst < 1e-12)
 
 
+def _certify(task, user, design, axes, box, delays, pieces, tol, m):
+    """The certified route of :mod:`analysis.coupled_bnb` at the tick rate
+    (``N = 1``, degree ``m`` per axis), or None (lifted: the module docstring
+    says why; or no checked family)."""
+    import warnings
+
+    from symbolic.timing import structure_of
+
+    from . import coupled_bnb
+    from .coupled import coupled_kd_intervals
+    from .robust_bnb import NoFamily
+    from .stability import StabilityWarning, StableSet
+
+    st = structure_of(servo_period=design["servo_period"],
+                      servo_delay=design.get("servo_delay", 0.0),
+                      sensor_period=design.get("sensor_period"),
+                      sensor_latency=design.get("sensor_latency", 0.0))
+    N = st.sensor_ticks
+    if N != 1 or coupled_bnb.node_count(m, N, len(axes)) > coupled_bnb.MAX_NODES:
+        return None
+    out, ok, cells, counter, undecided, source = [], True, 0, 0, [], ""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", StabilityWarning)
+        for p in pieces:
+            piece = dict(p)
+            for delay in delays:
+                dsg = dict(design, **({} if delay is None else {"human_delay": delay}))
+
+                def crossings_of(op, dsg=dsg):
+                    s = coupled_kd_intervals(task, user, {**dsg, **op})
+                    return ([a for a, _ in s.intervals if a > 0]
+                            + [b for _, b in s.intervals if b < 1])
+                try:
+                    r = coupled_bnb.certify_box_piece(task, user, dsg, axes, box, piece, tol,
+                                                      2 * m * N, crossings_of)
+                except NoFamily:
+                    return None
+                if r is None:
+                    piece = None
+                    break
+                for key in ("worst_lo", "worst_hi"):
+                    if r[key] is not None and r[key] is not piece[key] and delay is not None:
+                        r[key] = dict(r[key], human_delay=delay)
+                ok &= r["certified"]
+                cells += r["cells"]
+                counter += r["counterexamples"]
+                undecided += r["undecided"]
+                source = r["source"]
+                piece = {k: r[k] for k in ("lo", "hi", "lo_closed", "worst_lo", "worst_hi")}
+            if piece is not None:
+                out.append(piece)
+    if ok:
+        note = (f"certified for every operator in the box: zero exclusion by branch and bound "
+                f"over the operator and the gain together (analysis.coupled_bnb: {cells} cells, "
+                f"{counter} counterexample searches; Chebyshev enclosures of total degree "
+                f"{2 * m} from {source}); each piece is proved from its ends moved in by {tol:g}, "
+                f"and its interior ends are unit-circle crossings of the worst operator found "
+                f"(the robust boundary lies within {tol:g} of them)")
+    else:
+        show = "; ".join(", ".join(f"{a} {lo:.6g}:{hi:.6g}" for a, (lo, hi) in b.items())
+                         for b in undecided[:3])
+        note = (f"NOT certified: the branch and bound over the operator and the gain left "
+                f"{len(undecided)} sub-box(es) undecided ({show}); the pieces are an upper "
+                "bound of the robust set (the worst operators found are real "
+                "counterexamples), nothing inside is proved for those sub-boxes")
+        warnings.warn(note, StabilityWarning, stacklevel=4)
+    worst = []
+    for p in out:
+        for end, key in (("lo", "worst_lo"), ("hi", "worst_hi")):
+            if p[key] is not None and 0.0 < p[end] < 1.0:
+                worst.append({"k_d": p[end], "end": end,
+                              "operator": {k: float(v) for k, v in p[key].items()}})
+    return StableSet(parameter="k_d", intervals=tuple((p["lo"], p["hi"]) for p in out),
+                     method="branch and bound (m x m loop, gain axis)"
+                     + (" + enumeration" if "human_delay" in box else ""),
+                     tolerance=tol, bounds=(0.0, 1.0), dt=design["servo_period"],
+                     design={**dict(task=task, user=user), **design, **box},
+                     closed=tuple((bool(p["lo_closed"]), False) for p in out),
+                     certified=bool(ok), note=note, worst=tuple(worst),
+                     box={k: tuple(v) for k, v in box.items()})
+
+
 def coupled_box_kd(task, user, params, *, tol=1e-8):
     """The ``k_d`` set of a coupled fixture for an operator box (module
     docstring: the sampled operators' exact sets, NOT certified).
@@ -156,6 +252,9 @@ def coupled_box_kd(task, user, params, *, tol=1e-8):
                 total = pcs if total is None else _intersect(total, pcs)
     sk = structure(task, user, {**design, **centre,
                                 **({} if delays[0] is None else {"human_delay": delays[0]})})
+    cert = _certify(task, user, design, axes, box, delays, total, tol, sk["m"])
+    if cert is not None:
+        return cert
     why = (f"the operator enters the {sk['m']} x {sk['m']} tick matrix with rank "
            f"{sk['operator_rank']} and the fixture gain with rank {sk['m']}, so the "
            f"characteristic polynomial is of degree {sk['m']} in g and in the operator "
@@ -164,6 +263,9 @@ def coupled_box_kd(task, user, params, *, tol=1e-8):
             "here)" if sk["decouples"] else
             f"its coefficient matrices do not commute (largest relative commutator "
             f"{sk['commutator']:.2g}), so the loop does not split into scalar channels")
+    why += ("; the branch and bound with the gain as an axis (analysis.coupled_bnb) runs "
+            "at the tick rate only: lifted, the family has degree m N per axis "
+            "(analysis.coupled_box docstring: measured too slow)")
     note = (f"NOT certified: {why}. The pieces are the intersection of the exact stable "
             f"sets of {n_ops} sampled operators (the box's vertices and centre"
             + (", every enumerated delay" if "human_delay" in box else "")

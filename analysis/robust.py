@@ -275,7 +275,7 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
         return stable_kd_intervals(task, user, **fixed)
     from .coupled import is_coupled
 
-    if is_coupled(task, user):  # an m x m loop: sampled operators (analysis.coupled_box)
+    if is_coupled(task, user):  # an m x m loop (analysis.coupled_box)
         from .coupled_box import coupled_box_kd
 
         return coupled_box_kd(task, user, params, tol=tol)

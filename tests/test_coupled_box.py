@@ -2,6 +2,7 @@
 
 References: the closed loop's eigenvalues (``fixture_mimo_arrays``,
 ``kind="closed"``, assembled apart from the broken loop the exact sets come
+from, and apart from the determinants the certificate's family is built
 from) at the box's vertices and at random interior operators; the scalar
 path's certified box set where the fixture reduces to it (a point: three
 decoupled copies of the path's loop).  The helix design is the cheap
@@ -23,7 +24,7 @@ from models.params import paper_design
 from symbolic.fixture_mimo import fixture_mimo_arrays
 
 SMALL = dict(sensor_period=1 / 300, sensor_latency=1 / 300, human_delay=2 / 300)
-BOX = dict(arm_mass=(0.5, 1.5), arm_stiffness=(100.0, 1000.0))
+BOX = dict(arm_stiffness=(100.0, 1000.0))  # one axis: the certificate in ~1 s
 
 
 @pytest.fixture(scope="module")
@@ -46,29 +47,45 @@ def _rho(fx, kd, op):
     return np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
 
 
-def test_box_set_is_the_sampled_intersection_not_certified(helix, box_set):
+def test_tick_rate_box_set_is_certified_against_eigenvalues(helix, box_set):
     s = box_set
-    assert not s.certified and s.method == "sampled operators (m x m loop)"
-    assert "NOT certified" in s.note and "rank 2" in s.note and "NOT certified" in s.describe()
-    assert s.to_dict()["certified"] is False
+    assert s.certified and s.method == "branch and bound (m x m loop, gain axis)"
+    assert "NOT" not in s.note and "certified for every operator" in s.note
+    assert s.to_dict()["certified"] is True
     (lo, hi), = s.intervals
     assert lo == 0.0 and 0.1 < hi < 0.99
     (w,) = s.worst
     assert w["k_d"] == hi and set(w["operator"]) == set(BOX)
-    # every vertex is stable inside (closed-loop eigenvalues, not the crossings)
+    # every vertex and random interior operators are stable inside (closed-loop
+    # eigenvalues, not the crossings the set comes from)
     kds = np.linspace(0.01, hi - 1e-6, 12)
-    for m_ in BOX["arm_mass"]:
-        for k_ in BOX["arm_stiffness"]:
-            assert np.all(_rho(helix, kds, dict(arm_mass=m_, arm_stiffness=k_)) < 1)
+    for k_ in BOX["arm_stiffness"]:
+        assert np.all(_rho(helix, kds, dict(arm_stiffness=k_)) < 1)
+    rng = np.random.default_rng(5)
+    for k_ in rng.uniform(100, 1000, 8):
+        assert np.all(_rho(helix, kds[::2], dict(arm_stiffness=k_)) < 1)
     # the worst operator is a real counterexample just outside the end
     assert _rho(helix, [hi - 1e-7], w["operator"])[0] < 1 < _rho(helix, [hi + 1e-7],
                                                                   w["operator"])[0]
-    # random interior operators (an observation for this box, not a proof:
-    # the set is the necessary side): stable inside
-    rng = np.random.default_rng(5)
-    for _ in range(3):
-        op = dict(arm_mass=rng.uniform(0.5, 1.5), arm_stiffness=rng.uniform(100, 1000))
-        assert np.all(_rho(helix, kds[::3], op) < 1)
+
+
+def test_lifted_box_set_is_the_sampled_intersection_not_certified(helix):
+    lift = dict(sensor_period=2 / 300, sensor_latency=2 / 300, human_delay=2 / 300)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", StabilityWarning)
+        s = stable_kd_intervals(helix, "human", **lift, arm_mass=(0.5, 1.5))
+    assert not s.certified and s.method == "sampled operators (m x m loop)"
+    assert "NOT certified" in s.note and "rank 2" in s.note and "tick rate only" in s.note
+    assert "NOT certified" in s.describe()
+    (lo, hi), = s.intervals
+    (w,) = s.worst
+    d = paper_design(helix, "human")
+    d.update(lift, **w["operator"])
+    d.pop("k_d")
+    A = fixture_mimo_arrays(helix, "human", kind="closed",
+                            k_d=np.array([hi - 1e-7, hi + 1e-7]), **d).A
+    r_in, r_out = np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
+    assert r_in < 1 < r_out  # the upper bound is a real operator's crossing
 
 
 def test_box_margins_take_the_robust_set(helix, box_set):
@@ -76,9 +93,10 @@ def test_box_margins_take_the_robust_set(helix, box_set):
         warnings.simplefilter("ignore", StabilityWarning)
         m = margins(helix, "human", k_d=0.3, **SMALL, **BOX)
     hi = box_set.intervals[0][1]
-    assert m.stable and not m.certified and not m.verified
+    assert m.stable and m.certified and m.verified
     assert m.gain_margin == pytest.approx((hi / (1 - hi)) / (0.3 / 0.7), rel=1e-12)
-    assert "NOT certified" in m.note and m.proved["phase_margin_deg"] is False
+    # the phase and delay margins: sampled (the rotation axis needs the scalar family)
+    assert "not proved" in m.note and m.proved["phase_margin_deg"] is False
 
 
 def test_structure_names_what_holds(helix):
@@ -163,3 +181,49 @@ def test_batch_on_a_coupled_fixture_names_its_method(helix):
     assert b.fallback.all() and b.n_fallback == 2 and b.certified.all()
     for F, got in zip((1.0, 2.0), b.intervals):
         assert got == stable_kd_intervals(helix, "perfect", force=F).intervals
+
+
+# --------------------------------------------------------------------------
+# the branch and bound with the gain as an axis (analysis/coupled_bnb.py)
+# --------------------------------------------------------------------------
+def _crossings(helix, d):
+    from analysis.coupled import coupled_kd_intervals
+
+    def cr(op):
+        s = coupled_kd_intervals(helix, "human", {**d, **op})
+        return [a for a, _ in s.intervals if a > 0] + [b for _, b in s.intervals if b < 1]
+    return cr
+
+
+def test_family_of_too_low_degree_is_refused(helix):
+    # total degree 1 cannot hold the m = 2 loop's (degree 2 in the gain and in
+    # the operator): the interpolant misses the closed loop's coefficients
+    from analysis.coupled_bnb import _CoupledFamily
+    from analysis.robust_bnb import NoFamily
+
+    d = paper_design(helix, "human")
+    d.update(SMALL)
+    d.pop("k_d")
+    with pytest.raises(NoFamily, match="misses the closed loop"):
+        _CoupledFamily(helix, "human", d, ("arm_stiffness",), BOX, (0.0, 1.0), 1)
+
+
+@pytest.mark.slow  # the branch and bound of a cut piece: ~6 s at load 14
+def test_a_too_long_candidate_is_cut_to_the_robust_end(helix):
+    # the candidate from the 100 N/m vertex alone reaches past the robust end;
+    # the counterexamples cut it at the 1000 N/m vertex's exact crossing (an
+    # independent exact set) and the rest is proved
+    from analysis.coupled_bnb import certify_box_piece
+
+    d = paper_design(helix, "human")
+    d.update(SMALL)
+    d.pop("k_d")
+    cr = _crossings(helix, d)
+    (long_end,), (true_end,) = cr(dict(arm_stiffness=100.0)), cr(dict(arm_stiffness=1000.0))
+    assert long_end > true_end
+    r = certify_box_piece(helix, "human", d, ("arm_stiffness",), BOX,
+                          dict(lo=0.0, hi=long_end, lo_closed=True, worst_lo=None,
+                               worst_hi=dict(arm_stiffness=100.0)), 1e-8, 4, cr)
+    assert r["certified"] and r["counterexamples"] >= 1
+    assert r["hi"] == pytest.approx(true_end, abs=1e-12)
+    assert r["worst_hi"] == {"arm_stiffness": 1000.0}
