@@ -695,7 +695,8 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
             rho, fb = _radius_nodes(compute, shape, chunks(), nd, cols, exps,
                                     chunk_cells, progress, crel, const,
                                     defer=fallback is not None)
-            return (*_finish(rho, shape, fb, fallback), "nodes")
+            route = "delay line" if len(shape) >= 2 and top_split(exps, nd) else "nodes"
+            return (*_finish(rho, shape, fb, fallback), route)
         rho, fb = _radius_allroots(compute, shape, chunks(), nd, cols, exps,
                                    chunk_cells, progress, crel,
                                    defer=fallback is not None)

@@ -37,7 +37,12 @@ python-control object per cell, by one of two methods
       axis) and certified by disjoint inclusion discs; above it the
       **nodes route**: Newton on the dominant root from the nearest coarse
       node, certified by Rouche's theorem against the node's polynomial on a
-      separating circle (then the all-roots certificate).
+      separating circle (then the all-roots certificate).  On grids of long
+      delay lines ``z^e T(z) + B(z)`` (the N = 1 human loops) every cell
+      first tries Rouche against its own top part ``z^e T`` and, for a
+      constant tail, the cluster stage with an exact count by the crossings
+      of the delay ring (:mod:`analysis.polydelay`; route ``"delay line"``);
+      the nodes serve the cells left.
 
     Cells that do not certify (at a double dominant root, or exactly at a
     switch between two roots of equal modulus) fall back to the eigenvalues
@@ -177,7 +182,7 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
     certify fall back to companion eigenvalues.
 
     Returns ``(rho, n_fallback, route)``, ``route`` one of ``"dominant"``,
-    ``"all roots"``, ``"zero"``.
+    ``"all roots"``, ``"nodes"``, ``"delay line"``, ``"zero"``.
     """
     # scalars stay scalars (the closed forms then do less array work)
     flat = {k: (v if v.ndim == 0 else np.broadcast_to(v, shape).reshape(-1))
@@ -261,6 +266,10 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
                "all roots": "certified Newton on all roots",
                "nodes": "certified dominant root (Newton from coarse nodes, Rouche "
                         "certificates against them)",
+               "delay line": "certified dominant root (Newton from coarse nodes, Rouche "
+                             "certificates against them, after Rouche against each "
+                             "cell's own top part z^e T and a count by the crossings "
+                             "of the delay ring, analysis.polydelay)",
                "zero": "all roots at z = 0"}[route]
         note = (f"{how} of the closed-form characteristic polynomial "
                 f"(tolerance {_RHO_TOL:g} max(1, rho)); {nfb} points fell back to "
