@@ -498,7 +498,15 @@ def sine_primary_frames(user, k_ds, *, path=None, **design):
     Returns
     -------
     list of UnscaledFloquet or None
-        In the order of ``k_ds``; None where the orbit was not continued.
+        In the order of ``k_ds``; None where the orbit was not continued
+        (from the first such ``k_d`` on).
+
+    Notes
+    -----
+    The continuation steps from one ``k_d`` of the list to the next: past a
+    ``+1`` crossing a step of 1.5 % is not continued where steps of 0.5 %
+    are (c_tau 0.3, 4 N, two frames, no servo delay: 0.0706 to 0.07167),
+    so pass intermediate values.
     """
     geom = SineGeometry() if path is None else SineGeometry(path.amplitude, path.wavelength)
     design = {k: v for k, v in design.items() if k != "k_d"}

@@ -163,13 +163,17 @@ def test_primary_orbit_half_period_against_the_simulator():
     keys = ("c", "c_tau", "force", "servo_period", "servo_delay", "sensor_period",
             "sensor_latency", "error_scale")
     kw = {k: paper_design("path", "perfect")[k] for k in keys}
-    kw.update(c_tau=0.3, force=4.0, sensor_latency=2 / 30)
+    kw.update(c_tau=0.3, force=4.0, sensor_latency=2 / 30, servo_delay=0.0)
     kds = [0.0706, 0.07167]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        prim = osr.sine_primary_frames("perfect", kds, **kw)
+        # steps of 0.5 % (one step of 1.5 % past the +1 crossing is not continued)
+        prim = osr.sine_primary_frames("perfect", [0.0706, 0.07096, 0.07131, 0.07167], **kw)
+        prim = [prim[0], prim[3]]
         case = ValidationCase.make("path", "perfect", label="t", **kw)
-        runs = periodicity_bracket([case, case], kds, rel=1e-12, max_frames=12000)
+        # a nominal slow rate: the horizon is the cap, 12 000 frames (400 s)
+        runs = periodicity_bracket([case, case], kds, rel=1e-12, rate_ref=[-1e-4, -1e-4],
+                                   max_frames=12000)
     lo, hi = runs[0][0], runs[1][0]
     assert lo.converges and hi.converges
     assert sp._on_primary(lo, prim[0].frames) is True
