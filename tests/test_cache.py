@@ -288,8 +288,13 @@ def test_warm_analysis_imports_neither_sympy_nor_control_nor_cvxpy(fresh):
     # a stable set and the margins without python-control's cross-check,
     # with a warm cache, need none of the heavy imports (python-control
     # ~1-2 s, cvxpy ~0.7 s, sympy ~0.4 s plus the derivation); they load
-    # where their objects are built
-    cache.numeric_derivation("rcm", "human")  # fills the entry
+    # where their objects are built.  The entry: the payload the derivation
+    # writes (write_shipped stores the same _derive payload in the shipped
+    # copy, which test_shipped checks is current), written as the cache
+    # writes it, without deriving in sympy here (~2.5 s of CPU)
+    payload = cache._shipped_entries()["rcm-human"]["payload"]
+    cache._write(cache._path(fresh, "rcm", "human"), cache._key("rcm", "human"), payload)
+    assert _entry(fresh, "rcm", "human").is_file()
     env = dict(os.environ, PYTHONPATH=str(ROOT), **{cache.ENV_DIR: str(fresh)})
     env.pop(cache.ENV_DISABLE, None)
     code = ("import sys, analysis, analysis._cli, symbolic, models\n"
