@@ -49,8 +49,11 @@ are affine in ``u``; ``prod_k (chi_k + eps n_k)`` to first order in
 Rounding
 --------
 The tick-level determinants and solves (LU, ``n_t`` ~ 50 states, at
-``N (n + 1)`` points of the unit circle, for ``d + 1`` operators only) are
-floating point.  Their error is estimated, not bounded: everything is
+``N (n + 1)`` points of the unit circle, for ``d + 1`` operators only; one
+LU per point when the operator's rank-one factors ``u f_j'``, read off the
+tick matrices, reproduce them to ``8 eps``: then ``chi_j = chi_0 (1 - f_j'
+X^{-1} u)`` by the matrix determinant lemma and ``n_j`` by
+Sherman-Morrison) are floating point.  Their error is estimated, not bounded: everything is
 computed twice, on two rotations of the point set, and each coefficient's
 allowance is 16 times the difference plus 16 times the imaginary residue
 plus ``8 (n + 1 + N (d + 2)) eps`` times the magnitude of the terms (per
