@@ -417,7 +417,7 @@ def worst_margins_common(fams, k_d, dt, *, which=("phase", "delay"), rtol=_RTOL)
                 c = certify_arc(fam, arc, margin_of, lower)
                 cells += c["cells"]
                 if c["counter"] is not None:
-                    counter = j
+                    counter, found = j, c["counter"]
                     break
                 if not c["certified"]:
                     res = dict(res, lower=None, certified=False, undecided=c["undecided"])
@@ -426,6 +426,10 @@ def worst_margins_common(fams, k_d, dt, *, which=("phase", "delay"), rtol=_RTOL)
             if done or counter is None:
                 break
             best = counter
+        else:   # the rounds ran out with a family below the last bound: nothing proved
+            if counter is not None:
+                res = dict(res, lower=None, certified=False, family=int(counter),
+                           upper=float(found[1]), operator=fams[counter].operator(found[0]))
         res["cells"] = cells
         out[key] = res
     return out

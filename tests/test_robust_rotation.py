@@ -216,3 +216,24 @@ def test_disk_margin_over_the_lifted_box_against_point_disk_margins():
     vals = [margins("path", "human", k_d=0.1, python_control=False, **op).disk_margin
             for op in ops]
     assert min(vals) >= r["lower"]
+
+
+def test_one_bracket_over_several_delays_is_the_worst_delay_bracket():
+    # worst_margins_common over the families of three human delays against
+    # each delay's own bracket (worst_margins) and the point margins
+    # (analysis.margins) of the delay and operator it returns
+    d = _design("path", "human", TICK, func="test", exclude=("k_d",))
+    box = {"arm_mass": (0.5, 1.0)}
+    fams = [robust_bnb.family("path", "human", dict(d, human_delay=k * T), tuple(box), box)
+            for k in (2, 3, 4)]
+    res = robust_rotation.worst_margins_common(fams, 0.3, T, which=("phase", "delay"))
+    own = [robust_rotation.worst_margins(f, 0.3, T) for f in fams]
+    for key, col in (("phase", 0), ("delay", 1)):
+        r = res[key]
+        ups = [o[key]["upper"] for o in own]
+        assert r["certified"] and r["lower"] <= min(o[key]["lower"] for o in own)
+        assert r["upper"] == pytest.approx(min(ups), rel=1e-3)
+        assert ups[r["family"]] == pytest.approx(min(ups), rel=1e-3)
+        k = (2, 3, 4)[r["family"]]
+        pm, dm = _point("path", 0.3, human_delay=k * T, **{**TICK, **r["operator"]})
+        assert (pm, dm)[col] == pytest.approx(r["upper"], rel=1e-6)
