@@ -590,9 +590,13 @@ def _ring_arcs(P):
     c_end = np.where(last, c0 + 2.0 * np.pi * (e + P["n_T"][ci]),
                      e * (h * (si + 1)) + np.angle(T[ci, np.minimum(si + 1, K - 1)]) - argb)
     # ... and its whole number of turns exactly: floor((chi - pi) / 2 pi) at
-    # 2 pi is the one at 0 plus e + n_T, not a rounded quotient
+    # 2 pi is the one at 0 plus e + n_T, not a rounded quotient.  Every other
+    # end takes the turn index of its own canonical chi (the next arc's start,
+    # the same double), so that the arcs' counts telescope: a crossing on a
+    # sample (theta = pi: c real there) was counted by both arcs or neither
+    # when the end's index came from chi shifted by whole turns (rounding)
     j_end = np.where(last, np.floor((c0 - np.pi) / (2.0 * np.pi)) + (e + P["n_T"][ci]),
-                     np.nan)
+                     np.floor((c_end - np.pi) / (2.0 * np.pi)))
     whole = lip[ci, si] * h <= _ARC_TURN
     # arcs of small Lipschitz bound: their crossings from chi at the ends;
     # lost when the arc is certified negative, else located one by one

@@ -150,3 +150,23 @@ def test_aberth_outer_roots_or_not_converged():
     top_ref = np.sort(np.abs(ref), axis=1)[:, -3:]
     assert conv.mean() > 0.5
     np.testing.assert_allclose(top[conv], top_ref[conv], rtol=1e-9)
+
+
+def test_ring_count_crossing_on_the_sample_at_pi_is_counted_once():
+    # c = z^e T / b is real on theta = pi (a sample of the ring count): with
+    # -1 < c(-R) < 0 there the crossing there does not count; the arcs either
+    # side of pi took their turn indices from differently rounded chi and both
+    # counted it (found by the audit: 8 zeros claimed in |z| < 1.0642 where the
+    # polynomial has 9, on every R in 1.059-1.0697 around the ring pair at
+    # |z| = 1.06421).  Reference: companion eigenvalues (the nearest modulus
+    # is >= 5e-6 relative away from every R used)
+    cv = np.array([[1.0, -1.218920502464244, -5.228378304754636, -2.2216664822105625,
+                    -0.46033613053088573, 8.27257626835431]])
+    exps = np.array([16, 15, 14, 13, 12, 0])
+    roots = _companion_roots(cv, 16 - exps, 16)[0]
+    R = np.concatenate([np.linspace(1.0595, 1.0695, 41), [1.0642013668333126]])
+    R = R[np.min(np.abs(np.abs(roots)[None, :] - R[:, None]), axis=1) > 5e-6 * R]
+    ref = np.sum(np.abs(roots)[None, :] < R[:, None], axis=1)
+    c, ok = _ring_count(np.repeat(cv, R.size, axis=0), exps, 16, R, 0.0)
+    assert ok.mean() > 0.9
+    np.testing.assert_array_equal(c[ok], ref[ok])
