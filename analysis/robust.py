@@ -386,7 +386,10 @@ class RobustMargins:
         ``stable_set.certified``).
     certified : bool
         ``stable_set.certified``: the set, ``kd_min``/``kd_max`` and the gain
-        margins hold for every operator in the box.
+        margins hold for every operator in the box; False also where ``k_d``
+        lies within ``stable_set.tolerance`` of an interior end of its piece
+        (the pieces are proved with their ends moved in by the tolerance:
+        stability there is not proved).
     gain_margin, lower_gain_margin : float or None
         Factors on ``g = k_d / (1 - k_d)`` to the ends of the robust piece
         holding ``k_d`` (inf / None where there is none): the worst over the
@@ -506,6 +509,14 @@ def robust_margins(task, user, *, certify_disk=True, **params):
     k_d = float(fixed.pop("k_d"))
     s = robust_stable_kd(task, user, **fixed, **box)
     piece = s.piece(k_d)
+    band = ""  # k_d within the tolerance of an interior end: in no proved range
+    if piece is not None:
+        t = float(s.tolerance)
+        c_lo = s._ends_closed(s.intervals.index(piece))[0]
+        if piece[1] < 1.0 and k_d > piece[1] - t:
+            band = f"{piece[1]:.10g}"
+        elif not (piece[0] == 0.0 and c_lo) and k_d < piece[0] + t:
+            band = f"{piece[0]:.10g}"
     g = k_d / (1.0 - k_d)
     gm = lgm = lo = hi = op_hi = None
     if piece is not None:
@@ -545,7 +556,7 @@ def robust_margins(task, user, *, certify_disk=True, **params):
                 vals[key] = None
     bounds, proved, why = {}, {"phase_margin_deg": False, "delay_margin_s": False,
                                "disk_margin": False}, ""
-    if piece is not None and s.certified and k_d > 0:
+    if piece is not None and s.certified and k_d > 0 and not band:
         bounds, why, _ = _certified_rotations(
             task, user, design, axes, box, delays, k_d,
             which=("phase", "delay") + (("disk",) if certify_disk else ()))
@@ -583,7 +594,12 @@ def robust_margins(task, user, *, certify_disk=True, **params):
                 f"phase, delay and disk margins: the smallest over {len(ops)} sampled "
                 f"operators (vertices and centre), an upper bound of the worst case, not "
                 f"proved" + (f" ({why})" if why else ""))
-    return RobustMargins(k_d=k_d, stable=piece is not None, certified=bool(s.certified),
+    if band:
+        note = (f"NOT proved at k_d = {k_d:.10g}: within the set's tolerance "
+                f"{s.tolerance:g} of its end {band}, and the set is proved with its ends "
+                f"moved in by that tolerance; " + note)
+    return RobustMargins(k_d=k_d, stable=piece is not None,
+                         certified=bool(s.certified) and not band,
                          gain_margin=gm, lower_gain_margin=lgm, kd_min=lo, kd_max=hi,
                          gain_margin_operator=op_hi, worst_operator=worst,
                          phase_margin_bounds=(pm_b[:2] if proved["phase_margin_deg"]

@@ -286,3 +286,24 @@ def test_fold_end_is_rechecked_one_tolerance_outside(monkeypatch):
     (w,) = s.worst
     own = _point(**w["operator"])
     assert any(abs(c.value - s.intervals[0][1]) < 1e-7 for c in own.crossings)
+
+
+def test_margins_inside_the_end_tolerance_are_not_proved():
+    # the robust set is proved with its ends moved in by its tolerance; a k_d
+    # between hi - tolerance and hi is in no proved range (audit: it was
+    # reported stable, certified and verified).  Reference: the set's own
+    # tolerance; one tolerance further in, the same box is verified
+    from analysis.robust import robust_margins
+
+    box = dict(arm_mass=(0.5, 1.0), arm_damping=6.45, arm_stiffness=135.0)
+    s = _point(**box)
+    assert s.certified
+    (lo, hi), = s.intervals
+    inside = robust_margins("path", "human", k_d=hi - 2 * s.tolerance, certify_disk=False,
+                            **TICK, **box)
+    band = robust_margins("path", "human", k_d=hi - 0.5 * s.tolerance, certify_disk=False,
+                          **TICK, **box)
+    assert inside.stable and inside.certified and inside.verified
+    assert band.stable and not band.certified and not band.verified
+    assert "NOT proved" in band.note and not any(band.proved.values())
+    assert band.to_dict()["certified"] is False
