@@ -241,11 +241,14 @@ def periodicity_bracket(cases, kd_ref, *, rel=0.005, rate_ref=None, decay=1e-3,
         if not (0 < kd_ref[i] < 1):
             continue
         d = case.design()
-        # one simulate call a timing structure and horizon octave (a slow
-        # case does not make the whole structure's batch long)
+        # one simulate call a timing structure, at the longest horizon of its
+        # cases (a call per horizon octave was tried: the horizon planned from
+        # the lower run's Floquet exponent is then too short for the start's
+        # transient at steep crossings, c_tau 0 and 0.6, 4 N, no latency:
+        # 1816 frames, not converged, against 7261 frames in the structure's
+        # batch, converged)
         key = (case.user,) + tuple(d[k] for k in _STRUCTURE) + (
-            (d["human_delay"],) if case.user == "human" else ()) + (
-            math.ceil(math.log2(max(horizon(i), 1))),)
+            (d["human_delay"],) if case.user == "human" else ())
         groups.setdefault(key, []).append(i)
     out = [None] * len(cases)
     for key, idx in groups.items():
