@@ -400,9 +400,11 @@ class RobustMargins:
         The operator setting ``kd_max`` (:attr:`StableSet.worst`).
     phase_margin_deg, delay_margin_s, disk_margin : float or None
         The smallest found (the sampled operators: vertices and centre of
-        the box, every enumerated delay; for the phase and delay margins also
-        the operators the branch and bound finds): an UPPER bound of the
-        worst case, attained by :attr:`worst_operator`.
+        the box at the enumerated delays, for more than 3 delays at the
+        first, middle and last one and those of the robust set's worst
+        operators; also the operators the branch and bound finds, which
+        covers every delay): an UPPER bound of the worst case, attained by
+        :attr:`worst_operator`.
     phase_margin_bounds, delay_margin_bounds, disk_margin_bounds : tuple or None
         ``(lower, upper)`` where the worst case over the box is certified
         (:mod:`analysis.robust_rotation`: ``lower`` proved for every
@@ -531,8 +533,15 @@ def robust_margins(task, user, *, certify_disk=True, **params):
     corners = [dict(zip(axes, c)) for c in itertools.product(*(box[a] for a in axes))]
     corners.append({a: 0.5 * (box[a][0] + box[a][1]) for a in axes})
     delays = _delay_values(design, box)
+    # the point margins are sampled at the first, middle and last delay and
+    # at the delays of the robust set's worst operators (the brackets below
+    # take every delay): 782 margins calls for 46 delays cost most of the
+    # box's margins, 17 x 4 do not
+    keep = set(delays) if len(delays) <= 3 else (
+        {delays[0], delays[len(delays) // 2], delays[-1]}
+        | {w["operator"]["human_delay"] for w in s.worst if "human_delay" in w["operator"]})
     ops = [dict(c, **({} if d is None else {"human_delay": d})) for c in corners
-           for d in delays]
+           for d in delays if d in keep]
     worst, vals = {}, {"phase_margin_deg": None, "delay_margin_s": None, "disk_margin": None}
     rho = -math.inf
     if piece is None:

@@ -307,3 +307,25 @@ def test_margins_inside_the_end_tolerance_are_not_proved():
     assert band.stable and not band.certified and not band.verified
     assert "NOT proved" in band.note and not any(band.proved.values())
     assert band.to_dict()["certified"] is False
+
+
+@pytest.mark.slow  # ~2 s idle: three brackets over five delays and ten point margins
+def test_box_margins_over_many_delays_sample_few_and_bracket_all():
+    # five delays: the point margins are sampled at the first, middle and
+    # last delay and the worst operator's, while the certified brackets take
+    # every delay; checked by analysis.margins at both vertices of EVERY delay
+    # (the unsampled ones included): none is below the proved lower ends
+    from analysis import margins
+
+    T = 1 / 300
+    m = margins("path", "human", k_d=0.3, **TICK, arm_mass=(0.5, 1.0),
+                human_delay=(44 * T, 48 * T))
+    assert m.certified and m.stable and all(m.proved.values())
+    assert m.sampled <= 3 * 4
+    for k in range(44, 49):
+        for M in (0.5, 1.0):
+            p = margins("path", "human", k_d=0.3, python_control=False, **TICK, arm_mass=M,
+                        human_delay=k * T)
+            assert p.phase_margin_deg >= m.phase_margin_bounds[0]
+            assert p.delay_margin_s >= m.delay_margin_bounds[0]
+            assert p.disk_margin >= m.disk_margin_bounds[0]
