@@ -464,11 +464,13 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     # worst cases: gain margins from the robust sets, the rest over the samples
     worst = {}
     gm_v, lgm_v = math.inf, None
+    in_band = False   # k_d within a certified set's tolerance of an end: not proved
     for s, F in zip(sets, forces):
         piece = s.piece(k_d)
         if piece is None:  # cannot happen inside the gm pieces; kept sound
             fails.add("stability")
             continue
+        in_band |= bool(s.certified and s.proved_piece(k_d) is None)
         plo, phi = piece
         if phi < 1.0 and _kd_to_g(phi) / g < gm_v:
             gm_v = _kd_to_g(phi) / g
@@ -509,12 +511,14 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
                                     force=float(rho_forces[jf]), value=r, how="sampled")
     feasible = not fails
     sampled_req = any(k not in proved_keys for k in keys)
-    proved = bool(feasible and certified and not sampled_req)
+    proved = bool(feasible and certified and not sampled_req and not in_band)
     reason = (f"meets every requirement at the {forces.size} grid forces for "
               + ("every operator in the box (proved)" if proved else
                  "every operator in the box by the robust sets' gain margins ("
                  + how_gm + ")" + ("; phase/delay margins at the sampled operators only"
-                                   if sampled_req else ""))
+                                   if sampled_req else "")
+                 + ("; k_d lies within a robust set's tolerance of its end, where "
+                    "stability is not proved" if in_band else ""))
               + f"; limited by {binding}") if feasible else (
         f"re-check failed: {', '.join(sorted(fails))}")
     if keys and cert:

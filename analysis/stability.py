@@ -275,6 +275,43 @@ class StableSet:
             return tuple(bool(x) for x in self.closed[i])
         return (False, False)
 
+    def proved_piece(self, value):
+        """The stable piece containing ``value`` when its stability is proved.
+
+        A certified set proves its pieces with every interior end moved in
+        by :attr:`tolerance` (absolute for ``k_d``, ``tolerance * max(1,
+        |end|)`` otherwise): :attr:`certified` claims the points farther
+        than the tolerance from a piece's ends.  A value within that band of
+        an open end is in a piece (:meth:`piece`) but not proved stable.
+        Closed ends (:attr:`closed`: admissible ends of :attr:`searched`
+        where the loop is stable) carry no band.
+
+        Returns
+        -------
+        (float, float) or None
+            The piece, or None when ``value`` is in no piece, the set is not
+            :attr:`certified`, or ``value`` lies in an end's tolerance band.
+        """
+        piece = self.piece(value)
+        if piece is None or not self.certified:
+            return None
+        if self.method == "enumeration":
+            return piece
+        value = float(value)
+        lo_s, hi_s = self.searched if self.searched is not None else self.bounds
+        if self.period is not None and value > hi_s:
+            value = lo_s + math.fmod(value - lo_s, self.period)
+        c_lo, c_hi = self._ends_closed(self.intervals.index(piece))
+        for end, closed in zip(piece, (c_lo, c_hi)):
+            if closed:
+                continue
+            t = float(self.tolerance)
+            if self.parameter != "k_d":
+                t *= max(1.0, abs(float(end)))
+            if abs(value - float(end)) <= t:
+                return None
+        return piece
+
     def piece(self, value):
         """The stable piece containing ``value``, or None.
 

@@ -292,15 +292,19 @@ def z_width_box(result, box=None):
         warnings.simplefilter("ignore", StabilityWarning)
         s = robust_stable_kd(result.task, result.user, **kw, **box)
     inside = s.piece(result.k_d) is not None
-    how = "certified" if s.certified else "NOT certified"
+    # in the tolerance band of an end the k_d is inside the set, not proved
+    proved = s.proved_piece(result.k_d) is not None
+    how = ("certified" if proved else "NOT certified" if not s.certified else
+           f"certified set, but k_d within its tolerance {s.tolerance:g} of an end: "
+           "NOT proved")
     rng = ", ".join(f"{lo:g}-{hi:g} {'kg' if k == 'arm_mass' else 'N/m'}"
                     for k, (lo, hi) in box.items())
     ivs = ", ".join(f"[{lo:.4g}, {hi:.4g})" for lo, hi in s.intervals) or "none"
     label = (f"model's arm: k_d = {result.k_d:g} "
              + ("stable for every arm in " if inside else "NOT stable for every arm in ")
              + f"{rng}\n(k_d set stable for all of them: {ivs}; {how})")
-    return dict(box=box, stable_set=s, stable=bool(inside), certified=bool(s.certified),
-                label=label)
+    return dict(box=box, stable_set=s, stable=bool(inside),
+                certified=bool(s.certified) and (proved or not inside), label=label)
 
 
 def plot_z_width(result, axes=None, *, box=None):

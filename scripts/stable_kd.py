@@ -61,9 +61,12 @@ def _design_status(task, user, kw, res, k_d, *, given):
     elif piece is None:
         warning = (f"the design's k_d = {k_d:g} ({source}) is outside every "
                    f"stable piece: UNSTABLE (spectral radius {rho:.6f})")
+    # proved: the set is certified and k_d is farther than its tolerance from
+    # the piece's open ends (StableSet.proved_piece)
+    proved = res.proved_piece(k_d) is not None
     return {"k_d": k_d, "source": source, "stable": piece is not None,
-            "piece": list(piece) if piece else None, "spectral_radius": rho,
-            "warning": warning}
+            "proved": proved, "piece": list(piece) if piece else None,
+            "spectral_radius": rho, "warning": warning}
 
 
 def _num(x):
@@ -166,7 +169,9 @@ def main(argv=None):
         print(f"WARNING: {design['warning']}")
     else:
         lo, hi = design["piece"]
-        verdict = "stable" if res.certified else "inside the set, NOT proved stable"
+        verdict = ("stable" if design["proved"] else "inside the set, NOT proved stable"
+                   + ("" if not res.certified else
+                      f" (within the tolerance {res.tolerance:g} of an end)"))
         print(f"design k_d = {k_d:g} ({design['source']}): {verdict}, in ({_num(lo)}, "
               f"{_num(hi)}), spectral radius {design['spectral_radius']:.6f}"
               + (" (largest over the box's corners)" if res.box else ""))
