@@ -55,7 +55,7 @@ import math
 
 import numpy as np
 
-from .robust_bnb import _EPS, NoFamily, _Family, _cell_parts, _inner
+from .robust_bnb import _EPS, NoFamily, _Family, _cell_parts, _halves, _inner
 
 __all__ = ["MAX_NODES", "certify_box_piece", "node_count"]
 
@@ -294,11 +294,7 @@ def certify_box_piece(fixture, user, design, axes, box, piece, tol, deg, crossin
                 undecided.append((clo[i].copy(), chi[i].copy()))
                 continue
             ax = int(np.argmax(score[i]))
-            mid = 0.5 * (clo[i, ax] + chi[i, ax])
-            l1, h1 = clo[i].copy(), chi[i].copy()
-            h1[ax] = mid
-            l2, h2 = clo[i].copy(), chi[i].copy()
-            l2[ax] = mid
+            l1, h1, l2, h2 = _halves(clo[i], chi[i], ax)
             new_lo += [l1, l2]
             new_hi += [h1, h2]
         if new_lo:

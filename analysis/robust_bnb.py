@@ -569,6 +569,15 @@ def _grid_mid(W, K):
     return _GRIDS[key]
 
 
+def _halves(lo, hi, ax):
+    """The two halves ``(l1, h1), (l2, h2)`` of the cell ``[lo, hi]`` (unit
+    coordinates, 1-D arrays), cut across axis ``ax`` at its middle."""
+    mid = 0.5 * (lo[ax] + hi[ax])
+    l1, h1, l2, h2 = lo.copy(), hi.copy(), lo.copy(), hi.copy()
+    h1[ax] = l2[ax] = mid
+    return l1, h1, l2, h2
+
+
 def _inner(cp, g_lo, g_hi, k, gain=None):
     r"""Zero exclusion on ``[0, pi] x [g_lo, g_hi]`` for a batch of operator cells.
 
@@ -1040,11 +1049,7 @@ def certify_piece(fam, lo, hi, lo_closed, worst_lo, worst_hi, tol):
                 undecided.append((clo[i].copy(), chi[i].copy()))
                 continue
             ax = int(np.argmax(score[i]))
-            mid = 0.5 * (clo[i, ax] + chi[i, ax])
-            l1, h1 = clo[i].copy(), chi[i].copy()
-            h1[ax] = mid
-            l2, h2 = clo[i].copy(), chi[i].copy()
-            l2[ax] = mid
+            l1, h1, l2, h2 = _halves(clo[i], chi[i], ax)
             new_lo += [l1, l2]
             new_hi += [h1, h2]
         if new_lo:

@@ -48,6 +48,7 @@ from .robust_bnb import (
     _MAX_CELLS,
     _MIN_CELL,
     _cell_parts,
+    _halves,
     _inner,
 )
 
@@ -260,9 +261,7 @@ def certify_arc(fam, arc, margin_of, bound):
             ax = int(np.argmax(score[i]))
             if width[ax] < width.max() / 16:   # keep the cells' aspect bounded
                 ax = int(np.argmax(width))
-            mid = 0.5 * (clo[i, ax] + chi[i, ax])
-            l1, h1, l2, h2 = clo[i].copy(), chi[i].copy(), clo[i].copy(), chi[i].copy()
-            h1[ax] = l2[ax] = mid
+            l1, h1, l2, h2 = _halves(clo[i], chi[i], ax)
             new_lo += [l1, l2]
             new_hi += [h1, h2]
         if new_lo:
