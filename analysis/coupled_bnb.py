@@ -55,7 +55,7 @@ import math
 
 import numpy as np
 
-from .robust_bnb import _EPS, NoFamily, _Family, _cell_parts, _halves, _inner
+from .robust_bnb import _EPS, NoFamily, _Family, _cell_parts, _inner, _refine
 
 __all__ = ["MAX_NODES", "certify_box_piece", "node_count"]
 
@@ -290,13 +290,8 @@ def certify_box_piece(fixture, user, design, axes, box, piece, tol, deg, crossin
                             cap_lo, cap_hi = scaled(_g(a_kd)), scaled(_g(b_kd))
             if clo[i, -1] >= cap_hi or chi[i, -1] <= cap_lo:
                 continue  # cut away
-            if np.max(width) <= _MIN_CELL or n_cells + todo_lo.shape[0] > _MAX_CELLS:
-                undecided.append((clo[i].copy(), chi[i].copy()))
-                continue
-            ax = int(np.argmax(score[i]))
-            l1, h1, l2, h2 = _halves(clo[i], chi[i], ax)
-            new_lo += [l1, l2]
-            new_hi += [h1, h2]
+            _refine(clo[i], chi[i], score[i], n_cells + todo_lo.shape[0] > _MAX_CELLS,
+                    undecided, new_lo, new_hi, min_cell=_MIN_CELL)
         if new_lo:
             todo_lo = np.concatenate([todo_lo, np.array(new_lo)])
             todo_hi = np.concatenate([todo_hi, np.array(new_hi)])

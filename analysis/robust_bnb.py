@@ -569,13 +569,25 @@ def _grid_mid(W, K):
     return _GRIDS[key]
 
 
-def _halves(lo, hi, ax):
-    """The two halves ``(l1, h1), (l2, h2)`` of the cell ``[lo, hi]`` (unit
-    coordinates, 1-D arrays), cut across axis ``ax`` at its middle."""
+def _refine(lo, hi, score, full, undecided, new_lo, new_hi, *, min_cell=_MIN_CELL,
+            aspect=None):
+    """Bisect an open cell ``[lo, hi]`` (unit coordinates, 1-D arrays) across
+    its highest-``score`` axis, appending the halves to ``new_lo``/``new_hi``;
+    or set it aside in ``undecided`` when no side is wider than ``min_cell``
+    or the work bound is reached (``full``).  With ``aspect``, an axis
+    narrower than ``1/aspect`` of the widest is not cut (the widest is)."""
+    width = hi - lo
+    if np.max(width) <= min_cell or full:
+        undecided.append((lo.copy(), hi.copy()))
+        return
+    ax = int(np.argmax(score))
+    if aspect is not None and width[ax] < width.max() / aspect:
+        ax = int(np.argmax(width))
     mid = 0.5 * (lo[ax] + hi[ax])
     l1, h1, l2, h2 = lo.copy(), hi.copy(), lo.copy(), hi.copy()
     h1[ax] = l2[ax] = mid
-    return l1, h1, l2, h2
+    new_lo += [l1, l2]
+    new_hi += [h1, h2]
 
 
 def _inner(cp, g_lo, g_hi, k, gain=None):
@@ -1044,14 +1056,8 @@ def certify_piece(fam, lo, hi, lo_closed, worst_lo, worst_hi, tol):
                     else:
                         lo, worst_lo, lo_closed = _kd(gx), op, False
         for i in bad:
-            width = chi[i] - clo[i]
-            if np.max(width) <= _MIN_CELL or n_cells + todo_lo.shape[0] > _MAX_CELLS:
-                undecided.append((clo[i].copy(), chi[i].copy()))
-                continue
-            ax = int(np.argmax(score[i]))
-            l1, h1, l2, h2 = _halves(clo[i], chi[i], ax)
-            new_lo += [l1, l2]
-            new_hi += [h1, h2]
+            _refine(clo[i], chi[i], score[i], n_cells + todo_lo.shape[0] > _MAX_CELLS,
+                    undecided, new_lo, new_hi)
         if new_lo:
             todo_lo = np.concatenate([todo_lo, np.array(new_lo)])
             todo_hi = np.concatenate([todo_hi, np.array(new_hi)])

@@ -46,10 +46,9 @@ import numpy as np
 from .robust_bnb import (
     _BATCH,
     _MAX_CELLS,
-    _MIN_CELL,
     _cell_parts,
-    _halves,
     _inner,
+    _refine,
 )
 
 __all__ = []
@@ -253,17 +252,9 @@ def certify_arc(fam, arc, margin_of, bound):
                 return dict(certified=False, undecided=[], cells=n_cells,
                             counter=(ctr[j], float(vals[j])))
         new_lo, new_hi = [], []
-        for i in bad:
-            if np.max(chi[i] - clo[i]) <= _MIN_CELL or n_cells + todo_lo.shape[0] > _MAX_CELLS:
-                undecided.append((clo[i].copy(), chi[i].copy()))
-                continue
-            width = chi[i] - clo[i]
-            ax = int(np.argmax(score[i]))
-            if width[ax] < width.max() / 16:   # keep the cells' aspect bounded
-                ax = int(np.argmax(width))
-            l1, h1, l2, h2 = _halves(clo[i], chi[i], ax)
-            new_lo += [l1, l2]
-            new_hi += [h1, h2]
+        for i in bad:   # aspect 16: keep the cells' aspect bounded
+            _refine(clo[i], chi[i], score[i], n_cells + todo_lo.shape[0] > _MAX_CELLS,
+                    undecided, new_lo, new_hi, aspect=16)
         if new_lo:
             todo_lo = np.concatenate([todo_lo, np.array(new_lo)])
             todo_hi = np.concatenate([todo_hi, np.array(new_hi)])
