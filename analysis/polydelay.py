@@ -114,6 +114,18 @@ def _top_roots(tc, dT):
     return out
 
 
+def _disjoint(r, d, dT):
+    """Inclusion radii ``d`` (m, dT) about the roots ``r`` with non-finite
+    ones set to inf, and ``ok`` (m,): every radius finite and the discs
+    pairwise disjoint (so each holds exactly one root); ``dT`` roots a row."""
+    d[~np.isfinite(d)] = np.inf
+    ok = np.all(np.isfinite(d), axis=1)
+    for i in range(dT):
+        for j in range(i):
+            ok &= np.abs(r[:, i] - r[:, j]) > (d[:, i] + d[:, j]) * (1.0 + 1e-12)
+    return d, ok
+
+
 def _top_discs(tc, dT, r):
     """Newton inclusion radii ``delta`` (m, dT) of the roots ``r`` of the
     centre polynomials ``tc`` (exact doubles; Horner rounding ``10 (dT + 1)
@@ -127,12 +139,7 @@ def _top_discs(tc, dT, r):
         g = 10.0 * (dT + 1) * np.finfo(float).eps
         den = np.abs(dp) - g * dS.real
         d = dT * (np.abs(p) + g * S.real) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
-    d[~np.isfinite(d)] = np.inf
-    ok = np.all(np.isfinite(d), axis=1)
-    for i in range(dT):
-        for j in range(i):
-            ok &= np.abs(r[:, i] - r[:, j]) > (d[:, i] + d[:, j]) * (1.0 + 1e-12)
-    return d, ok
+    return _disjoint(r, d, dT)
 
 
 def _parts(cv, exps, nd, crel, split):
@@ -311,12 +318,7 @@ def _box_top_discs(tc, tdev, dT, r):
         num = np.abs(p) + g * S.real + D
         den = np.abs(dp) - g * dS.real - dD
         d = dT * num / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
-    d[~np.isfinite(d)] = np.inf
-    ok = np.all(np.isfinite(d), axis=1)
-    for i in range(dT):
-        for j in range(i):
-            ok &= np.abs(r[:, i] - r[:, j]) > (d[:, i] + d[:, j]) * (1.0 + 1e-12)
-    return d, ok
+    return _disjoint(r, d, dT)
 
 
 #: Samples of the ring count's first level, and the split of an arc it does
