@@ -136,6 +136,18 @@ class _Sector:
         return none, none
 
 
+def _on_circle(fam, u):
+    """The family's full coefficients ``a, b`` (P, K) at the operators ``u``
+    (P, d), the exponents ``k`` (K,), the grid ``w`` of :data:`_W_POINTS` + 1
+    frequencies on ``[0, pi]`` (rad per sample) and ``A, B`` (P, W): the sums
+    ``sum_k a_k e^{jkw}`` (``b`` likewise) on that grid."""
+    a, b = fam.at_full(np.atleast_2d(u))
+    k = np.arange(a.shape[1])
+    w = np.linspace(0.0, math.pi, _W_POINTS + 1)
+    E = np.exp(1j * np.outer(w, k))
+    return a, b, k, w, a @ E.T, b @ E.T
+
+
 def _point_disk(fam, u, g):
     """Balanced disk margin of the operators ``u`` (P, d) at gain ``g`` (the
     definition of :func:`analysis.margins`: ``alpha = 1 / max_w |(1 - L) /
@@ -143,12 +155,8 @@ def _point_disk(fam, u, g):
     :data:`_W_POINTS` frequencies with the peak refined by golden-section
     steps.  A grid peak is at most the true one, so the value is at least
     the operator's margin: the counterexample search only (never a proof)."""
-    a, b = fam.at_full(np.atleast_2d(u))
-    P, K = a.shape
-    k = np.arange(K)
-    w = np.linspace(0.0, math.pi, _W_POINTS + 1)
-    E = np.exp(1j * np.outer(w, k))
-    A, B = a @ E.T, b @ E.T
+    a, b, k, w, A, B = _on_circle(fam, u)
+    P = a.shape[0]
     with np.errstate(all="ignore"):
         dev = np.abs((A - g * B) / (2 * (A + g * B)))
     dev = np.where(np.isfinite(dev), dev, np.inf)
@@ -195,12 +203,8 @@ def _point_margins(fam, u, g, dt):
     is ``e^{-j theta}`` in that frame).  Crossovers where ``|A| - g|B|``
     changes sign on a grid, refined by bisection; a crossover that only
     touches is missed (a lost counterexample, never a false proof)."""
-    a, b = fam.at_full(np.atleast_2d(u))
-    P, K = a.shape
-    k = np.arange(K)
-    w = np.linspace(0.0, math.pi, _W_POINTS + 1)
-    E = np.exp(1j * np.outer(w, k))
-    A, B = a @ E.T, b @ E.T
+    a, b, k, w, A, B = _on_circle(fam, u)
+    P = a.shape[0]
     h = np.abs(A) - g * np.abs(B)
     pi_, ii = np.nonzero(np.sign(h[:, :-1]) * np.sign(h[:, 1:]) < 0)
     lo, hi = w[ii], w[ii + 1]
