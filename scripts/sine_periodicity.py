@@ -283,6 +283,17 @@ def _cached_jobs(jobs, workers, cache):
     return out
 
 
+def _orbit_kw(case):
+    """The orbit search's keywords of a validation case: its design's timing,
+    law and push, and the human's gain and delay for the operator only."""
+    d = case.design()
+    kw = {k: d[k] for k in ("c", "c_tau", "force", "servo_period", "servo_delay",
+                            "sensor_period", "sensor_latency", "error_scale")}
+    if case.user == "human":
+        kw.update(human_gain=d["human_gain"], human_delay=d["human_delay"])
+    return kw
+
+
 def _full_rows(rel, workers, match=None, cache=None, cached_only=False):
     """Rows for ``--cases full``: every sine case of the full grid with a
     boundary in (0, 1), its constant-push orbit boundary and the Floquet
@@ -294,12 +305,7 @@ def _full_rows(rel, workers, match=None, cache=None, cached_only=False):
              and _matches(c.user, c.label or "defaults", match)]
     jobs = []
     for c in cases:
-        d = c.design()
-        kw = {k: d[k] for k in ("c", "c_tau", "force", "servo_period", "servo_delay",
-                                "sensor_period", "sensor_latency", "error_scale")}
-        if c.user == "human":
-            kw.update(human_gain=d["human_gain"], human_delay=d["human_delay"])
-        jobs.append((c.user, kw, rel))
+        jobs.append((c.user, _orbit_kw(c), rel))
     if cached_only:
         have = _cache_keys(cache)
         keep = [i for i, j in enumerate(jobs) if _job_key(j) in have]
@@ -411,11 +417,7 @@ def main(argv=None):
                for i in range(len(rows))]
         kd_ref = list(kd_const)
         for i in redo:
-            d = cases[i].design()
-            kw = {k: d[k] for k in keys if k in d}
-            if cases[i].user == "perfect":
-                kw.pop("human_gain", None)
-                kw.pop("human_delay", None)
+            kw = _orbit_kw(cases[i])
             try:
                 kd_ref[i] = sine_orbit_boundary_unscaled(cases[i].user, **kw)[0]
                 ref[i] = "interpolated to r = 1"
@@ -439,11 +441,7 @@ def main(argv=None):
                 and r.get("bifurcation", "").startswith("+1") and res[i] is not None]
         pjobs = []
         for i in plus:
-            d = cases[i].design()
-            kw = {k: d[k] for k in keys if k in d}
-            if cases[i].user == "perfect":
-                kw.pop("human_gain", None)
-                kw.pop("human_delay", None)
+            kw = _orbit_kw(cases[i])
             kds = [res[i][0].k_d, res[i][1].k_d, wide[i][0].k_d, wide[i][1].k_d]
             pjobs.append((cases[i].user, kw, kds))
         if args.workers > 1 and len(pjobs) > 1:
