@@ -125,6 +125,7 @@ import numpy as np
 
 from models.params import ARM_KEYWORDS, CONTROLLER_KEYWORDS, paper_design
 
+from . import polyprofile as _prof
 from .mapfiles import make_gain_map_files, save_gain_map, shared_time_range
 from .plotting import plot_gain_map
 from .spectral import (
@@ -884,8 +885,9 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     pp = _at_axis_value(_at_axis_value(dict(params), x[0], paper_point[0], st0),
                         y[0], paper_point[1], st0)
     try:
-        paper_rho = float(_spectral_radius(task, user, method="eigvals",
-                                           **pp)[0])
+        with _prof.stage("paper point", 1):  # its spectral radius, by eigenvalues
+            paper_rho = float(_spectral_radius(task, user, method="eigvals",
+                                               **pp)[0])
     except ValueError:  # e.g. a paper value off the whole-tick grid
         paper_rho = math.nan
 

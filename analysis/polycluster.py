@@ -44,6 +44,7 @@ import math
 
 import numpy as np
 
+from . import polyprofile as _prof
 from .polydelay import _ring_count, _rouche_top_count
 from .polystab import _NEWTON_MAX_ITER, _RHO_TOL, _U, _p_and_dp
 
@@ -93,17 +94,18 @@ def _count_inside(cv, exps, nd, R, crel):
     a[bad, nd] = 1.0
     # Rouche against the top part with its roots' discs (no samples), then
     # with a sampled lower bound of |T| (_split_count)
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"), _prof.stage("count: Rouche discs", m):
         count, ok = _rouche_top_count(cv, exps, nd, R, crel)
     ok &= ~bad
     rest = np.flatnonzero(~ok & ~bad)
     if rest.size:  # the crossings of the ray (z^e T + b: one tail coefficient)
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), _prof.stage("count: crossings", rest.size):
             c2, ok2 = _ring_count(cv[rest], exps, nd, R[rest], crel)
         count[rest], ok[rest] = c2, ok2
     rest = np.flatnonzero(~ok & ~bad)
     if rest.size:
-        c2, ok2 = _split_count(a[rest], dev[rest], exps, nd)
+        with _prof.stage("count: sampled Rouche", rest.size):
+            c2, ok2 = _split_count(a[rest], dev[rest], exps, nd)
         count[rest], ok[rest] = c2, ok2
     K0 = 1 << max(3, int(math.ceil(math.log2(2 * (nd + 1)))))
     # the rest by the argument principle, in batches: the count's refinement
@@ -113,7 +115,8 @@ def _count_inside(cv, exps, nd, R, crel):
         todo = np.flatnonzero(~ok & ~bad)
         for i in range(0, todo.size, batch):
             rt = todo[i:i + batch]
-            count[rt], ok[rt] = _unit_circle_count(a[rt], dev[rt], K)
+            with _prof.stage("count: FFT", rt.size):
+                count[rt], ok[rt] = _unit_circle_count(a[rt], dev[rt], K)
     return count, ok
 
 
@@ -177,6 +180,10 @@ def _polish(cv, exps, nd, crel, z):
             p, dp = _p_and_dp(zl, cv[live], exps)
             step = p / dp
             z[live] = zl - step
+            if _prof._REC is not None:  # the step, its modulus, the test
+                _prof.work("c", 2 * zl.size, 2)
+                _prof.work("f", 2 * zl.size, 2)
+                _prof.work("r", 2 * zl.size, 2)
             moving = ~(np.abs(step) <= 1e-15 * np.abs(zl)).all(axis=1)
             live = live[moving]
             if not live.size:
@@ -234,7 +241,8 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False):
     fin = fin[rows]
     # Newton on the finite starts only (one column per start)
     r_i, c_i = np.nonzero(fin)
-    zf, ef = _polish(cv[rows[r_i]], exps, nd, crel, starts[rows[r_i], c_i][:, None])
+    with _prof.stage("cluster polish", r_i.size):
+        zf, ef = _polish(cv[rows[r_i]], exps, nd, crel, starts[rows[r_i], c_i][:, None])
     z = np.zeros(fin.shape, dtype=complex)
     e = np.full(fin.shape, np.inf)
     z[r_i, c_i], e[r_i, c_i] = zf[:, 0], ef[:, 0]

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import polyprofile as _prof
 from .polystab import _RHO_TOL, _U, _companion_roots, _p_and_dp
 
 __all__ = []
@@ -105,6 +106,9 @@ def _top_roots(tc, dT):
             r2 = np.where(q != 0, c / np.where(q != 0, q, 1.0), 0.0)
             out[:, 0] = np.where(re, r1, -0.5 * b + 0.5j * np.sqrt(np.where(re, 0.0, -disc)))
             out[:, 1] = np.where(re, r2, np.conj(out[:, 0]))
+            if _prof._REC is not None:  # the closed form: 18 operations, 2 roots
+                _prof.work("r", 16 * m, 16)
+                _prof.work("f", 2 * m, 2)
             return out
     cols = np.arange(dT + 1)
     good = np.all(np.isfinite(tc), axis=1)
@@ -123,6 +127,10 @@ def _disjoint(r, d, dT):
     for i in range(dT):
         for j in range(i):
             ok &= np.abs(r[:, i] - r[:, j]) > (d[:, i] + d[:, j]) * (1.0 + 1e-12)
+    if _prof._REC is not None:
+        pairs = dT * (dT - 1) // 2
+        _prof.work("r", d.size * 3 + 4 * pairs * d.shape[0], 3 + 4 * pairs)
+        _prof.work("f", pairs * d.shape[0], pairs)
     return d, ok
 
 
@@ -139,6 +147,9 @@ def _top_discs(tc, dT, r):
         g = 10.0 * (dT + 1) * np.finfo(float).eps
         den = np.abs(dp) - g * dS.real
         d = dT * (np.abs(p) + g * S.real) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
+    if _prof._REC is not None:
+        _prof.work("f", 3 * r.size, 3)
+        _prof.work("r", 10 * r.size, 10)
     return _disjoint(r, d, dT)
 
 
@@ -154,6 +165,8 @@ def _parts(cv, exps, nd, crel, split):
     tdev = g * np.abs(tc)
     tdev[:, 0] = 0.0  # monic: the leading 1 is exact
     tail = np.abs(cv[:, i + 1:]) * (1.0 + g)
+    if _prof._REC is not None:
+        _prof.work("r", m * (3 * (dT + 1) + 2 * (cv.shape[1] - i - 1)), 4)
     return tc, tdev, tail, np.asarray(exps[i + 1:], dtype=np.int64)
 
 
@@ -170,6 +183,11 @@ def _margin(R, e, r, d, tdev, tail, texps):
         ok = (np.all(gap > 0, axis=1) & (lt > 0) & np.isfinite(bs)
               & (bs * (1.0 + _SLACK) < R ** e * lt * (1.0 - _SLACK)) & (R > 0))
         n_in = np.sum(np.abs(r) + d < R[:, None], axis=1)
+    if _prof._REC is not None:
+        m = R.size
+        _prof.work("r", m * (7 * dT + 3 * (dT + 1) + 3 * texps.size + 12),
+                   7 + 3 + 3 + 12)
+        _prof.work("f", m * 2 * dT, 2)
     return ok, n_in
 
 
@@ -263,6 +281,10 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
         ez[~np.isfinite(ez) | ~np.isfinite(z)] = np.inf
         z, ez = z[:, 0], ez[:, 0]
         z = np.where(z.imag < 0, z.conj(), z)
+        if _prof._REC is not None:  # sorting, the steps, the discs (not Horner)
+            _prof.work("r", m * (6 * dT + 18), 6 + 18)
+            _prof.work("c", m * (2 * _FIRST_STEPS + 3), 2 * _FIRST_STEPS + 3)
+            _prof.work("f", m * (dT + 3), 4)
         slow = np.flatnonzero(~(2.0 * ez <= tol * np.maximum(1.0, np.abs(z))))
         if slow.size:
             zs, es = _polish(cv[slow], exps, nd, crel, z[slow, None].copy())
@@ -271,6 +293,9 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
         inner = np.minimum(az - ez, ar[:, 0] - d[:, 0])
         lower = np.maximum(nxt, 0.0)
         good = okd & np.isfinite(ez) & (inner > lower) & (2.0 * ez <= tol * np.maximum(1.0, az))
+        if _prof._REC is not None:
+            _prof.work("r", 16 * m, 16)
+            _prof.work("f", m, 1)
         # a complex dominant root: its disc disjoint from the mirror disc
         good &= np.where(cplx, z.imag > ez * (1.0 + 1e-12), np.abs(z.imag) <= ez)
         idx = np.flatnonzero(good)
@@ -318,6 +343,9 @@ def _box_top_discs(tc, tdev, dT, r):
         num = np.abs(p) + g * S.real + D
         den = np.abs(dp) - g * dS.real - dD
         d = dT * num / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
+    if _prof._REC is not None:
+        _prof.work("f", 3 * r.size, 3)
+        _prof.work("r", (12 + 4 * (dT + 1)) * r.size, 12 + 4 * (dT + 1))
     return _disjoint(r, d, dT)
 
 
@@ -429,6 +457,12 @@ def _ring_eval(P, ci, th):
         T = T * z + tc[..., j]
     lam = P["elr"][ci] + np.log(np.abs(T)) - P["lb"][ci]
     dist = [np.abs(z - P["r"][ci][..., i]) for i in range(P["dT"])]
+    if _prof._REC is not None:  # exp, R e^{i th}, Horner of T, log |T|, distances
+        n, dT = np.size(z), P["dT"]
+        _prof.work("a", n, 1)
+        _prof.work("c", n * (1 + 2 * dT + dT), 1 + 3 * dT)
+        _prof.work("f", n * (2 + dT), 2 + dT)
+        _prof.work("r", 2 * n, 2)
     return T, lam, dist
 
 
@@ -446,12 +480,16 @@ def _arc_lipschitz(P, ci, dist0, dist1, h):
         q = np.where(near > 0, R / near, np.inf)
         lip = lip + q
         m2 = m2 + q + q * q
+    if _prof._REC is not None:
+        _prof.work("r", 11 * P["dT"] * np.size(lip), 11 * P["dT"])
     return lip, m2
 
 
 def _arc_slack(P, ci, lip, h):
     """The allowances of an arc's bounds: rounding and the box, and the
     location of a crossing near its ends (``Lambda eta_chi / m``)."""
+    if _prof._REC is not None:
+        _prof.work("r", 3 * np.size(lip), 3)
     return P["eta_lam"][ci] + lip * P["eta_chi"][ci] / P["mchi"][ci]
 
 
@@ -463,6 +501,8 @@ def _arc_bounds(lam0, lam1, lip, m2, h):
     c = 0.125 * m2 * h * h
     lo = np.maximum(mid - 0.5 * lip * h, np.minimum(lam0, lam1) - c)
     hi = np.minimum(mid + 0.5 * lip * h, np.maximum(lam0, lam1) + c)
+    if _prof._REC is not None:
+        _prof.work("r", 17 * np.size(lo), 17)
     return lo, hi
 
 
@@ -487,6 +527,12 @@ def _arc_crossings(P, ci, t0, c0, c1, T0, width, unk, n_s, jlo):
     tq = s0 + w * np.clip((tau - q0) / (q1 - q0), 0.0, 1.0)
     R = P["R"][row]
     tc = P["tc"][row]
+    if _prof._REC is not None:  # per step: exp, Horner of T and T', the angle
+        n, dT = tq.size, P["dT"]
+        _prof.work("a", n * (2 * _LOCATE_STEPS + 1), 2 * _LOCATE_STEPS + 1)
+        _prof.work("c", n * _LOCATE_STEPS * (4 * dT + 6), _LOCATE_STEPS * (4 * dT + 6))
+        _prof.work("r", n * (_LOCATE_STEPS * 8 + 14 + 6 * dT), _LOCATE_STEPS * 8 + 14)
+        _prof.work("f", n * 2, 2)
     for _ in range(_LOCATE_STEPS):  # Newton on chi(theta) = tau
         zq = R * np.exp(1j * tq)
         Tq = np.ones_like(zq)
@@ -550,6 +596,10 @@ def _ring_level1(P, K):
         allow = allow + dd / (di - dd) + 8.0 * _U * a2 / q
     lam = (P["elr"] - P["lb"])[:, None] + 0.5 * np.log(prod)
     allow = np.where(np.isfinite(allow) & (allow >= 0), allow, np.inf)
+    if _prof._REC is not None:  # per root: the distance (real), its allowance
+        n, dT = lam.size, P["dT"]
+        _prof.work("r", n * (13 * dT + 9), 13 * dT + 9)
+        _prof.work("f", n * (dT + 2), dT + 2)
     return lam, allow + 1e-14 * np.abs(lam), dist
 
 
@@ -584,6 +634,9 @@ def _ring_arcs(P):
     if not ci.size:
         return lost, ok
     argb = P["argb"][ci]
+    if _prof._REC is not None:  # the arcs' chi at both ends, their turn indices
+        _prof.work("a", 3 * ci.size, 3)
+        _prof.work("r", 24 * ci.size, 24)
     c_start = e * (h * si) + np.angle(T[ci, si]) - argb
     # the end 2 pi is the start 0 one turn of chi on: the same value there
     # (a crossing at theta = 0, a real root's direction, is counted once)
@@ -623,6 +676,10 @@ def _ring_arcs(P):
     lips, m2s = _arc_lipschitz(P, cc, [x[:, :-1] for x in dists], [x[:, 1:] for x in dists],
                                hs)
     steps = np.angle(Ts[:, 1:] / Ts[:, :-1])
+    if _prof._REC is not None:  # the sub-arcs' steps, chi, turn indices, tests
+        _prof.work("a", steps.size, 1)
+        _prof.work("c", steps.size, 1)
+        _prof.work("r", 20 * steps.size, 20)
     chi = c_start[:, None] + np.concatenate(
         [np.zeros((ci.size, 1)), np.cumsum(e * hs + steps, axis=1)], axis=1)
     chi[:, -1] = c_end + 2.0 * np.pi * np.round((chi[:, -1] - c_end) / (2.0 * np.pi))
@@ -708,4 +765,11 @@ def ring_starts(cv, exps, nd, n=5):
             ang = ang + 2.0 * np.pi / e * np.round(base / (2.0 * np.pi / e))
             zb = np.exp((lb - np.log(np.abs(T))) / e) * np.exp(1j * ang)
         out[:] = np.where(np.isfinite(zb), zb, np.nan)
+    if _prof._REC is not None:  # 2 fixed-point steps on 16 directions, 2 on n branches
+        nd_ = m * _RING_DIRS * 2
+        nb_ = m * n * 2
+        _prof.work("c", (nd_ + nb_) * (2 * dT + 1), 4 * (2 * dT + 1))
+        _prof.work("f", 2 * nd_ + 2 * nb_, 8)
+        _prof.work("a", nd_ + 4 * nb_, 6)
+        _prof.work("r", 4 * nd_ + 10 * nb_, 24)
     return np.where(out.imag < 0, out.conj(), out)

@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from . import polyprofile as _prof
 from .polydelay import _delay_line_radius, ring_starts, top_split
 from .polystab import (
     _NEWTON_MAX_ITER,
@@ -585,6 +586,8 @@ def _column_stats(stats, co):
     """Update the group's per-column minima and maxima with a chunk."""
     cmin = np.array([co[:, j].min() for j in range(co.shape[1])])
     cmax = np.array([co[:, j].max() for j in range(co.shape[1])])
+    if _prof._REC is not None:  # two reductions per column
+        _prof.work("r", 2 * co.size, 2 * co.shape[1])
     if stats is None:
         return dict(min=cmin, max=cmax, chunk_min=[cmin], chunk_max=[cmax])
     stats["min"] = np.minimum(stats["min"], cmin)
@@ -633,7 +636,8 @@ def _finish(rho, shape, fb, fallback):
     lose digits)."""
     pos = np.concatenate(fb) if fb else np.zeros(0, dtype=np.int64)
     if pos.size and fallback is not None:
-        rho[pos] = fallback(pos)
+        with _prof.stage("fallback eigenvalues", pos.size):
+            rho[pos] = fallback(pos)
     return rho.reshape(shape), int(pos.size)
 
 
@@ -655,7 +659,8 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
     stats, cache, first, nbytes = None, [], None, 0
     for sl in slices:
         co = compute(sl)
-        stats = _column_stats(stats, co)
+        with _prof.stage("column stats", co.shape[0]):
+            stats = _column_stats(stats, co)
         if first is None:
             first = co
         nbytes += co.nbytes
@@ -684,12 +689,14 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
             yield sl, chunk(i)
 
     crel = float(coef_rel()) if coef_rel is not None else 0.0
-    fam = _one_parameter_family(stats, cols, nd, chunk)
-    fam["crel"] = crel
-    # the fit is checked cell by cell anyway; here it picks the route (on the
-    # cached chunks, or the first one)
-    if fam is None or not all(_fits_family(c[:, cols], fam)
-                              for c in (cache if cache is not None else [first])):
+    with _prof.stage("column stats"):
+        fam = _one_parameter_family(stats, cols, nd, chunk)
+        fam["crel"] = crel
+        # the fit is checked cell by cell anyway; here it picks the route (on
+        # the cached chunks, or the first one)
+        fits = fam is not None and all(_fits_family(c[:, cols], fam)
+                                       for c in (cache if cache is not None else [first]))
+    if not fits:
         if nd > _DOM_MAX_DEGREE:
             const = stats["min"][cols] == stats["max"][cols]
             rho, fb = _radius_nodes(compute, shape, chunks(), nd, cols, exps,
@@ -701,16 +708,19 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
                                    chunk_cells, progress, crel,
                                    defer=fallback is not None)
         return (*_finish(rho, shape, fb, fallback), "all roots")
-    tab = _dominant_table(fam)
+    with _prof.stage("table") as st:  # its cells: the table's nodes
+        tab = _dominant_table(fam)
+        st.add_cells(tab["n_nodes"])
     rho = np.empty(size)
     pending = []  # (positions, coefficient rows, z, j) of cells not yet accepted
     for sl, co in chunks():
         cvals = co[:, cols]
         for sub in _slices(cvals.shape[0], _DOM_CHUNK):
             cv = cvals[sub]
-            cs = _columns(cv, fam)
-            b = cs[fam["piv"]] if fam["piv"] is not None else np.zeros(cv.shape[0])
-            r, ok, z, e, j = _dominant_chunk(cs, b, fam, tab)
+            with _prof.stage("dominant chunks", cv.shape[0]):
+                cs = _columns(cv, fam)
+                b = cs[fam["piv"]] if fam["piv"] is not None else np.zeros(cv.shape[0])
+                r, ok, z, e, j = _dominant_chunk(cs, b, fam, tab)
             rho[sl.start + sub.start: sl.start + sub.stop] = r
             bad = np.flatnonzero(~ok)
             if bad.size:
@@ -723,15 +733,18 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
         pos, cv_all, z_all, e_all, j_all = (np.concatenate(a) for a in zip(*pending))
         for sub in _slices(pos.size, _DOM_CHUNK):
             cv = cv_all[sub]
-            cs = _columns(cv, fam)
-            b = cs[fam["piv"]] if fam["piv"] is not None else np.zeros(cv.shape[0])
-            r, ok = _dominant_rescue(cs, b, z_all[sub], e_all[sub], j_all[sub], fam, tab)
+            with _prof.stage("rescue", cv.shape[0]):
+                cs = _columns(cv, fam)
+                b = cs[fam["piv"]] if fam["piv"] is not None else np.zeros(cv.shape[0])
+                r, ok = _dominant_rescue(cs, b, z_all[sub], e_all[sub], j_all[sub], fam,
+                                         tab)
             bad = np.flatnonzero(~ok)
             if bad.size:  # near a double root: both roots of the pair, one count
                 from .polycluster import _cluster_radius, pair_starts
 
-                rb, _, okb = _cluster_radius(np.ascontiguousarray(cv[bad]), exps, nd, crel,
-                                             pair_starts(z_all[sub][bad]))
+                with _prof.stage("pair cluster", bad.size):
+                    rb, _, okb = _cluster_radius(np.ascontiguousarray(cv[bad]), exps, nd,
+                                                 crel, pair_starts(z_all[sub][bad]))
                 r[bad[okb]] = rb[okb]
                 bad = bad[~okb]
             if bad.size:
@@ -910,7 +923,8 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
             cv_all = co_all[:, cols]
             for isl in _slices(osl.stop - osl.start, _DOM_CHUNK):
                 cv = np.ascontiguousarray(cv_all[isl])
-                r, z, ok = _delay_line_radius(cv, exps, nd, crel)[:3]
+                with _prof.stage("first pass", cv.shape[0]):
+                    r, z, ok = _delay_line_radius(cv, exps, nd, crel)[:3]
                 p0 = osl.start + isl.start
                 rho[p0: p0 + cv.shape[0]] = r
                 zdom[p0 + np.flatnonzero(ok)] = z[ok]
@@ -926,14 +940,17 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
             # z^e T + b: the cluster stage with the delay ring's branches as
             # warm starts (no nodes); the nodes below for what it leaves
             rho[left_pos] = np.nan
+            with _prof.stage("ring starts", left_pos.size):
+                rs = ring_starts(left_cv, exps, nd)
             left = _cluster_stage(compute, shape, left_pos,
-                                  np.full(left_pos.size, np.nan + 0j),
-                                  ring_starts(left_cv, exps, nd), nd, cols, exps, crel,
-                                  rho, zdom)
+                                  np.full(left_pos.size, np.nan + 0j), rs, nd, cols, exps,
+                                  crel, rho, zdom)
             keep = np.isin(left_pos, left)
             left_pos, left_cv = left_pos[keep], left_cv[keep]
         if not left_pos.size:
             return rho, []
+    nodes_stage = _prof.stage("nodes", size if left_pos is None else left_pos.size)
+    nodes_stage.__enter__()  # (no return before its __exit__ below)
     # small batches (a Monte Carlo delay group): denser nodes, since an
     # undecided cell costs more than a node
     stride = max(2, min(_COARSE_STRIDE, int(math.sqrt(max(size, 1)) / 6)))
@@ -1032,6 +1049,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
             fb.append(pos_b[bad])
             r[bad] = _undecided(cv[bad], cols, nd, defer)
         rho[pos_b] = r
+    nodes_stage.__exit__(None, None, None)
     if pend:
         pos = np.concatenate([p for p, _ in pend])
         zown = np.concatenate([z for _, z in pend])
@@ -1094,6 +1112,12 @@ def _cluster_stage(compute, shape, pos, zown, roots, nd, cols, exps, crel, rho, 
     columns), at most ``_CLUSTER_PASSES`` times.  Writes ``rho`` and
     ``zdom``; returns the positions still undecided.
     """
+    with _prof.stage("cluster stage", pos.size):
+        return _cluster_stage_body(compute, shape, pos, zown, roots, nd, cols, exps, crel,
+                                   rho, zdom)
+
+
+def _cluster_stage_body(compute, shape, pos, zown, roots, nd, cols, exps, crel, rho, zdom):
     from .polycluster import _cluster_radius, grid_neighbours, node_starts, top_starts
 
     cv = np.ascontiguousarray(compute(pos)[:, cols])

@@ -27,8 +27,11 @@ from ``p'/p = sum_i 1/(z - r_i)``.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
+
+from . import polyprofile as _prof
 
 __all__ = []
 
@@ -50,7 +53,12 @@ def _companion_roots(cvals, cols, nd):
     if nd > 1:
         i = np.arange(1, nd)
         C[:, i, i - 1] = 1.0
-    return np.linalg.eigvals(C)
+    if _prof._REC is None:
+        return np.linalg.eigvals(C)
+    c0 = time.process_time()  # LAPACK, not numpy elementwise: its measured time
+    out = np.linalg.eigvals(C)
+    _prof.work("s", time.process_time() - c0, 1)
+    return out
 
 
 def _ipow(z, k, cache):
@@ -76,6 +84,7 @@ def _p_and_dp(z, cvals, exps):
     """
     cache = {}
     acc = accd = None  # 1 and 0: the leading (monic) term
+    ops = 0  # elementwise operations (the profile's work count)
     for j in range(1, len(exps)):
         g = int(exps[j - 1] - exps[j])
         c = cvals[:, j, None]
@@ -83,18 +92,25 @@ def _p_and_dp(z, cvals, exps):
             if g == 1:
                 accd = np.ones_like(z)
                 acc = z + c
+                ops += 2
             else:
                 zg1 = _ipow(z, g - 1, cache)
                 accd = g * zg1
                 acc = zg1 * z + c
+                ops += 3
         elif g == 1:
             accd = accd * z + acc
             acc = acc * z + c
+            ops += 4
         else:
             zg1 = _ipow(z, g - 1, cache)
             zg = zg1 * z
             accd = accd * zg + g * (acc * zg1)
             acc = acc * zg + c
+            ops += 7
+    if _prof._REC is not None:
+        ops += len(cache) - (1 in cache)  # one product per power of z formed
+        _prof.work("c" if np.iscomplexobj(z) else "r", ops * np.size(acc), ops)
     return acc, accd
 
 
@@ -206,27 +222,35 @@ def _sparse_horner(z, cs, exps):
     """
     cache = {}
     acc = accd = None  # accd = None: still the scalar 1 of the leading term
+    ops = 0  # elementwise operations (the profile's work count)
     for j in range(1, len(exps)):
         g = int(exps[j - 1] - exps[j])
         c = cs[j]
         if acc is None:  # acc = z^g + c, accd = g z^(g-1)
             if g == 1:
                 acc = z + c
+                ops += 1
             else:
                 zg1 = _ipow(z, g - 1, cache)
                 accd = g * zg1
                 acc = zg1 * z + c
+                ops += 3
             continue
         if g == 1:
             accd = (z if accd is None else accd * z) + acc
             acc = acc * z + c
+            ops += 4
         else:
             zg1 = _ipow(z, g - 1, cache)
             zg = _ipow(z, g, cache)
             accd = (zg if accd is None else accd * zg) + g * (acc * zg1)
             acc = acc * zg + c
+            ops += 6
     if accd is None:
         accd = np.ones_like(acc)
+    if _prof._REC is not None:
+        ops += len(cache) - (1 in cache)  # one product per power of z formed
+        _prof.work("c" if np.iscomplexobj(acc) else "r", ops * np.size(acc), ops)
     return acc, accd
 
 
@@ -342,6 +366,9 @@ def _disc_bound(z, p, dp, cs, fam):
     """``|z|`` and the radius ``e`` of the Newton inclusion disc about ``z``."""
     nd = fam["nd"]
     az = np.abs(z)
+    if _prof._REC is not None:  # the moduli here, 9 real operations below
+        _prof.work("f", 3 * z.size, 3)
+        _prof.work("r", 9 * z.size, 9)
     S, dS = _sparse_horner(az, [abs(c) for c in cs], fam["exps"])
     gamma = 10.0 * (nd + 1) * np.finfo(float).eps + fam.get("crel", 0.0)
     den = np.abs(dp) - gamma * dS
@@ -392,6 +419,12 @@ def _circle_count(a, dev, K):
         d_fwd = ((2.0 * np.pi / K) * (Ad @ j) + common) * (1.0 + 1e-12)
         d_rev = ((2.0 * np.pi / K) * (Ad @ (nd - j)) + common) * (1.0 + 1e-12)
         v = np.fft.fft(a, n=K, axis=1)  # p(conj(w_l)): the circle clockwise
+        if _prof._REC is not None:  # the FFT; |v|, the ratios and their angles
+            mk = a.shape[0] * K
+            _prof.work("fft", mk * math.log2(K), 1)
+            _prof.work("f", mk, 1)
+            _prof.work("c", 2 * mk, 2)
+            _prof.work("a", mk, 1)
         av = np.abs(v)
         vmin = av.min(axis=1)
         ok_f = (vmin > d_fwd) & np.isfinite(d_fwd)

@@ -50,6 +50,8 @@ import math
 
 import numpy as np
 
+from . import polyprofile as _prof
+
 __all__ = ["decide_stability", "StabilityDecision"]
 
 #: Unit roundoff.
@@ -185,6 +187,10 @@ def _unit_circle_count(a, dev, K=None):
         eps = (fac * A.sum(axis=1) + 4.0 * _U * M) * (1.0 + 1e-12)
         E = (2.0 * Dsum + 4.0 * eps) * (1.0 + 1e-12)  # the ellipse test's margin
         v = np.fft.rfft(b, n=K, axis=1)  # p(exp(-2 pi i l / K)), l = 0..K/2
+        if _prof._REC is not None:  # the real FFT, |v| and the arc test
+            _prof.work("fft", m * K * math.log2(K) / 2, 1)
+            _prof.work("f", v.size, 1)
+            _prof.work("r", 3 * v.size, 3)
         av = np.abs(v)
         h = 2.0 * np.pi / K
         good = (av[:, :-1] + av[:, 1:]) > ((M * h + E) * (1.0 + 1e-12))[:, None]

@@ -74,6 +74,7 @@ import numpy as np
 
 from models.params import ARM_KEYWORDS, CONTROLLER_KEYWORDS, TASKS, USERS, paper_design
 
+from . import polyprofile as _prof
 from .polyradius import _CHUNK_BYTES, _radius_of_coefficients, _slices
 from .polystab import _RHO_TOL
 
@@ -192,6 +193,11 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
     worst = [0.0]
 
     def compute(ix):
+        with _prof.stage("coefficients", len(range(*ix.indices(size)))
+                         if isinstance(ix, slice) else np.size(ix)):
+            return _compute(ix)
+
+    def _compute(ix):
         co, rel = _coefficients(task, user, timing,
                                 {k: (v if v.ndim == 0 else v[ix]) for k, v in flat.items()})
         if rel is not None:
@@ -199,6 +205,8 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
             if not worst[0] <= _COEF_REL_MAX:
                 raise _CoefficientsTooInexact(worst[0])
         m = len(range(*ix.indices(size))) if isinstance(ix, slice) else np.size(ix)
+        if _prof._REC is not None:  # the dense rows and their bound: written once each
+            _prof.work("r", 2 * co.size, 2)
         return np.broadcast_to(co, (m, co.shape[-1]))  # all-scalar groups: one row
 
     def fallback(pos):  # eigenvalues of the stacked closed-loop matrices

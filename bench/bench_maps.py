@@ -28,6 +28,20 @@ maps
     characteristic polynomial, at the machine's measured single-thread
     ``dgemm`` rate (``machine_flops_per_s``, the best rate numpy reaches
     here); a bound that ignores memory traffic and numpy's per-call cost.
+
+    ``floor`` (:func:`map_floor`): what bounds the map's rate, measured in
+    the same run.  The map once more with the kernels' stage timers and work
+    counters on (:mod:`analysis.polyprofile`, best of ``repeat`` on CPU
+    time): per stage its exclusive CPU and wall milliseconds, the cells
+    (rows) it handled, the numpy calls and element operations its kernels
+    count; the required stages (every stage but the route selection and the
+    cluster stage's bookkeeping, :data:`SKIPPABLE`) priced at numpy's
+    per-element and per-call costs measured in this run
+    (:func:`numpy_costs`); ``numpy_floor_cells_per_s`` the cells over that
+    time, ``bound`` the stage with the largest share.  The counts are lower
+    bounds of the kernels' element work (index gathers and boolean
+    bookkeeping are not counted; the costs are in-cache rates), so the floor
+    is an upper bound of the rate these kernels can reach in numpy.
 monte_carlo_samples_per_s
     :func:`analysis.sweep.monte_carlo_human` on ``path`` (serial executor),
     the certified decision; ``monte_carlo_radius_samples_per_s`` with the
@@ -40,6 +54,7 @@ gate_paper_s
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 import re
 import time
@@ -49,7 +64,16 @@ import numpy as np
 _ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir)
 
 __all__ = ["bench_maps", "bench_monte_carlo", "bench_gate", "bench_human_memory",
-           "paper_map_axes", "paper_map_spacing", "machine_flops_per_s"]
+           "paper_map_axes", "paper_map_spacing", "machine_flops_per_s", "map_floor",
+           "numpy_costs", "SKIPPABLE"]
+
+#: Stages a map could do without (their work is bookkeeping, not a
+#: certificate or its inputs): left out of the floor, with the reason.
+SKIPPABLE = {
+    "column stats": "route selection from the coefficients' ranges (the closed form's "
+                    "structure is known before the cells are)",
+    "cluster stage": "the cluster stage's bookkeeping (neighbour gathers, passes)",
+}
 
 
 def _gain_map_script():
@@ -99,8 +123,131 @@ def _limit_flops_per_cell(n):
     return n * n + 3 * 8 * n
 
 
+def _cpu_per_call(fn, loops=200, repeat=7):
+    """Best CPU seconds per call of ``fn`` (``loops`` calls, best of ``repeat``)."""
+    best = float("inf")
+    for _ in range(repeat):
+        c0 = time.process_time()
+        for _ in range(loops):
+            fn()
+        best = min(best, time.process_time() - c0)
+    return best / loops
+
+
+def numpy_costs(n=8192):
+    """numpy's costs on this machine, measured now (CPU time, in cache).
+
+    ``call_s``: the least CPU time of a numpy call on one element (multiply,
+    add, abs); per-element seconds of each work kind of
+    :mod:`analysis.polyprofile` from arrays of ``n`` elements (less the
+    call): ``c`` complex multiply, ``r`` real multiply, ``f`` the cheapest
+    of complex ``abs``, ``log`` and ``sqrt``, ``a`` the cheaper of complex
+    ``angle`` and ``exp``, ``fft`` a complex FFT of length 128 per element
+    and ``log2`` of the length.  Each the best of several runs: lower bounds
+    of what the kernels pay (larger arrays leave the cache).
+    """
+    rng = np.random.default_rng(0)
+    x1 = rng.random(1) + 0.5
+    z1 = x1 + 1j * x1
+    call = min(_cpu_per_call(lambda: x1 * x1), _cpu_per_call(lambda: x1 + x1),
+               _cpu_per_call(lambda: np.abs(z1)))
+    x = rng.random(n) + 0.5
+    y = rng.random(n) + 0.5
+    z = x + 1j * y
+    w = y + 1j * x
+
+    def per(fn):
+        return max(_cpu_per_call(fn, loops=40) - call, 0.0) / n
+
+    f = min(per(lambda: np.abs(z)), per(lambda: np.log(x)), per(lambda: np.sqrt(x)))
+    a = min(per(lambda: np.angle(z)), per(lambda: np.exp(z)))
+    K = 128
+    zz = z.reshape(-1, K)
+    fft = max(_cpu_per_call(lambda: np.fft.fft(zz, axis=1), loops=20) - call, 0.0) / (
+        n * math.log2(K))
+    return {"call_s": call, "c": per(lambda: z * w), "r": per(lambda: x * y), "f": f,
+            "a": a, "fft": fft, "s": 1.0}
+
+
+def _priced(st, costs):
+    return (sum(st["work"][k] * costs[k] for k in st["work"])
+            + st["calls"] * costs["call_s"])
+
+
+def map_floor(task, user, x, y, y_spacing, map_cpu_s, repeat=3, costs=None):
+    """The ``floor`` object of :func:`bench_map` (module docstring).
+
+    ``map_cpu_s`` the map's best CPU time with the profile off (the rate the
+    floor is compared with); ``costs`` a pair of :func:`numpy_costs` (in
+    cache, 8192 elements; and 65536 elements, the size of the kernels'
+    working arrays, out of the first-level cache: ``numpy_floor_ms_65536``),
+    measured now when None.
+    """
+    from analysis import polyprofile
+    from analysis.gainmap import gain_map
+
+    costs, costs_big = (numpy_costs(), numpy_costs(65536)) if costs is None else costs
+    best = None
+    for _ in range(max(1, repeat)):
+        with polyprofile.profiled() as rec:
+            c0, t0 = time.process_time(), time.perf_counter()
+            m = gain_map(task, user, x=x, y=y, boundary=False, y_spacing=y_spacing)
+            cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+        if best is None or cpu < best[0]:
+            best = (cpu, wall, rec)
+    cpu, wall, rec = best
+    size = int(m.stable.size)
+    stages = {}
+    floor_s = floor_big = 0.0
+    for name, st in sorted(rec.stages.items(), key=lambda kv: -kv[1]["cpu_s"]):
+        required = name not in SKIPPABLE
+        counted = any(v for v in st["work"].values())
+        priced = _priced(st, costs) if counted else st["cpu_s"]
+        floor_big += (_priced(st, costs_big) if counted else st["cpu_s"]) if required else 0.0
+        stages[name] = {
+            "cpu_ms": 1e3 * st["cpu_s"], "wall_ms": 1e3 * st["wall_s"],
+            "cells": int(st["cells"]), "entries": int(st["entries"]),
+            "numpy_calls": int(st["calls"]),
+            "work": {k: v for k, v in st["work"].items() if v},
+            "required": required,
+            "floor_ms": 1e3 * priced if required else 0.0,
+            "priced": ("counted work at numpy's costs" if counted
+                       else "measured (no elementwise work counted)"),
+        }
+        if not required:
+            stages[name]["skippable_because"] = SKIPPABLE[name]
+        floor_s += priced if required else 0.0
+    req = {k: v for k, v in stages.items() if v["required"]}
+    top = max(req, key=lambda k: req[k]["floor_ms"]) if req else None
+    where = "" if top is None else (
+        f"on {req[top]['cells']} cells ({100.0 * req[top]['cells'] / size:.0f} % of {size})"
+        if top != "table" else f"on {req[top]['cells']} nodes (per family, not per cell)")
+    rate = size / floor_s if floor_s > 0 else float("inf")
+    stage_sum = sum(v["cpu_ms"] for v in stages.values())
+    bound = "no stage recorded (no polynomial route)" if top is None else (
+        f"{task}/{user}: '{top}' {where}: "
+        f"{req[top]['floor_ms']:.1f} of the {1e3 * floor_s:.1f} ms numpy floor "
+        f"({req[top]['cpu_ms']:.1f} ms measured; map {1e3 * map_cpu_s:.1f} ms CPU)")
+    return {
+        "stages": stages,
+        "stages_cpu_ms": stage_sum,
+        "map_cpu_ms": 1e3 * cpu, "map_wall_ms": 1e3 * wall,
+        "unprofiled_map_cpu_ms": 1e3 * map_cpu_s,
+        "numpy_costs": {("call_us" if k == "call_s" else k + "_ns"):
+                        (1e6 * v if k == "call_s" else 1e9 * v)
+                        for k, v in costs.items() if k != "s"},
+        "numpy_costs_65536": {("call_us" if k == "call_s" else k + "_ns"):
+                              (1e6 * v if k == "call_s" else 1e9 * v)
+                              for k, v in costs_big.items() if k != "s"},
+        "numpy_floor_ms": 1e3 * floor_s,
+        "numpy_floor_ms_65536": 1e3 * floor_big,
+        "numpy_floor_cells_per_s": rate,
+        "bound": bound,
+    }
+
+
 def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, seed=0,
-              flops=None):
+              flops=None, costs=None):
     """One paper map: rates, ratios, agreement with the eigenvalue route."""
     from analysis.gainmap import gain_map
     from analysis.spectral import _spectral_radius
@@ -114,6 +261,7 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
     cpu = []
     t_map, m = _best(lambda: gain_map(task, user, x=x, y=y, boundary=False,
                                       y_spacing=sp), repeat, cpu)
+    floor = map_floor(task, user, x, y, sp, cpu[0], repeat, costs)
     size = m.stable.size
     F, K = (a.ravel() for a in np.meshgrid(m.x, m.y))
     p = paper_design(task, user)
@@ -161,13 +309,16 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
         "max_abs_diff_vs_control": float(np.abs(rho[ctrl] - r_ctrl).max()),
         "fallback_cells": nfb,
         "method": m.method,
+        "floor": floor,
     }
 
 
 def bench_maps(n=200, repeat=3, control_cells=100, eig_cells=1500):
     """:func:`bench_map` for the four paper maps (a list)."""
     flops = machine_flops_per_s()
-    return [bench_map(task, user, n, repeat, control_cells, eig_cells, flops=flops)
+    costs = (numpy_costs(), numpy_costs(65536))
+    return [bench_map(task, user, n, repeat, control_cells, eig_cells, flops=flops,
+                      costs=costs)
             for task in ("rcm", "path") for user in ("perfect", "human")]
 
 

@@ -57,7 +57,11 @@ paper maps, Monte Carlo, gate (:mod:`bench.bench_maps`)
     ``maps``: one object per README main-job map (rcm/path x perfect/human,
     ``--maps-n`` squared) with ``cells_per_s``, ``speedup_vs_control``,
     ``speedup_vs_eigvals``, ``limit_cells_per_s`` and the agreement with the
-    eigenvalue route (the cone's maps on the job's logit ``k_d`` axis);
+    eigenvalue route (the cone's maps on the job's logit ``k_d`` axis), and
+    ``floor``: the map's stage breakdown in the same run (CPU ms and cells
+    per stage, counted numpy work), ``numpy_floor_cells_per_s`` (the
+    required stages' counted work at numpy's per-element and per-call costs
+    measured in the run) and ``bound``, the stage that bounds it;
     ``monte_carlo_samples_per_s``; ``gate_paper_s``; ``human_map_peak_memory_mb``
     (traced) and ``human_map_peak_rss_mb`` (resident) of a ``--human-memory-n``
     squared path/human map (default 2000) in a fresh process.  ``main_job_cpu_s``

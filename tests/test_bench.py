@@ -87,6 +87,10 @@ def test_bench_json_smoke():
         assert m["cells"] == 36 and m["stable_mismatches_vs_eigvals"] == 0
         assert m["max_abs_diff_vs_eigvals"] < 1e-9
         assert m["max_abs_diff_vs_control"] < 1e-9
+        # what bounds the map (tests/test_bench_floor.py checks its content)
+        fl = m["floor"]
+        assert fl["numpy_floor_cells_per_s"] > 0 and isinstance(fl["bound"], str)
+        assert fl["stages"] and fl["numpy_floor_ms"] > 0
     # the cone's maps on the job's logit k_d axis
     assert [m["y_spacing"] for m in out["maps"]] == ["logit", "logit", "linear", "linear"]
     for key in ("monte_carlo_samples_per_s", "gate_paper_s", "human_map_peak_memory_mb",

@@ -1,0 +1,97 @@
+"""The benchmark's ``floor`` object (bench.bench_maps.map_floor) and the
+stage profile it reads (analysis.polyprofile).
+
+Contract checks, no timing assertion beyond the profile's own bookkeeping:
+the stage times of one profiled map add up to that map's CPU time (the
+stages cover the map), and the floor, a lower bound of the kernels' work
+priced at numpy's measured costs, is no slower than the map itself.
+"""
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from analysis import polyprofile
+from analysis.gainmap import gain_map
+from bench.bench_maps import SKIPPABLE, map_floor, numpy_costs, paper_map_axes, \
+    paper_map_spacing
+
+
+@pytest.fixture(scope="module")
+def costs():
+    c = numpy_costs()
+    return c, c
+
+
+def _map_cpu(task, n):
+    x, y = paper_map_axes(task, "human", n)
+    sp = paper_map_spacing(task, "human")
+    gain_map(task, "human", x=x[:3] + (4,), y=y[:3] + (4,), boundary=False, y_spacing=sp)
+    best = math.inf
+    for _ in range(2):
+        c0 = time.process_time()
+        gain_map(task, "human", x=x, y=y, boundary=False, y_spacing=sp)
+        best = min(best, time.process_time() - c0)
+    return x, y, sp, best
+
+
+def test_floor_of_the_rcm_human_map(costs):
+    # 40 x 40 cells of the README job's rcm/human map (logit k_d axis): the
+    # delay-line route, whose first pass, ring starts, cluster polish and
+    # crossings count all run on it
+    x, y, sp, cpu = _map_cpu("rcm", 40)
+    f = map_floor("rcm", "human", x, y, sp, cpu, repeat=2, costs=costs)
+    st = f["stages"]
+    for name in ("first pass", "count: crossings", "cluster polish", "coefficients",
+                 "paper point"):
+        assert name in st, name
+        assert st[name]["cpu_ms"] >= 0 and st[name]["cells"] > 0
+    assert st["first pass"]["cells"] == 1600  # every cell
+    # the stages cover the profiled map's time (exclusive times: no double count)
+    assert abs(f["stages_cpu_ms"] - f["map_cpu_ms"]) <= 0.2 * f["map_cpu_ms"]
+    # priced work: counted where the kernels count it, skippable stages out
+    for name, s in st.items():
+        assert s["required"] == (name not in SKIPPABLE)
+        if not s["required"]:
+            assert s["floor_ms"] == 0.0
+    assert st["count: crossings"]["numpy_calls"] > 0 and st["count: crossings"]["work"]
+    assert f["numpy_floor_ms"] == pytest.approx(
+        sum(s["floor_ms"] for s in st.values()), rel=1e-9)
+    # the floor is an upper bound of the rate (its work is counted from below)
+    assert f["numpy_floor_cells_per_s"] >= 1600 / cpu
+    assert f["numpy_floor_cells_per_s"] == pytest.approx(1600 / (1e-3 * f["numpy_floor_ms"]))
+    assert f["bound"].startswith("rcm/human: '") and "numpy floor" in f["bound"]
+    for key in ("call_us", "c_ns", "r_ns", "f_ns", "a_ns", "fft_ns"):
+        assert 0 < f["numpy_costs"][key] < 1e4, key
+
+
+def test_profile_is_off_by_default_and_leaves_answers_unchanged():
+    x, y = paper_map_axes("rcm", "human", 12)
+    sp = paper_map_spacing("rcm", "human")
+    assert not polyprofile.active()
+    assert polyprofile.stage("x") is polyprofile.stage("y")  # the shared no-op
+    plain = gain_map("rcm", "human", x=x, y=y, boundary=False, y_spacing=sp)
+    with polyprofile.profiled() as rec:
+        assert polyprofile.active()
+        prof = gain_map("rcm", "human", x=x, y=y, boundary=False, y_spacing=sp)
+    assert not polyprofile.active()
+    assert rec.stages and not rec.stack
+    np.testing.assert_array_equal(plain.spectral_radius, prof.spectral_radius)
+
+
+def test_recorder_exclusive_times():
+    # nested stages: the outer keeps only its own time, cells add up
+    with polyprofile.profiled() as rec:
+        with polyprofile.stage("outer", 3):
+            with polyprofile.stage("inner", 2) as s:
+                s.add_cells(1)
+                c0 = time.process_time()
+                while time.process_time() - c0 < 0.02:
+                    pass
+                polyprofile.work("r", 10, 2)
+    o, i = rec.stages["outer"], rec.stages["inner"]
+    assert i["cpu_s"] >= 0.019 and o["cpu_s"] < 0.01
+    assert i["cells"] == 3 and o["cells"] == 3
+    assert i["work"]["r"] == 10 and i["calls"] == 2 and o["calls"] == 0
