@@ -87,7 +87,7 @@ _LAZY = {
     "kyp": (
         "CircleTest", "circle_test", "kyp_damping_margin",
     ),
-    # validation against the simulator (analysis/validate.py)
+    # validation against the simulator (the package analysis/validate/)
     "validate": (
         "CaseValidation", "ValidationCase", "ValidationResult", "classify_growth",
         "validate_boundaries", "validation_cases", "write_validation_csv",
