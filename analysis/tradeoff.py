@@ -197,6 +197,84 @@ def _verdict_of(d):
     return "PROVED" if d["proved"] else "NOT proved"
 
 
+def _logit_k(t):
+    """The left panel's ``k_d`` axis is logit when some curve passes 0.9."""
+    ks = [r[k] for r in t["rows"] for k in ("kd_max_gm", "kd_max_stable") if r[k]]
+    return bool(ks) and max(ks) > 0.9
+
+
+def _design_stars(t, *, ms=14.0, step=6.0, near=0.03):
+    """The design stars of a tradeoff dict: ``[(variable, x, y, size)]``.
+
+    ``x`` is the extra force ``recommended_cost - 1``, ``y`` the design's
+    ``k_d``.  Two stars overlap when they are closer than ``near`` of the
+    panel's data span on both axes, measured as drawn (``log10 x``; ``y``
+    linear, or ``logit`` when the panel is, :func:`_logit_k`).  Overlapping
+    stars nest: the first of a group is drawn largest (``ms + step (n -
+    1)`` points), the last ``ms``, so every one stays visible.  Designs
+    without a recommended setting or a ``k_d`` have no star.
+    """
+    def fx(x):
+        return math.log10(x) if x > 0 else -300.0
+
+    logit = _logit_k(t)
+
+    def fy(y):
+        return math.log(y / (1.0 - y)) if logit and 0 < y < 1 else y
+
+    pts = []
+    for d in t["designs"]:
+        des = d["design"]
+        if d["recommended"] is not None and des is not None and des.get("k_d"):
+            pts.append((d["variable"], float(d["recommended_cost"]) - 1.0,
+                        float(des["k_d"])))
+    if not pts:
+        return []
+    xs = [fx(x) for _, x, _ in pts] + [fx(r["force_factor"] - 1.0) for r in t["rows"]]
+    ys = [fy(y) for _, _, y in pts] + [fy(r[k]) for r in t["rows"]
+                                      for k in ("kd_max_gm", "kd_max_stable") if r[k]]
+    xs = [x for x in xs if x > -300.0]
+    tol_x = near * max(max(xs) - min(xs), 1.0) if xs else 0.0
+    tol_y = near * max(max(ys) - min(ys), 1e-12)
+    group = list(range(len(pts)))           # overlapping stars share a group
+    for i in range(len(pts)):
+        for j in range(i):
+            if (abs(fx(pts[i][1]) - fx(pts[j][1])) <= tol_x
+                    and abs(fy(pts[i][2]) - fy(pts[j][2])) <= tol_y):
+                old, new = group[i], group[j]
+                group = [new if g == old else g for g in group]
+    out = []
+    for i, (var, x, y) in enumerate(pts):
+        members = [k for k in range(len(pts)) if group[k] == group[i]]
+        out.append((var, x, y, ms + step * (len(members) - 1 - members.index(i))))
+    return out
+
+
+def _plain_minor_log(axis):
+    """Label ``axis``'s (a log-scaled matplotlib axis) minor ticks with
+    plain numbers, on the ticks a :class:`matplotlib.ticker.LogFormatter`
+    with ``minor_thresholds=(2, 0.5)`` labels (every minor tick within half
+    a decade, a subset up to two decades, none beyond)."""
+    from matplotlib.ticker import Formatter, LogFormatterSciNotation
+
+    class _Plain(Formatter):
+        def __init__(self):
+            self.inner = LogFormatterSciNotation(labelOnlyBase=False,
+                                                 minor_thresholds=(2, 0.5))
+
+        def set_axis(self, ax):
+            super().set_axis(ax)
+            self.inner.set_axis(ax)
+
+        def set_locs(self, locs):
+            self.inner.set_locs(locs)
+
+        def __call__(self, x, pos=None):
+            return f"{x:.3g}" if self.inner(x, pos) else ""
+
+    axis.set_minor_formatter(_Plain())
+
+
 def plot_controller_tradeoff(result, axes=None):
     """Draw :class:`ControllerTradeoff`: robust ``k_d`` range and gain margin
     against the transparency cost.
@@ -225,8 +303,8 @@ def plot_controller_tradeoff(result, axes=None):
     rows = t["rows"]
     unit = {"force_filter_hz": "Hz", "velocity_bandwidth_hz": "Hz",
             "virtual_mass": "kg m^2" if t["task"] == "rcm" else "kg"}
-    all_k = [r["kd_max_gm"] for r in rows if r["kd_max_gm"]] + \
-        [r["kd_max_stable"] for r in rows if r["kd_max_stable"]]
+    # the design stars above every curve; coincident designs nest
+    stars = {var: (x, y, size) for var, x, y, size in _design_stars(t)}
     for d in t["designs"]:
         var = d["variable"]
         col, mk, lab = _STYLE[var]
@@ -250,24 +328,23 @@ def plot_controller_tradeoff(result, axes=None):
                    r["gain_margin_at_ref"])]
         if gms:
             ax2.plot(*zip(*gms), "-", color=col, marker=mk, ms=4, label=lab)
-        des = d["design"]
-        if d["recommended"] is not None and des is not None and des.get("k_d"):
-            ax1.plot([d["recommended_cost"] - 1.0], [des["k_d"]], "*", color=col, ms=14,
-                     mec="k", label=f"{lab}: design {d['recommended']:.4g} {unit[var]}, "
-                     f"k_d {des['k_d']:.4g} ({_verdict_of(d)})")
-    from matplotlib.ticker import NullFormatter
-
+        if var in stars:
+            x_s, y_s, size = stars[var]
+            ax1.plot([x_s], [y_s], "*", color=col, ms=size, mec="k", zorder=5,
+                     label=f"{lab}: design {d['recommended']:.4g} {unit[var]}, "
+                     f"k_d {y_s:.4g} ({_verdict_of(d)})")
     for ax in axes:
         ax.set_xscale("log")
-        ax.xaxis.set_minor_formatter(NullFormatter())  # narrow ranges: labels overlap
+        _plain_minor_log(ax.xaxis)
         ax.set_xlabel("extra force for the same hand velocity, |Y0|/|Y| - 1 "
                       f"({_cost_label(t)})")
         ax.grid(True, which="both", alpha=0.3)
-    if all_k and max(all_k) > 0.9:
+    if _logit_k(t):
         ax1.set_yscale("logit")
     ax1.set_ylabel("k_d " + ("for every operator in the box" if t["box"] else
                              "(one operator)"))
     ax2.set_yscale("log")
+    _plain_minor_log(ax2.yaxis)
     ax2.set_ylabel(f"gain margin at k_d = {t['k_ref']:g}"
                    + (" (worst over the box)" if t["box"] else ""))
     ax2.axhline(t["designs"][0]["requirements"]["min_gain_margin"], color="0.5", ls="--",
@@ -280,8 +357,11 @@ def plot_controller_tradeoff(result, axes=None):
         ncol = min(3, len(t["designs"]))
         rows_l = -(-len(labels) // ncol)
         foot = (0.16 * rows_l + 0.1) / fig.get_figheight()
-        fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=ncol,
-                   bbox_to_anchor=(0.5, 0.0))
+        leg = fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=ncol,
+                         bbox_to_anchor=(0.5, 0.0))
+        for h in leg.legend_handles:    # nested stars: one size in the legend
+            if getattr(h, "get_marker", lambda: None)() == "*":
+                h.set_markersize(12)
     ax2.legend(fontsize=7, loc="best")
     box = ", ".join(f"{k} {lo:g}-{hi:g}" for k, (lo, hi) in t["box"].items())
     how = {d["proof"].get(k) for d in t["designs"] if d.get("proof")
