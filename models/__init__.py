@@ -26,7 +26,11 @@ __all__ = [
 # task geometry, robot, sensors, users and the simulator (issue 3)
 from .robot import Robot
 from .sensors import Sensor
-from .simulate import SimulationResult, simulate
+# models.simulate is the simulator's package, callable as simulate() (a
+# name bound to the function would hide the package's modules: see
+# models.simulate._CallableModule)
+from . import simulate
+from .simulate import SimulationResult
 from .tasks import LinePath, RcmCone, SinePath
 from .users import HumanModel
 

@@ -674,3 +674,23 @@ def test_public_names_stay_importable_from_models_simulate():
         assert getattr(sim, name) is not None, name
     with pytest.raises(AttributeError, match="no_such_name"):
         sim.no_such_name
+
+
+def test_simulate_package_modules_import_and_the_package_is_the_simulator():
+    # models/__init__ bound models.simulate to the function, which hid the
+    # package: "import models.simulate.run as run" raised ImportError
+    # ("cannot import name 'run' from 'simulate'"), and the loop modules'
+    # documented switch models.simulate.run._FAST_PATH was unreachable
+    import importlib
+
+    import models
+    import models.simulate.run as run
+    from models import simulate as exported
+
+    assert run is importlib.import_module("models.simulate.run")
+    assert models.simulate.run is run and isinstance(run._FAST_PATH, bool)
+    # the exported name still runs the simulator: same result as the function
+    a = exported("path", "perfect", duration=0.1)
+    b = run.simulate("path", "perfect", duration=0.1)
+    assert isinstance(a, SimulationResult)
+    assert np.array_equal(a.errors, b.errors) and np.array_equal(a.tool, b.tool)

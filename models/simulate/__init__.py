@@ -90,6 +90,9 @@ stay importable from here (loaded on first use, so that importing the
 simulator imports neither matplotlib nor the benchmark).
 """
 
+import sys as _sys
+import types as _types
+
 from .oscillation import Oscillation, detect_oscillation
 from .paper import paper_path_trials, paper_rcm_runs
 from .results import SimulationResult
@@ -128,3 +131,23 @@ def __getattr__(name):
 
         return getattr(importlib.import_module(_ELSEWHERE[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+class _CallableModule(_types.ModuleType):
+    """The package :mod:`models.simulate`, callable as the simulator.
+
+    ``models/__init__`` exports the simulator as ``models.simulate``; were
+    that name the function, it would hide this package, and
+    ``import models.simulate.run as run`` (or ``models.simulate.run._FAST_PATH
+    = False``, which the loop modules' docstrings describe) would fail with
+    "cannot import name 'run' from 'simulate'".  So ``models.simulate`` is
+    the package, and calling it calls :func:`simulate` with the same
+    arguments (``from models import simulate; simulate("path", "perfect")``
+    keeps working).
+    """
+
+    def __call__(self, *args, **kwargs):
+        return self.simulate(*args, **kwargs)
+
+
+_sys.modules[__name__].__class__ = _CallableModule
