@@ -101,8 +101,10 @@ def _horner(b, rows, z):
     return acc, der * z
 
 
-#: Sub-arcs per refined arc, refinement rounds, failing arcs a row may refine,
-#: arcs refined per round over all rows.
+#: Sub-arcs per refined arc, refinement rounds, failing arcs a row may refine
+#: (a row with more is not certified), points evaluated in one refinement
+#: pass (a larger set of open arcs is split by rows: a memory bound only, a
+#: row's result does not depend on the others).
 _SPLIT, _ROUNDS, _MAX_ARCS, _MAX_OPEN = 16, 6, 4096, 1 << 18
 
 
@@ -214,15 +216,30 @@ def _unit_circle_count(a, dev, K=None):
             e1[rows] = (fac * (np.abs(bd) @ j) + 4.0 * _U * M2[rows]) * (1.0 + 1e-12)
             dv = np.zeros_like(v)
             dv[rows] = np.fft.rfft(bd * j, n=K, axis=1)
-        # open arcs: row, start angle (clockwise from 1, as the FFT), length
-        th0, hh = -h * l.astype(float), h
-        va, vb, dva, dvb = v[r, l], v[r, l + 1], dv[r, l], dv[r, l + 1]
+        # open arcs: row, start angle (clockwise from 1, as the FFT), length;
+        # a work stack of arc sets, each refined round by round; a set whose
+        # next round would exceed the budget (_MAX_OPEN points) is split by
+        # rows first, so a row's result never depends on the other rows
+        # (every operation below is per arc or per row)
         k = np.arange(1, _SPLIT)
-        first = True
-        for _ in range(_ROUNDS + 1):
+        stack = [(r, -h * l.astype(float), h, v[r, l], v[r, l + 1], dv[r, l],
+                  dv[r, l + 1], 0)]
+        while stack:
+            r, th0, hh, va, vb, dva, dvb, rnd = stack.pop()
             if r.size == 0:
-                break
-            if first:  # the base arcs, by Taylor's bound only
+                continue
+            if rnd > _ROUNDS:  # arcs left unproved after the last round
+                row_ok[r] = False
+                continue
+            if rnd and r.size * _SPLIT > _MAX_OPEN:
+                rows_s = np.unique(r)
+                if rows_s.size > 1:  # the budget: half the rows at a time
+                    half = np.isin(r, rows_s[: rows_s.size // 2])
+                    for part in (half, ~half):
+                        stack.append((r[part], th0[part], hh, va[part], vb[part],
+                                      dva[part], dvb[part], rnd))
+                    continue
+            if rnd == 0:  # the base arcs, by Taylor's bound only
                 hs = hh
                 pa, pb, da, db = va[:, None], vb[:, None], dva[:, None], dvb[:, None]
             else:
@@ -248,21 +265,12 @@ def _unit_circle_count(a, dev, K=None):
             ri, si = np.nonzero(~g)
             rr = r[ri]
             cnt = np.bincount(rr, minlength=m)
-            row_ok &= cnt <= _MAX_ARCS
-            if rr.size > _MAX_OPEN // _SPLIT:  # too much work: drop the worst rows
-                order = np.argsort(-cnt)
-                over = np.cumsum(cnt[order]) > _MAX_OPEN // _SPLIT
-                row_ok[order[over]] = False
+            row_ok &= cnt <= _MAX_ARCS      # a row with too many open arcs fails
             keep = row_ok[rr]
             ri, si = ri[keep], si[keep]
-            if not first:
-                th0 = th0[ri] - hs * si
-            else:
-                th0 = th0[ri]
-            va, vb, dva, dvb = pa[ri, si], pb[ri, si], da[ri, si], db[ri, si]
-            r, hh, first = r[ri], hs, False
-        if r.size:  # arcs left unproved after the last round
-            row_ok[r] = False
+            th_n = th0[ri] - hs * si if rnd else th0[ri]
+            stack.append((r[ri], th_n, hs, pa[ri, si], pb[ri, si], da[ri, si],
+                          db[ri, si], rnd + 1))
     ok = row_ok & (turns % 2 == 0)
     cnt = -(turns // 2)  # clockwise over the lower half: minus half the winding
     count = np.where(rev, nd - cnt, cnt)

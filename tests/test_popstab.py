@@ -87,6 +87,34 @@ def test_count_refuses_roots_on_the_circle():
     assert ok[0] and count[0] == 2
 
 
+def test_count_of_a_row_does_not_depend_on_the_batch(monkeypatch):
+    # the refinement's work budget (popstab._MAX_OPEN points a pass) used to
+    # mark rows NOT certified when the whole batch's open arcs exceeded it
+    # (keeping the rows with the most open arcs): in a batch of 6000 rows
+    # with a pair 3e-7 inside the circle, 132 of 200 rows 1e-3 inside that
+    # are certified alone were not.  Refused, never wrong; now a larger set
+    # of open arcs is split by rows.  Budget cut to 512 points here (same
+    # mechanism, 300 rows).  Reference: the known roots.
+    rng = np.random.default_rng(11)
+
+    def rows(n, rad):
+        out = []
+        for _ in range(n):
+            th = rng.uniform(0.1, 3.0)
+            z = [rad * np.exp(1j * th), rad * np.exp(-1j * th)]
+            out.append(_poly_asc(np.concatenate([z, 0.5 * rng.uniform(-1, 1, 10)])))
+        return np.array(out)
+
+    a = np.vstack([rows(250, 1 - 3e-7), rows(50, 1 - 1e-3)])
+    dev = np.zeros_like(a)
+    monkeypatch.setattr(popstab, "_MAX_OPEN", 512)
+    count, ok = _unit_circle_count(a, dev)
+    alone = [_unit_circle_count(a[i:i + 1], dev[i:i + 1]) for i in range(a.shape[0])]
+    assert np.array_equal(ok, [o[0] for _, o in alone])
+    assert np.array_equal(count[ok], [c[0] for (c, o) in alone if o[0]])
+    assert ok.all() and (count == 12).all()
+
+
 def test_degree_47_family_with_a_double_root():
     # ((z - 0.8)^2 - b) (z^45 - 0.3^45): roots 0.8 +- sqrt(b) (modulus
     # sqrt(0.64 - b) for b < 0) and 45 of modulus 0.3 (closed form): stable
