@@ -175,7 +175,6 @@ def _warning_class():
 
 def _sampled_method(task, user, design, axes, box, n_grid=3):
     """Intersection of the exact stable sets of sampled operators (NOT certified)."""
-    d = len(axes)
     levels = [np.linspace(box[a][0], box[a][1], n_grid) for a in axes]
     ops = [dict(zip(axes, vals)) for vals in itertools.product(*levels)] or [{}]
     A, dt = _plants(task, user, design, ops, np.array([0.0, 0.5]))

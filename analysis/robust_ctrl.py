@@ -352,7 +352,7 @@ class _TickFamily(_Family):
         phi2 = phi1 * 2.6
         a1, b1, mag = self._values_at(ops, phi1)
         a2, b2, _ = self._values_at(ops, phi2)
-        N, n = self._st_tick.sensor_ticks, a1.shape[-1] - 1
+        n = a1.shape[-1] - 1
         floor = 8 * (n + 1) * _EPS * mag[..., None]
         ea = _SAFETY * (np.abs(a1 - a2) + np.abs(a1.imag)) + floor
         eb = _SAFETY * (np.abs(b1 - b2) + np.abs(b1.imag)) + floor

@@ -24,7 +24,6 @@ Compute here, draw in :func:`plot_z_width`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

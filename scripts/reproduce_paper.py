@@ -186,8 +186,6 @@ def _section(t1, t2, s1, s2, runs, offset_runs):
     f_below = bool(np.all(e2 < e1))
     f_grow = bool(np.all(np.diff(e2) > 0))
     f_t1_flat = abs(e1[1] - e1[2]) < 0.25 * e1[1]
-    p1 = np.array([row[3] for row in PAPER_TABLE[1]])
-    p2 = np.array([row[3] for row in PAPER_TABLE[2]])
     all_done = bool(t1["completed"].all() and t2["completed"].all()
                     and not t1["diverged"].any() and not t2["diverged"].any())
     # the cooperative cone's two loops (eq. 11 linearised) and the arm's own

@@ -38,7 +38,6 @@ from __future__ import annotations
 if __name__ == "__main__":
     import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
 
-import json
 import math
 import os
 import re

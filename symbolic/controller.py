@@ -315,7 +315,7 @@ def assemble_dynamic(st, T, be, bm, bh, Kh, s, human, kind, km, kh, arm, cd,
     docstring).  Returns ``(A, B, C, D, names)``.
     """
     shape = bm.shape
-    d, N = st.servo_delay_ticks, st.sensor_ticks
+    N = st.sensor_ticks
     nt0 = st.n_tick
     M, bvec, extra = tick_dynamic(st, T, be, bm, bh, Kh, human, km, kh, arm, cd,
                                   c, c_tau, alpha)

@@ -5,7 +5,6 @@ docstring, :mod:`models.simulate`, describes the model)."""
 from __future__ import annotations
 
 import math
-import numbers
 
 import numpy as np
 
