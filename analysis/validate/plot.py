@@ -145,7 +145,9 @@ def plot_validation(result, axes=None):
         bx.set_ylabel(r"$|k_{sim} - k_{lin}| / k_{lin}$")
         bx.set_title("relative disagreement per case (bracket-midpoint estimates: "
                      "their half bracket)", fontsize=9)
-        bx.legend(fontsize=8, loc="lower left")
+        # above the points: at the lower left it covered the path cases
+        # near 1e-9
+        bx.legend(fontsize=8, loc="upper left")
     d = np.geomspace(1e-3, 0.5, 100)
     arts += cx.plot(d, 1.0 / np.cos(d) - 1.0, "k-", lw=0.8,
                     label=r"$1/\cos\Delta - 1$: the shift a non-rotating model misses")
@@ -157,7 +159,9 @@ def plot_validation(result, axes=None):
     cx.set_title("cone: residual against the linear model" + (
         "\n(which has the rotating error frame)" if result.linear_model_rotates
         else "\n(without the rotating error frame)"), fontsize=10)
-    cx.legend(fontsize=7, loc="lower right")
+    # above the line's start and the cases: at the lower right it covered
+    # the cone cases near 1e-9
+    cx.legend(fontsize=7, loc="upper left")
     return arts
 
 
