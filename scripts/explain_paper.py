@@ -137,9 +137,12 @@ def _runs(outputs, duration):
                              execution_time_s=t_end,
                              diverged=bool(r.diverged[j])))
             keep = r.time <= t_end
+            # the linearly unstable runs beneath the others: their sustained
+            # oscillation fills a band that hid the cone's k_d = 0.5 decay
             ax.semilogy(r.time[keep], np.maximum(np.abs(r.errors[keep, j]) * scale, 1e-12),
-                        lw=0.7, label=f"k_d = {kd:g}" + (" (linear: unstable)"
-                                                         if kd >= kd_star else ""))
+                        lw=0.7, zorder=1.5 if kd >= kd_star else 2.5,
+                        label=f"k_d = {kd:g}" + (" (linear: unstable)"
+                                                 if kd >= kd_star else ""))
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"|error| ({unit})")
         ax.set_title(f"{task}/{user}, full simulator (linear boundary k_d* = {kd_star:.4g})",
