@@ -182,6 +182,22 @@ def test_arm_loop_roots_against_its_recursion_and_the_simulator():
     assert not bool(path.diverged) and arm_admittance_radius("path") < 1.0
 
 
+def test_path_case_without_an_orbit_reference_takes_the_growth_check(monkeypatch):
+    # the orbit model has the display operator only: for the canonical
+    # operator (sees the true error) the path case has no Floquet reference.
+    # It was then labelled resolved with no check at all; it takes the
+    # growth-rate check of the cone's cases, here made to call every rate
+    # flat (_FLAT huge), so it must come out unresolved, its note naming both
+    from analysis.validate import search
+
+    monkeypatch.setattr(search, "_FLAT", 1e9)
+    c = validate_boundaries([MK("path", "human")], model="full", resolution=0.1,
+                            points=4, max_samples=200,
+                            human=HumanModel.canonical()).cases[0]
+    assert "no Floquet reference" in c.note and "flat envelope" in c.note
+    assert not c.resolved
+
+
 def test_bad_arguments():
     with pytest.raises(ValueError, match="model='x'"):
         validate_boundaries((), model="x")

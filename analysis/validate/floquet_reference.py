@@ -29,6 +29,8 @@ def _floquet_resolve(user, design, g_lo, g_hi, settle_s=0.0, horizon_s=1.0, huma
     """Floquet reference of one sine-path case: ``(kd_floquet, (exp_lo,
     exp_hi), resolved, note)``; the exponents ``ln rho / period`` (1/s) at
     the simulator's bracket ends ``g_lo`` (stable there) and ``g_hi``.
+    ``resolved`` is None when the orbit model has no such operator (then
+    the case takes the growth-rate check of the cone's cases).
 
     The reference is the Floquet analysis of the simulator's own periodic
     orbit (:func:`analysis.orbit_floquet.sine_orbit_check`); for the
@@ -45,7 +47,7 @@ def _floquet_resolve(user, design, g_lo, g_hi, settle_s=0.0, horizon_s=1.0, huma
 
         human = HumanModel() if human is None else human
         if human.sees != "display" or human.has_arm or human.force_noise:
-            return math.nan, (math.nan, math.nan), True, (
+            return math.nan, (math.nan, math.nan), None, (
                 "no Floquet reference (the orbit model has the display operator "
                 "without arm or force noise)")
         shift = frozen_push_shift("path", human, settle_s=settle_s, horizon_s=horizon_s,

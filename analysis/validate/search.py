@@ -345,10 +345,15 @@ def validate_boundaries(cases=None, *, resolution=0.002, kappa=1.0, points=12,
             elif npieces[m] > 1:
                 note = f"{npieces[m]} stable pieces; the first one's upper end"
             kf, rf = math.nan, (math.nan, math.nan)
+            fres = None
             if m in floq:
-                kf, rf, resolved, fnote = floq[m]
+                kf, rf, fres, fnote = floq[m]
                 note = ((note + "; ") if note else "") + fnote
+            if fres is not None:
+                resolved = fres
             elif not failed and model == "full":
+                # no orbit reference (the cone, an operator the orbit model
+                # lacks, floquet=False): the growth rates must be decisive
                 rs = np.abs(np.array([r_lo[m], r_hi[m]], dtype=float)) / dt
                 rl = np.abs(np.array([rl_lo[m], rl_hi[m]], dtype=float))
                 if np.all(np.isfinite(rl)) and not np.any(rs >= _FLAT * np.min(rl)):
