@@ -1,0 +1,613 @@
+r"""The one-parameter table route of the certified spectral radius.
+
+For a group of monic polynomials whose coefficients are an affine family
+``c(b) = c0 + b r`` of one parameter ``b`` (fitted and checked cell by cell,
+:func:`_one_parameter_family`): a warm-start table over the range of ``b``
+(:func:`_dominant_table`: node roots by companion eigenvalues and Aberth's
+iteration, interval certificates of the number of roots outside a
+separating circle, by Schur-Cohn up to core degree ``_DOM_MAX_DEGREE`` and
+by the argument principle above it), then per cell Newton on the dominant
+root only from the table, accepted by its inclusion disc and the interval's
+certificate (:func:`_dominant_chunk`); a second chance for the cells left
+(:func:`_dominant_rescue`: more Newton steps, a certificate of the cell's
+own).  The dispatcher is :func:`analysis.polyradius._radius_of_coefficients`.
+
+The Schur-Cohn and circle-count kernels are called as
+:mod:`analysis.polyradius` names them (``_pr._schur_cohn_count``, ...), so
+that one replacement there (the tests' refused certificates) reaches every
+route.
+
+References: M. Marden, Geometry of Polynomials, 2nd ed., 1966 (Schur-Cohn);
+P. Henrici, Applied and Computational Complex Analysis I, 1974 (argument
+principle, inclusion discs); O. Aberth, Math. Comp. 27 (1973) 339-344.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import polyprofile as _prof
+from .polystab import (
+    _NEWTON_MAX_ITER,
+    _p_and_dp,
+    _RHO_TOL,
+    _U,
+    _companion_roots,
+    _disc_bound,
+    _dominant_of_roots,
+    _sparse_horner,
+)
+
+__all__ = []
+
+
+class _Facade:
+    """:mod:`analysis.polyradius`'s names, looked up at call time (it imports
+    this module, so not at import time)."""
+
+    def __getattr__(self, name):
+        from . import polyradius
+
+        return getattr(polyradius, name)
+
+
+_pr = _Facade()
+
+#: Largest core degree of the Schur-Cohn root counts; above it their rounding
+#: bound grows too fast to certify (measured: the 47-state human delay line
+#: certifies no interval) and the counts come from the argument principle
+#: on the circle (:func:`analysis.polystab._circle_count`).
+_DOM_MAX_DEGREE = 16
+
+#: Samples on the circle of the argument-principle certificates (at least
+#: ``4 (nd + 1)``, a power of 2; 8 times as many where they fail).
+_WINDING_K = 256
+
+#: Base intervals of the warm-start table (uniform in asinh(b / b_scale)).
+_TABLE_BASE = 64
+
+#: Base nodes of the table with companion roots (every ``_ANCHOR``-th; the
+#: others and the refinement nodes by Aberth's iteration from the nearest
+#: node's roots, :func:`_family_roots`).
+_ANCHOR = 8
+
+#: Refinement levels of a base interval whose certificate fails somewhere:
+#: it is split into 2**level sub-intervals, level by level in this sequence.
+_TABLE_LEVELS = (0, 2, 5)
+
+#: Cells per chunk of the dominant-root route (the working set of one chunk,
+#: ~20 complex arrays, stays in cache).
+_DOM_CHUNK = 8192
+
+#: Newton steps every cell takes before the first check; cells not yet
+#: certified take up to ``_NEWTON_MAX_ITER`` in all.
+_DOM_NEWTON = 2
+
+#: The same above core degree ``_DOM_MAX_DEGREE``: the inclusion radius
+#: ``nd |p/p'|`` asks for a smaller Newton step (measured on the 47-state
+#: path/human map: after 2 steps 85% of the cells were not yet accepted,
+#: after 4 under 1%).
+_DOM_NEWTON_HIGH = 4
+
+
+def _first_steps(nd):
+    return _DOM_NEWTON if nd <= _DOM_MAX_DEGREE else _DOM_NEWTON_HIGH
+
+#: Candidate separating radii, as fractions of the way from the largest
+#: non-dominant root modulus to the dominant one (see _certify_intervals).
+_SEP_FRACTIONS = (0.5, 0.3, 0.7, 0.15, 0.85, 0.4, 0.6)
+
+#: Relative slack of a certified box in ``b`` beyond its interval.
+_BOX_SLACK = 1e-12
+
+
+def _certify_intervals(bl, bh, dl, dh, fam):
+    """Certificates of ``b``-intervals of a one-parameter family.
+
+    Interval ``[bl, bh]`` (arrays), with the dominant data ``(z, k, rho1,
+    rho2)`` of :func:`_dominant_of_roots` at both ends (``dl``, ``dh``).  A
+    separating radius ``R`` between ``hi = max rho2`` and ``lo = min rho1``
+    of the ends is certified (:func:`analysis.polystab._schur_cohn_count` on ``p_b(R w)`` over
+    the box of ``b`` in the interval widened by ``_BOX_SLACK``) when every
+    polynomial of the family on the interval has exactly ``nd - k`` zeros
+    in ``|z| < R`` and none on the circle.  The recursion has nonessential
+    singularities (some ``delta_j = 0`` with no zero on the circle, e.g.
+    ``delta_1 = a_0^2 - a_n^2 = 0`` when ``|p(0)| = R^n`` for a monic
+    ``p``); they lie on curves in the ``(R, b)`` plane, so the radii
+    ``hi + f (lo - hi)``, ``f`` in ``_SEP_FRACTIONS``, are all tried and the
+    first that holds over the whole interval is kept.  Returns ``(good, k, R,
+    lo_b, hi_b, rho2)``: ``[lo_b, hi_b]`` the ``b`` range a cell must lie in to
+    use it, ``rho2`` the larger next radius of the ends.
+    """
+    kl, kh = dl[1], dh[1]
+    lo1 = np.minimum(dl[2], dh[2])
+    hi2 = np.maximum(dl[3], dh[3])
+    sep = (kl == kh) & (lo1 > hi2 * (1.0 + 1e-9)) & (lo1 > 0)
+    eta = _BOX_SLACK * np.maximum(np.abs(bl), np.abs(bh)) + 1e-300
+    bm = 0.5 * (bl + bh)
+    hw = (0.5 * (bh - bl) + eta) * (1.0 + 4.0 * _U) + _U * np.abs(bm)
+    # every candidate radius in one batched recursion; the first that holds
+    todo = np.flatnonzero(sep)
+    fr = np.asarray(_SEP_FRACTIONS)
+    Rc = hi2[todo, None] + fr[None, :] * (lo1 - hi2)[todo, None]  # (t, c)
+    nc = fr.size
+    ok = _box_count_ok(np.repeat(bm[todo], nc), np.repeat(hw[todo], nc), Rc.ravel(),
+                       np.repeat(kl[todo], nc), fam).reshape(todo.size, nc)
+    first = np.argmax(ok, axis=1)
+    good = np.zeros(bl.size, dtype=bool)
+    good[todo] = ok.any(axis=1)
+    Rs = np.ones(bl.size)
+    Rs[todo] = Rc[np.arange(todo.size), first]
+    return good, kl, Rs, bl - 0.5 * eta, bh + 0.5 * eta, hi2
+
+
+def _box_count_ok(bm, hw, R, k, fam):
+    """True where ``p_b(R w)``, ``|b - bm| <= hw``, has ``nd - k`` zeros inside.
+
+    Schur-Cohn (:func:`analysis.polystab._schur_cohn_count`) up to degree ``_DOM_MAX_DEGREE``;
+    above it, where that recursion's rounding bound grows too fast, the
+    argument principle on the circle (:func:`_winding_box_ok`).
+    """
+    c0, r, exps, allow, nd = fam["c0"], fam["r"], fam["exps"], fam["allow"], fam["nd"]
+    if nd > _DOM_MAX_DEGREE:
+        return _winding_box_ok(bm, hw, R, k, fam)
+    m = bm.size
+    X0 = np.zeros((nd + 1, m))
+    X1 = np.zeros((nd + 1, m))
+    Rad = np.zeros((nd + 1, m))
+    for j, e in enumerate(exps):
+        e = int(e)
+        pw = R ** e
+        mid = c0[j] + bm * r[j]
+        dev = hw * r[j]
+        X0[e] = mid * pw
+        X1[e] = dev * pw
+        rad = (allow[j] + (4.0 * _U + fam.get("crel", 0.0))
+               * (abs(c0[j]) + np.abs(bm * r[j]) + np.abs(dev))) * pw
+        Rad[e] = (rad + (e + 4) * _U * (np.abs(X0[e]) + np.abs(X1[e]))) * (1.0 + 8.0 * _U)
+    count, ok = _pr._schur_cohn_count(X0, X1, Rad, nd)
+    return ok & (count == nd - k)
+
+
+def _winding_box_ok(bm, hw, R, k, fam):
+    """:func:`_box_count_ok` by :func:`analysis.polystab._circle_count` (any degree).
+
+    The box of ``p_b(R w)``: centre ``c0 + bm r``, half-widths ``hw |r|``
+    plus the family's fit allowance and the rounding allowance ``gamma =
+    10 (nd + 1) eps`` of every coefficient (as :func:`_disc_bound`).  Tried
+    with ``_WINDING_K`` samples, then 8 times as many where that fails.
+    """
+    c0, r, exps, allow, nd = fam["c0"], fam["r"], fam["exps"], fam["allow"], fam["nd"]
+    m = bm.size
+    a = np.zeros((m, nd + 1))
+    dev = np.zeros((m, nd + 1))
+    g = 10.0 * (nd + 1) * np.finfo(float).eps + fam.get("crel", 0.0)
+    with np.errstate(all="ignore"):
+        for j, e in enumerate(exps):
+            e = int(e)
+            pw = R ** e
+            mid = c0[j] + bm * r[j]
+            a[:, e] = mid * pw
+            wid = hw * abs(r[j])
+            dev[:, e] = ((wid + allow[j] + g * (abs(c0[j]) + np.abs(bm * r[j]) + wid)) * pw
+                         * (1.0 + 8.0 * _U) + (e + 4) * _U * np.abs(a[:, e]))
+    return _winding_ok(a, dev, nd - k)
+
+
+def _winding_ok(a, dev, want):
+    """``_circle_count(a, dev) == want``, with more samples where unproved."""
+    nd = a.shape[1] - 1
+    K = max(_WINDING_K, 1 << int(math.ceil(math.log2(4 * (nd + 1)))))
+    count, ok = _pr._circle_count(a, dev, K)
+    good = ok & (count == want)
+    retry = np.flatnonzero(~ok)
+    if retry.size:
+        c2, ok2 = _pr._circle_count(a[retry], dev[retry], 8 * K)
+        good[retry] = ok2 & (c2 == np.asarray(want)[retry] if np.ndim(want) else c2 == want)
+    return good
+
+
+def _family_roots(fam, b, start=None):
+    """Roots of the family's core polynomial at parameters ``b``: companion
+    eigenvalues, or (``start``: the roots at a neighbouring parameter)
+    :func:`_aberth` from them, with companion eigenvalues where it does not
+    converge.  Warm starts and separating radii of the table only; nothing
+    is concluded from them (the certificates are the counts)."""
+    cvals = fam["c0"][None, :] + b[:, None] * fam["r"][None, :]
+    if start is None or fam["nd"] < _ABERTH_MIN_DEGREE:
+        return _companion_roots(cvals, fam["cols"], fam["nd"])
+    z, conv = _aberth(cvals, fam["exps"], start)
+    bad = np.flatnonzero(~conv)
+    if bad.size:
+        z[bad] = _companion_roots(cvals[bad], fam["cols"], fam["nd"])
+    return z
+
+
+#: Iterations of :func:`_aberth`, and its convergence test (relative step).
+_ABERTH_ITER = 8
+_ABERTH_TOL = 1e-13
+_ABERTH_TOP = 3
+
+#: Smallest degree that takes Aberth's iteration (below it the companion
+#: eigenvalues of the small matrices are cheaper).
+_ABERTH_MIN_DEGREE = 12
+
+
+def _aberth(cvals, exps, z):
+    """Aberth-Ehrlich iteration on all roots of monic sparse polynomials
+    (``cvals`` (m, t) at descending ``exps``) from the starts ``z`` (m, nd);
+    returns ``(z, converged)``: converged rows took a last step below
+    ``_ABERTH_TOL`` times the root's modulus for the ``_ABERTH_TOP``
+    outermost roots (the others finite)."""
+    z = np.array(z, dtype=complex)
+    m, nd = z.shape
+    conv = np.zeros(m, dtype=bool)
+    live = np.arange(m)
+    eye = np.eye(nd, dtype=bool)
+    with np.errstate(all="ignore"):
+        for _ in range(_ABERTH_ITER):
+            zl = z[live]
+            p, dp = _p_and_dp(zl, cvals[live], exps)
+            w = p / dp
+            diff = zl[:, :, None] - zl[:, None, :]
+            diff[:, eye] = np.inf
+            s = (1.0 / diff).sum(axis=2)
+            corr = w / (1.0 - w * s)
+            z[live] = zl - corr
+            # the outer roots (the table's dominant data) to _ABERTH_TOL of
+            # their own modulus (clusters of small roots of these delay lines
+            # wander at the rounding level of their tiny coefficients)
+            az = np.abs(zl)
+            top = az >= np.sort(az, axis=1)[:, -min(_ABERTH_TOP, nd), None]
+            ac = np.maximum(np.abs(corr), np.abs(w))  # the Newton step too
+            # and no other root may reach the outer ones with its step (its
+            # Newton step: an inner start of an outer root moves by about
+            # its distance to it)
+            thr = np.where(top, az, np.inf).min(axis=1, keepdims=True)
+            done = (np.all(np.where(top, ac <= _ABERTH_TOL * az,
+                                    az + ac < thr * (1.0 - 1e-9)), axis=1)
+                    & np.all(np.isfinite(z[live]), axis=1))
+            conv[live[done]] = True
+            live = live[~done]
+            if not live.size:
+                break
+    return z, conv
+
+
+def _dominant_table(fam):
+    """Warm-start table and interval certificates of a one-parameter family.
+
+    Nodes are uniform in ``u = asinh(b / b_scale)`` over the family's range
+    of ``b`` (``_TABLE_BASE`` base intervals); a base interval whose
+    certificate fails anywhere is split into ``2**level`` sub-intervals (new
+    nodes only), ``level`` in ``_TABLE_LEVELS``.  Exact companion eigenvalues at the nodes give
+    the dominant root for the warm start; the certificates come from
+    :func:`_certify_intervals`.
+    """
+    bs, blo, bhi = fam["b_scale"], fam["b_lo"], fam["b_hi"]
+    u_lo, u_hi = math.asinh(blo / bs), math.asinh(bhi / bs)
+    nb = _TABLE_BASE if u_hi > u_lo else 1
+    h = (u_hi - u_lo) / nb if u_hi > u_lo else 1.0
+
+    known_u, known_z = [], []  # every node's roots: starts for the next ones
+
+    def nodes(un):
+        bn = bs * np.sinh(un)
+        bn[un <= u_lo] = blo
+        bn[un >= u_hi] = bhi
+        uf, bf = un.ravel(), bn.ravel()
+        if not known_u:  # companion roots every _ANCHOR-th node, Aberth between
+            anchor = np.zeros(uf.size, dtype=bool)
+            anchor[::_ANCHOR] = True
+            anchor[-1] = True
+            roots = np.empty((uf.size, fam["nd"]), dtype=complex)
+            roots[anchor] = _family_roots(fam, bf[anchor])
+            ia = np.flatnonzero(anchor)
+            near = ia[np.abs(uf[:, None] - uf[ia][None, :]).argmin(axis=1)]
+            rest = np.flatnonzero(~anchor)
+            if rest.size:
+                roots[rest] = _family_roots(fam, bf[rest], roots[near[rest]])
+        else:
+            ku = np.concatenate(known_u)
+            kz = np.concatenate(known_z)
+            near = np.abs(uf[:, None] - ku[None, :]).argmin(axis=1)
+            roots = _family_roots(fam, bf, kz[near])
+        known_u.append(uf)
+        known_z.append(roots)
+        dom = _dominant_of_roots(roots)
+        return bn, [a.reshape(bn.shape) for a in dom]
+
+    un = u_lo + h * np.arange(nb + 1)
+    bn, dom = nodes(un)
+    # per base interval (rows): node values, (rows, 2**level + 1)
+    nb_arr = np.stack([bn[:-1], bn[1:]], axis=1)
+    nd_arr = [np.stack([a[:-1], a[1:]], axis=1) for a in dom]
+    levels = np.zeros(nb, dtype=np.int64)
+    rounds = []  # (rows, q, fields) of every refinement round
+    todo = np.arange(nb)
+    for step, level in enumerate(_TABLE_LEVELS):
+        q = 2 ** level
+        good, k, Rs, clo, chi, r2 = _certify_intervals(
+            nb_arr[:, :-1].ravel(), nb_arr[:, 1:].ravel(),
+            [a[:, :-1].ravel() for a in nd_arr], [a[:, 1:].ravel() for a in nd_arr], fam)
+        zl, zh = nd_arr[0][:, :-1].ravel(), nd_arr[0][:, 1:].ravel()
+        rounds.append((todo, q, (good, k, Rs, clo, chi, zl, zh - zl, r2)))
+        bad = ~good.reshape(todo.size, q).all(axis=1)
+        if step == len(_TABLE_LEVELS) - 1 or not bad.any():
+            break
+        todo = todo[bad]
+        new_level = _TABLE_LEVELS[step + 1]
+        levels[todo] = new_level
+        # refine: the new nodes between the old ones of the refined rows
+        Q, rr = 2 ** new_level, 2 ** (new_level - level)
+        kk = np.arange(Q + 1)
+        fresh = kk % rr != 0
+        bnew, dnew = nodes(u_lo + h * (todo[:, None] + kk[fresh][None, :] / Q))
+        old_b, old_d = nb_arr[bad], [a[bad] for a in nd_arr]
+        nb_arr = np.empty((todo.size, Q + 1))
+        nb_arr[:, ::rr], nb_arr[:, fresh] = old_b, bnew
+        nd_new = []
+        for a_old, a_new in zip(old_d, dnew):
+            a = np.empty((todo.size, Q + 1), dtype=a_old.dtype)
+            a[:, ::rr], a[:, fresh] = a_old, a_new
+            nd_new.append(a)
+        nd_arr = nd_new
+    # flatten: base interval i owns sub-intervals off[i] .. off[i] + 2**levels[i]
+    sizes = 2 ** levels
+    off = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    total = int(sizes.sum())
+    out = None
+    for rows, q, fields in rounds:
+        final = np.flatnonzero(sizes[rows] == q)
+        if out is None:
+            out = [np.empty(total, dtype=f.dtype) for f in fields]
+        ar = np.arange(q)
+        dest = (off[rows[final]][:, None] + ar).ravel()
+        src = (final[:, None] * q + ar).ravel()
+        for o, f in zip(out, fields):
+            o[dest] = f[src]
+    good, k, Rs, clo, chi, zl, dz, r2 = out
+    return dict(u_lo=u_lo, h=h, nb=nb, levels=levels, scale=sizes.astype(float),
+                off=off, good=good, k=k, R=Rs, lo=clo, hi=chi, zl=zl, dz=dz, rho2=r2,
+                n_nodes=total + 1)
+
+
+def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
+    r"""Certified spectral radius of a chunk of a one-parameter family.
+
+    ``cs`` the coefficient columns of the chunk (floats where constant over
+    the family), ``b`` (m,) the cells' parameter.  Each cell: warm start
+    from the table (linear in ``u``), ``_DOM_NEWTON`` Newton steps on the
+    dominant root only, then
+
+    * the disc ``|w - z| <= e``, ``e = nd (|p| + gamma S) / (|p'| - gamma
+      S')`` (``S``, ``S'`` the sums ``sum |c_j| |z|^{e_j}`` of ``p`` and
+      ``p'``, ``gamma = 10 (nd + 1) eps`` the Horner rounding bound) holds a
+      root (``p'/p = sum 1/(z - r_i)``); so does its mirror image;
+    * the cell's interval certificate says that exactly ``k`` roots lie
+      outside ``|z| = R``.  With the disc(s) outside the circle (and
+      disjoint from the mirror disc when ``k = 2``), they hold exactly those
+      ``k`` roots, so ``|rho - |z|| <= e``.
+
+    Accepted when ``2 e <= tol max(1, rho)``.  Returns ``(rho, ok, z, e,
+    j)`` (``j`` the table interval); the cells not accepted go to
+    :func:`_dominant_rescue`.
+    """
+    m = b.size
+    with np.errstate(all="ignore"):
+        if tab["nb"] > 1:
+            t = (np.arcsinh(b * (1.0 / fam["b_scale"])) - tab["u_lo"]) * (1.0 / tab["h"])
+            i0 = np.clip(t.astype(np.int64), 0, tab["nb"] - 1)
+            sc = tab["scale"].take(i0)
+            t = (t - i0) * sc
+            s = np.minimum(np.maximum(t, 0.0).astype(np.int64), sc.astype(np.int64) - 1)
+            j = tab["off"].take(i0) + s
+            w = t - s
+        else:
+            j = np.zeros(m, dtype=np.int64)
+            w = np.zeros(m)
+        z = tab["zl"].take(j) + w * tab["dz"].take(j)
+        z, rho, e = _newton_dominant(z, cs, fam, _first_steps(fam["nd"]))
+        ok = _interval_ok(cs, b, z, rho, e, j, fam, tab, tol)
+    return rho, ok, z, e, j
+
+
+def _newton_dominant(z, cs, fam, steps):
+    """``steps`` Newton steps from ``z``; returns ``(z, |z|, e)`` (the disc
+    radius of :func:`_disc_bound` at the final ``z``)."""
+    exps = fam["exps"]
+    # complex copies of the varying columns: complex-complex arithmetic is
+    # ~2x faster in numpy than mixed complex-real
+    csc = [c if isinstance(c, float) else c.astype(complex) for c in cs]
+    for _ in range(steps):
+        p, dp = _sparse_horner(z, csc, exps)
+        z = z - p / dp
+    p, dp = _sparse_horner(z, csc, exps)
+    rho, e = _disc_bound(z, p, dp, cs, fam)
+    return z, rho, e
+
+
+def _interval_ok(cs, b, z, rho, e, j, fam, tab, tol):
+    """The conditions of :func:`_dominant_chunk` with interval ``j``."""
+    k = np.where(np.abs(z.imag) > e, 2, 1)
+    ok = ((2.0 * e <= tol * np.maximum(1.0, rho)) & tab["good"].take(j)
+          & (k == tab["k"].take(j)) & (rho - e > tab["R"].take(j))
+          & (b >= tab["lo"].take(j)) & (b <= tab["hi"].take(j)))
+    for col in fam["check"]:  # affine fit of the other varying columns
+        ok &= np.abs(cs[col] - (fam["c0"][col] + b * fam["r"][col])) <= fam["allow"][col]
+    return ok
+
+
+def _dominant_rescue(cs, b, z, e, j, fam, tab, tol=_RHO_TOL):
+    """Second chance for the cells :func:`_dominant_chunk` did not accept.
+
+    Batched over the whole group: the cells whose disc is still too wide
+    take more Newton steps (``_NEWTON_MAX_ITER`` in all; slow near a double
+    root) and the interval conditions again; every converged cell still not
+    accepted gets a certificate of its own (:func:`_cell_certificates`).
+    Returns ``(rho, ok)``.
+    """
+    with np.errstate(all="ignore"):
+        rho = np.abs(z)
+        ok = np.zeros(z.size, dtype=bool)
+        slow = np.flatnonzero(~(2.0 * e <= tol * np.maximum(1.0, rho)))
+        if slow.size:
+            e = e.copy()
+            csl = [c if isinstance(c, float) else c[slow] for c in cs]
+            zs, rho[slow], e[slow] = _newton_dominant(
+                z[slow], csl, fam, _NEWTON_MAX_ITER - _first_steps(fam["nd"]))
+            z = z.copy()
+            z[slow] = zs
+            ok[slow] = _interval_ok(csl, b[slow], zs, rho[slow], e[slow], j[slow], fam,
+                                    tab, tol)
+        conv = 2.0 * e <= tol * np.maximum(1.0, rho)
+        idx = np.flatnonzero(conv & ~ok)
+        if idx.size:
+            k = np.where(np.abs(z.imag) > e, 2, 1)
+            ok[idx] = _cell_certificates([c if isinstance(c, float) else c[idx] for c in cs],
+                                         rho[idx], e[idx], k[idx],
+                                         tab["rho2"].take(j[idx]), fam)
+    return rho, ok
+
+
+def _cell_certificates(cs, rho, e, k, rho2, fam):
+    """Per-cell certificate: exactly ``k`` roots outside ``|z| = R``.
+
+    ``R`` between the next radius of the table (``rho2``) and the disc's
+    inner edge ``rho - e``; :func:`analysis.polystab._schur_cohn_point` on the cell's own
+    polynomial, two radii tried.  True where it holds (see
+    :func:`_dominant_chunk` for the conclusion).
+    """
+    nd, exps = fam["nd"], fam["exps"]
+    ok = np.zeros(rho.size, dtype=bool)
+    inner = rho - e
+    for frac in (0.5, 0.25):
+        todo = np.flatnonzero(~ok)
+        if not todo.size:
+            break
+        R = rho2[todo] + frac * (inner[todo] - rho2[todo])
+        if nd > _DOM_MAX_DEGREE:  # the argument principle (Schur-Cohn's bound too wide)
+            a = np.zeros((todo.size, nd + 1))
+            dev = np.zeros((todo.size, nd + 1))
+            g = 10.0 * (nd + 1) * np.finfo(float).eps + fam.get("crel", 0.0)
+            with np.errstate(all="ignore"):
+                for c, ex in zip(cs, exps):
+                    ex = int(ex)
+                    cv = c if isinstance(c, float) else c[todo]
+                    a[:, ex] = cv * R ** ex
+                    dev[:, ex] = (g + (ex + 4) * _U) * np.abs(a[:, ex]) * (1.0 + 8.0 * _U)
+            okc = _winding_ok(a, dev, nd - k[todo])
+            ok[todo] = okc & (inner[todo] > R) & (R > 0)
+            continue
+        X0 = np.zeros((nd + 1, todo.size))
+        Rad = np.zeros((nd + 1, todo.size))
+        for c, ex in zip(cs, exps):
+            ex = int(ex)
+            cv = c if isinstance(c, float) else c[todo]
+            X0[ex] = cv * R ** ex
+            Rad[ex] = ((ex + 4) * _U + fam.get("crel", 0.0)) * np.abs(X0[ex])
+        count, okc = _pr._schur_cohn_point(X0, Rad, nd)
+        ok[todo] = okc & (count == nd - k[todo]) & (inner[todo] > R) & (R > 0)
+    return ok
+
+
+def _one_parameter_family(stats, cols, nd, chunk):
+    """Fit ``c(b) = c0 + b r`` to the group's core coefficients.
+
+    ``b`` is the varying coefficient column of largest magnitude (for the
+    closed forms: ``T a`` times a whole number); ``r`` and ``c0`` come from
+    the cells where it is smallest and largest (``chunk(i)``: coefficients
+    of chunk ``i``, see :func:`_pivot_stats`); the other varying columns
+    must follow the fit to ``allow`` (64 ulp of the column's scale), which is
+    checked cell by cell (``check``).  Returns the family as a dict.
+    """
+    cmin, cmax = stats["min"][cols], stats["max"][cols]
+    var = np.flatnonzero(cmin != cmax)
+    scale = np.maximum(np.abs(cmin), np.abs(cmax))
+    t = cols.size
+    if var.size == 0:
+        piv = None
+        c0 = cmin.copy()
+        r = np.zeros(t)
+        b_lo = b_hi = 0.0
+        b_scale = 1.0
+    else:
+        piv = int(var[np.argmax(scale[var])])
+        rlo, rhi, minpos = _pivot_stats(stats, int(cols[piv]), chunk)
+        rlo, rhi = rlo[cols], rhi[cols]
+        b_lo, b_hi = float(cmin[piv]), float(cmax[piv])
+        r = (rhi - rlo) / (b_hi - b_lo)
+        r[piv] = 1.0
+        const = cmin == cmax
+        r[const] = 0.0
+        c0 = rlo - r * b_lo
+        c0[piv] = 0.0
+        c0[const] = cmin[const]
+        b_scale = 0.5 * minpos
+    allow = 64.0 * _U * scale
+    allow[[j for j in range(t) if j == piv or cmin[j] == cmax[j]]] = 0.0
+    check = [int(j) for j in var if j != piv]
+    exps = nd - cols
+    return dict(piv=piv, c0=c0, r=r, b_lo=b_lo, b_hi=b_hi, b_scale=b_scale,
+                allow=allow, check=check, cols=cols, exps=exps, nd=nd)
+
+
+def _columns(cvals, fam):
+    """Coefficient columns of a chunk: floats where constant in the family."""
+    out = []
+    for j in range(cvals.shape[1]):
+        if fam["r"][j] == 0.0 and fam["allow"][j] == 0.0 and j != fam["piv"]:
+            out.append(float(fam["c0"][j]))
+        else:
+            out.append(np.ascontiguousarray(cvals[:, j]))
+    return out
+
+
+def _fits_family(cvals, fam, max_fraction=0.01):
+    """True when at most ``max_fraction`` of the cells violate the fit."""
+    if not fam["check"]:
+        return True
+    b = cvals[:, fam["piv"]]
+    bad = np.zeros(b.size, dtype=bool)
+    for j in fam["check"]:
+        bad |= np.abs(cvals[:, j] - (fam["c0"][j] + b * fam["r"][j])) > fam["allow"][j]
+    return bool(bad.mean() <= max_fraction)
+
+
+def _column_stats(stats, co):
+    """Update the group's per-column minima and maxima with a chunk."""
+    cmin = np.array([co[:, j].min() for j in range(co.shape[1])])
+    cmax = np.array([co[:, j].max() for j in range(co.shape[1])])
+    if _prof._REC is not None:  # two reductions per column
+        _prof.work("r", 2 * co.size, 2 * co.shape[1])
+    if stats is None:
+        return dict(min=cmin, max=cmax, chunk_min=[cmin], chunk_max=[cmax])
+    stats["min"] = np.minimum(stats["min"], cmin)
+    stats["max"] = np.maximum(stats["max"], cmax)
+    stats["chunk_min"].append(cmin)
+    stats["chunk_max"].append(cmax)
+    return stats
+
+
+def _pivot_stats(stats, col, chunk):
+    """Rows at the smallest and largest value of column ``col`` and its
+    smallest nonzero magnitude; ``chunk(i)`` returns the coefficients of
+    chunk ``i``."""
+    imin = int(np.argmin([c[col] for c in stats["chunk_min"]]))
+    imax = int(np.argmax([c[col] for c in stats["chunk_max"]]))
+    co = chunk(imin)
+    row_min = co[np.argmin(co[:, col])].copy()
+    co = chunk(imax)
+    row_max = co[np.argmax(co[:, col])].copy()
+    minpos = math.inf
+    for i in range(len(stats["chunk_min"])):
+        if stats["chunk_min"][i][col] <= 0 <= stats["chunk_max"][i][col]:
+            a = np.abs(chunk(i)[:, col])  # one contiguous copy
+            a[a == 0] = np.inf
+            minpos = min(minpos, float(a.min()))
+        else:
+            minpos = min(minpos, float(np.abs(stats["chunk_min"][i][col])),
+                         float(np.abs(stats["chunk_max"][i][col])))
+    return row_min, row_max, minpos
