@@ -234,10 +234,21 @@ def _assemble(cands, lo, hi, rho, scale):
     with np.errstate(invalid="ignore"):
         mids = np.where(np.isinf(right), 2.0 * np.abs(left) + left + scale,
                         0.5 * (left + right))
+        # a sub-interval over many decades of one sign is tested near its
+        # small end, as the unbounded one is: at its far end (a crossing at
+        # k ~ 1e17 where a zero of L sits within rounding of the circle) the
+        # radius approaches one and the test could not tell stable
+        near, far = np.minimum(np.abs(left), np.abs(right)), np.maximum(np.abs(left),
+                                                                         np.abs(right))
+        wide = np.isfinite(right) & (left * right >= 0.0) & (far > 1e3 * np.maximum(near, scale))
+        mids = np.where(wide, np.sign(left + right) * np.sqrt(np.maximum(near, scale) * far),
+                        mids)
     stable = np.asarray(rho(mids)) + _RHO_MARGIN < 1.0
-    # a candidate where the loop is not defined (1 + kD = 0: radius inf)
-    # always splits two stable neighbours
-    hard = ~np.isfinite(np.asarray(rho(right[:-1]))) if right.size > 1 else np.zeros(0, bool)
+    # a candidate where the loop is not stable (radius >= 1, or inf where
+    # 1 + kD = 0) always splits two stable neighbours: it is a point of no
+    # stable piece, and a crossing the candidates missed lies on each side
+    rho_b = np.asarray(rho(right[:-1])) if right.size > 1 else np.zeros(0)
+    hard = ~(rho_b < 1.0)
     runs = []
     i = 0
     while i < stable.size:
@@ -264,15 +275,24 @@ def _assemble(cands, lo, hi, rho, scale):
         # an algebraically exact candidate (k = 0, z = +-1) within rounding stays
         return (cand if d < 1e-12 else float(r)), d
 
+    def outer(k):
+        # the other side of a piece end: the neighbour's test point, or the
+        # end itself where the loop is unstable there (a range end, or a
+        # candidate splitting two stable neighbours: a crossing lies between
+        # it and the piece's test point even if no candidate found it)
+        return k if math.isfinite(k) and not rho(np.array([k]))[0] < 1.0 else None
+
     pieces, closed, diffs = [], [], []
     for i, j in runs:
         a, c = float(left[i]), float(right[j])
-        if i > 0 and math.isfinite(rho(np.array([a]))[0]):
-            a, d = locate(float(mids[i - 1]), float(mids[i]), a)
+        other = float(mids[i - 1]) if i > 0 and not stable[i - 1] else outer(a)
+        if other is not None and math.isfinite(rho(np.array([a]))[0]):
+            a, d = locate(other, float(mids[i]), a)
             if d is not None:
                 diffs.append(d)
-        if j + 1 < stable.size and math.isfinite(rho(np.array([c]))[0]):
-            c, d = locate(float(mids[j]), float(mids[j + 1]), c)
+        other = float(mids[j + 1]) if j + 1 < stable.size and not stable[j + 1] else outer(c)
+        if other is not None and math.isfinite(rho(np.array([c]))[0]):
+            c, d = locate(float(mids[j]), other, c)
             if d is not None:
                 diffs.append(d)
         lo_closed = i == 0 and math.isfinite(lo) and bool(rho(np.array([lo]))[0] + _RHO_MARGIN < 1.0)
@@ -383,9 +403,20 @@ def loop_gain_intervals(L, bounds=(0.0, math.inf)):
                 return float(e), True
         return x, False
 
-    crossings = tuple(Crossing(value=v, frequency=wi / loop.dt, z=zi, boundary=bnd)
-                      for (v, bnd), wi, zi in
-                      ((located(x), wi, zi) for x, wi, zi in sorted(cross)))
+    crossings = [Crossing(value=v, frequency=wi / loop.dt, z=zi, boundary=bnd)
+                 for (v, bnd), wi, zi in
+                 ((located(x), wi, zi) for x, wi, zi in sorted(cross))]
+    # a piece end no candidate gave (located by brentq from an unstable end
+    # or candidate, _assemble): its crossing from the eigenvalues there
+    named = {c.value for c in crossings}
+    for b in (e for e in ends if lo < e < hi and float(e) not in named
+              and 1.0 + e * loop.D != 0.0):
+        lam = np.linalg.eigvals(loop.closed(float(b))[0])
+        zc = lam[np.argmax(np.abs(lam))]
+        zc = complex(zc.real, abs(zc.imag)) / abs(zc)
+        crossings.append(Crossing(value=float(b), frequency=abs(np.angle(zc)) / loop.dt,
+                                  z=zc, boundary=True))
+    crossings = tuple(sorted(crossings, key=lambda c: c.value))
     return StableSet(parameter="k", intervals=tuple(pieces), method="d-decomposition",
                      tolerance=_TOL, crossings=crossings, bounds=(lo, hi), dt=loop.dt,
                      design={"loop": repr(L)}, closed=tuple(closed),

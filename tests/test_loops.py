@@ -419,3 +419,48 @@ def test_near_marginal_stable_range_is_one_piece():
     assert s.intervals[0][1] == pytest.approx(2.0, abs=1e-8)
     t = loop_gain_intervals(control.tf([1e-6], [1.0, 0.0, 0.999998], 1.0), bounds=(-20.0, 20.0))
     assert len(t.intervals) == 1 and t.intervals[0][1] == pytest.approx(2.0, abs=1e-8)
+
+
+def _companion_rho(den, num, k):
+    """Spectral radius of den + k num (numpy companion eigenvalues)."""
+    p = np.polyadd(np.asarray(den, float), k * np.asarray(num, float))
+    return float(np.max(np.abs(np.roots(p))))
+
+
+def test_open_loop_pair_just_outside_the_circle_is_not_stable_at_small_gains():
+    """-1/((z - p)(z - conj p)(z - 0.5)), |p| = 1 + 1e-7 (audit2): the open
+    loop is unstable, the pair enters the circle at k ~ 8.2e-8.  The pencil's
+    polishing drops that crossing (Q varies over 1e-7 rad there); the piece
+    was (0, 0.2011), unstable (radius 1 + 1e-7) at its bottom.  Reference:
+    companion eigenvalues of den + k num and bisection on their radius."""
+    r, th = 1 + 1e-7, 0.6454
+    den = np.real(np.poly([r * np.exp(1j * th), r * np.exp(-1j * th), 0.5]))
+    s = loop_gain_intervals(control.tf([-1.0], den, 1.0))
+    a, b = 0.0, 1e-6                       # unstable at 0, stable at 1e-6
+    assert _companion_rho(den, [-1.0], a) > 1 > _companion_rho(den, [-1.0], b)
+    for _ in range(60):
+        m = 0.5 * (a + b)
+        a, b = (m, b) if _companion_rho(den, [-1.0], m) > 1 else (a, m)
+    assert len(s.intervals) == 1 and s.closed == ((False, False),)
+    assert s.intervals[0][0] == pytest.approx(a, abs=1e-12)
+    assert s.intervals[0][1] == pytest.approx(0.2011407965, abs=1e-9)
+    assert any(c.value == s.intervals[0][0] and c.boundary for c in s.crossings)
+
+
+def test_zero_within_rounding_of_z_1_leaves_the_loop_stable():
+    """(z - 1)(z - 0.1) / ((z - 0.5)(z + 0.3)) with the numerator's
+    coefficients in floating point (L(1) = -8.3e-17, not 0): the closed loop
+    (1 + k) z^2 - (0.2 + 1.1 k) z + 0.1 k - 0.15 is Jury-stable for every
+    k >= 0 (its roots tend to 1 and 0.1 from inside).  The rounding puts a
+    crossing near k ~ 1e16, and the sub-interval below it was decided at its
+    arithmetic middle 2e15, where the radius is 1 - 1e-16: nothing was
+    stable and loop_margins called the loop unstable (radius 0.686)."""
+    num, den = [1.0, -1.1, 0.1], [1.0, -0.2, -0.15]
+    L = control.tf(num, den, 0.01)
+    s = loop_gain_intervals(L)
+    assert s.intervals and s.intervals[0][0] == 0.0 and s.intervals[0][1] > 1e12
+    for k in (1e-3, 1.0, 1e3, 1e6):
+        assert _companion_rho(den, num, k) < 1 and s.contains(k)
+    m = loop_margins(L)
+    assert m.stable and m.spectral_radius == pytest.approx(_companion_rho(den, num, 1.0), abs=1e-12)
+    assert m.gain_margin > 1e12
