@@ -363,14 +363,14 @@ def test_batch_family_shortcut_equals_per_point_decomposition(monkeypatch):
     # detects it (A0 shared, u v' = beta u0 v0') and decomposes once.  The
     # result must equal the per-point D-decomposition of every point, and
     # the batch with the shortcut switched off.
-    import analysis.stability as st
+    import analysis.stability.batch as st_batch  # where the batch calls it
     from models.params import SERVO_PERIOD
 
     timing = dict(servo_delay=2 * SERVO_PERIOD, sensor_period=SERVO_PERIOD,
                   sensor_latency=3 * SERVO_PERIOD)
     forces = np.linspace(0.5, 4.0, 37)
     fast = stable_kd_intervals_batch("path", "perfect", force=forces, **timing)
-    monkeypatch.setattr(st, "_family_factor", lambda *a, **k: None)
+    monkeypatch.setattr(st_batch, "_family_factor", lambda *a, **k: None)
     slow = stable_kd_intervals_batch("path", "perfect", force=forces, **timing)
     for F, a, b in zip(forces, fast.intervals, slow.intervals):
         ref = stable_kd_intervals("path", "perfect", force=float(F), **timing).intervals
