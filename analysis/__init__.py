@@ -39,7 +39,7 @@ _LAZY = {
     "rootlocus": (
         "RootLocus", "kd_root_locus", "plot_root_locus",
     ),
-    # gain maps, margin gate, sweeps (analysis/gainmap.py, gate.py, sweep.py)
+    # gain maps, margin gate, sweeps (analysis/gainmap.py, gate/, sweep.py)
     "gainmap": (
         "GainMap", "gain_map", "loop_spectral_radius", "plot_gain_map", "save_gain_map",
     ),

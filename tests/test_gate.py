@@ -1,4 +1,4 @@
-"""Tests of the margin gate: analysis/gate.py, scripts/check_margins.py,
+"""Tests of the margin gate: analysis/gate/, scripts/check_margins.py,
 designs/paper.toml.
 
 References: closed forms of the canonical model.  The cone, perfect user,

@@ -260,15 +260,16 @@ def test_gate_fails_a_design_whose_stability_is_not_certified(monkeypatch):
     import dataclasses
 
     import analysis.gate as gate
+    import analysis.gate.check as gate_check  # where check_design calls margins
 
-    real = gate.margins
+    real = gate_check.margins
 
     def uncertified(task, user, **kw):  # stable by eigenvalues, in no piece
         return dataclasses.replace(real(task, user, **kw), kd_min=None, kd_max=None)
 
     design = dict(task="path", user="human", k_d=0.08)
     assert gate.check_design(design).passed
-    monkeypatch.setattr(gate, "margins", uncertified)
+    monkeypatch.setattr(gate_check, "margins", uncertified)
     check = gate.check_design(design)
     assert not check.passed and any("not certified" in f for f in check.failures)
 
