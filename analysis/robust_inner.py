@@ -1,0 +1,287 @@
+r"""Zero exclusion on one operator cell: the inner frequency x gain test.
+
+On an operator cell the polynomial at one gain lies in a zonotope plus a
+disc (section "Zero exclusion" of :mod:`analysis.robust_bnb`); a row
+``Omega x [g_a, g_b]`` passes when one direction separates zero from the
+sets at both gains (:func:`_inner`).  :func:`_cell_parts` stacks a batch of
+cells' Chebyshev terms; :func:`_refine` bisects an operator cell or sets it
+aside (shared by the branch and bounds of :mod:`analysis.robust_bnb`,
+:mod:`analysis.coupled_bnb` and :mod:`analysis.robust_rotation`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .robust_family import _EPS, _simplex_of
+
+__all__ = []
+
+
+#: Initial frequency cells on [0, pi].
+_W0 = 128
+
+
+#: Most inner (frequency x gain) refinement levels per operator cell.
+_INNER_LEVELS = 24
+
+
+#: Most inner cells per operator cell before the operator cell is split.
+_INNER_MAX = 4096
+
+
+#: Smallest operator cell (relative to the box) before it is undecided.
+_MIN_CELL = 1e-7
+
+
+#: Nonlinear Chebyshev terms per operator cell kept frequency-coherent (the
+#: rest enter the remainder by their absolute sums).
+_COHERENT = 16
+
+
+def _cell_parts(Ta, Tb, ea, eb, d, k):
+    """The Chebyshev terms of a batch of operator cells, stacked.
+
+    Returns a dict of arrays over the cells (first axis): ``a0, b0`` (C, K)
+    the constant terms, ``al, bl`` (C, d, K) the linear ones, ``an, bn``
+    (C, S, K) the largest nonlinear ones (kept coherent in frequency), the
+    absolute sums of the rest ``ra, rb`` (plus the rounding bounds), ``ka,
+    kb`` = ``sum_{alpha != 0} sum_k k |c|`` (the frequency Lipschitz sums),
+    ``k2a, k2b`` = ``sum_k k^2 |c_0|``, ``k1b0`` = ``sum_k k |b_0|``,
+    ``babs`` a bound of ``|b(e^{jw}; u)|`` over the cell and every ``w``,
+    ``rnd`` a rounding allowance of the evaluation and ``mass`` (C, d) the
+    nonlinear mass per axis (the split rule)."""
+    C, K = Ta.shape[0], Ta.shape[-1]
+    deg = _simplex_of(Ta.shape[1], d)["deg"]               # (nalpha, d)
+    tot = deg.sum(axis=1)
+    i0 = int(np.nonzero(tot == 0)[0][0])
+    il = [int(np.nonzero((tot == 1) & (deg[:, i] == 1))[0][0]) for i in range(d)]
+    inl = np.nonzero(tot >= 2)[0]
+    A = Ta.reshape(C, -1, K)
+    B = Tb.reshape(C, -1, K)
+    An, Bn = A[:, inl], B[:, inl]
+    absA, absB = np.abs(An).sum(2), np.abs(Bn).sum(2)      # (C, nnl)
+    m = absA + absB
+    S = min(_COHERENT, inl.size)
+    order = np.argsort(-m, axis=1)
+    keep, rest = order[:, :S], order[:, S:]
+    r = np.arange(C)[:, None]
+    ra = np.take_along_axis(absA, rest, 1).sum(1) + ea.sum(1)
+    rb = np.take_along_axis(absB, rest, 1).sum(1) + eb.sum(1)
+    aA, aB = np.abs(A), np.abs(B)
+    tot_abs = aA.sum((1, 2)) + aB.sum((1, 2))
+    mass = np.stack([(m * (deg[inl, i] >= 1)).sum(1) for i in range(d)], axis=1)
+    return dict(
+        a0=A[:, i0], b0=B[:, i0], al=A[:, il], bl=B[:, il],
+        an=An[r, keep], bn=Bn[r, keep], ra=ra, rb=rb,
+        ka=(aA * k).sum((1, 2)) - (aA[:, i0] * k).sum(1),
+        kb=(aB * k).sum((1, 2)) - (aB[:, i0] * k).sum(1),
+        k2a=(aA[:, i0] * k * k).sum(1), k2b=(aB[:, i0] * k * k).sum(1),
+        k1b0=(aB[:, i0] * k).sum(1), babs=aB.sum((1, 2)) + eb.sum(1),
+        rnd=32 * K * _EPS * tot_abs * (1.0 + k.max()), mass=mass)
+
+
+def _directions(C, gens):
+    """Trial unit directions (R, J) for a zonotope ``C + sum [-1, 1] gens``:
+    ``C``, the normals of the generators, the nearest-vertex iterates."""
+    dirs = [C]
+    for j in range(gens.shape[1]):
+        dirs += [1j * gens[:, j], -1j * gens[:, j]]
+    v = C
+    for _ in range(3):
+        s = np.sign(np.real(np.conj(v)[:, None] * gens))
+        v = C - (s * gens).sum(axis=1)
+        dirs.append(v)
+    return dirs
+
+
+def _support_gap(D, C, gens, R):
+    """``Re(v* C) - sum_j |Re(v* gens_j)| - R`` for directions ``D`` (R, J)."""
+    return (np.real(np.conj(D) * C[:, None])
+            - np.abs(np.real(np.conj(D)[:, :, None] * gens[:, None, :])).sum(axis=2)
+            - R[:, None])
+
+
+def _grid_mid(W, K):
+    """``e^{jkw}`` at the centres of W equal cells of [0, pi], cached."""
+    key = ("mid", W, K)
+    if key not in _GRIDS:
+        w = (np.arange(W) + 0.5) * math.pi / W
+        _GRIDS[key] = np.exp(1j * np.outer(w, np.arange(K)))
+    return _GRIDS[key]
+
+
+def _refine(lo, hi, score, full, undecided, new_lo, new_hi, *, min_cell=_MIN_CELL,
+            aspect=None):
+    """Bisect an open cell ``[lo, hi]`` (unit coordinates, 1-D arrays) across
+    its highest-``score`` axis, appending the halves to ``new_lo``/``new_hi``;
+    or set it aside in ``undecided`` when no side is wider than ``min_cell``
+    or the work bound is reached (``full``).  With ``aspect``, an axis
+    narrower than ``1/aspect`` of the widest is not cut (the widest is)."""
+    width = hi - lo
+    if np.max(width) <= min_cell or full:
+        undecided.append((lo.copy(), hi.copy()))
+        return
+    ax = int(np.argmax(score))
+    if aspect is not None and width[ax] < width.max() / aspect:
+        ax = int(np.argmax(width))
+    mid = 0.5 * (lo[ax] + hi[ax])
+    l1, h1, l2, h2 = lo.copy(), hi.copy(), lo.copy(), hi.copy()
+    h1[ax] = l2[ax] = mid
+    new_lo += [l1, l2]
+    new_hi += [h1, h2]
+
+
+def _inner(cp, g_lo, g_hi, k, gain=None):
+    r"""Zero exclusion on ``[0, pi] x [g_lo, g_hi]`` for a batch of operator cells.
+
+    Rows are frequency x gain cells ``(w_c +- r_w) x [g_1, g_2]`` of one
+    operator cell.  For a fixed gain ``g`` the polynomial is
+    ``sum_alpha T_alpha(u) c_alpha(w)`` with ``c_alpha(w) = sum_k (a_{alpha,k}
+    + g b_{alpha,k}) e^{jkw}``, so on the row it lies in the zonotope ``c_0 +
+    r_w c_0' s + sum_i c_{e_i} u_i`` (``s, u_i`` in [-1, 1]) plus a disc of
+    radius
+
+    .. math::
+
+        R = \sum_{|\alpha| \ge 2} |c_\alpha(w_c)|
+          + r_w \sum_{\alpha \ne 0} \sum_k k |a + g b|
+          + \tfrac{r_w^2}{2} \sum_k k^2 |a_0 + g b_0|
+          + \text{rest} + \text{rounding}
+
+    (``|T_alpha| <= 1``, ``|e^{jx} - 1 - jx| <= x^2/2``; the largest
+    nonlinear terms at the row's ``w_c``, the others by absolute sums).
+    Being affine in ``g``, the polynomial on the row lies in the convex hull
+    of the sets at ``g_1`` and ``g_2``: one direction ``v`` with
+    ``Re(v* x) > 0`` on both excludes zero from the whole row.  Rows that
+    do not pass are split in frequency (a set at one gain fails but perfect
+    frequency resolution would close its deficit), in gain (each set passes
+    alone), or their operator cell is given up for splitting.  Returns
+    ``(ok, score)`` per cell: the proof, and the split score per axis.
+
+    ``gain`` (optional) replaces the real gain interval by a path of complex
+    gains (:mod:`analysis.robust_rotation`): ``gain.init(w, rw)`` the
+    parameter interval of each initial row, ``gain.ends(t1, t2, w, rw)`` the
+    complex gains at its ends and the largest distance ``sag`` of the path
+    from their chord (added as ``sag`` times a bound of ``|b|`` on the row
+    to both sets), and
+    ``gain.clip(w, rw, t1, t2)`` the rows' intervals after a frequency split
+    and which rows remain needed, ``gain.w_first(w, rw, t1, t2)`` the rows
+    whose arc ends where ``w`` sets it (never given up: a split moves that
+    end) and those to split in frequency first."""
+    C, d = cp["al"].shape[0], cp["al"].shape[1]
+    W = _W0
+    rw0 = 0.5 * math.pi / W
+    wg = (np.arange(W) + 0.5) * 2 * rw0
+    cell = np.repeat(np.arange(C), W)
+    w = np.tile(wg, C)
+    rw = np.full(cell.size, rw0)
+    if gain is None:
+        g1 = np.full(cell.size, float(g_lo))
+        g2 = np.full(cell.size, float(g_hi))
+    else:
+        g1, g2 = gain.init(w, rw)
+    Ad = np.concatenate([cp["a0"][:, None], cp["al"], cp["an"]], axis=1)   # (C, s, K)
+    Bd = np.concatenate([cp["b0"][:, None], cp["bl"], cp["bn"]], axis=1)
+    jk = 1j * k
+    ja0, jb0 = jk * cp["a0"], jk * cp["b0"]
+    ok = np.ones(C, dtype=bool)
+    score = np.zeros((C, d))
+    count = np.zeros(C, dtype=np.int64)
+    for level in range(_INNER_LEVELS + 1):
+        if cell.size == 0:
+            break
+        np.add.at(count, cell, 1)
+        if level == 0:
+            E0 = _grid_mid(W, k.size)
+            FA = np.einsum("wk,csk->cws", E0, Ad).reshape(C * W, -1)
+            FB = np.einsum("wk,csk->cws", E0, Bd).reshape(C * W, -1)
+            dA = np.einsum("wk,ck->cw", E0, ja0).reshape(-1)
+            dB = np.einsum("wk,ck->cw", E0, jb0).reshape(-1)
+        else:
+            E0 = np.exp(1j * np.outer(w, k))                        # (R, K)
+            FA = np.einsum("rk,rsk->rs", E0, Ad[cell])
+            FB = np.einsum("rk,rsk->rs", E0, Bd[cell])
+            dA = np.einsum("rk,rk->r", E0, ja0[cell])
+            dB = np.einsum("rk,rk->r", E0, jb0[cell])
+        sets = []
+        if gain is None:
+            ends, sag = (g1, g2), 0.0
+        else:
+            *ends, sag = gain.ends(g1, g2, w, rw)   # 2 gains (an arc) or 3 (a sector)
+            # |b(e^{jw}; u)| on the row: its terms at w_c, the rest, and the
+            # frequency Lipschitz sums
+            b_row = (np.abs(FB).sum(axis=1) + cp["rb"][cell]
+                     + rw * (cp["kb"][cell] + cp["k1b0"][cell]) + cp["rnd"][cell])
+            sag = sag * np.minimum(b_row, cp["babs"][cell])
+        for g in ends:
+            F = FA + g[:, None] * FB
+            ag = np.abs(g)
+            gens = np.concatenate([(rw * (dA + g * dB))[:, None], F[:, 1:1 + d]], axis=1)
+            R_w = (rw * (cp["ka"][cell] + ag * cp["kb"][cell])
+                   + 0.5 * rw * rw * (cp["k2a"][cell] + ag * cp["k2b"][cell]))
+            R = (np.abs(F[:, 1 + d:]).sum(axis=1) + cp["ra"][cell] + ag * cp["rb"][cell]
+                 + R_w + cp["rnd"][cell] * (1.0 + ag) + sag)
+            sets.append((F[:, 0], gens, R, R_w, sag))
+        D = np.stack(sum((_directions(x[0], x[1]) for x in sets), [])
+                     + [sum(x[0] for x in sets)], axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            D = D / np.abs(D)
+        D = np.where(np.isfinite(D), D, 0.0)
+        gaps = [_support_gap(D, Cv, gens, R) for Cv, gens, R, _, _ in sets]
+        both = np.min(gaps, axis=0).max(axis=1)
+        fail = ~(both > 0)
+        if not np.any(fail):
+            break
+        split_w = np.zeros(cell.size, dtype=bool)
+        qrow = np.zeros(cell.size, dtype=bool)
+        hq = np.zeros((cell.size, d))
+        r = np.arange(cell.size)
+        for (Cv, gens, R, R_w, S), gp in zip(sets, gaps):
+            jb = np.argmax(gp, axis=1)
+            best = gp[r, jb]
+            v = D[r, jb]
+            harm = np.abs(np.real(np.conj(v)[:, None] * gens))
+            bad = fail & ~(best > 0)
+            # the same set without the frequency generator and R_w: what
+            # perfect frequency resolution at w_c would leave
+            no_w = _support_gap(D, Cv, gens[:, 1:], R - R_w).max(axis=1)
+            if gain is None:
+                split_w |= bad & (no_w > 0)
+                qrow |= bad & ~(no_w > 0)
+            else:  # a gain path: its arc's sag (gone by splitting the arc) first
+                no_s = _support_gap(D, Cv, gens, R - S).max(axis=1)
+                no_ws = _support_gap(D, Cv, gens[:, 1:], R - R_w - S).max(axis=1)
+                split_w |= bad & (no_w > 0) & ~(no_s > 0)
+                qrow |= bad & ~(no_w > 0) & ~(no_s > 0) & ~(no_ws > 0)
+            hq = np.maximum(hq, np.where(bad[:, None], harm[:, 1:], 0.0))
+        if gain is not None:  # an arc that ends where the frequency sets it
+            active, first = gain.w_first(w, rw, g1, g2)
+            qrow &= ~active
+            split_w = (split_w & ~active) | first
+        give_up = qrow | (fail & (count[cell] > _INNER_MAX)) | \
+            (fail & (level == _INNER_LEVELS))
+        if np.any(give_up):
+            cg = cell[give_up]
+            ok[cg] = False
+            np.maximum.at(score, cg, hq[give_up] + cp["mass"][cg])
+        live = fail & ok[cell]
+        split_w &= live
+        split_g = live & ~split_w
+        h = 0.5 * rw[split_w]
+        gm = 0.5 * (g1[split_g] + g2[split_g])
+        cell = np.concatenate([cell[split_w], cell[split_w], cell[split_g], cell[split_g]])
+        w = np.concatenate([w[split_w] - h, w[split_w] + h, w[split_g], w[split_g]])
+        rw = np.concatenate([h, h, rw[split_g], rw[split_g]])
+        g1, g2 = (np.concatenate([g1[split_w], g1[split_w], g1[split_g], gm]),
+                  np.concatenate([g2[split_w], g2[split_w], gm, g2[split_g]]))
+        if gain is not None:
+            g1, g2, need = gain.clip(w, rw, g1, g2)
+            cell, w, rw, g1, g2 = cell[need], w[need], rw[need], g1[need], g2[need]
+    score[~ok & (score.sum(axis=1) == 0)] = 1.0
+    return ok, score
+
+
+_GRIDS = {}
