@@ -354,6 +354,10 @@ def _box_top_discs(tc, tdev, dT, r):
 _RING_K = 64
 _RING_SPLIT = 16
 
+#: Sub-arcs tried first on a split arc (the arcs next to a root of ``T``):
+#: most are decided with this many, the rest are split in ``_RING_SPLIT``.
+_RING_SPLIT_FIRST = 4
+
 #: Rows per batch of the ring count, and Newton steps locating a crossing
 #: (from the linear interpolant of ``chi``; the residual bounds the error).
 _RING_CHUNK = 1024
@@ -447,14 +451,20 @@ def _ring_count(cv, exps, nd, R, crel):
     return count, ok
 
 
-def _ring_eval(P, ci, th):
+def _ring_eval(P, ci, th, t_only=False):
     """``T``, ``lambda`` and the distances ``|z - r_i|`` at angles ``th``
-    (rows ``ci`` of ``P``, arrays broadcasting with ``th``)."""
+    (rows ``ci`` of ``P``, arrays broadcasting with ``th``); ``T`` alone
+    with ``t_only``."""
     z = P["R"][ci] * np.exp(1j * th)
     tc = P["tc"][ci]
     T = np.ones_like(z)
     for j in range(1, P["dT"] + 1):
         T = T * z + tc[..., j]
+    if t_only:
+        if _prof._REC is not None:
+            _prof.work("a", np.size(z), 1)
+            _prof.work("c", np.size(z) * (1 + 2 * P["dT"]), 1 + 2 * P["dT"])
+        return T
     lam = P["elr"][ci] + np.log(np.abs(T)) - P["lb"][ci]
     dist = [np.abs(z - P["r"][ci][..., i]) for i in range(P["dT"])]
     if _prof._REC is not None:  # exp, R e^{i th}, Horner of T, log |T|, distances
@@ -473,13 +483,27 @@ def _arc_lipschitz(P, ci, dist0, dist1, h):
     |z - rho|| <= R / n`` and ``|d^2/dtheta^2 log |z - rho|| <= R / n + R^2 /
     n^2``."""
     R = P["R"][ci]
-    lip = 0.0
-    m2 = 0.0
+    Rh = R * h
+    lip = m2 = None
+    # in place (the same operations in the same order as
+    # lip += q; m2 += q + q * q with near = 0.5 (d0 + d1 - R h) - delta)
     for i in range(P["dT"]):
-        near = 0.5 * (dist0[i] + dist1[i] - R * h) - P["d"][ci][..., i]
-        q = np.where(near > 0, R / near, np.inf)
-        lip = lip + q
-        m2 = m2 + q + q * q
+        near = np.add(dist0[i], dist1[i])
+        near -= Rh
+        near *= 0.5
+        near -= P["d"][ci][..., i]
+        q = np.divide(R, near)
+        q[~(near > 0)] = np.inf
+        if lip is None:
+            lip = q.copy()
+            m2 = q.copy()
+        else:
+            lip += q
+            m2 += q
+        q *= q
+        m2 += q
+    if lip is None:
+        lip = m2 = 0.0
     if _prof._REC is not None:
         _prof.work("r", 11 * P["dT"] * np.size(lip), 11 * P["dT"])
     return lip, m2
@@ -497,10 +521,23 @@ def _arc_bounds(lam0, lam1, lip, m2, h):
     """Lower and upper bounds of ``lambda`` over arcs from its end values:
     the better of the Lipschitz bound (``mean -+ Lambda h / 2``) and the
     linear interpolant's error (``M h^2 / 8``)."""
-    mid = 0.5 * (lam0 + lam1)
-    c = 0.125 * m2 * h * h
-    lo = np.maximum(mid - 0.5 * lip * h, np.minimum(lam0, lam1) - c)
-    hi = np.minimum(mid + 0.5 * lip * h, np.maximum(lam0, lam1) + c)
+    # in place: the operations of mid = 0.5 (lam0 + lam1), c = 0.125 m2 h h,
+    # lo = max(mid - 0.5 lip h, min(lam0, lam1) - c), hi likewise
+    mid = np.add(lam0, lam1)
+    mid *= 0.5
+    c = np.multiply(m2, 0.125)
+    c *= h
+    c *= h
+    hl = np.multiply(lip, 0.5)
+    hl *= h
+    lo = np.subtract(mid, hl)
+    t = np.minimum(lam0, lam1)
+    t -= c
+    np.maximum(lo, t, out=lo)
+    hi = np.add(mid, hl, out=mid)
+    np.maximum(lam0, lam1, out=t)
+    t += c
+    np.minimum(hi, t, out=hi)
     if _prof._REC is not None:
         _prof.work("r", 17 * np.size(lo), 17)
     return lo, hi
@@ -580,27 +617,47 @@ def _ring_level1(P, K):
     cs, sn = np.cos(th)[None, :], np.sin(th)[None, :]
     R = P["R"][:, None]
     R2 = R * R
-    prod = 1.0
-    allow = 0.0
+    prod = allow = None
     dist = []
     cs[0, K], sn[0, K] = 1.0, 0.0  # the same point as theta = 0
+    R2x = 2.0 * R
+    # in place, the operations of q = max(a2 - 2 R (x cos + y sin), 0),
+    # prod *= q, allow += dd / (di - dd) + 8 u a2 / q in this order
     for i in range(P["dT"]):
         ri = P["r"][:, i]
         x, y = ri.real[:, None], ri.imag[:, None]
         a2 = R2 + (x * x + y * y)
-        q = np.maximum(a2 - 2.0 * R * (x * cs + y * sn), 0.0)
+        q = np.multiply(x, cs)
+        q += y * sn
+        q *= R2x
+        np.subtract(a2, q, out=q)
+        np.maximum(q, 0.0, out=q)
         di = np.sqrt(q)
         dist.append(di)
-        prod = prod * q
         dd = P["d"][:, i, None]
-        allow = allow + dd / (di - dd) + 8.0 * _U * a2 / q
-    lam = (P["elr"] - P["lb"])[:, None] + 0.5 * np.log(prod)
-    allow = np.where(np.isfinite(allow) & (allow >= 0), allow, np.inf)
+        t = np.subtract(di, dd)
+        np.divide(dd, t, out=t)
+        if allow is None:
+            allow = t
+        else:
+            allow += t
+        allow += (8.0 * _U * a2) / q
+        if prod is None:
+            prod = q
+        else:
+            prod *= q
+    lam = np.log(prod, out=prod)
+    lam *= 0.5
+    lam += (P["elr"] - P["lb"])[:, None]
+    allow[~(np.isfinite(allow) & (allow >= 0))] = np.inf
     if _prof._REC is not None:  # per root: the distance (real), its allowance
         n, dT = lam.size, P["dT"]
         _prof.work("r", n * (13 * dT + 9), 13 * dT + 9)
         _prof.work("f", n * (dT + 2), dT + 2)
-    return lam, allow + 1e-14 * np.abs(lam), dist
+    t = np.abs(lam)
+    t *= 1e-14
+    allow += t
+    return lam, allow, dist
 
 
 def _ring_arcs(P):
@@ -628,7 +685,7 @@ def _ring_arcs(P):
         need[:, 0] |= need[:, K]  # theta = 2 pi: the sample at 0
         need[:, K] = False
         ri_, si_ = np.nonzero(need)
-        T[ri_, si_] = _ring_eval(P, ri_, h * si_)[0]
+        T[ri_, si_] = _ring_eval(P, ri_, h * si_, t_only=True)
         T[:, K] = T[:, 0]
     ci, si = np.nonzero(~(lo - slack > 0) & ok[:, None])
     if not ci.size:
@@ -664,11 +721,28 @@ def _ring_arcs(P):
         l2, g2 = _arc_crossings(P, ca, h * sa, c_start[a], c1, T[ca, sa], h, ~neg, n_s, jlo)
         np.logical_and.at(ok, ca, g2 & (n_s >= 0) & (n_s <= 8))
         np.add.at(lost, ca, np.where(neg, n_s, l2))
-    # the others (near a root of T): split in L sub-arcs, the same there
+    # the others (near a root of T): split in sub-arcs, the same there;
+    # _RING_SPLIT_FIRST sub-arcs first, _RING_SPLIT where that does not decide
     a = np.flatnonzero(~whole)
     if not a.size:
         return lost, ok
     ci, si, c_start, c_end, j_end = ci[a], si[a], c_start[a], c_end[a], j_end[a]
+    sub_lost, good = _split_arcs(P, ci, si, c_start, c_end, j_end, _RING_SPLIT_FIRST)
+    again = np.flatnonzero(~good)
+    if again.size:
+        sub_lost[again], good[again] = _split_arcs(P, ci[again], si[again], c_start[again],
+                                                   c_end[again], j_end[again], L)
+    np.logical_and.at(ok, ci, good)
+    np.add.at(lost, ci, sub_lost)
+    return lost, ok
+
+
+def _split_arcs(P, ci, si, c_start, c_end, j_end, L):
+    """The arcs ``si`` of rows ``ci`` (``chi`` canonical at their ends, the
+    end's turn index ``j_end``) split in ``L`` sub-arcs: per arc the
+    crossings that do not count and ``good`` (every sub-arc decided)."""
+    e = P["e"]
+    h = 2.0 * np.pi / _RING_K
     hs = h / L
     ths = h * si[:, None] + hs * np.arange(L + 1)[None, :]
     cc = ci[:, None]
@@ -696,17 +770,13 @@ def _ring_arcs(P):
             & np.all((n_k >= 0) & (n_k <= 3), axis=1))
     sub_lost = np.sum(np.where(sminus, n_k, 0), axis=1)
     A = ci.size
-    flat = np.arange(A)[:, None] * L + np.arange(L)[None, :]
     sub_row = np.repeat(ci, L)
     l2, g2 = _arc_crossings(P, sub_row, ths[:, :-1].ravel(), chi[:, :-1].ravel(),
                             chi[:, 1:].ravel(), Ts[:, :-1].ravel(), hs,
                             (~splus & ~sminus).ravel(), n_k.ravel(), jlo.ravel())
     sub_lost = sub_lost + l2.reshape(A, L).sum(axis=1)
     good &= g2.reshape(A, L).all(axis=1)
-    del flat
-    np.logical_and.at(ok, ci, good)
-    np.add.at(lost, ci, sub_lost)
-    return lost, ok
+    return sub_lost, good
 
 
 #: Directions sampled on the upper half circle by :func:`ring_starts`.

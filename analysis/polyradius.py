@@ -50,6 +50,57 @@ _ROOT_BYTES = 8 * 2**20
 _CACHE_BYTES = 64 * 2**20
 
 
+class _Rows:
+    """Coefficient rows ``(m, width)`` stored by their columns that have a
+    term (``cols`` ascending, ``vals`` (m, cols.size)); every other column is
+    an exact 0.  What ``compute`` of :func:`_radius_of_coefficients` may
+    return instead of the dense rows (the closed forms' ``narrow`` output):
+    the routes index it as they index the dense array (``rows[:, cols]``,
+    ``rows[:, j]``, ``rows[i]``, ``rows[a:b]``) and get the dense array's
+    values, bitwise."""
+
+    __slots__ = ("cols", "vals", "shape", "_pos")
+
+    def __init__(self, cols, vals, width, pos=None):
+        self.cols = cols
+        self.vals = vals
+        self.shape = (vals.shape[0], int(width))
+        if pos is None:
+            pos = np.full(int(width), -1, dtype=np.int64)
+            pos[cols] = np.arange(cols.size)
+        self._pos = pos
+
+    @property
+    def nbytes(self):
+        return self.vals.nbytes
+
+    def column(self, j):
+        """Column ``j`` (a view of ``vals``, or zeros)."""
+        k = self._pos[j]
+        return self.vals[:, k] if k >= 0 else np.zeros(self.shape[0])
+
+    def __getitem__(self, key):
+        if isinstance(key, slice):  # rows a:b
+            return _Rows(self.cols, self.vals[key], self.shape[1], self._pos)
+        if isinstance(key, tuple):
+            rows, c = key
+            if not (isinstance(rows, slice) and rows == slice(None)):
+                raise TypeError("_Rows: only [:, columns] of the columns")
+            if isinstance(c, (int, np.integer)):
+                return self.column(c)
+            k = self._pos[np.asarray(c)]
+            if k.size == self.cols.size and np.array_equal(k, np.arange(k.size)):
+                return self.vals  # every column with a term, in order: no copy
+            if np.all(k >= 0):
+                return self.vals[:, k]
+            out = np.zeros((self.shape[0], k.size))
+            out[:, k >= 0] = self.vals[:, k[k >= 0]]
+            return out
+        row = np.zeros(self.shape[1])  # one dense row
+        row[self.cols] = self.vals[int(key)]
+        return row
+
+
 def _slices(n, chunk):
     return [slice(i, min(i + chunk, n)) for i in range(0, n, chunk)]
 

@@ -128,13 +128,20 @@ def _certify_intervals(bl, bh, dl, dh, fam):
     eta = _BOX_SLACK * np.maximum(np.abs(bl), np.abs(bh)) + 1e-300
     bm = 0.5 * (bl + bh)
     hw = (0.5 * (bh - bl) + eta) * (1.0 + 4.0 * _U) + _U * np.abs(bm)
-    # every candidate radius in one batched recursion; the first that holds
+    # the first candidate radius on every interval, then the others in one
+    # batch where it fails; the first that holds (each row's count is its own)
     todo = np.flatnonzero(sep)
     fr = np.asarray(_SEP_FRACTIONS)
     Rc = hi2[todo, None] + fr[None, :] * (lo1 - hi2)[todo, None]  # (t, c)
     nc = fr.size
-    ok = _box_count_ok(np.repeat(bm[todo], nc), np.repeat(hw[todo], nc), Rc.ravel(),
-                       np.repeat(kl[todo], nc), fam).reshape(todo.size, nc)
+    ok = np.zeros((todo.size, nc), dtype=bool)
+    ok[:, 0] = _box_count_ok(bm[todo], hw[todo], Rc[:, 0], kl[todo], fam)
+    rest = np.flatnonzero(~ok[:, 0])
+    if rest.size and nc > 1:
+        tr = todo[rest]
+        ok[rest, 1:] = _box_count_ok(
+            np.repeat(bm[tr], nc - 1), np.repeat(hw[tr], nc - 1), Rc[rest, 1:].ravel(),
+            np.repeat(kl[tr], nc - 1), fam).reshape(rest.size, nc - 1)
     first = np.argmax(ok, axis=1)
     good = np.zeros(bl.size, dtype=bool)
     good[todo] = ok.any(axis=1)
@@ -578,10 +585,17 @@ def _fits_family(cvals, fam, max_fraction=0.01):
 
 def _column_stats(stats, co):
     """Update the group's per-column minima and maxima with a chunk."""
-    cmin = np.array([co[:, j].min() for j in range(co.shape[1])])
-    cmax = np.array([co[:, j].max() for j in range(co.shape[1])])
+    if hasattr(co, "cols"):  # analysis.polyradius._Rows: the other columns are 0
+        cmin, cmax = np.zeros(co.shape[1]), np.zeros(co.shape[1])
+        v = co.vals
+        cmin[co.cols] = [v[:, j].min() for j in range(v.shape[1])]
+        cmax[co.cols] = [v[:, j].max() for j in range(v.shape[1])]
+    else:
+        v = co
+        cmin = np.array([co[:, j].min() for j in range(co.shape[1])])
+        cmax = np.array([co[:, j].max() for j in range(co.shape[1])])
     if _prof._REC is not None:  # two reductions per column
-        _prof.work("r", 2 * co.size, 2 * co.shape[1])
+        _prof.work("r", 2 * v.size, 2 * v.shape[1])
     if stats is None:
         return dict(min=cmin, max=cmax, chunk_min=[cmin], chunk_max=[cmax])
     stats["min"] = np.minimum(stats["min"], cmin)

@@ -75,7 +75,7 @@ import numpy as np
 from models.params import ARM_KEYWORDS, CONTROLLER_KEYWORDS, TASKS, USERS, paper_design
 
 from . import polyprofile as _prof
-from .polyradius import _CHUNK_BYTES, _radius_of_coefficients, _slices
+from .polyradius import _CHUNK_BYTES, _radius_of_coefficients, _Rows, _slices
 from .polystab import _RHO_TOL
 
 __all__ = ["loop_spectral_radius"]
@@ -138,11 +138,13 @@ def _resolve(task, user, fixed):
     return params
 
 
-def _coefficients(task, user, timing, params):
-    """Closed-form coefficients and their relative rounding bound (or None)."""
+def _coefficients(task, user, timing, params, narrow=False):
+    """Closed-form coefficients and their relative rounding bound (or None);
+    ``narrow``: only the columns that have a term (``(cols, values, width)``,
+    :func:`symbolic.plants._structure_from`)."""
     from symbolic.plants import _structure_coefficients
 
-    return _structure_coefficients(task, user, **timing, **params)
+    return _structure_coefficients(task, user, **timing, **params, narrow=narrow)
 
 
 #: Largest relative error of closed-form coefficients the certificates take
@@ -198,16 +200,20 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
             return _compute(ix)
 
     def _compute(ix):
-        co, rel = _coefficients(task, user, timing,
-                                {k: (v if v.ndim == 0 else v[ix]) for k, v in flat.items()})
+        # the columns that have a term only (polyradius._Rows: the others are
+        # exact zeros), the dense rows' values bitwise
+        (cols, vals, width), rel = _coefficients(
+            task, user, timing, {k: (v if v.ndim == 0 else v[ix]) for k, v in flat.items()},
+            narrow=True)
         if rel is not None:
             worst[0] = max(worst[0], float(rel.max(initial=0.0)))
             if not worst[0] <= _COEF_REL_MAX:
                 raise _CoefficientsTooInexact(worst[0])
         m = len(range(*ix.indices(size))) if isinstance(ix, slice) else np.size(ix)
-        if _prof._REC is not None:  # the dense rows and their bound: written once each
-            _prof.work("r", 2 * co.size, 2)
-        return np.broadcast_to(co, (m, co.shape[-1]))  # all-scalar groups: one row
+        if _prof._REC is not None:  # the rows and their bound: written once each
+            _prof.work("r", 2 * vals.size, 2)
+        # all-scalar groups: one row
+        return _Rows(cols, np.broadcast_to(vals, (m, cols.size)), width)
 
     def fallback(pos):  # eigenvalues of the stacked closed-loop matrices
         out = np.empty(pos.size)

@@ -982,7 +982,7 @@ def _lifted_tables(chi_exps, N, nt, r):
     return tuple(p0_rows), tuple(q_rows)
 
 
-def _lifted_coefficients(st, Ta, Th, km, arm_T, shape):
+def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False):
     r"""Characteristic coefficients of the lifted (``N > 1``) human loop.
 
     The tick-rate loop without the fixture, ``x[k+1] = M x[k] + b u[k]``, has
@@ -1022,7 +1022,10 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape):
     Returns ``(coef, relerr)``: coefficients (``shape + (n + 1,)``, highest
     power first) and a bound on the relative rounding error of each (the
     sum of the terms' magnitudes times ``(terms + N + 6) eps``, over the
-    coefficient; 0 where the coefficient is 0).
+    coefficient; 0 where the coefficient is 0).  With ``narrow``: only the
+    columns that have a term, ``((cols, values, n + 1), relerr)`` with
+    ``values`` and ``relerr`` of shape ``shape + (cols.size,)`` (every other
+    coefficient is an exact 0; the values are the dense result's, bitwise).
     """
     N, L = st.sensor_ticks, st.latency_frames
     dh, m, nt, n = st.human_delay_ticks, st.error_line, st.n_tick, st.n_states
@@ -1089,6 +1092,15 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape):
             (-1,) + (1,) * (cnz.ndim - 1)) * mnz / np.abs(cnz)
     rnz[(cnz == 0) & (mnz == 0)] = 0.0  # exact zeros; a cancelled sum stays inf
     full = np.broadcast_shapes(shape, cnz.shape[1:])
+    if narrow:
+        if nzc[0] != 0:  # pragma: no cover (the monic term always has a term)
+            raise AssertionError("lifted polynomial without its leading term")
+        # (columns,) + shape blocks seen as shape + (columns,): each column
+        # contiguous (the routes read the coefficients column by column)
+        vals = np.array(np.broadcast_to(cnz, (nzc.size,) + full))
+        vals[0] = 1.0
+        relv = np.broadcast_to(rnz, (nzc.size,) + full)
+        return (nzc, np.moveaxis(vals, 0, -1), n + 1), np.moveaxis(relv, 0, -1)
     coef = np.zeros(full + (n + 1,))
     rel = np.zeros(full + (n + 1,))
     coef[..., nzc] = np.moveaxis(np.broadcast_to(cnz, (nzc.size,) + full), 0, -1)
@@ -1105,7 +1117,7 @@ def _compact(a):
                    for st, n in zip(a.strides, a.shape))]
 
 
-def _structure_from(task, user, p, shape, st, T, arm, bound=False):
+def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False):
     """The ``method="structure"`` closed forms of :func:`characteristic_coefficients`.
 
     Returns ``(coef, relerr)``: ``relerr`` the per-coefficient bound on the
@@ -1114,6 +1126,10 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False):
     two terms per coefficient) unless ``bound``: then their bound too,
     ``(terms + 4) eps`` times the sum of the terms' magnitudes over the
     coefficient (the products ``T a kappa``, ``T h kappa`` as computed).
+    With ``narrow``: ``((cols, values, n + 1), relerr)``, only the columns
+    that have a term (ascending; every other coefficient is an exact 0),
+    ``values`` and ``relerr`` of shape ``shape + (cols.size,)``, the dense
+    result's values bitwise.
     """
     _, bm, bh = _coefficients(task, user, p, shape)
     Ta = -T * p["error_scale"] * bm
@@ -1126,18 +1142,46 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False):
     if kh is None:
         kh = np.ones(())
     n = st.n_states
-    coef = np.zeros(shape + (n + 1,))
-    coef[..., 0] = 1.0
-    mag = np.zeros(shape + (n + 1,)) if bound else None
-    count = np.zeros(n + 1)
+    extra = [0]  # terms every coefficient's bound counts besides its own
+    if narrow:  # the columns with a term, as the dense code adds them
+        terms = {0: [np.ones(shape)]}
 
-    def add(col, term):  # coef[..., col] += term (and its magnitude)
-        coef[..., col] += term
-        if bound:
-            mag[..., col] += np.abs(term)
-            count[col] += 1
+        def add(col, term):
+            terms.setdefault(col, []).append(term)
 
-    def result():
+        def result():
+            cols = np.array(sorted(terms), dtype=np.int64)
+            # (columns,) + shape, seen as shape + (columns,): columns contiguous
+            vals = np.zeros((cols.size,) + shape)
+            mag = np.zeros((cols.size,) + shape) if bound else None
+            cnt = np.zeros(cols.size)
+            for i, col in enumerate(cols):
+                for k, term in enumerate(terms[col]):
+                    vals[i] += term
+                    if bound and not (col == 0 and k == 0):
+                        mag[i] += np.abs(term)
+                        cnt[i] += 1
+            if not bound:
+                return (cols, np.moveaxis(vals, 0, -1), n + 1), None
+            mag[0] = 1.0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rel = ((cnt + extra[0] + 4) * np.finfo(float).eps).reshape(
+                    (-1,) + (1,) * len(shape)) * mag / np.abs(vals)
+            rel[(vals == 0) & (mag == 0)] = 0.0
+            return (cols, np.moveaxis(vals, 0, -1), n + 1), np.moveaxis(rel, 0, -1)
+    else:
+        coef = np.zeros(shape + (n + 1,))
+        coef[..., 0] = 1.0
+        mag = np.zeros(shape + (n + 1,)) if bound else None
+        count = np.zeros(n + 1)
+
+        def add(col, term):  # coef[..., col] += term (and its magnitude)
+            coef[..., col] += term
+            if bound:
+                mag[..., col] += np.abs(term)
+                count[col] += 1
+
+    def dense_result():
         if not bound:
             return coef, None
         mag[..., 0] = 1.0
@@ -1146,6 +1190,8 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False):
         rel[(coef == 0) & (mag == 0)] = 0.0  # exact zeros; a cancelled sum stays inf
         return coef, rel
 
+    if not narrow:
+        result = dense_result
     if N == 1:
         m = st.error_line  # max(L, d_h)
         add(1, -1.0)
@@ -1159,6 +1205,8 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False):
         return result()
     if user == "human":
         arm_T = None if arm is None else tuple(T * bh * kh * ci for ci in arm)
+        if narrow:
+            return _lifted_coefficients(st, Ta, Th * kh, km, arm_T, shape, narrow=True)
         return _lifted_coefficients(st, Ta, Th * kh, km, arm_T, shape)
     q, rho = divmod(d, N)
     # core polynomial placed at the top; the rest are zero roots
@@ -1171,7 +1219,10 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False):
     else:
         deg = q + L + 1
         add(deg, Ta * K1)
-    count += N  # the sums of N rotation factors
+    if narrow:
+        extra[0] = N  # the sums of N rotation factors
+    else:
+        count += N
     return result()
 
 
@@ -1181,10 +1232,11 @@ def _structure_coefficients(task, user, *, c, c_tau, k_d, force, servo_period,
                             arm_mass=0.0, arm_damping=0.0, arm_stiffness=0.0,
                             lever_arm=0.1, force_filter_hz=None,
                             virtual_mass=0.0, velocity_bandwidth_hz=None,
-                            bound=False):
+                            bound=False, narrow=False):
     """``characteristic_coefficients(..., method="structure")`` with the
     rounding bound: ``(coef, relerr)`` (see :func:`_structure_from`;
-    ``bound=True``: a bound for every closed form)."""
+    ``bound=True``: a bound for every closed form; ``narrow=True``: only the
+    columns that have a term)."""
     from .controller import controller_dynamics
 
     task = _as_task(task)
@@ -1204,7 +1256,7 @@ def _structure_coefficients(task, user, *, c, c_tau, k_d, force, servo_period,
         raise ValueError(
             "method='structure' has no closed form when the fixture's "
             "velocity command depends on the true error (beta_e != 0)")
-    return _structure_from(task, user, p, shape, st, T, arm, bound=bound)
+    return _structure_from(task, user, p, shape, st, T, arm, bound=bound, narrow=narrow)
 
 
 def characteristic_coefficients(task, user, *, c, c_tau, k_d, force,

@@ -1,0 +1,181 @@
+"""Code paths added to the polynomial kernels for speed (issue 12), against
+the computations they replace.
+
+* The closed forms' narrow output (only the columns that have a term,
+  ``symbolic.plants._structure_from(..., narrow=True)``) against the dense
+  closed form (tested against ``det(zI - A)`` in test_symbolic): the same
+  values bitwise, every other coefficient exactly 0; and
+  ``analysis.polyradius._Rows`` indexed as the routes index it against the
+  dense array.
+* The ring count's in-place kernels (``analysis.polydelay._ring_level1``,
+  ``_arc_lipschitz``, ``_arc_bounds``) against their former expressions,
+  written out here: bitwise equal.
+* The ring count's split arcs, first in ``_RING_SPLIT_FIRST`` sub-arcs:
+  every count it accepts equals the companion-eigenvalue count of random
+  delay lines on circles next to a root of the top part, and it accepts
+  every row the direct 16-fold split accepts.
+"""
+
+import numpy as np
+import pytest
+
+from analysis import polydelay
+from analysis.polyradius import _Rows
+from analysis.polystab import _U, _companion_roots
+from models.params import paper_design
+from symbolic.plants import _structure_coefficients
+
+
+@pytest.mark.parametrize("task,user,extra", [
+    ("rcm", "human", {}),
+    ("path", "human", {}),
+    ("path", "human", dict(arm_mass=1.0, arm_damping=5.0, arm_stiffness=200.0)),
+    ("rcm", "human", dict(sensor_period=1 / 30.0, sensor_latency=0.0)),
+    ("path", "perfect", dict(servo_delay=2 / 300, sensor_period=1 / 100,
+                             sensor_latency=1 / 100)),
+])
+def test_narrow_closed_form_equals_the_dense_one(task, user, extra):
+    rng = np.random.default_rng(3)
+    p = dict(paper_design(task, user), **extra)
+    p["force"] = rng.uniform(0.2, 3.0, (6, 4))
+    p["k_d"] = rng.uniform(0.0, 0.9, (6, 1))
+    for bound in (False, True):
+        co, rel = _structure_coefficients(task, user, bound=bound, **p)
+        (cols, vals, width), rv = _structure_coefficients(task, user, bound=bound,
+                                                          narrow=True, **p)
+        assert width == co.shape[-1] and vals.shape == co.shape[:-1] + (cols.size,)
+        np.testing.assert_array_equal(vals, co[..., cols])
+        assert not np.any(np.delete(co, cols, axis=-1))  # exact zeros elsewhere
+        assert cols[0] == 0 and cols.size < width or task == "path" and user == "perfect"
+        if rel is None:
+            assert rv is None
+        else:
+            np.testing.assert_array_equal(rv, rel[..., cols])
+            assert not np.any(np.delete(rel, cols, axis=-1))
+
+
+def test_rows_index_as_the_dense_array():
+    rng = np.random.default_rng(0)
+    width, cols = 12, np.array([0, 1, 3, 11])
+    vals = rng.standard_normal((7, cols.size))
+    dense = np.zeros((7, width))
+    dense[:, cols] = vals
+    r = _Rows(cols, vals, width)
+    assert r.shape == dense.shape and r.nbytes == vals.nbytes
+    assert r[:, cols] is vals  # every column with a term: no copy
+    for c in ([1, 3], [0, 2, 11], [5, 6], np.array([11, 0])):
+        np.testing.assert_array_equal(r[:, c], dense[:, c])
+    for j in range(width):
+        np.testing.assert_array_equal(r[:, j], dense[:, j])
+    np.testing.assert_array_equal(r[np.intp(4)], dense[4])
+    sub = r[2:5]
+    np.testing.assert_array_equal(sub[:, [1, 2, 3]], dense[2:5, [1, 2, 3]])
+    with pytest.raises(TypeError):
+        r[1:3, 2]
+
+
+def _lines(rng, m, e):
+    """``z^e T + b`` with T's largest root within 0.5-5 % outside or inside
+    a circle R (the arcs next to it are split), companion roots."""
+    nd = e + 2
+    rho = rng.uniform(0.9, 1.1, m)
+    sgn = rng.choice([-1.0, 1.0], m)
+    r2 = rng.uniform(-0.5, 0.5, m)
+    tc = np.stack([np.ones(m), -(sgn * rho + r2), sgn * rho * r2], axis=1)
+    b = rng.choice([-1.0, 1.0], m) * 10.0 ** rng.uniform(-4, -1, m)
+    cv = np.concatenate([tc, b[:, None]], axis=1)
+    exps = np.array([nd, nd - 1, nd - 2, 0])
+    roots = _companion_roots(cv, nd - exps, nd)
+    R = rho * (1.0 + rng.choice([-1.0, 1.0], m) * rng.uniform(0.005, 0.05, m))
+    return cv, exps, nd, R, roots
+
+
+def test_split_arcs_first_coarse_then_fine(monkeypatch):
+    # reference: the number of companion roots inside R (rows whose nearest
+    # root modulus is within 1e-7 of R are left out: no count is expected)
+    rng = np.random.default_rng(7)
+    cv, exps, nd, R, roots = _lines(rng, 600, 30)
+    inside = (np.abs(roots) < R[:, None]).sum(axis=1)
+    clear = np.abs(np.abs(roots) - R[:, None]).min(axis=1) > 1e-7 * R
+    seen = []
+    real = polydelay._split_arcs
+    monkeypatch.setattr(polydelay, "_split_arcs",
+                        lambda *a: seen.append(a[-1]) or real(*a))
+    count, ok = polydelay._ring_count(cv, exps, nd, R, 0.0)
+    assert 4 in seen  # the coarse split ran
+    assert ok.sum() > 300
+    np.testing.assert_array_equal(count[ok & clear], inside[ok & clear])
+    # the direct 16-fold split (the former code path): no row it accepts is refused
+    monkeypatch.setattr(polydelay, "_RING_SPLIT_FIRST", polydelay._RING_SPLIT)
+    c16, ok16 = polydelay._ring_count(cv, exps, nd, R, 0.0)
+    assert not np.any(ok16 & ~ok)
+    np.testing.assert_array_equal(count[ok16], c16[ok16])
+
+
+def _old_level1(P, K):
+    th = 2.0 * np.pi / K * np.arange(K + 1)
+    cs, sn = np.cos(th)[None, :], np.sin(th)[None, :]
+    R = P["R"][:, None]
+    R2 = R * R
+    prod, allow, dist = 1.0, 0.0, []
+    cs[0, K], sn[0, K] = 1.0, 0.0
+    for i in range(P["dT"]):
+        ri = P["r"][:, i]
+        x, y = ri.real[:, None], ri.imag[:, None]
+        a2 = R2 + (x * x + y * y)
+        q = np.maximum(a2 - 2.0 * R * (x * cs + y * sn), 0.0)
+        di = np.sqrt(q)
+        dist.append(di)
+        prod = prod * q
+        dd = P["d"][:, i, None]
+        allow = allow + dd / (di - dd) + 8.0 * _U * a2 / q
+    lam = (P["elr"] - P["lb"])[:, None] + 0.5 * np.log(prod)
+    allow = np.where(np.isfinite(allow) & (allow >= 0), allow, np.inf)
+    return lam, allow + 1e-14 * np.abs(lam), dist
+
+
+def _old_lipschitz(P, ci, dist0, dist1, h):
+    R = P["R"][ci]
+    lip = m2 = 0.0
+    for i in range(P["dT"]):
+        near = 0.5 * (dist0[i] + dist1[i] - R * h) - P["d"][ci][..., i]
+        q = np.where(near > 0, R / near, np.inf)
+        lip = lip + q
+        m2 = m2 + q + q * q
+    return lip, m2
+
+
+def _old_bounds(lam0, lam1, lip, m2, h):
+    mid = 0.5 * (lam0 + lam1)
+    c = 0.125 * m2 * h * h
+    lo = np.maximum(mid - 0.5 * lip * h, np.minimum(lam0, lam1) - c)
+    hi = np.minimum(mid + 0.5 * lip * h, np.maximum(lam0, lam1) + c)
+    return lo, hi
+
+
+def test_in_place_ring_kernels_equal_their_former_expressions():
+    rng = np.random.default_rng(11)
+    m, K, dT = 300, 64, 2
+    r = rng.uniform(0.3, 1.5, (m, dT)) * np.exp(1j * rng.uniform(-3, 3, (m, dT)))
+    r[: m // 3, 1] = r[: m // 3, 1].real  # real roots too
+    P = dict(R=rng.uniform(0.5, 1.6, m), r=r, d=10.0 ** rng.uniform(-14, -2, (m, dT)),
+             elr=rng.standard_normal(m), lb=rng.standard_normal(m), dT=dT)
+    P["R"][:5] = np.abs(r[:5, 0])  # a root on the circle: zero distances
+    new, old = polydelay._ring_level1(P, K), _old_level1(P, K)
+    for a, b in zip(new[:2], old[:2]):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(new[2], old[2]):
+        np.testing.assert_array_equal(a, b)
+    dist = old[2]
+    h = 2.0 * np.pi / K
+    rows = np.arange(m)[:, None]
+    args = (P, rows, [x[:, :-1] for x in dist], [x[:, 1:] for x in dist], h)
+    lip, m2 = polydelay._arc_lipschitz(*args)
+    lip0, m20 = _old_lipschitz(*args)
+    np.testing.assert_array_equal(lip, lip0)
+    np.testing.assert_array_equal(m2, m20)
+    lam = old[0]
+    lo, hi = polydelay._arc_bounds(lam[:, :-1], lam[:, 1:], lip, m2, h)
+    lo0, hi0 = _old_bounds(lam[:, :-1], lam[:, 1:], lip0, m20, h)
+    np.testing.assert_array_equal(lo, lo0)
+    np.testing.assert_array_equal(hi, hi0)
