@@ -12,6 +12,7 @@ not a wrong linear model.
 
 import numpy as np
 import pytest
+from _programs import run_program
 
 import symbolic
 from models.params import paper_design
@@ -95,9 +96,6 @@ def test_stable_sets_with_an_arm_say_the_stability_is_local():
     """The measured amplitude limit above (1e-4 m at 1 kg) is carried in the
     result's note and the printout, not only in a docstring; without an arm
     the note does not carry it."""
-    import subprocess
-    import sys
-
     from analysis.stability import ARM_CAVEAT, stable_kd_intervals
 
     arm = dict(arm_mass=0.554, arm_damping=6.45, arm_stiffness=135.0)
@@ -106,12 +104,9 @@ def test_stable_sets_with_an_arm_say_the_stability_is_local():
         "path", "human", sensor_period=1 / 300, sensor_latency=1 / 300,
         arm_mass=(0.5, 0.6), arm_damping=6.45, arm_stiffness=135.0).note
     assert ARM_CAVEAT not in stable_kd_intervals("path", "human").note
-    import os
-    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir)
-    r = subprocess.run([sys.executable, os.path.join(root, "scripts", "stable_kd.py"),
-                        "--task", "path", "--user", "human", "--arm-mass", "0.554",
-                        "--arm-damping", "6.45", "--arm-stiffness", "135"],
-                       capture_output=True, text=True, timeout=300)
+    # stable_kd.py's main() in this process (tests/_programs.py)
+    r = run_program("stable_kd.py", "--task", "path", "--user", "human", "--arm-mass",
+                    "0.554", "--arm-damping", "6.45", "--arm-stiffness", "135")
     assert r.returncode == 0, r.stderr
     assert "NOTE: with the operator's arm, stable means locally" in r.stdout
 

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from _programs import run_program
 import sympy as sp
 
 from models.simulate import simulate
@@ -286,28 +287,25 @@ def test_gain_map_controller_axis():
 
 @pytest.mark.slow
 def test_cli_options(tmp_path):
+    # the programs' main() in this process (tests/_programs.py; both run in a
+    # new interpreter in test_analysis_cli.py and test_gate_hostile.py)
     import json
-    import subprocess
-    import sys
 
     arm = ["--arm-mass", "0.554", "--arm-damping", "6.45", "--arm-stiffness", "135"]
-    out = subprocess.run([sys.executable, "scripts/stable_kd.py", "--task", "rcm",
-                          "--user", "human", *arm, "--force-filter-hz", "5",
-                          "--json"], capture_output=True, text=True)
+    out = run_program("stable_kd.py", "--task", "rcm", "--user", "human", *arm,
+                      "--force-filter-hz", "5", "--json")
     assert out.returncode == 0, out.stderr
     res = json.loads(out.stdout)
     assert "0.9975" in json.dumps(res)
-    bad = subprocess.run([sys.executable, "scripts/stable_kd.py", "--task", "path",
-                          "--user", "human", "--virtual-mass", "-1"],
-                         capture_output=True, text=True)
+    bad = run_program("stable_kd.py", "--task", "path", "--user", "human",
+                      "--virtual-mass", "-1")
     assert bad.returncode == 2 and "--virtual-mass" in bad.stderr
     toml = tmp_path / "d.toml"
     toml.write_text('[[design]]\nname = "x"\ntask = "rcm"\nuser = "human"\n'
                     'arm_mass = 0.554\n'
                     'arm_damping = 6.45\narm_stiffness = 135.0\n'
                     'velocity_bandwidth_hz = 0.0\n')
-    bad = subprocess.run([sys.executable, "scripts/check_margins.py", str(toml)],
-                         capture_output=True, text=True)
+    bad = run_program("check_margins.py", str(toml))
     assert bad.returncode == 2 and "velocity_bandwidth_hz=0" in bad.stderr
 
 

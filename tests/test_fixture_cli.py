@@ -13,6 +13,7 @@ import subprocess
 import sys
 
 import pytest
+from _programs import run_program
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir)
 SCRIPT = os.path.join(ROOT, "scripts", "fixture_kd.py")
@@ -49,13 +50,17 @@ def test_user_module_fixture_through_the_cli(line_boundary):
 
 @pytest.mark.slow
 def test_builtin_with_params_and_bad_names(line_boundary):
-    out = _run("--task", "circle", "--fixture-param", "radius=0.02")
+    # fixture_kd.py's main() in this process (tests/_programs.py); the test
+    # above runs it in a new interpreter
+    out = run_program("fixture_kd.py", "--task", "circle", "--fixture-param", "radius=0.02",
+                      cwd=ROOT)
     assert out.returncode == 0, out.stderr
     hi = float(out.stdout.split("[0, ")[1].split(")")[0])
     assert hi != line_boundary and hi == pytest.approx(line_boundary, rel=1e-3)
-    bad = _run("--task", "banana")
+    bad = run_program("fixture_kd.py", "--task", "banana", cwd=ROOT)
     assert bad.returncode == 2 and "task='banana'" in bad.stderr
-    bad = _run("--task", "circle", "--fixture-param", "radius=-1")
+    bad = run_program("fixture_kd.py", "--task", "circle", "--fixture-param", "radius=-1",
+                      cwd=ROOT)
     assert bad.returncode == 2 and "radius=-1" in bad.stderr
 
 

@@ -15,6 +15,7 @@ import subprocess
 import sys
 
 import pytest
+from _programs import run_program
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 TASK = ("--task", "circle", "--fixture-param", "radius=0.02")
@@ -61,6 +62,8 @@ def test_circle_operator_simulation_follows_the_exact_boundary():
 
 
 def test_operator_options_need_the_human_user():
-    r = _run(*TASK, "--user", "perfect", "--human-gain", "100")
+    # simulate.py's main() in this process (tests/_programs.py); the other
+    # tests here run it in a new interpreter
+    r = run_program("simulate.py", *TASK, "--user", "perfect", "--human-gain", "100")
     assert r.returncode == 2
     assert "--human-gain" in r.stderr and "--user human" in r.stderr

@@ -10,15 +10,13 @@ numpy roots and brentq); its gain margin at ``k_d`` is ``g*/g``; the
 gate's verdicts follow from those margins against the file's requirements.
 """
 
-import importlib.util
 import json
 import os
-import subprocess
-import sys
 import textwrap
 
 import pytest
 
+from _programs import program, run_program
 from test_fixture_downstream import KD_LINE
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
@@ -49,11 +47,12 @@ def user_dir(tmp_path):
     return tmp_path
 
 
-def _run(script, *args, cwd, pythonpath=()):
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join((ROOT,) + tuple(pythonpath)),
-               MPLBACKEND="Agg")
-    return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", script), *args],
-                          capture_output=True, text=True, timeout=600, cwd=cwd, env=env)
+def _run(script, *args, cwd, pythonpath=(), process=False):
+    """The program run from ``cwd``: in a new interpreter (``process=True``:
+    the module search of a new process from its working folder or its
+    PYTHONPATH, what a user runs) or its ``main(argv)`` in this process
+    (tests/_programs.py)."""
+    return run_program(script, *args, cwd=cwd, pythonpath=pythonpath, process=process)
 
 
 def _g(k):
@@ -62,15 +61,20 @@ def _g(k):
 
 @pytest.mark.slow
 def test_user_module_fixture_through_the_command_lines(user_dir):
+    # new interpreters: the file found from the working folder (stable_kd.py)
+    # and the dotted module from PYTHONPATH (margins.py); the other programs
+    # run their main() in this process from the same folder (each also has a
+    # subprocess test in its own test file)
     task = ("--task", "my_fixture.py:Parabola", "--fixture-param", "a=3")
-    r = _run("stable_kd.py", *task, "--user", "perfect", "--json", cwd=user_dir)
+    r = _run("stable_kd.py", *task, "--user", "perfect", "--json", cwd=user_dir,
+             process=True)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["task"]["fixture"] == "parabola" and out["task"]["units"]["force"] == "N"
     assert out["intervals"][0][1] == pytest.approx(KD_LINE, abs=1e-9)
     # a dotted module on the Python path, the same fixture
     r = _run("margins.py", "--task", "my_fixture:Parabola", "--user", "perfect",
-             "--k-d", "0.05", "--json", cwd=ROOT, pythonpath=(str(user_dir),))
+             "--k-d", "0.05", "--json", cwd=ROOT, pythonpath=(str(user_dir),), process=True)
     assert r.returncode == 0, r.stderr
     m = json.loads(r.stdout)
     assert m["verdict"] == "stable"
@@ -131,8 +135,10 @@ def test_user_module_fixture_through_the_gate(user_dir):
         [design.fixture_params]
         radius = 0.02
         '''))
-    # from another folder: the module is found beside the design file
-    r = _run("check_margins.py", str(user_dir / "designs.toml"), "--json", cwd=ROOT)
+    # from another folder: the module is found beside the design file (a new
+    # interpreter; the reruns below call check_margins.py's main() here)
+    r = _run("check_margins.py", str(user_dir / "designs.toml"), "--json", cwd=ROOT,
+             process=True)
     assert r.returncode == 0, r.stdout + r.stderr
     out = json.loads(r.stdout)
     gm = {d["name"]: d["gain_margin"] for d in out["designs"]}
@@ -153,16 +159,8 @@ def test_user_module_fixture_through_the_gate(user_dir):
         assert r.returncode == 2 and f"key '{key}'" in r.stderr, r.stderr
 
 
-def _load(script):
-    spec = importlib.util.spec_from_file_location(
-        f"_script_{script[:-3]}", os.path.join(ROOT, "scripts", script))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_builtin_fixture_options_and_units_in_process(capsys):
-    stable_kd = _load("stable_kd.py")
+    stable_kd = program("stable_kd.py")
     assert stable_kd.main(["--task", "cone", "--user", "perfect"]) == 0
     text = capsys.readouterr().out
     assert text.startswith("fixture rcm/perfect: stable k_d pieces")

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from _programs import run_program
 
 from analysis.curvature import _Model, _parse, frozen_curvature_boundary
 from analysis.floquet import (PeriodicCurve, augmented_monodromy, circle_curve,
@@ -146,18 +147,16 @@ def test_sine_floquet_against_full_simulator():
 
 @pytest.mark.slow
 def test_stable_kd_cli_reference_sine():
+    # stable_kd.py's main() in this process (tests/_programs.py; its subprocess
+    # tests are in test_analysis_cli.py)
     import json
-    import os
-    import subprocess
-    import sys
 
-    script = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", "stable_kd.py")
-    out = subprocess.run([sys.executable, script, "--task", "path", "--user", "perfect",
-                          "--reference", "sine", "--json"], capture_output=True, text=True,
-                         check=True).stdout
-    d = json.loads(out)
+    r = run_program("stable_kd.py", "--task", "path", "--user", "perfect",
+                    "--reference", "sine", "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
     assert d["certified"] is False and d["method"] == "floquet grid+brentq"
     assert d["design"]["stable"] is True and d["design"]["floquet_exponent_per_s"] < 0
-    bad = subprocess.run([sys.executable, script, "--task", "rcm", "--user", "perfect",
-                          "--reference", "sine"], capture_output=True, text=True)
+    bad = run_program("stable_kd.py", "--task", "rcm", "--user", "perfect",
+                      "--reference", "sine")
     assert bad.returncode == 2 and "--reference sine" in bad.stderr

@@ -12,6 +12,7 @@ import sys
 
 import numpy as np
 import pytest
+from _programs import run_program
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir)
 
@@ -147,8 +148,12 @@ def _block(sec, marker):
 @pytest.mark.slow
 def test_own_fixture_command_lines_and_gate(tmp_path):
     """The section's user module, commands and design file, run from a
-    folder of the user's own (subprocesses): each command's first line is the
-    one the text quotes; the gate passes both designs and exits 0."""
+    folder of the user's own: each command's first line is the one the text
+    quotes; the gate passes both designs and exits 0.  The first command
+    runs in a new interpreter (the user's module found from the working
+    folder of a new process); the others run their program's main(argv) in
+    this process from the same folder (tests/_programs.py; each program has
+    a subprocess test in its own test file)."""
     import subprocess
 
     sec = _section("## Your own fixture")
@@ -158,10 +163,15 @@ def test_own_fixture_command_lines_and_gate(tmp_path):
                VFSTAB=os.path.abspath(ROOT))
     commands = [c for c in _block(sec, "fixture-commands").splitlines() if c.strip()]
     assert len(commands) == 5
-    for cmd in commands:
-        argv = [sys.executable] + cmd.replace("$VFSTAB", env["VFSTAB"]).split()[1:]
-        r = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path, env=env,
-                           timeout=600)
+    for i, cmd in enumerate(commands):
+        words = cmd.split()
+        assert words[0] == "python" and words[1].startswith("$VFSTAB/scripts/"), cmd
+        if i == 0:
+            argv = [sys.executable] + cmd.replace("$VFSTAB", env["VFSTAB"]).split()[1:]
+            r = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path,
+                               env=env, timeout=600)
+        else:
+            r = run_program(words[1][len("$VFSTAB/scripts/"):], *words[2:], cwd=tmp_path)
         assert r.returncode == 0, (cmd, r.stderr)
         lines = r.stdout.strip().splitlines()
         flat = " ".join(sec.split())

@@ -18,6 +18,7 @@ import sys
 
 import numpy as np
 import pytest
+from _programs import run_program
 
 from analysis import stable_kd_intervals
 from analysis.validate import (
@@ -243,9 +244,8 @@ def test_plot_returns_artists(coarse):
 
 
 def test_script_bad_option():
-    script = os.path.join(ROOT, "scripts", "validate.py")
-    bad = subprocess.run([sys.executable, script, "--points", "2"],
-                         capture_output=True, text=True)
+    # in this process (tests/_programs.py); test_script_json runs the program
+    bad = run_program("validate.py", "--points", "2")
     assert bad.returncode == 2 and "--points" in bad.stderr
     assert len(bad.stderr.strip().splitlines()[-1]) > 0
 
@@ -322,8 +322,9 @@ def test_design_figures_closed_forms():
 
 
 def test_explain_script_bad_options():
-    script = os.path.join(ROOT, "scripts", "explain_paper.py")
+    # explain_paper.py's main() in this process (tests/_programs.py; the
+    # program runs in a new interpreter in test_cli_faults.py)
     for args, opt in ((["--locus-points", "3"], "--locus-points"),
                       (["--duration", "-1"], "--duration")):
-        r = subprocess.run([sys.executable, script] + args, capture_output=True, text=True)
+        r = run_program("explain_paper.py", *args)
         assert r.returncode == 2 and opt in r.stderr
