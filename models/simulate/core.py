@@ -5,11 +5,13 @@ loop (:mod:`models.simulate.fast`) shares."""
 
 from __future__ import annotations
 
+import collections
 import math
 
 import numpy as np
 
-from ..fixture import _frame_terms, _velocity_single
+from .. import fixture as _fixture
+from ..fixture import _dot_c, _frame_terms, _norm_c, _unit_c, _velocity_single
 from ..tasks import (
     LinePath,
     euler_xyz_from_matrix,
@@ -145,6 +147,15 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
     sees_true = is_human and human.sees == "true"
     arm = is_human and (human.has_arm or op is not None)
     need_true = sees_true or arm
+    # the per-tick law of need_true: models.simulate.fast._LawBlock (the
+    # operations of _velocity_single on preallocated buffers), unless this
+    # module's _velocity_single has been replaced (tests/test_arm_amplitude.py
+    # renders the normal force another way through it)
+    law1 = None
+    if need_true and _velocity_single is _fixture._velocity_single:
+        from .fast import _LawBlock
+
+        law1 = _LawBlock(1, B, c, ct, kd)
     noisy = sensor.noise > 0 or sensor.resolution > 0
     # start on the path, initial error along the left normal
     sx0, sy0 = (float(v) for v in geom.point(geom.start))
@@ -187,8 +198,13 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
     if mass:
         m_e1, m_e2 = ctl.mass_factors(T, c, ct)
         v_m = None  # rendered velocity, started at the first command
-    # servo delay line (the last d commands) and velocity lag
+    # servo delay line (the last d commands) and velocity lag; with one tick
+    # a step (need_true or per_tick) a queue of the d (2, B) commands, the
+    # oldest first (the same arrays the block form's concatenation moves)
+    one_tick = need_true or per_tick
     vhist = np.zeros((2, d, B))
+    if one_tick:
+        vq = collections.deque(np.zeros((2, B)) for _ in range(d))
     alpha = robot.lag_alpha
     vlag = np.zeros((2, B)) if alpha < 1.0 else None
     active = np.ones(B, dtype=bool)
@@ -300,13 +316,22 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
             if need_true:
                 # push along the direction seen now; corrective force -K_h e
                 # along the normal seen now, e the error seen d_h ticks before
-                th = np.stack([true_cp[3], true_cp[4]])
+                # (th and the normal nrm built in place of np.stack: the
+                # same arrays)
+                th = np.empty((2, B))
+                th[0], th[1] = true_cp[3], true_cp[4]
+                nrm = np.empty((2, B))
+                np.negative(th[1], out=nrm[0])
+                nrm[1] = th[0]
                 if sees_true:
                     slot = k % (dh + 1)
                     true_ring_e[slot] = true_cp[5]
                     eh = true_ring_e[(k - dh) % (dh + 1)] if k >= dh else zeroB
-                    f_base = push * th + np.stack([(Kh * eh) * th[1],
-                                                   -(Kh * eh) * th[0]])
+                    # push th + (K_h e th_y, -K_h e th_x), component by component
+                    f_base = push * th
+                    ke = Kh * eh
+                    f_base[0] += ke * th[1]
+                    f_base[1] += (-ke) * th[0]
                 elif frame or (k - dh) % N == 0:
                     f_base = _display_force(push, Dt, Kh, ring_e, k, dh, N, L,
                                             R, zeroB)
@@ -318,13 +343,12 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                     f = f + noise[k - k0]
                 if op is not None:  # models.operators: f_op = -(z0 y + s) n
                     e_now = true_cp[5]
-                    nrm = np.stack([-th[1], th[0]])
                     z0, s_op = op.free(k, e_now)
                     if z0 is None:  # the arm of the error before the tick
                         f = f - s_op * nrm
                     else:
                         if d:  # y[k]: the command d ticks old, through the lag
-                            va0 = vhist[:, 0]
+                            va0 = vq[0]
                             if vlag is not None:
                                 va0 = vlag + alpha * (va0 - vlag)
                             y_op = va0[0] * nrm[0] + va0[1] * nrm[1]
@@ -344,9 +368,15 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                            + human.arm_damping * (e_now - e1) / T
                            + human.arm_stiffness * e_now)
                     e_hist = (e_now.copy(), e1)
-                    f = f + fa * np.stack([-th[1], th[0]])
+                    f = f + fa * nrm
                 fblk = f[:, None]
-                vblk = _velocity_single(f, Dt, c, ct, kd, terms)[:, None]
+                # eq. (8) on preallocated buffers, the operations of
+                # _velocity_single (models.simulate.fast._LawBlock, which
+                # the frame loop uses)
+                if law1 is not None:
+                    vblk = law1(fblk, terms, np.empty((2, 1, B)))
+                else:
+                    vblk = _velocity_single(f, Dt, c, ct, kd, terms)[:, None]
             else:
                 # the displayed operator: push along the displayed direction,
                 # corrective force -K_h e along its normal, e the error
@@ -389,6 +419,28 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                     v_m = _mass_step(v_m, vs, _dg_unit(fs, Dt, kd, terms),
                                      m_e1, m_e2)
                 vblk = v_m[:, None]
+        if one_tick:  # n == 1: the block form below for one tick
+            v1 = vblk[:, 0]
+            if d:  # the command d ticks old
+                va1 = vq.popleft()
+                vq.append(v1)
+            else:
+                va1 = v1
+            if vlag is not None:
+                vlag += alpha * (va1 - vlag)
+                va1 = vlag.copy()
+            if not all_active:
+                va1 = va1 * active
+            if op is not None and is_human:  # the hand velocity of this tick
+                op.commit(k, va1[0] * nrm[0] + va1[1] * nrm[1], e_now)
+            if recording:
+                rec.add(k * T, pos, fblk[:, 0], true_cp[5], true_cp[0])
+            pos = pos + T * va1  # = add.reduce of (pos, T va) over axis 0
+            f = fblk[:, 0]
+            if bar is not None:
+                bar.update(1)
+            k += 1
+            continue
         # servo delay: the applied velocities are the commands d ticks old
         if d:
             cat = np.concatenate([vhist, vblk], axis=1)
@@ -473,6 +525,8 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
     Dt = np.zeros((3, B))
     Dt[2] = 1.0  # eq. (12), base z (the tool-frame form eq. (13) rotates
     # D, u and f alike, which leaves the law's output unchanged up to R_xyz)
+    du0 = _unit_c(Dt)  # the unit direction of _frame_terms, never changed
+    k1 = 1.0 - kd
     R = L + dh // N + 3
     ring_u = np.zeros((R, 3, B))
     ring_e = np.zeros((R, B))
@@ -587,7 +641,9 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
             ring_phi[slot] = mphi
             jf = j - L
             u = ring_u[jf % R] if jf >= 0 else zero3
-            terms = _frame_terms(Dt, u, kd)
+            # _frame_terms(Dt, u, kd) with unit(Dt) formed once (Dt is
+            # constant): the same operations on the same numbers
+            terms = (du0, u - du0 * _dot_c(du0, u), k1, k1 + kd * _norm_c(u))
             if is_human:
                 push = sig.next_push()
             else:
