@@ -17,6 +17,7 @@ import sys
 
 import numpy as np
 import pytest
+from _programs import run_program
 
 from analysis.full_model import (
     OPERATOR_VARIANTS,
@@ -227,8 +228,9 @@ def test_script_full_model(tmp_path, capsys):
     import importlib.util
 
     script = os.path.join(ROOT, "scripts", "validate.py")
-    bad = subprocess.run([sys.executable, script, "--extras"], capture_output=True,
-                         text=True)
+    # the refusal in this process (tests/_programs.py); the run below is a
+    # new interpreter
+    bad = run_program("validate.py", "--extras")
     assert bad.returncode == 2 and "--extras" in bad.stderr
     spec = importlib.util.spec_from_file_location("_script_validate", script)
     mod = importlib.util.module_from_spec(spec)

@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 import pytest
+from _programs import run_program
 
 import symbolic
 from models.operators import ArmSchedule, Impedance
@@ -219,8 +220,8 @@ def test_cli_json_and_bad_options():
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     assert doc["sound"] is True and doc["campaigns"][0]["kind"] == "passive"
-    r = subprocess.run(cmd + ["--operators", "0"], capture_output=True, text=True,
-                       timeout=300)
+    # the refusal: main() in this process (tests/_programs.py)
+    r = run_program("validate_operators.py", "--operators", "0")
     assert r.returncode == 2 and "--operators" in r.stderr
 
 

@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from _programs import run_program
 from numpy.polynomial import polynomial as P
 
 import symbolic
@@ -240,9 +241,8 @@ def test_cli_json_and_errors():
     assert lo <= d["damping_margin"] == hi
     assert d["kyp"]["b"] == pytest.approx(hi, rel=1e-6)  # the LMI's cross-check
     assert 0.05 < d["kd_max"] < 0.2 and "Colgate" in d["criterion"]["reference"]
-    bad = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "passivity.py"),
-                          "--task", "path", "--user", "human", "--c-tau", "2"],
-                         capture_output=True, text=True, env=env, timeout=120)
+    # the refusal: main() in this process (tests/_programs.py)
+    bad = run_program("passivity.py", "--task", "path", "--user", "human", "--c-tau", "2")
     assert bad.returncode == 2 and "--c-tau" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
 
