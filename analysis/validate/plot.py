@@ -221,9 +221,12 @@ def plot_kd_gap(expl, axes=None, *, split=None):
     vals = [v if math.isfinite(v) else 0.0 for _, v, _, _ in rows]
     arts.append(ax.barh(y, vals, color=[c for _, _, c, _ in rows]))
     for yi, (_, _, _, note), v in zip(y, rows, vals):
+        # on a white ground above the dashed total line, which crossed them
         arts.append(ax.annotate(note, (max(v, 0.0), yi), xytext=(3, 0),
                                 textcoords="offset points", va="center", ha="left",
-                                fontsize=7))
+                                fontsize=7, zorder=3,
+                                bbox=dict(boxstyle="square,pad=0.1", fc="white",
+                                          ec="none", alpha=0.85)))
     arts.append(ax.axvline(expl.total_log_ratio, color="k", ls="--", lw=0.8,
                            label=f"total ln(g*_target/g*_base) = {expl.total_log_ratio:.2f}"))
     arts.append(ax.axvline(0.0, color="k", lw=0.5))
