@@ -91,6 +91,7 @@ _LAZY = {
     "validate": (
         "CaseValidation", "ValidationCase", "ValidationResult", "classify_growth",
         "validate_boundaries", "validation_cases", "write_validation_csv",
+        "read_validation_csv",
     ),
     # a user's own python-control loop (analysis/loops.py)
     "loops": (

@@ -8,10 +8,12 @@ documented operator) is validated by twin runs instead, into
 OUT/validation_full.csv and .png; ``--extras`` adds the operator's extras
 one at a time (OUT/validation_extras.csv).  OUT defaults to
 ``out/paper_figs``, outside the tracked tree; ``--out paper_figs``
-regenerates the tracked copy.  Examples::
+regenerates the tracked copy.  ``--replot CSV`` draws the figure of a
+table written before (no simulation).  Examples::
 
     python scripts/validate.py --out paper_figs --json
     python scripts/validate.py --model full --extras --out paper_figs
+    python scripts/validate.py --model full --replot paper_figs/validation_full.csv --out paper_figs
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from analysis.io import OutputSet  # noqa: E402
 from analysis.validate import (  # noqa: E402
     VALIDATION_TARGET,
     plot_validation,
+    read_validation_csv,
     validate_boundaries,
     validation_cases,
     write_validation_csv,
@@ -81,11 +84,50 @@ def _parser():
                         "(the simulator's own periodic orbit, a few seconds of CPU a "
                         "case); their CSV columns are then empty")
     p.add_argument("--no-plot", action="store_true", help="skip validation.png")
+    p.add_argument("--replot", metavar="CSV", default=None,
+                   help="draw OUT/validation.png (validation_full.png with --model full) "
+                        "from a table written before, without simulating")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with the summary on stdout "
                         "(max_rel_disagreement, n_cases, excluded, runtime, ...)")
     add_progress_option(p)
     return p
+
+
+def _draw(res):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8))
+    plot_validation(res, axes)
+    fig.tight_layout()
+    return fig
+
+
+def _replot(parser, args, stem):
+    """--replot: the figure of a saved table into --out (no simulation)."""
+    import matplotlib.pyplot as plt
+
+    if args.extras or args.no_plot:
+        parser.error("--replot: draws the figure only (no --extras, --no-plot)")
+    try:
+        res = read_validation_csv(args.replot, model=args.model)
+    except (OSError, UnicodeDecodeError, ValueError, KeyError) as exc:
+        parser.error(f"--replot: {args.replot!r} is not a validation table "
+                     f"({type(exc).__name__}: {exc})")
+    outputs = out_or_exit(parser, OutputSet, args.out, f"{stem}_replot")
+    with outputs:
+        fig = _draw(res)
+        png = outputs.savefig(f"{stem}.png", fig, dpi=120)
+        plt.close(fig)
+    if args.json:
+        print(dumps(dict(res.summary(), csv=args.replot, png=png)))
+    else:
+        say(f"wrote {png} from {args.replot} ({len(res.cases)} cases, "
+            f"{sum(not c.resolved for c in res.cases)} unresolved)")
+    return 0
 
 
 def main(argv=None):
@@ -98,6 +140,8 @@ def main(argv=None):
     if args.no_floquet and args.model != "full":
         parser.error("--no-floquet: needs --model full")
     stem = "validation" if args.model == "canonical" else "validation_full"
+    if args.replot is not None:
+        return _replot(parser, args, stem)
     # validate the options before any work (exit 2 naming the option)
     try:
         validate_boundaries((), **opts)
@@ -135,14 +179,9 @@ def main(argv=None):
             extras_path = outputs.final("validation_extras.csv")
         png_path = None
         if not args.no_plot:
-            import matplotlib
-
-            matplotlib.use("Agg")
             import matplotlib.pyplot as plt
 
-            fig, axes = plt.subplots(1, 3, figsize=(16, 4.8))
-            plot_validation(res, axes)
-            fig.tight_layout()
+            fig = _draw(res)
             png_path = outputs.savefig(f"{stem}.png", fig, dpi=120)
             plt.close(fig)
     summary = res.summary()

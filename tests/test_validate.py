@@ -234,6 +234,37 @@ def test_csv_round_trip(coarse, tmp_path):
     assert validation_csv_text(coarse) == open(path).read()
 
 
+def test_shipped_tables_read_back(tmp_path):
+    # read_validation_csv gives back the same text, and the summary of the
+    # full run's table equals what that run reported from its own objects
+    # (its --json summary, recorded when paper_figs/validation_full.csv was
+    # made: 79 unresolved, 141 Floquet references at the stable end, 81
+    # resolved by them, 111 within 1 %, largest resolved disagreement 0.1036)
+    from analysis.validate import read_validation_csv
+
+    for name, model in (("validation.csv", "canonical"), ("validation_full.csv", "full")):
+        path = os.path.join(ROOT, "paper_figs", name)
+        res = read_validation_csv(path, model=model)
+        with open(path, encoding="utf-8") as fh:
+            assert validation_csv_text(res) == fh.read(), name
+    s = res.summary()
+    assert (s["n_cases"], s["n_excluded"], s["n_unresolved"]) == (220, 3, 79)
+    assert (s["n_floquet"], s["n_resolved_by_floquet"], s["n_floquet_within_1pct"]) == (
+        141, 81, 111)
+    assert s["max_rel_disagreement_resolved"] == 0.10356233379918875
+    assert (s["n_simulated_above_linear"], s["n_stable_over_bracket"]) == (77, 2)
+    assert s["max_nonconservative"] == 0.01357284060345546
+    with pytest.raises(ValueError, match="model="):
+        read_validation_csv(path, model="other")
+    (tmp_path / "x.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError, match="not a validation table"):
+        read_validation_csv(str(tmp_path / "x.csv"), model="full")
+    bad = run_program("validate.py", "--replot", str(tmp_path / "x.csv"),
+                      "--out", str(tmp_path / "o"))
+    assert bad.returncode == 2 and "--replot" in bad.stderr
+    assert not os.path.exists(tmp_path / "o")
+
+
 def test_plot_returns_artists(coarse):
     import matplotlib.pyplot as plt
 

@@ -189,7 +189,8 @@ from .cases import ValidationCase, validation_cases
 from .floquet_reference import FLOQUET_CRITERION  # noqa: F401 (documented here)
 from .growth import GrowthEstimate, classify_growth
 # _num (analysis.full_model) and _record_derivative (tests) are imported from here
-from .output import _num, validation_csv_text, write_validation_csv  # noqa: F401
+from .output import (  # noqa: F401
+    _num, read_validation_csv, validation_csv_text, write_validation_csv)
 from .paper import (PAPER_CHOICES, DesignFigures, FactorStep, KdGapExplanation, design_figures,
                     explain_kd_gap)
 from .plan import linear_model_rotates, loop_delay, rotation_angle
@@ -213,6 +214,7 @@ __all__ = [
     "linear_model_rotates",
     "validation_csv_text",
     "write_validation_csv",
+    "read_validation_csv",
     "plot_validation",
     "FactorStep",
     "KdGapExplanation",

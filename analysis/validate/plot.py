@@ -131,8 +131,9 @@ def plot_validation(result, axes=None):
     if signed:
         for sgn in (1, -1):
             arts += bx.plot([0, 1], [sgn * VALIDATION_TARGET] * 2, "k--", lw=0.8)
-            arts.append(bx.text(0.52, sgn * VALIDATION_TARGET * 1.15, f"{sgn * 2:+d} % (the "
-                                "canonical validation's target)", fontsize=7,
+            # between the path cases (k_d* <= 0.52) and the cone's (>= 0.83)
+            arts.append(bx.text(0.555, sgn * VALIDATION_TARGET * 1.15,
+                                f"{sgn * 2:+d} % (canonical target)", fontsize=7,
                                 va="bottom" if sgn > 0 else "top"))
         arts += bx.plot([0, 1], [0, 0], "k-", lw=0.5)
         bx.set_yscale("symlog", linthresh=1e-3)
@@ -159,9 +160,10 @@ def plot_validation(result, axes=None):
     cx.set_title("cone: residual against the linear model" + (
         "\n(which has the rotating error frame)" if result.linear_model_rotates
         else "\n(without the rotating error frame)"), fontsize=10)
-    # above the line's start and the cases: at the lower right it covered
-    # the cone cases near 1e-9
-    cx.legend(fontsize=7, loc="upper left")
+    # off the cases: the canonical run's cone residuals reach 5e-10 (lower
+    # right covered them), the full run's operator cases sit at 2-3e-2 on
+    # the left (upper left covers them); loc="best" chose the lower right
+    cx.legend(fontsize=7, loc="lower right" if signed else "upper left")
     return arts
 
 
