@@ -263,6 +263,11 @@ def test_shipped_tables_read_back(tmp_path):
                       "--out", str(tmp_path / "o"))
     assert bad.returncode == 2 and "--replot" in bad.stderr
     assert not os.path.exists(tmp_path / "o")
+    ok = run_program("validate.py", "--model", "full", "--replot", path, "--json",
+                     "--out", str(tmp_path / "o"))
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads(ok.stdout)["n_unresolved"] == 79
+    assert os.path.getsize(tmp_path / "o" / "validation_full.png") > 10_000
 
 
 def test_plot_returns_artists(coarse):
