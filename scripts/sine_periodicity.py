@@ -57,7 +57,22 @@ _COLUMNS = ("task", "user", "label", "kd_simulated_twins", "kd_floquet",
             "half_period_frames_hi", "primary_frames_lo", "primary_frames_hi",
             "on_primary_lo", "on_primary_hi", "on_primary_lo_2rel", "on_primary_hi_2rel",
             "ratio_lo", "ratio_hi", "ratio_lo_2rel", "ratio_hi_2rel", "agrees_transition",
-            "agrees_transition_2rel")
+            "agrees_transition_2rel", "kd_lyapunov", "kd_lyapunov_error",
+            "lyapunov_bracket_lo", "lyapunov_bracket_hi", "lyapunov_ended_by",
+            "lyapunov_exponent_lo_per_s", "lyapunov_error_lo_per_s",
+            "ratio_lyapunov_lo_2rel", "ratio_lyapunov_hi_2rel", "agrees_lyapunov",
+            "agrees_lyapunov_2rel", "agrees_lyapunov_transition_2rel", "method",
+            "kd_reading", "agrees_reading_2rel", "agrees_reading_transition_2rel")
+
+#: The reading each row's agreement rests on (column ``method``): the
+#: orbit's Floquet reading, except where it is "orbit lost" or agrees with
+#: the simulator within 2 rel only by the transition reading (the simulator
+#: never settles to 1e-3 there): the zero of the top transverse Lyapunov
+#: exponent along the trajectory (analysis.orbit_lyapunov), bracketed by
+#: the simulator in the same way.
+_METHOD_ORBIT = "orbit Floquet reading"
+_METHOD_LYAP = ("transverse Lyapunov exponent's zero along the trajectory (the orbit "
+                "reading is {why})")
 
 #: Largest relative difference of the simulator's measured half period (in
 #: frames) from the primary orbit's (at r = 1, analysis.orbit_search.
@@ -101,6 +116,17 @@ def _parser():
     p.add_argument("--cached-only", action="store_true",
                    help="with --cache: only the cases whose readings are in it (the "
                         "part of a stopped run that is done)")
+    p.add_argument("--rows", default=None, metavar="LIST",
+                   help="--cases full: only these sine cases, 1-based in the order of "
+                        "validation_cases('full') and of sine_periodicity.csv: numbers and "
+                        "ranges, e.g. 18,27,67-156")
+    p.add_argument("--update", default=None, metavar="CSV",
+                   help="write the table of CSV (a sine_periodicity.csv) with the rows "
+                        "computed here replacing its rows of the same user and label "
+                        "(its other rows kept as they are, new columns blank there)")
+    p.add_argument("--no-lyapunov", action="store_true",
+                   help="skip the Lyapunov reading of the orbit-lost and transition-only "
+                        "rows")
     p.add_argument("--json", action="store_true", help="print one JSON summary")
     add_progress_option(p)
     return p
@@ -114,6 +140,146 @@ def _rows(path):
     with open(path, newline="", encoding="utf-8") as fh:
         return [r for r in csv.DictReader(fh)
                 if r.get("task") == "path" and r.get("status") == "validated"]
+
+
+def _parse_rows(text):
+    """``"18,27,67-156"`` -> the set of row numbers (1-based); ValueError
+    naming what is wrong."""
+    out = set()
+    for part in text.split(","):
+        part = part.strip()
+        a, _, b = part.partition("-")
+        try:
+            lo, hi = int(a), int(b) if b else int(a)
+        except ValueError:
+            raise ValueError(f"has {part!r}, not a number or FIRST-LAST") from None
+        if not (1 <= lo <= hi):
+            raise ValueError(f"has {part!r}: needs 1 <= FIRST <= LAST")
+        out.update(range(lo, hi + 1))
+    return out
+
+
+def _lyapunov_job(job):
+    import warnings
+
+    from analysis.orbit_lyapunov import lyapunov_boundary
+
+    user, kw, start = job
+    warnings.simplefilter("ignore", RuntimeWarning)
+    try:
+        return lyapunov_boundary(start, user, **kw)
+    except (ArithmeticError, ValueError) as exc:
+        return str(exc)
+
+
+def _lyapunov_stage(rows, cases, kd_ref, res, wide, primary, args):
+    """The Lyapunov reading (analysis.orbit_lyapunov.lyapunov_boundary, from
+    3 % below the orbit reading) of the rows whose orbit reading is "orbit
+    lost" or agrees within 2 rel only by the transition reading, and the
+    simulator's runs at it (rel and 2 rel).  Returns ``{row: dict}``."""
+    from analysis.periodicity import periodicity_bracket
+
+    todo = []
+    for i, r in enumerate(rows):
+        reading = r.get("reading", "crossing")
+        if not math.isfinite(kd_ref[i]):
+            continue
+        why = None
+        if reading == "orbit lost":
+            why = "orbit lost"
+        elif res[i] is not None:
+            pf = primary.get(i, [math.nan] * 4)
+            on = [_on_primary(run, f) for run, f in zip(res[i] + wide[i], pf)]
+            ok2 = (_verdict(*res[i], on[0], on[1])
+                   or _verdict(*wide[i], on[2], on[3]))
+            okt2 = (_verdict(*res[i], on[0], on[1], transition=True)
+                    or _verdict(*wide[i], on[2], on[3], transition=True))
+            if okt2 and not ok2:
+                why = "within 2 rel by the transition reading only"
+        if why is not None:
+            todo.append((i, why))
+    if not todo:
+        return {}
+    jobs = [(cases[i].user, _orbit_kw(cases[i]), 0.97 * kd_ref[i]) for i, _w in todo]
+    if args.workers > 1 and len(jobs) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=args.workers) as ex:
+            found = list(ex.map(_lyapunov_job, jobs))
+    else:
+        found = [_lyapunov_job(j) for j in jobs]
+    out = {}
+    ok = [(i, why, b) for (i, why), b in zip(todo, found) if not isinstance(b, str)]
+    for (i, why), b in zip(todo, found):
+        if isinstance(b, str):
+            out[i] = {"why": why, "error": b, "agrees_2rel": None}
+    if ok:
+        sel = [cases[i] for i, _w, _b in ok]
+        kds = [b.kd_star for _i, _w, b in ok]
+        # near the exponent's zero the lower run converges slowly: the
+        # longest horizon (a nominal rate that max_frames caps)
+        slow = [-1e-4] * len(sel)
+        one = periodicity_bracket(sel, kds, rel=args.rel, rate_ref=slow,
+                                  max_frames=args.max_frames)
+        two = periodicity_bracket(sel, kds, rel=2 * args.rel, rate_ref=slow,
+                                  max_frames=args.max_frames)
+        for (i, why, b), p1, p2 in zip(ok, one, two):
+            a2 = bool(p1 is not None and _verdict(*p1, None, None)) or bool(
+                p2 is not None and _verdict(*p2, None, None))
+            t2 = bool(p1 is not None and _verdict(*p1, None, None, transition=True)) or bool(
+                p2 is not None and _verdict(*p2, None, None, transition=True))
+            low = b.evaluations[[e.k_d for e in b.evaluations].index(b.bracket[0])]
+            out[i] = {"why": why, "b": b, "one": p1, "two": p2,
+                      "agrees": bool(p1 is not None and _verdict(*p1, None, None)),
+                      "agrees_2rel": a2, "agrees_transition_2rel": t2, "low": low}
+    return out
+
+
+def _lyap_cells(lr, reading, ok2, okt2, kc):
+    """The Lyapunov columns and the reading the row rests on (``method``)."""
+    if lr is None:
+        return [""] * 12 + [_METHOD_ORBIT, _num(kc), ok2, okt2]
+    if "b" not in lr:
+        return ([""] * 4 + [f"failed: {lr['error']}"] + [""] * 7
+                + [_METHOD_ORBIT + f" (Lyapunov reading failed; the orbit reading is "
+                   f"{lr['why']})", _num(kc), ok2, okt2])
+    b, p2 = lr["b"], lr["two"]
+    return ([_num(b.kd_star), _num(b.kd_error), _num(b.bracket[0]), _num(b.bracket[1]),
+             b.ended_by, _num(lr["low"].exponent), _num(lr["low"].error),
+             _num(p2[0].ratio) if p2 else "", _num(p2[1].ratio) if p2 else "",
+             lr["agrees"], lr["agrees_2rel"], lr["agrees_transition_2rel"],
+             _METHOD_LYAP.format(why=lr["why"]), _num(b.kd_star), lr["agrees_2rel"],
+             lr["agrees_transition_2rel"]])
+
+
+def _merge(old_path, new_text):
+    """The table of ``old_path`` with the rows of ``new_text`` (same user and
+    label) replacing its own; its other rows kept, the new columns blank
+    there, except ``method``/``kd_reading``/``agrees_reading_*`` from the
+    orbit reading."""
+    with open(old_path, newline="", encoding="utf-8") as fh:
+        old = list(csv.DictReader(fh))
+    new = {(r["user"], r["label"]): r for r in csv.DictReader(io.StringIO(new_text))}
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=_COLUMNS, lineterminator="\n", extrasaction="ignore")
+    w.writeheader()
+    seen = set()
+    for r in old:
+        key = (r["user"], r["label"])
+        if key in new:
+            w.writerow(new[key])
+            seen.add(key)
+            continue
+        row = {c: r.get(c, "") for c in _COLUMNS}
+        if not row["method"]:
+            row.update(method=_METHOD_ORBIT, kd_reading=r.get("kd_floquet_constant_push", ""),
+                       agrees_reading_2rel=r.get("agrees_2rel", ""),
+                       agrees_reading_transition_2rel=r.get("agrees_transition_2rel", ""))
+        w.writerow(row)
+    for key, r in new.items():
+        if key not in seen:
+            w.writerow(r)
+    return buf.getvalue()
 
 
 def _orbit_job(job):
@@ -294,15 +460,18 @@ def _orbit_kw(case):
     return kw
 
 
-def _full_rows(rel, workers, match=None, cache=None, cached_only=False):
+def _full_rows(rel, workers, match=None, cache=None, cached_only=False, rows=None):
     """Rows for ``--cases full``: every sine case of the full grid with a
-    boundary in (0, 1), its constant-push orbit boundary and the Floquet
+    boundary in (0, 1) (``rows``: only those whose 1-based positions are in
+    the set), its constant-push orbit boundary and the Floquet
     exponent at the lower run (the horizon)."""
     from analysis.validate import validation_cases
 
     cases = [c for c in validation_cases("full") if c.task == "path"
-             and dict(c.params).get("c_tau", 0.0) < 1.0
-             and _matches(c.user, c.label or "defaults", match)]
+             and dict(c.params).get("c_tau", 0.0) < 1.0]
+    if rows is not None:
+        cases = [c for n, c in enumerate(cases, 1) if n in rows]
+    cases = [c for c in cases if _matches(c.user, c.label or "defaults", match)]
     jobs = []
     for c in cases:
         jobs.append((c.user, _orbit_kw(c), rel))
@@ -332,14 +501,24 @@ def main(argv=None):
         parser.error(f"--max-frames: {args.max_frames!r} is outside [100, 200000]")
     if not (1 <= args.workers <= 16):
         parser.error(f"--workers: {args.workers!r} is outside [1, 16]")
+    if args.update and not os.path.isfile(args.update):
+        parser.error(f"--update: {args.update!r} is not a file")
     if args.cases == "full":
         if args.cached_only and not args.cache:
             parser.error("--cached-only needs --cache FILE")
+        span = None
+        if args.rows:
+            try:
+                span = _parse_rows(args.rows)
+            except ValueError as exc:
+                parser.error(f"--rows: {args.rows!r} {exc}")
         rows = _full_rows(args.rel, args.workers, args.match, args.cache,
-                          args.cached_only)
+                          args.cached_only, span)
         if not rows:
             parser.error(f"--match: no sine case matches {args.match!r}")
     else:
+        if args.rows:
+            parser.error("--rows needs --cases full")
         try:
             rows = _rows(args.csv)
         except (OSError, UnicodeDecodeError, csv.Error) as exc:
@@ -453,23 +632,38 @@ def main(argv=None):
             pres = [_primary_job(j) for j in pjobs]
         primary = dict(zip(plus, pres))
 
+        # the Lyapunov reading where the orbit reading is "orbit lost" or
+        # agrees within 2 rel only by the transition reading
+        lyap = {}
+        if not args.no_lyapunov:
+            lyap = _lyapunov_stage(rows, cases, kd_ref, res, wide, primary, args)
+
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(_COLUMNS)
         n_agree, n_agree2, bad, bad2, kinds = 0, 0, [], [], {}
         n_trans, n_trans2, bad_t = 0, 0, []
+        n_lyap, n_lyap2, n_lyapt2 = 0, 0, 0
+        n_read2, n_readt2, bad_read = 0, 0, []
         for i, (r, c, kc, pair) in enumerate(zip(rows, cases, kd_ref, res)):
             reading = r.get("reading", "crossing")
             bif = r.get("bifurcation", "")
             kinds[reading] = kinds.get(reading, 0) + 1
+            lr = lyap.get(i)
+            if lr is not None and lr.get("agrees_2rel") is not None:
+                n_lyap += 1
+                n_lyap2 += bool(lr["agrees_2rel"])
+                n_lyapt2 += bool(lr["agrees_transition_2rel"])
             if pair is None:
                 w.writerow([c.task, c.user, c.label, r["kd_simulated"], r["kd_floquet"],
                             _num(kc), reading, bif, ref[i]] + [""] * 12
                            + ["False", first[i], "", "", "False"] + [""] * 11
-                           + ["False", "False"])
+                           + ["False", "False"]
+                           + _lyap_cells(lyap.get(i), reading, False, False, kc))
                 bad_t.append(f"{c.user} {c.label}")
                 bad.append(c.label)
                 bad2.append(c.label)
+                bad_read.append(f"{c.user} {c.label}")
                 continue
             lo, hi = pair
             lo2, hi2 = wide[i]
@@ -497,8 +691,18 @@ def main(argv=None):
                         lo.frames, ok, first[i], lo2.converges, hi2.converges, ok2,
                         _num(hi.half_period_frames), _num(pf[0]), _num(pf[1])]
                        + ["" if x is None else x for x in on]
-                       + [_num(x.ratio) for x in (lo, hi, lo2, hi2)] + [okt, okt2])
-        outputs.write_text("sine_periodicity.csv", buf.getvalue())
+                       + [_num(x.ratio) for x in (lo, hi, lo2, hi2)] + [okt, okt2]
+                       + _lyap_cells(lyap.get(i), reading, ok2, okt2, kc))
+            use = lr is not None and lr.get("agrees_2rel") is not None
+            fin = lr["agrees_2rel"] if use else ok2
+            n_read2 += bool(fin)
+            n_readt2 += bool(lr["agrees_transition_2rel"] if use else okt2)
+            if not fin:
+                bad_read.append(f"{c.user} {c.label}")
+        text = buf.getvalue()
+        if args.update:
+            text = _merge(args.update, text)
+        outputs.write_text("sine_periodicity.csv", text)
         path = outputs.final("sine_periodicity.csv")
     wall = time.perf_counter() - t0
     summary = {"n_cases": len(rows), "n_agree": n_agree, "rel": args.rel,
@@ -507,6 +711,14 @@ def main(argv=None):
                "disagree_transition_2rel": bad_t,
                "n_agree_nearest_frames": int(sum(first)), "n_interpolated": len(redo),
                "disagree": bad, "csv": path, "runtime_s": wall,
+               "n_lyapunov": n_lyap, "n_agree_lyapunov_2rel": n_lyap2,
+               "n_agree_reading_2rel": n_read2, "n_agree_reading_transition_2rel": n_readt2,
+               "disagree_reading_2rel": bad_read,
+               "n_agree_lyapunov_transition_2rel": n_lyapt2,
+               "lyapunov_rule": ("method column: the Lyapunov reading where the orbit "
+                                 "reading is 'orbit lost' or agrees within 2 rel only by "
+                                 "the transition reading; not proved (a numerical "
+                                 "estimate along the trajectory)"),
                "criterion": ("agrees: the simulator converges to its periodic orbit at "
                              "k_d* (1 - rel) and does not at k_d* (1 + rel) "
                              "(analysis.periodicity); at a +1 crossing 'converges' "
@@ -526,6 +738,11 @@ def main(argv=None):
         say(f"  not agreeing at {args.rel:.2%}: {b}")
     for b in bad2:
         say(f"  not agreeing at {2 * args.rel:.2%}: {b}")
+    if n_lyap:
+        say(f"Lyapunov reading (NOT PROVED: a numerical estimate along the trajectory) "
+            f"on {n_lyap} rows (orbit lost or transition-only): {n_lyap2} agree within "
+            f"{2 * args.rel:.2%}, {n_lyapt2} by the transition reading; by the method "
+            f"column {n_read2} of {len(rows)} agree within {2 * args.rel:.2%}")
     return 0
 
 

@@ -1,0 +1,170 @@
+"""The transverse Lyapunov exponent along the frame map's trajectory
+(analysis.orbit_lyapunov).
+
+References: the circle's one-frame orbit, whose monodromy in the frame that
+turns with the tool is a constant matrix (the exponents are ln|eig| / (N T)
+of it: eigenvalues against QR along a trajectory); the sine's periodic orbit
+on the curve scaled by its r (the exponent is the Floquet reading ln rho /
+period of analysis.orbit_floquet); closed forms for the derivative filter
+and the tangent; stub exponent curves for the zero-crossing search.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import analysis.orbit_floquet as of
+from analysis import orbit_lyapunov as ol
+
+
+@pytest.fixture(autouse=True)
+def _quiet():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        yield
+
+
+@pytest.fixture(scope="module")
+def circle():
+    """The 20 mm circle at k_d 0.15 (paper design): the orbit and the
+    trajectory's exponents (3000 frames, 0.3 s)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        g = of.CircleGeometry(0.02)
+        o = of.orbit_floquet(g, 0.15, "perfect")
+        r = ol.transverse_lyapunov(0.15, "perfect", geom=g, frames=3000, k=3)
+    return o, r
+
+
+def test_circle_exponents_are_the_constant_loop_eigenvalues(circle):
+    """On the circle the trajectory converges to the relative equilibrium,
+    where DG is Rot (Rot^-1 DG) with the bracket constant: the exponents are
+    ln|eig| / (N T) of the one-frame monodromy.  Its leading transverse pair
+    (-3.966 /s) and the next (-70.33 /s) to 1e-4 relative; the neutral one
+    (the rotation, multiplier exactly 1) at index 1, 0 to 1e-10 /s."""
+    o, r = circle
+    dt = 10 / 300
+    ref = np.log(np.abs(o.multipliers[:3])) / dt
+    assert r.neutral_index == 1 and abs(r.neutral) < 1e-10
+    assert r.neutral_offsets[0] < 1e-6
+    assert abs(r.exponent / ref[0] - 1) < 1e-4
+    assert np.allclose(r.transverse, ref[:2], rtol=1e-4)
+    assert r.verdict == "transversely stable (estimate)"
+    assert r.error < 1e-3 * abs(r.exponent)
+
+
+def test_sine_orbit_exponent_is_its_floquet_exponent():
+    """The paper design at k_d 0.17: on the curve scaled by the orbit's r,
+    from the orbit's state, the top transverse exponent equals the orbit's
+    Floquet exponent ln rho / (M N T) (-1.994 /s, a complex pair) to 1e-3
+    relative, and the neutral one (the shift along the path) is 0 to 1e-3
+    /s at index 1."""
+    o = of.orbit_floquet(of.SineGeometry(), 0.17, "perfect")
+    r = ol.transverse_lyapunov(0.17, "perfect", q=o.q, x0=o.state, frames=3000)
+    assert o.frames == 303
+    assert abs(r.exponent / o.exponent - 1) < 1e-3
+    assert r.neutral_index == 1 and abs(r.neutral) < 1e-3
+    assert r.ratio < 1e-6
+
+
+def test_not_proved_in_object_json_and_printout(circle):
+    _o, r = circle
+    assert r.proved is False
+    assert "NOT PROVED" in r.note and "NOT PROVED" in str(r)
+    d = json.loads(r.to_json())
+    assert d["proved"] is False and "NOT PROVED" in d["note"]
+    assert d["exponent"] == pytest.approx(r.exponent)
+
+
+@pytest.mark.parametrize("f", [0.003, 0.05, 1 / 4.2, 0.45])
+def test_derivative_filter_on_complex_exponentials(f):
+    """sum_m h_m x_{j-m} = i kappa x_j for x_j = exp(i kappa j): closed form."""
+    m, h = ol._derivative_filter()
+    kappa = 2 * math.pi * f
+    resp = np.sum(h * np.exp(-1j * kappa * m))
+    assert abs(resp / (1j * kappa) - 1) < 1e-11
+
+
+def test_tangent_of_a_ramp_plus_sines():
+    """Rows 3 + 0.4 j + sin(0.3 j) and cos(1.1 j): the tangent is the closed
+    form derivative (the linear trend removed and added back)."""
+    j = np.arange(600, dtype=float)
+    S = np.vstack([3 + 0.4 * j + np.sin(0.3 * j), np.cos(1.1 * j)]).T
+    V = ol._tangents(S)
+    ref = np.vstack([0.4 + 0.3 * np.cos(0.3 * j), -1.1 * np.sin(1.1 * j)]).T
+    half = ol._FD_HALF
+    assert np.max(np.abs(V[half:-half] - ref[half:-half])) < 1e-9
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="k_d"):
+        ol.transverse_lyapunov(1.2)
+    with pytest.raises(ValueError, match="frames"):
+        ol.transverse_lyapunov(0.1, frames=100)
+    with pytest.raises(ValueError, match="settle"):
+        ol.transverse_lyapunov(0.1, frames=1000, settle=990)
+    with pytest.raises(ValueError, match="k=9"):
+        ol.transverse_lyapunov(0.1, frames=1000, k=9)
+    with pytest.raises(ValueError, match="x0"):
+        ol.transverse_lyapunov(0.1, frames=1000, x0=np.zeros(3))
+    with pytest.raises(ValueError, match="step"):
+        ol.lyapunov_boundary(0.1, step=0.5)
+    with pytest.raises(ValueError, match="xtol"):
+        ol.lyapunov_boundary(0.1, xtol=0.0)
+    with pytest.raises(ValueError, match="start_kd"):
+        ol.lyapunov_boundary(1.0)
+    with pytest.raises(TypeError):
+        ol.transverse_lyapunov(0.1, frames=1000, not_a_key=1.0)
+
+
+def _stub(monkeypatch, lam, ratio=lambda k: 1e-3, err=1e-3):
+    calls = []
+
+    def fake(kd, user="perfect", **kw):
+        calls.append(kd)
+        return ol.TransverseLyapunov(k_d=kd, exponent=lam(kd), error=err,
+                                     halves=(lam(kd), lam(kd)), spectrum=np.array([0.0]),
+                                     ratio=ratio(kd))
+    monkeypatch.setattr(ol, "transverse_lyapunov", fake)
+    return calls
+
+
+def test_boundary_finds_a_linear_zero(monkeypatch):
+    """lambda = 20 (k_d - 0.2) /s, error 1e-3: the bisection's bracket holds
+    the zero shifted by at most error / slope (5e-5), and kd_error covers the
+    distance to the true zero."""
+    _stub(monkeypatch, lambda k: 20.0 * (k - 0.2))
+    b = ol.lyapunov_boundary(0.18, xtol=1e-4)
+    assert b.ended_by == "exponent"
+    assert b.bracket[0] < b.kd_star <= b.bracket[1]
+    assert abs(b.kd_star - 0.2) <= b.kd_error < 1e-4
+    assert b.bracket[1] / b.bracket[0] - 1 <= 1e-4
+    assert b.proved is False and "NOT PROVED" in str(b)
+    assert json.loads(b.to_json())["proved"] is False
+
+
+def test_boundary_says_when_the_trajectory_leaves_first(monkeypatch):
+    """The trajectory leaves the symmetric motion at 0.19 (ratio 0.5) while
+    the exponent is still -0.2 /s: the end is the departure, said so."""
+    _stub(monkeypatch, lambda k: 20.0 * (k - 0.2), ratio=lambda k: 0.5 if k > 0.19 else 1e-3)
+    b = ol.lyapunov_boundary(0.18, xtol=1e-4)
+    assert b.ended_by == "left the motion"
+    assert b.bracket[0] <= 0.19 <= b.bracket[1]
+    assert "left the S-symmetric motion" in b.note and math.isnan(b.slope)
+
+
+def test_boundary_steps_down_to_a_stable_start(monkeypatch):
+    calls = _stub(monkeypatch, lambda k: 20.0 * (k - 0.2))
+    b = ol.lyapunov_boundary(0.23, step=0.05, xtol=1e-3)
+    assert calls[0] == 0.23 and abs(b.kd_star - 0.2) <= b.kd_error
+
+
+def test_boundary_raises_without_a_stable_estimate(monkeypatch):
+    _stub(monkeypatch, lambda k: 1.0)
+    with pytest.raises(ArithmeticError, match="no transversely stable"):
+        ol.lyapunov_boundary(0.2, max_steps=3)
