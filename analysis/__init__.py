@@ -114,6 +114,11 @@ _LAZY = {
     "orbit_search": (
         "circle_orbit_boundary", "orbit_boundary", "sine_orbit_boundary",
     ),
+    # the transverse Lyapunov exponent along the simulator's trajectory
+    # (analysis/orbit_lyapunov.py)
+    "orbit_lyapunov": (
+        "LyapunovBoundary", "TransverseLyapunov", "lyapunov_boundary", "transverse_lyapunov",
+    ),
     # a simulation run beside its linear analysis (analysis/runcheck.py)
     "runcheck": (
         "RunCheck", "check_run",

@@ -432,15 +432,17 @@ class LyapunovBoundary:
     Attributes
     ----------
     kd_star : float
-        Inside ``bracket``: the zero of the secant through the bracket ends'
-        exponents where the upper end's estimate is not negative (``ended_by
-        == "exponent"``), else the bracket's geometric middle in ``g``.
+        The bracket's geometric middle in ``g`` (the bisection's result).
     kd_error : float
-        ``bracket[1] - bracket[0]`` plus the exponents' convergence estimate
-        mapped to ``k_d`` by the secant's slope (``max(error) / slope``).
+        The larger of the bracket's width and the distance from ``kd_star``
+        to the zero of the line through the exponents at ``bracket[0]`` and
+        at the stable evaluation a step below it, plus the exponents'
+        convergence estimate mapped to ``k_d`` by that line's slope
+        (``error / slope``); the bracket's width alone where the line does
+        not rise.
     slope : float
-        The secant's ``d lambda / d k_d`` (1/s per unit ``k_d``; nan where
-        ``ended_by`` is not ``"exponent"``).
+        That line's ``d lambda / d k_d`` (1/s per unit ``k_d``; nan without
+        a stable evaluation a step below).
     bracket : (float, float)
         The highest ``k_d`` whose estimate is transversely stable on the
         S-symmetric motion (``exponent + error < 0``, ``ratio < 0.1``) and
@@ -532,9 +534,10 @@ def lyapunov_boundary(start_kd, user="perfect", *, step=0.01, xtol=5e-4, max_ste
     Notes
     -----
     A bisection on the sign of ``exponent + error`` (with the trajectory on
-    the S-symmetric motion): the exponent's error moves the bracket by at
-    most ``error / slope`` in ``k_d``, which ``kd_error`` adds to the
-    bracket's width.  The exponent is not monotone in ``k_d`` everywhere
+    the S-symmetric motion): the exponent's error moves the bracket by
+    about ``error / slope`` in ``k_d``, and the bracket's stable end can sit
+    below the exponent's zero where the error grows near it; ``kd_error``
+    covers both (attribute).  The exponent is not monotone in ``k_d`` everywhere
     (the operator at c_tau 0.6, 4 N, 0.15 s, one frame, 300 N/m: -0.218,
     -0.188, -0.486 /s at 0.1895, 0.193, 0.196, where the motion passes a
     resonance), so the search steps by ``step`` and the bracket is the first
@@ -582,23 +585,34 @@ def lyapunov_boundary(start_kd, user="perfect", *, step=0.01, xtol=5e-4, max_ste
             hi = km
     a, b = ev[lo], ev[hi]
     by_exp = not (math.isfinite(b.exponent) and b.exponent + b.error < 0)
-    err = max(a.error, b.error if math.isfinite(b.error) else 0.0)
-    if by_exp and math.isfinite(b.exponent) and b.exponent > a.exponent:
-        slope = (b.exponent - a.exponent) / (hi - lo)
-        ks = min(max(lo - a.exponent / slope, lo), hi)
-        dk = (hi - lo) + err / slope
-        how = (f"secant zero between {a.exponent:+.3g} +- {a.error:.2g} 1/s at {lo:.6g} and "
-               f"{b.exponent:+.3g} +- {b.error:.2g} at {hi:.6g}")
+    g = math.sqrt(lo / (1 - lo) * hi / (1 - hi))
+    ks = g / (1 + g)
+    # the exponent's zero by the line through the bracket's stable end and
+    # the stable evaluation a step below it (the bracket's own ends are too
+    # close for a slope: their difference is of the size of the errors)
+    below = [kk for kk, r in ev.items() if _stable(r) and kk <= lo * (1 - 0.5 * step)]
+    slope, kz = math.nan, math.nan
+    if below:
+        p = max(below)
+        slope = (a.exponent - ev[p].exponent) / (lo - p)
+        if slope > 0:
+            kz = lo - a.exponent / slope
+    if math.isfinite(kz):
+        dk = max(hi - lo, abs(kz - ks)) + max(a.error, ev[p].error) / slope
+        how = (f"bracket [{lo:.6g}, {hi:.6g}] ({a.exponent:+.3g} +- {a.error:.2g} 1/s at "
+               f"{lo:.6g}, {b.exponent:+.3g} +- {b.error:.2g} at {hi:.6g}); the line through "
+               f"{p:.6g} and {lo:.6g} (slope {slope:.4g} 1/s per unit k_d) reaches 0 at "
+               f"{kz:.6g}; kd_error = max(bracket width, distance to that zero) + "
+               f"error / slope")
     else:
-        slope = math.nan
-        g = math.sqrt(lo / (1 - lo) * hi / (1 - hi))
-        ks, dk = g / (1 + g), hi - lo
-        how = (f"exponent {a.exponent:+.3g} +- {a.error:.2g} 1/s at {lo:.6g}, "
-               f"{b.exponent:+.3g} +- {b.error:.2g} at {hi:.6g}"
-               + ("" if by_exp else
-                  f"; NOTE the trajectory left the S-symmetric motion at {hi:.6g} (ratio "
-                  f"{b.ratio:.2g}) with a negative exponent: the exponent's zero is not "
-                  f"reached along it, the reading is the trajectory's departure"))
+        dk = hi - lo
+        how = (f"bracket [{lo:.6g}, {hi:.6g}] ({a.exponent:+.3g} +- {a.error:.2g} 1/s at "
+               f"{lo:.6g}, {b.exponent:+.3g} +- {b.error:.2g} at {hi:.6g}); no rising line "
+               f"from a step below (slope {slope:.3g}): kd_error is the bracket's width")
+    if not by_exp:
+        how += (f"; NOTE the trajectory left the S-symmetric motion at {hi:.6g} (ratio "
+                f"{b.ratio:.2g}) with a negative exponent: the exponent's zero is not "
+                f"reached along it, the reading is the trajectory's departure")
     note = (f"{how} (ratio {a.ratio:.2g} / {b.ratio:.2g}); {len(ev)} evaluations of "
             f"{frames} frames; {_NOT_PROVED}")
     return LyapunovBoundary(kd_star=float(ks), kd_error=float(dk), slope=float(slope),

@@ -148,9 +148,9 @@ def _parse_rows(text):
     out = set()
     for part in text.split(","):
         part = part.strip()
-        a, _, b = part.partition("-")
+        a, sep, b = part.partition("-")
         try:
-            lo, hi = int(a), int(b) if b else int(a)
+            lo, hi = int(a), int(b if sep else a)
         except ValueError:
             raise ValueError(f"has {part!r}, not a number or FIRST-LAST") from None
         if not (1 <= lo <= hi):

@@ -135,14 +135,18 @@ def _stub(monkeypatch, lam, ratio=lambda k: 1e-3, err=1e-3):
 
 
 def test_boundary_finds_a_linear_zero(monkeypatch):
-    """lambda = 20 (k_d - 0.2) /s, error 1e-3: the bisection's bracket holds
-    the zero shifted by at most error / slope (5e-5), and kd_error covers the
-    distance to the true zero."""
+    """lambda = 20 (k_d - 0.2) /s, error 1e-3: the bisection's bracket sits
+    error / slope = 5e-5 below the zero, the line through the stable
+    evaluations finds the zero itself (slope 20), and kd_error covers the
+    distance."""
     _stub(monkeypatch, lambda k: 20.0 * (k - 0.2))
     b = ol.lyapunov_boundary(0.18, xtol=1e-4)
     assert b.ended_by == "exponent"
     assert b.bracket[0] < b.kd_star <= b.bracket[1]
-    assert abs(b.kd_star - 0.2) <= b.kd_error < 1e-4
+    assert abs(b.bracket[0] - 0.19995) < 3e-5
+    assert b.slope == pytest.approx(20.0, rel=1e-9)
+    assert abs(b.kd_star - 0.2) <= b.kd_error < 2e-4
+    assert "reaches 0 at 0.2;" in b.note
     assert b.bracket[1] / b.bracket[0] - 1 <= 1e-4
     assert b.proved is False and "NOT PROVED" in str(b)
     assert json.loads(b.to_json())["proved"] is False
@@ -155,7 +159,9 @@ def test_boundary_says_when_the_trajectory_leaves_first(monkeypatch):
     b = ol.lyapunov_boundary(0.18, xtol=1e-4)
     assert b.ended_by == "left the motion"
     assert b.bracket[0] <= 0.19 <= b.bracket[1]
-    assert "left the S-symmetric motion" in b.note and math.isnan(b.slope)
+    assert "left the S-symmetric motion" in b.note
+    # the line's zero (0.2) is 5 % past the departure: kd_error says so
+    assert b.kd_error > 0.2 - b.bracket[1]
 
 
 def test_boundary_steps_down_to_a_stable_start(monkeypatch):
@@ -168,3 +174,64 @@ def test_boundary_raises_without_a_stable_estimate(monkeypatch):
     _stub(monkeypatch, lambda k: 1.0)
     with pytest.raises(ArithmeticError, match="no transversely stable"):
         ol.lyapunov_boundary(0.2, max_steps=3)
+
+
+def _script():
+    import os
+    import sys
+
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), os.pardir, "scripts"))
+    import sine_periodicity as sp
+
+    return sp
+
+
+def test_rows_option_parses_lists_and_ranges():
+    sp = _script()
+    assert sp._parse_rows("18,27, 67-70") == {18, 27, 67, 68, 69, 70}
+    for bad in ("0", "5-3", "x", "3-"):
+        with pytest.raises(ValueError):
+            sp._parse_rows(bad)
+
+
+def test_update_replaces_rows_by_user_and_label(tmp_path):
+    """Old rows kept (method and reading filled from the orbit reading), the
+    new row of the same user and label in its place, column order the
+    script's."""
+    import csv
+    import io
+
+    sp = _script()
+    old = tmp_path / "old.csv"
+    with open(old, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["task", "user", "label", "kd_floquet_constant_push",
+                                           "agrees_2rel", "agrees_transition_2rel"])
+        w.writeheader()
+        for lab, kd in (("a", "0.1"), ("b", "0.2")):
+            w.writerow(dict(task="path", user="perfect", label=lab,
+                            kd_floquet_constant_push=kd, agrees_2rel="True",
+                            agrees_transition_2rel="True"))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=sp._COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerow({c: "" for c in sp._COLUMNS} | dict(task="path", user="perfect", label="b",
+                                                    method="new", kd_reading="0.25"))
+    out = list(csv.DictReader(io.StringIO(sp._merge(str(old), buf.getvalue()))))
+    assert [r["label"] for r in out] == ["a", "b"]
+    assert out[0]["method"] == sp._METHOD_ORBIT and out[0]["kd_reading"] == "0.1"
+    assert out[0]["agrees_reading_2rel"] == "True"
+    assert out[1]["method"] == "new" and out[1]["kd_reading"] == "0.25"
+    assert list(out[0]) == list(sp._COLUMNS)
+
+
+def test_cli_rejects_bad_rows_and_update(tmp_path, capsys):
+    sp = _script()
+    with pytest.raises(SystemExit) as e:
+        sp.main(["--cases", "csv", "--rows", "3", "--out", str(tmp_path)])
+    assert e.value.code == 2 and "--rows needs --cases full" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        sp.main(["--cases", "full", "--rows", "9-2", "--out", str(tmp_path)])
+    assert e.value.code == 2 and "--rows" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        sp.main(["--update", str(tmp_path / "none.csv"), "--out", str(tmp_path)])
+    assert e.value.code == 2 and "--update" in capsys.readouterr().err
