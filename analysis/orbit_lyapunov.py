@@ -64,11 +64,19 @@ Method
 
 Zero crossing
 -------------
-:func:`lyapunov_boundary` steps up in ``k_d`` from a start until the top
-transverse exponent changes sign and refines by bisection in ``ln g``.  The
-exponent's error maps to ``k_d`` by the local slope:
-``delta k_d = error / |d lambda / d k_d|`` (secant over the final bracket),
-reported as ``kd_error``.
+:func:`lyapunov_boundary` steps up in ``k_d`` by 1 % from a start until the
+estimate is no longer transversely stable (``exponent + error < 0`` with
+the trajectory on the S-symmetric motion, ``ratio < 0.1``) and bisects in
+``ln g`` to ``xtol``: a bisection on the exponent with its error estimate.
+The error maps to ``k_d`` through the slope of the exponent against
+``k_d`` (the line through the bracket's stable end and the stable
+evaluation a step below): ``delta k_d = error / (d lambda / d k_d)``, and
+``kd_error`` also covers the distance from the bracket to that line's zero
+(the estimate's error grows near the crossing, so the bracket's stable end
+can sit below the zero).  Past the crossing the trajectory is on another
+motion (after a Neimark-Sacker crossing a torus, whose top transverse
+exponent is 0 itself): the exponent there is not negative, which is what
+the bisection reads.
 
 What it is not
 --------------
