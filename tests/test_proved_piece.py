@@ -9,6 +9,7 @@ built by hand; the CLI case is the robust set's own end and tolerance.
 """
 import json
 
+import numpy as np
 import pytest
 
 from analysis.stability import StableSet
@@ -86,3 +87,32 @@ def test_z_width_label_in_and_out_of_the_band():
     assert band["stable_set"].intervals == s.intervals
     assert band["stable"] and not band["certified"] and "NOT proved" in band["label"]
     assert inside["stable"] and inside["certified"] and "NOT" not in inside["label"]
+
+
+def test_box_design_is_not_proved_inside_the_band(monkeypatch):
+    # robust_recommend_kd's PROVED flag (c9fd25a): a design k_d within a
+    # certified robust set's tolerance of its open end is NOT proved.  The
+    # fastest-convergence search never lands there on its own (the settling
+    # radius tends to 1 at the end), so it is made to take the top of the
+    # gain-margin piece, with a gain margin of 1 + 1e-12 (in the band) and of
+    # 1.001 (g 0.1 % inside: 1e-4 in k_d, far outside a band of <= 1e-5).
+    # Reference: the robust set's own end and tolerance (the definition of
+    # certified).
+    import analysis.boxdesign as bd
+    from tests.test_robust import TICK
+
+    def top(task, user, kw, forces, lo, hi, rho=None):
+        return hi, float(np.max((rho or bd._rho)(task, user, kw, forces, np.array([hi]))))
+
+    monkeypatch.setattr(bd, "_minimise_rho", top)
+    kw = dict(**TICK, arm_mass=(0.5, 1.0), n_forces=2, force_range=(2.0, 2.0),
+              min_phase_margin_deg=None)
+    band = bd.robust_recommend_kd("path", "human", min_gain_margin=1.0 + 1e-12, **kw)
+    s = band.stable_sets[0]
+    assert s.certified and band.feasible
+    (lo, hi), = s.intervals
+    assert 0.0 < hi - band.k_d <= s.tolerance
+    assert not band.proved and "tolerance of its end" in band.reason
+    inside = bd.robust_recommend_kd("path", "human", min_gain_margin=1.001, **kw)
+    assert hi - inside.k_d > 4 * s.tolerance
+    assert inside.proved and "tolerance" not in inside.reason
