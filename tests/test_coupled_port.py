@@ -1,4 +1,4 @@
-"""The m x m hand port of a coupled fixture (analysis.passivity._coupled_port).
+"""The m x m hand port of a coupled fixture (analysis.port._coupled_port).
 
 References: the scalar path's port (a point is three decoupled copies of the
 path's loop: routed through the m x m assembly on purpose, its port must be
