@@ -256,6 +256,12 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False):
     e = np.take_along_axis(e, order, axis=1)
     az = np.take_along_axis(az, order, axis=1)
     keep = np.take_along_axis(conv, order, axis=1)
+    # the columns past the most converged starts of any row hold no disc
+    # (they sort last, unconverged, and are never kept): left out
+    cmax = max(1, int(keep.sum(axis=1).max(initial=0)))
+    if cmax < C:
+        z, e, az, keep = z[:, :cmax], e[:, :cmax], az[:, :cmax], keep[:, :cmax]
+        C = cmax
     for i in range(1, C):
         for j in range(i):
             over = keep[:, j] & (np.abs(z[:, i] - z[:, j]) <= (e[:, i] + e[:, j])
