@@ -22,7 +22,11 @@ the same keywords and result types:
   *common* factor on ``g`` (all channels at once, from the exact set: the
   scalar meaning) and each channel's loop-at-a-time gain margin; the phase
   and delay margins are the smallest loop-at-a-time ones (channel ``i``
-  broken, the others closed; :func:`analysis.mimo.mimo_margins`); the disk
+  broken, the others closed; :func:`analysis.mimo.mimo_margins`), the delay
+  margin checked on the ``m x m`` closed loop with extra whole servo ticks
+  (the frame turns during a real delay; where that loop is unstable below
+  the loop-at-a-time figure, the unstable tick count caps it,
+  :func:`_delay_ticks_check`); the disk
   margin is the multiloop balanced one (independent simultaneous
   perturbations of every channel, never larger than a loop-at-a-time disk
   margin).  Every channel's figures are in :attr:`Margins.mimo`, its JSON
@@ -289,14 +293,72 @@ def coupled_margins(task, user, design, *, python_control="auto"):
         f"channel {int(np.argmin([x if x is not None else math.inf for x in lat_gm]))} "
         "loop at a time")
     disk = mm.disk
+    dm = _delay_ticks_check(task, user, design, k_d, mm.delay_margin_s, checks)
     return Margins(gain_margin=gm, lower_gain_margin=lgm, phase_crossover_frequency=wpc,
                    phase_margin_deg=mm.phase_margin_deg,
                    crossover_frequency=chans[i_pm].crossover_frequency,
-                   delay_margin_s=mm.delay_margin_s, delay_margin_samples=None,
+                   delay_margin_s=dm, delay_margin_samples=None,
                    disk_margin=disk.alpha,
                    disk_gain_margin=disk.gain_margin[1] if disk.gain_margin else None,
                    disk_phase_margin_deg=disk.phase_margin_deg, checks=checks,
                    mimo=mm, **base)
+
+
+def _delay_ticks_check(task, user, design, k_d, dm, checks):
+    """The loop-at-a-time delay margin ``dm`` (s) checked on the ``m x m``
+    closed loop with extra whole servo ticks of delay, the frame's turn
+    during the delay included (``servo_delay`` of the model).
+
+    The loop-at-a-time figure delays one channel of the loop broken in the
+    error frame; a real delay holds every channel's correction while the
+    frame turns under it, which that loop does not see (audit2: the helix
+    tube at its default design, loop-at-a-time 0.1999 s, is unstable with
+    49 extra ticks, 0.1633 s, as the straight line it is a parallel-transported
+    copy of).  The largest whole tick count below ``dm`` is checked by
+    eigenvalues; where the loop is unstable there, the first unstable count
+    next to a stable one, found by bisection from the design, caps the figure, which is
+    then that counterexample's delay (an upper bound of the margin, the whole
+    ticks below it stable by eigenvalues, between whole ticks nothing is
+    claimed).  Recorded in ``checks``.  Returns the delay margin (s).
+    """
+    from ._common import _spectral_radius
+
+    if dm is None or not math.isfinite(dm) or dm <= 0:
+        return dm
+    T = float(design["servo_period"])
+    base = float(design.get("servo_delay", 0.0))
+    cache = {}
+
+    def rho(k):
+        if k not in cache:
+            cache[k] = float(_spectral_radius(closed_arrays(
+                task, user, k_d=np.array([k_d]), **dict(design, servo_delay=base + k * T)).A)[0])
+        return cache[k]
+    k = max(0, math.ceil(dm / T - 1e-9) - 1)  # the last whole tick count below dm
+    try:
+        if rho(k) < 1.0:
+            checks["delay_ticks_method"] = (
+                f"eigenvalues of the m x m closed loop with {k} extra servo ticks (the "
+                "largest below the loop-at-a-time delay margin): stable")
+            checks["delay_ticks_rho_at_k"] = rho(k)
+            return dm
+        lo, hi = 0, k
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (mid, hi) if rho(mid) < 1.0 else (lo, mid)
+    except ValueError as exc:  # a delay line over the model's bound
+        checks["delay_ticks_method"] = f"not checked ({exc})"
+        return dm
+    checks["delay_ticks_method"] = (
+        f"eigenvalues of the m x m closed loop with extra servo ticks (the frame turns "
+        f"during the delay): unstable at {hi} ticks ({hi * T:.6g} s; radius "
+        f"{rho(hi):.9g}), stable at {lo}; the loop-at-a-time figure {dm:.6g} s (one "
+        "channel delayed in the error frame) is not a delay margin of this loop, the "
+        "delay margin is capped at the counterexample's delay")
+    checks["delay_ticks_unstable"] = hi
+    checks["delay_ticks_stable"] = lo
+    checks["loop_at_a_time_delay_margin_s_min"] = dm
+    return hi * T
 
 
 #: Largest structured eigenvalue problem (size ``2 n r + 2 r^2``) of a

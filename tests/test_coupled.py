@@ -128,7 +128,13 @@ def test_margins_against_scaled_and_rotated_closed_loops(tube):
         assert np.min(np.abs(np.abs(lam) - 1.0)) < 1e-7
         assert np.max(np.abs(closed(np.exp(-1j * 0.98 * pm)))) < 1.0
     assert m.phase_margin_deg == min(c["loop_at_a_time_phase_margins_deg"])
-    assert m.delay_margin_s == min(c["loop_at_a_time_delay_margins_s"])
+    # the delay margin: the loop-at-a-time one, or capped by a whole servo
+    # tick count that makes the closed loop unstable (the frame turns during
+    # a real delay; test_delay_margin_is_that_of_a_delay_in_the_turning_frame)
+    T = _kw()["servo_period"]
+    assert m.delay_margin_s == (T * c["delay_ticks_unstable"] if "delay_ticks_unstable" in c
+                                else min(c["loop_at_a_time_delay_margins_s"]))
+    assert m.delay_margin_s <= min(c["loop_at_a_time_delay_margins_s"])
     # the multiloop disk margin is at most every loop-at-a-time one
     assert m.disk_margin <= min(c["loop_at_a_time_disk_margins"]) * (1 + 1e-9)
     d = m.to_dict()
@@ -137,6 +143,26 @@ def test_margins_against_scaled_and_rotated_closed_loops(tube):
     # an unstable design has no margins, and says so
     u = margins(tube, "perfect", k_d=0.3)
     assert not u.stable and u.gain_margin is None and not u.verified
+
+
+@pytest.mark.slow  # ~2.5 s: a bisection over 7 servo delays of the lifted 2-channel loop
+def test_delay_margin_is_that_of_a_delay_in_the_turning_frame(tube):
+    """audit2: the loop-at-a-time delay margin (one channel delayed in the
+    error frame) was 0.1999 s at the default design, but a real delay holds
+    both channels' corrections while the frame turns: 49 extra servo ticks
+    (0.1633 s) make the closed loop unstable.  Reference: the straight line,
+    of which the helix tube is a parallel-transported copy (README), whose
+    scalar delay margin (frequency domain) is 0.16227 s; the closed loop with
+    one tick less than the reported margin is stable."""
+    m = margins(tube, "perfect")
+    line = margins("line", "perfect")
+    T = _kw()["servo_period"]
+    assert m.delay_margin_s <= line.delay_margin_s + T
+    assert m.delay_margin_s < 0.9 * m.checks["loop_at_a_time_delay_margin_s_min"]
+    k = round(m.delay_margin_s / T)
+    r = [float(np.squeeze(_rho_closed(tube, 0.055, servo_delay=T * (1 + j)))) for j in (k - 1, k)]
+    assert r[0] < 1.0 <= r[1]
+    assert "not a delay margin of this loop" in m.to_dict()["checks"]["delay_ticks_method"]
 
 
 @pytest.mark.slow
