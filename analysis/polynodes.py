@@ -309,13 +309,15 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
         ci = np.unique(nearest_of(left))
         ci = ci[np.isnan(croots[ci, 1])]  # nodes decided without their roots
         if ci.size:  # their companion roots: more warm starts, once more
-            croots[ci] = _companion_roots(cvn[ci], cols, nd)
+            with _prof.stage("nodes", ci.size):
+                croots[ci] = _companion_roots(cvn[ci], cols, nd)
             left = _cluster_stage(compute, shape, left, np.full(left.size, np.nan + 0j),
                                   croots[nearest_of(left)], nd, cols, exps, crel, rho,
                                   zdom)
         if left.size:
             cvl = np.ascontiguousarray(compute(left)[:, cols])
-            rho[left] = _pr._undecided(cvl, cols, nd, defer)
+            with _prof.stage("nodes", left.size):  # companion roots, unless deferred
+                rho[left] = _pr._undecided(cvl, cols, nd, defer)
             fb.append(left)
     return rho, fb
 

@@ -151,22 +151,29 @@ def numpy_costs(n=8192):
     z1 = x1 + 1j * x1
     call = min(_cpu_per_call(lambda: x1 * x1), _cpu_per_call(lambda: x1 + x1),
                _cpu_per_call(lambda: np.abs(z1)))
+    loops = max(4, 40 * 8192 // n)  # about the same CPU time for every n
     x = rng.random(n) + 0.5
     y = rng.random(n) + 0.5
     z = x + 1j * y
     w = y + 1j * x
 
     def per(fn):
-        return max(_cpu_per_call(fn, loops=40) - call, 0.0) / n
+        return max(_cpu_per_call(fn, loops=loops) - call, 0.0) / n
 
     f = min(per(lambda: np.abs(z)), per(lambda: np.log(x)), per(lambda: np.sqrt(x)))
     a = min(per(lambda: np.angle(z)), per(lambda: np.exp(z)))
     K = 128
     zz = z.reshape(-1, K)
-    fft = max(_cpu_per_call(lambda: np.fft.fft(zz, axis=1), loops=20) - call, 0.0) / (
+    fft = max(_cpu_per_call(lambda: np.fft.fft(zz, axis=1), loops=max(2, loops // 2))
+              - call, 0.0) / (
         n * math.log2(K))
     return {"call_s": call, "c": per(lambda: z * w), "r": per(lambda: x * y), "f": f,
             "a": a, "fft": fft, "s": 1.0}
+
+
+def _min_costs(a, b):
+    """The smaller of two :func:`numpy_costs` measurements, kind by kind."""
+    return {k: min(a[k], b[k]) for k in a}
 
 
 def _priced(st, costs):
@@ -181,7 +188,12 @@ def map_floor(task, user, x, y, y_spacing, map_cpu_s, repeat=3, costs=None):
     floor is compared with); ``costs`` a pair of :func:`numpy_costs` (in
     cache, 8192 elements; and 65536 elements, the size of the kernels'
     working arrays, out of the first-level cache: ``numpy_floor_ms_65536``),
-    measured now when None.
+    measured now when None; measured again after the profiled runs, the
+    smaller of the two kept (a shared machine's load raises them).  A
+    stage's ``floor_ms`` is the smaller of its priced work (``priced_ms``)
+    and its measured CPU time (priced above measured: the costs were taken
+    under more load than the stage ran; ``priced_above_measured`` names
+    such stages).
     """
     from analysis import polyprofile
     from analysis.gainmap import gain_map
@@ -196,14 +208,21 @@ def map_floor(task, user, x, y, y_spacing, map_cpu_s, repeat=3, costs=None):
         if best is None or cpu < best[0]:
             best = (cpu, wall, rec)
     cpu, wall, rec = best
+    costs, costs_big = _min_costs(costs, numpy_costs()), _min_costs(costs_big,
+                                                                   numpy_costs(65536))
     size = int(m.stable.size)
     stages = {}
     floor_s = floor_big = 0.0
+    above = []
     for name, st in sorted(rec.stages.items(), key=lambda kv: -kv[1]["cpu_s"]):
         required = name not in SKIPPABLE
         counted = any(v for v in st["work"].values())
-        priced = _priced(st, costs) if counted else st["cpu_s"]
-        floor_big += (_priced(st, costs_big) if counted else st["cpu_s"]) if required else 0.0
+        work_s = _priced(st, costs) if counted else st["cpu_s"]
+        priced = min(work_s, st["cpu_s"])
+        if work_s > st["cpu_s"] and required:
+            above.append(name)
+        floor_big += (min(_priced(st, costs_big), st["cpu_s"]) if counted else st["cpu_s"]
+                      ) if required else 0.0
         stages[name] = {
             "cpu_ms": 1e3 * st["cpu_s"], "wall_ms": 1e3 * st["wall_s"],
             "cells": int(st["cells"]), "entries": int(st["entries"]),
@@ -211,6 +230,7 @@ def map_floor(task, user, x, y, y_spacing, map_cpu_s, repeat=3, costs=None):
             "work": {k: v for k, v in st["work"].items() if v},
             "required": required,
             "floor_ms": 1e3 * priced if required else 0.0,
+            "priced_ms": 1e3 * work_s,
             "priced": ("counted work at numpy's costs" if counted
                        else "measured (no elementwise work counted)"),
         }
@@ -243,6 +263,7 @@ def map_floor(task, user, x, y, y_spacing, map_cpu_s, repeat=3, costs=None):
         "numpy_floor_ms_65536": 1e3 * floor_big,
         "numpy_floor_cells_per_s": rate,
         "bound": bound,
+        "priced_above_measured": above,
     }
 
 

@@ -56,6 +56,8 @@ def test_floor_of_the_rcm_human_map(costs):
         assert s["required"] == (name not in SKIPPABLE)
         if not s["required"]:
             assert s["floor_ms"] == 0.0
+        else:  # priced work, never above the stage's measured time
+            assert s["floor_ms"] == min(s["priced_ms"], s["cpu_ms"])
     assert st["count: crossings"]["numpy_calls"] > 0 and st["count: crossings"]["work"]
     assert f["numpy_floor_ms"] == pytest.approx(
         sum(s["floor_ms"] for s in st.values()), rel=1e-9)
