@@ -320,6 +320,52 @@ def _check_bounds(bounds):
     return lo, hi
 
 
+def _unresolved(matrix_of, pieces, lo, hi, scale):
+    """Where double-precision eigenvalues cannot tell the side of the circle.
+
+    Each piece is decided by the radius at one point (:func:`_assemble`);
+    near a multiple root on the circle the computed eigenvalues carry errors
+    of order ``sqrt(eps ||A||)`` (audit2: 2e-7 on a loop with roots at -1 and
+    -0.99964, where a piece (14.86, 27.44) was reported and the exact
+    arithmetic of the same matrices has (34.96, 38.80)).  At each piece's
+    middle and quarter points and each gap's middle the radius is computed
+    three ways (the matrix, its transpose, an orthogonal similarity of it);
+    their spread estimates the rounding.  Returns the first point whose
+    distance of the radius from one is below ten times the spread (and
+    :data:`_RHO_MARGIN`), as ``(k, radius, spread)``, or None.
+    """
+    pts = []
+    for a, b in pieces:
+        if math.isinf(b):
+            pts += [2.0 * abs(a) + a + scale, 4.0 * abs(a) + a + 2 * scale]
+        elif b - a > 4 * _TOL * max(1.0, abs(a), abs(b)):
+            pts += [a + t * (b - a) for t in (0.25, 0.5, 0.75)]
+    edges = [lo] + [e for p in pieces for e in p] + [hi]
+    for a, b in zip(edges[0::2], edges[1::2]):
+        if math.isfinite(b) and b - a > 4 * _TOL * max(1.0, abs(a), abs(b)):
+            pts.append(0.5 * (a + b))
+    rng = np.random.default_rng(0)
+    for k in pts:
+        M = matrix_of(k)
+        if M is None or M.shape[0] == 0 or not np.all(np.isfinite(M)):
+            continue
+        Q = np.linalg.qr(rng.normal(size=M.shape))[0]
+        r = [float(np.max(np.abs(np.linalg.eigvals(X)))) for X in (M, M.T, Q @ M @ Q.T)]
+        spread = max(r) - min(r)
+        if abs(r[0] - 1.0) <= max(_RHO_MARGIN, 10.0 * spread):
+            return k, r[0], spread
+    return None
+
+
+def _resolution_note(bad):
+    k, r, spread = bad
+    return (f"NOT certified: at k = {k:.10g} the spectral radius {r:.12g} is within ten "
+            f"times its rounding ({spread:.2g}: the matrix, its transpose and an "
+            "orthogonal similarity of it disagree; roots near the circle are nearly "
+            "multiple) of one, so the side of the circle there is not resolved in double "
+            "precision; ")
+
+
 # --------------------------------------------------------------------------
 # stable gain set
 # --------------------------------------------------------------------------
@@ -417,10 +463,14 @@ def loop_gain_intervals(L, bounds=(0.0, math.inf)):
         crossings.append(Crossing(value=float(b), frequency=abs(np.angle(zc)) / loop.dt,
                                   z=zc, boundary=True))
     crossings = tuple(sorted(crossings, key=lambda c: c.value))
+    bad = _unresolved(lambda k: loop.closed(k)[0] if 1.0 + k * loop.D != 0.0 else None,
+                      pieces, lo, hi, scale)
     return StableSet(parameter="k", intervals=tuple(pieces), method="d-decomposition",
                      tolerance=_TOL, crossings=crossings, bounds=(lo, hi), dt=loop.dt,
                      design={"loop": repr(L)}, closed=tuple(closed),
-                     confirm_max_diff=max(diffs) if diffs else math.nan, note=_NOTE)
+                     confirm_max_diff=max(diffs) if diffs else math.nan,
+                     certified=bad is None,
+                     note=_NOTE if bad is None else _resolution_note(bad) + _NOTE)
 
 
 # --------------------------------------------------------------------------
@@ -865,10 +915,12 @@ def family_gain_intervals(family, bounds=(0.0, math.inf), *, dt=1.0):
         zc = complex(zc.real, abs(zc.imag)) / abs(zc)
         crossings.append(Crossing(value=b, frequency=abs(np.angle(zc)) / dt, z=zc,
                                   boundary=True))
+    bad = _unresolved(lambda k: A0 + k * A1, pieces, lo, hi, scale)
     return StableSet(parameter="k", intervals=tuple(pieces), method="kronecker",
                      tolerance=_TOL, crossings=tuple(sorted(crossings, key=lambda c: c.value)),
                      bounds=(lo, hi), dt=dt, design={"family": repr(family)},
-                     closed=tuple(closed), note=_NOTE,
+                     closed=tuple(closed), certified=bad is None,
+                     note=_NOTE if bad is None else _resolution_note(bad) + _NOTE,
                      confirm_max_diff=max(diffs) if diffs else math.nan)
 
 

@@ -464,3 +464,35 @@ def test_zero_within_rounding_of_z_1_leaves_the_loop_stable():
     m = loop_margins(L)
     assert m.stable and m.spectral_radius == pytest.approx(_companion_rho(den, num, 1.0), abs=1e-12)
     assert m.gain_margin > 1e12
+
+
+#: audit2: a loop whose closed loop has two roots near z = -1 (open-loop poles
+#: -1.00000003 and -0.99964553) for k ~ 15-40: double-precision eigenvalues
+#: scatter by 2e-7 there (the matrix, its transpose and a similarity of it)
+_UNRESOLVED = dict(
+    A=[[-2.474514734076098, -0.9741192615630914, -0.22454766236801815, -0.358380592788072, -2.789382907003261, -0.28943444292573306], [1.5500758992858577, 0.023435033878827675, 0.25136449247958675, -0.15805130973030085, 1.5104247313469932, 0.007126166890506249], [-2.638257915368318, 0.4185264111250949, 0.026052096966467694, -1.2331954247877106, -3.247386346529793, -1.3999353147678575], [0.2047041572745798, -0.6760564565028789, 0.10711741603117725, -0.8317289302805093, -1.49468754646759, -0.5047342627101272], [0.7117155796466857, 0.41791628569984934, 0.15770738632037448, 0.6701335792197385, 1.359458985431197, 0.44236857254057865], [-1.1776902802659925, 0.04131965050458899, -0.33635952230332383, -0.47416581488491466, -0.5811290601811745, -0.21647829792488915]],
+    B=[3.0144540029852114, -0.9767105115916423, 1.6492625200113638, -1.4944211915357009, -0.5717085705302731, 0.34184247290082903],
+    C=[92.20749254277924, 195.73550189065185, 120.4448170572205, 22.113480395842274, 333.4547869494352, -5.82923200361428],
+    D=69.60352553727454)
+
+
+def test_radius_unresolved_in_double_precision_is_not_certified():
+    """The exact arithmetic of these matrices (mpmath, 50 digits) has the
+    stable piece (34.96, 38.80); the eigenvalues (radius 1 +- 2e-7) gave
+    (14.86, 27.44), unstable at k = 20 (radius 1 + 1.4e-8 in mpmath).  The
+    result may not call that certified."""
+    import mpmath as mp
+
+    A, B, C, D = (np.array(_UNRESOLVED[k]) for k in "ABCD")
+    n = A.shape[0]
+    s = loop_gain_intervals(control.ss(A, B.reshape(n, 1), C.reshape(1, n), [[float(D)]], 1.0))
+
+    def radius(k):  # closed loop A - k/(1 + kD) B C in 50 digits
+        with mp.workdps(50):
+            g = mp.mpf(k) / (1 + mp.mpf(k) * mp.mpf(float(D)))
+            M = mp.matrix(A.tolist()) - g * mp.matrix(B.reshape(n, 1).tolist()) * mp.matrix(
+                C.reshape(1, n).tolist())
+            return float(max(abs(x) for x in mp.eig(M, left=False, right=False)) - 1)
+    assert radius(20.0) > 0 and radius(36.0) < 0
+    assert not s.certified and s.note.startswith("NOT certified")
+    assert "not resolved in double precision" in s.note
