@@ -45,7 +45,8 @@ import math
 import numpy as np
 
 from . import polyprofile as _prof
-from .polydelay import _ring_count, _rouche_top_count
+from .polydelay import _rouche_top_count
+from .polyring import _ring_count
 from .polystab import _NEWTON_MAX_ITER, _RHO_TOL, _U, _p_and_dp
 
 __all__ = []

@@ -25,7 +25,8 @@ import math
 import numpy as np
 
 from . import polyprofile as _prof
-from .polydelay import ring_starts, top_split
+from .polydelay import top_split
+from .polyring import ring_starts
 from .polystab import (
     _NEWTON_MAX_ITER,
     _RHO_TOL,

@@ -61,7 +61,11 @@ def test_floor_of_the_rcm_human_map(costs):
     assert st["count: crossings"]["numpy_calls"] > 0 and st["count: crossings"]["work"]
     assert f["numpy_floor_ms"] == pytest.approx(
         sum(s["floor_ms"] for s in st.values()), rel=1e-9)
-    # the floor is an upper bound of the rate (its work is counted from below)
+    # the counted work priced at the measured costs is below the map's own
+    # time (the counts are lower bounds: an inflated count would exceed it),
+    # so the floor is an upper bound of the rate
+    priced = sum(s["priced_ms"] for s in st.values() if s["required"])
+    assert priced < f["map_cpu_ms"]
     assert f["numpy_floor_cells_per_s"] >= 1600 / cpu
     assert f["numpy_floor_cells_per_s"] == pytest.approx(1600 / (1e-3 * f["numpy_floor_ms"]))
     assert f["bound"].startswith("rcm/human: '") and "numpy floor" in f["bound"]

@@ -7,7 +7,7 @@ the computations they replace.
   values bitwise, every other coefficient exactly 0; and
   ``analysis.polyradius._Rows`` indexed as the routes index it against the
   dense array.
-* The ring count's in-place kernels (``analysis.polydelay._ring_level1``,
+* The ring count's in-place kernels (``analysis.polyring._ring_level1``,
   ``_arc_lipschitz``, ``_arc_bounds``) against their former expressions,
   written out here: bitwise equal.
 * The ring count's split arcs, first in ``_RING_SPLIT_FIRST`` sub-arcs:
@@ -19,7 +19,7 @@ the computations they replace.
 import numpy as np
 import pytest
 
-from analysis import polydelay
+from analysis import polyring
 from analysis.polyradius import _Rows
 from analysis.polystab import _U, _companion_roots
 from models.params import paper_design
@@ -98,16 +98,16 @@ def test_split_arcs_first_coarse_then_fine(monkeypatch):
     inside = (np.abs(roots) < R[:, None]).sum(axis=1)
     clear = np.abs(np.abs(roots) - R[:, None]).min(axis=1) > 1e-7 * R
     seen = []
-    real = polydelay._split_arcs
-    monkeypatch.setattr(polydelay, "_split_arcs",
+    real = polyring._split_arcs
+    monkeypatch.setattr(polyring, "_split_arcs",
                         lambda *a: seen.append(a[-1]) or real(*a))
-    count, ok = polydelay._ring_count(cv, exps, nd, R, 0.0)
+    count, ok = polyring._ring_count(cv, exps, nd, R, 0.0)
     assert 4 in seen  # the coarse split ran
     assert ok.sum() > 300
     np.testing.assert_array_equal(count[ok & clear], inside[ok & clear])
     # the direct 16-fold split (the former code path): no row it accepts is refused
-    monkeypatch.setattr(polydelay, "_RING_SPLIT_FIRST", polydelay._RING_SPLIT)
-    c16, ok16 = polydelay._ring_count(cv, exps, nd, R, 0.0)
+    monkeypatch.setattr(polyring, "_RING_SPLIT_FIRST", polyring._RING_SPLIT)
+    c16, ok16 = polyring._ring_count(cv, exps, nd, R, 0.0)
     assert not np.any(ok16 & ~ok)
     np.testing.assert_array_equal(count[ok16], c16[ok16])
 
@@ -161,7 +161,7 @@ def test_in_place_ring_kernels_equal_their_former_expressions():
     P = dict(R=rng.uniform(0.5, 1.6, m), r=r, d=10.0 ** rng.uniform(-14, -2, (m, dT)),
              elr=rng.standard_normal(m), lb=rng.standard_normal(m), dT=dT)
     P["R"][:5] = np.abs(r[:5, 0])  # a root on the circle: zero distances
-    new, old = polydelay._ring_level1(P, K), _old_level1(P, K)
+    new, old = polyring._ring_level1(P, K), _old_level1(P, K)
     for a, b in zip(new[:2], old[:2]):
         np.testing.assert_array_equal(a, b)
     for a, b in zip(new[2], old[2]):
@@ -170,12 +170,12 @@ def test_in_place_ring_kernels_equal_their_former_expressions():
     h = 2.0 * np.pi / K
     rows = np.arange(m)[:, None]
     args = (P, rows, [x[:, :-1] for x in dist], [x[:, 1:] for x in dist], h)
-    lip, m2 = polydelay._arc_lipschitz(*args)
+    lip, m2 = polyring._arc_lipschitz(*args)
     lip0, m20 = _old_lipschitz(*args)
     np.testing.assert_array_equal(lip, lip0)
     np.testing.assert_array_equal(m2, m20)
     lam = old[0]
-    lo, hi = polydelay._arc_bounds(lam[:, :-1], lam[:, 1:], lip, m2, h)
+    lo, hi = polyring._arc_bounds(lam[:, :-1], lam[:, 1:], lip, m2, h)
     lo0, hi0 = _old_bounds(lam[:, :-1], lam[:, 1:], lip0, m20, h)
     np.testing.assert_array_equal(lo, lo0)
     np.testing.assert_array_equal(hi, hi0)
