@@ -59,7 +59,7 @@ _LAZY = {
     "robust": (
         "RobustMargins", "robust_margins", "robust_stable_kd",
     ),
-    # robust LMI certificates and gain design (analysis/lmi/, tickwise.py, design.py)
+    # robust LMI certificates and gain design (analysis/lmi/, tickwise.py, design/)
     "lmi": (
         "BernsteinPolytope", "CertifiedKdMax", "LyapunovCertificate", "LyapunovCheck",
         "RobustCertificate", "bernstein_polytope", "certified_kd_max", "certify_box",

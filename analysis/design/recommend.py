@@ -1,68 +1,6 @@
-r"""Gain design: margin-limited fastest ``k_d``, force-scheduled ``k_d(F)``.
+r"""Margin-limited fastest ``k_d``: :func:`recommend_kd`.
 
-The paper chose ``k_d`` by trial and error (section IV.B).  Two design
-rules follow from the linearised loop of :mod:`symbolic.plants`.
-
-The loop gain is proportional to the force
-------------------------------------------
-``k_d`` enters the loop only through the fixture loop gain
-
-.. math::  a = c\,(1 - c_\tau)\,F\,s\,g, \qquad g = \frac{k_d}{1 - k_d},
-
-(eq. 11 linearised, :func:`symbolic.loop_gains`).  For the path ``F``
-enters nowhere else in the error dynamics: the closed-loop matrix depends on
-``F`` and ``k_d`` only through the product ``F g`` (tested on
-:func:`symbolic.plant_arrays` to 1e-13).  For the cone the plant is
-linearised about the moving reference, and each delayed command is turned
-by the rotation factor ``kappa(c F T age)`` (:mod:`symbolic.derive`,
-within ~1e-4 of 1 at the paper's values): the statements below then hold to
-that accuracy, and the checks on the force grid are what the results rest
-on.  The fixture loop is ``L_F(z) = a P(z)`` with ``P`` independent of
-``F``, hence ``L_F = (F / F_max) L_{F_max}``:
-
-* the (upper) gain margin at force ``F`` is ``GM(F_max) F_max / F``: the
-  worst case over a force range is the largest force; a lower gain margin
-  (where one exists) is worst at the smallest force;
-* phase and delay margins are functions of ``a`` alone but not monotone in
-  general, so they are checked on a grid of forces (ends included) and the
-  worst force is reported.
-
-:func:`recommend_kd` keeps every requirement at every grid force and, among
-those designs, minimises the worst-case settling time of the fixture's error
-over the force range (the frozen-force loop's 1 % settling after a step of the
-fixture's reference offset, each closed-loop root weighted by its residue, so
-a root that ``k_d`` does not move and the loop does not see drops out;
-:func:`_settle_radius`).
-
-:func:`kd_schedule` keeps ``a`` constant as the force changes,
-``g(F) = a / (c (1 - c_tau) F s)`` and ``k_d(F) = g / (1 + g)``: the
-closed-loop matrix, its poles, convergence rate and margins are then the
-same at every force (exactly for the path; up to the rotation factor for
-the cone), which the result measures (``max_matrix_deviation``,
-``max_rho_deviation``).
-
-Closed forms (perfect user, no delays, ``N = 1``)
--------------------------------------------------
-``e[k+1] = (1 - T a) e[k]``, ``L(z) = T a / (z - 1)``: ``GM = 2 / (T a)``,
-``PM = 90 deg - asin(T a / 2)``, ``rho(F) = |1 - T a(F)|``.  Over
-``[F_1, F_2]`` the unconstrained minimax design is ``T (a_1 + a_2) = 2``
-(``rho = (F_2 - F_1)/(F_2 + F_1)``); ``GM >= 2`` forces ``T a_2 <= 1``, and
-``PM >= phi`` forces ``T a_2 <= 2 cos(phi)``.
-
-Examples
---------
-The path with its error sampled every tick and no delays (``N = 1``),
-forces 1-4 N: ``GM >= 2`` limits ``T a(F_max) <= 1``, and then
-``rho = 1 - T a(F_min) = 0.75``.
-
->>> T = 1 / 300
->>> d = recommend_kd("path", "perfect", force_range=(1.0, 4.0),
-...                  servo_delay=0.0, sensor_period=T, sensor_latency=0.0)
->>> d.feasible, d.binding
-(True, 'gain margin')
->>> g = 1 / (T * 0.004 * 0.7 * 4.0 * 22360.679774997898)
->>> abs(d.k_d - g / (1 + g)) < 1e-9, round(d.spectral_radius, 6)
-(True, 0.75)
+The design rule and its closed forms are described in :mod:`analysis.design`.
 """
 
 from __future__ import annotations
@@ -74,13 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = [
-    "KdDesign",
-    "recommend_kd",
-    "ForceSchedule",
-    "kd_schedule",
-    "MAX_FORCES",
-]
+from .loop import _closed, _design_keywords, _rho, _settle_radius, _t99, _unit_gain
+
 
 #: Largest ``n_forces`` of :func:`recommend_kd`: every grid force costs one exact stable set and one
 #: margin computation (0.1-3 s on one core for the paper's designs), so 200
@@ -89,190 +22,24 @@ __all__ = [
 #: ``n_forces=10**6`` (days of work) is refused.
 MAX_FORCES = 200
 
+
 #: Relative tolerance of the requirement comparisons (the accuracy of the
 #: exact stable-set boundaries, 1e-9).
 _REQ_RTOL = 1e-9
 
+
 #: Relative tolerance on ``g`` of the phase / delay margin limits (brentq).
 _G_RTOL = 1e-8
 
+
 #: Number of forces on which the spectral radius is evaluated.
 _RHO_FORCES = 33
+
 
 #: Number of ``g`` grid points of the spectral-radius search per piece.
 _G_GRID = 160
 
 
-def _t99(rho, dt):
-    """Time to 1/100 (s), :func:`analysis.gainmap.convergence_time`."""
-    from .gainmap import convergence_time
-
-    return float(convergence_time(float(rho), float(dt)))
-
-
-# --------------------------------------------------------------------------
-# keyword handling
-# --------------------------------------------------------------------------
-def _design_keywords(task, user, params, func):
-    from models.params import paper_design
-
-    from .stability import MODEL_KEYWORDS
-
-    for key in params:
-        if key not in MODEL_KEYWORDS or key in ("k_d", "force"):
-            why = (" (it is designed here)" if key == "k_d" else
-                   " (give force_range / forces)" if key == "force" else "")
-            raise TypeError(
-                f"{func}() got an unexpected keyword argument {key!r}{why}")
-    kw = paper_design(task, user)
-    kw.update(params)
-    return kw
-
-
-def _positive(value, name):
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) \
-            or not (0.0 < float(value) < math.inf):
-        raise ValueError(f"{name}={value!r} is outside (0, inf)")
-    return float(value)
-
-
-def _closed(task, user, **kw):
-    """The closed loop's plant arrays (a coupled fixture's ``m x m`` loop,
-    :mod:`analysis.coupled`)."""
-    import symbolic
-
-    from .coupled import closed_arrays, is_coupled
-
-    if is_coupled(task, user):
-        return closed_arrays(task, user, **kw)
-    return symbolic.plant_arrays(task, user, kind="closed", **kw)
-
-
-def _unit_gain(task, user, kw, forces):
-    """Loop gain per unit ``g`` at each force: ``c (1 - c_tau) F s`` (1/s)."""
-    import symbolic
-
-    from .coupled import is_coupled
-
-    if is_coupled(task, user):  # eq. (11) linearised, the same gain per component
-        return (kw["c"] * (1.0 - kw["c_tau"]) * np.asarray(forces, dtype=float)
-                * kw.get("error_scale", 1.0))
-    a, _ = symbolic.loop_gains(
-        task, user, c=kw["c"], c_tau=kw["c_tau"], k_d=0.5,
-        force=np.asarray(forces, dtype=float),
-        human_gain=kw.get("human_gain", 0.0),
-        error_scale=kw.get("error_scale", 1.0))
-    return np.asarray(a, dtype=float)
-
-
-def _rho(task, user, kw, forces, g):
-    """Spectral radius at forces (F,) and gains (G,): array (G, F)."""
-    g = np.asarray(g, dtype=float)
-    k_d = g / (1.0 + g)
-    fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
-    A = _closed(
-        task, user, k_d=k_d[:, None],
-        force=np.asarray(forces, dtype=float)[None, :], **fixed).A
-    return np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
-
-
-#: Settling band of the design objective (:func:`_settle_radius`): 1 %.
-_SETTLE = 0.01
-
-
-def _settle_radius(task, user, kw, forces, g):
-    r"""Settling radius of the fixture's error at forces (F,) and gains (G,).
-
-    The objective a designer means by "fastest convergence": how fast the
-    measured error settles after a step of the fixture's reference offset
-    ``r`` (the closed loop of :func:`symbolic.plant_arrays`, ``kind="closed"``:
-    input ``r``, output ``e_m``).  With the eigen-decomposition ``A = V
-    diag(lambda) V^{-1}`` the step response is ``e_m[k] = e_ss + sum_i c_i
-    lambda_i^k``, ``c_i = -(C v_i) (V^{-1} (I - A)^{-1} B)_i``, ``e_ss = C (I
-    - A)^{-1} B``, and the transient stays below its modal envelope
-    ``sum_i |c_i| |lambda_i|^k``.  The settling time ``k_s`` (samples) is
-    where the envelope reaches 1 % of ``|e_ss|`` (bisection; 0 when it starts
-    below), and the returned radius is ``100^(-1/k_s)``: the spectral radius
-    of a one-mode loop that settles as fast (equal to ``|lambda|`` for one
-    mode with ``|c| = |e_ss|``), so that :func:`_t99` of it is ``k_s``
-    samples.
-
-    Each root counts by its residue ``c_i``.  A root that the fixture loop
-    neither excites nor sees (uncontrollable from ``r`` or unobservable in
-    ``e_m``: a factor of the characteristic polynomial that ``k_d`` does not
-    move, e.g. a force filter's pole when no operator force reaches it)
-    has ``c_i = 0`` and drops out exactly; the spectral radius of
-    :func:`_rho` keeps it.  For the fixture's loop the residue is the root's
-    sensitivity: ``A(g) = A_0 + g b c'`` with ``B`` along ``b`` and ``C``
-    along ``c'``, so the impulse residue ``(C v_i)(w_i B)`` is
-    ``g d lambda_i / d g`` (:math:`w_i` the left eigenvector, ``w_i v_i =
-    1``) and ``c_i`` is that over ``(1 - lambda_i)``.  A root weakly coupled
-    to the error (the cone's arm oscillation with a virtual mass, ``|lambda|
-    = 0.99973``, ``|c_i| = 6.5e-4 |e_ss|`` at 3 kg, 50 N s/m, 1000 N/m, 0.4 N
-    m) does move with ``k_d``, slowly (0.9997291 at ``k_d = 0``, 0.9997523 at
-    0.9), but never reaches the 1 % band: it does not set the settling time.
-    The envelope bounds the true transient from above, so ``k_s`` is an
-    upper bound of the settling time; it is loose where roots nearly
-    coincide (their residues grow and cancel), which makes the objective
-    conservative there (the cone test checks it against simulated steps:
-    within a factor 2).  Unstable loops (``rho >= 1``) and loops without a single-input
-    single-output closed loop (coupled fixtures) return :func:`_rho`; so do
-    loops whose step has no steady change (``e_ss = 0``).  Array (G, F)."""
-    from .coupled import is_coupled
-
-    if is_coupled(task, user):
-        return _rho(task, user, kw, forces, g)
-    g = np.asarray(g, dtype=float)
-    k_d = g / (1.0 + g)
-    fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
-    pa = _closed(task, user, k_d=k_d[:, None],
-                 force=np.asarray(forces, dtype=float)[None, :], **fixed)
-    A, B, C = pa.A, pa.B, pa.C
-    if B.shape[-1] != 1 or C.shape[-2] != 1:
-        return _rho(task, user, kw, forces, g)
-    n = A.shape[-1]
-    lam_all, V_all = np.linalg.eig(A)
-    rho = np.max(np.abs(lam_all), axis=-1)        # = _rho (the same eigenvalues)
-    stable = rho < 1.0
-    out = rho.copy()
-    if not np.any(stable):
-        return out
-    A, B, C = A[stable], B[stable], C[stable]
-    lam, V = lam_all[stable], V_all[stable]
-    xss = np.linalg.solve(np.eye(n) - A, B)                      # (P, n, 1)
-    ess = (C @ xss)[:, 0, 0]
-    with np.errstate(all="ignore"):
-        coef = np.linalg.solve(V, -xss.astype(complex))[..., 0]  # (P, n)
-        w = np.abs((C @ V)[:, 0, :] * coef) / np.abs(ess)[:, None]
-    mag = np.abs(lam)
-    ok = np.isfinite(w).all(axis=1) & (np.abs(ess) > 0)
-    w = np.where(ok[:, None], w, 0.0)
-    lg = np.log(np.maximum(mag, 1e-300))
-    total = w.sum(axis=1)
-
-    def env(k):  # log of the envelope over the band, decreasing in k
-        return np.log(np.maximum((w * np.exp(k[:, None] * lg)).sum(axis=1), 1e-300)) \
-            - math.log(_SETTLE)
-
-    top = np.max(np.where(w > 0, mag, 0.0), axis=1)
-    hi = np.where((total > _SETTLE) & (top > 0),
-                  np.log(_SETTLE / np.maximum(total, 1e-300)) / np.log(np.maximum(top, 1e-300)),
-                  0.0)
-    lo = np.zeros_like(hi)
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        above = env(mid) > 0
-        lo, hi = np.where(above, mid, lo), np.where(above, hi, mid)
-    ks = hi
-    with np.errstate(divide="ignore"):
-        r = np.where(ks > 0, np.exp(-math.log(1.0 / _SETTLE) / np.where(ks > 0, ks, 1.0)), 0.0)
-    out[stable] = np.where(ok, r, rho[stable])
-    return out
-
-
-# --------------------------------------------------------------------------
-# recommend_kd
-# --------------------------------------------------------------------------
 @dataclass(frozen=True)
 class KdDesign:
     """Result of :func:`recommend_kd`.
@@ -478,9 +245,10 @@ def _watched_limit(margins_at, items, g, r, binding, lo, req, settle):
         ms = [margins_at(it, g) for it in items]
     return g, r, binding, names, ms
 
+
 def _margins_at(task, user, kw, force, g):
-    from .margins import margins
-    from .stability import StabilityWarning
+    from ..margins import margins
+    from ..stability import StabilityWarning
 
     fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
     with warnings.catch_warnings():
@@ -498,7 +266,7 @@ def _gm_feasible_pieces(task, user, kw, forces, gm, proof=None, sets=None):
     stable set used (an operator box may be a sampled, uncertified set);
     ``sets`` (a list, optional) the stable sets themselves, one per force.
     """
-    from .stability import StabilityWarning, stable_kd_intervals
+    from ..stability import StabilityWarning, stable_kd_intervals
 
     fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
     pieces = None
@@ -693,7 +461,7 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     ctrl = [k for k in _CONTROLLER_VARIABLES if isinstance(params.get(k), (tuple, list))]
     if ctrl:
         # a controller element as a design variable (issue 13): delegated
-        from .controller_design import recommend_controller
+        from ..controller_design import recommend_controller
 
         if len(ctrl) > 1:
             raise TypeError(f"recommend_kd() takes one controller range at a time "
@@ -706,7 +474,7 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     if any(isinstance(v, (tuple, list)) for v in params.values()):
         # an operator box: the worst case over it (a range on a keyword that
         # takes none is refused there, naming it)
-        from .boxdesign import robust_recommend_kd
+        from ..boxdesign import robust_recommend_kd
 
         return robust_recommend_kd(task, user, force_range=force_range,
                                    min_gain_margin=min_gain_margin,
@@ -800,130 +568,3 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
         lower_gain_margin=lg_v, worst_force=worst_force, margins=tuple(ms),
         worst_case_at_max_force=bool(at_max), settling_time_s=_t99(r_settle, dt),
         objective=OBJECTIVE, **common)
-
-
-# --------------------------------------------------------------------------
-# force-scheduled k_d
-# --------------------------------------------------------------------------
-@dataclass(frozen=True)
-class ForceSchedule:
-    """Result of :func:`kd_schedule`: ``k_d(F)`` keeping ``a`` constant.
-
-    Attributes
-    ----------
-    forces : numpy.ndarray
-        Forces (N, or N m for the cone).
-    k_d : numpy.ndarray
-        Scheduled gains ``g / (1 + g)``.
-    g : numpy.ndarray
-        ``g(F) = a / (c (1 - c_tau) F s)``.
-    loop_gain : float
-        The held fixture loop gain ``a`` (1/s).
-    spectral_radius : numpy.ndarray
-        Closed-loop spectral radius at each force (all equal).
-    convergence_time_s : float
-        Time to 1/100 at the held loop gain (s).
-    dt : float
-        Sample time of the (lifted) loop (s).
-    max_rho_deviation : float
-        ``max |rho(F) - rho(F_0)|`` over the forces (rounding level).
-    max_matrix_deviation : float
-        ``max |A(F, k_d(F)) - A(F_0, k_d(F_0))|`` relative to ``max |A|``:
-        the closed-loop matrix itself is the same at every force.
-    """
-
-    forces: np.ndarray
-    k_d: np.ndarray
-    g: np.ndarray
-    loop_gain: float
-    spectral_radius: np.ndarray
-    convergence_time_s: float
-    dt: float
-    max_rho_deviation: float
-    max_matrix_deviation: float
-
-
-def kd_schedule(task, user, *, forces, target=None, **params):
-    """Force-scheduled ``k_d(F)`` with a constant fixture loop gain.
-
-    Parameters
-    ----------
-    task : {"rcm", "path"}
-    user : {"perfect", "human"}
-    forces : array_like
-        Forces > 0 (N; N m for the cone).
-    target : float, optional
-        Fixture loop gain ``a`` to hold (1/s), > 0.  Default: the loop gain
-        of the design given by ``params`` (``k_d``, ``force``; missing ones
-        from :func:`models.params.paper_design`).
-    **params
-        Keywords of :func:`symbolic.closed_loop`; ``k_d`` and ``force`` are
-        only used for the default ``target``.
-
-    Returns
-    -------
-    ForceSchedule
-
-    Raises
-    ------
-    ValueError
-        For non-positive forces or target, or ``c_tau = 1`` (no fixture
-        loop to schedule).
-    TypeError
-        For unknown keywords.
-
-    Examples
-    --------
-    The paper's cooperative path design (``k_d = 0.08`` at 2 N) scheduled
-    over 1-4 N: ``k_d`` halves its ``g`` when the force doubles.
-
-    >>> s = kd_schedule("path", "human", forces=[1.0, 2.0, 4.0])
-    >>> [round(float(k), 6) for k in s.k_d]
-    [0.148148, 0.08, 0.041667]
-    >>> s.max_rho_deviation < 1e-12, round(float(s.spectral_radius[0]), 6)
-    (True, 0.68917)
-    """
-    from models.params import paper_design
-
-    from .stability import MODEL_KEYWORDS
-
-    for key in params:
-        if key not in MODEL_KEYWORDS:
-            raise TypeError(
-                f"kd_schedule() got an unexpected keyword argument {key!r}")
-    kw = paper_design(task, user)
-    kw.update(params)
-    from models._checks import real_array
-
-    F = np.atleast_1d(real_array(forces, "forces", unit="N or N m"))
-    if F.ndim != 1 or F.size == 0 or not np.all(np.isfinite(F)) \
-            or np.any(F <= 0):
-        raise ValueError(f"forces={forces!r} must be finite values > 0")
-    import symbolic
-
-    unit = _unit_gain(task, user, kw, F)  # a per unit g at each force
-    if np.any(unit <= 0):
-        raise ValueError(
-            f"c_tau={kw['c_tau']!r} leaves no fixture loop (a = 0): nothing "
-            f"to schedule (allowed: c_tau in [0, 1))")
-    if target is None:
-        a0, _ = symbolic.loop_gains(
-            task, user, c=kw["c"], c_tau=kw["c_tau"], k_d=kw["k_d"],
-            force=kw["force"], human_gain=kw.get("human_gain", 0.0),
-            error_scale=kw.get("error_scale", 1.0))
-        target = float(a0)
-    target = _positive(target, "target")
-    g = target / unit
-    k_d = g / (1.0 + g)
-    fixed = {k: v for k, v in kw.items() if k not in ("k_d", "force")}
-    pa = symbolic.plant_arrays(task, user, kind="closed", k_d=k_d, force=F,
-                               **fixed)
-    rho = np.max(np.abs(np.linalg.eigvals(pa.A)), axis=-1)
-    scale = max(float(np.max(np.abs(pa.A))), np.finfo(float).tiny)
-    dev_A = float(np.max(np.abs(pa.A - pa.A[:1]))) / scale
-    return ForceSchedule(
-        forces=F, k_d=k_d, g=g, loop_gain=target, spectral_radius=rho,
-        convergence_time_s=_t99(np.max(rho), pa.dt),
-        dt=float(pa.dt), max_rho_deviation=float(np.max(np.abs(rho - rho[0]))),
-        max_matrix_deviation=dev_A,
-    )
