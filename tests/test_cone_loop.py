@@ -114,3 +114,21 @@ def test_other_configurations_take_the_generic_loop(monkeypatch, kw):
     monkeypatch.setattr(_sim, "_run_rcm_canonical", lambda *a, **k: calls.append(1))
     r = simulate("rcm", progress=False, duration=0.05, **kw)
     assert calls == [] and r.errors.shape[0] > 1
+
+
+def test_generic_loop_rotation_matrices_are_euler_xyz_matrix_bitwise():
+    """The twist-hold step of the generic loop builds ``R = Rx Ry Rz`` in
+    place (``core._euler_matrix``); reference: ``models.tasks.euler_xyz_matrix``
+    (stacked rows), the same elements, signed zeros, layout and products, so
+    equal bit for bit, including angles 0, -0 and multiples of pi/2."""
+    from models.tasks import euler_xyz_matrix
+
+    core = importlib.import_module("models.simulate.core")
+    rng = np.random.default_rng(3)
+    for B in (1, 3, 24):
+        for scale in (1e-9, 0.1, 1.0, 4.0):
+            t = [scale * rng.standard_normal(B) for _ in range(3)]
+            t[0][0], t[1][-1], t[2][0] = -0.0, math.pi / 2, 0.0
+            a, b = core._euler_matrix(*t), euler_xyz_matrix(*t)
+            assert a.shape == b.shape == (B, 3, 3) and a.strides == b.strides
+            assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))

@@ -15,7 +15,6 @@ from ..fixture import _dot_c, _frame_terms, _norm_c, _unit_c, _velocity_single
 from ..tasks import (
     LinePath,
     euler_xyz_from_matrix,
-    euler_xyz_matrix,
     euler_xyz_rates,
     tool_axis,
 )
@@ -489,9 +488,28 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
 # --------------------------------------------------------------------------
 # RCM task
 # --------------------------------------------------------------------------
+def _euler_matrix(t1, t2, t3):
+    """:func:`models.tasks.euler_xyz_matrix` of (B,) angles: the same
+    matrices ``rot_x(t1)``, ``rot_y(t2)``, ``rot_z(t3)`` (elements, signed
+    zeros and C layout) written into zeroed (B, 3, 3) arrays instead of
+    stacked from broadcast rows, and the same two products."""
+    B = t1.shape[0]
+    Rx, Ry, Rz = np.zeros((B, 3, 3)), np.zeros((B, 3, 3)), np.zeros((B, 3, 3))
+    c, s = np.cos(t1), np.sin(t1)
+    Rx[:, 0, 0] = 1.0
+    Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = c, -s, s, c
+    c, s = np.cos(t2), np.sin(t2)
+    Ry[:, 0, 0], Ry[:, 0, 2], Ry[:, 2, 0], Ry[:, 2, 2] = c, s, -s, c
+    Ry[:, 1, 1] = 1.0
+    c, s = np.cos(t3), np.sin(t3)
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1] = c, -s, s, c
+    Rz[:, 2, 2] = 1.0
+    return Rx @ Ry @ Rz
+
+
 def _rotation_step(t1, t2, t3, w, T):
     """Euler angles after the exact rotation ``exp(T [w]x)`` (base frame)."""
-    R = euler_xyz_matrix(t1, t2, t3)                      # (B, 3, 3)
+    R = _euler_matrix(t1, t2, t3)                         # (B, 3, 3)
     wn = np.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
     th = wn * T
     safe = wn > 0
