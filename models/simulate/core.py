@@ -302,7 +302,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
             true_cp = closest(pos[0], pos[1], _guess(true_cp, pos[0], pos[1]))
         elif frame:
             true_cp = cam_cp
-        if k == n_ticks or not active.any():
+        if k == n_ticks or (not all_active and not active.any()):
             rec.add(k * T, pos, f, true_cp[5], true_cp[0])
             k_stop = k
             break
@@ -667,7 +667,7 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
             else:
                 f = F * Dt  # perfect user: F about the cone axis
                 v_frame = _velocity_single(f, Dt, c, ct, kd, terms)
-        if k == n_ticks or not active.any():
+        if k == n_ticks or (not all_active and not active.any()):
             state6[3], state6[4], state6[5] = t1, t2, t3
             rec.add(k * T, state6, f, e_true, az_total)
             k_stop = k

@@ -153,8 +153,9 @@ class _SineClosest:
         r1 = dx1 * dx1
         r1 += dy1 * dy1
         np.sqrt(r1, r1)
-        # every member's bound < 1 (see SinePath.closest)
-        dym = max(float(dy1.max()), -float(dy1.min()))
+        # every member's bound < 1 (see SinePath.closest); max |dy1|, the
+        # max(max dy1, -min dy1) of SinePath's test in one reduction
+        dym = float(np.abs(dy1).max())
         upper = self.Akk * (dym + self.A2k * float(r1.max())) * (1.0 + 1e-9)
         if not upper < 1.0 - 1e-9:
             return self.geom._solve(px, py, x1, self.tol)
@@ -228,7 +229,7 @@ class _SineClosest:
             ok &= xn <= b
             step = xn - x
             if ok.all():
-                if float(step.max()) <= small and float(step.min()) >= -small:
+                if float(np.abs(step).max()) <= small:  # -small <= step <= small
                     conv = None  # every member converged
                 else:
                     np.abs(step, step)
@@ -267,7 +268,7 @@ class _SineClosest:
         cf = ce * cb
         np.multiply(se, sb, t)
         cf -= t
-        if float(bb.max()) > 1e-3 or float(bb.min()) < -1e-3:
+        if float(np.abs(bb).max()) > 1e-3:  # bb > 1e-3 or bb < -1e-3 somewhere
             far = np.abs(bb) > 1e-3
             sf = np.where(far, np.sin(k * x), sf)
             cf = np.where(far, np.cos(k * x), cf)
