@@ -65,11 +65,13 @@ _COLUMNS = ("task", "user", "label", "kd_simulated_twins", "kd_floquet",
             "kd_reading", "agrees_reading_2rel", "agrees_reading_transition_2rel")
 
 #: The reading each row's agreement rests on (column ``method``): the
-#: orbit's Floquet reading, except where it is "orbit lost" or agrees with
-#: the simulator within 2 rel only by the transition reading (the simulator
-#: never settles to 1e-3 there): the zero of the top transverse Lyapunov
-#: exponent along the trajectory (analysis.orbit_lyapunov), bracketed by
-#: the simulator in the same way.
+#: orbit's Floquet reading, except where no periodic orbit of a whole frame
+#: count stands (the reading is "orbit lost", or was continued at r = 1
+#: between two counts because the nearest count lost it) or the orbit
+#: reading agrees with the simulator within 2 rel only by the transition
+#: reading (the simulator never settles to 1e-3 there): the zero of the top
+#: transverse Lyapunov exponent along the trajectory
+#: (analysis.orbit_lyapunov), bracketed by the simulator in the same way.
 _METHOD_ORBIT = "orbit Floquet reading"
 _METHOD_LYAP = ("transverse Lyapunov exponent's zero along the trajectory (the orbit "
                 "reading is {why})")
@@ -174,9 +176,10 @@ def _lyapunov_job(job):
 
 def _lyapunov_stage(rows, cases, kd_ref, res, wide, primary, args):
     """The Lyapunov reading (analysis.orbit_lyapunov.lyapunov_boundary, from
-    3 % below the orbit reading) of the rows whose orbit reading is "orbit
-    lost" or agrees within 2 rel only by the transition reading, and the
-    simulator's runs at it (rel and 2 rel).  Returns ``{row: dict}``."""
+    3 % below the orbit reading) of the rows of :data:`_METHOD_LYAP`'s rule
+    (orbit lost, continued at r = 1 between two counts, or within 2 rel by
+    the transition reading only), and the simulator's runs at it (rel and 2
+    rel).  Returns ``{row: dict}``."""
     from analysis.periodicity import periodicity_bracket
 
     todo = []
@@ -187,6 +190,9 @@ def _lyapunov_stage(rows, cases, kd_ref, res, wide, primary, args):
         why = None
         if reading == "orbit lost":
             why = "orbit lost"
+        elif r.get("orbit_reference", "").startswith("interpolated to r = 1 between"):
+            why = ("continued at r = 1 between two whole frame counts: the nearest "
+                   "count lost its orbit")
         elif res[i] is not None:
             pf = primary.get(i, [math.nan] * 4)
             on = [_on_primary(run, f) for run, f in zip(res[i] + wide[i], pf)]
@@ -716,7 +722,8 @@ def main(argv=None):
                "disagree_reading_2rel": bad_read,
                "n_agree_lyapunov_transition_2rel": n_lyapt2,
                "lyapunov_rule": ("method column: the Lyapunov reading where the orbit "
-                                 "reading is 'orbit lost' or agrees within 2 rel only by "
+                                 "reading is 'orbit lost', was continued at r = 1 between "
+                                 "two whole frame counts, or agrees within 2 rel only by "
                                  "the transition reading; not proved (a numerical "
                                  "estimate along the trajectory)"),
                "criterion": ("agrees: the simulator converges to its periodic orbit at "
