@@ -1,7 +1,9 @@
 r"""The results of :func:`analysis.controller_design.recommend_controller`.
 
 :class:`ControllerDesign` (a scan of a controller setting) and
-:class:`FixedKdDesign` (a given ``k_d`` at one setting).
+:class:`FixedKdDesign` (a given ``k_d`` at one setting); the feasibility and
+the transparency cost they report are described in
+:mod:`analysis.controller_design` (the "module docstring" below).
 """
 
 from __future__ import annotations
