@@ -57,6 +57,11 @@ class LoopMargins:
         ``pm``, ``wpc``, ``wgc`` and, for each, whether it agrees with the
         checked figure to 1e-6 relative (``gm_agrees``, ``pm_agrees``).  A
         figure that disagrees is python-control's, not vfstab's.
+    certified : bool
+        False when the stable set the gain margins come from is not
+        certified (:func:`analysis.loops.loop_gain_intervals`: a radius not
+        resolved in double precision); ``note`` then says why.
+    note : str
     """
 
     stable: bool
@@ -71,6 +76,8 @@ class LoopMargins:
     dt: float
     checks: dict = field(default_factory=dict, compare=False)
     control: dict = field(default_factory=dict, compare=False)
+    certified: bool = True
+    note: str = ""
 
     def to_dict(self):
         """JSON-ready dict; inf and nan become None."""
@@ -133,6 +140,32 @@ def _control_check(L, gm, pm):
     return out
 
 
+def _tangent_crossovers(A2, u2, v2):
+    """Every gain crossover ``|L(e^{jw})| = 1`` in ``[0, pi]``: those of
+    :func:`analysis._common._gain_crossovers` (pencil, Newton-polished), and
+    the pencil's own angles where ``| |L| - 1 |`` is below 1e-6 but Newton
+    left them: two crossovers within 1e-8 rad of each other (a sharp
+    resonance, audit2) make a nearly double root, the clipped Newton steps
+    leave its basin, and the phase margin read inf.  An extra candidate can
+    only lower the phase and delay margins (``|L|`` is 1 there to 1e-6; the
+    check ``crossover_magnitude_error`` reports the largest residual)."""
+    from ._common import _RADIUS_TOL, _magnitude_pencil_eigvals
+
+    wc = _gain_crossovers(A2, u2, v2, 1.0)
+    z = _magnitude_pencil_eigvals(A2[None], u2[None], v2[None], 1.0)[0]
+    near = np.isfinite(z) & (np.abs(np.abs(z) - 1.0) < _RADIUS_TOL) & (z.imag >= -1e-12)
+    w = np.clip(np.angle(z[near]), 0.0, np.pi)
+    if w.size:
+        K = w.size
+        q, _ = _q_on_circle(np.broadcast_to(A2, (K,) + A2.shape), np.broadcast_to(u2, (K, u2.size)),
+                            np.broadcast_to(v2, (K, v2.size)), w)
+        w = w[np.isfinite(q) & (np.abs(np.abs(q) - 1.0) < 1e-6)]
+        w = np.array([x for x in w if not np.any(np.abs(wc - x) <= 1e-6)])
+        if w.size:
+            wc = np.unique(np.concatenate([wc, w]))
+    return wc
+
+
 def loop_margins(L):
     """Gain, phase and delay margins of a user's loop, eigenvalue-checked.
 
@@ -179,12 +212,15 @@ def loop_margins(L):
     stable = rho < 1.0
     piece = next(((a, b) for a, b in sset.intervals if a < 1.0 < b), None)
     dt = loop.dt
+    proof = dict(certified=bool(sset.certified),
+                 note="" if sset.certified else "NOT certified: the gain margins come from "
+                 f"a stable set that is not certified ({sset.note})")
     if not stable or piece is None:
         return LoopMargins(stable=False, spectral_radius=rho, gain_margin=None,
                            lower_gain_margin=None, phase_crossover_frequency=math.nan,
                            phase_margin_deg=None, crossover_frequency=math.nan,
                            crossover_frequencies=(), delay_margin_s=None, dt=dt,
-                           control=_control_check(L, None, None))
+                           control=_control_check(L, None, None), **proof)
     lo, hi = piece
     gm = hi
     lgm = lo if lo > 0 else None
@@ -196,7 +232,7 @@ def loop_margins(L):
         checks["lower_gain_margin_rho_minus_1"] = float(loop.rho(lgm)[0]) - 1.0
     # gain crossovers |L| = 1 (magnitude pencil of z^{-1} L, same modulus)
     A2, u2, v2 = _strictly_proper_shift(loop)
-    wc = _gain_crossovers(A2, u2, v2, 1.0) if np.any(v2) else np.zeros(0)
+    wc = _tangent_crossovers(A2, u2, v2) if np.any(v2) else np.zeros(0)
     if wc.size:
         Lc = _response(loop, wc)
         checks["crossover_magnitude_error"] = float(np.max(np.abs(np.abs(Lc) - 1.0)))
@@ -220,7 +256,7 @@ def loop_margins(L):
                        phase_margin_deg=pm, crossover_frequency=w_c,
                        crossover_frequencies=tuple(float(x) / dt for x in wc),
                        delay_margin_s=dm, dt=dt, checks=checks,
-                       control=_control_check(L, gm, pm))
+                       control=_control_check(L, gm, pm), **proof)
 
 
 @dataclass(frozen=True)

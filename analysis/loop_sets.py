@@ -178,15 +178,26 @@ def _assemble(cands, lo, hi, rho, scale):
     with np.errstate(invalid="ignore"):
         mids = np.where(np.isinf(right), 2.0 * np.abs(left) + left + scale,
                         0.5 * (left + right))
-        # a sub-interval over many decades of one sign is tested near its
-        # small end, as the unbounded one is: at its far end (a crossing at
-        # k ~ 1e17 where a zero of L sits within rounding of the circle) the
-        # radius approaches one and the test could not tell stable
         near, far = np.minimum(np.abs(left), np.abs(right)), np.maximum(np.abs(left),
                                                                          np.abs(right))
         wide = np.isfinite(right) & (left * right >= 0.0) & (far > 1e3 * np.maximum(near, scale))
-        mids = np.where(wide, np.sign(left + right) * np.sqrt(np.maximum(near, scale) * far),
-                        mids)
+    # a sub-interval over many decades of one sign: toward an end the radius
+    # can approach one (like 1/k toward a crossing at k ~ 1e14-1e17 where a
+    # zero of L sits within rounding of the circle; like k toward an
+    # open-loop root on it), so the middle, or any one point, may not tell
+    # stable (audit2).  The number of unstable roots is the same at every
+    # point of it: it is tested where the radius is farthest from one, among
+    # points one decade apart from its small end, the geometric and the
+    # arithmetic middle
+    for i in np.nonzero(wide)[0]:
+        base = max(near[i], scale)
+        pts = [near[i] + base * 10.0 ** j for j in range(40)
+               if near[i] + base * 10.0 ** j < 0.5 * far[i]]
+        pts += [math.sqrt(base * far[i]), 0.5 * (near[i] + far[i])]
+        pts = np.sign(left[i] + right[i]) * np.array(pts)
+        r = np.asarray(rho(pts), dtype=float)
+        dev = np.where(np.isfinite(r), np.abs(r - 1.0), -1.0)
+        mids[i] = pts[int(np.argmax(dev))]
     stable = np.asarray(rho(mids)) + _RHO_MARGIN < 1.0
     # a candidate where the loop is not stable (radius >= 1, or inf where
     # 1 + kD = 0) always splits two stable neighbours: it is a point of no

@@ -496,3 +496,70 @@ def test_radius_unresolved_in_double_precision_is_not_certified():
     assert radius(20.0) > 0 and radius(36.0) < 0
     assert not s.certified and s.note.startswith("NOT certified")
     assert "not resolved in double precision" in s.note
+
+
+#: audit2: |L| touches 1 (two crossovers 1.8e-8 rad apart near 0.78755 rad)
+_TANGENT = dict(A=[[1.7902009975986397, -2.534877540793462, 1.7901961270191271, -0.9999965485432055], [1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]],
+                B=[1.0, 0.0, 0.0, 0.0],
+                C=[0.0, 0.0, 0.0, -1.3028459883882391e-08],
+                D=0.0)
+
+#: audit2: open-loop roots on the circle (k -> 0) and zeros within rounding
+#: of it (k -> inf): the radius approaches one toward both ends of (0, 1e14)
+_BOTH_ENDS = dict(A=[[-2.7579799406553005, -2.5592110349823405, -0.7938384486839708], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+                  B=[1.0, 0.0, 0.0],
+                  C=[-38.76639212290066, -36.02610447827704, 2.8422048708024175],
+                  D=13.786299398016965)
+
+
+def _ss(d, dt=1.0):
+    A, B, C = (np.array(d[k], dtype=float) for k in "ABC")
+    n = A.shape[0]
+    return control.ss(A, B.reshape(n, 1), C.reshape(1, n), [[float(d["D"])]], dt)
+
+
+def test_gain_crossovers_1e_8_rad_apart_are_not_lost():
+    """|L| is above 1 only in a band of 1.8e-8 rad at a sharp resonance (its
+    only two gain crossovers): Newton's steps from the pencil's nearly double
+    root left the basin and the phase margin read inf.  Reference: the peak
+    of |L| by a bounded search, the crossovers by brentq on |L| - 1 either
+    side of it, the phase margin the smaller |angle(-L)| there."""
+    from scipy.optimize import brentq, minimize_scalar
+
+    L = _ss(_TANGENT)
+    m = loop_margins(L)
+    A, B, C = (np.array(_TANGENT[k], dtype=float) for k in "ABC")
+
+    def resp(w):
+        z = np.exp(1j * w)
+        return complex(C @ np.linalg.solve(z * np.eye(A.shape[0]) - A, B)) + _TANGENT["D"]
+    r = minimize_scalar(lambda w: -abs(resp(w)), bounds=(0.7875, 0.7876), method="bounded",
+                        options=dict(xatol=1e-13))
+    assert -r.fun > 1.0
+    wc = [brentq(lambda w: abs(resp(w)) - 1.0, a, b, xtol=1e-15)
+          for a, b in ((0.7875, r.x), (r.x, 0.7876))]
+    assert 0 < wc[1] - wc[0] < 1e-7
+    pms = [math.degrees(np.angle(-resp(w))) for w in wc]
+    i = int(np.argmin(np.abs(pms)))
+    assert m.stable and len(m.crossover_frequencies) == 2
+    assert np.allclose(m.crossover_frequencies, wc, rtol=0, atol=1e-9)
+    assert m.phase_margin_deg == pytest.approx(pms[i], abs=1e-4)     # 89.7532 deg
+    assert m.delay_margin_s == pytest.approx(math.radians(pms[i]) / wc[i], rel=1e-5)
+
+
+def test_radius_near_one_toward_both_ends_of_a_wide_sub_interval():
+    """A 3-state loop stable for every k > 0 (radius 1 - 1.75e-4 at k = 1;
+    1 - 6e-8 at 1e-9 and 1 - 1.8e-8 at 1e4): its only candidate is a rounding
+    crossing at k ~ 1e14, and the sub-interval below it was tested at its
+    middle (radius 1 - 1e-17): nothing stable, loop_margins said unstable.
+    Reference: eigenvalues of A - B C / (1 + D)."""
+    L = _ss(_BOTH_ENDS)
+    A, B, C = (np.array(_BOTH_ENDS[k], dtype=float) for k in "ABC")
+    rho1 = float(np.max(np.abs(np.linalg.eigvals(A - np.outer(B, C) / (1.0 + _BOTH_ENDS["D"])))))
+    assert rho1 < 1.0
+    m = loop_margins(L)
+    assert m.stable and m.spectral_radius == pytest.approx(rho1, abs=1e-12)
+    s = loop_gain_intervals(L)
+    assert s.contains(1.0) and s.contains(1e-3) and s.contains(1e4)
+    # the radius is within rounding of one toward the far end: not certified, and said
+    assert not s.certified and not m.certified and m.note.startswith("NOT certified")
