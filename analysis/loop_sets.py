@@ -275,50 +275,64 @@ def _check_bounds(bounds):
     return lo, hi
 
 
-def _unresolved(matrix_of, pieces, lo, hi, scale):
-    """Where double-precision eigenvalues cannot tell the side of the circle.
+def _unresolved(matrix_of, pieces, lo, hi, scale, far=False):
+    """Where double-precision eigenvalues cannot tell the side of the circle,
+    or contradict a piece or a gap.
 
     Each piece is decided by the radius at one point (:func:`_assemble`);
     near a multiple root on the circle the computed eigenvalues carry errors
     of order ``sqrt(eps ||A||)`` (audit2: 2e-7 on a loop with roots at -1 and
     -0.99964, where a piece (14.86, 27.44) was reported and the exact
     arithmetic of the same matrices has (34.96, 38.80)).  At each piece's
-    middle and quarter points and each gap's middle the radius is computed
-    three ways (the matrix, its transpose, an orthogonal similarity of it);
-    their spread estimates the rounding.  Returns the first point whose
-    distance of the radius from one is below ten times the spread (and
-    :data:`_RHO_MARGIN`), as ``(k, radius, spread)``, or None.
+    middle and quarter points, each gap's middle, and (``far``: a loop whose
+    closed-loop matrix stays bounded as k grows, ``A - k/(1 + kD) B C``) for a
+    piece up to ``inf`` at points a decade apart up to ``1e16`` times the scale (a
+    crossing at a large gain the candidates missed: audit2, a biproper loop
+    whose zeros lie within 1e-9 of the circle, unstable from k = 1.9e6, was
+    stable to inf) the radius is computed three ways (the matrix, its
+    transpose, an orthogonal similarity of it); their spread estimates the
+    rounding.  Returns the first point of a piece whose radius is not below
+    one by more than ten times the spread (and :data:`_RHO_MARGIN`), or of a
+    gap whose radius is not above one by as much, as ``(k, radius,
+    spread, in_piece)``, or None.
     """
     pts = []
     for a, b in pieces:
         if math.isinf(b):
-            pts += [2.0 * abs(a) + a + scale, 4.0 * abs(a) + a + 2 * scale]
+            pts += [(2.0 * abs(a) + a + scale, True), (4.0 * abs(a) + a + 2 * scale, True)]
+            pts += [(a + scale * 10.0 ** j, True) for j in range(1, 17)
+                    if far and a + scale * 10.0 ** j > 4.0 * abs(a) + a + 2 * scale]
         elif b - a > 4 * _TOL * max(1.0, abs(a), abs(b)):
-            pts += [a + t * (b - a) for t in (0.25, 0.5, 0.75)]
+            pts += [(a + t * (b - a), True) for t in (0.25, 0.5, 0.75)]
     edges = [lo] + [e for p in pieces for e in p] + [hi]
     for a, b in zip(edges[0::2], edges[1::2]):
         if math.isfinite(b) and b - a > 4 * _TOL * max(1.0, abs(a), abs(b)):
-            pts.append(0.5 * (a + b))
+            pts.append((0.5 * (a + b), False))
     rng = np.random.default_rng(0)
-    for k in pts:
+    for k, in_piece in pts:
         M = matrix_of(k)
         if M is None or M.shape[0] == 0 or not np.all(np.isfinite(M)):
             continue
         Q = np.linalg.qr(rng.normal(size=M.shape))[0]
         r = [float(np.max(np.abs(np.linalg.eigvals(X)))) for X in (M, M.T, Q @ M @ Q.T)]
         spread = max(r) - min(r)
-        if abs(r[0] - 1.0) <= max(_RHO_MARGIN, 10.0 * spread):
-            return k, r[0], spread
+        room = max(_RHO_MARGIN, 10.0 * spread)
+        if (r[0] + room >= 1.0) if in_piece else (r[0] - room <= 1.0):
+            return k, r[0], spread, in_piece
     return None
 
 
 def _resolution_note(bad):
-    k, r, spread = bad
-    return (f"NOT certified: at k = {k:.10g} the spectral radius {r:.12g} is within ten "
-            f"times its rounding ({spread:.2g}: the matrix, its transpose and an "
-            "orthogonal similarity of it disagree; roots near the circle are nearly "
-            "multiple) of one, so the side of the circle there is not resolved in double "
-            "precision; ")
+    k, r, spread, in_piece = bad
+    if abs(r - 1.0) <= max(_RHO_MARGIN, 10.0 * spread):
+        return (f"NOT certified: at k = {k:.10g} the spectral radius {r:.12g} is within "
+                f"ten times its rounding ({spread:.2g}: the matrix, its transpose and an "
+                "orthogonal similarity of it disagree; roots near the circle are nearly "
+                "multiple) of one, so the side of the circle there is not resolved in "
+                "double precision; ")
+    return (f"NOT certified: at k = {k:.10g}, in a {'piece' if in_piece else 'gap'} of the "
+            f"set, the spectral radius is {r:.12g}: a crossing the candidates missed "
+            "(the set is wrong there); ")
 
 
 def loop_gain_intervals(L, bounds=(0.0, math.inf)):
@@ -416,7 +430,7 @@ def loop_gain_intervals(L, bounds=(0.0, math.inf)):
                                   z=zc, boundary=True))
     crossings = tuple(sorted(crossings, key=lambda c: c.value))
     bad = _unresolved(lambda k: loop.closed(k)[0] if 1.0 + k * loop.D != 0.0 else None,
-                      pieces, lo, hi, scale)
+                      pieces, lo, hi, scale, far=loop.D != 0.0)
     return StableSet(parameter="k", intervals=tuple(pieces), method="d-decomposition",
                      tolerance=_TOL, crossings=crossings, bounds=(lo, hi), dt=loop.dt,
                      design={"loop": repr(L)}, closed=tuple(closed),

@@ -563,3 +563,34 @@ def test_radius_near_one_toward_both_ends_of_a_wide_sub_interval():
     assert s.contains(1.0) and s.contains(1e-3) and s.contains(1e4)
     # the radius is within rounding of one toward the far end: not certified, and said
     assert not s.certified and not m.certified and m.note.startswith("NOT certified")
+
+
+#: audit2: a biproper loop whose zeros lie within 1e-9 of the circle: unstable
+#: from k = 1.87e6 (mpmath), the candidates miss that crossing
+_FAR = dict(A=[[2.29378048935722, -0.9657483455687758, 0.5614052596481713],
+               [2.055429938421103, 0.3833024628532252, -0.24340387414651407],
+               [-1.2644770250541342, 1.9723169097001514, -0.8211564465618814]],
+            B=[11.979593654947667, -0.7823512091163964, -7.846733573601621],
+            C=[8.037703270963299, -8.861091987409797, 7.028001802773138],
+            D=92.67130704666224)
+
+
+def test_a_crossing_missed_at_a_large_gain_is_not_certified():
+    """The set was (0, inf), certified, and loop_margins gave GM inf; the
+    closed loop A - k/(1 + kD) B C in 50 digits has radius above one at
+    k = 2e6 (its radius tends to that of the zeros, A - B C / D)."""
+    import mpmath as mp
+
+    L = _ss(_FAR, dt=0.001)
+    s = loop_gain_intervals(L)
+    A, B, C = (np.array(_FAR[k], dtype=float) for k in "ABC")
+    with mp.workdps(50):
+        k = mp.mpf(2e6)
+        g = k / (1 + k * mp.mpf(_FAR["D"]))
+        M = mp.matrix(A.tolist()) - g * mp.matrix(B.reshape(3, 1).tolist()) * mp.matrix(
+            C.reshape(1, 3).tolist())
+        assert max(abs(x) for x in mp.eig(M, left=False, right=False)) > 1
+    assert s.contains(2e6)          # the reported set still claims it ...
+    assert not s.certified          # ... and says it is not proved
+    m = loop_margins(L)
+    assert not m.certified and m.note.startswith("NOT certified")
