@@ -46,6 +46,15 @@ on the kernels of :mod:`analysis.polystab`), evaluated in batches, never one
 python-control object per cell.  Plotting is in :mod:`analysis.plotting`, atomic
 file writing in :mod:`analysis.io`.
 
+Modules
+-------
+This module is the public face and holds the map itself (:func:`gain_map`);
+the axes (:data:`AXES`, domains, units, whole-tick grids, size limits) are in
+:mod:`analysis.map_axes`, the result :class:`GainMap` in
+:mod:`analysis.map_result`, the exact boundary in :mod:`analysis.map_boundary`,
+the files in :mod:`analysis.mapfiles` and the figure in :mod:`analysis.plotting`.
+Every name is importable from here as before.
+
 Timing axes
 -----------
 * ``servo_delay``, ``human_delay`` and ``sensor_latency`` are whole
@@ -113,22 +122,47 @@ The perfect user on the path task without delays, ``N = 1``: the loop is
 
 from __future__ import annotations
 
-import csv
-import io
 import math
-import numbers
-import warnings
-from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
 
-from models.params import ARM_KEYWORDS, CONTROLLER_KEYWORDS, paper_design
+from models.params import paper_design
 
 from . import polyprofile as _prof
+from .map_axes import (  # noqa: F401  (re-exported: boxmap, plotting, tests)
+    _BOUNDARY_AXES,
+    _DOMAIN,
+    _LN100,
+    _SCALAR_AXES,
+    AXES,
+    MAX_AXIS_CELLS,
+    MAX_CELLS,
+    _at_axis_value,
+    _axis_values,
+    _parse_axis,
+    _timing_at_period,
+    _timing_counts,
+    _whole_ticks,
+    convergence_time,
+    parameter_unit,
+)
+from .map_boundary import (  # noqa: F401  (re-exported: boxmap, tests)
+    _BATCH_X,
+    _boundary,
+    _boundary_batch,
+    _boundary_fast,
+    _cells_disagree,
+    _g_to_kd,
+    _kd_to_g,
+    _pieces_over,
+    _scaled_pieces,
+    _through_loop_gain,
+)
+from .map_result import GainMap, _readonly, _unpickle_gain_map  # noqa: F401
 from .mapfiles import make_gain_map_files, save_gain_map, shared_time_range
 from .plotting import plot_gain_map
-from .spectral import (
+from .spectral import (  # noqa: F401  (_plant_arrays, _TIMING: re-exported as before)
     _TIMING,
     _check_count,
     _plant_arrays,
@@ -153,617 +187,7 @@ __all__ = [
 ]
 
 
-#: Largest number of values of a map axis (see "Size limits").
-MAX_AXIS_CELLS = 4000
-#: Largest number of cells of a map (see "Size limits").
-MAX_CELLS = 4_000_000
-
-#: Parameters that can be a map axis: every keyword of the linear model.
-AXES = ("k_d", "force", "c_tau", "c", "servo_period", "servo_delay",
-        "sensor_period", "sensor_latency", "human_gain", "human_delay",
-        "error_scale") + ARM_KEYWORDS + CONTROLLER_KEYWORDS
-
-# Domain of each axis: (lo, lo_closed, hi, hi_closed).
-_DOMAIN = {
-    "k_d": (0.0, True, 1.0, False),
-    "force": (0.0, False, math.inf, False),
-    "c_tau": (0.0, True, 1.0, True),
-    "c": (0.0, False, math.inf, False),
-    "servo_period": (0.0, False, math.inf, False),
-    "servo_delay": (0.0, True, math.inf, False),
-    "sensor_period": (0.0, False, math.inf, False),
-    "sensor_latency": (0.0, True, math.inf, False),
-    "human_gain": (0.0, True, math.inf, False),
-    "human_delay": (0.0, True, math.inf, False),
-    "error_scale": (0.0, False, math.inf, False),
-    "arm_mass": (0.0, True, math.inf, False),
-    "arm_damping": (0.0, True, math.inf, False),
-    "arm_stiffness": (0.0, True, math.inf, False),
-    "lever_arm": (0.0, False, math.inf, False),
-    "force_filter_hz": (0.0, False, math.inf, False),
-    "virtual_mass": (0.0, True, math.inf, False),
-    "velocity_bandwidth_hz": (0.0, False, math.inf, False),
-}
-
-#: Axes evaluated as one group per value (scalars of symbolic.plant_arrays).
-_SCALAR_AXES = _TIMING + ARM_KEYWORDS + CONTROLLER_KEYWORDS
-
-#: ``y`` axes with an exact boundary (scanned by analysis.stability).
-_BOUNDARY_AXES = ("k_d", "force", "c_tau", "c", "human_gain", "error_scale",
-                  "servo_delay", "sensor_latency", "human_delay")
-
-
-_LN100 = math.log(100.0)
-
-
-def parameter_unit(name, task):
-    """SI unit of a keyword for a task, as a short string.
-
-    Examples
-    --------
-    >>> parameter_unit("force", "rcm"), parameter_unit("human_gain", "path")
-    ('N m', 'N/m')
-
-    A fixture takes its family's (rotation: the cone's; translation: the path's).
-    """
-    from models.fixtures.registry import task_family
-
-    rot = task_family(task) == "rcm"
-    units = {
-        "k_d": "1", "c_tau": "1", "servo_period": "s", "servo_delay": "s",
-        "sensor_period": "s", "sensor_latency": "s", "human_delay": "s",
-        "force": "N m" if rot else "N",
-        "human_gain": "N m/rad" if rot else "N/m",
-        "c": "rad/(N m s)" if rot else "m/(N s)",
-        "error_scale": "1/rad" if rot else "1/m",
-        "arm_mass": "kg", "arm_damping": "N s/m", "arm_stiffness": "N/m",
-        "lever_arm": "m", "force_filter_hz": "Hz", "velocity_bandwidth_hz": "Hz",
-        "virtual_mass": "kg m^2" if rot else "kg",
-    }
-    if name not in units:
-        raise ValueError(f"name={name!r} is not one of {', '.join(units)}")
-    return units[name]
-
-
-def convergence_time(rho, step):
-    r"""Time for the error envelope to fall by 100 (s).
-
-    ``t = step * ln(100) / (-ln rho)`` for ``0 < rho < 1``; 0 for
-    ``rho = 0``; ``inf`` for ``rho >= 1``.
-
-    Parameters
-    ----------
-    rho : array_like
-        Spectral radius per model step (1).
-    step : array_like
-        Model step (s), broadcasting with ``rho``.
-
-    Examples
-    --------
-    >>> round(float(convergence_time(0.1, 0.01)), 12)   # two steps of 10 ms
-    0.02
-    >>> float(convergence_time(1.2, 0.01))
-    inf
-    """
-    rho = np.asarray(rho, dtype=float)
-    step = np.asarray(step, dtype=float)
-    rho_b, step_b = np.broadcast_arrays(rho, step)
-    out = np.full(rho_b.shape, np.inf)
-    conv = (rho_b > 0) & (rho_b < 1)
-    out[conv] = step_b[conv] * _LN100 / -np.log(rho_b[conv])
-    out[rho_b == 0] = 0.0
-    return out if out.ndim else out[()]
-
-
 # ------------------------------------------------------------------ engine
-
-
-# ------------------------------------------------------------------- axes
-def _parse_axis(spec, argname):
-    """Validate ``(name, lo, hi, n)``; return the tuple with floats/int."""
-    try:
-        name, lo, hi, n = spec
-    except (TypeError, ValueError):
-        raise ValueError(f"{argname}={spec!r} must be a tuple (name, lo, hi, n)") from None
-    if name not in AXES:
-        raise ValueError(f"{argname}: name={name!r} is not one of {', '.join(AXES)}")
-    vals = []
-    for label, v in (("lo", lo), ("hi", hi)):
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) \
-                or not math.isfinite(float(v)):
-            raise ValueError(f"{argname}: {label}={v!r} must be a finite number")
-        vals.append(float(v))
-    lo, hi = vals
-    d_lo, lo_closed, d_hi, hi_closed = _DOMAIN[name]
-    rng = f"{'[' if lo_closed else '('}{d_lo:g}, {d_hi:g}{']' if hi_closed else ')'}"
-    for label, v in (("lo", lo), ("hi", hi)):
-        ok = (v >= d_lo if lo_closed else v > d_lo) and (v <= d_hi if hi_closed else v < d_hi)
-        if not ok:
-            raise ValueError(f"{argname}: {label}={v:g} is outside {rng} for {name}")
-    if not lo < hi:
-        raise ValueError(f"{argname}: lo={lo:g} must be below hi={hi:g}")
-    n = _check_count(n, f"{argname}: n", minimum=2, maximum=MAX_AXIS_CELLS)
-    return name, lo, hi, n
-
-
-def _whole_ticks(name, lo, hi, n, unit):
-    """Whole multiples of ``unit`` in [lo, hi], at most n evenly in ticks."""
-    k_lo = math.ceil(lo / unit - 1e-9)
-    k_hi = math.floor(hi / unit + 1e-9)
-    if k_hi < k_lo:
-        raise ValueError(
-            f"{name} range [{lo:g}, {hi:g}] s holds no whole multiple of {unit:g} s"
-        )
-    ticks = np.unique(np.rint(np.linspace(k_lo, k_hi, n)).astype(int))
-    return ticks
-
-
-def _axis_values(name, lo, hi, n, params):
-    """Grid values of an axis and, for timing axes, the integer counts."""
-    if name == "servo_delay" or name == "human_delay":
-        ticks = _whole_ticks(name, lo, hi, n, params["servo_period"])
-        return ticks * params["servo_period"]
-    if name == "sensor_latency":
-        ticks = _whole_ticks(name, lo, hi, n, params["sensor_period"])
-        return ticks * params["sensor_period"]
-    if name == "sensor_period":
-        ticks = _whole_ticks(name, lo, hi, n, params["servo_period"])
-        ticks = ticks[ticks >= 1]
-        if ticks.size == 0:
-            raise ValueError(f"sensor_period range [{lo:g}, {hi:g}] s holds no "
-                             f"whole multiple >= 1 of {params['servo_period']:g} s")
-        return ticks * params["servo_period"]
-    return np.linspace(lo, hi, n)
-
-
-def _at_axis_value(p, name, value, st0):
-    """Set one scalar axis value in the keywords ``p`` (in place).
-
-    ``servo_period`` keeps every delay in ticks, ``sensor_period`` keeps the
-    latency in frames (``st0``: the tick counts of the fixed timing).
-    """
-    if name == "servo_period":
-        p.update(_timing_at_period(float(value), st0))
-    elif name == "sensor_period":
-        p["sensor_period"] = float(value)
-        p["sensor_latency"] = st0.latency_frames * float(value)
-    elif name in ("force_filter_hz", "velocity_bandwidth_hz") and \
-            math.isinf(value):
-        p.pop(name, None)  # an infinite cut-off: the element is off
-    else:
-        p[name] = float(value)
-    return p
-
-
-def _timing_counts(params):
-    from symbolic.timing import structure_of
-
-    return structure_of(servo_period=params["servo_period"],
-                        servo_delay=params["servo_delay"],
-                        sensor_period=params["sensor_period"],
-                        sensor_latency=params["sensor_latency"],
-                        human_delay=params["human_delay"])
-
-
-def _timing_at_period(T, st):
-    """Timing keywords at servo period ``T`` with the tick counts of ``st``."""
-    N = st.sensor_ticks
-    return dict(servo_period=T, servo_delay=st.servo_delay_ticks * T,
-                sensor_period=N * T, sensor_latency=st.latency_frames * N * T,
-                human_delay=st.human_delay_ticks * T)
-
-
-# ----------------------------------------------------------------- result
-def _readonly(a):
-    a = np.array(a)
-    a.flags.writeable = False
-    return a
-
-
-@dataclass(frozen=True)
-class GainMap:
-    """A computed gain map (see :func:`gain_map`).
-
-    Arrays are indexed ``[i_y, i_x]`` (rows along ``y``), as
-    :func:`matplotlib.pyplot.pcolormesh` expects.
-
-    Attributes
-    ----------
-    task, user : str
-    x_name, y_name : str
-        Axis keywords.
-    x, y : ndarray
-        Axis values actually evaluated (timing axes snapped to whole ticks).
-    x_unit, y_unit : str
-        SI units of the axes.
-    stable : ndarray of bool, (ny, nx)
-        Spectral radius < 1.
-    spectral_radius : ndarray, (ny, nx)
-        Per model step.
-    convergence_time_s : ndarray, (ny, nx)
-        Time for the error to fall by 100 (s); inf where unstable.
-    step_s : ndarray, (ny, nx)
-        Model step of each cell (s): the sensor period.
-    boundary : tuple of (float, tuple of (float, float))
-        For each ``x`` value, the exact stable pieces ``(lo, hi)`` of the
-        ``y`` parameter over its whole domain (not only the map's range);
-        empty when not computed.
-    boundary_method : str
-        Method and tolerance of the boundary (from :mod:`analysis.stability`).
-    fixed : Mapping
-        Every other keyword, as evaluated.
-    paper_point : tuple of float
-        The paper's design values ``(x, y)`` of the two axis parameters
-        (:func:`models.params.paper_design`).
-    method : str
-        How the cells were evaluated.
-    paper_point_spectral_radius : float
-        Spectral radius of the design at ``paper_point`` with the map's fixed
-        keywords (>= 1: the design is unstable).
-    paper_point_in_map : bool
-        True when ``paper_point`` lies inside the map's axis ranges.
-    boundary_closed : tuple of tuple of (bool, bool)
-        For each ``x`` value, whether each piece of :attr:`boundary`
-        includes its ends (:attr:`analysis.stability.StableSet.closed`: only
-        an admissible, stable end of the range, e.g. ``k_d = 0`` on the path
-        with the operator, ``[0, hi)``); empty when not computed.
-    y_spacing : {"linear", "logit"}
-        How the ``y`` values are spaced (``"logit"``: uniform in
-        ``ln(k_d / (1 - k_d)) = ln g``, for a ``k_d`` axis whose boundary is
-        near 1).
-    box : dict or None
-        An operator box ``{name: (lo, hi)}`` (:mod:`analysis.boxmap`): the
-        cells and the boundary are then for every operator in it.
-    certified : bool or None
-        Over a box: the boundary is certified at every column (the Edge
-        Theorem) and so every stable cell is proved stable for the whole
-        box; False otherwise (sampled operators).  None for a point map.
-    box_note : str
-        Over a box: what the cells and the boundary are and what is proved.
-    """
-
-    task: str
-    user: str
-    x_name: str
-    y_name: str
-    x: np.ndarray
-    y: np.ndarray
-    x_unit: str
-    y_unit: str
-    stable: np.ndarray
-    spectral_radius: np.ndarray
-    convergence_time_s: np.ndarray
-    step_s: np.ndarray
-    boundary: tuple
-    boundary_method: str
-    fixed: MappingProxyType
-    paper_point: tuple
-    method: str
-    paper_point_spectral_radius: float = math.nan
-    paper_point_in_map: bool = True
-    boundary_closed: tuple = ()
-    y_spacing: str = "linear"
-    box: dict | None = None
-    certified: bool | None = None
-    box_note: str = ""
-
-    def __reduce__(self):
-        # picklable (a worker process returns it; scripts/gain_map.py): the
-        # mapping proxy travels as a dict, the arrays come back read-only
-        state = {k: (dict(v) if isinstance(v, MappingProxyType) else v)
-                 for k, v in self.__dict__.items()}
-        return (_unpickle_gain_map, (state,))
-
-    @property
-    def shape(self):
-        """``(ny, nx)``."""
-        return self.stable.shape
-
-    @property
-    def off_design(self):
-        """The fixed keywords whose values differ from the paper's design
-        (``{name: value}``; no arm, lever arm 0.1 m): when not empty, the
-        paper's point on the map is not the paper's design."""
-        paper = dict(paper_design(self.task, self.user), arm_mass=0.0, arm_damping=0.0,
-                     arm_stiffness=0.0, lever_arm=0.1)
-        out = {}
-        for k, v in self.fixed.items():
-            p = paper.get(k, 0.0)
-            if isinstance(v, str) or isinstance(p, str):
-                if v != p:
-                    out[k] = v
-            elif not math.isclose(float(v), float(p), rel_tol=1e-12, abs_tol=1e-15):
-                out[k] = v
-        for k, (lo, hi) in (self.box or {}).items():  # an operator box
-            out[k] = f"{lo:g}:{hi:g}"
-        return out
-
-    @property
-    def paper_point_stable(self):
-        """True when the design at ``paper_point`` is stable."""
-        return bool(self.paper_point_spectral_radius < 1.0)
-
-    def paper_point_warning(self):
-        """One line on an unstable or off-map design point, else None."""
-        px, py = self.paper_point
-
-        def unit(u):
-            return "" if u == "1" else f" {u}"
-
-        where = (f"({self.x_name} = {px:g}{unit(self.x_unit)}, "
-                 f"{self.y_name} = {py:g}{unit(self.y_unit)})")
-        parts = []
-        if not self.paper_point_stable:
-            parts.append(f"the design point {where} is UNSTABLE (spectral radius "
-                         f"{self.paper_point_spectral_radius:.4g})")
-        if not self.paper_point_in_map:
-            parts.append(f"the design point {where} lies outside the map")
-        return "; ".join(parts) or None
-
-    def boundary_dict(self):
-        """JSON-ready boundary: x_name, y_name, units, method, boundary list.
-
-        ``boundary`` is a list of ``{"x": value, "pieces": [[lo, hi], ...]}``
-        (``hi`` may be ``Infinity`` for an unbounded parameter such as the
-        force, written as the JSON extension ``Infinity`` by :mod:`json`; use
-        :func:`save_gain_map`, which writes ``null`` instead).
-        """
-        return {
-            "task": self.task, "user": self.user,
-            "x_name": self.x_name, "y_name": self.y_name,
-            "x_unit": self.x_unit, "y_unit": self.y_unit,
-            "boundary": [dict({"x": float(xv),
-                               "pieces": [[float(a), float(b)] for a, b in pcs]},
-                              **({"closed": [list(c) for c in self.boundary_closed[i]]}
-                                 if i < len(self.boundary_closed) else {}))
-                         for i, (xv, pcs) in enumerate(self.boundary)],
-            "boundary_method": self.boundary_method,
-            "fixed": {k: (v if isinstance(v, str) else float(v))
-                      for k, v in self.fixed.items()},
-            "paper_point": [float(v) for v in self.paper_point],
-            "paper_point_stable": self.paper_point_stable,
-            "paper_point_spectral_radius": float(self.paper_point_spectral_radius),
-            "paper_point_in_map": bool(self.paper_point_in_map),
-            **({} if self.box is None else {
-                "box": {k: [float(lo), float(hi)] for k, (lo, hi) in self.box.items()},
-                "certified": bool(self.certified), "box_note": self.box_note}),
-        }
-
-    def csv_text(self):
-        """CSV of every cell: x, y, stable, spectral radius, convergence time."""
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow([f"{self.x_name} [{self.x_unit}]", f"{self.y_name} [{self.y_unit}]",
-                    "stable", "spectral_radius", "convergence_time_s"])
-        X, Y = np.meshgrid(self.x, self.y)
-        t = np.asarray(self.convergence_time_s, dtype=float).ravel()
-        t = np.where(np.isinf(t), np.inf, t)  # written "inf"
-
-        def column(a):  # repr of every float, formatted in C by the list's repr
-            text = repr(np.asarray(a, dtype=float).ravel().tolist())[1:-1]
-            return text.split(", ") if text else []
-
-        cols = [column(X), column(Y),
-                ["1" if s else "0" for s in self.stable.ravel().tolist()],
-                column(self.spectral_radius), column(t)]
-        body = "\n".join(",".join(row) for row in zip(*cols))
-        return buf.getvalue() + (body + "\n" if body else "")
-
-
-def _unpickle_gain_map(state):
-    state = {k: (_readonly(v) if isinstance(v, np.ndarray) else v)
-             for k, v in state.items()}
-    state["fixed"] = MappingProxyType(state["fixed"])
-    return GainMap(**state)
-
-
-def _kd_to_g(k):
-    return math.inf if k >= 1.0 else k / (1.0 - k)
-
-
-def _g_to_kd(g):
-    return 1.0 if math.isinf(g) else g / (1.0 + g)
-
-
-def _through_loop_gain(task, user, params):
-    """True when force and k_d enter the plant only through ``a``.
-
-    The canonical model has ``a = c (1 - c_tau) F s k_d / (1 - k_d)``; this
-    is *checked* on the plant: the closed-loop matrices at ``(F, g)`` and
-    ``(2F, g/2)`` must agree to 1e-10 (relative).
-    """
-    p = {k: v for k, v in params.items() if k not in ("force", "k_d")}
-    F = float(params["force"])
-    g = 1.0
-    A1 = _plant_arrays(task, user, force=F, k_d=_g_to_kd(g), **p).A
-    A2 = _plant_arrays(task, user, force=2.0 * F, k_d=_g_to_kd(g / 2.0), **p).A
-    return bool(np.allclose(A1, A2, rtol=1e-10, atol=1e-12 * np.abs(A1).max()))
-
-
-def _scaled_pieces(pieces, factor, kind):
-    """Map stable pieces of the reference to another column.
-
-    ``kind="k_d"``: pieces in k_d at force F0 -> at force F, ``g' = g F0/F``
-    (``factor = F0/F``).  ``kind="force"``: pieces in force at ``k_d = k0``
-    -> at ``k_d = k``, ``F' = F g(k0)/g(k)`` (``factor = g(k0)/g(k)``).
-    Both maps are increasing, so pieces stay pieces.
-    """
-    out = []
-    for lo, hi in pieces:
-        if kind == "k_d":
-            lo2 = _g_to_kd(_kd_to_g(lo) * factor)
-            hi2 = _g_to_kd(_kd_to_g(hi) * factor)
-        else:
-            lo2, hi2 = lo * factor, hi * factor
-        out.append((float(lo2), float(hi2)))
-    return tuple(out)
-
-
-def _boundary_fast(task, user, x_name, y_name, xs, params):
-    """Boundary of a force / k_d map from one exact stable set.
-
-    The loop depends on force and k_d only through ``a`` (checked), so the
-    stable k_d set at any force follows from the set at the nominal force
-    by ``g -> g F0 / F`` (and the force set at any k_d from the one at a
-    nominal k_d by ``F -> F g(k0)/g(k)``): exact maps of exact sets.
-    """
-    from analysis import stability
-
-    base = {k: v for k, v in params.items() if k not in ("force", "k_d")}
-    if y_name == "k_d":
-        F0 = float(params["force"])
-        ref = stability.stable_kd_intervals(task, user, force=F0, **base)
-        cols = [(float(xv), _scaled_pieces(ref.intervals, F0 / float(xv), "k_d"))
-                for xv in xs]
-        # k_d = 0 does not depend on the force (a = 0): its closedness carries over
-        closed = tuple(tuple(ref.to_dict()["closed"]) for _ in xs)
-        how = f"stable k_d set at force {F0:g}"
-    else:
-        k0 = float(params["k_d"]) if 0.0 < float(params["k_d"]) < 1.0 else 0.5
-        ref = stability.stable_intervals("force", task, user, k_d=k0, **base)
-        g0 = _kd_to_g(k0)
-        rho0, _ = loop_spectral_radius(task, user, method="eigvals", k_d=0.0,
-                                       force=float(params["force"]), **base)
-        at_zero = ((0.0, math.inf),) if float(rho0) < 1.0 else ()
-        cols = [(float(xv), at_zero if xv == 0.0 else
-                 _scaled_pieces(ref.intervals, g0 / _kd_to_g(float(xv)), "force"))
-                for xv in xs]
-        closed = tuple(tuple((False, False) for _ in pcs) for _, pcs in cols)
-        how = f"stable force set at k_d {k0:g}"
-    method = (f"{ref.method} (tolerance {ref.tolerance:g}) of the {how} "
-              f"(analysis.stability), mapped exactly to every column: the plant "
-              f"depends on force and k_d only through a = c (1 - c_tau) F s "
-              f"k_d/(1 - k_d) (checked)")
-    return tuple(cols), method, closed
-
-
-#: x axes whose k_d boundary :func:`analysis.stability.stable_kd_intervals_batch`
-#: computes for all columns at once (its array keywords).
-_BATCH_X = ("c", "c_tau", "force", "human_gain", "error_scale")
-
-
-def _cells_disagree(pieces, closed, ys, rho_col, tol):
-    """True when a cell of one column, farther than ``2 tol`` from every
-    piece end, is stable (``rho < 1``) outside the pieces or unstable inside."""
-    inside = np.zeros(ys.size, dtype=bool)
-    near = np.zeros(ys.size, dtype=bool)
-    for (lo, hi), (c_lo, c_hi) in zip(pieces, closed):
-        inside |= (((ys > lo) | (c_lo & (ys == lo)))
-                   & ((ys < hi) | (c_hi & (ys == hi))))
-        near |= (np.abs(ys - lo) <= 2 * tol) | (np.abs(ys - hi) <= 2 * tol)
-    stable = rho_col < 1.0
-    return bool(np.any((inside != stable) & ~near & np.isfinite(rho_col)))
-
-
-def _boundary_batch(task, user, x_name, xs, ys, params, rho):
-    """Stable k_d pieces of every column by one batched D-decomposition.
-
-    :func:`analysis.stability.stable_kd_intervals_batch` over the x values
-    (its per-point checks; a point failing one is redone by
-    :func:`analysis.stability.stable_kd_intervals`).  Defence in depth, in
-    place of the one-by-one route's seven-point spot check: every column's
-    pieces are compared with the map's own cells (``rho``, shape ``(ny,
-    nx)``), and a column where a cell farther than 2e-9 from every end
-    disagrees is redone one by one, so a column is either batched and
-    consistent with its 200 cells or the one-by-one result.
-    """
-    from analysis import stability
-
-    p = {k: v for k, v in params.items() if k not in (x_name, "k_d")}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", stability.StabilityWarning)
-        b = stability.stable_kd_intervals_batch(task, user,
-                                                **{x_name: np.asarray(xs, float)}, **p)
-    out, closed = [], []
-    n_redo, n_uncert = 0, 0
-    for j, xv in enumerate(xs):
-        pieces = tuple((float(lo), float(hi)) for lo, hi in b.intervals[j])
-        ends = tuple((bool(lo == 0.0 and b.closed_at_zero[j]), False) for lo, _ in pieces)
-        ok = bool(b.certified[j])
-        if _cells_disagree(pieces, ends, ys, rho[:, j], b.tolerance):
-            n_redo += 1
-            q = dict(p)
-            q[x_name] = float(xv)
-            res = stability.stable_kd_intervals(task, user, **q)
-            pieces, ends = _pieces_over(res, float(ys[-1]))
-            ok = bool(res.certified)
-        n_uncert += not ok
-        out.append((float(xv), pieces))
-        closed.append(ends)
-    method = (f"{b.method} (tolerance {b.tolerance:g}"
-              + (f", NOT certified at {n_uncert} of {len(xs)} columns" if n_uncert else "")
-              + f"), analysis.stability, batched over the {len(xs)} columns "
-              f"(stable_kd_intervals_batch; {b.n_fallback} redone one by one by its "
-              f"checks, {n_redo} because a cell disagreed)")
-    return tuple(out), method, tuple(closed)
-
-
-def _boundary(task, user, x_name, y_name, xs, ys, params, rho=None):
-    """Exact stable pieces in ``y`` at every ``x``; (tuple, method str).
-
-    ``rho`` (the map's cells, shape ``(ny, nx)``) enables the batched k_d
-    route (:func:`_boundary_batch`) for the x axes in :data:`_BATCH_X`.
-    """
-    from analysis import robust, stability
-
-    if y_name not in _BOUNDARY_AXES:
-        return (), (f"not available: analysis.stability does not scan {y_name}"
-                    + (" (delays held in whole ticks)" if y_name == "servo_period"
-                       else "")), ()
-    if {x_name, y_name} == {"force", "k_d"} and _through_loop_gain(task, user, params):
-        return _boundary_fast(task, user, x_name, y_name, xs, params)
-    from .coupled import is_coupled
-
-    if (y_name == "k_d" and x_name in _BATCH_X and rho is not None
-            and not robust.is_box(params) and not is_coupled(task, user)):
-        return _boundary_batch(task, user, x_name, xs, ys, params, rho)
-    st0 = _timing_counts(params)
-    out, method, closed = [], "", []
-    for xv in xs:
-        p = dict(params)
-        p.pop(y_name, None)
-        _at_axis_value(p, x_name, xv, st0)
-        if y_name == "k_d":
-            res = stability.stable_kd_intervals(task, user, **p)
-        elif y_name in ("servo_delay", "sensor_latency", "human_delay"):
-            res = stability.stable_intervals(y_name, task, user,
-                                             bounds=(float(ys[0]), float(ys[-1])), **p)
-        else:
-            res = stability.stable_intervals(y_name, task, user, **p)
-            if res.searched is not None and res.period is None and ys[-1] > res.searched[1]:
-                # a finite searched range below the map's top: search the map's range
-                res = stability.stable_intervals(
-                    y_name, task, user, bounds=(res.searched[0], float(ys[-1])), **p)
-        pieces, ends = _pieces_over(res, float(ys[-1]))
-        out.append((float(xv), pieces))
-        closed.append(ends)
-        method = (f"{res.method} (tolerance {res.tolerance:g}"
-                  + ("" if res.certified else ", NOT certified") + "), analysis.stability")
-    if y_name in ("servo_delay", "sensor_latency", "human_delay"):
-        method += "; pieces are closed runs [first, last] of stable whole-step values"
-    return tuple(out), method, tuple(closed)
-
-
-def _pieces_over(res, top):
-    """Pieces of a :class:`analysis.stability.StableSet` with their closed ends;
-    a periodic set is repeated up to ``top`` (at least one period)."""
-    pieces = [(float(a), float(b)) for a, b in res.intervals]
-    ends = [tuple(c) for c in res.to_dict()["closed"]]
-    if res.period is not None and pieces:
-        lo0, hi0 = res.searched
-        k = 1
-        while lo0 + k * res.period < top:
-            for (a, b), c in zip(res.intervals, res.to_dict()["closed"]):
-                a2, b2 = a + k * res.period, b + k * res.period
-                if pieces[-1][1] == a2 and a2 != lo0 + k * res.period:
-                    pieces[-1] = (pieces[-1][0], b2)
-                else:
-                    pieces.append((a2, b2))
-                    ends.append((False, False))
-            k += 1
-    return tuple(pieces), tuple(ends)
-
-
 def _make_progress(progress, total, desc):
     if progress is None or progress is False:
         return None, None
