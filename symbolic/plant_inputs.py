@@ -1,0 +1,219 @@
+"""The inputs of a linearised plant: the task and user checked, every keyword
+checked against its range, the derivation's coefficients at them, the
+operator's arm terms and the cone's rotating-frame factors.
+
+Part of :mod:`symbolic.plants` (its module docstring describes the canonical
+model); the names are used there and re-exported.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from models._checks import check_range, check_time
+
+from .timing import structure_of
+
+__all__ = []
+
+
+_TASKS = ("rcm", "path")
+
+_USERS = ("perfect", "human")
+
+_KINDS = ("closed", "loop")
+
+
+def _as_task(task):
+    """``"rcm"``/``"path"`` as they are, else the :class:`models.fixtures.Fixture`
+    that ``task`` is or names (:func:`models.fixtures.registry.as_task`)."""
+    if isinstance(task, str) and task in _TASKS:
+        return task
+    from models.fixtures.registry import as_task
+
+    return as_task(task)
+
+
+def _family(task):
+    """The paper task whose units ``task`` takes (``"rcm"`` rotation,
+    ``"path"`` translation)."""
+    if isinstance(task, str):
+        return task
+    from models.fixtures.registry import unit_family
+
+    return unit_family(task)
+
+
+def _label(task):
+    return task if isinstance(task, str) else f"fixture {task.name}"
+
+
+def _derivation(task, user):
+    """The numeric derivation of ``task``: the paper's two from
+    :func:`symbolic.cache.numeric_derivation`, a fixture's from the generic
+    derivation (:func:`symbolic.fixture_plants.fixture_derivation`)."""
+    if isinstance(task, str):
+        from .cache import numeric_derivation
+
+        return numeric_derivation(task, user)
+    from .fixture_plants import fixture_derivation
+
+    return fixture_derivation(task, user)
+
+
+def _moving_frame(task, user):
+    """True when the loop carries the per-tick factors of a moving error
+    frame: the cone (``rotating_frame``), or a fixture whose reference moves
+    (a circle: turn ``c F T / R`` a tick)."""
+    task = _as_task(task)
+    if isinstance(task, str):
+        from .derive import rotating_frame
+
+        return bool(rotating_frame(task, user).rotates)
+    der = _derivation(task, user)
+    return der.rotation is not None or der.rotation_h is not None
+
+
+def _check_task_user(task, user):
+    if not isinstance(task, str):
+        from models.fixtures import Fixture
+
+        if not isinstance(task, Fixture):
+            raise ValueError(f"task={task!r} is not one of {_TASKS} or a fixture")
+    elif task not in _TASKS:
+        raise ValueError(f"task={task!r} is not one of {_TASKS}")
+    if user not in _USERS:
+        raise ValueError(f"user={user!r} is not one of {_USERS}")
+
+
+def _check_param(value, name, lo, hi, *, lo_open, hi_open, unit=""):
+    """Validate a scalar or array parameter against ``lo``/``hi``."""
+    return check_range(value, name, lo, hi, lo_open=lo_open, hi_open=hi_open,
+                       unit=unit)
+
+
+def _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness, lever_arm,
+               servo_period):
+    """Validated arm impedance as the coefficients ``(c0, c1, c2)`` of
+    ``f_a = -(c0 e[k] + c1 e[k-1] + c2 e[k-2])``, or None when it is off.
+
+    ``f_a = -r^2 (M e'' + B e' + K e)`` with the backward differences of the
+    simulator (``models.simulate``): ``c0 = r^2 (M/T^2 + B/T + K)``, ``c1 =
+    -r^2 (2 M/T^2 + B/T)``, ``c2 = r^2 M/T^2``; ``r`` the lever arm on the
+    cone (m), 1 on the path.
+    """
+    _check_task_user(task, user)
+    T = check_time(servo_period, "servo_period", positive=True)
+    vals = {}
+    for name, v, unit in (("arm_mass", arm_mass, "kg"),
+                          ("arm_damping", arm_damping, "N s/m"),
+                          ("arm_stiffness", arm_stiffness, "N/m"),
+                          ("lever_arm", lever_arm, "m")):
+        a = _check_param(v, name, 0.0, None, lo_open=(name == "lever_arm"),
+                         hi_open=True, unit=unit)
+        if a.ndim:
+            raise ValueError(f"{name} must be a scalar (got shape {a.shape})")
+        vals[name] = float(a)
+    M, B, K = vals["arm_mass"], vals["arm_damping"], vals["arm_stiffness"]
+    if not (M or B or K):
+        return None
+    if user != "human":
+        raise ValueError(
+            f"arm_mass={M:g}, arm_damping={B:g}, arm_stiffness={K:g} are not "
+            f"allowed with user={user!r} (allowed: 0; the arm is the operator's, "
+            f"use user='human')")
+    r2 = vals["lever_arm"] ** 2 if _family(task) == "rcm" else 1.0
+    return (r2 * (M / T**2 + B / T + K), -r2 * (2.0 * M / T**2 + B / T),
+            r2 * M / T**2)
+
+
+def _validate(task, user, c, c_tau, k_d, force, human_gain, error_scale,
+              servo_period, servo_delay, sensor_period, sensor_latency,
+              human_delay, arm=False):
+    _check_task_user(task, user)
+    fam = _family(task)
+    unit_c = "m/(N s)" if fam == "path" else "rad/(N m s)"
+    p = dict(
+        c=_check_param(c, "c", 0.0, None, lo_open=True, hi_open=True,
+                       unit=unit_c),
+        c_tau=_check_param(c_tau, "c_tau", 0.0, 1.0, lo_open=False,
+                           hi_open=False),
+        k_d=_check_param(k_d, "k_d", 0.0, 1.0, lo_open=False, hi_open=True),
+        force=_check_param(force, "force", 0.0, None, lo_open=True,
+                           hi_open=True,
+                           unit="N" if fam == "path" else "N m"),
+        human_gain=_check_param(human_gain, "human_gain", 0.0, None,
+                                lo_open=False, hi_open=True,
+                                unit="N/m" if fam == "path" else "N m/rad"),
+        error_scale=_check_param(error_scale, "error_scale", 0.0, None,
+                                 lo_open=True, hi_open=True,
+                                 unit="per m" if fam == "path" else "per rad"),
+    )
+    try:
+        shape = np.broadcast_shapes(*(v.shape for v in p.values()))
+    except ValueError as exc:
+        shapes = ", ".join(f"{k} {v.shape}" for k, v in p.items())
+        raise ValueError(f"parameter arrays do not broadcast: {shapes}") from exc
+    st = structure_of(servo_period=servo_period, servo_delay=servo_delay,
+                      sensor_period=sensor_period,
+                      sensor_latency=sensor_latency, human_delay=human_delay,
+                      arm=arm)
+    if user == "perfect":
+        if np.any(p["human_gain"] != 0):
+            raise ValueError(
+                f"human_gain={float(np.max(p['human_gain'])):g} is not allowed "
+                f"with user='perfect' (allowed: 0; the perfect user has no "
+                f"corrective force, use user='human')"
+            )
+        if st.human_delay_ticks != 0:
+            raise ValueError(
+                f"human_delay={float(human_delay):g} s is not allowed with "
+                f"user='perfect' (allowed: 0; use user='human')"
+            )
+    T = float(servo_period)
+    dt = T if st.sensor_ticks == 1 else float(sensor_period)
+    return p, shape, st, T, dt
+
+
+def _rotation(task, user, p, shape, st, T):
+    """Per-tick rotation factors from the lambdified derivation.
+
+    Returns ``(km, kh)``: ``km`` of shape ``shape + (N,)``, the factor of
+    the fixture's command formed at tick ``i`` of a frame (age
+    ``d + L N + i``), and ``kh`` of shape ``shape``, the human's (age
+    ``d``); ``(None, None)`` when the factors are identically 1 (path).
+    """
+    der = _derivation(task, user)
+    fn = der.rotation
+    d, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
+    args = [p[k][..., None] for k in ("c", "c_tau", "k_d", "force",
+                                      "error_scale", "human_gain")]
+    age = d + L * N + np.arange(N)
+    if not isinstance(task, str):  # a fixture: its own factor for each term
+        fh = der.rotation_h
+        if fn is None and fh is None:
+            return None, None
+        km = np.ones(shape + (N,)) if fn is None else np.broadcast_to(
+            np.asarray(fn(*args, T, age), dtype=float), shape + (N,))
+        if user != "human":
+            return km, None
+        kh = np.ones(shape) if fh is None else np.broadcast_to(np.asarray(
+            fh(*(a[..., 0] for a in args), T, float(d)), dtype=float), shape)
+        return km, kh
+    if fn is None:
+        return None, None
+    km = np.broadcast_to(np.asarray(fn(*args, T, age), dtype=float),
+                         shape + (N,))
+    if user != "human":
+        return km, None
+    kh = np.broadcast_to(np.asarray(fn(*args, T, np.array([d])),
+                                    dtype=float)[..., 0], shape)
+    return km, kh
+
+
+def _coefficients(task, user, p, shape):
+    """Broadcast ``(beta_e, beta_m, beta_h)`` from the lambdified derivation."""
+    fn = _derivation(task, user).coefficients
+    out = fn(p["c"], p["c_tau"], p["k_d"], p["force"], p["error_scale"],
+             p["human_gain"])
+    return [np.broadcast_to(np.asarray(b, dtype=float), shape) for b in out]

@@ -1,0 +1,233 @@
+"""The lifted human loop (``N > 1``): the closed form of the frame-rate
+characteristic polynomial from exact integer tables, with its bound on the
+relative rounding error.
+
+Part of :mod:`symbolic.plants`, whose
+:func:`~symbolic.plants.characteristic_coefficients` calls it through
+``symbolic.plants._lifted_coefficients``.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+__all__ = []
+
+
+@functools.lru_cache(maxsize=64)
+def _merged_tables(chi_exps, N, nt, r, unit_kappa):
+    """:func:`_lifted_tables` with the terms that evaluate to the same
+    monomial merged (exact integer sums): the constant terms ``w^nt`` and
+    ``-w^(nt-1)`` of ``chi`` folded into the weight, and, when every
+    ``kappa_m(i) = 1`` (the path), the tick ``i`` too.  Returns ``(p0, q)``
+    lists of ``(z_exponent, n_var, i, int)`` (``n_var`` the powers of the
+    varying terms, ``i`` None when merged), zero weights dropped.
+    """
+    p0, q = _lifted_tables(chi_exps, N, nt, r)
+
+    def merge(rows, drop_i):
+        acc = {}
+        for zexp, n, i, v in rows:
+            key = (zexp, n[2:], None if drop_i else i)
+            acc[key] = acc.get(key, 0) + (-v if n[1] % 2 else v)
+        return tuple((z, nv, i, v) for (z, nv, i), v in sorted(
+            acc.items(), key=lambda kv: (kv[0][0], kv[0][1], -1 if kv[0][2] is None
+                                         else kv[0][2])) if v)
+
+    return merge(p0, True), merge(q, unit_kappa)
+
+
+@functools.lru_cache(maxsize=64)
+def _lifted_tables(chi_exps, N, nt, r):
+    r"""Integer tables of the lifted polynomial (see :func:`_lifted_coefficients`).
+
+    ``chi_exps`` the exponents ``e_t`` of the formal terms ``gamma_t w^{e_t}``
+    of the tick-rate polynomial ``chi``; ``E(w) = prod_{k=1}^{N-1} chi(omega^k
+    w) = sum_n C_n gamma^n w^{e(n)}`` over multi-indices ``n`` (``sum n_t =
+    N - 1``), ``omega = exp(2 pi i / N)``, by dynamic programming over ``k``.
+    Every ``C_n`` is a rational integer (``E`` is invariant under the Galois
+    automorphisms ``omega -> omega^g``, which permute the factors), so the
+    floating-point sums are rounded to integers and checked.
+
+    Returns ``(p0, q)``: lists of ``(z_exponent, n, i, int)``, ``i`` the tick
+    of the frame (``None`` for ``p0``), with the sign ``(-1)^{(N-1) nt}``
+    included.
+    """
+    T = len(chi_exps)
+    w = np.exp(2j * np.pi * np.arange(N) / N)
+    states = {(0,) * T: 1.0 + 0j}
+    for k in range(1, N):
+        new = {}
+        for n, C in states.items():
+            for t, e in enumerate(chi_exps):
+                m = n[:t] + (n[t] + 1,) + n[t + 1:]
+                new[m] = new.get(m, 0j) + C * w[(k * e) % N]
+        states = new
+    sign = -1 if ((N - 1) * nt) % 2 else 1
+
+    def integer(C):
+        v = round(C.real)
+        if abs(C - v) > 1e-6 * max(1.0, abs(C)):  # pragma: no cover (a bug)
+            raise AssertionError(f"lifted table entry {C} is not an integer")
+        return int(v)
+
+    E = {n: integer(C) for n, C in states.items()}
+    E = {n: v for n, v in E.items() if v}
+    expo = {n: sum(c * e for c, e in zip(n, chi_exps)) for n in E}
+    p0 = {}
+    for n, v in E.items():
+        for t, e in enumerate(chi_exps):
+            m = n[:t] + (n[t] + 1,) + n[t + 1:]
+            p0[m] = p0.get(m, 0) + v
+    p0_rows = []
+    for n, v in p0.items():
+        e = sum(c * x for c, x in zip(n, chi_exps))
+        if v == 0:
+            continue
+        if e % N:  # pragma: no cover (a bug: p0 is a polynomial in w^N)
+            raise AssertionError("lifted p0 has a term off the lattice w^N")
+        p0_rows.append((e // N, n, None, sign * v))
+    q_rows = []
+    for n, v in E.items():
+        for i in range(N):  # K(w) = sum_i kappa_i w^(N-1-i)
+            e = r + 1 + (N - 1 - i) + expo[n]
+            if e % N == 0:
+                q_rows.append((e // N - 1, n, i, sign * v))
+    return tuple(p0_rows), tuple(q_rows)
+
+
+def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False):
+    r"""Characteristic coefficients of the lifted (``N > 1``) human loop.
+
+    The tick-rate loop without the fixture, ``x[k+1] = M x[k] + b u[k]``, has
+    ``chi(w) = det(w I - M) = w^{d+m}(w - 1) + T h kappa_h w^{m-d_h}
+    (+ T beta_h kappa_h (c_0 w^m + c_1 w^{m-1} + c_2 w^{m-2})`` with the arm),
+    and the fixture's input reaches the held sample ``e[k - l]`` through
+    ``c^T (w I - M)^{-1} b = -T a w^{m-l} / chi(w)`` (``l = L N`` when the
+    sample is read from the error line, else 0 and a frame register of ``L``
+    states follows).  Lifting to the frame (``z = w^N``, ``A = M^N + G c^T``,
+    ``G = sum_i kappa_m(i) M^{N-1-i} b``), with ``s_k = omega^k w``:
+
+    .. math::
+
+        \det(zI - M^N) = p_0(z) = (-1)^{(N-1) n_t} \prod_{k=0}^{N-1} \chi(s_k),
+
+        c^T (zI - M^N)^{-1} G = \frac{1}{N z} \sum_k s_k\,
+            \frac{-T a\, s_k^{m-l}}{\chi(s_k)} K(s_k),
+        \qquad K(w) = \sum_i \kappa_m(i)\, w^{N-1-i}
+
+    (from ``(zI - M^N)^{-1} = (N z)^{-1} sum_k s_k (s_k I - M)^{-1}`` and
+    ``c^T (sI - M)^{-1} M^j b = s^j c^T (sI - M)^{-1} b`` minus a polynomial
+    of degree ``< j`` that the sum over ``k`` removes), so by the matrix
+    determinant lemma
+
+    .. math::
+
+        P(z) = z^{L'} p_0(z) + T a\, Q(z), \qquad
+        Q(z) = (-1)^{(N-1) n_t} \sum_{N | e} F_e\, z^{e/N - 1},
+        \quad F(w) = w^{m-l+1} K(w) \prod_{k=1}^{N-1} \chi(s_k)
+
+    (``L'`` the frame register).  The products are expanded over formal
+    monomials with exact integer weights (:func:`_lifted_tables`), so every
+    coefficient is a short sum of products of the parameters: no
+    cancellation of large terms, exact zeros where the structure has them.
+    Tested against ``det(zI - A)`` of :func:`plant_arrays`.
+
+    Returns ``(coef, relerr)``: coefficients (``shape + (n + 1,)``, highest
+    power first) and a bound on the relative rounding error of each (the
+    sum of the terms' magnitudes times ``(terms + N + 6) eps``, over the
+    coefficient; 0 where the coefficient is 0).  With ``narrow``: only the
+    columns that have a term, ``((cols, values, n + 1), relerr)`` with
+    ``values`` and ``relerr`` of shape ``shape + (cols.size,)`` (every other
+    coefficient is an exact 0; the values are the dense result's, bitwise).
+    """
+    N, L = st.sensor_ticks, st.latency_frames
+    dh, m, nt, n = st.human_delay_ticks, st.error_line, st.n_tick, st.n_states
+    fl = st.frame_line
+    ell = L * N if st.merged else 0
+    # formal terms of chi: w^nt, -w^(nt-1), Th w^(m-dh), arm terms
+    exps = [nt, nt - 1, m - dh]
+    gam = [1.0, -1.0, Th]
+    if arm_T is not None:
+        for j, g in enumerate(arm_T):
+            exps.append(m - j)
+            gam.append(g)
+    unit = bool(np.all(np.asarray(km) == 1.0))
+    p0_rows, q_rows = _merged_tables(tuple(exps), N, nt, m - ell, unit)
+    # p0 and Q depend on the human (and arm) terms only: evaluated at their
+    # own broadcast shape, then P = z^L' p0 + T a Q over the full shape
+    gam = [_compact(np.asarray(g, dtype=float)) for g in gam]
+    km = _compact(np.asarray(km, dtype=float))
+    sub = np.broadcast_shapes(*(g.shape for g in gam[2:]), km.shape[:-1])
+    gam = [np.broadcast_to(g, sub) for g in gam]
+    pw = {}
+
+    def power(t, k):
+        if (t, k) not in pw:
+            pw[t, k] = np.ones(sub) if k == 0 else power(t, k - 1) * gam[t]
+        return pw[t, k]
+
+    def mono(nv):  # powers of the varying terms (t >= 2)
+        out = np.ones(sub)
+        for t, k in enumerate(nv, start=2):
+            if k:
+                out = out * power(t, k)
+        return out
+
+    p0 = np.zeros(sub + (n + 1,))
+    p0mag = np.zeros(sub + (n + 1,))
+    Q = np.zeros(sub + (n + 1,))
+    Qmag = np.zeros(sub + (n + 1,))
+    count = np.zeros(n + 1, dtype=np.int64)
+    for zexp, nn, _, v in p0_rows:
+        term = v * mono(nn)
+        col = n - (zexp + fl)
+        p0[..., col] += term
+        p0mag[..., col] += np.abs(term)
+        count[col] += 1
+    kmb = np.broadcast_to(km, sub + km.shape[-1:])
+    for zexp, nn, i, v in q_rows:
+        term = v * mono(nn) if i is None else v * (mono(nn) * kmb[..., i])
+        col = n - zexp
+        Q[..., col] += term
+        Qmag[..., col] += np.abs(term)
+        count[col] += 1
+    Ta = np.asarray(Ta, dtype=float)
+    # only the columns with a term (the rest are exact zeros): p0 + Ta Q
+    # there, in one (columns, cells) block, scattered into the dense result
+    nzc = np.flatnonzero(count)
+    p0c = np.moveaxis(p0[..., nzc], -1, 0)
+    Qc = np.moveaxis(Q[..., nzc], -1, 0)
+    cnz = p0c + Ta[None] * Qc  # (columns,) + shape
+    mnz = np.moveaxis(p0mag[..., nzc], -1, 0) + np.abs(Ta)[None] * np.moveaxis(
+        Qmag[..., nzc], -1, 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rnz = ((count[nzc] + N + 6) * np.finfo(float).eps).reshape(
+            (-1,) + (1,) * (cnz.ndim - 1)) * mnz / np.abs(cnz)
+    rnz[(cnz == 0) & (mnz == 0)] = 0.0  # exact zeros; a cancelled sum stays inf
+    full = np.broadcast_shapes(shape, cnz.shape[1:])
+    if narrow:
+        if nzc[0] != 0:  # pragma: no cover (the monic term always has a term)
+            raise AssertionError("lifted polynomial without its leading term")
+        # (columns,) + shape blocks seen as shape + (columns,): each column
+        # contiguous (the routes read the coefficients column by column)
+        vals = np.array(np.broadcast_to(cnz, (nzc.size,) + full))
+        vals[0] = 1.0
+        relv = np.broadcast_to(rnz, (nzc.size,) + full)
+        return (nzc, np.moveaxis(vals, 0, -1), n + 1), np.moveaxis(relv, 0, -1)
+    coef = np.zeros(full + (n + 1,))
+    rel = np.zeros(full + (n + 1,))
+    coef[..., nzc] = np.moveaxis(np.broadcast_to(cnz, (nzc.size,) + full), 0, -1)
+    rel[..., nzc] = np.moveaxis(np.broadcast_to(rnz, (nzc.size,) + full), 0, -1)
+    coef[..., 0] = 1.0  # monic (exact: the single term w^(N nt))
+    return coef, rel
+
+
+def _compact(a):
+    """``a`` without its broadcast (zero-stride) extent: size 1 on those axes,
+    so that products stay small and broadcast later."""
+    a = np.asarray(a)
+    return a[tuple(slice(0, 1) if (st == 0 and n > 1) else slice(None)
+                   for st, n in zip(a.strides, a.shape))]
