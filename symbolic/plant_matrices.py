@@ -450,9 +450,9 @@ def rotation_factors(task, user, *, c, c_tau, k_d, force, servo_period,
 
     .. math::
 
-        \kappa(A) = rac{\sin((A + 1)lpha) - \sin(Alpha)}{lpha}
-                  = \cosig((A + 	frac12)lphaig)
-                    rac{\sin(lpha/2)}{lpha/2}
+        \kappa(A) = \frac{\sin((A + 1)\alpha) - \sin(A\alpha)}{\alpha}
+                  = \cos\big((A + \tfrac12)\alpha\big)
+                    \frac{\sin(\alpha/2)}{\alpha/2}
 
     (derived in :func:`symbolic.derive.rotating_frame`), with the fixture's
     age ``A = d + L N + i`` for the command formed at tick ``i`` of a frame
