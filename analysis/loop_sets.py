@@ -307,16 +307,25 @@ def _unresolved(matrix_of, pieces, lo, hi, scale, far=False):
     edges = [lo] + [e for p in pieces for e in p] + [hi]
     for a, b in zip(edges[0::2], edges[1::2]):
         if math.isfinite(b) and b - a > 4 * _TOL * max(1.0, abs(a), abs(b)):
-            pts.append((0.5 * (a + b), False))
+            pts.append((0.5 * (a + b), False, _RHO_MARGIN))
+    pts = [p if len(p) == 3 else (*p, _RHO_MARGIN) for p in pts]
+    # each interior end: the radius one tolerance inside and outside must be
+    # on its side of one beyond the rounding (a flat radius, audit2: c/(z - a)
+    # with a = 1 - 3.3e-9, c = -5e-11, put brentq's end 2e-8 off)
+    for a, b in pieces:
+        for e, sgn in ((a, 1.0), (b, -1.0)):
+            if lo < e < hi and math.isfinite(e) and b - a > 4 * _TOL * max(1.0, abs(e)):
+                h = 2.0 * _TOL * max(1.0, abs(e))
+                pts += [(e + sgn * h, True, 0.0), (e - sgn * h, False, 0.0)]
     rng = np.random.default_rng(0)
-    for k, in_piece in pts:
+    for k, in_piece, floor in pts:
         M = matrix_of(k)
         if M is None or M.shape[0] == 0 or not np.all(np.isfinite(M)):
             continue
         Q = np.linalg.qr(rng.normal(size=M.shape))[0]
         r = [float(np.max(np.abs(np.linalg.eigvals(X)))) for X in (M, M.T, Q @ M @ Q.T)]
         spread = max(r) - min(r)
-        room = max(_RHO_MARGIN, 10.0 * spread)
+        room = max(floor, 10.0 * spread, 8.0 * np.finfo(float).eps * float(np.linalg.norm(M)))
         if (r[0] + room >= 1.0) if in_piece else (r[0] - room <= 1.0):
             return k, r[0], spread, in_piece
     return None
@@ -326,9 +335,10 @@ def _resolution_note(bad):
     k, r, spread, in_piece = bad
     if abs(r - 1.0) <= max(_RHO_MARGIN, 10.0 * spread):
         return (f"NOT certified: at k = {k:.10g} the spectral radius {r:.12g} is within "
-                f"ten times its rounding ({spread:.2g}: the matrix, its transpose and an "
-                "orthogonal similarity of it disagree; roots near the circle are nearly "
-                "multiple) of one, so the side of the circle there is not resolved in "
+                f"its rounding of one (ten times the spread {spread:.2g} of the matrix's, "
+                "its transpose's and an orthogonal similarity's radii, at least 8 eps "
+                "||M||: roots near the circle nearly multiple, or the radius flat in k at "
+                "a piece's end), so the side of the circle there is not resolved in "
                 "double precision; ")
     return (f"NOT certified: at k = {k:.10g}, in a {'piece' if in_piece else 'gap'} of the "
             f"set, the spectral radius is {r:.12g}: a crossing the candidates missed "

@@ -594,3 +594,19 @@ def test_a_crossing_missed_at_a_large_gain_is_not_certified():
     assert not s.certified          # ... and says it is not proved
     m = loop_margins(L)
     assert not m.certified and m.note.startswith("NOT certified")
+
+
+def test_an_end_not_located_to_its_tolerance_is_not_certified():
+    """c/(z - a), a = 1 - 3.3e-9, c = -5.2e-11: the closed-loop root a - k c
+    reaches z = 1 at k* = (1 - a)/|c| = 63.5810461 (closed form), where the
+    radius moves 5e-11 per unit of k, below the rounding of a radius near
+    one: brentq's end came out 2e-8 (relative) above k*, past the stated
+    1e-9.  The set must say that it is not proved."""
+    a, c = 0.9999999966731551, -5.232447584187437e-11
+    s = loop_gain_intervals(control.ss([[a]], [[1.0]], [[c]], [[0.0]], 0.001))
+    k_star = (1.0 - a) / abs(c)
+    assert s.intervals[0][0] == 0.0
+    off = abs(s.intervals[0][1] - k_star) / k_star
+    # certified only with the end within its tolerance (it is 2e-8 off today)
+    assert (not s.certified and "not resolved in double precision" in s.note) or \
+        off <= s.tolerance
