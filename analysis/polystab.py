@@ -223,6 +223,12 @@ def _sparse_horner(z, cs, exps):
     cache = {}
     acc = accd = None  # accd = None: still the scalar 1 of the leading term
     ops = 0  # elementwise operations (the profile's work count)
+    # acc and accd are this call's own arrays after the first step: updated
+    # in place (the same operations on the same operands in the same order)
+    # when z and every array coefficient share acc's dtype and shape
+    inplace = np.ndim(z) > 0 and all(
+        isinstance(c, float) or (isinstance(c, np.ndarray) and c.shape == z.shape
+                                 and c.dtype == z.dtype) for c in cs[1:])
     for j in range(1, len(exps)):
         g = int(exps[j - 1] - exps[j])
         c = cs[j]
@@ -235,6 +241,31 @@ def _sparse_horner(z, cs, exps):
                 accd = g * zg1
                 acc = zg1 * z + c
                 ops += 3
+            inplace = inplace and acc.dtype == z.dtype and acc.shape == z.shape
+            continue
+        if inplace:
+            if g == 1:
+                if accd is None:
+                    accd = z + acc
+                else:
+                    np.multiply(accd, z, out=accd)
+                    np.add(accd, acc, out=accd)
+                np.multiply(acc, z, out=acc)
+                np.add(acc, c, out=acc)
+                ops += 4
+            else:
+                zg1 = _ipow(z, g - 1, cache)
+                zg = _ipow(z, g, cache)
+                t = acc * zg1
+                np.multiply(g, t, out=t)
+                if accd is None:
+                    accd = np.add(zg, t, out=t)
+                else:
+                    np.multiply(accd, zg, out=accd)
+                    np.add(accd, t, out=accd)
+                np.multiply(acc, zg, out=acc)
+                np.add(acc, c, out=acc)
+                ops += 6
             continue
         if g == 1:
             accd = (z if accd is None else accd * z) + acc
@@ -406,7 +437,8 @@ def _circle_count(a, dev, K):
     coefficients dominate on the circle, as for a long delay line.  A box is
     decided when either orientation holds.
 
-    Returns ``(count, ok)``, arrays ``(m,)``: the zeros inside.
+    Returns ``(count, ok)``, arrays ``(m,)``: the zeros inside where ``ok``
+    (-1 where not: no winding number is formed for an undecided row).
     """
     nd = a.shape[1] - 1
     if K <= 4 * nd:
@@ -430,8 +462,15 @@ def _circle_count(a, dev, K):
         ok_f = (vmin > d_fwd) & np.isfinite(d_fwd)
         # reversed samples: w_l^nd conj(p(conj w_l)) (a unit factor: 4 u relative)
         ok_r = (vmin * (1.0 - 8.0 * _U) > d_rev) & np.isfinite(d_rev) & ~ok_f
-        turn = np.angle(np.roll(v, -1, axis=1) / v).sum(axis=1)
-        count = -np.rint(turn / (2.0 * np.pi)).astype(np.int64)
+        # the winding numbers of the decided rows only (-1 on the others:
+        # the callers read ``count`` where ``ok`` only); each row's angles
+        # and their sum are its own, the same with or without the others
+        count = np.full(a.shape[0], -1, dtype=np.int64)
+        f = np.flatnonzero(ok_f)
+        if f.size:
+            vf = v if f.size == v.shape[0] else v[f]
+            turn = np.angle(np.roll(vf, -1, axis=1) / vf).sum(axis=1)
+            count[f] = -np.rint(turn / (2.0 * np.pi)).astype(np.int64)
         if ok_r.any():
             r = np.flatnonzero(ok_r)
             ph = np.exp(2j * np.pi * ((nd * np.arange(K)) % K) / K)

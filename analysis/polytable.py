@@ -252,15 +252,14 @@ def _aberth(cvals, exps, z):
     m, nd = z.shape
     conv = np.zeros(m, dtype=bool)
     live = np.arange(m)
-    eye = np.eye(nd, dtype=bool)
     with np.errstate(all="ignore"):
         for _ in range(_ABERTH_ITER):
             zl = z[live]
             p, dp = _p_and_dp(zl, cvals[live], exps)
             w = p / dp
             diff = zl[:, :, None] - zl[:, None, :]
-            diff[:, eye] = np.inf
-            s = (1.0 / diff).sum(axis=2)
+            diff.reshape(diff.shape[0], nd * nd)[:, ::nd + 1] = np.inf  # the diagonal
+            s = np.divide(1.0, diff, out=diff).sum(axis=2)
             corr = w / (1.0 - w * s)
             z[live] = zl - corr
             # the outer roots (the table's dominant data) to _ABERTH_TOL of

@@ -200,20 +200,31 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False):
     nzc = np.flatnonzero(count)
     p0c = np.moveaxis(p0[..., nzc], -1, 0)
     Qc = np.moveaxis(Q[..., nzc], -1, 0)
-    cnz = p0c + Ta[None] * Qc  # (columns,) + shape
-    mnz = np.moveaxis(p0mag[..., nzc], -1, 0) + np.abs(Ta)[None] * np.moveaxis(
-        Qmag[..., nzc], -1, 0)
+    cnz = Ta[None] * Qc
+    cnz = np.add(p0c, cnz, out=cnz)  # p0c + Ta Q, (columns,) + shape
+    # the bound (k m) / |c|, m = p0mag + |Ta| Qmag, in place: the same
+    # operations on the same operands as that expression (bitwise)
+    mnz = np.multiply(np.abs(Ta)[None], np.moveaxis(Qmag[..., nzc], -1, 0))
+    mnz = np.add(np.moveaxis(p0mag[..., nzc], -1, 0), mnz, out=mnz)
+    zero = mnz == 0
+    zero &= cnz == 0  # exact zeros (0/0 below): 0; a cancelled sum stays inf
+    kc = ((count[nzc] + N + 6) * np.finfo(float).eps).reshape((-1,) + (1,) * (cnz.ndim - 1))
     with np.errstate(divide="ignore", invalid="ignore"):
-        rnz = ((count[nzc] + N + 6) * np.finfo(float).eps).reshape(
-            (-1,) + (1,) * (cnz.ndim - 1)) * mnz / np.abs(cnz)
-    rnz[(cnz == 0) & (mnz == 0)] = 0.0  # exact zeros; a cancelled sum stays inf
+        rnz = np.multiply(kc, mnz, out=mnz)
+        rnz = np.divide(rnz, np.abs(cnz), out=rnz)
+    if zero.any():
+        rnz[zero] = 0.0
     full = np.broadcast_shapes(shape, cnz.shape[1:])
     if narrow:
         if nzc[0] != 0:  # pragma: no cover (the monic term always has a term)
             raise AssertionError("lifted polynomial without its leading term")
         # (columns,) + shape blocks seen as shape + (columns,): each column
-        # contiguous (the routes read the coefficients column by column)
-        vals = np.array(np.broadcast_to(cnz, (nzc.size,) + full))
+        # contiguous (the routes read the coefficients column by column);
+        # cnz is this call's own array: used as it is when it has that shape
+        if cnz.shape == (nzc.size,) + full:
+            vals = cnz
+        else:
+            vals = np.array(np.broadcast_to(cnz, (nzc.size,) + full))
         vals[0] = 1.0
         relv = np.broadcast_to(rnz, (nzc.size,) + full)
         return (nzc, np.moveaxis(vals, 0, -1), n + 1), np.moveaxis(relv, 0, -1)

@@ -179,3 +179,120 @@ def test_in_place_ring_kernels_equal_their_former_expressions():
     lo0, hi0 = _old_bounds(lam[:, :-1], lam[:, 1:], lip0, m20, h)
     np.testing.assert_array_equal(lo, lo0)
     np.testing.assert_array_equal(hi, hi0)
+
+
+def _former_sparse_horner(z, cs, exps):
+    """``analysis.polystab._sparse_horner`` before its in-place updates
+    (kernel4), written out: the reference of the next test."""
+    acc = accd = None
+    for j in range(1, len(exps)):
+        g = int(exps[j - 1] - exps[j])
+        c = cs[j]
+        if acc is None:
+            if g == 1:
+                acc = z + c
+            else:
+                accd = g * z ** (g - 1)
+                acc = z ** (g - 1) * z + c
+            continue
+        if g == 1:
+            accd = (z if accd is None else accd * z) + acc
+            acc = acc * z + c
+        else:
+            zg1, zg = z ** (g - 1), z ** g
+            accd = (zg if accd is None else accd * zg) + g * (acc * zg1)
+            acc = acc * zg + c
+    return acc, (np.ones_like(acc) if accd is None else accd)
+
+
+@pytest.mark.parametrize("exps", [(9, 8, 5, 4, 1, 0), (6, 3, 2, 0), (3, 2, 1, 0)])
+def test_in_place_sparse_horner_equals_its_former_expression(exps):
+    # the in-place path (complex z, complex or float columns; real z with
+    # real columns) and the fallback (mixed dtypes) against the written-out
+    # former expressions: bitwise.  Powers by squaring in the kernel, by
+    # ``**`` here: the reference takes the kernel's own powers (_ipow is
+    # unchanged), so only the accumulator updates are compared.
+    from analysis import polystab
+    rng = np.random.default_rng(5)
+    m = 257
+    z = rng.standard_normal(m) + 1j * rng.standard_normal(m)
+    cols = [1.0] + [(rng.standard_normal(m) + 0j) if j % 2 else float(rng.standard_normal())
+                    for j in range(1, len(exps))]
+    real_cols = [abs(c) if isinstance(c, float) else np.abs(c) for c in cols]
+    cases = [(z, cols), (np.abs(z), real_cols), (z, real_cols)]  # last: mixed, not in place
+    orig_pow = np.ndarray.__pow__
+    for zz, cs in cases:
+        got = polystab._sparse_horner(zz, cs, np.array(exps))
+        cache = {}
+        powers = {k: polystab._ipow(zz, k, cache) for k in range(1, max(exps) + 1)}
+
+        class P(np.ndarray):  # z ** k -> the kernel's own power of z
+            def __pow__(self, k):
+                return powers[k] if k in powers else orig_pow(np.asarray(self), k)
+
+        ref = _former_sparse_horner(zz.view(P), cs, exps)
+        for a, b in zip(got, ref):
+            assert a.dtype == np.asarray(b).dtype
+            assert np.array_equal(np.asarray(a), np.asarray(b).view(np.ndarray), equal_nan=True)
+            assert a.tobytes() == np.asarray(b).view(np.ndarray).tobytes()
+
+
+def test_circle_count_counts_the_decided_rows_as_before():
+    # the winding numbers are now formed for the decided rows only (-1 on
+    # the others); on the decided rows they equal the former expression,
+    # written out here, for both orientations; undecided rows occur too
+    from analysis import polystab
+    rng = np.random.default_rng(11)
+    nd, K = 12, 64
+    a = rng.standard_normal((60, nd + 1))
+    a[:20, -1] = 40.0  # top-heavy: the reversed orientation decides
+    a[20:40, 0] = 40.0  # bottom-heavy: the forward one decides
+    dev = np.abs(a) * rng.choice([0.0, 1e-3, 0.3], (60, 1))
+    count, ok = polystab._circle_count(a, dev, K)
+    v = np.fft.fft(a, n=K, axis=1)
+    fwd = -np.rint(np.angle(np.roll(v, -1, axis=1) / v).sum(axis=1) / (2.0 * np.pi))
+    ph = np.exp(2j * np.pi * ((nd * np.arange(K)) % K) / K)
+    vr = np.conj(v * ph)
+    rev = nd + np.rint(np.angle(np.roll(vr, -1, axis=1) / vr).sum(axis=1) / (2.0 * np.pi))
+    roots_in = np.array([np.sum(np.abs(np.roots(r[::-1])) < 1.0) for r in a])
+    assert ok.sum() >= 20 and (~ok).sum() >= 5  # both kinds of rows occur
+    for i in np.flatnonzero(ok):
+        assert count[i] in (fwd[i], rev[i]) and count[i] == roots_in[i]
+    assert ok[:20].sum() >= 5 and ok[20:40].sum() >= 5  # both orientations decide
+    assert np.all(count[~ok] == -1)
+
+
+def test_aberth_reciprocal_sums_equal_the_former_expression():
+    # _aberth's diagonal by a strided view and the reciprocals in place,
+    # against the former boolean-mask assignment and ``1.0 / diff``: bitwise
+    rng = np.random.default_rng(2)
+    zl = rng.standard_normal((9, 17)) + 1j * rng.standard_normal((9, 17))
+    zl[0, 3] = zl[0, 5]  # a repeated start: 1/0 off the diagonal
+    nd = zl.shape[1]
+    with np.errstate(all="ignore"):
+        old = zl[:, :, None] - zl[:, None, :]
+        old[:, np.eye(nd, dtype=bool)] = np.inf
+        old = (1.0 / old).sum(axis=2)
+        new = zl[:, :, None] - zl[:, None, :]
+        new.reshape(new.shape[0], nd * nd)[:, ::nd + 1] = np.inf
+        new = np.divide(1.0, new, out=new).sum(axis=2)
+    assert old.tobytes() == new.tobytes()
+
+
+def test_lifted_bound_exact_zeros_and_values():
+    # the in-place rounding bound of the lifted closed form: no NaN, finite
+    # where a coefficient has a term, equal
+    # between the dense and narrow forms, and its largest value the one the
+    # dense form gives (what analysis.spectral reads)
+    p = dict(paper_design("path", "human"))
+    p["force"] = np.array([1e-9, 0.5, 2.0, 40.0])
+    p["k_d"] = np.array([0.0, 0.3, 0.6, 0.9])
+    co, rel = _structure_coefficients("path", "human", bound=True, **p)
+    (cols, vals, width), rv = _structure_coefficients("path", "human", bound=True,
+                                                      narrow=True, **p)
+    assert not np.any(np.isnan(rel)) and np.all(np.isfinite(rel[..., cols]))
+    assert vals.tobytes() == np.ascontiguousarray(co[..., cols]).tobytes()
+    assert np.ascontiguousarray(rv).tobytes() == np.ascontiguousarray(rel[..., cols]).tobytes()
+    assert float(rv.max(initial=0.0)) == float(rel.max(initial=0.0))
+    zero = co[..., cols] == 0  # where a coefficient is an exact 0 its bound is 0
+    assert np.all(rv[zero] == 0.0)
