@@ -36,21 +36,10 @@ from .polystab import (
     _min_separation,
 )
 from .polytable import _DOM_CHUNK, _WINDING_K, _first_steps, _newton_dominant
+# analysis.polyradius's names, looked up at call time (one facade, polytable's)
+from .polytable import _pr
 
 __all__ = []
-
-
-class _Facade:
-    """:mod:`analysis.polyradius`'s names, looked up at call time (it imports
-    this module, so not at import time)."""
-
-    def __getattr__(self, name):
-        from . import polyradius
-
-        return getattr(polyradius, name)
-
-
-_pr = _Facade()
 
 #: Passes of the cluster stage (:func:`_cluster_stage`): each spreads the
 #: decisions one cell further along the rows and columns.
