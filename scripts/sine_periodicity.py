@@ -144,9 +144,9 @@ def _rows(path):
                 if r.get("task") == "path" and r.get("status") == "validated"]
 
 
-def _parse_rows(text):
-    """``"18,27,67-156"`` -> the set of row numbers (1-based); ValueError
-    naming what is wrong."""
+def _parse_rows(text, last=None):
+    """``"18,27,67-156"`` -> the set of row numbers (1-based, at most
+    ``last`` when given); ValueError naming what is wrong."""
     out = set()
     for part in text.split(","):
         part = part.strip()
@@ -157,6 +157,9 @@ def _parse_rows(text):
             raise ValueError(f"has {part!r}, not a number or FIRST-LAST") from None
         if not (1 <= lo <= hi):
             raise ValueError(f"has {part!r}: needs 1 <= FIRST <= LAST")
+        if last is not None and hi > last:
+            raise ValueError(f"has {part!r}: the full grid has {last} sine cases "
+                             f"(rows 1 to {last})")
         out.update(range(lo, hi + 1))
     return out
 
@@ -466,15 +469,20 @@ def _orbit_kw(case):
     return kw
 
 
+def _sine_cases():
+    """The full grid's sine cases, in the order of ``--rows``."""
+    from analysis.validate import validation_cases
+
+    return [c for c in validation_cases("full") if c.task == "path"
+            and dict(c.params).get("c_tau", 0.0) < 1.0]
+
+
 def _full_rows(rel, workers, match=None, cache=None, cached_only=False, rows=None):
     """Rows for ``--cases full``: every sine case of the full grid with a
     boundary in (0, 1) (``rows``: only those whose 1-based positions are in
     the set), its constant-push orbit boundary and the Floquet
     exponent at the lower run (the horizon)."""
-    from analysis.validate import validation_cases
-
-    cases = [c for c in validation_cases("full") if c.task == "path"
-             and dict(c.params).get("c_tau", 0.0) < 1.0]
+    cases = _sine_cases()
     if rows is not None:
         cases = [c for n, c in enumerate(cases, 1) if n in rows]
     cases = [c for c in cases if _matches(c.user, c.label or "defaults", match)]
@@ -513,17 +521,22 @@ def main(argv=None):
         if args.cached_only and not args.cache:
             parser.error("--cached-only needs --cache FILE")
         span = None
-        if args.rows:
+        if args.rows is not None:
             try:
-                span = _parse_rows(args.rows)
+                span = _parse_rows(args.rows, last=len(_sine_cases()))
             except ValueError as exc:
                 parser.error(f"--rows: {args.rows!r} {exc}")
         rows = _full_rows(args.rel, args.workers, args.match, args.cache,
                           args.cached_only, span)
         if not rows:
-            parser.error(f"--match: no sine case matches {args.match!r}")
+            chosen = [f"{k} {v!r}" for k, v in (("--rows", args.rows),
+                                                ("--match", args.match)) if v is not None]
+            parser.error("no sine case"
+                         + (" selected by " + " and ".join(chosen) if chosen else "")
+                         + (f" has a reading in --cache {args.cache!r} (--cached-only)"
+                            if args.cached_only else ""))
     else:
-        if args.rows:
+        if args.rows is not None:
             parser.error("--rows needs --cases full")
         try:
             rows = _rows(args.csv)

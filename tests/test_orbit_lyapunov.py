@@ -189,9 +189,12 @@ def _script():
 def test_rows_option_parses_lists_and_ranges():
     sp = _script()
     assert sp._parse_rows("18,27, 67-70") == {18, 27, 67, 68, 69, 70}
-    for bad in ("0", "5-3", "x", "3-"):
+    for bad in ("0", "5-3", "x", "3-", ""):
         with pytest.raises(ValueError):
             sp._parse_rows(bad)
+    assert sp._parse_rows("150-156", last=156) == set(range(150, 157))
+    with pytest.raises(ValueError, match="156 sine cases"):
+        sp._parse_rows("150-157", last=156)
 
 
 def test_update_replaces_rows_by_user_and_label(tmp_path):
@@ -232,6 +235,14 @@ def test_cli_rejects_bad_rows_and_update(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         sp.main(["--cases", "full", "--rows", "9-2", "--out", str(tmp_path)])
     assert e.value.code == 2 and "--rows" in capsys.readouterr().err
+    # an empty list and a row past the grid's 156 sine cases (validation_cases)
+    for bad in ("", "157"):
+        with pytest.raises(SystemExit) as e:
+            sp.main(["--cases", "full", "--rows", bad, "--out", str(tmp_path)])
+        assert e.value.code == 2 and "--rows" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        sp.main(["--cases", "csv", "--rows", "", "--out", str(tmp_path)])
+    assert e.value.code == 2 and "--rows needs --cases full" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
         sp.main(["--update", str(tmp_path / "none.csv"), "--out", str(tmp_path)])
     assert e.value.code == 2 and "--update" in capsys.readouterr().err
