@@ -83,18 +83,22 @@ def _count_inside(cv, exps, nd, R, crel):
     from .popstab import _unit_circle_count
 
     m = cv.shape[0]
-    a = np.zeros((m, nd + 1))
     with np.errstate(all="ignore"):
-        for col, e in enumerate(exps):
-            e = int(e)
-            a[:, e] = cv[:, col] * R ** e
+        pw = [cv[:, col] * R ** int(e) for col, e in enumerate(exps)]
+    bad = np.zeros(m, dtype=bool)
+    for v in pw:
+        bad |= ~np.isfinite(v)
     g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
-    dev = (g + (np.arange(nd + 1) + 4) * _U) * np.abs(a) * (1.0 + 8.0 * _U)
-    bad = ~np.all(np.isfinite(a), axis=1)
-    a[bad] = 0.0
-    a[bad, nd] = 1.0
+
+    def box(ix):  # the scaled coefficients and their box, rows ix only
+        a = np.zeros((ix.size, nd + 1))
+        for col, e in enumerate(exps):
+            a[:, int(e)] = pw[col][ix]
+        return a, (g + (np.arange(nd + 1) + 4) * _U) * np.abs(a) * (1.0 + 8.0 * _U)
+
     # Rouche against the top part with its roots' discs (no samples), then
-    # with a sampled lower bound of |T| (_split_count)
+    # the crossings of the ray, then with a sampled lower bound of |T|
+    # (_split_count)
     with np.errstate(all="ignore"), _prof.stage("count: Rouche discs", m):
         count, ok = _rouche_top_count(cv, exps, nd, R, crel)
     ok &= ~bad
@@ -104,20 +108,22 @@ def _count_inside(cv, exps, nd, R, crel):
             c2, ok2 = _ring_count(cv[rest], exps, nd, R[rest], crel)
         count[rest], ok[rest] = c2, ok2
     rest = np.flatnonzero(~ok & ~bad)
-    if rest.size:
-        with _prof.stage("count: sampled Rouche", rest.size):
-            c2, ok2 = _split_count(a[rest], dev[rest], exps, nd)
-        count[rest], ok[rest] = c2, ok2
+    if not rest.size:
+        return count, ok
+    a, dev = box(rest)  # row k of a: cell rest[k]
+    with _prof.stage("count: sampled Rouche", rest.size):
+        c2, ok2 = _split_count(a, dev, exps, nd)
+    count[rest], ok[rest] = c2, ok2
     K0 = 1 << max(3, int(math.ceil(math.log2(2 * (nd + 1)))))
     # the rest by the argument principle, in batches: the count's refinement
     # has a work limit per call (popstab._MAX_OPEN arcs a round), which a
     # large batch would hit
     for K, batch in ((4 * K0, _COUNT_BATCH), (32 * K0, _COUNT_BATCH // 8)):
-        todo = np.flatnonzero(~ok & ~bad)
+        todo = np.flatnonzero(~ok[rest])
         for i in range(0, todo.size, batch):
             rt = todo[i:i + batch]
             with _prof.stage("count: FFT", rt.size):
-                count[rt], ok[rt] = _unit_circle_count(a[rt], dev[rt], K)
+                count[rest[rt]], ok[rest[rt]] = _unit_circle_count(a[rt], dev[rt], K)
     return count, ok
 
 
@@ -169,14 +175,54 @@ def _split_count(a, dev, exps, nd, K=64):
     return count, ok
 
 
+def _far_bound(cv, exps, nd):
+    """Twice Fujiwara's bound of the roots' moduli, ``2 * 2 max_j |c_j|^(1 /
+    (nd - e_j))`` (m, 1), of monic rows (inf where the leading coefficient
+    is not 1 or a bound is not finite: no start is then taken as lost)."""
+    with np.errstate(all="ignore"):
+        ex = nd - np.asarray(exps[1:], dtype=float)
+        b = 4.0 * (np.abs(cv[:, 1:]) ** (1.0 / ex)).max(axis=1, initial=0.0)
+        b = b * (1.0 + 1e-12)
+        b[~np.isfinite(b) | (cv[:, 0] != 1.0)] = np.inf
+    return b[:, None]
+
+
+def _lost_starts(a_z, a_s, far, nd, left):
+    r"""Starts of :func:`_polish` whose disc cannot be accepted: ``a_z`` the
+    iterates' moduli before the step just taken, ``a_s`` the step's, ``far``
+    (:func:`_far_bound`), ``left`` the steps still to come.
+
+    Lost: the new iterate is not finite (``|z| - |step|`` is not; a
+    non-finite iterate stays so), or ``|z'| >= |z| - |step|`` is so large
+    that ``|z'| f^left >= far``.  For ``|z| >= 2 rho_max`` (``rho_max`` the
+    roots' bound, ``far / 2``) every ``|z - r_i| >= |z| / 2`` and
+    :math:`\mathrm{Re}\, z p'/p = \sum \mathrm{Re}\, 1/(1 - r_i/z) \ge
+    nd / (1 + \rho_{max}/|z|)`, so Newton's step is at most ``1.5 |z| /
+    nd`` and the next iterate at least ``(1 - 1.5/nd) |z|`` (``f = 1 - 2 /
+    nd`` leaves room for the rounding of a step that has no cancellation
+    there); the iterate then ends at least ``far = 2 rho_max`` from 0, a
+    distance ``>= rho_max`` from every root, which no accepted disc (``2 e
+    <= 1e-9 |z|``) allows."""
+    f = max(0.0, 1.0 - 2.0 / nd) ** left
+    low = a_z - a_s
+    return ~np.isfinite(low) | (low * ((1.0 - 1e-12) * f) >= far)
+
+
 def _polish(cv, exps, nd, crel, z):
     """Newton from the starts ``z`` (m, C) (a row stops once every step is
     below ``1e-15 |z|``; the disc below is what certifies, not the stop);
     returns ``(z, e)`` folded to ``Im z >= 0``, ``e`` the inclusion-disc
-    radius (inf where not finite)."""
+    radius (inf where not finite).
+
+    A row also stops once every start of it is lost (:func:`_lost_starts`:
+    its iterate is not finite, or so far outside every root that it stays
+    outside them for the steps left); such a start's disc is not accepted
+    however many steps it takes, and no other output depends on its value.
+    """
     with np.errstate(all="ignore"):
         live = np.arange(z.shape[0])  # rows still moving
-        for _ in range(_STEPS):
+        far = _far_bound(cv, exps, nd)
+        for it in range(_STEPS):
             zl = z[live]
             p, dp = _p_and_dp(zl, cv[live], exps)
             step = p / dp
@@ -184,9 +230,11 @@ def _polish(cv, exps, nd, crel, z):
             if _prof._REC is not None:  # the step, its modulus, the test
                 _prof.work("c", 2 * zl.size, 2)
                 _prof.work("f", 2 * zl.size, 2)
-                _prof.work("r", 2 * zl.size, 2)
-            moving = ~(np.abs(step) <= 1e-15 * np.abs(zl)).all(axis=1)
-            live = live[moving]
+                _prof.work("r", 6 * zl.size, 6)
+            a_s, a_z = np.abs(step), np.abs(zl)
+            stopped = (a_s <= 1e-15 * a_z).all(axis=1)
+            lost = _lost_starts(a_z, a_s, far[live], nd, _STEPS - 1 - it).all(axis=1)
+            live = live[~(stopped | lost)]
             if not live.size:
                 break
         p, dp = _p_and_dp(z, cv, exps)

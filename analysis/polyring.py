@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import polyprofile as _prof
+from .polyarcs import closed_arcs
 from .polydelay import _disjoint, _parts, _top_roots, top_split
 from .polystab import _U, _p_and_dp
 
@@ -102,6 +103,11 @@ def _ring_count(cv, exps, nd, R, crel):
     crossing near an arc's end, which a member of the box may place on the
     neighbouring arc, has the sign that arc certifies (the allowance
     ``Lambda eta_chi / m``).  Returns ``(count, ok)``.
+
+    For ``deg T <= 2`` the bad set's arcs are first found in closed form
+    (:func:`analysis.polyarcs.closed_arcs`: no sample, no monotone ``chi``
+    needed); the sampled arcs above take the rows it leaves (with ``m >
+    0.5``).
     """
     m = cv.shape[0]
     count = np.zeros(m, dtype=np.int64)
@@ -131,7 +137,8 @@ def _ring_count(cv, exps, nd, R, crel):
         elr = e * np.log(R)
         eta_lam = eta_T + 2.0 * g + 1e-13 * (1.0 + np.abs(elr) + np.abs(lb))
         eta_chi = eta_T + 1e-13 * (2.0 * np.pi * e + 64.0)
-        rows = np.flatnonzero(okd & np.all(dist > 0, axis=1) & (mchi > 0.5)
+        # the closed form needs no monotone chi; the sampled arcs do (mchi)
+        rows = np.flatnonzero(okd & np.all(dist > 0, axis=1)
                               & (dT_box < 0.25 * tmin) & (b != 0) & (R > 0)
                               & np.isfinite(elr) & np.isfinite(lb))
     if not rows.size:
@@ -139,14 +146,19 @@ def _ring_count(cv, exps, nd, R, crel):
     argb = np.where(b < 0, np.pi, 0.0)
     P = dict(tc=tc[rows], r=r[rows], d=d[rows], R=R[rows], elr=elr[rows], lb=lb[rows],
              argb=argb[rows], mchi=mchi[rows], eta_lam=eta_lam[rows], n_T=n_T[rows],
-             eta_chi=eta_chi[rows], e=e, dT=dT)
-    lost = np.zeros(rows.size, dtype=np.int64)
-    okr = np.zeros(rows.size, dtype=bool)
-    with np.errstate(all="ignore"):
-        for i in range(0, rows.size, _RING_CHUNK):  # chunks that stay in cache
-            sub = slice(i, i + _RING_CHUNK)
-            lost[sub], okr[sub] = _ring_arcs({k: (v[sub] if isinstance(v, np.ndarray)
-                                                  else v) for k, v in P.items()})
+             eta_chi=eta_chi[rows], e=e, dT=dT, ar=ar[rows], dist=dist[rows],
+             tmin=tmin[rows])
+    # first the bad set's arcs in closed form (deg T <= 2, analysis.polyarcs);
+    # the sampled arcs for the rows it leaves
+    lost, okr = closed_arcs(P)
+    rest = np.flatnonzero(~okr & (P["mchi"] > 0.5))
+    if rest.size:
+        Q = {k: (v[rest] if isinstance(v, np.ndarray) else v) for k, v in P.items()}
+        with np.errstate(all="ignore"):
+            for i in range(0, rest.size, _RING_CHUNK):  # chunks that stay in cache
+                sub = slice(i, i + _RING_CHUNK)
+                lost[rest[sub]], okr[rest[sub]] = _ring_arcs(
+                    {k: (v[sub] if isinstance(v, np.ndarray) else v) for k, v in Q.items()})
     count[rows] = e + n_T[rows] - lost
     ok[rows] = okr
     return count, ok
