@@ -73,10 +73,12 @@ def _count_inside(cv, exps, nd, R, crel):
     the half-width ``(gamma + (e_j + 4) u) |c_j R^{e_j}|`` (``gamma = 10
     (nd + 1) eps + crel``: the coefficients' own rounding bound with slack;
     ``(e_j + 4) u`` the rounding of the power and product).  Returns
-    ``(count, ok)``: by Rouche against the top part of a long delay line
-    where that holds (first with the top part's root discs,
-    :func:`analysis.polydelay._rouche_top_count`, then with its sampled
-    modulus, :func:`_split_count`), else by the argument principle
+    ``(count, ok)``: by the crossings of the delay ring
+    (:func:`analysis.polyring._ring_count`, for ``z^e T + b``), by Rouche
+    against the top part of a long delay line where that holds (first with
+    the top part's root discs, :func:`analysis.polydelay._rouche_top_count`,
+    then with its sampled modulus, :func:`_split_count`), else by the
+    argument principle
     (:func:`analysis.popstab._unit_circle_count` on 4 times its base
     samples, then 32 times where it is not proved).
     """
@@ -96,18 +98,24 @@ def _count_inside(cv, exps, nd, R, crel):
             a[:, int(e)] = pw[col][ix]
         return a, (g + (np.arange(nd + 1) + 4) * _U) * np.abs(a) * (1.0 + 8.0 * _U)
 
-    # Rouche against the top part with its roots' discs (no samples), then
-    # the crossings of the ray, then with a sampled lower bound of |T|
-    # (_split_count)
-    with np.errstate(all="ignore"), _prof.stage("count: Rouche discs", m):
-        count, ok = _rouche_top_count(cv, exps, nd, R, crel)
-    ok &= ~bad
-    rest = np.flatnonzero(~ok & ~bad)
-    if rest.size:  # the crossings of the ray (z^e T + b: one tail coefficient)
+    # the crossings of the ray (z^e T + b: one tail coefficient; its closed
+    # form decides nearly every such row), then Rouche against the top part
+    # with its roots' discs (no samples), then with a sampled lower bound of
+    # |T| (_split_count), then the argument principle.  Each count that
+    # decides a row is exact, so the order changes no count, only the work
+    count = np.zeros(m, dtype=np.int64)
+    ok = np.zeros(m, dtype=bool)
+    rest = np.flatnonzero(~bad)
+    if rest.size and len(exps) >= 2 and int(exps[-1]) == 0:
         with np.errstate(all="ignore"), _prof.stage("count: crossings", rest.size):
             c2, ok2 = _ring_count(cv[rest], exps, nd, R[rest], crel)
         count[rest], ok[rest] = c2, ok2
-    rest = np.flatnonzero(~ok & ~bad)
+        rest = np.flatnonzero(~ok & ~bad)
+    if rest.size:
+        with np.errstate(all="ignore"), _prof.stage("count: Rouche discs", rest.size):
+            c2, ok2 = _rouche_top_count(cv[rest], exps, nd, R[rest], crel)
+        count[rest], ok[rest] = c2, ok2
+        rest = np.flatnonzero(~ok & ~bad)
     if not rest.size:
         return count, ok
     a, dev = box(rest)  # row k of a: cell rest[k]
@@ -176,13 +184,11 @@ def _split_count(a, dev, exps, nd, K=64):
 
 
 def _far_bound(cv, exps, nd):
-    """Twice Fujiwara's bound of the roots' moduli, ``2 * 2 max_j |c_j|^(1 /
-    (nd - e_j))`` (m, 1), of monic rows (inf where the leading coefficient
-    is not 1 or a bound is not finite: no start is then taken as lost)."""
+    """Twice Cauchy's bound of the roots' moduli, ``2 (1 + max_j |c_j|)``
+    (m, 1), of monic rows (inf where the leading coefficient is not 1 or
+    the bound is not finite: no start is then taken as lost)."""
     with np.errstate(all="ignore"):
-        ex = nd - np.asarray(exps[1:], dtype=float)
-        b = 4.0 * (np.abs(cv[:, 1:]) ** (1.0 / ex)).max(axis=1, initial=0.0)
-        b = b * (1.0 + 1e-12)
+        b = 2.0 * (1.0 + np.abs(cv[:, 1:]).max(axis=1, initial=0.0)) * (1.0 + 1e-12)
         b[~np.isfinite(b) | (cv[:, 0] != 1.0)] = np.inf
     return b[:, None]
 
@@ -221,6 +227,7 @@ def _polish(cv, exps, nd, crel, z):
     """
     with np.errstate(all="ignore"):
         live = np.arange(z.shape[0])  # rows still moving
+        gone = np.zeros(z.shape[0], dtype=bool)  # rows whose every start is lost
         far = _far_bound(cv, exps, nd)
         for it in range(_STEPS):
             zl = z[live]
@@ -234,15 +241,20 @@ def _polish(cv, exps, nd, crel, z):
             a_s, a_z = np.abs(step), np.abs(zl)
             stopped = (a_s <= 1e-15 * a_z).all(axis=1)
             lost = _lost_starts(a_z, a_s, far[live], nd, _STEPS - 1 - it).all(axis=1)
+            gone[live[lost & ~stopped]] = True
             live = live[~(stopped | lost)]
             if not live.size:
                 break
-        p, dp = _p_and_dp(z, cv, exps)
-        az = np.abs(z)
-        S, dS = _p_and_dp(az, np.abs(cv), exps)
+        # the discs (a lost row's: inf, never accepted)
+        e = np.full(z.shape, np.inf)
+        kept = np.flatnonzero(~gone)
+        zk, ck = (z, cv) if kept.size == z.shape[0] else (z[kept], cv[kept])
+        p, dp = _p_and_dp(zk, ck, exps)
+        az = np.abs(zk)
+        S, dS = _p_and_dp(az, np.abs(ck), exps)
         gamma = 10.0 * (nd + 1) * np.finfo(float).eps + crel
         den = np.abs(dp) - gamma * dS
-        e = nd * (np.abs(p) + gamma * S) / np.where(den > 0, den, np.nan) \
+        e[kept] = nd * (np.abs(p) + gamma * S) / np.where(den > 0, den, np.nan) \
             * (1.0 + 16.0 * _U)
     e[~np.isfinite(e) | ~np.isfinite(z)] = np.inf
     z = np.where(z.imag < 0, z.conj(), z)
@@ -301,28 +313,34 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False):
     # sort by modulus, unconverged last; drop discs overlapping a kept one
     key = np.where(conv, az, -np.inf)
     order = np.argsort(-key, axis=1)
-    z = np.take_along_axis(z, order, axis=1)
-    e = np.take_along_axis(e, order, axis=1)
-    az = np.take_along_axis(az, order, axis=1)
     keep = np.take_along_axis(conv, order, axis=1)
     # the columns past the most converged starts of any row hold no disc
     # (they sort last, unconverged, and are never kept): left out
     cmax = max(1, int(keep.sum(axis=1).max(initial=0)))
     if cmax < C:
-        z, e, az, keep = z[:, :cmax], e[:, :cmax], az[:, :cmax], keep[:, :cmax]
+        order, keep = order[:, :cmax], keep[:, :cmax]
         C = cmax
+    z = np.take_along_axis(z, order, axis=1)
+    e = np.take_along_axis(e, order, axis=1)
+    az = np.take_along_axis(az, order, axis=1)
+    # the overlap test column by column, on contiguous columns (the same
+    # operations as on the (m, C) arrays)
+    zT, eT, kT = z.T.copy(), e.T.copy(), keep.T.copy()
     for i in range(1, C):
+        ki = kT[i]
+        if not ki.any():
+            continue
         for j in range(i):
-            over = keep[:, j] & (np.abs(z[:, i] - z[:, j]) <= (e[:, i] + e[:, j])
-                                 * (1.0 + 1e-12))
-            keep[:, i] &= ~over
-    # compact the kept discs to the front
-    order = np.argsort(~keep, axis=1, kind="stable")
+            over = kT[j] & (np.abs(zT[i] - zT[j]) <= (eT[i] + eT[j]) * (1.0 + 1e-12))
+            ki &= ~over
+    keep = kT.T
+    # compact the kept discs to the front (the columns the tries read)
+    nk = keep.sum(axis=1)
+    order = np.argsort(~keep, axis=1, kind="stable")[:, :min(C, _TRIES + 1)]
     z = np.take_along_axis(z, order, axis=1)
     e = np.take_along_axis(e, order, axis=1)
     az = np.take_along_axis(az, order, axis=1)
     keep = np.take_along_axis(keep, order, axis=1)
-    nk = keep.sum(axis=1)
     k = np.where(z.imag > e, 2, 1)
     with np.errstate(invalid="ignore"):
         inner = az - e  # the discs' nearest approach to 0

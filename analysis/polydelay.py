@@ -269,6 +269,13 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             nxt_i = np.minimum(q, dT - 1)
             nxt = np.where(q < dT, ar[rows, nxt_i] + d[rows, nxt_i], 0.0)
         z0 = np.where(r[:, 0].imag < 0, r[:, 0].conj(), r[:, 0])
+        # the rows no Rouche radius below T's outer root can certify
+        # (_hopeless) take no Newton step: their result is the refusal anyway
+        keep = np.flatnonzero(~_hopeless(ar[:, 0], tail, texps, e, nd))
+        if keep.size < m:
+            cv, r, d, ar, okd, tdev, tail, cplx, q, nxt, z0 = (
+                x[keep] for x in (cv, r, d, ar, okd, tdev, tail, cplx, q, nxt, z0))
+            m = keep.size
         # Newton from T's root: a few steps on every row, then _polish (to
         # convergence) on the rows whose disc is not yet tight
         z = z0[:, None].copy()
@@ -317,13 +324,34 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             okm &= (n_in == dT - q[ii]) & (Rt < inner[ii]) & (Rt > lower[ii])
             done[todo[okm]] = True
             Rbest[todo[okm]] = Rt[okm]
-    sel = idx[done]
-    rho[sel] = az[sel]
-    zt[sel] = np.where(cplx[sel], z[sel], z[sel].real + 0j)
+    sub = idx[done]
+    sel = keep[sub]
+    rho[sel] = az[sub]
+    zt[sel] = np.where(cplx[sub], z[sub], z[sub].real + 0j)
     ok[sel] = True
     Rout[sel] = Rbest[done]
-    qout[sel] = q[sel]
+    qout[sel] = q[sub]
     return rho, zt, ok, Rout, qout
+
+
+def _hopeless(ar0, tail, texps, e, nd):
+    r"""Rows whose Rouche inequality of :func:`_delay_line_radius` holds on
+    no circle below ``T``'s outer root ``|r_0| = ar0``: with ``R <
+    |r_0|`` every factor ``||r_i| - R| - delta_i`` is at most ``|r_0|`` and
+    the outer one at most ``|r_0| - R``, so the right side is at most
+    ``R^e (|r_0| - R) |r_0|^{dT - 1}``, and each tail term ``t_k R^{e_k}``
+    of the left side must be below it: ``t_k < R^{e - e_k} (|r_0| - R)
+    |r_0|^{dT - 1} <= kappa(e - e_k) |r_0|^{nd - e_k}``, ``kappa(n) = (n /
+    (n + 1))^n / (n + 1)`` (the maximum of ``t^n (1 - t)``).  Hopeless
+    where some term exceeds twice that (rounding room); nan compares
+    False (not hopeless)."""
+    out = np.zeros(ar0.shape, dtype=bool)
+    with np.errstate(all="ignore"):
+        for k, ek in enumerate(texps):
+            n = e - int(ek)
+            kap = (n / (n + 1.0)) ** n / (n + 1.0)
+            out |= tail[:, k] > 2.0 * kap * ar0 ** (nd - int(ek))
+    return out
 
 
 #: Names of the crossings count and the ring starts (analysis.polyring),

@@ -185,7 +185,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                 rs = ring_starts(left_cv, exps, nd)
             left = _cluster_stage(compute, shape, left_pos,
                                   np.full(left_pos.size, np.nan + 0j), rs, nd, cols, exps,
-                                  crel, rho, zdom)
+                                  crel, rho, zdom, cv=left_cv)
             keep = np.isin(left_pos, left)
             left_pos, left_cv = left_pos[keep], left_cv[keep]
         if not left_pos.size:
@@ -342,7 +342,8 @@ def _nodes_by_cluster(cvn, exps, nd, crel, zn, kn, r1, r2):
     return np.flatnonzero(~ok)
 
 
-def _cluster_stage(compute, shape, pos, zown, roots, nd, cols, exps, crel, rho, zdom):
+def _cluster_stage(compute, shape, pos, zown, roots, nd, cols, exps, crel, rho, zdom,
+                   cv=None):
     """The cluster stage (:mod:`analysis.polycluster`) for the grid cells at
     flat positions ``pos`` that the nodes left undecided.
 
@@ -352,18 +353,20 @@ def _cluster_stage(compute, shape, pos, zown, roots, nd, cols, exps, crel, rho, 
     :data:`analysis.polycluster.NODE_STARTS` outermost roots of its nearest
     node (``roots``).  Cells still undecided are retried while a neighbour
     of theirs was newly decided (the decisions spread along the rows and
-    columns), at most ``_CLUSTER_PASSES`` times.  Writes ``rho`` and
-    ``zdom``; returns the positions still undecided.
+    columns), at most ``_CLUSTER_PASSES`` times.  ``cv``: the cells'
+    nonzero coefficients when the caller has them (else computed).  Writes
+    ``rho`` and ``zdom``; returns the positions still undecided.
     """
     with _prof.stage("cluster stage", pos.size):
         return _cluster_stage_body(compute, shape, pos, zown, roots, nd, cols, exps, crel,
-                                   rho, zdom)
+                                   rho, zdom, cv)
 
 
-def _cluster_stage_body(compute, shape, pos, zown, roots, nd, cols, exps, crel, rho, zdom):
+def _cluster_stage_body(compute, shape, pos, zown, roots, nd, cols, exps, crel, rho, zdom,
+                        cv=None):
     from .polycluster import _cluster_radius, grid_neighbours, node_starts, top_starts
 
-    cv = np.ascontiguousarray(compute(pos)[:, cols])
+    cv = np.ascontiguousarray(compute(pos)[:, cols] if cv is None else cv)
     base = np.concatenate([zown[:, None], top_starts(cv, exps, nd), node_starts(roots)],
                           axis=1)
     remaining = np.ones(pos.size, dtype=bool)
