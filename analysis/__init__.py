@@ -104,6 +104,8 @@ _LAZY = {
         "fixture_mimo_stable_kd_intervals", "loop_at_a_time", "mimo_gain_intervals",
         "mimo_margins",
     ),
+    # common-perturbation margins of m x m loops (analysis/mimo_common.py)
+    "mimo_common": ("CommonMargins", "common_phase_margin"),
     # Floquet stability along periodic curves (analysis/floquet.py)
     "floquet": (
         "PeriodicCurve", "circle_curve", "floquet_exponent", "periodic_stable_kd_intervals",

@@ -21,16 +21,21 @@ the same keywords and result types:
 * margins (:func:`coupled_margins`): the gain margin is the smallest of the
   *common* factor on ``g`` (all channels at once, from the exact set: the
   scalar meaning) and each channel's loop-at-a-time gain margin; the phase
-  and delay margins are the smallest loop-at-a-time ones (channel ``i``
-  broken, the others closed; :func:`analysis.mimo.mimo_margins`), the delay
-  margin checked on the ``m x m`` closed loop with extra whole servo ticks
+  margin is the smallest of the loop-at-a-time ones (channel ``i`` broken,
+  the others closed; :func:`analysis.mimo.mimo_margins`) and the common one
+  (every channel rotated by the same angle at once,
+  :func:`analysis.mimo_common.common_phase_margin`: the helix tube's is
+  67.36 deg against 80.77 loop at a time); the delay margin is the smallest
+  loop-at-a-time one, checked on the ``m x m`` closed loop with extra whole servo ticks
   (the frame turns during a real delay; where that loop is unstable below
   the loop-at-a-time figure, the unstable tick count caps it,
   :func:`_delay_ticks_check`); the disk
   margin is the multiloop balanced one (independent simultaneous
   perturbations of every channel, never larger than a loop-at-a-time disk
-  margin).  Every channel's figures are in :attr:`Margins.mimo`, its JSON
-  and the printouts.
+  margin; the only figure here that covers independent simultaneous
+  perturbations, as ``checks["coupled_margins_note"]`` says).  Every
+  channel's figures are in :attr:`Margins.mimo`, its JSON and the
+  printouts.
 
 Scalar parameters other than ``k_d`` are certified where the ``m x m``
 closed loop is affine in them (:func:`coupled_param_intervals`:
@@ -225,8 +230,11 @@ def coupled_margins(task, user, design, *, python_control="auto"):
     -------
     analysis.margins.Margins
         Module docstring: ``gain_margin`` the smallest of the common factor
-        (exact set) and the loop-at-a-time ones, ``phase_margin_deg`` and
-        ``delay_margin_s`` the smallest loop-at-a-time ones,
+        (exact set) and the loop-at-a-time ones, ``phase_margin_deg`` the
+        smallest of the loop-at-a-time ones and the common one,
+        ``delay_margin_s`` the smallest loop-at-a-time one (checked with
+        extra servo ticks), ``checks["coupled_margins_note"]`` what they do
+        not cover (independent simultaneous perturbations),
         ``disk_margin`` the multiloop one; ``mimo`` the
         :class:`analysis.mimo.MimoMargins` (per channel); ``checks``
         the common factor, the per-channel figures and the eigenvalue
@@ -236,6 +244,7 @@ def coupled_margins(task, user, design, *, python_control="auto"):
     from ._common import _spectral_radius
     from .margins import Margins
     from .mimo import mimo_margins
+    from .mimo_common import common_phase_margin
 
     design = dict(design)
     k_d = float(design.pop("k_d"))
@@ -293,15 +302,46 @@ def coupled_margins(task, user, design, *, python_control="auto"):
         f"channel {int(np.argmin([x if x is not None else math.inf for x in lat_gm]))} "
         "loop at a time")
     disk = mm.disk
+    # a phase lag common to every channel can destabilise at a smaller angle
+    # than any one channel's (audit3: the helix tube, 67.36 deg against 80.77
+    # loop at a time): the phase margin is the smaller of the two
+    cm = common_phase_margin((A, g * B, C, D, dt))
+    pm, w_pm = mm.phase_margin_deg, chans[i_pm].crossover_frequency
+    if cm.phase_margin_deg is not None and not cm.phase_margin_deg >= pm:
+        pm, w_pm = cm.phase_margin_deg, cm.frequency
+    checks.update(
+        common_phase_margin_deg=cm.phase_margin_deg,
+        common_phase_margin_frequency=cm.frequency,
+        common_phase_margin_certified=cm.certified,
+        common_delay_margin_s_error_frame=cm.delay_margin_s,
+        phase_margin_from=("all channels rotated together (common phase)"
+                           if pm == cm.phase_margin_deg else
+                           f"channel {i_pm} loop at a time"),
+        coupled_margins_note=COUPLED_MARGINS_NOTE
+        + ("" if cm.certified else "; the common phase margin is NOT certified ("
+           + cm.note + ")"))
     dm = _delay_ticks_check(task, user, design, k_d, mm.delay_margin_s, checks)
     return Margins(gain_margin=gm, lower_gain_margin=lgm, phase_crossover_frequency=wpc,
-                   phase_margin_deg=mm.phase_margin_deg,
-                   crossover_frequency=chans[i_pm].crossover_frequency,
+                   phase_margin_deg=pm,
+                   crossover_frequency=w_pm,
                    delay_margin_s=dm, delay_margin_samples=None,
                    disk_margin=disk.alpha,
                    disk_gain_margin=disk.gain_margin[1] if disk.gain_margin else None,
                    disk_phase_margin_deg=disk.phase_margin_deg, checks=checks,
                    mimo=mm, **base)
+
+
+#: What a coupled fixture's margins cover (``Margins.checks["coupled_margins_note"]``,
+#: the JSON and the printouts).
+COUPLED_MARGINS_NOTE = (
+    "coupled m x m loop: the gain margin is the smallest of the common factor on every "
+    "channel (exact k_d set) and each channel's loop-at-a-time one; the phase margin "
+    "the smallest of each channel's loop-at-a-time one (the others closed) and the "
+    "common one (every channel rotated by the same angle at once, "
+    "analysis.mimo_common); the delay margin the loop-at-a-time one checked on the "
+    "m x m model with extra whole servo ticks (the frame turns during the delay); "
+    "none of them covers independent simultaneous perturbations of the channels (a "
+    "different phase or gain on each at once): only the multiloop disk margin does")
 
 
 def _delay_ticks_check(task, user, design, k_d, dm, checks):

@@ -115,11 +115,17 @@ def _print_box(task, user, m, word, detail):
 def _print_mimo(m):
     """A coupled m x m loop: where each figure above comes from, per channel."""
     c = m.checks
+    cpm = c.get("common_phase_margin_deg")
     print(f"  coupled m x m loop: gain margin = the smallest of all channels together "
           f"{_fmt(c.get('common_gain_margin'))} (exact k_d set) and loop at a time "
-          f"(set by {c.get('gain_margin_from')}); phase and delay margins the smallest "
-          f"loop at a time; disk margin the multiloop one (every channel perturbed at "
-          f"once)")
+          f"(set by {c.get('gain_margin_from')}); phase margin the smallest of loop at "
+          f"a time and all channels rotated together {_fmt(cpm, '.4g')} deg"
+          + ("" if c.get("common_phase_margin_certified", True) else " (NOT certified)")
+          + f" (set by {c.get('phase_margin_from')}); delay margin loop at a time, "
+          f"checked with extra servo ticks on the m x m loop; disk margin the multiloop "
+          f"one (every channel perturbed at once)")
+    print("  not covered by the gain, phase and delay margins: independent simultaneous "
+          "perturbations of the channels (only the multiloop disk margin covers them)")
     for i, (lm, dm) in enumerate(zip(m.mimo.loop_at_a_time, m.mimo.loop_at_a_time_disk)):
         print(f"  channel {i} (others closed): gain margin {_fmt(lm.gain_margin)}, "
               f"phase {_fmt(lm.phase_margin_deg, '.4g')} deg at "

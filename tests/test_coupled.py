@@ -127,7 +127,14 @@ def test_margins_against_scaled_and_rotated_closed_loops(tube):
         lam = closed(np.exp(-1j * pm))
         assert np.min(np.abs(np.abs(lam) - 1.0)) < 1e-7
         assert np.max(np.abs(closed(np.exp(-1j * 0.98 * pm)))) < 1.0
-    assert m.phase_margin_deg == min(c["loop_at_a_time_phase_margins_deg"])
+    # the phase margin: the smaller of loop at a time and every channel
+    # rotated together (audit3: 69.49 deg here, against 85.13 loop at a time)
+    pmc = math.radians(c["common_phase_margin_deg"])
+    rot = lambda t: np.linalg.eigvals(A - np.exp(-1j * t) * B @ C)  # noqa: E731
+    assert np.max(np.abs(rot(pmc * (1 - 1e-7)))) < 1.0 < np.max(np.abs(rot(pmc * (1 + 1e-7))))
+    assert m.phase_margin_deg == min(c["loop_at_a_time_phase_margins_deg"]
+                                     + [c["common_phase_margin_deg"]])
+    assert m.phase_margin_deg < min(c["loop_at_a_time_phase_margins_deg"])
     # the delay margin: the loop-at-a-time one, or capped by a whole servo
     # tick count that makes the closed loop unstable (the frame turns during
     # a real delay; test_delay_margin_is_that_of_a_delay_in_the_turning_frame)
