@@ -44,6 +44,39 @@ The horizon is planned from the Floquet exponent at the lower end (decay by
 ``e^{-ln decay} * 1.5``), capped at ``max_frames``; a lower run that has not
 decayed by then is reported as undecided, never as agreeing.
 
+**The section criterion** (:func:`section_deviation`, :func:`section_verdict`;
+stated before it was computed on the grid, from case (e) below).  The
+deviation ``D`` compares the run with itself ``P`` frames later through a
+band-limited shift of the frame samples; where the sampled error is not
+band-limited (the operator at c_tau 0.6, 4 N, 0.15 s, one frame, 1000 N/m:
+a fast oscillation whose sidebands pass the frame rate's Nyquist limit) the
+shift has a floor of its own that moves with the fractional part of ``P``:
+1.6e-3 of the error at ``P`` = 157.06, 1.1e-2 at 157.43, 3.6e-4 to 2.4e-3 at
+158.01, 1.9e-2 at 158.59 (frame-map runs of 24 000 frames, k_d 0.200 to
+0.2102), while the same runs compared at equal position along the path are
+S-symmetric to 1e-8 to 1e-5 of the error.  The section deviation is that
+comparison: over the last half of the run, each frame's error ``e_j`` at the
+closest point's ``x_j`` against the run's own error at ``x_j + lambda/2``,
+
+.. math::
+
+    \sigma = \mathrm{RMS}_j\,[E(x_j + \lambda/2) + e_j] / \mathrm{RMS}_j\, e_j,
+
+``E`` the 4-point Lagrange interpolant of the same samples against ``x mod
+lambda`` (samples closer than 1e-9 ``lambda`` merged: a periodic motion
+revisits its points).  No frame shift and no band limit: on an S-symmetric
+invariant curve (a graph over ``x``) ``sigma`` is the interpolation's floor
+(measured at 0.95 of every row's reading of ``sine_periodicity.csv``,
+12 000 frames: median 5e-9, largest 1.9e-4; the linear interpolant's
+largest is 2.6e-2, so the cubic one is used).  Verdict
+(:func:`section_verdict`): the lower run is on the S-symmetric motion when
+``sigma < 1e-3`` (the decay of the 1e-3 criterion, not moved) and it did not
+diverge; the upper run has left it by the existing test (``D`` at least 0.1
+of the error, or diverged: there the shift's floor, at most 2e-2 measured,
+does not decide).  The runs are those of :func:`periodicity_bracket` (the
+simulator's start on the curve), at the longest horizon for every row.  No
+level was fitted to a row.
+
 The documented operator's push variation (three sinusoids, 0.1-1 Hz) makes
 the loop aperiodic, so the operator runs here are the display operator with
 constant push and no tremor (the orbit model's operator); the push
@@ -58,7 +91,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["PeriodicityRun", "periodicity_deviation", "periodicity_bracket",
-           "transition_verdict", "circle_convergence"]
+           "transition_verdict", "section_deviation", "section_verdict",
+           "circle_convergence"]
 
 #: Largest slope of ``ln RMS D`` (1/s) read as flat: a converged run's
 #: deviation ends on a floor, 1e-4 to 8e-3 of the error at the large offsets
@@ -100,6 +134,10 @@ class PeriodicityRun:
     ratio : float
         ``rms_last`` over the RMS of the error in the last window (the
         deviation from periodicity relative to the run's own offset).
+    section : float
+        :func:`section_deviation` of the run (the deviation from S-symmetry
+        at equal position along the path, over the last half; inf where
+        the run diverged).
     """
 
     k_d: float
@@ -111,6 +149,7 @@ class PeriodicityRun:
     frames: int
     diverged: bool
     ratio: float = math.nan
+    section: float = math.nan
 
 
 #: Half-width (taps a side) and Kaiser ``beta`` of the fractional shift.
@@ -191,6 +230,101 @@ def periodicity_deviation(errors, along, wavelength, dt, *, decay=1e-3, with_rat
     ratio = last / scale if scale > 0 else math.inf
     conv = bool(ratio < decay and (rate < _FLAT_RATE or ratio < decay * decay))
     return (conv, P, first, last, rate) + ((ratio,) if with_ratio else ())
+
+
+#: Samples of one run closer than this share of the wavelength along the
+#: path are one point of the section (a periodic motion revisits its
+#: points; a run of 48 000 frames fills ``x mod lambda`` at about 4e-5
+#: ``lambda`` where it does not).
+_SECTION_MERGE = 1e-9
+
+#: The section criterion's level for "on the S-symmetric motion": the
+#: decay of the 1e-3 criterion (:func:`periodicity_deviation`), not moved.
+_SECTION_DECAY = 1e-3
+
+
+def section_deviation(errors, along, wavelength):
+    r"""Deviation from S-symmetry at equal position along the path.
+
+    Over the last half of the run (frames ``K // 2 ... K - 1``),
+
+    .. math::
+
+        \sigma = \mathrm{RMS}_j\,[E(x_j + \lambda/2) + e_j] / \mathrm{RMS}_j\, e_j,
+
+    where ``E`` interpolates the same samples ``(x_j mod lambda, e_j)`` by
+    the 4-point Lagrange rule on the periodic section (samples closer than
+    ``_SECTION_MERGE`` ``lambda`` averaged into one point).  On an
+    S-symmetric invariant curve that is a graph over ``x`` (the error at a
+    position does not depend on when the tool is there), ``sigma`` is the
+    interpolation's floor; a motion that breaks the symmetry (the branch
+    after a pitchfork) or is not a graph over ``x`` (a torus, a run still far
+    from its curve) gives the size of that departure.  Unlike
+    :func:`periodicity_deviation` it needs no half period and no frame
+    shift, so it has no floor from a sampled error that is not band-limited
+    (module docstring, the section criterion).
+
+    Parameters
+    ----------
+    errors, along : ndarray, shape (K,)
+        The simulator's record at camera frames (m): the error and the ``x``
+        of its closest point.
+    wavelength : float
+        Of the sine (m), > 0.
+
+    Returns
+    -------
+    float
+        ``sigma`` (dimensionless); inf where the record is not finite, nan
+        where the last half has fewer than 8 distinct positions.
+
+    Raises
+    ------
+    ValueError
+        If the arrays differ in shape or have fewer than 16 samples, or
+        ``wavelength`` is not positive and finite.
+    """
+    e = np.asarray(errors, float)
+    x = np.asarray(along, float)
+    if e.ndim != 1 or e.shape != x.shape:
+        raise ValueError(f"errors and along must be 1-D of one shape, not {e.shape} "
+                         f"and {x.shape}")
+    if e.size < 16:
+        raise ValueError(f"errors has {e.size} samples, fewer than 16")
+    lam = float(wavelength)
+    if not (math.isfinite(lam) and lam > 0):
+        raise ValueError(f"wavelength={wavelength!r} is not positive and finite")
+    e, x = e[e.size // 2:], x[x.size // 2:]
+    if not (np.all(np.isfinite(e)) and np.all(np.isfinite(x))):
+        return math.inf
+    s = np.mod(x, lam)
+    o = np.argsort(s, kind="stable")
+    ss, ee = s[o], e[o]
+    new = np.concatenate([[True], np.diff(ss) > _SECTION_MERGE * lam])
+    g = np.cumsum(new) - 1
+    cnt = np.bincount(g)
+    ss = np.bincount(g, ss) / cnt
+    ee = np.bincount(g, ee) / cnt
+    if ss.size < 8:
+        return math.nan
+    # the periodic section, two points of overlap either side
+    S2 = np.concatenate([ss[-2:] - lam, ss, ss[:2] + lam])
+    E2 = np.concatenate([ee[-2:], ee, ee[:2]])
+    t = np.mod(s + 0.5 * lam, lam)
+    i = np.clip(np.searchsorted(S2, t, side="right") - 1, 1, S2.size - 3)
+    xs = S2[np.stack([i - 1, i, i + 1, i + 2])]
+    ys = E2[np.stack([i - 1, i, i + 1, i + 2])]
+    Et = np.zeros_like(t)
+    for a in range(4):
+        w = np.ones_like(t)
+        for b in range(4):
+            if a != b:
+                w *= (t - xs[b]) / (xs[a] - xs[b])
+        Et += w * ys[a]
+    scale = math.sqrt(float(np.mean(e * e)))
+    if not scale > 0:
+        return math.inf
+    return float(math.sqrt(float(np.mean((Et + e) ** 2))) / scale)
 
 
 def periodicity_bracket(cases, kd_ref, *, rel=0.005, rate_ref=None, decay=1e-3,
@@ -281,10 +415,12 @@ def periodicity_bracket(cases, kd_ref, *, rel=0.005, rate_ref=None, decay=1e-3,
                 conv, Pm, f, la, rt, ratio = periodicity_deviation(
                     r.errors[:, b], r.along[:, b], geom.wavelength, dt, decay=decay,
                     with_ratio=True)
+                sec = (math.inf if r.diverged[b] else
+                       section_deviation(r.errors[:, b], r.along[:, b], geom.wavelength))
                 pair.append(PeriodicityRun(float(arrays["k_d"][b]),
                                            conv and not bool(r.diverged[b]), Pm, f, la, rt,
                                            frames, bool(r.diverged[b]),
-                                           math.inf if r.diverged[b] else ratio))
+                                           math.inf if r.diverged[b] else ratio, sec))
             out[i] = tuple(pair)
     return out
 
@@ -324,6 +460,30 @@ def _near_periodic(run):
 
 def _left_orbit(run):
     return bool(run.diverged or (not math.isnan(run.ratio) and run.ratio >= _LEFT))
+
+
+def section_verdict(lo, hi):
+    """The section criterion (module docstring): is the simulator's boundary
+    between two runs?
+
+    ``lo`` is on the S-symmetric motion (``lo.section < _SECTION_DECAY`` =
+    1e-3, not diverged) and ``hi`` has left it (:func:`transition_verdict`'s
+    test: ``hi.ratio >= 0.1`` or diverged).  A run without a section reading
+    (nan) is not on the motion: undecided, never agreeing.
+
+    Parameters
+    ----------
+    lo, hi : PeriodicityRun
+
+    Returns
+    -------
+    bool
+    """
+    return bool(_on_symmetric(lo) and _left_orbit(hi))
+
+
+def _on_symmetric(run):
+    return bool(not run.diverged and run.section < _SECTION_DECAY)
 
 
 def circle_convergence(radius, k_d, *, duration, decay=1e-3, **design):

@@ -62,7 +62,21 @@ _COLUMNS = ("task", "user", "label", "kd_simulated_twins", "kd_floquet",
             "lyapunov_exponent_lo_per_s", "lyapunov_error_lo_per_s",
             "ratio_lyapunov_lo_2rel", "ratio_lyapunov_hi_2rel", "agrees_lyapunov",
             "agrees_lyapunov_2rel", "agrees_lyapunov_transition_2rel", "method",
-            "kd_reading", "agrees_reading_2rel", "agrees_reading_transition_2rel")
+            "kd_reading", "agrees_reading_2rel", "agrees_reading_transition_2rel",
+            "frames_section", "section_lo", "section_hi", "ratio_lo_section",
+            "ratio_hi_section", "section_lo_2rel", "section_hi_2rel",
+            "ratio_lo_section_2rel", "ratio_hi_section_2rel", "agrees_section",
+            "agrees_section_2rel")
+
+#: The section columns (:func:`_section_fill`): the simulator at
+#: ``kd_reading (1 -/+ rel)`` and ``(1 -/+ 2 rel)`` from its start, every row
+#: at the longest horizon (``--max-frames``), read by
+#: analysis.periodicity.section_verdict (on the S-symmetric motion below:
+#: deviation at equal position along the path under 1e-3 of the error;
+#: left it above: the deviation D at least 0.1 of the error, or diverged),
+#: with the +1 crossings' primary-orbit check of :func:`_verdict` on the
+#: orbit-reading rows.
+_SECTION_COLUMNS = _COLUMNS[_COLUMNS.index("frames_section"):]
 
 #: The reading each row's agreement rests on (column ``method``): the
 #: orbit's Floquet reading, except where no periodic orbit of a whole frame
@@ -129,6 +143,13 @@ def _parser():
     p.add_argument("--no-lyapunov", action="store_true",
                    help="skip the Lyapunov reading of the orbit-lost and transition-only "
                         "rows")
+    p.add_argument("--section", default=None, metavar="CSV",
+                   help="only the section columns: read CSV (a sine_periodicity.csv), run "
+                        "the section criterion's simulator runs at its kd_reading (rows of "
+                        "--rows, default all) and write it to OUT with those columns "
+                        "filled (its other columns as they are)")
+    p.add_argument("--no-section", action="store_true",
+                   help="skip the section columns (left blank)")
     p.add_argument("--json", action="store_true", help="print one JSON summary")
     add_progress_option(p)
     return p
@@ -364,15 +385,109 @@ def _on_primary(run, frames_p):
         run.half_period_frames - frames_p) <= _P_TOL * frames_p)
 
 
-def _verdict(lo, hi, plo, phi, transition=False):
+def _section_fill(text, args, rows=None):
+    """The table ``text`` (a sine_periodicity.csv) with the section columns
+    of its rows filled (``rows``: only those 1-based positions; the others
+    keep what they have): the simulator at ``kd_reading (1 -/+ rel)`` and
+    ``(1 -/+ 2 rel)`` (analysis.periodicity.periodicity_bracket, its start,
+    ``args.max_frames`` frames for every row), the verdict
+    analysis.periodicity.section_verdict with the primary-orbit check of
+    :func:`_verdict` where the row rests on an orbit reading at a +1
+    crossing.  Returns ``(text, summary dict)``."""
+    from analysis.periodicity import periodicity_bracket
+
+    table = list(csv.DictReader(io.StringIO(text)))
+    by_key = {(c.user, c.label or "defaults"): c for c in _sine_cases()}
+    todo = []
+    for n, r in enumerate(table, 1):
+        if rows is not None and n not in rows:
+            continue
+        case = by_key.get((r["user"], r["label"]))
+        try:
+            kd = float(r.get("kd_reading", ""))
+        except ValueError:
+            kd = math.nan
+        if case is None or not (0 < kd < 1):
+            for c in _SECTION_COLUMNS:
+                r[c] = ""
+            continue
+        todo.append((n - 1, case, kd))
+    if todo:
+        sel = [c for _i, c, _k in todo]
+        kds = [k for _i, _c, k in todo]
+        slow = [-1e-4] * len(sel)       # the longest horizon (max_frames) for every row
+        one = periodicity_bracket(sel, kds, rel=args.rel, rate_ref=slow,
+                                  max_frames=args.max_frames)
+        two = periodicity_bracket(sel, kds, rel=2 * args.rel, rate_ref=slow,
+                                  max_frames=args.max_frames)
+        plus = [t for t, (i, _c, _k) in enumerate(todo)
+                if table[i].get("method", "") == _METHOD_ORBIT
+                and table[i].get("bifurcation", "").startswith("+1")
+                and one[t] is not None and two[t] is not None]
+        pjobs = [(todo[t][1].user, _orbit_kw(todo[t][1]),
+                  [one[t][0].k_d, one[t][1].k_d, two[t][0].k_d, two[t][1].k_d]) for t in plus]
+        if args.workers > 1 and len(pjobs) > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(max_workers=args.workers) as ex:
+                pres = list(ex.map(_primary_job, pjobs))
+        else:
+            pres = [_primary_job(j) for j in pjobs]
+        primary = dict(zip(plus, pres))
+        for t, (i, _c, _k) in enumerate(todo):
+            r = table[i]
+            if one[t] is None or two[t] is None:
+                for c in _SECTION_COLUMNS:
+                    r[c] = ""
+                r["agrees_section"] = r["agrees_section_2rel"] = False
+                continue
+            (lo, hi), (lo2, hi2) = one[t], two[t]
+            pf = primary.get(t, [math.nan] * 4)
+            on = [_on_primary(run, f) for run, f in zip((lo, hi, lo2, hi2), pf)]
+            a1 = _verdict(lo, hi, on[0], on[1], section=True)
+            a2 = a1 or _verdict(lo2, hi2, on[2], on[3], section=True)
+            r.update(frames_section=lo.frames, section_lo=_num(lo.section),
+                     section_hi=_num(hi.section), ratio_lo_section=_num(lo.ratio),
+                     ratio_hi_section=_num(hi.ratio), section_lo_2rel=_num(lo2.section),
+                     section_hi_2rel=_num(hi2.section), ratio_lo_section_2rel=_num(lo2.ratio),
+                     ratio_hi_section_2rel=_num(hi2.ratio), agrees_section=a1,
+                     agrees_section_2rel=a2)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=_COLUMNS, lineterminator="\n", extrasaction="ignore",
+                       restval="")
+    w.writeheader()
+    for r in table:
+        w.writerow(r)
+    done = [r for r in table if r.get("agrees_section_2rel", "") != ""]
+    ok = [r for r in done if str(r["agrees_section_2rel"]) == "True"]
+    summary = {"n_section": len(done), "n_agree_section_2rel": len(ok),
+               "n_agree_section": sum(str(r["agrees_section"]) == "True" for r in done),
+               "disagree_section_2rel": [f"{r['user']} {r['label']}" for r in done
+                                         if str(r["agrees_section_2rel"]) != "True"],
+               "section_criterion": (
+                   "agrees_section: the simulator from its start at kd_reading (1 - rel) "
+                   "is on the S-symmetric motion (deviation at equal position along the "
+                   "path, last half of the run, under 1e-3 of the error; not diverged) "
+                   "and at kd_reading (1 + rel) has left it (the deviation D at least 0.1 "
+                   "of the error, or diverged); _2rel: at rel or 2 rel; +1 crossings of "
+                   "orbit-reading rows also need the primary orbit's half period below "
+                   "and another above as in 'agrees'")}
+    return buf.getvalue(), summary
+
+
+def _verdict(lo, hi, plo, phi, transition=False, section=False):
     """The lower run settles on the primary orbit and the upper one does not
     (``plo``, ``phi`` from :func:`_on_primary`: False means on another orbit,
     None unknown, where the plain verdict stands).  ``transition``: the
     reading of :func:`analysis.periodicity.transition_verdict` (near periodic
-    below, left the orbit above) instead of convergence to 1e-3."""
-    from analysis.periodicity import _left_orbit, _near_periodic
+    below, left the orbit above) instead of convergence to 1e-3;
+    ``section``: that of :func:`analysis.periodicity.section_verdict` (on the
+    S-symmetric motion at equal position below, left above)."""
+    from analysis.periodicity import _left_orbit, _near_periodic, _on_symmetric
 
-    if transition:
+    if section:
+        below, above_left = _on_symmetric(lo), _left_orbit(hi)
+    elif transition:
         below, above_left = _near_periodic(lo), _left_orbit(hi)
     else:
         below, above_left = lo.converges, not hi.converges
@@ -506,6 +621,52 @@ def _full_rows(rel, workers, match=None, cache=None, cached_only=False, rows=Non
     return rows
 
 
+def _section_main(parser, args):
+    """``--section CSV``: the section columns of an existing table."""
+    if args.update or args.cases != "csv" or args.match or args.cache or args.cached_only:
+        parser.error("--section takes only --rows, --rel, --max-frames, --workers, --out "
+                     "and --json")
+    if args.no_section:
+        parser.error("--section and --no-section exclude each other")
+    try:
+        with open(args.section, newline="", encoding="utf-8") as fh:
+            text = fh.read()
+        table = list(csv.DictReader(io.StringIO(text)))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        parser.error(f"--section: cannot read {args.section!r} ({exc})")
+    need = {"user", "label", "kd_reading", "method", "bifurcation"}
+    if not table or not need <= set(table[0]):
+        parser.error(f"--section: {args.section!r} is not a sine_periodicity.csv (needs "
+                     f"rows and the columns {', '.join(sorted(need))})")
+    only = None
+    if args.rows is not None:
+        try:
+            only = _parse_rows(args.rows, last=len(table))
+        except ValueError as exc:
+            parser.error(f"--rows: {args.rows!r} {exc}")
+    outputs = out_or_exit(parser, OutputSet, args.out, "sine_periodicity",
+                          files=["sine_periodicity.csv"])
+    import warnings
+
+    warnings.simplefilter("ignore", RuntimeWarning)
+    t0 = time.perf_counter()
+    with outputs:
+        text, summary = _section_fill(text, args, only)
+        outputs.write_text("sine_periodicity.csv", text)
+        path = outputs.final("sine_periodicity.csv")
+    summary.update(csv=path, rel=args.rel, max_frames=args.max_frames,
+                   runtime_s=time.perf_counter() - t0)
+    if args.json:
+        print(dumps(summary))
+        return 0
+    say(f"section criterion: {summary['n_agree_section_2rel']} of {summary['n_section']} "
+        f"rows within {2 * args.rel:.2%} ({summary['n_agree_section']} within "
+        f"{args.rel:.2%}); {summary['runtime_s']:.0f} s; {path}")
+    for b in summary["disagree_section_2rel"]:
+        say(f"  not agreeing at {2 * args.rel:.2%}: {b}")
+    return 0
+
+
 def main(argv=None):
     parser = _parser()
     args = parser.parse_args(argv)
@@ -517,6 +678,8 @@ def main(argv=None):
         parser.error(f"--workers: {args.workers!r} is outside [1, 16]")
     if args.update and not os.path.isfile(args.update):
         parser.error(f"--update: {args.update!r} is not a file")
+    if args.section is not None:
+        return _section_main(parser, args)
     if args.cases == "full":
         if args.cached_only and not args.cache:
             parser.error("--cached-only needs --cache FILE")
@@ -719,8 +882,14 @@ def main(argv=None):
             if not fin:
                 bad_read.append(f"{c.user} {c.label}")
         text = buf.getvalue()
+        mine = {(c.user, c.label) for c in cases}
         if args.update:
             text = _merge(args.update, text)
+        ssum = {}
+        if not args.no_section:
+            table = list(csv.DictReader(io.StringIO(text)))
+            only = {n for n, r in enumerate(table, 1) if (r["user"], r["label"]) in mine}
+            text, ssum = _section_fill(text, args, only)
         outputs.write_text("sine_periodicity.csv", text)
         path = outputs.final("sine_periodicity.csv")
     wall = time.perf_counter() - t0
@@ -733,7 +902,7 @@ def main(argv=None):
                "n_lyapunov": n_lyap, "n_agree_lyapunov_2rel": n_lyap2,
                "n_agree_reading_2rel": n_read2, "n_agree_reading_transition_2rel": n_readt2,
                "disagree_reading_2rel": bad_read,
-               "n_agree_lyapunov_transition_2rel": n_lyapt2,
+               "n_agree_lyapunov_transition_2rel": n_lyapt2, **ssum,
                "lyapunov_rule": ("method column: the Lyapunov reading where the orbit "
                                  "reading is 'orbit lost', was continued at r = 1 between "
                                  "two whole frame counts, or agrees within 2 rel only by "
