@@ -45,6 +45,15 @@ __all__ = []
 #: decisions one cell further along the rows and columns.
 _CLUSTER_PASSES = 64
 
+#: Delay-ring branches per cell as warm starts of the cluster stage
+#: (:func:`analysis.polyring.ring_starts`: the nearest branch to the ring's
+#: widest direction and one either side; the dominant root and the next
+#: modulus below it).  Warm starts only: nothing is concluded from them.
+#: On the README rcm/human map 3 against 5 polishes 29k fewer starts; 4 of
+#: its 40 000 spectral radii move, by <= 1.1e-16 (another converged start
+#: of the same root), no decision changes.
+_RING_STARTS = 3
+
 
 def _coarse_nodes(shape, s):
     """Flat indices of the coarse sub-grid (every ``s``-th point per axis),
@@ -182,7 +191,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
             # warm starts (no nodes); the nodes below for what it leaves
             rho[left_pos] = np.nan
             with _prof.stage("ring starts", left_pos.size):
-                rs = ring_starts(left_cv, exps, nd)
+                rs = ring_starts(left_cv, exps, nd, n=_RING_STARTS)
             left = _cluster_stage(compute, shape, left_pos,
                                   np.full(left_pos.size, np.nan + 0j), rs, nd, cols, exps,
                                   crel, rho, zdom, cv=left_cv)
