@@ -49,7 +49,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import polyprofile as _prof
-from .polystab import _RHO_TOL, _U, _companion_roots, _p_and_dp
+from .polystab import _RHO_TOL, _U, _companion_roots, _p_and_dp, _rall, _rprod, _rsum
 
 __all__ = []
 
@@ -145,7 +145,7 @@ def _top_discs(tc, dT, r):
     with np.errstate(all="ignore"):
         p, dp = _p_and_dp(r, tc, exps)
         ar = np.abs(r)
-        S, dS = _p_and_dp(ar + 0j, np.abs(tc), exps)
+        S, dS = _p_and_dp(ar, np.abs(tc), exps)  # real: the complex form's real part
         g = 10.0 * (dT + 1) * np.finfo(float).eps
         den = np.abs(dp) - g * dS.real
         d = dT * (np.abs(p) + g * S.real) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
@@ -176,15 +176,16 @@ def _margin(R, e, r, d, tdev, tail, texps):
     """``(ok, n_in)`` of the Rouche inequality on ``|z| = R`` (module
     docstring); ``R`` (m,), ``r``/``d`` (m, dT) the top roots and discs."""
     with np.errstate(all="ignore"):
-        gap = np.abs(R[:, None] - np.abs(r)) - d
-        lt = np.prod(gap, axis=1)
+        ar = np.abs(r)
+        gap = np.abs(R[:, None] - ar) - d
+        lt = _rprod(gap)
         dT = r.shape[1]
         pw = R[:, None] ** np.arange(dT, -1, -1)[None, :]
-        lt = lt - (tdev * pw).sum(axis=1)
-        bs = (tail * R[:, None] ** texps[None, :]).sum(axis=1)
-        ok = (np.all(gap > 0, axis=1) & (lt > 0) & np.isfinite(bs)
+        lt = lt - _rsum(tdev * pw)
+        bs = _rsum(tail * R[:, None] ** texps[None, :])
+        ok = (_rall(gap > 0) & (lt > 0) & np.isfinite(bs)
               & (bs * (1.0 + _SLACK) < R ** e * lt * (1.0 - _SLACK)) & (R > 0))
-        n_in = np.sum(np.abs(r) + d < R[:, None], axis=1)
+        n_in = np.sum(ar + d < R[:, None], axis=1)
     if _prof._REC is not None:
         m = R.size
         _prof.work("r", m * (7 * dT + 3 * (dT + 1) + 3 * texps.size + 12),
@@ -255,10 +256,15 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
     d, okd = _top_discs(tc, dT, r)
     with np.errstate(all="ignore"):
         ar = np.abs(r)
-        order = np.argsort(-np.where(np.isfinite(ar), ar, -np.inf), axis=1)
-        r = np.take_along_axis(r, order, axis=1)
-        d = np.take_along_axis(d, order, axis=1)
-        ar = np.take_along_axis(ar, order, axis=1)
+        key = np.where(np.isfinite(ar), ar, -np.inf)
+        if dT == 2:  # the sort of two columns: a swap where the second is larger
+            sw = (key[:, 1] > key[:, 0])[:, None]
+            r, d, ar = (np.where(sw, x[:, ::-1], x) for x in (r, d, ar))
+        elif dT > 2:
+            order = np.argsort(-key, axis=1)
+            r = np.take_along_axis(r, order, axis=1)
+            d = np.take_along_axis(d, order, axis=1)
+            ar = np.take_along_axis(ar, order, axis=1)
         # outer group: the largest root and, if complex, its conjugate
         cplx = np.abs(r[:, 0].imag) > d[:, 0]
         q = np.where(cplx, 2, 1)

@@ -21,7 +21,7 @@ import numpy as np
 from . import polyprofile as _prof
 from .polyarcs import closed_arcs
 from .polydelay import _disjoint, _parts, _top_roots, top_split
-from .polystab import _U, _p_and_dp
+from .polystab import _U, _p_and_dp, _rall, _rprod, _rsum
 
 __all__ = ["ring_starts"]
 
@@ -33,11 +33,11 @@ def _box_top_discs(tc, tdev, dT, r):
     exps = np.arange(dT, -1, -1)
     with np.errstate(all="ignore"):
         p, dp = _p_and_dp(r, tc, exps)
-        ar = np.abs(r) + 0j
-        S, dS = _p_and_dp(ar, np.abs(tc), exps)
+        ar = np.abs(r)
+        S, dS = _p_and_dp(ar, np.abs(tc), exps)  # real: the complex form's real part
         D = np.zeros(ar.shape)
         dD = np.zeros(ar.shape)
-        x = ar.real
+        x = ar
         for j in range(dT + 1):  # sum_j tdev_j x^(dT - j) and its derivative
             dD = dD * x + D
             D = D * x + tdev[:, j, None]
@@ -126,19 +126,19 @@ def _ring_count(cv, exps, nd, R, crel):
         ar = np.abs(r)
         dist = np.abs(ar - R[:, None]) - d
         out = ar > R[:, None]
-        mchi = e - np.sum(np.where(out, R[:, None] / dist, 0.0), axis=1)
-        tmin = np.prod(dist, axis=1)
+        mchi = e - _rsum(np.where(out, R[:, None] / dist, 0.0))
+        tmin = _rprod(dist)
         n_T = np.sum(~out, axis=1)
         pw = R[:, None] ** np.arange(dT, -1, -1)[None, :]
-        dT_box = (tdev * pw).sum(axis=1)
-        S_T = (np.abs(tc) * pw).sum(axis=1)
+        dT_box = _rsum(tdev * pw)
+        S_T = _rsum(np.abs(tc) * pw)
         eta_T = (2.0 * dT_box + 20.0 * (dT + 1) * np.finfo(float).eps * S_T) / tmin
         lb = np.log(np.abs(b))
         elr = e * np.log(R)
         eta_lam = eta_T + 2.0 * g + 1e-13 * (1.0 + np.abs(elr) + np.abs(lb))
         eta_chi = eta_T + 1e-13 * (2.0 * np.pi * e + 64.0)
         # the closed form needs no monotone chi; the sampled arcs do (mchi)
-        rows = np.flatnonzero(okd & np.all(dist > 0, axis=1)
+        rows = np.flatnonzero(okd & _rall(dist > 0)
                               & (dT_box < 0.25 * tmin) & (b != 0) & (R > 0)
                               & np.isfinite(elr) & np.isfinite(lb))
     if not rows.size:

@@ -61,6 +61,40 @@ def _companion_roots(cvals, cols, nd):
     return out
 
 
+def _rsum(x):
+    """``x.sum(axis=1)`` of a narrow float array (m, k), k <= 8, column by
+    column: numpy sums such rows in this order (the same values; checked
+    in tests/test_polyarcs.py), without the cost of a reduction along a
+    short axis."""
+    if x.ndim != 2 or not 1 <= x.shape[1] <= 8 or x.dtype == bool:
+        return x.sum(axis=1)
+    out = x[:, 0].copy()
+    for j in range(1, x.shape[1]):
+        out += x[:, j]
+    return out
+
+
+def _rprod(x):
+    """``np.prod(x, axis=1)`` of a narrow float array, column by column (as
+    :func:`_rsum`)."""
+    if x.ndim != 2 or not 1 <= x.shape[1] <= 8 or x.dtype == bool:
+        return np.prod(x, axis=1)
+    out = x[:, 0].copy()
+    for j in range(1, x.shape[1]):
+        out *= x[:, j]
+    return out
+
+
+def _rall(x):
+    """``np.all(x, axis=1)`` of a narrow boolean array, column by column."""
+    if x.ndim != 2 or not 1 <= x.shape[1] <= 8 or x.dtype != bool:
+        return np.all(x, axis=1)
+    out = x[:, 0].copy()
+    for j in range(1, x.shape[1]):
+        out &= x[:, j]
+    return out
+
+
 def _ipow(z, k, cache):
     """``z**k`` for an integer ``k >= 1`` by squaring (cached per call)."""
     if k in cache:

@@ -181,3 +181,18 @@ def test_polish_lost_starts_change_no_accepted_disc(C):
     assert acc_old.sum() > 60 and (np.abs(z0) > 4.0 * far).sum() > 30
     np.testing.assert_array_equal(z_new[acc_old], z_old[acc_old])
     np.testing.assert_array_equal(e_new[acc_old], e_old[acc_old])
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 5])
+def test_row_reductions_equal_numpys(k):
+    # analysis.polystab._rsum/_rprod/_rall (column by column) against
+    # numpy's reductions along axis 1, bitwise, on values of mixed sign and
+    # scale, C order and a strided view
+    from analysis.polystab import _rall, _rprod, _rsum
+
+    rng = np.random.default_rng(k)
+    x = rng.standard_normal((5000, k)) * 10.0 ** rng.uniform(-8, 8, (5000, k))
+    for a in (x, x[::3], np.asfortranarray(x)):
+        np.testing.assert_array_equal(_rsum(a), a.sum(axis=1))
+        np.testing.assert_array_equal(_rprod(a), np.prod(a, axis=1))
+        np.testing.assert_array_equal(_rall(a > -1.0), np.all(a > -1.0, axis=1))
