@@ -319,17 +319,23 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
         Rc = _rouche_radii(e, inner[idx], lower[idx], q[idx])
         done = np.zeros(idx.size, dtype=bool)
         Rbest = np.full(idx.size, np.nan)
-        for c in range(Rc.shape[1]):
+        # the first candidate on every row, then the others at once on the
+        # rows left (per row the first that holds, as one by one)
+        for cs in (slice(0, 1), slice(1, Rc.shape[1])):
             todo = np.flatnonzero(~done)
-            if not todo.size:
+            nc = cs.stop - cs.start
+            if not todo.size or nc < 1:
                 break
-            Rt = Rc[todo, c]
-            ii = idx[todo]
+            Rt = Rc[todo, cs].T.ravel()  # candidate-major
+            ii = np.tile(idx[todo], nc)
             okm, n_in = _margin(Rt, e, r[ii], d[ii], tdev[ii], tail[ii], texps)
             # exactly q roots outside: the outer group's, in the polished discs
             okm &= (n_in == dT - q[ii]) & (Rt < inner[ii]) & (Rt > lower[ii])
-            done[todo[okm]] = True
-            Rbest[todo[okm]] = Rt[okm]
+            okm = okm.reshape(nc, todo.size)
+            hit = okm.any(axis=0)
+            first = np.argmax(okm, axis=0)[hit]
+            done[todo[hit]] = True
+            Rbest[todo[hit]] = Rc[todo[hit], cs.start + first]
     sub = idx[done]
     sel = keep[sub]
     rho[sel] = az[sub]
