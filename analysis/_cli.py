@@ -288,8 +288,11 @@ def task_json(task):
         return task
     from analysis.coupled import is_coupled
 
+    from symbolic.fixture_derive import frozen_note
+
     return {"fixture": task.name, "repr": repr(task), "n": task.n, "m": task.m,
-            "coupled": bool(is_coupled(task)), "units": _units(task)}
+            "coupled": bool(is_coupled(task)), "units": _units(task),
+            "frozen_model": frozen_note(task) or None}
 
 
 def task_units_line(task):
@@ -303,9 +306,12 @@ def task_units_line(task):
         f"a coupled {task.m} x {task.m} loop (its error components couple: the "
         "results are of the whole m x m loop)" if is_coupled(task) else
         f"{task.m} decoupled copies of one scalar loop (each has these results)")
+    from symbolic.fixture_derive import frozen_note
+
+    frozen = frozen_note(task)
     return (f"fixture {task.name} ({task!r}): {u['motion']}, error in {u['error']}, "
             f"force in {u['force']}, human_gain in {u['human_gain']}, c in {u['c']}; "
-            f"{copies}")
+            f"{copies}" + (f"\n  {frozen}" if frozen else ""))
 
 
 def design_from_args(parser, args, *, k_d=False):

@@ -244,7 +244,6 @@ def coupled_margins(task, user, design, *, python_control="auto"):
     from ._common import _spectral_radius
     from .margins import Margins
     from .mimo import mimo_margins
-    from .mimo_common import common_phase_margin
 
     design = dict(design)
     k_d = float(design.pop("k_d"))
@@ -305,7 +304,7 @@ def coupled_margins(task, user, design, *, python_control="auto"):
     # a phase lag common to every channel can destabilise at a smaller angle
     # than any one channel's (audit3: the helix tube, 67.36 deg against 80.77
     # loop at a time): the phase margin is the smaller of the two
-    cm = common_phase_margin((A, g * B, C, D, dt))
+    cm = mm.common
     pm, w_pm = mm.phase_margin_deg, chans[i_pm].crossover_frequency
     if cm.phase_margin_deg is not None and not cm.phase_margin_deg >= pm:
         pm, w_pm = cm.phase_margin_deg, cm.frequency
@@ -395,6 +394,19 @@ def _delay_ticks_check(task, user, design, k_d, dm, checks):
         f"{rho(hi):.9g}), stable at {lo}; the loop-at-a-time figure {dm:.6g} s (one "
         "channel delayed in the error frame) is not a delay margin of this loop, the "
         "delay margin is capped at the counterexample's delay")
+    try:  # the servo delay also delays the operator arm's own loop
+        off = float(_spectral_radius(closed_arrays(
+            task, user, k_d=np.array([0.0]),
+            **dict(design, servo_delay=base + hi * T)).A)[0])
+    except ValueError:
+        off = math.nan
+    if off >= 1.0:
+        checks["delay_ticks_method"] += (
+            f"; with the fixture off (k_d = 0) the loop is unstable at {hi} ticks too "
+            f"(radius {off:.9g}): the extra servo delay destabilises the loop the "
+            "fixture is not part of (the operator's arm on the admittance), not the "
+            "fixture's loop")
+        checks["delay_ticks_unstable_without_fixture"] = True
     checks["delay_ticks_unstable"] = hi
     checks["delay_ticks_stable"] = lo
     checks["loop_at_a_time_delay_margin_s_min"] = dm

@@ -668,9 +668,12 @@ class MimoMargins:
     disk : DiskMargin
         The multiloop balanced disk margin (all channels at once).
     gain_margin, phase_margin_deg, delay_margin_s : float or None
-        The smallest loop-at-a-time figures (None when unstable).
+        The smallest loop-at-a-time figures (None when unstable; ``note``).
     dt : float
     note : str
+    common : analysis.mimo_common.CommonMargins or None
+        Every channel rotated (delayed) by the same amount at once; its
+        phase margin can be below every loop-at-a-time one.
     """
 
     stable: bool
@@ -684,6 +687,7 @@ class MimoMargins:
     dt: float
     note: str = ""
     design: dict = field(default_factory=dict, compare=False)
+    common: object = field(default=None, compare=False)
 
     def to_dict(self):
         """JSON-ready dict; inf and nan become None."""
@@ -695,6 +699,8 @@ class MimoMargins:
         d["loop_at_a_time"] = [x.to_dict() for x in self.loop_at_a_time]
         d["loop_at_a_time_disk"] = [x.to_dict() for x in self.loop_at_a_time_disk]
         d["disk"] = self.disk.to_dict()
+        if self.common is not None:
+            d["common"] = self.common.to_dict()
         return _json_ready(d)
 
     def describe(self):
@@ -710,6 +716,11 @@ class MimoMargins:
         lines.append(f"multiloop disk margin {d.alpha:.4g} (gain {d.gain_margin[0]:.4g} to "
                      f"{d.gain_margin[1]:.4g}, phase {d.phase_margin_deg:.4g} deg) at "
                      f"{d.frequency:.4g} rad/s" + ("" if d.exact else " (lower bound)"))
+        if self.common is not None and self.common.phase_margin_deg is not None:
+            lines.append(f"every channel rotated together: PM {self.common.phase_margin_deg:.4g}"
+                         " deg" + ("" if self.common.certified else " (NOT certified)"))
+        from .mimo_common import NOT_SIMULTANEOUS
+        lines.append(NOT_SIMULTANEOUS)
         return "\n".join(lines)
 
 
@@ -743,12 +754,18 @@ def mimo_margins(L, *, n_freq=2048):
     def smallest(key):
         vals = [getattr(x, key) for x in lat]
         return None if any(v is None for v in vals) else min(vals)
+    from .mimo_common import NOT_SIMULTANEOUS, common_phase_margin
+
+    common = common_phase_margin((A, B, C, D, dt))
     note = ("loop at a time: each channel broken with the others closed (a channel "
-            "unstable on its own has no SISO margins); multiloop disk margin: "
+            "unstable on its own has no SISO margins); " + NOT_SIMULTANEOUS
+            + "; multiloop disk margin: "
             + ("mu by D-scaling, exact for m <= 3" if disk.exact
                else "D-scaled upper bound of mu (a lower bound of the margin)"))
     return MimoMargins(True, rho, lat, latd, disk, smallest("gain_margin"),
-                       smallest("phase_margin_deg"), smallest("delay_margin_s"), dt, note)
+                       smallest("phase_margin_deg"), smallest("delay_margin_s"), dt, note,
+                       common=common)
+
 
 
 def fixture_mimo_margins(fixture, user="perfect", *, k_d, n_freq=2048, **keywords):

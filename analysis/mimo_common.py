@@ -74,7 +74,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["CommonMargins", "common_phase_margin"]
+__all__ = ["CommonMargins", "NOT_SIMULTANEOUS", "common_phase_margin"]
+
+#: What loop-at-a-time margins do not cover (said in every MimoMargins).
+NOT_SIMULTANEOUS = (
+    "the loop-at-a-time figures are not margins for perturbations of every channel at "
+    "once: a rotation common to every channel (common) can destabilise at a smaller "
+    "angle, and only the multiloop disk margin covers independent simultaneous "
+    "perturbations")
 
 #: Relative distance of ``|zeta|`` from 1 below which a candidate is kept
 #: (ill-conditioned near double crossings; extra candidates are harmless).

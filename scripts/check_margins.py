@@ -107,7 +107,7 @@ def _run(parser, args):
              "phase_margin_deg": c.phase_margin_deg,
              "delay_margin_s": c.delay_margin_s,
              "requirements": c.requirements.as_dict(),
-             "failures": list(c.failures), "passed": c.passed,
+             "failures": list(c.failures), "notes": list(c.notes), "passed": c.passed,
              "designed": c.designed} for c in checks]}
         print(dumps(obj))
     else:

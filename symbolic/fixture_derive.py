@@ -43,6 +43,8 @@ from .derive import F, K_h, T, c, c_tau, k_d, s
 
 __all__ = [
     "FixtureLinearisation",
+    "check_reference",
+    "reference_variation",
     "fixture_rate",
     "fixture_linearise",
     "fixture_rotation_factor",
@@ -206,7 +208,40 @@ def fixture_linearise(fixture, user, *, sigma=None):
     return got
 
 
+def check_reference(fixture, sigma=None):
+    """ValueError naming the fixture when its one-parameter reference is not
+    a regular point at ``sigma`` (default ``sigma0``): ``r`` or ``r'`` not
+    real and finite there (a user's expression undefined at the start, e.g.
+    ``sqrt(s - 1)`` or ``1/s`` at ``s = 0``), or ``r' = 0`` (the tangent
+    vanishes: the preferred direction ``D(x)`` loses rank there).  Fixtures
+    without such a reference pass (their linearisation is checked for
+    finite real entries by :func:`decoupled_coefficients`)."""
+    if fixture.reference is None or len(fixture.params) != 1:
+        return
+    sig = fixture.params[0]
+    s0 = fixture.sigma0 if sigma is None else float(sigma)
+    r = sp.Matrix(fixture.reference)
+    for what, expr in (("r(sigma)", r), ("the tangent r'(sigma)", r.diff(sig))):
+        try:
+            vals = [complex(sp.N(x.xreplace({sig: s0}))) for x in expr]
+        except (TypeError, ValueError, ZeroDivisionError):
+            vals = [complex("nan")]
+        if not all(np.isfinite(v) and v.imag == 0 for v in vals):
+            raise ValueError(
+                f"fixture {fixture.name!r}: {what} is not real and finite at sigma0 = "
+                f"{s0:g} ({[str(x.xreplace({sig: s0})) for x in expr]}); allowed: a "
+                "reference defined (real, finite, differentiable) at the point the "
+                "loop is linearised at")
+        if what != "r(sigma)" and max(abs(v) for v in vals) == 0.0:
+            raise ValueError(
+                f"fixture {fixture.name!r}: the tangent r'(sigma0 = {s0:g}) is zero: the "
+                "preferred direction D(x) loses rank there (a cusp or a stop of the "
+                "parametrisation); allowed: a regular point, |r'(sigma0)| > 0 (move "
+                "sigma0 or reparametrise)")
+
+
 def _linearise(fixture, user, sig):
+    check_reference(fixture, sig)
     rate, var = fixture_rate(fixture, user)
     rate = rate.xreplace({_sigma: sig})
     zero = {x: 0 for x in var["e"] + var["e_m"] + var["f_h"]}
@@ -242,7 +277,15 @@ def decoupled_coefficients(fixture, user, *, sigma=None, rtol=1e-12, samples=4, 
         pt = (rng.uniform(1e-3, 1), rng.uniform(0, 1), rng.uniform(0, 0.95),
               rng.uniform(0.1, 3), rng.uniform(1, 100), rng.uniform(0, 10))
         for name, fn in zip(("B_e", "B_m", "B_h"), fns):
-            M = np.asarray(fn(*pt), dtype=float).reshape(m, m)
+            with np.errstate(all="ignore"):
+                Mc = np.asarray(fn(*pt), dtype=complex).reshape(m, m)
+            if not (np.all(np.isfinite(Mc)) and np.all(Mc.imag == 0)):
+                raise ValueError(f"fixture {fixture.name!r}: its linearisation {name} is "
+                                 f"not real and finite ({Mc.tolist()} at c, c_tau, k_d, F, "
+                                 f"s, K_h = {[round(v, 4) for v in pt]}): the fixture's "
+                                 "expressions (D, u or the reference) are undefined at "
+                                 "the point the loop is linearised at")
+            M = Mc.real
             scale = max(float(np.max(np.abs(M))), 1e-300)
             if np.max(np.abs(M - M[0, 0] * np.eye(m))) > rtol * scale:
                 raise ValueError(f"fixture {fixture.name!r}: {name} couples the error "
@@ -388,6 +431,111 @@ def local_sigma_rate(fixture):
     r_s = sp.Matrix(fixture.reference).diff(fixture.params[0])
     speed = sp.sqrt((r_s.T * r_s)[0, 0]).xreplace({fixture.params[0]: fixture.sigma0})
     return sp.Float(1) / sp.Float(float(speed))
+
+
+def reference_variation(fixture, *, arc=0.05, points=17):
+    """How the linearisation of a curve without a uniform motion varies along
+    its reference: the frozen model (linearised at ``sigma0`` as if the
+    curve moved uniformly with its local speed and curvature there,
+    :func:`local_sigma_rate`) is exact only where they are constant.
+
+    Parameters
+    ----------
+    fixture : models.fixtures.Fixture
+    arc : float, optional
+        Length of reference (m, or rad) either side of ``sigma0`` sampled
+        (clipped to the fixture's bounds): 0.05 m is about 6 s of motion at
+        the paths' nominal speed ``c F`` = 8 mm/s.
+    points : int, optional
+
+    Returns
+    -------
+    dict or None
+        None for a fixture with a uniform motion (its own ``sigma_rate``) or
+        without a one-parameter reference; else ``sigma`` (the window),
+        ``speed``, ``curvature``, ``torsion`` (each ``(min, max)`` over the
+        window; ``|r'|``, 1/m, 1/m) and ``varies`` (any of them not constant
+        to 1e-9 relative, curvature and torsion to 1e-9 of ``max(|k|, 1)``):
+        then the loop along the reference is time-varying and the frozen
+        model's results are not proved for it.  Non-finite values (the
+        reference undefined in the window) count as varying.
+    """
+    if fixture.sigma_rate is not None or fixture.reference is None \
+            or len(fixture.params) != 1:
+        return None
+    sig = fixture.params[0]
+    r = sp.Matrix(fixture.reference)
+    if r.shape[0] < 3:
+        r = r.col_join(sp.zeros(3 - r.shape[0], 1))
+    d1, d2 = r.diff(sig), r.diff(sig, 2)
+    d3 = r.diff(sig, 3)
+    raw = sp.lambdify(sig, [d1, d2, d3], modules="numpy")
+
+    def fn(x):
+        try:
+            return [np.asarray(v, dtype=complex).reshape(-1) * np.ones(3)
+                    for v in raw(np.float64(x))]
+        except (ArithmeticError, ValueError, TypeError):
+            return [np.full(3, np.nan, dtype=complex)] * 3
+    s0 = float(fixture.sigma0)
+    with np.errstate(all="ignore"):
+        v0 = fn(s0)[0]
+    sp0 = float(np.linalg.norm(v0.real))
+    half = arc / sp0 if np.isfinite(sp0) and sp0 > 0 else arc
+    lo, hi = s0 - half, s0 + half
+    b = getattr(fixture, "bounds", None)
+    if b is not None:
+        lo, hi = max(lo, b[0]), min(hi, b[1])
+    grid = np.unique(np.concatenate([np.linspace(lo, hi, points), [s0]]))
+    sp_, ka, ta = [], [], []
+    with np.errstate(all="ignore"):
+        for x in grid:
+            a1, a2, a3 = fn(x)
+            if np.any(np.abs(a1.imag) + np.abs(a2.imag) + np.abs(a3.imag) > 0):
+                a1 = a2 = a3 = np.full(3, np.nan)
+            a1, a2, a3 = a1.real, a2.real, a3.real
+            n1 = np.float64(np.linalg.norm(a1))
+            cr = np.cross(a1, a2)
+            ncr = np.float64(np.linalg.norm(cr))
+            sp_.append(n1)
+            ka.append(ncr / n1 ** 3 if n1 > 0 else np.nan)
+            ta.append(np.dot(cr, a3) / ncr ** 2 if ncr > 0 else 0.0)
+    sp_, ka, ta = (np.asarray(v, dtype=float) for v in (sp_, ka, ta))
+
+    def spread(v, scale):
+        return not np.all(np.isfinite(v)) or float(np.ptp(v)) > 1e-9 * scale
+    ok = np.all(np.isfinite(sp_))
+    varies = bool(not ok or spread(sp_, float(np.max(np.abs(sp_)))) or
+                  spread(ka, max(1.0, float(np.nanmax(np.abs(ka))))) or
+                  spread(ta, max(1.0, float(np.nanmax(np.abs(ta))))))
+
+    def rng(v):
+        return (float(np.nanmin(v)), float(np.nanmax(v))) if np.any(np.isfinite(v)) \
+            else (float("nan"), float("nan"))
+    return dict(sigma=(float(grid[0]), float(grid[-1])), sigma0=s0, speed=rng(sp_),
+                curvature=rng(ka), torsion=rng(ta), varies=varies)
+
+
+def frozen_note(fixture):
+    """The printouts' and notes' sentence for a fixture whose linearisation
+    varies along its reference (:func:`reference_variation`), or ``""``."""
+    memo = fixture.__dict__.setdefault("_vfstab_frozen", {})
+    if "note" not in memo:
+        memo["note"] = _frozen_note(reference_variation(fixture))
+    return memo["note"]
+
+
+def _frozen_note(v):
+    if not v or not v["varies"]:
+        return ""
+    k, t, w = v["curvature"], v["torsion"], v["sigma"]
+    return (f"NOT proved for the moving reference: the loop is linearised at sigma0 = "
+            f"{v['sigma0']:g} with the frozen model (uniform motion with the speed and "
+            f"curvature there), but along the reference (sigma {w[0]:.4g} to {w[1]:.4g}) "
+            f"the curvature varies from {k[0]:.4g} to {k[1]:.4g} 1/m (torsion "
+            f"{t[0]:.4g} to {t[1]:.4g}, speed |r'| {v['speed'][0]:.4g} to "
+            f"{v['speed'][1]:.4g}): the loop is time-varying, and the stable sets and "
+            "margins are the frozen model's")
 
 
 def fixture_tick_matrices(fixture, user, *, sigma_rate=None):

@@ -86,6 +86,9 @@ def fixture_derivation(fixture, user):
     if isinstance(got, str):  # refused before: the same message, not derived again
         raise ValueError(got)
     if got is None:
+        from .fixture_derive import check_reference
+
+        check_reference(fixture)
         coeff, coupled, zero = decoupled_derivation(fixture, user)
         if coupled is not None:
             from models.fixtures.registry import refuse_coupled

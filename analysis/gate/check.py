@@ -48,6 +48,11 @@ class MarginCheck:
         For a design with a controller range: the setting found
         (``variable``, ``value``, ``k_d``, ``verdict``, ``proof``), or
         None.
+    notes : tuple of str
+        What the figures do not cover (printed with the report): a curve
+        whose linearisation varies along its reference (the frozen model's
+        figures, NOT proved for the moving reference), a coupled fixture's
+        margins (not for independent simultaneous perturbations).
     """
 
     name: str
@@ -60,6 +65,7 @@ class MarginCheck:
     failures: tuple
     spectral_radius: float = math.nan
     designed: dict | None = None
+    notes: tuple = ()
 
     @property
     def passed(self):
@@ -156,7 +162,21 @@ def check_design(design, requirements=None):
                 f"< {reqs.min_gain_margin:.3g}"
             )
     return MarginCheck(design.name, stable, gm, gm_low, pm, dm, reqs, tuple(failures),
-                       float(m.spectral_radius))
+                       float(m.spectral_radius), notes=_notes(task, m))
+
+
+def _notes(task, m):
+    """:attr:`MarginCheck.notes` of a design (audit3)."""
+    from models.fixtures.registry import as_task
+
+    fx = as_task(task)
+    if isinstance(fx, str):
+        return ()
+    from symbolic.fixture_derive import frozen_note
+
+    out = [frozen_note(fx)]
+    out.append((getattr(m, "checks", None) or {}).get("coupled_margins_note", ""))
+    return tuple(x for x in out if x)
 
 
 #: Grid values of a controller range in the gate (each a set of exact stable

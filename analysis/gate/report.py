@@ -109,6 +109,9 @@ def format_report(checks):
                          f"{c.designed['value']:.6g}"
                          + ("" if k is None else f", k_d = {k:.6g}")
                          + f" ({c.designed['verdict']})")
+    for c in checks:
+        for note in getattr(c, "notes", ()):
+            lines.append(f"{display_name(c.name)}: NOTE: {note}")
     n_fail = sum(not c.passed for c in checks)
     lines.append(f"{len(checks) - n_fail} of {len(checks)} designs pass")
     return "\n".join(lines)

@@ -111,12 +111,32 @@ def stable_kd_intervals(task, user, **params):
     from .. import robust
 
     if robust.is_box(params):  # a coupled fixture's box: analysis.coupled_box
-        return _with_arm_caveat(robust.robust_stable_kd(task, user, **params), params)
+        return _with_frozen_note(_with_arm_caveat(
+            robust.robust_stable_kd(task, user, **params), params), task)
     design = _design(task, user, params, func="stable_kd_intervals",
                      exclude=("k_d",))
-    return _with_arm_caveat(
+    return _with_frozen_note(_with_arm_caveat(
         _continuous("k_d", task, user, design, 0.0, (0.0, 1.0), _GRID_SIZE, stacklevel=2),
-        params)
+        params), task)
+
+
+def _with_frozen_note(result, task):
+    """``result`` with the frozen model's caveat first in its note for a
+    curve whose linearisation varies along its reference
+    (:func:`symbolic.fixture_derive.frozen_note`; audit3)."""
+    import dataclasses
+
+    from models.fixtures.registry import as_task
+
+    fx = as_task(task)
+    if isinstance(fx, str):
+        return result
+    from symbolic.fixture_derive import frozen_note
+
+    text = frozen_note(fx)
+    if not text:
+        return result
+    return dataclasses.replace(result, note=f"{text}; {result.note}" if result.note else text)
 
 
 #: What "stable" means with the operator's arm (tests/test_arm_amplitude.py):
