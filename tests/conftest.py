@@ -1,5 +1,6 @@
 """Shared test configuration: one BLAS thread, a non-interactive matplotlib
-backend, and figures closed after every test.
+backend, figures closed after every test, ``sys.path`` restored after every
+test, the garbage collector kept off the objects of the imports.
 
 The suite's linear algebra is on small matrices, where a second OpenBLAS
 thread on a shared 2-core machine only adds contention (a 95 x 95 ``eigvals``
@@ -7,6 +8,7 @@ was measured at 100 ms with two threads against 2.3 ms with one); the
 variable must be set before numpy loads, and a value set by the user wins.
 """
 
+import gc
 import os
 import sys
 
@@ -34,18 +36,76 @@ def _keep_bytecode():
 
 _keep_bytecode()
 
-import matplotlib  # noqa: E402
+# matplotlib's non-interactive backend, read when matplotlib is imported
+# (the test processes and the programs they start).  Importing matplotlib
+# here (0.3 s with numpy) delayed the start of the workers: the controller
+# imports this file before it starts them, and draws nothing.
+os.environ["MPLBACKEND"] = "Agg"
+if "matplotlib" in sys.modules:  # imported already (a plugin): switch it
+    import matplotlib
 
-matplotlib.use("Agg")
+    matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
 import pytest  # noqa: E402
+
+
+# --------------------------------------------------------------------------
+# the garbage collector: the objects of the imports and the collection
+# --------------------------------------------------------------------------
+# A worker holds ~1.5 million objects once numpy, scipy, sympy, control,
+# cvxpy, matplotlib and the package are imported and the tests collected.
+# Python's full (generation 2) collections, triggered as the tests allocate,
+# look at every one of them each time, and so do the collections at the
+# interpreter's exit (pytest's unconfigure collects five times, the
+# finalisation again): 1.3 s from the last line of a process that imported
+# those libraries to its exit, against 0.05 s with the objects frozen
+# (measured).  gc.freeze() moves the objects that exist now to a generation
+# the collector skips; objects the tests create later are collected as
+# before (a frozen object is still freed when its reference count drops to
+# zero; a cycle of frozen objects stays until the exit, and none is garbage
+# when it is frozen: a collection comes just before each freeze).
+# VFSTAB_TEST_GC_FREEZE=0 turns it off.
+_FREEZE = os.environ.get("VFSTAB_TEST_GC_FREEZE") != "0"
+
+
+def pytest_collection_finish(session):
+    if _FREEZE:
+        gc.collect()
+        gc.freeze()
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_sessionfinish(session):
+    # what the tests left (caches: sympy's, the derivations'): one
+    # collection, then frozen before pytest's and the interpreter's
+    if _FREEZE:
+        gc.collect()
+        gc.freeze()
 
 
 @pytest.fixture(autouse=True)
 def _close_figures():
     yield
-    plt.close("all")
+    plt = sys.modules.get("matplotlib.pyplot")
+    if plt is not None:  # no figure can exist before pyplot is imported
+        plt.close("all")
+
+
+@pytest.fixture(autouse=True)
+def _restore_sys_path():
+    """``sys.path`` as it was before the test.  Each program of ``scripts/``
+    puts its repository in front of ``sys.path`` when it is loaded, and the
+    tests that load a program afresh for each call (its own module, from
+    its file) added one more entry every time: 72 in one worker after six
+    test files, hundreds over the suite.  Every import not already in
+    ``sys.modules`` (a package's first import, and every failed one: the
+    optional solvers a library probes for again and again) looks through
+    all of them, about 7 us an entry (measured: 42 us a failed import with
+    5 entries, 530 us with 77)."""
+    saved = list(sys.path)
+    yield
+    if sys.path != saved:
+        sys.path[:] = saved
 
 
 # --------------------------------------------------------------------------

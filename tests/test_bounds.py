@@ -11,6 +11,7 @@ import contextlib
 import functools
 import importlib.util
 import io
+import math
 import os
 import subprocess
 import sys
@@ -81,6 +82,38 @@ def _plant(task="path", user="human", **kw):
 def test_check_range_refuses_what_is_not_a_real_number(value):
     with pytest.raises(ValueError, match=r"^c=.* must be a real number"):
         check_range(value, "c", 0.0, None, lo_open=True, hi_open=True)
+
+
+def test_check_range_of_a_float_is_the_array_path():
+    """A Python float takes a scalar path (models._checks._float_in_range);
+    reference: the same value as a 0-d array, which takes the array passes.
+    Same accept/refuse verdict, same message, same 0-d float64 result, on
+    values at and next to every bound, signed zeros, inf and NaN, with
+    float, int, numpy and None bounds, open and closed."""
+    tiny = 5e-324
+    values = [0.0, -0.0, 1.0, -1.0, 0.5, tiny, -tiny, 1.0 + 2.2e-16, 1.0 - 1.1e-16,
+              1e308, -1e308, math.inf, -math.inf, math.nan, 2.0 ** 60, 3.0]
+    bounds = [None, 0.0, -0.0, 1, np.float64(0.5), 2 ** 60, -math.inf, math.inf]
+    seen = 0
+    for v in values:
+        for lo in bounds:
+            for hi in bounds:
+                for lo_open in (False, True):
+                    for hi_open in (False, True):
+                        kw = dict(lo_open=lo_open, hi_open=hi_open, unit="s")
+                        try:
+                            ref = check_range(np.array(v), "x", lo, hi, **kw)
+                        except ValueError as exc:
+                            with pytest.raises(ValueError) as got:
+                                check_range(v, "x", lo, hi, **kw)
+                            assert str(got.value) == str(exc), (v, lo, hi, kw)
+                            continue
+                        out = check_range(v, "x", lo, hi, **kw)
+                        seen += 1
+                        assert out.shape == () and out.dtype == np.float64
+                        assert np.array_equal(out, ref) and \
+                            math.copysign(1, out[()]) == math.copysign(1, ref[()])
+    assert seen > 500  # both verdicts met
 
 
 def test_real_array_refuses_strings_booleans_and_ragged_input():
