@@ -196,3 +196,23 @@ def test_row_reductions_equal_numpys(k):
         np.testing.assert_array_equal(_rsum(a), a.sum(axis=1))
         np.testing.assert_array_equal(_rprod(a), np.prod(a, axis=1))
         np.testing.assert_array_equal(_rall(a > -1.0), np.all(a > -1.0, axis=1))
+
+
+def test_first_pass_hopeless_rows_change_nothing(monkeypatch):
+    # analysis.polydelay._hopeless: the rows it skips are refused by the full
+    # first pass too, and every output of the others is bitwise the same
+    from analysis import polydelay
+
+    rng = np.random.default_rng(8)
+    cv, exps, nd, roots = _delay_lines(rng, 400, 45)
+    fast = polydelay._delay_line_radius(cv, exps, nd, 0.0)
+    split = polydelay.top_split(exps, nd)
+    tc, _, tail, texps = polydelay._parts(cv, exps, nd, 0.0, split)
+    ar0 = np.abs(polydelay._top_roots(tc, split[2])).max(axis=1)
+    skipped = polydelay._hopeless(ar0, tail, texps, split[1], nd)
+    monkeypatch.setattr(polydelay, "_hopeless", lambda a, *r: np.zeros(a.shape, dtype=bool))
+    full = polydelay._delay_line_radius(cv, exps, nd, 0.0)
+    assert skipped.sum() > 50 and fast[2].sum() > 50
+    assert not full[2][skipped].any()
+    for a, b in zip(fast, full):
+        np.testing.assert_array_equal(a, b)
