@@ -435,6 +435,21 @@ def monte_carlo_human(task, n, *, seed, executor=None, chunk=2000, k_d=None,
                   if radius else "; spectral radius not computed (radius=False)")
                + "; canonical batches by delay"
                + ("; simulations by models.simulate.simulate, batched per chunk and "
-                  "delay, one seed per operator" if simulate else ""),
+                  "delay, one seed per operator" if simulate else "")
+               + _frozen(task),
         simulation=simulation, certified=certified, n_undecided=n_und,
     )
+
+
+def _frozen(task):
+    """The frozen model's caveat for a curve whose linearisation varies along
+    its reference (:func:`symbolic.fixture_derive.frozen_note`), or ``""``."""
+    from models.fixtures.registry import as_task
+
+    fx = as_task(task)
+    if isinstance(fx, str):
+        return ""
+    from symbolic.fixture_derive import frozen_note
+
+    text = frozen_note(fx)
+    return f"; {text}" if text else ""

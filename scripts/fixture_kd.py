@@ -114,8 +114,16 @@ def main(argv=None):
         print(dumps(out))
         return 0 if check is None or check["agrees"] else 1
     pieces = ", ".join(f"[{lo:.6g}, {hi:.6g})" for lo, hi in st.intervals)
+    from analysis.coupled import is_coupled
+    from symbolic.fixture_derive import frozen_note
+
+    loop = (f"a coupled {fixture.m} x {fixture.m} loop" if is_coupled(fixture, args.user)
+            else f"m = {fixture.m} decoupled copies")
     print(f"{fixture.name}/{args.user}: stable k_d pieces {pieces or 'none: NO STABLE k_d'} "
-          f"({st.method}; m = {fixture.m} decoupled copies)")
+          f"({st.method}; {loop}){'' if st.certified else ' (NOT certified)'}")
+    frozen = frozen_note(fixture)
+    if frozen:
+        print(frozen)
     if run is not None:
         print(f"simulated k_d = {args.simulate:g}: |e| {abs(run.error[0]).max():.3g} -> "
               f"{abs(run.error[-1]).max():.3g} in {run.time[-1]:.3g} s"

@@ -64,3 +64,23 @@ def test_varying_curvature_is_said_not_proved_for_the_moving_reference(capsys):
 @pytest.mark.parametrize("fx", [Line(), Circle(radius=0.02), Helix()])
 def test_constant_linearisations_carry_no_frozen_note(fx):
     assert frozen_note(fx) == ""
+
+
+def test_fixture_kd_names_a_coupled_loop_and_the_frozen_model():
+    # the tube's line said "m = 2 decoupled copies" (its loop is coupled)
+    from tests._programs import run_program
+
+    r = run_program("fixture_kd.py", "--task", "tube")
+    assert r.returncode == 0, r.stderr
+    first = r.stdout.splitlines()[0]
+    assert "a coupled 2 x 2 loop" in first and "decoupled" not in first
+
+
+def test_monte_carlo_of_a_varying_curve_says_the_frozen_model():
+    # the method text of analysis.monte_carlo_human ends with this caveat (the
+    # population run itself needs the human derivation: seconds of sympy)
+    from analysis.monte_carlo import _frozen
+
+    assert _frozen(_curve([s, 5 * s ** 2], "parabola")).startswith(
+        "; NOT proved for the moving reference")
+    assert _frozen("path") == "" and _frozen(Circle()) == ""
