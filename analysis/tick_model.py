@@ -287,7 +287,7 @@ def tick_family(task, user, *, k_d, box, **params):
         As for :func:`analysis.lmi.plant_polytope`.
     """
     from symbolic import plant_arrays, structure_of
-    from symbolic.derive import numeric_coefficients
+    from symbolic.plants import _as_task, _derivation
 
     from .lmi import _check_box, _design_keywords, bernstein_polytope
 
@@ -306,10 +306,10 @@ def tick_family(task, user, *, k_d, box, **params):
     human = user == "human"
     rotates = _rotation_ok(task, user)
     if isinstance(task, str) and task in ("rcm", "path"):
-        coef = numeric_coefficients(task, user)
+        # the shipped (or cached) code of symbolic.derive.numeric_coefficients,
+        # bitwise the same function (tests/test_cache.py), without sympy
+        coef = _derivation(task, user).coefficients
     else:  # a fixture: its generic derivation
-        from symbolic.plants import _as_task, _derivation
-
         task = _as_task(task)
         if rotates:
             raise ValueError(

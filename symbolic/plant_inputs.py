@@ -67,9 +67,12 @@ def _moving_frame(task, user):
     (a circle: turn ``c F T / R`` a tick)."""
     task = _as_task(task)
     if isinstance(task, str):
-        from .derive import rotating_frame
-
-        return bool(rotating_frame(task, user).rotates)
+        # the paper's tasks: numeric_rotation_factor is None exactly when
+        # rotating_frame(task, user).rotates is false (its definition); the
+        # shipped or cached derivation holds it, so no sympy is imported or
+        # run here (the sympy rotating frame took 0.5-1 s in a new process:
+        # certify_box, the tick model, force and c scans paid it)
+        return _derivation(task, user).rotation is not None
     der = _derivation(task, user)
     return der.rotation is not None or der.rotation_h is not None
 

@@ -158,10 +158,40 @@ def _shared_fixture(item):
     return False
 
 
+# The tests that run the sympy derivations of the paper's loops (linearise,
+# rotating_frame, controller_dynamics: 4-6 s of CPU in a new process, kept
+# in memory by functools.lru_cache) form one group too.  Spread over both
+# workers, each worker derived all of them (measured: both derived the four
+# task/user pairs of linearise and rotating_frame in a quick loop; the
+# second worker's first-derivation tests took 5.5 s of CPU at load 6).
+# The files whose tests (or doctests) call them:
+_DERIVATION_FILES = frozenset(
+    f"tests/{name}.py" for name in (
+        "test_cache", "test_controller_dynamics", "test_plants", "test_plants_multirate",
+        "test_shipped", "test_symbolic_linearisation", "test_symbolic_report",
+        "test_symbolic_rotating_frame"))
+_DERIVATION_GROUP = "sympy-derivations"
+
+
+def _group(item):
+    """The item's xdist group (None: handed out alone)."""
+    path = item.nodeid.split("::")[0]
+    if path in _DERIVATION_FILES or path.startswith("symbolic/"):
+        return _DERIVATION_GROUP
+    if _shared_fixture(item):
+        return path
+    return None
+
+
 def pytest_collection_modifyitems(config, items):
     if not _loadgroup_worker(config):
         return
+    groups = {}
     for item in items:
-        if _shared_fixture(item):
-            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+        group = groups[item] = _group(item)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+    # the slow tests first, then the derivations' group (one worker's long
+    # unit of work: handed out early), then the rest
+    items.sort(key=lambda item: (item.get_closest_marker("slow") is None,
+                                 groups[item] != _DERIVATION_GROUP))

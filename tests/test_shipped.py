@@ -103,6 +103,13 @@ def test_empty_cache_process_needs_no_sympy(tmp_path):
             # the gate's loading of the paper's designs (check_margins.py)
             "from analysis.gate import load_designs\n"
             "assert len(load_designs(%r).designs) > 0\n"
+            # whether the error frame turns (certify_box, the tick model, c
+            # and force scans ask) and the tick model's family of the cone
+            "from symbolic.plants import _moving_frame\n"
+            "from analysis.tick_model import tick_family\n"
+            "assert [_moving_frame(t, u) for t in ('path', 'rcm') for u in\n"
+            "        ('perfect', 'human')] == [False, False, True, True]\n"
+            "tick_family('rcm', 'human', k_d=0.3, box={'c_tau': (0.2, 0.4)})\n"
             "print('sympy' in sys.modules, repr(r.intervals[0][1]), repr(m.gain_margin))\n"
             % str(ROOT / "designs" / "paper.toml"))
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -122,6 +129,19 @@ def test_empty_cache_process_needs_no_sympy(tmp_path):
                            * d["error_scale"])
     assert abs(float(kd_star) - g / (1 + g)) <= 1e-9
     assert abs(float(gm) - 300.004) <= 1e-3
+
+
+@pytest.mark.parametrize("task", ["path", "rcm"])
+@pytest.mark.parametrize("user", ["perfect", "human"])
+def test_moving_frame_of_the_paper_tasks_is_the_sympy_rotating_frame(task, user):
+    # symbolic.plants._moving_frame reads the shipped derivation (its
+    # rotation factor is None exactly when the frame does not turn); the
+    # reference is the sympy derivation itself
+    from symbolic.derive import rotating_frame
+    from symbolic.plants import _moving_frame
+
+    assert _moving_frame(task, user) is bool(rotating_frame(task, user).rotates)
+    assert _moving_frame(task, user) is (task == "rcm")  # the paper: the cone turns
 
 
 @pytest.mark.slow  # the sympy derivation of the four built-in pairs: ~5 s CPU
