@@ -63,7 +63,7 @@ import numpy as np
 from . import polyprofile as _prof
 from .polystab import _U
 
-__all__ = []
+__all__ = ["closed_arcs"]
 
 #: Half-width (radians) of the brackets about the computed boundary angles.
 _DELTA = 1e-8

@@ -87,6 +87,7 @@ def test_closed_form_agrees_with_the_sampled_arcs():
         c, ok = polyring._ring_count(cv, exps, nd, R, 0.0)
     finally:
         polyring.closed_arcs = orig
+    np.testing.assert_array_equal(c[ok], ref[ok])
     P = seen["P"]
     lost_c, ok_c = seen["closed"]
     lost_s, ok_s = polyring._ring_arcs(dict(P))
