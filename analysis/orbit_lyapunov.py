@@ -73,7 +73,12 @@ The error maps to ``k_d`` through the slope of the exponent against
 evaluation a step below): ``delta k_d = error / (d lambda / d k_d)``, and
 ``kd_error`` also covers the distance from the bracket to that line's zero
 (the estimate's error grows near the crossing, so the bracket's stable end
-can sit below the zero).  Past the crossing the trajectory is on another
+can sit below the zero).  With ``extend`` (e.g. ``(24000, 48000)``, the
+horizon rule of ``scripts/sine_periodicity.py``'s tail columns) an
+evaluation that is undecided (on the motion, ``|exponent| <= error``) is
+repeated at the longer horizons in turn, and the first decided one (or the
+last) counts: the error falls with the window, so the bisection is not
+stopped by the window's error where a longer trajectory decides.  Past the crossing the trajectory is on another
 motion (after a Neimark-Sacker crossing a torus, whose top transverse
 exponent is 0 itself): the exponent there is not negative, which is what
 the bisection reads.
@@ -503,8 +508,14 @@ def _stable(r):
                 and not r.ratio >= _LEFT)
 
 
+def _undecided(r):
+    """On the S-symmetric motion with an exponent not beyond its error."""
+    return bool(math.isfinite(r.exponent) and not abs(r.exponent) > r.error
+                and not r.ratio >= _LEFT)
+
+
 def lyapunov_boundary(start_kd, user="perfect", *, step=0.01, xtol=5e-4, max_steps=40,
-                      frames=12000, geom=None, **design):
+                      frames=12000, extend=(), geom=None, **design):
     """The ``k_d`` where the top transverse Lyapunov exponent reaches 0.
 
     Parameters
@@ -522,6 +533,16 @@ def lyapunov_boundary(start_kd, user="perfect", *, step=0.01, xtol=5e-4, max_ste
     max_steps : int
     frames : int
         Trajectory length of each evaluation (:func:`transverse_lyapunov`).
+    extend : sequence of int
+        Longer trajectory lengths, increasing, each above ``frames`` (e.g.
+        ``(24000, 48000)``): an evaluation that is *undecided* (on the
+        S-symmetric motion, ``|exponent| <= error``) is repeated at the next
+        length until it is decided or the lengths run out, and the last one
+        counts (the rule of the horizon; default none: every evaluation at
+        ``frames``).  Near the zero the exponent is small and the window's
+        error of a short trajectory reaches it (c_tau 0.6, 4 N, two frames,
+        one tick: -0.0078 +- 1.9e-4 1/s at the bracket's stable end, the
+        upper end undecided at 12 000 frames).
     geom : SineGeometry, optional
     **design
         Path keywords.
@@ -557,11 +578,19 @@ def lyapunov_boundary(start_kd, user="perfect", *, step=0.01, xtol=5e-4, max_ste
         raise ValueError(f"step={step!r} is outside (0, 0.2]")
     if not (0.0 < xtol <= 0.05):
         raise ValueError(f"xtol={xtol!r} is outside (0, 0.05]")
+    horizons = [int(frames)] + [int(f) for f in extend]
+    if any(b <= a for a, b in zip(horizons, horizons[1:])):
+        raise ValueError(f"extend={tuple(extend)!r} is not increasing above "
+                         f"frames={frames!r}")
     ev = {}
 
     def at(kd):
         if kd not in ev:
-            ev[kd] = transverse_lyapunov(kd, user, frames=frames, geom=geom, **design)
+            for f in horizons:
+                r = transverse_lyapunov(kd, user, frames=f, geom=geom, **design)
+                if not _undecided(r):
+                    break
+            ev[kd] = r
         return ev[kd]
 
     k = float(start_kd)
@@ -621,8 +650,17 @@ def lyapunov_boundary(start_kd, user="perfect", *, step=0.01, xtol=5e-4, max_ste
         how += (f"; NOTE the trajectory left the S-symmetric motion at {hi:.6g} (ratio "
                 f"{b.ratio:.2g}) with a negative exponent: the exponent's zero is not "
                 f"reached along it, the reading is the trajectory's departure")
+    if len(horizons) > 1:
+        longer = sorted({r.frames for r in ev.values() if r.frames != horizons[0]})
+        span = (f"{frames} frames, undecided ones repeated at "
+                f"{', '.join(str(f) for f in horizons[1:])} ("
+                + (f"{sum(r.frames != horizons[0] for r in ev.values())} ended at "
+                   f"{', '.join(str(f) for f in longer)}" if longer else "none needed")
+                + f"; {sum(_undecided(r) for r in ev.values())} still undecided)")
+    else:
+        span = f"{frames} frames"
     note = (f"{how} (ratio {a.ratio:.2g} / {b.ratio:.2g}); {len(ev)} evaluations of "
-            f"{frames} frames; {_NOT_PROVED}")
+            f"{span}; {_NOT_PROVED}")
     return LyapunovBoundary(kd_star=float(ks), kd_error=float(dk), slope=float(slope),
                             bracket=(float(lo), float(hi)),
                             ended_by="exponent" if by_exp else "left the motion",

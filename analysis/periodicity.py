@@ -77,6 +77,52 @@ does not decide).  The runs are those of :func:`periodicity_bracket` (the
 simulator's start on the curve), at the longest horizon for every row.  No
 level was fitted to a row.
 
+**The tail criterion** (:func:`section_tail`, :func:`tail_state`,
+:func:`tail_verdict`; stated before it was computed on the grid).  The
+section criterion's "below" and "above" tests measure different things
+(``sigma < 1e-3`` below, ``D >= 0.1`` above), and "not converged" is no
+evidence of instability: a run near the boundary converges slowly.  The
+tail criterion reads every run by one rule, the logical complement of
+"converges to the S-symmetric motion", from ``sigma`` on the same runs:
+
+1. **The tail's trend.**  The last half of the run is cut into ``n =
+   min(16, floor((K/2) / ceil(2P)))`` equal windows (each at least a
+   wavelength, ``2P`` frames), ``sigma_w`` is :func:`section_deviation`'s
+   quantity within each window, and the least-squares slope of ``ln
+   sigma_w`` against the windows' mid times is fitted with its standard
+   error over all ``n`` windows (``rate``, ``se``) and over the last
+   ``n // 2`` (``rate_q``, ``se_q``); ``n >= 8`` is needed, else no trend.
+   *Decaying*: ``rate + 3 se < 0`` and ``rate_q + 3 se_q < 0`` (negative
+   beyond three standard errors over the last half and over its second half:
+   a run that still approaches its motion; the second test keeps a run that
+   settles onto a torus from above, its decay dying out, from counting), and
+   ``ln sigma`` falls by at least 0.1 over each fitted span on the line
+   (``rate T/2 < -0.1`` and ``rate_q T/4 < -0.1``, ``T`` the run's
+   duration: a flat tail whose slope is rounding is not decaying).
+   *Growing*: ``rate - 3 se > 2e-3 /s`` and ``rate_q - 3 se_q > 2e-3 /s``
+   (``_FLAT_RATE``, not moved).
+2. **State of a run** (:func:`tail_state`): ``"left"`` if it diverged;
+   else, with ``sigma`` the last half's (the section criterion's value):
+   ``sigma < 1e-3`` and not growing: ``"on"`` (on the S-symmetric motion);
+   ``sigma < 1e-3`` and growing: ``"undecided"`` (it is still near the
+   motion but leaving it: no verdict either way); ``sigma >= 1e-3`` and
+   decaying with ``D < 0.1``: ``"converging"``; decaying with ``D >= 0.1``:
+   ``"undecided"`` (far from the motion and approaching something);
+   ``sigma >= 1e-3`` and not decaying (the trend measured): ``"left"``;
+   no trend or ``sigma`` nan: ``"undecided"``.
+3. **Verdict** (:func:`tail_verdict`): the lower run is ``"on"`` or
+   ``"converging"`` and the upper one ``"left"``; at a ``+1`` crossing
+   (orbit-reading rows) a lower run off the primary orbit's half period
+   does not count, and an upper run that is ``"on"`` or ``"converging"``
+   with a half period off the primary orbit's by more than ``5e-4`` (the
+   primary orbit's own where it is continued there, else the line through
+   its half periods at the two lower runs' ``k_d``) has left the primary
+   orbit.  An ``"undecided"`` run never agrees.
+
+The levels are the existing ones (1e-3, 0.1, 2e-3 /s, 5e-4); the three
+standard errors and the windows' count were fixed before the grid was run,
+none fitted to a row.
+
 The documented operator's push variation (three sinusoids, 0.1-1 Hz) makes
 the loop aperiodic, so the operator runs here are the display operator with
 constant push and no tremor (the orbit model's operator); the push
@@ -92,7 +138,7 @@ import numpy as np
 
 __all__ = ["PeriodicityRun", "periodicity_deviation", "periodicity_bracket",
            "transition_verdict", "section_deviation", "section_verdict",
-           "circle_convergence"]
+           "section_tail", "tail_state", "tail_verdict", "circle_convergence"]
 
 #: Largest slope of ``ln RMS D`` (1/s) read as flat: a converged run's
 #: deviation ends on a floor, 1e-4 to 8e-3 of the error at the large offsets
@@ -138,6 +184,10 @@ class PeriodicityRun:
         :func:`section_deviation` of the run (the deviation from S-symmetry
         at equal position along the path, over the last half; inf where
         the run diverged).
+    tail : tuple of float
+        :func:`section_tail` of the run: ``(rate, se, rate_q, se_q, n,
+        span)`` (1/s, the window count, s; nan where the run diverged or
+        has no trend).
     """
 
     k_d: float
@@ -150,6 +200,7 @@ class PeriodicityRun:
     diverged: bool
     ratio: float = math.nan
     section: float = math.nan
+    tail: tuple = (math.nan, math.nan, math.nan, math.nan, 0, math.nan)
 
 
 #: Half-width (taps a side) and Kaiser ``beta`` of the fractional shift.
@@ -294,7 +345,11 @@ def section_deviation(errors, along, wavelength):
     lam = float(wavelength)
     if not (math.isfinite(lam) and lam > 0):
         raise ValueError(f"wavelength={wavelength!r} is not positive and finite")
-    e, x = e[e.size // 2:], x[x.size // 2:]
+    return _sigma(e[e.size // 2:], x[x.size // 2:], lam)
+
+
+def _sigma(e, x, lam):
+    """``sigma`` of :func:`section_deviation` over all of ``e``, ``x``."""
     if not (np.all(np.isfinite(e)) and np.all(np.isfinite(x))):
         return math.inf
     s = np.mod(x, lam)
@@ -325,6 +380,165 @@ def section_deviation(errors, along, wavelength):
     if not scale > 0:
         return math.inf
     return float(math.sqrt(float(np.mean((Et + e) ** 2))) / scale)
+
+
+#: The tail criterion (module docstring): at most this many windows over
+#: the last half, at least ``_TAIL_MIN`` for a trend, and the standard
+#: errors a rate must clear.
+_TAIL_WINDOWS, _TAIL_MIN, _TAIL_SE = 16, 8, 3.0
+
+
+def _slope(t, y):
+    """Least-squares slope of ``y`` against ``t`` and its standard error."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    tc = t - t.mean()
+    sxx = float(np.sum(tc * tc))
+    b = float(np.sum(tc * (y - y.mean())) / sxx)
+    res = y - y.mean() - b * tc
+    se = math.sqrt(float(np.sum(res * res)) / (t.size - 2) / sxx) if t.size > 2 else math.inf
+    return b, se
+
+
+def section_tail(errors, along, wavelength, dt, half_period):
+    r"""The trend of the deviation from S-symmetry over the run's last half.
+
+    The last half (frames ``K // 2 ... K - 1``) is cut into ``n = min(16,
+    floor((K - K // 2) / ceil(2 P)))`` equal windows (each at least a
+    wavelength); ``sigma_w`` is :func:`section_deviation`'s quantity within
+    window ``w`` alone, and ``ln sigma_w`` is fitted by least squares against
+    the windows' mid times, over all ``n`` windows and over the last ``n //
+    2`` (module docstring, the tail criterion).
+
+    Parameters
+    ----------
+    errors, along : ndarray, shape (K,)
+        The simulator's record at camera frames (m).
+    wavelength : float
+        Of the sine (m), > 0.
+    dt : float
+        Frame period (s), > 0.
+    half_period : float
+        ``P`` (frames), > 0 (:func:`periodicity_deviation`'s); nan gives no
+        trend.
+
+    Returns
+    -------
+    (float, float, float, float, int, float)
+        ``(rate, se, rate_q, se_q, n, span)``: slope of ``ln sigma_w`` (1/s)
+        and its standard error over the last half, the same over its second
+        half, the window count and the last half's duration ``(K - K // 2)
+        dt`` (s); the rates nan where ``n < 8``, the record is not finite or
+        a window's ``sigma_w`` is not positive.
+
+    Raises
+    ------
+    ValueError
+        If the arrays differ in shape or have fewer than 16 samples, or
+        ``wavelength``, ``dt`` or ``half_period`` is not positive (nan
+        allowed for ``half_period``).
+    """
+    e = np.asarray(errors, float)
+    x = np.asarray(along, float)
+    if e.ndim != 1 or e.shape != x.shape:
+        raise ValueError(f"errors and along must be 1-D of one shape, not {e.shape} "
+                         f"and {x.shape}")
+    if e.size < 16:
+        raise ValueError(f"errors has {e.size} samples, fewer than 16")
+    for name, v in (("wavelength", wavelength), ("dt", dt)):
+        if not (math.isfinite(float(v)) and float(v) > 0):
+            raise ValueError(f"{name}={v!r} is not positive and finite")
+    P = float(half_period)
+    if not (math.isnan(P) or (math.isfinite(P) and P > 0)):
+        raise ValueError(f"half_period={half_period!r} is not positive (or nan)")
+    j0 = e.size // 2
+    span = (e.size - j0) * float(dt)
+    nan = (math.nan, math.nan, math.nan, math.nan, 0, span)
+    if math.isnan(P):
+        return nan
+    n = min(_TAIL_WINDOWS, (e.size - j0) // int(math.ceil(2 * P)))
+    if n < _TAIL_MIN or not (np.all(np.isfinite(e)) and np.all(np.isfinite(x))):
+        return nan[:4] + (int(max(n, 0)), span)
+    W = (e.size - j0) // n
+    sig = np.array([_sigma(e[j0 + w * W:j0 + (w + 1) * W], x[j0 + w * W:j0 + (w + 1) * W],
+                           float(wavelength)) for w in range(n)])
+    if not np.all(np.isfinite(sig) & (sig > 0)):
+        return nan[:4] + (n, span)
+    t = (j0 + (np.arange(n) + 0.5) * W) * float(dt)
+    y = np.log(sig)
+    r, se = _slope(t, y)
+    rq, seq = _slope(t[n - n // 2:], y[n - n // 2:])
+    return r, se, rq, seq, n, span
+
+
+#: The least fall of ``ln sigma`` over a fitted span read as decaying.
+_TAIL_FALL = 0.1
+
+
+def _decaying(tail):
+    r, se, rq, seq, _n, span = tail
+    return bool(r + _TAIL_SE * se < 0 and rq + _TAIL_SE * seq < 0
+                and r * span < -_TAIL_FALL and rq * span / 2 < -_TAIL_FALL)
+
+
+def _growing(tail):
+    r, se, rq, seq, _n, _span = tail
+    return bool(r - _TAIL_SE * se > _FLAT_RATE and rq - _TAIL_SE * seq > _FLAT_RATE)
+
+
+def tail_state(run):
+    """The tail criterion's state of one run (module docstring, rule 2).
+
+    Parameters
+    ----------
+    run : PeriodicityRun
+        With ``section``, ``ratio`` and ``tail``.
+
+    Returns
+    -------
+    {"on", "converging", "left", "undecided"}
+        ``"on"``: on the S-symmetric motion (``section < 1e-3``, not
+        growing); ``"converging"``: ``section >= 1e-3``, decaying, ``D <
+        0.1``; ``"left"``: diverged, or ``section >= 1e-3`` with a measured
+        trend that is not decaying; ``"undecided"`` otherwise (growing
+        below 1e-3, decaying from ``D >= 0.1``, no trend, no reading).
+    """
+    if run.diverged:
+        return "left"
+    sig = run.section
+    if math.isnan(sig):
+        return "undecided"
+    tail = tuple(run.tail)
+    if sig < _SECTION_DECAY:
+        return "undecided" if _growing(tail) else "on"
+    if math.isnan(tail[0]) or math.isnan(tail[2]):
+        return "undecided"
+    if _decaying(tail):
+        return "converging" if run.ratio < _LEFT else "undecided"
+    return "left"
+
+
+def tail_verdict(lo, hi, plo=None, phi=None):
+    """The tail criterion's verdict (module docstring, rule 3): is the
+    simulator's boundary between two runs?
+
+    Parameters
+    ----------
+    lo, hi : PeriodicityRun
+    plo, phi : bool or None
+        At a ``+1`` crossing: is the run's half period the primary orbit's
+        (False: another orbit's; None: not checked).  ``plo`` False fails
+        the lower run; ``phi`` False makes a settled upper run one that has
+        left the primary orbit.
+
+    Returns
+    -------
+    bool
+    """
+    below = tail_state(lo) in ("on", "converging") and plo is not False
+    s_hi = tail_state(hi)
+    above = s_hi == "left" or (s_hi in ("on", "converging") and phi is False)
+    return bool(below and above)
 
 
 def periodicity_bracket(cases, kd_ref, *, rel=0.005, rate_ref=None, decay=1e-3,
@@ -417,10 +631,12 @@ def periodicity_bracket(cases, kd_ref, *, rel=0.005, rate_ref=None, decay=1e-3,
                     with_ratio=True)
                 sec = (math.inf if r.diverged[b] else
                        section_deviation(r.errors[:, b], r.along[:, b], geom.wavelength))
+                tail = ((math.nan,) * 4 + (0, math.nan) if r.diverged[b] else
+                        section_tail(r.errors[:, b], r.along[:, b], geom.wavelength, dt, Pm))
                 pair.append(PeriodicityRun(float(arrays["k_d"][b]),
                                            conv and not bool(r.diverged[b]), Pm, f, la, rt,
                                            frames, bool(r.diverged[b]),
-                                           math.inf if r.diverged[b] else ratio, sec))
+                                           math.inf if r.diverged[b] else ratio, sec, tail))
             out[i] = tuple(pair)
     return out
 

@@ -66,7 +66,20 @@ _COLUMNS = ("task", "user", "label", "kd_simulated_twins", "kd_floquet",
             "frames_section", "section_lo", "section_hi", "ratio_lo_section",
             "ratio_hi_section", "section_lo_2rel", "section_hi_2rel",
             "ratio_lo_section_2rel", "ratio_hi_section_2rel", "agrees_section",
-            "agrees_section_2rel")
+            "agrees_section_2rel",
+            "kd_lyapunov_long", "kd_lyapunov_long_error", "lyapunov_long_bracket_lo",
+            "lyapunov_long_bracket_hi", "lyapunov_long_ended_by", "lyapunov_long_horizons",
+            "kd_reading_long",
+            "tail_state_lo", "tail_state_hi", "tail_state_lo_2rel", "tail_state_hi_2rel",
+            "tail_rate_lo_per_s", "tail_rate_hi_per_s", "tail_rate_lo_2rel_per_s",
+            "tail_rate_hi_2rel_per_s", "tail_se_lo_per_s", "tail_se_hi_per_s",
+            "tail_se_lo_2rel_per_s", "tail_se_hi_2rel_per_s", "tail_rate_q_lo_per_s",
+            "tail_rate_q_hi_per_s", "tail_rate_q_lo_2rel_per_s", "tail_rate_q_hi_2rel_per_s",
+            "tail_se_q_lo_per_s", "tail_se_q_hi_per_s", "tail_se_q_lo_2rel_per_s",
+            "tail_se_q_hi_2rel_per_s", "half_period_frames_tail_hi",
+            "half_period_frames_tail_hi_2rel", "primary_frames_tail_hi",
+            "primary_frames_tail_hi_2rel", "agrees_tail", "agrees_tail_2rel",
+            "tail_states_long", "agrees_tail_long", "agrees_tail_long_2rel")
 
 #: The section columns (:func:`_section_fill`): the simulator at
 #: ``kd_reading (1 -/+ rel)`` and ``(1 -/+ 2 rel)`` from its start, every row
@@ -76,7 +89,23 @@ _COLUMNS = ("task", "user", "label", "kd_simulated_twins", "kd_floquet",
 #: left it above: the deviation D at least 0.1 of the error, or diverged),
 #: with the +1 crossings' primary-orbit check of :func:`_verdict` on the
 #: orbit-reading rows.
-_SECTION_COLUMNS = _COLUMNS[_COLUMNS.index("frames_section"):]
+_SECTION_COLUMNS = _COLUMNS[_COLUMNS.index("frames_section"):
+                            _COLUMNS.index("agrees_section_2rel") + 1]
+
+#: The tail columns (:func:`_tail_fill`; analysis.periodicity.tail_verdict,
+#: the rule stated in its module docstring): the same runs as the section
+#: columns, each read by one state (on / converging / left / undecided);
+#: ``*_long``: the Lyapunov reading of the ``method`` rule's rows again with
+#: the horizon lengthened at undecided evaluations (12 000, then 24 000, then
+#: 48 000 frames: :data:`_LYAP_EXTEND`), and the tail verdict at the reading
+#: that gives (``kd_reading_long``; the orbit reading's rows unchanged).
+_TAIL_COLUMNS = _COLUMNS[_COLUMNS.index("kd_lyapunov_long"):]
+
+#: The horizon rule of the Lyapunov reading (analysis.orbit_lyapunov.
+#: lyapunov_boundary's ``extend``): an evaluation undecided at 12 000 frames
+#: (on the motion, ``|exponent| <= error``) is repeated at 24 000, then
+#: 48 000 frames.
+_LYAP_EXTEND = (24000, 48000)
 
 #: The reading each row's agreement rests on (column ``method``): the
 #: orbit's Floquet reading, except where no periodic orbit of a whole frame
@@ -150,6 +179,19 @@ def _parser():
                         "filled (its other columns as they are)")
     p.add_argument("--no-section", action="store_true",
                    help="skip the section columns (left blank)")
+    p.add_argument("--tail", default=None, metavar="CSV",
+                   help="only the tail columns: read CSV (a sine_periodicity.csv), run the "
+                        "tail criterion (analysis.periodicity.tail_verdict) on the section "
+                        "criterion's runs at its kd_reading and the Lyapunov reading with "
+                        "the lengthened horizon on the method rule's rows (rows of --rows, "
+                        "default all); write it to OUT with those columns filled (its "
+                        "other columns as they are)")
+    p.add_argument("--no-tail", action="store_true",
+                   help="skip the tail columns (left blank)")
+    p.add_argument("--lyapunov-cache", default=None, metavar="FILE",
+                   help="JSON-lines file of the tail columns' Lyapunov readings, reused "
+                        "and appended to (keyed on orbit_lyapunov.py's and "
+                        "orbit_floquet.py's code)")
     p.add_argument("--json", action="store_true", help="print one JSON summary")
     add_progress_option(p)
     return p
@@ -475,6 +517,251 @@ def _section_fill(text, args, rows=None):
     return buf.getvalue(), summary
 
 
+def _extrapolated_primary(pf, kds):
+    """The primary orbit's half period (frames) at the upper runs: its own
+    where it is continued there (``pf`` finite), else the line through its
+    half periods at the two lower runs' ``k_d`` (``pf`` and ``kds`` ordered
+    lo, hi, lo2, hi2).  Returns ``[hi, hi2]`` (nan where neither)."""
+    lo, hi, lo2, hi2 = (float(f) for f in pf)
+    klo, khi, klo2, khi2 = (float(k) for k in kds)
+    out = []
+    for f, k in ((hi, khi), (hi2, khi2)):
+        if not math.isfinite(f) and math.isfinite(lo) and math.isfinite(lo2) and klo != klo2:
+            f = lo + (lo - lo2) * (k - klo) / (klo - klo2)
+        out.append(f)
+    return out
+
+
+def _lyap_key(job):
+    user, kw, start = job
+    return dumps({"user": user, "start": float(start), "code": _lyap_code_version(),
+                  **{k: (list(v) if isinstance(v, tuple) else float(v))
+                     for k, v in sorted(kw.items())}})
+
+
+@functools.lru_cache(maxsize=1)
+def _lyap_code_version():
+    """:func:`_code_hash` of analysis/orbit_lyapunov.py and orbit_floquet.py."""
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "analysis")
+    texts = []
+    for name in ("orbit_lyapunov.py", "orbit_floquet.py"):
+        with open(os.path.join(root, name), encoding="utf-8") as fh:
+            texts.append(fh.read())
+    return _code_hash(texts)
+
+
+def _lyap_summary(b):
+    """The fields of a LyapunovBoundary the tail columns keep (or the
+    failure's text)."""
+    if isinstance(b, str):
+        return {"error": b}
+    frames = [e.frames for e in b.evaluations]
+    return {"kd_star": b.kd_star, "kd_error": b.kd_error, "bracket": list(b.bracket),
+            "ended_by": b.ended_by, "note": b.note,
+            "horizons": ", ".join(f"{f}: {frames.count(f)}" for f in sorted(set(frames)))}
+
+
+def _long_lyapunov(jobs, workers, cache):
+    """lyapunov_boundary with :data:`_LYAP_EXTEND` over ``jobs`` (``(user,
+    kw, start)``), through the JSON-lines ``cache`` when given."""
+    import json
+
+    done = {}
+    if cache and os.path.exists(cache):
+        with open(cache, encoding="utf-8") as fh:
+            for line in fh:
+                try:
+                    d = json.loads(line)
+                    done[d["key"]] = d["result"]
+                except (ValueError, KeyError, TypeError):
+                    continue
+    todo = [j for j in jobs if _lyap_key(j) not in done]
+    if workers > 1 and len(todo) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            found = list(ex.map(_lyapunov_job, todo))
+    else:
+        found = [_lyapunov_job(j) for j in todo]
+    for j, b in zip(todo, found):
+        done[_lyap_key(j)] = res = _lyap_summary(b)
+        if cache:
+            with open(cache, "a", encoding="utf-8") as fh:
+                fh.write(json.dumps({"key": _lyap_key(j), "result": res}, default=float)
+                         + "\n")
+    return [done[_lyap_key(j)] for j in jobs]
+
+
+def _tail_fill(text, args, rows=None):
+    """The table ``text`` with the tail columns of its rows filled (``rows``:
+    1-based positions; the others keep theirs): the runs of the section
+    columns (analysis.periodicity.periodicity_bracket at ``kd_reading (1 -/+
+    rel)`` and ``(1 -/+ 2 rel)``, ``args.max_frames`` frames) read by
+    analysis.periodicity.tail_verdict, with the primary orbit's half period
+    (:func:`_extrapolated_primary`) at the +1 crossings of orbit-reading
+    rows; the Lyapunov reading of the ``method`` rule's rows again with
+    :data:`_LYAP_EXTEND`, and where it moves, the runs and the verdict at it
+    (``*_long``).  The old columns are not written; where the rerun's
+    section cells differ from the table's they are counted
+    (``section_cells_differing``).  Returns ``(text, summary dict)``."""
+    from analysis.periodicity import periodicity_bracket, tail_state, tail_verdict
+
+    table = list(csv.DictReader(io.StringIO(text)))
+    by_key = {(c.user, c.label or "defaults"): c for c in _sine_cases()}
+    todo = []
+    for n, r in enumerate(table, 1):
+        if rows is not None and n not in rows:
+            continue
+        case = by_key.get((r["user"], r["label"]))
+        try:
+            kd = float(r.get("kd_reading", ""))
+        except ValueError:
+            kd = math.nan
+        if case is None or not (0 < kd < 1):
+            for c in _TAIL_COLUMNS:
+                r[c] = ""
+            continue
+        todo.append((n - 1, case, kd))
+    # the Lyapunov reading with the lengthened horizon, on the rule's rows
+    lrows = [t for t, (i, _c, _k) in enumerate(todo)
+             if table[i].get("method", "").startswith("transverse Lyapunov")]
+    ljobs = []
+    for t in lrows:
+        i, case, _k = todo[t]
+        start = 0.97 * float(table[i]["kd_floquet_constant_push"])
+        ljobs.append((case.user, dict(_orbit_kw(case), extend=_LYAP_EXTEND), start))
+    lres = dict(zip(lrows, _long_lyapunov(ljobs, args.workers,
+                                                     getattr(args, "lyapunov_cache", None))))
+    long_kd = {}
+    for t, d in lres.items():
+        if "kd_star" in d and float(d["kd_star"]) != todo[t][2]:
+            long_kd[t] = float(d["kd_star"])
+    n_diff = 0
+    if todo:
+        sel = [c for _i, c, _k in todo]
+        kds = [k for _i, _c, k in todo]
+        slow = [-1e-4] * len(sel)       # the longest horizon (max_frames) for every row
+        one = periodicity_bracket(sel, kds, rel=args.rel, rate_ref=slow,
+                                  max_frames=args.max_frames)
+        two = periodicity_bracket(sel, kds, rel=2 * args.rel, rate_ref=slow,
+                                  max_frames=args.max_frames)
+        mv = sorted(long_kd)
+        one_l = dict(zip(mv, periodicity_bracket([todo[t][1] for t in mv],
+                                                 [long_kd[t] for t in mv], rel=args.rel,
+                                                 rate_ref=[-1e-4] * len(mv),
+                                                 max_frames=args.max_frames))) if mv else {}
+        two_l = dict(zip(mv, periodicity_bracket([todo[t][1] for t in mv],
+                                                 [long_kd[t] for t in mv],
+                                                 rel=2 * args.rel,
+                                                 rate_ref=[-1e-4] * len(mv),
+                                                 max_frames=args.max_frames))) if mv else {}
+        plus = [t for t, (i, _c, _k) in enumerate(todo)
+                if table[i].get("method", "") == _METHOD_ORBIT
+                and table[i].get("bifurcation", "").startswith("+1")
+                and one[t] is not None and two[t] is not None]
+        pkds = {t: [one[t][0].k_d, one[t][1].k_d, two[t][0].k_d, two[t][1].k_d]
+                for t in plus}
+        pjobs = [(todo[t][1].user, _orbit_kw(todo[t][1]), pkds[t]) for t in plus]
+        if args.workers > 1 and len(pjobs) > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(max_workers=args.workers) as ex:
+                pres = list(ex.map(_primary_job, pjobs))
+        else:
+            pres = [_primary_job(j) for j in pjobs]
+        primary = dict(zip(plus, pres))
+        for t, (i, _c, kd) in enumerate(todo):
+            r = table[i]
+            d = lres.get(t)
+            lyap_cells = dict.fromkeys(_TAIL_COLUMNS[:6], "")
+            if d is not None and "kd_star" in d:
+                lyap_cells.update(kd_lyapunov_long=_num(float(d["kd_star"])),
+                                  kd_lyapunov_long_error=_num(float(d["kd_error"])),
+                                  lyapunov_long_bracket_lo=_num(float(d["bracket"][0])),
+                                  lyapunov_long_bracket_hi=_num(float(d["bracket"][1])),
+                                  lyapunov_long_ended_by=d["ended_by"],
+                                  lyapunov_long_horizons=d["horizons"])
+            elif d is not None:
+                lyap_cells["lyapunov_long_ended_by"] = f"failed: {d['error']}"
+            r.update(lyap_cells)
+            r["kd_reading_long"] = _num(long_kd.get(t, kd))
+            if one[t] is None or two[t] is None:
+                for c in _TAIL_COLUMNS[7:]:
+                    r[c] = ""
+                r["agrees_tail"] = r["agrees_tail_2rel"] = False
+                r["agrees_tail_long"] = r["agrees_tail_long_2rel"] = False
+                continue
+            (lo, hi), (lo2, hi2) = one[t], two[t]
+            runs = (lo, hi, lo2, hi2)
+            # the rerun's section cells against the table's (the same runs)
+            for name, v in (("section_lo", lo.section), ("section_hi", hi.section),
+                            ("section_lo_2rel", lo2.section),
+                            ("section_hi_2rel", hi2.section)):
+                if r.get(name, "") not in ("", _num(v)):
+                    n_diff += 1
+            pf = primary.get(t, [math.nan] * 4)
+            ph = _extrapolated_primary(pf, pkds[t]) if t in primary else [math.nan] * 2
+            on = [_on_primary(lo, pf[0]), _on_primary(hi, ph[0]),
+                  _on_primary(lo2, pf[2]), _on_primary(hi2, ph[1])]
+            a1 = tail_verdict(lo, hi, on[0], on[1])
+            a2 = a1 or tail_verdict(lo2, hi2, on[2], on[3])
+            sfx = ("lo", "hi", "lo_2rel", "hi_2rel")
+            for run, x in zip(runs, sfx):
+                rt, se, rq, seq = run.tail[:4]
+                r[f"tail_state_{x}"] = tail_state(run)
+                r[f"tail_rate_{x}_per_s"] = _num(float(rt))
+                r[f"tail_se_{x}_per_s"] = _num(float(se))
+                r[f"tail_rate_q_{x}_per_s"] = _num(float(rq))
+                r[f"tail_se_q_{x}_per_s"] = _num(float(seq))
+            r.update(half_period_frames_tail_hi=_num(hi.half_period_frames),
+                     half_period_frames_tail_hi_2rel=_num(hi2.half_period_frames),
+                     primary_frames_tail_hi=_num(ph[0]),
+                     primary_frames_tail_hi_2rel=_num(ph[1]),
+                     agrees_tail=a1, agrees_tail_2rel=a2)
+            if t in long_kd and one_l.get(t) is not None and two_l.get(t) is not None:
+                (llo, lhi), (llo2, lhi2) = one_l[t], two_l[t]
+                b1 = tail_verdict(llo, lhi)
+                b2 = b1 or tail_verdict(llo2, lhi2)
+                r["tail_states_long"] = "/".join(tail_state(x) for x in (llo, lhi, llo2, lhi2))
+            elif t in long_kd:
+                b1 = b2 = False
+                r["tail_states_long"] = "no run"
+            else:
+                b1, b2 = a1, a2
+                r["tail_states_long"] = ""
+            r.update(agrees_tail_long=b1, agrees_tail_long_2rel=b2)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=_COLUMNS, lineterminator="\n", extrasaction="ignore",
+                       restval="")
+    w.writeheader()
+    for r in table:
+        w.writerow(r)
+    done = [r for r in table if r.get("agrees_tail_2rel", "") not in ("", None)]
+
+    def yes(r, c):
+        return str(r.get(c, "")) == "True"
+
+    summary = {"n_tail": len(done),
+               "n_agree_tail": sum(yes(r, "agrees_tail") for r in done),
+               "n_agree_tail_2rel": sum(yes(r, "agrees_tail_2rel") for r in done),
+               "n_agree_tail_long": sum(yes(r, "agrees_tail_long") for r in done),
+               "n_agree_tail_long_2rel": sum(yes(r, "agrees_tail_long_2rel") for r in done),
+               "disagree_tail_long_2rel": [f"{r['user']} {r['label']}" for r in done
+                                           if not yes(r, "agrees_tail_long_2rel")],
+               "section_cells_differing": n_diff,
+               "tail_criterion": (
+                   "agrees_tail: analysis.periodicity.tail_verdict on the section "
+                   "columns' runs: below 'on' (sigma < 1e-3, not growing) or "
+                   "'converging' (sigma decaying beyond 3 standard errors over the last "
+                   "half and its second half, ln sigma falling by 0.1 or more over each, "
+                   "D < 0.1), above 'left' (diverged, or sigma "
+                   ">= 1e-3 and not decaying); +1 crossings of orbit-reading rows: a "
+                   "settled run off the primary orbit's half period (5e-4) has left it; "
+                   "undecided never agrees; _long: at the Lyapunov reading with the "
+                   "horizon lengthened at undecided evaluations (24 000, 48 000 frames)")}
+    return buf.getvalue(), summary
+
+
 def _verdict(lo, hi, plo, phi, transition=False, section=False):
     """The lower run settles on the primary orbit and the upper one does not
     (``plo``, ``phi`` from :func:`_on_primary`: False means on another orbit,
@@ -667,6 +954,54 @@ def _section_main(parser, args):
     return 0
 
 
+def _tail_main(parser, args):
+    """``--tail CSV``: the tail columns of an existing table."""
+    if args.update or args.cases != "csv" or args.match or args.cache or args.cached_only:
+        parser.error("--tail takes only --rows, --rel, --max-frames, --workers, "
+                     "--lyapunov-cache, --out and --json")
+    if args.no_tail:
+        parser.error("--tail and --no-tail exclude each other")
+    try:
+        with open(args.tail, newline="", encoding="utf-8") as fh:
+            text = fh.read()
+        table = list(csv.DictReader(io.StringIO(text)))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        parser.error(f"--tail: cannot read {args.tail!r} ({exc})")
+    need = {"user", "label", "kd_reading", "method", "bifurcation", "kd_floquet_constant_push"}
+    if not table or not need <= set(table[0]):
+        parser.error(f"--tail: {args.tail!r} is not a sine_periodicity.csv (needs rows and "
+                     f"the columns {', '.join(sorted(need))})")
+    only = None
+    if args.rows is not None:
+        try:
+            only = _parse_rows(args.rows, last=len(table))
+        except ValueError as exc:
+            parser.error(f"--rows: {args.rows!r} {exc}")
+    outputs = out_or_exit(parser, OutputSet, args.out, "sine_periodicity",
+                          files=["sine_periodicity.csv"])
+    import warnings
+
+    warnings.simplefilter("ignore", RuntimeWarning)
+    t0 = time.perf_counter()
+    with outputs:
+        text, summary = _tail_fill(text, args, only)
+        outputs.write_text("sine_periodicity.csv", text)
+        path = outputs.final("sine_periodicity.csv")
+    summary.update(csv=path, rel=args.rel, max_frames=args.max_frames,
+                   runtime_s=time.perf_counter() - t0)
+    if args.json:
+        print(dumps(summary))
+        return 0
+    say(f"tail criterion: {summary['n_agree_tail_2rel']} of {summary['n_tail']} rows within "
+        f"{2 * args.rel:.2%} ({summary['n_agree_tail']} within {args.rel:.2%}); at the "
+        f"lengthened Lyapunov readings {summary['n_agree_tail_long_2rel']} "
+        f"({summary['n_agree_tail_long']}); {summary['section_cells_differing']} section "
+        f"cells differ from the table's; {summary['runtime_s']:.0f} s; {path}")
+    for b in summary["disagree_tail_long_2rel"]:
+        say(f"  not agreeing at {2 * args.rel:.2%}: {b}")
+    return 0
+
+
 def main(argv=None):
     parser = _parser()
     args = parser.parse_args(argv)
@@ -678,8 +1013,12 @@ def main(argv=None):
         parser.error(f"--workers: {args.workers!r} is outside [1, 16]")
     if args.update and not os.path.isfile(args.update):
         parser.error(f"--update: {args.update!r} is not a file")
+    if args.section is not None and args.tail is not None:
+        parser.error("--section and --tail exclude each other")
     if args.section is not None:
         return _section_main(parser, args)
+    if args.tail is not None:
+        return _tail_main(parser, args)
     if args.cases == "full":
         if args.cached_only and not args.cache:
             parser.error("--cached-only needs --cache FILE")
@@ -890,6 +1229,11 @@ def main(argv=None):
             table = list(csv.DictReader(io.StringIO(text)))
             only = {n for n, r in enumerate(table, 1) if (r["user"], r["label"]) in mine}
             text, ssum = _section_fill(text, args, only)
+        if not args.no_tail:
+            table = list(csv.DictReader(io.StringIO(text)))
+            only = {n for n, r in enumerate(table, 1) if (r["user"], r["label"]) in mine}
+            text, tsum = _tail_fill(text, args, only)
+            ssum.update(tsum)
         outputs.write_text("sine_periodicity.csv", text)
         path = outputs.final("sine_periodicity.csv")
     wall = time.perf_counter() - t0
