@@ -112,6 +112,7 @@ def fixture_rate(fixture, user, *, moving=False, sigma_rate=None):
     """
     if user not in ("perfect", "human"):
         raise ValueError(f"user={user!r} is not one of ('perfect', 'human')")
+    _check_shapes(fixture)
     m = fixture.m
     ev = sp.Matrix(sp.symbols(f"e0:{m}", real=True))
     emv = sp.Matrix(sp.symbols(f"e_m0:{m}", real=True))
@@ -160,6 +161,25 @@ def fixture_rate(fixture, user, *, moving=False, sigma_rate=None):
     variables = {"e": list(ev), "e_m": list(emv), "f_h": list(fhv) if user == "human" else [],
                  "tau": _tau, "A_m": _A_m, "A_h": _A_h, "sigma": _sigma}
     return rate, variables
+
+
+def _check_shapes(fixture):
+    """ValueError naming the attribute whose shape does not fit the fixture's
+    ``n`` and ``m`` (:class:`models.fixtures.Fixture`: ``D`` 6 x n, ``u`` and
+    ``push`` 6, the error frame ``N`` 6 x m, ``error_expr`` m rows)."""
+    n, m = int(fixture.n), int(fixture.m)
+    want = {"D_expr": (6, n), "u_expr": (6, 1), "push_expr": (6, 1), "N_expr": (6, m)}
+    if getattr(fixture, "error_expr", None) is not None:
+        want["error_expr"] = (m, 1)
+    for key, shape in want.items():
+        val = getattr(fixture, key, None)
+        if val is None:
+            continue
+        got = sp.Matrix(val).shape
+        if got != shape:
+            raise ValueError(f"fixture {fixture.name!r}: {key} has shape {got}; allowed: "
+                             f"{shape} (n = {n} preferred directions, m = {m} error "
+                             "components)")
 
 
 @dataclass(frozen=True)

@@ -84,3 +84,12 @@ def test_monte_carlo_of_a_varying_curve_says_the_frozen_model():
     assert _frozen(_curve([s, 5 * s ** 2], "parabola")).startswith(
         "; NOT proved for the moving reference")
     assert _frozen("path") == "" and _frozen(Circle()) == ""
+
+
+def test_error_of_the_wrong_dimension_is_refused_naming_the_attribute():
+    # a planar curve has one error component; m = 2 claimed (was
+    # "Matrix size mismatch: (2, 1) * (2, 1)" from sympy)
+    fx = _curve([s, s], "wrongm")
+    fx.m = 2
+    with pytest.raises(ValueError, match=r"N_expr has shape \(6, 1\); allowed: \(6, 2\)"):
+        stable_kd_intervals(fx, "perfect")
