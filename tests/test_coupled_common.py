@@ -105,3 +105,20 @@ def test_limitation_is_said_in_json_and_printout(tube_perfect, capsys):
     text = capsys.readouterr().out
     assert "all channels rotated together 67.36 deg" in text
     assert "independent simultaneous perturbations" in text
+
+
+def test_gate_does_not_pass_on_an_uncertified_common_margin(monkeypatch):
+    # a common-rotation margin that is NOT certified may have missed a
+    # crossing below it: a phase requirement is not proved by it
+    import dataclasses
+
+    import analysis.mimo_common as mc
+
+    real = mc.common_phase_margin
+
+    def uncertified(L):
+        return dataclasses.replace(real(L), certified=False, note="NOT certified (test)")
+    monkeypatch.setattr(mc, "common_phase_margin", uncertified)
+    c = check_design(dict(fixture="tube", user="perfect"), Requirements(None, 45.0, None))
+    assert not c.passed and any("common rotation's margin is NOT certified" in f
+                                for f in c.failures)

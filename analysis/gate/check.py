@@ -150,6 +150,14 @@ def check_design(design, requirements=None):
             failures.append(f"{label} over the operator box not proved ({how}, "
                             f"required >= {fmt.format(need)})")
             continue
+        if label == "phase margin" and \
+                (getattr(m, "checks", None) or {}).get("common_phase_margin_certified") is False:
+            # a coupled loop's common-rotation margin that is not certified
+            # may have missed a crossing below it (analysis.mimo_common)
+            failures.append(f"phase margin not proved: the common rotation's margin is NOT "
+                            f"certified ({fmt.format(value)}, required >= "
+                            f"{fmt.format(need)})")
+            continue
         if math.isnan(value):
             failures.append(f"{label} unverified (required >= {fmt.format(need)})")
         elif value < need:
