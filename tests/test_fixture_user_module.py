@@ -124,6 +124,7 @@ def test_user_module_fixture_through_the_gate(user_dir):
         name = "parabola inside"
         fixture = "my_fixture.py:Parabola"
         fixture_params = { a = 3.0 }
+        requirements = { accept_frozen_model = true }
         user = "perfect"
         k_d = 0.05
 
@@ -151,6 +152,15 @@ def test_user_module_fixture_through_the_gate(user_dir):
     assert r.returncode == 1, r.stdout + r.stderr
     assert "parabola inside: FAIL: gain margin" in r.stdout
     assert _g(KD_LINE) / _g(0.12) < 2.0
+    # without accepting the frozen model the varying curve fails (exit 1): its
+    # figures are not proved for the moving reference
+    (user_dir / "frozen.toml").write_text(
+        text.replace("requirements = { accept_frozen_model = true }\n", "", 1)
+            .replace("k_d = 0.12", "k_d = 0.05", 1))
+    r = _run("check_margins.py", str(user_dir / "frozen.toml"), cwd=ROOT)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "parabola inside: FAIL: stability NOT proved for the moving reference" \
+        in r.stdout, r.stdout
     # a module that is not there, a bad parameter: exit 2 naming the key
     for old, new, key in (("my_fixture.py:Parabola", "nothere.py:Parabola", "fixture"),
                           ("radius = 0.02", "radius = -1.0", "fixture")):

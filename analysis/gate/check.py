@@ -2,7 +2,8 @@
 
 :func:`check_design` (the margins of :func:`analysis.margins.margins`; an
 unstable or not certified design fails, a margin not computed or not proved
-fails its requirement), :func:`check_designs`, :func:`assert_margins`, and
+fails its requirement, and so does a curve's frozen-model result unless the
+requirements accept it: ``accept_frozen_model``), :func:`check_designs`, :func:`assert_margins`, and
 the search of a design with a controller range (:data:`GATE_VALUES`).
 """
 
@@ -105,7 +106,8 @@ def check_design(design, requirements=None):
     params = dict(design.params)
     task, user = params.pop("task"), params.pop("user")
     if any(isinstance(params.get(k), tuple) for k in _DESIGN_RANGE_KEYS):
-        return _check_controller_design(design.name, task, user, params, reqs)
+        return _frozen_failure(_check_controller_design(design.name, task, user, params,
+                                                        reqs), task, reqs)
     # the verdict uses vfstab's checked figures only: python-control's
     # cross-check (6 of the 9 s of designs/paper.toml) is not run here
     m = margins(task, user, python_control=False, **params)
@@ -169,8 +171,30 @@ def check_design(design, requirements=None):
                 f"lower gain margin 1/{factor:.3g} (unstable at {gm_low:.3g} x gain) "
                 f"< {reqs.min_gain_margin:.3g}"
             )
-    return MarginCheck(design.name, stable, gm, gm_low, pm, dm, reqs, tuple(failures),
-                       float(m.spectral_radius), notes=_notes(task, m))
+    return _frozen_failure(
+        MarginCheck(design.name, stable, gm, gm_low, pm, dm, reqs, tuple(failures),
+                    float(m.spectral_radius), notes=_notes(task, m)), task, reqs)
+
+
+def _frozen_failure(check, task, reqs):
+    """``check`` failing "stability NOT proved for the moving reference" for a
+    curve whose linearisation varies along its reference, unless the
+    requirements accept the frozen model (``accept_frozen_model``)."""
+    import dataclasses
+
+    from models.fixtures.registry import as_task
+
+    fx = as_task(task)
+    if isinstance(fx, str) or reqs.accept_frozen_model:
+        return check
+    from symbolic.fixture_derive import frozen_note
+
+    if not frozen_note(fx):
+        return check
+    why = ("stability NOT proved for the moving reference: the curve's linearisation "
+           "varies along it and the figures are the frozen model's (see the NOTE); "
+           "set accept_frozen_model = true in the requirements to gate on them")
+    return dataclasses.replace(check, failures=tuple(check.failures) + (why,))
 
 
 def _notes(task, m):
@@ -249,7 +273,7 @@ def check_designs(designs):
 
 
 def assert_margins(design, *, min_gain_margin=None, min_phase_margin_deg=None,
-                   min_delay_margin_s=None):
+                   min_delay_margin_s=None, accept_frozen_model=None):
     """Assert that a design is stable and meets margin requirements.
 
     For use in a user's own test suite.
@@ -261,6 +285,10 @@ def assert_margins(design, *, min_gain_margin=None, min_phase_margin_deg=None,
         :data:`DESIGN_KEYS`; missing ones from the paper's design).
     min_gain_margin, min_phase_margin_deg, min_delay_margin_s : float, optional
         Requirements (1, deg, s); they override the design's own.
+    accept_frozen_model : bool, optional
+        ``True`` gates a curve whose linearisation varies along its
+        reference on its frozen model's figures (NOT proved for the moving
+        reference; :class:`Requirements`); by default such a design fails.
 
     Returns
     -------
@@ -282,7 +310,8 @@ def assert_margins(design, *, min_gain_margin=None, min_phase_margin_deg=None,
     ...     print(str(exc).splitlines()[-1])
     0 of 1 designs pass
     """
-    reqs = Requirements(min_gain_margin, min_phase_margin_deg, min_delay_margin_s)
+    reqs = Requirements(min_gain_margin, min_phase_margin_deg, min_delay_margin_s,
+                        accept_frozen_model)
     check = check_design(design, reqs)
     if not check.passed:
         raise AssertionError(format_report([check]))

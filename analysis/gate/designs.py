@@ -55,7 +55,8 @@ DESIGN_KEYS = (
 
 
 #: Keys of a ``[requirements]`` table.
-REQUIREMENT_KEYS = ("min_gain_margin", "min_phase_margin_deg", "min_delay_margin_s")
+REQUIREMENT_KEYS = ("min_gain_margin", "min_phase_margin_deg", "min_delay_margin_s",
+                    "accept_frozen_model")
 
 
 # Numeric design keys: (lower, lower_closed, upper, upper_closed, unit).
@@ -126,16 +127,31 @@ class Requirements:
         Smallest allowed phase margin (deg, in [0, 180]).
     min_delay_margin_s : float or None
         Smallest allowed delay margin (s, >= 0).
+    accept_frozen_model : bool or None
+        For a curve whose linearisation varies along its reference
+        (:func:`symbolic.fixture_derive.frozen_note`): ``True`` gates on the
+        frozen model's stable set and margins, which are NOT proved for the
+        moving reference; otherwise (the default) such a design fails
+        ("stability NOT proved for the moving reference"), as every figure
+        that is not proved fails its requirement.
     """
 
     min_gain_margin: float | None = None
     min_phase_margin_deg: float | None = None
     min_delay_margin_s: float | None = None
+    accept_frozen_model: bool | None = None
 
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
-            if v is not None:
+            if v is None:
+                continue
+            if f.name == "accept_frozen_model":
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ValueError(f"accept_frozen_model={v!r} must be true or false, "
+                                     f"got {type(v).__name__}")
+                object.__setattr__(self, f.name, bool(v))
+            else:
                 object.__setattr__(self, f.name, _check_real(v, f.name, _REQ_RANGES[f.name]))
 
     def updated(self, other):
