@@ -908,68 +908,18 @@ def _full_rows(rel, workers, match=None, cache=None, cached_only=False, rows=Non
     return rows
 
 
-def _section_main(parser, args):
-    """``--section CSV``: the section columns of an existing table."""
-    if args.update or args.cases != "csv" or args.match or args.cache or args.cached_only:
-        parser.error("--section takes only --rows, --rel, --max-frames, --workers, --out "
-                     "and --json")
-    if args.no_section:
-        parser.error("--section and --no-section exclude each other")
+def _fill_table(parser, args, option, path, need, fill):
+    """Read the table ``path`` of ``--option``, fill its columns for the rows
+    of ``--rows`` by ``fill(text, args, only)`` and write it atomically; the
+    summary (with ``csv``, ``rel``, ``max_frames``, ``runtime_s``)."""
     try:
-        with open(args.section, newline="", encoding="utf-8") as fh:
+        with open(path, newline="", encoding="utf-8") as fh:
             text = fh.read()
         table = list(csv.DictReader(io.StringIO(text)))
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        parser.error(f"--section: cannot read {args.section!r} ({exc})")
-    need = {"user", "label", "kd_reading", "method", "bifurcation"}
+        parser.error(f"--{option}: cannot read {path!r} ({exc})")
     if not table or not need <= set(table[0]):
-        parser.error(f"--section: {args.section!r} is not a sine_periodicity.csv (needs "
-                     f"rows and the columns {', '.join(sorted(need))})")
-    only = None
-    if args.rows is not None:
-        try:
-            only = _parse_rows(args.rows, last=len(table))
-        except ValueError as exc:
-            parser.error(f"--rows: {args.rows!r} {exc}")
-    outputs = out_or_exit(parser, OutputSet, args.out, "sine_periodicity",
-                          files=["sine_periodicity.csv"])
-    import warnings
-
-    warnings.simplefilter("ignore", RuntimeWarning)
-    t0 = time.perf_counter()
-    with outputs:
-        text, summary = _section_fill(text, args, only)
-        outputs.write_text("sine_periodicity.csv", text)
-        path = outputs.final("sine_periodicity.csv")
-    summary.update(csv=path, rel=args.rel, max_frames=args.max_frames,
-                   runtime_s=time.perf_counter() - t0)
-    if args.json:
-        print(dumps(summary))
-        return 0
-    say(f"section criterion: {summary['n_agree_section_2rel']} of {summary['n_section']} "
-        f"rows within {2 * args.rel:.2%} ({summary['n_agree_section']} within "
-        f"{args.rel:.2%}); {summary['runtime_s']:.0f} s; {path}")
-    for b in summary["disagree_section_2rel"]:
-        say(f"  not agreeing at {2 * args.rel:.2%}: {b}")
-    return 0
-
-
-def _tail_main(parser, args):
-    """``--tail CSV``: the tail columns of an existing table."""
-    if args.update or args.cases != "csv" or args.match or args.cache or args.cached_only:
-        parser.error("--tail takes only --rows, --rel, --max-frames, --workers, "
-                     "--lyapunov-cache, --out and --json")
-    if args.no_tail:
-        parser.error("--tail and --no-tail exclude each other")
-    try:
-        with open(args.tail, newline="", encoding="utf-8") as fh:
-            text = fh.read()
-        table = list(csv.DictReader(io.StringIO(text)))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        parser.error(f"--tail: cannot read {args.tail!r} ({exc})")
-    need = {"user", "label", "kd_reading", "method", "bifurcation", "kd_floquet_constant_push"}
-    if not table or not need <= set(table[0]):
-        parser.error(f"--tail: {args.tail!r} is not a sine_periodicity.csv (needs rows and "
+        parser.error(f"--{option}: {path!r} is not a sine_periodicity.csv (needs rows and "
                      f"the columns {', '.join(sorted(need))})")
     only = None
     if args.rows is not None:
@@ -984,11 +934,45 @@ def _tail_main(parser, args):
     warnings.simplefilter("ignore", RuntimeWarning)
     t0 = time.perf_counter()
     with outputs:
-        text, summary = _tail_fill(text, args, only)
+        text, summary = fill(text, args, only)
         outputs.write_text("sine_periodicity.csv", text)
         path = outputs.final("sine_periodicity.csv")
     summary.update(csv=path, rel=args.rel, max_frames=args.max_frames,
                    runtime_s=time.perf_counter() - t0)
+    return summary
+
+
+def _section_main(parser, args):
+    """``--section CSV``: the section columns of an existing table."""
+    if args.update or args.cases != "csv" or args.match or args.cache or args.cached_only:
+        parser.error("--section takes only --rows, --rel, --max-frames, --workers, --out "
+                     "and --json")
+    if args.no_section:
+        parser.error("--section and --no-section exclude each other")
+    summary = _fill_table(parser, args, "section", args.section,
+                          {"user", "label", "kd_reading", "method", "bifurcation"},
+                          _section_fill)
+    if args.json:
+        print(dumps(summary))
+        return 0
+    say(f"section criterion: {summary['n_agree_section_2rel']} of {summary['n_section']} "
+        f"rows within {2 * args.rel:.2%} ({summary['n_agree_section']} within "
+        f"{args.rel:.2%}); {summary['runtime_s']:.0f} s; {summary['csv']}")
+    for b in summary["disagree_section_2rel"]:
+        say(f"  not agreeing at {2 * args.rel:.2%}: {b}")
+    return 0
+
+
+def _tail_main(parser, args):
+    """``--tail CSV``: the tail columns of an existing table."""
+    if args.update or args.cases != "csv" or args.match or args.cache or args.cached_only:
+        parser.error("--tail takes only --rows, --rel, --max-frames, --workers, "
+                     "--lyapunov-cache, --out and --json")
+    if args.no_tail:
+        parser.error("--tail and --no-tail exclude each other")
+    summary = _fill_table(parser, args, "tail", args.tail,
+                          {"user", "label", "kd_reading", "method", "bifurcation",
+                           "kd_floquet_constant_push"}, _tail_fill)
     if args.json:
         print(dumps(summary))
         return 0
@@ -996,7 +980,7 @@ def _tail_main(parser, args):
         f"{2 * args.rel:.2%} ({summary['n_agree_tail']} within {args.rel:.2%}); at the "
         f"lengthened Lyapunov readings {summary['n_agree_tail_long_2rel']} "
         f"({summary['n_agree_tail_long']}); {summary['section_cells_differing']} section "
-        f"cells differ from the table's; {summary['runtime_s']:.0f} s; {path}")
+        f"cells differ from the table's; {summary['runtime_s']:.0f} s; {summary['csv']}")
     for b in summary["disagree_tail_long_2rel"]:
         say(f"  not agreeing at {2 * args.rel:.2%}: {b}")
     return 0

@@ -6,6 +6,7 @@ Lyapunov reading's horizon rule (analysis.orbit_lyapunov.lyapunov_boundary's
 
 import csv
 import io
+import json
 import math
 import os
 import sys
@@ -206,3 +207,37 @@ def test_tail_fill_only_its_rows():
     assert got[0]["section_lo"] == "0.25" and got[0]["agrees"] == "True"   # old cells kept
     assert got[1]["agrees_tail"] == "x"                                    # not asked for
     assert summary["n_tail"] == 1 and summary["section_cells_differing"] == 1
+
+
+@pytest.mark.parametrize("option, fill, counts", [
+    ("--tail", "_tail_fill", dict(n_agree_tail_2rel=1, n_tail=1, n_agree_tail=1,
+                                  n_agree_tail_long_2rel=1, n_agree_tail_long=1,
+                                  section_cells_differing=0, disagree_tail_long_2rel=[])),
+    ("--section", "_section_fill", dict(n_agree_section_2rel=1, n_section=1,
+                                        n_agree_section=1, disagree_section_2rel=[])),
+])
+def test_fill_options_write_the_filled_table(tmp_path, capsys, monkeypatch, option, fill,
+                                             counts):
+    """--tail / --section read the table, pass the rows of --rows to their
+    fill, write its text to --out and report the summary (the fill stubbed:
+    its own tests are above and in test_periodicity_section.py)."""
+    good = tmp_path / "good.csv"
+    text = _table([dict(task="path", user="perfect", label="defaults", kd_reading="0.19",
+                        method=sp._METHOD_ORBIT, bifurcation="complex pair",
+                        kd_floquet_constant_push="0.19")] * 2)
+    good.write_text(text)
+    seen = {}
+
+    def stub(t, args, only):
+        seen.update(text=t, only=only)
+        return t.replace("0.19", "0.20"), dict(counts)
+
+    monkeypatch.setattr(sp, fill, stub)
+    assert sp.main([option, str(good), "--rows", "2", "--out", str(tmp_path / "o"),
+                    "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert seen == dict(text=text, only={2})
+    written = (tmp_path / "o" / "sine_periodicity.csv").read_text()
+    assert written == text.replace("0.19", "0.20") and summary["csv"].endswith(
+        "sine_periodicity.csv")
+    assert summary["rel"] == 0.005 and summary["runtime_s"] >= 0
