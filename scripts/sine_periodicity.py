@@ -427,17 +427,11 @@ def _on_primary(run, frames_p):
         run.half_period_frames - frames_p) <= _P_TOL * frames_p)
 
 
-def _section_fill(text, args, rows=None):
-    """The table ``text`` (a sine_periodicity.csv) with the section columns
-    of its rows filled (``rows``: only those 1-based positions; the others
-    keep what they have): the simulator at ``kd_reading (1 -/+ rel)`` and
-    ``(1 -/+ 2 rel)`` (analysis.periodicity.periodicity_bracket, its start,
-    ``args.max_frames`` frames for every row), the verdict
-    analysis.periodicity.section_verdict with the primary-orbit check of
-    :func:`_verdict` where the row rests on an orbit reading at a +1
-    crossing.  Returns ``(text, summary dict)``."""
-    from analysis.periodicity import periodicity_bracket
-
+def _rows_to_fill(text, rows, columns):
+    """The table ``text`` as dicts, and its rows to fill: ``(index, case,
+    kd_reading)`` of the 1-based positions ``rows`` (all when None) whose
+    case is a sine case with a reading in (0, 1); the others of ``rows``
+    get ``columns`` emptied."""
     table = list(csv.DictReader(io.StringIO(text)))
     by_key = {(c.user, c.label or "defaults"): c for c in _sine_cases()}
     todo = []
@@ -450,10 +444,25 @@ def _section_fill(text, args, rows=None):
         except ValueError:
             kd = math.nan
         if case is None or not (0 < kd < 1):
-            for c in _SECTION_COLUMNS:
+            for c in columns:
                 r[c] = ""
             continue
         todo.append((n - 1, case, kd))
+    return table, todo
+
+
+def _section_fill(text, args, rows=None):
+    """The table ``text`` (a sine_periodicity.csv) with the section columns
+    of its rows filled (``rows``: only those 1-based positions; the others
+    keep what they have): the simulator at ``kd_reading (1 -/+ rel)`` and
+    ``(1 -/+ 2 rel)`` (analysis.periodicity.periodicity_bracket, its start,
+    ``args.max_frames`` frames for every row), the verdict
+    analysis.periodicity.section_verdict with the primary-orbit check of
+    :func:`_verdict` where the row rests on an orbit reading at a +1
+    crossing.  Returns ``(text, summary dict)``."""
+    from analysis.periodicity import periodicity_bracket
+
+    table, todo = _rows_to_fill(text, rows, _SECTION_COLUMNS)
     if todo:
         sel = [c for _i, c, _k in todo]
         kds = [k for _i, _c, k in todo]
@@ -606,22 +615,7 @@ def _tail_fill(text, args, rows=None):
     (``section_cells_differing``).  Returns ``(text, summary dict)``."""
     from analysis.periodicity import periodicity_bracket, tail_state, tail_verdict
 
-    table = list(csv.DictReader(io.StringIO(text)))
-    by_key = {(c.user, c.label or "defaults"): c for c in _sine_cases()}
-    todo = []
-    for n, r in enumerate(table, 1):
-        if rows is not None and n not in rows:
-            continue
-        case = by_key.get((r["user"], r["label"]))
-        try:
-            kd = float(r.get("kd_reading", ""))
-        except ValueError:
-            kd = math.nan
-        if case is None or not (0 < kd < 1):
-            for c in _TAIL_COLUMNS:
-                r[c] = ""
-            continue
-        todo.append((n - 1, case, kd))
+    table, todo = _rows_to_fill(text, rows, _TAIL_COLUMNS)
     # the Lyapunov reading with the lengthened horizon, on the rule's rows
     lrows = [t for t, (i, _c, _k) in enumerate(todo)
              if table[i].get("method", "").startswith("transverse Lyapunov")]
