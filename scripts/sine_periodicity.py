@@ -451,6 +451,27 @@ def _rows_to_fill(text, rows, columns):
     return table, todo
 
 
+def _primary_at_runs(todo, table, one, two, workers):
+    """The primary orbit's half periods at the four runs' ``k_d`` of the rows
+    of ``todo`` that rest on an orbit reading at a +1 crossing
+    (:func:`_primary_job`, in ``workers`` processes): ``(primary, kds)``,
+    both keyed by the position in ``todo``."""
+    plus = [t for t, (i, _c, _k) in enumerate(todo)
+            if table[i].get("method", "") == _METHOD_ORBIT
+            and table[i].get("bifurcation", "").startswith("+1")
+            and one[t] is not None and two[t] is not None]
+    kds = {t: [one[t][0].k_d, one[t][1].k_d, two[t][0].k_d, two[t][1].k_d] for t in plus}
+    jobs = [(todo[t][1].user, _orbit_kw(todo[t][1]), kds[t]) for t in plus]
+    if workers > 1 and len(jobs) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            res = list(ex.map(_primary_job, jobs))
+    else:
+        res = [_primary_job(j) for j in jobs]
+    return dict(zip(plus, res)), kds
+
+
 def _section_fill(text, args, rows=None):
     """The table ``text`` (a sine_periodicity.csv) with the section columns
     of its rows filled (``rows``: only those 1-based positions; the others
@@ -471,20 +492,7 @@ def _section_fill(text, args, rows=None):
                                   max_frames=args.max_frames)
         two = periodicity_bracket(sel, kds, rel=2 * args.rel, rate_ref=slow,
                                   max_frames=args.max_frames)
-        plus = [t for t, (i, _c, _k) in enumerate(todo)
-                if table[i].get("method", "") == _METHOD_ORBIT
-                and table[i].get("bifurcation", "").startswith("+1")
-                and one[t] is not None and two[t] is not None]
-        pjobs = [(todo[t][1].user, _orbit_kw(todo[t][1]),
-                  [one[t][0].k_d, one[t][1].k_d, two[t][0].k_d, two[t][1].k_d]) for t in plus]
-        if args.workers > 1 and len(pjobs) > 1:
-            from concurrent.futures import ProcessPoolExecutor
-
-            with ProcessPoolExecutor(max_workers=args.workers) as ex:
-                pres = list(ex.map(_primary_job, pjobs))
-        else:
-            pres = [_primary_job(j) for j in pjobs]
-        primary = dict(zip(plus, pres))
+        primary, _kds = _primary_at_runs(todo, table, one, two, args.workers)
         for t, (i, _c, _k) in enumerate(todo):
             r = table[i]
             if one[t] is None or two[t] is None:
@@ -649,21 +657,7 @@ def _tail_fill(text, args, rows=None):
                                                  rel=2 * args.rel,
                                                  rate_ref=[-1e-4] * len(mv),
                                                  max_frames=args.max_frames))) if mv else {}
-        plus = [t for t, (i, _c, _k) in enumerate(todo)
-                if table[i].get("method", "") == _METHOD_ORBIT
-                and table[i].get("bifurcation", "").startswith("+1")
-                and one[t] is not None and two[t] is not None]
-        pkds = {t: [one[t][0].k_d, one[t][1].k_d, two[t][0].k_d, two[t][1].k_d]
-                for t in plus}
-        pjobs = [(todo[t][1].user, _orbit_kw(todo[t][1]), pkds[t]) for t in plus]
-        if args.workers > 1 and len(pjobs) > 1:
-            from concurrent.futures import ProcessPoolExecutor
-
-            with ProcessPoolExecutor(max_workers=args.workers) as ex:
-                pres = list(ex.map(_primary_job, pjobs))
-        else:
-            pres = [_primary_job(j) for j in pjobs]
-        primary = dict(zip(plus, pres))
+        primary, pkds = _primary_at_runs(todo, table, one, two, args.workers)
         for t, (i, _c, kd) in enumerate(todo):
             r = table[i]
             d = lres.get(t)

@@ -241,3 +241,26 @@ def test_fill_options_write_the_filled_table(tmp_path, capsys, monkeypatch, opti
     assert written == text.replace("0.19", "0.20") and summary["csv"].endswith(
         "sine_periodicity.csv")
     assert summary["rel"] == 0.005 and summary["runtime_s"] >= 0
+
+
+def test_primary_at_runs_asks_only_plus_one_orbit_rows(monkeypatch):
+    """The primary orbit's half periods are asked for the rows on an orbit
+    reading at a +1 crossing with both brackets run, at their four k_d."""
+    class R:
+        def __init__(self, kd):
+            self.k_d = kd
+
+    case = sp._sine_cases()[0]
+    todo = [(0, case, 0.1), (1, case, 0.2), (2, case, 0.3), (3, case, 0.4)]
+    table = [dict(method=sp._METHOD_ORBIT, bifurcation="+1 (fold)"),
+             dict(method=sp._METHOD_ORBIT, bifurcation="complex pair"),
+             dict(method="transverse Lyapunov ...", bifurcation="+1"),
+             dict(method=sp._METHOD_ORBIT, bifurcation="+1")]
+    one = [(R(0.099), R(0.101)), (R(0.198), R(0.202)), (R(0.297), R(0.303)), None]
+    two = [(R(0.098), R(0.102)), (R(0.196), R(0.204)), (R(0.294), R(0.306)), None]
+    asked = []
+    monkeypatch.setattr(sp, "_primary_job", lambda job: asked.append(job) or [7.0] * 4)
+    primary, kds = sp._primary_at_runs(todo, table, one, two, workers=1)
+    assert primary == {0: [7.0] * 4} and kds == {0: [0.099, 0.101, 0.098, 0.102]}
+    assert [j[2] for j in asked] == [[0.099, 0.101, 0.098, 0.102]]
+    assert asked[0][0] == case.user
