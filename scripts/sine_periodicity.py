@@ -427,6 +427,17 @@ def _on_primary(run, frames_p):
         run.half_period_frames - frames_p) <= _P_TOL * frames_p)
 
 
+def _table_text(rows):
+    """``rows`` (dicts) as a sine_periodicity.csv text: the columns of
+    :data:`_COLUMNS`, empty where a row has none, other keys left out."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=_COLUMNS, lineterminator="\n", extrasaction="ignore",
+                       restval="")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
 def _rows_to_fill(text, rows, columns):
     """The table ``text`` as dicts, and its rows to fill: ``(index, case,
     kd_reading)`` of the 1-based positions ``rows`` (all when None) whose
@@ -511,12 +522,7 @@ def _section_fill(text, args, rows=None):
                      section_hi_2rel=_num(hi2.section), ratio_lo_section_2rel=_num(lo2.ratio),
                      ratio_hi_section_2rel=_num(hi2.ratio), agrees_section=a1,
                      agrees_section_2rel=a2)
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=_COLUMNS, lineterminator="\n", extrasaction="ignore",
-                       restval="")
-    w.writeheader()
-    for r in table:
-        w.writerow(r)
+    text = _table_text(table)
     done = [r for r in table if r.get("agrees_section_2rel", "") != ""]
     ok = [r for r in done if str(r["agrees_section_2rel"]) == "True"]
     summary = {"n_section": len(done), "n_agree_section_2rel": len(ok),
@@ -531,7 +537,7 @@ def _section_fill(text, args, rows=None):
                    "of the error, or diverged); _2rel: at rel or 2 rel; +1 crossings of "
                    "orbit-reading rows also need the primary orbit's half period below "
                    "and another above as in 'agrees'")}
-    return buf.getvalue(), summary
+    return text, summary
 
 
 def _extrapolated_primary(pf, kds):
@@ -718,12 +724,7 @@ def _tail_fill(text, args, rows=None):
                 b1, b2 = a1, a2
                 r["tail_states_long"] = ""
             r.update(agrees_tail_long=b1, agrees_tail_long_2rel=b2)
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=_COLUMNS, lineterminator="\n", extrasaction="ignore",
-                       restval="")
-    w.writeheader()
-    for r in table:
-        w.writerow(r)
+    text = _table_text(table)
     done = [r for r in table if r.get("agrees_tail_2rel", "") not in ("", None)]
 
     def yes(r, c):
@@ -747,7 +748,7 @@ def _tail_fill(text, args, rows=None):
                    "settled run off the primary orbit's half period (5e-4) has left it; "
                    "undecided never agrees; _long: at the Lyapunov reading with the "
                    "horizon lengthened at undecided evaluations (24 000, 48 000 frames)")}
-    return buf.getvalue(), summary
+    return text, summary
 
 
 def _verdict(lo, hi, plo, phi, transition=False, section=False):

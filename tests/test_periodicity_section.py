@@ -122,15 +122,6 @@ def test_case_e_time_shift_floor_is_not_the_motion():
     assert ratio > 1e-2 and sigma < 1e-3
 
 
-def _table(rows):
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=sp._COLUMNS, lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({c: "" for c in sp._COLUMNS} | r)
-    return buf.getvalue()
-
-
 def test_section_fill_only_its_rows(tmp_path):
     """--section fills the section columns of the rows asked for and leaves
     every other cell as it was; a row without a reading gets blanks."""
@@ -141,7 +132,7 @@ def test_section_fill_only_its_rows(tmp_path):
             dict(task="path", user=case.user, label=case.label or "defaults",
                  kd_reading="", method=sp._METHOD_ORBIT, agrees="False",
                  section_lo="0.5")]
-    text = _table(rows)
+    text = sp._table_text(rows)
 
     class A:
         rel, max_frames, workers = 0.005, 600, 1
@@ -170,7 +161,7 @@ def test_section_cli_bad_input(tmp_path, capsys):
         assert ex.value.code == 2, argv
         assert name in capsys.readouterr().err
     good = tmp_path / "good.csv"
-    good.write_text(_table([dict(task="path", user="perfect", label="defaults",
+    good.write_text(sp._table_text([dict(task="path", user="perfect", label="defaults",
                                  kd_reading="0.19", method=sp._METHOD_ORBIT)]))
     with pytest.raises(SystemExit) as ex:
         sp.main(["--section", str(good), "--rows", "2", "--out", str(tmp_path / "o")])

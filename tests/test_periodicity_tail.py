@@ -153,15 +153,6 @@ def test_lyapunov_horizon_rule_on_a_stub(monkeypatch):
         ol.lyapunov_boundary(0.18, extend=(12000,))
 
 
-def _table(rows):
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=sp._COLUMNS, lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({c: "" for c in sp._COLUMNS} | r)
-    return buf.getvalue()
-
-
 def test_tail_cli_bad_input(tmp_path, capsys):
     bad = tmp_path / "bad.csv"
     bad.write_text("a,b\n1,2\n")
@@ -175,7 +166,7 @@ def test_tail_cli_bad_input(tmp_path, capsys):
         assert ex.value.code == 2, argv
         assert name in capsys.readouterr().err
     good = tmp_path / "good.csv"
-    good.write_text(_table([dict(task="path", user="perfect", label="defaults",
+    good.write_text(sp._table_text([dict(task="path", user="perfect", label="defaults",
                                  kd_reading="0.19", method=sp._METHOD_ORBIT,
                                  kd_floquet_constant_push="0.19")]))
     with pytest.raises(SystemExit) as ex:
@@ -193,7 +184,7 @@ def test_tail_fill_only_its_rows():
             dict(task="path", user=case.user, label=case.label or "defaults",
                  kd_reading="", method=sp._METHOD_ORBIT, agrees="False",
                  agrees_tail="x")]
-    text = _table(rows)
+    text = sp._table_text(rows)
 
     class A:
         rel, max_frames, workers, lyapunov_cache = 0.005, 600, 1, None
@@ -222,7 +213,7 @@ def test_fill_options_write_the_filled_table(tmp_path, capsys, monkeypatch, opti
     fill, write its text to --out and report the summary (the fill stubbed:
     its own tests are above and in test_periodicity_section.py)."""
     good = tmp_path / "good.csv"
-    text = _table([dict(task="path", user="perfect", label="defaults", kd_reading="0.19",
+    text = sp._table_text([dict(task="path", user="perfect", label="defaults", kd_reading="0.19",
                         method=sp._METHOD_ORBIT, bifurcation="complex pair",
                         kd_floquet_constant_push="0.19")] * 2)
     good.write_text(text)
