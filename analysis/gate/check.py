@@ -182,14 +182,7 @@ def _frozen_failure(check, task, reqs):
     requirements accept the frozen model (``accept_frozen_model``)."""
     import dataclasses
 
-    from models.fixtures.registry import as_task
-
-    fx = as_task(task)
-    if isinstance(fx, str) or reqs.accept_frozen_model:
-        return check
-    from symbolic.fixture_derive import frozen_note
-
-    if not frozen_note(fx):
+    if reqs.accept_frozen_model or not _frozen_text(task):
         return check
     why = ("stability NOT proved for the moving reference: the curve's linearisation "
            "varies along it and the figures are the frozen model's (see the NOTE); "
@@ -197,17 +190,24 @@ def _frozen_failure(check, task, reqs):
     return dataclasses.replace(check, failures=tuple(check.failures) + (why,))
 
 
-def _notes(task, m):
-    """:attr:`MarginCheck.notes` of a design (audit3)."""
+def _frozen_text(task):
+    """The frozen model's caveat of a curve whose linearisation varies along
+    its reference (:func:`symbolic.fixture_derive.frozen_note`), or ``""``
+    (the paper's tasks by name, and fixtures without it)."""
     from models.fixtures.registry import as_task
 
     fx = as_task(task)
     if isinstance(fx, str):
-        return ()
+        return ""
     from symbolic.fixture_derive import frozen_note
 
-    out = [frozen_note(fx)]
-    out.append((getattr(m, "checks", None) or {}).get("coupled_margins_note", ""))
+    return frozen_note(fx)
+
+
+def _notes(task, m):
+    """:attr:`MarginCheck.notes` of a design (audit3)."""
+    out = [_frozen_text(task),
+           (getattr(m, "checks", None) or {}).get("coupled_margins_note", "")]
     return tuple(x for x in out if x)
 
 
