@@ -189,9 +189,9 @@ def _parser():
     p.add_argument("--no-tail", action="store_true",
                    help="skip the tail columns (left blank)")
     p.add_argument("--lyapunov-cache", default=None, metavar="FILE",
-                   help="JSON-lines file of the tail columns' Lyapunov readings, reused "
-                        "and appended to (keyed on orbit_lyapunov.py's and "
-                        "orbit_floquet.py's code)")
+                   help="with --tail: JSON-lines file of the tail columns' Lyapunov "
+                        "readings, reused and appended to (keyed on orbit_lyapunov.py's "
+                        "and orbit_floquet.py's code)")
     p.add_argument("--json", action="store_true", help="print one JSON summary")
     add_progress_option(p)
     return p
@@ -975,6 +975,22 @@ def _tail_main(parser, args):
     return 0
 
 
+def _check_cache_path(parser, option, path):
+    """Refuse (exit 2, naming ``option``) a JSON-lines cache ``path`` that
+    cannot be read and appended to: empty, a folder, in a folder that does
+    not exist, or an existing file without read and write access (checked
+    before any run, so that no computed reading is lost at the end)."""
+    if not path.strip():
+        parser.error(f"{option}: {path!r} is empty (a file name is needed)")
+    if os.path.isdir(path):
+        parser.error(f"{option}: {path!r} is a folder, not a file")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        parser.error(f"{option}: {path!r}: the folder {folder!r} does not exist")
+    if os.path.exists(path) and not os.access(path, os.R_OK | os.W_OK):
+        parser.error(f"{option}: {path!r} cannot be read and appended to")
+
+
 def main(argv=None):
     parser = _parser()
     args = parser.parse_args(argv)
@@ -986,6 +1002,11 @@ def main(argv=None):
         parser.error(f"--workers: {args.workers!r} is outside [1, 16]")
     if args.update and not os.path.isfile(args.update):
         parser.error(f"--update: {args.update!r} is not a file")
+    for option, path in (("--cache", args.cache), ("--lyapunov-cache", args.lyapunov_cache)):
+        if path is not None:
+            _check_cache_path(parser, option, path)
+    if args.lyapunov_cache is not None and args.tail is None:
+        parser.error("--lyapunov-cache is read only with --tail CSV")
     if args.section is not None and args.tail is not None:
         parser.error("--section and --tail exclude each other")
     if args.section is not None:

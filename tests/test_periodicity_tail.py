@@ -255,3 +255,31 @@ def test_primary_at_runs_asks_only_plus_one_orbit_rows(monkeypatch):
     assert primary == {0: [7.0] * 4} and kds == {0: [0.099, 0.101, 0.098, 0.102]}
     assert [j[2] for j in asked] == [[0.099, 0.101, 0.098, 0.102]]
     assert asked[0][0] == case.user
+
+
+def test_cache_options_refuse_unusable_paths_before_any_run(tmp_path, capsys):
+    """--cache and --lyapunov-cache: an empty value, a folder, a file in a
+    folder that does not exist are refused (exit 2, naming the option) before
+    any run (an empty --cache used to run without a cache, a folder gave a
+    traceback, a missing folder failed at the end when the readings were
+    written); --lyapunov-cache is refused without --tail."""
+    table = tmp_path / "t.csv"
+    table.write_text(sp._table_text([]))
+    cases = (
+        (["--cases", "full", "--cache", ""], "--cache: '' is empty"),
+        (["--cases", "full", "--cache", str(tmp_path)], "--cache: .* is a folder"),
+        (["--cases", "full", "--cache", str(tmp_path / "no" / "c.jsonl")],
+         "--cache: .* does not exist"),
+        (["--tail", str(table), "--lyapunov-cache", ""], "--lyapunov-cache: '' is empty"),
+        (["--tail", str(table), "--lyapunov-cache", str(tmp_path / "no" / "c.jsonl")],
+         "--lyapunov-cache: .* does not exist"),
+        (["--lyapunov-cache", str(tmp_path / "c.jsonl")], "--lyapunov-cache is read only"),
+    )
+    import re
+
+    for argv, message in cases:
+        with pytest.raises(SystemExit) as ex:
+            sp.main(argv + ["--out", str(tmp_path / "o")])
+        err = capsys.readouterr().err
+        assert ex.value.code == 2 and re.search(message, err), (argv, err)
+    assert not (tmp_path / "o").exists()
