@@ -119,9 +119,12 @@ def convergence_time(rho, step):
     rho = np.asarray(rho, dtype=float)
     step = np.asarray(step, dtype=float)
     rho_b, step_b = np.broadcast_arrays(rho, step)
-    out = np.full(rho_b.shape, np.inf)
     conv = (rho_b > 0) & (rho_b < 1)
-    out[conv] = step_b[conv] * _LN100 / -np.log(rho_b[conv])
+    # every cell at once (no gathers), the others overwritten: the same
+    # operations on the converging cells
+    with np.errstate(all="ignore"):
+        out = np.asarray(step_b * _LN100 / -np.log(rho_b))  # 0-d stays an array
+    np.copyto(out, np.inf, where=~conv)
     out[rho_b == 0] = 0.0
     return out if out.ndim else out[()]
 

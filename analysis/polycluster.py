@@ -47,7 +47,7 @@ import numpy as np
 from . import polyprofile as _prof
 from .polydelay import _rouche_top_count
 from .polyring import _ring_count
-from .polystab import _NEWTON_MAX_ITER, _RHO_TOL, _U, _p_and_dp
+from .polystab import _NEWTON_MAX_ITER, _RHO_TOL, _U, _p_and_dp, _schur_cohn_point
 
 __all__ = []
 
@@ -63,6 +63,11 @@ _COUNT_BATCH = 512
 
 #: Outermost roots of the nearest node used as warm starts (upper half plane).
 NODE_STARTS = 6
+
+#: Largest degree whose counts try Schur-Cohn first (the table route's
+#: ``analysis.polytable._DOM_MAX_DEGREE``: above it the recursion's rounding
+#: bound grows too fast to decide).
+_SC_MAX_DEGREE = 16
 
 
 def _count_inside(cv, exps, nd, R, crel):
@@ -80,7 +85,12 @@ def _count_inside(cv, exps, nd, R, crel):
     then with its sampled modulus, :func:`_split_count`), else by the
     argument principle
     (:func:`analysis.popstab._unit_circle_count` on 4 times its base
-    samples, then 32 times where it is not proved).
+    samples, then 32 times where it is not proved).  Up to degree
+    ``_SC_MAX_DEGREE`` a Schur-Cohn count over the same box
+    (:func:`analysis.polystab._schur_cohn_point`, the rounding of its
+    recursion bounded) comes first: one call instead of that chain's
+    several, which cost ~0.9 ms for the one near-double-root cell of the
+    path/perfect map.
     """
     from .popstab import _unit_circle_count
 
@@ -106,6 +116,13 @@ def _count_inside(cv, exps, nd, R, crel):
     count = np.zeros(m, dtype=np.int64)
     ok = np.zeros(m, dtype=bool)
     rest = np.flatnonzero(~bad)
+    if rest.size and nd <= _SC_MAX_DEGREE:  # low degree: Schur-Cohn over the box
+        with np.errstate(all="ignore"), _prof.stage("count: Schur-Cohn", rest.size):
+            a, dev = box(rest)
+            c2, ok2 = _schur_cohn_point(np.ascontiguousarray(a.T),
+                                        np.ascontiguousarray(dev.T), nd)
+        count[rest], ok[rest] = c2, ok2
+        rest = np.flatnonzero(~ok & ~bad)
     if rest.size and len(exps) >= 2 and int(exps[-1]) == 0:
         with np.errstate(all="ignore"), _prof.stage("count: crossings", rest.size):
             c2, ok2 = _ring_count(cv[rest], exps, nd, R[rest], crel)

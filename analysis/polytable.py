@@ -102,6 +102,13 @@ _SEP_FRACTIONS = (0.5, 0.3, 0.7, 0.15, 0.85, 0.4, 0.6)
 #: Relative slack of a certified box in ``b`` beyond its interval.
 _BOX_SLACK = 1e-12
 
+#: Most boxes (intervals times candidate radii) for which
+#: :func:`_certify_intervals` tries every candidate radius in one Schur-Cohn
+#: call instead of the first, then the others where it fails (core degree
+#: <= ``_DOM_MAX_DEGREE``: a table of ~100 nodes spends its time in numpy's
+#: per-call cost, ~1 us a call, not in the arithmetic).
+_SEP_BATCH = 4096
+
 
 def _certify_intervals(bl, bh, dl, dh, fam):
     """Certificates of ``b``-intervals of a one-parameter family.
@@ -135,8 +142,17 @@ def _certify_intervals(bl, bh, dl, dh, fam):
     Rc = hi2[todo, None] + fr[None, :] * (lo1 - hi2)[todo, None]  # (t, c)
     nc = fr.size
     ok = np.zeros((todo.size, nc), dtype=bool)
-    ok[:, 0] = _box_count_ok(bm[todo], hw[todo], Rc[:, 0], kl[todo], fam)
-    rest = np.flatnonzero(~ok[:, 0])
+    if fam["nd"] <= _DOM_MAX_DEGREE and todo.size * nc <= _SEP_BATCH:
+        # Schur-Cohn on a few hundred boxes: numpy's per-call cost, not the
+        # arithmetic, is the price; every candidate in one call (each box's
+        # count is its own: the same booleans as candidate by candidate)
+        ok[:] = _box_count_ok(np.repeat(bm[todo], nc), np.repeat(hw[todo], nc),
+                              Rc.ravel(), np.repeat(kl[todo], nc),
+                              fam).reshape(todo.size, nc)
+        rest = np.zeros(0, dtype=np.int64)
+    else:
+        ok[:, 0] = _box_count_ok(bm[todo], hw[todo], Rc[:, 0], kl[todo], fam)
+        rest = np.flatnonzero(~ok[:, 0])
     if rest.size and nc > 1:
         tr = todo[rest]
         ok[rest, 1:] = _box_count_ok(
@@ -304,7 +320,9 @@ def _dominant_table(fam):
         bn[un <= u_lo] = blo
         bn[un >= u_hi] = bhi
         uf, bf = un.ravel(), bn.ravel()
-        if not known_u:  # companion roots every _ANCHOR-th node, Aberth between
+        if fam["nd"] < _ABERTH_MIN_DEGREE:  # companion roots at every node
+            roots = _family_roots(fam, bf)
+        elif not known_u:  # companion roots every _ANCHOR-th node, Aberth between
             anchor = np.zeros(uf.size, dtype=bool)
             anchor[::_ANCHOR] = True
             anchor[-1] = True

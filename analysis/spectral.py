@@ -157,6 +157,12 @@ class _CoefficientsTooInexact(Exception):
     """A closed-form coefficient's rounding bound exceeds ``_COEF_REL_MAX``."""
 
 
+def _no_closed_form(exc):
+    """True for the ValueError of :func:`_coefficients` saying that the model
+    has no closed-form characteristic polynomial (then eigvals)."""
+    return "method='structure'" in str(exc)
+
+
 def _has_closed_form(task, user, timing, cont):
     """True when symbolic gives exact structural characteristic coefficients."""
     from .coupled import is_coupled
@@ -167,7 +173,7 @@ def _has_closed_form(task, user, timing, cont):
         _coefficients(task, user, timing,
                       {k: v.ravel()[:1] if v.ndim else v for k, v in cont.items()})
     except ValueError as exc:
-        if "method='structure'" in str(exc):
+        if _no_closed_form(exc):
             return False
         raise
     return True
@@ -187,10 +193,35 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
     Returns ``(rho, n_fallback, route)``, ``route`` one of ``"dominant"``,
     ``"all roots"``, ``"nodes"``, ``"delay line"``, ``"zero"``.
     """
-    # scalars stay scalars (the closed forms then do less array work)
-    flat = {k: (v if v.ndim == 0 else np.broadcast_to(v, shape).reshape(-1))
-            for k, v in cont.items()}
+    # scalars stay scalars (the closed forms then do less array work); the
+    # flattened copies are made only when a chunk or a fallback needs them
+    flat_ = {}
+
+    def flat():
+        if not flat_:
+            flat_.update({k: (v if v.ndim == 0 else np.broadcast_to(v, shape).reshape(-1))
+                          for k, v in cont.items()})
+        return flat_
+
     size = int(np.prod(shape))
+    # a 2-D grid (a map): a chunk of whole rows takes each parameter at its
+    # own shape, (1, nx) or (rows, 1), so that what depends on one axis only
+    # (the cone's rotation factors on the force axis) is computed once per
+    # value of that axis, not once per cell; elementwise, so the same values
+    grid = None
+    if len(shape) == 2 and shape[0] > 1:
+        grid = {k: (v if v.ndim == 0 else v.reshape((1,) * (2 - v.ndim) + v.shape))
+                for k, v in cont.items()}
+
+    def sub_params(ix):
+        if grid is not None and isinstance(ix, slice):
+            a, b, st = ix.indices(size)
+            nx = shape[1]
+            if st == 1 and a % nx == 0 and b % nx == 0 and b > a:
+                r0, r1 = a // nx, b // nx
+                return {k: (v if v.ndim == 0 or v.shape[0] == 1 else v[r0:r1])
+                        for k, v in grid.items()}
+        return {k: (v if v.ndim == 0 else v[ix]) for k, v in flat().items()}
 
     worst = [0.0]
 
@@ -202,9 +233,8 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
     def _compute(ix):
         # the columns that have a term only (polyradius._Rows: the others are
         # exact zeros), the dense rows' values bitwise
-        (cols, vals, width), rel = _coefficients(
-            task, user, timing, {k: (v if v.ndim == 0 else v[ix]) for k, v in flat.items()},
-            narrow=True)
+        (cols, vals, width), rel = _coefficients(task, user, timing, sub_params(ix),
+                                                 narrow=True)
         if rel is not None:
             worst[0] = max(worst[0], float(rel.max(initial=0.0)))
             if not worst[0] <= _COEF_REL_MAX:
@@ -212,13 +242,14 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
         m = len(range(*ix.indices(size))) if isinstance(ix, slice) else np.size(ix)
         if _prof._REC is not None:  # the rows and their bound: written once each
             _prof.work("r", 2 * vals.size, 2)
-        # all-scalar groups: one row
+        # all-scalar groups: one row; a grid chunk's (rows, nx, t): a view
+        vals = vals.reshape(-1, cols.size) if vals.ndim > 2 else vals
         return _Rows(cols, np.broadcast_to(vals, (m, cols.size)), width)
 
     def fallback(pos):  # eigenvalues of the stacked closed-loop matrices
         out = np.empty(pos.size)
         for sl in _slices(pos.size, 4096):
-            sub = {k: (v if v.ndim == 0 else v[pos[sl]]) for k, v in flat.items()}
+            sub = {k: (v if v.ndim == 0 else v[pos[sl]]) for k, v in flat().items()}
             A = np.asarray(_plant_arrays(task, user, **timing, **sub).A)
             out[sl] = np.broadcast_to(_radius_of_stack(A.reshape(-1, *A.shape[-2:])),
                                       (sl.stop - sl.start,))
@@ -264,9 +295,13 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
     step = float(probe.dt)
     if int(np.prod(shape)) == 0:
         return np.zeros(shape), step, "empty", 0
+    from .coupled import is_coupled
+
+    # "auto": the closed form where it exists, found by trying it (its first
+    # chunk raises at once, before any progress, when there is none), not by
+    # a one-cell trial of its own (~0.1 ms a call)
     use_poly = method == "polynomial" or (
-        method == "auto" and n >= _POLY_MIN_STATES
-        and _has_closed_form(task, user, timing, cont))
+        method == "auto" and n >= _POLY_MIN_STATES and not is_coupled(task, user))
     inexact = None
     if use_poly:
         try:
@@ -274,6 +309,10 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
                                                  chunk_cells, progress)
         except _CoefficientsTooInexact as exc:
             use_poly, inexact = False, float(exc.args[0])
+        except ValueError as exc:
+            if method != "auto" or not _no_closed_form(exc):
+                raise
+            use_poly = False
     if use_poly:
         how = {"dominant": "certified dominant root (Newton + Schur-Cohn interval "
                            "certificates)",
@@ -289,7 +328,12 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
                 f"(tolerance {_RHO_TOL:g} max(1, rho)); {nfb} points fell back to "
                 f"eigenvalues of the closed-loop matrices")
         return rho, step, note, nfb
-    rho = _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress)
+    if int(np.prod(shape)) == 1:  # one point (a map's design point): the probe is it
+        rho = _radius_of_stack(np.asarray(probe.A).reshape(-1, n, n)).reshape(shape)
+        if progress is not None:
+            progress(1)
+    else:
+        rho = _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress)
     note = "batched numpy.linalg.eigvals of the stacked closed-loop A"
     if inexact is not None:
         note += (f" (closed-form coefficients rounded to a relative {inexact:.2g} > "

@@ -85,21 +85,26 @@ def real_array(value, name, *, unit=""):
     ...
     ValueError: c='0.004' must be a real number or array of real numbers, got str
     """
-    unit_s = f" ({unit})" if unit else ""
-    what = f"{name}={value!r}" if not isinstance(value, np.ndarray) or value.size <= 6 \
-        else f"{name} (array of shape {value.shape})"
-    msg = f"{what} must be a real number or array of real numbers{unit_s}, got "
+    if type(value) is np.ndarray and value.dtype.kind in "iuf":  # the common case
+        return value.astype(float, copy=False)
+
+    def msg():  # formed only for a refusal (the repr of an array costs ~60 us)
+        unit_s = f" ({unit})" if unit else ""
+        what = f"{name}={value!r}" if not isinstance(value, np.ndarray) or value.size <= 6 \
+            else f"{name} (array of shape {value.shape})"
+        return f"{what} must be a real number or array of real numbers{unit_s}, got "
+
     if _not_real(value):
         kind = type(value).__name__ if not isinstance(value, np.ndarray) \
             else f"an array of dtype {value.dtype}"
-        raise ValueError(msg + kind)
+        raise ValueError(msg() + kind)
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError) as exc:  # ragged sequences
-        raise ValueError(msg + f"{type(value).__name__} ({exc})") from None
+        raise ValueError(msg() + f"{type(value).__name__} ({exc})") from None
     if raw.dtype.kind not in "iuf":
-        raise ValueError(msg + f"{type(value).__name__} of {raw.dtype.kind!r}-kind "
-                               f"entries (dtype {raw.dtype})")
+        raise ValueError(msg() + f"{type(value).__name__} of {raw.dtype.kind!r}-kind "
+                                 f"entries (dtype {raw.dtype})")
     return raw.astype(float, copy=False)
 
 

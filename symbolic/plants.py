@@ -175,7 +175,7 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
     n = st.n_states
     extra = [0]  # terms every coefficient's bound counts besides its own
     if narrow:  # the columns with a term, as the dense code adds them
-        terms = {0: [np.ones(shape)]}
+        terms = {0: [1.0]}  # the monic 1 (broadcast: no per-cell array of ones)
 
         def add(col, term):
             terms.setdefault(col, []).append(term)
