@@ -623,10 +623,14 @@ def fixture_tick_matrices(fixture, user, *, sigma_rate=None):
             raise ValueError(f"term={term!r} is not one of {terms}")
         args = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in
                                      (c_, ct, kd, F_, s_, Kh, T_, A)))
+        # the 24 nodes in one evaluation of the rate (a leading axis: one
+        # call per error coordinate instead of 24), each node's time
+        # formed as before; the weighted sum in the nodes' order
+        nodes = (_GL_NODES + 1.0).reshape((-1,) + (1,) * args[6].ndim)
+        at_nodes = at(term, args[:7], 0.5 * args[6] * nodes, args[7])
         out = np.zeros(args[0].shape + (m, m))
-        for xg, wg in zip(_GL_NODES, _GL_WEIGHTS):
-            tt = 0.5 * args[6] * (xg + 1.0)
-            out += 0.5 * wg * at(term, args[:7], tt, args[7])
+        for g, wg in enumerate(_GL_WEIGHTS):
+            out += 0.5 * wg * at_nodes[g]
         return out
     return tick_matrix
 

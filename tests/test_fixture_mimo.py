@@ -238,3 +238,55 @@ def test_generic_simulator_operator_on_the_line_matches_the_linear_model():
         pa = plant_arrays("path", "human", k_d=kd, force_filter_hz=5.0, **kw)
         lin = float(np.log(np.max(np.abs(np.linalg.eigvals(pa.A)))) / pa.dt)
         assert abs(sim - lin) < 0.15, (kd, sim, lin)
+
+
+def _tick_by_node(fixture, user):
+    """The per-tick quadrature of ``fixture_tick_matrices`` node by node (one
+    evaluation of the rate's complex-step derivatives a Gauss-Legendre node)."""
+    from symbolic import fixture_derive as fd
+    from symbolic.fixture_cache import cached_derivation
+
+    rate_s = fd.local_sigma_rate(fixture)
+    fns, _, _ = cached_derivation(fixture, user, "tick_matrices",
+                                  lambda: fd._tick_functions(fixture, user, rate_s),
+                                  sigma_rate=float(rate_s))
+    at = fd._tick_jacobians(fns["rate"], fixture.m, user)
+
+    def by_node(*a, term):
+        args = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in a))
+        out = np.zeros(args[0].shape + (fixture.m, fixture.m))
+        for xg, wg in zip(fd._GL_NODES, fd._GL_WEIGHTS):
+            out += 0.5 * wg * at(term, args[:7], 0.5 * args[6] * (xg + 1.0), args[7])
+        return out
+    return by_node
+
+
+@pytest.mark.parametrize("user", ["perfect", "human"])
+def test_tick_matrices_are_the_node_by_node_quadrature(user):
+    """fixture_tick_matrices evaluates the rate at the 24 nodes in one call
+    (a leading axis); the reference is the same quadrature one node at a
+    time: the same matrices to rounding (bitwise on the circle and the
+    tube at the points tried; on the sine, whose B_e is rounding noise of
+    1e-22, within 4.5e-18 of the call's largest entry), the same shapes, at
+    scalar and array arguments (the helix tube, m = 2, a turning frame;
+    a circle; the sine's frozen model)."""
+    from models.fixtures import Helix
+    from symbolic.fixture_derive import fixture_tick_matrices
+
+    rng = np.random.default_rng(5)
+    terms = ("e", "m", "h") if user == "human" else ("e", "m")
+    worst = 0.0
+    for fx in (Helix(), Circle(radius=0.02), SinePath()):
+        f, ref = fixture_tick_matrices(fx, user), _tick_by_node(fx, user)
+        for shape in ((), (4,), (2, 3)):
+            a = [rng.uniform(0.001, 0.01, shape), rng.uniform(0, 0.9, shape),
+                 rng.uniform(0.01, 0.95, shape), rng.uniform(0.1, 5, shape),
+                 rng.uniform(1, 3e4, shape), rng.uniform(0, 500, shape),
+                 rng.uniform(1e-3, 0.05, shape), rng.integers(0, 20, shape) * 1.0]
+            got = {t: f(*a, t) for t in terms}
+            want = {t: ref(*a, term=t) for t in terms}
+            scale = max(float(np.max(np.abs(w))) for w in want.values())
+            for t in terms:
+                assert got[t].shape == want[t].shape == np.shape(a[0]) + (fx.m, fx.m)
+                worst = max(worst, float(np.max(np.abs(got[t] - want[t]))) / scale)
+    assert worst <= 4 * np.finfo(float).eps  # measured 4.5e-18
