@@ -78,6 +78,35 @@ def _loaded(pid, name):
         return False
 
 
+def _cpu_s(pid):
+    """User + system CPU seconds of ``pid`` so far (0 once it is gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError):
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _cmdline(pid):
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return fh.read().decode(errors="replace")
+    except (FileNotFoundError, ProcessLookupError):
+        return ""
+
+
+def _run_alive(out):
+    """The live processes (not zombies) whose command line names ``out``:
+    the program and every process it forked (pool workers, replacements of
+    dead ones: a fork keeps the command line), wherever they were
+    re-parented.  None of them left: nothing can write into ``out`` any
+    more, so its listing is final."""
+    me = str(os.getpid())
+    return [int(d) for d in os.listdir("/proc") if d.isdigit() and d != me
+            and str(out) in _cmdline(d) and _running(int(d))]
+
+
 def _wait_for(cond, timeout, what):
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
@@ -111,7 +140,13 @@ def _start_gain_map(out):
         p.wait()
         raise
     kids = _children(p.pid)
-    time.sleep(0.5)
+    # the workers are forks of the program: the scan of _run_alive sees them
+    assert all(str(out) in _cmdline(k) for k in kids), [_cmdline(k) for k in kids]
+    # signalled while every worker computes its map (each has used 50 ms of
+    # CPU; a map takes over a second)
+    _wait_for(lambda: all(_cpu_s(k) >= 0.05 for k in kids), 60,
+              "every map worker to compute")
+    assert p.poll() is None, "finished before the signal: make the run longer"
     return p, kids
 
 
@@ -130,7 +165,9 @@ def test_gain_map_signal_takes_the_workers_down_and_writes_nothing(tmp_path, sig
                                    f"gain_map.py: {word} (SIGINT); exit {code}"], stderr
     assert stdout == ""
     _wait_for(lambda: not any(_running(k) for k in kids), 10, "the workers to die")
-    time.sleep(1.0)  # nothing may appear after the parent's end
+    # nothing may appear after the parent's end: no process of the run is
+    # left that could write (was: a 1 s window)
+    _wait_for(lambda: not _run_alive(out), 10, "every process of the run to end")
     assert _listing(out) is None, _listing(out)  # the folder it created is gone again
 
 
@@ -142,7 +179,7 @@ def test_gain_map_sigkill_workers_die_with_the_parent_and_a_rerun_cleans_up(tmp_
     p.communicate(timeout=30)
     # PR_SET_PDEATHSIG: no handler ran in the parent, yet the workers die
     _wait_for(lambda: not any(_running(k) for k in kids), 10, "the workers to die")
-    time.sleep(1.0)
+    _wait_for(lambda: not _run_alive(out), 10, "every process of the run to end")
     left = _listing(out)
     assert len(left) == 1 and left[0].startswith(".gain_map.staging-")  # marked
     r = subprocess.run([PY, _script("gain_map"), "--task", "rcm", "--user", "perfect",
@@ -207,7 +244,11 @@ def test_ctrl_c_prints_one_line_and_exits_130(tmp_path, name):
                          env=ENV, cwd=tmp_path)
     try:
         _wait_for(lambda: _catches_sigterm(p.pid), 120, "main to start")
-        time.sleep(0.5)
+        # signalled once main has worked for 0.1 s of CPU (was: 0.5 s of
+        # wall, which under load could still be the argument parsing)
+        cpu0 = _cpu_s(p.pid)
+        _wait_for(lambda: p.poll() is not None or _cpu_s(p.pid) >= cpu0 + 0.1, 120,
+                  "main to work")
         assert p.poll() is None, "finished before the signal: make the run longer"
         p.send_signal(signal.SIGINT)
         stdout, stderr = p.communicate(timeout=60)
