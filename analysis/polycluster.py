@@ -47,7 +47,8 @@ import numpy as np
 from . import polyprofile as _prof
 from .polydelay import _rouche_top_count
 from .polyring import _ring_count
-from .polystab import _NEWTON_MAX_ITER, _RHO_TOL, _U, _p_and_dp, _schur_cohn_point
+from .polystab import (_NEWTON_MAX_ITER, _RHO_TOL, _STEP_STOP, _U, _p_and_dp,
+                       _schur_cohn_point, _step_disc)
 
 __all__ = []
 
@@ -205,7 +206,10 @@ def _far_bound(cv, exps, nd):
     (m, 1), of monic rows (inf where the leading coefficient is not 1 or
     the bound is not finite: no start is then taken as lost)."""
     with np.errstate(all="ignore"):
-        b = 2.0 * (1.0 + np.abs(cv[:, 1:]).max(axis=1, initial=0.0)) * (1.0 + 1e-12)
+        mx = np.zeros(cv.shape[0])
+        for j in range(1, cv.shape[1]):  # column by column (a short axis; nan kept)
+            np.maximum(mx, np.abs(cv[:, j]), out=mx)
+        b = 2.0 * (1.0 + mx) * (1.0 + 1e-12)
         b[~np.isfinite(b) | (cv[:, 0] != 1.0)] = np.inf
     return b[:, None]
 
@@ -231,54 +235,98 @@ def _lost_starts(a_z, a_s, far, nd, left):
     return ~np.isfinite(low) | (low * ((1.0 - 1e-12) * f) >= far)
 
 
-def _polish(cv, exps, nd, crel, z):
-    """Newton from the starts ``z`` (m, C) (a row stops once every step is
-    below ``1e-15 |z|``; the disc below is what certifies, not the stop);
-    returns ``(z, e)`` folded to ``Im z >= 0``, ``e`` the inclusion-disc
-    radius (inf where not finite).
+def _direct_discs(z, cv, exps, nd, crel):
+    """Newton inclusion radii about ``z`` (m, k) from ``p`` evaluated there
+    (rounding bound ``gamma S``, ``gamma = 10 (nd + 1) eps + crel``)."""
+    p, dp = _p_and_dp(z, cv, exps)
+    az = np.abs(z)
+    S, dS = _p_and_dp(az, np.abs(cv), exps)
+    gamma = 10.0 * (nd + 1) * np.finfo(float).eps + crel
+    den = np.abs(dp) - gamma * dS
+    return nd * (np.abs(p) + gamma * S) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
 
-    A row also stops once every start of it is lost (:func:`_lost_starts`:
-    its iterate is not finite, or so far outside every root that it stays
-    outside them for the steps left); such a start's disc is not accepted
-    however many steps it takes, and no other output depends on its value.
+
+def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS):
+    """Newton from the starts ``z`` (m, C), each start on its own; returns
+    ``(z, e)`` folded to ``Im z >= 0``, ``e`` the radius of an inclusion
+    disc about ``z`` (inf where not finite).
+
+    A start stops after a step of at most ``_STEP_STOP |z|`` (then, in the
+    quadratic regime, the next would be below the rounding), or after
+    ``steps`` steps.  Its disc: where it stopped so, the one about the new
+    iterate from the step's own evaluation
+    (:func:`analysis.polystab._step_disc`; no evaluation at the new
+    iterate), when that is accepted (``2 e <= tol max(1, |z|)``); else, and
+    for the starts that did not stop, the disc from ``p`` at the last
+    iterate (:func:`_direct_discs`).  Either disc holds a root; what
+    certifies is the disc, not the stop.
+
+    A start also stops once it is lost (:func:`_lost_starts`: its iterate
+    is not finite, or so far outside every root that it stays outside them
+    for the steps left); its disc is not accepted however many steps it
+    takes: ``e = inf``, and no other output depends on its value.
     """
+    m, C = z.shape
+    if C != 1:  # every start on its own row
+        zf, ef = _polish(np.repeat(cv, C, axis=0), exps, nd, crel, z.reshape(-1, 1), tol,
+                         steps)
+        return zf.reshape(m, C), ef.reshape(m, C)
     with np.errstate(all="ignore"):
-        live = np.arange(z.shape[0])  # rows still moving
-        gone = np.zeros(z.shape[0], dtype=bool)  # rows whose every start is lost
+        e = np.full(m, np.inf)
+        gone = np.zeros(m, dtype=bool)  # lost starts
+        hit = np.zeros(m, dtype=bool)  # stopped by a small step
+        s_az, s_as, s_adp = np.empty(m), np.empty(m), np.empty(m)
         far = _far_bound(cv, exps, nd)
-        for it in range(_STEPS):
-            zl = z[live]
-            p, dp = _p_and_dp(zl, cv[live], exps)
+        live = np.arange(m)
+        zl, cl, fl = z, cv, far
+        for it in range(steps):
+            p, dp = _p_and_dp(zl, cl, exps)
             step = p / dp
-            z[live] = zl - step
-            if _prof._REC is not None:  # the step, its modulus, the test
+            a_s, a_z = np.abs(step), np.abs(zl)
+            zn = zl - step
+            stop = a_s <= _STEP_STOP * a_z
+            lost = _lost_starts(a_z, a_s, fl, nd, steps - 1 - it) & ~stop
+            if _prof._REC is not None:  # the step, its modulus, the tests
                 _prof.work("c", 2 * zl.size, 2)
                 _prof.work("f", 2 * zl.size, 2)
-                _prof.work("r", 6 * zl.size, 6)
-            a_s, a_z = np.abs(step), np.abs(zl)
-            stopped = (a_s <= 1e-15 * a_z).all(axis=1)
-            lost = _lost_starts(a_z, a_s, far[live], nd, _STEPS - 1 - it).all(axis=1)
-            gone[live[lost & ~stopped]] = True
-            live = live[~(stopped | lost)]
+                _prof.work("r", 9 * zl.size, 9)
+            out = stop | lost
+            if not out.any():
+                zl = zn
+                continue
+            k = np.flatnonzero(stop[:, 0])
+            if k.size:
+                ix = live[k]
+                hit[ix] = True
+                s_az[ix], s_as[ix], s_adp[ix] = a_z[k, 0], a_s[k, 0], np.abs(dp[k, 0])
+            gone[live[lost[:, 0]]] = True
+            z[live[out[:, 0]]] = zn[out[:, 0]]
+            keep = np.flatnonzero(~out[:, 0])
+            live, zl, cl, fl = live[keep], zn[keep], cl[keep], fl[keep]
             if not live.size:
                 break
-        # the discs (a lost row's: inf, never accepted)
-        e = np.full(z.shape, np.inf)
-        kept = np.flatnonzero(~gone)
-        zk, ck = (z, cv) if kept.size == z.shape[0] else (z[kept], cv[kept])
-        p, dp = _p_and_dp(zk, ck, exps)
-        az = np.abs(zk)
-        S, dS = _p_and_dp(az, np.abs(ck), exps)
-        gamma = 10.0 * (nd + 1) * np.finfo(float).eps + crel
-        den = np.abs(dp) - gamma * dS
-        e[kept] = nd * (np.abs(p) + gamma * S) / np.where(den > 0, den, np.nan) \
-            * (1.0 + 16.0 * _U)
-    e[~np.isfinite(e) | ~np.isfinite(z)] = np.inf
+        if live.size:
+            z[live] = zl
+        # the stopped starts' discs from their last step, where accepted
+        h = np.flatnonzero(hit)
+        if h.size:
+            ch = cv[h]
+            az, as_ = s_az[h, None], s_as[h, None]
+            S, dS = _p_and_dp(az, np.abs(ch), exps)
+            eh = _step_disc(s_adp[h, None], az, as_, S, dS, nd, crel)[:, 0]
+            good = 2.0 * eh <= tol * np.maximum(1.0, np.abs(z[h, 0]))
+            e[h[good]] = eh[good]
+        # the others' (not lost) from p at their iterate
+        rest = np.flatnonzero(~gone & ~np.isfinite(e))
+        if rest.size:
+            e[rest] = _direct_discs(z[rest], cv[rest], exps, nd, crel)[:, 0]
+    e[~np.isfinite(e) | ~np.isfinite(z[:, 0])] = np.inf
     z = np.where(z.imag < 0, z.conj(), z)
-    return z, e
+    return z, e[:, None]
 
 
-def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False):
+def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tries=_TRIES,
+                    steps=_STEPS):
     """Certified spectral radius of cells from several warm starts each.
 
     Parameters
@@ -292,6 +340,11 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False):
         Bound on the coefficients' relative error.
     starts : ndarray of complex (m, C)
         Warm starts (nan where none).
+    tries : int
+        Radii tried per cell (below the 1st, ..., ``tries``-th largest
+        distinct candidate; at most :data:`_TRIES`).
+    steps : int
+        Newton steps at most per start (:func:`_polish`).
 
     Returns
     -------
@@ -320,7 +373,8 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False):
     # Newton on the finite starts only (one column per start)
     r_i, c_i = np.nonzero(fin)
     with _prof.stage("cluster polish", r_i.size):
-        zf, ef = _polish(cv[rows[r_i]], exps, nd, crel, starts[rows[r_i], c_i][:, None])
+        zf, ef = _polish(cv[rows[r_i]], exps, nd, crel, starts[rows[r_i], c_i][:, None],
+                         tol, steps)
     z = np.zeros(fin.shape, dtype=complex)
     e = np.full(fin.shape, np.inf)
     z[r_i, c_i], e[r_i, c_i] = zf[:, 0], ef[:, 0]
@@ -353,7 +407,7 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False):
     keep = kT.T
     # compact the kept discs to the front (the columns the tries read)
     nk = keep.sum(axis=1)
-    order = np.argsort(~keep, axis=1, kind="stable")[:, :min(C, _TRIES + 1)]
+    order = np.argsort(~keep, axis=1, kind="stable")[:, :min(C, tries + 1)]
     z = np.take_along_axis(z, order, axis=1)
     e = np.take_along_axis(e, order, axis=1)
     az = np.take_along_axis(az, order, axis=1)
@@ -363,29 +417,37 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False):
         inner = az - e  # the discs' nearest approach to 0
         outer = az + e
     done = np.zeros(rows.size, dtype=bool)
-    for t in range(1, min(_TRIES, C) + 1):
-        todo = np.flatnonzero(~done & (nk >= t))
-        if not todo.size:
-            break
-        lo_t = inner[todo, :t].min(axis=1)
-        if t < C:
-            nxt = np.where(keep[todo, t], outer[todo, t], -np.inf)
-        else:
-            nxt = np.full(todo.size, -np.inf)
-        R = np.where(np.isfinite(nxt), 0.5 * (lo_t + nxt), 0.98 * lo_t)
-        good = (R > 0) & (R < lo_t) & (R > np.maximum(nxt, 0.0))
-        todo, R = todo[good], R[good]
-        if not todo.size:
+    # the first radius on every row, then the others at once on the rows
+    # left (one count call; per row the first that holds, as one by one)
+    T = min(tries, C)
+    for group in ((1,), tuple(range(2, T + 1))):
+        parts = []
+        for t in group:
+            todo = np.flatnonzero(~done & (nk >= t))
+            if not todo.size:
+                break
+            lo_t = inner[todo, :t].min(axis=1)
+            if t < C:
+                nxt = np.where(keep[todo, t], outer[todo, t], -np.inf)
+            else:
+                nxt = np.full(todo.size, -np.inf)
+            R = np.where(np.isfinite(nxt), 0.5 * (lo_t + nxt), 0.98 * lo_t)
+            good = (R > 0) & (R < lo_t) & (R > np.maximum(nxt, 0.0))
+            todo, R = todo[good], R[good]
+            if todo.size:
+                parts.append((todo, R, k[todo, :t].sum(axis=1)))
+        if not parts:
             continue
-        q = k[todo, :t].sum(axis=1)
+        todo, R, q = (np.concatenate(a) for a in zip(*parts))
         count, okc = _count_inside(cv[rows[todo]], exps, nd, R, crel)
-        acc = okc & (count == nd - q)
-        sel = todo[acc]
+        ai = np.flatnonzero(okc & (count == nd - q))
+        sel, first = np.unique(todo[ai], return_index=True)  # the first t of a row
+        ai = ai[first]
         done[sel] = True
         rho[rows[sel]] = az[sel, 0]
         zt[rows[sel]] = z[sel, 0]
-        Rout[rows[sel]] = R[acc]
-        qout[rows[sel]] = q[acc]
+        Rout[rows[sel]] = R[ai]
+        qout[rows[sel]] = q[ai]
     ok[rows[done]] = True
     return (rho, zt, ok, Rout, qout) if details else (rho, zt, ok)
 

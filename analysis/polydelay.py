@@ -71,6 +71,11 @@ _FRACTIONS = (0.05, 0.15, 0.35, 0.6)
 #: perturbation); the cells whose disc is still wide take more.
 _FIRST_STEPS = 3
 
+#: Newton steps at most of :func:`_delay_line_radius`'s rows still moving
+#: after ``_FIRST_STEPS`` (a row still moving after them is left to the
+#: ring and cluster stages, which start it elsewhere).
+_SLOW_STEPS = 8
+
 
 def top_split(exps, nd, max_degree=_MAX_TOP):
     """``(i, e, dT)`` of the largest exponent gap below ``exps[i] = e`` (the
@@ -140,15 +145,32 @@ def _top_discs(tc, dT, r):
     """Newton inclusion radii ``delta`` (m, dT) of the roots ``r`` of the
     centre polynomials ``tc`` (exact doubles; Horner rounding ``10 (dT + 1)
     eps`` allowed for), and ``ok`` (m,): the ``dT`` discs pairwise disjoint
-    (so each holds exactly one root) and finite."""
-    exps = np.arange(dT, -1, -1)
+    (so each holds exactly one root) and finite.  ``dT <= 2`` by the
+    explicit ``T = (z + t_1) z + t_2``, ``T' = 2 z + t_1`` (the same bound)."""
     with np.errstate(all="ignore"):
-        p, dp = _p_and_dp(r, tc, exps)
         ar = np.abs(r)
-        S, dS = _p_and_dp(ar, np.abs(tc), exps)  # real: the complex form's real part
+        if dT <= 2:
+            t1 = tc[:, 1, None]
+            a1 = np.abs(t1)
+            if dT == 1:
+                p = r + t1
+                dp = np.ones(r.shape)
+                S = ar + a1
+                dS = dp
+            else:
+                t2 = tc[:, 2, None]
+                p = (r + t1) * r + t2
+                dp = 2.0 * r + t1
+                S = (ar + a1) * ar + np.abs(t2)
+                dS = 2.0 * ar + a1
+        else:
+            exps = np.arange(dT, -1, -1)
+            p, dp = _p_and_dp(r, tc, exps)
+            S, dS = _p_and_dp(ar, np.abs(tc), exps)  # real: the complex form's real part
+            S, dS = S.real, dS.real
         g = 10.0 * (dT + 1) * np.finfo(float).eps
-        den = np.abs(dp) - g * dS.real
-        d = dT * (np.abs(p) + g * S.real) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
+        den = np.abs(dp) - g * dS
+        d = dT * (np.abs(p) + g * S) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
     if _prof._REC is not None:
         _prof.work("f", 3 * r.size, 3)
         _prof.work("r", 10 * r.size, 10)
@@ -172,26 +194,48 @@ def _parts(cv, exps, nd, crel, split):
     return tc, tdev, tail, np.asarray(exps[i + 1:], dtype=np.int64)
 
 
-def _margin(R, e, r, d, tdev, tail, texps):
+def _margin(R, e, ar, d, tdev, tail, texps):
     """``(ok, n_in)`` of the Rouche inequality on ``|z| = R`` (module
-    docstring); ``R`` (m,), ``r``/``d`` (m, dT) the top roots and discs."""
+    docstring); ``R`` (m,), ``ar``/``d`` (m, dT) the top roots' moduli and
+    discs.  The powers of ``R`` by products (their rounding, below ``(e +
+    16) u``, is in :data:`_SLACK`)."""
     with np.errstate(all="ignore"):
-        ar = np.abs(r)
+        m, dT = ar.shape
         gap = np.abs(R[:, None] - ar) - d
         lt = _rprod(gap)
-        dT = r.shape[1]
-        pw = R[:, None] ** np.arange(dT, -1, -1)[None, :]
-        lt = lt - _rsum(tdev * pw)
-        bs = _rsum(tail * R[:, None] ** texps[None, :])
+        dev = tdev[:, 0].copy()  # sum_j tdev_j R^(dT - j), by Horner
+        for j in range(1, dT + 1):
+            dev *= R
+            dev += tdev[:, j]
+        lt = lt - dev
+        if np.all(texps == 0):
+            bs = tail.sum(axis=1) if tail.shape[1] != 1 else tail[:, 0].copy()
+        else:
+            bs = _rsum(tail * R[:, None] ** texps[None, :])
         ok = (_rall(gap > 0) & (lt > 0) & np.isfinite(bs)
-              & (bs * (1.0 + _SLACK) < R ** e * lt * (1.0 - _SLACK)) & (R > 0))
-        n_in = np.sum(ar + d < R[:, None], axis=1)
+              & (bs * (1.0 + _SLACK) < _rpow(R, e) * lt * (1.0 - _SLACK)) & (R > 0))
+        inside = ar + d < R[:, None]
+        n_in = inside[:, 0].astype(np.int64)
+        for j in range(1, dT):
+            n_in += inside[:, j]
     if _prof._REC is not None:
-        m = R.size
         _prof.work("r", m * (7 * dT + 3 * (dT + 1) + 3 * texps.size + 12),
                    7 + 3 + 3 + 12)
-        _prof.work("f", m * 2 * dT, 2)
+        _prof.work("f", m * dT, 1)
     return ok, n_in
+
+
+def _rpow(x, k):
+    """``x ** k`` (integer ``k >= 0``) of a real array by squaring."""
+    out = np.ones_like(x)
+    b = x
+    while k:
+        if k & 1:
+            out = out * b
+        k >>= 1
+        if k:
+            b = b * b
+    return out
 
 
 def _rouche_top_count(cv, exps, nd, R, crel):
@@ -209,7 +253,8 @@ def _rouche_top_count(cv, exps, nd, R, crel):
     tc, tdev, tail, texps = _parts(cv, exps, nd, crel, split)
     r = _top_roots(tc, split[2])
     d, okd = _top_discs(tc, split[2], r)
-    okm, n_in = _margin(np.asarray(R, dtype=float), split[1], r, d, tdev, tail, texps)
+    okm, n_in = _margin(np.asarray(R, dtype=float), split[1], np.abs(r), d, tdev, tail,
+                        texps)
     ok = okd & okm
     count[ok] = split[1] + n_in[ok]
     return count, ok
@@ -258,8 +303,8 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
         ar = np.abs(r)
         key = np.where(np.isfinite(ar), ar, -np.inf)
         if dT == 2:  # the sort of two columns: a swap where the second is larger
-            sw = (key[:, 1] > key[:, 0])[:, None]
-            r, d, ar = (np.where(sw, x[:, ::-1], x) for x in (r, d, ar))
+            sw = key[:, 1] > key[:, 0]
+            r, d, ar = (_swap(sw, x) for x in (r, d, ar))
         elif dT > 2:
             order = np.argsort(-key, axis=1)
             r = np.take_along_axis(r, order, axis=1)
@@ -302,7 +347,8 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             _prof.work("f", m * (dT + 3), 4)
         slow = np.flatnonzero(~(2.0 * ez <= tol * np.maximum(1.0, np.abs(z))))
         if slow.size:
-            zs, es = _polish(cv[slow], exps, nd, crel, z[slow, None].copy())
+            zs, es = _polish(cv[slow], exps, nd, crel, z[slow, None].copy(),
+                             steps=_SLOW_STEPS)
             z[slow], ez[slow] = zs[:, 0], es[:, 0]
         az = np.abs(z)
         inner = np.minimum(az - ez, ar[:, 0] - d[:, 0])
@@ -328,7 +374,7 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
                 break
             Rt = Rc[todo, cs].T.ravel()  # candidate-major
             ii = np.tile(idx[todo], nc)
-            okm, n_in = _margin(Rt, e, r[ii], d[ii], tdev[ii], tail[ii], texps)
+            okm, n_in = _margin(Rt, e, ar[ii], d[ii], tdev[ii], tail[ii], texps)
             # exactly q roots outside: the outer group's, in the polished discs
             okm &= (n_in == dT - q[ii]) & (Rt < inner[ii]) & (Rt > lower[ii])
             okm = okm.reshape(nc, todo.size)
@@ -344,6 +390,14 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
     Rout[sel] = Rbest[done]
     qout[sel] = q[sub]
     return rho, zt, ok, Rout, qout
+
+
+def _swap(sw, x):
+    """The two columns of ``x`` (m, 2) exchanged on the rows ``sw``."""
+    out = np.empty_like(x)
+    out[:, 0] = np.where(sw, x[:, 1], x[:, 0])
+    out[:, 1] = np.where(sw, x[:, 0], x[:, 1])
+    return out
 
 
 def _hopeless(ar0, tail, texps, e, nd):

@@ -6,11 +6,14 @@ with their dominant root and a separating circle (:func:`_node_certificates`),
 every cell by Newton on its dominant root from its nearest node and Rouche's
 theorem against the node's polynomial on that circle (:func:`_radius_nodes`).
 On grids of long delay lines every cell first tries Rouche against its own
-top part (:func:`analysis.polydelay._delay_line_radius`), and the cells left
-go to the cluster stage (:func:`_cluster_stage`: warm starts from the grid
-neighbours, the delay ring's branches and the node's roots, certified by
-inclusion discs and one circle count, :mod:`analysis.polycluster`).  The
-dispatcher is :func:`analysis.polyradius._radius_of_coefficients`.
+top part (:func:`analysis.polydelay._delay_line_radius`); for ``z^e T + b``
+the cells left go to the ring stage (:func:`_ring_stage`: the ring's two
+largest branches and ``T``'s outer root, one circle count) and what it
+leaves to the cluster stage (:func:`_cluster_stage`: warm starts from the
+grid neighbours, the delay ring's branches and the node's roots, certified
+by inclusion discs and one circle count, :mod:`analysis.polycluster`); at
+most :data:`_TAIL_EIGVALS` cells left then take eigenvalues, more the
+nodes.  The dispatcher is :func:`analysis.polyradius._radius_of_coefficients`.
 
 The certificate kernels and the shared helpers are called as
 :mod:`analysis.polyradius` names them (``_pr._circle_count``,
@@ -26,7 +29,7 @@ import numpy as np
 
 from . import polyprofile as _prof
 from .polydelay import top_split
-from .polyring import ring_starts
+from .polyring import ring_pair_starts, ring_starts
 from .polystab import (
     _NEWTON_MAX_ITER,
     _RHO_TOL,
@@ -53,6 +56,14 @@ _CLUSTER_PASSES = 64
 #: its 40 000 spectral radii move, by <= 1.1e-16 (another converged start
 #: of the same root), no decision changes.
 _RING_STARTS = 3
+
+#: At most this many cells left by the ring and cluster stages of a grid
+#: take eigenvalues (the caller's fallback, counted) instead of the nodes
+#: route: on the README rcm/human map the two it leaves are near-double
+#: dominant pairs (Im 1.8e-4 and 3.3e-4 of a 0.9375 modulus) whose
+#: polished discs (6e-10, 1.2e-9) are wider than the tolerance, and the
+#: nodes route spent 9 ms on them to the same fallback.
+_TAIL_EIGVALS = 4
 
 
 def _coarse_nodes(shape, s):
@@ -158,7 +169,10 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     neighbours and the node's outermost roots, certified by inclusion discs
     and one circle count); the rest fall back to companion eigenvalues (or
     the caller's fallback).  ``const[j]``: column ``j`` is the same in every
-    cell.  Returns ``(rho, n_fallback)``.
+    cell.  On grids of long delay lines the first pass, the ring stage and
+    the cluster stage come first (module docstring); when they leave at
+    most :data:`_TAIL_EIGVALS` cells, those fall back at once (no nodes).
+    Returns ``(rho, n_fallback)``.
     """
     size = int(np.prod(shape))
     rho = np.empty(size)
@@ -190,13 +204,18 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
             # z^e T + b: the cluster stage with the delay ring's branches as
             # warm starts (no nodes); the nodes below for what it leaves
             rho[left_pos] = np.nan
-            with _prof.stage("ring starts", left_pos.size):
-                rs = ring_starts(left_cv, exps, nd, n=_RING_STARTS)
-            left = _cluster_stage(compute, shape, left_pos,
-                                  np.full(left_pos.size, np.nan + 0j), rs, nd, cols, exps,
-                                  crel, rho, zdom, cv=left_cv)
-            keep = np.isin(left_pos, left)
-            left_pos, left_cv = left_pos[keep], left_cv[keep]
+            left_pos, left_cv = _ring_stage(left_pos, left_cv, nd, exps, crel, rho, zdom)
+            if left_pos.size:
+                with _prof.stage("ring starts", left_pos.size):
+                    rs = ring_starts(left_cv, exps, nd, n=_RING_STARTS)
+                left = _cluster_stage(compute, shape, left_pos,
+                                      np.full(left_pos.size, np.nan + 0j), rs, nd, cols,
+                                      exps, crel, rho, zdom, cv=left_cv)
+                keep = np.isin(left_pos, left)
+                left_pos, left_cv = left_pos[keep], left_cv[keep]
+            if 0 < left_pos.size <= _TAIL_EIGVALS:  # a few cells: eigenvalues
+                rho[left_pos] = _pr._undecided(left_cv, cols, nd, defer)
+                return rho, [left_pos]
         if not left_pos.size:
             return rho, []
     nodes_stage = _prof.stage("nodes", size if left_pos is None else left_pos.size)
@@ -319,6 +338,39 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                 rho[left] = _pr._undecided(cvl, cols, nd, defer)
             fb.append(left)
     return rho, fb
+
+
+def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
+    """The cells ``pos`` (coefficients ``cv``) of ``z^e T + b`` that the first
+    pass left, by the cluster certificate
+    (:func:`analysis.polycluster._cluster_radius`) from three warm starts
+    each and one radius: the two largest branches of the delay ring
+    (:func:`analysis.polyring.ring_pair_starts`) and ``T``'s outer root (off
+    the real axis by ``1e-3`` of its modulus where real, so that Newton can
+    reach a complex pair it turns into).  Most such cells have their two
+    largest roots there; the count on the circle between them certifies (a
+    wrong start only makes it disagree).  Writes ``rho`` and ``zdom``;
+    returns ``(pos, cv)`` of the cells left (for :func:`_cluster_stage`)."""
+    from .polycluster import _cluster_radius, top_starts
+
+    with _prof.stage("ring starts", pos.size):
+        st = np.empty((pos.size, 3), dtype=complex)
+        st[:, :2] = ring_pair_starts(cv, exps, nd)
+        ts = top_starts(cv, exps, nd)
+        with np.errstate(invalid="ignore"):
+            at = np.where(np.isfinite(ts), np.abs(ts), -1.0)
+            t0 = ts[np.arange(pos.size), np.argmax(at, axis=1)] if ts.shape[1] else \
+                np.full(pos.size, np.nan + 0j)
+            t0 = np.where(t0.imag == 0, t0 + 1e-3j * np.abs(t0), t0)
+            # only where it is above the second branch (else not a candidate)
+            st[:, 2] = np.where(np.abs(t0) > np.abs(st[:, 1]), t0, np.nan)
+    with _prof.stage("cluster stage", pos.size):
+        r, z, ok = _cluster_radius(cv, exps, nd, crel, st, tries=1)
+        sel = pos[ok]
+        rho[sel] = r[ok]
+        zdom[sel] = z[ok]
+        bad = np.flatnonzero(~ok)
+        return pos[bad], cv[bad]
 
 
 def _nodes_by_cluster(cvn, exps, nd, crel, zn, kn, r1, r2):

@@ -23,7 +23,7 @@ from .polyarcs import closed_arcs
 from .polydelay import _disjoint, _parts, _top_roots, top_split
 from .polystab import _U, _p_and_dp, _rall, _rprod, _rsum
 
-__all__ = ["ring_starts"]
+__all__ = ["ring_starts", "ring_pair_starts"]
 
 
 def _box_top_discs(tc, tdev, dT, r):
@@ -556,3 +556,106 @@ def ring_starts(cv, exps, nd, n=5):
         _prof.work("a", nd_ + 4 * nb_, 6)
         _prof.work("r", 4 * nd_ + 10 * nb_, 24)
     return np.where(out.imag < 0, out.conj(), out)
+
+
+def _widest_cos(tc, dT, lb2, e, steps=3):
+    r"""``cos`` of the direction where the delay ring of ``z^e T(z) + b``
+    (``deg T = dT <= 2``) is widest, and the ring's radius there: at a fixed
+    radius ``r``, ``|T(r e^{i theta})|^2`` is a quadratic ``Q_r`` in ``cos
+    theta`` (:mod:`analysis.polyarcs`), least at its vertex (clipped to
+    ``[-1, 1]``) or an end; ``r <- (|b|^2 / min Q_r)^{1 / 2e}`` from ``r =
+    1``, ``steps`` times (a contraction of ratio about ``dT / e``).
+    ``lb2 = log b^2``.  Estimates only (warm starts)."""
+    m = tc.shape[0]
+    t1 = tc[:, 1]
+    t2 = tc[:, 2] if dT == 2 else np.zeros(m)
+    r = np.ones(m)
+    c = np.ones(m)
+    for _ in range(steps):
+        r2 = r * r
+        if dT == 2:
+            a = 4.0 * t2 * r2
+            bq = 2.0 * t1 * r * (r2 + t2)
+            k = (r2 - t2) ** 2 + t1 * t1 * r2
+        else:
+            a = np.zeros(m)
+            bq = 2.0 * t1 * r
+            k = r2 + t1 * t1
+        cv_ = -bq / np.where(a > 0, 2.0 * a, np.nan)  # the vertex (nan: none)
+        c = np.where(np.abs(cv_) < 1.0, cv_, np.where(bq < 0, 1.0, -1.0))
+        Q = (a * c + bq) * c + k
+        r = np.exp((lb2 - np.log(Q)) / (2.0 * e))
+    if _prof._REC is not None:
+        _prof.work("r", m * 22 * steps, 22 * steps)
+        _prof.work("f", m * 2 * steps, 2 * steps)
+    return c, r
+
+
+def ring_pair_starts(cv, exps, nd):
+    r"""Two warm starts (m, 2) on the delay ring of ``p = z^e T(z) + b``
+    (``deg T <= 2``): the two distinct roots (``Im >= 0``) the ring's shape
+    puts largest.  The widest direction in closed form
+    (:func:`_widest_cos`), the branches of ``z^e = -b / T(z)`` nearest it
+    and one either side, two fixed-point steps on each (as
+    :func:`ring_starts`), folded to ``Im >= 0``; a branch within ``pi / (2
+    e)`` of a larger one (the mirror of a branch next to the real axis) is
+    dropped.  Warm starts only: nothing is concluded from them (nan where
+    the structure does not apply or none is finite; ``deg T > 2`` takes the
+    two largest of :func:`ring_starts`)."""
+    m = cv.shape[0]
+    out = np.full((m, 2), np.nan + 0j)
+    split = top_split(exps, nd)
+    if split is None or m == 0 or len(exps) != split[0] + 2 or int(exps[-1]) != 0:
+        return out
+    i, e, dT = split
+    with np.errstate(all="ignore"):
+        if dT > 2:
+            zb = ring_starts(cv, exps, nd, n=3)
+        else:
+            tc = np.zeros((m, dT + 1))
+            for col in range(i + 1):
+                tc[:, int(nd - exps[col])] = cv[:, col]
+            b = cv[:, -1]
+            lb2 = np.log(b * b)
+            c, r = _widest_cos(tc, dT, lb2, e)
+            s = np.sqrt(np.maximum(1.0 - c * c, 0.0))
+            ts = np.arctan2(s, c)
+            z = r * c + 1j * (r * s)
+            T = z + tc[:, 1]
+            if dT == 2:
+                T = T * z + tc[:, 2]
+            argb = np.where(b < 0, np.pi, 0.0)
+            chi = e * ts + np.angle(T) - argb
+            off = np.pi - np.mod(chi, 2.0 * np.pi)  # to the nearest branch
+            tb = ts[:, None] + (off[:, None] + 2.0 * np.pi * np.arange(-1, 2)[None, :]) / e
+            zb = r[:, None] * np.exp(1j * tb)
+            lb = 0.5 * lb2[:, None]
+            amb = (np.pi - argb)[:, None]  # arg(-b)
+            w = 2.0 * np.pi / e
+            for _ in range(2):  # fixed point on each branch (ring_starts')
+                T = zb + tc[:, 1, None]
+                if dT == 2:
+                    T = T * zb + tc[:, 2, None]
+                ang = (amb - np.angle(T)) / e
+                ang = ang + w * np.round((tb - ang) / w)
+                zb = np.exp((lb - np.log(np.abs(T))) / e + 1j * ang)
+            if _prof._REC is not None:
+                _prof.work("c", m * 3 * 2 * (2 * dT + 1), 2 * (2 * dT + 1))
+                _prof.work("a", m * (3 * 5 + 2), 6)
+                _prof.work("f", m * 3 * 2, 2)
+                _prof.work("r", m * 40, 40)
+        zb = np.where(zb.imag < 0, zb.conj(), zb)
+        az = np.where(np.isfinite(zb), np.abs(zb), -np.inf)
+        # the largest two distinct (a mirror next to the real axis dropped)
+        order = np.argsort(-az, axis=1)
+        zb = np.take_along_axis(zb, order, axis=1)
+        az = np.take_along_axis(az, order, axis=1)
+        near = 0.5 * np.pi / e
+        keep = np.isfinite(az)
+        for a_ in range(1, zb.shape[1]):
+            for b_ in range(a_):
+                keep[:, a_] &= ~(keep[:, b_] & (np.abs(zb[:, a_] - zb[:, b_])
+                                               < near * az[:, b_]))
+        order = np.argsort(~keep, axis=1, kind="stable")[:, :2]
+        out[:] = np.take_along_axis(np.where(keep, zb, np.nan), order, axis=1)
+    return out

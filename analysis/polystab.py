@@ -443,6 +443,54 @@ def _disc_bound(z, p, dp, cs, fam):
     return az, e
 
 
+#: A Newton step of at most this fraction of ``|z|`` ends the polish with
+#: :func:`_step_disc` (in the quadratic regime the next step would be at
+#: the rounding).  1e-8 moved 847 of the README rcm/human map's radii by
+#: 1e-15..1e-12 against the former 1e-15 rule; 1e-9 moves 6 by > 1e-15
+#: (<= 1.4e-13), at the same speed.
+_STEP_STOP = 1e-9
+
+
+def _step_disc(adp, a_z, a_s, S, dS, nd, crel):
+    r"""Newton inclusion radius about ``z' = fl(z - step)`` without
+    evaluating ``p`` there.
+
+    ``adp = |p'(z)|`` as computed (:func:`_p_and_dp`: the errors of the
+    computed ``p(z)``, ``p'(z)`` at most ``gamma S``, ``gamma S'``, ``S =
+    sum |c_j| |z|^{e_j}`` and ``S'`` its derivative, ``S``, ``dS`` given;
+    ``gamma = 10 (nd + 1) eps + crel`` as every disc here), ``step =
+    fl(p(z) / p'(z))``, ``a_z = |z|``, ``a_s = |step|`` (arrays of one
+    shape).  With ``Delta = z' - z`` (``|Delta| <= |step| + u (|z| +
+    |step|)``) Taylor's theorem gives
+
+    .. math:: |p(z')| \le |p(z) + p'(z) \Delta| + \tfrac12 |\Delta|^2 M_2,
+              \qquad |p'(z')| \ge |p'(z)| - |\Delta| M_2,
+
+    ``M_2`` a bound of ``|p''|`` on the segment: ``|p''(w)| <= nd (nd - 1)
+    S(rho) / |z|^2`` for ``|w| <= rho = |z| + |Delta|``, and ``S(rho) <= S
+    (rho / |z|)^nd <= S / (1 - nd |Delta| / |z|)`` (the true coefficients'
+    moduli within ``1 + crel`` of the computed).  ``|p(z) + p'(z) Delta| <=
+    |p'(z)| (16 u |step| + u (|z| + |step|)) + gamma S + gamma S' |Delta|``
+    (the division's and the subtraction's rounding, and the evaluation
+    errors).  The disc ``nd |p(z')| / |p'(z')|`` about ``z'`` holds a root
+    (``p'/p = sum 1/(z - r_i)``).  Returns the radius (inf where a
+    denominator is not positive or ``nd |Delta| >= |z| / 2``)."""
+    g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
+    with np.errstate(all="ignore"):
+        dl = (a_s + 2.0 * _U * (a_z + a_s)) * (1.0 + 1e-12)
+        x = nd * dl / a_z
+        M2 = (nd * (nd - 1.0)) * S * (1.0 + crel) * (1.0 + 1e-12) / (
+            (1.0 - x) * (a_z * a_z))
+        num = adp * (16.0 * _U * a_s + _U * (a_z + a_s)) + g * S + g * dS * dl \
+            + 0.5 * dl * dl * M2
+        den = adp - g * dS - dl * M2
+        e = nd * num / np.where((den > 0) & (x < 0.5), den, np.nan) * (1.0 + 16.0 * _U)
+    e[~np.isfinite(e)] = np.inf
+    if _prof._REC is not None:
+        _prof.work("r", 26 * np.size(e), 26)
+    return e
+
+
 def _circle_count(a, dev, K):
     r"""Zeros inside the unit circle of a box of polynomials, by the argument principle.
 

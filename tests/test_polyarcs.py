@@ -1,5 +1,5 @@
 """The delay ring's crossings count in closed form (analysis.polyarcs) and the
-polish's lost starts (analysis.polycluster._polish), issue 12.
+polish's step discs and lost starts (analysis.polycluster._polish), issue 12.
 
 Reference values: the zero counts of ``z^e T(z) + b`` in ``|z| < R`` from
 ``numpy.linalg.eigvals`` of the companion matrix (an independent route; at
@@ -157,13 +157,30 @@ def _former_polish(cv, exps, nd, crel, z):
     return z, e
 
 
+def _exact_disc(c, exps, nd, z):
+    """``nd |p(z)| / |p'(z)|`` in 40-digit arithmetic (mpmath) for the
+    double coefficients ``c`` at ``exps``: the Newton inclusion radius
+    about ``z`` without rounding (a disc of this radius holds a root)."""
+    import mpmath
+
+    with mpmath.workdps(40):
+        w = mpmath.mpc(z.real, z.imag)
+        p = sum(mpmath.mpf(float(cj)) * w ** int(ej) for cj, ej in zip(c, exps))
+        dp = sum(mpmath.mpf(float(cj)) * int(ej) * w ** (int(ej) - 1)
+                 for cj, ej in zip(c, exps) if ej > 0)
+        return float(nd * abs(p) / abs(dp))
+
+
 @pytest.mark.parametrize("C", [1, 3])
-def test_polish_lost_starts_change_no_accepted_disc(C):
-    # starts near the ring, far outside every root (|z| up to 1e5) and
-    # non-finite: every disc that could be accepted (2 e <= 1e-9 max(1,
-    # |z|)) is bitwise the former one, and no start the former polish
-    # accepts is lost; rows of C starts keep a row live while any start
-    # of it is not lost (bitwise: the former row's iterations)
+def test_polish_accepted_discs_hold_a_root(C):
+    # starts near the ring, far outside every root (|z| up to 1e5),
+    # non-finite and anywhere in |z| < 2: every disc _polish reports as
+    # accepted (2 e <= 1e-9 max(1, |z|)) is at least the exact-arithmetic
+    # Newton radius about its iterate (mpmath, 40 digits: an independent
+    # evaluation) and holds a companion root (accurate to ~1e-12 here);
+    # the step discs (analysis.polystab._step_disc) and the lost starts
+    # (far and non-finite) lose no start the former polish (written out
+    # above: Newton to 1e-15 steps, the disc from p at the end) accepts
     rng = np.random.default_rng(2)
     cv, exps, nd, roots = _delay_lines(rng, 300, 45)
     big = roots[np.arange(300), np.argmax(np.abs(roots), axis=1)]
@@ -177,11 +194,54 @@ def test_polish_lost_starts_change_no_accepted_disc(C):
     z_old, e_old = _former_polish(cv, exps, nd, 0.0, z0.copy())
     acc_old = 2.0 * e_old <= 1e-9 * np.maximum(1.0, np.abs(z_old))
     acc_new = 2.0 * e_new <= 1e-9 * np.maximum(1.0, np.abs(z_new))
-    np.testing.assert_array_equal(acc_new, acc_old)
     far = polycluster._far_bound(cv, exps, nd)
     assert acc_old.sum() > 60 and (np.abs(z0) > 4.0 * far).sum() > 30
-    np.testing.assert_array_equal(z_new[acc_old], z_old[acc_old])
-    np.testing.assert_array_equal(e_new[acc_old], e_old[acc_old])
+    assert not np.any(acc_old & ~acc_new)
+    ri, ci = np.nonzero(acc_new)
+    for i, j in zip(ri, ci):
+        zz = z_new[i, j]
+        assert e_new[i, j] >= _exact_disc(cv[i], exps, nd, zz)
+        rr = np.concatenate([roots[i], roots[i].conj()])
+        assert np.min(np.abs(rr - zz)) <= e_new[i, j] + 1e-11 * abs(zz)
+    # the same root as the former polish, to its discs
+    both = acc_old & acc_new
+    assert np.all(np.abs(z_new[both] - z_old[both]) <= e_new[both] + e_old[both])
+
+
+@pytest.mark.parametrize("steps,lo,hi", [(1, -7, -3), (2, -9, -5)])
+def test_step_disc_bounds_the_exact_disc(steps, lo, hi):
+    # analysis.polystab._step_disc (the disc about z' = z - p/p' from the
+    # evaluation at z) against the exact-arithmetic Newton radius about z'
+    # (mpmath, 40 digits), from starts 10^lo..10^hi relative off a root:
+    # after one step z' is not converged (the exact radius is set by the
+    # step's square, the Taylor term of the bound), after two it is (the
+    # rounding term); never below the exact radius, and accepted (2 e <=
+    # 1e-9 max(1, |z|)) wherever the exact radius is below 1e-11
+    from analysis.polystab import _step_disc
+
+    rng = np.random.default_rng(4 + steps)
+    cv, exps, nd, roots = _delay_lines(rng, 60, 45)
+    r0 = roots[np.arange(60), rng.integers(0, nd, 60)]
+    z = (r0 * (1.0 + 10.0 ** rng.uniform(lo, hi, 60)
+               * np.exp(1j * rng.uniform(0, 6.3, 60))))[:, None]
+    for _ in range(steps):
+        p, dp = _p_and_dp(z, cv, exps)
+        step = p / dp
+        zp, z = z, z - step
+    a_z, a_s = np.abs(zp), np.abs(step)
+    S, dS = _p_and_dp(a_z, np.abs(cv), exps)
+    e = _step_disc(np.abs(dp), a_z, a_s, S, dS, nd, 0.0)[:, 0]
+    fin = np.isfinite(e)
+    assert fin.mean() > 0.9
+    exact = np.array([_exact_disc(cv[i], exps, nd, z[i, 0]) for i in range(60)])
+    assert np.all(e[fin] >= exact[fin])
+    small = 2.0 * exact <= 1e-11 * np.maximum(1.0, np.abs(z[:, 0]))
+    acc = 2.0 * e <= 1e-9 * np.maximum(1.0, np.abs(z[:, 0]))
+    assert np.all(acc[small])
+    if steps == 1:  # the Taylor term decides: the exact radii above 1e-14
+        assert np.sum(exact[fin] > 1e-14) > 40
+    else:
+        assert small.sum() > 40
 
 
 @pytest.mark.parametrize("k", [1, 2, 3, 5])

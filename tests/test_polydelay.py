@@ -132,6 +132,59 @@ def test_ring_starts_reach_the_dominant_ring_root():
     assert hit.mean() > 0.95
 
 
+@pytest.mark.parametrize("dT", [1, 2])
+def test_ring_pair_starts_reach_the_two_largest_ring_roots(dT):
+    # T's roots well inside the ring: Newton from the two starts
+    # (analysis.polyring.ring_pair_starts: the widest direction in closed
+    # form) reaches the dominant root and the largest distinct modulus below
+    # it (companion roots), and the cluster certificate with one radius
+    # between them decides the cell to the companion radius
+    from analysis.polycluster import _cluster_radius, _polish
+    from analysis.polyring import ring_pair_starts
+
+    rng = np.random.default_rng(11)
+    cv, exps, nd, roots = _delay_lines(rng, 300, 45, dT)
+    tr = np.stack([np.roots(c[:dT + 1]) for c in cv])
+    ring = np.abs(roots).max(axis=1) > 1.05 * np.abs(tr).max(axis=1)
+    assert ring.sum() > 60
+    st = ring_pair_starts(cv[ring], exps, nd)
+    z, _ = _polish(cv[ring], exps, nd, 0.0, st.copy())
+    mods = -np.sort(-np.abs(roots[ring]), axis=1)
+    sec = np.array([m[np.flatnonzero(m < m[0] * (1 - 1e-12))[0]] for m in mods])
+    assert np.mean(np.abs(np.abs(z[:, 0]) - mods[:, 0]) < 1e-9 * mods[:, 0]) > 0.95
+    assert np.mean(np.abs(np.abs(z[:, 1]) - sec) < 1e-9 * sec) > 0.95
+    rho, _, ok = _cluster_radius(cv[ring], exps, nd, 0.0, st, tries=1)
+    assert ok.mean() > 0.95
+    np.testing.assert_array_less(np.abs(rho[ok] - mods[ok, 0]), 1e-9)
+
+
+def test_top_discs_hold_the_roots_of_t():
+    # the closed-form discs of T's roots (analysis.polydelay._top_discs,
+    # deg T <= 2) against 30-digit roots (mpmath), T with real, complex and
+    # nearly double roots: each disc holds its root, where ok
+    import mpmath
+
+    from analysis.polydelay import _top_discs, _top_roots
+
+    rng = np.random.default_rng(3)
+    for dT in (1, 2):
+        tc = np.ones((200, dT + 1))
+        tc[:, 1:] = rng.uniform(-2, 2, (200, dT))
+        if dT == 2:  # nearly double: b^2 - 4c ~ 1e-12..1e-4
+            k = np.arange(0, 200, 4)
+            tc[k, 2] = tc[k, 1] ** 2 / 4.0 * (1.0 + 10.0 ** rng.uniform(-12, -4, k.size)
+                                              * rng.choice([-1.0, 1.0], k.size))
+        r = _top_roots(tc, dT)
+        d, ok = _top_discs(tc, dT, r)
+        assert ok.mean() > 0.7
+        with mpmath.workdps(30):
+            for i in np.flatnonzero(ok):
+                ex = mpmath.polyroots([mpmath.mpf(float(c)) for c in tc[i]])
+                for j in range(dT):
+                    near = min(abs(mpmath.mpc(r[i, j].real, r[i, j].imag) - x) for x in ex)
+                    assert float(near) <= d[i, j]
+
+
 def test_aberth_outer_roots_or_not_converged():
     # the table's node roots (analysis.polyradius._aberth) from the roots of a
     # neighbouring polynomial: where it reports convergence, the 3 outermost
