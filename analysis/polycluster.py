@@ -47,8 +47,7 @@ import numpy as np
 from . import polyprofile as _prof
 from .polydelay import _rouche_top_count
 from .polyring import _ring_count
-from .polystab import (_NEWTON_MAX_ITER, _RHO_TOL, _STEP_STOP, _U, _p_and_dp,
-                       _schur_cohn_point, _step_disc)
+from .polystab import _NEWTON_MAX_ITER, _RHO_TOL, _STEP_STOP, _U, _p_and_dp, _step_disc
 
 __all__ = []
 
@@ -118,10 +117,12 @@ def _count_inside(cv, exps, nd, R, crel):
     ok = np.zeros(m, dtype=bool)
     rest = np.flatnonzero(~bad)
     if rest.size and nd <= _SC_MAX_DEGREE:  # low degree: Schur-Cohn over the box
+        from . import polyradius as _pr  # as the routes call it (one name to refuse)
+
         with np.errstate(all="ignore"), _prof.stage("count: Schur-Cohn", rest.size):
             a, dev = box(rest)
-            c2, ok2 = _schur_cohn_point(np.ascontiguousarray(a.T),
-                                        np.ascontiguousarray(dev.T), nd)
+            c2, ok2 = _pr._schur_cohn_point(np.ascontiguousarray(a.T),
+                                            np.ascontiguousarray(dev.T), nd)
         count[rest], ok[rest] = c2, ok2
         rest = np.flatnonzero(~ok & ~bad)
     if rest.size and len(exps) >= 2 and int(exps[-1]) == 0:

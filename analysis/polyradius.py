@@ -272,6 +272,19 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
                 r, ok = _dominant_rescue(cs, b, z_all[sub], e_all[sub], j_all[sub], fam,
                                          tab)
             bad = np.flatnonzero(~ok)
+            if bad.size and nd <= _DOM_MAX_DEGREE:
+                # every root from its companion eigenvalue, certified by
+                # disjoint discs (the all-roots route's certificate): decides
+                # the cells whose Newton iterate only wandered (a complex
+                # start between two real roots), ~0.1 ms against the pair
+                # cluster's ~0.5 ms per call
+                with _prof.stage("all roots", bad.size):
+                    cvb = cv[bad]
+                    zr = _companion_roots(cvb, cols, nd)
+                    rb, okb = _certified_radius(cvb, exps, nd, zr, _min_separation(zr),
+                                                crel=crel)
+                r[bad[okb]] = rb[okb]
+                bad = bad[~okb]
             if bad.size:  # near a double root: both roots of the pair, one count
                 from .polycluster import _cluster_radius, pair_starts
 

@@ -361,6 +361,14 @@ def _dominant_table(fam):
         bad = ~good.reshape(todo.size, q).all(axis=1)
         if step == len(_TABLE_LEVELS) - 1 or not bad.any():
             break
+        if fam["nd"] < _ABERTH_MIN_DEGREE:
+            # companion roots (no warm start from the nodes known so far): the
+            # remaining levels' nodes and certificates in one round, then
+            # the same selection level by level (each interval's certificate
+            # is its own: the same table as round by round, ~1/3 of its cost)
+            _refine_at_once(todo[bad], nb_arr[bad], [a[bad] for a in nd_arr], step,
+                            levels, rounds, nodes, u_lo, h, fam)
+            break
         todo = todo[bad]
         new_level = _TABLE_LEVELS[step + 1]
         levels[todo] = new_level
@@ -396,6 +404,63 @@ def _dominant_table(fam):
     return dict(u_lo=u_lo, h=h, nb=nb, levels=levels, scale=sizes.astype(float),
                 off=off, good=good, k=k, R=Rs, lo=clo, hi=chi, zl=zl, dz=dz, rho2=r2,
                 n_nodes=total + 1)
+
+
+def _refine_at_once(todo, old_b, old_d, step, levels, rounds, nodes, u_lo, h, fam):
+    """The refinement rounds of :func:`_dominant_table` after round ``step``
+    in one: the nodes of the finest level ``_TABLE_LEVELS[-1]`` on the rows
+    ``todo`` (their level-``step`` nodes ``old_b``, ``old_d``), every later
+    level's sub-intervals certified in one :func:`_certify_intervals` call
+    (a level's nodes are every ``2**(L - level)``-th of the finest: the same
+    values, ``kk / Q`` exact in binary), then ``levels`` and ``rounds``
+    filled as the round-by-round loop fills them (a row takes a level when
+    every sub-interval of the level before failed somewhere)."""
+    level = _TABLE_LEVELS[step]
+    L = _TABLE_LEVELS[-1]
+    Q, rr = 2 ** L, 2 ** (L - level)
+    kk = np.arange(Q + 1)
+    fresh = kk % rr != 0
+    bnew, dnew = nodes(u_lo + h * (todo[:, None] + kk[fresh][None, :] / Q))
+    nb_arr = np.empty((todo.size, Q + 1))
+    nb_arr[:, ::rr], nb_arr[:, fresh] = old_b, bnew
+    nd_arr = []
+    for a_old, a_new in zip(old_d, dnew):
+        a = np.empty((todo.size, Q + 1), dtype=a_old.dtype)
+        a[:, ::rr], a[:, fresh] = a_old, a_new
+        nd_arr.append(a)
+    later = _TABLE_LEVELS[step + 1:]
+    lo_b, hi_b, lo_d, hi_d, sizes = [], [], [[] for _ in nd_arr], [[] for _ in nd_arr], []
+    for lev in later:
+        st = 2 ** (L - lev)  # the level's nodes: every st-th of the finest
+        b_l = nb_arr[:, ::st]
+        lo_b.append(b_l[:, :-1].ravel())
+        hi_b.append(b_l[:, 1:].ravel())
+        for i, a in enumerate(nd_arr):
+            a_l = a[:, ::st]
+            lo_d[i].append(a_l[:, :-1].ravel())
+            hi_d[i].append(a_l[:, 1:].ravel())
+        sizes.append(todo.size * 2 ** lev)
+    out = _certify_intervals(np.concatenate(lo_b), np.concatenate(hi_b),
+                             [np.concatenate(x) for x in lo_d],
+                             [np.concatenate(x) for x in hi_d], fam)
+    zl_all = np.concatenate(lo_d[0])
+    dz_all = np.concatenate(hi_d[0]) - zl_all
+    bounds = np.concatenate([[0], np.cumsum(sizes)])
+    rows = np.arange(todo.size)  # the rows (into todo) still refined
+    for i, lev in enumerate(later):
+        q = 2 ** lev
+        sl = slice(bounds[i], bounds[i + 1])
+        g, k, Rs, clo, chi, r2 = (f[sl] for f in out)
+        zl, dz = zl_all[sl], dz_all[sl]
+        # this level's intervals of the rows that reach it
+        take = (rows[:, None] * q + np.arange(q)[None, :]).ravel()
+        fields = tuple(f[take] for f in (g, k, Rs, clo, chi, zl, dz, r2))
+        levels[todo[rows]] = lev
+        rounds.append((todo[rows], q, fields))
+        bad = ~fields[0].reshape(rows.size, q).all(axis=1)
+        if not bad.any():
+            break
+        rows = rows[bad]
 
 
 def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):

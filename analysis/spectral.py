@@ -199,7 +199,8 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
 
     def flat():
         if not flat_:
-            flat_.update({k: (v if v.ndim == 0 else np.broadcast_to(v, shape).reshape(-1))
+            flat_.update({k: (float(v) if v.ndim == 0
+                              else np.broadcast_to(v, shape).reshape(-1))
                           for k, v in cont.items()})
         return flat_
 
@@ -210,7 +211,7 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
     # value of that axis, not once per cell; elementwise, so the same values
     grid = None
     if len(shape) == 2 and shape[0] > 1:
-        grid = {k: (v if v.ndim == 0 else v.reshape((1,) * (2 - v.ndim) + v.shape))
+        grid = {k: (float(v) if v.ndim == 0 else v.reshape((1,) * (2 - v.ndim) + v.shape))
                 for k, v in cont.items()}
 
     def sub_params(ix):
@@ -219,9 +220,9 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
             nx = shape[1]
             if st == 1 and a % nx == 0 and b % nx == 0 and b > a:
                 r0, r1 = a // nx, b // nx
-                return {k: (v if v.ndim == 0 or v.shape[0] == 1 else v[r0:r1])
+                return {k: (v if np.ndim(v) == 0 or v.shape[0] == 1 else v[r0:r1])
                         for k, v in grid.items()}
-        return {k: (v if v.ndim == 0 else v[ix]) for k, v in flat().items()}
+        return {k: (v if np.ndim(v) == 0 else v[ix]) for k, v in flat().items()}
 
     worst = [0.0]
 
@@ -249,7 +250,7 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
     def fallback(pos):  # eigenvalues of the stacked closed-loop matrices
         out = np.empty(pos.size)
         for sl in _slices(pos.size, 4096):
-            sub = {k: (v if v.ndim == 0 else v[pos[sl]]) for k, v in flat().items()}
+            sub = {k: (v if np.ndim(v) == 0 else v[pos[sl]]) for k, v in flat().items()}
             A = np.asarray(_plant_arrays(task, user, **timing, **sub).A)
             out[sl] = np.broadcast_to(_radius_of_stack(A.reshape(-1, *A.shape[-2:])),
                                       (sl.stop - sl.start,))
@@ -289,7 +290,9 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
     cont = {k: real_array(v, k) for k, v in p.items() if k not in scal}
     timing = {k: p[k] for k in scal if k in p}
     shape = broadcast_shapes_named(**{k: v.shape for k, v in cont.items()})
-    probe = _plant_arrays(task, user, **timing, **{k: v.ravel()[:1] if v.ndim else v
+    # scalars as Python floats: the range checks' fast path (~6 us each
+    # otherwise), the same validated values
+    probe = _plant_arrays(task, user, **timing, **{k: v.ravel()[:1] if v.ndim else float(v)
                                                    for k, v in cont.items()})
     n = probe.A.shape[-1]
     step = float(probe.dt)

@@ -185,7 +185,52 @@ def test_dominant_route_through_a_branch_switch():
     rho, nfb, route = _engine(co)
     assert route == "dominant"
     np.testing.assert_allclose(rho, np.maximum(0.8, 0.5 + b), rtol=0, atol=1e-9)
-    assert 1 <= nfb <= 0.02 * b.size  # the switch itself (equal moduli) falls back
+    # the switch itself (0.8 and -0.8, equal moduli) the dominant-root
+    # certificate cannot take; the all-roots discs of the rescue certify it
+    # (distinct roots), the rest falls back
+    assert nfb <= 0.02 * b.size
+
+
+def test_rescue_all_roots_decides_a_wandering_newton_iterate(monkeypatch):
+    # the path/perfect map's cubic z^3 - z^2 + b (z + 0.1111): its dominant
+    # pair turns from complex to two close real roots near b = 0.2; a
+    # table start interpolated between a complex and a real node leaves
+    # Newton wandering between the real roots, and the rescue's all-roots
+    # discs (companion starts, disjoint discs) decide such a cell.  Reference:
+    # mpmath roots (40 digits) of every cell the rescue saw
+    from analysis import polyprofile
+
+    b = np.linspace(0.0, 1.0, 4001)
+    co = np.stack([np.ones_like(b), -np.ones_like(b), b, 0.1111 * b], axis=1)
+    seen = []
+    real = _pr._certified_radius
+
+    def spy(cv, *a, **k):
+        out = real(cv, *a, **k)
+        seen.append((cv.copy(), out[0], out[1]))
+        return out
+
+    monkeypatch.setattr(_pr, "_certified_radius", spy)
+    with polyprofile.profiled() as rec:
+        rho, nfb, route = _engine(co)
+    assert route == "dominant" and nfb == 0
+    assert rec.stages["all roots"]["cells"] >= 1
+    assert sum(int(ok.sum()) for _, _, ok in seen) >= 1
+    for cv, r, ok in seen:
+        for row, ri, oki in zip(cv, r, ok):
+            if oki:
+                assert abs(ri - _mp_radius(row)) <= 1e-9 * max(1.0, ri)
+    near = np.flatnonzero(np.abs(b - 0.2) < 0.01)
+    ref = np.array([_mp_radius(c) for c in co[near]])
+    np.testing.assert_allclose(rho[near], ref, rtol=0, atol=1e-9)
+    # with those discs refused, the pair cluster does not decide them: they
+    # fall back to eigenvalues, counted (as they did before the all-roots rescue)
+    monkeypatch.setattr(_pr, "_certified_radius",
+                        lambda cv, *a, **k: (np.full(cv.shape[0], np.nan),
+                                             np.zeros(cv.shape[0], bool)))
+    rho2, nfb2, _ = _engine(co)
+    assert 1 <= nfb2 <= sum(int(ok.sum()) for _, _, ok in seen)
+    np.testing.assert_allclose(rho2, rho, rtol=0, atol=1e-7)  # eigenvalue accuracy
 
 
 def test_dominant_route_with_a_repeated_inner_root():
@@ -260,11 +305,15 @@ def test_failed_certificates_fall_back_and_are_counted(monkeypatch):
     np.testing.assert_array_equal(m.stable, ref.stable)
     np.testing.assert_allclose(m.spectral_radius, ref.spectral_radius, rtol=0,
                                atol=1e-9 * max(1.0, ref.spectral_radius.max()))
-    # and that count refused too: every cell takes eigenvalues, counted
+    # and that count and the rescue's all-roots discs refused too: every cell
+    # takes eigenvalues, counted
     from analysis import polycluster
 
     monkeypatch.setattr(polycluster, "_count_inside",
                         lambda cv, *a, **k: (np.zeros(cv.shape[0], int),
+                                             np.zeros(cv.shape[0], bool)))
+    monkeypatch.setattr(_pr, "_certified_radius",
+                        lambda cv, *a, **k: (np.full(cv.shape[0], np.nan),
                                              np.zeros(cv.shape[0], bool)))
     m = gain_map("path", "perfect", method="polynomial", **axes, **kw)
     assert "63 of 63 cells fell back" in m.method
