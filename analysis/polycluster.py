@@ -369,7 +369,10 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tri
     if m == 0:
         return (rho, zt, ok, Rout, qout) if details else (rho, zt, ok)
     fin = np.isfinite(starts)
-    rows = np.flatnonzero(fin.any(axis=1))
+    anyf = fin[:, 0].copy()
+    for j in range(1, C):  # fin.any(axis=1), column by column (a short axis)
+        anyf |= fin[:, j]
+    rows = np.flatnonzero(anyf)
     fin = fin[rows]
     # Newton on the finite starts only (one column per start)
     r_i, c_i = np.nonzero(fin)
@@ -388,7 +391,10 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tri
     keep = np.take_along_axis(conv, order, axis=1)
     # the columns past the most converged starts of any row hold no disc
     # (they sort last, unconverged, and are never kept): left out
-    cmax = max(1, int(keep.sum(axis=1).max(initial=0)))
+    nconv = keep[:, 0].astype(np.int64)
+    for j in range(1, C):
+        nconv += keep[:, j]
+    cmax = max(1, int(nconv.max(initial=0)))
     if cmax < C:
         order, keep = order[:, :cmax], keep[:, :cmax]
         C = cmax
@@ -407,7 +413,9 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tri
             ki &= ~over
     keep = kT.T
     # compact the kept discs to the front (the columns the tries read)
-    nk = keep.sum(axis=1)
+    nk = keep[:, 0].astype(np.int64)
+    for j in range(1, C):
+        nk += keep[:, j]
     order = np.argsort(~keep, axis=1, kind="stable")[:, :min(C, tries + 1)]
     z = np.take_along_axis(z, order, axis=1)
     e = np.take_along_axis(e, order, axis=1)
@@ -427,7 +435,7 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tri
             todo = np.flatnonzero(~done & (nk >= t))
             if not todo.size:
                 break
-            lo_t = inner[todo, :t].min(axis=1)
+            lo_t = inner[todo, 0] if t == 1 else inner[todo, :t].min(axis=1)
             if t < C:
                 nxt = np.where(keep[todo, t], outer[todo, t], -np.inf)
             else:

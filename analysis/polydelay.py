@@ -130,7 +130,7 @@ def _disjoint(r, d, dT):
     ones set to inf, and ``ok`` (m,): every radius finite and the discs
     pairwise disjoint (so each holds exactly one root); ``dT`` roots a row."""
     d[~np.isfinite(d)] = np.inf
-    ok = np.all(np.isfinite(d), axis=1)
+    ok = _rall(np.isfinite(d))
     for i in range(dT):
         for j in range(i):
             ok &= np.abs(r[:, i] - r[:, j]) > (d[:, i] + d[:, j]) * (1.0 + 1e-12)

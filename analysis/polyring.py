@@ -29,21 +29,43 @@ __all__ = ["ring_starts", "ring_pair_starts"]
 def _box_top_discs(tc, tdev, dT, r):
     """:func:`_top_discs` valid for every polynomial of the box of ``T``
     (coefficients within ``tdev`` of ``tc``): the allowance is added to the
-    evaluation error of ``T(r)`` and ``T'(r)``."""
-    exps = np.arange(dT, -1, -1)
+    evaluation error of ``T(r)`` and ``T'(r)`` (``dT <= 2`` by the explicit
+    ``T = (z + t_1) z + t_2``, ``T' = 2 z + t_1``, as :func:`_top_discs`)."""
     with np.errstate(all="ignore"):
-        p, dp = _p_and_dp(r, tc, exps)
         ar = np.abs(r)
-        S, dS = _p_and_dp(ar, np.abs(tc), exps)  # real: the complex form's real part
-        D = np.zeros(ar.shape)
-        dD = np.zeros(ar.shape)
-        x = ar
-        for j in range(dT + 1):  # sum_j tdev_j x^(dT - j) and its derivative
-            dD = dD * x + D
-            D = D * x + tdev[:, j, None]
+        if dT <= 2:
+            t1 = tc[:, 1, None]
+            a1 = np.abs(t1)
+            if dT == 1:
+                p = r + t1
+                dp = np.ones(r.shape)
+                S = ar + a1
+                dS = dp
+                D = tdev[:, 0, None] * ar + tdev[:, 1, None]
+                dD = np.broadcast_to(tdev[:, 0, None], ar.shape)
+            else:
+                t2 = tc[:, 2, None]
+                p = (r + t1) * r + t2
+                dp = 2.0 * r + t1
+                S = (ar + a1) * ar + np.abs(t2)
+                dS = 2.0 * ar + a1
+                d0, d1, d2 = tdev[:, 0, None], tdev[:, 1, None], tdev[:, 2, None]
+                D = (d0 * ar + d1) * ar + d2
+                dD = 2.0 * d0 * ar + d1
+        else:
+            exps = np.arange(dT, -1, -1)
+            p, dp = _p_and_dp(r, tc, exps)
+            S, dS = _p_and_dp(ar, np.abs(tc), exps)  # real: the complex form's real part
+            S, dS = S.real, dS.real
+            D = np.zeros(ar.shape)
+            dD = np.zeros(ar.shape)
+            x = ar
+            for j in range(dT + 1):  # sum_j tdev_j x^(dT - j) and its derivative
+                dD = dD * x + D
+                D = D * x + tdev[:, j, None]
         g = 10.0 * (dT + 1) * np.finfo(float).eps
-        num = np.abs(p) + g * S.real + D
-        den = np.abs(dp) - g * dS.real - dD
+        num = np.abs(p) + g * S + D
+        den = np.abs(dp) - g * dS - dD
         d = dT * num / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
     if _prof._REC is not None:
         _prof.work("f", 3 * r.size, 3)
@@ -591,6 +613,10 @@ def _widest_cos(tc, dT, lb2, e, steps=3):
     return c, r
 
 
+#: Fixed-point steps of :func:`ring_pair_starts` on each branch.
+_PAIR_FIXED = 2
+
+
 def ring_pair_starts(cv, exps, nd):
     r"""Two warm starts (m, 2) on the delay ring of ``p = z^e T(z) + b``
     (``deg T <= 2``): the two distinct roots (``Im >= 0``) the ring's shape
@@ -628,34 +654,44 @@ def ring_pair_starts(cv, exps, nd):
             chi = e * ts + np.angle(T) - argb
             off = np.pi - np.mod(chi, 2.0 * np.pi)  # to the nearest branch
             tb = ts[:, None] + (off[:, None] + 2.0 * np.pi * np.arange(-1, 2)[None, :]) / e
-            zb = r[:, None] * np.exp(1j * tb)
-            lb = 0.5 * lb2[:, None]
+            rb = np.broadcast_to(r[:, None], tb.shape)
+            ang = tb
+            t1 = tc[:, 1, None]
+            t2 = tc[:, 2, None] if dT == 2 else 0.0
             amb = (np.pi - argb)[:, None]  # arg(-b)
             w = 2.0 * np.pi / e
-            for _ in range(2):  # fixed point on each branch (ring_starts')
-                T = zb + tc[:, 1, None]
-                if dT == 2:
-                    T = T * zb + tc[:, 2, None]
-                ang = (amb - np.angle(T)) / e
+            for _ in range(_PAIR_FIXED):  # fixed point on each branch (ring_starts')
+                x, y = rb * np.cos(ang), rb * np.sin(ang)
+                if dT == 2:  # T = z^2 + t1 z + t2 in real arithmetic
+                    Tr = (x + t1) * x - y * y + t2
+                    Ti = (2.0 * x + t1) * y
+                else:
+                    Tr, Ti = x + t1, y
+                ang = (amb - np.arctan2(Ti, Tr)) / e
                 ang = ang + w * np.round((tb - ang) / w)
-                zb = np.exp((lb - np.log(np.abs(T))) / e + 1j * ang)
+                rb = np.exp((lb2[:, None] - np.log(Tr * Tr + Ti * Ti)) / (2.0 * e))
+            zb = np.empty(tb.shape, dtype=complex)
+            zb.real = rb * np.cos(ang)
+            zb.imag = np.abs(rb * np.sin(ang))  # folded to Im >= 0
             if _prof._REC is not None:
-                _prof.work("c", m * 3 * 2 * (2 * dT + 1), 2 * (2 * dT + 1))
-                _prof.work("a", m * (3 * 5 + 2), 6)
-                _prof.work("f", m * 3 * 2, 2)
-                _prof.work("r", m * 40, 40)
-        zb = np.where(zb.imag < 0, zb.conj(), zb)
-        az = np.where(np.isfinite(zb), np.abs(zb), -np.inf)
-        # the largest two distinct (a mirror next to the real axis dropped)
-        order = np.argsort(-az, axis=1)
-        zb = np.take_along_axis(zb, order, axis=1)
-        az = np.take_along_axis(az, order, axis=1)
+                n3 = m * 3
+                _prof.work("r", n3 * (16 * _PAIR_FIXED + 4) + m * 40, 16 * _PAIR_FIXED + 24)
+                _prof.work("f", n3 * (5 * _PAIR_FIXED + 2), 5 * _PAIR_FIXED + 2)
+        # the largest two distinct (a mirror next to the real axis dropped):
+        # the three columns sorted by modulus (three exchanges), then the
+        # first two not within pi / (2 e) of a larger one
+        zs = [zb[:, j] for j in range(3)]
+        az = [np.abs(x) for x in zs]
+        az = [np.where(np.isfinite(a), a, -np.inf) for a in az]
+        for i, j in ((0, 1), (1, 2), (0, 1)):
+            sw = az[j] > az[i]
+            zs[i], zs[j] = np.where(sw, zs[j], zs[i]), np.where(sw, zs[i], zs[j])
+            az[i], az[j] = np.where(sw, az[j], az[i]), np.where(sw, az[i], az[j])
         near = 0.5 * np.pi / e
-        keep = np.isfinite(az)
-        for a_ in range(1, zb.shape[1]):
-            for b_ in range(a_):
-                keep[:, a_] &= ~(keep[:, b_] & (np.abs(zb[:, a_] - zb[:, b_])
-                                               < near * az[:, b_]))
-        order = np.argsort(~keep, axis=1, kind="stable")[:, :2]
-        out[:] = np.take_along_axis(np.where(keep, zb, np.nan), order, axis=1)
+        f0, f1, f2 = (np.isfinite(a) for a in az)
+        k1 = f1 & ~(f0 & (np.abs(zs[1] - zs[0]) < near * az[0]))
+        k2 = f2 & ~(f0 & (np.abs(zs[2] - zs[0]) < near * az[0])) & ~(
+            k1 & (np.abs(zs[2] - zs[1]) < near * az[1]))
+        out[:, 0] = np.where(f0, zs[0], np.nan)
+        out[:, 1] = np.where(k1, zs[1], np.where(k2, zs[2], np.nan))
     return out
