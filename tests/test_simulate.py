@@ -502,6 +502,69 @@ def test_law_block_is_bitwise_the_law_including_degenerate_members(monkeypatch):
     np.testing.assert_array_equal(law(f, terms, np.empty((2, 3, B))), ref)
 
 
+def test_law_tick_is_bitwise_the_law_including_degenerate_members(monkeypatch):
+    # reference: models.fixture._velocity_single on the tick's (2, B) forces
+    # (what the generic tick loop computes without the tick law); the
+    # degenerate members go through it, the regular ones must not
+    import importlib
+
+    sim = importlib.import_module("models.simulate.fast")
+    fallbacks = []
+
+    def spy(*a, **k):
+        fallbacks.append(1)
+        return _velocity_single(*a, **k)
+
+    monkeypatch.setattr(sim, "_velocity_single", spy)
+    rng = np.random.default_rng(17)
+    B = 24
+    c, ct, kd = rng.uniform(0.1, 5, B), rng.uniform(0, 1, B), rng.uniform(0, 0.99, B)
+    law = sim._LawTick(B, c, ct, kd)
+    D = rng.normal(size=(2, B))
+    for case, fallback in (("regular", False), ("zero force", True),
+                           ("zero direction", False), ("nan", True),
+                           ("inf", True), ("D_g below its guard", True),
+                           ("same terms again", False)):
+        fallbacks.clear()
+        f = rng.normal(size=(2, B)) * 10 ** rng.uniform(-3, 3, B)
+        u = rng.normal(size=(2, B)) * 10 ** rng.uniform(-6, 2, B)
+        Dc = D.copy()
+        if case == "zero force":
+            f[:, 5] = 0.0
+        elif case == "zero direction":
+            Dc[:, 2] = 0.0
+        elif case == "nan":
+            f[0, 4] = np.nan
+        elif case == "inf":
+            f[1, 9] = np.inf
+        elif case == "D_g below its guard":  # f normal to D, u ~ 0: the
+            # law's zero test (2 eps ||f|| ((1 - k_d) + k_d ||u||)) sets D_g = 0
+            f[:, 3] = (-Dc[1, 3], Dc[0, 3])
+            u[:, 3] = 1e-20
+        if case != "same terms again":  # the cached max of the last terms
+            terms = _frame_terms(Dc, u, kd)
+        with np.errstate(invalid="ignore", over="ignore"):
+            ref = _velocity_single(f, Dc, c, ct, kd, terms)
+            out = law(f, terms)
+        np.testing.assert_array_equal(out, ref, err_msg=case)
+        assert fallbacks == ([1] if fallback else []), case
+    # a new array each tick (the servo delay line keeps the last d)
+    assert law(f, terms) is not law(f, terms)
+
+
+def test_boolean_batch_tests_are_all_and_any():
+    import importlib
+
+    sim = importlib.import_module("models.simulate.fast")
+    rng = np.random.default_rng(2)
+    for n in (0, 1, 2, 7, 24, 400):
+        for p in (0.0, 0.5, 0.97, 1.0):
+            x = rng.uniform(size=(2, n))
+            for m in (x < p, (x < p) & (x > 0.01), ~(x < p), (x < p)[:, ::2]):
+                assert sim._all(m) is bool(m.all()), (n, p)
+                assert sim._any(m) is bool(m.any()), (n, p)
+
+
 def test_batch_split_over_processes_is_bitwise_the_single_batch():
     # reference: the same batch in this process (members are independent);
     # 3 seeds over 2 processes puts a single member in one chunk (the

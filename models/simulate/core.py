@@ -30,6 +30,14 @@ _TOL_FACTOR = 1e-13  # closest-point tolerance, in wavelengths
 # --------------------------------------------------------------------------
 # path task
 # --------------------------------------------------------------------------
+def _c0(v):
+    """A Python number as a 0-d float64 array: the same value, so the same
+    IEEE operation as with the Python float, at about half a numpy call's
+    cost less on the simulator's small batches (no scalar conversion in
+    the ufunc)."""
+    return np.array(float(v))
+
+
 def _path_closest(geom, px, py, guess, tol):
     """Closest point on flat arrays: (s, cx, cy, tx, ty, e)."""
     if isinstance(geom, LinePath):
@@ -137,6 +145,7 @@ def _solve_hand_velocity(applied, f0, nrm, z0, s, bh):
 def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
               bound, rngs, member_rng, bar, ctl=None, op=None):
     T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
+    T_ = _c0(T)
     B = P["c"].size
     c, ct, kd, F, Kh = P["c"], P["c_tau"], P["k_d"], P["force"], P["human_gain"]
     s_err = sensor.error_scale
@@ -152,9 +161,9 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
     # renders the normal force another way through it)
     law1 = None
     if need_true and _velocity_single is _fixture._velocity_single:
-        from .fast import _LawBlock
+        from .fast import _LawTick
 
-        law1 = _LawBlock(1, B, c, ct, kd)
+        law1 = _LawTick(B, c, ct, kd)
     noisy = sensor.noise > 0 or sensor.resolution > 0
     # start on the path, initial error along the left normal
     sx0, sy0 = (float(v) for v in geom.point(geom.start))
@@ -184,6 +193,9 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         ta, tb = sig.tremor_tables(N)
         true_ring_e = np.zeros((dh + 1, B))
         e_hist = None
+        # the arm's M, B, K, T^2 and T as 0-d arrays (_c0)
+        arm_c = tuple(_c0(v) for v in (human.arm_mass, human.arm_damping,
+                                       human.arm_stiffness, T * T, T))
     chunk = N * max(1, 2048 // N)
     noise = None
     cam_noise = None
@@ -363,17 +375,27 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                     if e_hist is None:
                         e_hist = (e_now.copy(), e_now.copy())
                     e1, e2 = e_hist
-                    fa = -(human.arm_mass * (e_now - 2.0 * e1 + e2) / (T * T)
-                           + human.arm_damping * (e_now - e1) / T
-                           + human.arm_stiffness * e_now)
+                    # fa = -(M (e - 2 e1 + e2) / T^2 + B (e - e1) / T + K e),
+                    # the same operations in the same order (2 e1 = e1 + e1
+                    # exactly; the constants as 0-d arrays, _c0)
+                    fa = e_now - (e1 + e1)
+                    fa += e2
+                    np.multiply(arm_c[0], fa, fa)
+                    fa /= arm_c[3]
+                    fb_ = e_now - e1
+                    np.multiply(arm_c[1], fb_, fb_)
+                    fb_ /= arm_c[4]
+                    fa += fb_
+                    fa += np.multiply(arm_c[2], e_now)
+                    np.negative(fa, fa)
                     e_hist = (e_now.copy(), e1)
                     f = f + fa * nrm
                 fblk = f[:, None]
                 # eq. (8) on preallocated buffers, the operations of
-                # _velocity_single (models.simulate.fast._LawBlock, which
-                # the frame loop uses)
+                # _velocity_single (models.simulate.fast._LawTick, the
+                # frame loop's _LawBlock for one tick)
                 if law1 is not None:
-                    vblk = law1(fblk, terms, np.empty((2, 1, B)))
+                    vblk = law1(f, terms)[:, None]
                 else:
                     vblk = _velocity_single(f, Dt, c, ct, kd, terms)[:, None]
             else:
@@ -434,7 +456,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                 op.commit(k, va1[0] * nrm[0] + va1[1] * nrm[1], e_now)
             if recording:
                 rec.add(k * T, pos, fblk[:, 0], true_cp[5], true_cp[0])
-            pos = pos + T * va1  # = add.reduce of (pos, T va) over axis 0
+            pos = pos + np.multiply(T_, va1)  # = add.reduce of (pos, T va) over axis 0
             f = fblk[:, 0]
             if bar is not None:
                 bar.update(1)

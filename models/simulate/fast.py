@@ -12,7 +12,7 @@ import numpy as np
 from ..fixture import _EPS, _frame_terms, _velocity_single
 from ..tasks import SinePath
 from ..users import _HumanSignals
-from .core import _TOL_FACTOR, _camera_reading, _guess, _path_closest
+from .core import _TOL_FACTOR, _c0, _camera_reading, _guess, _path_closest
 from .results import _Recorder
 
 __all__ = []
@@ -35,6 +35,18 @@ __all__ = []
 _TINY = 1e-150
 # ... and below this |f| and (1 - k_d) + k_d ||u|| keep D_g finite
 _HUGE = 1e150
+
+
+def _all(m):
+    """``m.all()`` of a boolean array from a comparison or a logical
+    operation (each byte 0 or 1): no zero byte (a fraction of the
+    reduction's cost on the simulator's small batches)."""
+    return b"\x00" not in m.tobytes()
+
+
+def _any(m):
+    """``m.any()`` of such an array: a byte 1."""
+    return b"\x01" in m.tobytes()
 
 
 class _LawBlock:
@@ -120,6 +132,63 @@ class _LawBlock:
         return out
 
 
+class _LawTick:
+    """:class:`_LawBlock` for one tick of forces ``f`` (2, B): the same
+    operations in the same order on (2, B) arrays, with the gains tiled to
+    (2, B) once (the same numbers, no broadcasting in the ufuncs), the
+    ``max (1 - k_d) + k_d ||u||`` of the block test kept while the terms
+    are those of the same frame, and the degenerate blocks through
+    :func:`models.fixture._velocity_single` itself.  Returns a new array
+    each call (the servo delay line keeps it)."""
+
+    def __init__(self, B, c, ct, kd):
+        self.c, self.ct, self.kd = c, ct, kd
+        tile = lambda v: np.array(np.broadcast_to(v, (2, B)), dtype=float)  # noqa: E731
+        self.c2, self.ct2 = tile(c), tile(ct)
+        self.k1 = 1.0 - kd  # as models.fixture._frame_terms
+        self.k12 = tile(self.k1)
+        self.p, self.g = np.empty((2, B)), np.empty((2, B))
+        self.a, self.fn = np.empty(B), np.empty(B)
+        self._terms = self._kbmax = None
+
+    def __call__(self, f, terms):
+        p, g, a, fn = self.p, self.g, self.a, self.fn
+        du, uK, kb = terms[0], terms[1], terms[3]
+        if terms is not self._terms:
+            self._terms, self._kbmax = terms, float(np.maximum.reduce(kb))
+        kbmax = self._kbmax
+        np.multiply(du, f, p)
+        np.add(p[0], p[1], a)                # D . f
+        np.multiply(du, a, g)                # [D] f
+        np.multiply(self.k12, g, g)
+        np.multiply(f, f, p)
+        np.add(p[0], p[1], fn)
+        np.sqrt(fn, fn)                      # ||f||
+        np.multiply(self.kd, fn, a)
+        np.multiply(a, uK, p)
+        np.add(g, p, g)                      # D_g, eq. (11)
+        np.abs(g, p)
+        np.maximum(p[0], p[1], out=a)        # max |D_g_i|
+        fmax = float(np.maximum.reduce(fn))
+        thr = max(4.0 * _EPS * fmax * kbmax, _TINY)
+        if not (fmax < _HUGE and kbmax < _HUGE
+                and float(np.minimum.reduce(a)) > thr):
+            return _velocity_single(f, du, self.c, self.ct, self.kd, terms)
+        np.divide(g, a, g)
+        np.multiply(g, g, p)
+        np.add(p[0], p[1], fn)
+        np.sqrt(fn, fn)
+        np.divide(g, fn, g)                  # unit D_g
+        np.multiply(g, f, p)
+        np.add(p[0], p[1], a)
+        np.multiply(g, a, p)                 # [D_g] f
+        out = np.subtract(f, p)
+        np.multiply(out, self.ct2, out)
+        np.add(out, p, out)
+        np.multiply(out, self.c2, out)       # eq. (8)
+        return out
+
+
 class _SineClosest:
     """:meth:`models.tasks.SinePath._solve` for the simulator's frame loop:
     the same operations in the same order (so the same bits), with fewer
@@ -133,6 +202,12 @@ class _SineClosest:
     its bracket and within the step tolerance, the members' masks, and is
     otherwise ``SinePath._halley`` verbatim.  A batch whose upper bound
     fails is solved by ``SinePath._solve`` itself.
+
+    The constants enter the ufuncs as 0-d float64 arrays (:func:`_c0`: the
+    same values, so the same IEEE operations), ``2 x`` is written ``x + x``
+    (exact either way), the brackets are updated in place (``np.copyto``
+    with the same selection as ``np.where``) and the batch tests on boolean
+    arrays read their bytes (:func:`_all`, :func:`_any`).
     """
 
     def __init__(self, geom, tol, max_iter=100):
@@ -142,12 +217,18 @@ class _SineClosest:
         self.Ak, self.Ak2, self.Ak3 = A * k, A * k * k, A * k ** 3
         self.Akk, self.A2k, self.A3 = A * k * k, 2.0 * A * k, 3.0 * A
         self.small = math.sqrt(tol * geom.wavelength)
+        # the same numbers as 0-d arrays (see the class docstring)
+        self._A, self._k, self._Ak, self._Ak2, self._Ak3, self._A3 = (
+            _c0(v) for v in (A, k, self.Ak, self.Ak2, self.Ak3, self.A3))
+        self._small, self._tol = _c0(self.small), _c0(tol)
+        self._0, self._half, self._1 = _c0(0.0), _c0(0.5), _c0(1.0)
+        self._6, self._24 = _c0(6.0), _c0(24.0)
 
     def __call__(self, px, py, x1):
-        A, k = self.A, self.k
-        kx1 = k * x1
+        A_, one = self._A, self._1
+        kx1 = np.multiply(self._k, x1)      # k x1
         s1 = np.sin(kx1)
-        dy1 = A * s1
+        dy1 = np.multiply(A_, s1)           # A s1 - py
         dy1 -= py
         dx1 = x1 - px
         r1 = dx1 * dx1
@@ -155,21 +236,22 @@ class _SineClosest:
         np.sqrt(r1, r1)
         # every member's bound < 1 (see SinePath.closest); max |dy1|, the
         # max(max dy1, -min dy1) of SinePath's test in one reduction
-        dym = float(np.abs(dy1).max())
-        upper = self.Akk * (dym + self.A2k * float(r1.max())) * (1.0 + 1e-9)
+        dym = float(np.maximum.reduce(np.abs(dy1)))
+        upper = self.Akk * (dym + self.A2k * float(np.maximum.reduce(r1))) \
+            * (1.0 + 1e-9)
         if not upper < 1.0 - 1e-9:
             return self.geom._solve(px, py, x1, self.tol)
         lo, hi = px - r1, px + r1
         c1 = np.cos(kx1)
         with np.errstate(divide="ignore", invalid="ignore"):
             x, sx, cx = self._halley(px, py, lo, hi, x1, s1, c1, dy1, dx1)
-        slope = self.Ak * cx
+        slope = np.multiply(self._Ak, cx)
         tx = slope * slope
-        tx += 1.0
+        tx += one
         np.sqrt(tx, tx)
-        np.divide(1.0, tx, tx)
+        np.divide(one, tx, tx)
         ty = slope * tx
-        sy = A * sx
+        sy = np.multiply(A_, sx)
         err = py - sy
         err *= tx
         e2 = px - x
@@ -179,15 +261,17 @@ class _SineClosest:
 
     def _halley(self, px, py, a, b, x, s, c, dy0=None, dx0=None):
         # dy0 = A s - py and dx0 = x - px at the start, if already known
-        # (dx0 is overwritten)
-        A, k, Ak, Ak2, Ak3, A3 = self.A, self.k, self.Ak, self.Ak2, self.Ak3, self.A3
-        small, tol = self.small, self.tol
+        # (dx0 is overwritten); the brackets a and b are updated in place
+        # (callers pass arrays of their own)
+        A, k, Ak, Ak2, Ak3, A3 = (self._A, self._k, self._Ak, self._Ak2,
+                                  self._Ak3, self._A3)
+        small, tol, zero, one = self._small, self._tol, self._0, self._1
         done = None  # no member done yet
         any_done = False
         xe, se, ce = x, s, c
         for it in range(self.max_iter):
             if it:
-                kx = k * x
+                kx = np.multiply(k, x)
                 s, c = np.sin(kx), np.cos(kx)
                 if any_done:  # the evaluation at which each member converged
                     xe = np.where(done, xe, x)
@@ -195,32 +279,32 @@ class _SineClosest:
                     ce = np.where(done, ce, c)
                 else:
                     xe, se, ce = x, s, c
-            akc = Ak * c
+            akc = np.multiply(Ak, c)
             if it == 0 and dy0 is not None:
                 dy, phi = dy0, dx0
             else:
-                dy = A * s
+                dy = np.multiply(A, s)
                 dy -= py
                 phi = x - px
             t = akc * dy
             phi += t
             dphi = np.multiply(akc, akc)
-            dphi += 1.0
+            dphi += one
             np.multiply(Ak2, s, t)
             t *= dy
             dphi -= t
             # ddphi = -(Ak3 c)(3 A s + dy); phi ddphi enters the
             # denominator as + phi (Ak3 c)(3 A s + dy) (sign flips are exact)
-            q = A3 * s
+            q = np.multiply(A3, s)
             q += dy
             np.multiply(Ak3, c, t)
             q *= t
             q *= phi
-            a = np.where(phi < 0.0, x, a)
-            b = np.where(phi > 0.0, x, b)
-            num = 2.0 * phi
+            np.copyto(a, x, where=np.less(phi, zero))     # a = where(phi < 0, x, a)
+            np.copyto(b, x, where=np.greater(phi, zero))  # b = where(phi > 0, x, b)
+            num = phi + phi                  # 2 phi (exact)
             num *= dphi
-            den = 2.0 * dphi
+            den = dphi + dphi                # 2 dphi (exact)
             den *= dphi
             den += q
             num /= den
@@ -228,39 +312,37 @@ class _SineClosest:
             ok = xn >= a
             ok &= xn <= b
             step = xn - x
-            if ok.all():
-                if float(np.abs(step).max()) <= small:  # -small <= step <= small
+            np.abs(step, step)
+            conv = np.less_equal(step, small)  # |step| <= small
+            if _all(ok):
+                if _all(conv):  # max |step| <= small (False with a NaN)
                     conv = None  # every member converged
                 else:
-                    np.abs(step, step)
-                    conv = step <= small
                     conv |= (b - a) <= tol
                 xnew = xn
             else:
-                np.abs(step, step)
-                conv = step <= small
                 conv &= ok
                 conv |= (b - a) <= tol
                 mid = a + b
-                mid *= 0.5
+                mid *= self._half
                 xnew = np.where(ok, xn, mid)
             x = np.where(done, x, xnew) if any_done else xnew
             if conv is None:
                 break
             done = conv if done is None else (done | conv)
-            if done.all():
+            if _all(done):
                 break
-            any_done = bool(done.any())
+            any_done = _any(done)
         # sin and cos at the final x from the last evaluation at xe
         bb = x - xe
         bb *= k
         b2 = bb * bb
-        cb = b2 / 24.0
-        np.subtract(0.5, cb, cb)
+        cb = b2 / self._24
+        np.subtract(self._half, cb, cb)
         cb *= b2
-        np.subtract(1.0, cb, cb)
-        sb = b2 / 6.0
-        np.subtract(1.0, sb, sb)
+        np.subtract(one, cb, cb)
+        sb = b2 / self._6
+        np.subtract(one, sb, sb)
         sb *= bb
         sf = se * cb
         t = ce * sb
@@ -268,7 +350,8 @@ class _SineClosest:
         cf = ce * cb
         np.multiply(se, sb, t)
         cf -= t
-        if float(np.abs(bb).max()) > 1e-3:  # bb > 1e-3 or bb < -1e-3 somewhere
+        # bb > 1e-3 or bb < -1e-3 somewhere (max |bb|: NaN propagates)
+        if float(np.maximum.reduce(np.abs(bb))) > 1e-3:
             far = np.abs(bb) > 1e-3
             sf = np.where(far, np.sin(k * x), sf)
             cf = np.where(far, np.cos(k * x), cf)
