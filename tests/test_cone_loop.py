@@ -132,3 +132,93 @@ def test_generic_loop_rotation_matrices_are_euler_xyz_matrix_bitwise():
             a, b = core._euler_matrix(*t), euler_xyz_matrix(*t)
             assert a.shape == b.shape == (B, 3, 3) and a.strides == b.strides
             assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
+
+
+def test_generic_loop_cone_law_is_bitwise_velocity_single(monkeypatch):
+    # reference: models.fixture._velocity_single with the cone's terms (what
+    # the generic loop called before conetick._ConeLaw), on random 3-vector
+    # forces and errors; degenerate ticks must go through it
+    from models.fixture import _frame_terms, _unit_c, _velocity_single
+
+    ct_mod = importlib.import_module("models.simulate.conetick")
+    fallbacks = []
+
+    def spy(*a, **k):
+        fallbacks.append(1)
+        return _velocity_single(*a, **k)
+
+    monkeypatch.setattr(ct_mod, "_velocity_single", spy)
+    rng = np.random.default_rng(23)
+    B = 12
+    c, ct, kd = rng.uniform(0.1, 5, B), rng.uniform(0, 1, B), rng.uniform(0, 0.99, B)
+    D = np.zeros((3, B))
+    D[2] = 1.0
+    du0 = _unit_c(D)
+    law = ct_mod._ConeLaw(du0, c, ct, kd)
+    for case, fallback in (("regular", False), ("zero force", True), ("nan", True),
+                           ("inf", True), ("D_g below its guard", True), ("B = 1", False)):
+        fallbacks.clear()
+        f = rng.normal(size=(3, B)) * 10 ** rng.uniform(-3, 3, B)
+        u = rng.normal(size=(3, B)) * 10 ** rng.uniform(-6, 0, B)
+        if case == "zero force":
+            f[:, 5] = 0.0
+        elif case == "nan":
+            f[0, 4] = np.nan
+        elif case == "inf":
+            f[1, 9] = np.inf
+        elif case == "D_g below its guard":  # f normal to the axis, u ~ 0
+            f[2, 3], u[:, 3] = 0.0, 1e-20
+        d, lw = du0, law
+        if case == "B = 1":
+            f, u, d = f[:, :1], u[:, :1], du0[:, :1].copy()
+            lw = ct_mod._ConeLaw(d, c[:1], ct[:1], kd[:1])
+        terms = _frame_terms(D[:, :d.shape[1]], u, kd[:d.shape[1]])
+        terms = (d,) + terms[1:]
+        with np.errstate(invalid="ignore", over="ignore"):
+            ref = _velocity_single(f, D[:, :d.shape[1]], c[:d.shape[1]], ct[:d.shape[1]],
+                                   kd[:d.shape[1]], terms)
+            out = lw(f, terms)
+        np.testing.assert_array_equal(out, ref, err_msg=case)
+        assert fallbacks == ([1] if fallback else []), case
+
+
+def test_generic_loop_cone_geometry_is_bitwise_the_task_functions():
+    # references: models.tasks.tool_axis, RcmCone.cone_error / error_vector
+    # and euler_xyz_rates, and the loop's azimuthal vector and unwrap,
+    # at angles including the cone axis (|z_xy| = 0) and signed zeros
+    from models.tasks import RcmCone, euler_xyz_rates, tool_axis
+
+    ct_mod = importlib.import_module("models.simulate.conetick")
+    rng = np.random.default_rng(4)
+    cone = RcmCone()
+    B = 9
+    geo = ct_mod._ConeGeometry(cone, B)
+    for case in ("random", "on the axis", "signed zeros", "signed zeros off the axis"):
+        t1, t2 = rng.uniform(-1.5, 1.5, B), rng.uniform(-1.5, 1.5, B)
+        if case == "on the axis":
+            t1[2], t2[2] = 0.0, 0.0
+        elif case == "signed zeros":
+            t1[:3], t2[:3] = -0.0, (0.0, -0.0, 0.3)
+        elif case == "signed zeros off the axis":
+            t1[:3], t2[:3] = (-0.0, 0.0, -0.0), 0.3
+        zx, zy, zz, e, rho, okr, ephi = geo.tick(t1, t2)
+        ref = tool_axis(t1, t2)
+        for a, b in zip((zx, zy, zz), ref):
+            np.testing.assert_array_equal(a, b, err_msg=case)
+            assert np.array_equal(np.signbit(a), np.signbit(b)), case
+        np.testing.assert_array_equal(e, cone.cone_error(*ref), err_msg=case)
+        r = np.hypot(ref[0], ref[1])
+        ok = r > 0
+        ep = np.zeros((3, B))
+        ep[0] = np.where(ok, -ref[1] / np.where(ok, r, 1.0), 0.0)
+        ep[1] = np.where(ok, ref[0] / np.where(ok, r, 1.0), 1.0)
+        np.testing.assert_array_equal(ephi, ep, err_msg=case)
+        assert np.array_equal(np.signbit(ephi), np.signbit(ep)), case
+        out = geo.error_vector(zx, zy, zz, rho, okr, ephi, np.empty((3, B)))
+        np.testing.assert_array_equal(out, np.array(cone.error_vector(*ref)), err_msg=case)
+        w = rng.normal(size=(3, B))
+        for a, b in zip(geo.rates(*w), euler_xyz_rates(t1, t2, *w)):
+            np.testing.assert_array_equal(a, b, err_msg=case)
+        az, az0 = rng.uniform(-4, 4, B), rng.uniform(-4, 4, B)
+        np.testing.assert_array_equal(geo.unwrap(az, az0),
+                                      (az - az0 + math.pi) % (2 * math.pi) - math.pi)

@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from .. import fixture as _fixture
-from ..fixture import _dot_c, _frame_terms, _norm_c, _unit_c, _velocity_single
+from ..fixture import _last, _norm_c, _unit_c, _velocity_single
 from ..tasks import (
     LinePath,
     euler_xyz_from_matrix,
@@ -30,6 +30,18 @@ _TOL_FACTOR = 1e-13  # closest-point tolerance, in wavelengths
 # --------------------------------------------------------------------------
 # path task
 # --------------------------------------------------------------------------
+def _all(m):
+    """``m.all()`` of a boolean array from a comparison or a logical
+    operation (each byte 0 or 1): no zero byte (a fraction of the
+    reduction's cost on the simulator's small batches)."""
+    return b"\x00" not in m.tobytes()
+
+
+def _any(m):
+    """``m.any()`` of such an array: a byte 1."""
+    return b"\x01" in m.tobytes()
+
+
 def _c0(v):
     """A Python number as a 0-d float64 array: the same value, so the same
     IEEE operation as with the Python float, at about half a numpy call's
@@ -151,6 +163,10 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
     s_err = sensor.error_scale
     tol = _TOL_FACTOR * getattr(geom, "wavelength", 1.0)
     closest = _closest_solver(geom, tol)
+    guessed = not isinstance(geom, LinePath)  # the line's search takes no guess
+    from .fast import _FrameTerms
+
+    frame_terms = _FrameTerms(B, kd)
     is_human = user == "human"
     sees_true = is_human and human.sees == "true"
     arm = is_human and (human.has_arm or op is not None)
@@ -264,30 +280,35 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         if frame:
             j = k // N
             mx, my = _camera_reading(sensor, pos, cam_noise, (k - k0) // N)
-            cam_cp = closest(mx, my, _guess(cam_back[0], mx, my))
+            cam_cp = closest(mx, my, _guess(cam_back[0], mx, my) if guessed else None)
             cam_back = (cam_back[1], cam_cp)  # frames j - 1, j
             slot = j % R
             ring_t[slot, 0], ring_t[slot, 1] = cam_cp[3], cam_cp[4]
             ring_e[slot] = cam_cp[5]
-            # divergence and end point (on the measurement)
+            # divergence and end point (on the measurement); nothing to do
+            # when every member is active, within the bound and before the
+            # end (a NaN fails the tests and takes the full path)
             err_abs = np.abs(cam_cp[5])
-            newly_div = active & ~(err_abs <= bound)
-            if newly_div.any():
-                diverged |= newly_div
-                div_time[newly_div] = k * T
             s_now = cam_cp[0]
-            newly_end = active & ~newly_div & (s_now >= end)
-            if newly_end.any():
-                ds = s_now - prev_s
-                frac = np.divide(end - prev_s, ds, out=np.ones(B), where=ds > 0)
-                frac = np.clip(frac, 0.0, 1.0)
-                t_cross = (k - N) * T + frac * N * T if k > 0 else 0.0
-                end_time[newly_end] = np.broadcast_to(t_cross, B)[newly_end]
-                done |= newly_end
+            if not (all_active and _all(err_abs <= bound) and _all(s_now < end)):
+                newly_div = active & ~(err_abs <= bound)
+                any_div = _any(newly_div)
+                if any_div:
+                    diverged |= newly_div
+                    div_time[newly_div] = k * T
+                newly_end = active & ~newly_div & (s_now >= end)
+                any_end = _any(newly_end)
+                if any_end:
+                    ds = s_now - prev_s
+                    frac = np.divide(end - prev_s, ds, out=np.ones(B), where=ds > 0)
+                    frac = np.clip(frac, 0.0, 1.0)
+                    t_cross = (k - N) * T + frac * N * T if k > 0 else 0.0
+                    end_time[newly_end] = np.broadcast_to(t_cross, B)[newly_end]
+                    done |= newly_end
+                if any_div or any_end:
+                    active = ~(diverged | done)
+                    all_active = _all(active)
             prev_s = s_now
-            if newly_div.any() or newly_end.any():
-                active = ~(diverged | done)
-                all_active = bool(active.all())
             # fixture inputs: the frame L frames old (eq. 17 and u)
             jf = j - L
             if jf >= 0:
@@ -299,7 +320,9 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
             u = np.empty((2, B))
             u[0] = (s_err * ef) * Dt[1]
             u[1] = -(s_err * ef) * Dt[0]
-            terms = _frame_terms(Dt, u, kd)
+            # _frame_terms(Dt, u, kd) on preallocated buffers (the same
+            # operations; the buffers are this frame's until the next)
+            terms = frame_terms(Dt, u)
             # the same terms with a tick axis, for blocks of ticks (2, n, B)
             terms_blk = (terms[0][:, None], terms[1][:, None], terms[2],
                          terms[3])
@@ -311,7 +334,8 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         # ---- true error when needed this tick ----------------------------
         recording = k % stride == 0
         if need_true or (recording and (noisy or not frame)):
-            true_cp = closest(pos[0], pos[1], _guess(true_cp, pos[0], pos[1]))
+            true_cp = closest(pos[0], pos[1],
+                              _guess(true_cp, pos[0], pos[1]) if guessed else None)
         elif frame:
             true_cp = cam_cp
         if k == n_ticks or (not all_active and not active.any()):
@@ -608,6 +632,21 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
     az_total = np.zeros(B)
     z = tool_axis(t1, t2)
     az_prev = np.arctan2(z[1], z[0])
+    # the tick's geometry and law on fewer numpy calls (models.simulate.
+    # conetick: bitwise the calls below) while those are the package's own
+    # (tests replace _velocity_single) and the cone is an RcmCone's
+    from .. import tasks as _tasks
+    from .conetick import _ConeGeometry, _ConeLaw
+
+    lean = (tool_axis is _tasks.tool_axis
+            and euler_xyz_rates is _tasks.euler_xyz_rates
+            and all(getattr(type(cone), m) is getattr(_tasks.RcmCone, m)
+                    for m in ("cone_error", "error_vector", "closest_direction")))
+    geo = _ConeGeometry(cone, B) if lean else None
+    law = _ConeLaw(du0, c, ct, kd) \
+        if lean and _velocity_single is _fixture._velocity_single else None
+    du0_last = _last(du0)
+    T_ = _c0(T)
     rho0 = np.hypot(z[0], z[1])
     ephi0 = np.zeros((3, B))  # azimuthal direction at the start
     ephi0[0] = np.where(rho0 > 0, -z[1] / np.where(rho0 > 0, rho0, 1.0), 0.0)
@@ -621,26 +660,34 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
     terms = None
     k_stop = n_ticks
     for k in range(n_ticks + 1):
-        zx, zy, zz = tool_axis(t1, t2)
-        e_true = cone.cone_error(zx, zy, zz)
-        rho = np.hypot(zx, zy)
-        okr = rho > 0
-        ephi = np.zeros((3, B))  # azimuthal unit vector e_z x e_r
-        ephi[0] = np.where(okr, -zy / np.where(okr, rho, 1.0), 0.0)
-        ephi[1] = np.where(okr, zx / np.where(okr, rho, 1.0), 1.0)
+        if geo is not None:
+            zx, zy, zz, e_true, rho, okr, ephi = geo.tick(t1, t2)
+            c2 = geo.c2
+        else:
+            zx, zy, zz = tool_axis(t1, t2)
+            e_true = cone.cone_error(zx, zy, zz)
+            rho = np.hypot(zx, zy)
+            okr = rho > 0
+            ephi = np.zeros((3, B))  # azimuthal unit vector e_z x e_r
+            ephi[0] = np.where(okr, -zy / np.where(okr, rho, 1.0), 0.0)
+            ephi[1] = np.where(okr, zx / np.where(okr, rho, 1.0), 1.0)
+            c2 = np.cos(t2)
         # revolutions, divergence
         az = np.arctan2(zy, zx)
-        az_total += (az - az_prev + math.pi) % (2 * math.pi) - math.pi
+        if geo is not None:
+            az_total += geo.unwrap(az, az_prev)
+        else:
+            az_total += (az - az_prev + math.pi) % (2 * math.pi) - math.pi
         az_prev = az
-        bad = active & ~((np.abs(e_true) <= bound) & (np.abs(np.cos(t2)) >= 1e-3))
+        bad = active & ~((np.abs(e_true) <= bound) & (np.abs(c2) >= 1e-3))
         changed = False
-        if bad.any():
+        if _any(bad):
             diverged |= bad
             div_time[bad] = k * T
             changed = True
         if target is not None:
             fin = active & ~bad & (np.abs(az_total) >= target)
-            if fin.any():
+            if _any(fin):
                 done |= fin
                 end_time[fin] = k * T
                 changed = True
@@ -675,21 +722,27 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
             else:
                 mz, em, mphi = (zx, zy, zz), e_true, ephi
             slot = j % R
-            ring_u[slot] = cone.error_vector(*mz)  # eq. (16): z x n
+            if geo is not None and not noisy:
+                geo.error_vector(zx, zy, zz, rho, okr, ephi, ring_u[slot])
+            else:
+                ring_u[slot] = cone.error_vector(*mz)  # eq. (16): z x n
             ring_u[slot] *= s_err
             ring_e[slot] = em
             ring_phi[slot] = mphi
             jf = j - L
             u = ring_u[jf % R] if jf >= 0 else zero3
             # _frame_terms(Dt, u, kd) with unit(Dt) formed once (Dt is
-            # constant): the same operations on the same numbers
-            terms = (du0, u - du0 * _dot_c(du0, u), k1, k1 + kd * _norm_c(u))
+            # constant): the same operations on the same numbers (_dot_c's
+            # einsum, the component-last copy of du0 made once)
+            dot = np.einsum("...i,...i->...", du0_last, _last(u))
+            terms = (du0, u - du0 * dot, k1, k1 + kd * _norm_c(u))
             if is_human:
                 push = sig.next_push()
             else:
                 f = F * Dt  # perfect user: F about the cone axis
-                v_frame = _velocity_single(f, Dt, c, ct, kd, terms)
-        if k == n_ticks or (not all_active and not active.any()):
+                v_frame = law(f, terms) if law is not None else \
+                    _velocity_single(f, Dt, c, ct, kd, terms)
+        if k == n_ticks or (not all_active and not _any(active)):
             state6[3], state6[4], state6[5] = t1, t2, t3
             rec.add(k * T, state6, f, e_true, az_total)
             k_stop = k
@@ -727,7 +780,8 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
                 fz = _rotate_z(f, -az)
                 y_f = fz if y_f is None else y_f + beta_f * (fz - y_f)
                 fs = _rotate_z(y_f, az)
-            v = _velocity_single(fs, Dt, c, ct, kd, terms)
+            v = law(fs, terms) if law is not None else \
+                _velocity_single(fs, Dt, c, ct, kd, terms)
         else:
             fs = f
             v = v_frame
@@ -752,10 +806,13 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
         if not all_active:
             va = va * active
         if joint_hold:
-            r1, r2, r3 = euler_xyz_rates(t1, t2, va[0], va[1], va[2])
-            t1 = t1 + T * r1
-            t2 = t2 + T * r2
-            t3 = t3 + T * r3
+            if geo is not None:  # sin/cos of t1, t2 from this tick's geometry
+                r1, r2, r3 = geo.rates(va[0], va[1], va[2])
+            else:
+                r1, r2, r3 = euler_xyz_rates(t1, t2, va[0], va[1], va[2])
+            t1 = t1 + np.multiply(T_, r1)
+            t2 = t2 + np.multiply(T_, r2)
+            t3 = t3 + np.multiply(T_, r3)
         else:
             t1, t2, t3 = _rotation_step(t1, t2, t3, va, T)
         if bar is not None and k % 256 == 255:

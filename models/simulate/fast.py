@@ -12,7 +12,8 @@ import numpy as np
 from ..fixture import _EPS, _frame_terms, _velocity_single
 from ..tasks import SinePath
 from ..users import _HumanSignals
-from .core import _TOL_FACTOR, _c0, _camera_reading, _guess, _path_closest
+from .core import (_TOL_FACTOR, _all, _any, _c0, _camera_reading, _guess,
+                   _path_closest)
 from .results import _Recorder
 
 __all__ = []
@@ -35,18 +36,6 @@ __all__ = []
 _TINY = 1e-150
 # ... and below this |f| and (1 - k_d) + k_d ||u|| keep D_g finite
 _HUGE = 1e150
-
-
-def _all(m):
-    """``m.all()`` of a boolean array from a comparison or a logical
-    operation (each byte 0 or 1): no zero byte (a fraction of the
-    reduction's cost on the simulator's small batches)."""
-    return b"\x00" not in m.tobytes()
-
-
-def _any(m):
-    """``m.any()`` of such an array: a byte 1."""
-    return b"\x01" in m.tobytes()
 
 
 class _LawBlock:
