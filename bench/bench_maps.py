@@ -30,7 +30,12 @@ maps
     here); a bound that ignores memory traffic and numpy's per-call cost.
 
     ``floor`` (:func:`map_floor`): what bounds the map's rate, measured in
-    the same run.  The map once more with the kernels' stage timers and work
+    the same run; with the rates issue 12's ratios need
+    (``needed_cells_per_s_vs_control``: 1000 times per-cell python-control,
+    ``needed_cells_per_s_vs_eigvals``: 100 times batched eigvals), whether
+    the map reaches them (``reached_vs_*``) and whether the numpy floor
+    does (``floor_reaches_vs_*``; when it does not, ``bound`` says so with
+    the numbers: no work on these kernels in numpy reaches that ratio).  The map once more with the kernels' stage timers and work
     counters on (:mod:`analysis.polyprofile`, best of ``repeat`` on CPU
     time): per stage its exclusive CPU and wall milliseconds, the cells
     (rows) it handled, the numpy calls and element operations its kernels
@@ -267,6 +272,35 @@ def map_floor(task, user, x, y, y_spacing, map_cpu_s, repeat=3, costs=None):
     }
 
 
+#: Issue 12's ratio targets: to per-cell python-control and to batched eigvals.
+TARGET_VS_CONTROL = 1000.0
+TARGET_VS_EIGVALS = 100.0
+
+
+def _targets(floor, rate, eig_rate, ctrl_rate):
+    """The rates issue 12's ratios ask for, beside the map's and its numpy
+    floor, added to ``floor`` (and a clause to its ``bound`` for a ratio the
+    floor itself cannot reach: then no work on these kernels in numpy gets
+    there, the arithmetic counted at numpy's measured costs being slower)."""
+    fl = floor["numpy_floor_cells_per_s"]
+    clauses = []
+    for key, want, base, name in (("control", TARGET_VS_CONTROL, ctrl_rate,
+                                   "per-cell python-control"),
+                                  ("eigvals", TARGET_VS_EIGVALS, eig_rate,
+                                   "batched eigvals")):
+        need = want * base
+        floor[f"needed_cells_per_s_vs_{key}"] = need
+        floor[f"reached_vs_{key}"] = bool(rate >= need)
+        floor[f"floor_reaches_vs_{key}"] = bool(fl >= need)
+        if fl < need:
+            clauses.append(
+                f"{want:g}x {name} ({base:.3g} cells/s) needs {need:.3g} cells/s, "
+                f"{need / fl:.1f}x the numpy floor {fl:.3g} (map {rate:.3g}): out of "
+                f"reach of these kernels in numpy")
+    if clauses:
+        floor["bound"] += "; " + "; ".join(clauses)
+
+
 def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, seed=0,
               flops=None, costs=None):
     """One paper map: rates, ratios, agreement with the eigenvalue route."""
@@ -310,6 +344,7 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
     flops = machine_flops_per_s() if flops is None else flops
     found = re.search(r"\((\d+) of \d+ cells fell back", m.method)
     nfb = int(found.group(1)) if found else 0
+    _targets(floor, rate, eig_rate, ctrl_rate)
     return {
         "task": task, "user": user, "cells": int(size), "states": states,
         "y_spacing": sp,

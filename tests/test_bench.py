@@ -90,6 +90,9 @@ def test_bench_json_smoke():
         # what bounds the map (tests/test_bench_floor.py checks its content)
         fl = m["floor"]
         assert fl["numpy_floor_cells_per_s"] > 0 and isinstance(fl["bound"], str)
+        for key in ("control", "eigvals"):  # issue 12's ratios as rates
+            assert fl[f"needed_cells_per_s_vs_{key}"] > 0
+            assert isinstance(fl[f"floor_reaches_vs_{key}"], bool)
         assert fl["stages"] and fl["numpy_floor_ms"] > 0
     # the cone's maps on the job's logit k_d axis
     assert [m["y_spacing"] for m in out["maps"]] == ["logit", "logit", "linear", "linear"]

@@ -15,7 +15,7 @@ import pytest
 
 from analysis import polyprofile
 from analysis.gainmap import gain_map
-from bench.bench_maps import SKIPPABLE, map_floor, numpy_costs, paper_map_axes, \
+from bench.bench_maps import SKIPPABLE, _targets, map_floor, numpy_costs, paper_map_axes, \
     paper_map_spacing
 
 
@@ -101,3 +101,21 @@ def test_recorder_exclusive_times():
     assert i["cpu_s"] >= 0.019 and o["cpu_s"] < 0.01
     assert i["cells"] == 3 and o["cells"] == 3
     assert i["work"]["r"] == 10 and i["calls"] == 2 and o["calls"] == 0
+
+
+def test_targets_state_a_ratio_the_floor_cannot_reach():
+    # the perfect maps' figures of the session-14 bench: map 8.19e6 cells/s,
+    # numpy floor 4.7e7, control 8386 cells/s, eigvals 1.44e6 cells/s
+    fl = {"numpy_floor_cells_per_s": 4.7e7, "bound": "rcm/perfect: 'table' ..."}
+    _targets(fl, 8.19e6, 1.44e6, 8386.0)
+    assert fl["needed_cells_per_s_vs_control"] == pytest.approx(8.386e6)
+    assert fl["needed_cells_per_s_vs_eigvals"] == pytest.approx(1.44e8)
+    assert fl["reached_vs_control"] is False and fl["floor_reaches_vs_control"] is True
+    assert fl["reached_vs_eigvals"] is False and fl["floor_reaches_vs_eigvals"] is False
+    # the bound names the unreachable ratio with its numbers (1.44e8 / 4.7e7 = 3.1)
+    assert fl["bound"].startswith("rcm/perfect: 'table' ...; 100x batched eigvals")
+    assert "1.44e+08 cells/s, 3.1x the numpy floor 4.7e+07" in fl["bound"]
+    assert "python-control" not in fl["bound"]  # reachable: no clause
+    fl = {"numpy_floor_cells_per_s": 3.0e8, "bound": "b"}
+    _targets(fl, 2.0e8, 1.44e6, 8386.0)
+    assert fl["bound"] == "b" and fl["reached_vs_control"] and fl["reached_vs_eigvals"]
