@@ -141,14 +141,15 @@ def _disjoint(r, d, dT):
     return d, ok
 
 
-def _top_discs(tc, dT, r):
+def _top_discs(tc, dT, r, ar=None):
     """Newton inclusion radii ``delta`` (m, dT) of the roots ``r`` of the
     centre polynomials ``tc`` (exact doubles; Horner rounding ``10 (dT + 1)
     eps`` allowed for), and ``ok`` (m,): the ``dT`` discs pairwise disjoint
     (so each holds exactly one root) and finite.  ``dT <= 2`` by the
-    explicit ``T = (z + t_1) z + t_2``, ``T' = 2 z + t_1`` (the same bound)."""
+    explicit ``T = (z + t_1) z + t_2``, ``T' = 2 z + t_1`` (the same bound);
+    ``ar = |r|`` when the caller has it."""
     with np.errstate(all="ignore"):
-        ar = np.abs(r)
+        ar = np.abs(r) if ar is None else ar
         if dT <= 2:
             t1 = tc[:, 1, None]
             a1 = np.abs(t1)
@@ -298,18 +299,25 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
     _, e, dT = split
     tc, tdev, tail, texps = _parts(cv, exps, nd, crel, split)
     r = _top_roots(tc, dT)
-    d, okd = _top_discs(tc, dT, r)
     with np.errstate(all="ignore"):
         ar = np.abs(r)
         key = np.where(np.isfinite(ar), ar, -np.inf)
         if dT == 2:  # the sort of two columns: a swap where the second is larger
             sw = key[:, 1] > key[:, 0]
-            r, d, ar = (_swap(sw, x) for x in (r, d, ar))
+            r, ar = _swap(sw, r), _swap(sw, ar)
         elif dT > 2:
             order = np.argsort(-key, axis=1)
             r = np.take_along_axis(r, order, axis=1)
-            d = np.take_along_axis(d, order, axis=1)
             ar = np.take_along_axis(ar, order, axis=1)
+        # the rows no Rouche radius below T's outer root can certify
+        # (_hopeless) take no disc and no Newton step: their result is the
+        # refusal anyway
+        keep = np.flatnonzero(~_hopeless(ar[:, 0], tail, texps, e, nd))
+        if keep.size < m:
+            cv, r, ar, tc, tdev, tail = (x[keep] for x in (cv, r, ar, tc, tdev, tail))
+            m = keep.size
+    d, okd = _top_discs(tc, dT, r, ar)
+    with np.errstate(all="ignore"):
         # outer group: the largest root and, if complex, its conjugate
         cplx = np.abs(r[:, 0].imag) > d[:, 0]
         q = np.where(cplx, 2, 1)
@@ -320,13 +328,6 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             nxt_i = np.minimum(q, dT - 1)
             nxt = np.where(q < dT, ar[rows, nxt_i] + d[rows, nxt_i], 0.0)
         z0 = np.where(r[:, 0].imag < 0, r[:, 0].conj(), r[:, 0])
-        # the rows no Rouche radius below T's outer root can certify
-        # (_hopeless) take no Newton step: their result is the refusal anyway
-        keep = np.flatnonzero(~_hopeless(ar[:, 0], tail, texps, e, nd))
-        if keep.size < m:
-            cv, r, d, ar, okd, tdev, tail, cplx, q, nxt, z0 = (
-                x[keep] for x in (cv, r, d, ar, okd, tdev, tail, cplx, q, nxt, z0))
-            m = keep.size
         # Newton from T's root: a few steps on every row, then _polish (to
         # convergence) on the rows whose disc is not yet tight
         z = z0[:, None].copy()
