@@ -150,8 +150,11 @@ def _ring_count(cv, exps, nd, R, crel):
         out = ar > R[:, None]
         mchi = e - _rsum(np.where(out, R[:, None] / dist, 0.0))
         tmin = _rprod(dist)
-        n_T = np.sum(~out, axis=1)
-        pw = R[:, None] ** np.arange(dT, -1, -1)[None, :]
+        n_T = _rsum((~out).astype(np.int64))
+        pw = np.empty((m, dT + 1))  # R^(dT - j)
+        pw[:, dT] = 1.0
+        for j in range(dT - 1, -1, -1):
+            pw[:, j] = pw[:, j + 1] * R
         dT_box = _rsum(tdev * pw)
         S_T = _rsum(np.abs(tc) * pw)
         eta_T = (2.0 * dT_box + 20.0 * (dT + 1) * np.finfo(float).eps * S_T) / tmin
@@ -166,10 +169,11 @@ def _ring_count(cv, exps, nd, R, crel):
     if not rows.size:
         return count, ok
     argb = np.where(b < 0, np.pi, 0.0)
-    P = dict(tc=tc[rows], r=r[rows], d=d[rows], R=R[rows], elr=elr[rows], lb=lb[rows],
-             argb=argb[rows], mchi=mchi[rows], eta_lam=eta_lam[rows], n_T=n_T[rows],
-             eta_chi=eta_chi[rows], e=e, dT=dT, ar=ar[rows], dist=dist[rows],
-             tmin=tmin[rows])
+    P = dict(tc=tc, r=r, d=d, R=R, elr=elr, lb=lb, argb=argb, mchi=mchi, eta_lam=eta_lam,
+             n_T=n_T, eta_chi=eta_chi, ar=ar, dist=dist, tmin=tmin)
+    if rows.size < m:  # (all rows: no gathers)
+        P = {k: v[rows] for k, v in P.items()}
+    P.update(e=e, dT=dT)
     # first the bad set's arcs in closed form (deg T <= 2, analysis.polyarcs);
     # the sampled arcs for the rows it leaves
     lost, okr = closed_arcs(P)
