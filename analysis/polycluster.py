@@ -326,6 +326,44 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS):
     return z, e[:, None]
 
 
+def _order_desc(key):
+    """Column order (m, C) sorting each row of ``key`` descending: for
+    ``C <= 4`` by compare-exchanges on columns (ties keep the column order),
+    else ``argsort``."""
+    m, C = key.shape
+    if C > 4:
+        return np.argsort(-key, axis=1)
+    k = [key[:, j] for j in range(C)]
+    o = [np.full(m, j, dtype=np.int64) for j in range(C)]
+    net = {1: (), 2: ((0, 1),), 3: ((0, 1), (1, 2), (0, 1)),
+           4: ((0, 1), (2, 3), (0, 2), (1, 3), (1, 2))}[C]
+    for i, j in net:
+        sw = k[j] > k[i]
+        k[i], k[j] = np.where(sw, k[j], k[i]), np.where(sw, k[i], k[j])
+        o[i], o[j] = np.where(sw, o[j], o[i]), np.where(sw, o[i], o[j])
+    return np.stack(o, axis=1)
+
+
+def _kept_first(keep):
+    """Column order (m, C) with each row's True columns first, both groups
+    in column order (``argsort(~keep, kind="stable")``), by ranks for ``C
+    <= 4``."""
+    m, C = keep.shape
+    if C > 4:
+        return np.argsort(~keep, axis=1, kind="stable")
+    nk = keep[:, 0].astype(np.int64)
+    for j in range(1, C):
+        nk += keep[:, j]
+    order = np.empty((m, C), dtype=np.int64)
+    rows = np.arange(m)
+    before = np.zeros(m, dtype=np.int64)  # kept columns before j
+    for j in range(C):
+        kj = keep[:, j]
+        order[rows, np.where(kj, before, nk + (j - before))] = j
+        before += kj
+    return order
+
+
 def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tries=_TRIES,
                     steps=_STEPS):
     """Certified spectral radius of cells from several warm starts each.
@@ -387,7 +425,7 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tri
         conv = np.isfinite(e) & (2.0 * e <= tol * np.maximum(1.0, az))
     # sort by modulus, unconverged last; drop discs overlapping a kept one
     key = np.where(conv, az, -np.inf)
-    order = np.argsort(-key, axis=1)
+    order = _order_desc(key)
     keep = np.take_along_axis(conv, order, axis=1)
     # the columns past the most converged starts of any row hold no disc
     # (they sort last, unconverged, and are never kept): left out
@@ -416,7 +454,7 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tri
     nk = keep[:, 0].astype(np.int64)
     for j in range(1, C):
         nk += keep[:, j]
-    order = np.argsort(~keep, axis=1, kind="stable")[:, :min(C, tries + 1)]
+    order = _kept_first(keep)[:, :min(C, tries + 1)]
     z = np.take_along_axis(z, order, axis=1)
     e = np.take_along_axis(e, order, axis=1)
     az = np.take_along_axis(az, order, axis=1)

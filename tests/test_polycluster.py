@@ -7,6 +7,7 @@ within 1e-9 of the true one, whatever warm starts it is given.
 """
 
 import numpy as np
+import pytest
 
 from analysis.polycluster import _cluster_radius, _count_inside, pair_starts, top_starts
 
@@ -107,3 +108,21 @@ def test_split_count_against_companion_eigenvalues():
     cs, oks = _split_count(a, dev, exps, 47)
     assert oks.tolist() == [False, False, False, True, True, False, False, True]
     assert cs[oks].tolist() == [int((mods < r).sum()) for r in R[oks]]
+
+
+@pytest.mark.parametrize("C", [1, 2, 3, 4, 6])
+def test_small_column_orders_equal_numpys(C):
+    # analysis.polycluster._order_desc (compare-exchanges for C <= 4) sorts
+    # each row descending like argsort (with ties and -inf), and _kept_first
+    # equals argsort(~keep, kind="stable") (numpy's own routines as the
+    # reference)
+    from analysis.polycluster import _kept_first, _order_desc
+
+    rng = np.random.default_rng(C)
+    key = np.where(rng.random((2000, C)) < 0.3, -np.inf,
+                   rng.integers(0, 4, (2000, C)).astype(float))
+    o = _order_desc(key)
+    np.testing.assert_array_equal(np.take_along_axis(key, o, 1), -np.sort(-key, axis=1))
+    np.testing.assert_array_equal(np.sort(o, axis=1), np.tile(np.arange(C), (2000, 1)))
+    keep = rng.random((2000, C)) < 0.5
+    np.testing.assert_array_equal(_kept_first(keep), np.argsort(~keep, axis=1, kind="stable"))
