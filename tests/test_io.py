@@ -288,8 +288,21 @@ def test_a_commit_waits_for_the_folder_lock(tmp_path):
     fcntl.flock(fd, fcntl.LOCK_EX)
     p = ctx.Process(target=_commit_loop, args=(str(tmp_path), 1, 1, ctx.Barrier(1)))
     p.start()
-    time.sleep(1.0)
+
+    def blocked():
+        # the kernel lists a process waiting for a lock as "N: -> FLOCK ... PID"
+        with open("/proc/locks") as fh:
+            return any("->" in line and "FLOCK" in line and f" {p.pid} " in line
+                       for line in fh)
+
+    # until the writer waits for the lock (was: a fixed 1 s), or it is done,
+    # or the commit is there (the lock not honoured: the assertion below fails)
+    t0 = time.monotonic()
+    while not (blocked() or p.exitcode is not None or (tmp_path / "a.txt").exists()):
+        assert time.monotonic() - t0 < 30, "the writer neither waited nor committed"
+        time.sleep(0.01)
     assert not (tmp_path / "a.txt").exists()  # staged, waiting for the lock
+    assert blocked() and p.is_alive()
     fcntl.flock(fd, fcntl.LOCK_UN)
     os.close(fd)
     p.join(30)
@@ -312,11 +325,22 @@ def test_sigterm_is_deferred_inside_a_critical_section():
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
 
 
-def test_worker_pool_kills_its_workers_on_an_exception():
+def _mark_and_sleep(path, seconds):
+    """A pool task: says it runs (creates ``path``), then sleeps."""
+    open(path, "w").close()
+    time.sleep(seconds)
+
+
+def test_worker_pool_kills_its_workers_on_an_exception(tmp_path):
     with pytest.raises(RuntimeError):
         with _cli.worker_pool(2) as pool:
-            futures = [pool.submit(time.sleep, 60) for _ in range(2)]
-            time.sleep(0.5)
+            marks = [tmp_path / f"task{i}" for i in range(2)]
+            futures = [pool.submit(_mark_and_sleep, str(m), 60) for m in marks]
+            # both workers inside their 60 s task (was: a fixed 0.5 s)
+            t0 = time.monotonic()
+            while not all(m.exists() for m in marks):
+                assert time.monotonic() - t0 < 30, "the tasks did not start"
+                time.sleep(0.01)
             pids = [p.pid for p in mp.active_children()]
             raise RuntimeError("stop")
     t0 = time.monotonic()
