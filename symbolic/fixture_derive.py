@@ -77,6 +77,45 @@ def _law(f, D, u):
     return c * (fg + c_tau * (f - fg))
 
 
+def _xreplace(expr, rule):
+    """``expr.xreplace(rule)`` (a sympy expression or matrix), each distinct
+    subexpression replaced once.
+
+    sympy's ``xreplace`` walks an expression as a tree, so a subexpression
+    shared by many others is rebuilt as often as it occurs: the moving
+    tube's rate (a few thousand distinct nodes) was walked 1.1 million
+    times, 40 % of its derivation.  This is ``Basic._xreplace`` node by node
+    (a node in ``rule`` is replaced, others are rebuilt from their replaced
+    arguments when one changed, ``func(*args)``), with the result of each
+    node kept: the same expression, so the same generated code (checked on
+    the built-in fixtures' derivations).
+    """
+    if not rule:
+        return expr
+    memo = {}
+
+    def rep(e):
+        try:
+            return memo[e]
+        except KeyError:
+            pass
+        if e in rule:
+            out = rule[e], True
+        else:
+            args, changed = [], False
+            for a in e.args:
+                if getattr(a, "_xreplace", None) is not None:
+                    a, ch = rep(a)
+                    changed |= ch
+                args.append(a)
+            out = (e.func(*args), True) if changed else (e, False)
+        memo[e] = out
+        return out
+    if isinstance(expr, sp.MatrixBase):
+        return expr.applyfunc(lambda x: rep(x)[0])
+    return rep(expr)[0]
+
+
 def _subs_pose(expr, fx, pose):
     from models.fixtures.base import P, Z
 
@@ -84,7 +123,7 @@ def _subs_pose(expr, fx, pose):
     rep = {P[i]: p[i] for i in range(3)}
     rep.update({Z[i]: z[i] for i in range(3)})
     rep.update(dict(zip(fx.params, prm)))
-    return sp.Matrix(expr).xreplace(rep)
+    return _xreplace(sp.Matrix(expr), rep)
 
 
 def fixture_rate(fixture, user, *, moving=False, sigma_rate=None):
@@ -263,14 +302,14 @@ def check_reference(fixture, sigma=None):
 def _linearise(fixture, user, sig):
     check_reference(fixture, sig)
     rate, var = fixture_rate(fixture, user)
-    rate = rate.xreplace({_sigma: sig})
+    rate = _xreplace(rate, {_sigma: sig})
     zero = {x: 0 for x in var["e"] + var["e_m"] + var["f_h"]}
     m = fixture.m
 
     def jac(vs):
         if not vs:
             return sp.zeros(m, m)
-        return rate.jacobian(sp.Matrix(vs)).xreplace(zero)
+        return _xreplace(rate.jacobian(sp.Matrix(vs)), zero)
     return FixtureLinearisation(fixture, user, jac(var["e"]), jac(var["e_m"]),
                                 jac(var["f_h"]), sig)
 
@@ -404,9 +443,9 @@ def _rotation_functions(fixture, user, term):
     zero = {x: 0 for x in var["e"] + var["e_m"] + var["f_h"]}
     age = var["A_m"] if term == "m" else var["A_h"]
     other = var["A_h"] if term == "m" else var["A_m"]
-    b = sp.diff(rate[0, 0], which[0]).xreplace(zero).xreplace(
-        {_sigma: fixture.sigma0, other: 0})
-    b0 = b.xreplace({_tau: 0, age: 0})
+    b = _xreplace(_xreplace(sp.diff(rate[0, 0], which[0]), zero),
+                  {_sigma: fixture.sigma0, other: 0})
+    b0 = _xreplace(b, {_tau: 0, age: 0})
     fb = sp.lambdify(_ARGS + (T, _tau, age), b, "numpy", cse=True)
     f0 = sp.lambdify(_ARGS, b0, "numpy")
     # identically one?  b(tau, A) = b0 at random points (a moving frame turns
@@ -666,7 +705,7 @@ def _tick_functions(fixture, user, rate_s):
     and whether its derivatives are static."""
     rate, var = fixture_rate(fixture, user, moving=True, sigma_rate=rate_s)
     m = fixture.m
-    rate = rate.xreplace({_sigma: fixture.sigma0})
+    rate = _xreplace(rate, {_sigma: fixture.sigma0})
     allv = var["e"] + var["e_m"] + var["f_h"]
     # one lambdified rate (common subexpressions shared), differentiated by
     # the complex step: d f/d x_j = Im f(x + i h e_j) / h, exact to rounding

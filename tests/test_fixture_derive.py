@@ -196,3 +196,29 @@ def test_fixture_stable_sets_match_the_paper_analysis(fixture, task, user):
     for (a, b), (c, d) in zip(got.intervals, ref.intervals):
         assert a == pytest.approx(c, rel=1e-9, abs=1e-12)
         assert b == pytest.approx(d, rel=1e-9, abs=1e-12)
+
+
+def test_shared_xreplace_is_sympys_xreplace():
+    """symbolic.fixture_derive._xreplace (each distinct subexpression
+    replaced once) against sympy's own ``xreplace`` (reference): equal
+    results on an expression with a subexpression shared 2**12 times as a
+    tree, a rule that replaces a compound node, a rule that matches nothing
+    (the very objects back), an empty rule, a matrix, the tube's moving rate."""
+    from symbolic.fixture_derive import _sigma, _xreplace, fixture_rate
+
+    x, y, z = sp.symbols("x y z", real=True)
+    e = sp.sin(x) * y + sp.exp(x * y)
+    for _ in range(12):  # a DAG of 13 levels: 2**12 copies of e as a tree
+        e = sp.cos(e) + e * z
+    for rule in ({x: 2 * z}, {x * y: sp.pi}, {sp.sin(x): y ** 2, z: 1},
+                 {sp.Symbol("unused"): 1}):
+        assert _xreplace(e, rule) == e.xreplace(rule)
+    assert _xreplace(e, {sp.Symbol("unused"): 1}) is e and _xreplace(e, {}) is e
+    M = sp.Matrix([[e, x], [sp.Integer(3), sp.sqrt(x + y)]])
+    got = _xreplace(M, {x: z + 1})
+    assert isinstance(got, sp.MatrixBase) and got == M.xreplace({x: z + 1})
+    rate, var = fixture_rate(Tube([5e-5 * sp.cos(sp.Symbol("s")), 5e-5 * sp.sin(
+        sp.Symbol("s")), 0.002 * sp.Symbol("s")], sp.Symbol("s"), (0.0, 20.0),
+        axis=(0.0, 0.0, 1.0)), "perfect", moving=True, sigma_rate=500.0)
+    rule = {_sigma: 0.0, var["e"][0]: 0}
+    assert _xreplace(rate, rule) == rate.xreplace(rule)
