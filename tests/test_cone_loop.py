@@ -138,6 +138,7 @@ def test_generic_loop_cone_law_is_bitwise_velocity_single(monkeypatch):
     # reference: models.fixture._velocity_single with the cone's terms (what
     # the generic loop called before conetick._ConeLaw), on random 3-vector
     # forces and errors; degenerate ticks must go through it
+    from models.controller import _dg_unit
     from models.fixture import _frame_terms, _unit_c, _velocity_single
 
     ct_mod = importlib.import_module("models.simulate.conetick")
@@ -178,8 +179,15 @@ def test_generic_loop_cone_law_is_bitwise_velocity_single(monkeypatch):
             ref = _velocity_single(f, D[:, :d.shape[1]], c[:d.shape[1]], ct[:d.shape[1]],
                                    kd[:d.shape[1]], terms)
             out = lw(f, terms)
+            # the unit D_g the virtual mass reads (models.controller._dg_unit)
+            gref = _dg_unit(f, D[:, :d.shape[1]], kd[:d.shape[1]], terms)
+            g = lw.dg_unit(f, terms)
         np.testing.assert_array_equal(out, ref, err_msg=case)
+        np.testing.assert_array_equal(g, gref, err_msg=case)
         assert fallbacks == ([1] if fallback else []), case
+    # the law's own D_g only for the forces and terms of its last call
+    f2 = f + rng.normal(size=f.shape)
+    np.testing.assert_array_equal(lw.dg_unit(f2, terms), _dg_unit(f2, d, kd[:1], terms))
 
 
 def test_generic_loop_cone_geometry_is_bitwise_the_task_functions():

@@ -143,9 +143,23 @@ class _ConeLaw:
         self.du, self.du_last = du, _last(du)
         self.c, self.ct, self.kd = c, ct, kd
         self._kb = self._kbmax = None
+        self._f = self._terms = self._gu = None
+
+    def dg_unit(self, f, terms):
+        """``models.controller._dg_unit(f, ., k_d, terms)`` (the unit
+        ``D_g``, zero where it vanishes): the law's own when the last call
+        had these ``f`` and ``terms`` (the same objects, not changed since:
+        the loop does not write to them) and took the fast path (the same
+        operations; no member vanishes there), else ``_dg_unit`` itself."""
+        if self._gu is not None and f is self._f and terms is self._terms:
+            return self._gu
+        from ..controller import _dg_unit
+
+        return _dg_unit(f, self.du, self.kd, terms)
 
     def __call__(self, f, terms):
         du, uK, k1, kb = terms
+        self._f, self._terms, self._gu = f, terms, None
         if du is not self.du:
             return _velocity_single(f, du, self.c, self.ct, self.kd, terms)
         if kb is not self._kb:
@@ -175,7 +189,8 @@ class _ConeLaw:
         np.add(nrm, p[2], out=nrm)
         np.sqrt(nrm, out=nrm)
         gu = np.divide(ds, nrm, out=ds)
-        fD = np.multiply(gu, np.einsum(_DOT, _last(gu), fl), out=gu)  # [D_g] f
+        self._gu = gu                                      # unit D_g, kept
+        fD = gu * np.einsum(_DOT, _last(gu), fl)           # [D_g] f
         v = f - fD
         v *= self.ct
         v += fD

@@ -790,7 +790,8 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
                 v_m = _rotate_z(v, -az)
             else:
                 v = _mass_step(_rotate_z(v_m, az), v,
-                               _dg_unit(fs, Dt, kd, terms), m_e1, m_e2)
+                               law.dg_unit(fs, terms) if law is not None
+                               else _dg_unit(fs, Dt, kd, terms), m_e1, m_e2)
                 v_m = _rotate_z(v, -az)
         if k % stride == 0:
             state6[3], state6[4], state6[5] = t1, t2, t3
