@@ -135,6 +135,7 @@ from .polytable import (  # noqa: E402, F401
     _first_steps,
     _fits_family,
     _interval_ok,
+    _late_certificates,
     _newton_dominant,
     _one_parameter_family,
     _pivot_stats,
@@ -269,8 +270,8 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
             with _prof.stage("rescue", cv.shape[0]):
                 cs = _columns(cv, fam)
                 b = cs[fam["piv"]] if fam["piv"] is not None else np.zeros(cv.shape[0])
-                r, ok = _dominant_rescue(cs, b, z_all[sub], e_all[sub], j_all[sub], fam,
-                                         tab)
+                r, ok, zr_, er_ = _dominant_rescue(cs, b, z_all[sub], e_all[sub], j_all[sub],
+                                                   fam, tab)
             bad = np.flatnonzero(~ok)
             if bad.size and nd <= _DOM_MAX_DEGREE:
                 # every root from its companion eigenvalue, certified by
@@ -293,6 +294,13 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
                                                  crel, pair_starts(z_all[sub][bad]))
                 r[bad[okb]] = rb[okb]
                 bad = bad[~okb]
+            if bad.size and nd > _DOM_MAX_DEGREE:  # the cells' own counts (late: costly)
+                with _prof.stage("rescue", 0):
+                    _late_certificates(cs, np.abs(zr_), zr_, er_, j_all[sub], ok, fam,
+                                       tab, rows=bad)
+                    got = bad[ok[bad]]
+                    r[got] = np.abs(zr_[got])
+                    bad = bad[~ok[bad]]
             if bad.size:
                 fb.append(pos[sub][bad])
                 r[bad] = _undecided(cv[bad], cols, nd, fallback is not None)

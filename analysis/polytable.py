@@ -537,13 +537,14 @@ def _dominant_rescue(cs, b, z, e, j, fam, tab, tol=_RHO_TOL):
     root) and the interval conditions again; up to core degree
     ``_DOM_MAX_DEGREE`` every converged cell still not accepted gets a
     certificate of its own (:func:`_cell_certificates`, Schur-Cohn).  Above
-    it those cells are left to the caller's cluster stage
-    (:func:`analysis.polycluster._cluster_radius`), whose count (the delay
-    ring's crossings, Rouche, then the argument principle) decides them at
-    a fraction of the cost of a per-cell argument principle on 2048 samples
-    (measured on the path/human map: 3.7 -> 0.8 ms for its 407 cells, 7 of
-    90 decided there before, the same cells decided after).
-    Returns ``(rho, ok)``.
+    it (``late``: the argument principle on 256, then 2048 samples) that
+    certificate is left to the caller, who first tries the cluster stage
+    (:func:`analysis.polycluster._cluster_radius`: the delay ring's
+    crossings, Rouche, then the argument principle), which decides most
+    such cells at a fraction of the cost (the path/human map: all of its
+    90, for which the per-cell counts spent 2.3 ms and decided 7).
+    Returns ``(rho, ok, z, e)``, the iterates and disc radii after the
+    steps (for the late certificates).
     """
     with np.errstate(all="ignore"):
         rho = np.abs(z)
@@ -558,14 +559,28 @@ def _dominant_rescue(cs, b, z, e, j, fam, tab, tol=_RHO_TOL):
             z[slow] = zs
             ok[slow] = _interval_ok(csl, b[slow], zs, rho[slow], e[slow], j[slow], fam,
                                     tab, tol)
+        if fam["nd"] <= _DOM_MAX_DEGREE:
+            _late_certificates(cs, rho, z, e, j, ok, fam, tab, tol)
+    return rho, ok, z, e
+
+
+def _late_certificates(cs, rho, z, e, j, ok, fam, tab, tol=_RHO_TOL, rows=None):
+    """:func:`_cell_certificates` for the converged cells (``2 e <= tol
+    max(1, rho)``) among ``rows`` (all when None) not yet ``ok``; sets
+    ``ok`` in place where they hold (``cs`` the columns of every cell)."""
+    with np.errstate(all="ignore"):
         conv = 2.0 * e <= tol * np.maximum(1.0, rho)
-        idx = np.flatnonzero(conv & ~ok)
-        if idx.size and fam["nd"] <= _DOM_MAX_DEGREE:
-            k = np.where(np.abs(z.imag) > e, 2, 1)
-            ok[idx] = _cell_certificates([c if isinstance(c, float) else c[idx] for c in cs],
-                                         rho[idx], e[idx], k[idx],
-                                         tab["rho2"].take(j[idx]), fam)
-    return rho, ok
+    sel = conv & ~ok
+    if rows is not None:
+        keep = np.zeros(sel.size, dtype=bool)
+        keep[rows] = True
+        sel &= keep
+    idx = np.flatnonzero(sel)
+    if idx.size:
+        k = np.where(np.abs(z.imag) > e, 2, 1)
+        ok[idx] = _cell_certificates([c if isinstance(c, float) else c[idx] for c in cs],
+                                     rho[idx], e[idx], k[idx],
+                                     tab["rho2"].take(j[idx]), fam)
 
 
 def _cell_certificates(cs, rho, e, k, rho2, fam):
@@ -573,14 +588,12 @@ def _cell_certificates(cs, rho, e, k, rho2, fam):
 
     ``R`` between the next radius of the table (``rho2``) and the disc's
     inner edge ``rho - e``; :func:`analysis.polystab._schur_cohn_point` on the cell's own
-    polynomial, two radii tried (core degree <= ``_DOM_MAX_DEGREE``; above
-    it the recursion's rounding bound is too wide and
-    :func:`_dominant_rescue` does not call it).  True where it holds (see
+    polynomial, two radii tried (above core degree ``_DOM_MAX_DEGREE``,
+    where that recursion's rounding bound is too wide, the argument
+    principle, :func:`_winding_ok`).  True where it holds (see
     :func:`_dominant_chunk` for the conclusion).
     """
     nd, exps = fam["nd"], fam["exps"]
-    if nd > _DOM_MAX_DEGREE:
-        raise ValueError(f"nd={nd} is above _DOM_MAX_DEGREE={_DOM_MAX_DEGREE}")
     ok = np.zeros(rho.size, dtype=bool)
     inner = rho - e
     for frac in (0.5, 0.25):
@@ -588,6 +601,19 @@ def _cell_certificates(cs, rho, e, k, rho2, fam):
         if not todo.size:
             break
         R = rho2[todo] + frac * (inner[todo] - rho2[todo])
+        if nd > _DOM_MAX_DEGREE:  # the argument principle (Schur-Cohn's bound too wide)
+            a = np.zeros((todo.size, nd + 1))
+            dev = np.zeros((todo.size, nd + 1))
+            g = 10.0 * (nd + 1) * np.finfo(float).eps + fam.get("crel", 0.0)
+            with np.errstate(all="ignore"):
+                for c, ex in zip(cs, exps):
+                    ex = int(ex)
+                    cv = c if isinstance(c, float) else c[todo]
+                    a[:, ex] = cv * R ** ex
+                    dev[:, ex] = (g + (ex + 4) * _U) * np.abs(a[:, ex]) * (1.0 + 8.0 * _U)
+            okc = _winding_ok(a, dev, nd - k[todo])
+            ok[todo] = okc & (inner[todo] > R) & (R > 0)
+            continue
         X0 = np.zeros((nd + 1, todo.size))
         Rad = np.zeros((nd + 1, todo.size))
         for c, ex in zip(cs, exps):
