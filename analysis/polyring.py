@@ -657,15 +657,22 @@ def ring_pair_starts(cv, exps, nd):
             argb = np.where(b < 0, np.pi, 0.0)
             chi = e * ts + np.angle(T) - argb
             off = np.pi - np.mod(chi, 2.0 * np.pi)  # to the nearest branch
-            tb = ts[:, None] + (off[:, None] + 2.0 * np.pi * np.arange(-1, 2)[None, :]) / e
-            rb = np.broadcast_to(r[:, None], tb.shape)
-            ang = tb
+            ks = 2.0 * np.pi * np.arange(-1, 2) / e
+            tb = ts[:, None] + (off / e)[:, None] + ks[None, :]
+            # cos, sin of the branches' angles by the addition theorem from
+            # theta* (c, s) and off / e (one pair of calls on m, not 3 m)
+            co, so = np.cos(off / e), np.sin(off / e)
+            ca, sa = (c * co - s * so)[:, None], (s * co + c * so)[:, None]
+            ck, sk = np.cos(ks)[None, :], np.sin(ks)[None, :]
             t1 = tc[:, 1, None]
             t2 = tc[:, 2, None] if dT == 2 else 0.0
             amb = (np.pi - argb)[:, None]  # arg(-b)
             w = 2.0 * np.pi / e
-            for _ in range(_PAIR_FIXED):  # fixed point on each branch (ring_starts')
-                x, y = rb * np.cos(ang), rb * np.sin(ang)
+            rb, ang = r[:, None], tb
+            x, y = rb * (ca * ck - sa * sk), rb * (sa * ck + ca * sk)
+            for it in range(_PAIR_FIXED):  # fixed point on each branch (ring_starts')
+                if it:
+                    x, y = rb * np.cos(ang), rb * np.sin(ang)
                 if dT == 2:  # T = z^2 + t1 z + t2 in real arithmetic
                     Tr = (x + t1) * x - y * y + t2
                     Ti = (2.0 * x + t1) * y
