@@ -58,6 +58,11 @@ _STEPS = 2 * _NEWTON_MAX_ITER
 #: Radii tried per cell: below the 1st, 2nd, 3rd largest distinct candidate.
 _TRIES = 3
 
+#: The stop of :func:`_polish` for the starts whose step disc at
+#: ``_STEP_STOP`` is not accepted (a near-double root, where Newton is
+#: slower): the former rule, every step below ``1e-15 |z|``.
+_STEP_FINAL = 1e-15
+
 #: Rows per call of the circle count.
 _COUNT_BATCH = 512
 
@@ -247,7 +252,7 @@ def _direct_discs(z, cv, exps, nd, crel):
     return nd * (np.abs(p) + gamma * S) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
 
 
-def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS):
+def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STOP):
     """Newton from the starts ``z`` (m, C), each start on its own; returns
     ``(z, e)`` folded to ``Im z >= 0``, ``e`` the radius of an inclusion
     disc about ``z`` (inf where not finite).
@@ -257,10 +262,12 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS):
     ``steps`` steps.  Its disc: where it stopped so, the one about the new
     iterate from the step's own evaluation
     (:func:`analysis.polystab._step_disc`; no evaluation at the new
-    iterate), when that is accepted (``2 e <= tol max(1, |z|)``); else, and
-    for the starts that did not stop, the disc from ``p`` at the last
-    iterate (:func:`_direct_discs`).  Either disc holds a root; what
-    certifies is the disc, not the stop.
+    iterate), when that is accepted (``2 e <= tol max(1, |z|)``); a start
+    whose step disc is not accepted goes on to the former stop (every step
+    below ``_STEP_FINAL |z|``, ``stop_at``); the starts that did not stop
+    so take the disc from ``p`` at their last iterate
+    (:func:`_direct_discs`).  Either disc holds a root; what certifies is
+    the disc, not the stop.
 
     A start also stops once it is lost (:func:`_lost_starts`: its iterate
     is not finite, or so far outside every root that it stays outside them
@@ -285,7 +292,7 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS):
             step = p / dp
             a_s, a_z = np.abs(step), np.abs(zl)
             zn = zl - step
-            stop = a_s <= _STEP_STOP * a_z
+            stop = a_s <= stop_at * a_z
             lost = _lost_starts(a_z, a_s, fl, nd, steps - 1 - it) & ~stop
             if _prof._REC is not None:  # the step, its modulus, the tests
                 _prof.work("c", 2 * zl.size, 2)
@@ -317,10 +324,16 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS):
             eh = _step_disc(s_adp[h, None], az, as_, S, dS, nd, crel)[:, 0]
             good = 2.0 * eh <= tol * np.maximum(1.0, np.abs(z[h, 0]))
             e[h[good]] = eh[good]
+            again = h[~good]
+            if again.size and stop_at > _STEP_FINAL:  # on to the former stop
+                za, ea = _polish(cv[again], exps, nd, crel, z[again], tol, steps, _STEP_FINAL)
+                z[again] = za
+                e[again] = np.where(np.isfinite(ea[:, 0]), ea[:, 0], -1.0)  # (not redone)
         # the others' (not lost) from p at their iterate
         rest = np.flatnonzero(~gone & ~np.isfinite(e))
         if rest.size:
             e[rest] = _direct_discs(z[rest], cv[rest], exps, nd, crel)[:, 0]
+        e[e < 0] = np.inf
     e[~np.isfinite(e) | ~np.isfinite(z[:, 0])] = np.inf
     z = np.where(z.imag < 0, z.conj(), z)
     return z, e[:, None]
