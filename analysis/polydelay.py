@@ -34,11 +34,12 @@ the discs' radius (accepted when ``2 e <= 1e-9 max(1, rho)``, the other
 routes' tolerance).  This decides the cells whose dominant roots are
 ``T``'s (the cone's loop outside the delay ring: 85 % of the README
 rcm/human map); the others (a root of the delay ring dominant, or the ring
-close to ``T``'s root) are left to the nodes and the cluster stage, whose
-circle count (:func:`analysis.polycluster._count_inside`) tries
-:func:`_rouche_top_count` first, then the crossings count of the delay
-ring (:func:`analysis.polyring._ring_count`, for a constant tail; its names
-and :func:`analysis.polyring.ring_starts` stay importable from here).
+close to ``T``'s root) are left to the ring stage, the cluster stage and
+the nodes (:mod:`analysis.polynodes`), whose circle count
+(:func:`analysis.polycluster._count_inside`) takes the crossings count of
+the delay ring (:func:`analysis.polyring._ring_count`, for a constant
+tail; its names and :func:`analysis.polyring.ring_starts` stay importable
+from here) and :func:`_rouche_top_count`.
 
 References: P. Henrici, Applied and Computational Complex Analysis I
 (1974), Thm. 4.10b (Rouche) and 6.4e (inclusion discs).
@@ -374,10 +375,14 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             if not todo.size or nc < 1:
                 break
             Rt = Rc[todo, cs].T.ravel()  # candidate-major
-            ii = np.tile(idx[todo], nc)
-            okm, n_in = _margin(Rt, e, ar[ii], d[ii], tdev[ii], tail[ii], texps)
-            # exactly q roots outside: the outer group's, in the polished discs
-            okm &= (n_in == dT - q[ii]) & (Rt < inner[ii]) & (Rt > lower[ii])
+            if nc == 1 and todo.size == m:  # every row, once: no gathers
+                okm, n_in = _margin(Rt, e, ar, d, tdev, tail, texps)
+                okm &= (n_in == dT - q) & (Rt < inner) & (Rt > lower)
+            else:
+                ii = np.tile(idx[todo], nc)
+                okm, n_in = _margin(Rt, e, ar[ii], d[ii], tdev[ii], tail[ii], texps)
+                # exactly q roots outside: the outer group's, in the polished discs
+                okm &= (n_in == dT - q[ii]) & (Rt < inner[ii]) & (Rt > lower[ii])
             okm = okm.reshape(nc, todo.size)
             hit = okm.any(axis=0)
             first = np.argmax(okm, axis=0)[hit]
