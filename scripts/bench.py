@@ -61,7 +61,10 @@ paper maps, Monte Carlo, gate (:mod:`bench.bench_maps`)
     ``floor``: the map's stage breakdown in the same run (CPU ms and cells
     per stage, counted numpy work), ``numpy_floor_cells_per_s`` (the
     required stages' counted work at numpy's per-element and per-call costs
-    measured in the run) and ``bound``, the stage that bounds it;
+    measured in the run) and ``bound``, the stage that bounds it, with the
+    rates issue 12's ratios need (``needed_cells_per_s_vs_control``: 1000x
+    per-cell python-control, ``needed_cells_per_s_vs_eigvals``: 100x batched
+    eigvals) and, in ``bound``, each one the numpy floor itself cannot reach;
     ``monte_carlo_samples_per_s``; ``gate_paper_s``; ``human_map_peak_memory_mb``
     (traced) and ``human_map_peak_rss_mb`` (resident) of a ``--human-memory-n``
     squared path/human map (default 2000) in a fresh process.  ``main_job_cpu_s``
