@@ -14,6 +14,7 @@ from models.tasks import LinePath
 from models.users import HumanModel
 
 _sim = importlib.import_module("models.simulate.run")
+_core = importlib.import_module("models.simulate.core")
 _T = 1 / 300
 
 _CASES = {
@@ -50,6 +51,9 @@ def test_line_loop_is_bitwise_the_generic_loop(monkeypatch, name):
     monkeypatch.setattr(_sim, "_run_line_true", spy)
     fast = simulate("path", "human", canonical=True, progress=False, **_CASES[name])
     monkeypatch.setattr(_sim, "_FAST_LINE", False)
+    # the reference is the numpy tick loop (also for one member, which
+    # would otherwise run on floats: models.simulate.linescalar)
+    monkeypatch.setattr(_core, "_SCALAR_LINE", False)
     ref = simulate("path", "human", canonical=True, progress=False, **_CASES[name])
     assert calls == [1]  # the frame loop ran, the reference did not
     for attr in ("time", "states", "tool", "forces", "errors", "diverged",
@@ -83,3 +87,82 @@ def test_other_configurations_take_the_generic_loop(monkeypatch, kw):
     monkeypatch.setattr(_sim, "_run_line_true", lambda *a, **k: calls.append(1))
     r = simulate("path", "human", progress=False, duration=0.2, **kw)
     assert calls == [] and r.errors.shape[0] > 1
+
+
+#: One member on the straight path through models.simulate.linescalar (the
+#: tick loop on floats): the arm at the tick-rate camera (tests/test_robust.py),
+#: divergence, the end point, no servo delay, frames of 10 ticks with a human
+#: delay below a frame (the frame loop's condition fails), a record stride,
+#: an error scale
+_SCALAR_CASES = {
+    "arm, tick-rate camera": dict(
+        human=HumanModel.canonical().with_arm(0.5, 2.0, 100.0), k_d=0.3,
+        initial_error=1e-4, duration=1.0, divergence_bound=1.0,
+        sensor_period=_T, sensor_latency=_T),
+    "arm diverges": dict(human=HumanModel.canonical().with_arm(), c=0.01, k_d=0.5,
+                         initial_error=1e-3, duration=1.0, divergence_bound=5e-3),
+    "end point, no servo delay": dict(
+        human=HumanModel.canonical().with_arm(0.3, 10.0, 200.0), k_d=0.2,
+        initial_error=-3e-4, servo_delay=0.0, path=LinePath(length=0.01),
+        sensor_period=_T, sensor_latency=_T),
+    "frames of 10, short human delay, stride, error scale": dict(
+        k_d=0.6, initial_error=2e-3, duration=1.0, human_delay=3 * _T,
+        servo_delay=3 * _T, record_stride=3, error_scale=2.0),
+}
+
+
+@pytest.mark.parametrize("name", list(_SCALAR_CASES))
+def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name):
+    # reference: the numpy tick loop (models.simulate.core._run_path) on the
+    # same one-member run
+    calls = []
+    ls = importlib.import_module("models.simulate.linescalar")
+    lean = ls._run_line_scalar
+
+    def spy(*a, **k):
+        calls.append(1)
+        return lean(*a, **k)
+
+    monkeypatch.setattr(ls, "_run_line_scalar", spy)
+    kw = _CASES.get(name, _SCALAR_CASES[name])
+    fast = simulate("path", "human", canonical=True, progress=False, **kw)
+    monkeypatch.setattr(_core, "_SCALAR_LINE", False)
+    ref = simulate("path", "human", canonical=True, progress=False, **kw)
+    assert calls == [1]  # the float loop ran, the reference did not
+    for attr in ("time", "states", "tool", "forces", "errors", "diverged",
+                 "divergence_time", "along"):
+        np.testing.assert_array_equal(getattr(fast, attr), getattr(ref, attr),
+                                      err_msg=attr)
+    for key in ref.metrics:
+        np.testing.assert_array_equal(fast.metrics[key], ref.metrics[key], err_msg=key)
+    assert fast.options["n_ticks"] == ref.options["n_ticks"]
+
+
+def test_one_member_float_law_is_velocity_single():
+    # reference: models.fixture._velocity_single with _frame_terms on arrays
+    # of one member, at random and degenerate inputs (D_g below its zero
+    # test: f normal to D and u = 0; zero force; a zero direction; NaN, inf)
+    from models.fixture import _frame_terms, _velocity_single
+
+    ls = importlib.import_module("models.simulate.linescalar")
+    rng = np.random.default_rng(31)
+    cases = [(rng.normal(size=2) * 10.0 ** rng.uniform(-3, 3), rng.normal(size=2),
+              rng.normal(size=2) * 10.0 ** rng.uniform(-8, 0)) for _ in range(200)]
+    cases += [((0.0, 2.0), (1.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (1.0, 0.0), (0.0, 1e-4)),
+              ((1.0, 2.0), (0.0, 0.0), (1e-4, 0.0)), ((np.nan, 1.0), (1.0, 0.0), (0.0, 1e-4)),
+              ((np.inf, 1.0), (1.0, 0.0), (0.0, 1e-4)), ((-0.0, 3.0), (-0.0, 1.0), (-0.0, 0.0)),
+              ((0.0, 2.0), (1.0, 0.0), (0.0, 1e-300)),  # tiny D_g: zeroed
+              ((1.0, 2.0), (1.0, 0.0), (0.0, np.nan)),  # np.maximum's NaN
+              ((1.0, 2.0), (1.0, np.nan), (0.0, 1e-4))]
+    for f, D, u in cases:
+        c, ct, kd = rng.uniform(0.001, 5), rng.uniform(0, 1), rng.uniform(0, 0.99)
+        Da, ua, fa = (np.array(x, dtype=float).reshape(2, 1) for x in (D, u, f))
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            t = _frame_terms(Da, ua, np.array([kd]))
+            ref = _velocity_single(fa, Da, np.array([c]), np.array([ct]), np.array([kd]), t)
+            du0, du1 = ls._unit2(float(D[0]), float(D[1]))
+            tf = (du0, du1, float(t[1][0, 0]), float(t[1][1, 0]), 1.0 - kd, float(t[3][0]))
+            out = ls._law(float(f[0]), float(f[1]), tf, c, ct, kd)
+        assert (du0, du1) == (float(t[0][0, 0]), float(t[0][1, 0])) or np.isnan(du0)
+        np.testing.assert_array_equal(np.array(out), ref[:, 0], err_msg=str((f, D, u)))
+        assert np.array_equal(np.signbit(np.array(out)), np.signbit(ref[:, 0])), (f, D, u)
