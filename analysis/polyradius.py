@@ -308,6 +308,28 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
     return (*_finish(rho, shape, fb, fallback), "dominant")
 
 
+def _allroots_cluster(cvals, exps, nd, crel, croots, bad, r):
+    """Second chance for the cells the all-roots discs leave (disjoint discs
+    are impossible at a multiple root, e.g. the deadbeat zeros of a lifted
+    loop at ``k_d = 0``, and far warm starts do not separate): the cluster
+    certificate (:func:`analysis.polycluster._cluster_radius`: Newton from
+    the coarse node's outermost roots, the discs of the dominant ones, one
+    count of the roots inside a circle below them), then from the cell's own
+    companion roots.  Sets ``r`` where certified; returns the cells left."""
+    from .polycluster import _cluster_radius, node_starts
+
+    for how in ("node", "own"):
+        if not bad.size:
+            break
+        cv = np.ascontiguousarray(cvals[bad])
+        with _prof.stage("all-roots cluster", bad.size):
+            roots = croots[bad] if how == "node" else _companion_roots(cv, nd - exps, nd)
+            rb, _, okb = _cluster_radius(cv, exps, nd, crel, node_starts(roots))
+        r[bad[okb]] = rb[okb]
+        bad = bad[~okb]
+    return bad
+
+
 def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                      crel=0.0, defer=False):
     """Certified Newton on all roots (:func:`_certified_radius`).
@@ -315,7 +337,8 @@ def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progre
     Warm start: exact roots (companion eigenvalues) on a coarse sub-grid,
     every ``_COARSE_STRIDE``-th point along each axis of ``shape``; every
     point starts from its nearest coarse point.  Points that do not certify
-    fall back to companion eigenvalues.  Returns ``(rho, n_fallback)``.
+    take the cluster certificate (:func:`_allroots_cluster`), then fall back
+    to companion eigenvalues.  Returns ``(rho, n_fallback)``.
     """
     size = int(np.prod(shape))
     rho = np.empty(size)
@@ -349,9 +372,11 @@ def _radius_allroots(compute, shape, chunks, nd, cols, exps, chunk_cells, progre
             else:
                 ci = np.zeros(m, dtype=int)
             r, ok = _certified_radius(cvals, exps, nd, croots[ci], csep[ci], crel=crel)
-            bad = ~ok
-            if np.any(bad):
-                fb.append(sl.start + np.flatnonzero(bad))
+            bad = np.flatnonzero(~ok)
+            if bad.size:  # a multiple or clustered inner root: one count instead
+                bad = _allroots_cluster(cvals, exps, nd, crel, croots[ci], bad, r)
+            if bad.size:
+                fb.append(sl.start + bad)
                 r[bad] = _undecided(cvals[bad], cols, nd, defer)
             rho[sl] = r
         if progress is not None:

@@ -34,7 +34,10 @@ python-control object per cell, by one of two methods
     * other groups (two parameters moving two coefficients): up to core
       degree 16 the **all-roots route**, every root polished by Newton's
       method from exact roots on a coarse sub-grid (every 8th cell along each
-      axis) and certified by disjoint inclusion discs; above it the
+      axis) and certified by disjoint inclusion discs (cells where they do
+      not separate, e.g. the lifted loop's multiple deadbeat roots at 0 at
+      ``k_d = 0``: the dominant roots' discs and one count of the roots
+      inside a circle below them, :mod:`analysis.polycluster`); above it the
       **nodes route**: Newton on the dominant root from the nearest coarse
       node, certified by Rouche's theorem against the node's polynomial on a
       separating circle (then the all-roots certificate).  On grids of long
@@ -319,7 +322,9 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
     if use_poly:
         how = {"dominant": "certified dominant root (Newton + Schur-Cohn interval "
                            "certificates)",
-               "all roots": "certified Newton on all roots",
+               "all roots": "certified Newton on all roots (where a multiple inner root "
+                            "keeps the discs from separating: the dominant roots' discs "
+                            "and one root count, analysis.polycluster)",
                "nodes": "certified dominant root (Newton from coarse nodes, Rouche "
                         "certificates against them)",
                "delay line": "certified dominant root (Newton from coarse nodes, Rouche "

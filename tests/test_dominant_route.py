@@ -353,3 +353,38 @@ def test_routes_by_family():
                                         human_gain=np.linspace(0.0, 2.0, 8)[:, None],
                                         human_delay=0.01)
     assert note.startswith("certified Newton on all roots")
+
+
+def test_all_roots_route_certifies_cells_with_a_multiple_inner_root(monkeypatch):
+    # the cone with the camera every 3 ticks: the rotation factors make it a
+    # two-parameter group (all-roots route); at k_d = 0 the lifted loop has
+    # deadbeat roots at 0 (a multiple root: no disjoint discs), and coarse
+    # warm starts 8 rows away do not separate others.  Those cells take the
+    # cluster certificate (dominant discs, one count); reference: mpmath
+    # roots (40 digits) of every cell's closed-form polynomial
+    from symbolic.plants import characteristic_coefficients
+    from models.params import paper_design
+
+    kw = dict(servo_delay=T, sensor_period=3 * T, sensor_latency=3 * T)
+    axes = dict(x=("force", 0.01, 0.6, 7), y=("k_d", 0.0, 0.95, 9))
+    m = gain_map("rcm", "perfect", boundary=False, **axes, **kw)
+    assert m.method.startswith("spectral radius: certified Newton on all roots")
+    assert "(0 of 63 cells fell back" in m.method
+    p = {k: v for k, v in paper_design("rcm", "perfect").items() if k not in ("force", "k_d")}
+    p.update(kw)
+    F, K = np.meshgrid(m.x, m.y)
+    co = characteristic_coefficients("rcm", "perfect", force=F, k_d=K, method="structure", **p)
+    ref = np.array([[_mp_radius(np.trim_zeros(co[i, j], "b")) for j in range(F.shape[1])]
+                    for i in range(F.shape[0])])
+    np.testing.assert_allclose(m.spectral_radius, ref, rtol=0,
+                               atol=1e-9 * max(1.0, ref.max()))
+    np.testing.assert_array_equal(m.stable, ref < 1.0)
+    # without that certificate those cells fall back to eigenvalues, counted
+    monkeypatch.setattr(_pr, "_allroots_cluster", lambda cvals, exps, nd, crel, croots,
+                        bad, r: bad)
+    m2 = gain_map("rcm", "perfect", boundary=False, **axes, **kw)
+    import re
+
+    nfb = int(re.search(r"\((\d+) of 63 cells fell back", m2.method).group(1))
+    assert nfb >= F.shape[1]  # the k_d = 0 row at least
+    np.testing.assert_allclose(m2.spectral_radius, ref, rtol=0, atol=1e-7)
