@@ -180,16 +180,23 @@ def _box_count_ok(bm, hw, R, k, fam):
     X0 = np.zeros((nd + 1, m))
     X1 = np.zeros((nd + 1, m))
     Rad = np.zeros((nd + 1, m))
+    # every column at once (rows of (t, m) arrays; a few hundred boxes: numpy's
+    # per-call cost is the price), the same operations per element as column
+    # by column; the powers column by column (R ** e with a Python int e
+    # takes numpy's scalar-power paths)
+    pw = np.empty((exps.size, m))
     for j, e in enumerate(exps):
-        e = int(e)
-        pw = R ** e
-        mid = c0[j] + bm * r[j]
-        dev = hw * r[j]
-        X0[e] = mid * pw
-        X1[e] = dev * pw
-        rad = (allow[j] + (4.0 * _U + fam.get("crel", 0.0))
-               * (abs(c0[j]) + np.abs(bm * r[j]) + np.abs(dev))) * pw
-        Rad[e] = (rad + (e + 4) * _U * (np.abs(X0[e]) + np.abs(X1[e]))) * (1.0 + 8.0 * _U)
+        pw[j] = R ** int(e)
+    c0c, rc, ac = c0[:, None], r[:, None], allow[:, None]
+    bmr = bm[None, :] * rc
+    dev = hw[None, :] * rc
+    x0 = (c0c + bmr) * pw
+    x1 = dev * pw
+    rad = (ac + (4.0 * _U + fam.get("crel", 0.0))
+           * (np.abs(c0c) + np.abs(bmr) + np.abs(dev))) * pw
+    ee = ((exps + 4) * _U)[:, None]
+    X0[exps], X1[exps] = x0, x1
+    Rad[exps] = (rad + ee * (np.abs(x0) + np.abs(x1))) * (1.0 + 8.0 * _U)
     count, ok = _pr._schur_cohn_count(X0, X1, Rad, nd)
     return ok & (count == nd - k)
 
