@@ -262,8 +262,10 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
     ``steps`` steps.  Its disc: where it stopped so, the one about the new
     iterate from the step's own evaluation
     (:func:`analysis.polystab._step_disc`; no evaluation at the new
-    iterate), when that is accepted (``2 e <= tol max(1, |z|)``); a start
-    whose step disc is not accepted goes on to the former stop (every step
+    iterate), when that is accepted (``2 e <= tol max(1, |z|)``) and the
+    step's own terms in it are below the rounding's (``tight``: the iterate
+    as close as the former stop leaves it); a start whose step disc is not
+    so accepted goes on to the former stop (every step
     below ``_STEP_FINAL |z|``, ``stop_at``); the starts that did not stop
     so take the disc from ``p`` at their last iterate
     (:func:`_direct_discs`).  Either disc holds a root; what certifies is
@@ -321,7 +323,7 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
             ch = cv[h]
             az, as_ = s_az[h, None], s_as[h, None]
             S, dS = _p_and_dp(az, np.abs(ch), exps)
-            eh = _step_disc(s_adp[h, None], az, as_, S, dS, nd, crel)[:, 0]
+            eh = _step_disc(s_adp[h, None], az, as_, S, dS, nd, crel, tight=True)[:, 0]
             good = 2.0 * eh <= tol * np.maximum(1.0, np.abs(z[h, 0]))
             e[h[good]] = eh[good]
             again = h[~good]

@@ -57,6 +57,14 @@ _CLUSTER_PASSES = 64
 #: of the same root), no decision changes.
 _RING_STARTS = 3
 
+#: Relative offset from the real axis of ``T``'s real outer root as a warm
+#: start of :func:`_ring_stage`.  On the README rcm/human map's 9 597 cells
+#: (3 301 such starts): 1e-3 polishes 123.8k start-steps and decides 9 529
+#: cells, 1e-2 107.2k and 9 564 but leaves 3 radii 1.3e-12..7.8e-12 from
+#: their 60-digit values (slower Newton at near-double pairs; 1e-3: exact
+#: to 1e-16 there), 1e-4 126.7k and 9 475.
+_T_OFF = 1e-3
+
 #: At most this many cells left by the ring and cluster stages of a grid
 #: take eigenvalues (the caller's fallback, counted) instead of the nodes
 #: route: on the README rcm/human map the two it leaves are near-double
@@ -346,8 +354,9 @@ def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
     (:func:`analysis.polycluster._cluster_radius`) from three warm starts
     each and one radius: the two largest branches of the delay ring
     (:func:`analysis.polyring.ring_pair_starts`) and ``T``'s outer root (off
-    the real axis by ``1e-3`` of its modulus where real, so that Newton can
-    reach a complex pair it turns into).  Most such cells have their two
+    the real axis by :data:`_T_OFF` of its modulus where real, so that
+    Newton can reach a complex pair it turns into), where it is above the
+    second branch.  Most such cells have their two
     largest roots there; the count on the circle between them certifies (a
     wrong start only makes it disagree).  Writes ``rho`` and ``zdom``;
     returns ``(pos, cv)`` of the cells left (for :func:`_cluster_stage`)."""
@@ -361,7 +370,7 @@ def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
             at = np.where(np.isfinite(ts), np.abs(ts), -1.0)
             t0 = ts[np.arange(pos.size), np.argmax(at, axis=1)] if ts.shape[1] else \
                 np.full(pos.size, np.nan + 0j)
-            t0 = np.where(t0.imag == 0, t0 + 1e-3j * np.abs(t0), t0)
+            t0 = np.where(t0.imag == 0, t0 + 1j * _T_OFF * np.abs(t0), t0)
             # only where it is above the second branch (else not a candidate)
             st[:, 2] = np.where(np.abs(t0) > np.abs(st[:, 1]), t0, np.nan)
     with _prof.stage("cluster stage", pos.size):

@@ -451,7 +451,7 @@ def _disc_bound(z, p, dp, cs, fam):
 _STEP_STOP = 1e-9
 
 
-def _step_disc(adp, a_z, a_s, S, dS, nd, crel):
+def _step_disc(adp, a_z, a_s, S, dS, nd, crel, tight=False):
     r"""Newton inclusion radius about ``z' = fl(z - step)`` without
     evaluating ``p`` there.
 
@@ -474,17 +474,24 @@ def _step_disc(adp, a_z, a_s, S, dS, nd, crel):
     (the division's and the subtraction's rounding, and the evaluation
     errors).  The disc ``nd |p(z')| / |p'(z')|`` about ``z'`` holds a root
     (``p'/p = sum 1/(z - r_i)``).  Returns the radius (inf where a
-    denominator is not positive or ``nd |Delta| >= |z| / 2``)."""
+    denominator is not positive or ``nd |Delta| >= |z| / 2``); with
+    ``tight``, also where the step's own terms (``gamma S' |Delta| +
+    |Delta|^2 M_2 / 2``) exceed the evaluation's rounding ``gamma S``: there
+    the new iterate is not yet as close as the rounding allows (a near-double
+    root, where Newton is slower)."""
     g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
     with np.errstate(all="ignore"):
         dl = (a_s + 2.0 * _U * (a_z + a_s)) * (1.0 + 1e-12)
         x = nd * dl / a_z
         M2 = (nd * (nd - 1.0)) * S * (1.0 + crel) * (1.0 + 1e-12) / (
             (1.0 - x) * (a_z * a_z))
-        num = adp * (16.0 * _U * a_s + _U * (a_z + a_s)) + g * S + g * dS * dl \
-            + 0.5 * dl * dl * M2
+        own = g * dS * dl + 0.5 * dl * dl * M2
+        num = adp * (16.0 * _U * a_s + _U * (a_z + a_s)) + g * S + own
         den = adp - g * dS - dl * M2
-        e = nd * num / np.where((den > 0) & (x < 0.5), den, np.nan) * (1.0 + 16.0 * _U)
+        good = (den > 0) & (x < 0.5)
+        if tight:
+            good &= own <= g * S
+        e = nd * num / np.where(good, den, np.nan) * (1.0 + 16.0 * _U)
     e[~np.isfinite(e)] = np.inf
     if _prof._REC is not None:
         _prof.work("r", 26 * np.size(e), 26)
