@@ -235,7 +235,12 @@ def closed_arcs(P):
         good &= np.isfinite(err)
 
         def off(x):  # distance to the nearest odd multiple of pi
-            return np.pi - np.abs(np.mod(x - np.pi, 2.0 * np.pi) - np.pi)
+            # (x - pi) mod 2 pi by floor (np.mod costs ~18 ns an element
+            # here): its rounding, below 1e-13 for |x| <= 1e3, is inside the
+            # 1e-12 ((e + n_T) pi + 10) of err
+            y = x - np.pi
+            y = y - (2.0 * np.pi) * np.floor(y / (2.0 * np.pi))
+            return np.pi - np.abs(y - np.pi)
 
         good &= (off(x1) > err) & (~two | (off(x2) > err))
 

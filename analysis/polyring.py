@@ -617,6 +617,23 @@ def _widest_cos(tc, dT, lb2, e, steps=3):
     return c, r
 
 
+def _cis_small(x):
+    """``(cos x, sin x)`` by their Taylor series to ``x^13`` (error below
+    2e-11 for ``|x| <= 1``), ``numpy.cos``/``numpy.sin`` where ``|x| > 1``
+    or not finite: for the warm starts of :func:`ring_pair_starts` (numpy's
+    double ``cos``/``sin`` cost ~20 ns an element here, these products
+    ~1 ns)."""
+    x2 = x * x
+    c = 1.0 + x2 * (-1.0 / 2 + x2 * (1.0 / 24 + x2 * (-1.0 / 720 + x2 * (
+        1.0 / 40320 + x2 * (-1.0 / 3628800 + x2 / 479001600)))))
+    s = x * (1.0 + x2 * (-1.0 / 6 + x2 * (1.0 / 120 + x2 * (-1.0 / 5040 + x2 * (
+        1.0 / 362880 + x2 * (-1.0 / 39916800 + x2 / 6227020800))))))
+    big = ~(np.abs(x) <= 1.0)
+    if big.any():
+        c[big], s[big] = np.cos(x[big]), np.sin(x[big])
+    return c, s
+
+
 #: Fixed-point steps of :func:`ring_pair_starts` on each branch.
 _PAIR_FIXED = 2
 
@@ -656,34 +673,39 @@ def ring_pair_starts(cv, exps, nd):
                 T = T * z + tc[:, 2]
             argb = np.where(b < 0, np.pi, 0.0)
             chi = e * ts + np.angle(T) - argb
-            off = np.pi - np.mod(chi, 2.0 * np.pi)  # to the nearest branch
+            # to the nearest branch (chi mod 2 pi by floor: np.mod costs ~18 ns
+            # an element here)
+            off = np.pi - (chi - (2.0 * np.pi) * np.floor(chi / (2.0 * np.pi)))
             ks = 2.0 * np.pi * np.arange(-1, 2) / e
             tb = ts[:, None] + (off / e)[:, None] + ks[None, :]
-            # cos, sin of the branches' angles by the addition theorem from
-            # theta* (c, s) and off / e (one pair of calls on m, not 3 m)
-            co, so = np.cos(off / e), np.sin(off / e)
+            # e^{i angle} of the branches by the addition theorem from theta*
+            # (c, s), off / e and the branch spacing, then turned by each
+            # step's change of angle (no cos / sin calls on the 3 m angles)
+            co, so = _cis_small(off / e)
             ca, sa = (c * co - s * so)[:, None], (s * co + c * so)[:, None]
             ck, sk = np.cos(ks)[None, :], np.sin(ks)[None, :]
+            ur, ui = ca * ck - sa * sk, sa * ck + ca * sk
             t1 = tc[:, 1, None]
             t2 = tc[:, 2, None] if dT == 2 else 0.0
             amb = (np.pi - argb)[:, None]  # arg(-b)
             w = 2.0 * np.pi / e
             rb, ang = r[:, None], tb
-            x, y = rb * (ca * ck - sa * sk), rb * (sa * ck + ca * sk)
-            for it in range(_PAIR_FIXED):  # fixed point on each branch (ring_starts')
-                if it:
-                    x, y = rb * np.cos(ang), rb * np.sin(ang)
+            for _ in range(_PAIR_FIXED):  # fixed point on each branch (ring_starts')
+                x, y = rb * ur, rb * ui
                 if dT == 2:  # T = z^2 + t1 z + t2 in real arithmetic
                     Tr = (x + t1) * x - y * y + t2
                     Ti = (2.0 * x + t1) * y
                 else:
                     Tr, Ti = x + t1, y
-                ang = (amb - np.arctan2(Ti, Tr)) / e
-                ang = ang + w * np.round((tb - ang) / w)
+                an = (amb - np.arctan2(Ti, Tr)) / e
+                an = an + w * np.round((tb - an) / w)
+                cd, sd = _cis_small(an - ang)
+                ur, ui = ur * cd - ui * sd, ur * sd + ui * cd
+                ang = an
                 rb = np.exp((lb2[:, None] - np.log(Tr * Tr + Ti * Ti)) / (2.0 * e))
             zb = np.empty(tb.shape, dtype=complex)
-            zb.real = rb * np.cos(ang)
-            zb.imag = np.abs(rb * np.sin(ang))  # folded to Im >= 0
+            zb.real = rb * ur
+            zb.imag = np.abs(rb * ui)  # folded to Im >= 0
             if _prof._REC is not None:
                 n3 = m * 3
                 _prof.work("r", n3 * (16 * _PAIR_FIXED + 4) + m * 40, 16 * _PAIR_FIXED + 24)
