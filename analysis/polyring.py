@@ -706,10 +706,13 @@ def ring_pair_starts(cv, exps, nd):
             zb = np.empty(tb.shape, dtype=complex)
             zb.real = rb * ur
             zb.imag = np.abs(rb * ui)  # folded to Im >= 0
-            if _prof._REC is not None:
+            if _prof._REC is not None:  # per branch and step: T, the angle's
+                # turn (_cis_small: 30 products), log, exp, atan2; once per row:
+                # theta*'s T and chi, the addition theorem, the sort below
                 n3 = m * 3
-                _prof.work("r", n3 * (16 * _PAIR_FIXED + 4) + m * 40, 16 * _PAIR_FIXED + 24)
-                _prof.work("f", n3 * (5 * _PAIR_FIXED + 2), 5 * _PAIR_FIXED + 2)
+                _prof.work("r", n3 * (50 * _PAIR_FIXED + 8) + m * 70, 50 * _PAIR_FIXED + 78)
+                _prof.work("f", n3 * 2 * _PAIR_FIXED + m * 3, 2 * _PAIR_FIXED + 3)
+                _prof.work("a", n3 * _PAIR_FIXED + m, _PAIR_FIXED + 1)
         # the largest two distinct (a mirror next to the real axis dropped):
         # the three columns sorted by modulus (three exchanges), then the
         # first two not within pi / (2 e) of a larger one
