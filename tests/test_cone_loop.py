@@ -230,3 +230,86 @@ def test_generic_loop_cone_geometry_is_bitwise_the_task_functions():
         az, az0 = rng.uniform(-4, 4, B), rng.uniform(-4, 4, B)
         np.testing.assert_array_equal(geo.unwrap(az, az0),
                                       (az - az0 + math.pi) % (2 * math.pi) - math.pi)
+
+
+#: One member with the joint hold through models.simulate.conescalar (the
+#: tick loop on floats): the paper's four runs (short), a divergence, the
+#: true error seen with a servo delay, frames of 4 ticks with a latency of
+#: two and a record stride
+_T = 1 / 300
+_SCALAR_CASES = {
+    "perfect, closed loop": dict(user="perfect", revolutions=0.3, initial_error=0.035),
+    "documented operator": dict(user="human", revolutions=0.3, seed=3),
+    "open loop operator": dict(user="human", k_d=0.0, revolutions=0.2),
+    "divergence": dict(user="perfect", k_d=0.9, initial_error=1e-3, revolutions=0.5,
+                       divergence_bound=0.004, servo_delay=3 * _T,
+                       error_scale=180 / math.pi),
+    "true error, servo delay": dict(user="human", human=HumanModel(sees="true"),
+                                    k_d=0.2, servo_delay=3 * _T, duration=1.0),
+    "frames of 4, stride": dict(user="human", sensor_period=4 * _T,
+                                sensor_latency=8 * _T, human_delay=10 * _T,
+                                record_stride=3, duration=1.0),
+}
+
+
+@pytest.mark.parametrize("name", list(_SCALAR_CASES))
+def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name):
+    # reference: the numpy tick loop (models.simulate.core._run_rcm)
+    core = importlib.import_module("models.simulate.core")
+    cs = importlib.import_module("models.simulate.conescalar")
+    calls = []
+    lean = cs._run_rcm_scalar
+
+    def spy(*a, **k):
+        calls.append(1)
+        return lean(*a, **k)
+
+    monkeypatch.setattr(cs, "_run_rcm_scalar", spy)
+    kw = dict(_SCALAR_CASES[name])
+    user = kw.pop("user")
+    fast = simulate("rcm", user, progress=False, **kw)
+    monkeypatch.setattr(core, "_SCALAR_CONE", False)
+    ref = simulate("rcm", user, progress=False, **kw)
+    assert calls == [1]  # the float loop ran, the reference did not
+    for attr in ("time", "states", "tool", "forces", "errors", "diverged",
+                 "divergence_time", "along"):
+        np.testing.assert_array_equal(getattr(fast, attr), getattr(ref, attr),
+                                      err_msg=attr)
+    for key in ref.metrics:
+        np.testing.assert_array_equal(fast.metrics[key], ref.metrics[key], err_msg=key)
+    assert fast.options["n_ticks"] == ref.options["n_ticks"]
+    if name == "divergence":
+        assert bool(ref.diverged[0] if np.ndim(ref.diverged) else ref.diverged)
+
+
+def test_one_member_float_cone_law_is_velocity_single():
+    # reference: models.fixture._velocity_single with the cone's terms on
+    # arrays of one member, at random and degenerate inputs
+    from models.fixture import _frame_terms, _unit_c, _velocity_single
+
+    cs = importlib.import_module("models.simulate.conescalar")
+    rng = np.random.default_rng(41)
+    D = np.zeros((3, 1))
+    D[2] = 1.0
+    du = _unit_c(D)
+    cases = [(rng.normal(size=3) * 10.0 ** rng.uniform(-3, 3),
+              rng.normal(size=3) * 10.0 ** rng.uniform(-8, 0)) for _ in range(200)]
+    cases += [((1.0, 2.0, 0.0), (0.0, 1e-300, 0.0)),   # tiny D_g: zeroed
+              ((0.0, 0.0, 0.0), (1e-3, 0.0, 0.0)), ((np.nan, 1.0, 1.0), (1e-3, 0.0, 0.0)),
+              ((1.0, np.inf, 1.0), (1e-3, 0.0, 0.0)), ((-0.0, -0.0, 2.0), (-0.0, 0.0, -0.0)),
+              ((1.0, 2.0, 3.0), (0.0, np.nan, 0.0))]
+    for f, u in cases:
+        c, ct, kd = rng.uniform(0.001, 5), rng.uniform(0, 1), rng.uniform(0, 0.99)
+        fa, ua = (np.array(x, dtype=float).reshape(3, 1) for x in (f, u))
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            t = _frame_terms(D, ua, np.array([kd]))
+            ref = _velocity_single(fa, D, np.array([c]), np.array([ct]), np.array([kd]),
+                                   (du,) + t[1:])
+            tf = tuple(float(x) for x in t[1][:, 0]) + (1.0 - kd, float(t[3][0]))
+            dot = cs._dot_ez(*(float(x) for x in u))
+            out = cs._law(tuple(float(x) for x in f), tf, c, ct, kd)
+        # _frame_terms' <D> u is u - e_z (e_z . u) with the exact dot product
+        np.testing.assert_array_equal(np.array([u[0] - 0.0 * dot, u[1] - 0.0 * dot,
+                                                u[2] - 1.0 * dot]), t[1][:, 0])
+        np.testing.assert_array_equal(np.array(out), ref[:, 0], err_msg=str((f, u)))
+        assert np.array_equal(np.signbit(np.array(out)), np.signbit(ref[:, 0])), (f, u)

@@ -30,6 +30,10 @@ _TOL_FACTOR = 1e-13  # closest-point tolerance, in wavelengths
 # without the arm; models.simulate.linescalar.line_scalar_applies) runs on
 # Python floats, bitwise this module's loop; False forces the numpy loop.
 _SCALAR_LINE = True
+# ... and one member on the cone with the joint hold, no arm, controller
+# element, lag or encoder noise (models.simulate.conescalar); False forces
+# the numpy loop.
+_SCALAR_CONE = True
 
 
 # --------------------------------------------------------------------------
@@ -590,6 +594,12 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
              bound, rngs, member_rng, bar, n_rev, ctl=None):
     T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
     B = P["c"].size
+    from .conescalar import _run_rcm_scalar, cone_scalar_applies
+
+    if _SCALAR_CONE and cone_scalar_applies(cone, robot, sensor, user, human, B, ctl):
+        # one member with the joint hold: the same operations on floats
+        return _run_rcm_scalar(cone, robot, sensor, user, human, P, timing,
+                               n_ticks, stride, bound, rngs, member_rng, bar, n_rev)
     c, ct, kd, F, Kh = P["c"], P["c_tau"], P["k_d"], P["force"], P["human_gain"]
     s_err = sensor.error_scale
     is_human = user == "human"
