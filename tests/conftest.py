@@ -131,6 +131,64 @@ def pytest_configure(config):
     # the controller: -n N alone has become --dist load by now
     if getattr(config.option, "dist", "no") == "load" and _dist_given(config) == "no":
         config.option.dist = "loadgroup"
+    if getattr(config.option, "dist", "no") != "no" and \
+            not os.environ.get("PYTEST_XDIST_WORKER"):
+        _rewrite_ahead(config)
+
+
+# --------------------------------------------------------------------------
+# the test modules' rewritten bytecode, once for all workers
+# --------------------------------------------------------------------------
+# pytest compiles each test module with its asserts rewritten and keeps the
+# result in __pycache__ (``*-pytest-*.pyc``); a fresh checkout has none, and
+# the workers, collecting at the same time, each rewrote all 97 test files:
+# 3 s of CPU per worker before its first test (measured on a fresh clone:
+# a run that collects and deselects everything, 6.6 s of CPU with the files
+# rewritten against 12.7 s without).  The controller rewrites them in a
+# thread while the workers start (pytest's own functions: the same code
+# objects, written atomically as pytest writes them; a worker that gets to
+# a file first rewrites it itself, as before).  Nothing happens when the
+# files are current, without xdist, with ``--assert=plain`` or when Python
+# writes no bytecode; any failure leaves it to the workers.
+_AHEAD = []
+
+
+def _rewrite_ahead(config):
+    if sys.dont_write_bytecode or getattr(config.option, "assertmode", "") != "rewrite":
+        return
+    try:
+        import threading
+        from pathlib import Path
+
+        from _pytest.assertion.rewrite import (PYC_TAIL, _read_pyc, _rewrite_test,
+                                               _write_pyc, assertstate_key, get_cache_dir,
+                                               try_makedirs)
+        state = config.stash[assertstate_key]
+    except Exception:  # noqa: BLE001 - another pytest: the workers rewrite
+        return
+    files = sorted(Path(__file__).resolve().parent.glob("test_*.py"))
+
+    def run():
+        for fn in files:
+            try:
+                folder = get_cache_dir(fn)
+                if not try_makedirs(folder):
+                    return
+                pyc = folder / (fn.name[:-3] + PYC_TAIL)
+                if _read_pyc(fn, pyc) is None:
+                    source_hash, co = _rewrite_test(fn, config)
+                    _write_pyc(state, co, source_hash, pyc)
+            except Exception:  # noqa: BLE001 - that file is left to the workers
+                continue
+
+    t = threading.Thread(target=run, name="vfstab-rewrite-ahead", daemon=True)
+    t.start()
+    _AHEAD.append(t)
+
+
+def pytest_unconfigure(config):
+    for t in _AHEAD:  # long done: no temporary pyc left behind by an exit
+        t.join()
 
 
 def _loadgroup_worker(config):
