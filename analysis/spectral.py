@@ -30,7 +30,9 @@ python-control object per cell, by one of two methods
       arithmetic with rounding bounds up to core degree 16, above it (the
       47-state human delay lines) the argument principle on the circle
       (FFT samples with a Lipschitz bound between them,
-      :func:`analysis.polystab._circle_count`);
+      :func:`analysis.polystab._circle_count`); the cells left take every
+      root's disjoint discs (core degree <= 16), then both roots of a
+      near-double pair with one count (:mod:`analysis.polycluster`);
     * other groups (two parameters moving two coefficients): up to core
       degree 16 the **all-roots route**, every root polished by Newton's
       method from exact roots on a coarse sub-grid (every 8th cell along each
@@ -47,8 +49,9 @@ python-control object per cell, by one of two methods
       of the delay ring (:mod:`analysis.polydelay`; route ``"delay line"``);
       the nodes serve the cells left.
 
-    Cells that do not certify (at a double dominant root, or exactly at a
-    switch between two roots of equal modulus) fall back to the eigenvalues
+    Cells that do not certify (at a double dominant root; above core
+    degree 16 also exactly at a switch between two roots of equal modulus)
+    fall back to the eigenvalues
     of their closed-loop matrices (:func:`symbolic.plant_arrays`, as
     ``"eigvals"``; companion matrices of the long delay lines' badly scaled
     coefficients lose digits), counted in ``GainMap.method``.  Tested against
