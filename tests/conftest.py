@@ -167,6 +167,11 @@ def _rewrite_ahead(config):
     except Exception:  # noqa: BLE001 - another pytest: the workers rewrite
         return
     files = sorted(Path(__file__).resolve().parent.glob("test_*.py"))
+    # only the files the run collects (a run of one file rewrites one)
+    given = [Path(config.invocation_params.dir, a.split("::")[0]).resolve()
+             for a in config.args]
+    files = [f for f in files if not given
+             or any(f == g or g in f.parents for g in given)]
 
     def run():
         for fn in files:
