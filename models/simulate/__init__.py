@@ -65,7 +65,12 @@ results are bitwise those of the generic loop (tested over delays,
 latencies, frame lengths, noise, divergence and end-point stops).
 :func:`benchmark_simulation` (:mod:`bench.simulation`) measures it against
 the per-step scalar Python loop of the same model, in this process and split
-over worker processes.
+over worker processes.  A run of one member on the straight path with the
+canonical operator, or on the cone with the joint hold (the paper's runs of
+Figs. 2-5), goes through the generic tick loop on Python floats
+(:mod:`models.simulate.linescalar`, :mod:`models.simulate.conescalar`): the
+same IEEE operations in the same order, bitwise the numpy loop, at a sixth
+(the cone) to a twelfth (the line) of its CPU.
 
 Modules
 -------
@@ -75,6 +80,13 @@ Modules
     The generic tick loops (the reference) of the path and the cone.
 ``fast``
     The path task's frame loop, bitwise the generic one.
+``line``, ``cone``
+    The straight path's frame loop for the canonical operator (bitwise the
+    generic one) and the canonical cone's lean loop (to rounding).
+``conetick``
+    The cone's per-tick geometry and law for the generic loop (bitwise).
+``linescalar``, ``conescalar``
+    The generic loop for one member on floats (bitwise).
 ``results``
     :class:`SimulationResult`, recording buffers, metrics, batch merges.
 ``oscillation``
