@@ -159,6 +159,8 @@ def _top_discs(tc, dT, r, ar=None):
                 dp = np.ones(r.shape)
                 S = ar + a1
                 dS = dp
+            elif _pair_rows(r):
+                return _top2_discs(tc, r, ar)
             else:
                 t2 = tc[:, 2, None]
                 p = (r + t1) * r + t2
@@ -177,6 +179,52 @@ def _top_discs(tc, dT, r, ar=None):
         _prof.work("f", 3 * r.size, 3)
         _prof.work("r", 10 * r.size, 10)
     return _disjoint(r, d, dT)
+
+
+def _pair_rows(r):
+    """Whether every row of the two roots ``r`` (m, 2) is a real pair (both
+    imaginary parts zero) or a conjugate pair (bitwise; nan rows count),
+    as :func:`_top_roots` gives them."""
+    r0, r1 = r[:, 0], r[:, 1]
+    fine = (r1.imag == 0) & (r0.imag == 0)
+    fine |= (r1.real == r0.real) & (r1.imag == -r0.imag)
+    fine |= np.isnan(r0) | np.isnan(r1)
+    return bool(fine.all())
+
+
+def _top2_discs(tc, r, ar, tdev=None):
+    """:func:`_top_discs` for ``dT = 2`` on rows of real or conjugate root
+    pairs (:func:`_pair_rows`), bitwise its complex form: the first
+    column's discs as there; the second's, on a real row, by the same
+    operations in real arithmetic (a complex product or sum with zero
+    imaginary parts has the real one's real part, and ``|x + 0i| = |x|``);
+    on a conjugate row the first's (``p(conj r) = conj p(r)`` exactly: the
+    complex product of conjugates is the conjugate of the product, operation
+    by operation, and ``|conj r| = |r|``).  With ``tdev`` (the box
+    half-widths of ``T``'s coefficients) the allowance of
+    :func:`analysis.polyring._box_top_discs` is added, in its order."""
+    t1, t2 = tc[:, 1], tc[:, 2]
+    a1, a2 = np.abs(t1), np.abs(t2)
+    g = 30.0 * np.finfo(float).eps  # 10 (dT + 1) eps
+    r0, u = r[:, 0], r[:, 1].real
+    d = np.empty(ar.shape)
+    for j in range(2):
+        a = ar[:, j]
+        if j == 0:
+            num = np.abs((r0 + t1) * r0 + t2) + g * ((a + a1) * a + a2)
+            den = np.abs(2.0 * r0 + t1) - g * (2.0 * a + a1)
+        else:
+            num = np.abs((u + t1) * u + t2) + g * ((a + a1) * a + a2)
+            den = np.abs(2.0 * u + t1) - g * (2.0 * a + a1)
+        if tdev is not None:
+            num = num + ((tdev[:, 0] * a + tdev[:, 1]) * a + tdev[:, 2])
+            den = den - (2.0 * tdev[:, 0] * a + tdev[:, 1])
+        d[:, j] = 2.0 * num / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
+    d[:, 1] = np.where(r[:, 1].imag != 0, d[:, 0], d[:, 1])
+    if _prof._REC is not None:
+        _prof.work("f", 3 * r.size, 3)
+        _prof.work("r", (10 if tdev is None else 22) * r.size, 10 if tdev is None else 22)
+    return _disjoint(r, d, 2)
 
 
 def _parts(cv, exps, nd, crel, split):

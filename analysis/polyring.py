@@ -20,7 +20,7 @@ import numpy as np
 
 from . import polyprofile as _prof
 from .polyarcs import closed_arcs
-from .polydelay import _disjoint, _parts, _top_roots, top_split
+from .polydelay import _disjoint, _pair_rows, _parts, _top2_discs, _top_roots, top_split
 from .polystab import _U, _p_and_dp, _rall, _rprod, _rsum
 
 __all__ = ["ring_starts", "ring_pair_starts"]
@@ -33,6 +33,8 @@ def _box_top_discs(tc, tdev, dT, r):
     ``T = (z + t_1) z + t_2``, ``T' = 2 z + t_1``, as :func:`_top_discs`)."""
     with np.errstate(all="ignore"):
         ar = np.abs(r)
+        if dT == 2 and _pair_rows(r):  # the second column in real arithmetic
+            return _top2_discs(tc, r, ar, tdev)
         if dT <= 2:
             t1 = tc[:, 1, None]
             a1 = np.abs(t1)

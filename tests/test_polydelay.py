@@ -223,3 +223,81 @@ def test_ring_count_crossing_on_the_sample_at_pi_is_counted_once():
     c, ok = _ring_count(np.repeat(cv, R.size, axis=0), exps, 16, R, 0.0)
     assert ok.mean() > 0.9
     np.testing.assert_array_equal(c[ok], ref[ok])
+
+
+def _complex_form_discs(tc, r, tdev=None):
+    # the former complex form of the dT = 2 discs (both columns in complex
+    # arithmetic), written out: the reference of the real-arithmetic path
+    ar = np.abs(r)
+    t1, t2 = tc[:, 1, None], tc[:, 2, None]
+    a1 = np.abs(t1)
+    p = (r + t1) * r + t2
+    dp = 2.0 * r + t1
+    S = (ar + a1) * ar + np.abs(t2)
+    dS = 2.0 * ar + a1
+    g = 10.0 * 3 * np.finfo(float).eps
+    num, den = np.abs(p) + g * S, np.abs(dp) - g * dS
+    if tdev is not None:
+        d0, d1, d2 = tdev[:, 0, None], tdev[:, 1, None], tdev[:, 2, None]
+        num = num + ((d0 * ar + d1) * ar + d2)
+        den = den - (2.0 * d0 * ar + d1)
+    d = 2 * num / np.where(den > 0, den, np.nan) * (1.0 + 8.0 * np.finfo(float).eps)
+    d[~np.isfinite(d)] = np.inf
+    ok = np.isfinite(d).all(axis=1) & (np.abs(r[:, 1] - r[:, 0])
+                                       > (d[:, 1] + d[:, 0]) * (1.0 + 1e-12))
+    return d, ok
+
+
+def test_top2_discs_equal_the_complex_form_and_hold_the_box_roots():
+    # deg T = 2: the discs with the second column in real arithmetic (real
+    # pairs) or copied from the first (conjugate pairs), _top_discs and
+    # analysis.polyring._box_top_discs, bitwise equal to the complex form on
+    # real, complex, double, nearly double, zero, nan and inf rows and with
+    # the columns swapped; a row of two unrelated complex roots takes the
+    # complex form.  Independent check: every root of random members of the
+    # box (40-digit quadratic formula, mpmath) lies in its disc, where ok
+    import mpmath
+
+    from analysis.polydelay import _pair_rows, _top_discs, _top_roots
+    from analysis.polyring import _box_top_discs
+
+    rng = np.random.default_rng(11)
+    m = 400
+    tc = np.ones((m, 3))
+    tc[:, 1:] = rng.uniform(-2, 2, (m, 2))
+    k = np.arange(0, m, 5)
+    tc[k, 2] = tc[k, 1] ** 2 / 4.0 * (1.0 + 10.0 ** rng.uniform(-14, -4, k.size)
+                                      * rng.choice([-1.0, 1.0], k.size))
+    tc[1::9, 2] = tc[1::9, 1] ** 2 / 4.0  # double (where exact)
+    tc[2::11, 2] = 0.0
+    tc[3::13, 1] = 0.0
+    tc[4, 1], tc[6, 2] = np.nan, np.inf
+    tdev = np.abs(tc) * 10.0 ** rng.uniform(-14, -8, (m, 1))
+    tdev[:, 0] = 0.0
+    r = _top_roots(tc, 2)
+    assert _pair_rows(r) and (np.abs(r.imag) > 0).sum() > 50
+    with np.errstate(all="ignore"):
+        for rr in (r, r[:, ::-1].copy()):
+            for dev in (None, tdev):
+                d, ok = _top_discs(tc, 2, rr) if dev is None else _box_top_discs(tc, dev, 2, rr)
+                d_ref, ok_ref = _complex_form_discs(tc, rr, dev)
+                assert np.array_equal(ok, ok_ref)
+                assert np.array_equal(d, d_ref)
+        odd = r.copy()
+        odd[7, 1] = 0.3 + 0.4j  # not a pair: the complex form
+        assert not _pair_rows(odd)
+        d, ok = _box_top_discs(tc, tdev, 2, odd)
+        d_ref, ok_ref = _complex_form_discs(tc, odd, tdev)
+        assert np.array_equal(d, d_ref) and np.array_equal(ok, ok_ref)
+        d, ok = _box_top_discs(tc, tdev, 2, r)
+    assert ok.mean() > 0.7
+    with mpmath.workdps(40):
+        for i in np.flatnonzero(ok)[::4]:
+            for _ in range(3):
+                b, c = (mpmath.mpf(float(tc[i, j])) + mpmath.mpf(float(tdev[i, j]))
+                        * mpmath.mpf(float(rng.uniform(-1, 1))) for j in (1, 2))
+                s = mpmath.sqrt(b * b - 4 * c)
+                for j in range(2):  # each disc holds a root of the member
+                    near = min(abs(mpmath.mpc(r[i, j].real, r[i, j].imag) - x)
+                               for x in ((-b + s) / 2, (-b - s) / 2))
+                    assert float(near) <= d[i, j]
