@@ -172,3 +172,92 @@ def test_step_disc_after_a_long_step_on_random_polynomials():
     fin = np.isfinite(e[:, 0])
     assert fin.sum() > 100
     assert np.all(_holds(zn, e, roots)[fin])
+
+
+def _late_route(monkeypatch, pick, rho2=None):
+    """path/human on a k_d line (the table route, core degree 47 > 16) with
+    every cell sent past the table, the all-roots and the pair-cluster
+    rescues to the late per-cell certificates
+    (:func:`analysis.polytable._late_certificates`), its iterate replaced
+    by ``pick(roots)`` of the cell's companion roots, polished by Newton
+    (a tight disc about that root); ``rho2``: the table's next radius (where
+    the certificates put their circle, between it and the disc) replaced by
+    it.  Returns ``(rho, n_fallback, rho_eigvals, tight)``."""
+    import analysis.polycluster as pc
+    import analysis.polyradius as pr
+    from analysis import spectral
+    from analysis.polycluster import _direct_discs
+
+    kd = np.linspace(0.02, 0.3, 7)
+    orig_chunk, orig_rescue = pr._dominant_chunk, pr._dominant_rescue
+
+    def chunk(cs, b, fam, tab, *a, **k):
+        r, ok, z, e, j = orig_chunk(cs, b, fam, tab, *a, **k)
+        return r, np.zeros_like(ok), z, e, j
+
+    tight = []
+
+    def rescue(cs, b, z, e, j, fam, tab, *a, **k):
+        r, ok, z, e = orig_rescue(cs, b, z, e, j, fam, tab, *a, **k)
+        if rho2 is not None:  # (this map's table only)
+            tab["rho2"] = np.full_like(tab["rho2"], rho2)
+        nd, exps = fam["nd"], np.asarray(fam["exps"])
+        m = z.size
+        cv = np.column_stack([np.broadcast_to(c, (m,)) for c in cs])
+        dense = np.zeros((m, nd + 1))
+        dense[:, nd - exps] = cv
+        zz = np.array([pick(np.roots(row)) for row in dense])[:, None]
+        for _ in range(30):
+            p, dp = _p_and_dp(zz, cv, exps)
+            zz = zz - p / dp
+        ee = _direct_discs(zz, cv, exps, nd, fam.get("crel", 0.0))[:, 0]
+        tight.extend(2.0 * ee <= 1e-9 * np.maximum(1.0, np.abs(zz[:, 0])))
+        zz = zz[:, 0]
+        zz = np.where(zz.imag < 0, zz.conj(), zz)
+        return np.abs(zz), np.zeros(m, dtype=bool), zz, ee
+
+    def no_cluster(cv, exps, nd, crel, starts, *a, **k):
+        m = cv.shape[0]
+        return np.full(m, np.nan), np.full(m, np.nan + 0j), np.zeros(m, dtype=bool)
+
+    monkeypatch.setattr(pr, "_dominant_chunk", chunk)
+    monkeypatch.setattr(pr, "_dominant_rescue", rescue)
+    monkeypatch.setattr(pc, "_cluster_radius", no_cluster)
+    monkeypatch.setattr(pr, "_certified_radius",
+                        lambda cv, *a, **k: (np.full(cv.shape[0], np.nan),
+                                             np.zeros(cv.shape[0], dtype=bool)))
+    rho, _, note, nfb = spectral._spectral_radius("path", "human", method="polynomial",
+                                                  k_d=kd)
+    assert note.startswith("certified dominant root (Newton + Schur-Cohn")
+    monkeypatch.undo()
+    ref, _ = spectral.loop_spectral_radius("path", "human", method="eigvals", k_d=kd)
+    return rho, nfb, ref, tight
+
+
+def _by_modulus(roots):
+    """Roots sorted by modulus, largest first, one of each conjugate pair."""
+    r = roots[roots.imag >= 0]
+    return r[np.argsort(-np.abs(r))]
+
+
+def test_late_certificates_decide_from_the_dominant_root(monkeypatch):
+    # the late certificates (the argument principle on the cell's own
+    # polynomial, core degree > 16) given the dominant root: they certify
+    # the cells, to the eigenvalues of the closed-loop matrices (1e-9)
+    rho, nfb, ref, tight = _late_route(monkeypatch, lambda r: _by_modulus(r)[0])
+    assert tight and all(tight)
+    assert nfb == 0
+    np.testing.assert_allclose(rho, ref, rtol=0, atol=1e-9)
+
+
+def test_late_certificates_refuse_a_non_dominant_root(monkeypatch):
+    # given a converged root that is not the dominant one (the next modulus
+    # below, tight disc), every late certificate must fail (a root outside
+    # the circle that no disc holds): all cells fall back to eigenvalues.
+    # With the table's next radius 0 the circles lie at 1/2 and 1/4 of the
+    # disc's modulus, so that the count alone refuses (not the circle's
+    # place)
+    rho, nfb, ref, tight = _late_route(monkeypatch, lambda r: _by_modulus(r)[1], rho2=0.0)
+    assert tight and all(tight)
+    assert nfb == rho.size
+    np.testing.assert_allclose(rho, ref, rtol=0, atol=1e-9)
