@@ -81,7 +81,40 @@ def test_top_discs_hold_a_root_at_perturbed_centres(dT):
         assert tight[fin].sum() > 20
 
 
-def test_box_top_discs_hold_every_members_root():
+def _pair_centres(rng, roots):
+    """Centres off the roots of real quadratics as the routes pass them
+    (:func:`analysis.polydelay._pair_rows`: a real pair on a real row, a
+    conjugate pair on a complex one), 1e-7..1 of the modulus off."""
+    m = roots.shape[0]
+    scale = np.abs(roots).max(axis=1)
+    real = roots[:, 0].imag == 0
+    c = np.empty((m, 2), dtype=complex)
+    off = 10.0 ** rng.uniform(-7, 0, (m, 2)) * scale[:, None]
+    c[real] = roots[real].real + off[real] * rng.choice([-1.0, 1.0], (int(real.sum()), 2))
+    z = roots[~real, 0] + off[~real, 0] * np.exp(1j * rng.uniform(0.1, 3.0, int((~real).sum())))
+    c[~real, 0], c[~real, 1] = z, np.conj(z)
+    return c
+
+
+def test_top_discs_on_pair_rows_hold_a_root():
+    # the same on the rows of real or conjugate pairs (ecbeba4: the second
+    # column in real arithmetic, or the first's disc on a conjugate pair);
+    # roots real (kind 0, 2) or a complex pair (kind 1) of
+    # _clustered_quadratics, so that every row is a pair row
+    from analysis.polydelay import _pair_rows, _top_discs
+
+    rng = np.random.default_rng(51)
+    tc, roots = _clustered_quadratics(rng, 900)
+    centres = _pair_centres(rng, roots)
+    assert _pair_rows(centres)
+    d, _ = _top_discs(tc, 2, centres.copy())
+    fin = np.isfinite(d)
+    assert fin.mean() > 0.9
+    assert np.all(_holds(centres, np.where(fin, d, np.inf), roots)[fin])
+
+
+@pytest.mark.parametrize("pairs", [False, True])
+def test_box_top_discs_hold_every_members_root(pairs):
     # analysis.polyring._box_top_discs: one disc per centre valid for every
     # polynomial of the box (coefficients within tdev of tc); members drawn
     # at the box's corners and inside, the box 1e-6..1e-2 wide (relative),
@@ -90,13 +123,15 @@ def test_box_top_discs_hold_every_members_root():
 
     rng = np.random.default_rng(21)
     m = 400
-    tc, _ = _clustered_quadratics(rng, m)
+    tc, rts = _clustered_quadratics(rng, m)
     tdev = np.abs(tc) * 10.0 ** rng.uniform(-6, -2, (m, 1))
     tdev[:, 0] = 0.0  # monic
     r0 = np.array([np.roots(c) for c in tc]).astype(complex)
     scale = np.abs(r0).max(axis=1, keepdims=True)
     centres = r0 + 10.0 ** rng.uniform(-6, -1, (m, 2)) * scale * np.exp(
         1j * rng.uniform(0, 6.3, (m, 2)))
+    if pairs:  # real or conjugate pairs (the rows of polydelay._top2_discs)
+        centres = _pair_centres(rng, rts)
     d, _ = _box_top_discs(tc, tdev, 2, centres.copy())
     fin = np.isfinite(d)
     assert fin.mean() > 0.8
