@@ -600,19 +600,50 @@ def read_manifest(folder, name):
 # ---------------------------------------------------------------- signals
 _PENDING = []          # signals that arrived inside a critical section
 _CRITICAL = [0]        # nesting depth (main thread)
+_SWALLOWED = []        # signals whose exception Python discarded (see below)
+_RESEND = []           # the timers that deliver them again
+#: Seconds after which a discarded signal is delivered again.
+_RESEND_S = 0.01
 
 
 def _handler(signum, frame):
     if _CRITICAL[0]:
         _PENDING.append(signum)
         return
+    _SWALLOWED.clear()  # acted on now
     _raise_for(signum)
 
 
 def _raise_for(signum):
-    if signum == signal.SIGINT:
-        raise KeyboardInterrupt
-    raise Terminated(signum)
+    exc = KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
+    exc._vfstab_signum = int(signum)  # marks it as this module's (_unraisable)
+    raise exc
+
+
+def _unraisable(previous):
+    """A ``sys.unraisablehook`` that gives a discarded signal back.
+
+    A signal whose handler runs while Python executes a weakref callback, a
+    ``__del__`` or a garbage-collector callback raises there, and Python
+    discards that exception ("Exception ignored in ...", e.g. in
+    importlib's module-lock callback during an import): the run would go on
+    as if Ctrl-C had not been pressed (seen: ``explain_paper.py`` signalled
+    while importing under :func:`handle_signals` finished with exit 0).  The
+    hook keeps such a signal of this module's and delivers it again after
+    :data:`_RESEND_S` seconds, by then outside the callback; a signal still
+    pending when :func:`handle_signals` ends is raised there.  Any other
+    unraisable exception goes to the previous hook.
+    """
+    def hook(unraisable):
+        signum = getattr(unraisable.exc_value, "_vfstab_signum", None)
+        if signum is None or threading.current_thread() is not threading.main_thread():
+            return previous(unraisable)
+        _SWALLOWED.append(signum)
+        timer = threading.Timer(_RESEND_S, os.kill, (os.getpid(), signum))
+        timer.daemon = True
+        _RESEND.append(timer)
+        timer.start()
+    return hook
 
 
 @contextlib.contextmanager
@@ -641,18 +672,34 @@ def critical_section():
 def handle_signals():
     """SIGTERM raises :class:`Terminated`, SIGINT :class:`KeyboardInterrupt`.
 
-    Both are deferred inside :func:`critical_section`.  The previous
-    handlers are restored on exit.  Main thread only (elsewhere a no-op).
+    Both are deferred inside :func:`critical_section`.  A signal whose
+    exception Python discards (its handler ran inside a weakref callback,
+    a ``__del__`` or a garbage-collector callback, where exceptions are
+    "ignored") is delivered again a moment later, or raised when the block
+    ends (:func:`_unraisable`).  The previous handlers are restored on
+    exit.  Main thread only (elsewhere a no-op).
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     old = {s: signal.signal(s, _handler) for s in (signal.SIGTERM, signal.SIGINT)}
+    old_hook = sys.unraisablehook
+    sys.unraisablehook = _unraisable(old_hook)
     try:
         yield
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        try:
+            for timer in _RESEND:
+                timer.cancel()
+            _RESEND.clear()
+            if _SWALLOWED:
+                signum = _SWALLOWED.pop()
+                _SWALLOWED.clear()
+                _raise_for(signum)
+        finally:
+            sys.unraisablehook = old_hook
+            for s, h in old.items():
+                signal.signal(s, h)
 
 
 # ------------------------------------------------------------------- JSON

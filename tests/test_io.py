@@ -325,6 +325,58 @@ def test_sigterm_is_deferred_inside_a_critical_section():
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
 
 
+class _SignalsInDel:
+    """Sends ``signum`` to this process when it is deleted: the handler then
+    runs inside ``__del__``, where Python discards what it raises."""
+
+    def __init__(self, signum):
+        self.signum = signum
+
+    def __del__(self):
+        signal.raise_signal(self.signum)  # runs the handler here, at once
+
+
+@pytest.mark.parametrize("signum, exc", [(signal.SIGINT, KeyboardInterrupt),
+                                         (signal.SIGTERM, Terminated)])
+def test_a_signal_whose_exception_python_discards_is_not_lost(signum, exc, capfd):
+    # the failure this guards against: explain_paper.py, signalled while an
+    # import under handle_signals ran importlib's module-lock weakref
+    # callback, printed "Exception ignored in ... KeyboardInterrupt" and
+    # finished with exit 0
+    hook = sys.unraisablehook
+    with handle_signals():
+        with pytest.raises(exc):
+            _SignalsInDel(signum)  # deleted at once: the exception is discarded
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 5:  # delivered again, outside __del__
+                time.sleep(0.001)
+        waited = time.monotonic() - t0
+    assert waited < 4
+    with pytest.raises(exc):  # the block ends before the signal comes again
+        with handle_signals():
+            _SignalsInDel(signum)
+    assert "Exception ignored" not in capfd.readouterr().err
+    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+    assert sys.unraisablehook is hook  # restored
+
+
+def test_other_discarded_exceptions_still_reach_the_previous_hook():
+    seen = []
+
+    class _Raises:
+        def __del__(self):
+            raise ValueError("from __del__")
+
+    old = sys.unraisablehook
+    sys.unraisablehook = lambda u: seen.append(type(u.exc_value))
+    try:
+        with handle_signals():
+            _Raises()
+    finally:
+        sys.unraisablehook = old
+    assert seen == [ValueError]
+
+
 def _mark_and_sleep(path, seconds):
     """A pool task: says it runs (creates ``path``), then sleeps."""
     open(path, "w").close()
