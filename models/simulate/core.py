@@ -94,6 +94,18 @@ def _camera_reading(sensor, pos, cam_noise, frame):
     return mx, my
 
 
+def _end_time(s_now, prev_s, end, k, N, T, B):
+    """Time (s) at which each run's path coordinate reached ``end`` (m),
+    interpolated linearly between the previous frame's ``prev_s`` and this
+    frame's ``s_now`` (the frame read at tick ``k``, ``N`` ticks of ``T``
+    seconds a frame); 0 at ``k = 0``.  Shape ``(B,)`` (a read-only view)."""
+    ds = s_now - prev_s
+    frac = np.divide(end - prev_s, ds, out=np.ones(B), where=ds > 0)
+    frac = np.clip(frac, 0.0, 1.0)
+    t_cross = (k - N) * T + frac * N * T if k > 0 else 0.0
+    return np.broadcast_to(t_cross, B)
+
+
 def _guess(cp, px, py):
     """Start for a closest-point search: the closest point ``cp`` of an
     earlier frame advanced along its tangent by the tool's tangential
@@ -315,11 +327,8 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                 newly_end = active & ~newly_div & (s_now >= end)
                 any_end = _any(newly_end)
                 if any_end:
-                    ds = s_now - prev_s
-                    frac = np.divide(end - prev_s, ds, out=np.ones(B), where=ds > 0)
-                    frac = np.clip(frac, 0.0, 1.0)
-                    t_cross = (k - N) * T + frac * N * T if k > 0 else 0.0
-                    end_time[newly_end] = np.broadcast_to(t_cross, B)[newly_end]
+                    end_time[newly_end] = _end_time(s_now, prev_s, end, k, N, T,
+                                                    B)[newly_end]
                     done |= newly_end
                 if any_div or any_end:
                     active = ~(diverged | done)

@@ -12,7 +12,7 @@ import numpy as np
 from ..fixture import _EPS, _frame_terms, _velocity_single
 from ..tasks import SinePath
 from ..users import _HumanSignals
-from .core import (_TOL_FACTOR, _all, _any, _c0, _camera_reading, _guess,
+from .core import (_TOL_FACTOR, _all, _any, _c0, _camera_reading, _end_time, _guess,
                    _path_closest)
 from .results import _Recorder
 
@@ -665,11 +665,7 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
                 div_time[newly_div] = k * T
             newly_end = active & ~newly_div & (s_now >= end)
             if newly_end.any():
-                ds = s_now - prev_s
-                frac = np.divide(end - prev_s, ds, out=np.ones(B), where=ds > 0)
-                frac = np.clip(frac, 0.0, 1.0)
-                t_cross = (k - N) * T + frac * N * T if k > 0 else 0.0
-                end_time[newly_end] = np.broadcast_to(t_cross, B)[newly_end]
+                end_time[newly_end] = _end_time(s_now, prev_s, end, k, N, T, B)[newly_end]
                 done |= newly_end
             if newly_div.any() or newly_end.any():
                 active = ~(diverged | done)

@@ -23,7 +23,7 @@ import numpy as np
 from ..fixture import _frame_terms, _velocity_single
 from ..tasks import LinePath
 from ..users import _HumanSignals
-from .core import _path_closest
+from .core import _end_time, _path_closest
 from .results import _Recorder
 
 __all__ = []
@@ -99,11 +99,7 @@ def _run_line_true(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         s_now = cam_cp[0]
         newly_end = active & ~newly_div & (s_now >= end)
         if newly_end.any():
-            ds = s_now - prev_s
-            frac = np.divide(end - prev_s, ds, out=np.ones(B), where=ds > 0)
-            frac = np.clip(frac, 0.0, 1.0)
-            t_cross = (k - N) * T + frac * N * T if k > 0 else 0.0
-            end_time[newly_end] = np.broadcast_to(t_cross, B)[newly_end]
+            end_time[newly_end] = _end_time(s_now, prev_s, end, k, N, T, B)[newly_end]
             done |= newly_end
         prev_s = s_now
         if newly_div.any() or newly_end.any():
