@@ -1,5 +1,5 @@
 """The cone's lean canonical tick loop (models/simulate/cone.py) against the
-generic tick loop it replaces (models/simulate/core.py ``_run_rcm``,
+generic tick loop it replaces (models/simulate/rcmloop.py ``_run_rcm``,
 selected with ``models.simulate.run._FAST_CONE = False``): the same model
 with the 3x3 products written out, so the two agree to rounding.
 
@@ -118,18 +118,18 @@ def test_other_configurations_take_the_generic_loop(monkeypatch, kw):
 
 def test_generic_loop_rotation_matrices_are_euler_xyz_matrix_bitwise():
     """The twist-hold step of the generic loop builds ``R = Rx Ry Rz`` in
-    place (``core._euler_matrix``); reference: ``models.tasks.euler_xyz_matrix``
+    place (``rcmloop._euler_matrix``); reference: ``models.tasks.euler_xyz_matrix``
     (stacked rows), the same elements, signed zeros, layout and products, so
     equal bit for bit, including angles 0, -0 and multiples of pi/2."""
     from models.tasks import euler_xyz_matrix
 
-    core = importlib.import_module("models.simulate.core")
+    rcmloop = importlib.import_module("models.simulate.rcmloop")
     rng = np.random.default_rng(3)
     for B in (1, 3, 24):
         for scale in (1e-9, 0.1, 1.0, 4.0):
             t = [scale * rng.standard_normal(B) for _ in range(3)]
             t[0][0], t[1][-1], t[2][0] = -0.0, math.pi / 2, 0.0
-            a, b = core._euler_matrix(*t), euler_xyz_matrix(*t)
+            a, b = rcmloop._euler_matrix(*t), euler_xyz_matrix(*t)
             assert a.shape == b.shape == (B, 3, 3) and a.strides == b.strides
             assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
 
@@ -254,8 +254,8 @@ _SCALAR_CASES = {
 
 @pytest.mark.parametrize("name", list(_SCALAR_CASES))
 def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name):
-    # reference: the numpy tick loop (models.simulate.core._run_rcm)
-    core = importlib.import_module("models.simulate.core")
+    # reference: the numpy tick loop (models.simulate.rcmloop._run_rcm)
+    rcmloop = importlib.import_module("models.simulate.rcmloop")
     cs = importlib.import_module("models.simulate.conescalar")
     calls = []
     lean = cs._run_rcm_scalar
@@ -268,7 +268,7 @@ def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name):
     kw = dict(_SCALAR_CASES[name])
     user = kw.pop("user")
     fast = simulate("rcm", user, progress=False, **kw)
-    monkeypatch.setattr(core, "_SCALAR_CONE", False)
+    monkeypatch.setattr(rcmloop, "_SCALAR_CONE", False)
     ref = simulate("rcm", user, progress=False, **kw)
     assert calls == [1]  # the float loop ran, the reference did not
     for attr in ("time", "states", "tool", "forces", "errors", "diverged",

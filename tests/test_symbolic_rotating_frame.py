@@ -18,7 +18,7 @@ multiplies the static per-tick gain; first order in the error is exact (a
 rotation about e3 leaves the cone angle unchanged whatever the state).  The
 fixture's command formed at tick ``i`` of a frame has ``A = d + L N + i``;
 the human's corrective torque is about ``e_phi`` of the tick it is formed
-in (models/simulate/core.py: ``fb = (-Kh * eh) * ephi`` with ``ephi`` of the
+in (models/simulate/rcmloop.py: ``fb = (-Kh * eh) * ephi`` with ``ephi`` of the
 current tool axis and ``eh`` the error ``d_h`` ticks old), so its ``A = d``.
 The straight path has no such effect (its normal does not turn).
 """

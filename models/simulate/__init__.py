@@ -76,8 +76,8 @@ Modules
 -------
 ``run``
     :func:`simulate`: checks, batch, random streams, the choice of loop.
-``core``
-    The generic tick loops (the reference) of the path and the cone.
+``core``, ``rcmloop``
+    The generic tick loops (the reference) of the path and of the cone.
 ``fast``
     The path task's frame loop, bitwise the generic one.
 ``line``, ``cone``

@@ -5,7 +5,7 @@ controller dynamics, and the perfect user or the canonical operator (no
 push variation, tremor, force noise or arm; the true error seen).  This
 is what :func:`analysis.validate.validate_boundaries` simulates on the
 cone (``simulate(..., canonical=True)``), and it costs 3-4 times less a
-tick than the generic loop :func:`models.simulate.core._run_rcm`, whose
+tick than the generic loop :func:`models.simulate.rcmloop._run_rcm`, whose
 model it computes with the same formulas written out on the components
 (see ``models.simulate.run._FAST_CONE``).
 
@@ -56,7 +56,7 @@ def cone_loop_applies(user, human, robot, sensor, N, ctl, stride):
 def _run_rcm_canonical(cone, robot, sensor, user, human, P, timing, n_ticks,
                        stride, bound, n_rev, bar=None):
     """The canonical cone run (module docstring); arguments and result as
-    :func:`models.simulate.core._run_rcm` (``stride`` must be 1: the Euler
+    :func:`models.simulate.rcmloop._run_rcm` (``stride`` must be 1: the Euler
     angles are read back from the recorded orientations after the run)."""
     if stride != 1:
         raise ValueError(f"record_stride={stride} (the lean cone loop records every tick)")

@@ -1,5 +1,5 @@
 """The cone's generic tick loop for one member on Python floats:
-:func:`models.simulate.core._run_rcm` for a batch of one with the joint
+:func:`models.simulate.rcmloop._run_rcm` for a batch of one with the joint
 hold, encoders without noise or quantisation, no arm, controller element or
 velocity lag (:func:`cone_scalar_applies`): the paper's runs of Figs. 2-5
 (:func:`models.simulate.paper_rcm_runs`).
@@ -46,7 +46,7 @@ def cone_scalar_applies(cone, robot, sensor, user, human, B, ctl):
     """True when :func:`_run_rcm_scalar` runs the cone loop (module
     docstring); the law and the geometry must be the package's own."""
     from .. import tasks as _tasks
-    from . import core
+    from . import rcmloop as core
 
     return (B == 1 and robot.joint_hold == "joint" and robot.lag_alpha == 1.0
             and sensor.noise == 0 and sensor.resolution == 0
@@ -111,7 +111,7 @@ def _law(f, terms, c, ct, kd):
 
 def _run_rcm_scalar(cone, robot, sensor, user, human, P, timing, n_ticks,
                     stride, bound, rngs, member_rng, bar, n_rev):
-    """:func:`models.simulate.core._run_rcm` for one member on floats (see
+    """:func:`models.simulate.rcmloop._run_rcm` for one member on floats (see
     the module docstring); the same dictionary."""
     T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
     c, ct, kd, F, Kh = (float(P[k][0]) for k in ("c", "c_tau", "k_d", "force",

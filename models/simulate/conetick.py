@@ -1,5 +1,5 @@
 """Per-tick helpers of the cone's generic tick loop
-(:func:`models.simulate.core._run_rcm`): the same operations as the
+(:func:`models.simulate.rcmloop._run_rcm`): the same operations as the
 functions it called before, in the same order, so bitwise the same numbers,
 with fewer numpy calls.
 

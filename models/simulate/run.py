@@ -16,9 +16,10 @@ from ..sensors import Sensor
 from ..tasks import LinePath, RcmCone, SinePath
 from ..users import HumanModel
 from .cone import _run_rcm_canonical, cone_loop_applies
-from .core import _run_path, _run_rcm
+from .core import _run_path
 from .fast import _run_path_frames
 from .line import _run_line_true, line_loop_applies
+from .rcmloop import _run_rcm
 from .results import SimulationResult, _metrics
 
 __all__ = ["simulate", "CANONICAL_KEYWORDS", "DIVERGENCE_BOUND", "MAX_TICKS", "MAX_STEP",
