@@ -142,6 +142,29 @@ def _disjoint(r, d, dT):
     return d, ok
 
 
+def _top_values(tc, dT, r, ar):
+    """``T(r)``, ``T'(r)`` and their Horner bounds ``S = sum_j |t_j|
+    |r|^(dT - j)``, ``S'`` (real) at the roots ``r`` (m, dT) of the monic
+    ``tc`` (m, dT + 1), ``ar = |r|``: for ``dT <= 2`` by the explicit ``T =
+    (z + t_1) z + t_2``, ``T' = 2 z + t_1``, else by :func:`_p_and_dp`.
+    The evaluation of :func:`_top_discs` and
+    :func:`analysis.polyring._box_top_discs` (call it under
+    ``np.errstate(all="ignore")``)."""
+    if dT == 1:
+        t1 = tc[:, 1, None]
+        dp = np.ones(r.shape)
+        return r + t1, dp, ar + np.abs(t1), dp
+    if dT == 2:
+        t1, t2 = tc[:, 1, None], tc[:, 2, None]
+        a1 = np.abs(t1)
+        return ((r + t1) * r + t2, 2.0 * r + t1, (ar + a1) * ar + np.abs(t2),
+                2.0 * ar + a1)
+    exps = np.arange(dT, -1, -1)
+    p, dp = _p_and_dp(r, tc, exps)
+    S, dS = _p_and_dp(ar, np.abs(tc), exps)  # real: the complex form's real part
+    return p, dp, S.real, dS.real
+
+
 def _top_discs(tc, dT, r, ar=None):
     """Newton inclusion radii ``delta`` (m, dT) of the roots ``r`` of the
     centre polynomials ``tc`` (exact doubles; Horner rounding ``10 (dT + 1)
@@ -151,27 +174,9 @@ def _top_discs(tc, dT, r, ar=None):
     ``ar = |r|`` when the caller has it."""
     with np.errstate(all="ignore"):
         ar = np.abs(r) if ar is None else ar
-        if dT <= 2:
-            t1 = tc[:, 1, None]
-            a1 = np.abs(t1)
-            if dT == 1:
-                p = r + t1
-                dp = np.ones(r.shape)
-                S = ar + a1
-                dS = dp
-            elif _pair_rows(r):
-                return _top2_discs(tc, r, ar)
-            else:
-                t2 = tc[:, 2, None]
-                p = (r + t1) * r + t2
-                dp = 2.0 * r + t1
-                S = (ar + a1) * ar + np.abs(t2)
-                dS = 2.0 * ar + a1
-        else:
-            exps = np.arange(dT, -1, -1)
-            p, dp = _p_and_dp(r, tc, exps)
-            S, dS = _p_and_dp(ar, np.abs(tc), exps)  # real: the complex form's real part
-            S, dS = S.real, dS.real
+        if dT == 2 and _pair_rows(r):  # the second column in real arithmetic
+            return _top2_discs(tc, r, ar)
+        p, dp, S, dS = _top_values(tc, dT, r, ar)
         g = 10.0 * (dT + 1) * np.finfo(float).eps
         den = np.abs(dp) - g * dS
         d = dT * (np.abs(p) + g * S) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)

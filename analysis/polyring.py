@@ -20,8 +20,9 @@ import numpy as np
 
 from . import polyprofile as _prof
 from .polyarcs import closed_arcs
-from .polydelay import _disjoint, _pair_rows, _parts, _top2_discs, _top_roots, top_split
-from .polystab import _U, _p_and_dp, _rall, _rprod, _rsum
+from .polydelay import (_disjoint, _pair_rows, _parts, _top2_discs, _top_roots, _top_values,
+                        top_split)
+from .polystab import _U, _rall, _rprod, _rsum
 
 __all__ = ["ring_starts", "ring_pair_starts"]
 
@@ -35,30 +36,15 @@ def _box_top_discs(tc, tdev, dT, r):
         ar = np.abs(r)
         if dT == 2 and _pair_rows(r):  # the second column in real arithmetic
             return _top2_discs(tc, r, ar, tdev)
-        if dT <= 2:
-            t1 = tc[:, 1, None]
-            a1 = np.abs(t1)
-            if dT == 1:
-                p = r + t1
-                dp = np.ones(r.shape)
-                S = ar + a1
-                dS = dp
-                D = tdev[:, 0, None] * ar + tdev[:, 1, None]
-                dD = np.broadcast_to(tdev[:, 0, None], ar.shape)
-            else:
-                t2 = tc[:, 2, None]
-                p = (r + t1) * r + t2
-                dp = 2.0 * r + t1
-                S = (ar + a1) * ar + np.abs(t2)
-                dS = 2.0 * ar + a1
-                d0, d1, d2 = tdev[:, 0, None], tdev[:, 1, None], tdev[:, 2, None]
-                D = (d0 * ar + d1) * ar + d2
-                dD = 2.0 * d0 * ar + d1
+        p, dp, S, dS = _top_values(tc, dT, r, ar)
+        if dT == 1:
+            D = tdev[:, 0, None] * ar + tdev[:, 1, None]
+            dD = np.broadcast_to(tdev[:, 0, None], ar.shape)
+        elif dT == 2:
+            d0, d1, d2 = tdev[:, 0, None], tdev[:, 1, None], tdev[:, 2, None]
+            D = (d0 * ar + d1) * ar + d2
+            dD = 2.0 * d0 * ar + d1
         else:
-            exps = np.arange(dT, -1, -1)
-            p, dp = _p_and_dp(r, tc, exps)
-            S, dS = _p_and_dp(ar, np.abs(tc), exps)  # real: the complex form's real part
-            S, dS = S.real, dS.real
             D = np.zeros(ar.shape)
             dD = np.zeros(ar.shape)
             x = ar
