@@ -38,6 +38,50 @@ _TINY = 1e-150
 _HUGE = 1e150
 
 
+def _dg_into(f, p, g, a, fn, k1, kd, du, uK, views=None):
+    """Eq. (11) on work arrays, the operations of
+    :func:`models.fixture._velocity_single` (component-first, same order):
+    ``g = (1 - k_d) [D] f + k_d ||f|| <D> u`` (``k1 = 1 - k_d``, ``du`` the
+    direction ``D`` and ``uK`` the term ``<D> u``, broadcast against the
+    forces), ``fn = ||f||``, ``a = max_i |D_g_i|`` (``p`` scratch).
+    ``views``: ``(f, p, g, a)`` reshaped so that ``du`` and ``uK``
+    broadcast over a frame axis (:class:`_LawBlock` with ``frames > 1``);
+    the same arrays when omitted."""
+    f4, p4, g4, a4 = (f, p, g, a) if views is None else views
+    np.multiply(du, f4, p4)
+    np.add(p[0], p[1], a)                # D . f
+    np.multiply(du, a4, g4)              # [D] f
+    np.multiply(k1, g, g)
+    np.multiply(f, f, p)
+    np.add(p[0], p[1], fn)
+    np.sqrt(fn, fn)                      # ||f||
+    np.multiply(kd, fn, a)
+    np.multiply(a4, uK, p4)
+    np.add(g, p, g)                      # D_g, eq. (11)
+    np.abs(g, p)
+    np.maximum(p[0], p[1], out=a)        # max |D_g_i|
+
+
+def _velocity_into(f, p, g, a, fn, c, ct, out):
+    """Eq. (8) from :func:`_dg_into`'s arrays, once the block test has
+    passed (every guard the identity): ``D_g`` normalised (by its largest
+    component, then its norm), ``v = c ([D_g] f + c_tau (f - [D_g] f))``
+    into ``out``, returned; ``g``, ``p``, ``a``, ``fn`` are overwritten."""
+    np.divide(g, a, g)
+    np.multiply(g, g, p)
+    np.add(p[0], p[1], fn)
+    np.sqrt(fn, fn)
+    np.divide(g, fn, g)                  # unit D_g
+    np.multiply(g, f, p)
+    np.add(p[0], p[1], a)
+    np.multiply(g, a, p)                 # [D_g] f
+    np.subtract(f, p, out)
+    np.multiply(out, ct, out)
+    np.add(out, p, out)
+    np.multiply(out, c, out)             # eq. (8)
+    return out
+
+
 class _LawBlock:
     """Eq. (8) with eq. (11) on ``(2, n, B)`` force blocks, one direction
     held over the block: the operations of
@@ -84,18 +128,7 @@ class _LawBlock:
             du4, uK4 = du[:, :, None], uK[:, :, None]
             f4, p4, g4 = (x.reshape(2, frames, n, B) for x in (f, p, g))
             a4 = a.reshape(frames, n, B)
-        np.multiply(du4, f4, p4)
-        np.add(p[0], p[1], a)                # D . f
-        np.multiply(du4, a4, g4)             # [D] f
-        np.multiply(self.k1, g, g)
-        np.multiply(f, f, p)
-        np.add(p[0], p[1], fn)
-        np.sqrt(fn, fn)                      # ||f||
-        np.multiply(self.kd, fn, a)
-        np.multiply(a4, uK4, p4)
-        np.add(g, p, g)                      # D_g, eq. (11)
-        np.abs(g, p)
-        np.maximum(p[0], p[1], out=a)          # max |D_g_i|
+        _dg_into(f, p, g, a, fn, self.k1, self.kd, du4, uK4, (f4, p4, g4, a4))
         fmax, kbmax = float(fn.max()), float(kb.max())
         thr = max(4.0 * _EPS * fmax * kbmax, _TINY)
         if not (fmax < _HUGE and kbmax < _HUGE and a.min() > thr):
@@ -106,19 +139,7 @@ class _LawBlock:
                 out[:, t] = _velocity_single(f[:, t], ti[0], self.c, self.ct,
                                              self.kd, ti)
             return out
-        np.divide(g, a, g)
-        np.multiply(g, g, p)
-        np.add(p[0], p[1], fn)
-        np.sqrt(fn, fn)
-        np.divide(g, fn, g)                  # unit D_g
-        np.multiply(g, f, p)
-        np.add(p[0], p[1], a)
-        np.multiply(g, a, p)                 # [D_g] f
-        np.subtract(f, p, out)
-        np.multiply(out, self.ct, out)
-        np.add(out, p, out)
-        np.multiply(out, self.c, out)   # eq. (8)
-        return out
+        return _velocity_into(f, p, g, a, fn, self.c, self.ct, out)
 
 
 class _LawTick:
@@ -146,36 +167,13 @@ class _LawTick:
         if terms is not self._terms:
             self._terms, self._kbmax = terms, float(np.maximum.reduce(kb))
         kbmax = self._kbmax
-        np.multiply(du, f, p)
-        np.add(p[0], p[1], a)                # D . f
-        np.multiply(du, a, g)                # [D] f
-        np.multiply(self.k12, g, g)
-        np.multiply(f, f, p)
-        np.add(p[0], p[1], fn)
-        np.sqrt(fn, fn)                      # ||f||
-        np.multiply(self.kd, fn, a)
-        np.multiply(a, uK, p)
-        np.add(g, p, g)                      # D_g, eq. (11)
-        np.abs(g, p)
-        np.maximum(p[0], p[1], out=a)        # max |D_g_i|
+        _dg_into(f, p, g, a, fn, self.k12, self.kd, du, uK)
         fmax = float(np.maximum.reduce(fn))
         thr = max(4.0 * _EPS * fmax * kbmax, _TINY)
         if not (fmax < _HUGE and kbmax < _HUGE
                 and float(np.minimum.reduce(a)) > thr):
             return _velocity_single(f, du, self.c, self.ct, self.kd, terms)
-        np.divide(g, a, g)
-        np.multiply(g, g, p)
-        np.add(p[0], p[1], fn)
-        np.sqrt(fn, fn)
-        np.divide(g, fn, g)                  # unit D_g
-        np.multiply(g, f, p)
-        np.add(p[0], p[1], a)
-        np.multiply(g, a, p)                 # [D_g] f
-        out = np.subtract(f, p)
-        np.multiply(out, self.ct2, out)
-        np.add(out, p, out)
-        np.multiply(out, self.c2, out)       # eq. (8)
-        return out
+        return _velocity_into(f, p, g, a, fn, self.c2, self.ct2, np.empty(f.shape))
 
 
 class _SineClosest:
