@@ -161,24 +161,30 @@ def _monomial_step(rng, m, n):
     return cv, z[:, None], roots
 
 
+def _newton_step_disc(cv, z, exps, n):
+    """One Newton step ``z' = z - p/p'`` from ``z`` and
+    :func:`analysis.polystab._step_disc`'s radius about ``z'`` (no
+    coefficient error): ``(z', radius)``."""
+    from analysis.polystab import _step_disc
+
+    p, dp = _p_and_dp(z, cv, exps)
+    step = p / dp
+    a_z, a_s = np.abs(z), np.abs(step)
+    S, dS = _p_and_dp(a_z, np.abs(cv), exps)
+    return z - step, _step_disc(np.abs(dp), a_z, a_s, S.real, dS.real, n, 0.0)
+
+
 @pytest.mark.parametrize("n", [3, 8, 20])
 def test_step_disc_after_a_long_step_holds_a_root(n):
     # analysis.polystab._step_disc about z' = z - p/p' for steps up to
     # 0.45 |z| / n on z^n - a, where the bound of |p''| on the segment is
     # nearly attained (|p''| = n (n - 1) |z|^(n-2), the bound n (n - 1)
     # S(rho) / |z|^2 with S ~ 2 |z|^n): the disc, where finite, holds a root
-    from analysis.polystab import _step_disc
-
     rng = np.random.default_rng(30 + n)
     m = 2000
     cv, z, roots = _monomial_step(rng, m, n)
     exps = np.array([n, 0])
-    p, dp = _p_and_dp(z, cv, exps)
-    step = p / dp
-    zn = z - step
-    a_z, a_s = np.abs(z), np.abs(step)
-    S, dS = _p_and_dp(a_z, np.abs(cv), exps)
-    e = _step_disc(np.abs(dp), a_z, a_s, S.real, dS.real, n, 0.0)
+    zn, e = _newton_step_disc(cv, z, exps, n)
     fin = np.isfinite(e[:, 0])
     assert fin.sum() > 100
     assert np.all(_holds(zn, e, roots)[fin])
@@ -188,7 +194,7 @@ def test_step_disc_after_a_long_step_on_random_polynomials():
     # as above on random monic polynomials (degree 6, coefficients of order
     # 1, companion roots as reference) from points 1e-3..0.3 of the modulus
     # off a root: finite discs hold a root
-    from analysis.polystab import _companion_roots, _step_disc
+    from analysis.polystab import _companion_roots
 
     rng = np.random.default_rng(41)
     m, n = 1500, 6
@@ -198,12 +204,7 @@ def test_step_disc_after_a_long_step_on_random_polynomials():
     r0 = roots[np.arange(m), rng.integers(0, n, m)]
     z = (r0 + 10.0 ** rng.uniform(-3, -0.5, m) * np.maximum(np.abs(r0), 0.3)
          * np.exp(1j * rng.uniform(0, 6.3, m)))[:, None]
-    p, dp = _p_and_dp(z, cv, exps)
-    step = p / dp
-    zn = z - step
-    a_z, a_s = np.abs(z), np.abs(step)
-    S, dS = _p_and_dp(a_z, np.abs(cv), exps)
-    e = _step_disc(np.abs(dp), a_z, a_s, S.real, dS.real, n, 0.0)
+    zn, e = _newton_step_disc(cv, z, exps, n)
     fin = np.isfinite(e[:, 0])
     assert fin.sum() > 100
     assert np.all(_holds(zn, e, roots)[fin])
