@@ -7,6 +7,7 @@ r"""Stable gain sets and certificates of a family of loops.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,18 +24,21 @@ _MAX_FAMILY_ORDER = 24
 
 
 def _family_matrices(family, dt):
-    """``(A0, A1, dt)`` of ``A(k) = A0 + k A1``, checked at extra gains."""
-    import control
+    """``(A0, A1, dt)`` of ``A(k) = A0 + k A1``, checked at extra gains.
+
+    python-control is looked up after each call, not imported (a system of
+    it exists only once it is imported): matrices cost no ~1 s import."""
 
     def A_of(k):
-        sys = family(k)
-        if isinstance(sys, control.LTI):
-            if not sys.isdtime(strict=True):
+        sys_k = family(k)
+        control = sys.modules.get("control")
+        if control is not None and isinstance(sys_k, control.LTI):
+            if not sys_k.isdtime(strict=True):
                 raise ValueError(
-                    f"family({k!r}) must be discrete-time (dt > 0), got dt={sys.dt!r}")
-            return np.asarray(control.ss(sys).A, dtype=float), (
-                1.0 if sys.dt is True else float(sys.dt))
-        A = np.asarray(sys, dtype=float)
+                    f"family({k!r}) must be discrete-time (dt > 0), got dt={sys_k.dt!r}")
+            return np.asarray(control.ss(sys_k).A, dtype=float), (
+                1.0 if sys_k.dt is True else float(sys_k.dt))
+        A = np.asarray(sys_k, dtype=float)
         if A.ndim != 2 or A.shape[0] != A.shape[1]:
             raise ValueError(
                 f"family({k!r}) must return a square matrix or a python-control "

@@ -70,6 +70,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -88,10 +89,14 @@ _CHUNK = 256
 # inputs
 # --------------------------------------------------------------------------
 def _as_mimo(L, name="L"):
-    """``(A, B, C, D, dt)`` of a discrete-time square loop."""
-    import control
+    """``(A, B, C, D, dt)`` of a discrete-time square loop.
 
-    if isinstance(L, (control.StateSpace, control.TransferFunction)):
+    python-control (~1 s to import) is looked up, not imported: a
+    StateSpace or TransferFunction exists only once it has been imported,
+    so a tuple ``(A, B, C, D[, dt])`` costs no import."""
+    control = sys.modules.get("control")
+    if control is not None and isinstance(L, (control.StateSpace,
+                                              control.TransferFunction)):
         if not control.isdtime(L, strict=True):
             raise ValueError(f"{name} must be a discrete-time system (dt > 0), got dt={L.dt!r}")
         ss = control.ss(L)

@@ -215,3 +215,40 @@ def test_helix_tube_stable_set_and_margins():
     # the multiloop disk margin cannot exceed any loop-at-a-time one
     assert mm.disk.alpha <= min(d.alpha for d in mm.loop_at_a_time_disk) * (1 + 1e-9)
     assert mm.gain_margin > 1 and mm.to_dict()["disk"]["alpha"] == mm.disk.alpha
+
+
+def test_matrix_loops_do_not_import_python_control():
+    """A loop given as matrices needs no python-control (~1 s to import):
+    ``disk_margin`` and ``mimo_gain_intervals`` of a tuple leave it
+    unimported, and a family that imports it inside its own call is still
+    read as a python-control system.  Reference: the integrator-free 2 x 2
+    loop ``A = [[.5, .1], [0, .3]]``, ``B = I``, ``C = .2 I`` (same numbers
+    with and without python-control)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np\n"
+        "from analysis.mimo import disk_margin, mimo_gain_intervals\n"
+        "from analysis.loop_family import family_gain_intervals\n"
+        "A = np.array([[0.5, 0.1], [0.0, 0.3]]); B = np.eye(2); C = 0.2 * np.eye(2)\n"
+        "L = (A, B, C, np.zeros((2, 2)), 0.001)\n"
+        "a = disk_margin(L).alpha; s = mimo_gain_intervals(L).intervals\n"
+        "f = family_gain_intervals((A, -B @ C), dt=0.001).intervals\n"
+        "print('control' in sys.modules)\n"
+        "def fam(k):\n"
+        "    import control\n"
+        "    return control.ss(A - k * B @ C, B, C, 0.0, 0.001)\n"
+        "g = family_gain_intervals(fam).intervals\n"
+        "print(repr((a, s, f, g)))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split("\n")
+    assert out[0] == "False"
+    a, s, f, g = eval(out[1])
+    import control
+
+    L = control.ss([[0.5, 0.1], [0.0, 0.3]], np.eye(2), 0.2 * np.eye(2), np.zeros((2, 2)),
+                   0.001)
+    assert a == disk_margin(L).alpha
+    assert s == mimo_gain_intervals(L).intervals
+    assert f == g
