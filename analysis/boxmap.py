@@ -119,13 +119,18 @@ def box_gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress
                               k_worst[None], axis=0)[0]
     paper_rho = max(float(m.paper_point_spectral_radius) for m in maps)
     stable = rho < 1.0
+    # unstable for the box is proved where some sampled operator's cell is
+    # proved unstable (its map's proof); stable only by a certified robust set
+    proved_unstable = np.any(np.stack([np.asarray(m.proved) & ~np.asarray(m.stable)
+                                       for m in maps]), axis=0)
+    proved_stable = np.zeros(stable.shape, dtype=bool)
     xs, ys = np.asarray(m0.x), np.asarray(m0.y)
     bnd, closed = (), ()
     ops_txt = (f"{len(ops)} sampled operators (vertices and centre"
                + (", every delay tick" if "human_delay" in box else "") + ")")
     if boundary and m0.y_name == "k_d":
         st0 = _timing_counts(design)
-        out, ends, n_cert, methods = [], [], 0, set()
+        out, ends, n_cert, methods, col_ok = [], [], 0, set(), []
         for xv in xs:
             p = dict(fixed)
             _at_axis_value(p, m0.x_name, float(xv), st0)
@@ -137,6 +142,7 @@ def box_gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress
             ends.append(cl)
             n_cert += bool(res.certified)
             methods.add(res.method)
+            col_ok.append((bool(res.certified), float(res.tolerance)))
         bnd, closed = tuple(out), tuple(ends)
         certified = n_cert == len(xs)
         inside = np.zeros(stable.shape, dtype=bool)
@@ -145,6 +151,20 @@ def box_gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress
                 inside[:, j] |= ((ys > lo) | (c_lo & (ys == lo))) & (ys < hi)
         n_cut = int(np.count_nonzero(stable & ~inside))
         stable &= inside
+        # a stable cell is proved for the whole box where its column's set is
+        # certified and its k_d lies inside a piece by more than the set's
+        # tolerance (the pieces are proved with their ends moved in by it;
+        # an end at the domain's edge is exact).  Outside the set is not a
+        # proof of instability (a narrow stable window may be missed)
+        for j, (_, pieces) in enumerate(bnd):
+            cert, tol = col_ok[j]
+            if not cert:
+                continue
+            for lo, hi in pieces:
+                in_piece = ((ys > lo) | ((ys == lo) & (lo == 0.0))) & (ys < hi)
+                proved_stable[:, j] |= (in_piece & ((lo == 0.0) | (ys > lo + tol))
+                                        & ((hi >= 1.0) | (ys < hi - tol)))
+        proved_stable &= stable
         bmethod = (f"{' + '.join(sorted(methods))}: the k_d set stable for every operator "
                    f"in the box (analysis.robust.robust_stable_kd) at each of the {len(xs)} "
                    f"columns, " + ("certified at every column" if certified else
@@ -166,14 +186,21 @@ def box_gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress
         note = (f"NOT certified: cells are the largest spectral radius over {ops_txt}, a "
                 f"necessary condition only (no robust set without a k_d axis as y)")
     t100 = np.where(stable, convergence_time(rho, step), np.inf)
+    proved = (stable & proved_stable) | (~stable & proved_unstable)
+    n_np = int(proved.size - np.count_nonzero(proved))
+    note += (f"; {n_np} of {proved.size} cells not proved (stable: proved only inside a "
+             f"certified robust set by more than its tolerance; unstable: where a sampled "
+             f"operator's cell is proved unstable)")
     return dataclasses.replace(
         m0, stable=_ro(stable), spectral_radius=_ro(rho), convergence_time_s=_ro(t100),
         step_s=_ro(step), boundary=bnd, boundary_method=bmethod, boundary_closed=closed,
         fixed=MappingProxyType({k: v for k, v in m0.fixed.items() if k not in box}),
         paper_point_spectral_radius=paper_rho,
-        method=m0.method + f"; worst over {ops_txt}",
+        method=m0.method + f"; worst over {ops_txt}; over the box: {n_np} of "
+                           f"{proved.size} cells not proved",
         box={k: (float(lo), float(hi)) for k, (lo, hi) in box.items()},
-        certified=bool(certified), box_note=note)
+        certified=bool(certified), box_note=note, proved=_ro(proved),
+        paper_point_proved=False)
 
 
 def _ro(a):

@@ -308,16 +308,28 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     in_map = bool(xs[0] <= paper_point[0] <= xs[-1] and ys[0] <= paper_point[1] <= ys[-1])
     pp = _at_axis_value(_at_axis_value(dict(params), x[0], paper_point[0], st0),
                         y[0], paper_point[1], st0)
+    paper_proved = False
     try:
         with _prof.stage("paper point", 1):  # its spectral radius, by eigenvalues
             paper_rho = float(_spectral_radius(task, user, method="eigvals",
                                                **pp)[0])
+        if method != "eigvals":  # its verdict proved by the map's method (~1-3 ms)
+            with _prof.stage("paper point", 1):
+                r_p, _, _, _, v_p = _spectral_radius(task, user, method=method,
+                                                     verdict=True, **pp)
+            paper_proved = bool(v_p.proved)
+            if paper_proved and bool(v_p.stable) != (paper_rho < 1.0):
+                # eigenvalues on the wrong side of 1: the proved radius
+                paper_rho = float(r_p) if bool(v_p.radius_certified) else (
+                    math.nextafter(1.0, 0.0) if bool(v_p.stable) else 1.0)
     except ValueError:  # e.g. a paper value off the whole-tick grid
         paper_rho = math.nan
 
     rho = np.empty((ny, nx))
     step = np.empty((ny, nx))
-    notes, n_fallback = set(), 0
+    stable = np.empty((ny, nx), dtype=bool)
+    proved = np.empty((ny, nx), dtype=bool)
+    notes, n_fallback, n_counted, n_unit, eig_why = set(), 0, 0, 0, set()
     label = task if isinstance(task, str) else f"fixture {task.name}"
     update, bar = _make_progress(progress, nx * ny, f"{label}/{user} map")
     try:
@@ -342,12 +354,18 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
                 p[x[0]] = gx
             if y[0] not in tvals:
                 p[y[0]] = gy
-            r, dt, note, nfb = _spectral_radius(task, user, method=method,
-                                                chunk_cells=chunk_cells,
-                                                progress=update, **p)
+            r, dt, note, nfb, v = _spectral_radius(task, user, method=method,
+                                                   chunk_cells=chunk_cells,
+                                                   progress=update, verdict=True, **p)
             notes.add(note.split(";")[0])
             n_fallback += nfb
+            n_counted += v.n_counted
+            n_unit += v.n_unit_root
+            if "(eigenvalues, not certified: " in v.note:
+                eig_why.add(v.note.split("not certified: ", 1)[1].rstrip(")"))
             rho[rows, cols] = np.broadcast_to(r, rho[rows, cols].shape)
+            stable[rows, cols] = np.broadcast_to(v.stable, stable[rows, cols].shape)
+            proved[rows, cols] = np.broadcast_to(v.proved, proved[rows, cols].shape)
             step[rows, cols] = dt
     finally:
         if bar is not None:
@@ -357,10 +375,13 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     else:
         bnd, bmethod, bclosed = (), "not computed", ()
     fixed_out = {k: v for k, v in params.items() if k not in names}
+    n_unproved = int(proved.size - np.count_nonzero(proved))
     method_note = (
         "spectral radius: " + " + ".join(sorted(notes))
         + f" ({n_fallback} of {nx * ny} cells fell back to eigenvalues; chunks of <= "
-        f"{chunk_cells} cells); stable iff rho < 1; t100 = step ln(100) / -ln(rho)"
+        f"{chunk_cells} cells); stable iff rho < 1 (or by the certified count where the "
+        f"radius is not certified); t100 = step ln(100) / -ln(rho); "
+        + _proof_note(n_unproved, nx * ny, n_counted, n_unit, eig_why)
     )
     if "servo_period" in names:
         method_note += "; servo_period axis: delays held at " + ", ".join(
@@ -372,11 +393,29 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         task=task, user=user, x_name=x[0], y_name=y[0],
         x=_readonly(xs), y=_readonly(ys),
         x_unit=parameter_unit(x[0], task), y_unit=parameter_unit(y[0], task),
-        stable=_readonly(rho < 1.0), spectral_radius=_readonly(rho),
-        convergence_time_s=_readonly(convergence_time(rho, step)),
+        stable=_readonly(stable), proved=_readonly(proved), spectral_radius=_readonly(rho),
+        convergence_time_s=_readonly(np.where(stable, convergence_time(rho, step), np.inf)),
         step_s=_readonly(step), boundary=bnd, boundary_method=bmethod,
         boundary_closed=bclosed,
         fixed=MappingProxyType(fixed_out), paper_point=paper_point, method=method_note,
         paper_point_spectral_radius=paper_rho, paper_point_in_map=in_map,
-        y_spacing=y_spacing,
+        y_spacing=y_spacing, paper_point_proved=paper_proved,
     )
+
+
+def _proof_note(n_unproved, n_cells, n_counted, n_unit, eig_why=()):
+    """The method note's sentence on the cells' proofs (:attr:`GainMap.proved`)."""
+    if eig_why and n_unproved == n_cells:
+        return (f"{n_unproved} of {n_cells} cells not proved (eigenvalues are not "
+                f"certified: {', '.join(sorted(eig_why))})")
+    how = [f"eigenvalues, not certified, on some groups: {', '.join(sorted(eig_why))}"] \
+        if eig_why else []
+    if n_counted:
+        how.append(f"{n_counted} by a certified zero count in |z| < 1 (radius not "
+                   f"certified there or within 1e-9 of 1)")
+    if n_unit:
+        how.append(f"{n_unit} by the exact root at z = 1 (k_d = 0 without operator "
+                   f"feedback: not asymptotically stable)")
+    return (f"{n_unproved} of {n_cells} cells not proved (verdict proved where the "
+            f"certified radius is more than 1e-9 max(1, rho) from 1"
+            + ("; " + ", ".join(how) if how else "") + ")")

@@ -44,7 +44,22 @@ class GainMap:
     x_unit, y_unit : str
         SI units of the axes.
     stable : ndarray of bool, (ny, nx)
-        Spectral radius < 1.
+        Asymptotically stable: spectral radius < 1 (where the radius is not
+        certified and a certified zero count decided, the count).
+    proved : ndarray of bool, (ny, nx)
+        The cell's stable/unstable verdict is proved
+        (:class:`analysis.spectral.RadiusVerdict`): its certified radius is
+        more than ``1e-9 max(1, rho)`` (the certified error) from 1, or a
+        certified count of the zeros in ``|z| < 1`` decided it, or the
+        loop has the exact root ``z = 1`` (``k_d = 0`` without operator
+        feedback).  False at cells within the tolerance of 1 that no count
+        decides, and everywhere on eigenvalues (``method="eigvals"``, loops
+        without closed-form coefficients).  Over an operator box
+        (:mod:`analysis.boxmap`): a stable cell is proved only when the
+        robust ``k_d`` set is certified at its column, an unstable one when
+        a sampled operator's cell is proved unstable.  :attr:`n_not_proved`
+        counts the others; ``method``, the CSV column ``proved`` and the
+        boundary JSON (``not_proved``) say the same.
     spectral_radius : ndarray, (ny, nx)
         Per model step.
     convergence_time_s : ndarray, (ny, nx)
@@ -69,6 +84,10 @@ class GainMap:
         keywords (>= 1: the design is unstable).
     paper_point_in_map : bool
         True when ``paper_point`` lies inside the map's axis ranges.
+    paper_point_proved : bool
+        The design point's stable/unstable verdict is proved (its radius is
+        the eigenvalue one; the proof by the map's method, as for a cell:
+        :attr:`proved`); False on eigenvalues.
     boundary_closed : tuple of tuple of (bool, bool)
         For each ``x`` value, whether each piece of :attr:`boundary`
         includes its ends (:attr:`analysis.stability.StableSet.closed`: only
@@ -113,6 +132,16 @@ class GainMap:
     box: dict | None = None
     certified: bool | None = None
     box_note: str = ""
+    proved: np.ndarray | None = None
+    paper_point_proved: bool = False
+
+    def __post_init__(self):
+        if self.proved is None:  # built without proofs (an older pickle): none
+            object.__setattr__(self, "proved", _readonly(np.zeros(np.shape(self.stable),
+                                                                  dtype=bool)))
+        elif np.shape(self.proved) != np.shape(self.stable):
+            raise ValueError(f"proved: shape {np.shape(self.proved)} is not the cells' "
+                             f"{np.shape(self.stable)}")
 
     def __reduce__(self):
         # picklable (a worker process returns it; scripts/gain_map.py): the
@@ -125,6 +154,41 @@ class GainMap:
     def shape(self):
         """``(ny, nx)``."""
         return self.stable.shape
+
+    @property
+    def n_not_proved(self):
+        """Number of cells whose verdict is not proved (:attr:`proved`)."""
+        return int(np.size(self.proved) - np.count_nonzero(self.proved))
+
+    #: Most not-proved cells listed by :meth:`not_proved_dict` (the count is
+    #: always complete).
+    NOT_PROVED_LISTED = 100
+
+    def not_proved_dict(self):
+        """JSON-ready ``{"count", "of", "cells", "listed"}``: the number of
+        cells not proved, of how many, and the ``[x, y]`` of the first
+        :attr:`NOT_PROVED_LISTED` of them (rows of ``y`` in order)."""
+        iy, ix = np.nonzero(~np.asarray(self.proved))
+        cap = self.NOT_PROVED_LISTED
+        return {"count": int(iy.size), "of": int(np.size(self.proved)),
+                "cells": [[float(self.x[j]), float(self.y[i])]
+                          for i, j in zip(iy[:cap].tolist(), ix[:cap].tolist())],
+                "listed": int(min(cap, iy.size))}
+
+    def summary(self):
+        """One line: cells, stable share and, when any, how many are not proved."""
+        ny, nx = self.shape
+        line = f"{nx} x {ny} cells, {float(np.mean(self.stable)):.0%} stable"
+        if self.n_not_proved:
+            line += f", {self.n_not_proved} not proved"
+        if not self.paper_point_proved and not math.isnan(self.paper_point_spectral_radius):
+            line += ", design point not proved"
+        return line
+
+    def __repr__(self):
+        task = self.task if isinstance(self.task, str) else f"fixture {self.task.name}"
+        return (f"GainMap({task}/{self.user}, {self.x_name} x {self.y_name}: "
+                f"{self.summary()}; {self.method})")
 
     @property
     def off_design(self):
@@ -162,7 +226,8 @@ class GainMap:
         parts = []
         if not self.paper_point_stable:
             parts.append(f"the design point {where} is UNSTABLE (spectral radius "
-                         f"{self.paper_point_spectral_radius:.4g})")
+                         f"{self.paper_point_spectral_radius:.4g}"
+                         + ("" if self.paper_point_proved else "; not proved") + ")")
         if not self.paper_point_in_map:
             parts.append(f"the design point {where} lies outside the map")
         return "; ".join(parts) or None
@@ -191,17 +256,22 @@ class GainMap:
             "paper_point_stable": self.paper_point_stable,
             "paper_point_spectral_radius": float(self.paper_point_spectral_radius),
             "paper_point_in_map": bool(self.paper_point_in_map),
+            "paper_point_proved": bool(self.paper_point_proved),
+            "method": self.method,
+            "not_proved": self.not_proved_dict(),
             **({} if self.box is None else {
                 "box": {k: [float(lo), float(hi)] for k, (lo, hi) in self.box.items()},
                 "certified": bool(self.certified), "box_note": self.box_note}),
         }
 
     def csv_text(self):
-        """CSV of every cell: x, y, stable, spectral radius, convergence time."""
+        """CSV of every cell: x, y, stable, spectral radius, convergence time,
+        proved (1 when the cell's verdict is proved, :attr:`proved`; the
+        last column, so that readers of the first five keep working)."""
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow([f"{self.x_name} [{self.x_unit}]", f"{self.y_name} [{self.y_unit}]",
-                    "stable", "spectral_radius", "convergence_time_s"])
+                    "stable", "spectral_radius", "convergence_time_s", "proved"])
         X, Y = np.meshgrid(self.x, self.y)
         t = np.asarray(self.convergence_time_s, dtype=float).ravel()
         t = np.where(np.isinf(t), np.inf, t)  # written "inf"
@@ -212,7 +282,8 @@ class GainMap:
 
         cols = [column(X), column(Y),
                 ["1" if s else "0" for s in self.stable.ravel().tolist()],
-                column(self.spectral_radius), column(t)]
+                column(self.spectral_radius), column(t),
+                ["1" if s else "0" for s in np.asarray(self.proved).ravel().tolist()]]
         body = "\n".join(",".join(row) for row in zip(*cols))
         return buf.getvalue() + (body + "\n" if body else "")
 

@@ -61,7 +61,9 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s", *, t_range=Non
     -------
     dict
         ``mesh``, ``colorbar``, ``boundary`` (list of Line2D), ``paper``
-        (Line2D or None) and ``ax``.
+        (Line2D or None), ``unproved`` (the crosses on the cells whose
+        verdict is not proved, :attr:`GainMap.proved`, in the legend with
+        their count; None when every cell is proved) and ``ax``.
 
     Notes
     -----
@@ -205,11 +207,35 @@ def plot_gain_map(result, ax=None, quantity="convergence_time_s", *, t_range=Non
         handles.append(Patch(facecolor="0.8", edgecolor="0.5",
                              label=(r"unstable (spectral radius $\geq$ 1)" if not box else
                                     "unstable for some operator of the box")))
+    unproved = _mark_unproved(ax, result)
+    if unproved is not None:
+        handles.append(unproved)
     if handles:
         # below the axes: inside, it hides the paper's point or the boundary
         ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13),
                   ncol=2, fontsize="small", frameon=False)
-    return dict(ax=ax, mesh=mesh, colorbar=cbar, boundary=lines, paper=paper)
+    return dict(ax=ax, mesh=mesh, colorbar=cbar, boundary=lines, paper=paper,
+                unproved=unproved)
+
+
+def _mark_unproved(ax, result):
+    """Small dark-grey crosses on the cells whose verdict is not proved
+    (:attr:`analysis.gainmap.GainMap.proved`); returns the artist (for the
+    legend, labelled with the count) or None when every cell is proved."""
+    proved = getattr(result, "proved", None)
+    if proved is None:
+        return None
+    iy, ix = np.nonzero(~np.asarray(proved))
+    if not iy.size:
+        return None
+    ny, nx = np.shape(proved)
+    # about a third of a cell wide on a 6.4 in figure, at least 1.5 pt
+    size = float(np.clip(120.0 / max(nx, ny), 1.5, 6.0))
+    (art,) = ax.plot(np.asarray(result.x)[ix], np.asarray(result.y)[iy], ls="none",
+                     marker="x", ms=size, mew=max(0.4, size / 6.0), color="0.25",
+                     rasterized=iy.size > 2000, zorder=1.5,  # under boundary and star
+                     label=f"verdict not proved ({iy.size} of {ny * nx} cells)")
+    return art
 
 
 # --------------------------------------------------------------------------

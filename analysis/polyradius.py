@@ -16,8 +16,11 @@ on any batch of monic characteristic polynomials
   exact roots on a coarse sub-grid, :func:`_radius_allroots`).
 
 Cells that do not certify fall back to eigenvalues (the caller's
-``fallback``, by default companion eigenvalues) and are counted.  Every
-name of the two route modules stays importable from here.
+``fallback``, by default companion eigenvalues) and are counted; with
+``verdict=True`` the dispatcher also says per cell whether ``rho < 1`` is
+proved, deciding the fallback cells and those within the tolerance of 1 by
+a certified zero count (:func:`_verdicts`).  Every name of the two route
+modules stays importable from here.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import numpy as np
 from . import polyprofile as _prof
 from .polydelay import _delay_line_radius, top_split  # noqa: F401 (routes call it here)
 from .polystab import (  # noqa: F401 (the kernels as the routes call them)
+    _RHO_TOL,
     _certified_radius,
     _circle_count,
     _companion_roots,
@@ -163,20 +167,89 @@ def _undecided(cv, cols, nd, defer):
 
 
 def _finish(rho, shape, fb, fallback):
-    """``(rho, n_fallback)``: the cells in ``fb`` (lists of flat positions,
-    companion eigenvalues so far) recomputed by ``fallback(positions)`` when
-    given (the eigenvalues of the model's own matrices: companion matrices of
-    badly scaled coefficients, such as the long human delay lines' 1e-30,
-    lose digits)."""
+    """``(rho, n_fallback, positions)``: the cells in ``fb`` (lists of flat
+    positions, companion eigenvalues so far) recomputed by
+    ``fallback(positions)`` when given (the eigenvalues of the model's own
+    matrices: companion matrices of badly scaled coefficients, such as the
+    long human delay lines' 1e-30, lose digits); ``positions`` the flat
+    positions of those cells (int64, ascending within each route pass)."""
     pos = np.concatenate(fb) if fb else np.zeros(0, dtype=np.int64)
     if pos.size and fallback is not None:
         with _prof.stage("fallback eigenvalues", pos.size):
             rho[pos] = fallback(pos)
-    return rho.reshape(shape), int(pos.size)
+    return rho.reshape(shape), int(pos.size), pos
+
+
+#: Cells of one certified-count call in :func:`_verdicts` (fallback cells
+#: and cells within the tolerance of 1: a few per map).
+_VERDICT_CHUNK = 4096
+
+
+def _verdicts(rho, fbpos, compute, cols, exps, nd, crel, tol=_RHO_TOL):
+    r"""Per-cell stability verdict of a certified-radius batch, and whether
+    it is proved.
+
+    ``rho`` the batch's radii (any shape, flattened in C order as the
+    positions), ``fbpos`` the flat positions that fell back to eigenvalues
+    (their radius is not certified).  A certified cell's radius lies within
+    ``tol max(1, rho)`` of the true one (every route accepts a cell only
+    then), so its verdict ``rho < 1`` is proved where ``|rho - 1|`` exceeds
+    that.  The other cells (the fallbacks, cells within the tolerance of 1,
+    a non-finite radius) get a certified count of the zeros in ``|w| < 1``
+    (:func:`analysis.polycluster._count_inside` at ``R = 1`` over the box of
+    the coefficients' rounding, ``crel`` included: Schur-Cohn up to degree
+    16, the delay ring's crossings, Rouche against the top part, the
+    argument principle): all ``nd`` core zeros inside proves stability
+    (the stripped zeros at ``w = 0`` are inside too), fewer proves a zero
+    on or outside the unit circle (``rho >= 1``: not asymptotically
+    stable).  Where no count decides, the cell is not proved (e.g. a root
+    on the circle).
+
+    Returns a dict of flat arrays: ``stable`` (bool, the verdict: ``rho <
+    1`` except where a count decided it), ``proved`` (bool), ``certified``
+    (bool: the radius is certified) and the int ``n_counted`` (cells whose
+    verdict a count proved).
+    """
+    flat = np.asarray(rho, dtype=float).reshape(-1)
+    certified = np.ones(flat.size, dtype=bool)
+    certified[np.asarray(fbpos, dtype=np.int64)] = False
+    stable = flat < 1.0
+    with np.errstate(invalid="ignore"):
+        margin = tol * np.maximum(1.0, flat) * (1.0 + 1e-12)
+        proved = certified & (np.abs(flat - 1.0) > margin)
+    todo = np.flatnonzero(~proved)
+    n_counted = 0
+    if nd == 0:  # every root at 0
+        return dict(stable=np.ones(flat.size, dtype=bool),
+                    proved=np.ones(flat.size, dtype=bool), certified=certified,
+                    n_counted=0)
+    if todo.size:
+        from .polycluster import _count_inside
+
+        with _prof.stage("verdict counts", todo.size):
+            for sl in _slices(todo.size, _VERDICT_CHUNK):
+                pos = todo[sl]
+                co = compute(pos)
+                cv = np.ascontiguousarray(co[:, cols], dtype=float)
+                # rows computed as exactly z^(n-1) (z - 1): a root on the circle
+                # within every box, which no count decides (spectral's
+                # structural proof takes them); not counted, ~50 us each
+                on = np.zeros(pos.size, dtype=bool)
+                if cols.size >= 2 and cols[1] == 1:
+                    on = (cv[:, 1] == -1.0) & np.all(cv[:, 2:] == 0.0, axis=1)
+                pos = pos[~on]
+                if not pos.size:
+                    continue
+                count, ok = _count_inside(cv[~on], exps, nd, np.ones(pos.size), crel)
+                got = pos[ok]
+                stable[got] = count[ok] == nd
+                proved[got] = True
+                n_counted += int(got.size)
+    return dict(stable=stable, proved=proved, certified=certified, n_counted=n_counted)
 
 
 def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel=None,
-                            fallback=None):
+                            fallback=None, verdict=False):
     """Worker of :func:`_radius_polynomial` on any batch of polynomials.
 
     ``compute(ix)`` returns the monic coefficients (highest power first,
@@ -187,6 +260,10 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
     every certificate's rounding allowance.  ``fallback(positions)``, if
     given, returns the spectral radius of the cells at those flat positions
     that no certificate decided (default: companion eigenvalues).
+
+    Returns ``(rho, n_fallback, route)``; with ``verdict=True`` a fourth
+    item, the per-cell verdict of :func:`_verdicts` (arrays of ``shape``,
+    plus ``fallback``: the flat positions that fell back).
     """
     size = int(np.prod(shape))
     slices = _slices(size, chunk_cells)
@@ -209,6 +286,11 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
     if nd == 0:
         if progress is not None:
             progress(size)
+        if verdict:  # every root at 0: rho = 0 exactly, proved
+            ones = np.ones(shape, dtype=bool)
+            return np.zeros(shape), 0, "zero", dict(
+                stable=ones, proved=ones.copy(), certified=ones.copy(), n_counted=0,
+                fallback=np.zeros(0, dtype=np.int64))
         return np.zeros(shape), 0, "zero"
 
     def chunk(i):
@@ -223,6 +305,16 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
             yield sl, chunk(i)
 
     crel = float(coef_rel()) if coef_rel is not None else 0.0
+
+    def done(rho, fb, route):
+        rho, nfb, pos = _finish(rho, shape, fb, fallback)
+        if not verdict:
+            return rho, nfb, route
+        v = _verdicts(rho, pos, compute, cols, exps, nd, crel)
+        for k in ("stable", "proved", "certified"):
+            v[k] = v[k].reshape(shape)
+        v["fallback"] = pos
+        return rho, nfb, route, v
     with _prof.stage("column stats"):
         fam = _one_parameter_family(stats, cols, nd, chunk)
         fam["crel"] = crel
@@ -237,11 +329,11 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
                                     chunk_cells, progress, crel, const,
                                     defer=fallback is not None)
             route = "delay line" if len(shape) >= 2 and top_split(exps, nd) else "nodes"
-            return (*_finish(rho, shape, fb, fallback), route)
+            return done(rho, fb, route)
         rho, fb = _radius_allroots(compute, shape, chunks(), nd, cols, exps,
                                    chunk_cells, progress, crel,
                                    defer=fallback is not None)
-        return (*_finish(rho, shape, fb, fallback), "all roots")
+        return done(rho, fb, "all roots")
     with _prof.stage("table") as st:  # its cells: the table's nodes
         tab = _dominant_table(fam)
         st.add_cells(tab["n_nodes"])
@@ -305,7 +397,7 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
                 fb.append(pos[sub][bad])
                 r[bad] = _undecided(cv[bad], cols, nd, fallback is not None)
             rho[pos[sub]] = r
-    return (*_finish(rho, shape, fb, fallback), "dominant")
+    return done(rho, fb, "dominant")
 
 
 def _allroots_cluster(cvals, exps, nd, crel, croots, bad, r):

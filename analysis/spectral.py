@@ -59,6 +59,15 @@ python-control object per cell, by one of two methods
     form's own rounding bound into their allowance; a group whose
     coefficients cancel to near zero (bound above ``1e-12``) takes eigvals.
 
+Verdicts: ``loop_spectral_radius(..., verdict=True)`` (and every gain map,
+:attr:`analysis.gainmap.GainMap.proved`) says per point whether
+``stable = rho < 1`` is proved (:class:`RadiusVerdict`): a certified radius
+more than its tolerance from 1, else a certified count of the zeros inside
+the unit circle (the fallback cells, cells within the tolerance of 1:
+:func:`analysis.polyradius._verdicts`), else the exact root at ``z = 1`` of a
+loop without error feedback (:func:`_unit_root_rows`); eigenvalues prove
+nothing.
+
 ``"auto"`` takes the polynomial route where the closed form exists (every
 paper model, including the human user with the sensor slower than the
 servo: :func:`symbolic.plants._lifted_coefficients`), else eigvals.  The
@@ -75,6 +84,7 @@ batched group per value of that axis.
 
 from __future__ import annotations
 
+from typing import NamedTuple
 
 import numpy as np
 
@@ -84,7 +94,43 @@ from . import polyprofile as _prof
 from .polyradius import _CHUNK_BYTES, _radius_of_coefficients, _Rows, _slices
 from .polystab import _RHO_TOL
 
-__all__ = ["loop_spectral_radius"]
+__all__ = ["loop_spectral_radius", "RadiusVerdict"]
+
+
+class RadiusVerdict(NamedTuple):
+    """Per-point stability verdict of :func:`loop_spectral_radius` with
+    ``verdict=True`` (arrays of the radius' shape).
+
+    Attributes
+    ----------
+    stable : ndarray of bool
+        Asymptotically stable: ``rho < 1``, except at points whose radius is
+        not certified and whose verdict a certified zero count decided (the
+        count wins; ``rho`` stays the eigenvalue one).
+    proved : ndarray of bool
+        The verdict is proved: a certified radius with ``|rho - 1| >
+        1e-9 max(1, rho)`` (its certified error, ``analysis.polystab._RHO_TOL``),
+        a certified count of the zeros in ``|z| < 1``, or the exact root at
+        ``z = 1`` of a loop without error feedback (``k_d = 0``, no operator
+        feedback).  False everywhere for ``method="eigvals"`` and for loops
+        without closed-form coefficients (eigenvalues are not certified).
+    radius_certified : ndarray of bool
+        ``rho`` itself is certified to ``1e-9 max(1, rho)`` (False where it
+        fell back to eigenvalues).
+    note : str
+        How many points are not proved and what decided the others.
+    n_counted : int
+        Points whose verdict a certified zero count proved.
+    n_unit_root : int
+        Points proved by the exact root at ``z = 1``.
+    """
+
+    stable: np.ndarray
+    proved: np.ndarray
+    radius_certified: np.ndarray
+    note: str
+    n_counted: int = 0
+    n_unit_root: int = 0
 
 #: Every keyword of the canonical model besides task and user.
 _KEYWORDS = ("c", "c_tau", "k_d", "force", "servo_period", "servo_delay",
@@ -262,8 +308,59 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
                                       (sl.stop - sl.start,))
         return out
 
-    return _radius_of_coefficients(compute, shape, chunk_cells, progress,
-                                   coef_rel=lambda: worst[0], fallback=fallback)
+    rho, nfb, route, v = _radius_of_coefficients(compute, shape, chunk_cells, progress,
+                                                 coef_rel=lambda: worst[0],
+                                                 fallback=fallback, verdict=True)
+    _unit_root_rows(task, user, timing, cont, shape, rho, v)
+    return rho, nfb, route, v
+
+
+def _unit_root_rows(task, user, timing, cont, shape, rho, v):
+    r"""The structural proof of a root exactly at ``z = 1``.
+
+    For the paper's two tasks the fixture loop gain has the factor ``k_d``
+    (:func:`symbolic.derive.linearise`: ``beta_m = -F c k_d (c_tau - 1) /
+    (k_d - 1)``, so ``a = -s beta_m`` and the closed forms' term ``T a``
+    are exactly 0 at ``k_d = 0``), and with no operator feedback (the
+    perfect user, or the human with ``human_gain = 0`` and no arm: ``T h =
+    0``) every term of the closed forms of
+    :func:`symbolic.characteristic_coefficients` but ``z^{n-1} (z - 1)``
+    carries one of those factors.  At such a cell ``p(z) = z^{n-1} (z -
+    1)`` exactly: one root at 1, the others at 0, ``rho = 1`` exactly (no
+    error feedback: the error integrates), not asymptotically stable.  The
+    cell's computed closed-form coefficients are checked to be exactly
+    ``[1, -1, 0, ...]`` before the verdict and ``rho = 1`` are taken as
+    proved (a loop whose closed form is not of that form keeps its own
+    verdict).  Updates ``rho`` and the verdict ``v`` in place; adds
+    ``n_unit_root`` to ``v``.
+    """
+    v["n_unit_root"] = 0
+    if not isinstance(task, str):  # a fixture: its own derivation, not covered
+        return
+    cand = (np.broadcast_to(cont["k_d"], shape) == 0.0) & ~v["proved"]
+    if user == "human":  # only without operator feedback
+        if any(float(timing.get(k, 0.0)) != 0.0
+               for k in ("arm_mass", "arm_damping", "arm_stiffness")):
+            return
+        cand = cand & (np.broadcast_to(cont.get("human_gain", 0.0), shape) == 0.0)
+    pos = np.flatnonzero(cand.reshape(-1))
+    if not pos.size:
+        return
+    sub = {k: (float(val) if np.ndim(val) == 0
+               else np.broadcast_to(val, shape).reshape(-1)[pos])
+           for k, val in cont.items()}
+    coef, _ = _coefficients(task, user, timing, sub)
+    coef = np.asarray(coef, dtype=float)
+    coef = np.broadcast_to(coef, (pos.size, coef.shape[-1]))
+    ok = (coef[:, 0] == 1.0) & (coef[:, 1] == -1.0) & np.all(coef[:, 2:] == 0.0, axis=1)
+    if not np.any(ok):
+        return
+    got = np.unravel_index(pos[ok], shape) if shape else ()
+    rho[got] = 1.0
+    v["stable"][got] = False
+    v["proved"][got] = True
+    v["certified"][got] = True
+    v["n_unit_root"] = int(np.count_nonzero(ok))
 
 
 def _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress):
@@ -283,8 +380,10 @@ _METHODS = ("auto", "eigvals", "polynomial")
 
 
 def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=None,
-                     **params):
-    """Worker of :func:`loop_spectral_radius`; also returns the method note."""
+                     verdict=False, **params):
+    """Worker of :func:`loop_spectral_radius`: ``(rho, step, note,
+    n_fallback)``; with ``verdict=True`` a fifth item, the per-cell
+    :class:`RadiusVerdict`."""
     if method not in _METHODS:
         raise ValueError(f"method={method!r} is not one of {_METHODS}")
     p = _resolve(task, user, params)
@@ -303,7 +402,8 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
     n = probe.A.shape[-1]
     step = float(probe.dt)
     if int(np.prod(shape)) == 0:
-        return np.zeros(shape), step, "empty", 0
+        out = np.zeros(shape), step, "empty", 0
+        return (*out, _no_proof(out[0], "empty")) if verdict else out
     from .coupled import is_coupled
 
     # "auto": the closed form where it exists, found by trying it (its first
@@ -314,8 +414,8 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
     inexact = None
     if use_poly:
         try:
-            rho, nfb, route = _radius_polynomial(task, user, timing, cont, shape,
-                                                 chunk_cells, progress)
+            rho, nfb, route, v = _radius_polynomial(task, user, timing, cont, shape,
+                                                    chunk_cells, progress)
         except _CoefficientsTooInexact as exc:
             use_poly, inexact = False, float(exc.args[0])
         except ValueError as exc:
@@ -338,7 +438,16 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
         note = (f"{how} of the closed-form characteristic polynomial "
                 f"(tolerance {_RHO_TOL:g} max(1, rho)); {nfb} points fell back to "
                 f"eigenvalues of the closed-loop matrices")
-        return rho, step, note, nfb
+        if not verdict:
+            return rho, step, note, nfb
+        n_np = int(np.size(v["proved"]) - np.count_nonzero(v["proved"]))
+        vnote = (f"{n_np} of {int(np.size(rho))} points not proved; "
+                 f"{v['n_counted']} decided by a certified zero count in |z| < 1"
+                 + (f", {v['n_unit_root']} by the exact root at z = 1 (k_d = 0, no "
+                    f"operator feedback)" if v["n_unit_root"] else ""))
+        return rho, step, note, nfb, RadiusVerdict(
+            stable=v["stable"], proved=v["proved"], radius_certified=v["certified"],
+            note=vnote, n_counted=int(v["n_counted"]), n_unit_root=int(v["n_unit_root"]))
     if int(np.prod(shape)) == 1:  # one point (a map's design point): the probe is it
         rho = _radius_of_stack(np.asarray(probe.A).reshape(-1, n, n)).reshape(shape)
         if progress is not None:
@@ -349,11 +458,25 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
     if inexact is not None:
         note += (f" (closed-form coefficients rounded to a relative {inexact:.2g} > "
                  f"{_COEF_REL_MAX:g}: not certified)")
-    return rho, step, note, 0
+    if not verdict:
+        return rho, step, note, 0
+    why = ("method='eigvals'" if method == "eigvals" else
+           "closed-form coefficients too inexact" if inexact is not None else
+           "no closed-form characteristic polynomial")
+    return rho, step, note, 0, _no_proof(rho, why)
+
+
+def _no_proof(rho, why):
+    """The :class:`RadiusVerdict` of eigenvalue radii: nothing proved."""
+    rho = np.asarray(rho)
+    no = np.zeros(rho.shape, dtype=bool)
+    return RadiusVerdict(stable=rho < 1.0, proved=no, radius_certified=no.copy(),
+                         note=f"{int(rho.size)} of {int(rho.size)} points not proved "
+                              f"(eigenvalues, not certified: {why})")
 
 
 def loop_spectral_radius(task, user, *, method="auto", chunk_cells=65536,
-                         progress=None, **params):
+                         progress=None, verdict=False, **params):
     """Spectral radius of the closed loop, batched over parameter arrays.
 
     Parameters
@@ -375,6 +498,9 @@ def loop_spectral_radius(task, user, *, method="auto", chunk_cells=65536,
         the stacked arrays stay under ~64 MB).
     progress : callable, optional
         Called with the number of points finished after each chunk.
+    verdict : bool, optional
+        Also return the per-point :class:`RadiusVerdict` (stable, proved,
+        radius certified) as a third item.
     **params
         Keywords of :func:`symbolic.closed_loop`; missing ones from
         :func:`models.params.paper_design`.  The continuous ones (``c``,
@@ -387,6 +513,9 @@ def loop_spectral_radius(task, user, *, method="auto", chunk_cells=65536,
         Spectral radius per model step, shape of the broadcast parameters.
     step : float
         Model step (s): the sensor period (the servo period when ``N = 1``).
+    verdict : RadiusVerdict
+        Only with ``verdict=True``: which points' stable/unstable verdict
+        is proved (see Notes).
 
     Raises
     ------
@@ -415,7 +544,21 @@ def loop_spectral_radius(task, user, *, method="auto", chunk_cells=65536,
     batch through the warm start (the table or the coarse grid), not on the
     chunking; ``method="eigvals"`` gives point-by-point results independent
     of the batch.  ``stable = rho < 1`` is certain wherever ``|rho - 1|``
-    exceeds the tolerance.
+    exceeds the tolerance; ``verdict=True`` says so per point and proves
+    the others where it can: points that fell back to eigenvalues (near a
+    double dominant root) or lie within the tolerance of 1 get a certified
+    count of the zeros inside the unit circle
+    (:func:`analysis.polyradius._verdicts`), and a loop without error
+    feedback (``k_d = 0`` exactly, the perfect user or an operator of zero
+    gain without arm) has its root at ``z = 1`` exactly
+    (:func:`_unit_root_rows`).  A point where neither decides (a root on the
+    unit circle to within rounding) is not proved; nothing is proved on
+    eigenvalues.
+
+    >>> rho, step, v = loop_spectral_radius("path", "perfect", k_d=[0.0, 0.1],
+    ...                                     verdict=True)
+    >>> v.stable.tolist(), v.proved.tolist(), float(rho[0])
+    ([False, True], [True, True], 1.0)
 
     Examples
     --------
@@ -430,10 +573,9 @@ def loop_spectral_radius(task, user, *, method="auto", chunk_cells=65536,
     from models._checks import check_callback
 
     check_callback(progress, "progress", flag=False)
-    rho, step, _, _ = _spectral_radius(task, user, method=method,
-                                       chunk_cells=chunk_cells, progress=progress,
-                                       **params)
-    return rho, step
+    out = _spectral_radius(task, user, method=method, chunk_cells=chunk_cells,
+                           progress=progress, verdict=bool(verdict), **params)
+    return (out[0], out[1], out[4]) if verdict else (out[0], out[1])
 
 
 def _check_count(value, name, minimum=1, maximum=None):

@@ -10,13 +10,24 @@ one colour scale of t100 shared by the maps of the run.  Files, written atomical
 ``out/``), per map ``gain_map_<task>_<user>``:
 
 ``.png``             the convergence-time map with the boundary;
-``.csv``             every cell (x, y, stable, spectral radius, t100);
-``_boundary.json``   the exact stable pieces in y at each x.
+``.csv``             every cell (x, y, stable, spectral radius, t100, proved);
+``_boundary.json``   the exact stable pieces in y at each x, the map's method
+                     and its cells whose verdict is not proved (``not_proved``:
+                     count, the first 100 cells' ``[x, y]``).
+
+A cell's verdict is proved when its certified spectral radius is farther
+from 1 than its certified error (1e-9 max(1, rho)), or a certified count of
+the zeros inside the unit circle decided it, or its loop has the exact root
+``z = 1`` (``k_d = 0`` without operator feedback); ``--method eigvals`` and
+loops without closed-form coefficients prove nothing.  The line printed
+per map says "N not proved" when N > 0 (and "design point not proved"),
+the figure marks those cells with small crosses.
 
 ``--json`` prints one JSON object on stdout: for a single map (``--task``
 and ``--user`` given) ``{"x_name", "y_name", "boundary": [{"x": value,
 "pieces": [[lo, hi], ...]}, ...], "paper_point", "paper_point_stable",
-"paper_point_spectral_radius", "paper_point_in_map", ...}``; for several
+"paper_point_spectral_radius", "paper_point_in_map", "paper_point_proved",
+"method", "not_proved": {"count", "of", "cells", "listed"}, ...}``; for several
 maps ``{"maps": {"<task>_<user>": {...the same...}, ...}}``.  Infinite
 piece ends (an unbounded force) are ``null``.  The axes are any two
 keywords of the model (``--x NAME LO HI N``, NAME one of
@@ -396,10 +407,8 @@ def main(argv=None):
         print(dumps(obj))
         return 0
     for key, (m, paths, dt) in results.items():
-        ny, nx = m.shape
-        say(f"{_show(key)}: {nx} x {ny} cells, "
-            f"{float(m.stable.mean()):.0%} stable, {dt:.1f} s -> "
-            f"{', '.join(paths.values())}")
+        # "N not proved" (cells whose verdict is not proved) when N > 0
+        say(f"{_show(key)}: {m.summary()}, {dt:.1f} s -> {', '.join(paths.values())}")
         if warnings[key]:
             say(f"  WARNING: {_show(key)}: {warnings[key]}")
         if m.box:

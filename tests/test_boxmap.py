@@ -144,3 +144,31 @@ def test_gain_map_cli_box_subprocess(tmp_path):
         env=dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg"))
     assert bad.returncode == 2 and "--arm-stiffness" in bad.stderr
     assert "0 <= lo <= hi" in bad.stderr
+
+
+def test_box_map_proofs_per_cell(box_map):
+    # a stable cell is proved only inside the certified robust set by more
+    # than its tolerance; an unstable one where a vertex is unstable (the
+    # reference: that vertex's eigenvalues, far from 1 where proved)
+    m = box_map
+    verts = [dict(arm_mass=a, arm_stiffness=k) for a in BOX["arm_mass"]
+             for k in BOX["arm_stiffness"]]
+    n_ps = n_pu = 0
+    for i, kd in enumerate(m.y):
+        for j, F in enumerate(m.x):
+            if not m.proved[i, j]:
+                continue
+            rv = [_rho(kd, F, arm_damping=6.45, **op) for op in verts]
+            if m.stable[i, j]:
+                n_ps += 1
+                assert max(rv) < 1.0
+                assert any(lo + 1e-8 < kd < hi - 1e-8 or (lo == 0.0 == kd < hi)
+                           for lo, hi in m.boundary[j][1])
+            else:
+                n_pu += 1
+                assert max(rv) > 1.0
+    assert n_ps and n_pu  # both kinds occur: the test is not vacuous
+    assert m.n_not_proved == int(np.count_nonzero(~m.proved))
+    assert f"{m.n_not_proved} of {m.proved.size} cells not proved" in m.box_note
+    assert "over the box" in m.method
+    assert m.boundary_dict()["not_proved"]["count"] == m.n_not_proved
