@@ -38,7 +38,7 @@ from .polystab import (
     _dominant_of_roots,
     _min_separation,
 )
-from .polytable import _DOM_CHUNK, _WINDING_K, _first_steps, _newton_dominant
+from .polytable import _DOM_CHUNK, _WINDING_K, _first_steps, _newton_dominant, _scaled_roots
 # analysis.polyradius's names, looked up at call time (one facade, polytable's)
 from .polytable import _pr
 
@@ -253,7 +253,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     croots[:, 0] = zn  # the nodes decided above: their dominant root (a warm start)
     for sl in _pr._slices(need.size, cchunk):  # the other nodes: companion roots
         ix = need[sl]
-        croots[ix] = _companion_roots(cvn[ix], cols, nd)
+        croots[ix] = _scaled_roots(cvn[ix], cols, nd)
         zn[ix], kn[ix], r1[ix], r2[ix] = _dominant_of_roots(croots[ix])
     csep = None  # the all-roots certificates' separations, when first needed
     Rn, Ln, okn = np.ones(nn), np.zeros(nn), np.zeros(nn, dtype=bool)
@@ -336,7 +336,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
         ci = ci[np.isnan(croots[ci, 1])]  # nodes decided without their roots
         if ci.size:  # their companion roots: more warm starts, once more
             with _prof.stage("nodes", ci.size):
-                croots[ci] = _companion_roots(cvn[ci], cols, nd)
+                croots[ci] = _scaled_roots(cvn[ci], cols, nd)
             left = _cluster_stage(compute, shape, left, np.full(left.size, np.nan + 0j),
                                   croots[nearest_of(left)], nd, cols, exps, crel, rho,
                                   zdom)

@@ -116,7 +116,7 @@ from .polytable import (  # noqa: E402, F401
     _ABERTH_MIN_DEGREE,
     _ABERTH_TOL,
     _ABERTH_TOP,
-    _ANCHOR,
+    _STRIDES,
     _BOX_SLACK,
     _DOM_CHUNK,
     _DOM_MAX_DEGREE,

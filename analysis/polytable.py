@@ -68,14 +68,22 @@ _WINDING_K = 256
 #: Base intervals of the warm-start table (uniform in asinh(b / b_scale)).
 _TABLE_BASE = 64
 
-#: Base nodes of the table with companion roots (every ``_ANCHOR``-th; the
-#: others and the refinement nodes by Aberth's iteration from the nearest
-#: node's roots, :func:`_family_roots`).
-_ANCHOR = 8
+#: Base nodes of the table with companion roots (every ``_STRIDES[0]``-th),
+#: then by Aberth's iteration from the nearest nodes' roots (every
+#: ``_STRIDES[1]``-th, ..., then the others and the refinement nodes,
+#: :func:`_family_roots`).  Companion roots of the 47-state loop cost ~0.3
+#: ms a node, Aberth's 3-5 iterations ~0.03 ms a node plus ~0.1 ms an
+#: iteration; (32, 8, 1) was slower on the README path/human table (4 of 6
+#: nodes 8 apart did not converge: 13.3-17 against 10.6-11.7 ms).
+_STRIDES = (8, 1)
 
 #: Refinement levels of a base interval whose certificate fails somewhere:
 #: it is split into 2**level sub-intervals, level by level in this sequence.
 _TABLE_LEVELS = (0, 2, 5)
+
+#: Most refined base intervals whose remaining refinement levels are done in
+#: one round (:func:`_refine_at_once`) at degree >= ``_ABERTH_MIN_DEGREE``.
+_AT_ONCE_ROWS = 2
 
 #: Cells per chunk of the dominant-root route (the working set of one chunk,
 #: ~20 complex arrays, stays in cache).
@@ -239,30 +247,135 @@ def _winding_ok(a, dev, want):
     return good
 
 
-def _family_roots(fam, b, start=None):
-    """Roots of the family's core polynomial at parameters ``b``: companion
-    eigenvalues, or (``start``: the roots at a neighbouring parameter)
-    :func:`_aberth` from them, with companion eigenvalues where it does not
-    converge.  Warm starts and separating radii of the table only; nothing
-    is concluded from them (the certificates are the counts)."""
+def _family_roots(fam, b, start=None, other=None):
+    """Roots of the family's core polynomial at parameters ``b``.
+
+    Companion eigenvalues (:func:`_scaled_roots`), or (``start``: the roots
+    at the nearest known parameter) :func:`_aberth` from them; the rows that
+    do not converge take :func:`_aberth` from ``other`` (the roots at the
+    nearest known parameter on the other side, rows of NaN where there is
+    none: a real dominant pair that turns complex between the two, which
+    Aberth's iteration from the conjugate pair does not reach, its iterates
+    staying conjugate), then companion eigenvalues.  Warm starts and
+    separating radii of the table only; nothing is concluded from them (the
+    certificates are the counts).
+
+    Measured on the README path/human table (degree 47): the other side
+    decides 9 of the 10 rows that did not converge, ~0.7 ms a call against
+    ~0.3 ms a row of companion eigenvalues; starting both sides at once where
+    the neighbours' dominant roots differ in kind cost more (twice the rows
+    of a refined interval: 5.1 against 2.4 ms)."""
     cvals = fam["c0"][None, :] + b[:, None] * fam["r"][None, :]
     if start is None or fam["nd"] < _ABERTH_MIN_DEGREE:
-        return _companion_roots(cvals, fam["cols"], fam["nd"])
+        return _scaled_roots(cvals, fam["cols"], fam["nd"])
     z, conv = _aberth(cvals, fam["exps"], start)
     bad = np.flatnonzero(~conv)
+    if bad.size and other is not None:
+        has = np.isfinite(other[bad, 0])
+        retry = bad[has]
+        if retry.size:
+            z2, conv2 = _aberth(cvals[retry], fam["exps"], other[retry])
+            z[retry[conv2]] = z2[conv2]
+            bad = np.concatenate([bad[~has], retry[~conv2]])
     if bad.size:
-        z[bad] = _companion_roots(cvals[bad], fam["cols"], fam["nd"])
+        z[bad] = _scaled_roots(cvals[bad], fam["cols"], fam["nd"])
     return z
 
 
+def _two_sides(uf, ku):
+    """Per point of ``uf``: the index of the nearest of ``ku`` and of the
+    nearest on its other side (-1 where there is none)."""
+    d = uf[:, None] - ku[None, :]
+    near = np.abs(d).argmin(axis=1)
+    left = d[np.arange(uf.size), near] > 0  # the nearest lies to the left
+    other = np.where(left[:, None], np.where(d < 0, -d, np.inf),
+                     np.where(d > 0, d, np.inf))
+    far = other.argmin(axis=1)
+    far[~np.isfinite(other[np.arange(uf.size), far])] = -1
+    return near, far
+
+
+def _roots_from_known(fam, uf, bf, ku, kz):
+    """:func:`_family_roots` at ``(uf, bf)`` from the known nodes ``ku``
+    (roots ``kz``): the nearest, then the nearest on the other side."""
+    near, far = _two_sides(uf, ku)
+    other = kz[np.maximum(far, 0)]
+    other[far < 0] = np.nan
+    return _family_roots(fam, bf, kz[near], other)
+
+
+def _scaled_roots(cvals, cols, nd):
+    """:func:`_companion_roots` of ``p(s w) / s**nd``, times ``s``.
+
+    ``s = 2**k`` (an exact scaling) with ``k`` the rounded ``log2`` of the
+    geometric mean of the nonzero roots' moduli (``|c_last|**(1 / (nd -
+    e_last))``, ``e_last`` the lowest exponent).  The long human delay lines
+    have coefficients from 1 down to 1e-30 (``s`` about 0.23): their companion
+    matrices, unscaled, gave the dominant root's modulus to 5e-5 and the
+    inner roots to 0.05 (against 50-digit mpmath ``polyroots``); scaled,
+    every root to 2e-15, in 0.65 of the time (LAPACK's balancing converges
+    at once).  Rows whose scaled coefficients are not finite keep ``s = 1``;
+    below degree ``_ABERTH_MIN_DEGREE`` (the perfect users' loops, degree
+    2-11, coefficients of one scale) the companion matrices are not scaled.
+    """
+    exps = nd - cols
+    span = nd - int(exps[-1])
+    if span <= 0 or nd < _ABERTH_MIN_DEGREE:  # small matrices: LAPACK's balancing
+        return _companion_roots(cvals, cols, nd)
+    with np.errstate(all="ignore"):
+        k = np.rint(np.log2(np.abs(cvals[:, -1])) * (1.0 / span))
+        k[~np.isfinite(k)] = 0.0
+        s = np.exp2(k)
+        sc = cvals * s[:, None] ** (exps[None, :] - nd).astype(float)
+        bad = ~np.all(np.isfinite(sc), axis=1)
+    if bad.any():
+        s[bad] = 1.0
+        sc[bad] = cvals[bad]
+    return _companion_roots(sc, cols, nd) * s[:, None]
+
+
 #: Iterations of :func:`_aberth`, and its convergence test (relative step).
-_ABERTH_ITER = 8
+#: The README path/human table's nodes converge in 3-5 (91 of 101); the
+#: others do not in 8 either (a conjugate start of a real pair) and take the
+#: other side's start or companion roots.
+_ABERTH_ITER = 6
 _ABERTH_TOL = 1e-13
 _ABERTH_TOP = 3
 
 #: Smallest degree that takes Aberth's iteration (below it the companion
 #: eigenvalues of the small matrices are cheaper).
 _ABERTH_MIN_DEGREE = 12
+
+
+def _reciprocal_sums(z):
+    r"""``s_i = sum_{j != i} 1 / (z_i - z_j)`` of every row of ``z`` (m, n).
+
+    In real arithmetic: with ``G_ij = 1 / |z_i - z_j|^2`` (``G_ii = 0``),
+    ``s_i = conj(z_i) sum_j G_ij - sum_j G_ij conj(z_j)``, the sums one
+    batched real product ``G [Re z, Im z, 1]`` (numpy's complex reciprocal
+    of the ``n^2`` differences is not vectorized: about 2.2 times the cost
+    at ``n = 47``).  The differences are formed directly, so ``G`` is
+    accurate; the two sums cancel by about ``|z_i| / min_j |z_i - z_j|``, a
+    relative error of ``s`` far below what Aberth's step needs (it only
+    sets the speed of convergence, not its limit: ``p(z) = 0``)."""
+    m, n = z.shape
+    zr = np.ascontiguousarray(z.real)
+    zi = np.ascontiguousarray(z.imag)
+    g = zr[:, :, None] - zr[:, None, :]
+    di = zi[:, :, None] - zi[:, None, :]
+    g *= g
+    di *= di
+    g += di
+    g.reshape(m, n * n)[:, ::n + 1] = np.inf  # the diagonal: G_ii = 0
+    np.divide(1.0, g, out=g)
+    v = np.empty((m, n, 3))
+    v[..., 0], v[..., 1], v[..., 2] = zr, zi, 1.0
+    gv = np.matmul(g, v)
+    g1 = gv[..., 2]
+    out = np.empty((m, n), dtype=complex)
+    out.real = zr * g1 - gv[..., 0]
+    out.imag = gv[..., 1] - zi * g1
+    return out
 
 
 def _aberth(cvals, exps, z):
@@ -280,10 +393,7 @@ def _aberth(cvals, exps, z):
             zl = z[live]
             p, dp = _p_and_dp(zl, cvals[live], exps)
             w = p / dp
-            diff = zl[:, :, None] - zl[:, None, :]
-            diff.reshape(diff.shape[0], nd * nd)[:, ::nd + 1] = np.inf  # the diagonal
-            s = np.divide(1.0, diff, out=diff).sum(axis=2)
-            corr = w / (1.0 - w * s)
+            corr = w / (1.0 - w * _reciprocal_sums(zl))
             z[live] = zl - corr
             # the outer roots (the table's dominant data) to _ABERTH_TOL of
             # their own modulus (clusters of small roots of these delay lines
@@ -311,16 +421,19 @@ def _dominant_table(fam):
     Nodes are uniform in ``u = asinh(b / b_scale)`` over the family's range
     of ``b`` (``_TABLE_BASE`` base intervals); a base interval whose
     certificate fails anywhere is split into ``2**level`` sub-intervals (new
-    nodes only), ``level`` in ``_TABLE_LEVELS``.  Exact companion eigenvalues at the nodes give
-    the dominant root for the warm start; the certificates come from
-    :func:`_certify_intervals`.
+    nodes only), ``level`` in ``_TABLE_LEVELS`` (the remaining levels in
+    one round, :func:`_refine_at_once`, below degree ``_ABERTH_MIN_DEGREE``
+    or for at most ``_AT_ONCE_ROWS`` base intervals).  The nodes' roots
+    (:func:`_family_roots`: companion eigenvalues, or Aberth's iteration from
+    known nodes) give the dominant root for the warm start and the
+    separating radii; the certificates come from :func:`_certify_intervals`.
     """
     bs, blo, bhi = fam["b_scale"], fam["b_lo"], fam["b_hi"]
     u_lo, u_hi = math.asinh(blo / bs), math.asinh(bhi / bs)
     nb = _TABLE_BASE if u_hi > u_lo else 1
     h = (u_hi - u_lo) / nb if u_hi > u_lo else 1.0
 
-    known_u, known_z = [], []  # every node's roots: starts for the next ones
+    known_u, known_z = [], []  # every node's parameter and roots: starts for the next
 
     def nodes(un):
         bn = bs * np.sinh(un)
@@ -329,22 +442,28 @@ def _dominant_table(fam):
         uf, bf = un.ravel(), bn.ravel()
         if fam["nd"] < _ABERTH_MIN_DEGREE:  # companion roots at every node
             roots = _family_roots(fam, bf)
-        elif not known_u:  # companion roots every _ANCHOR-th node, Aberth between
-            anchor = np.zeros(uf.size, dtype=bool)
-            anchor[::_ANCHOR] = True
-            anchor[-1] = True
+        elif not known_u:
+            # companion roots every _STRIDES[0]-th node; Aberth at every
+            # later stride's nodes from the ones known by then
             roots = np.empty((uf.size, fam["nd"]), dtype=complex)
-            roots[anchor] = _family_roots(fam, bf[anchor])
-            ia = np.flatnonzero(anchor)
-            near = ia[np.abs(uf[:, None] - uf[ia][None, :]).argmin(axis=1)]
-            rest = np.flatnonzero(~anchor)
-            if rest.size:
-                roots[rest] = _family_roots(fam, bf[rest], roots[near[rest]])
+            done = np.zeros(uf.size, dtype=bool)
+            for i, st in enumerate(_STRIDES):
+                now = np.zeros(uf.size, dtype=bool)
+                now[::st] = True
+                now[-1] = True
+                now &= ~done
+                ix = np.flatnonzero(now)
+                if not ix.size:
+                    continue
+                if i == 0:
+                    roots[ix] = _family_roots(fam, bf[ix])
+                else:
+                    kn = np.flatnonzero(done)
+                    roots[ix] = _roots_from_known(fam, uf[ix], bf[ix], uf[kn], roots[kn])
+                done |= now
         else:
-            ku = np.concatenate(known_u)
-            kz = np.concatenate(known_z)
-            near = np.abs(uf[:, None] - ku[None, :]).argmin(axis=1)
-            roots = _family_roots(fam, bf, kz[near])
+            roots = _roots_from_known(fam, uf, bf, np.concatenate(known_u),
+                                      np.concatenate(known_z))
         known_u.append(uf)
         known_z.append(roots)
         dom = _dominant_of_roots(roots)
@@ -368,11 +487,18 @@ def _dominant_table(fam):
         bad = ~good.reshape(todo.size, q).all(axis=1)
         if step == len(_TABLE_LEVELS) - 1 or not bad.any():
             break
-        if fam["nd"] < _ABERTH_MIN_DEGREE:
-            # companion roots (no warm start from the nodes known so far): the
+        if fam["nd"] < _ABERTH_MIN_DEGREE or bad.sum() <= _AT_ONCE_ROWS:
+            # companion roots (no warm start from the nodes known so far), or
+            # a few rows (a dominant pair that turns complex inside a base
+            # interval fails at every level on the sub-interval that holds
+            # the change: each round's calls, ~2 ms at degree 47, cost more
+            # than the finest level's nodes of these rows): the
             # remaining levels' nodes and certificates in one round, then
             # the same selection level by level (each interval's certificate
-            # is its own: the same table as round by round, ~1/3 of its cost)
+            # is its own: with companion roots the same table as round by
+            # round, ~1/3 of its cost; with Aberth's the nodes start from the
+            # base nodes instead of the level before, the same roots to the
+            # iteration's tolerance)
             _refine_at_once(todo[bad], nb_arr[bad], [a[bad] for a in nd_arr], step,
                             levels, rounds, nodes, u_lo, h, fam)
             break

@@ -262,23 +262,6 @@ def test_circle_count_counts_the_decided_rows_as_before():
     assert np.all(count[~ok] == -1)
 
 
-def test_aberth_reciprocal_sums_equal_the_former_expression():
-    # _aberth's diagonal by a strided view and the reciprocals in place,
-    # against the former boolean-mask assignment and ``1.0 / diff``: bitwise
-    rng = np.random.default_rng(2)
-    zl = rng.standard_normal((9, 17)) + 1j * rng.standard_normal((9, 17))
-    zl[0, 3] = zl[0, 5]  # a repeated start: 1/0 off the diagonal
-    nd = zl.shape[1]
-    with np.errstate(all="ignore"):
-        old = zl[:, :, None] - zl[:, None, :]
-        old[:, np.eye(nd, dtype=bool)] = np.inf
-        old = (1.0 / old).sum(axis=2)
-        new = zl[:, :, None] - zl[:, None, :]
-        new.reshape(new.shape[0], nd * nd)[:, ::nd + 1] = np.inf
-        new = np.divide(1.0, new, out=new).sum(axis=2)
-    assert old.tobytes() == new.tobytes()
-
-
 def test_lifted_bound_exact_zeros_and_values():
     # the in-place rounding bound of the lifted closed form: no NaN, finite
     # where a coefficient has a term, equal

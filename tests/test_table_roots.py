@@ -1,0 +1,139 @@
+"""Tests of the table route's node roots (analysis.polytable): the scaled
+companion eigenvalues, Aberth's reciprocal sums in real arithmetic, and the
+other-side start of a node where a real dominant pair turns complex.
+
+References: polynomials built at 40 digits (mpmath) from chosen roots, sums
+of reciprocals at 40 digits, and numpy.roots of the polynomials built here.
+"""
+
+import mpmath
+import numpy as np
+
+from analysis import polytable as _pt
+
+
+def _poly_from_roots(roots):
+    """Monic coefficients (highest power first) of prod (z - r), built at 40
+    digits and rounded once to doubles."""
+    with mpmath.workdps(40):
+        c = [mpmath.mpf(1)]
+        for r in roots:
+            rr = mpmath.mpc(float(r.real), float(r.imag))
+            c = [a - rr * b for a, b in zip(c + [0], [0] + c)]
+        return np.array([float(mpmath.re(x)) for x in c])
+
+
+def _matched_error(z, roots):
+    """Largest relative distance from each chosen root to its nearest
+    computed root, and whether that nearest-root map is one-to-one."""
+    near = np.array([np.argmin(np.abs(z - r)) for r in roots])
+    err = max(float(np.abs(z[j] - r) / abs(r)) for j, r in zip(near, roots))
+    return err, np.unique(near).size == roots.size
+
+
+def test_scaled_companion_roots_of_a_long_delay_line_scale():
+    # degree 47, every root in the annulus 0.18 < |z| < 0.28 (the human delay
+    # line's scale: coefficients from 1 down to ~1e-31).  The companion
+    # matrices as they are lose every digit (measured: 0.24-0.51 relative on
+    # these three); scaled by 2**k, the chosen roots to 1e-6 (the rounded
+    # polynomial's own roots differ from them by its conditioning, <= 2e-8
+    # here)
+    rng = np.random.default_rng(3)
+    nd = 47
+    rows, chosen = [], []
+    for _ in range(3):
+        th = rng.uniform(0.1, np.pi - 0.1, 22)
+        u = 0.23 * rng.uniform(0.8, 1.2, 22) * np.exp(1j * th)
+        roots = np.concatenate([u, u.conj(), 0.23 * rng.uniform(-1.2, 1.2, 3)])
+        rows.append(_poly_from_roots(roots))
+        chosen.append(roots)
+    cv = np.array(rows)
+    assert np.abs(cv).min() < 1e-30
+    z = _pt._scaled_roots(cv, np.arange(nd + 1), nd)
+    for zi, roots in zip(z, chosen):
+        err, onto = _matched_error(zi, roots)
+        assert onto and err <= 1e-6
+
+
+def test_scaled_roots_keep_unit_scale_where_the_constant_vanishes():
+    # a row whose lowest coefficient is 0 (root z = 0): log2(0) gives no
+    # scale, the row keeps s = 1; the other row is scaled; both rows' roots
+    # equal numpy.roots of their polynomials
+    nd = 13
+    u = np.exp(1j * np.pi * (np.arange(6) + 0.5) / 6.5)  # 6 pairs and -1 on a circle
+    ring = np.concatenate([u, u.conj(), [-1.0]])
+    a = _poly_from_roots(np.concatenate([0.5 * ring[:12], [0.0]]))
+    b = _poly_from_roots(0.01 * ring)
+    a[-1] = 0.0
+    cv = np.array([a, b])
+    z = _pt._scaled_roots(cv, np.arange(nd + 1), nd)
+    for zi, c in zip(z, cv):
+        ref = np.roots(c)
+        err = max(float(np.min(np.abs(zi - r))) / max(abs(r), 1e-3) for r in ref)
+        assert np.all(np.isfinite(zi)) and err <= 1e-6
+
+
+def test_reciprocal_sums_against_40_digit_sums():
+    # s_i = sum_{j != i} 1 / (z_i - z_j) in real arithmetic (G = 1/|d|^2 and a
+    # batched product) against the sums at 40 digits, on random rows with a
+    # close pair (1e-7 apart) and a conjugate pair: within 1e-12 of
+    # sum_j 1/|z_i - z_j| times |z_i| / min_j |z_i - z_j| (the cancellation
+    # the docstring names)
+    rng = np.random.default_rng(2)
+    z = rng.standard_normal((6, 17)) + 1j * rng.standard_normal((6, 17))
+    z[0, 5] = z[0, 3] + 1e-7 * (1 + 1j)
+    z[1, 4] = np.conj(z[1, 2])
+    s = _pt._reciprocal_sums(z)
+    with mpmath.workdps(40):
+        for i in range(z.shape[0]):
+            for k in range(z.shape[1]):
+                zk = mpmath.mpc(z[i, k].real, z[i, k].imag)
+                ref = mpmath.fsum(1 / (zk - mpmath.mpc(w.real, w.imag))
+                                  for j, w in enumerate(z[i]) if j != k)
+                d = np.abs(z[i, k] - np.delete(z[i], k))
+                allow = 1e-12 * np.sum(1.0 / d) * max(1.0, abs(z[i, k]) / d.min())
+                assert abs(complex(ref) - s[i, k]) <= allow
+
+
+def _pair_family(nd_q=12):
+    """p_b(z) = (z^2 - 1.6 z + 0.64 + b) q(z): the pair 0.8 +- sqrt(-b), real
+    for b < 0 and complex for b > 0, over a fixed q (roots 0.5 and a ring at
+    0.2, as a delay line's); affine in
+    b (``c0`` the coefficients at b = 0, ``r`` those of q shifted by 2)."""
+    h = (nd_q - 2) // 2  # a real root 0.5 and -0.2, a ring of pairs at 0.2
+    u = 0.2 * np.exp(1j * np.pi * (np.arange(h) + 0.5) / (h + 0.5))
+    q = _poly_from_roots(np.concatenate([u, u.conj(), [0.5, -0.2]]))
+    c0 = np.convolve([1.0, -1.6, 0.64], q)
+    r = np.concatenate([[0.0, 0.0], q])
+    nd = c0.size - 1
+    cols = np.arange(nd + 1)
+    return dict(c0=c0, r=r, cols=cols, exps=nd - cols, nd=nd)
+
+
+def test_family_roots_take_the_other_side_where_the_pair_turns_real():
+    # the node at b = -0.0025 (real pair 0.85, 0.75) from the roots at
+    # b = +0.01 (complex pair): Aberth's iterates from a conjugate pair stay
+    # conjugate and do not converge; the roots at b = -0.01 (the other side)
+    # do.  Every root equals numpy.roots of p_b; no companion solve was needed
+    fam = _pair_family()
+    assert fam["nd"] >= _pt._ABERTH_MIN_DEGREE
+    b = np.array([-0.0025])
+
+    def roots_at(bv):
+        return np.roots(fam["c0"] + bv * fam["r"])[None, :]
+
+    start, other = roots_at(0.01), roots_at(-0.01)
+    _, conv = _pt._aberth((fam["c0"] + b[0] * fam["r"])[None, :], fam["exps"], start)
+    assert not conv[0]  # the case the other side is for
+    calls = []
+    orig = _pt._scaled_roots
+    try:
+        _pt._scaled_roots = lambda *a: calls.append(a) or orig(*a)
+        z = _pt._family_roots(fam, b, start, other)
+    finally:
+        _pt._scaled_roots = orig
+    assert not calls
+    ref = roots_at(b[0])[0]
+    assert max(float(np.min(np.abs(z[0] - r))) for r in ref) <= 1e-12
+    top = np.sort(np.abs(z[0]))[-2:]
+    np.testing.assert_allclose(top, [0.75, 0.85], rtol=1e-12)
