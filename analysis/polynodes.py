@@ -7,8 +7,10 @@ every cell by Newton on its dominant root from its nearest node and Rouche's
 theorem against the node's polynomial on that circle (:func:`_radius_nodes`).
 On grids of long delay lines every cell first tries Rouche against its own
 top part (:func:`analysis.polydelay._delay_line_radius`); for ``z^e T + b``
-the cells left go to the ring stage (:func:`_ring_stage`: the ring's two
-largest branches and ``T``'s outer root, one circle count) and what it
+the cells left go to the ring stage (:func:`_ring_stage`: first the ring's
+shape, :mod:`analysis.polyshape`, from one or two polished branches and no
+count; then the ring's two largest branches and ``T``'s outer root, one
+circle count) and what it
 leaves to the cluster stage (:func:`_cluster_stage`: warm starts from the
 grid neighbours, the delay ring's branches and the node's roots, certified
 by inclusion discs and one circle count, :mod:`analysis.polycluster`); at
@@ -350,7 +352,9 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
 
 def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
     """The cells ``pos`` (coefficients ``cv``) of ``z^e T + b`` that the first
-    pass left, by the cluster certificate
+    pass left: first by the ring's shape (:func:`analysis.polyshape.shape_radius`,
+    the branches next to the ring's widest direction, no count; 8 323 of
+    the README rcm/human map's 9 597), the others by the cluster certificate
     (:func:`analysis.polycluster._cluster_radius`) from three warm starts
     each and one radius: the two largest branches of the delay ring
     (:func:`analysis.polyring.ring_pair_starts`) and ``T``'s outer root (off
@@ -361,7 +365,20 @@ def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
     wrong start only makes it disagree).  Writes ``rho`` and ``zdom``;
     returns ``(pos, cv)`` of the cells left (for :func:`_cluster_stage`)."""
     from .polycluster import _cluster_radius, top_starts
+    from .polyshape import shape_radius, shape_starts
 
+    # first the ring's shape (analysis.polyshape: one or two polished
+    # branches, no count); the cells it leaves as before
+    with _prof.stage("shape starts", pos.size):
+        ss = shape_starts(cv, exps, nd)
+    r, z, ok = shape_radius(cv, exps, nd, crel, starts=ss)
+    if ok.any():
+        sel = pos[ok]
+        rho[sel], zdom[sel] = r[ok], z[ok]
+        left = np.flatnonzero(~ok)
+        pos, cv = pos[left], cv[left]
+        if not pos.size:
+            return pos, cv
     with _prof.stage("ring starts", pos.size):
         st = np.empty((pos.size, 3), dtype=complex)
         st[:, :2] = ring_pair_starts(cv, exps, nd)

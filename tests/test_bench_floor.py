@@ -39,13 +39,14 @@ def _map_cpu(task, n):
 
 def test_floor_of_the_rcm_human_map(costs):
     # 40 x 40 cells of the README job's rcm/human map (logit k_d axis): the
-    # delay-line route, whose first pass, ring starts, cluster polish and
-    # crossings count all run on it
+    # delay-line route, whose first pass, ring's shape (starts, polish,
+    # certificate), ring starts, cluster polish and crossings count all run
+    # on it
     x, y, sp, cpu = _map_cpu("rcm", 40)
     f = map_floor("rcm", "human", x, y, sp, cpu, repeat=2, costs=costs)
     st = f["stages"]
-    for name in ("first pass", "count: crossings", "cluster polish", "coefficients",
-                 "paper point"):
+    for name in ("first pass", "shape starts", "shape polish", "shape certificate",
+                 "count: crossings", "cluster polish", "coefficients", "paper point"):
         assert name in st, name
         assert st[name]["cpu_ms"] >= 0 and st[name]["cells"] > 0
     assert st["first pass"]["cells"] == 1600  # every cell

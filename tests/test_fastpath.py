@@ -240,6 +240,16 @@ def test_undecided_cells_take_the_closed_loop_eigenvalues(monkeypatch):
     assert np.all(np.abs(r - ref) < 1e-12)
 
 
+def _refuse_shape(monkeypatch):
+    """The ring's shape certificate (analysis.polyshape) refusing every cell,
+    so that the stages after it decide them."""
+    from analysis import polyshape
+
+    monkeypatch.setattr(polyshape, "shape_radius", lambda cv, *a, **k: (
+        np.full(cv.shape[0], np.nan), np.full(cv.shape[0], np.nan + 0j),
+        np.zeros(cv.shape[0], dtype=bool)))
+
+
 def test_cluster_stage_agrees_with_eigenvalues(monkeypatch):
     # the cone's logit k_d axis near 1: cells the coarse nodes leave undecided
     # (far nodes, Newton on a non-dominant root of a near-equal-modulus
@@ -260,6 +270,7 @@ def test_cluster_stage_agrees_with_eigenvalues(monkeypatch):
         return out
 
     monkeypatch.setattr(polycluster, "_cluster_radius", spy)
+    _refuse_shape(monkeypatch)  # (the ring's shape would decide most cells first)
     F0 = paper_design("rcm", "human")["force"]
     kw = dict(x=("force", 0.25 * F0, 3 * F0, 24), y=("k_d", 0.9, 0.9999, 40),
               y_spacing="logit", boundary=False)
@@ -307,14 +318,21 @@ def test_near_double_root_cells_take_both_roots(monkeypatch):
 def test_delay_line_routes_agree_with_eigenvalues(monkeypatch):
     # the cone's human loop z^45 (z^2 - z + T a) + T h kappa over the README
     # map's logit k_d axis (coarse): the first pass (Rouche against each
-    # cell's own top part, analysis.polydelay._delay_line_radius) and the
-    # crossings count of the cluster stage (analysis.polydelay._ring_count,
-    # the delay ring's branches as starts) must both decide cells; reference:
-    # batched eigenvalues of the closed-loop matrices (method="eigvals")
-    from analysis import polydelay
+    # cell's own top part, analysis.polydelay._delay_line_radius), the ring's
+    # shape (analysis.polyshape) and, with the shape refused, the crossings
+    # count of the cluster stage (analysis.polydelay._ring_count, the delay
+    # ring's branches as starts) must each decide cells; reference: batched
+    # eigenvalues of the closed-loop matrices (method="eigvals")
+    from analysis import polydelay, polyshape
 
-    seen = {"first": 0, "ring": 0}
-    first, ring = polydelay._delay_line_radius, polydelay._ring_count
+    seen = {"first": 0, "ring": 0, "shape": 0}
+    first, ring, shape = polydelay._delay_line_radius, polydelay._ring_count, \
+        polyshape.shape_radius
+
+    def spy_shape(*a, **k):
+        out = shape(*a, **k)
+        seen["shape"] += int(out[2].sum())
+        return out
 
     def spy_first(*a, **k):
         out = first(*a, **k)
@@ -328,13 +346,19 @@ def test_delay_line_routes_agree_with_eigenvalues(monkeypatch):
 
     monkeypatch.setattr(polyradius, "_delay_line_radius", spy_first)
     monkeypatch.setattr(polycluster, "_ring_count", spy_ring)
+    monkeypatch.setattr(polyshape, "shape_radius", spy_shape)
     F0 = paper_design("rcm", "human")["force"]
     kw = dict(x=("force", 0.25 * F0, 3 * F0, 20), y=("k_d", 0.01, 0.9999, 40),
               y_spacing="logit", boundary=False)
     fast = gain_map("rcm", "human", **kw)
-    assert seen["first"] > 300 and seen["ring"] > 50
+    assert seen["first"] > 300 and seen["shape"] > 50
+    _refuse_shape(monkeypatch)
+    fast2 = gain_map("rcm", "human", **kw)
+    assert seen["ring"] > 50
     ref = gain_map("rcm", "human", method="eigvals", **kw)
-    np.testing.assert_array_equal(fast.stable, ref.stable)
-    r, r0 = np.asarray(fast.spectral_radius), np.asarray(ref.spectral_radius)
-    assert np.all(np.abs(r - r0) <= 1e-9 * np.maximum(1.0, r0))
+    r0 = np.asarray(ref.spectral_radius)
+    for m in (fast, fast2):
+        np.testing.assert_array_equal(m.stable, ref.stable)
+        r = np.asarray(m.spectral_radius)
+        assert np.all(np.abs(r - r0) <= 1e-9 * np.maximum(1.0, r0))
     assert 50 < (r0 > 1).sum() < 750      # both sides of the boundary
