@@ -257,6 +257,7 @@ class GainMap:
             "paper_point_spectral_radius": float(self.paper_point_spectral_radius),
             "paper_point_in_map": bool(self.paper_point_in_map),
             "paper_point_proved": bool(self.paper_point_proved),
+            "y_spacing": self.y_spacing,
             "method": self.method,
             "not_proved": self.not_proved_dict(),
             **({} if self.box is None else {

@@ -21,7 +21,8 @@ import numpy as np
 from .io import atomic_savefig, atomic_write_text, dumps
 
 __all__ = ["shared_time_range", "save_gain_map", "write_gain_map_tables",
-           "write_gain_map_png", "gain_map_paths", "make_gain_map_files", "map_with_tables"]
+           "write_gain_map_png", "gain_map_paths", "make_gain_map_files", "map_with_tables",
+           "read_gain_map"]
 
 #: Options of the PNG writer: zlib level 1 (the pixels do not depend on it).
 PNG_OPTIONS = {"pil_kwargs": {"compress_level": 1}}
@@ -159,3 +160,102 @@ def map_with_tables(task, user, *, directory, stem, progress=None, **kwargs):
     m = gain_map(task, user, progress=progress, **kwargs)
     write_gain_map_tables(m, directory, stem)
     return m
+
+
+def read_gain_map(csv_path, json_path=None):
+    """A :class:`analysis.gainmap.GainMap` from its saved CSV and boundary JSON.
+
+    The inverse of :func:`write_gain_map_tables`: ``csv_text()`` and
+    ``boundary_dict()`` of the result give back the files' contents (the
+    floats are written with ``repr``).  A CSV without the ``proved`` column
+    (written before it existed) reads as nothing proved.  ``step_s`` is not
+    in the files (nan).
+
+    Parameters
+    ----------
+    csv_path : str or os.PathLike
+        ``<stem>.csv``.
+    json_path : str or os.PathLike, optional
+        Default ``<stem>_boundary.json`` beside it.
+
+    Raises
+    ------
+    ValueError
+        A file that is not a gain map's, naming it and what is wrong.
+    """
+    import csv
+    import json
+    import math
+    from types import MappingProxyType
+
+    from .map_result import GainMap, _readonly
+
+    csv_path = os.fspath(csv_path)
+    if json_path is None:
+        if not csv_path.endswith(".csv"):
+            raise ValueError(f"csv_path={csv_path!r} does not end in .csv; give json_path")
+        json_path = csv_path[:-4] + "_boundary.json"
+    json_path = os.fspath(json_path)
+    with open(csv_path, encoding="utf-8", newline="") as fh:
+        rows = list(csv.reader(fh))
+    head = rows[0] if rows else []
+    cols = ["stable", "spectral_radius", "convergence_time_s"]
+    if len(head) not in (5, 6) or head[2:5] != cols or (len(head) == 6
+                                                        and head[5] != "proved"):
+        raise ValueError(f"{csv_path!r} is not a gain map's CSV (header {head!r}; expected "
+                         f"x, y, {', '.join(cols)}[, proved])")
+    try:
+        with open(json_path, encoding="utf-8") as fh:
+            js = json.load(fh)
+        body = np.array([[float(v) for v in r] for r in rows[1:]], dtype=float)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{csv_path!r} / {json_path!r}: not a gain map's files ({exc})") \
+            from exc
+    if body.ndim != 2 or body.shape[0] == 0 or body.shape[1] != len(head):
+        raise ValueError(f"{csv_path!r}: rows of {len(head)} numbers expected")
+    nx = int(np.argmax(body[1:, 1] != body[0, 1])) + 1 if np.any(body[:, 1] != body[0, 1]) \
+        else body.shape[0]
+    if body.shape[0] % nx:
+        raise ValueError(f"{csv_path!r}: {body.shape[0]} rows are not whole rows of {nx} "
+                         f"x values")
+    ny = body.shape[0] // nx
+    grid = body.reshape(ny, nx, len(head))
+    xs, ys = grid[0, :, 0], grid[:, 0, 1]
+    if not (np.all(grid[:, :, 0] == xs) and np.all(grid[:, :, 1] == ys[:, None])):
+        raise ValueError(f"{csv_path!r}: the x, y columns are not a grid")
+    names = [h.split(" [", 1)[0] for h in head[:2]]
+    if [js.get("x_name"), js.get("y_name")] != names:
+        raise ValueError(f"{json_path!r} is for {js.get('x_name')!r} x {js.get('y_name')!r}, "
+                         f"the CSV for {names[0]!r} x {names[1]!r}")
+    task = js["task"]
+    if isinstance(task, str) and task.startswith("fixture "):
+        from models.fixtures.registry import as_task
+
+        task = as_task(task[len("fixture "):])  # its labels (units, family)
+
+    def num(v):
+        return math.inf if v is None else float(v)
+
+    bnd = tuple((float(b["x"]), tuple((num(lo), num(hi)) for lo, hi in b["pieces"]))
+                for b in js["boundary"])
+    closed = tuple(tuple(tuple(c) for c in b["closed"]) for b in js["boundary"]
+                   if "closed" in b)
+    box = js.get("box")
+    proved = grid[:, :, 5] == 1.0 if len(head) == 6 else np.zeros((ny, nx), dtype=bool)
+    rho_p = js.get("paper_point_spectral_radius")
+    return GainMap(
+        task=task, user=js["user"], x_name=names[0], y_name=names[1],
+        x=_readonly(xs), y=_readonly(ys), x_unit=js["x_unit"], y_unit=js["y_unit"],
+        stable=_readonly(grid[:, :, 2] == 1.0), spectral_radius=_readonly(grid[:, :, 3]),
+        convergence_time_s=_readonly(grid[:, :, 4]),
+        step_s=_readonly(np.full((ny, nx), math.nan)), boundary=bnd,
+        boundary_method=js["boundary_method"], boundary_closed=closed,
+        fixed=MappingProxyType(dict(js.get("fixed", {}))),
+        paper_point=tuple(float(v) for v in js["paper_point"]),
+        method=js.get("method", "read from a CSV written before the method was saved"),
+        paper_point_spectral_radius=math.nan if rho_p is None else float(rho_p),
+        paper_point_in_map=bool(js.get("paper_point_in_map", True)),
+        y_spacing=js.get("y_spacing", "linear"),
+        box=None if box is None else {k: (float(a), float(b)) for k, (a, b) in box.items()},
+        certified=js.get("certified"), box_note=js.get("box_note", ""),
+        proved=_readonly(proved), paper_point_proved=bool(js.get("paper_point_proved", False)))

@@ -45,9 +45,14 @@ camera loop; a cell is the worst spectral radius over the box's vertices and
 centre and is stable only inside that set.  The JSON then has ``box``,
 ``certified`` and ``box_note``, the figure's title says certified or not.
 
+``--replot CSV`` draws the figure of a saved map (the CSV and the
+``_boundary.json`` beside it) into ``--out`` without computing anything;
+its line says the same "N not proved" as the run that wrote the files.
+
 Examples::
 
     python scripts/gain_map.py --out out
+    python scripts/gain_map.py --replot out/gain_map_path_human.csv --out figs
     python scripts/gain_map.py --task path --user human \\
         --x human_gain 0 1000 120 --y k_d 0 0.3 120 --force 3 --json
 """
@@ -175,6 +180,9 @@ def build_parser():
                         "0.5-3 kg x 100-1000 N/m (analysis.robust); default axes "
                         f"arm_stiffness 10 2000 {ZW_N}, arm_mass 0.05 5 {ZW_N} (at most "
                         "400 each); files z_width_<task>_<user>.png/.csv/.json")
+    p.add_argument("--replot", metavar="CSV", default=None,
+                   help="draw the figure of a saved map (its CSV and the _boundary.json "
+                        "beside it, unproved cells marked) into --out, without computing")
     add_progress_option(p)
     p.add_argument("--workers", type=int, default=None,
                    help="processes for several maps (default: up to 2, one map "
@@ -259,9 +267,39 @@ def _z_width(parser, args):
     return 0
 
 
+def _replot(parser, args):
+    """``--replot CSV``: the figure of a saved map into ``--out`` (no computing)."""
+    from analysis.mapfiles import read_gain_map
+
+    given = [opt for opt, v in (("--task", args.task), ("--user", args.user), ("--x", args.x),
+                                ("--y", args.y), ("--z-width", args.z_width)) if v]
+    if given or model_keywords(args):
+        parser.error(f"--replot: draws the figure of saved files only (drop "
+                     f"{given[0] if given else 'the model options'})")
+    try:
+        m = read_gain_map(args.replot)
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
+        parser.error(f"--replot: {args.replot!r} is not a saved gain map with its "
+                     f"_boundary.json ({type(exc).__name__}: {' '.join(str(exc).split())})")
+    stem = os.path.basename(args.replot)[:-len(".csv")]
+    outputs = out_or_exit(parser, OutputSet, args.out, "gain_map_replot",
+                          files=[f"{stem}.png"])
+    with outputs:
+        outputs.path(f"{stem}.png")
+        write_gain_map_png(m, outputs.staging, stem)
+    png = outputs.final(f"{stem}.png")
+    if args.json:
+        print(dumps(dict(m.boundary_dict(), csv=args.replot, png=png)))
+    else:
+        say(f"{task_text(m.task)}/{m.user}: {m.summary()} -> {png} (from {args.replot})")
+    return 0
+
+
 def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.replot is not None:
+        return _replot(parser, args)
     if args.z_width:
         return _z_width(parser, args)
     if args.task is None and args.fixture_param:

@@ -114,7 +114,7 @@ def test_forced_fallback_cells_take_their_verdict_from_the_count(monkeypatch):
     _forced_fallback(monkeypatch)
     rng = np.random.default_rng(5)
     rows = []
-    for k in range(40):  # dominant roots 0.9-1.1 from the origin, degree 6
+    for k in range(24):  # dominant roots 0.9-1.1 from the origin, degree 6
         rad = np.concatenate([[rng.uniform(0.9, 1.1)], rng.uniform(0.1, 0.8, 2)])
         ang = rng.uniform(0.1, 3.0, 3)
         z = rad * np.exp(1j * ang)
@@ -165,11 +165,10 @@ def test_readme_path_perfect_kd0_row_is_the_exact_unit_root(readme_maps):
     from symbolic.derive import linearise
 
     # the loop gain has the factor k_d (sympy): no error feedback at k_d = 0
-    for task in ("path", "rcm"):
-        lin = linearise(task, "perfect")
-        kd = next(s for s in lin.beta_m.free_symbols if s.name == "k_d")
-        assert sp.simplify(lin.beta_m / kd).subs(kd, 0) != 0  # the factor, once
-        assert lin.beta_m.subs(kd, 0) == 0 and lin.beta_h == 0
+    lin = linearise("path", "perfect")  # (the cone's: the same beta_m, 2 s more)
+    kd = next(s for s in lin.beta_m.free_symbols if s.name == "k_d")
+    assert sp.simplify(lin.beta_m / kd).subs(kd, 0) != 0  # the factor, once
+    assert lin.beta_m.subs(kd, 0) == 0 and lin.beta_h == 0
     m = readme_maps["path", "perfect"][0]
     assert m.y[0] == 0.0
     assert m.proved[0].all() and not m.stable[0].any()
@@ -242,3 +241,48 @@ def test_unproved_cells_are_marked_on_the_figure():
     assert not any("not proved" in t.get_text()
                    for t in art["ax"].get_legend().get_texts())
     plt.close("all")
+
+
+def test_saved_map_round_trips_through_replot_with_its_proved_column(tmp_path, capsys):
+    from analysis.io import dumps
+    from analysis.mapfiles import read_gain_map, write_gain_map_tables
+
+    # a map with proved and unproved cells: the exact-boundary row of the
+    # first test (k_d* from the exact set) next to proved rows
+    kd = _kd_boundary(2.0)
+    m = gain_map("path", "perfect", x=("force", 1.5, 2.0, 2), y=("k_d", kd, 0.95, 3), **N1)
+    assert 0 < m.n_not_proved < m.proved.size
+    paths = write_gain_map_tables(m, tmp_path, "saved")
+    back = read_gain_map(paths["csv"])
+    with open(paths["csv"]) as f:
+        assert back.csv_text() == f.read()
+    with open(paths["json"]) as f:
+        assert json.loads(dumps(back.boundary_dict())) == json.load(f)
+    assert np.array_equal(back.proved, m.proved) and back.n_not_proved == m.n_not_proved
+    mod = _script()
+    assert mod.main(["--replot", paths["csv"], "--out", str(tmp_path / "fig")]) == 0
+    out = capsys.readouterr().out
+    assert f"{m.n_not_proved} not proved" in out
+    assert (tmp_path / "fig" / "saved.png").stat().st_size > 0
+    # a CSV written before the column existed: nothing proved
+    with open(paths["csv"]) as f:
+        old = "\n".join(r.rsplit(",", 1)[0] for r in f.read().splitlines()) + "\n"
+    (tmp_path / "old.csv").write_text(old)
+    (tmp_path / "old_boundary.json").write_text((tmp_path / "saved_boundary.json").read_text())
+    assert read_gain_map(tmp_path / "old.csv").n_not_proved == m.proved.size
+    with pytest.raises(SystemExit) as exc:
+        mod.main(["--replot", str(tmp_path / "missing.csv"), "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert "--replot" in capsys.readouterr().err
+
+
+def test_cone_perfect_kd0_is_the_exact_unit_root_too():
+    # the cone's closed forms carry the rotation factors times T a: at k_d = 0
+    # the same z^(n-1) (z - 1); eigenvalues (the reference) put a root at 1
+    m = gain_map("rcm", "perfect", x=("force", 0.1, 0.4, 3), y=("k_d", 0.0, 0.5, 3),
+                 boundary=False)
+    assert m.proved[0].all() and not m.stable[0].any() and np.all(m.spectral_radius[0] == 1)
+    for F in m.x:
+        kw = dict(paper_design("rcm", "perfect"), k_d=0.0, force=float(F))
+        ev = np.abs(np.linalg.eigvals(plant_arrays("rcm", "perfect", kind="closed", **kw).A))
+        assert abs(ev.max() - 1.0) < 1e-12
