@@ -248,6 +248,37 @@ def _verdicts(rho, fbpos, compute, cols, exps, nd, crel, tol=_RHO_TOL):
     return dict(stable=stable, proved=proved, certified=certified, n_counted=n_counted)
 
 
+def _count_verdicts(co, crel):
+    """Stability verdicts of dense monic coefficient rows ``co`` (m, n + 1),
+    highest power first, by the certified count of the zeros in ``|w| < 1``
+    (:func:`analysis.polycluster._count_inside`, the box widened by the
+    coefficients' relative error bound ``crel``); for groups whose
+    coefficients are too inexact for a certified radius.  Returns
+    ``(stable, proved)``, bool arrays (m,)."""
+    from .polycluster import _count_inside
+
+    co = np.asarray(co, dtype=float)
+    m = co.shape[0]
+    stable, proved = np.zeros(m, dtype=bool), np.zeros(m, dtype=bool)
+    nz = np.any(co != 0.0, axis=0)
+    if m == 0 or not nz.any():
+        return stable, proved
+    nd = int(np.flatnonzero(nz).max())
+    if nd == 0:  # every root at 0
+        return np.ones(m, dtype=bool), np.ones(m, dtype=bool)
+    cols = np.flatnonzero(nz[: nd + 1])
+    exps = nd - cols
+    with _prof.stage("verdict counts", m):
+        for sl in _slices(m, _VERDICT_CHUNK):
+            cv = np.ascontiguousarray(co[sl][:, cols])
+            ok_rows = np.all(np.isfinite(cv), axis=1)
+            count, ok = _count_inside(cv, exps, nd, np.ones(cv.shape[0]), float(crel))
+            ok &= ok_rows
+            stable[sl] = ok & (count == nd)
+            proved[sl] = ok
+    return stable, proved
+
+
 def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel=None,
                             fallback=None, verdict=False):
     """Worker of :func:`_radius_polynomial` on any batch of polynomials.

@@ -65,7 +65,9 @@ class RunCheck:
         Spectral radius of the linearised closed loop of the run's design
         (per model step ``dt``).
     linear_stable : bool
-        ``linear_spectral_radius < 1``.
+        ``linear_spectral_radius < 1`` (where that verdict is not proved
+        and the certified one of :func:`analysis.loop_spectral_radius`
+        differs, the certified one).
     dt : float
         Step of the linear model (s; the sensor frame for the path).
     diverged : bool
@@ -74,6 +76,12 @@ class RunCheck:
         What the recorded error shows over the last half of the run.
     note : str
         One sentence for a reader: what the verdict means for this run.
+    linear_proved : bool
+        ``linear_stable`` is proved (:func:`analysis.loop_spectral_radius`
+        with ``verdict=True``: a certified radius or zero count on the
+        closed-form characteristic polynomial); False where the linear model
+        has no closed form (the controller's elements, the velocity lag: the
+        radius is then an eigenvalue one), and the note says "not proved".
     """
 
     verdict: str
@@ -83,6 +91,7 @@ class RunCheck:
     diverged: bool
     oscillation: object
     note: str
+    linear_proved: bool = False
 
     @property
     def limit_cycle(self):
@@ -98,7 +107,8 @@ class RunCheck:
         """A JSON-friendly dict (``limit_cycle`` None unless one was found)."""
         return dict(verdict=self.verdict,
                     linear_spectral_radius=self.linear_spectral_radius,
-                    linear_stable=self.linear_stable, linear_dt=self.dt,
+                    linear_stable=self.linear_stable, linear_proved=self.linear_proved,
+                    linear_dt=self.dt,
                     limit_cycle=self.limit_cycle,
                     oscillation=self.oscillation.as_dict(), note=self.note)
 
@@ -129,7 +139,20 @@ def _linear_radius(result):
     if robot is not None and robot.velocity_lag > 0:
         kw["velocity_bandwidth_hz"] = 1.0 / (2.0 * math.pi * robot.velocity_lag)
     pa = symbolic.plant_arrays(result.task, result.user, kind="closed", **kw)
-    return float(np.max(np.abs(np.linalg.eigvals(pa.A)))), float(pa.dt)
+    return float(np.max(np.abs(np.linalg.eigvals(pa.A)))), float(pa.dt), kw
+
+
+def _linear_verdict(task, user, kw):
+    """``(stable, proved)`` of the linear design by the certified routes
+    (:func:`analysis.loop_spectral_radius`, ``verdict=True``); ``(None,
+    False)`` where they do not apply."""
+    from .spectral import loop_spectral_radius
+
+    try:
+        _, _, v = loop_spectral_radius(task, user, verdict=True, **kw)
+    except (ValueError, TypeError):
+        return None, False
+    return bool(v.stable), bool(v.proved)
 
 
 def check_run(result, index=None, **options):
@@ -170,13 +193,17 @@ def check_run(result, index=None, **options):
     r = result if index is None else result.member(index)
     if r.batch_shape:
         raise ValueError("check_run() needs a single member: pass index=")
-    rho, dt = _linear_radius(r)
+    rho, dt, kw = _linear_radius(r)
     osc = r.oscillation(**options)
     stable = rho < 1.0
+    stable_p, proved = _linear_verdict(r.task, r.user, kw)
+    if proved and stable_p != stable:  # eigenvalues on the wrong side of 1
+        stable = stable_p
     diverged = bool(r.diverged)
     unit = r.error_unit
     lin = (f"the linearised design is {'stable' if stable else 'UNSTABLE'} "
-           f"(spectral radius {rho:.4g} per {dt:.4g} s)")
+           f"(spectral radius {rho:.4g} per {dt:.4g} s"
+           + ("" if proved else "; not proved: eigenvalues, no closed form") + ")")
     if diverged:
         t = float(r.divergence_time)
         verdict, note = "diverged", (
@@ -206,4 +233,4 @@ def check_run(result, index=None, **options):
             f"{lin}; no sustained oscillation ({osc.reason})")
     return RunCheck(verdict=verdict, linear_spectral_radius=rho,
                     linear_stable=bool(stable), dt=dt, diverged=diverged,
-                    oscillation=osc, note=note)
+                    oscillation=osc, note=note, linear_proved=proved)

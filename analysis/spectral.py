@@ -290,9 +290,12 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
                                                  narrow=True)
         if rel is not None:
             worst[0] = max(worst[0], float(rel.max(initial=0.0)))
-            if not worst[0] <= _COEF_REL_MAX:
-                raise _CoefficientsTooInexact(worst[0])
         m = len(range(*ix.indices(size))) if isinstance(ix, slice) else np.size(ix)
+        if rel is not None and not worst[0] <= _COEF_REL_MAX:
+            # the rows of a chunk that is the whole group go along: the
+            # verdict's count reuses them (the lifted loop's ~10 ms a call)
+            whole = isinstance(ix, slice) and m == size
+            raise _CoefficientsTooInexact(worst[0], (cols, vals, width) if whole else None)
         if _prof._REC is not None:  # the rows and their bound: written once each
             _prof.work("r", 2 * vals.size, 2)
         # all-scalar groups: one row; a grid chunk's (rows, nx, t): a view
@@ -418,6 +421,7 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
                                                     chunk_cells, progress)
         except _CoefficientsTooInexact as exc:
             use_poly, inexact = False, float(exc.args[0])
+            rows = exc.args[1] if len(exc.args) > 1 else None
         except ValueError as exc:
             if method != "auto" or not _no_closed_form(exc):
                 raise
@@ -460,10 +464,66 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
                  f"{_COEF_REL_MAX:g}: not certified)")
     if not verdict:
         return rho, step, note, 0
+    if inexact is not None:  # too inexact for a certified radius; a count may do
+        return rho, step, note, 0, _inexact_verdict(task, user, timing, cont, shape, rho,
+                                                    inexact, rows)
     why = ("method='eigvals'" if method == "eigvals" else
-           "closed-form coefficients too inexact" if inexact is not None else
            "no closed-form characteristic polynomial")
     return rho, step, note, 0, _no_proof(rho, why)
+
+
+def _inexact_verdict(task, user, timing, cont, shape, rho, rel, rows=None):
+    """The verdict of a group whose closed-form coefficients are rounded to a
+    relative ``rel > _COEF_REL_MAX`` (radius by eigenvalues, not certified):
+    a certified count of the zeros in ``|z| < 1`` over the box widened by
+    the coefficients' own bound (:func:`analysis.polyradius._count_verdicts`)
+    proves the verdict where it decides; the count wins over ``rho < 1``.
+    ``rows``: the group's narrow coefficient rows ``(cols, vals, width)``
+    when already computed (their bound is ``rel``)."""
+    from .polyradius import _count_verdicts
+
+    size = int(np.prod(shape))
+    if rows is not None:
+        cols, vals, width = rows
+        vals = np.asarray(vals, dtype=float)
+        vals = np.broadcast_to(vals.reshape(-1, cols.size), (size, cols.size))
+        dense = np.zeros((size, int(width)))
+        dense[:, cols] = vals
+        st, ok = _count_verdicts(dense, rel)
+        stable = np.where(ok, st, np.asarray(rho < 1.0).reshape(-1))
+        return _inexact_note(shape, stable, ok, rel)
+    flat = {k: (float(v) if np.ndim(v) == 0 else np.broadcast_to(v, shape).reshape(-1))
+            for k, v in cont.items()}
+    stable = np.asarray(rho < 1.0).reshape(-1).copy()
+    proved = np.zeros(size, dtype=bool)
+    for sl in _slices(size, 4096):
+        sub = {k: (v if np.ndim(v) == 0 else v[sl]) for k, v in flat.items()}
+        coef, r = _coefficients(task, user, timing, sub)
+        m = sl.stop - sl.start
+        coef = np.asarray(coef, dtype=float)
+        coef = np.broadcast_to(coef, (m, coef.shape[-1]))
+        crel = 0.0 if r is None else float(np.max(r, initial=0.0))
+        if not np.isfinite(crel):
+            continue
+        st, ok = _count_verdicts(coef, crel)
+        seg = stable[sl]
+        seg[ok] = st[ok]
+        proved[sl] = ok
+    return _inexact_note(shape, stable, proved, rel)
+
+
+def _inexact_note(shape, stable, proved, rel):
+    """The :class:`RadiusVerdict` of :func:`_inexact_verdict`."""
+    size = int(np.prod(shape))
+    n_np = int(size - np.count_nonzero(proved))
+    return RadiusVerdict(
+        stable=stable.reshape(shape), proved=proved.reshape(shape),
+        radius_certified=np.zeros(shape, dtype=bool),
+        note=(f"{n_np} of {size} points not proved (eigenvalue radii, not certified: "
+              f"closed-form coefficients too inexact, rounded to a relative {rel:.2g}; "
+              f"{size - n_np} decided by a certified zero count in |z| < 1 over that "
+              f"rounding)"),
+        n_counted=size - n_np)
 
 
 def _no_proof(rho, why):

@@ -128,6 +128,12 @@ class ZWidth:
         Axes (N/m, kg; on the cone at the hand, lever arm ``r``).
     model_stable, servo_rate_stable : ndarray of bool, shape (n_mass, n_stiffness)
     model_radius, servo_rate_radius : ndarray
+    model_proved : ndarray of bool
+        The model map's verdict is proved per cell
+        (:attr:`analysis.gainmap.GainMap.proved`).  The servo-rate map's is
+        never proved: eigenvalues of the coupled loop, with an allowance of
+        ``1e-9`` above 1 for the arm's marginal modes at ``z = 1`` (its
+        "stable" is "no root beyond 1 + 1e-9", which counts those modes).
     passivity : analysis.passivity.Passivity
         The hand port's result at this design.
     arm_damping, k_d : float
@@ -145,6 +151,7 @@ class ZWidth:
     servo_rate_radius: np.ndarray
     passivity: object
     parameters: dict
+    model_proved: np.ndarray | None = None
 
     def csv_text(self):
         """CSV of every cell: stiffness, mass, each map's stable flag and radius."""
@@ -156,13 +163,15 @@ class ZWidth:
         unit = "N/m" if _family(self.task) == "path" else "N/m at the hand"
         w.writerow([f"arm_stiffness [{unit}]", "arm_mass [kg]", "model_stable",
                     "model_spectral_radius", "servo_rate_stable",
-                    "servo_rate_spectral_radius"])
+                    "servo_rate_spectral_radius", "model_proved"])
+        mp = (np.zeros(self.model_stable.shape, dtype=bool) if self.model_proved is None
+              else np.asarray(self.model_proved))
         for i, M in enumerate(self.arm_mass):
             for j, K in enumerate(self.arm_stiffness):
                 w.writerow([repr(float(K)), repr(float(M)), int(self.model_stable[i, j]),
                             repr(float(self.model_radius[i, j])),
                             int(self.servo_rate_stable[i, j]),
-                            repr(float(self.servo_rate_radius[i, j]))])
+                            repr(float(self.servo_rate_radius[i, j])), int(mp[i, j])])
         return buf.getvalue()
 
     def to_dict(self):
@@ -184,6 +193,13 @@ class ZWidth:
                 "servo_rate_stable_fraction": float(self.servo_rate_stable.mean()),
                 "model_largest_stable_mass": limit(self.model_stable),
                 "servo_rate_largest_stable_mass": limit(self.servo_rate_stable),
+                "model_not_proved": (int(self.model_stable.size) if self.model_proved is None
+                                     else int(np.count_nonzero(~np.asarray(
+                                         self.model_proved)))),
+                "servo_rate_proved": False,
+                "servo_rate_note": ("eigenvalues of the coupled loop, stable = no root "
+                                    "beyond 1 + 1e-9 (the arm's marginal modes at z = 1 "
+                                    "count as stable): not proved"),
                 "passive": bool(p.passive), "passivity_reason": p.reason,
                 "parameters": {k: (v if isinstance(v, str) or v is None else float(v))
                                for k, v in self.parameters.items()}}
@@ -249,9 +265,10 @@ def z_width_map(task, user, *, k_d=None, arm_stiffness=(10.0, 2000.0, 25),
     # the servo-rate arm's spring and mass leave modes at z = 1 (position);
     # count a cell unstable only past rounding
     return ZWidth(task=task, user=user, k_d=float(kd), arm_damping=float(arm_damping),
-                  arm_stiffness=xs, arm_mass=ys, model_stable=model_rho < 1.0,
+                  arm_stiffness=xs, arm_mass=ys, model_stable=np.asarray(gm.stable),
                   model_radius=model_rho, servo_rate_stable=sr <= 1.0 + 1e-9,
-                  servo_rate_radius=sr, passivity=pas, parameters=dict(kw, k_d=kd))
+                  servo_rate_radius=sr, passivity=pas, parameters=dict(kw, k_d=kd),
+                  model_proved=np.asarray(gm.proved))
 
 
 def _first_clause(text):

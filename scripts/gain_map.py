@@ -259,7 +259,9 @@ def _z_width(parser, args):
     say(f"{args.task}/human Z-width at k_d = {z.k_d:g}, arm damping {damping:g} N s/m: "
         f"{z.arm_stiffness.size} x {z.arm_mass.size} cells, model's arm "
         f"{z.model_stable.mean():.0%} stable, passive servo-rate arm "
-        f"{z.servo_rate_stable.mean():.0%} stable, {seconds:.1f} s -> "
+        f"{z.servo_rate_stable.mean():.0%} stable (not proved: eigenvalues)"
+        + (f", model's arm: {js['model_not_proved']} cells not proved"
+           if js["model_not_proved"] else "") + f", {seconds:.1f} s -> "
         f"{', '.join(js['files'].values())}")
     say(f"  {box['label']}")
     if not z.passivity.passive:

@@ -272,7 +272,10 @@ def _fixture_run(parser, a, fixture, kw):
             hk = paper_design(task_family(fixture), "human")
             linear.setdefault("human_gain", hk["human_gain"])
             linear.setdefault("human_delay", hk["human_delay"])
-        rho = float(np.max(loop_spectral_radius(fixture, a.user, **linear)[0]))
+        rho_a, _, lv = loop_spectral_radius(fixture, a.user, verdict=True, **linear)
+        rho = float(np.max(rho_a))
+        linear_proved = bool(np.all(lv.proved))
+        linear_stable = bool(np.all(lv.stable))
     except ValueError as exc:
         msg = " ".join(str(exc).split())
         opt = _option_of(msg)
@@ -282,7 +285,6 @@ def _fixture_run(parser, a, fixture, kw):
     early = float(np.ptp(run.error[:n5], axis=0).max())
     late = float(np.ptp(run.error[-n5:], axis=0).max())
     ratio = late / early if early > 0 else (0.0 if late == 0 else math.inf)
-    linear_stable = rho < 1.0
     if run.diverged:
         verdict = "diverged"
     elif not linear_stable:
@@ -293,7 +295,8 @@ def _fixture_run(parser, a, fixture, kw):
         verdict = "at_rest"
     else:
         verdict = "settled" if ratio < 1.0 else "not_settled"
-    note = (f"linear spectral radius {rho:.6f} ({'stable' if linear_stable else 'UNSTABLE'});"
+    note = (f"linear spectral radius {rho:.6f} ({'stable' if linear_stable else 'UNSTABLE'}"
+            + ("" if linear_proved else ", not proved: eigenvalues, no closed form") + ");"
             f" error range over the last fifth / the first fifth {ratio:.3g}")
     if verdict == "bounded_unstable":
         note += (" (the linearised design is UNSTABLE; the run stays bounded: a limit "
@@ -301,7 +304,8 @@ def _fixture_run(parser, a, fixture, kw):
     unit = "rad" if task_family(fixture) == "rcm" else "m"
     out = dict(task=task_json(fixture), user=a.user, simulator="models.fixtures."
                "simulate_fixture", verdict=verdict, note=note, linear_spectral_radius=rho,
-               linear_stable=linear_stable, range_ratio_late_early=ratio,
+               linear_stable=linear_stable, linear_proved=linear_proved,
+               range_ratio_late_early=ratio,
                diverged=bool(run.diverged), divergence_time_s=run.divergence_time,
                duration_s=float(run.time[-1]), error_unit=unit,
                error_start=run.error[0].tolist(), error_end=run.error[-1].tolist(),

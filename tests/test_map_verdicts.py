@@ -286,3 +286,25 @@ def test_cone_perfect_kd0_is_the_exact_unit_root_too():
         kw = dict(paper_design("rcm", "perfect"), k_d=0.0, force=float(F))
         ev = np.abs(np.linalg.eigvals(plant_arrays("rcm", "perfect", kind="closed", **kw).A))
         assert abs(ev.max() - 1.0) < 1e-12
+
+
+def test_inexact_closed_form_groups_are_proved_by_the_count():
+    # the arm on the lifted path loop: closed-form coefficients rounded to a
+    # relative ~2e-11 > 1e-12, so the radius is an eigenvalue one (not
+    # certified); the count over that rounding box proves the verdict
+    kw = dict(paper_design("path", "human"), human_gain=0.0, human_delay=0.0)
+    kd = kw.pop("k_d")
+    m = gain_map("path", "human", x=("arm_stiffness", 10.0, 2000.0, 2),
+                 y=("arm_mass", 0.05, 5.0, 3), boundary=False, k_d=kd, arm_damping=6.45,
+                 **kw)
+    assert "too inexact" in m.method or "rounded to a relative" in m.method
+    assert m.proved.all()
+    for i, M in enumerate(m.y):
+        for j, K in enumerate(m.x):
+            A = plant_arrays("path", "human", kind="closed", **dict(
+                kw, k_d=kd, arm_mass=float(M), arm_stiffness=float(K),
+                arm_damping=6.45)).A
+            ev = float(np.max(np.abs(np.linalg.eigvals(A))))
+            assert abs(ev - 1) > 1e-3  # far from 1: eigenvalues are a reference
+            assert m.stable[i, j] == (ev < 1), (M, K, ev)
+    assert m.stable.any() and not m.stable.all()

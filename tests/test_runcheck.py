@@ -66,7 +66,7 @@ def test_unstable_path_is_a_limit_cycle_at_the_describing_function(
                  duration=20.0)
     c = check_run(r)
     assert not r.diverged
-    assert c.verdict == "limit_cycle" and not c.linear_stable
+    assert c.verdict == "limit_cycle" and not c.linear_stable and c.linear_proved
     assert c.linear_spectral_radius == pytest.approx(_frame_radius(k_d), rel=1e-9)
     lc = c.limit_cycle
     assert lc["amplitude"] == pytest.approx(_df_amplitude(k_d, g_star), rel=amp_rtol)
