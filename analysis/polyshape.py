@@ -236,6 +236,12 @@ def _no_root_between(za, ea, zb, eb, r, d, e):
 #: Newton steps on ``log z`` of :func:`shape_starts` on each branch.
 _START_STEPS = 2
 
+#: Newton steps on ``log r`` of :func:`shape_starts` along the widest
+#: direction, before the branch index is read there (next to a real root of
+#: ``T`` the estimate of :func:`analysis.polyring._widest_cos` may lie on its
+#: other side, where ``arg T`` is off by ``pi``).
+_RADIUS_STEPS = 2
+
 
 def shape_starts(cv, exps, nd, steps=_START_STEPS):
     r"""Two warm starts (m, 2) on the delay ring of ``p = z^e T(z) + b``
@@ -266,13 +272,21 @@ def shape_starts(cv, exps, nd, steps=_START_STEPS):
         c, r = _widest_cos(tc, dT, lb2, e)
         sn = np.sqrt(np.maximum(1.0 - c * c, 0.0))
         ts = np.arctan2(sn, c)
-        x, y = r * c, r * sn
         t1 = tc[:, 1]
         t2 = tc[:, 2] if dT == 2 else 0.0
-        if dT == 2:
-            Tr, Ti = (x + t1) * x - y * y + t2, (2.0 * x + t1) * y
-        else:
-            Tr, Ti = x + t1, y
+        for k in range(_RADIUS_STEPS + 1):  # Newton on log r along theta*
+            x, y = r * c, r * sn
+            if dT == 2:
+                Tr, Ti = (x + t1) * x - y * y + t2, (2.0 * x + t1) * y
+                Dr, Di = (2.0 * x + t1) * x - 2.0 * y * y, (4.0 * x + t1) * y
+            else:
+                Tr, Ti, Dr, Di = x + t1, y, x, y
+            if k == _RADIUS_STEPS:
+                break
+            T2 = Tr * Tr + Ti * Ti
+            g = e * np.log(r) + 0.5 * (np.log(T2) - lb2)
+            wr = e + (Dr * Tr + Di * Ti) / T2  # Re w = e + Re z T' / T
+            r = r * np.exp(-g / np.where(wr > 0.25 * e, wr, e))
         argb = np.where(b < 0, np.pi, 0.0)
         chi = e * ts + np.arctan2(Ti, Tr) - argb
         off = np.pi - (chi - (2.0 * np.pi) * np.floor(chi / (2.0 * np.pi)))
