@@ -365,13 +365,11 @@ def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
     wrong start only makes it disagree).  Writes ``rho`` and ``zdom``;
     returns ``(pos, cv)`` of the cells left (for :func:`_cluster_stage`)."""
     from .polycluster import _cluster_radius, top_starts
-    from .polyshape import shape_radius, shape_starts
+    from .polyshape import shape_radius
 
     # first the ring's shape (analysis.polyshape: one or two polished
     # branches, no count); the cells it leaves as before
-    with _prof.stage("shape starts", pos.size):
-        ss = shape_starts(cv, exps, nd)
-    r, z, ok = shape_radius(cv, exps, nd, crel, starts=ss)
+    r, z, ok = shape_radius(cv, exps, nd, crel)
     if ok.any():
         sel = pos[ok]
         rho[sel], zdom[sel] = r[ok], z[ok]

@@ -243,25 +243,19 @@ _START_STEPS = 2
 _RADIUS_STEPS = 2
 
 
-def shape_starts(cv, exps, nd, steps=_START_STEPS):
-    r"""Two warm starts (m, 2) on the delay ring of ``p = z^e T(z) + b``
-    (``deg T <= 2``, ``Im >= 0``): the branch of ``z^e = -b / T(z)`` nearest
-    the ring's widest direction ``theta^*`` (:func:`analysis.polyring._widest_cos`)
-    and the next one on the other side of ``theta^*`` (the one above when
-    ``theta^* = 0``), each by ``steps`` Newton steps on ``G(u) = e u + log
-    T(e^u) - log(-b) - 2 pi i k`` in ``u = log z`` from ``theta^*``'s radius
-    (``G' = w = e + z T' / T``; the fixed point ``u - G / e`` of
-    :func:`analysis.polyring.ring_pair_starts` where ``w / e`` is far from 1,
-    next to a root of ``T``).  Warm starts only: nothing is concluded from
-    them (nan where the structure does not apply)."""
-    from .polyring import _cis_small, _widest_cos
+def _start_setup(cv, exps, nd):
+    """The per-row data of :func:`shape_starts`: ``T``'s coefficients, the
+    widest direction ``theta^*`` (``cos``, ``sin``) with the ring's radius
+    there (Newton on ``log r``), the nearest branch's offset ``off / e`` from
+    it and the side ``k2`` of the other; None where the structure does not
+    apply."""
+    from .polyring import _widest_cos
 
     m = cv.shape[0]
-    out = np.full((m, 2), np.nan + 0j)
     split = top_split(exps, nd)
     if (split is None or m == 0 or len(exps) != split[0] + 2 or int(exps[-1]) != 0
             or split[2] > 2):
-        return out
+        return None
     i, e, dT = split
     tc = np.zeros((m, dT + 1))
     for col in range(i + 1):
@@ -293,14 +287,39 @@ def shape_starts(cv, exps, nd, steps=_START_STEPS):
         # the other side of theta*: below when the nearest branch is above
         k2 = np.where((off > 0) & (c < 1.0), -1.0, 1.0)
         k2 = np.where(c <= -1.0, -1.0, k2)
-        w = 2.0 * np.pi / e
-        tb = ts[:, None] + (off / e)[:, None] + w * np.stack([np.zeros(m), k2], axis=1)
-        ur, ui = np.cos(tb), np.sin(tb)
-        t1, t2 = t1[:, None], (t2[:, None] if dT == 2 else 0.0)
-        amb = (np.pi - argb)[:, None]  # arg(-b)
+    if _prof._REC is not None:
+        _prof.work("r", m * (60 + 30 * _RADIUS_STEPS), 60 + 30 * _RADIUS_STEPS)
+        _prof.work("f", m * (8 + 3 * _RADIUS_STEPS), 8 + 3 * _RADIUS_STEPS)
+        _prof.work("a", m * 2, 2)
+    return dict(e=e, dT=dT, tc=tc, lb2=lb2, amb=np.pi - argb, c=c, sn=sn, ts=ts,
+                r=r, off=off / e, k2=k2)
+
+
+def _branch(S, rows, k, steps=_START_STEPS):
+    r"""Newton on ``log z`` (:func:`shape_starts`) on the branch ``k`` (an
+    array of 0, -1, +1: branches from the nearest one to ``theta^*``) of the
+    rows ``rows`` of the setup ``S``; ``Im >= 0`` (nan where not finite).
+    ``e^{i angle}`` by the addition theorem from ``theta^*``'s (no cos / sin
+    of the branch angles) and turned by each step's change."""
+    from .polyring import _cis_small
+
+    e, dT = S["e"], S["dT"]
+    w = 2.0 * np.pi / e
+    with np.errstate(all="ignore"):
+        c, sn, off = S["c"][rows], S["sn"][rows], S["off"][rows]
+        t1 = S["tc"][rows, 1]
+        t2 = S["tc"][rows, 2] if dT == 2 else 0.0
+        lb2, amb = S["lb2"][rows], S["amb"][rows]
+        k = np.broadcast_to(k, rows.shape)
+        tb = S["ts"][rows] + off + w * k
+        co, so = _cis_small(off)
+        ck, sk = np.cos(w), np.sin(w) * k  # k in {-1, 0, 1}
+        ck = np.where(k == 0, 1.0, ck)
+        ca, sa = c * co - sn * so, sn * co + c * so
+        ur, ui = ca * ck - sa * sk, sa * ck + ca * sk
         ang = tb
-        lr = np.repeat(np.log(r)[:, None], 2, axis=1)
-        rb = np.exp(lr)
+        lr = np.log(S["r"][rows])
+        rb = S["r"][rows]
         for _ in range(steps):
             x, y = rb * ur, rb * ui
             if dT == 2:  # T and z T' in real arithmetic
@@ -313,7 +332,7 @@ def shape_starts(cv, exps, nd, steps=_START_STEPS):
             T2 = Tr * Tr + Ti * Ti
             an = (amb - np.arctan2(Ti, Tr)) / e
             an = an + w * np.round((tb - an) / w)  # on the branch
-            gr = lr - (lb2[:, None] - np.log(T2)) / (2.0 * e)  # G / e
+            gr = lr - (lb2 - np.log(T2)) / (2.0 * e)  # G / e
             gi = ang - an
             ie = 1.0 / (e * T2)
             qr = 1.0 + (Dr * Tr + Di * Ti) * ie  # w / e
@@ -321,22 +340,47 @@ def shape_starts(cv, exps, nd, steps=_START_STEPS):
             qq = qr * qr + qi * qi
             cr = (gr * qr + gi * qi) / qq
             ci = (gi * qr - gr * qi) / qq
-            far = ~((qr > 0.25) & (qq < 16.0))
+            far = ~((qr > 0.25) & (qq < 16.0))  # next to T's roots: the fixed point
             cr[far], ci[far] = gr[far], gi[far]
             cd, sd = _cis_small(-ci)
             ur, ui = ur * cd - ui * sd, ur * sd + ui * cd
             ang = ang - ci
             lr = lr - cr
             rb = np.exp(lr)
+        out = np.empty(rows.size, dtype=complex)
         out.real = rb * ur
         out.imag = np.abs(rb * ui)
         out[~np.isfinite(out)] = np.nan
-    if _prof._REC is not None:  # per branch and step: T, z T', atan2, log, exp,
-        # the division by w / e and the turn (_cis_small: 30 products)
-        n2 = 2 * m
-        _prof.work("r", n2 * 75 * steps + m * 60, 75 * steps + 60)
-        _prof.work("f", n2 * 2 * steps + m * 8, 2 * steps + 8)
-        _prof.work("a", n2 * steps + 2 * m, steps + 2)
+    if _prof._REC is not None:  # per step: T, z T', atan2, log, exp, the
+        # division by w / e and the turn (_cis_small: 30 products)
+        n = rows.size
+        _prof.work("r", n * (75 * steps + 40), 75 * steps + 40)
+        _prof.work("f", n * 2 * steps + n, 2 * steps + 1)
+        _prof.work("a", n * steps, steps)
+    return out
+
+
+def shape_starts(cv, exps, nd, steps=_START_STEPS):
+    r"""Two warm starts (m, 2) on the delay ring of ``p = z^e T(z) + b``
+    (``deg T <= 2``, ``Im >= 0``): the branch of ``z^e = -b / T(z)`` nearest
+    the ring's widest direction ``theta^*`` (:func:`analysis.polyring._widest_cos`,
+    then two Newton steps on ``log r`` along it) and the next one on the
+    other side of ``theta^*`` (the one above when ``theta^* = 0``), each by
+    ``steps`` Newton steps on ``G(u) = e u + log T(e^u) - log(-b) - 2 pi i
+    k`` in ``u = log z`` from ``theta^*``'s radius (``G' = w = e + z T' /
+    T``; the fixed point ``u - G / e`` of
+    :func:`analysis.polyring.ring_pair_starts` where ``w / e`` is far from 1,
+    next to a root of ``T``).  Warm starts only: nothing is concluded from
+    them (nan where the structure does not apply).  :func:`shape_radius`
+    computes the second column only on the rows the first leaves."""
+    m = cv.shape[0]
+    out = np.full((m, 2), np.nan + 0j)
+    S = _start_setup(cv, exps, nd)
+    if S is None:
+        return out
+    rows = np.arange(m)
+    out[:, 0] = _branch(S, rows, 0.0, steps)
+    out[:, 1] = _branch(S, rows, S["k2"], steps)
     return out
 
 
@@ -453,7 +497,8 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     tol : float
         Accepted when ``2 eps <= tol max(1, rho)`` for the discs used.
     starts : ndarray of complex (m, 2), optional
-        The warm starts (:func:`shape_starts` when None).
+        The warm starts (when None, :func:`shape_starts`' columns, the second
+        only on the rows the first leaves).
 
     Returns
     -------
@@ -474,23 +519,36 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
         P = _prepare(cv, exps, nd, crel)
     if P is None:
         return rho, zdom, ok
-    st = shape_starts(cv, exps, nd) if starts is None else starts
-    rows = np.flatnonzero(P["good"] & np.isfinite(st[:, 0]))
+    rows = np.flatnonzero(P["good"])
+    if starts is None:
+        with _prof.stage("shape starts", m):
+            S = _start_setup(cv, exps, nd)
+            s0 = _branch(S, rows, 0.0)
+    else:
+        s0 = starts[rows, 0]
+    fin = np.isfinite(s0)
+    if not fin.all():
+        rows, s0 = rows[fin], s0[fin]
     if not rows.size:
         return rho, zdom, ok
     with _prof.stage("shape polish", rows.size):
-        z0, e0 = _polish(cv[rows], exps, nd, crel, st[rows, :1].copy(), tol)
+        z0, e0 = _polish(cv[rows], exps, nd, crel, s0[:, None].copy(), tol)
     z0, e0 = z0[:, 0], e0[:, 0]
     with _prof.stage("shape certificate", rows.size):
         c2 = _case_two(P, rows, z0, e0, tol)
     sel = rows[c2]
     ok[sel], rho[sel], zdom[sel] = True, np.abs(z0[c2]), z0[c2]
-    left = np.flatnonzero(~c2 & np.isfinite(st[rows, 1]) & _fine(z0, e0, tol))
+    left = np.flatnonzero(~c2 & _fine(z0, e0, tol))
     if not left.size:
         return rho, zdom, ok
     rl = rows[left]
+    if starts is None:
+        with _prof.stage("shape starts", rl.size):
+            s1 = _branch(S, rl, S["k2"][rl])
+    else:
+        s1 = starts[rl, 1]
     with _prof.stage("shape polish", rl.size):
-        z1, e1 = _polish(cv[rl], exps, nd, crel, st[rl, 1:].copy(), tol)
+        z1, e1 = _polish(cv[rl], exps, nd, crel, s1[:, None].copy(), tol)
     with _prof.stage("shape certificate", rl.size):
         c1, zd = _case_one(P, rl, z0[left], e0[left], z1[:, 0], e1[:, 0], tol)
     sel = rl[c1]
