@@ -241,15 +241,69 @@ def _lost_starts(a_z, a_s, far, nd, left):
     return ~np.isfinite(low) | (low * ((1.0 - 1e-12) * f) >= far)
 
 
-def _direct_discs(z, cv, exps, nd, crel):
+def _direct_discs(z, cv, exps, nd, crel, tol=_RHO_TOL, rouche=None):
     """Newton inclusion radii about ``z`` (m, k) from ``p`` evaluated there
-    (rounding bound ``gamma S``, ``gamma = 10 (nd + 1) eps + crel``)."""
+    (rounding bound ``gamma S``, ``gamma = 10 (nd + 1) eps + crel``); on the
+    rows ``rouche`` (bool (m,): iterates Newton has converged to, its last
+    step below ``_STEP_FINAL |z|``) where that disc is wider than the
+    tolerance (``2 e > tol max(1, |z|)``: a near-double root, where ``|p'|``
+    is small), the smaller of it and the Rouche disc (:func:`_rouche_discs`)."""
     p, dp = _p_and_dp(z, cv, exps)
     az = np.abs(z)
     S, dS = _p_and_dp(az, np.abs(cv), exps)
     gamma = 10.0 * (nd + 1) * np.finfo(float).eps + crel
     den = np.abs(dp) - gamma * dS
-    return nd * (np.abs(p) + gamma * S) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
+    num = np.abs(p) + gamma * S
+    e = nd * num / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
+    if rouche is None or not rouche.any():
+        return e
+    with np.errstate(invalid="ignore"):
+        wide = ~(2.0 * e <= tol * np.maximum(1.0, az))
+        wide = np.flatnonzero((wide & rouche.reshape(-1, 1)).ravel())
+    if wide.size:
+        ef, numf, denf, azf = (np.ravel(x) for x in (e, num, den, az))
+        rows = wide // z.shape[1]
+        ef[wide] = np.fmin(ef[wide], _rouche_discs(numf[wide], denf[wide], azf[wide],
+                                                   np.abs(cv[rows]), exps, crel))
+        e = ef.reshape(z.shape)
+    return e
+
+
+def _rouche_discs(num, den, az, acv, exps, crel):
+    r"""Radii ``r = 2 num / den`` of discs about ``z`` that hold exactly one
+    root of every polynomial of the box, where Rouche's theorem against the
+    linear part proves it (inf elsewhere).
+
+    ``num = |p(z)| + gamma S`` bounds ``|p~(z)|`` and ``den = |p'(z)| - gamma
+    S'`` is below ``|p~'(z)|`` for every member ``p~`` (the bounds of
+    :func:`_direct_discs`).  On ``|w - z| = r``, ``p~(w) = p~(z) + p~'(z) (w
+    - z) + R_2`` with ``|R_2| <= r^2 / 2 max |p~''|`` over the disc, and
+    ``|p~''(u)| <= S_2(|z| + r) (1 + crel)`` (``S_2(x) = sum_j |c_j| e_j (e_j
+    - 1) x^{e_j - 2}``, the member's coefficients within ``1 + crel``).  When
+    ``num + r^2 / 2 S_2(|z| + r) (1 + crel) < den r`` (with ``1e-12``
+    rounding room for these few operations and the real ``x^k``), ``p~``
+    and ``p~'(z) (w - z)`` have the same number of zeros, one, inside the
+    circle.  With ``r = 2 num / den`` that is ``r^2 S_2 (1 + crel) < 2 num``
+    up to the slack: ``r`` is twice the Newton step's bound, against ``nd``
+    times for the Newton inclusion disc, where ``z`` is close enough to a
+    simple root (``|p''| r`` small against ``|p'|``).  The README rcm/human
+    map's two near-double dominant pairs (separation 3.5e-4 and 6.6e-4)
+    have Newton discs of 6.3e-10 and 1.2e-9 and Rouche discs ``2 / nd``
+    of those."""
+    with np.errstate(all="ignore"):
+        r = 2.0 * num / den
+        x = az + r
+        S2 = np.zeros(az.shape)
+        for col, ex in enumerate(exps):
+            ex = int(ex)
+            if ex >= 2:
+                S2 += acv[:, col] * (ex * (ex - 1.0)) * x ** (ex - 2)
+        lhs = (num + 0.5 * r * r * S2 * (1.0 + crel)) * (1.0 + 1e-12)
+        good = (den > 0) & np.isfinite(r) & (r > 0) & (lhs < den * r * (1.0 - 1e-12))
+        out = np.where(good, r * (1.0 + 1e-12), np.inf)
+    if _prof._REC is not None:
+        _prof.work("r", az.size * (8 + 5 * len(exps)), 8 + 5 * len(exps))
+    return out
 
 
 def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STOP):
@@ -334,7 +388,8 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
         # the others' (not lost) from p at their iterate
         rest = np.flatnonzero(~gone & ~np.isfinite(e))
         if rest.size:
-            e[rest] = _direct_discs(z[rest], cv[rest], exps, nd, crel)[:, 0]
+            e[rest] = _direct_discs(z[rest], cv[rest], exps, nd, crel, tol,
+                                    rouche=hit[rest])[:, 0]
         e[e < 0] = np.inf
     e[~np.isfinite(e) | ~np.isfinite(z[:, 0])] = np.inf
     z = np.where(z.imag < 0, z.conj(), z)

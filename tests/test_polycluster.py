@@ -126,3 +126,77 @@ def test_small_column_orders_equal_numpys(C):
     np.testing.assert_array_equal(np.sort(o, axis=1), np.tile(np.arange(C), (2000, 1)))
     keep = rng.random((2000, C)) < 0.5
     np.testing.assert_array_equal(_kept_first(keep), np.argsort(~keep, axis=1, kind="stable"))
+
+
+def test_rouche_discs_hold_exactly_one_root():
+    # analysis.polycluster._rouche_discs at centres 1e-13..1e-3 (relative)
+    # off a root of z^45 (z^2 + t1 z + t2) + b with near-double dominant
+    # pairs (separation 1e-6..1e-2) and simple ones: every finite disc holds
+    # exactly one companion root (the roots are separated by >= 1e-6, the
+    # discs of interest are < 1e-9); reference: companion eigenvalues of the
+    # same coefficients (accurate to ~1e-13 here).  The S_2 term matters:
+    # without it discs at the farther centres hold no root (checked)
+    from analysis.polycluster import _rouche_discs
+    from analysis.polystab import _companion_roots, _p_and_dp
+
+    rng = np.random.default_rng(8)
+    e, nd = 45, 47
+    exps = np.array([47, 46, 45, 0])
+    m = 300
+    # T = (z - a)(z - a (1 + s)) near the ring's radius: near-double pairs
+    a = rng.uniform(0.9, 0.97, m)
+    s = 10.0 ** rng.uniform(-6, -2, m)
+    b = a ** e * (a * s) ** 2 * rng.uniform(0.3, 3.0, m)
+    cv = np.stack([np.ones(m), -a * (2 + s), a * a * (1 + s), b], axis=1)
+    roots = _companion_roots(cv, nd - exps, nd)
+    top = roots[np.arange(m), np.argmax(np.abs(roots), axis=1)]
+    off = 10.0 ** rng.uniform(-13, -3, m) * np.exp(2j * np.pi * rng.random(m))
+    z = (top * (1 + off))[:, None]
+    p, dp = _p_and_dp(z, cv, exps)
+    S, dS = _p_and_dp(np.abs(z), np.abs(cv), exps)
+    g = 10.0 * (nd + 1) * np.finfo(float).eps
+    num, den = (np.abs(p) + g * S)[:, 0], (np.abs(dp) - g * dS)[:, 0]
+    r = _rouche_discs(num, den, np.abs(z[:, 0]), np.abs(cv), exps, 0.0)
+    fin = np.isfinite(r)
+    assert 50 < fin.sum() < m  # accepted near the roots, refused far from them
+    inside = (np.abs(roots[fin] - z[fin]) <= r[fin, None] + 1e-13 * np.abs(z[fin])).sum(axis=1)
+    np.testing.assert_array_equal(inside, 1)
+    # twice the Newton step's bound: nd / 2 times below the Newton disc
+    np.testing.assert_allclose(r[fin], 2.0 * num[fin] / den[fin], rtol=1e-11)
+
+
+def test_near_double_pairs_of_the_readme_map_are_certified():
+    # the README rcm/human map's two cells that fell back to eigenvalues
+    # (dominant pairs 0.937521632773 +- 3.33e-4 i and 0.937523149897 +-
+    # 1.77e-4 i; their Newton discs 6.3e-10 and 1.2e-9 are wider than the
+    # 5e-10 allowed): the ring stage's cluster certificate with the Rouche
+    # disc of the converged pair; reference: the largest companion root
+    # refined by Newton's method in 40-digit mpmath arithmetic (the next
+    # modulus is 0.05 below it)
+    import mpmath
+
+    from analysis.polyring import ring_pair_starts
+    from analysis.polystab import _companion_roots
+
+    exps, nd = np.array([47, 46, 45, 0]), 47
+    ref = {"0x1.4a83ade98af8ep-5": "0x1.0621387f5c20bp-10",
+           "0x1.4a7e3436c2537p-5": "0x1.0624439dbee4cp-10"}
+    mpmath.mp.dps = 40
+    for t2, b in ref.items():
+        cv = np.array([[1.0, -1.0, float.fromhex(t2), float.fromhex(b)]])
+        st = np.empty((1, 3), dtype=complex)
+        st[:, :2] = ring_pair_starts(cv, exps, nd)
+        st[:, 2] = top_starts(cv, exps, nd)[0, 0] * (1 + 1e-3j)
+        rho, z, ok = _cluster_radius(cv, exps, nd, 0.0, st, tries=1)
+        assert ok[0]
+        roots = _companion_roots(cv, nd - exps, nd)[0]
+        mods = np.sort(np.abs(roots))
+        assert mods[-1] - mods[-3] > 0.04  # the pair, then 0.05 below
+        t2m, bm = mpmath.mpf(cv[0, 2]), mpmath.mpf(cv[0, 3])
+        top = mpmath.mpc(complex(roots[np.argmax(np.abs(roots))]))
+        for _ in range(30):  # Newton, 40 digits (the pair is 3.5e-4 apart)
+            top -= ((top * top - top + t2m) * top ** 45 + bm) / (
+                (47 * top - 46) * top ** 45 + 45 * t2m * top ** 44)
+        assert abs(((top * top - top + t2m) * top ** 45 + bm)) < mpmath.mpf(10) ** -35
+        assert abs(rho[0] - float(abs(top))) < 5e-10
+        assert abs(abs(top.imag) - 2.6e-4) < 1e-4 and abs(z[0].imag - abs(top.imag)) < 1e-9
