@@ -188,7 +188,9 @@ def test_readme_human_maps_fallback_cells_proved_by_the_count(readme_maps, task)
     X, Y = np.meshgrid(m.x, m.y)
     rho, _, v = loop_spectral_radius(task, "human", force=X, k_d=Y, verdict=True)
     fb = np.argwhere(~v.radius_certified)
-    assert 1 <= len(fb) <= 4  # the maps' near-double pairs (2 each, closing8)
+    # the maps' near-double pairs (2 each, closing8; rcm's 2 and one of path's
+    # are certified since the Rouche discs of analysis.polycluster)
+    assert (1 if task == "path" else 0) <= len(fb) <= 4
     for i, j in fb:
         assert v.proved[i, j] and m.proved[i, j]
         kw = dict(paper_design(task, "human"), force=float(m.x[j]), k_d=float(m.y[i]))
