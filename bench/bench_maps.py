@@ -277,11 +277,14 @@ TARGET_VS_CONTROL = 1000.0
 TARGET_VS_EIGVALS = 100.0
 
 
-def _targets(floor, rate, eig_rate, ctrl_rate):
+def _targets(floor, rate, eig_rate, ctrl_rate, size=None):
     """The rates issue 12's ratios ask for, beside the map's and its numpy
     floor, added to ``floor`` (and a clause to its ``bound`` for a ratio the
     floor itself cannot reach: then no work on these kernels in numpy gets
-    there, the arithmetic counted at numpy's measured costs being slower)."""
+    there, the arithmetic counted at numpy's measured costs being slower).
+    With the map's ``size`` (cells) and ``floor["stages"]``, a ratio the map
+    misses though the floor reaches it gets a clause too (:func:`_missed`:
+    the time budget it leaves and the measured stages that exceed it)."""
     fl = floor["numpy_floor_cells_per_s"]
     clauses = []
     for key, want, base, name in (("control", TARGET_VS_CONTROL, ctrl_rate,
@@ -297,8 +300,31 @@ def _targets(floor, rate, eig_rate, ctrl_rate):
                 f"{want:g}x {name} ({base:.3g} cells/s) needs {need:.3g} cells/s, "
                 f"{need / fl:.1f}x the numpy floor {fl:.3g} (map {rate:.3g}): out of "
                 f"reach of these kernels in numpy")
+        elif rate < need and size and floor.get("stages"):
+            clauses.append(_missed(floor, want, name, base, need, rate, size))
     if clauses:
         floor["bound"] += "; " + "; ".join(clauses)
+
+
+def _missed(floor, want, name, base, need, rate, size):
+    """The clause of :func:`_targets` for a ratio the map misses though its
+    numpy floor reaches it: the CPU budget ``size / need``, the map's CPU
+    time, its required stages' measured times (the four largest named) and
+    their counted work at numpy's costs: the gap between the two is not
+    arithmetic but numpy's per-expression temporaries and memory traffic
+    (each kernel expression allocates and walks its arrays), which the
+    floor does not price."""
+    budget = 1e3 * size / need
+    req = sorted(((k, v["cpu_ms"]) for k, v in floor["stages"].items() if v["required"]),
+                 key=lambda kv: -kv[1])
+    tot = sum(v for _, v in req)
+    top = ", ".join(f"'{k}' {v:.1f}" for k, v in req[:4])
+    return (f"{want:g}x {name} ({base:.3g} cells/s) needs {need:.3g} cells/s, "
+            f"{budget:.1f} ms CPU for {size} cells; missed (map "
+            f"{floor['unprofiled_map_cpu_ms']:.1f} ms CPU, {rate:.3g} cells/s): its "
+            f"required stages measure {tot:.1f} ms ({top} ms), {tot - budget:.1f} ms over "
+            f"that budget, against {floor['numpy_floor_ms']:.1f} ms for their counted "
+            f"work at numpy's costs (the rest: numpy's temporaries and memory traffic)")
 
 
 def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, seed=0,
@@ -344,7 +370,7 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
     flops = machine_flops_per_s() if flops is None else flops
     found = re.search(r"\((\d+) of \d+ cells fell back", m.method)
     nfb = int(found.group(1)) if found else 0
-    _targets(floor, rate, eig_rate, ctrl_rate)
+    _targets(floor, rate, eig_rate, ctrl_rate, size)
     return {
         "task": task, "user": user, "cells": int(size), "states": states,
         "y_spacing": sp,

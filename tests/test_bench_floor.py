@@ -120,3 +120,28 @@ def test_targets_state_a_ratio_the_floor_cannot_reach():
     fl = {"numpy_floor_cells_per_s": 3.0e8, "bound": "b"}
     _targets(fl, 2.0e8, 1.44e6, 8386.0)
     assert fl["bound"] == "b" and fl["reached_vs_control"] and fl["reached_vs_eigvals"]
+
+
+def test_targets_state_what_bounds_a_missed_ratio():
+    # a ratio the floor reaches but the map misses (the README rcm/human
+    # map's figures: map 27.5 ms CPU for 40 000 cells, 1.45e6 cells/s, floor
+    # 7.5 ms; control 2240 cells/s): the CPU budget (40000 / 2.24e6 = 17.9
+    # ms) and the measured required stages that exceed it
+    st = {"first pass": {"cpu_ms": 11.1, "required": True},
+          "shape starts": {"cpu_ms": 2.1, "required": True},
+          "cluster stage": {"cpu_ms": 1.2, "required": False},
+          "shape polish": {"cpu_ms": 2.3, "required": True},
+          "count: crossings": {"cpu_ms": 2.0, "required": True},
+          "cluster polish": {"cpu_ms": 2.7, "required": True}}
+    fl = {"numpy_floor_cells_per_s": 5.3e6, "bound": "rcm/human: 'first pass' ...",
+          "stages": st, "unprofiled_map_cpu_ms": 27.5, "numpy_floor_ms": 7.5}
+    _targets(fl, 1.45e6, 4.5e3, 2240.0, 40000)
+    assert fl["reached_vs_control"] is False and fl["floor_reaches_vs_control"] is True
+    b = fl["bound"]
+    assert "1000x per-cell python-control (2.24e+03 cells/s) needs 2.24e+06 cells/s" in b
+    assert "17.9 ms CPU for 40000 cells; missed (map 27.5 ms CPU" in b
+    # required stages only (20.2 ms), the four largest named in order
+    assert "required stages measure 20.2 ms ('first pass' 11.1, 'cluster polish' 2.7, " \
+           "'shape polish' 2.3, 'shape starts' 2.1 ms), 2.3 ms over" in b
+    assert "7.5 ms for their counted work" in b
+    assert "batched eigvals" not in b  # reached (1.45e6 > 100 x 4.5e3): no clause
