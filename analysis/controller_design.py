@@ -127,7 +127,8 @@ def _fixed_kd_design(task, user, kw, k_d, forces, req):
         rho = max(rho, float(m.spectral_radius))
         # stable but not verified (a NOT certified box set, or eigenvalues only):
         # kept, and labelled NOT certified, as the scan's feasibility is
-        cert = bool(m.verified) and bool(getattr(m, "certified", True))
+        cert = bool(m.verified) and bool(getattr(m, "certified", True)) and \
+            getattr(m, "proved", None) is not False  # a point design's end band
         certified &= cert
         if not m.stable:
             fails.append(f"k_d = {k_d:g} not stable at force {F:g}"

@@ -214,6 +214,15 @@ class Margins:
                     and self.kd_max is not None)
 
     @property
+    def proved(self):
+        """True when the stable verdict is proved: :attr:`verified`, and
+        ``k_d`` farther than the exact set's tolerance from the open ends of
+        its piece (:meth:`analysis.stability.StableSet.proved_piece`; a
+        ``k_d`` in that band, ``checks["within_end_tolerance"]``, is in the
+        piece but not proved stable)."""
+        return bool(self.verified and "within_end_tolerance" not in self.checks)
+
+    @property
     def control_agreement(self):
         """python-control's figures against vfstab's checked ones.
 
@@ -259,6 +268,7 @@ class Margins:
                 "disk_gain_margin", "disk_phase_margin_deg", "kd_min", "kd_max", "dt")
         out = {k: clean(getattr(self, k)) for k in keys}
         out["verified"] = self.verified
+        out["proved"] = self.proved
         if control:
             agree = self.control_agreement
             out["control"] = clean(dict(
@@ -548,6 +558,10 @@ def margins(task, user, *, python_control="auto", **params):
     # a set the spot check could not certify verifies nothing (verified False)
     piece = sset.piece(k_d) if sset.certified else None
     checks = {}
+    if piece is not None and sset.proved_piece(k_d) is None:
+        # in a piece but within the set's tolerance of an open end: the set
+        # does not prove it (StableSet.proved_piece); Margins.proved is False
+        checks["within_end_tolerance"] = float(sset.tolerance)
     ctrl = {}
     if piece is not None and not stable and rho <= 1.0 + 1e-12:
         # inside an exact piece, within rounding of an exact end (radius

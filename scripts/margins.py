@@ -24,7 +24,8 @@ Exit status
    design prints UNSTABLE as its first line and on stderr, and exits 0);
 1  only with --require-stable: the design is not verified stable (unstable,
    or stable by its spectral radius but in no piece of the exact stable
-   k_d set, so its margins are not certified);
+   k_d set, so its margins are not certified), or NOT PROVED (in a piece
+   but within the set's tolerance of an open end);
 2  invalid options (one line on stderr naming the option).
 """
 
@@ -46,7 +47,8 @@ from analysis.margins import margins  # noqa: E402
 _EPILOG = """exit status: 0 the margins were computed (also for an unstable design,
 which is reported as UNSTABLE on the first line and on stderr); 1 with
 --require-stable when the design is not verified stable (unstable, or not
-inside a piece of the exact stable k_d set); 2 invalid options."""
+inside a piece of the exact stable k_d set) or not proved (within the set's
+tolerance of an end of its piece); 2 invalid options."""
 
 
 def _fmt(x, spec=".6g"):
@@ -56,8 +58,8 @@ def _fmt(x, spec=".6g"):
 
 
 def _verdict(m):
-    """``(word, detail)``: "stable", "UNSTABLE" or "NOT VERIFIED" (the last
-    two also go to stderr)."""
+    """``(word, detail)``: "stable", "UNSTABLE", "NOT VERIFIED" or "NOT
+    PROVED" (the last three also go to stderr)."""
     if getattr(m, "stable_set", None) is not None:  # an operator box
         s = m.stable_set
         if not m.stable:
@@ -81,6 +83,12 @@ def _verdict(m):
         return "NOT VERIFIED", (
             f"spectral radius {m.spectral_radius:.6f} < 1 but k_d = {m.k_d:g} "
             f"is in no piece of the exact stable set; margins not certified")
+    if m.proved is False:
+        return "NOT PROVED", (
+            f"spectral radius {m.spectral_radius:.6f} < 1 and k_d = {m.k_d:g} is in the "
+            f"exact stable piece ({m.kd_min:g}, {m.kd_max:g}), but within the set's "
+            f"tolerance {m.checks['within_end_tolerance']:g} of an end: stability not "
+            f"proved; margins from that piece")
     return "stable", f"spectral radius {m.spectral_radius:.6f}"
 
 
@@ -174,7 +182,10 @@ def main(argv=None):
     if alarm:
         print(f"margins.py: {word}: {task_text(task)}/{user}, k_d = {m.k_d:g}: {detail}",
               file=sys.stderr)
-    status = 1 if (args.require_stable and not m.verified) else 0
+    # a point design's proof (Margins.proved); over a box RobustMargins.verified
+    # (its .proved is a per-figure dict)
+    proved = m.proved if isinstance(getattr(m, "proved", None), bool) else m.verified
+    status = 1 if (args.require_stable and not proved) else 0
     if args.json:
         out = {"task": task_json(task), "user": user, "verdict": word,
                "parameters": {k: list(v) if isinstance(v, tuple) else v

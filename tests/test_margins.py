@@ -339,3 +339,29 @@ def test_nyquist_frequency_gain_margin_is_named_for_what_it_does():
     assert loop_margins(L).gain_margin == pytest.approx(2.0, rel=1e-12)
     with pytest.warns(DeprecationWarning, match="z = -1 only"):
         assert nyquist_gain_margin(L) == math.inf
+
+
+def test_a_design_within_the_sets_tolerance_of_its_end_is_not_proved(tmp_path):
+    # reference: the exact stable set's end and its tolerance
+    # (analysis.stability); 1e-10 inside the end the set proves nothing
+    from analysis import stable_kd_intervals
+    from analysis.gate import check_design
+
+    from tests._programs import run_program
+
+    s = stable_kd_intervals("path", "human")
+    (lo, hi), tol = s.intervals[0], s.tolerance
+    assert lo == 0.0 and tol == 1e-9
+    near, inside = hi - 1e-10, hi - 1e-3
+    m = margins("path", "human", k_d=near, python_control=False)
+    assert m.verified and not m.proved and m.checks["within_end_tolerance"] == tol
+    assert m.to_dict()["proved"] is False
+    m2 = margins("path", "human", k_d=inside, python_control=False)
+    assert m2.proved and m2.to_dict()["proved"] is True
+    c = check_design(dict(task="path", user="human", k_d=near))
+    assert not c.passed and any("not proved" in f for f in c.failures)
+    assert check_design(dict(task="path", user="human", k_d=inside)).passed
+    r = run_program("margins.py", "--task", "path", "--user", "human", "--k-d", repr(near),
+                    "--require-stable")
+    assert r.returncode == 1 and r.stdout.startswith("NOT PROVED")
+    assert "NOT PROVED" in r.stderr

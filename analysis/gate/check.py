@@ -131,6 +131,10 @@ def check_design(design, requirements=None):
         # stable by eigenvalues only: no exact stable k_d piece contains k_d
         failures.append("stability not certified (no exact stable k_d piece "
                         "contains k_d)")
+    elif getattr(m, "proved", None) is False:  # a point design (Margins.proved)
+        failures.append(f"stability not proved (k_d = {m.k_d:g} within the exact set's "
+                        f"tolerance {m.checks['within_end_tolerance']:g} of an end of "
+                        f"its piece)")
     checks = (
         ("gain margin", gm, reqs.min_gain_margin, "{:.3g}"),
         ("phase margin", pm, reqs.min_phase_margin_deg, "{:.3g} deg"),
