@@ -26,8 +26,10 @@ keyword                 meaning                     unit
 (every keyword of :func:`symbolic.closed_loop` and the operator's arm), with
 every other keyword fixed (default: :func:`models.params.paper_design`).
 Each cell gets the spectral radius ``rho`` of the (lifted) closed-loop
-matrix, whether it is asymptotically stable (``rho < 1``), and the
-convergence time
+matrix, whether it is asymptotically stable (``rho < 1``), whether that
+verdict is proved (:attr:`GainMap.proved`: a certified radius farther than
+its tolerance from 1, a certified zero count, or the exact root at ``z =
+1``; never on eigenvalues), and the convergence time
 
 .. math::  t_{100} = \Delta t \, \frac{\ln 100}{-\ln \rho},
 
@@ -414,8 +416,8 @@ def _proof_note(n_unproved, n_cells, n_counted, n_unit, eig_why=()):
         how.append(f"{n_counted} by a certified zero count in |z| < 1 (radius not "
                    f"certified there or within 1e-9 of 1)")
     if n_unit:
-        how.append(f"{n_unit} by the exact root at z = 1 (k_d = 0 without operator "
-                   f"feedback: not asymptotically stable)")
+        how.append(f"{n_unit} by the exact root at z = 1 (k_d = 0 or c_tau = 1 without "
+                   f"operator feedback: not asymptotically stable)")
     return (f"{n_unproved} of {n_cells} cells not proved (verdict proved where the "
             f"certified radius is more than 1e-9 max(1, rho) from 1"
             + ("; " + ", ".join(how) if how else "") + ")")

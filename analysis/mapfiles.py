@@ -130,7 +130,8 @@ def make_gain_map_files(task, user, *, x, y, out, method="auto", progress=None,
     Returns
     -------
     summary : dict
-        ``shape`` (ny, nx), ``stable_fraction``, ``boundary``
+        ``shape`` (ny, nx), ``stable_fraction``, ``not_proved`` (cells
+        whose verdict is not proved, :attr:`GainMap.proved`), ``boundary``
         (:meth:`GainMap.boundary_dict`), ``paper_point_warning``
         (:meth:`GainMap.paper_point_warning`: None, or a line on an unstable
         or off-map design point).
@@ -145,7 +146,7 @@ def make_gain_map_files(task, user, *, x, y, out, method="auto", progress=None,
     m = gain_map(task, user, x=x, y=y, method=method, progress=progress, **fixed)
     paths = save_gain_map(m, out)
     summary = dict(shape=m.shape, stable_fraction=float(m.stable.mean()),
-                   boundary=m.boundary_dict(),
+                   not_proved=m.n_not_proved, boundary=m.boundary_dict(),
                    paper_point_warning=m.paper_point_warning())
     return summary, paths, time.perf_counter() - t0
 

@@ -321,10 +321,11 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
 def _unit_root_rows(task, user, timing, cont, shape, rho, v):
     r"""The structural proof of a root exactly at ``z = 1``.
 
-    For the paper's two tasks the fixture loop gain has the factor ``k_d``
-    (:func:`symbolic.derive.linearise`: ``beta_m = -F c k_d (c_tau - 1) /
-    (k_d - 1)``, so ``a = -s beta_m`` and the closed forms' term ``T a``
-    are exactly 0 at ``k_d = 0``), and with no operator feedback (the
+    For the paper's two tasks the fixture loop gain has the factors ``k_d``
+    and ``c_tau - 1`` (:func:`symbolic.derive.linearise`: ``beta_m = -F c
+    k_d (c_tau - 1) / (k_d - 1)``, so ``a = -s beta_m`` and the closed
+    forms' term ``T a`` are exactly 0 at ``k_d = 0`` or ``c_tau = 1``), and
+    with no operator feedback (the
     perfect user, or the human with ``human_gain = 0`` and no arm: ``T h =
     0``) every term of the closed forms of
     :func:`symbolic.characteristic_coefficients` but ``z^{n-1} (z - 1)``
@@ -340,7 +341,10 @@ def _unit_root_rows(task, user, timing, cont, shape, rho, v):
     v["n_unit_root"] = 0
     if not isinstance(task, str):  # a fixture: its own derivation, not covered
         return
-    cand = (np.broadcast_to(cont["k_d"], shape) == 0.0) & ~v["proved"]
+    # T a = 0 exactly: the factor k_d, or c_tau - 1 (c_tau = 1: no compliance
+    # across the preferred direction, no correction)
+    cand = ((np.broadcast_to(cont["k_d"], shape) == 0.0)
+            | (np.broadcast_to(cont["c_tau"], shape) == 1.0)) & ~v["proved"]
     if user == "human":  # only without operator feedback
         if any(float(timing.get(k, 0.0)) != 0.0
                for k in ("arm_mass", "arm_damping", "arm_stiffness")):
@@ -447,8 +451,8 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
         n_np = int(np.size(v["proved"]) - np.count_nonzero(v["proved"]))
         vnote = (f"{n_np} of {int(np.size(rho))} points not proved; "
                  f"{v['n_counted']} decided by a certified zero count in |z| < 1"
-                 + (f", {v['n_unit_root']} by the exact root at z = 1 (k_d = 0, no "
-                    f"operator feedback)" if v["n_unit_root"] else ""))
+                 + (f", {v['n_unit_root']} by the exact root at z = 1 (k_d = 0 or "
+                    f"c_tau = 1, no operator feedback)" if v["n_unit_root"] else ""))
         return rho, step, note, nfb, RadiusVerdict(
             stable=v["stable"], proved=v["proved"], radius_certified=v["certified"],
             note=vnote, n_counted=int(v["n_counted"]), n_unit_root=int(v["n_unit_root"]))

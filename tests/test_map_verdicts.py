@@ -169,6 +169,8 @@ def test_readme_path_perfect_kd0_row_is_the_exact_unit_root(readme_maps):
     kd = next(s for s in lin.beta_m.free_symbols if s.name == "k_d")
     assert sp.simplify(lin.beta_m / kd).subs(kd, 0) != 0  # the factor, once
     assert lin.beta_m.subs(kd, 0) == 0 and lin.beta_h == 0
+    ct = next(s for s in lin.beta_m.free_symbols if s.name == "c_tau")
+    assert lin.beta_m.subs(ct, 1) == 0  # and the factor c_tau - 1
     m = readme_maps["path", "perfect"][0]
     assert m.y[0] == 0.0
     assert m.proved[0].all() and not m.stable[0].any()
@@ -310,3 +312,16 @@ def test_inexact_closed_form_groups_are_proved_by_the_count():
             assert abs(ev - 1) > 1e-3  # far from 1: eigenvalues are a reference
             assert m.stable[i, j] == (ev < 1), (M, K, ev)
     assert m.stable.any() and not m.stable.all()
+
+
+def test_c_tau_1_row_is_the_exact_unit_root():
+    # c_tau = 1: beta_m has the factor c_tau - 1 (sympy, above); eigenvalues
+    # (the reference) put a root at 1
+    m = gain_map("path", "perfect", x=("force", 1.0, 3.0, 2), y=("c_tau", 0.5, 1.0, 2),
+                 boundary=False)
+    assert m.proved.all() and not m.stable[1].any() and m.stable[0].all()
+    for F in m.x:
+        kw = dict(paper_design("path", "perfect"), c_tau=1.0, force=float(F))
+        ev = np.abs(np.linalg.eigvals(plant_arrays("path", "perfect", kind="closed",
+                                                   **kw).A))
+        assert abs(ev.max() - 1.0) < 1e-12
