@@ -95,13 +95,33 @@ _DOM_NEWTON = 2
 
 #: The same above core degree ``_DOM_MAX_DEGREE``: the inclusion radius
 #: ``nd |p/p'|`` asks for a smaller Newton step (measured on the 47-state
-#: path/human map: after 2 steps 85% of the cells were not yet accepted,
-#: after 4 under 1%).
+#: path/human map from the table's linear warm start: after 2 steps 85% of
+#: the cells were not yet accepted, after 4 under 1%).  The nodes route
+#: (:mod:`analysis.polynodes`) starts from its nodes' roots.
 _DOM_NEWTON_HIGH = 4
 
+#: The table route's steps above core degree ``_DOM_MAX_DEGREE``, from its
+#: cubic warm start (:func:`_hermite_terms`; the same map: after 2 steps 2.1%
+#: not yet accepted, after 3 0.5%).
+_DOM_NEWTON_TABLE_HIGH = 3
 
-def _first_steps(nd):
-    return _DOM_NEWTON if nd <= _DOM_MAX_DEGREE else _DOM_NEWTON_HIGH
+
+def _first_steps(nd, table=False):
+    if nd <= _DOM_MAX_DEGREE:
+        return _DOM_NEWTON
+    return _DOM_NEWTON_TABLE_HIGH if table else _DOM_NEWTON_HIGH
+
+
+def _hermite(nd):
+    """True where the table's warm start is cubic (:func:`_hermite_terms`):
+    above core degree ``_DOM_MAX_DEGREE``.  Below it (the perfect users'
+    loops, degree 2-3: two Newton steps of a few operations) its extra
+    operations cost more than they save (README rcm/perfect map, load 4:
+    3.97-3.99 against 4.36-4.40 ms; with one step instead of two 4.9-5.1
+    ms), although the radii it gives are closer to the roots (of 200 changed
+    cells, 40-digit roots: within 4e-15 against 2.5e-10 from the linear
+    start's two steps, inside the 1e-9 tolerance either way)."""
+    return nd > _DOM_MAX_DEGREE
 
 #: Candidate separating radii, as fractions of the way from the largest
 #: non-dominant root modulus to the dominant one (see _certify_intervals).
@@ -467,6 +487,8 @@ def _dominant_table(fam):
         known_u.append(uf)
         known_z.append(roots)
         dom = _dominant_of_roots(roots)
+        if _hermite(fam["nd"]):
+            dom = (*dom, _dominant_slope(fam, dom[0], uf, bf))
         return bn, [a.reshape(bn.shape) for a in dom]
 
     un = u_lo + h * np.arange(nb + 1)
@@ -483,7 +505,12 @@ def _dominant_table(fam):
             nb_arr[:, :-1].ravel(), nb_arr[:, 1:].ravel(),
             [a[:, :-1].ravel() for a in nd_arr], [a[:, 1:].ravel() for a in nd_arr], fam)
         zl, zh = nd_arr[0][:, :-1].ravel(), nd_arr[0][:, 1:].ravel()
-        rounds.append((todo, q, (good, k, Rs, clo, chi, zl, zh - zl, r2)))
+        if _hermite(fam["nd"]):
+            ha, hc = _hermite_terms(good, zl, zh, nd_arr[4][:, :-1].ravel(),
+                                    nd_arr[4][:, 1:].ravel(), h / q)
+        else:
+            ha = hc = np.zeros(zl.size, dtype=complex)
+        rounds.append((todo, q, (good, k, Rs, clo, chi, zl, zh - zl, r2, ha, hc)))
         bad = ~good.reshape(todo.size, q).all(axis=1)
         if step == len(_TABLE_LEVELS) - 1 or not bad.any():
             break
@@ -533,10 +560,48 @@ def _dominant_table(fam):
         src = (final[:, None] * q + ar).ravel()
         for o, f in zip(out, fields):
             o[dest] = f[src]
-    good, k, Rs, clo, chi, zl, dz, r2 = out
+    good, k, Rs, clo, chi, zl, dz, r2, ha, hc = out
     return dict(u_lo=u_lo, h=h, nb=nb, levels=levels, scale=sizes.astype(float),
                 off=off, good=good, k=k, R=Rs, lo=clo, hi=chi, zl=zl, dz=dz, rho2=r2,
-                n_nodes=total + 1)
+                ha=ha, hc=hc, n_nodes=total + 1)
+
+
+def _dominant_slope(fam, z, u, b):
+    r"""``dz/du`` of the dominant roots ``z`` at the nodes ``u`` (``b = b_scale
+    sinh u``): ``p_b(z) = P0(z) + b P1(z)`` gives ``dz/db = -P1(z) /
+    p_b'(z)`` (``P1 = sum r_j z^e_j``) and ``db/du = b_scale cosh u``.  A
+    warm start only (inf or nan at a multiple root: its interval then keeps
+    the linear start, :func:`_hermite_terms`)."""
+    exps = fam["exps"]
+    with np.errstate(all="ignore"):
+        pw = z[:, None] ** exps[None, :].astype(float)  # z^e_j (0^0 = 1)
+        P1 = pw @ fam["r"]
+        dcoef = (fam["c0"][None, :] + b[:, None] * fam["r"][None, :]) * exps[None, :]
+        dpw = np.where(exps[None, :] > 0, pw / np.where(z == 0, 1.0, z)[:, None], 0.0)
+        dp = (dpw * dcoef).sum(axis=1)
+        return -P1 / dp * (fam["b_scale"] * np.cosh(u))
+
+
+def _hermite_terms(good, z0, z1, s0, s1, hu):
+    r"""Per interval the terms ``a = m0 - D``, ``c = m1 - D`` of the cubic
+    Hermite warm start (:func:`_dominant_chunk`): ``D = z1 - z0``, ``m = hu
+    dz/du`` the end slopes in the interval's own coordinate ``w`` (``hu`` its
+    width in ``u``).  Zero (the linear start) on the intervals that are not
+    certified (their cells take the rescue, whose pair starts read the
+    iterate) and where a slope is not finite.
+
+    Measured on the README path/human map: the warm start's relative error
+    (median, 90 %) 4.4e-4, 6.8e-4 linear against 6.4e-8, 3.1e-6 cubic; after
+    3 Newton steps from it 39 814 cells are accepted against 39 594 after 4
+    from the linear start; of the 6 747 radii that move, the 37 that move by
+    more than 1e-13 are within 1.5e-15 of 40-digit Newton roots, the linear
+    start's 4 steps had left them up to 8.4e-12 away."""
+    D = z1 - z0
+    with np.errstate(all="ignore"):
+        a = s0 * hu - D
+        c = s1 * hu - D
+    keep = good & np.isfinite(a) & np.isfinite(c)
+    return np.where(keep, a, 0.0), np.where(keep, c, 0.0)
 
 
 def _refine_at_once(todo, old_b, old_d, step, levels, rounds, nodes, u_lo, h, fam):
@@ -578,16 +643,22 @@ def _refine_at_once(todo, old_b, old_d, step, levels, rounds, nodes, u_lo, h, fa
                              [np.concatenate(x) for x in hi_d], fam)
     zl_all = np.concatenate(lo_d[0])
     dz_all = np.concatenate(hi_d[0]) - zl_all
+    if _hermite(fam["nd"]):
+        hu = np.concatenate([np.full(n, h / 2 ** lev) for n, lev in zip(sizes, later)])
+        ha_all, hc_all = _hermite_terms(out[0], zl_all, zl_all + dz_all,
+                                        np.concatenate(lo_d[4]), np.concatenate(hi_d[4]), hu)
+    else:
+        ha_all = hc_all = np.zeros(zl_all.size, dtype=complex)
     bounds = np.concatenate([[0], np.cumsum(sizes)])
     rows = np.arange(todo.size)  # the rows (into todo) still refined
     for i, lev in enumerate(later):
         q = 2 ** lev
         sl = slice(bounds[i], bounds[i + 1])
         g, k, Rs, clo, chi, r2 = (f[sl] for f in out)
-        zl, dz = zl_all[sl], dz_all[sl]
+        zl, dz, ha, hc = zl_all[sl], dz_all[sl], ha_all[sl], hc_all[sl]
         # this level's intervals of the rows that reach it
         take = (rows[:, None] * q + np.arange(q)[None, :]).ravel()
-        fields = tuple(f[take] for f in (g, k, Rs, clo, chi, zl, dz, r2))
+        fields = tuple(f[take] for f in (g, k, Rs, clo, chi, zl, dz, r2, ha, hc))
         levels[todo[rows]] = lev
         rounds.append((todo[rows], q, fields))
         bad = ~fields[0].reshape(rows.size, q).all(axis=1)
@@ -601,7 +672,7 @@ def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
 
     ``cs`` the coefficient columns of the chunk (floats where constant over
     the family), ``b`` (m,) the cells' parameter.  Each cell: warm start
-    from the table (linear in ``u``), ``_DOM_NEWTON`` Newton steps on the
+    from the table (cubic Hermite in ``u``), ``_first_steps`` Newton steps on the
     dominant root only, then
 
     * the disc ``|w - z| <= e``, ``e = nd (|p| + gamma S) / (|p'| - gamma
@@ -617,6 +688,28 @@ def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
     j)`` (``j`` the table interval); the cells not accepted go to
     :func:`_dominant_rescue`.
     """
+    with np.errstate(all="ignore"):
+        z, j = _table_start(b, fam, tab)
+        steps = _first_steps(fam["nd"], table=True)
+        z, rho, e, st = _newton_dominant(z, cs, fam, steps, step=True)
+        if steps < _first_steps(fam["nd"]):
+            # one more step where the next one is not yet at the rounding
+            # level (a near-double dominant root, where Newton is slower): as
+            # many steps there as from the linear start
+            more = np.flatnonzero(~(np.abs(st) <= _STEP_MORE * rho))
+            if more.size:
+                csm = [c if isinstance(c, float) else c[more] for c in cs]
+                z[more], rho[more], e[more] = _newton_dominant(z[more], csm, fam, 1)
+        ok = _interval_ok(cs, b, z, rho, e, j, fam, tab, tol)
+    return rho, ok, z, e, j
+
+
+def _table_start(b, fam, tab):
+    """The table's warm start of the cells at parameters ``b``: ``(z, j)``,
+    ``j`` the table interval, ``z`` the cubic Hermite interpolant in ``u``
+    of the interval's end roots and slopes, ``z0 + w (D + (1 - w) (a (1 -
+    w) - c w))`` with ``D = z1 - z0`` (:func:`_hermite_terms`), or the
+    linear one (:func:`_hermite`)."""
     m = b.size
     with np.errstate(all="ignore"):
         if tab["nb"] > 1:
@@ -630,15 +723,24 @@ def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
         else:
             j = np.zeros(m, dtype=np.int64)
             w = np.zeros(m)
-        z = tab["zl"].take(j) + w * tab["dz"].take(j)
-        z, rho, e = _newton_dominant(z, cs, fam, _first_steps(fam["nd"]))
-        ok = _interval_ok(cs, b, z, rho, e, j, fam, tab, tol)
-    return rho, ok, z, e, j
+        if _hermite(fam["nd"]):
+            v = 1.0 - w
+            z = tab["zl"].take(j) + w * (tab["dz"].take(j) + v * (
+                tab["ha"].take(j) * v - tab["hc"].take(j) * w))
+        else:
+            z = tab["zl"].take(j) + w * tab["dz"].take(j)
+    return z, j
 
 
-def _newton_dominant(z, cs, fam, steps):
+#: Relative size of the next Newton step below which the table route's
+#: iterate takes no further step before its check (:func:`_dominant_chunk`).
+_STEP_MORE = 1e-15
+
+
+def _newton_dominant(z, cs, fam, steps, step=False):
     """``steps`` Newton steps from ``z``; returns ``(z, |z|, e)`` (the disc
-    radius of :func:`_disc_bound` at the final ``z``)."""
+    radius of :func:`_disc_bound` at the final ``z``), with ``step`` also
+    the next Newton step ``p/p'`` there."""
     exps = fam["exps"]
     # complex copies of the varying columns: complex-complex arithmetic is
     # ~2x faster in numpy than mixed complex-real
@@ -648,6 +750,9 @@ def _newton_dominant(z, cs, fam, steps):
         z = z - p / dp
     p, dp = _sparse_horner(z, csc, exps)
     rho, e = _disc_bound(z, p, dp, cs, fam)
+    if step:
+        with np.errstate(all="ignore"):
+            return z, rho, e, p / dp
     return z, rho, e
 
 
@@ -687,7 +792,7 @@ def _dominant_rescue(cs, b, z, e, j, fam, tab, tol=_RHO_TOL):
             e = e.copy()
             csl = [c if isinstance(c, float) else c[slow] for c in cs]
             zs, rho[slow], e[slow] = _newton_dominant(
-                z[slow], csl, fam, _NEWTON_MAX_ITER - _first_steps(fam["nd"]))
+                z[slow], csl, fam, _NEWTON_MAX_ITER - _first_steps(fam["nd"], table=True))
             z = z.copy()
             z[slow] = zs
             ok[slow] = _interval_ok(csl, b[slow], zs, rho[slow], e[slow], j[slow], fam,

@@ -95,14 +95,15 @@ def test_reciprocal_sums_against_40_digit_sums():
                 assert abs(complex(ref) - s[i, k]) <= allow
 
 
-def _pair_family(nd_q=12):
+def _pair_family(nd_q=12, ring_only=False):
     """p_b(z) = (z^2 - 1.6 z + 0.64 + b) q(z): the pair 0.8 +- sqrt(-b), real
     for b < 0 and complex for b > 0, over a fixed q (roots 0.5 and a ring at
     0.2, as a delay line's); affine in
     b (``c0`` the coefficients at b = 0, ``r`` those of q shifted by 2)."""
-    h = (nd_q - 2) // 2  # a real root 0.5 and -0.2, a ring of pairs at 0.2
+    h = nd_q // 2 if ring_only else (nd_q - 2) // 2  # a ring of pairs at 0.2
     u = 0.2 * np.exp(1j * np.pi * (np.arange(h) + 0.5) / (h + 0.5))
-    q = _poly_from_roots(np.concatenate([u, u.conj(), [0.5, -0.2]]))
+    extra = [] if ring_only else [0.5, -0.2]  # and real roots 0.5 and -0.2
+    q = _poly_from_roots(np.concatenate([u, u.conj(), extra]))
     c0 = np.convolve([1.0, -1.6, 0.64], q)
     r = np.concatenate([[0.0, 0.0], q])
     nd = c0.size - 1
@@ -137,3 +138,89 @@ def test_family_roots_take_the_other_side_where_the_pair_turns_real():
     assert max(float(np.min(np.abs(z[0] - r))) for r in ref) <= 1e-12
     top = np.sort(np.abs(z[0]))[-2:]
     np.testing.assert_allclose(top, [0.75, 0.85], rtol=1e-12)
+
+
+def test_dominant_slope_against_a_central_difference():
+    # dz/du of the dominant root, u = asinh(b / b_scale): against the central
+    # difference of numpy.roots' dominant root at u +- 1e-6 (complex pair,
+    # b > 0, and real root, b < 0, of the pair family)
+    fam = dict(_pair_family(), b_scale=0.01)
+    u = np.array([np.arcsinh(0.02 / 0.01), np.arcsinh(-0.02 / 0.01)])
+    b = fam["b_scale"] * np.sinh(u)
+
+    def dom(bv):
+        r = np.roots(fam["c0"] + bv * fam["r"])
+        r = r[np.argmax(np.abs(r) + 1e-9 * r.imag)]  # the upper one of a pair
+        return r
+
+    z = np.array([dom(bv) for bv in b])
+    s = _pt._dominant_slope(fam, z, u, b)
+    du = 1e-6
+    fd = np.array([(dom(fam["b_scale"] * np.sinh(ui + du))
+                    - dom(fam["b_scale"] * np.sinh(ui - du))) / (2 * du) for ui in u])
+    np.testing.assert_allclose(s, fd, rtol=1e-6)
+
+
+def test_hermite_terms_are_zero_off_the_certified_intervals():
+    # the cubic start's terms a = m0 - D, c = m1 - D; zero (the linear start)
+    # where the interval is not certified or a slope is not finite
+    good = np.array([True, False, True])
+    z0 = np.array([1.0, 1.0, 1.0]) + 0j
+    z1 = np.array([2.0, 2.0, 2.0]) + 0j
+    s0 = np.array([3.0, 3.0, np.inf]) + 0j
+    s1 = np.array([5.0, 5.0, 5.0]) + 0j
+    a, c = _pt._hermite_terms(good, z0, z1, s0, s1, 0.5)
+    np.testing.assert_array_equal(a, [0.5, 0.0, 0.0])  # 3 * 0.5 - 1
+    np.testing.assert_array_equal(c, [1.5, 0.0, 0.0])  # 5 * 0.5 - 1
+
+
+def _closed_form_radius(b):
+    """Spectral radius of the ring-only pair family: 0.8 + sqrt(-b) for b <
+    0, sqrt(0.64 + b) for b > 0 (the ring of q at 0.2 is smaller)."""
+    return np.where(b < 0, 0.8 + np.sqrt(np.abs(b)), np.sqrt(0.64 + b))
+
+
+def _family_table(fam, b):
+    """The family dict the dispatcher builds (analysis.polytable's fit) and
+    its table, for the coefficient rows ``c0 + b r``."""
+    from analysis import polyradius as _pr
+
+    co = fam["c0"][None, :] + b[:, None] * fam["r"][None, :]
+    stats = _pt._column_stats(None, co)
+    cols = np.arange(co.shape[1])
+    f = _pt._one_parameter_family(stats, cols, fam["nd"], lambda i: co)
+    f["crel"] = 0.0
+    return co, f, _pr._dominant_table(f)
+
+
+def test_table_start_is_cubic_above_degree_16():
+    # degree 20: the table's warm start on its certified intervals against
+    # the closed-form dominant root (b < 0: 0.8 + sqrt(-b), real; b > 0: 0.8
+    # + i sqrt(b)), relative error <= 1e-6 (measured: median 2e-9, largest
+    # 1.4e-7; the linear start between the same nodes: 1.2e-5, 8.5e-5)
+    fam = _pair_family(18, ring_only=True)
+    b = np.concatenate([-np.geomspace(1e-2, 0.05, 150), np.geomspace(1e-2, 0.05, 150)])
+    co, f, tab = _family_table(fam, b)
+    assert f["nd"] > _pt._DOM_MAX_DEGREE
+    bf = co[:, f["piv"]]
+    z, j = _pt._table_start(bf, f, tab)
+    good = tab["good"][j]
+    assert good.mean() > 0.5
+    ref = np.where(b < 0, 0.8 + np.sqrt(np.abs(b)), 0.8 + 1j * np.sqrt(np.abs(b)))
+    err = np.abs(z - ref) / np.abs(ref)
+    assert np.all(err[good] <= 1e-6)
+
+
+def test_table_route_radii_of_a_degree_20_pair_family_against_the_closed_form():
+    # p_b = (z^2 - 1.6 z + 0.64 + b) q(z), degree 20 (> 16: the cubic warm
+    # start and 3 Newton steps, a 4th where the next is not at the rounding
+    # level): on 400 cells with 1e-2 <= |b| <= 0.05 every radius within
+    # 1e-13 of the closed form, none fell back
+    from analysis import polyradius as _pr
+
+    fam = _pair_family(18, ring_only=True)
+    b = np.concatenate([-np.geomspace(1e-2, 0.05, 200), np.geomspace(1e-2, 0.05, 200)])
+    co = fam["c0"][None, :] + b[:, None] * fam["r"][None, :]
+    rho, nfb, route = _pr._radius_of_coefficients(lambda ix: co[ix], (b.size,), 4096)[:3]
+    assert route == "dominant" and nfb == 0
+    np.testing.assert_allclose(rho, _closed_form_radius(b), rtol=0, atol=1e-13)
