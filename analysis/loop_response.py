@@ -221,6 +221,12 @@ def loop_margins(L):
                            phase_margin_deg=None, crossover_frequency=math.nan,
                            crossover_frequencies=(), delay_margin_s=None, dt=dt,
                            control=_control_check(L, None, None), **proof)
+    if proof["certified"] and sset.proved_piece(1.0) is None:
+        # gain 1 within the set's tolerance of an open end of its piece
+        proof = dict(certified=False,
+                     note=f"NOT certified: the gain 1 lies within the stable set's tolerance "
+                          f"{sset.tolerance:g} of an end of its piece {piece}: stability "
+                          f"not proved")
     lo, hi = piece
     gm = hi
     lgm = lo if lo > 0 else None

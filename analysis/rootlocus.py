@@ -64,7 +64,10 @@ class RootLocus:
     poles : ndarray (m, n) complex
         Closed-loop poles (z-plane), columns continuous along the grid.
     stable : ndarray (m,) bool
-        Spectral radius < 1 at each grid point.
+        Spectral radius < 1 at each grid point, by eigenvalues (not proved
+        point by point: the colouring of the locus; the proved verdicts are
+        the exact set's, :func:`analysis.stability.stable_kd_intervals` and
+        its ``proved_piece``).
     crossings : tuple of (float, complex)
         ``(k_d, z)``: a pole on the unit circle (``z`` in the upper half
         plane; its conjugate is one too).

@@ -610,3 +610,17 @@ def test_an_end_not_located_to_its_tolerance_is_not_certified():
     # certified only with the end within its tolerance (it is 2e-8 off today)
     assert (not s.certified and "not resolved in double precision" in s.note) or \
         off <= s.tolerance
+
+
+def test_loop_margins_within_the_sets_tolerance_of_its_end_is_not_certified():
+    # L = 2 (1 - 1e-11) / (z - 1): closed-loop root -1 + 2e-11 (by hand), stable,
+    # gain margin 1 / (1 - 1e-11): inside the set's 1e-9 band of its end
+    import control as ct
+
+    from analysis.loops import loop_margins
+
+    m = loop_margins(ct.tf([2.0 * (1 - 1e-11)], [1.0, -1.0], 0.01))
+    assert m.stable and m.gain_margin == pytest.approx(1 / (1 - 1e-11), rel=1e-12)
+    assert not m.certified and "not proved" in m.note
+    m2 = loop_margins(ct.tf([0.5], [1.0, -1.0], 0.01))  # gain margin 4
+    assert m2.stable and m2.certified
