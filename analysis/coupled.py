@@ -258,6 +258,8 @@ def coupled_margins(task, user, design, *, python_control="auto"):
                         "eigenvalue-checked)")
     checks = {"stable_set_certified": bool(sset.certified),
               "stable_set_method": sset.method}
+    if piece is not None and sset.proved_piece(k_d) is None:  # Margins.proved False
+        checks["within_end_tolerance"] = float(sset.tolerance)
     none = dict(gain_margin=None, lower_gain_margin=None, phase_margin_deg=None,
                 delay_margin_s=None, delay_margin_samples=None, disk_margin=None,
                 disk_gain_margin=None, disk_phase_margin_deg=None)
