@@ -325,8 +325,14 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
             pend.append((pos_b[bad], z[bad]))
             r[bad] = np.nan
         elif bad.size:
-            fb.append(pos_b[bad])
-            r[bad] = _pr._undecided(cv[bad], cols, nd, defer)
+            rho[pos_b] = r
+            left_b, cvb = _own_roots_stage(pos_b[bad], np.ascontiguousarray(cv[bad]), cols,
+                                           exps, nd, crel, rho)
+            r = rho[pos_b]
+            if left_b.size:
+                fb.append(left_b)
+                rho[left_b] = _pr._undecided(cvb, cols, nd, defer)
+                r = rho[pos_b]
         rho[pos_b] = r
     nodes_stage.__exit__(None, None, None)
     if pend:
@@ -344,10 +350,31 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                                   zdom)
         if left.size:
             cvl = np.ascontiguousarray(compute(left)[:, cols])
+            left, cvl = _own_roots_stage(left, cvl, cols, exps, nd, crel, rho)
+        if left.size:
             with _prof.stage("nodes", left.size):  # companion roots, unless deferred
                 rho[left] = _pr._undecided(cvl, cols, nd, defer)
             fb.append(left)
     return rho, fb
+
+
+def _own_roots_stage(pos, cv, cols, exps, nd, crel, rho):
+    """The last certificate of the cells ``pos`` (coefficients ``cv``) that
+    every other stage left: the cluster certificate
+    (:func:`analysis.polycluster._cluster_radius`: Newton from the cell's own
+    outermost companion roots, :func:`analysis.polytable._scaled_roots`,
+    their inclusion discs and one count of the roots inside a circle below
+    them) instead of uncertified eigenvalues.  Writes ``rho`` where it
+    holds; returns ``(pos, cv)`` of the cells left.  About the cost of the
+    eigenvalue fallback it replaces (a companion solve a cell)."""
+    from .polycluster import _cluster_radius, node_starts
+
+    with _prof.stage("own roots", pos.size):
+        roots = _scaled_roots(cv, cols, nd)
+        r, _, ok = _cluster_radius(cv, exps, nd, crel, node_starts(roots))
+    rho[pos[ok]] = r[ok]
+    keep = np.flatnonzero(~ok)
+    return pos[keep], cv[keep]
 
 
 def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):

@@ -224,3 +224,30 @@ def test_table_route_radii_of_a_degree_20_pair_family_against_the_closed_form():
     rho, nfb, route = _pr._radius_of_coefficients(lambda ix: co[ix], (b.size,), 4096)[:3]
     assert route == "dominant" and nfb == 0
     np.testing.assert_allclose(rho, _closed_form_radius(b), rtol=0, atol=1e-13)
+
+
+def test_nodes_route_certifies_long_delay_cells_from_their_own_roots(monkeypatch):
+    # path/human with a 24-tick operator delay (camera 10 ticks, servo delay 2
+    # ticks): on a 6 x 6 grid of operator gain x k_d the nodes route left 18
+    # cells to the eigenvalue fallback; the cluster certificate from each
+    # cell's own companion roots (analysis.polynodes._own_roots_stage)
+    # decides all of them.  Reference: numpy.linalg.eigvals of the closed-loop
+    # matrices (method="eigvals"): the same side of 1 everywhere, within 1e-9
+    from analysis import polynodes as _pn
+    from analysis import spectral as _sp
+    from models.params import paper_design
+
+    p = dict(paper_design("path", "human"), force=2.0, servo_delay=2 / 300.0,
+             sensor_latency=0.0, c_tau=0.10567346288253301, human_delay=0.08)
+    p.pop("k_d")
+    p.pop("human_gain")
+    kw = dict(p, human_gain=np.geomspace(70.237, 518.99, 30)[::5][None, :],
+              k_d=np.linspace(0.0, 0.9, 30)[::5][:, None])
+    rho, _, note, nfb = _sp._spectral_radius("path", "human", method="polynomial", **kw)
+    ref = _sp._spectral_radius("path", "human", method="eigvals", **kw)[0]
+    assert nfb == 0
+    assert np.all((rho < 1) == (ref < 1))
+    np.testing.assert_allclose(rho, ref, rtol=0, atol=1e-9)
+    # without the stage these cells fall back (the case it is for)
+    monkeypatch.setattr(_pn, "_own_roots_stage", lambda pos, cv, *a: (pos, cv))
+    assert _sp._spectral_radius("path", "human", method="polynomial", **kw)[3] >= 10
