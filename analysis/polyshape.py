@@ -234,13 +234,13 @@ def _no_root_between(za, ea, zb, eb, r, d, e):
 
 
 #: Newton steps on ``log z`` of :func:`shape_starts` on each branch.
-_START_STEPS = 2
+_START_STEPS = 3
 
 #: Newton steps on ``log r`` of :func:`shape_starts` along the widest
 #: direction, before the branch index is read there (next to a real root of
 #: ``T`` the estimate of :func:`analysis.polyring._widest_cos` may lie on its
 #: other side, where ``arg T`` is off by ``pi``).
-_RADIUS_STEPS = 2
+_RADIUS_STEPS = 3
 
 
 def _start_setup(cv, exps, nd):
@@ -364,7 +364,7 @@ def shape_starts(cv, exps, nd, steps=_START_STEPS):
     r"""Two warm starts (m, 2) on the delay ring of ``p = z^e T(z) + b``
     (``deg T <= 2``, ``Im >= 0``): the branch of ``z^e = -b / T(z)`` nearest
     the ring's widest direction ``theta^*`` (:func:`analysis.polyring._widest_cos`,
-    then two Newton steps on ``log r`` along it) and the next one on the
+    then ``_RADIUS_STEPS`` Newton steps on ``log r`` along it) and the next one on the
     other side of ``theta^*`` (the one above when ``theta^* = 0``), each by
     ``steps`` Newton steps on ``G(u) = e u + log T(e^u) - log(-b) - 2 pi i
     k`` in ``u = log z`` from ``theta^*``'s radius (``G' = w = e + z T' /
@@ -405,18 +405,27 @@ def _prepare(cv, exps, nd, crel):
         r = _top_roots(tc, dT)
         d, okd = _box_top_discs(tc, tdev, dT, r)
         A = np.abs(r) + d
-        if dT == 2:
-            sep = np.abs(r[:, 0] - r[:, 1]) + d[:, 0] + d[:, 1]
-            fN = []
-            for i in range(2):
-                K = e + 1.0 + _other_term(r[:, i], d[:, i], r[:, 1 - i], d[:, 1 - i], e)
-                fN.append(_rpow(A[:, i], e + 1) * _n_max(e, K) * (sep + A[:, i] / K))
-        else:
-            fN = [_rpow(A[:, 0], e + 1) * _n_max(e, e + 1.0)]
         bmin = np.abs(b) * (1.0 - g) * (1.0 - _SLACK)
         good = okd & (b != 0) & np.isfinite(bmin)
-        for v in fN:
-            good &= v * (1.0 + _SLACK) < bmin
+        if dT == 2:
+            # first alpha_i = e / 2 (K = e / 2 + 1, every row); on the rows it
+            # does not pass, alpha_i = e + beta_i (_other_term: K >= e / 2 + 1,
+            # so the bound only falls)
+            sep = np.abs(r[:, 0] - r[:, 1]) + d[:, 0] + d[:, 1]
+            Ae = [_rpow(A[:, i], e + 1) for i in range(2)]
+            K0 = 0.5 * e + 1.0
+            M0 = _n_max(e, K0)
+            fine = [Ae[i] * M0 * (sep + A[:, i] / K0) * (1.0 + _SLACK) < bmin
+                    for i in range(2)]
+            for i in range(2):
+                j = np.flatnonzero(good & ~fine[i])
+                if j.size:
+                    K = e + 1.0 + _other_term(r[j, i], d[j, i], r[j, 1 - i], d[j, 1 - i], e)
+                    fine[i][j] = (Ae[i][j] * _n_max(e, K) * (sep[j] + A[j, i] / K)
+                                  * (1.0 + _SLACK) < bmin[j])
+            good &= fine[0] & fine[1]
+        else:
+            good &= _rpow(A[:, 0], e + 1) * _n_max(e, e + 1.0) * (1.0 + _SLACK) < bmin
         t1, d1 = tc[:, 1], tdev[:, 1]
         if dT == 2:
             t2, d2 = tc[:, 2], tdev[:, 2]
