@@ -243,14 +243,19 @@ def _winding_box_ok(bm, hw, R, k, fam):
     dev = np.zeros((m, nd + 1))
     g = 10.0 * (nd + 1) * np.finfo(float).eps + fam.get("crel", 0.0)
     with np.errstate(all="ignore"):
+        # every coefficient column at once (numpy's per-call cost, not the
+        # arithmetic, is the price on a few boxes); the powers column by
+        # column (R ** e with a Python int e: numpy's scalar-power paths),
+        # the other operations per element as column by column
+        pw = np.empty((m, exps.size))
         for j, e in enumerate(exps):
-            e = int(e)
-            pw = R ** e
-            mid = c0[j] + bm * r[j]
-            a[:, e] = mid * pw
-            wid = hw * abs(r[j])
-            dev[:, e] = ((wid + allow[j] + g * (abs(c0[j]) + np.abs(bm * r[j]) + wid)) * pw
-                         * (1.0 + 8.0 * _U) + (e + 4) * _U * np.abs(a[:, e]))
+            pw[:, j] = R ** int(e)
+        bmr = bm[:, None] * r[None, :]
+        A = (c0[None, :] + bmr) * pw
+        wid = hw[:, None] * np.abs(r)[None, :]
+        a[:, exps] = A
+        dev[:, exps] = ((wid + allow[None, :] + g * (np.abs(c0)[None, :] + np.abs(bmr) + wid))
+                        * pw * (1.0 + 8.0 * _U) + ((exps + 4) * _U)[None, :] * np.abs(A))
     return _winding_ok(a, dev, nd - k)
 
 
@@ -460,7 +465,9 @@ def _dominant_table(fam):
         bn[un <= u_lo] = blo
         bn[un >= u_hi] = bhi
         uf, bf = un.ravel(), bn.ravel()
-        if fam["nd"] < _ABERTH_MIN_DEGREE:  # companion roots at every node
+        if nb == 1:  # one parameter value (e.g. a single cell): its roots once
+            roots = np.repeat(_family_roots(fam, bf[:1]), bf.size, axis=0)
+        elif fam["nd"] < _ABERTH_MIN_DEGREE:  # companion roots at every node
             roots = _family_roots(fam, bf)
         elif not known_u:
             # companion roots every _STRIDES[0]-th node; Aberth at every
