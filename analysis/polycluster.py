@@ -510,15 +510,17 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tri
     e = np.take_along_axis(e, order, axis=1)
     az = np.take_along_axis(az, order, axis=1)
     # the overlap test column by column, on contiguous columns (the same
-    # operations as on the (m, C) arrays)
+    # operations as on the (m, C) arrays); an unconverged start may be
+    # non-finite (inf - inf): its columns are masked by ``kT`` either way
     zT, eT, kT = z.T.copy(), e.T.copy(), keep.T.copy()
-    for i in range(1, C):
-        ki = kT[i]
-        if not ki.any():
-            continue
-        for j in range(i):
-            over = kT[j] & (np.abs(zT[i] - zT[j]) <= (eT[i] + eT[j]) * (1.0 + 1e-12))
-            ki &= ~over
+    with np.errstate(invalid="ignore"):
+        for i in range(1, C):
+            ki = kT[i]
+            if not ki.any():
+                continue
+            for j in range(i):
+                over = kT[j] & (np.abs(zT[i] - zT[j]) <= (eT[i] + eT[j]) * (1.0 + 1e-12))
+                ki &= ~over
     keep = kT.T
     # compact the kept discs to the front (the columns the tries read)
     nk = keep[:, 0].astype(np.int64)

@@ -15,6 +15,8 @@
   spectral radius is known in closed form.
 """
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -136,7 +138,10 @@ def _compare(task, user, x, y, **fixed):
 @pytest.mark.parametrize("task", ["path", "rcm"])
 @pytest.mark.parametrize("user", ["perfect", "human"])
 def test_fast_map_equals_eigvals_on_random_designs(task, user):
-    rng = np.random.default_rng(hash((task, user)) % 2**32)
+    # a seed of the case's name (zlib.crc32: the same in every process; hash()
+    # of strings changes with PYTHONHASHSEED, which made these designs differ
+    # from run to run)
+    rng = np.random.default_rng(zlib.crc32(f"{task}/{user}".encode()))
     F0 = paper_design(task, user)["force"]
     kd_hi = 0.99 if task == "rcm" else 0.5
     for trial in range(4):
