@@ -30,6 +30,15 @@ the roots of ``p`` are the points where ``f = -b``), ``w(z) = z f'(z) / f(z)
    constant, so ``rho' / rho = Im w / Re w`` and ``d chi / d theta = |w|^2 /
    Re w > 0``; the roots are the points of ``Gamma`` where ``chi = arg(-b)
    mod 2 pi``.
+   *Smaller discs* (``dT = 2``, what the code tests): with ``N_i(alpha) =
+   {Re z / (z - rho_i) <= -alpha}`` (``K = alpha + 1``), the set ``Re w <=
+   0`` lies in ``N_0(alpha_0) u N_1(alpha_1)``, ``alpha_i = e + beta_i``,
+   ``beta_i >= -e / 2`` a lower bound of ``Re z / (z - rho_j)`` on ``U_i =
+   N_i(e / 2)`` (:func:`_other_term`): a point with ``Re w <= 0`` has a
+   term ``<= -e / 2``, so it lies in that ``U_i``, where its term is ``<= -e
+   - beta_i``.  The proof above holds with these discs (``Re w > 0`` off
+   them); the code tests ``alpha_i = e / 2`` first and ``e + beta_i`` on
+   the rows where that fails.
 2. *(The shape.)*  ``dT = 2``, ``t_2 > 0``: at radius ``r``, ``|T(r e^{i
    theta})|^2 = Q_r(cos theta)``, a quadratic of leading coefficient ``4 t_2
    r^2 > 0`` and vertex ``x^*(r) = -t_1 (r^2 + t_2) / (4 t_2 r)``.  On ``(0,
