@@ -358,7 +358,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     return rho, fb
 
 
-def _own_roots_stage(pos, cv, cols, exps, nd, crel, rho):
+def _own_roots_stage(pos, cv, cols, exps, nd, crel, rho, tol=_RHO_TOL):
     """The last certificate of the cells ``pos`` (coefficients ``cv``) that
     every other stage left: the cluster certificate
     (:func:`analysis.polycluster._cluster_radius`: Newton from the cell's own
@@ -371,10 +371,41 @@ def _own_roots_stage(pos, cv, cols, exps, nd, crel, rho):
 
     with _prof.stage("own roots", pos.size):
         roots = _scaled_roots(cv, cols, nd)
-        r, _, ok = _cluster_radius(cv, exps, nd, crel, node_starts(roots))
+        r, _, ok = _cluster_radius(cv, exps, nd, crel, node_starts(roots), tol=tol)
     rho[pos[ok]] = r[ok]
     keep = np.flatnonzero(~ok)
     return pos[keep], cv[keep]
+
+
+def _own_roots_cells(cv, cols, exps, nd, crel, z, tol=_RHO_TOL):
+    """:func:`_own_roots_stage` for the table route's last cells (their
+    coefficients ``cv``, Newton iterates ``z``): ``(rho, ok)``.
+
+    Not tried where no inclusion disc about the iterate can be accepted: the
+    disc's rounding part alone, ``nd gamma S(|z|) / |p'(z)|`` (``gamma = 10
+    (nd + 1) eps + crel``, :func:`analysis.polystab._disc_bound`), exceeds
+    half the tolerance ``tol max(1, |z|)`` (a near-double dominant pair: the
+    README path/human map's one such cell, 0.6427 +- 0.0027i, has 1.3e-9
+    against 1e-9; the attempt would cost ~3.5 ms there).  Measured on random
+    path/human designs (6 x 80 maps): the 124 cells the table route left to
+    eigenvalues are all certified, their rounding parts at most 1.8e-10."""
+    from .polystab import _sparse_horner
+
+    rho = np.full(cv.shape[0], np.nan)
+    ok = np.zeros(cv.shape[0], dtype=bool)
+    with np.errstate(all="ignore"):
+        g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
+        az = np.abs(z)
+        _, dp = _sparse_horner(z, [cv[:, j].astype(complex) for j in range(cv.shape[1])], exps)
+        S, _ = _sparse_horner(az, [np.abs(cv[:, j]) for j in range(cv.shape[1])], exps)
+        hopeless = 2.0 * nd * g * S / np.abs(dp) > tol * np.maximum(1.0, az)
+    try_ = np.flatnonzero(~hopeless)
+    if try_.size:
+        left, _ = _own_roots_stage(try_, np.ascontiguousarray(cv[try_]), cols, exps, nd,
+                                   crel, rho, tol)
+        ok[try_] = True
+        ok[left] = False
+    return rho, ok
 
 
 def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):

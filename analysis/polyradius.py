@@ -153,6 +153,7 @@ from .polynodes import (  # noqa: E402, F401
     _coarse_nodes,
     _node_certificates,
     _nodes_by_cluster,
+    _own_roots_cells,
     _radius_nodes,
 )
 
@@ -424,6 +425,11 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
                     got = bad[ok[bad]]
                     r[got] = np.abs(zr_[got])
                     bad = bad[~ok[bad]]
+            if bad.size:  # the cluster certificate from the cells' own roots
+                rb, okb = _own_roots_cells(np.ascontiguousarray(cv[bad]), cols, exps, nd,
+                                           crel, zr_[bad])
+                r[bad[okb]] = rb[okb]
+                bad = bad[~okb]
             if bad.size:
                 fb.append(pos[sub][bad])
                 r[bad] = _undecided(cv[bad], cols, nd, fallback is not None)

@@ -223,14 +223,21 @@ def test_rescue_all_roots_decides_a_wandering_newton_iterate(monkeypatch):
     near = np.flatnonzero(np.abs(b - 0.2) < 0.01)
     ref = np.array([_mp_radius(c) for c in co[near]])
     np.testing.assert_allclose(rho[near], ref, rtol=0, atol=1e-9)
-    # with those discs refused, the pair cluster does not decide them: they
-    # fall back to eigenvalues, counted (as they did before the all-roots rescue)
+    # with those discs refused, the pair cluster does not decide them; the
+    # cluster certificate from their own roots (analysis.polynodes) does
     monkeypatch.setattr(_pr, "_certified_radius",
                         lambda cv, *a, **k: (np.full(cv.shape[0], np.nan),
                                              np.zeros(cv.shape[0], bool)))
     rho2, nfb2, _ = _engine(co)
-    assert 1 <= nfb2 <= sum(int(ok.sum()) for _, _, ok in seen)
-    np.testing.assert_allclose(rho2, rho, rtol=0, atol=1e-7)  # eigenvalue accuracy
+    assert nfb2 == 0
+    np.testing.assert_allclose(rho2[near], ref, rtol=0, atol=1e-9)
+    # with that refused too they fall back to eigenvalues, counted (as they did
+    # before the all-roots rescue)
+    monkeypatch.setattr(_pr, "_own_roots_cells", lambda cv, *a, **k: (
+        np.full(cv.shape[0], np.nan), np.zeros(cv.shape[0], bool)))
+    rho3, nfb3, _ = _engine(co)
+    assert 1 <= nfb3 <= sum(int(ok.sum()) for _, _, ok in seen)
+    np.testing.assert_allclose(rho3, rho, rtol=0, atol=1e-7)  # eigenvalue accuracy
 
 
 def test_dominant_route_with_a_repeated_inner_root():

@@ -251,3 +251,73 @@ def test_nodes_route_certifies_long_delay_cells_from_their_own_roots(monkeypatch
     # without the stage these cells fall back (the case it is for)
     monkeypatch.setattr(_pn, "_own_roots_stage", lambda pos, cv, *a: (pos, cv))
     assert _sp._spectral_radius("path", "human", method="polynomial", **kw)[3] >= 10
+
+
+def test_own_roots_are_not_tried_where_the_rounding_floor_exceeds_the_tolerance(monkeypatch):
+    # the README path/human map's one fallback cell (force 1.5503 N, k_d
+    # 0.050251): its dominant pair 0.642742 +- 0.002715i is nearly double,
+    # the disc's rounding part 2 nd gamma S / |p'| is 1.3e-9 > 1e-9, so no
+    # inclusion disc can be accepted and the own-roots attempt is skipped;
+    # the same cell with the tolerance 1e-8 is tried and certified (its
+    # radius against 40-digit Newton from its companion root of largest
+    # modulus)
+    from analysis import polynodes as _pn
+    from analysis import spectral as _sp
+    from models.params import paper_design
+
+    p = paper_design("path", "human")
+    tim = {k: p[k] for k in ("servo_period", "servo_delay", "sensor_period",
+                             "sensor_latency")}
+    rest = {k: v for k, v in p.items() if k not in tim}
+    rest.update(force=1.550251256281407, k_d=0.05025125628140704)
+    c = np.asarray(_sp._coefficients("path", "human", tim, rest)[0], float).ravel()
+    cols = np.flatnonzero(c)
+    nd = int(cols[-1])
+    cv = c[cols][None, :]
+    exps = nd - cols
+    roots = _pt._scaled_roots(cv, cols, nd)[0]
+    z = roots[np.argmax(np.abs(roots))]
+    assert abs(z.imag) < 0.003 < abs(z)
+    tried = []
+    orig = _pn._own_roots_stage
+    monkeypatch.setattr(_pn, "_own_roots_stage",
+                        lambda pos, *a: tried.append(pos.size) or orig(pos, *a))
+    rho, ok = _pn._own_roots_cells(cv, cols, exps, nd, 0.0, np.array([z]))
+    assert not tried and not ok[0]
+    rho, ok = _pn._own_roots_cells(cv, cols, exps, nd, 0.0, np.array([z]), tol=1e-8)
+    assert tried == [1] and ok[0]
+    with mpmath.workdps(40):
+        co = [mpmath.mpf(float(x)) for x in c[: nd + 1]]
+        dco = [a * (nd - k) for k, a in enumerate(co[:-1])]
+        w = mpmath.mpc(z.real, z.imag)
+        for _ in range(60):
+            w = w - mpmath.polyval(co, w) / mpmath.polyval(dco, w)
+        assert abs(rho[0] - float(abs(w))) <= 0.5e-8
+
+
+def test_table_route_certifies_its_last_cells_from_their_own_roots(monkeypatch):
+    # a random path/human design of the table route (operator delay 18
+    # ticks, gain 1216, camera 1 tick, servo delay 3 ticks, c_tau 0.771): 11 x
+    # 13 cells of k_d x force, of which the table, the rescue and the pair
+    # cluster left 5 to the eigenvalue fallback; the cluster certificate from
+    # their own roots decides them.  Reference: numpy.linalg.eigvals of the
+    # closed-loop matrices (method="eigvals"): the same side of 1, within 1e-9
+    from analysis import polyradius as _pr
+    from analysis import spectral as _sp
+    from models.params import paper_design
+
+    p = dict(paper_design("path", "human"), servo_delay=0.01, sensor_period=1 / 300.0,
+             sensor_latency=0.0, c_tau=0.7712028935913315, human_gain=1215.9430635329832,
+             human_delay=0.06)
+    p.pop("k_d")
+    p.pop("force")
+    kw = dict(p, force=(1.4623468621 * np.exp(np.linspace(-1.0, 1.0, 13)))[None, :],
+              k_d=np.linspace(0.0, 0.3, 11)[:, None])
+    rho, _, note, nfb = _sp._spectral_radius("path", "human", method="polynomial", **kw)
+    ref = _sp._spectral_radius("path", "human", method="eigvals", **kw)[0]
+    assert "dominant root (Newton + Schur-Cohn interval" in note and nfb == 0
+    assert np.all((rho < 1) == (ref < 1))
+    np.testing.assert_allclose(rho, ref, rtol=0, atol=1e-9)
+    monkeypatch.setattr(_pr, "_own_roots_cells", lambda cv, *a, **k: (
+        np.full(cv.shape[0], np.nan), np.zeros(cv.shape[0], dtype=bool)))
+    assert _sp._spectral_radius("path", "human", method="polynomial", **kw)[3] >= 3
