@@ -13,12 +13,14 @@ direction at ``theta = 0``, ``T``'s roots next to the ring or just outside it
 (the switch between ``T``'s root and the ring), ``dT = 1`` and ``2``.
 
 Mutation checks (each makes a test here fail; run by hand on this code):
-the ``4 pi`` of ``_no_root_between`` -> ``6 pi`` (75 wrong radii in the
-families of ``_families``), the winding ``n_i`` dropped (68 wrong), case I
-without ``h(theta_a) > 0`` and case II without ``h(theta_b) < 0``
+the ``4 pi`` of ``_no_root_between`` -> ``6 pi`` and the winding ``n_i``
+dropped (``test_shape_radius_equals_the_companion_radius``: wrong radii on
+the families; 75 and 68 wrong on a larger draw of them), case I without
+``h(theta_a) > 0`` and case II without ``h(theta_b) < 0``
 (``test_every_candidate_is_right_or_refused``), the ``|f| < |b|`` test on
 ``N_i`` removed (``test_the_n_condition_is_needed``, which checks the
-mutant itself).
+mutant itself).  Not caught: the sector tests' margins or the ``h`` test's
+disc allowance set to 0 (rounding-level terms).
 """
 
 import numpy as np
