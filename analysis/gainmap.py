@@ -312,18 +312,20 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
                         y[0], paper_point[1], st0)
     paper_proved = False
     try:
-        with _prof.stage("paper point", 1):  # its spectral radius, by eigenvalues
-            paper_rho = float(_spectral_radius(task, user, method="eigvals",
-                                               **pp)[0])
-        if method != "eigvals":  # its verdict proved by the map's method (~1-3 ms)
-            with _prof.stage("paper point", 1):
+        # the design point by the map's method, once: its radius (certified,
+        # or where not, the eigenvalue radius the method falls back to) and
+        # its verdict's proof (~0.7-1.8 ms)
+        with _prof.stage("paper point", 1):
+            if method == "eigvals":
+                paper_rho = float(_spectral_radius(task, user, method="eigvals",
+                                                   **pp)[0])
+            else:
                 r_p, _, _, _, v_p = _spectral_radius(task, user, method=method,
                                                      verdict=True, **pp)
-            paper_proved = bool(v_p.proved)
-            if paper_proved and bool(v_p.stable) != (paper_rho < 1.0):
-                # eigenvalues on the wrong side of 1: the proved radius
-                paper_rho = float(r_p) if bool(v_p.radius_certified) else (
-                    math.nextafter(1.0, 0.0) if bool(v_p.stable) else 1.0)
+                paper_rho, paper_proved = float(r_p), bool(v_p.proved)
+                if paper_proved and bool(v_p.stable) != (paper_rho < 1.0):
+                    # an eigenvalue radius on the wrong side of the proved verdict
+                    paper_rho = math.nextafter(1.0, 0.0) if bool(v_p.stable) else 1.0
     except ValueError:  # e.g. a paper value off the whole-tick grid
         paper_rho = math.nan
 
