@@ -94,6 +94,24 @@ def top_split(exps, nd, max_degree=_MAX_TOP):
     return i, e, dT
 
 
+def ring_split(exps, nd):
+    """:func:`top_split` of a delay ring ``z^e T(z) + b``: one tail
+    coefficient, at ``z^0`` (None otherwise)."""
+    split = top_split(exps, nd)
+    if split is None or len(exps) != split[0] + 2 or int(exps[-1]) != 0:
+        return None
+    return split
+
+
+def _top_coefficients(cv, exps, nd, i, dT):
+    """The top part's coefficients ``(m, dT + 1)``, highest power first
+    (zeros where ``T`` has no term), from the core columns ``cv[:, :i + 1]``."""
+    tc = np.zeros((cv.shape[0], dT + 1))
+    for col in range(i + 1):
+        tc[:, int(nd - exps[col])] = cv[:, col]
+    return tc
+
+
 def _top_roots(tc, dT):
     """All roots (m, dT) of the monic top parts ``tc`` (m, dT + 1) (every
     coefficient, descending): closed form for ``dT <= 2`` (the smaller real
@@ -238,9 +256,7 @@ def _parts(cv, exps, nd, crel, split):
     i, e, dT = split
     m = cv.shape[0]
     g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
-    tc = np.zeros((m, dT + 1))
-    for col in range(i + 1):
-        tc[:, int(nd - exps[col])] = cv[:, col]
+    tc = _top_coefficients(cv, exps, nd, i, dT)
     tdev = g * np.abs(tc)
     tdev[:, 0] = 0.0  # monic: the leading 1 is exact
     tail = np.abs(cv[:, i + 1:]) * (1.0 + g)

@@ -20,8 +20,8 @@ import numpy as np
 
 from . import polyprofile as _prof
 from .polyarcs import closed_arcs
-from .polydelay import (_disjoint, _pair_rows, _parts, _top2_discs, _top_roots, _top_values,
-                        top_split)
+from .polydelay import (_disjoint, _pair_rows, _parts, _top2_discs, _top_coefficients,
+                        _top_roots, _top_values, ring_split)
 from .polystab import _U, _rall, _rprod, _rsum
 
 __all__ = ["ring_starts", "ring_pair_starts"]
@@ -122,8 +122,8 @@ def _ring_count(cv, exps, nd, R, crel):
     m = cv.shape[0]
     count = np.zeros(m, dtype=np.int64)
     ok = np.zeros(m, dtype=bool)
-    split = top_split(exps, nd)
-    if split is None or m == 0 or len(exps) != split[0] + 2 or int(exps[-1]) != 0:
+    split = ring_split(exps, nd)
+    if split is None or m == 0:
         return count, ok
     _, e, dT = split
     R = np.asarray(R, dtype=float)
@@ -520,13 +520,11 @@ def ring_starts(cv, exps, nd, n=5):
     the starts (nan where the structure does not apply)."""
     m = cv.shape[0]
     out = np.full((m, n), np.nan + 0j)
-    split = top_split(exps, nd)
-    if split is None or m == 0 or len(exps) != split[0] + 2 or int(exps[-1]) != 0:
+    split = ring_split(exps, nd)
+    if split is None or m == 0:
         return out
     i, e, dT = split
-    tc = np.zeros((m, dT + 1))
-    for col in range(i + 1):
-        tc[:, int(nd - exps[col])] = cv[:, col]
+    tc = _top_coefficients(cv, exps, nd, i, dT)
     b = cv[:, -1]
     th = np.pi * (np.arange(_RING_DIRS) + 0.5) / _RING_DIRS
     w = np.exp(1j * th)[None, :]
@@ -639,17 +637,15 @@ def ring_pair_starts(cv, exps, nd):
     two largest of :func:`ring_starts`)."""
     m = cv.shape[0]
     out = np.full((m, 2), np.nan + 0j)
-    split = top_split(exps, nd)
-    if split is None or m == 0 or len(exps) != split[0] + 2 or int(exps[-1]) != 0:
+    split = ring_split(exps, nd)
+    if split is None or m == 0:
         return out
     i, e, dT = split
     with np.errstate(all="ignore"):
         if dT > 2:
             zb = ring_starts(cv, exps, nd, n=3)
         else:
-            tc = np.zeros((m, dT + 1))
-            for col in range(i + 1):
-                tc[:, int(nd - exps[col])] = cv[:, col]
+            tc = _top_coefficients(cv, exps, nd, i, dT)
             b = cv[:, -1]
             lb2 = np.log(b * b)
             c, r = _widest_cos(tc, dT, lb2, e)

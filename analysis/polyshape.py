@@ -113,7 +113,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import polyprofile as _prof
-from .polydelay import _parts, _rpow, _top_roots, top_split
+from .polydelay import _parts, _rpow, _top_coefficients, _top_roots, ring_split
 from .polystab import _RHO_TOL, _U
 
 __all__ = ["shape_radius", "shape_starts"]
@@ -261,14 +261,11 @@ def _start_setup(cv, exps, nd):
     from .polyring import _widest_cos
 
     m = cv.shape[0]
-    split = top_split(exps, nd)
-    if (split is None or m == 0 or len(exps) != split[0] + 2 or int(exps[-1]) != 0
-            or split[2] > 2):
+    split = ring_split(exps, nd)
+    if split is None or m == 0 or split[2] > 2:
         return None
     i, e, dT = split
-    tc = np.zeros((m, dT + 1))
-    for col in range(i + 1):
-        tc[:, int(nd - exps[col])] = cv[:, col]
+    tc = _top_coefficients(cv, exps, nd, i, dT)
     b = cv[:, -1]
     with np.errstate(all="ignore"):
         lb2 = np.log(b * b)
@@ -399,9 +396,8 @@ def _prepare(cv, exps, nd, crel):
     the test ``|f| < |b|`` on every ``N_i`` (``good``, with ``t_2 > 0`` on the
     box for ``dT = 2``, ``t_1 < 0`` for ``dT = 1``), and the box of ``t_1``,
     ``t_2``; None where the structure does not apply."""
-    split = top_split(exps, nd)
-    if (split is None or cv.shape[0] == 0 or len(exps) != split[0] + 2
-            or int(exps[-1]) != 0 or split[2] > 2):
+    split = ring_split(exps, nd)
+    if split is None or cv.shape[0] == 0 or split[2] > 2:
         return None
     from .polyring import _box_top_discs
 
