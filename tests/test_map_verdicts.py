@@ -9,9 +9,7 @@ unit circle; the sympy linearisation (beta_m has the factor k_d) for the
 exact root at z = 1.
 """
 
-import importlib.util
 import json
-import os
 
 import matplotlib
 
@@ -21,23 +19,20 @@ import mpmath  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from _programs import program  # noqa: E402
+
 from analysis import polyradius  # noqa: E402
 from analysis.gainmap import gain_map  # noqa: E402
 from analysis.spectral import loop_spectral_radius  # noqa: E402
 from models.params import paper_design  # noqa: E402
 from symbolic.plants import characteristic_coefficients, plant_arrays  # noqa: E402
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: The path loop without delays, N = 1: p(z) = z - (1 - T a) (degree 1).
 N1 = dict(servo_delay=0.0, sensor_period=1 / 300, sensor_latency=0.0)
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location(
-        "_verdicts_gain_map", os.path.join(ROOT, "scripts", "gain_map.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return program("gain_map.py")
 
 
 def _mp_radius(coef):
