@@ -102,8 +102,12 @@ _DOM_NEWTON_HIGH = 4
 
 #: The table route's steps above core degree ``_DOM_MAX_DEGREE``, from its
 #: cubic warm start (:func:`_hermite_terms`; the same map: after 2 steps 2.1%
-#: not yet accepted, after 3 0.5%).
-_DOM_NEWTON_TABLE_HIGH = 3
+#: not yet accepted, after 3 0.5%), then up to ``_DOM_NEWTON_HIGH`` in all
+#: where the next step is above ``_STEP_MORE`` (:func:`_dominant_chunk`: 2
+#: steps and 2 200 extra cell-steps cost 9.1-9.6 ms on the map's 5 chunks
+#: against 10.3-10.7 for 3 steps and 356, load 5; the same 39 908 cells
+#: accepted, 8 080 radii move by <= 8.9e-16).
+_DOM_NEWTON_TABLE_HIGH = 2
 
 
 def _first_steps(nd, table=False):
@@ -699,14 +703,16 @@ def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
         z, j = _table_start(b, fam, tab)
         steps = _first_steps(fam["nd"], table=True)
         z, rho, e, st = _newton_dominant(z, cs, fam, steps, step=True)
-        if steps < _first_steps(fam["nd"]):
+        for _ in range(_first_steps(fam["nd"]) - steps):
             # one more step where the next one is not yet at the rounding
-            # level (a near-double dominant root, where Newton is slower): as
-            # many steps there as from the linear start
+            # level (a near-double dominant root, where Newton is slower): up
+            # to as many steps there as from the linear start
             more = np.flatnonzero(~(np.abs(st) <= _STEP_MORE * rho))
-            if more.size:
-                csm = [c if isinstance(c, float) else c[more] for c in cs]
-                z[more], rho[more], e[more] = _newton_dominant(z[more], csm, fam, 1)
+            if not more.size:
+                break
+            csm = [c if isinstance(c, float) else c[more] for c in cs]
+            z[more], rho[more], e[more], st[more] = _newton_dominant(z[more], csm, fam, 1,
+                                                                     step=True)
         ok = _interval_ok(cs, b, z, rho, e, j, fam, tab, tol)
     return rho, ok, z, e, j
 

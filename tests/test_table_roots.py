@@ -213,7 +213,7 @@ def test_table_start_is_cubic_above_degree_16():
 
 def test_table_route_radii_of_a_degree_20_pair_family_against_the_closed_form():
     # p_b = (z^2 - 1.6 z + 0.64 + b) q(z), degree 20 (> 16: the cubic warm
-    # start and 3 Newton steps, a 4th where the next is not at the rounding
+    # start and 2 Newton steps, up to 4 where the next is not at the rounding
     # level): on 400 cells with 1e-2 <= |b| <= 0.05 every radius within
     # 1e-13 of the closed form, none fell back
     from analysis import polyradius as _pr
