@@ -65,17 +65,46 @@ import pytest  # noqa: E402
 # zero; a cycle of frozen objects stays until the exit, and none is garbage
 # when it is frozen: a collection comes just before each freeze).
 # VFSTAB_TEST_GC_FREEZE=0 turns it off.
+#
+# The collection itself (the imports of the libraries and of every module,
+# for the tests and the doctests) creates those objects, and the collector's
+# full collections while it runs looked at each of them several times: a
+# process that collects is run with the collector off until the collection
+# ends (its one collection before the freeze finds every cycle left; a
+# worker's gc callbacks measured 3-4 full collections of ~150 ms each there,
+# and a collection of the whole suite took 2.45-2.96 s of CPU with the
+# collector off against 2.71-3.65 s with it on, three alternating pairs).
+# An xdist controller, which collects nothing, keeps its collector.
 _FREEZE = os.environ.get("VFSTAB_TEST_GC_FREEZE") != "0"
+_PAUSED = []
+
+
+def _pause_gc(config):
+    """The collector off in a process that collects (a worker, or a run
+    without xdist) until :func:`pytest_collection_finish`."""
+    controller = getattr(config.option, "dist", "no") != "no" and \
+        not os.environ.get("PYTEST_XDIST_WORKER")
+    if _FREEZE and not controller and gc.isenabled():
+        gc.disable()
+        _PAUSED.append(True)
+
+
+def _resume_gc():
+    if _PAUSED:
+        _PAUSED.clear()
+        gc.enable()
 
 
 def pytest_collection_finish(session):
     if _FREEZE:
         gc.collect()
         gc.freeze()
+    _resume_gc()
 
 
 @pytest.hookimpl(trylast=True)
 def pytest_sessionfinish(session):
+    _resume_gc()  # a collection that failed before its end
     # what the tests left (caches: sympy's, the derivations'): one
     # collection, then frozen before pytest's and the interpreter's
     if _FREEZE:
@@ -128,6 +157,7 @@ def _dist_given(config):
 
 
 def pytest_configure(config):
+    _pause_gc(config)
     # the controller: -n N alone has become --dist load by now
     if getattr(config.option, "dist", "no") == "load" and _dist_given(config) == "no":
         config.option.dist = "loadgroup"

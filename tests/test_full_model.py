@@ -44,8 +44,10 @@ def _ln_g_shift(c):
 # computes each variant by its own validate_boundaries call, so the rows of a
 # subset of variants are those of the default run.  The tests below split the
 # variants so that the three long ones (the path's generic tick loop: the
-# operator who sees the true error, and the two with the arm, ~8 s of CPU
-# each) run in different tests, which the two workers take in parallel.
+# operator who sees the true error, and the two with the arm, 4-5 s of CPU
+# each) run in different tests; the four tests form one xdist group (about
+# 14 s of CPU, handed out with the slow tests first), so that the variant two
+# of them read is run once.
 # floquet=False: the sine path's Floquet references (about half of the CPU
 # of the other variants) are not what these tests check; test_floquet.py does.
 _EXTRAS_SPLIT = {
@@ -58,13 +60,26 @@ _EXTRAS_SPLIT = {
 
 
 @functools.lru_cache(maxsize=None)
-def _extras(*names):
+def _variant_rows(name):
     from analysis.full_model import _variants
 
-    chosen = [(n, h) for n, h in _variants() if n in names]
-    assert len(chosen) == len(set(names)), names
-    rows = operator_extras_effect(resolution=0.005, floquet=False, variants=chosen)
-    return {(r.variant, r.task): r for r in rows}
+    chosen = [(n, h) for n, h in _variants() if n == name]
+    assert len(chosen) == 1, name
+    return tuple(operator_extras_effect(resolution=0.005, floquet=False, variants=chosen))
+
+
+def _extras(*names):
+    assert len(names) == len(set(names)), names
+    return {(r.variant, r.task): r for n in names for r in _variant_rows(n)}
+
+
+@pytest.fixture(scope="module")
+def extras_rows():
+    """:func:`_extras`: each variant's rows computed once per worker ("no
+    extras (sees the display)" is read by two of the tests below: 0.7 s of
+    CPU).  A module fixture: conftest gives its tests one xdist group, so
+    that they share the rows."""
+    return _extras
 
 
 @pytest.mark.slow
@@ -104,10 +119,10 @@ def test_operator_extras_split_covers_every_variant():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("variant", _EXTRAS_SPLIT["no push"])
-def test_operator_extras_without_push_variation(variant):
+def test_operator_extras_without_push_variation(variant, extras_rows):
     # without push variation (tremor, display, or neither) the full
     # simulator's boundary is the linear one to 0.1 % in g
-    extras = _extras(variant)
+    extras = extras_rows(variant)
     assert {v for v, _ in extras} == {variant}
     for task in ("path", "rcm"):
         r = extras[variant, task]
@@ -116,8 +131,8 @@ def test_operator_extras_without_push_variation(variant):
 
 
 @pytest.mark.slow
-def test_operator_extras_push_variation():
-    extras = _extras(*_EXTRAS_SPLIT["push"])
+def test_operator_extras_push_variation(extras_rows):
+    extras = extras_rows(*_EXTRAS_SPLIT["push"])
     for task in ("path", "rcm"):
         # the push variation alone carries the documented operator's shift
         doc, push = extras["documented operator", task], extras["push variation only", task]
@@ -129,10 +144,10 @@ def test_operator_extras_push_variation():
 
 
 @pytest.mark.slow
-def test_operator_extras_van_beek_arm():
+def test_operator_extras_van_beek_arm(extras_rows):
     # the van Beek arm, now in the linear model too (symbolic arm_*
     # keywords): on the path the two boundaries agree to 0.2 % in g
-    extras = _extras(*_EXTRAS_SPLIT["arm"])
+    extras = extras_rows(*_EXTRAS_SPLIT["arm"])
     arm = extras["van Beek arm only (sees the display)", "path"]
     assert arm.kd_linear != extras["no extras (sees the display)", "path"].kd_linear
     assert abs(arm.shift_g) < 2e-3
@@ -145,10 +160,10 @@ def test_operator_extras_van_beek_arm():
 
 
 @pytest.mark.slow
-def test_operator_extras_van_beek_arm_with_push_variation():
+def test_operator_extras_van_beek_arm_with_push_variation(extras_rows):
     # with the documented operator the push variation adds its frozen-gain
     # shift on top of the arm's boundary on the path; the cone is excluded
-    extras = _extras(*_EXTRAS_SPLIT["arm + push"])
+    extras = extras_rows(*_EXTRAS_SPLIT["arm + push"])
     both = extras["documented operator + van Beek arm", "path"]
     assert abs(both.shift_g - both.frozen_push_prediction) < 4e-3
     cone = extras["documented operator + van Beek arm", "rcm"]

@@ -12,6 +12,7 @@ perfect user, ``N = 1``; derivations in the comments of each test):
   largest at ``z = -1``, ``alpha = 2 (2 - T a) / (2 + T a)``.
 """
 
+import functools
 import math
 
 import control
@@ -87,11 +88,26 @@ def test_scalar_loop_margins_closed_form(d, Ta):
     assert m.disk_margin <= m.control["dm"] * (1 + 1e-12)
 
 
+@functools.lru_cache(maxsize=None)
+def _paper(task, user):
+    return margins(task, user)
+
+
+@pytest.fixture(scope="module")
+def paper_margins():
+    """``margins(task, user)`` at the paper's design with python-control's
+    cross-check, computed once per worker (0.2 s of CPU each; seven tests
+    read the two operator designs' results, a frozen Margins, and do not
+    change them).  A module fixture: conftest gives its tests one xdist
+    group, so one worker computes them."""
+    return _paper
+
+
 # (the cone's autonomous design, d = 1 and T a = 1/300, is a closed-form case
 # above up to its rotation factor kappa(1) = 1 - 1.3e-5)
 @pytest.mark.parametrize("task,user", [("rcm", "human"), ("path", "human")])
-def test_paper_designs_eigenvalue_checks(task, user):
-    m = margins(task, user)
+def test_paper_designs_eigenvalue_checks(task, user, paper_margins):
+    m = paper_margins(task, user)
     d = paper_design(task, user)
     assert m.stable and m.k_d == d["k_d"]
     # upper gain margin: the closed loop at gm * g has spectral radius 1
@@ -112,10 +128,10 @@ def test_paper_designs_eigenvalue_checks(task, user):
         assert (m.delay_margin_samples + 1) * m.dt >= m.delay_margin_s
 
 
-def test_cone_human_has_no_gain_crossover():
+def test_cone_human_has_no_gain_crossover(paper_margins):
     # with the human loop closed inside, L(1) = a / h = 0.2 < 1 and |L| < 1
     # everywhere: no phase margin (inf), as python-control also reports
-    m = margins("rcm", "human")
+    m = paper_margins("rcm", "human")
     assert m.phase_margin_deg == math.inf and m.delay_margin_s == math.inf
     assert m.control["pm"] == math.inf
     L = symbolic.fixture_loop("rcm", "human", **paper_design("rcm", "human"))
@@ -124,10 +140,10 @@ def test_cone_human_has_no_gain_crossover():
     assert mag.max() < 1.0
 
 
-def test_path_human_delay_samples_against_sensor_latency():
+def test_path_human_delay_samples_against_sensor_latency(paper_margins):
     # k extra loop samples = k extra frames of sensor latency (the fixture's
     # measurement only): independent check with closed_loop's eigenvalues
-    m = margins("path", "human")
+    m = paper_margins("path", "human")
     d = paper_design("path", "human")
     k = m.delay_margin_samples
     for extra, expect in ((k, True), (k + 1, False)):
@@ -139,11 +155,11 @@ def test_path_human_delay_samples_against_sensor_latency():
         assert np.max(np.abs(symbolic.closed_loop("path", "human", **d2).poles())) < 1.0
 
 
-def test_phase_margin_spurious_crossover_control_0_10_2_high_order():
+def test_phase_margin_spurious_crossover_control_0_10_2_high_order(paper_margins):
     # python-control's 'poly' method on the 47-state path/human loop reports a
     # gain crossover where |L| is far from 1; ours is a true crossover, found
     # again here by a dense grid on python-control's own frequency response
-    m = margins("path", "human")
+    m = paper_margins("path", "human")
     L = symbolic.fixture_loop("path", "human", **paper_design("path", "human"))
     w = np.linspace(1e-3, math.pi, 5000) / m.dt
     mag = np.abs(np.squeeze(L.frequency_response(w).complex))
@@ -219,11 +235,11 @@ def test_delay_margin_of_a_long_delay_loop_returns_without_huge_eigvals():
 # --------------------------------------------------------------------------
 # python-control's figures are flagged, never passed through as vfstab's
 # --------------------------------------------------------------------------
-def test_control_figures_flagged_path_human_spurious_crossover():
+def test_control_figures_flagged_path_human_spurious_crossover(paper_margins):
     # python-control 0.10.2 reports PM -18.5 deg at 46.5 rad/s on path/human;
     # the only gain crossover is at 11.24 rad/s (dense grid on python-control's
     # own frequency response: test_phase_margin_spurious_crossover_...)
-    m = margins("path", "human")
+    m = paper_margins("path", "human")
     agree = m.control_agreement
     assert agree["gm"]["agrees"] and agree["dm"]["agrees"]
     if agree["pm"]["agrees"]:
@@ -247,11 +263,11 @@ def test_control_gain_margin_flagged_path_without_latency():
     assert "gm" in m.to_dict(control=True)["control_disagrees"]
 
 
-def test_control_cross_check_optional():
+def test_control_cross_check_optional(paper_margins):
     off = margins("path", "human", python_control=False)
     assert off.control == {"skipped": "python_control=False"}
     assert off.control_agreement == {}
-    on = margins("path", "human")
+    on = paper_margins("path", "human")
     for key in ("gain_margin", "phase_margin_deg", "disk_margin", "delay_margin_s"):
         assert getattr(off, key) == getattr(on, key)
     with pytest.raises(ValueError, match="python_control='yes'"):
