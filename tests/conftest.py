@@ -257,12 +257,16 @@ def _shared_fixture(item):
 # workers, each worker derived all of them (measured: both derived the four
 # task/user pairs of linearise and rotating_frame in a quick loop; the
 # second worker's first-derivation tests took 5.5 s of CPU at load 6).
-# The files whose tests (or doctests) call them:
+# The files whose tests (or doctests) call them (test_fixture_derive: its
+# references are the paper's linearise and numeric_rotation_factor; the
+# file took 9.4 s of CPU in one full run and 6.2 s in another, by where its
+# tests ran: the two cone tests 2.25 + 1.77 s on the other worker, 0.17 +
+# 0.43 s on the group's):
 _DERIVATION_FILES = frozenset(
     f"tests/{name}.py" for name in (
-        "test_cache", "test_controller_dynamics", "test_plants", "test_plants_multirate",
-        "test_shipped", "test_symbolic_linearisation", "test_symbolic_report",
-        "test_symbolic_rotating_frame"))
+        "test_cache", "test_controller_dynamics", "test_fixture_derive", "test_plants",
+        "test_plants_multirate", "test_shipped", "test_symbolic_linearisation",
+        "test_symbolic_report", "test_symbolic_rotating_frame"))
 _DERIVATION_GROUP = "sympy-derivations"
 
 
