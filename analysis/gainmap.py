@@ -29,7 +29,8 @@ Each cell gets the spectral radius ``rho`` of the (lifted) closed-loop
 matrix, whether it is asymptotically stable (``rho < 1``), whether that
 verdict is proved (:attr:`GainMap.proved`: a certified radius farther than
 its tolerance from 1, a certified zero count, or the exact root at ``z =
-1``; never on eigenvalues), and the convergence time
+1``; on eigenvalues a Stein certificate of the cell's closed-loop matrix,
+:mod:`analysis.matrix_verdict`), and the convergence time
 
 .. math::  t_{100} = \Delta t \, \frac{\ln 100}{-\ln \rho},
 
@@ -314,18 +315,15 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     try:
         # the design point by the map's method, once: its radius (certified,
         # or where not, the eigenvalue radius the method falls back to) and
-        # its verdict's proof (~0.7-1.8 ms)
+        # its verdict's proof (~0.7-1.8 ms; on eigenvalues a Stein
+        # certificate of its matrix, analysis.matrix_verdict)
         with _prof.stage("paper point", 1):
-            if method == "eigvals":
-                paper_rho = float(_spectral_radius(task, user, method="eigvals",
-                                                   **pp)[0])
-            else:
-                r_p, _, _, _, v_p = _spectral_radius(task, user, method=method,
-                                                     verdict=True, **pp)
-                paper_rho, paper_proved = float(r_p), bool(v_p.proved)
-                if paper_proved and bool(v_p.stable) != (paper_rho < 1.0):
-                    # an eigenvalue radius on the wrong side of the proved verdict
-                    paper_rho = math.nextafter(1.0, 0.0) if bool(v_p.stable) else 1.0
+            r_p, _, _, _, v_p = _spectral_radius(task, user, method=method,
+                                                 verdict=True, **pp)
+            paper_rho, paper_proved = float(r_p), bool(v_p.proved)
+            if paper_proved and bool(v_p.stable) != (paper_rho < 1.0):
+                # an eigenvalue radius on the wrong side of the proved verdict
+                paper_rho = math.nextafter(1.0, 0.0) if bool(v_p.stable) else 1.0
     except ValueError:  # e.g. a paper value off the whole-tick grid
         paper_rho = math.nan
 
@@ -334,6 +332,7 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     stable = np.empty((ny, nx), dtype=bool)
     proved = np.empty((ny, nx), dtype=bool)
     notes, n_fallback, n_counted, n_unit, eig_why = set(), 0, 0, 0, set()
+    n_stein = 0
     label = task if isinstance(task, str) else f"fixture {task.name}"
     update, bar = _make_progress(progress, nx * ny, f"{label}/{user} map")
     try:
@@ -365,8 +364,11 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
             n_fallback += nfb
             n_counted += v.n_counted
             n_unit += v.n_unit_root
+            n_stein += v.n_stein
             if "(eigenvalues, not certified: " in v.note:
                 eig_why.add(v.note.split("not certified: ", 1)[1].rstrip(")"))
+            elif "(eigenvalue radii, not certified: " in v.note:
+                eig_why.add(v.note.split("not certified: ", 1)[1].split(";")[0])
             rho[rows, cols] = np.broadcast_to(r, rho[rows, cols].shape)
             stable[rows, cols] = np.broadcast_to(v.stable, stable[rows, cols].shape)
             proved[rows, cols] = np.broadcast_to(v.proved, proved[rows, cols].shape)
@@ -385,7 +387,7 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         + f" ({n_fallback} of {nx * ny} cells fell back to eigenvalues; chunks of <= "
         f"{chunk_cells} cells); stable iff rho < 1 (or by the certified count where the "
         f"radius is not certified); t100 = step ln(100) / -ln(rho); "
-        + _proof_note(n_unproved, nx * ny, n_counted, n_unit, eig_why)
+        + _proof_note(n_unproved, nx * ny, n_counted, n_unit, eig_why, n_stein)
     )
     if "servo_period" in names:
         method_note += "; servo_period axis: delays held at " + ", ".join(
@@ -407,13 +409,24 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     )
 
 
-def _proof_note(n_unproved, n_cells, n_counted, n_unit, eig_why=()):
+def _proof_note(n_unproved, n_cells, n_counted, n_unit, eig_why=(), n_stein=0):
     """The method note's sentence on the cells' proofs (:attr:`GainMap.proved`)."""
-    if eig_why and n_unproved == n_cells:
+    from .matrix_verdict import MATRIX_ETA
+
+    stein = (f"{n_stein} by a Stein certificate of the closed-loop matrix "
+             f"(P - A^T P A > 0 with P > 0 or x^T P x < 0, rounding bounded, for "
+             f"A and every A + dA with |dA| <= {MATRIX_ETA:g} |A| entrywise; "
+             f"analysis.matrix_verdict)")
+    why = ", ".join(sorted(eig_why))
+    if eig_why and n_unproved + n_stein == n_cells and not (n_counted or n_unit):
+        # every group on eigenvalues: only the Stein certificates prove
         return (f"{n_unproved} of {n_cells} cells not proved (eigenvalues are not "
-                f"certified: {', '.join(sorted(eig_why))})")
-    how = [f"eigenvalues, not certified, on some groups: {', '.join(sorted(eig_why))}"] \
-        if eig_why else []
+                f"certified: {why}; verdicts proved "
+                + (stein if n_stein else "by no Stein certificate of the closed-loop "
+                   "matrices") + ")")
+    how = [f"eigenvalue radii, not certified, on some groups: {why}"] if eig_why else []
+    if n_stein:
+        how.append(stein)
     if n_counted:
         how.append(f"{n_counted} by a certified zero count in |z| < 1 (radius not "
                    f"certified there or within 1e-9 of 1)")

@@ -53,8 +53,11 @@ class GainMap:
         certified count of the zeros in ``|z| < 1`` decided it, or the
         loop has the exact root ``z = 1`` (``k_d = 0`` without operator
         feedback).  False at cells within the tolerance of 1 that no count
-        decides, and everywhere on eigenvalues (``method="eigvals"``, loops
-        without closed-form coefficients).  Over an operator box
+        decides.  On eigenvalues (``method="eigvals"``, loops without
+        closed-form coefficients: controller elements, coupled fixtures) a
+        Stein certificate of the cell's closed-loop matrix proves it where
+        it holds (:mod:`analysis.matrix_verdict`; not within rounding of
+        ``rho = 1`` nor at an ill-conditioned eigenbasis).  Over an operator box
         (:mod:`analysis.boxmap`): a stable cell is proved only when the
         robust ``k_d`` set is certified at its column, an unstable one when
         a sampled operator's cell is proved unstable.  :attr:`n_not_proved`
@@ -87,7 +90,7 @@ class GainMap:
     paper_point_proved : bool
         The design point's stable/unstable verdict is proved (its radius is
         the eigenvalue one; the proof by the map's method, as for a cell:
-        :attr:`proved`); False on eigenvalues.
+        :attr:`proved`).
     boundary_closed : tuple of tuple of (bool, bool)
         For each ``x`` value, whether each piece of :attr:`boundary`
         includes its ends (:attr:`analysis.stability.StableSet.closed`: only

@@ -79,9 +79,12 @@ class RunCheck:
     linear_proved : bool
         ``linear_stable`` is proved (:func:`analysis.loop_spectral_radius`
         with ``verdict=True``: a certified radius or zero count on the
-        closed-form characteristic polynomial); False where the linear model
-        has no closed form (the controller's elements, the velocity lag: the
-        radius is then an eigenvalue one), and the note says "not proved".
+        closed-form characteristic polynomial; where the linear model has no
+        closed form (the controller's elements, the velocity lag: the radius
+        is then an eigenvalue one) a Stein certificate of the closed-loop
+        matrix, :mod:`analysis.matrix_verdict`).  Where none holds (a radius
+        within rounding of 1, an ill-conditioned eigenbasis) False, and the
+        note says "not proved".
     """
 
     verdict: str
@@ -203,7 +206,8 @@ def check_run(result, index=None, **options):
     unit = r.error_unit
     lin = (f"the linearised design is {'stable' if stable else 'UNSTABLE'} "
            f"(spectral radius {rho:.4g} per {dt:.4g} s"
-           + ("" if proved else "; not proved: eigenvalues, no closed form") + ")")
+           + ("" if proved else "; not proved: no certificate holds (radius within "
+              "rounding of 1, or an ill-conditioned eigenbasis)") + ")")
     if diverged:
         t = float(r.divergence_time)
         verdict, note = "diverged", (

@@ -65,8 +65,15 @@ Verdicts: ``loop_spectral_radius(..., verdict=True)`` (and every gain map,
 more than its tolerance from 1, else a certified count of the zeros inside
 the unit circle (the fallback cells, cells within the tolerance of 1:
 :func:`analysis.polyradius._verdicts`), else the exact root at ``z = 1`` of a
-loop without error feedback (:func:`_unit_root_rows`); eigenvalues prove
-nothing.
+loop without error feedback (:func:`_unit_root_rows`).  On the eigenvalue
+route (``method="eigvals"``, loops without closed form: the controller's
+elements, coupled m x m fixtures) the radius is the eigenvalue one, never
+certified, and the verdict is proved per point by a Stein certificate of
+the closed-loop matrix ``A`` itself (:mod:`analysis.matrix_verdict`:
+``P - A^T P A > 0`` with ``P > 0`` proves ``rho < 1``, with ``x^T P x < 0``
+proves ``rho > 1``; the rounding bounded, for ``A`` as computed and every
+``A + dA`` with ``|dA| <= 1e-11 |A|`` entrywise); points near ``|rho| = 1`` or with an
+ill-conditioned eigenbasis stay not proved.
 
 ``"auto"`` takes the polynomial route where the closed form exists (every
 paper model, including the human user with the sensor slower than the
@@ -112,8 +119,10 @@ class RadiusVerdict(NamedTuple):
         1e-9 max(1, rho)`` (its certified error, ``analysis.polystab._RHO_TOL``),
         a certified count of the zeros in ``|z| < 1``, or the exact root at
         ``z = 1`` of a loop without error feedback (``k_d = 0``, no operator
-        feedback).  False everywhere for ``method="eigvals"`` and for loops
-        without closed-form coefficients (eigenvalues are not certified).
+        feedback).  On eigenvalues (``method="eigvals"``, loops without
+        closed-form coefficients): a Stein certificate of the closed-loop
+        matrix (:mod:`analysis.matrix_verdict`), for that matrix and every
+        ``A + dA`` with ``|dA| <= 1e-11 |A|`` entrywise.
     radius_certified : ndarray of bool
         ``rho`` itself is certified to ``1e-9 max(1, rho)`` (False where it
         fell back to eigenvalues).
@@ -123,6 +132,9 @@ class RadiusVerdict(NamedTuple):
         Points whose verdict a certified zero count proved.
     n_unit_root : int
         Points proved by the exact root at ``z = 1``.
+    n_stein : int
+        Points of an eigenvalue route whose verdict a Stein certificate of
+        the closed-loop matrix proved (:mod:`analysis.matrix_verdict`).
     """
 
     stable: np.ndarray
@@ -131,6 +143,7 @@ class RadiusVerdict(NamedTuple):
     note: str
     n_counted: int = 0
     n_unit_root: int = 0
+    n_stein: int = 0
 
 #: Every keyword of the canonical model besides task and user.
 _KEYWORDS = ("c", "c_tau", "k_d", "force", "servo_period", "servo_delay",
@@ -370,17 +383,34 @@ def _unit_root_rows(task, user, timing, cont, shape, rho, v):
     v["n_unit_root"] = int(np.count_nonzero(ok))
 
 
-def _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress):
-    """Spectral radius by batched eigenvalues of the stacked ``A``."""
+def _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress,
+                    proved=None):
+    """Spectral radius by batched eigenvalues of the stacked ``A``;
+    ``proved`` (a bool array of ``size`` points, optional) receives the
+    Stein certificates' verdicts (:func:`_stein_proved`)."""
     size = int(np.prod(shape))
     flat = {k: np.broadcast_to(v, shape).reshape(-1) for k, v in cont.items()}
     rho = np.empty(size)
     for sl in _slices(size, _chunk_for(n, chunk_cells)):
         pa = _plant_arrays(task, user, **timing, **{k: v[sl] for k, v in flat.items()})
-        rho[sl] = _radius_of_stack(np.asarray(pa.A).reshape(-1, n, n))
+        A = np.asarray(pa.A).reshape(-1, n, n)
+        rho[sl] = _radius_of_stack(A)
+        if proved is not None:
+            proved[sl] = _stein_proved(A, rho[sl])
         if progress is not None:
             progress(sl.stop - sl.start)
     return rho.reshape(shape)
+
+
+def _stein_proved(A, rho):
+    """Per matrix of the stack ``A``: the verdict ``rho < 1`` is proved by a
+    Stein certificate (:func:`analysis.matrix_verdict.matrix_verdicts`,
+    covering ``|dA| <= MATRIX_ETA |A|`` entrywise) on the same side."""
+    from .matrix_verdict import matrix_verdicts
+
+    with _prof.stage("stein verdict", A.shape[0]):
+        st, pr = matrix_verdicts(A)
+    return pr & (st == (np.asarray(rho).reshape(-1) < 1.0))
 
 
 _METHODS = ("auto", "eigvals", "polynomial")
@@ -456,12 +486,20 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
         return rho, step, note, nfb, RadiusVerdict(
             stable=v["stable"], proved=v["proved"], radius_certified=v["certified"],
             note=vnote, n_counted=int(v["n_counted"]), n_unit_root=int(v["n_unit_root"]))
+    # eigenvalue radii; with verdict (and no count to come) the Stein
+    # certificates of the same matrices (analysis.matrix_verdict)
+    stein = (np.zeros(int(np.prod(shape)), dtype=bool)
+             if verdict and inexact is None else None)
     if int(np.prod(shape)) == 1:  # one point (a map's design point): the probe is it
-        rho = _radius_of_stack(np.asarray(probe.A).reshape(-1, n, n)).reshape(shape)
+        A1 = np.asarray(probe.A).reshape(-1, n, n)
+        rho = _radius_of_stack(A1).reshape(shape)
+        if stein is not None:
+            stein[:] = _stein_proved(A1, rho)
         if progress is not None:
             progress(1)
     else:
-        rho = _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress)
+        rho = _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress,
+                              stein)
     note = "batched numpy.linalg.eigvals of the stacked closed-loop A"
     if inexact is not None:
         note += (f" (closed-form coefficients rounded to a relative {inexact:.2g} > "
@@ -473,7 +511,25 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
                                                     inexact, rows)
     why = ("method='eigvals'" if method == "eigvals" else
            "no closed-form characteristic polynomial")
-    return rho, step, note, 0, _no_proof(rho, why)
+    return rho, step, note, 0, _stein_verdict(rho, stein.reshape(shape), why)
+
+
+def _stein_verdict(rho, proved, why):
+    """The :class:`RadiusVerdict` of eigenvalue radii with the Stein
+    certificates' ``proved`` (:func:`_stein_proved`); the radius is not
+    certified."""
+    from .matrix_verdict import MATRIX_ETA
+
+    rho = np.asarray(rho)
+    n_np = int(rho.size - np.count_nonzero(proved))
+    return RadiusVerdict(
+        stable=rho < 1.0, proved=proved, radius_certified=np.zeros(rho.shape, dtype=bool),
+        note=(f"{n_np} of {int(rho.size)} points not proved (eigenvalue radii, not "
+              f"certified: {why}; verdict proved by a Stein certificate P - A^T P A > 0 "
+              f"with P > 0 or x^T P x < 0, rounding bounded, for the closed-loop matrix "
+              f"and every A + dA with |dA| <= {MATRIX_ETA:g} |A| entrywise: "
+              f"analysis.matrix_verdict)"),
+        n_stein=int(np.count_nonzero(proved)))
 
 
 def _inexact_verdict(task, user, timing, cont, shape, rho, rel, rows=None):
@@ -616,8 +672,10 @@ def loop_spectral_radius(task, user, *, method="auto", chunk_cells=65536,
     feedback (``k_d = 0`` exactly, the perfect user or an operator of zero
     gain without arm) has its root at ``z = 1`` exactly
     (:func:`_unit_root_rows`).  A point where neither decides (a root on the
-    unit circle to within rounding) is not proved; nothing is proved on
-    eigenvalues.
+    unit circle to within rounding) is not proved.  On eigenvalues the
+    verdict (not the radius) is proved by a Stein certificate of each
+    point's closed-loop matrix where it holds
+    (:func:`analysis.matrix_verdict.matrix_verdicts`).
 
     >>> rho, step, v = loop_spectral_radius("path", "perfect", k_d=[0.0, 0.1],
     ...                                     verdict=True)

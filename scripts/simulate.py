@@ -296,7 +296,7 @@ def _fixture_run(parser, a, fixture, kw):
     else:
         verdict = "settled" if ratio < 1.0 else "not_settled"
     note = (f"linear spectral radius {rho:.6f} ({'stable' if linear_stable else 'UNSTABLE'}"
-            + ("" if linear_proved else ", not proved: eigenvalues, no closed form") + ");"
+            + ("" if linear_proved else ", not proved: no certificate holds") + ");"
             f" error range over the last fifth / the first fifth {ratio:.3g}")
     if verdict == "bounded_unstable":
         note += (" (the linearised design is UNSTABLE; the run stays bounded: a limit "

@@ -379,11 +379,12 @@ def test_run_check_uses_the_controller_elements():
     assert _linear_radius(r1)[0] == pytest.approx(0.99152, abs=1e-5)
     assert _linear_radius(r2)[0] == pytest.approx(0.99188, abs=1e-5)
     # the verdict is proved on the closed form (the arm alone: 1.789, far
-    # from 1) and labelled not proved with the controller's elements, which
-    # have none (eigenvalues)
+    # from 1) and, with the controller's elements (no closed form: an
+    # eigenvalue radius, 0.0085 from 1 by the reference above), by the Stein
+    # certificate of the closed-loop matrix (analysis.matrix_verdict)
     from analysis.runcheck import check_run
 
     c0, c1 = check_run(r0), check_run(r1)
     assert c0.linear_proved and not c0.linear_stable and "not proved" not in c0.note
-    assert not c1.linear_proved and c1.linear_stable and "not proved" in c1.note
-    assert c1.as_dict()["linear_proved"] is False
+    assert c1.linear_proved and c1.linear_stable and "not proved" not in c1.note
+    assert c1.as_dict()["linear_proved"] is True

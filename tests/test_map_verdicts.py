@@ -197,27 +197,36 @@ def test_readme_human_maps_fallback_cells_proved_by_the_count(readme_maps, task)
         assert v.stable[i, j] == (ev < 1) == m.stable[i, j]
 
 
-def test_eigvals_maps_prove_nothing_and_say_so(tmp_path, capsys):
+def test_eigvals_maps_are_proved_by_stein_certificates_and_say_so(tmp_path, capsys):
+    # eigenvalue radii are not certified; the verdicts are proved by the
+    # Stein certificates of the closed-loop matrices (analysis.matrix_verdict)
+    # except on the k_d = 0 row, whose root at z = 1 is exact (the sympy
+    # factor of test_readme_path_perfect_kd0_row_is_the_exact_unit_root: no strict
+    # Lyapunov inequality can hold there)
     mod = _script()
     argv = ["--task", "path", "--user", "perfect", "--n", "4", "--method", "eigvals",
             "--out", str(tmp_path), "--no-progress"]
     assert mod.main(argv) == 0
     out = capsys.readouterr().out
-    assert "16 not proved" in out and "design point not proved" in out
+    assert "4 not proved" in out and "design point not proved" not in out
     with open(tmp_path / "gain_map_path_perfect.csv") as f:
         rows = f.read().splitlines()
     assert rows[0].endswith(",convergence_time_s,proved")
-    assert [r.rsplit(",", 1)[1] for r in rows[1:]] == ["0"] * 16
+    head = rows[0].split(",")
+    kd_col = head.index("k_d [1]")
+    for r in rows[1:]:
+        cells = r.split(",")
+        assert cells[-1] == ("0" if float(cells[kd_col]) == 0.0 else "1"), r
     with open(tmp_path / "gain_map_path_perfect_boundary.json") as f:
         js = json.load(f)
-    assert js["not_proved"] == {"count": 16, "of": 16, "listed": 16,
-                                "cells": js["not_proved"]["cells"]}
-    assert len(js["not_proved"]["cells"]) == 16
+    assert js["not_proved"]["count"] == 4 and js["not_proved"]["of"] == 16
+    assert all(y == 0.0 for _, y in js["not_proved"]["cells"])
     assert "eigenvalues are not certified" in js["method"]
-    assert js["paper_point_proved"] is False
+    assert "12 by a Stein certificate" in js["method"]
+    assert js["paper_point_proved"] is True
     assert mod.main(argv + ["--json"]) == 0
     obj = json.loads(capsys.readouterr().out)
-    assert obj["not_proved"]["count"] == 16
+    assert obj["not_proved"]["count"] == 4
 
 
 def test_unproved_cells_are_marked_on_the_figure():
@@ -225,12 +234,14 @@ def test_unproved_cells_are_marked_on_the_figure():
 
     from analysis.plotting import plot_gain_map
 
-    m = gain_map("path", "perfect", x=("force", 1, 3, 3), y=("k_d", 0.01, 0.3, 3),
+    # eigvals: the k_d = 0 row (root at z = 1 exactly) is not proved
+    m = gain_map("path", "perfect", x=("force", 1, 3, 3), y=("k_d", 0.0, 0.3, 3),
                  method="eigvals", boundary=False)
+    assert m.n_not_proved == 3 and not m.proved[0].any() and m.proved[1:].all()
     art = plot_gain_map(m)
-    assert art["unproved"] is not None and art["unproved"].get_xdata().size == 9
+    assert art["unproved"] is not None and art["unproved"].get_xdata().size == 3
     labels = [t.get_text() for t in art["ax"].get_legend().get_texts()]
-    assert "verdict not proved (9 of 9 cells)" in labels
+    assert "verdict not proved (3 of 9 cells)" in labels
     plt.close("all")
     m2 = gain_map("path", "perfect", x=("force", 1, 3, 3), y=("k_d", 0.01, 0.3, 3),
                   boundary=False)

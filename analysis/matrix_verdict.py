@@ -1,0 +1,428 @@
+r"""Proved stable/unstable verdicts of stacked real matrices (Stein certificates).
+
+:func:`matrix_verdicts` proves, cell by cell, whether a real matrix ``A``
+(a stack ``(m, n, n)``, e.g. the closed-loop matrices a gain map evaluates by
+eigenvalues) is Schur stable (``rho(A) < 1``) or not, by one symmetric
+candidate ``P`` per cell and rigorous floating-point tests.  Where a test
+fails (an eigenvalue within rounding of the unit circle, an ill-conditioned
+eigenbasis, a Jordan block) the cell is *not proved*; the certificate never
+guesses.
+
+Theorem
+-------
+Let ``A`` be real ``n x n``, ``P = P^T`` real and ``M = P - A^T P A``
+positive definite.
+
+(a) If ``P`` is positive definite, ``rho(A) < 1``.
+(b) If ``x^T P x < 0`` for some real ``x``, ``rho(A) > 1``.
+
+This is the use made here of the discrete Lyapunov (Stein) inertia theorem
+(Ostrowski-Schneider 1962, discrete case: H. K. Wimmer, "On the
+Ostrowski-Schneider inertia theorem", J. Math. Anal. Appl. 41 (1973);
+P. Lancaster and M. Tismenetsky, The Theory of Matrices, 2nd ed., 1985,
+Sec. 13.2): ``M > 0`` implies that ``A`` has no eigenvalue on the unit
+circle and as many outside it as ``P`` has negative eigenvalues.  The two
+parts used have a short proof.  For an eigenpair ``A v = l v`` (``v``
+complex, ``v != 0``): ``v^H M v = (1 - |l|^2) v^H P v`` and ``v^H M v > 0``,
+so ``|l| = 1`` is impossible, and (a) follows since ``v^H P v > 0``.  For
+(b): if ``rho(A) < 1``, summing ``y^T P y = y^T M y + (A y)^T P (A y)``
+along ``y = A^k x`` gives ``x^T P x = sum_k (A^k x)^T M (A^k x) > 0``
+(``A^k -> 0``), a contradiction; with ``|l| = 1`` excluded, ``rho(A) > 1``.
+(b) needs only ``M >= 0`` for ``rho(A) >= 1``; ``M > 0`` is tested anyway.
+
+Candidate
+---------
+``A`` is first balanced, ``A <- D^{-1} A D`` with ``D`` diagonal of powers
+of 2 (:func:`_balance`; exact, so the verdict and the entrywise allowance
+below are unchanged).  From the eigendecomposition ``A = V L V^{-1}`` (:func:`numpy.linalg.eig`),
+``W = V^{-1}`` and ``D = diag(1 / (1 - |l_i|^2))``: ``P = Re(W^H D W)``,
+symmetrised.  In exact arithmetic ``W^H D W`` is real (``D`` takes equal
+values on conjugate eigenvalues) and ``P - A^T P A = W^H W > 0``.  ``P`` is
+only a candidate: every inequality below is tested on the *stored* ``P``.
+
+Rigorous tests (``u = 2^-53``, ``gamma_k = k u / (1 - k u)``)
+----------------------------------------------------------------
+1. ``M``'s rounding (N. J. Higham, Accuracy and Stability of Numerical
+   Algorithms, 2nd ed., 2002, eq. (3.13): ``|fl(X Y) - X Y| <= gamma_n |X||Y|``
+   for any order of the inner products).  With ``B = fl(P A)``,
+   ``C = fl(A^T B)``, ``M~ = fl(P - C)``:
+   ``|M~ - M| <= gamma_1 |M~| + gamma_n |A|^T |B| + gamma_n |A|^T |P| |A| = R``
+   entrywise (the bound itself evaluated in floating point and multiplied
+   by ``1 + gamma_{2n+4}``: its terms are non-negative, so rounding can only
+   lower them by that factor; plus ``n 2^-1022`` per entry for underflow).
+   ``S``, the lower triangle of ``M~`` mirrored, is symmetric with
+   ``||S - M||_2 <= ||max(R, R^T)||_inf =: e_M``.
+2. Perturbation allowance.  For every ``A' = A + dA`` with
+   ``|dA| <= eta |A|`` entrywise:
+   ``|(P - A'^T P A') - M| <= |A|^T |P| |dA| + |dA|^T |P| |A| + |dA|^T |P| |dA|
+   <= eta (2 + eta) |A|^T |P| |A|``, added to the last term of ``R`` (so
+   ``R``'s coefficient there is ``gamma_n + eta (2 + eta)``).
+   ``eta = 1e-11`` (:data:`MATRIX_ETA`) is an allowance for the rounding of
+   the matrix's own construction (``symbolic.plant_arrays`` in float64),
+   which is *not* bounded rigorously: a verdict is proved for the matrix as
+   computed and for every matrix within that relative distance of it,
+   entry by entry (structural zeros stay zero).  A normwise allowance
+   (``||dA||_2 <= eta ||A||_F``) was tried and proves nothing on the
+   force-filter map: there ``||P||_F ~ 4e7`` and ``||A||_F^2 ~ 1e5``.
+3. Positive definiteness (S. M. Rump, "Verification of positive
+   definiteness", BIT Numer. Math. 46 (2006) 433-452; Higham Thm. 10.3):
+   if the floating-point Cholesky factorisation (any order of the inner
+   products, correctly rounded sqrt) of ``H~ = fl(H - c I)`` (symmetric
+   ``H``) runs to completion, then ``R~^T R~ = H~ + dH`` with
+   ``|dH| <= gamma_{n+1} |R~|^T |R~|`` and, since
+   ``||r_j||^2 <= H~_jj / (1 - gamma_{n+1})`` (Rump's a-priori bound),
+   ``||dH||_2 <= a tr(H~)``, ``a = gamma_{n+1} / (1 - gamma_{n+1})``;
+   ``H~ = H - c I + F`` with ``|F_jj| <= gamma_1 |H~_jj|``.  So
+   ``H >= (c - gamma_1 max_j H~_jj - a tr(H~)) I =: mu I`` (evaluated rounding
+   upwards, less ``2 n^2 2^-1022`` for underflow).  ``M`` (every ``M'``) is
+   positive definite when ``mu > e_M`` for ``H = S``; ``P`` is when
+   ``mu > 0`` for ``H = P``.
+4. A negative direction: ``x`` the real or imaginary part of the eigenvector
+   of the largest ``|l_i| > 1`` (``x^H P x = d_i < 0`` in exact arithmetic
+   for the complex vector, so one of the two parts has ``x^T P x < 0``);
+   ``q~ = fl(x^T (P x))`` with ``|q~ - x^T P x| <= gamma_{2n+1} |x|^T |P| |x|``
+   (``2 gamma_n + gamma_n^2 <= gamma_{2n+1}``; the bound times
+   ``1 + gamma_{2n+2}``, plus underflow); proved where
+   ``q~ + bound < 0``.
+
+A cell whose eigenvalues say stable tries (1)-(3) with ``P``; one that says
+unstable tries (1), (2), (4).  A verdict is proved only on the side the
+eigenvalues give (they agree wherever a proof exists), so
+``stable = rho < 1`` is unchanged and ``proved`` says which cells are
+certain.  Cells with non-finite entries, a singular ``V`` or a failed test
+are not proved.
+
+Cost: about 12 ``n^3`` flops of batched products and one
+``numpy.linalg.eig`` and ``inv`` per cell, two Cholesky factorisations as
+``n``-step column loops vectorised over the cells (a failure marks its cell,
+never the stack); chunks of ~4 MB of work arrays (at least 64 cells).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["matrix_verdicts", "MATRIX_ETA"]
+
+#: Entrywise relative allowance for the matrices' own construction error,
+#: covered by every proof (item 2 of the module notes).
+MATRIX_ETA = 1e-11
+
+_U = 2.0 ** -53
+_TINY = 2.0 ** -1022
+#: Work bytes per chunk (about 24 real n x n arrays a cell at once), and at
+#: least ``_CHUNK_MIN`` cells a chunk (the per-chunk overhead, ~5 ms at
+#: n = 47, stays below ~10 %); at n = 47 a chunk's work arrays are ~27 MB.
+_CHUNK_BYTES = 4 * 2 ** 20
+_CHUNK_MIN = 64
+
+
+def _gamma(k):
+    return k * _U / (1.0 - k * _U)
+
+
+def _up(x, k):
+    """``x`` (non-negative, computed with ``k`` roundings) raised to an upper
+    bound of its exact value: times ``1 + gamma_{k+1}``, plus ``k`` tiny."""
+    return x * (1.0 + _gamma(k + 1)) + (k + 1) * _TINY
+
+
+def _cholesky_ok(H):
+    """Floating-point Cholesky of the stack ``H`` (m, n, n) (lower triangle
+    read): ``ok`` per cell (every pivot finite and positive).  First
+    :func:`numpy.linalg.cholesky` on the stack (LAPACK ``potrf``, blocked:
+    the same inner products in another order, which Higham's Thm. 10.3
+    allows); where it raises, column by column vectorised over the cells,
+    a failed cell continuing on a unit pivot so that the others are
+    unaffected."""
+    m, n, _ = H.shape
+    try:  # LAPACK potrf on the whole stack (raises if any cell fails)
+        L = np.linalg.cholesky(H)
+        return np.all(np.isfinite(L.reshape(m, -1)), axis=1)
+    except np.linalg.LinAlgError:
+        pass
+    L = np.zeros_like(H)
+    ok = np.ones(m, dtype=bool)
+    for j in range(n):
+        if j:
+            lj = L[:, j, :j]
+            s = H[:, j, j] - np.einsum("ij,ij->i", lj, lj)
+        else:
+            s = H[:, j, j].copy()
+        good = np.isfinite(s) & (s > 0.0)
+        ok &= good
+        s = np.where(good, s, 1.0)
+        d = np.sqrt(s)
+        L[:, j, j] = d
+        if j + 1 < n:
+            col = H[:, j + 1:, j]
+            if j:
+                col = col - np.matmul(L[:, j + 1:, :j], L[:, j, :j, None])[..., 0]
+            L[:, j + 1:, j] = col / d[:, None]
+    ok &= np.all(np.isfinite(L.reshape(m, -1)), axis=1)
+    return ok
+
+
+def _pd_margin(H, c):
+    """Rigorous lower bound ``mu`` of the smallest eigenvalue of the
+    symmetric stacks ``H`` (m, n, n), where the Cholesky factorisation of
+    ``fl(H - c I)`` completes (item 3 of the module notes), else ``-inf``."""
+    m, n, _ = H.shape
+    Ht = H.copy()
+    idx = np.arange(n)
+    Ht[:, idx, idx] = H[:, idx, idx] - c[:, None]
+    ok = _cholesky_ok(Ht)
+    diag = Ht[:, idx, idx]
+    a = _gamma(n + 1) / (1.0 - _gamma(n + 1))
+    tr = _up(np.sum(np.abs(diag), axis=1), n)
+    loss = _up(a * tr + _gamma(1) * np.max(np.abs(diag), axis=1), 3) + 2 * n * n * _TINY
+    # c - loss rounded downwards: subtract a relative ulp more
+    mu = (c - loss) - 2 * _U * (np.abs(c) + loss)
+    return np.where(ok & np.isfinite(mu), mu, -np.inf)
+
+
+def _balance(A, sweeps=6):
+    """``D^{-1} A D`` with ``D`` diagonal of powers of 2, per cell of the
+    stack (balancing in the 1-norm: ``D_ii`` moves the off-diagonal sums of
+    row and column ``i`` towards each other, all ``i`` at once, a few
+    sweeps): exactly similar to ``A`` (a power-of-2 scaling is exact;
+    checked entry by entry, a cell where it is not keeps ``A``).  The
+    certificate of the module notes is invariant under it (so is the
+    entrywise allowance ``|dA| <= eta |A|``) while ``P`` gets better scaled."""
+    m, n, _ = A.shape
+    e = np.zeros((m, n))
+    B = A.copy()
+    idx = np.arange(n)
+    for _ in range(sweeps):
+        absB = np.abs(B)
+        absB[:, idx, idx] = 0.0
+        c, r = np.sum(absB, axis=1), np.sum(absB, axis=2)  # column, row sums
+        use = (c > 0) & (r > 0) & np.isfinite(c) & np.isfinite(r)
+        k = np.round(0.5 * np.log2(np.where(use, r, 1.0) / np.where(use, c, 1.0)))
+        k = np.clip(k, -60.0, 60.0)
+        if not np.any(k):
+            break
+        f = 2.0 ** k
+        B *= f[:, None, :] / f[:, :, None]  # B_ij 2^(k_j - k_i), exact
+        e += k
+    return _exact_or_original(A, B, e)
+
+
+def _exact_or_original(A, B, e):
+    """``B`` where it is exactly ``D^{-1} A D`` (``D = diag(2^e)``), else ``A``."""
+    m = A.shape[0]
+    d = 2.0 ** e
+    exact = np.all((B * d[:, :, None] / d[:, None, :] == A).reshape(m, -1), axis=1)
+    exact &= np.all(np.isfinite(B.reshape(m, -1)), axis=1)
+    B[~exact] = A[~exact]
+    return B
+
+
+def _balance_osborne(A, sweeps=4):
+    """As :func:`_balance`, one row and column at a time (Osborne's
+    iteration, as LAPACK's ``gebal`` without permutations): slower (``n``
+    steps a sweep), balances some cells :func:`_balance` leaves; used on the
+    cells the first try does not prove."""
+    m, n, _ = A.shape
+    e = np.zeros((m, n))
+    B = A.copy()
+    for _ in range(sweeps):
+        for i in range(n):
+            col, row = np.abs(B[:, :, i]), np.abs(B[:, i, :])
+            col[:, i] = 0.0
+            row[:, i] = 0.0
+            c, r = np.sum(col, axis=1), np.sum(row, axis=1)
+            use = (c > 0) & (r > 0) & np.isfinite(c) & np.isfinite(r)
+            k = np.round(0.5 * np.log2(np.where(use, r, 1.0) / np.where(use, c, 1.0)))
+            k = np.clip(k, -60.0, 60.0) * ((c * 2.0 ** k + r * 2.0 ** -k) < 0.95 * (c + r))
+            if not np.any(k):
+                continue
+            f = 2.0 ** k
+            B[:, :, i] *= f[:, None]
+            B[:, i, :] /= f[:, None]
+            e[:, i] += k
+    return _exact_or_original(A, B, e)
+
+
+def _candidates(A):
+    """``(P, lam, V, ok)``: the candidate ``P`` of the module notes, the
+    eigenvalues and eigenvectors; ``ok`` False where ``V`` is singular or
+    anything is non-finite."""
+    m, n, _ = A.shape
+    lam, V = np.linalg.eig(A)
+    ok = np.all(np.isfinite(lam), axis=1) & np.all(np.isfinite(V.reshape(m, -1)), axis=1)
+    W = np.empty_like(V)
+    try:
+        W[:] = np.linalg.inv(np.where(ok[:, None, None], V, np.eye(n)))
+    except np.linalg.LinAlgError:
+        for i in range(m):
+            try:
+                W[i] = np.linalg.inv(V[i]) if ok[i] else np.eye(n)
+            except np.linalg.LinAlgError:
+                ok[i] = False
+                W[i] = np.eye(n)
+    g = 1.0 - np.abs(lam) ** 2
+    ok &= np.all(g != 0.0, axis=1)
+    d = 1.0 / np.where(g != 0.0, g, 1.0)
+    P = np.matmul(np.conj(np.swapaxes(W, 1, 2)), d[:, :, None] * W).real
+    P = 0.5 * (P + np.swapaxes(P, 1, 2))  # exactly symmetric
+    ok &= np.all(np.isfinite(P.reshape(m, -1)), axis=1)
+    return P, lam, V, ok
+
+
+def _stein_margin(A, P, eta):
+    """Rigorous ``(S, e)``: ``S`` symmetric floating point with
+    ``||S - (P - A'^T P A')||_2 <= e`` for every ``A'`` with
+    ``|A' - A| <= eta |A|`` (items 1 and 2 of the module notes)."""
+    m, n, _ = A.shape
+    B = np.matmul(P, A)
+    At = np.swapaxes(A, 1, 2)
+    Mt = P - np.matmul(At, B)
+    absA, absAt = np.abs(A), np.abs(At)
+    R = (_gamma(1) * np.abs(Mt)
+         + _gamma(n) * np.matmul(absAt, np.abs(B))
+         + (_gamma(n) + eta * (2.0 + eta)) * np.matmul(absAt,
+                                                       np.matmul(np.abs(P), absA)))
+    R = _up(R, 2 * n + 3) + n * _TINY
+    Rs = np.maximum(R, np.swapaxes(R, 1, 2))
+    e_m = _up(np.max(np.sum(Rs, axis=2), axis=1), n)
+    low = np.tril(Mt)
+    S = low + np.swapaxes(np.tril(Mt, -1), 1, 2)
+    return S, e_m
+
+
+def _negative_direction(P, lam, V):
+    """True per cell where a real ``x`` with ``x^T P x < 0`` is proved
+    (item 4 of the module notes): the parts of the eigenvector of the
+    largest ``|l|``."""
+    m, n, _ = P.shape
+    i = np.argmax(np.abs(lam), axis=1)
+    v = V[np.arange(m), :, i]
+    out = np.zeros(m, dtype=bool)
+    for x in (v.real, v.imag):
+        q, bound = _quadratic(P, x)
+        # fl(q + bound) < 0 implies q + bound < 0 (rounding is monotone)
+        out |= np.isfinite(q) & np.isfinite(bound) & (q + bound < 0.0)
+    return out
+
+
+def _quadratic(P, x):
+    """``(q, bound)`` per cell: ``q = fl(x^T (P x))`` and an upper bound of
+    ``|q - x^T P x|`` (item 4 of the module notes)."""
+    n = P.shape[-1]
+    x = np.ascontiguousarray(x)
+    q = np.einsum("ij,ij->i", x, np.einsum("ijk,ik->ij", P, x))
+    ax = np.abs(x)
+    bound = _up(_gamma(2 * n + 1) * np.einsum("ij,ij->i", ax,
+                                         np.einsum("ijk,ik->ij", np.abs(P), ax)),
+                2 * n + 1) + 2 * n * _TINY
+    return q, bound
+
+
+def matrix_verdicts(A, eta=MATRIX_ETA):
+    """Proved Schur-stability verdicts of a stack of real matrices.
+
+    Parameters
+    ----------
+    A : array_like, (..., n, n)
+        Real matrices (e.g. closed-loop matrices per model step).
+    eta : float, optional
+        Relative allowance ``|dA| <= eta |A|`` (entrywise) every proof
+        covers (default :data:`MATRIX_ETA`; 0 proves the stored matrices
+        only).
+
+    Returns
+    -------
+    stable : ndarray of bool, (...)
+        ``rho(A) < 1`` by the eigenvalues (:func:`numpy.linalg.eig`).
+    proved : ndarray of bool, (...)
+        The verdict ``stable`` is proved (see the module notes: a Stein
+        certificate ``P - A^T P A > 0`` with ``P > 0``, or with ``x^T P x <
+        0``, verified in floating point with rounding bounds), for ``A``
+        and every ``A + dA`` with ``|dA| <= eta |A|``.
+
+    Raises
+    ------
+    ValueError
+        If ``A`` is not a stack of real square matrices or ``eta`` is not
+        finite and >= 0.
+
+    Examples
+    --------
+    A rotation by 1 rad scaled by ``r``: eigenvalues ``r e^{+-i}``.
+
+    >>> c, s = np.cos(1.0), np.sin(1.0)
+    >>> A = np.array([[[c, -s], [s, c]]]) * np.array([0.999, 1.001, 1 + 1e-13])[:, None, None]
+    >>> st, pr = matrix_verdicts(A)
+    >>> st.tolist(), pr.tolist()
+    ([True, False, False], [True, True, False])
+    """
+    A = np.asarray(A)
+    if A.ndim < 2 or A.shape[-1] != A.shape[-2] or np.iscomplexobj(A) or \
+            not np.issubdtype(A.dtype, np.number):
+        raise ValueError(f"A: expected a real array of shape (..., n, n), got dtype "
+                         f"{A.dtype} and shape {A.shape}")
+    if not (isinstance(eta, (int, float)) and np.isfinite(eta) and eta >= 0):
+        raise ValueError(f"eta={eta!r}: expected a finite number >= 0")
+    shape, n = A.shape[:-2], A.shape[-1]
+    A = np.asarray(A, dtype=float).reshape((int(np.prod(shape)), n, n))
+    m = A.shape[0]
+    stable = np.zeros(m, dtype=bool)
+    proved = np.zeros(m, dtype=bool)
+    if n == 0:
+        stable[:] = True
+        proved[:] = True
+        return stable.reshape(shape), proved.reshape(shape)
+    step = max(_CHUNK_MIN, _CHUNK_BYTES // (8 * n * n * 24))
+    for a in range(0, m, step):
+        sl = slice(a, min(m, a + step))
+        st, pr = _chunk(A[sl], float(eta))
+        stable[sl], proved[sl] = st, pr
+    return stable.reshape(shape), proved.reshape(shape)
+
+
+def _chunk(A, eta):
+    """``(stable, proved)`` of a chunk; the cells not proved after
+    :func:`_balance` are tried once more after :func:`_balance_osborne`."""
+    m, n, _ = A.shape
+    finite = np.all(np.isfinite(A.reshape(m, -1)), axis=1)
+    A = np.where(finite[:, None, None], A, 0.0)
+    with np.errstate(all="ignore"):
+        stable, proved = _certify(_balance(A), finite, eta)
+        again = np.flatnonzero(~proved & finite)
+        if again.size:
+            st2, pr2 = _certify(_balance_osborne(A[again]), finite[again], eta)
+            proved[again] = pr2 & (st2 == stable[again])
+    return stable, proved
+
+
+def _certify(A, finite, eta):
+    """The tests of the module notes on the (balanced) stack ``A``."""
+    m, n, _ = A.shape
+    P, lam, V, ok = _candidates(A)
+    stable = np.max(np.abs(lam), axis=1) < 1.0
+    ok &= finite
+    P = np.where(ok[:, None, None], P, np.eye(n))
+    S, e = _stein_margin(A, P, eta)
+    e = np.where(np.isfinite(e), e, np.inf)
+    # the shift: the error bound plus the Cholesky's own loss (item 3),
+    # and 1/16 more; mu > e (tested) then proves S - e I > 0
+    idx = np.arange(n)
+    dS = np.abs(S[:, idx, idx])
+    a = _gamma(n + 1) / (1.0 - _gamma(n + 1))
+    loss = a * np.sum(dS, axis=1) + _gamma(1) * np.max(dS, axis=1)
+    c = 1.0625 * (e + loss) + 4 * n * n * _TINY
+    c = np.where(np.isfinite(c), c, 0.0)
+    m_ok = ok & (_pd_margin(S, c) > e)
+    proved = np.zeros(m, dtype=bool)
+    st = m_ok & stable
+    if np.any(st):
+        Ps = P[st]
+        dP = np.abs(Ps[:, idx, idx])
+        cp = 1.0625 * (a * np.sum(dP, axis=1) + _gamma(1) * np.max(dP, axis=1)) \
+            + 4 * n * n * _TINY
+        proved[st] = _pd_margin(Ps, cp) > 0.0
+    un = m_ok & ~stable
+    if np.any(un):
+        proved[un] = _negative_direction(P[un], lam[un], V[un])
+    return stable, proved
