@@ -421,9 +421,9 @@ def _proof_note(n_unproved, n_cells, n_counted, n_unit, eig_why=(), n_stein=0):
     if eig_why and n_unproved + n_stein == n_cells and not (n_counted or n_unit):
         # every group on eigenvalues: only the Stein certificates prove
         return (f"{n_unproved} of {n_cells} cells not proved (eigenvalues are not "
-                f"certified: {why}; verdicts proved "
-                + (stein if n_stein else "by no Stein certificate of the closed-loop "
-                   "matrices") + ")")
+                f"certified: {why}; "
+                + (stein if n_stein else "no Stein certificate of the closed-loop "
+                   "matrices holds") + ")")
     how = [f"eigenvalue radii, not certified, on some groups: {why}"] if eig_why else []
     if n_stein:
         how.append(stein)
