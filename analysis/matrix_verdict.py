@@ -49,7 +49,9 @@ Rigorous tests (``u = 2^-53``, ``gamma_k = k u / (1 - k u)``)
    ``|M~ - M| <= gamma_1 |M~| + gamma_n |A|^T |B| + gamma_n |A|^T |P| |A| = R``
    entrywise (the bound itself evaluated in floating point and multiplied
    by ``1 + gamma_{2n+4}``: its terms are non-negative, so rounding can only
-   lower them by that factor; plus ``n 2^-1022`` per entry for underflow).
+   lower them by that factor; plus ``3 n (1 + n max|A_ij|) 2^-1022`` per
+   entry for underflow: each inner product's underflow error is at most
+   ``n 2^-1074``, carried through one more product with ``|A|``).
    ``S``, the lower triangle of ``M~`` mirrored, is symmetric with
    ``||S - M||_2 <= ||max(R, R^T)||_inf =: e_M``.
 2. Perturbation allowance.  For every ``A' = A + dA`` with
@@ -74,7 +76,8 @@ Rigorous tests (``u = 2^-53``, ``gamma_k = k u / (1 - k u)``)
    ``||dH||_2 <= a tr(H~)``, ``a = gamma_{n+1} / (1 - gamma_{n+1})``;
    ``H~ = H - c I + F`` with ``|F_jj| <= gamma_1 |H~_jj|``.  So
    ``H >= (c - gamma_1 max_j H~_jj - a tr(H~)) I =: mu I`` (evaluated rounding
-   upwards, less ``2 n^2 2^-1022`` for underflow).  ``M`` (every ``M'``) is
+   upwards, less ``2 n (2 n + max_j H~_jj) 2^-1022`` for underflow, above
+   the multiples of ``n (2 n + max_j H_jj) 2^-1074`` of Rump's analysis).  ``M`` (every ``M'``) is
    positive definite when ``mu > e_M`` for ``H = S``; ``P`` is when
    ``mu > 0`` for ``H = P``.
 4. A negative direction: ``x`` the real or imaginary part of the eigenvector
@@ -175,7 +178,8 @@ def _pd_margin(H, c):
     diag = Ht[:, idx, idx]
     a = _gamma(n + 1) / (1.0 - _gamma(n + 1))
     tr = _up(np.sum(np.abs(diag), axis=1), n)
-    loss = _up(a * tr + _gamma(1) * np.max(np.abs(diag), axis=1), 3) + 2 * n * n * _TINY
+    dmax = np.max(np.abs(diag), axis=1)
+    loss = _up(a * tr + _gamma(1) * dmax, 3) + 2 * n * (2 * n + dmax) * _TINY
     # c - loss rounded downwards: subtract a relative ulp more
     mu = (c - loss) - 2 * _U * (np.abs(c) + loss)
     return np.where(ok & np.isfinite(mu), mu, -np.inf)
@@ -283,7 +287,8 @@ def _stein_margin(A, P, eta):
          + _gamma(n) * np.matmul(absAt, np.abs(B))
          + (_gamma(n) + eta * (2.0 + eta)) * np.matmul(absAt,
                                                        np.matmul(np.abs(P), absA)))
-    R = _up(R, 2 * n + 3) + n * _TINY
+    amax = np.max(absA.reshape(m, -1), axis=1)
+    R = _up(R, 2 * n + 3) + (3 * n * _TINY * (1.0 + n * amax))[:, None, None]
     Rs = np.maximum(R, np.swapaxes(R, 1, 2))
     e_m = _up(np.max(np.sum(Rs, axis=2), axis=1), n)
     low = np.tril(Mt)
