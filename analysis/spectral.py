@@ -203,13 +203,16 @@ def _resolve(task, user, fixed):
     return params
 
 
-def _coefficients(task, user, timing, params, narrow=False):
+def _coefficients(task, user, timing, params, narrow=False, bound=False):
     """Closed-form coefficients and their relative rounding bound (or None);
     ``narrow``: only the columns that have a term (``(cols, values, width)``,
-    :func:`symbolic.plants._structure_from`)."""
+    :func:`symbolic.plants._structure_from`); ``bound``: a bound for every
+    closed form (the short ones too, where two terms may cancel), not only
+    for the lifted human loop's (``"max"``: its largest value only)."""
     from symbolic.plants import _structure_coefficients
 
-    return _structure_coefficients(task, user, **timing, **params, narrow=narrow)
+    return _structure_coefficients(task, user, **timing, **params, narrow=narrow,
+                                   bound=bound)
 
 
 #: Largest relative error of closed-form coefficients the certificates take
@@ -299,8 +302,10 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
     def _compute(ix):
         # the columns that have a term only (polyradius._Rows: the others are
         # exact zeros), the dense rows' values bitwise
+        # with every closed form's rounding bound: a short form's two terms can
+        # cancel (up to ~1e3 times the certificates' default box, audit5)
         (cols, vals, width), rel = _coefficients(task, user, timing, sub_params(ix),
-                                                 narrow=True)
+                                                 narrow=True, bound="max")
         if rel is not None:
             worst[0] = max(worst[0], float(rel.max(initial=0.0)))
         m = len(range(*ix.indices(size))) if isinstance(ix, slice) else np.size(ix)
@@ -488,8 +493,7 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
             note=vnote, n_counted=int(v["n_counted"]), n_unit_root=int(v["n_unit_root"]))
     # eigenvalue radii; with verdict (and no count to come) the Stein
     # certificates of the same matrices (analysis.matrix_verdict)
-    stein = (np.zeros(int(np.prod(shape)), dtype=bool)
-             if verdict and inexact is None else None)
+    stein = np.zeros(int(np.prod(shape)), dtype=bool) if verdict else None
     if int(np.prod(shape)) == 1:  # one point (a map's design point): the probe is it
         A1 = np.asarray(probe.A).reshape(-1, n, n)
         rho = _radius_of_stack(A1).reshape(shape)
@@ -508,7 +512,7 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
         return rho, step, note, 0
     if inexact is not None:  # too inexact for a certified radius; a count may do
         return rho, step, note, 0, _inexact_verdict(task, user, timing, cont, shape, rho,
-                                                    inexact, rows)
+                                                    inexact, rows, stein.reshape(shape))
     why = ("method='eigvals'" if method == "eigvals" else
            "no closed-form characteristic polynomial")
     return rho, step, note, 0, _stein_verdict(rho, stein.reshape(shape), why)
@@ -532,7 +536,7 @@ def _stein_verdict(rho, proved, why):
         n_stein=int(np.count_nonzero(proved)))
 
 
-def _inexact_verdict(task, user, timing, cont, shape, rho, rel, rows=None):
+def _inexact_verdict(task, user, timing, cont, shape, rho, rel, rows=None, stein=None):
     """The verdict of a group whose closed-form coefficients are rounded to a
     relative ``rel > _COEF_REL_MAX`` (radius by eigenvalues, not certified):
     a certified count of the zeros in ``|z| < 1`` over the box widened by
@@ -551,14 +555,14 @@ def _inexact_verdict(task, user, timing, cont, shape, rho, rel, rows=None):
         dense[:, cols] = vals
         st, ok = _count_verdicts(dense, rel)
         stable = np.where(ok, st, np.asarray(rho < 1.0).reshape(-1))
-        return _inexact_note(shape, stable, ok, rel)
+        return _inexact_note(shape, stable, ok, rel, rho, stein)
     flat = {k: (float(v) if np.ndim(v) == 0 else np.broadcast_to(v, shape).reshape(-1))
             for k, v in cont.items()}
     stable = np.asarray(rho < 1.0).reshape(-1).copy()
     proved = np.zeros(size, dtype=bool)
     for sl in _slices(size, 4096):
         sub = {k: (v if np.ndim(v) == 0 else v[sl]) for k, v in flat.items()}
-        coef, r = _coefficients(task, user, timing, sub)
+        coef, r = _coefficients(task, user, timing, sub, bound=True)
         m = sl.stop - sl.start
         coef = np.asarray(coef, dtype=float)
         coef = np.broadcast_to(coef, (m, coef.shape[-1]))
@@ -569,21 +573,37 @@ def _inexact_verdict(task, user, timing, cont, shape, rho, rel, rows=None):
         seg = stable[sl]
         seg[ok] = st[ok]
         proved[sl] = ok
-    return _inexact_note(shape, stable, proved, rel)
+    return _inexact_note(shape, stable, proved, rel, rho, stein)
 
 
-def _inexact_note(shape, stable, proved, rel):
-    """The :class:`RadiusVerdict` of :func:`_inexact_verdict`."""
+def _inexact_note(shape, stable, proved, rel, rho=None, stein=None):
+    """The :class:`RadiusVerdict` of :func:`_inexact_verdict`: the count's
+    verdicts, and where the count decides nothing the Stein certificate of
+    the closed-loop matrix (``stein``: :func:`_stein_proved`, on the side of
+    ``rho < 1``; it needs no coefficients)."""
+    from .matrix_verdict import MATRIX_ETA
+
     size = int(np.prod(shape))
-    n_np = int(size - np.count_nonzero(proved))
+    stable, proved = stable.reshape(shape), proved.reshape(shape)
+    n_count = int(np.count_nonzero(proved))
+    n_stein = 0
+    if stein is not None:
+        add = np.asarray(stein).reshape(shape) & ~proved
+        n_stein = int(np.count_nonzero(add))
+        if n_stein:
+            stable = np.where(add, np.asarray(rho).reshape(shape) < 1.0, stable)
+            proved = proved | add
+    n_np = size - n_count - n_stein
     return RadiusVerdict(
-        stable=stable.reshape(shape), proved=proved.reshape(shape),
+        stable=stable, proved=proved,
         radius_certified=np.zeros(shape, dtype=bool),
         note=(f"{n_np} of {size} points not proved (eigenvalue radii, not certified: "
               f"closed-form coefficients too inexact, rounded to a relative {rel:.2g}; "
-              f"{size - n_np} decided by a certified zero count in |z| < 1 over that "
-              f"rounding)"),
-        n_counted=size - n_np)
+              f"{n_count} decided by a certified zero count in |z| < 1 over that "
+              f"rounding" + (f", {n_stein} by a Stein certificate of the closed-loop "
+                             f"matrix (analysis.matrix_verdict, every A + dA with |dA| <= "
+                             f"{MATRIX_ETA:g} |A|)" if n_stein else "") + ")"),
+        n_counted=n_count, n_stein=n_stein)
 
 
 def _no_proof(rho, why):

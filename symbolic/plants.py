@@ -160,7 +160,9 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
     With ``narrow``: ``((cols, values, n + 1), relerr)``, only the columns
     that have a term (ascending; every other coefficient is an exact 0),
     ``values`` and ``relerr`` of shape ``shape + (cols.size,)``, the dense
-    result's values bitwise.
+    result's values bitwise; with ``narrow`` and ``bound="max"`` (the short
+    forms) ``relerr`` is only the largest bound over cells and columns (a
+    0-d array: a column of one term needs no per-cell work).
     """
     _, bm, bh = _coefficients(task, user, p, shape)
     Ta = -T * p["error_scale"] * bm
@@ -184,6 +186,8 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
             cols = np.array(sorted(terms), dtype=np.int64)
             # (columns,) + shape, seen as shape + (columns,): columns contiguous
             vals = np.zeros((cols.size,) + shape)
+            if bound == "max":
+                return (cols, np.moveaxis(vals, 0, -1), n + 1), _max_bound(terms, cols, vals)
             mag = np.zeros((cols.size,) + shape) if bound else None
             cnt = np.zeros(cols.size)
             for i, col in enumerate(cols):
@@ -200,6 +204,33 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
                     (-1,) + (1,) * len(shape)) * mag / np.abs(vals)
             rel[(vals == 0) & (mag == 0)] = 0.0
             return (cols, np.moveaxis(vals, 0, -1), n + 1), np.moveaxis(rel, 0, -1)
+
+        def _max_bound(terms, cols, vals):
+            # vals filled as above; the largest bound over cells and columns
+            # (the same formula): a column of one term is that term exactly
+            # (0 + t), so its bound is (1 + extra + 4) eps wherever t != 0;
+            # only a column of two or more terms can cancel
+            eps = np.finfo(float).eps
+            worst = (extra[0] + 5) * eps
+            for i, col in enumerate(cols):
+                tl = terms[col] if col != 0 else terms[col][1:]
+                for term in terms[col]:
+                    vals[i] += term
+                if len(tl) < 2:
+                    continue
+                mag = np.abs(tl[0])
+                for term in tl[1:]:
+                    mag = mag + np.abs(term)
+                if col == 0:
+                    mag = mag + 1.0
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    r = mag / np.abs(vals[i])
+                r = np.where((vals[i] == 0) & (mag == 0), 0.0, r)
+                # np.maximum: a nan (a non-finite term) stays nan, as rel.max() does
+                worst = float(np.maximum(worst, (len(tl) + extra[0] + 4) * eps * np.max(r)))
+            # times 1 + 4 eps: at least the per-cell formula's value however its
+            # three roundings fall (the same formula in another order)
+            return np.asarray(worst * (1.0 + 4.0 * eps))
     else:
         coef = np.zeros(shape + (n + 1,))
         coef[..., 0] = 1.0
