@@ -38,6 +38,7 @@ import numpy as np
 
 from ..fixture import _EPS
 from ..tasks import euler_xyz_matrix
+from .core import _batch_status
 
 __all__ = []
 
@@ -83,12 +84,7 @@ def _run_rcm_canonical(cone, robot, sensor, user, human, P, timing, n_ticks,
     zeroB = np.zeros(B)
     true_ring_e = np.zeros((dh + 1, B)) if is_human else None
     vbuf = np.zeros((d + 1, 3, B))
-    active = np.ones(B, dtype=bool)
-    all_active = True
-    diverged = np.zeros(B, dtype=bool)
-    div_time = np.full(B, np.inf)
-    done = np.zeros(B, dtype=bool)
-    end_time = np.full(B, np.nan)
+    active, all_active, diverged, div_time, done, end_time = _batch_status(B)
     target = None if n_rev is None else 2.0 * math.pi * n_rev
     az_total = np.zeros(B)
     n_rec = n_ticks + 1

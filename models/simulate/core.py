@@ -85,6 +85,29 @@ def _camera_reading(sensor, pos, cam_noise, frame):
     return mx, my
 
 
+def _batch_status(B):
+    """The run-status arrays every tick loop starts from, for ``B`` runs:
+    ``(active, all_active, diverged, div_time, done, end_time)`` (all
+    active, none diverged (time inf) or done (end time nan))."""
+    return (np.ones(B, dtype=bool), True, np.zeros(B, dtype=bool), np.full(B, np.inf),
+            np.zeros(B, dtype=bool), np.full(B, np.nan))
+
+
+def _noise_draws(K, sig, sensor, N, rngs, member_rng):
+    """One chunk's random draws, in the loops' order: the operator's noise
+    for ``K`` ticks (``sig.noise_chunk``, :class:`models.users._HumanSignals`;
+    None without an operator, ``sig`` None) and the sensor's, ``K // N + 1``
+    frames (the last tick's included) x 2 axes from each member's generator
+    (None without sensor noise)."""
+    noise = sig.noise_chunk(K) if sig is not None else None
+    sens = None
+    if sensor.noise > 0:
+        nf = K // N + 1
+        sens = np.stack([g.standard_normal((nf, 2)) for g in rngs],
+                        axis=-1)[..., member_rng] * sensor.noise
+    return noise, sens
+
+
 def _end_time(s_now, prev_s, end, k, N, T, B):
     """Time (s) at which each run's path coordinate reached ``end`` (m),
     interpolated linearly between the previous frame's ``prev_s`` and this
@@ -253,12 +276,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         vq = collections.deque(np.zeros((2, B)) for _ in range(d))
     alpha = robot.lag_alpha
     vlag = np.zeros((2, B)) if alpha < 1.0 else None
-    active = np.ones(B, dtype=bool)
-    all_active = True
-    diverged = np.zeros(B, dtype=bool)
-    div_time = np.full(B, np.inf)
-    done = np.zeros(B, dtype=bool)
-    end_time = np.full(B, np.nan)
+    active, all_active, diverged, div_time, done, end_time = _batch_status(B)
     prev_s = np.full(B, geom.start)
     end = geom.end
     rec = _Recorder(n_ticks, stride, B, 2, 2, pad=1)
@@ -289,12 +307,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         if k % chunk == 0 and k < n_ticks:
             K = min(chunk, n_ticks - k)
             k0 = k
-            if is_human:
-                noise = sig.noise_chunk(K)
-            if sensor.noise > 0:
-                nf = K // N + 1  # frames in the chunk, and the last tick
-                cam_noise = np.stack([g.standard_normal((nf, 2)) for g in rngs],
-                                     axis=-1)[..., member_rng] * sensor.noise
+            noise, cam_noise = _noise_draws(K, sig, sensor, N, rngs, member_rng)
         frame = k % N == 0
         if frame:
             j = k // N

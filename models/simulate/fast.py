@@ -12,8 +12,8 @@ import numpy as np
 from ..fixture import _EPS, _frame_terms, _velocity_single
 from ..tasks import SinePath
 from ..users import _HumanSignals
-from .core import (_TOL_FACTOR, _all, _any, _c0, _camera_reading, _end_time, _guess,
-                   _path_closest)
+from .core import (_TOL_FACTOR, _all, _any, _batch_status, _c0, _camera_reading, _end_time,
+                   _guess, _noise_draws, _path_closest)
 from .results import _Recorder
 
 __all__ = []
@@ -557,6 +557,7 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
             return _path_closest(geom, px, py, guess, tol)
     M = 2 if is_human and L >= 1 else 1  # frames per law block
     frame_terms = _FrameTerms(B, kd)  # of a one-frame block
+    sig = None
     if is_human:
         sig = _HumanSignals(human, F, 2, T, rngs, member_rng)
         sig.start_push(N * T)
@@ -579,12 +580,7 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
     fblk = V[:, d:]  # the block's forces, then (in place) its velocities
     frec = flast = None
     acc = np.empty((N + 1, 2, B))
-    active = np.ones(B, dtype=bool)
-    all_active = True
-    diverged = np.zeros(B, dtype=bool)
-    div_time = np.full(B, np.inf)
-    done = np.zeros(B, dtype=bool)
-    end_time = np.full(B, np.nan)
+    active, all_active, diverged, div_time, done, end_time = _batch_status(B)
     prev_s = np.full(B, geom.start)
     end = geom.end
     rec = _Recorder(n_ticks, stride, B, 2, 2, pad=1)
@@ -616,12 +612,7 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
         if k % chunk == 0 and k < n_ticks:
             K = min(chunk, n_ticks - k)
             k0 = k
-            if is_human:
-                noise = sig.noise_chunk(K)
-            if sensor.noise > 0:
-                nf = K // N + 1
-                cam_noise = np.stack([g.standard_normal((nf, 2)) for g in rngs],
-                                     axis=-1)[..., member_rng] * sensor.noise
+            noise, cam_noise = _noise_draws(K, sig, sensor, N, rngs, member_rng)
         if k % N:  # the run ends between frames (as _run_path: the last
             # record keeps the error of the last frame)
             rec.add(k * T, pos, f, true_cp[5], true_cp[0])

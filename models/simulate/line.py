@@ -23,7 +23,7 @@ import numpy as np
 from ..fixture import _frame_terms, _velocity_single
 from ..tasks import LinePath
 from ..users import _HumanSignals
-from .core import _end_time, _path_closest
+from .core import _batch_status, _end_time, _path_closest
 from .results import _Recorder
 
 __all__ = []
@@ -66,12 +66,7 @@ def _run_line_true(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
     M = dh + N + 1
     ymem = np.zeros((M, B))
     vhist = np.zeros((2, d, B))
-    active = np.ones(B, dtype=bool)
-    all_active = True
-    diverged = np.zeros(B, dtype=bool)
-    div_time = np.full(B, np.inf)
-    done = np.zeros(B, dtype=bool)
-    end_time = np.full(B, np.nan)
+    active, all_active, diverged, div_time, done, end_time = _batch_status(B)
     prev_s = np.full(B, geom.start)
     end = geom.end
     rec = _Recorder(n_ticks, stride, B, 2, 2, pad=1)

@@ -18,7 +18,7 @@ from ..fixture import _last, _norm_c, _unit_c, _velocity_single
 from ..tasks import euler_xyz_from_matrix, euler_xyz_rates, tool_axis
 from ..controller import _dg_unit, _mass_step, _rotate_z
 from ..users import _HumanSignals
-from .core import (_any, _c0)
+from .core import _any, _batch_status, _c0, _noise_draws
 from .results import _Recorder
 
 __all__ = []
@@ -127,12 +127,7 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
     alpha = robot.lag_alpha
     vlag = np.zeros((3, B)) if alpha < 1.0 else None
     joint_hold = robot.joint_hold == "joint"
-    active = np.ones(B, dtype=bool)
-    all_active = True
-    diverged = np.zeros(B, dtype=bool)
-    div_time = np.full(B, np.inf)
-    done = np.zeros(B, dtype=bool)
-    end_time = np.full(B, np.nan)
+    active, all_active, diverged, div_time, done, end_time = _batch_status(B)
     az_total = np.zeros(B)
     z = tool_axis(t1, t2)
     az_prev = np.arctan2(z[1], z[0])
@@ -201,12 +196,7 @@ def _run_rcm(cone, robot, sensor, user, human, P, timing, n_ticks, stride,
         if k % chunk == 0 and k < n_ticks:
             K = min(chunk, n_ticks - k)
             k0 = k
-            if is_human:
-                noise = sig.noise_chunk(K)
-            if sensor.noise > 0:
-                nf = K // N + 1  # frames in the chunk, and the last tick
-                enc_noise = np.stack([g.standard_normal((nf, 2)) for g in rngs],
-                                     axis=-1)[..., member_rng] * sensor.noise
+            noise, enc_noise = _noise_draws(K, sig, sensor, N, rngs, member_rng)
         frame = k % N == 0
         if frame:
             j = k // N
