@@ -101,6 +101,10 @@ def test_sampled_box_map_is_not_certified_and_a_non_kd_axis_has_no_robust_set(mo
     m = gain_map("path", "human", x=("force", 1.0, 4.0, 2), y=("k_d", 0.0, 0.3, 3),
                  arm_mass=(0.5, 1.0), force_filter_hz=10.0)
     assert m.certified is False and "NOT certified" in m.box_note
+    # so no stable cell is proved for the box (audit5: fails when an
+    # uncertified column's set is taken as a proof); stable cells exist
+    st, pr = np.asarray(m.stable), np.asarray(m.proved)
+    assert st.any() and not (st & pr).any()
     assert "NOT certified" in m.boundary_method
     m2 = gain_map("path", "human", x=("force", 1.0, 4.0, 2), y=("human_gain", 100, 500, 2),
                   arm_mass=(0.5, 1.0), **TICK)

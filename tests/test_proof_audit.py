@@ -3,7 +3,8 @@
 :func:`analysis.polycluster._rouche_discs` (the Rouche disc against the
 linear part, for near-double roots) at centres where its Taylor term
 decides, and the per-cell proofs of box gain maps (:mod:`analysis.boxmap`)
-next to the robust set's ends and where the set is not certified.  Each
+next to the robust set's ends (where the set is not certified:
+tests/test_boxmap.py's sampled box map, which builds that map).  Each
 test fails with its term or condition weakened (mutation testing, named per
 test), which no earlier test caught.
 
@@ -97,22 +98,3 @@ def test_box_map_cells_within_the_tolerance_of_the_set_end_are_not_proved():
     inner = ys > hi - tol  # -0.5 tol (the others: -3, -2.4, -1.75, -1.1)
     assert st[inner].all() and not pr[inner].any()  # stable, within the tolerance
     assert pr[~inner].all()  # farther in: proved
-
-
-def test_box_map_with_an_uncertified_robust_set_proves_no_stable_cell(monkeypatch):
-    # a loop without a checked polynomial family (made so here, as in
-    # tests/test_boxmap.py): the robust sets are of sampled operators, NOT
-    # certified, so no stable cell is proved for the box.  Fails when an
-    # uncertified column's set is taken as a proof
-    from analysis import robust_bnb
-    from analysis.gainmap import gain_map
-
-    def no_family(*a, **k):
-        raise robust_bnb.NoFamily("no family (test)")
-
-    monkeypatch.setattr(robust_bnb, "lifted_method", no_family)
-    m = gain_map("path", "human", x=("force", 1.0, 4.0, 2), y=("k_d", 0.0, 0.3, 3),
-                 arm_mass=(0.5, 1.0), force_filter_hz=10.0)
-    assert m.certified is False
-    st, pr = np.asarray(m.stable), np.asarray(m.proved)
-    assert st.any() and not (st & pr).any()
