@@ -8,7 +8,10 @@ maps
     The README main job's maps (``scripts/gain_map.py`` with no options:
     rcm/path x perfect/human, force x k_d, ``n`` x ``n``, paper defaults)
     through :func:`analysis.gainmap.gain_map` (``method="auto"``, no
-    boundary), best of ``repeat``.  Against, on random subsamples of the same
+    boundary), best of ``repeat`` (scripts/bench.py's ``--maps-repeat``,
+    default 9: a 200 x 200 map takes 5-40 ms, and a min of 3 read up to
+    1.5x the min of 12 on this shared machine), and so are its baselines
+    below.  Against, on random subsamples of the same
     cells: per-cell python-control (``symbolic.closed_loop(...).poles()``, a
     ``control.StateSpace`` per cell) and batched ``numpy.linalg.eigvals`` of
     the stacked closed-loop matrices of :func:`symbolic.plant_arrays` (the
@@ -362,7 +365,7 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
     closed_loop(task, user, force=float(F[0]), k_d=float(K[0]), **p).poles()  # warm
     t_ctrl, r_ctrl = _best(lambda: np.array([
         np.abs(closed_loop(task, user, force=float(F[i]), k_d=float(K[i]),
-                           **p).poles()).max() for i in ctrl]), max(1, repeat - 1))
+                           **p).poles()).max() for i in ctrl]), repeat)
     rate = size / t_map
     eig_rate = cells.size / t_eig
     ctrl_rate = ctrl.size / t_ctrl

@@ -74,7 +74,8 @@ paper maps, Monte Carlo, gate (:mod:`bench.bench_maps`)
 ``--json`` prints one JSON object; every timing (batched and baseline) is
 the best of ``--repeat`` runs (default 3; the simulation's of
 ``--sim-repeat``, default 7, its batch being five times longer than its
-baseline), which damps the noise of a shared machine the same way on both
+baseline; the four paper maps' and their baselines' of ``--maps-repeat``,
+default 9, a map taking only 5-40 ms), which damps the noise of a shared machine the same way on both
 sides.  The ``*_cpu_*`` figures are the
 same ratios from the best process CPU times (``time.process_time``), which
 other processes on a shared machine disturb less than wall time.  Both sides run with one BLAS
@@ -313,6 +314,10 @@ def main(argv=None):
                    help="grid side of the dense-sampling baseline of the robust k_d "
                         "set (default 5: 125 operators)")
     p.add_argument("--repeat", type=int, default=3, help="best of N (default 3)")
+    p.add_argument("--maps-repeat", type=int, default=9,
+                   help="best of N for the four paper maps and their baselines "
+                        "(default 9: a map takes 5-40 ms, and on a shared machine "
+                        "a best of 3 read up to 1.5x the best of 12)")
     p.add_argument("--sim-repeat", type=int, default=7,
                    help="best of N for the simulation (default 7: its batch runs "
                         "five times longer than its baseline, and on a shared "
@@ -330,7 +335,8 @@ def main(argv=None):
     add_progress_option(p)
     args = p.parse_args(argv)
     for opt in ("map_n", "baseline_cells", "kd_points", "kd_baseline_points",
-                "sim_batch", "sim_baseline", "memory_n", "repeat", "sim_repeat",
+                "sim_batch", "sim_baseline", "memory_n", "repeat", "maps_repeat",
+                "sim_repeat",
                 "main_job_n", "startup_repeat",
                 "maps_n", "control_cells", "eig_cells", "mc_samples", "human_memory_n",
                 "robust_dense_n"):
@@ -378,7 +384,7 @@ def main(argv=None):
         out.update(bench_validate(args.validate_repeat))
         bar.update(1)
         bar.set_postfix_str("paper maps")
-        out["maps"] = bench_maps(args.maps_n, args.repeat, args.control_cells,
+        out["maps"] = bench_maps(args.maps_n, args.maps_repeat, args.control_cells,
                                  args.eig_cells)
         bar.update(1)
         bar.set_postfix_str("monte carlo")

@@ -434,6 +434,7 @@ def test_simulate_cli_names_the_option(args, text):
     ("bench.py", ["--sim-duration", "inf"], "--sim-duration: sim_duration=inf is outside (0, 120]"),
     ("bench.py", ["--sim-duration", "1e300"], "sim_duration=1e+300 is outside (0, 120]"),
     ("bench.py", ["--map-n", "100000"], "--map-n: map_n=100000 is outside [2, 2000]"),
+    ("bench.py", ["--maps-repeat", "0"], "--maps-repeat=0 is outside [1, inf)"),
     ("explain_paper.py", ["--duration", "1e300", "--no-figures"],
      "--duration: duration=1e+300 is outside (0, 600]"),
     ("explain_paper.py", ["--locus-points", "10000000", "--no-figures"],
