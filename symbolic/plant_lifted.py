@@ -98,7 +98,7 @@ def _lifted_tables(chi_exps, N, nt, r):
     return tuple(p0_rows), tuple(q_rows)
 
 
-def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False):
+def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False, bound=True):
     r"""Characteristic coefficients of the lifted (``N > 1``) human loop.
 
     The tick-rate loop without the fixture, ``x[k+1] = M x[k] + b u[k]``, has
@@ -141,7 +141,10 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False):
     coefficient; 0 where the coefficient is 0).  With ``narrow``: only the
     columns that have a term, ``((cols, values, n + 1), relerr)`` with
     ``values`` and ``relerr`` of shape ``shape + (cols.size,)`` (every other
-    coefficient is an exact 0; the values are the dense result's, bitwise).
+    coefficient is an exact 0; the values are the dense result's, bitwise);
+    with ``narrow`` and ``bound="max"`` the bound is one value (a 0-d array)
+    not below the per-cell bound's largest over cells and columns, computed
+    column by column (:func:`_narrow_max`; the values bitwise the same).
     """
     N, L = st.sensor_ticks, st.latency_frames
     dh, m, nt, n = st.human_delay_ticks, st.error_line, st.n_tick, st.n_states
@@ -195,9 +198,11 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False):
         Qmag[..., col] += np.abs(term)
         count[col] += 1
     Ta = np.asarray(Ta, dtype=float)
+    nzc = np.flatnonzero(count)
+    if narrow and bound == "max":
+        return _narrow_max(nzc, p0, p0mag, Q, Qmag, count, Ta, N, shape, n)
     # only the columns with a term (the rest are exact zeros): p0 + Ta Q
     # there, in one (columns, cells) block, scattered into the dense result
-    nzc = np.flatnonzero(count)
     p0c = np.moveaxis(p0[..., nzc], -1, 0)
     Qc = np.moveaxis(Q[..., nzc], -1, 0)
     cnz = Ta[None] * Qc
@@ -234,6 +239,115 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False):
     rel[..., nzc] = np.moveaxis(np.broadcast_to(rnz, (nzc.size,) + full), 0, -1)
     coef[..., 0] = 1.0  # monic (exact: the single term w^(N nt))
     return coef, rel
+
+
+def _narrow_max(nzc, p0, p0mag, Q, Qmag, count, Ta, N, shape, n):
+    r"""The ``narrow`` result of :func:`_lifted_coefficients` with the bound's
+    largest value only (``bound="max"``), one column at a time.
+
+    The values are the per-cell code's, bitwise (``c = p0 + T a Q``, the same
+    operations on the same operands); the bound ``rel = k (p0mag + |T a|
+    Qmag) / |c|`` (``k = (terms + N + 6) eps``, exact zeros 0) is its
+    largest value over cells and columns, found per column by the column's
+    kind (the README path/human map's 21 columns are 8 of the first kind and
+    13 of the second, none mixed):
+
+    * no ``Q`` term (``Q = Qmag = 0`` over the human terms' shape) and ``T a``
+      finite: ``c = p0 + T a 0 = p0`` exactly (``p0`` is never ``-0``: its
+      sums start from ``+0``) and ``rel = k p0mag / |p0|``, the same value in
+      every cell: computed once on the human terms' shape (bitwise the
+      per-cell values);
+    * no ``p0`` term (``p0 = p0mag = 0``), ``T a`` finite and not all zero,
+      every product in range (below): ``c = 0 + T a Q`` per cell, and every
+      cell's computed ``rel = fl(fl(k fl(|t| M)) / |fl(t q)|)`` (``t = T a
+      != 0``, ``M = Qmag``, ``q = Q``; 0 at ``t = 0``, where it is 0/0) lies
+      below ``k M / |q| (1 + u)^3 / (1 - u)`` (``u = eps / 2``, each
+      operation's rounding, no underflow or overflow), so ``fl(fl(k M) / |q|)
+      (1 + 16 eps)`` rounded (at least ``k M/|q| (1 - u)^3 (1 + 16 eps)``)
+      bounds it, without the per-cell bound (in the last bits above the
+      per-cell maximum, never below it; ``inf`` where ``q = 0 < M``, as the
+      per-cell sum cancelled to 0).  In range: ``|t| M``, ``|t q|`` and their
+      products with ``k`` normal for the smallest nonzero ``|t|`` and finite
+      for the largest (checked, else the per-cell code);
+    * any other column: the per-cell code, into the result, with two buffers
+      of one column reused.
+
+    The columns' kinds and bounds are found on the human terms' shape, every
+    column at once.  On the README path/human map (40 000 cells, 21 columns)
+    this takes 0.32 ms (CPU, min of 40) where the per-cell code's (columns,
+    cells) passes and temporaries, 6.7 MB each, took 2.9-4.1 ms; the bound
+    there is 18 ulp above that code's maximum (0x1.1000000000012p-48 against
+    0x1.1000000000000p-48), and up to 6.5e-14 above it relative on random
+    lifted designs whose human terms vary with the cells (the ``T a = 0``
+    row's cells, 0 in the per-cell code, count with their human terms'
+    ``k M / |q|``)."""
+    if nzc[0] != 0:  # pragma: no cover (the monic term always has a term)
+        raise AssertionError("lifted polynomial without its leading term")
+    sub = p0.shape[:-1]
+    full = np.broadcast_shapes(shape, Ta.shape, sub)
+    vals = np.empty((nzc.size,) + full)
+    eps = np.finfo(float).eps
+    kc = (count[nzc] + N + 6) * eps
+    aTa = np.abs(Ta)
+    finite = bool(np.all(np.isfinite(Ta)))
+    t_hi = float(aTa.max(initial=0.0))
+    t_lo = float(np.where(aTa > 0, aTa, np.inf).min(initial=np.inf))
+    # the columns' kinds and their bounds, every column at once ((columns,) +
+    # the human terms' shape)
+    qc, Mc = np.moveaxis(Q[..., nzc], -1, 0), np.moveaxis(Qmag[..., nzc], -1, 0)
+    pc, Pc = np.moveaxis(p0[..., nzc], -1, 0), np.moveaxis(p0mag[..., nzc], -1, 0)
+    ax = tuple(range(1, qc.ndim))
+    kcs = kc.reshape((-1,) + (1,) * len(sub))
+    no_q = finite & ~(qc.any(axis=ax) | Mc.any(axis=ax))
+    no_p = finite & (t_hi > 0) & ~(pc.any(axis=ax) | Pc.any(axis=ax))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        # no Q term: k p0mag / |p0| (exact zeros 0), the per-cell values
+        r_p = np.multiply(kcs, Pc) / np.abs(pc)
+        top_p = np.where((Pc == 0) & (pc == 0), 0.0, r_p).max(axis=ax, initial=-np.inf)
+        # no p0 term: k M / |q| (1 + 16 eps) above every cell's value, in range
+        aq = np.abs(qc)
+        r_q = np.where(Mc == 0, 0.0, np.multiply(kcs, Mc) / aq * (1.0 + 16.0 * eps))
+        big = np.maximum(Mc, aq).max(axis=ax, initial=0.0)
+        small = np.minimum(np.where(Mc > 0, Mc, np.inf), np.where(aq > 0, aq, np.inf)
+                           ).min(axis=ax, initial=np.inf)
+        rmin = np.where(r_q > 0, r_q, np.inf).min(axis=ax, initial=np.inf)
+        no_p &= ((t_hi * big * (1.0 + 16.0 * eps) < 1e300) & (t_lo * small > 2.0 ** -900)
+                 & (rmin > 2.0 ** -900))
+        top_q = r_q.max(axis=ax, initial=-np.inf)
+    w = a = None
+    worst = None
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        for i, col in enumerate(nzc):
+            c = vals[i, ...]  # a view (0-d too)
+            q, M, p, P = qc[i], Mc[i], pc[i], Pc[i]
+            top = None
+            if no_q[i]:  # c = p0 in every cell
+                c[...] = p
+                top = top_p[i]
+            elif no_p[i]:
+                np.multiply(Ta, q, out=c)
+                np.add(p, c, out=c)  # 0 + T a Q: the per-cell sum (+0, not -0)
+                top = top_q[i]
+            if top is None:  # the per-cell code
+                if w is None:
+                    w, a = np.empty(full), np.empty(full)
+                np.multiply(Ta, q, out=c)
+                np.add(p, c, out=c)
+                np.multiply(aTa, M, out=w)
+                np.add(P, w, out=w)
+                mz = None
+                if not np.all(w):  # exact zeros of the bound's numerator
+                    mz = w == 0
+                np.multiply(kc[i], w, out=w)
+                np.abs(c, out=a)
+                np.divide(w, a, out=w)
+                if mz is not None:
+                    mz &= c == 0  # exact zeros (0/0): 0; a cancelled sum stays inf
+                    w[mz] = 0.0
+                top = w.max()
+            worst = top if worst is None else np.maximum(worst, top)  # nan stays nan
+    vals[0] = 1.0
+    return (nzc, np.moveaxis(vals, 0, -1), n + 1), np.asarray(worst)
 
 
 def _compact(a):

@@ -268,7 +268,8 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
     if user == "human":
         arm_T = None if arm is None else tuple(T * bh * kh * ci for ci in arm)
         if narrow:
-            return _lifted_coefficients(st, Ta, Th * kh, km, arm_T, shape, narrow=True)
+            return _lifted_coefficients(st, Ta, Th * kh, km, arm_T, shape, narrow=True,
+                                        bound="max" if bound == "max" else True)
         return _lifted_coefficients(st, Ta, Th * kh, km, arm_T, shape)
     q, rho = divmod(d, N)
     # core polynomial placed at the top; the rest are zero roots

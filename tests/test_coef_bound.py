@@ -109,3 +109,49 @@ def test_lifted_bound_holds_against_exact_arithmetic(task, over):
     # coefficient that nearly cancels, one per cell of the cone's N = 3 loop,
     # has a larger one, which the certificates then take on)
     assert checked > 100 and tight > 0.8 * checked
+
+
+@pytest.mark.parametrize("task,over", [
+    ("path", {}),                                              # the README map's loop
+    ("rcm", {"sensor_period": 3 / 300, "sensor_latency": 3 / 300}),   # kappa per force
+])
+def test_narrow_max_bound_holds_against_exact_arithmetic(task, over):
+    """The maps' call (``narrow=True, bound="max"``, a force x k_d grid with
+    its k_d = 0 row, the human terms one value or one per force): the
+    values equal the dense closed form's bitwise (sign of zero included), and
+    its one bound covers every cell's rounding against exact arithmetic and
+    is not below the per-cell bound's largest value (nor far above it)."""
+    p = dict(paper_design(task, "human"), **over)
+    p["force"] = p["force"] * np.linspace(0.3, 3.0, 5)[None, :]
+    p["k_d"] = np.linspace(0.0, 0.6, 4)[:, None]  # T a = 0 on the first row
+    calls = []
+    real = P._lifted_coefficients
+
+    def spy(st, Ta, Th, km, arm_T, shape, **kw):
+        out = real(st, Ta, Th, km, arm_T, shape, **kw)
+        calls.append((st, Ta, Th, km, arm_T, shape))
+        return out
+
+    P._lifted_coefficients = spy
+    try:
+        (cols, vals, width), rmax = P._structure_coefficients(
+            task, "human", narrow=True, bound="max", **p)
+    finally:
+        P._lifted_coefficients = real
+    coef, rel = P._structure_coefficients(task, "human", bound=True, **p)
+    assert rmax.ndim == 0 and width == coef.shape[-1]
+    dense = np.zeros(coef.shape)
+    dense[..., cols] = vals
+    assert np.array_equal(dense.view(np.int64), coef.view(np.int64))
+    assert float(rel.max()) <= float(rmax) <= float(rel.max()) * (1 + 1e-13)
+    (st, Ta, Th, km, arm_T, shape), = calls
+    Ta_b, Th_b = np.broadcast_to(Ta, shape), np.broadcast_to(Th, shape)
+    km_b = np.broadcast_to(km, shape + np.shape(km)[-1:])
+    checked = 0
+    for idx in np.ndindex(shape):
+        ex = _exact(st, Ta_b[idx], Th_b[idx], km_b[idx], arm_T)
+        for j, e in enumerate(ex):
+            c = float(coef[idx + (j,)])
+            assert abs(Fraction(c) - e) <= Fraction(float(rmax)) * abs(Fraction(c)), (j, c)
+            checked += 1
+    assert checked == coef.size
