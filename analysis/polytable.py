@@ -38,6 +38,7 @@ from .polystab import (
     _disc_bound,
     _dominant_of_roots,
     _sparse_horner,
+    _step_disc,
 )
 
 __all__ = []
@@ -702,6 +703,8 @@ def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
     with np.errstate(all="ignore"):
         z, j = _table_start(b, fam, tab)
         steps = _first_steps(fam["nd"], table=True)
+        if _hermite(fam["nd"]):
+            return _dominant_taylor(cs, b, z, j, steps, fam, tab, tol)
         z, rho, e, st = _newton_dominant(z, cs, fam, steps, step=True)
         for _ in range(_first_steps(fam["nd"]) - steps):
             # one more step where the next one is not yet at the rounding
@@ -715,6 +718,56 @@ def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
                                                                      step=True)
         ok = _interval_ok(cs, b, z, rho, e, j, fam, tab, tol)
     return rho, ok, z, e, j
+
+
+def _dominant_taylor(cs, b, z, j, steps, fam, tab, tol):
+    r""":func:`_dominant_chunk` above core degree ``_DOM_MAX_DEGREE`` (the
+    cubic warm start): the disc of the last Newton step by Taylor's bound
+    (:func:`analysis.polystab._step_disc`: about ``z' = fl(z - step)`` from
+    ``p(z)``, ``p'(z)`` and ``S``, ``S'`` at ``|z|``, with ``|p''| <= nd (nd -
+    1) S(rho) / |z|^2``), not from an evaluation at ``z'``: two evaluations of
+    ``p`` and ``p'`` a cell for its two steps instead of three.  The iterates
+    are the same as :func:`_newton_dominant`'s; a cell takes up to
+    ``_first_steps(nd)`` steps in all where the next step is estimated above
+    ``_STEP_MORE |z|`` (quadratic convergence: ``|s_{k+1}| ~ |s_k|^3 /
+    |s_{k-1}|^2`` from the last two steps, where the evaluation at ``z'``
+    gave the step itself).  The certificate is :func:`_dominant_chunk`'s
+    with this disc: it holds a root (its own theorem), the rest unchanged."""
+    z, rho, e, s_prev, s_last = _newton_taylor(z, cs, fam, steps)
+    for _ in range(_first_steps(fam["nd"]) - steps):
+        # one more step where the next one is not yet at the rounding level
+        # (a near-double dominant root, where Newton is slower)
+        more = np.flatnonzero(~(s_last * (s_last / s_prev) ** 2 <= _STEP_MORE * rho))
+        if not more.size:
+            break
+        csm = [c if isinstance(c, float) else c[more] for c in cs]
+        s_prev[more] = s_last[more]
+        z[more], rho[more], e[more], _, s_last[more] = _newton_taylor(z[more], csm, fam, 1)
+    ok = _interval_ok(cs, b, z, rho, e, j, fam, tab, tol)
+    return rho, ok, z, e, j
+
+
+def _newton_taylor(z, cs, fam, steps):
+    """``steps >= 1`` Newton steps from ``z``; returns ``(z, |z|, e, s1, s2)``:
+    ``e`` the radius of :func:`analysis.polystab._step_disc` about the final
+    ``z`` (from the last step's ``p``, ``p'`` and ``S``, ``S'`` at the point
+    it started from), ``s1``, ``s2`` the moduli of the last two steps
+    (``s1`` nan after one step)."""
+    exps = fam["exps"]
+    csc = [c if isinstance(c, float) else c.astype(complex) for c in cs]
+    s1 = None
+    for _ in range(steps):
+        p, dp = _sparse_horner(z, csc, exps)
+        st = p / dp
+        z0, z = z, z - st
+        s1 = np.abs(st) if s1 is None else s2
+        s2 = np.abs(st)
+    if steps == 1:
+        s1 = np.full(z.shape, np.nan)
+    az0 = np.abs(z0)
+    S, dS = _sparse_horner(az0, [abs(c) for c in cs], exps)
+    e = _step_disc(np.abs(dp), az0, s2, S, dS, fam["nd"], fam.get("crel", 0.0))
+    return z, np.abs(z), e, s1, s2
 
 
 def _table_start(b, fam, tab):

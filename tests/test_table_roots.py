@@ -226,6 +226,31 @@ def test_table_route_radii_of_a_degree_20_pair_family_against_the_closed_form():
     np.testing.assert_allclose(rho, _closed_form_radius(b), rtol=0, atol=1e-13)
 
 
+def test_taylor_disc_of_one_step_from_a_far_start_holds_the_root():
+    # the table route's disc above degree 16 (_newton_taylor: Taylor's bound
+    # about the new iterate, no evaluation there): one Newton step from
+    # starts 1e-6 (relative) off the closed-form dominant root of the degree-20
+    # pair family, so the step's own term (|Delta|^2 |p''| / 2) and not the
+    # rounding sets the disc: every disc holds the root and is finite; three
+    # steps from the same starts give discs at the rounding level
+    fam = _pair_family(18, ring_only=True)
+    b = np.concatenate([-np.geomspace(1e-2, 0.05, 40), np.geomspace(1e-2, 0.05, 40)])
+    co, f, _ = _family_table(fam, b)
+    cs = _pt._columns(co[:, f["cols"]], f)
+    ref = np.where(b < 0, 0.8 + np.sqrt(np.abs(b)), 0.8 + 1j * np.sqrt(np.abs(b)))
+    rng = np.random.default_rng(4)
+    z0 = ref * (1 + 1e-6 * np.exp(2j * np.pi * rng.random(b.size)))
+    z, rho, e, _, s2 = _pt._newton_taylor(z0, cs, f, 1)
+    err = np.abs(z - ref)
+    assert np.all(np.isfinite(e)) and np.all(err <= e)
+    # set by the step (measured: median 5.7e-8, the error 1.8e-11), not the
+    # rounding (~1e-11 here)
+    assert np.all(e < 1e-6) and np.all(e > 1e-9)
+    z2, _, e2, s1, _ = _pt._newton_taylor(z0, cs, f, 3)
+    assert np.all(np.abs(z2 - ref) <= e2) and np.all(e2 <= 1e-10)
+    np.testing.assert_array_equal(s1 > 0, True)
+
+
 def test_nodes_route_certifies_long_delay_cells_from_their_own_roots(monkeypatch):
     # path/human with a 24-tick operator delay (camera 10 ticks, servo delay 2
     # ticks): on a 6 x 6 grid of operator gain x k_d the nodes route left 18
