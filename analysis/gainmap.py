@@ -311,21 +311,11 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     in_map = bool(xs[0] <= paper_point[0] <= xs[-1] and ys[0] <= paper_point[1] <= ys[-1])
     pp = _at_axis_value(_at_axis_value(dict(params), x[0], paper_point[0], st0),
                         y[0], paper_point[1], st0)
-    paper_proved = False
     try:
-        # the design point by the map's method, once: its radius (certified,
-        # or where not, the eigenvalue radius the method falls back to) and
-        # its verdict's proof (~0.7-1.8 ms; on eigenvalues a Stein
-        # certificate of its matrix, analysis.matrix_verdict)
         with _prof.stage("paper point", 1):
-            r_p, _, _, _, v_p = _spectral_radius(task, user, method=method,
-                                                 verdict=True, **pp)
-            paper_rho, paper_proved = float(r_p), bool(v_p.proved)
-            if paper_proved and bool(v_p.stable) != (paper_rho < 1.0):
-                # an eigenvalue radius on the wrong side of the proved verdict
-                paper_rho = math.nextafter(1.0, 0.0) if bool(v_p.stable) else 1.0
+            paper_rho, paper_proved = _design_point(task, user, method, pp)
     except ValueError:  # e.g. a paper value off the whole-tick grid
-        paper_rho = math.nan
+        paper_rho, paper_proved = math.nan, False
 
     rho = np.empty((ny, nx))
     step = np.empty((ny, nx))
@@ -407,6 +397,33 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         paper_point_spectral_radius=paper_rho, paper_point_in_map=in_map,
         y_spacing=y_spacing, paper_point_proved=paper_proved,
     )
+
+
+def _design_point(task, user, method, pp):
+    """The design point's ``(rho, proved)`` (``pp``: every keyword at the
+    point, scalars).
+
+    First its own one-cell certificate (:func:`analysis.polypoint.point_verdict`:
+    the certified radius and its proved verdict, ~0.1-0.3 ms), for the
+    methods of the closed form; where that proves nothing, the map's method
+    on the one cell (``_spectral_radius(..., verdict=True)``: its radius,
+    certified, or where not the eigenvalue radius the method falls back to,
+    and its verdict's proof, by a count, the exact unit root or on
+    eigenvalues a Stein certificate of its matrix, analysis.matrix_verdict;
+    0.6-1.7 ms).  A ValueError of the model is raised (the caller's NaN).
+    """
+    if method in ("auto", "polynomial"):
+        from .polypoint import point_verdict
+
+        got = point_verdict(task, user, pp)
+        if got is not None:
+            return got[0], True
+    r_p, _, _, _, v_p = _spectral_radius(task, user, method=method, verdict=True, **pp)
+    rho, proved = float(r_p), bool(v_p.proved)
+    if proved and bool(v_p.stable) != (rho < 1.0):
+        # an eigenvalue radius on the wrong side of the proved verdict
+        rho = math.nextafter(1.0, 0.0) if bool(v_p.stable) else 1.0
+    return rho, proved
 
 
 def _proof_note(n_unproved, n_cells, n_counted, n_unit, eig_why=(), n_stein=0):

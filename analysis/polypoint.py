@@ -1,0 +1,371 @@
+r"""Certified spectral radius of one closed-form polynomial (a map's design point).
+
+A gain map reports its design point's spectral radius and whether its
+verdict is proved (:attr:`analysis.gainmap.GainMap.paper_point_spectral_radius`,
+``paper_point_proved``).  Through the map's own batched route one cell costs
+0.6-1.7 ms (the routes' stages are vectorised over cells: column statistics,
+a two-node table, the dominant-chunk stages and their counts are each a few
+dozen numpy calls, whatever the number of cells).  :func:`point_radius`
+certifies one polynomial with scalar arithmetic instead, on the same
+certificates:
+
+* **core degree <= 16** (the perfect users' loops, degree 2-3): every root
+  from the companion eigenvalues (closed form up to degree 2), polished by
+  Newton's method; the Newton inclusion disc about each iterate ``z``,
+
+  .. math:: |w - z| \le n \frac{|p(z)| + \gamma S(|z|)}{|p'(z)| - \gamma S'(|z|)}
+            (1 + 16 u),
+
+  holds a root of every polynomial of the coefficients' box (``p'/p =
+  sum_i 1/(z - r_i)``; ``S = sum_j |c_j| x^{e_j}``, ``gamma = 10 (n + 1)
+  eps`` plus the coefficients' own relative error bound: the rounding
+  allowance of :func:`analysis.polystab._certified_radius` and
+  :func:`analysis.polycluster._direct_discs`); when the ``n`` discs are
+  pairwise disjoint each holds exactly one root, so ``rho`` lies within the
+  largest radius of ``max_i |z_i|``;
+* **above** (the human users' 47-state delay lines): warm starts from the
+  roots of the top part (the terms of degree ``>= n - 8``; for a delay line
+  ``z^e T + B`` they approximate the roots outside the delay ring), then from
+  every companion root (:func:`analysis.polytable._scaled_roots`); Newton on
+  each; the discs of the outermost iterates (pairwise disjoint, each a pair
+  with its mirror image when ``Im z > e``) and **one count** of the zeros in
+  ``|w| < R`` below them by the argument principle over the box of
+  ``p(R w)`` (:func:`analysis.polystab._circle_count`, the box of
+  :func:`analysis.polycluster._count_inside`): ``n - q`` zeros inside proves
+  exactly ``q`` roots outside, one in each disc (the cluster certificate of
+  :mod:`analysis.polycluster`, for one cell).
+
+A radius is accepted when every disc it rests on has ``2 e <= 1e-9 max(1,
+rho)`` (the other routes' tolerance), and its verdict ``rho < 1`` is taken
+as proved only where ``|rho - 1|`` exceeds that tolerance (as
+:func:`analysis.polyradius._verdicts`).  Everything else (no closed form, a
+coefficient bound above ``analysis.spectral._COEF_REL_MAX``, discs that do
+not separate, a count that disagrees, a radius within the tolerance of 1
+whose verdict needs a count or the exact unit root) returns ``None``: the
+caller then takes the map's own route (:func:`analysis.spectral._spectral_radius`).
+Nothing is remembered between calls.
+
+Measured (min of 200 calls, CPU, the README main job's four design points):
+see ``analysis.gainmap._design_point``.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+
+import numpy as np
+
+from .polystab import _RHO_TOL, _U
+
+__all__ = ["point_radius", "point_verdict"]
+
+#: Highest core degree certified by every root's disc (above: the outermost
+#: roots' discs and one count).
+_ALL_ROOTS_MAX_DEGREE = 16
+
+#: Degree of the top part whose roots are the first warm starts above it.
+_TOP_DEGREE = 8
+
+#: Newton steps per start at most.
+_STEPS = 30
+
+#: Outermost distinct iterates (upper half plane) a count is tried below.
+_TRIES = 3
+
+#: Largest coefficient modulus taken (above it the closed-loop matrices may
+#: exceed ``symbolic.plant_matrices.ENTRY_MAX``, which the map's route refuses
+#: with a ValueError: the caller's route decides).
+_COEF_MAX = 1e100
+
+
+def _horner(z, cv, exps):
+    """``p(z)``, ``p'(z)`` of the monic sparse polynomial ``sum_j cv[j]
+    z**exps[j]`` (``cv[0] = 1``, ``exps`` descending, last 0), scalar ``z``
+    (complex or real): Horner's rule over the gaps (powers by squaring)."""
+    acc, accd = 1.0, 0.0
+    for j in range(1, len(exps)):
+        g = exps[j - 1] - exps[j]
+        c = cv[j]
+        if g == 1:
+            accd = accd * z + acc
+            acc = acc * z + c
+        else:
+            zg1 = z ** (g - 1)
+            zg = zg1 * z
+            accd = accd * zg + g * (acc * zg1)
+            acc = acc * zg + c
+    return acc, accd
+
+
+def _disc(z, cv, acv, exps, nd, gamma):
+    """Radius of the Newton inclusion disc about ``z`` (module docstring;
+    ``acv`` the coefficients' moduli); inf where the denominator is not
+    positive or a value is not finite."""
+    try:
+        p, dp = _horner(z, cv, exps)
+        S, dS = _horner(abs(z), acv, exps)
+    except (OverflowError, ZeroDivisionError):
+        return math.inf
+    den = abs(dp) - gamma * dS
+    if not den > 0.0:
+        return math.inf
+    e = nd * (abs(p) + gamma * S) / den * (1.0 + 16.0 * _U)
+    return e if math.isfinite(e) else math.inf
+
+
+def _polish(z, cv, exps):
+    """Newton's method from ``z`` until a step is at most ``4 u |z|`` (or
+    stops shrinking below ``1e-14 |z|``), at most ``_STEPS`` steps; None when
+    an iterate is not finite.  A start only: what certifies is the disc."""
+    last = math.inf
+    for _ in range(_STEPS):
+        try:
+            p, dp = _horner(z, cv, exps)
+            step = p / dp
+        except (OverflowError, ZeroDivisionError):
+            return None
+        z = z - step
+        a = abs(step)
+        if not math.isfinite(a):
+            return None
+        az = abs(z)
+        if a <= 4.0 * _U * az or (a <= 1e-14 * az and a >= 0.5 * last):
+            break
+        last = a
+    return z if cmath.isfinite(z) else None
+
+
+def _starts_low(cv, cols, nd):
+    """Every root of the core polynomial (warm starts), degree <= 16."""
+    if nd == 1:
+        return [complex(-cv[1])]
+    if nd == 2:
+        c = np.zeros(3)
+        c[list(cols)] = cv
+        b, d = c[1], c[2]
+        disc = cmath.sqrt(b * b - 4.0 * d)
+        r1 = (-b - disc) / 2.0 if b >= 0 else (-b + disc) / 2.0
+        return [r1, d / r1] if r1 != 0 else [0j, complex(-b)]
+    from .polystab import _companion_roots
+
+    return list(_companion_roots(np.asarray(cv, dtype=float)[None, :], np.asarray(cols),
+                                 nd)[0])
+
+
+def _all_roots(cv, cols, exps, nd, gamma, tol):
+    """The all-roots certificate (module docstring): ``(rho, ok)``."""
+    acv = [abs(c) for c in cv]
+    zs, es = [], []
+    for z0 in _starts_low(cv, cols, nd):
+        if not cmath.isfinite(z0):
+            return math.nan, False
+        z = _polish(complex(z0), cv, exps)
+        if z is None:
+            return math.nan, False
+        e = _disc(z, cv, acv, exps, nd, gamma)
+        if not math.isfinite(e):
+            return math.nan, False
+        zs.append(z)
+        es.append(e)
+    for i in range(nd):
+        for j in range(i):
+            if not abs(zs[i] - zs[j]) > (es[i] + es[j]) * (1.0 + 1e-12):
+                return math.nan, False
+    rho = max(abs(z) for z in zs)
+    ok = 2.0 * max(es) <= tol * max(1.0, rho)
+    return (rho, True) if ok else (math.nan, False)
+
+
+def _top_starts(cv, cols, nd):
+    """Roots of the top part (the terms of degree ``>= nd - _TOP_DEGREE``),
+    upper half plane, nonzero: warm starts for the outermost roots."""
+    top = [j for j, col in enumerate(cols) if col <= _TOP_DEGREE]
+    deg = cols[top[-1]]
+    if deg < 1:
+        return []
+    r = _starts_low([cv[j] for j in top], [cols[j] for j in top], deg)
+    return [complex(z) for z in r if z.imag >= 0 and z != 0 and cmath.isfinite(z)]
+
+
+def _count_below(cv, exps, nd, radii, crel, want):
+    """True when for one ``R`` of ``radii`` the certified number of zeros in
+    ``|w| < R`` is ``want``: the argument principle
+    (:func:`analysis.polystab._circle_count`, one FFT for all radii) over the
+    box of ``p(R w)`` of :func:`analysis.polycluster._count_inside` (each
+    coefficient ``c_j R^{e_j}`` with half-width ``(gamma + (e_j + 4) u)
+    |c_j R^{e_j}| (1 + 8 u)``), on ``K > 4 nd`` samples (a power of 2), then
+    ``4 K`` and ``32 K`` for the radii not proved with fewer."""
+    from .polystab import _circle_count
+
+    radii = [R for R in radii if R > 0.0]
+    if not radii:
+        return False
+    g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
+    e = np.asarray(exps)
+    a = np.zeros((len(radii), nd + 1))
+    with np.errstate(all="ignore"):
+        a[:, e] = np.asarray(cv) * np.asarray(radii, dtype=float)[:, None] ** e
+    fin = np.all(np.isfinite(a), axis=1)
+    dev = (g + (np.arange(nd + 1) + 4) * _U) * np.abs(a) * (1.0 + 8.0 * _U)
+    K = 1 << max(3, int(math.ceil(math.log2(4 * nd + 1))))
+    todo = np.flatnonzero(fin)
+    for k in (K, 4 * K, 32 * K):
+        if not todo.size:
+            break
+        count, ok = _circle_count(a[todo], dev[todo], k)
+        if np.any(ok & (count == want)):
+            return True
+        todo = todo[~ok]
+    return False
+
+
+#: Fractions ``f`` of the first try's radii ``R = (1 - f) (|z| - e)`` below
+#: the outermost iterate (besides the middle of the gap to the next start).
+_FIRST_TRY = (0.05, 0.1, 0.3, 0.5)
+
+
+def _candidate(z0, cv, acv, exps, nd, gamma, tol):
+    """``(|z|, z, e)`` of the iterate from ``z0`` (``Im >= 0``), where its disc
+    is accepted (``2 e <= tol max(1, |z|)``), else None."""
+    z = _polish(z0, cv, exps)
+    if z is None:
+        return None
+    if z.imag < 0:
+        z = z.conjugate()
+    e = _disc(z, cv, acv, exps, nd, gamma)
+    az = abs(z)
+    if math.isfinite(e) and 2.0 * e <= tol * max(1.0, az):
+        return az, z, e
+    return None
+
+
+def _outer_certificate(starts, cv, exps, nd, gamma, crel, tol):
+    """The cluster certificate from the warm ``starts`` (module docstring):
+    ``(rho, ok)``.
+
+    First the outermost start alone: its disc and the counts below it at the
+    radii of :data:`_FIRST_TRY` and the middle of the gap to the next start's
+    modulus (one FFT for all).  Then every start, and the counts below the ``t``
+    outermost disjoint discs, ``t = 1, 2, 3`` (the radius in the middle of the
+    gap to the next disc)."""
+    acv = [abs(c) for c in cv]
+    starts = sorted(starts, key=lambda z: -abs(z))
+    if not starts:
+        return math.nan, False
+    first = _candidate(starts[0], cv, acv, exps, nd, gamma, tol)
+    if first is not None:
+        az, z, e = first
+        inner = az - e
+        q = 2 if z.imag > e else 1
+        # below the iterate by 5-50 % and in the middle of the gap to the next
+        # start, side by side (the README human loops: gaps of 9 and 54 %)
+        radii = [(1.0 - f) * inner for f in _FIRST_TRY]
+        if len(starts) > 1 and abs(starts[1]) < inner:
+            radii.append(0.5 * (inner + abs(starts[1])))
+        if _count_below(cv, exps, nd, radii, crel, nd - q):
+            return az, True
+    cand = [first] if first is not None else []
+    for z0 in starts[1:]:
+        c = _candidate(z0, cv, acv, exps, nd, gamma, tol)
+        if c is not None:
+            cand.append(c)
+    cand.sort(key=lambda t: -t[0])
+    kept = []  # pairwise disjoint discs, the larger modulus first
+    for az, z, e in cand:
+        if all(abs(z - z2) > (e + e2) * (1.0 + 1e-12) for _, z2, e2 in kept):
+            kept.append((az, z, e))
+    for t in range(1, min(_TRIES, len(kept)) + 1):
+        inner = min(az - e for az, _, e in kept[:t])
+        nxt = kept[t][0] + kept[t][2] if t < len(kept) else -math.inf
+        R = 0.5 * (inner + nxt) if math.isfinite(nxt) else 0.98 * inner
+        if not (R > 0.0 and R < inner and R > max(nxt, 0.0)):
+            continue
+        q = sum(2 if z.imag > e else 1 for _, z, e in kept[:t])
+        if _count_below(cv, exps, nd, [R], crel, nd - q):
+            return kept[0][0], True
+    return math.nan, False
+
+
+def point_radius(cv, cols, nd, crel=0.0, tol=_RHO_TOL):
+    """Certified spectral radius of one monic polynomial.
+
+    Parameters
+    ----------
+    cv : sequence of float
+        The nonzero coefficients, ``cv[0] = 1``.
+    cols : sequence of int
+        Their columns (power ``nd - col``), ascending, last ``nd``.
+    nd : int
+        Core degree (the roots at 0 beyond it stripped).
+    crel : float
+        Bound on the coefficients' relative error.
+    tol : float
+        Tolerance per unit of ``max(1, rho)``.
+
+    Returns
+    -------
+    rho : float
+        The spectral radius, within ``tol max(1, rho) / 2`` of the true one
+        where ``ok`` (nan where not).
+    ok : bool
+        Certified (module docstring).
+    """
+    cv = [float(c) for c in cv]
+    cols = [int(c) for c in cols]
+    if nd == 0:
+        return 0.0, True
+    if cv[0] != 1.0 or cols[-1] != nd or not all(math.isfinite(c) for c in cv):
+        return math.nan, False
+    exps = [nd - c for c in cols]
+    gamma = 10.0 * (nd + 1) * np.finfo(float).eps + crel
+    if nd <= _ALL_ROOTS_MAX_DEGREE:
+        return _all_roots(cv, cols, exps, nd, gamma, tol)
+    rho, ok = _outer_certificate(_top_starts(cv, cols, nd), cv, exps, nd, gamma, crel,
+                                 tol)
+    if ok:
+        return rho, True
+    from .polycluster import node_starts
+    from .polytable import _scaled_roots
+
+    roots = _scaled_roots(np.asarray(cv)[None, :], np.asarray(cols), nd)
+    st = [complex(z) for z in node_starts(roots)[0] if cmath.isfinite(z)]
+    return _outer_certificate(st, cv, exps, nd, gamma, crel, tol)
+
+
+def point_verdict(task, user, params, tol=_RHO_TOL):
+    """The design point's ``(rho, stable)`` when its radius is certified and
+    its verdict ``rho < 1`` proved by it (``|rho - 1| > tol max(1, rho)``),
+    else None (the caller's route decides: module docstring).
+
+    ``params`` every keyword of the model at the point, scalars
+    (:func:`analysis.spectral._resolve`'s dictionary).  Exceptions of the
+    closed form are not raised here (None): the caller's route raises its own.
+    """
+    from .coupled import is_coupled
+    from .spectral import _COEF_REL_MAX
+
+    if is_coupled(task, user):
+        return None
+    from symbolic.plants import _structure_coefficients
+
+    try:
+        (cols, vals, _), rel = _structure_coefficients(task, user, **params, narrow=True,
+                                                       bound="max")
+    except (ValueError, TypeError):
+        return None
+    crel = 0.0 if rel is None else float(np.max(rel, initial=0.0))
+    cols, vals = np.ravel(cols).tolist(), np.ravel(vals).tolist()
+    if not crel <= _COEF_REL_MAX or len(vals) != len(cols) or not vals:
+        return None
+    if not all(abs(v) <= _COEF_MAX for v in vals):  # also False for nan
+        return None
+    keep = [j for j, v in enumerate(vals) if v != 0.0]
+    cols, vals = [cols[j] for j in keep], [vals[j] for j in keep]
+    if not cols or cols[0] != 0:
+        return None
+    nd = cols[-1]
+    rho, ok = point_radius(vals, cols, nd, crel, tol)
+    if not ok or not abs(rho - 1.0) > tol * max(1.0, rho) * (1.0 + 1e-12):
+        return None
+    return float(rho), bool(rho < 1.0)
