@@ -147,6 +147,22 @@ class _Family:
                 out.append(abs(C) * g * g * (b ** 3 - a0 ** 3) / 3.0)
         return out
 
+    def rounding(self, x):
+        """Bound of ``|p_computed(z; x) - p(z; x)|`` on the unit circle from
+        the rounding of ``theta_k`` (audit6): ``K``'s cosine argument ``(b +
+        a0) alpha / 2`` is rounded by about ``eps (b + a0) |alpha| / 2``, an
+        absolute error that no relative allowance covers where the cosine is
+        near zero (a large turn); with ``sinc``'s and the products'
+        roundings, ``|dK| <= (b - a0) eps (2 (b + a0) |alpha| + 8)`` and
+        ``|d theta| <= |C x^e| |dK| + 8 eps |theta|``, times ``sum |P_k|``."""
+        x = np.asarray(x, dtype=float)
+        eps = np.finfo(float).eps
+        out = np.zeros(x.shape)
+        for (Pk, C, e, g, a0, b), th in zip(self.terms, self.theta(x)):
+            dK = (b - a0) * eps * (2.0 * (b + a0) * np.abs(g * x) + 8.0)
+            out += (np.abs(C * x ** e) * dK + 8.0 * eps * np.abs(th)) * np.sum(np.abs(Pk))
+        return out
+
     def coefficients(self, x):
         """Ascending coefficients at ``x`` (K, n + 1)."""
         out = np.broadcast_to(self.P0, (np.size(x), self.n + 1)).copy()
@@ -414,8 +430,9 @@ def _rouche_chunk(fam, mids, radii, M):
         lip_t += 0.5 * r * r * mk * np.sum(jj * aPk)
         size_p += dk * np.sum(aPk)
     lip = lip + np.maximum(lip_l, lip_t)
-    # rounding allowance (FFT, Horner, the quadrature of theta')
-    eps = 1e-13 * size + 1e-9 * size_p
+    # rounding allowance (FFT, Horner, the quadrature of theta'), and the
+    # coefficients' own rounding from theta's inputs (a large turn, audit6)
+    eps = 1e-13 * size + 1e-9 * size_p + fam.rounding(mids)
 
     def pert_at(ci, w):
         pl = np.zeros(ci.size)

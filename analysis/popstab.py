@@ -363,9 +363,11 @@ def decide_stability(task, user, **params):
     rounding bound) is decided by the certified count of its zeros inside
     the unit circle (:func:`_unit_circle_count`): stable when all are
     inside, unstable when the count is proved smaller (a zero outside, none
-    on the circle).  The certificate holds for the coefficients computed
-    from the parameters (the per-tick gains ``T a``, ``T h`` and rotation
-    factors as evaluated in floating point).  Points it does not decide
+    on the circle).  The rounding bound covers the per-tick gains' ``T a``,
+    ``T h`` and the built-in cone's rotation factors' own rounding
+    (:func:`symbolic.plant_inputs._rotation_error`), so the certificate
+    holds for the parameters as given; a fixture's rotation factors
+    (quadrature) are taken as computed.  Points it does not decide
     (a root within rounding of the circle), and every point of a model
     without a closed form (the controller elements, ``beta_e != 0``), take
     the eigenvalues of their closed-loop matrices, counted in

@@ -39,8 +39,14 @@ def _coefficients(task, user, design, ops, k_d):
     """Lifted coefficients (descending) and absolute rounding bounds at
     operator arrays ``ops`` (dict of equal-shape arrays) and scalar ``k_d``.
 
-    Uses the closed form of :func:`symbolic.plants._lifted_coefficients`
-    with array-valued arm terms (the public function takes scalar arms)."""
+    Uses the closed forms of :func:`symbolic.plants._structure_from` (the
+    tick-rate one, :func:`symbolic.plants._lifted_coefficients` for ``N >
+    1``) with array-valued arm terms (the public function takes scalar
+    arms) and their absolute bound (``bound="abs"``: the sums' rounding and
+    the inputs' own, the rotation factors' included; audit6: the former
+    tick-rate bound left out the arm's terms and the inputs, the lifted
+    one bounded a sum cancelled to 0 by 64 eps times the largest value of
+    that power over the nodes)."""
     from symbolic import plants as P
 
     d = dict(design)
@@ -57,36 +63,13 @@ def _coefficients(task, user, design, ops, k_d):
         d["sensor_latency"], d.get("human_delay", 0.0), arm=arm_on)
     if user != "human":
         raise NoFamily("no operator")
-    _, bm, bh = P._coefficients(task, user, p, shp)
-    Ta = -T * p["error_scale"] * bm
-    km, kh = P._rotation(task, user, p, shp, st, T)
-    if km is None:
-        km = np.ones(st.sensor_ticks)
-    if kh is None:
-        kh = np.ones(())
-    Th = T * p["human_gain"] * bh * kh
-    arm_T = None
+    # the closed form with its absolute rounding bound, the inputs' own
+    # (the gains', the rotation factors') included: symbolic.plants._structure_from
+    arm = None
     if arm_on:
-        cs = (r2 * (M / T**2 + B / T + K), -r2 * (2.0 * M / T**2 + B / T), r2 * M / T**2)
-        arm_T = tuple(T * bh * kh * ci for ci in cs)
-    if st.sensor_ticks == 1:  # the tick-rate closed form (symbolic.plants._structure_from)
-        n, m, L, dh = st.n_states, st.error_line, st.latency_frames, st.human_delay_ticks
-        coef = np.zeros(shp + (n + 1,))
-        coef[..., 0], coef[..., 1] = 1.0, -1.0
-        coef[..., n - (m - L)] += Ta * km[..., 0]
-        coef[..., n - (m - dh)] += Th
-        for j, ci in enumerate(arm_T or ()):
-            coef[..., n - (m - j)] += ci
-        return coef, 8 * _EPS * (np.abs(coef) + np.abs(Ta * km[..., 0])[..., None]
-                                 + np.abs(Th)[..., None]), st
-    coef, rel = P._lifted_coefficients(st, Ta, Th, km, arm_T, shp)
-    with np.errstate(invalid="ignore"):
-        err = rel * np.abs(coef)
-    bad = ~np.isfinite(err)
-    if np.any(bad):  # a cancelled sum: bound it by the largest term of that power
-        err = np.where(bad, 64 * _EPS * np.max(np.abs(coef), axis=tuple(range(coef.ndim - 1)),
-                                               keepdims=True) + 1e-300, err)
-    return coef, err, st
+        arm = (r2 * (M / T**2 + B / T + K), -r2 * (2.0 * M / T**2 + B / T), r2 * M / T**2)
+    coef, err = P._structure_from(task, user, p, shp, st, T, arm, bound="abs")
+    return coef, np.broadcast_to(err, coef.shape), st
 
 
 def _cheb_nodes(n1):

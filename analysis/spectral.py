@@ -407,6 +407,43 @@ def _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress,
     return rho.reshape(shape)
 
 
+def _stein_allowed(task, user, timing, cont, shape):
+    """Per point (flat, or None: every point): whether ``plant_arrays``' matrix
+    is within the Stein certificate's allowance of the exact parameters'.
+
+    The cone's rotation factors ``kappa`` enter ``A`` as computed; where the
+    turn per tick is large their absolute rounding
+    (:func:`symbolic.plant_inputs._rotation_error`) is not small against
+    ``kappa`` itself (``cos`` near zero), so ``|dA| <= MATRIX_ETA |A|`` does
+    not hold for those entries and a Stein verdict would prove only the
+    rounded matrix (audit6: a false "proved stable" at a relative error of
+    10 on the entry).  Points whose factors' relative rounding exceeds
+    ``MATRIX_ETA / 4`` get no Stein verdict.  Fixtures' factors (quadrature)
+    are not covered by this check."""
+    if not (isinstance(task, str) and task == "rcm"):
+        return None
+    from symbolic.plant_inputs import _rotation_error
+    from symbolic.timing import structure_of
+
+    from .matrix_verdict import MATRIX_ETA
+
+    T = float(timing.get("servo_period"))
+    st = structure_of(**{k: timing[k] for k in _TIMING if k in timing})
+    size = int(np.prod(shape))
+    F = np.broadcast_to(np.asarray(cont["force"], dtype=float), shape).reshape(-1)
+    c = np.broadcast_to(np.asarray(cont["c"], dtype=float), shape).reshape(-1)
+    d, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
+    age = np.concatenate([d + L * N + np.arange(N), [d]]).astype(float)
+    x = F * T * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kap = 2.0 * np.sin(0.5 * x)[:, None] * np.cos(age * x[:, None] + 0.5 * x[:, None]) \
+            / x[:, None]
+        dkm, dkh = _rotation_error(task, dict(force=F, c=c), (size,), st, T,
+                                   kap[:, :N], kap[:, N])
+        rel = np.max(np.concatenate([dkm, dkh[:, None]], axis=1) / np.abs(kap), axis=1)
+    return rel <= 0.25 * MATRIX_ETA
+
+
 def _stein_proved(A, rho):
     """Per matrix of the stack ``A``: the verdict ``rho < 1`` is proved by a
     Stein certificate (:func:`analysis.matrix_verdict.matrix_verdicts`,
@@ -504,6 +541,10 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
     else:
         rho = _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress,
                               stein)
+    if stein is not None:  # the matrix within the certificate's allowance (audit6)
+        allowed = _stein_allowed(task, user, timing, cont, shape)
+        if allowed is not None:
+            stein &= allowed
     note = "batched numpy.linalg.eigvals of the stacked closed-loop A"
     if inexact is not None:
         note += (f" (closed-form coefficients rounded to a relative {inexact:.2g} > "

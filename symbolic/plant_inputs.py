@@ -214,6 +214,46 @@ def _rotation(task, user, p, shape, st, T):
     return km, kh
 
 
+#: Relative rounding of the per-tick gains as computed from the parameters,
+#: in units of ``eps = 2u``: ``T a = -T s beta_m`` (``beta_m`` of the
+#: derivation: three products, ``1 - c_tau`` and ``k_d - 1`` and a quotient;
+#: 8 roundings, ``4 eps``), ``T h`` (``T K_h c c_tau`` times ``kappa_h``: 4,
+#: ``2 eps``) and the arm's ``T beta_h kappa_h c_j`` (``c_j = r^2 (M/T^2 +
+#: B/T + K)``: 11, ``5.5 eps``); each with one more ``eps``.
+_GAIN_REL = dict(Ta=5, Th=3, arm=7)
+
+
+def _rotation_error(task, p, shape, st, T, km, kh):
+    r"""Absolute bounds on the rounding of the cone's rotation factors.
+
+    The built-in cone's factor ``kappa(A) = 2 sin(x/2) cos(A x + x/2) / x``,
+    ``x = F T c`` (the turn per tick), is evaluated from the parameters
+    with the argument's rounding ``|d arg| <= 2 eps (A + 1/2) |x|`` (three
+    roundings of ``x``, ``A x``, the sum), which no relative bound covers
+    where ``cos`` is near zero (a large turn: ``kappa`` then has an
+    unbounded relative error, audit6).  With ``|2 sin(x/2)/x| <= 1``, the
+    sine's and the quotient's roundings (``<= 3 eps`` on that factor) and
+    ``cos``'s own: ``|kappa_c - kappa| <= eps (2 (A + 1) |x| + 4 + |kappa|)``,
+    taken twice.  Returns ``(dkm, dkh)`` shaped as ``km``, ``kh`` (``dkh``
+    None without an operator), or ``(None, None)`` where the factors are
+    exactly 1 (the path) or not the built-in formula (a fixture's
+    quadrature: its error is not bounded here).
+    """
+    if km is None or not (isinstance(task, str) and task == "rcm"):
+        return None, None
+    eps = np.finfo(float).eps
+    x = np.abs(p["force"] * T * p["c"])
+    d, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
+    age = d + L * N + np.arange(N)
+    from .plant_lifted import _compact  # per distinct value (broadcast extents kept out)
+
+    dkm = 2.0 * eps * (2.0 * (age + 1.0) * x[..., None] + 4.0 + np.abs(_compact(km)))
+    dkh = None if kh is None else 2.0 * eps * (2.0 * (d + 1.0) * x + 4.0
+                                               + np.abs(_compact(np.asarray(kh))))
+    return np.broadcast_to(dkm, np.shape(km)), (None if dkh is None else
+                                                np.broadcast_to(dkh, np.shape(kh)))
+
+
 def _coefficients(task, user, p, shape):
     """Broadcast ``(beta_e, beta_m, beta_h)`` from the lambdified derivation."""
     fn = _derivation(task, user).coefficients

@@ -98,7 +98,8 @@ def _lifted_tables(chi_exps, N, nt, r):
     return tuple(p0_rows), tuple(q_rows)
 
 
-def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False, bound=True):
+def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False, bound=True, inputs=None,
+                         absolute=False):
     r"""Characteristic coefficients of the lifted (``N > 1``) human loop.
 
     The tick-rate loop without the fixture, ``x[k+1] = M x[k] + b u[k]``, has
@@ -134,6 +135,18 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False, bound=True)
     coefficient is a short sum of products of the parameters: no
     cancellation of large terms, exact zeros where the structure has them.
     Tested against ``det(zI - A)`` of :func:`plant_arrays`.
+
+    ``inputs`` (optional): the inputs' own errors, ``dict(Ta=rel, Th=abs,
+    km=abs or None, arm=tuple of abs or None)`` (``T a``'s relative error,
+    absolute bounds of ``T h kappa_h``, of each ``kappa_m(i)`` and of each
+    arm term).  Each term is a product ``v prod_t gamma_t^{n_t}
+    kappa_m(i)``, so its error from the inputs is at most the same
+    product of ``|gamma_t| + d gamma_t`` and ``|kappa_m(i)| + d kappa``
+    minus the product of the magnitudes; the bound then holds for the
+    coefficients of the exact parameters, not only of the gains as
+    computed (a rotation factor near zero has no relative bound, audit6).
+    ``absolute``: the bound as an absolute error of each coefficient (no
+    division by ``|c|``: finite where a sum cancels to 0).
 
     Returns ``(coef, relerr)``: coefficients (``shape + (n + 1,)``, highest
     power first) and a bound on the relative rounding error of each (the
@@ -197,10 +210,27 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False, bound=True)
         Q[..., col] += term
         Qmag[..., col] += np.abs(term)
         count[col] += 1
+    hi, rel_in = None, 0.0
+    if inputs is not None:
+        # every term is a product of at most N of the varying gammas, one
+        # kappa_m and T a: a relative bound of its inputs' error where every
+        # input has one (no kappa near zero), else the sums of magnitudes
+        # with every input at its bound
+        r_km = 0.0
+        if inputs.get("km") is not None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                q = _compact(np.asarray(inputs["km"])) / np.abs(_compact(np.asarray(km)))
+            r_km = float(np.max(np.where(np.isnan(q), np.inf, q), initial=0.0))
+        r_g = max(float(inputs.get("Th_rel", np.inf)), float(inputs.get("arm_rel", 0.0)))
+        if max(r_km, r_g, float(inputs["Ta"])) < 1e-6:
+            rel_in = 1.01 * ((1.0 + inputs["Ta"]) * (1.0 + r_g) ** N * (1.0 + r_km) - 1.0)
+        else:
+            hi = _input_bound(inputs, gam, km, sub, p0_rows, q_rows, n, fl)
     Ta = np.asarray(Ta, dtype=float)
     nzc = np.flatnonzero(count)
-    if narrow and bound == "max":
-        return _narrow_max(nzc, p0, p0mag, Q, Qmag, count, Ta, N, shape, n)
+    if narrow and bound == "max" and hi is None:
+        # (the inputs' relative error in its k; at their bounds: the per-cell code)
+        return _narrow_max(nzc, p0, p0mag, Q, Qmag, count, Ta, N, shape, n, rel_in)
     # only the columns with a term (the rest are exact zeros): p0 + Ta Q
     # there, in one (columns, cells) block, scattered into the dense result
     p0c = np.moveaxis(p0[..., nzc], -1, 0)
@@ -214,9 +244,24 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False, bound=True)
     zero = mnz == 0
     zero &= cnz == 0  # exact zeros (0/0 below): 0; a cancelled sum stays inf
     kc = ((count[nzc] + N + 6) * np.finfo(float).eps).reshape((-1,) + (1,) * (cnz.ndim - 1))
+    if rel_in:
+        kc = kc + rel_in
+    if hi is not None:
+        # the magnitudes at the inputs' bounds, m_hi >= m, and the inputs'
+        # error m_hi - m (its own rounding inside the one more eps of kc)
+        eps = np.finfo(float).eps
+        p0h, Qh = hi
+        mhi = np.abs(Ta)[None] * (1.0 + inputs["Ta"]) * np.moveaxis(Qh[..., nzc], -1, 0)
+        mhi = mhi + np.moveaxis(p0h[..., nzc], -1, 0)
+        # kc m_hi >= kc m bounds the sum's rounding, and another kc m_hi the
+        # rounding of the two computed sums of magnitudes in m_hi - m
+        with np.errstate(invalid="ignore"):
+            mnz = (2.0 * kc + eps) * mhi + (mhi - mnz)
+        kc = 1.0
     with np.errstate(divide="ignore", invalid="ignore"):
         rnz = np.multiply(kc, mnz, out=mnz)
-        rnz = np.divide(rnz, np.abs(cnz), out=rnz)
+        if not absolute:
+            rnz = np.divide(rnz, np.abs(cnz), out=rnz)
     if zero.any():
         rnz[zero] = 0.0
     full = np.broadcast_shapes(shape, cnz.shape[1:])
@@ -241,7 +286,7 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False, bound=True)
     return coef, rel
 
 
-def _narrow_max(nzc, p0, p0mag, Q, Qmag, count, Ta, N, shape, n):
+def _narrow_max(nzc, p0, p0mag, Q, Qmag, count, Ta, N, shape, n, rel_in=0.0):
     r"""The ``narrow`` result of :func:`_lifted_coefficients` with the bound's
     largest value only (``bound="max"``), one column at a time.
 
@@ -287,7 +332,7 @@ def _narrow_max(nzc, p0, p0mag, Q, Qmag, count, Ta, N, shape, n):
     full = np.broadcast_shapes(shape, Ta.shape, sub)
     vals = np.empty((nzc.size,) + full)
     eps = np.finfo(float).eps
-    kc = (count[nzc] + N + 6) * eps
+    kc = (count[nzc] + N + 6) * eps + rel_in  # rel_in: the inputs' (audit6)
     aTa = np.abs(Ta)
     finite = bool(np.all(np.isfinite(Ta)))
     t_hi = float(aTa.max(initial=0.0))
@@ -348,6 +393,50 @@ def _narrow_max(nzc, p0, p0mag, Q, Qmag, count, Ta, N, shape, n):
             worst = top if worst is None else np.maximum(worst, top)  # nan stays nan
     vals[0] = 1.0
     return (nzc, np.moveaxis(vals, 0, -1), n + 1), np.asarray(worst)
+
+
+def _input_bound(inputs, gam, km, sub, p0_rows, q_rows, n, fl):
+    """The sums of the terms' magnitudes of :func:`_lifted_coefficients`
+    with each input at the upper end of its error: ``|gamma_t| + d gamma_t``
+    (``d gamma`` from ``inputs``: the human's and the arm's absolute bounds,
+    0 for the constant ``1``, ``-1``), ``|kappa_m(i)| + d kappa_i``.
+    Returns ``(p0_hi, Q_hi)`` (``sub + (n + 1,)``), rounded upwards by the
+    caller."""
+    arm = inputs.get("arm") or ()
+    dg = [_compact(np.asarray(inputs["Th"], dtype=float))] + [
+        _compact(np.asarray(e, dtype=float)) for e in arm]
+    dk = inputs.get("km")
+    dk = None if dk is None else _compact(np.asarray(dk, dtype=float))
+    sub = np.broadcast_shapes(sub, *(e.shape for e in dg),
+                              *(() if dk is None else (dk.shape[:-1],)))
+    ghi = [np.abs(g) for g in gam]
+    for t, e in enumerate(dg, start=2):
+        ghi[t] = np.broadcast_to(ghi[t] + np.abs(e), sub)
+    khi = np.abs(np.broadcast_to(km, sub + km.shape[-1:]))
+    if dk is not None:
+        khi = khi + np.broadcast_to(dk, khi.shape)
+    pw = {}
+
+    def power(t, k):
+        if (t, k) not in pw:
+            pw[t, k] = np.ones(sub) if k == 0 else power(t, k - 1) * ghi[t]
+        return pw[t, k]
+
+    def mono(nv):
+        out = np.ones(sub)
+        for t, k in enumerate(nv, start=2):
+            if k:
+                out = out * power(t, k)
+        return out
+
+    p0h = np.zeros(sub + (n + 1,))
+    Qh = np.zeros(sub + (n + 1,))
+    for zexp, nn, _, v in p0_rows:
+        p0h[..., n - (zexp + fl)] += abs(v) * mono(nn)
+    for zexp, nn, i, v in q_rows:
+        t = abs(v) * mono(nn) if i is None else abs(v) * (mono(nn) * khi[..., i])
+        Qh[..., n - zexp] += t
+    return p0h, Qh
 
 
 def _compact(a):

@@ -79,6 +79,8 @@ from .plant_inputs import (  # noqa: F401  (re-exported: analysis, symbolic, tes
     _label,
     _moving_frame,
     _rotation,
+    _rotation_error,
+    _GAIN_REL,
     _validate,
 )
 from .plant_lifted import (  # noqa: F401  (re-exported; called here as plants._lifted_coefficients)
@@ -156,7 +158,11 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
     (:func:`_lifted_coefficients`), None for the other closed forms (at most
     two terms per coefficient) unless ``bound``: then their bound too,
     ``(terms + 4) eps`` times the sum of the terms' magnitudes over the
-    coefficient (the products ``T a kappa``, ``T h kappa`` as computed).
+    coefficient (the products ``T a kappa``, ``T h kappa`` as computed),
+    plus each term's error from its inputs (the gains' ``8 eps`` and the
+    rotation factors' absolute bound, :func:`_rotation_error`: a cone turning
+    fast per tick has ``kappa`` near zero with no relative bound, audit6);
+    ``bound="abs"`` (dense only): that bound as an absolute error.
     With ``narrow``: ``((cols, values, n + 1), relerr)``, only the columns
     that have a term (ascending; every other coefficient is an exact 0),
     ``values`` and ``relerr`` of shape ``shape + (cols.size,)``, the dense
@@ -170,17 +176,30 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
     d, N, L, dh = (st.servo_delay_ticks, st.sensor_ticks,
                    st.latency_frames, st.human_delay_ticks)
     km, kh = _rotation(task, user, p, shape, st, T)
+    # the inputs' own rounding (the gains' and the rotation factors', audit6):
+    # each term's absolute error from them, added to the bound of its sum
+    dkm, dkh = _rotation_error(task, p, shape, st, T, km, kh) if bound else (None, None)
     if km is None:  # the path: all factors 1 (broadcast, not per cell)
         km = np.ones(N)
     if kh is None:
         kh = np.ones(())
+    eps = np.finfo(float).eps
+
+    def inexact(base, kappa, dkappa, kind="Ta"):
+        """The error of the term ``base kappa`` from its inputs, lazily:
+        ``(kind, base, kappa, dkappa)`` (:func:`_input_abs`, :func:`_input_rel`)."""
+        return (kind, base, kappa, dkappa)
+
     n = st.n_states
     extra = [0]  # terms every coefficient's bound counts besides its own
     if narrow:  # the columns with a term, as the dense code adds them
         terms = {0: [1.0]}  # the monic 1 (broadcast: no per-cell array of ones)
+        errs = {}
 
-        def add(col, term):
+        def add(col, term, err=None):
             terms.setdefault(col, []).append(term)
+            if err is not None:
+                errs.setdefault(col, []).append(err)
 
         def result():
             cols = np.array(sorted(terms), dtype=np.int64)
@@ -200,55 +219,71 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
                 return (cols, np.moveaxis(vals, 0, -1), n + 1), None
             mag[0] = 1.0
             with np.errstate(divide="ignore", invalid="ignore"):
-                rel = ((cnt + extra[0] + 4) * np.finfo(float).eps).reshape(
-                    (-1,) + (1,) * len(shape)) * mag / np.abs(vals)
+                rel = ((cnt + extra[0] + 4) * eps).reshape(
+                    (-1,) + (1,) * len(shape)) * mag
+                for i, col in enumerate(cols):
+                    for e in errs.get(col, ()):
+                        rel[i] = rel[i] + _input_abs(e)
+                rel = rel / np.abs(vals)
             rel[(vals == 0) & (mag == 0)] = 0.0
             return (cols, np.moveaxis(vals, 0, -1), n + 1), np.moveaxis(rel, 0, -1)
 
         def _max_bound(terms, cols, vals):
             # vals filled as above; the largest bound over cells and columns
             # (the same formula): a column of one term is that term exactly
-            # (0 + t), so its bound is (1 + extra + 4) eps wherever t != 0;
-            # only a column of two or more terms can cancel
-            eps = np.finfo(float).eps
+            # (0 + t), so its summation bound is (1 + extra + 4) eps wherever
+            # t != 0; only a column of two or more terms can cancel, and a
+            # column whose inputs' error is not relative to it (a rotation
+            # factor near zero) is taken on its own
             worst = (extra[0] + 5) * eps
             for i, col in enumerate(cols):
                 tl = terms[col] if col != 0 else terms[col][1:]
                 for term in terms[col]:
                     vals[i] += term
                 if len(tl) < 2:
+                    if col != 0 and col in errs:  # one term: its relative error
+                        worst = float(np.maximum(worst, (extra[0] + 5) * eps
+                                                 + _input_rel(errs[col][0])))
                     continue
                 mag = np.abs(tl[0])
                 for term in tl[1:]:
                     mag = mag + np.abs(term)
                 if col == 0:
                     mag = mag + 1.0
+                num = (len(tl) + extra[0] + 4) * eps * mag
+                for e in errs.get(col, ()):
+                    num = num + _input_abs(e)
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    r = mag / np.abs(vals[i])
-                r = np.where((vals[i] == 0) & (mag == 0), 0.0, r)
+                    r = num / np.abs(vals[i])
+                r = np.where((vals[i] == 0) & (num == 0), 0.0, r)
                 # np.maximum: a nan (a non-finite term) stays nan, as rel.max() does
-                worst = float(np.maximum(worst, (len(tl) + extra[0] + 4) * eps * np.max(r)))
+                worst = float(np.maximum(worst, np.max(r)))
             # times 1 + 4 eps: at least the per-cell formula's value however its
-            # three roundings fall (the same formula in another order)
+            # roundings fall (the same formula in another order)
             return np.asarray(worst * (1.0 + 4.0 * eps))
     else:
         coef = np.zeros(shape + (n + 1,))
         coef[..., 0] = 1.0
         mag = np.zeros(shape + (n + 1,)) if bound else None
+        dmag = np.zeros(shape + (n + 1,)) if bound else None
         count = np.zeros(n + 1)
 
-        def add(col, term):  # coef[..., col] += term (and its magnitude)
+        def add(col, term, err=None):  # coef[..., col] += term (and its magnitude)
             coef[..., col] += term
             if bound:
                 mag[..., col] += np.abs(term)
                 count[col] += 1
+                if err is not None:
+                    dmag[..., col] += _input_abs(err)
 
     def dense_result():
         if not bound:
             return coef, None
         mag[..., 0] = 1.0
+        if bound == "abs":  # the absolute bound (finite where a sum cancels)
+            return coef, (count + 4) * eps * mag + dmag
         with np.errstate(divide="ignore", invalid="ignore"):
-            rel = (count + 4) * np.finfo(float).eps * mag / np.abs(coef)
+            rel = ((count + 4) * eps * mag + dmag) / np.abs(coef)
         rel[(coef == 0) & (mag == 0)] = 0.0  # exact zeros; a cancelled sum stays inf
         return coef, rel
 
@@ -257,36 +292,73 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
     if N == 1:
         m = st.error_line  # max(L, d_h)
         add(1, -1.0)
-        add(n - (m - L), Ta * km[..., 0])
+        add(n - (m - L), Ta * km[..., 0],
+            inexact(Ta, km[..., 0], None if dkm is None else dkm[..., 0]) if bound else None)
         if user == "human":
-            add(n - (m - dh), Th * kh)
+            add(n - (m - dh), Th * kh, inexact(Th, kh, dkh, "Th") if bound else None)
         if arm is not None:
             Tb = T * bh * kh
             for j, ci in enumerate(arm):  # c_j z^(m-j)
-                add(n - (m - j), Tb * ci)
+                add(n - (m - j), Tb * ci,
+                    inexact(T * bh * ci, kh, dkh, "arm") if bound else None)
         return result()
     if user == "human":
         arm_T = None if arm is None else tuple(T * bh * kh * ci for ci in arm)
+        dgam = None
+        if bound:  # the human's terms' input errors, and the fixture's factors'
+            dgam = dict(Ta=_GAIN_REL["Ta"] * eps, Th=_input_abs(inexact(Th, kh, dkh, "Th")),
+                        km=dkm, Th_rel=_input_rel(inexact(Th, kh, dkh, "Th")),
+                        arm=None if arm is None else tuple(
+                            _input_abs(inexact(T * bh * ci, kh, dkh, "arm")) for ci in arm),
+                        arm_rel=0.0 if arm is None else _input_rel(
+                            inexact(T * bh, kh, dkh, "arm")))
         if narrow:
             return _lifted_coefficients(st, Ta, Th * kh, km, arm_T, shape, narrow=True,
-                                        bound="max" if bound == "max" else True)
-        return _lifted_coefficients(st, Ta, Th * kh, km, arm_T, shape)
+                                        bound="max" if bound == "max" else True,
+                                        inputs=dgam)
+        return _lifted_coefficients(st, Ta, Th * kh, km, arm_T, shape, inputs=dgam,
+                                    absolute=bound == "abs")
     q, rho = divmod(d, N)
     # core polynomial placed at the top; the rest are zero roots
     add(1, -1.0)
     K1 = km[..., :N - rho].sum(axis=-1)  # commands of frame j - q
+
+    def sum_err(sl):
+        return None if dkm is None else dkm[..., sl].sum(axis=-1) * (1.0 + N * eps)
+
     if rho:
         deg = q + L + 2
-        add(deg - 1, Ta * K1)
-        add(deg, Ta * km[..., N - rho:].sum(axis=-1))
+        add(deg - 1, Ta * K1, inexact(Ta, K1, sum_err(slice(0, N - rho))) if bound else None)
+        K2 = km[..., N - rho:].sum(axis=-1)
+        add(deg, Ta * K2, inexact(Ta, K2, sum_err(slice(N - rho, N))) if bound else None)
     else:
         deg = q + L + 1
-        add(deg, Ta * K1)
+        add(deg, Ta * K1, inexact(Ta, K1, sum_err(slice(0, N))) if bound else None)
     if narrow:
         extra[0] = N  # the sums of N rotation factors
     else:
         count += N
     return result()
+
+
+def _input_abs(err):
+    """The absolute error ``g eps |base kappa| + |base| d kappa`` of a term
+    from its inputs (``err`` from :func:`_structure_from`'s ``inexact``)."""
+    kind, base, kappa, dkappa = err
+    t = _GAIN_REL[kind] * np.finfo(float).eps * np.abs(base * kappa)
+    return t if dkappa is None else np.abs(base) * dkappa + t
+
+
+def _input_rel(err):
+    """The largest relative error ``g eps + d kappa / |kappa|`` of a term
+    from its inputs (over the cells; inf where ``kappa`` is 0)."""
+    kind, _, kappa, dkappa = err
+    r = _GAIN_REL[kind] * np.finfo(float).eps
+    if dkappa is None:
+        return r
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = _compact(np.asarray(dkappa)) / np.abs(_compact(np.asarray(kappa)))
+    return r + float(np.max(np.where(np.isnan(q), np.inf, q), initial=0.0))
 
 
 def _structure_coefficients(task, user, *, c, c_tau, k_d, force, servo_period,

@@ -62,8 +62,8 @@ def _captured(task, rng, cells, **over):
     calls = []
     real = P._lifted_coefficients
 
-    def spy(st, Ta, Th, km, arm_T, shape):
-        out = real(st, Ta, Th, km, arm_T, shape)
+    def spy(st, Ta, Th, km, arm_T, shape, **kw):
+        out = real(st, Ta, Th, km, arm_T, shape, **kw)
         calls.append((st, Ta, Th, km, arm_T, shape, out))
         return out
 

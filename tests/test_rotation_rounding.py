@@ -1,0 +1,95 @@
+"""The cone's rotation factors' own rounding in the coefficient bounds
+(audit6).  ``kappa(A) = 2 sin(x/2) cos(A x + x/2) / x`` with the turn per
+tick ``x = F T c`` is evaluated from the parameters with an absolute
+rounding of about ``eps A |x|``; where the turn is large and ``cos`` is near
+zero no relative bound covers it.  The closed forms' bounds took the
+factors as exact, so a coefficient ``T a kappa`` near zero could have the
+wrong sign under a bound of a few eps of itself: the map proved such a
+cell stable (by the count; with a larger gain by the Stein certificate of
+``plant_arrays``' matrix, which carries the same factor).
+
+References: the coefficients in 50-digit mpmath from the same double
+inputs (the tick-rate perfect loop ``z^(d+1) - z^d + T a kappa(d)``, ``T a
+= T s F c k_d (1 - c_tau) / (1 - k_d)``; with the human at ``L = d_h = 0``
+the last coefficient ``(T a + T K_h c c_tau) kappa(d)``), and the sign of
+``p(1)`` (``p(1) < 0`` with ``p -> +inf``: a real root above 1, unstable).
+"""
+
+import mpmath
+import numpy as np
+import pytest
+
+from analysis import robust_family
+from analysis.spectral import _spectral_radius
+from models.params import paper_design
+from symbolic.plants import _structure_coefficients
+
+T = 1 / 300
+#: doubles where the exact kappa(100) is negative and the computed one positive
+F_ADV = float.fromhex("0x1.2b9fa03252fa6p+9")   # 599.247... N m
+C_ADV = float.fromhex("0x1.400000000000bp+2")   # 5 + 11 ulp
+
+
+def _exact_last(d, delay):
+    """The last coefficient of the tick-rate loop with L = d_h = 0, 50 digits."""
+    mpmath.mp.dps = 50
+    T_, c, ct, F, s, kd = (mpmath.mpf(float(d[k])) for k in
+                           ("servo_period", "c", "c_tau", "force", "error_scale", "k_d"))
+    hg = mpmath.mpf(float(d.get("human_gain", 0.0)))
+    x = F * T_ * c
+    kap = 2 * mpmath.sin(x / 2) * mpmath.cos(delay * x + x / 2) / x
+    return (T_ * s * F * c * kd * (1 - ct) / (1 - kd) + T_ * hg * c * ct) * kap
+
+
+def _adversarial(scale):
+    return dict(c=C_ADV, c_tau=0.0, k_d=0.5, force=F_ADV, error_scale=scale, servo_period=T,
+                servo_delay=100 * T, sensor_period=T, sensor_latency=0.0)
+
+
+@pytest.mark.parametrize("scale", [1e3, 1e9])
+def test_fast_turning_cone_with_a_wrong_signed_gain_is_not_proved_stable(scale):
+    d = _adversarial(scale)
+    exact = _exact_last(d, 100)
+    assert exact < 0  # p(1) = exact < 0: a real root above 1, the loop is unstable
+    coef, rel = _structure_coefficients("rcm", "perfect", bound=True, **d)
+    assert coef[-1] > 0  # the double evaluation has the wrong sign ...
+    err = abs(mpmath.mpf(float(coef[-1])) - exact)
+    assert err <= rel[-1] * abs(coef[-1])  # ... within its bound
+    _, _, _, _, v = _spectral_radius("rcm", "perfect", method="auto", verdict=True, **d)
+    assert not (bool(v.stable) and bool(v.proved))  # never a proved "stable"
+
+
+def test_rotation_rounding_is_in_the_robust_family_bound():
+    # the human loop at L = d_h = 0: T a and T h share kappa(d), here ~2e-16
+    d = paper_design("rcm", "human")
+    delay = 20
+    d.update(servo_delay=delay * T, sensor_period=T, sensor_latency=0.0, human_delay=0.0,
+             k_d=0.3)
+    mpmath.mp.dps = 50
+    k = int(10 * (delay + 0.5) / np.pi)
+    x0 = mpmath.pi * (k + mpmath.mpf(1) / 2) / (delay + mpmath.mpf(1) / 2)
+    d["force"] = float(x0 / (mpmath.mpf(d["c"]) * mpmath.mpf(T)))
+    ops = {"human_gain": np.array([d["human_gain"]])}
+    coef, err, _ = robust_family._coefficients("rcm", "human", d, ops, 0.3)
+    exact = _exact_last(d, delay)
+    miss = abs(mpmath.mpf(float(coef[0, -1])) - exact)
+    assert miss > 1e3 * abs(coef[0, -1]) * np.finfo(float).eps  # no relative bound holds
+    assert miss <= err[0, -1]
+    c2, rel2 = _structure_coefficients("rcm", "human", bound=True, **d)
+    assert c2[-1] == coef[0, -1] and miss <= rel2[-1] * abs(c2[-1])
+
+
+def test_rotation_rounding_is_in_the_parameter_scan_allowance():
+    # analysis._paramscan's family in the force at the fast-turning design:
+    # its Rouche allowance 1e-13 sum |c_j| alone is below the coefficient's
+    # rounding from the cosine's argument
+    from analysis import _paramscan
+
+    d = _adversarial(1e3)
+    fam = _paramscan._closed_form("rcm", "perfect", d, "force")
+    x = np.array([F_ADV])
+    coef = fam.coefficients(x)[0]          # ascending: coef[0] = T a kappa(100)
+    exact = _exact_last(d, 100)
+    miss = abs(mpmath.mpf(float(coef[0])) - exact)
+    assert miss > 1e-13 * np.sum(np.abs(coef))   # the former allowance misses it
+    assert miss <= float(fam.rounding(x)[0])     # the rounding term covers it
