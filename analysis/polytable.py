@@ -8,9 +8,14 @@ iteration, interval certificates of the number of roots outside a
 separating circle, by Schur-Cohn up to core degree ``_DOM_MAX_DEGREE`` and
 by the argument principle above it), then per cell Newton on the dominant
 root only from the table, accepted by its inclusion disc and the interval's
-certificate (:func:`_dominant_chunk`); a second chance for the cells left
-(:func:`_dominant_rescue`: more Newton steps, a certificate of the cell's
-own).  The dispatcher is :func:`analysis.polyradius._radius_of_coefficients`.
+certificate (:func:`_dominant_chunk`); above core degree ``_DOM_MAX_DEGREE``
+a base interval where the dominant pair turns from real to complex takes a
+certificate of the two roots outside a circle below the pair instead of
+refinement, and its cells Newton on both roots of the pair
+(:func:`_pair_table`, :func:`_pair_cells`); a second chance for the cells
+left (:func:`_dominant_rescue`: more Newton steps, a certificate of the
+cell's own).  The dispatcher is
+:func:`analysis.polyradius._radius_of_coefficients`.
 
 The Schur-Cohn and circle-count kernels are called as
 :mod:`analysis.polyradius` names them (``_pr._schur_cohn_count``, ...), so
@@ -457,8 +462,19 @@ def _dominant_table(fam):
     (:func:`_family_roots`: companion eigenvalues, or Aberth's iteration from
     known nodes) give the dominant root for the warm start and the
     separating radii; the certificates come from :func:`_certify_intervals`.
+    Above core degree ``_DOM_MAX_DEGREE`` a base interval that fails is
+    first given the pair certificate (:func:`_pair_table`: two roots outside
+    a circle below the top two); where that holds it is not refined (the
+    README path/human table: its one failing base interval, where the pair
+    turns complex, took 31 refinement nodes, 36 certificates and left 92
+    cells to the rescue and 1 to eigenvalues; with the pair certificate 0
+    nodes, 1 certificate, 517 cells by :func:`_pair_cells`, none left; table
+    12.4 -> 9.7 ms, the map 29.4-30.5 -> 22.7 ms, one profile each, load
+    ~2.5).  The result's ``pgood`` (None when no interval has the pair
+    certificate) and the pair's warm-start terms are per sub-interval.
     """
     bs, blo, bhi = fam["b_scale"], fam["b_lo"], fam["b_hi"]
+    pair = None
     u_lo, u_hi = math.asinh(blo / bs), math.asinh(bhi / bs)
     nb = _TABLE_BASE if u_hi > u_lo else 1
     h = (u_hi - u_lo) / nb if u_hi > u_lo else 1.0
@@ -500,7 +516,8 @@ def _dominant_table(fam):
         known_z.append(roots)
         dom = _dominant_of_roots(roots)
         if _hermite(fam["nd"]):
-            dom = (*dom, _dominant_slope(fam, dom[0], uf, bf))
+            dom = (*dom, _dominant_slope(fam, dom[0], uf, bf),
+                   *_pair_of_roots(fam, roots, uf, bf))
         return bn, [a.reshape(bn.shape) for a in dom]
 
     un = u_lo + h * np.arange(nb + 1)
@@ -524,6 +541,12 @@ def _dominant_table(fam):
             ha = hc = np.zeros(zl.size, dtype=complex)
         rounds.append((todo, q, (good, k, Rs, clo, chi, zl, zh - zl, r2, ha, hc)))
         bad = ~good.reshape(todo.size, q).all(axis=1)
+        if step == 0 and _hermite(fam["nd"]) and bad.any() and nb > 1:
+            # a base interval the k-certificate leaves (a dominant pair that
+            # turns from real to complex inside it): the pair certificate
+            # (two roots outside R); certified, it is not refined
+            pair = _pair_table(nb_arr, nd_arr, np.flatnonzero(bad), dict(fam, _h=h))
+            bad[pair["rows"][pair["good"]]] = False
         if step == len(_TABLE_LEVELS) - 1 or not bad.any():
             break
         if fam["nd"] < _ABERTH_MIN_DEGREE or bad.sum() <= _AT_ONCE_ROWS:
@@ -573,9 +596,196 @@ def _dominant_table(fam):
         for o, f in zip(out, fields):
             o[dest] = f[src]
     good, k, Rs, clo, chi, zl, dz, r2, ha, hc = out
-    return dict(u_lo=u_lo, h=h, nb=nb, levels=levels, scale=sizes.astype(float),
-                off=off, good=good, k=k, R=Rs, lo=clo, hi=chi, zl=zl, dz=dz, rho2=r2,
-                ha=ha, hc=hc, n_nodes=total + 1)
+    tab = dict(u_lo=u_lo, h=h, nb=nb, levels=levels, scale=sizes.astype(float),
+               off=off, good=good, k=k, R=Rs, lo=clo, hi=chi, zl=zl, dz=dz, rho2=r2,
+               ha=ha, hc=hc, n_nodes=total + 1, pgood=None)
+    if pair is not None and pair["good"].any():
+        rows = pair["rows"]
+        sel = pair["good"] & (levels[rows] == 0)
+        dest = off[rows[sel]]
+        tab["pgood"] = np.zeros(total, dtype=bool)
+        tab["pgood"][dest] = True
+        for key in ("pR", "pc", "pdc", "pac", "pcc", "pP", "pdP", "paP", "pcP"):
+            a = np.zeros(total, dtype=pair[key].dtype)
+            a[dest] = pair[key][sel]
+            tab[key] = a
+    return tab
+
+
+def _pair_of_roots(fam, roots, u, b):
+    """The top pair of each row of roots (nodes at ``u``, ``b``): ``(m2, m3,
+    c, P, dc, dP)``, the second and third largest moduli (every root counted,
+    a conjugate pair twice; 0 where there is none), the centre ``c = (r1 +
+    r2) / 2`` and product ``P = r1 r2`` of the two roots of largest modulus
+    and their slopes in ``u`` (from the roots' :func:`_dominant_slope`).
+    ``c`` and ``P`` are smooth in the parameter where the pair turns from
+    real to complex, unlike the roots: the warm start of
+    :func:`_pair_cells`."""
+    m, nd = roots.shape
+    mod = np.abs(roots)
+    order = np.argsort(-mod, axis=1)
+    ms = np.concatenate([np.take_along_axis(mod, order, axis=1), np.zeros((m, 2))], axis=1)
+    r1 = roots[np.arange(m), order[:, 0]]
+    r2 = roots[np.arange(m), order[:, 1]]
+    s1 = _dominant_slope(fam, r1, u, b)
+    s2 = _dominant_slope(fam, r2, u, b)
+    return (ms[:, 1], ms[:, 2], 0.5 * (r1 + r2), r1 * r2, 0.5 * (s1 + s2),
+            s1 * r2 + s2 * r1)
+
+
+def _pair_table(nb_arr, nd_arr, rows, fam):
+    r"""Pair certificates of the base intervals ``rows`` (level 0 of
+    :func:`_dominant_table`: ``nb_arr``, ``nd_arr`` their end nodes and node
+    data, fields 5-8 of :func:`_pair_of_roots`).
+
+    A separating radius ``R`` between ``m3`` (the larger third modulus of the
+    ends) and ``m2`` (the smaller second one), ``R = m3 + f (m2 - m3)`` for
+    ``f`` in ``_SEP_FRACTIONS``, is certified when every polynomial of the
+    family on the interval (its box widened by ``_BOX_SLACK``, as
+    :func:`_certify_intervals`) has exactly ``nd - 2`` zeros in ``|z| < R``
+    and none on the circle (:func:`_box_count_ok` with ``k = 2``): then
+    exactly two roots lie outside ``R`` for every ``b`` in the interval,
+    whether they are a complex pair or two real roots.  The node data are
+    warm starts only.  Returns a dict: ``rows``, ``good``, ``pR`` and the
+    linear warm-start terms ``pc``, ``pdc``, ``pP``, ``pdP`` of the pair's
+    centre and product (:func:`_pair_cells`)."""
+    lo = [a[rows, 0] for a in nd_arr]
+    hi = [a[rows, 1] for a in nd_arr]
+    bl, bh = nb_arr[rows, 0], nb_arr[rows, 1]
+    m2 = np.minimum(lo[5], hi[5])
+    m3 = np.maximum(lo[6], hi[6])
+    sep = (m2 > m3 * (1.0 + 1e-9)) & (m2 > 0)
+    eta = _BOX_SLACK * np.maximum(np.abs(bl), np.abs(bh)) + 1e-300
+    bm = 0.5 * (bl + bh)
+    hw = (0.5 * (bh - bl) + eta) * (1.0 + 4.0 * _U) + _U * np.abs(bm)
+    fr = np.asarray(_SEP_FRACTIONS)
+    good = np.zeros(rows.size, dtype=bool)
+    R = np.ones(rows.size)
+    for f in fr:
+        todo = np.flatnonzero(sep & ~good)
+        if not todo.size:
+            break
+        Rc = m3[todo] + f * (m2[todo] - m3[todo])
+        okc = _box_count_ok(bm[todo], hw[todo], Rc, np.full(todo.size, 2), fam)
+        good[todo[okc]] = True
+        R[todo[okc]] = Rc[okc]
+    h = fam["_h"]
+    ac, cc = _hermite_terms(good, lo[7], hi[7], lo[9], hi[9], h)
+    aP, cP = _hermite_terms(good, lo[8], hi[8], lo[10], hi[10], h)
+    return dict(rows=rows, good=good, pR=R, pc=lo[7], pdc=hi[7] - lo[7], pac=ac, pcc=cc,
+                pP=lo[8], pdP=hi[8] - lo[8], paP=aP, pcP=cP)
+
+
+def _pair_cells(cs, b, j, cen, one, two, fam, tab, tol=_RHO_TOL):
+    r"""Certified spectral radius of cells in a pair-certified interval
+    (:func:`_pair_table`: exactly two roots outside ``|z| = R`` for every
+    ``b`` of the interval), from the Newton iterates ``one``, ``two`` (each
+    ``(z, |z|, e)``, ``e`` the radius of an inclusion disc about ``z``) of the
+    pair's two warm starts ``c +- sqrt(c^2 - P)`` (:func:`_pair_start`, ``cen``
+    the centres ``c``).  Accepted (:func:`_pair_accept`), with ``2 e <= tol
+    max(1, rho)``, the cell's ``b`` in the interval and the family's fit
+    checked:
+
+    * a disc with ``|Im z_i| > e_i`` outside the circle (``|z_i| - e_i >
+      R``): it and its mirror image are disjoint and hold two roots outside
+      ``R``, so exactly the two, of modulus ``|z_i| +- e_i``: ``rho = |z_i|``,
+      ``e = e_i``;
+    * else both discs meet the real axis (``|Im z_i| <= e_i``), are disjoint
+      (``|z1 - z2| > e1 + e2``) and lie outside the circle: each holds a
+      root, so they hold exactly the two outside ``R``, and ``rho = max_i
+      |r_i|`` lies within ``e = max(e1, e2)`` of ``max(|z1|, |z2|)``.
+
+    Where that fails, the discs about the same iterates from ``p`` evaluated
+    there, the smaller of the Newton and the Rouche disc (the latter holds
+    exactly one root: :func:`analysis.polycluster._direct_discs`; a
+    converged iterate's Newton disc is ``nd / 2`` times wider, too wide
+    beside the other root of a near-double pair); and where both iterates
+    found one root of a real pair, the other is sought from the reflection
+    ``2 c - z`` of the converged one about the pair's centre
+    (:func:`_newton_pair`).  Returns ``(rho, ok, z, e)``."""
+    with np.errstate(all="ignore"):
+        R = tab["pR"].take(j)
+        (za, ra, ea), (zb, rb, eb) = one, two
+        rho, ok, z, e = _pair_accept(za, ra, ea, zb, rb, eb, R, tol)
+        bad = np.flatnonzero(~ok)
+        if bad.size:  # the discs from an evaluation at the iterates
+            csb = [v if isinstance(v, float) else v[bad] for v in cs]
+            ee = _tight_discs(np.stack([za[bad], zb[bad]], axis=1), csb, fam)
+            ea, eb = ea.copy(), eb.copy()
+            ea[bad], eb[bad] = np.fmin(ea[bad], ee[:, 0]), np.fmin(eb[bad], ee[:, 1])
+            r2, ok2, z2, e2 = _pair_accept(za[bad], ra[bad], ea[bad], zb[bad], rb[bad],
+                                           eb[bad], R[bad], tol)
+            rho[bad], z[bad], e[bad], ok[bad] = r2, z2, e2, ok2
+        conv_a = 2.0 * ea <= tol * np.maximum(1.0, ra)
+        conv_b = 2.0 * eb <= tol * np.maximum(1.0, rb)
+        again = np.flatnonzero(~ok & (conv_a | conv_b))
+        if again.size:
+            zc = np.where(conv_a, za, zb)[again]
+            rc = np.where(conv_a, ra, rb)[again]
+            ec = np.where(conv_a, ea, eb)[again]
+            csa = [v if isinstance(v, float) else v[again] for v in cs]
+            zd, rd, ed = _newton_pair(2.0 * cen[again] - zc, csa, fam, tol)
+            ed = np.fmin(ed, _tight_discs(zd[:, None], csa, fam)[:, 0])
+            r2, ok2, z2, e2 = _pair_accept(zc, rc, ec, zd, rd, ed, R[again], tol)
+            rho[again], z[again], e[again], ok[again] = r2, z2, e2, ok2
+        ok &= (b >= tab["lo"].take(j)) & (b <= tab["hi"].take(j))
+        for col in fam["check"]:  # affine fit of the other varying columns
+            ok &= (np.abs(cs[col] - (fam["c0"][col] + b * fam["r"][col]))
+                   <= fam["allow"][col])
+    return rho, ok, z, e
+
+
+def _tight_discs(z, cs, fam):
+    """Inclusion radii about ``z`` (m, k) of the cells' polynomials (columns
+    ``cs``): the smaller of the Newton disc and the Rouche disc, from ``p``
+    evaluated at ``z`` (:func:`analysis.polycluster._direct_discs`, every
+    row tried)."""
+    from .polycluster import _direct_discs
+
+    m = z.shape[0]
+    cv = np.empty((m, len(cs)))
+    for col, c in enumerate(cs):
+        cv[:, col] = c
+    return _direct_discs(z, cv, fam["exps"], fam["nd"], fam.get("crel", 0.0),
+                         rouche=np.ones(m, dtype=bool))
+
+
+def _pair_accept(za, ra, ea, zb, rb, eb, R, tol):
+    """The acceptance of :func:`_pair_cells` from two iterates and their
+    discs: ``(rho, ok, z, e)`` (``ok`` without the interval's range and
+    fit checks)."""
+    conv_a = 2.0 * ea <= tol * np.maximum(1.0, ra)
+    conv_b = 2.0 * eb <= tol * np.maximum(1.0, rb)
+    out_a = conv_a & (ra - ea > R)
+    out_b = conv_b & (rb - eb > R)
+    cx_a = out_a & (np.abs(za.imag) > ea)
+    cx_b = out_b & (np.abs(zb.imag) > eb) & ~cx_a
+    two = (out_a & out_b & ~cx_a & ~cx_b & (np.abs(za.imag) <= ea)
+           & (np.abs(zb.imag) <= eb) & (np.abs(za - zb) > ea + eb))
+    rho = np.where(cx_a, ra, np.where(cx_b, rb, np.maximum(ra, rb)))
+    e = np.where(cx_a, ea, np.where(cx_b, eb, np.maximum(ea, eb)))
+    z = np.where(cx_a | (two & (ra >= rb)) | (~cx_b & ~two & conv_a), za, zb)
+    ok = (cx_a | cx_b | two) & (2.0 * e <= tol * np.maximum(1.0, rho))
+    return rho, ok, z, e
+
+
+#: Newton steps of :func:`_pair_cells` before the first check, then up to
+#: ``_NEWTON_MAX_ITER`` in all where not converged (README path/human, the
+#: 517 cells of its pair interval: both iterates converged on 304 of 394
+#: after 4 steps, 383 after 6, 386 after 10).
+_PAIR_STEPS = 4
+
+
+def _newton_pair(z, cs, fam, tol):
+    """:func:`_newton_dominant` with ``_PAIR_STEPS`` steps, then the rest of
+    ``_NEWTON_MAX_ITER`` on the cells whose disc is not yet within ``tol``."""
+    z, rho, e = _newton_dominant(z, cs, fam, _PAIR_STEPS)
+    slow = np.flatnonzero(~(2.0 * e <= tol * np.maximum(1.0, rho)))
+    if slow.size:
+        csl = [c if isinstance(c, float) else c[slow] for c in cs]
+        z[slow], rho[slow], e[slow] = _newton_dominant(z[slow], csl, fam,
+                                                       _NEWTON_MAX_ITER - _PAIR_STEPS)
+    return z, rho, e
 
 
 def _dominant_slope(fam, z, u, b):
@@ -701,10 +911,11 @@ def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
     :func:`_dominant_rescue`.
     """
     with np.errstate(all="ignore"):
+        if _hermite(fam["nd"]):
+            z, j, w = _table_start(b, fam, tab, with_w=True)
+            return _dominant_taylor(cs, b, z, j, w, fam, tab, tol)
         z, j = _table_start(b, fam, tab)
         steps = _first_steps(fam["nd"], table=True)
-        if _hermite(fam["nd"]):
-            return _dominant_taylor(cs, b, z, j, steps, fam, tab, tol)
         z, rho, e, st = _newton_dominant(z, cs, fam, steps, step=True)
         for _ in range(_first_steps(fam["nd"]) - steps):
             # one more step where the next one is not yet at the rounding
@@ -720,7 +931,7 @@ def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
     return rho, ok, z, e, j
 
 
-def _dominant_taylor(cs, b, z, j, steps, fam, tab, tol):
+def _dominant_taylor(cs, b, z, j, w, fam, tab, tol):
     r""":func:`_dominant_chunk` above core degree ``_DOM_MAX_DEGREE`` (the
     cubic warm start): the disc of the last Newton step by Taylor's bound
     (:func:`analysis.polystab._step_disc`: about ``z' = fl(z - step)`` from
@@ -732,19 +943,64 @@ def _dominant_taylor(cs, b, z, j, steps, fam, tab, tol):
     ``_STEP_MORE |z|`` (quadratic convergence: ``|s_{k+1}| ~ |s_k|^3 /
     |s_{k-1}|^2`` from the last two steps, where the evaluation at ``z'``
     gave the step itself).  The certificate is :func:`_dominant_chunk`'s
-    with this disc: it holds a root (its own theorem), the rest unchanged."""
-    z, rho, e, s_prev, s_last = _newton_taylor(z, cs, fam, steps)
-    for _ in range(_first_steps(fam["nd"]) - steps):
+    with this disc: it holds a root (its own theorem), the rest unchanged.
+    The cells of a pair-certified interval (:func:`_pair_table`) take
+    :func:`_pair_cells` where this is not accepted."""
+    nd, m = fam["nd"], z.size
+    steps = _first_steps(nd, table=True)
+    pg = tab.get("pgood")
+    pc = np.flatnonzero(pg.take(j)) if pg is not None else np.zeros(0, dtype=np.int64)
+    csx = cs
+    if pc.size:
+        # a pair interval's cells (never accepted by the dominant start: its
+        # k-certificate failed): Newton from the pair's two starts instead,
+        # the second start as rows appended to the chunk (the same calls)
+        cen, sq = _pair_start(tab, j[pc], w[pc])
+        z = z.copy()
+        z[pc] = cen + sq
+        z = np.concatenate([z, cen - sq])
+        csx = [c if isinstance(c, float) else np.concatenate([c, c[pc]]) for c in cs]
+        prow = np.zeros(z.size, dtype=bool)
+        prow[pc] = True
+        prow[m:] = True
+    z, rho, e, s_prev, s_last = _newton_taylor(z, csx, fam, steps)
+    normal = _first_steps(nd) - steps
+    for it in range(_NEWTON_MAX_ITER - steps if pc.size else normal):
         # one more step where the next one is not yet at the rounding level
-        # (a near-double dominant root, where Newton is slower)
-        more = np.flatnonzero(~(s_last * (s_last / s_prev) ** 2 <= _STEP_MORE * rho))
+        # (a near-double dominant root, where Newton is slower); a pair's
+        # rows up to _NEWTON_MAX_ITER steps
+        flag = ~(s_last * (s_last / s_prev) ** 2 <= _STEP_MORE * rho)
+        if pc.size:
+            flag &= prow | (it < normal)
+        more = np.flatnonzero(flag)
         if not more.size:
             break
-        csm = [c if isinstance(c, float) else c[more] for c in cs]
+        csm = [c if isinstance(c, float) else c[more] for c in csx]
         s_prev[more] = s_last[more]
         z[more], rho[more], e[more], _, s_last[more] = _newton_taylor(z[more], csm, fam, 1)
-    ok = _interval_ok(cs, b, z, rho, e, j, fam, tab, tol)
+    ok = _interval_ok(cs, b, z[:m], rho[:m], e[:m], j, fam, tab, tol)
+    if pc.size:
+        csp = [c if isinstance(c, float) else c[pc] for c in cs]
+        rp, okp, zp, ep = _pair_cells(csp, b[pc], j[pc], cen, (z[pc], rho[pc], e[pc]),
+                                      (z[m:], rho[m:], e[m:]), fam, tab, tol)
+        # the pair's iterates also where not accepted: the rescue's pair
+        # starts (:func:`analysis.polycluster.pair_starts`) about them
+        z, rho, e = z[:m], rho[:m], e[:m]
+        rho[pc], z[pc], e[pc], ok[pc] = rp, zp, ep, okp
     return rho, ok, z, e, j
+
+
+def _pair_start(tab, j, w):
+    """The pair's centre ``c`` and ``sqrt(c^2 - P)`` at the cells (interval
+    ``j``, coordinate ``w``): cubic Hermite in ``u`` of the ends' centres and
+    products and their slopes (:func:`_pair_of_roots`, :func:`_hermite_terms`)."""
+    v = 1.0 - w
+    c = tab["pc"].take(j) + w * (tab["pdc"].take(j) + v * (
+        tab["pac"].take(j) * v - tab["pcc"].take(j) * w))
+    P = tab["pP"].take(j) + w * (tab["pdP"].take(j) + v * (
+        tab["paP"].take(j) * v - tab["pcP"].take(j) * w))
+    with np.errstate(all="ignore"):
+        return c, np.sqrt(c * c - P)
 
 
 def _newton_taylor(z, cs, fam, steps):
@@ -770,7 +1026,7 @@ def _newton_taylor(z, cs, fam, steps):
     return z, np.abs(z), e, s1, s2
 
 
-def _table_start(b, fam, tab):
+def _table_start(b, fam, tab, with_w=False):
     """The table's warm start of the cells at parameters ``b``: ``(z, j)``,
     ``j`` the table interval, ``z`` the cubic Hermite interpolant in ``u``
     of the interval's end roots and slopes, ``z0 + w (D + (1 - w) (a (1 -
@@ -795,7 +1051,7 @@ def _table_start(b, fam, tab):
                 tab["ha"].take(j) * v - tab["hc"].take(j) * w))
         else:
             z = tab["zl"].take(j) + w * tab["dz"].take(j)
-    return z, j
+    return (z, j, w) if with_w else (z, j)
 
 
 #: Relative size of the next Newton step below which the table route's

@@ -294,30 +294,53 @@ def test_cluster_stage_agrees_with_eigenvalues(monkeypatch):
 def test_near_double_root_cells_take_both_roots(monkeypatch):
     # path/human at the paper force: two real dominant roots collide into a
     # complex pair at k_d ~ 0.0394 (the kink of rho along k_d by the
-    # eigenvalue route, 4001 points over [0, 0.4]).  Cells there that the
-    # table's certificates refuse take both roots of the pair from nearby
-    # starts and one circle count (analysis.polycluster); reference: batched
-    # eigenvalues of the closed-loop matrices
-    calls = []
-    real = polycluster.pair_starts
+    # eigenvalue route, 4001 points over [0, 0.4]).  The table's pair
+    # intervals take both roots of the pair (analysis.polytable._pair_cells);
+    # without them, the cells the table's certificates refuse take both roots
+    # from nearby starts and one circle count (analysis.polycluster).
+    # Reference: batched eigenvalues of the closed-loop matrices
+    import re
 
-    def spy(z, *a):
-        calls.append(z.size)
-        return real(z, *a)
+    from analysis import polytable
 
-    monkeypatch.setattr(polycluster, "pair_starts", spy)
     F0 = paper_design("path", "human")["force"]
     kw = dict(x=("force", 0.98 * F0, 1.02 * F0, 3), y=("k_d", 0.0392, 0.0396, 41),
               boundary=False)
-    m = gain_map("path", "human", **kw)
     ref = gain_map("path", "human", method="eigvals", **kw)
-    assert calls and calls[0] >= 20                  # the stage is exercised
-    np.testing.assert_array_equal(m.stable, ref.stable)
-    r, r0 = np.asarray(m.spectral_radius), np.asarray(ref.spectral_radius)
-    assert np.all(np.abs(r - r0) <= 1e-9 * np.maximum(1.0, r0))
-    import re
+    r0 = np.asarray(ref.spectral_radius)
+    seen = {"pair": 0, "cluster": 0}
+    pair_cells, pair_table, pair_starts = (polytable._pair_cells, polytable._pair_table,
+                                           polycluster.pair_starts)
 
-    assert int(re.search(r"\((\d+) of 123 cells fell back", m.method).group(1)) <= 4
+    def spy_pair(cs, b, *a, **k):
+        out = pair_cells(cs, b, *a, **k)
+        seen["pair"] += int(out[1].sum())
+        return out
+
+    def spy_starts(z, *a):
+        seen["cluster"] += z.size
+        return pair_starts(z, *a)
+
+    monkeypatch.setattr(polytable, "_pair_cells", spy_pair)
+    monkeypatch.setattr(polycluster, "pair_starts", spy_starts)
+    for with_pairs in (True, False):
+        if not with_pairs:
+            def no_pair(*a):
+                out = pair_table(*a)
+                out["good"][:] = False
+                return out
+
+            monkeypatch.setattr(polytable, "_pair_table", no_pair)
+        seen.update(pair=0, cluster=0)
+        m = gain_map("path", "human", **kw)
+        if with_pairs:
+            assert seen["pair"] >= 20                    # the pair cells decide
+        else:
+            assert seen["pair"] == 0 and seen["cluster"] >= 20   # the cluster stage
+        np.testing.assert_array_equal(m.stable, ref.stable)
+        r = np.asarray(m.spectral_radius)
+        assert np.all(np.abs(r - r0) <= 1e-9 * np.maximum(1.0, r0))
+        assert int(re.search(r"\((\d+) of 123 cells fell back", m.method).group(1)) <= 4
 
 
 def test_delay_line_routes_agree_with_eigenvalues(monkeypatch):

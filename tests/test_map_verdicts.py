@@ -186,8 +186,26 @@ def test_readme_human_maps_fallback_cells_proved_by_the_count(readme_maps, task)
     rho, _, v = loop_spectral_radius(task, "human", force=X, k_d=Y, verdict=True)
     fb = np.argwhere(~v.radius_certified)
     # the maps' near-double pairs (2 each, closing8; rcm's 2 and one of path's
-    # are certified since the Rouche discs of analysis.polycluster)
-    assert (1 if task == "path" else 0) <= len(fb) <= 4
+    # are certified since the Rouche discs of analysis.polycluster, path's
+    # other since the table's pair intervals, analysis.polytable._pair_cells)
+    assert len(fb) <= 4
+    if task == "path":  # that cell (force 1.5503, k_d 0.050251): its pair
+        # 0.642742 +- 0.002715i, the radius against 40-digit Newton
+        i = int(np.argmin(np.abs(m.y - 0.05025125628140704)))
+        j = int(np.argmin(np.abs(m.x - 1.550251256281407)))
+        assert v.radius_certified[i, j] and v.proved[i, j]
+        c = np.asarray(characteristic_coefficients(
+            "path", "human", **dict(paper_design("path", "human"), force=float(m.x[j]),
+                                    k_d=float(m.y[i]))), float).ravel()
+        nd = int(np.flatnonzero(c)[-1])
+        with mpmath.workdps(40):
+            co = [mpmath.mpf(float(a)) for a in c[: nd + 1]]
+            dco = [a * (nd - k) for k, a in enumerate(co[:-1])]
+            w = mpmath.mpc(0.642742, 0.002715)
+            for _ in range(60):
+                w = w - mpmath.polyval(co, w) / mpmath.polyval(dco, w)
+            assert abs(float(abs(w)) - 0.642748) < 1e-6
+            assert abs(rho[i, j] - float(abs(w))) <= 1e-15
     for i, j in fb:
         assert v.proved[i, j] and m.proved[i, j]
         kw = dict(paper_design(task, "human"), force=float(m.x[j]), k_d=float(m.y[i]))

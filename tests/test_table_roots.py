@@ -251,6 +251,53 @@ def test_taylor_disc_of_one_step_from_a_far_start_holds_the_root():
     np.testing.assert_array_equal(s1 > 0, True)
 
 
+def test_pair_intervals_of_a_pair_that_turns_complex_against_the_closed_form():
+    # p_b = (z^2 - 1.6 z + 0.64 + b) q(z), degree 20, b from -0.05 to 0.05:
+    # the dominant pair is real (0.8 +- sqrt(-b)) for b < 0 and complex for
+    # b > 0; the base intervals holding the change take the pair certificate
+    # (two roots outside R: _pair_table) instead of refinement, and their
+    # cells both roots of the pair (_pair_cells).  Every radius within 1e-13
+    # of the closed form, none fell back; the pair count against numpy.roots
+    # at every cell of a pair interval: exactly nd - 2 roots inside R
+    from analysis import polyradius as _pr
+
+    fam = _pair_family(18, ring_only=True)
+    b = np.linspace(-0.05, 0.05, 400)
+    co, f, tab = _family_table(fam, b)
+    assert tab["pgood"] is not None and tab["pgood"].sum() >= 2
+    assert tab["n_nodes"] == _pt._TABLE_BASE + 1  # nothing refined
+    rho, nfb, route = _pr._radius_of_coefficients(lambda ix: co[ix], (b.size,), 4096)[:3]
+    assert route == "dominant" and nfb == 0
+    np.testing.assert_allclose(rho, _closed_form_radius(b), rtol=0, atol=1e-13)
+    _, j = _pt._table_start(co[:, f["piv"]], f, tab)
+    inpair = np.flatnonzero(tab["pgood"][j])
+    assert inpair.size >= 10 and (b[inpair] < 0).any() and (b[inpair] > 0).any()
+    for i in inpair:
+        r = np.abs(np.roots(co[i]))
+        assert np.sum(r < tab["pR"][j[i]]) == f["nd"] - 2
+
+
+def test_pair_acceptance_conditions():
+    # _pair_accept against the theorem's conditions (exactly two roots
+    # outside R): a complex disc clear of the real axis proves the pair with
+    # its mirror; two real discs must be disjoint (two iterates on one root
+    # prove nothing) and outside R; a disc wider than the tolerance does not
+    # decide
+    R = np.full(5, 0.5)
+    za = np.array([0.8 + 0.1j, 0.9, 0.9, 0.9, 0.45, 0.5 + 1e-12])
+    zb = np.array([0.8 - 0.1j, 0.7, 0.9, 0.7, 0.7, 0.7])
+    R = np.full(za.size, 0.5)
+    e = np.full(za.size, 1e-12)
+    ea = e.copy()
+    ea[5] = 2e-12  # the disc about 0.5 + 1e-12 reaches below R
+    rho, ok, z, ee = _pt._pair_accept(za, np.abs(za), ea, zb, np.abs(zb), e, R, 1e-9)
+    np.testing.assert_array_equal(ok, [True, True, False, True, False, False])
+    np.testing.assert_allclose(rho[:2], [abs(0.8 + 0.1j), 0.9])
+    wide = np.full(za.size, 1e-9)  # 2 e > tol
+    _, ok2, _, _ = _pt._pair_accept(za, np.abs(za), wide, zb, np.abs(zb), wide, R, 1e-9)
+    assert not ok2.any()
+
+
 def test_nodes_route_certifies_long_delay_cells_from_their_own_roots(monkeypatch):
     # path/human with a 24-tick operator delay (camera 10 ticks, servo delay 2
     # ticks): on a 6 x 6 grid of operator gain x k_d the nodes route left 18
@@ -323,9 +370,10 @@ def test_own_roots_are_not_tried_where_the_rounding_floor_exceeds_the_tolerance(
 def test_table_route_certifies_its_last_cells_from_their_own_roots(monkeypatch):
     # a random path/human design of the table route (operator delay 18
     # ticks, gain 1216, camera 1 tick, servo delay 3 ticks, c_tau 0.771): 11 x
-    # 13 cells of k_d x force, of which the table, the rescue and the pair
-    # cluster left 5 to the eigenvalue fallback; the cluster certificate from
-    # their own roots decides them.  Reference: numpy.linalg.eigvals of the
+    # 13 cells of k_d x force, of which the table without its pair intervals,
+    # the rescue and the pair cluster left 5 to the eigenvalue fallback; the
+    # cluster certificate from their own roots decides them, and the pair
+    # intervals decide them before.  Reference: numpy.linalg.eigvals of the
     # closed-loop matrices (method="eigvals"): the same side of 1, within 1e-9
     from analysis import polyradius as _pr
     from analysis import spectral as _sp
@@ -338,11 +386,28 @@ def test_table_route_certifies_its_last_cells_from_their_own_roots(monkeypatch):
     p.pop("force")
     kw = dict(p, force=(1.4623468621 * np.exp(np.linspace(-1.0, 1.0, 13)))[None, :],
               k_d=np.linspace(0.0, 0.3, 11)[:, None])
-    rho, _, note, nfb = _sp._spectral_radius("path", "human", method="polynomial", **kw)
     ref = _sp._spectral_radius("path", "human", method="eigvals", **kw)[0]
+    refused = (lambda cv, *a, **k: (np.full(cv.shape[0], np.nan),
+                                    np.zeros(cv.shape[0], dtype=bool)))
+    # the pair intervals (_pair_table, _pair_cells) decide these cells before
+    # the rescue: no fallback with the own-roots stage refused
+    with monkeypatch.context() as mp:
+        mp.setattr(_pr, "_own_roots_cells", refused)
+        rho, _, note, nfb = _sp._spectral_radius("path", "human", method="polynomial", **kw)
     assert "dominant root (Newton + Schur-Cohn interval" in note and nfb == 0
     assert np.all((rho < 1) == (ref < 1))
     np.testing.assert_allclose(rho, ref, rtol=0, atol=1e-9)
-    monkeypatch.setattr(_pr, "_own_roots_cells", lambda cv, *a, **k: (
-        np.full(cv.shape[0], np.nan), np.zeros(cv.shape[0], dtype=bool)))
+    # without the pair intervals, the own-roots stage decides them
+    orig = _pt._pair_table
+
+    def no_pair(*a):
+        out = orig(*a)
+        out["good"][:] = False
+        return out
+
+    monkeypatch.setattr(_pt, "_pair_table", no_pair)
+    rho, _, note, nfb = _sp._spectral_radius("path", "human", method="polynomial", **kw)
+    assert nfb == 0 and np.all((rho < 1) == (ref < 1))
+    np.testing.assert_allclose(rho, ref, rtol=0, atol=1e-9)
+    monkeypatch.setattr(_pr, "_own_roots_cells", refused)
     assert _sp._spectral_radius("path", "human", method="polynomial", **kw)[3] >= 3
