@@ -162,7 +162,7 @@ def test_delay_margin_is_that_of_a_delay_in_the_turning_frame(tube):
     scalar delay margin (frequency domain) is 0.16227 s; the closed loop with
     one tick less than the reported margin is stable."""
     m = margins(tube, "perfect")
-    line = margins("line", "perfect")
+    line = margins("line", "perfect", python_control=False)
     T = _kw()["servo_period"]
     assert m.delay_margin_s <= line.delay_margin_s + T
     assert m.delay_margin_s < 0.9 * m.checks["loop_at_a_time_delay_margin_s_min"]

@@ -139,7 +139,7 @@ def test_cone_fixture_against_the_closed_form():
     g_star = 1.0 / (a1 * (math.sin(2 * al) - math.sin(al)) / al)
     st = analysis.stable_kd_intervals(Cone(), "perfect")
     assert st.intervals[0][1] == pytest.approx(g_star / (1 + g_star), abs=1e-9)
-    m = analysis.margins(Cone(), "perfect", k_d=0.5)
+    m = analysis.margins(Cone(), "perfect", k_d=0.5, python_control=False)
     assert m.gain_margin == pytest.approx(g_star, rel=1e-8)  # g = 1 at k_d = 0.5
 
 
@@ -152,7 +152,10 @@ def test_operator_loop_equals_the_paper_route(task, fixture):
     assert len(a.intervals) == len(b.intervals)
     for (lo1, hi1), (lo2, hi2) in zip(a.intervals, b.intervals):
         assert lo2 == pytest.approx(lo1, abs=1e-9) and hi2 == pytest.approx(hi1, abs=1e-9)
-    ma, mb = analysis.margins(task, "human"), analysis.margins(fixture, "human")
+    # vfstab's figures of the two routes (python-control's cross-check is
+    # compared with them in tests/test_margins.py, not here)
+    ma = analysis.margins(task, "human", python_control=False)
+    mb = analysis.margins(fixture, "human", python_control=False)
     for key in ("gain_margin", "phase_margin_deg", "delay_margin_s", "disk_margin"):
         assert getattr(mb, key) == pytest.approx(getattr(ma, key), rel=1e-7), key
 
@@ -204,7 +207,8 @@ def test_recommend_kd_of_a_circle_meets_its_requirements():
     d = analysis.recommend_kd(Circle(), "perfect", force_range=(1.0, 4.0), n_forces=3)
     assert d.feasible
     for F_ in (1.0, 2.5, 4.0):  # checked at forces of the range, not only the grid
-        m = analysis.margins(Circle(), "perfect", k_d=d.k_d, force=F_)
+        m = analysis.margins(Circle(), "perfect", k_d=d.k_d, force=F_,
+                             python_control=False)
         assert m.stable and m.gain_margin >= 2.0 - 1e-6
         assert m.phase_margin_deg >= 45.0 - 1e-3
 

@@ -263,10 +263,10 @@ def test_designs_with_the_operator_arm(tmp_path):
     arm = {"arm_mass": 0.554, "arm_damping": 6.45, "arm_stiffness": 135.0}
     check = assert_margins({"task": "path", "user": "human", "k_d": 0.08, **arm},
                            min_gain_margin=2.0)
-    ref = margins("path", "human", k_d=0.08, **arm)
+    ref = margins("path", "human", k_d=0.08, python_control=False, **arm)
     assert check.passed and check.gain_margin == pytest.approx(ref.gain_margin, rel=1e-12)
-    assert check.gain_margin != pytest.approx(margins("path", "human", k_d=0.08).gain_margin,
-                                              rel=1e-6)
+    assert check.gain_margin != pytest.approx(
+        margins("path", "human", k_d=0.08, python_control=False).gain_margin, rel=1e-6)
     with pytest.raises(AssertionError, match="unstable"):
         assert_margins({"task": "rcm", "user": "human", "k_d": 0.08, **arm},
                        min_gain_margin=2.0)

@@ -178,7 +178,7 @@ def test_phase_margin_spurious_crossover_control_0_10_2_high_order(paper_margins
 def test_lower_gain_margin():
     # a stable piece that starts above k_d = 0 (strong human gain, cone)
     kw = dict(human_gain=7.7, c_tau=0.3, k_d=0.9)
-    m = margins("rcm", "human", **kw)
+    m = margins("rcm", "human", python_control=False, **kw)
     assert m.stable and m.kd_min > 0.5
     g, g_lo = 0.9 / 0.1, m.kd_min / (1 - m.kd_min)
     assert m.lower_gain_margin == pytest.approx(g_lo / g, rel=1e-12)
@@ -222,13 +222,13 @@ def test_delay_margin_of_a_long_delay_loop_returns_without_huge_eigvals():
     # order one after another (it did not return in 10 minutes).  Above the
     # order cap the count is the frequency-domain one, k dt < DM <= (k+1) dt,
     # and the checks say which method gave it.
-    m = margins("rcm", "perfect", k_d=0.08)
+    m = margins("rcm", "perfect", k_d=0.08, python_control=False)
     assert m.stable
     assert m.delay_margin_samples * m.dt < m.delay_margin_s
     assert (m.delay_margin_samples + 1) * m.dt >= m.delay_margin_s
     assert m.checks["delay_samples_method"].startswith("frequency domain")
     # the paper's cone design stays under the cap and is confirmed by eigvals
-    m5 = margins("rcm", "perfect", k_d=0.5)
+    m5 = margins("rcm", "perfect", k_d=0.5, python_control=False)
     assert m5.checks["delay_samples_method"] == "eigenvalues"
 
 
@@ -339,8 +339,8 @@ def test_margins_numbers_accepted_and_other_keywords_checked():
     with pytest.raises(TypeError, match="force='2'"):
         margins("path", "human", force="2")
     # numpy scalars and 0-d arrays are numbers
-    a = margins("rcm", "perfect", k_d=np.float64(0.5))
-    b = margins("rcm", "perfect", k_d=np.array(0.5))
+    a = margins("rcm", "perfect", k_d=np.float64(0.5), python_control=False)
+    b = margins("rcm", "perfect", k_d=np.array(0.5), python_control=False)
     assert a.verified and b.verified and a.gain_margin == b.gain_margin
 
 

@@ -217,7 +217,10 @@ def test_box_margins_are_the_worst_vertex_margins():
     box = dict(arm_mass=(0.5, 1.0), arm_damping=(2.0, 50.0))
     m = margins("path", "human", k_d=0.3, **TICK, **box)
     assert m.certified and m.stable and m.sampled == 5
-    pts = [margins("path", "human", k_d=0.3, **TICK, arm_mass=a, arm_damping=b)
+    # (the vertices without python-control's cross-check: no figure of it
+    # is compared here; tests/test_margins.py checks it)
+    pts = [margins("path", "human", k_d=0.3, **TICK, arm_mass=a, arm_damping=b,
+                   python_control=False)
            for a in box["arm_mass"] for b in box["arm_damping"]]
     assert m.gain_margin == pytest.approx(min(p.gain_margin for p in pts), rel=1e-6)
     assert m.kd_max == pytest.approx(min(p.kd_max for p in pts), abs=1e-8)
