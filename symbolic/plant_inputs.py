@@ -8,6 +8,8 @@ model); the names are used there and re-exported.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from models._checks import check_range, check_time
@@ -22,6 +24,34 @@ _TASKS = ("rcm", "path")
 _USERS = ("perfect", "human")
 
 _KINDS = ("closed", "loop")
+
+#: Results of :func:`_arm_terms` and of the timing structure
+#: (:func:`symbolic.timing.structure_of`) already computed in this process,
+#: by their arguments (Python floats only, with their signs: equal keys are
+#: bitwise-equal inputs).  :func:`symbolic.plant_arrays` runs both on every
+#: call with the same keywords (36 000 calls in a test run, most of them one
+#: ``k_d`` at a time from a root search): 10 + 26 us of its 100-300 us.  A
+#: call that raises stores nothing; the stored values are immutable (a
+#: frozen Structure, a tuple of floats or None).
+_MEMO_MAX = 4096
+_ARM_MEMO = {}
+_STRUCTURE_MEMO = {}
+
+
+def _float_key(values):
+    """``values`` and the sign of each (``-0.0`` is not ``0.0``) when every
+    one is a Python float, else None (no memo)."""
+    for v in values:
+        if type(v) is not float:
+            return None
+    return values + tuple(math.copysign(1.0, v) for v in values)
+
+
+def _remember(memo, key, value):
+    if len(memo) >= _MEMO_MAX:
+        memo.clear()
+    memo[key] = value
+    return value
 
 
 def _as_task(task):
@@ -105,6 +135,23 @@ def _arm_terms(task, user, arm_mass, arm_damping, arm_stiffness, lever_arm,
     -r^2 (2 M/T^2 + B/T)``, ``c2 = r^2 M/T^2``; ``r`` the lever arm on the
     cone (m), 1 on the path.
     """
+    key = None
+    if type(task) is str and type(user) is str:
+        key = _float_key((arm_mass, arm_damping, arm_stiffness, lever_arm, servo_period))
+        if key is not None:
+            key = (task, user) + key
+            try:
+                return _ARM_MEMO[key]
+            except KeyError:
+                pass
+    out = _arm_terms_checked(task, user, arm_mass, arm_damping, arm_stiffness,
+                             lever_arm, servo_period)
+    return out if key is None else _remember(_ARM_MEMO, key, out)
+
+
+def _arm_terms_checked(task, user, arm_mass, arm_damping, arm_stiffness,
+                       lever_arm, servo_period):
+    """:func:`_arm_terms` without the memo."""
     _check_task_user(task, user)
     T = check_time(servo_period, "servo_period", positive=True)
     vals = {}
@@ -157,10 +204,8 @@ def _validate(task, user, c, c_tau, k_d, force, human_gain, error_scale,
     except ValueError as exc:
         shapes = ", ".join(f"{k} {v.shape}" for k, v in p.items())
         raise ValueError(f"parameter arrays do not broadcast: {shapes}") from exc
-    st = structure_of(servo_period=servo_period, servo_delay=servo_delay,
-                      sensor_period=sensor_period,
-                      sensor_latency=sensor_latency, human_delay=human_delay,
-                      arm=arm)
+    st = _structure(servo_period, servo_delay, sensor_period, sensor_latency,
+                    human_delay, arm)
     if user == "perfect":
         if np.any(p["human_gain"] != 0):
             raise ValueError(
@@ -178,6 +223,27 @@ def _validate(task, user, c, c_tau, k_d, force, human_gain, error_scale,
     return p, shape, st, T, dt
 
 
+def _structure(servo_period, servo_delay, sensor_period, sensor_latency,
+               human_delay, arm):
+    """:func:`symbolic.timing.structure_of` of the timing keywords, kept for
+    Python-float keywords (``_STRUCTURE_MEMO``)."""
+    key = None
+    if type(arm) is bool:
+        key = _float_key((servo_period, servo_delay, sensor_latency, human_delay)
+                         + (() if sensor_period is None else (sensor_period,)))
+        if key is not None:
+            key = (arm, sensor_period is None) + key
+            try:
+                return _STRUCTURE_MEMO[key]
+            except KeyError:
+                pass
+    st = structure_of(servo_period=servo_period, servo_delay=servo_delay,
+                      sensor_period=sensor_period,
+                      sensor_latency=sensor_latency, human_delay=human_delay,
+                      arm=arm)
+    return st if key is None else _remember(_STRUCTURE_MEMO, key, st)
+
+
 def _rotation(task, user, p, shape, st, T):
     """Per-tick rotation factors from the lambdified derivation.
 
@@ -188,6 +254,8 @@ def _rotation(task, user, p, shape, st, T):
     """
     der = _derivation(task, user)
     fn = der.rotation
+    if fn is None and isinstance(task, str):  # the path: no factor
+        return None, None
     d, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
     args = [p[k][..., None] for k in ("c", "c_tau", "k_d", "force",
                                       "error_scale", "human_gain")]

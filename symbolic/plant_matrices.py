@@ -181,15 +181,34 @@ def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None,
 
 
 def _largest(arrays):
-    """Largest magnitude in the arrays (inf if any entry is not finite)."""
+    """Largest magnitude in the arrays (inf if any entry is not finite).
+
+    One pass over ``|a|`` (its maximum is NaN or inf exactly when an entry
+    is not finite; ``max |a| = max(max a, -min a)`` exactly)."""
     big = 0.0
     for a in arrays:
         if a.size:
-            hi, lo = float(np.max(a)), float(np.min(a))
-            if not (np.isfinite(hi) and np.isfinite(lo)):
+            m = float(np.abs(a).max())
+            if not math.isfinite(m):
                 return math.inf
-            big = max(big, hi, -lo)
+            if m > big:
+                big = m
     return big
+
+
+#: State names by timing structure (:meth:`symbolic.timing.Structure.state_names`,
+#: a tuple of str; a Structure is frozen and hashable).
+_NAMES = {}
+
+
+def _state_names(st):
+    try:
+        return _NAMES[st]
+    except KeyError:
+        if len(_NAMES) >= 4096:
+            _NAMES.clear()
+        names = _NAMES[st] = st.state_names()
+        return names
 
 
 def _check_magnitude(task, user, arrays, p, arm):
@@ -387,7 +406,7 @@ def plant_arrays(task, user, *, kind="closed", c, c_tau, k_d, force,
     alpha = None
     if task == "rcm" and cd.active:  # the turn per tick of the reference
         alpha = np.broadcast_to(p["c"] * p["force"] * T, shape)
-    names = st.state_names()
+    names = _state_names(st)
     with np.errstate(over="ignore", invalid="ignore"):  # checked just below
         if not cd.active:  # today's model, bitwise
             A, B, C, D = _assemble(st, T, be, bm, bh, Kh, s, user == "human",
