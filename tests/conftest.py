@@ -261,11 +261,12 @@ def _shared_fixture(item):
 # references are the paper's linearise and numeric_rotation_factor; the
 # file took 9.4 s of CPU in one full run and 6.2 s in another, by where its
 # tests ran: the two cone tests 2.25 + 1.77 s on the other worker, 0.17 +
-# 0.43 s on the group's):
+# 0.43 s on the group's; test_map_verdicts: its unit-root test's reference is
+# the path's linearise, 0.49 s of sympy on the other worker in a full run):
 _DERIVATION_FILES = frozenset(
     f"tests/{name}.py" for name in (
-        "test_cache", "test_controller_dynamics", "test_fixture_derive", "test_plants",
-        "test_plants_multirate", "test_shipped", "test_symbolic_linearisation",
+        "test_cache", "test_controller_dynamics", "test_fixture_derive", "test_map_verdicts",
+        "test_plants", "test_plants_multirate", "test_shipped", "test_symbolic_linearisation",
         "test_symbolic_report", "test_symbolic_rotating_frame"))
 _DERIVATION_GROUP = "sympy-derivations"
 
