@@ -47,7 +47,7 @@ import numpy as np
 from . import polyprofile as _prof
 from .polydelay import _rouche_top_count
 from .polyring import _ring_count
-from .polystab import _NEWTON_MAX_ITER, _RHO_TOL, _STEP_STOP, _U, _p_and_dp, _step_disc
+from .polystab import _NEWTON_MAX_ITER, _RHO_TOL, _STEP_STOP, _U, _p_and_dp, _step_disc, _take
 
 __all__ = []
 
@@ -132,12 +132,12 @@ def _count_inside(cv, exps, nd, R, crel):
         rest = np.flatnonzero(~ok & ~bad)
     if rest.size and len(exps) >= 2 and int(exps[-1]) == 0:
         with np.errstate(all="ignore"), _prof.stage("count: crossings", rest.size):
-            c2, ok2 = _ring_count(cv[rest], exps, nd, R[rest], crel)
+            c2, ok2 = _ring_count(_take(cv, rest), exps, nd, R[rest], crel)
         count[rest], ok[rest] = c2, ok2
         rest = np.flatnonzero(~ok & ~bad)
     if rest.size:
         with np.errstate(all="ignore"), _prof.stage("count: Rouche discs", rest.size):
-            c2, ok2 = _rouche_top_count(cv[rest], exps, nd, R[rest], crel)
+            c2, ok2 = _rouche_top_count(_take(cv, rest), exps, nd, R[rest], crel)
         count[rest], ok[rest] = c2, ok2
         rest = np.flatnonzero(~ok & ~bad)
     if not rest.size:
@@ -264,7 +264,7 @@ def _direct_discs(z, cv, exps, nd, crel, tol=_RHO_TOL, rouche=None):
         ef, numf, denf, azf = (np.ravel(x) for x in (e, num, den, az))
         rows = wide // z.shape[1]
         ef[wide] = np.fmin(ef[wide], _rouche_discs(numf[wide], denf[wide], azf[wide],
-                                                   np.abs(cv[rows]), exps, crel))
+                                                   np.abs(_take(cv, rows)), exps, crel))
         e = ef.reshape(z.shape)
     return e
 
@@ -340,9 +340,12 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
         gone = np.zeros(m, dtype=bool)  # lost starts
         hit = np.zeros(m, dtype=bool)  # stopped by a small step
         s_az, s_as, s_adp = np.empty(m), np.empty(m), np.empty(m)
-        far = _far_bound(cv, exps, nd)
+        far = _far_bound(cv, exps, nd)[:, 0]
+        # the loop on 1-d arrays (numpy gathers and scatters (m, 1) arrays
+        # by the slower multi-dimensional path)
+        zf = z[:, 0].copy()
         live = np.arange(m)
-        zl, cl, fl = z, cv, far
+        zl, cl, fl = zf, cv, far
         for it in range(steps):
             p, dp = _p_and_dp(zl, cl, exps)
             step = p / dp
@@ -358,37 +361,40 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
             if not out.any():
                 zl = zn
                 continue
-            k = np.flatnonzero(stop[:, 0])
+            k = np.flatnonzero(stop)
             if k.size:
                 ix = live[k]
                 hit[ix] = True
-                s_az[ix], s_as[ix], s_adp[ix] = a_z[k, 0], a_s[k, 0], np.abs(dp[k, 0])
-            gone[live[lost[:, 0]]] = True
-            z[live[out[:, 0]]] = zn[out[:, 0]]
-            keep = np.flatnonzero(~out[:, 0])
-            live, zl, cl, fl = live[keep], zn[keep], cl[keep], fl[keep]
+                s_az[ix], s_as[ix], s_adp[ix] = a_z[k], a_s[k], np.abs(dp[k])
+            gone[live[lost]] = True
+            o = np.flatnonzero(out)
+            zf[live[o]] = zn[o]
+            keep = np.flatnonzero(~out)
+            live, zl, cl, fl = live[keep], zn[keep], _take(cl, keep), fl[keep]
             if not live.size:
                 break
         if live.size:
-            z[live] = zl
+            zf[live] = zl
+        z = zf[:, None]
         # the stopped starts' discs from their last step, where accepted
         h = np.flatnonzero(hit)
         if h.size:
-            ch = cv[h]
-            az, as_ = s_az[h, None], s_as[h, None]
+            ch = _take(cv, h)
+            az, as_ = s_az[h], s_as[h]
             S, dS = _p_and_dp(az, np.abs(ch), exps)
-            eh = _step_disc(s_adp[h, None], az, as_, S, dS, nd, crel, tight=True)[:, 0]
-            good = 2.0 * eh <= tol * np.maximum(1.0, np.abs(z[h, 0]))
+            eh = _step_disc(s_adp[h], az, as_, S, dS, nd, crel, tight=True)
+            good = 2.0 * eh <= tol * np.maximum(1.0, np.abs(zf[h]))
             e[h[good]] = eh[good]
             again = h[~good]
             if again.size and stop_at > _STEP_FINAL:  # on to the former stop
-                za, ea = _polish(cv[again], exps, nd, crel, z[again], tol, steps, _STEP_FINAL)
+                za, ea = _polish(_take(cv, again), exps, nd, crel, z[again], tol, steps,
+                                 _STEP_FINAL)
                 z[again] = za
                 e[again] = np.where(np.isfinite(ea[:, 0]), ea[:, 0], -1.0)  # (not redone)
         # the others' (not lost) from p at their iterate
         rest = np.flatnonzero(~gone & ~np.isfinite(e))
         if rest.size:
-            e[rest] = _direct_discs(z[rest], cv[rest], exps, nd, crel, tol,
+            e[rest] = _direct_discs(z[rest], _take(cv, rest), exps, nd, crel, tol,
                                     rouche=hit[rest])[:, 0]
         e[e < 0] = np.inf
     e[~np.isfinite(e) | ~np.isfinite(z[:, 0])] = np.inf
@@ -485,7 +491,7 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tri
     # Newton on the finite starts only (one column per start)
     r_i, c_i = np.nonzero(fin)
     with _prof.stage("cluster polish", r_i.size):
-        zf, ef = _polish(cv[rows[r_i]], exps, nd, crel, starts[rows[r_i], c_i][:, None],
+        zf, ef = _polish(_take(cv, rows[r_i]), exps, nd, crel, starts[rows[r_i], c_i][:, None],
                          tol, steps)
     z = np.zeros(fin.shape, dtype=complex)
     e = np.full(fin.shape, np.inf)
@@ -558,7 +564,7 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tri
         if not parts:
             continue
         todo, R, q = (np.concatenate(a) for a in zip(*parts))
-        count, okc = _count_inside(cv[rows[todo]], exps, nd, R, crel)
+        count, okc = _count_inside(_take(cv, rows[todo]), exps, nd, R, crel)
         ai = np.flatnonzero(okc & (count == nd - q))
         sel, first = np.unique(todo[ai], return_index=True)  # the first t of a row
         ai = ai[first]

@@ -50,7 +50,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import polyprofile as _prof
-from .polystab import _RHO_TOL, _U, _companion_roots, _p_and_dp, _rall, _rprod, _rsum
+from .polystab import _RHO_TOL, _U, _companion_roots, _p_and_dp, _rall, _rprod, _rsum, _take
 
 __all__ = []
 
@@ -67,15 +67,13 @@ _SLACK = 1e-12
 #: ``R^e prod |R - |r_i||`` below them, :func:`_rouche_radii`).
 _FRACTIONS = (0.05, 0.15, 0.35, 0.6)
 
-#: Newton steps of the first pass on every cell (from ``T``'s root the
-#: dominant root's error falls as ``d^(2^k)``, ``d`` ~ the tail's
-#: perturbation); the cells whose disc is still wide take more.
-_FIRST_STEPS = 3
-
-#: Newton steps at most of :func:`_delay_line_radius`'s rows still moving
-#: after ``_FIRST_STEPS`` (a row still moving after them is left to the
-#: ring and cluster stages, which start it elsewhere).
-_SLOW_STEPS = 8
+#: Newton steps at most of the first pass from ``T``'s root
+#: (:func:`analysis.polycluster._polish`: a start stops after a step below
+#: ``_STEP_STOP |z|``, and its disc comes from that step; from ``T``'s root
+#: the error falls as ``d^(2^k)``, ``d`` ~ the tail's perturbation, so most
+#: cells stop after two or three steps).  A row still moving after them is
+#: left to the ring and cluster stages, which start it elsewhere.
+_FIRST_STEPS = 11
 
 
 def top_split(exps, nd, max_degree=_MAX_TOP):
@@ -128,10 +126,19 @@ def _top_roots(tc, dT):
             re = disc >= 0
             s = np.sqrt(np.where(re, disc, 0.0))
             q = -0.5 * (b + np.where(b >= 0, s, -s))
-            r1 = q
             r2 = np.where(q != 0, c / np.where(q != 0, q, 1.0), 0.0)
-            out[:, 0] = np.where(re, r1, -0.5 * b + 0.5j * np.sqrt(np.where(re, 0.0, -disc)))
-            out[:, 1] = np.where(re, r2, np.conj(out[:, 0]))
+            # the real and imaginary parts written in real arithmetic: the
+            # real rows (q, 0), (c / q, 0); the complex ones -b / 2 + i y
+            # and its conjugate, y = sqrt(-disc) / 2 (the complex expression's
+            # values: its real part is -b / 2 + 0 s, its imaginary 0.5 s)
+            s = np.sqrt(np.where(re, 0.0, -disc))
+            x = -0.5 * b + 0.0 * s
+            y = 0.5 * s
+            ov = out.view(np.float64).reshape(m, 2, 2)
+            ov[:, 0, 0] = np.where(re, q, x)
+            ov[:, 0, 1] = y
+            ov[:, 1, 0] = np.where(re, r2, x)
+            ov[:, 1, 1] = 0.0 - y
             if _prof._REC is not None:  # the closed form: 18 operations, 2 roots
                 _prof.work("r", 16 * m, 16)
                 _prof.work("f", 2 * m, 2)
@@ -373,54 +380,55 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
         ar = np.abs(r)
         key = np.where(np.isfinite(ar), ar, -np.inf)
         if dT == 2:  # the sort of two columns: a swap where the second is larger
-            sw = key[:, 1] > key[:, 0]
-            r, ar = _swap(sw, r), _swap(sw, ar)
+            sw = key[:, 1] > key[:, 0]  # (rare: _top_roots puts the larger first)
+            if sw.any():
+                r, ar = _swap(sw, r), _swap(sw, ar)
         elif dT > 2:
             order = np.argsort(-key, axis=1)
             r = np.take_along_axis(r, order, axis=1)
             ar = np.take_along_axis(ar, order, axis=1)
         # the rows no Rouche radius below T's outer root can certify
         # (_hopeless) take no disc and no Newton step: their result is the
-        # refusal anyway
-        keep = np.flatnonzero(~_hopeless(ar[:, 0], tail, texps, e, nd))
-        if keep.size < m:
-            cv, r, ar, tc, tdev, tail = (x[keep] for x in (cv, r, ar, tc, tdev, tail))
+        # refusal anyway; the rows whose roots of T are all real come first
+        # (nr of them): their discs and Newton iterates are real, so they are
+        # computed in real arithmetic (the same values: a complex product or
+        # sum with zero imaginary parts has the real one's real part, and
+        # |x + 0i| = |x|), at a fraction of a complex operation's cost
+        hope = ~_hopeless(ar[:, 0], tail, texps, e, nd)
+        real = _rall(r.imag == 0)
+        keep = np.concatenate((np.flatnonzero(hope & real), np.flatnonzero(hope & ~real)))
+        nr = int(np.count_nonzero(hope & real))
+        if keep.size < m or nr not in (0, m):
+            cv, r, ar, tc, tdev, tail = (_take(x, keep) for x in (cv, r, ar, tc, tdev, tail))
             m = keep.size
-    d, okd = _top_discs(tc, dT, r, ar)
+    d, okd = _top_discs(tc[:nr], dT, r[:nr].real, ar[:nr])
+    if nr < m:
+        dc, okc = _top_discs(tc[nr:], dT, r[nr:], ar[nr:])
+        d, okd = (dc, okc) if nr == 0 else (np.concatenate((d, dc)), np.concatenate((okd, okc)))
     with np.errstate(all="ignore"):
         # outer group: the largest root and, if complex, its conjugate
         cplx = np.abs(r[:, 0].imag) > d[:, 0]
         q = np.where(cplx, 2, 1)
         if dT == 1:
             nxt = np.zeros(m)
-        else:
-            rows = np.arange(m)
-            nxt_i = np.minimum(q, dT - 1)
-            nxt = np.where(q < dT, ar[rows, nxt_i] + d[rows, nxt_i], 0.0)
-        z0 = np.where(r[:, 0].imag < 0, r[:, 0].conj(), r[:, 0])
-        # Newton from T's root: a few steps on every row, then _polish (to
-        # convergence) on the rows whose disc is not yet tight
-        z = z0[:, None].copy()
-        for _ in range(_FIRST_STEPS):
-            p, dp = _p_and_dp(z, cv, exps)
-            z = z - p / dp
-        p, dp = _p_and_dp(z, cv, exps)
-        S, dS = _p_and_dp(np.abs(z), np.abs(cv), exps)
-        gam = 10.0 * (nd + 1) * np.finfo(float).eps + crel
-        den = np.abs(dp) - gam * dS
-        ez = nd * (np.abs(p) + gam * S) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
-        ez[~np.isfinite(ez) | ~np.isfinite(z)] = np.inf
-        z, ez = z[:, 0], ez[:, 0]
-        z = np.where(z.imag < 0, z.conj(), z)
-        if _prof._REC is not None:  # sorting, the steps, the discs (not Horner)
-            _prof.work("r", m * (6 * dT + 18), 6 + 18)
-            _prof.work("c", m * (2 * _FIRST_STEPS + 3), 2 * _FIRST_STEPS + 3)
-            _prof.work("f", m * (dT + 3), 4)
-        slow = np.flatnonzero(~(2.0 * ez <= tol * np.maximum(1.0, np.abs(z))))
-        if slow.size:
-            zs, es = _polish(cv[slow], exps, nd, crel, z[slow, None].copy(),
-                             steps=_SLOW_STEPS)
-            z[slow], ez[slow] = zs[:, 0], es[:, 0]
+        else:  # the next root of T below the outer group, with its disc
+            nxt_i = np.minimum(q, dT - 1)[:, None]
+            nxt = (ar[:, 1] + d[:, 1] if dT == 2 else
+                   (np.take_along_axis(ar, nxt_i, 1) + np.take_along_axis(d, nxt_i, 1))[:, 0])
+            nxt = np.where(q < dT, nxt, 0.0)
+        # Newton from T's root to convergence (_polish, with its discs): the
+        # real rows in real arithmetic (their iterates stay real), the others
+        # from the start folded to Im >= 0
+        z = np.empty(m, dtype=complex)
+        ez = np.empty(m)
+        for rows, z1 in ((slice(0, nr), r[:nr, 0].real),
+                         (slice(nr, m), np.where(r[nr:, 0].imag < 0, r[nr:, 0].conj(),
+                                                 r[nr:, 0]))):
+            if not z1.size:
+                continue
+            zs, es = _polish(cv[rows], exps, nd, crel, z1[:, None].copy(),
+                             steps=_FIRST_STEPS)
+            z[rows], ez[rows] = zs[:, 0], es[:, 0]
         az = np.abs(z)
         inner = np.minimum(az - ez, ar[:, 0] - d[:, 0])
         lower = np.maximum(nxt, 0.0)
@@ -443,20 +451,21 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             nc = cs.stop - cs.start
             if not todo.size or nc < 1:
                 break
-            Rt = Rc[todo, cs].T.ravel()  # candidate-major
+            Rt = (Rc[:, cs] if todo.size == idx.size else _take(Rc, todo)[:, cs]).T.ravel()
             if nc == 1 and todo.size == m:  # every row, once: no gathers
                 okm, n_in = _margin(Rt, e, ar, d, tdev, tail, texps)
                 okm &= (n_in == dT - q) & (Rt < inner) & (Rt > lower)
             else:
                 ii = np.tile(idx[todo], nc)
-                okm, n_in = _margin(Rt, e, ar[ii], d[ii], tdev[ii], tail[ii], texps)
+                okm, n_in = _margin(Rt, e, _take(ar, ii), _take(d, ii), _take(tdev, ii),
+                                    _take(tail, ii), texps)
                 # exactly q roots outside: the outer group's, in the polished discs
                 okm &= (n_in == dT - q[ii]) & (Rt < inner[ii]) & (Rt > lower[ii])
             okm = okm.reshape(nc, todo.size)
             hit = okm.any(axis=0)
             first = np.argmax(okm, axis=0)[hit]
             done[todo[hit]] = True
-            Rbest[todo[hit]] = Rc[todo[hit], cs.start + first]
+            Rbest[todo[hit]] = Rc.ravel()[todo[hit] * Rc.shape[1] + cs.start + first]
     sub = idx[done]
     sel = keep[sub]
     rho[sel] = az[sub]

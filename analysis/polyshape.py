@@ -114,7 +114,7 @@ import numpy as np
 
 from . import polyprofile as _prof
 from .polydelay import _parts, _rpow, _top_coefficients, _top_roots, ring_split
-from .polystab import _RHO_TOL, _U
+from .polystab import _RHO_TOL, _U, _take
 
 __all__ = ["shape_radius", "shape_starts"]
 
@@ -546,7 +546,7 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     if not rows.size:
         return rho, zdom, ok
     with _prof.stage("shape polish", rows.size):
-        z0, e0 = _polish(cv[rows], exps, nd, crel, s0[:, None].copy(), tol)
+        z0, e0 = _polish(_take(cv, rows), exps, nd, crel, s0[:, None].copy(), tol)
     z0, e0 = z0[:, 0], e0[:, 0]
     with _prof.stage("shape certificate", rows.size):
         c2 = _case_two(P, rows, z0, e0, tol)
@@ -562,7 +562,7 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     else:
         s1 = starts[rl, 1]
     with _prof.stage("shape polish", rl.size):
-        z1, e1 = _polish(cv[rl], exps, nd, crel, s1[:, None].copy(), tol)
+        z1, e1 = _polish(_take(cv, rl), exps, nd, crel, s1[:, None].copy(), tol)
     with _prof.stage("shape certificate", rl.size):
         c1, zd = _case_one(P, rl, z0[left], e0[left], z1[:, 0], e1[:, 0], tol)
     sel = rl[c1]

@@ -85,6 +85,17 @@ def _rprod(x):
     return out
 
 
+def _take(x, idx):
+    """``x[idx]`` on the first axis of ``x`` for an integer index array or a
+    boolean mask ``idx``: the same elements by ``np.take`` / ``np.compress``
+    (numpy's fancy indexing of a 2-D array copies element by element: 50-90
+    us for 8192 rows of 4 columns here, against 5-8 us)."""
+    idx = np.asarray(idx)
+    if idx.dtype == bool:
+        return np.compress(idx, x, axis=0)
+    return np.take(x, idx, axis=0)
+
+
 def _rall(x):
     """``np.all(x, axis=1)`` of a narrow boolean array, column by column."""
     if x.ndim != 2 or not 1 <= x.shape[1] <= 8 or x.dtype != bool:
@@ -114,14 +125,16 @@ def _p_and_dp(z, cvals, exps):
     """Sparse Horner evaluation of ``p(z)`` and ``p'(z)``.
 
     ``cvals`` (m, t) the nonzero coefficients (first = 1, monic) at
-    descending exponents ``exps`` (last 0); ``z`` (m, k).
+    descending exponents ``exps`` (last 0); ``z`` (m, k), or (m,) (one
+    point per row).
     """
     cache = {}
     acc = accd = None  # 1 and 0: the leading (monic) term
     ops = 0  # elementwise operations (the profile's work count)
+    flat = np.ndim(z) == 1
     for j in range(1, len(exps)):
         g = int(exps[j - 1] - exps[j])
-        c = cvals[:, j, None]
+        c = cvals[:, j] if flat else cvals[:, j, None]
         if acc is None:  # first step: acc = z^g + c, accd = g z^(g-1)
             if g == 1:
                 accd = np.ones_like(z)
