@@ -153,28 +153,89 @@ def _starts_low(cv, cols, nd):
                                  nd)[0])
 
 
-def _all_roots(cv, cols, exps, nd, gamma, tol):
-    """The all-roots certificate (module docstring): ``(rho, ok)``."""
+def _root_discs(cv, cols, exps, nd, gamma):
+    """Every root of the core polynomial with its Newton inclusion disc,
+    ``[(z, e), ...]``, when the ``nd`` discs are pairwise disjoint (each then
+    holds exactly one root of every polynomial of the box), else None."""
     acv = [abs(c) for c in cv]
     zs, es = [], []
     for z0 in _starts_low(cv, cols, nd):
         if not cmath.isfinite(z0):
-            return math.nan, False
+            return None
         z = _polish(complex(z0), cv, exps)
         if z is None:
-            return math.nan, False
+            return None
         e = _disc(z, cv, acv, exps, nd, gamma)
         if not math.isfinite(e):
-            return math.nan, False
+            return None
         zs.append(z)
         es.append(e)
     for i in range(nd):
         for j in range(i):
             if not abs(zs[i] - zs[j]) > (es[i] + es[j]) * (1.0 + 1e-12):
-                return math.nan, False
-    rho = max(abs(z) for z in zs)
-    ok = 2.0 * max(es) <= tol * max(1.0, rho)
+                return None
+    return list(zip(zs, es))
+
+
+def _all_roots(cv, cols, exps, nd, gamma, tol):
+    """The all-roots certificate (module docstring): ``(rho, ok)``."""
+    discs = _root_discs(cv, cols, exps, nd, gamma)
+    if discs is None:
+        return math.nan, False
+    rho = max(abs(z) for z, _ in discs)
+    ok = 2.0 * max(e for _, e in discs) <= tol * max(1.0, rho)
     return (rho, True) if ok else (math.nan, False)
+
+
+def _rouche_top(cv, exps, nd, crel, radii, want):
+    r"""True when for one ``R`` of ``radii`` Rouche's theorem against the top
+    part proves ``want`` zeros in ``|w| < R``, for every polynomial of the box.
+
+    Split at the largest gap of the exponents, ``p = z^e T + B`` (``T`` monic
+    of degree ``d = nd - e <= 8``, ``e >= 2 d``: a long delay line; the split
+    of :func:`analysis.polydelay.top_split`).  ``T``'s roots ``t_i`` with
+    disjoint inclusion discs ``e_i`` (:func:`_root_discs`, ``gamma = 10 (d +
+    1) eps + crel``: they hold the roots of every ``T`` of the box) give, on
+    ``|w| = R``, ``|w^e T(w)| >= R^e prod_i (|R - |t_i|| - e_i)`` where every
+    factor is positive (less ``4 u (R + |t_i|)``, the rounding of the modulus
+    and the difference); every ``B`` of the box has ``|B(w)| <= (1 + gamma)
+    sum_j |b_j| R^{e_j}``.  Where the first exceeds the second (with
+    ``1e-12`` room for the rounding of these few operations), ``p`` has as
+    many zeros in ``|w| < R`` as ``w^e T``: ``e`` plus the ``t_i`` inside."""
+    t = len(exps)
+    if t < 3:
+        return False
+    i = max(range(t - 1), key=lambda k: exps[k] - exps[k + 1])
+    e = exps[i]
+    d = nd - e
+    if not 1 <= d <= _TOP_DEGREE or e < 2 * d:
+        return False
+    tcv = cv[: i + 1]
+    tcols = [nd - x for x in exps[: i + 1]]
+    texps = [x - e for x in exps[: i + 1]]
+    gT = 10.0 * (d + 1) * np.finfo(float).eps + crel
+    discs = _root_discs(tcv, tcols, texps, d, gT)
+    if discs is None:
+        return False
+    g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
+    tail = [(abs(c), x) for c, x in zip(cv[i + 1:], exps[i + 1:])]
+    for R in radii:
+        if not R > 0.0:
+            continue
+        low = R ** e
+        inside = 0
+        for z, ez in discs:
+            # the rounding of |z| and of the difference: 4 u (R + |z|)
+            gap = abs(R - abs(z)) - ez - 4.0 * _U * (R + abs(z))
+            if not gap > 0.0:
+                low = 0.0
+                break
+            low *= gap
+            inside += abs(z) < R
+        up = (1.0 + g) * sum(c * R ** x for c, x in tail)
+        if low * (1.0 - 1e-12) > up * (1.0 + 1e-12) and e + inside == want:
+            return True
+    return False
 
 
 def _top_starts(cv, cols, nd):
@@ -263,7 +324,8 @@ def _outer_certificate(starts, cv, exps, nd, gamma, crel, tol):
         radii = [(1.0 - f) * inner for f in _FIRST_TRY]
         if len(starts) > 1 and abs(starts[1]) < inner:
             radii.append(0.5 * (inner + abs(starts[1])))
-        if _count_below(cv, exps, nd, radii, crel, nd - q):
+        if (_rouche_top(cv, exps, nd, crel, radii, nd - q)
+                or _count_below(cv, exps, nd, radii, crel, nd - q)):
             return az, True
     cand = [first] if first is not None else []
     for z0 in starts[1:]:
@@ -282,7 +344,8 @@ def _outer_certificate(starts, cv, exps, nd, gamma, crel, tol):
         if not (R > 0.0 and R < inner and R > max(nxt, 0.0)):
             continue
         q = sum(2 if z.imag > e else 1 for _, z, e in kept[:t])
-        if _count_below(cv, exps, nd, [R], crel, nd - q):
+        if (_rouche_top(cv, exps, nd, crel, [R], nd - q)
+                or _count_below(cv, exps, nd, [R], crel, nd - q)):
             return kept[0][0], True
     return math.nan, False
 
@@ -349,10 +412,16 @@ def point_verdict(task, user, params, tol=_RHO_TOL):
         return None
     from symbolic.plants import _structure_coefficients
 
+    # the bound of every coefficient: the lifted human loop's (sensor slower
+    # than the servo) per-column code is cheaper for one cell than its
+    # bound="max" (0.20 against 0.27 ms), the other closed forms' "max"; both
+    # bound every coefficient's rounding (their largest value is taken)
     try:
-        (cols, vals, _), rel = _structure_coefficients(task, user, **params, narrow=True,
-                                                       bound="max")
-    except (ValueError, TypeError):
+        lifted = user == "human" and float(params["sensor_period"]) > 1.5 * float(
+            params["servo_period"])
+        (cols, vals, _), rel = _structure_coefficients(
+            task, user, **params, narrow=True, bound=True if lifted else "max")
+    except (ValueError, TypeError, KeyError):
         return None
     crel = 0.0 if rel is None else float(np.max(rel, initial=0.0))
     cols, vals = np.ravel(cols).tolist(), np.ravel(vals).tolist()

@@ -239,3 +239,30 @@ def test_design_point_falls_back_where_the_certificate_does_not_prove(monkeypatc
     rho, proved = gainmap._design_point("rcm", "perfect", "eigvals", p)
     lam = np.linalg.eigvals(np.asarray(plant_arrays("rcm", "perfect", **p).A))
     assert proved and abs(rho - float(np.max(np.abs(lam)))) <= 1e-12
+
+
+def test_rouche_top_count_against_the_roots():
+    # z^e T + b with T of degree 2-3 and e = 20-30: the count in |w| < R that
+    # Rouche against the top part claims equals the number of numpy roots of
+    # modulus below R (degree <= 33, every root farther than 1e-6 from the
+    # circle: numpy's roots are good to ~1e-10 there); it claims for some radii
+    rng = np.random.default_rng(5)
+    claimed = 0
+    for _ in range(40):
+        d = int(rng.integers(2, 4))
+        e = int(rng.integers(20, 31))
+        T = np.real(np.poly(rng.uniform(-0.99, 0.99, d)))
+        c = np.concatenate([T, np.zeros(e)])
+        c[-1] = float(rng.uniform(-1e-3, 1e-3))
+        cv, cols, nd = _sparse(c)
+        exps = [nd - int(k) for k in cols]
+        mods = np.abs(np.roots(c))
+        for R in np.linspace(0.3, 1.2, 10):
+            if np.min(np.abs(mods - R)) < 1e-6:
+                continue
+            true = int(np.count_nonzero(mods < R))
+            args = (list(cv), exps, nd, 0.0, [float(R)])
+            assert not polypoint._rouche_top(*args, true - 1)
+            assert not polypoint._rouche_top(*args, true + 1)
+            claimed += polypoint._rouche_top(*args, true)
+    assert claimed > 100
