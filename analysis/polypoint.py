@@ -29,11 +29,15 @@ certificates:
   every companion root (:func:`analysis.polytable._scaled_roots`); Newton on
   each; the discs of the outermost iterates (pairwise disjoint, each a pair
   with its mirror image when ``Im z > e``) and **one count** of the zeros in
-  ``|w| < R`` below them by the argument principle over the box of
-  ``p(R w)`` (:func:`analysis.polystab._circle_count`, the box of
+  ``|w| < R`` below them: by Rouche's theorem against the top part of a
+  delay line ``z^e T + B`` (:func:`_rouche_top`, scalar), else by the
+  argument principle over the box of ``p(R w)``
+  (:func:`analysis.polystab._circle_count`, the box of
   :func:`analysis.polycluster._count_inside`): ``n - q`` zeros inside proves
   exactly ``q`` roots outside, one in each disc (the cluster certificate of
-  :mod:`analysis.polycluster`, for one cell).
+  :mod:`analysis.polycluster`, for one cell).  A start on a root that is not
+  the dominant one cannot give a wrong radius: the count then finds more
+  roots outside than discs, and the next radius or start is tried.
 
 A radius is accepted when every disc it rests on has ``2 e <= 1e-9 max(1,
 rho)`` (the other routes' tolerance), and its verdict ``rho < 1`` is taken
