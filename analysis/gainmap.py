@@ -404,13 +404,20 @@ def _design_point(task, user, method, pp):
     point, scalars).
 
     First its own one-cell certificate (:func:`analysis.polypoint.point_verdict`:
-    the certified radius and its proved verdict, ~0.1-0.3 ms), for the
-    methods of the closed form; where that proves nothing, the map's method
-    on the one cell (``_spectral_radius(..., verdict=True)``: its radius,
-    certified, or where not the eigenvalue radius the method falls back to,
-    and its verdict's proof, by a count, the exact unit root or on
-    eigenvalues a Stein certificate of its matrix, analysis.matrix_verdict;
-    0.6-1.7 ms).  A ValueError of the model is raised (the caller's NaN).
+    the certified radius and its proved verdict), for the methods of the
+    closed form; where that proves nothing, the map's method on the one cell
+    (``_spectral_radius(..., verdict=True)``: its radius, certified, or where
+    not the eigenvalue radius the method falls back to, and its verdict's
+    proof, by a count, the exact unit root or on eigenvalues a Stein
+    certificate of its matrix, analysis.matrix_verdict).  A ValueError of the
+    model is raised (the caller's NaN).
+
+    CPU of the README main job's design points (min of 300 calls, alternating
+    processes, load 7.9-8.5): rcm/perfect 0.64-0.68 ms by the map's route,
+    0.12 ms by the certificate; rcm/human 1.18-1.26 -> 0.16; path/perfect
+    0.71-0.73 -> 0.12; path/human 1.74-1.86 -> 0.42-0.44.  Of these the
+    closed-form coefficients of the one cell are 0.06-0.10 ms (0.21 ms for
+    path/human's lifted loop), its argument-principle count 0.065 ms.
     """
     if method in ("auto", "polynomial"):
         from .polypoint import point_verdict
