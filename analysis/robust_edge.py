@@ -52,7 +52,8 @@ def _plants(task, user, design, ops, kds):
 def _rank_one(M):
     U, s, Vt = np.linalg.svd(M)
     root = math.sqrt(s[0])
-    return U[:, 0] * root, Vt[0] * root, (s[1] / s[0] if s[0] > 0 else 0.0)
+    # a 1 x 1 matrix (the one-state loop) is rank one exactly: no s[1]
+    return U[:, 0] * root, Vt[0] * root, (s[1] / s[0] if s.size > 1 and s[0] > 0 else 0.0)
 
 
 def _edge_structure(task, user, design, axes, box):
