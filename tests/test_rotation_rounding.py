@@ -93,3 +93,60 @@ def test_rotation_rounding_is_in_the_parameter_scan_allowance():
     miss = abs(mpmath.mpf(float(coef[0])) - exact)
     assert miss > 1e-13 * np.sum(np.abs(coef))   # the former allowance misses it
     assert miss <= float(fam.rounding(x)[0])     # the rounding term covers it
+
+
+def _exact_lifted(d):
+    """The lifted human loop's coefficients (rcm, no arm) in 50-digit mpmath
+    from the same doubles: the gains and every kappa exact, the integer
+    tables of symbolic.plants._merged_tables (the formula is tested against
+    det(zI - A) in test_plants_multirate; here only the rounding)."""
+    from symbolic.plants import _merged_tables
+    from symbolic.timing import structure_of
+
+    mpmath.mp.dps = 50
+    st = structure_of(servo_period=d["servo_period"], servo_delay=d["servo_delay"],
+                      sensor_period=d["sensor_period"], sensor_latency=d["sensor_latency"],
+                      human_delay=d["human_delay"])
+    T_, c, ct, F, s, kd, hg = (mpmath.mpf(float(d[k])) for k in (
+        "servo_period", "c", "c_tau", "force", "error_scale", "k_d", "human_gain"))
+    x = F * T_ * c
+
+    def kap(age):
+        return 2 * mpmath.sin(x / 2) * mpmath.cos(age * x + x / 2) / x
+
+    N, L, dd = st.sensor_ticks, st.latency_frames, st.servo_delay_ticks
+    dh, m, nt, n, fl = (st.human_delay_ticks, st.error_line, st.n_tick, st.n_states,
+                        st.frame_line)
+    Ta = T_ * s * F * c * kd * (1 - ct) / (1 - kd)
+    gam = [mpmath.mpf(1), mpmath.mpf(-1), T_ * hg * c * ct * kap(dd)]
+    km = [kap(dd + L * N + i) for i in range(N)]
+    p0_rows, q_rows = _merged_tables((nt, nt - 1, m - dh), N, nt,
+                                     m - (L * N if st.merged else 0), False)
+    p0, Q = [mpmath.mpf(0)] * (n + 1), [mpmath.mpf(0)] * (n + 1)
+    for zexp, nn, _, v in p0_rows:
+        p0[n - (zexp + fl)] += v * gam[2] ** nn[0]
+    for zexp, nn, i, v in q_rows:
+        Q[n - zexp] += v * gam[2] ** nn[0] * (1 if i is None else km[i])
+    out = [a + Ta * b for a, b in zip(p0, Q)]
+    out[0] = mpmath.mpf(1)
+    return out, km
+
+
+def test_lifted_bound_covers_a_rotation_factor_near_zero():
+    # N = 3, ages 3, 4, 5: the turn per tick with cos(4.5 x) = 0 (x ~ 210 rad)
+    d = paper_design("rcm", "human")
+    d.update(servo_delay=0.0, sensor_period=3 * T, sensor_latency=3 * T, human_delay=T,
+             k_d=0.3, error_scale=50.0)
+    mpmath.mp.dps = 50
+    x0 = mpmath.pi * (300 + mpmath.mpf(1) / 2) / (4 + mpmath.mpf(1) / 2)
+    d["force"] = float(x0 / (mpmath.mpf(d["c"]) * mpmath.mpf(T)))
+    exact, km = _exact_lifted(d)
+    assert abs(km[1]) < 1e-13 * max(abs(k) for k in km)   # kappa(4) ~ 0
+    coef, rel = _structure_coefficients("rcm", "human", bound=True, **d)
+    (cols, vals, _), rmax = _structure_coefficients("rcm", "human", bound="max",
+                                                    narrow=True, **d)
+    miss = [abs(mpmath.mpf(float(a)) - b) for a, b in zip(coef, exact)]
+    assert max(m / max(abs(b), 1e-300) for m, b in zip(miss, exact)) > 1e-12  # no eps-level bound
+    for m_, r, c_ in zip(miss, rel, coef):
+        assert m_ <= r * abs(c_)
+        assert m_ <= float(np.max(rmax)) * abs(c_) or c_ == 0.0
