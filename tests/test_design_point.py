@@ -266,3 +266,24 @@ def test_rouche_top_count_against_the_roots():
             assert not polypoint._rouche_top(*args, true + 1)
             claimed += polypoint._rouche_top(*args, true)
     assert claimed > 100
+
+
+@pytest.mark.parametrize("name,user", [("circle", "perfect"), ("point", "human"),
+                                       ("tube", "perfect")])
+def test_fixture_design_points(name, user):
+    # fixtures: a closed form (circle, point: the one-cell certificate) and a
+    # coupled 2 x 2 loop (tube: no scalar polynomial, the map's eigenvalue
+    # route and its Stein certificate) against the map's route on the cell
+    from models.fixtures.registry import as_task
+
+    task = as_task(name)
+    p0 = paper_design(task, user)
+    F0, kd0 = p0["force"], p0["k_d"]
+    m = gain_map(task, user, x=("force", 0.5 * F0, 2.0 * F0, 2),
+                 y=("k_d", 0.5 * kd0, 1.5 * kd0, 2), boundary=False)
+    p = _resolve(task, user, {})
+    r_o, _, _, _, v = _spectral_radius(task, user, verdict=True, **p)
+    assert m.paper_point_proved and bool(v.proved)
+    assert m.paper_point_stable == bool(v.stable)
+    assert abs(m.paper_point_spectral_radius - float(r_o)) <= 1e-12
+    assert (point_verdict(task, user, p) is not None) == (name != "tube")
