@@ -10,7 +10,7 @@ certifies one polynomial with scalar arithmetic instead, on the same
 certificates:
 
 * **core degree <= 16** (the perfect users' loops, degree 2-3): every root
-  from the companion eigenvalues (closed form up to degree 2), polished by
+  from the companion eigenvalues (closed forms up to degree 3), polished by
   Newton's method; the Newton inclusion disc about each iterate ``z``,
 
   .. math:: |w - z| \le n \frac{|p(z)| + \gamma S(|z|)}{|p'(z)| - \gamma S'(|z|)}
@@ -141,7 +141,8 @@ def _polish(z, cv, exps):
 
 
 def _starts_low(cv, cols, nd):
-    """Every root of the core polynomial (warm starts), degree <= 16."""
+    """Every root of the core polynomial (warm starts), degree <= 16: closed
+    forms up to degree 3, companion eigenvalues above."""
     if nd == 1:
         return [complex(-cv[1])]
     if nd == 2:
@@ -151,6 +152,22 @@ def _starts_low(cv, cols, nd):
         disc = cmath.sqrt(b * b - 4.0 * d)
         r1 = (-b - disc) / 2.0 if b >= 0 else (-b + disc) / 2.0
         return [r1, d / r1] if r1 != 0 else [0j, complex(-b)]
+    if nd == 3:  # Cardano (starts only: Newton polishes them)
+        c = [0.0] * 4
+        for col, v in zip(cols, cv):
+            c[col] = v
+        b, cc, d = c[1], c[2], c[3]
+        p = cc - b * b / 3.0
+        q = 2.0 * b ** 3 / 27.0 - b * cc / 3.0 + d
+        u = (-0.5 * q + cmath.sqrt(0.25 * q * q + p ** 3 / 27.0)) ** (1.0 / 3.0)
+        if u == 0:
+            u = (-q) ** (1.0 / 3.0) if q else 0j
+        w = complex(-0.5, 0.5 * math.sqrt(3.0))
+        roots = []
+        for k in range(3):
+            uk = u * w ** k
+            roots.append(uk - (p / (3.0 * uk) if uk != 0 else 0.0) - b / 3.0)
+        return roots
     from .polystab import _companion_roots
 
     return list(_companion_roots(np.asarray(cv, dtype=float)[None, :], np.asarray(cols),
@@ -271,17 +288,20 @@ def _count_below(cv, exps, nd, radii, crel, want):
     a = np.zeros((len(radii), nd + 1))
     with np.errstate(all="ignore"):
         a[:, e] = np.asarray(cv) * np.asarray(radii, dtype=float)[:, None] ** e
-    fin = np.all(np.isfinite(a), axis=1)
-    dev = (g + (np.arange(nd + 1) + 4) * _U) * np.abs(a) * (1.0 + 8.0 * _U)
+    if not np.isfinite(a).all():
+        a = a[np.isfinite(a).all(axis=1)]
+        if not a.shape[0]:
+            return False
+    dev = np.abs(a)
+    dev *= (g + (np.arange(nd + 1) + 4) * _U) * (1.0 + 8.0 * _U)
     K = 1 << max(3, int(math.ceil(math.log2(4 * nd + 1))))
-    todo = np.flatnonzero(fin)
     for k in (K, 4 * K, 32 * K):
-        if not todo.size:
-            break
-        count, ok = _circle_count(a[todo], dev[todo], k)
-        if np.any(ok & (count == want)):
+        count, ok = _circle_count(a, dev, k)
+        if (ok & (count == want)).any():
             return True
-        todo = todo[~ok]
+        if ok.all():
+            return False
+        a, dev = a[~ok], dev[~ok]
     return False
 
 
