@@ -398,7 +398,8 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
                                     rouche=hit[rest])[:, 0]
         e[e < 0] = np.inf
     e[~np.isfinite(e) | ~np.isfinite(z[:, 0])] = np.inf
-    z = np.where(z.imag < 0, z.conj(), z)
+    if np.iscomplexobj(z):  # (real iterates: nothing to fold)
+        z = np.where(z.imag < 0, z.conj(), z)
     return z, e[:, None]
 
 

@@ -126,7 +126,8 @@ def _top_roots(tc, dT):
             re = disc >= 0
             s = np.sqrt(np.where(re, disc, 0.0))
             q = -0.5 * (b + np.where(b >= 0, s, -s))
-            r2 = np.where(q != 0, c / np.where(q != 0, q, 1.0), 0.0)
+            r2 = c / q
+            np.copyto(r2, 0.0, where=q == 0)  # (0 where q = 0, as c / 1 -> 0 did)
             # the real and imaginary parts written in real arithmetic: the
             # real rows (q, 0), (c / q, 0); the complex ones -b / 2 + i y
             # and its conjugate, y = sqrt(-disc) / 2 (the complex expression's
@@ -155,8 +156,9 @@ def _disjoint(r, d, dT):
     """Inclusion radii ``d`` (m, dT) about the roots ``r`` with non-finite
     ones set to inf, and ``ok`` (m,): every radius finite and the discs
     pairwise disjoint (so each holds exactly one root); ``dT`` roots a row."""
-    d[~np.isfinite(d)] = np.inf
-    ok = _rall(np.isfinite(d))
+    fin = np.isfinite(d)
+    np.copyto(d, np.inf, where=~fin)
+    ok = _rall(fin)
     for i in range(dT):
         for j in range(i):
             ok &= np.abs(r[:, i] - r[:, j]) > (d[:, i] + d[:, j]) * (1.0 + 1e-12)
@@ -199,7 +201,7 @@ def _top_discs(tc, dT, r, ar=None):
     ``ar = |r|`` when the caller has it."""
     with np.errstate(all="ignore"):
         ar = np.abs(r) if ar is None else ar
-        if dT == 2 and _pair_rows(r):  # the second column in real arithmetic
+        if dT == 2 and (not np.iscomplexobj(r) or _pair_rows(r)):  # (real r: real pairs)
             return _top2_discs(tc, r, ar)
         p, dp, S, dS = _top_values(tc, dT, r, ar)
         g = 10.0 * (dT + 1) * np.finfo(float).eps
@@ -238,7 +240,10 @@ def _top2_discs(tc, r, ar, tdev=None):
     g = 30.0 * np.finfo(float).eps  # 10 (dT + 1) eps
     r0, u = r[:, 0], r[:, 1].real
     d = np.empty(ar.shape)
-    for j in range(2):
+    # the second column only where some row is real (on conjugate rows the
+    # first column's disc is taken below)
+    pair = np.iscomplexobj(r) and not (r[:, 1].imag == 0).any()
+    for j in ((0,) if pair else (0, 1)):
         a = ar[:, j]
         if j == 0:
             num = np.abs((r0 + t1) * r0 + t2) + g * ((a + a1) * a + a2)
@@ -250,7 +255,10 @@ def _top2_discs(tc, r, ar, tdev=None):
             num = num + ((tdev[:, 0] * a + tdev[:, 1]) * a + tdev[:, 2])
             den = den - (2.0 * tdev[:, 0] * a + tdev[:, 1])
         d[:, j] = 2.0 * num / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
-    d[:, 1] = np.where(r[:, 1].imag != 0, d[:, 0], d[:, 1])
+    if pair:
+        d[:, 1] = d[:, 0]
+    elif np.iscomplexobj(r):
+        d[:, 1] = np.where(r[:, 1].imag != 0, d[:, 0], d[:, 1])
     if _prof._REC is not None:
         _prof.work("f", 3 * r.size, 3)
         _prof.work("r", (10 if tdev is None else 22) * r.size, 10 if tdev is None else 22)
@@ -304,16 +312,19 @@ def _margin(R, e, ar, d, tdev, tail, texps):
 
 
 def _rpow(x, k):
-    """``x ** k`` (integer ``k >= 0``) of a real array by squaring."""
-    out = np.ones_like(x)
+    """``x ** k`` (integer ``k >= 0``) of a real array by squaring (the
+    product starts at the first factor: ``1 * b = b`` exactly)."""
+    out = None
     b = x
     while k:
         if k & 1:
-            out = out * b
+            out = b if out is None else out * b
         k >>= 1
         if k:
             b = b * b
-    return out
+    if out is None:
+        return np.ones_like(x)
+    return out.copy() if out is x else out
 
 
 def _rouche_top_count(cv, exps, nd, R, crel):
@@ -438,41 +449,37 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             _prof.work("f", m, 1)
         # a complex dominant root: its disc disjoint from the mirror disc
         good &= np.where(cplx, z.imag > ez * (1.0 + 1e-12), np.abs(z.imag) <= ez)
-        idx = np.flatnonzero(good)
-        if not idx.size:
+        if not good.any():
             return rho, zt, ok, Rout, qout
-        Rc = _rouche_radii(e, inner[idx], lower[idx], q[idx])
-        done = np.zeros(idx.size, dtype=bool)
-        Rbest = np.full(idx.size, np.nan)
-        # the first candidate on every row, then the others at once on the
-        # rows left (per row the first that holds, as one by one)
-        for cs in (slice(0, 1), slice(1, Rc.shape[1])):
-            todo = np.flatnonzero(~done)
-            nc = cs.stop - cs.start
-            if not todo.size or nc < 1:
-                break
-            Rt = (Rc[:, cs] if todo.size == idx.size else _take(Rc, todo)[:, cs]).T.ravel()
-            if nc == 1 and todo.size == m:  # every row, once: no gathers
-                okm, n_in = _margin(Rt, e, ar, d, tdev, tail, texps)
-                okm &= (n_in == dT - q) & (Rt < inner) & (Rt > lower)
-            else:
-                ii = np.tile(idx[todo], nc)
-                okm, n_in = _margin(Rt, e, _take(ar, ii), _take(d, ii), _take(tdev, ii),
-                                    _take(tail, ii), texps)
-                # exactly q roots outside: the outer group's, in the polished discs
-                okm &= (n_in == dT - q[ii]) & (Rt < inner[ii]) & (Rt > lower[ii])
+        # the candidate radii of every row (nan where not good, so that every
+        # test below fails there): the first candidate on every row without
+        # gathers, then the others at once on the rows left (per row the
+        # first that holds, as one by one)
+        Rc = _rouche_radii(e, np.where(good, inner, np.nan), lower, q)
+        R0 = Rc[:, 0]
+        done, n_in = _margin(R0, e, ar, d, tdev, tail, texps)
+        # exactly q roots outside: the outer group's, in the polished discs
+        done &= (n_in == dT - q) & (R0 < inner) & (R0 > lower)
+        Rbest = np.where(done, R0, np.nan)
+        todo = np.flatnonzero(good & ~done)
+        if todo.size:
+            nc = Rc.shape[1] - 1
+            Rt = _take(Rc, todo)[:, 1:].T.ravel()  # candidate-major
+            ii = np.tile(todo, nc)
+            okm, n_in = _margin(Rt, e, _take(ar, ii), _take(d, ii), _take(tdev, ii),
+                                _take(tail, ii), texps)
+            okm &= (n_in == dT - q[ii]) & (Rt < inner[ii]) & (Rt > lower[ii])
             okm = okm.reshape(nc, todo.size)
             hit = okm.any(axis=0)
-            first = np.argmax(okm, axis=0)[hit]
-            done[todo[hit]] = True
-            Rbest[todo[hit]] = Rc.ravel()[todo[hit] * Rc.shape[1] + cs.start + first]
-    sub = idx[done]
-    sel = keep[sub]
-    rho[sel] = az[sub]
-    zt[sel] = np.where(cplx[sub], z[sub], z[sub].real + 0j)
-    ok[sel] = True
-    Rout[sel] = Rbest[done]
-    qout[sel] = q[sub]
+            th = todo[hit]
+            done[th] = True
+            Rbest[th] = Rc.ravel()[th * Rc.shape[1] + 1 + np.argmax(okm, axis=0)[hit]]
+    # the rows' results at their places (keep): nan, False, 0 where not done
+    rho[keep] = np.where(done, az, np.nan)
+    zt[keep] = np.where(done, np.where(cplx, z, z.real + 0j), np.nan + 0j)
+    ok[keep] = done
+    Rout[keep] = Rbest
+    qout[keep] = np.where(done, q, 0)
     return rho, zt, ok, Rout, qout
 
 
@@ -493,14 +500,15 @@ def _hopeless(ar0, tail, texps, e, nd):
     of the left side must be below it: ``t_k < R^{e - e_k} (|r_0| - R)
     |r_0|^{dT - 1} <= kappa(e - e_k) |r_0|^{nd - e_k}``, ``kappa(n) = (n /
     (n + 1))^n / (n + 1)`` (the maximum of ``t^n (1 - t)``).  Hopeless
-    where some term exceeds twice that (rounding room); nan compares
-    False (not hopeless)."""
+    where some term exceeds twice that (rounding room: the inequality's own
+    products and :func:`_rpow`'s, each below ``(nd + 16) u`` relative); nan
+    compares False (not hopeless)."""
     out = np.zeros(ar0.shape, dtype=bool)
     with np.errstate(all="ignore"):
         for k, ek in enumerate(texps):
             n = e - int(ek)
             kap = (n / (n + 1.0)) ** n / (n + 1.0)
-            out |= tail[:, k] > 2.0 * kap * ar0 ** (nd - int(ek))
+            out |= tail[:, k] > 2.0 * kap * _rpow(ar0, nd - int(ek))
     return out
 
 

@@ -289,6 +289,13 @@ def test_top2_discs_equal_the_complex_form_and_hold_the_box_roots():
         d, ok = _box_top_discs(tc, tdev, 2, odd)
         d_ref, ok_ref = _complex_form_discs(tc, odd, tdev)
         assert np.array_equal(d, d_ref) and np.array_equal(ok, ok_ref)
+        # the first pass's blocks: the rows of real roots as a real array,
+        # the rows of conjugate pairs alone (the second column copied)
+        real = (r.imag == 0).all(axis=1)
+        for rows, rr in ((real, r[real].real), (~real, r[~real])):
+            d, ok = _top_discs(tc[rows], 2, rr)
+            d_ref, ok_ref = _complex_form_discs(tc[rows], r[rows])
+            assert np.array_equal(d, d_ref) and np.array_equal(ok, ok_ref)
         d, ok = _box_top_discs(tc, tdev, 2, r)
     assert ok.mean() > 0.7
     with mpmath.workdps(40):
@@ -301,3 +308,75 @@ def test_top2_discs_equal_the_complex_form_and_hold_the_box_roots():
                     near = min(abs(mpmath.mpc(r[i, j].real, r[i, j].imag) - x)
                                for x in ((-b + s) / 2, (-b - s) / 2))
                     assert float(near) <= d[i, j]
+
+
+def _complex_form_roots(tc):
+    # the former complex form of _top_roots (dT = 2), written out: the
+    # reference of its real-arithmetic path
+    b, c = tc[:, 1], tc[:, 2]
+    disc = b * b - 4.0 * c
+    re = disc >= 0
+    s = np.sqrt(np.where(re, disc, 0.0))
+    q = -0.5 * (b + np.where(b >= 0, s, -s))
+    r2 = np.where(q != 0, c / np.where(q != 0, q, 1.0), 0.0)
+    out = np.empty((tc.shape[0], 2), dtype=complex)
+    out[:, 0] = np.where(re, q, -0.5 * b + 0.5j * np.sqrt(np.where(re, 0.0, -disc)))
+    out[:, 1] = np.where(re, r2, np.conj(out[:, 0]))
+    return out
+
+
+def test_top_roots_equal_the_complex_form_and_the_roots():
+    # deg T = 2: the closed form written in real arithmetic is bitwise the
+    # complex expression (every float, the signs of zeros included) on
+    # random, huge, tiny, zero, signed-zero, nan, inf and double-root rows;
+    # independent check: the roots against 40-digit mpmath (quadratic formula)
+    import mpmath
+
+    from analysis.polydelay import _top_roots
+
+    rng = np.random.default_rng(3)
+    n = 3000
+    v = np.concatenate([rng.normal(size=n), rng.uniform(-2, 2, n) * 10.0 ** rng.integers(-30, 30, n)])
+    tc = np.ones((2 * n, 3))
+    tc[:, 1], tc[:, 2] = rng.permutation(v), rng.permutation(v)
+    sp = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 1e308, -1e308, 5e-324, 1.0, -1.0, 0.25])
+    g = np.array(np.meshgrid(sp, sp)).reshape(2, -1).T
+    tc = np.concatenate([tc, np.column_stack([np.ones(len(g)), g])])
+    tc[:40, 2] = tc[:40, 1] ** 2 / 4.0  # double roots (where exact)
+    with np.errstate(all="ignore"):
+        got, ref = _top_roots(tc, 2), _complex_form_roots(tc)
+    a, b = got.view(np.float64), ref.view(np.float64)
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    fin = ~np.isnan(a)
+    assert np.array_equal(a[fin], b[fin]) and np.array_equal(np.signbit(a[fin]), np.signbit(b[fin]))
+    with mpmath.workdps(40):
+        for i in range(40, 440, 7):  # moderate, simple: both roots to 1e-14 of the larger
+            bb, cc = mpmath.mpf(float(tc[i, 1])), mpmath.mpf(float(tc[i, 2]))
+            s = mpmath.sqrt(bb * bb - 4 * cc)
+            ex = sorted(((-bb + s) / 2, (-bb - s) / 2), key=lambda x: -abs(x))
+            big = float(abs(ex[0]))
+            for j in range(2):
+                assert float(abs(mpmath.mpc(got[i, j].real, got[i, j].imag) - ex[j])) <= 1e-14 * big + 1e-300
+
+
+def test_delay_line_radius_is_the_root_to_rounding():
+    # the README rcm/human family z^45 (z^2 - z + t2) + b: the first pass
+    # polishes T's outer root to convergence; its accepted radius equals the
+    # modulus of the 50-digit root (mpmath Newton from it) to 4 ulps.  Three
+    # fixed Newton steps, which the 1e-9 tolerance alone would accept, left
+    # these cells up to 1e-11 off
+    import mpmath
+
+    t2 = np.geomspace(3e-5, 7e-3, 23)
+    cv = np.column_stack([np.ones_like(t2), -np.ones_like(t2), t2, np.full_like(t2, 1e-3)])
+    exps = np.array([47, 46, 45, 0])
+    rho, z, ok, R, q = _delay_line_radius(cv, exps, 47, 1.1e-15)
+    assert ok.sum() >= 15
+    with mpmath.workdps(50):
+        for i in np.flatnonzero(ok):
+            w = mpmath.mpc(z[i].real, z[i].imag)
+            c = [mpmath.mpf(float(x)) for x in cv[i]]
+            for _ in range(8):
+                w -= ((w * w + c[1] * w + c[2]) * w ** 45 + c[3]) / (
+                    (2 * w + c[1]) * w ** 45 + 45 * (w * w + c[1] * w + c[2]) * w ** 44)
+            assert abs(rho[i] - float(abs(w))) <= 4 * np.spacing(rho[i])
