@@ -10,7 +10,7 @@ certifies one polynomial with scalar arithmetic instead, on the same
 certificates:
 
 * **core degree <= 16** (the perfect users' loops, degree 2-3): every root
-  from the companion eigenvalues (closed form up to degree 2), polished by
+  from the companion eigenvalues (closed forms up to degree 3), polished by
   Newton's method; the Newton inclusion disc about each iterate ``z``,
 
   .. math:: |w - z| \le n \frac{|p(z)| + \gamma S(|z|)}{|p'(z)| - \gamma S'(|z|)}
@@ -102,20 +102,43 @@ def _horner(z, cv, exps):
     return acc, accd
 
 
-def _disc(z, cv, acv, exps, nd, gamma):
-    """Radius of the Newton inclusion disc about ``z`` (module docstring;
-    ``acv`` the coefficients' moduli); inf where the denominator is not
-    positive or a value is not finite."""
+def _disc(z, cv, acv, exps, nd, gamma, crel, tol=_RHO_TOL):
+    """Radius of an inclusion disc about ``z`` (``acv`` the coefficients'
+    moduli): the Newton disc of the module docstring; where it is wider than
+    the tolerance (``2 e > tol max(1, |z|)``), the smaller of it and the
+    Rouche disc of radius ``r = 2 num / den`` (``num = |p(z)| + gamma S``,
+    ``den = |p'(z)| - gamma S'``), which holds exactly one root of every
+    polynomial of the box where ``(num + r^2 / 2 S_2(|z| + r) (1 + crel))
+    (1 + 1e-12) < den r (1 - 1e-12)``, ``S_2(x) = sum_j |c_j| e_j (e_j - 1)
+    x^{e_j - 2}`` (:func:`analysis.polycluster._rouche_discs`, one cell).
+    inf where the denominator is not positive or a value is not finite."""
     try:
         p, dp = _horner(z, cv, exps)
-        S, dS = _horner(abs(z), acv, exps)
+        az = abs(z)
+        S, dS = _horner(az, acv, exps)
     except (OverflowError, ZeroDivisionError):
         return math.inf
     den = abs(dp) - gamma * dS
     if not den > 0.0:
         return math.inf
-    e = nd * (abs(p) + gamma * S) / den * (1.0 + 16.0 * _U)
-    return e if math.isfinite(e) else math.inf
+    num = abs(p) + gamma * S
+    e = nd * num / den * (1.0 + 16.0 * _U)
+    if not math.isfinite(e):
+        return math.inf
+    if 2.0 * e <= tol * max(1.0, az):
+        return e
+    r = 2.0 * num / den
+    if not (math.isfinite(r) and r > 0.0):
+        return e
+    x = az + r
+    try:
+        S2 = sum(c * (k * (k - 1.0)) * x ** (k - 2) for c, k in zip(acv, exps) if k >= 2)
+    except OverflowError:
+        return e
+    lhs = (num + 0.5 * r * r * S2 * (1.0 + crel)) * (1.0 + 1e-12)
+    if lhs < den * r * (1.0 - 1e-12):
+        return min(e, r * (1.0 + 1e-12))
+    return e
 
 
 def _polish(z, cv, exps):
@@ -141,7 +164,8 @@ def _polish(z, cv, exps):
 
 
 def _starts_low(cv, cols, nd):
-    """Every root of the core polynomial (warm starts), degree <= 16."""
+    """Every root of the core polynomial (warm starts), degree <= 16: closed
+    forms up to degree 3, companion eigenvalues above."""
     if nd == 1:
         return [complex(-cv[1])]
     if nd == 2:
@@ -151,13 +175,29 @@ def _starts_low(cv, cols, nd):
         disc = cmath.sqrt(b * b - 4.0 * d)
         r1 = (-b - disc) / 2.0 if b >= 0 else (-b + disc) / 2.0
         return [r1, d / r1] if r1 != 0 else [0j, complex(-b)]
+    if nd == 3:  # Cardano (starts only: Newton polishes them)
+        c = [0.0] * 4
+        for col, v in zip(cols, cv):
+            c[col] = v
+        b, cc, d = c[1], c[2], c[3]
+        p = cc - b * b / 3.0
+        q = 2.0 * b ** 3 / 27.0 - b * cc / 3.0 + d
+        u = (-0.5 * q + cmath.sqrt(0.25 * q * q + p ** 3 / 27.0)) ** (1.0 / 3.0)
+        if u == 0:
+            u = (-q) ** (1.0 / 3.0) if q else 0j
+        w = complex(-0.5, 0.5 * math.sqrt(3.0))
+        roots = []
+        for k in range(3):
+            uk = u * w ** k
+            roots.append(uk - (p / (3.0 * uk) if uk != 0 else 0.0) - b / 3.0)
+        return roots
     from .polystab import _companion_roots
 
     return list(_companion_roots(np.asarray(cv, dtype=float)[None, :], np.asarray(cols),
                                  nd)[0])
 
 
-def _root_discs(cv, cols, exps, nd, gamma):
+def _root_discs(cv, cols, exps, nd, gamma, crel):
     """Every root of the core polynomial with its Newton inclusion disc,
     ``[(z, e), ...]``, when the ``nd`` discs are pairwise disjoint (each then
     holds exactly one root of every polynomial of the box), else None."""
@@ -169,7 +209,7 @@ def _root_discs(cv, cols, exps, nd, gamma):
         z = _polish(complex(z0), cv, exps)
         if z is None:
             return None
-        e = _disc(z, cv, acv, exps, nd, gamma)
+        e = _disc(z, cv, acv, exps, nd, gamma, crel)
         if not math.isfinite(e):
             return None
         zs.append(z)
@@ -181,9 +221,9 @@ def _root_discs(cv, cols, exps, nd, gamma):
     return list(zip(zs, es))
 
 
-def _all_roots(cv, cols, exps, nd, gamma, tol):
+def _all_roots(cv, cols, exps, nd, gamma, crel, tol):
     """The all-roots certificate (module docstring): ``(rho, ok)``."""
-    discs = _root_discs(cv, cols, exps, nd, gamma)
+    discs = _root_discs(cv, cols, exps, nd, gamma, crel)
     if discs is None:
         return math.nan, False
     rho = max(abs(z) for z, _ in discs)
@@ -218,7 +258,7 @@ def _rouche_top(cv, exps, nd, crel, radii, want):
     tcols = [nd - x for x in exps[: i + 1]]
     texps = [x - e for x in exps[: i + 1]]
     gT = 10.0 * (d + 1) * np.finfo(float).eps + crel
-    discs = _root_discs(tcv, tcols, texps, d, gT)
+    discs = _root_discs(tcv, tcols, texps, d, gT, crel)
     if discs is None:
         return False
     g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
@@ -271,17 +311,20 @@ def _count_below(cv, exps, nd, radii, crel, want):
     a = np.zeros((len(radii), nd + 1))
     with np.errstate(all="ignore"):
         a[:, e] = np.asarray(cv) * np.asarray(radii, dtype=float)[:, None] ** e
-    fin = np.all(np.isfinite(a), axis=1)
-    dev = (g + (np.arange(nd + 1) + 4) * _U) * np.abs(a) * (1.0 + 8.0 * _U)
+    if not np.isfinite(a).all():
+        a = a[np.isfinite(a).all(axis=1)]
+        if not a.shape[0]:
+            return False
+    dev = np.abs(a)
+    dev *= (g + (np.arange(nd + 1) + 4) * _U) * (1.0 + 8.0 * _U)
     K = 1 << max(3, int(math.ceil(math.log2(4 * nd + 1))))
-    todo = np.flatnonzero(fin)
     for k in (K, 4 * K, 32 * K):
-        if not todo.size:
-            break
-        count, ok = _circle_count(a[todo], dev[todo], k)
-        if np.any(ok & (count == want)):
+        count, ok = _circle_count(a, dev, k)
+        if (ok & (count == want)).any():
             return True
-        todo = todo[~ok]
+        if ok.all():
+            return False
+        a, dev = a[~ok], dev[~ok]
     return False
 
 
@@ -290,7 +333,7 @@ def _count_below(cv, exps, nd, radii, crel, want):
 _FIRST_TRY = (0.05, 0.1, 0.3, 0.5)
 
 
-def _candidate(z0, cv, acv, exps, nd, gamma, tol):
+def _candidate(z0, cv, acv, exps, nd, gamma, crel, tol):
     """``(|z|, z, e)`` of the iterate from ``z0`` (``Im >= 0``), where its disc
     is accepted (``2 e <= tol max(1, |z|)``), else None."""
     z = _polish(z0, cv, exps)
@@ -298,7 +341,7 @@ def _candidate(z0, cv, acv, exps, nd, gamma, tol):
         return None
     if z.imag < 0:
         z = z.conjugate()
-    e = _disc(z, cv, acv, exps, nd, gamma)
+    e = _disc(z, cv, acv, exps, nd, gamma, crel, tol)
     az = abs(z)
     if math.isfinite(e) and 2.0 * e <= tol * max(1.0, az):
         return az, z, e
@@ -318,7 +361,7 @@ def _outer_certificate(starts, cv, exps, nd, gamma, crel, tol):
     starts = sorted(starts, key=lambda z: -abs(z))
     if not starts:
         return math.nan, False
-    first = _candidate(starts[0], cv, acv, exps, nd, gamma, tol)
+    first = _candidate(starts[0], cv, acv, exps, nd, gamma, crel, tol)
     if first is not None:
         az, z, e = first
         inner = az - e
@@ -333,7 +376,7 @@ def _outer_certificate(starts, cv, exps, nd, gamma, crel, tol):
             return az, True
     cand = [first] if first is not None else []
     for z0 in starts[1:]:
-        c = _candidate(z0, cv, acv, exps, nd, gamma, tol)
+        c = _candidate(z0, cv, acv, exps, nd, gamma, crel, tol)
         if c is not None:
             cand.append(c)
     cand.sort(key=lambda t: -t[0])
@@ -387,7 +430,7 @@ def point_radius(cv, cols, nd, crel=0.0, tol=_RHO_TOL):
     exps = [nd - c for c in cols]
     gamma = 10.0 * (nd + 1) * np.finfo(float).eps + crel
     if nd <= _ALL_ROOTS_MAX_DEGREE:
-        return _all_roots(cv, cols, exps, nd, gamma, tol)
+        return _all_roots(cv, cols, exps, nd, gamma, crel, tol)
     rho, ok = _outer_certificate(_top_starts(cv, cols, nd), cv, exps, nd, gamma, crel,
                                  tol)
     if ok:

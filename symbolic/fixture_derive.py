@@ -487,9 +487,18 @@ def local_sigma_rate(fixture):
         return fixture.sigma_rate
     if fixture.reference is None or len(fixture.params) != 1:
         return None
+    # kept on the instance, as Fixture.numeric keeps its functions: the
+    # sympy derivative took 1.2 ms of every call of the helix tube's m x m
+    # arrays (fixture_tick_matrices asks for it on each call; 2.1 ms a call)
+    memo = fixture.__dict__.get("_local_sigma_rate")
+    if memo is not None and memo[0] == (fixture.reference, fixture.params, fixture.sigma0):
+        return memo[1]
     r_s = sp.Matrix(fixture.reference).diff(fixture.params[0])
     speed = sp.sqrt((r_s.T * r_s)[0, 0]).xreplace({fixture.params[0]: fixture.sigma0})
-    return sp.Float(1) / sp.Float(float(speed))
+    out = sp.Float(1) / sp.Float(float(speed))
+    fixture.__dict__["_local_sigma_rate"] = ((fixture.reference, fixture.params,
+                                              fixture.sigma0), out)
+    return out
 
 
 def reference_variation(fixture, *, arc=0.05, points=17):

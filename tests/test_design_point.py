@@ -266,3 +266,48 @@ def test_rouche_top_count_against_the_roots():
             assert not polypoint._rouche_top(*args, true + 1)
             claimed += polypoint._rouche_top(*args, true)
     assert claimed > 100
+
+
+@pytest.mark.parametrize("name,user", [("circle", "perfect"), ("point", "human"),
+                                       ("tube", "perfect")])
+def test_fixture_design_points(name, user):
+    # fixtures: a closed form (circle, point: the one-cell certificate) and a
+    # coupled 2 x 2 loop (tube: no scalar polynomial, the map's eigenvalue
+    # route and its Stein certificate) against the map's route on the cell
+    from models.fixtures.registry import as_task
+
+    task = as_task(name)
+    p0 = paper_design(task, user)
+    F0, kd0 = p0["force"], p0["k_d"]
+    m = gain_map(task, user, x=("force", 0.5 * F0, 2.0 * F0, 2),
+                 y=("k_d", 0.5 * kd0, 1.5 * kd0, 2), boundary=False)
+    p = _resolve(task, user, {})
+    r_o, _, _, _, v = _spectral_radius(task, user, verdict=True, **p)
+    assert m.paper_point_proved and bool(v.proved)
+    assert m.paper_point_stable == bool(v.stable)
+    assert abs(m.paper_point_spectral_radius - float(r_o)) <= 1e-12
+    assert (point_verdict(task, user, p) is not None) == (name != "tube")
+
+
+def test_point_radius_near_double_root_by_the_rouche_disc():
+    # dominant roots 0.95 and 0.95 - 6e-4 among 6 others: the Newton disc of
+    # the converged iterate is wider than the tolerance (2 e > 1e-9), the
+    # Rouche disc (2 / nd of it) is not; the radius against 40-digit roots of
+    # the same coefficients; 4e-4 apart neither disc is narrow enough
+    for sep, ok_want in ((6e-4, True), (4e-4, False)):
+        roots = [0.95, 0.95 - sep, -0.5, 0.3 + 0.4j, 0.3 - 0.4j, 0.1, -0.2j, 0.2j]
+        c = _from_roots(roots)
+        cv, cols, nd = _sparse(c)
+        cv, cols = list(cv), [int(k) for k in cols]
+        exps = [nd - k for k in cols]
+        g = 10 * (nd + 1) * np.finfo(float).eps
+        z = polypoint._polish(0.95 + 1e-7, cv, exps)
+        newton = polypoint._disc(z, cv, [abs(v) for v in cv], exps, nd, g, 0.0, tol=1.0)
+        assert 2.0 * newton > 1e-9
+        rho, ok = point_radius(cv, cols, nd)
+        assert ok == ok_want
+        if ok:
+            with mpmath.workdps(40):
+                ref = max(abs(r) for r in mpmath.polyroots(
+                    [mpmath.mpf(float(v)) for v in c], maxsteps=100, extraprec=100))
+            assert abs(rho - float(ref)) <= 1e-12
