@@ -29,8 +29,8 @@ Each cell gets the spectral radius ``rho`` of the (lifted) closed-loop
 matrix, whether it is asymptotically stable (``rho < 1``), whether that
 verdict is proved (:attr:`GainMap.proved`: a certified radius farther than
 its tolerance from 1, a certified zero count, or the exact root at ``z =
-1``; on eigenvalues a Stein certificate of the cell's closed-loop matrix,
-:mod:`analysis.matrix_verdict`), and the convergence time
+1``; on eigenvalues a power or Stein certificate of the cell's closed-loop
+matrix, :mod:`analysis.matrix_verdict`), and the convergence time
 
 .. math::  t_{100} = \Delta t \, \frac{\ln 100}{-\ln \rho},
 
@@ -437,16 +437,17 @@ def _proof_note(n_unproved, n_cells, n_counted, n_unit, eig_why=(), n_stein=0):
     """The method note's sentence on the cells' proofs (:attr:`GainMap.proved`)."""
     from .matrix_verdict import MATRIX_ETA
 
-    stein = (f"{n_stein} by a Stein certificate of the closed-loop matrix "
-             f"(P - A^T P A > 0 with P > 0 or x^T P x < 0, rounding bounded, for "
-             f"A and every A + dA with |dA| <= {MATRIX_ETA:g} |A| entrywise; "
-             f"analysis.matrix_verdict)")
+    stein = (f"{n_stein} by a certificate of the closed-loop matrix (powers A^k, "
+             f"k = 2^j, with an entrywise error bound E: rho(|A^k| + E) < 1 or "
+             f"|tr A^k| > n; else a Stein certificate P - A^T P A > 0 with P > 0 or "
+             f"x^T P x < 0; rounding bounded, for A and every A + dA with |dA| <= "
+             f"{MATRIX_ETA:g} |A| entrywise; analysis.matrix_verdict)")
     why = ", ".join(sorted(eig_why))
     if eig_why and n_unproved + n_stein == n_cells and not (n_counted or n_unit):
-        # every group on eigenvalues: only the Stein certificates prove
+        # every group on eigenvalues: only the matrix certificates prove
         return (f"{n_unproved} of {n_cells} cells not proved (eigenvalues are not "
                 f"certified: {why}; "
-                + (stein if n_stein else "no Stein certificate of the closed-loop "
+                + (stein if n_stein else "no certificate of the closed-loop "
                    "matrices holds") + ")")
     how = [f"eigenvalue radii, not certified, on some groups: {why}"] if eig_why else []
     if n_stein:

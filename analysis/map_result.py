@@ -55,9 +55,9 @@ class GainMap:
         feedback).  False at cells within the tolerance of 1 that no count
         decides.  On eigenvalues (``method="eigvals"``, loops without
         closed-form coefficients: controller elements, coupled fixtures) a
-        Stein certificate of the cell's closed-loop matrix proves it where
-        it holds (:mod:`analysis.matrix_verdict`; not within rounding of
-        ``rho = 1`` nor at an ill-conditioned eigenbasis).  Over an operator box
+        power or Stein certificate of the cell's closed-loop matrix proves
+        it where one holds (:mod:`analysis.matrix_verdict`; not within
+        rounding of ``rho = 1``).  Over an operator box
         (:mod:`analysis.boxmap`): a stable cell is proved only when the
         robust ``k_d`` set is certified at its column, an unstable one when
         a sampled operator's cell is proved unstable.  :attr:`n_not_proved`

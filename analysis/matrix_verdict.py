@@ -1,15 +1,88 @@
-r"""Proved stable/unstable verdicts of stacked real matrices (Stein certificates).
+"""Proved stable/unstable verdicts of stacked real matrices (power and Stein
+certificates).
 
 :func:`matrix_verdicts` proves, cell by cell, whether a real matrix ``A``
 (a stack ``(m, n, n)``, e.g. the closed-loop matrices a gain map evaluates by
-eigenvalues) is Schur stable (``rho(A) < 1``) or not, by one symmetric
-candidate ``P`` per cell and rigorous floating-point tests.  Where a test
-fails (an eigenvalue within rounding of the unit circle, an ill-conditioned
-eigenbasis, a Jordan block) the cell is *not proved*; the certificate never
-guesses.
+eigenvalues) is Schur stable (``rho(A) < 1``) or not.  Two certificates, the
+cheap one first:
 
-Theorem
--------
+* a *power certificate* (Theorem P below): the powers ``A^k``, ``k = 2^j``,
+  by repeated squaring with an entrywise bound ``E`` of their error, prove
+  ``rho(A) < 1`` where ``rho(|Y| + E) < 1`` (bounded from above by the
+  Collatz-Wielandt ratio) and ``rho(A) > 1`` where ``|tr A^k| > n``; about
+  three ``n^3`` products a squaring, no eigendecomposition;
+* a *Stein certificate* (Theorem S) on the cells the first leaves (an
+  eigenvalue within ~1e-4 of the unit circle, a transient growth the error
+  bound cannot follow): one symmetric candidate ``P`` per cell from the
+  eigendecomposition.
+
+Where both fail (an eigenvalue within rounding of the unit circle, an
+ill-conditioned eigenbasis close to it) the cell is *not proved*; the
+certificates never guess.  Both cover the same allowance: the stored matrix
+and every ``A + dA`` with ``|dA| <= eta |A|`` entrywise (item 2 below).
+
+Theorem P (powers)
+------------------
+Let ``A`` be real ``n x n``, ``k >= 1``, ``Y`` real and ``E >= 0`` (entrywise)
+with ``|A^k - Y| <= E`` entrywise.
+
+(a) If ``rho(|Y| + E) < 1``, then ``rho(A) < 1``.
+(b) If ``|tr Y| - sum_i E_ii > n``, then ``rho(A) > 1``.
+
+Proof.  (a) ``|A^k| <= |Y| + E`` entrywise, so by Perron-Frobenius
+monotonicity (R. A. Horn and C. R. Johnson, Matrix Analysis, 2nd ed., 2013,
+Thm. 8.1.18: ``|B| <= C`` implies ``rho(B) <= rho(|B|) <= rho(C)``)
+``rho(A)^k = rho(A^k) <= rho(|Y| + E) < 1``.  (b) ``|tr A^k| >= |tr Y| -
+sum_i |(A^k - Y)_ii| > n``, and ``|tr A^k| = |sum_i l_i^k| <= n rho(A)^k``,
+so ``rho(A)^k > 1``.  []
+
+For (a), ``rho(N)`` of the non-negative ``N = |Y| + E`` is bounded above by
+the Collatz-Wielandt ratio (Horn-Johnson Cor. 8.1.29): ``rho(N) <= max_i
+(N w)_i / w_i`` for every ``w > 0``; ``w`` is two power steps of ``N`` a
+level (warm-started from the previous level's), floored at ``2^-30``, so the
+bound approaches ``rho(N)`` (and is below the infinity norm, ``w = 1``).
+(b) sees the dominant eigenvalues once ``rho^k`` exceeds the others' sum; a
+complex pair's ``2 r^k cos(k theta)`` can be small at one ``k = 2^j``, not
+at every one.
+
+The squarings (``u = 2^-53``, ``gamma_k = k u / (1 - k u)``; ``u32 =
+2^-24``, ``gamma32_k`` likewise).  ``X_0 = A``, ``E_0 >= eta |A|``
+(item 2: every ``A' = A + dA`` has ``|A' - X_0| <= E_0``).  Given
+``|A'^{2^j} - X_j| <= E_j`` (``A'^{2^j} = X_j + D``, ``|D| <= E_j``),
+``X_{j+1} = fl(X_j X_j)`` (float64, any order of the inner products, FMA or
+not) satisfies
+
+    ``|A'^{2^{j+1}} - X_{j+1}| <= |X_j D + D X_j + D^2| + |fl(X_j X_j) - X_j X_j|
+    <= |X_j| E_j + E_j |X_j| + E_j E_j + gamma_n |X_j| |X_j| + n 2^-1074``
+
+(Higham, Accuracy and Stability of Numerical Algorithms, 2nd ed., eq. (3.13),
+with gradual underflow: each product adds at most ``2^-1075``).  ``E_{j+1}``
+is that bound evaluated in float32 rounding upwards (:func:`_power_step`):
+``Xa = up32(|X_j|) >= |X_j|`` (nearest float32, times ``1 + 2^-22``, plus
+``2^-149``: each rounding of a normal value loses at most a factor ``1 -
+u32``, a subnormal one ``2^-150``), ``G = fl32(fl32(g Xa + E_j) + 2^-120)``
+with ``g >= gamma_n`` (the floor ``2^-120`` outweighs the ``2^-150`` a
+subnormal ``g Xa`` can lose, so ``G >= (1 - u32)^3 (gamma_n |X_j| + E_j)``
+with no absolute term), ``F = fl32(Xa + E_j) >= (1 - u32) (|X_j| + E_j)``,
+and ``E_{j+1} = fl32(fl32(fl32(Xa G) + fl32(E_j F)) c) + t``,
+``c = fl32(1 + gamma32_{n+10}) >= (1 - u32)^-(n+9)``, ``t = (2n + 8)
+2^-149`` (the ``2 n 2^-150`` the products can lose to underflow, the
+float64 ``n 2^-1074``, and the last two roundings): every term is
+non-negative, each product loses at most a factor ``(1 - u32)^n`` and
+``n 2^-150``, so ``E_{j+1}`` is at least the bound.  A value above
+float32's range becomes ``inf`` and the cell is left unproved.
+
+The tests are evaluated rounding upwards too: the Collatz ratio from
+``fl(|Y| w) (1 + gamma_{n+1})`` and ``fl32(E w) (1 + gamma32_{n+2}) + n
+2^-148`` (upper bounds of ``|Y| w`` and ``E w``), the ratio and the sum
+raised by ``1 + gamma_4``; the trace's ``|fl(sum Y_ii)|`` less an upper
+bound of ``gamma_n sum |Y_ii| + sum E_ii``, and ``> n (1 + 4 u)``.  At most
+``_POWER_LEVELS`` squarings (``k <= 2^16``); a cell is dropped as soon as a
+bound is not finite.  The bound and the tests are invariant under diagonal
+similarity, so no balancing is needed.
+
+Theorem S (Stein)
+-----------------
 Let ``A`` be real ``n x n``, ``P = P^T`` real and ``M = P - A^T P A``
 positive definite.
 
@@ -89,16 +162,22 @@ Rigorous tests (``u = 2^-53``, ``gamma_k = k u / (1 - k u)``)
    ``q~ + bound < 0``.
 
 A cell whose eigenvalues say stable tries (1)-(3) with ``P``; one that says
-unstable tries (1), (2), (4).  A verdict is proved only on the side the
-eigenvalues give (they agree wherever a proof exists), so
-``stable = rho < 1`` is unchanged and ``proved`` says which cells are
-certain.  Cells with non-finite entries, a singular ``V`` or a failed test
-are not proved.
+unstable tries (1), (2), (4).  A Stein verdict is proved only on the side
+the eigenvalues give (they agree wherever a proof exists).  A power verdict
+is a proof of its side; callers holding other eigenvalues of the same
+matrix (:func:`analysis.spectral._stein_proved`: ``numpy.linalg.eigvals``)
+count it only where they agree, so their ``stable = rho < 1`` is unchanged
+and ``proved`` says which cells are certain.  Cells with non-finite
+entries, a singular ``V`` or a failed test are not proved.
 
-Cost: about 12 ``n^3`` flops of batched products and one
-``numpy.linalg.eig`` and ``inv`` per cell, two Cholesky factorisations as
-``n``-step column loops vectorised over the cells (a failure marks its cell,
-never the stack); chunks of ~4 MB of work arrays (at least 64 cells).
+Cost: the power certificate about 6 ``n^3`` flops a squaring (one float64
+and two float32 products), up to 16 squarings, most cells of the maps
+proved in 4-9 (0.3-0.5 of ``numpy.linalg.eigvals``' time on the 47-state
+maps); the Stein certificate on the cells left: about 12 ``n^3`` flops of
+batched products and one ``numpy.linalg.eig`` and ``inv`` per cell, two
+Cholesky factorisations (stacked potrf, else ``n``-step column loops
+vectorised over the cells: a failure marks its cell, never the stack).
+Chunks of ~4 MB of the Stein's work arrays (at least 64 cells).
 """
 
 from __future__ import annotations
@@ -118,16 +197,129 @@ _TINY = 2.0 ** -1022
 #: n = 47, stays below ~10 %); at n = 47 a chunk's work arrays are ~27 MB.
 _CHUNK_BYTES = 4 * 2 ** 20
 _CHUNK_MIN = 64
+#: Squarings of the power certificate (``A^k`` up to ``k = 2^16``): cells
+#: left after them (an eigenvalue within ~1e-4 of the unit circle) take the
+#: Stein certificate.
+_POWER_LEVELS = 16
+_U32 = 2.0 ** -24
+_F22 = np.float32(1.0 + 2.0 ** -22)
+_T149 = np.float32(2.0 ** -149)
+_FLOOR32 = np.float32(2.0 ** -120)
+_W_FLOOR = np.float32(2.0 ** -30)
 
 
 def _gamma(k):
     return k * _U / (1.0 - k * _U)
 
 
+def _gamma32(k):
+    return k * _U32 / (1.0 - k * _U32)
+
+
 def _up(x, k):
     """``x`` (non-negative, computed with ``k`` roundings) raised to an upper
     bound of its exact value: times ``1 + gamma_{k+1}``, plus ``k`` tiny."""
     return x * (1.0 + _gamma(k + 1)) + (k + 1) * _TINY
+
+
+def _up32(x):
+    """A float32 array ``>= x`` entrywise (``x`` float64, ``>= 0``): the
+    nearest float32 (``>= x (1 - u32)``, or ``>= x - 2^-150`` below float32's
+    normal range) times ``1 + 2^-22`` and plus ``2^-149``, each rounded to
+    nearest (Theorem P's notes)."""
+    y = x.astype(np.float32)
+    y *= _F22
+    y += _T149
+    return y
+
+
+def _power_consts(n):
+    """Theorem P's float32 constants at size ``n``: ``g >= gamma_n``,
+    ``c >= 1 + gamma32_{n+9}``, ``t = (2n + 8) 2^-149``."""
+    return (np.float32(_gamma(n + 1) * (1.0 + 2.0 ** -20)),
+            np.float32(1.0 + _gamma32(n + 10)), np.float32((2 * n + 8) * 2.0 ** -149))
+
+
+def _power_step(X, aX, E):
+    """One squaring of Theorem P: ``(Y, E')`` with ``Y = fl(X X)`` (float64)
+    and ``E'`` (float32) ``>= |X| E + E |X| + E E + gamma_n |X||X| + n
+    2^-1074`` entrywise, so ``|A'^{2k} - Y| <= E'`` wherever ``|A'^k - X| <=
+    E`` (``aX = |X|``)."""
+    g, c, t = _power_consts(X.shape[-1])
+    Y = np.matmul(X, X)
+    Xa = _up32(aX)
+    G = g * Xa
+    G += E
+    G += _FLOOR32
+    S = np.matmul(Xa, G)
+    S += np.matmul(E, Xa + E)
+    S *= c
+    S += t
+    return Y, S
+
+
+def _collatz(aY, E, w32):
+    """``(bound, w32')``: ``bound >= max_i (N w)_i / w_i >= rho(N)`` for
+    ``N = |Y| + E`` (``aY = |Y|``; Theorem P's notes), after two power steps
+    of ``N`` from the positive float32 ``w32`` (m, n, 1); ``w32'`` the next
+    start."""
+    n = aY.shape[-1]
+    cv, tv = 1.0 + _gamma32(n + 2), n * 2.0 ** -148
+    for step in range(2):
+        w = w32.astype(float)
+        v = _up(np.matmul(aY, w)[..., 0], n) + (
+            np.matmul(E, w32)[..., 0].astype(float) * cv + tv)
+        if step:
+            bound = _up(np.max(v / w[..., 0], axis=1), 3)
+        w32 = (v / np.max(v, axis=1, keepdims=True)).astype(np.float32)[..., None]
+        w32 += _W_FLOOR
+    return bound, w32
+
+
+def _trace_low(Y, E):
+    """A lower bound of ``|tr A'^k|`` for every ``A'`` with ``|A'^k - Y| <=
+    E`` (Theorem P (b)): ``|fl(tr Y)|`` less an upper bound of ``gamma_n
+    sum |Y_ii| + sum E_ii``."""
+    n = Y.shape[-1]
+    d = np.einsum("ijj->ij", Y)
+    return np.abs(np.sum(d, axis=1)) - _up(
+        _gamma(n) * np.sum(np.abs(d), axis=1) + np.einsum("ijj->i", E).astype(float),
+        n + 3)
+
+
+def _power_verdicts(A, eta, levels=_POWER_LEVELS):
+    """Theorem P of the module notes on the finite stack ``A`` (m, n, n):
+    ``(stable, proved)`` per cell, ``stable`` the proved side (False where
+    not proved)."""
+    m, n, _ = A.shape
+    stable = np.zeros(m, dtype=bool)
+    proved = np.zeros(m, dtype=bool)
+    if m == 0:
+        return stable, proved
+    X, aX = A, np.abs(A)
+    # E_0 >= eta |A|: fl(eta |A|) is within a factor 1 - u of it, up32 adds
+    # more than that (and 2^-149)
+    E = _up32(aX * eta)
+    w32 = np.ones((m, n, 1), dtype=np.float32)
+    act = np.arange(m)
+    for _ in range(levels):
+        Y, E = _power_step(X, aX, E)
+        aY = np.abs(Y)
+        bound, w32 = _collatz(aY, E, w32)
+        tr = _trace_low(Y, E)
+        st = np.isfinite(bound) & (bound < 1.0)
+        un = np.isfinite(tr) & (tr > n * (1.0 + 4.0 * _U))
+        done = st | un
+        stable[act[st]] = True
+        proved[act[done]] = True
+        keep = ~done & np.isfinite(bound)
+        if not keep.all():
+            act = act[keep]
+            if not act.size:
+                break
+            Y, aY, E, w32 = Y[keep], aY[keep], E[keep], w32[keep]
+        X, aX = Y, aY
+    return stable, proved
 
 
 def _cholesky_ok(H):
@@ -339,12 +531,15 @@ def matrix_verdicts(A, eta=MATRIX_ETA):
     Returns
     -------
     stable : ndarray of bool, (...)
-        ``rho(A) < 1`` by the eigenvalues (:func:`numpy.linalg.eig`).
+        ``rho(A) < 1``: the proved side where a power certificate holds,
+        else by the eigenvalues of :func:`numpy.linalg.eig`.
     proved : ndarray of bool, (...)
-        The verdict ``stable`` is proved (see the module notes: a Stein
-        certificate ``P - A^T P A > 0`` with ``P > 0``, or with ``x^T P x <
-        0``, verified in floating point with rounding bounds), for ``A``
-        and every ``A + dA`` with ``|dA| <= eta |A|``.
+        The verdict ``stable`` is proved (see the module notes: a power
+        certificate, ``rho(|Y| + E) < 1`` or ``|tr Y| - tr E > n`` for a
+        computed ``Y`` and a rigorous entrywise bound ``E >= |A^k - Y|``,
+        else a Stein certificate ``P - A^T P A > 0`` with ``P > 0``, or
+        with ``x^T P x < 0``; verified in floating point with rounding
+        bounds), for ``A`` and every ``A + dA`` with ``|dA| <= eta |A|``.
 
     Raises
     ------
@@ -387,7 +582,25 @@ def matrix_verdicts(A, eta=MATRIX_ETA):
 
 
 def _chunk(A, eta):
-    """``(stable, proved)`` of a chunk; the cells not proved after
+    """``(stable, proved)`` of a chunk: the power certificate first
+    (:func:`_power_verdicts`), the Stein certificate on the cells it leaves
+    (:func:`_stein_verdicts`)."""
+    m, n, _ = A.shape
+    finite = np.all(np.isfinite(A.reshape(m, -1)), axis=1)
+    stable = np.zeros(m, dtype=bool)
+    proved = np.zeros(m, dtype=bool)
+    with np.errstate(all="ignore"):
+        fin = np.flatnonzero(finite)
+        stable[fin], proved[fin] = _power_verdicts(A[fin], eta)
+        rest = np.flatnonzero(~proved)
+        if rest.size:
+            stable[rest], proved[rest] = _stein_verdicts(A[rest], eta)
+    return stable, proved
+
+
+def _stein_verdicts(A, eta):
+    """``(stable, proved)`` of a chunk by the Stein certificate alone
+    (``stable`` by :func:`numpy.linalg.eig`); the cells not proved after
     :func:`_balance` are tried once more after :func:`_balance_osborne`."""
     m, n, _ = A.shape
     finite = np.all(np.isfinite(A.reshape(m, -1)), axis=1)

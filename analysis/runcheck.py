@@ -81,8 +81,8 @@ class RunCheck:
         with ``verdict=True``: a certified radius or zero count on the
         closed-form characteristic polynomial; where the linear model has no
         closed form (the controller's elements, the velocity lag: the radius
-        is then an eigenvalue one) a Stein certificate of the closed-loop
-        matrix, :mod:`analysis.matrix_verdict`).  Where none holds (a radius
+        is then an eigenvalue one) a power or Stein certificate of the
+        closed-loop matrix, :mod:`analysis.matrix_verdict`).  Where none holds (a radius
         within rounding of 1, an ill-conditioned eigenbasis) False, and the
         note says "not proved".
     """

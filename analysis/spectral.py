@@ -68,12 +68,15 @@ the unit circle (the fallback cells, cells within the tolerance of 1:
 loop without error feedback (:func:`_unit_root_rows`).  On the eigenvalue
 route (``method="eigvals"``, loops without closed form: the controller's
 elements, coupled m x m fixtures) the radius is the eigenvalue one, never
-certified, and the verdict is proved per point by a Stein certificate of
-the closed-loop matrix ``A`` itself (:mod:`analysis.matrix_verdict`:
-``P - A^T P A > 0`` with ``P > 0`` proves ``rho < 1``, with ``x^T P x < 0``
-proves ``rho > 1``; the rounding bounded, for ``A`` as computed and every
-``A + dA`` with ``|dA| <= 1e-11 |A|`` entrywise); points near ``|rho| = 1`` or with an
-ill-conditioned eigenbasis stay not proved.
+certified, and the verdict is proved per point by a certificate of the
+closed-loop matrix ``A`` itself (:mod:`analysis.matrix_verdict`: first the
+powers ``A^k``, ``k = 2^j``, with an entrywise bound ``E`` of their error,
+``rho(|A^k| + E) < 1`` proving ``rho < 1`` and ``|tr A^k| > n`` proving
+``rho > 1``; on the points left a Stein certificate, ``P - A^T P A > 0``
+with ``P > 0`` proving ``rho < 1``, with ``x^T P x < 0`` ``rho > 1``; the
+rounding bounded, for ``A`` as computed and every ``A + dA`` with ``|dA| <=
+1e-11 |A|`` entrywise); points near ``|rho| = 1`` (with an ill-conditioned
+eigenbasis) stay not proved.
 
 ``"auto"`` takes the polynomial route where the closed form exists (every
 paper model, including the human user with the sensor slower than the
@@ -120,9 +123,9 @@ class RadiusVerdict(NamedTuple):
         a certified count of the zeros in ``|z| < 1``, or the exact root at
         ``z = 1`` of a loop without error feedback (``k_d = 0``, no operator
         feedback).  On eigenvalues (``method="eigvals"``, loops without
-        closed-form coefficients): a Stein certificate of the closed-loop
-        matrix (:mod:`analysis.matrix_verdict`), for that matrix and every
-        ``A + dA`` with ``|dA| <= 1e-11 |A|`` entrywise.
+        closed-form coefficients): a power or Stein certificate of the
+        closed-loop matrix (:mod:`analysis.matrix_verdict`), for that matrix
+        and every ``A + dA`` with ``|dA| <= 1e-11 |A|`` entrywise.
     radius_certified : ndarray of bool
         ``rho`` itself is certified to ``1e-9 max(1, rho)`` (False where it
         fell back to eigenvalues).
@@ -133,8 +136,9 @@ class RadiusVerdict(NamedTuple):
     n_unit_root : int
         Points proved by the exact root at ``z = 1``.
     n_stein : int
-        Points of an eigenvalue route whose verdict a Stein certificate of
-        the closed-loop matrix proved (:mod:`analysis.matrix_verdict`).
+        Points of an eigenvalue route whose verdict a certificate of the
+        closed-loop matrix proved (:mod:`analysis.matrix_verdict`: a power
+        certificate, else a Stein certificate).
     """
 
     stable: np.ndarray
@@ -392,7 +396,7 @@ def _radius_eigvals(task, user, timing, cont, shape, n, chunk_cells, progress,
                     proved=None):
     """Spectral radius by batched eigenvalues of the stacked ``A``;
     ``proved`` (a bool array of ``size`` points, optional) receives the
-    Stein certificates' verdicts (:func:`_stein_proved`)."""
+    matrix certificates' verdicts (:func:`_stein_proved`)."""
     size = int(np.prod(shape))
     flat = {k: np.broadcast_to(v, shape).reshape(-1) for k, v in cont.items()}
     rho = np.empty(size)
@@ -445,12 +449,13 @@ def _stein_allowed(task, user, timing, cont, shape):
 
 
 def _stein_proved(A, rho):
-    """Per matrix of the stack ``A``: the verdict ``rho < 1`` is proved by a
-    Stein certificate (:func:`analysis.matrix_verdict.matrix_verdicts`,
-    covering ``|dA| <= MATRIX_ETA |A|`` entrywise) on the same side."""
+    """Per matrix of the stack ``A``: the verdict ``rho < 1`` (``rho`` from
+    ``numpy.linalg.eigvals``, kept bitwise) is proved by a power or Stein
+    certificate (:func:`analysis.matrix_verdict.matrix_verdicts`, covering
+    ``|dA| <= MATRIX_ETA |A|`` entrywise) on the same side."""
     from .matrix_verdict import matrix_verdicts
 
-    with _prof.stage("stein verdict", A.shape[0]):
+    with _prof.stage("matrix verdict", A.shape[0]):
         st, pr = matrix_verdicts(A)
     return pr & (st == (np.asarray(rho).reshape(-1) < 1.0))
 
@@ -560,7 +565,7 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
 
 
 def _stein_verdict(rho, proved, why):
-    """The :class:`RadiusVerdict` of eigenvalue radii with the Stein
+    """The :class:`RadiusVerdict` of eigenvalue radii with the matrix
     certificates' ``proved`` (:func:`_stein_proved`); the radius is not
     certified."""
     from .matrix_verdict import MATRIX_ETA
@@ -570,9 +575,11 @@ def _stein_verdict(rho, proved, why):
     return RadiusVerdict(
         stable=rho < 1.0, proved=proved, radius_certified=np.zeros(rho.shape, dtype=bool),
         note=(f"{n_np} of {int(rho.size)} points not proved (eigenvalue radii, not "
-              f"certified: {why}; verdict proved by a Stein certificate P - A^T P A > 0 "
-              f"with P > 0 or x^T P x < 0, rounding bounded, for the closed-loop matrix "
-              f"and every A + dA with |dA| <= {MATRIX_ETA:g} |A| entrywise: "
+              f"certified: {why}; verdict proved by a certificate of the closed-loop "
+              f"matrix: powers A^k, k = 2^j, with an entrywise error bound E "
+              f"(rho(|A^k| + E) < 1, or |tr A^k| > n), else a Stein certificate "
+              f"P - A^T P A > 0 with P > 0 or x^T P x < 0; rounding bounded, for the "
+              f"matrix and every A + dA with |dA| <= {MATRIX_ETA:g} |A| entrywise: "
               f"analysis.matrix_verdict)"),
         n_stein=int(np.count_nonzero(proved)))
 
@@ -619,8 +626,8 @@ def _inexact_verdict(task, user, timing, cont, shape, rho, rel, rows=None, stein
 
 def _inexact_note(shape, stable, proved, rel, rho=None, stein=None):
     """The :class:`RadiusVerdict` of :func:`_inexact_verdict`: the count's
-    verdicts, and where the count decides nothing the Stein certificate of
-    the closed-loop matrix (``stein``: :func:`_stein_proved`, on the side of
+    verdicts, and where the count decides nothing the power or Stein
+    certificate of the closed-loop matrix (``stein``: :func:`_stein_proved`, on the side of
     ``rho < 1``; it needs no coefficients)."""
     from .matrix_verdict import MATRIX_ETA
 
@@ -641,8 +648,9 @@ def _inexact_note(shape, stable, proved, rel, rho=None, stein=None):
         note=(f"{n_np} of {size} points not proved (eigenvalue radii, not certified: "
               f"closed-form coefficients too inexact, rounded to a relative {rel:.2g}; "
               f"{n_count} decided by a certified zero count in |z| < 1 over that "
-              f"rounding" + (f", {n_stein} by a Stein certificate of the closed-loop "
-                             f"matrix (analysis.matrix_verdict, every A + dA with |dA| <= "
+              f"rounding" + (f", {n_stein} by a power or Stein certificate of the "
+                             f"closed-loop matrix (analysis.matrix_verdict, every A + dA "
+                             f"with |dA| <= "
                              f"{MATRIX_ETA:g} |A|)" if n_stein else "") + ")"),
         n_counted=n_count, n_stein=n_stein)
 
@@ -734,8 +742,8 @@ def loop_spectral_radius(task, user, *, method="auto", chunk_cells=65536,
     gain without arm) has its root at ``z = 1`` exactly
     (:func:`_unit_root_rows`).  A point where neither decides (a root on the
     unit circle to within rounding) is not proved.  On eigenvalues the
-    verdict (not the radius) is proved by a Stein certificate of each
-    point's closed-loop matrix where it holds
+    verdict (not the radius) is proved by a power or Stein certificate of
+    each point's closed-loop matrix where one holds
     (:func:`analysis.matrix_verdict.matrix_verdicts`).
 
     >>> rho, step, v = loop_spectral_radius("path", "perfect", k_d=[0.0, 0.1],

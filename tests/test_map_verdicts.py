@@ -240,7 +240,7 @@ def test_eigvals_maps_are_proved_by_stein_certificates_and_say_so(tmp_path, caps
     assert js["not_proved"]["count"] == 4 and js["not_proved"]["of"] == 16
     assert all(y == 0.0 for _, y in js["not_proved"]["cells"])
     assert "eigenvalues are not certified" in js["method"]
-    assert "12 by a Stein certificate" in js["method"]
+    assert "12 by a certificate of the closed-loop matrix" in js["method"]
     assert js["paper_point_proved"] is True
     assert mod.main(argv + ["--json"]) == 0
     obj = json.loads(capsys.readouterr().out)

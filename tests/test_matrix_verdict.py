@@ -1,5 +1,5 @@
-"""Stein certificates of stacked matrices (analysis.matrix_verdict) and the
-eigenvalue route's verdicts they prove (analysis.spectral, gain maps).
+"""Power and Stein certificates of stacked matrices (analysis.matrix_verdict)
+and the eigenvalue route's verdicts they prove (analysis.spectral, gain maps).
 
 References, none produced by the code under test: closed-form eigenvalues
 (rotations scaled by r, Jordan blocks), exact rational arithmetic
@@ -57,15 +57,22 @@ def test_rotations_within_rounding_of_the_circle_are_not_proved(r):
 
 @pytest.mark.parametrize("lam", [1 - 1e-9, 1 + 1e-9, 0.999])
 def test_jordan_blocks_fail_rather_than_lie(lam):
-    # J = lam I + N (n = 4): the exact radius is lam (a closed form), but
-    # eigenvalues of the stored J scatter by ~u^(1/4) = 1e-4 about it, so
-    # numpy puts some on the other side of 1; the eigenbasis is singular:
-    # the certificate must not prove either side
+    # J = lam I + N (n = 4): the exact radius is fl(lam), the stored
+    # diagonal (a triangular matrix: a closed form), but eigenvalues of the
+    # stored J scatter by ~u^(1/4) = 1e-4 about it, so numpy puts some on
+    # the other side of 1; the eigenbasis is singular: the Stein certificate
+    # must not prove either side
     J = lam * np.eye(4) + np.eye(4, k=1)
-    st, pr = matrix_verdicts(J[None])
+    st, pr = mv._stein_verdicts(J[None], mv.MATRIX_ETA)
     assert not pr[0]
+    # the power certificate needs no eigenbasis: what it proves is the exact
+    # side (every A' of the allowance is triangular with diagonal
+    # lam (1 +- 1e-11)); measured: 0.999 and 1 + 1e-9 proved, 1 - 1e-9 not
+    st, pr = matrix_verdicts(J[None])
+    assert pr[0] == (lam != 1 - 1e-9)
+    assert not pr[0] or st[0] == (lam < 1)
     # a small Jordan block far from the circle: whatever is proved is true
-    st, pr = matrix_verdicts((0.5 * np.eye(3) + np.eye(3, k=1))[None])
+    st, pr = mv._stein_verdicts((0.5 * np.eye(3) + np.eye(3, k=1))[None], mv.MATRIX_ETA)
     assert not pr[0] or st[0]
 
 
@@ -266,8 +273,11 @@ def test_a_stable_verdict_needs_p_positive_definite(monkeypatch):
                 np.ones(m, dtype=bool))
 
     monkeypatch.setattr(mv, "_candidates", fake)
-    st, pr = matrix_verdicts(np.full((1, 1, 1), 2.0))
+    st, pr = mv._stein_verdicts(np.full((1, 1, 1), 2.0), mv.MATRIX_ETA)
     assert st[0] and not pr[0]
+    # the power certificate (tried first) proves the true side
+    st, pr = matrix_verdicts(np.full((1, 1, 1), 2.0))
+    assert pr[0] and not st[0]
 
 
 def test_balancing_is_an_exact_power_of_two_similarity():
@@ -292,3 +302,143 @@ def test_balancing_is_an_exact_power_of_two_similarity():
         assert all(x.numerator & (x.numerator - 1) == 0 and
                    x.denominator & (x.denominator - 1) == 0 for x in t)
     assert not np.array_equal(B[1], A[1])  # the second one was balanced
+
+
+# ---------------------------------------------------------------------------
+# The power certificate (Theorem P of analysis.matrix_verdict)
+
+def _mm(A, B):
+    n = len(A)
+    return [[sum(A[i][l] * B[l][k] for l in range(n)) for k in range(n)] for i in range(n)]
+
+
+@pytest.mark.parametrize("case", ["signed", "up", "down"])
+def test_the_power_error_bound_covers_exact_arithmetic(case):
+    # |A'^(2^j) - Y_j| <= E_j entrywise for j = 1..4, A'^(2^j) in exact
+    # rational arithmetic.  "signed": random signs, eta = 0 (the rounding
+    # term alone; cancellation in X X); "up"/"down": a positive A with
+    # A' = A (1 +- eta), eta = 1e-3, where the bound is exact to first and
+    # second order (E_j = ((1 + eta)^(2^j) - 1) A^(2^j) up to rounding), so
+    # dropping |X| E, E |X|, E E or the eta start breaks it; the trace's
+    # lower bound is checked against the exact |tr A'^k|
+    rng = np.random.default_rng(5)
+    n = 4
+    for _ in range(2):
+        if case == "signed":
+            A, eta, sign = rng.standard_normal((n, n)), 0.0, 0
+        else:
+            A, eta, sign = rng.uniform(0.1, 1.0, (n, n)), 1e-3, (1 if case == "up" else -1)
+        A /= np.max(np.abs(np.linalg.eigvals(A)))
+        Px = [[Fraction(float(a)) * (1 + sign * Fraction(eta)) for a in row] for row in A]
+        X, aX = A[None], np.abs(A)[None]
+        E = mv._up32(aX * eta)
+        for j in range(4):
+            Y, E = mv._power_step(X, aX, E)
+            Px = _mm(Px, Px)
+            err = np.array([[abs(float(Fraction(float(Y[0, i, k])) - Px[i][k]))
+                             for k in range(n)] for i in range(n)])
+            ratio = err / E[0].astype(float)
+            assert np.all(ratio <= 1.0), (j, ratio.max())
+            if case == "signed":  # the rounding visible: the bound not loose by 1e3
+                assert ratio.max() > 1e-3
+            else:  # tight (measured 0.985-1 - 1.3e-6)
+                assert ratio.min() > 0.98
+            trx = abs(sum(Px[i][i] for i in range(n)))
+            assert mv._trace_low(Y, E)[0] <= trx
+            X, aX = Y, np.abs(Y)
+
+
+def test_the_collatz_bound_is_above_the_perron_root():
+    # rho(|Y| + E) at 40 digits (mpmath) of the float32 E and float64 |Y|
+    # (one reducible row): every bound is above it; the first (two steps
+    # from w = 1) is below the infinity norm; warm-started calls (as from
+    # level to level) do not loosen it and approach it (within 2 % after 8)
+    rng = np.random.default_rng(8)
+    mpmath.mp.dps = 40
+    for n in (3, 7):
+        aY = np.abs(rng.standard_normal((4, n, n)))
+        aY[:, 0, 1:] = 0.0
+        E = (rng.uniform(0, 1e-3, (4, n, n))).astype(np.float32)
+        b, w = mv._collatz(aY, E, np.ones((4, n, 1), np.float32))
+        bs = [b]
+        for _ in range(8):
+            b, w = mv._collatz(aY, E, w)
+            assert np.all(w > 0)
+            bs.append(b)
+        bs = np.array(bs)
+        assert np.all(bs[1:] <= bs[:-1] * (1 + 1e-12))
+        for i in range(4):
+            N = mpmath.matrix(aY[i].tolist()) + mpmath.matrix(E[i].astype(float).tolist())
+            rho = max(abs(e) for e in mpmath.eig(N, left=False, right=False))
+            assert np.all(bs[:, i] >= rho)
+            assert bs[0, i] <= np.max(np.sum(aY[i] + E[i], axis=1)) * (1 + 1e-12)
+            assert bs[-1, i] <= 1.02 * float(rho)
+
+
+def _basis(n, cond, rng):
+    # a well-defined non-orthogonal basis: Q1 diag(s) Q2, s from 1 to 1/cond
+    q1, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    q2, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    return q1 @ np.diag(np.geomspace(1.0, 1.0 / cond, n)) @ q2
+
+
+def test_power_certificate_against_known_spectra_and_mpmath():
+    # (1) rotations r R(theta) and real eigenvalues in a basis T of condition
+    # number 10 (non-normal): the radius is r up to the rounding of
+    # T B T^-1 (~1e-14, far below |r - 1| >= 1e-3).  At condition number 100
+    # the entrywise error bound compounds the transient (|X| E + E |X|
+    # grows by ~2 ||X_j|| a squaring while ||A^k|| ~ 100 r^k): measured, 4
+    # of the 8 are left, and matrix_verdicts proves them by the Stein
+    # certificate.  (2) random 6 x 6 matrices scaled to rho = 1 +- 10^-k
+    # (k = 1..4), the reference 50-digit mpmath eigenvalues of the stored
+    # matrices
+    rs = [0.3, 0.9, 0.99, 0.999, 1.001, 1.01, 1.1, 3.0]
+    B = [np.zeros((6, 6)) for _ in rs]
+    for b, r in zip(B, rs):
+        b[:4, :4] = _blocks([r, 0.8 * r], [0.9, 2.5])
+        b[4:, 4:] = np.diag([-0.95 * r, 0.2])
+    for cond in (10.0, 100.0):
+        T = _basis(6, cond, np.random.default_rng(21))
+        Ti = np.linalg.inv(T)
+        A = np.array([T @ b @ Ti for b in B])
+        with np.errstate(all="ignore"):  # unstable powers overflow after their proof
+            st, pr = mv._power_verdicts(A, mv.MATRIX_ETA)
+        assert np.all(st[pr] == (np.array(rs) < 1)[pr])
+        assert pr.sum() == (8 if cond == 10.0 else 4)
+        st, pr = matrix_verdicts(A)
+        assert pr.all() and st.tolist() == [r < 1 for r in rs]
+    rng = np.random.default_rng(21)
+    mpmath.mp.dps = 50
+    A, ref = [], []
+    for i in range(16):
+        M = rng.standard_normal((6, 6))
+        t = 10.0 ** -(1 + i % 4) * (1 if i % 2 else -1)
+        M *= (1 + t) / np.max(np.abs(np.linalg.eigvals(M)))
+        ev = mpmath.eig(mpmath.matrix(M.tolist()), left=False, right=False)
+        ref.append(max(abs(e) for e in ev) < 1)
+        A.append(M)
+    with np.errstate(all="ignore"):
+        st, pr = mv._power_verdicts(np.array(A), mv.MATRIX_ETA)
+    assert np.all(st[pr] == np.array(ref)[pr])
+    assert pr.sum() >= 14  # measured: all 16 (|rho - 1| down to 1e-4)
+
+
+def test_power_certificate_covers_the_whole_allowance():
+    # a positive A (Perron root rho(A) = 1 -+ 1e-4, 40-digit mpmath): over
+    # the entrywise box |dA| <= eta |A| the largest radius is
+    # (1 + eta) rho(A) and the smallest (1 - eta) rho(A) (Perron
+    # monotonicity), so with eta = 1e-3 the box holds matrices on both
+    # sides and no side may be proved; with eta = 1e-5 the side is proved
+    rng = np.random.default_rng(13)
+    mpmath.mp.dps = 40
+    A = rng.uniform(0.2, 1.0, (2, 5, 5))
+    for M, s in zip(A, (-1, 1)):
+        M *= (1 + s * 1e-4) / np.max(np.abs(np.linalg.eigvals(M)))
+        rho = max(abs(e) for e in mpmath.eig(mpmath.matrix(M.tolist()), left=False,
+                                              right=False))
+        assert abs(rho - (1 + s * 1e-4)) < 1e-12
+    with np.errstate(all="ignore"):
+        st, pr = mv._power_verdicts(A, 1e-3)
+        assert not pr.any()
+        st, pr = mv._power_verdicts(A, 1e-5)
+    assert pr.all() and st.tolist() == [True, False]
