@@ -412,12 +412,13 @@ def _design_point(task, user, method, pp):
     certificate of its matrix, analysis.matrix_verdict).  A ValueError of the
     model is raised (the caller's NaN).
 
-    CPU of the README main job's design points (min of 300 calls, alternating
-    processes, load 7.9-8.5): rcm/perfect 0.64-0.68 ms by the map's route,
-    0.12 ms by the certificate; rcm/human 1.18-1.26 -> 0.16; path/perfect
-    0.71-0.73 -> 0.12; path/human 1.74-1.86 -> 0.42-0.44.  Of these the
+    CPU of the README main job's design points (min of 300 calls, three
+    alternating processes with the certificate off and on, load 9.6-10.6):
+    rcm/perfect 0.60-0.62 ms by the map's route on the cell, 0.107 ms by the
+    certificate; rcm/human 1.16-1.23 -> 0.150-0.152; path/perfect 0.61-0.65
+    -> 0.086-0.087; path/human 1.65-1.68 -> 0.38-0.40.  Of these the
     closed-form coefficients of the one cell are 0.06-0.10 ms (0.21 ms for
-    path/human's lifted loop), its argument-principle count 0.065 ms.
+    path/human's lifted loop), path/human's argument-principle count 0.065 ms.
     """
     if method in ("auto", "polynomial"):
         from .polypoint import point_verdict
