@@ -318,8 +318,9 @@ def _radius_polynomial(task, user, timing, cont, shape, chunk_cells, progress):
             # verdict's count reuses them (the lifted loop's ~10 ms a call)
             whole = isinstance(ix, slice) and m == size
             raise _CoefficientsTooInexact(worst[0], (cols, vals, width) if whole else None)
-        if _prof._REC is not None:  # the rows and their bound: written once each
-            _prof.work("r", 2 * vals.size, 2)
+        if _prof._REC is not None:  # the rows written once (the lifted form's
+            # bound is one value a column: symbolic.plant_lifted._narrow_max)
+            _prof.work("r", vals.size, 1)
         # all-scalar groups: one row; a grid chunk's (rows, nx, t): a view
         vals = vals.reshape(-1, cols.size) if vals.ndim > 2 else vals
         return _Rows(cols, np.broadcast_to(vals, (m, cols.size)), width)
