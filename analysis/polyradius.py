@@ -53,6 +53,11 @@ _ROOT_BYTES = 8 * 2**20
 #: Coefficients cached between the two passes below this size (bytes).
 _CACHE_BYTES = 64 * 2**20
 
+#: Every so many cells decide whether a group fits the one-parameter family
+#: (:func:`analysis.polytable._fits_family`, at most 1 % of them off the
+#: fit: the table route; its cells are checked one by one there).
+_FIT_STRIDE = 8
+
 
 class _Rows:
     """Coefficient rows ``(m, width)`` stored by their columns that have a
@@ -351,8 +356,10 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
         fam = _one_parameter_family(stats, cols, nd, chunk)
         fam["crel"] = crel
         # the fit is checked cell by cell anyway; here it picks the route (on
-        # the cached chunks, or the first one)
-        fits = fam is not None and all(_fits_family(c[:, cols], fam)
+        # every _FIT_STRIDE-th cell of the cached chunks, or of the first one:
+        # a route choice, not a certificate; the README path/human map's
+        # 40 000 cells took 0.5 ms)
+        fits = fam is not None and all(_fits_family(c[::_FIT_STRIDE][:, cols], fam)
                                        for c in (cache if cache is not None else [first]))
     if not fits:
         if nd > _DOM_MAX_DEGREE:
