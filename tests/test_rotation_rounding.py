@@ -150,3 +150,23 @@ def test_lifted_bound_covers_a_rotation_factor_near_zero():
     for m_, r, c_ in zip(miss, rel, coef):
         assert m_ <= r * abs(c_)
         assert m_ <= float(np.max(rmax)) * abs(c_) or c_ == 0.0
+
+
+def test_tick_family_refuses_a_fast_turning_cone():
+    # analysis.robust_ctrl's family (the controller's own dynamics: a force
+    # filter) estimates its rounding from two evaluations of the same tick
+    # matrices, which carry kappa as computed: where kappa's own rounding is
+    # far above eps relative (here kappa(100) has the wrong sign), no family
+    from analysis.robust_bnb import NoFamily, family
+
+    d = _adversarial(1e3)
+    d.pop("k_d")
+    d.update(force_filter_hz=10.0, human_delay=0.0, human_gain=0.1)
+    mpmath.mp.dps = 50
+    x = mpmath.mpf(F_ADV) * mpmath.mpf(T) * mpmath.mpf(C_ADV)
+    exact = 2 * mpmath.sin(x / 2) * mpmath.cos(100 * x + x / 2) / x
+    xf = F_ADV * T * C_ADV
+    computed = 2 * np.sin(xf / 2) * np.cos(100 * xf + xf / 2) / xf
+    assert computed > 0 > exact
+    with pytest.raises(NoFamily, match="rotation factors"):
+        family("rcm", "human", d, ("human_gain",), {"human_gain": (0.1, 0.3)})
