@@ -92,30 +92,6 @@ _SAFETY = 16.0
 _KAPPA_REL_MAX = 1e-13
 
 
-def _rotation_rel(task, user, design):
-    """The largest relative rounding bound of the built-in cone's rotation
-    factors at ``design`` (0 where there are none: the path; a fixture's
-    quadrature factors are not covered)."""
-    from symbolic import plants as P
-    from symbolic.plant_inputs import _rotation_error
-
-    d = dict(design)
-    task = P._as_task(task)
-    p, shp, st, T, _ = P._validate(
-        task, user, d["c"], d["c_tau"], 0.0, d["force"], d.get("human_gain", 0.0),
-        d.get("error_scale", 1.0), float(d["servo_period"]), d.get("servo_delay", 0.0),
-        d.get("sensor_period"), d.get("sensor_latency", 0.0), d.get("human_delay", 0.0))
-    km, kh = P._rotation(task, user, p, shp, st, T)
-    dkm, dkh = _rotation_error(task, p, shp, st, T, km, kh)
-    if dkm is None:
-        return 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        q = [np.asarray(dkm) / np.abs(km)] + ([] if kh is None else
-                                               [np.asarray(dkh) / np.abs(kh)])
-    r = max(float(np.max(np.where(np.isnan(x), np.inf, x), initial=0.0)) for x in q)
-    return r
-
-
 def _tick(task, user, design, op, k_d):
     """Tick matrices of one operator: ``(M, bvec, c, st, extra)``.
 
@@ -195,6 +171,8 @@ class _TickFamily(_Family):
         lo = {a: box[a][0] for a in ax}
         ops = [lo] + [dict(lo, **{a: box[a][1]}) for a in ax]
         ops.append({a: 0.5 * (box[a][0] + box[a][1]) for a in ax})
+        from symbolic.plant_inputs import _rotation_rel
+
         rel = _rotation_rel(self.task, self.user, dict(self.design, **lo))
         if not rel <= _KAPPA_REL_MAX:
             raise NoFamily(f"the cone's rotation factors are rounded to a relative {rel:.2g} "

@@ -322,6 +322,30 @@ def _rotation_error(task, p, shape, st, T, km, kh):
                                                 np.broadcast_to(dkh, np.shape(kh)))
 
 
+def _rotation_rel(task, user, design):
+    """The largest relative rounding bound of the built-in cone's rotation
+    factors (:func:`_rotation_error` over ``|kappa|``) at the scalar
+    ``design`` (a keyword dict of :func:`symbolic.plant_arrays`); 0 where
+    there are none (the path), inf where a factor is 0.  A fixture's
+    quadrature factors are not covered (0)."""
+    from .plants import _as_task
+
+    d = dict(design)
+    task = _as_task(task)
+    p, shp, st, T, _ = _validate(
+        task, user, d["c"], d["c_tau"], 0.0, d["force"], d.get("human_gain", 0.0),
+        d.get("error_scale", 1.0), float(d["servo_period"]), d.get("servo_delay", 0.0),
+        d.get("sensor_period"), d.get("sensor_latency", 0.0), d.get("human_delay", 0.0))
+    km, kh = _rotation(task, user, p, shp, st, T)
+    dkm, dkh = _rotation_error(task, p, shp, st, T, km, kh)
+    if dkm is None:
+        return 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = [np.asarray(dkm) / np.abs(km)] + ([] if kh is None else
+                                               [np.asarray(dkh) / np.abs(kh)])
+    return max(float(np.max(np.where(np.isnan(x), np.inf, x), initial=0.0)) for x in q)
+
+
 def _coefficients(task, user, p, shape):
     """Broadcast ``(beta_e, beta_m, beta_h)`` from the lambdified derivation."""
     fn = _derivation(task, user).coefficients

@@ -28,6 +28,8 @@ T = 1 / 300
 #: doubles where the exact kappa(100) is negative and the computed one positive
 F_ADV = float.fromhex("0x1.2b9fa03252fa6p+9")   # 599.247... N m
 C_ADV = float.fromhex("0x1.400000000000bp+2")   # 5 + 11 ulp
+#: the same at a servo delay of 10 ticks
+F10, C10 = float.fromhex("0x1.2cb1fef954415p+9"), float.fromhex("0x1.3ffffffffffebp+2")
 
 
 def _exact_last(d, delay):
@@ -170,3 +172,18 @@ def test_tick_family_refuses_a_fast_turning_cone():
     assert computed > 0 > exact
     with pytest.raises(NoFamily, match="rotation factors"):
         family("rcm", "human", d, ("human_gain",), {"human_gain": (0.1, 0.3)})
+
+
+def test_stable_kd_set_of_a_fast_turning_cone_is_not_certified():
+    # the D-decomposition is exact for plant_arrays' matrix, which carries
+    # kappa(100) with the wrong sign here: in exact arithmetic every k_d > 0
+    # is unstable (T a kappa(100) < 0, test above), the computed set is not
+    from analysis.stability import stable_kd_intervals
+
+    # servo delay 10 ticks (degree 11): exact T a kappa(10) = -9.6e-13 at k_d
+    # 0.5, computed +3.8e-11 (50-digit mpmath, as above)
+    d = dict(_adversarial(1e3), servo_delay=10 * T, force=F10, c=C10)
+    assert _exact_last(d, 10) < 0
+    d.pop("k_d")
+    s = stable_kd_intervals("rcm", "perfect", **d)
+    assert s.intervals and not s.certified and "rotation factors" in s.note

@@ -115,9 +115,38 @@ def stable_kd_intervals(task, user, **params):
             robust.robust_stable_kd(task, user, **params), params), task)
     design = _design(task, user, params, func="stable_kd_intervals",
                      exclude=("k_d",))
-    return _with_frozen_note(_with_arm_caveat(
+    return _with_frozen_note(_with_arm_caveat(_with_rotation_check(
         _continuous("k_d", task, user, design, 0.0, (0.0, 1.0), _GRID_SIZE, stacklevel=2),
-        params), task)
+        task, user, design), params), task)
+
+
+def _with_rotation_check(result, task, user, design):
+    """``result`` NOT certified where the cone's rotation factors are rounded
+    to more than a tenth of its tolerance relative (audit6): every route
+    (the D-decomposition on ``plant_arrays``' matrices, the closed forms)
+    takes the factors as computed, and a relative error ``delta`` of the
+    loop gain moves a crossing in ``g`` by ``delta``; a fast turn per tick
+    puts ``kappa`` near zero, where ``delta`` has no bound (its sign can be
+    wrong: the set is then that of another loop)."""
+    import dataclasses
+
+    if not (isinstance(task, str) and task == "rcm") or not result.certified:
+        return result
+    from symbolic.plant_inputs import _rotation_rel
+
+    try:
+        rel = _rotation_rel(task, user, {**design, "k_d": 0.0})
+    except (KeyError, ValueError, TypeError):  # pragma: no cover (validated before)
+        return result
+    if rel <= 0.1 * float(result.tolerance):
+        return result
+    why = (f"NOT certified: the cone's rotation factors are rounded to a relative "
+           f"{rel:.2g} (a large turn per tick, c F T = "
+           f"{float(design['c']) * float(design['force']) * float(design['servo_period']):.4g}"
+           f" rad), above a tenth of the tolerance {float(result.tolerance):g}: the set is "
+           f"that of the factors as computed")
+    return dataclasses.replace(result, certified=False,
+                               note=f"{why}; {result.note}" if result.note else why)
 
 
 def _with_frozen_note(result, task):
