@@ -23,7 +23,9 @@ maps
 
     ``cpu_cells_per_s`` (``map_cpu_s``) is the same rate on the process's
     CPU time, the figure that stays meaningful on a loaded machine (the wall
-    time then includes waiting for a core).
+    time then includes waiting for a core); ``cpu_speedup_vs_control`` and
+    ``cpu_speedup_vs_eigvals`` the two ratios on CPU time, each side's best
+    of ``repeat``.
 
     ``limit_cells_per_s`` is the flop-count limit of issue 12's model: a
     stability decision by a Schur-Cohn/Jury recursion of ``n^2`` flops plus
@@ -103,6 +105,12 @@ def paper_map_spacing(task, user):
     k_d axis (``scripts/gain_map.py``'s ``default_spacing``), else ``"linear"``."""
     mod = _gain_map_script()
     return mod.default_spacing(task, mod.default_axes(task, user)[1])
+
+
+def _ratio(base_s, s):
+    """``base_s / s`` (seconds per cell of the baseline over the map's), inf
+    where the map's CPU time read 0."""
+    return base_s / s if s > 0 else float("inf")
 
 
 def _best(fn, repeat, cpu=None):
@@ -357,15 +365,16 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
     if near.size > 500:
         near = rng.choice(near, 500, replace=False)
     cells = np.union1d(rng.choice(size, min(eig_cells, size), replace=False), near)
+    cpu_eig, cpu_ctrl = [], []
     t_eig, (r_eig, *_) = _best(lambda: _spectral_radius(
-        task, user, method="eigvals", force=F[cells], k_d=K[cells], **p), repeat)
+        task, user, method="eigvals", force=F[cells], k_d=K[cells], **p), repeat, cpu_eig)
     A = plant_arrays(task, user, force=F[cells], k_d=K[cells], **p).A
     t_eig_only, _ = _best(lambda: np.linalg.eigvals(A), repeat)
     ctrl = rng.choice(size, min(control_cells, size), replace=False)
     closed_loop(task, user, force=float(F[0]), k_d=float(K[0]), **p).poles()  # warm
     t_ctrl, r_ctrl = _best(lambda: np.array([
         np.abs(closed_loop(task, user, force=float(F[i]), k_d=float(K[i]),
-                           **p).poles()).max() for i in ctrl]), repeat)
+                           **p).poles()).max() for i in ctrl]), repeat, cpu_ctrl)
     rate = size / t_map
     eig_rate = cells.size / t_eig
     ctrl_rate = ctrl.size / t_ctrl
@@ -380,6 +389,11 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
         "cells_per_s": rate,
         "speedup_vs_control": rate / ctrl_rate,
         "speedup_vs_eigvals": rate / eig_rate,
+        # the same ratios on CPU time (each side's best process CPU): on a
+        # loaded machine the wall ratio favours whichever side waited longer
+        # for a core
+        "cpu_speedup_vs_control": _ratio(cpu_ctrl[0] / ctrl.size, cpu[0] / size),
+        "cpu_speedup_vs_eigvals": _ratio(cpu_eig[0] / cells.size, cpu[0] / size),
         "limit_cells_per_s": flops / _limit_flops_per_cell(states),
         "control_cells_per_s": ctrl_rate,
         "eigvals_cells_per_s": eig_rate,

@@ -56,7 +56,8 @@ robust k_d set (:mod:`bench.bench_robust`)
 paper maps, Monte Carlo, gate (:mod:`bench.bench_maps`)
     ``maps``: one object per README main-job map (rcm/path x perfect/human,
     ``--maps-n`` squared) with ``cells_per_s``, ``speedup_vs_control``,
-    ``speedup_vs_eigvals``, ``limit_cells_per_s`` and the agreement with the
+    ``speedup_vs_eigvals`` (wall time; ``cpu_speedup_vs_control`` and
+    ``cpu_speedup_vs_eigvals`` the same on CPU time), ``limit_cells_per_s`` and the agreement with the
     eigenvalue route (the cone's maps on the job's logit ``k_d`` axis), and
     ``floor``: the map's stage breakdown in the same run (CPU ms and cells
     per stage, counted numpy work), ``numpy_floor_cells_per_s`` (the

@@ -83,7 +83,8 @@ def test_bench_json_smoke():
         ("rcm", "perfect"), ("rcm", "human"), ("path", "perfect"), ("path", "human")]
     for m in out["maps"]:
         for key in ("cells_per_s", "cpu_cells_per_s", "speedup_vs_control",
-                    "speedup_vs_eigvals", "limit_cells_per_s"):
+                    "speedup_vs_eigvals", "limit_cells_per_s", "cpu_speedup_vs_control",
+                    "cpu_speedup_vs_eigvals"):
             assert isinstance(m[key], float) and math.isfinite(m[key]) and m[key] > 0
         assert m["cells"] == 36 and m["stable_mismatches_vs_eigvals"] == 0
         assert m["max_abs_diff_vs_eigvals"] < 1e-9
