@@ -55,28 +55,33 @@ not) satisfies
     ``|A'^{2^{j+1}} - X_{j+1}| <= |X_j D + D X_j + D^2| + |fl(X_j X_j) - X_j X_j|
     <= |X_j| E_j + E_j |X_j| + E_j E_j + gamma_n |X_j| |X_j| + n 2^-1074``
 
-(Higham, Accuracy and Stability of Numerical Algorithms, 2nd ed., eq. (3.13),
-with gradual underflow: each product adds at most ``2^-1075``).  ``E_{j+1}``
-is that bound evaluated in float32 rounding upwards (:func:`_power_step`):
+(Higham, Accuracy and Stability of Numerical Algorithms, 2nd ed., eq. (3.13);
+an underflowing product adds at most ``2^-1075``, or ``2^-1022`` where the
+hardware flushes to zero).  ``E_{j+1}`` is that bound evaluated in float32
+rounding upwards (:func:`_power_step`; round to nearest, with gradual
+underflow or flush-to-zero: every float32 operand is kept a normal number,
+so an underflowing float32 result loses at most ``2^-126``):
 ``Xa = up32(|X_j|) >= |X_j|`` (nearest float32, times ``1 + 2^-22``, plus
-``2^-149``: each rounding of a normal value loses at most a factor ``1 -
-u32``, a subnormal one ``2^-150``), ``G = fl32(fl32(g Xa + E_j) + 2^-120)``
-with ``g >= gamma_n`` (the floor ``2^-120`` outweighs the ``2^-150`` a
-subnormal ``g Xa`` can lose, so ``G >= (1 - u32)^3 (gamma_n |X_j| + E_j)``
+``2^-125``: each rounding of a normal value loses at most a factor ``1 -
+u32``, an underflowing one ``2^-126``), ``G = fl32(fl32(g Xa + E_j) + 2^-120)``
+with ``g >= gamma_n`` (the floor ``2^-120`` outweighs the ``2^-126`` an
+underflowing ``g Xa`` can lose, so ``G >= (1 - u32)^3 (gamma_n |X_j| + E_j)``
 with no absolute term), ``F = fl32(Xa + E_j) >= (1 - u32) (|X_j| + E_j)``,
 and ``E_{j+1} = fl32(fl32(fl32(Xa G) + fl32(E_j F)) c) + t``,
 ``c = fl32(1 + gamma32_{n+10}) >= (1 - u32)^-(n+9)``, ``t = (2n + 8)
-2^-149`` (the ``2 n 2^-150`` the products can lose to underflow, the
-float64 ``n 2^-1074``, and the last two roundings): every term is
-non-negative, each product loses at most a factor ``(1 - u32)^n`` and
-``n 2^-150``, so ``E_{j+1}`` is at least the bound.  A value above
-float32's range becomes ``inf`` and the cell is left unproved.
+2^-125`` (the ``2 (2n - 1) 2^-126`` the two products' multiplications and
+additions can lose to underflow, the float64 ``(2n - 1) 2^-1022``, and the
+last three operations): every term is non-negative, each product loses at
+most a factor ``(1 - u32)^n`` and ``(2n - 1) 2^-126``, so ``E_{j+1}`` is at least the bound (and ``>= t``, a normal
+number).  A value above float32's range becomes ``inf`` and the cell is
+left unproved.
 
 The tests are evaluated rounding upwards too: the Collatz ratio from
-``fl(|Y| w) (1 + gamma_{n+1})`` and ``fl32(E w) (1 + gamma32_{n+2}) + n
-2^-148`` (upper bounds of ``|Y| w`` and ``E w``), the ratio and the sum
+``fl(|Y| w) (1 + gamma_{2n+1}) + (2n + 1) 2^-1022`` and ``fl32(E w) (1 +
+gamma32_{n+2}) + n 2^-125`` (upper bounds of ``|Y| w`` and ``E w``), the ratio and the sum
 raised by ``1 + gamma_4``; the trace's ``|fl(sum Y_ii)|`` less an upper
-bound of ``gamma_n sum |Y_ii| + sum E_ii``, and ``> n (1 + 4 u)``.  At most
+bound of ``gamma_n sum |Y_ii| + sum E_ii`` (and ``(2n + 4) 2^-1022`` for
+underflow), and ``> n (1 + 4 u)``.  At most
 ``_POWER_LEVELS`` squarings (``k <= 2^16``); a cell is dropped as soon as a
 bound is not finite.  The bound and the tests are invariant under diagonal
 similarity, so no balancing is needed.
@@ -203,7 +208,7 @@ _CHUNK_MIN = 64
 _POWER_LEVELS = 16
 _U32 = 2.0 ** -24
 _F22 = np.float32(1.0 + 2.0 ** -22)
-_T149 = np.float32(2.0 ** -149)
+_T125 = np.float32(2.0 ** -125)
 _FLOOR32 = np.float32(2.0 ** -120)
 _W_FLOOR = np.float32(2.0 ** -30)
 
@@ -224,20 +229,20 @@ def _up(x, k):
 
 def _up32(x):
     """A float32 array ``>= x`` entrywise (``x`` float64, ``>= 0``): the
-    nearest float32 (``>= x (1 - u32)``, or ``>= x - 2^-150`` below float32's
-    normal range) times ``1 + 2^-22`` and plus ``2^-149``, each rounded to
-    nearest (Theorem P's notes)."""
+    nearest float32 (``>= x (1 - u32)``, or ``>= x - 2^-126`` below float32's
+    normal range, flushed or not) times ``1 + 2^-22`` and plus ``2^-125``,
+    each rounded to nearest (Theorem P's notes): a normal number."""
     y = x.astype(np.float32)
     y *= _F22
-    y += _T149
+    y += _T125
     return y
 
 
 def _power_consts(n):
     """Theorem P's float32 constants at size ``n``: ``g >= gamma_n``,
-    ``c >= 1 + gamma32_{n+9}``, ``t = (2n + 8) 2^-149``."""
+    ``c >= 1 + gamma32_{n+9}``, ``t = (2n + 8) 2^-125``."""
     return (np.float32(_gamma(n + 1) * (1.0 + 2.0 ** -20)),
-            np.float32(1.0 + _gamma32(n + 10)), np.float32((2 * n + 8) * 2.0 ** -149))
+            np.float32(1.0 + _gamma32(n + 10)), np.float32((2 * n + 8) * 2.0 ** -125))
 
 
 def _power_step(X, aX, E):
@@ -264,10 +269,10 @@ def _collatz(aY, E, w32):
     of ``N`` from the positive float32 ``w32`` (m, n, 1); ``w32'`` the next
     start."""
     n = aY.shape[-1]
-    cv, tv = 1.0 + _gamma32(n + 2), n * 2.0 ** -148
+    cv, tv = 1.0 + _gamma32(n + 2), n * 2.0 ** -125
     for step in range(2):
         w = w32.astype(float)
-        v = _up(np.matmul(aY, w)[..., 0], n) + (
+        v = _up(np.matmul(aY, w)[..., 0], 2 * n) + (
             np.matmul(E, w32)[..., 0].astype(float) * cv + tv)
         if step:
             bound = _up(np.max(v / w[..., 0], axis=1), 3)
@@ -284,7 +289,7 @@ def _trace_low(Y, E):
     d = np.einsum("ijj->ij", Y)
     return np.abs(np.sum(d, axis=1)) - _up(
         _gamma(n) * np.sum(np.abs(d), axis=1) + np.einsum("ijj->i", E).astype(float),
-        n + 3)
+        2 * n + 3)
 
 
 def _power_verdicts(A, eta, levels=_POWER_LEVELS):
@@ -298,7 +303,7 @@ def _power_verdicts(A, eta, levels=_POWER_LEVELS):
         return stable, proved
     X, aX = A, np.abs(A)
     # E_0 >= eta |A|: fl(eta |A|) is within a factor 1 - u of it, up32 adds
-    # more than that (and 2^-149)
+    # more than that (and 2^-125)
     E = _up32(aX * eta)
     w32 = np.ones((m, n, 1), dtype=np.float32)
     act = np.arange(m)

@@ -312,11 +312,13 @@ def _mm(A, B):
     return [[sum(A[i][l] * B[l][k] for l in range(n)) for k in range(n)] for i in range(n)]
 
 
-@pytest.mark.parametrize("case", ["signed", "up", "down"])
+@pytest.mark.parametrize("case", ["signed", "tiny", "up", "down"])
 def test_the_power_error_bound_covers_exact_arithmetic(case):
     # |A'^(2^j) - Y_j| <= E_j entrywise for j = 1..4, A'^(2^j) in exact
     # rational arithmetic.  "signed": random signs, eta = 0 (the rounding
-    # term alone; cancellation in X X); "up"/"down": a positive A with
+    # term alone; cancellation in X X); "tiny": the same scaled by 1e-25, so
+    # that the float32 bound's products underflow (its absolute term t
+    # carries it: dropping t breaks it); "up"/"down": a positive A with
     # A' = A (1 +- eta), eta = 1e-3, where the bound is exact to first and
     # second order (E_j = ((1 + eta)^(2^j) - 1) A^(2^j) up to rounding), so
     # dropping |X| E, E |X|, E E or the eta start breaks it; the trace's
@@ -324,11 +326,13 @@ def test_the_power_error_bound_covers_exact_arithmetic(case):
     rng = np.random.default_rng(5)
     n = 4
     for _ in range(2):
-        if case == "signed":
+        if case in ("signed", "tiny"):
             A, eta, sign = rng.standard_normal((n, n)), 0.0, 0
         else:
             A, eta, sign = rng.uniform(0.1, 1.0, (n, n)), 1e-3, (1 if case == "up" else -1)
         A /= np.max(np.abs(np.linalg.eigvals(A)))
+        if case == "tiny":
+            A *= 1e-25
         Px = [[Fraction(float(a)) * (1 + sign * Fraction(eta)) for a in row] for row in A]
         X, aX = A[None], np.abs(A)[None]
         E = mv._up32(aX * eta)
@@ -341,6 +345,8 @@ def test_the_power_error_bound_covers_exact_arithmetic(case):
             assert np.all(ratio <= 1.0), (j, ratio.max())
             if case == "signed":  # the rounding visible: the bound not loose by 1e3
                 assert ratio.max() > 1e-3
+            elif case == "tiny":  # the floor (~1e-35) dominates the 1e-66 errors
+                assert np.all(E[0] < 1e-33)
             else:  # tight (measured 0.985-1 - 1.3e-6)
                 assert ratio.min() > 0.98
             trx = abs(sum(Px[i][i] for i in range(n)))
