@@ -40,7 +40,9 @@ from .polystab import (
     _dominant_of_roots,
     _min_separation,
 )
-from .polytable import _DOM_CHUNK, _WINDING_K, _first_steps, _newton_dominant, _scaled_roots
+from .polyaberth import _scaled_roots
+from .polychunk import _newton_dominant
+from .polytable import _DOM_CHUNK, _WINDING_K, _first_steps
 # analysis.polyradius's names, looked up at call time (one facade, polytable's)
 from .polytable import _pr
 
@@ -362,7 +364,7 @@ def _own_roots_stage(pos, cv, cols, exps, nd, crel, rho, tol=_RHO_TOL):
     """The last certificate of the cells ``pos`` (coefficients ``cv``) that
     every other stage left: the cluster certificate
     (:func:`analysis.polycluster._cluster_radius`: Newton from the cell's own
-    outermost companion roots, :func:`analysis.polytable._scaled_roots`,
+    outermost companion roots, :func:`analysis.polyaberth._scaled_roots`,
     their inclusion discs and one count of the roots inside a circle below
     them) instead of uncertified eigenvalues.  Writes ``rho`` where it
     holds; returns ``(pos, cv)`` of the cells left.  About the cost of the

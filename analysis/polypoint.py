@@ -26,7 +26,7 @@ certificates:
 * **above** (the human users' 47-state delay lines): warm starts from the
   roots of the top part (the terms of degree ``>= n - 8``; for a delay line
   ``z^e T + B`` they approximate the roots outside the delay ring), then from
-  every companion root (:func:`analysis.polytable._scaled_roots`); Newton on
+  every companion root (:func:`analysis.polyaberth._scaled_roots`); Newton on
   each; the discs of the outermost iterates (pairwise disjoint, each a pair
   with its mirror image when ``Im z > e``) and **one count** of the zeros in
   ``|w| < R`` below them: by Rouche's theorem against the top part of a
@@ -436,7 +436,7 @@ def point_radius(cv, cols, nd, crel=0.0, tol=_RHO_TOL):
     if ok:
         return rho, True
     from .polycluster import node_starts
-    from .polytable import _scaled_roots
+    from .polyaberth import _scaled_roots
 
     roots = _scaled_roots(np.asarray(cv)[None, :], np.asarray(cols), nd)
     st = [complex(z) for z in node_starts(roots)[0] if cmath.isfinite(z)]

@@ -54,7 +54,7 @@ _ROOT_BYTES = 8 * 2**20
 _CACHE_BYTES = 64 * 2**20
 
 #: Every so many cells decide whether a group fits the one-parameter family
-#: (:func:`analysis.polytable._fits_family`, at most 1 % of them off the
+#: (:func:`analysis.polyfamily._fits_family`, at most 1 % of them off the
 #: fit: the table route; its cells are checked one by one there).
 _FIT_STRIDE = 8
 
@@ -117,10 +117,6 @@ def _slices(n, chunk):
 
 # the two routes (they call the kernels above through this module)
 from .polytable import (  # noqa: E402, F401
-    _ABERTH_ITER,
-    _ABERTH_MIN_DEGREE,
-    _ABERTH_TOL,
-    _ABERTH_TOP,
     _STRIDES,
     _BOX_SLACK,
     _DOM_CHUNK,
@@ -131,25 +127,35 @@ from .polytable import (  # noqa: E402, F401
     _TABLE_BASE,
     _TABLE_LEVELS,
     _WINDING_K,
-    _aberth,
     _box_count_ok,
-    _cell_certificates,
     _certify_intervals,
-    _column_stats,
-    _columns,
+    _dominant_table,
+    _first_steps,
+    _winding_box_ok,
+    _winding_ok,
+)
+from .polyaberth import (  # noqa: E402, F401
+    _ABERTH_ITER,
+    _ABERTH_MIN_DEGREE,
+    _ABERTH_TOL,
+    _ABERTH_TOP,
+    _aberth,
+    _family_roots,
+)
+from .polychunk import (  # noqa: E402, F401
+    _cell_certificates,
     _dominant_chunk,
     _dominant_rescue,
-    _dominant_table,
-    _family_roots,
-    _first_steps,
-    _fits_family,
     _interval_ok,
     _late_certificates,
     _newton_dominant,
+)
+from .polyfamily import (  # noqa: E402, F401
+    _column_stats,
+    _columns,
+    _fits_family,
     _one_parameter_family,
     _pivot_stats,
-    _winding_box_ok,
-    _winding_ok,
 )
 from .polynodes import (  # noqa: E402, F401
     _CLUSTER_PASSES,

@@ -295,13 +295,13 @@ def test_near_double_root_cells_take_both_roots(monkeypatch):
     # path/human at the paper force: two real dominant roots collide into a
     # complex pair at k_d ~ 0.0394 (the kink of rho along k_d by the
     # eigenvalue route, 4001 points over [0, 0.4]).  The table's pair
-    # intervals take both roots of the pair (analysis.polytable._pair_cells);
+    # intervals take both roots of the pair (analysis.polypair._pair_cells);
     # without them, the cells the table's certificates refuse take both roots
     # from nearby starts and one circle count (analysis.polycluster).
     # Reference: batched eigenvalues of the closed-loop matrices
     import re
 
-    from analysis import polytable
+    from analysis import polychunk, polypair
 
     F0 = paper_design("path", "human")["force"]
     kw = dict(x=("force", 0.98 * F0, 1.02 * F0, 3), y=("k_d", 0.0392, 0.0396, 41),
@@ -309,7 +309,7 @@ def test_near_double_root_cells_take_both_roots(monkeypatch):
     ref = gain_map("path", "human", method="eigvals", **kw)
     r0 = np.asarray(ref.spectral_radius)
     seen = {"pair": 0, "cluster": 0}
-    pair_cells, pair_table, pair_starts = (polytable._pair_cells, polytable._pair_table,
+    pair_cells, pair_table, pair_starts = (polypair._pair_cells, polypair._pair_table,
                                            polycluster.pair_starts)
 
     def spy_pair(cs, b, *a, **k):
@@ -321,7 +321,7 @@ def test_near_double_root_cells_take_both_roots(monkeypatch):
         seen["cluster"] += z.size
         return pair_starts(z, *a)
 
-    monkeypatch.setattr(polytable, "_pair_cells", spy_pair)
+    monkeypatch.setattr(polychunk, "_pair_cells", spy_pair)  # its caller
     monkeypatch.setattr(polycluster, "pair_starts", spy_starts)
     for with_pairs in (True, False):
         if not with_pairs:
@@ -330,7 +330,7 @@ def test_near_double_root_cells_take_both_roots(monkeypatch):
                 out["good"][:] = False
                 return out
 
-            monkeypatch.setattr(polytable, "_pair_table", no_pair)
+            monkeypatch.setattr(polypair, "_pair_table", no_pair)  # polytable imports it at call time
         seen.update(pair=0, cluster=0)
         m = gain_map("path", "human", **kw)
         if with_pairs:

@@ -214,7 +214,7 @@ def _late_route(monkeypatch, pick, rho2=None):
     """path/human on a k_d line (the table route, core degree 47 > 16) with
     every cell sent past the table, the all-roots and the pair-cluster
     rescues to the late per-cell certificates
-    (:func:`analysis.polytable._late_certificates`), its iterate replaced
+    (:func:`analysis.polychunk._late_certificates`), its iterate replaced
     by ``pick(roots)`` of the cell's companion roots, polished by Newton
     (a tight disc about that root); ``rho2``: the table's next radius (where
     the certificates put their circle, between it and the disc) replaced by

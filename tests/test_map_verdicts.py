@@ -187,7 +187,7 @@ def test_readme_human_maps_fallback_cells_proved_by_the_count(readme_maps, task)
     fb = np.argwhere(~v.radius_certified)
     # the maps' near-double pairs (2 each, closing8; rcm's 2 and one of path's
     # are certified since the Rouche discs of analysis.polycluster, path's
-    # other since the table's pair intervals, analysis.polytable._pair_cells)
+    # other since the table's pair intervals, analysis.polypair._pair_cells)
     assert len(fb) <= 4
     if task == "path":  # that cell (force 1.5503, k_d 0.050251): its pair
         # 0.642742 +- 0.002715i, the radius against 40-digit Newton

@@ -1,4 +1,4 @@
-"""Tests of the table route's node roots (analysis.polytable): the scaled
+"""Tests of the table route's node roots (analysis.polyaberth, analysis.polytable): the scaled
 companion eigenvalues, Aberth's reciprocal sums in real arithmetic, and the
 other-side start of a node where a real dominant pair turns complex.
 
@@ -9,6 +9,10 @@ of reciprocals at 40 digits, and numpy.roots of the polynomials built here.
 import mpmath
 import numpy as np
 
+from analysis import polyaberth as _pab
+from analysis import polychunk as _pch
+from analysis import polyfamily as _pfam
+from analysis import polypair as _ppair
 from analysis import polytable as _pt
 
 
@@ -49,7 +53,7 @@ def test_scaled_companion_roots_of_a_long_delay_line_scale():
         chosen.append(roots)
     cv = np.array(rows)
     assert np.abs(cv).min() < 1e-30
-    z = _pt._scaled_roots(cv, np.arange(nd + 1), nd)
+    z = _pab._scaled_roots(cv, np.arange(nd + 1), nd)
     for zi, roots in zip(z, chosen):
         err, onto = _matched_error(zi, roots)
         assert onto and err <= 1e-6
@@ -66,7 +70,7 @@ def test_scaled_roots_keep_unit_scale_where_the_constant_vanishes():
     b = _poly_from_roots(0.01 * ring)
     a[-1] = 0.0
     cv = np.array([a, b])
-    z = _pt._scaled_roots(cv, np.arange(nd + 1), nd)
+    z = _pab._scaled_roots(cv, np.arange(nd + 1), nd)
     for zi, c in zip(z, cv):
         ref = np.roots(c)
         err = max(float(np.min(np.abs(zi - r))) / max(abs(r), 1e-3) for r in ref)
@@ -83,7 +87,7 @@ def test_reciprocal_sums_against_40_digit_sums():
     z = rng.standard_normal((6, 17)) + 1j * rng.standard_normal((6, 17))
     z[0, 5] = z[0, 3] + 1e-7 * (1 + 1j)
     z[1, 4] = np.conj(z[1, 2])
-    s = _pt._reciprocal_sums(z)
+    s = _pab._reciprocal_sums(z)
     with mpmath.workdps(40):
         for i in range(z.shape[0]):
             for k in range(z.shape[1]):
@@ -117,22 +121,22 @@ def test_family_roots_take_the_other_side_where_the_pair_turns_real():
     # conjugate and do not converge; the roots at b = -0.01 (the other side)
     # do.  Every root equals numpy.roots of p_b; no companion solve was needed
     fam = _pair_family()
-    assert fam["nd"] >= _pt._ABERTH_MIN_DEGREE
+    assert fam["nd"] >= _pab._ABERTH_MIN_DEGREE
     b = np.array([-0.0025])
 
     def roots_at(bv):
         return np.roots(fam["c0"] + bv * fam["r"])[None, :]
 
     start, other = roots_at(0.01), roots_at(-0.01)
-    _, conv = _pt._aberth((fam["c0"] + b[0] * fam["r"])[None, :], fam["exps"], start)
+    _, conv = _pab._aberth((fam["c0"] + b[0] * fam["r"])[None, :], fam["exps"], start)
     assert not conv[0]  # the case the other side is for
     calls = []
-    orig = _pt._scaled_roots
+    orig = _pab._scaled_roots
     try:
-        _pt._scaled_roots = lambda *a: calls.append(a) or orig(*a)
-        z = _pt._family_roots(fam, b, start, other)
+        _pab._scaled_roots = lambda *a: calls.append(a) or orig(*a)
+        z = _pab._family_roots(fam, b, start, other)
     finally:
-        _pt._scaled_roots = orig
+        _pab._scaled_roots = orig
     assert not calls
     ref = roots_at(b[0])[0]
     assert max(float(np.min(np.abs(z[0] - r))) for r in ref) <= 1e-12
@@ -186,9 +190,9 @@ def _family_table(fam, b):
     from analysis import polyradius as _pr
 
     co = fam["c0"][None, :] + b[:, None] * fam["r"][None, :]
-    stats = _pt._column_stats(None, co)
+    stats = _pfam._column_stats(None, co)
     cols = np.arange(co.shape[1])
-    f = _pt._one_parameter_family(stats, cols, fam["nd"], lambda i: co)
+    f = _pfam._one_parameter_family(stats, cols, fam["nd"], lambda i: co)
     f["crel"] = 0.0
     return co, f, _pr._dominant_table(f)
 
@@ -203,7 +207,7 @@ def test_table_start_is_cubic_above_degree_16():
     co, f, tab = _family_table(fam, b)
     assert f["nd"] > _pt._DOM_MAX_DEGREE
     bf = co[:, f["piv"]]
-    z, j = _pt._table_start(bf, f, tab)
+    z, j = _pch._table_start(bf, f, tab)
     good = tab["good"][j]
     assert good.mean() > 0.5
     ref = np.where(b < 0, 0.8 + np.sqrt(np.abs(b)), 0.8 + 1j * np.sqrt(np.abs(b)))
@@ -236,17 +240,17 @@ def test_taylor_disc_of_one_step_from_a_far_start_holds_the_root():
     fam = _pair_family(18, ring_only=True)
     b = np.concatenate([-np.geomspace(1e-2, 0.05, 40), np.geomspace(1e-2, 0.05, 40)])
     co, f, _ = _family_table(fam, b)
-    cs = _pt._columns(co[:, f["cols"]], f)
+    cs = _pfam._columns(co[:, f["cols"]], f)
     ref = np.where(b < 0, 0.8 + np.sqrt(np.abs(b)), 0.8 + 1j * np.sqrt(np.abs(b)))
     rng = np.random.default_rng(4)
     z0 = ref * (1 + 1e-6 * np.exp(2j * np.pi * rng.random(b.size)))
-    z, rho, e, _, s2 = _pt._newton_taylor(z0, cs, f, 1)
+    z, rho, e, _, s2 = _pch._newton_taylor(z0, cs, f, 1)
     err = np.abs(z - ref)
     assert np.all(np.isfinite(e)) and np.all(err <= e)
     # set by the step (measured: median 5.7e-8, the error 1.8e-11), not the
     # rounding (~1e-11 here)
     assert np.all(e < 1e-6) and np.all(e > 1e-9)
-    z2, _, e2, s1, _ = _pt._newton_taylor(z0, cs, f, 3)
+    z2, _, e2, s1, _ = _pch._newton_taylor(z0, cs, f, 3)
     assert np.all(np.abs(z2 - ref) <= e2) and np.all(e2 <= 1e-10)
     np.testing.assert_array_equal(s1 > 0, True)
 
@@ -269,7 +273,7 @@ def test_pair_intervals_of_a_pair_that_turns_complex_against_the_closed_form():
     rho, nfb, route = _pr._radius_of_coefficients(lambda ix: co[ix], (b.size,), 4096)[:3]
     assert route == "dominant" and nfb == 0
     np.testing.assert_allclose(rho, _closed_form_radius(b), rtol=0, atol=1e-13)
-    _, j = _pt._table_start(co[:, f["piv"]], f, tab)
+    _, j = _pch._table_start(co[:, f["piv"]], f, tab)
     inpair = np.flatnonzero(tab["pgood"][j])
     assert inpair.size >= 10 and (b[inpair] < 0).any() and (b[inpair] > 0).any()
     for i in inpair:
@@ -290,11 +294,11 @@ def test_pair_acceptance_conditions():
     e = np.full(za.size, 1e-12)
     ea = e.copy()
     ea[5] = 2e-12  # the disc about 0.5 + 1e-12 reaches below R
-    rho, ok, z, ee = _pt._pair_accept(za, np.abs(za), ea, zb, np.abs(zb), e, R, 1e-9)
+    rho, ok, z, ee = _ppair._pair_accept(za, np.abs(za), ea, zb, np.abs(zb), e, R, 1e-9)
     np.testing.assert_array_equal(ok, [True, True, False, True, False, False])
     np.testing.assert_allclose(rho[:2], [abs(0.8 + 0.1j), 0.9])
     wide = np.full(za.size, 1e-9)  # 2 e > tol
-    _, ok2, _, _ = _pt._pair_accept(za, np.abs(za), wide, zb, np.abs(zb), wide, R, 1e-9)
+    _, ok2, _, _ = _ppair._pair_accept(za, np.abs(za), wide, zb, np.abs(zb), wide, R, 1e-9)
     assert not ok2.any()
 
 
@@ -347,7 +351,7 @@ def test_own_roots_are_not_tried_where_the_rounding_floor_exceeds_the_tolerance(
     nd = int(cols[-1])
     cv = c[cols][None, :]
     exps = nd - cols
-    roots = _pt._scaled_roots(cv, cols, nd)[0]
+    roots = _pab._scaled_roots(cv, cols, nd)[0]
     z = roots[np.argmax(np.abs(roots))]
     assert abs(z.imag) < 0.003 < abs(z)
     tried = []
@@ -398,14 +402,14 @@ def test_table_route_certifies_its_last_cells_from_their_own_roots(monkeypatch):
     assert np.all((rho < 1) == (ref < 1))
     np.testing.assert_allclose(rho, ref, rtol=0, atol=1e-9)
     # without the pair intervals, the own-roots stage decides them
-    orig = _pt._pair_table
+    orig = _ppair._pair_table
 
     def no_pair(*a):
         out = orig(*a)
         out["good"][:] = False
         return out
 
-    monkeypatch.setattr(_pt, "_pair_table", no_pair)
+    monkeypatch.setattr(_ppair, "_pair_table", no_pair)  # polytable imports it at call time
     rho, _, note, nfb = _sp._spectral_radius("path", "human", method="polynomial", **kw)
     assert nfb == 0 and np.all((rho < 1) == (ref < 1))
     np.testing.assert_allclose(rho, ref, rtol=0, atol=1e-9)

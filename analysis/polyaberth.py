@@ -1,0 +1,188 @@
+r"""The node roots of the one-parameter table route (:mod:`analysis.polytable`).
+
+Roots of the family's core polynomial at the table's nodes
+(:func:`_family_roots`): companion eigenvalues of the exactly scaled
+polynomial (:func:`_scaled_roots`), or the Aberth-Ehrlich iteration
+(:func:`_aberth`) from the roots at the nearest known node, then from the
+nearest on the other side (:func:`_roots_from_known`).  Warm starts and
+separating radii only: nothing is concluded from them (the certificates are
+the counts of :mod:`analysis.polytable`).
+
+Reference: O. Aberth, Math. Comp. 27 (1973) 339-344.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .polystab import _companion_roots, _p_and_dp
+
+__all__ = []
+
+
+def _family_roots(fam, b, start=None, other=None):
+    """Roots of the family's core polynomial at parameters ``b``.
+
+    Companion eigenvalues (:func:`_scaled_roots`), or (``start``: the roots
+    at the nearest known parameter) :func:`_aberth` from them; the rows that
+    do not converge take :func:`_aberth` from ``other`` (the roots at the
+    nearest known parameter on the other side, rows of NaN where there is
+    none: a real dominant pair that turns complex between the two, which
+    Aberth's iteration from the conjugate pair does not reach, its iterates
+    staying conjugate), then companion eigenvalues.  Warm starts and
+    separating radii of the table only; nothing is concluded from them (the
+    certificates are the counts).
+
+    Measured on the README path/human table (degree 47): the other side
+    decides 9 of the 10 rows that did not converge, ~0.7 ms a call against
+    ~0.3 ms a row of companion eigenvalues; starting both sides at once where
+    the neighbours' dominant roots differ in kind cost more (twice the rows
+    of a refined interval: 5.1 against 2.4 ms)."""
+    cvals = fam["c0"][None, :] + b[:, None] * fam["r"][None, :]
+    if start is None or fam["nd"] < _ABERTH_MIN_DEGREE:
+        return _scaled_roots(cvals, fam["cols"], fam["nd"])
+    z, conv = _aberth(cvals, fam["exps"], start)
+    bad = np.flatnonzero(~conv)
+    if bad.size and other is not None:
+        has = np.isfinite(other[bad, 0])
+        retry = bad[has]
+        if retry.size:
+            z2, conv2 = _aberth(cvals[retry], fam["exps"], other[retry])
+            z[retry[conv2]] = z2[conv2]
+            bad = np.concatenate([bad[~has], retry[~conv2]])
+    if bad.size:
+        z[bad] = _scaled_roots(cvals[bad], fam["cols"], fam["nd"])
+    return z
+
+
+def _two_sides(uf, ku):
+    """Per point of ``uf``: the index of the nearest of ``ku`` and of the
+    nearest on its other side (-1 where there is none)."""
+    d = uf[:, None] - ku[None, :]
+    near = np.abs(d).argmin(axis=1)
+    left = d[np.arange(uf.size), near] > 0  # the nearest lies to the left
+    other = np.where(left[:, None], np.where(d < 0, -d, np.inf),
+                     np.where(d > 0, d, np.inf))
+    far = other.argmin(axis=1)
+    far[~np.isfinite(other[np.arange(uf.size), far])] = -1
+    return near, far
+
+
+def _roots_from_known(fam, uf, bf, ku, kz):
+    """:func:`_family_roots` at ``(uf, bf)`` from the known nodes ``ku``
+    (roots ``kz``): the nearest, then the nearest on the other side."""
+    near, far = _two_sides(uf, ku)
+    other = kz[np.maximum(far, 0)]
+    other[far < 0] = np.nan
+    return _family_roots(fam, bf, kz[near], other)
+
+
+def _scaled_roots(cvals, cols, nd):
+    """:func:`_companion_roots` of ``p(s w) / s**nd``, times ``s``.
+
+    ``s = 2**k`` (an exact scaling) with ``k`` the rounded ``log2`` of the
+    geometric mean of the nonzero roots' moduli (``|c_last|**(1 / (nd -
+    e_last))``, ``e_last`` the lowest exponent).  The long human delay lines
+    have coefficients from 1 down to 1e-30 (``s`` about 0.23): their companion
+    matrices, unscaled, gave the dominant root's modulus to 5e-5 and the
+    inner roots to 0.05 (against 50-digit mpmath ``polyroots``); scaled,
+    every root to 2e-15, in 0.65 of the time (LAPACK's balancing converges
+    at once).  Rows whose scaled coefficients are not finite keep ``s = 1``;
+    below degree ``_ABERTH_MIN_DEGREE`` (the perfect users' loops, degree
+    2-11, coefficients of one scale) the companion matrices are not scaled.
+    """
+    exps = nd - cols
+    span = nd - int(exps[-1])
+    if span <= 0 or nd < _ABERTH_MIN_DEGREE:  # small matrices: LAPACK's balancing
+        return _companion_roots(cvals, cols, nd)
+    with np.errstate(all="ignore"):
+        k = np.rint(np.log2(np.abs(cvals[:, -1])) * (1.0 / span))
+        k[~np.isfinite(k)] = 0.0
+        s = np.exp2(k)
+        sc = cvals * s[:, None] ** (exps[None, :] - nd).astype(float)
+        bad = ~np.all(np.isfinite(sc), axis=1)
+    if bad.any():
+        s[bad] = 1.0
+        sc[bad] = cvals[bad]
+    return _companion_roots(sc, cols, nd) * s[:, None]
+
+
+#: Iterations of :func:`_aberth`, and its convergence test (relative step).
+#: The README path/human table's nodes converge in 3-5 (91 of 101); the
+#: others do not in 8 either (a conjugate start of a real pair) and take the
+#: other side's start or companion roots.
+_ABERTH_ITER = 6
+_ABERTH_TOL = 1e-13
+_ABERTH_TOP = 3
+
+#: Smallest degree that takes Aberth's iteration (below it the companion
+#: eigenvalues of the small matrices are cheaper).
+_ABERTH_MIN_DEGREE = 12
+
+
+def _reciprocal_sums(z):
+    r"""``s_i = sum_{j != i} 1 / (z_i - z_j)`` of every row of ``z`` (m, n).
+
+    In real arithmetic: with ``G_ij = 1 / |z_i - z_j|^2`` (``G_ii = 0``),
+    ``s_i = conj(z_i) sum_j G_ij - sum_j G_ij conj(z_j)``, the sums one
+    batched real product ``G [Re z, Im z, 1]`` (numpy's complex reciprocal
+    of the ``n^2`` differences is not vectorized: about 2.2 times the cost
+    at ``n = 47``).  The differences are formed directly, so ``G`` is
+    accurate; the two sums cancel by about ``|z_i| / min_j |z_i - z_j|``, a
+    relative error of ``s`` far below what Aberth's step needs (it only
+    sets the speed of convergence, not its limit: ``p(z) = 0``)."""
+    m, n = z.shape
+    zr = np.ascontiguousarray(z.real)
+    zi = np.ascontiguousarray(z.imag)
+    g = zr[:, :, None] - zr[:, None, :]
+    di = zi[:, :, None] - zi[:, None, :]
+    g *= g
+    di *= di
+    g += di
+    g.reshape(m, n * n)[:, ::n + 1] = np.inf  # the diagonal: G_ii = 0
+    np.divide(1.0, g, out=g)
+    v = np.empty((m, n, 3))
+    v[..., 0], v[..., 1], v[..., 2] = zr, zi, 1.0
+    gv = np.matmul(g, v)
+    g1 = gv[..., 2]
+    out = np.empty((m, n), dtype=complex)
+    out.real = zr * g1 - gv[..., 0]
+    out.imag = gv[..., 1] - zi * g1
+    return out
+
+
+def _aberth(cvals, exps, z):
+    """Aberth-Ehrlich iteration on all roots of monic sparse polynomials
+    (``cvals`` (m, t) at descending ``exps``) from the starts ``z`` (m, nd);
+    returns ``(z, converged)``: converged rows took a last step below
+    ``_ABERTH_TOL`` times the root's modulus for the ``_ABERTH_TOP``
+    outermost roots (the others finite)."""
+    z = np.array(z, dtype=complex)
+    m, nd = z.shape
+    conv = np.zeros(m, dtype=bool)
+    live = np.arange(m)
+    with np.errstate(all="ignore"):
+        for _ in range(_ABERTH_ITER):
+            zl = z[live]
+            p, dp = _p_and_dp(zl, cvals[live], exps)
+            w = p / dp
+            corr = w / (1.0 - w * _reciprocal_sums(zl))
+            z[live] = zl - corr
+            # the outer roots (the table's dominant data) to _ABERTH_TOL of
+            # their own modulus (clusters of small roots of these delay lines
+            # wander at the rounding level of their tiny coefficients)
+            az = np.abs(zl)
+            top = az >= np.sort(az, axis=1)[:, -min(_ABERTH_TOP, nd), None]
+            ac = np.maximum(np.abs(corr), np.abs(w))  # the Newton step too
+            # and no other root may reach the outer ones with its step (its
+            # Newton step: an inner start of an outer root moves by about
+            # its distance to it)
+            thr = np.where(top, az, np.inf).min(axis=1, keepdims=True)
+            done = (np.all(np.where(top, ac <= _ABERTH_TOL * az,
+                                    az + ac < thr * (1.0 - 1e-9)), axis=1)
+                    & np.all(np.isfinite(z[live]), axis=1))
+            conv[live[done]] = True
+            live = live[~done]
+            if not live.size:
+                break
+    return z, conv
