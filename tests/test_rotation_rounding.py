@@ -187,3 +187,17 @@ def test_stable_kd_set_of_a_fast_turning_cone_is_not_certified():
     d.pop("k_d")
     s = stable_kd_intervals("rcm", "perfect", **d)
     assert s.intervals and not s.certified and "rotation factors" in s.note
+
+
+def test_robust_set_of_a_fast_turning_cone_is_not_certified():
+    # the Edge Theorem's box (tick-rate loop): its vertex human_gain = 0 is
+    # the loop above (every k_d > 0 unstable in exact arithmetic); the set
+    # (2.7e-6, 0.99999999974) was certified
+    from analysis.robust import robust_stable_kd
+
+    d = dict(_adversarial(1e3), servo_delay=10 * T, force=F10, c=C10)
+    d.pop("k_d")
+    with pytest.warns(UserWarning):
+        s = robust_stable_kd("rcm", "human", human_gain=(0.0, 1e-9), **d)
+    assert s.method == "edge theorem" and s.intervals
+    assert not s.certified and "rotation factors" in s.note
