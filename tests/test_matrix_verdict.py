@@ -220,6 +220,26 @@ def test_force_filter_map_is_proved_and_agrees_with_the_exact_sets(filter_map):
     assert 0 < np.count_nonzero(m.stable) < m.stable.size
 
 
+def test_the_power_certificate_alone_proves_the_force_filter_cells(filter_map):
+    # the same 24 cells (the closed-loop matrices of the map's grid): the
+    # power certificate proves every one (the Stein certificate is the
+    # fallback, not the route), each on the side of the map's verdict,
+    # which the test above checks against analysis.stability's exact sets
+    from analysis.spectral import _plant_arrays
+    from models.params import paper_design
+
+    m = filter_map
+    kw = {k: v for k, v in paper_design("rcm", "human").items() if k != "k_d"}
+    F, KD = np.meshgrid(m.x, m.y)
+    pa = _plant_arrays("rcm", "human", k_d=KD.ravel(), force_filter_hz=F.ravel(),
+                       **{**kw, **_ARM})
+    A = np.asarray(pa.A).reshape(-1, *pa.A.shape[-2:])
+    with np.errstate(all="ignore"):
+        st, pr = mv._power_verdicts(A, mv.MATRIX_ETA)
+    assert pr.all()
+    assert st.tolist() == m.stable.ravel().tolist()
+
+
 def test_eigvals_route_verdict_and_note():
     from analysis.spectral import loop_spectral_radius
 
