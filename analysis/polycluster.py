@@ -615,7 +615,7 @@ def top_starts(cv, exps, nd, max_degree=8):
             from .polydelay import _top_roots
 
             tc = np.zeros((int(good.sum()), deg + 1))
-            tc[:, cols] = cv[good, : i + 1]
+            tc[:, cols] = _take(cv, good)[:, : i + 1]
             r[good] = _top_roots(tc, deg)
         elif good.any():
             r[good] = _companion_roots(cv[good, : i + 1], cols, deg)

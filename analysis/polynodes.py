@@ -39,6 +39,7 @@ from .polystab import (
     _companion_roots,
     _dominant_of_roots,
     _min_separation,
+    _take,
 )
 from .polyaberth import _scaled_roots
 from .polychunk import _newton_dominant
@@ -206,7 +207,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                 zdom[p0 + np.flatnonzero(ok)] = z[ok]
                 bad = np.flatnonzero(~ok)
                 lp.append(p0 + bad)
-                lc.append(cv[bad])
+                lc.append(_take(cv, bad))
             if progress is not None:
                 progress(osl.stop - osl.start)
         left_pos = np.concatenate(lp)
@@ -224,7 +225,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                                       np.full(left_pos.size, np.nan + 0j), rs, nd, cols,
                                       exps, crel, rho, zdom, cv=left_cv)
                 keep = np.isin(left_pos, left)
-                left_pos, left_cv = left_pos[keep], left_cv[keep]
+                left_pos, left_cv = left_pos[keep], _take(left_cv, keep)
             if 0 < left_pos.size <= _TAIL_EIGVALS:  # a few cells: eigenvalues
                 rho[left_pos] = _pr._undecided(left_cv, cols, nd, defer)
                 return rho, [left_pos]
@@ -319,7 +320,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
         if bad.size and not grid:  # second chance: every root, from the node's roots
             if csep is None:
                 csep = _min_separation(croots)
-            rb, okb = _pr._certified_radius(cv[bad], exps, nd, croots[ci[bad]],
+            rb, okb = _pr._certified_radius(_take(cv, bad), exps, nd, croots[ci[bad]],
                                         csep[ci[bad]], crel=crel)
             r[bad] = rb
             bad = bad[~okb]
@@ -328,7 +329,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
             r[bad] = np.nan
         elif bad.size:
             rho[pos_b] = r
-            left_b, cvb = _own_roots_stage(pos_b[bad], np.ascontiguousarray(cv[bad]), cols,
+            left_b, cvb = _own_roots_stage(pos_b[bad], np.ascontiguousarray(_take(cv, bad)), cols,
                                            exps, nd, crel, rho)
             r = rho[pos_b]
             if left_b.size:
@@ -376,7 +377,7 @@ def _own_roots_stage(pos, cv, cols, exps, nd, crel, rho, tol=_RHO_TOL):
         r, _, ok = _cluster_radius(cv, exps, nd, crel, node_starts(roots), tol=tol)
     rho[pos[ok]] = r[ok]
     keep = np.flatnonzero(~ok)
-    return pos[keep], cv[keep]
+    return pos[keep], _take(cv, keep)
 
 
 def _own_roots_cells(cv, cols, exps, nd, crel, z, tol=_RHO_TOL):
@@ -403,7 +404,7 @@ def _own_roots_cells(cv, cols, exps, nd, crel, z, tol=_RHO_TOL):
         hopeless = 2.0 * nd * g * S / np.abs(dp) > tol * np.maximum(1.0, az)
     try_ = np.flatnonzero(~hopeless)
     if try_.size:
-        left, _ = _own_roots_stage(try_, np.ascontiguousarray(cv[try_]), cols, exps, nd,
+        left, _ = _own_roots_stage(try_, np.ascontiguousarray(_take(cv, try_)), cols, exps, nd,
                                    crel, rho, tol)
         ok[try_] = True
         ok[left] = False
@@ -434,7 +435,7 @@ def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
         sel = pos[ok]
         rho[sel], zdom[sel] = r[ok], z[ok]
         left = np.flatnonzero(~ok)
-        pos, cv = pos[left], cv[left]
+        pos, cv = pos[left], _take(cv, left)
         if not pos.size:
             return pos, cv
     with _prof.stage("ring starts", pos.size):
@@ -454,7 +455,7 @@ def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
         rho[sel] = r[ok]
         zdom[sel] = z[ok]
         bad = np.flatnonzero(~ok)
-        return pos[bad], cv[bad]
+        return pos[bad], _take(cv, bad)
 
 
 def _nodes_by_cluster(cvn, exps, nd, crel, zn, kn, r1, r2):
@@ -519,7 +520,7 @@ def _cluster_stage_body(compute, shape, pos, zown, roots, nd, cols, exps, crel, 
     for it in range(_CLUSTER_PASSES):
         nb = grid_neighbours(zdom, shape, pos[todo])
         starts = np.concatenate([nb, base[todo]], axis=1) if it == 0 else nb
-        r, z, ok = _cluster_radius(cv[todo], exps, nd, crel, starts)
+        r, z, ok = _cluster_radius(_take(cv, todo), exps, nd, crel, starts)
         sel = todo[ok]
         rho[pos[sel]] = r[ok]
         zdom[pos[sel]] = z[ok]

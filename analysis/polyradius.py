@@ -37,6 +37,7 @@ from .polystab import (  # noqa: F401 (the kernels as the routes call them)
     _min_separation,
     _schur_cohn_count,
     _schur_cohn_point,
+    _take,
 )
 
 __all__ = []
@@ -395,7 +396,7 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
             rho[sl.start + sub.start: sl.start + sub.stop] = r
             bad = np.flatnonzero(~ok)
             if bad.size:
-                pending.append((sl.start + sub.start + bad, cv[bad], z[bad], e[bad],
+                pending.append((sl.start + sub.start + bad, _take(cv, bad), z[bad], e[bad],
                                 j[bad]))
         if progress is not None:
             progress(sl.stop - sl.start)
@@ -417,7 +418,7 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
                 # start between two real roots), ~0.1 ms against the pair
                 # cluster's ~0.5 ms per call
                 with _prof.stage("all roots", bad.size):
-                    cvb = cv[bad]
+                    cvb = _take(cv, bad)
                     zr = _companion_roots(cvb, cols, nd)
                     rb, okb = _certified_radius(cvb, exps, nd, zr, _min_separation(zr),
                                                 crel=crel)
@@ -427,7 +428,7 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
                 from .polycluster import _cluster_radius, pair_starts
 
                 with _prof.stage("pair cluster", bad.size):
-                    rb, _, okb = _cluster_radius(np.ascontiguousarray(cv[bad]), exps, nd,
+                    rb, _, okb = _cluster_radius(np.ascontiguousarray(_take(cv, bad)), exps, nd,
                                                  crel, pair_starts(z_all[sub][bad]))
                 r[bad[okb]] = rb[okb]
                 bad = bad[~okb]
@@ -439,13 +440,13 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
                     r[got] = np.abs(zr_[got])
                     bad = bad[~ok[bad]]
             if bad.size:  # the cluster certificate from the cells' own roots
-                rb, okb = _own_roots_cells(np.ascontiguousarray(cv[bad]), cols, exps, nd,
+                rb, okb = _own_roots_cells(np.ascontiguousarray(_take(cv, bad)), cols, exps, nd,
                                            crel, zr_[bad])
                 r[bad[okb]] = rb[okb]
                 bad = bad[~okb]
             if bad.size:
                 fb.append(pos[sub][bad])
-                r[bad] = _undecided(cv[bad], cols, nd, fallback is not None)
+                r[bad] = _undecided(_take(cv, bad), cols, nd, fallback is not None)
             rho[pos[sub]] = r
     return done(rho, fb, "dominant")
 
