@@ -67,8 +67,27 @@ _RING_STARTS = 3
 #: (3 301 such starts): 1e-3 polishes 123.8k start-steps and decides 9 529
 #: cells, 1e-2 107.2k and 9 564 but leaves 3 radii 1.3e-12..7.8e-12 from
 #: their 60-digit values (slower Newton at near-double pairs; 1e-3: exact
-#: to 1e-16 there), 1e-4 126.7k and 9 475.
+#: to 1e-16 there), 1e-4 126.7k and 9 475.  Since the shape certificate
+#: (analysis.polyshape) this stage sees 934 cells; with :data:`_RING_OFF`,
+#: 1e-3 leaves 230 of these starts over 10 Newton steps (up to 20), 5e-3 6
+#: (at most 13), the same 934 cells certified, but 5e-3 left radii of 100
+#: random rcm/human maps (24 x 24, seed 31) up to 5.1e-12 from their
+#: 40-digit roots (human delay 29 ticks: three cells at 2.3e-12..5.1e-12,
+#: 1e-3: 1.1e-16), so 1e-3 stays.
 _T_OFF = 1e-3
+
+#: Relative offset from the real axis of a real first ring start
+#: (:func:`analysis.polyring.ring_pair_starts`' branch on the real axis, where
+#: the widest direction is ``theta^* = 0``) in :func:`_ring_stage`: Newton
+#: from a real start stays real, so it cannot reach the near-real complex
+#: pair that such a branch often is at the switch between ``T``'s real root
+#: and the ring.  On the README rcm/human map's 934 cells left by the shape
+#: certificate (405 real first starts): without it 230 of them never
+#: converged (relative steps ~1e-2 for all 20 steps); 5e-3 converges all
+#: 934 within 10 steps (3e-3: 11, 1e-2: 11, 2e-2: 11) and the stage
+#: certifies 934 cells against 931.  Warm starts only: the certificate is
+#: the disc and the count, as for every start.
+_RING_OFF = 5e-3
 
 #: At most this many cells left by the ring and cluster stages of a grid
 #: take eigenvalues (the caller's fallback, counted) instead of the nodes
@@ -421,11 +440,12 @@ def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
     (:func:`analysis.polyring.ring_pair_starts`) and ``T``'s outer root (off
     the real axis by :data:`_T_OFF` of its modulus where real, so that
     Newton can reach a complex pair it turns into), where it is above the
-    second branch.  Most such cells have their two
+    second branch; a real first branch is moved off the axis likewise
+    (:data:`_RING_OFF`).  Most such cells have their two
     largest roots there; the count on the circle between them certifies (a
     wrong start only makes it disagree).  Writes ``rho`` and ``zdom``;
     returns ``(pos, cv)`` of the cells left (for :func:`_cluster_stage`)."""
-    from .polycluster import _cluster_radius, top_starts
+    from .polycluster import _cluster_radius
     from .polyshape import shape_radius
 
     # first the ring's shape (analysis.polyshape: one or two polished
@@ -439,16 +459,7 @@ def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
         if not pos.size:
             return pos, cv
     with _prof.stage("ring starts", pos.size):
-        st = np.empty((pos.size, 3), dtype=complex)
-        st[:, :2] = ring_pair_starts(cv, exps, nd)
-        ts = top_starts(cv, exps, nd)
-        with np.errstate(invalid="ignore"):
-            at = np.where(np.isfinite(ts), np.abs(ts), -1.0)
-            t0 = ts[np.arange(pos.size), np.argmax(at, axis=1)] if ts.shape[1] else \
-                np.full(pos.size, np.nan + 0j)
-            t0 = np.where(t0.imag == 0, t0 + 1j * _T_OFF * np.abs(t0), t0)
-            # only where it is above the second branch (else not a candidate)
-            st[:, 2] = np.where(np.abs(t0) > np.abs(st[:, 1]), t0, np.nan)
+        st = _ring_stage_starts(cv, exps, nd)
     with _prof.stage("cluster stage", pos.size):
         r, z, ok = _cluster_radius(cv, exps, nd, crel, st, tries=1)
         sel = pos[ok]
@@ -456,6 +467,31 @@ def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
         zdom[sel] = z[ok]
         bad = np.flatnonzero(~ok)
         return pos[bad], _take(cv, bad)
+
+
+def _ring_stage_starts(cv, exps, nd):
+    """The three warm starts (m, 3) of :func:`_ring_stage`'s cluster
+    certificate: the two largest ring branches
+    (:func:`analysis.polyring.ring_pair_starts`; a real first one off the
+    axis by :data:`_RING_OFF` of its modulus) and ``T``'s outer root (off the
+    axis by :data:`_T_OFF` where real; nan where it is not above the second
+    branch).  Warm starts only."""
+    from .polycluster import top_starts
+
+    m = cv.shape[0]
+    st = np.empty((m, 3), dtype=complex)
+    st[:, :2] = ring_pair_starts(cv, exps, nd)
+    ts = top_starts(cv, exps, nd)
+    with np.errstate(invalid="ignore"):
+        s0 = st[:, 0]  # a real branch off the axis (_RING_OFF)
+        st[:, 0] = np.where(s0.imag == 0, s0 + 1j * _RING_OFF * np.abs(s0), s0)
+        at = np.where(np.isfinite(ts), np.abs(ts), -1.0)
+        t0 = ts[np.arange(m), np.argmax(at, axis=1)] if ts.shape[1] else \
+            np.full(m, np.nan + 0j)
+        t0 = np.where(t0.imag == 0, t0 + 1j * _T_OFF * np.abs(t0), t0)
+        # only where it is above the second branch (else not a candidate)
+        st[:, 2] = np.where(np.abs(t0) > np.abs(st[:, 1]), t0, np.nan)
+    return st
 
 
 def _nodes_by_cluster(cvn, exps, nd, crel, zn, kn, r1, r2):

@@ -200,3 +200,52 @@ def test_near_double_pairs_of_the_readme_map_are_certified():
         assert abs(((top * top - top + t2m) * top ** 45 + bm)) < mpmath.mpf(10) ** -35
         assert abs(rho[0] - float(abs(top))) < 5e-10
         assert abs(abs(top.imag) - 2.6e-4) < 1e-4 and abs(z[0].imag - abs(top.imag)) < 1e-9
+
+
+def test_real_first_ring_start_reaches_the_near_real_pair():
+    # three of the README rcm/human map's switch cells (T's real root next
+    # to the ring; the shape certificate refuses them): the widest direction
+    # is theta* = 0, so ring_pair_starts' first branch is real, and Newton
+    # from a real start stays real: it never reached the dominant pair
+    # (Im 1.3e-3, 8.5e-3, 1.2e-2 of a 0.937 modulus; 230 such cells of the
+    # map's 934 cycled for all 20 steps).  polynodes._ring_stage_starts
+    # moves it off the axis (_RING_OFF); its polished disc then holds the
+    # dominant root.  Reference: the largest companion root refined by
+    # Newton's method in 40-digit mpmath arithmetic.
+    import mpmath
+
+    from analysis.polycluster import _polish
+    from analysis.polynodes import _ring_stage, _ring_stage_starts
+    from analysis.polystab import _companion_roots
+
+    exps, nd = np.array([47, 46, 45, 0]), 47
+    cells = [("0x1.4ad185f1d6e21p-5", "0x1.0623a941b6014p-10"),
+             ("0x1.57c1a2f5e3c89p-5", "0x1.062056134e13cp-10"),
+             ("0x1.654b0975cccb8p-5", "0x1.06209b38c0d85p-10")]
+    cv = np.array([[1.0, -1.0, float.fromhex(t2), float.fromhex(b)] for t2, b in cells])
+    st = _ring_stage_starts(cv, exps, nd)
+    z_real, e_real = _polish(cv, exps, nd, 0.0, st[:, :1].real + 0j)
+    assert not (2.0 * e_real <= 1e-9).any()  # the real start: no disc
+    assert (st[:, 0].imag > 0).all()
+    z, e = _polish(cv, exps, nd, 0.0, st[:, :1].copy())
+    z, e = z[:, 0], e[:, 0]
+    assert (2.0 * e <= 1e-9).all()
+    roots = _companion_roots(cv, nd - exps, nd)
+    mpmath.mp.dps = 40
+    rho_ref = []
+    for i in range(3):
+        t2m, bm = mpmath.mpf(cv[i, 2]), mpmath.mpf(cv[i, 3])
+        top = mpmath.mpc(complex(roots[i, np.argmax(np.abs(roots[i]))]))
+        for _ in range(30):
+            top -= ((top * top - top + t2m) * top ** 45 + bm) / (
+                (47 * top - 46) * top ** 45 + 45 * t2m * top ** 44)
+        assert abs((top * top - top + t2m) * top ** 45 + bm) < mpmath.mpf(10) ** -35
+        top = complex(top.real, abs(top.imag))
+        assert 1e-3 < top.imag < 2e-2
+        assert abs(z[i] - top) <= e[i] + 1e-15  # its disc holds the pair's root
+        rho_ref.append(abs(top))
+    # and the ring stage certifies the three
+    rho, zdom = np.full(3, np.nan), np.full(3, np.nan + 0j)
+    left, _ = _ring_stage(np.arange(3), cv, nd, exps, 0.0, rho, zdom)
+    assert left.size == 0
+    np.testing.assert_allclose(rho, rho_ref, rtol=0, atol=5e-10)
