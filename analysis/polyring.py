@@ -570,14 +570,15 @@ def ring_starts(cv, exps, nd, n=5):
     return np.where(out.imag < 0, out.conj(), out)
 
 
-def _widest_cos(tc, dT, lb2, e, steps=3):
+def _widest_cos(tc, dT, lb2, e, steps=3, with_log=False):
     r"""``cos`` of the direction where the delay ring of ``z^e T(z) + b``
     (``deg T = dT <= 2``) is widest, and the ring's radius there: at a fixed
     radius ``r``, ``|T(r e^{i theta})|^2`` is a quadratic ``Q_r`` in ``cos
     theta`` (:mod:`analysis.polyarcs`), least at its vertex (clipped to
     ``[-1, 1]``) or an end; ``r <- (|b|^2 / min Q_r)^{1 / 2e}`` from ``r =
     1``, ``steps`` times (a contraction of ratio about ``dT / e``).
-    ``lb2 = log b^2``.  Estimates only (warm starts)."""
+    ``lb2 = log b^2``.  Estimates only (warm starts).  ``with_log``: also
+    ``log r`` (the exponent of the last step, no ``log`` call)."""
     m = tc.shape[0]
     t1 = tc[:, 1]
     t2 = tc[:, 2] if dT == 2 else np.zeros(m)
@@ -596,11 +597,12 @@ def _widest_cos(tc, dT, lb2, e, steps=3):
         cv_ = -bq / np.where(a > 0, 2.0 * a, np.nan)  # the vertex (nan: none)
         c = np.where(np.abs(cv_) < 1.0, cv_, np.where(bq < 0, 1.0, -1.0))
         Q = (a * c + bq) * c + k
-        r = np.exp((lb2 - np.log(Q)) / (2.0 * e))
+        lr = (lb2 - np.log(Q)) / (2.0 * e)
+        r = np.exp(lr)
     if _prof._REC is not None:
         _prof.work("r", m * 22 * steps, 22 * steps)
         _prof.work("f", m * 2 * steps, 2 * steps)
-    return c, r
+    return (c, r, lr) if with_log else (c, r)
 
 
 def _cis_small(x):

@@ -255,7 +255,8 @@ _RADIUS_STEPS = 3
 def _start_setup(cv, exps, nd):
     """The per-row data of :func:`shape_starts`: ``T``'s coefficients, the
     widest direction ``theta^*`` (``cos``, ``sin``) with the ring's radius
-    there (Newton on ``log r``), the nearest branch's offset ``off / e`` from
+    there and its log (Newton on ``log r``, carried: no ``log`` of ``r``),
+    the nearest branch's offset ``off / e`` from
     it and the side ``k2`` of the other; None where the structure does not
     apply."""
     from .polyring import _widest_cos
@@ -269,7 +270,7 @@ def _start_setup(cv, exps, nd):
     b = cv[:, -1]
     with np.errstate(all="ignore"):
         lb2 = np.log(b * b)
-        c, r = _widest_cos(tc, dT, lb2, e)
+        c, r, lr = _widest_cos(tc, dT, lb2, e, with_log=True)
         sn = np.sqrt(np.maximum(1.0 - c * c, 0.0))
         ts = np.arctan2(sn, c)
         t1 = tc[:, 1]
@@ -284,9 +285,10 @@ def _start_setup(cv, exps, nd):
             if k == _RADIUS_STEPS:
                 break
             T2 = Tr * Tr + Ti * Ti
-            g = e * np.log(r) + 0.5 * (np.log(T2) - lb2)
+            g = e * lr + 0.5 * (np.log(T2) - lb2)  # (log r carried: no log(r))
             wr = e + (Dr * Tr + Di * Ti) / T2  # Re w = e + Re z T' / T
-            r = r * np.exp(-g / np.where(wr > 0.25 * e, wr, e))
+            lr = lr - g / np.where(wr > 0.25 * e, wr, e)
+            r = np.exp(lr)
         argb = np.where(b < 0, np.pi, 0.0)
         chi = e * ts + np.arctan2(Ti, Tr) - argb
         off = np.pi - (chi - (2.0 * np.pi) * np.floor(chi / (2.0 * np.pi)))
@@ -298,7 +300,7 @@ def _start_setup(cv, exps, nd):
         _prof.work("f", m * (8 + 3 * _RADIUS_STEPS), 8 + 3 * _RADIUS_STEPS)
         _prof.work("a", m * 2, 2)
     return dict(e=e, dT=dT, tc=tc, lb2=lb2, amb=np.pi - argb, c=c, sn=sn, ts=ts,
-                r=r, off=off / e, k2=k2)
+                r=r, lr=lr, off=off / e, k2=k2)
 
 
 def _branch(S, rows, k, steps=_START_STEPS):
@@ -324,7 +326,7 @@ def _branch(S, rows, k, steps=_START_STEPS):
         ca, sa = c * co - sn * so, sn * co + c * so
         ur, ui = ca * ck - sa * sk, sa * ck + ca * sk
         ang = tb
-        lr = np.log(S["r"][rows])
+        lr = S["lr"][rows]
         rb = S["r"][rows]
         for _ in range(steps):
             x, y = rb * ur, rb * ui
