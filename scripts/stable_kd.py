@@ -152,9 +152,10 @@ def main(argv=None):
                "intervals": d["intervals"], "closed": d["closed"],
                "certified": d["certified"], "method": d["method"],
                "tolerance": d["tolerance"], "confirm_max_diff": d["confirm_max_diff"],
-               "dt": d["dt"], "crossings": d["crossings"], "design": design}
+               "dt": d["dt"], "crossings": d["crossings"], "design": design,
+               "note": d["note"]}
         if res.box:
-            out.update(box=d["box"], worst=d["worst"], note=d["note"])
+            out.update(box=d["box"], worst=d["worst"])
         print(dumps(out))
         return 0
     pieces = []
@@ -177,7 +178,9 @@ def main(argv=None):
               + (" (largest over the box's corners)" if res.box else ""))
     print(f"method {res.method}, tolerance {res.tolerance:g}, brentq confirmation "
           f"{res.confirm_max_diff:.2g}")
-    if ARM_CAVEAT in res.note:
+    if not res.certified and not res.box:  # why (the box's note is printed below)
+        print(f"NOTE: {res.note}")
+    elif ARM_CAVEAT in res.note:
         print(f"NOTE: {ARM_CAVEAT}")
     if res.box:
         print("for every operator in " + ", ".join(

@@ -201,3 +201,40 @@ def test_robust_set_of_a_fast_turning_cone_is_not_certified():
         s = robust_stable_kd("rcm", "human", human_gain=(0.0, 1e-9), **d)
     assert s.method == "edge theorem" and s.intervals
     assert not s.certified and "rotation factors" in s.note
+
+
+@pytest.mark.parametrize("param", ["k_d", "c_tau", "error_scale", "servo_delay"])
+def test_stable_intervals_of_a_fast_turning_cone_are_not_certified(param):
+    # audit7: stable_intervals in a parameter the factors do not depend on
+    # (D-decomposition on plant_arrays' matrices), or in the servo delay
+    # (eigenvalues per delay), took kappa(10) as computed: at the delay-10
+    # design the exact T a kappa(10) < 0 for every k_d > 0 and c_tau < 1
+    # (50-digit mpmath, above): the loop is unstable, the sets
+    # [0, 0.99999999974), [0, 1], (0, 3.9e12) and {10 ticks} were certified
+    from analysis.stability import stable_intervals
+
+    d = dict(_adversarial(1e3), servo_delay=10 * T, force=F10, c=C10)
+    assert _exact_last(d, 10) < 0
+    d.pop(param)
+    s = stable_intervals(param, "rcm", "perfect", **d)
+    assert s.intervals and not s.certified and "rotation factors" in s.note
+    assert s.to_dict()["certified"] is False and "NOT certified" in str(s)
+    assert s.proved_piece(0.5 if param == "k_d" else
+                          {"c_tau": 0.0, "error_scale": 1e3, "servo_delay": 10 * T}[param]) is None
+
+
+def test_stable_kd_cli_says_why_a_set_is_not_certified(capsys):
+    # the printout and the JSON carry the note (not only the flag)
+    import json
+
+    from scripts.stable_kd import main
+
+    args = ["--task", "rcm", "--user", "perfect", "--servo-delay", repr(10 * T), "--force", repr(F10),
+            "--c", repr(C10), "--c-tau", "0", "--error-scale", "1e3",
+            "--sensor-period", repr(T), "--sensor-latency", "0"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "(NOT certified)" in out and "NOTE: NOT certified: the cone's rotation" in out
+    assert main(args + ["--json"]) == 0
+    j = json.loads(capsys.readouterr().out)
+    assert j["certified"] is False and "rotation factors" in j["note"]

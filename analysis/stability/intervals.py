@@ -40,12 +40,13 @@ def _delays(param, task, user, design, nominal, bounds):
     if not (0.0 <= lo <= hi and math.isfinite(hi)):
         raise ValueError(f"bounds={bounds!r} for {param} must satisfy 0 <= lo <= hi < inf (s)")
     ks = np.arange(math.ceil(lo / step - 1e-9), math.floor(hi / step + 1e-9) + 1)
-    values, stable, dt = [], [], math.nan
+    values, stable, dt, rel = [], [], math.nan, []
     for k in ks:
         pa = _plant(task, user, design, **{param: float(k) * step})
         values.append(float(k) * step)
         stable.append(bool(_spectral_radius(pa.A) < 1.0))
         dt = pa.dt
+        rel.append(_rotation_rel_at(task, user, design, {param: float(k) * step}))
     pieces = []
     for i, (val, s) in enumerate(zip(values, stable)):
         if not s:
@@ -54,10 +55,41 @@ def _delays(param, task, user, design, nominal, bounds):
             pieces[-1] = (pieces[-1][0], val)
         else:
             pieces.append((val, val))
+    worst = max(range(len(rel)), key=rel.__getitem__, default=None)
+    certified, note = True, ""
+    if worst is not None and rel[worst] > _ROTATION_ENUM_REL:
+        # each delay's verdict is eigenvalues of plant_arrays' matrix, which
+        # carries the cone's rotation factors as computed (audit7)
+        certified = False
+        note = (f"NOT certified: at {param} = {values[worst]:.6g} s the cone's rotation "
+                f"factors are rounded to a relative {rel[worst]:.2g} (a large turn per tick, "
+                f"c F T = {_turn(design):.4g} rad), above {_ROTATION_ENUM_REL:g}: the verdicts "
+                f"are those of the factors as computed")
     return StableSet(parameter=param, intervals=tuple(pieces), method="enumeration",
                      tolerance=0.0, bounds=(lo, hi), dt=dt,
                      design=dict(task=task, user=user, **design),
-                     values=tuple(values), stable=tuple(stable))
+                     values=tuple(values), stable=tuple(stable), certified=certified,
+                     note=note)
+
+
+#: An enumerated delay set (tolerance 0) is NOT certified where the cone's
+#: rotation factors' relative rounding exceeds this (a tenth of the
+#: continuous sets' boundary tolerance 1e-9; the paper's cone: 2.2e-15).
+_ROTATION_ENUM_REL = 1e-10
+
+
+def _turn(design):
+    return float(design["c"]) * float(design["force"]) * float(design["servo_period"])
+
+
+def _rotation_rel_at(task, user, design, fill):
+    """:func:`symbolic.plant_inputs._rotation_rel` at ``design`` with
+    ``fill`` (the scanned parameter's value); 0 off the built-in cone."""
+    if not (isinstance(task, str) and task == "rcm"):
+        return 0.0
+    from symbolic.plant_inputs import _rotation_rel
+
+    return _rotation_rel(task, user, {**design, "k_d": 0.0, **fill})
 
 
 def stable_kd_intervals(task, user, **params):
@@ -120,7 +152,7 @@ def stable_kd_intervals(task, user, **params):
         task, user, design), params), task)
 
 
-def _with_rotation_check(result, task, user, design):
+def _with_rotation_check(result, task, user, design, fill=None):
     """``result`` NOT certified where the cone's rotation factors are rounded
     to more than a tenth of its tolerance relative (audit6): every route
     (the D-decomposition on ``plant_arrays``' matrices, the closed forms)
@@ -132,17 +164,14 @@ def _with_rotation_check(result, task, user, design):
 
     if not (isinstance(task, str) and task == "rcm") or not result.certified:
         return result
-    from symbolic.plant_inputs import _rotation_rel
-
     try:
-        rel = _rotation_rel(task, user, {**design, "k_d": 0.0})
+        rel = _rotation_rel_at(task, user, design, fill or {})
     except (KeyError, ValueError, TypeError):  # pragma: no cover (validated before)
         return result
     if rel <= 0.1 * float(result.tolerance):
         return result
     why = (f"NOT certified: the cone's rotation factors are rounded to a relative "
-           f"{rel:.2g} (a large turn per tick, c F T = "
-           f"{float(design['c']) * float(design['force']) * float(design['servo_period']):.4g}"
+           f"{rel:.2g} (a large turn per tick, c F T = {_turn(design):.4g}"
            f" rad), above a tenth of the tolerance {float(result.tolerance):g}: the set is "
            f"that of the factors as computed")
     return dataclasses.replace(result, certified=False,
@@ -274,5 +303,11 @@ def stable_intervals(param, task, user, *, bounds=None, grid_size=_GRID_SIZE,
     bnds = _check_bounds(param, bounds)
     if isinstance(grid_size, bool) or int(grid_size) != grid_size or grid_size < 10:
         raise ValueError(f"grid_size={grid_size!r} is outside [10, inf) (an integer)")
-    return _continuous(param, task, user, design, nominal, bnds, int(grid_size),
-                       stacklevel=2)
+    result = _continuous(param, task, user, design, nominal, bnds, int(grid_size),
+                         stacklevel=2)
+    if param in ("force", "c"):
+        # the factors vary with the parameter: the Rouche scan's allowance
+        # carries their rounding (analysis._paramscan._Family.rounding)
+        return result
+    # every other route takes the factors at the design as computed (audit7)
+    return _with_rotation_check(result, task, user, design, {param: nominal})
