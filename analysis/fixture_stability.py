@@ -94,10 +94,21 @@ def fixture_stable_kd_intervals(fixture, user="perfect", **keywords):
     intervals = tuple((_to_kd(lo), _to_kd(hi)) for lo, hi in st.intervals)
     crossings = tuple(dataclasses.replace(x, value=_to_kd(x.value)) for x in st.crossings)
     design = dict(fixture=repr(fixture), user=user, **{k: v for k, v in keywords.items()})
-    return dataclasses.replace(
+    res = dataclasses.replace(
         st, parameter="k_d", intervals=intervals, crossings=crossings, bounds=(0.0, 1.0),
         design=design,
         note=st.note + "; mapped from g = k_d / (1 - k_d) (the loop is g L_1, checked)")
+    # L_1 carries the fixture's rotation factors as computed (audit7): NOT
+    # certified where their estimated rounding exceeds a tenth of the tolerance
+    from .stability.intervals import _with_rotation_check
+    from .stability.keywords import _design
+
+    try:
+        full = _design(fixture, user, dict(keywords), func="fixture_stable_kd_intervals",
+                       exclude=("k_d",))
+    except (TypeError, ValueError):  # pragma: no cover (plant_arrays accepted them)
+        return res
+    return _with_rotation_check(res, fixture, user, full)
 
 
 def validate_fixture_boundary(fixture, boundary=None, *, factor=0.1, duration=3.0,

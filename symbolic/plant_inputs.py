@@ -322,13 +322,17 @@ def _rotation_error(task, p, shape, st, T, km, kh):
                                                 np.broadcast_to(dkh, np.shape(kh)))
 
 
-def _rotation_rel(task, user, design):
+def _rotation_rel(task, user, design, fixtures=False):
     """The largest relative rounding bound of the built-in cone's rotation
     factors (:func:`_rotation_error` over ``|kappa|``) at the scalar
     ``design`` (a keyword dict of :func:`symbolic.plant_arrays`); 0 where
     there are none (the path), inf where a factor is 0.  A fixture's
-    quadrature factors are not covered (0)."""
+    quadrature factors give 0, or with ``fixtures=True`` an estimate
+    (:func:`_fixture_rotation_error`: not a bound)."""
     from .plants import _as_task
+
+    if fixtures and not isinstance(_as_task(task), str):
+        return _fixture_rotation_rel(_as_task(task), user, dict(design))
 
     d = dict(design)
     task = _as_task(task)
@@ -344,6 +348,44 @@ def _rotation_rel(task, user, design):
         q = [np.asarray(dkm) / np.abs(km)] + ([] if kh is None else
                                                [np.asarray(dkh) / np.abs(kh)])
     return max(float(np.max(np.where(np.isnan(x), np.inf, x), initial=0.0)) for x in q)
+
+
+def _fixture_rotation_rel(fixture, user, d):
+    """:func:`_rotation_rel` for a fixture's quadrature factors, an
+    ESTIMATE (audit7).  The factor is the mean over a tick of the
+    lambdified integrand at 24 Gauss-Legendre nodes (weights summing to
+    one, :func:`symbolic.fixture_derive.fixture_rotation_factor`); its
+    phase is the turn since the sample, ``(A + tau/T) x`` with ``x = c F
+    sigma_rate T`` the frame's turn per tick, rounded like the cone's closed
+    form's argument.  Taken as twice the cone's bound (the sum's own
+    rounding): ``4 eps (2 (A + 1) |x| + 4 + |kappa|)``, which is the
+    measured order (the cone fixture's ``kappa(10)`` at ``x = 10.02`` rad:
+    computed 2.95e-16, exact -9.56e-17, error 3.9e-16 against the estimate
+    2.0e-13); the integrand of another fixture is not analysed."""
+    rate = getattr(fixture, "sigma_rate", None)
+    if rate is None:
+        return 0.0
+    # the factor is a ratio of the integrand to its value at the sample,
+    # independent of k_d, but 1 at k_d = 0 (no command): taken at 1/2 there
+    kd = float(d.get("k_d", 0.0))
+    p, shp, st, T, _ = _validate(
+        fixture, user, d["c"], d["c_tau"], kd if 0.0 < kd < 1.0 else 0.5, d["force"], d.get("human_gain", 0.0),
+        d.get("error_scale", 1.0), float(d["servo_period"]), d.get("servo_delay", 0.0),
+        d.get("sensor_period"), d.get("sensor_latency", 0.0), d.get("human_delay", 0.0))
+    km, kh = _rotation(fixture, user, p, shp, st, T)
+    if km is None:
+        return 0.0
+    eps = np.finfo(float).eps
+    x = abs(float(p["force"]) * T * float(p["c"]) * float(rate))
+    dd, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
+    age = dd + L * N + np.arange(N)
+    km = np.asarray(km, dtype=float).reshape(-1)[:N]
+    q = [4.0 * eps * (2.0 * (age + 1.0) * x + 4.0 + np.abs(km)) / np.abs(km)]
+    if kh is not None:
+        k = abs(float(np.asarray(kh).reshape(-1)[0]))
+        q.append(np.array([4.0 * eps * (2.0 * (dd + 1.0) * x + 4.0 + k) / k]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return max(float(np.max(np.where(np.isnan(v), np.inf, v), initial=0.0)) for v in q)
 
 
 def _coefficients(task, user, p, shape):

@@ -238,3 +238,53 @@ def test_stable_kd_cli_says_why_a_set_is_not_certified(capsys):
     assert main(args + ["--json"]) == 0
     j = json.loads(capsys.readouterr().out)
     assert j["certified"] is False and "rotation factors" in j["note"]
+
+
+def test_lmi_certificate_of_a_fast_turning_cone_is_refused():
+    # audit7: the LMI's vertex matrices (plant_arrays, the lifted model)
+    # carry kappa(10) as computed; at error_scale 1e9 the computed loop has
+    # spectral radius 1 - 3.8e-5, robustly inside for the SDP, while the
+    # exact T a kappa(10) = -9.6e-7 < 0 (50-digit mpmath): every k_d > 0 is
+    # unstable.  certify_box certified k_d 0.5 and certified_kd_max 0.9919
+    # over c_tau in [0, 1e-9]; now "unverified", the note says why
+    from analysis.lmi import certified_kd_max, certify_box
+
+    d = dict(_adversarial(1e9), servo_delay=10 * T, force=F10, c=C10)
+    assert _exact_last(d, 10) < 0
+    d.pop("k_d"), d.pop("c_tau")
+    box = {"c_tau": (0.0, 1e-9)}
+    r = certify_box("rcm", "perfect", k_d=0.5, box=box, time_variation="frame", **d)
+    assert r.status == "unverified" and not r.certified
+    assert "rotation factors" in r.note and r.note in r.claim
+    m = certified_kd_max("rcm", "perfect", box=box, time_variation="frame",
+                         k_d_range=(0.0, 0.9), n_scan=2, k_d_tol=0.4, **d)
+    assert m.k_d_max is None and "rotation factors" in m.note
+
+
+@pytest.mark.slow  # loads the cone fixture's derivation: 3.1 s at load 10 (1 s of it the factor)
+def test_fixture_cone_set_of_a_fast_turning_cone_is_not_certified():
+    # audit7: the built-in fixture "cone" (the same loop by its own
+    # derivation) takes its factor by 24-node quadrature: at the delay-10
+    # design kappa(10) is computed 2.95e-16, exact -9.56e-17 (the closed
+    # form in 50 digits; the fixture's factor matches it to 8 digits at ages
+    # 0 and 1): every k_d > 0 unstable.  Both routes (the D-decomposition of
+    # stable_kd_intervals, and loop_sets.loop_gain_intervals behind
+    # fixture_stable_kd_intervals) certified (0, 0.99999999998)
+    from analysis.fixture_stability import fixture_stable_kd_intervals
+    from models.fixtures.registry import as_task
+    from symbolic.fixture_derive import fixture_rotation_factor
+
+    d = dict(_adversarial(1e3), servo_delay=10 * T, force=F10, c=C10)
+    assert _exact_last(d, 10) < 0
+    fx = as_task("cone")
+    f = fixture_rotation_factor(fx, "perfect", "m")
+    mpmath.mp.dps = 50
+    x = mpmath.mpf(F10) * mpmath.mpf(T) * mpmath.mpf(C10)
+    for age in (0, 1):  # the same factor as the closed form ...
+        ex = 2 * mpmath.sin(x / 2) * mpmath.cos(age * x + x / 2) / x
+        assert abs(float(f(C10, 0.0, 0.5, F10, 1e3, 0.0, T, age)) - float(ex)) < 1e-12
+    ex = 2 * mpmath.sin(x / 2) * mpmath.cos(10 * x + x / 2) / x
+    assert float(f(C10, 0.0, 0.5, F10, 1e3, 0.0, T, 10)) > 0 > ex  # ... of the wrong sign
+    d.pop("k_d")
+    s = fixture_stable_kd_intervals(fx, "perfect", **d)
+    assert s.intervals and not s.certified and "rotation factors" in s.note

@@ -9,6 +9,8 @@ tick or every frame, :data:`TIME_VARIATIONS`), returning a
 
 from __future__ import annotations
 
+import itertools
+
 import math
 from dataclasses import dataclass
 
@@ -66,6 +68,7 @@ class RobustCertificate:
     time_variation: str
     dt: float
     assumption: str = "none"
+    note: str = ""
 
     @property
     def certified(self):
@@ -114,10 +117,11 @@ class RobustCertificate:
         extra = f"; {history}" if history else ""
         assume = "" if self.assumption == "none" else \
             f"; ASSUMES {self.assumption}"
+        why = f"; {self.note}" if self.note else ""
         return (f"linearised {self.task}/{self.user} loop with k_d = "
                 f"{self.k_d:g} asymptotically stable for "
                 f"{box or 'fixed parameters'} "
-                f"{when}{hull}{extra}{assume}")
+                f"{when}{hull}{extra}{assume}{why}")
 
 
 def _design_keywords(task, user, params):
@@ -386,19 +390,62 @@ def certify_box(task, user, *, k_d, box, formulation="common",
         fam = tick_family(task, user, k_d=k_d, box=box, **params)
         cert = periodic_lyapunov(fam.phases, formulation=formulation,
                                  solver=solver, margin=margin)
+        note = _rotation_note(task, user, box, kw, np.shape(fam.phases[0])[-1])
         return RobustCertificate(
-            status=cert.status, task=task, user=user, k_d=float(k_d),
+            status=_status(cert.status, note), task=task, user=user, k_d=float(k_d),
             certificate=cert, polytope=fam, time_variation="tick-wise",
-            dt=fam.dt, assumption="none")
+            dt=fam.dt, assumption="none", note=note)
     poly = plant_polytope(task, user, k_d=k_d, box=box, balance=True,
                           **params)
     cert = solve(poly.vertices, solver=solver, margin=margin,
                  perturbation=poly.remainder)
+    note = _rotation_note(task, user, box, kw, np.shape(poly.vertices)[-1])
     for name in box:
         kw.pop(name, None)
     variation, dt = _time_variation_dt(task, user, kw)
     return RobustCertificate(
-        status=cert.status, task=task, user=user, k_d=float(k_d),
+        status=_status(cert.status, note), task=task, user=user, k_d=float(k_d),
         certificate=cert, polytope=poly, time_variation=variation, dt=dt,
-        assumption=_frame_assumption(task, user, kw),
+        assumption=_frame_assumption(task, user, kw), note=note,
     )
+
+
+def _status(status, note):
+    """``"unverified"`` for a certificate the rotation check refuses."""
+    return "unverified" if note and status == "certified" else status
+
+
+def _rotation_note(task, user, box, kw, n):
+    """Why a certificate on the cone is refused, or ``""`` (audit7).
+
+    The vertex matrices (the lifted model's, and the tick model's ranges of
+    ``q = sin(Delta + alpha) - sin(Delta)``) carry the rotation factors as
+    computed; a fast turn per tick puts a factor near zero, where its
+    relative rounding (:func:`symbolic.plant_inputs._rotation_rel`) has no
+    bound and its sign can be wrong.  A relative error ``r`` of the
+    factors perturbs a vertex matrix by about ``r ||A||``, and the
+    Lyapunov difference by ``2 r ||A||^2 ||P||``: it is covered by half of
+    :func:`check_lyapunov`'s allowance ``64 n eps (||A||^2 ||P|| + ||P||)``
+    when ``r <= 16 n eps`` (the paper's cone: ``r = 2.2e-15``, under the
+    ``3.6e-15`` of ``n = 1``).  Checked at every corner of the box (a force
+    box's interior is evaluated only by the remainder's samples or the tick
+    model's closed-form ranges).
+    """
+    if not (isinstance(task, str) and task == "rcm"):
+        return ""
+    from symbolic.plant_inputs import _rotation_rel
+
+    names = tuple(box)
+    rel = 0.0
+    for corner in itertools.product(*(box[k] for k in names)):
+        at = {**kw, **dict(zip(names, (float(v) for v in corner))), "k_d": 0.0}
+        rel = max(rel, _rotation_rel(task, user, at))
+    lim = 16.0 * max(int(n), 1) * np.finfo(float).eps
+    if rel <= lim:
+        return ""
+    at = {**kw, **{k: box[k][1] for k in names}}
+    turn = float(at["c"]) * float(at["force"]) * float(at["servo_period"])
+    return (f"NOT certified: the cone's rotation factors are rounded to a relative "
+            f"{rel:.2g} at a corner of the box (a large turn per tick, c F T up to "
+            f"{turn:.4g} rad), above 16 n eps = {lim:.2g} (n = {int(n)}: half the numpy "
+            f"check's allowance): the vertex matrices are those of the factors as computed")

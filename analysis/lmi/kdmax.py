@@ -51,6 +51,10 @@ class CertifiedKdMax:
         for ``time_variation="tick"``).
     assumption : str
         The monotonicity assumption of the search.
+    note : str
+        Why steps were refused although the SDP passed (the cone's rotation
+        factors rounded beyond the check's allowance: every such step is
+        ``"unverified"``, :func:`analysis.lmi.certify_box`), else ``""``.
     """
 
     task: str
@@ -69,6 +73,7 @@ class CertifiedKdMax:
         "lower bound; if not, k_d_max is still certified but may not be the "
         "largest certified value"
     )
+    note: str = ""
 
 
 def _bisect_certified(certify, lo, hi, *, tol, n_scan):
@@ -220,10 +225,15 @@ def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
     _require_box(box)
     lo, hi = bound
 
+    notes = []
+
     def certify(k_d):
-        return certify_box(task, user, k_d=k_d, box=box,
-                           formulation=formulation, solver=solver,
-                           margin=margin, time_variation=time_variation, **kw)
+        res = certify_box(task, user, k_d=k_d, box=box,
+                          formulation=formulation, solver=solver,
+                          margin=margin, time_variation=time_variation, **kw)
+        if res.note and res.note not in notes:
+            notes.append(res.note)
+        return res
 
     if time_variation == "tick":
         variation, assumed = "tick-wise", "none"
@@ -254,5 +264,5 @@ def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
         task=task, user=user, k_d_max=best, k_d_upper=upper,
         k_d_tol=float(k_d_tol), frozen_bound=bound, formulation=formulation,
         steps=tuple(steps), certificate=best_res, time_variation=variation,
-        variation_assumption=assumed,
+        variation_assumption=assumed, note="; ".join(notes),
     )

@@ -63,7 +63,7 @@ def _delays(param, task, user, design, nominal, bounds):
         certified = False
         note = (f"NOT certified: at {param} = {values[worst]:.6g} s the cone's rotation "
                 f"factors are rounded to a relative {rel[worst]:.2g} (a large turn per tick, "
-                f"c F T = {_turn(design):.4g} rad), above {_ROTATION_ENUM_REL:g}: the verdicts "
+                f"{_turn(design, task):.4g} rad), above {_ROTATION_ENUM_REL:g}: the verdicts "
                 f"are those of the factors as computed")
     return StableSet(parameter=param, intervals=tuple(pieces), method="enumeration",
                      tolerance=0.0, bounds=(lo, hi), dt=dt,
@@ -78,18 +78,33 @@ def _delays(param, task, user, design, nominal, bounds):
 _ROTATION_ENUM_REL = 1e-10
 
 
-def _turn(design):
-    return float(design["c"]) * float(design["force"]) * float(design["servo_period"])
+def _rotates(task):
+    """The built-in cone, or a fixture (name or instance) with a moving
+    frame; a fixture's factors get an estimate, not a bound."""
+    from models.fixtures.registry import as_task
+
+    t = as_task(task)
+    return t == "rcm" if isinstance(t, str) else getattr(t, "sigma_rate", None) is not None
+
+
+def _turn(design, task="rcm"):
+    from models.fixtures.registry import as_task
+
+    t = as_task(task)
+    rate = 1.0 if isinstance(t, str) else float(getattr(t, "sigma_rate", 1.0) or 1.0)
+    return (float(design["c"]) * float(design["force"]) * float(design["servo_period"])
+            * rate)
 
 
 def _rotation_rel_at(task, user, design, fill):
     """:func:`symbolic.plant_inputs._rotation_rel` at ``design`` with
     ``fill`` (the scanned parameter's value); 0 off the built-in cone."""
-    if not (isinstance(task, str) and task == "rcm"):
+    if not _rotates(task):
         return 0.0
     from symbolic.plant_inputs import _rotation_rel
 
-    return _rotation_rel(task, user, {**design, "k_d": 0.0, **fill})
+    # a fixture's quadrature factors: an estimate (_fixture_rotation_rel)
+    return _rotation_rel(task, user, {**design, "k_d": 0.0, **fill}, fixtures=True)
 
 
 def stable_kd_intervals(task, user, **params):
@@ -162,7 +177,7 @@ def _with_rotation_check(result, task, user, design, fill=None):
     wrong: the set is then that of another loop)."""
     import dataclasses
 
-    if not (isinstance(task, str) and task == "rcm") or not result.certified:
+    if not _rotates(task) or not result.certified:
         return result
     try:
         rel = _rotation_rel_at(task, user, design, fill or {})
@@ -170,9 +185,10 @@ def _with_rotation_check(result, task, user, design, fill=None):
         return result
     if rel <= 0.1 * float(result.tolerance):
         return result
-    why = (f"NOT certified: the cone's rotation factors are rounded to a relative "
-           f"{rel:.2g} (a large turn per tick, c F T = {_turn(design):.4g}"
-           f" rad), above a tenth of the tolerance {float(result.tolerance):g}: the set is "
+    who = "the cone's" if task == "rcm" else "the fixture's"
+    why = (f"NOT certified: {who} rotation factors are rounded to a relative "
+           f"{rel:.2g} (a large turn per tick: {_turn(design, task):.4g}"
+           f" rad{'' if task == 'rcm' else ', an estimate for a fixture'}), above a tenth of the tolerance {float(result.tolerance):g}: the set is "
            f"that of the factors as computed")
     return dataclasses.replace(result, certified=False,
                                note=f"{why}; {result.note}" if result.note else why)
