@@ -353,16 +353,23 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
                 f"stable sets of sampled operators ({', '.join(notes) or 'a failed edge test'}): "
                 "a necessary condition; the worst operator found destabilises every k_d "
                 "outside them, nothing inside is proved for the whole box")
-    if certified and isinstance(task, str) and task == "rcm":
+    from .stability.intervals import _rotates
+
+    if certified and _rotates(task):
         # the cone's rotation factors as computed (audit6): the Edge Theorem's
-        # D-decompositions and the vertices' sets take them from plant_arrays
+        # D-decompositions and the vertices' sets take them from plant_arrays;
+        # a fixture's quadrature factors by an estimate (audit7)
         from symbolic.plant_inputs import _rotation_rel
 
         at = {**design, **{a: box[a][0] for a in box}}
-        rel = _rotation_rel(task, user, at)
+        try:
+            rel = _rotation_rel(task, user, at, fixtures=True)
+        except ValueError:  # a fixture whose factor is not per coordinate (m > 1)
+            rel = 0.0 if not task == "rcm" else math.inf
         if not rel <= 0.1 * used:
             certified = False
-            note = (f"NOT certified: the cone's rotation factors are rounded to a relative "
+            who = "the cone's" if task == "rcm" else "the fixture's (estimated)"
+            note = (f"NOT certified: {who} rotation factors are rounded to a relative "
                     f"{rel:.2g} (a large turn per tick), above a tenth of the tolerance "
                     f"{used:g}: the set is that of the factors as computed; {note}")
     worst = []

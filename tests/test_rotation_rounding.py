@@ -189,16 +189,18 @@ def test_stable_kd_set_of_a_fast_turning_cone_is_not_certified():
     assert s.intervals and not s.certified and "rotation factors" in s.note
 
 
-def test_robust_set_of_a_fast_turning_cone_is_not_certified():
+@pytest.mark.parametrize("task", ["rcm", "cone"])
+def test_robust_set_of_a_fast_turning_cone_is_not_certified(task):
     # the Edge Theorem's box (tick-rate loop): its vertex human_gain = 0 is
     # the loop above (every k_d > 0 unstable in exact arithmetic); the set
-    # (2.7e-6, 0.99999999974) was certified
+    # (2.7e-6, 0.99999999974) was certified, and on the cone fixture
+    # (1.3e-4, 0.99999999998) (audit7: its quadrature factor, the test below)
     from analysis.robust import robust_stable_kd
 
     d = dict(_adversarial(1e3), servo_delay=10 * T, force=F10, c=C10)
     d.pop("k_d")
     with pytest.warns(UserWarning):
-        s = robust_stable_kd("rcm", "human", human_gain=(0.0, 1e-9), **d)
+        s = robust_stable_kd(task, "human", human_gain=(0.0, 1e-9), **d)
     assert s.method == "edge theorem" and s.intervals
     assert not s.certified and "rotation factors" in s.note
 
@@ -261,7 +263,6 @@ def test_lmi_certificate_of_a_fast_turning_cone_is_refused():
     assert m.k_d_max is None and "rotation factors" in m.note
 
 
-@pytest.mark.slow  # loads the cone fixture's derivation: 3.1 s at load 10 (1 s of it the factor)
 def test_fixture_cone_set_of_a_fast_turning_cone_is_not_certified():
     # audit7: the built-in fixture "cone" (the same loop by its own
     # derivation) takes its factor by 24-node quadrature: at the delay-10
