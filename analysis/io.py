@@ -601,14 +601,23 @@ def read_manifest(folder, name):
 _PENDING = []          # signals that arrived inside a critical section
 _CRITICAL = [0]        # nesting depth (main thread)
 _SWALLOWED = []        # signals whose exception Python discarded (see below)
-_RESEND = []           # the timers that deliver them again
-#: Seconds after which a discarded signal is delivered again.
+_RESEND = []           # the stop event of the thread that delivers them again
+_IN_HOOK = [False]     # the main thread runs the unraisable hook (below)
+_DELIVERED = [0]       # runs of the handler (main thread)
+_LOCK = threading.RLock()  # _RESEND and the resender's sends (re-entrant: a hook in a block end)
+#: Seconds before a discarded signal is delivered again.
 _RESEND_S = 0.01
 
 
 def _handler(signum, frame):
+    _DELIVERED[0] += 1
     if _CRITICAL[0]:
         _PENDING.append(signum)
+        return
+    if _IN_HOOK[0]:
+        # inside the unraisable hook an exception is discarded too, and the
+        # hook is not called for it: the resender delivers it again
+        _SWALLOWED.append(signum)
         return
     _SWALLOWED.clear()  # acted on now
     _raise_for(signum)
@@ -620,6 +629,29 @@ def _raise_for(signum):
     raise exc
 
 
+def _resend(stop):
+    """Thread body: :data:`_RESEND_S` seconds after a signal was discarded,
+    send this process the last discarded signal, and once the main thread's
+    handler has run, again while one is still discarded (:func:`_handler`
+    empties :data:`_SWALLOWED` when it acts); ends when none is, or when
+    ``stop`` is set (the :func:`handle_signals` block ended).  One send per
+    run of the handler, so a signal acted on is never sent twice; sending
+    again covers a handler that ran where its exception is discarded once
+    more (seen under load: it ran inside the unraisable hook, which was still
+    starting this thread, and the signal was lost)."""
+    while not stop.wait(_RESEND_S):
+        with _LOCK:
+            if stop.is_set() or not _SWALLOWED:
+                if _RESEND and _RESEND[0] is stop:
+                    _RESEND.clear()
+                return
+            seen = _DELIVERED[0]
+            os.kill(os.getpid(), _SWALLOWED[-1])
+        while _DELIVERED[0] == seen:  # until the main thread's handler has run
+            if stop.wait(_RESEND_S):
+                return
+
+
 def _unraisable(previous):
     """A ``sys.unraisablehook`` that gives a discarded signal back.
 
@@ -629,20 +661,27 @@ def _unraisable(previous):
     importlib's module-lock callback during an import): the run would go on
     as if Ctrl-C had not been pressed (seen: ``explain_paper.py`` signalled
     while importing under :func:`handle_signals` finished with exit 0).  The
-    hook keeps such a signal of this module's and delivers it again after
-    :data:`_RESEND_S` seconds, by then outside the callback; a signal still
-    pending when :func:`handle_signals` ends is raised there.  Any other
-    unraisable exception goes to the previous hook.
+    hook keeps such a signal of this module's and a thread
+    (:func:`_resend`) delivers it again after :data:`_RESEND_S` seconds, by
+    then outside the callback, until the main thread acts on it; a signal
+    still pending when :func:`handle_signals` ends is raised there.  Any
+    other unraisable exception goes to the previous hook.
     """
     def hook(unraisable):
         signum = getattr(unraisable.exc_value, "_vfstab_signum", None)
         if signum is None or threading.current_thread() is not threading.main_thread():
             return previous(unraisable)
-        _SWALLOWED.append(signum)
-        timer = threading.Timer(_RESEND_S, os.kill, (os.getpid(), signum))
-        timer.daemon = True
-        _RESEND.append(timer)
-        timer.start()
+        _IN_HOOK[0] = True
+        try:
+            with _LOCK:
+                _SWALLOWED.append(signum)
+                if not _RESEND:  # no resender running
+                    stop = threading.Event()
+                    _RESEND.append(stop)
+                    threading.Thread(target=_resend, args=(stop,), daemon=True,
+                                     name="vfstab-signal-resend").start()
+        finally:
+            _IN_HOOK[0] = False
     return hook
 
 
@@ -665,6 +704,7 @@ def critical_section():
             if not _CRITICAL[0] and _PENDING:
                 signum = _PENDING.pop(0)
                 _PENDING.clear()
+                _SWALLOWED.clear()  # acted on now
                 _raise_for(signum)
 
 
@@ -689,9 +729,10 @@ def handle_signals():
         yield
     finally:
         try:
-            for timer in _RESEND:
-                timer.cancel()
-            _RESEND.clear()
+            with _LOCK:  # no send after this
+                for stop in _RESEND:
+                    stop.set()
+                _RESEND.clear()
             if _SWALLOWED:
                 signum = _SWALLOWED.pop()
                 _SWALLOWED.clear()

@@ -16,6 +16,7 @@ import signal
 import stat
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -358,6 +359,31 @@ def test_a_signal_whose_exception_python_discards_is_not_lost(signum, exc, capfd
     assert "Exception ignored" not in capfd.readouterr().err
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
     assert sys.unraisablehook is hook  # restored
+
+
+def test_a_resend_handled_inside_the_hook_is_delivered_again(monkeypatch, capfd):
+    # seen under load (5 of 30 runs with 4 busy processes on 2 cores): the
+    # hook's resend came while the hook was still starting the thread that
+    # sends it, its handler raised inside the hook, Python discarded that
+    # too, and the signal was lost.  Here the hook's thread start takes 50 ms
+    # (the first resend comes after 10 ms, inside the hook)
+    start = threading.Thread.start
+
+    def slow_start(self):
+        start(self)
+        if threading.current_thread() is threading.main_thread():
+            time.sleep(0.05)
+
+    monkeypatch.setattr(threading.Thread, "start", slow_start)
+    with handle_signals():
+        with pytest.raises(KeyboardInterrupt):
+            _SignalsInDel(signal.SIGINT)
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 5:
+                time.sleep(0.001)
+        waited = time.monotonic() - t0
+    assert waited < 4
+    assert "Exception ignored" not in capfd.readouterr().err
 
 
 def test_other_discarded_exceptions_still_reach_the_previous_hook():
