@@ -98,6 +98,27 @@ def _lifted_tables(chi_exps, N, nt, r):
     return tuple(p0_rows), tuple(q_rows)
 
 
+def _monomials(gam, sub):
+    """``mono(nv)``: the product of ``gam[t] ** nv[t - 2]`` over the varying
+    terms ``t >= 2`` (arrays of shape ``sub``), each power built once by
+    repeated multiplication and kept for the later monomials."""
+    pw = {}
+
+    def power(t, k):
+        if (t, k) not in pw:
+            pw[t, k] = np.ones(sub) if k == 0 else power(t, k - 1) * gam[t]
+        return pw[t, k]
+
+    def mono(nv):
+        out = np.ones(sub)
+        for t, k in enumerate(nv, start=2):
+            if k:
+                out = out * power(t, k)
+        return out
+
+    return mono
+
+
 def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False, bound=True, inputs=None,
                          absolute=False):
     r"""Characteristic coefficients of the lifted (``N > 1``) human loop.
@@ -178,19 +199,7 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False, bound=True,
     km = _compact(np.asarray(km, dtype=float))
     sub = np.broadcast_shapes(*(g.shape for g in gam[2:]), km.shape[:-1])
     gam = [np.broadcast_to(g, sub) for g in gam]
-    pw = {}
-
-    def power(t, k):
-        if (t, k) not in pw:
-            pw[t, k] = np.ones(sub) if k == 0 else power(t, k - 1) * gam[t]
-        return pw[t, k]
-
-    def mono(nv):  # powers of the varying terms (t >= 2)
-        out = np.ones(sub)
-        for t, k in enumerate(nv, start=2):
-            if k:
-                out = out * power(t, k)
-        return out
+    mono = _monomials(gam, sub)  # powers of the varying terms (t >= 2)
 
     p0 = np.zeros(sub + (n + 1,))
     p0mag = np.zeros(sub + (n + 1,))
@@ -415,19 +424,7 @@ def _input_bound(inputs, gam, km, sub, p0_rows, q_rows, n, fl):
     khi = np.abs(np.broadcast_to(km, sub + km.shape[-1:]))
     if dk is not None:
         khi = khi + np.broadcast_to(dk, khi.shape)
-    pw = {}
-
-    def power(t, k):
-        if (t, k) not in pw:
-            pw[t, k] = np.ones(sub) if k == 0 else power(t, k - 1) * ghi[t]
-        return pw[t, k]
-
-    def mono(nv):
-        out = np.ones(sub)
-        for t, k in enumerate(nv, start=2):
-            if k:
-                out = out * power(t, k)
-        return out
+    mono = _monomials(ghi, sub)
 
     p0h = np.zeros(sub + (n + 1,))
     Qh = np.zeros(sub + (n + 1,))
