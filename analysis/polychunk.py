@@ -142,7 +142,7 @@ def _newton_taylor(z, cs, fam, steps):
     (``s1`` nan after one step)."""
     exps = fam["exps"]
     csc = [c if isinstance(c, float) else c.astype(complex) for c in cs]
-    s1 = None
+    s1 = s2 = None
     for _ in range(steps):
         p, dp = _sparse_horner(z, csc, exps)
         st = p / dp

@@ -36,7 +36,6 @@ from .polystab import (
     _NEWTON_MAX_ITER,
     _RHO_TOL,
     _U,
-    _companion_roots,
     _dominant_of_roots,
     _min_separation,
     _take,
