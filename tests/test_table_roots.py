@@ -302,6 +302,28 @@ def test_pair_acceptance_conditions():
     assert not ok2.any()
 
 
+def test_pair_acceptance_needs_both_roots_outside_and_a_disc_clear_of_its_mirror():
+    # the theorem of _pair_cells, cases the test above leaves open (audit8's
+    # mutants: both survived the three pair test files): (0) one real disc
+    # outside R and the other iterate inside: one root outside is proved, not
+    # two, so not accepted (the other root outside R is unknown); (1) a disc
+    # outside R whose centre is off the real axis by less than its radius and
+    # the other iterate inside R: the disc may hold one real root only (it
+    # meets its mirror image), so not accepted; (2) the same iterate with its
+    # imaginary part above the radius: the disc and its mirror hold two
+    # roots, accepted with rho = |z|.  Reference: the conditions as stated.
+    za = np.array([0.9, 0.9 + 5e-13j, 0.9 + 5e-12j])
+    zb = np.array([0.3, 0.3, 0.3])
+    R = np.full(za.size, 0.5)
+    e = np.full(za.size, 1e-12)
+    rho, ok, z, ee = _ppair._pair_accept(za, np.abs(za), e, zb, np.abs(zb), e, R, 1e-9)
+    np.testing.assert_array_equal(ok, [False, False, True])
+    assert rho[2] == abs(0.9 + 5e-12j) and ee[2] == 1e-12
+    # the same with the roles of the two iterates swapped
+    _, ok2, _, _ = _ppair._pair_accept(zb, np.abs(zb), e, za, np.abs(za), e, R, 1e-9)
+    np.testing.assert_array_equal(ok2, [False, False, True])
+
+
 def test_nodes_route_certifies_long_delay_cells_from_their_own_roots(monkeypatch):
     # path/human with a 24-tick operator delay (camera 10 ticks, servo delay 2
     # ticks): on a 6 x 6 grid of operator gain x k_d the nodes route left 18
