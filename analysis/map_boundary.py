@@ -180,7 +180,7 @@ def _boundary(task, user, x_name, y_name, xs, ys, params, rho=None):
             and not robust.is_box(params) and not is_coupled(task, user)):
         return _boundary_batch(task, user, x_name, xs, ys, params, rho)
     st0 = _timing_counts(params)
-    out, method, closed = [], "", []
+    out, method, closed, n_uncertified = [], "", [], 0
     for xv in xs:
         p = dict(params)
         p.pop(y_name, None)
@@ -199,8 +199,13 @@ def _boundary(task, user, x_name, y_name, xs, ys, params, rho=None):
         pieces, ends = _pieces_over(res, float(ys[-1]))
         out.append((float(xv), pieces))
         closed.append(ends)
+        n_uncertified += not res.certified
+        # NOT certified when any column's set is not (audit9: was the last one's)
         method = (f"{res.method} (tolerance {res.tolerance:g}"
-                  + ("" if res.certified else ", NOT certified") + "), analysis.stability")
+                  + ("" if not n_uncertified else
+                     ", NOT certified" if n_uncertified == len(out) else
+                     f", NOT certified at {n_uncertified} of {len(out)} x values")
+                  + "), analysis.stability")
     if y_name in ("servo_delay", "sensor_latency", "human_delay"):
         method += "; pieces are closed runs [first, last] of stable whole-step values"
     return tuple(out), method, tuple(closed)

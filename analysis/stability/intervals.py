@@ -13,7 +13,6 @@ import numpy as np
 
 from models.params import paper_design
 
-from .._common import _spectral_radius
 from .continuous import _check_bounds, _continuous
 from .keywords import _DELAYS, _GRID_SIZE, SCAN_PARAMETERS, _design, _plant
 from .results import StableSet
@@ -40,13 +39,18 @@ def _delays(param, task, user, design, nominal, bounds):
     if not (0.0 <= lo <= hi and math.isfinite(hi)):
         raise ValueError(f"bounds={bounds!r} for {param} must satisfy 0 <= lo <= hi < inf (s)")
     ks = np.arange(math.ceil(lo / step - 1e-9), math.floor(hi / step + 1e-9) + 1)
-    values, stable, dt, rel = [], [], math.nan, []
+    values, stable, dt, rel, radii, unproved = [], [], math.nan, [], [], []
     for k in ks:
-        pa = _plant(task, user, design, **{param: float(k) * step})
-        values.append(float(k) * step)
-        stable.append(bool(_spectral_radius(pa.A) < 1.0))
+        val = float(k) * step
+        pa = _plant(task, user, design, **{param: val})
+        values.append(val)
+        rho, proved = _delay_verdict(task, user, design, param, val)
+        stable.append(bool(rho < 1.0))
+        radii.append(rho)
+        if not proved:
+            unproved.append(len(values) - 1)
         dt = pa.dt
-        rel.append(_rotation_rel_at(task, user, design, {param: float(k) * step}))
+        rel.append(_rotation_rel_at(task, user, design, {param: val}))
     pieces = []
     for i, (val, s) in enumerate(zip(values, stable)):
         if not s:
@@ -57,11 +61,22 @@ def _delays(param, task, user, design, nominal, bounds):
             pieces.append((val, val))
     worst = max(range(len(rel)), key=rel.__getitem__, default=None)
     certified, note = True, ""
+    if unproved:
+        # a verdict within rounding of rho = 1 (audit9): eigenvalues of the
+        # matrix cannot tell the side; nothing proves it
+        certified = False
+        shown = ", ".join(f"{values[i]:.6g} s (rho {radii[i]:.17g})" for i in unproved[:5])
+        more = f" and {len(unproved) - 5} more" if len(unproved) > 5 else ""
+        note = (f"NOT certified: the verdict at {param} = {shown}{more} is not proved "
+                f"(a spectral radius within rounding of 1: no certified radius farther "
+                f"than {_RHO_TOL_TEXT} from 1, no certified root count, no matrix "
+                f"certificate); {'it is' if len(unproved) == 1 else 'they are'} taken "
+                f"from the radius as computed")
     if worst is not None and rel[worst] > _ROTATION_ENUM_REL:
         # each delay's verdict is eigenvalues of plant_arrays' matrix, which
         # carries the cone's rotation factors as computed (audit7)
         certified = False
-        note = (f"NOT certified: at {param} = {values[worst]:.6g} s the cone's rotation "
+        note = (f"{note}; " if note else "") + (f"NOT certified: at {param} = {values[worst]:.6g} s the cone's rotation "
                 f"factors are rounded to a relative {rel[worst]:.2g} (a large turn per tick, "
                 f"{_turn(design, task):.4g} rad), above {_ROTATION_ENUM_REL:g}: the verdicts "
                 f"are those of the factors as computed")
@@ -70,6 +85,30 @@ def _delays(param, task, user, design, nominal, bounds):
                      design=dict(task=task, user=user, **design),
                      values=tuple(values), stable=tuple(stable), certified=certified,
                      note=note)
+
+
+#: The tolerance of the proved per-delay verdicts, as text for the note.
+_RHO_TOL_TEXT = "1e-9 max(1, rho)"
+
+
+def _delay_verdict(task, user, design, param, value):
+    """``(rho, proved)`` of the loop at one enumerated delay.
+
+    The gain maps' design-point verdict (:func:`analysis.gainmap._design_point`):
+    the one-cell certificate of the closed form
+    (:func:`analysis.polypoint.point_verdict`: a certified radius farther than
+    ``1e-9 max(1, rho)`` from 1), else the map's route on the cell (a
+    certified radius, a certified zero count, the exact root at ``z = 1``,
+    or eigenvalues with the power/Stein certificate of the matrix,
+    :mod:`analysis.matrix_verdict`, for the matrix within ``1e-11`` of
+    itself entrywise).  ``rho`` lies on the proved side of 1 when
+    ``proved``; otherwise it is the route's radius (eigenvalues near 1),
+    whose side is not proved.
+    """
+    from ..gainmap import _design_point
+    from ..spectral import _resolve
+
+    return _design_point(task, user, "auto", _resolve(task, user, {**design, param: value}))
 
 
 #: An enumerated delay set (tolerance 0) is NOT certified where the cone's

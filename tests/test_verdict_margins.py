@@ -1,0 +1,74 @@
+"""Verdicts within rounding of the unit circle, and the guards audit9 added.
+
+References are independent of the code under test: 50-digit mpmath roots of
+the closed-form characteristic polynomial evaluated from the same double
+inputs (``symbolic/DERIVATION.md`` section 9: the cone with the perfect user
+at one sample per tick and servo delay ``d`` ticks has ``p(z) = z^d (z - 1)
++ T a kappa(d)``, ``T a = T s F c k_d (1 - c_tau) / (1 - k_d)``, ``kappa(d)
+= 2 sin(x/2) cos(d x + x/2) / x``, ``x = F T c``).
+"""
+
+from __future__ import annotations
+
+import mpmath
+import pytest
+
+from analysis.stability import stable_intervals
+from models.params import SERVO_PERIOD, paper_design
+
+T = SERVO_PERIOD
+
+#: k_d five ulps above the cone's (perfect user, paper design) stable end at
+#: a servo delay of 10 ticks (0.9781971456314354): its loop's radius is
+#: 1 + 1.6e-15 (50 digits), numpy.linalg.eigvals says 1 - 4.4e-16.
+KD_EDGE = float.fromhex("0x1.f4d6419b0e1d4p-1")
+
+
+def _exact_radius(d, delay):
+    """Largest root modulus of z^delay (z - 1) + T a kappa(delay), 50 digits."""
+    mpmath.mp.dps = 50
+    T_, c, ct, F, s, kd = (mpmath.mpf(float(d[k])) for k in
+                           ("servo_period", "c", "c_tau", "force", "error_scale", "k_d"))
+    x = F * T_ * c
+    kap = 2 * mpmath.sin(x / 2) * mpmath.cos(delay * x + x / 2) / x
+    g = T_ * s * F * c * kd * (1 - ct) / (1 - kd) * kap
+    coef = [mpmath.mpf(1), mpmath.mpf(-1)] + [mpmath.mpf(0)] * (delay - 1) + [g]
+    return max(abs(r) for r in mpmath.polyroots(coef, maxsteps=200, extraprec=200))
+
+
+def test_enumerated_delay_within_rounding_of_the_circle_is_not_certified():
+    # audit9: the enumeration decided each delay by eigvals' rho < 1 with no
+    # margin and certified the set: here {0..10 ticks}, while the loop at 10
+    # ticks has rho = 1 + 1.6e-15 (unstable) in 50-digit arithmetic
+    d = dict(paper_design("rcm", "perfect"), k_d=KD_EDGE)
+    assert _exact_radius(d, 10) - 1 > 1e-15
+    assert 1 - _exact_radius(d, 9) > 1e-3
+    d.pop("servo_delay")
+    s = stable_intervals("servo_delay", "rcm", "perfect", bounds=(0.0, 11 * T), **d)
+    assert not s.certified and s.to_dict()["certified"] is False
+    assert "NOT certified" in s.describe() and "servo_delay = 0.0333333 s" in s.note
+    assert s.proved_piece(10 * T) is None
+    # the other delays keep proved verdicts (9 ticks stable, 11 unstable)
+    assert s.stable[9] and not s.stable[11]
+
+
+def test_enumeration_of_a_clear_design_stays_certified():
+    # the paper's cone at k_d = 0.5: every delay's radius far from 1; k_d = 0
+    # is the exact root at z = 1 (proved unstable, no margin needed)
+    s = stable_intervals("servo_delay", "rcm", "perfect", k_d=0.5, bounds=(0.0, 6 * T))
+    assert s.certified and s.stable == (True,) * 7 and s.note == ""
+    s0 = stable_intervals("servo_delay", "path", "perfect", k_d=0.0, bounds=(0.0, 3 * T))
+    assert s0.certified and not any(s0.stable)
+
+
+def test_delay_axis_boundary_is_not_certified_when_any_column_is_not():
+    # audit9: the map's boundary method carried the LAST column's flag only
+    from analysis.gainmap import gain_map
+
+    m = gain_map("rcm", "perfect", x=("k_d", KD_EDGE, 0.99, 2),
+                 y=("servo_delay", 0.0, 11 * T, 12))
+    assert "NOT certified at 1 of 2 x values" in m.boundary_method
+
+
+if __name__ == "__main__":  # pragma: no cover
+    pytest.main([__file__, "-q"])
