@@ -277,7 +277,8 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
     if is_coupled(task, user):  # an m x m loop (analysis.coupled_box)
         from .coupled_box import coupled_box_kd
 
-        return coupled_box_kd(task, user, params, tol=tol)
+        return _coupled_rotation_guard(coupled_box_kd(task, user, params, tol=tol),
+                                       task, user, fixed, box)
     if user != "human":
         raise ValueError(f"a range of {tuple(box)} needs user='human' (got {user!r})")
     design = _design(task, user, fixed, func="stable_kd_intervals", exclude=("k_d",))
@@ -386,6 +387,33 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
                      closed=tuple((bool(p["lo_closed"]), False) for p in total),
                      certified=certified, note=note, worst=tuple(worst),
                      box={k: tuple(v) for k, v in box.items()})
+
+
+def _coupled_rotation_guard(res, task, user, fixed, box):
+    """A coupled fixture's box set NOT certified where its per-tick matrices
+    on a moving reference are rounded beyond a tenth of its tolerance
+    (:func:`symbolic.plant_inputs._coupled_rotation_rel`, an estimate;
+    audit9: the check of the scalar loops gave 0 here)."""
+    import dataclasses
+
+    from .stability import _design
+    from .stability.intervals import _rotates
+
+    if not res.certified or not _rotates(task):
+        return res
+    from symbolic.plant_inputs import _rotation_rel
+
+    design = _design(task, user, fixed, func="stable_kd_intervals", exclude=("k_d",))
+    at = {**design, **{a: float(v[0]) for a, v in box.items()}}
+    rel = _rotation_rel(task, user, at, fixtures=True)
+    if rel <= 0.1 * float(res.tolerance):
+        return res
+    note = (f"NOT certified: the fixture's (estimated) per-tick matrices of its moving "
+            f"frame are rounded to a relative {rel:.2g}, above a tenth of the tolerance "
+            f"{float(res.tolerance):g}: the set is that of the matrices as computed; "
+            f"{res.note}")
+    warnings.warn(note, _warning_class(), stacklevel=3)
+    return dataclasses.replace(res, certified=False, note=note)
 
 
 # --------------------------------------------------------------------------

@@ -173,9 +173,12 @@ class _TickFamily(_Family):
         ops.append({a: 0.5 * (box[a][0] + box[a][1]) for a in ax})
         from symbolic.plant_inputs import _rotation_rel
 
-        rel = _rotation_rel(self.task, self.user, dict(self.design, **lo))
+        # a fixture's quadrature factors by an estimate (audit9: the check
+        # took the built-in cone only)
+        rel = _rotation_rel(self.task, self.user, dict(self.design, **lo), fixtures=True)
         if not rel <= _KAPPA_REL_MAX:
-            raise NoFamily(f"the cone's rotation factors are rounded to a relative {rel:.2g} "
+            who = "the cone's" if self.task == "rcm" else "the fixture's (estimated)"
+            raise NoFamily(f"{who} rotation factors are rounded to a relative {rel:.2g} "
                            f"> {_KAPPA_REL_MAX:g} (a large turn per tick), which the tick "
                            f"family's estimated allowance does not cover")
         g1 = [self._tick_op(op, 0.5) for op in ops]

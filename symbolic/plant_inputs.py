@@ -332,6 +332,8 @@ def _rotation_rel(task, user, design, fixtures=False):
     from .plants import _as_task
 
     if fixtures and not isinstance(_as_task(task), str):
+        if getattr(_as_task(task), "m", 1) > 1:  # the m x m per-tick matrices
+            return _coupled_rotation_rel(_as_task(task), user, dict(design))
         return _fixture_rotation_rel(_as_task(task), user, dict(design))
 
     d = dict(design)
@@ -386,6 +388,64 @@ def _fixture_rotation_rel(fixture, user, d):
         q.append(np.array([4.0 * eps * (2.0 * (dd + 1.0) * x + 4.0 + k) / k]))
     with np.errstate(divide="ignore", invalid="ignore"):
         return max(float(np.max(np.where(np.isnan(v), np.inf, v), initial=0.0)) for v in q)
+
+
+def _coupled_rotation_rel(fixture, user, d):
+    """:func:`_rotation_rel` for an ``m > 1`` fixture on a moving reference
+    (the per-tick matrices ``bar B_m(A)``, ``bar B_h(A)`` of
+    :func:`symbolic.fixture_derive.fixture_tick_matrices`: 24-node
+    quadrature of the integrand turned by the frame since the sample), an
+    ESTIMATE normwise (audit9), 0 where there are none (a static reference,
+    ``transport=False`` or ``sigma`` given).
+
+    The scalar one (:func:`_fixture_rotation_rel`) with the turn's
+    derivative taken from the matrices themselves: the argument's rounding
+    ``2 eps (A + 1/2) |x|`` times the rate ``|d kappa/d arg| = |d kappa/d
+    A| / |x|`` is ``2 eps (A + 1/2) |d B/d A|`` (``x`` cancels), and the
+    quadrature's sum rounds like the un-turned integrand ``|B|`` (the static
+    matrix, :func:`symbolic.fixture_mimo.coefficient_model` with
+    ``transport=False``): ``4 eps (2 (A + 1) |dB/dA| + 4 |B| + |bar B(A)|)
+    / |bar B(A)|``, entries' largest magnitudes (``|dB/dA|`` by a central
+    difference of step 1e-3 in the age).  A relative normwise error moves
+    the loop's crossings by about itself: the turn enters ``bar B(A)`` as a
+    rotation whose mean over a tick (``2 sin(x/2)/x``) vanishes only at a
+    whole turn per tick, where this estimate is large; where one entry is
+    near zero the others carry the loop (unlike the scalar ``kappa``).
+    """
+    if d.get("sigma") is not None or d.get("transport", True) is False:
+        return 0.0
+    from .fixture_mimo import _tick_matrices, coefficient_model
+
+    tm = _tick_matrices(fixture, user)
+    if tm is None:
+        return 0.0
+    kd = float(d.get("k_d", 0.0))
+    kw = {k: v for k, v in d.items() if k not in ("k_d", "kind", "sigma", "transport")}
+    kw["k_d"] = kd if 0.0 < kd < 1.0 else 0.5
+    static = coefficient_model(fixture, user, **kw, transport=False)
+    turned = coefficient_model(fixture, user, **kw)
+    st, T, p = turned["st"], turned["T"], turned["p"]
+    args = tuple(float(p[k]) for k in ("c", "c_tau", "k_d", "force", "error_scale",
+                                         "human_gain"))
+    dd, N, L = st.servo_delay_ticks, st.sensor_ticks, st.latency_frames
+    terms = [("m", float(dd + L * N + i), np.asarray(turned["Bm"])[..., i, :, :],
+              np.asarray(static["Bm"])[..., 0, :, :]) for i in range(N)]
+    if user == "human":
+        terms.append(("h", float(dd), np.asarray(turned["Bh"]), np.asarray(static["Bh"])))
+    eps = np.finfo(float).eps
+    h = 1e-3
+    worst = 0.0
+    for term, age, B, B0 in terms:
+        mag = float(np.max(np.abs(B), initial=0.0))
+        if not mag > 0.0:
+            if float(np.max(np.abs(B0), initial=0.0)) > 0.0:
+                return math.inf
+            continue
+        dB = (np.asarray(tm(*args, T, age + h, term)) - np.asarray(tm(*args, T, age - h, term)))
+        der = float(np.max(np.abs(dB))) / (2.0 * h)
+        scale = float(np.max(np.abs(B0), initial=0.0))
+        worst = max(worst, 4.0 * eps * (2.0 * (age + 1.0) * der + 4.0 * scale + mag) / mag)
+    return worst
 
 
 def _coefficients(task, user, p, shape):

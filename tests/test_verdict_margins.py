@@ -70,5 +70,65 @@ def test_delay_axis_boundary_is_not_certified_when_any_column_is_not():
     assert "NOT certified at 1 of 2 x values" in m.boundary_method
 
 
+#: audit6's delay-10 design on the cone: F = 601.39... N m, c = 5 - 19 ulp,
+#: servo delay 10 ticks: the exact kappa(10) = -9.56e-17 (computed +3.8e-15)
+F10, C10 = float.fromhex("0x1.2cb1fef954415p+9"), float.fromhex("0x1.3ffffffffffebp+2")
+
+
+def _kappa(F, c, age):
+    mpmath.mp.dps = 50
+    x = mpmath.mpf(F) * mpmath.mpf(T) * mpmath.mpf(c)
+    return 2 * mpmath.sin(x / 2) * mpmath.cos(age * x + x / 2) / x
+
+
+def test_fixture_mimo_set_of_a_fast_turning_cone_fixture_is_not_certified():
+    # audit9: fixture_mimo_stable_kd_intervals had no rotation check; on the
+    # cone fixture at the delay-10 design (exact T a kappa(10) < 0 for every
+    # k_d > 0: unstable) it certified (0, 0.99999999998)
+    from analysis.mimo import fixture_mimo_stable_kd_intervals
+    from models.fixtures.registry import as_task
+
+    assert _kappa(F10, C10, 10) < 0
+    d = dict(c=C10, c_tau=0.0, force=F10, error_scale=1e3, servo_period=T,
+             servo_delay=10 * T, sensor_period=T, sensor_latency=0.0)
+    s = fixture_mimo_stable_kd_intervals(as_task("cone"), "perfect", **d)
+    assert s.intervals and not s.certified and "rotation factors" in s.note
+    assert s.to_dict()["certified"] is False and "NOT certified" in s.describe()
+
+
+def test_tick_family_refuses_a_fast_turning_cone_fixture():
+    # audit9: robust_ctrl's tick family checked the built-in cone only
+    # (_rotation_rel without fixtures=True); at F = 600 N m, c = 5, 10 ticks
+    # the built-in cone is refused (relative 2.2e-12 > 1e-13) while the cone
+    # fixture's family was built; now both are refused
+    from analysis.robust_bnb import NoFamily, family
+
+    d = dict(c=5.0, c_tau=0.0, force=600.0, error_scale=1e3, servo_period=T,
+             servo_delay=10 * T, sensor_period=T, sensor_latency=0.0,
+             force_filter_hz=10.0, human_delay=0.0, human_gain=0.1)
+    for task in ("rcm", "cone"):
+        with pytest.raises(NoFamily, match="rotation factors"):
+            family(task, "human", d, ("human_gain",), {"human_gain": (0.1, 0.3)})
+
+
+def test_coupled_fixture_rotation_estimate_is_wired():
+    # audit9: for m > 1 (the helix tube: per-tick matrices turned by the
+    # frame since the sample) _rotation_rel(fixtures=True) gave 0; now the
+    # estimate of symbolic.plant_inputs._coupled_rotation_rel: on the paper
+    # tube ~5e-15 (of the order of the scalar fixtures' 4.5e-15), far below
+    # the sets' 1e-10, so the paper tube's set stays certified
+    from analysis.stability import stable_kd_intervals
+    from models.fixtures.registry import as_task
+    from symbolic.plant_inputs import _rotation_rel
+
+    fx = as_task("tube")
+    d = paper_design(fx, "perfect")
+    rel = _rotation_rel(fx, "perfect", d, fixtures=True)
+    assert 1e-15 < rel < 1e-13
+    assert _rotation_rel(fx, "perfect", dict(d, transport=False), fixtures=True) == 0.0
+    d.pop("k_d")
+    assert stable_kd_intervals(fx, "perfect", **d).certified
+
+
 if __name__ == "__main__":  # pragma: no cover
     pytest.main([__file__, "-q"])

@@ -77,8 +77,8 @@ def _delays(param, task, user, design, nominal, bounds):
         # carries the cone's rotation factors as computed (audit7)
         certified = False
         note = (f"{note}; " if note else "") + (f"NOT certified: at {param} = {values[worst]:.6g} s the cone's rotation "
-                f"factors are rounded to a relative {rel[worst]:.2g} (a large turn per tick, "
-                f"{_turn(design, task):.4g} rad), above {_ROTATION_ENUM_REL:g}: the verdicts "
+                f"factors are rounded to a relative {rel[worst]:.2g} ("
+                f"{_turn_text(design, task)}), above {_ROTATION_ENUM_REL:g}: the verdicts "
                 f"are those of the factors as computed")
     return StableSet(parameter=param, intervals=tuple(pieces), method="enumeration",
                      tolerance=0.0, bounds=(lo, hi), dt=dt,
@@ -123,7 +123,13 @@ def _rotates(task):
     from models.fixtures.registry import as_task
 
     t = as_task(task)
-    return t == "rcm" if isinstance(t, str) else getattr(t, "sigma_rate", None) is not None
+    if isinstance(t, str):
+        return t == "rcm"
+    if getattr(t, "m", 1) > 1:  # per-tick matrices on a moving reference (audit9)
+        from symbolic.fixture_derive import local_sigma_rate
+
+        return local_sigma_rate(t) is not None
+    return getattr(t, "sigma_rate", None) is not None
 
 
 def _turn(design, task="rcm"):
@@ -133,6 +139,16 @@ def _turn(design, task="rcm"):
     rate = 1.0 if isinstance(t, str) else float(getattr(t, "sigma_rate", 1.0) or 1.0)
     return (float(design["c"]) * float(design["force"]) * float(design["servo_period"])
             * rate)
+
+
+def _turn_text(design, task):
+    """Why the factors are rounded, in words (the notes)."""
+    from models.fixtures.registry import as_task
+
+    if getattr(as_task(task), "m", 1) > 1:
+        return "the per-tick matrices of a moving frame, an estimate for a fixture"
+    return (f"a large turn per tick: {_turn(design, task):.4g} rad"
+            + ("" if task == "rcm" else ", an estimate for a fixture"))
 
 
 def _rotation_rel_at(task, user, design, fill):
@@ -226,9 +242,8 @@ def _with_rotation_check(result, task, user, design, fill=None):
         return result
     who = "the cone's" if task == "rcm" else "the fixture's"
     why = (f"NOT certified: {who} rotation factors are rounded to a relative "
-           f"{rel:.2g} (a large turn per tick: {_turn(design, task):.4g}"
-           f" rad{'' if task == 'rcm' else ', an estimate for a fixture'}), above a tenth of the tolerance {float(result.tolerance):g}: the set is "
-           f"that of the factors as computed")
+           f"{rel:.2g} ({_turn_text(design, task)}), above a tenth of the tolerance {float(result.tolerance):g}: "
+           f"the set is that of the factors as computed")
     return dataclasses.replace(result, certified=False,
                                note=f"{why}; {result.note}" if result.note else why)
 
