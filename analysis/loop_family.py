@@ -202,6 +202,9 @@ class FamilyCertificate:
     certificate: object
     polytope: object
     dt: float
+    #: True when the caller declared the family's degrees
+    #: (:func:`certify_family`'s ``degrees``); False: found from samples.
+    declared: bool = False
 
     @property
     def certified(self):
@@ -210,13 +213,16 @@ class FamilyCertificate:
 
     @property
     def proof(self):
-        """``"lmi"`` when the claim is proved (a polynomial family, whose
-        Bernstein hull contains it exactly), ``"numerical enclosure"`` when
-        the family is not polynomial in the parameters (the hull plus a
-        remainder estimated from samples), None when not certified."""
+        """``"lmi"`` when the claim is proved: a family polynomial of the
+        degrees its caller declared (``degrees=``), whose Bernstein hull
+        contains it exactly; ``"numerical enclosure"`` when the family is
+        not polynomial in the parameters (the hull plus a remainder
+        estimated from samples) or its degrees were only found from samples
+        (a family that departs from a polynomial between the sample points,
+        e.g. a narrow bump, is taken for one); None when not certified."""
         if not self.certified:
             return None
-        return "lmi" if self.polytope.polynomial else "numerical enclosure"
+        return "lmi" if self.polytope.polynomial and self.declared else "numerical enclosure"
 
     @property
     def claim(self):
@@ -224,7 +230,9 @@ class FamilyCertificate:
         assumption on the time variation."""
         box = ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, lo, hi in zip(
             self.polytope.names, self.polytope.lower, self.polytope.upper))
-        hull = ("" if self.polytope.polynomial else
+        hull = ("" if self.polytope.polynomial and self.declared else
+                " (polynomial degrees found from samples, not declared: a numerical "
+                "enclosure, not a proof)" if self.polytope.polynomial else
                 f" (Bernstein approximation plus a sampled remainder bound "
                 f"{self.polytope.remainder:.2g}: a numerical enclosure, not a proof)")
         return (f"x[k+1] = A(theta[k]) x[k] is exponentially stable for every "
@@ -234,14 +242,14 @@ class FamilyCertificate:
     def to_dict(self):
         """JSON-ready summary."""
         return {"status": self.status, "certified": self.certified, "proof": self.proof,
-                "claim": self.claim, "formulation": self.certificate.formulation,
+                "degrees_declared": self.declared, "claim": self.claim, "formulation": self.certificate.formulation,
                 "dt": self.dt, "vertices": int(self.certificate.n_vertices),
                 "contraction": (None if not math.isfinite(self.certificate.contraction)
                                 else float(self.certificate.contraction))}
 
 
 def certify_family(family, box, *, formulation="common", dt=1.0, max_degree=3,
-                   solver="CLARABEL", margin=1e-7):
+                   solver="CLARABEL", margin=1e-7, degrees=None):
     """LMI certificate of a user's parameter-dependent family over a box.
 
     The family is enclosed in the convex hull of its Bernstein control points
@@ -267,6 +275,15 @@ def certify_family(family, box, *, formulation="common", dt=1.0, max_degree=3,
         Largest polynomial degree tried per parameter (1 to 6).
     solver, margin
         As for :func:`analysis.lmi.common_lyapunov`.
+    degrees : dict, optional
+        ``name -> degree`` (integer, 0 to 6) of a family polynomial in
+        each parameter by construction.  Only then is the claim a proof
+        (``proof == "lmi"``): the degrees of a callable can otherwise only
+        be found from samples (a family ``0.5 + 0.7 exp(-((t - 0.37) /
+        1e-6)^2)`` is constant at every sample point and unstable at ``t =
+        0.37``), and the result says ``"numerical enclosure"``.  A family
+        that does not reproduce its declared degrees on the sample raises
+        RuntimeError.
 
     Returns
     -------
@@ -275,12 +292,16 @@ def certify_family(family, box, *, formulation="common", dt=1.0, max_degree=3,
     Examples
     --------
     ``x+ = [[0.5, theta], [0, 0.5]] x`` with ``|theta| <= 0.3``: certified
-    (``P = diag(1, p)`` works for large ``p``).
+    (``P = diag(1, p)`` works for large ``p``); affine in ``theta``, as
+    declared.
 
     >>> r = certify_family(lambda theta: [[0.5, theta], [0.0, 0.5]],
-    ...                    {"theta": (-0.3, 0.3)})
+    ...                    {"theta": (-0.3, 0.3)}, degrees={"theta": 1})
     >>> r.status, r.proof
     ('certified', 'lmi')
+    >>> certify_family(lambda theta: [[0.5, theta], [0.0, 0.5]],
+    ...                {"theta": (-0.3, 0.3)}).proof
+    'numerical enclosure'
     """
     import control
 
@@ -303,6 +324,14 @@ def certify_family(family, box, *, formulation="common", dt=1.0, max_degree=3,
         raise ValueError(f"max_degree must be an integer in [1, 6], got {max_degree!r}")
     if not callable(family):
         raise TypeError(f"family must be callable, got {type(family).__name__}")
+    deg = None
+    if degrees is not None:
+        if not isinstance(degrees, dict) or set(degrees) != set(names) or any(
+                isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 6
+                for v in degrees.values()):
+            raise ValueError(f"degrees must be a dict with an integer in [0, 6] for each of "
+                             f"{list(names)}, got {degrees!r}")
+        deg = [degrees[k] for k in names]
     fdt = [dt]
 
     def one(theta_row):
@@ -317,7 +346,8 @@ def certify_family(family, box, *, formulation="common", dt=1.0, max_degree=3,
     def fun(theta):
         return np.stack([one(row) for row in np.atleast_2d(theta)])
 
-    poly = bernstein_polytope(fun, names, lower, upper, max_degree=max_degree)
+    poly = bernstein_polytope(fun, names, lower, upper, max_degree=max_degree, degrees=deg)
     solve = common_lyapunov if formulation == "common" else poly_lyapunov
     cert = solve(poly.vertices, solver=solver, margin=margin, perturbation=poly.remainder)
-    return FamilyCertificate(status=cert.status, certificate=cert, polytope=poly, dt=fdt[0])
+    return FamilyCertificate(status=cert.status, certificate=cert, polytope=poly, dt=fdt[0],
+                             declared=deg is not None)

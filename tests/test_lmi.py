@@ -303,6 +303,38 @@ def test_non_polynomial_family_gets_a_remainder():
     _independent_check(fun(x), cert.P, _pairs(31, False))
 
 
+def test_cone_force_box_is_never_taken_for_a_polynomial_family():
+    # audit10: the cone's rotation factors are not polynomial in c F; on a
+    # narrow force box the sampled fit of degree 1 reaches the rounding level
+    # (1.2e-14 at servo delay 10 ticks, force (0.2, 0.200001)), which made the
+    # family "exact" (the corner images, no remainder) and the certificate an
+    # "lmi" proof.  Reference: kappa(10) = 2 sin(x/2) cos(10.5 x)/x, x = c F T,
+    # is not affine in F (its second difference over the box, 50 digits, is
+    # not 0); the family is an approximation with a sampled remainder
+    import mpmath
+
+    T = 1.0 / 300
+    kw = dict(servo_delay=10 * T)
+    box = {"force": (0.2, 0.200001)}
+    poly = plant_polytope("rcm", "perfect", k_d=0.5, box=box, **kw)
+    assert not poly.polynomial and not poly.exact
+    assert poly.remainder == pytest.approx(10 * poly.fit_error)
+    with mpmath.workdps(50):
+        def kap(F):
+            x = 5 * mpmath.mpf(F) * mpmath.mpf(T)
+            return 2 * mpmath.sin(x / 2) * mpmath.cos(10.5 * x) / x
+        lo, hi = (mpmath.mpf(v) for v in box["force"])
+        assert abs(kap(lo) + kap(hi) - 2 * kap((lo + hi) / 2)) > 1e-20
+    r = certify_box("rcm", "perfect", k_d=0.5, box=box, time_variation="frame", **kw)
+    assert r.certified and r.proof == "numerical enclosure"
+    assert "sampled remainder" in r.claim
+    # the tick model covers the factor by its exact ranges: a proof
+    assert certify_box("rcm", "perfect", k_d=0.5, box=box, **kw).proof == "lmi"
+    # the path's force enters polynomially: exact, proved
+    p = plant_polytope("path", "perfect", k_d=0.05, box={"force": (2.0, 2.000001)})
+    assert p.polynomial and p.exact
+
+
 def test_bernstein_rejects_non_polynomial():
     with pytest.raises(RuntimeError, match="not approximated"):
         bernstein_polytope(lambda th: np.exp(3 * th[:, :1, None]), ["x"],

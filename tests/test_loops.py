@@ -392,13 +392,38 @@ def test_certify_family_certified_bound_is_sound():
     """x+ = [[0.5, theta], [0, 0.5]] x: certified for |theta| <= 0.3 (a
     common P exists for every bounded off-diagonal: diag(1, p), p large);
     the certificate's contraction bounds the growth of random switching."""
-    r = certify_family(lambda theta: [[0.5, theta], [0.0, 0.5]], {"theta": (-0.3, 0.3)})
+    r = certify_family(lambda theta: [[0.5, theta], [0.0, 0.5]], {"theta": (-0.3, 0.3)},
+                       degrees={"theta": 1})
     assert r.certified and r.proof == "lmi" and "every sample" in r.claim
+    assert "not a proof" not in r.claim and r.to_dict()["degrees_declared"]
     rng = np.random.default_rng(0)
     x = np.array([1.0, 1.0])
     for _ in range(200):
         x = np.array([[0.5, rng.uniform(-0.3, 0.3)], [0.0, 0.5]]) @ x
     assert np.linalg.norm(x) < 1e-20
+
+
+def test_certify_family_sampled_degrees_are_not_a_proof():
+    """audit10: a callable's degrees found from samples prove nothing between
+    the samples.  A(t) = [[0.5 + 0.7 exp(-((t - 0.37) / 1e-6)^2), 0], [0.1,
+    0.4]] is constant at every sample point (degree 0 found), yet A(0.37) =
+    [[1.2, 0], [0.1, 0.4]] (exactly: exp(0) = 1) has the eigenvalue 1.2 (a
+    triangular matrix).  Before, certified with proof "lmi"; now the result
+    says "numerical enclosure" in its object, claim and JSON.  Declared
+    degrees give "lmi"; a declaration the samples contradict raises."""
+    def bump(t):
+        return [[0.5 + 0.7 * np.exp(-((t - 0.37) / 1e-6) ** 2), 0.0], [0.1, 0.4]]
+
+    assert np.array(bump(0.37))[0, 0] == 1.2
+    r = certify_family(bump, {"t": (0.0, 1.0)})
+    assert r.proof != "lmi"
+    if r.certified:
+        assert r.proof == "numerical enclosure" and "not a proof" in r.claim
+        assert r.to_dict()["proof"] == "numerical enclosure"
+    with pytest.raises(RuntimeError, match="declared degrees"):
+        certify_family(lambda t: [[0.5 * t ** 2]], {"t": (0.0, 1.0)}, degrees={"t": 1})
+    with pytest.raises(ValueError, match="degrees must be"):
+        certify_family(lambda t: [[0.5 * t]], {"t": (0.0, 1.0)}, degrees={"s": 1})
 
 
 def test_certify_family_bad_box():

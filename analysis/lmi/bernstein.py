@@ -116,7 +116,8 @@ def _bernstein_eval(coef, degrees, t):
 
 
 def bernstein_polytope(fun, names, lower, upper, *, max_degree=2,
-                       rtol=1e-8, approx_rtol=1e-4, n_sample=256, seed=0):
+                       rtol=1e-8, approx_rtol=1e-4, n_sample=256, seed=0,
+                       degrees=None):
     """Polytope containing a matrix family over a box (Bernstein form).
 
     Parameters
@@ -142,6 +143,14 @@ def bernstein_polytope(fun, names, lower, upper, *, max_degree=2,
         compared with ``fun``.
     seed : int, optional
         Seed of the test points (``numpy.random.default_rng``).
+    degrees : sequence of int, optional
+        The family's degree in each parameter, as known to the caller (a
+        family polynomial of these degrees by construction): no degree
+        search; the form must still reproduce ``fun`` on the sample (else
+        RuntimeError).  Without it the degrees are *found from samples*: a
+        family that departs from a polynomial only between the sample
+        points is taken for one (:func:`analysis.loops.certify_family`
+        says so).
 
     Returns
     -------
@@ -189,8 +198,16 @@ def bernstein_polytope(fun, names, lower, upper, *, max_degree=2,
         return np.asarray(fun(lo + t * width), dtype=float)
 
     rng = np.random.default_rng(seed)
-    degrees, polynomial = [], True
-    for j in range(p):
+    declared = degrees is not None
+    if declared:
+        degrees = [int(d) for d in degrees]
+        if len(degrees) != p or any(d < 0 for d in degrees):
+            raise ValueError(f"degrees={degrees!r} must give {p} integers >= 0 (one per name)")
+        degrees = [d if width[j] > 0.0 else 0 for j, d in enumerate(degrees)]
+    polynomial = True
+    if not declared:
+        degrees = []
+    for j in range(p if not declared else 0):
         if width[j] == 0.0:
             degrees.append(0)
             continue
@@ -255,6 +272,7 @@ def bernstein_polytope(fun, names, lower, upper, *, max_degree=2,
         raise RuntimeError(
             f"Bernstein form of degrees {tuple(degrees)} misses the matrix "
             f"by {fit / scale:.3g} (relative) at a test point"
+            + (" (the declared degrees)" if declared else "")
         )
     # above the rounding level the form is treated as an approximation
     # (whatever the degree search concluded) and its error is carried

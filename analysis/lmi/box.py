@@ -100,6 +100,18 @@ class RobustCertificate:
         return Pb / (sc[:, None] * sc[None, :])
 
     @property
+    def proof(self):
+        """``"lmi"`` when a certified claim is proved for the vertex matrices
+        (the polytope contains the family: multi-affine, polynomial, or the
+        tick model's exact ranges), ``"numerical enclosure"`` when the family
+        is not polynomial and its Bernstein form's remainder is estimated
+        from samples (:attr:`BernsteinPolytope.remainder`: the cone's force
+        or ``c`` frame-wise), None when not certified."""
+        if not self.certified:
+            return None
+        return "lmi" if getattr(self.polytope, "polynomial", True) else "numerical enclosure"
+
+    @property
     def claim(self):
         """One sentence stating what was (or would be) certified."""
         box = ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, lo, hi in zip(
@@ -274,6 +286,19 @@ def plant_polytope(task, user, *, k_d, box, rtol=1e-8, balance=False,
         fun, names, [box[n][0] for n in names], [box[n][1] for n in names],
         max_degree=n_ticks + 3, rtol=rtol,
     )
+    from symbolic.plants import _moving_frame
+
+    if poly.polynomial and _moving_frame(task, user) and any(
+            n in ("force", "c") and box[n][1] > box[n][0] for n in names):
+        # the rotation factors are not polynomial in c F (audit10): on a narrow
+        # box the sampled fit reaches the rounding level (cone, force (0.2,
+        # 0.200001): fit 1.2e-14, taken for an exact multi-affine family with
+        # no remainder); the form is an approximation, its sampled error the
+        # remainder, and the claim says so
+        from .bernstein import _REMAINDER_FACTOR
+
+        poly = BernsteinPolytope(**{**poly.__dict__, "polynomial": False, "exact": False,
+                                    "remainder": _REMAINDER_FACTOR * poly.fit_error})
     return poly if sc is None else BernsteinPolytope(
         **{**poly.__dict__, "scaling": sc})
 
