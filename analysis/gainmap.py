@@ -322,6 +322,7 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     stable = np.empty((ny, nx), dtype=bool)
     proved = np.empty((ny, nx), dtype=bool)
     notes, n_fallback, n_counted, n_unit, eig_why = set(), 0, 0, 0, set()
+    dts = set()  # the groups' model steps
     n_stein = 0
     label = task if isinstance(task, str) else f"fixture {task.name}"
     update, bar = _make_progress(progress, nx * ny, f"{label}/{user} map")
@@ -351,6 +352,7 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
                                                    chunk_cells=chunk_cells,
                                                    progress=update, verdict=True, **p)
             notes.add(note.split(";")[0])
+            dts.add(dt)
             n_fallback += nfb
             n_counted += v.n_counted
             n_unit += v.n_unit_root
@@ -359,7 +361,10 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
                 eig_why.add(v.note.split("not certified: ", 1)[1].rstrip(")"))
             elif "(eigenvalue radii, not certified: " in v.note:
                 eig_why.add(v.note.split("not certified: ", 1)[1].split(";")[0])
-            rho[rows, cols] = np.broadcast_to(r, rho[rows, cols].shape)
+            if len(groups) == 1 and _fresh(r, rho):
+                rho = r  # the route's own array (one group): no copy
+            else:
+                rho[rows, cols] = np.broadcast_to(r, rho[rows, cols].shape)
             stable[rows, cols] = np.broadcast_to(v.stable, stable[rows, cols].shape)
             proved[rows, cols] = np.broadcast_to(v.proved, proved[rows, cols].shape)
             step[rows, cols] = dt
@@ -389,14 +394,49 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         task=task, user=user, x_name=x[0], y_name=y[0],
         x=_readonly(xs), y=_readonly(ys),
         x_unit=parameter_unit(x[0], task), y_unit=parameter_unit(y[0], task),
-        stable=_readonly(stable), proved=_readonly(proved), spectral_radius=_readonly(rho),
-        convergence_time_s=_readonly(np.where(stable, convergence_time(rho, step), np.inf)),
-        step_s=_readonly(step), boundary=bnd, boundary_method=bmethod,
+        stable=_frozen(stable), proved=_frozen(proved), spectral_radius=_frozen(rho),
+        convergence_time_s=_frozen(_t100(rho, step, stable, dts)),
+        step_s=_frozen(step), boundary=bnd, boundary_method=bmethod,
         boundary_closed=bclosed,
         fixed=MappingProxyType(fixed_out), paper_point=paper_point, method=method_note,
         paper_point_spectral_radius=paper_rho, paper_point_in_map=in_map,
         y_spacing=y_spacing, paper_point_proved=paper_proved,
     )
+
+
+def _fresh(r, like):
+    """True when the route's radii ``r`` can be the map's array as they are:
+    a float64 array of the map's shape (the routes return arrays of their
+    own, referenced nowhere else)."""
+    return (isinstance(r, np.ndarray) and r.dtype == np.float64 and r.shape == like.shape
+            and r.flags.c_contiguous and r.flags.writeable)
+
+
+def _frozen(a):
+    """``a`` (an array this map made and holds alone) made read-only, without
+    the copy of :func:`analysis.map_result._readonly`."""
+    a.flags.writeable = False
+    return a
+
+
+def _t100(rho, step, stable, dts):
+    """``np.where(stable, convergence_time(rho, step), inf)``: the same values
+    (``step ln(100) / -ln(rho)`` on the stable cells with ``0 < rho < 1``, 0 at
+    ``rho = 0``, inf elsewhere) in one array; ``dts`` the groups' steps (one:
+    the product ``step ln(100)`` is that scalar's, the same value as per cell).
+    """
+    num = float(next(iter(dts))) * _LN100 if len(dts) == 1 else step * _LN100
+    with np.errstate(all="ignore"):
+        out = np.log(rho)
+        np.negative(out, out=out)
+        np.divide(num, out, out=out)
+    conv = (rho > 0) & (rho < 1)
+    conv &= stable
+    np.copyto(out, np.inf, where=~conv)
+    zero = rho == 0
+    zero &= stable
+    out[zero] = 0.0
+    return out
 
 
 def _design_point(task, user, method, pp):

@@ -60,8 +60,12 @@ def _dominant_chunk(cs, b, fam, tab, tol=_RHO_TOL):
             return _dominant_taylor(cs, b, z, j, w, fam, tab, tol)
         z, j = _table_start(b, fam, tab)
         steps = _first_steps(fam["nd"], table=True)
-        z, rho, e, st = _newton_dominant(z, cs, fam, steps, step=True)
-        for _ in range(_first_steps(fam["nd"]) - steps):
+        extra = _first_steps(fam["nd"]) - steps
+        # the next step p/p' only where more steps may follow (a complex
+        # division a cell: ~3 ns, 0.12 ms of the README path/perfect map)
+        z, rho, e, *st = _newton_dominant(z, cs, fam, steps, step=extra > 0)
+        st = st[0] if st else None
+        for _ in range(extra):
             # one more step where the next one is not yet at the rounding
             # level (a near-double dominant root, where Newton is slower): up
             # to as many steps there as from the linear start
@@ -166,13 +170,32 @@ def _table_start(b, fam, tab, with_w=False):
     m = b.size
     with np.errstate(all="ignore"):
         if tab["nb"] > 1:
-            t = (np.arcsinh(b * (1.0 / fam["b_scale"])) - tab["u_lo"]) * (1.0 / tab["h"])
-            i0 = np.clip(t.astype(np.int64), 0, tab["nb"] - 1)
-            sc = tab["scale"].take(i0)
-            t = (t - i0) * sc
-            s = np.minimum(np.maximum(t, 0.0).astype(np.int64), sc.astype(np.int64) - 1)
-            j = tab["off"].take(i0) + s
-            w = t - s
+            # t = (asinh(b / b_scale) - u_lo) / h, i0 = clip(int(t), 0, nb - 1),
+            # in place (the same operations)
+            t = np.multiply(b, 1.0 / fam["b_scale"])
+            np.arcsinh(t, out=t)
+            np.subtract(t, tab["u_lo"], out=t)
+            np.multiply(t, 1.0 / tab["h"], out=t)
+            i0 = t.astype(np.int64)
+            np.maximum(i0, 0, out=i0)
+            np.minimum(i0, tab["nb"] - 1, out=i0)
+            t -= i0
+            j = tab["off"].take(i0)
+            # a base interval of one sub-interval (scale 1): t (t - i0) * 1 is
+            # exact, its sub-interval s = 0 (min(max(t, 0), 1 - 1)), so j =
+            # off[i0], w = t; the refined ones (levels > 0) as
+            # s = min(int(max(t sc, 0)), sc - 1), j = off[i0] + s, w = t sc - s
+            fine = tab.get("refined")  # None: every cell as refined
+            r = (np.arange(m) if fine is None else
+                 np.flatnonzero(fine.take(i0)) if fine.any() else None)
+            if r is not None and r.size:
+                sc = tab["scale"].take(i0[r])
+                tr = t[r] * sc
+                s = np.minimum(np.maximum(tr, 0.0).astype(np.int64),
+                               sc.astype(np.int64) - 1)
+                j[r] += s
+                t[r] = tr - s
+            w = t
         else:
             j = np.zeros(m, dtype=np.int64)
             w = np.zeros(m)
@@ -181,7 +204,9 @@ def _table_start(b, fam, tab, with_w=False):
             z = tab["zl"].take(j) + w * (tab["dz"].take(j) + v * (
                 tab["ha"].take(j) * v - tab["hc"].take(j) * w))
         else:
-            z = tab["zl"].take(j) + w * tab["dz"].take(j)
+            z = tab["dz"].take(j)
+            np.multiply(z, w, out=z)  # zl + w dz
+            np.add(z, tab["zl"].take(j), out=z)
     return (z, j, w) if with_w else (z, j)
 
 
@@ -200,7 +225,9 @@ def _newton_dominant(z, cs, fam, steps, step=False):
     csc = [c if isinstance(c, float) else c.astype(complex) for c in cs]
     for _ in range(steps):
         p, dp = _sparse_horner(z, csc, exps)
-        z = z - p / dp
+        # z - p / p' into p's own array (the same operations; the caller's z
+        # is never written)
+        z = np.subtract(z, np.divide(p, dp, out=p), out=p)
     p, dp = _sparse_horner(z, csc, exps)
     rho, e = _disc_bound(z, p, dp, cs, fam)
     if step:

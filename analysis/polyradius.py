@@ -220,8 +220,10 @@ def _verdicts(rho, fbpos, compute, cols, exps, nd, crel, tol=_RHO_TOL):
 
     Returns a dict of flat arrays: ``stable`` (bool, the verdict: ``rho <
     1`` except where a count decided it), ``proved`` (bool), ``certified``
-    (bool: the radius is certified) and the int ``n_counted`` (cells whose
-    verdict a count proved).
+    (bool: the radius is certified), the int ``n_counted`` (cells whose
+    verdict a count proved) and ``unit_rows`` (int64: the positions, among
+    the cells not proved, whose computed rows are exactly ``[1, -1, 0, ...,
+    0]``, i.e. ``z^(n-1) (z - 1)``; every cell not proved is checked).
     """
     flat = np.asarray(rho, dtype=float).reshape(-1)
     certified = np.ones(flat.size, dtype=bool)
@@ -236,6 +238,7 @@ def _verdicts(rho, fbpos, compute, cols, exps, nd, crel, tol=_RHO_TOL):
         return dict(stable=np.ones(flat.size, dtype=bool),
                     proved=np.ones(flat.size, dtype=bool), certified=certified,
                     n_counted=0)
+    unit = []  # positions whose rows are computed as exactly z^(n-1) (z - 1)
     if todo.size:
         from .polycluster import _count_inside
 
@@ -250,6 +253,7 @@ def _verdicts(rho, fbpos, compute, cols, exps, nd, crel, tol=_RHO_TOL):
                 on = np.zeros(pos.size, dtype=bool)
                 if cols.size >= 2 and cols[1] == 1:
                     on = (cv[:, 1] == -1.0) & np.all(cv[:, 2:] == 0.0, axis=1)
+                    unit.append(pos[on & (cv[:, 0] == 1.0)])
                 pos = pos[~on]
                 if not pos.size:
                     continue
@@ -258,7 +262,11 @@ def _verdicts(rho, fbpos, compute, cols, exps, nd, crel, tol=_RHO_TOL):
                 stable[got] = count[ok] == nd
                 proved[got] = True
                 n_counted += int(got.size)
-    return dict(stable=stable, proved=proved, certified=certified, n_counted=n_counted)
+    # every cell not proved had its rows checked: the caller's structural
+    # proof of the root at z = 1 (analysis.spectral._unit_root_rows) reads them
+    unit = np.concatenate(unit) if unit else np.zeros(0, dtype=np.int64)
+    return dict(stable=stable, proved=proved, certified=certified, n_counted=n_counted,
+                unit_rows=unit)
 
 
 def _count_verdicts(co, crel):

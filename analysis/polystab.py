@@ -449,9 +449,17 @@ def _disc_bound(z, p, dp, cs, fam):
         _prof.work("r", 9 * z.size, 9)
     S, dS = _sparse_horner(az, [abs(c) for c in cs], fam["exps"])
     gamma = 10.0 * (nd + 1) * np.finfo(float).eps + fam.get("crel", 0.0)
-    den = np.abs(dp) - gamma * dS
+    # den = |p'| - gamma S', e = nd (|p| + gamma S) / den (1 + 16 u) (nan where
+    # den <= 0, then inf), in place: the same operations in the same order
+    den = np.abs(dp)
+    np.subtract(den, np.multiply(dS, gamma, out=dS), out=den)
+    np.copyto(den, np.nan, where=~(den > 0))
+    e = np.abs(p)
+    np.add(e, np.multiply(S, gamma, out=S), out=e)
+    np.multiply(e, nd, out=e)
+    np.divide(e, den, out=e)
     # (1 + 16 u): the rounding of these few operations, so e is an upper bound
-    e = nd * (np.abs(p) + gamma * S) / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
+    np.multiply(e, 1.0 + 16.0 * _U, out=e)
     e[~np.isfinite(e)] = np.inf
     return az, e
 

@@ -376,13 +376,23 @@ def _unit_root_rows(task, user, timing, cont, shape, rho, v):
     pos = np.flatnonzero(cand.reshape(-1))
     if not pos.size:
         return
-    sub = {k: (float(val) if np.ndim(val) == 0
-               else np.broadcast_to(val, shape).reshape(-1)[pos])
-           for k, val in cont.items()}
-    coef, _ = _coefficients(task, user, timing, sub)
-    coef = np.asarray(coef, dtype=float)
-    coef = np.broadcast_to(coef, (pos.size, coef.shape[-1]))
-    ok = (coef[:, 0] == 1.0) & (coef[:, 1] == -1.0) & np.all(coef[:, 2:] == 0.0, axis=1)
+    unit = v.get("unit_rows")
+    if unit is not None:
+        # the verdicts checked every cell not proved on the same closed-form
+        # rows (analysis.polyradius._verdicts: its rows are the dense ones'
+        # values, bitwise), so the rows need not be computed again here
+        ok = np.zeros(cand.size, dtype=bool)
+        ok[unit] = True
+        ok = ok[pos]
+    else:
+        sub = {k: (float(val) if np.ndim(val) == 0
+                   else np.broadcast_to(val, shape).reshape(-1)[pos])
+               for k, val in cont.items()}
+        coef, _ = _coefficients(task, user, timing, sub)
+        coef = np.asarray(coef, dtype=float)
+        coef = np.broadcast_to(coef, (pos.size, coef.shape[-1]))
+        ok = (coef[:, 0] == 1.0) & (coef[:, 1] == -1.0) & np.all(coef[:, 2:] == 0.0,
+                                                                   axis=1)
     if not np.any(ok):
         return
     got = np.unravel_index(pos[ok], shape) if shape else ()

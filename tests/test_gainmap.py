@@ -105,6 +105,26 @@ def test_map_convergence_time_uses_the_frame_period():
         m.convergence_time_s, (1 / 30) * math.log(100) / -np.log(m.spectral_radius))
 
 
+@pytest.mark.parametrize("y", [("k_d", 0.0, 0.99, 7), ("sensor_period", 1 / 500, 1 / 50, 4)])
+def test_map_convergence_time_cell_by_cell(y):
+    # every cell against the definition t = step ln 100 / -ln rho (libm's log
+    # per cell) where the verdict is stable, inf elsewhere: the k_d = 0 row
+    # (rho = 1 exactly), unstable cells, and a timing axis whose groups have
+    # their own step (the sensor period)
+    m = gain_map("path", "perfect", x=("force", 0.5, 30.0, 5), y=y, boundary=False)
+    assert (~m.stable).any() and m.stable.any()
+    if y[0] == "sensor_period":
+        assert np.unique(m.step_s).size == 4
+    for t, r, st, dt in zip(m.convergence_time_s.ravel(), m.spectral_radius.ravel(),
+                            m.stable.ravel(), m.step_s.ravel()):
+        if st and 0.0 < r < 1.0:
+            assert t == pytest.approx(dt * math.log(100.0) / -math.log(r), rel=1e-14)
+        else:
+            assert t == (0.0 if st and r == 0.0 else math.inf)
+    for a in (m.stable, m.proved, m.spectral_radius, m.convergence_time_s, m.step_s):
+        assert not a.flags.writeable
+
+
 # -------------------------------------------- certified polynomial engine
 @pytest.mark.parametrize("task,user,kw,shape", [
     # n = 47 (45-tick human delay), sparse polynomial
