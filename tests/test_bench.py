@@ -25,11 +25,23 @@ KEYS = (
 
 
 @pytest.mark.slow  # a dozen fresh processes
-def test_bench_json_smoke():
+def test_bench_json_smoke(monkeypatch):
+    from bench import startup
+
     path = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", "bench.py")
     spec = importlib.util.spec_from_file_location("_script_bench", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
+    # the untimed warm-up main job (it fills the derivation cache before the
+    # timed runs) recorded, not run: a gain_map.py job of 2.5 s of CPU (main
+    # process and two workers) that no figure below reads.  The timed job and
+    # every other program still run as fresh processes.
+    warmups, timed = [], []
+    run_timed = startup._run_timed
+    monkeypatch.setattr(startup, "_run", lambda args, cache=None, shipped=True:
+                        warmups.append((list(args), cache, shipped)) or 0.0)
+    monkeypatch.setattr(startup, "_run_timed", lambda args, cache=None, shipped=True:
+                        timed.append(list(args)) or run_timed(args, cache, shipped))
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         rc = mod.main(["--json", "--map-n", "12", "--baseline-cells", "4",
@@ -61,6 +73,9 @@ def test_bench_json_smoke():
     assert all(isinstance(v, float) and math.isfinite(v) and v > 0
                for v in out["cli_cold_s"].values())
     assert out["main_job_uncached_s"] is None and out["cli_uncached_s"] is None
+    # the warm-up is the timed job itself, in this environment's cache
+    assert warmups == [(timed[0], None, True)] and timed[0][0] == "gain_map.py"
+    assert timed[0][timed[0].index("--n") + 1] == "4"
     assert out["cli_derived_s"] is None and out["validate_s"] is None
     assert set(out["cli_cold_cpu_s"]) == set(out["cli_cold_s"])
     assert all(v is None or v > 0 for v in out["cli_cold_cpu_s"].values())
