@@ -9,14 +9,23 @@ from symbolic.report import DERIVATION_PATH, derivation_markdown, write_derivati
 
 
 @pytest.mark.slow  # the whole sympy derivation and report: ~9 s
-def test_committed_derivation_equals_regenerated(tmp_path):
+def test_committed_derivation_equals_regenerated(tmp_path, monkeypatch):
+    import symbolic.report as report
+
     text = derivation_markdown()
     committed = Path(DERIVATION_PATH).read_text(encoding="utf-8")
     assert committed == text, (
         "symbolic/DERIVATION.md is stale: regenerate with "
         "python -c \"import symbolic.report as r; r.write_derivation()\"")
-    # the writer produces exactly that text, atomically (no temp file left)
+    # the writer produces exactly that text, atomically (no temp file left).
+    # It generates the text by derivation_markdown, here the text above
+    # (a second generation, with the derivations in memory, is 1.2-1.7 s of
+    # sympy printing): the call is counted, the text must be written as is
+    calls = []
+    monkeypatch.setattr(report, "derivation_markdown",
+                        lambda: calls.append(1) or text)
     out = write_derivation(tmp_path / "D.md")
+    assert calls == [1]
     assert out.read_text(encoding="utf-8") == text
     assert sorted(p.name for p in tmp_path.iterdir()) == ["D.md"]
 
