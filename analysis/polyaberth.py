@@ -3,8 +3,10 @@ r"""The node roots of the one-parameter table route (:mod:`analysis.polytable`).
 Roots of the family's core polynomial at the table's nodes
 (:func:`_family_roots`): companion eigenvalues of the exactly scaled
 polynomial (:func:`_scaled_roots`), or the Aberth-Ehrlich iteration
-(:func:`_aberth`) from the roots at the nearest known node, then from the
-nearest on the other side (:func:`_roots_from_known`).  Warm starts and
+(:func:`_aberth`; on the outer roots only above core degree
+``_OUTER_MIN_DEGREE``, :func:`_aberth_outer`) from the roots at the nearest
+known node, then from the nearest on the other side
+(:func:`_roots_from_known`).  Warm starts and
 separating radii only: nothing is concluded from them (the certificates are
 the counts of :mod:`analysis.polytable`).
 
@@ -24,10 +26,12 @@ def _family_roots(fam, b, start=None, other=None):
     """Roots of the family's core polynomial at parameters ``b``.
 
     Companion eigenvalues (:func:`_scaled_roots`), or (``start``: the roots
-    at the nearest known parameter) :func:`_aberth` from them; the rows that
-    do not converge take :func:`_aberth` from ``other`` (the roots at the
-    nearest known parameter on the other side, rows of NaN where there is
-    none: a real dominant pair that turns complex between the two, which
+    at the nearest known parameter) :func:`_aberth` from them (from core
+    degree ``_OUTER_MIN_DEGREE`` on :func:`_aberth_outer`, the outer roots
+    only); the rows that do not converge take :func:`_aberth` (every root)
+    from ``other`` (the roots at the nearest known parameter on the other
+    side, rows of NaN where there is none: a real dominant pair that turns
+    complex between the two, which
     Aberth's iteration from the conjugate pair does not reach, its iterates
     staying conjugate), then companion eigenvalues.  Warm starts and
     separating radii of the table only; nothing is concluded from them (the
@@ -41,7 +45,10 @@ def _family_roots(fam, b, start=None, other=None):
     cvals = fam["c0"][None, :] + b[:, None] * fam["r"][None, :]
     if start is None or fam["nd"] < _ABERTH_MIN_DEGREE:
         return _scaled_roots(cvals, fam["cols"], fam["nd"])
-    z, conv = _aberth(cvals, fam["exps"], start)
+    if fam["nd"] >= _OUTER_MIN_DEGREE:  # the outer roots (what the table uses)
+        z, conv = _aberth_outer(cvals, fam["exps"], start)
+    else:
+        z, conv = _aberth(cvals, fam["exps"], start)
     bad = np.flatnonzero(~conv)
     if bad.size and other is not None:
         has = np.isfinite(other[bad, 0])
@@ -185,4 +192,88 @@ def _aberth(cvals, exps, z):
             live = live[~done]
             if not live.size:
                 break
+    return z, conv
+
+
+#: Roots :func:`_aberth_outer` iterates on (the outermost of the start), and
+#: the smallest degree that takes it instead of :func:`_aberth` (below it
+#: the inner roots are few and the full iteration costs little more).
+_OUTER_ROOTS = 8
+_OUTER_MIN_DEGREE = 24
+
+
+def _aberth_outer(cvals, exps, z):
+    r""":func:`_aberth` on the ``_OUTER_ROOTS`` outermost roots of the start
+    only; the other roots of the start stay fixed during the iteration (they
+    enter each outer root's correction ``sum_j 1 / (z_i - z_j)`` as they are)
+    and take one Newton step at the end.  Returns ``(z, converged)``, the
+    roots of each row in the start's order of decreasing modulus.
+
+    What the table's nodes use of their roots: the dominant root or pair and
+    its kind, the next moduli (separating radii), and starts for the next
+    nodes; nothing is concluded from them (the certificates are the counts,
+    :func:`analysis.polytable._certify_intervals`).  Aberth's correction with
+    inexact fixed roots still has every root of ``p`` as a fixed point (``p =
+    0`` there; the correction is Newton's step on ``p / prod_j (z - z_j)``,
+    a function with the same simple root), so the outer roots converge as
+    before; the inner ones are a warm start's quality (one Newton step from
+    the neighbouring node's, whose roots move little: the delay line's ring).
+    A row is converged as :func:`_aberth` has it (the ``_ABERTH_TOP``
+    outermost to ``_ABERTH_TOL`` of their modulus, no other iterated root
+    reaching them by its step), and where no fixed root reaches them by its
+    final Newton step (``|z_j| + |p/p'| < min`` of the top moduli: a root of
+    the start's inner part that grew past the outer ones is not converged).
+
+    Measured on the README path/human table (degree 47): from companion
+    roots every 8th node, the same 53 of 56 rows converged as with every
+    root iterated, the dominant roots and separating radii within 4.4e-16 of
+    its; the call 2.3 -> 1.0 ms (load ~3).  With companion roots every 16th
+    node (``polytable._STRIDES``) the table took 9.5-10.0 -> 6.2-6.9 ms
+    (load 6, alternating processes, min of 40).  On random delay lines the
+    next modulus (the separating radii's input; the counts certify them) was
+    within 6e-4 of the companion eigenvalues' on converged rows.  A row whose
+    top moduli are one ring of near-equal moduli (a delay line without a
+    dominant root) is refused more often than by :func:`_aberth` (its fixed
+    ring roots fail the final check): it takes the other side's start, then
+    companion roots."""
+    z = np.array(z, dtype=complex)
+    m, nd = z.shape
+    K = _OUTER_ROOTS
+    z = np.take_along_axis(z, np.argsort(-np.abs(z), axis=1), axis=1)
+    conv = np.zeros(m, dtype=bool)
+    live = np.arange(m)
+    diag = np.arange(K)
+    top_k = min(_ABERTH_TOP, K)
+    with np.errstate(all="ignore"):
+        for _ in range(_ABERTH_ITER):
+            zl = z[live]
+            zo = zl[:, :K]
+            p, dp = _p_and_dp(zo, cvals[live], exps)
+            w = p / dp
+            d = zo[:, :, None] - zl[:, None, :]  # (rows, K, nd): z_i - z_j
+            d[:, diag, diag] = np.inf  # j = i: no term
+            corr = w / (1.0 - w * (1.0 / d).sum(axis=2))
+            z[live, :K] = zo - corr
+            az = np.abs(zo)
+            top = az >= np.sort(az, axis=1)[:, -top_k, None]
+            ac = np.maximum(np.abs(corr), np.abs(w))
+            thr = np.where(top, az, np.inf).min(axis=1, keepdims=True)
+            done = (np.all(np.where(top, ac <= _ABERTH_TOL * az,
+                                    az + ac < thr * (1.0 - 1e-9)), axis=1)
+                    & np.all(np.isfinite(z[live, :K]), axis=1))
+            conv[live[done]] = True
+            live = live[~done]
+            if not live.size:
+                break
+        # the fixed roots: one Newton step; none may reach the outer ones
+        rows = np.flatnonzero(conv)
+        if rows.size:
+            zf = z[rows, K:]
+            p, dp = _p_and_dp(zf, cvals[rows], exps)
+            w = p / dp
+            thr = np.sort(np.abs(z[rows, :K]), axis=1)[:, -top_k]
+            held = (np.all(np.abs(zf) + np.abs(w) < thr[:, None] * (1.0 - 1e-9), axis=1)
+                    & np.all(np.isfinite(w), axis=1))
+            z[rows, K:] = zf - w
+            conv[rows[~held]] = False
     return z, conv

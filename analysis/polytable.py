@@ -73,10 +73,15 @@ _TABLE_BASE = 64
 #: then by Aberth's iteration from the nearest nodes' roots (every
 #: ``_STRIDES[1]``-th, ..., then the others and the refinement nodes,
 #: :func:`_family_roots`).  Companion roots of the 47-state loop cost ~0.3
-#: ms a node, Aberth's 3-5 iterations ~0.03 ms a node plus ~0.1 ms an
-#: iteration; (32, 8, 1) was slower on the README path/human table (4 of 6
-#: nodes 8 apart did not converge: 13.3-17 against 10.6-11.7 ms).
-_STRIDES = (8, 1)
+#: ms a node; Aberth's iteration on the outer roots only
+#: (:func:`analysis.polyaberth._aberth_outer`) a few hundredths.  README
+#: path/human table (load 7, min of 40): (8, 1) 7.7-7.9 ms, 10 companion
+#: rows; (16, 1) 6.6-6.7 ms, 7 (the other side decides 1 of the 3 rows that
+#: do not converge from the nearest node); (32, 1) 9.3 ms, 13; (16, 4, 1)
+#: 7.4-7.9 ms; with every root iterated (8, 1) was the fastest, (32, 8, 1)
+#: slower (4 of 6 nodes 8 apart did not converge: 13.3-17 against 10.6-11.7
+#: ms).
+_STRIDES = (16, 1)
 
 #: Refinement levels of a base interval whose certificate fails somewhere:
 #: it is split into 2**level sub-intervals, level by level in this sequence.

@@ -144,6 +144,34 @@ def test_family_roots_take_the_other_side_where_the_pair_turns_real():
     np.testing.assert_allclose(top, [0.75, 0.85], rtol=1e-12)
 
 
+def test_outer_aberth_converged_rows_hold_the_outer_roots():
+    # the table's node roots above degree 24 (analysis.polyaberth._aberth_outer:
+    # the 8 outermost iterated, the others fixed, then one Newton step) from
+    # the roots of a neighbouring delay line (coefficients scaled by 1e-3 ..
+    # 3): where a row is reported converged, its 3 outermost moduli equal
+    # the companion eigenvalues' (reference) to 1e-9.  A start whose inner
+    # part holds a root that grew past the outer ones must be reported not
+    # converged: with the fixed roots' final check dropped, 8 of these 120
+    # rows are falsely converged (measured); the near starts (1e-3, 3e-2)
+    # converge as with every root iterated (49 of 52, measured)
+    from analysis.polystab import _companion_roots
+    from test_polydelay import _delay_lines
+
+    rng = np.random.default_rng(5)
+    cv, exps, nd, roots = _delay_lines(rng, 120, 40)
+    assert nd >= _pab._OUTER_MIN_DEGREE
+    scale = rng.choice([1e-3, 3e-2, 0.3, 1.0, 3.0], (cv.shape[0], 1))
+    cv2 = cv.copy()
+    cv2[:, 1:] *= 1.0 + scale
+    ref = _companion_roots(cv2, nd - exps, nd)
+    z, conv = _pab._aberth_outer(cv2, exps, roots)
+    top = np.sort(np.abs(z), axis=1)[:, -3:]
+    top_ref = np.sort(np.abs(ref), axis=1)[:, -3:]
+    np.testing.assert_allclose(top[conv], top_ref[conv], rtol=1e-9)
+    near = scale[:, 0] <= 3e-2
+    assert conv[near].mean() >= 0.9
+
+
 def test_dominant_slope_against_a_central_difference():
     # dz/du of the dominant root, u = asinh(b / b_scale): against the central
     # difference of numpy.roots' dominant root at u +- 1e-6 (complex pair,
