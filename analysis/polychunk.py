@@ -93,7 +93,24 @@ def _dominant_taylor(cs, b, z, j, w, fam, tab, tol):
     gave the step itself).  The certificate is :func:`_dominant_chunk`'s
     with this disc: it holds a root (its own theorem), the rest unchanged.
     The cells of a pair-certified interval (:func:`_pair_table`) take
-    :func:`_pair_cells` where this is not accepted."""
+    :func:`_pair_cells` where this is not accepted.
+
+    The disc's magnitude sums ``S``, ``S'`` come from the table's bounds per
+    bin (:func:`_magnitude_table`, one lookup a cell instead of a sparse
+    Horner evaluation of ``|c_k|`` at ``|z|``) where the cell's ``|z|`` is
+    below its bin's ``A``; the pair's rows take their own.  The disc from a
+    bound is at least the one from the sums (every operation of
+    :func:`analysis.polystab._step_disc` is monotone in ``S``, ``S'``, and
+    so is its rounding), so a cell accepted with it, whose iterate is real
+    or more than ``e`` off the real axis, is accepted with the sums' disc
+    too (:func:`_interval_ok`'s conditions are monotone in ``e`` there);
+    every other cell takes the sums' disc (:func:`_exact_discs`): the
+    same cells are accepted with the same radii as from the sums, and the
+    returned ``e`` of an accepted cell may be the bound's (a valid, wider
+    disc).  README path/human map, its 5 chunks (alternating in one
+    process, min of 40, load 8): 12.3 / 9.6 -> 9.6 / 9.1 ms; 1 147 of 42 686
+    row evaluations (the pair's rows) took their own sums, 0 cells a second
+    disc."""
     nd, m = fam["nd"], z.size
     steps = _first_steps(nd, table=True)
     pg = tab.get("pgood")
@@ -111,7 +128,15 @@ def _dominant_taylor(cs, b, z, j, w, fam, tab, tol):
         prow = np.zeros(z.size, dtype=bool)
         prow[pc] = True
         prow[m:] = True
-    z, rho, e, s_prev, s_last = _newton_taylor(z, csx, fam, steps)
+    # the magnitude sums' bounds per table bin (the pair's rows: their own)
+    if "mag" not in tab:
+        tab["mag"] = _magnitude_table(fam, tab)
+    bins = j * _MAG_BINS + np.minimum((w * _MAG_BINS).astype(np.int64), _MAG_BINS - 1)
+    if pc.size:
+        bins[pc] = -1
+        bins = np.concatenate([bins, np.full(z.size - m, -1, dtype=np.int64)])
+    z, rho, e, s_prev, s_last, parts = _newton_taylor(z, csx, fam, steps, (bins, *tab["mag"]),
+                                                      parts=True)
     normal = _first_steps(nd) - steps
     for it in range(_NEWTON_MAX_ITER - steps if pc.size else normal):
         # one more step where the next one is not yet at the rounding level
@@ -125,8 +150,21 @@ def _dominant_taylor(cs, b, z, j, w, fam, tab, tol):
             break
         csm = [c if isinstance(c, float) else c[more] for c in csx]
         s_prev[more] = s_last[more]
-        z[more], rho[more], e[more], _, s_last[more] = _newton_taylor(z[more], csm, fam, 1)
+        z[more], rho[more], e[more], _, s_last[more], pm = _newton_taylor(
+            z[more], csm, fam, 1, (bins[more], *tab["mag"]), parts=True)
+        for a, x in zip(parts, pm):
+            a[more] = x
     ok = _interval_ok(cs, b, z[:m], rho[:m], e[:m], j, fam, tab, tol)
+    # the disc from the cells' own sums wherever the bound's could decide
+    # otherwise: not accepted, or a complex iterate within e of the real axis
+    # (its k); elsewhere acceptance holds with it as with the bound's (every
+    # condition of _interval_ok is monotone in e there): the same cells
+    redo = np.flatnonzero((bins[:m] >= 0) & (~ok | ((z.imag[:m] != 0.0)
+                                                    & ~(np.abs(z.imag[:m]) > e[:m]))))
+    if redo.size:
+        e[redo] = _exact_discs(cs, [a[:m] for a in parts], redo, fam)
+        ok[redo] = _interval_ok([c if isinstance(c, float) else c[redo] for c in cs], b[redo],
+                                z[redo], rho[redo], e[redo], j[redo], fam, tab, tol)
     if pc.size:
         csp = [c if isinstance(c, float) else c[pc] for c in cs]
         rp, okp, zp, ep = _pair_cells(csp, b[pc], j[pc], cen, (z[pc], rho[pc], e[pc]),
@@ -138,12 +176,15 @@ def _dominant_taylor(cs, b, z, j, w, fam, tab, tol):
     return rho, ok, z, e, j
 
 
-def _newton_taylor(z, cs, fam, steps):
+def _newton_taylor(z, cs, fam, steps, sb=None, parts=False):
     """``steps >= 1`` Newton steps from ``z``; returns ``(z, |z|, e, s1, s2)``:
     ``e`` the radius of :func:`analysis.polystab._step_disc` about the final
     ``z`` (from the last step's ``p``, ``p'`` and ``S``, ``S'`` at the point
     it started from), ``s1``, ``s2`` the moduli of the last two steps
-    (``s1`` nan after one step)."""
+    (``s1`` nan after one step).  With ``sb`` (:func:`_magnitude_sums`' bins
+    and table) ``S``, ``S'`` are its upper bounds where they apply, so ``e``
+    is at least the radius from the sums themselves; with ``parts`` also
+    ``(|p'|, |z0|, s2)`` of the last step (:func:`_exact_discs`)."""
     exps = fam["exps"]
     csc = [c if isinstance(c, float) else c.astype(complex) for c in cs]
     s1 = s2 = None
@@ -156,9 +197,101 @@ def _newton_taylor(z, cs, fam, steps):
     if steps == 1:
         s1 = np.full(z.shape, np.nan)
     az0 = np.abs(z0)
-    S, dS = _sparse_horner(az0, [abs(c) for c in cs], exps)
-    e = _step_disc(np.abs(dp), az0, s2, S, dS, fam["nd"], fam.get("crel", 0.0))
+    adp = np.abs(dp)
+    if sb is None:
+        S, dS = _sparse_horner(az0, [abs(c) for c in cs], exps)
+    else:
+        S, dS = _magnitude_sums(az0, cs, exps, *sb)
+    e = _step_disc(adp, az0, s2, S, dS, fam["nd"], fam.get("crel", 0.0))
+    if parts:
+        return z, np.abs(z), e, s1, s2, (adp, az0, s2)
     return z, np.abs(z), e, s1, s2
+
+
+#: Bins a table interval is split into (in its coordinate ``w``) for the
+#: magnitude sums' bounds (:func:`_magnitude_table`).
+_MAG_BINS = 8
+
+#: Relative margin above the warm start's modulus of a bin's ``A``.
+_MAG_MARGIN = 2.0 ** -12
+
+
+def _magnitude_table(fam, tab):
+    r"""Upper bounds of the magnitude sums ``S(a) = sum_k |c_k| a^{e_k}`` and
+    ``S'(a) = sum_k e_k |c_k| a^{e_k - 1}`` per bin of every table interval,
+    for the cells of the interval whose coefficients pass its checks.
+
+    Bin ``q`` of interval ``j`` (``w`` in ``[q, q + 1] / _MAG_BINS``):
+    ``A`` the largest modulus of the warm start (:func:`_table_start`) at
+    the bin's ends and middle, times ``1 + _MAG_MARGIN`` (a cell uses the
+    bound only where its ``|z0| <= A``: the choice of ``A`` sets how many
+    do, not the bound's validity).  ``C_k`` bounds ``|c_k|`` for every cell
+    the interval accepts (:func:`_interval_ok`: ``lo <= b <= hi`` and the
+    computed fit ``|c_k - fl(c0_k + fl(b r_k))| <= allow_k``): ``|c0_k + b
+    r_k|`` is convex in ``b``, at most its larger value at ``lo``, ``hi``;
+    the fit's own rounding adds at most ``u (|c0_k| + 2 |b r_k|) + 2 u
+    allow_k`` and the ends' evaluation as much again, all inside ``C_k =
+    (max_ends |fl(c0_k + fl(b r_k))| + allow_k + 4 u (|c0_k| + 2 b_max
+    |r_k|)) (1 + 8 u)``; the pivot column is ``b`` itself (``C = b_max =
+    max(|lo|, |hi|)``), a constant column its value.  Then ``S(a) <= sum_k
+    C_k A^{e_k}`` for ``a <= A`` (every term increasing in ``a``), and the
+    sums as computed (:func:`analysis.polystab._sparse_horner` of
+    nonnegative terms, fewer than 1e3 roundings: relative error below 1e-12)
+    lie below the computed bound times ``1 + 4e-12``.  Returns ``(A, S,
+    dS)`` over the ``n_intervals * _MAG_BINS`` bins."""
+    from .polystab import _sparse_horner as _horner
+
+    Q = _MAG_BINS
+    n = tab["zl"].size
+    w = np.linspace(0.0, 1.0, 2 * Q + 1)  # bin ends and middles
+    v = 1.0 - w
+    zl, dz = tab["zl"][:, None], tab["dz"][:, None]
+    ha, hc = tab["ha"][:, None], tab["hc"][:, None]
+    with np.errstate(all="ignore"):
+        zs = np.abs(zl + w * (dz + v * (ha * v - hc * w)))  # (n, 2Q + 1)
+        A = np.maximum(np.maximum(zs[:, 0:-1:2], zs[:, 1::2]), zs[:, 2::2])
+        A = (A * (1.0 + _MAG_MARGIN)).ravel()
+        lo, hi = tab["lo"], tab["hi"]
+        bmax = np.maximum(np.abs(lo), np.abs(hi))
+        cols = []
+        for k in range(fam["c0"].size):
+            c0, r, al = fam["c0"][k], fam["r"][k], fam["allow"][k]
+            if k == fam["piv"]:
+                C = bmax
+            elif r == 0.0 and al == 0.0:
+                C = abs(float(c0))
+            else:
+                ends = np.maximum(np.abs(c0 + lo * r), np.abs(c0 + hi * r))
+                C = (ends + al + 4.0 * _U * (abs(c0) + 2.0 * bmax * abs(r))) * (1.0 + 8.0 * _U)
+            cols.append(C if isinstance(C, float) else np.repeat(C, Q))
+        S, dS = _horner(A, cols, fam["exps"])
+        bad = ~(np.isfinite(S) & np.isfinite(dS) & np.isfinite(A))
+        A[bad] = -1.0  # no cell uses a bin without a finite bound
+        return A, S * (1.0 + 4e-12), dS * (1.0 + 4e-12)
+
+
+def _magnitude_sums(az, cs, exps, bins, A, Sb, dSb):
+    """``S``, ``S'`` at ``az`` (the cells' ``|z0|``, bins ``bins``, -1 for
+    none): the bin's bounds (:func:`_magnitude_table`) where ``az <= A``,
+    else the sums of the cells' own ``|c_k|``."""
+    b0 = np.maximum(bins, 0)
+    use = (bins >= 0) & (az <= A.take(b0))
+    S = Sb.take(b0)
+    dS = dSb.take(b0)
+    own = np.flatnonzero(~use)
+    if own.size:
+        S[own], dS[own] = _sparse_horner(
+            az[own], [abs(c) if isinstance(c, float) else np.abs(c[own]) for c in cs], exps)
+    return S, dS
+
+
+def _exact_discs(cs, parts, rows, fam):
+    """:func:`analysis.polystab._step_disc` from the cells' own magnitude
+    sums on ``rows`` (``parts`` from :func:`_newton_taylor`)."""
+    adp, az0, s2 = (x[rows] for x in parts)
+    S, dS = _sparse_horner(az0, [abs(c) if isinstance(c, float) else np.abs(c[rows])
+                                 for c in cs], fam["exps"])
+    return _step_disc(adp, az0, s2, S, dS, fam["nd"], fam.get("crel", 0.0))
 
 
 def _table_start(b, fam, tab, with_w=False):

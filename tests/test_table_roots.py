@@ -258,6 +258,74 @@ def test_table_route_radii_of_a_degree_20_pair_family_against_the_closed_form():
     np.testing.assert_allclose(rho, _closed_form_radius(b), rtol=0, atol=1e-13)
 
 
+def test_magnitude_bounds_hold_against_exact_sums():
+    # analysis.polychunk._magnitude_table: per bin of a table interval, bounds
+    # of S(a) = sum |c_k| a^e_k and S'(a) for every cell the interval accepts
+    # (b in [lo, hi], the computed fit within allow) at a <= A.  Reference:
+    # the sums in exact rational arithmetic (fractions) of the cells' float
+    # coefficients, for cells at the interval's ends with every varying
+    # coefficient 0.999 allow off the fit, away from zero (the largest sums
+    # the checks let through), at a = A and 0.999 A.  With the allowance left
+    # out of the bound (C_k without allow_k), the same cells exceed it
+    from fractions import Fraction
+
+    fam = _pair_family(18, ring_only=True)
+    b = np.concatenate([-np.geomspace(1e-2, 0.05, 40), np.geomspace(1e-2, 0.05, 40)])
+    _, f, tab = _family_table(fam, b)
+    vary = [k for k in range(f["c0"].size) if f["r"][k] != 0.0 and k != f["piv"]]
+    assert len(vary) >= 10
+    allow = np.zeros(f["c0"].size)
+    allow[vary] = 1e-7 * (np.abs(f["c0"][vary]) + np.abs(f["r"][vary]))
+    f = dict(f, allow=allow)
+    A, S, dS = _pch._magnitude_table(f, tab)
+    Q = _pch._MAG_BINS
+    exps = [int(e) for e in f["exps"]]
+
+    def exact(c, a):
+        a = Fraction(float(a))
+        s = sum(abs(Fraction(float(ck))) * a ** e for ck, e in zip(c, exps))
+        ds = sum(e * abs(Fraction(float(ck))) * a ** (e - 1) for ck, e in zip(c, exps) if e)
+        return s, ds
+
+    checked = lost = 0
+    for jj in range(0, tab["zl"].size, 7):
+        for bv in (tab["lo"][jj], tab["hi"][jj]):
+            c = f["c0"] + bv * f["r"]  # fl(c0 + fl(b r)), as the fit check forms it
+            c[f["piv"]] = bv
+            for k in vary:
+                c[k] = c[k] + np.copysign(0.999 * allow[k], c[k])
+                assert abs(c[k] - (f["c0"][k] + bv * f["r"][k])) <= allow[k]
+            for q in (0, Q - 1):
+                i = jj * Q + q
+                for a in (A[i], 0.999 * A[i]):
+                    s, ds = exact(c, a)
+                    assert s <= Fraction(float(S[i])) and ds <= Fraction(float(dS[i]))
+                    checked += 1
+    assert checked >= 30
+    # a cell above its bin's A takes its own sums (not below the exact ones)
+    i = 3 * Q
+    c = f["c0"] + tab["hi"][3] * f["r"]
+    c[f["piv"]] = tab["hi"][3]
+    cs = [np.array([ck]) for ck in c]
+    for az in (A[i] * 1.01, A[i] * 1.3):
+        Sx, dSx = _pch._magnitude_sums(np.array([az]), cs, f["exps"], np.array([i]), A, S, dS)
+        s, ds = exact(c, az)
+        assert s <= Fraction(float(Sx[0])) * (1 + Fraction(1, 10**12))
+        assert ds <= Fraction(float(dSx[0])) * (1 + Fraction(1, 10**12))
+    # the allowance left out: the bound falls below the exact sums
+    f0 = dict(f, allow=np.zeros_like(allow))
+    A0, S0, dS0 = _pch._magnitude_table(f0, tab)
+    for jj in range(0, tab["zl"].size, 7):
+        bv = tab["hi"][jj]
+        c = f["c0"] + bv * f["r"]
+        c[f["piv"]] = bv
+        for k in vary:
+            c[k] = c[k] + np.copysign(0.999 * allow[k], c[k])
+        s, _ = exact(c, A0[jj * Q])
+        lost += s > Fraction(float(S0[jj * Q]))
+    assert lost >= 5
+
+
 def test_taylor_disc_of_one_step_from_a_far_start_holds_the_root():
     # the table route's disc above degree 16 (_newton_taylor: Taylor's bound
     # about the new iterate, no evaluation there): one Newton step from
