@@ -306,7 +306,8 @@ def _rouche_discs(num, den, az, acv, exps, crel):
     return out
 
 
-def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STOP):
+def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STOP,
+            lost=True):
     """Newton from the starts ``z`` (m, C), each start on its own; returns
     ``(z, e)`` folded to ``Im z >= 0``, ``e`` the radius of an inclusion
     disc about ``z`` (inf where not finite).
@@ -328,19 +329,26 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
     A start also stops once it is lost (:func:`_lost_starts`: its iterate
     is not finite, or so far outside every root that it stays outside them
     for the steps left); its disc is not accepted however many steps it
-    takes: ``e = inf``, and no other output depends on its value.
+    takes: ``e = inf``, and no other output depends on its value.  With
+    ``lost=False`` that test is not made (a saving where starts are rarely
+    lost, as from ``T``'s roots in the first pass of
+    :func:`analysis.polydelay._delay_line_radius`: 55 of its 108 871
+    start-steps on the README rcm/human map): such a start then runs its
+    steps and takes the disc of the others, which by the same argument is
+    not accepted either (a disc with ``2 e <= tol |z|`` holds a root, and
+    no root lies near the iterate), so the accepted discs are the same.
     """
     m, C = z.shape
     if C != 1:  # every start on its own row
         zf, ef = _polish(np.repeat(cv, C, axis=0), exps, nd, crel, z.reshape(-1, 1), tol,
-                         steps)
+                         steps, lost=lost)
         return zf.reshape(m, C), ef.reshape(m, C)
     with np.errstate(all="ignore"):
         e = np.full(m, np.inf)
         gone = np.zeros(m, dtype=bool)  # lost starts
         hit = np.zeros(m, dtype=bool)  # stopped by a small step
         s_az, s_as, s_adp = np.empty(m), np.empty(m), np.empty(m)
-        far = _far_bound(cv, exps, nd)[:, 0]
+        far = _far_bound(cv, exps, nd)[:, 0] if lost else None
         # the loop on 1-d arrays (numpy gathers and scatters (m, 1) arrays
         # by the slower multi-dimensional path)
         zf = z[:, 0].copy()
@@ -352,12 +360,15 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
             a_s, a_z = np.abs(step), np.abs(zl)
             zn = zl - step
             stop = a_s <= stop_at * a_z
-            lost = _lost_starts(a_z, a_s, fl, nd, steps - 1 - it) & ~stop
+            if lost:
+                gone_l = _lost_starts(a_z, a_s, fl, nd, steps - 1 - it) & ~stop
+                out = stop | gone_l
+            else:
+                out = stop
             if _prof._REC is not None:  # the step, its modulus, the tests
                 _prof.work("c", 2 * zl.size, 2)
                 _prof.work("f", 2 * zl.size, 2)
-                _prof.work("r", 9 * zl.size, 9)
-            out = stop | lost
+                _prof.work("r", (9 if lost else 3) * zl.size, 9 if lost else 3)
             if not out.any():
                 zl = zn
                 continue
@@ -366,11 +377,16 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
                 ix = live[k]
                 hit[ix] = True
                 s_az[ix], s_as[ix], s_adp[ix] = a_z[k], a_s[k], np.abs(dp[k])
-            gone[live[lost]] = True
-            o = np.flatnonzero(out)
+            if lost:
+                gone[live[gone_l]] = True
+                o = np.flatnonzero(out)
+            else:
+                o = k
             zf[live[o]] = zn[o]
             keep = np.flatnonzero(~out)
-            live, zl, cl, fl = live[keep], zn[keep], _take(cl, keep), fl[keep]
+            live, zl, cl = live[keep], zn[keep], _take(cl, keep)
+            if lost:
+                fl = fl[keep]
             if not live.size:
                 break
         if live.size:
@@ -388,7 +404,7 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
             again = h[~good]
             if again.size and stop_at > _STEP_FINAL:  # on to the former stop
                 za, ea = _polish(_take(cv, again), exps, nd, crel, z[again], tol, steps,
-                                 _STEP_FINAL)
+                                 _STEP_FINAL, lost)
                 z[again] = za
                 e[again] = np.where(np.isfinite(ea[:, 0]), ea[:, 0], -1.0)  # (not redone)
         # the others' (not lost) from p at their iterate
@@ -442,7 +458,7 @@ def _kept_first(keep):
 
 
 def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tries=_TRIES,
-                    steps=_STEPS):
+                    steps=_STEPS, lost=True):
     """Certified spectral radius of cells from several warm starts each.
 
     Parameters
@@ -461,6 +477,9 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tri
         distinct candidate; at most :data:`_TRIES`).
     steps : int
         Newton steps at most per start (:func:`_polish`).
+    lost : bool
+        :func:`_polish`'s test of lost starts (off where the starts lie on
+        or next to the roots: the same accepted discs, fewer operations).
 
     Returns
     -------
@@ -493,7 +512,7 @@ def _cluster_radius(cv, exps, nd, crel, starts, tol=_RHO_TOL, details=False, tri
     r_i, c_i = np.nonzero(fin)
     with _prof.stage("cluster polish", r_i.size):
         zf, ef = _polish(_take(cv, rows[r_i]), exps, nd, crel, starts[rows[r_i], c_i][:, None],
-                         tol, steps)
+                         tol, steps, lost=lost)
     z = np.zeros(fin.shape, dtype=complex)
     e = np.full(fin.shape, np.inf)
     z[r_i, c_i], e[r_i, c_i] = zf[:, 0], ef[:, 0]

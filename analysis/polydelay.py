@@ -124,22 +124,32 @@ def _top_roots(tc, dT):
             disc = b * b - 4.0 * c
             out = np.empty((m, 2), dtype=complex)
             re = disc >= 0
-            s = np.sqrt(np.where(re, disc, 0.0))
-            q = -0.5 * (b + np.where(b >= 0, s, -s))
-            r2 = c / q
-            np.copyto(r2, 0.0, where=q == 0)  # (0 where q = 0, as c / 1 -> 0 did)
+            ov = out.view(np.float64).reshape(m, 2, 2)
             # the real and imaginary parts written in real arithmetic: the
             # real rows (q, 0), (c / q, 0); the complex ones -b / 2 + i y
             # and its conjugate, y = sqrt(-disc) / 2 (the complex expression's
-            # values: its real part is -b / 2 + 0 s, its imaginary 0.5 s)
-            s = np.sqrt(np.where(re, 0.0, -disc))
-            x = -0.5 * b + 0.0 * s
-            y = 0.5 * s
-            ov = out.view(np.float64).reshape(m, 2, 2)
-            ov[:, 0, 0] = np.where(re, q, x)
-            ov[:, 0, 1] = y
-            ov[:, 1, 0] = np.where(re, r2, x)
-            ov[:, 1, 1] = 0.0 - y
+            # values: its real part is -b / 2 + 0 s, its imaginary 0.5 s).
+            # A block of rows all real (all complex) skips the other kind's
+            # values (on such rows y = 0.5 sqrt(0) = +0, 0 - y = +0; q, c / q
+            # are not read)
+            kind = 1 if re.all() else (-1 if not re.any() else 0)
+            if kind >= 0:
+                s = np.sqrt(np.where(re, disc, 0.0)) if kind == 0 else np.sqrt(disc)
+                q = -0.5 * (b + np.where(b >= 0, s, -s))
+                r2 = c / q
+                np.copyto(r2, 0.0, where=q == 0)  # (0 where q = 0, as c / 1 -> 0 did)
+            if kind == 1:
+                ov[:, 0, 0] = q
+                ov[:, 1, 0] = r2
+                ov[:, :, 1] = 0.0
+            else:
+                s = np.sqrt(np.where(re, 0.0, -disc)) if kind == 0 else np.sqrt(-disc)
+                x = -0.5 * b + 0.0 * s
+                y = 0.5 * s
+                ov[:, 0, 0] = np.where(re, q, x) if kind == 0 else x
+                ov[:, 0, 1] = y
+                ov[:, 1, 0] = np.where(re, r2, x) if kind == 0 else x
+                ov[:, 1, 1] = 0.0 - y
             if _prof._REC is not None:  # the closed form: 18 operations, 2 roots
                 _prof.work("r", 16 * m, 16)
                 _prof.work("f", 2 * m, 2)
@@ -245,16 +255,40 @@ def _top2_discs(tc, r, ar, tdev=None):
     pair = np.iscomplexobj(r) and not (r[:, 1].imag == 0).any()
     for j in ((0,) if pair else (0, 1)):
         a = ar[:, j]
-        if j == 0:
-            num = np.abs((r0 + t1) * r0 + t2) + g * ((a + a1) * a + a2)
-            den = np.abs(2.0 * r0 + t1) - g * (2.0 * a + a1)
-        else:
-            num = np.abs((u + t1) * u + t2) + g * ((a + a1) * a + a2)
-            den = np.abs(2.0 * u + t1) - g * (2.0 * a + a1)
+        rj = r0 if j == 0 else u
+        # num = |(r + t1) r + t2| + g ((a + a1) a + a2), den = |2 r + t1| - g
+        # (2 a + a1), updated in place (the same operations, the same values)
+        v = rj + t1
+        v *= rj
+        v += t2
+        num = np.abs(v)
+        w = a + a1
+        w *= a
+        w += a2
+        w *= g
+        num += w
+        v = rj * 2.0
+        v += t1
+        den = np.abs(v)
+        w = a * 2.0
+        w += a1
+        w *= g
+        den -= w
         if tdev is not None:
-            num = num + ((tdev[:, 0] * a + tdev[:, 1]) * a + tdev[:, 2])
-            den = den - (2.0 * tdev[:, 0] * a + tdev[:, 1])
-        d[:, j] = 2.0 * num / np.where(den > 0, den, np.nan) * (1.0 + 16.0 * _U)
+            w = tdev[:, 0] * a
+            w += tdev[:, 1]
+            w *= a
+            w += tdev[:, 2]
+            num += w
+            w = tdev[:, 0] * 2.0
+            w *= a
+            w += tdev[:, 1]
+            den -= w
+        np.copyto(den, np.nan, where=~(den > 0))
+        num *= 2.0
+        num /= den
+        num *= 1.0 + 16.0 * _U
+        d[:, j] = num
     if pair:
         d[:, 1] = d[:, 0]
     elif np.iscomplexobj(r):
@@ -287,23 +321,43 @@ def _margin(R, e, ar, d, tdev, tail, texps):
     16) u``, is in :data:`_SLACK`)."""
     with np.errstate(all="ignore"):
         m, dT = ar.shape
-        gap = np.abs(R[:, None] - ar) - d
-        lt = _rprod(gap)
+        # column by column, updated in place: gap_j = |R - |r_j|| - delta_j,
+        # lt = prod_j gap_j (analysis.polystab._rprod's order), and the
+        # tests (the same operations, so the same values)
+        lt = okg = n_in = None
+        for j in range(dT):
+            a, dj = ar[:, j], d[:, j]
+            gj = R - a
+            np.abs(gj, out=gj)
+            gj -= dj
+            if lt is None:
+                lt, okg = gj, gj > 0
+            else:
+                lt *= gj
+                okg &= gj > 0
+            inside = a + dj < R
+            if n_in is None:
+                n_in = inside.astype(np.int64)
+            else:
+                n_in += inside
         dev = tdev[:, 0].copy()  # sum_j tdev_j R^(dT - j), by Horner
         for j in range(1, dT + 1):
             dev *= R
             dev += tdev[:, j]
-        lt = lt - dev
+        lt -= dev
         if np.all(texps == 0):
             bs = tail.sum(axis=1) if tail.shape[1] != 1 else tail[:, 0].copy()
         else:
             bs = _rsum(tail * R[:, None] ** texps[None, :])
-        ok = (_rall(gap > 0) & (lt > 0) & np.isfinite(bs)
-              & (bs * (1.0 + _SLACK) < _rpow(R, e) * lt * (1.0 - _SLACK)) & (R > 0))
-        inside = ar + d < R[:, None]
-        n_in = inside[:, 0].astype(np.int64)
-        for j in range(1, dT):
-            n_in += inside[:, j]
+        rhs = _rpow(R, e)
+        rhs *= lt
+        rhs *= 1.0 - _SLACK
+        ok = okg
+        ok &= lt > 0
+        ok &= np.isfinite(bs)
+        bs *= 1.0 + _SLACK
+        ok &= bs < rhs
+        ok &= R > 0
     if _prof._REC is not None:
         _prof.work("r", m * (7 * dT + 3 * (dT + 1) + 3 * texps.size + 12),
                    7 + 3 + 3 + 12)
@@ -438,7 +492,7 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             if not z1.size:
                 continue
             zs, es = _polish(cv[rows], exps, nd, crel, z1[:, None].copy(),
-                             steps=_FIRST_STEPS)
+                             steps=_FIRST_STEPS, lost=False)
             z[rows], ez[rows] = zs[:, 0], es[:, 0]
         az = np.abs(z)
         inner = np.minimum(az - ez, ar[:, 0] - d[:, 0])
@@ -455,16 +509,19 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
         # test below fails there): the first candidate on every row without
         # gathers, then the others at once on the rows left (per row the
         # first that holds, as one by one)
-        Rc = _rouche_radii(e, np.where(good, inner, np.nan), lower, q)
-        R0 = Rc[:, 0]
+        # (_rouche_radii's first column on every row, its others on the rows
+        # left: the same values, elementwise)
+        oi = np.where(good, inner, np.nan)
+        R0 = np.maximum(oi * e / (e + q), lower + 0.5 * (oi - lower))
         done, n_in = _margin(R0, e, ar, d, tdev, tail, texps)
         # exactly q roots outside: the outer group's, in the polished discs
         done &= (n_in == dT - q) & (R0 < inner) & (R0 > lower)
         Rbest = np.where(done, R0, np.nan)
         todo = np.flatnonzero(good & ~done)
         if todo.size:
+            Rc = _rouche_radii(e, oi[todo], lower[todo], q[todo])
             nc = Rc.shape[1] - 1
-            Rt = _take(Rc, todo)[:, 1:].T.ravel()  # candidate-major
+            Rt = Rc[:, 1:].T.ravel()  # candidate-major
             ii = np.tile(todo, nc)
             okm, n_in = _margin(Rt, e, _take(ar, ii), _take(d, ii), _take(tdev, ii),
                                 _take(tail, ii), texps)
@@ -473,7 +530,8 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             hit = okm.any(axis=0)
             th = todo[hit]
             done[th] = True
-            Rbest[th] = Rc.ravel()[th * Rc.shape[1] + 1 + np.argmax(okm, axis=0)[hit]]
+            Rbest[th] = Rc.ravel()[np.flatnonzero(hit) * Rc.shape[1] + 1
+                                   + np.argmax(okm, axis=0)[hit]]
     # the rows' results at their places (keep): nan, False, 0 where not done
     rho[keep] = np.where(done, az, np.nan)
     zt[keep] = np.where(done, np.where(cplx, z, z.real + 0j), np.nan + 0j)

@@ -460,7 +460,9 @@ def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
     with _prof.stage("ring starts", pos.size):
         st = _ring_stage_starts(cv, exps, nd)
     with _prof.stage("cluster stage", pos.size):
-        r, z, ok = _cluster_radius(cv, exps, nd, crel, st, tries=1)
+        # (the starts are ring branches and T's root, next to the roots:
+        # no lost-start test, analysis.polycluster._polish)
+        r, z, ok = _cluster_radius(cv, exps, nd, crel, st, tries=1, lost=False)
         sel = pos[ok]
         rho[sel] = r[ok]
         zdom[sel] = z[ok]

@@ -276,18 +276,43 @@ def _start_setup(cv, exps, nd):
         t1 = tc[:, 1]
         t2 = tc[:, 2] if dT == 2 else 0.0
         for k in range(_RADIUS_STEPS + 1):  # Newton on log r along theta*
+            # (in-place updates of fresh temporaries: the same operations and
+            # values; the last pass needs T only, not z T')
             x, y = r * c, r * sn
+            last = k == _RADIUS_STEPS
             if dT == 2:
-                Tr, Ti = (x + t1) * x - y * y + t2, (2.0 * x + t1) * y
-                Dr, Di = (2.0 * x + t1) * x - 2.0 * y * y, (4.0 * x + t1) * y
+                h = x * 2.0
+                h += t1  # 2 x + t1
+                Tr = x + t1
+                Tr *= x
+                Tr -= y * y
+                Tr += t2  # (x + t1) x - y y + t2
+                Ti = h * y
+                if not last:
+                    Dr = h * x
+                    h = y * 2.0
+                    h *= y
+                    Dr -= h  # (2 x + t1) x - (2 y) y
+                    Di = x * 4.0
+                    Di += t1
+                    Di *= y  # (4 x + t1) y
             else:
                 Tr, Ti, Dr, Di = x + t1, y, x, y
-            if k == _RADIUS_STEPS:
+            if last:
                 break
-            T2 = Tr * Tr + Ti * Ti
-            g = e * lr + 0.5 * (np.log(T2) - lb2)  # (log r carried: no log(r))
-            wr = e + (Dr * Tr + Di * Ti) / T2  # Re w = e + Re z T' / T
-            lr = lr - g / np.where(wr > 0.25 * e, wr, e)
+            T2 = Tr * Tr
+            T2 += Ti * Ti
+            g = np.log(T2)
+            g -= lb2
+            g *= 0.5
+            g += e * lr  # e lr + 0.5 (log T2 - lb2)  (log r carried: no log(r))
+            wr = Dr * Tr
+            wr += Di * Ti
+            wr /= T2
+            wr += e  # Re w = e + Re z T' / T
+            np.copyto(wr, float(e), where=~(wr > 0.25 * e))
+            g /= wr
+            lr = lr - g
             r = np.exp(lr)
         argb = np.where(b < 0, np.pi, 0.0)
         chi = e * ts + np.arctan2(Ti, Tr) - argb
@@ -325,34 +350,72 @@ def _branch(S, rows, k, steps=_START_STEPS):
         ck = np.where(k == 0, 1.0, ck)
         ca, sa = c * co - sn * so, sn * co + c * so
         ur, ui = ca * ck - sa * sk, sa * ck + ca * sk
-        ang = tb
         lr = S["lr"][rows]
         rb = S["r"][rows]
+        ang = tb.copy()
         for _ in range(steps):
+            # (the expressions of each step written as in-place updates of
+            # fresh temporaries: the same operations, the same values)
             x, y = rb * ur, rb * ui
             if dT == 2:  # T and z T' in real arithmetic
-                Tr = (x + t1) * x - y * y + t2
-                Ti = (2.0 * x + t1) * y
-                Dr = (2.0 * x + t1) * x - 2.0 * y * y
-                Di = (4.0 * x + t1) * y
+                h = x * 2.0
+                h += t1  # 2 x + t1
+                Tr = x + t1
+                Tr *= x
+                Tr -= y * y
+                Tr += t2  # (x + t1) x - y y + t2
+                Ti = h * y  # (2 x + t1) y
+                Dr = h * x
+                h = y * 2.0
+                h *= y
+                Dr -= h  # (2 x + t1) x - (2 y) y
+                Di = x * 4.0
+                Di += t1
+                Di *= y  # (4 x + t1) y
             else:
                 Tr, Ti, Dr, Di = x + t1, y, x, y
-            T2 = Tr * Tr + Ti * Ti
-            an = (amb - np.arctan2(Ti, Tr)) / e
-            an = an + w * np.round((tb - an) / w)  # on the branch
-            gr = lr - (lb2 - np.log(T2)) / (2.0 * e)  # G / e
+            T2 = Tr * Tr
+            T2 += Ti * Ti
+            an = np.arctan2(Ti, Tr)
+            np.subtract(amb, an, out=an)
+            an /= e  # (amb - atan2(Ti, Tr)) / e
+            t = tb - an
+            t /= w
+            np.round(t, out=t)
+            t *= w
+            an += t  # on the branch: an + w round((tb - an) / w)
+            gr = np.log(T2)
+            np.subtract(lb2, gr, out=gr)
+            gr /= 2.0 * e
+            np.subtract(lr, gr, out=gr)  # G / e = lr - (lb2 - log T2) / (2 e)
             gi = ang - an
-            ie = 1.0 / (e * T2)
-            qr = 1.0 + (Dr * Tr + Di * Ti) * ie  # w / e
-            qi = (Di * Tr - Dr * Ti) * ie
-            qq = qr * qr + qi * qi
-            cr = (gr * qr + gi * qi) / qq
-            ci = (gi * qr - gr * qi) / qq
+            ie = T2 * e
+            np.divide(1.0, ie, out=ie)  # 1 / (e T2)
+            qr = Dr * Tr
+            qr += Di * Ti
+            qr *= ie
+            qr += 1.0  # w / e = 1 + (Dr Tr + Di Ti) ie
+            qi = Di * Tr
+            qi -= Dr * Ti
+            qi *= ie
+            qq = qr * qr
+            qq += qi * qi
+            cr = gr * qr
+            cr += gi * qi
+            cr /= qq
+            ci = gi * qr
+            ci -= gr * qi
+            ci /= qq
             far = ~((qr > 0.25) & (qq < 16.0))  # next to T's roots: the fixed point
-            cr[far], ci[far] = gr[far], gi[far]
+            np.copyto(cr, gr, where=far)
+            np.copyto(ci, gi, where=far)
             cd, sd = _cis_small(-ci)
-            ur, ui = ur * cd - ui * sd, ur * sd + ui * cd
-            ang = ang - ci
+            nr = ur * cd
+            nr -= ui * sd
+            ni = ur * sd
+            ni += ui * cd
+            ur, ui = nr, ni
+            ang -= ci
             lr = lr - cr
             rb = np.exp(lr)
         out = np.empty(rows.size, dtype=complex)
@@ -547,8 +610,10 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
         rows, s0 = rows[fin], s0[fin]
     if not rows.size:
         return rho, zdom, ok
+    # (starts on the ring: no lost-start test, analysis.polycluster._polish,
+    # which changes no accepted disc)
     with _prof.stage("shape polish", rows.size):
-        z0, e0 = _polish(_take(cv, rows), exps, nd, crel, s0[:, None].copy(), tol)
+        z0, e0 = _polish(_take(cv, rows), exps, nd, crel, s0[:, None].copy(), tol, lost=False)
     z0, e0 = z0[:, 0], e0[:, 0]
     with _prof.stage("shape certificate", rows.size):
         c2 = _case_two(P, rows, z0, e0, tol)
@@ -564,7 +629,7 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     else:
         s1 = starts[rl, 1]
     with _prof.stage("shape polish", rl.size):
-        z1, e1 = _polish(_take(cv, rl), exps, nd, crel, s1[:, None].copy(), tol)
+        z1, e1 = _polish(_take(cv, rl), exps, nd, crel, s1[:, None].copy(), tol, lost=False)
     with _prof.stage("shape certificate", rl.size):
         c1, zd = _case_one(P, rl, z0[left], e0[left], z1[:, 0], e1[:, 0], tol)
     sel = rl[c1]

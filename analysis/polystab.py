@@ -126,7 +126,9 @@ def _p_and_dp(z, cvals, exps):
 
     ``cvals`` (m, t) the nonzero coefficients (first = 1, monic) at
     descending exponents ``exps`` (last 0); ``z`` (m, k), or (m,) (one
-    point per row).
+    point per row).  Each ``a * b + c`` is formed as ``t = a * b; t += c``
+    on the fresh product (one temporary instead of two; the same IEEE
+    operations, so the same values, for real and complex arrays).
     """
     cache = {}
     acc = accd = None  # 1 and 0: the leading (monic) term
@@ -143,17 +145,24 @@ def _p_and_dp(z, cvals, exps):
             else:
                 zg1 = _ipow(z, g - 1, cache)
                 accd = g * zg1
-                acc = zg1 * z + c
+                acc = zg1 * z
+                acc += c
                 ops += 3
         elif g == 1:
-            accd = accd * z + acc
-            acc = acc * z + c
+            accd = accd * z
+            accd += acc
+            acc = acc * z
+            acc += c
             ops += 4
         else:
             zg1 = _ipow(z, g - 1, cache)
             zg = zg1 * z
-            accd = accd * zg + g * (acc * zg1)
-            acc = acc * zg + c
+            t = acc * zg1
+            t *= g  # (g * x: the product commutes, bitwise)
+            accd = accd * zg
+            accd += t
+            acc = acc * zg
+            acc += c
             ops += 7
     if _prof._REC is not None:
         ops += len(cache) - (1 in cache)  # one product per power of z formed
@@ -502,17 +511,45 @@ def _step_disc(adp, a_z, a_s, S, dS, nd, crel, tight=False):
     root, where Newton is slower)."""
     g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
     with np.errstate(all="ignore"):
-        dl = (a_s + 2.0 * _U * (a_z + a_s)) * (1.0 + 1e-12)
-        x = nd * dl / a_z
-        M2 = (nd * (nd - 1.0)) * S * (1.0 + crel) * (1.0 + 1e-12) / (
-            (1.0 - x) * (a_z * a_z))
-        own = g * dS * dl + 0.5 * dl * dl * M2
-        num = adp * (16.0 * _U * a_s + _U * (a_z + a_s)) + g * S + own
-        den = adp - g * dS - dl * M2
-        good = (den > 0) & (x < 0.5)
+        # the expressions below written as in-place updates of fresh
+        # temporaries (the same IEEE operations in the same order, so the
+        # same values; fewer arrays allocated)
+        zs = a_z + a_s
+        dl = zs * (2.0 * _U)
+        dl += a_s
+        dl *= 1.0 + 1e-12  # dl = (a_s + 2 u (a_z + a_s)) (1 + 1e-12)
+        x = dl * nd
+        x /= a_z  # x = nd dl / a_z
+        M2 = S * (nd * (nd - 1.0))
+        M2 *= 1.0 + crel
+        M2 *= 1.0 + 1e-12
+        q = a_z * a_z
+        q *= 1.0 - x
+        M2 /= q  # M2 = nd (nd - 1) S (1 + crel) (1 + 1e-12) / ((1 - x) a_z^2)
+        gdS = dS * g
+        own = gdS * dl
+        t = dl * 0.5
+        t *= dl
+        t *= M2
+        own += t  # own = g dS dl + 0.5 dl dl M2
+        gS = S * g
+        num = a_s * (16.0 * _U)
+        zs *= _U
+        num += zs
+        num *= adp
+        num += gS
+        num += own  # num = adp (16 u a_s + u (a_z + a_s)) + g S + own
+        den = adp - gdS
+        t = dl * M2
+        den -= t  # den = adp - g dS - dl M2
+        good = den > 0
+        good &= x < 0.5
         if tight:
-            good &= own <= g * S
-        e = nd * num / np.where(good, den, np.nan) * (1.0 + 16.0 * _U)
+            good &= own <= gS
+        np.copyto(den, np.nan, where=~good)
+        e = num * nd
+        e /= den
+        e *= 1.0 + 16.0 * _U  # e = nd num / den (1 + 16 u)
     e[~np.isfinite(e)] = np.inf
     if _prof._REC is not None:
         _prof.work("r", 26 * np.size(e), 26)

@@ -249,3 +249,35 @@ def test_real_first_ring_start_reaches_the_near_real_pair():
     left, _ = _ring_stage(np.arange(3), cv, nd, exps, 0.0, rho, zdom)
     assert left.size == 0
     np.testing.assert_allclose(rho, rho_ref, rtol=0, atol=5e-10)
+
+
+def test_polish_without_the_lost_test_accepts_the_same_discs():
+    # analysis.polycluster._polish(lost=False) (the first pass, the shape and
+    # ring stages): starts far outside every root (lost ones) and non-finite
+    # starts run their steps instead of stopping; no disc of theirs is
+    # accepted, and the accepted discs are those of lost=True.  Independent
+    # check: every accepted disc holds a root (companion eigenvalues)
+    from analysis.polycluster import _polish
+    from analysis.polystab import _RHO_TOL, _companion_roots
+
+    rng = np.random.default_rng(7)
+    m = 60
+    exps = np.array([47, 46, 45, 0])
+    cv = np.ones((m, 4))
+    cv[:, 1] = -1.0
+    cv[:, 2] = np.geomspace(3e-5, 7e-3, m)
+    cv[:, 3] = rng.choice([-1.0, 1.0], m) * 10.0 ** rng.uniform(-4, -2.5, m)
+    roots = _companion_roots(cv, 47 - exps, 47)
+    near = roots[np.arange(m), np.argmax(np.abs(roots), axis=1)]
+    starts = np.stack([near * (1 + 1e-3), 30.0 * (1 + 1j) * np.ones(m), 1e6 * np.ones(m),
+                       np.full(m, np.nan + 0j), near.conj() * (1 - 2e-2)], axis=1)
+    z1, e1 = _polish(np.repeat(cv, 5, axis=0), exps, 47, 0.0, starts.reshape(-1, 1))
+    z0, e0 = _polish(np.repeat(cv, 5, axis=0), exps, 47, 0.0, starts.reshape(-1, 1), lost=False)
+    acc = [2.0 * e <= _RHO_TOL * np.maximum(1.0, np.abs(z)) for z, e in ((z1, e1), (z0, e0))]
+    assert np.array_equal(acc[0], acc[1])
+    acc = acc[0].reshape(m, 5)
+    assert acc[:, 0].all() and not acc[:, 1:4].any()
+    zz, ee = z0.reshape(m, 5), e0.reshape(m, 5)
+    for i, j in zip(*np.nonzero(acc)):
+        dist = np.abs(roots[i] - zz[i, j]).min()
+        assert dist <= ee[i, j] * (1 + 1e-9) + 1e-15

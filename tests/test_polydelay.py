@@ -345,10 +345,18 @@ def test_top_roots_equal_the_complex_form_and_the_roots():
     tc[:40, 2] = tc[:40, 1] ** 2 / 4.0  # double roots (where exact)
     with np.errstate(all="ignore"):
         got, ref = _top_roots(tc, 2), _complex_form_roots(tc)
-    a, b = got.view(np.float64), ref.view(np.float64)
-    assert np.array_equal(np.isnan(a), np.isnan(b))
-    fin = ~np.isnan(a)
-    assert np.array_equal(a[fin], b[fin]) and np.array_equal(np.signbit(a[fin]), np.signbit(b[fin]))
+        disc = tc[:, 1] ** 2 - 4.0 * tc[:, 2]
+        # blocks of real rows only and of complex (or nan) rows only take
+        # their own shortcut in _top_roots: the same values
+        blocks = [(got, ref)] + [(_top_roots(tc[k], 2), ref[k])
+                                 for k in (disc >= 0, ~(disc >= 0))]
+    for got_, ref_ in blocks:
+        a, b = got_.view(np.float64), ref_.view(np.float64)
+        assert np.array_equal(np.isnan(a), np.isnan(b))
+        fin = ~np.isnan(a)
+        assert np.array_equal(a[fin], b[fin]) and np.array_equal(np.signbit(a[fin]),
+                                                                 np.signbit(b[fin]))
+    assert all(x.shape[0] > 1000 for x, _ in blocks)
     with mpmath.workdps(40):
         for i in range(40, 440, 7):  # moderate, simple: both roots to 1e-14 of the larger
             bb, cc = mpmath.mpf(float(tc[i, 1])), mpmath.mpf(float(tc[i, 2]))
