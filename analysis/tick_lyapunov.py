@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .lmi.check import _lyapunov_proved
+from .matrix_verdict import MATRIX_ETA
 from .tick_model import _EPS, _FP_FACTOR
 
 
@@ -23,7 +25,9 @@ class PeriodicCheck:
     ----------
     ok : bool
         Every ``P`` positive definite and every Lyapunov difference negative
-        definite, beyond the floating-point allowance.
+        definite, beyond the floating-point allowance, and proved so for
+        every tick matrix within ``MATRIX_ETA`` (``1e-11``) of each vertex
+        entrywise (:func:`analysis.lmi.check_lyapunov`'s notes).
     min_eig_p : float
         Smallest eigenvalue of the ``P`` over the largest.
     max_eig_lyapunov : float
@@ -108,7 +112,9 @@ def check_periodic(phases, P):
         lam = float(np.linalg.eigvalsh(M)[-1])
         n = max(A.shape)
         slack = _FP_FACTOR * n * _EPS * (np.linalg.norm(A, 2) ** 2 * norm[b] + norm[a])
-        ok = ok and lam < -slack
+        # and the proof (audit10): Ps[a] - A'^T Ps[b] A' > 0 for every A' within
+        # MATRIX_ETA of A entrywise, Ps[a] > 0 (analysis.lmi.check_lyapunov's notes)
+        ok = ok and lam < -slack and _lyapunov_proved(A, Ps[a], Ps[b], MATRIX_ETA)
         worst = max(worst, lam / scale)
         allowance = max(allowance, slack / scale)
         if pos:

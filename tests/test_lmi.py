@@ -287,6 +287,34 @@ def test_check_perturbation_closed_form():
     assert not check_lyapunov(A, np.eye(1), perturbation=0.51).ok
 
 
+def test_check_covers_the_vertices_construction_allowance():
+    # audit10: the check's estimate (eigvalsh beyond 64 n eps) accepted a
+    # vertex within rounding of the circle; the proof covers every matrix
+    # within MATRIX_ETA = 1e-11 of each vertex entrywise (its construction is
+    # not bounded), by a rigorous bound.  Closed forms: a = 1 - 1e-13, P = 1
+    # gives a^2 - 1 = -2e-13, below the estimate's -64 eps (a^2 + 1) = -2.8e-14,
+    # yet a (1 + 1e-11) > 1 has no decrease; a = 1 - 1e-9 keeps a (1 + 1e-11)
+    # < 1 - 9.9e-10 (decrease 2e-9); a 2 x 2 rotation-scaling r R(0.3) with
+    # P = I decreases iff r (1 + 1e-11) < 1 (|A|^T |A| = r^2 (c + s)^2 J is
+    # the proof's allowance: r^2 - 1 + 2e-11 r^2 (c + s)^2 < 0)
+    from analysis.matrix_verdict import MATRIX_ETA
+
+    a = 1.0 - 1e-13
+    assert a * a - 1.0 < -64 * np.finfo(float).eps * (a * a + 1.0)
+    assert a * (1.0 + MATRIX_ETA) > 1.0
+    chk = check_lyapunov([np.array([[a]])], np.eye(1))
+    assert not chk.ok and chk.eta == MATRIX_ETA
+    assert check_lyapunov([np.array([[a]])], np.eye(1), eta=0.0).ok
+    assert check_lyapunov([np.array([[1.0 - 1e-9]])], np.eye(1)).ok
+    c, s_ = np.cos(0.3), np.sin(0.3)
+    for r, want in ((1.0 - 1e-13, False), (1.0 - 1e-9, True)):
+        A = r * np.array([[c, -s_], [s_, c]])
+        assert check_lyapunov([A], np.eye(2)).ok is want
+    # a certificate the SDP finds is proved: common_lyapunov's check.ok
+    cert = common_lyapunov([np.array([[0.5, 0.2], [0.0, 0.9]])])
+    assert cert.certified and cert.check.ok and cert.check.eta == MATRIX_ETA
+
+
 def test_non_polynomial_family_gets_a_remainder():
     # A(x) = 0.9 cos(x) on [0, 0.3]: not a polynomial; the Bernstein form of
     # the best degree plus its remainder covers the family

@@ -65,8 +65,12 @@ least the factor ``1 - delta / lambda_max(P)`` per step.
 
 A certificate is only accepted after an independent numpy check
 (:func:`check_lyapunov`): ``eigvalsh(P_i) > 0`` and ``max eigvalsh(A_i' P_j A_i - P_i) < 0`` (symmetrised), both beyond a
-floating-point allowance ``64 n eps (||A_i||^2 ||P_j|| + ||P_i||)`` that
-bounds the rounding of the products and of ``eigvalsh``.  The check does not
+floating-point allowance ``64 n eps (||A_i||^2 ||P_j|| + ||P_i||)`` (an
+estimate), and a proof: ``P_i - A'^T P_j A'`` and ``P_i`` positive definite
+for every ``A'`` within ``1e-11`` of ``A_i`` entrywise (the vertices' own
+construction allowance, :data:`analysis.matrix_verdict.MATRIX_ETA`), by
+Higham's rounding bound of the products and Rump's shifted Cholesky test
+(:mod:`analysis.matrix_verdict`).  The check does not
 require the solver's ``margin``, only strictness; a solver that returns
 points barely inside (or, to its tolerance, outside) its constraints (SCS
 works to ~1e-5) fails it whenever its point is outside the strict cone, and
@@ -177,9 +181,10 @@ What is certified
     states it.
 
 The vertex matrices are floating-point evaluations of the plant; the
-certificate is exact for those matrices (and, for a non-polynomial family,
-for the sampled remainder around them).  Every claim is about the
-*linearised* loop.
+certificate is proved for those matrices and every matrix within ``1e-11``
+of them entrywise (and, for a non-polynomial family, for the sampled
+remainder around them: :attr:`RobustCertificate.proof` is then
+``"numerical enclosure"``).  Every claim is about the *linearised* loop.
 
 Modules
 -------

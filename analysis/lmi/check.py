@@ -62,6 +62,10 @@ class LyapunovCheck:
     contraction: float
     allowance: float
     perturbation: float = 0.0
+    #: Entrywise relative allowance of the vertex matrices covered by the
+    #: rigorous part of the check (:data:`analysis.matrix_verdict.MATRIX_ETA`;
+    #: :func:`check_lyapunov`).
+    eta: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -151,6 +155,58 @@ def _spectral_radius(A):
     return float(np.max(np.abs(np.linalg.eigvals(A))))
 
 
+def _lyapunov_proved(A, Pa, Pb, eta, eps_p=0.0):
+    """Rigorous: ``Pa - A'^T Pb A' > 0`` for every ``A'`` with ``|A' - A|
+    <= eta |A|`` entrywise, and for ``A' + E`` with ``||E||_2 <= eps_p``
+    too; and ``Pa > 0``.
+
+    ``A`` is ``(k, n)`` (a phase may change the state size), ``Pa`` ``(n,
+    n)``, ``Pb`` ``(k, k)``, symmetric floating point.  The bound of
+    :mod:`analysis.matrix_verdict` (items 1-3 of its notes: Higham's
+    product bound for ``fl(Pa - A^T fl(Pb A))``, the allowance ``eta (2 +
+    eta) |A|^T |Pb| |A|``, Rump's shifted Cholesky test) with two matrices
+    ``Pa``, ``Pb`` and a rectangular ``A``; ``E`` adds ``2 eps_p ||Pb||_F
+    (1 + eta) ||A||_F + eps_p^2 ||Pb||_F`` to the error bound (``||.||_2 <=
+    ||.||_F``)."""
+    from analysis.matrix_verdict import _TINY, _gamma, _pd_margin, _up
+
+    A = np.asarray(A, dtype=float)
+    k, n = A.shape
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(Pa)) and np.all(np.isfinite(Pb))):
+        return False
+    with np.errstate(all="ignore"):
+        B = Pb @ A
+        Mt = Pa - A.T @ B
+        aA = np.abs(A)
+        R = (_gamma(1) * np.abs(Mt) + _gamma(k) * (aA.T @ np.abs(B))
+             + (_gamma(k) + eta * (2.0 + eta)) * (aA.T @ (np.abs(Pb) @ aA)))
+        amax = float(np.max(aA)) if aA.size else 0.0
+        R = _up(R, 2 * k + 3) + 3 * max(k, n) * _TINY * (1.0 + k * amax)
+        Rs = np.maximum(R, R.T)
+        e = float(_up(np.max(np.sum(Rs, axis=1)), n))
+        if eps_p:
+            nb = float(_up(np.sqrt(np.sum(Pb * Pb)), 2 * k * k))
+            na = float(_up(np.sqrt(np.sum(A * A)), 2 * k * n)) * (1.0 + eta)
+            e = float(_up(e + 2.0 * eps_p * nb * na + eps_p * eps_p * nb, 8))
+        if not math.isfinite(e):
+            return False
+        S = np.tril(Mt) + np.tril(Mt, -1).T
+        idx = np.arange(n)
+        a = _gamma(n + 1) / (1.0 - _gamma(n + 1))
+        dS = np.abs(S[idx, idx])
+        loss = a * float(np.sum(dS)) + _gamma(1) * float(np.max(dS))
+        # the shift: halfway from the error bound plus the Cholesky's loss to
+        # the estimated smallest eigenvalue (a choice: mu > e is what proves)
+        lam = float(np.linalg.eigvalsh(S)[0])
+        c = 0.5 * (e + loss + lam) if lam > e + loss else 1.0625 * (e + loss)
+        c += 4 * n * n * _TINY
+        if not float(_pd_margin(S[None], np.array([c]))[0]) > e:
+            return False
+        dP = np.abs(Pa[idx, idx])
+        cp = 1.0625 * (a * float(np.sum(dP)) + _gamma(1) * float(np.max(dP))) + 4 * n * n * _TINY
+        return bool(float(_pd_margin(np.asarray(Pa, float)[None], np.array([cp]))[0]) > 0.0)
+
+
 def _triples(n_vertices, formulation):
     """(vertex i, P index from, P index to) for each Lyapunov difference."""
     if formulation == "common":
@@ -158,7 +214,7 @@ def _triples(n_vertices, formulation):
     return [(i, i, j) for i in range(n_vertices) for j in range(n_vertices)]
 
 
-def check_lyapunov(vertices, P, *, perturbation=0.0):
+def check_lyapunov(vertices, P, *, perturbation=0.0, eta=None):
     """Check a Lyapunov certificate of a polytope with numpy.
 
     Parameters
@@ -174,6 +230,24 @@ def check_lyapunov(vertices, P, *, perturbation=0.0):
         (hence, by convexity, the polytope plus the ``eps`` ball), by
         requiring ``lambda_max(A_i' P_j A_i - P_i) + 2 eps ||P_j A_i||_2
         + eps^2 ||P_j||_2 < 0`` beyond the rounding allowance.
+    eta : float, optional
+        Entrywise relative allowance of the vertex matrices (default
+        :data:`analysis.matrix_verdict.MATRIX_ETA`, ``1e-11``: their own
+        construction, which is not bounded).
+
+    Notes
+    -----
+    Two tests, both required.  The estimate: ``eigvalsh`` of the
+    symmetrised differences below ``-64 n eps (||A_i||^2 ||P_j|| +
+    ||P_i||)`` (and of ``P_i`` above ``64 n eps ||P_i||``), with the
+    contraction below 1.  The proof (audit10: the estimate's allowance is
+    not a bound of the products' rounding, which Higham's bound puts at
+    ``gamma_n |A|^T |P| |A|``, up to ``n^1.5`` times larger in norm, nor of
+    the vertices' construction): ``P_i - A'^T P_j A'`` positive definite
+    for every ``A'`` with ``|A' - A_i| <= eta |A_i|`` entrywise (and every
+    ``A' + E``, ``||E||_2 <= eps``), and ``P_i`` positive definite, by the
+    rounding bounds and Rump's shifted Cholesky test of
+    :mod:`analysis.matrix_verdict` (items 1-3 of its notes).
 
     Returns
     -------
@@ -195,6 +269,11 @@ def check_lyapunov(vertices, P, *, perturbation=0.0):
     """
     A = _as_vertices(vertices)
     V, n, _ = A.shape
+    if eta is None:
+        from analysis.matrix_verdict import MATRIX_ETA as eta
+    eta = float(eta)
+    if not (0.0 <= eta < 1.0):
+        raise ValueError(f"eta={eta!r} is outside [0, 1)")
     eps_p = float(perturbation)
     if not (eps_p >= 0.0 and math.isfinite(eps_p)):
         raise ValueError(f"perturbation={perturbation!r} is outside [0, inf)")
@@ -228,7 +307,7 @@ def check_lyapunov(vertices, P, *, perturbation=0.0):
             lam += (2.0 * eps_p * np.linalg.norm(Ps[p_to] @ A[i], 2)
                     + eps_p ** 2 * norm_p[p_to])
         slack = fp * (norm_a[i] ** 2 * norm_p[p_to] + norm_p[p_from])
-        ok = ok and lam < -slack
+        ok = ok and lam < -slack and _lyapunov_proved(A[i], Ps[p_from], Ps[p_to], eta, eps_p)
         worst = max(worst, lam / p_scale)
         allowance = max(allowance, slack / p_scale)
     contraction = math.nan
@@ -250,4 +329,5 @@ def check_lyapunov(vertices, P, *, perturbation=0.0):
         contraction=float(contraction),
         allowance=float(allowance),
         perturbation=eps_p,
+        eta=eta,
     )
