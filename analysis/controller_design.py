@@ -520,10 +520,16 @@ def recommend_controller(task, user, *, force_filter_hz=None,
                 labels[key] = wv["how"]
             proved = bool(design.proved)
         else:
-            labels.update(gain_margin=how,
-                          phase_margin_deg=f"exact at the {max(int(n_forces), 2)} grid forces",
-                          delay_margin_s=f"exact at the {max(int(n_forces), 2)} grid forces")
-            proved = bool(design.feasible and certified)
+            # the design's own margins too (audit10): each grid force's stable
+            # verdict proved (analysis.margins.Margins.proved: verified, and
+            # k_d outside its piece's end band), as _fixed_kd_design requires
+            ms = tuple(getattr(design, "margins", ()))
+            mproved = bool(ms) and all(bool(getattr(m, "proved", False)) for m in ms)
+            exact = (f"exact at the {max(int(n_forces), 2)} grid forces" if mproved else
+                     "NOT proved (a grid force's margins are not proved)")
+            labels.update(gain_margin=how if mproved else exact,
+                          phase_margin_deg=exact, delay_margin_s=exact)
+            proved = bool(design.feasible and certified and mproved)
     labels["stable_kd"] = how
     note = (f"feasible = some k_d (or the given k_d) is stable with gain "
             f"margin >= {gm:g} at the {forces.size} grid forces in "

@@ -178,3 +178,30 @@ def test_json_and_recommend_kd_delegation():
     assert d["force_factor"] == pytest.approx([1 / x for x in r.admittance_ratio])
     with pytest.raises(TypeError, match="one controller range"):
         recommend_kd("path", "human", virtual_mass=(1, 2), force_filter_hz=(1, 2))
+
+
+def test_a_design_whose_margins_are_not_proved_is_not_proved(monkeypatch):
+    """audit10: recommend_controller's verdict ANDs the flags behind it.  On
+    the recommend_kd route (no operator box, k_d not given) it read only the
+    scan's stable sets: with every margin of the design NOT proved (here
+    marked so: the k_d within its piece's end band,
+    analysis.margins.Margins.proved False) it still said PROVED.  The
+    _fixed_kd_design route already required each margin's proof."""
+    import dataclasses
+
+    import analysis.design.recommend as rec
+
+    real = rec._margins_at
+
+    def unproved(*a, **k):
+        m = real(*a, **k)
+        return dataclasses.replace(m, checks=dict(m.checks, within_end_tolerance=True))
+
+    monkeypatch.setattr(rec, "_margins_at", unproved)
+    r = recommend_controller("path", "perfect", force_filter_hz=(10.0, 30.0), n_values=2,
+                             n_forces=2, force_range=(1.0, 4.0))
+    assert r.design is not None and r.design.feasible
+    assert not any(m.proved for m in r.design.margins)
+    assert r.verdict() == "NOT proved" and not r.proved
+    assert r.proof["phase_margin_deg"].startswith("NOT proved")
+    assert r.to_dict()["proved"] is False
