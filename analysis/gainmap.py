@@ -426,13 +426,21 @@ def _t100(rho, step, stable, dts):
     the product ``step ln(100)`` is that scalar's, the same value as per cell).
     """
     num = float(next(iter(dts))) * _LN100 if len(dts) == 1 else step * _LN100
-    with np.errstate(all="ignore"):
-        out = np.log(rho)
-        np.negative(out, out=out)
-        np.divide(num, out, out=out)
     conv = (rho > 0) & (rho < 1)
     conv &= stable
-    np.copyto(out, np.inf, where=~conv)
+    with np.errstate(all="ignore"):  # rho next to 1: t overflows to inf
+        if 2 * np.count_nonzero(conv) < conv.size:
+            # the converging cells' logarithms only (libm's log, one call an
+            # element; numpy's masked loops cost more where most cells converge)
+            out = np.full(rho.shape, np.inf)
+            np.log(rho, out=out, where=conv)
+            np.negative(out, out=out, where=conv)
+            np.divide(num, out, out=out, where=conv)
+        else:
+            out = np.log(rho)
+            np.negative(out, out=out)
+            np.divide(num, out, out=out)
+            np.copyto(out, np.inf, where=~conv)
     zero = rho == 0
     zero &= stable
     out[zero] = 0.0

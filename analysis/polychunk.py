@@ -313,14 +313,29 @@ def _table_start(b, fam, tab, with_w=False):
             np.maximum(i0, 0, out=i0)
             np.minimum(i0, tab["nb"] - 1, out=i0)
             t -= i0
-            j = tab["off"].take(i0)
             # a base interval of one sub-interval (scale 1): t (t - i0) * 1 is
             # exact, its sub-interval s = 0 (min(max(t, 0), 1 - 1)), so j =
             # off[i0], w = t; the refined ones (levels > 0) as
             # s = min(int(max(t sc, 0)), sc - 1), j = off[i0] + s, w = t sc - s
-            fine = tab.get("refined")  # None: every cell as refined
-            r = (np.arange(m) if fine is None else
-                 np.flatnonzero(fine.take(i0)) if fine.any() else None)
+            fine = tab.get("refined")  # the refined base intervals (None: all)
+            if fine is None:
+                j = tab["off"].take(i0)
+                r = np.arange(m)
+            elif fine.size <= _FEW_REFINED:
+                # off[i] = i + the sub-intervals beyond one of the refined
+                # base intervals before i: integer compares instead of two
+                # gathers (numpy's take: ~13 instructions an element)
+                j = i0.copy()
+                at = None
+                for rb in fine.tolist():
+                    np.add(j, int(tab["scale"][rb]) - 1, out=j, where=i0 > rb)
+                    at = i0 == rb if at is None else at | (i0 == rb)
+                r = None if at is None else np.flatnonzero(at)
+            else:
+                j = tab["off"].take(i0)
+                isref = np.zeros(tab["nb"], dtype=bool)
+                isref[fine] = True
+                r = np.flatnonzero(isref.take(i0))
             if r is not None and r.size:
                 sc = tab["scale"].take(i0[r])
                 tr = t[r] * sc
@@ -341,6 +356,11 @@ def _table_start(b, fam, tab, with_w=False):
             np.multiply(z, w, out=z)  # zl + w dz
             np.add(z, tab["zl"].take(j), out=z)
     return (z, j, w) if with_w else (z, j)
+
+
+#: Most refined base intervals for which :func:`_table_start` finds a cell's
+#: sub-interval by compares (more: by gathers from the table).
+_FEW_REFINED = 4
 
 
 #: Relative size of the next Newton step below which the table route's
@@ -371,10 +391,18 @@ def _newton_dominant(z, cs, fam, steps, step=False):
 
 def _interval_ok(cs, b, z, rho, e, j, fam, tab, tol):
     """The conditions of :func:`_dominant_chunk` with interval ``j``."""
-    k = np.where(np.abs(z.imag) > e, 2, 1)
-    ok = ((2.0 * e <= tol * np.maximum(1.0, rho)) & tab["good"].take(j)
-          & (k == tab["k"].take(j)) & (rho - e > tab["R"].take(j))
-          & (b >= tab["lo"].take(j)) & (b <= tab["hi"].take(j)))
+    # k = 2 where |Im z| > e, else 1, equal to a certified interval's k: one
+    # gather of kgood (k where certified, else 0)
+    kg = tab.get("kgood")
+    if kg is None:
+        kg = np.where(tab["good"], tab["k"], 0).astype(np.int8)
+    kc = np.greater(np.abs(z.imag), e).astype(np.int8)
+    kc += 1
+    ok = kc == kg.take(j)
+    ok &= 2.0 * e <= tol * np.maximum(1.0, rho)
+    ok &= rho - e > tab["R"].take(j)
+    ok &= b >= tab["lo"].take(j)
+    ok &= b <= tab["hi"].take(j)
     for col in fam["check"]:  # affine fit of the other varying columns
         ok &= np.abs(cs[col] - (fam["c0"][col] + b * fam["r"][col])) <= fam["allow"][col]
     return ok

@@ -432,8 +432,9 @@ def _dominant_table(fam):
             o[dest] = f[src]
     good, k, Rs, clo, chi, zl, dz, r2, ha, hc = out
     tab = dict(u_lo=u_lo, h=h, nb=nb, levels=levels, scale=sizes.astype(float),
-               refined=levels > 0, off=off, good=good, k=k, R=Rs, lo=clo, hi=chi, zl=zl, dz=dz, rho2=r2,
-               ha=ha, hc=hc, n_nodes=total + 1, pgood=None)
+               refined=np.flatnonzero(levels > 0), off=off, good=good, k=k, R=Rs, lo=clo, hi=chi, zl=zl, dz=dz, rho2=r2,
+               ha=ha, hc=hc, n_nodes=total + 1, pgood=None,
+               kgood=np.where(good, k, 0).astype(np.int8))
     if pair is not None and pair["good"].any():
         rows = pair["rows"]
         sel = pair["good"] & (levels[rows] == 0)

@@ -366,8 +366,11 @@ def _unit_root_rows(task, user, timing, cont, shape, rho, v):
         return
     # T a = 0 exactly: the factor k_d, or c_tau - 1 (c_tau = 1: no compliance
     # across the preferred direction, no correction)
-    cand = ((np.broadcast_to(cont["k_d"], shape) == 0.0)
-            | (np.broadcast_to(cont["c_tau"], shape) == 1.0)) & ~v["proved"]
+    kd0, ct1 = np.asarray(cont["k_d"]) == 0.0, np.asarray(cont["c_tau"]) == 1.0
+    if not (kd0.any() or ct1.any()):  # compared on the axes, not per cell
+        return
+    cand = np.broadcast_to(kd0, shape) | np.broadcast_to(ct1, shape)
+    cand &= ~v["proved"]
     if user == "human":  # only without operator feedback
         if any(float(timing.get(k, 0.0)) != 0.0
                for k in ("arm_mass", "arm_damping", "arm_stiffness")):

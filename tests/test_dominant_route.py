@@ -395,3 +395,40 @@ def test_all_roots_route_certifies_cells_with_a_multiple_inner_root(monkeypatch)
     nfb = int(re.search(r"\((\d+) of 63 cells fell back", m2.method).group(1))
     assert nfb >= F.shape[1]  # the k_d = 0 row at least
     np.testing.assert_allclose(m2.spectral_radius, ref, rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize("n_refined", [1, 4, 6])
+def test_table_start_interval_and_start_by_the_definition(n_refined):
+    # _table_start finds a cell's sub-interval by compares (<= 4 refined base
+    # intervals) or by gathers (more): both against the definition, cell by
+    # cell: t = (asinh(b / b_scale) - u_lo) / h, i0 = clip(floor(t), 0, nb - 1),
+    # s = min(floor(max((t - i0) sc, 0)), sc - 1) (sc = 2**level of base
+    # interval i0), j = off[i0] + s, start zl[j] + ((t - i0) sc - s) dz[j]
+    from analysis.polychunk import _table_start
+
+    rng = np.random.default_rng(7 + n_refined)
+    nb = 12
+    levels = np.zeros(nb, dtype=np.int64)
+    levels[rng.choice(nb, n_refined, replace=False)] = rng.choice([2, 5], n_refined)
+    sizes = 2 ** levels
+    off = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    total = int(sizes.sum())
+    tab = dict(nb=nb, u_lo=0.3, h=0.2, scale=sizes.astype(float),
+               refined=np.flatnonzero(levels > 0), off=off,
+               zl=rng.standard_normal(total) + 1j * rng.standard_normal(total),
+               dz=rng.standard_normal(total) + 1j * rng.standard_normal(total))
+    fam = dict(b_scale=0.5, nd=3)
+    u = rng.uniform(0.25, 0.3 + nb * 0.2 + 0.05, 3000)  # a few beyond both ends
+    b = 0.5 * np.sinh(u)
+    z, j = _table_start(b, fam, tab)
+    t_all = (np.arcsinh(b * (1.0 / 0.5)) - 0.3) * (1.0 / 0.2)
+    for i in range(b.size):
+        t = float(t_all[i])
+        i0 = min(max(int(t), 0), nb - 1)
+        sc = int(sizes[i0])
+        tt = (t - i0) * sc
+        s = min(int(max(tt, 0.0)), sc - 1)
+        assert j[i] == off[i0] + s
+        w = tt - s
+        ref = tab["zl"][j[i]] + w * tab["dz"][j[i]]
+        assert abs(z[i] - ref) <= 1e-15 * (abs(ref) + 1.0)
