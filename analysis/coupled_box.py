@@ -193,7 +193,8 @@ def _certify(task, user, design, axes, box, delays, pieces, tol, m):
                      design={**dict(task=task, user=user), **design, **box},
                      closed=tuple((bool(p["lo_closed"]), False) for p in out),
                      certified=bool(ok), note=note, worst=tuple(worst),
-                     box={k: tuple(v) for k, v in box.items()})
+                     box={k: tuple(v) for k, v in box.items()},
+                     rounding="estimated")  # analysis.coupled_bnb: two evaluations
 
 
 def coupled_box_kd(task, user, params, *, tol=1e-8):

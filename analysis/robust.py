@@ -381,12 +381,22 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
                               "operator": {k: float(v) for k, v in p[key].items()}})
     if not certified and "sampled" not in method:
         warnings.warn(note, _warning_class(), stacklevel=2)
+    from symbolic.controller import controller_dynamics
+
+    # what the certificate's rounding rests on (StableSet.rounding; audit9)
+    tick = controller_dynamics(design.get("force_filter_hz"), design.get("virtual_mass", 0.0),
+                               design.get("velocity_bandwidth_hz"), task=task).active
+    rounding = ("estimated" if tick and "branch and bound" in methods else
+                "eigenvalues" if "edge theorem" in methods or "sampled" in method else "bounded")
+    if certified and rounding == "estimated":
+        note += ("; the branch and bound's rounding allowance (the tick model's family, "
+                 "analysis.robust_ctrl) is estimated from two evaluations, not bounded")
     return StableSet(parameter="k_d", intervals=tuple((p["lo"], p["hi"]) for p in total),
                      method=method, tolerance=used, bounds=(0.0, 1.0), dt=dt,
                      design={**dict(task=task, user=user), **design, **box},
                      closed=tuple((bool(p["lo_closed"]), False) for p in total),
                      certified=certified, note=note, worst=tuple(worst),
-                     box={k: tuple(v) for k, v in box.items()})
+                     box={k: tuple(v) for k, v in box.items()}, rounding=rounding)
 
 
 def _coupled_rotation_guard(res, task, user, fixed, box):
@@ -649,6 +659,10 @@ def robust_margins(task, user, *, certify_disk=True, **params):
                 f"phase, delay and disk margins: the smallest over {len(ops)} sampled "
                 f"operators (vertices and centre), an upper bound of the worst case, not "
                 f"proved" + (f" ({why})" if why else ""))
+    if s.certified and s.rounding != "bounded":  # StableSet.rounding (audit9)
+        from .stability.results import _ROUNDING_TEXT
+
+        note += f"; the k_d set's certificate: {_ROUNDING_TEXT.get(s.rounding, s.rounding)}"
     if band:
         note = (f"NOT proved at k_d = {k_d:.10g}: within the set's tolerance "
                 f"{s.tolerance:g} of its end {band}, and the set is proved with its ends "

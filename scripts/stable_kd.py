@@ -153,7 +153,7 @@ def main(argv=None):
                "certified": d["certified"], "method": d["method"],
                "tolerance": d["tolerance"], "confirm_max_diff": d["confirm_max_diff"],
                "dt": d["dt"], "crossings": d["crossings"], "design": design,
-               "note": d["note"]}
+               "note": d["note"], "rounding": d["rounding"]}
         if res.box:
             out.update(box=d["box"], worst=d["worst"])
         print(dumps(out))
@@ -177,7 +177,10 @@ def main(argv=None):
               f"{_num(hi)}), spectral radius {design['spectral_radius']:.6f}"
               + (" (largest over the box's corners)" if res.box else ""))
     print(f"method {res.method}, tolerance {res.tolerance:g}, brentq confirmation "
-          f"{res.confirm_max_diff:.2g}")
+          f"{res.confirm_max_diff:.2g}"
+          + (f"; rounding: {res.rounding}" + ("" if res.rounding == "bounded" else
+                                              " (estimated, not bounded)")
+             if res.certified else ""))
     if not res.certified and not res.box:  # why (the box's note is printed below)
         print(f"NOTE: {res.note}")
     elif ARM_CAVEAT in res.note:

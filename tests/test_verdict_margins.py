@@ -130,5 +130,42 @@ def test_coupled_fixture_rotation_estimate_is_wired():
     assert stable_kd_intervals(fx, "perfect", **d).certified
 
 
+def test_rounding_status_says_what_each_certificate_rests_on():
+    # audit9: robust_ctrl's tick family estimates its rounding (two
+    # evaluations), the D-decomposition's crossings and sides are
+    # floating-point eigenvalues; both read "certified" like the bounded
+    # certificates.  Now StableSet.rounding, to_dict and describe say which
+    from analysis.stability import stable_kd_intervals
+
+    kw = dict(sensor_period=T, sensor_latency=0.0, servo_delay=0.0, human_delay=0.0,
+              human_gain=0.0)
+    tick = stable_kd_intervals("path", "human", arm_mass=(0.05, 1.5), force_filter_hz=10.0,
+                               **kw)
+    assert tick.certified and tick.method == "branch and bound"
+    assert tick.rounding == "estimated" and tick.to_dict()["rounding"] == "estimated"
+    assert "estimated from two evaluations, not bounded" in tick.describe()
+    assert "estimated from two evaluations" in tick.note
+    closed = stable_kd_intervals("path", "human", sensor_period=10 * T,
+                                 human_gain=(100.0, 300.0))
+    assert closed.certified and closed.method == "branch and bound"
+    assert closed.rounding == "bounded" and "not bounded" not in closed.describe()
+    point = stable_kd_intervals("rcm", "perfect")
+    assert point.certified and point.rounding == "eigenvalues"
+    assert "eigenvalues estimated, not bounded" in point.describe()
+    scan = stable_intervals("force", "rcm", "perfect", k_d=0.5)
+    assert scan.certified and scan.rounding == "bounded"
+
+
+def test_stable_kd_cli_prints_the_rounding_status(capsys):
+    import json
+
+    from scripts.stable_kd import main
+
+    assert main(["--task", "rcm", "--user", "perfect"]) == 0
+    assert "rounding: eigenvalues (estimated, not bounded)" in capsys.readouterr().out
+    assert main(["--task", "rcm", "--user", "perfect", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["rounding"] == "eigenvalues"
+
+
 if __name__ == "__main__":  # pragma: no cover
     pytest.main([__file__, "-q"])

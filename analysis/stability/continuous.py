@@ -374,7 +374,7 @@ def _continuous(param, task, user, design, nominal, bounds, grid_size, stackleve
                          closed=_closed_ends(param, pieces, searched, rho_at),
                          certified=True,
                          searched=None if searched == tuple(bounds) else searched,
-                         period=period, note=note)
+                         period=period, note=note, rounding="bounded")
     lo, hi = bounds
     searched = (lo, hi if math.isfinite(hi) else _default_search_hi(lo, nominal))
     warnings.warn(

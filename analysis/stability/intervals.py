@@ -84,7 +84,7 @@ def _delays(param, task, user, design, nominal, bounds):
                      tolerance=0.0, bounds=(lo, hi), dt=dt,
                      design=dict(task=task, user=user, **design),
                      values=tuple(values), stable=tuple(stable), certified=certified,
-                     note=note)
+                     note=note, rounding="bounded")
 
 
 #: The tolerance of the proved per-delay verdicts, as text for the note.

@@ -39,6 +39,14 @@ class Crossing:
     boundary: bool = False
 
 
+#: What :meth:`StableSet.describe` adds to "certified" for a certificate
+#: whose rounding is not bounded (:attr:`StableSet.rounding`).
+_ROUNDING_TEXT = {
+    "eigenvalues": "rounding of the floating-point eigenvalues estimated, not bounded",
+    "estimated": "rounding allowance estimated from two evaluations, not bounded",
+}
+
+
 @dataclass(frozen=True)
 class StableSet:
     """Stable set of the closed loop in one scalar parameter.
@@ -110,6 +118,23 @@ class StableSet:
     box : dict or None
         The ranges ``{keyword: (lo, hi)}`` the set holds for (every operator
         in them); None for a point design.
+    rounding : str
+        How the certificate of a :attr:`certified` set treats rounding
+        (audit9): ``"bounded"`` (every rounding bounded: the Rouche scan of
+        the closed form, the branch and bound's zero exclusion on the closed
+        form's coefficients with their error bounds (its one stable member
+        is a point inside a vertex's D-decomposition piece, by eigenvalues:
+        audit6 found it far from the circle in every case), the
+        enumeration's proved per-delay verdicts), ``"eigenvalues"`` (the crossings and the sides of
+        the circle from floating-point eigenvalues of the computed matrices:
+        the D-decomposition, the Edge Theorem, the gain sets of
+        :mod:`analysis.loop_sets` and :mod:`analysis.mimo`; exact for those
+        matrices up to the eigenvalue solver's rounding, which is checked
+        against margins and estimated, not bounded) or ``"estimated"`` (the
+        allowance itself estimated: the tick model's family of
+        :mod:`analysis.robust_ctrl`, two evaluations of the same
+        matrices).  Only ``"bounded"`` is a proof in exact arithmetic;
+        :meth:`describe` and :meth:`to_dict` say which.
     """
 
     parameter: str
@@ -132,6 +157,7 @@ class StableSet:
     note: str = ""
     worst: tuple = ()
     box: dict | None = None
+    rounding: str = "eigenvalues"
 
     def _ends_closed(self, i):
         if self.method == "enumeration":
@@ -224,6 +250,8 @@ class StableSet:
             text += f" (searched {end(self.searched[0])} to {end(self.searched[1])}{u}" \
                     f"; nothing is claimed above)"
         text += f"; {self.method}, " + ("certified" if self.certified else "NOT certified")
+        if self.certified and self.rounding in _ROUNDING_TEXT:
+            text += f" ({_ROUNDING_TEXT[self.rounding]})"
         if self.resolution is not None:
             text += f", resolution {self.resolution:.3g}{u}"
         if self.box:
@@ -252,6 +280,7 @@ class StableSet:
             "period": num(self.period),
             "resolution": num(self.resolution),
             "note": self.note,
+            "rounding": self.rounding,
             "dt": num(self.dt),
             "grid_size": self.grid_size,
             "confirm_max_diff": num(self.confirm_max_diff),
