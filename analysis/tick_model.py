@@ -18,6 +18,14 @@ _EPS = np.finfo(float).eps
 
 _FP_FACTOR = 64.0
 
+#: Relative fit tolerance of the phase matrices' Bernstein form: the
+#: rounding level at which :func:`analysis.lmi.bernstein_polytope` takes a
+#: form as exact (its ``_ROUNDING_RTOL``).  With 1e-9 a parameter whose
+#: effect on the matrices is below 1e-9 of them (a box c_tau in [0, 1e-9])
+#: got degree 0, whose fit then missed by more than the rounding level, and
+#: the family raised "not polynomial" (audit7's crash, audit9).
+_FIT_RTOL = 1e-12
+
 
 def _check_rectangle(dlo, dhi, alo, ahi):
     vals = [float(x) for x in (dlo, dhi, alo, ahi)]
@@ -400,10 +408,19 @@ def tick_family(task, user, *, k_d, box, **params):
                 out[:, :r, :c] = fun(theta)
                 return out
 
-            poly = bernstein_polytope(square, names, lo, hi, max_degree=2, rtol=1e-9)
-            if not poly.polynomial:
-                raise RuntimeError(  # pragma: no cover - multi-affine by construction
-                    f"phase {i} is not polynomial in {names}")
+            poly = bernstein_polytope(square, names, lo, hi, max_degree=2, rtol=_FIT_RTOL)
+            if not poly.polynomial:  # multi-affine by construction: rounding only
+                rngs = ", ".join(f"{n} in [{a:.17g}, {b:.17g}]"
+                                 for n, a, b in zip(names, lo, hi))
+                from .lmi.bernstein import NotApproximated
+
+                raise NotApproximated(
+                    f"time_variation='tick': phase {i}'s matrices are not multi-affine to "
+                    f"rounding in {rngs} at k_d={k_d!r} (Bernstein fit error "
+                    f"{poly.fit_error:.3g} against the rounding level "
+                    f"{_FIT_RTOL:g} of their norm): the box's effect on them is "
+                    f"within their rounding; allowed: a box each of whose ranges "
+                    f"changes the matrices by more than their rounding, or a point design")
             verts = poly.vertices[:, :r, :c]
         else:
             verts = fun(np.zeros((1, 0)))

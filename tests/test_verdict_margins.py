@@ -167,5 +167,46 @@ def test_stable_kd_cli_prints_the_rounding_status(capsys):
     assert json.loads(capsys.readouterr().out)["rounding"] == "eigenvalues"
 
 
+def _lmi_design():
+    return dict(c=C10, error_scale=1e9, servo_period=T, servo_delay=10 * T,
+                sensor_period=T, sensor_latency=0.0)
+
+
+def test_tick_lmi_over_a_rounding_narrow_box_is_not_a_crash():
+    # audit7/audit9: at the delay-10 design with error_scale 1e9 and c_tau in
+    # [0, 1e-9] the tick model's Bernstein fit took degree 0 in c_tau (its
+    # effect 2.3e-12 of the matrices, below the fit's 1e-9) and then failed
+    # the rounding-level check: RuntimeError "phase 0 is not polynomial",
+    # which aborted certified_kd_max's bisection at k_d 0.87
+    from analysis.lmi import certified_kd_max
+    from analysis.tick_model import tick_family
+
+    box = {"c_tau": (0.0, 1e-9)}
+    fam = tick_family("rcm", "perfect", k_d=0.87, box=box, force=F10, **_lmi_design())
+    assert fam.phases[0].shape[0] == 2  # degree 1 in c_tau: its two ends
+    m = certified_kd_max("rcm", "perfect", box=box, time_variation="tick", force=F10,
+                         k_d_range=(0.7, 0.95), n_scan=2, k_d_tol=0.1, **_lmi_design())
+    assert m.k_d_max is None and "rotation factors" in m.note
+
+
+def test_frame_lmi_over_a_few_ulps_force_box_says_why():
+    # audit7/audit9: a force box 4 ulps wide at the same design raised a bare
+    # RuntimeError from the Bernstein fit (its matrices' variation is their
+    # rounding); now a ValueError naming the argument, its range and what
+    # is allowed, and certified_kd_max reports NOT certified steps
+    import math
+
+    from analysis.lmi import certified_kd_max, certify_box
+
+    box = {"force": (F10, F10 + 4 * math.ulp(F10))}
+    with pytest.raises(ValueError, match=r"force in \[601\.39059368719\d*, .*allowed: "):
+        certify_box("rcm", "perfect", k_d=0.5, box=box, time_variation="frame", c_tau=0.0,
+                    **_lmi_design())
+    m = certified_kd_max("rcm", "perfect", box=box, time_variation="frame", c_tau=0.0,
+                         k_d_range=(0.0, 0.9), n_scan=2, k_d_tol=0.4, **_lmi_design())
+    assert m.k_d_max is None and "not approximated" in m.note
+    assert all(status == "unverified" for _, status in m.steps)
+
+
 if __name__ == "__main__":  # pragma: no cover
     pytest.main([__file__, "-q"])

@@ -15,7 +15,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BernsteinPolytope", "bernstein_polytope"]
+__all__ = ["BernsteinPolytope", "bernstein_polytope", "NotApproximated"]
+
+
+class NotApproximated(ValueError, RuntimeError):
+    """The matrices over a parameter range are not a polynomial family to
+    the accepted error: a ValueError naming the parameter and its range
+    (over a range a few ulps wide the matrices' variation is their own
+    rounding, audit7/audit9), a RuntimeError as before."""
 
 
 @dataclass(frozen=True)
@@ -161,9 +168,9 @@ def bernstein_polytope(fun, names, lower, upper, *, max_degree=2,
     ------
     ValueError
         For inconsistent bounds.
-    RuntimeError
-        If no degree up to ``max_degree`` fits a parameter to
-        ``approx_rtol``.
+    NotApproximated
+        (a ValueError and a RuntimeError) If no degree up to ``max_degree``
+        fits a parameter to ``approx_rtol``.
 
     Examples
     --------
@@ -241,10 +248,14 @@ def bernstein_polytope(fun, names, lower, upper, *, max_degree=2,
             continue
         best = int(np.argmin(errors))
         if errors[best] > approx_rtol:
-            raise RuntimeError(
-                f"the matrix is not approximated by a polynomial of degree "
-                f"<= {max_degree} in {names[j]} over [{lo[j]:g}, {hi[j]:g}] "
-                f"(best relative error {errors[best]:.3g} > {approx_rtol:g})"
+            raise NotApproximated(
+                f"{names[j]} in [{float(lo[j])!r}, {float(hi[j])!r}]: the matrix is not approximated by "
+                f"a polynomial of degree <= {max_degree} in {names[j]} over that range "
+                f"(best relative error {errors[best]:.3g} > {approx_rtol:g}; relative width "
+                f"of the range {float(width[j]) / max(abs(float(lo[j])), abs(float(hi[j])), 1e-300):.2g}"
+                f"): where the range is a few ulps wide the variation is the matrices' "
+                f"rounding; allowed: a range over which the matrices vary smoothly "
+                f"beyond their rounding, or the point design"
             )
         degrees.append(best)
         polynomial = False

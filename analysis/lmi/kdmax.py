@@ -228,9 +228,17 @@ def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
     notes = []
 
     def certify(k_d):
-        res = certify_box(task, user, k_d=k_d, box=box,
-                          formulation=formulation, solver=solver,
-                          margin=margin, time_variation=time_variation, **kw)
+        from types import SimpleNamespace
+
+        from .bernstein import NotApproximated
+
+        try:
+            res = certify_box(task, user, k_d=k_d, box=box,
+                              formulation=formulation, solver=solver,
+                              margin=margin, time_variation=time_variation, **kw)
+        except NotApproximated as exc:  # no family at this k_d: NOT certified (audit9)
+            res = SimpleNamespace(status="unverified", certified=False,
+                                  note=f"NOT certified at k_d={k_d:.10g}: {exc}")
         if res.note and res.note not in notes:
             notes.append(res.note)
         return res
