@@ -50,7 +50,7 @@ def _family_roots(fam, b, start=None, other=None):
     else:
         z, conv = _aberth(cvals, fam["exps"], start)
     bad = np.flatnonzero(~conv)
-    if bad.size and other is not None:
+    if bad.size > _RETRY_MIN_ROWS and other is not None:
         has = np.isfinite(other[bad, 0])
         retry = bad[has]
         if retry.size:
@@ -122,6 +122,18 @@ _ABERTH_ITER = 6
 _ABERTH_TOL = 1e-13
 _ABERTH_TOP = 3
 
+#: Fewest rows left that take the other side's start (:func:`_family_roots`);
+#: fewer take companion roots at once.  Its call costs about as much as 2
+#: rows of companion roots (numpy's per-call cost: ~0.8 ms for 2 rows of
+#: the 47-state loop, 6 iterations, against ~0.38 ms a row, load ~6): on
+#: the README path/human table both rows the nearest node leaves (where its
+#: dominant pair turns complex, 8 nodes from the other side's) took
+#: companion roots after it anyway.
+_RETRY_MIN_ROWS = 2
+
+#: Relative width of a tie with the last of the ``_ABERTH_TOP`` outer moduli.
+_TIE = 1e-9
+
 #: Smallest degree that takes Aberth's iteration (below it the companion
 #: eigenvalues of the small matrices are cheaper).
 _ABERTH_MIN_DEGREE = 12
@@ -179,7 +191,11 @@ def _aberth(cvals, exps, z):
             # their own modulus (clusters of small roots of these delay lines
             # wander at the rounding level of their tiny coefficients)
             az = np.abs(zl)
-            top = az >= np.sort(az, axis=1)[:, -min(_ABERTH_TOP, nd), None]
+            # (a root within _TIE of the last top modulus is a top root too:
+            # a conjugate pair there, whose iterates' moduli differ in the
+            # last bits, would else leave one of its two below the other
+            # and never pass the test below)
+            top = az >= np.sort(az, axis=1)[:, -min(_ABERTH_TOP, nd), None] * (1.0 - _TIE)
             ac = np.maximum(np.abs(corr), np.abs(w))  # the Newton step too
             # and no other root may reach the outer ones with its step (its
             # Newton step: an inner start of an outer root moves by about
@@ -255,7 +271,7 @@ def _aberth_outer(cvals, exps, z):
             corr = w / (1.0 - w * (1.0 / d).sum(axis=2))
             z[live, :K] = zo - corr
             az = np.abs(zo)
-            top = az >= np.sort(az, axis=1)[:, -top_k, None]
+            top = az >= np.sort(az, axis=1)[:, -top_k, None] * (1.0 - _TIE)
             ac = np.maximum(np.abs(corr), np.abs(w))
             thr = np.where(top, az, np.inf).min(axis=1, keepdims=True)
             done = (np.all(np.where(top, ac <= _ABERTH_TOL * az,

@@ -8,6 +8,7 @@ of reciprocals at 40 digits, and numpy.roots of the polynomials built here.
 
 import mpmath
 import numpy as np
+import pytest
 
 from analysis import polyaberth as _pab
 from analysis import polychunk as _pch
@@ -116,20 +117,25 @@ def _pair_family(nd_q=12, ring_only=False):
 
 
 def test_family_roots_take_the_other_side_where_the_pair_turns_real():
-    # the node at b = -0.0025 (real pair 0.85, 0.75) from the roots at
-    # b = +0.01 (complex pair): Aberth's iterates from a conjugate pair stay
-    # conjugate and do not converge; the roots at b = -0.01 (the other side)
-    # do.  Every root equals numpy.roots of p_b; no companion solve was needed
+    # the nodes at b = -0.0025 (real pair 0.85, 0.75) and next to it from the
+    # roots at b = +0.01 (complex pair): Aberth's iterates from a conjugate
+    # pair stay conjugate and do not converge; the roots at b = -0.01 (the
+    # other side) do.  Every root equals numpy.roots of p_b; no companion
+    # solve was needed.  (3 rows: from _RETRY_MIN_ROWS + 1 rows left the
+    # other side is tried; fewer take companion roots at once)
     fam = _pair_family()
     assert fam["nd"] >= _pab._ABERTH_MIN_DEGREE
-    b = np.array([-0.0025])
+    b = np.array([-0.0025, -0.0024, -0.0026])
+    assert b.size > _pab._RETRY_MIN_ROWS
 
     def roots_at(bv):
         return np.roots(fam["c0"] + bv * fam["r"])[None, :]
 
-    start, other = roots_at(0.01), roots_at(-0.01)
-    _, conv = _pab._aberth((fam["c0"] + b[0] * fam["r"])[None, :], fam["exps"], start)
-    assert not conv[0]  # the case the other side is for
+    start = np.repeat(roots_at(0.01), b.size, axis=0)
+    other = np.repeat(roots_at(-0.01), b.size, axis=0)
+    _, conv = _pab._aberth(fam["c0"][None, :] + b[:, None] * fam["r"][None, :], fam["exps"],
+                           start)
+    assert not conv.any()  # the case the other side is for
     calls = []
     orig = _pab._scaled_roots
     try:
@@ -138,8 +144,9 @@ def test_family_roots_take_the_other_side_where_the_pair_turns_real():
     finally:
         _pab._scaled_roots = orig
     assert not calls
-    ref = roots_at(b[0])[0]
-    assert max(float(np.min(np.abs(z[0] - r))) for r in ref) <= 1e-12
+    for i, bv in enumerate(b):
+        ref = roots_at(bv)[0]
+        assert max(float(np.min(np.abs(z[i] - r))) for r in ref) <= 1e-12
     top = np.sort(np.abs(z[0]))[-2:]
     np.testing.assert_allclose(top, [0.75, 0.85], rtol=1e-12)
 
@@ -170,6 +177,34 @@ def test_outer_aberth_converged_rows_hold_the_outer_roots():
     np.testing.assert_allclose(top[conv], top_ref[conv], rtol=1e-9)
     near = scale[:, 0] <= 3e-2
     assert conv[near].mean() >= 0.9
+
+
+@pytest.mark.parametrize("name", ["_aberth", "_aberth_outer"])
+def test_aberth_converges_where_a_conjugate_pair_is_the_third_and_fourth_root(name):
+    # degree 30: roots 0.95, 0.41, a pair at 0.336 and a ring of 26 at ~0.28
+    # (the README path/human table's node 27 has this order: its row never
+    # converged, the pair's iterates' moduli differing in the last bits left
+    # one of the two below the top set and above its threshold).  Starts: the
+    # roots 2% off, the pair's members a few ulps apart in modulus.  Every row
+    # converges (with no tie width, _TIE = 0, some of these 20 rows do not:
+    # 12 of 40 with _aberth_outer, measured) and its 3 outer moduli equal the chosen
+    # roots' (the polynomial built at 40 digits) to 1e-9
+    fn = getattr(_pab, name)
+    rng = np.random.default_rng(3)
+    top_ref = np.array([0.95, 0.41, 0.336])
+    for t in range(20):
+        ring = (0.28 * rng.uniform(0.95, 1.0, 13)
+                * np.exp(1j * np.pi * (np.arange(13) + rng.uniform(0.2, 0.8)) / 13.5))
+        pair = 0.336 * np.exp(1j * rng.uniform(0.3, 2.5))
+        roots = np.concatenate([[0.95, 0.41, pair, np.conj(pair)], ring, ring.conj()])
+        c = _poly_from_roots(roots)
+        start = np.roots(_poly_from_roots(roots * np.exp(rng.uniform(-0.02, 0.02))))
+        k = np.argsort(-np.abs(start))[2:4]
+        start[k[1]] = np.conj(start[k[0]]) * (1.0 - 4e-16 * (t % 5))
+        z, conv = fn(c[None, :], np.arange(c.size - 1, -1, -1), start[None, :])
+        assert conv[0], t
+        top = np.sort(np.abs(z[0]))[::-1][[0, 1, 2]]
+        np.testing.assert_allclose(top, top_ref, rtol=1e-9)
 
 
 def test_dominant_slope_against_a_central_difference():
