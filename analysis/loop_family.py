@@ -172,11 +172,15 @@ def family_gain_intervals(family, bounds=(0.0, math.inf), *, dt=1.0):
         crossings.append(Crossing(value=b, frequency=abs(np.angle(zc)) / dt, z=zc,
                                   boundary=True))
     bad = _unresolved(lambda k: A0 + k * A1, pieces, lo, hi, scale)
+    note = _NOTE if bad is None else _resolution_note(bad) + _NOTE
+    if not isinstance(family, tuple):  # a callable: its affinity is sampled (audit10)
+        note += ("; family(k) read as A(0) + k (A(1) - A(0)), its affinity checked at k = "
+                 "-0.7 and 2.3 only: the set is exact for that affine family")
     return StableSet(parameter="k", intervals=tuple(pieces), method="kronecker",
                      tolerance=_TOL, crossings=tuple(sorted(crossings, key=lambda c: c.value)),
                      bounds=(lo, hi), dt=dt, design={"family": repr(family)},
                      closed=tuple(closed), certified=bad is None,
-                     note=_NOTE if bad is None else _resolution_note(bad) + _NOTE,
+                     note=note,
                      confirm_max_diff=max(diffs) if diffs else math.nan)
 
 

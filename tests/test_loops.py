@@ -361,6 +361,10 @@ def test_family_from_python_control_and_not_affine():
         return control.ss([[0.5, k], [0.0, 0.2]], [[1.0], [0.0]], [[1.0, 0.0]], 0.0, 0.1)
     s = family_gain_intervals(fam, bounds=(-10, 10))
     assert s.intervals == ((-10.0, 10.0),) and s.dt == 0.1   # triangular: poles 0.5, 0.2
+    # a callable's affinity is sampled: the note says which family the set is of
+    assert "checked at k = -0.7 and 2.3 only" in s.note
+    assert "checked at" not in family_gain_intervals(
+        (np.array([[0.5]]), np.array([[0.1]])), bounds=(-1, 1)).note
 
     def quad(k):
         return np.array([[0.5 * k * k]])
