@@ -462,6 +462,11 @@ def _late_certificates(cs, rho, z, e, j, ok, fam, tab, tol=_RHO_TOL, rows=None):
                                      tab["rho2"].take(j[idx]), fam)
 
 
+#: Separating radii of :func:`_cell_certificates`, as fractions of the way
+#: from the table's next radius to the disc's inner edge.
+_CELL_FRACTIONS = (0.5, 0.25)
+
+
 def _cell_certificates(cs, rho, e, k, rho2, fam):
     """Per-cell certificate: exactly ``k`` roots outside ``|z| = R``.
 
@@ -475,7 +480,24 @@ def _cell_certificates(cs, rho, e, k, rho2, fam):
     nd, exps = fam["nd"], fam["exps"]
     ok = np.zeros(rho.size, dtype=bool)
     inner = rho - e
-    for frac in (0.5, 0.25):
+    if nd <= _DOM_MAX_DEGREE and rho.size:
+        # both radii in one Schur-Cohn call (each column's count is its own:
+        # the same verdicts as the second radius tried where the first fails)
+        m = rho.size
+        R = np.concatenate([rho2 + f * (inner - rho2) for f in _CELL_FRACTIONS])
+        X0 = np.zeros((nd + 1, R.size))
+        Rad = np.zeros((nd + 1, R.size))
+        for c, ex in zip(cs, exps):
+            ex = int(ex)
+            cv = c if isinstance(c, float) else np.tile(c, len(_CELL_FRACTIONS))
+            X0[ex] = cv * R ** ex
+            Rad[ex] = ((ex + 4) * _U + fam.get("crel", 0.0)) * np.abs(X0[ex])
+        count, okc = _pr._schur_cohn_point(X0, Rad, nd)
+        kk = np.tile(k, len(_CELL_FRACTIONS))
+        good = (okc & (count == nd - kk) & (np.tile(inner, len(_CELL_FRACTIONS)) > R)
+                & (R > 0)).reshape(len(_CELL_FRACTIONS), m)
+        return good.any(axis=0)
+    for frac in _CELL_FRACTIONS:
         todo = np.flatnonzero(~ok)
         if not todo.size:
             break

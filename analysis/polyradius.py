@@ -111,6 +111,27 @@ class _Rows:
         return row
 
 
+def _take_rows(co, idx):
+    """Rows ``idx`` of a chunk's coefficients (dense rows or :class:`_Rows`)."""
+    if isinstance(co, _Rows):
+        return _Rows(co.cols, np.take(co.vals, idx, axis=0), co.shape[1], co._pos)
+    return np.take(co, idx, axis=0)
+
+
+def _concat_rows(parts):
+    """Rows of several chunks in order (None unless all dense or all
+    :class:`_Rows` of the same columns)."""
+    p0 = parts[0]
+    if all(isinstance(p, _Rows) for p in parts):
+        if any(not np.array_equal(p.cols, p0.cols) or p.shape[1] != p0.shape[1]
+               for p in parts):
+            return None
+        return _Rows(p0.cols, np.concatenate([p.vals for p in parts]), p0.shape[1], p0._pos)
+    if any(isinstance(p, _Rows) for p in parts):
+        return None
+    return np.concatenate(parts)
+
+
 def _slices(n, chunk):
     return [slice(i, min(i + chunk, n)) for i in range(0, n, chunk)]
 
@@ -358,11 +379,24 @@ def _radius_of_coefficients(compute, shape, chunk_cells, progress=None, coef_rel
 
     crel = float(coef_rel()) if coef_rel is not None else 0.0
 
+    def rows_at(pos):
+        # the verdicts' rows (ascending flat positions): from the cached chunks
+        # where they are kept (the same rows the routes took), else computed
+        if cache is None:
+            return compute(pos)
+        k = np.searchsorted(np.array([sl.stop for sl in slices]), pos, side="right")
+        if k[0] == k[-1]:
+            return _take_rows(cache[int(k[0])], pos - slices[int(k[0])].start)
+        parts = [_take_rows(cache[i], pos[k == i] - slices[i].start)
+                 for i in np.unique(k).tolist()]
+        rows = _concat_rows(parts)
+        return compute(pos) if rows is None else rows
+
     def done(rho, fb, route):
         rho, nfb, pos = _finish(rho, shape, fb, fallback)
         if not verdict:
             return rho, nfb, route
-        v = _verdicts(rho, pos, compute, cols, exps, nd, crel)
+        v = _verdicts(rho, pos, rows_at, cols, exps, nd, crel)
         for k in ("stable", "proved", "certified"):
             v[k] = v[k].reshape(shape)
         v["fallback"] = pos

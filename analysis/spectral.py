@@ -177,6 +177,29 @@ def _plant_arrays(task, user, **kw):
     return plant_arrays(task, user, kind="closed", **kw)
 
 
+def _model_step(task, user, timing, first):
+    """``plant_arrays(...).dt`` of the point ``first`` without its matrices:
+    the same checks before it (:func:`symbolic.plant_inputs._validate`, the
+    arm's terms) and the same step (the servo period, or the sensor period
+    when the sensor is slower)."""
+    from symbolic.plant_inputs import _arm_terms, _as_task, _validate
+
+    task = _as_task(task)
+    kw = dict(_PLANT_DEFAULTS, **timing, **first)
+    arm = _arm_terms(task, user, kw["arm_mass"], kw["arm_damping"], kw["arm_stiffness"],
+                     kw["lever_arm"], kw["servo_period"])
+    return float(_validate(task, user, kw["c"], kw["c_tau"], kw["k_d"], kw["force"],
+                           kw["human_gain"], kw["error_scale"], kw["servo_period"],
+                           kw["servo_delay"], kw["sensor_period"], kw["sensor_latency"],
+                           kw["human_delay"], arm=arm is not None)[4])
+
+
+#: :func:`symbolic.plant_arrays`' defaults of the keywords :func:`_model_step` reads.
+_PLANT_DEFAULTS = dict(servo_delay=0.0, sensor_period=None, sensor_latency=0.0,
+                       human_gain=0.0, human_delay=0.0, error_scale=1.0, arm_mass=0.0,
+                       arm_damping=0.0, arm_stiffness=0.0, lever_arm=0.1)
+
+
 def _radius_of_stack(A):
     """Spectral radius of a stack ``(m, n, n)`` by batched eigenvalues."""
     if A.shape[-1] == 0:
@@ -495,25 +518,32 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
     shape = broadcast_shapes_named(**{k: v.shape for k, v in cont.items()})
     # scalars as Python floats: the range checks' fast path (~6 us each
     # otherwise), the same validated values
-    probe = _plant_arrays(task, user, **timing, **{k: v.ravel()[:1] if v.ndim else float(v)
-                                                   for k, v in cont.items()})
-    n = probe.A.shape[-1]
-    step = float(probe.dt)
+    first = {k: v.ravel()[:1] if v.ndim else float(v) for k, v in cont.items()}
+    from .coupled import is_coupled
+
+    coupled = is_coupled(task, user)
+    probe = None
+    if method == "eigvals" or coupled or int(np.prod(shape)) == 0:
+        probe = _plant_arrays(task, user, **timing, **first)
+        n, step = probe.A.shape[-1], float(probe.dt)
     if int(np.prod(shape)) == 0:
         out = np.zeros(shape), step, "empty", 0
         return (*out, _no_proof(out[0], "empty")) if verdict else out
-    from .coupled import is_coupled
 
     # "auto": the closed form where it exists, found by trying it (its first
     # chunk raises at once, before any progress, when there is none), not by
-    # a one-cell trial of its own (~0.1 ms a call)
-    use_poly = method == "polynomial" or (
-        method == "auto" and n >= _POLY_MIN_STATES and not is_coupled(task, user))
+    # a one-cell trial of its own (~0.1 ms a call); the closed form validates
+    # every point as plant_arrays does (symbolic.plant_inputs._validate, the
+    # arm's terms), so its route needs no probe of the matrices (~60-80 us):
+    # only the model step, plant_arrays' own expression (_model_step)
+    use_poly = method == "polynomial" or (method == "auto" and not coupled and (
+        probe is None or n >= _POLY_MIN_STATES))
     inexact = None
     if use_poly:
         try:
             rho, nfb, route, v = _radius_polynomial(task, user, timing, cont, shape,
                                                     chunk_cells, progress)
+            step = _model_step(task, user, timing, first)
         except _CoefficientsTooInexact as exc:
             use_poly, inexact = False, float(exc.args[0])
             rows = exc.args[1] if len(exc.args) > 1 else None
@@ -549,6 +579,9 @@ def _spectral_radius(task, user, *, method="auto", chunk_cells=65536, progress=N
             note=vnote, n_counted=int(v["n_counted"]), n_unit_root=int(v["n_unit_root"]))
     # eigenvalue radii; with verdict (and no count to come) the Stein
     # certificates of the same matrices (analysis.matrix_verdict)
+    if probe is None:
+        probe = _plant_arrays(task, user, **timing, **first)
+        n, step = probe.A.shape[-1], float(probe.dt)
     stein = np.zeros(int(np.prod(shape)), dtype=bool) if verdict else None
     if int(np.prod(shape)) == 1:  # one point (a map's design point): the probe is it
         A1 = np.asarray(probe.A).reshape(-1, n, n)

@@ -432,3 +432,36 @@ def test_table_start_interval_and_start_by_the_definition(n_refined):
         w = tt - s
         ref = tab["zl"][j[i]] + w * tab["dz"][j[i]]
         assert abs(z[i] - ref) <= 1e-15 * (abs(ref) + 1.0)
+
+
+def test_cell_certificates_against_the_roots():
+    # _cell_certificates (both separating radii in one Schur-Cohn call) on
+    # cubics of known roots: where it says "k roots outside R" for a cell,
+    # one of its two radii (between the next modulus and the disc's inner
+    # edge) has exactly nd - k roots inside (numpy.roots of the same floats,
+    # the reference); and it decides the cells whose gap is wide
+    from analysis.polychunk import _CELL_FRACTIONS, _cell_certificates
+
+    rng = np.random.default_rng(11)
+    m = 400
+    top = rng.uniform(0.3, 1.5, m)
+    real = rng.random(m) < 0.5
+    ang = rng.uniform(0.2, 2.5, m)
+    z1 = np.where(real, top + 0j, top * np.exp(1j * ang))
+    inner = top * rng.uniform(0.05, 0.999, m)
+    z3 = np.where(real, -inner * rng.uniform(0.2, 1.0, m), inner)  # a real inner root
+    z2 = np.where(real, inner + 0j, np.conj(z1))
+    rows = np.array([np.real(np.poly([a, b, c])) for a, b, c in zip(z1, z2, z3)])
+    k = np.where(real, 1, 2)
+    rho2 = np.where(real, inner, np.abs(z3))
+    fam = dict(nd=3, exps=np.array([3, 2, 1, 0]))
+    cs = [1.0] + [rows[:, i].copy() for i in (1, 2, 3)]
+    e = 1e-13 * top
+    ok = _cell_certificates(cs, top, e, k, rho2, fam)
+    for i in np.flatnonzero(ok):
+        mods = np.abs(np.roots(rows[i]))
+        Rs = [rho2[i] + f * (top[i] - e[i] - rho2[i]) for f in _CELL_FRACTIONS]
+        assert any(np.count_nonzero(mods < R) == 3 - k[i] and not np.any(
+            np.abs(mods - R) < 1e-12) for R in Rs)
+    wide = top - rho2 > 0.05 * top
+    assert ok[wide].mean() > 0.9

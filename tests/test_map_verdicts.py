@@ -338,6 +338,25 @@ def test_inexact_closed_form_groups_are_proved_by_the_count():
     assert m.stable.any() and not m.stable.all()
 
 
+@pytest.mark.parametrize("chunk_cells", [65536, 5])
+def test_unit_root_rows_across_chunks(chunk_cells):
+    # the verdicts read the rows the routes cached, chunk by chunk: with 5
+    # cells a chunk the k_d = 0 row (9 cells) spans chunks; each of its cells
+    # has a root at 1 (eigenvalues of plant_arrays' matrix, the reference),
+    # proved not stable, rho = 1 exactly; the other cells as eigenvalues say
+    m = gain_map("path", "perfect", x=("force", 0.5, 20.0, 9), y=("k_d", 0.0, 0.6, 4),
+                 boundary=False, chunk_cells=chunk_cells)
+    assert np.all(m.spectral_radius[0] == 1.0) and m.proved.all()
+    assert not m.stable[0].any() and "9 by the exact root at z = 1" in m.method
+    for i, kd in enumerate(m.y):
+        for j, F in enumerate(m.x):
+            kw = dict(paper_design("path", "perfect"), k_d=float(kd), force=float(F))
+            ev = np.abs(np.linalg.eigvals(plant_arrays("path", "perfect", kind="closed",
+                                                       **kw).A)).max()
+            assert abs(ev - m.spectral_radius[i, j]) < 1e-9
+            assert (ev < 1.0) == m.stable[i, j] or abs(ev - 1.0) < 1e-12
+
+
 def test_c_tau_1_row_is_the_exact_unit_root():
     # c_tau = 1: beta_m has the factor c_tau - 1 (sympy, above); eigenvalues
     # (the reference) put a root at 1
