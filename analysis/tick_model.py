@@ -55,7 +55,10 @@ def sin_difference_range(dlo, dhi, alo, ahi):
     Returns
     -------
     (float, float)
-        ``(min q, max q)``.
+        ``(min q, max q)``, evaluated in floating point at the computed
+        candidates: each end within about ``1e-14`` of the exact one, on
+        either side (:func:`tick_family` widens them outward by a bound of
+        that rounding, :func:`_widened_ranges`).
 
     Examples
     --------
@@ -123,6 +126,40 @@ def mean_cos_range(dlo, dhi, alo, ahi):
     cands += [math.cos(j * math.pi) for j in range(math.ceil(lo_t / math.pi),
                                                    math.floor(hi_t / math.pi) + 1)]
     return min(cands), max(cands)
+
+
+def _widened_ranges(dlo, dhi, alo, ahi):
+    """``(q_lo, q_hi), (k_lo, k_hi)``: :func:`sin_difference_range` and
+    :func:`mean_cos_range` widened outward by bounds of their floating-point
+    evaluation (audit7's "not done", audit9), for a rectangle that is not a
+    point.
+
+    The rectangle first, outward by ``4 u`` relative (``u = eps/2``): its
+    corners ``A c F T`` are three roundings of the exact products.  A
+    value ``v = fl(fl(sin(fl(D + a))) - fl(sin(D)))`` at a candidate point is
+    within ``u |D + a| + 2 eps min(1, |D| + |a|) + u |v|`` of ``sin(D + a)
+    - sin(D)`` there (the sum's rounding moves the argument by ``u |D +
+    a|``, ``|cos| <= 1``; ``math.sin`` within one ulp of its value, at most
+    ``eps |sin x| <= eps min(1, |x|)``; the difference's rounding);
+    a stationary point's computed location is off by at most ``e = eps (2
+    (|D| + |a|) + 4)``, where the function's gradient along the edge
+    vanishes, so its value by at most ``e^2`` (``|f''| <= 2``).  Each end
+    moves out by ``u (|D| + |a| + |v|) + 2 eps min(1, |D| + |a|) + e^2``
+    with the largest magnitudes; ``kappa = q / a`` by that over ``a_lo`` plus ``u |kappa|``,
+    and the enclosure branch (cosines at the interval's ends and at
+    multiples of pi) by ``eps (|D| + |a| + 3)``.  The vertex count is that
+    of the unwidened ranges (an interval stays an interval).
+    """
+    u = _EPS / 2.0
+    dlo, dhi = dlo - 4 * u * abs(dlo), dhi + 4 * u * abs(dhi)
+    alo, ahi = alo - 4 * u * abs(alo), ahi + 4 * u * abs(ahi)
+    mag = max(abs(dlo), abs(dhi)) + max(abs(alo), abs(ahi))
+    e2 = (_EPS * (2.0 * mag + 4.0)) ** 2
+    q_lo, q_hi = sin_difference_range(dlo, dhi, alo, ahi)
+    wq = u * (mag + max(abs(q_lo), abs(q_hi))) + 2.0 * _EPS * min(1.0, mag) + e2
+    k_lo, k_hi = mean_cos_range(dlo, dhi, alo, ahi)
+    wk = max(wq / alo + u * max(abs(k_lo), abs(k_hi)), _EPS * (mag + 3.0)) + e2
+    return (q_lo - wq, q_hi + wq), (k_lo - wk, k_hi + wk)
 
 
 def _tick_blocks(st, T, be, gm, gh):
@@ -369,12 +406,21 @@ def tick_family(task, user, *, k_d, box, **params):
         hi = [box[n][1] for n in names]
         if rotates:
             A_m = d + L * N + i
-            q_lo, q_hi = sin_difference_range(A_m * a_lo, A_m * a_hi, a_lo, a_hi)
+            if a_lo == a_hi:
+                # a point (neither c nor F in the box): the factors at the
+                # design as computed, as every other model; their relative
+                # rounding is checked at the box's corners
+                # (analysis.lmi.box._rotation_note, <= 16 n eps)
+                q_lo, q_hi = sin_difference_range(A_m * a_lo, A_m * a_hi, a_lo, a_hi)
+                kr = mean_cos_range(d * a_lo, d * a_hi, a_lo, a_hi) if human else None
+            else:  # the exact ranges enclosed despite their rounding (audit9)
+                (q_lo, q_hi), _ = _widened_ranges(A_m * a_lo, A_m * a_hi, a_lo, a_hi)
+                kr = _widened_ranges(d * a_lo, d * a_hi, a_lo, a_hi)[1] if human else None
             names = [n for n in names if n not in ("force",)] + ["q_m"]
             lo = [box[n][0] for n in names[:-1]] + [q_lo]
             hi = [box[n][1] for n in names[:-1]] + [q_hi]
             if human:
-                k_lo, k_hi = mean_cos_range(d * a_lo, d * a_hi, a_lo, a_hi)
+                k_lo, k_hi = kr
                 names.append("kappa_h")
                 lo.append(k_lo)
                 hi.append(k_hi)

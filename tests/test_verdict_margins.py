@@ -208,5 +208,76 @@ def test_frame_lmi_over_a_few_ulps_force_box_says_why():
     assert all(status == "unverified" for _, status in m.steps)
 
 
+def _exact_q_range(dlo, dhi, alo, ahi):
+    """Range of sin(D + a) - sin(D) on the rectangle (the doubles as exact
+    reals), 50 digits: corners, and the stationary points of the edges and
+    the inside with mpmath's pi (the closed form of the extremes)."""
+    mpmath.mp.dps = 50
+    D0, D1, A0, A1 = (mpmath.mpf(x) for x in (dlo, dhi, alo, ahi))
+    pi = mpmath.pi
+    pts = [(d, a) for d in (D0, D1) for a in (A0, A1)]
+    for d in (D0, D1):
+        j0 = int(mpmath.floor((d + A0 - pi / 2) / pi))
+        pts += [(d, pi / 2 + j * pi - d) for j in range(j0 - 1, j0 + int(A1 / pi) + 3)]
+    for a in (A0, A1):
+        j0 = int(mpmath.floor((D0 + a / 2) / pi))
+        pts += [(j * pi - a / 2, a) for j in range(j0 - 1, j0 + int((D1 - D0) / pi) + 3)]
+    for m in range(int(A0 / pi), int(A1 / pi) + 2):
+        for j in range(int((D0 - pi / 2) / pi) - 1, int((D1 - pi / 2) / pi) + 2):
+            pts.append((pi / 2 + j * pi, m * pi))
+    v = [mpmath.sin(d + a) - mpmath.sin(d) for d, a in pts
+         if D0 <= d <= D1 and A0 <= a <= A1]
+    return min(v), max(v)
+
+
+def test_tick_model_rotation_ranges_enclose_the_exact_ranges():
+    # audit7 "not done", audit9: sin_difference_range's extremes are float
+    # evaluations at float candidates; on these rectangles the computed
+    # range misses the exact one (by up to ~1e-14), so the tick model's
+    # vertices did not enclose every tick matrix.  The tick family's ranges
+    # are now widened by a bound of that rounding
+    import math
+    import random
+
+    from analysis.tick_model import _widened_ranges, sin_difference_range
+
+    rng = random.Random(5)
+    missed = 0
+    for _ in range(40):
+        a0 = 10 ** rng.uniform(-4, 1)
+        a1 = a0 * (1 + 10 ** rng.uniform(-12, 0))
+        A = rng.choice([1, 3, 10, 100])
+        d0, d1 = A * a0, A * a1
+        if rng.random() < 0.3:  # a stationary point just inside an edge
+            d0 = math.pi / 2 * rng.choice([1, 3, 5]) - a1 + rng.uniform(-1e-12, 1e-12)
+            d1 = d0 + 1e-3
+        lo, hi = sin_difference_range(d0, d1, a0, a1)
+        elo, ehi = _exact_q_range(d0, d1, a0, a1)
+        missed += lo > elo or hi < ehi
+        (wlo, whi), _ = _widened_ranges(d0, d1, a0, a1)
+        assert wlo <= elo and ehi <= whi
+        assert whi - ehi < 1e-12 and elo - wlo < 1e-12  # no wider than rounding
+    assert missed > 10
+
+
+def test_tick_family_rotation_range_encloses_the_exact_turns():
+    # the cone's force box 0.1-0.4 N m at the paper's c and T: q_m over the
+    # exact turns A c F T (the products of the doubles, 50 digits)
+    from analysis.tick_model import tick_family
+
+    fam = tick_family("rcm", "perfect", k_d=0.5, box={"force": (0.1, 0.4)})
+    ((name, lo, hi),) = fam.tick_parameters[0]
+    mpmath.mp.dps = 50
+    c, T_ = mpmath.mpf(5.0), mpmath.mpf(fam.dt)
+    a0, a1 = c * mpmath.mpf(0.1) * T_, c * mpmath.mpf(0.4) * T_
+    A = fam.structure.servo_delay_ticks
+    # q = sin(D + a) - sin(D), D in [A a0, A a1], a in [a0, a1]: increasing in
+    # a and decreasing in D here (D + a < pi/2), so the ends are exact
+    e_lo = mpmath.sin(A * a1 + a0) - mpmath.sin(A * a1)
+    e_hi = mpmath.sin(A * a0 + a1) - mpmath.sin(A * a0)
+    assert name == "q_m" and lo <= e_lo and e_hi <= hi
+    assert e_lo - lo < 1e-15 and hi - e_hi < 1e-15
+
+
 if __name__ == "__main__":  # pragma: no cover
     pytest.main([__file__, "-q"])
