@@ -178,8 +178,9 @@ def main(argv=None):
               + (" (largest over the box's corners)" if res.box else ""))
     print(f"method {res.method}, tolerance {res.tolerance:g}, brentq confirmation "
           f"{res.confirm_max_diff:.2g}"
-          + (f"; rounding: {res.rounding}" + ("" if res.rounding == "bounded" else
-                                              " (estimated, not bounded)")
+          + (f"; rounding: {res.rounding}" + {"bounded": "", "eigenvalues": " (estimated, not "
+                                               "bounded)", "estimated": " (from two "
+                                               "evaluations, not bounded)"}.get(res.rounding, "")
              if res.certified else ""))
     if not res.certified and not res.box:  # why (the box's note is printed below)
         print(f"NOTE: {res.note}")
