@@ -363,6 +363,30 @@ def test_cone_force_box_is_never_taken_for_a_polynomial_family():
     assert p.polynomial and p.exact
 
 
+def test_frozen_bound_says_whether_its_sets_are_certified(monkeypatch):
+    # audit10: the search interval of certified_kd_max comes from the box
+    # corners' stable sets whether or not they are certified (audit7's note);
+    # frozen_certified says which.  Marked NOT certified here (the corners'
+    # sets replaced by the same sets with certified False): k_d_max is still
+    # its own certificate's, the flag False; with k_d_range given, None
+    import dataclasses
+
+    import analysis.stability as stab
+
+    T = 1.0 / 300
+    kw = dict(servo_delay=0.0, sensor_period=T, sensor_latency=0.0, k_d_tol=0.05)
+    r = certified_kd_max("path", "perfect", box={"force": (1.0, 4.0)}, **kw)
+    assert r.frozen_certified is True and r.k_d_max is not None
+    real = stab.stable_kd_intervals
+    monkeypatch.setattr(stab, "stable_kd_intervals",
+                        lambda *a, **k: dataclasses.replace(real(*a, **k), certified=False))
+    r2 = certified_kd_max("path", "perfect", box={"force": (1.0, 4.0)}, **kw)
+    assert r2.frozen_certified is False and r2.k_d_max == r.k_d_max
+    r3 = certified_kd_max("path", "perfect", box={"force": (1.0, 4.0)},
+                          k_d_range=(0.0, 0.5), **kw)
+    assert r3.frozen_certified is None
+
+
 def test_bernstein_rejects_non_polynomial():
     with pytest.raises(RuntimeError, match="not approximated"):
         bernstein_polytope(lambda th: np.exp(3 * th[:, :1, None]), ["x"],

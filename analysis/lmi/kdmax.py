@@ -36,7 +36,9 @@ class CertifiedKdMax:
     frozen_bound : tuple of float
         ``(lo, hi)``: the intersection over the box corners of the lowest
         exactly stable ``k_d`` piece (:func:`analysis.stable_kd_intervals`);
-        every certified ``k_d`` lies in it.
+        every certified ``k_d`` lies in it.  Only the search interval: a
+        corner's set may be NOT certified (:attr:`frozen_certified`), which
+        never makes ``k_d_max`` so (each step has its own certificate).
     formulation : str
         ``"common"`` or ``"poly"``.
     steps : tuple of (float, str)
@@ -74,6 +76,9 @@ class CertifiedKdMax:
         "largest certified value"
     )
     note: str = ""
+    #: True when every corner's stable set behind :attr:`frozen_bound` is
+    #: certified (None: ``k_d_range`` was given instead).
+    frozen_certified: bool | None = None
 
 
 def _bisect_certified(certify, lo, hi, *, tol, n_scan):
@@ -117,14 +122,16 @@ def _frozen_bound(task, user, box, kw):
 
     names = tuple(box)
     lo, hi = 0.0, 1.0
+    cert = True
     for corner in itertools.product(*(box[n] for n in names)):
         res = stable_kd_intervals(task, user, **kw,
                                   **dict(zip(names, corner)))
+        cert = cert and bool(res.certified)
         if not res.intervals:
-            return (0.0, 0.0)
+            return (0.0, 0.0), cert
         plo, phi = res.intervals[0]
         lo, hi = max(lo, float(plo)), min(hi, float(phi))
-    return (lo, hi) if lo < hi else (lo, lo)
+    return ((lo, hi) if lo < hi else (lo, lo)), cert
 
 
 def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
@@ -210,9 +217,10 @@ def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
     kw = _design_keywords(task, user, params)
     for name in box:
         kw.pop(name, None)
+    frozen_cert = None
     if k_d_range is None:
         _require_box(box)
-        bound = _frozen_bound(task, user, box, kw)
+        bound, frozen_cert = _frozen_bound(task, user, box, kw)
     else:
         try:
             bound = tuple(float(v) for v in k_d_range)
@@ -250,7 +258,8 @@ def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
         assumed = _frame_assumption(task, user, kw)
     if hi <= lo:
         return CertifiedKdMax(task, user, None, hi, float(k_d_tol), bound,
-                              formulation, (), None, variation, assumed)
+                              formulation, (), None, variation, assumed,
+                              frozen_certified=frozen_cert)
     best, upper, best_res, steps = _bisect_certified(
         certify, lo, hi, tol=float(k_d_tol), n_scan=int(n_scan))
     if best is not None:
@@ -273,4 +282,5 @@ def certified_kd_max(task, user, *, box, k_d_tol=1e-3, formulation="common",
         k_d_tol=float(k_d_tol), frozen_bound=bound, formulation=formulation,
         steps=tuple(steps), certificate=best_res, time_variation=variation,
         variation_assumption=assumed, note="; ".join(notes),
+        frozen_certified=frozen_cert,
     )
