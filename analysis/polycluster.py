@@ -372,6 +372,14 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
             if not out.any():
                 zl = zn
                 continue
+            if live.size == m and stop.all():
+                # every start stops at once, none removed before (live is
+                # 0..m-1): the scatters below are plain copies
+                hit[:] = True
+                s_az, s_as, s_adp = a_z, a_s, np.abs(dp)
+                zf = zn
+                live = live[:0]
+                break
             k = np.flatnonzero(stop)
             if k.size:
                 ix = live[k]
@@ -395,13 +403,18 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
         # the stopped starts' discs from their last step, where accepted
         h = np.flatnonzero(hit)
         if h.size:
-            ch = _take(cv, h)
-            az, as_ = s_az[h], s_as[h]
+            every = h.size == m  # (then the gathers by h are copies)
+            ch = cv if every else _take(cv, h)
+            az, as_ = (s_az, s_as) if every else (s_az[h], s_as[h])
             S, dS = _p_and_dp(az, np.abs(ch), exps)
-            eh = _step_disc(s_adp[h], az, as_, S, dS, nd, crel, tight=True)
-            good = 2.0 * eh <= tol * np.maximum(1.0, np.abs(zf[h]))
-            e[h[good]] = eh[good]
-            again = h[~good]
+            eh = _step_disc(s_adp if every else s_adp[h], az, as_, S, dS, nd, crel, tight=True)
+            good = 2.0 * eh <= tol * np.maximum(1.0, np.abs(zf if every else zf[h]))
+            if every:
+                np.copyto(e, eh, where=good)
+                again = np.flatnonzero(~good)
+            else:
+                e[h[good]] = eh[good]
+                again = h[~good]
             if again.size and stop_at > _STEP_FINAL:  # on to the former stop
                 za, ea = _polish(_take(cv, again), exps, nd, crel, z[again], tol, steps,
                                  _STEP_FINAL, lost)

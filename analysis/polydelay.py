@@ -533,11 +533,13 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             Rbest[th] = Rc.ravel()[np.flatnonzero(hit) * Rc.shape[1] + 1
                                    + np.argmax(okm, axis=0)[hit]]
     # the rows' results at their places (keep): nan, False, 0 where not done
-    rho[keep] = np.where(done, az, np.nan)
-    zt[keep] = np.where(done, np.where(cplx, z, z.real + 0j), np.nan + 0j)
-    ok[keep] = done
-    Rout[keep] = Rbest
-    qout[keep] = np.where(done, q, 0)
+    # (keep is 0..m-1 when no row was dropped or moved: the arrays as they are)
+    vals = (np.where(done, az, np.nan), np.where(done, np.where(cplx, z, z.real + 0j), np.nan + 0j),
+            done, Rbest, np.where(done, q, 0))
+    if keep.size == rho.size and nr in (0, keep.size):
+        return vals
+    for out, v in zip((rho, zt, ok, Rout, qout), vals):
+        out[keep] = v
     return rho, zt, ok, Rout, qout
 
 

@@ -461,7 +461,10 @@ def _ring_stage(pos, cv, nd, exps, crel, rho, zdom):
         st = _ring_stage_starts(cv, exps, nd)
     with _prof.stage("cluster stage", pos.size):
         # (the starts are ring branches and T's root, next to the roots:
-        # no lost-start test, analysis.polycluster._polish)
+        # no lost-start test, analysis.polycluster._polish; steps at most 20:
+        # 14 left the README map bitwise unchanged but moved 336 radii of 160
+        # random rcm/human maps by up to 5.2e-12, 66 of them away from
+        # eigvals, a less converged start's disc taken)
         r, z, ok = _cluster_radius(cv, exps, nd, crel, st, tries=1, lost=False)
         sel = pos[ok]
         rho[sel] = r[ok]

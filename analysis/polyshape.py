@@ -170,10 +170,11 @@ def _arg_move(r, dist):
     return np.where(x < 0.5, x / (1.0 - x), np.inf)
 
 
-def _h_signs(z, ez, t1, t2, d1, d2, dT):
+def _h_signs(z, ez, t1, t2, d1, d2, dT, which=None):
     """``(neg, pos)``: ``h < 0`` (``> 0``) at every root in the discs ``(z,
     ez)`` of every member of the box (module docstring, Theorem 2); for
-    ``dT = 1`` ``neg`` is ``t_1 < 0`` on the box and ``pos`` False."""
+    ``dT = 1`` ``neg`` is ``t_1 < 0`` on the box and ``pos`` False.  With
+    ``which`` 0 (1) only ``neg`` (``pos``) is computed, the other is None."""
     if dT == 1:
         neg = np.broadcast_to((t1 + d1 < 0)[:, None], z.shape)
         return neg, np.zeros(z.shape, dtype=bool)
@@ -187,12 +188,17 @@ def _h_signs(z, ez, t1, t2, d1, d2, dT):
     s_lo = (rlo / t2hi + 1.0 / rhi) * (1.0 - _SLACK)
     ta, tb = -(t1 - d1)[:, None] * 0.25, -(t1 + d1)[:, None] * 0.25
     corners = (ta * s_lo, ta * s_hi, tb * s_lo, tb * s_hi)
-    xlo = np.minimum(np.minimum(corners[0], corners[1]), np.minimum(corners[2], corners[3]))
-    xhi = np.maximum(np.maximum(corners[0], corners[1]), np.maximum(corners[2], corners[3]))
-    xlo = xlo - _SLACK * np.abs(xlo)
-    xhi = xhi + _SLACK * np.abs(xhi)
     ok = (rlo > 0) & (t2lo > 0)
-    return ok & (c + dc < xlo), ok & (c - dc > xhi)
+    neg = pos = None
+    if which != 1:
+        xlo = np.minimum(np.minimum(corners[0], corners[1]), np.minimum(corners[2], corners[3]))
+        xlo = xlo - _SLACK * np.abs(xlo)
+        neg = ok & (c + dc < xlo)
+    if which != 0:
+        xhi = np.maximum(np.maximum(corners[0], corners[1]), np.maximum(corners[2], corners[3]))
+        xhi = xhi + _SLACK * np.abs(xhi)
+        pos = ok & (c - dc > xhi)
+    return neg, pos
 
 
 def _no_root_between(za, ea, zb, eb, r, d, e):
@@ -244,6 +250,18 @@ def _no_root_between(za, ea, zb, eb, r, d, e):
 
 #: Newton steps on ``log z`` of :func:`shape_starts` on each branch.
 _START_STEPS = 3
+
+#: Newton steps at most of the shape polish (:func:`analysis.polycluster._polish`)
+#: from :func:`shape_starts`' branches (most starts stop after one step).  A
+#: start still moving after them (a near-double root) takes no accepted
+#: disc here, and its cell goes on to the ring stage's cluster certificate
+#: (:func:`analysis.polynodes._ring_stage`).  On the README rcm/human map
+#: (8 687 first starts): 1 998 take a second step, 6 a tenth, 1 the
+#: twentieth (the former limit, ``analysis.polycluster._STEPS``); 12 leaves
+#: that map and 160 random rcm/human maps (24 x 24) bitwise unchanged, 10
+#: moves one README radius by 1.7e-14 (to the cluster certificate's).  A
+#: limit only: what certifies is the disc.
+_POLISH_STEPS = 12
 
 #: Newton steps on ``log r`` of :func:`shape_starts` along the widest
 #: direction, before the branch index is read there (next to a real root of
@@ -520,7 +538,7 @@ def _case_two(P, rows, z, ez, tol):
     with np.errstate(all="ignore"):
         c = (P["good"][rows] & _fine(z, ez, tol) & (z.real > ez)
              & _h_signs(z[:, None], ez[:, None], P["t1"][rows], P["t2"][rows], P["d1"][rows],
-                        P["d2"][rows], P["dT"])[0][:, 0])
+                        P["d2"][rows], P["dT"], which=0)[0][:, 0])
         ix = np.flatnonzero(c)
         if ix.size:
             nb = _no_root_between(z[ix].conj(), ez[ix], z[ix], ez[ix], P["r"][rows[ix]],
@@ -540,8 +558,8 @@ def _case_one(P, rows, za, ea, zb, eb, tol):
         za, zb = np.where(sw, zb, za), np.where(sw, za, zb)
         ea, eb = np.where(sw, eb, ea), np.where(sw, ea, eb)
         t1, t2, d1, d2 = (P[k][rows] for k in ("t1", "t2", "d1", "d2"))
-        neg_b = _h_signs(zb[:, None], eb[:, None], t1, t2, d1, d2, P["dT"])[0][:, 0]
-        pos_a = _h_signs(za[:, None], ea[:, None], t1, t2, d1, d2, P["dT"])[1][:, 0]
+        neg_b = _h_signs(zb[:, None], eb[:, None], t1, t2, d1, d2, P["dT"], which=0)[0][:, 0]
+        pos_a = _h_signs(za[:, None], ea[:, None], t1, t2, d1, d2, P["dT"], which=1)[1][:, 0]
         c = P["good"][rows] & _fine(za, ea, tol) & _fine(zb, eb, tol) & neg_b & pos_a
         ix = np.flatnonzero(c)
         if ix.size:
@@ -613,7 +631,8 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     # (starts on the ring: no lost-start test, analysis.polycluster._polish,
     # which changes no accepted disc)
     with _prof.stage("shape polish", rows.size):
-        z0, e0 = _polish(_take(cv, rows), exps, nd, crel, s0[:, None].copy(), tol, lost=False)
+        z0, e0 = _polish(_take(cv, rows), exps, nd, crel, s0[:, None].copy(), tol,
+                         _POLISH_STEPS, lost=False)
     z0, e0 = z0[:, 0], e0[:, 0]
     with _prof.stage("shape certificate", rows.size):
         c2 = _case_two(P, rows, z0, e0, tol)
@@ -629,7 +648,8 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     else:
         s1 = starts[rl, 1]
     with _prof.stage("shape polish", rl.size):
-        z1, e1 = _polish(_take(cv, rl), exps, nd, crel, s1[:, None].copy(), tol, lost=False)
+        z1, e1 = _polish(_take(cv, rl), exps, nd, crel, s1[:, None].copy(), tol,
+                         _POLISH_STEPS, lost=False)
     with _prof.stage("shape certificate", rl.size):
         c1, zd = _case_one(P, rl, z0[left], e0[left], z1[:, 0], e1[:, 0], tol)
     sel = rl[c1]
