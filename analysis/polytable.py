@@ -351,8 +351,7 @@ def _dominant_table(fam):
         known_z.append(roots)
         dom = _dominant_of_roots(roots)
         if _hermite(fam["nd"]):
-            dom = (*dom, _dominant_slope(fam, dom[0], uf, bf),
-                   *_pair_of_roots(fam, roots, uf, bf))
+            dom = (*dom, _dominant_slope(fam, dom[0], uf, bf))
         return bn, [a.reshape(bn.shape) for a in dom]
 
     un = u_lo + h * np.arange(nb + 1)
@@ -380,7 +379,17 @@ def _dominant_table(fam):
             # a base interval the k-certificate leaves (a dominant pair that
             # turns from real to complex inside it): the pair certificate
             # (two roots outside R); certified, it is not refined
-            pair = _pair_table(nb_arr, nd_arr, np.flatnonzero(bad), dict(fam, _h=h))
+            # the pair's node data (fields 5-10, :func:`_pair_of_roots`) at
+            # the ends of these rows only (the base nodes' roots: known_z[0])
+            rows = np.flatnonzero(bad)
+            ends = np.unique(np.concatenate([rows, rows + 1]))
+            pdata = _pair_of_roots(fam, known_z[0][ends], un[ends], bn[ends])
+            pair_arr = []
+            for a in pdata:
+                full = np.zeros(nb + 1, dtype=a.dtype)
+                full[ends] = a
+                pair_arr.append(np.stack([full[:-1], full[1:]], axis=1))
+            pair = _pair_table(nb_arr, [*nd_arr, *pair_arr], rows, dict(fam, _h=h))
             bad[pair["rows"][pair["good"]]] = False
         if step == len(_TABLE_LEVELS) - 1 or not bad.any():
             break
