@@ -251,8 +251,16 @@ def _verdicts(rho, fbpos, compute, cols, exps, nd, crel, tol=_RHO_TOL):
     certified[np.asarray(fbpos, dtype=np.int64)] = False
     stable = flat < 1.0
     with np.errstate(invalid="ignore"):
-        margin = tol * np.maximum(1.0, flat) * (1.0 + 1e-12)
-        proved = certified & (np.abs(flat - 1.0) > margin)
+        # margin = tol max(1, rho) (1 + 1e-12), proved where |rho - 1| > margin
+        # and certified: in place (the same operations; a map's 40 000-cell
+        # temporaries are fresh pages each, ~80 page faults apiece)
+        margin = np.maximum(1.0, flat)
+        np.multiply(margin, tol, out=margin)
+        np.multiply(margin, 1.0 + 1e-12, out=margin)
+        dist = np.subtract(flat, 1.0)
+        np.abs(dist, out=dist)
+        proved = np.greater(dist, margin)
+        proved &= certified
     todo = np.flatnonzero(~proved)
     n_counted = 0
     if nd == 0:  # every root at 0
