@@ -178,9 +178,7 @@ def _verdict(result, kind):
         return b.verdict(), True, bool(b.proved)
     if result.k_d is None or not result.feasible:
         return "NO DESIGN", False, False
-    proved = bool(getattr(result, "proved", True))
-    if not hasattr(result, "proved"):  # a point design: the exact sets
-        proved = True
+    proved = bool(result.proved)
     return ("PROVED" if proved else "NOT proved"), True, proved
 
 
@@ -191,8 +189,10 @@ def _printout(result, kind):
         return result.describe()
     if result.k_d is None:
         return f"NO DESIGN: {result.reason}"
-    return (f"PROVED: k_d = {result.k_d:.10g} (one operator; requirements checked at "
+    word = "PROVED" if result.proved else "NOT proved"
+    return (f"{word}: k_d = {result.k_d:.10g} (one operator; requirements checked at "
             f"the {len(result.forces)} grid forces), limited by {result.binding}\n"
+            f"  {result.proof}\n"
             f"  gain margin {result.gain_margin:.6g}, phase margin "
             f"{result.phase_margin_deg:.4g} deg, delay margin {result.delay_margin_s:.4g} s, "
             f"spectral radius {result.spectral_radius:.6g}, error settling (1 %) "
@@ -204,7 +204,7 @@ def _to_dict(result, kind):
         return result.to_dict()
     keys = ("k_d", "feasible", "reason", "binding", "spectral_radius",
             "convergence_time_s", "settling_time_s", "objective", "gain_margin", "lower_gain_margin", "phase_margin_deg",
-            "delay_margin_s", "force_range", "forces", "requirements")
+            "delay_margin_s", "force_range", "forces", "requirements", "proved", "proof")
     return {k: getattr(result, k) for k in keys}
 
 

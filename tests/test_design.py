@@ -273,3 +273,50 @@ def test_bracket_limit_returns_the_met_side_of_a_known_limit():
     assert step(g) >= 0.0 and g_star * (1 - 3 * _G_RTOL) <= g <= g_star
     with pytest.raises(ValueError, match="slack"):
         _bracket_limit(smooth, 5.0, 40.0)
+
+
+def _unproved_margins(monkeypatch):
+    """recommend_kd's margins marked NOT proved (k_d in its piece's end band,
+    :attr:`analysis.margins.Margins.proved` False), as audit10 did for
+    recommend_controller."""
+    import dataclasses
+
+    import analysis.design.recommend as rec
+
+    real = rec._margins_at
+
+    def unproved(*a, **k):
+        m = real(*a, **k)
+        return dataclasses.replace(m, checks=dict(m.checks, within_end_tolerance=True))
+
+    monkeypatch.setattr(rec, "_margins_at", unproved)
+
+
+def test_a_point_design_is_proved_only_when_its_verdicts_are(monkeypatch, capsys):
+    """recommend_kd's point design had no ``proved`` flag and recommend.py
+    printed PROVED for every feasible one (``--require-proved`` exited 0),
+    even with every grid force's margins NOT proved.  The deadbeat design
+    (one force, T a = 1, closed form above) is proved; the same design with
+    its margins marked unproved is feasible and NOT proved, in the object,
+    the JSON and the printout, and ``--require-proved`` exits 1."""
+    from tests._programs import program
+
+    kw = dict(force_range=(2.0, 2.0), min_gain_margin=1.5, **PATH_N1)
+    d = recommend_kd("path", "perfect", **kw)
+    assert d.feasible and d.proved and d.proof.startswith("proved")
+    _unproved_margins(monkeypatch)
+    u = recommend_kd("path", "perfect", **kw)
+    assert u.feasible and u.k_d == d.k_d
+    assert not u.proved and "margins not proved at 1 of 1 grid forces" in u.proof
+    rec = program("recommend.py")
+    argv = ["--task", "path", "--user", "perfect", "--force-range", "2:2",
+            "--min-gain-margin", "1.5", "--n-forces", "2",
+            "--servo-delay", "0", "--sensor-period", repr(T), "--sensor-latency", "0"]
+    assert rec.main(argv + ["--require-proved"]) == 1
+    out = capsys.readouterr().out
+    assert out.startswith("NOT proved: k_d") and "margins not proved" in out
+    assert rec.main(argv + ["--json"]) == 0
+    import json
+    got = json.loads(capsys.readouterr().out)
+    res = got.get("result", got)
+    assert res["proved"] is False and res["proof"].startswith("NOT proved")

@@ -95,6 +95,15 @@ class KdDesign:
         does not move) do not count, unlike in ``convergence_time_s``.
     objective : str
         What ``k_d`` minimises (the objective's statement).
+    proved : bool
+        True when the design's verdicts are proved: :attr:`feasible`, every
+        gain-margin stable set behind it certified
+        (:attr:`analysis.stability.StableSet.certified`), and every grid
+        force's margins proved (:attr:`analysis.margins.Margins.proved`).
+        The requirements are checked at the grid :attr:`forces` only (between
+        them by :attr:`worst_case_at_max_force`'s argument, not proved).
+    proof : str
+        Why :attr:`proved` is what it is.
     """
 
     task: str
@@ -119,6 +128,8 @@ class KdDesign:
     worst_case_at_max_force: bool = False
     settling_time_s: float = math.nan
     objective: str = ""
+    proved: bool = False
+    proof: str = ""
 
 
 #: The fastest-convergence objective of :func:`recommend_kd`, as stated in
@@ -502,8 +513,9 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     if np.all(_unit_gain(task, user, kw, forces) == 0):
         return infeasible("no fixture loop: the loop gain a = c (1 - c_tau) "
                           "F s g is zero (c_tau = 1)")
+    certified = []
     pieces = _gm_feasible_pieces(task, user, kw, forces,
-                                 req["min_gain_margin"])
+                                 req["min_gain_margin"], proof=certified)
     if not pieces:
         return infeasible(
             f"no k_d is stable with gain margin >= "
@@ -559,6 +571,20 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     reason = (f"meets every requirement at the {forces.size} grid forces; "
               f"limited by {binding}") if feasible else (
         f"re-check failed: {', '.join(sorted(fails))}")
+    # proved only when every verdict behind the design is (a stable set not
+    # certified, or a grid force's margins not proved, leave it NOT proved)
+    n_unc = sum(not c for c in certified)
+    n_unp = sum(not bool(getattr(m, "proved", False)) for m in ms)
+    proved = bool(feasible and certified and not n_unc and ms and not n_unp)
+    if proved:
+        proof = (f"proved: the {len(certified)} gain-margin stable sets certified and the "
+                 f"margins proved at the {len(ms)} grid forces")
+    else:
+        why = [w for w, n in ((f"{n_unc} of {len(certified)} gain-margin stable sets "
+                               f"not certified", n_unc),
+                              (f"the margins not proved at {n_unp} of {len(ms)} grid "
+                               f"forces", n_unp)) if n]
+        proof = "NOT proved: " + ("; ".join(why) if why else "the re-check failed")
     return KdDesign(
         k_d=float(g / (1.0 + g)), feasible=feasible, reason=reason,
         binding=binding, spectral_radius=r,
@@ -567,4 +593,4 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
         gain_margin=gm_v, phase_margin_deg=pm_v, delay_margin_s=dm_v,
         lower_gain_margin=lg_v, worst_force=worst_force, margins=tuple(ms),
         worst_case_at_max_force=bool(at_max), settling_time_s=_t99(r_settle, dt),
-        objective=OBJECTIVE, **common)
+        objective=OBJECTIVE, proved=proved, proof=proof, **common)
