@@ -251,17 +251,6 @@ def _no_root_between(za, ea, zb, eb, r, d, e):
 #: Newton steps on ``log z`` of :func:`shape_starts` on each branch.
 _START_STEPS = 3
 
-#: Newton steps at most of the shape polish (:func:`analysis.polycluster._polish`)
-#: from :func:`shape_starts`' branches (most starts stop after one step).  A
-#: start still moving after them (a near-double root) takes no accepted
-#: disc here, and its cell goes on to the ring stage's cluster certificate
-#: (:func:`analysis.polynodes._ring_stage`).  On the README rcm/human map
-#: (8 687 first starts): 1 998 take a second step, 6 a tenth, 1 the
-#: twentieth (the former limit, ``analysis.polycluster._STEPS``); 12 leaves
-#: that map and 160 random rcm/human maps (24 x 24) bitwise unchanged, 10
-#: moves one README radius by 1.7e-14 (to the cluster certificate's).  A
-#: limit only: what certifies is the disc.
-_POLISH_STEPS = 12
 
 #: Newton steps on ``log r`` of :func:`shape_starts` along the widest
 #: direction, before the branch index is read there (next to a real root of
@@ -629,10 +618,13 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     if not rows.size:
         return rho, zdom, ok
     # (starts on the ring: no lost-start test, analysis.polycluster._polish,
-    # which changes no accepted disc)
+    # which changes no accepted disc.  Steps at most analysis.polycluster._STEPS
+    # = 20: 12 left the README map and 160 random rcm/human maps bitwise
+    # unchanged, but on 150 others (seed 42) moved 5 radii of one map (human
+    # delay 60 ticks) by up to 9.2e-13 from their 50-digit values, to the
+    # cluster certificate's; 20: 1.1e-16)
     with _prof.stage("shape polish", rows.size):
-        z0, e0 = _polish(_take(cv, rows), exps, nd, crel, s0[:, None].copy(), tol,
-                         _POLISH_STEPS, lost=False)
+        z0, e0 = _polish(_take(cv, rows), exps, nd, crel, s0[:, None].copy(), tol, lost=False)
     z0, e0 = z0[:, 0], e0[:, 0]
     with _prof.stage("shape certificate", rows.size):
         c2 = _case_two(P, rows, z0, e0, tol)
@@ -648,8 +640,7 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     else:
         s1 = starts[rl, 1]
     with _prof.stage("shape polish", rl.size):
-        z1, e1 = _polish(_take(cv, rl), exps, nd, crel, s1[:, None].copy(), tol,
-                         _POLISH_STEPS, lost=False)
+        z1, e1 = _polish(_take(cv, rl), exps, nd, crel, s1[:, None].copy(), tol, lost=False)
     with _prof.stage("shape certificate", rl.size):
         c1, zd = _case_one(P, rl, z0[left], e0[left], z1[:, 0], e1[:, 0], tol)
     sel = rl[c1]
