@@ -408,20 +408,57 @@ def _pieces_from_breaks(breaks, lo, hi, rho_at, *, scale=1.0):
         radius < 1.  A breakpoint at which the spectral radius is clearly
         below one (``< 1 - 1e-6``; a spurious candidate) is merged away; one
         where it equals one (a root touching the circle) stays a split.
+        Each test point is decided by ``rho < 1`` as computed, with no
+        margin: :func:`_pieces_with_proofs` proves them.
+    """
+    return _pieces_with_proofs(breaks, lo, hi, rho_at, None, scale=scale)[0]
+
+
+def _pieces_with_proofs(breaks, lo, hi, rho_at, verdict_at, *, scale=1.0):
+    """:func:`_pieces_from_breaks` with each test point's verdict proved.
+
+    ``verdict_at(values) -> (rho, proved)`` (arrays; e.g. the gain maps'
+    design-point verdict, :func:`analysis.gainmap._design_point`, or a
+    matrix certificate, :mod:`analysis.matrix_verdict`) decides the test
+    point of every sub-interval between candidate breaks, and of every
+    break whose neighbours are both stable (the merge), in place of
+    ``rho_at``'s ``rho < 1``; None takes ``rho_at`` as computed.
+
+    Returns
+    -------
+    pieces : list of (lo, hi)
+    unproved : list of (float, float)
+        ``(value, rho)`` of every test point whose verdict is not proved
+        (a spectral radius within rounding of 1: its side is the one
+        computed, not proved); empty when ``verdict_at`` is None.
     """
     b = np.unique(np.asarray([x for x in breaks if lo < x < hi], dtype=float))
     edges = np.concatenate([[lo], b, [hi]])
     left, right = edges[:-1], edges[1:]
     with np.errstate(invalid="ignore"):
         mids = np.where(np.isinf(right), 2.0 * left + scale, 0.5 * (left + right))
-    stable = np.asarray(rho_at(mids)) < 1.0
+    unproved = []
+    if verdict_at is None:
+        stable = np.asarray(rho_at(mids)) < 1.0
+    else:
+        rho_m, ok = verdict_at(mids)
+        stable = np.asarray(rho_m) < 1.0
+        unproved += [(float(x), float(r)) for x, r, p in zip(mids, rho_m, ok) if not p]
     rho_b = np.asarray(rho_at(b)) if b.size else np.zeros(0)
+    merge = np.zeros(b.size, dtype=bool)
+    for i in range(1, stable.size):
+        merge[i - 1] = bool(stable[i - 1] and stable[i] and rho_b[i - 1] < 1.0 - 1e-6)
+    if verdict_at is not None and np.any(merge):
+        # a spurious break is merged only where its own verdict is proved
+        idx = np.nonzero(merge)[0]
+        rho_k, ok = verdict_at(b[idx])
+        merge[idx] = (np.asarray(rho_k) < 1.0) & np.asarray(ok, dtype=bool)
     pieces = []
     for i, s in enumerate(stable):
         if not s:
             continue
-        if pieces and i > 0 and stable[i - 1] and rho_b[i - 1] < 1.0 - 1e-6:
+        if pieces and i > 0 and merge[i - 1]:
             pieces[-1] = (pieces[-1][0], float(right[i]))
         else:
             pieces.append((float(left[i]), float(right[i])))
-    return pieces
+    return pieces, unproved

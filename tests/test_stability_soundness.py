@@ -333,7 +333,8 @@ def test_d_decomposition_spot_check_flags_a_missed_crossing(monkeypatch):
     import analysis.stability as st
     import analysis.stability.continuous as st_continuous  # the D-decomposition's module
 
-    monkeypatch.setattr(st_continuous, "_pieces_from_breaks", lambda *a, **k: [(0.0, 0.6)])
+    monkeypatch.setattr(st_continuous, "_pieces_with_proofs",
+                        lambda *a, **k: ([(0.0, 0.6)], []))
     with pytest.warns(StabilityWarning, match="NOT certified"):
         res = st.stable_intervals("k_d", "path", "human")
     assert not res.certified and "missed" in res.note

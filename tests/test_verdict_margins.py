@@ -281,3 +281,38 @@ def test_tick_family_rotation_range_encloses_the_exact_turns():
 
 if __name__ == "__main__":  # pragma: no cover
     pytest.main([__file__, "-q"])
+
+
+#: A short k_d piece whose test point is within rounding of rho = 1 (audit11):
+#: the cone, perfect user, 9 ticks of servo delay, F = 210.726... N m, where
+#: kappa(9) = -0.2067 (every k_d > 0 is unstable), scanned on (0, KD_SHORT).
+F_SHORT, KD_SHORT = 210.72617974173937, 2.7999099900700374e-16
+
+
+def test_d_decomposition_test_point_within_rounding_is_not_certified():
+    # main 44e0d35 claimed the piece (0, 2.8e-16), certified: the D-decomposition
+    # decided it by eigvals' rho < 1 at its mid point (0.9999999999999996),
+    # while the loop there has rho = 1 + 1.0e-16 in 50-digit arithmetic
+    d = dict(paper_design("rcm", "perfect"), force=F_SHORT, servo_delay=9 * T,
+             k_d=0.5 * KD_SHORT)
+    assert _exact_radius(d, 9) - 1 > 5e-17
+    d.pop("k_d")
+    with pytest.warns(UserWarning, match="test point"):
+        s = stable_intervals("k_d", "rcm", "perfect", bounds=(0.0, KD_SHORT), **d)
+    assert s.method == "d-decomposition"
+    assert not s.certified and s.to_dict()["certified"] is False
+    assert "NOT certified" in s.describe()
+    assert "test point k_d = 1.3999549950350187e-16" in s.to_dict()["note"]
+    assert s.rounding == "eigenvalues"
+    assert all(s.proved_piece(x) is None for x in (0.25 * KD_SHORT, 0.5 * KD_SHORT))
+
+
+def test_d_decomposition_clear_pieces_stay_certified():
+    # the paper's cone and path (perfect user): every test point proved; the
+    # k_d = 0 end is the exact root at z = 1 (open); closed forms of the ends:
+    # the 1-tick cone g = 300 / kappa (stable_kd_intervals' docstring)
+    from analysis.stability import stable_kd_intervals
+
+    s = stable_kd_intervals("rcm", "perfect")
+    assert s.certified and s.closed == ((False, False),)
+    assert "each piece's test point proved" in s.note

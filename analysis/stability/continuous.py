@@ -15,7 +15,7 @@ import warnings
 import numpy as np
 
 from .._common import (_STRUCTURE_RTOL, _affine_rank_one, _circle_crossings, _g_from_kd,
-                       _kd_from_g, _pieces_from_breaks)
+                       _kd_from_g, _pieces_with_proofs)
 from .keywords import _CONTINUOUS, _TOL, _plant, _rho_function
 from .results import Crossing, StabilityWarning, StableSet
 
@@ -71,6 +71,38 @@ def _brentq_boundary(rho_at, b, gap_lo, gap_hi, scale):
                   rtol=4 * np.finfo(float).eps, maxiter=200)
 
 
+def _verdict_function(task, user, design, param, rho_at):
+    """``verdict_at(values) -> (rho, proved)``: the gain maps' design-point
+    verdict (:func:`analysis.gainmap._design_point`) at each value of
+    ``param``, the others at ``design``: the one-cell certificate of the
+    closed form (a certified radius farther than ``1e-9 max(1, rho)`` from
+    1), else the map's route on the cell (a certified radius, a certified
+    zero count, the exact root at ``z = 1``, or the power/Stein certificate
+    of the matrix, :mod:`analysis.matrix_verdict`).  One cell a test point.
+    Where the verdict raises or overflows, ``rho_at``'s radius, not proved."""
+    from ..gainmap import _design_point
+    from ..spectral import _resolve
+
+    def one(x):
+        try:
+            with np.errstate(all="ignore"):  # e.g. c = 1e40: the closed form overflows
+                rho, ok = _design_point(task, user, "auto",
+                                        _resolve(task, user, {**design, param: x}))
+        except (ValueError, ArithmeticError):  # nothing proved: the radius as computed
+            return float(rho_at(np.array([x]))[0]), False
+        rho = float(rho)
+        if not math.isfinite(rho):
+            return float(rho_at(np.array([x]))[0]), False
+        return rho, bool(ok)
+
+    def verdict_at(values):
+        got = [one(float(x)) for x in np.atleast_1d(np.asarray(values, dtype=float))]
+        return (np.array([r for r, _ in got], dtype=float),
+                np.array([p for _, p in got], dtype=bool))
+
+    return verdict_at
+
+
 def _moving_frame(task, user):
     """True when the loop has the per-tick factors of a moving error frame
     (the cone; a fixture whose reference moves, e.g. a circle)."""
@@ -111,7 +143,11 @@ def _d_decomposition(task, user, design, param, nominal, bounds, rho_at):
                  if np.isfinite(x) and lo + snap_lo < x
                  and (x < hi - snap_hi if math.isfinite(hi) else True)]
     breaks = [c[0] for c in cross]
-    pieces = _pieces_from_breaks(breaks, lo, hi, rho_at, scale=scale)
+    # each piece's test point by a proved verdict, not rho < 1 as computed
+    # (audit11: a short piece's test point within rounding of rho = 1)
+    verdict_at = _verdict_function(task, user, design, param, rho_at)
+    pieces, unproved = _pieces_with_proofs(breaks, lo, hi, rho_at, verdict_at,
+                                           scale=scale)
     # locate every finite boundary independently (brentq on rho - 1)
     pts = np.unique(np.array([lo, hi] + breaks, dtype=float))
     diffs = []
@@ -130,7 +166,8 @@ def _d_decomposition(task, user, design, param, nominal, bounds, rho_at):
         Crossing(value=x, frequency=w / pa.dt, z=z, boundary=x in ends)
         for x, w, z in sorted(cross))
     confirm = max(diffs) if diffs else math.nan
-    return pieces, crossings, confirm, pa.dt
+    closed, unproved_ends = _closed_ends(param, pieces, bounds, rho_at, verdict_at)
+    return pieces, crossings, confirm, pa.dt, closed, unproved + unproved_ends
 
 
 def _admissible(param, x):
@@ -142,19 +179,31 @@ def _admissible(param, x):
     return not (param == "k_d" and x >= 1.0)
 
 
-def _closed_ends(param, pieces, searched, rho_at):
+def _closed_ends(param, pieces, searched, rho_at, verdict_at=None):
     """Per piece ``(lo closed, hi closed)``: only an admissible, stable end
     of the searched range belongs to its piece (an interior end is a
-    unit-circle crossing, spectral radius 1)."""
+    unit-circle crossing, spectral radius 1).
+
+    With ``verdict_at`` (:func:`_verdict_function`) an end is closed only
+    where its verdict is proved stable, and ``(closed, unproved)`` is
+    returned, ``unproved`` the ``(value, rho)`` of ends computed stable but
+    not proved."""
     lo_s, hi_s = searched
-    out = []
+    out, unproved = [], []
     for a, b in pieces:
         ends = []
         for x, at in ((a, lo_s), (b, hi_s)):
-            ends.append(bool(x == at and _admissible(param, x)
-                             and float(rho_at(np.array([x]))[0]) < 1.0))
+            if not (x == at and _admissible(param, x)):
+                ends.append(False)
+            elif verdict_at is None:
+                ends.append(bool(float(rho_at(np.array([x]))[0]) < 1.0))
+            else:
+                rho, ok = verdict_at(np.array([x]))
+                ends.append(bool(rho[0] < 1.0 and ok[0]))
+                if rho[0] < 1.0 and not ok[0]:
+                    unproved.append((float(x), float(rho[0])))
         out.append(tuple(ends))
-    return tuple(out)
+    return tuple(out) if verdict_at is None else (tuple(out), unproved)
 
 
 def _spot_check(param, pieces, rho_at):
@@ -310,7 +359,7 @@ def _continuous(param, task, user, design, nominal, bounds, grid_size, stackleve
     res = None if coupled else _d_decomposition(task, user, design, param, nominal,
                                                 bounds, rho_at)
     if res is not None:
-        pieces, crossings, confirm, dt = res
+        pieces, crossings, confirm, dt, closed, unproved = res
         if math.isfinite(confirm) and confirm > _TOL:
             warnings.warn(
                 f"{param}: a D-decomposition boundary and the brentq root of "
@@ -318,18 +367,30 @@ def _continuous(param, task, user, design, nominal, bounds, grid_size, stackleve
                 f"{_TOL:g})", StabilityWarning, stacklevel=stacklevel + 1)
         missed = _spot_check(param, pieces, rho_at)
         note = ("exact: every unit-circle crossing in the range (D-decomposition), "
-                "each piece confirmed by eigenvalues")
+                "each piece's test point proved (a certified radius, root count or "
+                "matrix certificate) and confirmed by eigenvalues")
+        if unproved:
+            # a test point within rounding of rho = 1 (audit11): its side is
+            # the one computed, not proved
+            shown = ", ".join(f"{param} = {x:.17g} (rho {r:.17g})" for x, r in unproved[:5])
+            more = f" and {len(unproved) - 5} more" if len(unproved) > 5 else ""
+            note = (f"NOT certified: the verdict at the test point {shown}{more} is not "
+                    f"proved (no certified radius farther than 1e-9 max(1, rho) from 1, "
+                    f"no certified root count, no matrix certificate: e.g. a radius "
+                    f"within rounding of 1); the pieces there are taken from the "
+                    f"radius as computed")
+            warnings.warn(f"{param}: {note}", StabilityWarning, stacklevel=stacklevel + 1)
         if missed is not None:
-            note = (f"NOT certified: the spectral radius is {missed[1]:.6g} at "
+            miss = (f"NOT certified: the spectral radius is {missed[1]:.6g} at "
                     f"{param} = {missed[0]:.10g} inside a piece (a crossing the "
                     f"pencil missed)")
-            warnings.warn(f"{param}: {note}", StabilityWarning, stacklevel=stacklevel + 1)
+            note = f"{miss}; {note}" if unproved else miss
+            warnings.warn(f"{param}: {miss}", StabilityWarning, stacklevel=stacklevel + 1)
         return StableSet(parameter=param, intervals=tuple(pieces),
                          method="d-decomposition", tolerance=_TOL,
                          crossings=crossings, bounds=bounds, dt=dt, design=meta,
-                         confirm_max_diff=confirm,
-                         closed=_closed_ends(param, pieces, bounds, rho_at),
-                         certified=missed is None, note=note)
+                         confirm_max_diff=confirm, closed=closed,
+                         certified=missed is None and not unproved, note=note)
     why_grid = ""
     if coupled:  # certified where the m x m loop is affine in param (analysis.coupled)
         from ..coupled import coupled_param_intervals

@@ -232,7 +232,7 @@ def _with_rotation_check(result, task, user, design, fill=None):
     wrong: the set is then that of another loop)."""
     import dataclasses
 
-    if not _rotates(task) or not result.certified:
+    if not _rotates(task):
         return result
     try:
         rel = _rotation_rel_at(task, user, design, fill or {})
@@ -244,6 +244,7 @@ def _with_rotation_check(result, task, user, design, fill=None):
     why = (f"NOT certified: {who} rotation factors are rounded to a relative "
            f"{rel:.2g} ({_turn_text(design, task)}), above a tenth of the tolerance {float(result.tolerance):g}: "
            f"the set is that of the factors as computed")
+    # a result NOT certified for another reason keeps it, after this one (audit11)
     return dataclasses.replace(result, certified=False,
                                note=f"{why}; {result.note}" if result.note else why)
 
