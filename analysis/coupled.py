@@ -139,6 +139,34 @@ def check_plant(task, user, **kw):
     return plant_arrays(task, user, **kw)
 
 
+def _nonlinear_text(fx, kw, what, got, want):
+    """The error of :func:`unit_loop`'s linearity check: the arguments that
+    set the frame's turn per tick (``c``, ``force``, ``servo_period``), their
+    values, the measured relative departure and the allowed one (audit11)."""
+    got, want = np.asarray(got, dtype=float), np.asarray(want, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.abs(got - want) / np.abs(want)
+    rel = float(np.max(np.where(np.abs(got - want) > 0, rel, 0.0), initial=0.0))
+    args = ", ".join(f"{k}={kw[k]!r}" for k in ("c", "force", "servo_period")
+                     if kw.get(k) is not None)
+    turn = ""
+    try:
+        from symbolic.fixture_derive import local_sigma_rate
+
+        rate = local_sigma_rate(fx)
+        if rate is not None:
+            x = (float(kw["c"]) * float(kw["force"]) * float(kw["servo_period"])
+                 * float(np.max(np.abs(np.atleast_1d(rate)))))
+            turn = (f"; the frame turns by c F T sigma_rate = {x:.10g} rad a tick "
+                    f"({x / (2 * np.pi):.10g} turns)")
+    except (KeyError, TypeError, ValueError):  # pragma: no cover - validated before
+        pass
+    return (f"fixture {fx.name!r}: {what} (relative departure {rel:.3g}, allowed "
+            f"<= 1e-12) at {args}{turn}; allowed: c, force and servo_period at which "
+            f"the derivation's per-tick matrices are linear in g to 1e-12 (near a "
+            f"whole turn a tick their rounding is not: a smaller or larger c F T)")
+
+
 def unit_loop(task, user, design):
     """``(A, B, C, D, dt)`` of ``L_1``: the loop at ``g = 1`` (``k_d = 1/2``)
     broken at the ``m`` error inputs, with ``L(k_d) = g L_1`` checked at
@@ -161,9 +189,12 @@ def unit_loop(task, user, design):
                          f"parameters (got arrays of shape {pa1.A.shape[:-2]})")
     for name in ("A", "C"):
         if not np.allclose(getattr(pa2, name), getattr(pa1, name), rtol=1e-12, atol=0):
-            raise ValueError(f"fixture {fx.name!r}: the loop's {name} depends on k_d")
+            raise ValueError(_nonlinear_text(fx, kw, f"the loop's {name} depends on k_d",
+                                             getattr(pa2, name), getattr(pa1, name)))
     if not np.allclose(pa2.B, 0.25 * pa1.B, rtol=1e-12, atol=1e-300):
-        raise ValueError(f"fixture {fx.name!r}: the loop is not linear in g")
+        raise ValueError(_nonlinear_text(fx, kw, "the loop is not linear in g: its B at "
+                                         "k_d = 0.2 is not 1/4 of that at k_d = 0.5",
+                                         pa2.B, 0.25 * pa1.B))
     return pa1.A, pa1.B, pa1.C, pa1.D, pa1.dt
 
 
