@@ -454,9 +454,19 @@ def _rotation_note(task, user, box, kw, n):
     when ``r <= 16 n eps`` (the paper's cone: ``r = 2.2e-15``, under the
     ``3.6e-15`` of ``n = 1``).  Checked at every corner of the box (a force
     box's interior is evaluated only by the remainder's samples or the tick
-    model's closed-form ranges).
+    model's closed-form ranges).  A fixture with a moving frame (the cone
+    fixture, a circle) takes the same check on its quadrature factors'
+    estimate (``_rotation_rel(..., fixtures=True)``, not a bound; audit11).
     """
-    if not (isinstance(task, str) and task == "rcm"):
+    from models.fixtures.registry import as_task
+
+    fx = as_task(task)
+    # a fixture with a moving frame (the cone fixture, a circle): the same
+    # guard on its quadrature factors' ESTIMATE (audit11; audit9 'noticed')
+    fixture = not isinstance(fx, str)
+    if not (fixture or fx == "rcm"):
+        return ""
+    if fixture and getattr(fx, "sigma_rate", None) is None and getattr(fx, "m", 1) == 1:
         return ""
     from symbolic.plant_inputs import _rotation_rel
 
@@ -464,13 +474,18 @@ def _rotation_note(task, user, box, kw, n):
     rel = 0.0
     for corner in itertools.product(*(box[k] for k in names)):
         at = {**kw, **dict(zip(names, (float(v) for v in corner))), "k_d": 0.0}
-        rel = max(rel, _rotation_rel(task, user, at))
+        rel = max(rel, _rotation_rel(task, user, at, fixtures=fixture))
     lim = 16.0 * max(int(n), 1) * np.finfo(float).eps
     if rel <= lim:
         return ""
     at = {**kw, **{k: box[k][1] for k in names}}
     turn = float(at["c"]) * float(at["force"]) * float(at["servo_period"])
-    return (f"NOT certified: the cone's rotation factors are rounded to a relative "
-            f"{rel:.2g} at a corner of the box (a large turn per tick, c F T up to "
-            f"{turn:.4g} rad), above 16 n eps = {lim:.2g} (n = {int(n)}: half the numpy "
-            f"check's allowance): the vertex matrices are those of the factors as computed")
+    if fixture:
+        turn *= float(getattr(fx, "sigma_rate", None) or 1.0)
+    who = (f"the rotation factors of fixture {fx.name!r} are rounded to a relative "
+           f"{rel:.2g} (an estimate for a fixture)" if fixture else
+           f"the cone's rotation factors are rounded to a relative {rel:.2g}")
+    return (f"NOT certified: {who} at a corner of the box (a large turn per tick, c F T "
+            f"{'sigma_rate ' if fixture else ''}up to {turn:.4g} rad), above 16 n eps = "
+            f"{lim:.2g} (n = {int(n)}: half the numpy check's allowance): the vertex "
+            f"matrices are those of the factors as computed")
