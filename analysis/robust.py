@@ -284,6 +284,7 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
     design = _design(task, user, fixed, func="stable_kd_intervals", exclude=("k_d",))
     axes = tuple(a for a in _AXES if a in box)
     total, certified, methods, dt, notes, bnb_notes = None, True, set(), math.nan, [], []
+    edge_unproved = []  # (k_d, rho) the Edge Theorem's matrix certificate left (audit11)
     used = tol  # the tolerance achieved (branch and bound may need more: rounding)
     delays = _delay_values(design, box)
     if len(delays) > 1:
@@ -311,6 +312,7 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
         if st is not None:
             pcs, ok = _edge_method(task, user, dsg, axes, box, st, tol)
             certified &= ok
+            edge_unproved += st.get("unproved", [])
             methods.add("edge theorem")
             dt = st["dt"]
         else:
@@ -354,6 +356,15 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
                 f"stable sets of sampled operators ({', '.join(notes) or 'a failed edge test'}): "
                 "a necessary condition; the worst operator found destabilises every k_d "
                 "outside them, nothing inside is proved for the whole box")
+    if edge_unproved:
+        shown = ", ".join(f"k_d = {k:.17g} (rho {r:.17g})" for k, r in edge_unproved[:5])
+        more = f" and {len(edge_unproved) - 5} more" if len(edge_unproved) > 5 else ""
+        why = (f"NOT certified: the Edge Theorem's vertex verdict at {shown}{more} is not "
+               f"proved (no power/Stein certificate of the matrix, analysis.matrix_verdict: "
+               f"e.g. a radius within rounding of 1); the pieces there are taken from the "
+               f"radius as computed")
+        note = why if note.startswith("NOT certified: no edge result") and not notes \
+            else f"{why}; {note}"
     from .stability.intervals import _rotates
 
     if certified and _rotates(task):

@@ -18,7 +18,7 @@ import numpy as np
 from ._common import (
     _circle_crossings,
     _kd_from_g,
-    _pieces_from_breaks,
+    _pieces_with_proofs,
     _spectral_radius,
 )
 
@@ -273,8 +273,26 @@ def _op_on_edge(st, edges, box, axes, j, lam):
     return op
 
 
+def _proved_at(A):
+    """``(rho, proved)`` of a stack of matrices: the eigenvalue radius and
+    whether its side of 1 is proved by the power/Stein certificate
+    (:func:`analysis.matrix_verdict.matrix_verdicts`, for the matrices
+    within ``MATRIX_ETA`` of themselves) on the same side."""
+    from .matrix_verdict import matrix_verdicts
+
+    rho = _spectral_radius(A)
+    stable, proved = matrix_verdicts(A)
+    return rho, np.asarray(proved, dtype=bool) & (np.asarray(stable) == (rho < 1.0))
+
+
 def _edge_method(task, user, design, axes, box, st, tol):
-    """Robust pieces of ``[0, 1)`` by the Edge Theorem (one delay value)."""
+    """Robust pieces of ``[0, 1)`` by the Edge Theorem (one delay value).
+
+    Every vertex piece's test point and the reference vertex at every
+    certified piece's two ends are decided by a matrix certificate
+    (:func:`_proved_at`), not by ``rho < 1`` as computed (audit11); the
+    ``(k_d, rho)`` of the points it does not prove are in
+    ``st["unproved"]``, and the result is then not certified."""
     edges = _edges(st["bits"])
     A0, u, vg = st["A0"], st["u"], st["vg"]
     nv = A0.shape[0]
@@ -293,18 +311,27 @@ def _edge_method(task, user, design, axes, box, st, tol):
 
     # every vertex's exact stable set; the robust set lies in their intersection
     pieces = None
+    unproved = st.setdefault("unproved", [])
     for iv in range(nv):
         Av = A0[iv]
 
-        def rho_v(kds, Av=Av):
-            g = np.asarray(kds) / (1.0 - np.asarray(kds))
-            return _spectral_radius(Av[None] + g[:, None, None] * gu[None])
+        def mats(kds, Av=Av):
+            g = np.asarray(kds, dtype=float) / (1.0 - np.asarray(kds, dtype=float))
+            return Av[None] + g[:, None, None] * gu[None]
 
+        def rho_v(kds, mats=mats):
+            return _spectral_radius(mats(kds))
+
+        def verdict_v(kds, mats=mats):
+            return _proved_at(mats(kds))
+
+        got, bad = _pieces_with_proofs([k for k, i in vert if i == iv], 0.0, 1.0, rho_v,
+                                       verdict_v)
+        unproved += bad
         pv = [dict(lo=lo, hi=hi, lo_closed=lo == 0.0,
                    worst_lo=dict(st["ops"][iv]) if lo > 0 else None,
                    worst_hi=dict(st["ops"][iv]) if hi < 1 else None)
-              for lo, hi in _pieces_from_breaks([k for k, i in vert if i == iv], 0.0, 1.0,
-                                                rho_v)]
+              for lo, hi in got]
         pieces = pv if pieces is None else _intersect(pieces, pv)
     # bad sets (k_d): vertex crossings, real-crossing segments, edge curves
     bad = [(k, k, ("vertex", i, 0.0), ("vertex", i, 0.0)) for k, i in vert]
@@ -357,6 +384,10 @@ def _edge_method(task, user, design, axes, box, st, tol):
             # the piece, bisection at every change (slow, exact)
             result.extend(_bisect_piece(st, edges, box, axes, lo, hi, wlo, whi, tol))
             continue
+        gab = np.array([a, b]) / (1.0 - np.array([a, b]))
+        rho_ab, ok_ab = _proved_at(A0[0][None] + gab[:, None, None] * gu[None])
+        unproved += [(float(x), float(r)) for x, r, ok in zip((a, b), rho_ab, ok_ab)
+                     if not ok]
         if wlo is None and lo > 0.0:
             wlo = dict(st["ops"][0])
         if whi is None and hi < 1.0:
@@ -364,7 +395,7 @@ def _edge_method(task, user, design, axes, box, st, tol):
         result.append(dict(lo=lo, hi=hi, lo_closed=(lo == 0.0), worst_lo=wlo, worst_hi=whi))
     for p in result:
         _tighten(st, edges, box, axes, p, pieces, tol)
-    return result, certified
+    return result, certified and not unproved
 
 
 def _witness(st, edges, box, axes, r):

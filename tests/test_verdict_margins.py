@@ -316,3 +316,66 @@ def test_d_decomposition_clear_pieces_stay_certified():
     s = stable_kd_intervals("rcm", "perfect")
     assert s.certified and s.closed == ((False, False),)
     assert "each piece's test point proved" in s.note
+
+
+def test_coupled_unit_loop_nonlinear_error_names_the_arguments():
+    # audit9 'noticed': the helix tube a whole turn a tick (x = c F T
+    # sigma_rate = 2 pi (1 + 1e-5)) fails the linearity check in g; the error
+    # named only the fixture, now the arguments, their values and the range
+    import math
+
+    from symbolic.fixture_derive import local_sigma_rate
+    from models.fixtures.registry import as_task
+    from analysis.stability import stable_kd_intervals
+
+    rate = float(local_sigma_rate(as_task("tube")))
+    force = 2 * math.pi * (1 + 1e-5) / (5.0 * T * rate)
+    with pytest.raises(ValueError, match=(
+            r"not linear in g.*relative departure [0-9.e-]+, allowed <= 1e-12\) at "
+            rf"c=5\.0, force={force!r}, servo_period={T!r}; the frame turns by "
+            r"c F T sigma_rate = 6\.28324\d* rad a tick \(1\.00001 turns\); allowed: ")):
+        stable_kd_intervals("tube", "perfect", c=5.0, force=force)
+
+
+def test_lmi_rotation_guard_covers_the_cone_fixture():
+    # audit9 'noticed': lmi.box._rotation_note checked only task == "rcm"; the
+    # cone FIXTURE's vertex matrices at audit6's delay-10 design (exact
+    # kappa(10) = -9.56e-17, computed +3.8e-15) were not rotation-checked
+    from analysis.lmi import certify_box
+
+    F = float.fromhex("0x1.2cb1fef954415p+9")
+    c = float.fromhex("0x1.3ffffffffffebp+2")
+    r = certify_box("cone", "perfect", k_d=0.5, box={"c_tau": (0.0, 1e-9)},
+                    time_variation="frame", force=F, c=c, servo_delay=10 * T,
+                    error_scale=1e10)
+    assert r.status != "certified"
+    assert "NOT certified: the rotation factors of fixture" in r.note
+    assert "an estimate for a fixture" in r.note
+    # the paper's cone fixture: no note (relative rounding ~4.5e-15 < 16 n eps)
+    from analysis.lmi.box import _design_keywords, _rotation_note
+
+    kw = _design_keywords("cone", "perfect", {})
+    assert _rotation_note("cone", "perfect", {"c_tau": (0.0, 0.5)}, kw, 3) == ""
+
+
+def test_edge_theorem_takes_the_matrix_certificate_of_its_test_points(monkeypatch):
+    # audit11: the Edge Theorem's vertex pieces and the reference vertex at
+    # each piece's ends were decided by rho < 1 as computed; they now need the
+    # power/Stein certificate (analysis.matrix_verdict).  Wiring: with that
+    # certificate proving nothing, the set must say NOT certified and why
+    # (no natural Edge-Theorem case within rounding of 1 was constructed)
+    import numpy as np
+
+    import analysis.matrix_verdict as mv
+    from analysis.robust import robust_stable_kd
+
+    box = dict(human_gain=(1.0, 2.0), human_delay=(0.0, 0.0))
+    s = robust_stable_kd("rcm", "human", **box)
+    assert s.method.startswith("edge theorem") and s.certified
+    monkeypatch.setattr(mv, "matrix_verdicts", lambda A, eta=mv.MATRIX_ETA: (
+        np.max(np.abs(np.linalg.eigvals(A)), axis=-1) < 1, np.zeros(np.shape(A)[:-2], bool)))
+    s2 = robust_stable_kd("rcm", "human", **box)
+    assert s2.intervals == s.intervals
+    assert not s2.certified and s2.to_dict()["certified"] is False
+    assert s2.note.startswith("NOT certified: the Edge Theorem's vertex verdict at k_d = ")
+    assert "NOT certified" in s2.describe()
