@@ -429,10 +429,18 @@ def _continuous(param, task, user, design, nominal, bounds, grid_size, stackleve
                     f"{searched[1]:.10g}; nothing is claimed above it")
         else:
             note = "certified (Rouche on the closed-form characteristic polynomial)"
+        # a closed range end by a proved verdict too (audit11); one not proved
+        # stays open (a point left out, not a stable claim) and is named
+        closed, open_ends = _closed_ends(param, pieces, searched, rho_at,
+                                         _verdict_function(task, user, design, param,
+                                                           rho_at))
+        if open_ends:
+            note += "; " + ", ".join(f"{param} = {x:.17g} (rho {r:.17g})"
+                                     for x, r in open_ends) + (
+                " left open: its verdict is not proved")
         return StableSet(parameter=param, intervals=tuple(pieces), method="rouche",
                          tolerance=tol, crossings=crossings, bounds=bounds, dt=dt,
-                         design=meta, confirm_max_diff=confirm,
-                         closed=_closed_ends(param, pieces, searched, rho_at),
+                         design=meta, confirm_max_diff=confirm, closed=closed,
                          certified=True,
                          searched=None if searched == tuple(bounds) else searched,
                          period=period, note=note, rounding="bounded")
