@@ -367,7 +367,8 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
             else f"{why}; {note}"
     from .stability.intervals import _rotates
 
-    if certified and _rotates(task):
+    if (certified or edge_unproved) and _rotates(task):
+        # (a set NOT certified by an unproved vertex verdict names this too)
         # the cone's rotation factors as computed (audit6): the Edge Theorem's
         # D-decompositions and the vertices' sets take them from plant_arrays;
         # a fixture's quadrature factors by an estimate (audit7)
