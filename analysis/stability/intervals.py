@@ -186,7 +186,15 @@ def stable_kd_intervals(task, user, **params):
         spectral radius of the (lifted) closed loop is < 1, exact to
         ``.tolerance`` = 1e-9 in ``k_d``; ``.method`` is
         ``"d-decomposition"``; ``.crossings``: every ``k_d`` in (0, 1) where
-        a root is on the unit circle, with its frequency (rad/s).
+        a root is on the unit circle, with its frequency (rad/s).  What
+        ``certified`` rests on (``.rounding == "eigenvalues"``): each piece's
+        test point, each merged spurious break and each closed range end is
+        PROVED on its side of ``rho = 1`` (the gain maps' design-point
+        verdict, :func:`analysis.gainmap._design_point`; a point not proved
+        makes the set NOT certified, named in ``.note``); the crossings
+        themselves are floating-point eigenvalues of the pencil, polished and
+        confirmed by brentq and seven spot checks a piece, NOT bounded: a
+        crossing the pencil misses is caught only by those checks.
 
     Raises
     ------
