@@ -328,11 +328,24 @@ def _unresolved(matrix_of, pieces, lo, hi, scale, far=False):
         room = max(floor, 10.0 * spread, 8.0 * np.finfo(float).eps * float(np.linalg.norm(M)))
         if (r[0] + room >= 1.0) if in_piece else (r[0] - room <= 1.0):
             return k, r[0], spread, in_piece
+        if in_piece and floor > 0.0:
+            # a piece's test point (middle, quarters, far points) proved
+            # stable by the power/Stein certificate (audit11), not only by a
+            # margin over the spread estimate
+            from .matrix_verdict import matrix_verdicts
+
+            st, ok = matrix_verdicts(M[None])
+            if not (bool(st[0]) and bool(ok[0])):
+                return k, r[0], math.nan, in_piece
     return None
 
 
 def _resolution_note(bad):
     k, r, spread, in_piece = bad
+    if math.isnan(spread):
+        return (f"NOT certified: at k = {k:.10g}, in a piece of the set, the spectral "
+                f"radius {r:.12g} is not proved below one (no power/Stein certificate "
+                "of the closed-loop matrix, analysis.matrix_verdict); ")
     if abs(r - 1.0) <= max(_RHO_MARGIN, 10.0 * spread):
         return (f"NOT certified: at k = {k:.10g} the spectral radius {r:.12g} is within "
                 f"its rounding of one (ten times the spread {spread:.2g} of the matrix's, "

@@ -379,3 +379,26 @@ def test_edge_theorem_takes_the_matrix_certificate_of_its_test_points(monkeypatc
     assert not s2.certified and s2.to_dict()["certified"] is False
     assert s2.note.startswith("NOT certified: the Edge Theorem's vertex verdict at k_d = ")
     assert "NOT certified" in s2.describe()
+
+
+def test_loop_sets_pieces_take_the_matrix_certificate(monkeypatch):
+    # audit11: loop_gain_intervals decided a piece by rho + 1e-10 < 1 and a
+    # spread estimate; its test points now need the power/Stein certificate.
+    # Wiring: with the certificate proving nothing the set is NOT certified
+    # and says why; the Jury closed form 0 < k < 2 of 0.5/(z^2 - z) stays
+    import numpy as np
+
+    import analysis.matrix_verdict as mv
+    from analysis.loop_sets import loop_gain_intervals
+
+    import control
+
+    L = control.tf([0.5], [1.0, -1.0, 0.0], 1.0)
+    s = loop_gain_intervals(L)
+    assert s.certified and len(s.intervals) == 1
+    assert abs(s.intervals[0][1] - 2.0) < 1e-12
+    monkeypatch.setattr(mv, "matrix_verdicts", lambda A, eta=mv.MATRIX_ETA: (
+        np.max(np.abs(np.linalg.eigvals(A)), axis=-1) < 1, np.zeros(np.shape(A)[:-2], bool)))
+    s2 = loop_gain_intervals(L)
+    assert s2.intervals == s.intervals and not s2.certified
+    assert "is not proved below one (no power/Stein certificate" in s2.note
