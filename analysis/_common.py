@@ -386,6 +386,13 @@ def _circle_crossings(A0, u, v):
 # --------------------------------------------------------------------------
 # interval assembly
 # --------------------------------------------------------------------------
+def _first_few(items, fmt, n=5):
+    """``"a, b, c and 2 more"``: the first ``n`` of ``items``, each ``fmt(item)``,
+    for a note naming the points a certificate did not prove."""
+    shown = ", ".join(fmt(x) for x in items[:n])
+    return shown + (f" and {len(items) - n} more" if len(items) > n else "")
+
+
 def _pieces_from_breaks(breaks, lo, hi, rho_at, *, scale=1.0):
     """Stable pieces of ``(lo, hi)`` given every candidate breakpoint.
 

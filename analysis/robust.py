@@ -108,6 +108,7 @@ import numpy as np
 
 from ._common import (
     _circle_crossings,
+    _first_few,
     _kd_from_g,
     _pieces_from_breaks,
     _spectral_radius,
@@ -357,9 +358,8 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
                 "a necessary condition; the worst operator found destabilises every k_d "
                 "outside them, nothing inside is proved for the whole box")
     if edge_unproved:
-        shown = ", ".join(f"k_d = {k:.17g} (rho {r:.17g})" for k, r in edge_unproved[:5])
-        more = f" and {len(edge_unproved) - 5} more" if len(edge_unproved) > 5 else ""
-        why = (f"NOT certified: the Edge Theorem's vertex verdict at {shown}{more} is not "
+        shown = _first_few(edge_unproved, lambda t: f"k_d = {t[0]:.17g} (rho {t[1]:.17g})")
+        why = (f"NOT certified: the Edge Theorem's vertex verdict at {shown} is not "
                f"proved (no power/Stein certificate of the matrix, analysis.matrix_verdict: "
                f"e.g. a radius within rounding of 1); the pieces there are taken from the "
                f"radius as computed")

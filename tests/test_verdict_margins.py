@@ -402,3 +402,13 @@ def test_loop_sets_pieces_take_the_matrix_certificate(monkeypatch):
     s2 = loop_gain_intervals(L)
     assert s2.intervals == s.intervals and not s2.certified
     assert "is not proved below one (no power/Stein certificate" in s2.note
+
+
+def test_first_few_names_five_points_and_counts_the_rest():
+    """The notes' listing of unproved points (analysis._common._first_few)."""
+    from analysis._common import _first_few
+
+    assert _first_few([], str) == ""
+    assert _first_few([1, 2], lambda x: f"x={x}") == "x=1, x=2"
+    assert _first_few(list(range(7)), str) == "0, 1, 2, 3, 4 and 2 more"
+    assert _first_few(list(range(5)), str) == "0, 1, 2, 3, 4"

@@ -14,8 +14,8 @@ import warnings
 
 import numpy as np
 
-from .._common import (_STRUCTURE_RTOL, _affine_rank_one, _circle_crossings, _g_from_kd,
-                       _kd_from_g, _pieces_with_proofs)
+from .._common import (_STRUCTURE_RTOL, _affine_rank_one, _circle_crossings, _first_few,
+                       _g_from_kd, _kd_from_g, _pieces_with_proofs)
 from .keywords import _CONTINUOUS, _TOL, _plant, _rho_function
 from .results import Crossing, StabilityWarning, StableSet
 
@@ -372,9 +372,8 @@ def _continuous(param, task, user, design, nominal, bounds, grid_size, stackleve
         if unproved:
             # a test point within rounding of rho = 1 (audit11): its side is
             # the one computed, not proved
-            shown = ", ".join(f"{param} = {x:.17g} (rho {r:.17g})" for x, r in unproved[:5])
-            more = f" and {len(unproved) - 5} more" if len(unproved) > 5 else ""
-            note = (f"NOT certified: the verdict at the test point {shown}{more} is not "
+            shown = _first_few(unproved, lambda t: f"{param} = {t[0]:.17g} (rho {t[1]:.17g})")
+            note = (f"NOT certified: the verdict at the test point {shown} is not "
                     f"proved (no certified radius farther than 1e-9 max(1, rho) from 1, "
                     f"no certified root count, no matrix certificate: e.g. a radius "
                     f"within rounding of 1); the pieces there are taken from the "

@@ -13,6 +13,7 @@ import numpy as np
 
 from models.params import paper_design
 
+from .._common import _first_few
 from .continuous import _check_bounds, _continuous
 from .keywords import _DELAYS, _GRID_SIZE, SCAN_PARAMETERS, _design, _plant
 from .results import StableSet
@@ -65,9 +66,8 @@ def _delays(param, task, user, design, nominal, bounds):
         # a verdict within rounding of rho = 1 (audit9): eigenvalues of the
         # matrix cannot tell the side; nothing proves it
         certified = False
-        shown = ", ".join(f"{values[i]:.6g} s (rho {radii[i]:.17g})" for i in unproved[:5])
-        more = f" and {len(unproved) - 5} more" if len(unproved) > 5 else ""
-        note = (f"NOT certified: the verdict at {param} = {shown}{more} is not proved "
+        shown = _first_few(unproved, lambda i: f"{values[i]:.6g} s (rho {radii[i]:.17g})")
+        note = (f"NOT certified: the verdict at {param} = {shown} is not proved "
                 f"(a spectral radius within rounding of 1: no certified radius farther "
                 f"than {_RHO_TOL_TEXT} from 1, no certified root count, no matrix "
                 f"certificate); {'it is' if len(unproved) == 1 else 'they are'} taken "
