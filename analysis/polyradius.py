@@ -114,8 +114,23 @@ class _Rows:
 def _take_rows(co, idx):
     """Rows ``idx`` of a chunk's coefficients (dense rows or :class:`_Rows`)."""
     if isinstance(co, _Rows):
-        return _Rows(co.cols, np.take(co.vals, idx, axis=0), co.shape[1], co._pos)
+        return _Rows(co.cols, _gather(co.vals, idx), co.shape[1], co._pos)
     return np.take(co, idx, axis=0)
+
+
+def _gather(vals, idx):
+    """``np.take(vals, idx, axis=0)`` of a 2-D array, the same values in a
+    C-ordered array.  A closed form's narrow rows are columns of the grid
+    (strides ``(8, cells * 8)``): ``np.take`` first copies the whole array to
+    C order (a path map's 40 000 x 4 rows, 1.28 MB of fresh pages, ~0.6 ms
+    for its 200 verdict rows); here each column is gathered on its own."""
+    if vals.ndim != 2 or vals.flags.c_contiguous:
+        return np.take(vals, idx, axis=0)
+    idx = np.asarray(idx, dtype=np.intp)
+    out = np.empty((idx.size, vals.shape[1]), dtype=vals.dtype)
+    for j in range(vals.shape[1]):
+        np.take(vals[:, j], idx, out=out[:, j])
+    return out
 
 
 def _concat_rows(parts):

@@ -74,6 +74,31 @@ def test_rows_index_as_the_dense_array():
         r[1:3, 2]
 
 
+def test_take_rows_of_grid_column_rows_equals_the_dense_rows():
+    # the closed forms' narrow rows of a grid are columns (strides (8, cells
+    # 8)), seen as rows (polyradius._gather): the rows taken, against the
+    # dense array's rows indexed by numpy (C-ordered, the same values)
+    from analysis.polyradius import _take_rows
+
+    rng = np.random.default_rng(1)
+    width, cols = 5, np.array([0, 1, 2, 4])
+    grid = rng.standard_normal((cols.size, 9, 7))
+    grid[1, 2, 3] = -0.0
+    vals = np.moveaxis(grid, 0, -1).reshape(-1, cols.size)
+    assert not vals.flags.c_contiguous
+    dense = np.zeros((63, width))
+    dense[:, cols] = vals
+    for idx in (np.array([0, 7, 17, 62]), np.arange(63), np.array([5]),
+                np.zeros(0, dtype=np.int64), np.array([62, 3, 3])):
+        got = _take_rows(_Rows(cols, np.broadcast_to(vals, vals.shape), width), idx)
+        assert got.vals.flags.c_contiguous and got.shape == (idx.size, width)
+        np.testing.assert_array_equal(got.vals, dense[idx][:, cols])
+        assert np.array_equal(np.signbit(got.vals), np.signbit(dense[idx][:, cols]))
+    one = _take_rows(_Rows(cols, np.broadcast_to(vals[4], (63, cols.size)), width),
+                     np.array([0, 40]))  # an all-scalar group: one row for all
+    np.testing.assert_array_equal(one.vals, dense[[4, 4]][:, cols])
+
+
 def _lines(rng, m, e):
     """``z^e T + b`` with T's largest root within 0.5-5 % outside or inside
     a circle R (the arcs next to it are split), companion roots."""
