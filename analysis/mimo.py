@@ -364,6 +364,7 @@ def _structured(A, B, C, dt, lo, hi, rho, scale, in_range, n_freq):
     from .rankm import polish, rank_m_crossings
     from .stability import StableSet
 
+    BC = B @ C
     cands, info = rank_m_crossings(A, B, C, (lo, hi), scale=scale)
     cands = sorted(in_range(polish(cands, rho)))
     pieces, closed, diffs = _assemble(cands, lo, hi, rho, scale)
@@ -389,12 +390,22 @@ def _structured(A, B, C, dt, lo, hi, rho, scale, in_range, n_freq):
     else:
         note = (f"NOT certified: {how}: a Stein residual above 1e-8 (an ill-conditioned "
                 "reference)")
+    # the pieces' test points (middle, quarters, far points: power/Stein
+    # certificate) and the radius one tolerance either side of every interior
+    # end, as for the Kronecker method (analysis.loop_sets._unresolved; audit12:
+    # a tangency at k = 2 of an exact 2 x 2 family, |z| = 1 there, missed by the
+    # reduced problem's candidates 3e-7 away, was inside a certified piece)
+    from .loop_sets import _resolution_note, _unresolved
+
+    bad = _unresolved(lambda k: A - k * BC, pieces, lo, hi, scale)
+    if bad is not None:
+        note = _resolution_note(bad) + note
     return StableSet(parameter="k", intervals=tuple(pieces), method="structured",
                      tolerance=_TOL, crossings=_boundary_crossings(A, B @ C, pieces, lo,
                                                                    hi, dt),
                      bounds=(lo, hi), dt=dt,
                      design={"loop": f"{C.shape[0]} x {B.shape[1]}, {n} states"},
-                     closed=tuple(closed), certified=ok, note=note,
+                     closed=tuple(closed), certified=ok and bad is None, note=note,
                      resolution=None if ok else res, grid_size=n_freq,
                      confirm_max_diff=max(diffs) if diffs else math.nan)
 

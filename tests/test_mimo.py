@@ -252,3 +252,36 @@ def test_matrix_loops_do_not_import_python_control():
     assert a == disk_margin(L).alpha
     assert s == mimo_gain_intervals(L).intervals
     assert f == g
+
+
+def test_structured_tangency_missed_by_the_candidates_is_not_certified():
+    """audit12: a root pair touching the unit circle at one gain inside a
+    piece.  ``A(k) = T^-1 [[0, k/2], [-(2 - k/2), 0]] T`` (``T`` integer,
+    unimodular: every entry of ``A0``, ``A1`` is an exact double) has the
+    roots ``+-j sqrt((k/2)(2 - k/2))``: ``|z| = 1`` exactly at ``k = 2``
+    (closed form; trace 0 and determinant 1 of ``A(2)`` in exact rational
+    arithmetic below), so the exact stable set is ``(0, 2) u (2, 2 + 2 sqrt 2)``.
+    With this ``T`` (condition number ~ 400) the structured problem's
+    candidates near 2 come out 3e-7 below it and the piece above them
+    contains ``k = 2``: main reported it certified.  The pieces' checks of
+    the Kronecker method (analysis.loop_sets._unresolved: the radius one
+    tolerance inside each end, the test points' power/Stein certificate)
+    make it NOT certified, with the reason in the note, to_dict and describe."""
+    from fractions import Fraction
+
+    T = np.array([[-5.0, 3.0], [-17.0, 10.0]])
+    Ti = np.array([[10.0, -3.0], [17.0, -5.0]])
+    A0 = Ti @ np.array([[0.0, 0.0], [-2.0, 0.0]]) @ T
+    A1 = Ti @ np.array([[0.0, 1.0], [1.0, 0.0]]) @ T / 2.0
+    M = [[Fraction(a) + 2 * Fraction(b) for a, b in zip(r0, r1)] for r0, r1 in zip(A0, A1)]
+    assert M[0][0] + M[1][1] == 0 and M[0][0] * M[1][1] - M[0][1] * M[1][0] == 1
+    st = mimo_gain_intervals((A0, -A1, np.eye(2), np.zeros((2, 2))), bounds=(0.0, 6.0),
+                             method="structured")
+    hi = 2.0 + 2.0 * math.sqrt(2.0)
+    assert abs(st.intervals[-1][1] - hi) <= 1e-9 * hi
+    inside = any(a < 2.0 - 1e-9 * 2 and 2.0 + 1e-9 * 2 < b for a, b in st.intervals)
+    assert not (inside and st.certified)
+    if inside:  # the case constructed (the reduced problem's candidates as of audit12)
+        assert not st.certified and st.note.startswith("NOT certified: at k = ")
+        assert st.to_dict()["certified"] is False
+        assert "NOT certified" in st.describe()
