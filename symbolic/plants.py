@@ -172,7 +172,10 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
     """
     _, bm, bh = _coefficients(task, user, p, shape)
     Ta = -T * p["error_scale"] * bm
-    Th = T * _compact(np.broadcast_to(p["human_gain"], shape)) * _compact(bh)
+    # the human's term: only the human loop has one (a perfect-user grid's
+    # 40 000-cell product was computed and never read)
+    Th = (T * _compact(np.broadcast_to(p["human_gain"], shape)) * _compact(bh)
+          if user == "human" else None)
     d, N, L, dh = (st.servo_delay_ticks, st.sensor_ticks,
                    st.latency_frames, st.human_delay_ticks)
     km, kh = _rotation(task, user, p, shape, st, T)
@@ -292,7 +295,7 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
     if N == 1:
         m = st.error_line  # max(L, d_h)
         add(1, -1.0)
-        add(n - (m - L), Ta * km[..., 0],
+        add(n - (m - L), _times(Ta, km[..., 0]),
             inexact(Ta, km[..., 0], None if dkm is None else dkm[..., 0]) if bound else None)
         if user == "human":
             add(n - (m - dh), Th * kh, inexact(Th, kh, dkh, "Th") if bound else None)
@@ -328,17 +331,26 @@ def _structure_from(task, user, p, shape, st, T, arm, bound=False, narrow=False)
 
     if rho:
         deg = q + L + 2
-        add(deg - 1, Ta * K1, inexact(Ta, K1, sum_err(slice(0, N - rho))) if bound else None)
+        add(deg - 1, _times(Ta, K1), inexact(Ta, K1, sum_err(slice(0, N - rho))) if bound else None)
         K2 = km[..., N - rho:].sum(axis=-1)
-        add(deg, Ta * K2, inexact(Ta, K2, sum_err(slice(N - rho, N))) if bound else None)
+        add(deg, _times(Ta, K2), inexact(Ta, K2, sum_err(slice(N - rho, N))) if bound else None)
     else:
         deg = q + L + 1
-        add(deg, Ta * K1, inexact(Ta, K1, sum_err(slice(0, N))) if bound else None)
+        add(deg, _times(Ta, K1), inexact(Ta, K1, sum_err(slice(0, N))) if bound else None)
     if narrow:
         extra[0] = N  # the sums of N rotation factors
     else:
         count += N
     return result()
+
+
+def _times(a, k):
+    """``a * k``; ``a`` itself where ``k`` is the scalar 1 (the path's
+    rotation factors: ``x * 1.0`` is ``x`` exactly, signed zeros and nan
+    included), without a copy of the grid."""
+    if np.ndim(k) == 0 and k == 1.0:
+        return a
+    return a * k
 
 
 def _input_abs(err):

@@ -304,3 +304,19 @@ def test_lifted_bound_exact_zeros_and_values():
     assert float(rv.max(initial=0.0)) == float(rel.max(initial=0.0))
     zero = co[..., cols] == 0  # where a coefficient is an exact 0 its bound is 0
     assert np.all(rv[zero] == 0.0)
+
+
+def test_times_one_is_the_product_bitwise():
+    # symbolic.plants._times: a * k without the copy where k is the scalar 1;
+    # against numpy's product (IEEE: x * 1 = x, signed zeros, inf and nan kept)
+    from symbolic.plants import _times
+
+    a = np.array([[-0.0, 0.0, 1e-310, -3.5], [np.inf, -np.inf, np.nan, 7.0]])
+    for k in (1.0, np.float64(1.0), np.array(1.0), np.ones(4).sum() / 4.0):
+        got = _times(a, k)
+        assert got is a
+        want = a * k
+        assert np.array_equal(got, want, equal_nan=True)
+        assert np.array_equal(np.signbit(got), np.signbit(want))
+    for k in (9.0, np.float64(-1.0), np.array([1.0, 2.0, 1.0, 1.0])):
+        np.testing.assert_array_equal(_times(a, k), a * k)
