@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._common import _spectral_radius
-from .loop_sets import (_NOTE, _TOL, _assemble, _check_bounds, _resolution_note,
-                        _unresolved)
+from .loop_sets import (_NOTE, _TOL, _assemble_proved, _check_bounds, _resolution_note,
+                        _unproved_note, _unresolved)
 from .stability import Crossing, StableSet
 
 
@@ -163,7 +163,8 @@ def family_gain_intervals(family, bounds=(0.0, math.inf), *, dt=1.0):
         return _spectral_radius(A0[None] + k[:, None, None] * A1[None])
 
     scale = max(1.0, abs(lo), abs(hi) if math.isfinite(hi) else 1.0)
-    pieces, closed, diffs = _assemble(cand, lo, hi, rho, scale)
+    pieces, closed, diffs, unproved = _assemble_proved(cand, lo, hi, rho, scale,
+                                                       lambda k: A0 + k * A1)
     crossings = []
     for b in sorted({e for p in pieces for e in p if e not in (lo, hi)}):
         lam_b = np.linalg.eigvals(A0 + b * A1)
@@ -173,6 +174,10 @@ def family_gain_intervals(family, bounds=(0.0, math.inf), *, dt=1.0):
                                   boundary=True))
     bad = _unresolved(lambda k: A0 + k * A1, pieces, lo, hi, scale)
     note = _NOTE if bad is None else _resolution_note(bad) + _NOTE
+    # the points of the pieces _assemble_proved could not prove (audit12)
+    note = _unproved_note(unproved) + note
+    if any(u[2] != "range end" for u in unproved):
+        bad = bad or "unproved"
     if not isinstance(family, tuple):  # a callable: its affinity is sampled (audit10)
         note += ("; family(k) read as A(0) + k (A(1) - A(0)), its affinity checked at k = "
                  "-0.7 and 2.3 only: the set is exact for that affine family")

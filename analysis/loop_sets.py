@@ -157,6 +157,11 @@ def _crossing_candidates(breaks, rho):
 
 
 def _assemble(cands, lo, hi, rho, scale):
+    """:func:`_assemble_proved` with no proofs: ``(pieces, closed, diffs)``."""
+    return _assemble_proved(cands, lo, hi, rho, scale)[:3]
+
+
+def _assemble_proved(cands, lo, hi, rho, scale, matrix_of=None):
     """Stable pieces of ``(lo, hi)`` from candidate crossings.
 
     Each sub-interval between consecutive candidates is decided at an
@@ -167,8 +172,19 @@ def _assemble(cands, lo, hi, rho, scale):
     candidate still gives an exact end).  Ends of the range are closed when
     the loop is stable there.
 
-    Returns ``(pieces, closed, diffs)``: diffs are the relative moves of the
-    candidates to their located crossings.
+    ``matrix_of(k)`` (the closed-loop matrix at ``k``; None: no proofs)
+    proves what a piece claims at single points with the power/Stein
+    certificate (:func:`analysis.matrix_verdict.matrix_verdicts`, on the
+    side of the radius as computed): every sub-interval test point of a
+    piece and every candidate inside a piece (one that is no crossing,
+    radius in ``[1 - 1e-8, 1)``) (audit12: a piece shorter than the
+    four tolerances :func:`_unresolved` looks at has no other check); a
+    range end is closed only where it is proved.
+
+    Returns ``(pieces, closed, diffs, unproved)``: diffs are the relative
+    moves of the candidates to their located crossings; ``unproved`` the
+    ``(k, rho, what)`` of every point not proved (``what`` "test point",
+    "candidate" or "range end"; a range end is then left open).
     """
     from scipy.optimize import brentq
 
@@ -237,6 +253,23 @@ def _assemble(cands, lo, hi, rho, scale):
         # it and the piece's test point even if no candidate found it)
         return k if math.isfinite(k) and not rho(np.array([k]))[0] < 1.0 else None
 
+    def proved(ks):
+        # the power/Stein certificate of the closed-loop matrices at ks, on
+        # the side of the radius as computed (True: proved stable)
+        from .matrix_verdict import matrix_verdicts
+
+        if matrix_of is None or not ks:
+            return [True] * len(ks)
+        Ms = [matrix_of(k) for k in ks]
+        out = [False] * len(ks)
+        use = [i for i, M in enumerate(Ms) if M is not None and np.all(np.isfinite(M))]
+        if use:
+            st, ok = matrix_verdicts(np.stack([Ms[i] for i in use]))
+            for i, s_, o in zip(use, np.atleast_1d(st), np.atleast_1d(ok)):
+                out[i] = bool(s_) and bool(o)
+        return out
+
+    unproved = []
     pieces, closed, diffs = [], [], []
     for i, j in runs:
         a, c = float(left[i]), float(right[j])
@@ -253,9 +286,40 @@ def _assemble(cands, lo, hi, rho, scale):
         lo_closed = i == 0 and math.isfinite(lo) and bool(rho(np.array([lo]))[0] + _RHO_MARGIN < 1.0)
         hi_closed = (j == stable.size - 1 and math.isfinite(hi)
                      and bool(rho(np.array([hi]))[0] + _RHO_MARGIN < 1.0))
+        if matrix_of is not None:
+            pts = ([(float(mids[q]), "test point") for q in range(i, j + 1)]
+                   + [(float(right[q]), "candidate") for q in range(i, j)]
+                   + [(x, "range end") for x, cl in ((lo, lo_closed), (hi, hi_closed)) if cl])
+            for (x, what), p in zip(pts, proved([x for x, _ in pts])):
+                if not p:
+                    unproved.append((x, float(rho(np.array([x]))[0]), what))
+                    if what == "range end":
+                        lo_closed = lo_closed and x != lo
+                        hi_closed = hi_closed and x != hi
         pieces.append((a, c))
         closed.append((lo_closed, hi_closed))
-    return pieces, closed, diffs
+    return pieces, closed, diffs, unproved
+
+
+def _unproved_note(unproved):
+    """The NOT certified reason of :func:`_assemble_proved`'s points not
+    proved ("" when none, or only range ends left open, named)."""
+    if not unproved:
+        return ""
+    from ._common import _first_few
+
+    pts = [u for u in unproved if u[2] != "range end"]
+    ends = [u for u in unproved if u[2] == "range end"]
+    text = ""
+    if pts:
+        text += ("NOT certified: " + _first_few(
+            pts, lambda u: f"the {u[2]} k = {u[0]!r} (rho {u[1]:.12g})")
+            + " of the pieces not proved stable (no power/Stein certificate of the "
+            "closed-loop matrix, analysis.matrix_verdict); ")
+    if ends:
+        text += ("range ends left open, their stability not proved (power/Stein): "
+                 + ", ".join(f"k = {k!r} (rho {r:.12g})" for k, r, _ in ends) + "; ")
+    return text
 
 
 #: What the gain sets of this module claim (:attr:`StableSet.note`).
@@ -427,7 +491,10 @@ def loop_gain_intervals(L, bounds=(0.0, math.inf)):
                 cross.append((float(x), float(wi), complex(zi)))
         cross = _merge_close(cross)
         breaks += [c[0] for c in cross]
-    pieces, closed, diffs = _assemble(breaks, lo, hi, loop.rho, scale)
+    def matrix_of(k):
+        return loop.closed(k)[0] if 1.0 + k * loop.D != 0.0 else None
+    pieces, closed, diffs, unproved = _assemble_proved(breaks, lo, hi, loop.rho, scale,
+                                                       matrix_of)
     ends = np.array(sorted({b for p in pieces for b in p if math.isfinite(b)}))
 
     def located(x):
@@ -452,11 +519,14 @@ def loop_gain_intervals(L, bounds=(0.0, math.inf)):
         crossings.append(Crossing(value=float(b), frequency=abs(np.angle(zc)) / loop.dt,
                                   z=zc, boundary=True))
     crossings = tuple(sorted(crossings, key=lambda c: c.value))
-    bad = _unresolved(lambda k: loop.closed(k)[0] if 1.0 + k * loop.D != 0.0 else None,
-                      pieces, lo, hi, scale, far=loop.D != 0.0)
+    bad = _unresolved(matrix_of, pieces, lo, hi, scale, far=loop.D != 0.0)
+    note = _NOTE if bad is None else _resolution_note(bad) + _NOTE
+    # the points of the pieces _assemble_proved could not prove (audit12)
+    note = _unproved_note(unproved) + note
+    if bad is None and any(u[2] != "range end" for u in unproved):
+        bad = "unproved"
     return StableSet(parameter="k", intervals=tuple(pieces), method="d-decomposition",
                      tolerance=_TOL, crossings=crossings, bounds=(lo, hi), dt=loop.dt,
                      design={"loop": repr(L)}, closed=tuple(closed),
                      confirm_max_diff=max(diffs) if diffs else math.nan,
-                     certified=bad is None,
-                     note=_NOTE if bad is None else _resolution_note(bad) + _NOTE)
+                     certified=bad is None, note=note)

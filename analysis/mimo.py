@@ -360,14 +360,18 @@ def _same_pieces(p1, p2):
 
 def _structured(A, B, C, dt, lo, hi, rho, scale, in_range, n_freq):
     """The structured method (module docstring) with its loci check."""
+    from .loop_sets import _assemble_proved, _unproved_note
     from .loops import _NOTE, _TOL, _assemble
     from .rankm import polish, rank_m_crossings
     from .stability import StableSet
 
     BC = B @ C
+
+    def matrix_of(k):
+        return A - k * BC
     cands, info = rank_m_crossings(A, B, C, (lo, hi), scale=scale)
     cands = sorted(in_range(polish(cands, rho)))
-    pieces, closed, diffs = _assemble(cands, lo, hi, rho, scale)
+    pieces, closed, diffs, unproved = _assemble_proved(cands, lo, hi, rho, scale, matrix_of)
     loci, res = _loci_candidates(A, B, C, n_freq)
     extra = sorted(in_range(loci) - set(cands))
     pieces2, _, _ = _assemble(sorted(set(cands) | set(extra)), lo, hi, rho, scale)
@@ -385,8 +389,8 @@ def _structured(A, B, C, dt, lo, hi, rho, scale, in_range, n_freq):
         note = (f"NOT certified: {how}: the loci give the pieces {pieces2} against "
                 f"{pieces} (a crossing the structured problem missed); the pieces "
                 "with the loci's crossings are reported")
-        pieces, closed, diffs = _assemble(sorted(set(cands) | set(extra)), lo, hi, rho,
-                                          scale)
+        pieces, closed, diffs, unproved = _assemble_proved(
+            sorted(set(cands) | set(extra)), lo, hi, rho, scale, matrix_of)
     else:
         note = (f"NOT certified: {how}: a Stein residual above 1e-8 (an ill-conditioned "
                 "reference)")
@@ -397,9 +401,14 @@ def _structured(A, B, C, dt, lo, hi, rho, scale, in_range, n_freq):
     # reduced problem's candidates 3e-7 away, was inside a certified piece)
     from .loop_sets import _resolution_note, _unresolved
 
-    bad = _unresolved(lambda k: A - k * BC, pieces, lo, hi, scale)
+    bad = _unresolved(matrix_of, pieces, lo, hi, scale)
     if bad is not None:
         note = _resolution_note(bad) + note
+    # the test points, candidates inside pieces and closed range ends
+    # _assemble_proved could not prove (audit12)
+    note = _unproved_note(unproved) + note
+    if bad is None and any(u[2] != "range end" for u in unproved):
+        bad = "unproved"
     return StableSet(parameter="k", intervals=tuple(pieces), method="structured",
                      tolerance=_TOL, crossings=_boundary_crossings(A, B @ C, pieces, lo,
                                                                    hi, dt),

@@ -285,3 +285,51 @@ def test_structured_tangency_missed_by_the_candidates_is_not_certified():
         assert not st.certified and st.note.startswith("NOT certified: at k = ")
         assert st.to_dict()["certified"] is False
         assert "NOT certified" in st.describe()
+
+
+@pytest.mark.parametrize("method", ["kronecker", "structured"])
+def test_short_piece_points_need_the_certificate(method, monkeypatch):
+    """audit12 (wiring): a piece shorter than the four tolerances
+    analysis.loop_sets._unresolved looks at had no proof at all: its test
+    point and closed range ends were decided by ``rho + 1e-10 < 1``.
+    ``L = 0.5/(z - 1) R(60 deg)`` (closed form: stable for ``0 < k < 2``,
+    roots ``1 - 0.5 k e^{+-j pi/3}``) on ``(1, 1 + 1e-12)``: with the
+    power/Stein certificate it is the closed piece, certified; with the
+    certificate forced to prove nothing (main: still certified) it is NOT
+    certified, the test point named, and the range ends left open."""
+    c, s = math.cos(math.pi / 3), math.sin(math.pi / 3)
+    L = (np.eye(2), 0.5 * np.array([[c, -s], [s, c]]), np.eye(2), np.zeros((2, 2)))
+    bounds = (1.0, 1.0 + 1e-12)
+    st = mimo_gain_intervals(L, bounds=bounds, method=method)
+    assert st.intervals == (bounds,) and st.closed == ((True, True),) and st.certified
+
+    import analysis.matrix_verdict as mv
+
+    monkeypatch.setattr(mv, "matrix_verdicts", lambda A, eta=mv.MATRIX_ETA: (
+        np.zeros(np.shape(A)[:-2], bool), np.zeros(np.shape(A)[:-2], bool)))
+    st = mimo_gain_intervals(L, bounds=bounds, method=method)
+    assert st.intervals == (bounds,) and st.closed == ((False, False),)
+    assert not st.certified and st.to_dict()["certified"] is False
+    assert st.note.startswith("NOT certified: the test point k = ")
+    assert "range ends left open" in st.note and "NOT certified" in st.describe()
+
+
+def test_short_piece_of_a_siso_loop_needs_the_certificate(monkeypatch):
+    """audit12 (wiring), loop_gain_intervals: ``0.5/(z - 0.5)`` closes to
+    ``z = 0.5 - 0.5 k`` (stable for ``-1 < k < 3``); the piece ``(1, 1 + 1e-12)``
+    is closed and certified with the power/Stein certificate, NOT certified
+    with its ends open when the certificate proves nothing (main: certified)."""
+    import control
+
+    import analysis.matrix_verdict as mv
+    from analysis.loops import loop_gain_intervals
+
+    L = control.tf([0.5], [1.0, -0.5], 0.1)
+    bounds = (1.0, 1.0 + 1e-12)
+    st = loop_gain_intervals(L, bounds=bounds)
+    assert st.intervals == (bounds,) and st.closed == ((True, True),) and st.certified
+    monkeypatch.setattr(mv, "matrix_verdicts", lambda A, eta=mv.MATRIX_ETA: (
+        np.zeros(np.shape(A)[:-2], bool), np.zeros(np.shape(A)[:-2], bool)))
+    st = loop_gain_intervals(L, bounds=bounds)
+    assert st.closed == ((False, False),) and not st.certified
+    assert st.note.startswith("NOT certified: the test point k = ")
