@@ -36,7 +36,15 @@ characteristic loci; at ``g = 0`` where ``A`` has a root on the circle).
 
 Either way every sub-interval between candidates is decided by eigenvalues
 at an interior point and every boundary is located again by brentq on the
-spectral radius (the assembly of :mod:`analysis.loops`).
+spectral radius (the assembly of :mod:`analysis.loops`).  For the Kronecker
+and structured methods a piece's test points, the candidates inside it and
+its closed range ends are proved by the power/Stein certificate of the
+closed-loop matrix (:func:`analysis.loop_sets._assemble_proved`,
+:mod:`analysis.matrix_verdict`), and the radius one tolerance either side of
+every interior end must be on its side of one beyond its rounding
+(:func:`analysis.loop_sets._unresolved`); a point not proved makes the set
+``certified=False`` with the reason first in ``note`` (a range end not
+proved is left open and named).
 
 Margins (:func:`mimo_margins`)
 ------------------------------
