@@ -475,29 +475,22 @@ def fixture_mimo_stable_kd_intervals(fixture, user="perfect", *, method="auto",
     intervals = tuple((_to_kd(a), _to_kd(b)) for a, b in st.intervals)
     crossings = tuple(dataclasses.replace(x, value=_to_kd(x.value)) for x in st.crossings)
     design = dict(fixture=repr(fixture), user=user, **keywords)
-    note = st.note + "; mapped from g = k_d / (1 - k_d) (the loop is g L_1, checked)"
-    certified = st.certified
-    if certified:
-        # the frame's turn in the rotation factors / per-tick matrices as
-        # computed (audit6, audit7; audit9: this route had no check)
-        from symbolic.plant_inputs import _rotation_rel
-
-        from .stability import _design
-
-        full = _design(fixture, user, {k: v for k, v in keywords.items()
-                                       if k not in ("sigma", "transport")},
-                       func="fixture_mimo_stable_kd_intervals", exclude=("k_d",))
-        full.update({k: keywords[k] for k in ("sigma", "transport") if k in keywords})
-        rel = _rotation_rel(fixture, user, full, fixtures=True)
-        if not rel <= 0.1 * float(st.tolerance):
-            certified = False
-            note = (f"NOT certified: the fixture's (estimated) rotation factors or per-tick "
-                    f"matrices of its moving frame are rounded to a relative {rel:.2g}, "
-                    f"above a tenth of the tolerance {float(st.tolerance):g}: the set is "
-                    f"that of the factors as computed; {note}")
-    return dataclasses.replace(
+    out = dataclasses.replace(
         st, parameter="k_d", intervals=intervals, crossings=crossings, bounds=(0.0, 1.0),
-        design=design, certified=certified, note=note)
+        design=design,
+        note=st.note + "; mapped from g = k_d / (1 - k_d) (the loop is g L_1, checked)")
+    if not st.certified:
+        return out
+    # the frame's turn in the rotation factors / per-tick matrices as computed
+    # (audit6, audit7; audit9: this route had no check): the stable sets' guard
+    from .stability import _design
+    from .stability.intervals import _with_rotation_check
+
+    full = _design(fixture, user, {k: v for k, v in keywords.items()
+                                   if k not in ("sigma", "transport")},
+                   func="fixture_mimo_stable_kd_intervals", exclude=("k_d",))
+    full.update({k: keywords[k] for k in ("sigma", "transport") if k in keywords})
+    return _with_rotation_check(out, fixture, user, full)
 
 
 # --------------------------------------------------------------------------

@@ -414,28 +414,20 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
 def _coupled_rotation_guard(res, task, user, fixed, box):
     """A coupled fixture's box set NOT certified where its per-tick matrices
     on a moving reference are rounded beyond a tenth of its tolerance
-    (:func:`symbolic.plant_inputs._coupled_rotation_rel`, an estimate;
-    audit9: the check of the scalar loops gave 0 here)."""
-    import dataclasses
-
+    (:func:`analysis.stability.intervals._with_rotation_check` at the box's
+    lower corner; :func:`symbolic.plant_inputs._coupled_rotation_rel`, an
+    estimate; audit9: the check of the scalar loops gave 0 here)."""
     from .stability import _design
-    from .stability.intervals import _rotates
+    from .stability.intervals import _with_rotation_check
 
-    if not res.certified or not _rotates(task):
+    if not res.certified:
         return res
-    from symbolic.plant_inputs import _rotation_rel
-
     design = _design(task, user, fixed, func="stable_kd_intervals", exclude=("k_d",))
-    at = {**design, **{a: float(v[0]) for a, v in box.items()}}
-    rel = _rotation_rel(task, user, at, fixtures=True)
-    if rel <= 0.1 * float(res.tolerance):
-        return res
-    note = (f"NOT certified: the fixture's (estimated) per-tick matrices of its moving "
-            f"frame are rounded to a relative {rel:.2g}, above a tenth of the tolerance "
-            f"{float(res.tolerance):g}: the set is that of the matrices as computed; "
-            f"{res.note}")
-    warnings.warn(note, _warning_class(), stacklevel=3)
-    return dataclasses.replace(res, certified=False, note=note)
+    out = _with_rotation_check(res, task, user, design,
+                               {a: float(v[0]) for a, v in box.items()})
+    if out is not res:
+        warnings.warn(out.note, _warning_class(), stacklevel=3)
+    return out
 
 
 # --------------------------------------------------------------------------
