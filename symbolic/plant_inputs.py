@@ -336,12 +336,8 @@ def _rotation_rel(task, user, design, fixtures=False):
             return _coupled_rotation_rel(_as_task(task), user, dict(design))
         return _fixture_rotation_rel(_as_task(task), user, dict(design))
 
-    d = dict(design)
     task = _as_task(task)
-    p, shp, st, T, _ = _validate(
-        task, user, d["c"], d["c_tau"], 0.0, d["force"], d.get("human_gain", 0.0),
-        d.get("error_scale", 1.0), float(d["servo_period"]), d.get("servo_delay", 0.0),
-        d.get("sensor_period"), d.get("sensor_latency", 0.0), d.get("human_delay", 0.0))
+    p, shp, st, T, _ = _validate_design(task, user, dict(design), 0.0)
     km, kh = _rotation(task, user, p, shp, st, T)
     dkm, dkh = _rotation_error(task, p, shp, st, T, km, kh)
     if dkm is None:
@@ -349,6 +345,21 @@ def _rotation_rel(task, user, design, fixtures=False):
     with np.errstate(divide="ignore", invalid="ignore"):
         q = [np.asarray(dkm) / np.abs(km)] + ([] if kh is None else
                                                [np.asarray(dkh) / np.abs(kh)])
+        return _largest_rel(q)
+
+
+def _validate_design(task, user, d, k_d):
+    """:func:`_validate` of a keyword dict ``d`` of :func:`symbolic.plant_arrays`
+    (the rotation checks' designs) at ``k_d``."""
+    return _validate(
+        task, user, d["c"], d["c_tau"], k_d, d["force"], d.get("human_gain", 0.0),
+        d.get("error_scale", 1.0), float(d["servo_period"]), d.get("servo_delay", 0.0),
+        d.get("sensor_period"), d.get("sensor_latency", 0.0), d.get("human_delay", 0.0))
+
+
+def _largest_rel(q):
+    """The largest of the relative bounds ``q`` (arrays), nan read as inf
+    (a factor 0: no relative bound), 0 for none."""
     return max(float(np.max(np.where(np.isnan(x), np.inf, x), initial=0.0)) for x in q)
 
 
@@ -370,10 +381,7 @@ def _fixture_rotation_rel(fixture, user, d):
     # the factor is a ratio of the integrand to its value at the sample,
     # independent of k_d, but 1 at k_d = 0 (no command): taken at 1/2 there
     kd = float(d.get("k_d", 0.0))
-    p, shp, st, T, _ = _validate(
-        fixture, user, d["c"], d["c_tau"], kd if 0.0 < kd < 1.0 else 0.5, d["force"], d.get("human_gain", 0.0),
-        d.get("error_scale", 1.0), float(d["servo_period"]), d.get("servo_delay", 0.0),
-        d.get("sensor_period"), d.get("sensor_latency", 0.0), d.get("human_delay", 0.0))
+    p, shp, st, T, _ = _validate_design(fixture, user, d, kd if 0.0 < kd < 1.0 else 0.5)
     km, kh = _rotation(fixture, user, p, shp, st, T)
     if km is None:
         return 0.0
@@ -387,7 +395,7 @@ def _fixture_rotation_rel(fixture, user, d):
         k = abs(float(np.asarray(kh).reshape(-1)[0]))
         q.append(np.array([4.0 * eps * (2.0 * (dd + 1.0) * x + 4.0 + k) / k]))
     with np.errstate(divide="ignore", invalid="ignore"):
-        return max(float(np.max(np.where(np.isnan(v), np.inf, v), initial=0.0)) for v in q)
+        return _largest_rel(q)
 
 
 def _coupled_rotation_rel(fixture, user, d):
