@@ -287,24 +287,7 @@ def _start_setup(cv, exps, nd):
             # values; the last pass needs T only, not z T')
             x, y = r * c, r * sn
             last = k == _RADIUS_STEPS
-            if dT == 2:
-                h = x * 2.0
-                h += t1  # 2 x + t1
-                Tr = x + t1
-                Tr *= x
-                Tr -= y * y
-                Tr += t2  # (x + t1) x - y y + t2
-                Ti = h * y
-                if not last:
-                    Dr = h * x
-                    h = y * 2.0
-                    h *= y
-                    Dr -= h  # (2 x + t1) x - (2 y) y
-                    Di = x * 4.0
-                    Di += t1
-                    Di *= y  # (4 x + t1) y
-            else:
-                Tr, Ti, Dr, Di = x + t1, y, x, y
+            Tr, Ti, Dr, Di = _top_values(x, y, t1, t2, dT, derivative=not last)
             if last:
                 break
             T2 = Tr * Tr
@@ -333,6 +316,33 @@ def _start_setup(cv, exps, nd):
         _prof.work("a", m * 2, 2)
     return dict(e=e, dT=dT, tc=tc, lb2=lb2, amb=np.pi - argb, c=c, sn=sn, ts=ts,
                 r=r, lr=lr, off=off / e, k2=k2)
+
+
+def _top_values(x, y, t1, t2, dT, derivative=True):
+    """``(Re T, Im T, Re z T', Im z T')`` of the top part ``T(z) = z^2 + t1 z
+    + t2`` (``dT = 2``) or ``z + t1`` (``dT = 1``) at ``z = x + i y``, in
+    real arithmetic, written as in-place updates of fresh temporaries (the
+    same operations and values as the expressions in the comments); without
+    ``derivative`` the last two are None for ``dT = 2``."""
+    if dT != 2:
+        return x + t1, y, x, y
+    h = x * 2.0
+    h += t1  # 2 x + t1
+    Tr = x + t1
+    Tr *= x
+    Tr -= y * y
+    Tr += t2  # (x + t1) x - y y + t2
+    Ti = h * y  # (2 x + t1) y
+    if not derivative:
+        return Tr, Ti, None, None
+    Dr = h * x
+    h = y * 2.0
+    h *= y
+    Dr -= h  # (2 x + t1) x - (2 y) y
+    Di = x * 4.0
+    Di += t1
+    Di *= y  # (4 x + t1) y
+    return Tr, Ti, Dr, Di
 
 
 def _branch(S, rows, k, steps=_START_STEPS):
@@ -364,23 +374,7 @@ def _branch(S, rows, k, steps=_START_STEPS):
             # (the expressions of each step written as in-place updates of
             # fresh temporaries: the same operations, the same values)
             x, y = rb * ur, rb * ui
-            if dT == 2:  # T and z T' in real arithmetic
-                h = x * 2.0
-                h += t1  # 2 x + t1
-                Tr = x + t1
-                Tr *= x
-                Tr -= y * y
-                Tr += t2  # (x + t1) x - y y + t2
-                Ti = h * y  # (2 x + t1) y
-                Dr = h * x
-                h = y * 2.0
-                h *= y
-                Dr -= h  # (2 x + t1) x - (2 y) y
-                Di = x * 4.0
-                Di += t1
-                Di *= y  # (4 x + t1) y
-            else:
-                Tr, Ti, Dr, Di = x + t1, y, x, y
+            Tr, Ti, Dr, Di = _top_values(x, y, t1, t2, dT)
             T2 = Tr * Tr
             T2 += Ti * Ti
             an = np.arctan2(Ti, Tr)
