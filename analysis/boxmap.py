@@ -66,8 +66,8 @@ def box_gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress
         ``spectral_radius`` the worst over the sampled operators.
     """
     from .boxdesign import sampled_operators
-    from .gainmap import _at_axis_value, _pieces_over, _timing_counts, convergence_time, \
-        gain_map
+    from .gainmap import _at_axis_value, _pieces_over, _timing_counts, gain_map
+    from .map_axes import _convergence_time_where
     from .robust import robust_stable_kd, split_box
     from .spectral import _resolve
     from .stability import StabilityWarning
@@ -185,7 +185,8 @@ def box_gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress
         bmethod = why
         note = (f"NOT certified: cells are the largest spectral radius over {ops_txt}, a "
                 f"necessary condition only (no robust set without a k_d axis as y)")
-    t100 = np.where(stable, convergence_time(rho, step), np.inf)
+    t100 = _convergence_time_where(np.asarray(rho, dtype=float),
+                                   np.asarray(step, dtype=float), stable)
     proved = (stable & proved_stable) | (~stable & proved_unstable)
     n_np = int(proved.size - np.count_nonzero(proved))
     note += (f"; {n_np} of {proved.size} cells not proved (stable: proved only inside a "

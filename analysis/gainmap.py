@@ -146,6 +146,7 @@ from .map_axes import (  # noqa: F401  (re-exported: boxmap, plotting, tests)
     _parse_axis,
     _timing_at_period,
     _timing_counts,
+    _convergence_time_where,
     _whole_ticks,
     convergence_time,
     parameter_unit,
@@ -395,7 +396,8 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
         x=_readonly(xs), y=_readonly(ys),
         x_unit=parameter_unit(x[0], task), y_unit=parameter_unit(y[0], task),
         stable=_frozen(stable), proved=_frozen(proved), spectral_radius=_frozen(rho),
-        convergence_time_s=_frozen(_t100(rho, step, stable, dts)),
+        convergence_time_s=_frozen(_convergence_time_where(
+            rho, float(next(iter(dts))) if len(dts) == 1 else step, stable)),
         step_s=_frozen(step), boundary=bnd, boundary_method=bmethod,
         boundary_closed=bclosed,
         fixed=MappingProxyType(fixed_out), paper_point=paper_point, method=method_note,
@@ -417,34 +419,6 @@ def _frozen(a):
     the copy of :func:`analysis.map_result._readonly`."""
     a.flags.writeable = False
     return a
-
-
-def _t100(rho, step, stable, dts):
-    """``np.where(stable, convergence_time(rho, step), inf)``: the same values
-    (``step ln(100) / -ln(rho)`` on the stable cells with ``0 < rho < 1``, 0 at
-    ``rho = 0``, inf elsewhere) in one array; ``dts`` the groups' steps (one:
-    the product ``step ln(100)`` is that scalar's, the same value as per cell).
-    """
-    num = float(next(iter(dts))) * _LN100 if len(dts) == 1 else step * _LN100
-    conv = (rho > 0) & (rho < 1)
-    conv &= stable
-    with np.errstate(all="ignore"):  # rho next to 1: t overflows to inf
-        if 2 * np.count_nonzero(conv) < conv.size:
-            # the converging cells' logarithms only (libm's log, one call an
-            # element; numpy's masked loops cost more where most cells converge)
-            out = np.full(rho.shape, np.inf)
-            np.log(rho, out=out, where=conv)
-            np.negative(out, out=out, where=conv)
-            np.divide(num, out, out=out, where=conv)
-        else:
-            out = np.log(rho)
-            np.negative(out, out=out)
-            np.divide(num, out, out=out)
-            np.copyto(out, np.inf, where=~conv)
-    zero = rho == 0
-    zero &= stable
-    out[zero] = 0.0
-    return out
 
 
 def _design_point(task, user, method, pp):

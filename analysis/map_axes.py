@@ -129,6 +129,35 @@ def convergence_time(rho, step):
     return out if out.ndim else out[()]
 
 
+def _convergence_time_where(rho, step, stable):
+    """``np.where(stable, convergence_time(rho, step), inf)``: the same values
+    (``step ln(100) / -ln(rho)`` on the stable cells with ``0 < rho < 1``, 0
+    at ``rho = 0``, inf elsewhere) in one array of ``rho``'s shape; ``step``
+    an array broadcasting with it, or the one model step of every cell as a
+    scalar (the product ``step ln(100)`` is then that scalar's, the same
+    value as per cell)."""
+    num = step * _LN100
+    conv = (rho > 0) & (rho < 1)
+    conv &= stable
+    with np.errstate(all="ignore"):  # rho next to 1: t overflows to inf
+        if 2 * np.count_nonzero(conv) < conv.size:
+            # the converging cells' logarithms only (libm's log, one call an
+            # element; numpy's masked loops cost more where most cells converge)
+            out = np.full(rho.shape, np.inf)
+            np.log(rho, out=out, where=conv)
+            np.negative(out, out=out, where=conv)
+            np.divide(num, out, out=out, where=conv)
+        else:
+            out = np.log(rho)
+            np.negative(out, out=out)
+            np.divide(num, out, out=out)
+            np.copyto(out, np.inf, where=~conv)
+    zero = rho == 0
+    zero &= stable
+    out[zero] = 0.0
+    return out
+
+
 # ------------------------------------------------------------------ engine
 
 
