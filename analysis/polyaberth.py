@@ -170,6 +170,28 @@ def _reciprocal_sums(z):
     return out
 
 
+def _top_converged(az, corr, w, top_k, znew):
+    """Rows of an Aberth step whose ``top_k`` outermost roots (moduli ``az``
+    of the iterates before the step) moved by less than ``_ABERTH_TOL`` of
+    their modulus (the larger of the correction ``corr`` and the Newton step
+    ``w``), no other iterated root reaching them with its step, and every new
+    iterate ``znew`` finite.
+
+    The outer roots are the table's dominant data (clusters of small roots
+    of these delay lines wander at the rounding level of their tiny
+    coefficients).  A root within ``_TIE`` of the last top modulus is a top
+    root too: a conjugate pair there, whose iterates' moduli differ in the
+    last bits, would else leave one of its two below the other and never
+    pass.  The Newton step counts as a root's step: an inner start of an
+    outer root moves by about its distance to it."""
+    top = az >= np.sort(az, axis=1)[:, -top_k, None] * (1.0 - _TIE)
+    ac = np.maximum(np.abs(corr), np.abs(w))
+    thr = np.where(top, az, np.inf).min(axis=1, keepdims=True)
+    return (np.all(np.where(top, ac <= _ABERTH_TOL * az, az + ac < thr * (1.0 - 1e-9)),
+                   axis=1)
+            & np.all(np.isfinite(znew), axis=1))
+
+
 def _aberth(cvals, exps, z):
     """Aberth-Ehrlich iteration on all roots of monic sparse polynomials
     (``cvals`` (m, t) at descending ``exps``) from the starts ``z`` (m, nd);
@@ -190,20 +212,7 @@ def _aberth(cvals, exps, z):
             # the outer roots (the table's dominant data) to _ABERTH_TOL of
             # their own modulus (clusters of small roots of these delay lines
             # wander at the rounding level of their tiny coefficients)
-            az = np.abs(zl)
-            # (a root within _TIE of the last top modulus is a top root too:
-            # a conjugate pair there, whose iterates' moduli differ in the
-            # last bits, would else leave one of its two below the other
-            # and never pass the test below)
-            top = az >= np.sort(az, axis=1)[:, -min(_ABERTH_TOP, nd), None] * (1.0 - _TIE)
-            ac = np.maximum(np.abs(corr), np.abs(w))  # the Newton step too
-            # and no other root may reach the outer ones with its step (its
-            # Newton step: an inner start of an outer root moves by about
-            # its distance to it)
-            thr = np.where(top, az, np.inf).min(axis=1, keepdims=True)
-            done = (np.all(np.where(top, ac <= _ABERTH_TOL * az,
-                                    az + ac < thr * (1.0 - 1e-9)), axis=1)
-                    & np.all(np.isfinite(z[live]), axis=1))
+            done = _top_converged(np.abs(zl), corr, w, min(_ABERTH_TOP, nd), z[live])
             conv[live[done]] = True
             live = live[~done]
             if not live.size:
@@ -270,13 +279,7 @@ def _aberth_outer(cvals, exps, z):
             d[:, diag, diag] = np.inf  # j = i: no term
             corr = w / (1.0 - w * (1.0 / d).sum(axis=2))
             z[live, :K] = zo - corr
-            az = np.abs(zo)
-            top = az >= np.sort(az, axis=1)[:, -top_k, None] * (1.0 - _TIE)
-            ac = np.maximum(np.abs(corr), np.abs(w))
-            thr = np.where(top, az, np.inf).min(axis=1, keepdims=True)
-            done = (np.all(np.where(top, ac <= _ABERTH_TOL * az,
-                                    az + ac < thr * (1.0 - 1e-9)), axis=1)
-                    & np.all(np.isfinite(z[live, :K]), axis=1))
+            done = _top_converged(np.abs(zo), corr, w, top_k, z[live, :K])
             conv[live[done]] = True
             live = live[~done]
             if not live.size:
