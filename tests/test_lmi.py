@@ -305,6 +305,9 @@ def test_check_covers_the_vertices_construction_allowance():
     chk = check_lyapunov([np.array([[a]])], np.eye(1))
     assert not chk.ok and chk.eta == MATRIX_ETA
     assert check_lyapunov([np.array([[a]])], np.eye(1), eta=0.0).ok
+    for bad in (math.nan, math.inf, -1e-3, 1.0, 1e300, "x", ""):
+        with pytest.raises(ValueError, match="eta="):
+            check_lyapunov([np.array([[a]])], np.eye(1), eta=bad)
     assert check_lyapunov([np.array([[1.0 - 1e-9]])], np.eye(1)).ok
     c, s_ = np.cos(0.3), np.sin(0.3)
     for r, want in ((1.0 - 1e-13, False), (1.0 - 1e-9, True)):

@@ -271,9 +271,13 @@ def check_lyapunov(vertices, P, *, perturbation=0.0, eta=None):
     V, n, _ = A.shape
     if eta is None:
         from analysis.matrix_verdict import MATRIX_ETA as eta
-    eta = float(eta)
-    if not (0.0 <= eta < 1.0):
-        raise ValueError(f"eta={eta!r} is outside [0, 1)")
+    try:
+        eta_f = float(eta)
+    except (TypeError, ValueError):
+        raise ValueError(f"eta={eta!r} is not a number in [0, 1)") from None
+    if not (0.0 <= eta_f < 1.0):
+        raise ValueError(f"eta={eta_f!r} is outside [0, 1)")
+    eta = eta_f
     eps_p = float(perturbation)
     if not (eps_p >= 0.0 and math.isfinite(eps_p)):
         raise ValueError(f"perturbation={perturbation!r} is outside [0, inf)")
