@@ -412,3 +412,22 @@ def test_first_few_names_five_points_and_counts_the_rest():
     assert _first_few([1, 2], lambda x: f"x={x}") == "x=1, x=2"
     assert _first_few(list(range(7)), str) == "0, 1, 2, 3, 4 and 2 more"
     assert _first_few(list(range(5)), str) == "0, 1, 2, 3, 4"
+
+
+def test_a_rotation_check_that_raises_leaves_the_set_not_certified(monkeypatch):
+    """The rotation guard (analysis.stability.intervals._with_rotation_check)
+    returned the set unchanged, certified, when its own check raised; nothing
+    then bounds the factors' rounding, so the set is NOT certified, saying why."""
+    import analysis.stability.intervals as iv
+    from analysis.stability import stable_kd_intervals
+
+    assert stable_kd_intervals("rcm", "perfect").certified
+
+    def boom(*a, **k):
+        raise ValueError("no factors here")
+
+    monkeypatch.setattr(iv, "_rotation_rel_at", boom)
+    s = stable_kd_intervals("rcm", "perfect")
+    assert not s.certified and s.intervals
+    assert "could not be bounded" in s.note and "no factors here" in s.note
+    assert s.to_dict()["certified"] is False and "NOT certified" in s.describe()

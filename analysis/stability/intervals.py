@@ -244,12 +244,17 @@ def _with_rotation_check(result, task, user, design, fill=None):
         return result
     try:
         rel = _rotation_rel_at(task, user, design, fill or {})
-    except (KeyError, ValueError, TypeError):  # pragma: no cover (validated before)
-        return result
+    except (KeyError, ValueError, TypeError) as exc:  # validated before: not expected
+        # the check could not be evaluated: nothing bounds the factors' rounding
+        rel, failed = math.inf, f"{type(exc).__name__}: {exc}"
+    else:
+        failed = ""
     if rel <= 0.1 * float(result.tolerance):
         return result
     who = "the cone's" if task == "rcm" else "the fixture's"
-    why = (f"NOT certified: {who} rotation factors are rounded to a relative "
+    why = (f"NOT certified: {who} rotation factors' rounding could not be bounded (the "
+           f"check raised {failed}): the set is that of the factors as computed" if failed else
+           f"NOT certified: {who} rotation factors are rounded to a relative "
            f"{rel:.2g} ({_turn_text(design, task)}), above a tenth of the tolerance {float(result.tolerance):g}: "
            f"the set is that of the factors as computed")
     # a result NOT certified for another reason keeps it, after this one (audit11)
