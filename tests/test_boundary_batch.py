@@ -89,7 +89,17 @@ def test_a_disagreeing_cell_redoes_its_column():
     assert "1 because a cell disagreed" in method2
     ref = stability.stable_kd_intervals("rcm", "perfect", force=float(xs[1]), **fixed)
     assert bnd2[1][1] == tuple(ref.intervals)
-    assert bnd2 == bnd
+    # the other columns are the batched ones, the redone one the one-by-one
+    # route's: the two routes agree to the module's 1e-9 (bitwise on the Intel
+    # machines of earlier sessions; one ulp apart at force 5.5 under OpenBLAS's
+    # AMD EPYC kernels, 0.9167838029176436 against ...435)
+    assert [x for x, _ in bnd2] == [x for x, _ in bnd]
+    assert bnd2[0] == bnd[0] and bnd2[2] == bnd[2]
+    assert closed2 == closed
+    for (_, p2), (_, p1) in zip(bnd2, bnd):
+        assert len(p2) == len(p1)
+        np.testing.assert_allclose(np.asarray(p2, float).reshape(-1),
+                                   np.asarray(p1, float).reshape(-1), rtol=0, atol=1e-9)
 
 
 def test_batch_reports_certified_and_fallback_per_point():
