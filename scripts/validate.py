@@ -83,6 +83,10 @@ def _parser():
                    help="with --model full: skip the sine path's Floquet references "
                         "(the simulator's own periodic orbit, a few seconds of CPU a "
                         "case); their CSV columns are then empty")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes over which the groups of cases are validated, in "
+                        "[1, 64] (default min(2, CPU count)); the result does not "
+                        "depend on it")
     p.add_argument("--no-plot", action="store_true", help="skip validation.png")
     p.add_argument("--replot", metavar="CSV", default=None,
                    help="draw OUT/validation.png (validation_full.png with --model full) "
@@ -134,7 +138,9 @@ def main(argv=None):
     parser = _parser()
     args = parser.parse_args(argv)
     opts = dict(resolution=args.resolution, points=args.points, gamma=args.gamma,
-                max_samples=args.max_samples)
+                max_samples=args.max_samples,
+                workers=min(2, os.cpu_count() or 1) if args.workers is None
+                else args.workers)
     if args.extras and args.model != "full":
         parser.error("--extras: needs --model full")
     if args.no_floquet and args.model != "full":

@@ -212,7 +212,8 @@ def test_case_keywords():
     (dict(resolution=0.0), "resolution"), (dict(resolution=0.5), "resolution"),
     (dict(kappa=-1.0), "kappa"), (dict(points=3), "points"),
     (dict(points=2.5), "points"), (dict(gamma=1.0), "gamma"),
-    (dict(max_samples=10), "max_samples"),
+    (dict(max_samples=10), "max_samples"), (dict(workers=0), "workers"),
+    (dict(workers=1.5), "workers"),
 ])
 def test_validate_bad_arguments(kw, name):
     with pytest.raises(ValueError, match=name):
@@ -284,6 +285,31 @@ def test_script_bad_option():
     bad = run_program("validate.py", "--points", "2")
     assert bad.returncode == 2 and "--points" in bad.stderr
     assert len(bad.stderr.strip().splitlines()[-1]) > 0
+    bad = run_program("validate.py", "--workers", "0")
+    assert bad.returncode == 2 and "--workers" in bad.stderr
+
+
+def test_workers_give_the_same_result():
+    # the groups (task, user, simulator structure) validated in two worker
+    # processes: the same table, byte for byte, and the same summary as in
+    # this process (the reference is the one-process run, whose agreement
+    # with the linear boundaries the tests above check); four groups, one
+    # of them with the retry-free two-case batch, one excluded case
+    cases = [ValidationCase.make("path", "perfect"),
+             ValidationCase.make("path", "perfect", force=4.0),
+             ValidationCase.make("rcm", "perfect"),
+             ValidationCase.make("rcm", "human", servo_delay=3 * T),
+             ValidationCase.make("path", "human", c_tau=1.0)]
+    seen = {1: [], 2: []}
+    res = {w: validate_boundaries(cases, resolution=0.02, points=4, workers=w,
+                                  progress=seen[w].append) for w in (1, 2)}
+    assert validation_csv_text(res[2]) == validation_csv_text(res[1])
+    s1, s2 = res[1].summary(), res[2].summary()
+    s1.pop("elapsed_s"), s2.pop("elapsed_s")
+    assert json.dumps(s1, sort_keys=True) == json.dumps(s2, sort_keys=True)
+    assert len(res[1].cases) == 4 and len(res[1].excluded) == 1
+    # every simulate call reported, in the order the groups were collected
+    assert sorted(seen[2]) == sorted(seen[1]) and len(seen[1]) == res[1].n_simulate_calls
 
 
 @pytest.mark.slow  # the ten coarse-grid cases in a new process
