@@ -248,16 +248,16 @@ def _twist(Rm, w, T, Rs):
     np.multiply(a[:, None], a[None], out=Rs)
     Rs *= 1.0 - cth
     r9 = Rs.reshape(9, -1)
-    r9[_DIAG] += cth
+    # rows of the flattened 3 x 3 (row-major) as views, not index lists (an
+    # index-list update gathers, computes and scatters: ~5.5 us a call on
+    # 72 members against ~1 us a view; the same additions)
+    r9[0::4] += cth    # the diagonal (0, 4, 8)
     sa = a * sn
-    r9[_MINUS] -= sa   # -a0 at (1, 2), -a1 at (2, 0), -a2 at (0, 1)
-    r9[_PLUS] += sa    # +a0 at (2, 1), +a1 at (0, 2), +a2 at (1, 0)
+    r9[5:7] -= sa[:2]  # -a0 at (1, 2), -a1 at (2, 0)
+    r9[1] -= sa[2]     # -a2 at (0, 1)
+    r9[2:4] += sa[1:]  # +a1 at (0, 2), +a2 at (1, 0)
+    r9[7] += sa[0]     # +a0 at (2, 1)
     return np.einsum("ijb,jkb->ikb", Rs, Rm)
-
-
-_DIAG = [0, 4, 8]
-_MINUS = [5, 6, 1]
-_PLUS = [7, 2, 3]
 
 
 def _finish(q, f, e, az, q0, T, target, out):
