@@ -80,7 +80,10 @@ that bracket the transition (regula falsi; if either rate is outside the
 linear range, the bracket midpoint).  One :func:`~models.simulate.simulate`
 call per round covers all cases of the same task, user and structure (the
 timing keywords and ``error_scale``, scalars of the simulator), with the
-cases and gains as a 2-D batch.
+cases and gains as a 2-D batch.  These groups are independent of each other:
+``validate_boundaries(workers=N)`` (``scripts/validate.py --workers``,
+default ``min(2, CPU count)``) validates them in ``N`` processes, with the same
+result.
 
 Known limit of the linear model: the cone's rotating error frame
 ------------------------------------------------------------------
