@@ -45,16 +45,44 @@ fixture instance (freed with it).
 The file of an entry is ``fixture-<sha256 of structure, user, item and
 keywords>.json`` (the versions and sources are in the key inside it: a stale
 entry is overwritten, not kept beside the current one).
+
+Shipped derivations of the built-in fixtures
+--------------------------------------------
+The package ships the entries of the built-in fixtures' default instances
+(:data:`SHIPPED_FIXTURES` with their default parameters, both users: the
+derivations :func:`write_shipped` asks for, those an analysis of the default
+fixture asks for) in ``symbolic/_fixture_shipped.py``, as
+``symbolic/_shipped.py`` ships the paper's tasks (:mod:`symbolic.cache`,
+"Shipped code of the paper's models"), so that a first analysis of
+``"sphere"`` or ``"tube"`` on a new machine runs no sympy derivation (the
+sphere's rotation factor alone is 3.4 s of CPU, the tube's tick matrices
+with the operator 2.0 s).  A shipped entry is looked up by the name of its
+cache file and has the key of a cache entry without the two versions (the
+fixture's structure, the user, the item and its keywords, the entry format,
+and the sha256 of the derivation's sources, :data:`_SOURCES` and
+``symbolic/derive.py``, ``symbolic/timing.py``) and the same checksum; it is
+used only when that key equals the current one, so that a change of the
+derivation code, or of a built-in's expressions, leaves it unused (the
+fixture is derived, or read from the cache, as before).  The versions are
+not in its key for the reason :mod:`symbolic.cache` gives (the file travels
+with the package; its code is plain numpy arithmetic); tests/
+test_fixture_shipped.py checks that every entry is current and that
+entries re-derive to the same generated source.  ``VFSTAB_SHIPPED=0``, or
+``VFSTAB_NO_CACHE=1``, ignores it.  After a change of the derivation::
+
+    python -c "from symbolic.fixture_cache import write_shipped; write_shipped()"
 """
 
 from __future__ import annotations
 
+import copy
 import functools
 import hashlib
 import json
 from pathlib import Path
 
-__all__ = ["structure_key", "cached_derivation", "DERIVATIONS", "PREFIX"]
+__all__ = ["structure_key", "cached_derivation", "write_shipped", "DERIVATIONS", "PREFIX",
+           "SHIPPED_FIXTURES"]
 
 #: Files of the fixture derivation whose sha256 is in every key (beside
 #: ``symbolic/derive.py`` and ``symbolic/timing.py`` of
@@ -68,6 +96,11 @@ _FORMAT = 1
 #: a process that reads every entry from the disk adds nothing).
 DERIVATIONS = {}
 _UNKEYED = "unkeyed"
+#: The built-in fixtures (names of :mod:`models.fixtures.registry`, default
+#: parameters) whose default derivations ship in ``symbolic/_fixture_shipped.py``.
+SHIPPED_FIXTURES = ("line", "plane", "circle", "sphere", "point", "helix", "cone", "sine")
+# while write_shipped() derives: file name -> (key, payload) of each derivation
+_RECORD = None
 
 
 @functools.lru_cache(maxsize=None)
@@ -139,17 +172,31 @@ def _key(skey, user, item, options):
                 structure=skey, user=user, item=item, options=options)
 
 
-def _path(folder, skey, user, item, options):
+def _name(skey, user, item, options):
+    """The name of an entry's file without ``.json`` (the name of a shipped
+    entry)."""
     name = json.dumps([skey, user, item, options], sort_keys=True)
-    return folder / f"{PREFIX}{hashlib.sha256(name.encode()).hexdigest()[:40]}.json"
+    return f"{PREFIX}{hashlib.sha256(name.encode()).hexdigest()[:40]}"
+
+
+def _path(folder, skey, user, item, options):
+    return folder / f"{_name(skey, user, item, options)}.json"
 
 
 def _read(path, key):
     """``(functions, values)`` of a valid entry, or None."""
+    try:
+        entry = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return _parse_entry(entry, key)
+
+
+def _parse_entry(entry, key):
+    """:func:`_read` of a decoded entry (a dict)."""
     from .cache import _checksum, _compile
 
     try:
-        entry = json.loads(path.read_text(encoding="utf-8"))
         if entry.get("key") != key or \
                 entry.get("sha256") != _checksum(entry["key"], entry["payload"]):
             return None
@@ -190,19 +237,27 @@ def cached_derivation(fixture, user, item, build, **options):
     Returns
     -------
     functions, values : dict, dict
-    source : {"memory", "disk", "derived"}
+    source : {"memory", "shipped", "disk", "derived"}
     """
     memo = fixture.__dict__.setdefault("_vfstab_disk", {})
     mkey = (user, item, json.dumps(options, sort_keys=True))
     got = memo.get(mkey)
     if got is not None:
         return got[0], got[1], "memory"
-    from .cache import _portable, _write, cache_dir
+    from .cache import _shipped_wanted, _write, cache_dir
 
     skey = structure_key(fixture)
     folder = cache_dir() if skey is not None else None
-    if folder is not None:
+    if skey is not None:
         key = _key(skey, user, item, options)
+        name = _name(skey, user, item, options)
+    recording = _RECORD is not None
+    if skey is not None and not recording and _shipped_wanted():
+        read = _from_shipped(name, key)
+        if read is not None:
+            memo[mkey] = read
+            return read[0], read[1], "shipped"
+    if folder is not None and not recording:
         path = _path(folder, skey, user, item, options)
         read = _read(path, key)
         if read is not None:
@@ -211,19 +266,144 @@ def cached_derivation(fixture, user, item, build, **options):
     DERIVATIONS[item] = DERIVATIONS.get(item, 0) + 1
     fns, values = build()
     memo[mkey] = (fns, values)
+    if skey is None or (folder is None and not recording):
+        return fns, values, "derived"
+    payload = _payload(fns, values)
+    if payload is None:
+        return fns, values, "derived"
+    if recording:
+        _RECORD[name] = (key, payload)
     if folder is not None:
-        stored = {}
-        for name, fn in fns.items():
-            if fn is None:
-                stored[name] = None
-                continue
-            port = _portable(fn)
-            if port is None:  # generated code that does not recompile: not stored
-                return fns, values, "derived"
-            stored[name] = list(port)
-        try:
-            json.dumps(values)
-        except (TypeError, ValueError):
-            return fns, values, "derived"
-        _write(path, key, dict(functions=stored, values=values))
+        _write(_path(folder, skey, user, item, options), key, payload)
     return fns, values, "derived"
+
+
+def _payload(fns, values):
+    """The stored form of a derivation (the generated source of each
+    function and the values), or None when a function's generated code does
+    not recompile or a value is not JSON."""
+    from .cache import _portable
+
+    stored = {}
+    for name, fn in fns.items():
+        if fn is None:
+            stored[name] = None
+            continue
+        port = _portable(fn)
+        if port is None:  # generated code that does not recompile: not stored
+            return None
+        stored[name] = list(port)
+    try:
+        json.dumps(values)
+    except (TypeError, ValueError):
+        return None
+    return dict(functions=stored, values=values)
+
+
+# --------------------------------------------------------------------------
+# shipped derivations of the built-in fixtures (module docstring)
+# --------------------------------------------------------------------------
+def _shipped_key(key):
+    """A cache entry's key without the package's and sympy's versions."""
+    return {k: v for k, v in key.items() if k not in ("vfstab", "sympy")}
+
+
+@functools.lru_cache(maxsize=None)
+def _shipped_entries():
+    try:
+        from . import _fixture_shipped
+    except ImportError:  # a source tree without it
+        return {}
+    entries = getattr(_fixture_shipped, "ENTRIES", None)
+    return dict(entries) if isinstance(entries, dict) else {}
+
+
+def _from_shipped(name, key):
+    """The compiled ``(functions, values)`` of the shipped entry ``name``
+    when its key is ``key`` without the versions, else None (none, stale or
+    damaged)."""
+    entry = _shipped_entries().get(name)
+    if not isinstance(entry, dict):
+        return None
+    got = _parse_entry(entry, _shipped_key(key))
+    # the values a copy of the module's (a caller may keep or change them)
+    return None if got is None else (got[0], copy.deepcopy(got[1]))
+
+
+def _default_derivations(fixture, user):
+    """Ask for the derivations of an analysis of ``fixture`` (default
+    arguments): the decoupled coefficients, the matrix coefficients, the
+    tick matrices and, with one error coordinate, the rotation factors of
+    the fixture's term (and the human's).  A derivation that the fixture
+    refuses (ValueError: a coupled fixture, ``m > 1``) is left out."""
+    from .fixture_derive import (decoupled_derivation, fixture_rotation_factor,
+                                 fixture_tick_matrices)
+    from .fixture_mimo import matrix_coefficients
+
+    calls = [lambda: decoupled_derivation(fixture, user),
+             lambda: matrix_coefficients(fixture, user),
+             lambda: fixture_tick_matrices(fixture, user)]
+    if fixture.m == 1:
+        calls += [lambda t=t: fixture_rotation_factor(fixture, user, term=t)
+                  for t in (("m", "h") if user == "human" else ("m",))]
+    for call in calls:
+        try:
+            call()
+        except ValueError:
+            pass
+
+
+def write_shipped(path=None):
+    """Derive the default derivations of :data:`SHIPPED_FIXTURES` (default
+    parameters, both users) in sympy and write them to
+    ``symbolic/_fixture_shipped.py`` (or ``path``), atomically.
+
+    Run after any change of the fixture derivation or of a built-in
+    fixture's expressions (tests/test_fixture_shipped.py fails on a stale
+    copy, which is never used).
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
+    import os
+    import tempfile
+
+    from models.fixtures.registry import _builtin
+
+    from .cache import _checksum, _version
+
+    global _RECORD
+    path = Path(__file__).with_name("_fixture_shipped.py") if path is None else Path(path)
+    recorded = _RECORD = {}
+    try:
+        for fname in SHIPPED_FIXTURES:
+            for user in ("perfect", "human"):
+                _default_derivations(_builtin(fname, {}), user)  # a fresh instance
+    finally:
+        _RECORD = None
+    entries = {}
+    for name, (key, payload) in recorded.items():
+        skey = _shipped_key(key)
+        entries[name] = dict(key=skey, payload=payload, sha256=_checksum(skey, payload))
+    text = ('"""The generated numeric code of the built-in fixtures\' default derivations\n'
+            '(symbolic/fixture_cache.py, "Shipped derivations of the built-in fixtures");\n'
+            'written by symbolic.fixture_cache.write_shipped() from the sympy derivation\n'
+            f'(sympy {_version("sympy")}).  Do not edit: a change of the fixture derivation\n'
+            'or of a built-in fixture makes its entries stale (unused) until it is written\n'
+            'again."""\n\n'
+            "ENTRIES = {\n"
+            + "".join(f"    {n!r}: {entries[n]!r},\n" for n in sorted(entries))
+            + "}\n")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    _shipped_entries.cache_clear()
+    return path

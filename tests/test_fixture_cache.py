@@ -32,9 +32,11 @@ DESIGN = dict(c=0.004, c_tau=0.3, k_d=0.1, force=2.0, servo_period=1 / 300,
 
 @pytest.fixture
 def fresh(tmp_path, monkeypatch):
-    """An empty cache folder of this test."""
+    """An empty cache folder of this test (the disk cache itself: the
+    built-in fixtures' shipped derivations ignored, tests/test_fixture_shipped.py)."""
     monkeypatch.setenv(cache.ENV_DIR, str(tmp_path / "c"))
     monkeypatch.delenv(cache.ENV_DISABLE, raising=False)
+    monkeypatch.setenv(cache.ENV_SHIPPED, "0")
     return tmp_path / "c"
 
 
