@@ -276,7 +276,6 @@ class GainMap:
         w = csv.writer(buf, lineterminator="\n")
         w.writerow([f"{self.x_name} [{self.x_unit}]", f"{self.y_name} [{self.y_unit}]",
                     "stable", "spectral_radius", "convergence_time_s", "proved"])
-        X, Y = np.meshgrid(self.x, self.y)
         t = np.asarray(self.convergence_time_s, dtype=float).ravel()
         t = np.where(np.isinf(t), np.inf, t)  # written "inf"
 
@@ -284,7 +283,15 @@ class GainMap:
             text = repr(np.asarray(a, dtype=float).ravel().tolist())[1:-1]
             return text.split(", ") if text else []
 
-        cols = [column(X), column(Y),
+        if np.ndim(self.x) == 1 and np.ndim(self.y) == 1:
+            # the axes' values formatted once each, repeated (rows of y,
+            # x fastest: np.meshgrid's order), not once per cell
+            xs, ys = column(self.x), column(self.y)
+            cx, cy = xs * len(ys), [v for v in ys for _ in xs]
+        else:
+            X, Y = np.meshgrid(self.x, self.y)
+            cx, cy = column(X), column(Y)
+        cols = [cx, cy,
                 ["1" if s else "0" for s in self.stable.ravel().tolist()],
                 column(self.spectral_radius), column(t),
                 ["1" if s else "0" for s in np.asarray(self.proved).ravel().tolist()]]

@@ -210,12 +210,30 @@ def _checksum(key, payload):
 @functools.lru_cache(maxsize=None)
 def _namespace():
     """The globals a lambdified function of ``modules="numpy"`` sees
-    (``from numpy import *``, and ``I``); each name a stored function uses
-    is checked against the lambdified function's own globals when stored."""
+    (``from numpy import *``, and ``I``), but for the names of
+    ``numpy.__all__`` that numpy imports on first use (its submodules
+    ``char``, ``f2py``, ``testing``, ``random``, ...: ~0.1 s of imports in
+    every process, f2py's alone 40-80 ms) unless already imported:
+    :func:`_with_lazy` adds those a function names.  Each name a stored
+    function uses is checked against the lambdified function's own globals
+    when stored."""
     import numpy
 
-    ns = {k: getattr(numpy, k) for k in numpy.__all__ if hasattr(numpy, k)}
+    loaded = vars(numpy)
+    ns = {k: loaded[k] for k in numpy.__all__ if k in loaded}
     ns.update(numpy=numpy, I=1j)
+    return ns
+
+
+def _with_lazy(ns, names):
+    """``ns`` (a copy of :func:`_namespace`) with the lazily imported names
+    of ``numpy.__all__`` among ``names`` added (imported now), so that every
+    name resolves as it would in ``from numpy import *``."""
+    import numpy
+
+    for k in set(names) - set(ns):
+        if k in numpy.__all__ and hasattr(numpy, k):
+            ns[k] = getattr(numpy, k)
     return ns
 
 
@@ -231,7 +249,7 @@ def _compile(source, name):
     """Compile one stored function; ``None`` when its source does not
     define ``name`` or uses a global the namespace lacks."""
     code = compile(source, f"<vfstab cache: {name}>", "exec")
-    ns = dict(_namespace())
+    ns = _with_lazy(dict(_namespace()), _global_names(code))
     exec(code, ns)
     fn = ns.get(name)
     if not callable(fn):
@@ -250,8 +268,9 @@ def _portable(fn):
         source = inspect.getsource(fn)
     except (OSError, TypeError):
         return None
-    ns = _namespace()
-    for g in _global_names(fn.__code__):
+    names = _global_names(fn.__code__)
+    ns = _with_lazy(dict(_namespace()), names)
+    for g in names:
         if g in fn.__globals__:
             if fn.__globals__[g] is not ns.get(g, object()):
                 return None
