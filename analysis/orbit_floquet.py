@@ -146,29 +146,67 @@ class SineGeometry:
     amplitude: float = 0.035
     wavelength: float = 0.070
 
-    def closest(self, px, py, q):
+    def constants(self, q, dtype=None):
+        """``(A, k, A k, A k k, 1)`` of the curve scaled by ``q`` (arrays for
+        an array ``q``): :meth:`closest`'s, formed once for a run of frames
+        at one ``q`` (:class:`_FrameMap`).  With ``dtype`` (the iterates'
+        dtype) the numbers (a Python ``q``'s four and the 1) are 0-d arrays
+        of it: the values a ufunc casts them to, so the same operations
+        without the cast (about 0.7 us less a call on the map's small
+        complex arrays)."""
+        A = self.amplitude * q
+        k = 2.0 * math.pi / (self.wavelength * q)
+        Ak = A * k
+        out = (A, k, Ak, Ak * k, 1.0)
+        if dtype is None:
+            return out
+        return tuple(v if isinstance(v, np.ndarray) else np.array(v, dtype) for v in out)
+
+    def closest(self, px, py, q, consts=None):
         # Newton on phi = (x - px) + A k cos(kx) (A sin(kx) - py) from px;
         # the products A k and A k k (arrays for a complex q) and each k x
         # formed once: the operations of ``akc = A * k * c`` and ``1 + akc^2
         # - A * k * k * s * dy`` in their order, so the same numbers
-        A = self.amplitude * q
-        k = 2.0 * math.pi / (self.wavelength * q)
-        Ak = A * k
-        Akk = Ak * k
+        # (``consts``: :meth:`constants` of this q, when the caller has them).
+        # After the first step the iterates' arrays are reused (out=): the
+        # same operations on the same operands
+        A, k, Ak, Akk, one = self.constants(q) if consts is None else consts
         x = px
-        for _ in range(_NEWTON_ITERS):
-            kx = k * x
-            s, c = np.sin(kx), np.cos(kx)
-            dy = A * s - py
-            akc = Ak * c
-            phi = (x - px) + akc * dy
-            dphi = 1.0 + akc * akc - Akk * s * dy
-            x = x - phi / dphi
+        for it in range(_NEWTON_ITERS):
+            if it == 0:
+                kx = k * x
+                s, c = np.sin(kx), np.cos(kx)
+                dy = A * s
+                dy -= py                       # A s - py
+                akc = Ak * c
+                phi = x - px
+                t = akc * dy
+                phi += t                       # (x - px) + akc dy
+                dphi = akc * akc
+                t = Akk * s
+            else:
+                np.multiply(k, x, kx)
+                np.sin(kx, s)
+                np.cos(kx, c)
+                np.multiply(A, s, dy)
+                dy -= py
+                np.multiply(Ak, c, akc)
+                np.subtract(x, px, phi)
+                np.multiply(akc, dy, t)
+                phi += t
+                np.multiply(akc, akc, dphi)
+                np.multiply(Akk, s, t)
+            np.add(one, dphi, dphi)            # 1 + akc^2
+            t *= dy
+            dphi -= t                          # 1 + akc^2 - Akk s dy
+            phi /= dphi
+            x = x - phi if it == 0 else np.subtract(x, phi, x)
         kx = k * x
         s, c = np.sin(kx), np.cos(kx)
         akc = Ak * c
-        nrm = np.sqrt(1.0 + akc * akc)
-        tx, ty = 1.0 / nrm, akc / nrm
+        nrm = akc * akc
+        nrm = np.sqrt(np.add(one, nrm, nrm))
+        tx, ty = one / nrm, akc / nrm
         # e = (p - closest) . left normal (-t_y, t_x)
         e = -(px - x) * ty + (py - A * s) * tx
         return tx, ty, e
@@ -283,21 +321,57 @@ class _FrameMap:
         self.c, self.ct, self.F = p["c"], p["c_tau"], p["force"]
         self.Kh = p["human_gain"] if self.human else 0.0
         self.s = p["error_scale"]
+        # the operator's ticks i of a frame by the lag -((i - d_h) // N) + L
+        # of the frame whose error they display: runs (i0, i1, lag)
+        self._lag_runs = []
+        for i in range(N):
+            lag = -((i - dh) // N) + L
+            if self._lag_runs and self._lag_runs[-1][2] == lag:
+                self._lag_runs[-1][1] = i + 1
+            else:
+                self._lag_runs.append([i, i + 1, lag])
+        self._sine = isinstance(geom, SineGeometry)
+        self._q = self._qdt = self._qc = None  # the last q, X's dtype, the constants
+        self._cst = {}  # dtype -> s, F, c, c_tau, T, K_h as 0-d arrays
 
     def step(self, X, q, kd):
-        """One frame from state columns ``X`` (n, B); ``kd`` scalar or (B,)."""
-        lay, N, d, T = self.lay, self.N, self.d, self.T
+        """One frame from state columns ``X`` (n, B); ``kd`` scalar or (B,).
+
+        The commands of the delay line and the frame's ticks are summed in a
+        ``(d + N, 2, B)`` block (``np.add.reduce`` over its first axis with
+        initial 0: ``sum()`` of the rows in their order, so the same
+        numbers); the sine's constants of ``q`` are formed once for the
+        calls with the same ``q`` object (a run's frames; ``q`` is never
+        changed in place)."""
+        lay, N, d, Q = self.lay, self.N, self.d, self.lay.Q
         px, py = X[0], X[1]
-        tx, ty, e = self.geom.closest(px, py, q)
-        frames = [(tx, ty, e)] + [(X[a], X[b], X[c]) for a, b, c in lay.ring]
-        Dx, Dy, ef = frames[self.L]
+        if self._sine:
+            if q is not self._q or X.dtype != self._qdt:
+                self._q, self._qdt = q, X.dtype
+                self._qc = self.geom.constants(q, np.result_type(X.dtype, q))
+            tx, ty, e = self.geom.closest(px, py, q, self._qc)
+        else:
+            tx, ty, e = self.geom.closest(px, py, q)
+        # the numbers as 0-d arrays of the iterates' dtype (SineGeometry.constants)
+        dt = tx.dtype
+        cs = self._cst.get(dt)
+        if cs is None:
+            cs = self._cst[dt] = tuple(np.array(v, dt) for v in (
+                self.s, self.F, self.c, self.ct, self.T, self.Kh))
+        s_, F_, c, ct, T, Kh = cs
+        if self.L:
+            ia, ib, ic = lay.ring[self.L - 1]
+            Dx, Dy, ef = X[ia], X[ib], X[ic]
+        else:
+            Dx, Dy, ef = tx, ty, e
         dn = np.sqrt(Dx * Dx + Dy * Dy)
         dux, duy = Dx / dn, Dy / dn
-        ux, uy = (self.s * ef) * Dy, -(self.s * ef) * Dx
+        se = s_ * ef
+        ux, uy = se * Dy, -se * Dx
         du_u = dux * ux + duy * uy
         uKx, uKy = ux - dux * du_u, uy - duy * du_u
-        k1 = 1.0 - kd
-        c, ct = self.c, self.ct
+        k1 = np.asarray(1.0 - kd, dt)
+        kd = np.asarray(kd, dt)
 
         def vel(fx, fy):
             fn = np.sqrt(fx * fx + fy * fy)
@@ -311,33 +385,42 @@ class _FrameMap:
             ax, ay = gux * gf, guy * gf      # [D_g] f
             return c * (ct * (fx - ax) + ax), c * (ct * (fy - ay) + ay)
 
-        cmds = []
+        # the commands: the delay line's d (oldest first), then the frame's
+        # N ticks (runs of ticks with one command)
         if not self.human:
-            v = vel(self.F * Dx, self.F * Dy)
-            cmds = [v] * N
+            runs = [(0, N, vel(F_ * Dx, F_ * Dy))]
         else:
             # tick i of the frame: the error displayed d_h ticks earlier is
             # that of frame (i - d_h) // N - L relative to this one
-            cache = {}
-            for i in range(N):
-                lag = -((i - self.dh) // N) + self.L
-                if lag not in cache:
-                    eh = frames[lag][2]
-                    fx = self.F * Dx + (self.Kh * eh) * Dy
-                    fy = self.F * Dy - (self.Kh * eh) * Dx
-                    cache[lag] = vel(fx, fy)
-                cmds.append(cache[lag])
-        queue = [(X[a], X[b]) for a, b in lay.vel] + cmds
-        applied, hist = queue[:N], queue[N:]
-        sx = sum(v[0] for v in applied)
-        sy = sum(v[1] for v in applied)
+            FDx, FDy = F_ * Dx, F_ * Dy
+            runs = []
+            for i0, i1, lag in self._lag_runs:
+                eh = X[lay.ring[lag - 1][2]] if lag else e
+                keh = Kh * eh
+                fx = FDx + keh * Dy
+                fy = FDy - keh * Dx
+                runs.append((i0, i1, vel(fx, fy)))
+        v0 = runs[0][2][0]
+        Bc = np.broadcast_shapes(X.shape[1:], np.shape(v0))
+        queue = np.empty((d + N, 2) + Bc, dtype=np.result_type(X, v0))
+        if d:
+            queue[:d] = X[2 + 3 * Q:].reshape((d, 2) + X.shape[1:])
+        for i0, i1, (vx, vy) in runs:
+            queue[d + i0:d + i1, 0] = vx
+            queue[d + i0:d + i1, 1] = vy
+        # sum() of the N applied commands (0 + v_0 + v_1 + ...), both axes
+        sxy = np.add.reduce(queue[:N], axis=0, initial=0)
         Y = np.empty_like(X)
-        Y[0] = px + T * sx
-        Y[1] = py + T * sy
-        for (a, b, cc), fr in zip(lay.ring, frames[:lay.Q]):
-            Y[a], Y[b], Y[cc] = fr
-        for (a, b), v in zip(lay.vel, hist):
-            Y[a], Y[b] = v
+        np.multiply(T, sxy, sxy)
+        if sxy.dtype == Y.dtype:
+            np.add(X[:2], sxy, out=Y[:2])      # p + T sum(v)
+        else:
+            Y[:2] = X[:2] + sxy
+        if Q:
+            Y[2], Y[3], Y[4] = tx, ty, e
+            Y[5:2 + 3 * Q] = X[2:3 * Q - 1]    # the ring shifted by one frame
+        if d:
+            Y[2 + 3 * Q:] = queue[N:].reshape((2 * d,) + Bc)
         return Y
 
     def initial(self, where):
