@@ -90,6 +90,9 @@ __all__ = [
     "worker_pool",
     "shared_counter",
     "counted_call",
+    "shared_slots",
+    "fill_slot",
+    "read_slots",
     "out_or_exit",
 ]
 
@@ -590,9 +593,56 @@ def counted_call(func, *args, **kwargs):
     return out, time.perf_counter() - t0
 
 
-def _worker_start(parent, counter, initializer, initargs):
-    global _COUNTER
+_SLOTS = None  # in a worker: the pool's shared result slots
+
+
+def shared_slots(n, width):
+    """``n`` process-shared slots of ``width`` floats each, for
+    :func:`worker_pool` ``(slots=...)``: a task fills slot ``i`` with
+    :func:`fill_slot` while it still runs, the parent reads the slots with
+    :func:`read_slots` (a value a task has before its result: a map's
+    colour range before its boundary, ``scripts/gain_map.py``)."""
+    slots = _mp_context().Array("d", 1 + n * (width + 1))
+    slots[0] = width
+    return slots
+
+
+def fill_slot(i, func, *args):
+    """In a worker: slot ``i`` of the pool's :func:`shared_slots` set to
+    ``func(*args)`` (``width`` floats, or ``None``)."""
+    if _SLOTS is None:
+        raise RuntimeError("fill_slot: not in a worker_pool(slots=...) worker")
+    values = func(*args)
+    width = int(_SLOTS[0])
+    base = 1 + i * (width + 1)
+    with _SLOTS.get_lock():
+        if values is None:
+            _SLOTS[base] = 2.0
+        else:
+            if len(values) != width:
+                raise ValueError(f"fill_slot: {len(values)} values for a slot of {width}")
+            _SLOTS[base + 1:base + 1 + width] = [float(v) for v in values]
+            _SLOTS[base] = 1.0
+
+
+def read_slots(slots):
+    """Every slot of ``slots`` (:func:`shared_slots`): ``False`` (not filled
+    yet), ``None`` (filled with None) or the tuple of its floats."""
+    with slots.get_lock():
+        raw = list(slots)
+    width = int(raw[0])
+    out = []
+    for base in range(1, len(raw), width + 1):
+        state = raw[base]
+        out.append(False if state == 0.0 else None if state == 2.0 else
+                   tuple(raw[base + 1:base + 1 + width]))
+    return out
+
+
+def _worker_start(parent, counter, initializer, initargs, slots=None):
+    global _COUNTER, _SLOTS
     _COUNTER = counter
+    _SLOTS = slots
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # die at once when told
     _die_with_parent(parent)
@@ -601,7 +651,7 @@ def _worker_start(parent, counter, initializer, initargs):
 
 
 @contextlib.contextmanager
-def worker_pool(workers, initializer=None, initargs=(), *, counter=None):
+def worker_pool(workers, initializer=None, initargs=(), *, counter=None, slots=None):
     """A :class:`~concurrent.futures.ProcessPoolExecutor` whose workers die with us.
 
     Workers (forked on Linux) ignore SIGINT, take SIGTERM's default action
@@ -610,7 +660,8 @@ def worker_pool(workers, initializer=None, initargs=(), *, counter=None):
     they are killed and joined before the exception goes on.  Workers
     should compute and return results; the parent writes the files.
     ``counter`` (:func:`shared_counter`) is what :func:`counted_call` adds
-    the workers' progress to.
+    the workers' progress to; ``slots`` (:func:`shared_slots`) what
+    :func:`fill_slot` fills.
     """
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
@@ -619,7 +670,7 @@ def worker_pool(workers, initializer=None, initargs=(), *, counter=None):
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
                                initializer=_worker_start,
                                initargs=(os.getpid(), counter, initializer,
-                                         tuple(initargs)))
+                                         tuple(initargs), slots))
     ok = False
     try:
         yield pool

@@ -14,7 +14,7 @@ import warnings
 import numpy as np
 
 from .map_axes import _BOUNDARY_AXES, _at_axis_value, _timing_counts
-from .spectral import _plant_arrays, loop_spectral_radius
+from .spectral import _plant_arrays, _resolve, loop_spectral_radius
 
 __all__ = []
 
@@ -209,6 +209,32 @@ def _boundary(task, user, x_name, y_name, xs, ys, params, rho=None):
     if y_name in ("servo_delay", "sensor_latency", "human_delay"):
         method += "; pieces are closed runs [first, last] of stable whole-step values"
     return tuple(out), method, tuple(closed)
+
+
+def boundary_of(cells, **fixed):
+    """The exact boundary of a map computed without it.
+
+    ``cells`` is :func:`analysis.gainmap.gain_map` ``(task, user, x=...,
+    y=..., boundary=False, **fixed)``; ``fixed`` the same fixed keywords
+    (not ``x``, ``y``, ``method``, ``y_spacing``).  The boundary is the one
+    ``gain_map`` computes with ``boundary=True``, from the same axis values,
+    resolved keywords and cells (:func:`_boundary`), so that a program can
+    have a map's cells before its boundary (``scripts/gain_map.py``: the
+    figures' shared colour range).  A box map (a range among ``fixed``,
+    :mod:`analysis.boxmap`) has its own boundary: refused.
+
+    Returns
+    -------
+    (boundary, boundary_method, boundary_closed)
+        The three :class:`analysis.gainmap.GainMap` fields.
+    """
+    if any(isinstance(v, (tuple, list)) for v in fixed.values()):
+        raise ValueError("boundary_of: a box map (a range among the fixed keywords) "
+                         "computes its boundary in analysis.boxmap.box_gain_map")
+    params = _resolve(cells.task, cells.user, fixed)
+    return _boundary(cells.task, cells.user, cells.x_name, cells.y_name,
+                     np.asarray(cells.x), np.asarray(cells.y), params,
+                     np.asarray(cells.spectral_radius))
 
 
 def _pieces_over(res, top):

@@ -6,7 +6,12 @@ written here.  :func:`write_gain_map_tables` (CSV and boundary JSON) and
 :func:`write_gain_map_png` (the figure) are the two halves of
 :func:`save_gain_map`, so that a worker process can write a map's tables as
 soon as it is computed and its figure once the colour range shared by the
-maps of a run (:func:`shared_time_range`) is known (``scripts/gain_map.py``).
+maps of a run (:func:`shared_time_range`) is known (``scripts/gain_map.py``);
+:func:`map_with_tables` (``on_cells=``) hands a map's cells on before its
+boundary is computed (:func:`with_boundary`), and :func:`map_cells_with_csv`
+and :func:`map_boundary_with_json` are its halves as tasks of their own, so
+that every map's colour range (:func:`time_range_of`) is known while a slow
+boundary is still to come.
 PNGs are written with zlib level 1 (``pil_kwargs={"compress_level": 1}``):
 about 20 % larger files, cheaper to encode; the pixels are the same.
 """
@@ -20,9 +25,10 @@ import numpy as np
 
 from .io import atomic_savefig, atomic_write_text, dumps
 
-__all__ = ["shared_time_range", "save_gain_map", "write_gain_map_tables",
+__all__ = ["shared_time_range", "time_range_of", "combine_time_ranges", "save_gain_map",
+           "write_gain_map_tables", "write_gain_map_csv", "write_gain_map_boundary_json",
            "write_gain_map_png", "gain_map_paths", "make_gain_map_files", "map_with_tables",
-           "read_gain_map"]
+           "map_cells_with_csv", "map_boundary_with_json", "with_boundary", "read_gain_map"]
 
 #: Options of the PNG writer: zlib level 1 (the pixels do not depend on it).
 PNG_OPTIONS = {"pil_kwargs": {"compress_level": 1}}
@@ -46,44 +52,106 @@ def write_gain_map_tables(result, directory, stem=None):
     """Write ``<stem>.csv`` and ``<stem>_boundary.json`` atomically (the
     half of :func:`save_gain_map` that needs no colour range); returns the
     paths of all three files (see :func:`gain_map_paths`)."""
-    paths = gain_map_paths(result, directory, stem)
-    os.makedirs(os.path.dirname(paths["csv"]) or ".", exist_ok=True)
-    atomic_write_text(paths["csv"], result.csv_text())
-    atomic_write_text(paths["json"], dumps(result.boundary_dict(), indent=1) + "\n")
-    return paths
+    write_gain_map_csv(result, directory, stem)
+    write_gain_map_boundary_json(result, directory, stem)
+    return gain_map_paths(result, directory, stem)
+
+
+def write_gain_map_csv(result, directory, stem=None):
+    """Write ``<stem>.csv`` atomically (the cells: it needs no boundary);
+    returns its path."""
+    path = gain_map_paths(result, directory, stem)["csv"]
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    atomic_write_text(path, result.csv_text())
+    return path
+
+
+def write_gain_map_boundary_json(result, directory, stem=None):
+    """Write ``<stem>_boundary.json`` atomically; returns its path."""
+    path = gain_map_paths(result, directory, stem)["json"]
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    atomic_write_text(path, dumps(result.boundary_dict(), indent=1) + "\n")
+    return path
 
 
 def write_gain_map_png(result, directory, stem=None, *, dpi=120, t_range=None):
     """Write ``<stem>.png`` atomically (the other half of
-    :func:`save_gain_map`); returns its path."""
-    import matplotlib.pyplot as plt
+    :func:`save_gain_map`); returns its path.
+
+    The figure is matplotlib's :class:`~matplotlib.figure.Figure` on an Agg
+    canvas, not a pyplot figure: no figure manager of the user's backend
+    (a GUI backend's window) is made, so that any thread may draw it
+    (``scripts/gain_map.py`` draws in a thread of its own).  The pixels are
+    those of ``pyplot.subplots`` with the Agg backend.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     from .plotting import plot_gain_map
 
     path = gain_map_paths(result, directory, stem)["png"]
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
-    fig, ax = plt.subplots(figsize=(6.4, 5.4))
-    try:
-        plot_gain_map(result, ax=ax, t_range=t_range)
-        fig.tight_layout()
-        atomic_savefig(fig, path, dpi=dpi, **PNG_OPTIONS)
-    finally:
-        plt.close(fig)
+    fig = Figure(figsize=(6.4, 5.4))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    plot_gain_map(result, ax=ax, t_range=t_range)
+    fig.tight_layout()
+    _no_layout_engine(fig)
+    atomic_savefig(fig, path, dpi=dpi, **PNG_OPTIONS)
     return path
+
+
+def _no_layout_engine(fig):
+    """Leave ``fig`` without a layout engine after ``fig.tight_layout()``.
+
+    ``tight_layout`` leaves a placeholder engine, and ``savefig`` makes a
+    whole draw with rendering disabled before the real one for any figure
+    that has an engine (for the engine's layout: the placeholder's does
+    nothing); without it the file is drawn once.  The pixels are the same
+    (the README job's four PNGs byte-identical); 11-16 % of a map figure's
+    CPU.  Only with matplotlib's default rcParams (``figure.autolayout``
+    and ``figure.constrained_layout.use`` off): otherwise ``None`` would
+    install an engine of its own, and the figure is left as it is.
+    """
+    import matplotlib as mpl
+    from matplotlib.layout_engine import PlaceHolderLayoutEngine
+
+    if (isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine)
+            and not mpl.rcParams["figure.autolayout"]
+            and not mpl.rcParams["figure.constrained_layout.use"]):
+        fig.set_layout_engine(None)
 
 
 def shared_time_range(maps):
     """One colour range ``(lo, hi)`` (s) of the convergence time for several maps.
 
     The smallest and largest finite convergence time of the stable cells of
-    all ``maps`` (:class:`GainMap`); ``None`` when there is none.
+    all ``maps`` (:class:`GainMap`); ``None`` when there is none (or only
+    one value).  The same as :func:`combine_time_ranges` of each map's
+    :func:`time_range_of`.
     """
-    vals = [m.convergence_time_s[m.stable & np.isfinite(m.convergence_time_s)
-                                 & (m.convergence_time_s > 0)] for m in maps]
-    vals = np.concatenate([v.ravel() for v in vals]) if vals else np.array([])
-    if vals.size == 0 or not vals.min() < vals.max():
+    return combine_time_ranges([time_range_of(m) for m in maps])
+
+
+def time_range_of(result):
+    """``(lo, hi)``: the smallest and largest finite, positive convergence
+    time (s) of one map's stable cells; ``None`` when there is none."""
+    t = result.convergence_time_s
+    vals = t[result.stable & np.isfinite(t) & (t > 0)]
+    if vals.size == 0:
         return None
     return float(vals.min()), float(vals.max())
+
+
+def combine_time_ranges(ranges):
+    """The colour range of :func:`shared_time_range` from the maps'
+    :func:`time_range_of` (``None`` entries: maps without a stable cell);
+    min and max are exact, so this is the range of all the maps' cells."""
+    ranges = [r for r in ranges if r is not None]
+    if not ranges:
+        return None
+    lo, hi = min(r[0] for r in ranges), max(r[1] for r in ranges)
+    return (float(lo), float(hi)) if lo < hi else None
 
 
 def save_gain_map(result, directory, stem=None, *, dpi=120, t_range=None):
@@ -151,15 +219,76 @@ def make_gain_map_files(task, user, *, x, y, out, method="auto", progress=None,
     return summary, paths, time.perf_counter() - t0
 
 
-def map_with_tables(task, user, *, directory, stem, progress=None, **kwargs):
+def map_with_tables(task, user, *, directory, stem, progress=None, on_cells=None,
+                    **kwargs):
     """:func:`analysis.gainmap.gain_map`, then its CSV and boundary JSON
     (:func:`write_gain_map_tables`): a worker's unit of work in
     ``scripts/gain_map.py`` (the figure waits for the run's shared colour
-    range).  Returns the :class:`analysis.gainmap.GainMap`."""
+    range).  Returns the :class:`analysis.gainmap.GainMap`.
+
+    ``on_cells``, a callable, is called with the map's cells (the map
+    without its boundary; with it for a box map, :mod:`analysis.boxmap`)
+    as soon as they and the CSV are written, before the boundary is
+    computed (:func:`with_boundary`): the figures' colour range can then be
+    known while a slow boundary is still to come.  The map returned and
+    the files are the same either way.
+    """
     from .gainmap import gain_map
 
-    m = gain_map(task, user, progress=progress, **kwargs)
-    write_gain_map_tables(m, directory, stem)
+    box = any(isinstance(v, (tuple, list)) for k, v in kwargs.items()
+              if k not in _MAP_OPTIONS)
+    if on_cells is None or box:
+        m = gain_map(task, user, progress=progress, **kwargs)
+        write_gain_map_tables(m, directory, stem)
+        if on_cells is not None:
+            on_cells(m)
+        return m
+    cells = gain_map(task, user, progress=progress, boundary=False, **kwargs)
+    write_gain_map_csv(cells, directory, stem)
+    on_cells(cells)
+    m = with_boundary(cells, **kwargs)
+    write_gain_map_boundary_json(m, directory, stem)
+    return m
+
+
+#: Keywords of :func:`analysis.gainmap.gain_map` that are not the map's
+#: fixed model keywords.
+_MAP_OPTIONS = ("x", "y", "method", "chunk_cells", "progress", "boundary", "y_spacing")
+
+
+def with_boundary(cells, **kwargs):
+    """``cells`` (:func:`analysis.gainmap.gain_map` with ``boundary=False``
+    and ``kwargs``) with its exact boundary: the map ``gain_map`` returns
+    with ``boundary=True`` (:func:`analysis.map_boundary.boundary_of`)."""
+    import dataclasses
+
+    from .map_boundary import boundary_of
+
+    bnd, method, closed = boundary_of(
+        cells, **{k: v for k, v in kwargs.items() if k not in _MAP_OPTIONS})
+    return dataclasses.replace(cells, boundary=bnd, boundary_method=method,
+                               boundary_closed=closed)
+
+
+def map_cells_with_csv(task, user, *, directory, stem, progress=None, **kwargs):
+    """The first half of :func:`map_with_tables` as a task of its own: the
+    map's cells (:func:`analysis.gainmap.gain_map` with ``boundary=False``)
+    and its CSV; returns the map without its boundary, for
+    :func:`map_boundary_with_json`."""
+    from .gainmap import gain_map
+
+    cells = gain_map(task, user, progress=progress, boundary=False, **kwargs)
+    write_gain_map_csv(cells, directory, stem)
+    return cells
+
+
+def map_boundary_with_json(cells, *, directory, stem, progress=None, **kwargs):
+    """The second half: the map of :func:`map_cells_with_csv` (the same
+    ``kwargs``) with its boundary (:func:`with_boundary`) and its boundary
+    JSON; returns the map :func:`map_with_tables` returns (``progress`` is
+    not used: a boundary reports none)."""
+    m = with_boundary(cells, **kwargs)
+    write_gain_map_boundary_json(m, directory, stem)
     return m
 
 

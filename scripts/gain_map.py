@@ -62,6 +62,7 @@ from __future__ import annotations
 if __name__ == "__main__":
     import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
 
+import functools
 import os
 import sys
 import time
@@ -89,8 +90,11 @@ from analysis._cli import (  # noqa: E402
     progress_bar,
     progress_wanted,
     exit_main,
+    fill_slot,
+    read_slots,
     say,
     shared_counter,
+    shared_slots,
     task_from_args,
     task_text,
     worker_pool,
@@ -98,7 +102,8 @@ from analysis._cli import (  # noqa: E402
 from analysis.gainmap import (  # noqa: E402
     AXES, MAX_AXIS_CELLS, MAX_CELLS, gain_map, shared_time_range)
 from analysis.mapfiles import (  # noqa: E402
-    gain_map_paths, map_with_tables, write_gain_map_png, write_gain_map_tables)
+    combine_time_ranges, gain_map_paths, map_boundary_with_json, map_cells_with_csv,
+    map_with_tables, time_range_of, write_gain_map_png, write_gain_map_tables)
 from analysis.io import OutputSet  # noqa: E402
 from models.fixtures.registry import task_family  # noqa: E402
 from models.params import TASKS, USERS, paper_design  # noqa: E402
@@ -355,9 +360,15 @@ def main(argv=None):
                      method="eigvals", **fixed)
         except (ValueError, TypeError) as exc:
             parser.error(_axis_option(str(exc), task, user, x, y, args))
-        if args.method != "eigvals":
+        if args.method == "polynomial" or (args.method == "auto"
+                                           and not isinstance(task, str)):
             # the chosen method must apply to this map (polynomial has no
-            # closed form for every design): refused here, not mid-run
+            # closed form for every design): refused here, not mid-run.  Not
+            # for "auto" on a paper task (its 2 x 2 map cost 5-90 ms): auto
+            # takes the eigenvalue route where there is no closed form, and
+            # the closed form validates the points as plant_arrays does (the
+            # eigvals map above; 146 option and axis combinations of the four
+            # paper loops checked: auto raised on none eigvals accepts)
             try:
                 gain_map(task, user, x=x[:3] + (2,), y=y[:3] + (2,), boundary=False,
                          method=args.method, **fixed)
@@ -387,32 +398,7 @@ def main(argv=None):
                 write_gain_map_tables(m, outputs.staging, stems[i])
                 maps[i] = (m, time.perf_counter() - t0)
         else:
-            # each worker computes a map and writes its CSV and boundary JSON
-            # into the staging folder at once; this process draws the one bar
-            # (from a shared cell counter).  The slowest map (the cone's human
-            # loop, logit k_d axis) first.
-            import matplotlib.pyplot  # noqa: F401  (once here: the forked workers have it)
-
-            order = sorted(range(len(plans)),
-                           key=lambda i: (plans[i][1] != "human", plans[i][0] != "rcm"))
-            counter = shared_counter()
-            with worker_pool(workers, counter=counter) as pool:
-                pending = {pool.submit(counted_call, map_with_tables, *plans[i][:2],
-                                       directory=outputs.staging, stem=stems[i],
-                                       x=plans[i][2], y=plans[i][3], method=args.method,
-                                       **plans[i][4]): i for i in order}
-                while pending:
-                    done, _ = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                    bar.update(counter.value - bar.n)
-                    for f in done:
-                        maps[pending.pop(f)] = f.result()
-                bar.set_postfix_str("writing", refresh=True)
-                # the figures need the colour range shared by every map of the run
-                t_range = shared_time_range([m for m, _ in maps.values()])
-                figs = [pool.submit(write_gain_map_png, maps[i][0], outputs.staging,
-                                    stems[i], t_range=t_range) for i in order]
-                for f in figs:
-                    f.result()
+            maps = _pool_maps(plans, stems, outputs.staging, workers, args.method, bar)
         bar.set_postfix_str("writing", refresh=True)
         if workers == 1:
             # one colour scale of t_100 for all the maps of a run
@@ -456,6 +442,143 @@ def main(argv=None):
             say(f"  every operator in {rng}: "
                 + ("certified" if m.certified else "NOT certified") + f"; {m.box_note}")
     return 0
+
+
+class _Drawer:
+    """A thread of this process that draws figures one after the other (for
+    :func:`_pool_maps`: matplotlib is imported here); :meth:`draw` returns a
+    :class:`concurrent.futures.Future` of the figure, :meth:`close` (also
+    on an exception) lets no further figure start and joins the thread,
+    before the staging folder goes."""
+
+    def __init__(self):
+        import queue
+        import threading
+
+        self._jobs = queue.Queue()
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="gain_map figures",
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            future, args, kwargs = job
+            if self._closed or not future.set_running_or_notify_cancel():
+                continue
+            try:
+                future.set_result(write_gain_map_png(*args, **kwargs))
+            except BaseException as exc:  # noqa: BLE001 - the future's result raises it
+                future.set_exception(exc)
+
+    def draw(self, *args, **kwargs):
+        """``write_gain_map_png(*args, **kwargs)`` in the thread: a Future."""
+        from concurrent.futures import Future
+
+        future = Future()
+        self._jobs.put((future, args, kwargs))
+        return future
+
+    def close(self):
+        self._closed = True
+        self._jobs.put(None)
+        self._thread.join()
+
+
+def _pool_maps(plans, stems, staging, workers, method, bar):
+    """The maps and their files in ``staging``, on ``workers`` processes and
+    this one; ``{i: (GainMap, seconds)}``.
+
+    A worker computes a map and writes its CSV and boundary JSON into the
+    staging folder.  The slowest map (the cone's human loop, logit k_d
+    axis: ~1 s of boundary) starts first, in one task on a worker of its
+    own forked at once, which hands the map's colour range
+    (:func:`analysis.mapfiles.time_range_of` of its cells) on through a
+    shared slot before the boundary.  This process then imports matplotlib
+    and forks the other ``workers - 1`` workers, which have it without
+    importing it again, for the other maps, each in two tasks: every map's
+    cells and CSV first (their colour ranges), then the boundaries.  Once
+    every colour range is in, the range the run's figures share is known,
+    and each map's figure is drawn as soon as the map is done (the others
+    while the slowest boundary is still computed), by an idle worker of
+    the second pool or by a thread of this process (:class:`_Drawer`),
+    whichever is free.  This process also draws the one bar (from a shared
+    cell counter).
+    """
+    order = sorted(range(len(plans)),
+                   key=lambda i: (plans[i][1] != "human", plans[i][0] != "rcm"))
+    i0 = order[0]
+    counter = shared_counter()
+    slots = shared_slots(len(plans), 2)
+    maps, cells, seconds, t_range, queued = {}, {}, {}, False, set()
+    pending = {}  # future -> (where: "first", "pool" or "thread"; kind; map index)
+
+    def kwargs(i):
+        task, user, x, y, fixed = plans[i]
+        return dict(directory=staging, stem=stems[i], x=x, y=y, method=method, **fixed)
+
+    with worker_pool(1, counter=counter, slots=slots) as first:
+        pending[first.submit(counted_call, map_with_tables, *plans[i0][:2],
+                             on_cells=functools.partial(fill_slot, i0, time_range_of),
+                             **kwargs(i0))] = ("first", "map", i0)
+        import matplotlib.pyplot  # noqa: F401  (the second pool's workers have it)
+
+        drawer = _Drawer()
+        try:
+            with worker_pool(workers - 1, counter=counter) as pool:
+                for i in order[1:]:
+                    box = any(isinstance(v, (tuple, list)) for v in plans[i][4].values())
+                    pending[pool.submit(counted_call,
+                                        map_with_tables if box else map_cells_with_csv,
+                                        *plans[i][:2], **kwargs(i))] = (
+                        "pool", "map" if box else "cells", i)
+                while pending or len(queued) < len(plans):
+                    done, _ = wait(pending, timeout=0.2 if t_range is not False else 0.01,
+                                   return_when=FIRST_COMPLETED)
+                    bar.update(counter.value - bar.n)
+                    for f in done:
+                        _, kind, i = pending.pop(f)
+                        if kind == "cells":
+                            cells[i], seconds[i] = f.result()
+                            pending[pool.submit(counted_call, map_boundary_with_json,
+                                                cells[i], **kwargs(i))] = (
+                                "pool", "boundary", i)
+                        elif kind == "boundary":
+                            m, dt = f.result()
+                            maps[i] = (m, seconds[i] + dt)
+                        elif kind == "map":
+                            maps[i] = f.result()
+                            cells.setdefault(i, maps[i][0])
+                        else:  # a figure, written
+                            f.result()
+                    if t_range is False:
+                        got = read_slots(slots)
+                        if got[i0] is False or any(i not in cells for i in order[1:]):
+                            continue
+                        # the colour range shared by every map of the run
+                        t_range = combine_time_ranges(
+                            [got[i0]] + [time_range_of(cells[i]) for i in order[1:]])
+                    for i in [i for i in order if i in maps and i not in queued]:
+                        # to whichever is free: a worker of the pool, the thread
+                        where = [w for w, _, _ in pending.values()]
+                        if where.count("pool") < workers - 1:
+                            f = pool.submit(write_gain_map_png, maps[i][0], staging,
+                                            stems[i], t_range=t_range)
+                            pending[f] = ("pool", "png", i)
+                        elif "thread" not in where:
+                            f = drawer.draw(maps[i][0], staging, stems[i], t_range=t_range)
+                            pending[f] = ("thread", "png", i)
+                        else:
+                            break
+                        queued.add(i)
+                        if len(queued) == len(plans):
+                            bar.set_postfix_str("writing", refresh=True)
+        finally:
+            drawer.close()
+    return maps
 
 
 def _operators(task, user, fixed):
