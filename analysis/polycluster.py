@@ -356,9 +356,11 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
         zl, cl, fl = zf, cv, far
         for it in range(steps):
             p, dp = _p_and_dp(zl, cl, exps)
-            step = p / dp
+            # step = p / dp, zn = zl - step written into p (a fresh array of
+            # _p_and_dp: the same operations and values)
+            step = np.divide(p, dp, out=p)
             a_s, a_z = np.abs(step), np.abs(zl)
-            zn = zl - step
+            zn = np.subtract(zl, step, out=step)
             stop = a_s <= stop_at * a_z
             if lost:
                 gone_l = _lost_starts(a_z, a_s, fl, nd, steps - 1 - it) & ~stop
@@ -380,19 +382,19 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
                 zf = zn
                 live = live[:0]
                 break
-            k = np.flatnonzero(stop)
+            k = stop.nonzero()[0]
             if k.size:
-                ix = live[k]
+                ix = live.take(k)
                 hit[ix] = True
-                s_az[ix], s_as[ix], s_adp[ix] = a_z[k], a_s[k], np.abs(dp[k])
+                s_az[ix], s_as[ix], s_adp[ix] = a_z.take(k), a_s.take(k), np.abs(dp.take(k))
             if lost:
                 gone[live[gone_l]] = True
-                o = np.flatnonzero(out)
+                o = out.nonzero()[0]
+                zf[live.take(o)] = zn.take(o)
             else:
-                o = k
-            zf[live[o]] = zn[o]
-            keep = np.flatnonzero(~out)
-            live, zl, cl = live[keep], zn[keep], _take(cl, keep)
+                zf[ix] = zn.take(k)
+            keep = (~out).nonzero()[0]
+            live, zl, cl = live.take(keep), zn.take(keep), _take(cl, keep)
             if lost:
                 fl = fl[keep]
             if not live.size:

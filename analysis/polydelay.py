@@ -104,6 +104,10 @@ def ring_split(exps, nd):
 def _top_coefficients(cv, exps, nd, i, dT):
     """The top part's coefficients ``(m, dT + 1)``, highest power first
     (zeros where ``T`` has no term), from the core columns ``cv[:, :i + 1]``."""
+    if i == dT and all(int(nd - exps[col]) == col for col in range(i + 1)):
+        # every power of T has a term (exps[:i + 1] = nd, nd - 1, ..., e):
+        # the columns themselves, copied (the values written below)
+        return np.array(cv[:, :i + 1], order="C")
     tc = np.zeros((cv.shape[0], dT + 1))
     for col in range(i + 1):
         tc[:, int(nd - exps[col])] = cv[:, col]

@@ -584,20 +584,42 @@ def _widest_cos(tc, dT, lb2, e, steps=3, with_log=False):
     t2 = tc[:, 2] if dT == 2 else np.zeros(m)
     r = np.ones(m)
     c = np.ones(m)
+    # (written as in-place updates of fresh temporaries, the loop's constant
+    # products 4 t2, 2 t1, t1 t1 formed once: the same operations and values
+    # as a = 4 t2 r2, bq = 2 t1 r (r2 + t2), k = (r2 - t2)^2 + t1 t1 r2,
+    # c_v = -bq / (2 a), Q = (a c + bq) c + k, lr = (lb2 - log Q) / (2 e))
+    t2x4 = 4.0 * t2
+    t1x2 = 2.0 * t1
+    if dT == 2:
+        t1sq = t1 * t1
     for _ in range(steps):
         r2 = r * r
         if dT == 2:
-            a = 4.0 * t2 * r2
-            bq = 2.0 * t1 * r * (r2 + t2)
-            k = (r2 - t2) ** 2 + t1 * t1 * r2
+            a = t2x4 * r2
+            bq = t1x2 * r
+            w = r2 + t2
+            bq *= w
+            k = r2 - t2
+            np.multiply(k, k, out=k)  # (x ** 2 is x * x)
+            np.multiply(t1sq, r2, out=w)
+            k += w
         else:
             a = np.zeros(m)
-            bq = 2.0 * t1 * r
-            k = r2 + t1 * t1
-        cv_ = -bq / np.where(a > 0, 2.0 * a, np.nan)  # the vertex (nan: none)
+            bq = t1x2 * r
+            k = t1 * t1
+            k += r2  # r2 + t1 t1
+        den = a * 2.0
+        np.copyto(den, np.nan, where=~(a > 0))
+        cv_ = np.negative(bq)
+        cv_ /= den
         c = np.where(np.abs(cv_) < 1.0, cv_, np.where(bq < 0, 1.0, -1.0))
-        Q = (a * c + bq) * c + k
-        lr = (lb2 - np.log(Q)) / (2.0 * e)
+        Q = a * c
+        Q += bq
+        Q *= c
+        Q += k
+        lr = np.log(Q)
+        np.subtract(lb2, lr, out=lr)
+        lr /= 2.0 * e
         r = np.exp(lr)
     if _prof._REC is not None:
         _prof.work("r", m * 22 * steps, 22 * steps)
@@ -612,10 +634,20 @@ def _cis_small(x):
     double ``cos``/``sin`` cost ~20 ns an element here, these products
     ~1 ns)."""
     x2 = x * x
-    c = 1.0 + x2 * (-1.0 / 2 + x2 * (1.0 / 24 + x2 * (-1.0 / 720 + x2 * (
-        1.0 / 40320 + x2 * (-1.0 / 3628800 + x2 / 479001600)))))
-    s = x * (1.0 + x2 * (-1.0 / 6 + x2 * (1.0 / 120 + x2 * (-1.0 / 5040 + x2 * (
-        1.0 / 362880 + x2 * (-1.0 / 39916800 + x2 / 6227020800))))))
+    # the Horner forms 1 + x2 (-1/2 + x2 (1/24 + ...)) and x (1 + x2 (-1/6
+    # + ...)) written as in-place updates from the innermost term (the same
+    # operations: a sum or product with a constant commutes, bitwise)
+    c = x2 / 479001600
+    for k in (-1.0 / 3628800, 1.0 / 40320, -1.0 / 720, 1.0 / 24, -1.0 / 2):
+        c += k
+        c *= x2
+    c += 1.0
+    s = x2 / 6227020800
+    for k in (-1.0 / 39916800, 1.0 / 362880, -1.0 / 5040, 1.0 / 120, -1.0 / 6):
+        s += k
+        s *= x2
+    s += 1.0
+    s *= x
     big = ~(np.abs(x) <= 1.0)
     if big.any():
         c[big], s[big] = np.cos(x[big]), np.sin(x[big])

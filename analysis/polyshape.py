@@ -208,42 +208,118 @@ def _no_root_between(za, ea, zb, eb, r, d, e):
     narrower than ``pi``, the winding number about each root of ``T`` (discs
     ``(r, d)``) is decided, and ``e (theta_b - theta_a) + sum (A_i + 2 pi
     n_i)`` with its allowance lies in ``(0, 4 pi)``."""
+    # (every expression written as in-place updates of fresh temporaries,
+    # in its order of operations: the same values)
+    zar, zai, zbr, zbi = za.real, za.imag, zb.real, zb.imag
     aza, azb = np.abs(za), np.abs(zb)
     # the sector: Im conj(za) zb = |za| |zb| sin(theta_b - theta_a) > 0
-    cross = (za.real * zb.imag - za.imag * zb.real)
-    mc = (ea * azb + eb * aza + ea * eb) + 8.0 * _U * aza * azb
+    cross = zar * zbi
+    t = zai * zbr
+    cross -= t
+    mc = ea * azb  # (ea azb + eb aza + ea eb) + 8 u aza azb
+    np.multiply(eb, aza, out=t)
+    mc += t
+    np.multiply(ea, eb, out=t)
+    mc += t
+    w = aza * (8.0 * _U)
+    w *= azb
+    mc += w
     ok = cross > mc
-    dth = np.arctan2(cross, za.real * zb.real + za.imag * zb.imag)  # in (0, pi)
-    allow = e * (_arg_move(ea, aza) + _arg_move(eb, azb)) + 1e-12 * (e * np.pi + 10.0)
-    tot = e * dth
+    dot = zar * zbr
+    np.multiply(zai, zbi, out=t)
+    dot += t
+    tot = np.arctan2(cross, dot)  # theta_b - theta_a in (0, pi)
+    tot *= e  # e dth
+    allow = _arg_move(ea, aza)
+    allow += _arg_move(eb, azb)
+    allow *= e
+    allow += 1e-12 * (e * np.pi + 10.0)
     D = zb - za
+    Dr, Di = D.real, D.imag
     aD = np.abs(D)
     eab = ea + eb
     for i in range(r.shape[1]):
         ri, di = r[:, i], d[:, i]
+        rr, rim = ri.real, ri.imag
         ari = np.abs(ri)
         # in the open sector: Im conj(za) ri > 0 and Im conj(ri) zb > 0
-        sa = za.real * ri.imag - za.imag * ri.real
-        sb = ri.real * zb.imag - ri.imag * zb.real
-        ma = ea * (ari + di) + aza * di + ea * di + 8.0 * _U * aza * ari
-        mb = eb * (ari + di) + azb * di + eb * di + 8.0 * _U * azb * ari
-        inside = (sa > ma) & (sb > mb)
-        outside = (sa < -ma) | (sb < -mb)
+        sa = zar * rim
+        np.multiply(zai, rr, out=t)
+        sa -= t
+        sb = rr * zbi
+        np.multiply(rim, zbr, out=t)
+        sb -= t
+        # ma = ea (ari + di) + aza di + ea di + 8 u aza ari (mb with eb, azb)
+        ad = ari + di
+        ma = ea * ad
+        np.multiply(aza, di, out=t)
+        ma += t
+        np.multiply(ea, di, out=t)
+        ma += t
+        np.multiply(aza, 8.0 * _U, out=w)
+        w *= ari
+        ma += w
+        mb = eb * ad
+        np.multiply(azb, di, out=t)
+        mb += t
+        np.multiply(eb, di, out=t)
+        mb += t
+        np.multiply(azb, 8.0 * _U, out=w)
+        w *= ari
+        mb += w
+        inside = sa > ma
+        inside &= sb > mb
+        np.negative(ma, out=ma)
+        np.negative(mb, out=mb)
+        outside = sa < ma
+        outside |= sb < mb
         # the side of the chord: Im conj(zb - za) (ri - za) > 0 on the origin's
         E = ri - za
+        Er, Ei = E.real, E.imag
         aE = np.abs(E)
-        s = D.real * E.imag - D.imag * E.real
-        ms = eab * aE + aD * (di + ea) + eab * (di + ea) + 16.0 * _U * aD * aE
-        beyond = inside & (s < -ms)
-        near = inside & (s > ms)
-        ok &= outside | beyond | near
+        s = Dr * Ei
+        np.multiply(Di, Er, out=t)
+        s -= t
+        # ms = eab aE + aD (di + ea) + eab (di + ea) + 16 u aD aE
+        de = di + ea
+        ms = eab * aE
+        np.multiply(aD, de, out=t)
+        ms += t
+        np.multiply(eab, de, out=t)
+        ms += t
+        np.multiply(aD, 16.0 * _U, out=w)
+        w *= aE
+        ms += w
+        np.negative(ms, out=t)
+        beyond = s < t
+        beyond &= inside
+        near = s > ms
+        near &= inside
+        outside |= beyond
+        outside |= near
+        ok &= outside
         # A_i: the chord's angle seen from rho_i, no wrap within its allowance
         Fb = zb - ri  # A = Arg((zb - ri) / (za - ri)) = arg(Fb conj(-E))
-        A = np.arctan2(Fb.real * E.imag - Fb.imag * E.real, -(Fb.real * E.real + Fb.imag * E.imag))
-        mv = _arg_move(ea + di, aE) + _arg_move(eb + di, np.abs(Fb))
-        ok &= np.abs(A) + mv + 1e-12 < np.pi
-        tot = tot + A + np.where(beyond, 2.0 * np.pi, 0.0)
-        allow = allow + mv
+        Fr, Fi = Fb.real, Fb.imag
+        y = Fr * Ei
+        np.multiply(Fi, Er, out=t)
+        y -= t
+        x = Fr * Er
+        np.multiply(Fi, Ei, out=t)
+        x += t
+        np.negative(x, out=x)
+        A = np.arctan2(y, x)
+        np.add(ea, di, out=de)
+        mv = _arg_move(de, aE)
+        np.add(eb, di, out=de)
+        mv += _arg_move(de, np.abs(Fb))
+        np.abs(A, out=t)
+        t += mv
+        t += 1e-12
+        ok &= t < np.pi
+        tot += A
+        tot += np.where(beyond, 2.0 * np.pi, 0.0)
+        allow += mv
     ok &= (tot - allow > 0) & (tot + allow < 4.0 * np.pi) & np.isfinite(tot + allow)
     return ok
 
@@ -348,7 +424,8 @@ def _top_values(x, y, t1, t2, dT, derivative=True):
 def _branch(S, rows, k, steps=_START_STEPS):
     r"""Newton on ``log z`` (:func:`shape_starts`) on the branch ``k`` (an
     array of 0, -1, +1: branches from the nearest one to ``theta^*``) of the
-    rows ``rows`` of the setup ``S``; ``Im >= 0`` (nan where not finite).
+    rows ``rows`` of the setup ``S`` (None: all of them); ``Im >= 0`` (nan
+    where not finite).
     ``e^{i angle}`` by the addition theorem from ``theta^*``'s (no cos / sin
     of the branch angles) and turned by each step's change."""
     from .polyring import _cis_small
@@ -356,19 +433,25 @@ def _branch(S, rows, k, steps=_START_STEPS):
     e, dT = S["e"], S["dT"]
     w = 2.0 * np.pi / e
     with np.errstate(all="ignore"):
-        c, sn, off = S["c"][rows], S["sn"][rows], S["off"][rows]
-        t1 = S["tc"][rows, 1]
-        t2 = S["tc"][rows, 2] if dT == 2 else 0.0
-        lb2, amb = S["lb2"][rows], S["amb"][rows]
-        k = np.broadcast_to(k, rows.shape)
-        tb = S["ts"][rows] + off + w * k
+        if rows is None:  # every row of the setup (the arrays themselves)
+            c, sn, off, lb2, amb, ts = (S[n] for n in ("c", "sn", "off", "lb2", "amb", "ts"))
+            t1 = S["tc"][:, 1].copy()
+            t2 = S["tc"][:, 2].copy() if dT == 2 else 0.0
+            lr, rb = S["lr"], S["r"]
+        else:
+            c, sn, off = S["c"][rows], S["sn"][rows], S["off"][rows]
+            t1 = S["tc"][rows, 1]
+            t2 = S["tc"][rows, 2] if dT == 2 else 0.0
+            lb2, amb, ts = S["lb2"][rows], S["amb"][rows], S["ts"][rows]
+            lr, rb = S["lr"][rows], S["r"][rows]
+        n = c.shape[0]
+        k = np.broadcast_to(k, (n,))
+        tb = ts + off + w * k
         co, so = _cis_small(off)
         ck, sk = np.cos(w), np.sin(w) * k  # k in {-1, 0, 1}
         ck = np.where(k == 0, 1.0, ck)
         ca, sa = c * co - sn * so, sn * co + c * so
         ur, ui = ca * ck - sa * sk, sa * ck + ca * sk
-        lr = S["lr"][rows]
-        rb = S["r"][rows]
         ang = tb.copy()
         for _ in range(steps):
             # (the expressions of each step written as in-place updates of
@@ -419,13 +502,12 @@ def _branch(S, rows, k, steps=_START_STEPS):
             ang -= ci
             lr = lr - cr
             rb = np.exp(lr)
-        out = np.empty(rows.size, dtype=complex)
+        out = np.empty(n, dtype=complex)
         out.real = rb * ur
         out.imag = np.abs(rb * ui)
         out[~np.isfinite(out)] = np.nan
     if _prof._REC is not None:  # per step: T, z T', atan2, log, exp, the
         # division by w / e and the turn (_cis_small: 30 products)
-        n = rows.size
         _prof.work("r", n * (75 * steps + 40), 75 * steps + 40)
         _prof.work("f", n * 2 * steps + n, 2 * steps + 1)
         _prof.work("a", n * steps, steps)
@@ -600,15 +682,22 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     if P is None:
         return rho, zdom, ok
     rows = np.flatnonzero(P["good"])
+    if not rows.size:
+        return rho, zdom, ok
+    cg, sub = None, None  # the rows' coefficients; their rows in S (None: all)
     if starts is None:
+        # the setup on the rows the certificate can accept only (row by row
+        # the same values)
         with _prof.stage("shape starts", m):
-            S = _start_setup(cv, exps, nd)
-            s0 = _branch(S, rows, 0.0)
+            cg = _take(cv, rows)
+            S = _start_setup(cg, exps, nd)
+            s0 = _branch(S, None, 0.0)
     else:
         s0 = starts[rows, 0]
     fin = np.isfinite(s0)
     if not fin.all():
         rows, s0 = rows[fin], s0[fin]
+        sub, cg = np.flatnonzero(fin), None
     if not rows.size:
         return rho, zdom, ok
     # (starts on the ring: no lost-start test, analysis.polycluster._polish,
@@ -618,7 +707,8 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     # delay 60 ticks) by up to 9.2e-13 from their 50-digit values, to the
     # cluster certificate's; 20: 1.1e-16)
     with _prof.stage("shape polish", rows.size):
-        z0, e0 = _polish(_take(cv, rows), exps, nd, crel, s0[:, None].copy(), tol, lost=False)
+        z0, e0 = _polish(_take(cv, rows) if cg is None else cg, exps, nd, crel,
+                         s0[:, None].copy(), tol, lost=False)
     z0, e0 = z0[:, 0], e0[:, 0]
     with _prof.stage("shape certificate", rows.size):
         c2 = _case_two(P, rows, z0, e0, tol)
@@ -630,7 +720,8 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     rl = rows[left]
     if starts is None:
         with _prof.stage("shape starts", rl.size):
-            s1 = _branch(S, rl, S["k2"][rl])
+            ls = left if sub is None else sub[left]
+            s1 = _branch(S, ls, S["k2"][ls])
     else:
         s1 = starts[rl, 1]
     with _prof.stage("shape polish", rl.size):

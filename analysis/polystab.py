@@ -121,6 +121,23 @@ def _ipow(z, k, cache):
     return out
 
 
+def _chain(k):
+    """The squarings (True) and products by ``z`` (False) that form ``z**k``
+    (``k >= 2``) from ``z`` in :func:`_ipow`'s order (cached)."""
+    plan = _CHAINS.get(k)
+    if plan is None:
+        plan = []
+        j = k
+        while j > 1:
+            plan.append(j % 2 == 0)
+            j = j // 2 if j % 2 == 0 else j - 1
+        plan = _CHAINS[k] = tuple(reversed(plan))
+    return plan
+
+
+_CHAINS = {}
+
+
 def _p_and_dp(z, cvals, exps):
     """Sparse Horner evaluation of ``p(z)`` and ``p'(z)``.
 
@@ -130,12 +147,18 @@ def _p_and_dp(z, cvals, exps):
     on the fresh product (one temporary instead of two; the same IEEE
     operations, so the same values, for real and complex arrays).
     """
+    gaps = [int(exps[j - 1] - exps[j]) for j in range(1, len(exps))]
+    if (sum(g > 1 for g in gaps) <= 1 and np.result_type(z, cvals) == np.asarray(z).dtype
+            and (np.size(z) > 1 or not np.iscomplexobj(z))):
+        # (one complex element: numpy's in-place product of it can differ
+        # in the last bit from the out-of-place one; not taken)
+        return _p_and_dp_one_gap(z, cvals, gaps)
     cache = {}
     acc = accd = None  # 1 and 0: the leading (monic) term
     ops = 0  # elementwise operations (the profile's work count)
     flat = np.ndim(z) == 1
     for j in range(1, len(exps)):
-        g = int(exps[j - 1] - exps[j])
+        g = gaps[j - 1]
         c = cvals[:, j] if flat else cvals[:, j, None]
         if acc is None:  # first step: acc = z^g + c, accd = g z^(g-1)
             if g == 1:
@@ -166,6 +189,79 @@ def _p_and_dp(z, cvals, exps):
             ops += 7
     if _prof._REC is not None:
         ops += len(cache) - (1 in cache)  # one product per power of z formed
+        _prof.work("c" if np.iscomplexobj(z) else "r", ops * np.size(acc), ops)
+    return acc, accd
+
+
+def _p_and_dp_one_gap(z, cvals, gaps):
+    """:func:`_p_and_dp` when at most one gap ``g`` of the exponents exceeds 1
+    (a delay line ``z^e T(z) + c``) and ``p`` has ``z``'s dtype: the same
+    IEEE operations on the same operands in the same order, written in place
+    on arrays this call made (``z^(g - 1)`` by :func:`_chain` in one
+    buffer; ``1 * z`` taken as ``z`` for real ``z``, where the product is
+    exact), so the same values with fewer temporaries."""
+    ops = 0
+    nchain = 0
+    flat = np.ndim(z) == 1
+    real = not np.iscomplexobj(z)
+    acc = accd = None
+    one = False  # accd is the array of ones (not formed for real z)
+    for j, g in enumerate(gaps, 1):
+        c = cvals[:, j] if flat else cvals[:, j, None]
+        if g > 1:
+            if g == 2:
+                zg1 = z
+            else:
+                plan = _chain(g - 1)
+                nchain = len(plan)
+                zg1 = z * z  # (_ipow(z, 2) = z * z, the first squaring)
+                for sq in plan[1:]:
+                    if sq:
+                        np.multiply(zg1, zg1, out=zg1)
+                    else:
+                        np.multiply(zg1, z, out=zg1)
+        if acc is None:  # first step: acc = z^g + c, accd = g z^(g-1)
+            if g == 1:
+                if real:
+                    one = True
+                else:
+                    accd = np.ones_like(z)
+                acc = z + c
+                ops += 2
+            else:
+                accd = g * zg1
+                acc = zg1 * z
+                acc += c
+                ops += 3
+        elif g == 1:
+            if one:  # accd = 1 * z + acc, 1 * z = z exactly (real z)
+                accd = z + acc
+                one = False
+            else:
+                accd *= z
+                accd += acc
+            acc *= z
+            acc += c
+            ops += 4
+        else:
+            zg = zg1 * z
+            if one:
+                accd = np.ones_like(z)
+                one = False
+            if zg1 is z:
+                t = acc * zg1
+            else:
+                t = np.multiply(acc, zg1, out=zg1)
+            t *= g  # (g * x: the product commutes, bitwise)
+            accd *= zg
+            accd += t
+            acc *= zg
+            acc += c
+            ops += 7
+    if one:
+        accd = np.ones_like(z)
+    if _prof._REC is not None:
+        ops += nchain  # one product per power of z formed
         _prof.work("c" if np.iscomplexobj(z) else "r", ops * np.size(acc), ops)
     return acc, accd
 
