@@ -9,9 +9,9 @@ soon as it is computed and its figure once the colour range shared by the
 maps of a run (:func:`shared_time_range`) is known (``scripts/gain_map.py``);
 :func:`map_with_tables` (``on_cells=``) hands a map's cells on before its
 boundary is computed (:func:`with_boundary`), and :func:`map_cells_with_csv`
-and :func:`map_boundary_with_json` are its halves as tasks of their own, so
-that every map's colour range (:func:`time_range_of`) is known while a slow
-boundary is still to come.
+and :func:`map_boundary` (of a :func:`boundary_view`) are its halves as tasks
+of their own, so that every map's colour range (:func:`time_range_of`) is
+known while a slow boundary is still to come.
 PNGs are written with zlib level 1 (``pil_kwargs={"compress_level": 1}``):
 about 20 % larger files, cheaper to encode; the pixels are the same.
 """
@@ -27,8 +27,9 @@ from .io import atomic_savefig, atomic_write_text, dumps
 
 __all__ = ["shared_time_range", "time_range_of", "combine_time_ranges", "save_gain_map",
            "write_gain_map_tables", "write_gain_map_csv", "write_gain_map_boundary_json",
-           "write_gain_map_png", "gain_map_paths", "make_gain_map_files", "map_with_tables",
-           "map_cells_with_csv", "map_boundary_with_json", "with_boundary", "read_gain_map"]
+           "write_gain_map_png", "warm_up_figures", "gain_map_paths", "make_gain_map_files", "map_with_tables",
+           "map_cells_with_csv", "map_boundary", "boundary_view", "with_boundary",
+           "read_gain_map"]
 
 #: Options of the PNG writer: zlib level 1 (the pixels do not depend on it).
 PNG_OPTIONS = {"pil_kwargs": {"compress_level": 1}}
@@ -81,8 +82,12 @@ def write_gain_map_png(result, directory, stem=None, *, dpi=120, t_range=None):
     The figure is matplotlib's :class:`~matplotlib.figure.Figure` on an Agg
     canvas, not a pyplot figure: no figure manager of the user's backend
     (a GUI backend's window) is made, so that any thread may draw it
-    (``scripts/gain_map.py`` draws in a thread of its own).  The pixels are
-    those of ``pyplot.subplots`` with the Agg backend.
+    (``scripts/gain_map.py`` draws in a thread of its own).  It is made at
+    the file's ``dpi``, so that ``tight_layout`` measures the text with the
+    renderer ``savefig`` then draws with (its text and mathtext caches
+    hit; 9-30 % of a map figure's CPU): the layout is that of the pixels
+    written (at matplotlib's default 100 dpi it was laid out for 100 and
+    drawn at 120; the README job's figures moved by a few pixels).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -91,7 +96,7 @@ def write_gain_map_png(result, directory, stem=None, *, dpi=120, t_range=None):
 
     path = gain_map_paths(result, directory, stem)["png"]
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
-    fig = Figure(figsize=(6.4, 5.4))
+    fig = Figure(figsize=(6.4, 5.4), dpi=dpi)
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     plot_gain_map(result, ax=ax, t_range=t_range)
@@ -99,6 +104,20 @@ def write_gain_map_png(result, directory, stem=None, *, dpi=120, t_range=None):
     _no_layout_engine(fig)
     atomic_savefig(fig, path, dpi=dpi, **PNG_OPTIONS)
     return path
+
+
+def warm_up_figures():
+    """matplotlib's one-time set-up of the text a map figure draws, now: the
+    mathtext parser (its grammar) and the fonts, ~0.1 s that the first
+    figure of a process pays otherwise.  Draws nothing.  A program that
+    forks workers to draw calls it first, so that they inherit it
+    (``scripts/gain_map.py``: 0.12-0.14 s off a worker's first figure)."""
+    from matplotlib.backends.backend_agg import RendererAgg
+    from matplotlib.font_manager import FontProperties
+
+    renderer = RendererAgg(8, 8, 100)
+    for text, ismath in (("$t_{100}$ (s) 0.1", True), ("force F (N m) 0.1", False)):
+        renderer.get_text_width_height_descent(text, FontProperties(), ismath=ismath)
 
 
 def _no_layout_engine(fig):
@@ -256,40 +275,53 @@ def map_with_tables(task, user, *, directory, stem, progress=None, on_cells=None
 _MAP_OPTIONS = ("x", "y", "method", "chunk_cells", "progress", "boundary", "y_spacing")
 
 
-def with_boundary(cells, **kwargs):
+def with_boundary(cells, boundary=None, **kwargs):
     """``cells`` (:func:`analysis.gainmap.gain_map` with ``boundary=False``
     and ``kwargs``) with its exact boundary: the map ``gain_map`` returns
-    with ``boundary=True`` (:func:`analysis.map_boundary.boundary_of`)."""
+    with ``boundary=True``.  ``boundary``: the three fields as
+    :func:`map_boundary` returned them (computed here when omitted)."""
     import dataclasses
 
-    from .map_boundary import boundary_of
-
-    bnd, method, closed = boundary_of(
-        cells, **{k: v for k, v in kwargs.items() if k not in _MAP_OPTIONS})
+    if boundary is None:
+        boundary = map_boundary(cells, **kwargs)
+    bnd, method, closed = boundary
     return dataclasses.replace(cells, boundary=bnd, boundary_method=method,
                                boundary_closed=closed)
+
+
+def boundary_view(cells):
+    """What :func:`map_boundary` reads of a map (task, user, the axes' names
+    and values, the cells' spectral radii): a small picklable stand-in for
+    it, for a task in another process (a quarter of the map's bytes)."""
+    import types
+
+    return types.SimpleNamespace(
+        task=cells.task, user=cells.user, x_name=cells.x_name, y_name=cells.y_name,
+        x=np.asarray(cells.x), y=np.asarray(cells.y),
+        spectral_radius=np.asarray(cells.spectral_radius))
+
+
+def map_boundary(cells, *, progress=None, **kwargs):
+    """The exact boundary of ``cells`` (a map of :func:`analysis.gainmap.gain_map`
+    with ``boundary=False`` and ``kwargs``, or its :func:`boundary_view`):
+    ``(boundary, boundary_method, boundary_closed)``, as
+    :func:`analysis.map_boundary.boundary_of` returns them (``progress`` is
+    not used: a boundary reports none)."""
+    from .map_boundary import boundary_of
+
+    return boundary_of(cells, **{k: v for k, v in kwargs.items() if k not in _MAP_OPTIONS})
 
 
 def map_cells_with_csv(task, user, *, directory, stem, progress=None, **kwargs):
     """The first half of :func:`map_with_tables` as a task of its own: the
     map's cells (:func:`analysis.gainmap.gain_map` with ``boundary=False``)
-    and its CSV; returns the map without its boundary, for
-    :func:`map_boundary_with_json`."""
+    and its CSV; returns the map without its boundary (for :func:`map_boundary`
+    and :func:`with_boundary`)."""
     from .gainmap import gain_map
 
     cells = gain_map(task, user, progress=progress, boundary=False, **kwargs)
     write_gain_map_csv(cells, directory, stem)
     return cells
-
-
-def map_boundary_with_json(cells, *, directory, stem, progress=None, **kwargs):
-    """The second half: the map of :func:`map_cells_with_csv` (the same
-    ``kwargs``) with its boundary (:func:`with_boundary`) and its boundary
-    JSON; returns the map :func:`map_with_tables` returns (``progress`` is
-    not used: a boundary reports none)."""
-    m = with_boundary(cells, **kwargs)
-    write_gain_map_boundary_json(m, directory, stem)
-    return m
 
 
 def read_gain_map(csv_path, json_path=None):

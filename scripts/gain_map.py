@@ -66,7 +66,7 @@ import functools
 import os
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, wait
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
 # Small dense eigenvalue problems: one BLAS thread per process (the maps run
 # in up to two processes on the two cores instead).  A user's setting wins.
@@ -102,8 +102,9 @@ from analysis._cli import (  # noqa: E402
 from analysis.gainmap import (  # noqa: E402
     AXES, MAX_AXIS_CELLS, MAX_CELLS, gain_map, shared_time_range)
 from analysis.mapfiles import (  # noqa: E402
-    combine_time_ranges, gain_map_paths, map_boundary_with_json, map_cells_with_csv,
-    map_with_tables, time_range_of, write_gain_map_png, write_gain_map_tables)
+    boundary_view, combine_time_ranges, gain_map_paths, map_boundary, map_cells_with_csv,
+    map_with_tables, time_range_of, warm_up_figures, with_boundary,
+    write_gain_map_boundary_json, write_gain_map_png, write_gain_map_tables)
 from analysis.io import OutputSet  # noqa: E402
 from models.fixtures.registry import task_family  # noqa: E402
 from models.params import TASKS, USERS, paper_design  # noqa: E402
@@ -526,9 +527,14 @@ def _pool_maps(plans, stems, staging, workers, method, bar):
                              **kwargs(i0))] = ("first", "map", i0)
         import matplotlib.pyplot  # noqa: F401  (the second pool's workers have it)
 
+        warm_up_figures()  # and the text's set-up
+
         drawer = _Drawer()
         try:
-            with worker_pool(workers - 1, counter=counter) as pool:
+            # the boundary JSONs this process writes: in a thread of their
+            # own (an fsync took up to 0.3 s here, with tasks to hand out)
+            with worker_pool(workers - 1, counter=counter) as pool, \
+                    ThreadPoolExecutor(1, thread_name_prefix="gain_map files") as files:
                 for i in order[1:]:
                     box = any(isinstance(v, (tuple, list)) for v in plans[i][4].values())
                     pending[pool.submit(counted_call,
@@ -543,16 +549,22 @@ def _pool_maps(plans, stems, staging, workers, method, bar):
                         _, kind, i = pending.pop(f)
                         if kind == "cells":
                             cells[i], seconds[i] = f.result()
-                            pending[pool.submit(counted_call, map_boundary_with_json,
-                                                cells[i], **kwargs(i))] = (
+                            task, user, x, y, fixed = plans[i]
+                            # the cells' quarter a boundary reads, not the map
+                            pending[pool.submit(counted_call, map_boundary,
+                                                boundary_view(cells[i]), x=x, y=y,
+                                                method=method, **fixed)] = (
                                 "pool", "boundary", i)
                         elif kind == "boundary":
-                            m, dt = f.result()
+                            bnd, dt = f.result()
+                            m = with_boundary(cells[i], bnd)
+                            pending[files.submit(write_gain_map_boundary_json, m, staging,
+                                                 stems[i])] = ("files", "json", i)
                             maps[i] = (m, seconds[i] + dt)
                         elif kind == "map":
                             maps[i] = f.result()
                             cells.setdefault(i, maps[i][0])
-                        else:  # a figure, written
+                        else:  # a figure or a boundary JSON, written
                             f.result()
                     if t_range is False:
                         got = read_slots(slots)
@@ -633,5 +645,18 @@ def _axis_option(msg, task, user, x, y, args):
     return name_option(msg)
 
 
+def _main_then_freeze(argv=None):
+    """:func:`main`, then :func:`gc.freeze`: the process ends next, and the
+    interpreter's final garbage collection over everything the run made
+    (maps, matplotlib, scipy: 0.14 of the 0.2 s the exit took) is not
+    needed for any file (all written, closed and committed) or output
+    (flushed at exit as before); atexit handlers still run."""
+    code = main(argv)
+    import gc
+
+    gc.freeze()
+    return code
+
+
 if __name__ == "__main__":
-    exit_main(main, "gain_map.py")
+    exit_main(_main_then_freeze, "gain_map.py")

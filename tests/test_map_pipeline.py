@@ -47,6 +47,10 @@ def test_boundary_of_gives_gain_maps_boundary(cells_and_full):
         assert cells.boundary == () and cells.boundary_method == "not computed"
         m = mapfiles.with_boundary(cells, **kw)
         assert m.boundary == full.boundary and len(full.boundary) == full.x.size
+        # from the small stand-in a worker gets (task, user, axes, radii)
+        view = mapfiles.boundary_view(cells)
+        assert mapfiles.map_boundary(view, **kw) == (full.boundary, full.boundary_method,
+                                                     full.boundary_closed)
         assert m.boundary_method == full.boundary_method
         assert m.boundary_closed == full.boundary_closed
         assert m.boundary_dict() == full.boundary_dict()
@@ -121,6 +125,10 @@ def test_png_is_drawn_once_and_pixels_are_the_placeholder_engines(tmp_path, monk
     mapfiles.write_gain_map_png(full, tmp_path, "old", t_range=(0.01, 10.0))
     assert len(draws) == 3
     assert (tmp_path / "new.png").read_bytes() == (tmp_path / "old.png").read_bytes()
+    from PIL import Image
+
+    with Image.open(tmp_path / "new.png") as im:  # 6.4 x 5.4 in at 120 dpi
+        assert im.size == (768, 648)
 
 
 def test_namespace_resolves_every_numpy_name_as_from_numpy_import_star():
