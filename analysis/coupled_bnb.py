@@ -24,10 +24,14 @@ random points), with ``g`` over the candidate piece ``[g(lo + tol), g(hi -
 tol)]``.  The coefficients at each
 node are the determinants of the ``m x m`` closed loop
 (:func:`symbolic.fixture_mimo.fixture_mimo_arrays`) at ``n + 1`` points of a
-circle (an inverse DFT), computed twice on rotated point sets: the rounding
-allowance is 16 times their difference plus 16 times the imaginary residue
-plus ``8 (n + 1) eps`` times the largest value (estimated, not bounded, as
-:mod:`analysis.robust_ctrl`'s).  Zero exclusion on the unit circle over the
+circle (an inverse DFT), each determinant enclosed rigorously
+(:func:`analysis.verified_det.enclose`) and the DFT's rounding bounded
+(:meth:`_CoupledFamily._values`; audit13: before, 16 times the difference of
+two evaluations on rotated point sets, estimated): every rounding of the
+evaluation is bounded for the closed-loop matrices as computed
+(:func:`symbolic.fixture_mimo.fixture_mimo_arrays` in float64; their
+construction from the model's parameters is not covered, ``rounding =
+"computed"``).  Zero exclusion on the unit circle over the
 cells of ``u`` is :func:`analysis.robust_bnb._inner` with no separate gain
 (its zonotopes carry ``g`` as a generator); a cell that fails is split along
 the axis its test names.  The set of ``(q, g)`` is connected and ``p`` monic
@@ -55,7 +59,7 @@ import math
 
 import numpy as np
 
-from .robust_bnb import _EPS, NoFamily, _Family, _cell_parts, _inner, _refine
+from .robust_bnb import NoFamily, _Family, _cell_parts, _inner, _refine
 
 __all__ = ["MAX_NODES", "certify_box_piece", "node_count"]
 
@@ -77,7 +81,6 @@ _MAX_COUNTER = 8
 #: counterexample at its centre.
 _COUNTER_SIZE = 1.0 / 32.0
 
-_SAFETY = 16.0
 
 
 def node_count(m, N, d):
@@ -89,8 +92,8 @@ class _CoupledFamily(_Family):
     """``p(z; u)`` on ``u in [-1, 1]^(d + 1)`` (module docstring); ``b = 0``."""
 
     source = ("determinants of the m x m closed loop at points of a circle, exact in the "
-              "operator and the gain (Chebyshev interpolation; rounding estimated from two "
-              "evaluations)")
+              "operator and the gain (Chebyshev interpolation; evaluation rounding bounded by "
+              "verified determinants, the closed-loop matrices as computed)")
 
     def __init__(self, fixture, user, design, axes, box, g_range, deg):
         self.fx, self.user, self.design = fixture, user, dict(design)
@@ -137,17 +140,55 @@ class _CoupledFamily(_Family):
     @staticmethod
     def _values(A, phi):
         """Ascending coefficients of ``det(zI - A)`` from ``n + 1`` points
-        ``e^{i (phi + 2 pi j / (n + 1))}``, and the largest value."""
+        ``z_j = e^{i (phi + 2 pi j / (n + 1))}`` and a rigorous bound of their
+        error (per coefficient), for the matrices ``A`` as computed.
+
+        Each value by :func:`analysis.verified_det.enclose` (an exact
+        similarity by powers of 2 first; the points within ``delta = 64 u (2
+        pi + |phi|)`` of the exact ones, a diagonal perturbation), the
+        coefficients ``c_m = (1/K) sum_j v_j z_j^{-m}`` by a matrix of powers
+        ``z_j^{-m} = e^{-i (m phi + 2 pi (m j mod K) / K)}`` (each within
+        ``64 u (2 pi + m |phi|)``) and :func:`analysis.verified_det._cmm`'s
+        inner-product bound (audit13: before, 16 times the difference of two
+        evaluations)."""
+        from scipy.linalg import matrix_balance
+
+        from .verified_det import _U, _c, _cmm, _up, enclose
+
         n = A.shape[-1]
         K = n + 1
-        z = np.exp(1j * (phi + 2 * math.pi * np.arange(K) / K))
+        P = A.shape[0]
+        jj = np.arange(K)
+        z = np.exp(1j * (phi + 2 * math.pi * jj / K))
+        delta = 64.0 * _U * (2.0 * math.pi + abs(phi))
         eye = np.eye(n)
-        vals = np.empty(A.shape[:1] + (K,), dtype=complex)
-        step = max(1, int(2e6 // max(1, K * n * n)))
-        for s in range(0, A.shape[0], step):
-            vals[s:s + step] = np.linalg.det(z[None, :, None, None] * eye - A[s:s + step, None])
-        c = np.fft.fft(vals, axis=-1) / K * np.exp(-1j * phi * np.arange(K))
-        return c, np.abs(vals).max(-1)
+        vals = np.empty((P, K), dtype=complex)
+        rad = np.empty((P, K))
+        step = max(1, int(2e5 // max(1, K * n * n)))
+        for s0 in range(0, P, step):
+            As = A[s0:s0 + step]
+            dsc = np.ones(As.shape[:1] + (n,))
+            for i, Ai in enumerate(As):
+                _, (d_, _) = matrix_balance(np.abs(Ai), permute=False, separate=True)
+                dsc[i] = np.exp2(np.round(np.log2(d_)))
+            X = z[None, :, None, None] * eye - As[:, None]
+            G = _up((delta + _U * np.abs(np.diagonal(X, axis1=-2, axis2=-1)))[..., None]
+                    * eye, 3)
+            sc = (dsc[:, None, None, :] / dsc[:, None, :, None])      # D^-1 X D
+            X = (X * sc).reshape(-1, n, n)
+            G = (G * sc).reshape(-1, n, n)
+            det, rdet, _, _, _ = enclose(X, G, None, None, None)
+            vals[s0:s0 + step] = det.reshape(-1, K)
+            rad[s0:s0 + step] = rdet.reshape(-1, K)
+        mm = np.arange(K)[:, None]
+        Vm = np.exp(-1j * (mm * phi + 2 * math.pi * np.mod(mm * jj[None], K) / K))
+        dV = 64.0 * _U * (2.0 * math.pi + (K - 1) * abs(phi))
+        c = _cmm(vals, Vm.T) / K
+        av = np.abs(vals)
+        err = _up((_c(K) * (av @ np.abs(Vm).T) + (dV * av.sum(axis=1))[:, None]
+                   + ((1.0 + dV) * rad.sum(axis=1))[:, None]) / K
+                  + _U * np.abs(c), 2 * K + 8)
+        return c, err
 
     def _node_values(self, ops):
         shape = np.shape(next(iter(ops.values())))
@@ -155,10 +196,8 @@ class _CoupledFamily(_Family):
         A = self._closed(flat)
         n = A.shape[-1]
         phi = 0.25 * math.pi / (1.0 + n)
-        c1, mag = self._values(A, phi)
-        c2, _ = self._values(A, 2.6 * phi)
-        err = _SAFETY * (np.abs(c1 - c2) + np.abs(c1.imag)) + 8 * (n + 1) * _EPS * mag[:, None]
-        a = c1.real[:, ::-1].copy()   # descending
+        c, err = self._values(A, phi)
+        a = c.real[:, ::-1].copy()   # descending
         a[:, 0] = 1.0                 # monic (exact)
         a = a.reshape(shape + (n + 1,))
         err = err[:, ::-1].reshape(shape + (n + 1,))

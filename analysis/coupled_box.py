@@ -171,7 +171,9 @@ def _certify(task, user, design, axes, box, delays, pieces, tol, m):
                 f"{counter} counterexample searches; Chebyshev enclosures of total degree "
                 f"{2 * m} from {source}); each piece is proved from its ends moved in by {tol:g}, "
                 f"and its interior ends are unit-circle crossings of the worst operator found "
-                f"(the robust boundary lies within {tol:g} of them)")
+                f"(the robust boundary lies within {tol:g} of them); the rounding is bounded "
+                f"for the evaluation of the closed-loop matrices as computed, not for their "
+                f"own float64 construction from the model's parameters")
     else:
         show = "; ".join(", ".join(f"{a} {lo:.6g}:{hi:.6g}" for a, (lo, hi) in b.items())
                          for b in undecided[:3])
@@ -194,7 +196,7 @@ def _certify(task, user, design, axes, box, delays, pieces, tol, m):
                      closed=tuple((bool(p["lo_closed"]), False) for p in out),
                      certified=bool(ok), note=note, worst=tuple(worst),
                      box={k: tuple(v) for k, v in box.items()},
-                     rounding="estimated")  # analysis.coupled_bnb: two evaluations
+                     rounding="computed")  # analysis.coupled_bnb: verified determinants
 
 
 def coupled_box_kd(task, user, params, *, tol=1e-8):

@@ -90,7 +90,9 @@ loop; at the tick rate too, where the operator and the gain no longer share
 one column) the coefficients come from the tick model's determinants
 instead (:mod:`analysis.robust_ctrl`: the operator enters the tick matrix
 with rank one, checked, so the family has the same degrees; the rounding
-is estimated from two evaluations and the family checked against
+of the evaluation bounded, :mod:`analysis.verified_det`, for the tick
+matrices as computed, their own construction not covered; and the family
+checked against
 ``characteristic_coefficients(method="det")``).  Where no family passes its
 checks (the reason is in the note) the result is the intersection of the
 exact stable sets of sampled operators: the NECESSARY side only,
@@ -194,7 +196,12 @@ def _sampled_method(task, user, design, axes, box, n_grid=3):
             g = np.asarray(kds) / (1.0 - np.asarray(kds))
             return _spectral_radius(Ak0[None] + g[:, None, None] * uv[None])
 
-        pcs = [dict(lo=lo, hi=hi, lo_closed=(lo == 0.0 and rho([0.0])[0] < 1.0),
+        # a closed k_d = 0 only where its radius is clear of 1: the loop's
+        # integrator puts a root at z = 1 exactly at k_d = 0 on many designs,
+        # which floating-point eigenvalues read either side of 1; the
+        # candidate is proved or cut by the certificate either way, but a
+        # closed end there can never be proved (audit13)
+        pcs = [dict(lo=lo, hi=hi, lo_closed=(lo == 0.0 and rho([0.0])[0] < 1.0 - 1e-9),
                     worst_lo=dict(op) if lo > 0 else None,
                     worst_hi=dict(op) if hi < 1 else None)
                for lo, hi in _pieces_from_breaks([x for x in kd if 0 < x < 1], 0.0, 1.0, rho)]
@@ -398,11 +405,13 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
     # what the certificate's rounding rests on (StableSet.rounding; audit9)
     tick = controller_dynamics(design.get("force_filter_hz"), design.get("virtual_mass", 0.0),
                                design.get("velocity_bandwidth_hz"), task=task).active
-    rounding = ("estimated" if tick and "branch and bound" in methods else
+    rounding = ("computed" if tick and "branch and bound" in methods else
                 "eigenvalues" if "edge theorem" in methods or "sampled" in method else "bounded")
-    if certified and rounding == "estimated":
-        note += ("; the branch and bound's rounding allowance (the tick model's family, "
-                 "analysis.robust_ctrl) is estimated from two evaluations, not bounded")
+    if certified and rounding == "computed":
+        note += ("; the branch and bound's rounding (the tick model's family, "
+                 "analysis.robust_ctrl) is bounded for the evaluation of the tick matrices "
+                 "as computed (verified determinants, analysis.verified_det), not for their "
+                 "own float64 construction from the model's parameters")
     return StableSet(parameter="k_d", intervals=tuple((p["lo"], p["hi"]) for p in total),
                      method=method, tolerance=used, bounds=(0.0, 1.0), dt=dt,
                      design={**dict(task=task, user=user), **design, **box},

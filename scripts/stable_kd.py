@@ -180,7 +180,9 @@ def main(argv=None):
           f"{res.confirm_max_diff:.2g}"
           + (f"; rounding: {res.rounding}" + {"bounded": "", "eigenvalues": " (estimated, not "
                                                "bounded)", "estimated": " (from two "
-                                               "evaluations, not bounded)"}.get(res.rounding, "")
+                                               "evaluations, not bounded)", "computed": " (the "
+                                               "evaluation bounded for the matrices as "
+                                               "computed, not their construction)"}.get(res.rounding, "")
              if res.certified else ""))
     if not res.certified and not res.box:  # why (the box's note is printed below)
         print(f"NOTE: {res.note}")

@@ -52,6 +52,9 @@ def test_tick_rate_box_set_is_certified_against_eigenvalues(helix, box_set):
     assert s.certified and s.method == "branch and bound (m x m loop, gain axis)"
     assert "NOT" not in s.note and "certified for every operator" in s.note
     assert s.to_dict()["certified"] is True
+    # audit13: the family's evaluation rounding bounded (verified determinants)
+    # for the closed-loop matrices as computed
+    assert s.rounding == "computed" and "not for their own float64 construction" in s.note
     (lo, hi), = s.intervals
     assert lo == 0.0 and 0.1 < hi < 0.99
     (w,) = s.worst

@@ -273,15 +273,16 @@ def test_delay_range_common_pieces_equal_the_edge_theorem_per_delay():
 @pytest.mark.slow  # ~3 s idle: a 4-axis lifted branch and bound (~100 cells) and 16 vertices
 def test_filtered_four_axis_box_with_the_human_gain_is_certified():
     # the arm box and the corrective gain (150-600 N/m) with a force filter
-    # (the tick-model family, 4 axes): the product route's rounding floor lets
-    # the end be proved to 2e-8 (the interpolated route at 1e-8: 4000 cells,
-    # NOT certified, 149 s CPU); against the vertices' exact point sets and the worst
-    # operator's eigenvalues either side of the end
+    # (the tick-model family, 4 axes): certified with the end proved to 2e-8
+    # from the estimated allowance, to 5.12e-6 from the bounded one (audit13:
+    # the end tolerance grows until |p| at the worst operator is 4 times the
+    # rigorous allowance; at most robust_bnb._TOL_MAX); against the vertices'
+    # exact point sets and the worst operator's eigenvalues either side of the end
     box = dict(arm_mass=(0.5, 3.0), arm_damping=(2.0, 50.0), arm_stiffness=(100.0, 1000.0),
                human_gain=(150.0, 600.0))
     kw = dict(force=2.0, force_filter_hz=50.3728)
     s = stable_kd_intervals("path", "human", **kw, **box)
-    assert s.certified and s.method == "branch and bound" and s.tolerance <= 2e-8
+    assert s.certified and s.method == "branch and bound" and s.tolerance <= robust_bnb._TOL_MAX
     ((lo, hi),) = s.intervals
     (w,) = s.worst
     assert w["operator"] == {"arm_mass": 3.0, "arm_damping": 50.0, "arm_stiffness": 1000.0,

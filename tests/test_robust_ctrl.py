@@ -107,8 +107,9 @@ def test_tick_family_products_equal_the_interpolated_family():
     # the Chebyshev coefficients multiplied out from the N affine tick
     # factors (no grid) against the independent route: the tick model's
     # values at the (N + 1)^d Chebyshev nodes, transformed by the DCT
-    # (analysis.robust_bnb._Family._chebyshev); both within their bounds,
-    # and the product route's bound is the smaller (no Lebesgue constant)
+    # (analysis.robust_bnb._Family._chebyshev); both within their bounds
+    # (the product route's is rigorous since audit13, the grid route's
+    # estimated from two evaluations)
     d = _design("path", "human", dict(force_filter_hz=20.0, arm_damping=10.0,
                                       arm_stiffness=300.0), func="test", exclude=("k_d",))
     box = {"arm_mass": (0.5, 3.0), "human_gain": (150.0, 600.0)}
@@ -118,8 +119,7 @@ def test_tick_family_products_equal_the_interpolated_family():
     assert Ca.shape == Ia.shape == (66, f.K_full)        # C(10 + 2, 2) terms
     assert np.all(np.abs(Ca - Ia).sum(axis=0) <= ea + ia)
     assert np.all(np.abs(Cb - Ib).sum(axis=0) <= eb + ib)
-    assert ea.sum() < ia.sum() and eb.sum() < ib.sum()
-    assert np.abs(Ca).sum() > 1.0 and ea.max() < 1e-10
+    assert np.abs(Ca).sum() > 1.0 and ea.max() < 1e-8 and eb.max() < 1e-8
 
 
 def test_interior_worst_operator_with_virtual_mass_on_the_lifted_loop():

@@ -142,9 +142,13 @@ def test_rounding_status_says_what_each_certificate_rests_on():
     tick = stable_kd_intervals("path", "human", arm_mass=(0.05, 1.5), force_filter_hz=10.0,
                                **kw)
     assert tick.certified and tick.method == "branch and bound"
-    assert tick.rounding == "estimated" and tick.to_dict()["rounding"] == "estimated"
-    assert "estimated from two evaluations, not bounded" in tick.describe()
-    assert "estimated from two evaluations" in tick.note
+    # audit13: the tick family's evaluation is bounded now, for the tick
+    # matrices as computed (their construction is not covered)
+    assert tick.rounding == "computed" and tick.to_dict()["rounding"] == "computed"
+    assert "evaluation rounding bounded for the tick or closed-loop matrices as computed" \
+        in tick.describe()
+    assert "construction not covered" in tick.describe()
+    assert "verified determinants" in tick.note and "not for their" in tick.note
     closed = stable_kd_intervals("path", "human", sensor_period=10 * T,
                                  human_gain=(100.0, 300.0))
     assert closed.certified and closed.method == "branch and bound"

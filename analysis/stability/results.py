@@ -44,6 +44,8 @@ class Crossing:
 _ROUNDING_TEXT = {
     "eigenvalues": "rounding of the floating-point eigenvalues estimated, not bounded",
     "estimated": "rounding allowance estimated from two evaluations, not bounded",
+    "computed": ("evaluation rounding bounded for the tick or closed-loop matrices as "
+                 "computed; their own float64 construction not covered"),
 }
 
 
@@ -130,10 +132,15 @@ class StableSet:
         the D-decomposition, the Edge Theorem, the gain sets of
         :mod:`analysis.loop_sets` and :mod:`analysis.mimo`; exact for those
         matrices up to the eigenvalue solver's rounding, which is checked
-        against margins and estimated, not bounded) or ``"estimated"`` (the
-        allowance itself estimated: the tick model's family of
-        :mod:`analysis.robust_ctrl`, two evaluations of the same
-        matrices).  Only ``"bounded"`` is a proof in exact arithmetic;
+        against margins and estimated, not bounded), ``"computed"`` (the
+        tick model's family of :mod:`analysis.robust_ctrl` and the coupled
+        fixtures' of :mod:`analysis.coupled_bnb`: every rounding of their
+        evaluation bounded, :mod:`analysis.verified_det`, for the tick or
+        closed-loop matrices as computed; their own float64 construction
+        from the model's parameters not covered; audit13) or
+        ``"estimated"`` (the allowance itself estimated from two evaluations
+        of the same matrices: no route since audit13; kept for saved
+        results).  Only ``"bounded"`` is a proof in exact arithmetic;
         :meth:`describe` and :meth:`to_dict` say which.
     """
 
