@@ -141,8 +141,8 @@ _SAFETY = 16.0
 
 
 #: Largest relative rounding of the cone's rotation factors the tick family
-#: takes on: its allowance is estimated from two evaluations of the same
-#: tick matrices, which carry the factors as computed, so their own rounding
+#: takes on: its allowance bounds the evaluation of the tick matrices as
+#: computed, which carry the factors as computed, so their own rounding
 #: (absolute ~eps A |x| for a turn x per tick, unbounded relative to kappa
 #: where the cosine is near zero; symbolic.plant_inputs._rotation_error) is
 #: not in it: above this the family is refused (audit6).
@@ -227,7 +227,8 @@ class _TickFamily(_Family):
     the operator, the controller elements included."""
 
     source = ("the tick model's determinants (rank one in the operator, lifted through "
-              "the roots of unity; rounding estimated from two evaluations)")
+              "the roots of unity; evaluation rounding bounded by verified determinants for "
+              "the tick matrices as computed)")
     _ref_name = "characteristic_coefficients(method='det')"
 
     def _structure(self):
@@ -249,7 +250,8 @@ class _TickFamily(_Family):
             who = "the cone's" if self.task == "rcm" else "the fixture's (estimated)"
             raise NoFamily(f"{who} rotation factors are rounded to a relative {rel:.2g} "
                            f"> {_KAPPA_REL_MAX:g} (a large turn per tick), which the tick "
-                           f"family's estimated allowance does not cover")
+                           f"family's allowance (the evaluation of the tick matrices as "
+                           f"computed) does not cover")
         g1 = [self._tick_op(op, 0.5) for op in ops]
         M0, b0, c, st, s_e, extra = g1[0]
         # M independent of k_d, b_i proportional to g (g = 1 at k_d = 0.5)

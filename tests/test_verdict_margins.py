@@ -149,6 +149,7 @@ def test_rounding_status_says_what_each_certificate_rests_on():
         in tick.describe()
     assert "construction not covered" in tick.describe()
     assert "verified determinants" in tick.note and "not for their" in tick.note
+    assert "estimated" not in tick.note and "estimated" not in tick.describe()
     closed = stable_kd_intervals("path", "human", sensor_period=10 * T,
                                  human_gain=(100.0, 300.0))
     assert closed.certified and closed.method == "branch and bound"
