@@ -450,17 +450,16 @@ class _Drawer:
     :func:`_pool_maps`: matplotlib is imported here); :meth:`draw` returns a
     :class:`concurrent.futures.Future` of the figure, :meth:`close` (also
     on an exception) lets no further figure start and joins the thread,
-    before the staging folder goes."""
+    before the staging folder goes.  The thread starts with the first
+    figure, when the workers are forked already (no fork of a process
+    with a thread that draws)."""
 
     def __init__(self):
         import queue
-        import threading
 
         self._jobs = queue.Queue()
         self._closed = False
-        self._thread = threading.Thread(target=self._run, name="gain_map figures",
-                                        daemon=True)
-        self._thread.start()
+        self._thread = None  # started by the first figure: after the forks
 
     def _run(self):
         while True:
@@ -479,14 +478,21 @@ class _Drawer:
         """``write_gain_map_png(*args, **kwargs)`` in the thread: a Future."""
         from concurrent.futures import Future
 
+        if self._thread is None:
+            import threading
+
+            self._thread = threading.Thread(target=self._run, name="gain_map figures",
+                                            daemon=True)
+            self._thread.start()
         future = Future()
         self._jobs.put((future, args, kwargs))
         return future
 
     def close(self):
         self._closed = True
-        self._jobs.put(None)
-        self._thread.join()
+        if self._thread is not None:
+            self._jobs.put(None)
+            self._thread.join()
 
 
 def _pool_maps(plans, stems, staging, workers, method, bar):
