@@ -60,7 +60,9 @@ lifted family of the tick matrices *as computed*: ``M_0`` (float64, from
 rank-one factors read off the computed axis ends (which they reproduce to
 ``8 eps`` of the largest entry, checked; where they do not, each computed
 ``M_j`` itself), so exactly affine and rank one in the operator as the
-model's (module docstring).  The matrices' own construction from the
+model's (module docstring), with the corner's input vectors ``b_i`` for
+every operator (the model's do not depend on it; the computed ones are
+checked equal to relative 1e-9).  The matrices' own construction from the
 model's parameters is NOT covered (:data:`_ETA`; ``StableSet.rounding =
 "computed"`` says so), nor is the rotation factors' rounding (refused above
 a relative :data:`_KAPPA_REL_MAX`).  Proof, step by step
