@@ -294,17 +294,21 @@ class _TickFamily(_Family):
     def _tick_op(self, op, kd):
         return _tick(self.task, self.user, self.design, op, kd)
 
+    def _sizes(self):
+        """``(N, nt, n)``: sensor ticks a frame, the tick model's states and
+        the lifted loop's (``nt`` plus the frame's delay line)."""
+        st = self._st_tick
+        nt = self._refs[0][0].shape[-1]
+        return st.sensor_ticks, nt, nt + st.frame_line
+
     def _circle_data(self, phi):
         """Tick-level data at the rotated points ``s_{jk}``: ``chi`` and
         ``n`` (affine in the operator: values at the corner and the axis
         ends), for the ``K = n + 1`` frame points ``z_j = e^{i phi} w^j``."""
         if phi in self._tables:
             return self._tables[phi]
-        st = self._st_tick
-        N = st.sensor_ticks
+        N, nt, n = self._sizes()
         M0, b0 = self._refs[0]
-        nt = M0.shape[-1]
-        n = nt + st.frame_line
         K = n + 1
         j = np.arange(K)
         k = np.arange(N)
@@ -392,11 +396,8 @@ class _TickFamily(_Family):
         ``(chis, r_chis, ns, r_ns)``, each (d + 1, K, N)."""
         from .verified_det import _U, _up, badd, bmul, enclose
 
-        st = self._st_tick
-        N = st.sensor_ticks
+        N, nt, n = self._sizes()
         M0, b0 = self._refs[0]
-        nt = M0.shape[-1]
-        n = nt + st.frame_line
         K = n + 1
         d = len(self._refs) - 1
         # s = e^{i theta}, theta = phi / N + 2 pi m / (K N), m = j + k K < K N
