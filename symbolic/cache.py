@@ -382,14 +382,23 @@ def _shipped_wanted():
         os.environ.get(ENV_DISABLE, "") in ("", "0")
 
 
+def _module_entries(name):
+    """A copy of the ``ENTRIES`` dict of the shipped module ``symbolic.<name>``
+    (``_shipped`` here, ``_fixture_shipped`` for :mod:`symbolic.fixture_cache`);
+    ``{}`` for a source tree without the module or a module without the dict."""
+    import importlib
+
+    try:
+        mod = importlib.import_module(f"{__package__}.{name}")
+    except ImportError:
+        return {}
+    entries = getattr(mod, "ENTRIES", None)
+    return dict(entries) if isinstance(entries, dict) else {}
+
+
 @functools.lru_cache(maxsize=None)
 def _shipped_entries():
-    try:
-        from . import _shipped
-    except ImportError:  # a source tree without it
-        return {}
-    entries = getattr(_shipped, "ENTRIES", None)
-    return dict(entries) if isinstance(entries, dict) else {}
+    return _module_entries("_shipped")
 
 
 def _from_shipped(task, user):

@@ -310,12 +310,9 @@ def _shipped_key(key):
 
 @functools.lru_cache(maxsize=None)
 def _shipped_entries():
-    try:
-        from . import _fixture_shipped
-    except ImportError:  # a source tree without it
-        return {}
-    entries = getattr(_fixture_shipped, "ENTRIES", None)
-    return dict(entries) if isinstance(entries, dict) else {}
+    from .cache import _module_entries
+
+    return _module_entries("_fixture_shipped")
 
 
 def _from_shipped(name, key):
