@@ -158,7 +158,9 @@ def check_int(value, name, lo, hi=None, *, hint=""):
             raise ValueError(f"{name}={value!r} must be an integer in {rng}{hint}")
         v = int(f)
     if v < lo or (hi is not None and v > hi):
-        raise ValueError(f"{name}={v} is outside {rng}{hint}")
+        # an integral float as given (1e+300, not its 301-digit integer)
+        shown = v if isinstance(value, numbers.Integral) else float(value)
+        raise ValueError(f"{name}={shown!r} is outside {rng}{hint}")
     return v
 
 

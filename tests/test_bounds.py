@@ -12,6 +12,7 @@ import functools
 import importlib.util
 import io
 import math
+import re
 import os
 import subprocess
 import sys
@@ -127,8 +128,11 @@ def test_check_int_flag_and_callback():
     assert check_int(4.0, "n", 2, 10) == 4 and check_int(np.int64(7), "n", 2, 10) == 7
     for bad, text in ((2.5, "n=2.5 must be an integer in [2, 10]"),
                       (True, "n=True must be an integer"), ("3", "n='3' must be an integer"),
-                      (11, "n=11 is outside [2, 10]"), (float("nan"), "n=nan")):
-        with pytest.raises(ValueError, match=text.replace("[", r"\[").replace("]", r"\]")):
+                      (11, "n=11 is outside [2, 10]"), (float("nan"), "n=nan"),
+                      (12.0, "n=12.0 is outside [2, 10]"),
+                      (1e300, "n=1e+300 is outside [2, 10]"),
+                      (np.int64(-3), "n=-3 is outside [2, 10]")):
+        with pytest.raises(ValueError, match=re.escape(text)):
             check_int(bad, "n", 2, 10)
     with pytest.raises(ValueError, match="progress='yes' must be True or False"):
         check_flag("yes", "progress")
@@ -297,7 +301,7 @@ def test_kd_schedule_refuses_string_forces():
 
 
 @pytest.mark.parametrize("kw, text", [
-    (dict(max_samples=1e9), r"max_samples=1000000000 is outside \[100, 200000\]"),
+    (dict(max_samples=1e9), r"max_samples=1000000000.0 is outside \[100, 200000\]"),
     (dict(max_samples=2.5e3 + 0.5), "max_samples=2500.5 must be an integer"),
     (dict(resolution=1e-300), r"resolution=1e-300 is outside \[1e-06, 0.1\]"),
     (dict(resolution="0.01"), "resolution='0.01' must be a real number"),
