@@ -318,7 +318,8 @@ def _count_verdicts(co, crel):
     highest power first, by the certified count of the zeros in ``|w| < 1``
     (:func:`analysis.polycluster._count_inside`, the box widened by the
     coefficients' relative error bound ``crel``); for groups whose
-    coefficients are too inexact for a certified radius.  Returns
+    coefficients are too inexact for a certified radius.  A ``crel`` that
+    is not finite proves nothing (every row not proved).  Returns
     ``(stable, proved)``, bool arrays (m,)."""
     from .polycluster import _count_inside
 
@@ -331,6 +332,8 @@ def _count_verdicts(co, crel):
     nd = int(np.flatnonzero(nz).max())
     if nd == 0:  # every root at 0
         return np.ones(m, dtype=bool), np.ones(m, dtype=bool)
+    if not np.isfinite(crel):  # an unbounded (or NaN) bound proves no count
+        return stable, proved
     cols = np.flatnonzero(nz[: nd + 1])
     exps = nd - cols
     with _prof.stage("verdict counts", m):

@@ -281,3 +281,26 @@ def test_polish_without_the_lost_test_accepts_the_same_discs():
     for i, j in zip(*np.nonzero(acc)):
         dist = np.abs(roots[i] - zz[i, j]).min()
         assert dist <= ee[i, j] * (1 + 1e-9) + 1e-15
+
+
+@pytest.mark.parametrize("crel", [np.inf, np.nan])
+def test_count_verdicts_with_an_unbounded_error_prove_nothing(crel):
+    """A group whose coefficients' relative error bound is not finite (the
+    circle fixture's inexact group, ``gain_map.py --task circle``) proves no
+    verdict, and without the RuntimeWarning of inf * 0 in the box (the
+    warning turned into an error here); the same rows with a bound of 1e-12
+    are proved, stable and unstable as their roots (numpy's) say."""
+    import warnings
+
+    from analysis.polyradius import _count_verdicts
+
+    # w^4 - 0.25 w^2 + 0.01 (|w| 0.447, 0.224) and w^4 - 2 w^2 + 0.5 (|w|
+    # 1.307, 0.541): zero coefficients, whose box is inf * 0 with crel = inf
+    co = np.array([[1.0, 0.0, -0.25, 0.0, 0.01], [1.0, 0.0, -2.0, 0.0, 0.5]])
+    st, ok = _count_verdicts(co, 1e-12)
+    want = [np.all(np.abs(np.roots(r)) < 1) for r in co]
+    assert ok.all() and list(st) == want and want == [True, False]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        st, ok = _count_verdicts(co, crel)
+    assert not ok.any() and not st.any()
