@@ -12,6 +12,7 @@ import subprocess
 import sys
 
 import pytest
+from _programs import run_program
 
 from analysis import _cli
 from analysis.margins import margins
@@ -103,10 +104,12 @@ def test_margins_unstable_first_line_stderr_and_require_stable(capsys):
 
 
 @pytest.mark.slow
-def test_margins_control_flags_subprocess():
-    # the z = -1 crossing python-control 0.10.2 misses: its gm is flagged
+def test_margins_control_flags():
+    # the z = -1 crossing python-control 0.10.2 misses: its gm is flagged.
+    # In this process (tests/_programs.py; test_margins_json_subprocess
+    # starts the program in a new interpreter)
     g = 0.5 / (T * 5.0 * 0.2 * _kappa(0))
-    r = _run("margins.py", "--task", "rcm", "--user", "perfect", "--servo-delay", "0",
+    r = run_program("margins.py", "--task", "rcm", "--user", "perfect", "--servo-delay", "0",
              "--k-d", repr(g / (1 + g)), "--json", "--control")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)

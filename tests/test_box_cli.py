@@ -10,10 +10,9 @@ vertex crosses below it).
 import importlib.util
 import json
 import os
-import subprocess
-import sys
 
 import pytest
+from _programs import run_program
 
 from analysis import margins, stable_kd_intervals
 
@@ -130,13 +129,12 @@ def test_box_root_locus_refuses_a_point_and_a_box_too_large():
 
 
 @pytest.mark.slow
-def test_root_locus_cli_box_subprocess(tmp_path):
+def test_root_locus_cli_box(tmp_path):
+    # in this process (tests/_programs.py; tests/test_analysis_cli.py's
+    # test_root_locus_png_subprocess starts the program in a new interpreter)
     out = tmp_path / "rl.png"
-    r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "root_locus.py"),
-                        "--task", "path", "--user", "human", *TICK_ARGS, "--arm-mass",
-                        "0.5:1.0", "--n", "60", "--out", str(out), "--json"],
-                       capture_output=True, text=True, timeout=300,
-                       env=dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg"))
+    r = run_program("root_locus.py", "--task", "path", "--user", "human", *TICK_ARGS,
+                    "--arm-mass", "0.5:1.0", "--n", "60", "--out", str(out), "--json")
     assert r.returncode == 0, r.stderr
     js = json.loads(r.stdout)
     assert js["certified"] is True and js["stable_set"]["certified"] is True

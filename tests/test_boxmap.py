@@ -9,8 +9,6 @@ tests/test_robust.py).
 
 import json
 import os
-import subprocess
-import sys
 
 import matplotlib
 
@@ -19,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from _programs import run_program  # noqa: E402
 
 from analysis import stable_kd_intervals  # noqa: E402
 from analysis.gainmap import gain_map  # noqa: E402
@@ -126,26 +125,23 @@ def test_box_map_bad_input_names_the_argument():
 
 
 @pytest.mark.slow
-def test_gain_map_cli_box_subprocess(tmp_path):
-    r = subprocess.run(
-        [sys.executable, os.path.join(ROOT, "scripts", "gain_map.py"), "--task", "path",
-         "--user", "human", "--x", "force", "1", "4", "3", "--y", "k_d", "0", "0.8", "5",
-         "--sensor-period", repr(1 / 300), "--sensor-latency", repr(1 / 300),
-         "--human-delay", repr(2 / 300), "--arm-mass", "0.5:1", "--out", str(tmp_path),
-         "--json", "--no-progress"],
-        capture_output=True, text=True, timeout=300,
-        env=dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg"))
+def test_gain_map_cli_box(tmp_path):
+    # in this process (tests/_programs.py; tests/test_gainmap.py's
+    # test_gain_map_script_runs_from_the_command_line starts the program in a
+    # new interpreter)
+    r = run_program("gain_map.py", "--task", "path", "--user", "human", "--x", "force",
+                    "1", "4", "3", "--y", "k_d", "0", "0.8", "5",
+                    "--sensor-period", repr(1 / 300), "--sensor-latency", repr(1 / 300),
+                    "--human-delay", repr(2 / 300), "--arm-mass", "0.5:1",
+                    "--out", str(tmp_path), "--json", "--no-progress")
     assert r.returncode == 0, r.stderr
     js = json.loads(r.stdout)
     assert js["box"] == {"arm_mass": [0.5, 1.0]} and js["certified"] is True
     s = stable_kd_intervals("path", "human", force=1.0, **TICK, arm_mass=(0.5, 1.0))
     assert js["boundary"][0]["pieces"] == [list(p) for p in s.intervals]
     assert (tmp_path / "gain_map_path_human.png").stat().st_size > 10_000
-    bad = subprocess.run(
-        [sys.executable, os.path.join(ROOT, "scripts", "gain_map.py"), "--task", "path",
-         "--user", "human", "--arm-stiffness", "5:1", "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=120,
-        env=dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg"))
+    bad = run_program("gain_map.py", "--task", "path", "--user", "human",
+                      "--arm-stiffness", "5:1", "--out", str(tmp_path))
     assert bad.returncode == 2 and "--arm-stiffness" in bad.stderr
     assert "0 <= lo <= hi" in bad.stderr
 

@@ -10,21 +10,18 @@ operator (``models.params.paper_design("path", "human")``).
 """
 
 import json
-import os
-import subprocess
-import sys
 
 import pytest
 from _programs import run_program
 
-ROOT = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 TASK = ("--task", "circle", "--fixture-param", "radius=0.02")
 
 
 def _run(*args):
-    env = dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg")
-    return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "simulate.py"),
-                           *args], capture_output=True, text=True, env=env, timeout=600)
+    # simulate.py's main() in this process (tests/_programs.py);
+    # tests/test_sim_cli.py::test_script_runs_as_a_program starts the program
+    # in a new interpreter
+    return run_program("simulate.py", *args)
 
 
 @pytest.mark.slow
@@ -62,8 +59,7 @@ def test_circle_operator_simulation_follows_the_exact_boundary():
 
 
 def test_operator_options_need_the_human_user():
-    # simulate.py's main() in this process (tests/_programs.py); the other
-    # tests here run it in a new interpreter
+    # simulate.py's main() in this process (tests/_programs.py)
     r = run_program("simulate.py", *TASK, "--user", "perfect", "--human-gain", "100")
     assert r.returncode == 2
     assert "--human-gain" in r.stderr and "--user human" in r.stderr

@@ -12,8 +12,6 @@ import functools
 import json
 import math
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -243,8 +241,9 @@ def test_script_full_model(tmp_path, capsys):
     import importlib.util
 
     script = os.path.join(ROOT, "scripts", "validate.py")
-    # the refusal in this process (tests/_programs.py); the run below is a
-    # new interpreter
+    # in this process (tests/_programs.py): the refusals and the run below
+    # (tests/test_validate.py::test_script_json starts the program in a new
+    # interpreter)
     bad = run_program("validate.py", "--extras")
     assert bad.returncode == 2 and "--extras" in bad.stderr
     spec = importlib.util.spec_from_file_location("_script_validate", script)
@@ -256,10 +255,9 @@ def test_script_full_model(tmp_path, capsys):
     assert not os.path.exists(tmp_path / "x")
     # --no-floquet: the sine path's Floquet references (most of the run's
     # CPU) are checked by test_floquet.py, not through this program
-    ok = subprocess.run([sys.executable, script, "--model", "full", "--grid", "coarse",
-                         "--resolution", "0.05", "--points", "4", "--no-plot", "--json",
-                         "--no-floquet", "--out", str(tmp_path)],
-                        capture_output=True, text=True)
+    ok = run_program("validate.py", "--model", "full", "--grid", "coarse",
+                     "--resolution", "0.05", "--points", "4", "--no-plot", "--json",
+                     "--no-floquet", "--out", str(tmp_path))
     assert ok.returncode == 0, ok.stderr
     out = json.loads(ok.stdout)
     assert out["model"] == "full" and out["n_cases"] == 10
