@@ -21,7 +21,9 @@ is affine in ``q`` (the human gain and the arm's backward differences
 ``c_0, c_1, c_2`` enter one term each), and the lifted ``p`` is a sum of
 products of ``N`` values of ``chi``.  Both facts are checked at run time:
 the family is interpolated exactly on a tensor grid of ``N + 1`` Chebyshev
-points per axis (``scipy.fft.dctn``), kept on the total-degree simplex (the
+points per axis (explicit products by the rounded DCT matrix, every rounding
+of the interpolation bounded: :meth:`analysis.robust_family._Family._chebyshev`,
+audit14), kept on the total-degree simplex (the
 ``C(N + d, d)`` terms of degree ``<= N``: 1001 of the 14641 of a 4-axis
 grid; the others vanish, their computed values join the rounding bound),
 and compared with
