@@ -14,7 +14,8 @@ writes, complete output sets).
 Every script parses with :class:`Parser` (one-line errors; ``-1e-3`` is a
 value, not an option) and runs its ``main`` under :func:`run_main`
 (Ctrl-C: one line, exit 130; SIGTERM: one line, exit 143; temporary files
-and staging folders removed).  Long programs take ``--no-progress``
+and staging folders removed; glibc's freed heap kept in the process,
+:mod:`analysis.heap`).  Long programs take ``--no-progress``
 (:func:`add_progress_option`): a tqdm bar on stderr, shown only when
 stderr is a terminal, with the summary lines printed through :func:`say`
 so they never land on the bar's line.  Worker processes come from
@@ -450,7 +451,7 @@ def _signal_in_chain(exc):
 _SIGNAL_CODES = (130, 143)  # SIGINT, SIGTERM: 128 + signal number
 
 
-def run_main(main, prog=None):
+def run_main(main, prog=None, keep_heap=True):
     """Run ``main()`` for ``sys.exit``: signals become one line and an exit code.
 
     Under :func:`analysis.io.handle_signals`: Ctrl-C (SIGINT) prints
@@ -458,8 +459,19 @@ def run_main(main, prog=None):
     and 143; in both cases the ``finally`` blocks have run (temporary
     files and uncommitted output sets removed, worker processes killed).
     A closed stdout (``| head``) returns 141 without a traceback.
+
+    ``keep_heap``: first the programs' allocator setting,
+    :func:`analysis.heap.keep_freed_heap` (glibc keeps up to 64 MB of freed
+    heap instead of trimming it after every map; ``VFSTAB_KEEP_HEAP=0``
+    turns it off).  A program, never a library function, makes it: it is
+    process-wide.  ``False`` leaves it to ``main`` (``scripts/bench.py``
+    measures glibc's defaults first).
     """
     prog = prog or os.path.basename(sys.argv[0])
+    if keep_heap:
+        from .heap import keep_freed_heap
+
+        keep_freed_heap()
     try:
         with handle_signals():
             return main()
@@ -485,9 +497,9 @@ def run_main(main, prog=None):
 
 
 
-def exit_main(main, prog=None):
-    """``sys.exit(run_main(main, prog))``, without interpreter finalisation
-    after a signal.
+def exit_main(main, prog=None, keep_heap=True):
+    """``sys.exit(run_main(main, prog, keep_heap))``, without interpreter
+    finalisation after a signal.
 
     After SIGINT or SIGTERM the clean-up has already run in ``main``'s
     ``finally`` blocks (temporary files removed, workers killed) and the
@@ -498,7 +510,7 @@ def exit_main(main, prog=None):
     error: PyThreadState_Get", exit -6 instead of 130).  Any other exit is
     ``sys.exit``'s.
     """
-    code = run_main(main, prog)
+    code = run_main(main, prog, keep_heap)
     if code in _SIGNAL_CODES:
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(Exception):

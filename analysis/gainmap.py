@@ -257,6 +257,15 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     range ``(lo, hi)`` makes the map one for every operator in the box
     (:func:`analysis.boxmap.box_gain_map`: the robust ``k_d`` boundary,
     certified or not, and the worst sampled spectral radius).
+
+    Memory, on glibc: this function leaves the process's allocator as it
+    is.  The programs (``scripts/*.py``) first keep glibc's freed heap in
+    the process (:func:`analysis.heap.keep_freed_heap`, up to 64 MB kept),
+    which spares the human maps' page faults (the README rcm/human map:
+    ~2 300 a map on glibc's defaults); a program calling this function gets
+    the same by calling it once at its start, or with
+    ``MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=67108864`` in
+    the environment.  The results are the same either way.
     """
     if any(isinstance(v, (tuple, list)) for v in fixed.values()):
         from .boxmap import box_gain_map

@@ -26,6 +26,7 @@ replacement there reaches every route.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
@@ -177,6 +178,32 @@ def _node_certificates(cv, exps, nd, k, rho1, rho2, crel):
     return Rs, Ls, ok
 
 
+#: Rows per call of the first pass (analysis.polydelay._delay_line_radius)
+#: where the process keeps glibc's freed heap (analysis.heap, made by the
+#: programs): the map's whole chunk, 5x fewer numpy calls than 8 192-row
+#: pieces on the README rcm/human map's 40 000 cells.  Without the setting
+#: its larger temporaries are faulted in again each map (5 638 against 1 982
+#: faults a map) and 8 192 rows are faster.  In-process A/B, min of 25
+#: interleaved, load 8.7: kept 40.35 / 40.62 -> 38.23 / 38.99 ms, glibc's
+#: defaults 51.92 / 50.66 -> 80.41 / 62.75 ms.  The rows are independent:
+#: the same results at any chunk.
+_FIRST_PASS_WHOLE = 65536
+#: A fixed first-pass chunk (tests, measurements); None: by the heap setting.
+_FIRST_PASS_CHUNK = None
+_HEAP_MODULE = __name__.rpartition(".")[0] + ".heap"
+
+
+def _first_pass_chunk():
+    """Rows per first-pass call: :data:`_FIRST_PASS_WHOLE` where
+    :func:`analysis.heap.keep_freed_heap` made its setting in this process
+    (looked up in ``sys.modules``: the library never imports the module),
+    else ``_DOM_CHUNK``."""
+    if _FIRST_PASS_CHUNK is not None:
+        return _FIRST_PASS_CHUNK
+    heap = sys.modules.get(_HEAP_MODULE)
+    return _FIRST_PASS_WHOLE if heap is not None and heap.kept() else _DOM_CHUNK
+
+
 def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                   crel, const, defer=False):
     r"""Certified dominant root of any group: Newton from nodes, Rouche to them.
@@ -216,7 +243,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
         lp, lc = [], []
         for osl, co_all in chunks:
             cv_all = co_all[:, cols]
-            for isl in _pr._slices(osl.stop - osl.start, _DOM_CHUNK):
+            for isl in _pr._slices(osl.stop - osl.start, _first_pass_chunk()):
                 cv = np.ascontiguousarray(cv_all[isl])
                 with _prof.stage("first pass", cv.shape[0]):
                     r, z, ok = _pr._delay_line_radius(cv, exps, nd, crel)[:3]

@@ -8,10 +8,14 @@ maps
     The README main job's maps (``scripts/gain_map.py`` with no options:
     rcm/path x perfect/human, force x k_d, ``n`` x ``n``, paper defaults)
     through :func:`analysis.gainmap.gain_map` (``method="auto"``, no
-    boundary), best of ``repeat`` (scripts/bench.py's ``--maps-repeat``,
-    default 9: a 200 x 200 map takes 5-40 ms, and a min of 3 read up to
-    1.5x the min of 12 on this shared machine), and so are its baselines
-    below.  Against, on random subsamples of the same
+    boundary), in ``repeat`` rounds interleaved with its baselines below
+    (scripts/bench.py's ``--maps-repeat``, default 9: a 200 x 200 map takes
+    5-40 ms, and a min of 3 read up to 1.5x the min of 12 on this shared
+    machine), each side's best round (:data:`TIMING`, the JSON's
+    ``maps_timing``), with the programs' heap setting
+    (:mod:`analysis.heap`); ``library_default`` the same on glibc's
+    defaults, measured first (:func:`bench_maps`), and
+    ``minor_faults_per_map`` in both.  Against, on random subsamples of the same
     cells: per-cell python-control (``symbolic.closed_loop(...).poles()``, a
     ``control.StateSpace`` per cell) and batched ``numpy.linalg.eigvals`` of
     the stacked closed-loop matrices of :func:`symbolic.plant_arrays` (the
@@ -338,22 +342,77 @@ def _missed(floor, want, name, base, need, rate, size):
             f"work at numpy's costs (the rest: numpy's temporaries and memory traffic)")
 
 
-def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, seed=0,
-              flops=None, costs=None):
-    """One paper map: rates, ratios, agreement with the eigenvalue route."""
+def _minor_faults():
+    """The process's minor page faults so far (``getrusage`` ``ru_minflt``;
+    0 where the platform has no :mod:`resource`)."""
+    try:
+        import resource
+    except ImportError:  # not POSIX
+        return 0
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
+def _interleaved(sides, rounds):
+    """Round by round, every side of ``sides`` (name -> function) once, in
+    order; per side its best wall and best CPU time (:func:`time.process_time`)
+    over the rounds, its median wall time, the minor page faults of each call
+    (:func:`_minor_faults`) and its last result.  A load burst then falls on
+    the sides of the same rounds alike, and each side's best round is kept."""
+    got = {k: {"wall": [], "cpu": [], "faults": []} for k in sides}
+    out = {}
+    for _ in range(max(1, rounds)):
+        for k, fn in sides.items():
+            f0, c0, t0 = _minor_faults(), time.process_time(), time.perf_counter()
+            out[k] = fn()
+            w, c = time.perf_counter() - t0, time.process_time() - c0
+            got[k]["faults"].append(_minor_faults() - f0)
+            got[k]["wall"].append(w)
+            got[k]["cpu"].append(c)
+    return {k: {"wall": min(v["wall"]), "cpu": min(v["cpu"]),
+                "median_wall": float(np.median(v["wall"])), "faults": v["faults"],
+                "result": out[k]} for k, v in got.items()}
+
+
+#: What ``maps[i]`` times and how (scripts/bench.py's ``maps_timing``).
+TIMING = (
+    "Each map and its per-cell python-control baseline in interleaved rounds (a "
+    "round: the map once, python-control once on its subsample), best of "
+    "--maps-repeat rounds per side, wall and CPU time (time.process_time) alike: a "
+    "load burst of the shared machine falls on the rounds of both sides, and a "
+    "disturbed control reading (697 against ~1 350 cells/s, session 19) no longer "
+    "stands alone against a quiet map reading. The eigvals route's rounds follow, "
+    "apart: its stacked matrices take and free tens of MB, and interleaved with it "
+    "the rcm/human map faulted ~1 950 pages in again every round even with the "
+    "programs' heap setting. "
+    "speedup_* are wall ratios, cpu_speedup_* CPU ratios (CPU time leaves out the "
+    "waits for a core of a loaded machine: the figure to quote there); "
+    "control_cells_per_s_median beside the best shows how disturbed the control "
+    "rounds were. minor_faults_per_map: the median over the rounds of the map's "
+    "minor page faults (getrusage ru_minflt, load-independent). maps[i] is measured "
+    "with the programs' heap setting (analysis.heap.keep_freed_heap, what "
+    "scripts/gain_map.py runs with: the JSON's 'heap'); maps[i].library_default the "
+    "same map and baselines earlier in this process, before that setting, on glibc's "
+    "default thresholds (what a library user calling gain_map gets), null where this "
+    "process could not measure it (the setting already made, or MALLOC_* variables "
+    "set: 'heap').")
+
+
+def _setup_map(task, user, n, control_cells, eig_cells, seed):
+    """The map, its two baselines' functions and their cells (:func:`bench_map`)."""
     from analysis.gainmap import gain_map
     from analysis.spectral import _spectral_radius
     from models.params import paper_design
-    from symbolic import closed_loop, plant_arrays
+    from symbolic import closed_loop
 
     x, y = paper_map_axes(task, user, n)
     sp = paper_map_spacing(task, user)
     gain_map(task, user, x=x[:3] + (4,), y=y[:3] + (4,), boundary=False,
              y_spacing=sp)  # warm
-    cpu = []
-    t_map, m = _best(lambda: gain_map(task, user, x=x, y=y, boundary=False,
-                                      y_spacing=sp), repeat, cpu)
-    floor = map_floor(task, user, x, y, sp, cpu[0], repeat, costs)
+
+    def run_map():
+        return gain_map(task, user, x=x, y=y, boundary=False, y_spacing=sp)
+
+    m = run_map()  # warm at full size; its cells pick the subsamples
     size = m.stable.size
     F, K = (a.ravel() for a in np.meshgrid(m.x, m.y))
     p = paper_design(task, user)
@@ -365,60 +424,147 @@ def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, se
     if near.size > 500:
         near = rng.choice(near, 500, replace=False)
     cells = np.union1d(rng.choice(size, min(eig_cells, size), replace=False), near)
-    cpu_eig, cpu_ctrl = [], []
-    t_eig, (r_eig, *_) = _best(lambda: _spectral_radius(
-        task, user, method="eigvals", force=F[cells], k_d=K[cells], **p), repeat, cpu_eig)
-    A = plant_arrays(task, user, force=F[cells], k_d=K[cells], **p).A
-    t_eig_only, _ = _best(lambda: np.linalg.eigvals(A), repeat)
     ctrl = rng.choice(size, min(control_cells, size), replace=False)
     closed_loop(task, user, force=float(F[0]), k_d=float(K[0]), **p).poles()  # warm
-    t_ctrl, r_ctrl = _best(lambda: np.array([
-        np.abs(closed_loop(task, user, force=float(F[i]), k_d=float(K[i]),
-                           **p).poles()).max() for i in ctrl]), repeat, cpu_ctrl)
-    rate = size / t_map
-    eig_rate = cells.size / t_eig
-    ctrl_rate = ctrl.size / t_ctrl
-    states = int(A.shape[-1])
-    flops = machine_flops_per_s() if flops is None else flops
-    found = re.search(r"\((\d+) of \d+ cells fell back", m.method)
-    nfb = int(found.group(1)) if found else 0
-    _targets(floor, rate, eig_rate, ctrl_rate, size)
+
+    def run_eig():
+        return _spectral_radius(task, user, method="eigvals", force=F[cells],
+                                k_d=K[cells], **p)[0]
+
+    def run_ctrl():
+        return np.array([np.abs(closed_loop(task, user, force=float(F[i]),
+                                            k_d=float(K[i]), **p).poles()).max()
+                         for i in ctrl])
+
+    return dict(x=x, y=y, sp=sp, m=m, size=size, F=F, K=K, p=p, near=near,
+                cells=cells, ctrl=ctrl, sides={"map": run_map, "control": run_ctrl,
+                                               "eigvals": run_eig})
+
+
+def _rates(t, size, n_eig, n_ctrl):
+    """Rates and ratios of one :func:`_interleaved` measurement."""
+    tm, te, tc = t["map"], t["eigvals"], t["control"]
+    rate, eig_rate, ctrl_rate = size / tm["wall"], n_eig / te["wall"], n_ctrl / tc["wall"]
     return {
-        "task": task, "user": user, "cells": int(size), "states": states,
-        "y_spacing": sp,
         "cells_per_s": rate,
         "speedup_vs_control": rate / ctrl_rate,
         "speedup_vs_eigvals": rate / eig_rate,
         # the same ratios on CPU time (each side's best process CPU): on a
         # loaded machine the wall ratio favours whichever side waited longer
         # for a core
-        "cpu_speedup_vs_control": _ratio(cpu_ctrl[0] / ctrl.size, cpu[0] / size),
-        "cpu_speedup_vs_eigvals": _ratio(cpu_eig[0] / cells.size, cpu[0] / size),
-        "limit_cells_per_s": flops / _limit_flops_per_cell(states),
+        "cpu_speedup_vs_control": _ratio(tc["cpu"] / n_ctrl, tm["cpu"] / size),
+        "cpu_speedup_vs_eigvals": _ratio(te["cpu"] / n_eig, tm["cpu"] / size),
         "control_cells_per_s": ctrl_rate,
+        "control_cells_per_s_median": n_ctrl / tc["median_wall"],
+        "control_cpu_cells_per_s": _ratio(n_ctrl, tc["cpu"]),
         "eigvals_cells_per_s": eig_rate,
+        "map_s": tm["wall"],
+        "map_cpu_s": tm["cpu"],
+        "cpu_cells_per_s": _ratio(size, tm["cpu"]),
+        "minor_faults_per_map": float(np.median(tm["faults"])),
+        "minor_faults_per_map_range": [int(min(tm["faults"])), int(max(tm["faults"]))],
+    }
+
+
+def _same_answers(a, b):
+    """Bitwise the same map (radius, stable, proved, method)."""
+    return bool(np.array_equal(a.spectral_radius, b.spectral_radius, equal_nan=True)
+                and np.array_equal(a.stable, b.stable)
+                and np.array_equal(a.proved, b.proved) and a.method == b.method)
+
+
+def bench_map(task, user, n=200, repeat=3, control_cells=100, eig_cells=1500, seed=0,
+              flops=None, costs=None, floor=True):
+    """One paper map: rates, ratios, agreement with the eigenvalue route.
+
+    The map and its baselines in ``repeat`` interleaved rounds
+    (:func:`_interleaved`, :data:`TIMING`).  ``floor=False``: the rates,
+    ratios and faults alone (``library_default``'s keys of
+    :func:`bench_maps`), with the map itself under ``"_map"``.
+    """
+    from symbolic import plant_arrays
+
+    s = _setup_map(task, user, n, control_cells, eig_cells, seed)
+    size, cells, ctrl = s["size"], s["cells"], s["ctrl"]
+    sides = s["sides"]
+    # the map and python-control interleaved; the eigvals route apart, after:
+    # interleaved with it, the rcm/human map faulted ~1 950 pages in again
+    # every round even with the programs' heap setting (0-499 beside
+    # python-control; its stacked matrices take and free tens of MB)
+    t = _interleaved({k: sides[k] for k in ("map", "control")}, repeat)
+    t.update(_interleaved({"eigvals": sides["eigvals"]}, repeat))
+    rates = _rates(t, size, cells.size, ctrl.size)
+    m = t["map"]["result"]
+    if not floor:
+        return {**rates, "_map": m}
+    fl = map_floor(task, user, s["x"], s["y"], s["sp"], t["map"]["cpu"], repeat, costs)
+    A = plant_arrays(task, user, force=s["F"][cells], k_d=s["K"][cells], **s["p"]).A
+    t_eig_only, _ = _best(lambda: np.linalg.eigvals(A), repeat)
+    rho = m.spectral_radius.ravel()
+    r_eig, r_ctrl = t["eigvals"]["result"], t["control"]["result"]
+    states = int(A.shape[-1])
+    flops = machine_flops_per_s() if flops is None else flops
+    found = re.search(r"\((\d+) of \d+ cells fell back", m.method)
+    nfb = int(found.group(1)) if found else 0
+    _targets(fl, rates["cells_per_s"], rates["eigvals_cells_per_s"],
+             rates["control_cells_per_s"], size)
+    return {
+        "task": task, "user": user, "cells": int(size), "states": states,
+        "y_spacing": s["sp"],
+        **rates,
+        "limit_cells_per_s": flops / _limit_flops_per_cell(states),
         "eigvals_only_cells_per_s": cells.size / t_eig_only,
-        "map_s": t_map,
-        "map_cpu_s": cpu[0],
-        "cpu_cells_per_s": size / cpu[0] if cpu[0] > 0 else float("inf"),
         "compared_cells": int(cells.size),
-        "compared_near_boundary_cells": int(near.size),
+        "compared_control_cells": int(ctrl.size),
+        "compared_near_boundary_cells": int(s["near"].size),
         "max_abs_diff_vs_eigvals": float(np.abs(rho[cells] - r_eig).max()),
         "stable_mismatches_vs_eigvals": int(np.sum((rho[cells] < 1.0) != (r_eig < 1.0))),
         "max_abs_diff_vs_control": float(np.abs(rho[ctrl] - r_ctrl).max()),
         "fallback_cells": nfb,
         "method": m.method,
-        "floor": floor,
+        "floor": fl,
+        "_map": m,
     }
 
 
-def bench_maps(n=200, repeat=3, control_cells=100, eig_cells=1500):
-    """:func:`bench_map` for the four paper maps (a list)."""
+#: The four paper maps, in the benchmark's order.
+PAPER_MAPS = (("rcm", "perfect"), ("rcm", "human"), ("path", "perfect"), ("path", "human"))
+
+
+def bench_maps(n=200, repeat=3, control_cells=100, eig_cells=1500, library_default=True):
+    """:func:`bench_map` for the four paper maps (a list), with the programs'
+    heap setting (:func:`analysis.heap.keep_freed_heap`, made here if not yet).
+
+    ``library_default``: first the four maps' rates, ratios and faults on
+    glibc's default thresholds (``floor=False``), then the setting, then the
+    four full measurements; each map's first measurement under its
+    ``library_default`` (with ``identical_answers``: the two maps bitwise the
+    same), ``None`` where this process cannot measure it: the setting already
+    made (it cannot be undone) or glibc's ``MALLOC_*`` variables set
+    (:func:`analysis.heap.heap_setting`).  ``library_default=False``: the
+    setting and the full measurements only.
+    """
+    from analysis import heap
+
     flops = machine_flops_per_s()
     costs = (numpy_costs(), numpy_costs(65536))
-    return [bench_map(task, user, n, repeat, control_cells, eig_cells, flops=flops,
-                      costs=costs)
-            for task in ("rcm", "path") for user in ("perfect", "human")]
+    before = heap.heap_setting()
+    default = None
+    if library_default and not before["kept"] and not before["malloc_env"]:
+        default = [bench_map(task, user, n, repeat, control_cells, eig_cells, flops=flops,
+                             costs=costs, floor=False) for task, user in PAPER_MAPS]
+    heap.keep_freed_heap()
+    maps = [bench_map(task, user, n, repeat, control_cells, eig_cells, flops=flops,
+                      costs=costs) for task, user in PAPER_MAPS]
+    for i, mp in enumerate(maps):
+        m = mp.pop("_map")
+        if default is None:
+            mp["library_default"] = None
+            continue
+        d = default[i]
+        d["identical_answers"] = _same_answers(d.pop("_map"), m)
+        mp["library_default"] = d
+    return maps
 
 
 def bench_monte_carlo(n=100_000, repeat=1, radius_n=2000, check_n=2000):

@@ -68,7 +68,14 @@ paper maps, Monte Carlo, gate (:mod:`bench.bench_maps`)
     eigvals) and, in ``bound``, each one the numpy floor itself cannot reach;
     ``monte_carlo_samples_per_s``; ``gate_paper_s``; ``human_map_peak_memory_mb``
     (traced) and ``human_map_peak_rss_mb`` (resident) of a ``--human-memory-n``
-    squared path/human map (default 2000) in a fresh process.  ``main_job_cpu_s``
+    squared path/human map (default 2000) in a fresh process.  The paper maps
+    run first, each map with its two baselines in interleaved rounds
+    (``maps_timing`` says how); first on glibc's default heap thresholds (what
+    a library user calling ``gain_map`` gets: each map's ``library_default``,
+    with ``minor_faults_per_map``), then with the programs' setting
+    (:func:`analysis.heap.keep_freed_heap`, what ``scripts/gain_map.py`` and
+    every program runs with; ``heap`` records it), under which ``maps[i]``
+    and every later figure are measured.  ``main_job_cpu_s``
     beside ``main_job_s``: the job's CPU seconds, workers included.  ``uptime``
     (and ``uptime_start``) record the machine's load beside the numbers.
 
@@ -111,7 +118,9 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.p
 from analysis._cli import (  # noqa: E402
     Parser, add_progress_option, dumps, progress_bar, progress_wanted, exit_main,
     say)
+from analysis.heap import heap_setting  # noqa: E402
 from bench.bench_maps import (  # noqa: E402
+    TIMING as MAPS_TIMING,
     bench_gate,
     bench_human_memory,
     bench_maps,
@@ -363,6 +372,14 @@ def main(argv=None):
     with warnings.catch_warnings(), progress_bar(progress_wanted(args), total=9,
                                                  desc="bench", unit="benchmark") as bar:
         warnings.simplefilter("ignore", UserWarning)
+        # first, on a process that has run nothing else yet: the paper maps
+        # on glibc's default heap thresholds (a library user's), then the
+        # programs' setting (analysis.heap) for them and everything after
+        bar.set_postfix_str("paper maps")
+        out["maps"] = bench_maps(args.maps_n, args.maps_repeat, args.control_cells,
+                                 args.eig_cells)
+        out["maps_timing"] = MAPS_TIMING
+        bar.update(1)
         bar.set_postfix_str("gain map")
         out.update(bench_gain_map(args.map_n, args.baseline_cells, args.repeat))
         bar.update(1)
@@ -384,10 +401,6 @@ def main(argv=None):
         bar.set_postfix_str("validation")
         out.update(bench_validate(args.validate_repeat))
         bar.update(1)
-        bar.set_postfix_str("paper maps")
-        out["maps"] = bench_maps(args.maps_n, args.maps_repeat, args.control_cells,
-                                 args.eig_cells)
-        bar.update(1)
         bar.set_postfix_str("monte carlo")
         out.update(bench_monte_carlo(args.mc_samples,
                                      radius_n=min(2000, args.mc_samples),
@@ -403,6 +416,7 @@ def main(argv=None):
             out.update(bench_human_memory(args.human_memory_n))
     out["uptime"] = _uptime()
     out["blas_threads"] = _blas_threads()
+    out["heap"] = heap_setting()
     out["machine"] = {"cpu_count": os.cpu_count(), "python": platform.python_version(),
                       "numpy": np.__version__,
                       "load_average_1min": round(os.getloadavg()[0], 2)}
@@ -415,4 +429,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    exit_main(main, "bench.py")
+    # the programs' heap setting (analysis.heap) is made by bench_maps, after
+    # the paper maps on glibc's defaults
+    exit_main(main, "bench.py", keep_heap=False)

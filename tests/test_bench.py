@@ -42,6 +42,11 @@ def test_bench_json_smoke(monkeypatch):
                         warmups.append((list(args), cache, shipped)) or 0.0)
     monkeypatch.setattr(startup, "_run_timed", lambda args, cache=None, shipped=True:
                         timed.append(list(args)) or run_timed(args, cache, shipped))
+    # the paper maps run first on glibc's defaults, then bench_maps makes the
+    # programs' heap setting: forget one an earlier test's run_main made in
+    # this process (its glibc state stays; the JSON's contract is checked)
+    from analysis import heap
+    monkeypatch.setattr(heap, "_applied", None)
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         rc = mod.main(["--json", "--map-n", "12", "--baseline-cells", "4",
@@ -111,6 +116,18 @@ def test_bench_json_smoke(monkeypatch):
             assert fl[f"needed_cells_per_s_vs_{key}"] > 0
             assert isinstance(fl[f"floor_reaches_vs_{key}"], bool)
         assert fl["stages"] and fl["numpy_floor_ms"] > 0
+        # the same map first on glibc's default heap thresholds, bitwise equal
+        d = m["library_default"]
+        for key in ("cells_per_s", "speedup_vs_control", "speedup_vs_eigvals",
+                    "cpu_speedup_vs_control"):
+            assert isinstance(d[key], float) and math.isfinite(d[key]) and d[key] > 0
+        assert d["identical_answers"] is True
+        for x in (m, d):  # faults per map (getrusage): counts, not timings
+            assert x["minor_faults_per_map"] >= 0 and x["control_cells_per_s_median"] > 0
+    assert out["heap"]["switch"] == "VFSTAB_KEEP_HEAP=0 turns it off"
+    assert out["heap"]["kept"] is (os.environ.get("VFSTAB_KEEP_HEAP") != "0"
+                                   and os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc"))
+    assert "interleaved" in out["maps_timing"]
     # the cone's maps on the job's logit k_d axis
     assert [m["y_spacing"] for m in out["maps"]] == ["logit", "logit", "linear", "linear"]
     for key in ("monte_carlo_samples_per_s", "gate_paper_s", "human_map_peak_memory_mb",
