@@ -544,6 +544,8 @@ class _Orbit:
         self.qscale = 1.0
         self.guess = None
         self.branch = []
+        # Newton's outcomes by their exact inputs (:meth:`_newton`)
+        self._tried = {}
 
     def _propagate(self, X0, q, kd, dirs, qdir):
         """``G^M`` from ``X0 + i h dirs`` (n, B) with ``q + i h qdir``."""
@@ -627,6 +629,34 @@ class _Orbit:
         return X[:, 0].real, qn
 
     def _newton(self, kd, X0, q, max_iter=30):
+        """Newton on the orbit equations from ``(X0, q)`` at ``kd``:
+        ``(X0, q, iterations, (G, DX, Dq, offsets))`` at the solution.
+
+        A pure function of its arguments and the frame count ``M`` (the map,
+        the scales and the phase condition are fixed per instance), so its
+        outcome is kept by the exact bits of the inputs and a repeated call
+        returns (copies of) the same numbers or raises the same error
+        without the propagations.  The continuation repeats calls: its
+        halving (:meth:`_continue`) retries the same failing Newton when the
+        guess was made at the same ``k_d`` (the count switch of
+        :meth:`solve`, a new count of :class:`analysis.orbit_search.
+        _UnscaledOrbit`), since the midpoint of a ``k_d`` and itself is the
+        same ``k_d`` to within its logit's rounding."""
+        key = (self.M, float(kd).hex(), float(q).hex(), X0.dtype.str, X0.shape,
+               X0.tobytes(), max_iter)
+        out = self._tried.get(key)
+        if out is None:
+            try:
+                out = self._newton_run(kd, X0, q, max_iter)
+            except (ArithmeticError, np.linalg.LinAlgError) as exc:
+                out = (type(exc), exc.args)
+            self._tried[key] = out
+        if len(out) == 2:
+            raise out[0](*out[1])
+        X0, q, it, jac = out
+        return X0.copy(), q, it, tuple(a.copy() for a in jac)
+
+    def _newton_run(self, kd, X0, q, max_iter):
         n = self.m.lay.n
         free = np.array([i for i in range(n) if i != self._fixed()])
         X0 = X0.copy()
