@@ -203,6 +203,50 @@ def _rates_true_push(eps, delta, ct, h=1e-6):
     return n, (n_p - n_m) / (2 * h), (n_dp - n_dm) / (2 * h), (s_p - s_m) / (2 * h)
 
 
+def _rate_n(eps, delta, ct):
+    """``n`` of :func:`_rates` alone (the same operations, so the same
+    numbers): the steady offset's root search needs no derivatives."""
+    q = 1.0 + eps * eps
+    at = (1.0 + ct * eps * eps) / q
+    ar = -(1.0 - ct) * eps / q
+    s, c = np.sin(delta), np.cos(delta)
+    return at * s + ar * c
+
+
+def _rate_n_true_push(eps, delta, ct):
+    """``n`` of :func:`_rates_true_push` alone (its first law evaluation)."""
+    return _law_true_push(eps, delta, ct)[0]
+
+
+#: The ``n``-only form of each rates function (:func:`_steady_eps`).
+_RATE_N = {_rates: _rate_n, _rates_true_push: _rate_n_true_push}
+
+
+def _rate_n_dn(eps, delta, ct):
+    """``(n, dn/deps)`` of :func:`_rates` alone (the same operations)."""
+    q = 1.0 + eps * eps
+    at = (1.0 + ct * eps * eps) / q
+    ar = -(1.0 - ct) * eps / q
+    dat = 2.0 * eps * (ct - 1.0) / (q * q)
+    dar = -(1.0 - ct) * (1.0 - eps * eps) / (q * q)
+    s, c = np.sin(delta), np.cos(delta)
+    return at * s + ar * c, dat * s + dar * c
+
+
+def _rate_n_dn_true_push(eps, delta, ct, h=1e-6):
+    """``(n, dn/deps)`` of :func:`_rates_true_push` alone (three of its
+    five law evaluations, the same operations)."""
+    n, _ = _law_true_push(eps, delta, ct)
+    n_p, _s_p = _law_true_push(eps + h, delta, ct)
+    n_m, _s_m = _law_true_push(eps - h, delta, ct)
+    return n, (n_p - n_m) / (2 * h)
+
+
+#: The ``(n, dn/deps)`` form of each rates function (the offset's Newton
+#: iteration of :mod:`analysis.floquet`).
+_RATE_N_DN = {_rates: _rate_n_dn, _rates_true_push: _rate_n_dn_true_push}
+
+
 def _tick_mean(fun, alpha, ages):
     """Mean of ``fun(delta)`` over each application tick, ``delta = alpha (A + u)``."""
     u = 0.5 * (_GAUSS[0] + 1.0)
@@ -220,9 +264,13 @@ def _steady_eps(alpha, ages, ct, h_over_a, rates=None):
     from scipy.optimize import brentq
 
     rates = _rates if rates is None else rates
+    rate_n = _RATE_N.get(rates)
+    if rate_n is None:
+        def rate_n(eps, dl, ct):
+            return rates(eps, dl, ct)[0]
 
     def mean_rate(eps):
-        n = _tick_mean(lambda dl: rates(eps, dl, ct)[:1], alpha, ages)[0]
+        n = _tick_mean(lambda dl: (rate_n(eps, dl, ct),), alpha, ages)[0]
         return float(np.mean(n)) - h_over_a * (1.0 - ct) * eps
 
     if alpha == 0.0:
@@ -326,6 +374,17 @@ class _Model:
         # the perfect user pushes along the held D; the canonical operator
         # along the true tangent
         self.rates = _rates_true_push if true_push else _rates
+        # the frame map's index pattern: per tick k, the command's frame
+        # position i, its age A and the (j, ij, j + A_ij) of the turn terms
+        ages = [int(a) for a in self.ages]
+        self._ticks = []
+        for k in range(N):
+            i = (k - d) % N
+            A = ages[i]
+            terms_k = [(j, (k - j - d) % N, j + ages[(k - j - d) % N]) for j in range(A + 1)]
+            self._ticks.append((i, A, terms_k))
+        self._shift = np.zeros((self.H, self.H))
+        self._shift[1:, :-1] = np.eye(self.H - 1)
 
     def factors(self, g):
         """Per-tick coefficients at the offset for the gain ``g``."""
@@ -349,29 +408,38 @@ class _Model:
             dn_de = np.full(N, -(1.0 - self.ct))
         kt = self.kappa if "turn" in self.terms else 0.0
         kw = self.kappa if "speed" in self.terms else 0.0
+        # the row's terms as Python floats, each product in the order of
+        # ``T * V * dn_dd[i] * kt * T * wt * (-V * kt)`` (the same IEEE
+        # operations as on numpy scalars; ``x * wt`` is ``x`` for wt = 1)
+        de, dd, wl = np.asarray(dn_de).tolist(), np.asarray(dn_dd).tolist(), w.tolist()
+        TV, nVk = T * V, -V * kt
         Phi = np.eye(H)
         for k in range(N):  # tick k of the frame (sample at k = 0)
-            row = np.zeros(H)          # d(e[k+1] - e[k]) / d(history), history[j] = e[k-j]
-            i = (k - d) % N            # frame position of the command applied now
-            A = int(self.ages[i])
+            # d(e[k+1] - e[k]) / d(history), history[j] = e[k-j]; i the frame
+            # position of the command applied now, A its age
+            i, A, terms_k = self._ticks[k]
+            row = [0.0] * H
             # 1. the fixture's correction from the held sample e[k - A]
-            row[A] += T * V * dn_de[i] * gs
+            row[A] += TV * de[i] * gs
             # 2.-3. the turn since the sample: kappa * sum of the closest point's
             # speed perturbations over ticks k-A .. k-1, plus half of tick k
-            for j in range(0, A + 1):
-                wt = 0.5 if j == 0 else 1.0
-                # closest point's speed at tick k-j: -V kappa e + V w gs e_sample
-                row[j] += T * V * dn_dd[i] * kt * T * wt * (-V * kt)
-                ij = (k - j - d) % N
-                Aj = int(self.ages[ij])
-                row[j + Aj] += T * V * dn_dd[i] * kw * T * wt * V * w[ij] * gs
+            # (weight 1/2 at j = 0); the closest point's speed at tick k-j:
+            # -V kappa e + V w gs e_sample
+            p1 = TV * dd[i] * kt * T
+            p2 = TV * dd[i] * kw * T
+            for j, ij, jA in terms_k:
+                if j == 0:
+                    row[j] += p1 * 0.5 * nVk
+                    row[jA] += p2 * 0.5 * V * wl[ij] * gs
+                else:
+                    row[j] += p1 * nVk
+                    row[jA] += p2 * V * wl[ij] * gs
             # the operator: -h e[k - d - d_h] along the current normal
             if self.h:
                 row[d + self.dh] -= T * self.h
-            M = np.zeros((H, H))
+            M = self._shift.copy()
             M[0] = row
             M[0, 0] += 1.0
-            M[1:, :-1] = np.eye(H - 1)
             Phi = M @ Phi
         return Phi, eps0, dn_de
 

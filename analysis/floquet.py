@@ -98,8 +98,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.curvature import (_GAUSS, _parse, _rates, _rates_true_push, _g_straight,
-                                tick_ages)
+from analysis.curvature import (_GAUSS, _RATE_N_DN, _parse, _rates, _rates_true_push,
+                                _g_straight, tick_ages)
 
 __all__ = ["PeriodicCurve", "FloquetResult", "circle_curve", "sine_curve",
            "periodic_monodromy", "augmented_monodromy", "floquet_exponent",
@@ -243,8 +243,10 @@ class _Periodic:
             raise ValueError("the normal turns by pi/2 or more within the loop delay: "
                              "no steady offset, no linearisation")
 
+        rates2 = _RATE_N_DN[self.rates]   # n and dn/deps only: the same numbers
+
         def f(eps):
-            _n, dn = self.rates(eps[:, None, None], dl, self.ct)[:2]
+            _n, dn = rates2(eps[:, None, None], dl, self.ct)
             return ((_n @ self.w8).mean(axis=1) - hoa * (1.0 - self.ct) * eps,
                     (dn @ self.w8).mean(axis=1) - hoa * (1.0 - self.ct))
 
@@ -301,17 +303,32 @@ class _Periodic:
 
     def monodromy(self, g):
         """``(Phi / exp(log_scale), log_scale)``: the product, rescaled every
-        64 ticks to unit max norm (no overflow over long periods)."""
-        Phi = np.eye(self.H)
+        64 ticks to unit max norm (no overflow over long periods).
+
+        A tick's map is a companion matrix: the new top row ``r @ Phi +
+        Phi[0]`` over the old rows shifted down.  The rows live in one
+        buffer, each new top row written above the current block (a
+        C-contiguous view of ``H`` rows, as the stacked matrix was), and the
+        block moved back to the buffer's end at each rescaling, every 64
+        ticks: the same products on the same row layout, without a new
+        matrix a tick."""
+        H = self.H
+        buf = np.empty((H + 64, H))
+        top = 64
+        buf[top:] = np.eye(H)
         log_scale = 0.0
         for k, r in enumerate(self.rows(g)):
-            top = r @ Phi + Phi[0]
-            Phi = np.vstack([top, Phi[:-1]])
+            Phi = buf[top:top + H]
+            np.add(r @ Phi, Phi[0], out=buf[top - 1])
+            top -= 1
             if k % 64 == 63:
+                Phi = buf[top:top + H]
                 sc = float(np.max(np.abs(Phi)))
                 Phi /= sc
                 log_scale += math.log(sc)
-        return Phi, log_scale
+                buf[64:] = Phi.copy()
+                top = 64
+        return buf[top:top + H].copy(), log_scale
 
     def log_rho(self, g):
         """``ln`` of the monodromy's spectral radius (per period)."""
