@@ -333,6 +333,7 @@ class _FrameMap:
         self._sine = isinstance(geom, SineGeometry)
         self._q = self._qdt = self._qc = None  # the last q, X's dtype, the constants
         self._cst = {}  # dtype -> s, F, c, c_tau, T, K_h as 0-d arrays
+        self._kdc = None  # the last float k_d, its dtype, 1 - k_d and k_d as 0-d arrays
 
     def step(self, X, q, kd):
         """One frame from state columns ``X`` (n, B); ``kd`` scalar or (B,).
@@ -370,8 +371,15 @@ class _FrameMap:
         ux, uy = se * Dy, -se * Dx
         du_u = dux * ux + duy * uy
         uKx, uKy = ux - dux * du_u, uy - duy * du_u
-        k1 = np.asarray(1.0 - kd, dt)
-        kd = np.asarray(kd, dt)
+        kc = self._kdc
+        if kc is not None and kd is kc[0] and kc[1] == dt:
+            k1, kd = kc[2], kc[3]      # a run's frames pass the same float
+        else:
+            kd0 = kd
+            k1 = np.asarray(1.0 - kd, dt)
+            kd = np.asarray(kd, dt)
+            # only a float (immutable; kept alive here, so `is` means its value)
+            self._kdc = (kd0, dt, k1, kd) if type(kd0) is float else None
 
         def vel(fx, fy):
             fn = np.sqrt(fx * fx + fy * fy)
@@ -401,8 +409,13 @@ class _FrameMap:
                 fy = FDy - keh * Dx
                 runs.append((i0, i1, vel(fx, fy)))
         v0 = runs[0][2][0]
-        Bc = np.broadcast_shapes(X.shape[1:], np.shape(v0))
-        queue = np.empty((d + N, 2) + Bc, dtype=np.result_type(X, v0))
+        # np.broadcast_shapes and np.result_type for the usual same shapes and
+        # dtypes are X's (the functions cost several us a frame)
+        Bc = X.shape[1:]
+        if np.shape(v0) != Bc:
+            Bc = np.broadcast_shapes(Bc, np.shape(v0))
+        qdt = X.dtype if getattr(v0, "dtype", None) == X.dtype else np.result_type(X, v0)
+        queue = np.empty((d + N, 2) + Bc, dtype=qdt)
         if d:
             queue[:d] = X[2 + 3 * Q:].reshape((d, 2) + X.shape[1:])
         for i0, i1, (vx, vy) in runs:
