@@ -89,10 +89,18 @@ def test_neutral_mode_is_the_shift_symmetry(user):
     assert np.allclose(rest, red, rtol=1e-8, atol=1e-12)
 
 
-def test_sine_result_and_exponent_signs():
+@pytest.fixture(scope="module")
+def sine_perfect_10():
+    """The paper design's Floquet pieces on the sine (10 grid points),
+    computed once for the two tests that read them."""
+    return periodic_stable_kd_intervals(sine_curve(), "perfect", points=10,
+                                        **_design("perfect"))
+
+
+def test_sine_result_and_exponent_signs(sine_perfect_10):
     d = _design("perfect")
     cur = sine_curve()
-    r = periodic_stable_kd_intervals(cur, "perfect", points=10, **d)
+    r = sine_perfect_10
     kd = r.intervals[0][1]
     assert r.design["ticks_per_period"] % 10 == 0
     assert abs(r.design["speed_ratio"] - 1.0) < 10 / r.design["ticks_per_period"]
@@ -104,10 +112,10 @@ def test_sine_result_and_exponent_signs():
     assert kd > ref
 
 
-def test_sine_check_agrees_with_the_stable_set():
+def test_sine_check_agrees_with_the_stable_set(sine_perfect_10):
     d = _design("perfect")
     kd, ex = sine_floquet_check("perfect", (0.1, 0.3), points=8, **d)
-    r = periodic_stable_kd_intervals(sine_curve(), "perfect", points=10, **d)
+    r = sine_perfect_10
     assert abs(kd - r.intervals[0][1]) < 1e-8
     assert ex[0] < 0 < ex[1]
 
