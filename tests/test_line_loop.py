@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from models.simulate import simulate
+from models.operators import ArmSchedule, Impedance
 from models.tasks import LinePath
 from models.users import HumanModel
 
@@ -108,6 +109,30 @@ _SCALAR_CASES = {
     "frames of 10, short human delay, stride, error scale": dict(
         k_d=0.6, initial_error=2e-3, duration=1.0, human_delay=3 * _T,
         servo_delay=3 * _T, record_stride=3, error_scale=2.0),
+    # models.operators: the tick-timing arm schedule, the servo-timing arm
+    # with the command a tick old, impedances without servo delay (the hand
+    # velocity solved every tick), one of them past kd_max (grows and is
+    # stopped), a schedule of three servo delays
+    "operator: tick-timing arm schedule": dict(
+        operator=ArmSchedule(np.linspace(0.2, 1.5, 40), 6.45, np.linspace(50.0, 300.0, 40)),
+        k_d=0.5, initial_error=1e-4, duration=1.0, divergence_bound=1.0, record_stride=1,
+        sensor_period=_T, sensor_latency=_T, human_delay=2 * _T),
+    "operator: servo-timing arm, a tick of servo delay": dict(
+        operator=ArmSchedule(1.0, 50.0, 100.0, timing="servo"), k_d=0.65,
+        initial_error=1e-4, duration=1.0, divergence_bound=1.0),
+    "operator: impedance, no servo delay": dict(
+        operator=Impedance.from_branches([("mass", 1.0), ("damper", 50.0),
+                                          ("spring", 100.0)], _T),
+        k_d=0.3, initial_error=1e-6, duration=1.0, divergence_bound=1.0, record_stride=1,
+        servo_delay=0.0, human_gain=0.0, human_delay=0.0, sensor_period=_T,
+        sensor_latency=0.0),
+    "operator: damper past kd_max, no servo delay, stopped": dict(
+        operator=Impedance.from_branches([("damper", 20.0)], _T), k_d=0.95,
+        initial_error=1e-6, duration=1.0, divergence_bound=3e-6, servo_delay=0.0,
+        human_gain=0.0, human_delay=0.0, sensor_period=_T, sensor_latency=0.0),
+    "operator: mass, three ticks of servo delay": dict(
+        operator=Impedance.from_branches([("mass", 1.5)], _T), k_d=0.3,
+        initial_error=1e-4, duration=1.0, divergence_bound=1.0, servo_delay=3 * _T),
 }
 
 
@@ -136,6 +161,51 @@ def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name):
     for key in ref.metrics:
         np.testing.assert_array_equal(fast.metrics[key], ref.metrics[key], err_msg=key)
     assert fast.options["n_ticks"] == ref.options["n_ticks"]
+    if name.endswith("stopped"):  # the case's scenario happened
+        assert ref.diverged.all() and ref.options["n_ticks"] < 300
+
+
+def test_one_member_float_hand_velocity_is_the_numpy_solve():
+    # reference: models.simulate.core._solve_hand_velocity on arrays of one
+    # member with the law of the line's direction; random forces, errors,
+    # ports (z0 < 0: a non-passive port, g decreasing, so that the bracket
+    # and bisection steps are taken) and scales, including solves that do
+    # not converge (both raise)
+    from models.fixture import _frame_terms, _velocity_single
+
+    ls = importlib.import_module("models.simulate.linescalar")
+    rng = np.random.default_rng(7)
+    D, nrm = np.array([[1.0], [0.0]]), np.array([[-0.0], [1.0]])
+    raised = 0
+    for _ in range(100):
+        c, ct, kd = rng.uniform(1e-3, 1e-2), rng.uniform(0, 1), rng.uniform(0, 0.99)
+        u = np.array([[0.0], [rng.normal() * 10.0 ** rng.uniform(-6, 0)]])
+        f = rng.normal(size=(2, 1)) * 10.0 ** rng.uniform(-2, 2)
+        z0 = rng.choice([1.0, -1.0, 1.0]) * 10.0 ** rng.uniform(-1, 5)
+        s = rng.normal() * 10.0 ** rng.uniform(-3, 3)
+        terms = _frame_terms(D, u, np.array([kd]))
+        tf = (1.0, 0.0, float(terms[1][0, 0]), float(terms[1][1, 0]), 1.0 - kd,
+              float(terms[3][0]))
+        got = ref = None
+        with np.errstate(all="ignore"):
+            try:
+                ref = float(_core._solve_hand_velocity(
+                    lambda fx: _velocity_single(fx, D, np.array([c]), np.array([ct]),
+                                                np.array([kd]), terms),
+                    f, nrm, np.array([z0]), np.array([s]), np.array([c * ct]))[0])
+            except RuntimeError:
+                pass
+            try:
+                got = ls._hand_velocity(float(f[0, 0]), float(f[1, 0]), z0, s, c * ct, tf,
+                                        c, ct, kd)
+            except RuntimeError:
+                pass
+        if ref is None:
+            assert got is None
+            raised += 1
+            continue
+        assert got == ref and np.signbit(got) == np.signbit(ref), (f, z0, s, got, ref)
+    assert 0 < raised < 30
 
 
 def test_one_member_float_law_is_velocity_single():

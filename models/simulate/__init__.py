@@ -66,7 +66,8 @@ latencies, frame lengths, noise, divergence and end-point stops).
 :func:`benchmark_simulation` (:mod:`bench.simulation`) measures it against
 the per-step scalar Python loop of the same model, in this process and split
 over worker processes.  A run of one member on the straight path with the
-canonical operator, or on the cone with the joint hold (the paper's runs of
+canonical operator (with the passive arm or a :mod:`models.operators` arm
+or impedance), or on the cone with the joint hold (the paper's runs of
 Figs. 2-5), goes through the generic tick loop on Python floats
 (:mod:`models.simulate.linescalar`, :mod:`models.simulate.conescalar`): the
 same IEEE operations in the same order, bitwise the numpy loop, at a sixth

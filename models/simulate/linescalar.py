@@ -1,18 +1,23 @@
 """The straight path's generic tick loop for one member on Python floats:
 :func:`models.simulate.core._run_path` for a batch of one on the
 :class:`~models.tasks.LinePath` with the canonical operator (the true error
-seen, no push variation, tremor or force noise), with or without the
-passive arm, no operator model, controller element, velocity lag or sensor
-noise (:func:`line_scalar_applies`).  Every quantity is the same IEEE double
-operation in the same order as the generic loop's numpy calls on arrays of
-one element (``+ - * /`` and ``sqrt`` are correctly rounded in both; the
-line needs no transcendental function and its two-component dot products
-are summed left to right there too, :func:`models.fixture._dot_c`), so the
-results are bitwise the generic loop's (tests/test_line_loop.py compares
-them); ``np.maximum``'s NaN propagation and the zero-safe divisions of
-:func:`models.fixture._unit_c` are written out.  A numpy call on one
-element costs 0.2-1 us, a float operation about 0.03 us: the straight-line
-arm runs (tests/test_robust.py) take a fraction of the generic loop's CPU.
+seen, no push variation, tremor or force noise), with or without the passive
+arm or an arm or impedance of :mod:`models.operators` (with no servo delay,
+the hand velocity solved as
+:func:`models.simulate.core._solve_hand_velocity` solves it), no controller
+element, velocity lag or sensor noise (:func:`line_scalar_applies`).  Every
+quantity is the same IEEE double operation in the same order as the generic
+loop's numpy calls on arrays of one element (``+ - * /`` and ``sqrt`` are
+correctly rounded in both; the line needs no transcendental function and its
+two-component dot products are summed left to right there too,
+:func:`models.fixture._dot_c`), so the results are bitwise the generic
+loop's (tests/test_line_loop.py compares them); ``np.maximum``'s NaN
+propagation and the zero-safe divisions of :func:`models.fixture._unit_c`
+are written out, ``hypot`` is numpy's ufunc on one number, and an operator's
+own state update (``free``, ``commit``) is its numpy code on arrays of one
+element, as in the generic loop.  A numpy call on one element costs 0.2-1 us,
+a float operation about 0.03 us: the straight-line arm runs
+(tests/test_robust.py) take a fraction of the generic loop's CPU.
 """
 
 from __future__ import annotations
@@ -35,11 +40,13 @@ def line_scalar_applies(geom, user, human, robot, sensor, B, ctl, op):
     """True when :func:`_run_line_scalar` runs the path loop (module
     docstring); the law must be the package's own (tests replace
     ``models.simulate.core._velocity_single``)."""
+    from ..operators import _ArmRuntime, _ImpedanceRuntime
     from . import core
 
     return (type(geom) is LinePath and B == 1 and user == "human"
             and human.sees == "true" and human.push_variation == 0
-            and human.tremor == 0 and human.force_noise == 0 and op is None
+            and human.tremor == 0 and human.force_noise == 0
+            and (op is None or type(op) in (_ArmRuntime, _ImpedanceRuntime))
             and not (ctl is not None and (ctl.filters or ctl.has_mass))
             and robot.lag_alpha == 1.0 and sensor.noise == 0
             and sensor.resolution == 0
@@ -85,10 +92,64 @@ def _law(f0, f1, terms, c, ct, kd):
     return ((f0 - fD0) * ct + fD0) * c, ((f1 - fD1) * ct + fD1) * c
 
 
+def _np_minimum(a, b):
+    """``np.minimum(a, b)`` of a float and a one-element array's value: a
+    NaN in either is returned, and of two equal values the second (the
+    sign of a zero: ``np.minimum(0.0, -0.0)`` is ``-0.0``)."""
+    return a if (a < b or a != a) else b
+
+
+def _np_maximum(a, b):
+    """``np.maximum(a, b)`` as :func:`_np_minimum` (``np.maximum(0.0, -0.0)``
+    is ``-0.0``)."""
+    return a if (a > b or a != a) else b
+
+
+def _hand_velocity(f0, f1, z0, s, bh, terms, c, ct, kd):
+    """:func:`models.simulate.core._solve_hand_velocity` for one member on
+    floats, its applied velocity the law (no controller element or lag):
+    the same Newton steps and bisections, the normal ``(-0.0, 1.0)`` of the
+    line (``n . v = v_0 (-0.0) + v_1``, ``f - w n`` component by
+    component)."""
+    def h(y):
+        w = z0 * y + s
+        v0, v1 = _law(f0 - w * -0.0, f1 - w * 1.0, terms, c, ct, kd)
+        return v0 * -0.0 + v1 * 1.0
+
+    v0, v1 = _law(f0 - s * -0.0, f1 - s * 1.0, terms, c, ct, kd)
+    h0 = v0 * -0.0 + v1 * 1.0
+    lo, hi = _np_minimum(0.0, h0), _np_maximum(0.0, h0)
+    den = 1.0 + z0 * bh
+    y = h0 / den if den != 0 else float(np.divide(h0, den))
+    tol = 1e-13 * (abs(h0) + float(np.hypot(v0, v1))) + 1e-300
+    skip = not math.isfinite(h0)
+    for _ in range(60):
+        g = y - h(y)
+        if abs(g) <= tol or skip:
+            return y
+        if g < 0:
+            lo = y
+        if g > 0:
+            hi = y
+        dy = 1e-7 * (abs(y) + abs(h0)) + 1e-300
+        slope = 1.0 - (h(y + dy) - h(y)) / dy
+        # g / 0 is infinite or NaN: not finite, so bisected (as numpy's)
+        yn = y - g / slope if slope != 0 else math.nan
+        if not math.isfinite(yn) or yn <= lo or yn >= hi:
+            yn = 0.5 * (lo + hi)
+        y = yn
+    g = y - h(y)
+    if not (abs(g) <= 1e3 * tol or skip):
+        raise RuntimeError(f"the hand velocity of the operator's tick did not converge "
+                           f"(member 0: residual {g:.3g} m/s)")
+    return y
+
+
 def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
-                     stride, bound, rngs, member_rng, bar):
+                     stride, bound, rngs, member_rng, bar, op=None):
     """:func:`models.simulate.core._run_path` for one member on floats (see
-    the module docstring); the same dictionary."""
+    the module docstring); the same dictionary.  ``op``: the runtime of a
+    :mod:`models.operators` arm or impedance, or None."""
     T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
     c, ct, kd = (float(P[k][0]) for k in ("c", "c_tau", "k_d"))
     Kh = float(P["human_gain"][0])
@@ -165,7 +226,22 @@ def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
         ke = Kh * eh
         g0 = push * 1.0 + ke * 0.0
         g1 = push * 0.0 + (-ke) * 1.0
-        if arm:
+        if op is not None:  # models.operators: f_op = -(z0 y + s) n
+            e_arr = np.array([e])
+            z0, s_op = op.free(k, e_arr)
+            s_op = float(s_op[0])
+            if z0 is None:  # the arm of the error before the tick
+                g0, g1 = g0 - s_op * -0.0, g1 - s_op * 1.0
+            else:
+                z0 = float(z0[0])
+                if d:  # y[k]: the command d ticks old
+                    q0, q1 = vq[0]
+                    y_op = q0 * -0.0 + q1 * 1.0
+                else:
+                    y_op = _hand_velocity(g0, g1, z0, s_op, c * ct, terms, c, ct, kd)
+                w = z0 * y_op + s_op
+                g0, g1 = g0 - w * -0.0, g1 - w * 1.0
+        elif arm:
             if e_hist is None:
                 e_hist = (e, e)
             e1, e2 = e_hist
@@ -179,6 +255,8 @@ def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
             vq.append(v)
         else:
             va0, va1 = v
+        if op is not None:  # the hand velocity of this tick
+            op.commit(k, np.array([va0 * -0.0 + va1 * 1.0]), e_arr)
         if recording:
             rec_t.append(k * T), rec_x.append(x), rec_y.append(y)
             rec_f0.append(g0), rec_f1.append(g1), rec_e.append(e), rec_s.append(s_now)
