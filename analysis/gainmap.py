@@ -262,7 +262,7 @@ def gain_map(task, user, *, x, y, method="auto", chunk_cells=65536, progress=Non
     is.  The programs (``scripts/*.py``) first keep glibc's freed heap in
     the process (:func:`analysis.heap.keep_freed_heap`, up to 64 MB kept),
     which spares the human maps' page faults (the README rcm/human map:
-    ~2 300 a map on glibc's defaults); a program calling this function gets
+    1 800-2 900 a map on glibc's defaults); a program calling this function gets
     the same by calling it once at its start, or with
     ``MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=67108864`` in
     the environment.  The results are the same either way.

@@ -325,9 +325,10 @@ def main(argv=None):
                         "set (default 5: 125 operators)")
     p.add_argument("--repeat", type=int, default=3, help="best of N (default 3)")
     p.add_argument("--maps-repeat", type=int, default=9,
-                   help="best of N for the four paper maps and their baselines "
-                        "(default 9: a map takes 5-40 ms, and on a shared machine "
-                        "a best of 3 read up to 1.5x the best of 12)")
+                   help="rounds for the four paper maps and their baselines, best "
+                        "of N per side (default 9: a map takes 5-40 ms, and on a "
+                        "shared machine a best of 3 read up to 1.5x the best of 12; "
+                        "the map and python-control alternate round by round)")
     p.add_argument("--sim-repeat", type=int, default=7,
                    help="best of N for the simulation (default 7: its batch runs "
                         "five times longer than its baseline, and on a shared "
