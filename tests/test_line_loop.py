@@ -133,6 +133,18 @@ _SCALAR_CASES = {
     "operator: mass, three ticks of servo delay": dict(
         operator=Impedance.from_branches([("mass", 1.5)], _T), k_d=0.3,
         initial_error=1e-4, duration=1.0, divergence_bound=1.0, servo_delay=3 * _T),
+    # models.controller: the force filter and the virtual mass, with the
+    # arm at the tick-rate camera, without servo delay, and diverging
+    "controller: filter and mass, arm, tick-rate camera": dict(
+        human=HumanModel.canonical().with_arm(0.5, 2.0, 100.0), k_d=0.4,
+        force_filter_hz=5.0, virtual_mass=2.0, initial_error=1e-4, duration=1.0,
+        divergence_bound=1.0, sensor_period=_T, sensor_latency=_T, human_delay=2 * _T),
+    "controller: virtual mass, no servo delay": dict(
+        virtual_mass=0.3, k_d=0.4, initial_error=1e-4, duration=1.0, servo_delay=0.0,
+        c_tau=0.9),
+    "controller: filter, diverges": dict(
+        force_filter_hz=30.0, k_d=0.9, human_gain=3000.0, initial_error=1e-4,
+        duration=3.0, divergence_bound=3e-4, servo_delay=3 * _T),
 }
 
 
@@ -161,8 +173,8 @@ def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name):
     for key in ref.metrics:
         np.testing.assert_array_equal(fast.metrics[key], ref.metrics[key], err_msg=key)
     assert fast.options["n_ticks"] == ref.options["n_ticks"]
-    if name.endswith("stopped"):  # the case's scenario happened
-        assert ref.diverged.all() and ref.options["n_ticks"] < 300
+    if name.endswith(("stopped", "diverges")):  # the case's scenario happened
+        assert ref.diverged.all() and ref.options["n_ticks"] < 300 * kw["duration"]
 
 
 def test_one_member_float_hand_velocity_is_the_numpy_solve():

@@ -22,9 +22,9 @@ __all__ = []
 _TOL_FACTOR = 1e-13  # closest-point tolerance, in wavelengths
 
 # One member on the straight path with the canonical operator (with or
-# without the arm or a models.operators arm or impedance;
-# models.simulate.linescalar.line_scalar_applies) runs on Python floats,
-# bitwise this module's loop; False forces the numpy loop.
+# without the arm, a models.operators arm or impedance, the force filter and
+# virtual mass; models.simulate.linescalar.line_scalar_applies) runs on
+# Python floats, bitwise this module's loop; False forces the numpy loop.
 _SCALAR_LINE = True
 
 
@@ -201,7 +201,8 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                                             ctl, op):
         # one member on the straight path: the same operations on floats
         return _run_line_scalar(geom, robot, sensor, user, human, P, timing,
-                                n_ticks, stride, bound, rngs, member_rng, bar, op)
+                                n_ticks, stride, bound, rngs, member_rng, bar, op,
+                                ctl)
     c, ct, kd, F, Kh = P["c"], P["c_tau"], P["k_d"], P["force"], P["human_gain"]
     s_err = sensor.error_scale
     tol = _TOL_FACTOR * getattr(geom, "wavelength", 1.0)

@@ -4,8 +4,9 @@
 seen, no push variation, tremor or force noise), with or without the passive
 arm or an arm or impedance of :mod:`models.operators` (with no servo delay,
 the hand velocity solved as
-:func:`models.simulate.core._solve_hand_velocity` solves it), no controller
-element, velocity lag or sensor noise (:func:`line_scalar_applies`).  Every
+:func:`models.simulate.core._solve_hand_velocity` solves it) or the force
+filter and virtual mass of :mod:`models.controller` (without an operator
+model), no velocity lag or sensor noise (:func:`line_scalar_applies`).  Every
 quantity is the same IEEE double operation in the same order as the generic
 loop's numpy calls on arrays of one element (``+ - * /`` and ``sqrt`` are
 correctly rounded in both; the line needs no transcendental function and its
@@ -47,7 +48,8 @@ def line_scalar_applies(geom, user, human, robot, sensor, B, ctl, op):
             and human.sees == "true" and human.push_variation == 0
             and human.tremor == 0 and human.force_noise == 0
             and (op is None or type(op) in (_ArmRuntime, _ImpedanceRuntime))
-            and not (ctl is not None and (ctl.filters or ctl.has_mass))
+            and not (op is not None and ctl is not None
+                     and (ctl.filters or ctl.has_mass))
             and robot.lag_alpha == 1.0 and sensor.noise == 0
             and sensor.resolution == 0
             and core._velocity_single is _fixture._velocity_single)
@@ -73,9 +75,10 @@ def _unit2(d0, d1):
     return 0.0, 0.0
 
 
-def _law(f0, f1, terms, c, ct, kd):
-    """:func:`models.fixture._velocity_single` with ``terms`` (eq. 8 with
-    eq. 11) of one member."""
+def _dg_unit2(f0, f1, terms, kd):
+    """The unit closed-loop direction ``D_g`` of eq. (11) of one member, as
+    :func:`models.fixture._velocity_single` and
+    :func:`models.controller._dg_unit` form it (zero where it vanishes)."""
     du0, du1, uK0, uK1, k1, kb = terms
     dot = du0 * f0 + du1 * f1
     fD0, fD1 = du0 * dot, du1 * dot
@@ -87,6 +90,13 @@ def _law(f0, f1, terms, c, ct, kd):
     gu0, gu1 = _unit2(g0, g1)
     if zero:  # gu * ~zero: times 0.0
         gu0, gu1 = gu0 * 0.0, gu1 * 0.0
+    return gu0, gu1
+
+
+def _law(f0, f1, terms, c, ct, kd):
+    """:func:`models.fixture._velocity_single` with ``terms`` (eq. 8 with
+    eq. 11) of one member."""
+    gu0, gu1 = _dg_unit2(f0, f1, terms, kd)
     dot = gu0 * f0 + gu1 * f1
     fD0, fD1 = gu0 * dot, gu1 * dot
     return ((f0 - fD0) * ct + fD0) * c, ((f1 - fD1) * ct + fD1) * c
@@ -146,10 +156,12 @@ def _hand_velocity(f0, f1, z0, s, bh, terms, c, ct, kd):
 
 
 def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
-                     stride, bound, rngs, member_rng, bar, op=None):
+                     stride, bound, rngs, member_rng, bar, op=None, ctl=None):
     """:func:`models.simulate.core._run_path` for one member on floats (see
     the module docstring); the same dictionary.  ``op``: the runtime of a
-    :mod:`models.operators` arm or impedance, or None."""
+    :mod:`models.operators` arm or impedance, or None; ``ctl``: the
+    :class:`models.controller.Controller` (force filter, virtual mass;
+    without ``op``), or None."""
     T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
     c, ct, kd = (float(P[k][0]) for k in ("c", "c_tau", "k_d"))
     Kh = float(P["human_gain"][0])
@@ -159,6 +171,15 @@ def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
     arm = human.has_arm
     M, Bd, Ka = human.arm_mass, human.arm_damping, human.arm_stiffness
     TT = T * T
+    # controller elements (models.controller): the filter's gain, the mass's
+    # factors (the generic loop's arrays, their one element)
+    filt = ctl is not None and ctl.filters
+    mass = ctl is not None and ctl.has_mass
+    if filt:
+        beta_f = ctl.filter_gain(T)
+    if mass:
+        m_e1, m_e2 = (float(a[0]) for a in ctl.mass_factors(T, P["c"], P["c_tau"]))
+    yf = vm = None
     sx0, sy0 = (float(v) for v in geom.point(geom.start))
     tx0, ty0 = (float(v) for v in geom.tangent(geom.start))
     e0 = float(P["initial_error"][0])
@@ -249,7 +270,22 @@ def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
             e_hist = (e, e1)
             g0 = g0 + fa * -0.0
             g1 = g1 + fa * 1.0
-        v = _law(g0, g1, terms, c, ct, kd)
+        if filt:  # the sensed force: y_f + beta_f (f - y_f), started at f
+            yf = (g0, g1) if yf is None else (yf[0] + beta_f * (g0 - yf[0]),
+                                              yf[1] + beta_f * (g1 - yf[1]))
+            fs0, fs1 = yf
+        else:
+            fs0, fs1 = g0, g1
+        v = _law(fs0, fs1, terms, c, ct, kd)
+        if mass:  # models.controller._mass_step, component by component
+            if vm is not None:
+                gu0, gu1 = _dg_unit2(fs0, fs1, terms, kd)
+                dv0, dv1 = vm[0] - v[0], vm[1] - v[1]
+                sd = gu0 * dv0 + gu1 * dv1
+                de = m_e1 - m_e2
+                v = (v[0] + m_e2 * dv0 + de * (gu0 * sd),
+                     v[1] + m_e2 * dv1 + de * (gu1 * sd))
+            vm = v
         if d:
             va0, va1 = vq.popleft()
             vq.append(v)
