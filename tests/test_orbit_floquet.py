@@ -112,6 +112,48 @@ def test_sine_boundary_bracketed_and_near_straight(paper_sine_boundary):
     assert "not proved" in b.proved and "crossing" in b.proved
 
 
+def test_newton_outcome_reused_only_for_the_same_inputs():
+    """_Orbit._newton keeps its outcome by the exact inputs: a repeated
+    call propagates nothing and returns the numbers of a fresh orbit object
+    (bitwise, as new arrays), a failing one raises the same error again; a
+    k_d one ulp away is computed afresh.  Circle, one frame: the orbit from
+    the straight start, and from the centre (no closest point: nan)."""
+    def orbit():
+        o = of._Orbit(of.CircleGeometry(0.02), "perfect", {}, frames=1)
+        o.props = 0
+        prop = o._propagate
+
+        def counted(*a):
+            o.props += 1
+            return prop(*a)
+
+        o._propagate = counted
+        return o
+
+    o, fresh = orbit(), orbit()
+    X0 = o.m.initial(0.0)
+    q = o.q0
+    first = o._newton(0.15, X0, q)
+    n1 = o.props
+    again = o._newton(0.15, X0, q)
+    ref = fresh._newton(0.15, X0, q)
+    assert n1 >= 1 and o.props == n1
+    for a, b, r in zip((first[0],) + first[3], (again[0],) + again[3], (ref[0],) + ref[3]):
+        assert a.tobytes() == b.tobytes() == r.tobytes() and a is not b
+    assert first[1:3] == again[1:3] == ref[1:3]
+    again[0][:] = 0.0                              # the caller's copy, not the kept one
+    assert o._newton(0.15, X0, q)[0].tobytes() == first[0].tobytes()
+    o._newton(math.nextafter(0.15, 1.0), X0, q)
+    assert o.props > n1
+    centre = np.zeros_like(X0)
+    with pytest.raises(ArithmeticError, match="no periodic orbit") as e1:
+        o._newton(0.15, centre, q)
+    n2 = o.props
+    with pytest.raises(ArithmeticError, match="no periodic orbit") as e2:
+        o._newton(0.15, centre, q)
+    assert o.props == n2 and str(e1.value) == str(e2.value)
+
+
 def test_bad_input():
     with pytest.raises(ValueError, match="k_d"):
         of.orbit_floquet(of.SineGeometry(), 1.5)
