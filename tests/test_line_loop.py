@@ -134,7 +134,9 @@ _SCALAR_CASES = {
         operator=Impedance.from_branches([("mass", 1.5)], _T), k_d=0.3,
         initial_error=1e-4, duration=1.0, divergence_bound=1.0, servo_delay=3 * _T),
     # models.controller: the force filter and the virtual mass, with the
-    # arm at the tick-rate camera, without servo delay, and diverging
+    # arm at the tick-rate camera, without servo delay (with an impedance:
+    # the hand velocity solved through the filter and the mass), and
+    # diverging
     "controller: filter and mass, arm, tick-rate camera": dict(
         human=HumanModel.canonical().with_arm(0.5, 2.0, 100.0), k_d=0.4,
         force_filter_hz=5.0, virtual_mass=2.0, initial_error=1e-4, duration=1.0,
@@ -142,6 +144,11 @@ _SCALAR_CASES = {
     "controller: virtual mass, no servo delay": dict(
         virtual_mass=0.3, k_d=0.4, initial_error=1e-4, duration=1.0, servo_delay=0.0,
         c_tau=0.9),
+    "controller and operator: filter and mass, impedance, no servo delay": dict(
+        operator=Impedance.from_branches([("mass", 1.0), ("damper", 50.0),
+                                          ("spring", 100.0)], _T),
+        force_filter_hz=10.0, virtual_mass=0.5, k_d=0.7, initial_error=1e-4,
+        duration=1.0, divergence_bound=1.0, record_stride=1, servo_delay=0.0),
     "controller: filter, diverges": dict(
         force_filter_hz=30.0, k_d=0.9, human_gain=3000.0, initial_error=1e-4,
         duration=3.0, divergence_bound=3e-4, servo_delay=3 * _T),
@@ -208,8 +215,8 @@ def test_one_member_float_hand_velocity_is_the_numpy_solve():
             except RuntimeError:
                 pass
             try:
-                got = ls._hand_velocity(float(f[0, 0]), float(f[1, 0]), z0, s, c * ct, tf,
-                                        c, ct, kd)
+                got = ls._hand_velocity(float(f[0, 0]), float(f[1, 0]), z0, s, c * ct,
+                                        lambda f0, f1: ls._law(f0, f1, tf, c, ct, kd))
             except RuntimeError:
                 pass
         if ref is None:

@@ -4,9 +4,9 @@
 seen, no push variation, tremor or force noise), with or without the passive
 arm or an arm or impedance of :mod:`models.operators` (with no servo delay,
 the hand velocity solved as
-:func:`models.simulate.core._solve_hand_velocity` solves it) or the force
-filter and virtual mass of :mod:`models.controller` (without an operator
-model), no velocity lag or sensor noise (:func:`line_scalar_applies`).  Every
+:func:`models.simulate.core._solve_hand_velocity` solves it) and the force
+filter and virtual mass of :mod:`models.controller`, no velocity lag or
+sensor noise (:func:`line_scalar_applies`).  Every
 quantity is the same IEEE double operation in the same order as the generic
 loop's numpy calls on arrays of one element (``+ - * /`` and ``sqrt`` are
 correctly rounded in both; the line needs no transcendental function and its
@@ -48,8 +48,6 @@ def line_scalar_applies(geom, user, human, robot, sensor, B, ctl, op):
             and human.sees == "true" and human.push_variation == 0
             and human.tremor == 0 and human.force_noise == 0
             and (op is None or type(op) in (_ArmRuntime, _ImpedanceRuntime))
-            and not (op is not None and ctl is not None
-                     and (ctl.filters or ctl.has_mass))
             and robot.lag_alpha == 1.0 and sensor.noise == 0
             and sensor.resolution == 0
             and core._velocity_single is _fixture._velocity_single)
@@ -115,18 +113,27 @@ def _np_maximum(a, b):
     return a if (a > b or a != a) else b
 
 
-def _hand_velocity(f0, f1, z0, s, bh, terms, c, ct, kd):
+def _mass_step2(vm, v, gu0, gu1, e1, e2):
+    """:func:`models.controller._mass_step` of one member, component by
+    component: ``v* + e2 dv + (e1 - e2) gu (gu . dv)``, ``dv = v_old - v*``."""
+    dv0, dv1 = vm[0] - v[0], vm[1] - v[1]
+    sd = gu0 * dv0 + gu1 * dv1
+    de = e1 - e2
+    return v[0] + e2 * dv0 + de * (gu0 * sd), v[1] + e2 * dv1 + de * (gu1 * sd)
+
+
+def _hand_velocity(f0, f1, z0, s, bh, applied):
     """:func:`models.simulate.core._solve_hand_velocity` for one member on
-    floats, its applied velocity the law (no controller element or lag):
-    the same Newton steps and bisections, the normal ``(-0.0, 1.0)`` of the
-    line (``n . v = v_0 (-0.0) + v_1``, ``f - w n`` component by
-    component)."""
+    floats, ``applied(f0, f1)`` the velocity applied for a sensed force (the
+    loop's filter, law and mass, without committing them): the same Newton
+    steps and bisections, the normal ``(-0.0, 1.0)`` of the line (``n . v =
+    v_0 (-0.0) + v_1``, ``f - w n`` component by component)."""
     def h(y):
         w = z0 * y + s
-        v0, v1 = _law(f0 - w * -0.0, f1 - w * 1.0, terms, c, ct, kd)
+        v0, v1 = applied(f0 - w * -0.0, f1 - w * 1.0)
         return v0 * -0.0 + v1 * 1.0
 
-    v0, v1 = _law(f0 - s * -0.0, f1 - s * 1.0, terms, c, ct, kd)
+    v0, v1 = applied(f0 - s * -0.0, f1 - s * 1.0)
     h0 = v0 * -0.0 + v1 * 1.0
     lo, hi = _np_minimum(0.0, h0), _np_maximum(0.0, h0)
     den = 1.0 + z0 * bh
@@ -160,8 +167,8 @@ def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
     """:func:`models.simulate.core._run_path` for one member on floats (see
     the module docstring); the same dictionary.  ``op``: the runtime of a
     :mod:`models.operators` arm or impedance, or None; ``ctl``: the
-    :class:`models.controller.Controller` (force filter, virtual mass;
-    without ``op``), or None."""
+    :class:`models.controller.Controller` (force filter, virtual mass), or
+    None."""
     T, d, N, L, dh = (timing[k] for k in ("T", "d", "N", "L", "dh"))
     c, ct, kd = (float(P[k][0]) for k in ("c", "c_tau", "k_d"))
     Kh = float(P["human_gain"][0])
@@ -180,6 +187,18 @@ def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
     if mass:
         m_e1, m_e2 = (float(a[0]) for a in ctl.mass_factors(T, P["c"], P["c_tau"]))
     yf = vm = None
+
+    def applied(fx0, fx1):
+        # the velocity applied over this tick for a sensed force (fx0, fx1)
+        # with no servo delay: filter, law, virtual mass (core's
+        # _applied_now, without committing the states)
+        fs0, fs1 = fx0, fx1
+        if filt and yf is not None:
+            fs0, fs1 = yf[0] + beta_f * (fx0 - yf[0]), yf[1] + beta_f * (fx1 - yf[1])
+        v = _law(fs0, fs1, terms, c, ct, kd)
+        if mass and vm is not None:
+            v = _mass_step2(vm, v, *_dg_unit2(fs0, fs1, terms, kd), m_e1, m_e2)
+        return v
     sx0, sy0 = (float(v) for v in geom.point(geom.start))
     tx0, ty0 = (float(v) for v in geom.tangent(geom.start))
     e0 = float(P["initial_error"][0])
@@ -259,7 +278,7 @@ def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
                     q0, q1 = vq[0]
                     y_op = q0 * -0.0 + q1 * 1.0
                 else:
-                    y_op = _hand_velocity(g0, g1, z0, s_op, c * ct, terms, c, ct, kd)
+                    y_op = _hand_velocity(g0, g1, z0, s_op, c * ct, applied)
                 w = z0 * y_op + s_op
                 g0, g1 = g0 - w * -0.0, g1 - w * 1.0
         elif arm:
@@ -277,14 +296,9 @@ def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
         else:
             fs0, fs1 = g0, g1
         v = _law(fs0, fs1, terms, c, ct, kd)
-        if mass:  # models.controller._mass_step, component by component
+        if mass:  # the rendered velocity, started at the first command
             if vm is not None:
-                gu0, gu1 = _dg_unit2(fs0, fs1, terms, kd)
-                dv0, dv1 = vm[0] - v[0], vm[1] - v[1]
-                sd = gu0 * dv0 + gu1 * dv1
-                de = m_e1 - m_e2
-                v = (v[0] + m_e2 * dv0 + de * (gu0 * sd),
-                     v[1] + m_e2 * dv1 + de * (gu1 * sd))
+                v = _mass_step2(vm, v, *_dg_unit2(fs0, fs1, terms, kd), m_e1, m_e2)
             vm = v
         if d:
             va0, va1 = vq.popleft()
