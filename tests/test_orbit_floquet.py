@@ -280,18 +280,17 @@ def test_frozen_bounds_circle_and_spline():
 
 @pytest.mark.slow
 def test_sine_periodicity_cli_bad_input(tmp_path):
-    """Bad options exit 2 with one line naming them, before any work."""
-    import os
-    import subprocess
-    import sys
+    """Bad options exit 2 with one line naming them, before any work (the
+    first as a new interpreter, the program's only such test; the others'
+    main() in this process, tests/_programs.py)."""
+    from _programs import run_program
 
-    script = os.path.join(os.path.dirname(__file__), os.pardir, "scripts",
-                          "sine_periodicity.py")
-    for argv, name in ((["--rel", "0.5"], "--rel"),
-                       (["--csv", str(tmp_path / "missing.csv")], "--csv"),
-                       (["--max-frames", "5"], "--max-frames"),
-                       (["--cases", "full", "--match", "no such case"], "--match")):
-        p = subprocess.run([sys.executable, script, *argv, "--out", str(tmp_path / "o")],
-                           capture_output=True, text=True, timeout=120)
+    for i, (argv, name) in enumerate(((["--rel", "0.5"], "--rel"),
+                                      (["--csv", str(tmp_path / "missing.csv")], "--csv"),
+                                      (["--max-frames", "5"], "--max-frames"),
+                                      (["--cases", "full", "--match", "no such case"],
+                                       "--match"))):
+        p = run_program("sine_periodicity.py", *argv, "--out", str(tmp_path / "o"),
+                        process=i == 0, timeout=120)
         assert p.returncode == 2, (argv, p.stderr)
         assert name in p.stderr and "Traceback" not in p.stderr
