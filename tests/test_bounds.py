@@ -453,18 +453,16 @@ def test_script_durations_and_sizes_are_bounded_up_front(script, args, text):
 
 def test_huge_human_delay_is_refused_by_every_analysis_cli(tmp_path):
     # issue 11: "--human-delay 1e6" was a 639 PiB allocation in stable_kd,
-    # margins, root_locus and gain_map; every one now exits 2 naming it
-    env = dict(os.environ, PYTHONPATH=os.path.abspath(ROOT), MPLBACKEND="Agg")
+    # margins, root_locus and gain_map; every one now exits 2 naming it.
+    # In this process (_cli; each program's new-interpreter test is in its
+    # own test file: tests/test_analysis_cli.py, tests/test_gainmap.py)
     common = ["--task", "path", "--user", "human", "--human-delay", "1e6"]
-    runs = {s: subprocess.Popen(
-        [sys.executable, os.path.join(ROOT, "scripts", s), *common, *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-        for s, extra in (("stable_kd.py", []), ("margins.py", ["--k-d", "0.08"]),
-                         ("root_locus.py", ["--out", str(tmp_path / "rl.png")]),
-                         ("gain_map.py", ["--out", str(tmp_path / "gm"), "--workers", "1"]))}
-    for script, p in runs.items():
-        _, err = p.communicate(timeout=180)
-        assert p.returncode == 2, (script, err[-300:])
+    for script, extra in (("stable_kd.py", []), ("margins.py", ["--k-d", "0.08"]),
+                          ("root_locus.py", ["--out", str(tmp_path / "rl.png")]),
+                          ("gain_map.py", ["--out", str(tmp_path / "gm"), "--workers", "1"])):
+        r = _cli(script, *common, *extra)
+        err = r.stderr
+        assert r.returncode == 2, (script, err[-300:])
         assert "Traceback" not in err
         assert "--human-delay: human_delay=1e+06 s is 300000000 ticks" in err, script
 

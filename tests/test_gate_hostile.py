@@ -3,7 +3,9 @@
 ``scripts/check_margins.py`` must exit 1 only for a design that was
 evaluated and failed: invalid input is 2 (with a one-line message naming the
 problem, never a traceback), an internal error 3.  Every hostile file runs
-the script in a subprocess, as a CI job would; they run in parallel.
+the script in a subprocess, as a CI job would; they run in parallel (the
+report-forging names and the patched internal errors run its ``main`` in
+this process).
 """
 
 import os
@@ -11,6 +13,7 @@ import subprocess
 import sys
 
 import pytest
+from _programs import run_program
 
 from analysis import gate
 from symbolic.timing import MAX_LOOP_ORDER
@@ -92,8 +95,9 @@ def test_name_with_newline_and_nul_cannot_forge_report_lines(tmp_path):
     p = tmp_path / "names.toml"
     p.write_text('[[design]]\nname = "x\\nok: PASS\\u0000\\\\"\ntask = "path"\n'
                  'user = "perfect"\nk_d = 0.5\n')
-    r = subprocess.run([sys.executable, SCRIPT, str(p)], capture_output=True, text=True,
-                       env=dict(os.environ, PYTHONPATH=os.path.abspath(ROOT)), timeout=120)
+    # in this process (tests/_programs.py; the hostile files above run the
+    # program in new interpreters)
+    r = run_program("check_margins.py", str(p))
     assert r.returncode == 1, r.stderr
     lines = r.stdout.splitlines()
     assert not any(ln.startswith("ok: PASS") for ln in lines)

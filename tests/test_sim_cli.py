@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from _programs import run_program
 
 from models.simulate import simulate
 
@@ -106,10 +107,9 @@ def test_script_runs_as_a_program():
     assert ok.returncode == 0, ok.stderr
     d = json.loads(ok.stdout)
     assert d["error_unit"] == "rad" and d["diverged"] is False
-    bad = subprocess.run(
-        [sys.executable, str(SCRIPT), "--task", "banana", "--user", "human",
-         "--k-d", "0.08", "--c-tau", "0.3"],
-        capture_output=True, text=True, cwd=ROOT, timeout=120)
+    # the refusal in this process (tests/_programs.py)
+    bad = run_program("simulate.py", "--task", "banana", "--user", "human",
+                      "--k-d", "0.08", "--c-tau", "0.3", cwd=ROOT)
     assert bad.returncode == 2
     assert bad.stderr.count("\n") == 1 and "--task" in bad.stderr
 
