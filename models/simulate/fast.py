@@ -145,11 +145,16 @@ class _LawBlock:
 class _LawTick:
     """:class:`_LawBlock` for one tick of forces ``f`` (2, B): the same
     operations in the same order on (2, B) arrays, with the gains tiled to
-    (2, B) once (the same numbers, no broadcasting in the ufuncs), the
-    ``max (1 - k_d) + k_d ||u||`` of the block test kept while the terms
-    are those of the same frame, and the degenerate blocks through
-    :func:`models.fixture._velocity_single` itself.  Returns a new array
-    each call (the servo delay line keeps it)."""
+    (2, B) once and each per-member factor of a product or quotient with a
+    (2, B) array (``D . f``, ``k_d ||f||``, ``max |D_g_i|``, ``||D_g||``,
+    ``D_g . f``) written into both rows of a (2, B) buffer before it (the
+    same numbers, so the same IEEE operations, without the ufuncs'
+    broadcasting: a (2, B) x (B,) call costs about 2.3 us against 0.9 us
+    for (2, B) x (2, B) at B = 24), the ``max (1 - k_d) + k_d ||u||`` of the
+    block test kept while the terms are those of the same frame, and the
+    degenerate blocks through :func:`models.fixture._velocity_single`
+    itself.  Returns a new array each call (the servo delay line keeps
+    it)."""
 
     def __init__(self, B, c, ct, kd):
         self.c, self.ct, self.kd = c, ct, kd
@@ -158,22 +163,61 @@ class _LawTick:
         self.k1 = 1.0 - kd  # as models.fixture._frame_terms
         self.k12 = tile(self.k1)
         self.p, self.g = np.empty((2, B)), np.empty((2, B))
-        self.a, self.fn = np.empty(B), np.empty(B)
+        # the per-member factors in both rows: a (2, B) buffer and its rows
+        self.w = np.empty((2, B))
+        self.w0, self.w1 = self.w[0], self.w[1]
+        self.fn = np.empty((2, B))
+        self.fn0, self.fn1 = self.fn[0], self.fn[1]
+        self.p0, self.p1 = self.p[0], self.p[1]
+        self.amax = np.empty(B)
         self._terms = self._kbmax = None
 
     def __call__(self, f, terms):
-        p, g, a, fn = self.p, self.g, self.a, self.fn
+        p, g, w, w0, w1, fn, fn0 = self.p, self.g, self.w, self.w0, self.w1, self.fn, self.fn0
+        p0, p1 = self.p0, self.p1
         du, uK, kb = terms[0], terms[1], terms[3]
         if terms is not self._terms:
             self._terms, self._kbmax = terms, float(np.maximum.reduce(kb))
         kbmax = self._kbmax
-        _dg_into(f, p, g, a, fn, self.k12, self.kd, du, uK)
-        fmax = float(np.maximum.reduce(fn))
+        # _dg_into: D_g = (1 - k_d) [D] f + k_d ||f|| <D> u
+        np.multiply(du, f, p)
+        np.add(p0, p1, w0)                   # D . f
+        w1[...] = w0
+        np.multiply(du, w, g)                # [D] f
+        np.multiply(self.k12, g, g)
+        np.multiply(f, f, p)
+        np.add(p0, p1, fn0)
+        np.sqrt(fn0, fn0)                    # ||f||
+        np.multiply(self.kd, fn0, w0)
+        w1[...] = w0
+        np.multiply(w, uK, p)
+        np.add(g, p, g)                      # D_g, eq. (11)
+        np.abs(g, p)
+        a = np.maximum(p0, p1, out=self.amax)  # max |D_g_i|
+        fmax = float(np.maximum.reduce(fn0))
         thr = max(4.0 * _EPS * fmax * kbmax, _TINY)
         if not (fmax < _HUGE and kbmax < _HUGE
                 and float(np.minimum.reduce(a)) > thr):
             return _velocity_single(f, du, self.c, self.ct, self.kd, terms)
-        return _velocity_into(f, p, g, a, fn, self.c2, self.ct2, np.empty(f.shape))
+        # _velocity_into: v = c ([D_g] f + c_tau (f - [D_g] f)), unit D_g
+        w0[...] = a
+        w1[...] = a
+        np.divide(g, w, g)
+        np.multiply(g, g, p)
+        np.add(p0, p1, fn0)
+        np.sqrt(fn0, fn0)
+        self.fn1[...] = fn0
+        np.divide(g, fn, g)                  # unit D_g
+        np.multiply(g, f, p)
+        np.add(p0, p1, w0)
+        w1[...] = w0
+        out = np.empty(f.shape)
+        np.multiply(g, w, p)                 # [D_g] f
+        np.subtract(f, p, out)
+        np.multiply(out, self.ct2, out)
+        np.add(out, p, out)
+        np.multiply(out, self.c2, out)       # eq. (8)
+        return out
 
 
 class _SineClosest:
