@@ -2,10 +2,13 @@
 
 ``scripts/check_margins.py`` must exit 1 only for a design that was
 evaluated and failed: invalid input is 2 (with a one-line message naming the
-problem, never a traceback), an internal error 3.  Every hostile file runs
-the script in a subprocess, as a CI job would; they run in parallel (the
-report-forging names and the patched internal errors run its ``main`` in
-this process).
+problem, never a traceback), an internal error 3.  The FIFO and the deeply
+nested file run the script in a new interpreter, as a CI job would (a read
+that blocks, or a crash of the interpreter's stack, would otherwise take the
+test process down): the two in parallel, while the other hostile files run
+the script's ``main(argv)`` in this process (tests/_programs.py: 0.15-0.2 s
+of CPU a start saved; an exception that would be a traceback fails the
+test), as do the report-forging names and the patched internal errors.
 """
 
 import os
@@ -49,21 +52,30 @@ HOSTILE = {
 }
 
 
+#: The hostile files run in a new interpreter (the others in this process).
+IN_PROCESS_UNSAFE = ("fifo", "nested_100000_deep")
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     folder = tmp_path_factory.mktemp("hostile")
-    procs = {}
+    procs, paths = {}, {}
     env = dict(os.environ, PYTHONPATH=os.path.abspath(ROOT))
     for name, (content, _, _) in HOSTILE.items():
-        path = folder / f"{name}.toml"
+        path = paths[name] = folder / f"{name}.toml"
         if content == "fifo":
             os.mkfifo(path)  # nobody ever writes to it: a blocking read hangs
         else:
             path.write_bytes(content)
-        procs[name] = subprocess.Popen([sys.executable, SCRIPT, str(path)],
-                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                       text=True, env=env)
+        if name in IN_PROCESS_UNSAFE:
+            procs[name] = subprocess.Popen([sys.executable, SCRIPT, str(path)],
+                                           stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                           text=True, env=env)
     out = {}
+    for name in HOSTILE:  # while the new interpreters start
+        if name not in procs:
+            r = run_program("check_margins.py", str(paths[name]))
+            out[name] = (r.returncode, r.stdout, r.stderr)
     for name, p in procs.items():
         try:
             stdout, stderr = p.communicate(timeout=120)
