@@ -152,6 +152,21 @@ def tick_ages(servo_delay_ticks, sensor_ticks, latency_frames):
     return d + L * N + np.arange(N)
 
 
+def _law_coefficients(eps, ct, derivatives=True):
+    """``(a_t, a_r)`` of :func:`_rates` (``n = a_t sin(delta) + a_r
+    cos(delta)``) and, with ``derivatives``, their derivatives in ``eps``:
+    the one place these operations are written, so :func:`_rates`,
+    :func:`_rate_n` and :func:`_rate_n_dn` give the same numbers."""
+    q = 1.0 + eps * eps
+    at = (1.0 + ct * eps * eps) / q
+    ar = -(1.0 - ct) * eps / q
+    if not derivatives:
+        return at, ar
+    dat = 2.0 * eps * (ct - 1.0) / (q * q)
+    dar = -(1.0 - ct) * (1.0 - eps * eps) / (q * q)
+    return at, ar, dat, dar
+
+
 def _rates(eps, delta, ct):
     """``(e'/V, sigma'/V)`` of the law on the circle and their derivatives.
 
@@ -159,11 +174,7 @@ def _rates(eps, delta, ct):
     ``kappa e = 0``; the ``1/(1 + kappa e)`` factor is the separate term
     ``-kappa e`` of the linearisation).
     """
-    q = 1.0 + eps * eps
-    at = (1.0 + ct * eps * eps) / q
-    ar = -(1.0 - ct) * eps / q
-    dat = 2.0 * eps * (ct - 1.0) / (q * q)
-    dar = -(1.0 - ct) * (1.0 - eps * eps) / (q * q)
+    at, ar, dat, dar = _law_coefficients(eps, ct)
     s, c = np.sin(delta), np.cos(delta)
     n = at * s + ar * c
     dn_de = dat * s + dar * c
@@ -206,9 +217,7 @@ def _rates_true_push(eps, delta, ct, h=1e-6):
 def _rate_n(eps, delta, ct):
     """``n`` of :func:`_rates` alone (the same operations, so the same
     numbers): the steady offset's root search needs no derivatives."""
-    q = 1.0 + eps * eps
-    at = (1.0 + ct * eps * eps) / q
-    ar = -(1.0 - ct) * eps / q
+    at, ar = _law_coefficients(eps, ct, derivatives=False)
     s, c = np.sin(delta), np.cos(delta)
     return at * s + ar * c
 
@@ -224,11 +233,7 @@ _RATE_N = {_rates: _rate_n, _rates_true_push: _rate_n_true_push}
 
 def _rate_n_dn(eps, delta, ct):
     """``(n, dn/deps)`` of :func:`_rates` alone (the same operations)."""
-    q = 1.0 + eps * eps
-    at = (1.0 + ct * eps * eps) / q
-    ar = -(1.0 - ct) * eps / q
-    dat = 2.0 * eps * (ct - 1.0) / (q * q)
-    dar = -(1.0 - ct) * (1.0 - eps * eps) / (q * q)
+    at, ar, dat, dar = _law_coefficients(eps, ct)
     s, c = np.sin(delta), np.cos(delta)
     return at * s + ar * c, dat * s + dar * c
 
