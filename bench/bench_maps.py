@@ -154,7 +154,18 @@ def _cpu_per_call(fn, loops=200, repeat=7):
     return best / loops
 
 
-def numpy_costs(n=8192):
+#: Best of how many runs a :func:`numpy_costs` figure is (at most).
+COST_REPEAT = 7
+
+
+def _cost_repeat(repeat):
+    """The runs of a :func:`numpy_costs` figure for a measurement of
+    ``repeat`` rounds: as many, at most :data:`COST_REPEAT` (a smoke run of
+    one round measures each cost once)."""
+    return min(COST_REPEAT, max(1, int(repeat)))
+
+
+def numpy_costs(n=8192, repeat=COST_REPEAT):
     """numpy's costs on this machine, measured now (CPU time, in cache).
 
     ``call_s``: the least CPU time of a numpy call on one element (multiply,
@@ -164,13 +175,15 @@ def numpy_costs(n=8192):
     of complex ``abs``, ``log`` and ``sqrt``, ``a`` the cheaper of complex
     ``angle`` and ``exp``, ``fft`` a complex FFT of length 128 per element
     and ``log2`` of the length.  Each the best of several runs: lower bounds
-    of what the kernels pay (larger arrays leave the cache).
+    of what the kernels pay (larger arrays leave the cache): the best of
+    ``repeat`` runs.
     """
     rng = np.random.default_rng(0)
     x1 = rng.random(1) + 0.5
     z1 = x1 + 1j * x1
-    call = min(_cpu_per_call(lambda: x1 * x1), _cpu_per_call(lambda: x1 + x1),
-               _cpu_per_call(lambda: np.abs(z1)))
+    call = min(_cpu_per_call(lambda: x1 * x1, repeat=repeat),
+               _cpu_per_call(lambda: x1 + x1, repeat=repeat),
+               _cpu_per_call(lambda: np.abs(z1), repeat=repeat))
     loops = max(4, 40 * 8192 // n)  # about the same CPU time for every n
     x = rng.random(n) + 0.5
     y = rng.random(n) + 0.5
@@ -178,13 +191,14 @@ def numpy_costs(n=8192):
     w = y + 1j * x
 
     def per(fn):
-        return max(_cpu_per_call(fn, loops=loops) - call, 0.0) / n
+        return max(_cpu_per_call(fn, loops=loops, repeat=repeat) - call, 0.0) / n
 
     f = min(per(lambda: np.abs(z)), per(lambda: np.log(x)), per(lambda: np.sqrt(x)))
     a = min(per(lambda: np.angle(z)), per(lambda: np.exp(z)))
     K = 128
     zz = z.reshape(-1, K)
-    fft = max(_cpu_per_call(lambda: np.fft.fft(zz, axis=1), loops=max(2, loops // 2))
+    fft = max(_cpu_per_call(lambda: np.fft.fft(zz, axis=1), loops=max(2, loops // 2),
+                            repeat=repeat)
               - call, 0.0) / (
         n * math.log2(K))
     return {"call_s": call, "c": per(lambda: z * w), "r": per(lambda: x * y), "f": f,
@@ -209,7 +223,8 @@ def map_floor(task, user, x, y, y_spacing, map_cpu_s, repeat=3, costs=None):
     cache, 8192 elements; and 65536 elements, the size of the kernels'
     working arrays, out of the first-level cache: ``numpy_floor_ms_65536``),
     measured now when None; measured again after the profiled runs, the
-    smaller of the two kept (a shared machine's load raises them).  A
+    smaller of the two kept (a shared machine's load raises them); each
+    cost the best of ``repeat`` runs, at most :data:`COST_REPEAT`.  A
     stage's ``floor_ms`` is the smaller of its priced work (``priced_ms``)
     and its measured CPU time (priced above measured: the costs were taken
     under more load than the stage ran; ``priced_above_measured`` names
@@ -218,7 +233,9 @@ def map_floor(task, user, x, y, y_spacing, map_cpu_s, repeat=3, costs=None):
     from analysis import polyprofile
     from analysis.gainmap import gain_map
 
-    costs, costs_big = (numpy_costs(), numpy_costs(65536)) if costs is None else costs
+    cr = _cost_repeat(repeat)
+    costs, costs_big = (numpy_costs(repeat=cr), numpy_costs(65536, repeat=cr)) \
+        if costs is None else costs
     best = None
     for _ in range(max(1, repeat)):
         with polyprofile.profiled() as rec:
@@ -228,8 +245,8 @@ def map_floor(task, user, x, y, y_spacing, map_cpu_s, repeat=3, costs=None):
         if best is None or cpu < best[0]:
             best = (cpu, wall, rec)
     cpu, wall, rec = best
-    costs, costs_big = _min_costs(costs, numpy_costs()), _min_costs(costs_big,
-                                                                   numpy_costs(65536))
+    costs, costs_big = _min_costs(costs, numpy_costs(repeat=cr)), _min_costs(
+        costs_big, numpy_costs(65536, repeat=cr))
     size = int(m.stable.size)
     stages = {}
     floor_s = floor_big = 0.0
@@ -547,7 +564,8 @@ def bench_maps(n=200, repeat=3, control_cells=100, eig_cells=1500, library_defau
     from analysis import heap
 
     flops = machine_flops_per_s()
-    costs = (numpy_costs(), numpy_costs(65536))
+    cr = _cost_repeat(repeat)
+    costs = (numpy_costs(repeat=cr), numpy_costs(65536, repeat=cr))
     before = heap.heap_setting()
     default = None
     if library_default and not before["kept"] and not before["malloc_env"]:

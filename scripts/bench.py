@@ -328,7 +328,9 @@ def main(argv=None):
                    help="rounds for the four paper maps and their baselines, best "
                         "of N per side (default 9: a map takes 5-40 ms, and on a "
                         "shared machine a best of 3 read up to 1.5x the best of 12; "
-                        "the map and python-control alternate round by round)")
+                        "the map and python-control alternate round by round; "
+                        "the floor's numpy costs are each the best of as many "
+                        "runs, at most 7)")
     p.add_argument("--sim-repeat", type=int, default=7,
                    help="best of N for the simulation (default 7: its batch runs "
                         "five times longer than its baseline, and on a shared "
