@@ -44,6 +44,7 @@ import numpy as np  # noqa: E402
 from analysis._cli import (  # noqa: E402
     Parser, add_progress_option, out_or_exit, progress_wanted, exit_main)
 from analysis.io import OutputSet, atomic_write_bytes, atomic_write_text  # noqa: E402
+from analysis.mapfiles import _no_layout_engine  # noqa: E402
 from analysis.paper_readings import PAPER_TABLES, error_readings  # noqa: E402
 from analysis.plotting import plot_rcm_views  # noqa: E402
 from models.params import PAPER_KD, PIXEL_AREA, paper_design  # noqa: E402
@@ -106,6 +107,7 @@ def _rcm_figures(outputs, runs, plt):
                      f" final cone-angle error "
                      f"{math.degrees(float(m['final_error'])):.3f} deg")
         fig.tight_layout()
+        _no_layout_engine(fig)
         outputs.savefig(f"{name}.png", fig, dpi=120)
         plt.close(fig)
 
@@ -125,6 +127,7 @@ def _rcm_error_figure(outputs, runs, offset_runs, plt):
     ax.set_title("RCM task: from the cone (solid) and from a 2 deg offset (dashed)")
     ax.legend(fontsize=8)
     fig.tight_layout()
+    _no_layout_engine(fig)
     outputs.savefig("rcm_error.png", fig, dpi=120)
     plt.close(fig)
 
@@ -142,6 +145,7 @@ def _path_error_figure(outputs, batches, plt):
     axes[0].set_ylabel("|distance to the path| (mm)")
     fig.suptitle("Path task, cooperative: tool distance from the sine path")
     fig.tight_layout()
+    _no_layout_engine(fig)
     outputs.savefig("path_error.png", fig, dpi=120)
     plt.close(fig)
 
