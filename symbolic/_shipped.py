@@ -4,7 +4,7 @@ symbolic.cache.write_shipped() from the sympy derivation (sympy 1.14.0).
 Do not edit: a change of symbolic/derive.py or symbolic/timing.py makes it
 stale (unused) until it is written again."""
 
-ENTRIES = {'path-human': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24dbb28988ef44d5d18741f82bdd10328a8d054',
+ENTRIES = {'path-human': {'key': {'derive_sha256': 'f0e946fb1a0af220a02b5f73c9f655bc4dae62dddfdf5dd26af222a70259e4f3',
                         'format': 1,
                         'task': 'path',
                         'user': 'human'},
@@ -16,8 +16,8 @@ ENTRIES = {'path-human': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24d
                             'coefficients_name': '_lambdifygenerated',
                             'rotation': None,
                             'rotation_name': None},
-                'sha256': '1e324b74695a35fe7aecdfbd9af22d33e2c8e3ba2ad6a43b70edbe3a1754f26b'},
- 'path-perfect': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24dbb28988ef44d5d18741f82bdd10328a8d054',
+                'sha256': '684a4b3e9360e1943c166797bf3bb850ef7344182ef0900970cd7a0decfff312'},
+ 'path-perfect': {'key': {'derive_sha256': 'f0e946fb1a0af220a02b5f73c9f655bc4dae62dddfdf5dd26af222a70259e4f3',
                           'format': 1,
                           'task': 'path',
                           'user': 'perfect'},
@@ -29,8 +29,8 @@ ENTRIES = {'path-human': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24d
                               'coefficients_name': '_lambdifygenerated',
                               'rotation': None,
                               'rotation_name': None},
-                  'sha256': '5d4c8c35a026ebe59afa81412de9e6cd1b0f4c98529c624c9b1a5e79bed2d04f'},
- 'rcm-human': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24dbb28988ef44d5d18741f82bdd10328a8d054',
+                  'sha256': '671a61268eaeac9aec389b8696f3d55573246fa88b22e47816e9088621ea05c1'},
+ 'rcm-human': {'key': {'derive_sha256': 'f0e946fb1a0af220a02b5f73c9f655bc4dae62dddfdf5dd26af222a70259e4f3',
                        'format': 1,
                        'task': 'rcm',
                        'user': 'human'},
@@ -47,8 +47,8 @@ ENTRIES = {'path-human': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24d
                                        '    return 2*sin(x1)*cos(age*x0 + '
                                        'x1)/(F*T*c)\n',
                            'rotation_name': '_lambdifygenerated'},
-               'sha256': '50f042ab6dc4bbe97596dd2cdc35aea369d680143c613bcac337caa759a2076f'},
- 'rcm-perfect': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24dbb28988ef44d5d18741f82bdd10328a8d054',
+               'sha256': '84fe41eaa7d16432744c1fb25fb916ac24269a7bea2e29ceeb7a4f34a9f27c5c'},
+ 'rcm-perfect': {'key': {'derive_sha256': 'f0e946fb1a0af220a02b5f73c9f655bc4dae62dddfdf5dd26af222a70259e4f3',
                          'format': 1,
                          'task': 'rcm',
                          'user': 'perfect'},
@@ -65,4 +65,4 @@ ENTRIES = {'path-human': {'key': {'derive_sha256': 'bfe53fbaad65b25d03df810bf24d
                                          '    return 2*sin(x1)*cos(age*x0 + '
                                          'x1)/(F*T*c)\n',
                              'rotation_name': '_lambdifygenerated'},
-                 'sha256': '8d5d1dcbde982c603d4c388612dfe553d9f2886ae833faceee83bf003bb8810a'}}
+                 'sha256': 'a70c6689cc65e7be25fcf2772fa4eb588eebc5439d29b5ca175eeb0d6c11a006'}}

@@ -473,6 +473,47 @@ DELTA = sp.Symbol("Delta", real=True)
 
 
 @functools.lru_cache(maxsize=None)
+def _rotation_factor(dyn, static, sym):
+    """``kappa = (1 / (T static)) int_0^T dyn d tau`` with ``sym`` (the
+    reference's rate) replaced by ``alpha / T``; ``1`` where ``static`` is 0
+    (:func:`rotating_frame`).
+
+    Cached on the expressions (sympy's structural equality): the human and
+    the perfect user of a task have the same ``beta_m(tau)``, whose
+    integration and simplification are ~0.5 s of CPU."""
+    if static == 0:
+        return sp.Integer(1)
+    k = sp.simplify(sp.integrate(dyn, (tau, 0, T)) / (T * static))
+    return sp.simplify(k.subs(sym, alpha / T))
+
+
+@functools.lru_cache(maxsize=None)
+def _product_and_series(k_m):
+    """The product form of ``kappa_m`` (checked equal to it) and its series
+    to first order in ``alpha`` at the turn ``Delta = alpha A_m``
+    (:func:`rotating_frame`; cached on ``kappa_m`` as
+    :func:`_rotation_factor`).
+
+    Raises
+    ------
+    RuntimeError
+        If the product form is not ``kappa_m``.
+    """
+    from sympy.simplify.fu import TR9
+
+    k_prod = sp.factor(TR9(sp.expand_trig(k_m))) if k_m != 1 else k_m
+    if sp.simplify(sp.expand_trig(k_prod - k_m)) != 0:
+        raise RuntimeError(f"product form {k_prod} != {k_m}")
+    if k_m != 1:
+        at_turn = sp.expand_trig(sp.expand(k_m.subs(A_m, DELTA / alpha)))
+        ser = sp.series(at_turn, alpha, 0, 2).removeO()
+        k_ser = sp.simplify(ser)
+    else:
+        k_ser = k_m
+    return k_prod, k_ser
+
+
+@functools.lru_cache(maxsize=None)
 def rotating_frame(task, user):
     r"""Per-tick rotation factors of the loop gains, derived from the law.
 
@@ -571,25 +612,9 @@ def rotating_frame(task, user):
             raise RuntimeError(f"{task}/{user}: {dyn} at zero age is not the "
                                f"static coefficient {static}")
 
-    def factor(dyn, static):
-        if static == 0:
-            return sp.Integer(1)
-        k = sp.simplify(sp.integrate(dyn, (tau, 0, T)) / (T * static))
-        return sp.simplify(k.subs(sym, alpha / T))
-
-    k_m = factor(b_m, lin.beta_m)
-    k_h = factor(b_h, lin.beta_h)
-    from sympy.simplify.fu import TR9
-
-    k_prod = sp.factor(TR9(sp.expand_trig(k_m))) if k_m != 1 else k_m
-    if sp.simplify(sp.expand_trig(k_prod - k_m)) != 0:
-        raise RuntimeError(f"product form {k_prod} != {k_m}")
-    if k_m != 1:
-        at_turn = sp.expand_trig(sp.expand(k_m.subs(A_m, DELTA / alpha)))
-        ser = sp.series(at_turn, alpha, 0, 2).removeO()
-        k_ser = sp.simplify(ser)
-    else:
-        k_ser = k_m
+    k_m = _rotation_factor(b_m, lin.beta_m, sym)
+    k_h = _rotation_factor(b_h, lin.beta_h, sym)
+    k_prod, k_ser = _product_and_series(k_m)
     return RotatingFrame(task, user, rate, v0, sym, val, b_e, b_m, b_h,
                          k_m, k_h, k_prod, k_ser)
 
