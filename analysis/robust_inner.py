@@ -52,7 +52,70 @@ def _cell_parts(Ta, Tb, ea, eb, d, k):
     ``k2a, k2b`` = ``sum_k k^2 |c_0|``, ``k1b0`` = ``sum_k k |b_0|``,
     ``babs`` a bound of ``|b(e^{jw}; u)|`` over the cell and every ``w``,
     ``rnd`` a rounding allowance of the evaluation and ``mass`` (C, d) the
-    nonlinear mass per axis (the split rule)."""
+    nonlinear mass per axis (the split rule).
+
+    The allowance ``rnd = 32 K eps sum|c| (1 + k_max)`` (``eps = 2^-52``,
+    ``sum|c|`` over every term of both polynomials, ``k = 0 .. k_max``,
+    ``K = k_max + 1 >= 2``) enters :func:`_inner`'s disc as ``rnd (1 +
+    |g|)``.
+
+    **Assumption** (the one fact outside IEEE double arithmetic, rounding to
+    nearest): the grid values ``E_k = np.exp(1j * y)`` at the arguments
+    ``y = fl(k w)`` the code forms (:func:`_grid_mid`, and the refined rows'
+    ``np.exp(1j * np.outer(w, k))`` in :func:`_inner`; ``1j * y`` is exactly
+    ``0 + j y``) have real and imaginary parts within ``L = 8`` ulp of ``cos
+    y`` and ``sin y`` (the ulp of the correctly rounded value, glibc's
+    measure).  numpy's complex ``exp`` is ``npy_cexp``: the C library's
+    ``cexp`` where the build found it, else numpy's own (FreeBSD msun) from
+    ``cos`` and ``sin``; glibc's manual ("Known Maximum Errors in Math
+    Functions") lists for x86_64 at most 2 ulp (real part) and 1 ulp
+    (imaginary part) for ``cexp`` and 1 ulp for ``sin`` and ``cos``.  On
+    this machine (glibc 2.36, numpy 2.4, no AVX-512) the values equal
+    ``math.cos``/``math.sin`` bit for bit (the 128 x 601 level-0 grid) and
+    lie within 0.51 ulp of the exact values (measured on the grids and
+    ``k`` ranges the code uses).  tests/test_rounding_assumptions.py
+    measures the same calls against mpmath at 50 digits and fails on a
+    platform whose ``exp`` exceeds ``L``, rather than letting it certify.
+
+    **Derivation** (``u = 2^-53``, ``m = k_max >= 1``, ``S = sum |a| + |g|
+    sum |b|`` over every term at a gain ``g``, so ``rnd (1 + |g|) >= 64 K (1
+    + m) u S = 64 (1 + m)^2 u S``).  The proof in :func:`_inner` needs the
+    disc to hold, besides the family's own bounds, the following, each in
+    units of ``u S``:
+
+    1. the grid values: ``|E_k - e^{jkw}| <= (sqrt(2) L + 4k) u`` (the
+       assumption, and ``|fl(kw) - kw| <= u k w < 4 k u`` for ``w < 3.2``):
+       ``sqrt(2) L + 4m``;
+    2. the complex inner products over ``k`` (einsum, any order, with or
+       without FMA: real and imaginary parts are real inner products of
+       length ``2K``, within ``gamma_{2K}`` of the sums of magnitudes,
+       Higham eq. 3.5, ``|E_k| <= 1 + sqrt(2) L u``): ``2.9 K``;
+    3. ``F = FA + g FB`` (one product and one sum a part): 3;
+    4. the frequency generator ``r_w (dA + g dB)`` (items 1-3 with ``k |c|``
+       for ``|c|``, times ``r_w <= pi / 256``) and its product:
+       ``0.013 m (sqrt(2) L + 7m + 6)``;
+    5. the sums that form the radius ``R`` (at most 16 + 7 terms) and the
+       support gaps (``d + 1`` generators, ``d`` the cell's axes): within
+       ``gamma_{32 + d}`` of their magnitudes, ``2 S (1 + r_w m + (r_w
+       m)^2)``, plus ``gamma_{32 + d}`` of the family's bounds, the
+       allowance itself and ``sag`` in ``R`` (counted as at most ``S``: they
+       are orders of magnitude below it):
+       ``(64 + 2d) (1 + 0.013 m + 0.0002 m^2) + 32 + d``;
+    6. the rows' frequency coverage: the rows are floats ``w +- r_w``
+       (initial ``(2i+1) r_w0``, ``r_w0 = fl(pi)/256`` exact; each split
+       rounds ``w +- r_w/2`` once, by at most ``u (pi + pi/256) < 3.2 u``,
+       at most 24 levels), so every ``w`` in ``[0, pi]`` lies within ``25
+       * 3.2 u + (pi - fl(pi)) < 82 u`` of a row, where the polynomial
+       differs by at most that times ``sum k |c| <= m S``: ``82 m``.
+
+    With ``L = 8`` the sum is below ``117 + 3d + (90 + 0.03 d) m + (0.11 +
+    0.0004 d) m^2`` against ``64 (1 + m)^2``: covered for ``m = 1`` with
+    ``d <= 8`` axes (by 1.12x at ``d = 8``) and for ``m >= 2`` with ``d <=
+    90`` (2.5x at ``m = 3``, ``d = 4``; 7.4x at ``m = 10``; 32x at ``m =
+    47``); ``L`` may be 35 ulp at ``m = 1``, ``d = 4`` (more for larger
+    ``m``).  The test checks items 1 and 6 against mpmath and exact
+    rationals, and the allowance against this
+    sum for ``K = 2 .. 601`` (``MAX_LOOP_ORDER`` 600)."""
     C, K = Ta.shape[0], Ta.shape[-1]
     deg = _simplex_of(Ta.shape[1], d)["deg"]               # (nalpha, d)
     tot = deg.sum(axis=1)

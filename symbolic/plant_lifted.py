@@ -10,6 +10,7 @@ Part of :mod:`symbolic.plants`, whose
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
@@ -39,6 +40,107 @@ def _merged_tables(chi_exps, N, nt, r, unit_kappa):
     return merge(p0, True), merge(q, unit_kappa)
 
 
+@functools.lru_cache(maxsize=None)
+def _cyclotomic(N):
+    """The cyclotomic polynomial ``Phi_N`` (integer coefficients, lowest
+    degree first), exactly: ``(x^N - 1) / prod_{d | N, d < N} Phi_d`` by
+    exact division by monic integer polynomials (tested against sympy's
+    ``cyclotomic_poly``)."""
+    num = [-1] + [0] * (N - 1) + [1]
+    for d in range(1, N):
+        if N % d == 0:
+            den = _cyclotomic(d)
+            q = [0] * (len(num) - len(den) + 1)
+            for i in range(len(q) - 1, -1, -1):  # monic divisor: integer quotient
+                c = q[i] = num[i + len(den) - 1]
+                for j, b in enumerate(den):
+                    num[i + j] -= c * b
+            if any(num[:len(den) - 1]):  # pragma: no cover (Phi_d divides x^N - 1)
+                raise AssertionError(f"Phi_{d} does not divide x^{N} - 1")
+            num = q
+    return tuple(num)
+
+
+@functools.lru_cache(maxsize=None)
+def _reduction(N):
+    """Rows ``x^j mod Phi_N`` for ``j < N`` (an ``(N, phi(N))`` list of
+    Python integers): the remainder of ``sum_j v_j x^j`` is ``v @ R``."""
+    phi = _cyclotomic(N)
+    deg = len(phi) - 1
+    rows, r = [], [1] + [0] * (deg - 1)
+    for _ in range(N):
+        rows.append(tuple(r))
+        top = r[-1]  # x r = x (r_0 .. r_{deg-1}) minus top Phi_N (monic)
+        r = [0] + r[:-1]
+        r = [a - top * b for a, b in zip(r, phi)]
+    return tuple(rows)
+
+
+def _int_matrix(rows, bound):
+    """``rows`` as an int64 array when every integer the caller forms stays
+    within ``bound < 2^63`` (exact), else an object array of Python
+    integers (exact, slower)."""
+    return np.array(rows, dtype=np.int64 if bound < 2 ** 63 else object)
+
+
+def _product_table(chi_exps, N):
+    r"""The coefficients ``C_n`` of ``E(w) = prod_{k=1}^{N-1} chi(omega^k w)
+    = sum_n C_n gamma^n w^{e(n)}`` (:func:`_lifted_tables`): a dict
+    multi-index ``n`` -> Python integer (zeros included), in the order of
+    the dynamic programming over ``k``.
+
+    Exact, in integers: each ``C_n = sum_j v_j omega^j`` is held as its
+    integer vector ``v`` in ``Z[x]/(x^N - 1)`` (``x = omega``), so that the
+    factor ``omega^{k e_t}`` of a step is a cyclic shift of ``v`` (no
+    rounding; every entry is a count of paths, ``sum_j v_j`` the multinomial
+    coefficient of ``n``).  Every ``C_n`` is a rational integer (``E`` is
+    invariant under the Galois automorphisms ``omega -> omega^g``, which
+    permute the factors); this is not assumed but proved per entry: ``v``
+    reduced modulo the cyclotomic polynomial ``Phi_N`` (monic, integer
+    coefficients: an exact integer remainder, :func:`_cyclotomic`), the
+    minimal polynomial of ``omega``, must be a constant, which is then
+    ``C_n`` (``Z[omega] = Z[x]/(Phi_N)``); any other remainder raises.  The
+    integers are int64 where the multinomial coefficients bound them below
+    ``2^63``, else Python integers.
+
+    (Until audit15 the DP ran in complex floating point and each entry was
+    rounded and checked to ``1e-6 |C_n|``: that raised from ``N = 42`` on
+    (three terms; ``N = 26`` with the arm's six), and above ``2^53`` it
+    returned wrong integers without raising; tests/test_rounding_assumptions.py.
+    The package's configurations have ``N <= 10``, where both agree.)
+    """
+    T = len(chi_exps)
+    # the largest multinomial coefficient of N - 1 over T terms bounds every
+    # entry of every v (entries are non-negative path counts)
+    q_, r_ = divmod(N - 1, T)
+    top = math.factorial(N - 1) // (math.factorial(q_ + 1) ** r_
+                                     * math.factorial(q_) ** (T - r_))
+    R = _reduction(N)
+    rmax = max(abs(x) for row in R for x in row)
+    dt = np.int64 if top < 2 ** 62 else object
+    index = [(0,) * T]
+    V = np.zeros((1, N), dtype=dt)
+    V[0, 0] = 1
+    for k in range(1, N):
+        new = {}
+        tgt = [[] for _ in range(T)]
+        for n in index:  # the same multi-index order as the former float DP
+            for t in range(T):
+                m = n[:t] + (n[t] + 1,) + n[t + 1:]
+                tgt[t].append(new.setdefault(m, len(new)))
+        Vn = np.zeros((len(new), N), dtype=dt)
+        for t, e in enumerate(chi_exps):
+            # v omega^{k e}: x^j -> x^{j + k e mod N}; each t's targets distinct
+            Vn[tgt[t]] += np.roll(V, (k * e) % N, axis=1)
+        index, V = list(new), Vn
+    # remainders modulo Phi_N: |v @ R| <= (sum_j v_j) max |R| <= top rmax
+    Rm = _int_matrix(R, top * rmax if dt is np.int64 else 2 ** 63)
+    rem = (V if Rm.dtype == V.dtype else V.astype(object)) @ Rm
+    if np.any(rem[:, 1:] != 0):  # pragma: no cover (a bug: C_n is an integer)
+        raise AssertionError("lifted table entry is not a rational integer")
+    return {n: int(c) for n, c in zip(index, rem[:, 0])}
+
+
 @functools.lru_cache(maxsize=64)
 def _lifted_tables(chi_exps, N, nt, r):
     r"""Integer tables of the lifted polynomial (see :func:`_lifted_coefficients`).
@@ -46,34 +148,15 @@ def _lifted_tables(chi_exps, N, nt, r):
     ``chi_exps`` the exponents ``e_t`` of the formal terms ``gamma_t w^{e_t}``
     of the tick-rate polynomial ``chi``; ``E(w) = prod_{k=1}^{N-1} chi(omega^k
     w) = sum_n C_n gamma^n w^{e(n)}`` over multi-indices ``n`` (``sum n_t =
-    N - 1``), ``omega = exp(2 pi i / N)``, by dynamic programming over ``k``.
-    Every ``C_n`` is a rational integer (``E`` is invariant under the Galois
-    automorphisms ``omega -> omega^g``, which permute the factors), so the
-    floating-point sums are rounded to integers and checked.
+    N - 1``), ``omega = exp(2 pi i / N)``, by dynamic programming over ``k``
+    (:func:`_product_table`), exact.
 
     Returns ``(p0, q)``: lists of ``(z_exponent, n, i, int)``, ``i`` the tick
     of the frame (``None`` for ``p0``), with the sign ``(-1)^{(N-1) nt}``
     included.
     """
-    T = len(chi_exps)
-    w = np.exp(2j * np.pi * np.arange(N) / N)
-    states = {(0,) * T: 1.0 + 0j}
-    for k in range(1, N):
-        new = {}
-        for n, C in states.items():
-            for t, e in enumerate(chi_exps):
-                m = n[:t] + (n[t] + 1,) + n[t + 1:]
-                new[m] = new.get(m, 0j) + C * w[(k * e) % N]
-        states = new
+    E = _product_table(chi_exps, N)
     sign = -1 if ((N - 1) * nt) % 2 else 1
-
-    def integer(C):
-        v = round(C.real)
-        if abs(C - v) > 1e-6 * max(1.0, abs(C)):  # pragma: no cover (a bug)
-            raise AssertionError(f"lifted table entry {C} is not an integer")
-        return int(v)
-
-    E = {n: integer(C) for n, C in states.items()}
     E = {n: v for n, v in E.items() if v}
     expo = {n: sum(c * e for c, e in zip(n, chi_exps)) for n in E}
     p0 = {}
