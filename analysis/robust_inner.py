@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from .robust_family import _EPS, _simplex_of
+from .robust_family import _EPS, NoFamily, _simplex_of
 
 __all__ = []
 
@@ -39,6 +39,13 @@ _MIN_CELL = 1e-7
 #: Nonlinear Chebyshev terms per operator cell kept frequency-coherent (the
 #: rest enter the remainder by their absolute sums).
 _COHERENT = 16
+
+
+def _allowance_derived(K, d):
+    """True where :func:`_cell_parts`' rounding allowance is derived (its
+    docstring, items 1-6: ``K >= 2`` terms, ``d <= 8`` axes at ``K = 2``,
+    ``d <= 90`` above)."""
+    return K >= 2 and d <= (8 if K == 2 else 90)
 
 
 def _cell_parts(Ta, Tb, ea, eb, d, k):
@@ -115,8 +122,14 @@ def _cell_parts(Ta, Tb, ea, eb, d, k):
     47``); ``L`` may be 35 ulp at ``m = 1``, ``d = 4`` (more for larger
     ``m``).  The test checks items 1 and 6 against mpmath and exact
     rationals, and the allowance against this
-    sum for ``K = 2 .. 601`` (``MAX_LOOP_ORDER`` 600)."""
+    sum for ``K = 2 .. 601`` (``MAX_LOOP_ORDER`` 600).  Outside what is
+    derived (``K < 2``; ``d > 8`` at ``m = 1``; ``d > 90``) it raises
+    :class:`~analysis.robust_family.NoFamily` (:func:`_allowance_derived`):
+    the callers then fall back to a method that certifies nothing."""
     C, K = Ta.shape[0], Ta.shape[-1]
+    if not _allowance_derived(K, d):
+        raise NoFamily(f"the evaluation's rounding allowance is derived for K >= 2 terms "
+                       f"and d <= 8 axes at K = 2, d <= 90 above (K={K}, d={d})")
     deg = _simplex_of(Ta.shape[1], d)["deg"]               # (nalpha, d)
     tot = deg.sum(axis=1)
     i0 = int(np.nonzero(tot == 0)[0][0])

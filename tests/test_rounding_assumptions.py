@@ -372,3 +372,21 @@ def test_evaluation_within_items_1_and_2():
                                       for kk in range(K))
                     err = abs(mpmath.mpc(F[c, i, s].real, F[c, i, s].imag) - ref)
                     assert float(err) <= budget * S
+
+
+def test_cell_parts_refuses_what_the_allowance_does_not_cover():
+    # outside the derivation (K = 1; d > 8 at K = 2; d > 90) _cell_parts
+    # raises NoFamily, which robust.py and coupled_box.py turn into a method
+    # that certifies nothing; at the edges it derives, it evaluates
+    from analysis.robust_family import NoFamily
+
+    for K, d, ok in ((1, 1, False), (2, 8, True), (2, 9, False), (3, 90, True),
+                     (3, 91, False), (48, 90, True)):
+        assert ri._allowance_derived(K, d) is ok, (K, d)
+    for K, d in ((1, 1), (2, 9)):
+        Ta = np.ones((1, d + 1, K))   # total degree <= 1 in d axes: d + 1 terms
+        with pytest.raises(NoFamily, match=f"K={K}, d={d}"):
+            ri._cell_parts(Ta, Ta, np.zeros((1, K)), np.zeros((1, K)), d, np.arange(K, dtype=float))
+    Ta = np.ones((1, 9, 2))
+    cp = ri._cell_parts(Ta, Ta, np.zeros((1, 2)), np.zeros((1, 2)), 8, np.arange(2.0))
+    assert cp["rnd"].shape == (1,)
