@@ -473,11 +473,17 @@ def family(task, user, design, axes, box):
                            design.get("velocity_bandwidth_hz"), task=task).active:
         from .robust_ctrl import _TickFamily as cls   # no closed form: the tick model's
     try:
-        return cls(task, user, design, axes, box)
+        fam = cls(task, user, design, axes, box)
     except NoFamily:
         raise
     except ValueError as exc:  # no closed form of this model
         raise NoFamily(str(exc)) from exc
+    from .robust_inner import _allowance_derived
+
+    if not _allowance_derived(len(fam.k), fam.d):  # refused here, before any caller's cells
+        raise NoFamily(f"the evaluation's rounding allowance is not derived for "
+                       f"K={len(fam.k)}, d={fam.d} (analysis.robust_inner._cell_parts)")
+    return fam
 
 
 def lifted_method(task, user, design, axes, box, tol):

@@ -390,3 +390,24 @@ def test_cell_parts_refuses_what_the_allowance_does_not_cover():
     Ta = np.ones((1, 9, 2))
     cp = ri._cell_parts(Ta, Ta, np.zeros((1, 2)), np.zeros((1, 2)), 8, np.arange(2.0))
     assert cp["rnd"].shape == (1,)
+
+
+def test_family_outside_the_derived_allowance_is_refused(monkeypatch):
+    # robust_bnb.family checks the derived range once it knows K and d, so
+    # the callers that go straight to _cell_parts (robust_rotation's margin
+    # cells) never see such a family: with the range pretended empty the
+    # pure-mass tick loop's family (test_robust_rotation) is refused by name
+    from analysis import robust_bnb
+    from analysis.robust_family import NoFamily
+    from analysis.stability import _design
+
+    T = 1 / 300
+    kw = dict(sensor_period=T, sensor_latency=0.0, servo_delay=0.0, human_delay=0.0,
+              arm_damping=0.0, arm_stiffness=0.0)
+    d = _design("path", "human", kw, func="test", exclude=("k_d",))
+    box = {"arm_mass": (0.5, 1.0)}
+    fam = robust_bnb.family("path", "human", d, ("arm_mass",), box)
+    assert ri._allowance_derived(len(fam.k), fam.d)
+    monkeypatch.setattr(ri, "_allowance_derived", lambda K, d: False)
+    with pytest.raises(NoFamily, match=f"K={len(fam.k)}, d=1"):
+        robust_bnb.family("path", "human", d, ("arm_mass",), box)
