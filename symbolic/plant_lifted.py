@@ -155,7 +155,12 @@ def _lifted_tables(chi_exps, N, nt, r):
     of the frame (``None`` for ``p0``), with the sign ``(-1)^{(N-1) nt}``
     included.
     """
-    E = _product_table(chi_exps, N)
+    return _table_rows(_product_table(chi_exps, N), chi_exps, N, nt, r)
+
+
+def _table_rows(E, chi_exps, N, nt, r):
+    """The rows ``(p0, q)`` of :func:`_lifted_tables` from the product's
+    table ``E`` (multi-index -> integer ``C_n``, :func:`_product_table`)."""
     sign = -1 if ((N - 1) * nt) % 2 else 1
     E = {n: v for n, v in E.items() if v}
     expo = {n: sum(c * e for c, e in zip(n, chi_exps)) for n in E}

@@ -41,10 +41,10 @@ U = 2.0 ** -53
 # 1. the lifted tables
 
 
-def _float_tables(chi_exps, N, nt, r):
-    """The former (before audit15) complex floating-point DP of
-    ``_lifted_tables``, verbatim but for the cache: the reference on the
-    package's configurations, and the code shown wrong below."""
+def _float_product(chi_exps, N):
+    """The product's table ``E`` by the former (before audit15) complex
+    floating-point DP of ``_lifted_tables``, verbatim: the part audit15
+    replaced by :func:`symbolic.plant_lifted._product_table`."""
     T = len(chi_exps)
     w = np.exp(2j * np.pi * np.arange(N) / N)
     states = {(0,) * T: 1.0 + 0j}
@@ -55,7 +55,6 @@ def _float_tables(chi_exps, N, nt, r):
                 m = n[:t] + (n[t] + 1,) + n[t + 1:]
                 new[m] = new.get(m, 0j) + C * w[(k * e) % N]
         states = new
-    sign = -1 if ((N - 1) * nt) % 2 else 1
 
     def integer(C):
         v = round(C.real)
@@ -63,29 +62,15 @@ def _float_tables(chi_exps, N, nt, r):
             raise AssertionError(f"lifted table entry {C} is not an integer")
         return int(v)
 
-    E = {n: integer(C) for n, C in states.items()}
-    E = {n: v for n, v in E.items() if v}
-    expo = {n: sum(c * e for c, e in zip(n, chi_exps)) for n in E}
-    p0 = {}
-    for n, v in E.items():
-        for t, e in enumerate(chi_exps):
-            m = n[:t] + (n[t] + 1,) + n[t + 1:]
-            p0[m] = p0.get(m, 0) + v
-    p0_rows = []
-    for n, v in p0.items():
-        e = sum(c * x for c, x in zip(n, chi_exps))
-        if v == 0:
-            continue
-        if e % N:
-            raise AssertionError("lifted p0 has a term off the lattice w^N")
-        p0_rows.append((e // N, n, None, sign * v))
-    q_rows = []
-    for n, v in E.items():
-        for i in range(N):
-            e = r + 1 + (N - 1 - i) + expo[n]
-            if e % N == 0:
-                q_rows.append((e // N - 1, n, i, sign * v))
-    return tuple(p0_rows), tuple(q_rows)
+    return {n: integer(C) for n, C in states.items()}
+
+
+def _float_tables(chi_exps, N, nt, r):
+    """The former ``_lifted_tables``: its float product, then the rows
+    (``plant_lifted._table_rows``, the step audit15 left as it was): the
+    reference on the package's configurations, and the code shown wrong
+    below."""
+    return pl._table_rows(_float_product(chi_exps, N), chi_exps, N, nt, r)
 
 
 #: ``(chi_exps, N, nt, r)`` of every ``_lifted_tables`` call made by the
