@@ -85,7 +85,7 @@ def test_pure_mass_tick_loop_with_filter_against_jury():
 
 def test_tick_family_equals_the_closed_form_without_controller():
     # without controller elements both families exist: the tick-model one
-    # (determinants, rounding estimated) against the closed form's
+    # (determinants, rounding bounded by verified_det) against the closed form's
     # coefficients at every Chebyshev node, within a tenth of its allowance
     d = _design("path", "human", dict(arm_damping=2.0, arm_stiffness=100.0), func="test",
                 exclude=("k_d",))
