@@ -281,7 +281,34 @@ def _group(item):
     return None
 
 
+# --------------------------------------------------------------------------
+# the quick loop: tests/slow_tests.txt
+# --------------------------------------------------------------------------
+# Besides the tests their sources mark slow, the tests listed in
+# tests/slow_tests.txt (node ids; written by bench/slow_tests.py from a
+# measured full run: each took at least its threshold) get the mark at
+# collection, so ``-m "not slow"`` (the quick loop) leaves them out and the
+# full suite runs them as before.  VFSTAB_TEST_SLOW_LIST=0 ignores the list.
+_SLOW_LIST = os.path.join(os.path.dirname(os.path.abspath(__file__)), "slow_tests.txt")
+
+
+def _listed_slow():
+    """The node ids of tests/slow_tests.txt (empty when it is missing or
+    turned off)."""
+    if os.environ.get("VFSTAB_TEST_SLOW_LIST") == "0" or not os.path.exists(_SLOW_LIST):
+        return frozenset()
+    with open(_SLOW_LIST) as f:
+        return frozenset(s for s in (line.strip() for line in f)
+                         if s and not s.startswith("#"))
+
+
+@pytest.hookimpl(tryfirst=True)  # before the mark plugin's -m deselection
 def pytest_collection_modifyitems(config, items):
+    listed = _listed_slow()
+    if listed:
+        for item in items:
+            if item.nodeid in listed and item.get_closest_marker("slow") is None:
+                item.add_marker(pytest.mark.slow)
     if not _loadgroup_worker(config):
         return
     groups = {}
