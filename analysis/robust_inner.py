@@ -105,8 +105,12 @@ def _cell_parts(Ta, Tb, ea, eb, d, k):
        support gaps (``d + 1`` generators, ``d`` the cell's axes): within
        ``gamma_{32 + d}`` of their magnitudes, ``2 S (1 + r_w m + (r_w
        m)^2)``, plus ``gamma_{32 + d}`` of the family's bounds, the
-       allowance itself and ``sag`` in ``R`` (counted as at most ``S``: they
-       are orders of magnitude below it):
+       allowance itself and ``sag`` in ``R`` (counted as at most ``S``; this
+       holds wherever the disc is proved: the three are terms of ``R``, and a
+       positive support gap needs ``R < Re(v* C) <= |C| <= S (1 +
+       gamma_{2K}) (1 + sqrt(2) L u)``, ``C`` the set's centre, ``2K`` grid
+       values times terms of ``S``; where they exceed it, the disc test
+       itself fails, so the premise needs no check of its own):
        ``(64 + 2d) (1 + 0.013 m + 0.0002 m^2) + 32 + d``;
     6. the rows' frequency coverage: the rows are floats ``w +- r_w``
        (initial ``(2i+1) r_w0``, ``r_w0 = fl(pi)/256`` exact; each split
