@@ -42,10 +42,9 @@ def _ln_g_shift(c):
 # computes each variant by its own validate_boundaries call, so the rows of a
 # subset of variants are those of the default run.  The tests below split the
 # variants so that the three long ones (the path's generic tick loop: the
-# operator who sees the true error, and the two with the arm, 4-5 s of CPU
-# each) run in different tests; the four tests form one xdist group (about
-# 14 s of CPU, handed out with the slow tests first), so that the variant two
-# of them read is run once.
+# operator who sees the true error, and the two with the arm) run in
+# different tests; the four tests form one xdist group (handed out with the
+# slow tests first), so that the variant two of them read is run once.
 # floquet=False: the sine path's Floquet references (about half of the CPU
 # of the other variants) are not what these tests check; test_floquet.py does.
 _EXTRAS_SPLIT = {
@@ -57,13 +56,31 @@ _EXTRAS_SPLIT = {
 }
 
 
+# The three long variants' path case with a shorter horizon: the plan's
+# 2 settling + 8 measured windows of one curvature period (303 samples of
+# 1/30 s: 101 s of motion, 2 x 24 members x 30 300 ticks of the generic loop
+# at ~140 us a tick, 8.5 s of CPU a variant) are cut by max_samples to 1 + 3
+# (1212 samples, 40.4 s; 3.0 s).  The plan still meets its own criteria
+# there: the transients decay by 1e6 in 12 samples (rho2 0.32), and 3
+# windows measure 909 samples, more than the 436 that resolve the requested
+# 0.5 % in g (resolution_g 0.0024).  The shifts this reads, against the full
+# horizon's: canonical 4.04e-4 (4.03e-4), arm 4.60e-4 (4.58e-4), arm + push
+# minus the frozen-push prediction 5.2e-4 (6.1e-4).  The cone's cases (514
+# samples, or excluded) are unchanged.
+_MAX_SAMPLES = {"canonical (sees the true error)": 1212,
+                "van Beek arm only (sees the display)": 1212,
+                "documented operator + van Beek arm": 1212}
+
+
 @functools.lru_cache(maxsize=None)
 def _variant_rows(name):
     from analysis.full_model import _variants
 
     chosen = [(n, h) for n, h in _variants() if n == name]
     assert len(chosen) == 1, name
-    return tuple(operator_extras_effect(resolution=0.005, floquet=False, variants=chosen))
+    kw = {"max_samples": _MAX_SAMPLES[name]} if name in _MAX_SAMPLES else {}
+    return tuple(operator_extras_effect(resolution=0.005, floquet=False, variants=chosen,
+                                        **kw))
 
 
 def _extras(*names):
