@@ -1,7 +1,12 @@
 """Command lines scripts/stable_kd.py, scripts/margins.py, scripts/root_locus.py.
 
-A few real subprocess runs (each pays ~2 s of imports), the error paths
-in-process through the scripts' ``main(argv)``.
+root_locus.py in a real subprocess (its one new-interpreter test); the
+others through the scripts' ``main(argv)`` in this process
+(tests/_programs.py: a new interpreter's start is 0.4-0.7 s of CPU).
+stable_kd.py and margins.py start in new interpreters in
+tests/test_fixture_user_module.py (the user's module found from the working
+folder and from PYTHONPATH) and in tests/test_bench.py's smoke run (their
+cold starts, exit 0 required).
 """
 
 import importlib.util
@@ -46,10 +51,11 @@ def _load(script):
     return mod
 
 
-def test_stable_kd_json_subprocess():
+def test_stable_kd_json():
     # --task and --user alone: the paper's defaults; closed form
     # T a kappa(1) < 1
-    r = _run("stable_kd.py", "--task", "rcm", "--user", "perfect", "--json")
+    r = run_program("stable_kd.py", "--task", "rcm", "--user", "perfect", "--json",
+                    cwd=ROOT)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.strip().splitlines()
     assert len(lines) == 1
@@ -58,13 +64,13 @@ def test_stable_kd_json_subprocess():
     assert out["intervals"] == [[0.0, pytest.approx(KD_CONE, abs=1e-12)]]
 
 
-def test_margins_json_subprocess():
+def test_margins_json():
     # the cone without servo delay at T a kappa(0) = 0.5: gain margin 4
     # (the z = -1 crossing python-control misses), same as the library
     g = 0.5 / (T * 5.0 * 0.2 * _kappa(0))
     k_d = g / (1 + g)
-    r = _run("margins.py", "--task", "rcm", "--user", "perfect", "--servo-delay", "0",
-             "--k-d", repr(k_d), "--json")
+    r = run_program("margins.py", "--task", "rcm", "--user", "perfect", "--servo-delay", "0",
+                    "--k-d", repr(k_d), "--json", cwd=ROOT)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     for key in ("stable", "gain_margin", "phase_margin_deg", "delay_margin_s", "kd_max"):
@@ -106,8 +112,7 @@ def test_margins_unstable_first_line_stderr_and_require_stable(capsys):
 @pytest.mark.slow
 def test_margins_control_flags():
     # the z = -1 crossing python-control 0.10.2 misses: its gm is flagged.
-    # In this process (tests/_programs.py; test_margins_json_subprocess
-    # starts the program in a new interpreter)
+    # In this process (tests/_programs.py), as test_margins_json
     g = 0.5 / (T * 5.0 * 0.2 * _kappa(0))
     r = run_program("margins.py", "--task", "rcm", "--user", "perfect", "--servo-delay", "0",
              "--k-d", repr(g / (1 + g)), "--json", "--control")

@@ -19,6 +19,7 @@ import sys
 import time
 
 import pytest
+from _programs import run_program
 
 from analysis.io import read_manifest
 
@@ -182,10 +183,12 @@ def test_gain_map_sigkill_workers_die_with_the_parent_and_a_rerun_cleans_up(tmp_
     _wait_for(lambda: not _run_alive(out), 10, "every process of the run to end")
     left = _listing(out)
     assert len(left) == 1 and left[0].startswith(".gain_map.staging-")  # marked
-    r = subprocess.run([PY, _script("gain_map"), "--task", "rcm", "--user", "perfect",
-                        "--x", "force", "0.1", "0.3", "3", "--y", "k_d", "0", "0.9", "3",
-                        "--out", str(out)], capture_output=True, text=True, env=ENV,
-                       cwd=ROOT, timeout=120)
+    # the rerun: gain_map.py's main() in this process (tests/_programs.py;
+    # its cleanup of the dead run's staging folder is the program's, not the
+    # interpreter's: 0.5-0.7 s of a new interpreter's start saved)
+    r = run_program("gain_map.py", "--task", "rcm", "--user", "perfect",
+                    "--x", "force", "0.1", "0.3", "3", "--y", "k_d", "0", "0.9", "3",
+                    "--out", str(out), cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert _listing(out) == ["gain_map.manifest.json", "gain_map_rcm_perfect.csv",
                              "gain_map_rcm_perfect.png",

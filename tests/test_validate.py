@@ -13,8 +13,6 @@ import csv
 import json
 import math
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -312,12 +310,13 @@ def test_workers_give_the_same_result():
     assert sorted(seen[2]) == sorted(seen[1]) and len(seen[1]) == res[1].n_simulate_calls
 
 
-@pytest.mark.slow  # the ten coarse-grid cases in a new process
+@pytest.mark.slow  # the ten coarse-grid cases
 def test_script_json(tmp_path):
-    script = os.path.join(ROOT, "scripts", "validate.py")
-    ok = subprocess.run([sys.executable, script, "--grid", "coarse", "--resolution", "0.05",
-                         "--points", "4", "--no-plot", "--json", "--out", str(tmp_path)],
-                        capture_output=True, text=True)
+    # validate.py's main() in this process (tests/_programs.py; its workers
+    # are forks of this one): its new-interpreter test is
+    # tests/test_cli_faults.py's Ctrl-C run
+    ok = run_program("validate.py", "--grid", "coarse", "--resolution", "0.05",
+                     "--points", "4", "--no-plot", "--json", "--out", str(tmp_path))
     assert ok.returncode == 0, ok.stderr
     out = json.loads(ok.stdout)
     assert out["n_cases"] == 10 and out["max_rel_disagreement"] <= VALIDATION_TARGET
