@@ -26,7 +26,16 @@ SCRIPT = os.path.join(ROOT, "scripts", "check_margins.py")
 
 _DESIGN = '[[design]]\nname = "{name}"\ntask = "path"\nuser = "human"\n{extra}\n'
 
-# name -> (file content as bytes, or "fifo"; expected exit; text in stderr)
+
+def _ten_megabytes():
+    return "".join(_DESIGN.format(name=f"d{i}", extra="k_d = 0.08")
+                   for i in range(180_000)).encode()
+
+
+# name -> (file content as bytes, a function that makes them, or "fifo";
+# expected exit; text in stderr).  The 12 MB file is made by the module's
+# fixture, not at import: every worker imports this file while collecting
+# (0.19 s of CPU and 12 MB kept for the run, measured), one runs it.
 HOSTILE = {
     "binary": (b"\xff\xfe\x00\x01bad", 2, "not UTF-8 text (byte 0xff at offset 0"),
     "nested_100000_deep": (("a = " + "[" * 100_000 + "]" * 100_000).encode(), 2,
@@ -40,9 +49,7 @@ HOSTILE = {
                             2, "key 'arm_stiffness': arm_stiffness=1e+300 N/m"),
     "fifo": ("fifo", 2, "is a FIFO, not a regular file"),
     # 10 MB of designs (the 178 000): refused by size before parsing
-    "ten_megabytes": ("".join(_DESIGN.format(name=f"d{i}", extra="k_d = 0.08")
-                              for i in range(180_000)).encode(), 2,
-                      f"larger than {gate.MAX_FILE_BYTES} bytes"),
+    "ten_megabytes": (_ten_megabytes, 2, f"larger than {gate.MAX_FILE_BYTES} bytes"),
     "too_many_designs": ("".join(_DESIGN.format(name=f"d{i}", extra="")
                                  for i in range(gate.MAX_DESIGNS + 1)).encode(), 2,
                          f"{gate.MAX_DESIGNS + 1} designs (allowed: at most "
@@ -66,7 +73,7 @@ def runs(tmp_path_factory):
         if content == "fifo":
             os.mkfifo(path)  # nobody ever writes to it: a blocking read hangs
         else:
-            path.write_bytes(content)
+            path.write_bytes(content() if callable(content) else content)
         if name in IN_PROCESS_UNSAFE:
             procs[name] = subprocess.Popen([sys.executable, SCRIPT, str(path)],
                                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
