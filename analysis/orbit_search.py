@@ -407,9 +407,29 @@ class _UnscaledOrbit:
             self.dead.add(M)
             return None
 
+    def _no_pair_left(self):
+        """Are the ``_PAIR_SPAN`` counts above ``lo`` all without an orbit?
+        Then no call can pair any more: the loop of :meth:`solve` tries an
+        upper count ``hi`` only while ``hi - lo <= _PAIR_SPAN``; until an upper
+        count has an orbit, ``lo`` is at most ``self.lo`` (it only steps
+        down) and ``hi`` at least ``self.lo + 1``, so an upper count with an
+        orbit is never reached; ``self.lo`` moves only after a pair, and
+        ``dead`` only grows.  So every later call raises the same error,
+        whatever its lower counts' Newton gives."""
+        return all(self.lo + i in self.dead for i in range(1, _PAIR_SPAN + 1))
+
     def solve(self, kd):
         lo, hi = self.lo, self.lo + 1
         a = b = None
+        if self._no_pair_left():
+            # the raise below without the lower counts' continuations (their
+            # outcome cannot change it, :meth:`_no_pair_left`): the failed
+            # r = 1 continuation's step-down after an orbit lost (c_tau 0.6,
+            # 4 N, one frame, one tick: counts 154 and 155 lost at the first
+            # call, then 40 calls solving count 153 for nothing, 289 of the
+            # search's 643 propagations)
+            raise ArithmeticError(f"no two whole frame counts at most {_PAIR_SPAN} apart "
+                                  f"with orbits bracket r = 1 at k_d = {kd:.6g}")
         for _ in range(12):
             if hi - lo > _PAIR_SPAN:
                 break

@@ -147,6 +147,31 @@ def test_unscaled_pair_skips_one_lost_count_not_more():
         _StubPair(lo=163, dead=(164, 165)).solve(kd)
 
 
+def test_unscaled_pair_with_both_upper_counts_lost_raises_without_solving():
+    """Counts 164 and 165 lost above the pair's lower count 163: no later
+    call can pair (the upper count is tried only within two counts of the
+    lower one, which only steps down), so it raises the same error without
+    solving any count; a pair with one upper count left still solves."""
+    calls = []
+
+    class _Counted(_StubPair):
+        def _orbit(self, M):
+            calls.append(M)
+            return super()._orbit(M)
+
+    pair = _Counted(lo=163, dead=(164, 165))
+    with pytest.raises(ArithmeticError) as first:
+        pair.solve(0.135)
+    assert calls and pair.dead == {164, 165}
+    del calls[:]
+    with pytest.raises(ArithmeticError) as again:
+        pair.solve(0.13)
+    assert calls == [] and pair.dead == {164, 165}
+    assert str(again.value) == str(first.value).replace("0.135", "0.13")
+    one = _Counted(lo=163, dead=(164,))
+    assert one.solve(0.135).pair[1].frames == 165 and one.dead == {164}
+
+
 @pytest.mark.slow
 def test_primary_orbit_half_period_against_the_simulator():
     """Slow (~20 s idle: the orbit continued over 2 % in k_d at two counts,
