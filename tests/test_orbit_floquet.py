@@ -224,6 +224,8 @@ def test_sine_simulator_settles_on_orbit_below_not_above(paper_sine_boundary):
     cases = [ValidationCase.make("path", "perfect"),
              ValidationCase.make("path", "perfect", force=4.0, sensor_latency=2 / 30,
                                  c_tau=0.3)]
+    from analysis.orbit_search import _sine_search
+
     kf, rates = [], []
     for i, c in enumerate(cases):
         d = c.design()
@@ -231,11 +233,20 @@ def test_sine_simulator_settles_on_orbit_below_not_above(paper_sine_boundary):
         if i == 0:  # the paper design: the shared boundary (the same call)
             assert kw == {k: PERFECT[k] for k in _PATH_KEYS}
             b = paper_sine_boundary
+            rate = of.orbit_floquet(of.SineGeometry(), b.kd_star * 0.995, "perfect",
+                                    **kw).exponent
         else:
-            b = of.sine_orbit_boundary("perfect", **kw)
+            # sine_orbit_boundary's search on its own orbit object (the same
+            # boundary, bitwise), whose orbit is then continued down to 0.995
+            # k_d* for the lower run's rate: 5 propagations, against 138 for
+            # orbit_floquet's fresh start there (-0.0527741091 against
+            # -0.0527741091 /s, 7e-10 apart; the rate only sets the runs'
+            # horizon, 6496 frames from either)
+            geom = of.SineGeometry()
+            b, orb = _sine_search(geom, "perfect", dict(kw), of._Orbit(geom, "perfect", kw))
+            rate = orb.solve(b.kd_star * 0.995).exponent
         kf.append(b.kd_star)
-        rates.append(of.orbit_floquet(of.SineGeometry(), b.kd_star * 0.995, "perfect",
-                                      **kw).exponent)
+        rates.append(rate)
     out = periodicity_bracket(cases, kf, rate_ref=rates)
     for lo, hi in out:
         assert lo.converges and not hi.converges
