@@ -314,6 +314,8 @@ def _last(a):
     a = np.asarray(a)
     if a.ndim == 2:
         return a.T.copy()
+    if a.ndim == 1:     # moveaxis of one axis is the array itself (14 us less)
+        return np.ascontiguousarray(a)
     return np.ascontiguousarray(np.moveaxis(a, 0, -1))
 
 
@@ -490,13 +492,15 @@ def fixture_velocity(f, D, u=None, *, c, c_tau, k_d=0.0):
                                  c_tau.shape, k_d.shape)
 
         def comp(x):
+            if not bs:      # one vector: moveaxis of one axis is the view itself
+                return np.broadcast_to(x, (m,))
             return np.moveaxis(np.broadcast_to(x, bs + (m,)), -1, 0)
 
         fc = comp(f)
         dc = comp(D[..., 0])
         terms = _frame_terms(dc, comp(u), k_d) if closed else None
-        return np.ascontiguousarray(
-            np.moveaxis(_velocity_single(fc, dc, c, c_tau, k_d, terms), 0, -1))
+        v = _velocity_single(fc, dc, c, c_tau, k_d, terms)
+        return np.ascontiguousarray(v if not bs else np.moveaxis(v, 0, -1))
     ct = c_tau[..., None]
     cc = c[..., None]
     if not closed:
