@@ -632,13 +632,15 @@ def bench_monte_carlo(n=100_000, repeat=1, radius_n=2000, check_n=2000):
     return out
 
 
-def bench_gate(repeat=3):
-    """Seconds of the margin gate on ``designs/paper.toml`` (in process)."""
+def bench_gate(repeat=3, path=None):
+    """Seconds of the margin gate on ``designs/paper.toml`` (in process;
+    ``path``: another designs file, scripts/bench.py's ``--gate-file``)."""
     import warnings
 
     from analysis.gate import check_designs, load_designs
 
-    path = os.path.join(_ROOT, "designs", "paper.toml")
+    if path is None:
+        path = os.path.join(_ROOT, "designs", "paper.toml")
     designs = load_designs(path).designs
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)

@@ -32,7 +32,7 @@ start-up
     ``main_job_uncached_s`` with an empty one (``--uncached-repeat`` runs,
     default 1; 0: null); ``cli_cold_s``, program name -> seconds of
     ``stable_kd.py`` and ``margins.py`` (path, human, ``--json``) and
-    ``check_margins.py designs/paper.toml`` with a warm cache,
+    ``check_margins.py designs/paper.toml`` (``--gate-file``) with a warm cache,
     ``cli_uncached_s`` with an empty one (the shipped derivations of the
     paper's models), ``cli_derived_s`` with an empty one and
     ``VFSTAB_SHIPPED=0`` (the sympy derivation); ``cli_*_cpu_s`` the CPU
@@ -66,7 +66,8 @@ paper maps, Monte Carlo, gate (:mod:`bench.bench_maps`)
     rates issue 12's ratios need (``needed_cells_per_s_vs_control``: 1000x
     per-cell python-control, ``needed_cells_per_s_vs_eigvals``: 100x batched
     eigvals) and, in ``bound``, each one the numpy floor itself cannot reach;
-    ``monte_carlo_samples_per_s``; ``gate_paper_s``; ``human_map_peak_memory_mb``
+    ``monte_carlo_samples_per_s``; ``gate_paper_s`` (``--gate-file``, default
+    ``designs/paper.toml``); ``human_map_peak_memory_mb``
     (traced) and ``human_map_peak_rss_mb`` (resident) of a ``--human-memory-n``
     squared path/human map (default 2000) in a fresh process.  The paper maps
     run first, each map with its two baselines in interleaved rounds
@@ -281,13 +282,18 @@ def bench_validate(repeat):
     return validate_time(repeat)
 
 
-def bench_startup(main_job_n, repeat, uncached_repeat):
+def bench_startup(main_job_n, repeat, uncached_repeat, gate_file=None):
     """Fresh-process timings (:mod:`bench.startup`): the README's main job
-    and the command-line programs, warm and with an empty derivation cache."""
-    from bench.startup import startup_times
+    and the command-line programs, warm and with an empty derivation cache
+    (``gate_file``: the designs file of ``check_margins.py``, default
+    ``designs/paper.toml``)."""
+    from bench.startup import CLI_PROGRAMS, startup_times
 
+    programs = dict(CLI_PROGRAMS)
+    if gate_file is not None:
+        programs["check_margins.py"] = [os.path.abspath(gate_file)]
     return startup_times(main_job_n=main_job_n, repeat=repeat,
-                         uncached_repeat=uncached_repeat)
+                         uncached_repeat=uncached_repeat, programs=programs)
 
 
 def main(argv=None):
@@ -345,6 +351,11 @@ def main(argv=None):
                         "(default 1; 0 leaves them out)")
     p.add_argument("--validate-repeat", type=int, default=1,
                    help="runs of scripts/validate.py (default 1; 0 leaves it out)")
+    p.add_argument("--gate-file", default=None,
+                   help="designs file of the gate's timings, gate_paper_s (in this "
+                        "process) and cli_cold_s's check_margins.py (default "
+                        "designs/paper.toml, issue 12's; a smaller file for a quick "
+                        "run: the keys stay, the figures are that file's)")
     add_progress_option(p)
     args = p.parse_args(argv)
     for opt in ("map_n", "baseline_cells", "kd_points", "kd_baseline_points",
@@ -361,6 +372,8 @@ def main(argv=None):
     for opt in ("uncached_repeat", "validate_repeat"):
         if getattr(args, opt) < 0:
             p.error(f"--{opt.replace('_', '-')}={getattr(args, opt)} is outside [0, inf)")
+    if args.gate_file is not None and not os.path.isfile(args.gate_file):
+        p.error(f"--gate-file: gate_file={args.gate_file!r} is not a file")
     if not 0 < args.sim_duration <= MAX_SIM_DURATION:  # also refuses nan and inf
         p.error(f"--sim-duration: sim_duration={args.sim_duration:g} is outside "
                 f"(0, {MAX_SIM_DURATION:g}] s (ten times the default: the batch "
@@ -400,7 +413,7 @@ def main(argv=None):
         bar.update(1)
         bar.set_postfix_str("start-up")
         out.update(bench_startup(args.main_job_n, args.startup_repeat,
-                                 args.uncached_repeat))
+                                 args.uncached_repeat, args.gate_file))
         bar.set_postfix_str("validation")
         out.update(bench_validate(args.validate_repeat))
         bar.update(1)
@@ -410,7 +423,7 @@ def main(argv=None):
                                      check_n=min(2000, args.mc_samples)))
         bar.update(1)
         bar.set_postfix_str("gate")
-        out.update(bench_gate(args.repeat))
+        out.update(bench_gate(args.repeat, args.gate_file))
         bar.update(1)
         bar.set_postfix_str("robust k_d")
         out.update(bench_robust(args.repeat, args.robust_dense_n))

@@ -24,8 +24,27 @@ KEYS = (
 )
 
 
+#: The smoke run's designs file for the gate's two timings (gate_paper_s
+#: in the test process, cli_cold_s's check_margins.py in a new one): the
+#: paper's path/human design of designs/paper.toml, the loop of issue 12's
+#: figures.  paper.toml's rcm/perfect design (its delay margin walks 471
+#: ticks of delay) is 0.54 of the file's 0.66 s a check, measured; the
+#: bench's default stays paper.toml.
+SMOKE_GATE = """[requirements]
+min_gain_margin = 2.0
+min_phase_margin_deg = 45.0
+min_delay_margin_s = 0.05
+
+[[design]]
+name = "path, cooperative (paper k_d 0.08)"
+task = "path"
+user = "human"
+k_d = 0.08
+"""
+
+
 @pytest.mark.slow  # a dozen fresh processes
-def test_bench_json_smoke(monkeypatch):
+def test_bench_json_smoke(monkeypatch, tmp_path):
     from bench import startup
 
     path = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", "bench.py")
@@ -47,6 +66,8 @@ def test_bench_json_smoke(monkeypatch):
     # this process (its glibc state stays; the JSON's contract is checked)
     from analysis import heap
     monkeypatch.setattr(heap, "_applied", None)
+    gate_file = tmp_path / "smoke_gate.toml"
+    gate_file.write_text(SMOKE_GATE)
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         rc = mod.main(["--json", "--map-n", "12", "--baseline-cells", "4",
@@ -58,7 +79,7 @@ def test_bench_json_smoke(monkeypatch):
                        "--maps-n", "6", "--control-cells", "2", "--eig-cells", "10",
                        "--mc-samples", "20", "--human-memory-n", "5",
                        "--uncached-repeat", "0", "--robust-dense-n", "2",
-                       "--validate-repeat", "0"])
+                       "--validate-repeat", "0", "--gate-file", str(gate_file)])
     assert rc == 0
     out = json.loads(buf.getvalue())  # exactly one JSON object
     for key in KEYS:
@@ -81,6 +102,9 @@ def test_bench_json_smoke(monkeypatch):
     # the warm-up is the timed job itself, in this environment's cache
     assert warmups == [(timed[0], None, True)] and timed[0][0] == "gain_map.py"
     assert timed[0][timed[0].index("--n") + 1] == "4"
+    # --gate-file: both gate timings on the smoke's file
+    assert out["gate_paper_designs"] == 1
+    assert ["check_margins.py", str(gate_file)] in timed
     assert out["cli_derived_s"] is None and out["validate_s"] is None
     assert set(out["cli_cold_cpu_s"]) == set(out["cli_cold_s"])
     assert all(v is None or v > 0 for v in out["cli_cold_cpu_s"].values())
@@ -136,6 +160,20 @@ def test_bench_json_smoke(monkeypatch):
     assert out["human_map_cells"] == 25  # measured in a fresh process
     assert out["human_map_peak_rss_mb"] >= out["human_map_rss_before_mb"] > 0
     assert "load average" in out["uptime"]
+
+
+def test_gate_file_that_is_not_a_file_is_refused_naming_it(tmp_path, capsys):
+    import importlib.util
+
+    path = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", "bench.py")
+    spec = importlib.util.spec_from_file_location("_script_bench_gate", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    with pytest.raises(SystemExit) as exc:
+        mod.main(["--gate-file", str(tmp_path / "none.toml")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"gate_file='{tmp_path / 'none.toml'}'" in err
 
 
 def test_startup_uncached_runs_get_new_empty_cache_folders(monkeypatch):
