@@ -129,7 +129,26 @@ def _cell_parts(Ta, Tb, ea, eb, d, k):
     sum for ``K = 2 .. 601`` (``MAX_LOOP_ORDER`` 600).  Outside what is
     derived (``K < 2``; ``d > 8`` at ``m = 1``; ``d > 90``) it raises
     :class:`~analysis.robust_family.NoFamily` (:func:`_allowance_derived`):
-    the callers then fall back to a method that certifies nothing."""
+    the callers then fall back to a method that certifies nothing.
+
+    Items 7-10, the gain paths of :mod:`analysis.robust_rotation` (their
+    ``sag``, end gains, ``clip`` and midpoints), are derived in that module's
+    docstring (audit16), with one more item both routes share: the sums
+    formed here over all ``n_alpha`` terms (``ra, rb, ka, kb, k2a, k2b,
+    babs``, ``tot_abs``), each of at most ``n_c = (n_alpha + 1) K + 2``
+    terms, cost ``n_c (1 + 0.0123 m) + 1`` more (item 5's premise makes the
+    relative parts ``<= n_c u R <= n_c u S``; ``ka``, ``kb`` are differences,
+    whose constant term's part is the ``0.0123 m``; the gain routes' ``b_row``
+    adds ``d + 22``).  :func:`_allowance_derived` checks ``K`` and ``d`` only,
+    so on the real gain route this item is covered only where ``n_alpha`` is
+    small enough: at ``m = 1, d = 8`` the slack (~25 ``u S``) admits ``n_alpha
+    = 9`` (degree 1) only; the package's families are inside (smallest
+    margin 1.45x: the lifted path with four axes, ``K = 34``, ``n_alpha =
+    1001``, whose sum is ``~51 000 u S`` against ``73 984``).
+    :func:`analysis.robust_rotation._route_derived` checks the whole sum on
+    the gain routes.  Item 5's premise uses ``|v| <= 1 + 2u`` for the
+    computed unit directions ``D / |D|`` and the terms of ``R`` being
+    non-negative (the gain paths' ``sag`` is formed with ``|g|``)."""
     C, K = Ta.shape[0], Ta.shape[-1]
     if not _allowance_derived(K, d):
         raise NoFamily(f"the evaluation's rounding allowance is derived for K >= 2 terms "

@@ -34,6 +34,119 @@ bound then proves the bound ``(1 - rtol)`` below it (or finds an operator
 with a smaller margin, which becomes the new upper bound).  An operator
 cell undecided at the work bound leaves the margin NOT proved (the sampled
 upper bound only).
+
+Rounding of the gain paths (audit16).  Items 7-10 continue the derivation of
+:func:`analysis.robust_inner._cell_parts` (items 1-6: ``u = 2^-53``, ``L = 8``
+ulp the assumption on numpy's ``exp``, here also on ``np.cos`` and on
+``np.exp(1j * t)`` at the paths' own arguments; ``S_e = sum |a| + |g_e| sum
+|b|`` at the computed end gain ``g_e`` of set ``e``; ``|g|`` the path's gain,
+``hi = c + r`` the sector disc's far end).  The disc test proves zero
+excluded from the sets at the computed ends ``g_e`` (each with items 1-6 at
+its own ``S_e``), so from their convex hull widened by ``sag`` times a bound
+of ``|b|``; a gain of the path must lie in that hull within ``sag`` plus the
+following, each bounded as an absolute distance of gains:
+
+7. geometry: for floats ``t1 <= t2``, ``x = t2 - t1`` exact and ``x < pi``,
+   every ``g e^{jt}`` (``t`` in ``[t1, t2]``) is within ``|g| (1 - cos(x/2))``
+   of the chord ``[g e^{jt1}, g e^{jt2}]`` (turned so that the chord is
+   vertical at ``|g| cos(x/2)``: the arc's points have ``|Im| <= |g| sin(x/2)``,
+   so they project into the chord, and ``Re`` in ``[|g| cos(x/2), |g|]``); the
+   sector of angle ``x`` of the disc ``(c, r)`` is the triangle of ``c`` and
+   the two ends plus the circular segment, whose points project into the
+   chord likewise: within ``r (1 - cos(x/2))``.  For ``x >= pi``: ``2|g|`` of
+   an end, ``r`` of the centre.  The branch ``fl(x) < fl(pi)`` implies ``x <
+   pi`` (rounding is monotone, ``pi`` rounds to ``fl(pi)``).
+8. ``sag`` in floats: ``c^ = np.cos(0.5 fl(x))`` within ``L ulp <= 2 L u`` of
+   ``cos(fl(x)/2)``, which is within ``u (x/2) sin(x/2) < 1.58 u`` of
+   ``cos(x/2)``; ``1 - c^`` exact for ``c^ >= 1/2`` (Sterbenz), else one
+   rounding ``<= u``; the product one more ``<= u |g|``: ``|sag - |g| (1 -
+   cos(x/2))| <= (2L + 3.58) u |g| = 19.6 u |g|``.  The bound is absolute:
+   the cancellation in ``1 - c^`` makes the error large against the sag of a
+   short arc (for ``x < 2^-26`` ``c^`` may be 1 and ``sag`` 0), not against
+   this bound, which is what the disc pays (so no cancellation-free form such
+   as ``2 sin^2(x/4)`` is needed: item 9 is of the same size).  The sector's
+   ``fl(fl(g r) (1 - c^))``: ``(2L + 4.58) u |g| r <= 10.3 u |g| hi`` (``r <
+   hi/2``).
+9. the computed ends: ``1j * t`` is exactly ``0 + j t``; the parts of
+   ``np.exp`` within ``L ulp <= 2 L u |part|`` of ``cos t``, ``sin t``, so
+   ``|e^ - e^{jt}| <= 2 L u``; the real ``g`` times it rounds each part once:
+   ``|g_e - g e^{jt}| <= (2L + 1)(1 + u) u |g| < 17.1 u |g|``.  The sector's
+   vertices ``g (c + r e^)`` (three roundings on ``e^``, each ``<= u |g|
+   hi``): within ``((2L + 1) r + 2 hi) u |g| <= (L + 2.5) u |g| hi = 10.5 u |g|
+   hi``, its centre ``fl(g c)`` within ``u |g| hi``; and ``c, r`` themselves
+   (``lo, hi`` three roundings each from ``alpha``, two more for ``c`` and
+   ``r``): ``|c^ - c| + |r^ - r| <= 4 u hi + 3 u lo <= 7 u hi``, so the exact
+   disc of ``alpha`` lies in the computed one widened by ``7 u |g| hi``.  A
+   gain ``sum_e l_e g e^{jt_e} + delta`` of the path (``|delta|`` the true sag)
+   is ``sum_e l_e g_e + delta + sum_e l_e (g e^{jt_e} - g_e)``: within the
+   true sag plus the largest end error.
+10. the rows' t-coverage: a split's midpoint ``fl(0.5 fl(t1 + t2))`` lies in
+    ``[t1, t2]`` (``2 t1``, ``2 t2`` are floats; rounding is monotone) and
+    both halves share it, so splitting loses no ``t``.  ``hi_of_w`` is
+    non-decreasing in ``w`` for every caller (:func:`_phase_arc` constant;
+    :func:`_delay_arc` ``min(w s, 2 pi)``, ``s >= 0`` checked), so a row
+    ``[w - rw, w + rw]`` needs ``t`` up to ``hi*(w + rw)`` (exact) only, and
+    ``clip`` keeps up to ``hi(fl(w + rw)) >= hi*(w + rw) - D``.  By induction
+    (initial rows, exact ``t`` splits, frequency splits that intersect the
+    parent's ``t`` range with ``(-inf, hi(top)]``) the live rows at every
+    ``w'`` cover ``t`` in ``[lo, hi*(w') - D]``; a row that ``clip`` drops
+    (``t1 > t2``) holds only ``t`` in ``(hi(top), hi*(top)]``, within ``D`` of
+    its sibling's.  So every gain of the path is within ``|g| D`` of a live
+    row's.  ``D``: phase, ``math.radians`` is two roundings of ``lower pi /
+    180``: ``D <= 2.36 u pi = 7.42 u``; the full circle ``[-fl(pi), fl(pi)]``
+    misses ``2 (pi - fl(pi)) < 2.2 u``.  Delay, ``s = fl(lower / dt)``,
+    ``fl(w + rw)`` and their product: ``>= (1 - u)^3`` of the exact, ``D <=
+    3 u 2 pi (1 + 3u) < 18.9 u`` (the cap ``2 fl(pi)`` misses ``2.2 u`` of the
+    circle, which ``t = 0`` covers within that); and where item 6 leaves the
+    top gap ``w'`` in ``(top, pi]`` (``top >= pi - 82 u``), ``hi*(w') -
+    hi*(top) <= s (pi - top) <= 164.1 u`` while ``s (pi - 82 u) < 2 pi``
+    (else ``hi*`` is ``2 pi`` on the whole gap); the other gaps go to the row
+    above, whose ``t`` range reaches ``hi*(w')``, at most ``164 u`` away
+    (the float ends of the two rows by it within ``82 u`` of the exact
+    tiling, item 6's bound), so the delay arc pays item 6 twice: ``82 m``
+    more.
+    Sector: ``[0, 2 fl(pi)]`` misses ``2.2 u`` of angle at radius ``r``:
+    ``1.1 u |g| hi``.
+
+Sums (:data:`_E_PHASE`, :data:`_E_DELAY`, :data:`_E_SECTOR`): phase ``19.6 +
+17.1 + 7.42 = 44.2 <= 45 u |g|``; delay ``19.6 + 17.1 + 18.9 + 164.1 = 219.7
+<= 221 u |g|`` (``56 u |g|`` where the top gap is capped); sector ``10.3 +
+10.5 + 7 + 1.1 = 28.9 <= 29 u |g| hi``.  Times ``|b| <= sum |b| + eps_b``
+(``eps_b`` the family's own bound): for an arc ``E u |g| (sum |b| + eps_b) <=
+2 E u S_e`` (``|g| sum |b| <= S_e (1 + 18 u)``; ``|g| eps_b <= S_e``, a term of
+``R``: item 5's premise); for the sector, with ``E |g| hi <= 16 K^2``
+(checked) and ``|g| hi <= 2 |g c|`` (``c >= hi/2``), ``E u |g| hi (sum |b| +
+eps_b) <= 48 K^2 u sum |b| + 2 E u S_e``, where the allowance ``rnd (1 +
+|g_e|) = 64 K^2 u (sum |a| + sum |b|)(1 + |g_e|) >= 64 K^2 u (S_e + sum |b|)``
+holds the first.  Two more items, shared with the real gain route, which
+items 1-6 leave out: the sums :func:`_cell_parts` forms over all ``n_alpha``
+terms and the ``sag`` term's own computation.  Each of ``ra, rb`` (``K`` then
+``n_alpha`` terms), ``ka, kb`` (``n_alpha K`` products, less the constant
+term's ``K``), ``k2a, k2b``, ``babs`` and ``b_row`` (``d + 21`` more) is a
+float sum of at most ``n_c = (n_alpha + 1) K + 2`` non-negative terms, within
+``gamma_{n_c + d + 22}`` of its value (``b_row`` bounds ``|b|`` on the
+gaps' points too: its ``rnd >= 64 K^2 u sum |b|`` holds items 1-2 and ``164 m
+u sum |b|``), except that ``ka`` is a difference:
+``|ka^ - ka| <= gamma_{n_c} (ka + sum_k k |a_0|)``.  The relative parts are
+terms of ``R`` (the sag term ``<= R`` too; ``kb^ + k1b0`` is the whole sum
+``sum k |b|``, the subtracted part computed alike), so together ``<= (n_c +
+d + 22) u R <= (n_c + d + 22) u S_e`` where proved (item 5's premise); the
+constant term's part ``r_w gamma_{n_c} sum_k k (|a_0| + |g| |b_0|) <=
+0.0123 m n_c u S_e``; ``rnd``'s own sum is ``(1 - 2 n_c u)`` of its value (1
+more).  So a gain path needs ``117 + 3d + (90 + 0.03d) m + (0.11 + 0.0004d)
+m^2`` (items 1-6) ``+ 2 E + n_c (1 + 0.0123 m) + d + 23 <= 64 (1 + m)^2``
+(the delay arc ``82 m`` more, item 10; the real route the same without
+``2 E`` and ``b_row``'s ``d + 22``: :func:`_allowance_derived` checks ``K``
+and ``d`` only).  At ``m = 1`` no path is covered (``>= 332`` against
+256), at ``m = 2`` no delay arc (``>= 611`` against 576): :func:`_route_derived`
+checks each family and path, and :func:`certify_arc` proves nothing (the
+margin NOT proved, the reason in its ``why``) where it fails.  The package's
+families are inside (the allowance over the delay arc's sum): the tick-rate
+path (``K = 48, d <= 2, n_alpha <= 3``) 16x; the lifted path's three arm
+axes (``K`` 25-49, ``n_alpha = 286``) 2.8-4.9x; with the human gain as a
+fourth axis (``n_alpha = 1001``, ``K`` 34-79 over the delays) 1.36-2.35x; the
+cone's at least 11x.  tests/test_gain_path_rounding.py checks items 7-10
+against mpmath and exact rationals on the code's rows, and this sum.
 """
 
 from __future__ import annotations
@@ -50,6 +163,7 @@ from .robust_bnb import (
     _inner,
     _refine,
 )
+from .robust_inner import _allowance_derived
 
 __all__ = []
 
@@ -62,6 +176,10 @@ _ROUNDS = 6
 #: Frequencies of the point-margin search on [0, pi].
 _W_POINTS = 2048
 
+#: Bounds of a gain path's rounding (module docstring, items 7-10), in
+#: units ``u |g|`` (arcs) and ``u |g| hi`` (the sector).
+_E_PHASE, _E_DELAY, _E_DELAY_CAPPED, _E_SECTOR = 45.0, 221.0, 56.0, 29.0
+
 #: Largest disk margin bracketed (the disc of gains of ``alpha -> 2`` is a
 #: half-plane; :func:`analysis.margins` caps the margin at 2).
 _DISK_MAX = 1.9
@@ -71,16 +189,19 @@ class _Arc:
     """A path of complex gains ``g e^{j t}`` over a parameter ``t`` per row:
     ``t = -theta`` (the cells' frame conjugates, see :func:`_point_margins`)."""
 
-    def __init__(self, g, lo, hi_of_w, slope=0.0):
+    def __init__(self, g, lo, hi_of_w, slope=0.0, e_path=_E_PHASE):
         self.g, self.lo, self.hi_of_w, self.slope = float(g), lo, hi_of_w, float(slope)
+        #: the rounding bound of items 7-10 (units ``u |g|``), and the gain
+        #: scale it multiplies
+        self.e_path, self.scale = float(e_path), abs(self.g)
 
     def init(self, w, rw):
         return np.full(w.shape, self.lo), self.hi_of_w(w + rw)
 
     def ends(self, t1, t2, w, rw):
-        g = self.g
+        g, ag = self.g, abs(self.g)
         dth = t2 - t1
-        sag = np.where(dth < math.pi, g * (1.0 - np.cos(0.5 * dth)), 2.0 * g)
+        sag = np.where(dth < math.pi, ag * (1.0 - np.cos(0.5 * dth)), 2.0 * ag)
         return g * np.exp(1j * t1), g * np.exp(1j * t2), sag
 
     def clip(self, w, rw, t1, t2):
@@ -117,14 +238,15 @@ class _Sector:
     def __init__(self, g, alpha):
         lo, hi = (2 - alpha) / (2 + alpha), (2 + alpha) / (2 - alpha)
         self.c, self.r, self.g = 0.5 * (lo + hi), 0.5 * (hi - lo), float(g)
+        self.e_path, self.scale = _E_SECTOR, abs(self.g) * (self.c + self.r)
 
     def init(self, w, rw):
         return np.zeros(w.shape), np.full(w.shape, 2 * math.pi)
 
     def ends(self, t1, t2, w, rw):
-        g, c, r = self.g, self.c, self.r
+        g, c, r, ag = self.g, self.c, self.r, abs(self.g)
         dth = t2 - t1
-        sag = np.where(dth < math.pi, g * r * (1.0 - np.cos(0.5 * dth)), g * r)
+        sag = np.where(dth < math.pi, ag * r * (1.0 - np.cos(0.5 * dth)), ag * r)
         return (g * (c + r * np.exp(1j * t1)), g * (c + r * np.exp(1j * t2)),
                 np.full(w.shape, g * c, dtype=complex), sag)
 
@@ -187,9 +309,37 @@ def _phase_arc(g, phi):
 
 def _delay_arc(g, samples):
     """``t = -theta`` in ``[0, w tau/dt]`` (capped at ``2 pi``): delays up
-    to ``samples`` loop periods."""
-    return _Arc(g, 0.0, lambda w: np.minimum(np.asarray(w) * float(samples), 2 * math.pi),
-                slope=samples)
+    to ``samples`` loop periods (``>= 0``: ``hi_of_w`` must not decrease,
+    item 10)."""
+    samples = float(samples)
+    if not 0.0 <= samples < math.inf:
+        raise ValueError(f"samples must be finite and >= 0 loop periods, got {samples!r}")
+    # item 10: the top frequency gap adds 164.1 u unless hi is capped on it
+    e = _E_DELAY_CAPPED if samples * (math.pi - 1e-13) >= 2 * math.pi else _E_DELAY
+    return _Arc(g, 0.0, lambda w: np.minimum(np.asarray(w) * samples, 2 * math.pi),
+                slope=samples, e_path=e)
+
+
+def _route_derived(fam, arc):
+    """``(True, "")`` where items 1-10 (module docstring) are covered by the
+    allowance of :func:`analysis.robust_inner._cell_parts` for the family
+    ``fam`` on the gain path ``arc``; else ``(False, why)``."""
+    K, d, n_alpha = len(fam.k), fam.d, fam.Ca.shape[0]
+    m = K - 1
+    if not _allowance_derived(K, d):
+        return False, f"the evaluation's allowance is not derived for K={K}, d={d}"
+    items = 117 + 3 * d + (90 + 0.03 * d) * m + (0.11 + 0.0004 * d) * m * m
+    n_c = (n_alpha + 1) * K + 2
+    need = items + 2 * arc.e_path + n_c * (1 + 0.0123 * m) + d + 23
+    if getattr(arc, "slope", 0.0):   # item 10: gaps go to the row above (item 6 twice)
+        need += 82 * m
+    if need > 64 * K * K:
+        return False, (f"the gain path's rounding (items 7-10) is not covered for K={K}, "
+                       f"d={d}, {n_alpha} terms: {need:.0f} u S against {64 * K * K}")
+    if isinstance(arc, _Sector) and arc.e_path * arc.scale > 16 * K * K:
+        return False, (f"the sector's rounding is not covered at |g| hi = {arc.scale:.4g} "
+                       f"(K={K}: at most {16 * K * K / arc.e_path:.4g})")
+    return True, ""
 
 
 def _point_margins(fam, u, g, dt):
@@ -234,11 +384,17 @@ def certify_arc(fam, arc, margin_of, bound):
 
     ``margin_of(u)`` the point margins of operators (P, d) (the
     counterexample test: a margin below ``bound`` is one).  Returns
-    ``dict(certified, undecided, cells, counter)``: ``counter`` None or
-    ``(u, margin)`` of an operator whose margin is below ``bound``."""
+    ``dict(certified, undecided, cells, counter, why)``: ``counter`` None or
+    ``(u, margin)`` of an operator whose margin is below ``bound``; ``why``
+    non-empty where the family and path are outside the derived rounding
+    (:func:`_route_derived`: no cell is run, the whole box undecided)."""
     d = fam.d
     todo_lo, todo_hi = np.full((1, d), -1.0), np.full((1, d), 1.0)
     undecided, n_cells = [], 0
+    derived, why = _route_derived(fam, arc)
+    if not derived:   # the rounding allowance does not cover it: nothing proved
+        todo_lo = todo_lo[:0]
+        undecided.append((np.full(d, -1.0), np.full(d, 1.0)))
     while todo_lo.shape[0]:
         take = min(_BATCH, todo_lo.shape[0])
         clo, chi = todo_lo[:take], todo_hi[:take]
@@ -264,7 +420,8 @@ def certify_arc(fam, arc, margin_of, bound):
             todo_hi = np.concatenate([todo_hi, np.array(new_hi)])
     boxes = [{a: (float(fam._phys(i, l[i])), float(fam._phys(i, h[i])))
               for i, a in enumerate(fam.axes)} for l, h in undecided]
-    return dict(certified=not undecided, undecided=boxes, cells=n_cells, counter=None)
+    return dict(certified=not undecided, undecided=boxes, cells=n_cells, counter=None,
+                why=why)
 
 
 def _descend(margin_of, u, val, iters=10):
