@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from _once import once
 
 from analysis import lmi
 from analysis.lmi import (
@@ -564,9 +565,14 @@ def test_certified_kd_closed_form_scalar_loop(formulation):
     assert all(s in lmi._STATUSES for _, s in r.steps)
 
 
+#: test_tickwise's path certificates are these four (the path's box, both
+#: formulations and variations): computed once on one worker (tests/_once.py)
+PATH_PERFECT_KD_MAX = pytest.mark.xdist_group("path-perfect-certified-kd-max")
+
+
 @pytest.mark.parametrize("task, box", [
     ("rcm", {"force": (0.1, 0.4)}),
-    ("path", {"force": (1.0, 4.0)}),
+    pytest.param("path", {"force": (1.0, 4.0)}, marks=PATH_PERFECT_KD_MAX),
 ])
 @pytest.mark.slow
 @pytest.mark.parametrize("variation", ["tick", "frame"])
@@ -576,10 +582,10 @@ def test_certified_bound_never_exceeds_frozen_bound(task, box, variation):
     from models.params import paper_design
 
     frozen = _frozen_upper(task, "perfect", box)
-    common = certified_kd_max(task, "perfect", box=box, formulation="common",
-                              time_variation=variation)
-    poly = certified_kd_max(task, "perfect", box=box, formulation="poly",
-                            time_variation=variation)
+    common = once(certified_kd_max, task, "perfect", box=box, formulation="common",
+                  time_variation=variation)
+    poly = once(certified_kd_max, task, "perfect", box=box, formulation="poly",
+                time_variation=variation)
     for r in (common, poly):
         assert r.k_d_max is not None
         assert r.k_d_max < frozen  # certified <= exact frozen, every vertex

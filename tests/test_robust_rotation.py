@@ -8,12 +8,14 @@ response, its own crossover search); the certificate refused when asked
 for more than a real operator has.
 """
 
+import functools
 import itertools
 import math
 import warnings
 
 import numpy as np
 import pytest
+from _once import once
 
 from analysis import margins, robust_bnb, robust_rotation
 from analysis.stability import _design
@@ -121,10 +123,14 @@ def test_a_bound_above_a_real_operators_margin_is_refused():
         assert not r["certified"] and r["counter"] is not None and r["counter"][1] < bound
 
 
-def test_box_margins_gate_and_cli_say_certified(tmp_path, capsys):
+def test_box_margins_gate_and_cli_say_certified(tmp_path, capsys, monkeypatch):
+    from analysis import robust
     from analysis.gate import check_design, load_designs
     from scripts.margins import main
 
+    # the library, the three gate designs and the command line ask for the
+    # same box margins: computed once (a call with other arguments computes)
+    monkeypatch.setattr(robust, "robust_margins", functools.partial(once, robust.robust_margins))
     m = margins("path", "human", k_d=0.3, arm_mass=(0.5, 1.0), arm_damping=2.0, **TICK)
     assert m.proved == {"phase_margin_deg": True, "delay_margin_s": True,
                         "disk_margin": True}

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from _once import once
 
 import symbolic
 from analysis import certified_kd_max, certify_box
@@ -135,18 +136,21 @@ def test_path_switching_inside_frames_destabilises_from_0_1030():
     assert _sequence_growth(0.1029) < 1.0 < _sequence_growth(0.1031)
 
 
-@pytest.mark.slow  # two tick-wise SDP certificates: ~4.4 s CPU
+# two tick-wise SDP certificates: ~4.4 s CPU; test_lmi's frozen-bound test
+# computes the same four (tests/_once.py), on the same worker
+@pytest.mark.slow
+@pytest.mark.xdist_group("path-perfect-certified-kd-max")
 @pytest.mark.parametrize("formulation", ["common", "poly"])
 def test_path_tickwise_certificate_stays_below_the_counterexample(formulation):
     box = {"force": (1.0, 4.0)}
-    r = certified_kd_max("path", "perfect", box=box, formulation=formulation,
-                         k_d_tol=1e-3)
+    r = once(certified_kd_max, "path", "perfect", box=box, formulation=formulation,
+             k_d_tol=1e-3)
     assert r.time_variation == "tick-wise" and r.variation_assumption == "none"
     assert r.k_d_max is not None and r.k_d_max < 0.1030 < r.k_d_max + 0.02
     assert _sequence_growth(r.k_d_max) < 1.0
     # the lifted model's claim names its assumption
-    f = certified_kd_max("path", "perfect", box=box, formulation=formulation,
-                         k_d_tol=1e-3, time_variation="frame")
+    f = once(certified_kd_max, "path", "perfect", box=box, formulation=formulation,
+             k_d_tol=1e-3, time_variation="frame")
     assert "constant within each sensor frame" in f.variation_assumption
     assert "ASSUMES" in f.certificate.claim
 
