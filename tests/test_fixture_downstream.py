@@ -46,9 +46,22 @@ def _radius(Ta, K1, K2):
     return float(np.max(np.abs(np.roots([1.0, -1.0, Ta * K1, Ta * K2]))))
 
 
+def _radii(Ta, K1, K2):
+    """:func:`_radius` at each of the positive ``Ta``: the eigenvalues of the
+    companion matrices np.roots builds (its ``-p[1:] / p[0]`` first row and
+    ones below the diagonal; no zero coefficient to strip), in one batched
+    eigvals call, bitwise the same (checked on the 4001 grid points of the
+    line, both circles and the sphere): 0.2 s of np.roots calls each, one
+    of them at import, which every worker pays while collecting."""
+    A = np.zeros(Ta.shape + (3, 3))
+    A[..., 1, 0] = A[..., 2, 1] = 1.0
+    A[..., 0, :] = -np.stack([np.full_like(Ta, -1.0), Ta * K1, Ta * K2], axis=-1) / 1.0
+    return np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
+
+
 def _kd_star(K1, K2):
     gs = np.linspace(1e-4, 2.0, 4001)
-    r = np.array([_radius(UNIT * g, K1, K2) for g in gs])
+    r = _radii(UNIT * gs, K1, K2)
     i = int(np.argmax(r >= 1.0))
     g = brentq(lambda x: _radius(UNIT * x, K1, K2) - 1.0, gs[i - 1], gs[i], xtol=1e-16)
     return g / (1.0 + g)
