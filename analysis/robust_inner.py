@@ -41,11 +41,19 @@ _MIN_CELL = 1e-7
 _COHERENT = 16
 
 
-def _allowance_derived(K, d):
+def _allowance_derived(K, d, n_alpha=None):
     """True where :func:`_cell_parts`' rounding allowance is derived (its
     docstring, items 1-6: ``K >= 2`` terms, ``d <= 8`` axes at ``K = 2``,
-    ``d <= 90`` above)."""
-    return K >= 2 and d <= (8 if K == 2 else 90)
+    ``d <= 90`` above; with ``n_alpha``, the number of Chebyshev terms, also
+    the sums over them: items 1-6 ``+ ((n_alpha + 1) K + 2)(1 + 0.0123 m) +
+    1 <= 64 K^2``, audit16)."""
+    if not (K >= 2 and d <= (8 if K == 2 else 90)):
+        return False
+    if n_alpha is None:
+        return True
+    m = K - 1
+    items = 117 + 3 * d + (90 + 0.03 * d) * m + (0.11 + 0.0004 * d) * m * m
+    return items + ((n_alpha + 1) * K + 2) * (1 + 0.0123 * m) + 1 <= 64 * K * K
 
 
 def _cell_parts(Ta, Tb, ea, eb, d, k):
@@ -139,20 +147,24 @@ def _cell_parts(Ta, Tb, ea, eb, d, k):
     terms, cost ``n_c (1 + 0.0123 m) + 1`` more (item 5's premise makes the
     relative parts ``<= n_c u R <= n_c u S``; ``ka``, ``kb`` are differences,
     whose constant term's part is the ``0.0123 m``; the gain routes' ``b_row``
-    adds ``d + 22``).  :func:`_allowance_derived` checks ``K`` and ``d`` only,
-    so on the real gain route this item is covered only where ``n_alpha`` is
-    small enough: at ``m = 1, d = 8`` the slack (~25 ``u S``) admits ``n_alpha
-    = 9`` (degree 1) only; the package's families are inside (smallest
-    margin 1.45x: the lifted path with four axes, ``K = 34``, ``n_alpha =
-    1001``, whose sum is ``~51 000 u S`` against ``73 984``).
+    adds ``d + 22``).  :func:`_allowance_derived` with ``n_alpha`` checks it
+    and this function refuses (NoFamily) where it fails: at ``m = 1, d = 8``
+    the slack (~25 ``u S``) admits ``n_alpha = 9`` (degree 1) only;
+    :func:`analysis.robust_bnb.family`'s early check passes ``K`` and ``d``
+    only.  The package's families are inside (smallest margin 1.45x: the
+    lifted path with four axes, ``K = 34``, ``n_alpha = 1001``, whose sum is
+    ``~51 000 u S`` against ``73 984``; a fifth axis at the same ``K``,
+    ``n_alpha = 3003``, would be refused).
     :func:`analysis.robust_rotation._route_derived` checks the whole sum on
     the gain routes.  Item 5's premise uses ``|v| <= 1 + 2u`` for the
     computed unit directions ``D / |D|`` and the terms of ``R`` being
     non-negative (the gain paths' ``sag`` is formed with ``|g|``)."""
     C, K = Ta.shape[0], Ta.shape[-1]
-    if not _allowance_derived(K, d):
+    if not _allowance_derived(K, d, Ta.shape[1]):
         raise NoFamily(f"the evaluation's rounding allowance is derived for K >= 2 terms "
-                       f"and d <= 8 axes at K = 2, d <= 90 above (K={K}, d={d})")
+                       f"and d <= 8 axes at K = 2, d <= 90 above, and the sums over the "
+                       f"terms for n_alpha with items 1-6 + ((n_alpha + 1) K + 2)(1 + 0.0123 m)"
+                       f" + 1 <= 64 K^2 (K={K}, d={d}, n_alpha={Ta.shape[1]})")
     deg = _simplex_of(Ta.shape[1], d)["deg"]               # (nalpha, d)
     tot = deg.sum(axis=1)
     i0 = int(np.nonzero(tot == 0)[0][0])

@@ -424,3 +424,30 @@ def test_certify_arc_outside_the_derived_range_proves_nothing():
     arc.e_path = rr._E_PHASE
     r = rr.certify_arc(fam, arc, margin_of, 10.0)
     assert r["certified"] and r["cells"] >= 1 and r["why"] == ""
+
+
+def test_cell_parts_refuses_terms_the_allowance_does_not_cover():
+    # the sums over all n_alpha Chebyshev terms (robust_inner._cell_parts'
+    # docstring, audit16): items 1-6 + ((n_alpha + 1) K + 2)(1 + 0.0123 m) + 1
+    # <= 64 K^2 (typed here); at m = 1, d = 8 only degree 1 (9 terms) passes,
+    # degree 2 (45 terms) is refused (the code before evaluated it); the
+    # package's four-axis lifted family passes, a fifth axis would not
+    from analysis.robust_family import NoFamily
+
+    def need(K, d, n):
+        m = K - 1
+        return (117 + 3 * d + (90 + 0.03 * d) * m + (0.11 + 0.0004 * d) * m * m
+                + ((n + 1) * K + 2) * (1 + 0.0123 * m) + 1)
+
+    for K, d, n in ((2, 8, 9), (2, 8, 10), (2, 8, 45), (34, 4, 1001), (34, 5, 3003),
+                    (25, 3, 286), (48, 2, 3), (3, 90, 91)):
+        assert ri._allowance_derived(K, d, n) is (need(K, d, n) <= 64 * K * K), (K, d, n)
+    assert ri._allowance_derived(2, 8, 9) and not ri._allowance_derived(2, 8, 45)
+    assert ri._allowance_derived(34, 4, 1001) and not ri._allowance_derived(34, 5, 3003)
+    assert ri._allowance_derived(2, 8) and not ri._allowance_derived(2, 9, 10)
+    k = np.arange(2.0)
+    Ta = np.ones((1, 45, 2))      # total degree <= 2 in 8 axes
+    with pytest.raises(NoFamily, match="K=2, d=8, n_alpha=45"):
+        ri._cell_parts(Ta, Ta, np.zeros((1, 2)), np.zeros((1, 2)), 8, k)
+    cp = ri._cell_parts(Ta[:, :9], Ta[:, :9], np.zeros((1, 2)), np.zeros((1, 2)), 8, k)
+    assert cp["rnd"].shape == (1,)
