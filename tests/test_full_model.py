@@ -56,20 +56,25 @@ _EXTRAS_SPLIT = {
 }
 
 
-# The three long variants' path case with a shorter horizon: the plan's
-# 2 settling + 8 measured windows of one curvature period (303 samples of
-# 1/30 s: 101 s of motion, 2 x 24 members x 30 300 ticks of the generic loop
-# at ~140 us a tick, 8.5 s of CPU a variant) are cut by max_samples to 1 + 3
-# (1212 samples, 40.4 s; 3.0 s).  The plan still meets its own criteria
-# there: the transients decay by 1e6 in 12 samples (rho2 0.32), and 3
-# windows measure 909 samples, more than the 436 that resolve the requested
-# 0.5 % in g (resolution_g 0.0024).  The shifts this reads, against the full
-# horizon's: canonical 4.04e-4 (4.03e-4), arm 4.60e-4 (4.58e-4), arm + push
-# minus the frozen-push prediction 5.2e-4 (6.1e-4).  The cone's cases (514
-# samples, or excluded) are unchanged.
-_MAX_SAMPLES = {"canonical (sees the true error)": 1212,
-                "van Beek arm only (sees the display)": 1212,
-                "documented operator + van Beek arm": 1212}
+# The path case with a shorter horizon in the variants without push
+# variation and in the two with the arm: the plan's 2 settling + 8 measured
+# windows of one curvature period (303 samples of 1/30 s: 101 s of motion;
+# for the three long variants 2 x 24 members x 30 300 ticks of the generic
+# loop at ~140 us a tick, 8.5 s of CPU a variant, for the displayed operator
+# the frame loop's 1.4 s) are cut by max_samples to 1 + 3 (1212 samples,
+# 40.4 s; 3.0 s and 0.5 s).  The plan still meets its own criteria there: the
+# transients decay by 1e6 in 12 samples (rho2 0.32), and 3 windows measure
+# 909 samples, more than the 436 that resolve the requested 0.5 % in g
+# (resolution_g 0.0024).  The shifts this reads, against the full horizon's:
+# canonical 4.04e-4 (4.03e-4), arm 4.60e-4 (4.58e-4), arm + push minus the
+# frozen-push prediction 5.2e-4 (6.1e-4), no extras -7.3e-5 (-7.1e-5),
+# tremor only -6.8e-5 (2.4e-5).  The cone's cases (514 samples, or excluded)
+# are unchanged.  The push variants keep the full horizon (the push's 1-10 s
+# periods against the frozen-gain prediction).
+_MAX_SAMPLES = dict.fromkeys(("canonical (sees the true error)",
+                              "van Beek arm only (sees the display)",
+                              "documented operator + van Beek arm",
+                              "no extras (sees the display)", "tremor only"), 1212)
 
 
 @functools.lru_cache(maxsize=None)
@@ -271,13 +276,15 @@ def test_script_full_model(tmp_path, capsys):
     assert exc.value.code == 2 and "--no-floquet: needs --model full" in capsys.readouterr().err
     assert not os.path.exists(tmp_path / "x")
     # --no-floquet: the sine path's Floquet references (most of the run's
-    # CPU) are checked by test_floquet.py, not through this program
+    # CPU) are checked by test_floquet.py, not through this program;
+    # --max-samples 1212: the sine path's cases on 4 curvature windows, not
+    # 10 (40.4 s of motion, not 101 s: 2.5 s of CPU, not 4.5 s)
     ok = run_program("validate.py", "--model", "full", "--grid", "coarse",
                      "--resolution", "0.05", "--points", "4", "--no-plot", "--json",
-                     "--no-floquet", "--out", str(tmp_path))
+                     "--no-floquet", "--max-samples", "1212", "--out", str(tmp_path))
     assert ok.returncode == 0, ok.stderr
     out = json.loads(ok.stdout)
     assert out["model"] == "full" and out["n_cases"] == 10
-    assert out["n_floquet"] == 0
+    assert out["n_floquet"] == 0 and out["max_horizon_s"] == pytest.approx(40.4)
     assert os.path.exists(tmp_path / "validation_full.csv")
     assert not os.path.exists(tmp_path / "validation.csv")
