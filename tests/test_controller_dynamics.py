@@ -228,6 +228,17 @@ def test_boundary_against_simulator_path(params):
     assert c.rel_disagreement_g < 0.01, c
 
 
+# The cone's validations below at resolution 0.02 (the horizon that
+# resolves 2 % in g, down to the plan's floor of 8 windows): 5.0 / 7.0 / 9.6
+# s of motion (was 5.0 / 8.4 / 13.4 s; the filter's case is the same run) and
+# 11.2 / 11.6 s for the multirate test (was 16.1 / 15.2 s).  The relative
+# disagreement in g read: 9.2e-6 / 4.2e-5 / 3.8e-5 and 1.3e-4 / 2.3e-6 (was
+# 9.2e-6 / 3.7e-5 / 1.5e-5 and 1.5e-5 / 1.5e-5), against the 1 % the tests
+# require; a 10 % error in the simulator's virtual mass (1.7e-2 - 2.0e-2)
+# or a 20 % one in its velocity lag (1.5e-2) fails them at either resolution.
+_CONE_RES = 0.02
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("params", [
     dict(force_filter_hz=5.0), dict(virtual_mass=0.01),
@@ -236,7 +247,7 @@ def test_boundary_against_simulator_cone(params):
     """Exact-rotation cone with the arm, 2 N m and 10 ticks of delay (the
     turn during a command's wait is 0.35 rad): within 1 % in g.  Without
     the elements the cone with this arm has no stable k_d at all."""
-    c = _validate("rcm", 0.01, force=2.0, servo_delay=10 * T, **params)
+    c = _validate("rcm", _CONE_RES, force=2.0, servo_delay=10 * T, **params)
     assert c.rel_disagreement_g < 0.01, c
 
 
@@ -356,10 +367,10 @@ def test_boundary_against_simulator_cone_multirate_all_elements():
     """The cone at N = 4, L = 1, d = 3 with the mass and the base-frame
     velocity loop (the 2-D rotating states inside the frame lifting), and
     all three elements at d = 10: within 1 % in g of the simulator."""
-    c = _validate("rcm", 0.01, force=2.0, servo_delay=3 * T, sensor_period=4 * T,
+    c = _validate("rcm", _CONE_RES, force=2.0, servo_delay=3 * T, sensor_period=4 * T,
                   sensor_latency=4 * T, velocity_bandwidth_hz=3.0, virtual_mass=0.01)
     assert c.rel_disagreement_g < 0.01, c
-    c = _validate("rcm", 0.01, force=2.0, servo_delay=10 * T, force_filter_hz=5.0,
+    c = _validate("rcm", _CONE_RES, force=2.0, servo_delay=10 * T, force_filter_hz=5.0,
                   virtual_mass=0.01, velocity_bandwidth_hz=3.0)
     assert c.rel_disagreement_g < 0.01, c
 
