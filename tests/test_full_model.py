@@ -56,25 +56,21 @@ _EXTRAS_SPLIT = {
 }
 
 
-# The path case with a shorter horizon in the variants without push
-# variation and in the two with the arm: the plan's 2 settling + 8 measured
-# windows of one curvature period (303 samples of 1/30 s: 101 s of motion;
-# for the three long variants 2 x 24 members x 30 300 ticks of the generic
-# loop at ~140 us a tick, 8.5 s of CPU a variant, for the displayed operator
-# the frame loop's 1.4 s) are cut by max_samples to 1 + 3 (1212 samples,
-# 40.4 s; 3.0 s and 0.5 s).  The plan still meets its own criteria there: the
-# transients decay by 1e6 in 12 samples (rho2 0.32), and 3 windows measure
-# 909 samples, more than the 436 that resolve the requested 0.5 % in g
-# (resolution_g 0.0024).  The shifts this reads, against the full horizon's:
-# canonical 4.04e-4 (4.03e-4), arm 4.60e-4 (4.58e-4), arm + push minus the
-# frozen-push prediction 5.2e-4 (6.1e-4), no extras -7.3e-5 (-7.1e-5),
-# tremor only -6.8e-5 (2.4e-5).  The cone's cases (514 samples, or excluded)
-# are unchanged.  The push variants keep the full horizon (the push's 1-10 s
-# periods against the frozen-gain prediction).
-_MAX_SAMPLES = dict.fromkeys(("canonical (sees the true error)",
-                              "van Beek arm only (sees the display)",
-                              "documented operator + van Beek arm",
-                              "no extras (sees the display)", "tremor only"), 1212)
+# Every variant's path case with a shorter horizon: the plan's 2 settling +
+# 8 measured windows of one curvature period (303 samples of 1/30 s: 101 s
+# of motion; for the three long variants 2 x 24 members x 30 300 ticks of
+# the generic loop at ~140 us a tick, 8.5 s of CPU a variant, for the
+# displayed operator the frame loop's 1.4 s) are cut by max_samples to 1 + 3
+# (1212 samples, 40.4 s; 3.0 s and 0.5 s).  The plan still meets its own
+# criteria there: the transients decay by 1e6 in 12 samples (rho2 0.32), and
+# 3 windows measure 909 samples, more than the 436 that resolve the
+# requested 0.5 % in g (resolution_g 0.0024).  The shifts this reads,
+# against the full horizon's: canonical 4.04e-4 (4.03e-4), arm 4.60e-4
+# (4.58e-4), arm + push minus the frozen-push prediction 5.2e-4 (6.1e-4), no
+# extras -7.3e-5 (-7.1e-5), tremor only -6.8e-5 (2.4e-5), push only minus
+# its prediction -3.8e-5 (5.5e-5), documented minus push only 6.7e-5
+# (8.6e-5).  The cone's cases (514 samples, or excluded) are unchanged.
+_MAX_SAMPLES = 1212
 
 
 @functools.lru_cache(maxsize=None)
@@ -83,9 +79,8 @@ def _variant_rows(name):
 
     chosen = [(n, h) for n, h in _variants() if n == name]
     assert len(chosen) == 1, name
-    kw = {"max_samples": _MAX_SAMPLES[name]} if name in _MAX_SAMPLES else {}
     return tuple(operator_extras_effect(resolution=0.005, floquet=False, variants=chosen,
-                                        **kw))
+                                        max_samples=_MAX_SAMPLES))
 
 
 def _extras(*names):
