@@ -727,7 +727,8 @@ def _certified_rotations(task, user, design, axes, box, delays, k_d,
         delay = delays[r["family"]]
         op = dict(r["operator"], **({} if delay is None else {"human_delay": delay}))
         if not r["certified"]:
-            why = (f"{name}: {len(r['undecided'])} operator sub-box(es) undecided "
+            why = (f"{name}: {r['why']}" if r.get("why") else
+                   f"{name}: {len(r['undecided'])} operator sub-box(es) undecided "
                    f"at the work bound")
         out[key] = (r["lower"] if r["certified"] else None, r["upper"], op)
     return out, why, cells

@@ -480,9 +480,11 @@ def family(task, user, design, axes, box):
         raise NoFamily(str(exc)) from exc
     from .robust_inner import _allowance_derived
 
-    if not _allowance_derived(len(fam.k), fam.d):  # refused here, before any caller's cells
+    n_alpha = fam.Ca.shape[0]
+    if not _allowance_derived(len(fam.k), fam.d, n_alpha):  # refused before any cell
         raise NoFamily(f"the evaluation's rounding allowance is not derived for "
-                       f"K={len(fam.k)}, d={fam.d} (analysis.robust_inner._cell_parts)")
+                       f"K={len(fam.k)}, d={fam.d}, {n_alpha} Chebyshev terms "
+                       f"(analysis.robust_inner._cell_parts)")
     return fam
 
 

@@ -466,10 +466,13 @@ def worst_margins(fam, k_d, dt, *, which=("phase", "delay"), rtol=_RTOL):
     -------
     dict
         Per margin ``{"lower", "upper", "operator", "certified", "cells",
-        "undecided"}``: ``upper`` the smallest margin found (attained by
-        ``operator``, a real one), ``lower`` the certified bound (None when
+        "undecided", "why"}``: ``upper`` the smallest margin found (attained
+        by ``operator``, a real one), ``lower`` the certified bound (None when
         not certified); phase in degrees, delay in seconds; ``inf`` when no
-        operator has a gain crossover (certified by the full circle).
+        operator has a gain crossover (certified by the full circle);
+        ``why`` non-empty where the family and path are outside the derived
+        rounding (:func:`_route_derived`: nothing was run, so nothing is
+        proved), else ``""``.
     """
     g = k_d / (1.0 - k_d)
     d = fam.d
@@ -509,7 +512,8 @@ def worst_margins(fam, k_d, dt, *, which=("phase", "delay"), rtol=_RTOL):
         proved = bool(res is not None and res["certified"] and res["counter"] is None)
         out[key] = dict(lower=lower if proved else None, upper=upper,
                         operator=fam.operator(u), certified=proved, cells=cells,
-                        undecided=[] if res is None else res["undecided"])
+                        undecided=[] if res is None else res["undecided"],
+                        why="" if proved or res is None else res.get("why", ""))
     return out
 
 
@@ -571,7 +575,8 @@ def worst_margins_common(fams, k_d, dt, *, which=("phase", "delay"), rtol=_RTOL)
                     counter, found = j, c["counter"]
                     break
                 if not c["certified"]:
-                    res = dict(res, lower=None, certified=False, undecided=c["undecided"])
+                    res = dict(res, lower=None, certified=False, undecided=c["undecided"],
+                               why=c.get("why", ""))
                     done = True
                     break
             if done or counter is None:

@@ -451,3 +451,31 @@ def test_cell_parts_refuses_terms_the_allowance_does_not_cover():
         ri._cell_parts(Ta, Ta, np.zeros((1, 2)), np.zeros((1, 2)), 8, k)
     cp = ri._cell_parts(Ta[:, :9], Ta[:, :9], np.zeros((1, 2)), np.zeros((1, 2)), 8, k)
     assert cp["rnd"].shape == (1,)
+
+
+def test_refusal_reason_reaches_the_margins_and_their_note(monkeypatch):
+    # a family and path outside the derived rounding: worst_margins proves
+    # nothing and says why, and robust's note carries that reason (not
+    # "sub-boxes undecided at the work bound", which names another cause)
+    from analysis import robust, robust_bnb
+    from analysis.stability import _design
+
+    T = 1 / 300
+    kw = dict(sensor_period=T, sensor_latency=0.0, servo_delay=0.0, human_delay=0.0,
+              arm_damping=0.0, arm_stiffness=0.0)
+    d = _design("path", "human", kw, func="test", exclude=("k_d",))
+    box = {"arm_mass": (0.5, 1.0)}
+    fam = robust_bnb.family("path", "human", d, ("arm_mass",), box)
+    proved = rr.worst_margins(fam, 0.3, T, which=("phase",))["phase"]
+    assert proved["certified"] and proved["why"] == ""
+    reason = "the gain path's rounding (items 7-10) is not covered (monkeypatched)"
+    monkeypatch.setattr(rr, "_route_derived", lambda fam, arc: (False, reason))
+    r = rr.worst_margins(fam, 0.3, T, which=("phase",))["phase"]
+    assert not r["certified"] and r["lower"] is None and r["why"] == reason
+    assert r["upper"] == proved["upper"]  # the sampled upper end stands
+    out, why, _ = robust._certified_rotations("path", "human", d, ("arm_mass",), box,
+                                              [None], 0.3, which=("phase",))
+    assert out["phase_margin_deg"][0] is None and why == f"phase: {reason}"
+    fams = [fam, fam]
+    rc = rr.worst_margins_common(fams, 0.3, T, which=("phase",))["phase"]
+    assert not rc["certified"] and rc["why"] == reason
