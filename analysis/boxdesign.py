@@ -69,6 +69,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._memo import in_design_scope
 from .design import (
     _REQ_RTOL,
     KdDesign,
@@ -305,6 +306,7 @@ def _gm_pieces(sets, forces, gm):
     return sorted(pieces, key=lambda p: p[0])
 
 
+@in_design_scope
 def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
                         min_phase_margin_deg=45.0, min_delay_margin_s=None,
                         n_forces=9, **params):

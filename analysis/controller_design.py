@@ -61,6 +61,7 @@ import warnings
 
 import numpy as np
 
+from ._memo import in_design_scope
 from .controller_results import ControllerDesign, FixedKdDesign
 
 __all__ = ["ControllerDesign", "FixedKdDesign", "recommend_controller", "lag_magnitude"]
@@ -240,6 +241,7 @@ def _ok(pieces, k_d):
     return any(lo < k_d < hi for lo, hi in pieces)
 
 
+@in_design_scope
 def recommend_controller(task, user, *, force_filter_hz=None,
                          virtual_mass=None, velocity_bandwidth_hz=None,
                          n_values=9, force_range=None,

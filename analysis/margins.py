@@ -77,6 +77,7 @@ from ._common import (
     _spectral_radius,
     _STRUCTURE_RTOL,
 )
+from ._memo import shared
 from .stability import StabilityWarning, _design, _plant, stable_kd_intervals
 
 __all__ = ["Margins", "margins", "nyquist_frequency_gain_margin", "nyquist_gain_margin"]
@@ -554,7 +555,8 @@ def margins(task, user, *, python_control="auto", **params):
     stable = rho < 1.0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", StabilityWarning)
-        sset = stable_kd_intervals(task, user, **rest)
+        # the set does not depend on k_d: one per operator in a design search
+        sset = shared(stable_kd_intervals, task, user, **rest)
     # a set the spot check could not certify verifies nothing (verified False)
     piece = sset.piece(k_d) if sset.certified else None
     checks = {}

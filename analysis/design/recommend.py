@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._memo import in_design_scope, shared
 from .loop import _closed, _design_keywords, _rho, _settle_radius, _t99, _unit_gain
 
 
@@ -284,7 +285,7 @@ def _gm_feasible_pieces(task, user, kw, forces, gm, proof=None, sets=None):
     for F in forces:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", StabilityWarning)
-            sset = stable_kd_intervals(task, user, force=float(F), **fixed)
+            sset = shared(stable_kd_intervals, task, user, force=float(F), **fixed)
         if proof is not None:
             proof.append(bool(getattr(sset, "certified", False)))
         if sets is not None:
@@ -388,6 +389,7 @@ def _requirements(kw, force_range, min_gain_margin, min_phase_margin_deg,
 _CONTROLLER_VARIABLES = ("force_filter_hz", "virtual_mass", "velocity_bandwidth_hz")
 
 
+@in_design_scope
 def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
                  min_phase_margin_deg=45.0, min_delay_margin_s=None,
                  n_forces=9, **params):
