@@ -99,9 +99,13 @@ def extras_rows():
 
 @pytest.mark.slow
 def test_full_simulator_at_the_paper_designs():
+    # the sine path's cases on 4 curvature windows (_MAX_SAMPLES): shifts
+    # 1.42e-3 and, minus the prediction, 2.9e-5 (1.42e-3 and 1.4e-4 on the
+    # plan's 10); the cone's cases (448 and 514 samples) are the same runs
     res = validate_boundaries([MK("path", "perfect"), MK("path", "human"),
                                MK("rcm", "perfect"), MK("rcm", "human")],
-                              resolution=0.005, model="full", floquet=False)
+                              resolution=0.005, model="full", floquet=False,
+                              max_samples=_MAX_SAMPLES)
     assert res.model == "full" and "twin runs" in res.criterion
     # the Floquet references skipped (floquet=False; test_floquet.py has them)
     assert all(math.isnan(c.floquet_boundary) for c in res.cases)
