@@ -69,8 +69,11 @@ def random_passive_impedances(rng, n, servo_period=_T):
             c = rng.standard_normal(order)
             d = rng.uniform(-1, 1)
             th = np.pi * (np.arange(4096) + 0.5) / 4096
-            G = d + np.array([c @ np.linalg.solve(np.exp(1j * t) * np.eye(order) - a, b)
-                              for t in th])
+            # the solves at the 4096 frequencies in one batched call (the
+            # same LAPACK solve each), then c @ x row by row
+            X = np.linalg.solve(np.exp(1j * th)[:, None, None] * np.eye(order) - a,
+                                np.broadcast_to(b[:, None], (th.size, order, 1)))[..., 0]
+            G = d + np.array([c @ x for x in X])
             sc = 0.95 / max(np.max(np.abs(G)), abs(d))
             ops.append(Impedance.cayley(a, b * sc, c, d * sc, 10 ** rng.uniform(0, 3.5),
                                         servo_period))

@@ -416,7 +416,11 @@ class Impedance:
         th = np.pi * (np.arange(4096) + 0.5) / 4096
         z = np.exp(1j * th)
         n = a.shape[0]
-        G = d + np.array([c @ np.linalg.solve(zz * np.eye(n) - a, b) for zz in z]) \
+        # the 4096 solves of (z I - a) x = b in one batched call (the same
+        # LAPACK solve per frequency, so the same x), then c @ x row by row
+        G = d + np.array([c @ x for x in np.linalg.solve(
+            z[:, None, None] * np.eye(n) - a,
+            np.broadcast_to(b[:, None], (z.size, n, 1)))[..., 0]]) \
             if n else np.full(z.shape, d, complex)
         if (n and np.max(np.abs(np.linalg.eigvals(a))) >= 1.0) or \
                 np.max(np.abs(G)) >= 1.0 - 1e-9 or abs(d) >= 1.0:
