@@ -210,9 +210,16 @@ def _directions(C, gens):
 
 def _support_gap(D, C, gens, R):
     """``Re(v* C) - sum_j |Re(v* gens_j)| - R`` for directions ``D`` (R, J)."""
-    return (np.real(np.conj(D) * C[:, None])
-            - np.abs(np.real(np.conj(D)[:, :, None] * gens[:, None, :])).sum(axis=2)
-            - R[:, None])
+    lin, harm = _support_parts(D, C, gens)
+    return lin - harm.sum(axis=2) - R[:, None]
+
+
+def _support_parts(D, C, gens):
+    """The terms of :func:`_support_gap`: ``Re(v* C)`` (R, J) and
+    ``|Re(v* gens_j)|`` (R, J, G), each element one product of its operands
+    (so the terms of any subset of the generators are these elements)."""
+    return (np.real(np.conj(D) * C[:, None]),
+            np.abs(np.real(np.conj(D)[:, :, None] * gens[:, None, :])))
 
 
 def _grid_mid(W, K):
@@ -341,7 +348,11 @@ def _inner(cp, g_lo, g_hi, k, gain=None):
         with np.errstate(invalid="ignore", divide="ignore"):
             D = D / np.abs(D)
         D = np.where(np.isfinite(D), D, 0.0)
-        gaps = [_support_gap(D, Cv, gens, R) for Cv, gens, R, _, _ in sets]
+        # the support terms once per set: the gaps below without the frequency
+        # generator, R_w or the sag take the same elements (one product each)
+        parts = [_support_parts(D, Cv, gens) for Cv, gens, _, _, _ in sets]
+        sums = [harm.sum(axis=2) for _, harm in parts]
+        gaps = [lin - sh - x[2][:, None] for (lin, _), sh, x in zip(parts, sums, sets)]
         both = np.min(gaps, axis=0).max(axis=1)
         fail = ~(both > 0)
         if not np.any(fail):
@@ -350,21 +361,21 @@ def _inner(cp, g_lo, g_hi, k, gain=None):
         qrow = np.zeros(cell.size, dtype=bool)
         hq = np.zeros((cell.size, d))
         r = np.arange(cell.size)
-        for (Cv, gens, R, R_w, S), gp in zip(sets, gaps):
+        for (Cv, gens, R, R_w, S), gp, (lin, hs), sh in zip(sets, gaps, parts, sums):
             jb = np.argmax(gp, axis=1)
             best = gp[r, jb]
-            v = D[r, jb]
-            harm = np.abs(np.real(np.conj(v)[:, None] * gens))
+            harm = hs[r, jb]   # |Re(v* gens_j)| at the best direction v = D[r, jb]
             bad = fail & ~(best > 0)
             # the same set without the frequency generator and R_w: what
             # perfect frequency resolution at w_c would leave
-            no_w = _support_gap(D, Cv, gens[:, 1:], R - R_w).max(axis=1)
+            sh1 = np.ascontiguousarray(hs[:, :, 1:]).sum(axis=2)
+            no_w = (lin - sh1 - (R - R_w)[:, None]).max(axis=1)
             if gain is None:
                 split_w |= bad & (no_w > 0)
                 qrow |= bad & ~(no_w > 0)
             else:  # a gain path: its arc's sag (gone by splitting the arc) first
-                no_s = _support_gap(D, Cv, gens, R - S).max(axis=1)
-                no_ws = _support_gap(D, Cv, gens[:, 1:], R - R_w - S).max(axis=1)
+                no_s = (lin - sh - (R - S)[:, None]).max(axis=1)
+                no_ws = (lin - sh1 - (R - R_w - S)[:, None]).max(axis=1)
                 split_w |= bad & (no_w > 0) & ~(no_s > 0)
                 qrow |= bad & ~(no_w > 0) & ~(no_s > 0) & ~(no_ws > 0)
             hq = np.maximum(hq, np.where(bad[:, None], harm[:, 1:], 0.0))
