@@ -393,6 +393,11 @@ def test_family_outside_the_derived_allowance_is_refused(monkeypatch):
     box = {"arm_mass": (0.5, 1.0)}
     fam = robust_bnb.family("path", "human", d, ("arm_mass",), box)
     assert ri._allowance_derived(len(fam.k), fam.d)
-    monkeypatch.setattr(ri, "_allowance_derived", lambda K, d: False)
-    with pytest.raises(NoFamily, match=f"K={len(fam.k)}, d=1"):
+    assert ri._allowance_derived(len(fam.k), fam.d, fam.Ca.shape[0])
+    monkeypatch.setattr(ri, "_allowance_derived", lambda K, d, n_alpha=None: False)
+    with pytest.raises(NoFamily, match=f"K={len(fam.k)}, d=1, {fam.Ca.shape[0]} Chebyshev"):
+        robust_bnb.family("path", "human", d, ("arm_mass",), box)
+    # the term count is passed: a range that refuses only by it refuses too
+    monkeypatch.setattr(ri, "_allowance_derived", lambda K, d, n_alpha=None: n_alpha is None)
+    with pytest.raises(NoFamily, match="Chebyshev terms"):
         robust_bnb.family("path", "human", d, ("arm_mass",), box)
