@@ -29,11 +29,11 @@ import os
 import re
 import subprocess
 import sys
-import tempfile
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
 from analysis._cli import Parser, run_main  # noqa: E402
+from analysis.io import atomic_write_text  # noqa: E402
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
@@ -124,20 +124,6 @@ def list_text(ids, source, threshold):
     return "\n".join(head + list(ids)) + "\n"
 
 
-def write_atomic(path, text):
-    """Write ``text`` to ``path`` through a temporary file in its folder."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".slow-", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def main(argv=None):
     p = Parser(prog="slow_tests.py", description=__doc__.splitlines()[0])
     p.add_argument("durations", nargs="+",
@@ -172,7 +158,9 @@ def main(argv=None):
           f"{len(ids)} listed at >= {a.threshold:g} s "
           f"({sum(durations[k] for k in ids):.1f} s); quick loop {quick:.1f} s of tests")
     if a.write:
-        write_atomic(LIST_PATH, list_text(ids, a.run or ", ".join(os.path.basename(d) for d in a.durations), a.threshold))
+        atomic_write_text(LIST_PATH, list_text(
+            ids, a.run or ", ".join(os.path.basename(d) for d in a.durations), a.threshold),
+            option="--write")
         print(f"wrote {LIST_PATH}")
     return 0
 

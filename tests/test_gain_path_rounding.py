@@ -403,14 +403,9 @@ def test_certify_arc_outside_the_derived_range_proves_nothing():
     # the pure-mass tick loop's family (test_robust_rotation) on a path whose
     # rounding bound is pretended huge: no cell is run, nothing certified,
     # the reason given; the same path as built certifies
-    from analysis import robust_bnb
-    from analysis.stability import _design
+    from _families import T, pure_mass_tick_family
 
-    T = 1 / 300
-    kw = dict(sensor_period=T, sensor_latency=0.0, servo_delay=0.0, human_delay=0.0,
-              arm_damping=0.0, arm_stiffness=0.0)
-    d = _design("path", "human", kw, func="test", exclude=("k_d",))
-    fam = robust_bnb.family("path", "human", d, ("arm_mass",), {"arm_mass": (0.5, 1.0)})
+    _, _, fam = pure_mass_tick_family()
     g = 0.3 / 0.7
     arc = rr._phase_arc(g, math.radians(10.0))
 
@@ -457,15 +452,11 @@ def test_refusal_reason_reaches_the_margins_and_their_note(monkeypatch):
     # a family and path outside the derived rounding: worst_margins proves
     # nothing and says why, and robust's note carries that reason (not
     # "sub-boxes undecided at the work bound", which names another cause)
-    from analysis import robust, robust_bnb
-    from analysis.stability import _design
+    from _families import T, pure_mass_tick_family
 
-    T = 1 / 300
-    kw = dict(sensor_period=T, sensor_latency=0.0, servo_delay=0.0, human_delay=0.0,
-              arm_damping=0.0, arm_stiffness=0.0)
-    d = _design("path", "human", kw, func="test", exclude=("k_d",))
-    box = {"arm_mass": (0.5, 1.0)}
-    fam = robust_bnb.family("path", "human", d, ("arm_mass",), box)
+    from analysis import robust
+
+    d, box, fam = pure_mass_tick_family()
     proved = rr.worst_margins(fam, 0.3, T, which=("phase",))["phase"]
     assert proved["certified"] and proved["why"] == ""
     reason = "the gain path's rounding (items 7-10) is not covered (monkeypatched)"

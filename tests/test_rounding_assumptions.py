@@ -382,16 +382,12 @@ def test_family_outside_the_derived_allowance_is_refused(monkeypatch):
     # the callers that go straight to _cell_parts (robust_rotation's margin
     # cells) never see such a family: with the range pretended empty the
     # pure-mass tick loop's family (test_robust_rotation) is refused by name
+    from _families import pure_mass_tick_family
+
     from analysis import robust_bnb
     from analysis.robust_family import NoFamily
-    from analysis.stability import _design
 
-    T = 1 / 300
-    kw = dict(sensor_period=T, sensor_latency=0.0, servo_delay=0.0, human_delay=0.0,
-              arm_damping=0.0, arm_stiffness=0.0)
-    d = _design("path", "human", kw, func="test", exclude=("k_d",))
-    box = {"arm_mass": (0.5, 1.0)}
-    fam = robust_bnb.family("path", "human", d, ("arm_mass",), box)
+    d, box, fam = pure_mass_tick_family()
     assert ri._allowance_derived(len(fam.k), fam.d)
     assert ri._allowance_derived(len(fam.k), fam.d, fam.Ca.shape[0])
     monkeypatch.setattr(ri, "_allowance_derived", lambda K, d, n_alpha=None: False)

@@ -62,14 +62,6 @@ def test_list_text_reads_back():
     assert slow_tests.read_list("\n  # c\n\n a::b \n") == ["a::b"]
 
 
-def test_write_is_atomic_and_leaves_no_temporary(tmp_path):
-    path = tmp_path / "list.txt"
-    path.write_text("old\n")
-    slow_tests.write_atomic(str(path), "new\n")
-    assert path.read_text() == "new\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["list.txt"]
-
-
 def _defined_names(path):
     """Top-level and class-level function names of a test file."""
     tree = ast.parse(open(path).read())
