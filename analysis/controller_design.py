@@ -241,6 +241,17 @@ def _ok(pieces, k_d):
     return any(lo < k_d < hi for lo, hi in pieces)
 
 
+def _margin_labels_text(labels):
+    """The note's ``" (phase and delay margins: ...)"`` from the design's
+    labels; where the design has neither margin (no sampled operator has a
+    gain crossover: the margins are undefined, so none is reported) it says
+    so instead of an empty list."""
+    got = [f"{k} {v}" for k, v in labels.items() if k in ("phase_margin_deg", "delay_margin_s")]
+    if not got:
+        return " (phase and delay margins: none, no sampled operator has a gain crossover)"
+    return " (phase and delay margins: " + ", ".join(got) + ")"
+
+
 @in_design_scope
 def recommend_controller(task, user, *, force_filter_hz=None,
                          virtual_mass=None, velocity_bandwidth_hz=None,
@@ -546,10 +557,7 @@ def recommend_controller(task, user, *, force_filter_hz=None,
                "guarantee")
             + (f"; operator box {', '.join(f'{k}={tuple(v)}' for k, v in box_rng.items())}"
                ": k_d sets and the design for every operator in the box"
-               + (" (phase and delay margins: " + ", ".join(
-                   f"{k} {v}" for k, v in labels.items()
-                   if k in ("phase_margin_deg", "delay_margin_s")) + ")"
-                  if design is not None else "")
+               + (_margin_labels_text(labels) if design is not None else "")
                if box else "; the arm is one operator (a point)")
             + "; the cost is the "
             + ("preferred-direction hand port" if direction == "preferred" else

@@ -205,3 +205,18 @@ def test_a_design_whose_margins_are_not_proved_is_not_proved(monkeypatch):
     assert r.verdict() == "NOT proved" and not r.proved
     assert r.proof["phase_margin_deg"].startswith("NOT proved")
     assert r.to_dict()["proved"] is False
+
+
+def test_note_says_why_a_box_design_has_no_phase_or_delay_margin():
+    # the cone's box designs have no gain crossover at any sampled operator,
+    # so their worst operators carry no phase or delay margin: the note said
+    # "(phase and delay margins: )" (paper_figs/design/recommend_rcm_human.json
+    # regenerated on 8292aba..3898f4e); it names the reason instead
+    from analysis.controller_design import _margin_labels_text
+
+    none = _margin_labels_text({"feasibility (stability, gain margin)": "certified",
+                                "gain_margin": "certified", "spectral_radius": "sampled"})
+    assert none == " (phase and delay margins: none, no sampled operator has a gain crossover)"
+    both = _margin_labels_text({"gain_margin": "certified", "phase_margin_deg": "certified",
+                                "delay_margin_s": "sampled"})
+    assert both == " (phase and delay margins: phase_margin_deg certified, delay_margin_s sampled)"
