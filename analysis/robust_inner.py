@@ -41,6 +41,18 @@ _MIN_CELL = 1e-7
 _COHERENT = 16
 
 
+def _rounding_terms(K, d, n_alpha):
+    """The derivation's two sums in units of ``u S`` (:func:`_cell_parts`'
+    docstring; ``m = K - 1``): items 1-6, ``117 + 3d + (90 + 0.03 d) m +
+    (0.11 + 0.0004 d) m^2``, and the sums over the ``n_alpha`` Chebyshev
+    terms, ``n_c (1 + 0.0123 m)`` with ``n_c = (n_alpha + 1) K + 2``; the one
+    place they are written (:func:`_allowance_derived` and
+    :func:`analysis.robust_rotation._route_derived` add their own items)."""
+    m = K - 1
+    items = 117 + 3 * d + (90 + 0.03 * d) * m + (0.11 + 0.0004 * d) * m * m
+    return items, ((n_alpha + 1) * K + 2) * (1 + 0.0123 * m)
+
+
 def _allowance_derived(K, d, n_alpha=None):
     """True where :func:`_cell_parts`' rounding allowance is derived (its
     docstring, items 1-6: ``K >= 2`` terms, ``d <= 8`` axes at ``K = 2``,
@@ -51,9 +63,8 @@ def _allowance_derived(K, d, n_alpha=None):
         return False
     if n_alpha is None:
         return True
-    m = K - 1
-    items = 117 + 3 * d + (90 + 0.03 * d) * m + (0.11 + 0.0004 * d) * m * m
-    return items + ((n_alpha + 1) * K + 2) * (1 + 0.0123 * m) + 1 <= 64 * K * K
+    items, sums = _rounding_terms(K, d, n_alpha)
+    return items + sums + 1 <= 64 * K * K
 
 
 def _cell_parts(Ta, Tb, ea, eb, d, k):
@@ -150,8 +161,8 @@ def _cell_parts(Ta, Tb, ea, eb, d, k):
     adds ``d + 22``).  :func:`_allowance_derived` with ``n_alpha`` checks it
     and this function refuses (NoFamily) where it fails: at ``m = 1, d = 8``
     the slack (~25 ``u S``) admits ``n_alpha = 9`` (degree 1) only;
-    :func:`analysis.robust_bnb.family`'s early check passes ``K`` and ``d``
-    only.  The package's families are inside (smallest margin 1.45x: the
+    :func:`analysis.robust_bnb.family` checks the same before any cell.  The
+    package's families are inside (smallest margin 1.45x: the
     lifted path with four axes, ``K = 34``, ``n_alpha = 1001``, whose sum is
     ``~51 000 u S`` against ``73 984``; a fifth axis at the same ``K``,
     ``n_alpha = 3003``, would be refused).

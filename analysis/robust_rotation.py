@@ -136,8 +136,8 @@ constant term's part ``r_w gamma_{n_c} sum_k k (|a_0| + |g| |b_0|) <=
 more).  So a gain path needs ``117 + 3d + (90 + 0.03d) m + (0.11 + 0.0004d)
 m^2`` (items 1-6) ``+ 2 E + n_c (1 + 0.0123 m) + d + 23 <= 64 (1 + m)^2``
 (the delay arc ``82 m`` more, item 10; the real route the same without
-``2 E`` and ``b_row``'s ``d + 22``: :func:`_allowance_derived` checks ``K``
-and ``d`` only).  At ``m = 1`` no path is covered (``>= 332`` against
+``2 E`` and ``b_row``'s ``d + 22``: :func:`analysis.robust_inner._allowance_derived`
+with ``n_alpha``).  At ``m = 1`` no path is covered (``>= 332`` against
 256), at ``m = 2`` no delay arc (``>= 611`` against 576): :func:`_route_derived`
 checks each family and path, and :func:`certify_arc` proves nothing (the
 margin NOT proved, the reason in its ``why``) where it fails.  The package's
@@ -163,7 +163,7 @@ from .robust_bnb import (
     _inner,
     _refine,
 )
-from .robust_inner import _allowance_derived
+from .robust_inner import _allowance_derived, _rounding_terms
 
 __all__ = []
 
@@ -328,9 +328,8 @@ def _route_derived(fam, arc):
     m = K - 1
     if not _allowance_derived(K, d):
         return False, f"the evaluation's allowance is not derived for K={K}, d={d}"
-    items = 117 + 3 * d + (90 + 0.03 * d) * m + (0.11 + 0.0004 * d) * m * m
-    n_c = (n_alpha + 1) * K + 2
-    need = items + 2 * arc.e_path + n_c * (1 + 0.0123 * m) + d + 23
+    items, sums = _rounding_terms(K, d, n_alpha)
+    need = items + 2 * arc.e_path + sums + d + 23
     if getattr(arc, "slope", 0.0):   # item 10: gaps go to the row above (item 6 twice)
         need += 82 * m
     if need > 64 * K * K:
