@@ -188,17 +188,22 @@ def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
         m_e1, m_e2 = (float(a[0]) for a in ctl.mass_factors(T, P["c"], P["c_tau"]))
     yf = vm = None
 
-    def applied(fx0, fx1):
-        # the velocity applied over this tick for a sensed force (fx0, fx1)
-        # with no servo delay: filter, law, virtual mass (core's
-        # _applied_now, without committing the states)
+    def sensed_and_applied(fx0, fx1):
+        # the sensed force and the velocity applied over this tick for a
+        # force (fx0, fx1): the filter y_f + beta_f (f - y_f) (started at
+        # f), the law, the virtual mass (started at the first command);
+        # core's _applied_now, the states not committed (the tick commits
+        # them, the hand-velocity solve does not)
         fs0, fs1 = fx0, fx1
         if filt and yf is not None:
             fs0, fs1 = yf[0] + beta_f * (fx0 - yf[0]), yf[1] + beta_f * (fx1 - yf[1])
         v = _law(fs0, fs1, terms, c, ct, kd)
         if mass and vm is not None:
             v = _mass_step2(vm, v, *_dg_unit2(fs0, fs1, terms, kd), m_e1, m_e2)
-        return v
+        return (fs0, fs1), v
+
+    def applied(fx0, fx1):
+        return sensed_and_applied(fx0, fx1)[1]
     sx0, sy0 = (float(v) for v in geom.point(geom.start))
     tx0, ty0 = (float(v) for v in geom.tangent(geom.start))
     e0 = float(P["initial_error"][0])
@@ -289,16 +294,10 @@ def _run_line_scalar(geom, robot, sensor, user, human, P, timing, n_ticks,
             e_hist = (e, e1)
             g0 = g0 + fa * -0.0
             g1 = g1 + fa * 1.0
-        if filt:  # the sensed force: y_f + beta_f (f - y_f), started at f
-            yf = (g0, g1) if yf is None else (yf[0] + beta_f * (g0 - yf[0]),
-                                              yf[1] + beta_f * (g1 - yf[1]))
-            fs0, fs1 = yf
-        else:
-            fs0, fs1 = g0, g1
-        v = _law(fs0, fs1, terms, c, ct, kd)
-        if mass:  # the rendered velocity, started at the first command
-            if vm is not None:
-                v = _mass_step2(vm, v, *_dg_unit2(fs0, fs1, terms, kd), m_e1, m_e2)
+        fs, v = sensed_and_applied(g0, g1)
+        if filt:
+            yf = fs
+        if mass:
             vm = v
         if d:
             va0, va1 = vq.popleft()
