@@ -372,8 +372,15 @@ def main(argv=None):
     for opt in ("uncached_repeat", "validate_repeat"):
         if getattr(args, opt) < 0:
             p.error(f"--{opt.replace('_', '-')}={getattr(args, opt)} is outside [0, inf)")
-    if args.gate_file is not None and not os.path.isfile(args.gate_file):
-        p.error(f"--gate-file: gate_file={args.gate_file!r} is not a file")
+    if args.gate_file is not None:
+        if not os.path.isfile(args.gate_file):
+            p.error(f"--gate-file: gate_file={args.gate_file!r} is not a file")
+        from analysis.gate import load_designs
+
+        try:  # read now: a bad file would end the run after minutes of maps
+            load_designs(args.gate_file)
+        except (OSError, ValueError) as exc:  # DesignFileError: the file's own reason
+            p.error(f"--gate-file: gate_file={args.gate_file!r}: {exc}")
     if not 0 < args.sim_duration <= MAX_SIM_DURATION:  # also refuses nan and inf
         p.error(f"--sim-duration: sim_duration={args.sim_duration:g} is outside "
                 f"(0, {MAX_SIM_DURATION:g}] s (ten times the default: the batch "

@@ -174,6 +174,15 @@ def test_gate_file_that_is_not_a_file_is_refused_naming_it(tmp_path, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"gate_file='{tmp_path / 'none.toml'}'" in err
+    # a file that is no designs file: refused before any measurement (it
+    # ended the run with a traceback after the maps, in check_margins.py)
+    bad = tmp_path / "notes.toml"
+    bad.write_text("these are notes, not designs\n")
+    with pytest.raises(SystemExit) as exc:
+        mod.main(["--gate-file", str(bad)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--gate-file: gate_file='{bad}'" in err
 
 
 def test_startup_uncached_runs_get_new_empty_cache_folders(monkeypatch):
