@@ -1,6 +1,5 @@
 #!/usr/bin/env python
-"""The quick loop's list of long tests (``tests/slow_tests.txt``), chosen from
-a measured run.
+"""The quick loop's list of long tests, tests/slow_tests.txt, from a measured run.
 
 The full suite (README: ``python -m pytest -n 2``) runs every test; the quick
 loop (``python -m pytest -m "not slow" -n 2``) leaves out the tests marked
@@ -25,6 +24,7 @@ the full suite; the program ignores the list when it asks which tests the
 sources mark).
 """
 
+import math
 import os
 import re
 import subprocess
@@ -93,7 +93,7 @@ def choose(durations, marked, threshold):
     threshold : float
         Seconds, > 0.
     """
-    if not threshold > 0:
+    if not 0 < threshold < math.inf:
         raise ValueError(f"threshold={threshold!r} is outside (0, inf) s")
     return sorted(k for k, v in durations.items() if v >= threshold and k not in marked)
 
@@ -138,12 +138,15 @@ def main(argv=None):
     p.add_argument("--write", action="store_true",
                    help=f"write {os.path.relpath(LIST_PATH, ROOT)} (default: print a summary)")
     a = p.parse_args(argv)
-    if not a.threshold > 0:
+    if not 0 < a.threshold < math.inf:
         p.error(f"--threshold={a.threshold!r} is outside (0, inf) s")
     durations = {}
     for path in a.durations:
-        with open(path) as f:
-            got = read_durations(f.read())
+        try:
+            with open(path) as f:
+                got = read_durations(f.read())
+        except (OSError, UnicodeDecodeError) as exc:
+            p.error(f"durations={path!r} cannot be read: {exc}")
         if not got:
             p.error(f"durations={path!r} has no --durations=0 lines")
         for k, v in got.items():
@@ -158,6 +161,9 @@ def main(argv=None):
           f"{len(ids)} listed at >= {a.threshold:g} s "
           f"({sum(durations[k] for k in ids):.1f} s); quick loop {quick:.1f} s of tests")
     if a.write:
+        if not ids:
+            p.error(f"--write: no test took --threshold={a.threshold:g} s or more; an "
+                    f"empty list would leave out nothing (the file is kept)")
         atomic_write_text(LIST_PATH, list_text(
             ids, a.run or ", ".join(os.path.basename(d) for d in a.durations), a.threshold),
             option="--write")

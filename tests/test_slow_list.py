@@ -49,7 +49,7 @@ def test_choice_is_inclusive_leaves_the_marked_and_refuses_bad_thresholds():
     assert slow_tests.choose(d, {"tests/test_a.py::test_one[x-0.5]"}, 0.1) == [
         "analysis/x.py::analysis.x.func",
         "tests/test_b.py::test_two[canonical (sees the true error)]"]
-    for bad in (0.0, -1.0, float("nan")):
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match=r"threshold=.* is outside \(0, inf\) s"):
             slow_tests.choose(d, set(), bad)
 
