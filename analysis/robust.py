@@ -700,7 +700,8 @@ def _certified_rotations(task, user, design, axes, box, delays, k_d,
     enumerated delay (one bracket for all of them,
     :func:`analysis.robust_rotation.worst_margins_common`):
     ``({key: (lower or None, upper, operator)}, why, cells)``; ``why`` says
-    what is not proved, ``cells`` the operator cells used."""
+    what is not proved (each unproved margin's reason, joined by "; "),
+    ``cells`` the operator cells used."""
     import symbolic
 
     from . import robust_bnb, robust_rotation
@@ -717,7 +718,7 @@ def _certified_rotations(task, user, design, axes, box, delays, k_d,
         dts.append(symbolic.plant_arrays(task, user, k_d=k_d,
                                          **{**dsg, **{a: box[a][0] for a in axes}}).dt)
     res = robust_rotation.worst_margins_common(fams, k_d, dts[0], which=which)
-    out, why, cells = {}, "", 0
+    out, whys, cells = {}, [], 0
     for key, name in (("phase_margin_deg", "phase"), ("delay_margin_s", "delay"),
                       ("disk_margin", "disk")):
         if name not in res:
@@ -726,9 +727,9 @@ def _certified_rotations(task, user, design, axes, box, delays, k_d,
         cells += r["cells"]
         delay = delays[r["family"]]
         op = dict(r["operator"], **({} if delay is None else {"human_delay": delay}))
-        if not r["certified"]:
-            why = (f"{name}: {r['why']}" if r.get("why") else
-                   f"{name}: {len(r['undecided'])} operator sub-box(es) undecided "
-                   f"at the work bound")
+        if not r["certified"]:  # every unproved margin's own reason, in order
+            whys.append(f"{name}: {r['why']}" if r.get("why") else
+                        f"{name}: {len(r['undecided'])} operator sub-box(es) undecided "
+                        f"at the work bound")
         out[key] = (r["lower"] if r["certified"] else None, r["upper"], op)
-    return out, why, cells
+    return out, "; ".join(whys), cells

@@ -467,6 +467,11 @@ def test_refusal_reason_reaches_the_margins_and_their_note(monkeypatch):
     out, why, _ = robust._certified_rotations("path", "human", d, ("arm_mass",), box,
                                               [None], 0.3, which=("phase",))
     assert out["phase_margin_deg"][0] is None and why == f"phase: {reason}"
+    # two unproved margins: each one's reason (the code before kept the last)
+    out, why, _ = robust._certified_rotations("path", "human", d, ("arm_mass",), box,
+                                              [None], 0.3, which=("phase", "delay"))
+    assert out["phase_margin_deg"][0] is None and out["delay_margin_s"][0] is None
+    assert why == f"phase: {reason}; delay: {reason}"
     fams = [fam, fam]
     rc = rr.worst_margins_common(fams, 0.3, T, which=("phase",))["phase"]
     assert not rc["certified"] and rc["why"] == reason
