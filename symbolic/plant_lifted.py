@@ -207,6 +207,102 @@ def _monomials(gam, sub):
     return mono
 
 
+#: Rows times cells (the human terms' shape) evaluated in one block by
+#: :func:`_row_sums`; above it (a map whose human terms vary per cell) the
+#: row loop, whose numpy work then outweighs its per-row calls.
+_ROW_BLOCK = 1 << 14
+
+
+@functools.lru_cache(maxsize=256)
+def _row_plan(rows, n, offset):
+    """The fixed part of :func:`_row_sums` for one table, read-only arrays
+    ``(K, ticks, v, used, slots, count)``, or None (the loop's cases).
+
+    ``K`` the rows' powers ``(R, terms)``, ``ticks`` their ``i`` (None
+    when merged), ``v`` their weights, ``used`` the columns with a term,
+    ``slots`` ``(columns, depth)``: the row of each column's ``j``-th term
+    in the rows' order, ``R`` (a zero row) past its last; ``count`` the
+    terms per column."""
+    R = len(rows)
+    if R == 0:
+        return None
+    ticks = [i for _, _, i, _ in rows]
+    has_i = ticks[0] is not None
+    if any((i is not None) != has_i for i in ticks):
+        return None
+    vs = [v for _, _, _, v in rows]
+    if any(abs(v) >= 2 ** 53 for v in vs):
+        return None
+    K = np.array([nn for _, nn, _, _ in rows], dtype=np.intp).reshape(R, len(rows[0][1]))
+    cols = [n - (zexp + offset) for zexp, _, _, _ in rows]
+    per = {}
+    for r, c in enumerate(cols):
+        per.setdefault(c, []).append(r)
+    used = np.array(sorted(per), dtype=np.intp)
+    depth = max(len(v) for v in per.values())
+    slots = np.full((used.size, depth), R, dtype=np.intp)
+    for a, c in enumerate(used.tolist()):
+        slots[a, :len(per[c])] = per[c]
+    count = np.bincount(np.array(cols, dtype=np.intp), minlength=n + 1).astype(np.int64)
+    out = (K, np.array(ticks, dtype=np.intp) if has_i else None,
+           np.array(vs, dtype=float), used, slots, count)
+    for a in out:
+        if a is not None:
+            a.setflags(write=False)
+    return out
+
+
+def _row_sums(rows, gam, sub, n, offset, kmb=None):
+    """The column sums of :func:`_lifted_coefficients`' row loop in one block.
+
+    ``S[..., n - (zexp + offset)] += v * mono(nn)`` (``v * (mono(nn) *
+    kmb[..., i])`` where ``i`` is not None) over ``rows`` in their order,
+    with ``|term|`` summed into ``M`` and the terms counted, as the loop
+    does, bitwise: each monomial is the loop's product (the powers
+    ``g^k = (g^(k-1)) g`` of :func:`_monomials`, multiplied in increasing
+    ``t``, with a factor 1.0 where a row has no power of ``t``: exact), each
+    term the same product with ``v`` (an integer below ``2^53``: exact in
+    float64), and each column's terms added to ``+0`` one at a time in the
+    rows' order (step ``j`` adds every column's ``j``-th term, or ``+0``
+    past its last: exact, as a sum started at ``+0`` is never ``-0``).  Returns ``(S, M, count)``, or None where the
+    loop must do it: a weight of ``2^53`` or more, rows with and without a
+    tick ``i``, or more than :data:`_ROW_BLOCK` rows times cells (the
+    package's tables and a map's scalar human terms are within all three).
+    """
+    if len(rows) * math.prod(sub) > _ROW_BLOCK:
+        return None
+    plan = _row_plan(rows, n, offset)
+    if plan is None:
+        return None
+    K, ticks, vs, used, slots, count = plan
+    R = K.shape[0]
+    out = np.ones((R,) + sub)
+    for t in range(K.shape[1]):
+        kt = K[:, t]
+        top = int(kt.max())
+        if top == 0:
+            continue
+        g = gam[t + 2]
+        table = [np.ones(sub)]
+        for _ in range(top):
+            table.append(table[-1] * g)
+        out = out * np.stack(table)[kt]
+    if ticks is not None:
+        out = out * np.moveaxis(kmb, -1, 0)[ticks]
+    terms = np.zeros((R + 1,) + sub)
+    np.multiply(vs.reshape((R,) + (1,) * len(sub)), out, out=terms[:R])
+    sums = []
+    for blk in (terms, np.abs(terms)):
+        g = blk[slots]  # (columns, depth) + sub
+        acc = np.zeros((used.size,) + sub)
+        for j in range(slots.shape[1]):
+            acc = acc + g[:, j]
+        full = np.zeros(sub + (n + 1,))
+        full[..., used] = np.moveaxis(acc, 0, -1)
+        sums.append(full)
+    return sums[0], sums[1], count
+
+
 def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False, bound=True, inputs=None,
                          absolute=False):
     r"""Characteristic coefficients of the lifted (``N > 1``) human loop.
@@ -289,24 +385,31 @@ def _lifted_coefficients(st, Ta, Th, km, arm_T, shape, narrow=False, bound=True,
     gam = [np.broadcast_to(g, sub) for g in gam]
     mono = _monomials(gam, sub)  # powers of the varying terms (t >= 2)
 
-    p0 = np.zeros(sub + (n + 1,))
-    p0mag = np.zeros(sub + (n + 1,))
-    Q = np.zeros(sub + (n + 1,))
-    Qmag = np.zeros(sub + (n + 1,))
-    count = np.zeros(n + 1, dtype=np.int64)
-    for zexp, nn, _, v in p0_rows:
-        term = v * mono(nn)
-        col = n - (zexp + fl)
-        p0[..., col] += term
-        p0mag[..., col] += np.abs(term)
-        count[col] += 1
     kmb = np.broadcast_to(km, sub + km.shape[-1:])
-    for zexp, nn, i, v in q_rows:
-        term = v * mono(nn) if i is None else v * (mono(nn) * kmb[..., i])
-        col = n - zexp
-        Q[..., col] += term
-        Qmag[..., col] += np.abs(term)
-        count[col] += 1
+    # the rows in one block each where they are few (bitwise the loop below)
+    blk_p = _row_sums(p0_rows, gam, sub, n, fl)
+    blk_q = _row_sums(q_rows, gam, sub, n, 0, kmb=kmb) if blk_p is not None else None
+    if blk_q is not None:
+        (p0, p0mag, c_p), (Q, Qmag, c_q) = blk_p, blk_q
+        count = c_p + c_q
+    else:
+        p0 = np.zeros(sub + (n + 1,))
+        p0mag = np.zeros(sub + (n + 1,))
+        Q = np.zeros(sub + (n + 1,))
+        Qmag = np.zeros(sub + (n + 1,))
+        count = np.zeros(n + 1, dtype=np.int64)
+        for zexp, nn, _, v in p0_rows:
+            term = v * mono(nn)
+            col = n - (zexp + fl)
+            p0[..., col] += term
+            p0mag[..., col] += np.abs(term)
+            count[col] += 1
+        for zexp, nn, i, v in q_rows:
+            term = v * mono(nn) if i is None else v * (mono(nn) * kmb[..., i])
+            col = n - zexp
+            Q[..., col] += term
+            Qmag[..., col] += np.abs(term)
+            count[col] += 1
     hi, rel_in = None, 0.0
     if inputs is not None:
         # every term is a product of at most N of the varying gammas, one

@@ -244,6 +244,54 @@ def test_lifted_human_coefficients_equal_sympy(task, d, N, L, dh):
         np.testing.assert_allclose(coef, ref, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("task", ["path", "rcm"])
+def test_lifted_rows_in_one_block_are_the_row_loop_bitwise(task, monkeypatch):
+    """symbolic.plant_lifted evaluates the lifted table's rows in one block
+    (_row_sums) where rows times human-term cells are few; the row loop
+    (each row's term added in turn: the route of a map whose human terms
+    vary per cell) must give the same bits: dense and narrow coefficients
+    and their bounds, N = 2..10, with and without the arm, the human terms
+    one value and three."""
+    from symbolic import plant_lifted
+    from symbolic.plants import _structure_coefficients
+
+    T = 1 / 300
+    cases = []
+    for N, d, L, dh, arm in ((2, 1, 1, 3, False), (5, 0, 1, 7, True), (10, 1, 1, 20, False),
+                             (3, 2, 0, 1, True)):
+        kw = dict(c=0.004 if task == "path" else 5.0, c_tau=0.3, force=2.0,
+                  k_d=np.linspace(0.0, 0.6, 4), servo_period=T, servo_delay=d * T,
+                  sensor_period=N * T, sensor_latency=L * N * T, error_scale=3.0,
+                  human_delay=dh * T)
+        if arm:
+            kw.update(arm_mass=1.2, arm_damping=8.0, arm_stiffness=40.0)
+        for hg in (25.0, np.array([0.0, 13.0, 250.0])[:, None]):
+            for opt in ({}, dict(bound=True), dict(narrow=True),
+                        dict(narrow=True, bound="max")):
+                cases.append((dict(kw, human_gain=hg), opt))
+
+    def bits(x):
+        if isinstance(x, tuple):
+            return tuple(bits(e) for e in x)
+        if isinstance(x, int):
+            return x
+        a = np.asarray(x)
+        return a.dtype.str, a.shape, a.tobytes()
+
+    def run():
+        return [bits(_structure_coefficients(task, "human", **kw, **opt))
+                for kw, opt in cases]
+
+    calls = []
+    real = plant_lifted._row_sums
+    monkeypatch.setattr(plant_lifted, "_row_sums",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    block = run()
+    assert len(calls) >= 2 * len(cases)  # every case went through the block
+    monkeypatch.setattr(plant_lifted, "_ROW_BLOCK", 0)  # the row loop
+    assert run() == block
+
+
 def test_characteristic_coefficients_vectorised():
     kd = np.linspace(0.01, 0.9, 7)[:, None]
     ct = np.linspace(0.0, 1.0, 5)[None, :]
