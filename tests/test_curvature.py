@@ -142,11 +142,15 @@ def test_sine_prediction_against_the_full_simulator():
 
     c_tau = 0.6, 1 N, two frames of latency: the simulator's boundary lies
     +0.51 % above the straight one in g (validation_full.csv); the frozen
-    model must give it to within the run's resolution plus 10 %.
+    model must give it to within the run's resolution plus 10 %.  The twin
+    runs alone (``floquet=False``: the case resolved by their growth-rate
+    check; the Floquet reference, nan here, is test_floquet's and
+    test_orbit_floquet's): the simulated boundary is the same number with
+    and without it.
     """
     case = ValidationCase.make("path", "perfect", c_tau=0.6, force=1.0,
                                sensor_latency=2 / 30, servo_delay=0.0)
-    res = validate_boundaries([case], model="full", resolution=0.005)
+    res = validate_boundaries([case], model="full", resolution=0.005, floquet=False)
     c = res.cases[0]
     assert c.resolved and c.estimate == "interpolated"
     g = lambda k: k / (1 - k)  # noqa: E731
