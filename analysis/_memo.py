@@ -20,7 +20,10 @@ not repeated for a kept result.  Arguments are compared by type and
 ``repr`` (floats exactly, ``-0.0`` apart from ``0.0``), in their order
 (the order of an operator box's axes is the branch and bound's); a call
 with any other argument (a fixture object, a callable) is not kept, and an
-exception is not kept.
+exception is not kept.  :func:`shared_on` keeps a call whose first argument
+is an object without such a key (a fixture) by that object's identity: the
+same object, not an equal one (the kept entry holds the object, so its
+identity is not reused while the scope is open).
 """
 
 from __future__ import annotations
@@ -74,6 +77,24 @@ def _key(obj):
         parts = tuple((_key(k), _key(v)) for k, v in obj.items())
         return None if any(p is None for kv in parts for p in kv) else ("dict", parts)
     return None
+
+
+def shared_on(func, obj, *args, **kwargs):
+    """``func(obj, *args, **kwargs)``: :func:`shared`, with ``obj`` compared by
+    its key when it has one (a task name) and otherwise by identity (a
+    fixture object: the same object within the scope; an equal copy is
+    computed again).  The object itself is kept beside the result."""
+    cache = _SCOPE.get()
+    if cache is None:
+        return func(obj, *args, **kwargs)
+    key = _key((args, kwargs))
+    if key is None:
+        return func(obj, *args, **kwargs)
+    okey = _key(obj)
+    key = (func, ("key", okey) if okey is not None else ("id", id(obj)), key)
+    if key not in cache:
+        cache[key] = (obj, func(obj, *args, **kwargs))
+    return cache[key][1]
 
 
 def shared(func, *args, **kwargs):

@@ -198,6 +198,34 @@ def unit_loop(task, user, design):
     return pa1.A, pa1.B, pa1.C, pa1.D, pa1.dt
 
 
+def _kept_unit_loop(task, user, design):
+    """:func:`unit_loop`, kept within a design scope (:func:`analysis._memo.
+    shared_on`: the same fixture object and the same design); the callers get
+    copies of the kept arrays."""
+    from ._memo import shared_on
+
+    A, B, C, D, dt = shared_on(unit_loop, task, user, design)
+    return A.copy(), B.copy(), C.copy(), D.copy(), dt
+
+
+def _closed_radius(task, user, k_d, design):
+    """``(spectral radius, dt)`` of the closed ``m x m`` loop at one ``k_d``
+    (``design``: every other plant keyword)."""
+    from ._common import _spectral_radius
+
+    pa = closed_arrays(task, user, k_d=np.array([k_d]), **design)
+    return float(_spectral_radius(pa.A)[0]), pa.dt
+
+
+def _kept_radius(task, user, k_d, design):
+    """:func:`_closed_radius`'s radius, kept within a design scope: a design
+    search asks for the margins of one design at many ``k_d``, and each asks
+    for the radius at the set's end and at extra servo ticks again."""
+    from ._memo import shared_on
+
+    return shared_on(_closed_radius, task, user, k_d, design)[0]
+
+
 def _to_kd(g):
     return 1.0 if math.isinf(g) else g / (1.0 + g)
 
@@ -226,7 +254,7 @@ def coupled_kd_intervals(task, user, design, bounds=(0.0, 1.0)):
     """
     from .mimo import mimo_gain_intervals
 
-    A, B, C, D, dt = unit_loop(task, user, design)
+    A, B, C, D, dt = _kept_unit_loop(task, user, design)
     lo, hi = float(bounds[0]), float(bounds[1])
     st = mimo_gain_intervals((A, B, C, D, dt), bounds=(_to_g(lo), _to_g(hi)))
     # a candidate of the structured problem within rounding of the range's
@@ -272,17 +300,19 @@ def coupled_margins(task, user, design, *, python_control="auto"):
         residuals.  ``verified`` (stable and inside a certified piece) as
         for a scalar loop.
     """
-    from ._common import _spectral_radius
+    from ._memo import shared_on
     from .margins import Margins
     from .mimo import mimo_margins
 
     design = dict(design)
     k_d = float(design.pop("k_d"))
     g = _to_g(k_d)
-    pa = closed_arrays(task, user, k_d=np.array([k_d]), **design)
-    rho = float(_spectral_radius(pa.A)[0])
+    # inside a design scope (a design search: many k_d of one design) the
+    # radius, the k_d set and the unit loop are kept (analysis._memo); the
+    # set is only read here
+    rho, dt = shared_on(_closed_radius, task, user, k_d, design)
     stable = rho < 1.0
-    sset = coupled_kd_intervals(task, user, design)
+    sset = shared_on(coupled_kd_intervals, task, user, design)
     piece = sset.piece(k_d) if sset.certified else None
     ctrl = dict(skipped="coupled m x m loop: python-control's stability_margins is SISO "
                         "(the loop-at-a-time figures are analysis.loops.loop_margins, "
@@ -294,7 +324,7 @@ def coupled_margins(task, user, design, *, python_control="auto"):
     none = dict(gain_margin=None, lower_gain_margin=None, phase_margin_deg=None,
                 delay_margin_s=None, delay_margin_samples=None, disk_margin=None,
                 disk_gain_margin=None, disk_phase_margin_deg=None)
-    base = dict(stable=stable, spectral_radius=rho, k_d=k_d, dt=pa.dt, control=ctrl,
+    base = dict(stable=stable, spectral_radius=rho, k_d=k_d, dt=dt, control=ctrl,
                 kd_min=piece[0] if piece else None, kd_max=piece[1] if piece else None)
     if not stable or piece is None or g == 0.0:
         if stable and g == 0.0:  # L = 0: nothing to lose
@@ -304,7 +334,7 @@ def coupled_margins(task, user, design, *, python_control="auto"):
                         disk_gain_margin=math.inf, disk_phase_margin_deg=90.0)
         return Margins(phase_crossover_frequency=math.nan, crossover_frequency=math.nan,
                        checks=checks, **base, **none)
-    A, B, C, D, dt = unit_loop(task, user, design)
+    A, B, C, D, dt = _kept_unit_loop(task, user, design)
     mm = mimo_margins((A, g * B, C, D, dt))
     kd_min, kd_max = piece
     g_hi = _to_g(kd_max)
@@ -317,8 +347,7 @@ def coupled_margins(task, user, design, *, python_control="auto"):
         if c.value == kd_max:
             wpc = c.frequency
     if math.isfinite(common):
-        r_hi = float(_spectral_radius(closed_arrays(
-            task, user, k_d=np.array([kd_max]), **design).A)[0])
+        r_hi = _kept_radius(task, user, kd_max, design)
         checks["common_gain_margin_rho_minus_1"] = r_hi - 1.0
     chans = mm.loop_at_a_time
     i_pm = int(np.argmin([x.phase_margin_deg for x in chans]))
@@ -393,8 +422,6 @@ def _delay_ticks_check(task, user, design, k_d, dm, checks):
     ticks below it stable by eigenvalues, between whole ticks nothing is
     claimed).  Recorded in ``checks``.  Returns the delay margin (s).
     """
-    from ._common import _spectral_radius
-
     if dm is None or not math.isfinite(dm) or dm <= 0:
         return dm
     T = float(design["servo_period"])
@@ -403,8 +430,7 @@ def _delay_ticks_check(task, user, design, k_d, dm, checks):
 
     def rho(k):
         if k not in cache:
-            cache[k] = float(_spectral_radius(closed_arrays(
-                task, user, k_d=np.array([k_d]), **dict(design, servo_delay=base + k * T)).A)[0])
+            cache[k] = _kept_radius(task, user, k_d, dict(design, servo_delay=base + k * T))
         return cache[k]
     k = max(0, math.ceil(dm / T - 1e-9) - 1)  # the last whole tick count below dm
     try:
@@ -428,9 +454,7 @@ def _delay_ticks_check(task, user, design, k_d, dm, checks):
         "channel delayed in the error frame) is not a delay margin of this loop, the "
         "delay margin is capped at the counterexample's delay")
     try:  # the servo delay also delays the operator arm's own loop
-        off = float(_spectral_radius(closed_arrays(
-            task, user, k_d=np.array([0.0]),
-            **dict(design, servo_delay=base + hi * T)).A)[0])
+        off = _kept_radius(task, user, 0.0, dict(design, servo_delay=base + hi * T))
     except ValueError:
         off = math.nan
     if off >= 1.0:

@@ -48,6 +48,31 @@ def test_shared_once_per_arguments_inside_the_outermost_scope():
     assert _memo.shared(f, 1.0, x=2.0) == [7]   # closed: computed again
 
 
+def test_shared_on_keeps_an_object_by_identity():
+    # reference: call counts; a fixture object has no key, so the same
+    # object (not an equal one) shares, and a name shares by its key
+    calls = []
+
+    def f(obj, v):
+        calls.append((obj, v))
+        return [len(calls)]
+
+    class Fx:
+        pass
+
+    a, b = Fx(), Fx()
+    assert _memo.shared_on(f, a, 1.0) == [1] and _memo.shared_on(f, a, 1.0) == [2]  # no scope
+    with _memo.design_scope():
+        r = _memo.shared_on(f, a, 1.0)
+        assert _memo.shared_on(f, a, 1.0) is r and r == [3]
+        assert _memo.shared_on(f, b, 1.0) == [4]     # another object: computed
+        assert _memo.shared_on(f, a, 2.0) == [5]
+        assert _memo.shared_on(f, "tube", 1.0) is _memo.shared_on(f, "tube", 1.0)
+        assert _memo.shared_on(f, a, np.ones(1)) == [7]   # no key: not kept
+        assert _memo.shared_on(f, a, np.ones(1)) == [8]
+    assert _memo.shared_on(f, a, 1.0) == [9]   # closed: computed again
+
+
 def test_an_exception_is_not_kept():
     calls = []
 
