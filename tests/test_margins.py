@@ -215,8 +215,24 @@ def test_zero_gain_and_bad_input():
         nyquist_frequency_gain_margin(control.tf([1.0], [1.0, 1.0]))
 
 
+@functools.lru_cache(maxsize=None)
+def _cone_half():
+    return margins("rcm", "perfect", k_d=np.float64(0.5), python_control=False)
+
+
+@pytest.fixture(scope="module")
+def cone_half_margins():
+    """``margins("rcm", "perfect", k_d=np.float64(0.5), python_control=False)``
+    (the paper's cone design; 0.7 s of CPU: its delay walk's eigenvalues of
+    order ~470), computed once per worker for the two tests that read it
+    (a numpy scalar k_d, and the delay walk's method), a frozen Margins they
+    do not change.  A module fixture: conftest gives its tests one xdist
+    group."""
+    return _cone_half
+
+
 @pytest.mark.slow
-def test_delay_margin_of_a_long_delay_loop_returns_without_huge_eigvals():
+def test_delay_margin_of_a_long_delay_loop_returns_without_huge_eigvals(cone_half_margins):
     # Regression: the cone at k_d = 0.08 tolerates ~5400 extra servo ticks;
     # the whole-sample search used to build and eig dense matrices of that
     # order one after another (it did not return in 10 minutes).  Above the
@@ -227,8 +243,9 @@ def test_delay_margin_of_a_long_delay_loop_returns_without_huge_eigvals():
     assert m.delay_margin_samples * m.dt < m.delay_margin_s
     assert (m.delay_margin_samples + 1) * m.dt >= m.delay_margin_s
     assert m.checks["delay_samples_method"].startswith("frequency domain")
-    # the paper's cone design stays under the cap and is confirmed by eigvals
-    m5 = margins("rcm", "perfect", k_d=0.5, python_control=False)
+    # the paper's cone design (k_d = 0.5, as a numpy scalar: the numbers
+    # test's) stays under the cap and is confirmed by eigvals
+    m5 = cone_half_margins()
     assert m5.checks["delay_samples_method"] == "eigenvalues"
 
 
@@ -335,11 +352,11 @@ def test_margins_rejects_non_numbers(value, what):
 
 
 @pytest.mark.slow
-def test_margins_numbers_accepted_and_other_keywords_checked():
+def test_margins_numbers_accepted_and_other_keywords_checked(cone_half_margins):
     with pytest.raises(TypeError, match="force='2'"):
         margins("path", "human", force="2")
     # numpy scalars and 0-d arrays are numbers
-    a = margins("rcm", "perfect", k_d=np.float64(0.5), python_control=False)
+    a = cone_half_margins()  # margins("rcm", "perfect", k_d=np.float64(0.5), ...)
     b = margins("rcm", "perfect", k_d=np.array(0.5), python_control=False)
     assert a.verified and b.verified and a.gain_margin == b.gain_margin
 
