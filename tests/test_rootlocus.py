@@ -43,7 +43,8 @@ def test_cone_perfect_crossing_closed_form():
     assert np.sum(np.abs(rl.k_d - k) < 1e-6) >= 5
     # loci = eigenvalues of the plant (independent), stability flags = the set
     assert _max_set_distance(rl.poles, _eigs("rcm", "perfect", rl.k_d)) < 1e-9
-    inside = np.array([stable_kd_intervals("rcm", "perfect").contains(x) for x in rl.k_d])
+    sset = stable_kd_intervals("rcm", "perfect")  # once, not once per k_d
+    inside = np.array([sset.contains(x) for x in rl.k_d])
     off = np.abs(rl.k_d - k) > 1e-9
     np.testing.assert_array_equal(rl.stable[off], inside[off])
     assert np.allclose(rl.gains, rl.k_d / (1 - rl.k_d))

@@ -263,12 +263,22 @@ def test_gate_fails_a_design_whose_stability_is_not_certified(monkeypatch):
     import analysis.gate.check as gate_check  # where check_design calls margins
 
     real = gate_check.margins
+    seen = {}
+
+    def recorded(task, user, **kw):  # the real margins, kept for the second check
+        seen[task, user, repr(sorted(kw.items()))] = out = real(task, user, **kw)
+        return out
 
     def uncertified(task, user, **kw):  # stable by eigenvalues, in no piece
-        return dataclasses.replace(real(task, user, **kw), kd_min=None, kd_max=None)
+        m = seen.get((task, user, repr(sorted(kw.items()))))
+        if m is None:
+            m = real(task, user, **kw)
+        return dataclasses.replace(m, kd_min=None, kd_max=None)
 
     design = dict(task="path", user="human", k_d=0.08)
+    monkeypatch.setattr(gate_check, "margins", recorded)
     assert gate.check_design(design).passed
+    assert seen  # the gate's margins went through here
     monkeypatch.setattr(gate_check, "margins", uncertified)
     check = gate.check_design(design)
     assert not check.passed and any("not certified" in f for f in check.failures)
