@@ -226,6 +226,25 @@ def _kept_radius(task, user, k_d, design):
     return shared_on(_closed_radius, task, user, k_d, design)[0]
 
 
+def _unit_loop_margins(task, user, design, g):
+    """:func:`analysis.mimo.mimo_margins` of ``g L_1`` (:func:`unit_loop`)."""
+    from .mimo import mimo_margins
+
+    A, B, C, D, dt = _kept_unit_loop(task, user, design)
+    return mimo_margins((A, g * B, C, D, dt))
+
+
+def _kept_margins(task, user, design, g):
+    """:func:`_unit_loop_margins`, kept within a design scope (a design
+    search asks for the margins at one ``k_d`` and force more than once);
+    the caller gets a deep copy of the kept result."""
+    import copy
+
+    from ._memo import shared_on
+
+    return copy.deepcopy(shared_on(_unit_loop_margins, task, user, design, g))
+
+
 def _to_kd(g):
     return 1.0 if math.isinf(g) else g / (1.0 + g)
 
@@ -302,7 +321,6 @@ def coupled_margins(task, user, design, *, python_control="auto"):
     """
     from ._memo import shared_on
     from .margins import Margins
-    from .mimo import mimo_margins
 
     design = dict(design)
     k_d = float(design.pop("k_d"))
@@ -334,8 +352,7 @@ def coupled_margins(task, user, design, *, python_control="auto"):
                         disk_gain_margin=math.inf, disk_phase_margin_deg=90.0)
         return Margins(phase_crossover_frequency=math.nan, crossover_frequency=math.nan,
                        checks=checks, **base, **none)
-    A, B, C, D, dt = _kept_unit_loop(task, user, design)
-    mm = mimo_margins((A, g * B, C, D, dt))
+    mm = _kept_margins(task, user, design, g)
     kd_min, kd_max = piece
     g_hi = _to_g(kd_max)
     common = g_hi / g
