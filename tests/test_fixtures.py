@@ -129,6 +129,39 @@ def test_spline_through_circle_waypoints():
             assert st.error[0] == pytest.approx(0.02 - rad, abs=2e-7)
 
 
+def test_numeric_source_is_sympys_lambdify():
+    """Fixture.numeric prints each shared subexpression once
+    (models.fixtures.base._lambdifier); reference: the source that
+    ``sympy.lambdify(args, expr, "numpy")`` writes for the same expressions,
+    character for character (the argument dummies renamed in order): a
+    spline's functions (its Piecewise shared by D, push, N and the
+    gradient), a top-level Float (the printer keeps its zeros there, not
+    nested) and an ``implemented_function``."""
+    import inspect
+    import re
+
+    from sympy.utilities.lambdify import implemented_function
+
+    from models.fixtures.base import Z, _lambdifier
+
+    def src(f):
+        seen = {}
+        return re.sub(r"_Dummy_\d+", lambda m: seen.setdefault(m.group(0), f"_D{len(seen)}"),
+                      inspect.getsource(f))
+
+    spl = Curve.from_waypoints([[0, 0], [0.01, 0.005], [0.02, 0.0]])
+    s = spl.params[0]
+    args = (list(P), list(Z), [s])
+    # the fixture's own functions (one printer for all seven)
+    num = spl.numeric()
+    for key, e in (("D", spl.D_expr), ("push", spl.push_expr), ("N", spl.N_expr)):
+        assert src(num[key]) == src(sp.lambdify(args, e, "numpy"))
+    sq = implemented_function("sq", lambda v: v * v)
+    lam = _lambdifier()
+    for e in (sp.Float(0.5), sp.Matrix([sp.Float(0.5), s]), sp.Matrix([sq(s) + sp.Float(0.25)])):
+        assert src(lam(args, e)) == src(sp.lambdify(args, e, "numpy"))
+
+
 def test_sphere_point_tube_frames():
     sph = Sphere(radius=0.05, center=(0.0, 0.0, 0.01))
     st = sph.closest([0.03, 0.02, 0.04])
