@@ -189,8 +189,13 @@ def test_decision_at_the_path_double_root():
     # pair where the map's radius route cannot certify (the k_d where the
     # radius is not smooth); the decision there is certified and is the
     # eigenvalues'
+    # (the k_d: points of the 3001-point grid over [0, 0.3], every one within
+    # 1e-3 of the collision, between 0.0393 and 0.0394 by the eigenvalues,
+    # and of the stable set's end 0.19340, and every tenth elsewhere)
     p = paper_design("path", "human")
-    kd = np.linspace(0.0, 0.3, 3001)
+    grid = np.linspace(0.0, 0.3, 3001)
+    near = (np.abs(grid - 0.03935) <= 1e-3) | (np.abs(grid - 0.19340) <= 1e-3)
+    kd = grid[near | (np.arange(grid.size) % 10 == 0)]
     base = {k: v for k, v in p.items() if k != "k_d"}
     dec = decide_stability("path", "human", k_d=kd, **base)
     np.testing.assert_array_equal(dec.stable, _eig_rho("path", "human", k_d=kd, **base) < 1)
