@@ -17,10 +17,14 @@ r"""Sympy checks of three statements of the paper.
   (eqs. (9) and (10) give the same law wherever ``f != 0``).
 
 Each function returns sympy expressions that simplify to zero (tested in
-``tests/test_symbolic_paper.py``).
+``tests/test_symbolic_paper.py``).  The four derivations are made once per
+process (``symbolic/DERIVATION.md``'s generation, the doctests and the tests
+ask for them) and each call gets its own copy.
 """
 
 from __future__ import annotations
+
+import functools
 
 import sympy as sp
 
@@ -37,6 +41,30 @@ __all__ = [
 theta1, theta2 = sp.symbols("theta1 theta2", real=True)
 gamma = sp.Symbol("gamma", positive=True)
 delta, phi, phi2 = sp.symbols("delta phi phi2", real=True)
+
+
+def _copy(value):
+    """A copy of the mutable parts (matrices, dicts, tuples of them); sympy
+    expressions are immutable and shared."""
+    if isinstance(value, dict):
+        return {k: _copy(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return tuple(_copy(v) for v in value)
+    if isinstance(value, sp.MatrixBase):
+        return value.copy()
+    return value
+
+
+def _once(fn):
+    """``fn()`` (no arguments) derived once per process; every call returns
+    a copy of the result (:func:`_copy`)."""
+    cached = functools.lru_cache(maxsize=None)(fn)
+
+    @functools.wraps(fn)
+    def once():
+        return _copy(cached())
+    once.cache_clear = cached.cache_clear
+    return once
 
 
 def rx(t):
@@ -59,6 +87,7 @@ def eq15_matrix(t1=theta1, t2=theta2):
                       [s2, -s1 * c2, c1 * c2]])
 
 
+@_once
 def eq15_residual():
     """``R_xyz - (Rx(theta1) Ry(theta2))'``, simplified (zero matrix).
 
@@ -78,6 +107,7 @@ def _sph(theta, az):
                       sp.sin(theta) * sp.sin(az), sp.cos(theta)])
 
 
+@_once
 def closest_cone_azimuth():
     """First and second derivative of ``z . n(phi2)`` in ``phi2`` at ``phi``.
 
@@ -98,6 +128,7 @@ def closest_cone_azimuth():
     return d1, d2
 
 
+@_once
 def eq16_residual():
     """``[D] u`` for eq. (16), closest and non-closest cone directions.
 
@@ -129,6 +160,7 @@ def eq16_residual():
     return {"base": base, "tool": tool, "other_azimuth": other}
 
 
+@_once
 def subspace_residuals():
     """Residuals of the subspace-constraint remark of section III.
 

@@ -262,12 +262,14 @@ def _shared_fixture(item):
 # file took 9.4 s of CPU in one full run and 6.2 s in another, by where its
 # tests ran: the two cone tests 2.25 + 1.77 s on the other worker, 0.17 +
 # 0.43 s on the group's; test_map_verdicts: its unit-root test's reference is
-# the path's linearise, 0.49 s of sympy on the other worker in a full run):
+# the path's linearise, 0.49 s of sympy on the other worker in a full run;
+# test_symbolic_paper: symbolic.paper's four derivations, cached per process,
+# which symbolic/DERIVATION.md's generation and the module's doctests make too):
 _DERIVATION_FILES = frozenset(
     f"tests/{name}.py" for name in (
         "test_cache", "test_controller_dynamics", "test_fixture_derive", "test_map_verdicts",
         "test_plants", "test_plants_multirate", "test_shipped", "test_symbolic_linearisation",
-        "test_symbolic_report", "test_symbolic_rotating_frame"))
+        "test_symbolic_paper", "test_symbolic_report", "test_symbolic_rotating_frame"))
 _DERIVATION_GROUP = "sympy-derivations"
 
 
