@@ -459,8 +459,6 @@ def fixture_mimo_stable_kd_intervals(fixture, user="perfect", *, method="auto",
     -------
     analysis.stability.StableSet
     """
-    import control
-
     from .fixture_stability import _to_kd
 
     pa1 = _fixture_loop(fixture, user, keywords, 0.5)
@@ -470,7 +468,9 @@ def fixture_mimo_stable_kd_intervals(fixture, user="perfect", *, method="auto",
             raise ValueError(f"fixture {fixture.name!r}: the loop's {name} depends on k_d")
     if not np.allclose(pa2.B, 0.25 * pa1.B, rtol=1e-12, atol=1e-300):
         raise ValueError(f"fixture {fixture.name!r}: the loop is not linear in g")
-    L1 = control.ss(pa1.A, pa1.B, pa1.C, pa1.D, pa1.dt)
+    # the matrices themselves (a python-control StateSpace of them gave the
+    # same arrays through _as_mimo, and cost its import)
+    L1 = (pa1.A, pa1.B, pa1.C, pa1.D, pa1.dt)
     st = mimo_gain_intervals(L1, bounds=(0.0, math.inf), method=method, n_freq=n_freq)
     intervals = tuple((_to_kd(a), _to_kd(b)) for a, b in st.intervals)
     crossings = tuple(dataclasses.replace(x, value=_to_kd(x.value)) for x in st.crossings)
