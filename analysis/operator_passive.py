@@ -48,7 +48,7 @@ def random_passive_impedances(rng, n, servo_period=_T):
     (Impedance, list of str)
         The stacked operators and a label per operator.
     """
-    from models.operators import Impedance
+    from models.operators import Impedance, _circle_response
 
     ops, labels = [], []
     kinds = ("mass", "damper", "spring", "maxwell", "inerter")
@@ -68,12 +68,7 @@ def random_passive_impedances(rng, n, servo_period=_T):
             b = rng.standard_normal(order)
             c = rng.standard_normal(order)
             d = rng.uniform(-1, 1)
-            th = np.pi * (np.arange(4096) + 0.5) / 4096
-            # the solves at the 4096 frequencies in one batched call (the
-            # same LAPACK solve each), then c @ x row by row
-            X = np.linalg.solve(np.exp(1j * th)[:, None, None] * np.eye(order) - a,
-                                np.broadcast_to(b[:, None], (th.size, order, 1)))[..., 0]
-            G = d + np.array([c @ x for x in X])
+            G = _circle_response(a, b, c, d)   # the frequencies cayley checks
             sc = 0.95 / max(np.max(np.abs(G)), abs(d))
             ops.append(Impedance.cayley(a, b * sc, c, d * sc, 10 ** rng.uniform(0, 3.5),
                                         servo_period))

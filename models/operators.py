@@ -194,6 +194,22 @@ class _ArmRuntime:
             self.e_hist = (e.copy(), e1)
 
 
+def _circle_response(a, b, c, d):
+    """``G(e^{j theta}) = c (e^{j theta} I - a)^{-1} b + d`` of a scalar state
+    space ``(n, n), (n,), (n,), scalar`` at the 4096 frequencies
+    ``theta = pi (k + 1/2) / 4096`` (:meth:`Impedance.cayley`'s check), complex
+    ``(4096,)``: the 4096 solves of ``(z I - a) x = b`` in one batched call
+    (the same LAPACK solve per frequency, so the same ``x``), then ``c @ x``
+    row by row; ``d`` everywhere when ``n = 0``."""
+    z = np.exp(1j * (np.pi * (np.arange(4096) + 0.5) / 4096))
+    n = a.shape[0]
+    if not n:
+        return np.full(z.shape, d, complex)
+    X = np.linalg.solve(z[:, None, None] * np.eye(n) - a,
+                        np.broadcast_to(b[:, None], (z.size, n, 1)))[..., 0]
+    return d + np.array([c @ x for x in X])
+
+
 @dataclass(frozen=True)
 class Impedance:
     """A linear time-invariant impedance at the servo rate (servo timing).
@@ -413,15 +429,8 @@ class Impedance:
         R = float(level)
         if not (R > 0 and math.isfinite(R)):
             raise ValueError(f"level={level!r} must be > 0 (N s/m)")
-        th = np.pi * (np.arange(4096) + 0.5) / 4096
-        z = np.exp(1j * th)
         n = a.shape[0]
-        # the 4096 solves of (z I - a) x = b in one batched call (the same
-        # LAPACK solve per frequency, so the same x), then c @ x row by row
-        G = d + np.array([c @ x for x in np.linalg.solve(
-            z[:, None, None] * np.eye(n) - a,
-            np.broadcast_to(b[:, None], (z.size, n, 1)))[..., 0]]) \
-            if n else np.full(z.shape, d, complex)
+        G = _circle_response(a, b, c, d)
         if (n and np.max(np.abs(np.linalg.eigvals(a))) >= 1.0) or \
                 np.max(np.abs(G)) >= 1.0 - 1e-9 or abs(d) >= 1.0:
             raise ValueError("G must be stable with |G| < 1 on the unit circle")
