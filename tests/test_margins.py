@@ -215,11 +215,6 @@ def test_zero_gain_and_bad_input():
         nyquist_frequency_gain_margin(control.tf([1.0], [1.0, 1.0]))
 
 
-@functools.lru_cache(maxsize=None)
-def _cone_half():
-    return margins("rcm", "perfect", k_d=np.float64(0.5), python_control=False)
-
-
 @pytest.fixture(scope="module")
 def cone_half_margins():
     """``margins("rcm", "perfect", k_d=np.float64(0.5), python_control=False)``
@@ -228,7 +223,7 @@ def cone_half_margins():
     (a numpy scalar k_d, and the delay walk's method), a frozen Margins they
     do not change.  A module fixture: conftest gives its tests one xdist
     group."""
-    return _cone_half
+    return margins("rcm", "perfect", k_d=np.float64(0.5), python_control=False)
 
 
 @pytest.mark.slow
@@ -245,7 +240,7 @@ def test_delay_margin_of_a_long_delay_loop_returns_without_huge_eigvals(cone_hal
     assert m.checks["delay_samples_method"].startswith("frequency domain")
     # the paper's cone design (k_d = 0.5, as a numpy scalar: the numbers
     # test's) stays under the cap and is confirmed by eigvals
-    m5 = cone_half_margins()
+    m5 = cone_half_margins
     assert m5.checks["delay_samples_method"] == "eigenvalues"
 
 
@@ -356,7 +351,7 @@ def test_margins_numbers_accepted_and_other_keywords_checked(cone_half_margins):
     with pytest.raises(TypeError, match="force='2'"):
         margins("path", "human", force="2")
     # numpy scalars and 0-d arrays are numbers
-    a = cone_half_margins()  # margins("rcm", "perfect", k_d=np.float64(0.5), ...)
+    a = cone_half_margins  # margins("rcm", "perfect", k_d=np.float64(0.5), ...)
     b = margins("rcm", "perfect", k_d=np.array(0.5), python_control=False)
     assert a.verified and b.verified and a.gain_margin == b.gain_margin
 

@@ -15,8 +15,7 @@ import os
 import re
 
 import pytest
-
-ROOT = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
+from _programs import ROOT
 
 _ELEMENT = {"force filter": "force_filter_hz", "virtual mass": "virtual_mass",
             "velocity loop": "velocity_bandwidth_hz"}
@@ -41,10 +40,6 @@ def _design(task, element):
         data = json.load(fh)
     (d,) = [d for d in data["designs"] if d["variable"] == _ELEMENT[element]]
     return d
-
-
-def _num(s):
-    return float(s)
 
 
 def _close(stated, exact, digits):
@@ -76,13 +71,13 @@ def test_certified_numbers_are_rounded_the_safe_way(row):
     for cell, exact in ((row[4], d["stable_kd"][0][1]), (row[5], d["design_kd_pieces"][0][1])):
         m = re.fullmatch(r"\(0, ([0-9.]+)\), certified", cell)
         assert m, cell
-        assert _num(m.group(1)) <= exact and _close(_num(m.group(1)), exact,
+        assert float(m.group(1)) <= exact and _close(float(m.group(1)), exact,
                                                     _decimals(m.group(1))), (cell, exact)
     # the gain margin: at or below
     m = re.match(r"([0-9.]+) \(", row[6])
     assert m and row[6].endswith("certified"), row[6]
     gm = de["gain_margin"]
-    assert _num(m.group(1)) <= gm and _close(_num(m.group(1)), gm, _decimals(m.group(1))), \
+    assert float(m.group(1)) <= gm and _close(float(m.group(1)), gm, _decimals(m.group(1))), \
         (row[6], gm)
     # the phase and delay margin brackets: the lower end at or below the proved
     # one, the upper end at or above the real operator's margin
@@ -94,19 +89,19 @@ def test_certified_numbers_are_rounded_the_safe_way(row):
         m = re.match(r"\[([0-9.]+), ([0-9.]+)\] (deg|ms)", cell)
         assert m and cell.endswith("certified"), cell
         lo, hi = w[key]["lower_bound"] * scale, w[key]["value"] * scale
-        assert _num(m.group(1)) <= lo and _close(_num(m.group(1)), lo, _decimals(m.group(1)))
-        assert _num(m.group(2)) >= hi and _close(_num(m.group(2)), hi, _decimals(m.group(2)))
+        assert float(m.group(1)) <= lo and _close(float(m.group(1)), lo, _decimals(m.group(1)))
+        assert float(m.group(2)) >= hi and _close(float(m.group(2)), hi, _decimals(m.group(2)))
     # the feasible range: its ends inside the located boundaries
     setting = row[2].split(" (")[0]
     bounds = d["boundaries"]
     m = re.fullmatch(r"([0-9.]+) Hz <= f_\w <= ([0-9.]+) Hz", setting)
     if m:
-        assert _num(m.group(1)) >= bounds[0] and _num(m.group(2)) <= bounds[1], (setting, bounds)
+        assert float(m.group(1)) >= bounds[0] and float(m.group(2)) <= bounds[1], (setting, bounds)
         return
     m = re.fullmatch(r"f_\w <= ([0-9.]+) Hz", setting)
     if m:
-        assert _num(m.group(1)) <= bounds[-1], (setting, bounds)
+        assert float(m.group(1)) <= bounds[-1], (setting, bounds)
         return
     m = re.fullmatch(r"m_v >= ([0-9.]+) kg( m\^2)?", setting)
     assert m, setting
-    assert _num(m.group(1)) >= bounds[0], (setting, bounds)
+    assert float(m.group(1)) >= bounds[0], (setting, bounds)
