@@ -7,11 +7,14 @@ from analysis.stability import _design
 T = 1 / 300
 
 
+#: The keywords of :func:`pure_mass_tick_family`'s loop (no delays, a pure-mass arm).
+PURE_MASS_TICK = dict(sensor_period=T, sensor_latency=0.0, servo_delay=0.0, human_delay=0.0,
+                      arm_damping=0.0, arm_stiffness=0.0)
+
+
 def pure_mass_tick_family():
     """The pure-mass tick-rate path loop over 0.5-1 kg of arm mass
     (test_robust_rotation's): ``(design, box, family)``."""
-    kw = dict(sensor_period=T, sensor_latency=0.0, servo_delay=0.0, human_delay=0.0,
-              arm_damping=0.0, arm_stiffness=0.0)
-    d = _design("path", "human", kw, func="test", exclude=("k_d",))
+    d = _design("path", "human", PURE_MASS_TICK, func="test", exclude=("k_d",))
     box = {"arm_mass": (0.5, 1.0)}
     return d, box, robust_bnb.family("path", "human", d, ("arm_mass",), box)

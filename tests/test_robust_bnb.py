@@ -33,10 +33,9 @@ def test_pure_mass_tick_loop_against_jury():
     # is the cubic z^2 (z - 1) + (T a + T h) z^2 + mu (z - 1)^2, mu = c c_tau M / T.
     # Jury (a0 = mu, a1 = -2 mu, a2 = Ta + Th - 1 + mu): p(1) > 0, p(-1) < 0,
     # 1 - a0^2 > |a0 a2 - a1|, i.e. T a + T h < min(2 - 4 mu, (1 - mu^2)/mu - 1 - mu).
-    T = 1 / 300
-    kw = dict(sensor_period=T, sensor_latency=0.0, servo_delay=0.0, human_delay=0.0,
-              arm_damping=0.0, arm_stiffness=0.0)
-    d = _design("path", "human", kw, func="test", exclude=("k_d",))
+    from _families import PURE_MASS_TICK, T
+
+    d = _design("path", "human", PURE_MASS_TICK, func="test", exclude=("k_d",))
     pcs, ok, info, _ = robust_bnb.lifted_method("path", "human", d, ("arm_mass",),
                                                 {"arm_mass": (0.5, 1.0)}, 1e-8)
     assert ok and info["undecided"] == []

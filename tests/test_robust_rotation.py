@@ -15,6 +15,7 @@ import warnings
 
 import numpy as np
 import pytest
+from _families import PURE_MASS_TICK, pure_mass_tick_family
 from _once import once
 
 from analysis import margins, robust_bnb, robust_rotation
@@ -35,11 +36,8 @@ def test_pure_mass_tick_loop_phase_and_delay_against_the_closed_form():
     # no delays, a pure-mass arm M in 0.5-1 kg: p = z^2 (z - 1) + (Ta g + Th) z^2
     # + mu (z - 1)^2, mu = c c_tau M / T, so L = Ta g z^2 / (z^2 (z-1) + Th z^2
     # + mu (z-1)^2); PM = min over crossovers |180 + angle L|, DM = lag / w_c
-    kw = dict(sensor_period=T, sensor_latency=0.0, servo_delay=0.0, human_delay=0.0,
-              arm_damping=0.0, arm_stiffness=0.0)
-    d = _design("path", "human", kw, func="test", exclude=("k_d",))
-    box = {"arm_mass": (0.5, 1.0)}
-    fam = robust_bnb.family("path", "human", d, ("arm_mass",), box)
+    kw = PURE_MASS_TICK
+    d, box, fam = pure_mass_tick_family()
     k_d = 0.3
     g = k_d / (1 - k_d)
     res = robust_rotation.worst_margins(fam, k_d, T)
