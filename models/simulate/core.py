@@ -94,6 +94,69 @@ def _batch_status(B):
             np.zeros(B, dtype=bool), np.full(B, np.nan))
 
 
+def _start_state(geom, P, B, L, N, dh):
+    """The path loops' start, for ``B`` runs: ``(pos, start_cp, R, ring_t,
+    ring_e, pre_t, zeroB)``.
+
+    ``pos`` (2, B) is on the path's start point, offset by the initial error
+    (m) along its left normal; ``start_cp`` the closest-point tuple ``(s,
+    x, y, t_x, t_y, e)`` of the start (error 0); ``R = L + d_h // N + 3``
+    frames of ring: ``ring_t`` (R, 2, B) the tangents and ``ring_e`` (R, B)
+    the measured signed errors (m), unset; ``pre_t`` (2, B) the start's
+    tangent (the fixture inputs before the first measurement arrives) and
+    ``zeroB`` (B,) zeros.  ``L``, ``N`` and ``dh``: the sensor latency
+    (frames), ticks per frame and the human delay (ticks).
+    """
+    sx0, sy0 = (float(v) for v in geom.point(geom.start))
+    tx0, ty0 = (float(v) for v in geom.tangent(geom.start))
+    e0 = P["initial_error"]
+    pos = np.empty((2, B))
+    pos[0] = sx0 - ty0 * e0
+    pos[1] = sy0 + tx0 * e0
+    start_cp = tuple(np.full(B, v) for v in (geom.start, sx0, sy0, tx0, ty0)) \
+        + (np.zeros(B),)
+    R = L + dh // N + 3
+    ring_t = np.empty((R, 2, B))
+    ring_e = np.empty((R, B))
+    pre_t = np.empty((2, B))
+    pre_t[0], pre_t[1] = tx0, ty0
+    zeroB = np.zeros(B)
+    return pos, start_cp, R, ring_t, ring_e, pre_t, zeroB
+
+
+def _held_frame(j, L, R, ring_t, ring_e, pre_t, zeroB):
+    """The fixture inputs held over frame ``j``: the tangent ``Dt`` (2, B)
+    and the measured signed error ``ef`` (B,) of frame ``j - L`` (eq. 17's
+    delayed measurement), from the rings of :func:`_start_state`; before
+    that frame exists, the start's tangent and zero error."""
+    jf = j - L
+    if jf >= 0:
+        return ring_t[jf % R], ring_e[jf % R]
+    return pre_t, zeroB
+
+
+def _error_input(s_err, ef, Dt, B):
+    """The fixture's error input ``u = s (closest - tool) = -s e n`` (2, B),
+    ``n = (-t_y, t_x)`` the left normal of the tangent ``Dt``, ``e`` the
+    signed error ``ef`` (m) and ``s`` the error scale ``s_err``."""
+    u = np.empty((2, B))
+    u[0] = (s_err * ef) * Dt[1]
+    u[1] = -(s_err * ef) * Dt[0]
+    return u
+
+
+def _path_result(rec, diverged, div_time, end_time, done, k_stop, T):
+    """The path loops' result dict, from their recorder ``rec``
+    (:class:`models.simulate.results._Recorder`) and status arrays; the
+    tool (x, y, 0) is the recorder's padded array, ``states`` a view of it."""
+    time_, states, forces, errors, s_rec = rec.arrays()
+    tool = rec.padded()
+    return dict(time=time_, states=states, tool=tool, forces=forces,
+                errors=errors, s=s_rec, diverged=diverged,
+                divergence_time=div_time, end_time=end_time, done=done,
+                n_ticks=k_stop, T=T)
+
+
 def _noise_draws(K, sig, sensor, N, rngs, member_rng):
     """One chunk's random draws, in the loops' order: the operator's noise
     for ``K`` ticks (``sig.noise_chunk``, :class:`models.users._HumanSignals`;
@@ -225,22 +288,9 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
 
         law1 = _LawTick(B, c, ct, kd)
     noisy = sensor.noise > 0 or sensor.resolution > 0
-    # start on the path, initial error along the left normal
-    sx0, sy0 = (float(v) for v in geom.point(geom.start))
-    tx0, ty0 = (float(v) for v in geom.tangent(geom.start))
-    e0 = P["initial_error"]
-    pos = np.empty((2, B))
-    pos[0] = sx0 - ty0 * e0
-    pos[1] = sy0 + tx0 * e0
-    start_cp = tuple(np.full(B, v) for v in (geom.start, sx0, sy0, tx0, ty0)) \
-        + (np.zeros(B),)
-    # frame ring: tangent (2, B) and measured signed error (m)
-    R = L + dh // N + 3
-    ring_t = np.empty((R, 2, B))
-    ring_e = np.empty((R, B))
-    pre_t = np.empty((2, B))
-    pre_t[0], pre_t[1] = tx0, ty0
-    zeroB = np.zeros(B)
+    # start on the path, initial error along the left normal; the frame
+    # ring: tangent (2, B) and measured signed error (m)
+    pos, start_cp, R, ring_t, ring_e, pre_t, zeroB = _start_state(geom, P, B, L, N, dh)
     cam_cp = start_cp
     cam_back = (start_cp, start_cp)  # the closest points of frames j - 2, j - 1
     # human signals
@@ -341,16 +391,8 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
                     all_active = _all(active)
             prev_s = s_now
             # fixture inputs: the frame L frames old (eq. 17 and u)
-            jf = j - L
-            if jf >= 0:
-                Dt = ring_t[jf % R]
-                ef = ring_e[jf % R]
-            else:
-                Dt, ef = pre_t, zeroB
-            # u = s (closest - tool) = -s e n, n = (-ty, tx)
-            u = np.empty((2, B))
-            u[0] = (s_err * ef) * Dt[1]
-            u[1] = -(s_err * ef) * Dt[0]
+            Dt, ef = _held_frame(j, L, R, ring_t, ring_e, pre_t, zeroB)
+            u = _error_input(s_err, ef, Dt, B)
             # _frame_terms(Dt, u, kd) on preallocated buffers (the same
             # operations; the buffers are this frame's until the next)
             terms = frame_terms(Dt, u)
@@ -554,9 +596,4 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         if bar is not None:
             bar.update(n)
         k += n
-    time_, states, forces, errors, s_rec = rec.arrays()
-    tool = rec.padded()  # (x, y, 0); states is a view of it
-    return dict(time=time_, states=states, tool=tool, forces=forces,
-                errors=errors, s=s_rec, diverged=diverged,
-                divergence_time=div_time, end_time=end_time, done=done,
-                n_ticks=k_stop, T=T)
+    return _path_result(rec, diverged, div_time, end_time, done, k_stop, T)

@@ -13,7 +13,8 @@ from ..fixture import _EPS, _frame_terms, _velocity_single
 from ..tasks import SinePath
 from ..users import _HumanSignals
 from .core import (_TOL_FACTOR, _all, _any, _batch_status, _c0, _camera_reading, _end_time,
-                   _guess, _noise_draws, _path_closest)
+                   _guess, _held_frame, _noise_draws, _path_closest, _path_result,
+                   _start_state)
 from .results import _Recorder
 
 __all__ = []
@@ -575,20 +576,7 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
     tol = _TOL_FACTOR * getattr(geom, "wavelength", 1.0)
     is_human = user == "human"
     noisy = sensor.noise > 0 or sensor.resolution > 0
-    sx0, sy0 = (float(v) for v in geom.point(geom.start))
-    tx0, ty0 = (float(v) for v in geom.tangent(geom.start))
-    e0 = P["initial_error"]
-    pos = np.empty((2, B))
-    pos[0] = sx0 - ty0 * e0
-    pos[1] = sy0 + tx0 * e0
-    start_cp = tuple(np.full(B, v) for v in (geom.start, sx0, sy0, tx0, ty0)) \
-        + (np.zeros(B),)
-    R = L + dh // N + 3
-    ring_t = np.empty((R, 2, B))
-    ring_e = np.empty((R, B))
-    pre_t = np.empty((2, B))
-    pre_t[0], pre_t[1] = tx0, ty0
-    zeroB = np.zeros(B)
+    pos, start_cp, R, ring_t, ring_e, pre_t, zeroB = _start_state(geom, P, B, L, N, dh)
     cam_cp = true_cp = start_cp
     cam_back = (start_cp, start_cp)  # the closest points of frames j - 2, j - 1
     if isinstance(geom, SinePath):
@@ -720,12 +708,7 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
                 S, C = pair(k, j, L, ring_t, ring_e, R, pre_t, next_push,
                             S, C, tblk, tb2, fblk)
             else:  # one frame (its first n ticks)
-                jf = j - L
-                if jf >= 0:
-                    Dt = ring_t[jf % R]
-                    ef = ring_e[jf % R]
-                else:
-                    Dt, ef = pre_t, zeroB
+                Dt, ef = _held_frame(j, L, R, ring_t, ring_e, pre_t, zeroB)
                 # u = s (closest - tool) = -s e n, n = (-ty, tx)
                 np.multiply(s_err, ef, w)
                 np.multiply(w, Dt[1], u[0])
@@ -799,11 +782,6 @@ def _run_path_frames(geom, sensor, user, human, P, timing, n_ticks, stride,
         if bar is not None:
             bar.update(n)
         k += n
-    time_, states, forces, errors, s_rec = rec.arrays()
-    tool = rec.padded()  # (x, y, 0); states is a view of it
-    return dict(time=time_, states=states, tool=tool, forces=forces,
-                errors=errors, s=s_rec, diverged=diverged,
-                divergence_time=div_time, end_time=end_time, done=done,
-                n_ticks=k_stop, T=T)
+    return _path_result(rec, diverged, div_time, end_time, done, k_stop, T)
 
 

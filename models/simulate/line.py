@@ -23,7 +23,8 @@ import numpy as np
 from ..fixture import _frame_terms, _velocity_single
 from ..tasks import LinePath
 from ..users import _HumanSignals
-from .core import _batch_status, _end_time, _path_closest
+from .core import (_batch_status, _end_time, _error_input, _held_frame, _path_closest,
+                   _path_result, _start_state)
 from .results import _Recorder
 
 __all__ = []
@@ -48,18 +49,7 @@ def _run_line_true(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
     B = P["c"].size
     c, ct, kd, F, Kh = P["c"], P["c_tau"], P["k_d"], P["force"], P["human_gain"]
     s_err = sensor.error_scale
-    sx0, sy0 = (float(v) for v in geom.point(geom.start))
-    tx0, ty0 = (float(v) for v in geom.tangent(geom.start))
-    e0 = P["initial_error"]
-    pos = np.empty((2, B))
-    pos[0] = sx0 - ty0 * e0
-    pos[1] = sy0 + tx0 * e0
-    R = L + dh // N + 3
-    ring_t = np.empty((R, 2, B))
-    ring_e = np.empty((R, B))
-    pre_t = np.empty((2, B))
-    pre_t[0], pre_t[1] = tx0, ty0
-    zeroB = np.zeros(B)
+    pos, _start_cp, R, ring_t, ring_e, pre_t, zeroB = _start_state(geom, P, B, L, N, dh)
     sig = _HumanSignals(human, F, 2, T, rngs, member_rng)
     sig.start_push(N * T)
     # true errors (y) of the last M ticks, tick j in slot j % M
@@ -100,15 +90,8 @@ def _run_line_true(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         if newly_div.any() or newly_end.any():
             active = ~(diverged | done)
             all_active = bool(active.all())
-        jf = j - L
-        if jf >= 0:
-            Dt = ring_t[jf % R]
-            ef = ring_e[jf % R]
-        else:
-            Dt, ef = pre_t, zeroB
-        u = np.empty((2, B))
-        u[0] = (s_err * ef) * Dt[1]
-        u[1] = -(s_err * ef) * Dt[0]
+        Dt, ef = _held_frame(j, L, R, ring_t, ring_e, pre_t, zeroB)
+        u = _error_input(s_err, ef, Dt, B)
         terms = _frame_terms(Dt, u, kd)
         terms_blk = (terms[0][:, None], terms[1][:, None], terms[2], terms[3])
         push = sig.next_push()
@@ -156,9 +139,4 @@ def _run_line_true(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         if bar is not None:
             bar.update(n)
         k += n
-    time_, states, forces, errors, s_rec = rec.arrays()
-    tool = rec.padded()
-    return dict(time=time_, states=states, tool=tool, forces=forces,
-                errors=errors, s=s_rec, diverged=diverged,
-                divergence_time=div_time, end_time=end_time, done=done,
-                n_ticks=k_stop, T=T)
+    return _path_result(rec, diverged, div_time, end_time, done, k_stop, T)
