@@ -145,6 +145,17 @@ def _error_input(s_err, ef, Dt, B):
     return u
 
 
+def _servo_delayed(vhist, vblk, n, d):
+    """The servo delay line over a block of ``n`` ticks: the velocities
+    applied at its ticks (2, n, B), the commands ``d`` ticks old (the
+    ``d`` commands of ``vhist`` (2, d, B) before the block's ``vblk``),
+    and the new ``vhist``, the block's last ``d`` commands."""
+    if d:
+        cat = np.concatenate([vhist, vblk], axis=1)
+        return cat[:, :n], cat[:, n:]
+    return vblk, vhist
+
+
 def _path_result(rec, diverged, div_time, end_time, done, k_stop, T):
     """The path loops' result dict, from their recorder ``rec``
     (:class:`models.simulate.results._Recorder`) and status arrays; the
@@ -560,12 +571,7 @@ def _run_path(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
             k += 1
             continue
         # servo delay: the applied velocities are the commands d ticks old
-        if d:
-            cat = np.concatenate([vhist, vblk], axis=1)
-            va = cat[:, :n]
-            vhist = cat[:, n:]
-        else:
-            va = vblk
+        va, vhist = _servo_delayed(vhist, vblk, n, d)
         if vlag is not None:  # first-order velocity loop, tick by tick
             va = va.copy()
             for i in range(n):

@@ -24,7 +24,7 @@ from ..fixture import _frame_terms, _velocity_single
 from ..tasks import LinePath
 from ..users import _HumanSignals
 from .core import (_batch_status, _end_time, _error_input, _held_frame, _path_closest,
-                   _path_result, _start_state)
+                   _path_result, _servo_delayed, _start_state)
 from .results import _Recorder
 
 __all__ = []
@@ -117,12 +117,7 @@ def _run_line_true(geom, robot, sensor, user, human, P, timing, n_ticks, stride,
         vblk = _velocity_single(fblk, Dt[:, None], c, ct, kd, terms_blk)
         if k % stride == 0:
             rec.add(k * T, pos, fblk[:, 0], cam_cp[5], cam_cp[0])
-        if d:
-            cat = np.concatenate([vhist, vblk], axis=1)
-            va = cat[:, :n]
-            vhist = cat[:, n:]
-        else:
-            va = vblk
+        va, vhist = _servo_delayed(vhist, vblk, n, d)
         if not all_active:
             va = va * active
         acc = np.empty((n + 1, 2, B))
