@@ -9,7 +9,6 @@ folder and from PYTHONPATH) and in tests/test_bench.py's smoke run (their
 cold starts, exit 0 required).
 """
 
-import importlib.util
 import json
 import math
 import os
@@ -17,7 +16,7 @@ import subprocess
 import sys
 
 import pytest
-from _programs import run_program
+from _programs import program, run_program
 
 from analysis import _cli
 from analysis.margins import margins
@@ -41,14 +40,6 @@ KD_CONE = (300 / _kappa(1)) / (1 + 300 / _kappa(1))
 def _run(script, *args):
     return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", script), *args],
                           capture_output=True, text=True, timeout=300, cwd=ROOT)
-
-
-def _load(script):
-    spec = importlib.util.spec_from_file_location(
-        f"_script_{script[:-3]}", os.path.join(ROOT, "scripts", script))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def test_stable_kd_json():
@@ -86,7 +77,7 @@ def test_margins_json():
 def test_margins_unstable_first_line_stderr_and_require_stable(capsys):
     # the cone's autonomous gain on the path: spectral radius 1.97 (the
     # exact stable set of path/perfect ends at k_d = 0.1917, issue 10)
-    mod = _load("margins.py")
+    mod = program("margins.py")
     argv = ["--task", "path", "--user", "perfect", "--k-d", "0.5"]
     assert mod.main(argv) == 0  # computed: exit 0 (documented)
     out, err = capsys.readouterr()
@@ -161,7 +152,7 @@ def test_root_locus_png_subprocess(tmp_path):
                       "--lever-arm", "0"], "--lever-arm"),
 ])
 def test_invalid_values_exit_2_naming_the_option(script, argv, option, capsys):
-    mod = _load(script)
+    mod = program(script)
     with pytest.raises(SystemExit) as exc:
         mod.main(argv)
     assert exc.value.code == 2
@@ -170,7 +161,7 @@ def test_invalid_values_exit_2_naming_the_option(script, argv, option, capsys):
 
 
 def test_text_output_in_process(capsys):
-    mod = _load("stable_kd.py")
+    mod = program("stable_kd.py")
     assert mod.main(["--task", "path", "--user", "perfect"]) == 0
     text = capsys.readouterr().out
     ref = stable_kd_intervals("path", "perfect").intervals[0][1]
@@ -187,7 +178,7 @@ def test_cli_helpers():
 
 def test_arm_options_in_process(capsys):
     # reference: the library call with the same keywords
-    mod = _load("stable_kd.py")
+    mod = program("stable_kd.py")
     arm = dict(arm_mass=0.554, arm_damping=6.45, arm_stiffness=135.0)
     argv = ["--task", "path", "--user", "human", "--arm-mass", "0.554",
             "--arm-damping", "6.45", "--arm-stiffness", "135", "--json"]
@@ -216,7 +207,7 @@ def _path_frame_radius(k_d, F=2.0):
 def test_stable_kd_places_the_design_k_d(capsys):
     """Regression (issue 10): stable_kd.py said nothing about the design's
     own k_d, so an unstable default went unnoticed."""
-    mod = _load("stable_kd.py")
+    mod = program("stable_kd.py")
     assert mod.main(["--task", "path", "--user", "perfect", "--k-d", "0.5", "--json"]) == 0
     cap = capsys.readouterr()
     d = json.loads(cap.out)["design"]
@@ -237,7 +228,7 @@ def test_stable_kd_places_the_design_k_d(capsys):
 def test_stable_kd_says_when_no_k_d_is_stable(capsys):
     # the cone with the documented arm has no stable k_d (issue 10); the
     # radius at the default is checked by eigenvalues of the closed loop
-    mod = _load("stable_kd.py")
+    mod = program("stable_kd.py")
     arm = ["--arm-mass", "0.554", "--arm-damping", "6.45", "--arm-stiffness", "135"]
     assert mod.main(["--task", "rcm", "--user", "human", *arm]) == 0
     out = capsys.readouterr().out

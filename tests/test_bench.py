@@ -6,13 +6,13 @@ timings belong to the benchmark itself, measured side by side in one run.
 """
 
 import contextlib
-import importlib.util
 import io
 import json
 import math
 import os
 
 import pytest
+from _programs import program
 
 KEYS = (
     "gain_map_cells_per_s", "baseline_cells_per_s", "gain_map_speedup",
@@ -47,10 +47,7 @@ k_d = 0.08
 def test_bench_json_smoke(monkeypatch, tmp_path):
     from bench import startup
 
-    path = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", "bench.py")
-    spec = importlib.util.spec_from_file_location("_script_bench", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = program("bench.py")
     # the untimed warm-up main job (it fills the derivation cache before the
     # timed runs) recorded, not run: a gain_map.py job of 2.5 s of CPU (main
     # process and two workers) that no figure below reads.  The timed job and
@@ -163,12 +160,7 @@ def test_bench_json_smoke(monkeypatch, tmp_path):
 
 
 def test_gate_file_that_is_not_a_file_is_refused_naming_it(tmp_path, capsys):
-    import importlib.util
-
-    path = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", "bench.py")
-    spec = importlib.util.spec_from_file_location("_script_bench_gate", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = program("bench.py")
     with pytest.raises(SystemExit) as exc:
         mod.main(["--gate-file", str(tmp_path / "none.toml")])
     assert exc.value.code == 2

@@ -8,8 +8,6 @@ an integer, a string is not a number, ``10 s / (1/300 s)`` is 3000 ticks.
 """
 
 import contextlib
-import functools
-import importlib.util
 import io
 import math
 import re
@@ -35,16 +33,9 @@ from models.params import paper_design
 from symbolic.plants import ENTRY_MAX
 from symbolic.timing import MAX_LOOP_ORDER, structure_of
 
+from _programs import program
+
 ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
-
-
-@functools.lru_cache(maxsize=None)
-def _script(script):
-    spec = importlib.util.spec_from_file_location(
-        f"_script_{script[:-3]}", os.path.join(ROOT, "scripts", script))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _cli(script, *args, timeout=120, process=False):
@@ -64,7 +55,7 @@ def _cli(script, *args, timeout=120, process=False):
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
-            rc = _script(script).main(list(args))
+            rc = program(script).main(list(args))
         except SystemExit as exc:
             rc = exc.code
     return subprocess.CompletedProcess(args, 0 if rc is None else rc, out.getvalue(),

@@ -7,34 +7,23 @@ robust upper end is the first crossing of the operator that sets it, and no
 vertex crosses below it).
 """
 
-import importlib.util
 import json
-import os
 
 import pytest
-from _programs import run_program
+from _programs import program, run_program
 
 from analysis import margins, stable_kd_intervals
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: Tick-rate path loop (Edge Theorem), a 2-tick human delay (a few states: quick).
 TICK = dict(sensor_period=1 / 300, sensor_latency=1 / 300, human_delay=2 / 300)
 TICK_ARGS = ["--sensor-period", repr(1 / 300), "--sensor-latency", repr(1 / 300),
              "--human-delay", repr(2 / 300)]
 
 
-def _main(name):
-    spec = importlib.util.spec_from_file_location(
-        f"_script_{name}_box", os.path.join(ROOT, "scripts", f"{name}.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.main
-
-
 def test_margins_cli_box_json_is_the_library_result(capsys):
     args = ["--task", "path", "--user", "human", "--k-d", "0.3", *TICK_ARGS,
             "--arm-mass", "0.5:1.0", "--arm-damping", "2:50", "--json"]
-    assert _main("margins")(args) == 0
+    assert program("margins.py").main(args) == 0
     out = json.loads(capsys.readouterr().out)
     lib = margins("path", "human", k_d=0.3, arm_mass=(0.5, 1.0), arm_damping=(2.0, 50.0),
                   **TICK)
@@ -53,7 +42,7 @@ def test_margins_cli_box_json_is_the_library_result(capsys):
 def test_margins_cli_box_printout_says_what_is_certified_and_sampled(capsys):
     args = ["--task", "path", "--user", "human", "--k-d", "0.3", *TICK_ARGS,
             "--arm-mass", "0.5:1.0"]
-    assert _main("margins")(args) == 0
+    assert program("margins.py").main(args) == 0
     text = capsys.readouterr().out
     assert text.startswith("stable: path/human, k_d = 0.3, operator box arm_mass 0.5:1")
     assert "worst over the box (certified), set by arm_mass=" in text
@@ -73,7 +62,7 @@ def test_margins_cli_lifted_box_is_not_verified(capsys, monkeypatch):
     monkeypatch.setattr(robust_bnb, "lifted_method", no_family)
     args = ["--task", "path", "--user", "human", "--arm-mass", "0.5:1.0",
             "--force-filter-hz", "10", "--require-stable"]
-    assert _main("margins")(args) == 1
+    assert program("margins.py").main(args) == 1
     cap = capsys.readouterr()
     assert cap.out.startswith("NOT VERIFIED") and "NOT certified" in cap.out
     assert "NOT VERIFIED" in cap.err
@@ -90,7 +79,7 @@ def test_margins_and_root_locus_cli_bad_box_exit_2_naming_it(capsys, tmp_path, e
         if "--control" in extra and name == "root_locus":
             continue
         with pytest.raises(SystemExit) as exc:
-            _main(name)(["--task", "path", "--user", "human", *extra, *more])
+            program(f"{name}.py").main(["--task", "path", "--user", "human", *extra, *more])
         assert exc.value.code == 2
         err = capsys.readouterr().err
         assert all(w in err for w in words), err

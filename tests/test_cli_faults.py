@@ -9,7 +9,6 @@ workers are alive); the ``--out`` checks run in-process with the
 computation replaced by a function that fails the test if it is reached.
 """
 
-import importlib.util
 import json
 import os
 import signal
@@ -19,7 +18,7 @@ import sys
 import time
 
 import pytest
-from _programs import run_program
+from _programs import program, run_program
 
 from analysis.io import read_manifest
 
@@ -32,13 +31,6 @@ pytestmark = pytest.mark.skipif(not os.path.isdir("/proc/self/task"),
 
 def _script(name):
     return os.path.join(ROOT, "scripts", f"{name}.py")
-
-
-def _load(name):
-    spec = importlib.util.spec_from_file_location(f"_fault_{name}", _script(name))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _children(pid):
@@ -300,7 +292,7 @@ OUT_DIR_SCRIPTS = {
 @pytest.mark.parametrize("name", sorted(OUT_DIR_SCRIPTS))
 def test_bad_out_folders_are_refused_before_any_work(tmp_path, name, monkeypatch, capsys):
     argv, compute = OUT_DIR_SCRIPTS[name]
-    mod = _load(name)
+    mod = program(f"{name}.py")
     for attr in compute:
         monkeypatch.setattr(mod, attr, _never)
     full_before = os.lstat("/dev/full") if os.path.exists("/dev/full") else None
@@ -319,7 +311,7 @@ def test_bad_out_folders_are_refused_before_any_work(tmp_path, name, monkeypatch
 
 def test_root_locus_bad_out_files_are_refused_before_any_work(tmp_path, monkeypatch,
                                                               capsys):
-    mod = _load("root_locus")
+    mod = program("root_locus.py")
     monkeypatch.setattr(mod, "kd_root_locus", _never)
     vals = _bad_outs(tmp_path)
     vals.update({"unknown format": str(tmp_path / "a.xyz"), "a folder": str(tmp_path),
@@ -338,9 +330,9 @@ def test_root_locus_bad_out_files_are_refused_before_any_work(tmp_path, monkeypa
 def test_written_files_have_the_umask_mode(tmp_path, capsys):
     old = os.umask(0o022)
     try:
-        assert _load("root_locus").main(["--task", "rcm", "--user", "perfect", "--n", "20",
+        assert program("root_locus.py").main(["--task", "rcm", "--user", "perfect", "--n", "20",
                                          "--out", str(tmp_path / "rl.png")]) == 0
-        assert _load("gain_map").main(["--task", "rcm", "--user", "perfect", "--x",
+        assert program("gain_map.py").main(["--task", "rcm", "--user", "perfect", "--x",
                                        "force", "0.1", "0.3", "3", "--y", "k_d", "0",
                                        "0.9", "3", "--out", str(tmp_path / "gm")]) == 0
     finally:
@@ -359,7 +351,7 @@ ALL = ("bench", "check_margins", "explain_paper", "gain_map", "margins",
 def test_argparse_errors_are_one_line(name, capsys):
     # argparse printed its whole usage block before the error line
     with pytest.raises(SystemExit) as exc:
-        _load(name).main(["--no-such-option", "3"])
+        program(f"{name}.py").main(["--no-such-option", "3"])
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith(f"{name}.py: error: ")
@@ -385,7 +377,7 @@ def test_argparse_errors_are_one_line(name, capsys):
 ])
 def test_negative_values_joint_hold_and_units(name, argv, needle, capsys):
     with pytest.raises(SystemExit) as exc:
-        _load(name).main(argv + (["--no-progress"] if name == "simulate" else []))
+        program(f"{name}.py").main(argv + (["--no-progress"] if name == "simulate" else []))
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and needle in err, err
@@ -397,7 +389,7 @@ def test_gain_map_method_that_does_not_apply_is_refused_up_front(tmp_path, capsy
     # other maps.  The library now has the closed form there; a method the
     # library refuses for a map (stood in for by a wrapper that refuses
     # polynomial on path/human) is still refused before any work, naming --method
-    mod = _load("gain_map")
+    mod = program("gain_map.py")
     real = mod.gain_map
 
     def refusing(task, user, **kw):

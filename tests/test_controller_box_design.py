@@ -16,7 +16,6 @@ no k_d stabilises without a virtual mass (the Edge Theorem certifies its box
 sets with the virtual mass).
 """
 
-import importlib.util
 import json
 import math
 import os
@@ -29,7 +28,8 @@ from analysis.controller_design import recommend_controller
 from analysis.design import recommend_kd
 from models.params import paper_design
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from _programs import program
+
 T = 1 / 300
 TICK = dict(sensor_period=T, sensor_latency=T, human_delay=2 * T, arm_damping=2.0,
             arm_stiffness=1000.0)
@@ -164,20 +164,12 @@ def test_not_certified_box_is_labelled_in_object_json_and_printout():
         "certified"] is False
 
 
-def _main(name):
-    spec = importlib.util.spec_from_file_location(
-        f"_script_{name}_ctrlbox", os.path.join(ROOT, "scripts", f"{name}.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.main
-
-
 def test_recommend_cli_box_design_json_is_the_library_result(mass_design, capsys, tmp_path):
     args = ["--task", "path", "--user", "human", *TICK_ARGS, "--arm-mass", "2.5:3",
             "--virtual-mass", "0.5:8", "--n-values", "3", "--n-forces", "2",
             "--force-range", "1:4", "--min-phase-margin-deg", "-1", "--json",
             "--out", str(tmp_path / "o")]
-    assert _main("recommend")(args) == 0
+    assert program("recommend.py").main(args) == 0
     out = json.loads(capsys.readouterr().out)
     res = out["result"]
     assert out["verdict"] == "PROVED" and res["best"] == "virtual_mass"
@@ -188,7 +180,7 @@ def test_recommend_cli_box_design_json_is_the_library_result(mass_design, capsys
     assert files == ["recommend_path_human.csv", "recommend_path_human.json",
                      "recommend_path_human.manifest.json", "recommend_path_human.png"]
     # --replot redraws the figure from the saved JSON, the same bytes
-    assert _main("recommend")(["--replot", str(tmp_path / "o" / "recommend_path_human.json"),
+    assert program("recommend.py").main(["--replot", str(tmp_path / "o" / "recommend_path_human.json"),
                                "--out", str(tmp_path / "r")]) == 0
     assert (tmp_path / "r" / "recommend_path_human.png").read_bytes() == \
         (tmp_path / "o" / "recommend_path_human.png").read_bytes()
@@ -199,13 +191,13 @@ def test_recommend_cli_no_design_and_bad_ranges_exit_codes(capsys):
             "--n-values", "2", "--n-forces", "2", "--force-range", "1:4",
             "--min-phase-margin-deg", "-1"]
     # masses far too small: no k_d for the 3 kg arm (NO DESIGN, exit 1)
-    assert _main("recommend")(base + ["--virtual-mass", "0.01:0.1"]) == 1
+    assert program("recommend.py").main(base + ["--virtual-mass", "0.01:0.1"]) == 1
     assert capsys.readouterr().out.startswith("NO DESIGN")
     for bad, opt in ((["--virtual-mass", "0:1"], "--virtual-mass"),
                      (["--force-filter-hz", "5:2"], "--force-filter-hz"),
                      (["--force", "2"], "--force")):
         with pytest.raises(SystemExit) as exc:
-            _main("recommend")(base + bad)
+            program("recommend.py").main(base + bad)
         assert exc.value.code == 2
         assert opt in capsys.readouterr().err
 
@@ -242,7 +234,7 @@ virtual_mass = [0.5, 8.0]
     assert c.passed and c.designed["value"] == pytest.approx(ref.recommended, rel=1e-12)
     assert c.designed["k_d"] == pytest.approx(ref.design.k_d, rel=1e-12)
     assert c.gain_margin == pytest.approx(ref.design.gain_margin, rel=1e-12)
-    assert _main("recommend")(["--design", str(f), "--json"]) == 0
+    assert program("recommend.py").main(["--design", str(f), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["designs"][0]["result"]["designs"][0]["recommended"] == pytest.approx(
         ref.recommended, rel=1e-3)  # 7 grid values there
@@ -342,10 +334,10 @@ def test_given_kd_design_is_the_least_mass_meeting_its_margins_at_that_kd(capsys
             "--virtual-mass", "0.5:8", "--k-d", "0.25", "--n-values", "3",
             "--n-forces", "2", "--force-range", "1:4", "--min-phase-margin-deg", "-1",
             "--json"]
-    assert _main("recommend")(args) == 0
+    assert program("recommend.py").main(args) == 0
     out = json.loads(capsys.readouterr().out)["result"]["designs"][0]
     assert out["recommended"] == pytest.approx(r.recommended, rel=1e-12)
     assert out["design"]["k_d"] == 0.25
     with pytest.raises(SystemExit) as exc:
-        _main("recommend")(["--task", "path", "--user", "human", "--k-d", "0.1"])
+        program("recommend.py").main(["--task", "path", "--user", "human", "--k-d", "0.1"])
     assert exc.value.code == 2 and "--k-d" in capsys.readouterr().err

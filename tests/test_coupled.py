@@ -25,7 +25,6 @@ take longer than ~3 s on their own.
 
 import json
 import math
-import os
 
 import numpy as np
 import pytest
@@ -36,7 +35,8 @@ from models.fixtures.registry import as_task, resolve_fixture
 from models.params import paper_design
 from symbolic.fixture_mimo import fixture_mimo_arrays
 
-ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
+from _programs import program
+
 _PARAMS = ("--fixture-param", "radius=5e-5", "--fixture-param", "pitch=0.002")
 
 
@@ -197,26 +197,16 @@ def test_ranges_of_other_keywords_on_a_coupled_fixture_are_refused(tube):
         margins(tube, "perfect", c_tau=(0.2, 0.4))
 
 
-def _load(script):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(
-        f"_coupled_{script[:-3]}", os.path.join(ROOT, "scripts", script))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.mark.slow
 def test_command_lines_take_the_tube(tube, capsys, tmp_path):
     st = stable_kd_intervals(tube, "perfect")
     kd_star = st.intervals[0][1]
-    assert _load("stable_kd.py").main(["--task", "tube", *_PARAMS, "--user", "perfect",
+    assert program("stable_kd.py").main(["--task", "tube", *_PARAMS, "--user", "perfect",
                                        "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["task"]["coupled"] and d["certified"]
     assert d["intervals"][0][1] == pytest.approx(kd_star, abs=1e-12)
-    mg = _load("margins.py")
+    mg = program("margins.py")
     assert mg.main(["--task", "tube", *_PARAMS, "--user", "perfect", "--k-d", "0.05"]) == 0
     text = capsys.readouterr().out
     assert "a coupled 2 x 2 loop" in text and "channel 1 (others closed)" in text
@@ -232,11 +222,11 @@ def test_command_lines_take_the_tube(tube, capsys, tmp_path):
                     "--require-stable"]) == 1
     cap = capsys.readouterr()
     assert cap.out.startswith("UNSTABLE") and "UNSTABLE" in cap.err
-    assert _load("root_locus.py").main(["--task", "tube", *_PARAMS, "--user", "perfect",
+    assert program("root_locus.py").main(["--task", "tube", *_PARAMS, "--user", "perfect",
                                         "--n", "20", "--out", str(tmp_path / "rl.png")]) == 0
     assert (tmp_path / "rl.png").stat().st_size > 1000
     capsys.readouterr()
-    gm = _load("gain_map.py")
+    gm = program("gain_map.py")
     assert gm.main(["--task", "tube", *_PARAMS, "--user", "perfect", "--x", "force", "1", "4", "3",
                     "--y", "k_d", "0.01", "0.3", "6", "--out", str(tmp_path),
                     "--no-progress", "--workers", "1"]) == 0

@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 import pytest
-from _programs import run_program
+from _programs import program, run_program
 
 from analysis.full_model import (
     OPERATOR_VARIANTS,
@@ -259,17 +259,12 @@ def test_bad_arguments():
 
 @pytest.mark.slow
 def test_script_full_model(tmp_path, capsys):
-    import importlib.util
-
-    script = os.path.join(ROOT, "scripts", "validate.py")
     # in this process (tests/_programs.py): the refusals and the run below
     # (tests/test_validate.py::test_script_json starts the program in a new
     # interpreter)
     bad = run_program("validate.py", "--extras")
     assert bad.returncode == 2 and "--extras" in bad.stderr
-    spec = importlib.util.spec_from_file_location("_script_validate", script)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = program("validate.py")
     with pytest.raises(SystemExit) as exc:
         mod.main(["--no-floquet", "--out", str(tmp_path / "x")])
     assert exc.value.code == 2 and "--no-floquet: needs --model full" in capsys.readouterr().err

@@ -34,6 +34,8 @@ from analysis.stability import stable_kd_intervals
 from models.params import PIXELS_PER_METRE, SERVO_PERIOD, paper_design
 from symbolic import plant_arrays
 
+from _programs import program
+
 T = SERVO_PERIOD
 NO_DELAY = dict(servo_delay=0.0, sensor_period=T, sensor_latency=0.0)
 
@@ -446,18 +448,8 @@ def test_atomic_write_leaves_old_file_on_failure(tmp_path):
 
 
 # --------------------------------------------------------- scripts/gain_map
-def _load_script(name):
-    import importlib.util
-
-    path = os.path.join(os.path.dirname(__file__), os.pardir, "scripts", f"{name}.py")
-    spec = importlib.util.spec_from_file_location(f"_script_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_gain_map_script_json_and_files(tmp_path, capsys):
-    script = _load_script("gain_map")
+    script = program("gain_map.py")
     rc = script.main(["--task", "path", "--user", "perfect", "--x", "force", "1", "3", "5",
                       "--y", "k_d", "0", "0.3", "4", "--out", str(tmp_path), "--json",
                       "--no-progress"])
@@ -478,7 +470,7 @@ def test_gain_map_script_n_sets_the_default_axes(tmp_path, capsys):
     # paper's force and k_d over [0, 0.4] on the path
     from models.params import paper_design
 
-    script = _load_script("gain_map")
+    script = program("gain_map.py")
     rc = script.main(["--task", "path", "--user", "perfect", "--n", "3", "--out",
                       str(tmp_path), "--json", "--no-progress"])
     assert rc == 0
@@ -492,7 +484,7 @@ def test_gain_map_script_n_sets_the_default_axes(tmp_path, capsys):
 def test_gain_map_script_reports_an_unstable_design_point(tmp_path, capsys):
     # the paper's cone gain 0.5 on the path: spectral radius 1.9687 (frame
     # polynomial); axes c and error_scale, refused before issue 10
-    script = _load_script("gain_map")
+    script = program("gain_map.py")
     argv = ["--task", "path", "--user", "perfect", "--x", "c", "0.001", "0.01", "4",
             "--y", "error_scale", "5000", "50000", "4", "--k-d", "0.5",
             "--out", str(tmp_path), "--no-progress"]
@@ -510,7 +502,7 @@ def test_gain_map_script_reports_an_unstable_design_point(tmp_path, capsys):
 
 
 def test_gain_map_script_several_maps_keyed(tmp_path, capsys):
-    script = _load_script("gain_map")
+    script = program("gain_map.py")
     rc = script.main(["--task", "rcm", "--x", "force", "0.1", "0.3", "3",
                       "--y", "k_d", "0.5", "0.99", "3", "--out", str(tmp_path), "--json",
                       "--no-progress"])
@@ -531,7 +523,7 @@ def test_gain_map_script_several_maps_keyed(tmp_path, capsys):
     (["--n", "1"], "--n"),
 ])
 def test_gain_map_script_bad_options_exit_2(argv, option, capsys, tmp_path):
-    script = _load_script("gain_map")
+    script = program("gain_map.py")
     with pytest.raises(SystemExit) as exc:
         script.main(argv + ["--out", str(tmp_path), "--no-progress"])
     assert exc.value.code == 2
@@ -558,7 +550,7 @@ def test_gain_map_script_runs_from_the_command_line(tmp_path):
 def test_gain_map_script_workers_give_the_same_maps(tmp_path, capsys):
     # Several maps run on a process pool by default; one worker runs them in
     # this process.  The files and the boundary must not depend on it.
-    script = _load_script("gain_map")
+    script = program("gain_map.py")
     argv = ["--task", "rcm", "--x", "force", "0.1", "0.3", "3",
             "--y", "k_d", "0.5", "0.99", "3", "--json", "--no-progress"]
     outs = []

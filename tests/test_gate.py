@@ -32,6 +32,8 @@ from analysis.gate import (
 )
 from models.params import PIXELS_PER_METRE, SERVO_PERIOD
 
+from _programs import program
+
 ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
 PAPER_TOML = os.path.join(ROOT, "designs", "paper.toml")
 
@@ -41,16 +43,6 @@ def _path_perfect_gm(k_d):
     g = k_d / (1 - k_d)
     Ta = SERVO_PERIOD * 0.004 * 0.7 * 2.0 * PIXELS_PER_METRE * g
     return (math.sqrt(26) - 5) / Ta
-
-
-def _script():
-    import importlib.util
-
-    path = os.path.join(ROOT, "scripts", "check_margins.py")
-    spec = importlib.util.spec_from_file_location("_script_check_margins", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _write(tmp_path, text, name="d.toml"):
@@ -67,7 +59,7 @@ def paper_run():
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        rc = _script().main([PAPER_TOML, "--json"])
+        rc = program("check_margins.py").main([PAPER_TOML, "--json"])
     return rc, json.loads(buf.getvalue())
 
 
@@ -108,7 +100,7 @@ def test_over_gained_copy_fails(tmp_path, capsys):
     path = _write(tmp_path, text.replace(old, old.replace("0.08", "0.5", 1)))
     # the whole copy is validated; the changed design and a neighbour are
     # checked (the cone designs were checked by paper_run and did not change)
-    rc = _script().main([path, "--design", "path, cooperative (paper k_d 0.08)",
+    rc = program("check_margins.py").main([path, "--design", "path, cooperative (paper k_d 0.08)",
                          "--design", "path, autonomous (k_d 0.08)"])
     out = capsys.readouterr().out
     assert rc == 1
@@ -118,7 +110,7 @@ def test_over_gained_copy_fails(tmp_path, capsys):
 
 def test_design_filter_rejects_unknown_names(capsys):
     with pytest.raises(SystemExit) as exc:
-        _script().main([PAPER_TOML, "--design", "nope"])
+        program("check_margins.py").main([PAPER_TOML, "--design", "nope"])
     assert exc.value.code == 2
     assert "--design: 'nope' is not a design" in capsys.readouterr().err
 
@@ -142,7 +134,7 @@ def test_stable_design_failing_a_margin(tmp_path, capsys):
         user = "perfect"
         k_d = 0.05
         """)
-    rc = _script().main([path])
+    rc = program("check_margins.py").main([path])
     out = capsys.readouterr().out
     assert rc == 1
     assert f"hot: FAIL: gain margin {gm:.3g} < 2" in out
@@ -201,7 +193,7 @@ def test_per_design_requirements_override(tmp_path):
 def test_invalid_files_exit_2_naming_design_and_key(tmp_path, capsys, body, needle):
     path = _write(tmp_path, body)
     with pytest.raises(SystemExit) as exc:
-        _script().main([path])
+        program("check_margins.py").main([path])
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert needle in err, err
@@ -211,7 +203,7 @@ def test_invalid_files_exit_2_naming_design_and_key(tmp_path, capsys, body, need
 
 def test_missing_file_exits_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
-        _script().main([str(tmp_path / "nope.toml")])
+        program("check_margins.py").main([str(tmp_path / "nope.toml")])
     assert exc.value.code == 2
     assert "nope.toml: no such file" in capsys.readouterr().err
 
@@ -293,10 +285,10 @@ def test_unstable_design_reports_its_spectral_radius(tmp_path, capsys):
         user = "perfect"
         k_d = 0.5
         """)
-    assert _script().main([path]) == 1
+    assert program("check_margins.py").main([path]) == 1
     out = capsys.readouterr().out
     assert f"NO (rho {rho:.4g})" in out and "FAIL: unstable: spectral radius" in out
-    assert _script().main([path, "--json"]) == 1
+    assert program("check_margins.py").main([path, "--json"]) == 1
     d = json.loads(capsys.readouterr().out)["designs"][0]
     assert d["stable"] is False and d["spectral_radius"] == pytest.approx(rho, rel=1e-9)
     # the default design of the file's task/user (k_d 0.055) passes

@@ -16,7 +16,7 @@ import subprocess
 import sys
 
 import pytest
-from _programs import run_program
+from _programs import program, run_program
 
 from analysis import gate
 from symbolic.timing import MAX_LOOP_ORDER
@@ -131,17 +131,8 @@ def test_display_name_escapes_separators_and_keeps_printable_text():
     assert gate.display_name("path, coopératif") == "path, coopératif"
 
 
-def _script():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("_script_check_margins_h", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_internal_error_exits_3_not_1(tmp_path, capsys, monkeypatch):
-    mod = _script()
+    mod = program("check_margins.py")
     p = tmp_path / "d.toml"
     p.write_text(_DESIGN.format(name="x", extra=""))
 
@@ -155,7 +146,7 @@ def test_internal_error_exits_3_not_1(tmp_path, capsys, monkeypatch):
 
 
 def test_library_value_error_of_a_design_exits_2(tmp_path, monkeypatch):
-    mod = _script()
+    mod = program("check_margins.py")
     p = tmp_path / "d.toml"
     p.write_text(_DESIGN.format(name="x", extra=""))
 

@@ -7,7 +7,6 @@ its boundary, the meshgrid CSV rows, the figure with matplotlib's
 placeholder layout engine, ``from numpy import *``, one process).
 """
 
-import importlib.util
 import math
 import os
 import subprocess
@@ -20,6 +19,8 @@ import pytest
 from analysis import mapfiles
 from analysis.gainmap import gain_map
 from analysis.map_boundary import boundary_of
+
+from _programs import program
 
 ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
 
@@ -173,18 +174,10 @@ def test_slots_hand_values_from_a_worker():
         fill_slot(1, tuple, (1.0, 2.0))
 
 
-def _load_script():
-    spec = importlib.util.spec_from_file_location(
-        "gain_map_script", os.path.join(ROOT, "scripts", "gain_map.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.mark.slow
 def test_pool_run_writes_the_files_of_a_one_process_run(tmp_path, capsys):
     # reference: --workers 1 (every map, table and figure in this process)
-    script = _load_script()
+    script = program("gain_map.py")
     argv = ["--task", "rcm", "--n", "5", "--no-progress"]
     for workers, sub in (("1", "a"), ("2", "b")):
         assert script.main(argv + ["--workers", workers, "--out", str(tmp_path / sub)]) == 0
@@ -213,7 +206,7 @@ def test_pool_run_figure_error_reaches_the_caller_and_writes_nothing(tmp_path,
     # the slowest map's figure (rcm/human) fails, wherever it is drawn (this
     # process's figure thread or a worker): the error comes out of main and
     # the output set is discarded (no file, no staging folder left)
-    script = _load_script()
+    script = program("gain_map.py")
     monkeypatch.setattr(script, "write_gain_map_png", _failing_png)
     out = tmp_path / "o"
     with pytest.raises(FigureFailed, match="gain_map_rcm_human"):

@@ -7,22 +7,15 @@ Tables I-II as printed (section V), and the CSV files of the same run.
 """
 
 import csv
-import importlib.util
 import json
 import os
 import subprocess
 
 import pytest
 
+from _programs import program
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def _load(name):
-    spec = importlib.util.spec_from_file_location(
-        f"_script_{name}", os.path.join(ROOT, "scripts", f"{name}.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 class _Stop(Exception):
@@ -33,7 +26,7 @@ class _Stop(Exception):
     ("validate", []), ("reproduce_paper", []), ("explain_paper", []),
 ])
 def test_default_output_is_outside_the_tracked_tree(name, argv, monkeypatch, tmp_path):
-    mod = _load(name)
+    mod = program(f"{name}.py")
     seen = {}
 
     def stop(parser, cls, out, *a, **kw):  # the folder check runs before any work
@@ -73,7 +66,7 @@ PAPER = {"table1": [(0.0, 12.771, 0.344, 1508.7, 211.977),
 def test_reproduce_paper_json(tmp_path, capsys):
     """--json (issue 10: reproduce_paper.py had none): one object whose
     tables are the CSV files' and the paper's."""
-    mod = _load("reproduce_paper")
+    mod = program("reproduce_paper.py")
     out = tmp_path / "figs"
     assert mod.main(["--out", str(out), "--json", "--no-progress"]) == 0
     text = capsys.readouterr().out

@@ -16,6 +16,8 @@ import pytest
 from analysis import stable_kd_intervals
 from analysis.robust import split_box
 
+from _programs import program
+
 #: Tick-rate path loop (N = 1): the Edge Theorem applies.
 TICK = dict(sensor_period=1 / 300, sensor_latency=1 / 300)
 
@@ -136,20 +138,8 @@ def test_box_needs_the_human():
         stable_kd_intervals("path", "perfect", arm_mass=(0.5, 1.0))
 
 
-def _stable_kd_main():
-    import importlib.util
-    import os
-
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location(
-        "_script_stable_kd_robust", os.path.join(root, "scripts", "stable_kd.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.main
-
-
 def test_cli_range_matches_the_library(capsys):
-    main = _stable_kd_main()
+    main = program("stable_kd.py").main
     assert main(["--task", "path", "--user", "human", "--sensor-period", str(1 / 300),
                  "--sensor-latency", str(1 / 300), "--arm-mass", "0.5:1.0", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -162,7 +152,7 @@ def test_cli_range_matches_the_library(capsys):
 @pytest.mark.parametrize("value, word", [("3:1", "lo <= hi"), ("1:x", "LO:HI"),
                                          ("1:2:3", "LO:HI")])
 def test_cli_bad_range_exits_2_naming_the_option(capsys, value, word):
-    main = _stable_kd_main()
+    main = program("stable_kd.py").main
     with pytest.raises(SystemExit) as exc:
         main(["--task", "path", "--user", "human", "--arm-mass", value])
     assert exc.value.code == 2

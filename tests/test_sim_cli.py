@@ -5,14 +5,13 @@ The JSON output is checked against the library run with the same arguments
 arguments must exit with status 2 and a one-line message naming the option.
 """
 
-import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from _programs import run_program
+from _programs import program, run_program
 
 from models.simulate import simulate
 
@@ -20,14 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "simulate.py"
 
 
-def _cli():
-    spec = importlib.util.spec_from_file_location("simulate_cli", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-CLI = _cli()
+CLI = program("simulate.py")
 
 
 def _run_json(capsys, *args):
@@ -116,10 +108,7 @@ def test_script_runs_as_a_program():
 
 def test_reproduce_paper_replaces_only_its_readme_section(tmp_path):
     # another helper appends its own section below ours: it must survive
-    spec = importlib.util.spec_from_file_location(
-        "reproduce_paper", ROOT / "scripts" / "reproduce_paper.py")
-    rp = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(rp)
+    rp = program("reproduce_paper.py")
     readme = tmp_path / "README.md"
     readme.write_text("# title\n\n" + rp.SECTION + "\n\nold text\n\n"
                       "## Analysis\n\nkeep me\n")

@@ -8,6 +8,8 @@ from analysis.passivity import hand_port
 from analysis.zwidth import _model_arm, couple_operator, plot_z_width, z_width_map
 from models.params import paper_design
 
+from _programs import program
+
 
 @pytest.mark.parametrize("task", ["path", "rcm"])
 @pytest.mark.parametrize("servo_ticks", [0, 1])
@@ -59,18 +61,6 @@ def test_z_width_bad_axes():
 
 # --- the Z-width picture from scripts/gain_map.py --z-width, with the robust
 # verdict for every arm of a box (analysis.zwidth.z_width_box)
-def _gain_map_main():
-    import importlib.util
-    import os
-
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location(
-        "_script_gain_map_zw", os.path.join(root, "scripts", "gain_map.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.main
-
-
 def _model_rho(task, k_d, M, K, B, **kw):
     import symbolic
     from models.params import paper_design
@@ -85,7 +75,7 @@ def test_z_width_cli_files_and_cells_against_eigenvalues(tmp_path, capsys):
     import json
 
     tick = ["--sensor-period", repr(1 / 300), "--sensor-latency", repr(1 / 300)]
-    assert _gain_map_main()(["--task", "path", "--user", "human", "--z-width", *tick,
+    assert program("gain_map.py").main(["--task", "path", "--user", "human", "--z-width", *tick,
                              "--k-d", "0.3", "--x", "arm_stiffness", "100", "1000", "3",
                              "--y", "arm_mass", "0.3", "3", "4", "--out", str(tmp_path),
                              "--json"]) == 0
@@ -132,6 +122,6 @@ def test_z_width_box_verdict_against_vertex_eigenvalues():
 ])
 def test_z_width_cli_bad_options_exit_2(tmp_path, capsys, args, word):
     with pytest.raises(SystemExit) as exc:
-        _gain_map_main()(["--task", "path", "--z-width", *args, "--out", str(tmp_path)])
+        program("gain_map.py").main(["--task", "path", "--z-width", *args, "--out", str(tmp_path)])
     assert exc.value.code == 2
     assert word in capsys.readouterr().err
