@@ -143,14 +143,9 @@ def coupled_radius(port, imp, index=0):
     d = float(imp.D[index]) + K * T
     if K == 0:
         a, b, c = a[:n, :n], b[:n], c[:n]
-    A, B, C, D = _lift(a, b, c, d, port.ticks)
-    N = port.ticks
-    S = np.linalg.inv(np.eye(N) + port.D @ D)
-    Cy = S @ np.hstack([port.C, -port.D @ C])
-    Fm = -(np.hstack([np.zeros((C.shape[0], port.A.shape[0])), C]) + D @ Cy)
-    top = np.hstack([port.A, np.zeros((port.A.shape[0], A.shape[0]))]) + port.B @ Fm
-    bot = np.hstack([np.zeros((A.shape[0], port.A.shape[0])), A]) + B @ Cy
-    lam = np.linalg.eigvals(np.vstack([top, bot]))
+    from .zwidth import _coupled_matrix
+
+    lam = np.linalg.eigvals(_coupled_matrix(port, *_lift(a, b, c, d, port.ticks)))
     if K > 0:
         i = int(np.argmin(np.abs(lam - 1.0)))
         lam = np.delete(lam, i)

@@ -56,13 +56,34 @@ def couple_operator(port, num, den):
     m = getattr(port, "channels", 1)
     if m > 1:  # the same operator on every component (inputs tick-major)
         a, b, c, d = _copies(a, b, c, d, port.ticks, m)
+    return float(np.max(np.abs(np.linalg.eigvals(_coupled_matrix(port, a, b, c, d)))))
+
+
+def _coupled_matrix(port, a, b, c, d):
+    """State matrix of the hand port closed with ``f = -Z(q) y``.
+
+    Parameters
+    ----------
+    port : analysis.passivity.HandPort
+        ``x+ = A x + B f``, ``y = C x + D f`` over a frame, its inputs and
+        outputs ``port.D.shape[0]`` (ticks times channels).
+    a, b, c, d : numpy.ndarray
+        The operator ``Z`` lifted to the same inputs and outputs (its input
+        ``y``, output ``-f``; :func:`_lift`).
+
+    Returns
+    -------
+    numpy.ndarray
+        The closed loop's state matrix, the port's states first, then the
+        operator's (``f = -(c w + d y)``, ``y = C x + D f`` solved for ``y``).
+    """
     N = port.D.shape[0]
     S = np.linalg.inv(np.eye(N) + port.D @ d)
     Cy = S @ np.hstack([port.C, -port.D @ c])
     F = -(np.hstack([np.zeros((c.shape[0], port.A.shape[0])), c]) + d @ Cy)
     top = np.hstack([port.A, np.zeros((port.A.shape[0], a.shape[0]))]) + port.B @ F
     bot = np.hstack([np.zeros((a.shape[0], port.A.shape[0])), a]) + b @ Cy
-    return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bot])))))
+    return np.vstack([top, bot])
 
 
 def _copies(a, b, c, d, N, m):

@@ -14,6 +14,7 @@ from numpy.polynomial import polynomial as P
 
 import symbolic
 from analysis.passivity import hand_port, passivity, port_response
+from analysis.zwidth import couple_operator
 
 T = 1 / 300
 C, CT, F, S = 0.004, 0.3, 2.0, 22360.68
@@ -53,30 +54,10 @@ def _tustin(terms):
     return sub(n)[::-1], sub(d)[::-1]
 
 
-def _lift(a, b, c, d, N):
-    A = np.linalg.matrix_power(a, N)
-    B = np.hstack([np.linalg.matrix_power(a, N - 1 - l) @ b for l in range(N)])
-    Cm = np.vstack([c @ np.linalg.matrix_power(a, i) for i in range(N)])
-    D = np.zeros((N, N))
-    for i in range(N):
-        D[i, i] = d[0, 0]
-        for l in range(i):
-            D[i, l] = (c @ np.linalg.matrix_power(a, i - l - 1) @ b)[0, 0]
-    return A, B, Cm, D
-
-
 def _coupled_radius(port, terms):
-    """Spectral radius of the port with f = -Z(q) y (the operator lifted)."""
-    from scipy.signal import tf2ss
-
-    a, b, c, d = _lift(*tf2ss(*_tustin(terms)), port.ticks)
-    N = port.ticks
-    Sm = np.linalg.inv(np.eye(N) + port.D @ d)
-    Cy = Sm @ np.hstack([port.C, -port.D @ c])
-    Fm = -(np.hstack([np.zeros((c.shape[0], port.A.shape[0])), c]) + d @ Cy)
-    top = np.hstack([port.A, np.zeros((port.A.shape[0], a.shape[0]))]) + port.B @ Fm
-    bot = np.hstack([np.zeros((a.shape[0], port.A.shape[0])), a]) + b @ Cy
-    return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bot])))))
+    """Spectral radius of the port with f = -Z(q) y (the operator lifted;
+    analysis.zwidth.couple_operator)."""
+    return couple_operator(port, *_tustin(terms))
 
 
 def _random_terms(rng):
@@ -335,7 +316,7 @@ def test_cone_velocity_loop_port_closed_by_the_model_arm(servo_ticks, ck):
     the zero eigenvalues."""
     from scipy.signal import tf2ss
 
-    from analysis.zwidth import _lift, _model_arm
+    from analysis.zwidth import _coupled_matrix, _lift, _model_arm
     from models.params import paper_design
 
     kw = paper_design("rcm", "human")
@@ -345,13 +326,8 @@ def test_cone_velocity_loop_port_closed_by_the_model_arm(servo_ticks, ck):
     e1 = np.linalg.eigvals(symbolic.plant_arrays(
         "rcm", "human", arm_mass=M, arm_damping=B, arm_stiffness=K, **kw).A)
     port = hand_port("rcm", "human", **kw)
-    a, b, c, d = _lift(*tf2ss(*_model_arm(M, B, K, kw["servo_period"], 0.1 ** 2)), 1)
-    Sm = np.linalg.inv(np.eye(1) + port.D @ d)
-    Cy = Sm @ np.hstack([port.C, -port.D @ c])
-    Fm = -(np.hstack([np.zeros((c.shape[0], port.A.shape[0])), c]) + d @ Cy)
-    top = np.hstack([port.A, np.zeros((port.A.shape[0], a.shape[0]))]) + port.B @ Fm
-    bot = np.hstack([np.zeros((a.shape[0], port.A.shape[0])), a]) + b @ Cy
-    e2 = np.linalg.eigvals(np.vstack([top, bot]))
+    arm = _lift(*tf2ss(*_model_arm(M, B, K, kw["servo_period"], 0.1 ** 2)), 1)
+    e2 = np.linalg.eigvals(_coupled_matrix(port, *arm))
     i = int(np.argmin(np.abs(e2 - 1.0)))
     assert abs(e2[i] - 1.0) < 1e-9
     e2 = np.delete(e2, i)
