@@ -137,6 +137,25 @@ def _restore_sys_path():
         sys.path[:] = saved
 
 
+@pytest.fixture
+def count_calls(monkeypatch):
+    """``count_calls(module, name, real=None)`` replaces ``module.name``
+    (through ``monkeypatch``) with a wrapper that calls ``real`` (default:
+    the attribute being replaced) and appends 1 to the list it returns at
+    each call: a test's check of which loop or fallback ran."""
+    def install(module, name, real=None):
+        calls = []
+        target = getattr(module, name) if real is None else real
+
+        def spy(*a, **k):
+            calls.append(1)
+            return target(*a, **k)
+
+        monkeypatch.setattr(module, name, spy)
+        return calls
+    return install
+
+
 # --------------------------------------------------------------------------
 # scheduling on several workers (pytest-xdist, ``-n 2``: the README's command)
 # --------------------------------------------------------------------------

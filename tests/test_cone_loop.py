@@ -23,15 +23,8 @@ from models.users import HumanModel
 _sim = importlib.import_module("models.simulate.run")
 
 
-def _both(monkeypatch, **kw):
-    calls = []
-    lean = _sim._run_rcm_canonical
-
-    def spy(*a, **k):
-        calls.append(1)
-        return lean(*a, **k)
-
-    monkeypatch.setattr(_sim, "_run_rcm_canonical", spy)
+def _both(monkeypatch, count_calls, **kw):
+    calls = count_calls(_sim, "_run_rcm_canonical")
     fast = simulate("rcm", progress=False, **kw)
     monkeypatch.setattr(_sim, "_FAST_CONE", False)
     ref = simulate("rcm", progress=False, **kw)
@@ -48,8 +41,8 @@ _ATTRS = ("states", "tool", "forces", "errors", "along")
     ("human", dict(initial_error=0.01, duration=1.0, human_delay=0.0, servo_delay=0.0,
                    human_gain=[50.0, 200.0])),
 ])
-def test_paper_trials_agree_with_the_generic_loop(monkeypatch, user, kw):
-    fast, ref, calls = _both(monkeypatch, user=user, canonical=True, **kw)
+def test_paper_trials_agree_with_the_generic_loop(monkeypatch, user, kw, count_calls):
+    fast, ref, calls = _both(monkeypatch, count_calls, user=user, canonical=True, **kw)
     assert calls == [1]  # the lean loop ran, the reference did not
     assert fast.options["n_ticks"] == ref.options["n_ticks"]
     np.testing.assert_array_equal(fast.time, ref.time)
@@ -64,13 +57,13 @@ def test_paper_trials_agree_with_the_generic_loop(monkeypatch, user, kw):
                                    atol=1e-12, err_msg=key)
 
 
-def test_unstable_bracket_agrees_to_its_growth(monkeypatch):
+def test_unstable_bracket_agrees_to_its_growth(monkeypatch, count_calls):
     # a validation round: gains across the boundary (k_d* = 0.6997 with three
     # ticks of servo delay and the error in degrees); rounding differences
     # grow with each member's own growth factor
     kd = np.linspace(0.6, 0.8, 12)
     e0 = 1e-7
-    fast, ref, calls = _both(monkeypatch, user="perfect", canonical=True, k_d=kd,
+    fast, ref, calls = _both(monkeypatch, count_calls, user="perfect", canonical=True, k_d=kd,
                              initial_error=e0, duration=1.0,
                              servo_delay=3 * paper_design("rcm", "perfect")["servo_period"],
                              error_scale=180 / math.pi)
@@ -81,10 +74,10 @@ def test_unstable_bracket_agrees_to_its_growth(monkeypatch):
     assert np.all(err <= 1e-12 * np.maximum(growth, 1.0))
 
 
-def test_divergence_and_revolution_stops_are_the_generic_loops(monkeypatch):
+def test_divergence_and_revolution_stops_are_the_generic_loops(monkeypatch, count_calls):
     # one member diverges (k_d past the boundary 0.6997, a small bound), two
     # finish their quarter revolution
-    fast, ref, calls = _both(monkeypatch, user="perfect", canonical=True,
+    fast, ref, calls = _both(monkeypatch, count_calls, user="perfect", canonical=True,
                              k_d=[0.3, 0.9, 0.1], initial_error=[0.002, 1e-3, -0.002],
                              revolutions=0.25, divergence_bound=0.004,
                              servo_delay=3 * paper_design("rcm", "perfect")["servo_period"],
@@ -134,7 +127,7 @@ def test_generic_loop_rotation_matrices_are_euler_xyz_matrix_bitwise():
             assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
 
 
-def test_generic_loop_cone_law_is_bitwise_velocity_single(monkeypatch):
+def test_generic_loop_cone_law_is_bitwise_velocity_single(count_calls):
     # reference: models.fixture._velocity_single with the cone's terms (what
     # the generic loop called before conetick._ConeLaw), on random 3-vector
     # forces and errors; degenerate ticks must go through it
@@ -142,13 +135,7 @@ def test_generic_loop_cone_law_is_bitwise_velocity_single(monkeypatch):
     from models.fixture import _frame_terms, _unit_c, _velocity_single
 
     ct_mod = importlib.import_module("models.simulate.conetick")
-    fallbacks = []
-
-    def spy(*a, **k):
-        fallbacks.append(1)
-        return _velocity_single(*a, **k)
-
-    monkeypatch.setattr(ct_mod, "_velocity_single", spy)
+    fallbacks = count_calls(ct_mod, "_velocity_single", _velocity_single)
     rng = np.random.default_rng(23)
     B = 12
     c, ct, kd = rng.uniform(0.1, 5, B), rng.uniform(0, 1, B), rng.uniform(0, 0.99, B)
@@ -253,18 +240,11 @@ _SCALAR_CASES = {
 
 
 @pytest.mark.parametrize("name", list(_SCALAR_CASES))
-def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name):
+def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name, count_calls):
     # reference: the numpy tick loop (models.simulate.rcmloop._run_rcm)
     rcmloop = importlib.import_module("models.simulate.rcmloop")
     cs = importlib.import_module("models.simulate.conescalar")
-    calls = []
-    lean = cs._run_rcm_scalar
-
-    def spy(*a, **k):
-        calls.append(1)
-        return lean(*a, **k)
-
-    monkeypatch.setattr(cs, "_run_rcm_scalar", spy)
+    calls = count_calls(cs, "_run_rcm_scalar")
     kw = dict(_SCALAR_CASES[name])
     user = kw.pop("user")
     fast = simulate("rcm", user, progress=False, **kw)

@@ -41,15 +41,8 @@ _CASES = {
 
 
 @pytest.mark.parametrize("name", list(_CASES))
-def test_line_loop_is_bitwise_the_generic_loop(monkeypatch, name):
-    calls = []
-    lean = _sim._run_line_true
-
-    def spy(*a, **k):
-        calls.append(1)
-        return lean(*a, **k)
-
-    monkeypatch.setattr(_sim, "_run_line_true", spy)
+def test_line_loop_is_bitwise_the_generic_loop(monkeypatch, name, count_calls):
+    calls = count_calls(_sim, "_run_line_true")
     fast = simulate("path", "human", canonical=True, progress=False, **_CASES[name])
     monkeypatch.setattr(_sim, "_FAST_LINE", False)
     # the reference is the numpy tick loop (also for one member, which
@@ -156,18 +149,11 @@ _SCALAR_CASES = {
 
 
 @pytest.mark.parametrize("name", list(_SCALAR_CASES))
-def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name):
+def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name, count_calls):
     # reference: the numpy tick loop (models.simulate.core._run_path) on the
     # same one-member run
-    calls = []
     ls = importlib.import_module("models.simulate.linescalar")
-    lean = ls._run_line_scalar
-
-    def spy(*a, **k):
-        calls.append(1)
-        return lean(*a, **k)
-
-    monkeypatch.setattr(ls, "_run_line_scalar", spy)
+    calls = count_calls(ls, "_run_line_scalar")
     kw = _CASES.get(name, _SCALAR_CASES[name])
     fast = simulate("path", "human", canonical=True, progress=False, **kw)
     monkeypatch.setattr(_core, "_SCALAR_LINE", False)

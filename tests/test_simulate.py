@@ -424,20 +424,13 @@ _FRAME_LOOP_CASES = {
 
 
 @pytest.mark.parametrize("name", list(_FRAME_LOOP_CASES))
-def test_frame_loop_is_bitwise_the_generic_loop(monkeypatch, name):
+def test_frame_loop_is_bitwise_the_generic_loop(monkeypatch, name, count_calls):
     import importlib
 
     sim = importlib.import_module("models.simulate.run")
     kw = dict(_FRAME_LOOP_CASES[name])
     user = kw.pop("user")
-    calls = []
-    frames = sim._run_path_frames
-
-    def spy(*a, **k):
-        calls.append(1)
-        return frames(*a, **k)
-
-    monkeypatch.setattr(sim, "_run_path_frames", spy)
+    calls = count_calls(sim, "_run_path_frames")
     fast = simulate("path", user, progress=False, **kw)
     assert calls == [1]  # the frame loop ran
     monkeypatch.setattr(sim, "_FAST_PATH", False)
@@ -454,17 +447,11 @@ def test_frame_loop_is_bitwise_the_generic_loop(monkeypatch, name):
     assert fast.options["n_ticks"] == ref.options["n_ticks"]
 
 
-def test_law_block_is_bitwise_the_law_including_degenerate_members(monkeypatch):
+def test_law_block_is_bitwise_the_law_including_degenerate_members(count_calls):
     import importlib
 
     sim = importlib.import_module("models.simulate.fast")
-    fallbacks = []
-
-    def spy(*a, **k):
-        fallbacks.append(1)
-        return _velocity_single(*a, **k)
-
-    monkeypatch.setattr(sim, "_velocity_single", spy)
+    fallbacks = count_calls(sim, "_velocity_single", _velocity_single)
     rng = np.random.default_rng(7)
     B, n = 48, 10
     c, ct, kd = rng.uniform(0.1, 5, B), rng.uniform(0, 1, B), rng.uniform(0, 0.99, B)
@@ -502,20 +489,14 @@ def test_law_block_is_bitwise_the_law_including_degenerate_members(monkeypatch):
     np.testing.assert_array_equal(law(f, terms, np.empty((2, 3, B))), ref)
 
 
-def test_law_tick_is_bitwise_the_law_including_degenerate_members(monkeypatch):
+def test_law_tick_is_bitwise_the_law_including_degenerate_members(count_calls):
     # reference: models.fixture._velocity_single on the tick's (2, B) forces
     # (what the generic tick loop computes without the tick law); the
     # degenerate members go through it, the regular ones must not
     import importlib
 
     sim = importlib.import_module("models.simulate.fast")
-    fallbacks = []
-
-    def spy(*a, **k):
-        fallbacks.append(1)
-        return _velocity_single(*a, **k)
-
-    monkeypatch.setattr(sim, "_velocity_single", spy)
+    fallbacks = count_calls(sim, "_velocity_single", _velocity_single)
     rng = np.random.default_rng(17)
     B = 24
     c, ct, kd = rng.uniform(0.1, 5, B), rng.uniform(0, 1, B), rng.uniform(0, 0.99, B)
