@@ -1,0 +1,265 @@
+"""Certified and boundary numbers of the READMEs against what backs them.
+
+Every number checked here states a proved quantity or an exact boundary (a
+stable set's end, a stability boundary of the linear model, a margin, a
+feasible range's end, a bracket).  A number rounded to nearest can claim
+more than is proved (a set's end moved out, a margin up), so each one is
+checked to be rounded the safe way for what it claims and to be its
+source's value to the digits it shows (within one unit of its last digit):
+
+* ``"down"``: at or below the exact value (a stable set's upper end, "stable
+  up to X", a boundary stated without a side, a margin, a bracket's lower
+  end);
+* ``"up"``: at or above it (a stable piece's lower end, a feasible range's
+  lower end, a bracket's upper end, a radius offered as evidence of
+  stability).
+
+The sources are committed files (``paper_figs/validation*.csv``, the
+``kd_linear`` column; ``paper_figs/design/*.json``, the ``recommend.py``
+run of the design section; tests/test_paper_design_table.py checks that
+section's table) and closed forms computed here with the math module
+(300/301; the autonomous cone's force pieces, stable iff
+``0 < sin 2a - sin a < 1``, ``a = c F T``: tests/test_stability_soundness.py
+checks the code against the same closed form).  No program runs here.
+Numbers whose only source is a program run (``explain_paper.py``,
+``margins.py``) are listed in the audit's report, not here.
+
+Besides the rows, every number of paper_figs/README.md with at least five
+decimals within one unit of its last digit of one of the paper designs'
+``k_d*`` must be at or below it (a 6-digit ``k_d*`` anywhere in the text).
+"""
+
+import csv
+import functools
+import json
+import math
+import os
+import re
+
+import pytest
+from _programs import ROOT
+
+
+def _text(name):
+    with open(os.path.join(ROOT, name), encoding="utf-8") as fh:
+        return " ".join(fh.read().split())  # line breaks inside a sentence
+
+
+@functools.lru_cache(maxsize=None)
+def _csv(name):
+    with open(os.path.join(ROOT, "paper_figs", name), encoding="utf-8", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _kd_linear(name, **match):
+    rows = [r for r in _csv(name) if all(r[k] == v for k, v in match.items())]
+    assert len(rows) == 1, (name, match, len(rows))
+    return float(rows[0]["kd_linear"])
+
+
+@functools.lru_cache(maxsize=None)
+def _design(task, variable):
+    name = {"path": "path", "cone": "rcm"}[task]
+    with open(os.path.join(ROOT, "paper_figs", "design", f"recommend_{name}_human.json"),
+              encoding="utf-8") as fh:
+        (d,) = [d for d in json.load(fh)["designs"] if d["variable"] == variable]
+    return d
+
+
+def _bisect(f, lo, hi):
+    # a sign change of f in [lo, hi] to the last bit (the reference of the
+    # closed-form rows, independent of the package's scans)
+    flo = f(lo)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if (f(mid) > 0) == (flo > 0):
+            lo, flo = mid, f(mid)
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def _cone_force(k):
+    """The autonomous cone's stable force pieces at k_d = 0.5 (c = 5 rad/(N m s),
+    T = 1/300 s): 0 < x(a) < 1, x = sin 2a - sin a, a = c F T, F = 60 a N m.
+    Ends: x = 0 at a = pi/3, pi, 5 pi/3; x = 1 at a = 3 pi/2 and at the root
+    of x = 1 in (pi, 3 pi/2)."""
+    x = lambda a: math.sin(2 * a) - math.sin(a) - 1.0  # noqa: E731
+    ends = [math.pi / 3, math.pi, _bisect(x, math.pi + 0.1, 1.2 * math.pi),
+            1.5 * math.pi, 5 * math.pi / 3]
+    return 60.0 * ends[k]
+
+
+# the sources: name -> exact value
+S = {
+    # validation CSVs, kd_linear (the exact linear boundary of each case)
+    "path/perfect": lambda: _kd_linear("validation_full.csv", task="path", user="perfect",
+                                       label="c_tau=0.3, force=2, sensor_latency=0.0333333, "
+                                             "servo_delay=0.00333333"),
+    "path/human": lambda: _kd_linear("validation_extras.csv", variant="documented operator",
+                                     task="path"),
+    "rcm/human": lambda: _kd_linear("validation_extras.csv", variant="documented operator",
+                                    task="rcm"),
+    "path/human arm": lambda: _kd_linear("validation_extras.csv", task="path",
+                                         variant="van Beek arm only (sees the display)"),
+    "rcm/perfect": lambda: _kd_linear("validation.csv", task="rcm", user="perfect",
+                                      label="c_tau=0, error_scale=1, force=0.2, "
+                                            "servo_delay=0.00333333"),
+    "cone grid min": lambda: min(float(r["kd_linear"]) for r in _csv("validation.csv")
+                                 if r["task"] == "rcm" and r["kd_linear"]),
+    "sine 0.6 4N 1fr 0": lambda: _kd_linear(
+        "validation_full.csv", task="path", user="perfect",
+        label="c_tau=0.6, force=4, sensor_latency=0.0333333, servo_delay=0"),
+    "sine 0.6 4N 2fr 0": lambda: _kd_linear(
+        "validation_full.csv", task="path", user="perfect",
+        label="c_tau=0.6, force=4, sensor_latency=0.0666667, servo_delay=0"),
+    "sine 0.6 4N 2fr 1": lambda: _kd_linear(
+        "validation_full.csv", task="path", user="perfect",
+        label="c_tau=0.6, force=4, sensor_latency=0.0666667, servo_delay=0.00333333"),
+    "sine 0.6 2N 2fr 1": lambda: _kd_linear(
+        "validation_full.csv", task="path", user="perfect",
+        label="c_tau=0.6, force=2, sensor_latency=0.0666667, servo_delay=0.00333333"),
+    # the design section's recommend.py run (paper_figs/design/*.json)
+    "path velocity lo": lambda: _design("path", "velocity_bandwidth_hz")["boundaries"][0],
+    "path velocity hi": lambda: _design("path", "velocity_bandwidth_hz")["boundaries"][1],
+    "path velocity rho": lambda: _design("path", "velocity_bandwidth_hz")["design"]["spectral_radius"],
+    "cone velocity rho": lambda: _design("cone", "velocity_bandwidth_hz")["design"]["spectral_radius"],
+    "cone mass kg at 0.1 m": lambda: _design("cone", "virtual_mass")["boundaries"][0] / 0.1 ** 2,
+    "path filter gm": lambda: _design("path", "force_filter_hz")["design"]["gain_margin"],
+    "path filter pm lo": lambda: _design("path", "force_filter_hz")["design"]["worst_operator"][
+        "phase_margin_deg"]["lower_bound"],
+    "path filter pm hi": lambda: _design("path", "force_filter_hz")["design"]["worst_operator"][
+        "phase_margin_deg"]["value"],
+    "path filter dm lo ms": lambda: 1e3 * _design("path", "force_filter_hz")["design"][
+        "worst_operator"]["delay_margin_s"]["lower_bound"],
+    "path filter dm hi ms": lambda: 1e3 * _design("path", "force_filter_hz")["design"][
+        "worst_operator"]["delay_margin_s"]["value"],
+    # closed forms
+    "300/301": lambda: 300 / 301,
+    **{f"cone force {k}": (lambda k=k: _cone_force(k)) for k in range(5)},
+}
+
+P, R = "paper_figs/README.md", "README.md"
+
+#: (file, pattern with one group per number, [(source, direction) per group])
+ROWS = [
+    # the stability section: the paper designs' boundaries
+    (P, r"stable up to ([0-9.]+) in the linear model", [("rcm/human", "down")]),
+    (P, r"The cone's default boundary is ([0-9.]+),", [("rcm/perfect", "down")]),
+    (P, r"its boundaries then range down to `k_d` = ([0-9.]+)\.", [("cone grid min", "down")]),
+    (P, r"\| operator variant \| path, `k_d\*` = ([0-9.]+) \| cone, `k_d\*` = ([0-9.]+) \|",
+     [("path/human", "down"), ("rcm/human", "down")]),
+    (P, r"\(`k_d\*` = ([0-9.]+) on the path\)", [("path/human arm", "down")]),
+    (P, r"the arm moves the boundary from ([0-9.]+) to ([0-9.]+)\.",
+     [("path/human", "down"), ("path/human arm", "down")]),
+    (P, r"\| path/perfect \| 0\.120 \| ([0-9.]+) \|", [("path/perfect", "down")]),
+    (P, r"\| path/human \(canonical operator: pushes along the true tangent\) \| 0\.120 \| "
+        r"([0-9.]+) \|", [("path/human", "down")]),
+    (P, r"\| rcm/perfect \| ([0-9.]+) \| 0\.5000 \+0\.8660j \|", [("rcm/perfect", "down")]),
+    (P, r"\| rcm/human \| ([0-9.]+) \| 0\.5000 \+0\.8660j \|", [("rcm/human", "down")]),
+    (P, r"\| path/perfect \| ([0-9.]+) \| 0\.5495 ", [("path/perfect", "down")]),
+    (P, r"\| path/human \| ([0-9.]+) \| 0\.5502 ", [("path/human", "down")]),
+    (P, r"the linear limits are ([0-9.]+) \(cone, autonomous\) and ([0-9.]+) \(path, cooperative\)",
+     [("rcm/perfect", "down"), ("path/human", "down")]),
+    (P, r"both modes are stable up to ([0-9.]+) and ([0-9.]+) \(",
+     [("rcm/perfect", "down"), ("rcm/human", "down")]),
+    (P, r"stable up to `k_d` = ([0-9.]+)-([0-9.]+)\.", [("rcm/perfect", "down"), ("rcm/human", "down")]),
+    (P, r"\(`k_d` may go to ([0-9.]+)\)", [("rcm/perfect", "down")]),
+    (P, r"\| px \(22360\.68 /m\) \| ([0-9.]+) \|", [("path/human", "down")]),
+    (P, r"crossing T a = 1 at k_d = 300/301 = ([0-9.]+),", [("300/301", "down")]),
+    # the full simulator: the straight path's boundary of the sine cases
+    (P, r"above the straight path's boundary \(([0-9.]+), ([0-9.]+)\)",
+     [("sine 0.6 4N 2fr 0", "down"), ("sine 0.6 4N 2fr 1", "down")]),
+    (P, r"\(perfect user, six cases: ([0-9.]+) straight, stable to [0-9.]+, one frame, no servo "
+        r"delay; ([0-9.]+) straight,", [("sine 0.6 4N 1fr 0", "down"), ("sine 0.6 4N 2fr 0", "down")]),
+    (P, r"\(0\.11477 against ([0-9.]+)\)", [("sine 0.6 4N 2fr 0", "down")]),
+    (P, r"orbit 0\.20649 against the straight ([0-9.]+):", [("sine 0.6 2N 2fr 1", "down")]),
+    # the autonomous cone's stable force pieces (certified Rouche scan): ends inward
+    (P, r"\| rcm/perfect \| 0\.5 \| 0\.2 N m \| \(0, ([0-9.]+)\), \(([0-9.]+), ([0-9.]+)\), "
+        r"\(([0-9.]+), ([0-9.]+)\) N m, repeating",
+     [("cone force 0", "down"), ("cone force 1", "up"), ("cone force 2", "down"),
+      ("cone force 3", "up"), ("cone force 4", "down")]),
+    (P, r"no torque below ([0-9.]+) N m destabilises", [("cone force 0", "down")]),
+    # the design section's prose (the recommend.py run)
+    (P, r"on the path the loop is feasible between ([0-9.]+) and ([0-9.]+) Hz \(below ([0-9.]+) Hz",
+     [("path velocity lo", "up"), ("path velocity hi", "down"), ("path velocity lo", "down")]),
+    (P, r"every vertex is stable at 0\.08 \(largest radius ([0-9.]+) and ([0-9.]+)\)",
+     [("path velocity rho", "up"), ("cone velocity rho", "up")]),
+    (P, r"m_v >= [0-9.]+ kg m\^2 \(([0-9.]+) kg at the 0\.1 m lever\)",
+     [("cone mass kg at 0.1 m", "up")]),
+    (P, r"--force-filter-hz 50\.3728` and the box: gain margin ([0-9.]+) \(certified\), phase "
+        r"margin in \[([0-9.]+), ([0-9.]+)\] deg and delay margin in \[([0-9.]+), ([0-9.]+)\] ms",
+     [("path filter gm", "down"), ("path filter pm lo", "down"), ("path filter pm hi", "up"),
+      ("path filter dm lo ms", "down"), ("path filter dm hi ms", "up")]),
+    # README.md
+    (R, r"the stable set is `0 < k_d < ([0-9.]+)`", [("path/perfect", "down")]),
+    (R, r"gives as ([0-9.]+)\)", [("path/perfect", "down")]),
+]
+
+
+def _decimals(s):
+    return len(s.split(".")[1]) if "." in s else 0
+
+
+def _safe(stated, exact, direction):
+    """'' when the stated number is safe and its source's to its digits, else why."""
+    x = float(stated)
+    unit = 10.0 ** -_decimals(stated) * (1 + 1e-9)
+    if direction == "down" and not x <= exact:
+        return f"{stated} is above {exact!r} (must be at or below)"
+    if direction == "up" and not x >= exact:
+        return f"{stated} is below {exact!r} (must be at or above)"
+    if abs(x - exact) > unit:
+        return f"{stated} is not {exact!r} to its digits"
+    return ""
+
+
+def _check(name, pattern, groups):
+    found = re.findall(pattern, _text(name))
+    assert found, f"{name}: no match for {pattern!r} (the sentence changed?)"
+    bad = []
+    for m in found:
+        m = (m,) if isinstance(m, str) else m
+        assert len(m) == len(groups), (pattern, m)
+        for stated, (src, direction) in zip(m, groups):
+            why = _safe(stated, S[src](), direction)
+            if why:
+                bad.append(f"{src}: {why}")
+    return bad
+
+
+@pytest.mark.parametrize("row", ROWS, ids=[f"{r[0].split('/')[0]}:{r[2][0][0]}:{i}"
+                                          for i, r in enumerate(ROWS)])
+def test_stated_number_is_safe_and_its_sources(row):
+    name, pattern, groups = row
+    assert _check(name, pattern, groups) == []
+
+
+def test_every_six_digit_kd_star_of_the_paper_designs_is_rounded_down():
+    # any number with >= 5 decimals within one unit of its last digit of a
+    # paper design's k_d* is that k_d*, and must not be above it
+    text = _text(P)
+    bad = []
+    for src in ("path/perfect", "path/human", "rcm/perfect", "rcm/human", "path/human arm"):
+        exact = S[src]()
+        for s in re.findall(r"(?<![0-9.])0\.[0-9]{5,}", text):
+            if abs(float(s) - exact) <= 10.0 ** -_decimals(s) and float(s) > exact:
+                bad.append((src, s, exact))
+    assert bad == []
+
+
+def test_the_checks_fail_on_unsafe_roundings():
+    # the test's own mutants: each number rounded to nearest where that is
+    # the unsafe side, or off by more than its digits
+    assert _safe("0.193404", S["path/human"](), "down")        # 0.19340399...
+    assert _safe("0.193402", S["path/human"](), "down")        # two units below
+    assert _safe("282.7", S["cone force 3"](), "up")           # 282.743...
+    assert _safe("314.2", S["cone force 4"](), "down")         # 314.159...
+    assert not _safe("0.193403", S["path/human"](), "down")
+    assert not _safe("282.8", S["cone force 3"](), "up")
+    mutated = _text(P).replace("boundary from 0.193403 to", "boundary from 0.193404 to")
+    pattern = r"the arm moves the boundary from ([0-9.]+) to ([0-9.]+)\."
+    (m,) = re.findall(pattern, mutated)
+    assert _safe(m[0], S["path/human"](), "down")
