@@ -246,8 +246,6 @@ def _lyapunov_stage(rows, cases, kd_ref, res, wide, primary, args):
     (orbit lost, continued at r = 1 between two counts, or within 2 rel by
     the transition reading only), and the simulator's runs at it (rel and 2
     rel).  Returns ``{row: dict}``."""
-    from analysis.periodicity import periodicity_bracket
-
     todo = []
     for i, r in enumerate(rows):
         reading = r.get("reading", "crossing")
@@ -286,15 +284,10 @@ def _lyapunov_stage(rows, cases, kd_ref, res, wide, primary, args):
         if isinstance(b, str):
             out[i] = {"why": why, "error": b, "agrees_2rel": None}
     if ok:
-        sel = [cases[i] for i, _w, _b in ok]
-        kds = [b.kd_star for _i, _w, b in ok]
         # near the exponent's zero the lower run converges slowly: the
         # longest horizon (a nominal rate that max_frames caps)
-        slow = [-1e-4] * len(sel)
-        one = periodicity_bracket(sel, kds, rel=args.rel, rate_ref=slow,
-                                  max_frames=args.max_frames)
-        two = periodicity_bracket(sel, kds, rel=2 * args.rel, rate_ref=slow,
-                                  max_frames=args.max_frames)
+        one, two = _slow_brackets([cases[i] for i, _w, _b in ok],
+                                  [b.kd_star for _i, _w, b in ok], args)
         for (i, why, b), p1, p2 in zip(ok, one, two):
             a2 = bool(p1 is not None and _verdict(*p1, None, None)) or bool(
                 p2 is not None and _verdict(*p2, None, None))
@@ -492,17 +485,10 @@ def _section_fill(text, args, rows=None):
     analysis.periodicity.section_verdict with the primary-orbit check of
     :func:`_verdict` where the row rests on an orbit reading at a +1
     crossing.  Returns ``(text, summary dict)``."""
-    from analysis.periodicity import periodicity_bracket
-
     table, todo = _rows_to_fill(text, rows, _SECTION_COLUMNS)
     if todo:
-        sel = [c for _i, c, _k in todo]
-        kds = [k for _i, _c, k in todo]
-        slow = [-1e-4] * len(sel)       # the longest horizon (max_frames) for every row
-        one = periodicity_bracket(sel, kds, rel=args.rel, rate_ref=slow,
-                                  max_frames=args.max_frames)
-        two = periodicity_bracket(sel, kds, rel=2 * args.rel, rate_ref=slow,
-                                  max_frames=args.max_frames)
+        one, two = _slow_brackets([c for _i, c, _k in todo], [k for _i, _c, k in todo],
+                                  args)
         primary, _kds = _primary_at_runs(todo, table, one, two, args.workers)
         for t, (i, _c, _k) in enumerate(todo):
             r = table[i]
@@ -538,6 +524,22 @@ def _section_fill(text, args, rows=None):
                    "orbit-reading rows also need the primary orbit's half period below "
                    "and another above as in 'agrees'")}
     return text, summary
+
+
+def _slow_brackets(cases, kds, args):
+    """The simulator runs of the section criterion for ``cases`` at ``kds``:
+    analysis.periodicity.periodicity_bracket at ``kd (1 -/+ rel)`` and ``kd
+    (1 -/+ 2 rel)`` (``rel = args.rel``), every run the longest horizon
+    (``args.max_frames`` frames: a nominal rate of -1e-4 /s that it caps).
+    Returns ``(one, two)``, a bracket (or None) per case each."""
+    from analysis.periodicity import periodicity_bracket
+
+    slow = [-1e-4] * len(cases)
+    one = periodicity_bracket(cases, kds, rel=args.rel, rate_ref=slow,
+                              max_frames=args.max_frames)
+    two = periodicity_bracket(cases, kds, rel=2 * args.rel, rate_ref=slow,
+                              max_frames=args.max_frames)
+    return one, two
 
 
 def _extrapolated_primary(pf, kds):
@@ -589,15 +591,7 @@ def _long_lyapunov(jobs, workers, cache):
     kw, start)``), through the JSON-lines ``cache`` when given."""
     import json
 
-    done = {}
-    if cache and os.path.exists(cache):
-        with open(cache, encoding="utf-8") as fh:
-            for line in fh:
-                try:
-                    d = json.loads(line)
-                    done[d["key"]] = d["result"]
-                except (ValueError, KeyError, TypeError):
-                    continue
+    done = _read_cache(cache, lambda d: d["result"])
     todo = [j for j in jobs if _lyap_key(j) not in done]
     if workers > 1 and len(todo) > 1:
         from concurrent.futures import ProcessPoolExecutor
@@ -627,7 +621,7 @@ def _tail_fill(text, args, rows=None):
     (``*_long``).  The old columns are not written; where the rerun's
     section cells differ from the table's they are counted
     (``section_cells_differing``).  Returns ``(text, summary dict)``."""
-    from analysis.periodicity import periodicity_bracket, tail_state, tail_verdict
+    from analysis.periodicity import tail_state, tail_verdict
 
     table, todo = _rows_to_fill(text, rows, _TAIL_COLUMNS)
     # the Lyapunov reading with the lengthened horizon, on the rule's rows
@@ -646,23 +640,13 @@ def _tail_fill(text, args, rows=None):
             long_kd[t] = float(d["kd_star"])
     n_diff = 0
     if todo:
-        sel = [c for _i, c, _k in todo]
-        kds = [k for _i, _c, k in todo]
-        slow = [-1e-4] * len(sel)       # the longest horizon (max_frames) for every row
-        one = periodicity_bracket(sel, kds, rel=args.rel, rate_ref=slow,
-                                  max_frames=args.max_frames)
-        two = periodicity_bracket(sel, kds, rel=2 * args.rel, rate_ref=slow,
-                                  max_frames=args.max_frames)
+        one, two = _slow_brackets([c for _i, c, _k in todo], [k for _i, _c, k in todo],
+                                  args)
         mv = sorted(long_kd)
-        one_l = dict(zip(mv, periodicity_bracket([todo[t][1] for t in mv],
-                                                 [long_kd[t] for t in mv], rel=args.rel,
-                                                 rate_ref=[-1e-4] * len(mv),
-                                                 max_frames=args.max_frames))) if mv else {}
-        two_l = dict(zip(mv, periodicity_bracket([todo[t][1] for t in mv],
-                                                 [long_kd[t] for t in mv],
-                                                 rel=2 * args.rel,
-                                                 rate_ref=[-1e-4] * len(mv),
-                                                 max_frames=args.max_frames))) if mv else {}
+        one_l, two_l = {}, {}
+        if mv:
+            one_l, two_l = (dict(zip(mv, b)) for b in _slow_brackets(
+                [todo[t][1] for t in mv], [long_kd[t] for t in mv], args))
         primary, pkds = _primary_at_runs(todo, table, one, two, args.workers)
         for t, (i, _c, kd) in enumerate(todo):
             r = table[i]
@@ -794,24 +778,11 @@ def _job_key(job):
                   **{k: float(v) for k, v in sorted(kw.items())}})
 
 
-def _cache_keys(cache):
-    import json
-
-    keys = set()
-    if cache and os.path.exists(cache):
-        with open(cache, encoding="utf-8") as fh:
-            for line in fh:
-                try:
-                    keys.add(json.loads(line)["key"])
-                except (ValueError, KeyError, TypeError):
-                    continue
-    return keys
-
-
-def _cached_jobs(jobs, workers, cache):
-    """:func:`_orbit_job` over ``jobs``; with ``cache`` (a JSON-lines file)
-    the results found there are reused and each new one is appended as it
-    arrives (a run that is stopped resumes)."""
+def _read_cache(cache, entry):
+    """``{key: entry(line)}`` over the lines of the JSON-lines file ``cache``
+    (``{}`` when it is None or does not exist); a line that is not JSON, has
+    no hashable ``"key"``, or that ``entry`` refuses (ValueError, KeyError,
+    TypeError) is skipped."""
     import json
 
     done = {}
@@ -820,9 +791,23 @@ def _cached_jobs(jobs, workers, cache):
             for line in fh:
                 try:
                     d = json.loads(line)
-                    done[d["key"]] = tuple(d["result"])
+                    done[d["key"]] = entry(d)
                 except (ValueError, KeyError, TypeError):
                     continue
+    return done
+
+
+def _cache_keys(cache):
+    return set(_read_cache(cache, lambda d: None))
+
+
+def _cached_jobs(jobs, workers, cache):
+    """:func:`_orbit_job` over ``jobs``; with ``cache`` (a JSON-lines file)
+    the results found there are reused and each new one is appended as it
+    arrives (a run that is stopped resumes)."""
+    import json
+
+    done = _read_cache(cache, lambda d: tuple(d["result"]))
     todo = [j for j in jobs if _job_key(j) not in done]
 
     def keep(job, res):
