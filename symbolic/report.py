@@ -545,10 +545,10 @@ def derivation_markdown():
       "least one tick, $y[k] = v[k-d]$, $K_h$ kept), not `plant_arrays`. The two "
       "timings differ: at the paper's one-tick servo delay, camera every tick, "
       "1 kg, 50 N s/m, 100 N/m is stable for $k_d < 0.657$ with the tick timing "
-      "and for $k_d < 0.5123$ with the servo timing (van Beek's arm: 0.6263 and "
+      "and for $k_d < 0.5122$ with the servo timing (van Beek's arm: 0.6263 and "
       "0.6103), and the 1.5 kg vertices of the "
       "box 0.5-1.5 kg x 2-50 N s/m x 100-1000 N/m, certified for "
-      "$k_d < 0.6222$ with the tick timing, are unstable at every $k_d$ with the "
+      "$k_d < 0.6221$ with the tick timing, are unstable at every $k_d$ with the "
       "servo timing (`tests/test_operators.py`).\n")
 
     # 8. lifting
