@@ -55,6 +55,8 @@ import numpy as np
 from models._checks import check_range
 from models.controller import MIN_LAG_HZ
 
+from .plant_matrices import _error_line, _frame_model
+
 __all__ = ["ControllerDynamics", "controller_dynamics", "assemble_dynamic"]
 
 
@@ -282,11 +284,7 @@ def tick_dynamic(st, T, be, bm, bh, Kh, human, km, kh, arm, cd, c, c_tau,
     if integrator:
         M[..., 0, 0] += 1.0
     bvec[..., 0] = T * rate_x
-    m = st.error_line
-    if m:
-        M[..., d + 1, 0] = 1.0
-        for i in range(2, m + 1):
-            M[..., d + i, d + i - 1] = 1.0
+    _error_line(M, d, st.error_line)
     return M, bvec, extra
 
 
@@ -326,24 +324,9 @@ def assemble_dynamic(st, T, be, bm, bh, Kh, s, human, kind, km, kh, arm, cd,
     Gam = bvec[0]
     for i in range(1, N):
         Gam = (M @ Gam[..., None])[..., 0] + bvec[i]
-    n = nt + st.frame_line
-    A = np.zeros(shape + (n, n))
-    A[..., :nt, :nt] = Phi
-    for ell in range(1, st.frame_line + 1):
-        A[..., nt + ell - 1, 0 if ell == 1 else nt + ell - 2] = 1.0
-    Bx = np.zeros(shape + (n,))
-    Bx[..., :nt] = Gam
-    Cy = np.zeros(shape + (n,))
     sidx = st.sensor_index
     if not st.merged:
         sidx = nt + st.latency_frames - 1
-    Cy[..., sidx] = s
-    if kind == "loop":
-        B, C = Bx, -Cy
-    else:
-        A = A + Bx[..., :, None] * Cy[..., None, :]
-        B, C = -Bx, Cy
     base = list(st.state_names())
     names = base[:nt0] + extra + base[nt0:]
-    return (A, B[..., :, None], C[..., None, :], np.zeros(shape + (1, 1)),
-            tuple(names))
+    return _frame_model(Phi, Gam, s, shape, nt, st.frame_line, sidx, kind) + (tuple(names),)

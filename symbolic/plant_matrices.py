@@ -122,12 +122,62 @@ def _tick_model(st, T, be, bm, bh, Kh, human, kh=None, arm=None, *,
         b[..., 1] = bm
         for i in range(2, d + 1):
             M[..., i, i - 1] = 1.0
-    m = st.error_line
+    _error_line(M, d, st.error_line)
+    return M, b
+
+
+def _error_line(M, d, m):
+    """Fill the human's error line into the tick matrices ``M`` (in place):
+    ``m`` states after the ``d`` command states hold ``e[k-1] .. e[k-m]``
+    (state ``d + 1`` takes ``e[k]``, each next one the one before)."""
     if m:
         M[..., d + 1, 0] = 1.0
         for i in range(2, m + 1):
             M[..., d + i, d + i - 1] = 1.0
-    return M, b
+
+
+def _frame_model(Phi, Gam, s, shape, nt, frame_line, sensor_index, kind):
+    """The frame-rate state space of a tick model lifted over the frame.
+
+    Parameters
+    ----------
+    Phi, Gam : numpy.ndarray
+        The lifted tick block, ``shape + (nt, nt)``, and its input column,
+        ``shape + (nt,)``.
+    s : numpy.ndarray
+        Error scale of the measurement (error units per m or rad).
+    shape : tuple of int
+        Broadcast shape of the coefficient arrays.
+    nt, frame_line : int
+        Tick states; frame-line states after them (the error of frames
+        ``j - 1 .. j - frame_line``, the camera's latency).
+    sensor_index : int
+        The state the camera reads.
+    kind : {"closed", "loop"}
+        The closed loop (input a reference offset, output ``e_m``) or the
+        loop broken at the fixture's error input (output ``-e_m``).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(A, B, C, D)``: ``shape + (n, n)``, ``(n, 1)``, ``(1, n)`` and
+        ``(1, 1)``, ``n = nt + frame_line``.
+    """
+    n = nt + frame_line
+    A = np.zeros(shape + (n, n))
+    A[..., :nt, :nt] = Phi
+    for ell in range(1, frame_line + 1):
+        A[..., nt + ell - 1, 0 if ell == 1 else nt + ell - 2] = 1.0
+    Bx = np.zeros(shape + (n,))
+    Bx[..., :nt] = Gam
+    Cy = np.zeros(shape + (n,))
+    Cy[..., sensor_index] = s
+    if kind == "loop":
+        B, C = Bx, -Cy
+    else:
+        A = A + Bx[..., :, None] * Cy[..., None, :]
+        B, C = -Bx, Cy
+    return A, B[..., :, None], C[..., None, :], np.zeros(shape + (1, 1))
 
 
 def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None,
@@ -142,7 +192,7 @@ def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None,
     applied), or None.
     """
     shape = bm.shape
-    N, nt, n = st.sensor_ticks, st.n_tick, st.n_states
+    N, nt = st.sensor_ticks, st.n_tick
     M, b = _tick_model(st, T, be, bm, bh, Kh, human, kh, arm)
     if N == 1:
         Phi, Gam = M, (b if km is None else b * km[..., 0:1])
@@ -164,20 +214,7 @@ def _assemble(st, T, be, bm, bh, Kh, s, human, kind, km=None, kh=None,
             else:
                 MG = (M @ Gam[..., None])[..., 0]
             Gam = MG + b * km[..., i:i + 1]
-    A = np.zeros(shape + (n, n))
-    A[..., :nt, :nt] = Phi
-    for ell in range(1, st.frame_line + 1):
-        A[..., nt + ell - 1, 0 if ell == 1 else nt + ell - 2] = 1.0
-    Bx = np.zeros(shape + (n,))
-    Bx[..., :nt] = Gam
-    Cy = np.zeros(shape + (n,))
-    Cy[..., st.sensor_index] = s
-    if kind == "loop":
-        B, C = Bx, -Cy
-    else:
-        A = A + Bx[..., :, None] * Cy[..., None, :]
-        B, C = -Bx, Cy
-    return A, B[..., :, None], C[..., None, :], np.zeros(shape + (1, 1))
+    return _frame_model(Phi, Gam, s, shape, nt, st.frame_line, st.sensor_index, kind)
 
 
 def _largest(arrays):
