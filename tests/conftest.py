@@ -156,6 +156,25 @@ def count_calls(monkeypatch):
     return install
 
 
+@pytest.fixture
+def assert_same_run():
+    """``assert_same_run(fast, ref)``: two :class:`models.simulate.SimulationResult`
+    bitwise equal (its arrays, metrics and tick count): a fast loop against
+    the generic loop it stands in for."""
+    import numpy as np
+
+    def check(fast, ref):
+        for attr in ("time", "states", "tool", "forces", "errors", "diverged",
+                     "divergence_time", "along"):
+            np.testing.assert_array_equal(getattr(fast, attr), getattr(ref, attr),
+                                          err_msg=attr)
+        assert fast.metrics.keys() == ref.metrics.keys()
+        for key in ref.metrics:
+            np.testing.assert_array_equal(fast.metrics[key], ref.metrics[key], err_msg=key)
+        assert fast.options["n_ticks"] == ref.options["n_ticks"]
+    return check
+
+
 # --------------------------------------------------------------------------
 # scheduling on several workers (pytest-xdist, ``-n 2``: the README's command)
 # --------------------------------------------------------------------------

@@ -240,7 +240,8 @@ _SCALAR_CASES = {
 
 
 @pytest.mark.parametrize("name", list(_SCALAR_CASES))
-def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name, count_calls):
+def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name, count_calls,
+                                                         assert_same_run):
     # reference: the numpy tick loop (models.simulate.rcmloop._run_rcm)
     rcmloop = importlib.import_module("models.simulate.rcmloop")
     cs = importlib.import_module("models.simulate.conescalar")
@@ -251,13 +252,7 @@ def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name, coun
     monkeypatch.setattr(rcmloop, "_SCALAR_CONE", False)
     ref = simulate("rcm", user, progress=False, **kw)
     assert calls == [1]  # the float loop ran, the reference did not
-    for attr in ("time", "states", "tool", "forces", "errors", "diverged",
-                 "divergence_time", "along"):
-        np.testing.assert_array_equal(getattr(fast, attr), getattr(ref, attr),
-                                      err_msg=attr)
-    for key in ref.metrics:
-        np.testing.assert_array_equal(fast.metrics[key], ref.metrics[key], err_msg=key)
-    assert fast.options["n_ticks"] == ref.options["n_ticks"]
+    assert_same_run(fast, ref)
     if name == "divergence":
         assert bool(ref.diverged[0] if np.ndim(ref.diverged) else ref.diverged)
 

@@ -41,7 +41,7 @@ _CASES = {
 
 
 @pytest.mark.parametrize("name", list(_CASES))
-def test_line_loop_is_bitwise_the_generic_loop(monkeypatch, name, count_calls):
+def test_line_loop_is_bitwise_the_generic_loop(monkeypatch, name, count_calls, assert_same_run):
     calls = count_calls(_sim, "_run_line_true")
     fast = simulate("path", "human", canonical=True, progress=False, **_CASES[name])
     monkeypatch.setattr(_sim, "_FAST_LINE", False)
@@ -50,13 +50,7 @@ def test_line_loop_is_bitwise_the_generic_loop(monkeypatch, name, count_calls):
     monkeypatch.setattr(_core, "_SCALAR_LINE", False)
     ref = simulate("path", "human", canonical=True, progress=False, **_CASES[name])
     assert calls == [1]  # the frame loop ran, the reference did not
-    for attr in ("time", "states", "tool", "forces", "errors", "diverged",
-                 "divergence_time", "along"):
-        np.testing.assert_array_equal(getattr(fast, attr), getattr(ref, attr),
-                                      err_msg=attr)
-    for key in ref.metrics:
-        np.testing.assert_array_equal(fast.metrics[key], ref.metrics[key], err_msg=key)
-    assert fast.options["n_ticks"] == ref.options["n_ticks"]
+    assert_same_run(fast, ref)
     # the case's scenario happened
     if name.startswith("two diverge"):
         assert list(ref.diverged) == [False, True, True]
@@ -149,7 +143,8 @@ _SCALAR_CASES = {
 
 
 @pytest.mark.parametrize("name", list(_SCALAR_CASES))
-def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name, count_calls):
+def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name, count_calls,
+                                                         assert_same_run):
     # reference: the numpy tick loop (models.simulate.core._run_path) on the
     # same one-member run
     ls = importlib.import_module("models.simulate.linescalar")
@@ -159,13 +154,7 @@ def test_one_member_float_loop_is_bitwise_the_numpy_loop(monkeypatch, name, coun
     monkeypatch.setattr(_core, "_SCALAR_LINE", False)
     ref = simulate("path", "human", canonical=True, progress=False, **kw)
     assert calls == [1]  # the float loop ran, the reference did not
-    for attr in ("time", "states", "tool", "forces", "errors", "diverged",
-                 "divergence_time", "along"):
-        np.testing.assert_array_equal(getattr(fast, attr), getattr(ref, attr),
-                                      err_msg=attr)
-    for key in ref.metrics:
-        np.testing.assert_array_equal(fast.metrics[key], ref.metrics[key], err_msg=key)
-    assert fast.options["n_ticks"] == ref.options["n_ticks"]
+    assert_same_run(fast, ref)
     if name.endswith(("stopped", "diverges")):  # the case's scenario happened
         assert ref.diverged.all() and ref.options["n_ticks"] < 300 * kw["duration"]
 

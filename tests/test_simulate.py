@@ -424,7 +424,7 @@ _FRAME_LOOP_CASES = {
 
 
 @pytest.mark.parametrize("name", list(_FRAME_LOOP_CASES))
-def test_frame_loop_is_bitwise_the_generic_loop(monkeypatch, name, count_calls):
+def test_frame_loop_is_bitwise_the_generic_loop(monkeypatch, name, count_calls, assert_same_run):
     import importlib
 
     sim = importlib.import_module("models.simulate.run")
@@ -436,15 +436,7 @@ def test_frame_loop_is_bitwise_the_generic_loop(monkeypatch, name, count_calls):
     monkeypatch.setattr(sim, "_FAST_PATH", False)
     ref = simulate("path", user, progress=False, **kw)
     assert calls == [1]  # ... and the reference did not use it
-    for attr in ("time", "states", "tool", "forces", "errors", "diverged",
-                 "divergence_time", "along"):
-        np.testing.assert_array_equal(getattr(fast, attr), getattr(ref, attr),
-                                      err_msg=attr)
-    assert fast.metrics.keys() == ref.metrics.keys()
-    for key in ref.metrics:
-        np.testing.assert_array_equal(fast.metrics[key], ref.metrics[key],
-                                      err_msg=key)
-    assert fast.options["n_ticks"] == ref.options["n_ticks"]
+    assert_same_run(fast, ref)
 
 
 def test_law_block_is_bitwise_the_law_including_degenerate_members(count_calls):
