@@ -21,7 +21,7 @@ import sys
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
 
-__all__ = ["ROOT", "program", "run_program"]
+__all__ = ["ROOT", "program", "run_program", "running"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -81,3 +81,13 @@ def run_program(script, *args, cwd=None, pythonpath=(), process=False, timeout=6
         rc = 1
     return subprocess.CompletedProcess([path, *args], 0 if rc is None else rc,
                                        out.getvalue(), err.getvalue())
+
+
+def running(pid):
+    """Process ``pid`` is alive and not a zombie (Linux ``/proc``; an
+    orphan's zombie may wait for a reaper)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except FileNotFoundError:
+        return False

@@ -18,7 +18,7 @@ import sys
 import time
 
 import pytest
-from _programs import program, run_program
+from _programs import program, run_program, running
 
 from analysis.io import read_manifest
 
@@ -42,15 +42,6 @@ def _children(pid):
         except FileNotFoundError:
             pass
     return kids
-
-
-def _running(pid):
-    """Alive and not a zombie (an orphan's zombie may wait for a reaper)."""
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
-    except FileNotFoundError:
-        return False
 
 
 def _catches_sigterm(pid):
@@ -97,7 +88,7 @@ def _run_alive(out):
     more, so its listing is final."""
     me = str(os.getpid())
     return [int(d) for d in os.listdir("/proc") if d.isdigit() and d != me
-            and str(out) in _cmdline(d) and _running(int(d))]
+            and str(out) in _cmdline(d) and running(int(d))]
 
 
 def _wait_for(cond, timeout, what):
@@ -157,7 +148,7 @@ def test_gain_map_signal_takes_the_workers_down_and_writes_nothing(tmp_path, sig
                                    if sig == signal.SIGTERM else
                                    f"gain_map.py: {word} (SIGINT); exit {code}"], stderr
     assert stdout == ""
-    _wait_for(lambda: not any(_running(k) for k in kids), 10, "the workers to die")
+    _wait_for(lambda: not any(running(k) for k in kids), 10, "the workers to die")
     # nothing may appear after the parent's end: no process of the run is
     # left that could write (was: a 1 s window)
     _wait_for(lambda: not _run_alive(out), 10, "every process of the run to end")
@@ -171,7 +162,7 @@ def test_gain_map_sigkill_workers_die_with_the_parent_and_a_rerun_cleans_up(tmp_
     p.kill()
     p.communicate(timeout=30)
     # PR_SET_PDEATHSIG: no handler ran in the parent, yet the workers die
-    _wait_for(lambda: not any(_running(k) for k in kids), 10, "the workers to die")
+    _wait_for(lambda: not any(running(k) for k in kids), 10, "the workers to die")
     _wait_for(lambda: not _run_alive(out), 10, "every process of the run to end")
     left = _listing(out)
     assert len(left) == 1 and left[0].startswith(".gain_map.staging-")  # marked

@@ -20,6 +20,7 @@ import threading
 import time
 
 import pytest
+from _programs import running
 
 from analysis import _cli
 from analysis.io import (
@@ -424,18 +425,10 @@ def test_worker_pool_kills_its_workers_on_an_exception(tmp_path):
     t0 = time.monotonic()
     assert pids and futures
     for pid in pids:
-        while _running(pid) and time.monotonic() - t0 < 10:
+        while running(pid) and time.monotonic() - t0 < 10:
             time.sleep(0.05)
-        assert not _running(pid)
+        assert not running(pid)
     assert time.monotonic() - t0 < 10  # not the 60 s of the tasks
-
-
-def _running(pid):
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
-    except FileNotFoundError:
-        return False
 
 
 # ------------------------------------------------------------------- parser
