@@ -441,6 +441,16 @@ def write_shipped(path=None):
             f'{_version("sympy")}).\nDo not edit: a change of symbolic/derive.py or '
             'symbolic/timing.py makes it\nstale (unused) until it is written again."""\n\n'
             f"ENTRIES = {pprint.pformat(entries, width=88, sort_dicts=True)}\n")
+    _write_text(path, text)
+    _shipped_entries.cache_clear()
+    return path
+
+
+def _write_text(path, text):
+    """Write ``text`` to ``path`` (a ``pathlib.Path``) atomically: a temporary
+    file beside it (mode 0644), then ``os.replace``; on any failure the
+    temporary file is removed and the error raised (the shipped-code
+    writers: a reader never sees a partial module)."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
@@ -450,8 +460,6 @@ def write_shipped(path=None):
     except BaseException:
         os.unlink(tmp)
         raise
-    _shipped_entries.cache_clear()
-    return path
 
 
 def _check_names(task, user):

@@ -364,12 +364,9 @@ def write_shipped(path=None):
     pathlib.Path
         The file written.
     """
-    import os
-    import tempfile
-
     from models.fixtures.registry import _builtin
 
-    from .cache import _checksum, _version
+    from .cache import _checksum, _version, _write_text
 
     global _RECORD
     path = Path(__file__).with_name("_fixture_shipped.py") if path is None else Path(path)
@@ -393,14 +390,6 @@ def write_shipped(path=None):
             "ENTRIES = {\n"
             + "".join(f"    {n!r}: {entries[n]!r},\n" for n in sorted(entries))
             + "}\n")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    _write_text(path, text)
     _shipped_entries.cache_clear()
     return path
