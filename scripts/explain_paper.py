@@ -56,6 +56,7 @@ from analysis.validate import (  # noqa: E402
     loop_delay,
     plot_kd_gap,
 )
+from analysis.validate.plot import format_down  # noqa: E402
 from models.params import PAPER_KD, paper_design  # noqa: E402
 from models.simulate import simulate  # noqa: E402
 
@@ -145,7 +146,8 @@ def _runs(outputs, duration):
                                                  if kd >= kd_star else ""))
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"|error| ({unit})")
-        ax.set_title(f"{task}/{user}, full simulator (linear boundary k_d* = {kd_star:.4g})",
+        ax.set_title(f"{task}/{user}, full simulator (linear boundary k_d* = "
+                     f"{format_down(kd_star)})",
                      fontsize=10)
         # the cone's legend in the empty band between the limit cycle and the
         # settled runs (upper right it hides the k_d = 0.5 decay)

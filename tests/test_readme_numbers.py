@@ -263,3 +263,41 @@ def test_the_checks_fail_on_unsafe_roundings():
     pattern = r"the arm moves the boundary from ([0-9.]+) to ([0-9.]+)\."
     (m,) = re.findall(pattern, mutated)
     assert _safe(m[0], S["path/human"](), "down")
+
+
+def test_the_figures_label_the_kd_stars_rounded_down():
+    """paper_figs/analysis_kd_factors.png's notes (and analysis_kd_runs.png's
+    title, the same helper) state stable limits k_d*: rounded down to their
+    four digits.  To nearest (``.4g``, before) the cone's 0.9966777 read
+    0.9967, the timing group's 0.7057666 0.7058, c's 0.000191786 0.0001918."""
+    from types import SimpleNamespace
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from analysis.validate import plot_kd_gap
+    from analysis.validate.plot import format_down
+
+    def step(name, kd):
+        return SimpleNamespace(name=name, kd_star=kd, log_ratio=1.0)
+
+    # the k_d* of explain_kd_gap(("path", "human"), ("rcm", "perfect")) on the
+    # defaults (explain_paper.py --json; the paper design's ends also in
+    # paper_figs/validation_extras.csv)
+    expl = SimpleNamespace(
+        grouped=[step("timing", 0.7057665689093834)],
+        one_at_a_time=[step("c", 0.00019178562355416675)],
+        chain=[step("1 - c_tau", 0.9966777408637874)],
+        base_step=step("base", S["path/human"]()), total_log_ratio=7.13,
+        base=("path", "human"), target=("rcm", "perfect"))
+    fig, axes = plt.subplots(1, 2)
+    try:
+        texts = {a.get_text() for a in plot_kd_gap(expl, axes) if hasattr(a, "get_text")}
+    finally:
+        plt.close(fig)
+    assert {"k_d* = 0.7057", "k_d* = 0.0001917", "0.9966", "0.1934"} <= texts, texts
+    for x in (0.9966777837869283, 0.19174263269895883, 29.705854077835443, 1.0, 5361.599):
+        s = format_down(x)
+        assert float(s) <= x and x - float(s) <= 10 ** (math.floor(math.log10(x)) - 3), (x, s)

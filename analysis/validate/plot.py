@@ -15,7 +15,44 @@ import numpy as np
 from .._common import _g_from_kd
 from .results import VALIDATION_TARGET
 
-__all__ = ["plot_validation", "plot_kd_gap"]
+__all__ = ["plot_validation", "plot_kd_gap", "format_down"]
+
+
+def format_down(x, digits=4):
+    """``x`` to ``digits`` significant digits, rounded down (``'g'`` style).
+
+    For a figure label of a stable set's upper end, a boundary or a margin:
+    rounded to nearest (``f"{x:.4g}"``) it can read above the exact value
+    (0.9966777838 as 0.9967), which claims more than is proved.
+
+    Parameters
+    ----------
+    x : float
+    digits : int, optional
+        Significant digits (>= 1).
+
+    Returns
+    -------
+    str
+        The largest number of ``digits`` significant digits at or below
+        ``x`` (non-finite values and 0 as ``format(x, "g")``).
+
+    Examples
+    --------
+    >>> format_down(0.9966777837869283), format_down(0.19340399), format_down(300.0039)
+    ('0.9966', '0.1934', '300')
+    """
+    from decimal import ROUND_FLOOR, Decimal
+
+    if not math.isfinite(x) or x == 0:
+        return format(x, "g")
+    e = math.floor(math.log10(abs(x))) - digits + 1
+    q = Decimal(repr(float(x))).quantize(Decimal(1).scaleb(e), rounding=ROUND_FLOOR)
+    s = format(float(q), f".{digits}g")
+    if float(s) > x:  # the float nearest the decimal can lie above x: one unit less
+        q -= Decimal(1).scaleb(e)
+        s = format(float(q), f".{digits}g")
+    return s
 
 
 _STYLE = {("path", "perfect"): ("o", "C0"), ("path", "human"): ("s", "C1"),
@@ -212,12 +249,13 @@ def plot_kd_gap(expl, axes=None, *, split=None):
     rows = []   # (label, value, colour, note)
     if split is not None:
         rows += [("a*: timing, operator", split.log_a_ratio, "C2",
-                  f"a* {split.a_star[0]:.4g} -> {split.a_star[1]:.4g} /s"),
+                  f"a* {format_down(split.a_star[0])} -> {format_down(split.a_star[1])} /s"),
                  ("1/b: gain per unit g", -split.log_b_ratio, "C2",
                   f"b {split.b[0]:.4g} -> {split.b[1]:.4g} /s (u in px: assumed)")]
-    rows += [(f"[{st.name}]", st.log_ratio, "C1", f"k_d* = {st.kd_star:.4g}")
+    # the ends k_d* (and a*) rounded down, the side "stable up to" is true on
+    rows += [(f"[{st.name}]", st.log_ratio, "C1", f"k_d* = {format_down(st.kd_star)}")
              for st in expl.grouped]
-    rows += [(st.name, st.log_ratio, "0.6", f"k_d* = {st.kd_star:.4g}")
+    rows += [(st.name, st.log_ratio, "0.6", f"k_d* = {format_down(st.kd_star)}")
              for st in expl.one_at_a_time]
     y = np.arange(len(rows))[::-1]
     vals = [v if math.isfinite(v) else 0.0 for _, v, _, _ in rows]
@@ -248,7 +286,7 @@ def plot_kd_gap(expl, axes=None, *, split=None):
     x = np.arange(len(kd))
     arts += bx.plot(x, kd, "o-", color="C2")
     for xi, k in zip(x, kd):
-        arts.append(bx.annotate(f"{k:.4g}", (xi, k), xytext=(4, -10),
+        arts.append(bx.annotate(format_down(k), (xi, k), xytext=(4, -10),
                                 textcoords="offset points", fontsize=8))
     bx.set_yscale("logit")
     bx.yaxis.set_major_locator(FixedLocator([0.1, 0.2, 0.5, 0.8, 0.9, 0.99, 0.999]))
