@@ -241,6 +241,18 @@ def _mark_unproved(ax, result):
 # --------------------------------------------------------------------------
 # simulation results
 # --------------------------------------------------------------------------
+def _one_run(result, member, task, func):
+    """The one run of ``result`` that ``func`` draws: the batch member
+    ``member`` (required for a batch); ValueError when the result is not
+    of ``task`` or is a batch without ``member``."""
+    if result.task != task:
+        raise ValueError(f"result.task={result.task!r}: {func} needs {task!r}")
+    r = result if member is None else result.member(member)
+    if r.batch_shape:
+        raise ValueError("pass member= to plot one member of a batch")
+    return r
+
+
 def plot_rcm_views(result, axes=None, *, member=None, label=None, reference=True):
     """Top (x-y) and side (x-z) views of the RCM tool tip (Figs. 2-5).
 
@@ -261,11 +273,7 @@ def plot_rcm_views(result, axes=None, *, member=None, label=None, reference=True
     -------
     list of matplotlib artists
     """
-    if result.task != "rcm":
-        raise ValueError(f"result.task={result.task!r}: plot_rcm_views needs 'rcm'")
-    r = result if member is None else result.member(member)
-    if r.batch_shape:
-        raise ValueError("pass member= to plot one member of a batch")
+    r = _one_run(result, member, "rcm", "plot_rcm_views")
     if axes is None:
         import matplotlib.pyplot as plt
 
@@ -298,11 +306,7 @@ def plot_path(result, ax=None, *, member=None, label=None, reference=True):
     -------
     list of matplotlib artists
     """
-    if result.task != "path":
-        raise ValueError(f"result.task={result.task!r}: plot_path needs 'path'")
-    r = result if member is None else result.member(member)
-    if r.batch_shape:
-        raise ValueError("pass member= to plot one member of a batch")
+    r = _one_run(result, member, "path", "plot_path")
     if ax is None:
         import matplotlib.pyplot as plt
 
