@@ -144,6 +144,24 @@ def _grid(M, K):
     return _GRIDS[M, K]
 
 
+def _sign_changes(h, w, h_at, steps):
+    """The sign changes of ``h`` (P, M + 1) between neighbours of the
+    frequency grid ``w`` (M + 1, rad per sample), each refined by ``steps``
+    bisections: ``h_at(rows, mid)`` is ``h`` of the operators ``rows`` at
+    the frequencies ``mid`` (one each).  Returns ``(rows, lo, hi)``, each
+    change's operator row and final bracket (a change where ``h`` only
+    touches zero is not found)."""
+    rows, ii = np.nonzero(np.sign(h[:, :-1]) * np.sign(h[:, 1:]) < 0)
+    lo, hi = w[ii], w[ii + 1]
+    hlo = h[rows, ii]
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        hm = h_at(rows, mid)
+        same = (hm > 0) == (hlo > 0)
+        lo, hlo, hi = np.where(same, mid, lo), np.where(same, hm, hlo), np.where(same, hi, mid)
+    return rows, lo, hi
+
+
 def _point_crossings(a, b, g_lo, g_hi, M=256):
     """Unit-circle crossings of ``a + g b`` with ``g`` in ``[g_lo, g_hi]``.
 
@@ -160,18 +178,11 @@ def _point_crossings(a, b, g_lo, g_hi, M=256):
     k = np.arange(K)
     w, E = _grid(M, K)
     A, B = np.einsum("pk,wk->pw", a, E), np.einsum("pk,wk->pw", b, E)   # (P, M+1)
-    h = np.imag(A * np.conj(B))
-    pi_, ii = np.nonzero(np.sign(h[:, :-1]) * np.sign(h[:, 1:]) < 0)
-    lo, hi = w[ii], w[ii + 1]
-    hlo = h[pi_, ii]
-    for _ in range(44):
-        mid = 0.5 * (lo + hi)
+    def h_at(rows, mid):
         Em = np.exp(1j * np.outer(mid, k))
-        hm = np.imag((a[pi_] * Em).sum(1) * np.conj((b[pi_] * Em).sum(1)))
-        same = (hm > 0) == (hlo > 0)
-        lo = np.where(same, mid, lo)
-        hlo = np.where(same, hm, hlo)
-        hi = np.where(same, hi, mid)
+        return np.imag((a[rows] * Em).sum(1) * np.conj((b[rows] * Em).sum(1)))
+
+    pi_, lo, hi = _sign_changes(np.imag(A * np.conj(B)), w, h_at, 44)
     wm = np.concatenate([0.5 * (lo + hi), np.zeros(P), np.full(P, math.pi)])
     pm = np.concatenate([pi_, np.arange(P), np.arange(P)])
     Em = np.exp(1j * np.outer(wm, k))

@@ -162,6 +162,7 @@ from .robust_bnb import (
     _cell_parts,
     _inner,
     _refine,
+    _sign_changes,
 )
 from .robust_inner import _allowance_derived, _rounding_terms
 
@@ -354,16 +355,11 @@ def _point_margins(fam, u, g, dt):
     touches is missed (a lost counterexample, never a false proof)."""
     a, b, k, w, A, B = _on_circle(fam, u)
     P = a.shape[0]
-    h = np.abs(A) - g * np.abs(B)
-    pi_, ii = np.nonzero(np.sign(h[:, :-1]) * np.sign(h[:, 1:]) < 0)
-    lo, hi = w[ii], w[ii + 1]
-    hlo = h[pi_, ii]
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
+    def h_at(rows, mid):
         Em = np.exp(1j * np.outer(mid, k))
-        hm = np.abs((a[pi_] * Em).sum(1)) - g * np.abs((b[pi_] * Em).sum(1))
-        same = (hm > 0) == (hlo > 0)
-        lo, hlo, hi = np.where(same, mid, lo), np.where(same, hm, hlo), np.where(same, hi, mid)
+        return np.abs((a[rows] * Em).sum(1)) - g * np.abs((b[rows] * Em).sum(1))
+
+    pi_, lo, hi = _sign_changes(np.abs(A) - g * np.abs(B), w, h_at, 50)
     wc = 0.5 * (lo + hi)
     Em = np.exp(1j * np.outer(wc, k))
     L = np.conj(g * (b[pi_] * Em).sum(1) / (a[pi_] * Em).sum(1))
