@@ -386,6 +386,35 @@ def _circle_crossings(A0, u, v):
 # --------------------------------------------------------------------------
 # interval assembly
 # --------------------------------------------------------------------------
+def _runs(mask, joins=None):
+    """The runs of consecutive True entries of ``mask`` (1-D booleans).
+
+    Parameters
+    ----------
+    mask : numpy.ndarray of bool
+    joins : callable, optional
+        ``joins(j)``: entries ``j`` and ``j + 1`` (both True) may be in one
+        run; asked only for such pairs, in order (default: always).
+
+    Returns
+    -------
+    list of (int, int)
+        First and last index of each run, in order.
+    """
+    runs = []
+    i = 0
+    while i < mask.size:
+        if not mask[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < mask.size and mask[j + 1] and (joins is None or joins(j)):
+            j += 1
+        runs.append((i, j))
+        i = j + 1
+    return runs
+
+
 def _first_few(items, fmt, n=5):
     """``"a, b, c and 2 more"``: the first ``n`` of ``items``, each ``fmt(item)``,
     for a note naming the points a certificate did not prove."""

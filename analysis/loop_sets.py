@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._common import _circle_crossings, _spectral_radius
+from ._common import _circle_crossings, _runs, _spectral_radius
 from .stability import Crossing, StableSet
 
 
@@ -220,17 +220,7 @@ def _assemble_proved(cands, lo, hi, rho, scale, matrix_of=None):
     # stable piece, and a crossing the candidates missed lies on each side
     rho_b = np.asarray(rho(right[:-1])) if right.size > 1 else np.zeros(0)
     hard = ~(rho_b < 1.0)
-    runs = []
-    i = 0
-    while i < stable.size:
-        if not stable[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < stable.size and stable[j + 1] and not hard[j]:
-            j += 1
-        runs.append((i, j))
-        i = j + 1
+    runs = _runs(stable, lambda j: not hard[j])
 
     def f(x):
         return float(rho(np.array([x]))[0]) - 1.0

@@ -19,6 +19,7 @@ from ._common import (
     _circle_crossings,
     _kd_from_g,
     _pieces_with_proofs,
+    _runs,
     _spectral_radius,
 )
 
@@ -160,14 +161,7 @@ def _curve_sets(st, edges, w=_W_GRID):
             lam = (Qg.real * r.imag - Qg.imag * r.real) / det
         inside = np.isfinite(g) & (lam >= 0.0) & (lam <= 1.0) & (g >= 0.0)
         # runs of consecutive grid points inside, with a continuous det
-        k = 0
-        while k < w.size:
-            if not inside[k]:
-                k += 1
-                continue
-            m = k
-            while m + 1 < w.size and inside[m + 1] and det[m + 1] * det[m] > 0:
-                m += 1
+        for k, m in _runs(inside, lambda m: det[m + 1] * det[m] > 0):
             seg = slice(k, m + 1)
             gk, lk = g[seg], lam[seg]
             lo_i, hi_i = int(np.argmin(gk)), int(np.argmax(gk))
@@ -175,7 +169,6 @@ def _curve_sets(st, edges, w=_W_GRID):
             glo, llo = _refine(st, j, edges, w, k + lo_i, glo, float(lk[lo_i]), -1)
             ghi, lhi = _refine(st, j, edges, w, k + hi_i, ghi, float(lk[hi_i]), +1)
             out.append((glo, ghi, j, llo, lhi))
-            k = m + 1
     return out
 
 

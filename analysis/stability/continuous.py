@@ -15,7 +15,7 @@ import warnings
 import numpy as np
 
 from .._common import (_STRUCTURE_RTOL, _affine_rank_one, _circle_crossings, _first_few,
-                       _g_from_kd, _kd_from_g, _pieces_with_proofs)
+                       _g_from_kd, _kd_from_g, _pieces_with_proofs, _runs)
 from .keywords import _CONTINUOUS, _TOL, _plant, _rho_function
 from .results import Crossing, StabilityWarning, StableSet
 
@@ -257,18 +257,10 @@ def _grid_brentq(task, user, design, param, nominal, searched, rho_at, grid_size
                             rtol=4 * np.finfo(float).eps, maxiter=200))
 
     pieces = []
-    i = 0
-    while i < x.size:
-        if not stable[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < x.size and stable[j + 1]:
-            j += 1
+    for i, j in _runs(stable):
         a = lo if i == 0 else root(x[i - 1], x[i])
         b = hi if j == x.size - 1 else root(x[j], x[j + 1])
         pieces.append((float(a), float(b)))
-        i = j + 1
     crossings = []
     dt = _plant(task, user, design, **{param: x[:1]}).dt
     for e in sorted({e for p in pieces for e in p if e not in (lo, hi)}):
