@@ -104,19 +104,23 @@ def test_bad_input_names_the_argument():
         fixture_mimo_arrays(Point(), "perfect", k_d=0.1, banana=1, **kw)
 
 
-def _growth(fixture, kd, duration=3.0, e0=1e-6):
-    """Growth rate (1/s) of a small perturbation in the nonlinear simulator:
-    the difference of two runs (error e0 on component 0 and none), its
-    envelope over 10-frame windows, least squares on its logarithm."""
+def _growth(fixture, kd, duration=3.0, e0=1e-6, skip=2, **kw):
+    """Growth rate (1/s) of a small perturbation in the nonlinear simulator
+    (``simulate_fixture`` with ``kw``): the difference of two runs (error
+    e0 on component 0 and none), its envelope over 10-frame windows, least
+    squares on its logarithm after the first ``skip`` windows."""
     from models.fixtures import simulate_fixture
 
-    r0 = simulate_fixture(fixture, duration=duration, initial_error=[0.0, 0.0], k_d=kd)
-    r1 = simulate_fixture(fixture, duration=duration, initial_error=[e0, 0.0], k_d=kd)
+    z = [0.0] * fixture.m
+    z1 = list(z)
+    z1[0] = e0
+    r0 = simulate_fixture(fixture, duration=duration, initial_error=z, k_d=kd, **kw)
+    r1 = simulate_fixture(fixture, duration=duration, initial_error=z1, k_d=kd, **kw)
     amp = np.linalg.norm(r1.error - r0.error, axis=1)
     K = len(amp) // 10 * 10
     env = amp[:K].reshape(-1, 10).max(axis=1)
     t = r0.time[:K].reshape(-1, 10)[:, 0]
-    return float(np.polyfit(t[2:], np.log(env[2:]), 1)[0])
+    return float(np.polyfit(t[skip:], np.log(env[skip:]), 1)[0])
 
 
 @pytest.mark.slow
@@ -169,21 +173,6 @@ def test_tick_matrices_reduce_to_kappa_for_one_component(user):
     assert fixture_tick_matrices(Plane(), user) is None
 
 
-def _growth_user(fixture, kd, duration=3.0, e0=1e-6, **kw):
-    from models.fixtures import simulate_fixture
-
-    z = [0.0] * fixture.m
-    z1 = list(z)
-    z1[0] = e0
-    r0 = simulate_fixture(fixture, duration=duration, initial_error=z, k_d=kd, **kw)
-    r1 = simulate_fixture(fixture, duration=duration, initial_error=z1, k_d=kd, **kw)
-    amp = np.linalg.norm(r1.error - r0.error, axis=1)
-    K = len(amp) // 10 * 10
-    env = amp[:K].reshape(-1, 10).max(axis=1)
-    t = r0.time[:K].reshape(-1, 10)[:, 0]
-    return float(np.polyfit(t[3:], np.log(env[3:]), 1)[0])
-
-
 @pytest.mark.slow
 def test_helix_tube_operator_with_arm_and_filter_against_the_simulator():
     # the generic simulator with the canonical operator (K_h 300 N/m, 0.15 s),
@@ -198,7 +187,7 @@ def test_helix_tube_operator_with_arm_and_filter_against_the_simulator():
     extra = dict(force_filter_hz=5.0, arm_mass=0.554, arm_damping=6.45, arm_stiffness=135.0)
     rates = {}
     for kd in (0.185, 0.20):
-        sim = _growth_user(tube, kd, user="human", duration=2.5, **extra)
+        sim = _growth(tube, kd, user="human", duration=2.5, skip=3, **extra)
         pm = fixture_mimo_arrays(tube, "human", k_d=kd, **kw, **extra)
         lin = float(np.log(np.max(np.abs(np.linalg.eigvals(pm.A)))) / pm.dt)
         assert abs(sim - lin) < 0.15, (kd, sim, lin)
@@ -234,7 +223,7 @@ def test_generic_simulator_operator_on_the_line_matches_the_linear_model():
     # Measured: -1.254 / +0.976 1/s against -1.223 / +1.024 at k_d 0.18 / 0.205
     kw = _kw("human")
     for kd in (0.18, 0.205):
-        sim = _growth_user(Line(), kd, user="human", force_filter_hz=5.0, duration=3.0)
+        sim = _growth(Line(), kd, user="human", force_filter_hz=5.0, duration=3.0, skip=3)
         pa = plant_arrays("path", "human", k_d=kd, force_filter_hz=5.0, **kw)
         lin = float(np.log(np.max(np.abs(np.linalg.eigvals(pa.A)))) / pa.dt)
         assert abs(sim - lin) < 0.15, (kd, sim, lin)
