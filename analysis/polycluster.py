@@ -47,7 +47,8 @@ import numpy as np
 from . import polyprofile as _prof
 from .polydelay import _rouche_top_count
 from .polyring import _ring_count
-from .polystab import _NEWTON_MAX_ITER, _RHO_TOL, _STEP_STOP, _U, _p_and_dp, _step_disc, _take
+from .polystab import (_NEWTON_MAX_ITER, _RHO_TOL, _STEP_STOP, _U, _p_and_dp, _step_disc, _take,
+                       _take_cols)
 
 __all__ = []
 
@@ -394,7 +395,7 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
             else:
                 zf[ix] = zn.take(k)
             keep = (~out).nonzero()[0]
-            live, zl, cl = live.take(keep), zn.take(keep), _take(cl, keep)
+            live, zl, cl = live.take(keep), zn.take(keep), _take_cols(cl, keep)
             if lost:
                 fl = fl[keep]
             if not live.size:
@@ -406,7 +407,7 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
         h = np.flatnonzero(hit)
         if h.size:
             every = h.size == m  # (then the gathers by h are copies)
-            ch = cv if every else _take(cv, h)
+            ch = cv if every else _take_cols(cv, h)
             az, as_ = (s_az, s_as) if every else (s_az[h], s_as[h])
             S, dS = _p_and_dp(az, np.abs(ch), exps)
             eh = _step_disc(s_adp if every else s_adp[h], az, as_, S, dS, nd, crel, tight=True)
@@ -418,14 +419,14 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
                 e[h[good]] = eh[good]
                 again = h[~good]
             if again.size and stop_at > _STEP_FINAL:  # on to the former stop
-                za, ea = _polish(_take(cv, again), exps, nd, crel, z[again], tol, steps,
+                za, ea = _polish(_take_cols(cv, again), exps, nd, crel, z[again], tol, steps,
                                  _STEP_FINAL, lost)
                 z[again] = za
                 e[again] = np.where(np.isfinite(ea[:, 0]), ea[:, 0], -1.0)  # (not redone)
         # the others' (not lost) from p at their iterate
         rest = np.flatnonzero(~gone & ~np.isfinite(e))
         if rest.size:
-            e[rest] = _direct_discs(z[rest], _take(cv, rest), exps, nd, crel, tol,
+            e[rest] = _direct_discs(z[rest], _take_cols(cv, rest), exps, nd, crel, tol,
                                     rouche=hit[rest])[:, 0]
         e[e < 0] = np.inf
     e[~np.isfinite(e) | ~np.isfinite(z[:, 0])] = np.inf

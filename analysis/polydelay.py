@@ -50,7 +50,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import polyprofile as _prof
-from .polystab import _RHO_TOL, _U, _companion_roots, _p_and_dp, _rall, _rprod, _rsum, _take
+from .polystab import (_RHO_TOL, _U, _companion_roots, _p_and_dp, _rall, _rprod, _rsum, _take,
+                       _take_cols)
 
 __all__ = []
 
@@ -106,19 +107,23 @@ def _top_coefficients(cv, exps, nd, i, dT):
     (zeros where ``T`` has no term), from the core columns ``cv[:, :i + 1]``."""
     if i == dT and all(int(nd - exps[col]) == col for col in range(i + 1)):
         # every power of T has a term (exps[:i + 1] = nd, nd - 1, ..., e):
-        # the columns themselves, copied (the values written below)
-        return np.array(cv[:, :i + 1], order="C")
+        # the columns themselves, copied (the values written below), in
+        # their layout (contiguous columns stay so)
+        return np.array(cv[:, :i + 1], order="K")
     tc = np.zeros((cv.shape[0], dT + 1))
     for col in range(i + 1):
         tc[:, int(nd - exps[col])] = cv[:, col]
     return tc
 
 
-def _top_roots(tc, dT):
+def _top_roots(tc, dT, columns=False):
     """All roots (m, dT) of the monic top parts ``tc`` (m, dT + 1) (every
     coefficient, descending): closed form for ``dT <= 2`` (the smaller real
     root of a quadratic from the product, no cancellation), else companion
-    eigenvalues.  Approximations only: :func:`_top_discs` certifies."""
+    eigenvalues.  Approximations only: :func:`_top_discs` certifies.
+    ``columns``: for ``dT = 2`` each root's column contiguous (the same
+    values; the first pass's column arithmetic on them runs on contiguous
+    operands)."""
     m = tc.shape[0]
     with np.errstate(all="ignore"):
         if dT == 1:
@@ -126,9 +131,14 @@ def _top_roots(tc, dT):
         if dT == 2:
             b, c = tc[:, 1], tc[:, 2]
             disc = b * b - 4.0 * c
-            out = np.empty((m, 2), dtype=complex)
             re = disc >= 0
-            ov = out.view(np.float64).reshape(m, 2, 2)
+            if columns:  # ov[i, k, 0 / 1]: the real / imaginary part of root k of row i
+                out = np.empty((2, m), dtype=complex)
+                ov = out.view(np.float64).reshape(2, m, 2).transpose(1, 0, 2)
+                out = out.T
+            else:
+                out = np.empty((m, 2), dtype=complex)
+                ov = out.view(np.float64).reshape(m, 2, 2)
             # the real and imaginary parts written in real arithmetic: the
             # real rows (q, 0), (c / q, 0); the complex ones -b / 2 + i y
             # and its conjugate, y = sqrt(-disc) / 2 (the complex expression's
@@ -253,7 +263,7 @@ def _top2_discs(tc, r, ar, tdev=None):
     a1, a2 = np.abs(t1), np.abs(t2)
     g = 30.0 * np.finfo(float).eps  # 10 (dT + 1) eps
     r0, u = r[:, 0], r[:, 1].real
-    d = np.empty(ar.shape)
+    d = np.empty_like(ar)  # (ar's layout: its columns contiguous where they are)
     # the second column only where some row is real (on conjugate rows the
     # first column's disc is taken below)
     pair = np.iscomplexobj(r) and not (r[:, 1].imag == 0).any()
@@ -430,6 +440,13 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
     its mirror).  Returns ``(rho, z, ok, R, q)``: ``z`` the dominant root
     (``Im >= 0``), ``q`` the number of roots proved outside ``R`` (nan / 0
     where not accepted).
+
+    ``cv`` in any layout; the closed forms' narrow coefficients come column
+    by column (:class:`analysis.polyradius._Rows`) and are taken so, with
+    ``T``'s coefficients, roots and discs stored so too: the column
+    arithmetic on contiguous operands, the rows gathered by
+    :func:`analysis.polystab._take_cols`.  Elementwise throughout: the same
+    values as on a row-major copy (``tests/test_column_layout.py``).
     """
     from .polycluster import _polish
 
@@ -444,7 +461,7 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
         return rho, zt, ok, Rout, qout
     _, e, dT = split
     tc, tdev, tail, texps = _parts(cv, exps, nd, crel, split)
-    r = _top_roots(tc, dT)
+    r = _top_roots(tc, dT, columns=True)
     with np.errstate(all="ignore"):
         ar = np.abs(r)
         key = np.where(np.isfinite(ar), ar, -np.inf)
@@ -468,7 +485,7 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
         keep = np.concatenate((np.flatnonzero(hope & real), np.flatnonzero(hope & ~real)))
         nr = int(np.count_nonzero(hope & real))
         if keep.size < m or nr not in (0, m):
-            cv, r, ar, tc, tdev, tail = (_take(x, keep) for x in (cv, r, ar, tc, tdev, tail))
+            cv, r, ar, tc, tdev, tail = (_take_cols(x, keep) for x in (cv, r, ar, tc, tdev, tail))
             m = keep.size
     d, okd = _top_discs(tc[:nr], dT, r[:nr].real, ar[:nr])
     if nr < m:
@@ -527,7 +544,7 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             nc = Rc.shape[1] - 1
             Rt = Rc[:, 1:].T.ravel()  # candidate-major
             ii = np.tile(todo, nc)
-            okm, n_in = _margin(Rt, e, _take(ar, ii), _take(d, ii), _take(tdev, ii),
+            okm, n_in = _margin(Rt, e, _take_cols(ar, ii), _take_cols(d, ii), _take_cols(tdev, ii),
                                 _take(tail, ii), texps)
             okm &= (n_in == dT - q[ii]) & (Rt < inner[ii]) & (Rt > lower[ii])
             okm = okm.reshape(nc, todo.size)

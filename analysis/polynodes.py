@@ -40,6 +40,7 @@ from .polystab import (
     _dominant_of_roots,
     _min_separation,
     _take,
+    _take_cols,
 )
 from .polyaberth import _scaled_roots
 from .polychunk import _newton_dominant
@@ -244,7 +245,12 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
         for osl, co_all in chunks:
             cv_all = co_all[:, cols]
             for isl in _pr._slices(osl.stop - osl.start, _first_pass_chunk()):
-                cv = np.ascontiguousarray(cv_all[isl])
+                cv = cv_all[isl]
+                if cv.ndim != 2 or cv.strides[0] != cv.itemsize:
+                    # (columns kept contiguous as the closed forms give them,
+                    # :func:`analysis.polystab._take_cols`: no copy; the
+                    # kernels' arithmetic is elementwise, the same values)
+                    cv = np.ascontiguousarray(cv)
                 with _prof.stage("first pass", cv.shape[0]):
                     r, z, ok = _pr._delay_line_radius(cv, exps, nd, crel)[:3]
                 p0 = osl.start + isl.start
@@ -252,7 +258,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                 zdom[p0 + np.flatnonzero(ok)] = z[ok]
                 bad = np.flatnonzero(~ok)
                 lp.append(p0 + bad)
-                lc.append(_take(cv, bad))
+                lc.append(np.ascontiguousarray(_take_cols(cv, bad)))
             if progress is not None:
                 progress(osl.stop - osl.start)
         left_pos = np.concatenate(lp)

@@ -114,7 +114,7 @@ import numpy as np
 
 from . import polyprofile as _prof
 from .polydelay import _parts, _rpow, _top_coefficients, _top_roots, ring_split
-from .polystab import _RHO_TOL, _U, _take
+from .polystab import _RHO_TOL, _U, _take_cols
 
 __all__ = ["shape_radius", "shape_starts"]
 
@@ -555,7 +555,7 @@ def _prepare(cv, exps, nd, crel):
     g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
     b = cv[:, -1]
     with np.errstate(all="ignore"):
-        r = _top_roots(tc, dT)
+        r = _top_roots(tc, dT, columns=True)
         d, okd = _box_top_discs(tc, tdev, dT, r)
         A = np.abs(r) + d
         bmin = np.abs(b) * (1.0 - g) * (1.0 - _SLACK)
@@ -606,8 +606,9 @@ def _case_two(P, rows, z, ez, tol):
                         P["d2"][rows], P["dT"], which=0)[0][:, 0])
         ix = np.flatnonzero(c)
         if ix.size:
-            nb = _no_root_between(z[ix].conj(), ez[ix], z[ix], ez[ix], P["r"][rows[ix]],
-                                  P["d"][rows[ix]], P["e"])
+            nb = _no_root_between(z[ix].conj(), ez[ix], z[ix], ez[ix],
+                                  _take_cols(P["r"], rows[ix]), _take_cols(P["d"], rows[ix]),
+                                  P["e"])
             c[ix[~nb]] = False
     if _prof._REC is not None:
         _prof.work("r", rows.size * 140, 140)
@@ -628,14 +629,26 @@ def _case_one(P, rows, za, ea, zb, eb, tol):
         c = P["good"][rows] & _fine(za, ea, tol) & _fine(zb, eb, tol) & neg_b & pos_a
         ix = np.flatnonzero(c)
         if ix.size:
-            nb = _no_root_between(za[ix], ea[ix], zb[ix], eb[ix], P["r"][rows[ix]],
-                                  P["d"][rows[ix]], P["e"])
+            nb = _no_root_between(za[ix], ea[ix], zb[ix], eb[ix],
+                                  _take_cols(P["r"], rows[ix]), _take_cols(P["d"], rows[ix]),
+                                  P["e"])
             c[ix[~nb]] = False
         zdom = np.where(np.abs(za) >= np.abs(zb), za, zb)
     if _prof._REC is not None:
         _prof.work("r", rows.size * 200, 200)
         _prof.work("a", rows.size * 4, 4)
     return c, zdom
+
+
+def _by_columns(cv):
+    """The coefficients ``cv`` (m, t) column by column: each column
+    contiguous, and so ``T``'s coefficients, roots and discs that
+    :func:`shape_radius` derives from them.  The kernels' column arithmetic
+    then runs on contiguous operands (a sum of 21 490 real rows: 5.5 us
+    against 23.0 us on a row-major array's strided column here; a modulus
+    4.7 against 15.1 us).  Every kernel is elementwise on them: the same
+    values either way (``tests/test_column_layout.py``)."""
+    return np.asfortranarray(cv)
 
 
 def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
@@ -678,6 +691,7 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     zdom = np.full(m, np.nan + 0j)
     ok = np.zeros(m, dtype=bool)
     with _prof.stage("shape certificate", m):
+        cv = _by_columns(cv)
         P = _prepare(cv, exps, nd, crel)
     if P is None:
         return rho, zdom, ok
@@ -689,7 +703,7 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
         # the setup on the rows the certificate can accept only (row by row
         # the same values)
         with _prof.stage("shape starts", m):
-            cg = _take(cv, rows)
+            cg = _take_cols(cv, rows)
             S = _start_setup(cg, exps, nd)
             s0 = _branch(S, None, 0.0)
     else:
@@ -707,7 +721,7 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     # delay 60 ticks) by up to 9.2e-13 from their 50-digit values, to the
     # cluster certificate's; 20: 1.1e-16)
     with _prof.stage("shape polish", rows.size):
-        z0, e0 = _polish(_take(cv, rows) if cg is None else cg, exps, nd, crel,
+        z0, e0 = _polish(_take_cols(cv, rows) if cg is None else cg, exps, nd, crel,
                          s0[:, None].copy(), tol, lost=False)
     z0, e0 = z0[:, 0], e0[:, 0]
     with _prof.stage("shape certificate", rows.size):
@@ -725,7 +739,7 @@ def shape_radius(cv, exps, nd, crel, tol=_RHO_TOL, starts=None):
     else:
         s1 = starts[rl, 1]
     with _prof.stage("shape polish", rl.size):
-        z1, e1 = _polish(_take(cv, rl), exps, nd, crel, s1[:, None].copy(), tol, lost=False)
+        z1, e1 = _polish(_take_cols(cv, rl), exps, nd, crel, s1[:, None].copy(), tol, lost=False)
     with _prof.stage("shape certificate", rl.size):
         c1, zd = _case_one(P, rl, z0[left], e0[left], z1[:, 0], e1[:, 0], tol)
     sel = rl[c1]

@@ -96,6 +96,20 @@ def _take(x, idx):
     return np.take(x, idx, axis=0)
 
 
+def _take_cols(x, idx):
+    """``_take(x, idx)`` of a 2-D array whose columns are contiguous (a
+    closed form's narrow coefficients, :class:`analysis.polyradius._Rows`,
+    and their row slices) in the same layout: each column gathered on its
+    own (``np.take`` of a row-major array copies a column-major one whole
+    first).  The same elements; other arrays as :func:`_take`."""
+    if x.ndim == 2 and x.shape[1] > 1 and x.strides[0] == x.itemsize:
+        idx = np.asarray(idx)
+        if idx.dtype == bool:
+            return np.compress(idx, x.T, axis=1).T
+        return np.take(x.T, idx, axis=1).T
+    return _take(x, idx)
+
+
 def _rall(x):
     """``np.all(x, axis=1)`` of a narrow boolean array, column by column."""
     if x.ndim != 2 or not 1 <= x.shape[1] <= 8 or x.dtype != bool:
