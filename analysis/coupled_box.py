@@ -124,6 +124,7 @@ def _certify(task, user, design, axes, box, delays, pieces, tol, m):
 
     from . import coupled_bnb
     from .coupled import coupled_kd_intervals
+    from .robust import _worst_operators
     from .robust_bnb import NoFamily
     from .stability import StabilityWarning, StableSet
 
@@ -182,12 +183,7 @@ def _certify(task, user, design, axes, box, delays, pieces, tol, m):
                 "bound of the robust set (the worst operators found are real "
                 "counterexamples), nothing inside is proved for those sub-boxes")
         warnings.warn(note, StabilityWarning, stacklevel=4)
-    worst = []
-    for p in out:
-        for end, key in (("lo", "worst_lo"), ("hi", "worst_hi")):
-            if p[key] is not None and 0.0 < p[end] < 1.0:
-                worst.append({"k_d": p[end], "end": end,
-                              "operator": {k: float(v) for k, v in p[key].items()}})
+    worst = _worst_operators(out)
     return StableSet(parameter="k_d", intervals=tuple((p["lo"], p["hi"]) for p in out),
                      method="branch and bound (m x m loop, gain axis)"
                      + (" + enumeration" if "human_delay" in box else ""),

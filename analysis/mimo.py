@@ -202,27 +202,17 @@ def _rho_fn(A, BC):
 # --------------------------------------------------------------------------
 # stable gain sets
 # --------------------------------------------------------------------------
-def _track(lams):
-    """Order the eigenvalues of consecutive grid points into continuous loci."""
-    from scipy.optimize import linear_sum_assignment
-
-    out = lams.copy()
-    for i in range(1, out.shape[0]):
-        cost = np.abs(out[i - 1][:, None] - lams[i][None, :])
-        _, cols = linear_sum_assignment(cost)
-        out[i] = lams[i][cols]
-    return out
-
-
 def _loci_candidates(A, B, C, n_freq):
     """Gains ``-1/lambda`` where a characteristic locus crosses the negative
     real axis (module docstring), from a grid of ``n_freq`` frequencies."""
     from scipy.optimize import brentq
 
+    from .rootlocus import _continuous_order
+
     theta = np.linspace(0.0, math.pi, n_freq + 1)[1:]
     resp = _Response(A, B, C)
     G = resp(theta)
-    lam = _track(np.linalg.eigvals(G))
+    lam = _continuous_order(np.linalg.eigvals(G))
     cands = []
     # z = -1 (theta = pi): G is real there, its real negative eigenvalues
     end = lam[-1]

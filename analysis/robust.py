@@ -209,6 +209,21 @@ def _sampled_method(task, user, design, axes, box, n_grid=3):
     return out, len(ops), dt
 
 
+def _worst_operators(pieces):
+    """The worst operators of robust pieces (dicts with ends ``lo``, ``hi``
+    and operators ``worst_lo``, ``worst_hi``), for
+    :attr:`analysis.stability.StableSet.worst`: one ``{"k_d", "end",
+    "operator"}`` per end strictly inside (0, 1) that has one, the
+    operator's values as floats, in the pieces' order."""
+    worst = []
+    for p in pieces:
+        for end, key in (("lo", "worst_lo"), ("hi", "worst_hi")):
+            if p[key] is not None and 0.0 < p[end] < 1.0:
+                worst.append({"k_d": p[end], "end": end,
+                              "operator": {k: float(v) for k, v in p[key].items()}})
+    return worst
+
+
 def _intersect(P, R):
     """Intersection of two piece lists (dicts with ends and worst operators)."""
     out = []
@@ -392,12 +407,7 @@ def robust_stable_kd(task, user, *, tol=_TOL, **params):
             note = (f"NOT certified: {who} rotation factors are rounded to a relative "
                     f"{rel:.2g} (a large turn per tick), above a tenth of the tolerance "
                     f"{used:g}: the set is that of the factors as computed; {note}")
-    worst = []
-    for p in total:
-        for end, key in (("lo", "worst_lo"), ("hi", "worst_hi")):
-            if p[key] is not None and 0.0 < p[end] < 1.0:
-                worst.append({"k_d": p[end], "end": end,
-                              "operator": {k: float(v) for k, v in p[key].items()}})
+    worst = _worst_operators(total)
     if not certified and "sampled" not in method:
         warnings.warn(note, _warning_class(), stacklevel=2)
     from symbolic.controller import controller_dynamics
