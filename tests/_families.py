@@ -18,3 +18,17 @@ def pure_mass_tick_family():
     d = _design("path", "human", PURE_MASS_TICK, func="test", exclude=("k_d",))
     box = {"arm_mass": (0.5, 1.0)}
     return d, box, robust_bnb.family("path", "human", d, ("arm_mass",), box)
+
+
+def arm_mass_family_pair():
+    """The path loop with a 2 N s/m, 100 N/m arm over 0.5-1.5 kg of arm mass,
+    as the closed form's family and the tick model's (no controller
+    element: both exist): ``(closed_form, tick)`` (test_robust_ctrl's and
+    test_verified_det's)."""
+    from analysis import robust_ctrl
+
+    d = _design("path", "human", dict(arm_damping=2.0, arm_stiffness=100.0), func="test",
+                exclude=("k_d",))
+    box = {"arm_mass": (0.5, 1.5)}
+    return (robust_bnb._Family("path", "human", d, ("arm_mass",), box),
+            robust_ctrl._TickFamily("path", "human", d, ("arm_mass",), box))

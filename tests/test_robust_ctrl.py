@@ -11,6 +11,7 @@ necessary side; plant eigenvalues past the boundary.
 
 import numpy as np
 import pytest
+from _families import arm_mass_family_pair
 
 import symbolic
 from analysis import robust_bnb, robust_ctrl, stable_kd_intervals
@@ -87,11 +88,7 @@ def test_tick_family_equals_the_closed_form_without_controller():
     # without controller elements both families exist: the tick-model one
     # (determinants, rounding bounded by verified_det) against the closed form's
     # coefficients at every Chebyshev node, within a tenth of its allowance
-    d = _design("path", "human", dict(arm_damping=2.0, arm_stiffness=100.0), func="test",
-                exclude=("k_d",))
-    box = {"arm_mass": (0.5, 1.5)}
-    f1 = robust_bnb._Family("path", "human", d, ("arm_mass",), box)
-    f2 = robust_ctrl._TickFamily("path", "human", d, ("arm_mass",), box)
+    f1, f2 = arm_mass_family_pair()
     ops = {"arm_mass": f1._phys(0, robust_bnb._cheb_nodes(f1.n1))}
     a1, b1, _, _ = f1._node_values(ops)
     a2, b2, ea2, eb2 = f2._node_values(ops)

@@ -11,8 +11,9 @@ import math
 
 import mpmath as mp
 import numpy as np
+from _families import arm_mass_family_pair
 
-from analysis import robust_bnb, robust_ctrl, verified_det as vd
+from analysis import robust_ctrl, verified_det as vd
 from analysis.stability import _design
 
 EPS = np.finfo(float).eps
@@ -100,11 +101,7 @@ def test_bounded_tick_route_contains_the_closed_form_family():
     # no controller element: the closed form's Chebyshev coefficients (an
     # independent route with its own rounding bound) lie within the bounded
     # route's allowance of the tick model's coefficients, term by term summed
-    d = _design("path", "human", dict(arm_damping=2.0, arm_stiffness=100.0), func="test",
-                exclude=("k_d",))
-    box = {"arm_mass": (0.5, 1.5)}
-    f1 = robust_bnb._Family("path", "human", d, ("arm_mass",), box)
-    f2 = robust_ctrl._TickFamily("path", "human", d, ("arm_mass",), box)
+    f1, f2 = arm_mass_family_pair()
     phi = 0.5 * math.pi / (1.0 + f2._st_tick.n_states) * 0.5
     a, b, ea, eb = f2._product_bounded(phi)
     Ca, Cb = a.real[:, ::-1], b.real[:, ::-1]
