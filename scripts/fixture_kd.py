@@ -113,7 +113,10 @@ def main(argv=None):
             out["validation"] = check
         print(dumps(out))
         return 0 if check is None or check["agrees"] else 1
-    pieces = ", ".join(f"[{lo:.6g}, {hi:.6g})" for lo, hi in st.intervals)
+    from analysis.stability.results import format_end
+
+    pieces = ", ".join(f"[{format_end(lo, '.6g', 'lo')}, {format_end(hi, '.6g', 'hi')})"
+                       for lo, hi in st.intervals)
     from analysis.coupled import is_coupled
     from symbolic.fixture_derive import frozen_note
 

@@ -38,6 +38,7 @@ from analysis._cli import (  # noqa: E402
     build_parser, call_or_exit, design_from_args, dumps, exit_main, task_json, task_text,
     task_units_line)
 from analysis.stability import ARM_CAVEAT, stable_kd_intervals  # noqa: E402
+from analysis.stability.results import format_end  # noqa: E402
 
 
 def _design_status(task, user, kw, res, k_d, *, given):
@@ -69,9 +70,13 @@ def _design_status(task, user, kw, res, k_d, *, given):
             "spectral_radius": rho, "warning": warning}
 
 
-def _num(x):
-    """Nine decimals; ten significant digits below 1e-4 (k_d* ~ 5e-13 at 1e12 N)."""
-    return f"{x:.9f}" if x == 0 or abs(x) >= 1e-4 else f"{x:.10g}"
+def _num(x, side=None):
+    """Nine decimals; ten significant digits below 1e-4 (k_d* ~ 5e-13 at 1e12 N).
+
+    ``side`` ``"lo"`` or ``"hi"``: the end of a stable piece, rounded inward
+    (analysis.stability.results.format_end)."""
+    spec = ".9f" if x == 0 or abs(x) >= 1e-4 else ".10g"
+    return format(x, spec) if side is None else format_end(x, spec, side)
 
 
 def _sine(parser, args, task, user, kw, k_d):
@@ -160,7 +165,8 @@ def main(argv=None):
         return 0
     pieces = []
     for (lo, hi), (c_lo, c_hi) in zip(res.intervals, res.to_dict()["closed"]):
-        pieces.append(f"{'[' if c_lo else '('}{_num(lo)}, {_num(hi)}{']' if c_hi else ')'}")
+        pieces.append(f"{'[' if c_lo else '('}{_num(lo, 'lo')}, {_num(hi, 'hi')}"
+                      f"{']' if c_hi else ')'}")
     print(f"{task_text(task)}/{user}: stable k_d pieces "
           f"{', '.join(pieces) or 'none: NO STABLE k_d'}"
           + ("" if res.certified else " (NOT certified)"))
@@ -173,8 +179,8 @@ def main(argv=None):
         verdict = ("stable" if design["proved"] else "inside the set, NOT proved stable"
                    + ("" if not res.certified else
                       f" (within the tolerance {res.tolerance:g} of an end)"))
-        print(f"design k_d = {k_d:g} ({design['source']}): {verdict}, in ({_num(lo)}, "
-              f"{_num(hi)}), spectral radius {design['spectral_radius']:.6f}"
+        print(f"design k_d = {k_d:g} ({design['source']}): {verdict}, in ({_num(lo, 'lo')}, "
+              f"{_num(hi, 'hi')}), spectral radius {design['spectral_radius']:.6f}"
               + (" (largest over the box's corners)" if res.box else ""))
     print(f"method {res.method}, tolerance {res.tolerance:g}, brentq confirmation "
           f"{res.confirm_max_diff:.2g}"
@@ -193,7 +199,8 @@ def main(argv=None):
             f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in res.box.items()) + f": {res.note}")
         for w in res.worst:
             op = ", ".join(f"{k}={v:.6g}" for k, v in w["operator"].items())
-            print(f"  boundary k_d = {_num(w['k_d'])} set by {op}")
+            side = w.get("end") if w.get("end") in ("lo", "hi") else None
+            print(f"  boundary k_d = {_num(w['k_d'], side)} set by {op}")
     for c in res.crossings:
         mark = " (boundary)" if c.boundary else ""
         print(f"  crossing k_d = {_num(c.value)} at {c.frequency:.6g} rad/s{mark}")

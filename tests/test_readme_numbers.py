@@ -301,3 +301,26 @@ def test_the_figures_label_the_kd_stars_rounded_down():
     for x in (0.9966777837869283, 0.19174263269895883, 29.705854077835443, 1.0, 5361.599):
         s = format_down(x)
         assert float(s) <= x and x - float(s) <= 10 ** (math.floor(math.log10(x)) - 3), (x, s)
+
+
+def test_printed_stable_sets_round_their_ends_inward():
+    """README.md quotes these printouts: StableSet.describe() (10 digits),
+    stable_kd.py (9 decimals) and fixture_kd.py (6 digits) printed a piece's
+    upper end to nearest, above the proved end (the straight path's
+    0.19174263269895883 as 0.1917426327, 0.191742633 and 0.191743; the
+    README's box set 0.6221972045907 as 0.6221972046).  The lower end 0
+    prints as 0 either way.  Reference: the exact
+    end of stable_kd_intervals, its digits cut by string slicing here."""
+    from _programs import run_program
+
+    from analysis import stable_kd_intervals
+
+    s = stable_kd_intervals("path", "perfect")
+    (lo, hi), = s.intervals
+    assert lo == 0.0 and repr(hi).startswith("0.19174263269")  # the end, to 12 digits
+    assert s.describe().startswith("(0, 0.1917426326)"), s.describe()
+    r = run_program("stable_kd.py", "--task", "path", "--user", "perfect")
+    assert r.returncode == 0 and "stable k_d pieces (0.000000000, 0.191742632)" in r.stdout, \
+        r.stdout
+    # fixture_kd.py's line ([0, 0.191742), was 0.191743): tests/test_readme.py's
+    # fixture commands (slow) compare it with README.md's quote

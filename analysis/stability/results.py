@@ -10,7 +10,50 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["StabilityWarning", "Crossing", "StableSet"]
+__all__ = ["StabilityWarning", "Crossing", "StableSet", "format_end"]
+
+
+def format_end(x, spec, side):
+    """An end of a stable piece printed with ``format(x, spec)``, rounded inward.
+
+    Rounded to nearest, a printed upper end can lie above the proved one
+    (0.19174263269895883 as ``.10g`` reads 0.1917426327): the printout would
+    claim more than is proved.  Here an upper end is rounded down and a
+    lower end up, to the digits ``spec`` shows.
+
+    Parameters
+    ----------
+    x : float
+        The end (``inf`` prints as ``"inf"``).
+    spec : str
+        A ``format`` spec of the kind ``".9f"`` or ``".10g"``.
+    side : {"lo", "hi"}
+        Which end: ``"lo"`` printed at or above ``x``, ``"hi"`` at or below.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> format_end(0.19174263269895883, ".10g", "hi"), format_end(0.19174263269895883, ".6f", "lo")
+    ('0.1917426326', '0.191743')
+    """
+    from decimal import Decimal
+
+    if side not in ("lo", "hi"):
+        raise ValueError(f"side={side!r} is not one of ('lo', 'hi')")
+    if math.isinf(x):
+        return "inf"
+    s = format(x, spec)
+    if math.isnan(x) or (float(s) <= x if side == "hi" else float(s) >= x):
+        return s
+    d = Decimal(s)
+    if spec.endswith("f"):
+        unit = Decimal(1).scaleb(-int(spec[1:-1]))
+    else:  # "g": one unit of the last significant digit shown
+        unit = Decimal(1).scaleb(d.adjusted() - int(spec[1:-1]) + 1)
+    return format(float(d - unit if side == "hi" else d + unit), spec)
 
 
 class StabilityWarning(UserWarning):
@@ -242,14 +285,17 @@ class StableSet:
 
     def describe(self, unit=""):
         """One line: the pieces with their ends, the method and its claim."""
-        def end(x):
+        def end(x, side=None):  # a piece's end inward (format_end)
+            if side is not None:
+                return format_end(x, ".10g", side)
             return "inf" if math.isinf(x) else f"{x:.10g}"
 
         u = f" {unit}" if unit else ""
         parts = []
         for i, (lo, hi) in enumerate(self.intervals):
             c_lo, c_hi = self._ends_closed(i)
-            parts.append(f"{'[' if c_lo else '('}{end(lo)}, {end(hi)}{']' if c_hi else ')'}")
+            parts.append(f"{'[' if c_lo else '('}{end(lo, 'lo')}, {end(hi, 'hi')}"
+                         f"{']' if c_hi else ')'}")
         text = (", ".join(parts) or "none") + u
         if self.period is not None:
             text += f", repeating every {self.period:.10g}{u}"
@@ -266,7 +312,8 @@ class StableSet:
             text += f"; for every operator in {rng}"
             for w in self.worst:
                 op = ", ".join(f"{k}={v:.6g}" for k, v in w["operator"].items())
-                text += f"; {w['k_d']:.10g} set by {op}"
+                side = w.get("end") if w.get("end") in ("lo", "hi") else None
+                text += f"; {end(w['k_d'], side)} set by {op}"
         return text
 
     def to_dict(self):
