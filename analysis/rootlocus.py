@@ -93,6 +93,30 @@ class RootLocus:
     design: dict = field(default_factory=dict, compare=False)
 
 
+def _crossing_label(locus, k_c):
+    """A crossing's ``k_d`` to 6 digits, rounded into the stable side.
+
+    Where the locus is stable just below the crossing and not above it (the
+    upper end of a stable piece) the label is rounded down, in the reverse
+    case up (:func:`analysis.stability.results.format_end`), so that it
+    never reads outside the stable set; otherwise to nearest.  The sides
+    are the locus' own eigenvalue verdicts at the nearest grid points more
+    than 1e-9 away.
+    """
+    from .stability.results import format_end
+
+    k = np.asarray(locus.k_d, dtype=float)
+    s = np.asarray(locus.stable, dtype=bool)
+    below, above = s[k < k_c - 1e-9], s[k > k_c + 1e-9]
+    st_below = bool(below[-1]) if below.size else False
+    st_above = bool(above[0]) if above.size else False
+    if st_below and not st_above:
+        return format_end(k_c, ".6g", "hi")
+    if st_above and not st_below:
+        return format_end(k_c, ".6g", "lo")
+    return f"{k_c:.6g}"
+
+
 #: Gains that :func:`plot_root_locus` labels by default or the scripts ask for;
 #: the default grid contains them, so their labels sit on computed poles.
 _LABEL_GRID = (0.05, 0.1, 0.15, 0.2, 0.3, 0.5, 0.9, 0.98, 0.99)
@@ -257,7 +281,7 @@ def plot_root_locus(locus, ax=None, *, labels=(0.05, 0.1, 0.2, 0.5, 0.9, 0.99),
     texts = []
     placer = _LabelPlacer(ax, P, marks=cz)
     for k_c, z in locus.crossings:
-        texts.append(placer.annotate(f"k_d={k_c:.6g}", z, color="C3"))
+        texts.append(placer.annotate(f"k_d={_crossing_label(locus, k_c)}", z, color="C3"))
     # values whose poles fall within a few points of each other share one label
     groups = []
     for val in sorted(labels):

@@ -324,3 +324,39 @@ def test_printed_stable_sets_round_their_ends_inward():
         r.stdout
     # fixture_kd.py's line ([0, 0.191742), was 0.191743): tests/test_readme.py's
     # fixture commands (slow) compare it with README.md's quote
+
+
+def test_root_locus_labels_its_crossings_on_the_stable_side():
+    """paper_figs/analysis_root_locus.png labels the crossings k_d* of the
+    cone and the path (.6g to nearest before: 0.996678 and 0.193404, above
+    the ends 0.99667778 and 0.19340399 of validation.csv /
+    validation_extras.csv).  A locus stable below its crossing (an upper
+    end) is labelled rounded down, one stable above it (a lower end) up:
+    two loci of four grid points each, the cone's pole pair z^2 - z + x."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from analysis import plot_root_locus
+    from analysis.rootlocus import RootLocus
+
+    end = S["rcm/perfect"]()
+    labels = []
+    for stable in ([True, True, False, False], [False, False, True, True]):
+        k = np.array([0.5, 0.996, end, 0.998])
+        x = np.array([0.0033, 0.8, 1.0, 1.2])
+        poles = np.array([np.roots([1.0, -1.0, v]) for v in x])
+        rl = RootLocus(k_d=k, gains=k / (1 - k), poles=poles, stable=np.array(stable),
+                       crossings=((end, complex(0.5, 0.8660254037844386)),), dt=1 / 300,
+                       method="eigvals", control_max_error=0.0,
+                       design=dict(task="rcm", user="perfect"))
+        fig, ax = plt.subplots()
+        try:
+            texts = [t.get_text() for t in plot_root_locus(rl, ax=ax, labels=())["labels"]]
+        finally:
+            plt.close(fig)
+        labels += [t for t in texts if t.startswith("k_d=")]
+    assert labels == ["k_d=0.996677", "k_d=0.996678"], labels
+    assert not _safe(labels[0][4:], end, "down") and not _safe(labels[1][4:], end, "up")
