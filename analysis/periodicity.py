@@ -294,6 +294,20 @@ _SECTION_MERGE = 1e-9
 _SECTION_DECAY = 1e-3
 
 
+def _section_record(errors, along):
+    """The simulator's record of :func:`section_deviation` and
+    :func:`section_tail` as float arrays ``(e, x)``; ValueError unless both
+    are 1-D of one shape with at least 16 samples."""
+    e = np.asarray(errors, float)
+    x = np.asarray(along, float)
+    if e.ndim != 1 or e.shape != x.shape:
+        raise ValueError(f"errors and along must be 1-D of one shape, not {e.shape} "
+                         f"and {x.shape}")
+    if e.size < 16:
+        raise ValueError(f"errors has {e.size} samples, fewer than 16")
+    return e, x
+
+
 def section_deviation(errors, along, wavelength):
     r"""Deviation from S-symmetry at equal position along the path.
 
@@ -335,13 +349,7 @@ def section_deviation(errors, along, wavelength):
         If the arrays differ in shape or have fewer than 16 samples, or
         ``wavelength`` is not positive and finite.
     """
-    e = np.asarray(errors, float)
-    x = np.asarray(along, float)
-    if e.ndim != 1 or e.shape != x.shape:
-        raise ValueError(f"errors and along must be 1-D of one shape, not {e.shape} "
-                         f"and {x.shape}")
-    if e.size < 16:
-        raise ValueError(f"errors has {e.size} samples, fewer than 16")
+    e, x = _section_record(errors, along)
     lam = float(wavelength)
     if not (math.isfinite(lam) and lam > 0):
         raise ValueError(f"wavelength={wavelength!r} is not positive and finite")
@@ -438,13 +446,7 @@ def section_tail(errors, along, wavelength, dt, half_period):
         ``wavelength``, ``dt`` or ``half_period`` is not positive (nan
         allowed for ``half_period``).
     """
-    e = np.asarray(errors, float)
-    x = np.asarray(along, float)
-    if e.ndim != 1 or e.shape != x.shape:
-        raise ValueError(f"errors and along must be 1-D of one shape, not {e.shape} "
-                         f"and {x.shape}")
-    if e.size < 16:
-        raise ValueError(f"errors has {e.size} samples, fewer than 16")
+    e, x = _section_record(errors, along)
     for name, v in (("wavelength", wavelength), ("dt", dt)):
         if not (math.isfinite(float(v)) and float(v) > 0):
             raise ValueError(f"{name}={v!r} is not positive and finite")
