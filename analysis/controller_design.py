@@ -332,6 +332,7 @@ def recommend_controller(task, user, *, force_filter_hz=None,
     from models._checks import check_int
 
     from .design import _design_keywords, recommend_kd
+    from .design.recommend import _check_min_gain_margin
 
     given = {k: v for k, v in (("force_filter_hz", force_filter_hz),
                                ("virtual_mass", virtual_mass),
@@ -371,11 +372,7 @@ def recommend_controller(task, user, *, force_filter_hz=None,
             not (1e-8 <= float(boundary_rtol) <= 0.1):
         raise ValueError(f"boundary_rtol={boundary_rtol!r} is outside [1e-8, 0.1]")
     n_forces = check_int(n_forces, "n_forces", 1, 200)
-    if isinstance(min_gain_margin, bool) or \
-            not isinstance(min_gain_margin, numbers.Real) or \
-            not (1.0 <= float(min_gain_margin) < math.inf):
-        raise ValueError(
-            f"min_gain_margin={min_gain_margin!r} is outside [1, inf)")
+    _check_min_gain_margin(min_gain_margin)
     k_d = params.pop("k_d", None)
     if k_d is not None and not (0.0 <= float(k_d) < 1.0):
         raise ValueError(f"k_d={k_d!r} is outside [0, 1)")

@@ -336,6 +336,16 @@ def _minimise_rho(task, user, kw, rho_forces, lo, hi, rho=None):
     return best_g, best_r
 
 
+def _check_min_gain_margin(min_gain_margin):
+    """ValueError unless ``min_gain_margin`` is a real number (not a bool)
+    in [1, inf): the gain-margin requirement of a design search."""
+    if isinstance(min_gain_margin, bool) or \
+            not isinstance(min_gain_margin, numbers.Real) or \
+            not (1.0 <= float(min_gain_margin) < math.inf):
+        raise ValueError(
+            f"min_gain_margin={min_gain_margin!r} is outside [1, inf)")
+
+
 def _requirements(kw, force_range, min_gain_margin, min_phase_margin_deg,
                   min_delay_margin_s, n_forces):
     """Checked ``(F_min, F_max, requirements, n_forces)`` of :func:`recommend_kd`
@@ -352,11 +362,7 @@ def _requirements(kw, force_range, min_gain_margin, min_phase_margin_deg,
     if not (0.0 < F1 <= F2 < math.inf):
         raise ValueError(
             f"force_range=({F1:g}, {F2:g}) must satisfy 0 < F_min <= F_max")
-    if isinstance(min_gain_margin, bool) or \
-            not isinstance(min_gain_margin, numbers.Real) or \
-            not (1.0 <= float(min_gain_margin) < math.inf):
-        raise ValueError(
-            f"min_gain_margin={min_gain_margin!r} is outside [1, inf)")
+    _check_min_gain_margin(min_gain_margin)
     if min_phase_margin_deg is not None and (
             isinstance(min_phase_margin_deg, bool) or
             not isinstance(min_phase_margin_deg, numbers.Real) or
