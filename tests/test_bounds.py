@@ -7,13 +7,9 @@ The reference values are the definitions themselves: a whole tick count is
 an integer, a string is not a number, ``10 s / (1/300 s)`` is 3000 ticks.
 """
 
-import contextlib
-import io
 import math
 import re
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -33,33 +29,16 @@ from models.params import paper_design
 from symbolic.plants import ENTRY_MAX
 from symbolic.timing import MAX_LOOP_ORDER, structure_of
 
-from _programs import program
+from _programs import run_program
 
-ROOT = os.path.join(os.path.dirname(__file__), os.pardir)
 
 
 def _cli(script, *args, timeout=120, process=False):
-    """``python scripts/SCRIPT ARGS``: its exit code, stdout and stderr.
-
-    By default the script's ``main(argv)`` runs in this process (what the
-    program runs, without a new interpreter: about 0.7 s of CPU a call
-    saved; an exception that would be a traceback fails the test).  Every
-    program here also has a real subprocess test (``process=True`` below,
-    or in the program's own test file).
-    """
-    if process:
-        return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", script),
-                               *args], capture_output=True, text=True, timeout=timeout,
-                              env=dict(os.environ, PYTHONPATH=os.path.abspath(ROOT),
-                                       MPLBACKEND="Agg"))
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = program(script).main(list(args))
-        except SystemExit as exc:
-            rc = exc.code
-    return subprocess.CompletedProcess(args, 0 if rc is None else rc, out.getvalue(),
-                                       err.getvalue())
+    """``python scripts/SCRIPT ARGS``: its exit code, stdout and stderr
+    (tests/_programs.run_program: by default in this process; every program
+    here also has a real subprocess test, ``process=True`` below, or in the
+    program's own test file)."""
+    return run_program(script, *args, timeout=timeout, process=process)
 
 
 def _plant(task="path", user="human", **kw):
