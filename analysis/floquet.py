@@ -279,13 +279,19 @@ class _Periodic:
         self._eps_cache[key] = eps
         return eps
 
+    def _tick_rates(self, g):
+        """``(dn_de, dn_dd, w)`` (M,) of :attr:`rates` at each tick's
+        quasi-static offset (:meth:`_eps0` at gain ``g``), averaged over the
+        tick's eight Gauss nodes of the turn ``delta``."""
+        eps0 = self._eps0(g)
+        _, dn_de, dn_dd, w = self.rates(eps0[:, None], self.delta, self.ct)
+        return dn_de @ self.w8, dn_dd @ self.w8, w @ self.w8
+
     def rows(self, g):
         """Rows ``r_k`` (M, H): ``e[k+1] = e[k] + r_k . (e[k], ..., e[k-H+1])``."""
         M, H, T, V = self.M, self.H, self.T, self.V
         gs = g * self.s
-        eps0 = self._eps0(g)
-        _, dn_de, dn_dd, w = self.rates(eps0[:, None], self.delta, self.ct)
-        dn_de, dn_dd, w = dn_de @ self.w8, dn_dd @ self.w8, w @ self.w8
+        dn_de, dn_dd, w = self._tick_rates(g)
         R = np.zeros((M, H))
         ks = np.arange(M)
         R[ks, self.A] += T * V * dn_de * gs
@@ -386,9 +392,7 @@ def augmented_monodromy(curve, g, user="perfect", **design):
     m = _Periodic(curve, user, design)
     M, H, T, V = m.M, m.H, m.T, m.V
     gs = g * m.s
-    eps0 = m._eps0(g)
-    _, dn_de, dn_dd, w = m.rates(eps0[:, None], m.delta, m.ct)
-    dn_de, dn_dd, w = dn_de @ m.w8, dn_dd @ m.w8, w @ m.w8
+    dn_de, dn_dd, w = m._tick_rates(g)
     Phi = np.eye(2 * H)
     for k in range(M):
         A = int(m.A[k])

@@ -32,7 +32,6 @@ from symbolic.timing import MAX_LOOP_ORDER, structure_of
 from _programs import run_program
 
 
-
 def _cli(script, *args, timeout=120, process=False):
     """``python scripts/SCRIPT ARGS``: its exit code, stdout and stderr
     (tests/_programs.run_program: by default in this process; every program
