@@ -116,6 +116,7 @@ from ._common import (
     _spectral_radius,
 )
 from .robust_edge import _edge_method, _edge_structure, _plants, _rank_one  # noqa: F401
+from .stability.results import format_end
 
 __all__ = ["BOX_KEYWORDS", "RobustMargins", "is_box", "split_box", "robust_margins",
            "robust_stable_kd"]
@@ -664,7 +665,9 @@ def robust_margins(task, user, *, certify_disk=True, **params):
              ("delay margin", dm_b, " s", "delay_margin_s"),
              ("disk margin", dk_b, "", "disk_margin"))
     if any(proved.values()):
-        parts = [(f"{lab} worst over the box in [{b[0]:.6g}, {b[1]:.6g}]{u}"
+        # the bracket printed outward: its lower end down, its upper end up
+        parts = [(f"{lab} worst over the box in [{format_end(b[0], '.6g', 'hi')}, "
+                  f"{format_end(b[1], '.6g', 'lo')}]{u}"
                   if math.isfinite(b[0]) else f"{lab} infinite: no operator of the box has "
                   f"a gain crossover") + " (certified: branch and bound with the loop's "
                  + ("disc of gains" if key == "disk_margin" else "rotation")

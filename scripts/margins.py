@@ -34,6 +34,7 @@ from __future__ import annotations
 if __name__ == "__main__":
     import _interrupt  # noqa: F401  (Ctrl-C while importing: one line, exit 130)
 
+import math
 import os
 import sys
 
@@ -43,6 +44,7 @@ from analysis._cli import (  # noqa: E402
     build_parser, call_or_exit, design_from_args, dumps, option_for, exit_main, task_json,
     task_text, task_units_line)
 from analysis.margins import margins  # noqa: E402
+from analysis.stability.results import format_end  # noqa: E402
 
 _EPILOG = """exit status: 0 the margins were computed (also for an unstable design,
 which is reported as UNSTABLE on the first line and on stderr); 1 with
@@ -51,10 +53,16 @@ inside a piece of the exact stable k_d set) or not proved (within the set's
 tolerance of an end of its piece); 2 invalid options."""
 
 
-def _fmt(x, spec=".6g"):
+def _fmt(x, spec=".6g", side=None):
+    """``x`` formatted; ``side`` ``"down"`` (a margin, a bracket's lower end,
+    a set's upper end) or ``"up"`` (a bracket's upper end, a lower gain
+    margin, a set's lower end) rounds to the digits shown on the side that
+    claims no more than is computed (analysis.stability.results.format_end)."""
     if x is None or x != x:  # None or nan
         return "-"
-    return format(x, spec)
+    if side is None or not isinstance(x, float) or math.isinf(x):
+        return format(x, spec)
+    return format_end(x, spec, {"down": "hi", "up": "lo"}[side])
 
 
 def _verdict(m):
@@ -101,8 +109,9 @@ def _print_box(task, user, m, word, detail):
     rng = ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in m.stable_set.box.items())
     print(f"{word}: {task_text(task)}/{user}, k_d = {m.k_d:g}, operator box {rng}: {detail}")
     how = "certified" if m.certified else "NOT certified"
-    print(f"  gain margin      {_fmt(m.gain_margin)} (lower {_fmt(m.lower_gain_margin)}), "
-          f"k_d piece ({_fmt(m.kd_min)}, {_fmt(m.kd_max)}), worst over the box ({how}), "
+    print(f"  gain margin      {_fmt(m.gain_margin, side='down')} (lower "
+          f"{_fmt(m.lower_gain_margin, side='up')}), k_d piece ({_fmt(m.kd_min, side='up')}, "
+          f"{_fmt(m.kd_max, side='down')}), worst over the box ({how}), "
           f"set by {_operator(m.gain_margin_operator)}")
     w = m.worst_operator
     for key, label, spec, unit in (("phase_margin_deg", "phase margin ", ".4g", " deg"),
@@ -111,11 +120,13 @@ def _print_box(task, user, m, word, detail):
         b = getattr(m, "disk_margin_bounds" if key == "disk_margin"
                     else key.rsplit("_", 1)[0] + "_bounds", None)
         if b is not None:
-            how = (f"worst over the box, certified: in [{_fmt(b[0], '.6g')}, "
-                   f"{_fmt(b[1], '.6g')}]{unit}")
+            how = (f"worst over the box, certified: in [{_fmt(b[0], '.6g', 'down')}, "
+                   f"{_fmt(b[1], '.6g', 'up')}]{unit}")
         else:
             how = f"smallest over {m.sampled} sampled operators: NOT proved"
-        print(f"  {label}    {_fmt(getattr(m, key), spec)}{unit} at "
+        # the worst found: a real operator's margin (the bracket's upper end)
+        print(f"  {label}    {_fmt(getattr(m, key), spec, 'up' if b is not None else None)}"
+              f"{unit} at "
               f"{_operator(w.get(key))} ({how})")
     print(f"  {m.note}")
 
@@ -125,9 +136,9 @@ def _print_mimo(m):
     c = m.checks
     cpm = c.get("common_phase_margin_deg")
     print(f"  coupled m x m loop: gain margin = the smallest of all channels together "
-          f"{_fmt(c.get('common_gain_margin'))} (exact k_d set) and loop at a time "
+          f"{_fmt(c.get('common_gain_margin'), side='down')} (exact k_d set) and loop at a time "
           f"(set by {c.get('gain_margin_from')}); phase margin the smallest of loop at "
-          f"a time and all channels rotated together {_fmt(cpm, '.4g')} deg"
+          f"a time and all channels rotated together {_fmt(cpm, '.4g', 'down')} deg"
           + ("" if c.get("common_phase_margin_certified", True) else " (NOT certified)")
           + f" (set by {c.get('phase_margin_from')}); delay margin loop at a time, "
           f"checked with extra servo ticks on the m x m loop; disk margin the multiloop "
@@ -135,12 +146,12 @@ def _print_mimo(m):
     print("  not covered by the gain, phase and delay margins: independent simultaneous "
           "perturbations of the channels (only the multiloop disk margin covers them)")
     for i, (lm, dm) in enumerate(zip(m.mimo.loop_at_a_time, m.mimo.loop_at_a_time_disk)):
-        print(f"  channel {i} (others closed): gain margin {_fmt(lm.gain_margin)}, "
-              f"phase {_fmt(lm.phase_margin_deg, '.4g')} deg at "
+        print(f"  channel {i} (others closed): gain margin {_fmt(lm.gain_margin, side='down')}, "
+              f"phase {_fmt(lm.phase_margin_deg, '.4g', 'down')} deg at "
               f"{_fmt(lm.crossover_frequency, '.4g')} rad/s, delay "
-              f"{_fmt(lm.delay_margin_s, '.4g')} s, disk {_fmt(dm.alpha, '.4g')}")
+              f"{_fmt(lm.delay_margin_s, '.4g', 'down')} s, disk {_fmt(dm.alpha, '.4g', 'down')}")
     d = m.mimo.disk
-    print(f"  multiloop disk   {_fmt(d.alpha, '.4g')} at {_fmt(d.frequency, '.4g')} rad/s"
+    print(f"  multiloop disk   {_fmt(d.alpha, '.4g', 'down')} at {_fmt(d.frequency, '.4g')} rad/s"
           + ("" if d.exact else " (a lower bound: D-scaled mu bound, m > 3)"))
 
 
@@ -205,14 +216,16 @@ def main(argv=None):
     if m.checks.get("spectral_radius_rounds_to_1"):
         print("  the spectral radius rounds to 1: k_d is within rounding of an exact end "
               "of its stable piece")
-    print(f"  gain margin      {_fmt(m.gain_margin)} (lower {_fmt(m.lower_gain_margin)}), "
-          f"k_d piece ({_fmt(m.kd_min)}, {_fmt(m.kd_max)})")
-    print(f"  phase margin     {_fmt(m.phase_margin_deg, '.4g')} deg at "
+    print(f"  gain margin      {_fmt(m.gain_margin, side='down')} (lower "
+          f"{_fmt(m.lower_gain_margin, side='up')}), k_d piece ({_fmt(m.kd_min, side='up')}, "
+          f"{_fmt(m.kd_max, side='down')})")
+    print(f"  phase margin     {_fmt(m.phase_margin_deg, '.4g', 'down')} deg at "
           f"{_fmt(m.crossover_frequency, '.4g')} rad/s")
-    print(f"  delay margin     {_fmt(m.delay_margin_s, '.4g')} s "
+    print(f"  delay margin     {_fmt(m.delay_margin_s, '.4g', 'down')} s "
           f"({_fmt(m.delay_margin_samples, 'd')} whole samples of {m.dt:.4g} s)")
-    print(f"  disk margin      {_fmt(m.disk_margin, '.4g')} (gain x{_fmt(m.disk_gain_margin, '.4g')}, "
-          f"phase {_fmt(m.disk_phase_margin_deg, '.4g')} deg)")
+    print(f"  disk margin      {_fmt(m.disk_margin, '.4g', 'down')} (gain "
+          f"x{_fmt(m.disk_gain_margin, '.4g', 'down')}, "
+          f"phase {_fmt(m.disk_phase_margin_deg, '.4g', 'down')} deg)")
     if m.mimo is not None:
         _print_mimo(m)
     if args.control:

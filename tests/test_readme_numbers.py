@@ -360,3 +360,31 @@ def test_root_locus_labels_its_crossings_on_the_stable_side():
         labels += [t for t in texts if t.startswith("k_d=")]
     assert labels == ["k_d=0.996677", "k_d=0.996678"], labels
     assert not _safe(labels[0][4:], end, "down") and not _safe(labels[1][4:], end, "up")
+
+
+def test_margins_printouts_round_margins_down_and_brackets_outward():
+    """margins.py printed margins, a k_d piece and the certified brackets to
+    nearest (the paper's path design: phase margin 55.3779 as 55.38, k_d* as
+    0.193404; README's tick-rate box: PM in [61.63186, 61.69355] as
+    [61.6319, 61.6936], DM in [0.02049772, 0.020518236] as [0.0204977,
+    0.0205182]), which is how the READMEs' unsafe roundings began.  Now a
+    margin and a bracket's lower end down, an upper end up, a piece inward;
+    the references: the exact values of analysis.margins at 12+ digits."""
+    from _programs import run_program
+
+    from analysis import margins
+
+    m = margins("path", "human", k_d=0.08, python_control=False)
+    assert repr(m.phase_margin_deg).startswith("55.37788") and m.kd_max == S["path/human"]()
+    r = run_program("margins.py", "--task", "path", "--user", "human", "--k-d", "0.08")
+    assert r.returncode == 0, r.stderr
+    assert "k_d piece (0, 0.193403)" in r.stdout and "phase margin     55.37 deg" in r.stdout, \
+        r.stdout
+    assert "disk margin      0.7714 " in r.stdout, r.stdout  # 0.77146
+    tick = dict(sensor_period=1 / 300, sensor_latency=1 / 300)
+    b = margins("path", "human", k_d=0.3, arm_mass=(0.5, 1.0), arm_damping=(2.0, 50.0), **tick)
+    pm, dm = b.phase_margin_bounds, b.delay_margin_bounds
+    assert repr(pm[0]).startswith("61.631859") and repr(pm[1]).startswith("61.693552"), pm
+    assert repr(dm[0]).startswith("0.02049771") and repr(dm[1]).startswith("0.02051823"), dm
+    assert "phase margin worst over the box in [61.6318, 61.6936] deg" in b.note, b.note
+    assert "delay margin worst over the box in [0.0204977, 0.0205183] s" in b.note, b.note
