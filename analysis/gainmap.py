@@ -444,12 +444,21 @@ def _design_point(task, user, method, pp):
     model is raised (the caller's NaN).
 
     CPU of the README main job's design points (min of 300 calls, three
-    alternating processes with the certificate off and on, load 9.6-10.6):
-    rcm/perfect 0.60-0.62 ms by the map's route on the cell, 0.107 ms by the
-    certificate; rcm/human 1.16-1.23 -> 0.150-0.152; path/perfect 0.61-0.65
-    -> 0.086-0.087; path/human 1.65-1.68 -> 0.38-0.40.  Of these the
-    closed-form coefficients of the one cell are 0.06-0.10 ms (0.21 ms for
-    path/human's lifted loop), path/human's argument-principle count 0.065 ms.
+    alternating processes with the certificate off and on, load 9.6-10.6, an
+    earlier session's machine): rcm/perfect 0.60-0.62 ms by the map's route on
+    the cell, 0.107 ms by the certificate; rcm/human 1.16-1.23 -> 0.150-0.152;
+    path/perfect 0.61-0.65 -> 0.086-0.087; path/human 1.65-1.68 -> 0.38-0.40.
+    Of these the closed-form coefficients of the one cell are 0.06-0.10 ms
+    (0.21 ms for path/human's lifted loop), path/human's argument-principle
+    count 0.065 ms. Session 23's machine (the closing notes' yardstick test
+    runs about 1.9 times slower on it than on the first sessions'; load 6; min
+    of 5 x 300 calls, and in brackets the map's "paper point" stage, min of 7
+    maps, each after the one before): rcm/perfect 0.27 (0.35) ms, rcm/human
+    0.37 (0.44), path/perfect 0.20 (0.27), path/human 0.89 (1.07); the
+    coefficients with their bound
+    (:func:`symbolic.plants._structure_coefficients`, its validation and
+    rounding bound per call) 0.20, 0.23, 0.13 and 0.39 ms of these. The
+    certificate holds at all four: the map's route never runs.
     """
     if method in ("auto", "polynomial"):
         from .polypoint import point_verdict

@@ -383,17 +383,27 @@ def _polish(cv, exps, nd, crel, z, tol=_RHO_TOL, steps=_STEPS, stop_at=_STEP_STO
                 zf = zn
                 live = live[:0]
                 break
-            k = stop.nonzero()[0]
-            if k.size:
-                ix = live.take(k)
-                hit[ix] = True
-                s_az[ix], s_as[ix], s_adp[ix] = a_z.take(k), a_s.take(k), np.abs(dp.take(k))
-            if lost:
-                gone[live[gone_l]] = True
-                o = out.nonzero()[0]
-                zf[live.take(o)] = zn.take(o)
+            if live.size == m and not lost:
+                # the first stops, none removed before (live is 0..m-1, hit
+                # all False): the stopped starts' values written by mask (the
+                # scatters below: the same values at the same places)
+                np.copyto(hit, stop)
+                np.copyto(s_az, a_z, where=stop)
+                np.copyto(s_as, a_s, where=stop)
+                np.copyto(s_adp, np.abs(dp), where=stop)
+                np.copyto(zf, zn, where=stop)
             else:
-                zf[ix] = zn.take(k)
+                k = stop.nonzero()[0]
+                if k.size:
+                    ix = live.take(k)
+                    hit[ix] = True
+                    s_az[ix], s_as[ix], s_adp[ix] = a_z.take(k), a_s.take(k), np.abs(dp.take(k))
+                if lost:
+                    gone[live[gone_l]] = True
+                    o = out.nonzero()[0]
+                    zf[live.take(o)] = zn.take(o)
+                else:
+                    zf[ix] = zn.take(k)
             keep = (~out).nonzero()[0]
             live, zl, cl = live.take(keep), zn.take(keep), _take_cols(cl, keep)
             if lost:

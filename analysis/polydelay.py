@@ -313,19 +313,27 @@ def _top2_discs(tc, r, ar, tdev=None):
     return _disjoint(r, d, 2)
 
 
-def _parts(cv, exps, nd, crel, split):
-    """Top coefficients (all ``dT + 1``), their box half-widths, and the
-    tail's ``(|b_j| + dev_j)`` with its exponents."""
+def _parts(cv, exps, nd, crel, split, dev=True):
+    """Top coefficients (all ``dT + 1``), their box half-widths
+    (:func:`_top_dev`; None without ``dev``), and the tail's ``(|b_j| +
+    dev_j)`` with its exponents."""
     i, e, dT = split
     m = cv.shape[0]
     g = 10.0 * (nd + 1) * np.finfo(float).eps + crel
     tc = _top_coefficients(cv, exps, nd, i, dT)
-    tdev = g * np.abs(tc)
-    tdev[:, 0] = 0.0  # monic: the leading 1 is exact
+    tdev = _top_dev(tc, g) if dev else None
     tail = np.abs(cv[:, i + 1:]) * (1.0 + g)
     if _prof._REC is not None:
-        _prof.work("r", m * (3 * (dT + 1) + 2 * (cv.shape[1] - i - 1)), 4)
+        _prof.work("r", m * ((3 if dev else 0) * (dT + 1) + 2 * (cv.shape[1] - i - 1)), 4)
     return tc, tdev, tail, np.asarray(exps[i + 1:], dtype=np.int64)
+
+
+def _top_dev(tc, g):
+    """The box half-widths ``g |t_j|`` of the top coefficients ``tc``, 0 for
+    the leading 1 (monic: exact)."""
+    tdev = g * np.abs(tc)
+    tdev[:, 0] = 0.0
+    return tdev
 
 
 def _margin(R, e, ar, d, tdev, tail, texps):
@@ -460,7 +468,8 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
     if split is None or m == 0:
         return rho, zt, ok, Rout, qout
     _, e, dT = split
-    tc, tdev, tail, texps = _parts(cv, exps, nd, crel, split)
+    # (T's box half-widths on the rows kept below only)
+    tc, _, tail, texps = _parts(cv, exps, nd, crel, split, dev=False)
     r = _top_roots(tc, dT, columns=True)
     with np.errstate(all="ignore"):
         ar = np.abs(r)
@@ -485,8 +494,15 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
         keep = np.concatenate((np.flatnonzero(hope & real), np.flatnonzero(hope & ~real)))
         nr = int(np.count_nonzero(hope & real))
         if keep.size < m or nr not in (0, m):
-            cv, r, ar, tc, tdev, tail = (_take_cols(x, keep) for x in (cv, r, ar, tc, tdev, tail))
+            # the rows kept: their coefficients and T's roots gathered, what
+            # is elementwise in them formed again (the same values: T's
+            # coefficients copied, the tail's bound, |r|), at a fraction of
+            # a gather's cost
+            cv, r = _take_cols(cv, keep), _take_cols(r, keep)
+            tc, _, tail, _ = _parts(cv, exps, nd, crel, split, dev=False)
+            ar = np.abs(r)
             m = keep.size
+    tdev = _top_dev(tc, 10.0 * (nd + 1) * np.finfo(float).eps + crel)
     d, okd = _top_discs(tc[:nr], dT, r[:nr].real, ar[:nr])
     if nr < m:
         dc, okc = _top_discs(tc[nr:], dT, r[nr:], ar[nr:])

@@ -152,6 +152,24 @@ def _chain(k):
 _CHAINS = {}
 
 
+def _gaps(exps):
+    """The gaps ``exps[j - 1] - exps[j]`` (a tuple of ints) and whether at most
+    one exceeds 1, cached per exponent sequence (its dtype and bytes): the
+    kernels evaluate the same few structures thousands of times."""
+    key = (exps.dtype.str, exps.tobytes()) if isinstance(exps, np.ndarray) else tuple(exps)
+    got = _GAPS.get(key)
+    if got is None:
+        gaps = tuple(int(exps[j - 1] - exps[j]) for j in range(1, len(exps)))
+        got = (gaps, sum(g > 1 for g in gaps) <= 1)
+        if len(_GAPS) >= 4096:
+            _GAPS.clear()
+        _GAPS[key] = got
+    return got
+
+
+_GAPS = {}
+
+
 def _p_and_dp(z, cvals, exps):
     """Sparse Horner evaluation of ``p(z)`` and ``p'(z)``.
 
@@ -161,11 +179,15 @@ def _p_and_dp(z, cvals, exps):
     on the fresh product (one temporary instead of two; the same IEEE
     operations, so the same values, for real and complex arrays).
     """
-    gaps = [int(exps[j - 1] - exps[j]) for j in range(1, len(exps))]
-    if (sum(g > 1 for g in gaps) <= 1 and np.result_type(z, cvals) == np.asarray(z).dtype
+    gaps, one_gap = _gaps(exps)
+    if one_gap and (
+            (z.size > 1 or z.dtype.kind != "c") and np.promote_types(z.dtype, cvals.dtype) == z.dtype
+            if isinstance(z, np.ndarray) and isinstance(cvals, np.ndarray) else
+            np.result_type(z, cvals) == np.asarray(z).dtype
             and (np.size(z) > 1 or not np.iscomplexobj(z))):
         # (one complex element: numpy's in-place product of it can differ
-        # in the last bit from the out-of-place one; not taken)
+        # in the last bit from the out-of-place one; not taken.  Arrays: the
+        # result type of two arrays is the promotion of their dtypes)
         return _p_and_dp_one_gap(z, cvals, gaps)
     cache = {}
     acc = accd = None  # 1 and 0: the leading (monic) term
