@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .stability.results import format_end
+
 
 @dataclass(frozen=True)
 class ControllerDesign:
@@ -189,8 +191,9 @@ class ControllerDesign:
             lines = [f"{word}: {self.variable} = {self.recommended:.6g} {unit}{rng} "
                      f"(force x{self.recommended_cost:.4f} for the same velocity)"]
 
-            def pcs(p):
-                return ", ".join(f"({a:.6g}, {b:.6g})" for a, b in p) or "none"
+            def pcs(p):  # the pieces' ends inward (format_end)
+                return ", ".join(f"({format_end(a, '.6g', 'lo')}, {format_end(b, '.6g', 'hi')})"
+                                 for a, b in p) or "none"
             lines.append(f"  stable k_d at every grid force: {pcs(self.stable_kd)} "
                          f"({self.proof.get('stable_kd', '-')})")
             lines.append(f"  k_d meeting gain margin {self.requirements['min_gain_margin']:g}: "
@@ -211,7 +214,9 @@ class ControllerDesign:
                             f", force {w['force']:g}"
                     lab = self.proof.get(key, "sampled" if key == "spectral_radius"
                                          else "-")
-                    vs = "-" if v is None else f"{v:.6g}"
+                    # a margin down, the spectral radius (a stability claim) up
+                    vs = "-" if v is None else format_end(
+                        float(v), ".6g", "lo" if key == "spectral_radius" else "hi")
                     lines.append(f"    {label:<16} {vs}{u}{at} ({lab})")
         lines.append(self.table())
         lines.append(f"  {self.note}")
@@ -230,8 +235,8 @@ class ControllerDesign:
             "NOT proved: some stable k_d set is sampled, not certified "
             "(see .note)", head]
         for i, v in enumerate(self.values):
-            pcs = ", ".join(f"({lo:.4g}, {hi:.4g})" for lo, hi in
-                            self.kd_pieces[i]) or "none"
+            pcs = ", ".join(f"({format_end(lo, '.4g', 'lo')}, {format_end(hi, '.4g', 'hi')})"
+                            for lo, hi in self.kd_pieces[i]) or "none"
             r = (f"{v:.4g} | {'yes' if self.feasible[i] else 'no'} | {pcs} | "
                  f"{self.admittance_ratio[i]:.4f} | {self.force_factor[i]:.4f}")
             if self.inertial_force is not None:

@@ -388,3 +388,31 @@ def test_margins_printouts_round_margins_down_and_brackets_outward():
     assert repr(dm[0]).startswith("0.02049771") and repr(dm[1]).startswith("0.02051823"), dm
     assert "phase margin worst over the box in [61.6318, 61.6936] deg" in b.note, b.note
     assert "delay margin worst over the box in [0.0204977, 0.0205183] s" in b.note, b.note
+
+
+def test_recommend_printout_rounds_sets_inward_and_margins_down():
+    """recommend.py's printout (ControllerDesign.describe and its table) of
+    the committed design run, from which the design table was read: its k_d
+    sets were printed to nearest (the path velocity loop's certified
+    0.14937187 as 0.149372 and, in the table at 1 Hz, 0.073049748 as
+    0.07305; the cone's 0.98210467 as 0.982105), its gain margin 2.0194213
+    as 2.01942 (down by luck)."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from analysis.controller_results import ControllerDesign
+
+    def design(task, variable):
+        d = dict(_design(task, variable))
+        kw = {f.name: d[f.name] for f in dataclasses.fields(ControllerDesign)}
+        kw["design"] = SimpleNamespace(**d["design"])
+        return ControllerDesign(**kw)
+
+    path, cone = design("path", "velocity_bandwidth_hz"), design("cone", "velocity_bandwidth_hz")
+    assert path.stable_kd[0][1] == 0.14937187165129437  # the JSON's
+    text = path.describe()
+    assert "stable k_d at every grid force: (0, 0.149371)" in text, text
+    # the table's gain-margin-2 set at 1 Hz: 0.073049748 (was 0.07305)
+    assert "| (0, 0.07304) |" in path.table() and "gain margin      2.01942" in text, text
+    assert "stable k_d at every grid force: (0, 0.982104)" in cone.describe()
+    assert "k_d meeting gain margin 2: (0, 0.964838)" in cone.describe()  # 0.96483857
