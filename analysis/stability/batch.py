@@ -277,11 +277,7 @@ def stable_kd_intervals_batch(task, user, *, chunk=512, **params):
         for p in range(b):
             if failed[p]:
                 n_fallback += 1
-                kw = dict(scalars)
-                kw.update({k: float(a[p]) for k, a in arr.items()})
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", StabilityWarning)
-                    one = stable_kd_intervals(task, user, **kw)
+                one = _point_set(task, user, scalars, arr, p)
                 out[start + p] = one.intervals
                 cert[start + p] = bool(one.certified)
                 redone[start + p] = True
@@ -306,6 +302,17 @@ def stable_kd_intervals_batch(task, user, *, chunk=512, **params):
                          certified=cert.reshape(shape), fallback=redone.reshape(shape))
 
 
+def _point_set(task, user, scalars, arrays, p):
+    """:func:`stable_kd_intervals` at point ``p`` of the batch (the
+    ``scalars`` and element ``p`` of each of the ``arrays``), its warnings
+    silenced (the batch reports the point's ``certified``)."""
+    kw = dict(scalars)
+    kw.update({k: float(a[p]) for k, a in arrays.items()})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", StabilityWarning)
+        return stable_kd_intervals(task, user, **kw)
+
+
 def _coupled_batch(task, user, shape, flat, scalars, B):
     """:func:`stable_kd_intervals_batch` of a coupled fixture: every point by
     :func:`analysis.coupled.coupled_kd_intervals` (the ``m x m`` loop has no
@@ -315,11 +322,7 @@ def _coupled_batch(task, user, shape, flat, scalars, B):
     closed0 = np.zeros(B, dtype=bool)
     methods = set()
     for p in range(B):
-        kw = dict(scalars)
-        kw.update({k: float(a[p]) for k, a in flat.items()})
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", StabilityWarning)
-            one = stable_kd_intervals(task, user, **kw)
+        one = _point_set(task, user, scalars, flat, p)
         out[p] = one.intervals
         cert[p] = bool(one.certified)
         closed0[p] = bool(one.intervals and one.intervals[0][0] == 0.0 and one.closed
