@@ -320,7 +320,7 @@ def coupled_margins(task, user, design, *, python_control="auto"):
         for a scalar loop.
     """
     from ._memo import shared_on
-    from .margins import Margins
+    from .margins import Margins, _crossing_frequency
 
     design = dict(design)
     k_d = float(design.pop("k_d"))
@@ -359,10 +359,7 @@ def coupled_margins(task, user, design, *, python_control="auto"):
     lgm = _to_g(kd_min) / g if kd_min > 0 else None
     lat_gm = [x.gain_margin for x in mm.loop_at_a_time]
     gm = min([common] + [x for x in lat_gm if x is not None])
-    wpc = math.nan
-    for c in sset.crossings:
-        if c.value == kd_max:
-            wpc = c.frequency
+    wpc = _crossing_frequency(sset, kd_max)
     if math.isfinite(common):
         r_hi = _kept_radius(task, user, kd_max, design)
         checks["common_gain_margin_rho_minus_1"] = r_hi - 1.0

@@ -120,6 +120,18 @@ def _json_ready(x):
     return x
 
 
+def _crossing_frequency(sset, value):
+    """The frequency (rad/s) of the crossing of the stable set ``sset``
+    (:class:`analysis.stability.StableSet`) at the end ``value`` (the last
+    one listed there), nan if it lists none: the phase crossover of a gain
+    margin taken from the set's end."""
+    wpc = math.nan
+    for c in sset.crossings:
+        if c.value == value:
+            wpc = c.frequency
+    return wpc
+
+
 @dataclass(frozen=True)
 class Margins:
     """Stability margins of one design.
@@ -591,10 +603,7 @@ def margins(task, user, *, python_control="auto", **params):
     g_lo = float(_g_from_kd(kd_min))
     gm = g_hi / g
     lgm = g_lo / g if g_lo > 0 else None
-    wpc = math.nan
-    for c in sset.crossings:
-        if c.value == kd_max:
-            wpc = c.frequency
+    wpc = _crossing_frequency(sset, kd_max)
     if math.isfinite(gm):
         r_hi = float(_spectral_radius(_plant(task, user, design, k_d=np.array([kd_max])).A)[0])
         checks["gain_margin_rho_minus_1"] = r_hi - 1.0
