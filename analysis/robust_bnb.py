@@ -624,5 +624,5 @@ def describe(certified, info, tol):
             f"undecided at its work bound ({show}{'; ...' if len(und) > 3 else ''})"
             + ("; the family's rounding at a worst operator exceeds |p| even with the end "
                f"moved in by {_TOL_MAX:g}" if info.get("capped") else "") + "; "
-            f"the pieces are an upper bound of the robust set (the worst operators found "
-            f"are real counterexamples), nothing inside is proved for those sub-boxes")
+            "the pieces are an upper bound of the robust set (the worst operators found "
+            "are real counterexamples), nothing inside is proved for those sub-boxes")

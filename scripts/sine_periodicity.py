@@ -370,7 +370,7 @@ def _orbit_job(job):
         return kd, -1e-4, "", b.kind, b.bifurcation, ref
     # the exponent at the lower run (its horizon), linear in ln g from the
     # crossing's stable bracket end to 0 at the crossing
-    (ka, _kb), (la, _lb) = b.bracket, b.log_rho_bracket
+    (ka, _), (la, _) = b.bracket, b.log_rho_bracket
     x, xa, xs = (math.log(k / (1 - k)) for k in (kd * (1 - rel), ka, kd))
     half_period = float(b.at_star.frames) * kw.get("sensor_period", 1 / 30)   # M frames (s)
     rate = None

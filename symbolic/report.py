@@ -14,8 +14,6 @@ Regenerate with::
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 __all__ = ["DERIVATION_PATH", "derivation", "derivation_markdown", "write_derivation"]
@@ -685,7 +683,8 @@ def derivation_markdown():
 
 
 def write_derivation(path=None):
-    """Write :func:`derivation_markdown` atomically (temp file + replace).
+    """Write :func:`derivation_markdown` atomically (a temporary file beside
+    the target, mode 0644, then ``os.replace``; symbolic.cache's writer).
 
     Parameters
     ----------
@@ -697,16 +696,8 @@ def write_derivation(path=None):
     Path
         The file written.
     """
+    from .cache import _write_text
+
     path = Path(DERIVATION_PATH if path is None else path)
-    text = derivation_markdown()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".DERIVATION.",
-                               suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    _write_text(path, derivation_markdown())
     return path

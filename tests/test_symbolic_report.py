@@ -55,3 +55,23 @@ def test_printed_nonlinear_rates_are_invariant_to_the_angles():
         for a, e in rng.uniform(-1, 1, (4, 2)):
             got = float(v.subs({S[angle]: 3 * a, S["e"]: 0.2 * e}))
             assert got == pytest.approx(ref, rel=1e-12)
+
+
+def test_write_derivation_is_atomic_and_readable(tmp_path, monkeypatch):
+    """The writer leaves the file world-readable (0644, as the shipped-code
+    writers of symbolic.cache; a bare mkstemp file is 0600) and, when the
+    text cannot be written, the old file as it was and no temporary file."""
+    import stat
+
+    import symbolic.report as report
+
+    target = tmp_path / "D.md"
+    monkeypatch.setattr(report, "derivation_markdown", lambda: "new text\n")
+    write_derivation(target)
+    assert stat.S_IMODE(target.stat().st_mode) == 0o644
+    assert target.read_text(encoding="utf-8") == "new text\n"
+    monkeypatch.setattr(report, "derivation_markdown", lambda: "\ud800")  # not UTF-8
+    with pytest.raises(UnicodeEncodeError):
+        write_derivation(target)
+    assert target.read_text(encoding="utf-8") == "new text\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["D.md"]
