@@ -503,7 +503,8 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             ar = np.abs(r)
             m = keep.size
     tdev = _top_dev(tc, 10.0 * (nd + 1) * np.finfo(float).eps + crel)
-    d, okd = _top_discs(tc[:nr], dT, r[:nr].real, ar[:nr])
+    # (the real rows' roots as a real array, each column contiguous)
+    d, okd = _top_discs(tc[:nr], dT, np.asfortranarray(r[:nr].real), ar[:nr])
     if nr < m:
         dc, okc = _top_discs(tc[nr:], dT, r[nr:], ar[nr:])
         d, okd = (dc, okc) if nr == 0 else (np.concatenate((d, dc)), np.concatenate((okd, okc)))
