@@ -435,7 +435,7 @@ def _rouche_radii(e, outer_in, lower, q):
     return np.stack(cands, axis=1)
 
 
-def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
+def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL, details=True):
     r"""Certified spectral radius of long delay lines whose dominant roots
     are the top part's (module docstring).
 
@@ -447,7 +447,11 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
     the polished discs outside ``R`` and disjoint (a complex root's disc from
     its mirror).  Returns ``(rho, z, ok, R, q)``: ``z`` the dominant root
     (``Im >= 0``), ``q`` the number of roots proved outside ``R`` (nan / 0
-    where not accepted).
+    where not accepted); without ``details`` ``(rho, z, ok)`` only, ``z``
+    a function returning that array (the first pass of
+    :func:`analysis.polynodes._radius_nodes`, whose cluster stage alone
+    reads the roots: ``R`` and ``q`` are neither formed nor scattered, ``z``
+    only where asked for).
 
     ``cv`` in any layout; the closed forms' narrow coefficients come column
     by column (:class:`analysis.polyradius._Rows`) and are taken so, with
@@ -459,14 +463,17 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
     from .polycluster import _polish
 
     m = cv.shape[0]
+    m0 = m
     rho = np.full(m, np.nan)
-    zt = np.full(m, np.nan + 0j)
     ok = np.zeros(m, dtype=bool)
-    Rout = np.full(m, np.nan)
-    qout = np.zeros(m, dtype=np.int64)
+    if details:
+        zt = np.full(m, np.nan + 0j)
+        outs = (rho, zt, ok, np.full(m, np.nan), np.zeros(m, dtype=np.int64))
+    else:  # z on demand (the caller's cluster stage only)
+        outs = (rho, lambda: np.full(m0, np.nan + 0j), ok)
     split = top_split(exps, nd)
     if split is None or m == 0:
-        return rho, zt, ok, Rout, qout
+        return outs
     _, e, dT = split
     # (T's box half-widths on the rows kept below only)
     tc, _, tail, texps = _parts(cv, exps, nd, crel, split, dev=False)
@@ -542,7 +549,7 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
         # a complex dominant root: its disc disjoint from the mirror disc
         good &= np.where(cplx, z.imag > ez * (1.0 + 1e-12), np.abs(z.imag) <= ez)
         if not good.any():
-            return rho, zt, ok, Rout, qout
+            return outs
         # the candidate radii of every row (nan where not good, so that every
         # test below fails there): the first candidate on every row without
         # gathers, then the others at once on the rows left (per row the
@@ -554,7 +561,7 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
         done, n_in = _margin(R0, e, ar, d, tdev, tail, texps)
         # exactly q roots outside: the outer group's, in the polished discs
         done &= (n_in == dT - q) & (R0 < inner) & (R0 > lower)
-        Rbest = np.where(done, R0, np.nan)
+        Rbest = np.where(done, R0, np.nan) if details else None
         todo = np.flatnonzero(good & ~done)
         if todo.size:
             Rc = _rouche_radii(e, oi[todo], lower[todo], q[todo])
@@ -568,17 +575,34 @@ def _delay_line_radius(cv, exps, nd, crel, tol=_RHO_TOL):
             hit = okm.any(axis=0)
             th = todo[hit]
             done[th] = True
-            Rbest[th] = Rc.ravel()[np.flatnonzero(hit) * Rc.shape[1] + 1
-                                   + np.argmax(okm, axis=0)[hit]]
+            if details:
+                Rbest[th] = Rc.ravel()[np.flatnonzero(hit) * Rc.shape[1] + 1
+                                       + np.argmax(okm, axis=0)[hit]]
     # the rows' results at their places (keep): nan, False, 0 where not done
     # (keep is 0..m-1 when no row was dropped or moved: the arrays as they are)
-    vals = (np.where(done, az, np.nan), np.where(done, np.where(cplx, z, z.real + 0j), np.nan + 0j),
-            done, Rbest, np.where(done, q, 0))
-    if keep.size == rho.size and nr in (0, keep.size):
+    same = keep.size == rho.size and nr in (0, keep.size)
+
+    def zvals():
+        zk = np.where(done, np.where(cplx, z, z.real + 0j), np.nan + 0j)
+        if same:
+            return zk
+        zt = np.full(m0, np.nan + 0j)
+        zt[keep] = zk
+        return zt
+
+    rk = np.where(done, az, np.nan)
+    if not details:
+        if same:
+            return rk, zvals, done
+        rho[keep] = rk
+        ok[keep] = done
+        return rho, zvals, ok
+    vals = (rk, zvals(), done, Rbest, np.where(done, q, 0))
+    if same:
         return vals
-    for out, v in zip((rho, zt, ok, Rout, qout), vals):
+    for out, v in zip(outs[:1] + outs[2:], vals[:1] + vals[2:]):
         out[keep] = v
-    return rho, zt, ok, Rout, qout
+    return (rho, vals[1]) + outs[2:]
 
 
 def _swap(sw, x):

@@ -237,6 +237,17 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
     rho = np.empty(size)
     grid = len(shape) >= 2  # a grid (a Monte Carlo batch has no neighbours)
     zdom = np.full(size if grid else 0, np.nan + 0j)  # certified dominant roots
+    # the first pass's roots go into zdom only before the cluster stage or
+    # the nodes read or write it (the README rcm/human map needs neither:
+    # its ring stage decides every cell the first pass leaves, and zdom is
+    # read by the cluster stage's grid neighbours alone)
+    first_z = []  # (p0, its roots' function, ok) of each first-pass slice
+
+    def zdom_now():
+        for p0_, z_, ok_ in first_z:
+            zdom[p0_ + np.flatnonzero(ok_)] = z_()[ok_]
+        first_z.clear()
+        return zdom
     # grids of long delay lines: every cell first by Rouche against its own
     # top part (analysis.polydelay); the nodes below serve the cells left
     left_pos, left_cv = None, None
@@ -252,10 +263,10 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                     # kernels' arithmetic is elementwise, the same values)
                     cv = np.ascontiguousarray(cv)
                 with _prof.stage("first pass", cv.shape[0]):
-                    r, z, ok = _pr._delay_line_radius(cv, exps, nd, crel)[:3]
+                    r, z, ok = _pr._delay_line_radius(cv, exps, nd, crel, details=False)
                 p0 = osl.start + isl.start
                 rho[p0: p0 + cv.shape[0]] = r
-                zdom[p0 + np.flatnonzero(ok)] = z[ok]
+                first_z.append((p0, z, ok))
                 bad = np.flatnonzero(~ok)
                 lp.append(p0 + bad)
                 lc.append(np.ascontiguousarray(_take_cols(cv, bad)))
@@ -274,7 +285,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                     rs = ring_starts(left_cv, exps, nd, n=_RING_STARTS)
                 left = _cluster_stage(compute, shape, left_pos,
                                       np.full(left_pos.size, np.nan + 0j), rs, nd, cols,
-                                      exps, crel, rho, zdom, cv=left_cv)
+                                      exps, crel, rho, zdom_now(), cv=left_cv)
                 keep = np.isin(left_pos, left)
                 left_pos, left_cv = left_pos[keep], _take(left_cv, keep)
             if 0 < left_pos.size <= _TAIL_EIGVALS:  # a few cells: eigenvalues
@@ -282,6 +293,7 @@ def _radius_nodes(compute, shape, chunks, nd, cols, exps, chunk_cells, progress,
                 return rho, [left_pos]
         if not left_pos.size:
             return rho, []
+    zdom_now()
     nodes_stage = _prof.stage("nodes", size if left_pos is None else left_pos.size)
     nodes_stage.__enter__()  # (no return before its __exit__ below)
     # small batches (a Monte Carlo delay group): denser nodes, since an

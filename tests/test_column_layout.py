@@ -115,9 +115,12 @@ def test_first_pass_on_columns_equals_the_row_major_pass(monkeypatch):
     cv = _cells(rng, 1500)
     big = np.asfortranarray(np.concatenate([cv, cv[::-1]]))
     got = [_delay_line_radius(np.asfortranarray(cv), EXPS, ND, 1e-15),
-           _delay_line_radius(big[:1500], EXPS, ND, 1e-15)]  # a row slice
+           _delay_line_radius(big[:1500], EXPS, ND, 1e-15),  # a row slice
+           _delay_line_radius(big[:1500], EXPS, ND, 1e-15, details=False)]  # the map's call
     _row_major(monkeypatch)
     ref = _delay_line_radius(np.ascontiguousarray(cv), EXPS, ND, 1e-15)
+    assert len(got[2]) == 3
+    got[2] = (got[2][0], got[2][1](), got[2][2])  # (its roots on demand)
     for g in got:
         for a, b in zip(g, ref):
             assert _same(a, b)
