@@ -57,16 +57,27 @@ from analysis.validate import (  # noqa: E402
     plot_kd_gap,
 )
 from analysis.validate.plot import format_down  # noqa: E402
+from analysis.stability.results import format_end  # noqa: E402
 from models.params import PAPER_KD, paper_design  # noqa: E402
 from models.simulate import simulate  # noqa: E402
 
 
-def _f(x, spec=".4g"):
+def _f(x, spec=".4g", side=None):
+    """``x`` formatted; ``side`` ``"down"`` (a stable set's upper end, a
+    boundary, a margin) or ``"up"`` (a piece's lower end) rounds to the digits
+    shown on the side on which "stable up to X" is true (format_end)."""
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return "-"
     if isinstance(x, float) and math.isinf(x):
         return "inf"
+    if side is not None and isinstance(x, float):
+        return format_end(x, spec, {"down": "hi", "up": "lo"}[side])
     return format(x, spec)
+
+
+def _d(x, spec):
+    """A boundary or a margin, rounded down to ``spec``'s digits."""
+    return _f(float(x), spec, "down")
 
 
 def _crossings(task, user, **params):
@@ -293,11 +304,11 @@ def _explain(args, bar, outputs):
     say("| design | k_d* | z at the crossing | angle (rad) | frequency (Hz) | sample dt (ms) |")
     say("| --- | --- | --- | --- | --- | --- |")
     for k, c in cr.items():
-        say(f"| {k} | {c['kd']:.6f} | {c['z'][0]:.4f} {c['z'][1]:+.4f}j | "
+        say(f"| {k} | {_d(c['kd'], '.6f')} | {c['z'][0]:.4f} {c['z'][1]:+.4f}j | "
             f"{c['angle_rad']:.4f} | {c['freq_hz']:.3f} | {c['dt'] * 1e3:.3f} |")
     # closed forms of the cone (z^2 - z + T a = 0)
     say(f"\nCone closed form z^2 - z + T a = 0: breakaway T a = 1/4 at k_d = 75/76 = "
-        f"{75 / 76:.6f}; crossing T a = 1 at k_d = 300/301 = {300 / 301:.6f}, "
+        f"{75 / 76:.6f}; crossing T a = 1 at k_d = 300/301 = {_d(300 / 301, '.6f')}, "
         f"z = exp(j pi/3) = {math.cos(math.pi / 3):.4f}+{math.sin(math.pi / 3):.4f}j.")
     taus = {k: loop_delay(paper_design(*k.split("/"))) for k in ("rcm/perfect", "path/perfect")}
     out["loop_delay_s"] = taus
@@ -306,7 +317,7 @@ def _explain(args, bar, outputs):
         d = paper_design(*k.split("/"))
         a_star = d["c"] * (1 - d["c_tau"]) * d["force"] * d["error_scale"] * g
         say(f"{k}: loop delay tau = T(d + LN + N/2) = {tau * 1e3:.3f} ms; "
-            f"a* exact = {a_star:.4g} 1/s, pi/(2 tau) = {math.pi / (2 * tau):.4g} 1/s; "
+            f"a* exact = {_d(a_star, '.4g')} 1/s, pi/(2 tau) = {math.pi / (2 * tau):.4g} 1/s; "
             f"crossing {cr[k]['freq_rad_s']:.4g} rad/s")
 
     bar.update(1)
@@ -325,8 +336,8 @@ def _explain(args, bar, outputs):
                           a_star=s.a_star) for s in x.grouped],
             chain=[dict(name=s.name, kd_star=s.kd_star, log_ratio=s.log_ratio)
                    for s in x.chain])
-        say(f"\n### {key} -> rcm/perfect: k_d* {x.base_step.kd_star:.6f} -> "
-            f"{x.target_step.kd_star:.6f}, ln(g*_rcm / g*_path) = {x.total_log_ratio:.3f} "
+        say(f"\n### {key} -> rcm/perfect: k_d* {_d(x.base_step.kd_star, '.6f')} -> "
+            f"{_d(x.target_step.kd_star, '.6f')}, ln(g*_rcm / g*_path) = {x.total_log_ratio:.3f} "
             f"(g* x {math.exp(x.total_log_ratio):.4g})\n")
         say("| replaced (one at a time) | value put in | k_d* | g* | ln(g*/g*_base) | "
             "share of the total | a* (1/s) |")
@@ -337,12 +348,13 @@ def _explain(args, bar, outputs):
                 continue
             rep = ", ".join(f"{k}={v:.6g}" if not isinstance(v, str) else f"{k}={v}"
                             for k, v in s.replaced.items())
-            say(f"| {s.name} | {rep} | {_f(s.kd_star, '.6g')} | {_f(s.g_star, '.5g')} | "
+            say(f"| {s.name} | {rep} | {_f(s.kd_star, '.6g', 'down')} | "
+                f"{_f(s.g_star, '.5g', 'down')} | "
                 f"{s.log_ratio:+.3f} | {100 * s.log_ratio / x.total_log_ratio:+.0f} % | "
-                f"{s.a_star:.4g} |")
+                f"{_d(s.a_star, '.4g')} |")
         say("\ncumulative: " + " -> ".join(
-            [f"{key} {x.base_step.kd_star:.6f}"]
-            + [f"+{s.name} {s.kd_star:.6f}" for s in x.chain])
+            [f"{key} {_d(x.base_step.kd_star, '.6f')}"]
+            + [f"+{s.name} {_d(s.kd_star, '.6f')}" for s in x.chain])
             + f" (residual against rcm/perfect {x.chain_residual:.1e})")
         say(f"loop delay {x.tau[0] * 1e3:.3f} ms vs {x.tau[1] * 1e3:.3f} ms "
             f"(ratio {x.tau[0] / x.tau[1]:.3g}); speed c F s = {x.speed[0]:.4g} px/s vs "
@@ -363,25 +375,25 @@ def _explain(args, bar, outputs):
     say("| part | path/human | rcm/perfect | ln ratio | share |")
     say("| --- | --- | --- | --- | --- |")
     say(f"| critical loop gain a* (1/s): timing, operator, rotating frame | "
-        f"{sp.a_star[0]:.4g} | {sp.a_star[1]:.4g} | {sp.log_a_ratio:+.3f} | "
+        f"{_d(sp.a_star[0], '.4g')} | {_d(sp.a_star[1], '.4g')} | {sp.log_a_ratio:+.3f} | "
         f"{100 * sp.share_timing:.0f} % |")
     say(f"| gain per unit g, b = c (1 - c_tau) F s (1/s) | {sp.b[0]:.4g} | {sp.b[1]:.4g} | "
         f"{-sp.log_b_ratio:+.3f} | {100 * sp.share_gain:.0f} % |")
-    say(f"| g* = a*/b | {sp.kd_star[0] / (1 - sp.kd_star[0]):.5g} | "
-        f"{sp.kd_star[1] / (1 - sp.kd_star[1]):.5g} | {sp.log_ratio:+.3f} | 100 % |")
-    say(f"\na* without the operator (path): {sp.a_star_no_operator:.4g} 1/s "
+    say(f"| g* = a*/b | {_d(sp.kd_star[0] / (1 - sp.kd_star[0]), '.5g')} | "
+        f"{_d(sp.kd_star[1] / (1 - sp.kd_star[1]), '.5g')} | {sp.log_ratio:+.3f} | 100 % |")
+    say(f"\na* without the operator (path): {_d(sp.a_star_no_operator, '.4g')} 1/s "
         f"(ln {math.log(sp.a_star[0] / sp.a_star_no_operator):+.3f}); b ratio = c F s ratio "
         f"{sp.speed_ratio:.4g} x (1 - c_tau) ratio {sp.compliance_ratio:.4g}\n")
     say("| path error counted in | path k_d* | path g* | path a* (1/s) | "
         "ln(g*_rcm / g*_path) |")
     say("| --- | --- | --- | --- | --- |")
     for u in sp.units:
-        say(f"| {u.unit} | {u.kd_star_base:.6f} | {u.g_star_base:.5g} | "
-            f"{u.a_star_base:.6g} | {u.log_ratio:+.3f} |")
+        say(f"| {u.unit} | {_d(u.kd_star_base, '.6f')} | {_d(u.g_star_base, '.5g')} | "
+            f"{_d(u.a_star_base, '.6g')} | {u.log_ratio:+.3f} |")
     cr_ = cone_gain_ranges()
     out["cone_ranges"] = dict(kd_star=cr_.kd_star, g_star=cr_.g_star, arm=cr_.arm)
     say("\ncone stable limits: " + "; ".join(
-        f"{k}: k_d* {_f(v, '.6f')}, g* {_f(cr_.g_star[k], '.4g')}"
+        f"{k}: k_d* {_f(v, '.6f', 'down')}, g* {_f(cr_.g_star[k], '.4g', 'down')}"
         for k, v in cr_.kd_star.items())
         + f" (arm {cr_.arm[0]:g} kg, {cr_.arm[1]:g} N s/m, {cr_.arm[2]:g} N/m, "
         f"lever {cr_.arm[3]:g} m; nan/-: no stable k_d)")
@@ -407,7 +419,7 @@ def _explain(args, bar, outputs):
             log_shift_crest=b.log_shift, log_shift_parts=parts,
             log_shift_sine=sc.log_shift, turn_feedback_per_s=b.turn_feedback_per_s)
         say(f"| path/{user} | {b.mean_turn_rad:.3f} | {b.steady_epsilon:.3f} | "
-            f"{b.g_star_straight / (1 + b.g_star_straight):.6f} | {b.kd_star:.6f} | "
+            f"{_d(b.g_star_straight / (1 + b.g_star_straight), '.6f')} | {_d(b.kd_star, '.6f')} | "
             f"{b.log_shift:+.4f} | {parts[0]:+.4f} | {parts[1]:+.4f} | {parts[2]:+.4f} | "
             f"{sc.log_shift:+.4f} |")
     cmp_ = _curvature_against_full(os.path.join(args.out, "validation_full.csv"))
@@ -445,12 +457,13 @@ def _explain(args, bar, outputs):
             tc = (f"grows x e every {-f.time_constant_s:.4g} s "
                   f"({f.dominant_frequency_hz:.3g} Hz)")
             say(f"| {task}/{user} | {kd:g} | {f.a:.4g} | {f.h:.3g} | {f.spectral_radius:.4f} "
-                f"| {tc} | unstable | - | - | - | - | {f.kd_max:.6f} |")
+                f"| {tc} | unstable | - | - | - | - | {_d(f.kd_max, '.6f')} |")
         else:
             say(f"| {task}/{user} | {kd:g} | {f.a:.4g} | {f.h:.3g} | {f.spectral_radius:.6f} "
-                f"| {f.time_constant_s:.4g} | {_f(m.gain_margin)} | {_f(m.phase_margin_deg)} | "
-                f"{_f(m.delay_margin_s)} | {_f(m.delay_margin_samples, 'd')} | "
-                f"{_f(m.disk_margin)} | {f.kd_max:.6f} |")
+                f"| {f.time_constant_s:.4g} | {_f(m.gain_margin, side='down')} | "
+                f"{_f(m.phase_margin_deg, side='down')} | "
+                f"{_f(m.delay_margin_s, side='down')} | {_f(m.delay_margin_samples, 'd')} | "
+                f"{_f(m.disk_margin, side='down')} | {_d(f.kd_max, '.6f')} |")
     bar.update(1)
     # force limits: the loop gain is proportional to the user's force
     say("\n### Largest stable force at the paper's k_d (the loop gain grows with ||f||)\n")
@@ -470,7 +483,9 @@ def _explain(args, bar, outputs):
                                         intervals=iv, method=s.method,
                                         certified=s.certified, period=s.period,
                                         searched=s.searched))
-        rng = ", ".join(f"({lo:.4g}, {hi:.4g})" for lo, hi in iv) + f" {unit}"
+        # the pieces' ends inward (a lower end up, an upper end down)
+        rng = ", ".join(f"({_f(float(lo), '.4g', 'up')}, {_f(float(hi), '.4g', 'down')})"
+                        for lo, hi in iv) + f" {unit}"
         if s.period is not None:
             rng += f", repeating every {s.period:.4g} {unit}"
         elif s.searched is not None:

@@ -416,3 +416,26 @@ def test_recommend_printout_rounds_sets_inward_and_margins_down():
     assert "| (0, 0.07304) |" in path.table() and "gain margin      2.01942" in text, text
     assert "stable k_d at every grid force: (0, 0.982104)" in cone.describe()
     assert "k_d meeting gain margin 2: (0, 0.964838)" in cone.describe()  # 0.96483857
+
+
+def test_explain_paper_prints_boundaries_and_margins_on_the_safe_side():
+    """explain_paper.py printed its tables to nearest (the paper designs'
+    k_d* 0.193404 / 0.191743 / 0.996678, a* 29.71, the force piece
+    (282.7, 314.2)); paper_figs/README.md's stability section copies its
+    tables.  Its formatter now rounds a boundary or margin down and a
+    piece's lower end up; the values here are the committed CSVs' and the
+    closed forms above."""
+    from _programs import program
+
+    ep = program("explain_paper.py")
+    assert ep._d(S["path/human"](), ".6f") == "0.193403"
+    assert ep._d(S["path/perfect"](), ".6f") == "0.191742"
+    assert ep._d(S["rcm/perfect"](), ".6f") == "0.996677"
+    assert ep._d(29.705854077835443, ".4g") == "29.7"  # a*, explain_kd_gap
+    assert ep._f(S["cone force 3"](), ".4g", "up") == "282.8"
+    assert ep._f(S["cone force 4"](), ".4g", "down") == "314.1"
+    assert ep._f(None, ".4g", "down") == "-" and ep._f(math.inf, ".4g", "down") == "inf"
+    text = _text(P)
+    for src, row in (("path/human", "| path/human | {} | 0.5502"),
+                     ("rcm/perfect", "| rcm/perfect | {} | 0.5000")):
+        assert row.format(ep._d(S[src](), ".6f")) in text, row
