@@ -50,12 +50,13 @@ def test_enumerations_are_exact():
 
 def test_stable_kd_cli_says_not_proved_inside_the_band(capsys):
     # path/human, tick-rate camera, arm mass 0.5-1 kg (the audit's case)
-    from tests.test_robust import TICK, _point, _stable_kd_main
+    from _programs import program
+    from tests.test_robust import TICK, _point
 
     s = _point(arm_mass=(0.5, 1.0))
     assert s.certified
     (lo, hi), = s.intervals
-    main = _stable_kd_main()
+    main = program("stable_kd.py").main
     args = ["--task", "path", "--user", "human", "--sensor-period", str(TICK["sensor_period"]),
             "--sensor-latency", str(TICK["sensor_latency"]), "--arm-mass", "0.5:1.0"]
     assert main(args + ["--k-d", repr(hi - 0.5 * s.tolerance), "--json"]) == 0
