@@ -424,11 +424,11 @@ def robust_recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
         binding = "lower gain margin"
     pairs = [(op, float(F)) for op in ops for F in forces]
 
-    def margins_at(pair, gv):
+    def margins_at(pair, gv, samples=True):
         from .design import _margins_at
 
         op, F = pair
-        return _margins_at(task, user, dict(fixed, **op), F, gv)
+        return _margins_at(task, user, dict(fixed, **op), F, gv, samples)
 
     g0, r0, binding0 = g, r, binding
     keys = [k for k in ("phase_margin_deg", "delay_margin_s")

@@ -489,7 +489,7 @@ def _check_scalars(params):
                 f"{hint}")
 
 
-def margins(task, user, *, python_control="auto", **params):
+def margins(task, user, *, python_control="auto", delay_samples=True, **params):
     """Gain, phase, delay and disk margins of a design, eigenvalue-checked.
 
     Parameters
@@ -503,6 +503,17 @@ def margins(task, user, *, python_control="auto", **params):
         (default): only for loops of at most ``_CONTROL_MAX_ORDER`` (100)
         states, where it takes well under a second.  None of vfstab's
         figures depends on it.
+    delay_samples : bool, optional
+        Confirm the whole-sample delay margin by eigenvalues (default;
+        :attr:`Margins.delay_margin_samples`).  The check walks the extra
+        delay one sample at a time from ``ceil(delay_margin_s / dt) - 1``
+        while the loop stays stable, up to a loop order of
+        ``_MAX_DELAY_CHECK_ORDER``, one eigenvalue problem of that order a
+        step: minutes where the loop stays stable far beyond its delay
+        margin.  ``False`` skips it (``delay_margin_samples`` None,
+        ``checks["delay_samples_method"]`` says so); every other figure is
+        the same (the design searches' inner evaluations, which read the
+        gain, phase and delay margins only).
     **params
         The keywords of :func:`symbolic.closed_loop`, ``k_d`` included;
         defaults from :func:`models.params.paper_design`.  Each a real
@@ -552,6 +563,8 @@ def margins(task, user, *, python_control="auto", **params):
     if python_control not in ("auto", True, False):
         raise ValueError(f"python_control={python_control!r} is not one of "
                          f"('auto', True, False)")
+    if not isinstance(delay_samples, bool):
+        raise ValueError(f"delay_samples={delay_samples!r} is not one of (True, False)")
     _check_scalars(params)
     design = _design(task, user, params, func="margins")
     if coupled:  # the m x m loop: loop-at-a-time and multiloop disk margins
@@ -634,7 +647,10 @@ def margins(task, user, *, python_control="auto", **params):
                 return cache[k]
 
             k = max(0, math.ceil(dms / dt - 1e-12) - 1)
-            if A0.shape[0] + k + 1 > _MAX_DELAY_CHECK_ORDER:
+            if not delay_samples:
+                ksamp = None
+                checks["delay_samples_method"] = "not computed (delay_samples=False)"
+            elif A0.shape[0] + k + 1 > _MAX_DELAY_CHECK_ORDER:
                 ksamp = k
                 checks["delay_samples_method"] = (
                     f"frequency domain (loop order {A0.shape[0] + k + 1} > "

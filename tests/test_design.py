@@ -320,3 +320,57 @@ def test_a_point_design_is_proved_only_when_its_verdicts_are(monkeypatch, capsys
     got = json.loads(capsys.readouterr().out)
     res = got.get("result", got)
     assert res["proved"] is False and res["proof"].startswith("NOT proved")
+
+
+def test_bracket_skips_the_whole_sample_delay_check_and_the_design_is_unchanged(monkeypatch):
+    """The phase-margin bracket (_watched_limit) evaluates the margins with
+    margins(delay_samples=False): the check walks the extra delay one sample
+    at a time and no requirement reads it (paper_figs/README's van Beek
+    velocity-loop design spent > 40 min in it).  The design is the same as
+    with the full margins everywhere (the closed-form 'phase margin' case
+    of CASES); the design's own margins keep the whole-sample figure."""
+    import analysis.design.recommend as rec
+
+    kw = dict(force_range=(1.0, 2.0), n_forces=5, min_gain_margin=1.2,
+              min_phase_margin_deg=50.0, **PATH_N1)
+    seen = []
+    real = rec._margins_at
+
+    def spy(task, user, kw_, force, g, delay_samples=True):
+        seen.append(delay_samples)
+        return real(task, user, kw_, force, g, delay_samples)
+
+    monkeypatch.setattr(rec, "_margins_at", spy)
+    new = recommend_kd("path", "perfect", **kw)
+    assert new.binding == "phase margin"
+    assert False in seen and True in seen  # the bracket ran, and the full margins
+
+    def full(task, user, kw_, force, g, delay_samples=True):
+        return real(task, user, kw_, force, g, True)
+
+    monkeypatch.setattr(rec, "_margins_at", full)
+    old = recommend_kd("path", "perfect", **kw)
+    assert repr(new) == repr(old)
+    assert all(m.delay_margin_samples is not None for m in new.margins)
+
+
+def test_margins_without_the_whole_sample_delay_check():
+    """delay_samples=False: every figure the same, delay_margin_samples None
+    and the check's note says why; a non-bool refused by name."""
+    import dataclasses
+
+    from analysis.margins import margins
+
+    for kw in (dict(k_d=0.1), dict(k_d=0.3, **PATH_N1)):
+        a = margins("path", "perfect", python_control=False, **kw)
+        b = margins("path", "perfect", python_control=False, delay_samples=False, **kw)
+        assert a.delay_margin_samples is not None and b.delay_margin_samples is None
+        da, db = dataclasses.asdict(a), dataclasses.asdict(b)
+        for key in da:
+            if key not in ("delay_margin_samples", "checks"):
+                assert repr(da[key]) == repr(db[key]), key
+        assert b.checks["delay_samples_method"] == "not computed (delay_samples=False)"
+        assert {k: v for k, v in a.checks.items() if not k.startswith("delay_samples")} == \
+            {k: v for k, v in b.checks.items() if not k.startswith("delay_samples")}
+    with pytest.raises(ValueError, match=r"delay_samples=1 is not one of"):
+        margins("path", "perfect", delay_samples=1)

@@ -214,8 +214,11 @@ def _bracket_limit(slack, g_ok, g_bad):
 def _watched_limit(margins_at, items, g, r, binding, lo, req, settle):
     """Step (3) of the design: meet ``req`` at every item, lowering ``g``.
 
-    ``margins_at(item, g)`` gives the margins of one item (a grid force, or
-    an operator-force pair of a box).  Where one fails at ``g``, the worst
+    ``margins_at(item, g, delay_samples=True)`` gives the margins of one
+    item (a grid force, or an operator-force pair of a box); the bracket's
+    evaluations pass ``delay_samples=False`` (:func:`analysis.margins.margins`:
+    the whole-sample delay check, which no requirement reads, can cost
+    minutes a call), the design's own margins are full.  Where one fails at ``g``, the worst
     failing item joins the watched set, ``g`` is halved until the watched
     items are met, the limit between is bracketed by :func:`_bracket_limit`
     and the design is redone below it by ``settle(g_lim) -> (g, r)``; every
@@ -240,7 +243,9 @@ def _watched_limit(margins_at, items, g, r, binding, lo, req, settle):
             watch.append(worst_i)
 
         def slack(gv):
-            return min(_slack(margins_at(items[i], gv), req) for i in watch)
+            # the bracket reads the gain, phase and delay margins only: no
+            # whole-sample delay check (margins(delay_samples=False))
+            return min(_slack(margins_at(items[i], gv, False), req) for i in watch)
 
         g_bad, g_ok = g, g
         for _ in range(60):  # halve until the watched items are met
@@ -258,7 +263,7 @@ def _watched_limit(margins_at, items, g, r, binding, lo, req, settle):
     return g, r, binding, names, ms
 
 
-def _margins_at(task, user, kw, force, g):
+def _margins_at(task, user, kw, force, g, delay_samples=True):
     from ..margins import margins
     from ..stability import StabilityWarning
 
@@ -268,7 +273,8 @@ def _margins_at(task, user, kw, force, g):
         # vfstab's checked figures only: python-control's cross-check (import
         # ~2.4 s, disk margins ~0.3 s a call) changes no number of the design
         return margins(task, user, k_d=float(g / (1.0 + g)),
-                       force=float(force), python_control=False, **fixed)
+                       force=float(force), python_control=False,
+                       delay_samples=delay_samples, **fixed)
 
 
 def _gm_feasible_pieces(task, user, kw, forces, gm, proof=None, sets=None):
@@ -543,7 +549,8 @@ def recommend_kd(task, user, *, force_range=None, min_gain_margin=2.0,
     # limit is located at the worst failing force, the design redone below
     # it, and every force re-checked (the set of watched forces grows).
     out = _watched_limit(
-        lambda F, gv: _margins_at(task, user, kw, F, gv), list(forces), g, r,
+        lambda F, gv, samples=True: _margins_at(task, user, kw, F, gv, samples),
+        list(forces), g, r,
         binding, lo, req,
         lambda g_lim: _minimise_rho(task, user, kw, rho_forces, lo, g_lim,
                                     rho=_settle_radius))
