@@ -439,3 +439,43 @@ def test_explain_paper_prints_boundaries_and_margins_on_the_safe_side():
     for src, row in (("path/human", "| path/human | {} | 0.5502"),
                      ("rcm/perfect", "| rcm/perfect | {} | 0.5000")):
         assert row.format(ep._d(S[src](), ".6f")) in text, row
+
+
+def test_rounded_ends_across_a_decade_and_of_negative_infinity():
+    """format_end's "g" unit is the last shown digit of x itself: where the
+    nearest rounding carries into the next decade (0.99996 -> '1'), an upper
+    end down was one digit short ('0.999'); format_down, now format_end of
+    an upper end, read 9.999e-05 as '9.99e-05' (log10 rounding up to the
+    decade).  -inf printed as 'inf'.  Reference: decimal arithmetic on the
+    exact value Decimal(x) at x's own last shown digit: the largest such
+    decimal whose float is at or below x (an upper end), the smallest at or
+    above (a lower end; a short decimal whose float is x itself counts, as
+    format_end compares floats)."""
+    from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
+
+    from analysis.stability.results import format_end
+    from analysis.validate.plot import format_down
+
+    def exact(x, digits, rounding):
+        q = Decimal(1).scaleb(Decimal(x).adjusted() - digits + 1)
+        d = Decimal(x).quantize(q, rounding=rounding)
+        nxt = d + q if rounding == ROUND_FLOOR else d - q
+        ok = float(nxt) <= x if rounding == ROUND_FLOOR else float(nxt) >= x
+        return nxt if ok else d
+
+    xs = [0.99996, 0.9999585951995762, 0.09999999999999998, 9.999999999999999e-05,
+          9.99996, -0.99996, 999.99996, 0.12344, 0.19174263269895883]
+    xs += [math.nextafter(10.0 ** k, 0.0) for k in range(-6, 7)]
+    for x in xs:
+        for digits in (4, 6, 10):
+            hi = format_end(x, f".{digits}g", "hi")
+            lo = format_end(x, f".{digits}g", "lo")
+            assert Decimal(hi) == exact(x, digits, ROUND_FLOOR), (x, digits, hi)
+            assert Decimal(lo) == exact(x, digits, ROUND_CEILING), (x, digits, lo)
+        assert Decimal(format_down(x)) == exact(x, 4, ROUND_FLOOR), x
+    assert format_end(0.99996, ".4g", "hi") == "0.9999"
+    assert format_down(9.999999999999999e-05) == "9.999e-05"
+    for side in ("lo", "hi"):
+        assert format_end(-math.inf, ".6g", side) == "-inf"
+        assert format_end(math.inf, ".9f", side) == "inf"
+        assert format_end(math.nan, ".6g", side) == "nan"

@@ -24,7 +24,8 @@ def format_end(x, spec, side):
     Parameters
     ----------
     x : float
-        The end (``inf`` prints as ``"inf"``).
+        The end (``inf``, ``-inf`` and ``nan`` print as ``format`` prints
+        them).
     spec : str
         A ``format`` spec of the kind ``".9f"`` or ``".10g"``.
     side : {"lo", "hi"}
@@ -33,26 +34,32 @@ def format_end(x, spec, side):
     Returns
     -------
     str
+        The nearest of the numbers ``spec`` can show (``"g"``: with ``x``'s
+        own significant digits) on that side of ``x``.
 
     Examples
     --------
     >>> format_end(0.19174263269895883, ".10g", "hi"), format_end(0.19174263269895883, ".6f", "lo")
     ('0.1917426326', '0.191743')
+
+    Where the nearest rounding carries into the next decade, the unit is
+    still ``x``'s last digit: 0.99996 to four digits down is 0.9999, not 0.999.
+
+    >>> format_end(0.99996, ".4g", "hi"), format_end(-0.99996, ".4g", "lo")
+    ('0.9999', '-0.9999')
     """
     from decimal import Decimal
 
     if side not in ("lo", "hi"):
         raise ValueError(f"side={side!r} is not one of ('lo', 'hi')")
-    if math.isinf(x):
-        return "inf"
     s = format(x, spec)
-    if math.isnan(x) or (float(s) <= x if side == "hi" else float(s) >= x):
+    if not math.isfinite(x) or (float(s) <= x if side == "hi" else float(s) >= x):
         return s
-    d = Decimal(s)
     if spec.endswith("f"):
         unit = Decimal(1).scaleb(-int(spec[1:-1]))
-    else:  # "g": one unit of the last significant digit shown
-        unit = Decimal(1).scaleb(d.adjusted() - int(spec[1:-1]) + 1)
+    else:  # "g": one unit of x's last significant digit shown (its exact exponent)
+        unit = Decimal(1).scaleb(Decimal(x).adjusted() - max(int(spec[1:-1]), 1) + 1)
+    d = Decimal(s)
     return format(float(d - unit if side == "hi" else d + unit), spec)
 
 

@@ -24,6 +24,7 @@ def format_down(x, digits=4):
     For a figure label of a stable set's upper end, a boundary or a margin:
     rounded to nearest (``f"{x:.4g}"``) it can read above the exact value
     (0.9966777838 as 0.9967), which claims more than is proved.
+    :func:`analysis.stability.results.format_end` of an upper end.
 
     Parameters
     ----------
@@ -42,17 +43,9 @@ def format_down(x, digits=4):
     >>> format_down(0.9966777837869283), format_down(0.19340399), format_down(300.0039)
     ('0.9966', '0.1934', '300')
     """
-    from decimal import ROUND_FLOOR, Decimal
+    from ..stability.results import format_end
 
-    if not math.isfinite(x) or x == 0:
-        return format(x, "g")
-    e = math.floor(math.log10(abs(x))) - digits + 1
-    q = Decimal(repr(float(x))).quantize(Decimal(1).scaleb(e), rounding=ROUND_FLOOR)
-    s = format(float(q), f".{digits}g")
-    if float(s) > x:  # the float nearest the decimal can lie above x: one unit less
-        q -= Decimal(1).scaleb(e)
-        s = format(float(q), f".{digits}g")
-    return s
+    return format_end(x, f".{digits}g", "hi")
 
 
 _STYLE = {("path", "perfect"): ("o", "C0"), ("path", "human"): ("s", "C1"),
