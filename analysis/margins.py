@@ -513,7 +513,8 @@ def margins(task, user, *, python_control="auto", delay_samples=True, **params):
         margin.  ``False`` skips it (``delay_margin_samples`` None,
         ``checks["delay_samples_method"]`` says so); every other figure is
         the same (the design searches' inner evaluations, which read the
-        gain, phase and delay margins only).
+        gain, phase and delay margins only).  The point loop's only: an
+        operator box's and a coupled fixture's margins have no such check.
     **params
         The keywords of :func:`symbolic.closed_loop`, ``k_d`` included;
         defaults from :func:`models.params.paper_design`.  Each a real
@@ -557,14 +558,14 @@ def margins(task, user, *, python_control="auto", delay_samples=True, **params):
 
     from .coupled import is_coupled
 
+    if not isinstance(delay_samples, bool):
+        raise ValueError(f"delay_samples={delay_samples!r} is not one of (True, False)")
     coupled = is_coupled(task, user)
     if robust.is_box(params):  # (a coupled fixture's robust set: analysis.coupled_box)  # an operator box: worst over it
         return robust.robust_margins(task, user, **params)
     if python_control not in ("auto", True, False):
         raise ValueError(f"python_control={python_control!r} is not one of "
                          f"('auto', True, False)")
-    if not isinstance(delay_samples, bool):
-        raise ValueError(f"delay_samples={delay_samples!r} is not one of (True, False)")
     _check_scalars(params)
     design = _design(task, user, params, func="margins")
     if coupled:  # the m x m loop: loop-at-a-time and multiloop disk margins

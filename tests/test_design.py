@@ -374,3 +374,5 @@ def test_margins_without_the_whole_sample_delay_check():
             {k: v for k, v in b.checks.items() if not k.startswith("delay_samples")}
     with pytest.raises(ValueError, match=r"delay_samples=1 is not one of"):
         margins("path", "perfect", delay_samples=1)
+    with pytest.raises(ValueError, match=r"delay_samples='no' is not one of"):
+        margins("path", "human", arm_mass=(0.5, 1.0), delay_samples="no")  # a box too
